@@ -29,6 +29,18 @@ that need them were found in the closed loop (tests/acceptance/test_closed_loop.
   the option, the update that *enters* close-hauled mode from the nominal course (Step 5 only: the line
   itself is sailable) takes the tack on theta*'s side of the wind, the feasible course nearest theta*: no tack
   at all. Step 2's hysteresis keeps working afterwards (q = sign(e) beyond the band).
+- ``reach_near_tack``: on a line sailable with a margin (at least ``reach_margin_rad``, 5 degrees, outside
+  the no-go zone), *every* close-hauled update takes that near tack, not only the one entering close-hauled
+  mode. Without it, Step 2 sets q = sign(e) once |e| passes
+  the band, and a boat pushed off a reach (gusts, a wind shift toward the line) beats back on the *far* tack,
+  whose course points up to 150 degrees away from the line's: it sails backwards along the leg and tacks
+  through the wind twice. The near tack also heads back to the line (both close-hauled courses lie on the
+  line's side of the wind), forward, without a tack; the margin keeps the far tack for lines on the edge of
+  the no-go zone, where the near tack runs almost parallel to the line and the drift wins (measured: a line
+  60 degrees off a 3 m/s wind with noise strays 152 m without the margin, and stays within 2 r with it).
+  It is what makes a reaching boat's motion boundable by the traffic service: its headings stay within 90
+  degrees of the line's course
+  (:func:`common.ais.boxes.own_boxes`, docs/traffic.md §3.1).
 - ``escape_irons``: a boat that makes no progress toward b (the decrease of ``remaining_m``) faster than
   ``stall_min_vmg_mps`` over ``stall_window_s`` is stalled: the case above without ``nearest_tack``, or a
   boat lying still with its bow in the no-go zone (the rudder needs speed, the slack cardioid sheet gives no
@@ -177,10 +189,12 @@ class FollowerOptions:
     wide_tack_band: bool = True
     tack_band_r: float = 0.6
     nearest_tack: bool = True
+    reach_near_tack: bool = True
+    reach_margin_rad: float = math.radians(5.0)
     integrator_max_dt_s: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("escape_irons", "tack_guard", "wide_tack_band", "nearest_tack"):
+        for name in ("escape_irons", "tack_guard", "wide_tack_band", "nearest_tack", "reach_near_tack"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, "expected True or False")
         limits = {
@@ -191,6 +205,7 @@ class FollowerOptions:
             "escape_sail_max_rad": (0.0, _PI / 2, False),
             "min_tack_interval_s": (0.0, math.inf, False),
             "tack_band_r": (0.0, 1.0, False),
+            "reach_margin_rad": (0.0, _PI / 2, True),
             "integrator_max_dt_s": (0.0, math.inf, False),
         }
         for name, (lo, hi, lo_closed) in limits.items():
@@ -204,7 +219,9 @@ class FollowerOptions:
     @classmethod
     def paper(cls) -> FollowerOptions:
         """Every improvement off: the paper's controller (with its optional integrator) and leg switching."""
-        return cls(escape_irons=False, tack_guard=False, wide_tack_band=False, nearest_tack=False)
+        return cls(
+            escape_irons=False, tack_guard=False, wide_tack_band=False, nearest_tack=False, reach_near_tack=False
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -491,7 +508,8 @@ class LineFollower:
             rudder, sail, q, theta_bar, close = _decide_core(e, phi, theta, psi, q, p, z, band)
             if close:
                 z = 0.0  # paper's Remark: the integrator is forced to 0 in close-hauled mode
-                if opt.nearest_tack and not st.close_hauled:
+                reach = opt.reach_near_tack and math.cos(psi - phi) + math.cos(p.zeta + opt.reach_margin_rad) >= 0.0
+                if reach or (opt.nearest_tack and not st.close_hauled):
                     q, theta_bar, rudder, sail = self._nearest_tack(e, phi, theta, psi, q, theta_bar, rudder, sail)
             if opt.tack_guard:
                 new_side = _side(theta_bar, psi)

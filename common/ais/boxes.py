@@ -44,6 +44,7 @@ __all__ = [
     "course_sector",
     "interval_mul",
     "own_boxes",
+    "own_support",
     "reporting_interval_s",
     "safety_distance_m",
     "sector_box",
@@ -485,23 +486,151 @@ def _empty(t_s: float) -> ContactBoxes:
 # Our own boat
 
 
-def _heading_arc(
-    phi: Array, psi: Array, zeta: float, gamma_inf: float, h: Array
+def _heading_arc(  # noqa: PLR0917 - private, positional like its callers' model parameters
+    phi: Array, psi: Array, zeta: float, gamma_inf: float, h: Array, upwind_margin: float
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Headings the controller can steer, as an arc (start relative to phi, width), and whether it may tack.
 
-    D = [phi - gamma_inf, phi + gamma_inf]: theta* of Step 4 for any e (atan is within +-pi/2).
-    N = [psi + pi - zeta, psi + pi + zeta]: the close-hauled headings of Step 7 (both tacks, q = +-1) and
-    the turn through the wind between them (Steps 10-11 turn the short way, through the wind, as zeta <
-    pi/2). The boat sails in N only if D meets the no-go zone (Step 5 finds theta* infeasible) or the line
-    itself is against the wind (Step 6); both imply |wrap(psi + pi - phi)| < zeta + gamma_inf, where D and
-    N overlap and their union is one arc. Each arc is widened by h (heading noise, leeway).
+    With ``d = wrap(psi + pi - phi)`` the direction the wind comes from, relative to the line:
+
+    - D = [phi - gamma_inf, phi + gamma_inf]: theta* of Step 4 for any e (atan is within +-pi/2).
+    - The line itself may be against the wind (``|d| < zeta + h + upwind_margin``: Step 6 can fire for a
+      measured wind within the allowance; ``upwind_margin``, 10 degrees by default, is the follower's
+      ``reach_margin_rad`` (5 degrees: closer to the no-go zone it keeps the paper's tack rule) plus 5 for
+      what is left of the vane's noise after the boat service's smoothing,
+      :class:`common.filters.WindFilter`): both
+      close-hauled tacks, N = [psi + pi - zeta, psi + pi + zeta], and the tack between them (Steps 10-11 turn
+      the short way, through the wind). D and N overlap there; their union is one arc. The boat may tack.
+    - Else, if theta* may enter the no-go zone (``|d| < zeta + gamma_inf + h``, Step 5): only the near
+      tack, ``psi + pi - sign(d) zeta`` (the follower's ``reach_near_tack``, on by default: on a line
+      sailable with its margin every close-hauled update takes the tack on the line's side of the wind). No
+      tack through the wind: the far tack, which would point up to 150 degrees from the line, is never
+      sailed on such a line.
+    - Else D alone.
+
+    Each arc is widened by h (heading noise, leeway, wind shift). Assumes the follower's default options.
     """
     d = wrap_pi(np.asarray(psi + math.pi - phi, dtype=np.float64))
-    may_tack = np.abs(d) < zeta + gamma_inf
-    lo = np.where(may_tack, np.minimum(-gamma_inf - h, d - zeta - h), -gamma_inf - h)
-    hi = np.where(may_tack, np.maximum(gamma_inf + h, d + zeta + h), gamma_inf + h)
+    ad = np.abs(d)
+    may_tack = ad < zeta + h + upwind_margin
+    near = ad < zeta + gamma_inf + h
+    near_tack = d - np.where(d >= 0.0, zeta, -zeta)
+    lo = np.where(
+        may_tack,
+        np.minimum(-gamma_inf - h, d - zeta - h),
+        np.where(near, np.minimum(-gamma_inf - h, near_tack - h), -gamma_inf - h),
+    )
+    hi = np.where(
+        may_tack,
+        np.maximum(gamma_inf + h, d + zeta + h),
+        np.where(near, np.maximum(gamma_inf + h, near_tack + h), gamma_inf + h),
+    )
     return lo, hi - lo, may_tack
+
+
+@dataclass(frozen=True)
+class _OwnVelocity:
+    """Our boat's velocity set (map m/s): ``s (cos t, sin t) + delta (cos psi, sin psi) + g``, s in [lo, hi],
+    t in [phi + start, phi + start + width], delta in [0, drift], g in [-grow, grow]^2."""
+
+    start: Array
+    width: Array
+    may_tack: NDArray[np.bool_]
+    v_lo_map: Array
+    v_hi_map: Array
+    dx: Array
+    dy: Array
+    grow: Array
+
+
+def _own_velocity(
+    *,
+    phi: Array,
+    psi: Array,
+    v: Array,
+    eps: Array,
+    k: Array,
+    zeta: float,
+    gamma: float,
+    h: float,
+    rel: float,
+    vabs: float,
+    max_speed_mps: float | None,
+    drift: float,
+    upwind_margin: float,
+) -> _OwnVelocity:
+    start, width, may_tack = _heading_arc(phi, psi, zeta, gamma, np.asarray(h), upwind_margin)
+    v_hi = v * (1.0 + rel) + vabs
+    if max_speed_mps is not None:
+        v_hi = np.maximum(v, np.minimum(v_hi, finite_float("max_speed_mps", max_speed_mps)))
+    v_hi = v_hi + drift
+    v_lo = np.where(may_tack, 0.0, np.maximum(0.0, v * (1.0 - rel) - vabs - drift))
+    # The drift segment {delta (cos psi, sin psi), delta in [0, d]}: its box, in sphere metres per second.
+    dx, dy = drift * np.cos(psi) * SPHERE_SCALE_HI, drift * np.sin(psi) * SPHERE_SCALE_HI
+    v_hi_map = v_hi * SPHERE_SCALE_HI
+    grow = np.where(np.isfinite(eps), eps, 1.0 + k) * v_hi_map
+    return _OwnVelocity(start, width, may_tack, v_lo * SPHERE_SCALE_LO, v_hi_map, dx, dy, grow)
+
+
+def own_support(
+    directions_rad: ArrayLike,
+    *,
+    speed_mps: float,
+    phi_rad: float,
+    psi_rad: float,
+    zeta_rad: float = math.pi / 3,
+    gamma_inf_rad: float = math.pi / 4,
+    speed_rel: float = 0.25,
+    speed_abs_mps: float = 0.3,
+    max_speed_mps: float | None = None,
+    heading_allowance_rad: float = math.radians(10.0),
+    upwind_margin_rad: float = math.radians(10.0),
+    drift_mps: float = 0.0,
+    velocity_distortion: float = 0.0,
+    length_scale: float = 1.0,
+) -> Array:
+    """``min v . (cos b, sin b)`` over our boat's velocity set (map m/s), for each direction b (radians).
+
+    The velocity set is the one :func:`own_boxes` boxes (same arguments, same model: heading arc, speeds,
+    drift segment, map distortion), taken as the set itself rather than its bounding box: an arc of more than
+    90 degrees has box corners (e.g. straight backwards with no cross-track motion) that no heading of the
+    arc gives. Used for the Lagrangian bound on how far back along a leg the boat can get
+    (:func:`services.traffic.engine._backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
+
+    Raises:
+        InvalidArgumentError: naming the argument (NaN, negative speed).
+    """
+    b = finite_array("directions_rad", directions_rad)
+    v = finite_float("speed_mps", speed_mps)
+    if v < 0:
+        raise InvalidArgumentError("speed_mps", f"must be >= 0, got {v!r}")
+    phi = finite_float("phi_rad", phi_rad)
+    ov = _own_velocity(
+        phi=np.asarray(phi),
+        psi=np.asarray(finite_float("psi_rad", psi_rad)),
+        v=np.asarray(v),
+        eps=np.asarray(finite_float("velocity_distortion", velocity_distortion)),
+        k=np.asarray(finite_float("length_scale", length_scale)),
+        zeta=finite_float("zeta_rad", zeta_rad),
+        gamma=finite_float("gamma_inf_rad", gamma_inf_rad),
+        h=finite_float("heading_allowance_rad", heading_allowance_rad),
+        rel=finite_float("speed_rel", speed_rel),
+        vabs=finite_float("speed_abs_mps", speed_abs_mps),
+        max_speed_mps=max_speed_mps,
+        drift=finite_float("drift_mps", drift_mps),
+        upwind_margin=finite_float("upwind_margin_rad", upwind_margin_rad),
+    )
+    # cos(t - b) over the arc: -1 if the arc holds b + pi, else its smaller end value.
+    t0 = phi + float(ov.start)
+    w = float(ov.width)
+    ends = np.minimum(np.cos(t0 - b), np.cos(t0 + w - b))
+    opposite = (w >= _TWO_PI) | (np.remainder(b + math.pi - t0, _TWO_PI) <= w)
+    c_min = np.where(opposite, -1.0, ends)
+    sail = np.where(c_min >= 0.0, float(ov.v_lo_map) * c_min, float(ov.v_hi_map) * c_min)
+    drift = np.minimum(0.0, float(ov.dx) * np.cos(b) + float(ov.dy) * np.sin(b))
+    grow = float(ov.grow) * (np.abs(np.cos(b)) + np.abs(np.sin(b)))
+    out: Array = sail + drift - grow - 1e-12 * (1.0 + float(ov.v_hi_map))
+    return out
 
 
 def own_boxes(
@@ -519,6 +648,7 @@ def own_boxes(
     speed_abs_mps: float = 0.3,
     max_speed_mps: float | None = None,
     heading_allowance_rad: float = math.radians(10.0),
+    upwind_margin_rad: float = math.radians(10.0),
     drift_mps: float = 0.0,
     velocity_distortion: ArrayLike = 0.0,
     length_scale: ArrayLike = 1.0,
@@ -532,12 +662,15 @@ def own_boxes(
     Scalars or arrays of shape (N,) broadcast; returns two arrays of shape (..., 2, 2).
 
     Velocity: the boat's heading stays in the arc of :func:`_heading_arc` (its course along phi within
-    +-gamma_inf, and, when the line is against the wind or theta* may fall in the no-go zone, the
-    close-hauled headings psi + pi +- zeta of both tacks and the tack between them), each widened by
+    +-gamma_inf; when the line may be against the wind (within ``heading_allowance_rad +
+    upwind_margin_rad`` of the no-go zone) the close-hauled headings psi + pi +- zeta of both tacks and the
+    tack between them; when only theta* may fall in the no-go zone, the near tack alone), each widened by
     ``heading_allowance_rad``; its speed in ``[v (1 - rel) - abs, v (1 + rel) + abs]`` (0 from below
-    when it may tack: it stalls head to wind), capped by ``max_speed_mps``. The hull is also carried
-    downwind (the model's ``p0 a`` term): with ``drift_mps`` = d, the ground velocity is ``v (cos theta,
-    sin theta) + delta (cos psi, sin psi)`` with delta in [0, d], and the speed through the water (what
+    when it may tack: it stalls head to wind), capped by ``max_speed_mps``. The model is the follower's
+    with its default options (:class:`common.follower.FollowerOptions`, ``reach_near_tack`` in particular).
+    The hull is also carried downwind (the model's ``p0 a`` term): with ``drift_mps`` = d, the ground
+    velocity is ``v (cos theta, sin theta) + delta (cos psi, sin psi)`` with delta in [0, d], and the speed
+    through the water (what
     the heading arcs apply to) is within d of the GPS speed; the box is the exact sum of the two boxes.
 
     Two models of the motion across the line:
@@ -596,17 +729,24 @@ def own_boxes(
     my = np.broadcast_to(m[..., 1], shape)
     v, phi, psi, eps, k = (np.broadcast_to(x, shape) for x in (v, phi, psi, eps, k))
 
-    start, width, may_tack = _heading_arc(phi, psi, zeta, gamma, np.asarray(h))
-    v_hi = v * (1.0 + rel) + vabs
-    if max_speed_mps is not None:
-        v_hi = np.maximum(v, np.minimum(v_hi, finite_float("max_speed_mps", max_speed_mps)))
-    v_hi = v_hi + drift
-    v_lo = np.where(may_tack, 0.0, np.maximum(0.0, v * (1.0 - rel) - vabs - drift))
-    # The drift segment {delta (cos psi, sin psi), delta in [0, d]}: its box, in sphere metres per second.
-    dx, dy = drift * np.cos(psi) * SPHERE_SCALE_HI, drift * np.sin(psi) * SPHERE_SCALE_HI
-    v_lo_map = v_lo * SPHERE_SCALE_LO
-    v_hi_map = v_hi * SPHERE_SCALE_HI
-    grow = np.where(np.isfinite(eps), eps, 1.0 + k) * v_hi_map
+    ov = _own_velocity(
+        phi=phi,
+        psi=psi,
+        v=v,
+        eps=eps,
+        k=k,
+        zeta=zeta,
+        gamma=gamma,
+        h=h,
+        rel=rel,
+        vabs=vabs,
+        max_speed_mps=max_speed_mps,
+        drift=drift,
+        upwind_margin=finite_float("upwind_margin_rad", upwind_margin_rad),
+    )
+    start, width = ov.start, ov.width
+    dx, dy, grow = ov.dx, ov.dy, ov.grow
+    v_lo_map, v_hi_map = ov.v_lo_map, ov.v_hi_map
     r_gps = k * SPHERE_SCALE_HI * acc + 1e-6
     b0 = np.empty((*shape, 2, 2))
     if corridor_m is None:

@@ -37,6 +37,7 @@ from typing import Any, Final, Literal
 
 from common.controller import ControllerParams
 from common.errors import ConfigError, SailfleetError
+from common.filters import WindFilter
 from common.follower import FollowerOptions, FollowerState, LineFollower, Steering
 from common.frames import compass_deg_to_theta, latlon_deg_to_lonlat_rad, wind_from_deg_to_psi
 from common.geodesy import GEODETIC, course_rad, distance_m
@@ -97,6 +98,8 @@ class NodeConfig:
         stale_verdict_policy: ``"anchor"`` (fail-safe, the default) or ``"continue"`` (keep following the line).
         anchor: shape of the virtual anchor.
         min_leg_m / max_leg_m: legs shorter or longer than this (great circle, metres) make a mission rejected.
+        wind_tau_s: time constant of the wind vane's smoothing, seconds of the frames' time base
+            (:class:`common.filters.WindFilter`).
     """
 
     boat_id: str
@@ -111,6 +114,7 @@ class NodeConfig:
     anchor: AnchorParams = dataclasses.field(default_factory=AnchorParams)
     min_leg_m: float = 1.0
     max_leg_m: float = 5_000_000.0
+    wind_tau_s: float = 5.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,6 +163,9 @@ class BoatNode:
         self._follower: LineFollower | None = None
         self._frame: SensorFrame | None = None
         self._frame_rx_s: float | None = None
+        # The vane smoothed over a few seconds for every decision (common.filters: one noisy sample must not
+        # flip the tack, and the traffic service's model of this boat assumes it does not).
+        self._wind = WindFilter(tau_s=config.wind_tau_s)
         self._verdict: SafetyVerdict | None = None
         self._anchor_point: tuple[float, float] | None = None  # (lat_deg, lon_deg)
         self._anchor_state: AnchorState | None = None
@@ -243,7 +250,7 @@ class BoatNode:
         try:
             m = latlon_deg_to_lonlat_rad(frame.lat_deg, frame.lon_deg)
             theta = compass_deg_to_theta(frame.heading_deg)
-            psi = wind_from_deg_to_psi(frame.wind_from_deg)
+            psi, _ = self._wind.update(frame.t, wind_from_deg_to_psi(frame.wind_from_deg), frame.wind_speed_mps)
             activity = self._select(frame.t)
             if activity in {"follow", "done"}:
                 assert self._follower is not None

@@ -52,7 +52,7 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "deploy" / "scenarios" / "demo.toml"
 #: The shore services the demo starts unless ``--without NAME`` (CONTRACT §3: "all of the above"). With the
 #: traffic service the boats require verdicts (fail-safe: anchored until the first one arrives).
-DEFAULT_SHORE_SERVICES: tuple[str, ...] = ("monitor",)
+DEFAULT_SHORE_SERVICES: tuple[str, ...] = ("monitor", "traffic")
 DEFAULT_MONITOR_HTTP = "127.0.0.1:8080"
 
 

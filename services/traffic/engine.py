@@ -43,11 +43,12 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import math
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -55,11 +56,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame, TableParams
-from common.ais.boxes import BoxParams, ContactBoxes, own_boxes, sector_box
+from common.ais.boxes import BoxParams, ContactBoxes, own_boxes, own_support, sector_box
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
 from common.avoidance import AvoidanceParams, AvoidanceState, step
 from common.collision import collision_free, collision_free_matrix
 from common.errors import InvalidArgumentError
+from common.filters import WindFilter
 from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
@@ -169,6 +171,9 @@ class EngineParams:
         turn_s: longest time to turn onto an evade course and reach its speed (measured in the simulator:
             up to 34 s for turns of 60-105 deg under way).
         turn_from_rest_s: the same for a boat slower than the evade speed (anchored: measured up to 34 s).
+        switch_turn_s: longest turn onto a new leg's heading arc at a leg switch (measured with the in-process
+            fleet, services.offline.fleet: at most 15.9 s over 39 switches of turns up to 135 deg, demo and
+            three_boats scenarios, seeds 1-3; 25 s leaves room for a 180 deg turn).
         reaction_s: time base seconds between the cycle's ``t`` and the boat acting on the verdict.
         anchor_radius_m: how far from its anchor point the virtual anchor may take a boat (measured in the
             simulator: at most 74 m over 10 minutes).
@@ -207,6 +212,7 @@ class EngineParams:
     evade_min_speed_per_wind: float = 0.6
     turn_s: float = 35.0
     turn_from_rest_s: float = 50.0
+    switch_turn_s: float = 25.0
     reaction_s: float = 10.0
     anchor_radius_m: float = 100.0
     drift_mps: float = 1.0
@@ -232,6 +238,7 @@ class EngineParams:
             "default_wind_mps",
             "turn_s",
             "turn_from_rest_s",
+            "switch_turn_s",
             "evade_step_deg",
             "status_stale_s",
             "drop_after_s",
@@ -291,6 +298,7 @@ class FleetBoat:
     wind_psi_rad: float | None = None  # direction the wind blows toward, paper frame
     wind_speed_mps: float | None = None
     wind_t_s: float = -math.inf
+    wind_filter: WindFilter = field(default_factory=lambda: WindFilter(tau_s=30.0, reset_after_s=300.0))
     verdict: SafetyVerdict | None = None  # the latest verdict any replica sent this boat
     avoidance: AvoidanceState = field(default_factory=AvoidanceState)
 
@@ -607,9 +615,11 @@ def _line_traj(
     e0 = st.cross_track_m
     c_lo = (min(-corridor_m, e0) - e0) * scale - gps
     c_hi = (max(corridor_m, e0) - e0) * scale + gps
-    a_full, _ = own_boxes(**box_args)  # every velocity of the boat (no corridor model): for the backward bound
+    # Every velocity of the boat (the set, not its box: no corridor model) for the backward bound.
+    support_args = {k: v for k, v in box_args.items() if k not in {"m_xy_m", "gps_accuracy_m"}}
+    support = functools.partial(own_support, **support_args)
     back_i = min(
-        -min(0.0, w_lo) * (g.dt_s + horizon), _backward_m(a_full, phi, c_lo - gps, c_hi + gps, g.dt_s + horizon)
+        -min(0.0, w_lo) * (g.dt_s + horizon), _backward_m(support, phi, c_lo - gps, c_hi + gps, g.dt_s + horizon)
     )
     region_i = _leg_region(
         g.xy,
@@ -625,6 +635,9 @@ def _line_traj(
     regions: list[Array | None] = [region_i]
     reach = g.v_max * (g.dt_s + horizon)
     corridor = (corridor_m + p.gps_accuracy_m) * g.k * SPHERE_SCALE_HI + 1e-6
+    # At a leg switch (and on stopping at the last waypoint) the boat turns onto the new course: for up to
+    # switch_turn_s its headings are those of neither leg. It stays within v_max switch_turn_s of the switch.
+    turn_m = g.v_max * p.switch_turn_s * g.k * SPHERE_SCALE_HI
     gamma_next = _gamma_eff(0.0, corridor_m)
     dist = ahead  # distance to waypoint j along the route
     arrive = t_end  # waypoint j is not reached before this (seconds after the cycle)
@@ -632,44 +645,45 @@ def _line_traj(
     while arrive < horizon:  # waypoint i + 1 is reachable (t_end < horizon); later ones while within reach
         t_j = _floor_to_grid(max(0.0, arrive), grid)
         w_xy = frame.project_rad(wps[j])
-        wb = _point_box(w_xy, corridor)
+        wb = _point_box(w_xy, corridor + turn_m)
         if j + 1 >= len(wps):
             pieces.append((t_j, horizon, _square(p.drift_mps * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS), wb))
             regions.append(None)
             break
         _, phi_j = line_frame(wps[j], wps[j], wps[j + 1])
         # Speeds [0, v_max]: own_boxes with speed 0 and an absolute allowance of v_max.
-        aj, _ = own_boxes(
-            m_xy_m=w_xy,
-            speed_mps=0.0,
-            phi_rad=phi_j,
-            psi_rad=g.psi,
-            gamma_inf_rad=gamma_next,
-            gps_accuracy_m=p.gps_accuracy_m,
-            speed_rel=0.0,
-            speed_abs_mps=g.v_max,
-            heading_allowance_rad=g.heading_h,
-            drift_mps=g.drift_mps,
-            velocity_distortion=g.eps,
-            length_scale=g.k,
-        )
+        leg_args: dict[str, Any] = {
+            "speed_mps": 0.0,
+            "phi_rad": phi_j,
+            "psi_rad": g.psi,
+            "gamma_inf_rad": gamma_next,
+            "speed_rel": 0.0,
+            "speed_abs_mps": g.v_max,
+            "heading_allowance_rad": g.heading_h,
+            "drift_mps": g.drift_mps,
+            "velocity_distortion": g.eps,
+            "length_scale": g.k,
+        }
+        aj, _ = own_boxes(m_xy_m=w_xy, gps_accuracy_m=p.gps_accuracy_m, **leg_args)
+        support_j = functools.partial(own_support, **leg_args)
         leg_m = distance_m(wps[j], wps[j + 1])
         u_j = np.array([math.cos(phi_j), math.sin(phi_j)])
         wj_lo = float(np.minimum(aj[:, 0] * u_j, aj[:, 1] * u_j).sum()) - 1e-9
-        # Leg j starts within `corridor` (Euclidean) of W_j and stays in its corridor until the line through
-        # W_j+1 (the strip; backward progress as the box allows).
+        # Leg j starts within `corridor` (Euclidean) of W_j, turns within `turn_m` of there, and stays in its
+        # corridor until the line through W_j+1 (the strip; backward progress as the velocity set allows).
+        span = corridor + turn_m
         regions.append(
             _leg_region(
                 w_xy,
                 phi_j,
                 s_lo_m=-min(
                     -min(0.0, wj_lo) * (horizon - max(0.0, arrive)),
-                    _backward_m(aj, phi_j, -2.0 * corridor, 2.0 * corridor, horizon - max(0.0, arrive)),
+                    _backward_m(support_j, phi_j, -corridor - span, corridor + span, horizon - max(0.0, arrive)),
                 )
-                - corridor,
+                - span,
                 s_hi_m=leg_m * scale + corridor,
-                c_lo_m=-corridor,
-                c_hi_m=corridor,
+                c_lo_m=-span,
+                c_hi_m=span,
             )
         )
         pieces.append((t_j, horizon, aj, wb))
@@ -685,26 +699,28 @@ def _line_traj(
     return _Traj(tuple(pieces), start, tuple(regions))
 
 
-def _backward_m(a_full: Array, phi_rad: float, d_lo_m: float, d_hi_m: float, time_s: float) -> float:
-    """How far back along a leg the boat can get within ``time_s``, given its velocity box ``a_full`` (every
-    velocity it may have, map m/s) and that its cross-track displacement stays in ``[d_lo, d_hi]`` (the
-    corridor, ``d_lo <= 0 <= d_hi``; map metres).
+def _backward_m(
+    support: Callable[[Array], Array], phi_rad: float, d_lo_m: float, d_hi_m: float, time_s: float
+) -> float:
+    """How far back along a leg the boat can get within ``time_s``, given ``support(b)``, the minimum of
+    ``v . (cos b, sin b)`` over every velocity it may have (map m/s; :func:`common.ais.boxes.own_support`), and
+    that its cross-track displacement stays in ``[d_lo, d_hi]`` (the corridor, ``d_lo <= 0 <= d_hi``; map
+    metres).
 
-    Derivation (Lagrangian bound): for any lambda, ``v.u + lambda v.n >= m(lambda)`` for every v in the box
-    (``m``: the minimum of a linear function over a box, per coordinate). Integrating over the time on the
-    leg, ``s = int v.u >= T m(lambda) - lambda int v.n >= -T max(0, -m(lambda)) - max(lambda d_hi,
-    lambda d_lo)``. ``lambda = 0`` is the plain bound ``T min(0, w_lo)``; a lambda that tilts the half-plane
-    toward the corridor's side of the backward headings trades the time term for a corridor term (a boat
-    beating inside its corridor cannot sail backwards for long, whatever the tacks). The best lambda over a
-    grid of directions is returned."""
-    u = np.array([math.cos(phi_rad), math.sin(phi_rad)])
-    n = np.array([-math.sin(phi_rad), math.cos(phi_rad)])
-    best = math.inf
-    for lam in (0.0, *np.tan(np.radians(np.arange(-85.0, 85.5, 1.0)))):
-        w = u + lam * n
-        low = float(np.minimum(a_full[:, 0] * w, a_full[:, 1] * w).sum())
-        best = min(best, max(0.0, time_s) * max(0.0, -low) + max(lam * d_hi_m, lam * d_lo_m))
-    return best
+    Derivation (Lagrangian bound): for any lambda, ``v.u + lambda v.n >= m(lambda)`` for every v of the set,
+    with ``m(lambda) = |w| support(angle of w)``, ``w = u + lambda n``. Integrating over the time on the leg,
+    ``s = int v.u >= T m(lambda) - lambda int v.n >= -T max(0, -m(lambda)) - max(lambda d_hi, lambda d_lo)``.
+    ``lambda = 0`` is the plain bound ``T min(0, w_lo)``; a lambda that tilts the half-plane toward the
+    corridor's side of the backward headings trades the time term for a corridor term: a boat whose headings
+    span less than 180 degrees (a beat: both tacks and the turn between them) cannot sail backwards for long
+    inside its corridor, whatever the tacks; what is left is the downwind drift of a stalled hull. The best
+    lambda over a grid of directions (1 degree) is returned."""
+    angles = np.radians(np.arange(-85.0, 85.5, 1.0))
+    low = np.asarray(support(phi_rad + angles)) / np.cos(angles)  # m(lambda) for lambda = tan(angle)
+    lam = np.tan(angles)
+    t = max(0.0, time_s)
+    bounds = t * np.maximum(0.0, -low) + np.maximum(lam * d_hi_m, lam * d_lo_m)
+    return float(bounds.min())
 
 
 def _leg_region(
@@ -893,8 +909,11 @@ class TrafficEngine:
         boat = self.boats.get(boat_id)
         if boat is None or t_s < boat.wind_t_s:
             return
-        boat.wind_psi_rad = wind_from_deg_to_psi(wind_from_deg)
-        boat.wind_speed_mps = wind_speed_mps
+        # Smoothed over a minute (common.filters.WindFilter): a boat's next ten minutes are boxed from this
+        # wind, and one noisy vane sample would swing its heading arcs by the vane's noise.
+        boat.wind_psi_rad, boat.wind_speed_mps = boat.wind_filter.update(
+            t_s, wind_from_deg_to_psi(wind_from_deg), wind_speed_mps
+        )
         boat.wind_t_s = t_s
 
     def on_verdict(self, verdict: SafetyVerdict) -> None:

@@ -22,6 +22,7 @@ from common.ais.boxes import (
     course_sector,
     interval_mul,
     own_boxes,
+    own_support,
     reporting_interval_s,
     safety_distance_m,
     sector_box,
@@ -420,8 +421,12 @@ def test_own_velocity_box_covers_every_heading_the_controller_may_steer(
     zeta, gamma, h = math.pi / 3, math.pi / 4, math.radians(10)
     headings = list(np.linspace(phi - gamma - h, phi + gamma + h, 61))  # Step 4, any cross-track error
     up = psi + math.pi
-    if abs(math.remainder(up - phi, 2 * math.pi)) < zeta + gamma:  # the no-go zone is reachable
+    d = math.remainder(up - phi, 2 * math.pi)
+    if abs(d) < zeta + h + math.radians(10):  # the line itself may be upwind (Step 6)
         headings += list(np.linspace(up - zeta - h, up + zeta + h, 61))  # Step 7, both tacks, and the tack
+    elif abs(d) < zeta + gamma + h:  # theta* may enter the no-go zone (Step 5): the near tack only
+        near = up - math.copysign(zeta, d)
+        headings += list(np.linspace(near - h, near + h, 21))
     th, s, d = np.meshgrid(
         headings, np.linspace(max(0.0, v * 0.75 - 0.3 - drift), v * 1.25 + 0.3 + drift, 5), [0, drift]
     )
@@ -429,6 +434,44 @@ def test_own_velocity_box_covers_every_heading_the_controller_may_steer(
     assert np.all(vel >= a0[:, 0] - 1e-9)
     assert np.all(vel <= a0[:, 1] + 1e-9)
     assert _inside(np.array([10.0, -20.0]), b0)
+
+
+@given(
+    st.floats(0.0, 4.0),
+    st.floats(-math.pi, math.pi),
+    st.floats(-math.pi, math.pi),
+    st.floats(0.0, 1.0),
+)
+@example(1.5, math.pi / 2, -math.pi / 2, 0.5)  # beating: both tacks
+@example(1.5, 0.0, math.pi / 2, 0.5)  # beam reach: no backward heading at all
+def test_own_support_bounds_every_velocity_and_is_tighter_than_the_box(
+    v: float, phi: float, psi: float, drift: float
+) -> None:
+    """``own_support(b)`` is below ``v . (cos b, sin b)`` for every velocity the controller may make (the
+    headings of the covering test above, sampled) and above the box's minimum (the set, not its box)."""
+    zeta, gamma, h = math.pi / 3, math.pi / 4, math.radians(10)
+    up = psi + math.pi
+    d = math.remainder(up - phi, 2 * math.pi)
+    headings = list(np.linspace(phi - gamma - h, phi + gamma + h, 61))
+    if abs(d) < zeta + h + math.radians(10):
+        headings += list(np.linspace(up - zeta - h, up + zeta + h, 61))
+    elif abs(d) < zeta + gamma + h:
+        near = up - math.copysign(zeta, d)
+        headings += list(np.linspace(near - h, near + h, 21))
+    th, s, dr = np.meshgrid(
+        headings, np.linspace(max(0.0, v * 0.75 - 0.3 - drift), v * 1.25 + 0.3 + drift, 5), [0, drift]
+    )
+    vel = np.stack([s * np.cos(th) + dr * math.cos(psi), s * np.sin(th) + dr * math.sin(psi)], axis=-1).reshape(-1, 2)
+    b = np.linspace(-math.pi, math.pi, 73)
+    sup = own_support(b, speed_mps=v, phi_rad=phi, psi_rad=psi, drift_mps=drift)
+    sampled = (vel[:, None, 0] * np.cos(b) + vel[:, None, 1] * np.sin(b)).min(axis=0)
+    assert np.all(sup <= sampled + 1e-9)
+    a0, _ = own_boxes(m_xy_m=(0.0, 0.0), speed_mps=v, phi_rad=phi, psi_rad=psi, drift_mps=drift)
+    corners = np.array([[a0[0, i], a0[1, j]] for i in (0, 1) for j in (0, 1)])
+    box_min = (corners[:, None, 0] * np.cos(b) + corners[:, None, 1] * np.sin(b)).min(axis=0)
+    assert np.all(sup >= box_min - 1e-9)
+    if abs(d) >= zeta + h + math.radians(10) and v * 0.75 - 0.3 - drift > 0.5:  # no tack: nothing backwards
+        assert float(own_support(np.array([phi]), speed_mps=v, phi_rad=phi, psi_rad=psi, drift_mps=drift)[0]) > -drift
 
 
 def test_close_hauled_beating_needs_the_across_track_width() -> None:

@@ -301,6 +301,31 @@ def test_nearest_tack_when_theta_star_enters_the_no_go_zone(nearest: bool) -> No
         assert s.tacked
 
 
+@pytest.mark.parametrize("reach", [False, True])
+def test_reach_near_tack_never_takes_the_far_tack_on_a_sailable_line(reach: bool) -> None:
+    """A reach 80 degrees from the wind's origin; the boat 48 m to leeward of it (beyond the tack band):
+    theta* (22 degrees off the line, toward the wind) is in the no-go zone. Entering close-hauled mode takes
+    the near tack (nearest_tack); on the next update Step 2 sets q = sign(e), the *far* tack, 140 degrees
+    from the line (backwards), unless reach_near_tack keeps the near one, 20 degrees off, still closing on
+    the line."""
+    phi = math.pi / 2 + math.radians(80)
+    u = (math.cos(phi), math.sin(phi))
+    left = (-u[1], u[0])
+    f = LineFollower([(0.0, 0.0), (4000 * u[0], 4000 * u[1])], options=_only(nearest_tack=True, reach_near_tack=reach))
+    _step(f, 0.0, (100 * u[0], 100 * u[1]), theta=phi, psi=PSI_N)
+    offs = []
+    for k in range(1, 4):
+        m = (200 * u[0] + 48 * left[0] + k * u[0], 200 * u[1] + 48 * left[1] + k * u[1])
+        s = _step(f, float(k), m, theta=phi, psi=PSI_N)
+        assert s.close_hauled
+        offs.append(abs(math.degrees(math.remainder(s.theta_bar_rad - phi, 2 * math.pi))))
+    assert offs[0] == pytest.approx(20.0)  # entering: the near tack either way
+    if reach:
+        assert offs[1:] == pytest.approx([20.0, 20.0])
+    else:
+        assert offs[1] == pytest.approx(140.0)
+
+
 # --------------------------------------------------------------------------------------------- irons
 
 

@@ -1,0 +1,188 @@
+"""The whole fleet in one process, without a bus: simulator core, boat nodes and traffic engine in lock step.
+
+The services' pure parts (:class:`services.sim.core.SimCore`, :class:`services.boat.node.BoatNode`,
+:class:`services.traffic.engine.TrafficEngine`) wired the way the Zenoh services wire them, on one simulated
+clock and as fast as the CPU allows: messages are encoded and decoded exactly as on the wire (the schema and
+its validation are in the loop), but nothing is lost, late or reordered. What it is for:
+
+- a deterministic, fast closed loop of the traffic service's decisions (the demo scenario's 25 minutes in
+  about 20 seconds), for tests and for tuning (:func:`run_fleet`);
+- soundness in the loop: every ``proven_safe`` verdict is checked against the simulator's truth over its
+  horizon (:attr:`FleetRun.violations`), and every anchor against it (:attr:`FleetRun.unnecessary_anchors`).
+
+Time: the simulator's ``t`` (seconds from the start) is every node's clock as well (``now_s``), so the boats'
+wall-clock timeouts become simulated seconds; the traffic engine cycles every ``period_s`` of it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, decode
+from common.scenario import Scenario
+from services.boat.node import BoatNode, NodeConfig
+from services.boat.service import mission_from_scenario
+from services.sim.core import CoreOptions, SimCore
+from services.sim.truth import SimTruth
+from services.traffic.encounters import EncounterBoard
+from services.traffic.engine import CycleResult, EngineParams, TrafficEngine
+
+__all__ = ["FleetRun", "VerdictCheck", "run_fleet"]
+
+
+@dataclass(frozen=True)
+class VerdictCheck:
+    """One verdict against the truth over its horizon: the closest the boat came to any other vessel."""
+
+    boat_id: str
+    t_s: float
+    action: str
+    proven_safe: bool
+    closest_m: float  # over [t, t + horizon] (or to the end of the run), centre to centre
+    closest_to: str
+    safety_m: float  # the distance the proof kept from that vessel (hulls + margin)
+
+
+@dataclass
+class FleetRun:
+    """What :func:`run_fleet` saw. Distances in metres, times in simulated seconds."""
+
+    t_end_s: float = 0.0
+    legs_done: dict[str, int] = field(default_factory=dict)
+    legs_total: dict[str, int] = field(default_factory=dict)
+    board: EncounterBoard = field(default_factory=EncounterBoard)
+    checks: list[VerdictCheck] = field(default_factory=list)
+    cycles: int = 0
+    verdict_actions: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def violations(self) -> list[VerdictCheck]:
+        """Verdicts that said proven_safe and yet the truth came closer than their safety distance."""
+        return [c for c in self.checks if c.proven_safe and c.closest_m < c.safety_m]
+
+    @property
+    def unnecessary_anchors(self) -> list[VerdictCheck]:
+        """Anchor (or evade) verdicts after which the truth shows no approach within the safety distance."""
+        return [c for c in self.checks if c.action != "normal" and c.closest_m >= c.safety_m]
+
+
+def _safety_m(params: EngineParams, other_is_fleet: bool, other_length_m: float | None) -> float:
+    # Our hull + margin + the other hull (a fleet boat: our own extent; a vessel: half its length, or the
+    # class default the AIS boxes use when unknown): the per-contact distance the engine proves.
+    other = params.own_extent_m if other_is_fleet else 0.5 * (other_length_m or 0.0)
+    return params.own_extent_m + params.margin_m + other
+
+
+def run_fleet(
+    scenario: Scenario,
+    *,
+    traffic: bool = True,
+    params: EngineParams | None = None,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    stop_when_done: bool = True,
+    on_cycle: Callable[[CycleResult, SimTruth], None] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> FleetRun:
+    """Run ``scenario`` to its duration (or until every boat is done) and return what happened.
+
+    With ``traffic`` the boats require verdicts (stale-verdict policy: anchor) and an engine with ``params``
+    cycles every ``params.period_s``; without it the boats just follow their lines.
+
+    Raises:
+        ConfigError: a boat of the scenario whose mission cannot be sailed.
+    """
+    p = params or EngineParams()
+    core = SimCore(scenario, seed=seed, options=CoreOptions(speed=1.0))
+    nodes: dict[str, BoatNode] = {}
+    run = FleetRun()
+    for spec in scenario.boats:
+        mission, mmsi = mission_from_scenario(scenario, spec.id)
+        nodes[spec.id] = BoatNode(NodeConfig(boat_id=spec.id, mmsi=mmsi, require_verdicts=traffic), mission)
+        run.legs_total[spec.id] = len(mission.waypoints) - 1
+    engine = TrafficEngine(p) if traffic else None
+    if engine is not None:
+        for node in nodes.values():
+            assert node.mission is not None
+            engine.on_mission(node.mission)
+    lengths = {t.mmsi: t.length_m for t in scenario.traffic}
+    end = scenario.duration_s if duration_s is None else duration_s
+    truths: list[SimTruth] = []
+    pending: list[SafetyVerdict] = []
+    next_cycle = 5.0  # as the service: the first cycle after one AIS interval
+    next_wind = 0.0
+    next_progress = 0.0
+    while core.t_s < end:
+        out = core.tick(wall_s=core.t_s)
+        t = out.t_s
+        frames = {boat_id: decode(SensorFrame, payload) for boat_id, payload in out.sensors}
+        for boat_id, frame in frames.items():
+            node = nodes[boat_id]
+            reaction = node.on_sensors(frame, t)
+            for r in (reaction, node.tick(t)):
+                if r.command is not None:
+                    command: ActuatorCommand = r.command
+                    core.on_command(boat_id, command.__pydantic_serializer__.to_json(command), wall_s=t)
+                if r.status is not None and engine is not None:
+                    engine.on_status(r.status)
+        if engine is not None:
+            if out.nmea:
+                engine.ingest_nmea_lines([s.encode() for s in out.nmea], t)
+            if t >= next_wind:
+                for boat_id, frame in frames.items():
+                    engine.on_wind(boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+                next_wind = t + 1.0
+        if out.truth is not None:
+            truth = decode(SimTruth, out.truth)
+            truths.append(truth)
+            run.board.add_truth(truth)
+        if engine is not None and t >= next_cycle:
+            result = engine.cycle(t)
+            run.cycles += 1
+            next_cycle = result.stats.t_s + p.period_s
+            for verdict in result.verdicts:
+                nodes[verdict.boat_id].on_verdict(verdict, t)
+                run.board.add_verdict(verdict)
+                run.verdict_actions[verdict.action] = run.verdict_actions.get(verdict.action, 0) + 1
+                pending.append(verdict)
+            if on_cycle is not None:
+                on_cycle(result, truths[-1] if truths else core.truth())
+        if progress is not None and t >= next_progress:
+            legs = " ".join(f"{b}:{n.leg_index}/{run.legs_total[b]}:{n.mode}" for b, n in nodes.items())
+            progress(f"t={t:7.1f} s  {legs}")
+            next_progress = t + 60.0
+        if stop_when_done and all(n.mode == "done" for n in nodes.values()):
+            break
+    run.t_end_s = core.t_s
+    for boat_id, node in nodes.items():
+        run.legs_done[boat_id] = node.leg_index if node.mode != "done" else run.legs_total[boat_id]
+    run.checks = [_check(v, truths, p, lengths) for v in pending]
+    return run
+
+
+def _check(verdict: SafetyVerdict, truths: list[SimTruth], p: EngineParams, lengths: dict[int, float]) -> VerdictCheck:
+    closest, to, safety = math.inf, "", math.inf
+    for truth in truths:
+        if truth.t < verdict.t or truth.t > verdict.t + p.horizon_s:
+            continue
+        me = next(b for b in truth.boats if b.boat_id == verdict.boat_id)
+        others: list[tuple[str, float, float, bool, float | None]] = [
+            (f"boat {b.boat_id}", b.x_m, b.y_m, True, None) for b in truth.boats if b.boat_id != me.boat_id
+        ]
+        others += [(f"{v.name} ({v.mmsi})", v.x_m, v.y_m, False, lengths.get(v.mmsi)) for v in truth.traffic]
+        for name, x, y, fleet, length in others:
+            d = math.hypot(me.x_m - x, me.y_m - y)
+            s = _safety_m(p, fleet, length)
+            if d - s < closest - safety:
+                closest, to, safety = d, name, s
+    return VerdictCheck(
+        boat_id=verdict.boat_id,
+        t_s=verdict.t,
+        action=verdict.action,
+        proven_safe=verdict.proven_safe,
+        closest_m=closest,
+        closest_to=to,
+        safety_m=safety,
+    )
