@@ -14,6 +14,7 @@ import pytest
 from geographiclib.geodesic import Geodesic
 from hypothesis import example, given
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 
 from common.ais.boxes import (
     BoxParams,
@@ -406,6 +407,26 @@ def test_no_contacts_gives_empty_arrays() -> None:
 # --- our own boat -------------------------------------------------------------------------------------------
 
 
+def _controller_velocities(v: float, phi: float, psi: float, drift: float) -> NDArray[np.float64]:
+    """Velocities (N, 2) the follower may make: its headings (Step 4 for any e; both tacks when the line may
+    be upwind, the near tack alone when only theta* may enter the no-go zone) at the speeds and drifts the
+    boxes allow, sampled."""
+    zeta, gamma, h = math.pi / 3, math.pi / 4, math.radians(10)
+    headings = list(np.linspace(phi - gamma - h, phi + gamma + h, 61))  # Step 4, any cross-track error
+    up = psi + math.pi
+    d = math.remainder(up - phi, 2 * math.pi)
+    if abs(d) < zeta + h + math.radians(10):  # the line itself may be upwind (Step 6)
+        headings += list(np.linspace(up - zeta - h, up + zeta + h, 61))  # Step 7, both tacks, and the tack
+    elif abs(d) < zeta + gamma + h:  # theta* may enter the no-go zone (Step 5): the near tack only
+        near = up - math.copysign(zeta, d)
+        headings += list(np.linspace(near - h, near + h, 21))
+    th, s, dr = np.meshgrid(
+        headings, np.linspace(max(0.0, v * 0.75 - 0.3 - drift), v * 1.25 + 0.3 + drift, 5), [0, drift]
+    )
+    vel = np.stack([s * np.cos(th) + dr * math.cos(psi), s * np.sin(th) + dr * math.sin(psi)], axis=-1)
+    return vel.reshape(-1, 2)
+
+
 @given(
     st.floats(0.0, 4.0),
     st.floats(-math.pi, math.pi),
@@ -418,19 +439,7 @@ def test_own_velocity_box_covers_every_heading_the_controller_may_steer(
     v: float, phi: float, psi: float, drift: float
 ) -> None:
     a0, b0 = own_boxes(m_xy_m=(10.0, -20.0), speed_mps=v, phi_rad=phi, psi_rad=psi, drift_mps=drift)
-    zeta, gamma, h = math.pi / 3, math.pi / 4, math.radians(10)
-    headings = list(np.linspace(phi - gamma - h, phi + gamma + h, 61))  # Step 4, any cross-track error
-    up = psi + math.pi
-    d = math.remainder(up - phi, 2 * math.pi)
-    if abs(d) < zeta + h + math.radians(10):  # the line itself may be upwind (Step 6)
-        headings += list(np.linspace(up - zeta - h, up + zeta + h, 61))  # Step 7, both tacks, and the tack
-    elif abs(d) < zeta + gamma + h:  # theta* may enter the no-go zone (Step 5): the near tack only
-        near = up - math.copysign(zeta, d)
-        headings += list(np.linspace(near - h, near + h, 21))
-    th, s, d = np.meshgrid(
-        headings, np.linspace(max(0.0, v * 0.75 - 0.3 - drift), v * 1.25 + 0.3 + drift, 5), [0, drift]
-    )
-    vel = np.stack([s * np.cos(th) + d * math.cos(psi), s * np.sin(th) + d * math.sin(psi)], axis=-1)
+    vel = _controller_velocities(v, phi, psi, drift)
     assert np.all(vel >= a0[:, 0] - 1e-9)
     assert np.all(vel <= a0[:, 1] + 1e-9)
     assert _inside(np.array([10.0, -20.0]), b0)
@@ -449,19 +458,7 @@ def test_own_support_bounds_every_velocity_and_is_tighter_than_the_box(
 ) -> None:
     """``own_support(b)`` is below ``v . (cos b, sin b)`` for every velocity the controller may make (the
     headings of the covering test above, sampled) and above the box's minimum (the set, not its box)."""
-    zeta, gamma, h = math.pi / 3, math.pi / 4, math.radians(10)
-    up = psi + math.pi
-    d = math.remainder(up - phi, 2 * math.pi)
-    headings = list(np.linspace(phi - gamma - h, phi + gamma + h, 61))
-    if abs(d) < zeta + h + math.radians(10):
-        headings += list(np.linspace(up - zeta - h, up + zeta + h, 61))
-    elif abs(d) < zeta + gamma + h:
-        near = up - math.copysign(zeta, d)
-        headings += list(np.linspace(near - h, near + h, 21))
-    th, s, dr = np.meshgrid(
-        headings, np.linspace(max(0.0, v * 0.75 - 0.3 - drift), v * 1.25 + 0.3 + drift, 5), [0, drift]
-    )
-    vel = np.stack([s * np.cos(th) + dr * math.cos(psi), s * np.sin(th) + dr * math.sin(psi)], axis=-1).reshape(-1, 2)
+    vel = _controller_velocities(v, phi, psi, drift)
     b = np.linspace(-math.pi, math.pi, 73)
     sup = own_support(b, speed_mps=v, phi_rad=phi, psi_rad=psi, drift_mps=drift)
     sampled = (vel[:, None, 0] * np.cos(b) + vel[:, None, 1] * np.sin(b)).min(axis=0)
@@ -470,7 +467,8 @@ def test_own_support_bounds_every_velocity_and_is_tighter_than_the_box(
     corners = np.array([[a0[0, i], a0[1, j]] for i in (0, 1) for j in (0, 1)])
     box_min = (corners[:, None, 0] * np.cos(b) + corners[:, None, 1] * np.sin(b)).min(axis=0)
     assert np.all(sup >= box_min - 1e-9)
-    if abs(d) >= zeta + h + math.radians(10) and v * 0.75 - 0.3 - drift > 0.5:  # no tack: nothing backwards
+    d = math.remainder(psi + math.pi - phi, 2 * math.pi)
+    if abs(d) >= math.radians(80) and v * 0.75 - 0.3 - drift > 0.5:  # no tack: nothing backwards
         assert float(own_support(np.array([phi]), speed_mps=v, phi_rad=phi, psi_rad=psi, drift_mps=drift)[0]) > -drift
 
 
