@@ -46,6 +46,7 @@ __all__ = [
     "StaticReport",
     "decode_fields",
     "decode_report",
+    "fine_position",
     "position_report",
     "static_report",
 ]
@@ -161,7 +162,44 @@ def _fine(  # noqa: PLR0917 - the raw fields of a class A/B position report, in 
     heading: int,
     second: int,
 ) -> PositionReport:
-    """A fine position report from its raw integer fields (ITU-R M.1371-5, messages 1-3, 18 and 19).
+    """:func:`fine_position` for a message (its type, own flag and times)."""
+    return fine_position(
+        msg.msg_type,
+        msg.own,
+        msg.t_s,
+        msg.t_res_s,
+        mmsi,
+        repeat,
+        status,
+        speed,
+        accuracy,
+        lon,
+        lat,
+        course,
+        heading,
+        second,
+    )
+
+
+def fine_position(  # noqa: PLR0917 - the raw fields of a class A/B position report, in payload order
+    t: int,
+    own: bool,
+    t_s: float,
+    t_res_s: float,
+    mmsi: int,
+    repeat: int,
+    status: int | None,
+    speed: int,
+    accuracy: int,
+    lon: int,
+    lat: int,
+    course: int,
+    heading: int,
+    second: int,
+) -> PositionReport:
+    """A fine position report of message type ``t`` (own ship or not, dated ``t_s`` +- ``t_res_s``) from its
+    raw integer fields (ITU-R M.1371-5, messages 1-3, 18 and 19). Shared by the per-line decoder and the
+    batch one (:mod:`common.ais.batch`).
 
     ``lon``/``lat`` in 1/10000 minute (181/91 degrees = N/A), ``speed`` in 0.1 kn (1023 = N/A, 1022 = 102.2 kn
     or more), ``course`` in 0.1 degree (3600 = N/A), ``heading`` in degrees (511 = N/A), ``second`` (60..63 =
@@ -171,16 +209,15 @@ def _fine(  # noqa: PLR0917 - the raw fields of a class A/B position report, in 
     lon_deg: float | None = lon / 600_000.0
     if not (-54_000_000 <= lat <= 54_000_000 and -108_000_000 <= lon <= 108_000_000) or (lat == 0 and lon == 0):
         lat_deg = lon_deg = None
-    t = msg.msg_type
     # tuple.__new__ skips NamedTuple's Python-level __new__: the same object, built on the hot path.
     return _new_report(
         PositionReport,
         (
             t,
             mmsi,
-            msg.own,
-            msg.t_s,
-            msg.t_res_s,
+            own,
+            t_s,
+            t_res_s,
             lat_deg,
             lon_deg,
             FINE_POSITION_RES_DEG,

@@ -33,7 +33,7 @@ import enum
 import re
 import struct
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import reduce
 from operator import xor
@@ -42,6 +42,7 @@ from typing import Any, NamedTuple
 from pyais.bit_vector import bit_vector
 from pyais.messages import MSG_CLASS
 
+from common.ais.batch import FastPosition, fast_positions
 from common.errors import InvalidArgumentError, NmeaError
 from common.validate import finite_float
 
@@ -599,6 +600,37 @@ class AisStreamDecoder:
         by_type = stats.by_type
         by_type[msg.msg_type] = by_type.get(msg.msg_type, 0) + 1
         return msg
+
+    def feed_lines(
+        self, lines: Sequence[bytes | str], t_s: float, source: str = ""
+    ) -> list[AisMessage | FastPosition | None]:
+        """:meth:`feed_line` for each line, all received at ``t_s``, with the commonest shape (a 47-byte
+        ``!AIVDM`` one-sentence position report, :mod:`common.ais.batch`) framed and decoded for all lines in
+        one vectorised pass. Returns per line, in order: the :class:`AisMessage` it completes, the raw
+        fields of a fast position report (a plain ``tuple``, message type first, for
+        :func:`common.ais.decode.fine_position`), or None. Counted in :attr:`stats` exactly as feed_line
+        counts (the fast lines are one-sentence VDM messages of a supported type).
+        """
+        if type(t_s) is not float or not -_INF < t_s < _INF:
+            t_s = finite_float("t_s", t_s)
+        fast = fast_positions(lines)
+        stats = self.stats
+        by_type = stats.by_type
+        feed = self.feed_line
+        out: list[AisMessage | FastPosition | None] = []
+        append = out.append
+        for line, f in zip(lines, fast, strict=True):
+            if f is None:
+                append(feed(line, t_s, source))
+                continue
+            stats.lines += 1
+            if self._pending and t_s >= self._next_deadline_s:
+                self.expire(t_s)
+            stats.sentences += 1
+            stats.messages += 1
+            by_type[f[0]] = by_type.get(f[0], 0) + 1
+            append(f)
+        return out
 
     def feed(self, data: bytes | str, t_s: float, source: str = "") -> list[AisMessage]:
         """Consume a chunk of one or more lines (e.g. one Zenoh sample) received at ``t_s``; return messages."""
