@@ -185,8 +185,11 @@ threading.Event().wait()
 """
 
 
-def _pingpong_ms(endpoint: str, count: int = 1000) -> tuple[float, float]:
-    """Round trips of one small message through the router to an echo process and back (p50, p99 ms)."""
+def _pingpong_ms(endpoint: str, count: int = 300, gap_s: float = 0.01) -> tuple[float, float]:
+    """Round trips of one small message through the router to an echo process and back (p50, p99 ms), one
+    every ``gap_s`` (at least): the boats' frames arrive at 10 Hz, and on this VM a round trip after an idle
+    gap costs 5x one sent back-to-back (measured p50 1.6 ms after 50 ms idle, 0.3 ms back-to-back: waking
+    the idle threads of four hops), so a back-to-back baseline would flatter the raw transport."""
     with _process("-c", _ECHO % endpoint):
         conf = zenoh_config(connect=[endpoint])
         session = zenoh.open(conf)
@@ -207,6 +210,7 @@ def _pingpong_ms(endpoint: str, count: int = 1000) -> tuple[float, float]:
                 if not got.wait(1.0):
                     continue
                 rtts.append(time.perf_counter() - t0)
+                time.sleep(gap_s)
             sub.undeclare()  # type: ignore[no-untyped-call]
             pub.undeclare()  # type: ignore[no-untyped-call]
         finally:
@@ -322,7 +326,7 @@ def run(progress: Callable[[str], None]) -> list[Row]:
     with _router() as endpoint:
         rows += _rtf_rows(progress, endpoint)
         base50, base99 = _pingpong_ms(endpoint)
-        progress(f"raw Zenoh ping-pong: p50 {base50:.3f} ms, p99 {base99:.3f} ms")
+        progress(f"raw Zenoh ping-pong, one every 10 ms: p50 {base50:.3f} ms, p99 {base99:.3f} ms")
         for n, spread in ((10, True), (100, True), (100, False)):
             p50, p99 = _loop_latency_ms(endpoint, n, 4.0, progress, spread=spread)
             how = "" if spread else ", frames in one burst per tick (--burst)"
@@ -331,7 +335,7 @@ def run(progress: Callable[[str], None]) -> list[Row]:
                     name=f"sensor->command latency p50, {n} boats at 10 Hz{how}",
                     value=p50,
                     unit="ms",
-                    baseline_name="raw Zenoh ping-pong p50",
+                    baseline_name="raw Zenoh ping-pong p50 (100 Hz)",
                     baseline_value=base50,
                     higher_is_better=False,
                 )
@@ -342,7 +346,7 @@ def run(progress: Callable[[str], None]) -> list[Row]:
                     name=f"sensor->command latency p99, {n} boats at 10 Hz{how}",
                     value=p99,
                     unit="ms",
-                    baseline_name="raw Zenoh ping-pong p99",
+                    baseline_name="raw Zenoh ping-pong p99 (100 Hz)",
                     baseline_value=base99,
                     higher_is_better=False,
                     target="<= 5 ms at 100 boats" if target else "",
