@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -23,7 +24,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -320,11 +321,66 @@ def _loop_latency_ms(
     return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
 
 
+def _whole_fleet_row(progress: Callable[[str], None], endpoint: str, sim_alone_rtf: float) -> Row:
+    """1,000 boats at 10 Hz end to end: the simulator process at 1x and four ``sailfleet boat`` processes of
+    250 boats each on this machine; the real-time factor the simulator achieved (it reports it), against the
+    simulator alone (no boats to feed)."""
+    n, procs, sim_s = 1000, 4, 12.0
+    scenario = parse_scenario(fleet_toml(n))
+    ids = [b.id for b in scenario.boats]
+    with tempfile.TemporaryDirectory() as tmp, ExitStack() as stack:
+        path = Path(tmp) / "fleet.toml"
+        path.write_text(fleet_toml(n))
+        for k in range(procs):
+            args = [a for i in ids[k::procs] for a in ("--id", i)]
+            stack.enter_context(
+                _process(
+                    "-m", "services.boat", *args, "--scenario", str(path), "--connect", endpoint, "--progress-s", "0"
+                )
+            )
+        bus = stack.enter_context(ZenohBus.open(zenoh_config(connect=[endpoint]), wait_s=10.0))
+        deadline = time.monotonic() + 60.0
+        while len(bus.alive_tokens(KEYS.all_alive("boat"), timeout_s=1.0)) < n:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the boat processes did not come up")
+            time.sleep(0.2)
+        count = [0]
+        lock = threading.Lock()
+
+        def on_command(_: Sample) -> None:
+            with lock:
+                count[0] += 1
+
+        bus.subscribe(KEYS.all_boats("command"), on_command)
+        started = time.perf_counter()
+        sim = subprocess.run(
+            [sys.executable, "-m", "services.sim", "--scenario", str(path), "--connect", endpoint,
+             "--speed", "1", "--duration", str(sim_s), "--progress-s", "3600"],
+            cwd=ROOT, capture_output=True, text=True, timeout=300, check=False,
+        )  # fmt: skip
+        wall = time.perf_counter() - started
+    found = re.findall(r"real-time factor ([0-9.]+)x", sim.stderr + sim.stdout)
+    rtf = float(found[-1]) if found else sim_s / wall
+    progress(f"{n} boats end to end: sim real-time factor {rtf:.2f}x, {count[0] / wall:,.0f} commands/s received")
+    return Row(
+        name=f"{n} boats at 10 Hz end to end (sim + {procs} boat processes + router): real-time factor",
+        value=rtf,
+        unit="x",
+        baseline_name="sim alone, 1000 boats",
+        baseline_value=sim_alone_rtf,
+        higher_is_better=True,
+        target=">= 1x",
+        target_met=rtf >= 1.0,
+    )
+
+
 def run(progress: Callable[[str], None]) -> list[Row]:
-    """Run the fleet benchmarks (about 40 s)."""
+    """Run the fleet benchmarks (about 70 s)."""
     rows: list[Row] = []
     with _router() as endpoint:
         rows += _rtf_rows(progress, endpoint)
+        alone = next(r.value for r in rows if r.name.startswith("sim real-time factor, 1000 boats"))
+        rows.append(_whole_fleet_row(progress, endpoint, alone))
         base50, base99 = _pingpong_ms(endpoint)
         progress(f"raw Zenoh ping-pong, one every 10 ms: p50 {base50:.3f} ms, p99 {base99:.3f} ms")
         for n, spread in ((10, True), (100, True), (100, False)):
