@@ -776,3 +776,22 @@ def test_all_boats_of_a_scenario_in_one_process() -> None:
     nodes, store = build_nodes(build_parser().parse_args(["--all-boats", "--scenario", DEMO]), runtime.Counters())
     assert [n.boat_id for n in nodes] == ["vaimos", "breizh", "iroise", "ouessant", "molene"]
     assert store is None
+
+
+@pytest.mark.parametrize("tau_s", [5.0, 1e-6])
+def test_one_wild_vane_sample_barely_moves_the_sheet(tau_s: float) -> None:
+    """Beam reach North, wind from the West at 10 Hz; one sample says the wind comes from the North. The sheet
+    (Step 12's cardioid of the wind's direction) moves by ~1/50 of that jump with the 5 s smoothing; with
+    (almost) none it follows the sample."""
+    node = BoatNode(NodeConfig(boat_id=BOAT, wind_tau_s=tau_s), mission(LEGS_M))
+    sails = []
+    for k in range(60):
+        wind = 0.0 if k == 50 else 270.0
+        r = node.on_sensors(frame(k * 0.1, 0.0, 100.0 + k * 0.1, wind_from_deg=wind), k * 0.1)
+        assert r.command is not None
+        sails.append(r.command.sail_max_rad)
+    jump = abs(sails[50] - sails[49])
+    if tau_s > 1.0:
+        assert jump < 0.05
+    else:
+        assert jump > 0.3
