@@ -180,7 +180,11 @@ class ServiceProcess:
                 self.proc.kill()
                 self.proc.wait(5)
                 self._reaped()
-                pytest.fail(f"{self.module} did not stop within {timeout_s:g} s of {signal.Signals(sig).name}")
+                tail = "\n".join(self.output().splitlines()[-30:])
+                pytest.fail(
+                    f"{self.module} did not stop within {timeout_s:g} s of {signal.Signals(sig).name}; "
+                    f"its last output:\n{tail}"
+                )
         return self._reaped()
 
     def wait_exit(self, timeout_s: float = 20.0) -> int:
