@@ -20,10 +20,13 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from common.ais.boxes import contact_extent_m
+from common.ais.contacts import Contact
 from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, decode
-from common.scenario import Scenario
+from common.scenario import Scenario, TrafficSpec
 from services.boat.node import BoatNode, NodeConfig
 from services.boat.service import mission_from_scenario
+from services.sim.ais_out import VesselIdentity, ais_dimensions
 from services.sim.core import CoreOptions, SimCore
 from services.sim.truth import SimTruth
 from services.traffic.encounters import EncounterBoard
@@ -68,11 +71,24 @@ class FleetRun:
         return [c for c in self.checks if c.action != "normal" and c.closest_m >= c.safety_m]
 
 
-def _safety_m(params: EngineParams, other_is_fleet: bool, other_length_m: float | None) -> float:
-    # Our hull + margin + the other hull (a fleet boat: our own extent; a vessel: half its length, or the
-    # class default the AIS boxes use when unknown): the per-contact distance the engine proves.
-    other = params.own_extent_m if other_is_fleet else 0.5 * (other_length_m or 0.0)
-    return params.own_extent_m + params.margin_m + other
+def _vessel_extent_m(vessel: TrafficSpec) -> float:
+    """The hull radius the traffic engine gives this vessel: common.ais.boxes.contact_extent_m of the
+    dimensions the simulator broadcasts for it (services.sim.ais_out)."""
+    dims = ais_dimensions(VesselIdentity(mmsi=vessel.mmsi, length_m=vessel.length_m, beam_m=vessel.beam_m))
+    contact = Contact(
+        vessel.mmsi,
+        ais_class=vessel.ais_class,
+        to_bow_m=dims["to_bow"],
+        to_stern_m=dims["to_stern"],
+        to_port_m=dims["to_port"],
+        to_starboard_m=dims["to_starboard"],
+    )
+    return contact_extent_m(contact)
+
+
+def _safety_m(params: EngineParams, other_extent_m: float) -> float:
+    # Our hull + margin + the other hull (a fleet boat: our own extent): the per-contact distance proven.
+    return params.own_extent_m + params.margin_m + other_extent_m
 
 
 def run_fleet(
@@ -107,7 +123,7 @@ def run_fleet(
         for node in nodes.values():
             assert node.mission is not None
             engine.on_mission(node.mission)
-    lengths = {t.mmsi: t.length_m for t in scenario.traffic}
+    extents = {t.mmsi: _vessel_extent_m(t) for t in scenario.traffic}
     end = scenario.duration_s if duration_s is None else duration_s
     truths: list[SimTruth] = []
     pending: list[SafetyVerdict] = []
@@ -158,23 +174,21 @@ def run_fleet(
     run.t_end_s = core.t_s
     for boat_id, node in nodes.items():
         run.legs_done[boat_id] = node.leg_index if node.mode != "done" else run.legs_total[boat_id]
-    run.checks = [_check(v, truths, p, lengths) for v in pending]
+    run.checks = [_check(v, truths, p, extents) for v in pending]
     return run
 
 
-def _check(verdict: SafetyVerdict, truths: list[SimTruth], p: EngineParams, lengths: dict[int, float]) -> VerdictCheck:
+def _check(verdict: SafetyVerdict, truths: list[SimTruth], p: EngineParams, extents: dict[int, float]) -> VerdictCheck:
     closest, to, safety = math.inf, "", math.inf
     for truth in truths:
         if truth.t < verdict.t or truth.t > verdict.t + p.horizon_s:
             continue
         me = next(b for b in truth.boats if b.boat_id == verdict.boat_id)
-        others: list[tuple[str, float, float, bool, float | None]] = [
-            (f"boat {b.boat_id}", b.x_m, b.y_m, True, None) for b in truth.boats if b.boat_id != me.boat_id
-        ]
-        others += [(f"{v.name} ({v.mmsi})", v.x_m, v.y_m, False, lengths.get(v.mmsi)) for v in truth.traffic]
-        for name, x, y, fleet, length in others:
+        others = [(f"boat {b.boat_id}", b.x_m, b.y_m, p.own_extent_m) for b in truth.boats if b.boat_id != me.boat_id]
+        others += [(f"{v.name} ({v.mmsi})", v.x_m, v.y_m, extents[v.mmsi]) for v in truth.traffic]
+        for name, x, y, extent in others:
             d = math.hypot(me.x_m - x, me.y_m - y)
-            s = _safety_m(p, fleet, length)
+            s = _safety_m(p, extent)
             if d - s < closest - safety:
                 closest, to, safety = d, name, s
     return VerdictCheck(

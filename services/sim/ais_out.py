@@ -37,6 +37,7 @@ __all__ = [
     "NmeaEncoder",
     "VesselFix",
     "VesselIdentity",
+    "ais_dimensions",
     "join_lines",
     "nmea_checksum",
 ]
@@ -122,7 +123,8 @@ def _position(fix: VesselFix) -> tuple[float, float]:
     return round(lat * 600_000.0) / 600_000.0, round(lon * 600_000.0) / 600_000.0
 
 
-def _dimensions(identity: VesselIdentity) -> dict[str, int]:
+def ais_dimensions(identity: VesselIdentity) -> dict[str, int]:
+    """The to_bow/to_stern/to_port/to_starboard fields (whole metres) the static reports carry."""
     length = max(1, round(identity.length_m))
     beam = max(1, round(identity.beam_m))
     return {
@@ -184,7 +186,7 @@ class NmeaEncoder:
         """Message 24 parts A and B (class B; two one-sentence messages) or message 5 (class A; two sentences)."""
         name = identity.name.upper()[:20]
         callsign = identity.callsign.upper()[:7]
-        dims = _dimensions(identity)
+        dims = ais_dimensions(identity)
         if identity.ais_class == "B":
             part_a = self._encode({"msg_type": 24, "partno": 0, "mmsi": identity.mmsi, "shipname": name})
             part_b = self._encode(
