@@ -21,7 +21,7 @@ A service's ``main`` looks like this (see docs/messaging.md)::
                     return                                # counted and logged (rate-limited), never raised
                 ...
             bus.subscribe(keys.sensors("b1"), on_sensors)
-            stop.wait()
+            runtime.wait_until_stopped(stop)
         return 0
 """
 
@@ -64,6 +64,7 @@ __all__ = [
     "keyspace",
     "open_bus",
     "setup_logging",
+    "wait_until_stopped",
 ]
 
 log = logging.getLogger(__name__)
@@ -205,6 +206,18 @@ def install_stop_handlers(stop: threading.Event | None = None) -> threading.Even
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     return event
+
+
+def wait_until_stopped(stop: threading.Event, poll_s: float = 0.5) -> None:
+    """Block the main thread until ``stop`` is set, waking every ``poll_s`` seconds.
+
+    Not ``stop.wait()``: Python runs signal handlers in the main thread only, and an untimed wait is
+    interrupted only by a signal delivered to that very thread; a process with Zenoh has many other threads,
+    any of which may receive SIGINT, and then the handler (which sets ``stop``) waits for the main thread's
+    next bytecode. Waking up now and then bounds that delay.
+    """
+    while not stop.wait(poll_s):
+        pass
 
 
 # -- bad input ----------------------------------------------------------------------------------------------

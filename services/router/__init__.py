@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         if args.connect:
             log.info("router peering with %s", ", ".join(args.connect))
-        stop.wait()
+        runtime.wait_until_stopped(stop)
         log.info("router stopping")
     log.info("router stopped")
     return 0

@@ -669,8 +669,10 @@ def _line_traj(
         leg_m = distance_m(wps[j], wps[j + 1])
         u_j = np.array([math.cos(phi_j), math.sin(phi_j)])
         wj_lo = float(np.minimum(aj[:, 0] * u_j, aj[:, 1] * u_j).sum()) - 1e-9
-        # Leg j starts within `corridor` (Euclidean) of W_j, turns within `turn_m` of there, and stays in its
-        # corridor until the line through W_j+1 (the strip; backward progress as the velocity set allows).
+        # Leg j starts within `corridor` (Euclidean) of W_j, turns within `turn_m` of there, and then stays in
+        # its corridor (or within `span` of the line, where the turn left it) until the line through W_j+1.
+        # After the turn the velocity is in leg j's set: from a point within `span` of W_j, the Lagrangian
+        # bound with cross-track displacements within +-2 span (the strip; docs/traffic.md §3.1).
         span = corridor + turn_m
         regions.append(
             _leg_region(
@@ -678,7 +680,7 @@ def _line_traj(
                 phi_j,
                 s_lo_m=-min(
                     -min(0.0, wj_lo) * (horizon - max(0.0, arrive)),
-                    _backward_m(support_j, phi_j, -corridor - span, corridor + span, horizon - max(0.0, arrive)),
+                    _backward_m(support_j, phi_j, -2.0 * span, 2.0 * span, horizon - max(0.0, arrive)),
                 )
                 - span,
                 s_hi_m=leg_m * scale + corridor,
