@@ -301,6 +301,7 @@ class FleetBoat:
     wind_filter: WindFilter = field(default_factory=lambda: WindFilter(tau_s=30.0, reset_after_s=300.0))
     verdict: SafetyVerdict | None = None  # the latest verdict any replica sent this boat
     avoidance: AvoidanceState = field(default_factory=AvoidanceState)
+    leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
 
 
 @dataclass
@@ -601,25 +602,42 @@ def _line_traj(
         "length_scale": g.k,
     }
     a0, b0 = own_boxes(e_m=st.cross_track_m, corridor_m=corridor_m, **box_args)
+    # A boat that switched to this leg less than switch_turn_s before its status may still be turning onto
+    # it for r more seconds, anywhere within v_max r: then it follows the model from there, so it is in
+    # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
+    # (tau - r)[a0] lies in tau hull(a0, 0)).
+    turning_s = max(0.0, p.switch_turn_s - (st.t - boat.leg_switch_t_s))
+    turn_left_m = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) * turning_s + (1e-6 if turning_s > 0.0 else 0.0)
+    if turning_s > 0.0:
+        b0 = _grow(b0, turn_left_m)
+        a0 = a0.copy()
+        a0[:, 0] = np.minimum(a0[:, 0], 0.0)
+        a0[:, 1] = np.maximum(a0[:, 1], 0.0)
     b_now = _shift(b0, a0, g.dt_s, g.dt_s)
     # Along-track speeds of the box: the projection of [a0] on the line's direction.
     u = np.array([math.cos(phi), math.sin(phi)])
     w_hi = float(np.maximum(a0[:, 0] * u, a0[:, 1] * u).sum()) + 1e-9
     w_lo = float(np.minimum(a0[:, 0] * u, a0[:, 1] * u).sum()) - 1e-9
     ahead = max(0.0, float(remaining_m(m_ll, wps[i], wps[i + 1])))
-    t_end = ahead / w_hi - g.dt_s  # the leg's end is not reached before this (seconds after the cycle)
+    # The leg's end is not reached before this (seconds after the cycle); a turn may have moved it closer.
+    t_end = max(0.0, ahead - g.v_max * turning_s) / w_hi - g.dt_s
     start = _meet(_shift(b_now, a0, 0.0, p.reaction_s), start_any) if t_end >= p.reaction_s else start_any
     # The strip of the current leg (_leg_region): from where the boat is (minus any backward progress the
     # box allows) to the line through the leg's end, within the corridor (or |e| if outside it) across.
     scale = g.k * SPHERE_SCALE_HI
     e0 = st.cross_track_m
-    c_lo = (min(-corridor_m, e0) - e0) * scale - gps
-    c_hi = (max(corridor_m, e0) - e0) * scale + gps
+    # Turning (turn_left_m > 0): within turn_left_m of here during the turn, then within the corridor of
+    # wherever the turn left it, so across within turn_left_m more; the backward bound then runs from a
+    # point up to turn_left_m away (cross-track displacements widened by as much), plus the turn itself.
+    tl = turn_left_m
+    c_lo = (min(-corridor_m, e0) - e0) * scale - gps - tl
+    c_hi = (max(corridor_m, e0) - e0) * scale + gps + tl
     # Every velocity of the boat (the set, not its box: no corridor model) for the backward bound.
     support_args = {k: v for k, v in box_args.items() if k not in {"m_xy_m", "gps_accuracy_m"}}
     support = functools.partial(own_support, **support_args)
-    back_i = min(
-        -min(0.0, w_lo) * (g.dt_s + horizon), _backward_m(support, phi, c_lo - gps, c_hi + gps, g.dt_s + horizon)
+    back_i = tl + min(
+        -min(0.0, w_lo) * (g.dt_s + horizon),
+        _backward_m(support, phi, c_lo - gps - tl, c_hi + gps + tl, g.dt_s + horizon),
     )
     region_i = _leg_region(
         g.xy,
@@ -894,6 +912,10 @@ class TrafficEngine:
         if boat is None:
             self.boats[status.boat_id] = FleetBoat(boat_id=status.boat_id, status=status)
         else:
+            if status.leg_index != boat.status.leg_index:
+                # The boat service sends a status at once on a leg switch: the turn onto the new leg starts
+                # about now (_line_traj allows switch_turn_s for it).
+                boat.leg_switch_t_s = status.t
             boat.status = status
         self._observe(status.t)
         return ""

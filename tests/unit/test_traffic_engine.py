@@ -405,3 +405,33 @@ def test_demo_like_fleet_far_from_traffic_sails_normal() -> None:
             assert v.proven_safe
             assert v.threats == ()
     assert counts["normal"] == 25
+
+
+def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
+    """A status with a new leg index starts the turn allowance: for switch_turn_s the current leg's box holds
+    every position within v_max of the turn's time, and its velocity box holds 0 (docs/traffic.md §3.1)."""
+    from services.traffic.engine import _grid, _line_traj
+
+    points = ((0.0, 0.0), (1500.0, 0.0), (1500.0, 3000.0))
+
+    def first_window(switched: bool) -> tuple[np.ndarray, np.ndarray]:
+        eng = TrafficEngine(EngineParams())
+        assert eng.on_status(status(100.0, 1490.0, 0.0, leg_index=0 if switched else 1)) == ""
+        eng.on_mission(mission(points=points))
+        eng.on_wind("b1", 100.0, 0.0, 5.0)
+        assert eng.on_status(status(101.0, 1505.0, 0.0, leg_index=1)) == ""
+        boat = eng.boats["b1"]
+        frame = eng._frame([boat])
+        grid = _grid(eng.params)
+        a, b = _line_traj(boat, frame, eng._geometry(boat, frame, 101.0), eng.params, grid).windows(grid)
+        return a[0], b[0]
+
+    a_turn, b_turn = first_window(True)
+    _a_plain, b_plain = first_window(False)
+    assert np.all(b_turn[:, 0] <= b_plain[:, 0])
+    assert np.all(b_turn[:, 1] >= b_plain[:, 1])
+    width_turn = b_turn[:, 1] - b_turn[:, 0]
+    width_plain = b_plain[:, 1] - b_plain[:, 0]
+    assert np.all(width_turn >= width_plain + 2 * 6.0 * 25.0)  # v_max >= 6 m/s in 5 m/s of wind, 25 s
+    assert np.all(a_turn[:, 0] <= 0.0)
+    assert np.all(a_turn[:, 1] >= 0.0)
