@@ -27,7 +27,7 @@ LINE_BYTES = 47
 _PREFIX = b"!AIVDM,1,1,,"
 _PAYLOAD = slice(14, 42)
 #: (type, mmsi, repeat, status or None, speed, accuracy, lon, lat, course, heading, second): the raw integer
-#: fields of :func:`common.ais.decode._fine`, in payload order.
+#: fields of :func:`common.ais.decode.fine_position`, in payload order.
 FastPosition = tuple[int, int, int, int | None, int, int, int, int, int, int, int]
 
 _HEX = np.full(256, -1, dtype=np.int16)

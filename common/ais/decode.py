@@ -149,38 +149,6 @@ def decode_fields(msg: AisMessage) -> Any:
         raise BadPayloadError(f"type {msg.msg_type} payload cannot be decoded: {err}") from None
 
 
-def _fine(  # noqa: PLR0917 - the raw fields of a class A/B position report, in payload order
-    msg: AisMessage,
-    mmsi: int,
-    repeat: int,
-    status: int | None,
-    speed: int,
-    accuracy: int,
-    lon: int,
-    lat: int,
-    course: int,
-    heading: int,
-    second: int,
-) -> PositionReport:
-    """:func:`fine_position` for a message (its type, own flag and times)."""
-    return fine_position(
-        msg.msg_type,
-        msg.own,
-        msg.t_s,
-        msg.t_res_s,
-        mmsi,
-        repeat,
-        status,
-        speed,
-        accuracy,
-        lon,
-        lat,
-        course,
-        heading,
-        second,
-    )
-
-
 def fine_position(  # noqa: PLR0917 - the raw fields of a class A/B position report, in payload order
     t: int,
     own: bool,
@@ -260,8 +228,11 @@ def position_report(msg: AisMessage) -> PositionReport:
         if t == 18:
             lon = ((hi & 0x7) << 25) | (mid >> 35)  # bits 57..84 straddle hi and mid
             lat = (mid >> 8) & 0x7FFFFFF
-            return _fine(
-                msg,
+            return fine_position(
+                msg.msg_type,
+                msg.own,
+                msg.t_s,
+                msg.t_res_s,
                 (hi >> 22) & 0x3FFFFFFF,
                 (hi >> 52) & 3,
                 None,
@@ -275,8 +246,11 @@ def position_report(msg: AisMessage) -> PositionReport:
             )
         lon = (mid >> 31) & 0xFFFFFFF
         lat = (mid >> 4) & 0x7FFFFFF
-        return _fine(
-            msg,
+        return fine_position(
+            msg.msg_type,
+            msg.own,
+            msg.t_s,
+            msg.t_res_s,
             (hi >> 22) & 0x3FFFFFFF,
             (hi >> 52) & 3,
             (hi >> 18) & 0xF,
@@ -319,8 +293,11 @@ def _position_report_pyais(msg: AisMessage, n_bits: int) -> PositionReport:
     status = getattr(p, "status", None)
     # pyais scales the raw integers (lat/lon rounded to 1e-6 deg: less than half a 1/600000 quantum, so
     # rounding recovers the integer exactly).
-    return _fine(
-        msg,
+    return fine_position(
+        msg.msg_type,
+        msg.own,
+        msg.t_s,
+        msg.t_res_s,
         p.mmsi,
         p.repeat,
         None if status is None else int(status),
