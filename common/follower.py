@@ -62,7 +62,7 @@ that need them were found in the closed loop (tests/acceptance/test_closed_loop.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any, Protocol, runtime_checkable
 
@@ -85,7 +85,11 @@ _PI = math.pi
 
 @runtime_checkable
 class LineGeometry(Protocol):
-    """How to measure a boat against a line: flat metres (:data:`FLAT`) or the sphere (``common.geodesy``)."""
+    """How to measure a boat against a line: flat metres (:data:`FLAT`) or the sphere (``common.geodesy``).
+
+    A geometry may also offer ``measure(m, a, b) -> (e_m, phi_rad, remaining_m)``, both answers in one pass
+    (the same numbers as the two methods); :class:`LineFollower` uses it when present.
+    """
 
     def line_error(self, m: Any, a: Any, b: Any) -> tuple[float, float]:
         """``(e_m, phi_rad)`` at point m for the line a->b: e > 0 left of the line, phi from East CCW."""
@@ -362,6 +366,7 @@ class LineFollower:
             raise InvalidArgumentError("state", f"leg_index {state.leg_index} beyond the {len(points) - 1} legs")
         self._points = tuple(points)
         self._geometry = geometry
+        self._measure: Callable[[Any, Any, Any], tuple[float, float, float]] | None = getattr(geometry, "measure", None)
         self._params = params
         self._options = options
         self._state = state
@@ -426,9 +431,10 @@ class LineFollower:
         leg = st.leg_index
         switched = False
         points = self._points
-        if type(geometry) is FlatGeometry and leg < n_legs:
+        measure = self._measure
+        if measure is not None and leg < n_legs:
             # One pass for the usual case (no leg switch); the general loop below otherwise.
-            e, phi, remaining = geometry.measure(m, points[leg], points[leg + 1])
+            e, phi, remaining = measure(m, points[leg], points[leg + 1])
             measured = remaining > 0.0
         else:
             e = phi = remaining = 0.0

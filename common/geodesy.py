@@ -37,6 +37,7 @@ closer than :data:`MIN_LINE_M`, or that close to antipodal (the great circle thr
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, overload
@@ -240,6 +241,34 @@ def _line_frame_scalar(m: LonLat, a: LonLat, b: LonLat) -> tuple[float, float]:
     e = RHO_M * math.atan2(nu, math.hypot(ne, nn))
     # Step 5 (corrected): t = n ^ U_m is horizontal at m; t.E = n.(U ^ E) = n.N and t.N = n.(U ^ N) = -n.E.
     return e, math.atan2(-ne, nn)
+
+
+@functools.lru_cache(maxsize=8192)
+def _line_vectors(a: LonLat, b: LonLat) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(n, w) of the line a->b, ECEF unit vectors: n as :func:`_normal_scalar`, w = U_b ^ n as in
+    :func:`_remaining_scalar`. Cached: a boat measures itself against the same leg at every frame, and these
+    two vectors are most of the trigonometry (a few thousand lines: one per boat of a large simulation)."""
+    n = _normal_scalar(a, b)
+    ub = _basis_scalar(b[0], b[1])[2]
+    return n, (ub[1] * n[2] - ub[2] * n[1], ub[2] * n[0] - ub[0] * n[2], ub[0] * n[1] - ub[1] * n[0])
+
+
+def _measure_scalar(m: LonLat, a: LonLat, b: LonLat) -> tuple[float, float, float]:
+    """(e_m, phi_rad, remaining_m): :func:`_line_frame_scalar` and :func:`_remaining_scalar` in one pass, with
+    the line's vectors from the cache. The same operations in the same order, so the same floats."""
+    n, w = _line_vectors(a, b)
+    em, nm, um = _basis_scalar(m[0], m[1])
+    ne = n[0] * em[0] + n[1] * em[1] + n[2] * em[2]
+    nn = n[0] * nm[0] + n[1] * nm[1] + n[2] * nm[2]
+    nu = n[0] * um[0] + n[1] * um[1] + n[2] * um[2]
+    we = w[0] * em[0] + w[1] * em[1] + w[2] * em[2]
+    wn = w[0] * nm[0] + w[1] * nm[1] + w[2] * nm[2]
+    wu = w[0] * um[0] + w[1] * um[1] + w[2] * um[2]
+    return (
+        RHO_M * math.atan2(nu, math.hypot(ne, nn)),
+        math.atan2(-ne, nn),
+        RHO_M * math.atan2(wu, math.hypot(we, wn)),
+    )
 
 
 def _remaining_scalar(m: LonLat, a: LonLat, b: LonLat) -> float:
@@ -703,6 +732,14 @@ class GeodeticGeometry:
         if fast is not None:
             return _remaining_scalar(*fast)
         return _remaining_scalar(_point("m", m), _point("a", a), _point("b", b))
+
+    def measure(self, m: Any, a: Any, b: Any) -> tuple[float, float, float]:
+        """``(e_m, phi_rad, remaining_m)`` in one pass: :meth:`line_error` and :meth:`remaining_m` (the same
+        numbers), with the line's normal vectors cached per (a, b). Raises as they do."""
+        fast = _fast_points(m, a, b)
+        if fast is not None:
+            return _measure_scalar(*fast)
+        return _measure_scalar(_point("m", m), _point("a", a), _point("b", b))
 
 
 GEODETIC = GeodeticGeometry()

@@ -2,11 +2,15 @@
 
 Wiring (keys of CONTRACT §4 under ``--prefix``):
 
-- subscribes to ``boat/{id}/sensors``, ``boat/{id}/mission`` and ``boat/{id}/safety`` of each boat; with more
-  than one boat, once to ``boat/*/sensors`` etc. and dispatches by the id in the key (a frame for a boat this
-  process does not serve costs one dict lookup);
+- subscribes to ``boat/{id}/sensors``, ``boat/{id}/mission`` and ``boat/{id}/safety`` of each boat, one
+  subscription per boat and key, with inline callbacks (:meth:`services.bus.base.Bus.subscribe`): the router
+  then sends a process only its own boats' messages, and Zenoh routes each key through a cached route. One
+  ``boat/*/sensors`` subscription per process was measured 1.4-2x dearer per frame (docs/boat.md): every
+  process received every boat's frames, and Zenoh matched each one's key against the whole session's
+  declarations (it caches routes only for declared keys);
 - publishes ``boat/{id}/command`` (one ActuatorCommand per SensorFrame) and ``boat/{id}/status``;
-- answers queries on ``boat/{id}/status`` (the latest status) and ``boat/{id}/mission`` (the current mission);
+- answers queries on ``boat/{id}/status`` (the latest status) and ``boat/{id}/mission`` (the current mission),
+  with one ``boat/*/...`` queryable per key when it serves more than one boat;
 - holds the liveliness token ``alive/boat/{id}`` for each boat.
 
 Bus callbacks run on Zenoh threads; each boat's :class:`services.boat.node.BoatNode` has its own lock, so a
@@ -21,7 +25,6 @@ Exit status: 0 on a signal (also before a router answered), 1 when the bus fails
 from __future__ import annotations
 
 import argparse
-import collections
 import logging
 import math
 import re
@@ -42,7 +45,7 @@ from common.scenario import GeoPoint, Scenario, parse_scenario
 from services import runtime
 from services.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reaction
 from services.boat.state import StateFileError, StateStore
-from services.bus.base import Bus, Handle, Query, Sample
+from services.bus.base import Bus, Handle, Inbox, Query, Sample
 from services.bus.fake import intersects
 
 __all__ = ["BoatService", "build_parser", "main", "mission_from_scenario"]
@@ -53,6 +56,10 @@ log = logging.getLogger("services.boat")
 TICK_S: Final = 0.1
 #: The conflate worker yields the interpreter lock at least this often (seconds of work).
 _YIELD_EVERY_S: Final = 0.001
+#: A batch of at least this many frames means the process is loaded: the worker then waits _COALESCE_S.
+_COALESCE_MIN_FRAMES: Final = 4
+#: How long a loaded worker lets frames gather before its next batch (seconds).
+_COALESCE_S: Final = 0.002
 #: Beyond this many boats the progress log is one summary line instead of one line per boat.
 _PER_BOAT_LOG_MAX: Final = 50
 
@@ -127,8 +134,6 @@ class _Boat:
     command_key: str
     status_key: str
     mission_key: str
-    # Conflation (worker mode): the newest undecoded frame and its arrival time, None once taken.
-    pending: tuple[Sample, float] | None = None
 
 
 class BoatService:
@@ -142,12 +147,13 @@ class BoatService:
         store: where state files are written, or None (no persistence).
         clock: the monotonic wall clock in seconds (injectable for tests).
         progress_period_s: wall seconds between progress log lines (0: never).
-        wildcard: subscribe with ``boat/*/...`` once instead of per boat (default: when more than one boat).
-        conflate: hand frames to a worker (:meth:`run_worker`) that steers on each boat's *newest* frame; a frame
-            superseded before the worker took it is counted (``"sensor frames superseded"``) and dropped: an
-            overloaded process then answers recent frames rather than every frame ever later. ``main`` uses it
-            for more than one boat. False: each frame is steered in the bus callback (one boat: a command for
-            every frame).
+        wildcard: subscribe with ``boat/*/...`` once instead of per boat (default False; see the module docstring).
+        conflate: receive frames in an inbox (:meth:`services.bus.base.Bus.inbox`) that a worker
+            (:meth:`run_worker`) empties in batches, steering on each boat's *newest* frame; a frame superseded
+            before the worker took it is counted (``"sensor frames superseded"``) and dropped: an overloaded
+            process then answers recent frames rather than every frame ever later. ``main`` uses it for more
+            than one boat. False: each frame is steered in the bus callback (one boat: a command for every
+            frame).
     """
 
     def __init__(
@@ -180,7 +186,9 @@ class BoatService:
             )
         if not self._boats:
             raise ConfigError("no boat to run (give --id)")
-        self.wildcard = len(self._boats) > 1 if wildcard is None else wildcard
+        self.wildcard = bool(wildcard)
+        # Queries are rare: one wildcard queryable per key serves every boat of a many-boat process.
+        self.wildcard_queryables = len(self._boats) > 1 if wildcard is None else wildcard
         self._handles: list[Handle] = []
         self._pending_lock = threading.Lock()
         self._pending: set[str] = set()
@@ -188,8 +196,7 @@ class BoatService:
         self._boat_root = f"{keys.root}/boat/"
         self.frames = 0  # frames handled, for the progress line and benchmarks
         self.conflate = conflate
-        self._ready: collections.deque[_Boat] = collections.deque()
-        self._ready_cond = threading.Condition()
+        self._inbox: Inbox | None = None
         # One lock around every publish: Zenoh publishers must not be used and undeclared (the bus's publisher
         # cache evicts) from two threads at once.
         self._publish_lock = threading.Lock()
@@ -207,13 +214,18 @@ class BoatService:
             ("mission", self.on_mission),
             ("safety", self.on_safety),
         )
+        if self.conflate:
+            sensors = [self.keys.all_boats("sensors")] if self.wildcard else [self.keys.sensors(i) for i in self._boats]
+            self._inbox = self.bus.inbox(sensors)
+            topics = topics[1:]
         for topic, callback in topics:
+            # Inline: every callback only decodes (or, conflating, stores the frame for the worker) and steers.
             if self.wildcard:
-                self._handles.append(self.bus.subscribe(self.keys.all_boats(topic), callback))  # type: ignore[arg-type]
+                self._handles.append(self.bus.subscribe(self.keys.all_boats(topic), callback, inline=True))  # type: ignore[arg-type]
             else:
                 for boat_id in self._boats:
-                    self._handles.append(self.bus.subscribe(self.keys.boat(topic, boat_id), callback))  # type: ignore[arg-type]
-        if self.wildcard:
+                    self._handles.append(self.bus.subscribe(self.keys.boat(topic, boat_id), callback, inline=True))  # type: ignore[arg-type]
+        if self.wildcard_queryables:
             self._handles.append(self.bus.declare_queryable(self.keys.all_boats("status"), self.on_status_query))
             self._handles.append(self.bus.declare_queryable(self.keys.all_boats("mission"), self.on_mission_query))
         else:
@@ -225,6 +237,12 @@ class BoatService:
 
     def close(self) -> None:
         """Save every boat's state and undeclare everything (the bus itself is closed by its owner)."""
+        if self._inbox is not None:
+            try:
+                self._inbox.close()
+            except BusError as exc:
+                log.debug("undeclare: %s", exc)
+            self._inbox = None
         for handle in reversed(self._handles):
             try:
                 handle.close()
@@ -248,27 +266,11 @@ class BoatService:
         return None
 
     def on_sensors(self, sample: Sample) -> None:
-        """Bus callback of the sensors keys: steer and publish the command (and a status when due).
-
-        With ``conflate`` the frame is only stored as its boat's newest and the worker is woken.
-        """
+        """Bus callback of the sensors keys (without ``conflate``): steer and publish the command (and a
+        status when due)."""
         boat = self._boat_of(sample.key, "sensors")
-        if boat is None:
-            return
-        if not self.conflate:
+        if boat is not None:
             self._steer(boat, sample, self.clock())
-            return
-        arrived_s = self.clock()
-        with self._ready_cond:
-            if boat.pending is not None:
-                superseded = True
-            else:
-                superseded = False
-                self._ready.append(boat)
-            boat.pending = (sample, arrived_s)
-            self._ready_cond.notify()
-        if superseded:
-            self.counters.count("sensor frames superseded", f"{boat.node.boat_id}: the worker is behind")
 
     def _steer(self, boat: _Boat, sample: Sample, arrived_s: float) -> None:
         if sample.kind == "delete":
@@ -283,36 +285,50 @@ class BoatService:
         self.frames += 1
 
     def process_pending(self, *, wait_s: float = 0.0) -> int:
-        """Steer every boat with a pending frame (conflate mode); wait up to ``wait_s`` for one. Returns the count."""
-        with self._ready_cond:
-            if not self._ready and wait_s > 0.0:
-                self._ready_cond.wait(wait_s)
-            batch = list(self._ready)
-            self._ready.clear()
-            taken = []
-            for boat in batch:
-                if boat.pending is not None:
-                    taken.append((boat, boat.pending))
-                    boat.pending = None
+        """Steer every boat with a frame in the inbox (conflate mode), on its newest frame; wait up to ``wait_s``
+        seconds for one. Returns the number of frames steered."""
+        if self._inbox is None:
+            return 0
+        newest: dict[str, tuple[_Boat, Sample]] = {}
+        superseded = 0
+        for sample in self._inbox.take(wait_s):
+            boat = self._boat_of(sample.key, "sensors")
+            if boat is None:
+                continue
+            if boat.node.boat_id in newest:
+                superseded += 1
+            newest[boat.node.boat_id] = (boat, sample)
+        for _ in range(superseded):
+            self.counters.count("sensor frames superseded", "the worker is behind: steering on the newest frames")
+        arrived_s = self.clock()
         yielded_s = time.perf_counter()
-        for boat, (sample, arrived_s) in taken:
+        for boat, sample in newest.values():
             try:
                 self._steer(boat, sample, arrived_s)
             except Exception as exc:  # never let one frame stop the worker (the node itself never raises)
                 self.counters.count("internal error", f"{boat.node.boat_id}: {type(exc).__name__}: {exc}")
-            # Yield the GIL every millisecond of work: the Zenoh callback thread that stores the next frames would
-            # otherwise wait up to the interpreter's switch interval (5 ms) for each sample while this loop runs;
-            # yielding after every boat costs a thread hand-off per frame (measured: 20-50 % more CPU per frame).
+            # Yield the GIL every millisecond of work: Zenoh's receiving thread, which queues the next frames,
+            # would otherwise wait up to the interpreter's switch interval (5 ms) for each sample while this
+            # loop runs; yielding after every boat costs a thread hand-off per frame (measured: 20-50 % more
+            # CPU per frame).
             now = time.perf_counter()
             if now - yielded_s >= _YIELD_EVERY_S:
                 time.sleep(0)
                 yielded_s = time.perf_counter()
-        return len(taken)
+        return len(newest)
 
     def run_worker(self, stop: threading.Event) -> None:
-        """The conflate worker: steer pending frames until ``stop`` is set."""
+        """The conflate worker: steer the inbox's frames until ``stop`` is set.
+
+        After a batch of :data:`_COALESCE_MIN_FRAMES` or more (a loaded process) it lets frames gather for
+        :data:`_COALESCE_S` before taking the next: a batch runs with the CPU caches warm (measured: the same
+        controller code costs 55 us per frame back to back, 75-105 us when other processes run between every
+        3-10 frames), at the price of up to that much latency under load. Below it, frames are steered as
+        they come.
+        """
         while not stop.is_set():
-            self.process_pending(wait_s=0.1)
+            if self.process_pending(wait_s=0.1) >= _COALESCE_MIN_FRAMES:
+                time.sleep(_COALESCE_S)
 
     def on_mission(self, sample: Sample) -> None:
         """Bus callback of the mission keys: a valid new mission replaces the current one (new id -> leg 0)."""
@@ -636,5 +652,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         finally:
             service.close()
             counters.log_summary()
-    log.info("boat service stopped")
+    log.info("boat service stopped: %d sensor frames steered", service.frames)
     return 0

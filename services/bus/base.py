@@ -11,7 +11,13 @@ Semantics every implementation keeps:
 - Payloads are ``bytes``; the encoding is a MIME string (:data:`JSON` or :data:`TEXT`).
 - Callbacks run on a thread that is not yours (a Zenoh thread; in the fake, the publisher's thread). Keep
   them short, never block them on the bus itself, and never close the bus from inside one (set a stop
-  event instead). A callback that raises is logged and the bus goes on.
+  event instead). A callback that raises is logged and the bus goes on. A subscription made with
+  ``inline=True`` asks for its callback to run on the transport's receiving thread itself (no hand-off to a
+  thread of its own): the cheapest delivery, for callbacks that return within a fraction of a millisecond
+  and never wait on a lock held for long, since every other message of the session waits for them.
+- Inboxes (:meth:`Bus.inbox`): samples of some key expressions queued by the bus, with no user code on the
+  receiving side at all, for a thread of the owner's to take in batches. The cheapest way to receive a
+  high-rate stream, and the owner sees how much piled up (a boat process conflates its frames with it).
 - ``close()`` is idempotent on the bus and on every handle; after the bus is closed every operation
   raises BusError. Closing the bus undeclares everything declared through it.
 - Liveliness: a token is alive until its handle is closed, its bus closes or its process dies; a
@@ -25,7 +31,9 @@ Semantics every implementation keeps:
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable
+import collections
+import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Final, Literal, Protocol, Self
@@ -35,6 +43,7 @@ __all__ = [
     "TEXT",
     "Bus",
     "Handle",
+    "Inbox",
     "LivelinessCallback",
     "LivelinessEvent",
     "Query",
@@ -114,6 +123,47 @@ class Handle(Protocol):
     def close(self) -> None: ...
 
 
+class Inbox(abc.ABC):
+    """Samples queued for their owner (:meth:`Bus.inbox`); ``close()`` undeclares its subscriptions."""
+
+    @abc.abstractmethod
+    def take(self, timeout_s: float = 0.0) -> list[Sample]:
+        """Every sample queued so far, oldest first (empties the queue). With none queued, waits up to
+        ``timeout_s`` seconds for one; returns [] if none came (or the inbox is closed)."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Undeclare the subscriptions; samples still queued are dropped. Idempotent."""
+
+
+class _CallbackInbox(Inbox):
+    """:meth:`Bus.inbox` for any bus: inline subscriptions that append to a deque under a condition."""
+
+    def __init__(self) -> None:
+        self._items: collections.deque[Sample] = collections.deque()
+        self._cond = threading.Condition()
+        self.handles: list[Handle] = []
+
+    def put(self, sample: Sample) -> None:
+        with self._cond:
+            self._items.append(sample)
+            self._cond.notify()
+
+    def take(self, timeout_s: float = 0.0) -> list[Sample]:
+        with self._cond:
+            if not self._items and timeout_s > 0.0:
+                self._cond.wait(timeout_s)
+            out = list(self._items)
+            self._items.clear()
+        return out
+
+    def close(self) -> None:
+        for handle in self.handles:
+            handle.close()
+        with self._cond:
+            self._items.clear()
+
+
 class Bus(abc.ABC):
     """A connection to the fleet's message bus. Use as a context manager so it is closed on every exit path.
 
@@ -125,8 +175,30 @@ class Bus(abc.ABC):
         """Put ``payload`` on the concrete ``key`` (no wildcards). Fire and forget: no subscriber, no error."""
 
     @abc.abstractmethod
-    def subscribe(self, key_expr: str, callback: SampleCallback) -> Handle:
-        """Call ``callback(sample)`` for every publication on a key intersecting ``key_expr``."""
+    def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
+        """Call ``callback(sample)`` for every publication on a key intersecting ``key_expr``.
+
+        ``inline``: run the callback on the receiving thread (see the module docstring); for short callbacks
+        on high-rate keys. Delivery order and semantics are the same either way.
+        """
+
+    def inbox(self, key_exprs: Sequence[str]) -> Inbox:
+        """Queue every publication on a key intersecting one of ``key_exprs`` for :meth:`Inbox.take`.
+
+        This default works on any bus (inline subscriptions appending to a queue); an implementation may do
+        better (the Zenoh bus queues without running any Python code on its receiving thread).
+
+        Raises:
+            BusError: an invalid key expression or a closed bus (nothing stays declared then).
+        """
+        inbox = _CallbackInbox()
+        try:
+            for key_expr in key_exprs:
+                inbox.handles.append(self.subscribe(key_expr, inbox.put, inline=True))
+        except BaseException:
+            inbox.close()
+            raise
+        return inbox
 
     @abc.abstractmethod
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:

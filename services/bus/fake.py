@@ -299,7 +299,8 @@ class FakeBus(Bus):
         self._network._declare(entity)
         return entity
 
-    def subscribe(self, key_expr: str, callback: SampleCallback) -> Handle:
+    def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
+        # Every fake callback already runs on the publisher's thread: ``inline`` changes nothing here.
         return self._declare(key_expr, callback, "sub")
 
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:

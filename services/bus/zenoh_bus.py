@@ -15,6 +15,15 @@ Facts it is built around (see /work/shared/ZENOH-NOTES.md and docs/messaging.md)
   SIGTERM during the wait still stops them within about one attempt.
 - Reconnection after a router restart is Zenoh's own; ``connect/retry`` is set to 100 ms initial,
   500 ms max, factor 2 (measured 0.2-0.25 s to the first message after a restart, 0.5-4 s with defaults).
+- Every Python callback object gets a Python thread of its own by default, and each sample is handed to it
+  (a thread wake-up and a GIL hand-off per message). ``subscribe(..., inline=True)`` uses
+  ``zenoh.handlers.Callback(indirect=False)`` instead: the callback runs on Zenoh's receiving thread.
+  Measured on 1,000 boats at 10 Hz in four boat processes (docs/benchmarks.md): CPU per frame 190-220 us
+  -> about 110 us, and hundreds of per-subscriber threads gone.
+- ``inbox`` goes further: its subscriptions' callback is ``queue.SimpleQueue.put`` itself (C code, run
+  inline), so Zenoh's receiving thread runs no Python bytecode at all; the owner converts the samples when it
+  takes them. Measured with 250 boats in one process (docs/benchmarks.md): the receiving thread's CPU per
+  frame 58 us with an inline Python callback -> 19 us.
 - ``get`` uses target ALL and no consolidation, so every matching queryable's reply is returned
   (Zenoh's default would merge replies on the same key).
 """
@@ -25,6 +34,7 @@ import atexit
 import collections
 import json
 import logging
+import queue
 import re
 import threading
 import time
@@ -40,6 +50,7 @@ from services.bus.base import (
     TEXT,
     Bus,
     Handle,
+    Inbox,
     LivelinessCallback,
     LivelinessEvent,
     QueryHandler,
@@ -257,6 +268,46 @@ class _ZQuery:
             raise BusError(f"error reply to query {self._key_expr!r}: {_short_zerror(exc)}") from None
 
 
+def _to_sample(sample: zenoh.Sample) -> Sample:
+    return Sample(
+        key=str(sample.key_expr),
+        payload=sample.payload.to_bytes(),
+        encoding=str(sample.encoding),
+        kind="delete" if sample.kind == zenoh.SampleKind.DELETE else "put",
+    )
+
+
+class _ZInbox(Inbox):
+    """:meth:`ZenohBus.inbox`: zenoh samples queued by ``SimpleQueue.put`` on Zenoh's thread, converted in take."""
+
+    def __init__(self) -> None:
+        self.queue: queue.SimpleQueue[zenoh.Sample] = queue.SimpleQueue()
+        self.handles: list[_ZHandle] = []
+
+    def take(self, timeout_s: float = 0.0) -> list[Sample]:
+        q = self.queue
+        try:
+            first = q.get(timeout=timeout_s) if timeout_s > 0.0 else q.get_nowait()
+        except queue.Empty:
+            return []
+        out = [_to_sample(first)]
+        for _ in range(q.qsize()):  # what is queued now; later arrivals wait for the next take
+            try:
+                out.append(_to_sample(q.get_nowait()))
+            except queue.Empty:
+                break
+        return out
+
+    def close(self) -> None:
+        for handle in self.handles:
+            handle.close()
+        while True:
+            try:
+                self.queue.get_nowait()
+            except queue.Empty:
+                return
+
+
 class ZenohBus(Bus):
     """A :class:`services.bus.base.Bus` over one Zenoh session. Make one with :meth:`open`."""
 
@@ -267,7 +318,7 @@ class ZenohBus(Bus):
         self._closed = False
         # Strong references: a dropped handle stays declared until closed (a Zenoh token dies when dropped).
         self._handles: set[_ZHandle] = set()
-        self._publishers: collections.OrderedDict[str, zenoh.Publisher] = collections.OrderedDict()
+        self._publishers: collections.OrderedDict[str, tuple[zenoh.Publisher, str]] = collections.OrderedDict()
         _open_buses.add(self)
 
     @classmethod
@@ -374,11 +425,16 @@ class ZenohBus(Bus):
         return handle
 
     def publish(self, key: str, payload: bytes, *, encoding: str = JSON) -> None:
-        publisher = self._publishers.get(key)
-        if publisher is None:
-            publisher = self._publisher(key)
+        entry = self._publishers.get(key)
+        if entry is None:
+            entry = self._publisher(key, encoding)
+        publisher, declared = entry
         try:
-            publisher.put(payload, encoding=encoding)
+            if encoding == declared:
+                # The publisher's own encoding: no per-put encoding (measured 2 us a put instead of 7.5 us).
+                publisher.put(payload)
+            else:
+                publisher.put(payload, encoding=encoding)
         except RuntimeError:
             # Another thread evicted and undeclared this publisher while we used it ("Already borrowed" from
             # the binding): the sample is not lost, it goes out through the session instead.
@@ -394,40 +450,60 @@ class ZenohBus(Bus):
             self._check_open()
             raise BusError(f"publish on {key!r}: {_short_zerror(exc)}") from None
 
-    def _publisher(self, key: str) -> zenoh.Publisher:
-        # Declared publishers are cached per key: a put through one is cheaper than session.put.
+    def _publisher(self, key: str, encoding: str) -> tuple[zenoh.Publisher, str]:
+        # Declared publishers are cached per key, with the encoding of their first put as their own: a put
+        # through one is cheaper than session.put, and cheaper still without an encoding to convert.
         ke = self._key(key, concrete=True)
         with self._lock:
             self._check_open()
-            publisher = self._publishers.get(key)
-            if publisher is None:
+            entry = self._publishers.get(key)
+            if entry is None:
                 try:
-                    publisher = self._session.declare_publisher(ke, congestion_control=self._congestion)
+                    publisher = self._session.declare_publisher(
+                        ke, encoding=encoding, congestion_control=self._congestion
+                    )
                 except zenoh.ZError as exc:
                     raise BusError(f"declare publisher {key!r}: {_short_zerror(exc)}") from None
-                self._publishers[key] = publisher
+                entry = self._publishers[key] = (publisher, encoding)
                 if len(self._publishers) > _MAX_PUBLISHERS:
-                    _, oldest = self._publishers.popitem(last=False)
+                    _, (oldest, _enc) = self._publishers.popitem(last=False)
                     _undeclare(oldest, "publisher")
-            return publisher
+            return entry
 
-    def subscribe(self, key_expr: str, callback: SampleCallback) -> Handle:
+    def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
         ke = self._key(key_expr)
 
         def on_sample(sample: zenoh.Sample) -> None:
-            callback(
-                Sample(
-                    key=str(sample.key_expr),
-                    payload=sample.payload.to_bytes(),
-                    encoding=str(sample.encoding),
-                    kind="delete" if sample.kind == zenoh.SampleKind.DELETE else "put",
-                )
-            )
+            callback(_to_sample(sample))
 
         return self._declare(
             f"subscriber {key_expr!r}",
-            lambda h: self._session.declare_subscriber(ke, self._guard(h, key_expr, on_sample)),
+            lambda h: self._session.declare_subscriber(
+                # indirect=False: called from Zenoh's receiving thread, not handed to a Python thread of its own.
+                ke,
+                zenoh.handlers.Callback(self._guard(h, key_expr, on_sample), indirect=not inline),
+            ),
         )
+
+    def inbox(self, key_exprs: Sequence[str]) -> Inbox:
+        inbox = _ZInbox()
+        put = inbox.queue.put
+        try:
+            for key_expr in key_exprs:
+                ke = self._key(key_expr)
+                inbox.handles.append(
+                    self._declare(
+                        f"inbox subscriber {key_expr!r}",
+                        # The C-level put, called inline: it cannot raise (an unbounded queue), needs no guard.
+                        lambda h, ke=ke: self._session.declare_subscriber(  # type: ignore[misc]
+                            ke, zenoh.handlers.Callback(put, indirect=False)
+                        ),
+                    )
+                )
+        except BaseException:
+            inbox.close()
+            raise
+        return inbox
 
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:
         ke = self._key(key_expr)

@@ -241,6 +241,7 @@ class SimCore:
         self._applied_sail: Array = np.full(n, FAILSAFE_SAIL_MAX_RAD)
         self._command_state: list[Literal["fresh", "none", "stale"]] = ["none"] * n
         self.commands_applied = 0
+        self.commands_received = 0  # accepted by on_command (the boats' answers that reached the simulator)
 
         self.traffic = TrafficFleet(
             [
@@ -329,6 +330,7 @@ class SimCore:
             self._counters.count("command boat_id mismatch", f"{cmd.boat_id!r} published on {key_boat_id!r}")
             return False
         self._latest[index] = _Latest(cmd.rudder_rad, cmd.sail_max_rad, self.t_s, wall_s)
+        self.commands_received += 1
         return True
 
     def _actuators(self, wall_s: float) -> tuple[Array, Array]:

@@ -27,7 +27,7 @@ from common.errors import BusError, ConfigError, InvalidArgumentError, Sailfleet
 from common.keys import KeySpace
 from common.scenario import Scenario, parse_scenario
 from services import runtime
-from services.bus.base import TEXT, Bus, Sample
+from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.sim.ais_out import join_lines
 from services.sim.core import CoreOptions, SimCore
 from services.sim.pacing import PacingClock
@@ -214,6 +214,23 @@ class SimService:
         self._ais_key = keys.ais_nmea("sim")
         self._truth_key = truth_key(keys)
         self.publish_errors = 0
+        self.frames_published = 0
+        self._commands: Inbox | None = None
+
+    def subscribe_commands(self) -> None:
+        """Queue ``boat/*/command`` in an inbox that the loop empties before every tick (no Python code runs on
+        Zenoh's receiving thread: at 1,000 boats an inline callback there could not keep up with 10,000
+        commands a second next to the boat processes, and the router dropped most of them). Raises BusError."""
+        self._commands = self.bus.inbox([self.keys.all_boats("command")])
+
+    def take_commands(self) -> int:
+        """Apply every queued command, oldest first; returns how many were taken."""
+        if self._commands is None:
+            return 0
+        samples = self._commands.take()
+        for sample in samples:
+            self.on_command(sample)
+        return len(samples)
 
     def on_command(self, sample: Sample) -> None:
         """Bus callback for ``boat/*/command`` (runs on a Zenoh thread; never raises for bad input)."""
@@ -254,6 +271,7 @@ class SimService:
         if slices <= 1:
             for boat_id, payload in frames:
                 self._publish(self._sensor_keys[boat_id], payload)
+                self.frames_published += 1
             return
         for k in range(slices):
             if k:
@@ -262,6 +280,7 @@ class SimService:
                     self.sleep(delay)
             for boat_id, payload in frames[n * k // slices : n * (k + 1) // slices]:
                 self._publish(self._sensor_keys[boat_id], payload)
+                self.frames_published += 1
 
     def run(self) -> RunSummary:
         """Run until ``duration_s`` of simulation time have passed or ``stop`` is set."""
@@ -287,6 +306,7 @@ class SimService:
             if wait > 0:
                 self.stop.wait(wait)
                 continue
+            self.take_commands()
             with self._lock:
                 out = core.tick(wall_s=self.clock())
             pace.tick_done()
@@ -331,13 +351,16 @@ class SimService:
             slipped_s=pace.slipped_s,
         )
         log.info(
-            "simulation %s at t=%.1f s sim after %.1f s wall: real-time factor %.2fx (asked %sx), %d slips",
+            "simulation %s at t=%.1f s sim after %.1f s wall: real-time factor %.2fx (asked %sx), %d slips; "
+            "%d commands received for %d sensor frames published",
             "stopped" if self.stop.is_set() else "finished",
             summary.sim_s,
             summary.wall_s,
             summary.real_time_factor,
             f"{self.speed:g}",
             summary.slips,
+            core.commands_received,
+            self.frames_published,
         )
         return summary
 
@@ -387,7 +410,7 @@ def main(argv: list[str] | None = None) -> int:
                 progress_s=args.progress_s,
                 spread=not args.burst,
             )
-            bus.subscribe(keys.all_boats("command"), service.on_command)
+            service.subscribe_commands()
             if udp is not None:
                 log.info("AIS also over UDP to %s:%d", *udp.target)
             try:

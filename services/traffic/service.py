@@ -185,14 +185,15 @@ class TrafficService:
     def start(self) -> None:
         k = self.keys
         self._handles += [
-            self.bus.subscribe(k.all_boats("status"), self._on_status),
+            # Inline (no thread hand-off): these callbacks only append or store bytes, at up to 10 per boat and s.
+            self.bus.subscribe(k.all_boats("status"), self._on_status, inline=True),
             self.bus.subscribe(k.all_boats("mission"), self._on_mission),
             self.bus.subscribe(k.all_boats("safety"), self._on_safety),
             subscribe_zenoh_ais(self.bus, k, self.ais),
             self.bus.subscribe_liveliness(k.all_alive("traffic"), self._on_alive, history=True),
         ]
         if self.wind_from_sensors:
-            self._handles.append(self.bus.subscribe(k.all_boats("sensors"), self._on_sensors))
+            self._handles.append(self.bus.subscribe(k.all_boats("sensors"), self._on_sensors, inline=True))
 
     def close(self) -> None:
         for h in self._handles:

@@ -197,6 +197,66 @@ def test_order_is_kept_and_nothing_is_lost_on_one_key(harness: Harness) -> None:
     assert [p for p in inbox.payloads() if p != b"probe"] == sent
 
 
+def test_inline_and_threaded_subscriptions_receive_the_same_samples(harness: Harness) -> None:
+    KS = harness.keys
+    a, b = harness.bus(), harness.bus()
+    threaded, inline = Inbox(), Inbox()
+    b.subscribe(KS.sensors("b1"), threaded)
+    b.subscribe(KS.sensors("b1"), inline, inline=True)
+    probe(a, KS.sensors("b1"), threaded)
+    probe(a, KS.sensors("b1"), inline)
+    sent = [str(i).encode() for i in range(300)]
+    for payload in sent:
+        a.publish(KS.sensors("b1"), payload)
+    wait_for(lambda: len(threaded.payloads()) >= 302 and len(inline.payloads()) >= 302, what="300 samples twice")
+    assert [p for p in inline.payloads() if p != b"probe"] == sent
+    assert [p for p in threaded.payloads() if p != b"probe"] == sent
+
+
+def test_an_inbox_queues_its_keys_samples_in_order_until_taken(harness: Harness) -> None:
+    KS = harness.keys
+    a, b = harness.bus(), harness.bus()
+    inbox = b.inbox([KS.sensors("b1"), KS.all_boats("mission")])
+    assert inbox.take() == []
+    started = time.monotonic()
+    assert inbox.take(timeout_s=0.05) == []  # waits, then gives up
+    assert time.monotonic() - started >= 0.04
+    # The subscriptions take a moment to reach the publisher's side through a router.
+    publish_until(a, KS.sensors("b1"), b"probe", lambda: inbox.take(timeout_s=0.05))
+    while inbox.take(timeout_s=0.2):  # probes still in flight
+        pass
+    a.publish(KS.status("b1"), b"not in the inbox")
+    for i in range(200):
+        a.publish(KS.sensors("b1"), str(i).encode())
+        if i % 50 == 0:
+            a.publish(KS.mission(f"b{i}"), b'{"m":1}', encoding=TEXT)
+    got: list[Sample] = []
+
+    def all_taken() -> bool:
+        got.extend(inbox.take(timeout_s=0.05))
+        return len(got) >= 204
+
+    wait_for(all_taken, what="204 queued samples")
+    assert [s.payload for s in got if s.key == KS.sensors("b1")] == [str(i).encode() for i in range(200)]
+    assert [(s.key, s.encoding, s.kind) for s in got if s.key != KS.sensors("b1")] == [
+        (KS.mission(f"b{i}"), TEXT, "put") for i in range(0, 200, 50)
+    ]
+    assert {s.encoding for s in got if s.key == KS.sensors("b1")} == {JSON}
+    assert all(s.key != KS.status("b1") for s in got)
+    # Closed: nothing more is queued, take returns nothing, close again is harmless.
+    inbox.close()
+    a.publish(KS.sensors("b1"), b"after close")
+    assert inbox.take(timeout_s=0.2) == []
+    inbox.close()
+
+
+def test_an_inbox_with_an_invalid_key_expression_raises_and_leaves_nothing_declared(harness: Harness) -> None:
+    KS = harness.keys
+    b = harness.bus()
+    with pytest.raises(BusError, match="invalid key expression"):
+        b.inbox([KS.sensors("b1"), "bad//key"])
+
+
 def test_a_bus_hears_itself(harness: Harness) -> None:
     # Several services (or boats) may share one process and one bus: local delivery must work.
     KS = harness.keys

@@ -513,7 +513,8 @@ def fleet() -> Any:
 
 def test_fake_bus_dispatches_frames_by_id_and_answers_queries(fleet: Any) -> None:
     service, shore, keys, got, _, _ = fleet
-    assert service.wildcard
+    assert not service.wildcard  # per-boat subscriptions (the router filters), one wildcard queryable per key
+    assert service.wildcard_queryables
     assert shore.alive_tokens(keys.all_alive("boat")) == [keys.alive("boat", "b1"), keys.alive("boat", "b2")]
     shore.publish(keys.sensors("b2"), encode(frame(3.0, 0.0, 10.0, boat_id="b2")))
     shore.publish(keys.sensors("b1"), encode(frame(4.0, 0.0, 20.0, boat_id="b1")))

@@ -396,6 +396,28 @@ def test_remaining_matches_geographiclib(
         assert math.copysign(1.0, rem) == math.copysign(1.0, 1.0 - s)
 
 
+@given(lat70, lon180, azimuth, log_length, st.floats(-0.5, 1.5), off_fraction)
+@example(10.0, 179.9, 90.0, 5.0, 1.0, 0.0)
+def test_measure_is_line_error_and_remaining_in_one_pass(
+    lat: float, lon: float, azi: float, log_len: float, s: float, off: float
+) -> None:
+    """GEODETIC.measure (the follower's per-frame call, with the line's vectors cached) gives exactly the floats
+    of line_error and remaining_m, on first use of a line and from the cache."""
+    a, b, m = sphere_case(lat, lon, azi, 10.0**log_len, s, off * 10.0**log_len)
+    expected = (*GEODETIC.line_error(m, a, b), GEODETIC.remaining_m(m, a, b))
+    assert GEODETIC.measure(m, a, b) == expected
+    assert GEODETIC.measure(m, a, b) == expected
+    assert GEODETIC.measure(np.array(m), list(a), b) == expected  # the checked path, same numbers
+
+
+def test_measure_raises_as_the_two_calls_do() -> None:
+    a = _rad(45.0, 7.0)
+    with pytest.raises(DegenerateLineError, match="b"):
+        GEODETIC.measure(a, a, a)
+    with pytest.raises(InvalidArgumentError, match="m"):
+        GEODETIC.measure((math.nan, 0.1), a, _rad(45.1, 7.0))
+
+
 def test_remaining_known_values() -> None:
     a, b, _ = sphere_case(45.0, 7.0, 123.0, 20_000.0, 0.0, 0.0)
     assert remaining_m(a, a, b) == pytest.approx(20_000.0, rel=1e-12)
@@ -541,6 +563,7 @@ def test_enu_frame_at_origin_is_east_north() -> None:
 @given(lat70, lon180, st.floats(-math.pi, math.pi), st.floats(0.0, 200_000.0), st.floats(-math.pi, math.pi))
 @example(45.0, 0.0, 0.0, 100_000.0, HALF_PI)  # 100 km East at 45 N: true North is 0.9 deg West of grid North
 @example(-0.0, 180.0, 1.0, 0.0, 0.0)
+@example(60.0, 0.0, 2.0, 166_090.0, 0.0)  # found by hypothesis: beyond c^2, within c^2 sec^2(lat)
 def test_grid_convergence(lat: float, lon: float, beta: float, dist: float, theta: float) -> None:
     """A short step at true course theta appears in the origin's grid at theta + gamma (docs §5)."""
     origin = _rad(lat, lon)
@@ -554,7 +577,11 @@ def test_grid_convergence(lat: float, lon: float, beta: float, dist: float, thet
     assert ang_diff(theta_grid, theta + gamma) <= non_conformal + 1e-7
     if dist > 1.0:  # the size quoted in the docstring
         expected = c * math.tan(origin[1]) * math.cos(beta)
-        assert gamma == pytest.approx(expected, rel=0.05, abs=c * c)  # first order in d/rho
+        # First order in d/rho; the second-order term grows as sec^2(lat) (a sweep to 70 deg, 200 km gives at
+        # most 0.49 c^2 sec^2(lat); c^2 alone failed at 60 N, 166 km).
+        second = c * c / math.cos(origin[1]) ** 2
+        assert gamma == pytest.approx(expected, rel=0.05, abs=second)
+        assert abs(gamma - expected) <= 0.6 * second
     batch = np.asarray(grid_convergence_rad(origin, np.array([p, origin])))
     np.testing.assert_allclose(batch, [gamma, 0.0], atol=1e-12)
 
