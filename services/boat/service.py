@@ -59,7 +59,7 @@ _YIELD_EVERY_S: Final = 0.001
 #: A batch of at least this many frames means the process is loaded: the worker then waits _COALESCE_S.
 _COALESCE_MIN_FRAMES: Final = 4
 #: How long a loaded worker lets frames gather before its next batch (seconds).
-_COALESCE_S: Final = 0.002
+_COALESCE_S: Final = 0.005
 #: Beyond this many boats the progress log is one summary line instead of one line per boat.
 _PER_BOAT_LOG_MAX: Final = 50
 

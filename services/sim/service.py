@@ -7,9 +7,10 @@ Publishes, per tick of simulation time (``1 / sensor_rate_hz``, 10 Hz by default
   sent as UDP datagrams to ``--udp HOST:PORT`` (or the scenario's ``ais.udp_target``), e.g. OpenCPN on 10110;
 - ``{prefix}/@v1/sim/truth``: the ground truth every second of simulation time (:mod:`services.sim.truth`).
 
-Subscribes once to ``{prefix}/@v1/boat/*/command``. Declares the liveliness token ``alive/sim/{scenario}``.
-Stops at the end of ``--duration`` (simulation seconds) or on SIGINT/SIGTERM, exit status 0; 2 for a bad
-scenario or usage, 1 if the bus fails.
+Receives ``{prefix}/@v1/boat/{id}/command`` of each of its boats (one subscription per boat, into an inbox it
+empties before every tick; see :meth:`SimService.subscribe_commands`). Declares the liveliness token
+``alive/sim/{scenario}``. Stops at the end of ``--duration`` (simulation seconds) or on SIGINT/SIGTERM, exit
+status 0; 2 for a bad scenario or usage, 1 if the bus fails.
 """
 
 from __future__ import annotations
@@ -216,20 +217,33 @@ class SimService:
         self.publish_errors = 0
         self.frames_published = 0
         self._commands: Inbox | None = None
+        self._command_keys = {keys.command(b): b for b in core.boat_ids}
 
     def subscribe_commands(self) -> None:
-        """Queue ``boat/*/command`` in an inbox that the loop empties before every tick (no Python code runs on
-        Zenoh's receiving thread: at 1,000 boats an inline callback there could not keep up with 10,000
-        commands a second next to the boat processes, and the router dropped most of them). Raises BusError."""
-        self._commands = self.bus.inbox([self.keys.all_boats("command")])
+        """Queue every boat's ``boat/{id}/command`` in an inbox that the loop empties before every tick (no
+        Python code runs on Zenoh's receiving thread). Raises BusError."""
+        # One subscription per boat, not boat/*/command: Zenoh caches a route only for a declared key, and in a
+        # session that declares 1,000 publishers (the frames) matching every undeclared key against all of
+        # them cost so much that the router dropped 85-90 % of the commands toward us (measured: 9,000-14,000
+        # of ~90,000 in 12 s with four boat processes; all of them with per-boat subscriptions).
+        self._commands = self.bus.inbox(list(self._command_keys))
 
     def take_commands(self) -> int:
         """Apply every queued command, oldest first; returns how many were taken."""
         if self._commands is None:
             return 0
         samples = self._commands.take()
-        for sample in samples:
-            self.on_command(sample)
+        wall_s = self.clock()
+        by_key = self._command_keys
+        with self._lock:
+            for sample in samples:
+                boat_id = by_key.get(sample.key)
+                if boat_id is None:  # cannot happen with per-boat subscriptions; the general path names it
+                    self.on_command(sample)
+                elif sample.kind != "put":
+                    self.counters.count("bad ActuatorCommand", f"delete on {sample.key}")
+                else:
+                    self.core.on_command(boat_id, sample.payload, wall_s=wall_s)
         return len(samples)
 
     def on_command(self, sample: Sample) -> None:

@@ -181,5 +181,6 @@ def test_bad_input_on_the_command_keys_is_counted(
     out = sim.output()
     assert "bad ActuatorCommand" in out
     assert "command boat_id mismatch" in out
-    assert "command for unknown boat" in out
+    # The simulator subscribes to its own boats' command keys only: another simulator's boat is not bad input.
+    assert "command for unknown boat" not in out
     assert "Traceback" not in out
