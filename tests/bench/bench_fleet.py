@@ -321,12 +321,10 @@ def _loop_latency_ms(
     return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
 
 
-def _whole_fleet_rows(progress: Callable[[str], None], endpoint: str, sim_alone_rtf: float) -> list[Row]:
-    """1,000 boats at 10 Hz end to end: the simulator process at 1x and four ``sailfleet boat`` processes of
-    250 boats each on this machine. The simulator reports both figures itself (no observer process competes
-    for the two cores): its real-time factor, against the simulator alone (no boats to feed), and the
-    commands it received per sensor frame it published."""
-    n, procs, sim_s = 1000, 4, 20.0
+def _fleet_run(endpoint: str, n: int, procs: int, sim_s: float) -> tuple[float, float]:
+    """The simulator at 1x and ``procs`` ``sailfleet boat`` processes sharing n boats, on this machine.
+    Returns the simulator's own figures (no observer process competes for the two cores): its real-time
+    factor and the commands it received per sensor frame it published (but the last tick's)."""
     scenario = parse_scenario(fleet_toml(n))
     ids = [b.id for b in scenario.boats]
     with tempfile.TemporaryDirectory() as tmp, ExitStack() as stack:
@@ -356,8 +354,15 @@ def _whole_fleet_rows(progress: Callable[[str], None], endpoint: str, sim_alone_
     )
     if found is None:
         raise RuntimeError(f"the simulator did not report its run (exit {sim.returncode}): {out[-2000:]}")
-    rtf = float(found.group(1))
-    answered = int(found.group(2)) / max(int(found.group(3)), 1)
+    # The last tick's n frames go out just before the simulator stops: no answer to them can arrive.
+    return float(found.group(1)), int(found.group(2)) / max(int(found.group(3)) - n, 1)
+
+
+def _whole_fleet_rows(progress: Callable[[str], None], endpoint: str, sim_alone_rtf: float) -> list[Row]:
+    """1,000 boats at 10 Hz end to end: four boat processes of 250 boats each; the simulator's real-time
+    factor against the simulator alone (no boats to feed), and the share of frames answered."""
+    n, procs = 1000, 4
+    rtf, answered = _fleet_run(endpoint, n, procs, 20.0)
     progress(f"{n} boats end to end: sim real-time factor {rtf:.2f}x, {100 * answered:.1f} % of frames answered")
     name = f"{n} boats at 10 Hz end to end (sim + {procs} boat processes + router)"
     return [
@@ -384,13 +389,34 @@ def _whole_fleet_rows(progress: Callable[[str], None], endpoint: str, sim_alone_
     ]
 
 
+def _one_process_row(progress: Callable[[str], None], endpoint: str) -> Row:
+    """The most boats one ``sailfleet boat`` process serves at 10 Hz without falling behind (>= 99 % of the
+    frames answered, the simulator at 1x in its own process), over a sweep in steps of 100 boats."""
+    served = 0
+    for n in (200, 300, 400, 500, 600):
+        rtf, answered = _fleet_run(endpoint, n, 1, 6.0)
+        progress(f"one boat process, {n} boats: {100 * answered:.1f} % of frames answered (sim {rtf:.2f}x)")
+        if answered < 0.99 or rtf < 0.99:
+            break
+        served = n
+    return Row(
+        name="most boats one boat process serves at 10 Hz (>= 99 % answered, steps of 100)",
+        value=served,
+        unit="boats",
+        baseline_name="per process for 1000 boats in 4 processes",
+        baseline_value=250,
+        higher_is_better=True,
+    )
+
+
 def run(progress: Callable[[str], None]) -> list[Row]:
-    """Run the fleet benchmarks (about 70 s)."""
+    """Run the fleet benchmarks (about 100 s)."""
     rows: list[Row] = []
     with _router() as endpoint:
         rows += _rtf_rows(progress, endpoint)
         alone = next(r.value for r in rows if r.name.startswith("sim real-time factor, 1000 boats"))
         rows.extend(_whole_fleet_rows(progress, endpoint, alone))
+        rows.append(_one_process_row(progress, endpoint))
         base50, base99 = _pingpong_ms(endpoint)
         progress(f"raw Zenoh ping-pong, one every 10 ms: p50 {base50:.3f} ms, p99 {base99:.3f} ms")
         for n, spread in ((10, True), (100, True), (100, False)):

@@ -508,8 +508,10 @@ def test_liveliness_history_alive_and_dead(harness: Harness) -> None:
     wait_for(lambda: events.has(KS.alive("boat", "early"), True), what="history of an existing token")
     late = a.declare_token(KS.alive("sim", "late"))
     wait_for(lambda: events.has(KS.alive("sim", "late"), True), what="a new token")
-    assert b.alive_tokens(KS.all_alive()) == [KS.alive("boat", "early"), KS.alive("sim", "late")]
-    assert b.alive_tokens(KS.all_alive("sim")) == [KS.alive("sim", "late")]
+    # A liveliness query collects replies for up to 1 s: under a loaded CI machine one attempt can miss one.
+    both = [KS.alive("boat", "early"), KS.alive("sim", "late")]
+    wait_for(lambda: b.alive_tokens(KS.all_alive()) == both, what="both tokens by query")
+    wait_for(lambda: b.alive_tokens(KS.all_alive("sim")) == [KS.alive("sim", "late")], what="the sim token by query")
     late.close()
     late.close()
     wait_for(lambda: events.has(KS.alive("sim", "late"), False), what="an undeclared token")
