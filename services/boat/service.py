@@ -56,8 +56,8 @@ log = logging.getLogger("services.boat")
 TICK_S: Final = 0.1
 #: The conflate worker yields the interpreter lock at least this often (seconds of work).
 _YIELD_EVERY_S: Final = 0.001
-#: A batch of at least this many frames means the process is loaded: the worker then waits _COALESCE_S.
-_COALESCE_MIN_FRAMES: Final = 4
+#: Above this many frames a second the process is loaded: the worker then waits _COALESCE_S after each batch.
+_COALESCE_RATE_HZ: Final = 1500.0
 #: How long a loaded worker lets frames gather before its next batch (seconds).
 _COALESCE_S: Final = 0.005
 #: Beyond this many boats the progress log is one summary line instead of one line per boat.
@@ -320,14 +320,22 @@ class BoatService:
     def run_worker(self, stop: threading.Event) -> None:
         """The conflate worker: steer the inbox's frames until ``stop`` is set.
 
-        After a batch of :data:`_COALESCE_MIN_FRAMES` or more (a loaded process) it lets frames gather for
-        :data:`_COALESCE_S` before taking the next: a batch runs with the CPU caches warm (measured: the same
-        controller code costs 55 us per frame back to back, 75-105 us when other processes run between every
-        3-10 frames), at the price of up to that much latency under load. Below it, frames are steered as
-        they come.
+        While the process steers more than :data:`_COALESCE_RATE_HZ` frames a second (measured over the last
+        second), it lets frames gather for :data:`_COALESCE_S` after each batch: a batch runs with the CPU
+        caches warm (measured: the same controller code costs 55 us per frame back to back, 75-105 us when
+        other processes run between every 3-10 frames), at the price of up to that much latency. Below that
+        rate (100 boats at 10 Hz), frames are steered as they come.
         """
+        window_start = time.perf_counter()
+        window_frames = 0
+        loaded = False
         while not stop.is_set():
-            if self.process_pending(wait_s=0.1) >= _COALESCE_MIN_FRAMES:
+            window_frames += self.process_pending(wait_s=0.1)
+            now = time.perf_counter()
+            if now - window_start >= 1.0:
+                loaded = window_frames > _COALESCE_RATE_HZ * (now - window_start)
+                window_start, window_frames = now, 0
+            if loaded:
                 time.sleep(_COALESCE_S)
 
     def on_mission(self, sample: Sample) -> None:
