@@ -219,7 +219,7 @@ class BoatService:
             self._inbox = self.bus.inbox(sensors)
             topics = topics[1:]
         for topic, callback in topics:
-            # Inline: every callback only decodes (or, conflating, stores the frame for the worker) and steers.
+            # Inline: each callback decodes and applies one message (a frame: steers) in well under a millisecond.
             if self.wildcard:
                 self._handles.append(self.bus.subscribe(self.keys.all_boats(topic), callback, inline=True))  # type: ignore[arg-type]
             else:
