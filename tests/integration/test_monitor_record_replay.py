@@ -82,7 +82,9 @@ def test_recorder_counts_and_replay(
             sent["contacts"] += 1
         time.sleep(0.025)  # pacing the publisher (the recorded timing), not waiting for a result
     expected = {k: warm[k] + n for k, n in sent.items()}
-    wait_for(lambda: all(_api(url)["received"][k] == n for k, n in expected.items()), 30, "every message received")
+    # At least: a warm-up message still in flight when `warm` was read may be counted too (publish_until repeats
+    # it); the recorded rows below are counted exactly, for b1/b2 and t >= 10 only.
+    wait_for(lambda: all(_api(url)["received"][k] >= n for k, n in expected.items()), 30, "every message received")
     assert monitor.stop(signal.SIGINT) == 0
 
     conn = open_readonly(db)
@@ -99,7 +101,7 @@ def test_recorder_counts_and_replay(
     recorded = [r[0].encode() for r in conn.execute("SELECT raw FROM status WHERE run = ? ORDER BY rx_s, id", (run,))]
     span_s = conn.execute("SELECT MAX(rx_s) - MIN(rx_s) FROM status WHERE run = ?", (run,)).fetchone()[0]
     conn.close()
-    assert len(recorded) == sent["status"] + warm["status"]
+    assert len(recorded) >= sent["status"] + warm["status"]  # b1/b2 counted exactly above; warm-ups may repeat
 
     # Replay: a subscriber sees the same statuses, in the same order, paced (not all at once).
     got: list[bytes] = []
