@@ -64,7 +64,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 from common.controller import ControllerParams, _decide_core, _steer_core, _wrap_pi
 from common.errors import DegenerateLineError, InvalidArgumentError
@@ -282,9 +282,8 @@ class FollowerState:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-@dataclass(frozen=True, slots=True)
-class Steering:
-    """One update's result.
+class Steering(NamedTuple):
+    """One update's result (a named tuple: built at every frame, ~0.5 us against ~4 us for a frozen dataclass).
 
     Attributes:
         rudder_rad: rudder command, radians (> 0 turns clockwise); 0 once the mission is done.
@@ -532,31 +531,22 @@ class LineFollower:
         tacked = bool(side and st.side and side != st.side)
         new_side = side or st.side
         self._state = _trusted_state(
-            leg_index=leg,
-            q=q,
-            z_m=z,
-            t_s=t,
-            side=new_side,
-            last_tack_t_s=t if tacked else st.last_tack_t_s,
-            progress_t_s=progress_t if opt.escape_irons else None,
-            progress_remaining_m=progress_rem if opt.escape_irons else 0.0,
-            escape_until_t_s=escape_until,
-            escape_q=escape_q,
-            close_hauled=close,
+            {
+                "leg_index": leg,
+                "q": q,
+                "z_m": z,
+                "t_s": t,
+                "side": new_side,
+                "last_tack_t_s": t if tacked else st.last_tack_t_s,
+                "progress_t_s": progress_t if opt.escape_irons else None,
+                "progress_remaining_m": progress_rem if opt.escape_irons else 0.0,
+                "escape_until_t_s": escape_until,
+                "escape_q": escape_q,
+                "close_hauled": close,
+            }
         )
-        return Steering(
-            rudder_rad=rudder,
-            sail_max_rad=sail,
-            q=q,
-            e_m=e,
-            phi_rad=phi,
-            theta_bar_rad=_wrap_pi(theta_bar),
-            close_hauled=close,
-            leg_index=leg,
-            leg_switched=switched,
-            done=False,
-            tacked=tacked,
-        )
+        # Positional, in the field order (rudder, sail, q, e, phi, theta_bar, close, leg, switched, done, tacked).
+        return Steering(rudder, sail, q, e, phi, _wrap_pi(theta_bar), close, leg, switched, False, tacked)
 
     def _nearest_tack(  # noqa: PLR0917 - private helper of update
         self, e: float, phi: float, theta: float, psi: float, q: int, theta_bar: float, rudder: float, sail: float
@@ -593,11 +583,11 @@ def _real(name: str, value: Any) -> float:
         raise InvalidArgumentError(name, "too large for a float") from None
 
 
-def _trusted_state(**values: Any) -> FollowerState:
-    """A FollowerState from values the follower computed itself (already valid): skips __post_init__, which
-    costs more than the whole control step."""
+def _trusted_state(values: dict[str, Any]) -> FollowerState:
+    """A FollowerState holding ``values`` (every field, computed by the follower itself, so already valid):
+    skips __post_init__, which costs more than the whole control step."""
     state = object.__new__(FollowerState)
-    state.__dict__.update(values)
+    object.__setattr__(state, "__dict__", values)
     return state
 
 

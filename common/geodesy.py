@@ -37,10 +37,9 @@ closer than :data:`MIN_LINE_M`, or that close to antipodal (the great circle thr
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
-from typing import Any, overload
+from typing import Any, Final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -243,21 +242,39 @@ def _line_frame_scalar(m: LonLat, a: LonLat, b: LonLat) -> tuple[float, float]:
     return e, math.atan2(-ne, nn)
 
 
-@functools.lru_cache(maxsize=8192)
-def _line_vectors(a: LonLat, b: LonLat) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+Vec3 = tuple[float, float, float]
+#: (n, w) of every line measured so far, by (a, b); only :func:`_line_vectors` adds to it, after its points
+#: were validated, so a hit also says that a and b are valid (:meth:`GeodeticGeometry.measure`).
+_LINES: dict[tuple[LonLat, LonLat], tuple[Vec3, Vec3]] = {}
+#: A few thousand lines: one per boat of a large simulation, and their next legs.
+_MAX_LINES: Final = 8192
+
+
+def _line_vectors(a: LonLat, b: LonLat) -> tuple[Vec3, Vec3]:
     """(n, w) of the line a->b, ECEF unit vectors: n as :func:`_normal_scalar`, w = U_b ^ n as in
     :func:`_remaining_scalar`. Cached: a boat measures itself against the same leg at every frame, and these
-    two vectors are most of the trigonometry (a few thousand lines: one per boat of a large simulation)."""
-    n = _normal_scalar(a, b)
-    ub = _basis_scalar(b[0], b[1])[2]
-    return n, (ub[1] * n[2] - ub[2] * n[1], ub[2] * n[0] - ub[0] * n[2], ub[0] * n[1] - ub[1] * n[0])
+    two vectors are most of the trigonometry. Raises DegenerateLineError as :func:`_normal_scalar`."""
+    key = (a, b)
+    vectors = _LINES.get(key)
+    if vectors is None:
+        n = _normal_scalar(a, b)
+        ub = _basis_scalar(b[0], b[1])[2]
+        vectors = n, (ub[1] * n[2] - ub[2] * n[1], ub[2] * n[0] - ub[0] * n[2], ub[0] * n[1] - ub[1] * n[0])
+        if len(_LINES) >= _MAX_LINES:
+            _LINES.clear()  # rarely: cheaper than an LRU's bookkeeping at every frame
+        _LINES[key] = vectors
+    return vectors
 
 
 def _measure_scalar(m: LonLat, a: LonLat, b: LonLat) -> tuple[float, float, float]:
     """(e_m, phi_rad, remaining_m): :func:`_line_frame_scalar` and :func:`_remaining_scalar` in one pass, with
     the line's vectors from the cache. The same operations in the same order, so the same floats."""
     n, w = _line_vectors(a, b)
-    em, nm, um = _basis_scalar(m[0], m[1])
+    return _measure_with(n, w, m[0], m[1])
+
+
+def _measure_with(n: Vec3, w: Vec3, lon: float, lat: float) -> tuple[float, float, float]:
+    em, nm, um = _basis_scalar(lon, lat)
     ne = n[0] * em[0] + n[1] * em[1] + n[2] * em[2]
     nn = n[0] * nm[0] + n[1] * nm[1] + n[2] * nm[2]
     nu = n[0] * um[0] + n[1] * um[1] + n[2] * um[2]
@@ -736,6 +753,18 @@ class GeodeticGeometry:
     def measure(self, m: Any, a: Any, b: Any) -> tuple[float, float, float]:
         """``(e_m, phi_rad, remaining_m)`` in one pass: :meth:`line_error` and :meth:`remaining_m` (the same
         numbers), with the line's normal vectors cached per (a, b). Raises as they do."""
+        if type(a) is tuple and type(b) is tuple and type(m) is tuple and len(m) == 2:
+            # A line already measured was validated then: only m is checked (the per-frame path).
+            vectors = _LINES.get((a, b))
+            lon, lat = m
+            if (
+                vectors is not None
+                and type(lon) is float
+                and type(lat) is float
+                and -_LON_LIMIT_RAD <= lon <= _LON_LIMIT_RAD
+                and -_HALF_PI <= lat <= _HALF_PI
+            ):
+                return _measure_with(vectors[0], vectors[1], lon, lat)
         fast = _fast_points(m, a, b)
         if fast is not None:
             return _measure_scalar(*fast)

@@ -67,6 +67,7 @@ __all__ = [
     "WirePart",
     "decode",
     "encode",
+    "trusted",
 ]
 
 SCHEMA_VERSION: Final = 1
@@ -295,6 +296,25 @@ M = TypeVar("M", bound=WireModel)
 def encode(model: WireModel) -> bytes:
     """Compact UTF-8 JSON of ``model`` (every field, ``v`` included); floats round-trip exactly."""
     return model.__pydantic_serializer__.to_json(model)
+
+
+_set_slot = object.__setattr__
+
+
+def trusted(model_type: type[M], values: dict[str, Any]) -> M:
+    """A ``model_type`` holding ``values`` as they are, without validation: for messages a service computed
+    itself from validated inputs, on a per-frame path (a boat's command: ~1 us against ~5 us validated).
+
+    ``values`` must name every field of the model (``v`` included) with a value that validation would keep
+    unchanged: the caller guarantees it (tests check ``trusted(T, d) == T(**d)`` and the same encoding). It is
+    what pydantic's ``model_construct`` does, without the defaults and aliases it looks up at every call.
+    """
+    model = model_type.__new__(model_type)
+    _set_slot(model, "__dict__", values)
+    _set_slot(model, "__pydantic_fields_set__", set(values))
+    _set_slot(model, "__pydantic_extra__", None)
+    _set_slot(model, "__pydantic_private__", None)
+    return model
 
 
 def decode(model_type: type[M], payload: bytes | bytearray | memoryview | str) -> M:

@@ -31,17 +31,19 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, NamedTuple
 
 from common.controller import ControllerParams
 from common.errors import ConfigError, SailfleetError
 from common.filters import WindFilter
 from common.follower import FollowerOptions, FollowerState, LineFollower, Steering
-from common.frames import compass_deg_to_theta, latlon_deg_to_lonlat_rad, wind_from_deg_to_psi
+from common.frames import _wrap_pi_scalar, compass_deg_to_theta, latlon_deg_to_lonlat_rad
 from common.geodesy import GEODETIC, course_rad, distance_m
-from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame
+from common.keys import ID_PATTERN
+from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, trusted
 from services.boat.modes import AnchorParams, AnchorState, anchor_step, course_hold, hold_actuators
 from services.boat.state import AnchorRecord, BoatState
 
@@ -71,6 +73,7 @@ _WIRE_MODE: Final[dict[str, Mode]] = {
 _MAX_LEG_INDEX: Final = 1000
 _MAX_CROSS_TRACK_M: Final = 2.0e7
 _HALF_PI: Final = 0.5 * math.pi
+_RAD_PER_DEG: Final = math.pi / 180.0
 #: Closer than this to the anchor point its course is undefined (common.geodesy.MIN_LINE_M is 1 mm).
 _AT_ANCHOR_M: Final = 0.01
 
@@ -116,10 +119,16 @@ class NodeConfig:
     max_leg_m: float = 5_000_000.0
     wind_tau_s: float = 5.0
 
+    def __post_init__(self) -> None:
+        # The node builds its commands without validating them (BoatNode._command): the id is checked here.
+        if not isinstance(self.boat_id, str) or re.fullmatch(ID_PATTERN, self.boat_id) is None:
+            raise ConfigError(f"boat_id: {self.boat_id!r} is not a valid id (letters, digits, _ . -; 1-64)")
 
-@dataclass(frozen=True, slots=True)
-class Reaction:
-    """What a call asks the service to do: publish ``command`` and ``status`` (when set), save when ``persist``."""
+
+class Reaction(NamedTuple):
+    """What a call asks the service to do: publish ``command`` and ``status`` (when set), save when ``persist``.
+
+    A named tuple: one is built for every frame, and it costs a quarter of a frozen dataclass."""
 
     command: ActuatorCommand | None = None
     status: BoatStatus | None = None
@@ -244,25 +253,27 @@ class BoatNode:
         self._frame = frame
         self._frame_rx_s = now_s
         self._stale = False
-        leg_before = self.leg_index
-        q_before = self.tack
+        follower = self._follower
+        leg_before, q_before = (0, 1) if follower is None else (follower.state.leg_index, follower.state.q)
         steer: Steering | None = None
         try:
-            m = latlon_deg_to_lonlat_rad(frame.lat_deg, frame.lon_deg)
-            theta = compass_deg_to_theta(frame.heading_deg)
-            psi, _ = self._wind.update(frame.t, wind_from_deg_to_psi(frame.wind_from_deg), frame.wind_speed_mps)
+            # The frame passed the wire schema (finite, in range): the frames' conversions without their checks.
+            m = (frame.lon_deg * _RAD_PER_DEG, frame.lat_deg * _RAD_PER_DEG)
+            theta = _wrap_pi_scalar(_HALF_PI - frame.heading_deg * _RAD_PER_DEG)
+            psi_raw = _wrap_pi_scalar(_HALF_PI - (frame.wind_from_deg + 180.0) * _RAD_PER_DEG)
+            psi, _ = self._wind.update(frame.t, psi_raw, frame.wind_speed_mps)
             activity = self._select(frame.t)
-            if activity in {"follow", "done"}:
-                assert self._follower is not None
-                if not self._follower.done:
-                    steer = self._follower.update(t_s=frame.t, m=m, theta_rad=theta, psi_rad=psi)
+            if activity == "follow" or activity == "done":  # noqa: PLR1714 - cheaper than a set per frame
+                assert follower is not None
+                if not follower.done:
+                    steer = follower.update(t_s=frame.t, m=m, theta_rad=theta, psi_rad=psi)
                     self._e_m = steer.e_m
                     self._dirty = True
-                activity = "done" if self._follower.done else "follow"
-                if activity == "done":
+                if steer is None or steer.done:
+                    activity = "done"
                     rudder, sail = hold_actuators(self.config.controller.rudder_max)
                 else:
-                    assert steer is not None
+                    activity = "follow"
                     rudder, sail = steer.rudder_rad, steer.sail_max_rad
             else:
                 self._update_line_error(m)
@@ -289,10 +300,10 @@ class BoatNode:
         command = self._command(frame.t, rudder, sail)
         # Saved at once: a leg switch, a tack (the course changed side of the wind) or a new favoured tack q.
         switched = steer is not None and (steer.leg_switched or steer.tacked or steer.q != q_before)
-        changed = activity != previous or self.leg_index != leg_before
+        changed = activity != previous or (follower is not None and follower.state.leg_index != leg_before)
         status = self._status_if_due(now_s, force=changed or (steer is not None and steer.leg_switched))
         persist = self._persist_due(now_s, force=changed or switched)
-        return Reaction(command=command, status=status, persist=persist)
+        return Reaction(command, status, persist)
 
     def on_mission(self, mission: Mission, now_s: float) -> Reaction:
         """Replace the mission: a new ``mission_id`` starts at leg 0; the same ``mission_id`` is ignored.
@@ -482,12 +493,19 @@ class BoatNode:
         return decision.rudder_rad, decision.sail_max_rad
 
     def _command(self, t: float, rudder: float, sail: float) -> ActuatorCommand:
-        return ActuatorCommand(
-            boat_id=self.boat_id,
-            t=t,
-            rudder_rad=min(_HALF_PI, max(-_HALF_PI, rudder)),
-            sail_max_rad=min(_HALF_PI, max(0.0, sail)),
-            mode=self.mode,
+        # Valid by construction, so not validated again (a command per frame): the boat id passed the schema
+        # in the config, t is a validated frame's, the angles are clamped here (a NaN clamps to a bound: max()
+        # keeps its first argument), the mode is one of the schema's.
+        return trusted(
+            ActuatorCommand,
+            {
+                "v": 1,
+                "boat_id": self.boat_id,
+                "t": t,
+                "rudder_rad": float(min(_HALF_PI, max(-_HALF_PI, rudder))),
+                "sail_max_rad": float(min(_HALF_PI, max(0.0, sail))),
+                "mode": _WIRE_MODE[self._activity],
+            },
         )
 
     def current_status(self) -> BoatStatus | None:

@@ -234,6 +234,9 @@ class BoatService:
                 self._handles.append(self.bus.declare_queryable(b.mission_key, self.on_mission_query))
         for boat_id in self._boats:
             self._handles.append(runtime.declare_alive(self.bus, self.keys, "boat", boat_id))
+        # Now rather than on each boat's first frame: a process of 250 boats would declare 500 publishers in
+        # the middle of its first frames (measured: the first 0.3 s of frames then arrive late, in one burst).
+        self.bus.declare_publishers([k for b in self._boats.values() for k in (b.command_key, b.status_key)])
 
     def close(self) -> None:
         """Save every boat's state and undeclare everything (the bus itself is closed by its owner)."""

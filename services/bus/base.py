@@ -33,10 +33,12 @@ from __future__ import annotations
 import abc
 import collections
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Final, Literal, Protocol, Self
+from typing import Final, Literal, NamedTuple, Protocol, Self
+
+from common.errors import BusError
 
 __all__ = [
     "JSON",
@@ -57,9 +59,10 @@ JSON: Final = "application/json"
 TEXT: Final = "text/plain"
 
 
-@dataclass(frozen=True, slots=True)
-class Sample:
-    """One received publication: the concrete key it was put on, its bytes and encoding."""
+class Sample(NamedTuple):
+    """One received publication: the concrete key it was put on, its bytes and encoding.
+
+    A named tuple: one is built for every message received (0.4 us against 1.3 us for a frozen dataclass)."""
 
     key: str
     payload: bytes
@@ -173,6 +176,22 @@ class Bus(abc.ABC):
     @abc.abstractmethod
     def publish(self, key: str, payload: bytes, *, encoding: str = JSON) -> None:
         """Put ``payload`` on the concrete ``key`` (no wildcards). Fire and forget: no subscriber, no error."""
+
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
+        """Get ready to publish on the concrete ``keys`` with ``encoding``, now rather than at each key's first
+        :meth:`publish`: a process that starts publishing on hundreds of keys at once (the simulator's first
+        tick, a boat process's first commands) otherwise declares them all in the middle of its first frames.
+        Publishing works the same with or without it.
+
+        This default only checks that the bus is open (an invalid key raises at its first publish); the fake
+        also checks the keys, the Zenoh bus declares (and keeps) a publisher per key.
+
+        Raises:
+            BusError: a closed bus; with the fake and Zenoh buses also a key that is invalid or not concrete.
+        """
+        if self.closed:
+            raise BusError("bus is closed")
+        del keys, encoding
 
     @abc.abstractmethod
     def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:

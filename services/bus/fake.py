@@ -25,7 +25,7 @@ import itertools
 import logging
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Final
 
@@ -283,6 +283,11 @@ class FakeBus(Bus):
     def _check_open(self) -> None:
         if self._closed:
             raise BusError("bus is closed")
+
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
+        self._check_open()
+        for key in keys:
+            check_key_expr(key, concrete=True)
 
     def publish(self, key: str, payload: bytes, *, encoding: str = JSON) -> None:
         self._check_open()

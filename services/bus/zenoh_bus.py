@@ -38,7 +38,7 @@ import queue
 import re
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Final, Literal
 
@@ -268,12 +268,16 @@ class _ZQuery:
             raise BusError(f"error reply to query {self._key_expr!r}: {_short_zerror(exc)}") from None
 
 
+_DELETE: Final = zenoh.SampleKind.DELETE
+
+
 def _to_sample(sample: zenoh.Sample) -> Sample:
+    # Positional and with the enum looked up once: this runs for every message received.
     return Sample(
-        key=str(sample.key_expr),
-        payload=sample.payload.to_bytes(),
-        encoding=str(sample.encoding),
-        kind="delete" if sample.kind == zenoh.SampleKind.DELETE else "put",
+        str(sample.key_expr),
+        sample.payload.to_bytes(),
+        str(sample.encoding),
+        "delete" if sample.kind == _DELETE else "put",
     )
 
 
@@ -423,6 +427,12 @@ class ZenohBus(Bus):
                 raise BusError(f"declare {name}: {_short_zerror(exc)}") from None
             self._handles.add(handle)
         return handle
+
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
+        self._check_open()
+        for key in keys:
+            if key not in self._publishers:
+                self._publisher(key, encoding)
 
     def publish(self, key: str, payload: bytes, *, encoding: str = JSON) -> None:
         entry = self._publishers.get(key)

@@ -228,6 +228,14 @@ class SimService:
         # of ~90,000 in 12 s with four boat processes; all of them with per-boat subscriptions).
         self._commands = self.bus.inbox(list(self._command_keys))
 
+    def declare_publishers(self) -> None:
+        """Declare the publishers of every boat's frames, the truth and the AIS key before the first tick.
+        Raises BusError."""
+        # Declared lazily, the first tick's 1,000 declarations (and the routes they set up) held the first
+        # 0.3-1 s of frames back: they reached the boats in one burst, most of them already superseded.
+        self.bus.declare_publishers([*self._sensor_keys.values(), self._truth_key])
+        self.bus.declare_publishers([self._ais_key], encoding=TEXT)
+
     def take_commands(self) -> int:
         """Apply every queued command, oldest first; returns how many were taken."""
         if self._commands is None:
@@ -425,6 +433,7 @@ def main(argv: list[str] | None = None) -> int:
                 spread=not args.burst,
             )
             service.subscribe_commands()
+            service.declare_publishers()
             if udp is not None:
                 log.info("AIS also over UDP to %s:%d", *udp.target)
             try:

@@ -184,6 +184,27 @@ def test_publish_reaches_subscriber_with_key_payload_and_encoding(harness: Harne
     ]
 
 
+def test_declared_publishers_publish_as_before_and_bad_keys_are_refused(harness: Harness) -> None:
+    KS = harness.keys
+    a, b = harness.bus(), harness.bus()
+    inbox = Inbox()
+    b.subscribe(KS.all_boats("command"), inbox)
+    a.declare_publishers([KS.command("b1"), KS.command("b2")])
+    a.declare_publishers([KS.command("b1")])  # again: nothing changes
+    probe(a, KS.command("b1"), inbox)
+    a.publish(KS.command("b2"), b'{"x":2}')
+    a.publish(KS.command("b1"), b"$AIVDM", encoding=TEXT)  # another encoding than the declared one
+    wait_for(lambda: len([s for s in inbox.items if s.payload != b"probe"]) >= 2, what="two samples")
+    samples = [(s.key, s.payload, s.encoding) for s in inbox.items if s.payload != b"probe"]
+    assert samples == [(KS.command("b2"), b'{"x":2}', JSON), (KS.command("b1"), b"$AIVDM", TEXT)]
+    for bad in ("a//b", KS.all_boats("command")):
+        with pytest.raises(BusError):
+            a.declare_publishers([bad])
+    a.close()
+    with pytest.raises(BusError):
+        a.declare_publishers([KS.command("b3")])
+
+
 def test_order_is_kept_and_nothing_is_lost_on_one_key(harness: Harness) -> None:
     KS = harness.keys
     a, b = harness.bus(), harness.bus()

@@ -14,9 +14,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common import sailboat
 from common.errors import ConfigError, DegenerateLineError
+from common.filters import WindFilter
+from common.follower import LineFollower
 from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
@@ -24,7 +28,7 @@ from common.frames import (
     theta_to_compass_deg,
     wind_from_deg_to_psi,
 )
-from common.geodesy import course_rad, distance_m, follow_line_geodetic, lonlat_from_enu
+from common.geodesy import GEODETIC, course_rad, distance_m, follow_line_geodetic, lonlat_from_enu
 from common.keys import KeySpace
 from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, Waypoint, decode, encode
 from services import runtime
@@ -147,6 +151,62 @@ def test_one_command_per_frame_with_the_frame_time_and_the_geodetic_controller(
     assert cmd.rudder_rad == pytest.approx(rudder, abs=1e-12)
     assert cmd.sail_max_rad == pytest.approx(sail, abs=1e-12)
     assert node.cross_track_m == pytest.approx(-east_m, abs=0.01)  # East of a northbound line is its right side
+
+
+_degrees = st.floats(0.0, 360.0, exclude_max=True, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(-400.0, 400.0),
+            st.floats(-200.0, 1200.0),
+            _degrees,
+            _degrees,
+            st.floats(0.0, 30.0),
+            st.floats(0.05, 2.0),
+        ),
+        min_size=1,
+        max_size=25,
+    )
+)
+def test_commands_are_the_followers_on_the_checked_conversions(
+    steps: list[tuple[float, float, float, float, float, float]],
+) -> None:
+    """The node converts a frame without the frames module's checks (it passed the wire schema): over a run of
+    frames, its commands are exactly those of a LineFollower fed by the checked conversions and the wind filter."""
+    node = make_node()
+    follower = LineFollower(
+        [latlon_deg_to_lonlat_rad(*latlon(*p)) for p in LEGS_M], geometry=GEODETIC, params=node._params()
+    )
+    wind = WindFilter(tau_s=node.config.wind_tau_s)
+    t = 0.0
+    for east_m, north_m, heading_deg, wind_from_deg, wind_mps, dt_s in steps:
+        t += dt_s
+        lat, lon = latlon(east_m, north_m)
+        f = SensorFrame(
+            boat_id=BOAT, t=t, lat_deg=lat, lon_deg=lon, heading_deg=heading_deg, wind_from_deg=wind_from_deg,
+            wind_speed_mps=wind_mps, sog_mps=1.0, cog_deg=heading_deg,
+        )  # fmt: skip
+        cmd = node.on_sensors(f, now_s=t).command
+        assert cmd is not None
+        psi, _ = wind.update(t, wind_from_deg_to_psi(wind_from_deg), wind_mps)
+        steer = follower.update(
+            t_s=t, m=latlon_deg_to_lonlat_rad(lat, lon), theta_rad=compass_deg_to_theta(heading_deg), psi_rad=psi
+        )
+        if steer.done:
+            assert cmd.mode == "done"
+            break
+        assert (cmd.rudder_rad, cmd.sail_max_rad, cmd.mode) == (steer.rudder_rad, steer.sail_max_rad, "follow")
+        assert (node.leg_index, node.tack, node.cross_track_m) == (steer.leg_index, steer.q, steer.e_m)
+
+
+@pytest.mark.parametrize("bad_id", ["", "b 1", "b/1", "x" * 65, "*"])
+def test_a_node_refuses_an_id_that_is_not_a_key_chunk(bad_id: str) -> None:
+    # Its commands are built without validation (BoatNode._command): the id is checked once, here.
+    with pytest.raises(ConfigError, match="boat_id"):
+        NodeConfig(boat_id=bad_id)
 
 
 def test_every_frame_gets_a_command_even_without_a_mission() -> None:

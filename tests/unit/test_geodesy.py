@@ -418,6 +418,17 @@ def test_measure_raises_as_the_two_calls_do() -> None:
         GEODETIC.measure((math.nan, 0.1), a, _rad(45.1, 7.0))
 
 
+@pytest.mark.parametrize(
+    "bad_m", [(math.nan, 0.8), (0.1, math.inf), (0.1, 1.6), (7.0, 0.8), (0.1, 0.8, 0.0), ("0.1", 0.8), (0.1,)]
+)
+def test_a_cached_line_still_checks_the_point(bad_m: tuple[object, ...]) -> None:
+    """Once a line is cached only m is checked on the per-frame path: a bad m must still raise, naming m."""
+    a, b = _rad(45.0, 7.0), _rad(45.1, 7.0)
+    GEODETIC.measure(_rad(45.05, 7.01), a, b)  # the line is now cached
+    with pytest.raises(InvalidArgumentError, match="m"):
+        GEODETIC.measure(bad_m, a, b)
+
+
 def test_remaining_known_values() -> None:
     a, b, _ = sphere_case(45.0, 7.0, 123.0, 20_000.0, 0.0, 0.0)
     assert remaining_m(a, a, b) == pytest.approx(20_000.0, rel=1e-12)

@@ -29,6 +29,7 @@ from common.messages import (
     WireModel,
     decode,
     encode,
+    trusted,
 )
 
 # -- golden examples: what a sender outside the project writes, field for field -----------------------------
@@ -405,3 +406,27 @@ def test_mission_round_trip(points: list[tuple[float, float]], corridor_m: float
         return  # consecutive duplicates are rejected on purpose (tested above)
     mission = Mission(boat_id="b", mission_id="m1", waypoints=waypoints, corridor_m=corridor_m)
     assert decode(Mission, encode(mission)) == mission
+
+
+_commands = st.builds(
+    ActuatorCommand,
+    boat_id=_ids,
+    t=_t,
+    rudder_rad=_finite(-math.pi / 2, math.pi / 2),
+    sail_max_rad=_finite(0, math.pi / 2),
+    mode=st.sampled_from(["follow", "anchor", "hold", "done"]),
+)
+
+
+@given(st.one_of(_commands, _frames, _statuses))
+def test_trusted_construction_is_the_validated_model(model: WireModel) -> None:
+    """``trusted`` (a boat's per-frame command, without validation) builds the very model validation builds:
+    equal, same hash, same encoding, same fields set; a copy with an update still works."""
+    values = dict(model.__dict__)
+    built = trusted(type(model), values)
+    assert built == model
+    assert hash(built) == hash(model)
+    assert encode(built) == encode(model)
+    assert built.model_fields_set == model.model_fields_set | {"v"}
+    assert decode(type(model), encode(built)) == model
+    assert built.model_copy(update={"t": 1.0}).model_dump()["t"] == 1.0
