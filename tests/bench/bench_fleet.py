@@ -1,19 +1,21 @@
 """The simulator's speed and the sensor-to-command loop latency through a real Zenoh router.
 
-``.venv/bin/python -m tests.bench bench_fleet`` (under 60 s on 2 cores). Rows:
+``.venv/bin/python -m tests.bench bench_fleet`` (about 2 minutes on 2 cores). Rows:
 
 - real-time factor of the simulator, unpaced, for 10, 100 and 1,000 boats: the whole tick (model, sensor
   frames encoded, AIS, truth) published through a router, against the bare model step of the same fleet
   (the baseline: what the physics alone allows). Target: 1,000 boats at 10 Hz at least in real time (>= 1x).
-- sensor-to-command latency (p50, p99) at 10 and 100 boats at 10 Hz in real time: SensorFrames published by
-  this process through a router to one ``sailfleet boat`` process serving every boat, until that boat's
-  ActuatorCommand for the same ``t`` comes back; against a raw Zenoh ping-pong through the same router
-  (the baseline: the transport alone). Target: p99 <= 5 ms at 100 boats.
+- sensor-to-command latency (p50, p99) at 10, 100 and 1,000 boats at 10 Hz in real time: SensorFrames
+  published by this process through a router to one ``sailfleet boat`` process serving every boat (at 1,000
+  boats: four processes of 250), until that boat's ActuatorCommand for the same ``t`` comes back; against a
+  raw Zenoh ping-pong through the same router (the baseline: the transport alone). Target: p99 <= 5 ms at
+  100 boats.
+- 1,000 boats end to end (the simulator process at 1x, four boat processes): the simulator's real-time
+  factor and the share of frames answered; and the most boats one boat process serves at 10 Hz.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -23,7 +25,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
@@ -231,6 +233,9 @@ class _StampingBus(Bus):
         self._stamp(key, payload)
         self._inner.publish(key, payload, encoding=encoding)
 
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
+        self._inner.declare_publishers(keys, encoding=encoding)
+
     def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
         return self._inner.subscribe(key_expr, callback, inline=inline)
 
@@ -257,67 +262,85 @@ class _StampingBus(Bus):
         return self._inner.closed
 
 
+def _t_tenths(payload: bytes) -> int:
+    """The ``t`` of an encoded frame or command in tenths of a second, without a JSON parse (the fleet-sized
+    run stamps 10,000 frames and commands a second in this process)."""
+    start = payload.index(b'"t":') + 4
+    end = payload.index(b",", start)
+    return round(float(payload[start:end]) * 10)
+
+
 def _loop_latency_ms(
-    endpoint: str, n: int, seconds: float, progress: Callable[[str], None], *, spread: bool = True
+    endpoint: str, n: int, seconds: float, progress: Callable[[str], None], *, spread: bool = True, procs: int = 1
 ) -> tuple[float, float]:
-    """Frames from the simulator's loop (:class:`SimService` at 1x) in this process, commands from one
-    ``sailfleet boat`` process serving all n boats; (p50, p99) in ms of frame-published to command-received."""
+    """Frames from the simulator's loop (:class:`SimService` at 1x) in this process, commands from ``procs``
+    ``sailfleet boat`` processes sharing the n boats; (p50, p99) in ms of frame-published to command-received."""
     scenario: Scenario = parse_scenario(fleet_toml(n))
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, ExitStack() as stack:
         path = Path(tmp) / "fleet.toml"
         path.write_text(fleet_toml(n))
-        ids = [a for b in scenario.boats for a in ("--id", b.id)]
-        boat_args = ("-m", "services.boat", *ids, "--scenario", str(path), "--connect", endpoint, "--progress-s", "0")
-        with _process(*boat_args) as boat_proc:
-            bus = ZenohBus.open(zenoh_config(connect=[endpoint]), wait_s=10.0)
-            try:
-                deadline = time.monotonic() + 30.0
-                while len(bus.alive_tokens(KEYS.all_alive("boat"), timeout_s=0.5)) < n:
-                    if time.monotonic() > deadline or boat_proc.poll() is not None:
-                        raise RuntimeError("boat process did not come up")
-                    time.sleep(0.1)
-                sent: dict[tuple[str, int], float] = {}
-                latencies: list[float] = []
-                lock = threading.Lock()
-                warmup_s = 1.0
+        boat_ids = [b.id for b in scenario.boats]
+        boat_procs = []
+        for k in range(procs):
+            ids = [a for i in boat_ids[k::procs] for a in ("--id", i)]
+            boat_args = ("-m", "services.boat", *ids, "--scenario", str(path), "--connect", endpoint)
+            boat_procs.append(stack.enter_context(_process(*boat_args, "--progress-s", "0")))
+        bus = ZenohBus.open(zenoh_config(connect=[endpoint]), wait_s=10.0)
+        try:
+            deadline = time.monotonic() + 60.0
+            while len(bus.alive_tokens(KEYS.all_alive("boat"), timeout_s=0.5)) < n:
+                if time.monotonic() > deadline or any(p.poll() is not None for p in boat_procs):
+                    raise RuntimeError("boat processes did not come up")
+                time.sleep(0.1)
+            sent: dict[tuple[str, int], float] = {}
+            latencies: list[float] = []
+            lock = threading.Lock()
+            warmup_s = 1.0
 
-                def on_command(sample: Sample) -> None:
-                    now = time.perf_counter()
-                    boat_id = sample.key.rsplit("/", 2)[-2]
-                    t_key = round(json.loads(sample.payload)["t"] * 10)
-                    with lock:
-                        t0 = sent.pop((boat_id, t_key), None)
-                        if t0 is not None:
-                            latencies.append(now - t0)
-
-                def stamp(key: str, payload: bytes) -> None:
-                    if key.endswith("/sensors"):
-                        t = json.loads(payload)["t"]
-                        if t > warmup_s:
-                            with lock:
-                                sent[(key.rsplit("/", 2)[-2], round(t * 10))] = time.perf_counter()
-
-                bus.subscribe(KEYS.all_boats("command"), on_command, inline=True)
-                service = SimService(
-                    SimCore(scenario),
-                    _StampingBus(bus, stamp),
-                    KEYS,
-                    speed=1.0,
-                    duration_s=seconds + warmup_s,
-                    counters=Counters(),
-                    stop=threading.Event(),
-                    spread=spread,
-                    progress_s=3600.0,
-                )
-                service.run()
-                time.sleep(0.2)  # the last commands in flight
+            def on_command(sample: Sample) -> None:
+                now = time.perf_counter()
+                boat_id = sample.key.rsplit("/", 2)[-2]
+                t_key = _t_tenths(sample.payload)
                 with lock:
-                    lost = len(sent)
-                    ms = np.array(latencies) * 1e3
-            finally:
-                bus.close()
+                    t0 = sent.pop((boat_id, t_key), None)
+                    if t0 is not None:
+                        latencies.append(now - t0)
+
+            def stamp(key: str, payload: bytes) -> None:
+                if key.endswith("/sensors"):
+                    t_key = _t_tenths(payload)
+                    if t_key > 10 * warmup_s:
+                        with lock:
+                            sent[(key.rsplit("/", 2)[-2], t_key)] = time.perf_counter()
+
+            # Per boat, not boat/*/command: in a session that declares the 1,000 frame publishers, a wildcard
+            # subscription makes Zenoh match every command's key against all of them (SimService's comment).
+            for boat_id in boat_ids:
+                bus.subscribe(KEYS.command(boat_id), on_command, inline=True)
+            service = SimService(
+                SimCore(scenario),
+                _StampingBus(bus, stamp),
+                KEYS,
+                speed=1.0,
+                duration_s=seconds + warmup_s,
+                counters=Counters(),
+                stop=threading.Event(),
+                spread=spread,
+                progress_s=3600.0,
+            )
+            service.declare_publishers()
+            service.run()
+            time.sleep(0.2)  # the last commands in flight
+            with lock:
+                lost = len(sent)
+                ms = np.array(latencies) * 1e3
+        finally:
+            bus.close()
     how = "spread" if spread else "burst"
-    progress(f"{n} boats at 10 Hz ({how}): {len(ms)} commands, {lost} missing, p50 {np.median(ms):.2f} ms")
+    progress(
+        f"{n} boats at 10 Hz ({how}, {procs} boat process{'es' if procs > 1 else ''}): {len(ms)} commands, "
+        f"{lost} missing, p50 {np.median(ms):.2f} ms"
+    )
     return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
 
 
@@ -391,16 +414,17 @@ def _whole_fleet_rows(progress: Callable[[str], None], endpoint: str, sim_alone_
 
 def _one_process_row(progress: Callable[[str], None], endpoint: str) -> Row:
     """The most boats one ``sailfleet boat`` process serves at 10 Hz without falling behind (>= 99 % of the
-    frames answered, the simulator at 1x in its own process), over a sweep in steps of 100 boats."""
+    frames answered, the simulator at 1x in its own process), over a sweep in steps of 200 boats (1,000 at
+    most: the whole fleet in one process)."""
     served = 0
-    for n in (200, 300, 400, 500, 600):
+    for n in (200, 400, 600, 800, 1000):
         rtf, answered = _fleet_run(endpoint, n, 1, 6.0)
         progress(f"one boat process, {n} boats: {100 * answered:.1f} % of frames answered (sim {rtf:.2f}x)")
         if answered < 0.99 or rtf < 0.99:
             break
         served = n
     return Row(
-        name="most boats one boat process serves at 10 Hz (>= 99 % answered, steps of 100)",
+        name="most boats one boat process serves at 10 Hz (>= 99 % answered, steps of 200)",
         value=served,
         unit="boats",
         baseline_name="per process for 1000 boats in 4 processes",
@@ -410,7 +434,7 @@ def _one_process_row(progress: Callable[[str], None], endpoint: str) -> Row:
 
 
 def run(progress: Callable[[str], None]) -> list[Row]:
-    """Run the fleet benchmarks (about 100 s)."""
+    """Run the fleet benchmarks (about 2 minutes)."""
     rows: list[Row] = []
     with _router() as endpoint:
         rows += _rtf_rows(progress, endpoint)
@@ -419,9 +443,11 @@ def run(progress: Callable[[str], None]) -> list[Row]:
         rows.append(_one_process_row(progress, endpoint))
         base50, base99 = _pingpong_ms(endpoint)
         progress(f"raw Zenoh ping-pong, one every 10 ms: p50 {base50:.3f} ms, p99 {base99:.3f} ms")
-        for n, spread in ((10, True), (100, True), (100, False)):
-            p50, p99 = _loop_latency_ms(endpoint, n, 4.0, progress, spread=spread)
+        for n, spread, procs in ((10, True, 1), (100, True, 1), (100, False, 1), (1000, True, 4)):
+            p50, p99 = _loop_latency_ms(endpoint, n, 4.0, progress, spread=spread, procs=procs)
             how = "" if spread else ", frames in one burst per tick (--burst)"
+            if procs > 1:
+                how += f", {procs} boat processes"
             rows.append(
                 Row(
                     name=f"sensor->command latency p50, {n} boats at 10 Hz{how}",
