@@ -28,6 +28,7 @@ A service's ``main`` looks like this (see docs/messaging.md)::
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import os
 import signal
@@ -55,6 +56,7 @@ from services.bus.zenoh_bus import (
 __all__ = [
     "DEFAULT_ENDPOINT",
     "LOG_FORMAT",
+    "STUCK_STOP_S",
     "ConnectAbortedError",
     "Counters",
     "add_bus_arguments",
@@ -71,6 +73,9 @@ log = logging.getLogger(__name__)
 
 LOG_FORMAT: Final = "%(asctime)s.%(msecs)03d %(levelname)s %(name)s: %(message)s"
 _LOG_LEVELS: Final = ("DEBUG", "INFO", "WARNING", "ERROR")
+#: Seconds after a stop signal after which a service still running dumps its threads' stacks and exits with
+#: status 1 (faulthandler); a clean stop takes under a second.
+STUCK_STOP_S: Final = 8.0
 M = TypeVar("M", bound=WireModel)
 
 
@@ -181,12 +186,15 @@ def setup_logging(level: str | int = "INFO", *, stream: object = None) -> None:
 
 
 # -- stopping -----------------------------------------------------------------------------------------------
-def install_stop_handlers(stop: threading.Event | None = None) -> threading.Event:
+def install_stop_handlers(
+    stop: threading.Event | None = None, *, stuck_stop_s: float = STUCK_STOP_S
+) -> threading.Event:
     """Make SIGINT and SIGTERM set ``stop`` (a new event if None) and return it.
 
     A second signal while stopping forces the exit at once (``os._exit(128 + signal)``), for a service
-    stuck in shutdown. Outside the main thread (where Python cannot install handlers) nothing is installed
-    and the event is returned as is.
+    stuck in shutdown; a service still running ``stuck_stop_s`` seconds (default :data:`STUCK_STOP_S`) after
+    the first signal prints every thread's stack to stderr and exits with status 1. Outside the main thread
+    (where Python cannot install handlers) nothing is installed and the event is returned as is.
     """
     event = threading.Event() if stop is None else stop
     if threading.current_thread() is not threading.main_thread():
@@ -201,6 +209,11 @@ def install_stop_handlers(stop: threading.Event | None = None) -> threading.Even
                 handler.flush()
             os._exit(128 + signum)
         log.info("%s received: stopping", name)
+        # A clean stop takes well under a second (a few with a thousand state files to write). One stuck in the
+        # transport (seen about once in 30 full test runs, a traffic service after "stopping") prints every
+        # thread's stack to stderr after STUCK_STOP_S and exits with status 1: the log says where it hung, and
+        # the service stops anyway. faulthandler's watchdog is a C thread: it fires even if the GIL is held.
+        faulthandler.dump_traceback_later(stuck_stop_s, exit=True)
         event.set()
 
     signal.signal(signal.SIGINT, on_signal)

@@ -132,10 +132,16 @@ def query_one(bus: Any, key: str) -> bytes:
 
 def put_until_logged(bus: Any, proc: ServiceProcess, key: str, payload: bytes, pattern: str) -> None:
     """Put ``payload`` on ``key`` until the boat logs a line matching ``pattern`` (regex)."""
+    burst_until_logged(bus, proc, key, [payload], pattern)
+
+
+def burst_until_logged(bus: Any, proc: ServiceProcess, key: str, payloads: list[bytes], pattern: str) -> None:
+    """Put ``payloads`` on ``key``, one after the other, until the boat logs a line matching ``pattern``."""
     regex = re.compile(pattern)
 
     def logged() -> bool:
-        bus.publish(key, payload)
+        for payload in payloads:
+            bus.publish(key, payload)
         return bool(wait_quick(lambda: any(regex.search(line) for line in list(proc.lines)), timeout_s=0.5))
 
     wait_for(logged, timeout_s=15, what=f"the boat to log {pattern!r}")
@@ -185,13 +191,16 @@ def test_commands_status_bad_input_stale_and_sigterm(
     point = {"lat_deg": la, "lon_deg": lo}
     a_equals_b = json.dumps({"v": 1, "boat_id": BOAT, "mission_id": "ab", "waypoints": [point, point]}).encode()
     tiny_leg = mission_json("tiny", [(0.0, 0.0), (0.0, 0.2)])  # passes the schema, refused by the boat
-    for key in (KEYS.sensors(BOAT), KEYS.mission(BOAT), KEYS.safety(BOAT)):
-        for payload in BAD_PAYLOADS:
-            bus.publish(key, payload)
-    for kind in ("bad SensorFrame", "bad Mission", "bad SafetyVerdict"):
-        proc.wait_for_line(kind, timeout_s=10)
-    # Plain puts are best effort (a burst of 70 kB payloads on a loaded machine may drop a few): each of these is
-    # put until the boat has logged it.
+    # Plain puts are best effort: a burst with 70 kB payloads may overflow a transmission queue on a loaded
+    # machine, and everything put while it is full is dropped (seen twice in full parallel runs: the mission's
+    # 70 kB payload and all six safety payloads after it). So each key's burst is put again until its kind is
+    # logged, and so is each of the single payloads below.
+    for key, kind in (
+        (KEYS.sensors(BOAT), "bad SensorFrame"),
+        (KEYS.mission(BOAT), "bad Mission"),
+        (KEYS.safety(BOAT), "bad SafetyVerdict"),
+    ):
+        burst_until_logged(bus, proc, key, BAD_PAYLOADS, kind)
     for key, payload, kind in (
         (KEYS.mission(BOAT), a_equals_b, "bad Mission.*waypoint 1 equals waypoint 0"),
         (KEYS.mission(BOAT), tiny_leg, "rejected Mission.*leg 0 is 0.2 m long"),

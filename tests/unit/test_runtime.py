@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import io
 import logging
 import os
 import signal
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
@@ -189,8 +192,42 @@ def test_stop_handlers_set_the_event_and_a_second_signal_forces_exit() -> None:
             os._exit = original_exit
         assert exits == [128 + signal.SIGINT]
     finally:
+        faulthandler.cancel_dump_traceback_later()  # the stuck-stop watchdog the first signal armed
         signal.signal(signal.SIGINT, old[0])
         signal.signal(signal.SIGTERM, old[1])
+
+
+ROOT = Path(__file__).resolve().parents[2]
+STUCK = """
+import time
+from services import runtime
+runtime.setup_logging()
+stop = runtime.install_stop_handlers(stuck_stop_s=1.0)
+print("ready", flush=True)
+stop.wait(30)
+print("stopping", flush=True)
+def close_the_session_forever():
+    while True:
+        time.sleep(0.05)
+close_the_session_forever()
+"""
+
+
+def test_a_service_stuck_after_the_stop_signal_dumps_its_stacks_and_exits() -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", STUCK], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1
+    assert "SIGINT received: stopping" in err
+    assert "Timeout" in err
+    assert "close_the_session_forever" in err  # the stack says where it hung
 
 
 def test_stop_handlers_outside_the_main_thread_do_nothing() -> None:
