@@ -271,10 +271,21 @@ def _t_tenths(payload: bytes) -> int:
 
 
 def _loop_latency_ms(
-    endpoint: str, n: int, seconds: float, progress: Callable[[str], None], *, spread: bool = True, procs: int = 1
+    endpoint: str,
+    n: int,
+    seconds: float,
+    progress: Callable[[str], None],
+    *,
+    spread: bool = True,
+    procs: int = 1,
+    sample_every: int = 1,
 ) -> tuple[float, float]:
     """Frames from the simulator's loop (:class:`SimService` at 1x) in this process, commands from ``procs``
-    ``sailfleet boat`` processes sharing the n boats; (p50, p99) in ms of frame-published to command-received."""
+    ``sailfleet boat`` processes sharing the n boats; (p50, p99) in ms of frame-published to command-received,
+    over every ``sample_every``-th boat. Sampling keeps the measurement from loading what it measures: the
+    command callbacks run Python on Zenoh's receiving thread and contend with the simulator's loop for the
+    interpreter lock (measured at 1,000 boats, every boat timed: p50 32-264 ms; the fleet run without the
+    timing answers every frame)."""
     scenario: Scenario = parse_scenario(fleet_toml(n))
     with tempfile.TemporaryDirectory() as tmp, ExitStack() as stack:
         path = Path(tmp) / "fleet.toml"
@@ -306,8 +317,11 @@ def _loop_latency_ms(
                     if t0 is not None:
                         latencies.append(now - t0)
 
+            timed = set(boat_ids[::sample_every])
+            timed_keys = {KEYS.sensors(b) for b in timed}
+
             def stamp(key: str, payload: bytes) -> None:
-                if key.endswith("/sensors"):
+                if key in timed_keys:
                     t_key = _t_tenths(payload)
                     if t_key > 10 * warmup_s:
                         with lock:
@@ -315,7 +329,7 @@ def _loop_latency_ms(
 
             # Per boat, not boat/*/command: in a session that declares the 1,000 frame publishers, a wildcard
             # subscription makes Zenoh match every command's key against all of them (SimService's comment).
-            for boat_id in boat_ids:
+            for boat_id in timed:
                 bus.subscribe(KEYS.command(boat_id), on_command, inline=True)
             service = SimService(
                 SimCore(scenario),
@@ -338,8 +352,8 @@ def _loop_latency_ms(
             bus.close()
     how = "spread" if spread else "burst"
     progress(
-        f"{n} boats at 10 Hz ({how}, {procs} boat process{'es' if procs > 1 else ''}): {len(ms)} commands, "
-        f"{lost} missing, p50 {np.median(ms):.2f} ms"
+        f"{n} boats at 10 Hz ({how}, {procs} boat process{'es' if procs > 1 else ''}, {len(timed)} timed): "
+        f"{len(ms)} commands, {lost} missing, p50 {np.median(ms):.2f} ms"
     )
     return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
 
@@ -443,11 +457,11 @@ def run(progress: Callable[[str], None]) -> list[Row]:
         rows.append(_one_process_row(progress, endpoint))
         base50, base99 = _pingpong_ms(endpoint)
         progress(f"raw Zenoh ping-pong, one every 10 ms: p50 {base50:.3f} ms, p99 {base99:.3f} ms")
-        for n, spread, procs in ((10, True, 1), (100, True, 1), (100, False, 1), (1000, True, 4)):
-            p50, p99 = _loop_latency_ms(endpoint, n, 4.0, progress, spread=spread, procs=procs)
+        for n, spread, procs, every in ((10, True, 1, 1), (100, True, 1, 1), (100, False, 1, 1), (1000, True, 4, 10)):
+            p50, p99 = _loop_latency_ms(endpoint, n, 4.0, progress, spread=spread, procs=procs, sample_every=every)
             how = "" if spread else ", frames in one burst per tick (--burst)"
             if procs > 1:
-                how += f", {procs} boat processes"
+                how += f", {procs} boat processes, every {every}th boat timed"
             rows.append(
                 Row(
                     name=f"sensor->command latency p50, {n} boats at 10 Hz{how}",
