@@ -1,9 +1,11 @@
 """``sailfleet traffic``: wiring of the traffic engine to the bus, the time base and the period timer.
 
 Inputs (bus callbacks and socket threads only queue; one loop thread drives the engine, no lock needed):
-``boat/*/status`` (BoatStatus), ``boat/*/sensors`` (only the wind, latest frame per boat, decoded at cycle
-time), ``boat/*/mission`` (puts, and a ``get`` on the boats' queryables for boats whose mission is unknown),
-``boat/*/safety`` (every replica's verdicts: other boats' evade courses), ``ais/nmea/**``, UDP, TCP.
+``boat/*/status`` (BoatStatus; it also finds the boats, as do their liveliness tokens ``alive/boat/*``), and for
+every boat found ``boat/{id}/status``, ``boat/{id}/sensors`` (only the wind, latest frame per boat, decoded at
+cycle time) and ``boat/{id}/safety`` (every replica's verdicts: other boats' evade courses), subscribed per boat
+(:meth:`TrafficService._watch_new_boats` says why); ``boat/*/mission`` (puts, and a ``get`` on the boats'
+queryables for boats whose mission is unknown), ``ais/nmea/**``, UDP, TCP.
 Outputs every period: ``boat/{id}/safety`` for the boats of this shard (or, with ``--advisory``, the extension
 key ``traffic/advice/{service_id}/{id}`` that boats do not read: avoidance off, verdicts still computed and
 recorded) and
@@ -30,6 +32,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Final
 
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
 from common.keys import KeySpace, check_id
@@ -52,6 +55,8 @@ __all__ = ["ObservedClock", "TrafficService", "advice_key", "build_parser", "ing
 log = logging.getLogger("services.traffic")
 
 _LOOP_S = 0.02  # wall seconds between two drains of the inputs
+#: Boats given subscriptions of their own; beyond this (a flood of made-up ids) the wildcard serves them.
+MAX_WATCHED_BOATS: Final = 20_000
 _MISSION_RETRY_S = 2.0
 
 
@@ -174,6 +179,11 @@ class TrafficService:
         self._sensors: dict[str, bytes] = {}
         self._sensor_lock = threading.Lock()
         self._handles: list[Handle] = []
+        # Boats with subscriptions of their own (see _watch_new_boats): written by the loop thread only, read by
+        # the wildcard status callback; ids found by the callbacks wait in _new_boats for the loop.
+        self._watched: set[str] = set()
+        self._queued: set[str] = set()
+        self._new_boats: deque[str] = deque()
         self._next_cycle_t: float | None = None
         self._mission_asked_wall = -math.inf
         self.cycles = 0
@@ -184,16 +194,51 @@ class TrafficService:
     # -- wiring -----------------------------------------------------------------------------------------
     def start(self) -> None:
         k = self.keys
+        self._boat_root = f"{k.root}/boat/"
         self._handles += [
-            # Inline (no thread hand-off): these callbacks only append or store bytes, at up to 10 per boat and s.
-            self.bus.subscribe(k.all_boats("status"), self._on_status, inline=True),
+            # Inline (no thread hand-off): these callbacks only append or store bytes.
+            # boat/*/status finds the boats; each boat found gets subscriptions of its own (_watch_new_boats).
+            self.bus.subscribe(k.all_boats("status"), self._on_any_status, inline=True),
             self.bus.subscribe(k.all_boats("mission"), self._on_mission),
-            self.bus.subscribe(k.all_boats("safety"), self._on_safety),
             subscribe_zenoh_ais(self.bus, k, self.ais),
             self.bus.subscribe_liveliness(k.all_alive("traffic"), self._on_alive, history=True),
+            self.bus.subscribe_liveliness(k.all_alive("boat"), self._on_boat_alive, history=True),
         ]
-        if self.wind_from_sensors:
-            self._handles.append(self.bus.subscribe(k.all_boats("sensors"), self._on_sensors, inline=True))
+        self._watch_new_boats()
+
+    def _found(self, boat_id: str) -> None:
+        # Callback threads: queue a boat id once for the loop (set.add and deque.append are atomic).
+        if boat_id not in self._queued and len(self._queued) < MAX_WATCHED_BOATS:
+            self._queued.add(boat_id)
+            self._new_boats.append(boat_id)
+
+    def _watch_new_boats(self) -> None:
+        """Subscribe to the status, sensors and safety keys of every boat found since the last call, and declare
+        its safety publisher (loop thread). Raises BusError if the bus refuses.
+
+        Why per boat: in a session that declares a publisher per boat (the verdicts), Zenoh matches every sample
+        that arrives on an undeclared key (through ``boat/*/...``) against all of the session's declarations.
+        Measured at 1,000 boats (10,000 frames and 1,000 statuses a second): 93 % of a core just receiving, after
+        the first cycle had declared the verdicts' publishers, against 31 % before it. A boat's sensors and the
+        replicas' verdicts for it are read from the moment it is found (its liveliness token or first status).
+        """
+        k = self.keys
+        while self._new_boats:
+            boat_id = self._new_boats.popleft()
+            if boat_id in self._watched:
+                continue  # queued twice by two callback threads at once
+            try:
+                check_id("boat_id", boat_id)
+            except InvalidArgumentError:
+                continue  # the wildcard subscription keeps serving it
+            handles = [self.bus.subscribe(k.status(boat_id), self._on_status, inline=True)]
+            handles.append(self.bus.subscribe(k.safety(boat_id), self._on_safety, inline=True))
+            if self.wind_from_sensors:
+                handles.append(self.bus.subscribe(k.sensors(boat_id), self._on_sensors, inline=True))
+            if not self.advisory:
+                self.bus.declare_publishers([k.safety(boat_id)])
+            self._handles += handles
+            self._watched.add(boat_id)
 
     def close(self) -> None:
         for h in self._handles:
@@ -201,6 +246,19 @@ class TrafficService:
         self._handles.clear()
 
     # -- callbacks (zenoh threads: queue only) ----------------------------------------------------------
+    def _on_any_status(self, sample: Sample) -> None:
+        key = sample.key
+        boat_id = key[len(self._boat_root) : -len("/status")] if key.startswith(self._boat_root) else ""
+        if boat_id in self._watched:
+            return  # its own subscription has it too
+        self._on_status(sample)
+        if boat_id:
+            self._found(boat_id)
+
+    def _on_boat_alive(self, event: LivelinessEvent) -> None:
+        if event.alive:
+            self._found(event.key.rsplit("/", 1)[-1])
+
     def _on_status(self, sample: Sample) -> None:
         if sample.kind == "put":
             self._statuses.append(_Pending(self.wall(), sample.payload, sample.key))
@@ -311,6 +369,7 @@ class TrafficService:
 
     def step(self) -> CycleResult | None:
         """Drain the inputs and run a cycle if one is due on the time base; returns the cycle's result."""
+        self._watch_new_boats()
         self.drain()
         self._fetch_missions()
         t = self.now()

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import socket
 import time
+from typing import Any
 
 import pytest
 
 from common.keys import KeySpace
-from common.messages import ContactSnapshot, Mission, SafetyVerdict, decode, encode
+from common.messages import ContactSnapshot, Mission, SafetyVerdict, SensorFrame, decode, encode
 from services import runtime
-from services.bus import FakeNetwork, Query, Sample
+from services.bus import FakeBus, FakeNetwork, Query, Sample
 from services.traffic.engine import EngineParams, TrafficEngine, shard_of
 from services.traffic.inputs import AisQueue, TcpAisInput, UdpAisInput, parse_host_port
 from services.traffic.service import ObservedClock, TrafficService, advice_key, build_parser
@@ -265,6 +266,65 @@ def test_tcp_input_reads_lines_and_reconnects() -> None:
     chunks = queue.drain()
     assert [c.data for c in chunks] == [b"!AIVDM,partial,0\r", b"!AIVDM,partial,1\r"]
     assert feed.connects >= 2
+
+
+def _frame(boat_id: str, t: float, wind_from_deg: float = 270.0) -> bytes:
+    st = status(t, boat_id=boat_id)
+    return encode(
+        SensorFrame(
+            boat_id=boat_id, t=t, lat_deg=st.lat_deg, lon_deg=st.lon_deg, heading_deg=90.0,
+            wind_from_deg=wind_from_deg, wind_speed_mps=6.0, sog_mps=4.0, cog_deg=90.0,
+        )
+    )  # fmt: skip
+
+
+def _verdict(boat_id: str, t: float) -> bytes:
+    return encode(
+        SafetyVerdict(
+            boat_id=boat_id, t=t, horizon_s=600.0, proven_safe=True, action="normal", anchor_until=None,
+            evade_course_deg=None, threats=(), valid_until=t + 150.0,
+        )
+    )  # fmt: skip
+
+
+def test_boats_found_by_status_or_token_are_read_on_keys_of_their_own(
+    net: FakeNetwork, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Sensors and other replicas' verdicts are subscribed per boat, once the boat is found: by its first
+    status (b1) or its liveliness token (b2, before any status). A status reaches the engine once."""
+    wall = Wall()
+    boats = net.connect()
+    boats.declare_token(KEYS.alive("boat", "b2"))
+    subscribed: list[str] = []
+    subscribe = FakeBus.subscribe
+
+    def recording(self: FakeBus, key_expr: str, callback: Any, *, inline: bool = False) -> Any:
+        subscribed.append(key_expr)
+        return subscribe(self, key_expr, callback, inline=inline)
+
+    monkeypatch.setattr(FakeBus, "subscribe", recording)
+    svc = make_service(net, wall, warmup_s=1000.0)
+    boats.publish(KEYS.sensors("b1"), _frame("b1", 99.0))  # b1 is not known yet: not read
+    boats.publish(KEYS.status("b1"), encode(status(100.0, boat_id="b1")))
+    svc.step()  # b1 found; b2 was found by its token
+    for b in ("b1", "b2"):
+        boats.publish(KEYS.status(b), encode(status(101.0, boat_id=b)))
+        boats.publish(KEYS.sensors(b), _frame(b, 101.0))
+        boats.publish(KEYS.safety(b), _verdict(b, 101.0))
+    svc.step()
+    for b in ("b1", "b2"):
+        fleet_boat = svc.engine.boats[b]
+        assert fleet_boat.status.t == 101.0
+        assert fleet_boat.verdict is not None
+        assert fleet_boat.verdict.t == 101.0
+    svc._winds()
+    assert svc.engine.boats["b1"].wind_t_s == 101.0
+    assert svc.engine.boats["b2"].wind_t_s == 101.0
+    assert svc.counters.snapshot() == {}  # no status seen twice as "older", nothing bad
+    # No wildcard on the high-rate keys (Zenoh matches every sample of a wildcard against all declarations).
+    wild = [k for k in subscribed if "*" in k]
+    assert wild == [KEYS.all_boats("status"), KEYS.all_boats("mission"), KEYS.all_ais()]
+    assert {KEYS.sensors("b1"), KEYS.safety("b1"), KEYS.status("b2"), KEYS.sensors("b2")} <= set(subscribed)
 
 
 def test_queue_drops_the_oldest_when_full() -> None:
