@@ -46,6 +46,7 @@ __all__ = [
     "Bus",
     "Handle",
     "Inbox",
+    "Latest",
     "LivelinessCallback",
     "LivelinessEvent",
     "Query",
@@ -139,6 +140,42 @@ class Inbox(abc.ABC):
         """Undeclare the subscriptions; samples still queued are dropped. Idempotent."""
 
 
+class Latest(abc.ABC):
+    """The newest sample of a key expression (:meth:`Bus.latest`); ``close()`` undeclares its subscription."""
+
+    @abc.abstractmethod
+    def take(self) -> Sample | None:
+        """The newest sample since the last take (older ones are gone), or None: nothing new, or closed."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Undeclare the subscription. Idempotent."""
+
+
+class _CallbackLatest(Latest):
+    """:meth:`Bus.latest` for any bus: an inline subscription that keeps the newest sample."""
+
+    def __init__(self) -> None:
+        self._sample: Sample | None = None
+        self._lock = threading.Lock()
+        self.handle: Handle | None = None
+
+    def put(self, sample: Sample) -> None:
+        with self._lock:
+            self._sample = sample
+
+    def take(self) -> Sample | None:
+        with self._lock:
+            sample, self._sample = self._sample, None
+        return sample
+
+    def close(self) -> None:
+        if self.handle is not None:
+            self.handle.close()
+        with self._lock:
+            self._sample = None
+
+
 class _CallbackInbox(Inbox):
     """:meth:`Bus.inbox` for any bus: inline subscriptions that append to a deque under a condition."""
 
@@ -218,6 +255,20 @@ class Bus(abc.ABC):
             inbox.close()
             raise
         return inbox
+
+    def latest(self, key_expr: str) -> Latest:
+        """Keep only the newest publication on ``key_expr`` for :meth:`Latest.take` (a state read now and then,
+        published far more often: a boat's wind for the traffic service's cycle).
+
+        This default works on any bus (an inline subscription storing the newest sample); the Zenoh bus keeps
+        it in a ring of one inside Zenoh, so no Python code runs for the samples nobody takes.
+
+        Raises:
+            BusError: an invalid key expression or a closed bus.
+        """
+        latest = _CallbackLatest()
+        latest.handle = self.subscribe(key_expr, latest.put, inline=True)
+        return latest
 
     @abc.abstractmethod
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:

@@ -51,6 +51,7 @@ from services.bus.base import (
     Bus,
     Handle,
     Inbox,
+    Latest,
     LivelinessCallback,
     LivelinessEvent,
     QueryHandler,
@@ -312,6 +313,26 @@ class _ZInbox(Inbox):
                 return
 
 
+class _ZLatest(Latest):
+    """:meth:`ZenohBus.latest`: a subscriber with a ``RingChannel(1)``; Zenoh overwrites, ``take`` polls."""
+
+    def __init__(self, handle: _ZHandle) -> None:
+        self.handle = handle
+
+    def take(self) -> Sample | None:
+        subscriber = self.handle._entity
+        if subscriber is None:  # closed
+            return None
+        try:
+            sample = subscriber.try_recv()
+        except zenoh.ZError:  # the session was closed meanwhile
+            return None
+        return None if sample is None else _to_sample(sample)
+
+    def close(self) -> None:
+        self.handle.close()
+
+
 class ZenohBus(Bus):
     """A :class:`services.bus.base.Bus` over one Zenoh session. Make one with :meth:`open`."""
 
@@ -514,6 +535,14 @@ class ZenohBus(Bus):
             inbox.close()
             raise
         return inbox
+
+    def latest(self, key_expr: str) -> Latest:
+        ke = self._key(key_expr)
+        handle = self._declare(
+            f"latest subscriber {key_expr!r}",
+            lambda h: self._session.declare_subscriber(ke, zenoh.handlers.RingChannel(1)),
+        )
+        return _ZLatest(handle)
 
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:
         ke = self._key(key_expr)

@@ -38,7 +38,7 @@ from common.errors import BusError, ConfigError, InvalidArgumentError, Sailfleet
 from common.keys import KeySpace, check_id
 from common.messages import BoatStatus, Mission, SafetyVerdict, SensorFrame, encode
 from services import runtime
-from services.bus.base import Bus, Handle, LivelinessEvent, Sample
+from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
 from services.traffic.engine import CycleResult, EngineParams, TrafficEngine, parse_shard
 from services.traffic.inputs import (
     AisQueue,
@@ -176,8 +176,8 @@ class TrafficService:
         self._statuses: deque[_Pending] = deque(maxlen=100_000)
         self._verdicts: deque[bytes] = deque(maxlen=100_000)
         self._missions: deque[bytes] = deque(maxlen=10_000)
-        self._sensors: dict[str, bytes] = {}
-        self._sensor_lock = threading.Lock()
+        # Each watched boat's newest frame, kept by the bus (Bus.latest): only the wind is read, once a cycle.
+        self._winds_of: dict[str, Latest] = {}
         self._handles: list[Handle] = []
         # Boats with subscriptions of their own (see _watch_new_boats): written by the loop thread only, read by
         # the wildcard status callback; ids found by the callbacks wait in _new_boats for the loop.
@@ -234,7 +234,10 @@ class TrafficService:
             handles = [self.bus.subscribe(k.status(boat_id), self._on_status, inline=True)]
             handles.append(self.bus.subscribe(k.safety(boat_id), self._on_safety, inline=True))
             if self.wind_from_sensors:
-                handles.append(self.bus.subscribe(k.sensors(boat_id), self._on_sensors, inline=True))
+                # 10 frames a second, one read a cycle: Zenoh keeps the newest, no Python runs for the others.
+                wind = self.bus.latest(k.sensors(boat_id))
+                self._winds_of[boat_id] = wind
+                handles.append(wind)
             if not self.advisory:
                 self.bus.declare_publishers([k.safety(boat_id)])
             self._handles += handles
@@ -270,10 +273,6 @@ class TrafficService:
     def _on_safety(self, sample: Sample) -> None:
         if sample.kind == "put":
             self._verdicts.append(sample.payload)
-
-    def _on_sensors(self, sample: Sample) -> None:
-        with self._sensor_lock:
-            self._sensors[sample.key] = sample.payload
 
     def _on_alive(self, event: LivelinessEvent) -> None:
         name = event.key.rsplit("/", 1)[-1]
@@ -339,13 +338,17 @@ class TrafficService:
             ingest_resolved(eng, chunk.data, t - self.ais_guard_s, t, chunk.source)
 
     def _winds(self) -> None:
-        with self._sensor_lock:
-            frames = list(self._sensors.items())
-            self._sensors.clear()
-        for key, payload in frames:
-            frame = runtime.decode_or_count(SensorFrame, payload, self.counters)
-            if frame is not None and key.endswith(f"/boat/{frame.boat_id}/sensors"):
-                self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+        for boat_id, latest in list(self._winds_of.items()):
+            sample = latest.take()
+            if sample is None or sample.kind != "put":
+                continue
+            frame = runtime.decode_or_count(SensorFrame, sample.payload, self.counters)
+            if frame is None:
+                continue
+            if frame.boat_id != boat_id:
+                self.counters.count("implausible SensorFrame", f"boat_id {frame.boat_id!r} on {sample.key}")
+                continue
+            self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
 
     def _fetch_missions(self, *, force: bool = False) -> None:
         """Ask the boats' queryables for the missions the engine lacks (at most every _MISSION_RETRY_S, or

@@ -205,6 +205,46 @@ def test_declared_publishers_publish_as_before_and_bad_keys_are_refused(harness:
         a.declare_publishers([KS.command("b3")])
 
 
+def test_latest_keeps_only_the_newest_sample_of_its_key(harness: Harness) -> None:
+    KS = harness.keys
+    a, b = harness.bus(), harness.bus()
+    latest = b.latest(KS.sensors("b1"))
+    assert latest.take() is None
+
+    def reached() -> bool:
+        a.publish(KS.sensors("b1"), b"probe")
+        return latest.take() is not None
+
+    wait_for(reached, what="the latest subscription to see the publisher")
+    while latest.take() is not None:  # probes still in flight
+        pass
+    for i in range(200):
+        a.publish(KS.sensors("b1"), str(i).encode())
+    a.publish(KS.sensors("b2"), b"another key")
+    a.publish(KS.sensors("b1"), b"end", encoding=TEXT)
+    taken: list[bytes] = []
+
+    def newest_taken() -> bool:
+        sample = latest.take()
+        if sample is not None:
+            assert (sample.key, sample.kind) == (KS.sensors("b1"), "put")
+            taken.append(sample.payload)
+        return taken[-1:] == [b"end"]
+
+    wait_for(newest_taken, what="the newest sample")
+    assert b"another key" not in taken
+    assert len(taken) < 50  # not a queue: what was overwritten before a take is gone
+    numbers = [int(p) for p in taken[:-1] if p != b"probe"]
+    assert numbers == sorted(numbers)
+    assert latest.take() is None  # taken once
+    latest.close()
+    latest.close()
+    a.publish(KS.sensors("b1"), b"after close")
+    assert latest.take() is None
+    with pytest.raises(BusError):
+        b.latest("a//b")
+
+
 def test_order_is_kept_and_nothing_is_lost_on_one_key(harness: Harness) -> None:
     KS = harness.keys
     a, b = harness.bus(), harness.bus()
