@@ -60,7 +60,7 @@ from common.ais.boxes import BoxParams, ContactBoxes, own_boxes, own_support, se
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
 from common.avoidance import AvoidanceParams, AvoidanceState, step
 from common.collision import collision_free, collision_free_matrix
-from common.errors import InvalidArgumentError
+from common.errors import InvalidArgumentError, ServiceError
 from common.filters import WindFilter
 from common.frames import (
     compass_deg_to_theta,
@@ -84,6 +84,7 @@ from common.messages import (
 from common.validate import finite_float
 
 __all__ = [
+    "CycleCancelledError",
     "CycleResult",
     "CycleStats",
     "EngineParams",
@@ -887,6 +888,16 @@ def _plausible(status: BoatStatus, previous: BoatStatus | None, newest_t: float 
     return ""
 
 
+class CycleCancelledError(ServiceError):
+    """:meth:`TrafficEngine.cycle` gave up because its ``cancelled()`` turned true (the service is stopping).
+
+    The boats decided before that point have had their avoidance state advanced; nothing is returned, so use
+    it only to stop."""
+
+
+_NEVER: Callable[[], bool] = lambda: False  # noqa: E731 - the default of cycle(cancelled=...)
+
+
 class TrafficEngine:
     """The traffic service's state and cycle (module docstring). Not thread-safe: one thread drives it."""
 
@@ -971,8 +982,11 @@ class TrafficEngine:
         return out
 
     # -- the cycle --------------------------------------------------------------------------------------
-    def cycle(self, t_s: float) -> CycleResult:
+    def cycle(self, t_s: float, *, cancelled: Callable[[], bool] = _NEVER) -> CycleResult:
         """Verdicts for every boat of this shard with a fresh status, and the contact snapshot, at ``t_s``.
+
+        ``cancelled`` is asked before each group of boats and each boat's decision: a cycle of 1,000 boats
+        takes 10 s or more, and a stopping service must not wait for it (raises :class:`CycleCancelledError`).
 
         ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
         Boats are grouped in cells of ``cluster_m``; each group is proven in its own flat frame (centred on
@@ -1013,6 +1027,8 @@ class TrafficEngine:
                 cells.setdefault(key, []).append(b)
         verdicts: list[SafetyVerdict] = []
         for group in cells.values():
+            if cancelled():
+                raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
             local = self._frame(group)
             centre = np.mean([xy[b.boat_id] for b in group], axis=0)
             spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
@@ -1020,7 +1036,7 @@ class TrafficEngine:
             near = [b for b in fleet if float(np.hypot(*(xy[b.boat_id] - centre))) <= reach + spread]
             box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
             local_ais = self.table.boxes(t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
-            verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats)
+            verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
 
@@ -1033,6 +1049,7 @@ class TrafficEngine:
         ais: ContactBoxes,
         fresh_mmsi: set[int],
         stats: CycleStats,
+        cancelled: Callable[[], bool] = _NEVER,
     ) -> list[SafetyVerdict]:
         """The verdicts of ``mine`` (sorted by id) against ``ais`` and the fleet boats ``fleet``, in ``frame``."""
         p = self.params
@@ -1154,6 +1171,8 @@ class TrafficEngine:
         changed: set[int] = set()  # fleet columns re-planned earlier in this cycle
         verdicts: list[SafetyVerdict] = []
         for r, b in enumerate(mine):
+            if cancelled():
+                raise CycleCancelledError(f"cycle at t={t:.1f} cancelled at boat {b.boat_id}")
             near = near_cols[b.boat_id]
             recheck = np.array([c for c in near if c in changed], dtype=np.intp)
             if recheck.size:

@@ -39,7 +39,7 @@ from common.keys import KeySpace, check_id
 from common.messages import BoatStatus, Mission, SafetyVerdict, SensorFrame, encode
 from services import runtime
 from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
-from services.traffic.engine import CycleResult, EngineParams, TrafficEngine, parse_shard
+from services.traffic.engine import CycleCancelledError, CycleResult, EngineParams, TrafficEngine, parse_shard
 from services.traffic.inputs import (
     AisQueue,
     TcpAisInput,
@@ -185,6 +185,7 @@ class TrafficService:
         self._queued: set[str] = set()
         self._new_boats: deque[str] = deque()
         self._next_cycle_t: float | None = None
+        self._stop: threading.Event | None = None  # run()'s: a cycle under way gives up when it is set
         self._mission_asked_wall = -math.inf
         self.cycles = 0
         self.last: CycleResult | None = None
@@ -392,8 +393,12 @@ class TrafficService:
         self._fetch_missions(force=True)
         self._winds()
         started = time.perf_counter()
+        stop = self._stop
         try:
-            result = self.engine.cycle(t)
+            result = self.engine.cycle(t) if stop is None else self.engine.cycle(t, cancelled=stop.is_set)
+        except CycleCancelledError:
+            log.info("cycle at t=%.1f abandoned after %.1f s: stopping", t, time.perf_counter() - started)
+            return None
         except Exception:  # a bug must not stop the service: the boats would all fall back at once
             log.exception("cycle at t=%.1f failed; trying again next period", t)
             self.counters.count("failed cycle", f"t={t:.1f}")
@@ -439,6 +444,8 @@ class TrafficService:
                 log.warning("publish on %s failed: %s", key, exc)
 
     def run(self, stop: threading.Event) -> None:
+        """Step until ``stop`` is set; a cycle under way when it is set is abandoned (no verdicts sent)."""
+        self._stop = stop
         while not stop.is_set():
             self.step()
             stop.wait(_LOOP_S)

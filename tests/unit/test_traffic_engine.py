@@ -12,7 +12,14 @@ from common.errors import InvalidArgumentError
 from common.geodesy import lonlat_from_enu
 from common.messages import BoatStatus, Mission, SafetyVerdict, Waypoint
 from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
-from services.traffic.engine import EngineParams, TrafficEngine, in_shard, parse_shard, shard_of
+from services.traffic.engine import (
+    CycleCancelledError,
+    EngineParams,
+    TrafficEngine,
+    in_shard,
+    parse_shard,
+    shard_of,
+)
 
 ORIGIN = (math.radians(-4.95), math.radians(48.25))
 BOAT_MMSI = 227900001
@@ -187,6 +194,24 @@ def test_two_fleet_boats_on_crossing_lines() -> None:
     assert vs["b1"].proven_safe
     assert vs["b2"].action == "normal"
     assert vs["b1"].threats == ()  # b2 has no MMSI: it cannot be named, but it still counts
+
+
+@pytest.mark.parametrize("after_calls", [0, 1, 2])
+def test_a_cancelled_cycle_raises_and_returns_nothing(after_calls: int) -> None:
+    """``cancelled`` is asked before the group and before each boat (b1, b2): true at any of them stops it."""
+    eng = engine()
+    eng.on_status(status(100.0, 1200.0, -1200.0, boat_id="b2", heading_deg=0.0, cog_deg=0.0))
+    eng.on_mission(mission("b2", ((1200.0, -1200.0), (1200.0, 1800.0))))
+    calls: list[int] = []
+
+    def cancelled() -> bool:
+        calls.append(1)
+        return len(calls) > after_calls
+
+    with pytest.raises(CycleCancelledError, match="cancelled"):
+        eng.cycle(100.0, cancelled=cancelled)
+    assert len(calls) == after_calls + 1
+    assert len(eng.cycle(100.0, cancelled=lambda: False).verdicts) == 2  # a later cycle still works
 
 
 def test_refined_slices_never_prove_less_than_proposition_1() -> None:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import logging
 import socket
+import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import pytest
@@ -12,7 +15,7 @@ from common.keys import KeySpace
 from common.messages import ContactSnapshot, Mission, SafetyVerdict, SensorFrame, decode, encode
 from services import runtime
 from services.bus import FakeBus, FakeNetwork, Query, Sample
-from services.traffic.engine import EngineParams, TrafficEngine, shard_of
+from services.traffic.engine import CycleResult, EngineParams, TrafficEngine, shard_of
 from services.traffic.inputs import AisQueue, TcpAisInput, UdpAisInput, parse_host_port
 from services.traffic.service import ObservedClock, TrafficService, advice_key, build_parser
 from tests.unit.test_traffic_engine import ais, mission, status
@@ -109,6 +112,31 @@ def test_a_cycle_every_period_on_the_time_base(net: FakeNetwork) -> None:
     assert len(vs) == len(times)
     assert all(v.valid_until == pytest.approx(v.t + 150.0) for v in vs)
     assert len(fleet.snapshots) == len(times)
+
+
+def test_a_cycle_under_way_is_abandoned_when_the_service_stops(
+    net: FakeNetwork, caplog: pytest.LogCaptureFixture
+) -> None:
+    stop = threading.Event()
+
+    class StoppedDuringCycle(TrafficEngine):
+        def cycle(self, t_s: float, *, cancelled: Callable[[], bool] = lambda: False) -> CycleResult:
+            stop.set()  # SIGINT arrives while the cycle runs
+            return super().cycle(t_s, cancelled=cancelled)
+
+    fleet = Fleet(net, ["b1"])
+    svc = TrafficService(
+        net.connect(), KEYS, StoppedDuringCycle(EngineParams()), runtime.Counters(), service_id="s0",
+        wall=Wall(), warmup_s=0.0,
+    )  # fmt: skip
+    svc.start()
+    fleet.report(100.0)
+    with caplog.at_level(logging.INFO, logger="services.traffic"):
+        svc.run(stop)  # returns: the cycle gave up at once
+    assert "cycle at t=100.0 abandoned" in caplog.text
+    assert svc.cycles == 0
+    assert fleet.verdicts["b1"] == []
+    assert svc.counters.snapshot() == {}  # not a failed cycle
 
 
 def test_the_first_cycle_waits_for_the_contacts(net: FakeNetwork) -> None:
