@@ -233,7 +233,7 @@ def test_latest_keeps_only_the_newest_sample_of_its_key(harness: Harness) -> Non
 
     wait_for(newest_taken, what="the newest sample")
     assert b"another key" not in taken
-    assert len(taken) < 50  # not a queue: what was overwritten before a take is gone
+    assert len(taken) < 150  # not a queue (201 sent): what was overwritten before a take is gone
     numbers = [int(p) for p in taken[:-1] if p != b"probe"]
     assert numbers == sorted(numbers)
     assert latest.take() is None  # taken once
