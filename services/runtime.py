@@ -210,9 +210,9 @@ def install_stop_handlers(
             os._exit(128 + signum)
         log.info("%s received: stopping", name)
         # A clean stop takes well under a second (a few with a thousand state files to write). One stuck in the
-        # transport (seen about once in 30 full test runs, a traffic service after "stopping") prints every
-        # thread's stack to stderr after STUCK_STOP_S and exits with status 1: the log says where it hung, and
-        # the service stops anyway. faulthandler's watchdog is a C thread: it fires even if the GIL is held.
+        # transport (seen three times over several sessions of full test runs: a traffic service after "stopping")
+        # prints every thread's stack to stderr after STUCK_STOP_S and exits with status 1: the log says where it
+        # hung, and the service stops anyway. faulthandler's watchdog is a C thread: it fires even if the GIL is held.
         faulthandler.dump_traceback_later(stuck_stop_s, exit=True)
         event.set()
 

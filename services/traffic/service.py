@@ -214,8 +214,8 @@ class TrafficService:
             self._new_boats.append(boat_id)
 
     def _watch_new_boats(self) -> None:
-        """Subscribe to the status, sensors and safety keys of every boat found since the last call, and declare
-        its safety publisher (loop thread). Raises BusError if the bus refuses.
+        """Subscribe to the status and safety keys of every boat found since the last call, keep its newest frame
+        (:meth:`Bus.latest`) and declare its safety publisher (loop thread). Raises BusError if the bus refuses.
 
         Why per boat: in a session that declares a publisher per boat (the verdicts), Zenoh matches every sample
         that arrives on an undeclared key (through ``boat/*/...``) against all of the session's declarations.
