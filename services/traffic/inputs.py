@@ -1,9 +1,13 @@
-"""AIS inputs of the traffic service: Zenoh ``ais/nmea/**``, NMEA over UDP, and an optional TCP feed.
+"""AIS inputs of the traffic service: Zenoh ``ais/nmea/**``, NMEA over UDP, an optional TCP feed, and the
+decoded-JSON feeds (gpsd, AIS-catcher over UDP or HTTP, aisstream-style WebSocket; docs/real-boat.md).
 
 Every input only *queues* raw bytes with the wall time (monotonic seconds) they arrived and a source name;
 the service's one engine thread drains the queue, stamps each chunk on the fleet's time base and feeds the
 contact table (:meth:`services.traffic.engine.TrafficEngine.ingest_nmea`). So a Zenoh callback or a socket
 thread never waits for a cycle, and the engine needs no lock.
+
+A JSON feed's messages are turned back into the sentences they carry (:mod:`common.ais.json_reports`) before
+they are queued, so every feed meets the one decoder and dating of the contact table.
 
 The queue is bounded (``maxlen`` chunks): when the engine falls behind, the oldest chunks are dropped and
 counted (the newest position of a vessel matters, not a backlog of old ones).
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import json
 import logging
 import math
 import socket
@@ -20,16 +25,25 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Self
 
+from common.ais.json_reports import JsonLines, aiscatcher_to_nmea, aisstream_to_nmea, gpsd_to_nmea
 from common.errors import InvalidArgumentError, ServiceError
 from common.keys import KeySpace
 from services.bus.base import Bus, Handle, Sample
 
+if TYPE_CHECKING:
+    from services.runtime import Counters
+
 __all__ = [
+    "AisCatcherHttpInput",
+    "AisCatcherUdpInput",
     "AisChunk",
     "AisQueue",
+    "GpsdAisInput",
     "TcpAisInput",
     "UdpAisInput",
+    "WebSocketAisInput",
     "fix_second",
     "parse_host_port",
     "resolve_second",
@@ -40,6 +54,8 @@ log = logging.getLogger(__name__)
 
 _UDP_MAX_BYTES = 65_535
 _TCP_MAX_LINE_BYTES = 4096  # an NMEA sentence is at most 82 characters; tag blocks and receiver extras add some
+_JSON_MAX_BYTES = 1 << 20  # one decoded AIS message in JSON is well under 2 KiB
+_HTTP_MAX_BYTES = 8 << 20  # an AIS-catcher POST holds the messages of one interval
 
 
 @dataclass(frozen=True, slots=True)
@@ -276,3 +292,351 @@ class TcpAisInput:
                 sock.shutdown(socket.SHUT_RDWR)
         if self._thread.is_alive():
             self._thread.join(3.0)
+
+
+# ------------------------------------------------------------------------ decoded-JSON feeds (docs/real-boat.md)
+
+
+class _JsonFeed:
+    """What every JSON feed shares: the conversion of one message to sentences, queued with its source, and the
+    counting of what could not be used (``runtime.Counters`` kind ``"unusable {name} message"``, and
+    ``"implausible {name} time"`` for a feed time stamp that was dropped; :mod:`common.ais.json_reports`)."""
+
+    name = "JSON"
+
+    def __init__(self, queue: AisQueue, counters: Counters | None, source: str) -> None:
+        self.queue = queue
+        self.counters = counters
+        self.source = source
+        self.messages = 0
+        self.unusable = 0
+        self.bad_times = 0
+        self._seq = 0
+        self._stop = threading.Event()
+
+    def _count(self, kind: str, detail: str) -> None:
+        if self.counters is not None:
+            self.counters.count(kind, detail)
+
+    def _convert(self, obj: object, rx_s: float) -> JsonLines:
+        raise NotImplementedError
+
+    def take_text(self, text: bytes | str, rx_s: float) -> None:
+        """One JSON document (a message, or several one per line); never raises."""
+        for piece in text.splitlines() if isinstance(text, bytes | str) else ():
+            if not piece.strip():
+                continue
+            try:
+                obj = json.loads(piece)
+            except (ValueError, RecursionError) as exc:
+                self.unusable += 1
+                self._count(f"unusable {self.name} message", f"{self.source}: not JSON ({exc})")
+                continue
+            self.take(obj, rx_s)
+
+    def take(self, obj: object, rx_s: float) -> None:
+        """One decoded JSON value received at ``rx_s`` (UNIX seconds); never raises."""
+        self.messages += 1
+        out = self._convert(obj, rx_s)
+        self._seq = (self._seq + 2) % 10  # a joined type 24 takes two ids
+        if out.time_problem is not None:
+            self.bad_times += 1
+            self._count(f"implausible {self.name} time", f"{self.source}: {out.time_problem} (dated on arrival)")
+        if out.problem is not None:
+            self.unusable += 1
+            self._count(f"unusable {self.name} message", f"{self.source}: {out.problem}")
+        elif out.lines:
+            self.queue.put(self.source, b"\n".join(out.lines))
+
+    def close(self) -> None:
+        self._stop.set()
+
+
+class _Reconnecting(_JsonFeed):
+    """A client thread that (re)connects with backoff: ``retry_s`` doubling up to 30 s, reset by a session that
+    delivered data. The first failure and every 10th are logged, and every connection and loss."""
+
+    def __init__(self, queue: AisQueue, counters: Counters | None, source: str, *, retry_s: float) -> None:
+        super().__init__(queue, counters, source)
+        self.retry_s = retry_s
+        self.connects = 0
+        self.failures = 0
+        self._thread = threading.Thread(target=self._run, name=f"traffic-{self.name}", daemon=True)
+
+    def start(self) -> Self:
+        self._thread.start()
+        return self
+
+    def _session(self) -> None:
+        """One connection: returns when the peer goes away; raises OSError (or the client's errors) to retry."""
+        raise NotImplementedError
+
+    def _run(self) -> None:
+        delay = self.retry_s
+        while not self._stop.is_set():
+            before = self.messages
+            try:
+                self._session()
+            except Exception as exc:  # any failure of one connection: retried, never the end of the input
+                if self._stop.is_set():
+                    return
+                self.failures += 1
+                if self.failures == 1 or self.failures % 10 == 0:
+                    log.warning("%s feed %s: %s (failure %d, retrying in %.1f s)", self.name, self.source,
+                                exc or type(exc).__name__, self.failures, delay)  # fmt: skip
+            if self.messages > before:
+                delay = self.retry_s
+            if self._stop.wait(delay):
+                return
+            delay = min(30.0, delay * 2.0)
+
+    def _connected(self) -> None:
+        self.connects += 1
+        log.info("%s feed connected: %s (connection %d)", self.name, self.source, self.connects)
+
+    def close(self) -> None:
+        super().close()
+        if self._thread.is_alive():
+            self._thread.join(3.0)
+
+
+class GpsdAisInput(_Reconnecting):
+    """A client of gpsd's JSON protocol (TCP, port 2947 usually): AIS reports in, reconnecting with backoff.
+
+    Asks for unscaled reports (``?WATCH={"enable":true,"json":true,"scaled":false}``: the raw integers, exact)
+    and converts each ``"class":"AIS"`` one (:func:`common.ais.json_reports.gpsd_to_nmea`); other classes
+    are ignored. gpsd gives no reception time: messages are dated on arrival here.
+    """
+
+    name = "gpsd"
+    WATCH = b'?WATCH={"enable":true,"json":true,"scaled":false};\n'
+
+    def __init__(self, queue: AisQueue, host: str, port: int, counters: Counters | None = None,
+                 *, retry_s: float = 0.5, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
+        super().__init__(queue, counters, f"gpsd:{host}:{port}", retry_s=retry_s)
+        self.host, self.port, self.unix = host, port, unix
+        self._sock: socket.socket | None = None
+
+    def _convert(self, obj: object, rx_s: float) -> JsonLines:
+        return gpsd_to_nmea(obj, seq_id=self._seq)
+
+    def _session(self) -> None:
+        sock = socket.create_connection((self.host, self.port), timeout=2.0)
+        self._sock = sock
+        try:
+            sock.sendall(self.WATCH)
+            self._connected()
+            sock.settimeout(0.2)
+            pending = b""
+            while not self._stop.is_set():
+                try:
+                    data = sock.recv(65_536)
+                except TimeoutError:
+                    continue
+                if not data:
+                    log.info("gpsd %s closed the connection", self.source)
+                    return
+                pending += data
+                head, sep, pending = pending.rpartition(b"\n")
+                if sep:
+                    self.take_text(head, self.unix())
+                if len(pending) > _JSON_MAX_BYTES:
+                    self.unusable += 1
+                    self._count("unusable gpsd message", f"{self.source}: a line longer than {_JSON_MAX_BYTES} bytes")
+                    pending = b""
+        finally:
+            self._sock = None
+            sock.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        sock = self._sock
+        if sock is not None:
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+        super().close()
+
+
+class WebSocketAisInput(_Reconnecting):
+    """A WebSocket client of an aisstream-style feed (decoded JSON messages, no NMEA), reconnecting with backoff.
+
+    ``subscribe`` (text, e.g. aisstream's ``{"APIKey": ..., "BoundingBoxes": ...}``) is sent on every
+    connection. Each message is converted by :func:`common.ais.json_reports.aisstream_to_nmea`, dated by its
+    ``MetaData.time_utc`` when plausible. The ``websockets`` library does the protocol (RFC 6455: framing,
+    masking, fragmentation, ping/pong, close handshake, TLS for ``wss://``).
+    """
+
+    name = "WebSocket"
+
+    def __init__(self, queue: AisQueue, url: str, counters: Counters | None = None, *, subscribe: str | None = None,
+                 retry_s: float = 0.5, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
+        if not url.startswith(("ws://", "wss://")):
+            raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {url!r}")
+        super().__init__(queue, counters, "ws:" + url.split("://", 1)[1].split("/", 1)[0], retry_s=retry_s)
+        self.url, self.subscribe, self.unix = url, subscribe, unix
+        self._conn: Any = None
+
+    def _convert(self, obj: object, rx_s: float) -> JsonLines:
+        return aisstream_to_nmea(obj, rx_s, seq_id=self._seq)
+
+    def _session(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+        from websockets.sync.client import connect
+
+        with connect(self.url, open_timeout=5.0, close_timeout=1.0, max_size=_JSON_MAX_BYTES) as conn:
+            self._conn = conn
+            try:
+                if self.subscribe is not None:
+                    conn.send(self.subscribe)
+                self._connected()
+                while not self._stop.is_set():
+                    try:
+                        message = conn.recv(timeout=0.2)
+                    except TimeoutError:
+                        continue
+                    except ConnectionClosed:
+                        log.info("WebSocket feed %s closed the connection", self.source)
+                        return
+                    self.take_text(message, self.unix())
+            finally:
+                self._conn = None
+
+    def close(self) -> None:
+        self._stop.set()
+        conn = self._conn
+        if conn is not None:
+            with contextlib.suppress(Exception):
+                conn.close()
+        super().close()
+
+
+class AisCatcherUdpInput(_JsonFeed):
+    """AIS-catcher's JSON over UDP (``AIS-catcher -u HOST PORT JSON on``): one or more messages a datagram.
+
+    Each is converted by :func:`common.ais.json_reports.aiscatcher_to_nmea` (its ``"nmea"`` sentences, dated by
+    its ``rxtime`` when plausible). Raises ServiceError if the port cannot be bound.
+    """
+
+    name = "AIS-catcher"
+
+    def __init__(self, queue: AisQueue, host: str, port: int, counters: Counters | None = None,
+                 *, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+        family, _, _, _, address = infos[0]
+        self._sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind(address)
+        except OSError as exc:
+            self._sock.close()
+            raise ServiceError(f"--aiscatcher-udp-port: cannot bind UDP {host}:{port}: {exc.strerror}") from None
+        self._sock.settimeout(0.2)
+        self.port: int = self._sock.getsockname()[1]
+        super().__init__(queue, counters, f"aiscatcher-udp:{self.port}")
+        self.unix = unix
+        self._thread = threading.Thread(target=self._run, name="traffic-aiscatcher-udp", daemon=True)
+
+    def _convert(self, obj: object, rx_s: float) -> JsonLines:
+        return aiscatcher_to_nmea(obj, rx_s, seq_id=self._seq)
+
+    def start(self) -> Self:
+        self._thread.start()
+        log.info("AIS-catcher JSON over UDP on port %d", self.port)
+        return self
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self._sock.recv(_UDP_MAX_BYTES)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue
+            self.take_text(data, self.unix())
+
+    def close(self) -> None:
+        super().close()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self._sock.close()
+
+
+class AisCatcherHttpInput(_JsonFeed):
+    """An HTTP server for AIS-catcher's POSTs (``AIS-catcher -H http://HOST:PORT/ INTERVAL 5``).
+
+    The body is ``{"protocol": "jsonaiscatcher", ..., "msgs": [message, ...]}`` (or one message, or a list);
+    each message is converted as over UDP. Answers 200 to a JSON body (bad messages inside it are counted),
+    400 to a body that is not JSON, 413 beyond 8 MiB. Raises ServiceError if the port cannot be bound.
+    """
+
+    name = "AIS-catcher"
+
+    def __init__(self, queue: AisQueue, host: str, port: int, counters: Counters | None = None,
+                 *, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
+        from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+        feed = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self) -> None:
+                feed._post(self)
+
+            def log_message(self, format: str, *args: Any) -> None:
+                log.debug("AIS-catcher HTTP: " + format, *args)
+
+        try:
+            self._server = ThreadingHTTPServer((host, port), Handler)
+        except OSError as exc:
+            raise ServiceError(f"--aiscatcher-http-port: cannot listen on {host}:{port}: {exc.strerror}") from None
+        self._server.daemon_threads = True
+        self.port: int = self._server.server_address[1]
+        super().__init__(queue, counters, f"aiscatcher-http:{self.port}")
+        self.unix = unix
+        self.posts = 0
+        self._thread = threading.Thread(
+            target=self._server.serve_forever, kwargs={"poll_interval": 0.2}, name="traffic-aiscatcher-http",
+            daemon=True,
+        )  # fmt: skip
+
+    def _convert(self, obj: object, rx_s: float) -> JsonLines:
+        return aiscatcher_to_nmea(obj, rx_s, seq_id=self._seq)
+
+    def _post(self, handler: Any) -> None:
+        rx = self.unix()
+        self.posts += 1
+        try:
+            length = int(handler.headers.get("Content-Length", "0"))
+        except ValueError:
+            length = -1
+        if not 0 <= length <= _HTTP_MAX_BYTES:
+            self.unusable += 1
+            self._count("unusable AIS-catcher message", f"{self.source}: POST of length {length!r}")
+            handler.send_error(413 if length > 0 else 400)
+            return
+        body = handler.rfile.read(length)
+        try:
+            doc = json.loads(body)
+        except (ValueError, RecursionError) as exc:
+            self.unusable += 1
+            self._count("unusable AIS-catcher message", f"{self.source}: POST body not JSON ({exc})")
+            handler.send_error(400)
+            return
+        msgs = doc.get("msgs") if isinstance(doc, dict) and "msgs" in doc else doc
+        for obj in msgs if isinstance(msgs, list) else [msgs]:
+            self.take(obj, rx)
+        handler.send_response(200)
+        handler.send_header("Content-Length", "0")
+        handler.end_headers()
+
+    def start(self) -> Self:
+        self._thread.start()
+        log.info("AIS-catcher JSON over HTTP POST on port %d", self.port)
+        return self
+
+    def close(self) -> None:
+        super().close()
+        if self._thread.is_alive():
+            self._server.shutdown()
+            self._thread.join(2.0)
+        self._server.server_close()

@@ -41,9 +41,13 @@ from services import runtime
 from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
 from services.traffic.engine import CycleCancelledError, CycleResult, EngineParams, TrafficEngine, parse_shard
 from services.traffic.inputs import (
+    AisCatcherHttpInput,
+    AisCatcherUdpInput,
     AisQueue,
+    GpsdAisInput,
     TcpAisInput,
     UdpAisInput,
+    WebSocketAisInput,
     fix_second,
     parse_host_port,
     resolve_second,
@@ -511,8 +515,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--anchor-s", type=_positive, default=600.0, help="how long a boat anchors (600)")
     p.add_argument("--udp-port", type=_port, default=None, metavar="PORT",
                    help="also listen for NMEA over UDP on PORT (10110 is usual; 0 = any free port)")  # fmt: skip
-    p.add_argument("--udp-host", default="127.0.0.1", help="UDP address to bind (default 127.0.0.1; 0.0.0.0 = all)")
+    p.add_argument("--udp-host", default="127.0.0.1",
+                   help="address of the UDP and AIS-catcher listeners (default 127.0.0.1; 0.0.0.0 = all)")  # fmt: skip
     p.add_argument("--tcp", metavar="HOST:PORT", default=None, help="also read NMEA from a TCP AIS feed")
+    # Decoded-JSON AIS feeds (docs/real-boat.md, "Shore station"); listeners bind --udp-host.
+    p.add_argument("--gpsd", metavar="HOST:PORT", default=None,
+                   help="also read AIS from gpsd's JSON protocol (e.g. 127.0.0.1:2947)")  # fmt: skip
+    p.add_argument("--aiscatcher-udp-port", type=_port, default=None, metavar="PORT",
+                   help="also listen for AIS-catcher JSON over UDP (AIS-catcher -u HOST PORT JSON on)")  # fmt: skip
+    p.add_argument("--aiscatcher-http-port", type=_port, default=None, metavar="PORT",
+                   help="also accept AIS-catcher JSON HTTP POSTs (AIS-catcher -H http://HOST:PORT/)")  # fmt: skip
+    p.add_argument("--websocket", metavar="URL", default=None,
+                   help="also read aisstream-style decoded AIS JSON from a WebSocket (ws:// or wss://)")  # fmt: skip
+    p.add_argument("--websocket-subscribe", metavar="TEXT|@FILE", default=None,
+                   help="text sent on each WebSocket connection (aisstream: API key, bounding boxes)")  # fmt: skip
     p.add_argument("--shard", type=_shard, default=(0, 1), metavar="I/N",
                    help="serve the boats whose crc32(id) mod N == I (default 0/1: all)")  # fmt: skip
     p.add_argument("--slices", type=_slices, default=1, metavar="K",
@@ -538,6 +554,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_JsonInput = GpsdAisInput | WebSocketAisInput | AisCatcherUdpInput | AisCatcherHttpInput
+
+
+def _subscribe_text(value: str | None) -> str | None:
+    """``--websocket-subscribe``: the text itself, or ``@FILE`` for a file's content (keeps an API key out of
+    the process list). Raises OSError if the file cannot be read."""
+    if value is None or not value.startswith("@"):
+        return value
+    with open(value[1:], encoding="utf-8") as f:
+        return f.read().strip()
+
+
+def _start_json_feeds(
+    args: argparse.Namespace,
+    queue: AisQueue,
+    counters: runtime.Counters,
+    gpsd: tuple[str, int] | None,
+    subscribe: str | None,
+) -> list[_JsonInput]:
+    """Start the decoded-JSON AIS inputs the options ask for. Raises ServiceError if a port cannot be bound."""
+    feeds: list[_JsonInput] = []
+    if gpsd is not None:
+        feeds.append(GpsdAisInput(queue, *gpsd, counters).start())
+    if args.websocket is not None:
+        feeds.append(WebSocketAisInput(queue, args.websocket, counters, subscribe=subscribe).start())
+    if args.aiscatcher_udp_port is not None:
+        feeds.append(AisCatcherUdpInput(queue, args.udp_host, args.aiscatcher_udp_port, counters).start())
+    if args.aiscatcher_http_port is not None:
+        feeds.append(AisCatcherHttpInput(queue, args.udp_host, args.aiscatcher_http_port, counters).start())
+    return feeds
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet traffic``: 0 when stopped by SIGINT/SIGTERM, 2 for a usage error, 1 if the bus fails."""
     args = build_parser().parse_args(None if argv is None else list(argv))
@@ -560,11 +608,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         service_id = check_id("--id", args.id or f"shard-{args.shard[0]}-of-{args.shard[1]}")
         tcp = parse_host_port("--tcp", args.tcp) if args.tcp else None
-    except (SailfleetError, ValueError) as exc:
+        gpsd = parse_host_port("--gpsd", args.gpsd) if args.gpsd else None
+        subscribe = _subscribe_text(args.websocket_subscribe)
+        if args.websocket is not None and not args.websocket.startswith(("ws://", "wss://")):
+            raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {args.websocket!r}")
+    except (SailfleetError, ValueError, OSError) as exc:
         log.error("traffic cannot start: %s", exc)
         return 2
     udp: UdpAisInput | None = None
     feed: TcpAisInput | None = None
+    json_feeds: list[_JsonInput] = []
     try:
         bus = runtime.open_bus(args, stop=stop)
     except runtime.ConnectAbortedError as exc:
@@ -592,6 +645,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 udp = UdpAisInput(service.ais, args.udp_host, args.udp_port).start()
             if tcp is not None:
                 feed = TcpAisInput(service.ais, *tcp).start()
+            json_feeds = _start_json_feeds(args, service.ais, counters, gpsd, subscribe)
             service.start()
             token = runtime.declare_alive(bus, keys, "traffic", service_id)
             log.info(
@@ -619,6 +673,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 udp.close()
             if feed is not None:
                 feed.close()
+            for json_feed in json_feeds:
+                json_feed.close()
             counters.log_summary()
             log.info("AIS: %s", service.engine.table.decoder.stats.as_dict())
     log.info("traffic service stopped")
