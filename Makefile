@@ -30,8 +30,9 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
 # Debian packages that tests of real components need: Chromium (the monitor's browser test), iproute2
-# (network-namespace hosts), openssl (TLS certificates). Installed only when missing, and only as root.
-SYSTEM_TOOLS := chromium:chromium ip:iproute2 openssl:openssl
+# (network-namespace hosts), openssl (TLS certificates), gpsd (the traffic service's gpsd AIS input). Installed only
+# when missing, and only as root.
+SYSTEM_TOOLS := chromium:chromium ip:iproute2 openssl:openssl gpsd:gpsd
 system-deps:
 	@missing=""; for pair in $(SYSTEM_TOOLS); do \
 	  command -v $${pair%%:*} >/dev/null 2>&1 || missing="$$missing $${pair##*:}"; done; \

@@ -360,6 +360,7 @@ def test_aiscatcher_json_over_udp_and_http_post(
     with pytest.raises(urllib.error.HTTPError) as bad:
         urllib.request.urlopen(urllib.request.Request(url, data=b"[1, 2"), timeout=10.0)
     assert bad.value.code == 400
+    bad.value.close()
     watch.wait_for_contacts(over_http, "AIS-catcher messages over HTTP POST")
     out = _stop(svc)
     assert re.search(r"unusable AIS-catcher message=3\b", out), out
