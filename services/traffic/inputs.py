@@ -579,8 +579,13 @@ class AisCatcherHttpInput(_JsonFeed):
         feed = self
 
         class Handler(BaseHTTPRequestHandler):
+            timeout = 10.0  # a client that stops sending mid-body frees its thread
+
             def do_POST(self) -> None:
-                feed._post(self)
+                try:
+                    feed._post(self)
+                except OSError as exc:  # the client went away: nothing to answer
+                    log.info("AIS-catcher HTTP POST from %s abandoned: %s", self.client_address[0], exc)
 
             def log_message(self, format: str, *args: Any) -> None:
                 log.debug("AIS-catcher HTTP: " + format, *args)

@@ -121,6 +121,10 @@ class Shore:
             c = got[msg.mmsi]
             assert abs(c.lat_deg - msg.lat) <= 1e-6, (msg, c)
             assert abs(c.lon_deg - msg.lon) <= 1e-6, (msg, c)
+            if msg.speed < 102.2:
+                assert c.sog_mps == pytest.approx(msg.speed * 1852.0 / 3600.0, abs=1e-9), (msg, c)
+            if msg.course < 360.0 and msg.speed >= 0.5:
+                assert c.cog_deg == pytest.approx(msg.course, abs=1e-6), (msg, c)
 
     def close(self) -> None:
         self._stop.set()
