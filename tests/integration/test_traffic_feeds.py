@@ -160,6 +160,17 @@ def traffic(
     return svc
 
 
+def _assert_dated(watch: Shore, sent_s: float, delayed: set[int], on_arrival: set[int]) -> None:
+    """Ages at the snapshot's time, less the time since sending: a message stamped 45 s back by its feed is at
+    least 43 s old (its UTC second resolved against the stamp); one dated on arrival at most 31 s."""
+    snap = watch.latest
+    assert snap is not None
+    since = snap.t - sent_s
+    ages = {c.mmsi: c.age_s - since for c in snap.contacts}
+    assert all(ages[m] >= 43.0 for m in delayed), {m: ages[m] for m in delayed}
+    assert all(ages[m] <= 32.0 for m in on_arrival), {m: ages[m] for m in on_arrival}
+
+
 def _stop(svc: ServiceProcess) -> str:
     assert svc.stop(signal.SIGINT) == 0, svc.output()
     return svc.output()
@@ -282,14 +293,20 @@ def test_websocket_feed_of_decoded_messages_reconnects_and_counts_what_it_cannot
     subscriptions: list[str] = []
     done = threading.Event()
     connections = 0
+    sent_at: list[float] = []
+    delayed = {m.mmsi for _, m in second[1::2]}
 
     def handler(conn: ServerConnection) -> None:
         nonlocal connections
         connections += 1
         subscriptions.append(str(conn.recv(timeout=5.0)))
         batch = first if connections == 1 else second
-        for _, msg in batch:
-            conn.send(json.dumps(as_aisstream(msg, _go_time(time.time()))))
+        now = time.time()
+        sent_at.append(now)
+        for i, (_, msg) in enumerate(batch):
+            # Second connection: every other message stamped 45 s back, the first one 30 s ahead (implausible).
+            stamp = now - 45.0 if msg.mmsi in delayed else now + 30.0 if connections == 2 and i == 0 else now
+            conn.send(json.dumps(as_aisstream(msg, _go_time(stamp))))
         if connections == 1:
             conn.send("{not json")
             conn.send(json.dumps({"MessageType": "PositionReport", "Message": {"PositionReport": {"Valid": False}}}))
@@ -313,10 +330,11 @@ def test_websocket_feed_of_decoded_messages_reconnects_and_counts_what_it_cannot
         svc.wait_for_line(r"WebSocket feed connected: .* \(connection 2\)", timeout_s=20.0)
         watch.wait_for_contacts(second, "the second connection's messages")
         assert subscriptions == [subscribe, subscribe]
+        _assert_dated(watch, sent_at[1], delayed, {m.mmsi for _, m in second} - delayed)
         done.set()
         out = _stop(svc)
         assert re.search(r"unusable WebSocket message=2\b", out), out
-        assert "implausible WebSocket time" not in out
+        assert re.search(r"implausible WebSocket time=1\b", out), out
     finally:
         done.set()
         server.shutdown()
@@ -421,14 +439,7 @@ def test_base_station_network_over_tcp_with_tag_blocks_reconnects(
         watch.wait_for_contacts(first, "the first connection's lines")
         wait_for(lambda: len(served) == 2, 20.0, "the feed reconnecting")
         watch.wait_for_contacts(second, "the second connection's lines")
-        snap = watch.latest
-        assert snap is not None
-        # Ages at the snapshot's time, less the time since the lines were sent: a line dated 45 s back by its tag
-        # block is at least 43 s old (its UTC second resolved against c:); one dated on arrival at most 31 s.
-        since = snap.t - served[1]
-        ages = {c.mmsi: c.age_s - since for c in snap.contacts}
-        assert all(ages[m] >= 43.0 for m in delayed), {m: ages[m] for m in delayed}
-        assert all(ages[m.mmsi] <= 32.0 for _, m in second if m.mmsi not in delayed)
+        _assert_dated(watch, served[1], delayed, {m.mmsi for _, m in second} - delayed)
         done.set()
         out = _stop(svc)
         assert out.count("AIS feed connected") >= 2, out
