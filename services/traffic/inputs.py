@@ -310,9 +310,11 @@ class _JsonFeed:
         self.source = source
         self.messages = 0
         self.unusable = 0
+        self.ignored = 0  # well-formed, of no use to the contact table (other gpsd classes, other AIS types)
         self.bad_times = 0
         self._seq = 0
         self._stop = threading.Event()
+        self._summarised = False
 
     def _count(self, kind: str, detail: str) -> None:
         if self.counters is not None:
@@ -347,8 +349,14 @@ class _JsonFeed:
             self._count(f"unusable {self.name} message", f"{self.source}: {out.problem}")
         elif out.lines:
             self.queue.put(self.source, b"\n".join(out.lines))
+        elif out.ignored:
+            self.ignored += 1
 
     def close(self) -> None:
+        if not self._summarised:
+            self._summarised = True
+            log.info("%s feed %s: %d messages, %d unusable, %d ignored, %d with an implausible time", self.name,
+                     self.source, self.messages, self.unusable, self.ignored, self.bad_times)  # fmt: skip
         self._stop.set()
 
 

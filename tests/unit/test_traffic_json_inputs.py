@@ -84,6 +84,7 @@ def test_gpsd_input_watches_counts_and_reconnects(gpsd_server: OneShotServer, co
     assert gpsd_server.requests[0] == GpsdAisInput.WATCH  # unscaled: the raw integers
     assert [c.source for c in queue.drain()] == [f"gpsd:127.0.0.1:{gpsd_server.port}"] * 2
     assert feed.unusable == 2  # the broken line and the heading of 999
+    assert feed.ignored == 1  # the VERSION report
     assert counters.get("unusable gpsd message") == 2
 
 
