@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("services.demo", "router, simulator, boats and shore services as processes on this machine"),
     "replay": ("services.replay", "republish a recorded voyage on Zenoh"),
     "plot": ("services.plot", "render plots of a recorded voyage"),
+    "bridge": ("services.bridge", "a boat's NMEA 0183 instruments and actuators <-> its sensor and command keys"),
     "offline": ("services.offline", "closed-loop sailing in the model without Zenoh: metrics and plots"),
 }
 

@@ -31,6 +31,7 @@ from services import runtime
 from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.sim.ais_out import join_lines
 from services.sim.core import CoreOptions, SimCore
+from services.sim.nmea_out import frame_sentences, nmea_out_arg
 from services.sim.pacing import PacingClock
 from services.sim.truth import truth_key
 
@@ -83,6 +84,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     parser.add_argument(
         "--udp", type=_udp_target, default=None, metavar="HOST:PORT", help="also send AIS sentences as UDP datagrams"
+    )
+    parser.add_argument(
+        "--nmea-out",
+        type=nmea_out_arg,
+        action="append",
+        default=[],
+        metavar="ID=HOST:PORT",
+        help="play boat ID's instruments as NMEA 0183 over UDP instead of publishing its frames (repeatable)",
     )
     parser.add_argument(
         "--command-timeout-s",
@@ -191,6 +200,7 @@ class SimService:
         counters: runtime.Counters,
         stop: threading.Event,
         udp: UdpSink | None = None,
+        nmea_out: dict[str, UdpSink] | None = None,
         max_lag_s: float = 1.0,
         progress_s: float = 5.0,
         spread: bool = True,
@@ -205,6 +215,7 @@ class SimService:
         self.counters = counters
         self.stop = stop
         self.udp = udp
+        self.nmea_out = nmea_out or {}
         self.max_lag_s = max_lag_s
         self.progress_s = progress_s
         self.spread = spread
@@ -338,7 +349,16 @@ class SimService:
                 self._publish(self._ais_key, join_lines(out.nmea).encode("ascii"), TEXT)
                 if self.udp is not None:
                     self.udp.send(out.nmea)
-            self._publish_frames(out.sensors, until_s=pace.next_deadline_s())
+            sensors = out.sensors
+            if self.nmea_out:
+                sensors = []
+                for boat_id, payload in out.sensors:
+                    sink = self.nmea_out.get(boat_id)
+                    if sink is None:
+                        sensors.append((boat_id, payload))
+                    else:
+                        sink.send(frame_sentences(payload))
+            self._publish_frames(sensors, until_s=pace.next_deadline_s())
             now = self.clock()
             if pace.slips > last_slips and now - last_warn >= self.progress_s:
                 log.warning(
@@ -409,6 +429,11 @@ def main(argv: list[str] | None = None) -> int:
     if udp_target is None and scenario.ais.udp_target is not None:
         udp_target = _udp_target(scenario.ais.udp_target)
     udp = UdpSink(*udp_target) if udp_target is not None else None
+    nmea_out = {boat_id: UdpSink(host, port) for boat_id, host, port in args.nmea_out}
+    unknown = set(nmea_out) - set(core.boat_ids)
+    if unknown:
+        log.error("sim cannot start: --nmea-out names boats not in the scenario: %s", ", ".join(sorted(unknown)))
+        return 2
     try:
         try:
             bus = runtime.open_bus(args, stop=stop)
@@ -428,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
                 counters=counters,
                 stop=stop,
                 udp=udp,
+                nmea_out=nmea_out,
                 max_lag_s=args.max_lag_s,
                 progress_s=args.progress_s,
                 spread=not args.burst,
@@ -447,6 +473,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if udp is not None:
             udp.close()
+        for sink in nmea_out.values():
+            sink.close()
     return 0
 
 

@@ -1,0 +1,7 @@
+"""``python -m services.bridge``: see :mod:`services.bridge`."""
+
+import sys
+
+from services.bridge import main
+
+sys.exit(main())
