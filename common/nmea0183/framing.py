@@ -10,7 +10,8 @@ Layout (IEC 61162-1 / NMEA 0183 v4.11 §5.3)::
   without a checksum cannot be told from a corrupted one. (The standard makes it optional for a few old
   sentences; every instrument in the recorded logs of tests/data/nmea/ sends it.)
 - A sentence is at most 82 characters including ``$`` and CR LF; we accept up to :data:`MAX_LINE_CHARS`
-  (some devices exceed the limit by a few characters) and refuse longer ones.
+  (real devices exceed the limit: the Skytraq PX1172RH log of tests/data/nmea/ has 103-character ``$PSTI``
+  sentences) and refuse longer ones.
 - The talker (``GP``, ``II``, ``HC``, ``WI``, ``SD``, ...) is never used to choose a decoder: any talker may send
   any sentence, and the assembler merges them (docs/real-boat.md).
 
@@ -36,8 +37,8 @@ __all__ = [
     "split_sentence",
 ]
 
-#: Longest line accepted (characters, without CR LF): the standard's 82 plus slack for chatty devices.
-MAX_LINE_CHARS = 100
+#: Longest line accepted (characters, without CR LF): the standard's 82 plus room for devices that exceed it.
+MAX_LINE_CHARS = 160
 
 
 class Failure(enum.StrEnum):

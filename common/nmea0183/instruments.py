@@ -301,9 +301,10 @@ def _mwv(s: Sentence) -> list[Reading]:
 
 def _mwd(s: Sentence) -> list[Reading]:
     direction = _angle(s, 0, "wind direction")
-    speed = _speed(s, 6, "M", "wind speed", MAX_WIND_MPS)
+    # Knots first: both are sent to 0.1, and 0.1 kn is the finer step.
+    speed = _speed(s, 4, "N", "wind speed", MAX_WIND_MPS)
     if speed is None:
-        speed = _speed(s, 4, "N", "wind speed", MAX_WIND_MPS)
+        speed = _speed(s, 6, "M", "wind speed", MAX_WIND_MPS)
     if direction is None or speed is None:
         raise _void(s, "empty true wind direction or speed")
     return [WindDirection(direction, speed)]
