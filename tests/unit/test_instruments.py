@@ -10,6 +10,7 @@ from __future__ import annotations
 import cmath
 import math
 from pathlib import Path
+from typing import Any
 
 import pynmea2
 import pytest
@@ -36,6 +37,12 @@ from common.nmea0183.instruments import (
     Wind,
     WindDirection,
 )
+
+
+def approx(value: float, **tolerance: float) -> Any:
+    """pytest.approx typed as Any, so that the reading dataclasses can hold it in comparisons."""
+    return pytest.approx(value, **tolerance)
+
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "nmea"
 LOGS = sorted(DATA.glob("*.nmea"))
@@ -92,16 +99,16 @@ def test_golden_bg_zeus_sentences() -> None:
     assert rmc[0] == Variation(1.4)
     pos = rmc[1]
     assert isinstance(pos, Position)
-    assert pos.lat_deg == pytest.approx(52.850155000, abs=1e-9)  # gpsd: "lat":52.850155000
-    assert pos.lon_deg == pytest.approx(5.313616667, abs=1e-9)  # gpsd: "lon":5.313616667
-    assert rmc[2] == Course(230.5, pytest.approx(5.6 * 1852 / 3600))
+    assert pos.lat_deg == approx(52.850155000, abs=1e-9)  # gpsd: "lat":52.850155000
+    assert pos.lon_deg == approx(5.313616667, abs=1e-9)  # gpsd: "lon":5.313616667
+    assert rmc[2] == Course(230.5, approx(5.6 * 1852 / 3600))
     gga = readings("$GPGGA,094736,5251.0094,N,00518.8172,E,1,12,0.60,-4,M,46.8,M,,*4B")
-    assert gga == [Position(pytest.approx(52.850156667, abs=1e-9), pytest.approx(5.313620000, abs=1e-9))]
+    assert gga == [Position(approx(52.850156667, abs=1e-9), approx(5.313620000, abs=1e-9))]
     assert readings("$SDHDG,229.8,,,1.3,E*36") == [MagneticHeading(229.8, None, 1.3)]
-    assert readings("$WIMWV,57.5,R,13.0,N,A*26") == [Wind(57.5, "R", pytest.approx(13.0 * KNOT_MPS))]
-    assert readings("$WIMWV,96.6,T,11.2,N,A*2E") == [Wind(96.6, "T", pytest.approx(11.2 * KNOT_MPS))]
-    assert readings("$WIMWD,328.2,T,326.8,M,11.2,N,5.8,M*61") == [WindDirection(328.2, pytest.approx(11.2 * KNOT_MPS))]
-    assert readings("$GPVTG,230.5,T,229.1,M,5.6,N,10.4,K,A*19") == [Course(230.5, pytest.approx(5.6 * KNOT_MPS))]
+    assert readings("$WIMWV,57.5,R,13.0,N,A*26") == [Wind(57.5, "R", approx(13.0 * KNOT_MPS))]
+    assert readings("$WIMWV,96.6,T,11.2,N,A*2E") == [Wind(96.6, "T", approx(11.2 * KNOT_MPS))]
+    assert readings("$WIMWD,328.2,T,326.8,M,11.2,N,5.8,M*61") == [WindDirection(328.2, approx(11.2 * KNOT_MPS))]
+    assert readings("$GPVTG,230.5,T,229.1,M,5.6,N,10.4,K,A*19") == [Course(230.5, approx(5.6 * KNOT_MPS))]
     assert readings("$HEHDT,4.0,T*2B") == [Heading(4.0)]  # Saab R4
     assert readings("$APHDM,218.634,M*39") == [MagneticHeading(218.634, None, None)]  # pypilot (gpsd log)
 
@@ -110,12 +117,12 @@ def test_southern_and_western_hemispheres() -> None:
     # Saab R4 log: 50 deg 12.7908' N, 8 deg 06.8796' W.
     (pos,) = readings("$GPGGA,130711,5012.790800,N,00806.879600,W,2,,,,,,,*6A")
     assert isinstance(pos, Position)
-    assert pos.lat_deg == pytest.approx(50 + 12.7908 / 60)
-    assert pos.lon_deg == pytest.approx(-(8 + 6.8796 / 60))
+    assert pos.lat_deg == approx(50 + 12.7908 / 60)
+    assert pos.lon_deg == approx(-(8 + 6.8796 / 60))
     s = encode_sentence("GPGGA", ["1", "3352.0000", "S", "15112.0000", "E", "1", "", "", "", "", "", "", "", ""])
     (south,) = readings(s)
     assert isinstance(south, Position)
-    assert south.lat_deg == pytest.approx(-(33 + 52 / 60))
+    assert south.lat_deg == approx(-(33 + 52 / 60))
 
 
 @pytest.mark.parametrize(
@@ -171,16 +178,16 @@ def _oracle(msg: pynmea2.NMEASentence) -> list[object] | None:
             out: list[object] = []
             if msg.mag_variation:
                 out.append(Variation(float(msg.mag_variation) * (1 if msg.mag_var_dir == "E" else -1)))
-            out.append(Position(pytest.approx(msg.latitude, abs=1e-9), pytest.approx(msg.longitude, abs=1e-9)))
+            out.append(Position(approx(msg.latitude, abs=1e-9), approx(msg.longitude, abs=1e-9)))
             if msg.spd_over_grnd is not None:
                 cog = float(msg.true_course) if msg.true_course is not None else None
-                out.append(Course(cog, pytest.approx(float(msg.spd_over_grnd) * KNOT_MPS)))
+                out.append(Course(cog, approx(float(msg.spd_over_grnd) * KNOT_MPS)))
             return out
         if kind == "GGA" and msg.gps_qual:
-            return [Position(pytest.approx(msg.latitude, abs=1e-9), pytest.approx(msg.longitude, abs=1e-9))]
+            return [Position(approx(msg.latitude, abs=1e-9), approx(msg.longitude, abs=1e-9))]
         if kind == "VTG" and msg.spd_over_grnd_kts is not None and msg.faa_mode != "N":
             cog = float(msg.true_track) if msg.true_track is not None else None
-            return [Course(cog, pytest.approx(float(msg.spd_over_grnd_kts) * KNOT_MPS))]
+            return [Course(cog, approx(float(msg.spd_over_grnd_kts) * KNOT_MPS))]
         if kind == "HDT" and msg.heading is not None:
             return [Heading(float(msg.heading))]
         if kind == "HDG" and msg.heading is not None:
@@ -190,11 +197,9 @@ def _oracle(msg: pynmea2.NMEASentence) -> list[object] | None:
         if kind == "HDM" and msg.heading is not None:
             return [MagneticHeading(float(msg.heading), None, None)]
         if kind == "MWV" and msg.status == "A" and msg.wind_angle is not None:
-            return [
-                Wind(float(msg.wind_angle), msg.reference, pytest.approx(_speed(msg.wind_speed, msg.wind_speed_units)))
-            ]
+            return [Wind(float(msg.wind_angle), msg.reference, approx(_speed(msg.wind_speed, msg.wind_speed_units)))]
         if kind == "MWD" and msg.direction_true is not None:
-            return [WindDirection(float(msg.direction_true), pytest.approx(float(msg.wind_speed_knots) * KNOT_MPS))]
+            return [WindDirection(float(msg.direction_true), approx(float(msg.wind_speed_knots) * KNOT_MPS))]
     except (TypeError, ValueError, AttributeError):
         return None
     return None
@@ -262,7 +267,7 @@ def test_true_wind_matches_an_independent_computation(
 ) -> None:
     got_from, got_speed = true_wind(awa, aws, heading, cog, sog)
     want_from, want_speed = _true_wind_complex(awa, aws, heading, cog, sog)
-    assert got_speed == pytest.approx(want_speed, abs=1e-9)
+    assert got_speed == approx(want_speed, abs=1e-9)
     assert 0.0 <= got_from < 360.0
     if want_speed > 1e-6:
         assert _angle_diff(got_from, want_from) < 1e-6
@@ -270,12 +275,12 @@ def test_true_wind_matches_an_independent_computation(
 
 def test_true_wind_hand_cases() -> None:
     # Beating north at 5 m/s in a 10 m/s northerly: apparent from ahead at 15 m/s.
-    assert true_wind(0.0, 15.0, 0.0, 0.0, 5.0) == pytest.approx((0.0, 10.0))
+    assert true_wind(0.0, 15.0, 0.0, 0.0, 5.0) == approx((0.0, 10.0))
     # Reaching east at 3 m/s, true wind from the north at 4 m/s: apparent 5 m/s from 36.87 deg to port of the bow
     # relative to heading 90: it comes from bearing 90 - 53.13 = 36.87, i.e. awa = 306.87.
     f, s = true_wind(360.0 - 53.130102354, 5.0, 90.0, 90.0, 3.0)
     assert _angle_diff(f, 0.0) < 1e-6
-    assert s == pytest.approx(4.0)
+    assert s == approx(4.0)
 
 
 @given(wind_from=angles, wind_speed=speeds, heading=angles, cog=angles, sog=st.floats(0.0, 15.0))
@@ -284,7 +289,7 @@ def test_apparent_wind_inverts_true_wind(
 ) -> None:
     awa, aws = apparent_wind(wind_from, wind_speed, heading, cog, sog)
     back_from, back_speed = true_wind(awa, aws, heading, cog, sog)
-    assert back_speed == pytest.approx(wind_speed, abs=1e-9)
+    assert back_speed == approx(wind_speed, abs=1e-9)
     if wind_speed > 1e-6:
         assert _angle_diff(back_from, wind_from) < 1e-6
 
@@ -343,9 +348,9 @@ def test_several_talkers_make_one_frame() -> None:
     assert (frame.boat_id, frame.t, frame.lat_deg, frame.lon_deg) == ("b1", 1234.5, 45.0, -3.0)
     assert frame.heading_deg == 80.0
     assert frame.cog_deg == 90.0
-    assert frame.sog_mps == pytest.approx(10.0 * KNOT_MPS)
+    assert frame.sog_mps == approx(10.0 * KNOT_MPS)
     want = true_wind(45.0, 12.0 * KNOT_MPS, 80.0, 90.0, 10.0 * KNOT_MPS)
-    assert (frame.wind_from_deg, frame.wind_speed_mps) == pytest.approx(want)
+    assert (frame.wind_from_deg, frame.wind_speed_mps) == approx(want)
 
 
 def test_a_stale_field_stops_the_frames() -> None:
@@ -372,20 +377,20 @@ def test_magnetic_heading_needs_a_variation() -> None:
     with_var = _fed([(RMC, 0.0), (hdm, 0.0), (MWV_R, 0.0)], variation_deg=-2.5)
     frame = with_var.frame("b1", 0.1, 0.0).frame
     assert frame is not None
-    assert frame.heading_deg == pytest.approx(97.5)
+    assert frame.heading_deg == approx(97.5)
     rmc_var = encode_sentence(
         "GPRMC", ["120000", "A", "4500.0000", "N", "00300.0000", "W", "10.0", "90.0", "010126", "3.0", "E"]
     )
     from_rmc = _fed([(rmc_var, 0.0), (hdm, 0.0), (MWV_R, 0.0)], variation_deg=-2.5)
     frame = from_rmc.frame("b1", 0.1, 0.0).frame
     assert frame is not None
-    assert frame.heading_deg == pytest.approx(103.0)  # the instrument's variation wins over the configured one
+    assert frame.heading_deg == approx(103.0)  # the instrument's variation wins over the configured one
 
 
 def test_hdg_applies_deviation_and_variation_and_hdt_wins() -> None:
     hdg = encode_sentence("HCHDG", ["358.0", "1.5", "W", "4.0", "E"])
     a = _fed([(RMC, 0.0), (hdg, 0.0), (MWV_R, 0.0)])
-    assert a.heading_deg(0.1) == pytest.approx(0.5)  # 358 - 1.5 + 4, wrapped
+    assert a.heading_deg(0.1) == approx(0.5)  # 358 - 1.5 + 4, wrapped
     a.feed_line(HDT, 0.05)
     assert a.heading_deg(0.1) == 80.0
 
@@ -397,7 +402,7 @@ def test_wind_sources_in_order() -> None:
     r = a.frame("b1", 0.1, 0.0)
     assert r.wind_source == "MWV T"
     assert r.frame is not None
-    assert r.frame.wind_from_deg == pytest.approx(110.0)
+    assert r.frame.wind_from_deg == approx(110.0)
     a.feed_line(mwd, 0.0)
     r = a.frame("b1", 0.1, 0.0)
     assert r.wind_source == "MWD"
