@@ -39,9 +39,9 @@ from common.nmea0183.instruments import (
 )
 
 
-def approx(value: float, **tolerance: float) -> Any:
+def approx(value: object, *, abs: float | None = None) -> Any:
     """pytest.approx typed as Any, so that the reading dataclasses can hold it in comparisons."""
-    return pytest.approx(value, **tolerance)
+    return pytest.approx(value, abs=abs)
 
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "nmea"
