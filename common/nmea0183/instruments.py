@@ -379,7 +379,9 @@ class InstrumentAssembler:
 
     def _fresh(self, key: str, max_age_s: float, now_s: float) -> Reading | None:
         entry = self._latest.get(key)
-        if entry is None or not 0.0 <= now_s - entry[1] <= max_age_s:
+        # A reading stamped after now_s is fresh: the reader thread may stamp one between the caller's clock
+        # reading and this call.
+        if entry is None or now_s - entry[1] > max_age_s:
             return None
         return entry[0]
 

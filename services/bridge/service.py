@@ -88,6 +88,9 @@ class BridgeService:
         self.wall = wall
         self._lock = threading.Lock()
         self._stale: set[str] = set()
+        # Stale fields are not bad input: their own counters, logged at every transition (one line per outage,
+        # where the shared counters would hide a second outage within their rate-limit interval).
+        self.stale_counts = runtime.Counters(log, log_interval_s=0.0)
         self._command: tuple[ActuatorCommand, float] | None = None
         self._status: tuple[BoatStatus, float] | None = None
         self._mission: Mission | None = None
@@ -179,7 +182,7 @@ class BridgeService:
         stale = set(result.stale)
         for name in FIELDS:
             if name in stale and name not in self._stale:
-                self.counters.count(f"stale {name}", f"{self.boat_id}: no fresh {name}: no sensor frames")
+                self.stale_counts.count(f"stale {name}", f"{self.boat_id}: no fresh {name}: no sensor frames")
             elif name not in stale and name in self._stale:
                 log.info("%s: %s fresh again", self.boat_id, name)
         self._stale = stale

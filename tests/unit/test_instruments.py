@@ -365,9 +365,9 @@ def test_a_stale_field_stops_the_frames() -> None:
     assert a.frame("b1", 0.7, 0.0).frame is not None
 
 
-def test_a_reading_from_the_future_is_not_fresh() -> None:
+def test_a_reading_stamped_after_now_is_fresh() -> None:
     a = _fed([(RMC, 5.0), (HDT, 5.0), (MWV_R, 5.0)])
-    assert a.frame("b1", 4.0, 0.0).frame is None  # a clock that went back: nothing is known to be current
+    assert a.frame("b1", 4.99, 0.0).frame is not None  # the reader stamped it after the caller read its clock
 
 
 def test_magnetic_heading_needs_a_variation() -> None:
