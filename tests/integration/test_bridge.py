@@ -56,7 +56,7 @@ class Frames:
 class Player:
     """Writes the recorded log, line by line in small bursts, to ``write`` until stopped (a live instrument bus)."""
 
-    def __init__(self, write: Callable[[bytes], None], *, extra: list[bytes] | None = None) -> None:
+    def __init__(self, write: Callable[[bytes], object], *, extra: list[bytes] | None = None) -> None:
         self.lines = [line + b"\r\n" for line in ZEUS.read_bytes().splitlines() if line.strip()]
         self.write = write
         self.extra = extra or []
