@@ -155,7 +155,10 @@ class BridgeService:
     def tick(self, now_s: float) -> None:
         """Publish a frame, write the actuator and autopilot sentences, each when due (never raises for input)."""
         if now_s >= self._next_frame_s:
-            self._next_frame_s = max(self._next_frame_s + 1.0 / self.config.rate_hz, now_s - 0.5 / self.config.rate_hz)
+            period = 1.0 / self.config.rate_hz
+            # A steady cadence; after a stall (a late tick by more than a period) restart it rather than catch up.
+            late = now_s - self._next_frame_s >= period
+            self._next_frame_s = now_s + period if late else self._next_frame_s + period
             self._publish_frame(now_s)
         if self.actuator is not None and now_s >= self._next_actuator_s:
             self._next_actuator_s = now_s + 1.0 / self.config.actuator_rate_hz

@@ -68,7 +68,10 @@ class Player:
         while not self.stop.is_set():
             # Bad lines now and then: the first bursts may reach a UDP port before the bridge has bound it.
             extra = self.extra if burst % 25 == 5 else []
-            self.write(b"".join(self.lines[i : i + 20] + extra))
+            try:
+                self.write(b"".join(self.lines[i : i + 20] + extra))
+            except OSError:
+                return  # the reader went away (a TCP client that stopped): the bus goes quiet
             i = (i + 20) % len(self.lines)
             burst += 1
             self.stop.wait(0.02)  # pacing of the simulated bus (about 1000 sentences/s), not a wait for a result
@@ -326,3 +329,56 @@ def test_closed_loop_sim_plays_the_instruments(
     finally:
         board.close()
         listener.close()
+
+
+def _serve_once(server: socket.socket, stop: threading.Event) -> None:
+    """Accept one instrument-server client and play the log to it until ``stop`` or the client goes."""
+    server.settimeout(0.2)
+    while not stop.is_set():
+        try:
+            conn, _ = server.accept()
+        except TimeoutError:
+            continue
+        with conn, Player(conn.sendall) as player:
+            stop.wait()
+            player.stop.set()
+        return
+
+
+def test_tcp_client_reconnects_when_the_server_comes_back(
+    router: RouterProcess, start_service: Callable[..., ServiceProcess], zenoh_bus: Callable[[], ZenohBus]
+) -> None:
+    """A TCP instrument server (a multiplexer) that goes away and comes back on the same port."""
+    bus = zenoh_bus()
+    frames = Frames(bus, "b3")
+    port = free_port()
+
+    def server() -> tuple[socket.socket, threading.Event, threading.Thread]:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(("127.0.0.1", port))
+        sock.listen(1)
+        stop = threading.Event()
+        thread = threading.Thread(target=_serve_once, args=(sock, stop), daemon=True)
+        thread.start()
+        return sock, stop, thread
+
+    sock, stop, thread = server()
+    bridge = _bridge(start_service, router, "--id", "b3", "--nmea", f"tcp:127.0.0.1:{port}")
+    try:
+        wait_for(lambda: frames.count() >= 5, timeout_s=15, what="frames over TCP")
+        stop.set()
+        thread.join(timeout=5)
+        sock.close()
+        bridge.wait_for_line(r"tcp:127\.0\.0\.1:\d+: lost \(closed by the peer\)", timeout_s=5)
+        bridge.wait_for_line(r"stale position #2", timeout_s=6)
+        before = frames.count()
+        sock, stop, thread = server()
+        bridge.wait_for_line(r"tcp:127\.0\.0\.1:\d+: open again", timeout_s=10)
+        wait_for(lambda: frames.count() >= before + 5, timeout_s=10, what="frames after the server came back")
+        assert bridge.stop(signal.SIGTERM) == 0
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        sock.close()
+    assert "Traceback" not in bridge.output()
