@@ -156,3 +156,32 @@ def test_instrument_sentences_decode_back_to_the_frame(
     assert frame.sog_mps == pytest.approx(sog, abs=1e-3)
     assert frame.wind_speed_mps == pytest.approx(wind_speed, abs=0.02)
     assert abs((frame.wind_from_deg - wind_from + 180) % 360 - 180) < 0.1 + 2.0 / wind_speed
+
+
+def test_sim_nmea_out_option_and_frame_sentences() -> None:
+    import argparse
+
+    from common.messages import SensorFrame, encode
+    from services.sim.nmea_out import frame_sentences, nmea_out_arg
+
+    assert nmea_out_arg("vaimos=127.0.0.1:10111") == ("vaimos", "127.0.0.1", 10111)
+    for bad in ("vaimos", "=h:1", "v=h:0", "v=h:port"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            nmea_out_arg(bad)
+    frame = SensorFrame(
+        boat_id="vaimos",
+        t=12.5,
+        lat_deg=48.25,
+        lon_deg=-4.95,
+        heading_deg=90.0,
+        wind_from_deg=0.0,
+        wind_speed_mps=5.0,
+        sog_mps=2.0,
+        cog_deg=95.0,
+    )
+    rmc, hdt, mwv = (pynmea2.parse(s, check=True) for s in frame_sentences(encode(frame)))
+    assert (rmc.timestamp.second, rmc.datestamp.year) == (12, 1970)  # simulation time counted from the epoch
+    assert float(hdt.heading) == 90.0
+    assert mwv.reference == "R"
+    # A northerly on a boat heading east at 2 m/s: the apparent wind comes from forward of the beam, to port.
+    assert 270.0 < float(mwv.wind_angle) < 360.0
