@@ -12,6 +12,9 @@ Layout (IEC 61162-1 / NMEA 0183 v4.11 §5.3)::
 - A sentence is at most 82 characters including ``$`` and CR LF; we accept up to :data:`MAX_LINE_CHARS`
   (real devices exceed the limit: the Skytraq PX1172RH log of tests/data/nmea/ has 103-character ``$PSTI``
   sentences) and refuse longer ones.
+- An NMEA 4 tag block before the sentence (``\\s:mux1,c:1700000000*hh\\$GPRMC,...``, added by some
+  multiplexers) is verified (its own checksum, over the bytes between ``\\`` and ``*``) and skipped: the
+  bridge times readings by their reception, not by the tag's ``c:``.
 - The talker (``GP``, ``II``, ``HC``, ``WI``, ``SD``, ...) is never used to choose a decoder: any talker may send
   any sentence, and the assembler merges them (docs/real-boat.md).
 
@@ -84,6 +87,19 @@ def _show(text: str, limit: int = 48) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
+def _skip_tag_block(text: str) -> str:
+    end = text.find("\\", 1)
+    star = text.rfind("*", 1, end)
+    if end < 0 or star < 0 or end - star != 3 or end > MAX_LINE_CHARS:
+        raise InstrumentError(Failure.BAD_FRAMING, f"unterminated or malformed tag block in {_show(text)!r}")
+    body, given = text[1:star], text[star + 1 : end]
+    if not body.isascii() or any(c not in "0123456789abcdefABCDEF" for c in given):
+        raise InstrumentError(Failure.BAD_CHECKSUM, f"malformed tag block checksum in {_show(text)!r}")
+    if int(given, 16) != checksum(body):
+        raise InstrumentError(Failure.BAD_CHECKSUM, f"tag block checksum {given.upper()} in {_show(text)!r}")
+    return text[end + 1 :]
+
+
 def split_sentence(line: bytes | str) -> Sentence:
     """Frame one line (CR LF optional) into a :class:`Sentence`.
 
@@ -99,6 +115,8 @@ def split_sentence(line: bytes | str) -> Sentence:
     else:
         text = line
     text = text.strip("\r\n\x00 ")
+    if text.startswith("\\"):
+        text = _skip_tag_block(text)
     if len(text) > MAX_LINE_CHARS:
         raise InstrumentError(Failure.BAD_FRAMING, f"{len(text)} characters (at most {MAX_LINE_CHARS})")
     if text.startswith("!"):

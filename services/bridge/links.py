@@ -106,6 +106,8 @@ class Link:
             family, _, _, _, address = socket.getaddrinfo(spec.target, spec.number, type=socket.SOCK_DGRAM)[0]
             sock = socket.socket(family, socket.SOCK_DGRAM)
             if self.listen:
+                # Shared with a chart plotter listening on the same broadcast port (OpenCPN on 10110): both get
+                # every broadcast datagram. (For unicast the later socket gets them: do not point two at one port.)
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 sock.bind(address)
                 sock.settimeout(_READ_TIMEOUT_S)

@@ -86,6 +86,18 @@ def test_split_names_what_is_wrong(line: str, failure: Failure) -> None:
     assert err.value.failure is failure
 
 
+def test_a_tag_block_is_verified_and_skipped() -> None:
+    tag = "s:mux1,c:1700000000"
+    line = f"\\{tag}*{pynmea2.NMEASentence.checksum(tag):02X}\\$HEHDT,4.0,T*2B"
+    assert split_sentence(line).fields == ("4.0", "T")
+    with pytest.raises(InstrumentError) as bad:
+        split_sentence(line.replace("mux1", "mux2"))
+    assert bad.value.failure is Failure.BAD_CHECKSUM
+    with pytest.raises(InstrumentError) as open_:
+        split_sentence("\\s:mux1*00$HEHDT,4.0,T*2B")
+    assert open_.value.failure is Failure.BAD_FRAMING
+
+
 def test_encode_matches_an_independent_checksum() -> None:
     line = encode_sentence("PSFLC", ["0.1000", "0.5000", "follow"])
     assert line == "$PSFLC,0.1000,0.5000,follow*" + f"{pynmea2.NMEASentence.checksum('PSFLC,0.1000,0.5000,follow'):02X}"
@@ -426,6 +438,8 @@ def test_bad_max_age_is_refused() -> None:
 @example(b"$P*50")
 @example(b"$GPRMC,,A,9999.9999,N,00000.0000,E,1e308,,,,*00")
 @example(b"\xff\xfe$GPHDT,1,T*00")
+@example(b"\\*00\\$GPHDT,1,T*00")
+@example(b"\\")
 def test_arbitrary_bytes_never_raise(data: bytes) -> None:
     a = InstrumentAssembler()
     result = a.feed_line(data, 0.0)
