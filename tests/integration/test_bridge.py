@@ -316,7 +316,10 @@ def test_closed_loop_sim_plays_the_instruments(
 
         last = wait_for(sailed, timeout_s=60, what="the boat sailing 100 m along its first leg on NMEA instruments")
         assert isinstance(last, BoatStatus)
-        assert abs(last.cross_track_m) < 30.0
+        with frames.lock:
+            followed = [s for s in frames.statuses if s.mode == "follow"]
+        # The boat starts on its line (a beam reach): it stays near it (measured: max |e| 7.4 m).
+        assert max(abs(s.cross_track_m) for s in followed) < 30.0
         assert last.leg_index == 0
         wait_for(lambda: any(parse_actuator(s).mode == "follow" for s in board.matching("$PSFLC")), timeout_s=5)
         with frames.lock:
