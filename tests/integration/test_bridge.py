@@ -222,6 +222,7 @@ def test_udp_source_and_autopilot_output(
     try:
         with Player(lambda data: sender.sendto(data, ("127.0.0.1", in_port)), extra=BAD_LINES):
             wait_for(lambda: frames.count() >= 10, timeout_s=15, what="SensorFrames from UDP")
+            wait_for(lambda: bus.alive_tokens(KEYS.alive("bridge", "b2")), what="the liveliness token")
             bridge.wait_for_line(r"nmea bad checksum #1", timeout_s=5)
             mission = Mission(
                 boat_id="b2",
@@ -243,10 +244,9 @@ def test_udp_source_and_autopilot_output(
                 tack=1,
                 anchor_until=None,
             )
-            publish_until(bus, KEYS.mission("b2"), encode(mission), lambda: bool(out.matching("$GPAPB")) or True)
 
             def valid_apb() -> list[str]:
-                bus.publish(KEYS.status("b2"), encode(status))
+                bus.publish(KEYS.status("b2"), encode(status))  # with the mission, until routes are up
                 return [s for s in out.matching("$GPAPB") if s.startswith("$GPAPB,A,A")]
 
             publish_until(bus, KEYS.mission("b2"), encode(mission), lambda: bool(valid_apb()))
@@ -258,6 +258,7 @@ def test_udp_source_and_autopilot_output(
             assert (rmb.status, rmb.dest_lat, rmb.dest_lon) == ("A", "5248.0000", "00515.0000")
             assert pynmea2.parse(out.matching("$GPXTE")[-1], check=True).correction_dir == "L"
         assert bridge.stop(signal.SIGTERM) == 0
+        wait_for(lambda: not bus.alive_tokens(KEYS.alive("bridge", "b2")), what="the token gone after the stop")
     finally:
         sender.close()
         out.close()
