@@ -297,11 +297,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--actuator-out", type=_spec_arg, metavar="SINK", help="actuator board ($PSFLC)")
     parser.add_argument("--autopilot-out", type=_spec_arg, metavar="SINK", help="track-mode autopilot (XTE APB RMB)")
-    parser.add_argument("--rate-hz", type=_positive, default=10.0, help="SensorFrames per second (default 10)")
-    parser.add_argument("--actuator-rate-hz", type=_positive, default=10.0, help="$PSFLC per second (default 10)")
-    parser.add_argument("--autopilot-rate-hz", type=_positive, default=1.0, help="XTE/APB/RMB per second (default 1)")
     parser.add_argument(
-        "--watchdog-s", type=_positive, default=2.0, help="no command for S seconds: fail-safe (default 2)"
+        "--rate-hz", type=_positive, metavar="HZ", default=10.0, help="SensorFrames per second (default 10)"
+    )
+    parser.add_argument(
+        "--actuator-rate-hz", type=_positive, metavar="HZ", default=10.0, help="$PSFLC per second (default 10)"
+    )
+    parser.add_argument(
+        "--autopilot-rate-hz", type=_positive, metavar="HZ", default=1.0, help="XTE/APB/RMB per second (default 1)"
+    )
+    parser.add_argument(
+        "--watchdog-s", type=_positive, metavar="S", default=2.0, help="no command for S seconds: fail-safe (default 2)"
     )
     parser.add_argument(
         "--max-age",
@@ -312,7 +318,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"oldest usable reading of FIELD ({', '.join(FIELDS)}), default 2 s each (repeatable)",
     )
     parser.add_argument(
-        "--variation-deg", type=_variation, default=None, help="magnetic variation (E > 0) if no instrument sends one"
+        "--variation-deg",
+        type=_variation,
+        metavar="DEG",
+        default=None,
+        help="magnetic variation (E > 0) if no instrument sends one",
     )
     parser.add_argument(
         "--progress-s", type=_positive, default=10.0, metavar="S", help="seconds between progress lines"
