@@ -349,8 +349,9 @@ class InstrumentAssembler:
 
     max_age_s: Mapping[str, float] = field(default_factory=dict)
     variation_deg: float | None = None
-    stats: dict[str, int] = field(default_factory=dict)
-    _latest: dict[str, tuple[Reading, float]] = field(default_factory=dict, repr=False)
+    #: Lines by outcome: ``used``, or a :class:`~common.nmea0183.framing.Failure` value.
+    stats: dict[str, int] = field(default_factory=dict, init=False)
+    _latest: dict[str, tuple[Reading, float]] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         for name, age in self.max_age_s.items():
@@ -409,7 +410,11 @@ class InstrumentAssembler:
 
     def frame(self, boat_id: str, now_s: float, t: float) -> FrameResult:
         """A SensorFrame of ``boat_id`` at time ``t`` (seconds, the frame's time base) if every field is fresh at
-        ``now_s`` (the clock of :meth:`feed`); otherwise the stale or missing fields, in :data:`FIELDS` order."""
+        ``now_s`` (the clock of :meth:`feed`); otherwise the stale or missing fields, in :data:`FIELDS` order.
+
+        Raises:
+            ValueError: ``boat_id`` is not a valid id of the wire schema (the caller checks it once, at start).
+        """
         stale: list[str] = []
         pos = self._fresh("Position", self._ages["position"], now_s)
         course = self._fresh("Course", self._ages["velocity"], now_s)
