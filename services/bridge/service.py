@@ -131,18 +131,23 @@ class BridgeService:
         return True
 
     def on_command(self, sample: Sample, now_s: float | None = None) -> None:
+        """Bus callback for ``boat/{id}/command``: the latest command and its reception time (the watchdog's).
+
+        Bad input is counted; ``now_s`` (monotonic seconds) replaces the clock in tests."""
         cmd = runtime.decode_or_count(ActuatorCommand, sample, self.counters)
         if cmd is not None and self._mine(cmd.boat_id, "ActuatorCommand", sample.key):
             with self._lock:
                 self._command = (cmd, time.monotonic() if now_s is None else now_s)
 
     def on_status(self, sample: Sample, now_s: float | None = None) -> None:
+        """Bus callback for ``boat/{id}/status``: the autopilot sentences' position, cross-track error, leg, mode."""
         status = runtime.decode_or_count(BoatStatus, sample, self.counters)
         if status is not None and self._mine(status.boat_id, "BoatStatus", sample.key):
             with self._lock:
                 self._status = (status, time.monotonic() if now_s is None else now_s)
 
     def on_mission(self, sample: Sample, now_s: float | None = None) -> None:
+        """Bus callback for ``boat/{id}/mission``: the legs' waypoints (bad input counted)."""
         mission = runtime.decode_or_count(Mission, sample, self.counters)
         if mission is not None and self._mine(mission.boat_id, "Mission", sample.key):
             with self._lock:
