@@ -15,7 +15,11 @@ Annex H)::
 - ``VDM`` is a message received from another station, ``VDO`` one from our own transponder (own ship).
 - The checksum ``hh`` is the XOR of every byte strictly between ``!`` and ``*``, as two hex digits.
 - A tag block (NMEA 4.x) has its own checksum over the bytes between ``\\`` and ``*``; of its fields we use
-  ``c:`` (UNIX time of reception, integer seconds, or milliseconds when > 1e11) and ``s:`` (source).
+  ``c:`` (UNIX time of reception, integer seconds, or milliseconds when > 1e11) and ``s:`` (source). A tag
+  block is metadata *about* a sentence that carries its own checksum: any fault in it (checksum, framing, a
+  field that is not printable ASCII, a ``c:`` that is not a time) makes the decoder ignore the tag block and
+  count a :class:`TagFault`, never drop the sentence (gpsd and pyais decode these too). Its ``c:`` is used
+  only within ``tag_time_tolerance_s`` of the reception time (:class:`AisStreamDecoder`).
 - Some receivers append their own comma-separated fields after the checksum (signal level, time...): they
   are tolerated and ignored; anything else after the checksum is bad framing.
 - A message longer than one sentence is sent as ``count`` sentences sharing ``seq id`` and ``channel``,
@@ -30,6 +34,7 @@ what it does well, turning a payload into fields (:mod:`common.ais.decode`).
 from __future__ import annotations
 
 import enum
+import math
 import re
 import struct
 from collections import deque
@@ -48,6 +53,7 @@ from common.validate import finite_float
 
 __all__ = [
     "SUPPORTED_TYPES",
+    "TAG_TIME_TOLERANCE_S",
     "AisMessage",
     "AisNmeaError",
     "AisSentence",
@@ -60,10 +66,12 @@ __all__ = [
     "FailureKind",
     "NotAisError",
     "OrphanFragmentError",
+    "TagFault",
     "UnsupportedTypeError",
     "assemble",
     "nmea_checksum",
     "parse_sentence",
+    "tag_time_interval",
 ]
 
 
@@ -77,6 +85,16 @@ class FailureKind(enum.StrEnum):
     EXPIRED_FRAGMENT = "expired_fragment"
     UNSUPPORTED_TYPE = "unsupported_type"
     NOT_AIS = "not_ais"
+
+
+class TagFault(enum.StrEnum):
+    """Why a tag block was ignored. The sentence it preceded is still used: these are counted apart from the
+    failures (:attr:`DecoderStats.tag_faults`), since no line or message is lost by them."""
+
+    BAD_TAG_CHECKSUM = "bad_tag_checksum"
+    BAD_TAG_FRAMING = "bad_tag_framing"
+    BAD_TAG_FIELD = "bad_tag_field"
+    TAG_TIME_OFF = "tag_time_off"
 
 
 class AisNmeaError(NmeaError):
@@ -151,7 +169,12 @@ _FAST = re.compile(
 _MAX_PAYLOAD_CHARS = 82  # a sentence is at most 82 characters, so is its payload
 _MIN_MESSAGE_BITS = 38  # message id, repeat indicator and MMSI: anything shorter identifies nobody
 _EPOCH_MS_THRESHOLD = 1e11  # a c: value above this is milliseconds (1e11 s is the year 5138)
+_MAX_TIME_DIGITS = 16  # UNIX milliseconds have 13 digits until the year 2286; more is no time (and no float)
+_TAG_KEY = re.compile(rb"[A-Za-z]{1,8}\Z")
+_PRINTABLE = bytes(range(0x20, 0x7F))
 _INF = float("inf")
+TAG_TIME_TOLERANCE_S = 10.0
+"""Most a tag block's ``c:`` may differ from the reception time and still be used (docs/ais.md §1)."""
 _WORDS = {n: struct.Struct(f"<{n}Q").unpack for n in range(1, 12)}
 
 
@@ -180,6 +203,8 @@ class AisSentence(NamedTuple):
 
     ``seq_id`` is -1 when the field is empty. ``tag_time_s`` is the tag block's ``c:`` time (UNIX seconds),
     ``tag_time_res_s`` its resolution (1 s, or 0.001 s for milliseconds); both None/0 without one.
+    ``tag_fault`` is ``(kind, reason)`` when a tag block was there but ignored (then every ``tag_*`` field is
+    None/0), else None.
     """
 
     talker: bytes
@@ -193,30 +218,58 @@ class AisSentence(NamedTuple):
     tag_time_s: float | None = None
     tag_time_res_s: float = 0.0
     tag_source: str | None = None
+    tag_fault: tuple[TagFault, str] | None = None
+
+
+class _TagBlockError(Exception):
+    def __init__(self, kind: TagFault, reason: str) -> None:
+        self.kind = kind
+        self.reason = reason
+        super().__init__(reason)
 
 
 def _parse_tag_block(tag: bytes) -> tuple[float | None, float, str | None]:
+    """``(c: time, its resolution, s: source)`` of the text between the two backslashes.
+
+    Raises:
+        _TagBlockError: naming the fault (never anything else, whatever the bytes).
+    """
     star = tag.rfind(b"*")
     if star < 0:
-        raise BadFramingError(f"tag block '{_show(tag)}' has no '*' checksum delimiter")
+        raise _TagBlockError(TagFault.BAD_TAG_FRAMING, f"tag block '{_show(tag)}' has no '*' checksum delimiter")
     hh = tag[star + 1 :]
     if len(hh) != 2 or not _HEX.issuperset(hh):
-        raise BadFramingError(f"tag block checksum '{_show(hh)}' is not two hex digits")
+        raise _TagBlockError(TagFault.BAD_TAG_FRAMING, f"tag block checksum '{_show(hh)}' is not two hex digits")
     body = tag[:star]
-    if nmea_checksum(body) != int(hh, 16):
-        raise BadChecksumError(
-            f"tag block checksum *{hh.decode()} does not match its bytes (*{nmea_checksum(body):02X})"
+    computed = nmea_checksum(body)
+    if computed != int(hh, 16):
+        raise _TagBlockError(
+            TagFault.BAD_TAG_CHECKSUM,
+            f"tag block checksum *{hh.decode('ascii')} does not match its bytes (*{computed:02X})",
         )
     time_s: float | None = None
     res_s = 0.0
     source: str | None = None
+    seen: set[bytes] = set()
     for item in body.split(b","):
         key, sep, value = item.partition(b":")
-        if not sep:
-            raise BadFramingError(f"tag block field '{_show(item)}' is not of the form key:value")
+        if not sep or _TAG_KEY.match(key) is None:
+            raise _TagBlockError(
+                TagFault.BAD_TAG_FIELD, f"tag block field '{_show(item)}' is not of the form key:value"
+            )
+        if value.translate(None, _PRINTABLE):
+            raise _TagBlockError(
+                TagFault.BAD_TAG_FIELD,
+                f"tag block field '{key.decode('ascii')}:' holds bytes that are not printable ASCII",
+            )
+        if key in seen:
+            raise _TagBlockError(TagFault.BAD_TAG_FIELD, f"tag block field '{key.decode('ascii')}:' appears twice")
+        seen.add(key)
         if key == b"c":
-            if not value.isdigit():
-                raise BadFramingError(f"tag block c: field '{_show(value)}' is not an integer UNIX time")
+            if not value.isdigit() or len(value) > _MAX_TIME_DIGITS:
+                raise _TagBlockError(
+                    TagFault.BAD_TAG_FIELD, f"tag block c: field '{_show(value)}' is not an integer UNIX time"
+                )
             stamp = int(value)
             if stamp > _EPOCH_MS_THRESHOLD:
                 time_s, res_s = stamp / 1000.0, 0.001
@@ -231,12 +284,13 @@ def parse_sentence(line: bytes | str) -> AisSentence:
     """Frame and verify one NMEA line (with an optional NMEA 4.x tag block) as an AIS sentence.
 
     Returns:
-        the sentence's fields; the payload is checked for valid six-bit characters but not decoded.
+        the sentence's fields; the payload is checked for valid six-bit characters but not decoded. A faulty
+        tag block raises nothing: it is ignored and named in ``tag_fault``.
 
     Raises:
         BadFramingError: missing ``!``/``*``, wrong field count, malformed count/number/seq id/channel/fill
             field, non-ASCII bytes, or characters after the checksum that are not receiver extras.
-        BadChecksumError: the sentence's or the tag block's checksum does not match.
+        BadChecksumError: the sentence's checksum does not match.
         BadPayloadError: an empty payload or one with characters outside the six-bit alphabet.
         NotAisError: a valid sentence that is not VDM/VDO.
     """
@@ -253,11 +307,20 @@ def parse_sentence(line: bytes | str) -> AisSentence:
     tag_time_s: float | None = None
     tag_res_s = 0.0
     tag_source: str | None = None
+    tag_fault: tuple[TagFault, str] | None = None
     if raw[0] == 0x5C:  # '\' opens a tag block
         end = raw.find(b"\\", 1)
         if end < 0:
-            raise BadFramingError("tag block opened with '\\' is never closed")
-        tag_time_s, tag_res_s, tag_source = _parse_tag_block(raw[1:end])
+            # The sentence (if any) still carries its own checksum: use it, without the tag block.
+            end = raw.find(b"!") - 1
+            if end < 0:
+                raise BadFramingError("tag block opened with '\\' is never closed")
+            tag_fault = (TagFault.BAD_TAG_FRAMING, "tag block opened with '\\' is never closed")
+        else:
+            try:
+                tag_time_s, tag_res_s, tag_source = _parse_tag_block(raw[1:end])
+            except _TagBlockError as err:
+                tag_fault = (err.kind, err.reason)
         raw = raw[end + 1 :]
     m = _FAST.match(raw)
     if m is not None:
@@ -282,11 +345,18 @@ def parse_sentence(line: bytes | str) -> AisSentence:
                 tag_time_s,
                 tag_res_s,
                 tag_source,
+                tag_fault,
             )
-    return _parse_slow(raw, tag_time_s, tag_res_s, tag_source)
+    return _parse_slow(raw, tag_time_s, tag_res_s, tag_source, tag_fault)
 
 
-def _parse_slow(raw: bytes, tag_time_s: float | None, tag_res_s: float, tag_source: str | None) -> AisSentence:
+def _parse_slow(
+    raw: bytes,
+    tag_time_s: float | None,
+    tag_res_s: float,
+    tag_source: str | None,
+    tag_fault: tuple[TagFault, str] | None = None,
+) -> AisSentence:
     """The field-by-field checks of :func:`parse_sentence`, raising the error that names the problem."""
     if not raw or raw[0] != 0x21:  # '!' starts an encapsulated sentence
         if raw[:1] == b"$":
@@ -350,6 +420,7 @@ def _parse_slow(raw: bytes, tag_time_s: float | None, tag_res_s: float, tag_sour
         tag_time_s,
         tag_res_s,
         tag_source,
+        tag_fault,
     )
 
 
@@ -360,8 +431,9 @@ class AisMessage(NamedTuple):
         msg_type: the AIS message id (first six bits of the payload).
         own: True for ``VDO`` (our own transponder), False for ``VDM``.
         payload, fill_bits: the six-bit payload of all parts joined, and the fill bits of the last part.
-        t_s: time of the message in seconds: the tag block's ``c:`` time when present (and enabled),
-            else the reception time passed by the caller. ``t_res_s`` is its resolution (1 s for ``c:``).
+        t_s, t_res_s: the message was received in ``[t_s, t_s + t_res_s]`` (seconds, the caller's clock):
+            ``[t_rx_s, t_rx_s]``, or ``[c, t_rx_s]`` when a tag block's ``c:`` time is earlier than the
+            reception time by at most the tolerance (:func:`tag_time_interval`).
         t_rx_s: the reception time passed by the caller for the last part.
         channel, talker, source: as framed; ``source`` is the caller's source name.
         parts: how many sentences made the message.
@@ -398,12 +470,35 @@ class AisMessage(NamedTuple):
         return f"AisMessage(type={self.msg_type}, mmsi={self.mmsi}, own={self.own}, t_s={self.t_s}, parts={self.parts})"
 
 
+def tag_time_interval(tag_time_s: float, t_rx_s: float, tolerance_s: float) -> tuple[float, float] | None:
+    """``(t_s, t_res_s)`` of a message whose tag block says ``c:`` = ``tag_time_s``, received at ``t_rx_s``;
+    None when the two differ by more than ``tolerance_s`` (the tag time is then ignored).
+
+    The reception time the caller passes is on the fleet's time base (the boats' positions are dated on it)
+    and, by the caller's contract, not earlier than the true reception; the receiver's clock is another
+    clock. So ``c:`` only ever moves the *lower* end of the reception interval back (a relay that delayed
+    the sentence): ``[min(c, t_rx), t_rx]``. Dating from it can only widen a fix's interval, never shift it
+    past the truth. Beyond the tolerance the two clocks are not one time base (simulation seconds against
+    UNIX time, an unset receiver clock, a time-zone or milliseconds mix-up, a replayed recording) and
+    ``c:`` says nothing about our clock.
+    """
+    if not -tolerance_s <= tag_time_s - t_rx_s <= tolerance_s:
+        return None
+    lo = min(tag_time_s, t_rx_s)
+    res = t_rx_s - lo
+    while lo + res < t_rx_s:  # the upper end rounds up to the reception time, never below it
+        res = math.nextafter(res, _INF)
+    return lo, res
+
+
 def _message(
     parts: list[AisSentence] | tuple[AisSentence, ...],
     t_rx_s: float,
     source: str,
-    use_tag_time: bool,
-) -> AisMessage:
+    tag_tolerance_s: float | None,
+) -> tuple[AisMessage, str | None]:
+    """The message of ``parts`` and, when a tag time was there but off by more than ``tag_tolerance_s``
+    (None: tag times unused), the reason it was ignored."""
     first = parts[0]
     payload = first.payload if len(parts) == 1 else b"".join(p.payload for p in parts)
     fill = parts[-1].fill_bits
@@ -414,20 +509,37 @@ def _message(
     if msg_type not in SUPPORTED_TYPES:
         raise UnsupportedTypeError(f"message type {msg_type} is not defined by ITU-R M.1371 / pyais")
     t_s, res_s = t_rx_s, 0.0
-    if use_tag_time:
-        for p in parts:
-            if p.tag_time_s is not None:
-                t_s, res_s = p.tag_time_s, p.tag_time_res_s
-                break
-    return AisMessage(
+    off: str | None = None
+    if tag_tolerance_s is not None:
+        tag = next((p.tag_time_s for p in parts if p.tag_time_s is not None), None)
+        if tag is not None:
+            got = tag_time_interval(tag, t_rx_s, tag_tolerance_s)
+            if got is None:
+                off = _tag_off_reason(tag, t_rx_s, tag_tolerance_s)
+            else:
+                t_s, res_s = got
+    msg = AisMessage(
         msg_type, first.own, payload, fill, t_s, res_s, t_rx_s, first.channel, first.talker, source, len(parts)
     )
+    return msg, off
+
+
+def _tag_off_reason(tag_s: float, t_rx_s: float, tolerance_s: float) -> str:
+    off = tag_s - t_rx_s
+    return f"tag block c: time {tag_s:.3f} is {off:+.3g} s from the reception time (tolerance {tolerance_s:g} s)"
 
 
 def assemble(
-    sentences: Iterable[AisSentence], *, t_rx_s: float = 0.0, source: str = "", use_tag_time: bool = True
+    sentences: Iterable[AisSentence],
+    *,
+    t_rx_s: float = 0.0,
+    source: str = "",
+    use_tag_time: bool = True,
+    tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S,
 ) -> AisMessage:
     """Join the sentences of one message (all its parts, in order) into an :class:`AisMessage`.
+
+    A tag block time is used as :func:`tag_time_interval` says (ignored beyond ``tag_time_tolerance_s``).
 
     Raises:
         OrphanFragmentError: the parts are not 1..count of one message (missing, repeated, mixed seq ids).
@@ -447,22 +559,28 @@ def assemble(
         raise OrphanFragmentError(
             f"parts {numbers} of a {first.total}-part message (seq id {first.seq_id}) do not form one message"
         )
-    return _message(parts, finite_float("t_rx_s", t_rx_s), source, use_tag_time)
+    tol = finite_float("tag_time_tolerance_s", tag_time_tolerance_s) if use_tag_time else None
+    return _message(parts, finite_float("t_rx_s", t_rx_s), source, tol)[0]
 
 
 @dataclass
 class DecoderStats:
     """Counters of an :class:`AisStreamDecoder` (monotonic; read them, diff them, never reset in place).
 
-    ``failures`` has one entry per :class:`FailureKind` (``not_ais`` counts ignored sentences). ``by_type``
-    counts complete messages by AIS type. ``recent`` keeps the last failures as ``(kind, reason)``.
+    Every line is either framed (``sentences``) or ``rejected`` with one failure of its kind:
+    ``lines == sentences + rejected``. ``failures`` has one entry per :class:`FailureKind` (``not_ais`` counts
+    ignored sentences; assembly and payload failures of framed sentences count there too). ``tag_faults``
+    has one per :class:`TagFault`: tag blocks ignored, their sentences used. ``by_type`` counts complete
+    messages by AIS type. ``recent`` keeps the last failures and tag faults as ``(kind, reason)``.
     """
 
     lines: int = 0
     sentences: int = 0
+    rejected: int = 0
     messages: int = 0
     own_messages: int = 0
     failures: dict[str, int] = field(default_factory=lambda: {k.value: 0 for k in FailureKind})
+    tag_faults: dict[str, int] = field(default_factory=lambda: {k.value: 0 for k in TagFault})
     by_type: dict[int, int] = field(default_factory=dict)
     recent: deque[tuple[str, str]] = field(default_factory=lambda: deque(maxlen=32))
 
@@ -478,7 +596,9 @@ class DecoderStats:
             "sentences": self.sentences,
             "messages": self.messages,
             "own_messages": self.own_messages,
+            "rejected": self.rejected,
             "failures": dict(self.failures),
+            "tag_faults": dict(self.tag_faults),
             "by_type": dict(sorted(self.by_type.items())),
         }
 
@@ -508,11 +628,20 @@ class AisStreamDecoder:
     Args:
         fragment_timeout_s: seconds after its first part at which an incomplete message expires (> 0).
         max_pending: most incomplete messages kept at once; the oldest expires beyond it (>= 1).
-        use_tag_time: take a message's time from its tag block ``c:`` field when present (the receiver's
-            clock) instead of the reception time passed in.
+        use_tag_time: let a tag block's ``c:`` time (the receiver's clock) widen a message's reception
+            interval back to it (:func:`tag_time_interval`).
+        tag_time_tolerance_s: a ``c:`` farther than this from the reception time is ignored and counted
+            (``tag_time_off``): 10 s by default (docs/ais.md §1 says why).
     """
 
-    def __init__(self, *, fragment_timeout_s: float = 3.0, max_pending: int = 256, use_tag_time: bool = True) -> None:
+    def __init__(
+        self,
+        *,
+        fragment_timeout_s: float = 3.0,
+        max_pending: int = 256,
+        use_tag_time: bool = True,
+        tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S,
+    ) -> None:
         timeout = finite_float("fragment_timeout_s", fragment_timeout_s)
         if timeout <= 0:
             raise InvalidArgumentError("fragment_timeout_s", f"must be > 0, got {timeout!r}")
@@ -521,6 +650,10 @@ class AisStreamDecoder:
         self.fragment_timeout_s = timeout
         self.max_pending = max_pending
         self.use_tag_time = bool(use_tag_time)
+        tol = finite_float("tag_time_tolerance_s", tag_time_tolerance_s)
+        if tol < 0:
+            raise InvalidArgumentError("tag_time_tolerance_s", f"must be >= 0, got {tol!r}")
+        self.tag_time_tolerance_s = tol
         self.stats = DecoderStats()
         self._pending: dict[_Key, _Pending] = {}
         self._next_deadline_s = float("inf")
@@ -537,6 +670,10 @@ class AisStreamDecoder:
 
     _fail = count_failure
 
+    def _tag_fault(self, kind: TagFault, reason: str) -> None:
+        self.stats.tag_faults[kind] += 1
+        self.stats.recent.append((kind.value, reason))
+
     def feed_line(self, line: bytes | str, t_s: float, source: str = "") -> AisMessage | None:
         """Consume one line received at ``t_s`` (seconds); return the message it completes, if any.
 
@@ -552,9 +689,12 @@ class AisStreamDecoder:
         try:
             sentence = parse_sentence(line)
         except AisNmeaError as err:
+            stats.rejected += 1
             self._fail(err.kind, err.reason)
             return None
         stats.sentences += 1
+        if sentence.tag_fault is not None:
+            self._tag_fault(*sentence.tag_fault)
         payload = sentence.payload
         msg_type = _SIXBIT[payload[0]]
         if (
@@ -564,10 +704,14 @@ class AisStreamDecoder:
         ):
             # The common case (one sentence, a known type) without the generic assembly below.
             tag_time = sentence.tag_time_s
+            t_msg, t_res = t_s, 0.0
             if tag_time is not None and self.use_tag_time:
-                t_msg, t_res = tag_time, sentence.tag_time_res_s
-            else:
-                t_msg, t_res = t_s, 0.0
+                tol = self.tag_time_tolerance_s
+                got = tag_time_interval(tag_time, t_s, tol)
+                if got is None:
+                    self._tag_fault(TagFault.TAG_TIME_OFF, _tag_off_reason(tag_time, t_s, tol))
+                else:
+                    t_msg, t_res = got
             msg = AisMessage(
                 msg_type,
                 sentence.own,
@@ -590,10 +734,12 @@ class AisStreamDecoder:
                     return None
                 parts = done
             try:
-                msg = _message(parts, t_s, source, self.use_tag_time)
+                msg, off = _message(parts, t_s, source, self.tag_time_tolerance_s if self.use_tag_time else None)
             except AisNmeaError as err:
                 self._fail(err.kind, err.reason)
                 return None
+            if off is not None:
+                self._tag_fault(TagFault.TAG_TIME_OFF, off)
         stats.messages += 1
         if msg.own:
             stats.own_messages += 1

@@ -9,6 +9,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from common.ais.nmea import (
+    TAG_TIME_TOLERANCE_S,
     AisNmeaError,
     AisSentence,
     AisStreamDecoder,
@@ -18,10 +19,12 @@ from common.ais.nmea import (
     FailureKind,
     NotAisError,
     OrphanFragmentError,
+    TagFault,
     _parse_slow,
     assemble,
     nmea_checksum,
     parse_sentence,
+    tag_time_interval,
 )
 from common.errors import InvalidArgumentError, NmeaError
 
@@ -98,11 +101,9 @@ def test_parse_a_real_sentence() -> None:
         (_sentence("GPRMC,123519,A,4807.038,N", "$"), NotAisError, "'$' sentence"),
         (_sentence("AIALR,123519,1,V,V,AIS alarm"), NotAisError, "not a VDM/VDO"),
         ("", BadFramingError, "empty line"),
-        ("\\c:1700000000*00\\" + TYPE1, BadChecksumError, "tag block checksum"),
-        ("\\c:1700000000*" + TYPE1, BadFramingError, "never closed"),
-        (_tag("c:17000x0000") + TYPE1, BadFramingError, "c: field"),
-        (_tag("c1700000000") + TYPE1, BadFramingError, "key:value"),
-        ("\\c:1700000000\\" + TYPE1, BadFramingError, "no '*'"),
+        ("\\c:1700000000*00\\", BadFramingError, "does not start with '!'"),
+        ("\\c:1700000000*00", BadFramingError, "never closed"),
+        (_tag("c:1700000000") + TYPE1[:-2] + "4B", BadChecksumError, "checksum *4B"),
         ("!AIVDM,1,1,,A,15RTgt0PAso;90TKcjM8h6g208CQ,0*4A\u00e9", BadFramingError, "non-ASCII"),
     ],
 )
@@ -119,6 +120,55 @@ def test_receiver_extras_after_the_checksum_are_tolerated() -> None:
     # From gpsd sample.aivdm: a receiver appended its own fields (signal strength, time) after the checksum.
     line = "!AIVDM,1,1,,B,:6TMCD1GOS60,0*5B,s36310,d-081,T59.01777335"
     assert parse_sentence(line).payload == b":6TMCD1GOS60"
+
+
+def _tag_bytes(fields: bytes) -> bytes:
+    return b"\\" + fields + b"*%02X\\" % _xor(fields)
+
+
+@pytest.mark.parametrize(
+    ("line", "kind", "words"),
+    [
+        # Checksum-valid tag blocks that crashed the decoder (UnicodeDecodeError, OverflowError, ValueError).
+        (_tag_bytes(b"s:\xe9ric") + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not printable ASCII"),
+        (_tag_bytes(b"c:" + b"9" * 400) + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not an integer UNIX time"),
+        (_tag_bytes(b"c:" + b"9" * 5000) + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not an integer UNIX time"),
+        (_tag_bytes(b"s:a\x00b,c:1") + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not printable ASCII"),
+        (_tag_bytes(b"c:1,c:2") + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "appears twice"),
+        (_tag_bytes(b"c:-5") + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not an integer"),
+        (_tag_bytes(b"\xff\xfe:1") + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "key:value"),
+        (_tag("c:17000x0000").encode() + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "c: field"),
+        (_tag("c1700000000").encode() + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "key:value"),
+        (_tag("").encode() + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "key:value"),
+        (b"\\c:1700000000*00\\" + TYPE1.encode(), TagFault.BAD_TAG_CHECKSUM, "tag block checksum *00"),
+        (b"\\s:\xe9*00\\" + TYPE1.encode(), TagFault.BAD_TAG_CHECKSUM, "does not match"),
+        (b"\\c:1700000000*" + TYPE1.encode(), TagFault.BAD_TAG_FRAMING, "never closed"),
+        (b"\\c:1700000000\\" + TYPE1.encode(), TagFault.BAD_TAG_FRAMING, "no '*'"),
+        (b"\\c:1700000000*4\\" + TYPE1.encode(), TagFault.BAD_TAG_FRAMING, "two hex digits"),
+    ],
+)
+def test_a_faulty_tag_block_is_ignored_and_counted_and_its_sentence_used(
+    line: bytes, kind: TagFault, words: str
+) -> None:
+    s = parse_sentence(line)
+    assert s.payload == b"15RTgt0PAso;90TKcjM8h6g208CQ"
+    assert (s.tag_time_s, s.tag_time_res_s, s.tag_source) == (None, 0.0, None)
+    assert s.tag_fault is not None
+    assert s.tag_fault[0] == kind
+    assert words in s.tag_fault[1]
+    dec = AisStreamDecoder()
+    msg = dec.feed_line(line, 1_700_000_000.5)
+    assert msg is not None
+    assert (msg.mmsi, msg.t_s, msg.t_res_s) == (371798000, 1_700_000_000.5, 0.0)  # the reception time
+    assert dec.stats.tag_faults == {k.value: int(k == kind) for k in TagFault}
+    assert dec.stats.failed == 0
+    assert dec.stats.recent[-1] == (kind.value, s.tag_fault[1])
+    # The same on a two-part message (the tag block on its first part).
+    dec = AisStreamDecoder()
+    head = line[: line.index(b"!")]
+    assert dec.feed_line(head + TYPE5[0].encode(), 5.0) is None
+    assert dec.feed_line(TYPE5[1], 5.0) is not None
+    assert dec.stats.tag_faults[kind] == 1
 
 
 def test_tag_block_time_source_and_milliseconds() -> None:
@@ -227,17 +277,65 @@ def test_pending_messages_are_bounded() -> None:
     assert dec.stats.failures[FailureKind.EXPIRED_FRAGMENT] == 2
 
 
-def test_tag_time_is_the_message_time_unless_disabled() -> None:
-    line = _tag("c:1700000123") + TYPE1
-    assert AisStreamDecoder().feed_line(line, 5.0).t_s == 1700000123.0  # type: ignore[union-attr]
-    msg = AisStreamDecoder(use_tag_time=False).feed_line(line, 5.0)
+def _times(dec: AisStreamDecoder, line: str, t_rx: float) -> tuple[float, float]:
+    msg = dec.feed_line(line, t_rx)
     assert msg is not None
-    assert (msg.t_s, msg.t_rx_s, msg.t_res_s) == (5.0, 5.0, 0.0)
+    assert msg.t_rx_s == t_rx
+    return msg.t_s, msg.t_res_s
+
+
+def test_tag_time_widens_the_reception_interval_back_within_the_tolerance() -> None:
+    line = _tag("c:1700000123") + TYPE1
+    dec = AisStreamDecoder()
+    assert dec.tag_time_tolerance_s == TAG_TIME_TOLERANCE_S == 10.0
+    # A relay that delayed the sentence by 4 s: received in [c, t_rx].
+    assert _times(dec, line, 1_700_000_127.0) == (1_700_000_123.0, 4.0)
+    # The receiver's clock 3 s ahead of ours: our reception time stays (never dated after it).
+    assert _times(dec, line, 1_700_000_120.0) == (1_700_000_120.0, 0.0)
+    assert _times(dec, line, 1_700_000_133.0) == (1_700_000_123.0, 10.0)  # the edge of the tolerance
+    assert dec.stats.tag_faults == {k.value: 0 for k in TagFault}
+    # Off by more: simulation seconds against UNIX time, a clock at 1970, a replay. Ignored, counted.
+    for t_rx in (5.0, 1_700_000_133.5, 1_700_000_112.9, 2.0e9):
+        assert _times(dec, line, t_rx) == (t_rx, 0.0)
+    assert dec.stats.tag_faults[TagFault.TAG_TIME_OFF] == 4
+    assert dec.stats.failed == 0
+    kind, reason = dec.stats.recent[-1]
+    assert kind == "tag_time_off"
+    assert "tolerance 10 s" in reason
+    msg = AisStreamDecoder(use_tag_time=False).feed_line(line, 1_700_000_127.0)
+    assert msg is not None
+    assert (msg.t_s, msg.t_rx_s, msg.t_res_s) == (1_700_000_127.0, 1_700_000_127.0, 0.0)
     # On a multi-part message the tag block usually rides on the first part only.
     parts = [_tag("c:1700000200") + TYPE5[0], TYPE5[1]]
-    dec = AisStreamDecoder()
+    dec = AisStreamDecoder(tag_time_tolerance_s=2.0)
+    assert dec.feed_line(parts[0], 1_700_000_201.0) is None
+    assert _times(dec, parts[1], 1_700_000_201.5) == (1_700_000_200.0, 1.5)
     assert dec.feed_line(parts[0], 9.0) is None
-    assert dec.feed_line(parts[1], 9.0).t_s == 1700000200.0  # type: ignore[union-attr]
+    assert _times(dec, parts[1], 9.0) == (9.0, 0.0)
+    assert dec.stats.tag_faults[TagFault.TAG_TIME_OFF] == 1
+    # assemble() applies the same rule.
+    got = assemble([parse_sentence(p) for p in parts], t_rx_s=1_700_000_205.0)
+    assert (got.t_s, got.t_res_s) == (1_700_000_200.0, 5.0)
+    got = assemble([parse_sentence(p) for p in parts], t_rx_s=1_700_000_205.0, tag_time_tolerance_s=1.0)
+    assert (got.t_s, got.t_res_s) == (1_700_000_205.0, 0.0)
+
+
+@given(
+    st.floats(0.0, 4.0e9, allow_subnormal=False),  # our reception time
+    st.floats(-1.0e4, 1.0e4),  # the tag time minus it
+    st.floats(0.0, 100.0),  # the tolerance
+)
+def test_tag_time_interval_never_ends_after_the_reception_time(t_rx: float, off: float, tol: float) -> None:
+    got = tag_time_interval(t_rx + off, t_rx, tol)
+    if got is None:
+        assert abs((t_rx + off) - t_rx) > tol
+        return
+    lo, res = got
+    assert res >= 0.0
+    assert lo + res >= t_rx  # the upper end is always ours, rounded up
+    assert lo + res == pytest.approx(t_rx, abs=1e-6)
+    assert lo <= t_rx
+    assert lo <= t_rx + off or lo == t_rx
 
 
 def test_unsupported_and_too_short_messages() -> None:
