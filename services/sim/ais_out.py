@@ -3,9 +3,13 @@
 What each simulated vessel transmits (ITU-R M.1371-5):
 
 - class B (fleet boats, and traffic whose scenario says ``ais_class = "B"``): message 18 (standard class B
-  position report) and message 24 part A (name) + part B (ship type, call sign, dimensions);
-- class A (background traffic): message 1 (position report, "under way using engine") and message 5 (static
-  and voyage data, 424 bits: always two sentences, tied by a sequential message id 0..9).
+  position report) and message 24 part A (name; 160 bits) + part B (ship type, call sign, dimensions; 168);
+- class A (background traffic): message 1 (position report, "under way using engine", manoeuvre indicator 0
+  "not available") and message 5 (static and voyage data, 424 bits: always two sentences, tied by a sequential
+  message id 0..9; ETA "not available": month 0, day 0, hour 24, minute 60).
+
+Fields pyais's encoder would get wrong by default are set here: its manoeuvre indicator defaults to 3 (not
+used by ITU-R M.1371-5), its ETA to 00:00, and it pads every payload to a multiple of 168 bits (a 24A is 160).
 
 Units: the wire gives speeds in m/s and courses in degrees clockwise from true North; AIS carries speed over
 ground in 1/10 knot and course in 1/10 degree, so this module converts (1 kn = 1852/3600 m/s) and *rounds* to
@@ -47,6 +51,7 @@ SHIP_TYPE_SAILING = 36  # ITU-R M.1371 table 53: "sailing"
 SHIP_TYPE_CARGO = 70
 _SOG_MAX_KN = 102.2  # 102.3 means "not available", 102.2 means "102.2 kn or more"
 _NO_HEADING = 511
+_PART_A_BITS = 160  # message 24 part A: id, repeat, MMSI, part number, name (ITU-R M.1371-5 Table 76)
 _Data = dict[str, str | int | float | bytes | bool]  # what pyais.encode_dict takes
 
 
@@ -54,7 +59,8 @@ _Data = dict[str, str | int | float | bytes | bool]  # what pyais.encode_dict ta
 class VesselIdentity:
     """What a vessel's static AIS messages say about it.
 
-    ``length_m``/``beam_m`` are split evenly around the antenna (bow/stern, port/starboard), whole metres.
+    ``length_m``/``beam_m`` are split evenly around the antenna (bow/stern, port/starboard), whole metres
+    (:func:`ais_dimensions`).
     """
 
     mmsi: int
@@ -124,15 +130,42 @@ def _position(fix: VesselFix) -> tuple[float, float]:
 
 
 def ais_dimensions(identity: VesselIdentity) -> dict[str, int]:
-    """The to_bow/to_stern/to_port/to_starboard fields (whole metres) the static reports carry."""
-    length = max(1, round(identity.length_m))
-    beam = max(1, round(identity.beam_m))
+    """The to_bow/to_stern/to_port/to_starboard fields (whole metres) the static reports carry.
+
+    Each pair sums to the length (beam) rounded *up*, at least 2 m, so that each field is at least 1: a 0
+    would mean "not available" (ITU-R M.1371-5 Fig. 42) and a receiver would then assume a default hull, or
+    none. Rounding up never makes the hull smaller than it is, which is what a safety distance needs. Fields
+    saturate at 511 m (bow, stern) and 63 m (port, starboard), the fields' "that much or more".
+    """
+    length = max(2, math.ceil(finite_float("length_m", identity.length_m)))
+    beam = max(2, math.ceil(finite_float("beam_m", identity.beam_m)))
     return {
         "to_bow": min(511, length - length // 2),
         "to_stern": min(511, length // 2),
         "to_port": min(63, beam // 2),
         "to_starboard": min(63, beam - beam // 2),
     }
+
+
+_ARMOR = "0123456789:;<=>?@ABCDEFGHIJKLMNOPQRSTUVW`abcdefghijklmnopqrstuvw"
+
+
+def _with_bits(line: str, n_bits: int) -> str:
+    """A one-sentence ``line`` with its payload cut to ``n_bits`` (fill bits and checksum redone): pyais pads
+    every payload to 168 bits, some messages are shorter by the standard."""
+    head, payload, fill_hh = line.rsplit(",", 2)
+    value = 0
+    for ch in payload:
+        value = (value << 6) | _ARMOR.index(ch)
+    have = 6 * len(payload) - int(fill_hh[0])
+    bits = value >> (6 * len(payload) - have)  # the message's bits, without fill
+    bits >>= have - n_bits
+    chars = -(-n_bits // 6)
+    fill = 6 * chars - n_bits
+    bits <<= fill
+    armored = "".join(_ARMOR[(bits >> (6 * (chars - 1 - i))) & 0x3F] for i in range(chars))
+    body = f"{head[1:]},{armored},{fill}"
+    return f"{head[0]}{body}*{nmea_checksum(body):02X}"
 
 
 class NmeaEncoder:
@@ -180,7 +213,7 @@ class NmeaEncoder:
         }
         if identity.ais_class == "B":
             return self._encode({"msg_type": 18, "cs": True, "band": True, "msg22": False, **common})
-        return self._encode({"msg_type": 1, "status": 0, "turn": -128, **common})
+        return self._encode({"msg_type": 1, "status": 0, "turn": -128, "maneuver": 0, **common})
 
     def static(self, identity: VesselIdentity) -> list[str]:
         """Message 24 parts A and B (class B; two one-sentence messages) or message 5 (class A; two sentences)."""
@@ -188,7 +221,10 @@ class NmeaEncoder:
         callsign = identity.callsign.upper()[:7]
         dims = ais_dimensions(identity)
         if identity.ais_class == "B":
-            part_a = self._encode({"msg_type": 24, "partno": 0, "mmsi": identity.mmsi, "shipname": name})
+            part_a = [
+                _with_bits(line, _PART_A_BITS)
+                for line in self._encode({"msg_type": 24, "partno": 0, "mmsi": identity.mmsi, "shipname": name})
+            ]
             part_b = self._encode(
                 {
                     "msg_type": 24,
@@ -212,6 +248,11 @@ class NmeaEncoder:
                 "draught": 0.0,
                 "destination": "",
                 "dte": False,
+                # ETA "not available" (ITU-R M.1371-5, message 5): month 0, day 0, hour 24, minute 60.
+                "month": 0,
+                "day": 0,
+                "hour": 24,
+                "minute": 60,
                 **dims,
             }
         )

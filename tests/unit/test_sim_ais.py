@@ -19,11 +19,19 @@ from services.sim.ais_out import (
     NmeaEncoder,
     VesselFix,
     VesselIdentity,
+    ais_dimensions,
     join_lines,
     nmea_checksum,
 )
 
 SENTENCE = re.compile(r"^!AIVDM,(\d),(\d),(\d?),([AB]),([0-?@-W`-w]+),([0-5])\*([0-9A-F]{2})$")
+
+
+def _bits(lines: list[str]) -> int:
+    """Payload bits of a message (six per character of every part, minus the last part's fill bits)."""
+    fields = [line.split(",") for line in lines]
+    return sum(6 * len(f[5]) for f in fields) - int(fields[-1][6][0])
+
 
 BOAT = VesselIdentity(
     mmsi=227900001,
@@ -84,6 +92,8 @@ def test_class_a_position_decodes_back() -> None:
     assert msg["heading"] == 511  # not available
     assert msg["second"] == 59
     assert int(msg["status"]) == 0
+    assert int(msg["maneuver"]) == 0  # "not available" (3 is not used by ITU-R M.1371-5)
+    assert _bits(lines) == 168
 
 
 def test_class_b_static_is_24a_and_24b() -> None:
@@ -93,11 +103,12 @@ def test_class_b_static_is_24a_and_24b() -> None:
     a: dict[str, Any] = decode(lines[0]).asdict()
     b: dict[str, Any] = decode(lines[1]).asdict()
     assert (a["msg_type"], a["partno"], a["shipname"]) == (24, 0, "VAIMOS")
+    assert (_bits(lines[:1]), _bits(lines[1:])) == (160, 168)  # ITU-R M.1371-5 Table 76: A 160, B 168
     assert (b["msg_type"], b["partno"], b["mmsi"]) == (24, 1, 227900001)
     assert int(b["ship_type"]) == SHIP_TYPE_SAILING
     assert b["callsign"] == "FV1234"
-    assert b["to_bow"] + b["to_stern"] == 4  # 3.65 m rounds to 4
-    assert b["to_port"] + b["to_starboard"] == 1
+    assert (b["to_bow"], b["to_stern"]) == (2, 2)  # 3.65 m rounds up to 4
+    assert (b["to_port"], b["to_starboard"]) == (1, 1)  # 1 m: each side at least 1 (0 is "not available")
 
 
 def test_class_a_static_is_two_sentence_type_5_with_sequence_ids() -> None:
@@ -113,6 +124,28 @@ def test_class_a_static_is_two_sentence_type_5_with_sequence_ids() -> None:
     assert msg["callsign"] == "FAB12"
     assert msg["to_bow"] + msg["to_stern"] == 20
     assert msg["to_port"] + msg["to_starboard"] == 6
+    # ETA not available: month 0, day 0, hour 24, minute 60.
+    assert (msg["month"], msg["day"], msg["hour"], msg["minute"]) == (0, 0, 24, 60)
+    assert _bits(first) == 424
+
+
+@given(st.floats(0.01, 600.0), st.floats(0.01, 100.0))
+@example(1.0, 1.0)
+@example(2.0, 0.5)
+@example(600.0, 100.0)
+def test_dimensions_cover_the_hull_and_are_never_not_available(length: float, beam: float) -> None:
+    ident = VesselIdentity(mmsi=227900003, ais_class="B", length_m=length, beam_m=beam)
+    lines = NmeaEncoder().static(ident)
+    _check_framing(lines)
+    b: dict[str, Any] = decode(lines[1]).asdict()
+    assert _bits(lines[1:]) == 168
+    dims = ais_dimensions(ident)
+    assert dims == {k: b[k] for k in ("to_bow", "to_stern", "to_port", "to_starboard")}
+    assert all(v >= 1 for v in dims.values())
+    # Below the fields' saturation (1022 m, 126 m) each pair sums to the size rounded up, at least 2.
+    assert b["to_bow"] + b["to_stern"] == max(2, math.ceil(length)) >= length
+    assert b["to_port"] + b["to_starboard"] == max(2, math.ceil(beam)) >= beam
+    assert abs(b["to_port"] - b["to_starboard"]) <= 1
 
 
 def test_channels_alternate() -> None:
