@@ -15,6 +15,12 @@ Assumptions (each a documented parameter of :class:`BoxParams`): the vessel's tr
 the SOG/COG allowances of its last report (or, unknown or stale, within its class's maximum speed); its GNSS
 position is within the accuracy radius of the reported one; a fix is dated as in :mod:`common.ais.contacts`.
 
+Other stations (docs/ais.md §3): a SAR aircraft (type 9) may fly any direction (aircraft turn fast) at its
+speed allowance, or up to ``max_speed_sar_mps`` (above the 1022 kn top of its SOG field) when unknown or
+stale; an aid to navigation (type 21) does not move (velocity box [0, 0], no allowance): a fixed one at all,
+a floating one within ``aton_swing_m`` of where it reported, unless it says it is off position (adrift: any
+direction up to ``aton_drift_mps``) or is stale (it may have broken loose since).
+
 Functions here never raise on contact data (that was validated when decoded); they raise
 :class:`common.errors.InvalidArgumentError` naming the argument for bad arguments (NaN times, shapes).
 """
@@ -29,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.ais.contacts import Contact, Fix
-from common.ais.decode import MPS_PER_KNOT
+from common.ais.decode import MPS_PER_KNOT, PositionReport
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
 from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
@@ -54,6 +60,9 @@ Array = NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
 _NAV_AT_ANCHOR, _NAV_MOORED = 1, 5
 _MAX_RANGE_M = 5.0e6
+# True metres to map metres anywhere within _MAX_RANGE_M of the origin (the map's length scale there).
+_RANGE_SCALE = SPHERE_SCALE_HI * float(length_scale(_MAX_RANGE_M))
+_LARGE_AIDS = frozenset({3, 31})  # fixed structure off shore; light vessel / LANBY / rig (ITU-R M.1371-5 Table 74)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -81,6 +90,19 @@ class BoxParams:
         extent_a_along_m, extent_a_across_m, extent_b_along_m, extent_b_across_m: distances from the
             position reference point to the hull's ends when the dimensions are unknown.
         min_extent_m: the smallest hull radius used, whatever the dimensions say.
+        max_speed_sar_mps: speed bound of a SAR aircraft (type 9) whose SOG is unknown, "1022 kn or more",
+            or stale: 530 m/s, above the field's 1022 kn (525.8 m/s). An area that sees only helicopters
+            may lower it (80 m/s covers them); every stale aircraft otherwise makes a disc of hundreds of km.
+        aton_drift_mps: speed of a floating aid to navigation adrift (off position) or stale: 6.5 m/s
+            (12.6 kn), above the strongest tidal streams of European coasts (Raz Blanchard, about 12 kn at
+            springs) plus the windage of a buoy; a fixed or virtual aid never moves.
+        aton_swing_m: how far a floating aid on position may be from where it reported: a buoy swings on a
+            chain of about three times the depth, and its off-position alarm's guard zone is set around its
+            charted position, so 100 m (a 50 m guard zone's diameter) from any reported point.
+        extent_aton_m: along and across extent of an aid without dimensions (a large buoy is 3-5 m across);
+            aid types 3 (fixed structure off shore) and 31 (light vessel, LANBY, rig) take class A's instead.
+        extent_sar_m: along and across extent of a SAR aircraft (type 9 has no dimensions; a C-130's
+            wingspan is 40 m).
     """
 
     sog_abs_kn: float = 0.5
@@ -101,6 +123,11 @@ class BoxParams:
     extent_b_along_m: float = 15.0
     extent_b_across_m: float = 4.0
     min_extent_m: float = 2.0
+    max_speed_sar_mps: float = 530.0
+    aton_drift_mps: float = 6.5
+    aton_swing_m: float = 100.0
+    extent_aton_m: float = 10.0
+    extent_sar_m: float = 30.0
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
@@ -181,9 +208,12 @@ def reporting_interval_s(ais_class: str | None, msg_type: int, sog_mps: float | 
 
     Class A: 3 min at anchor or moored below 3 kn, 10 s below 14 kn, 6 s below 23 kn, 2 s above.
     Class B "CS": 3 min below 2 kn, 30 s above. Type 27 (long range): 3 min. Unknown SOG: as moving.
+    SAR aircraft (type 9): 10 s. Aids to navigation (type 21): 3 min.
     """
-    if msg_type == 27:
+    if msg_type in (21, 27):
         return 180.0
+    if msg_type == 9:
+        return 10.0
     kn = None if sog_mps is None else sog_mps / MPS_PER_KNOT
     if ais_class == "B":
         return 180.0 if kn is not None and kn <= 2.0 else 30.0
@@ -200,20 +230,22 @@ def contact_extent_m(contact: Contact, params: BoxParams | None = None) -> float
     The position is that of the GNSS antenna, not of the hull's centre, so the radius is
     ``hypot(max(to_bow, to_stern), max(to_port, to_starboard))`` (a hull point is at most that far from the
     antenna, whatever the heading), with the class's default along/across extent for an unknown pair, and
-    at least ``min_extent_m``.
+    at least ``min_extent_m``. Defaults by kind: SAR aircraft ``extent_sar_m``, aids to navigation
+    ``extent_aton_m`` (class A's for structures and light vessels), class B, else class A.
     """
     p = params if params is not None else BoxParams()
-    small = contact.ais_class == "B"
     bow, stern = contact.to_bow_m, contact.to_stern_m
     port, stbd = contact.to_port_m, contact.to_starboard_m
-    if bow is None and stern is None:
-        along = p.extent_b_along_m if small else p.extent_a_along_m
+    if contact.kind == "sar":
+        default_along = default_across = p.extent_sar_m
+    elif contact.kind == "aton" and contact.aid_type not in _LARGE_AIDS:
+        default_along = default_across = p.extent_aton_m
+    elif contact.ais_class == "B":
+        default_along, default_across = p.extent_b_along_m, p.extent_b_across_m
     else:
-        along = float(max(bow or 0, stern or 0))
-    if port is None and stbd is None:
-        across = p.extent_b_across_m if small else p.extent_a_across_m
-    else:
-        across = float(max(port or 0, stbd or 0))
+        default_along, default_across = p.extent_a_along_m, p.extent_a_across_m
+    along = default_along if bow is None and stern is None else float(max(bow or 0, stern or 0))
+    across = default_across if port is None and stbd is None else float(max(port or 0, stbd or 0))
     return max(p.min_extent_m, math.hypot(along, across))
 
 
@@ -328,32 +360,43 @@ def contact_boxes(
     owners: list[int] = []
     vmax_rows: list[float] = []
     class_rows: list[str | None] = []
+    swing_rows: list[float] = []
     for c in contacts:
         used = False
         for fix in (c.fine, c.coarse):
             if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
                 rows.append(fix)
                 owners.append(len(chosen))
-                vmax_rows.append(p.max_speed_b_mps if c.ais_class == "B" else p.max_speed_a_mps)
+                v_row, swing_row = _row_bounds(c, fix.report.msg_type, p)
+                vmax_rows.append(v_row)
+                swing_rows.append(swing_row)
                 class_rows.append(c.ais_class)
                 used = True
         if used:
             chosen.append(c)
     if rows:
-        # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix).
+        # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is
+        # meant for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more)
+        # gets the extra distance it can cover over the horizon and the age of its fix.
         pos_all = frame.project_deg(
             np.array([f.report.lat_deg for f in rows]), np.array([f.report.lon_deg for f in rows])
         )
-        near = np.hypot(pos_all[:, 0], pos_all[:, 1]) <= p.max_range_m
+        top = np.array([_top_speed(f.report, v, p) for f, v in zip(rows, vmax_rows, strict=True)])
+        span_all = horizon + np.maximum(0.0, now - np.array([f.t_lo_s for f in rows]))
+        limit = np.minimum(
+            p.max_range_m + np.maximum(0.0, top - p.max_speed_a_mps) * _RANGE_SCALE * span_all, _MAX_RANGE_M
+        )
+        near = np.hypot(pos_all[:, 0], pos_all[:, 1]) <= np.maximum(limit, p.max_range_m)
         if not np.all(near):
             keep = [i for i in range(len(rows)) if near[i]]
             kept_owners = sorted({owners[i] for i in keep})
             renum = {o: k for k, o in enumerate(kept_owners)}
             chosen = [chosen[o] for o in kept_owners]
-            rows, vmax_rows, class_rows = (
+            rows, vmax_rows, class_rows, swing_rows = (
                 [rows[i] for i in keep],
                 [vmax_rows[i] for i in keep],
                 [class_rows[i] for i in keep],
+                [swing_rows[i] for i in keep],
             )
             owners = [renum[owners[i]] for i in keep]
     m = len(chosen)
@@ -373,6 +416,10 @@ def contact_boxes(
     t_lo = np.array([f.t_lo_s for f in rows])
     t_hi = np.array([f.t_hi_s for f in rows])
     vmax = np.array(vmax_rows)
+    swing = np.array(swing_rows)
+    kind = np.array([r.msg_type for r in reps])
+    aton = kind == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
+    sar = kind == 9
     interval = np.array(
         [reporting_interval_s(k, r.msg_type, r.sog_mps, r.nav_status) for r, k in zip(reps, class_rows, strict=True)]
     )
@@ -382,11 +429,11 @@ def contact_boxes(
     # 1. speed and course intervals (true m/s; degrees clockwise from North).
     known_sog = ~np.isnan(sog)
     sog0 = np.where(known_sog, sog, 0.0)
-    allow = sog_res + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * sog0
+    allow = np.where(aton, 0.0, sog_res + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * sog0)
     s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sog0 - allow), 0.0)
     s_hi = np.where(known_sog & ~at_least, sog0 + allow, np.maximum(vmax, sog0 + allow))
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
-    directed = known_sog & ~np.isnan(cog) & ~stale & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
+    directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
     half = np.where(directed, cog_res + p.cog_allowance_deg, 180.0)
     theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
     width = np.where(directed, width, 2.0 * _TWO_PI)
@@ -397,7 +444,7 @@ def contact_boxes(
     a_rows = sector_box(s_lo_map, s_hi_map, theta_lo, width)
     pos = frame.project_deg(lat, lon)
     span = np.maximum(now + horizon, t_hi) - np.minimum(now, t_lo)
-    reach = np.hypot(pos[:, 0], pos[:, 1]) + 2.0 * acc_m + s_hi_map * span
+    reach = np.hypot(pos[:, 0], pos[:, 1]) + 2.0 * (acc_m + swing) + s_hi_map * span
     radius = reach * (1.0 + 1e-6) + 1.0
     eps = frame.velocity_distortion(radius)
     # No bound where the region reaches a pole: |D v - v| <= (1 + k) |v| holds anyway (|D v| <= k |v|).
@@ -409,7 +456,7 @@ def contact_boxes(
     k = length_scale(radius)
     res_rad = np.radians(res_deg)
     quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
-    r_pos = k * (SPHERE_SCALE_HI * acc_m + quantum_m) + 1e-6
+    r_pos = k * (SPHERE_SCALE_HI * (acc_m + swing) + quantum_m) + 1e-6
     # 4. dead reckoning over [t_s - t_hi, t_s - t_lo].
     b_rows = np.empty_like(a_rows)
     for axis in (0, 1):
@@ -449,6 +496,24 @@ def contact_boxes(
         extent_m=np.array([contact_extent_m(c, p) for c in chosen]),
         radius_m=np.maximum(radius[first], radius[second]),
     )
+
+
+def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, float]:
+    """``(speed bound when unknown or stale, position swing)`` of one fix of ``contact``, true m/s and m."""
+    if msg_type == 9:
+        return p.max_speed_sar_mps, 0.0
+    if msg_type == 21:
+        if contact.virtual or not contact.floating:
+            return 0.0, 0.0  # a fixed aid, or a virtual one (a position the authority broadcasts): never moves
+        return p.aton_drift_mps, p.aton_swing_m
+    return (p.max_speed_b_mps if contact.ais_class == "B" else p.max_speed_a_mps), 0.0
+
+
+def _top_speed(r: PositionReport, vmax: float, p: BoxParams) -> float:
+    """The largest speed the boxes of fix report ``r`` may use (the upper end of step 1), true m/s."""
+    if r.sog_mps is None or r.msg_type == 21:
+        return vmax
+    return max(vmax, r.sog_mps + r.sog_res_mps + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * r.sog_mps)
 
 
 def _meet(x: Array, y: Array) -> Array:

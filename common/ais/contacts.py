@@ -8,6 +8,9 @@ What a contact keeps (every "not available" value is None, see :mod:`common.ais.
   report two seconds after a fine one must not erase the fine one: the boxes of the two are intersected.
 - its **static data**: name, call sign, ship type, dimensions from the reference point to bow, stern, port
   and starboard (types 5, 19, 24 A/B), class A or B.
+- its **kind**: ``"vessel"``, ``"sar"`` (a SAR aircraft, type 9) or ``"aton"`` (an aid to navigation, type
+  21: its aid type, virtual and off-position flags and dimensions come with every report). Both become
+  contacts with fixes like a vessel: the boxes (:mod:`common.ais.boxes`) treat them by kind.
 
 When was the position measured? Types 1-3, 18 and 19 carry the UTC second of the fix. With
 ``utc_time=True`` (reception times are UTC seconds, or simulation seconds with AIS time stamps encoded from
@@ -29,14 +32,18 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
 from common.ais.decode import (
+    FLOATING_AID_TYPES,
     POSITION_TYPES,
+    AtonReport,
     PositionReport,
     StaticReport,
+    aton_position,
+    aton_report,
     fine_position,
     position_report,
     static_report,
 )
-from common.ais.nmea import AisMessage, AisNmeaError, AisStreamDecoder
+from common.ais.nmea import TAG_TIME_TOLERANCE_S, AisMessage, AisNmeaError, AisStreamDecoder
 from common.errors import InvalidArgumentError
 from common.validate import finite_float
 
@@ -69,7 +76,8 @@ class TableParams:
         latency_s: most a position without a usable time stamp may be older than its reception.
         long_range_latency_s: the same for a type 27 with its latency bit set ("more than 5 s").
         max_contacts: the least recently heard contact is forgotten beyond this many.
-        fragment_timeout_s: of the table's own stream decoder (see :class:`AisStreamDecoder`).
+        fragment_timeout_s, tag_time_tolerance_s: of the table's own stream decoder (see
+            :class:`AisStreamDecoder`).
     """
 
     utc_time: bool = True
@@ -79,9 +87,16 @@ class TableParams:
     long_range_latency_s: float = 60.0
     max_contacts: int = 10_000
     fragment_timeout_s: float = 3.0
+    tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S
 
     def __post_init__(self) -> None:
-        for name in ("second_window_s", "clock_tolerance_s", "latency_s", "long_range_latency_s"):
+        for name in (
+            "second_window_s",
+            "clock_tolerance_s",
+            "latency_s",
+            "long_range_latency_s",
+            "tag_time_tolerance_s",
+        ):
             if finite_float(name, getattr(self, name)) < 0:
                 raise InvalidArgumentError(name, f"must be >= 0, got {getattr(self, name)!r}")
         if self.max_contacts < 1:
@@ -161,7 +176,9 @@ class Contact:
     """What the table knows of one MMSI. Positions in WGS84 degrees, speeds m/s, courses degrees true.
 
     ``to_*_m`` are the distances from the position reference point (the GNSS antenna) to the hull's ends,
-    None when not reported. ``ais_class`` is "A", "B" or None (only type 27 heard so far).
+    None when not reported. ``ais_class`` is "A", "B" or None (only type 27 heard so far, or not a vessel).
+    ``kind`` is "vessel", "sar" (type 9) or "aton" (type 21: then ``aid_type``, ``virtual`` and
+    ``off_position`` are those of its latest report, see :class:`common.ais.decode.AtonReport`).
     """
 
     mmsi: int
@@ -178,6 +195,15 @@ class Contact:
     t_last_s: float = -math.inf
     n_positions: int = 0
     n_static: int = 0
+    kind: str = "vessel"
+    aid_type: int | None = None
+    virtual: bool = False
+    off_position: bool | None = None
+
+    @property
+    def floating(self) -> bool:
+        """True for an aid to navigation that may float (``FLOATING_AID_TYPES``)."""
+        return self.kind == "aton" and self.aid_type is not None and self.aid_type in FLOATING_AID_TYPES
 
     @property
     def latest(self) -> Fix | None:
@@ -218,7 +244,12 @@ class ContactTable(Mapping[int, Contact]):
     def __init__(self, params: TableParams | None = None, *, decoder: AisStreamDecoder | None = None) -> None:
         self.params = params if params is not None else TableParams()
         self.decoder = (
-            decoder if decoder is not None else AisStreamDecoder(fragment_timeout_s=self.params.fragment_timeout_s)
+            decoder
+            if decoder is not None
+            else AisStreamDecoder(
+                fragment_timeout_s=self.params.fragment_timeout_s,
+                tag_time_tolerance_s=self.params.tag_time_tolerance_s,
+            )
         )
         self.stats = TableStats()
         self.own_ship: Contact | None = None
@@ -275,6 +306,8 @@ class ContactTable(Mapping[int, Contact]):
         """Apply one decoded-framing message; True when a contact (or own ship) changed. Counts failures."""
         t = msg.msg_type
         try:
+            if t == 21:
+                return self._apply_aton(msg)
             if t in POSITION_TYPES:
                 changed = self._apply_position(position_report(msg))
                 if t == 19 and msg.n_bits >= 301:
@@ -288,6 +321,24 @@ class ContactTable(Mapping[int, Contact]):
         unused = self.stats.unused
         unused[t] = unused.get(t, 0) + 1
         return False
+
+    def _apply_aton(self, msg: AisMessage) -> bool:
+        r: AtonReport = aton_report(msg)
+        changed = self._apply_position(aton_position(r))
+        c = self._contact(r.mmsi, r.own, r.t_s)
+        c.kind, c.aid_type, c.virtual, c.off_position = "aton", r.aid_type, r.virtual, r.off_position
+        c.ais_class = None
+        if r.name is not None:
+            c.name = r.name
+        # Every type 21 carries its dimensions (0 = not available, per field): the latest report holds.
+        c.to_bow_m, c.to_stern_m, c.to_port_m, c.to_starboard_m = (
+            r.to_bow_m,
+            r.to_stern_m,
+            r.to_port_m,
+            r.to_starboard_m,
+        )
+        c.n_static += 1
+        return changed
 
     def _contact(self, mmsi: int, own: bool, t_s: float) -> Contact:
         if own:
@@ -320,6 +371,10 @@ class ContactTable(Mapping[int, Contact]):
         c = self._contact(r.mmsi, r.own, r.t_s)
         if r.ais_class is not None:
             c.ais_class = r.ais_class
+        if r.msg_type == 9:
+            c.kind = "sar"
+        elif r.msg_type != 21:
+            c.kind = "vessel"
         old = c.coarse if r.msg_type == 27 else c.fine
         if old is not None and old.t_hi_s > t_hi:
             stats.out_of_order += 1  # an older fix (a slow path, a second receiver): keep the newer one

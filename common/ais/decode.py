@@ -21,6 +21,19 @@ The position (0, 0) is also taken as "no position": transponders without a fix s
 standard has a proper N/A value, and no vessel sails at the intersection of the equator and the meridian
 often enough to regret this.
 
+Two more kinds of station send positions (ITU-R M.1371-5):
+
+- **type 9**, SAR aircraft: SOG in whole knots (1023 = N/A, 1022 = "1022 kn or more"), COG in 0.1 degree
+  (3600 = N/A), the UTC second, and an altitude (not used: an aircraft can come down within a horizon);
+- **type 21**, aids to navigation: the position of a buoy, beacon, light or structure, its dimensions around
+  the reference point, the aid type (20..31 are floating aids), and an off-position flag that is valid only
+  for a floating aid with a time stamp 0..59. As a :class:`PositionReport` an aid is stationary (SOG 0) or,
+  off position, of unknown speed (SOG None: it is adrift); :class:`AtonReport` has the rest.
+
+Lengths: a type 27 has exactly 96 bits, or 168 (a whole slot: gpsd's sample.aivdm notes these are more
+common on the air); any other length is a bad payload, never a position (at 94 or 95 bits the latency bit
+would be missing). A type 9 needs 134 bits (up to its time stamp), a type 21 its 272.
+
 Raises: :class:`common.ais.nmea.BadPayloadError` for a payload too short for the fields a report needs,
 or one pyais cannot decode (e.g. a type 24 with part number 2 or 3).
 """
@@ -39,11 +52,15 @@ from common.ais.nmea import AisMessage, BadPayloadError
 __all__ = [
     "COARSE_POSITION_RES_DEG",
     "FINE_POSITION_RES_DEG",
+    "FLOATING_AID_TYPES",
     "MPS_PER_KNOT",
     "POSITION_TYPES",
     "STATIC_TYPES",
+    "AtonReport",
     "PositionReport",
     "StaticReport",
+    "aton_position",
+    "aton_report",
     "decode_fields",
     "decode_report",
     "fine_position",
@@ -61,14 +78,18 @@ FINE_POSITION_RES_DEG = 1.0 / 600_000.0
 COARSE_POSITION_RES_DEG = 1.0 / 600.0 + 0.5e-6
 """Position uncertainty from the encoding of type 27 (1/10 minute), degrees."""
 
-POSITION_TYPES: frozenset[int] = frozenset({1, 2, 3, 18, 19, 27})
-"""Message types that carry a vessel's position (used by the contact table)."""
+POSITION_TYPES: frozenset[int] = frozenset({1, 2, 3, 9, 18, 19, 21, 27})
+"""Message types that carry a position (used by the contact table): vessels, SAR aircraft, aids to navigation."""
+FLOATING_AID_TYPES: frozenset[int] = frozenset({0, 2, 4, *range(20, 32)})
+"""Aid types (type 21) that may float: 20..31 by ITU-R M.1371-5 Table 74, and those that do not say (0 not
+specified, 2 RACON, which may sit on a buoy, 4 reserved)."""
 STATIC_TYPES: frozenset[int] = frozenset({5, 19, 24})
 """Message types that carry a vessel's name, dimensions or ship type."""
 
 # Bits a report needs (ITU-R M.1371-5 field tables): up to the time stamp for position reports, up to the
 # dimensions for static data. A shorter payload would give truncated (wrong) values from pyais.
-_POSITION_BITS = {1: 143, 2: 143, 3: 143, 18: 139, 19: 139, 27: 94}
+_POSITION_BITS = {1: 143, 2: 143, 3: 143, 9: 134, 18: 139, 19: 139, 21: 272}
+_TYPE_27_BITS = (96, 168)
 _STATIC_BITS = {5: 270, 19: 301, 24: 160}
 _PART_B_BITS = 162
 _CLASS = {1: "A", 2: "A", 3: "A", 5: "A", 18: "B", 19: "B", 24: "B"}
@@ -76,6 +97,7 @@ _FINE_SOG_RES_MPS = 0.1 * MPS_PER_KNOT
 _FAST_TYPES = frozenset({1, 2, 3, 18})
 _new_report = tuple.__new__
 _COARSE_SOG_RES_MPS = 1.0 * MPS_PER_KNOT
+_SAR_SOG_RES_MPS = 1.0 * MPS_PER_KNOT
 
 
 class PositionReport(NamedTuple):
@@ -108,6 +130,44 @@ class PositionReport(NamedTuple):
     latency_high: bool
     repeat: int
     ais_class: str | None
+
+
+class AtonReport(NamedTuple):
+    """An aid-to-navigation report (type 21), every N/A field None (ITU-R M.1371-5 message 21).
+
+    ``aid_type`` is the code 0..31 of Table 74; ``off_position`` the off-position flag where it is valid
+    (a floating aid with a time stamp 0..59), else None; ``virtual`` True for a virtual aid (no physical
+    object: a mark broadcast at a position, e.g. over a new wreck). Dimensions in metres around the
+    reference point, as for vessels.
+    """
+
+    mmsi: int
+    own: bool
+    t_s: float
+    t_res_s: float
+    aid_type: int
+    name: str | None
+    lat_deg: float | None
+    lon_deg: float | None
+    accuracy_high: bool
+    to_bow_m: int | None
+    to_stern_m: int | None
+    to_port_m: int | None
+    to_starboard_m: int | None
+    second: int | None
+    off_position: bool | None
+    virtual: bool
+    repeat: int
+
+    @property
+    def floating(self) -> bool:
+        """True when the aid may float (:data:`FLOATING_AID_TYPES`)."""
+        return self.aid_type in FLOATING_AID_TYPES
+
+    @property
+    def adrift(self) -> bool:
+        """True for a floating aid that says it is off its position (valid flag set)."""
+        return self.floating and bool(self.off_position) and not self.virtual
 
 
 class StaticReport(NamedTuple):
@@ -206,7 +266,7 @@ def fine_position(  # noqa: PLR0917 - the raw fields of a class A/B position rep
 
 
 def position_report(msg: AisMessage) -> PositionReport:
-    """Decode a position report (types 1, 2, 3, 18, 19, 27) with N/A values as None.
+    """Decode a position report (types 1, 2, 3, 9, 18, 19, 21, 27) with N/A values as None.
 
     The 168-bit messages 1, 2, 3 and 18 (most of the traffic) have their ten fields read straight from the
     payload's integer (the bit offsets of ITU-R M.1371-5 Annex 8): pyais's generic object construction
@@ -267,13 +327,10 @@ def position_report(msg: AisMessage) -> PositionReport:
 
 def _position_report_pyais(msg: AisMessage, n_bits: int) -> PositionReport:
     t = msg.msg_type
-    need = _POSITION_BITS.get(t)
-    if need is None:
-        raise BadPayloadError(f"type {t} is not a position report")
-    if n_bits < need:
-        raise BadPayloadError(f"type {t} payload has {n_bits} bits, a position report needs {need}")
-    bits = msg.bits
     if t == 27:
+        if n_bits not in _TYPE_27_BITS:
+            raise BadPayloadError(f"type 27 payload has {n_bits} bits, a type 27 has 96 (or 168, a whole slot)")
+        bits = msg.bits
         return _coarse(
             msg,
             bits.get(8, 30),
@@ -286,6 +343,16 @@ def _position_report_pyais(msg: AisMessage, n_bits: int) -> PositionReport:
             bits.get(85, 9),
             bits.get(94, 1),
         )
+    need = _POSITION_BITS.get(t)
+    if need is None:
+        raise BadPayloadError(f"type {t} is not a position report")
+    if n_bits < need:
+        raise BadPayloadError(f"type {t} payload has {n_bits} bits, a position report needs {need}")
+    if t == 9:
+        return _sar(msg)
+    if t == 21:
+        return aton_position(aton_report(msg))
+    bits = msg.bits
     try:
         p: Any = MSG_CLASS[t].from_vector(bits)
     except (AISBaseException, ValueError, KeyError, IndexError, TypeError) as err:
@@ -353,6 +420,113 @@ def _coarse(  # noqa: PLR0917 - the raw fields of a type 27, in payload order
     )
 
 
+def _valid_lat_lon(lat: int, lon: int) -> tuple[float | None, float | None]:
+    # 1/10000 minute; 91 / 181 degrees = N/A; (0, 0) = no fix (module docstring).
+    if not (-54_000_000 <= lat <= 54_000_000 and -108_000_000 <= lon <= 108_000_000) or (lat == 0 and lon == 0):
+        return None, None
+    return lat / 600_000.0, lon / 600_000.0
+
+
+def _sar(msg: AisMessage) -> PositionReport:
+    """A type 9 from its raw fields (ITU-R M.1371-5 Table 55): SOG in knots at bits 50..59, accuracy 60,
+    lon 61..88, lat 89..115 (1/10000 min), COG 116..127 (0.1 degree), time stamp 128..133."""
+    bits = msg.bits
+    speed = bits.get(50, 10)
+    course = bits.get(116, 12)
+    second = bits.get(128, 6)
+    lat_deg, lon_deg = _valid_lat_lon(bits.get_signed(89, 27), bits.get_signed(61, 28))
+    return PositionReport(
+        9,
+        bits.get(8, 30),
+        msg.own,
+        msg.t_s,
+        msg.t_res_s,
+        lat_deg,
+        lon_deg,
+        FINE_POSITION_RES_DEG,
+        bool(bits.get(60, 1)),
+        None if speed >= 1022 else speed * MPS_PER_KNOT,
+        _SAR_SOG_RES_MPS,
+        speed == 1022,
+        None if course >= 3600 else course / 10.0,
+        0.1,
+        None,
+        None if second >= 60 else second,
+        None,
+        False,
+        bits.get(6, 2),
+        None,
+    )
+
+
+def aton_report(msg: AisMessage) -> AtonReport:
+    """Decode an aid-to-navigation report (type 21) with N/A values as None (ITU-R M.1371-5 Table 73).
+
+    Offsets: aid type 38..42, name 43..162 (+ an extension from bit 272, whole characters), accuracy 163,
+    lon 164..191, lat 192..218, dimensions 219..248, time stamp 253..258, off-position 259, virtual 269.
+
+    Raises:
+        BadPayloadError: not a type 21, or shorter than its 272 bits.
+    """
+    if msg.msg_type != 21:
+        raise BadPayloadError(f"type {msg.msg_type} is not an aid-to-navigation report")
+    bits = msg.bits
+    n_bits = len(bits)
+    if n_bits < _POSITION_BITS[21]:
+        raise BadPayloadError(f"type 21 payload has {n_bits} bits, an aid-to-navigation report needs 272")
+    name = bits.get_str(43, 120)
+    extra = (n_bits - 272) // 6 * 6
+    if extra:
+        name += bits.get_str(272, extra)
+    second = bits.get(253, 6)
+    aid_type = bits.get(38, 5)
+    flag = bool(bits.get(259, 1))
+    lat_deg, lon_deg = _valid_lat_lon(bits.get_signed(192, 27), bits.get_signed(164, 28))
+    return AtonReport(
+        bits.get(8, 30),
+        msg.own,
+        msg.t_s,
+        msg.t_res_s,
+        aid_type,
+        name or None,
+        lat_deg,
+        lon_deg,
+        bool(bits.get(163, 1)),
+        *_dims(bits, 219),
+        None if second >= 60 else second,
+        flag if aid_type in FLOATING_AID_TYPES and second < 60 else None,
+        bool(bits.get(269, 1)),
+        bits.get(6, 2),
+    )
+
+
+def aton_position(r: AtonReport) -> PositionReport:
+    """The :class:`PositionReport` of an aid: SOG 0 (stationary, exactly: no allowance is added for it by
+    :mod:`common.ais.boxes`), or None when it is adrift; no course, no heading."""
+    return PositionReport(
+        21,
+        r.mmsi,
+        r.own,
+        r.t_s,
+        r.t_res_s,
+        r.lat_deg,
+        r.lon_deg,
+        FINE_POSITION_RES_DEG,
+        r.accuracy_high,
+        None if r.adrift else 0.0,
+        0.0,
+        False,
+        None,
+        0.0,
+        None,
+        r.second,
+        None,
+        False,
+        r.repeat,
+        None,
+    )
+
+
 def _name(bits: Any, start: int, width: int) -> str | None:
     # pyais's six-bit text: '@' (0) pads the end; strip it and blanks.
     text: str = bits.get_str(start, width)
@@ -415,7 +589,8 @@ def static_report(msg: AisMessage) -> StaticReport:
 
 
 def decode_report(msg: AisMessage) -> PositionReport | StaticReport | None:
-    """The report the contact table uses from ``msg``: position (1, 2, 3, 18, 19, 27), static (5, 24), or None.
+    """The report the contact table uses from ``msg``: position (1, 2, 3, 9, 18, 19, 21, 27), static (5, 24),
+    or None. For a type 21 that is its position (:func:`aton_report` has the rest).
 
     Type 19 carries both; this returns its position (call :func:`static_report` for the rest).
 

@@ -82,13 +82,14 @@ class AisQueue:
 
 
 # Bit offset of the 6-bit "time stamp" (UTC second) field: ITU-R M.1371-5, messages 1-3 (after type 6, repeat 2,
-# MMSI 30, status 4, turn 8, SOG 10, accuracy 1, lon 28, lat 27, COG 12, heading 9) and 18/19 (reserved 8 for
-# status + turn).
-_SECOND_BIT = {"1": 137, "2": 137, "3": 137, "B": 133, "C": 133}
+# MMSI 30, status 4, turn 8, SOG 10, accuracy 1, lon 28, lat 27, COG 12, heading 9), 18/19 (reserved 8 for
+# status + turn), 9 (SAR aircraft: altitude 12, SOG 10, accuracy 1, lon 28, lat 27, COG 12) and 21 (aid to
+# navigation: aid type 5, name 120, accuracy 1, lon 28, lat 27, dimensions 30, EPFD 4).
+_SECOND_BIT = {"1": 137, "2": 137, "3": 137, "9": 128, "B": 133, "C": 133, "E": 253}
 
 
 def fix_second(line: bytes) -> int | None:
-    """The UTC second (0-59) of a one-sentence position report (types 1, 2, 3, 18, 19), else None.
+    """The UTC second (0-59) of a one-sentence position report (types 1, 2, 3, 9, 18, 19, 21), else None.
 
     A cheap peek at the armoured payload (no checksum test, no decoding): the contact table does the real
     work; this only tells the service when the position was measured, modulo a minute. 60-63 ("not

@@ -61,9 +61,14 @@ def test_real_traffic_fills_the_table() -> None:
     for i, line in enumerate(lines):
         table.ingest_line(line, 1_536_000_000.0 + i * 0.5)
     with_fix = [c for c in table.values() if c.latest is not None]
-    assert len(with_fix) == 795
-    assert len(table) == 966  # also vessels and stations heard only through static or other messages
-    assert table.stats.unused == {4: 30, 6: 68, 7: 2, 8: 73, 17: 5, 20: 12, 21: 133, 23: 2}
+    assert len(with_fix) == 873  # 795 vessels and 78 aids to navigation
+    assert len(table) == 1044  # also vessels and stations heard only through static or other messages
+    assert table.stats.unused == {4: 30, 6: 68, 7: 2, 8: 73, 17: 5, 20: 12, 23: 2}
+    aids = [c for c in with_fix if c.kind == "aton"]
+    assert len(aids) == 78
+    assert sum(c.floating for c in aids) == 13
+    assert sum(c.virtual for c in aids) == 20
+    assert all(c.ais_class is None and c.aid_type is not None for c in aids)
     assert table.own_ship is not None
     assert table.own_ship.mmsi not in table  # our own transponder is never a contact
     named = [c for c in table.values() if c.name]
@@ -234,3 +239,100 @@ def test_decoder_is_shared_when_given() -> None:
     dec = AisStreamDecoder(fragment_timeout_s=1.0)
     table = ContactTable(decoder=dec)
     assert table.decoder is dec
+
+
+def test_sar_aircraft_and_aids_to_navigation_become_contacts() -> None:
+    table = ContactTable()
+    sar = _enc(msg_type=9, mmsi=111232511, alt=303, speed=42, lat=58.144, lon=-6.27884, course=154.5, second=15)
+    assert table.ingest_line(sar[0], 1035.5)
+    c = table[111232511]
+    assert (c.kind, c.ais_class, c.fine is not None) == ("sar", None, True)
+    assert c.fine is not None
+    assert c.fine.sog_mps == pytest.approx(42 * MPS_PER_KNOT)
+    assert (c.fine.t_lo_s, c.fine.t_hi_s) == (1034.0, 1035.5)  # dated by its time stamp (second 15)
+    aid = _enc(
+        msg_type=21,
+        mmsi=992271001,
+        aid_type=25,
+        name="BUOY",
+        lat=48.3,
+        lon=-4.6,
+        to_bow=2,
+        to_stern=3,
+        to_port=1,
+        to_starboard=4,
+        second=12,
+        off_position=True,
+    )
+    assert table.ingest_line(aid[0], 1032.2)
+    a = table[992271001]
+    assert (a.kind, a.aid_type, a.floating, a.virtual, a.off_position, a.name) == (
+        "aton",
+        25,
+        True,
+        False,
+        True,
+        "BUOY",
+    )
+    assert (a.to_bow_m, a.to_stern_m, a.to_port_m, a.to_starboard_m) == (2, 3, 1, 4)
+    assert a.fine is not None
+    assert a.fine.sog_mps is None  # adrift
+    # The next report says on position again, with dimensions not available: the latest report holds.
+    back = _enc(msg_type=21, mmsi=992271001, aid_type=25, lat=48.3, lon=-4.6, second=14, off_position=False)
+    assert table.ingest_line(back[0], 1034.2)
+    a = table[992271001]
+    assert (a.off_position, a.to_bow_m, a.name) == (False, None, "BUOY")
+    assert a.fine is not None
+    assert a.fine.sog_mps == 0.0
+    assert table.stats.unused == {}
+    assert table.stats.positions == 3
+
+
+def test_a_type_27_of_the_wrong_length_is_counted_not_a_contact() -> None:
+    table = ContactTable()
+    good = _enc(msg_type=27, mmsi=5, lat=48.5, lon=-4.25, speed=12, course=270, gnss=False)[0]
+    assert table.ingest_line(good, 1000.0)
+    # 102 bits: the same message with six more bits (one character) after it.
+    head, payload, tail = good.rsplit(",", 2)
+    body = f"{head[1:]},{payload}0,{tail[0]}"
+    checksum = 0
+    for ch in body:
+        checksum ^= ord(ch)
+    long = f"!{body}*{checksum:02X}"
+    table2 = ContactTable()
+    assert not table2.ingest_line(long, 1000.0)
+    assert len(table2) == 0
+    assert table2.decoder.stats.failures[FailureKind.BAD_PAYLOAD] == 1
+    assert "type 27 payload has 102 bits" in table2.decoder.stats.recent[-1][1]
+
+
+def _tagged(fields: bytes, line: bytes) -> bytes:
+    checksum = 0
+    for byte in fields:
+        checksum ^= byte
+    return b"\\" + fields + b"*%02X\\" % checksum + line
+
+
+@pytest.mark.parametrize("fields", [b"s:r\xe9cepteur", b"c:" + b"7" * 400, b"c:" + b"7" * 5000, b"c:12,c:13"])
+def test_a_datagram_with_a_hostile_tag_block_updates_the_contact(fields: bytes) -> None:
+    table = ContactTable()
+    line = _tagged(fields, b"!AIVDM,1,1,,A,15RTgt0PAso;90TKcjM8h6g208CQ,0*4A")
+    assert table.ingest(line + b"\r\n", 1_700_000_000.0) == 1
+    assert 371798000 in table
+    stats = table.decoder.stats
+    assert sum(stats.tag_faults.values()) == 1
+    assert stats.failed == 0
+
+
+def test_a_tag_time_far_from_our_clock_does_not_age_the_contact() -> None:
+    table = ContactTable()
+    line = _tagged(b"c:1700000000", b"!AIVDM,1,1,,A,15RTgt0PAso;90TKcjM8h6g208CQ,0*4A")
+    # Simulation seconds as the reception time: the receiver's UNIX time is ignored, so the contact ages and
+    # is pruned on our clock (with c: taken as the time, its age would be -1.7e9 s and it would never go).
+    assert table.ingest(line, 500.0) == 1
+    c = table[371798000]
+    assert c.fine is not None
+    assert c.fine.t_hi_s <= 500.0
+    assert c.age_s(600.0) == pytest.approx(100.0, abs=35.0)
+    assert table.decoder.stats.tag_faults["tag_time_off"] == 1
+    assert table.prune(2000.0, 600.0) == [371798000]

@@ -15,8 +15,10 @@ from hypothesis import strategies as st
 from pyais.messages import MSG_CLASS
 
 from common.ais.decode import (
+    FLOATING_AID_TYPES,
     MPS_PER_KNOT,
     _position_report_pyais,
+    aton_report,
     decode_fields,
     decode_report,
     position_report,
@@ -330,3 +332,167 @@ def test_fast_path_equals_pyais_on_encoded_reports(
     except AisNmeaError:
         return
     assert position_report(msg) == expected
+
+
+# --- type 27 lengths, SAR aircraft (9), aids to navigation (21) -----------------------------------------
+
+_ARMOR = "0123456789:;<=>?@ABCDEFGHIJKLMNOPQRSTUVW`abcdefghijklmnopqrstuvw"
+
+
+def _resized(msg: AisMessage, n_bits: int) -> AisMessage:
+    """``msg`` with its payload cut (or padded with zero bits) to ``n_bits``."""
+    have = msg.n_bits
+    value = 0
+    for ch in msg.payload.decode():
+        value = (value << 6) | _ARMOR.index(ch)
+    value >>= msg.fill_bits
+    value = value >> (have - n_bits) if n_bits <= have else value << (n_bits - have)
+    chars = -(-n_bits // 6)
+    fill = 6 * chars - n_bits
+    value <<= fill
+    payload = "".join(_ARMOR[(value >> (6 * (chars - 1 - i))) & 0x3F] for i in range(chars)).encode()
+    return msg._replace(payload=payload, fill_bits=fill)
+
+
+@pytest.mark.parametrize("n_bits", [38, 60, 93, 94, 95, 97, 100, 120, 150, 167, 169, 200])
+def test_type_27_of_any_other_length_than_96_or_168_is_a_bad_payload(n_bits: int) -> None:
+    msg = _resized(_encode(msg_type=27, mmsi=5, lat=48.5, lon=-4.25, speed=12, course=270, gnss=False), n_bits)
+    assert msg.n_bits == n_bits
+    with pytest.raises(BadPayloadError, match=f"type 27 payload has {n_bits} bits, a type 27 has 96"):
+        position_report(msg)
+
+
+def test_type_27_of_96_and_168_bits_decode_the_same() -> None:
+    msg = _encode(msg_type=27, mmsi=5, lat=48.5, lon=-4.25, speed=12, course=270, gnss=False)
+    assert msg.n_bits == 96
+    r96 = position_report(msg)
+    r168 = position_report(_resized(msg, 168))  # a whole slot (gpsd's sample.aivdm has one)
+    assert r96 == r168
+    assert not r96.latency_high  # bit 94 read, not defaulted
+    # At 95 bits the latency bit would be there but the message is still not a type 27.
+    with pytest.raises(BadPayloadError):
+        position_report(_resized(msg, 95))
+
+
+def test_sar_aircraft_report_and_its_sentinels() -> None:
+    r = position_report(
+        _encode(msg_type=9, mmsi=111232511, alt=303, speed=42, lat=58.144, lon=-6.27884, course=154.5, second=15)
+    )
+    assert (r.msg_type, r.mmsi, r.second, r.ais_class, r.heading_deg) == (9, 111232511, 15, None, None)
+    assert r.sog_mps == pytest.approx(42 * MPS_PER_KNOT)
+    assert r.sog_res_mps == pytest.approx(MPS_PER_KNOT)  # whole knots
+    assert r.lat_deg == pytest.approx(58.144, abs=1e-6)
+    assert r.cog_deg == 154.5
+    fast = position_report(_encode(msg_type=9, mmsi=111000001, speed=1022, lat=1, lon=2, course=360, second=60))
+    assert fast.sog_at_least
+    assert (fast.sog_mps, fast.cog_deg, fast.second) == (None, None, None)  # 1022 = "1022 kn or more"
+    na = position_report(_encode(msg_type=9, mmsi=111000001, speed=1023, lat=91, lon=181))
+    assert (na.sog_mps, na.sog_at_least, na.lat_deg, na.lon_deg) == (None, False, None, None)
+    assert decode_report(_resized(_encode(msg_type=9, mmsi=1, lat=1, lon=2), 168)) is not None
+    with pytest.raises(BadPayloadError, match="needs 134"):
+        position_report(_resized(_encode(msg_type=9, mmsi=1, lat=1, lon=2), 133))
+
+
+def _aton(**kw: Any) -> AisMessage:
+    fields: dict[str, Any] = {
+        "msg_type": 21,
+        "mmsi": 992271001,
+        "aid_type": 25,
+        "name": "BUOY",
+        "lat": 48.3,
+        "lon": -4.6,
+        "accuracy": True,
+        "to_bow": 2,
+        "to_stern": 3,
+        "to_port": 1,
+        "to_starboard": 4,
+        "second": 12,
+        "off_position": False,
+        "virtual_aid": False,
+    }
+    fields.update(kw)
+    return _encode(**fields)
+
+
+def test_aid_to_navigation_report_flags_and_position() -> None:
+    a = aton_report(_aton())
+    assert (a.mmsi, a.aid_type, a.name, a.second, a.virtual) == (992271001, 25, "BUOY", 12, False)
+    assert (a.to_bow_m, a.to_stern_m, a.to_port_m, a.to_starboard_m) == (2, 3, 1, 4)
+    assert (a.floating, a.off_position, a.adrift) == (True, False, False)
+    r = position_report(_aton())
+    assert (r.msg_type, r.sog_mps, r.sog_res_mps, r.cog_deg, r.second) == (21, 0.0, 0.0, None, 12)
+    assert r.lat_deg == pytest.approx(48.3, abs=1e-6)
+    # Off position: adrift, speed unknown.
+    adrift = _aton(off_position=True)
+    assert aton_report(adrift).adrift
+    assert position_report(adrift).sog_mps is None
+    # The flag is valid only for a floating aid with a time stamp 0..59.
+    assert aton_report(_aton(off_position=True, second=61)).off_position is None
+    assert position_report(_aton(off_position=True, second=61)).sog_mps == 0.0
+    fixed = aton_report(_aton(aid_type=13, off_position=True))
+    assert (fixed.floating, fixed.off_position, fixed.adrift) == (False, None, False)
+    assert not aton_report(_aton(off_position=True, virtual_aid=True)).adrift  # a virtual aid cannot drift
+    assert aton_report(_aton(aid_type=0)).floating  # unspecified: may float
+    with pytest.raises(BadPayloadError, match="needs 272"):
+        aton_report(_resized(_aton(), 271))
+    with pytest.raises(BadPayloadError, match="not an aid-to-navigation"):
+        aton_report(_encode(msg_type=1, mmsi=1, lat=1, lon=2))
+
+
+def test_sar_and_aton_reads_equal_pyais_fields_on_the_whole_corpus() -> None:
+    n: collections.Counter[int] = collections.Counter()
+    for m in _corpus():
+        if m.msg_type not in {9, 21}:
+            continue
+        p: Any = MSG_CLASS[m.msg_type].from_vector(m.bits)
+        r = position_report(m)
+        assert r.mmsi == p.mmsi
+        assert r.lat_deg is None or r.lat_deg == pytest.approx(p.lat, abs=1e-6)
+        assert r.lon_deg is None or r.lon_deg == pytest.approx(p.lon, abs=1e-6)
+        assert r.second == (p.second if p.second < 60 else None)
+        assert r.accuracy_high == p.accuracy
+        if m.msg_type == 9:
+            assert (r.sog_mps is None) == (p.speed >= 1022)
+            assert r.sog_mps is None or r.sog_mps == pytest.approx(p.speed * MPS_PER_KNOT)
+            assert r.cog_deg is None or r.cog_deg == pytest.approx(p.course)
+        else:
+            a = aton_report(m)
+            assert a.aid_type == int(p.aid_type)
+            assert a.virtual == p.virtual_aid
+            assert a.name is None or p.full_name.startswith(a.name)
+            for k in ("to_bow", "to_stern", "to_port", "to_starboard"):
+                assert getattr(a, k + "_m") == (getattr(p, k) or None)
+            assert (a.off_position is not None) == (a.floating and p.second < 60)
+            assert a.off_position is None or a.off_position == p.off_position
+        n[m.msg_type] += 1
+    assert n[9] >= 2
+    assert n[21] >= 130
+
+
+@given(
+    st.integers(1, 999_999_999),
+    st.floats(-90, 90),
+    st.floats(-180, 180),
+    st.integers(0, 1023),
+    st.integers(0, 3600),
+    st.integers(0, 63),
+    st.integers(0, 31),
+    st.booleans(),
+    st.booleans(),
+)
+def test_sar_and_aton_reads_equal_pyais_on_encoded_reports(
+    mmsi: int, lat: float, lon: float, speed: int, course: int, second: int, aid: int, off: bool, virtual: bool
+) -> None:
+    sar = _encode(msg_type=9, mmsi=mmsi, lat=lat, lon=lon, speed=speed, course=course / 10, second=second, alt=50)
+    p: Any = MSG_CLASS[9].from_vector(sar.bits)
+    r = position_report(sar)
+    assert r.sog_mps == (None if p.speed >= 1022 else pytest.approx(p.speed * MPS_PER_KNOT))
+    assert r.cog_deg == (None if p.course >= 360 else pytest.approx(p.course))
+    assert r.second == (None if p.second >= 60 else p.second)
+    assert r.lat_deg is None or r.lat_deg == pytest.approx(p.lat, abs=1e-6)
+    msg = _aton(mmsi=mmsi, lat=lat, lon=lon, second=second, aid_type=aid, off_position=off, virtual_aid=virtual)
+    q: Any = MSG_CLASS[21].from_vector(msg.bits)
+    a = aton_report(msg)
+    assert (a.mmsi, a.aid_type, a.virtual) == (q.mmsi, int(q.aid_type), q.virtual_aid)
+    assert a.lon_deg is None or a.lon_deg == pytest.approx(q.lon, abs=1e-6)
+    assert a.adrift == (aid in FLOATING_AID_TYPES and second < 60 and off and not virtual)
