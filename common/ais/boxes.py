@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.ais.contacts import Contact, Fix
-from common.ais.decode import MPS_PER_KNOT, PositionReport
+from common.ais.decode import MPS_PER_KNOT
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
 from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
@@ -381,7 +381,7 @@ def contact_boxes(
         pos_all = frame.project_deg(
             np.array([f.report.lat_deg for f in rows]), np.array([f.report.lon_deg for f in rows])
         )
-        top = np.array([_top_speed(f.report, v, p) for f, v in zip(rows, vmax_rows, strict=True)])
+        top = np.array([_top_speed(f, v, k, now, p) for f, v, k in zip(rows, vmax_rows, class_rows, strict=True)])
         span_all = horizon + np.maximum(0.0, now - np.array([f.t_lo_s for f in rows]))
         limit = np.minimum(
             p.max_range_m + np.maximum(0.0, top - p.max_speed_a_mps) * _RANGE_SCALE * span_all, _MAX_RANGE_M
@@ -509,11 +509,17 @@ def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, f
     return (p.max_speed_b_mps if contact.ais_class == "B" else p.max_speed_a_mps), 0.0
 
 
-def _top_speed(r: PositionReport, vmax: float, p: BoxParams) -> float:
-    """The largest speed the boxes of fix report ``r`` may use (the upper end of step 1), true m/s."""
-    if r.sog_mps is None or r.msg_type == 21:
+def _top_speed(fix: Fix, vmax: float, ais_class: str | None, now: float, p: BoxParams) -> float:
+    """The upper speed of step 1 for ``fix`` at ``now`` (true m/s): ``vmax`` when its SOG is unknown or it is
+    stale, else its SOG plus the allowance (0 for an aid on position)."""
+    r = fix.report
+    interval = reporting_interval_s(ais_class, r.msg_type, r.sog_mps, r.nav_status)
+    stale = now - fix.t_hi_s > min(p.stale_after_s, max(p.stale_min_s, p.stale_factor * interval))
+    if r.sog_mps is None or stale:
         return vmax
-    return max(vmax, r.sog_mps + r.sog_res_mps + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * r.sog_mps)
+    if r.msg_type == 21:
+        return 0.0
+    return r.sog_mps + r.sog_res_mps + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * r.sog_mps
 
 
 def _meet(x: Array, y: Array) -> Array:

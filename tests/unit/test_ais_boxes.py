@@ -576,3 +576,126 @@ def test_far_contacts_are_left_out_and_polar_frames_do_not_fail() -> None:
     assert polar.mmsi.tolist() == [14]
     assert np.all(np.isfinite(polar.a))
     assert np.all(polar.a[0, :, 1] - polar.a[0, :, 0] >= 2 * 10 * MPS_PER_KNOT)
+
+
+# --- aids to navigation and SAR aircraft ---------------------------------------------------------------
+
+
+def _aid_at(t_fix: float, **kw: Any) -> ContactTable:
+    fields: dict[str, Any] = {
+        "msg_type": 21,
+        "mmsi": 992271001,
+        "aid_type": 25,  # starboard-hand mark: a floating aid
+        "lat": 48.0,
+        "lon": -4.0,
+        "accuracy": True,
+        "second": int(t_fix) % 60,
+        "off_position": False,
+        "virtual_aid": False,
+    }
+    fields.update(kw)
+    (line,) = pyais.encode_dict(fields, talker_id="AI", sentence_type="VDM")
+    return _table_with([line], t_fix)
+
+
+def _half_widths(boxes: ContactBoxes) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return (boxes.a[0, :, 1] - boxes.a[0, :, 0]) / 2, (boxes.b[0, :, 1] - boxes.b[0, :, 0]) / 2
+
+
+@pytest.mark.parametrize(("aid_type", "virtual"), [(13, False), (3, False), (25, True)])
+def test_a_fixed_or_virtual_aid_never_moves(aid_type: int, virtual: bool) -> None:
+    frame = LocalFrame.from_deg(48.0, -4.0)
+    table = _aid_at(T0, aid_type=aid_type, virtual_aid=virtual, off_position=True)
+    for t in (T0, T0 + 100.0, T0 + 500.0):  # fresh, then stale: a beacon on a rock stays where it is
+        boxes = table.boxes(t_s=t, frame=frame, horizon_s=600.0)
+        a_half, b_half = _half_widths(boxes)
+        assert np.all(a_half <= 1e-11)
+        # The GNSS accuracy (10 m) and the position quantum, no motion at all.
+        assert np.all(b_half == pytest.approx(10.0 * SPHERE_SCALE_HI, abs=0.3))  # + the quantum (0.22 m)
+    assert boxes.stale[0]
+    assert reporting_interval_s(None, 21, 0.0, None) == 180.0
+
+
+def test_a_floating_aid_swings_drifts_when_off_position_and_when_stale() -> None:
+    frame = LocalFrame.from_deg(48.0, -4.0)
+    p = BoxParams()
+    on = _aid_at(T0).boxes(t_s=T0 + 10.0, frame=frame, horizon_s=600.0)
+    a_half, b_half = _half_widths(on)
+    assert np.all(a_half <= 1e-11)  # stationary: no speed allowance at all
+    assert np.all(b_half == pytest.approx((10.0 + p.aton_swing_m) * SPHERE_SCALE_HI, abs=0.3))  # + the quantum (0.22 m)
+    # Off position (a valid flag: floating, time stamp 0..59): adrift, any direction up to the drift speed.
+    adrift = _aid_at(T0, off_position=True).boxes(t_s=T0, frame=frame, horizon_s=600.0)
+    a_half, _ = _half_widths(adrift)
+    assert np.all(a_half >= p.aton_drift_mps * SPHERE_SCALE_HI)
+    assert np.all(a_half <= p.aton_drift_mps * SPHERE_SCALE_HI * 1.001)
+    # Stale (no report for 6 minutes): it may have broken loose since.
+    stale = _aid_at(T0).boxes(t_s=T0 + 361.0, frame=frame, horizon_s=600.0)
+    assert stale.stale[0]
+    a_half, b_half = _half_widths(stale)
+    assert np.all(a_half >= p.aton_drift_mps * SPHERE_SCALE_HI)
+    assert np.all(b_half >= p.aton_drift_mps * 361.0)
+
+
+@given(st.floats(0.0, 360.0), st.floats(0.0, 110.0), st.floats(0.0, 600.0))
+def test_a_floating_aid_within_its_swing_stays_in_its_boxes(azimuth: float, dist_m: float, t: float) -> None:
+    frame = LocalFrame.from_deg(48.3, -4.6)
+    table = _aid_at(T0, lat=48.0, lon=-4.0)
+    boxes = table.boxes(t_s=T0, frame=frame, horizon_s=600.0)
+    # Anywhere within swing (100 m) + accuracy (10 m) of the reported point, on WGS84, at any time.
+    g = WGS84.Direct(48.0, -4.0, azimuth, dist_m)
+    q = frame.project_deg(g["lat2"], g["lon2"])
+    assert _inside(q, _reach(boxes.a[0], boxes.b[0], t))
+
+
+def test_sar_aircraft_any_direction_at_its_speed_or_up_to_1022_kn() -> None:
+    frame = LocalFrame.from_deg(48.0, -4.0)
+    second = int(T0) % 60
+    fields = {"msg_type": 9, "mmsi": 111227001, "lat": 48.0, "lon": -4.0, "course": 90.0, "second": second}
+    (line,) = pyais.encode_dict({**fields, "speed": 120}, talker_id="AI", sentence_type="VDM")
+    boxes = _table_with([line], T0).boxes(t_s=T0, frame=frame, horizon_s=600.0)
+    s_hi = (120 + 1 + 0.5 + 6) * MPS_PER_KNOT  # resolution 1 kn, 0.5 kn, 5 %
+    a_half, _ = _half_widths(boxes)
+    # Every direction (it turns fast), plus the map's velocity distortion over the 200 km it can reach.
+    assert np.all(a_half >= s_hi * SPHERE_SCALE_HI)
+    assert np.all(a_half == pytest.approx(s_hi * SPHERE_SCALE_HI, rel=0.01))
+    assert contact_extent_m(_table_with([line], T0)[111227001]) == pytest.approx(math.hypot(30, 30))
+    assert reporting_interval_s(None, 9, 60.0, None) == 10.0
+    for speed in (1022, 1023):  # "1022 kn or more", not available
+        (line,) = pyais.encode_dict({**fields, "speed": speed}, talker_id="AI", sentence_type="VDM")
+        a_half, _ = _half_widths(_table_with([line], T0).boxes(t_s=T0, frame=frame, horizon_s=600.0))
+        assert np.all(a_half >= 1022 * MPS_PER_KNOT)
+        assert np.all(a_half >= BoxParams().max_speed_sar_mps)
+    # Stale after 6 missed reports (60 s): the maximal disc.
+    (line,) = pyais.encode_dict({**fields, "speed": 120}, talker_id="AI", sentence_type="VDM")
+    stale = _table_with([line], T0).boxes(t_s=T0 + 61.0, frame=frame, horizon_s=600.0)
+    assert stale.stale[0]
+    assert np.all(_half_widths(stale)[0] >= BoxParams().max_speed_sar_mps)
+
+
+def test_fast_contacts_are_kept_from_farther_away() -> None:
+    # 200 km East of the origin: a vessel cannot reach a 25 km range within 10 minutes, an aircraft can.
+    far_lat, far_lon = 48.0, -4.0 + 200e3 / (RHO_M * math.cos(math.radians(48.0))) * 180 / math.pi
+    frame = LocalFrame.from_deg(48.0, -4.0)
+    params = BoxParams(max_range_m=25_000.0)
+    second = int(T0) % 60
+    ship = {"msg_type": 1, "mmsi": 7, "lat": far_lat, "lon": far_lon, "speed": 20, "course": 270, "second": second}
+    sar = {"msg_type": 9, "mmsi": 111227001, "lat": far_lat, "lon": far_lon, "speed": 800, "second": second}
+    lines = [pyais.encode_dict(f, talker_id="AI", sentence_type="VDM")[0] for f in (ship, sar)]
+    boxes = _table_with(lines, T0).boxes(t_s=T0, frame=frame, horizon_s=600.0, params=params)
+    assert list(boxes.mmsi) == [111227001]
+    # Its box reaches the origin within the horizon, which is why it must be kept.
+    assert _inside(np.zeros(2), _reach(boxes.a[0], boxes.b[0], 600.0))
+    # A slower aircraft far away cannot: it is left out as a vessel would be.
+    (slow,) = pyais.encode_dict({**sar, "speed": 20}, talker_id="AI", sentence_type="VDM")
+    assert len(_table_with([slow], T0).boxes(t_s=T0, frame=frame, horizon_s=600.0, params=params)) == 0
+
+
+def test_extent_defaults_of_aids_and_aircraft() -> None:
+    p = BoxParams()
+    assert contact_extent_m(Contact(1, kind="aton", aid_type=25)) == pytest.approx(math.hypot(10, 10))
+    assert contact_extent_m(Contact(1, kind="aton", aid_type=3)) == pytest.approx(math.hypot(100, 20))
+    assert contact_extent_m(Contact(1, kind="aton", aid_type=31)) == pytest.approx(math.hypot(100, 20))
+    assert contact_extent_m(Contact(1, kind="aton", aid_type=25, to_bow_m=3, to_port_m=2)) == pytest.approx(
+        math.hypot(3, 2)
+    )
+    assert contact_extent_m(Contact(1, kind="sar")) == pytest.approx(math.hypot(p.extent_sar_m, p.extent_sar_m))
