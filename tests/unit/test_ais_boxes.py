@@ -678,8 +678,23 @@ def test_fast_contacts_are_kept_from_farther_away() -> None:
     frame = LocalFrame.from_deg(48.0, -4.0)
     params = BoxParams(max_range_m=25_000.0)
     second = int(T0) % 60
-    ship = {"msg_type": 1, "mmsi": 7, "lat": far_lat, "lon": far_lon, "speed": 20, "course": 270, "second": second}
-    sar = {"msg_type": 9, "mmsi": 111227001, "lat": far_lat, "lon": far_lon, "speed": 800, "second": second}
+    ship: dict[str, Any] = {
+        "msg_type": 1,
+        "mmsi": 7,
+        "lat": far_lat,
+        "lon": far_lon,
+        "speed": 20,
+        "course": 270,
+        "second": second,
+    }
+    sar: dict[str, Any] = {
+        "msg_type": 9,
+        "mmsi": 111227001,
+        "lat": far_lat,
+        "lon": far_lon,
+        "speed": 800,
+        "second": second,
+    }
     lines = [pyais.encode_dict(f, talker_id="AI", sentence_type="VDM")[0] for f in (ship, sar)]
     boxes = _table_with(lines, T0).boxes(t_s=T0, frame=frame, horizon_s=600.0, params=params)
     assert list(boxes.mmsi) == [111227001]
