@@ -366,7 +366,7 @@ def test_the_stream_never_raises_on_bad_input(lines: list[bytes], t_s: float) ->
     dec = AisStreamDecoder()
     n_msgs = sum(dec.feed_line(line, t_s) is not None for line in lines)
     stats = dec.stats
-    assert stats.lines == len(lines)
+    assert stats.lines == len(lines) == stats.sentences + stats.rejected
     assert stats.messages == n_msgs <= stats.sentences <= stats.lines
     assert all(v >= 0 for v in stats.failures.values())
 
