@@ -381,12 +381,19 @@ def contact_boxes(
         pos_all = frame.project_deg(
             np.array([f.report.lat_deg for f in rows]), np.array([f.report.lon_deg for f in rows])
         )
-        top = np.array([_top_speed(f, v, k, now, p) for f, v, k in zip(rows, vmax_rows, class_rows, strict=True)])
-        span_all = horizon + np.maximum(0.0, now - np.array([f.t_lo_s for f in rows]))
-        limit = np.minimum(
-            p.max_range_m + np.maximum(0.0, top - p.max_speed_a_mps) * _RANGE_SCALE * span_all, _MAX_RANGE_M
-        )
-        near = np.hypot(pos_all[:, 0], pos_all[:, 1]) <= np.maximum(limit, p.max_range_m)
+        dist = np.hypot(pos_all[:, 0], pos_all[:, 1])
+        near = dist <= p.max_range_m
+        amax = p.max_speed_a_mps
+        for i in np.flatnonzero(~near).tolist():
+            # Beyond the range: kept only if its speed bound at t_s is above a vessel's (then it may come nearer).
+            f = rows[i]
+            if vmax_rows[i] <= amax and f.report.sog_mps is None:
+                continue
+            top = _top_speed(f, vmax_rows[i], class_rows[i], now, p)
+            if top <= amax:
+                continue
+            span = horizon + max(0.0, now - f.t_lo_s)
+            near[i] = bool(dist[i] <= min(p.max_range_m + (top - amax) * _RANGE_SCALE * span, _MAX_RANGE_M))
         if not np.all(near):
             keep = [i for i in range(len(rows)) if near[i]]
             kept_owners = sorted({owners[i] for i in keep})
