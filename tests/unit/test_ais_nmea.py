@@ -129,7 +129,7 @@ def _tag_bytes(fields: bytes) -> bytes:
 @pytest.mark.parametrize(
     ("line", "kind", "words"),
     [
-        # Checksum-valid tag blocks that crashed the decoder (UnicodeDecodeError, OverflowError, ValueError).
+        # Checksum-valid tag blocks that decoding naively raises on (UnicodeDecodeError, OverflowError, ValueError).
         (_tag_bytes(b"s:\xe9ric") + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not printable ASCII"),
         (_tag_bytes(b"c:" + b"9" * 400) + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not an integer UNIX time"),
         (_tag_bytes(b"c:" + b"9" * 5000) + TYPE1.encode(), TagFault.BAD_TAG_FIELD, "not an integer UNIX time"),
