@@ -173,7 +173,7 @@ _MAX_TIME_DIGITS = 16  # UNIX milliseconds have 13 digits until the year 2286; m
 _TAG_KEY = re.compile(rb"[A-Za-z]{1,8}\Z")
 _PRINTABLE = bytes(range(0x20, 0x7F))
 _INF = float("inf")
-TAG_TIME_TOLERANCE_S = 10.0
+TAG_TIME_TOLERANCE_S = 60.0
 """Most a tag block's ``c:`` may differ from the reception time and still be used (docs/ais.md §1)."""
 _WORDS = {n: struct.Struct(f"<{n}Q").unpack for n in range(1, 12)}
 
@@ -631,7 +631,7 @@ class AisStreamDecoder:
         use_tag_time: let a tag block's ``c:`` time (the receiver's clock) widen a message's reception
             interval back to it (:func:`tag_time_interval`).
         tag_time_tolerance_s: a ``c:`` farther than this from the reception time is ignored and counted
-            (``tag_time_off``): 10 s by default (docs/ais.md §1 says why).
+            (``tag_time_off``): 60 s by default (docs/ais.md §1 says why).
     """
 
     def __init__(

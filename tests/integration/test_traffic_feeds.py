@@ -26,6 +26,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+import attrs
 import pyais
 import pytest
 
@@ -161,8 +162,10 @@ def traffic(
 
 
 def _assert_dated(watch: Shore, sent_s: float, delayed: set[int], on_arrival: set[int]) -> None:
-    """Ages at the snapshot's time, less the time since sending: a message stamped 45 s back by its feed is at
-    least 43 s old (its UTC second resolved against the stamp); one dated on arrival at most 31 s."""
+    """Ages at the snapshot's time, less the time since sending: a message stamped 45 s back by its feed, its fix
+    made then, is at least 43 s old (the stamp widens the reception interval back, so its UTC second is
+    believed although older than the table's 30 s window); one dated on arrival at most 32 s (a recorded
+    second within the window, else the arrival)."""
     snap = watch.latest
     assert snap is not None
     since = snap.t - sent_s
@@ -306,7 +309,8 @@ def test_websocket_feed_of_decoded_messages_reconnects_and_counts_what_it_cannot
         for i, (_, msg) in enumerate(batch):
             # Second connection: every other message stamped 45 s back, the first one 30 s ahead (implausible).
             stamp = now - 45.0 if msg.mmsi in delayed else now + 30.0 if connections == 2 and i == 0 else now
-            conn.send(json.dumps(as_aisstream(msg, _go_time(stamp))))
+            sent = _measured_at(msg, stamp) if msg.mmsi in delayed else msg
+            conn.send(json.dumps(as_aisstream(sent, _go_time(stamp))))
         if connections == 1:
             conn.send("{not json")
             conn.send(json.dumps({"MessageType": "PositionReport", "Message": {"PositionReport": {"Valid": False}}}))
@@ -391,6 +395,16 @@ def test_aiscatcher_json_over_udp_and_http_post(
 # ------------------------------------------------------------------------------- base-station network (TCP)
 
 
+def _measured_at(msg: Any, t_s: float) -> Any:
+    """``msg`` with its UTC second that of ``t_s``: a late message's fix was made when its feed says it arrived
+    there, so the table, which dates a fix by that second, gets a sentence as a real late feed sends it."""
+    return attrs.evolve(msg, second=int(t_s) % 60)
+
+
+def _line(msg: Any) -> bytes:
+    return pyais.encode_msg(msg, sentence_type="VDM")[0].encode()
+
+
 def _bs(line: bytes, source: str, c_s: float | None) -> bytes:
     """``line`` as a base station network relays it: talker BS, a tag block with ``s:`` and ``c:``."""
     body = b"BS" + line[3 : line.rindex(b"*")]
@@ -424,7 +438,12 @@ def test_base_station_network_over_tcp_with_tag_blocks_reconnects(
                     payload.append(_bs(first[0][0], "2573305", now)[:-2] + b"00")  # a bad checksum
                 else:
                     # Every other line dated 45 s ago by its tag block: those contacts must be that old.
-                    payload = [_bs(ln, "2573105", now - 45.0 if m.mmsi in delayed else None) for ln, m in second]
+                    payload = [
+                        _bs(_line(_measured_at(m, now - 45.0)), "2573105", now - 45.0)
+                        if m.mmsi in delayed
+                        else _bs(ln, "2573105", None)
+                        for ln, m in second
+                    ]
                 conn.sendall(b"\r\n".join(payload) + b"\r\n")
                 served.append(now)
                 if len(served) == 2:

@@ -287,21 +287,21 @@ def _times(dec: AisStreamDecoder, line: str, t_rx: float) -> tuple[float, float]
 def test_tag_time_widens_the_reception_interval_back_within_the_tolerance() -> None:
     line = _tag("c:1700000123") + TYPE1
     dec = AisStreamDecoder()
-    assert dec.tag_time_tolerance_s == TAG_TIME_TOLERANCE_S == 10.0
+    assert dec.tag_time_tolerance_s == TAG_TIME_TOLERANCE_S == 60.0
     # A relay that delayed the sentence by 4 s: received in [c, t_rx].
     assert _times(dec, line, 1_700_000_127.0) == (1_700_000_123.0, 4.0)
     # The receiver's clock 3 s ahead of ours: our reception time stays (never dated after it).
     assert _times(dec, line, 1_700_000_120.0) == (1_700_000_120.0, 0.0)
-    assert _times(dec, line, 1_700_000_133.0) == (1_700_000_123.0, 10.0)  # the edge of the tolerance
+    assert _times(dec, line, 1_700_000_183.0) == (1_700_000_123.0, 60.0)  # the edge of the tolerance
     assert dec.stats.tag_faults == {k.value: 0 for k in TagFault}
     # Off by more: simulation seconds against UNIX time, a clock at 1970, a replay. Ignored, counted.
-    for t_rx in (5.0, 1_700_000_133.5, 1_700_000_112.9, 2.0e9):
+    for t_rx in (5.0, 1_700_000_183.5, 1_700_000_062.9, 2.0e9):
         assert _times(dec, line, t_rx) == (t_rx, 0.0)
     assert dec.stats.tag_faults[TagFault.TAG_TIME_OFF] == 4
     assert dec.stats.failed == 0
     kind, reason = dec.stats.recent[-1]
     assert kind == "tag_time_off"
-    assert "tolerance 10 s" in reason
+    assert "tolerance 60 s" in reason
     msg = AisStreamDecoder(use_tag_time=False).feed_line(line, 1_700_000_127.0)
     assert msg is not None
     assert (msg.t_s, msg.t_rx_s, msg.t_res_s) == (1_700_000_127.0, 1_700_000_127.0, 0.0)
