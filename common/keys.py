@@ -9,6 +9,7 @@ Every key is ``{prefix}/@v1/...``::
     {prefix}/@v1/boat/{id}/safety       SafetyVerdict        traffic -> boat
     {prefix}/@v1/ais/nmea/{source}      NMEA 0183 text       AIS receivers, simulator -> traffic
     {prefix}/@v1/traffic/contacts       ContactSnapshot      traffic -> monitor
+    {prefix}/@v1/traffic/health/{id}    TrafficHealth        traffic -> monitor (extension, not in CONTRACT)
     {prefix}/@v1/alive/{role}/{id}      liveliness token     every service
 
 ``@v1`` is a Zenoh *verbatim* chunk: wildcards never match it, so ``sailfleet/**`` does **not** select
@@ -53,8 +54,10 @@ _MAX_PREFIX_LEN: Final = 128
 
 BoatTopic = Literal["sensors", "command", "status", "mission", "safety"]
 BOAT_TOPICS: Final[tuple[BoatTopic, ...]] = get_args(BoatTopic)
-#: What a key of our space is: one of the boat topics, or "ais_nmea", "contacts", "alive".
-KeyKind = Literal["sensors", "command", "status", "mission", "safety", "ais_nmea", "contacts", "alive"]
+#: What a key of our space is: one of the boat topics, or "ais_nmea", "contacts", "alive", "traffic_health".
+KeyKind = Literal[
+    "sensors", "command", "status", "mission", "safety", "ais_nmea", "contacts", "alive", "traffic_health"
+]
 
 
 def check_id(name: str, value: object) -> str:
@@ -97,7 +100,8 @@ class ParsedKey:
     """A key of our space taken apart.
 
     ``id`` is the boat id (boat topics), the AIS source (``ais_nmea``; may contain '/' when an outside
-    receiver publishes below ``ais/nmea``), the service id (``alive``) or ``None`` (``contacts``);
+    receiver publishes below ``ais/nmea``), the service id (``alive``, ``traffic_health``) or ``None``
+    (``contacts``);
     ``role`` is set only for ``alive``.
     """
 
@@ -168,6 +172,10 @@ class KeySpace:
         """Key of the traffic service's ContactSnapshot."""
         return f"{self._root}/traffic/contacts"
 
+    def traffic_health(self, service_id: str) -> str:
+        """Key of one traffic service's TrafficHealth (an extension key: boats never read it)."""
+        return f"{self._root}/traffic/health/{check_id('service_id', service_id)}"
+
     def alive(self, role: str, service_id: str) -> str:
         """Key of the liveliness token of one running service."""
         return f"{self._root}/alive/{check_id('role', role)}/{check_id('service_id', service_id)}"
@@ -193,6 +201,10 @@ class KeySpace:
             return f"{self._root}/alive/**"
         return f"{self._root}/alive/{check_id('role', role)}/*"
 
+    def all_traffic_health(self) -> str:
+        """``{root}/traffic/health/*``: the TrafficHealth of every traffic service."""
+        return f"{self._root}/traffic/health/*"
+
     def everything(self) -> str:
         """``{root}/**``: every key of this space (a recorder's selector)."""
         return f"{self._root}/**"
@@ -216,6 +228,9 @@ class KeySpace:
                 return ParsedKey(kind="ais_nmea", id="/".join(source))
             case ["traffic", "contacts"]:
                 return ParsedKey(kind="contacts", id=None)
+            case ["traffic", "health", service_id]:
+                check_id("key", service_id)
+                return ParsedKey(kind="traffic_health", id=service_id)
             case ["alive", role, service_id]:
                 check_id("key", role)
                 check_id("key", service_id)

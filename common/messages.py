@@ -48,11 +48,13 @@ from common.keys import ID_PATTERN
 
 __all__ = [
     "ACTIONS",
+    "MAX_HEALTH_KINDS",
     "MAX_PAYLOAD_BYTES",
     "MAX_SNAPSHOT_BYTES",
     "MESSAGE_TYPES",
     "MODES",
     "SCHEMA_VERSION",
+    "TIME_BASES",
     "ActuatorCommand",
     "BoatStatus",
     "Contact",
@@ -62,6 +64,7 @@ __all__ = [
     "Mission",
     "SafetyVerdict",
     "SensorFrame",
+    "TrafficHealth",
     "Waypoint",
     "WireModel",
     "WirePart",
@@ -90,9 +93,13 @@ MAX_LEG_INDEX: Final = MAX_WAYPOINTS
 MAX_BOX_SPEED_MPS: Final = 1000.0
 MAX_BOX_POS_M: Final = 2.0e7
 MMSI_MAX: Final = 999_999_999
+MAX_HEALTH_KINDS: Final = 200  # counter kinds in a TrafficHealth (a service counts a few dozen)
+MAX_FLEET: Final = 1_000_000
 
 MODES: Final = ("follow", "anchor", "hold", "done")
 ACTIONS: Final = ("normal", "anchor", "evade")
+
+TIME_BASES: Final = ("observed", "wall")
 
 Mode = Literal["follow", "anchor", "hold", "done"]
 Action = Literal["normal", "anchor", "evade"]
@@ -285,6 +292,39 @@ class ContactSnapshot(WireModel):
 
     t: Time
     contacts: Annotated[tuple[Contact, ...], Field(max_length=MAX_CONTACTS)]
+
+
+Count = Annotated[int, Field(strict=True, ge=0)]
+FleetCount = Annotated[int, Field(strict=True, ge=0, le=MAX_FLEET)]
+
+
+class TrafficHealth(WireModel):
+    """How one traffic service is doing (an extension key, ``traffic/health/{service_id}``; docs/traffic.md §7).
+
+    Published after every cycle and every few wall seconds between cycles, so that a service that stopped
+    cycling is visible. ``t`` is its time base now (null before the first observation), ``wall_t`` the UNIX
+    time of publication. ``boats`` are the known boats of its shard; ``boats_without_verdict`` those of them
+    without a verdict valid at ``t``; ``boats_without_wind`` those of them with no wind known; ``contacts`` the
+    AIS contacts tracked, ``stale_contacts`` those whose newest fix is older than a minute (boxed as any course
+    at top speed). ``counters`` are its bad-input and failure counters by kind since start.
+    """
+
+    service_id: Annotated[str, Field(strict=True, pattern=ID_PATTERN)]
+    t: Time | None
+    wall_t: Time
+    time_base: Literal["observed", "wall"]
+    period_s: Annotated[StrictFloat, Field(gt=0.0, le=MAX_HORIZON_S)]
+    cycles: Count
+    failed_cycles: Count
+    last_cycle_t: Time | None
+    last_cycle_wall_t: Time | None
+    last_cycle_ms: Annotated[StrictFloat, Field(ge=0.0)] | None
+    boats: FleetCount
+    boats_without_verdict: FleetCount
+    boats_without_wind: FleetCount
+    contacts: FleetCount
+    stale_contacts: FleetCount
+    counters: Annotated[dict[Annotated[str, Field(max_length=200)], Count], Field(max_length=MAX_HEALTH_KINDS)]
 
 
 #: The top-level messages of CONTRACT §4 (Waypoint, Contact and ContactBox only occur inside them).

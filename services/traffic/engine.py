@@ -72,6 +72,7 @@ from common.frames import (
 from common.geodesy import distance_m, line_frame, remaining_m
 from common.messages import (
     MAX_CONTACTS,
+    MAX_HORIZON_S,
     MAX_THREATS,
     Action,
     BoatStatus,
@@ -84,6 +85,7 @@ from common.messages import (
 from common.validate import finite_float
 
 __all__ = [
+    "MIN_PERIOD_S",
     "CycleCancelledError",
     "CycleResult",
     "CycleStats",
@@ -138,6 +140,10 @@ def parse_shard(text: str) -> tuple[int, int]:
 
 
 # ------------------------------------------------------------------------------------------------ parameters
+
+
+#: Shortest period: statuses come about once a second, and a shorter verdict life is spent in transit.
+MIN_PERIOD_S = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,6 +281,26 @@ class EngineParams:
             raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
             raise InvalidArgumentError("evade_min_speed_per_wind", "must be below boat_speed_per_wind")
+        self._check_timing()
+
+    def _check_timing(self) -> None:
+        """The timing rules of docs/traffic.md §2 ("Options that would silence the service"): every verdict fits
+        the wire schema, and each stays valid until the next one is due, with one lost cycle to spare."""
+        if self.period_s < MIN_PERIOD_S:
+            raise InvalidArgumentError("period_s", f"must be >= {MIN_PERIOD_S:g} s, got {self.period_s!r}")
+        for name in ("horizon_s", "anchor_s"):
+            if getattr(self, name) > MAX_HORIZON_S:
+                # SafetyVerdict.horizon_s is at most a day; anchor_until = t + anchor_s must stay a plausible time.
+                raise InvalidArgumentError(name, f"must be <= {MAX_HORIZON_S:g} s (a day), got {getattr(self, name)!r}")
+        if self.valid_periods < 2.0:
+            raise InvalidArgumentError("valid_periods", f"must be >= 2 (one lost cycle), got {self.valid_periods!r}")
+        if self.horizon_s < 2.0 * self.period_s:
+            # valid_s = min(valid_periods * period_s, horizon_s) must outlast the next cycle and one lost one.
+            raise InvalidArgumentError(
+                "horizon_s",
+                f"must be >= 2 x period_s = {2.0 * self.period_s:g} s, got {self.horizon_s!r}: a verdict is valid "
+                "for at most the horizon, and must outlast the next period and one lost cycle",
+            )
 
     @property
     def valid_s(self) -> float:

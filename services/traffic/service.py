@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import re
 import threading
 import time
 from collections import deque
@@ -36,10 +37,28 @@ from typing import Final
 
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
 from common.keys import KeySpace, check_id
-from common.messages import BoatStatus, Mission, SafetyVerdict, SensorFrame, encode
+from common.messages import (
+    MAX_HEALTH_KINDS,
+    MAX_HORIZON_S,
+    MAX_T_S,
+    TIME_BASES,
+    BoatStatus,
+    Mission,
+    SafetyVerdict,
+    SensorFrame,
+    TrafficHealth,
+    encode,
+)
 from services import runtime
 from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
-from services.traffic.engine import CycleCancelledError, CycleResult, EngineParams, TrafficEngine, parse_shard
+from services.traffic.engine import (
+    CycleCancelledError,
+    CycleResult,
+    EngineParams,
+    TrafficEngine,
+    in_shard,
+    parse_shard,
+)
 from services.traffic.inputs import (
     AisQueue,
     TcpAisInput,
@@ -50,7 +69,15 @@ from services.traffic.inputs import (
     subscribe_zenoh_ais,
 )
 
-__all__ = ["ObservedClock", "TrafficService", "advice_key", "build_parser", "ingest_resolved", "main"]
+__all__ = [
+    "ObservedClock",
+    "TrafficService",
+    "advice_key",
+    "build_parser",
+    "check_service_options",
+    "ingest_resolved",
+    "main",
+]
 
 log = logging.getLogger("services.traffic")
 
@@ -58,6 +85,22 @@ _LOOP_S = 0.02  # wall seconds between two drains of the inputs
 #: Boats given subscriptions of their own; beyond this (a flood of made-up ids) the wildcard serves them.
 MAX_WATCHED_BOATS: Final = 20_000
 _MISSION_RETRY_S = 2.0
+#: Wall seconds between two TrafficHealth publications when no cycle runs (a stuck service stays visible).
+HEALTH_EVERY_S: Final = 2.0
+#: Time base seconds a status may be behind the clock before it counts as the clock going back; the tolerance
+#: is also at least ROLLBACK_WALL_S wall seconds of the observed rate (a boat process lagging in a fast
+#: simulation). Two such statuses in a row restart the time base (a single late one is dropped and counted).
+ROLLBACK_S: Final = 10.0
+ROLLBACK_WALL_S: Final = 5.0
+#: ``--time-base wall``: a status whose t is farther than this from the host's UNIX time is counted and logged.
+WALL_SKEW_S: Final = 30.0
+#: Newest time base a cycle may run at: its verdicts' valid_until and anchor_until must stay within MAX_T_S.
+T_LIMIT_S: Final = MAX_T_S - 2.0 * MAX_HORIZON_S
+#: Upper bounds of the service's own options (docs/traffic.md §2): beyond them the service would stay silent
+#: (a warmup of years) or date AIS wrongly (a guard beyond the 30 s over which a UTC second resolves).
+MAX_WARMUP_S: Final = 3600.0
+MAX_EXTRAPOLATE_S: Final = 60.0
+MAX_AIS_GUARD_S: Final = 30.0
 
 
 def advice_key(keys: KeySpace, service_id: str, boat_id: str) -> str:
@@ -83,11 +126,21 @@ class ObservedClock:
         self._ref: tuple[float, float] | None = None  # (t, wall) of the last rate sample
         self._measured = False
 
+    def rollback_s(self) -> float:
+        """How far behind the newest t an observation may be before it means the clock went back."""
+        return max(ROLLBACK_S, ROLLBACK_WALL_S * self.rate)
+
+    def behind(self, t_s: float) -> bool:
+        """Whether ``t_s`` is farther behind the newest observation than :meth:`rollback_s`."""
+        return self.t_s is not None and t_s < self.t_s - self.rollback_s()
+
+    def restart(self) -> None:
+        """Forget every observation (the time base went back: a restarted simulation)."""
+        self.t_s, self._ref, self.rate, self._measured = None, None, 1.0, False
+
     def observe(self, t_s: float, wall_s: float) -> bool:
-        """Take an observation time; True if it moved the clock (newest so far, or a backward jump reset)."""
-        if self.t_s is not None and t_s < self.t_s - 3600.0:
-            log.warning("time base jumped back from t=%.1f to t=%.1f: restarting it", self.t_s, t_s)
-            self.t_s, self._ref = None, None
+        """Take an observation time; True if it moved the clock (the newest so far). The caller restarts the
+        clock on a backward jump (:meth:`behind`, :meth:`restart`)."""
         if self.t_s is not None and t_s <= self.t_s:
             return False
         self.t_s, self.wall_s = t_s, wall_s
@@ -139,8 +192,29 @@ def ingest_resolved(engine: TrafficEngine, data: bytes, estimate_s: float, defau
     return n
 
 
+def check_service_options(*, time_base: str, warmup_s: float, extrapolate_s: float, ais_guard_s: float) -> None:
+    """Refuse the service options that would leave it silent or date AIS wrongly (docs/traffic.md §2).
+
+    Raises:
+        InvalidArgumentError: naming the option (``time_base``, ``warmup_s``, ``extrapolate_s``, ``ais_guard_s``).
+    """
+    if time_base not in TIME_BASES:
+        raise InvalidArgumentError("time_base", f"must be one of {TIME_BASES}, got {time_base!r}")
+    for name, value, top in (
+        ("warmup_s", warmup_s, MAX_WARMUP_S),
+        ("extrapolate_s", extrapolate_s, MAX_EXTRAPOLATE_S),
+        ("ais_guard_s", ais_guard_s, MAX_AIS_GUARD_S),
+    ):
+        if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 <= value <= top):
+            raise InvalidArgumentError(name, f"must be a number in [0, {top:g}] seconds, got {value!r}")
+
+
 class TrafficService:
-    """The loop around one :class:`TrafficEngine` (module docstring). ``wall`` is time.monotonic (injectable)."""
+    """The loop around one :class:`TrafficEngine` (module docstring). ``wall`` is time.monotonic (injectable).
+
+    Raises:
+        InvalidArgumentError: for service options outside :func:`check_service_options`'s bounds.
+    """
 
     def __init__(
         self,
@@ -159,9 +233,15 @@ class TrafficService:
         wall: Callable[[], float] = time.monotonic,
         unix: Callable[[], float] = time.time,
     ) -> None:
+        check_service_options(
+            time_base=time_base, warmup_s=warmup_s, extrapolate_s=extrapolate_s, ais_guard_s=ais_guard_s
+        )
         self.bus = bus
         self.keys = keys
         self.engine = engine
+        # A restarted time base starts the fleet's state over (its statuses would all be "older than the
+        # previous"): a fresh engine of the same kind and parameters.
+        self._new_engine: Callable[[], TrafficEngine] = lambda: type(engine)(engine.params)
         self.counters = counters
         self.service_id = service_id
         self.time_base = time_base
@@ -191,6 +271,16 @@ class TrafficService:
         self.last: CycleResult | None = None
         self.replicas: set[str] = set()
         self.publish_errors = 0
+        self.last_cycle_ms: float | None = None
+        self.last_cycle_wall_t: float | None = None
+        self._behind = 0  # statuses in a row behind the observed clock by more than its tolerance
+        self._last_t: float | None = None  # the time base at the previous step (wall time base: NTP steps)
+        # Health (docs/traffic.md §7): per boat of this shard, the t of our newest verdict and its valid_until,
+        # when it was first seen, and whether it was warned about (no verdict for two periods).
+        self._verdict_t: dict[str, tuple[float, float]] = {}
+        self._known_since: dict[str, float] = {}
+        self._warned: set[str] = set()
+        self._health_wall = -math.inf
 
     # -- wiring -----------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -300,56 +390,119 @@ class TrafficService:
         t = self.clock.now(wall_s)
         return None if t is None else t + self.ais_guard_s
 
+    def _failed(self, kind: str, exc: BaseException) -> None:
+        """An input that raised (a bug or an input no check foresaw): counted and logged, then survived."""
+        if self.counters.count(f"drain failed ({kind})", f"{type(exc).__name__}: {exc}"[:300]) == 1:
+            log.error("%s input raised; it is dropped and the service carries on", kind, exc_info=exc)
+
+    def _restart(self, why: str) -> None:
+        """The time base went back (a restarted simulation): clock, timer and fleet state start over."""
+        self.counters.count("time base restarted", f"{why}: clock, timer and fleet state start over")
+        self.clock.restart()
+        self.engine = self._new_engine()
+        self._next_cycle_t = self._last_t = None
+        self._behind = 0
+        self._verdict_t.clear()
+        self._known_since.clear()
+        self._warned.clear()
+        self._mission_asked_wall = -math.inf
+
+    def _take_status(self, item: _Pending) -> None:
+        status = runtime.decode_or_count(BoatStatus, item.payload, self.counters)
+        if status is None:
+            return
+        if not item.key.endswith(f"/boat/{status.boat_id}/status"):
+            self.counters.count("implausible BoatStatus", f"boat_id {status.boat_id!r} on {item.key}")
+            return
+        if status.t > T_LIMIT_S:
+            # Its verdicts' valid_until (t + up to a day) would fail the schema, every cycle.
+            self.counters.count("BoatStatus beyond the time range", f"{status.boat_id}: t={status.t!r} > {T_LIMIT_S:g}")
+            return
+        if self.time_base == "wall":
+            skew = status.t - self.unix()
+            if abs(skew) > WALL_SKEW_S:
+                # Its status will be stale on this time base: no verdict for it (simulation time on the boats?).
+                self.counters.count(
+                    "BoatStatus far from the wall clock",
+                    f"boat {status.boat_id} t is {skew:+.0f} s from the wall clock (--time-base wall)",
+                )
+        elif self.clock.behind(status.t):
+            self._behind += 1
+            behind = f"t={status.t:.1f} is {(self.clock.t_s or 0.0) - status.t:.1f} s behind the time base"
+            if self._behind < 2:
+                self.counters.count("late BoatStatus", f"{status.boat_id}: {behind}")
+                return
+            self._restart(f"the observed time went back ({status.boat_id}: {behind})")
+        else:
+            self._behind = 0
+        why = self.engine.on_status(status)
+        if why:
+            self.counters.count("implausible BoatStatus", f"{status.boat_id}: {why}")
+            return
+        if self.time_base == "observed":
+            self.clock.observe(status.t, item.wall_s)
+
+    def _take_ais(self, wall_s: float, data: bytes, source: str) -> None:
+        t = self._stamp(wall_s)
+        if t is None:
+            self.counters.count("AIS before the time base", "no BoatStatus yet: AIS dropped")
+            return
+        if self.time_base == "wall":
+            self.engine.ingest_nmea(data, t, source)
+            return
+        # Observed time base: a position's UTC second, resolved against the clock (nearest instant with
+        # that second), dates the fix exactly even when the clock is off by up to 30 s; the reception
+        # time handed to the table is the end of that second (docs/traffic.md §2).
+        ingest_resolved(self.engine, data, t - self.ais_guard_s, t, source)
+
     def drain(self) -> None:
-        """Feed everything queued to the engine (statuses first: they move the clock AIS is stamped with)."""
-        eng = self.engine
+        """Feed everything queued to the engine (statuses first: they move the clock AIS is stamped with).
+
+        Never raises: an input whose handling raises is counted (``drain failed (kind)``), logged and dropped.
+        """
         while self._statuses:
             item = self._statuses.popleft()
-            status = runtime.decode_or_count(BoatStatus, item.payload, self.counters)
-            if status is None:
-                continue
-            if not item.key.endswith(f"/boat/{status.boat_id}/status"):
-                self.counters.count("implausible BoatStatus", f"boat_id {status.boat_id!r} on {item.key}")
-                continue
-            why = eng.on_status(status)
-            if why:
-                self.counters.count("implausible BoatStatus", f"{status.boat_id}: {why}")
-                continue
-            if self.time_base == "observed":
-                self.clock.observe(status.t, item.wall_s)
+            try:
+                self._take_status(item)
+            except Exception as exc:  # a bug must not stop the service: see _failed
+                self._failed("status", exc)
         while self._missions:
-            mission = runtime.decode_or_count(Mission, self._missions.popleft(), self.counters)
-            if mission is not None:
-                eng.on_mission(mission)
+            payload = self._missions.popleft()
+            try:
+                mission = runtime.decode_or_count(Mission, payload, self.counters)
+                if mission is not None:
+                    self.engine.on_mission(mission)
+            except Exception as exc:
+                self._failed("mission", exc)
         while self._verdicts:
-            verdict = runtime.decode_or_count(SafetyVerdict, self._verdicts.popleft(), self.counters)
-            if verdict is not None:
-                eng.on_verdict(verdict)
+            payload = self._verdicts.popleft()
+            try:
+                verdict = runtime.decode_or_count(SafetyVerdict, payload, self.counters)
+                if verdict is not None:
+                    self.engine.on_verdict(verdict)
+            except Exception as exc:
+                self._failed("verdict", exc)
         for chunk in self.ais.drain():
-            t = self._stamp(chunk.wall_s)
-            if t is None:
-                self.counters.count("AIS before the time base", "no BoatStatus yet: AIS dropped")
-                continue
-            if self.time_base == "wall":
-                eng.ingest_nmea(chunk.data, t, chunk.source)
-                continue
-            # Observed time base: a position's UTC second, resolved against the clock (nearest instant with
-            # that second), dates the fix exactly even when the clock is off by up to 30 s; the reception
-            # time handed to the table is the end of that second (docs/traffic.md §2).
-            ingest_resolved(eng, chunk.data, t - self.ais_guard_s, t, chunk.source)
+            try:
+                self._take_ais(chunk.wall_s, chunk.data, chunk.source)
+            except Exception as exc:
+                self._failed("AIS", exc)
 
     def _winds(self) -> None:
         for boat_id, latest in list(self._winds_of.items()):
             sample = latest.take()
             if sample is None or sample.kind != "put":
                 continue
-            frame = runtime.decode_or_count(SensorFrame, sample.payload, self.counters)
-            if frame is None:
-                continue
-            if frame.boat_id != boat_id:
-                self.counters.count("implausible SensorFrame", f"boat_id {frame.boat_id!r} on {sample.key}")
-                continue
-            self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+            try:
+                frame = runtime.decode_or_count(SensorFrame, sample.payload, self.counters)
+                if frame is None:
+                    continue
+                if frame.boat_id != boat_id:
+                    self.counters.count("implausible SensorFrame", f"boat_id {frame.boat_id!r} on {sample.key}")
+                    continue
+                self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+            except Exception as exc:
+                self._failed("wind", exc)
 
     def _fetch_missions(self, *, force: bool = False) -> None:
         """Ask the boats' queryables for the missions the engine lacks (at most every _MISSION_RETRY_S, or
@@ -367,25 +520,46 @@ class TrafficService:
             return
         for reply in replies:
             if reply.ok:
-                mission = runtime.decode_or_count(Mission, reply.payload, self.counters)
-                if mission is not None:
-                    self.engine.on_mission(mission)
+                try:
+                    mission = runtime.decode_or_count(Mission, reply.payload, self.counters)
+                    if mission is not None:
+                        self.engine.on_mission(mission)
+                except Exception as exc:
+                    self._failed("mission reply", exc)
 
     def step(self) -> CycleResult | None:
-        """Drain the inputs and run a cycle if one is due on the time base; returns the cycle's result."""
+        """Drain the inputs and run a cycle if one is due on the time base; returns the cycle's result.
+
+        Publishes the health after a cycle, and every :data:`HEALTH_EVERY_S` wall seconds without one.
+        """
         self._watch_new_boats()
         self.drain()
         self._fetch_missions()
+        result = self._cycle_if_due()
+        if result is not None or self.wall() - self._health_wall >= HEALTH_EVERY_S:
+            self.publish_health()
+        return result
+
+    def _cycle_if_due(self) -> CycleResult | None:
         t = self.now()
-        if t is None or not self.engine.boats:
+        if t is None:
+            return None
+        if self.time_base == "wall" and self._last_t is not None and t < self._last_t - ROLLBACK_S:
+            # The host clock was stepped back (NTP): the timer starts over (the observed time base restarts
+            # in _take_status, where the statuses show it).
+            self.counters.count("time base restarted", f"the wall clock went back from {self._last_t:.1f} to {t:.1f}")
+            self._next_cycle_t = None
+        self._last_t = t
+        if not self.engine.boats:
+            return None
+        if t > T_LIMIT_S:
+            self.counters.count("time base beyond the time range", f"t={t!r} > {T_LIMIT_S:g}: no cycle")
             return None
         period = self.engine.params.period_s
-        if self._next_cycle_t is not None and t < self._next_cycle_t - 2.0 * period:
-            self._next_cycle_t = None  # the time base went back (a new simulation): start over
         if self._next_cycle_t is None:
             # The first cycle waits one AIS reporting interval, so that the contacts are heard first.
             self._next_cycle_t = t + self.warmup_s
-        if self._next_cycle_t is not None and t < self._next_cycle_t:
+        if t < self._next_cycle_t:
             return None
         # A boat without a known mission is boxed as "any course at top speed" (sound, but a threat to every
         # boat within 8 km): the first cycle of the demo came 1 s after the first status, when only the first
@@ -404,11 +578,22 @@ class TrafficService:
             self.counters.count("failed cycle", f"t={t:.1f}")
             self._next_cycle_t = t + period
             return None
-        elapsed_ms = (time.perf_counter() - started) * 1000.0
+        elapsed_s = time.perf_counter() - started
+        elapsed_ms = elapsed_s * 1000.0
         self._next_cycle_t = result.stats.t_s + period
         self._publish(result)
         self.cycles += 1
         self.last = result
+        self.last_cycle_ms, self.last_cycle_wall_t = elapsed_ms, self.unix()
+        for v in result.verdicts:
+            self._verdict_t[v.boat_id] = (v.t, v.valid_until)
+            self._warned.discard(v.boat_id)
+        rate = self.clock.rate if self.time_base == "observed" else 1.0
+        if elapsed_s * rate > period:
+            self.counters.count(
+                "cycle overran the period",
+                f"{elapsed_s:.2f} wall s = {elapsed_s * rate:.1f} s of the time base > --period-s {period:g}",
+            )
         s = result.stats
         log.info(
             "cycle t=%.1f: %d boats, %d contacts (+%d fleet), verdicts normal %d / anchor %d / evade %d "
@@ -424,6 +609,75 @@ class TrafficService:
             elapsed_ms,
         )
         return result
+
+    # -- health -----------------------------------------------------------------------------------------
+    def health(self) -> TrafficHealth:
+        """The service's health now (docs/traffic.md §7); also warns about boats without a verdict for two
+        periods (once per boat, until it gets one)."""
+        t = self.now()
+        eng = self.engine
+        p = eng.params
+        mine = [b for b in eng.boats.values() if in_shard(b.boat_id, p.shard)]
+        without_verdict = 0
+        for b in mine:
+            verdict_t, valid_until = self._verdict_t.get(b.boat_id, (-math.inf, -math.inf))
+            if t is None or valid_until < t:
+                without_verdict += 1
+            if t is None:
+                continue
+            since = self._known_since.setdefault(b.boat_id, t)
+            # Its first verdict is due after the warmup; later ones one period after the previous.
+            waiting = t - max(verdict_t, since + self.warmup_s)
+            if waiting > 2.0 * p.period_s and b.boat_id not in self._warned:
+                self._warned.add(b.boat_id)
+                age = t - b.status.t
+                log.warning(
+                    "boat %s has had no verdict for %.0f s (two periods: %.0f s)%s",
+                    b.boat_id,
+                    waiting,
+                    2.0 * p.period_s,
+                    f": its status is {age:.0f} s old (stale after {p.status_stale_s:g} s)"
+                    if age > p.status_stale_s
+                    else "",
+                )
+        stale_after_s = p.box_params.stale_min_s
+        stale = 0 if t is None else sum(1 for c in eng.table.values() if c.age_s(t) > stale_after_s)
+        counts = self.counters.snapshot()
+        wall_t = self.unix()
+        return TrafficHealth(
+            service_id=self.service_id,
+            t=t if t is not None and 0.0 <= t <= MAX_T_S else None,
+            wall_t=min(max(wall_t, 0.0), MAX_T_S),
+            time_base="wall" if self.time_base == "wall" else "observed",
+            period_s=p.period_s,
+            cycles=self.cycles,
+            failed_cycles=counts.get("failed cycle", 0),
+            last_cycle_t=None if self.last is None else self.last.stats.t_s,
+            last_cycle_wall_t=self.last_cycle_wall_t,
+            last_cycle_ms=self.last_cycle_ms,
+            boats=len(mine),
+            boats_without_verdict=without_verdict,
+            boats_without_wind=sum(1 for b in mine if b.wind_speed_mps is None),
+            contacts=len(eng.table),
+            stale_contacts=stale,
+            counters={k[:200]: n for k, n in sorted(counts.items())[:MAX_HEALTH_KINDS]},
+        )
+
+    def publish_health(self) -> None:
+        """Publish :meth:`health` on ``traffic/health/{service_id}`` (a failure is counted, never raised, unless
+        the bus is closed)."""
+        self._health_wall = self.wall()
+        try:
+            payload = encode(self.health())
+        except Exception as exc:  # a health report must never stop the verdicts
+            self._failed("health", exc)
+            return
+        try:
+            self.bus.publish(self.keys.traffic_health(self.service_id), payload)
+        except BusError as exc:
+            if self.bus.closed:
+                raise
+            self.counters.count("health not published", str(exc))
 
     def _publish(self, result: CycleResult) -> None:
         items = [
@@ -447,7 +701,14 @@ class TrafficService:
         """Step until ``stop`` is set; a cycle under way when it is set is abandoned (no verdicts sent)."""
         self._stop = stop
         while not stop.is_set():
-            self.step()
+            try:
+                self.step()
+            except BusError as exc:
+                if self.bus.closed:
+                    raise
+                self._failed("loop", exc)
+            except Exception as exc:  # the loop fails safe (docs/traffic.md §2): counted, logged, survived
+                self._failed("loop", exc)
             stop.wait(_LOOP_S)
 
 
@@ -506,9 +767,16 @@ def build_parser() -> argparse.ArgumentParser:
         description="The shore traffic service: AIS contacts and fleet statuses in, a SafetyVerdict per boat and "
         "a ContactSnapshot out every period (collision proofs by interval analysis). See docs/traffic.md.",
     )
-    p.add_argument("--period-s", type=_positive, default=60.0, help="seconds of the time base between cycles (60)")
-    p.add_argument("--horizon-s", type=_positive, default=600.0, help="proof horizon t_max in seconds (600)")
-    p.add_argument("--anchor-s", type=_positive, default=600.0, help="how long a boat anchors (600)")
+    p.add_argument(
+        "--period-s", type=_positive, default=60.0, help="seconds of the time base between cycles, >= 1 (60)"
+    )
+    p.add_argument(
+        "--horizon-s",
+        type=_positive,
+        default=600.0,
+        help="proof horizon t_max in seconds, in [2 x period, 86400] (600)",
+    )
+    p.add_argument("--anchor-s", type=_positive, default=600.0, help="how long a boat anchors, <= 86400 (600)")
     p.add_argument("--udp-port", type=_port, default=None, metavar="PORT",
                    help="also listen for NMEA over UDP on PORT (10110 is usual; 0 = any free port)")  # fmt: skip
     p.add_argument("--udp-host", default="127.0.0.1", help="UDP address to bind (default 127.0.0.1; 0.0.0.0 = all)")
@@ -527,15 +795,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--own-extent-m", type=_nonneg, default=3.0, help="our hull radius around the antenna (3)")
     p.add_argument("--time-base", choices=("observed", "wall"), default="observed",
                    help="observed: newest BoatStatus t (simulation or UNIX); wall: this host's UNIX time")  # fmt: skip
-    p.add_argument("--ais-guard-s", type=_nonneg, default=5.0, help="AIS reception stamped this much late (5)")
+    p.add_argument("--ais-guard-s", type=_nonneg, default=5.0, help="AIS reception stamped this much late, <= 30 (5)")
     p.add_argument("--extrapolate-s", type=_nonneg, default=2.0,
-                   help="wall seconds the observed clock runs on without a new status (2)")  # fmt: skip
+                   help="wall seconds the observed clock runs on without a new status, <= 60 (2)")  # fmt: skip
     p.add_argument("--warmup-s", type=_nonneg, default=5.0,
-                   help="time base seconds from the first status to the first cycle (5)")  # fmt: skip
+                   help="time base seconds from the first status to the first cycle, <= 3600 (5)")  # fmt: skip
     p.add_argument("--no-wind-from-sensors", action="store_true", help="do not read the wind from boat/*/sensors")
     p.add_argument("--id", default=None, help="service id of the liveliness token (default shard-I-of-N)")
     runtime.add_bus_arguments(p)
     return p
+
+
+_OPTION_NAMES: Final = re.compile(r"\b(period_s|horizon_s|anchor_s|warmup_s|extrapolate_s|ais_guard_s|time_base)\b")
+
+
+def _name_options(text: str) -> str:
+    """A parameter check's message with the command line's option names (``horizon_s`` -> ``--horizon-s``)."""
+    return _OPTION_NAMES.sub(lambda m: "--" + m.group(1).replace("_", "-"), text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -558,10 +834,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             margin_m=args.margin_m,
             own_extent_m=args.own_extent_m,
         )
+        check_service_options(
+            time_base=args.time_base,
+            warmup_s=args.warmup_s,
+            extrapolate_s=args.extrapolate_s,
+            ais_guard_s=args.ais_guard_s,
+        )
         service_id = check_id("--id", args.id or f"shard-{args.shard[0]}-of-{args.shard[1]}")
         tcp = parse_host_port("--tcp", args.tcp) if args.tcp else None
     except (SailfleetError, ValueError) as exc:
-        log.error("traffic cannot start: %s", exc)
+        log.error("traffic cannot start: %s", _name_options(str(exc)))
         return 2
     udp: UdpAisInput | None = None
     feed: TcpAisInput | None = None
