@@ -33,7 +33,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, TypedDict
 
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
 from common.keys import KeySpace, check_id
@@ -71,10 +71,12 @@ from services.traffic.inputs import (
 
 __all__ = [
     "ObservedClock",
+    "ServiceOptions",
     "TrafficService",
     "advice_key",
     "build_parser",
     "check_service_options",
+    "configure",
     "ingest_resolved",
     "main",
 ]
@@ -207,6 +209,17 @@ def check_service_options(*, time_base: str, warmup_s: float, extrapolate_s: flo
     ):
         if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 <= value <= top):
             raise InvalidArgumentError(name, f"must be a number in [0, {top:g}] seconds, got {value!r}")
+
+
+class ServiceOptions(TypedDict):
+    """The keyword options of :class:`TrafficService` that the command line sets."""
+
+    time_base: str
+    advisory: bool
+    wind_from_sensors: bool
+    ais_guard_s: float
+    extrapolate_s: float
+    warmup_s: float
 
 
 class TrafficService:
@@ -814,6 +827,39 @@ def _name_options(text: str) -> str:
     return _OPTION_NAMES.sub(lambda m: "--" + m.group(1).replace("_", "-"), text)
 
 
+def configure(args: argparse.Namespace) -> tuple[EngineParams, ServiceOptions]:
+    """The engine's parameters and the service's options from the command line, checked together (the rules
+    of docs/traffic.md §2); what :func:`main` runs with.
+
+    Raises:
+        InvalidArgumentError: naming the parameter (see :func:`_name_options` for the option's name).
+    """
+    params = EngineParams(
+        period_s=args.period_s,
+        horizon_s=args.horizon_s,
+        anchor_s=args.anchor_s,
+        slices=args.slices,
+        windows=args.windows,
+        evade=not args.no_evade,
+        verdicts_obeyed=not args.advisory,
+        shard=args.shard,
+        margin_m=args.margin_m,
+        own_extent_m=args.own_extent_m,
+    )
+    options = ServiceOptions(
+        time_base=args.time_base,
+        advisory=args.advisory,
+        wind_from_sensors=not args.no_wind_from_sensors,
+        ais_guard_s=args.ais_guard_s,
+        extrapolate_s=args.extrapolate_s,
+        warmup_s=args.warmup_s,
+    )
+    check_service_options(
+        time_base=args.time_base, warmup_s=args.warmup_s, extrapolate_s=args.extrapolate_s, ais_guard_s=args.ais_guard_s
+    )
+    return params, options
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet traffic``: 0 when stopped by SIGINT/SIGTERM, 2 for a usage error, 1 if the bus fails."""
     args = build_parser().parse_args(None if argv is None else list(argv))
@@ -822,24 +868,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     counters = runtime.Counters(log)
     try:
         keys = runtime.keyspace(args)
-        params = EngineParams(
-            period_s=args.period_s,
-            horizon_s=args.horizon_s,
-            anchor_s=args.anchor_s,
-            slices=args.slices,
-            windows=args.windows,
-            evade=not args.no_evade,
-            verdicts_obeyed=not args.advisory,
-            shard=args.shard,
-            margin_m=args.margin_m,
-            own_extent_m=args.own_extent_m,
-        )
-        check_service_options(
-            time_base=args.time_base,
-            warmup_s=args.warmup_s,
-            extrapolate_s=args.extrapolate_s,
-            ais_guard_s=args.ais_guard_s,
-        )
+        params, options = configure(args)
         service_id = check_id("--id", args.id or f"shard-{args.shard[0]}-of-{args.shard[1]}")
         tcp = parse_host_port("--tcp", args.tcp) if args.tcp else None
     except (SailfleetError, ValueError) as exc:
@@ -862,12 +891,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             TrafficEngine(params),
             counters,
             service_id=service_id,
-            time_base=args.time_base,
-            advisory=args.advisory,
-            wind_from_sensors=not args.no_wind_from_sensors,
-            ais_guard_s=args.ais_guard_s,
-            extrapolate_s=args.extrapolate_s,
-            warmup_s=args.warmup_s,
+            **options,
         )
         try:
             if args.udp_port is not None:
