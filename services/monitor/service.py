@@ -1,7 +1,8 @@
 """``sailfleet monitor``: bus wiring of the shore monitor (state, recorder, web server) and its command line.
 
 Subscriptions (CONTRACT §4 under ``--prefix``): ``boat/*/status``, ``boat/*/command``, ``boat/*/mission``,
-``boat/*/safety``, ``traffic/contacts`` and the liveliness of ``alive/**`` (with history: services already
+``boat/*/safety``, ``traffic/contacts``, ``traffic/health/*`` (each traffic service's TrafficHealth, an
+extension key) and the liveliness of ``alive/**`` (with history: services already
 running are listed at once). Missions are also *queried* (``boat/*/mission`` queryables, answered by the
 boats): once at start, so a monitor started late still draws them, and then for every boat seen without a
 mission, at most every :data:`MISSION_QUERY_PERIOD_S`.
@@ -27,7 +28,15 @@ from typing import Any, Final
 
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
 from common.keys import KeySpace
-from common.messages import ActuatorCommand, BoatStatus, ContactSnapshot, Mission, SafetyVerdict, WireModel
+from common.messages import (
+    ActuatorCommand,
+    BoatStatus,
+    ContactSnapshot,
+    Mission,
+    SafetyVerdict,
+    TrafficHealth,
+    WireModel,
+)
 from services import runtime
 from services.bus.base import Bus, Handle, LivelinessEvent, Sample
 from services.monitor.recorder import Recorder
@@ -86,6 +95,7 @@ class MonitorService:
             self.bus.subscribe(k.all_boats("mission"), self.on_mission),
             self.bus.subscribe(k.all_boats("safety"), self.on_safety),
             self.bus.subscribe(k.contacts(), self.on_contacts),
+            self.bus.subscribe(k.all_traffic_health(), self.on_health),
             self.bus.subscribe_liveliness(k.all_alive(), self.on_alive, history=True),
         ]
 
@@ -172,6 +182,17 @@ class MonitorService:
         self.state.on_contacts(got[0], rx_s)
         if self.recorder is not None:
             self.recorder.record_contacts(rx_s, got[1], got[0], sample.payload)
+
+    def on_health(self, sample: Sample) -> None:
+        """A traffic service's TrafficHealth: state only (the recorder keeps the fleet's messages)."""
+        got = self._decode(sample, TrafficHealth, "traffic_health")
+        if got is None:
+            return
+        health: TrafficHealth = got[0]
+        if self.keys.parse(sample.key).id != health.service_id:
+            self.counters.count("TrafficHealth service_id mismatch", f"{health.service_id!r} on {sample.key}")
+            return
+        self.state.on_health(health, self.clock())
 
     def on_alive(self, event: LivelinessEvent) -> None:
         """A liveliness token appeared or disappeared."""

@@ -1,9 +1,10 @@
 """The live fleet state of the monitor, aggregated from validated messages (no bus, no HTTP, no SQLite).
 
 :class:`FleetState` keeps, per boat, the latest :class:`~common.messages.BoatStatus` and its track, the latest
-command, mission and safety verdict; the latest :class:`~common.messages.ContactSnapshot`; and the services
-whose liveliness tokens are alive. Every change bumps :attr:`FleetState.version` and wakes the threads
-waiting in :meth:`FleetState.wait_change` (the SSE streams of :mod:`services.monitor.web`).
+command, mission and safety verdict; the latest :class:`~common.messages.ContactSnapshot`; the services
+whose liveliness tokens are alive; and each traffic service's newest :class:`~common.messages.TrafficHealth`.
+Every change bumps :attr:`FleetState.version` and wakes the threads waiting in
+:meth:`FleetState.wait_change` (the SSE streams of :mod:`services.monitor.web`).
 
 Thread-safe: bus callbacks (several Zenoh threads) update it, HTTP threads read it; one lock guards it.
 
@@ -24,7 +25,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Final
 
-from common.messages import ActuatorCommand, BoatStatus, ContactSnapshot, Mission, SafetyVerdict
+from common.messages import ActuatorCommand, BoatStatus, ContactSnapshot, Mission, SafetyVerdict, TrafficHealth
 
 __all__ = ["DEFAULT_TRACK_MAX_POINTS", "RESTART_BACKWARDS_S", "BoatView", "FleetState", "ServiceView"]
 
@@ -114,6 +115,7 @@ class FleetState:
         self._contacts: ContactSnapshot | None = None
         self._contacts_rx_s: float | None = None
         self._services: dict[str, ServiceView] = {}
+        self._health: dict[str, tuple[TrafficHealth, float]] = {}  # service id -> (newest health, rx_s)
         self._version = 0
         self.received: dict[str, int] = {"status": 0, "command": 0, "mission": 0, "verdict": 0, "contacts": 0}
 
@@ -166,6 +168,20 @@ class FleetState:
         with self._cond:
             self._contacts, self._contacts_rx_s = snapshot, rx_s
             self._changed("contacts")
+
+    def on_health(self, health: TrafficHealth, rx_s: float) -> None:
+        """A traffic service's TrafficHealth arrived; it replaces that service's previous one."""
+        with self._cond:
+            self._health[health.service_id] = (health, rx_s)
+            self._changed(None)
+
+    def traffic_health(self) -> dict[str, dict[str, Any]]:
+        """The newest TrafficHealth of every traffic service (plus ``rx_s``), by service id."""
+        with self._cond:
+            return self._health_json()
+
+    def _health_json(self) -> dict[str, dict[str, Any]]:
+        return {k: {**h.model_dump(mode="json"), "rx_s": rx} for k, (h, rx) in sorted(self._health.items())}
 
     def on_alive(self, key: str, role: str, service_id: str, alive: bool, rx_s: float) -> None:
         """A liveliness token appeared (``alive``) or disappeared on ``key``."""
@@ -232,5 +248,6 @@ class FleetState:
                 if self._contacts is None
                 else {**self._contacts.model_dump(mode="json"), "rx_s": self._contacts_rx_s},
                 "services": [self._services[k].to_json() for k in sorted(self._services)],
+                "traffic_health": self._health_json(),
                 "received": dict(self.received),
             }

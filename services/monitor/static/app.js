@@ -185,6 +185,24 @@ function renderPanels() {
       sv.role + " / " + sv.id));
   }
 
+  // Each traffic service's health (traffic/health/{id}): "late" once nothing came for 3 of its 2 s reports.
+  const hl = document.getElementById("health");
+  hl.replaceChildren();
+  const now = Date.now() / 1000;
+  for (const h of Object.values(s.traffic_health || {})) {
+    const late = now - h.rx_s > 6;
+    const bad = h.boats_without_verdict > 0 || h.failed_cycles > 0 || late;
+    const kinds = Object.entries(h.counters).map(([k, n]) => k + " " + n).join(", ");
+    hl.append(el("li", {
+      class: bad ? "unsafe" : "safe", "data-service": h.service_id, "data-cycles": h.cycles,
+      "data-boats": h.boats, "data-without-verdict": h.boats_without_verdict, "data-late": String(late),
+    }, h.service_id + ": " + h.cycles + " cycles" + (h.failed_cycles ? " (" + h.failed_cycles + " failed)" : "") +
+      ", last t " + fmt(h.last_cycle_t, 1) + " in " + fmt(h.last_cycle_ms, 0) + " ms; boats " + h.boats +
+      ", without verdict " + h.boats_without_verdict + ", without wind " + h.boats_without_wind +
+      "; contacts " + h.contacts + " (" + h.stale_contacts + " stale)" + (late ? "; silent " +
+      Math.round(now - h.rx_s) + " s" : "") + (kinds ? "; " + kinds : "")));
+  }
+
   const cl = document.getElementById("contacts");
   cl.replaceChildren();
   const contacts = s.contacts ? s.contacts.contacts : [];

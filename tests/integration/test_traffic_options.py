@@ -1,0 +1,105 @@
+"""``sailfleet traffic`` as a real process on a real router: a short period gives verdicts (issue 13 §2), its
+health is published, and an option set that would silence it is refused at start."""
+
+from __future__ import annotations
+
+import itertools
+import signal
+import threading
+import time
+from collections.abc import Callable
+
+from common.keys import KeySpace
+from common.messages import SafetyVerdict, TrafficHealth, decode, encode
+from services.bus.base import Sample
+from services.bus.zenoh_bus import ZenohBus
+from tests.integration.conftest import RouterProcess, ServiceProcess, wait_for
+from tests.unit.test_traffic_engine import mission, status
+
+
+class Boat:
+    """One boat's side: a status every 0.5 s on UNIX time, its mission queryable; collects verdicts, health."""
+
+    def __init__(self, bus: ZenohBus, keys: KeySpace) -> None:
+        self.bus, self.keys = bus, keys
+        self.verdicts: list[tuple[float, SafetyVerdict]] = []  # (wall time received, verdict)
+        self.health: list[TrafficHealth] = []
+        self.first_status_wall: float | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        bus.declare_queryable(keys.mission("b1"), lambda q: q.reply(keys.mission("b1"), encode(mission("b1"))))
+        bus.subscribe(keys.safety("b1"), self._on_verdict)
+        bus.subscribe(keys.all_traffic_health(), self._on_health)
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _on_verdict(self, sample: Sample) -> None:
+        with self._lock:
+            self.verdicts.append((time.monotonic(), decode(SafetyVerdict, sample.payload)))
+
+    def _on_health(self, sample: Sample) -> None:
+        with self._lock:
+            self.health.append(decode(TrafficHealth, sample.payload))
+
+    def _run(self) -> None:
+        east = 0.0
+        while not self._stop.wait(0.5):
+            east += 1.0
+            self.bus.publish(self.keys.status("b1"), encode(status(time.time(), east, 0.0, sog=2.0)))
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+
+    def got(self) -> list[tuple[float, SafetyVerdict]]:
+        with self._lock:
+            return list(self.verdicts)
+
+    def healths(self) -> list[TrafficHealth]:
+        with self._lock:
+            return list(self.health)
+
+
+def test_a_two_second_period_gives_verdicts(
+    router: RouterProcess, start_service: Callable[..., ServiceProcess], zenoh_bus: Callable[[], ZenohBus]
+) -> None:
+    # `--period-s 2` with the default `--warmup-s 5` (warmup > 2 periods): the first cycle used to be put off
+    # at every turn of the loop, for ever.
+    keys = KeySpace("short")
+    svc = start_service("services.traffic", "--connect", router.endpoint, "--prefix", "short", "--period-s", "2")
+    svc.wait_for_line("traffic service .* up: period 2 s", timeout_s=30.0)
+    bus = zenoh_bus()
+    boat = Boat(bus, keys)
+    # The service's health comes every few wall seconds before any status: it also shows that the routes
+    # from the service to us are up, so no status below is lost to route propagation.
+    wait_for(boat.healths, 20.0, "the service's health before any status")
+    assert boat.healths()[0].service_id == "shard-0-of-1"
+    started = time.monotonic()
+    boat.start()
+    try:
+        wait_for(lambda: len(boat.got()) >= 5, 30.0, "five verdicts")
+    finally:
+        boat.close()
+    got = boat.got()
+    first_after_s = got[0][0] - started
+    # warmup 5 + 2 periods = 9 s of the time base (UNIX seconds here), plus the first status's 0.5 s and
+    # the loop's delivery.
+    assert first_after_s < 5.0 + 2 * 2.0 + 2.0, first_after_s
+    ts = [v.t for _, v in got]
+    assert all(0.0 < b - a < 2.0 + 1.0 for a, b in itertools.pairwise(ts)), ts  # one every period
+    assert all(v.valid_until - v.t >= 2 * 2.0 for _, v in got)
+    last = wait_for(lambda: [h for h in boat.healths() if h.cycles >= 5], 10.0, "health after five cycles")[-1]
+    assert (last.boats, last.period_s, last.failed_cycles) == (1, 2.0, 0)
+    assert svc.stop(signal.SIGINT) == 0
+    assert "failed cycle" not in svc.output()
+
+
+def test_an_option_set_that_would_silence_it_is_refused_at_start(
+    start_service: Callable[..., ServiceProcess],
+) -> None:
+    svc = start_service("services.traffic", "--period-s", "1e9", "--connect", "tcp/127.0.0.1:1")
+    assert svc.wait_exit(30.0) == 2
+    out = svc.output()
+    assert "traffic cannot start: --horizon-s: must be >= 2 x --period-s" in out, out
