@@ -8,9 +8,10 @@ cycle time) and ``boat/{id}/safety`` (every replica's verdicts: other boats' eva
 queryables for boats whose mission is unknown), ``ais/nmea/**``, UDP, TCP.
 Outputs every period: ``boat/{id}/safety`` for the boats of this shard (or, with ``--advisory``, the extension
 key ``traffic/advice/{service_id}/{id}`` that boats do not read: avoidance off, verdicts still computed and
-recorded) and
-``traffic/contacts``. Liveliness token ``alive/traffic/{id}``; the other replicas' tokens are watched and a
-replica that disappears is logged (its boats fall back to their stale-verdict policy).
+recorded) and ``traffic/contacts``; the service's health ``traffic/health/{service_id}`` (TrafficHealth,
+docs/traffic.md §7) after every cycle and every HEALTH_EVERY_S wall seconds between them. Liveliness token
+``alive/traffic/{id}``; the other replicas' tokens are watched and a replica that disappears is logged (its
+boats fall back to their stale-verdict policy).
 
 **Time base** (docs/traffic.md §2). ``--time-base observed`` (default): the fleet's own clock, the time ``t``
 of the newest BoatStatus: simulation seconds in a simulation, UNIX seconds at sea. Between statuses it is
@@ -20,6 +21,8 @@ is dated beyond the observations. The period timer runs on that time: a 20x simu
 60 simulated seconds. AIS sentences are stamped on arrival with that clock plus ``--ais-guard-s`` (a
 reception time must not be *earlier* than the truth: the table resolves the AIS UTC second against it; later
 by a few seconds costs nothing). ``--time-base wall``: UNIX time of this host (a shore station with NTP).
+A clock that goes back restarts the time base (docs/traffic.md §2); option sets that would leave the service
+silent are refused at start (§2.1); an input whose handling raises is counted and dropped, never fatal (§2.2).
 """
 
 from __future__ import annotations

@@ -37,6 +37,7 @@ from common.messages import encode
 from services.bus.base import Query
 from services.bus.zenoh_bus import ZenohBus
 from tests.integration.conftest import RouterProcess, ServiceProcess, wait_for
+from tests.unit.test_monitor_health import health
 from tests.unit.test_monitor_state import mission, snapshot, status, verdict
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
@@ -175,6 +176,7 @@ PAGE_STATE = """!window.sailfleet ? JSON.stringify({ready: "0"}) : JSON.stringif
   contacts: [...document.querySelectorAll("#contacts li")].map(li => Number(li.dataset.mmsi)),
   threats: [...document.querySelectorAll("#verdicts li")].map(li => [li.dataset.boat, li.dataset.threats]),
   services: [...document.querySelectorAll("#services li")].map(li => [li.dataset.key, li.dataset.alive]),
+  health: [...document.querySelectorAll("#health li")].map(li => ({...li.dataset})),
   tracks: Object.fromEntries([...window.sailfleet.tracks].map(([k, v]) => [k, v.points.length])),
   canvas: (u => u.length + ":" + u.slice(-64))(document.getElementById("map").toDataURL()),
 })"""
@@ -205,6 +207,7 @@ class FleetPublisher:
                     self.keys.safety("b1"), encode(verdict("b1", t=self.t, safe=False, threats=(228100101,)))
                 )
                 self.bus.publish(self.keys.contacts(), encode(snapshot(t=self.t, mmsis=(228100101, 228100102))))
+                self.bus.publish(self.keys.traffic_health("shore1"), encode(health("shore1", cycles=int(self.t))))
 
     def close(self) -> None:
         self.stop.set()
@@ -248,7 +251,7 @@ def test_page_shows_the_fleet_moving(
         def full(p: dict[str, Any]) -> bool:
             return (
                 p["ready"] == "1" and len(p["boats"]) == 2 and p["missions"] == 2 and len(p["contacts"]) == 2
-                and p["updates"] >= 1 and p["link"] == "live" and bool(p["threats"])
+                and p["updates"] >= 1 and p["link"] == "live" and bool(p["threats"]) and bool(p["health"])
             )  # fmt: skip
 
         def shown() -> dict[str, Any] | None:
@@ -279,6 +282,9 @@ def test_page_shows_the_fleet_moving(
     assert {b["boat"]: b["action"] for b in second["boats"]} == {"b1": "anchor", "b2": ""}
     assert second["threats"] == [["b1", "228100101"]]
     assert sorted(second["contacts"]) == [228100101, 228100102]
+    (shown,) = second["health"]  # the traffic service's health panel
+    assert (shown["service"], shown["boats"], shown["late"]) == ("shore1", "2", "false")
+    assert int(shown["cycles"]) >= 5
     assert [keys.alive("boat", "b1"), "true"] in second["services"]
     assert any(k.startswith(keys.alive("monitor", "monitor-")) for k, _ in second["services"])
     assert all(n >= 5 for n in second["tracks"].values()), second["tracks"]  # tracks grow on the page
