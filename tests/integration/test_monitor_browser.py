@@ -282,9 +282,10 @@ def test_page_shows_the_fleet_moving(
     assert {b["boat"]: b["action"] for b in second["boats"]} == {"b1": "anchor", "b2": ""}
     assert second["threats"] == [["b1", "228100101"]]
     assert sorted(second["contacts"]) == [228100101, 228100102]
-    (shown,) = second["health"]  # the traffic service's health panel
-    assert (shown["service"], shown["boats"], shown["late"]) == ("shore1", "2", "false")
-    assert int(shown["cycles"]) >= 5
+    assert len(second["health"]) == 1  # the traffic service's health panel
+    panel: dict[str, str] = second["health"][0]
+    assert (panel["service"], panel["boats"], panel["late"]) == ("shore1", "2", "false")
+    assert int(panel["cycles"]) >= 5
     assert [keys.alive("boat", "b1"), "true"] in second["services"]
     assert any(k.startswith(keys.alive("monitor", "monitor-")) for k, _ in second["services"])
     assert all(n >= 5 for n in second["tracks"].values()), second["tracks"]  # tracks grow on the page
