@@ -29,12 +29,24 @@ def test_keys_are_exactly_the_contract_table() -> None:
     assert KeySpace("test/run_7").status("x") == "test/run_7/@v1/boat/x/status"
 
 
+def test_the_traffic_health_extension_key() -> None:
+    # Not in CONTRACT §4: the traffic service's own health (docs/traffic.md §7), one key per service.
+    assert KEYS.traffic_health("shard-0-of-1") == "sailfleet/@v1/traffic/health/shard-0-of-1"
+    assert KEYS.all_traffic_health() == "sailfleet/@v1/traffic/health/*"
+    assert KEYS.parse(KEYS.traffic_health("s1")) == ParsedKey(kind="traffic_health", id="s1")
+    with pytest.raises(InvalidArgumentError, match="service_id"):
+        KEYS.traffic_health("a/b")
+    with pytest.raises(InvalidArgumentError):
+        KEYS.parse("sailfleet/@v1/traffic/health/a/b")
+
+
 def _all_keys(ks: KeySpace, ident: str) -> list[str]:
     return [
         *(ks.boat(t, ident) for t in BOAT_TOPICS),
         ks.ais_nmea(ident),
         ks.contacts(),
         ks.alive("boat", ident),
+        ks.traffic_health(ident),
     ]
 
 
@@ -45,6 +57,7 @@ def _all_selectors(ks: KeySpace) -> list[str]:
         ks.all_ais(),
         ks.all_alive(),
         ks.all_alive("boat"),
+        ks.all_traffic_health(),
         ks.everything(),
     ]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import string
 from typing import Any
 
@@ -25,6 +26,7 @@ from common.messages import (
     Mission,
     SafetyVerdict,
     SensorFrame,
+    TrafficHealth,
     Waypoint,
     WireModel,
     decode,
@@ -430,3 +432,33 @@ def test_trusted_construction_is_the_validated_model(model: WireModel) -> None:
     assert built.model_fields_set == model.model_fields_set | {"v"}
     assert decode(type(model), encode(built)) == model
     assert built.model_copy(update={"t": 1.0}).model_dump()["t"] == 1.0
+
+
+def _health(**kw: object) -> dict[str, object]:
+    fields: dict[str, object] = {
+        "v": 1, "service_id": "shard-0-of-1", "t": 120.0, "wall_t": 1.7e9, "time_base": "observed",
+        "period_s": 60.0, "cycles": 2, "failed_cycles": 0, "last_cycle_t": 120.0, "last_cycle_wall_t": 1.7e9,
+        "last_cycle_ms": 12.5, "boats": 5, "boats_without_verdict": 1, "boats_without_wind": 0, "contacts": 3,
+        "stale_contacts": 1, "counters": {"bad BoatStatus": 4},
+    }  # fmt: skip
+    fields.update(kw)
+    return fields
+
+
+def test_traffic_health_round_trip_and_ranges() -> None:
+    h = decode(TrafficHealth, json.dumps(_health()).encode())
+    assert decode(TrafficHealth, encode(h)) == h
+    assert h.counters == {"bad BoatStatus": 4}
+    decode(TrafficHealth, json.dumps(_health(t=None, last_cycle_t=None, last_cycle_ms=None)).encode())
+    for field, bad, text in [
+        ("cycles", -1, "TrafficHealth.cycles: must be >= 0"),
+        ("cycles", 1.5, "TrafficHealth.cycles: must be an integer"),
+        ("time_base", "gps", "TrafficHealth.time_base"),
+        ("service_id", "a/b", "TrafficHealth.service_id: must match"),
+        ("period_s", 0.0, "TrafficHealth.period_s: must be > 0"),
+        ("counters", {"x": -1}, "TrafficHealth.counters.x: must be >= 0"),
+        ("counters", {f"k{i}": 1 for i in range(201)}, "TrafficHealth.counters: allows at most 200"),
+        ("boats", True, "TrafficHealth.boats: must be an integer"),
+    ]:
+        with pytest.raises(MessageError, match=re.escape(text)):
+            decode(TrafficHealth, json.dumps(_health(**{field: bad})).encode())
