@@ -94,9 +94,12 @@ _MISSION_RETRY_S = 2.0
 HEALTH_EVERY_S: Final = 2.0
 #: Time base seconds a status may be behind the clock before it counts as the clock going back; the tolerance
 #: is also at least ROLLBACK_WALL_S wall seconds of the observed rate (a boat process lagging in a fast
-#: simulation). Two such statuses in a row restart the time base (a single late one is dropped and counted).
+#: simulation). Statuses behind, with none on time in between, restart the time base once they come from more
+#: than half the known boats (two statuses at least), or keep coming for ROLLBACK_PERSIST_S wall seconds (a new
+#: fleet smaller than the old one); until then each is dropped and counted (docs/traffic.md §2).
 ROLLBACK_S: Final = 10.0
 ROLLBACK_WALL_S: Final = 5.0
+ROLLBACK_PERSIST_S: Final = 10.0
 #: ``--time-base wall``: a status whose t is farther than this from the host's UNIX time is counted and logged.
 WALL_SKEW_S: Final = 30.0
 #: Newest time base a cycle may run at: its verdicts' valid_until and anchor_until must stay within MAX_T_S.
@@ -289,7 +292,11 @@ class TrafficService:
         self.publish_errors = 0
         self.last_cycle_ms: float | None = None
         self.last_cycle_wall_t: float | None = None
-        self._behind = 0  # statuses in a row behind the observed clock by more than its tolerance
+        # Statuses in a row behind the observed clock by more than its tolerance: how many, from which boats,
+        # since when (wall); see ROLLBACK_S.
+        self._behind = 0
+        self._behind_boats: set[str] = set()
+        self._behind_since_wall = math.inf
         self._last_t: float | None = None  # the time base at the previous step (wall time base: NTP steps)
         # Health (docs/traffic.md §7): per boat of this shard, the t of our newest verdict and its valid_until,
         # when it was first seen, and whether it was warned about (no verdict for two periods).
@@ -417,11 +424,23 @@ class TrafficService:
         self.clock.restart()
         self.engine = self._new_engine()
         self._next_cycle_t = self._last_t = None
-        self._behind = 0
+        self._on_time()
         self._verdict_t.clear()
         self._known_since.clear()
         self._warned.clear()
         self._mission_asked_wall = -math.inf
+
+    def _on_time(self) -> None:
+        self._behind, self._behind_since_wall = 0, math.inf
+        self._behind_boats.clear()
+
+    def _went_back(self, boat_id: str, wall_s: float) -> bool:
+        """One more status behind the clock: whether the clock went back (ROLLBACK_S) rather than a late one."""
+        self._behind += 1
+        self._behind_boats.add(boat_id)
+        self._behind_since_wall = min(self._behind_since_wall, wall_s)
+        majority = self._behind >= 2 and 2 * len(self._behind_boats) > len(self.engine.boats)
+        return majority or wall_s - self._behind_since_wall >= ROLLBACK_PERSIST_S
 
     def _take_status(self, item: _Pending) -> None:
         status = runtime.decode_or_count(BoatStatus, item.payload, self.counters)
@@ -443,14 +462,13 @@ class TrafficService:
                     f"boat {status.boat_id} t is {skew:+.0f} s from the wall clock (--time-base wall)",
                 )
         elif self.clock.behind(status.t):
-            self._behind += 1
             behind = f"t={status.t:.1f} is {(self.clock.t_s or 0.0) - status.t:.1f} s behind the time base"
-            if self._behind < 2:
+            if not self._went_back(status.boat_id, item.wall_s):
                 self.counters.count("late BoatStatus", f"{status.boat_id}: {behind}")
                 return
             self._restart(f"the observed time went back ({status.boat_id}: {behind})")
-        else:
-            self._behind = 0
+        elif self._behind:
+            self._on_time()
         why = self.engine.on_status(status)
         if why:
             self.counters.count("implausible BoatStatus", f"{status.boat_id}: {why}")

@@ -12,7 +12,7 @@ import io
 import itertools
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import pytest
 from hypothesis import given, note
@@ -78,6 +78,22 @@ def run(
 @pytest.fixture
 def net() -> FakeNetwork:
     return FakeNetwork()
+
+
+@pytest.fixture
+def root_logging() -> Iterator[None]:
+    """main() replaces the root logger's handlers (runtime.setup_logging): put them back afterwards, so that
+    later tests do not log to this test's closed capture stream."""
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    try:
+        yield
+    finally:
+        for h in list(root.handlers):
+            root.removeHandler(h)
+        for h in handlers:
+            root.addHandler(h)
+        root.setLevel(level)
 
 
 # -------------------------------------------------------------------------------- the cases of issue 13 §2
@@ -164,6 +180,36 @@ def test_one_late_status_is_dropped_not_a_restart(net: FakeNetwork) -> None:
     assert svc.clock.t_s == 1009.0
 
 
+def test_a_boat_with_a_clock_behind_the_fleets_does_not_restart_it(net: FakeNetwork) -> None:
+    # b3's clock is an hour behind the others': its statuses, twice in a row between the others', are late ones.
+    wall = Wall()
+    fleet = Fleet(net, ["b1", "b2"])
+    svc = make(net, wall, warmup_s=0.0)
+    for k in range(30):
+        fleet.report(5000.0 + k)
+        for _ in range(2):
+            fleet.bus.publish(KEYS.status("b3"), fleet_status(5000.0 + k - 3600.0, "b3"))
+        wall.now += 1.0
+        svc.step()
+    assert svc.counters.get("late BoatStatus") == 60
+    assert svc.counters.get("time base restarted") == 0
+    assert len(fleet.verdicts["b1"]) >= 1
+
+
+def test_a_new_fleet_smaller_than_the_old_one_restarts_the_time_base(net: FakeNetwork) -> None:
+    wall = Wall()
+    fleet = Fleet(net, ["b1", "b2", "b3"])
+    svc = make(net, wall, engine=TrafficEngine(EngineParams(period_s=10.0, horizon_s=600.0)), warmup_s=5.0)
+    run(fleet, svc, wall, [2000.0 + k for k in range(30)])
+    new = Fleet(net, ["n1"])  # one boat of a new simulation: never a majority of the three known
+    fired = run(new, svc, wall, [10.0 + k for k in range(40)])
+    assert svc.counters.get("time base restarted") == 1
+    assert svc.counters.get("late BoatStatus") == 10  # 10 wall seconds of them
+    assert fired
+    assert fired[0] <= 10.0 + 10.0 + 5.0 + 2 * 10.0
+    assert new.verdicts["n1"]
+
+
 def fleet_status(t: float, boat_id: str) -> bytes:
     return encode(status(t, 0.0, 1000.0, boat_id=boat_id))
 
@@ -197,6 +243,7 @@ def test_the_wall_clock_stepped_back_restarts_the_timer(net: FakeNetwork) -> Non
         (["--ais-guard-s", "100"], "--ais-guard-s"),
     ],
 )
+@pytest.mark.usefixtures("root_logging")
 def test_options_that_would_silence_the_service_are_refused_naming_the_option(
     argv: list[str], option: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
