@@ -741,8 +741,16 @@ class TrafficService:
                 if self.bus.closed:
                     raise
                 self._failed("loop", exc)
-            except Exception as exc:  # the loop fails safe (docs/traffic.md §2): counted, logged, survived
+            except Exception as exc:  # the loop fails safe (docs/traffic.md §2.2): counted, logged, survived
                 self._failed("loop", exc)
+            if self.wall() - self._health_wall >= HEALTH_EVERY_S:
+                # step() publishes it; here only when a failing step never got that far: the failures show.
+                try:
+                    self.publish_health()
+                except BusError as exc:
+                    if self.bus.closed:
+                        raise
+                    self._failed("health", exc)
             stop.wait(_LOOP_S)
 
 

@@ -338,9 +338,12 @@ def test_the_loop_survives_a_step_that_raises(net: FakeNetwork) -> None:
             stop.set()
         raise KeyError("loop bug")
 
+    health = _health_of(net)
     svc._fetch_missions = broken  # type: ignore[assignment,method-assign]
     svc.run(stop)
     assert svc.counters.get("drain failed (loop)") == 3
+    assert health  # published although no step got that far
+    assert health[-1].counters["drain failed (loop)"] >= 1
 
 
 # ------------------------------------------------------------------------------------------------ health
