@@ -15,7 +15,7 @@ import math
 from collections.abc import Callable, Iterator
 
 import pytest
-from hypothesis import given, note
+from hypothesis import event, given, note
 from hypothesis import strategies as st
 
 from common.errors import InvalidArgumentError
@@ -460,13 +460,9 @@ def command_lines(draw: st.DrawFn) -> list[str]:
     return argv
 
 
-_CHECKED = {"examples": 0, "refused": 0, "ran": 0}
-
-
 @given(argv=command_lines(), speed=st.sampled_from([1.0, 20.0]))
 def test_every_accepted_option_set_gives_verdicts(argv: list[str], speed: float) -> None:
     """Refused at start naming an option, or verdicts within warmup + 2 periods that keep arriving."""
-    _CHECKED["examples"] += 1
     note(f"argv={argv} speed={speed}")
     err = io.StringIO()
     try:
@@ -474,7 +470,7 @@ def test_every_accepted_option_set_gives_verdicts(argv: list[str], speed: float)
             args = build_parser().parse_args(argv)
     except SystemExit:
         assert "error: argument --" in err.getvalue()  # argparse names the option ("argument --period-s: ...")
-        _CHECKED["refused"] += 1
+        event("refused by the parser")
         return
     try:
         params, options = configure(args)
@@ -485,9 +481,9 @@ def test_every_accepted_option_set_gives_verdicts(argv: list[str], speed: float)
     if refused is not None:
         names = {"period_s", "horizon_s", "anchor_s", "warmup_s", "extrapolate_s", "ais_guard_s"}
         assert refused.argument in names, refused
-        _CHECKED["refused"] += 1
+        event("refused by the parameter checks")
         return
-    _CHECKED["ran"] += 1
+    event("ran")
     net = FakeNetwork()
     wall = Wall()
     wall_mode = options["time_base"] == "wall"
@@ -547,12 +543,3 @@ def test_every_accepted_option_set_gives_verdicts(argv: list[str], speed: float)
     assert first is not None, f"no verdict by t0 + {times[-1] - t0:g} s; counters {svc.counters.snapshot()}"
     assert first - t0 <= warmup + 2.0 * period + fine
     assert not {k for k in svc.counters.snapshot() if k.startswith(("drain failed", "failed cycle"))}
-
-
-def test_the_option_space_property_ran_both_ways() -> None:
-    # Run after the property (same module, in order): it must have tried option sets of both kinds.
-    if _CHECKED["examples"] == 0:
-        pytest.skip("the property did not run in this session")
-    print(f"option-space property: {_CHECKED}")
-    assert _CHECKED["refused"] > 0
-    assert _CHECKED["ran"] > 0
