@@ -151,7 +151,8 @@ class EngineParams:
     """Everything the cycle assumes (docs/traffic.md §3 justifies each default). Seconds, metres, m/s.
 
     Attributes:
-        period_s, horizon_s, anchor_s: the paper's timing (every minute, t_max = 10 min, anchor 10 min).
+        period_s, horizon_s, anchor_s: the paper's timing (every minute, t_max = 10 min, anchor 10 min);
+            period_s >= MIN_PERIOD_S, 2 x period_s <= horizon_s <= a day, anchor_s <= a day.
         valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
             verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
             jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
@@ -284,8 +285,8 @@ class EngineParams:
         self._check_timing()
 
     def _check_timing(self) -> None:
-        """The timing rules of docs/traffic.md §2 ("Options that would silence the service"): every verdict fits
-        the wire schema, and each stays valid until the next one is due, with one lost cycle to spare."""
+        """The timing rules of docs/traffic.md §2.1: every verdict fits the wire schema, and each stays valid until
+        the next one is due, with one lost cycle to spare."""
         if self.period_s < MIN_PERIOD_S:
             raise InvalidArgumentError("period_s", f"must be >= {MIN_PERIOD_S:g} s, got {self.period_s!r}")
         for name in ("horizon_s", "anchor_s"):

@@ -674,6 +674,10 @@ class TrafficService:
                     if age > p.status_stale_s
                     else "",
                 )
+        for gone in self._known_since.keys() - eng.boats.keys():  # forgotten by the engine (drop_after_s)
+            del self._known_since[gone]
+            self._verdict_t.pop(gone, None)
+            self._warned.discard(gone)
         stale_after_s = p.box_params.stale_min_s
         stale = 0 if t is None else sum(1 for c in eng.table.values() if c.age_s(t) > stale_after_s)
         counts = self.counters.snapshot()
