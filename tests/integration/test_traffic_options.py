@@ -24,7 +24,7 @@ class Boat:
         self.bus, self.keys = bus, keys
         self.verdicts: list[tuple[float, SafetyVerdict]] = []  # (wall time received, verdict)
         self.health: list[TrafficHealth] = []
-        self.first_status_wall: float | None = None
+        self.first_status_t: float | None = None  # UNIX time, the time base of the service here
         self._lock = threading.Lock()
         self._stop = threading.Event()
         bus.declare_queryable(keys.mission("b1"), lambda q: q.reply(keys.mission("b1"), encode(mission("b1"))))
@@ -44,7 +44,10 @@ class Boat:
         east = 0.0
         while not self._stop.wait(0.5):
             east += 1.0
-            self.bus.publish(self.keys.status("b1"), encode(status(time.time(), east, 0.0, sog=2.0)))
+            t = time.time()
+            if self.first_status_t is None:
+                self.first_status_t = t
+            self.bus.publish(self.keys.status("b1"), encode(status(t, east, 0.0, sog=2.0)))
 
     def start(self) -> None:
         self._thread.start()
@@ -83,10 +86,11 @@ def test_a_two_second_period_gives_verdicts(
     finally:
         boat.close()
     got = boat.got()
-    first_after_s = got[0][0] - started
-    # warmup 5 + 2 periods = 9 s of the time base (UNIX seconds here), plus the first status's 0.5 s and
-    # the loop's delivery.
-    assert first_after_s < 5.0 + 2 * 2.0 + 2.0, first_after_s
+    assert boat.first_status_t is not None
+    # On the time base (UNIX seconds here): the first verdict within warmup 5 + 2 periods of the first status
+    # (1 s more: a first status lost to route propagation). On the wall clock, with room for a loaded machine.
+    assert got[0][1].t - boat.first_status_t <= 5.0 + 2 * 2.0 + 1.0, (got[0][1].t, boat.first_status_t)
+    assert got[0][0] - started < 20.0
     ts = [v.t for _, v in got]
     assert all(0.0 < b - a < 2.0 + 1.0 for a, b in itertools.pairwise(ts)), ts  # one every period
     assert all(v.valid_until - v.t >= 2 * 2.0 for _, v in got)
