@@ -92,12 +92,13 @@ MAX_WATCHED_BOATS: Final = 20_000
 _MISSION_RETRY_S = 2.0
 #: Wall seconds between two TrafficHealth publications when no cycle runs (a stuck service stays visible).
 HEALTH_EVERY_S: Final = 2.0
-#: Time base seconds a status may be behind the clock before it counts as the clock going back; the tolerance
-#: is also at least ROLLBACK_WALL_S wall seconds of the observed rate (a boat process lagging in a fast
-#: simulation). Statuses behind, with none on time in between, restart the time base once they come from more
-#: than half the known boats (two statuses at least), or keep coming for ROLLBACK_PERSIST_S wall seconds (a new
-#: fleet smaller than the old one); until then each is dropped and counted (docs/traffic.md §2).
-ROLLBACK_S: Final = 10.0
+#: Time base seconds a status may be behind the clock before it counts as the clock going back (a status a
+#: minute late over a thin link is still of use: stale only after status_stale_s); the tolerance is also at
+#: least ROLLBACK_WALL_S wall seconds of the observed rate (a boat process lagging in a fast simulation).
+#: Statuses behind, with none on time in between, restart the time base once they come from more than half the
+#: known boats (two statuses at least), or keep coming for ROLLBACK_PERSIST_S wall seconds (a new fleet smaller
+#: than the old one); until then each is counted and handed to the engine as usual (docs/traffic.md §2).
+ROLLBACK_S: Final = 60.0
 ROLLBACK_WALL_S: Final = 5.0
 ROLLBACK_PERSIST_S: Final = 10.0
 #: ``--time-base wall``: a status whose t is farther than this from the host's UNIX time is counted and logged.
@@ -463,10 +464,10 @@ class TrafficService:
                 )
         elif self.clock.behind(status.t):
             behind = f"t={status.t:.1f} is {(self.clock.t_s or 0.0) - status.t:.1f} s behind the time base"
-            if not self._went_back(status.boat_id, item.wall_s):
+            if self._went_back(status.boat_id, item.wall_s):
+                self._restart(f"the observed time went back ({status.boat_id}: {behind})")
+            else:
                 self.counters.count("late BoatStatus", f"{status.boat_id}: {behind}")
-                return
-            self._restart(f"the observed time went back ({status.boat_id}: {behind})")
         elif self._behind:
             self._on_time()
         why = self.engine.on_status(status)

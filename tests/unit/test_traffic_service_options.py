@@ -142,7 +142,7 @@ def test_wall_time_base_with_boats_on_the_wall_clock_cycles(net: FakeNetwork) ->
     assert svc.counters.snapshot() == {}
 
 
-@pytest.mark.parametrize("back_s", [30.0, 500.0, 3000.0])
+@pytest.mark.parametrize("back_s", [100.0, 500.0, 3000.0])
 def test_a_restarted_simulation_restarts_the_time_base(
     net: FakeNetwork, back_s: float, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -168,7 +168,7 @@ def test_a_restarted_simulation_restarts_the_time_base(
     assert all(v.t < old_end - back_s + 30.0 for v in new)
 
 
-def test_one_late_status_is_dropped_not_a_restart(net: FakeNetwork) -> None:
+def test_one_late_status_is_not_a_restart(net: FakeNetwork) -> None:
     wall = Wall()
     fleet = Fleet(net, ["b1", "b2"])
     svc = make(net, wall, warmup_s=0.0)
@@ -278,8 +278,11 @@ def test_the_observed_clock_tolerance_grows_with_the_rate() -> None:
     for k in range(6):
         clock.observe(20.0 * k, float(k))
     assert clock.rollback_s() == pytest.approx(100.0)  # 5 wall seconds at 20x
-    assert not clock.behind(20.0)
+    assert not clock.behind(0.0)
     assert clock.behind(-0.1)
+    slow = ObservedClock()
+    slow.observe(1000.0, 0.0)
+    assert slow.rollback_s() == 60.0  # at 1x: a status a minute late is not the clock going back
 
 
 # ------------------------------------------------------------------------------------- the loop fails safe
