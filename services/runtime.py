@@ -29,16 +29,18 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import functools
 import logging
 import os
 import signal
+import stat
 import sys
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
-from typing import Final, TypeVar
+from typing import Final, ParamSpec, TypeVar
 
 from common.errors import InvalidArgumentError, MessageError, SailfleetError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_id, check_prefix
@@ -55,6 +57,7 @@ from services.bus.zenoh_bus import (
 
 __all__ = [
     "DEFAULT_ENDPOINT",
+    "LIFELINE_ENV",
     "LOG_FORMAT",
     "STUCK_STOP_S",
     "ConnectAbortedError",
@@ -62,11 +65,14 @@ __all__ = [
     "add_bus_arguments",
     "declare_alive",
     "decode_or_count",
+    "guarded",
     "install_stop_handlers",
     "keyspace",
     "open_bus",
     "setup_logging",
+    "survive",
     "wait_until_stopped",
+    "watch_lifeline",
 ]
 
 log = logging.getLogger(__name__)
@@ -186,6 +192,58 @@ def setup_logging(level: str | int = "INFO", *, stream: object = None) -> None:
 
 
 # -- stopping -----------------------------------------------------------------------------------------------
+#: Environment variable a parent (``sailfleet demo``) sets to "1" when a child's stdin is a pipe whose other end
+#: only the parent holds: the child then stops itself when that pipe closes, i.e. when the parent is gone,
+#: however it ended (SIGKILL included: the kernel closes a dead process's files). See docs/deploy.md.
+LIFELINE_ENV: Final = "SAILFLEET_STDIN_LIFELINE"
+
+
+def _begin_stop(event: threading.Event, reason: str, stuck_stop_s: float) -> None:
+    log.info("%s: stopping", reason)
+    # A clean stop takes well under a second (a few with a thousand state files to write). One stuck in the
+    # transport (seen three times over several sessions of full test runs: a traffic service after "stopping")
+    # prints every thread's stack to stderr after STUCK_STOP_S and exits with status 1: the log says where it
+    # hung, and the service stops anyway. faulthandler's watchdog is a C thread: it fires even if the GIL is held.
+    faulthandler.dump_traceback_later(stuck_stop_s, exit=True)
+    event.set()
+
+
+def _watch_lifeline(event: threading.Event, stuck_stop_s: float, fd: int = 0) -> None:
+    # Blocks in read() until the parent's end of the pipe closes (EOF) or fails; what it reads is ignored.
+    while True:
+        try:
+            if not os.read(fd, 4096):
+                break
+        except InterruptedError:
+            continue
+        except OSError:
+            break
+    if not event.is_set():
+        _begin_stop(event, "the parent process is gone (stdin lifeline closed)", stuck_stop_s)
+
+
+def watch_lifeline(
+    stop: threading.Event, *, stuck_stop_s: float = STUCK_STOP_S, fd: int = 0
+) -> threading.Thread | None:
+    """Stop (set ``stop``, arm the stuck-stop watchdog) when the pipe on ``fd`` (stdin) reaches end of file.
+
+    For children of ``sailfleet demo``, whose stdin is a pipe only the demo writes to: when the demo dies, even
+    by SIGKILL, the kernel closes its end and the child stops as if it had been sent SIGTERM. Returns the
+    (daemon) watching thread, or None when ``fd`` is not a pipe (a terminal or ``/dev/null`` says nothing
+    about a parent: nothing is watched).
+    """
+    try:
+        is_pipe = stat.S_ISFIFO(os.fstat(fd).st_mode)
+    except OSError:
+        is_pipe = False
+    if not is_pipe:
+        log.warning("%s is set but stdin is not a pipe: not watching the parent", LIFELINE_ENV)
+        return None
+    thread = threading.Thread(target=_watch_lifeline, args=(stop, stuck_stop_s, fd), name="stdin-lifeline", daemon=True)
+    thread.start()
+    return thread
+
+
 def install_stop_handlers(
     stop: threading.Event | None = None, *, stuck_stop_s: float = STUCK_STOP_S
 ) -> threading.Event:
@@ -193,8 +251,10 @@ def install_stop_handlers(
 
     A second signal while stopping forces the exit at once (``os._exit(128 + signal)``), for a service
     stuck in shutdown; a service still running ``stuck_stop_s`` seconds (default :data:`STUCK_STOP_S`) after
-    the first signal prints every thread's stack to stderr and exits with status 1. Outside the main thread
-    (where Python cannot install handlers) nothing is installed and the event is returned as is.
+    the first signal prints every thread's stack to stderr and exits with status 1. With :data:`LIFELINE_ENV`
+    set to "1" (``sailfleet demo`` does it for its children), the end of stdin stops the service the same way
+    (:func:`watch_lifeline`). Outside the main thread (where Python cannot install handlers) nothing is
+    installed and the event is returned as is.
     """
     event = threading.Event() if stop is None else stop
     if threading.current_thread() is not threading.main_thread():
@@ -208,16 +268,12 @@ def install_stop_handlers(
             for handler in logging.getLogger().handlers:
                 handler.flush()
             os._exit(128 + signum)
-        log.info("%s received: stopping", name)
-        # A clean stop takes well under a second (a few with a thousand state files to write). One stuck in the
-        # transport (seen three times over several sessions of full test runs: a traffic service after "stopping")
-        # prints every thread's stack to stderr after STUCK_STOP_S and exits with status 1: the log says where it
-        # hung, and the service stops anyway. faulthandler's watchdog is a C thread: it fires even if the GIL is held.
-        faulthandler.dump_traceback_later(stuck_stop_s, exit=True)
-        event.set()
+        _begin_stop(event, f"{name} received", stuck_stop_s)
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if os.environ.get(LIFELINE_ENV) == "1":
+        watch_lifeline(event, stuck_stop_s=stuck_stop_s)
     return event
 
 
@@ -315,6 +371,42 @@ def decode_or_count(model_type: type[M], message: Sample | bytes, counters: Coun
     except MessageError as exc:
         counters.count(kind or f"bad {model_type.__name__}", f"{exc}{where}")
         return None
+
+
+def survive(counters: Counters, what: str, exc: BaseException, logger: logging.Logger | None = None) -> int:
+    """Count (kind ``"internal error in <what>"``) and log an exception raised while processing one input,
+    so that the loop or callback that caught it goes on; return the count of that kind.
+
+    The first of a kind is logged with its traceback (ERROR); later ones go through the counters' rate-limited
+    log, with the place where they were raised. For the ``except Exception`` of a service loop: one bad input
+    or one bug met by one input must never stop a service (its boats would all lose their commands or verdicts).
+    """
+    kind = f"internal error in {what}"
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    where = "" if tb is None else f" at {os.path.basename(tb.tb_frame.f_code.co_filename)}:{tb.tb_lineno}"
+    n = counters.count(kind, f"{type(exc).__name__}: {exc}{where}"[:500])
+    if n == 1:
+        (logger or log).error("%s raised (the service goes on)", what, exc_info=exc)
+    return n
+
+
+P = ParamSpec("P")
+
+
+def guarded(callback: Callable[P, None], counters: Counters, what: str) -> Callable[P, None]:
+    """``callback`` wrapped so that an ``Exception`` it raises goes to :func:`survive` (counted and logged)
+    instead of propagating: for bus callbacks and the per-input steps of a service's loop."""
+
+    @functools.wraps(callback)
+    def run(*args: P.args, **kwargs: P.kwargs) -> None:
+        try:
+            callback(*args, **kwargs)
+        except Exception as exc:
+            survive(counters, what, exc)
+
+    return run
 
 
 def declare_alive(bus: Bus, keys: KeySpace, role: str, service_id: str) -> Handle:

@@ -14,6 +14,7 @@ died at start-up), 2 for a usage error or a bad scenario.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import math
 import signal
@@ -28,7 +29,7 @@ from common.errors import SailfleetError, ServiceError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_prefix
 from common.messages import BoatStatus, SafetyVerdict, decode
 from common.scenario import Scenario
-from services.bus.base import Bus, Sample
+from services.bus.base import Bus, LivelinessEvent, Sample
 from services.demo.orchestrate import (
     OPTIONAL_SERVICES,
     ManagedProcess,
@@ -54,6 +55,12 @@ DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "deploy" / "scenarios" 
 #: traffic service the boats require verdicts (fail-safe: anchored until the first one arrives).
 DEFAULT_SHORE_SERVICES: tuple[str, ...] = ("monitor", "traffic")
 DEFAULT_MONITOR_HTTP = "127.0.0.1:8080"
+#: Seconds each stop step waits for its children (the services together, then the router) before SIGKILL; a
+#: service stops in well under a second (its own watchdog ends it after runtime.STUCK_STOP_S).
+CHILD_STOP_S = 4.0
+#: Seconds after the stop signal after which the demo itself dumps its stacks and exits 1 (never reached when
+#: the steps above behave: 2 x CHILD_STOP_S plus closing our own session).
+STUCK_STOP_S = 12.0
 
 
 def _positive_float(text: str) -> float:
@@ -146,12 +153,16 @@ class _Screen:
         self.out.flush()
 
 
-def _install_signals(stop: threading.Event) -> None:
+def _install_signals(stop: threading.Event, *, stuck_stop_s: float = STUCK_STOP_S) -> None:
     def on_signal(signum: int, frame: FrameType | None) -> None:
         if stop.is_set():
             log.warning("%s again: still stopping the services, please wait", signal.Signals(signum).name)
-        else:
-            log.info("%s received: stopping the demo", signal.Signals(signum).name)
+            return
+        log.info("%s received: stopping the demo", signal.Signals(signum).name)
+        # The stop is bounded by construction (services SIGKILLed after CHILD_STOP_S, the router after as
+        # long); this C-thread watchdog bounds it whatever hangs: it prints every thread's stack and exits 1,
+        # and the children, whose lifelines close with us, stop by themselves (orchestrate's docstring).
+        faulthandler.dump_traceback_later(stuck_stop_s, exit=True)
         stop.set()
 
     signal.signal(signal.SIGINT, on_signal)
@@ -165,14 +176,42 @@ def _load(path: str) -> Scenario:
 
 
 def _wait_alive(bus: Bus, keys: KeySpace, role: str, count: int, *, timeout_s: float, stop: threading.Event) -> int:
+    """Wait until ``count`` liveliness tokens of ``role`` are alive (or ``stop``, or ``timeout_s``); return how
+    many were seen.
+
+    A liveliness *subscriber* counts them on a Zenoh thread while the main thread only waits on ``stop`` with
+    a short timeout: the main thread runs the demo's signal handler, and must never sit in a blocking Zenoh
+    call (a ``get`` answers only after its timeout, or later on a loaded machine) when Ctrl-C comes.
+    """
+    alive: set[str] = set()
+    changed = threading.Event()
+
+    def on_alive(event: LivelinessEvent) -> None:
+        if event.alive:
+            alive.add(event.key)
+        else:
+            alive.discard(event.key)
+        changed.set()
+
     deadline = time.monotonic() + timeout_s
-    seen = 0
-    while not stop.is_set() and time.monotonic() < deadline:
-        seen = len(bus.alive_tokens(keys.all_alive(role), timeout_s=0.5))
-        if seen >= count:
-            break
-        stop.wait(0.1)
-    return seen
+    handle = bus.subscribe_liveliness(keys.all_alive(role), on_alive, history=True)
+    try:
+        while not stop.is_set() and len(alive) < count and time.monotonic() < deadline:
+            changed.wait(0.1)
+            changed.clear()
+        return len(alive)
+    finally:
+        handle.close()
+
+
+def _close_within(bus: Bus, timeout_s: float) -> None:
+    """Close ``bus`` on a helper thread, waiting at most ``timeout_s``: the router is stopped next whatever
+    happens (a session close normally takes milliseconds; one still closing is left to the exit hooks)."""
+    closer = threading.Thread(target=bus.close, name="demo-bus-close", daemon=True)
+    closer.start()
+    closer.join(timeout_s)
+    if closer.is_alive():
+        log.warning("the demo's Zenoh session did not close within %.0f s; stopping the router anyway", timeout_s)
 
 
 class _Demo:
@@ -236,7 +275,8 @@ class _Demo:
             )
         )
         chost, cport = parse_tcp_endpoint(self.connect)
-        wait_for_port(chost, cport, timeout_s=15.0, alive=router.alive)
+        if not wait_for_port(chost, cport, timeout_s=15.0, alive=router.alive, stop=self.stop):
+            raise _InterruptedError
         return router
 
     def _quiet_logs_on_a_terminal(self) -> None:
@@ -255,7 +295,11 @@ class _Demo:
         host, port = parse_tcp_endpoint(self.args.listen)
         check_port_free(host, port)
         self._quiet_logs_on_a_terminal()
-        router = self._start_router()
+        try:
+            router = self._start_router()
+        except _InterruptedError:
+            self.group.stop_all(timeout_s=CHILD_STOP_S)
+            return 0
         from services.bus.zenoh_bus import ConnectAbortedError, ZenohBus, zenoh_config
 
         try:
@@ -263,7 +307,7 @@ class _Demo:
                 zenoh_config(connect=[self.connect]), stop=self.stop, wait_s=15.0, describe=self.connect
             )
         except ConnectAbortedError:
-            self.group.stop_all(timeout_s=5.0)
+            self.group.stop_all(timeout_s=CHILD_STOP_S)
             if self.stop.is_set():
                 return 0
             raise ServiceError(f"cannot connect to the demo's own router at {self.connect}") from None
@@ -324,10 +368,13 @@ class _Demo:
         except _InterruptedError:
             self.reason = "stopped by signal"
         finally:
+            # However the run ended (signal, end of the simulation, an error), the stop is bounded: see
+            # _install_signals.
+            faulthandler.dump_traceback_later(STUCK_STOP_S, exit=True)
             others = [p for p in self.group.processes if p.spec.name != "router"]
-            codes = self.group.stop(others, timeout_s=5.0)
-            bus.close()
-            codes.update(self.group.stop([router], timeout_s=5.0))
+            codes = self.group.stop(others, timeout_s=CHILD_STOP_S)
+            _close_within(bus, CHILD_STOP_S)
+            codes.update(self.group.stop([router], timeout_s=CHILD_STOP_S))
             failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGTERM)}
             if failed:
                 log.warning("services that exited with an error: %s (logs in %s)", failed, self.args.log_dir)
@@ -399,5 +446,5 @@ def main(argv: list[str] | None = None) -> int:
         return demo.run()
     except ServiceError as exc:
         log.error("demo cannot start: %s", exc)
-        demo.group.stop_all(timeout_s=5.0)
+        demo.group.stop_all(timeout_s=CHILD_STOP_S)
         return 1

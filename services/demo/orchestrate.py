@@ -5,6 +5,14 @@ fork of a process that holds a Zenoh session, ZENOH-NOTES), in a new session (``
 Ctrl-C in the terminal reaches only the demo; the demo then stops the children in order: services first
 (SIGTERM, wait, SIGKILL after a timeout), the router last, so every service can close its session cleanly.
 
+Children never outlive the demo, however it ends: each child's stdin is a pipe whose write end only the demo
+holds (the *lifeline*, :data:`services.runtime.LIFELINE_ENV`). When the demo dies, even by SIGKILL, the kernel
+closes that end; the child reads end of file and stops as on SIGTERM (its own stuck-stop watchdog bounds it).
+Why a pipe rather than Linux's ``prctl(PR_SET_PDEATHSIG)``: the latter needs a ``preexec_fn``, which is unsafe
+in a process with threads (the demo has Zenoh's, and the child can deadlock between fork and exec), it fires
+on the death of the parent *thread* that forked rather than of the process, it races with a parent dying
+before the call, and it is Linux only; a pipe's end of file is none of these (docs/deploy.md).
+
 Children's stdout and stderr go to one log file per process (``<log_dir>/<name>.log``): the demo's own
 stdout is the progress table. When a child dies early its log tail is reported.
 
@@ -23,6 +31,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -30,8 +39,10 @@ from pathlib import Path
 from typing import IO
 
 from common.errors import ServiceError
+from services.runtime import LIFELINE_ENV
 
 __all__ = [
+    "KILL_WAIT_S",
     "OPTIONAL_SERVICES",
     "ManagedProcess",
     "ProcessGroup",
@@ -44,6 +55,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: Seconds :meth:`ProcessGroup.stop` waits for a SIGKILLed child to be reaped.
+KILL_WAIT_S = 2.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -109,8 +123,16 @@ def check_port_free(host: str, port: int) -> None:
             raise ServiceError(f"cannot listen on tcp/{host}:{port}: {exc.strerror}") from None
 
 
-def wait_for_port(host: str, port: int, *, timeout_s: float, alive: Callable[[], bool] = lambda: True) -> None:
-    """Wait until something accepts TCP connections on ``host:port``.
+def wait_for_port(
+    host: str,
+    port: int,
+    *,
+    timeout_s: float,
+    alive: Callable[[], bool] = lambda: True,
+    stop: threading.Event | None = None,
+) -> bool:
+    """Wait until something accepts TCP connections on ``host:port``; True once it does, False if ``stop``
+    was set first (a Ctrl-C while the router starts).
 
     Raises:
         ServiceError: after ``timeout_s`` seconds, or as soon as ``alive()`` turns False (the process that
@@ -120,14 +142,17 @@ def wait_for_port(host: str, port: int, *, timeout_s: float, alive: Callable[[],
     while True:
         try:
             with socket.create_connection((host, port), timeout=0.2):
-                return
+                return True
         except OSError:
             pass
         if not alive():
             raise ServiceError(f"the process meant to listen on tcp/{host}:{port} exited")
         if time.monotonic() > deadline:
             raise ServiceError(f"nothing listens on tcp/{host}:{port} after {timeout_s:.0f} s")
-        time.sleep(0.05)
+        if stop is None:
+            time.sleep(0.05)
+        elif stop.wait(0.05):
+            return False
 
 
 @dataclass
@@ -152,9 +177,13 @@ class ManagedProcess:
         return "\n".join(text.splitlines()[-lines:])
 
     def close_log(self) -> None:
+        """Close the log file and the lifeline (call once the process has exited)."""
         if self._log_file is not None:
             self._log_file.close()
             self._log_file = None
+        if self.popen.stdin is not None and not self.popen.stdin.closed:
+            with contextlib.suppress(OSError):
+                self.popen.stdin.close()
 
 
 class ProcessGroup:
@@ -166,6 +195,8 @@ class ProcessGroup:
         self.env = dict(os.environ if env is None else env)
         # Children log to files; unbuffered so a tail shows what happened just before a crash.
         self.env["PYTHONUNBUFFERED"] = "1"
+        # Each child watches its stdin, the lifeline pipe the demo holds (module docstring).
+        self.env[LIFELINE_ENV] = "1"
         self.processes: list[ManagedProcess] = []
 
     def start(self, spec: ServiceSpec) -> ManagedProcess:
@@ -179,9 +210,11 @@ class ProcessGroup:
         log_file = log_path.open("wb")
         cmd = [self.python, "-m", spec.module, *spec.args]
         try:
+            # stdin=PIPE: the lifeline. Its write end is ours alone (non-inheritable, PEP 446, and close_fds):
+            # nothing is ever written to it, it only closes when we exit.
             popen = subprocess.Popen(
                 cmd,
-                stdin=subprocess.DEVNULL,
+                stdin=subprocess.PIPE,
                 stdout=log_file,
                 stderr=subprocess.STDOUT,
                 env=self.env,
@@ -206,7 +239,11 @@ class ProcessGroup:
             os.killpg(proc.popen.pid, sig)
 
     def stop(self, procs: Sequence[ManagedProcess], *, timeout_s: float = 5.0) -> dict[str, int]:
-        """SIGTERM ``procs`` together, wait up to ``timeout_s``, SIGKILL the rest; return exit codes by name."""
+        """SIGTERM ``procs`` together, wait up to ``timeout_s``, SIGKILL the rest; return exit codes by name.
+
+        Bounded: at most ``timeout_s`` plus :data:`KILL_WAIT_S` (a process that a SIGKILL does not end at once
+        is in an uninterruptible system call; it is reported with code -9 and left to the kernel).
+        """
         for p in procs:
             if p.alive():
                 self._signal_group(p, signal.SIGTERM)
@@ -218,7 +255,11 @@ class ProcessGroup:
             except subprocess.TimeoutExpired:
                 log.warning("%s did not stop within %.0f s: killing it", p.spec.name, timeout_s)
                 self._signal_group(p, signal.SIGKILL)
-                codes[p.spec.name] = p.popen.wait()
+                try:
+                    codes[p.spec.name] = p.popen.wait(timeout=KILL_WAIT_S)
+                except subprocess.TimeoutExpired:
+                    log.error("%s (pid %d) still there %.0f s after SIGKILL", p.spec.name, p.popen.pid, KILL_WAIT_S)
+                    codes[p.spec.name] = -signal.SIGKILL
             p.close_log()
         return codes
 
