@@ -218,20 +218,24 @@ class BoatService:
             sensors = [self.keys.all_boats("sensors")] if self.wildcard else [self.keys.sensors(i) for i in self._boats]
             self._inbox = self.bus.inbox(sensors)
             topics = topics[1:]
-        for topic, callback in topics:
+        for topic, handler in topics:
+            # Fail-safe: an exception while handling one message is counted and logged, the next one is handled.
+            callback = runtime.guarded(handler, self.counters, f"the {topic} handler")
             # Inline: each callback decodes and applies one message (a frame: steers) in well under a millisecond.
             if self.wildcard:
                 self._handles.append(self.bus.subscribe(self.keys.all_boats(topic), callback, inline=True))  # type: ignore[arg-type]
             else:
                 for boat_id in self._boats:
                     self._handles.append(self.bus.subscribe(self.keys.boat(topic, boat_id), callback, inline=True))  # type: ignore[arg-type]
+        on_status_query = runtime.guarded(self.on_status_query, self.counters, "the status query handler")
+        on_mission_query = runtime.guarded(self.on_mission_query, self.counters, "the mission query handler")
         if self.wildcard_queryables:
-            self._handles.append(self.bus.declare_queryable(self.keys.all_boats("status"), self.on_status_query))
-            self._handles.append(self.bus.declare_queryable(self.keys.all_boats("mission"), self.on_mission_query))
+            self._handles.append(self.bus.declare_queryable(self.keys.all_boats("status"), on_status_query))
+            self._handles.append(self.bus.declare_queryable(self.keys.all_boats("mission"), on_mission_query))
         else:
             for b in self._boats.values():
-                self._handles.append(self.bus.declare_queryable(b.status_key, self.on_status_query))
-                self._handles.append(self.bus.declare_queryable(b.mission_key, self.on_mission_query))
+                self._handles.append(self.bus.declare_queryable(b.status_key, on_status_query))
+                self._handles.append(self.bus.declare_queryable(b.mission_key, on_mission_query))
         for boat_id in self._boats:
             self._handles.append(runtime.declare_alive(self.bus, self.keys, "boat", boat_id))
         # Now rather than on each boat's first frame: a process of 250 boats would declare 500 publishers in
@@ -309,7 +313,7 @@ class BoatService:
             try:
                 self._steer(boat, sample, arrived_s)
             except Exception as exc:  # never let one frame stop the worker (the node itself never raises)
-                self.counters.count("internal error", f"{boat.node.boat_id}: {type(exc).__name__}: {exc}")
+                runtime.survive(self.counters, "the sensors handler", exc, log)
             # Yield the GIL every millisecond of work: Zenoh's receiving thread, which queues the next frames,
             # would otherwise wait up to the interpreter's switch interval (5 ms) for each sample while this
             # loop runs; yielding after every boat costs a thread hand-off per frame (measured: 20-50 % more
@@ -333,7 +337,13 @@ class BoatService:
         window_frames = 0
         loaded = False
         while not stop.is_set():
-            window_frames += self.process_pending(wait_s=0.1)
+            try:
+                window_frames += self.process_pending(wait_s=0.1)
+            except Exception as exc:  # a batch that fails as a whole (not one frame): the next batch is taken
+                if self.bus.closed:
+                    return
+                runtime.survive(self.counters, "the conflate worker", exc, log)
+                stop.wait(0.1)  # a failure that repeats at once must not spin
             now = time.perf_counter()
             if now - window_start >= 1.0:
                 loaded = window_frames > _COALESCE_RATE_HZ * (now - window_start)
@@ -433,11 +443,14 @@ class BoatService:
                 with boat.lock:
                     self._apply(boat, boat.node.tick(now))
             except Exception as exc:  # the node never raises; this keeps the main loop alive if it ever did
-                self.counters.count("internal error", f"{boat.node.boat_id}: {type(exc).__name__}: {exc}")
+                runtime.survive(self.counters, "the tick", exc, log)
         self.flush_saves(now)
         if self.progress_period_s > 0 and now - self._last_progress_s >= self.progress_period_s:
             self._last_progress_s = now
-            self.log_progress()
+            try:
+                self.log_progress()
+            except Exception as exc:
+                runtime.survive(self.counters, "the progress log", exc, log)
 
     def flush_saves(self, now_s: float) -> None:
         """Write the state of every boat whose node asked for it (atomic files; errors counted, not raised)."""
@@ -447,13 +460,15 @@ class BoatService:
             pending, self._pending = self._pending, set()
         for boat_id in sorted(pending):
             boat = self._boats[boat_id]
-            with boat.lock:
-                state = boat.node.snapshot()
-                boat.node.mark_saved(now_s)
             try:
+                with boat.lock:
+                    state = boat.node.snapshot()
+                    boat.node.mark_saved(now_s)
                 self.store.save(state)
             except OSError as exc:
                 self.counters.count("state save failed", f"{self.store.path(boat_id)}: {exc}")
+            except Exception as exc:  # one boat's state that cannot be saved must not stop the others' saves
+                runtime.survive(self.counters, "the state save", exc, log)
 
     def log_progress(self) -> None:
         """One INFO line per boat (leg, |e|, mode), or a summary beyond 50 boats."""
@@ -489,7 +504,12 @@ class BoatService:
             worker.start()
         try:
             while not stop.wait(tick_s):
-                self.tick()
+                try:
+                    self.tick()
+                except BusError:
+                    raise
+                except Exception as exc:  # tick() guards each step; this is the last line of defence
+                    runtime.survive(self.counters, "the main loop", exc, log)
         finally:
             stop.set()
             if worker is not None:

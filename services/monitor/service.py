@@ -80,13 +80,18 @@ class MonitorService:
     def start(self) -> None:
         """Declare the subscribers and the liveliness subscriber. Raises BusError if the bus refuses."""
         k = self.keys
+        c = self.counters
+        # Fail-safe: an exception while handling one message (a bug met by one input, a full disk under the
+        # recorder) is counted and logged; the next message is handled.
         self._handles += [
-            self.bus.subscribe(k.all_boats("status"), self.on_status),
-            self.bus.subscribe(k.all_boats("command"), self.on_command),
-            self.bus.subscribe(k.all_boats("mission"), self.on_mission),
-            self.bus.subscribe(k.all_boats("safety"), self.on_safety),
-            self.bus.subscribe(k.contacts(), self.on_contacts),
-            self.bus.subscribe_liveliness(k.all_alive(), self.on_alive, history=True),
+            self.bus.subscribe(k.all_boats("status"), runtime.guarded(self.on_status, c, "the status handler")),
+            self.bus.subscribe(k.all_boats("command"), runtime.guarded(self.on_command, c, "the command handler")),
+            self.bus.subscribe(k.all_boats("mission"), runtime.guarded(self.on_mission, c, "the mission handler")),
+            self.bus.subscribe(k.all_boats("safety"), runtime.guarded(self.on_safety, c, "the safety handler")),
+            self.bus.subscribe(k.contacts(), runtime.guarded(self.on_contacts, c, "the contacts handler")),
+            self.bus.subscribe_liveliness(
+                k.all_alive(), runtime.guarded(self.on_alive, c, "the liveliness handler"), history=True
+            ),
         ]
 
     def close(self) -> None:
@@ -199,7 +204,11 @@ class MonitorService:
         for reply in replies:
             if reply.ok:
                 before = self.state.received["mission"]
-                self.on_mission(Sample(key=reply.key, payload=reply.payload, encoding=reply.encoding), source="query")
+                sample = Sample(key=reply.key, payload=reply.payload, encoding=reply.encoding)
+                try:
+                    self.on_mission(sample, source="query")
+                except Exception as exc:
+                    runtime.survive(self.counters, "the mission handler", exc, log)
                 got += self.state.received["mission"] - before
         return got
 
@@ -207,11 +216,17 @@ class MonitorService:
         """Ask every boat for its current mission (``boat/*/mission``); return how many valid ones came."""
         return self._query(self.keys.all_boats("mission"))
 
-    def query_missing_missions(self, now_s: float | None = None) -> int:
-        """Query the mission of each boat seen without one (each at most every MISSION_QUERY_PERIOD_S)."""
+    def query_missing_missions(self, now_s: float | None = None, *, stop: threading.Event | None = None) -> int:
+        """Query the mission of each boat seen without one (each at most every MISSION_QUERY_PERIOD_S).
+
+        Each query may wait up to its timeout for an answer: ``stop`` (when set) ends the round between two
+        queries, so that a stop signal waits for one query at most, not one per boat.
+        """
         now = time.monotonic() if now_s is None else now_s
         got = 0
         for boat_id in self.state.boats_without_mission():
+            if stop is not None and stop.is_set():
+                break
             if now - self._last_query.get(boat_id, float("-inf")) < MISSION_QUERY_PERIOD_S:
                 continue
             self._last_query[boat_id] = now
@@ -313,6 +328,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         counters.log_summary()
 
 
+def _mission_round(service: MonitorService, stop: threading.Event, *, first: bool = False) -> int:
+    # One round of the main loop (mission queries); an exception in it is counted and the loop goes on.
+    try:
+        return service.query_missions() if first else service.query_missing_missions(stop=stop)
+    except Exception as exc:
+        runtime.survive(service.counters, "the mission queries", exc, log)
+        return 0
+
+
 def _serve(  # noqa: PLR0917 - the pieces main() made, passed on once
     args: argparse.Namespace,
     address: tuple[str, int],
@@ -348,9 +372,10 @@ def _serve(  # noqa: PLR0917 - the pieces main() made, passed on once
             try:
                 service.start()
                 token = runtime.declare_alive(bus, keys, "monitor", f"monitor-{http.address[1]}")
-                log.info("monitor subscribed under %s; %d mission(s) known", keys.root, service.query_missions())
+                known = _mission_round(service, stop, first=True)
+                log.info("monitor subscribed under %s; %d mission(s) known", keys.root, known)
                 while not stop.wait(1.0):
-                    service.query_missing_missions()
+                    _mission_round(service, stop)
                 token.close()
             except BusError as exc:
                 log.error("bus failure: %s", exc)

@@ -30,7 +30,7 @@ from common.scenario import Scenario, parse_scenario
 from services import runtime
 from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.sim.ais_out import join_lines
-from services.sim.core import CoreOptions, SimCore
+from services.sim.core import CoreOptions, SimCore, TickOutput
 from services.sim.pacing import PacingClock
 from services.sim.truth import truth_key
 
@@ -246,16 +246,28 @@ class SimService:
         with self._lock:
             for sample in samples:
                 boat_id = by_key.get(sample.key)
-                if boat_id is None:  # cannot happen with per-boat subscriptions; the general path names it
-                    self.on_command(sample)
-                elif sample.kind != "put":
-                    self.counters.count("bad ActuatorCommand", f"delete on {sample.key}")
-                else:
-                    self.core.on_command(boat_id, sample.payload, wall_s=wall_s)
+                try:
+                    if boat_id is None:  # cannot happen with per-boat subscriptions; the general path names it
+                        self._on_command(sample)
+                    elif sample.kind != "put":
+                        self.counters.count("bad ActuatorCommand", f"delete on {sample.key}")
+                    else:
+                        self.core.on_command(boat_id, sample.payload, wall_s=wall_s)
+                except Exception as exc:  # one command must never stop the simulation (nor the other commands)
+                    runtime.survive(self.counters, "the command handler", exc, log)
         return len(samples)
 
     def on_command(self, sample: Sample) -> None:
-        """Bus callback for ``boat/*/command`` (runs on a Zenoh thread; never raises for bad input)."""
+        """Bus callback for ``boat/*/command`` (runs on a Zenoh thread; never raises: bad input is counted, and
+        so is an exception while handling it)."""
+        try:
+            with self._lock:
+                self._on_command(sample)
+        except Exception as exc:
+            runtime.survive(self.counters, "the command handler", exc, log)
+
+    def _on_command(self, sample: Sample) -> None:
+        # With self._lock held.
         try:
             parsed = self.keys.parse(sample.key)
         except InvalidArgumentError:
@@ -264,8 +276,7 @@ class SimService:
         if parsed.kind != "command" or parsed.id is None:
             self.counters.count("command on a bad key", sample.key[:200])
             return
-        with self._lock:
-            self.core.on_command(parsed.id, sample.payload, wall_s=self.clock())
+        self.core.on_command(parsed.id, sample.payload, wall_s=self.clock())
 
     def _publish(self, key: str, payload: bytes, encoding: str = "application/json") -> None:
         try:
@@ -304,6 +315,15 @@ class SimService:
                 self._publish(self._sensor_keys[boat_id], payload)
                 self.frames_published += 1
 
+    def _send(self, out: TickOutput, *, until_s: float) -> None:
+        if out.truth is not None:
+            self._publish(self._truth_key, out.truth)
+        if out.nmea:
+            self._publish(self._ais_key, join_lines(out.nmea).encode("ascii"), TEXT)
+            if self.udp is not None:
+                self.udp.send(out.nmea)
+        self._publish_frames(out.sensors, until_s=until_s)
+
     def run(self) -> RunSummary:
         """Run until ``duration_s`` of simulation time have passed or ``stop`` is set."""
         core = self.core
@@ -328,17 +348,21 @@ class SimService:
             if wait > 0:
                 self.stop.wait(wait)
                 continue
-            self.take_commands()
-            with self._lock:
-                out = core.tick(wall_s=self.clock())
+            try:
+                self.take_commands()
+                with self._lock:
+                    out = core.tick(wall_s=self.clock())
+            except Exception as exc:  # fail-safe: a tick that fails is counted and skipped, the next one runs
+                pace.tick_done()
+                runtime.survive(self.counters, "the simulation tick", exc, log)
+                continue
             pace.tick_done()
-            if out.truth is not None:
-                self._publish(self._truth_key, out.truth)
-            if out.nmea:
-                self._publish(self._ais_key, join_lines(out.nmea).encode("ascii"), TEXT)
-                if self.udp is not None:
-                    self.udp.send(out.nmea)
-            self._publish_frames(out.sensors, until_s=pace.next_deadline_s())
+            try:
+                self._send(out, until_s=pace.next_deadline_s())
+            except BusError:
+                raise  # only when the bus is closed (see _publish): the service cannot go on
+            except Exception as exc:
+                runtime.survive(self.counters, "publishing a tick", exc, log)
             now = self.clock()
             if pace.slips > last_slips and now - last_warn >= self.progress_s:
                 log.warning(
