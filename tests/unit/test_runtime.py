@@ -230,6 +230,118 @@ def test_a_service_stuck_after_the_stop_signal_dumps_its_stacks_and_exits() -> N
     assert "close_the_session_forever" in err  # the stack says where it hung
 
 
+LIFELINE_CHILD = """
+from services import runtime
+runtime.setup_logging()
+stop = runtime.install_stop_handlers()
+print("ready", flush=True)
+stopped = stop.wait(30)
+print("stopped" if stopped else "timed out", flush=True)
+"""
+
+
+def test_a_child_stops_when_its_lifeline_closes() -> None:
+    """The parent's end of the stdin pipe closing (its death, however it died) stops the child as a signal would."""
+    env = {**os.environ, runtime.LIFELINE_ENV: "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", LIFELINE_CHILD],
+        cwd=ROOT,
+        env=env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdin is not None
+        assert proc.stdout.readline().strip() == "ready"
+        proc.stdin.write("anything the parent writes is ignored\n")
+        proc.stdin.flush()
+        proc.stdin.close()  # what the kernel does when the parent dies
+        proc.wait(20)
+        assert proc.stderr is not None
+        out, err = proc.stdout.read(), proc.stderr.read()
+    finally:
+        proc.kill()
+        proc.wait()
+        for pipe in (proc.stdout, proc.stderr):
+            if pipe is not None:
+                pipe.close()
+    assert proc.returncode == 0
+    assert out.strip() == "stopped"
+    assert "the parent process is gone (stdin lifeline closed): stopping" in err
+
+
+def test_a_lifeline_that_is_not_a_pipe_is_not_watched() -> None:
+    # /dev/null reads as end of file at once: watching it would stop every service started without a parent pipe.
+    env = {**os.environ, runtime.LIFELINE_ENV: "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", LIFELINE_CHILD],
+        cwd=ROOT,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "ready"
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert out.strip() == "stopped"
+    assert "stdin is not a pipe: not watching the parent" in err
+    assert "lifeline closed" not in err
+    assert "SIGTERM received: stopping" in err
+
+
+def test_watch_lifeline_sets_the_event_on_end_of_file() -> None:
+    read_fd, write_fd = os.pipe()
+    stop = threading.Event()
+    try:
+        thread = runtime.watch_lifeline(stop, stuck_stop_s=60.0, fd=read_fd)
+        assert thread is not None
+        assert not stop.wait(0.05)  # a live parent: nothing happens
+        os.close(write_fd)
+        assert stop.wait(10)
+        thread.join(10)
+        assert not thread.is_alive()
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+        os.close(read_fd)
+
+
+def test_survive_counts_logs_the_first_traceback_and_names_the_place(caplog: pytest.LogCaptureFixture) -> None:
+    counters = runtime.Counters(log_interval_s=0.0)
+
+    def handler(x: int) -> None:
+        raise ValueError(f"surprise {x}")
+
+    guarded = runtime.guarded(handler, counters, "the test handler")
+    with caplog.at_level(logging.DEBUG):
+        guarded(1)  # does not raise
+        guarded(2)
+    assert counters.snapshot() == {"internal error in the test handler": 2}
+    errors = [r for r in caplog.records if r.levelno == logging.ERROR]
+    assert len(errors) == 1  # the traceback once; then the counters' (rate-limited) lines
+    assert errors[0].exc_info is not None
+    assert "the test handler raised (the service goes on)" in errors[0].getMessage()
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert any("ValueError: surprise 2 at test_runtime.py:" in w for w in warnings)
+    assert guarded.__name__ == "handler"
+    # Not for what must stop a service: KeyboardInterrupt and SystemExit pass through.
+    with pytest.raises(KeyboardInterrupt):
+        runtime.guarded(_interrupt, counters, "x")()
+
+
+def _interrupt() -> None:
+    raise KeyboardInterrupt
+
+
 def test_stop_handlers_outside_the_main_thread_do_nothing() -> None:
     before = signal.getsignal(signal.SIGTERM)
     out: list[threading.Event] = []
