@@ -371,10 +371,18 @@ class _Demo:
             # However the run ended (signal, end of the simulation, an error), the stop is bounded: see
             # _install_signals.
             faulthandler.dump_traceback_later(STUCK_STOP_S, exit=True)
+            stopping = time.monotonic()
             others = [p for p in self.group.processes if p.spec.name != "router"]
             codes = self.group.stop(others, timeout_s=CHILD_STOP_S)
+            services_s = time.monotonic() - stopping
             _close_within(bus, CHILD_STOP_S)
             codes.update(self.group.stop([router], timeout_s=CHILD_STOP_S))
+            log.info(
+                "stopped %d services in %.2f s, then the router: %.2f s in all",
+                len(others),
+                services_s,
+                time.monotonic() - stopping,
+            )
             failed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGTERM)}
             if failed:
                 log.warning("services that exited with an error: %s (logs in %s)", failed, self.args.log_dir)
