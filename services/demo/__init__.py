@@ -254,8 +254,6 @@ class _Demo:
 
     def on_status(self, sample: Sample) -> None:
         try:
-            from common.messages import decode
-
             status = decode(BoatStatus, sample.payload)
         except SailfleetError:
             self.bad_status += 1
