@@ -20,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = str(ROOT / "deploy" / "scenarios" / "three_boats.toml")
 #: What a stop may take, signal to exit: a stop takes about a second on two loaded cores.
 STOP_BOUND_S = 5.0
+#: How long a start may take: not what is tested here, and Python imports alone took tens of seconds in a full
+#: `-n 2` run at a load average of 18 on two cores.
+READY_S = 90.0
 
 pytestmark = pytest.mark.slow
 
@@ -80,7 +83,7 @@ def test_the_demo_stops_within_the_bound_again_and_again(demo_runner: Callable[.
         # Runs 4 and 9 with the shore services too (monitor and traffic), the others without (faster to start).
         shore = () if run % 5 == 4 else ("--without", "monitor", "--without", "traffic")
         demo = demo_runner(run, *shore)
-        demo.wait_for_line(moments[run % len(moments)], timeout_s=60.0)
+        demo.wait_for_line(moments[run % len(moments)], timeout_s=READY_S)
         sig = signal.SIGINT if run % 2 == 0 else signal.SIGTERM
         code, took_s = _stop_within(demo, sig)
         worst_s = max(worst_s, took_s)
@@ -94,7 +97,7 @@ def test_the_demo_stops_within_the_bound_again_and_again(demo_runner: Callable[.
 def test_the_demos_children_stop_when_the_demo_is_killed(demo_runner: Callable[..., ServiceProcess]) -> None:
     """SIGKILL leaves the demo no time to stop anything: its children notice their lifeline close and stop."""
     demo = demo_runner(0, "--with", "monitor", "--with", "traffic")
-    demo.wait_for_line(r"^beat\s+\d/2\s+\S+", timeout_s=60.0)
+    demo.wait_for_line(r"^beat\s+\d/2\s+\S+", timeout_s=READY_S)
     pids = _children(demo)
     assert set(pids) >= {"router", "boat-reach", "boat-run", "boat-beat", "monitor", "traffic", "sim"}
     assert all(_alive(p) for p in pids.values())
@@ -131,7 +134,7 @@ def test_each_service_stops_within_the_bound_again_and_again(
             code, _ = _stop_within(proc, signal.SIGTERM)  # at once: importing, or waiting for the router
             assert code in (0, -signal.SIGTERM), proc.output()
             continue
-        proc.wait_for_line(ready, timeout_s=40.0)
+        proc.wait_for_line(ready, timeout_s=READY_S)
         code, _ = _stop_within(proc, signal.SIGINT if cycle % 2 else signal.SIGTERM)
         assert code == 0, proc.output()
         assert "Traceback" not in proc.output()
@@ -146,7 +149,7 @@ def test_services_stop_within_the_bound_with_the_router_gone(start_service: Call
             for name, (args, _) in SERVICES.items()
         }
         for name, proc in procs.items():
-            proc.wait_for_line(SERVICES[name][1], timeout_s=40.0)
+            proc.wait_for_line(SERVICES[name][1], timeout_s=READY_S)
         router.kill()
         for i, (name, proc) in enumerate(procs.items()):
             code, _ = _stop_within(proc, signal.SIGINT if i % 2 else signal.SIGTERM)
