@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from services.demo.orchestrate import (
     parse_tcp_endpoint,
     wait_for_port,
 )
+from services.runtime import LIFELINE_ENV
 
 
 def test_endpoints() -> None:
@@ -101,3 +103,42 @@ def test_bad_option_exits_2() -> None:
     with pytest.raises(SystemExit) as exc:
         demo.build_parser().parse_args(["--speed", "0"])
     assert exc.value.code == 2
+
+
+def test_wait_for_port_gives_up_when_stopped() -> None:
+    with socket.socket() as free:
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    stop = threading.Event()
+    stop.set()
+    start = time.monotonic()
+    assert wait_for_port("127.0.0.1", port, timeout_s=30.0, stop=stop) is False
+    assert time.monotonic() - start < 5.0
+
+
+LIFELINE_CHILD = """
+import os, stat, sys
+print("pipe" if stat.S_ISFIFO(os.fstat(0).st_mode) else "no pipe", os.environ.get(sys.argv[1]), flush=True)
+print("eof" if sys.stdin.buffer.read() == b"" else "data", flush=True)
+"""
+
+
+def test_children_get_a_lifeline_that_closes_with_the_group(tmp_path: Path) -> None:
+    """Each child's stdin is a pipe only the demo holds, and the child is told to watch it; the child reads end
+    of file once the demo lets go of it (as the kernel does when the demo dies)."""
+    (tmp_path / "lifeline_mod.py").write_text(LIFELINE_CHILD)
+    group = ProcessGroup(log_dir=tmp_path / "logs", env={"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"})
+    first = group.start(ServiceSpec(name="first", module="lifeline_mod", args=(LIFELINE_ENV,)))
+    second = group.start(ServiceSpec(name="second", module="lifeline_mod", args=(LIFELINE_ENV,)))
+    deadline = time.monotonic() + 20.0
+    while not all("pipe 1" in p.tail() for p in (first, second)):
+        assert time.monotonic() < deadline, "children did not start"
+        time.sleep(0.05)
+    assert all(p.alive() for p in (first, second))  # stdin open: nothing read yet
+    assert first.popen.stdin is not None
+    first.popen.stdin.close()  # the second child holds no copy of the first one's write end
+    assert first.popen.wait(20) == 0
+    assert first.tail().splitlines() == ["pipe 1", "eof"]
+    assert second.alive()
+    group.stop_all(timeout_s=5.0)
+    assert group.dead() == group.processes
