@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import IO
 
 from common.errors import ServiceError
-from services.runtime import LIFELINE_ENV
 
 __all__ = [
     "KILL_WAIT_S",
@@ -195,7 +194,10 @@ class ProcessGroup:
         self.env = dict(os.environ if env is None else env)
         # Children log to files; unbuffered so a tail shows what happened just before a crash.
         self.env["PYTHONUNBUFFERED"] = "1"
-        # Each child watches its stdin, the lifeline pipe the demo holds (module docstring).
+        # Each child watches its stdin, the lifeline pipe the demo holds (module docstring). Imported here: the
+        # runtime brings Zenoh, and `import services.demo` must stay quick (see services.demo).
+        from services.runtime import LIFELINE_ENV
+
         self.env[LIFELINE_ENV] = "1"
         self.processes: list[ManagedProcess] = []
 
