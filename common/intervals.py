@@ -32,9 +32,10 @@ member. So ``[0, 0] * [-inf, inf] = {0 * y : y real} = [0, 0]``, and a corner pr
 taken as ``0`` (IEEE would give NaN). ``[0, 1] * [-inf, inf] = [-inf, inf]`` and ``[1, 2] * [3, inf] =
 [3, inf]`` follow from the other corners.
 
-The scalar helpers :func:`add_down`, :func:`add_up`, :func:`mul_down`, :func:`mul_up`, :func:`next_down`,
-:func:`next_up` expose the same directed rounding on plain arrays; :mod:`common.collision` uses them for its
-per-boat precomputations.
+The scalar helpers :func:`add_down`, :func:`add_up`, :func:`sub_down`, :func:`sub_up`, :func:`mul_down`,
+:func:`mul_up`, :func:`next_down`, :func:`next_up` expose the same directed rounding on plain arrays;
+:mod:`common.collision` uses them for its per-boat precomputations, :mod:`common.ais.boxes` and the traffic
+engine for every widening and shift of a box.
 
 Everything here raises :class:`common.errors.InvalidArgumentError` (a ValueError) naming the argument for
 NaN bounds, a lower bound above its upper bound, an empty interval, or shapes that do not broadcast.
@@ -65,6 +66,8 @@ __all__ = [
     "next_up",
     "overlaps",
     "sub",
+    "sub_down",
+    "sub_up",
 ]
 
 Array = NDArray[np.float64]
@@ -119,6 +122,16 @@ def add_up(x: ArrayLike, y: ArrayLike) -> Array:
     s, e = _two_sum(xa, ya)
     keep = (e <= 0.0) | np.isinf(xa) | np.isinf(ya)
     return np.where(keep, s, _step(s, np.inf))
+
+
+def sub_down(x: ArrayLike, y: ArrayLike) -> Array:
+    """The largest float ``<= x - y`` (exact real difference) for every entry (negation is exact)."""
+    return add_down(x, -np.asarray(y, dtype=np.float64))
+
+
+def sub_up(x: ArrayLike, y: ArrayLike) -> Array:
+    """The smallest float ``>= x - y`` (exact real difference) for every entry; see :func:`add_down`."""
+    return add_up(x, -np.asarray(y, dtype=np.float64))
 
 
 _SPLIT = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for float64

@@ -34,6 +34,7 @@ from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, 
 from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
 from common.geodesy import RHO_M
+from common.intervals import add_down, add_up, mul_down, mul_up, sub_down, sub_up
 from common.validate import finite_array, finite_float
 
 __all__ = [
@@ -119,9 +120,13 @@ class BoxParams:
 
 
 def interval_mul(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayLike) -> tuple[Array, Array]:
-    """The interval product ``[a_lo, a_hi] * [b_lo, b_hi]`` (the paper's rule: min and max of the 4 products)."""
-    p = np.stack(np.broadcast_arrays(*(np.multiply(x, y) for x in (a_lo, a_hi) for y in (b_lo, b_hi))))
-    return p.min(axis=0), p.max(axis=0)
+    """The interval product ``[a_lo, a_hi] * [b_lo, b_hi]`` (the paper's rule: min and max of the 4 products),
+    rounded outward (:func:`common.intervals.mul_down`, :func:`common.intervals.mul_up`): the result contains
+    the exact real product of the two float intervals."""
+    corners = [(x, y) for x in (a_lo, a_hi) for y in (b_lo, b_hi)]
+    lo = np.stack(np.broadcast_arrays(*(mul_down(x, y) for x, y in corners))).min(axis=0)
+    hi = np.stack(np.broadcast_arrays(*(mul_up(x, y) for x, y in corners))).max(axis=0)
+    return lo, hi
 
 
 def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike, width_rad: ArrayLike) -> Array:
@@ -229,7 +234,8 @@ def safety_distance_m(extent_m: ArrayLike, own_extent_m: float, margin_m: float,
     ext = finite_array("extent_m", extent_m)
     own = finite_float("own_extent_m", own_extent_m)
     margin = finite_float("margin_m", margin_m)
-    out: Array = (ext + own + margin) * SPHERE_SCALE_HI * length_scale(radius_m)
+    # Rounded up: the distance widens a box (docs/traffic.md §3.9).
+    out: Array = mul_up(mul_up(add_up(add_up(ext, own), margin), SPHERE_SCALE_HI), length_scale(radius_m))
     return out
 
 
@@ -280,8 +286,8 @@ class ContactBoxes:
         """
         grow = self.safety_m(own_extent_m, margin_m, own_radius_m)
         out = self.b.copy()
-        out[..., 0] -= grow[:, None]
-        out[..., 1] += grow[:, None]
+        out[..., 0] = sub_down(out[..., 0], grow[:, None])
+        out[..., 1] = add_up(out[..., 1], grow[:, None])
         return out
 
 
@@ -382,9 +388,10 @@ def contact_boxes(
     # 1. speed and course intervals (true m/s; degrees clockwise from North).
     known_sog = ~np.isnan(sog)
     sog0 = np.where(known_sog, sog, 0.0)
-    allow = sog_res + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * sog0
-    s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sog0 - allow), 0.0)
-    s_hi = np.where(known_sog & ~at_least, sog0 + allow, np.maximum(vmax, sog0 + allow))
+    # Speed bounds rounded outward (the lower one down, the upper one up).
+    allow = add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0))
+    s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
+    s_hi = np.where(known_sog & ~at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
     directed = known_sog & ~np.isnan(cog) & ~stale & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
     half = np.where(directed, cog_res + p.cog_allowance_deg, 180.0)
@@ -392,8 +399,8 @@ def contact_boxes(
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
     # 2. velocity box in the map.
-    s_lo_map = s_lo * SPHERE_SCALE_LO
-    s_hi_map = s_hi * SPHERE_SCALE_HI
+    s_lo_map = mul_down(s_lo, SPHERE_SCALE_LO)
+    s_hi_map = mul_up(s_hi, SPHERE_SCALE_HI)
     a_rows = sector_box(s_lo_map, s_hi_map, theta_lo, width)
     pos = frame.project_deg(lat, lon)
     span = np.maximum(now + horizon, t_hi) - np.minimum(now, t_lo)
@@ -401,21 +408,21 @@ def contact_boxes(
     radius = reach * (1.0 + 1e-6) + 1.0
     eps = frame.velocity_distortion(radius)
     # No bound where the region reaches a pole: |D v - v| <= (1 + k) |v| holds anyway (|D v| <= k |v|).
-    grow = np.where(np.isfinite(eps), eps, 1.0 + length_scale(radius)) * s_hi_map
-    a_rows[:, :, 0] -= grow[:, None]
-    a_rows[:, :, 1] += grow[:, None]
+    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, length_scale(radius))), s_hi_map)
+    a_rows[:, :, 0] = sub_down(a_rows[:, :, 0], grow[:, None])
+    a_rows[:, :, 1] = add_up(a_rows[:, :, 1], grow[:, None])
 
     # 3. position box at the fix's instant.
     k = length_scale(radius)
     res_rad = np.radians(res_deg)
     quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
-    r_pos = k * (SPHERE_SCALE_HI * acc_m + quantum_m) + 1e-6
-    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo].
+    r_pos = add_up(mul_up(k, add_up(mul_up(SPHERE_SCALE_HI, acc_m), quantum_m)), 1e-6)
+    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too).
     b_rows = np.empty_like(a_rows)
     for axis in (0, 1):
-        lo, hi = interval_mul(a_rows[:, axis, 0], a_rows[:, axis, 1], now - t_hi, now - t_lo)
-        b_rows[:, axis, 0] = pos[:, axis] - r_pos + lo
-        b_rows[:, axis, 1] = pos[:, axis] + r_pos + hi
+        lo, hi = interval_mul(a_rows[:, axis, 0], a_rows[:, axis, 1], sub_down(now, t_hi), sub_up(now, t_lo))
+        b_rows[:, axis, 0] = add_down(sub_down(pos[:, axis], r_pos), lo)
+        b_rows[:, axis, 1] = add_up(add_up(pos[:, axis], r_pos), hi)
 
     # Combine the fine and coarse fixes of each contact.
     first = np.full(m, -1)
@@ -560,16 +567,17 @@ def _own_velocity(
     upwind_margin: float,
 ) -> _OwnVelocity:
     start, width, may_tack = _heading_arc(phi, psi, zeta, gamma, np.asarray(h), upwind_margin)
-    v_hi = v * (1.0 + rel) + vabs
+    # Speed bounds rounded outward (the lower one down, the upper one up).
+    v_hi = add_up(mul_up(v, add_up(1.0, rel)), vabs)
     if max_speed_mps is not None:
         v_hi = np.maximum(v, np.minimum(v_hi, finite_float("max_speed_mps", max_speed_mps)))
-    v_hi = v_hi + drift
-    v_lo = np.where(may_tack, 0.0, np.maximum(0.0, v * (1.0 - rel) - vabs - drift))
+    v_hi = add_up(v_hi, drift)
+    v_lo = np.where(may_tack, 0.0, np.maximum(0.0, sub_down(sub_down(mul_down(v, sub_down(1.0, rel)), vabs), drift)))
     # The drift segment {delta (cos psi, sin psi), delta in [0, d]}: its box, in sphere metres per second.
     dx, dy = drift * np.cos(psi) * SPHERE_SCALE_HI, drift * np.sin(psi) * SPHERE_SCALE_HI
-    v_hi_map = v_hi * SPHERE_SCALE_HI
-    grow = np.where(np.isfinite(eps), eps, 1.0 + k) * v_hi_map
-    return _OwnVelocity(start, width, may_tack, v_lo * SPHERE_SCALE_LO, v_hi_map, dx, dy, grow)
+    v_hi_map = mul_up(v_hi, SPHERE_SCALE_HI)
+    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, k)), v_hi_map)
+    return _OwnVelocity(start, width, may_tack, mul_down(v_lo, SPHERE_SCALE_LO), v_hi_map, dx, dy, grow)
 
 
 def own_support(
@@ -747,16 +755,19 @@ def own_boxes(
     start, width = ov.start, ov.width
     dx, dy, grow = ov.dx, ov.dy, ov.grow
     v_lo_map, v_hi_map = ov.v_lo_map, ov.v_hi_map
-    r_gps = k * SPHERE_SCALE_HI * acc + 1e-6
+    # Every widening and shift below rounds outward (common.intervals); the 1e-6 m and 1e-12 m/s pads cover
+    # what cos, sin and the projection's constants round (relative errors of 1e-16).
+    scale = mul_up(k, SPHERE_SCALE_HI)
+    r_gps = add_up(mul_up(scale, acc), 1e-6)
     b0 = np.empty((*shape, 2, 2))
     if corridor_m is None:
         a0 = sector_box(v_lo_map, v_hi_map, phi + start, width)
-        a0[..., 0, 0] += np.minimum(dx, 0.0)
-        a0[..., 0, 1] += np.maximum(dx, 0.0)
-        a0[..., 1, 0] += np.minimum(dy, 0.0)
-        a0[..., 1, 1] += np.maximum(dy, 0.0)
-        b0[..., 0, 0], b0[..., 0, 1] = mx - r_gps, mx + r_gps
-        b0[..., 1, 0], b0[..., 1, 1] = my - r_gps, my + r_gps
+        a0[..., 0, 0] = add_down(a0[..., 0, 0], np.minimum(dx, 0.0))
+        a0[..., 0, 1] = add_up(a0[..., 0, 1], np.maximum(dx, 0.0))
+        a0[..., 1, 0] = add_down(a0[..., 1, 0], np.minimum(dy, 0.0))
+        a0[..., 1, 1] = add_up(a0[..., 1, 1], np.maximum(dy, 0.0))
+        b0[..., 0, 0], b0[..., 0, 1] = sub_down(mx, r_gps), add_up(mx, r_gps)
+        b0[..., 1, 0], b0[..., 1, 1] = sub_down(my, r_gps), add_up(my, r_gps)
     else:
         corridor = finite_float("corridor_m", corridor_m)
         if corridor < 0:
@@ -766,19 +777,21 @@ def own_boxes(
         e = np.broadcast_to(finite_array("e_m", e_m), shape)
         rel_box = sector_box(v_lo_map, v_hi_map, start, width)  # in the line's frame: x along, y across
         along = dx * np.cos(phi) + dy * np.sin(phi)  # the drift's along-track component
-        w_lo = rel_box[..., 0, 0] + np.minimum(along, 0.0)
-        w_hi = rel_box[..., 0, 1] + np.maximum(along, 0.0)
-        c_lo = (np.minimum(-corridor, e) - e) * k * SPHERE_SCALE_HI
-        c_hi = (np.maximum(corridor, e) - e) * k * SPHERE_SCALE_HI
+        w_lo = add_down(rel_box[..., 0, 0], np.minimum(along, 0.0))
+        w_hi = add_up(rel_box[..., 0, 1], np.maximum(along, 0.0))
+        c_lo = mul_down(sub_down(np.minimum(-corridor, e), e), scale)  # <= 0: the larger scale is the lower bound
+        c_hi = mul_up(sub_up(np.maximum(corridor, e), e), scale)
         ux, uy = np.cos(phi), np.sin(phi)
         a0 = np.empty((*shape, 2, 2))
         for axis, comp in enumerate((ux, uy)):
             a0[..., axis, 0], a0[..., axis, 1] = interval_mul(w_lo, w_hi, comp, comp)
         for axis, (comp, pos) in enumerate(((-uy, mx), (ux, my))):
             lo, hi = interval_mul(c_lo, c_hi, comp, comp)
-            b0[..., axis, 0], b0[..., axis, 1] = pos + lo - r_gps, pos + hi + r_gps
-        a0[..., :, 0] -= 1e-12 * (1.0 + v_hi_map)[..., None]
-        a0[..., :, 1] += 1e-12 * (1.0 + v_hi_map)[..., None]
-    a0[..., :, 0] -= grow[..., None]
-    a0[..., :, 1] += grow[..., None]
+            b0[..., axis, 0] = sub_down(add_down(pos, lo), r_gps)
+            b0[..., axis, 1] = add_up(add_up(pos, hi), r_gps)
+        pad = (1e-12 * (1.0 + v_hi_map))[..., None]  # the rounding of cos and sin in the line's frame
+        a0[..., :, 0] = sub_down(a0[..., :, 0], pad)
+        a0[..., :, 1] = add_up(a0[..., :, 1], pad)
+    a0[..., :, 0] = sub_down(a0[..., :, 0], grow[..., None])
+    a0[..., :, 1] = add_up(a0[..., :, 1], grow[..., None])
     return a0, b0

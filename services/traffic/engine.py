@@ -70,6 +70,7 @@ from common.frames import (
     wrap_360,
 )
 from common.geodesy import distance_m, line_frame, remaining_m
+from common.intervals import add_down, add_up, mul_down, mul_up, sub_down, sub_up
 from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
@@ -343,25 +344,71 @@ def _hull(*boxes: Array) -> Array:
 
 
 def _grow(box: Array, r: float | Array) -> Array:
+    """``box`` widened by ``r >= 0`` on every side, rounded outward (the lower bound down, the upper up)."""
     out = box.copy()
     r_arr = np.asarray(r, dtype=np.float64)
-    out[..., 0] -= r_arr[..., None] if r_arr.ndim else r_arr
-    out[..., 1] += r_arr[..., None] if r_arr.ndim else r_arr
+    rr = r_arr[..., None] if r_arr.ndim else r_arr
+    out[..., 0] = sub_down(box[..., 0], rr)
+    out[..., 1] = add_up(box[..., 1], rr)
+    return out
+
+
+def _up(x: float) -> float:
+    """A float above the exact result of the one round-to-nearest operation that gave ``x``."""
+    return math.nextafter(x, math.inf)
+
+
+def _prod_up(*factors: float) -> float:
+    """An upper bound of the exact product of non-negative floats (each product rounded up)."""
+    out = factors[0]
+    for f in factors[1:]:
+        out = _up(out * f)
+    return out
+
+
+def _sum_up(*terms: float) -> float:
+    """An upper bound of the exact sum of floats (each sum rounded up)."""
+    out = terms[0]
+    for x in terms[1:]:
+        out = _up(out + x)
+    return out
+
+
+def _safety_extra(cs: Array, s_min: float) -> Array:
+    """``cs - s_min`` rounded up: the part of each contact's safety distance that widens its box (the kernel
+    adds ``s_min`` itself with outward rounding). Rounded to nearest, the split loses up to an ulp of the
+    distance, enough to prove a pair that meets exactly at the safety distance (tests/unit/test_box_rounding)."""
+    return np.maximum(sub_up(cs, s_min), 0.0)
+
+
+def _affine(b: Array, a: Array, d_lo: Array | float, d_hi: Array | float) -> Array:
+    """``[b] + [d_lo, d_hi] * [a]`` (interval product, ``d_lo <= d_hi``), rounded outward; boxes (..., 2)."""
+    dl = np.asarray(d_lo, dtype=np.float64)
+    dh = np.asarray(d_hi, dtype=np.float64)
+    a_lo, a_hi = a[..., 0], a[..., 1]
+    lo = np.minimum(
+        np.minimum(mul_down(a_lo, dl), mul_down(a_lo, dh)), np.minimum(mul_down(a_hi, dl), mul_down(a_hi, dh))
+    )
+    hi = np.maximum(np.maximum(mul_up(a_lo, dl), mul_up(a_lo, dh)), np.maximum(mul_up(a_hi, dl), mul_up(a_hi, dh)))
+    out: Array = np.stack([add_down(b[..., 0], lo), add_up(b[..., 1], hi)], axis=-1)
     return out
 
 
 def _shift(b: Array, a: Array, t0: float, t1: float) -> Array:
-    """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1): where a box trajectory is at some t in [t0, t1]."""
-    out = np.empty(b.shape if b.shape == a.shape else np.broadcast_shapes(b.shape, a.shape))
-    if t0 == t1:  # a point in time (the common case): no min/max over four products
-        lo, hi = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])
-        out[..., 0] = b[..., 0] + lo * t0
-        out[..., 1] = b[..., 1] + hi * t0
+    """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1), rounded outward: where a box trajectory is at
+    some t in [t0, t1]."""
+    if t0 == t1:  # a point in time (the common case): two products instead of four
+        lo_a, hi_a = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])
+        lo = add_down(b[..., 0], mul_down(lo_a, t0))
+        hi = add_up(b[..., 1], mul_up(hi_a, t0))
+        out: Array = np.stack(np.broadcast_arrays(lo, hi), axis=-1)
         return out
-    p00, p01, p10, p11 = a[..., 0] * t0, a[..., 0] * t1, a[..., 1] * t0, a[..., 1] * t1
-    out[..., 0] = b[..., 0] + np.minimum(np.minimum(p00, p01), np.minimum(p10, p11))
-    out[..., 1] = b[..., 1] + np.maximum(np.maximum(p00, p01), np.maximum(p10, p11))
-    return out
+    return _affine(b, a, t0, t1)
+
+
+def _elapsed(t_s: float, since_s: float) -> tuple[float, float]:
+    """``[lo, hi]`` around the exact ``max(0, t - since)`` (a float difference of two times may round)."""
+    return max(0.0, float(sub_down(t_s, since_s))), max(0.0, float(sub_up(t_s, since_s)))
 
 
 _DENSE_PAIRS = 20_000  # below this many (own x contact) pairs, one dense call over every window is cheaper
@@ -369,9 +416,13 @@ _DENSE_PAIRS = 20_000  # below this many (own x contact) pairs, one dense call o
 
 def _mul_out(x: Array, f: Array, direction: int) -> Array:
     """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound."""
-    with np.errstate(over="ignore", under="ignore"):
-        out: Array = np.nextafter(x * f, direction * np.inf)
+    out: Array = mul_down(x, f) if direction < 0 else mul_up(x, f)
     return out
+
+
+def _v_map(speed_mps: float, g: _Geometry) -> float:
+    """A true speed as an upper bound of the map speed: ``speed SPHERE_SCALE_HI (1 + eps) + 1e-9``, rounded up."""
+    return _sum_up(_prod_up(speed_mps, SPHERE_SCALE_HI, _sum_up(1.0, g.eps)), _TINY_MPS)
 
 
 def _square(speed_mps: float) -> Array:
@@ -384,7 +435,8 @@ class _Geometry:
     """Per-boat quantities of one cycle in the frame (scale factors cover the map's distortions)."""
 
     xy: Array  # (2,) map position at the status time
-    dt_s: float  # cycle time - status time (>= 0)
+    dt_s: float  # cycle time - status time (>= 0), rounded up
+    dt_lo_s: float  # the same rounded down
     k: float  # length scale of the map over the boat's reach
     eps: float  # velocity distortion bound
     psi: float | None
@@ -456,11 +508,13 @@ def _windows_batch(
     if none.any():  # not reached (the pieces cover the horizon); stay sound: carry the last piece on
         overlap[none, -1] = True
     zero_in = np.all(a[..., 0] <= 0.0, axis=-1) & np.all(a[..., 1] >= 0.0, axis=-1)  # (P, K)
-    dt = np.broadcast_to((g0 - t0[None])[..., None], (len(grid), len(pieces), k))  # (W, P, K)
-    dt = np.where((dt < 0) & zero_in[None], 0.0, dt)
-    d = dt[..., None]  # (W, P, K, 1) against the (P, K, 2) bounds
-    lo = b[None, ..., 0] + np.where(d >= 0, a[None, ..., 0] * d, a[None, ..., 1] * d)
-    hi = b[None, ..., 1] + np.where(d >= 0, a[None, ..., 1] * d, a[None, ..., 0] * d)
+    # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
+    # velocity box (_from); the box at g0 is then b + [g0 - t0] a, rounded outward.
+    later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
+    dt_lo = np.where(later, 0.0, np.broadcast_to(sub_down(g0, t0[None])[..., None], later.shape))[..., None]
+    dt_hi = np.where(later, 0.0, np.broadcast_to(sub_up(g0, t0[None])[..., None], later.shape))[..., None]
+    at_g0 = _affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
+    lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
     if regions is not None and any(r is not None for r in regions):
@@ -470,9 +524,10 @@ def _windows_batch(
         r_hi = reg[None, :, None, :, 1]
         c_lo = np.maximum(lo, r_lo)
         c_hi = np.minimum(hi, r_hi)
-        length = (g1 - g0)[:, :, None, None]  # (W, 1, 1, 1)
-        h_lo = c_lo + np.minimum(0.0, av_lo * length)  # hull over the window of the clipped dynamic box
-        h_hi = c_hi + np.maximum(0.0, av_hi * length)
+        length = sub_up(g1, g0)[:, :, None, None]  # (W, 1, 1, 1)
+        # The hull over the window of the clipped dynamic box.
+        h_lo = add_down(c_lo, np.minimum(0.0, mul_down(av_lo, length)))
+        h_hi = add_up(c_hi, np.maximum(0.0, mul_up(av_hi, length)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
         valid = overlap[:, :, None] & ~empty
@@ -494,9 +549,9 @@ def _windows_batch(
     # (a leg ending, the next one starting) that can spread the window far beyond any of them. The static
     # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
     # case above shows it holds the boat), is used when it is smaller.
-    span = (g1 - g0)[:, :, None, None]  # (W, 1, 1, 1)
-    s_lo = np.where(m, lo + np.minimum(0.0, av_lo * span), np.inf).min(axis=1)  # (W, K, 2)
-    s_hi = np.where(m, hi + np.maximum(0.0, av_hi * span), -np.inf).max(axis=1)
+    span = sub_up(g1, g0)[:, :, None, None]  # (W, 1, 1, 1)
+    s_lo = np.where(m, add_down(lo, np.minimum(0.0, mul_down(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
+    s_hi = np.where(m, add_up(hi, np.maximum(0.0, mul_up(av_hi, span))), -np.inf).max(axis=1)
     span_k = span[:, 0]  # (W, 1, 1)
     d_lo = out_b[..., 0] + np.minimum(0.0, a_lo * span_k)
     d_hi = out_b[..., 1] + np.maximum(0.0, a_hi * span_k)
@@ -515,7 +570,7 @@ def _from(g0: float, t0: float, a: Array, b: Array) -> Array:
     """
     if t0 > g0 and bool(np.all(a[..., 0] <= 0.0)) and bool(np.all(a[..., 1] >= 0.0)):
         return b
-    return _shift(b, a, g0 - t0, g0 - t0)
+    return _affine(b, a, sub_down(g0, t0), sub_up(g0, t0))
 
 
 def _grid(p: EngineParams) -> tuple[tuple[float, float], ...]:
@@ -572,14 +627,14 @@ def _line_traj(
     st = boat.status
     mission = boat.mission
     horizon = p.horizon_s
-    gps = p.gps_accuracy_m * g.k * SPHERE_SCALE_HI + 1e-6
-    v_max_map = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS
-    start_any = _point_box(g.xy, gps + v_max_map * (g.dt_s + p.reaction_s))
+    gps = _sum_up(_prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), 1e-6)
+    v_max_map = _v_map(g.v_max, g)
+    start_any = _point_box(g.xy, _sum_up(gps, _prod_up(v_max_map, _sum_up(g.dt_s, p.reaction_s))))
     holding = st.mode in ("hold", "done")
     if holding or mission is None or g.psi is None or st.leg_index + 1 >= len(mission.waypoints):
-        speed = p.drift_mps * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS if holding and mission else v_max_map
+        speed = _v_map(p.drift_mps, g) if holding and mission else v_max_map
         a = _square(speed)
-        b = _shift(_point_box(g.xy, gps), a, g.dt_s, g.dt_s)
+        b = _shift(_point_box(g.xy, gps), a, g.dt_lo_s, g.dt_s)
         return _Traj(((0.0, horizon, a, b),), _shift(b, a, 0.0, p.reaction_s))
     wps = [latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in mission.waypoints]
     m_ll = latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg)
@@ -607,14 +662,14 @@ def _line_traj(
     # it for r more seconds, anywhere within v_max r: then it follows the model from there, so it is in
     # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
     # (tau - r)[a0] lies in tau hull(a0, 0)).
-    turning_s = max(0.0, p.switch_turn_s - (st.t - boat.leg_switch_t_s))
-    turn_left_m = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) * turning_s + (1e-6 if turning_s > 0.0 else 0.0)
+    turning_s = max(0.0, _up(p.switch_turn_s - float(sub_down(st.t, boat.leg_switch_t_s))))
+    turn_left_m = _prod_up(_v_map(g.v_max, g), turning_s) + (1e-6 if turning_s > 0.0 else 0.0)
     if turning_s > 0.0:
         b0 = _grow(b0, turn_left_m)
         a0 = a0.copy()
         a0[:, 0] = np.minimum(a0[:, 0], 0.0)
         a0[:, 1] = np.maximum(a0[:, 1], 0.0)
-    b_now = _shift(b0, a0, g.dt_s, g.dt_s)
+    b_now = _shift(b0, a0, g.dt_lo_s, g.dt_s)
     # Along-track speeds of the box: the projection of [a0] on the line's direction.
     u = np.array([math.cos(phi), math.sin(phi)])
     w_hi = float(np.maximum(a0[:, 0] * u, a0[:, 1] * u).sum()) + 1e-9
@@ -653,10 +708,10 @@ def _line_traj(
     pieces: list[tuple[float, float, Array, Array]] = [(0.0, horizon, a0, b_now)]
     regions: list[Array | None] = [region_i]
     reach = g.v_max * (g.dt_s + horizon)
-    corridor = (corridor_m + p.gps_accuracy_m) * g.k * SPHERE_SCALE_HI + 1e-6
+    corridor = _sum_up(_prod_up(_sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
     # At a leg switch (and on stopping at the last waypoint) the boat turns onto the new course: for up to
     # switch_turn_s its headings are those of neither leg. It stays within v_max switch_turn_s of the switch.
-    turn_m = g.v_max * p.switch_turn_s * g.k * SPHERE_SCALE_HI
+    turn_m = _prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)
     gamma_next = _gamma_eff(0.0, corridor_m)
     dist = ahead  # distance to waypoint j along the route
     arrive = t_end  # waypoint j is not reached before this (seconds after the cycle)
@@ -664,9 +719,9 @@ def _line_traj(
     while arrive < horizon:  # waypoint i + 1 is reachable (t_end < horizon); later ones while within reach
         t_j = _floor_to_grid(max(0.0, arrive), grid)
         w_xy = frame.project_rad(wps[j])
-        wb = _point_box(w_xy, corridor + turn_m)
+        wb = _point_box(w_xy, _sum_up(corridor, turn_m))
         if j + 1 >= len(wps):
-            pieces.append((t_j, horizon, _square(p.drift_mps * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS), wb))
+            pieces.append((t_j, horizon, _square(_v_map(p.drift_mps, g)), wb))
             regions.append(None)
             break
         _, phi_j = line_frame(wps[j], wps[j], wps[j + 1])
@@ -756,7 +811,10 @@ def _leg_region(
     n = np.array([-math.sin(phi_rad), math.cos(phi_rad)])
     corners = np.array([origin_xy + s * u + c * n for s in (s_lo_m, s_hi_m) for c in (c_lo_m, c_hi_m)])
     spare = 10.0 + 0.01 * (abs(s_lo_m) + abs(s_hi_m) + abs(c_lo_m) + abs(c_hi_m))
-    return np.stack([corners.min(axis=0) - spare, corners.max(axis=0) + spare], axis=-1)
+    # The spare (10 m at least) also covers the rounding of the corners (a few ulp of coordinates within the
+    # frame's 5,000 km); the widening itself rounds outward.
+    out: Array = np.stack([sub_down(corners.min(axis=0), spare), add_up(corners.max(axis=0), spare)], axis=-1)
+    return out
 
 
 def _meet(x: Array, y: Array) -> Array:
@@ -775,7 +833,7 @@ def _anchor_traj(line: _Traj, g: _Geometry, p: EngineParams, anchored: bool) -> 
     of that point (the turn into the pattern included) for the whole horizon. A boat already anchored is
     within the radius of an unknown anchor point near it: twice the radius."""
     radius = (2.0 if anchored else 1.0) * p.anchor_radius_m
-    b = _grow(line.start, radius * g.k * SPHERE_SCALE_HI)
+    b = _grow(line.start, _prod_up(radius, g.k, SPHERE_SCALE_HI))
     return _Traj(((0.0, p.horizon_s, _square(_TINY_MPS), b),), b)
 
 
@@ -794,22 +852,23 @@ def _evade_trajs(courses_rad: Array, line: _Traj, g: _Geometry, p: EngineParams,
     # A boat slower than the evade speed (anchored, stalled) needs longer to get going on the new course.
     turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
     a = sector_box(
-        np.full(k, v_lo * SPHERE_SCALE_LO),
-        np.full(k, v_hi * SPHERE_SCALE_HI),
+        np.full(k, float(mul_down(v_lo, SPHERE_SCALE_LO))),
+        np.full(k, _prod_up(v_hi, SPHERE_SCALE_HI)),
         courses_rad - g.heading_h,
         np.full(k, 2.0 * g.heading_h),
     )
     if g.psi is not None and g.drift_mps > 0:
         # The hull drifts downwind by up to drift_mps on top of its speed through the water.
         dx, dy = g.drift_mps * math.cos(g.psi) * SPHERE_SCALE_HI, g.drift_mps * math.sin(g.psi) * SPHERE_SCALE_HI
-        a[:, 0, 0] += min(0.0, dx)
-        a[:, 0, 1] += max(0.0, dx)
-        a[:, 1, 0] += min(0.0, dy)
-        a[:, 1, 1] += max(0.0, dy)
-    a = _grow(a, g.eps * v_hi * SPHERE_SCALE_HI + 1e-12)
-    v_map = v_hi * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS
+        # (The 1e-12 below covers the rounding of cos, sin and these products: |error| < 1e-15 drift.)
+        a[:, 0, 0] = add_down(a[:, 0, 0], min(0.0, dx))
+        a[:, 0, 1] = add_up(a[:, 0, 1], max(0.0, dx))
+        a[:, 1, 0] = add_down(a[:, 1, 0], min(0.0, dy))
+        a[:, 1, 1] = add_up(a[:, 1, 1], max(0.0, dy))
+    a = _grow(a, _sum_up(_prod_up(g.eps, v_hi, SPHERE_SCALE_HI), 1e-12))
+    v_map = _v_map(v_hi, g)
     a_turn = _square(v_map)
-    b_turned = _grow(line.start, v_map * turn)
+    b_turned = _grow(line.start, _prod_up(v_map, turn))
     out = []
     for j in range(k):
         pieces: list[tuple[float, float, Array, Array]] = []
@@ -1056,9 +1115,12 @@ class TrafficEngine:
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = _grid(p)
         starts = np.array([g0 for g0, _ in grid])
-        lengths = [g1 - g0 for g0, g1 in grid]
+        # Window lengths rounded up: proving a window's boxes over a little more time is sound (both sides
+        # follow their affine families), proving them over less would leave an instant unproven. Likewise the
+        # dense call's rescaling covers [0, L0 * scale] with scale >= L_w / L0.
+        lengths = [float(sub_up(g1, g0)) for g0, g1 in grid]
         base_len = max(lengths)
-        scales = np.array([length / base_len for length in lengths])
+        scales = np.array([_up(length / base_len) for length in lengths])
         geo = {b.boat_id: self._geometry(b, frame, t) for b in fleet}
         line = {b.boat_id: _line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
         # Contacts per window (M, W, 2, 2): AIS (other than fresh fleet boats), then every fleet boat's plan.
@@ -1077,10 +1139,11 @@ class TrafficEngine:
         col = {}
         for n, b in enumerate(fleet):
             c = col[b.boat_id] = m_ais + n
-            cs[c] = (2.0 * p.own_extent_m + p.margin_m) * SPHERE_SCALE_HI * geo[b.boat_id].k
+            cs[c] = _prod_up(_sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
             con_mmsi.append(b.status.mmsi)
         s_min = float(cs.min()) if n_con else 0.0
-        extra = cs - s_min  # per-contact safety beyond the common one: widens that contact's position box
+        # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
+        extra = _safety_extra(cs, s_min)
 
         def set_plan(b: FleetBoat) -> None:
             pa, pb = self._plan(b, line[b.boat_id], geo[b.boat_id], t, grid)
@@ -1263,7 +1326,7 @@ class TrafficEngine:
         xy = frame.project_deg(st.lat_deg, st.lon_deg)
         psi, wind = self._wind(boat)
         v_max = max(p.boat_speed_per_wind * wind + 0.5, st.sog_mps * (1.0 + p.speed_rel) + p.speed_abs_mps)
-        dt = max(0.0, t - st.t)
+        dt_lo, dt = _elapsed(t, st.t)
         radius = float(math.hypot(xy[0], xy[1])) + v_max * (dt + p.horizon_s) * 1.01 + 100.0
         k = float(frame.length_scale(radius))
         eps = float(frame.velocity_distortion(radius))
@@ -1272,6 +1335,7 @@ class TrafficEngine:
         return _Geometry(
             xy=xy,
             dt_s=dt,
+            dt_lo_s=dt_lo,
             k=k,
             eps=eps,
             psi=psi,
@@ -1299,11 +1363,11 @@ class TrafficEngine:
         one that decided last (docs/traffic.md §3.4; replicas deciding in the same instant are the exception).
         """
         p = self.params
-        v_map = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS
-        radius = p.anchor_radius_m * g.k * SPHERE_SCALE_HI
+        v_map = _v_map(g.v_max, g)
+        radius = _prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
         v = boat.verdict if p.verdicts_obeyed else None
         if v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
-            gps = p.gps_accuracy_m * g.k * SPHERE_SCALE_HI + v_map * g.dt_s
+            gps = _sum_up(_prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), _prod_up(v_map, g.dt_s))
             here = _grow(_point_box(g.xy, gps), 2.0 * radius)
             return _Traj(((0.0, p.horizon_s, _square(_TINY_MPS), here),), here).windows(grid)
         if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:

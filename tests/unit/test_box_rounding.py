@@ -1,0 +1,197 @@
+"""Every widening and shift of a box outside the collision kernel rounds outward (docs/traffic.md §3.9).
+
+Each site is tested against exact rational arithmetic (``fractions.Fraction``): for random floats, the float
+box must contain the exact one. The first test is the counterexample that showed the need (issue 13 §3).
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from common.ais import ContactTable, LocalFrame, boxes
+from common.ais.projection import SPHERE_SCALE_HI, length_scale
+from common.collision import collision_free
+from common.intervals import sub_down, sub_up
+from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
+from services.traffic import engine
+
+
+def test_split_safety_distance_keeps_the_verdict_of_the_whole_one() -> None:
+    # Exact arithmetic: the contact starts exactly cs away and moves off, so the feasible time is [0, 0].
+    cs = 115.62661376865155
+    s_min = 16.08992108844601
+    a0 = np.zeros((2, 2))
+    b0 = np.array([[20.129205629057836] * 2, [0.0, 0.0]])
+    ai = np.array([[9.0, 10.0], [0.0, 0.0]])
+    bi = np.array([[135.7558193977094] * 2, [0.0, 0.0]])
+    assert Fraction(bi[0, 0]) - Fraction(b0[0, 0]) == Fraction(cs)
+    assert not collision_free(a0, b0, ai, bi, 120.0, cs)
+    # The engine's pattern: the contact box grown by the part of cs beyond the common s_min.
+    extra = engine._safety_extra(np.array([cs]), s_min)
+    grown = engine._grow(bi, float(extra[0]))
+    assert not collision_free(a0, b0, ai, grown, 120.0, s_min)
+
+
+# ------------------------------------------------------------------------------------------ the oracle
+
+F = Fraction
+# Finite floats of every magnitude the boxes meet (and beyond), plus the signed zeros.
+reals = st.floats(min_value=-1e12, max_value=1e12, allow_nan=False, allow_infinity=False)
+wide = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e300, max_value=1e300)
+nonneg = st.floats(min_value=0.0, max_value=1e12, allow_nan=False, allow_infinity=False)
+
+
+def _ordered(x: float, y: float) -> tuple[float, float]:
+    return (x, y) if x <= y else (y, x)
+
+
+def _contains(lo: float, hi: float, exact_lo: Fraction, exact_hi: Fraction) -> bool:
+    # An infinite float bound (an overflow rounded outward) holds every real.
+    return (lo == -math.inf or F(lo) <= exact_lo) and (hi == math.inf or exact_hi <= F(hi))
+
+
+def _box(x: tuple[float, float], y: tuple[float, float]) -> np.ndarray:
+    return np.array([list(_ordered(*x)), list(_ordered(*y))], dtype=np.float64)
+
+
+pairs = st.tuples(reals, reals)
+
+
+@given(st.tuples(pairs, pairs), nonneg)
+@example(((135.7558193977094, 135.7558193977094), (0.0, 0.0)), 99.53669268020554)
+@example(((-0.0, 0.0), (1e-300, 1e-300)), 5e-324)
+def test_grow_contains_the_exact_box(b: tuple[tuple[float, float], ...], r: float) -> None:
+    box = _box(*b)
+    out = engine._grow(box, r)
+    for k in range(2):
+        assert _contains(out[k, 0], out[k, 1], F(box[k, 0]) - F(r), F(box[k, 1]) + F(r))
+
+
+@given(reals, reals)
+@example(115.62661376865155, 16.08992108844601)
+def test_safety_extra_is_at_least_the_exact_difference(cs: float, s_min: float) -> None:
+    cs, s_min = max(cs, s_min), min(cs, s_min)
+    extra = float(engine._safety_extra(np.array([cs]), s_min)[0])
+    assert F(extra) >= F(cs) - F(s_min)
+
+
+def _exact_affine(b: np.ndarray, a: np.ndarray, d0: Fraction, d1: Fraction, k: int) -> tuple[Fraction, Fraction]:
+    prods = [F(a[k, i]) * d for i in (0, 1) for d in (d0, d1)]
+    return F(b[k, 0]) + min(prods), F(b[k, 1]) + max(prods)
+
+
+@given(st.tuples(pairs, pairs), st.tuples(pairs, pairs), st.tuples(reals, reals))
+@example(((1e6, 1e6), (0.0, 0.0)), ((0.1, 0.3), (-0.0, 0.0)), (0.1, 0.1))
+def test_shift_contains_the_exact_interval_product(
+    b: tuple[tuple[float, float], ...], a: tuple[tuple[float, float], ...], t: tuple[float, float]
+) -> None:
+    box_b, box_a = _box(*b), _box(*a)
+    t0, t1 = _ordered(*t)
+    for lo_t, hi_t in ((t0, t1), (t0, t0), (t1, t1)):
+        out = engine._shift(box_b, box_a, lo_t, hi_t)
+        for k in range(2):
+            assert _contains(out[k, 0], out[k, 1], *_exact_affine(box_b, box_a, F(lo_t), F(hi_t), k))
+
+
+@given(st.floats(0, 1e10), st.floats(0, 1e10))
+@example(100.3, 0.1)
+@example(1.7e9 + 0.1, 0.3)
+def test_elapsed_brackets_the_exact_difference(t: float, since: float) -> None:
+    lo, hi = engine._elapsed(t, since)
+    exact = max(F(0), F(t) - F(since))
+    assert F(lo) <= exact <= F(hi)
+
+
+@given(st.lists(st.floats(0, 1e100), min_size=1, max_size=5))
+def test_products_and_sums_round_up(xs: list[float]) -> None:
+    exact_p = F(1)
+    exact_s = F(0)
+    for x in xs:
+        exact_p *= F(x)
+        exact_s += F(x)
+    p, q = engine._prod_up(*xs), engine._sum_up(*xs)
+    assert p == math.inf or F(p) >= exact_p
+    assert q == math.inf or F(q) >= exact_s
+
+
+@given(reals, st.floats(0, 2.0), st.sampled_from([-1, 1]))
+def test_mul_out_rounds_the_scaled_bound_outward(x: float, f: float, direction: int) -> None:
+    out = float(engine._mul_out(np.array([x]), np.array([f]), direction)[0])
+    assert (F(out) <= F(x) * F(f)) if direction < 0 else (F(out) >= F(x) * F(f))
+
+
+@given(st.tuples(reals, reals), st.tuples(reals, reals))
+@example((0.1, 0.2), (0.3, 0.7))
+@example((-1e300, 1e300), (1e10, 1e10))
+def test_interval_mul_contains_the_exact_product(a: tuple[float, float], b: tuple[float, float]) -> None:
+    (a0, a1), (b0, b1) = _ordered(*a), _ordered(*b)
+    lo, hi = boxes.interval_mul(a0, a1, b0, b1)
+    prods = [F(x) * F(y) for x in (a0, a1) for y in (b0, b1)]
+    assert _contains(float(lo), float(hi), min(prods), max(prods))
+
+
+@given(st.tuples(wide, wide), wide)
+def test_sub_directed_brackets_the_exact_difference(x: tuple[float, float], y: float) -> None:
+    for v in x:
+        assert F(float(sub_down(v, y))) <= F(v) - F(y) <= F(float(sub_up(v, y)))
+
+
+@given(st.floats(0, 1e4), st.floats(0, 100), st.floats(0, 100), st.floats(0, 1e6))
+@example(10.4, 3.0, 10.0, 0.0)
+def test_safety_distance_is_at_least_the_exact_one(ext: float, own: float, margin: float, radius: float) -> None:
+    out = float(boxes.safety_distance_m(np.array([ext]), own, margin, np.array([radius]))[0])
+    k = float(length_scale(np.array([radius]))[0])
+    assert F(out) >= (F(ext) + F(own) + F(margin)) * F(SPHERE_SCALE_HI) * F(k)
+
+
+@given(st.tuples(reals, reals), st.floats(0, 1e4), st.floats(1.0, 1.01))
+def test_own_position_box_contains_the_exact_gps_box(m: tuple[float, float], acc: float, k: float) -> None:
+    _, b0 = boxes.own_boxes(
+        m_xy_m=np.array(m), speed_mps=2.0, phi_rad=0.0, psi_rad=math.pi, gps_accuracy_m=acc, length_scale=k
+    )
+    r = F(k) * F(SPHERE_SCALE_HI) * F(acc)
+    for axis in range(2):
+        assert _contains(b0[axis, 0], b0[axis, 1], F(m[axis]) - r, F(m[axis]) + r)
+
+
+@given(st.tuples(pairs, pairs), st.tuples(pairs, pairs), st.floats(0, 300), st.floats(0, 300))
+@example(((1e6, 1e6), (0.0, 0.0)), ((0.1, 0.3), (-0.0, 0.0)), 35.0, 0.1)
+def test_window_box_at_its_start_contains_the_exact_one(
+    b: tuple[tuple[float, float], ...], a: tuple[tuple[float, float], ...], t0: float, g0: float
+) -> None:
+    box_b, box_a = _box(*b), _box(*a)
+    grid = ((g0, g0 + 100.0),)
+    _, wb = engine._windows_batch([(t0, 1000.0, box_a, box_b)], grid)
+    zero_in = bool(np.all(box_a[:, 0] <= 0.0) and np.all(box_a[:, 1] >= 0.0))
+    d = F(0) if (g0 < t0 and zero_in) else F(g0) - F(t0)
+    for k in range(2):
+        lo, hi = _exact_affine(box_b, box_a, d, d, k)
+        # Either the dynamic box at g0 or the static hull of the window: both contain the box at g0.
+        assert _contains(wb[0, 0, k, 0], wb[0, 0, k, 1], lo, hi)
+
+
+@given(st.floats(0.0, 50.0), st.floats(0.0, 359.9), st.floats(0.0, 30.0), st.floats(0.0, 300.0))
+@example(10.0, 45.0, 0.30000000000000004, 100.1)
+def test_contact_dead_reckoning_contains_the_exact_box(sog: float, cog: float, t_rx: float, later: float) -> None:
+    # b = p -+ r + [now - t_hi, now - t_lo] [a]: the box holds the exact dead reckoning of the nominal position
+    # (r = 0) over the fix's dating, whatever the time differences round to (simulation seconds).
+    frame = LocalFrame.from_deg(48.25, -4.95)
+    table = ContactTable()
+    enc = NmeaEncoder()
+    ident = VesselIdentity(mmsi=235000001, name="X", length_m=20.0, beam_m=6.0)
+    for line in enc.position(ident, VesselFix(48.26, -4.94, sog, cog), t_rx):
+        table.ingest_line(line, t_rx)
+    now = t_rx + later
+    cb = table.boxes(t_s=now, frame=frame, horizon_s=600.0)
+    assert len(cb) == 1
+    fix = next(iter(table.values())).latest
+    assert fix is not None
+    for axis in range(2):
+        prods = [F(cb.a[0, axis, i]) * (F(now) - F(t)) for i in (0, 1) for t in (fix.t_lo_s, fix.t_hi_s)]
+        pos = F(cb.position_m[0, axis])
+        assert _contains(cb.b[0, axis, 0], cb.b[0, axis, 1], pos + min(prods), pos + max(prods))
