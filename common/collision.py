@@ -220,9 +220,15 @@ def _test3_margin(own: _Side, con: _Side) -> float:
     ``tau >= 2E`` the exact difference is then > 0 and 0 is outside the exact interval. tau is rounded up.
     Returns ``inf`` (test 3 disabled, still sound) when the magnitudes could overflow.
     """
-    u_max = math.fsum((float(np.max(np.abs(own.vel), initial=0.0)), float(np.max(np.abs(con.vel), initial=0.0))))
-    w_max = math.fsum((float(np.max(np.abs(own.pos), initial=0.0)), float(np.max(np.abs(con.pos), initial=0.0))))
-    bound = math.nextafter(math.nextafter(u_max, math.inf) * math.nextafter(w_max, math.inf), math.inf)
+    # Sums rounded up (round to nearest, one step up); an overflow gives inf and disables test 3. Not
+    # math.fsum: it raises OverflowError for finite terms whose sum overflows (1.7e308 + 1.7e308).
+    u_max = math.nextafter(
+        float(np.max(np.abs(own.vel), initial=0.0)) + float(np.max(np.abs(con.vel), initial=0.0)), math.inf
+    )
+    w_max = math.nextafter(
+        float(np.max(np.abs(own.pos), initial=0.0)) + float(np.max(np.abs(con.pos), initial=0.0)), math.inf
+    )
+    bound = math.nextafter(u_max * w_max, math.inf)
     if not bound < 2.0**1000:
         return math.inf
     # 2 * 3.000001 u = 6.000002 * 2^-53 < 2^-50: the extra factor 8/6 absorbs the rounding of this formula.

@@ -91,10 +91,11 @@ MAX_BOX_SPEED_MPS: Final = 1000.0
 MAX_BOX_POS_M: Final = 2.0e7
 MMSI_MAX: Final = 999_999_999
 
-MODES: Final = ("follow", "anchor", "hold", "done")
+MODES: Final = ("follow", "anchor", "evade", "hold", "done")
 ACTIONS: Final = ("normal", "anchor", "evade")
 
-Mode = Literal["follow", "anchor", "hold", "done"]
+#: "evade": sailing a proven evasive course (a verdict's ``evade_course_deg``); CONTRACT §4.
+Mode = Literal["follow", "anchor", "evade", "hold", "done"]
 Action = Literal["normal", "anchor", "evade"]
 
 # Strict scalars: JSON numbers only (ints are accepted as floats), never strings or booleans.
@@ -103,6 +104,7 @@ LatDeg = Annotated[StrictFloat, Field(ge=-90.0, le=90.0)]
 LonDeg = Annotated[StrictFloat, Field(ge=-180.0, le=180.0)]
 CompassDeg = Annotated[StrictFloat, Field(ge=0.0, lt=360.0)]
 SpeedMps = Annotated[StrictFloat, Field(ge=0.0, le=MAX_SPEED_MPS)]
+WindMps = Annotated[StrictFloat, Field(ge=0.0, le=MAX_WIND_MPS)]
 BoatId = Annotated[str, Field(strict=True, pattern=ID_PATTERN)]
 Mmsi = Annotated[int, Field(strict=True, ge=1, le=MMSI_MAX)]
 BoxSpeed = Annotated[StrictFloat, Field(ge=-MAX_BOX_SPEED_MPS, le=MAX_BOX_SPEED_MPS)]
@@ -146,7 +148,7 @@ class SensorFrame(WireModel):
     lon_deg: LonDeg
     heading_deg: CompassDeg
     wind_from_deg: CompassDeg
-    wind_speed_mps: Annotated[StrictFloat, Field(ge=0.0, le=MAX_WIND_MPS)]
+    wind_speed_mps: WindMps
     sog_mps: SpeedMps
     cog_deg: CompassDeg
 
@@ -162,7 +164,12 @@ class ActuatorCommand(WireModel):
 
 
 class BoatStatus(WireModel):
-    """A boat's state for the shore: position, motion, mission progress (``tack`` is the paper's q)."""
+    """A boat's state for the shore: position, motion, mission progress (``tack`` is the paper's q).
+
+    ``wind_from_deg``, ``wind_speed_mps`` (optional, CONTRACT §4, same ranges as :class:`SensorFrame`'s): the
+    boat's own smoothed true wind at ``t``, so that the shore needs no sensor stream; a consumer uses them only
+    when both are given.
+    """
 
     boat_id: BoatId
     mmsi: Mmsi | None
@@ -177,6 +184,8 @@ class BoatStatus(WireModel):
     cross_track_m: Annotated[StrictFloat, Field(ge=-MAX_CROSS_TRACK_M, le=MAX_CROSS_TRACK_M)]
     tack: Tack
     anchor_until: Time | None
+    wind_from_deg: CompassDeg | None = None
+    wind_speed_mps: WindMps | None = None
 
 
 class Waypoint(WirePart):

@@ -21,9 +21,13 @@ Two clocks, on purpose (docs/boat.md):
   ``t`` of the latest frame, as the traffic service computes them on that same time base.
 
 Modes (the wire's ``mode``; docs/boat.md): ``follow`` the mission line (or the evade course, see below),
-``anchor`` the virtual anchor, ``hold`` rudder hard over and sheet in (no mission, stale sensors, controller
-error), ``done`` after the last leg (the same actuators as hold). Evading is a course-holding mode that the wire
-reports as ``follow`` (CONTRACT §4 has no evade mode). Priority: hold > verdict (anchor, evade) > done/follow.
+``anchor`` the virtual anchor, ``evade`` holding a verdict's proven evasive course (CONTRACT §4), ``hold``
+rudder hard over and sheet in (no mission, stale sensors, controller error), ``done`` after the last leg (the
+same actuators as hold). Priority: hold > verdict (anchor, evade) > done/follow.
+
+Every status carries the boat's own smoothed true wind (``wind_from_deg``, ``wind_speed_mps``: the vane's
+:class:`common.filters.WindFilter`, what the controller steers by), so the shore's model of this boat needs no
+sensor stream.
 """
 
 from __future__ import annotations
@@ -40,10 +44,10 @@ from common.controller import ControllerParams
 from common.errors import ConfigError, SailfleetError
 from common.filters import WindFilter
 from common.follower import FollowerOptions, FollowerState, LineFollower, Steering
-from common.frames import _wrap_pi_scalar, compass_deg_to_theta, latlon_deg_to_lonlat_rad
+from common.frames import _wrap_pi_scalar, compass_deg_to_theta, latlon_deg_to_lonlat_rad, psi_to_wind_from_deg
 from common.geodesy import GEODETIC, course_rad, distance_m
 from common.keys import ID_PATTERN
-from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, trusted
+from common.messages import MAX_WIND_MPS, ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, trusted
 from services.boat.modes import AnchorParams, AnchorState, anchor_step, course_hold, hold_actuators
 from services.boat.state import AnchorRecord, BoatState
 
@@ -58,20 +62,21 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-Mode = Literal["follow", "anchor", "hold", "done"]
-#: What the boat is doing; the wire mode is the same word except ``evade`` (sent as ``follow``).
+Mode = Literal["follow", "anchor", "evade", "hold", "done"]
+#: What the boat is doing; the wire mode is the same word.
 Activity = Literal["follow", "evade", "anchor", "hold", "done"]
 StalePolicy = Literal["anchor", "continue"]
 
 _WIRE_MODE: Final[dict[str, Mode]] = {
     "follow": "follow",
-    "evade": "follow",
+    "evade": "evade",
     "anchor": "anchor",
     "hold": "hold",
     "done": "done",
 }
 _MAX_LEG_INDEX: Final = 1000
 _MAX_CROSS_TRACK_M: Final = 2.0e7
+_MAX_WIND_MPS: Final = MAX_WIND_MPS
 _HALF_PI: Final = 0.5 * math.pi
 _RAD_PER_DEG: Final = math.pi / 180.0
 #: Closer than this to the anchor point its course is undefined (common.geodesy.MIN_LINE_M is 1 mm).
@@ -175,6 +180,8 @@ class BoatNode:
         # The vane smoothed over a few seconds for every decision (common.filters: one noisy sample must not
         # flip the tack, and the traffic service's model of this boat assumes it does not).
         self._wind = WindFilter(tau_s=config.wind_tau_s)
+        self._wind_psi: float | None = None  # the filter's latest output (paper frame), for the status
+        self._wind_mps: float | None = None
         self._verdict: SafetyVerdict | None = None
         self._anchor_point: tuple[float, float] | None = None  # (lat_deg, lon_deg)
         self._anchor_state: AnchorState | None = None
@@ -261,7 +268,8 @@ class BoatNode:
             m = (frame.lon_deg * _RAD_PER_DEG, frame.lat_deg * _RAD_PER_DEG)
             theta = _wrap_pi_scalar(_HALF_PI - frame.heading_deg * _RAD_PER_DEG)
             psi_raw = _wrap_pi_scalar(_HALF_PI - (frame.wind_from_deg + 180.0) * _RAD_PER_DEG)
-            psi, _ = self._wind.update(frame.t, psi_raw, frame.wind_speed_mps)
+            psi, self._wind_mps = self._wind.update(frame.t, psi_raw, frame.wind_speed_mps)
+            self._wind_psi = psi
             activity = self._select(frame.t)
             if activity == "follow" or activity == "done":  # noqa: PLR1714 - cheaper than a set per frame
                 assert follower is not None
@@ -527,7 +535,18 @@ class BoatNode:
             cross_track_m=min(_MAX_CROSS_TRACK_M, max(-_MAX_CROSS_TRACK_M, self._e_m)),
             tack=1 if self.tack > 0 else -1,
             anchor_until=self.anchor_until,
+            **self._status_wind(),
         )
+
+    def _status_wind(self) -> dict[str, float]:
+        """The smoothed wind in wire conventions (both fields or none: before the first frame's wind)."""
+        if self._wind_psi is None or self._wind_mps is None:
+            return {}
+        wind_from = float(psi_to_wind_from_deg(self._wind_psi))
+        return {
+            "wind_from_deg": 0.0 if not 0.0 <= wind_from < 360.0 else wind_from,
+            "wind_speed_mps": min(_MAX_WIND_MPS, max(0.0, self._wind_mps)),
+        }
 
     def _status_if_due(self, now_s: float, *, force: bool) -> BoatStatus | None:
         if self._frame is None:

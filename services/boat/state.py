@@ -72,7 +72,7 @@ class BoatState(_Record):
     follower: dict[str, StrictInt | StrictFloat | bool | str | None] | None = None
     verdict: SafetyVerdict | None = None
     anchor: AnchorRecord | None = None
-    mode: Literal["follow", "anchor", "hold", "done"] = "hold"
+    mode: Literal["follow", "anchor", "evade", "hold", "done"] = "hold"
 
 
 class StateStore:

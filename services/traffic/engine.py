@@ -74,6 +74,7 @@ from common.intervals import add_down, add_up, mul_down, mul_up, sub_down, sub_u
 from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
+    MAX_WIND_MPS,
     Action,
     BoatStatus,
     Contact,
@@ -166,7 +167,10 @@ class EngineParams:
         boat_speed_per_wind: our boats' top speed over ground as a multiple of the wind speed (plus 0.5 m/s);
             the simulator's model makes 1.05 running and 1.09 on a beam reach (drift included), so 1.2 (6.5
             m/s in 5 m/s of wind) leaves room for gusts.
-        default_wind_mps: wind speed assumed when no boat reported one.
+        rated_wind_mps: the most wind the fleet's boats are rated to sail in (the premise of the bound for a
+            boat whose wind is unknown, docs/traffic.md §3.10): such a boat is boxed in any direction at up to
+            ``boat_speed_per_wind * rated_wind_mps + 0.5`` (30.5 m/s by default), with no evade speed floor.
+        wind_stale_s: a boat's wind older than this (before its status) counts as unknown.
         evade_min_speed_per_wind: slowest speed through the water on an evade course (at least 65 deg off
             the wind) after the turn, as a multiple of the wind speed (the model sails at 0.86 of it 45 deg
             off the wind and faster elsewhere; 0.6 leaves room for lulls).
@@ -210,7 +214,8 @@ class EngineParams:
     speed_abs_mps: float = 0.3
     heading_allowance_deg: float = 10.0
     boat_speed_per_wind: float = 1.2
-    default_wind_mps: float = 10.0
+    rated_wind_mps: float = 25.0
+    wind_stale_s: float = 300.0
     evade_min_speed_per_wind: float = 0.6
     turn_s: float = 35.0
     turn_from_rest_s: float = 50.0
@@ -237,7 +242,8 @@ class EngineParams:
             "anchor_s",
             "valid_periods",
             "boat_speed_per_wind",
-            "default_wind_mps",
+            "rated_wind_mps",
+            "wind_stale_s",
             "turn_s",
             "turn_from_rest_s",
             "switch_turn_s",
@@ -321,6 +327,7 @@ class CycleStats:
     evade: int = 0
     unproven: int = 0
     snapshot_truncated: int = 0
+    without_wind: tuple[str, ...] = ()  # boats of this shard whose wind is unknown (boxed by rated_wind_mps)
 
 
 @dataclass(frozen=True)
@@ -967,6 +974,7 @@ class TrafficEngine:
         self.newest_t: float | None = None  # newest observation time (status t, wind t)
         self.last_cycle_t: float | None = None
         self._pending_missions: dict[str, Mission] = {}
+        self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _observe(self, t_s: float) -> None:
@@ -988,6 +996,9 @@ class TrafficEngine:
                 boat.leg_switch_t_s = status.t
             boat.status = status
         self._observe(status.t)
+        if status.wind_from_deg is not None and status.wind_speed_mps is not None:
+            # The boat's own smoothed wind (CONTRACT §4): used unless a sensor frame is fresher (on_wind).
+            self.on_wind(status.boat_id, status.t, status.wind_from_deg, status.wind_speed_mps)
         return ""
 
     def on_mission(self, mission: Mission) -> None:
@@ -998,17 +1009,26 @@ class TrafficEngine:
         else:
             self._pending_missions[mission.boat_id] = mission
 
-    def on_wind(self, boat_id: str, t_s: float, wind_from_deg: float, wind_speed_mps: float) -> None:
-        """The wind a boat measures (wire conventions: degrees true it comes from, m/s)."""
+    def on_wind(self, boat_id: str, t_s: float, wind_from_deg: float, wind_speed_mps: float) -> str:
+        """The wind a boat measures (wire conventions: degrees true it comes from, m/s), from a SensorFrame or
+        its BoatStatus, whichever is newer. Never raises: returns '' when used (or harmlessly ignored: an
+        unknown boat, a wind older than the boat's latest), else what was wrong (NaN, infinity, a speed
+        outside [0, MAX_WIND_MPS]), for the caller to count."""
+        for name, value in (("t_s", t_s), ("wind_from_deg", wind_from_deg), ("wind_speed_mps", wind_speed_mps)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                return f"{name}={value!r} is not a finite number"
+        if not 0.0 <= wind_speed_mps <= MAX_WIND_MPS:
+            return f"wind_speed_mps={wind_speed_mps!r} outside [0, {MAX_WIND_MPS:g}]"
         boat = self.boats.get(boat_id)
         if boat is None or t_s < boat.wind_t_s:
-            return
+            return ""
         # Smoothed over a minute (common.filters.WindFilter): a boat's next ten minutes are boxed from this
         # wind, and one noisy vane sample would swing its heading arcs by the vane's noise.
         boat.wind_psi_rad, boat.wind_speed_mps = boat.wind_filter.update(
-            t_s, wind_from_deg_to_psi(wind_from_deg), wind_speed_mps
+            float(t_s), wind_from_deg_to_psi(float(wind_from_deg)), float(wind_speed_mps)
         )
-        boat.wind_t_s = t_s
+        boat.wind_t_s = float(t_s)
+        return ""
 
     def on_verdict(self, verdict: SafetyVerdict) -> None:
         """A verdict any replica sent (ours included): other fleet boats' evade courses shape their boxes."""
@@ -1072,6 +1092,7 @@ class TrafficEngine:
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
         stats.boats = len(mine)
+        stats.without_wind = self._note_without_wind(mine)
         if not mine:
             return CycleResult((), snapshot, stats)
         stats.fleet_contacts = len(fleet)
@@ -1311,21 +1332,45 @@ class TrafficEngine:
         return LocalFrame.from_deg(0.0, 0.0)
 
     def _wind(self, boat: FleetBoat) -> tuple[float | None, float]:
-        if boat.wind_psi_rad is not None and boat.wind_speed_mps is not None:
+        """``(psi, speed)`` of the boat's own wind, or ``(None, rated_wind_mps)`` when it is unknown or stale
+        (docs/traffic.md §3.10: another boat's wind is no bound on this one's, a default speed no bound at all;
+        the bound the engine can stand on is the wind the boats are rated to sail in)."""
+        p = self.params
+        if (
+            boat.wind_psi_rad is not None
+            and boat.wind_speed_mps is not None
+            and boat.status.t - boat.wind_t_s <= p.wind_stale_s
+        ):
             return boat.wind_psi_rad, boat.wind_speed_mps
-        # Another boat's wind (the newest): the wind is a regional quantity.
-        others = [b for b in self.boats.values() if b.wind_psi_rad is not None and b.wind_speed_mps is not None]
-        if others:
-            best = max(others, key=lambda b: b.wind_t_s)
-            return best.wind_psi_rad, float(best.wind_speed_mps or 0.0)
-        return None, self.params.default_wind_mps
+        return None, p.rated_wind_mps
+
+    def _note_without_wind(self, mine: Sequence[FleetBoat]) -> tuple[str, ...]:
+        """The boats of this shard without a known wind; logs each once when it loses (and gains) one."""
+        p = self.params
+        now = {b.boat_id for b in mine if self._wind(b)[0] is None}
+        for boat_id in sorted(now - self._without_wind):
+            log.warning(
+                "boat %s: no wind known (no SensorFrame, no wind in its BoatStatus, or older than %.0f s): "
+                "boxed in any direction at up to %.1f m/s (the rated %.0f m/s of wind)",
+                boat_id,
+                p.wind_stale_s,
+                p.boat_speed_per_wind * p.rated_wind_mps + 0.5,
+                p.rated_wind_mps,
+            )
+        for boat_id in sorted((self._without_wind - now) & {b.boat_id for b in mine}):
+            log.info("boat %s: wind known again", boat_id)
+        self._without_wind = (self._without_wind - {b.boat_id for b in mine}) | now
+        return tuple(sorted(now))
 
     def _geometry(self, boat: FleetBoat, frame: LocalFrame, t: float) -> _Geometry:
         p = self.params
         st = boat.status
         xy = frame.project_deg(st.lat_deg, st.lon_deg)
         psi, wind = self._wind(boat)
-        v_max = max(p.boat_speed_per_wind * wind + 0.5, st.sog_mps * (1.0 + p.speed_rel) + p.speed_abs_mps)
+        v_max = max(
+            _sum_up(_prod_up(p.boat_speed_per_wind, wind), 0.5),
+            _sum_up(_prod_up(st.sog_mps, _sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
+        )
         dt_lo, dt = _elapsed(t, st.t)
         radius = float(math.hypot(xy[0], xy[1])) + v_max * (dt + p.horizon_s) * 1.01 + 100.0
         k = float(frame.length_scale(radius))
@@ -1371,7 +1416,9 @@ class TrafficEngine:
             here = _grow(_point_box(g.xy, gps), 2.0 * radius)
             return _Traj(((0.0, p.horizon_s, _square(_TINY_MPS), here),), here).windows(grid)
         if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
-            _, wind = self._wind(boat)
+            psi, wind = self._wind(boat)
+            # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
+            wind = wind if psi is not None else 0.0
             course = np.array([compass_deg_to_theta(v.evade_course_deg)])
             a, b = _evade_trajs(course, line, g, p, wind)[0].windows(grid)
         else:

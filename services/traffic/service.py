@@ -349,7 +349,9 @@ class TrafficService:
             if frame.boat_id != boat_id:
                 self.counters.count("implausible SensorFrame", f"boat_id {frame.boat_id!r} on {sample.key}")
                 continue
-            self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+            why = self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+            if why:
+                self.counters.count("implausible SensorFrame", f"{boat_id}: {why}")
 
     def _fetch_missions(self, *, force: bool = False) -> None:
         """Ask the boats' queryables for the missions the engine lacks (at most every _MISSION_RETRY_S, or
@@ -410,6 +412,8 @@ class TrafficService:
         self.cycles += 1
         self.last = result
         s = result.stats
+        for boat_id in s.without_wind:  # boxed by the rated wind (docs/traffic.md §3.10); the engine logs it
+            self.counters.count("boat without wind", f"{boat_id}: no SensorFrame and no wind in its BoatStatus")
         log.info(
             "cycle t=%.1f: %d boats, %d contacts (+%d fleet), verdicts normal %d / anchor %d / evade %d "
             "(%d not proven), %.1f ms",

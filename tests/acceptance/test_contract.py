@@ -40,7 +40,7 @@ pytestmark = pytest.mark.acceptance
 PI = math.pi
 RHO_M = 6_371_000.0
 VENV_BIN = Path(sys.executable).parent
-MODES = {"follow", "anchor", "hold", "done"}
+MODES = {"follow", "anchor", "evade", "hold", "done"}
 
 
 # ============================================================================================ §2 controller
@@ -702,6 +702,10 @@ def test_boat_keys_and_payloads(
     assert status["mode"] == "follow"  # a mission from the scenario, fresh sensors, no verdict required
     # The frame is 0.00005 deg (5.6 m) north of the first leg, which runs East: left of the line, e > 0.
     assert status["cross_track_m"] == pytest.approx(0.00005 * PI / 180 * RHO_M, abs=0.5)
+    # Optional (CONTRACT §4): the boat's own smoothed true wind, here the frames' steady northerly of 5 m/s.
+    assert 0.0 <= status["wind_from_deg"] < 360.0
+    assert abs((status["wind_from_deg"] + 180.0) % 360.0 - 180.0) < 1e-6
+    assert status["wind_speed_mps"] == pytest.approx(5.0)
 
     # Queryables: the latest status and the current mission.
     replies = raw.get(f"{base}/status")
@@ -787,6 +791,25 @@ def test_boat_keys_and_payloads(
     status_now = json.loads(raw.get(f"{base}/status")[0][2])
     assert status_now["mode"] == "anchor"
     assert status_now["anchor_until"] == pytest.approx(t_verdict + 100.0)
+
+    # A newer verdict with a proven evasive course: mode "evade" in the commands and the status (CONTRACT §4).
+    t_evade = t[0] + 0.1
+    evade = {"v": 1, "boat_id": "acc1", "t": t_evade, "horizon_s": 600.0, "proven_safe": True,
+             "action": "evade", "anchor_until": None, "evade_course_deg": 135.0, "threats": [227000001],
+             "valid_until": t_evade + 100.0}  # fmt: skip
+
+    def evading() -> bool:
+        raw.put_json(f"{base}/safety", evade)
+        t[0] += 0.2
+        raw.put_json(f"{base}/sensors", frame("acc1", t[0]))
+        t_now = t[0]
+        got = wait_for(lambda: _command_for(raw, f"{base}/command", t_now), 5.0, "a command")
+        return got is not None and got["mode"] == "evade"
+
+    wait_for(evading, 10.0, "evade mode after an evade verdict")
+    status_now = json.loads(raw.get(f"{base}/status")[0][2])
+    assert status_now["mode"] == "evade"
+    assert status_now["anchor_until"] is None
     assert boat.stop() == 0
 
 

@@ -394,8 +394,11 @@ def test_evade_holds_the_course_and_normal_returns_to_the_line() -> None:
     node.on_verdict(verdict(1.0, "evade", course=90.0), now_s=0.0)
     r = node.on_sensors(frame(2.0, 0.0, 10.0, heading_deg=0.0, wind_from_deg=270.0), now_s=0.1)
     assert r.command is not None
-    assert r.command.mode == "follow"
+    assert r.command.mode == "evade"  # CONTRACT §4: a proven evasive course is reported as such
     assert node.activity == "evade"
+    status = node.current_status()
+    assert status is not None
+    assert status.mode == "evade"
     # heading North, wanted East: turn clockwise, i.e. rudder > 0 (CONTRACT §1), and at full rudder_max sin(90°)
     assert r.command.rudder_rad == pytest.approx(math.pi / 4)
     # on course East with the wind from the West: dead downwind, sheet fully eased
@@ -409,6 +412,29 @@ def test_evade_holds_the_course_and_normal_returns_to_the_line() -> None:
     rudder, _ = expected_actuators(frame(4.0, 0.0, 10.0), LEGS_M[0], LEGS_M[1], node.tack)
     assert r.command is not None
     assert r.command.rudder_rad == pytest.approx(rudder, abs=1e-12)
+
+
+def test_status_carries_the_smoothed_wind() -> None:
+    node = make_node()
+    assert node.current_status() is None
+    node.on_sensors(frame(0.0, 0.0, 10.0, wind_from_deg=270.0), now_s=0.0)
+    status = node.current_status()
+    assert status is not None
+    assert status.wind_from_deg == pytest.approx(270.0, abs=1e-9)
+    assert status.wind_speed_mps == pytest.approx(5.0)
+    # Smoothed (common.filters.WindFilter, tau 5 s): one sample 20 deg off moves the status' wind a little.
+    node.on_sensors(frame(0.1, 0.0, 10.0, wind_from_deg=290.0), now_s=0.1)
+    status = node.current_status()
+    assert status is not None
+    assert status.wind_from_deg is not None
+    assert 270.0 < status.wind_from_deg < 271.0
+    # Wrapping: a northerly is reported in [0, 360).
+    node2 = make_node()
+    node2.on_sensors(frame(0.0, 0.0, 10.0, wind_from_deg=0.0), now_s=0.0)
+    s2 = node2.current_status()
+    assert s2 is not None
+    assert s2.wind_from_deg is not None
+    assert s2.wind_from_deg < 1e-9 or s2.wind_from_deg > 360.0 - 1e-9
 
 
 def test_evade_course_in_the_no_go_zone_sails_close_hauled() -> None:

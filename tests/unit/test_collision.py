@@ -409,6 +409,37 @@ def test_huge_magnitudes_stay_sound_and_quiet() -> None:
     assert not collision_free(pt(0, 0), pt(0, 0), pt(0, 0), pt(tiny, 0), T, tiny)
 
 
+_FMAX = 1.7976931348623157e308
+_any_float = st.floats(-_FMAX, _FMAX, allow_nan=False, allow_infinity=False)
+
+
+def _sorted_box(v: list[float]) -> Box:
+    return box(min(v[0], v[1]), max(v[0], v[1]), min(v[2], v[3]), max(v[2], v[3]))
+
+
+@given(st.lists(_any_float, min_size=16, max_size=16), st.floats(0.0, _FMAX), st.floats(1e-300, _FMAX))
+@example([1.7e308] * 4 + [0.0] * 4 + [-1.7e308] * 4 + [0.0] * 4, 1.0, 600.0)  # |a0| + |ai| overflows
+@example([0.0] * 4 + [1.7e308] * 4 + [0.0] * 4 + [-1.7e308] * 4, 1.0, 600.0)  # |b0| + |bi| overflows
+@example([-0.0] * 16, 0.0, 1e-300)
+@example([_FMAX, _FMAX, -_FMAX, -_FMAX] * 4, _FMAX, _FMAX)
+def test_finite_inputs_near_the_float_maximum_never_raise_and_stay_sound(
+    values: list[float], s: float, t_max: float
+) -> None:
+    """Any finite input is answered (test 3's margin once raised OverflowError from math.fsum), soundly."""
+    a0, b0, ai, bi = (_sorted_box(values[i : i + 4]) for i in range(0, 16, 4))
+    for slices in (1, 8):
+        ok = bool(collision_free(a0, b0, ai, bi, t_max, s, slices=slices))
+        assert not (ok and exact_possible(a0, b0, ai, bi, t_max, s))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_inputs_are_refused_naming_the_argument(bad: float) -> None:
+    with pytest.raises(InvalidArgumentError, match="b0"):
+        collision_free(pt(0, 0), pt(bad, 0), pt(0, 0), pt(1, 0), T)
+    with pytest.raises(InvalidArgumentError, match="safety_m"):
+        collision_free(pt(0, 0), pt(0, 0), pt(0, 0), pt(1, 0), T, bad)
+
+
 # ------------------------------------------------------------------------------------------ pre-filter
 
 

@@ -42,7 +42,7 @@ GOLDEN: dict[type[WireModel], str] = {
     BoatStatus: (
         '{"v":1,"boat_id":"b-2","mmsi":227006760,"t":100.0,"lat_deg":48.0,"lon_deg":-4.5,"heading_deg":0.0,'
         '"sog_mps":0.0,"cog_deg":359.9,"mode":"anchor","leg_index":3,"cross_track_m":-12.5,"tack":-1,'
-        '"anchor_until":160.0}'
+        '"anchor_until":160.0,"wind_from_deg":270.0,"wind_speed_mps":5.5}'
     ),
     Mission: (
         '{"v":1,"boat_id":"vaimos","mission_id":"brest-1","waypoints":[{"lat_deg":48.39,"lon_deg":-4.49},'
@@ -69,6 +69,15 @@ def test_golden_decodes_and_encodes_back_byte_for_byte(model_type: type[WireMode
     model = decode(model_type, text.encode())
     assert encode(model) == text.encode()
     assert json.loads(encode(model)) == json.loads(text)
+
+
+def test_a_status_without_the_optional_wind_is_still_version_1() -> None:
+    # CONTRACT §4: the wind fields are optional; a status of a producer that knows nothing of them decodes.
+    text = GOLDEN[BoatStatus].replace(',"wind_from_deg":270.0,"wind_speed_mps":5.5', "")
+    status = decode(BoatStatus, text.encode())
+    assert (status.v, status.wind_from_deg, status.wind_speed_mps) == (1, None, None)
+    full = decode(BoatStatus, GOLDEN[BoatStatus].encode())
+    assert (full.wind_from_deg, full.wind_speed_mps) == (270.0, 5.5)
 
 
 def test_golden_values_land_in_the_right_fields() -> None:
@@ -118,13 +127,15 @@ RANGES: list[tuple[type[WireModel], tuple[str | int, ...], list[Any], list[Any]]
     ),
     (ActuatorCommand, ("rudder_rad",), [-math.pi / 2, 0, math.pi / 2], [1.5708, -1.571, "0"]),
     (ActuatorCommand, ("sail_max_rad",), [0, 1.0, math.pi / 2], [-0.01, 1.571]),
-    (ActuatorCommand, ("mode",), ["follow", "anchor", "hold", "done"], ["Follow", "stop", 1, None]),
+    (ActuatorCommand, ("mode",), ["follow", "anchor", "evade", "hold", "done"], ["Follow", "stop", 1, None]),
     (BoatStatus, ("mmsi",), [None, 1, 227006760, 999999999], [0, 1000000000, -5, "227006760", 2.5, True]),
     (BoatStatus, ("tack",), [1, -1], [0, 2, True, 1.0, "1"]),
     (BoatStatus, ("leg_index",), [0, 5], [-1, 1.5, True]),
     (BoatStatus, ("cross_track_m",), [-1e6, 0, 1e6], [3e7]),
     (BoatStatus, ("anchor_until",), [None, 0, 100.5], [-1, "later"]),
-    (BoatStatus, ("mode",), ["follow", "done"], ["evade"]),
+    (BoatStatus, ("mode",), ["follow", "evade", "done"], ["Evade", "normal"]),
+    (BoatStatus, ("wind_from_deg",), [None, 0, 359.5], [360.0, -1, "N", math.nan]),
+    (BoatStatus, ("wind_speed_mps",), [None, 0, 35.0, 100], [-0.1, 100.5, "5"]),
     (Mission, ("corridor_m",), [0.5, 50, 10000], [0, -5, 10001]),
     (Mission, ("waypoints", 0, "lat_deg"), [-90, 90], [90.1]),
     (Mission, ("waypoints", 1, "lon_deg"), [-180, 180], [181]),
@@ -363,11 +374,13 @@ _statuses = st.builds(
     heading_deg=_deg,
     sog_mps=_finite(0, 60),
     cog_deg=_deg,
-    mode=st.sampled_from(["follow", "anchor", "hold", "done"]),
+    mode=st.sampled_from(["follow", "anchor", "evade", "hold", "done"]),
     leg_index=st.integers(0, 1000),
     cross_track_m=_finite(-2e7, 2e7),
     tack=st.sampled_from([-1, 1]),
     anchor_until=st.none() | _t,
+    wind_from_deg=st.none() | _deg,
+    wind_speed_mps=st.none() | _finite(0, 100),
 )
 
 
@@ -414,7 +427,7 @@ _commands = st.builds(
     t=_t,
     rudder_rad=_finite(-math.pi / 2, math.pi / 2),
     sail_max_rad=_finite(0, math.pi / 2),
-    mode=st.sampled_from(["follow", "anchor", "hold", "done"]),
+    mode=st.sampled_from(["follow", "anchor", "evade", "hold", "done"]),
 )
 
 

@@ -7,6 +7,8 @@ import zlib
 
 import numpy as np
 import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
 
 from common.errors import InvalidArgumentError
 from common.geodesy import lonlat_from_enu
@@ -137,6 +139,7 @@ def test_anchor_ends_and_the_line_is_checked_again() -> None:
     assert verdict(eng, 100.0).action == "anchor"
     # Ten minutes later the vessel is 3 km North of our line: resume.
     eng.on_status(status(700.0))
+    eng.on_wind("b1", 700.0, 0.0, 5.0)  # a wind of ten minutes ago would count as unknown (wind_stale_s)
     eng.ingest_nmea(ais(228000002, 1200.0, 1500.0, 0.0, 5.0, 700.0), 701.0)
     v = verdict(eng, 700.0)
     assert v.action == "normal"
@@ -460,3 +463,96 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
     assert np.all(width_turn >= width_plain + 2 * 6.0 * 25.0)  # v_max >= 6 m/s in 5 m/s of wind, 25 s
     assert np.all(a_turn[:, 0] <= 0.0)
     assert np.all(a_turn[:, 1] >= 0.0)
+
+
+# ------------------------------------------------------------------------------------------ the wind
+
+
+def _tight(wind: bool) -> TrafficEngine:
+    """Issue 13 §3: a boat doing 2 m/s on a line due East, a ship 1 km ahead steaming away at 16 kn."""
+    eng = TrafficEngine(EngineParams())
+    extra: dict[str, object] = {"wind_from_deg": 0.0, "wind_speed_mps": 5.0} if wind else {}
+    assert eng.on_status(status(100.0, sog=2.0, **extra)) == ""
+    eng.on_mission(mission())
+    eng.ingest_nmea(ais(228000009, 1000.0, 0.0, 90.0, 16.0 * 0.514444, 100.0), 100.5)
+    return eng
+
+
+def test_a_ship_steaming_away_ahead_is_no_threat_when_the_status_carries_the_wind() -> None:
+    eng = _tight(wind=True)
+    result = eng.cycle(100.0)
+    (v,) = result.verdicts
+    assert (v.action, v.proven_safe, v.threats) == ("normal", True, ())
+    assert result.stats.without_wind == ()
+
+
+def test_a_boat_without_wind_is_boxed_by_the_rated_wind_counted_and_logged(caplog: pytest.LogCaptureFixture) -> None:
+    eng = _tight(wind=False)
+    with caplog.at_level("WARNING", logger="services.traffic.engine"):
+        result = eng.cycle(100.0)
+        eng.cycle(160.0)
+    assert result.stats.without_wind == ("b1",)
+    # Logged once, not every cycle; the bound is that of the rated wind (1.2 x 25 + 0.5 m/s).
+    lines = [r.getMessage() for r in caplog.records if "no wind known" in r.getMessage()]
+    assert len(lines) == 1
+    assert "30.5 m/s" in lines[0]
+    # 30.5 m/s in any direction reaches the ship: not proven on the line (sound, not tight).
+    (v,) = result.verdicts
+    assert v.action != "normal"
+    # Its wind arrives by status: known again.
+    assert eng.on_status(status(170.0, 140.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0)) == ""
+    assert eng.cycle(170.0).stats.without_wind == ()
+
+
+def test_the_rated_wind_bounds_what_the_boat_model_sails() -> None:
+    # The premise (docs/traffic.md §3.10): the boat's speed over ground at wind w is at most 1.2 w + 0.5;
+    # unknown wind takes the rated one, so any wind up to it is covered.
+    eng = _tight(wind=False)
+    (boat,) = eng.boats.values()
+    frame = eng._frame([boat])
+    g = eng._geometry(boat, frame, 100.0)
+    p = eng.params
+    assert g.psi is None
+    for w in (0.0, 5.0, 10.0, 20.0, p.rated_wind_mps):
+        assert p.boat_speed_per_wind * w + 0.5 <= g.v_max
+
+
+def test_a_fresher_sensor_frame_wins_over_the_status_wind() -> None:
+    eng = _tight(wind=True)
+    (boat,) = eng.boats.values()
+    assert eng.on_wind("b1", 105.0, 180.0, 8.0) == ""  # a southerly from the sensors, newer
+    speed = boat.wind_speed_mps
+    assert speed is not None
+    assert speed > 5.0
+    assert eng.on_status(status(103.0, 6.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0)) == ""
+    assert boat.wind_t_s == 105.0  # the older status wind was not taken
+    assert boat.wind_speed_mps == speed
+    assert eng.on_status(status(110.0, 20.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0)) == ""
+    assert boat.wind_t_s == 110.0  # now the status is the newer
+
+
+@given(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
+@example(math.nan, 0.0, 5.0)
+@example(100.0, math.nan, 5.0)
+@example(100.0, 0.0, math.nan)
+@example(math.inf, 0.0, 5.0)
+@example(100.0, -math.inf, 5.0)
+@example(100.0, 0.0, math.inf)
+@example(100.0, -0.0, -0.0)
+@example(1.7e308, 1.7e308, 1.7e308)
+@example(100.0, 1.7e308, 100.0)
+def test_on_wind_never_raises_and_keeps_the_wind_finite(t: float, wind_from: float, speed: float) -> None:
+    eng = engine()
+    why = eng.on_wind("b1", t, wind_from, speed)
+    valid = all(math.isfinite(x) for x in (t, wind_from, speed)) and 0.0 <= speed <= 100.0
+    assert (why == "") == valid
+    boat = eng.boats["b1"]
+    assert boat.wind_psi_rad is not None
+    assert math.isfinite(boat.wind_psi_rad)
+    assert boat.wind_speed_mps is not None
+    assert 0.0 <= boat.wind_speed_mps <= 100.0
+    eng.cycle(100.0)  # and the cycle still runs
