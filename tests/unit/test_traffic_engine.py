@@ -471,8 +471,8 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
 def _tight(wind: bool) -> TrafficEngine:
     """Issue 13 §3: a boat doing 2 m/s on a line due East, a ship 1 km ahead steaming away at 16 kn."""
     eng = TrafficEngine(EngineParams())
-    extra: dict[str, object] = {"wind_from_deg": 0.0, "wind_speed_mps": 5.0} if wind else {}
-    assert eng.on_status(status(100.0, sog=2.0, **extra)) == ""
+    st_ = status(100.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0) if wind else status(100.0, sog=2.0)
+    assert eng.on_status(st_) == ""
     eng.on_mission(mission())
     eng.ingest_nmea(ais(228000009, 1000.0, 0.0, 90.0, 16.0 * 0.514444, 100.0), 100.5)
     return eng
