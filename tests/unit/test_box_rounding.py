@@ -195,3 +195,111 @@ def test_contact_dead_reckoning_contains_the_exact_box(sog: float, cog: float, t
         prods = [F(cb.a[0, axis, i]) * (F(now) - F(t)) for i in (0, 1) for t in (fix.t_lo_s, fix.t_hi_s)]
         pos = F(cb.position_m[0, axis])
         assert _contains(cb.b[0, axis, 0], cb.b[0, axis, 1], pos + min(prods), pos + max(prods))
+
+
+def _exact_at(b: np.ndarray, a: np.ndarray, d: Fraction, k: int) -> tuple[Fraction, Fraction]:
+    """Lower and upper bound of coordinate k of ``b + d a`` in exact arithmetic (``a`` a box, d a number)."""
+    return _exact_affine(b, a, d, d, k)
+
+
+@given(
+    st.tuples(pairs, pairs),
+    st.tuples(pairs, pairs),
+    st.floats(0, 300),
+    st.floats(0, 300),
+    st.floats(1e-3, 300),
+    st.booleans(),
+)
+@example(((1e6, 1e6), (0.0, 0.0)), ((0.1, 0.3), (-0.0, 0.0)), 35.0, 0.1, 119.9, False)
+@example(((1e6, 1e6 + 1.0), (2e5, 2e5)), ((-0.3, 0.3), (-0.2, 0.2)), 0.1, 35.0, 85.0, True)
+def test_window_holds_the_piece_at_every_instant_in_exact_arithmetic(
+    b: tuple[tuple[float, float], ...],
+    a: tuple[tuple[float, float], ...],
+    t0: float,
+    g0: float,
+    length: float,
+    region: bool,
+) -> None:
+    """The window's family ``b_w + (t - g0) a_w`` holds the piece's ``b + (t - t0) a`` for t in the window
+    (after t0), the extreme corners in exact arithmetic, with or without a region that clips it."""
+    box_b, box_a = _box(*b), _box(*a)
+    g1 = g0 + length
+    reg = None
+    if region:  # a region around the piece's start, cutting it somewhere in the window (or not at all)
+        reg = np.array([[box_b[0, 0] - 50.0, box_b[0, 1] + 50.0], [box_b[1, 0] - 50.0, box_b[1, 1] + 50.0]])
+    wa, wb = engine._windows_batch([(t0, 1e4, box_a, box_b)], ((g0, g1),), None if reg is None else [reg])
+    for t in (g0, g1, (g0 + g1) / 2.0):
+        if t < t0:
+            continue
+        d_piece = F(t) - F(t0)
+        d_win = F(t) - F(g0)
+        for k in range(2):
+            lo, hi = _exact_at(box_b, box_a, d_piece, k)
+            if reg is not None:  # the boat is in the region while on the piece
+                lo, hi = max(lo, F(reg[k, 0])), min(hi, F(reg[k, 1]))
+                if lo > hi:
+                    continue
+            w_lo, w_hi = _exact_at(wb[0, 0], wa[0, 0], d_win, k)
+            assert w_lo <= lo
+            assert hi <= w_hi
+
+
+@given(st.floats(0, 1e4), st.floats(0, 100), st.floats(0, 100), st.tuples(pairs, pairs))
+def test_b_with_safety_contains_the_exact_widening(
+    ext: float, own: float, margin: float, b: tuple[tuple[float, float], ...]
+) -> None:
+    box_b = _box(*b)
+    cb = boxes.ContactBoxes(
+        t_s=0.0,
+        mmsi=np.array([1], dtype=np.int64),
+        a=np.zeros((1, 2, 2)),
+        b=box_b[None],
+        position_m=np.zeros((1, 2)),
+        lat_deg=np.zeros(1),
+        lon_deg=np.zeros(1),
+        sog_mps=np.zeros(1),
+        cog_deg=np.zeros(1),
+        heading_deg=np.zeros(1),
+        age_s=np.zeros(1),
+        stale=np.zeros(1, dtype=bool),
+        extent_m=np.array([ext]),
+        radius_m=np.zeros(1),
+    )
+    out = cb.b_with_safety(own, margin)[0]
+    s = (F(ext) + F(own) + F(margin)) * F(SPHERE_SCALE_HI) * F(float(length_scale(np.array([0.0]))[0]))
+    for k in range(2):
+        assert _contains(out[k, 0], out[k, 1], F(box_b[k, 0]) - s, F(box_b[k, 1]) + s)
+
+
+@given(st.tuples(reals, reals), st.floats(0, 1e4), st.floats(-1e4, 1e4), st.floats(1.0, 1.01), st.floats(0, 100))
+@example((1e6, 2e5), 50.0, 12.5, 1.0000001, 10.0)
+def test_corridor_offsets_contain_the_exact_ones(
+    m: tuple[float, float], corridor: float, e: float, k: float, acc: float
+) -> None:
+    # phi = 0: the line runs East, n = (-0, 1) exactly, so the y box is m_y + [c] +- r, with
+    # [c] = [min(-E, e) - e, max(E, e) - e] k SPHERE_SCALE_HI and r = k SPHERE_SCALE_HI acc.
+    _, b0 = boxes.own_boxes(
+        m_xy_m=np.array(m),
+        speed_mps=2.0,
+        phi_rad=0.0,
+        psi_rad=-math.pi / 2,
+        e_m=e,
+        corridor_m=corridor,
+        gps_accuracy_m=acc,
+        length_scale=k,
+    )
+    scale = F(k) * F(SPHERE_SCALE_HI)
+    c_lo = (min(F(-corridor), F(e)) - F(e)) * scale
+    c_hi = (max(F(corridor), F(e)) - F(e)) * scale
+    r = scale * F(acc)
+    assert _contains(b0[1, 0], b0[1, 1], F(m[1]) + c_lo - r, F(m[1]) + c_hi + r)
+
+
+@given(st.tuples(pairs, pairs), st.floats(0, 1e4))
+def test_may_anchor_and_point_boxes_widen_outward(b: tuple[tuple[float, float], ...], r: float) -> None:
+    box_b = _box(*b)
+    _, out_b = engine._may_anchor(np.zeros((2, 2, 2)), np.stack([box_b, box_b]), r)
+    pb = engine._point_box(box_b[:, 0], r)
+    for k in range(2):
+        assert _contains(out_b[1, k, 0], out_b[1, k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 1]) + F(r))
+        assert _contains(pb[k, 0], pb[k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 0]) + F(r))
