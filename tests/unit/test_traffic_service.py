@@ -409,3 +409,21 @@ def test_a_second_resolves_to_the_nearest_instant(second: int, t_s: float, expec
     from services.traffic.inputs import resolve_second
 
     assert resolve_second(second, t_s) == expected
+
+
+def test_boats_without_wind_are_counted_and_the_status_wind_is_used(net: FakeNetwork) -> None:
+    # docs/traffic.md §3.10: no SensorFrame and no wind in the status -> boxed by the rated wind, counted.
+    wall = Wall()
+    fleet = Fleet(net, ["b1", "b2"])
+    svc = make_service(net, wall)
+    for k in range(3):
+        t = 10.0 * k
+        fleet.bus.publish(KEYS.status("b1"), encode(status(t, 4.0 * t, 0.0, boat_id="b1")))
+        with_wind = status(t, 4.0 * t, 1000.0, boat_id="b2", wind_from_deg=0.0, wind_speed_mps=5.0)
+        fleet.bus.publish(KEYS.status("b2"), encode(with_wind))
+        wall.now += 0.5
+        svc.step()
+    assert svc.last is not None
+    assert svc.last.stats.without_wind == ("b1",)
+    assert svc.counters.get("boat without wind") >= 1
+    assert svc.engine.boats["b2"].wind_speed_mps == pytest.approx(5.0)

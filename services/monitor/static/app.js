@@ -9,7 +9,7 @@
 
 const R_M = 6371000.0;
 const DEG = Math.PI / 180;
-const MODE_COLOURS = { follow: "#4fb3ff", anchor: "#ffae42", hold: "#a7b4bf", done: "#58d68d" };
+const MODE_COLOURS = { follow: "#4fb3ff", anchor: "#ffae42", evade: "#e67be6", hold: "#a7b4bf", done: "#58d68d" };
 
 const app = {
   state: null, config: {}, tracks: new Map(), updates: 0, origin: null,
