@@ -129,6 +129,27 @@ def interval_mul(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayL
     return lo, hi
 
 
+def _dn(x: ArrayLike) -> Array:
+    """One float toward -inf: below the exact result of the one round-to-nearest operation that gave ``x``
+    (within half an ulp of it; an overflow to +inf steps back to the largest float). For the per-boat paths
+    called thousands of times a cycle (:func:`own_boxes`, :func:`own_support`), where the exact directed
+    rounding of :mod:`common.intervals` costs more than the box; call inside ``np.errstate(over="ignore")``."""
+    out: Array = np.nextafter(x, -np.inf)
+    return out
+
+
+def _up(x: ArrayLike) -> Array:
+    """One float toward +inf (see :func:`_dn`)."""
+    out: Array = np.nextafter(x, np.inf)
+    return out
+
+
+def _scale_out(lo: Array, hi: Array, c: Array) -> tuple[Array, Array]:
+    """``[lo, hi] * c`` for a real c, rounded outward one step (see :func:`_dn`)."""
+    p, q = lo * c, hi * c
+    return _dn(np.minimum(p, q)), _up(np.maximum(p, q))
+
+
 def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike, width_rad: ArrayLike) -> Array:
     """Exact bounding box of the annular sector ``{s (cos t, sin t) : s in [lo, hi], t in [t_lo, t_lo + w]}``.
 
@@ -567,17 +588,20 @@ def _own_velocity(
     upwind_margin: float,
 ) -> _OwnVelocity:
     start, width, may_tack = _heading_arc(phi, psi, zeta, gamma, np.asarray(h), upwind_margin)
-    # Speed bounds rounded outward (the lower one down, the upper one up).
-    v_hi = add_up(mul_up(v, add_up(1.0, rel)), vabs)
-    if max_speed_mps is not None:
-        v_hi = np.maximum(v, np.minimum(v_hi, finite_float("max_speed_mps", max_speed_mps)))
-    v_hi = add_up(v_hi, drift)
-    v_lo = np.where(may_tack, 0.0, np.maximum(0.0, sub_down(sub_down(mul_down(v, sub_down(1.0, rel)), vabs), drift)))
-    # The drift segment {delta (cos psi, sin psi), delta in [0, d]}: its box, in sphere metres per second.
-    dx, dy = drift * np.cos(psi) * SPHERE_SCALE_HI, drift * np.sin(psi) * SPHERE_SCALE_HI
-    v_hi_map = mul_up(v_hi, SPHERE_SCALE_HI)
-    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, k)), v_hi_map)
-    return _OwnVelocity(start, width, may_tack, mul_down(v_lo, SPHERE_SCALE_LO), v_hi_map, dx, dy, grow)
+    cap = None if max_speed_mps is None else finite_float("max_speed_mps", max_speed_mps)
+    with np.errstate(over="ignore", under="ignore"):
+        # Speed bounds rounded outward (the lower one down, the upper one up), one step per operation.
+        v_hi = _up(_up(v * _up(1.0 + rel)) + vabs)
+        if cap is not None:
+            v_hi = np.maximum(v, np.minimum(v_hi, cap))
+        v_hi = _up(v_hi + drift)
+        v_lo = np.where(may_tack, 0.0, np.maximum(0.0, _dn(_dn(_dn(v * _dn(1.0 - rel)) - vabs) - drift)))
+        # The drift segment {delta (cos psi, sin psi), delta in [0, d]}: its box, in sphere metres per second.
+        dx, dy = drift * np.cos(psi) * SPHERE_SCALE_HI, drift * np.sin(psi) * SPHERE_SCALE_HI
+        v_hi_map = _up(v_hi * SPHERE_SCALE_HI)
+        grow = _up(np.where(np.isfinite(eps), eps, _up(1.0 + k)) * v_hi_map)
+        v_lo_map = _dn(v_lo * SPHERE_SCALE_LO)
+    return _OwnVelocity(start, width, may_tack, v_lo_map, v_hi_map, dx, dy, grow)
 
 
 def own_support(
@@ -755,43 +779,45 @@ def own_boxes(
     start, width = ov.start, ov.width
     dx, dy, grow = ov.dx, ov.dy, ov.grow
     v_lo_map, v_hi_map = ov.v_lo_map, ov.v_hi_map
-    # Every widening and shift below rounds outward (common.intervals); the 1e-6 m and 1e-12 m/s pads cover
-    # what cos, sin and the projection's constants round (relative errors of 1e-16).
-    scale = mul_up(k, SPHERE_SCALE_HI)
-    r_gps = add_up(mul_up(scale, acc), 1e-6)
-    b0 = np.empty((*shape, 2, 2))
-    if corridor_m is None:
-        a0 = sector_box(v_lo_map, v_hi_map, phi + start, width)
-        a0[..., 0, 0] = add_down(a0[..., 0, 0], np.minimum(dx, 0.0))
-        a0[..., 0, 1] = add_up(a0[..., 0, 1], np.maximum(dx, 0.0))
-        a0[..., 1, 0] = add_down(a0[..., 1, 0], np.minimum(dy, 0.0))
-        a0[..., 1, 1] = add_up(a0[..., 1, 1], np.maximum(dy, 0.0))
-        b0[..., 0, 0], b0[..., 0, 1] = sub_down(mx, r_gps), add_up(mx, r_gps)
-        b0[..., 1, 0], b0[..., 1, 1] = sub_down(my, r_gps), add_up(my, r_gps)
-    else:
-        corridor = finite_float("corridor_m", corridor_m)
-        if corridor < 0:
-            raise InvalidArgumentError("corridor_m", f"must be >= 0, got {corridor!r}")
-        if e_m is None:
-            raise InvalidArgumentError("e_m", "the corridor model needs the current cross-track distance")
-        e = np.broadcast_to(finite_array("e_m", e_m), shape)
-        rel_box = sector_box(v_lo_map, v_hi_map, start, width)  # in the line's frame: x along, y across
-        along = dx * np.cos(phi) + dy * np.sin(phi)  # the drift's along-track component
-        w_lo = add_down(rel_box[..., 0, 0], np.minimum(along, 0.0))
-        w_hi = add_up(rel_box[..., 0, 1], np.maximum(along, 0.0))
-        c_lo = mul_down(sub_down(np.minimum(-corridor, e), e), scale)  # <= 0: the larger scale is the lower bound
-        c_hi = mul_up(sub_up(np.maximum(corridor, e), e), scale)
-        ux, uy = np.cos(phi), np.sin(phi)
-        a0 = np.empty((*shape, 2, 2))
-        for axis, comp in enumerate((ux, uy)):
-            a0[..., axis, 0], a0[..., axis, 1] = interval_mul(w_lo, w_hi, comp, comp)
-        for axis, (comp, pos) in enumerate(((-uy, mx), (ux, my))):
-            lo, hi = interval_mul(c_lo, c_hi, comp, comp)
-            b0[..., axis, 0] = sub_down(add_down(pos, lo), r_gps)
-            b0[..., axis, 1] = add_up(add_up(pos, hi), r_gps)
-        pad = (1e-12 * (1.0 + v_hi_map))[..., None]  # the rounding of cos and sin in the line's frame
-        a0[..., :, 0] = sub_down(a0[..., :, 0], pad)
-        a0[..., :, 1] = add_up(a0[..., :, 1], pad)
-    a0[..., :, 0] = sub_down(a0[..., :, 0], grow[..., None])
-    a0[..., :, 1] = add_up(a0[..., :, 1], grow[..., None])
+    # Every widening and shift below rounds outward (one step per operation, _dn/_up); the 1e-6 m and 1e-12 m/s
+    # pads cover what cos, sin and the projection's constants round (relative errors of 1e-16).
+    with np.errstate(over="ignore", under="ignore"):
+        scale = _up(k * SPHERE_SCALE_HI)
+        r_gps = _up(_up(scale * acc) + 1e-6)
+        b0 = np.empty((*shape, 2, 2))
+        if corridor_m is None:
+            a0 = sector_box(v_lo_map, v_hi_map, phi + start, width)
+            a0[..., 0, 0] = _dn(a0[..., 0, 0] + np.minimum(dx, 0.0))
+            a0[..., 0, 1] = _up(a0[..., 0, 1] + np.maximum(dx, 0.0))
+            a0[..., 1, 0] = _dn(a0[..., 1, 0] + np.minimum(dy, 0.0))
+            a0[..., 1, 1] = _up(a0[..., 1, 1] + np.maximum(dy, 0.0))
+            b0[..., 0, 0], b0[..., 0, 1] = _dn(mx - r_gps), _up(mx + r_gps)
+            b0[..., 1, 0], b0[..., 1, 1] = _dn(my - r_gps), _up(my + r_gps)
+        else:
+            corridor = finite_float("corridor_m", corridor_m)
+            if corridor < 0:
+                raise InvalidArgumentError("corridor_m", f"must be >= 0, got {corridor!r}")
+            if e_m is None:
+                raise InvalidArgumentError("e_m", "the corridor model needs the current cross-track distance")
+            e = np.broadcast_to(finite_array("e_m", e_m), shape)
+            rel_box = sector_box(v_lo_map, v_hi_map, start, width)  # in the line's frame: x along, y across
+            along = dx * np.cos(phi) + dy * np.sin(phi)  # the drift's along-track component
+            w_lo = _dn(rel_box[..., 0, 0] + np.minimum(along, 0.0))
+            w_hi = _up(rel_box[..., 0, 1] + np.maximum(along, 0.0))
+            # c_lo <= 0: the larger scale gives the lower bound.
+            c_lo = _dn(_dn(np.minimum(-corridor, e) - e) * scale)
+            c_hi = _up(_up(np.maximum(corridor, e) - e) * scale)
+            ux, uy = np.cos(phi), np.sin(phi)
+            a0 = np.empty((*shape, 2, 2))
+            for axis, comp in enumerate((ux, uy)):
+                a0[..., axis, 0], a0[..., axis, 1] = _scale_out(w_lo, w_hi, comp)
+            for axis, (comp, pos) in enumerate(((-uy, mx), (ux, my))):
+                lo, hi = _scale_out(c_lo, c_hi, comp)
+                b0[..., axis, 0] = _dn(_dn(pos + lo) - r_gps)
+                b0[..., axis, 1] = _up(_up(pos + hi) + r_gps)
+            pad = (1e-12 * (1.0 + v_hi_map))[..., None]  # the rounding of cos and sin in the line's frame
+            a0[..., :, 0] = _dn(a0[..., :, 0] - pad)
+            a0[..., :, 1] = _up(a0[..., :, 1] + pad)
+        a0[..., :, 0] = _dn(a0[..., :, 0] - grow[..., None])
+        a0[..., :, 1] = _up(a0[..., :, 1] + grow[..., None])
     return a0, b0

@@ -70,7 +70,7 @@ from common.frames import (
     wrap_360,
 )
 from common.geodesy import distance_m, line_frame, remaining_m
-from common.intervals import add_down, add_up, mul_down, mul_up, sub_down, sub_up
+from common.intervals import add_down, add_up, mul_down, sub_down, sub_up
 from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
@@ -355,8 +355,9 @@ def _grow(box: Array, r: float | Array) -> Array:
     out = box.copy()
     r_arr = np.asarray(r, dtype=np.float64)
     rr = r_arr[..., None] if r_arr.ndim else r_arr
-    out[..., 0] = sub_down(box[..., 0], rr)
-    out[..., 1] = add_up(box[..., 1], rr)
+    with np.errstate(over="ignore", under="ignore"):
+        out[..., 0] = _sum_lo(box[..., 0], -rr)
+        out[..., 1] = _sum_hi(box[..., 1], rr)
     return out
 
 
@@ -388,42 +389,83 @@ def _safety_extra(cs: Array, s_min: float) -> Array:
     return np.maximum(sub_up(cs, s_min), 0.0)
 
 
+# Outward rounding on the cycle's hot paths (_affine, _shift, _windows_batch: thousands of calls on small
+# arrays): one round-to-nearest operation is within half an ulp of its exact result, so one step outward
+# (np.nextafter) bounds it; one ulp looser than common.intervals' exact directed rounding and several times
+# cheaper (one ufunc, no error-free transformation). Overflow stays sound (a lower bound of +inf steps back to
+# the largest float, an upper one stays +inf). The bounds here are finite (collision_free refuses others).
+_DOWN, _UP = -np.inf, np.inf
+
+
+def _sum_lo(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.add(x, y), _DOWN)
+    return out
+
+
+def _sum_hi(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.add(x, y), _UP)
+    return out
+
+
+def _mul_lo(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.multiply(x, y), _DOWN)
+    return out
+
+
+def _mul_hi(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.multiply(x, y), _UP)
+    return out
+
+
 def _affine(b: Array, a: Array, d_lo: Array | float, d_hi: Array | float) -> Array:
-    """``[b] + [d_lo, d_hi] * [a]`` (interval product, ``d_lo <= d_hi``), rounded outward; boxes (..., 2)."""
+    """``[b] + [d_lo, d_hi] * [a]`` (interval product, ``d_lo <= d_hi``), rounded outward; boxes (..., 2).
+
+    Two products per bound instead of four corners: ``f(d) = min(a_lo d, a_hi d)`` is concave in d (the
+    minimum of two linear functions), so its minimum over ``[d_lo, d_hi]`` is at an end point, where it is
+    ``a_lo d`` for ``d >= 0`` and ``a_hi d`` otherwise (likewise the maximum, of a convex function).
+    """
     dl = np.asarray(d_lo, dtype=np.float64)
     dh = np.asarray(d_hi, dtype=np.float64)
     a_lo, a_hi = a[..., 0], a[..., 1]
-    lo = np.minimum(
-        np.minimum(mul_down(a_lo, dl), mul_down(a_lo, dh)), np.minimum(mul_down(a_hi, dl), mul_down(a_hi, dh))
-    )
-    hi = np.maximum(np.maximum(mul_up(a_lo, dl), mul_up(a_lo, dh)), np.maximum(mul_up(a_hi, dl), mul_up(a_hi, dh)))
-    out: Array = np.stack([add_down(b[..., 0], lo), add_up(b[..., 1], hi)], axis=-1)
+    with np.errstate(over="ignore", under="ignore"):
+        lo = np.minimum(_mul_lo(np.where(dl >= 0, a_lo, a_hi), dl), _mul_lo(np.where(dh >= 0, a_lo, a_hi), dh))
+        hi = np.maximum(_mul_hi(np.where(dl >= 0, a_hi, a_lo), dl), _mul_hi(np.where(dh >= 0, a_hi, a_lo), dh))
+        out: Array = np.stack([_sum_lo(b[..., 0], lo), _sum_hi(b[..., 1], hi)], axis=-1)
     return out
 
 
 def _shift(b: Array, a: Array, t0: float, t1: float) -> Array:
     """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1), rounded outward: where a box trajectory is at
     some t in [t0, t1]."""
-    if t0 == t1:  # a point in time (the common case): two products instead of four
-        lo_a, hi_a = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])
-        lo = add_down(b[..., 0], mul_down(lo_a, t0))
-        hi = add_up(b[..., 1], mul_up(hi_a, t0))
-        out: Array = np.stack(np.broadcast_arrays(lo, hi), axis=-1)
-        return out
-    return _affine(b, a, t0, t1)
+    if t0 != t1:
+        return _affine(b, a, t0, t1)
+    lo_a, hi_a = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])  # a point in time: one product
+    with np.errstate(over="ignore", under="ignore"):
+        out: Array = np.stack(
+            np.broadcast_arrays(_sum_lo(b[..., 0], _mul_lo(lo_a, t0)), _sum_hi(b[..., 1], _mul_hi(hi_a, t0))), axis=-1
+        )
+    return out
 
 
 def _elapsed(t_s: float, since_s: float) -> tuple[float, float]:
-    """``[lo, hi]`` around the exact ``max(0, t - since)`` (a float difference of two times may round)."""
-    return max(0.0, float(sub_down(t_s, since_s))), max(0.0, float(sub_up(t_s, since_s)))
+    """``[lo, hi]`` around the exact ``max(0, t - since)`` (a float difference of two times may round: one
+    step each way bounds a round-to-nearest difference)."""
+    d = t_s - since_s
+    return max(0.0, math.nextafter(d, -math.inf)), max(0.0, math.nextafter(d, math.inf))
 
 
 _DENSE_PAIRS = 20_000  # below this many (own x contact) pairs, one dense call over every window is cheaper
 
 
 def _mul_out(x: Array, f: Array, direction: int) -> Array:
-    """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound."""
-    out: Array = mul_down(x, f) if direction < 0 else mul_up(x, f)
+    """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound.
+
+    One round-to-nearest product is within half an ulp of the exact one, so one step outward bounds it
+    (overflow included: a lower bound of +inf steps back to the largest float); cheaper than the exact
+    directed rounding of :func:`common.intervals.mul_down` on the cycle's largest arrays, one ulp looser.
+    The velocity bounds here are finite (no ``0 * inf``)."""
+    with np.errstate(over="ignore", under="ignore"):
+        out: Array = np.nextafter(x * f, direction * np.inf)
     return out
 
 
@@ -518,8 +560,10 @@ def _windows_batch(
     # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
     # velocity box (_from); the box at g0 is then b + [g0 - t0] a, rounded outward.
     later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
-    dt_lo = np.where(later, 0.0, np.broadcast_to(sub_down(g0, t0[None])[..., None], later.shape))[..., None]
-    dt_hi = np.where(later, 0.0, np.broadcast_to(sub_up(g0, t0[None])[..., None], later.shape))[..., None]
+    with np.errstate(over="ignore", under="ignore"):
+        diff = g0 - t0[None]
+        dt_lo = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _DOWN)[..., None], later.shape))[..., None]
+        dt_hi = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _UP)[..., None], later.shape))[..., None]
     at_g0 = _affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
@@ -531,10 +575,11 @@ def _windows_batch(
         r_hi = reg[None, :, None, :, 1]
         c_lo = np.maximum(lo, r_lo)
         c_hi = np.minimum(hi, r_hi)
-        length = sub_up(g1, g0)[:, :, None, None]  # (W, 1, 1, 1)
+        length = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
         # The hull over the window of the clipped dynamic box.
-        h_lo = add_down(c_lo, np.minimum(0.0, mul_down(av_lo, length)))
-        h_hi = add_up(c_hi, np.maximum(0.0, mul_up(av_hi, length)))
+        with np.errstate(over="ignore", under="ignore"):
+            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, length)))
+            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, length)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
         valid = overlap[:, :, None] & ~empty
@@ -556,9 +601,10 @@ def _windows_batch(
     # (a leg ending, the next one starting) that can spread the window far beyond any of them. The static
     # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
     # case above shows it holds the boat), is used when it is smaller.
-    span = sub_up(g1, g0)[:, :, None, None]  # (W, 1, 1, 1)
-    s_lo = np.where(m, add_down(lo, np.minimum(0.0, mul_down(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
-    s_hi = np.where(m, add_up(hi, np.maximum(0.0, mul_up(av_hi, span))), -np.inf).max(axis=1)
+    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
+    with np.errstate(over="ignore", under="ignore"):
+        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
+        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span))), -np.inf).max(axis=1)
     span_k = span[:, 0]  # (W, 1, 1)
     d_lo = out_b[..., 0] + np.minimum(0.0, a_lo * span_k)
     d_hi = out_b[..., 1] + np.maximum(0.0, a_hi * span_k)
@@ -669,7 +715,7 @@ def _line_traj(
     # it for r more seconds, anywhere within v_max r: then it follows the model from there, so it is in
     # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
     # (tau - r)[a0] lies in tau hull(a0, 0)).
-    turning_s = max(0.0, _up(p.switch_turn_s - float(sub_down(st.t, boat.leg_switch_t_s))))
+    turning_s = max(0.0, _up(p.switch_turn_s - math.nextafter(st.t - boat.leg_switch_t_s, -math.inf)))
     turn_left_m = _prod_up(_v_map(g.v_max, g), turning_s) + (1e-6 if turning_s > 0.0 else 0.0)
     if turning_s > 0.0:
         b0 = _grow(b0, turn_left_m)
