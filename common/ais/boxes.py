@@ -177,12 +177,14 @@ def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike
     cos_lo = np.where(contains(math.pi), -1.0, np.minimum(c0, c1))
     sin_hi = np.where(contains(0.5 * math.pi), 1.0, np.maximum(n0, n1))
     sin_lo = np.where(contains(1.5 * math.pi), -1.0, np.minimum(n0, n1))
-    pad = 1e-12 * (1.0 + s_hi)
     out = np.empty((*s_lo.shape, 2, 2))
-    out[..., 0, 0] = np.where(cos_lo < 0, s_hi * cos_lo, s_lo * cos_lo) - pad
-    out[..., 0, 1] = np.where(cos_hi > 0, s_hi * cos_hi, s_lo * cos_hi) + pad
-    out[..., 1, 0] = np.where(sin_lo < 0, s_hi * sin_lo, s_lo * sin_lo) - pad
-    out[..., 1, 1] = np.where(sin_hi > 0, s_hi * sin_hi, s_lo * sin_hi) + pad
+    with np.errstate(over="ignore", under="ignore"):
+        # The pad covers cos and sin (within 1e-16 relative); the products and the widening round outward.
+        pad = _up(1e-12 * (1.0 + s_hi))
+        out[..., 0, 0] = _dn(_dn(np.where(cos_lo < 0, s_hi * cos_lo, s_lo * cos_lo)) - pad)
+        out[..., 0, 1] = _up(_up(np.where(cos_hi > 0, s_hi * cos_hi, s_lo * cos_hi)) + pad)
+        out[..., 1, 0] = _dn(_dn(np.where(sin_lo < 0, s_hi * sin_lo, s_lo * sin_lo)) - pad)
+        out[..., 1, 1] = _up(_up(np.where(sin_hi > 0, s_hi * sin_hi, s_lo * sin_hi)) + pad)
     return out
 
 

@@ -303,3 +303,14 @@ def test_may_anchor_and_point_boxes_widen_outward(b: tuple[tuple[float, float], 
     for k in range(2):
         assert _contains(out_b[1, k, 0], out_b[1, k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 1]) + F(r))
         assert _contains(pb[k, 0], pb[k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 0]) + F(r))
+
+
+@given(st.floats(0, 1e12), st.floats(0, 1e12))
+@example(0.0, 1e-300)
+@example(3.0000000000000004, 7.1)
+def test_sector_box_of_every_direction_contains_the_exact_disc_box(s1: float, s2: float) -> None:
+    # Every direction: cos and sin reach -1 and 1 exactly, so the exact box is [-hi, hi]^2.
+    lo, hi = min(s1, s2), max(s1, s2)
+    box = boxes.sector_box(lo, hi, 0.3, 2.0 * math.pi)
+    for k in range(2):
+        assert _contains(box[k, 0], box[k, 1], -F(hi), F(hi))
