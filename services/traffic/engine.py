@@ -1390,10 +1390,14 @@ class TrafficEngine:
             return boat.wind_psi_rad, boat.wind_speed_mps
         return None, p.rated_wind_mps
 
+    def wind_known(self, boat: FleetBoat) -> bool:
+        """Whether the boat's own wind is known and fresh (else it is boxed by ``rated_wind_mps``)."""
+        return self._wind(boat)[0] is not None
+
     def _note_without_wind(self, mine: Sequence[FleetBoat]) -> tuple[str, ...]:
         """The boats of this shard without a known wind; logs each once when it loses (and gains) one."""
         p = self.params
-        now = {b.boat_id for b in mine if self._wind(b)[0] is None}
+        now = {b.boat_id for b in mine if not self.wind_known(b)}
         for boat_id in sorted(now - self._without_wind):
             log.warning(
                 "boat %s: no wind known (no SensorFrame, no wind in its BoatStatus, or older than %.0f s): "
