@@ -70,10 +70,12 @@ from common.frames import (
     wrap_360,
 )
 from common.geodesy import distance_m, line_frame, remaining_m
+from common.intervals import add_down, add_up, mul_down, sub_down, sub_up
 from common.messages import (
     MAX_CONTACTS,
     MAX_HORIZON_S,
     MAX_THREATS,
+    MAX_WIND_MPS,
     Action,
     BoatStatus,
     Contact,
@@ -172,7 +174,10 @@ class EngineParams:
         boat_speed_per_wind: our boats' top speed over ground as a multiple of the wind speed (plus 0.5 m/s);
             the simulator's model makes 1.05 running and 1.09 on a beam reach (drift included), so 1.2 (6.5
             m/s in 5 m/s of wind) leaves room for gusts.
-        default_wind_mps: wind speed assumed when no boat reported one.
+        rated_wind_mps: the most wind the fleet's boats are rated to sail in (the premise of the bound for a
+            boat whose wind is unknown, docs/traffic.md §3.10): such a boat is boxed in any direction at up to
+            ``boat_speed_per_wind * rated_wind_mps + 0.5`` (30.5 m/s by default), with no evade speed floor.
+        wind_stale_s: a boat's wind older than this (before its status) counts as unknown.
         evade_min_speed_per_wind: slowest speed through the water on an evade course (at least 65 deg off
             the wind) after the turn, as a multiple of the wind speed (the model sails at 0.86 of it 45 deg
             off the wind and faster elsewhere; 0.6 leaves room for lulls).
@@ -216,7 +221,8 @@ class EngineParams:
     speed_abs_mps: float = 0.3
     heading_allowance_deg: float = 10.0
     boat_speed_per_wind: float = 1.2
-    default_wind_mps: float = 10.0
+    rated_wind_mps: float = 25.0
+    wind_stale_s: float = 300.0
     evade_min_speed_per_wind: float = 0.6
     turn_s: float = 35.0
     turn_from_rest_s: float = 50.0
@@ -243,7 +249,8 @@ class EngineParams:
             "anchor_s",
             "valid_periods",
             "boat_speed_per_wind",
-            "default_wind_mps",
+            "rated_wind_mps",
+            "wind_stale_s",
             "turn_s",
             "turn_from_rest_s",
             "switch_turn_s",
@@ -347,6 +354,7 @@ class CycleStats:
     evade: int = 0
     unproven: int = 0
     snapshot_truncated: int = 0
+    without_wind: tuple[str, ...] = ()  # boats of this shard whose wind is unknown (boxed by rated_wind_mps)
 
 
 @dataclass(frozen=True)
@@ -370,35 +378,127 @@ def _hull(*boxes: Array) -> Array:
 
 
 def _grow(box: Array, r: float | Array) -> Array:
+    """``box`` widened by ``r >= 0`` on every side, rounded outward (the lower bound down, the upper up)."""
     out = box.copy()
     r_arr = np.asarray(r, dtype=np.float64)
-    out[..., 0] -= r_arr[..., None] if r_arr.ndim else r_arr
-    out[..., 1] += r_arr[..., None] if r_arr.ndim else r_arr
+    rr = r_arr[..., None] if r_arr.ndim else r_arr
+    with np.errstate(over="ignore", under="ignore"):
+        out[..., 0] = _sum_lo(box[..., 0], -rr)
+        out[..., 1] = _sum_hi(box[..., 1], rr)
+    return out
+
+
+def _up(x: float) -> float:
+    """A float above the exact result of the one round-to-nearest operation that gave ``x``."""
+    return math.nextafter(x, math.inf)
+
+
+def _prod_up(*factors: float) -> float:
+    """An upper bound of the exact product of non-negative floats (each product rounded up)."""
+    out = factors[0]
+    for f in factors[1:]:
+        out = _up(out * f)
+    return out
+
+
+def _sum_up(*terms: float) -> float:
+    """An upper bound of the exact sum of floats (each sum rounded up)."""
+    out = terms[0]
+    for x in terms[1:]:
+        out = _up(out + x)
+    return out
+
+
+def _safety_extra(cs: Array, s_min: float) -> Array:
+    """``cs - s_min`` rounded up: the part of each contact's safety distance that widens its box (the kernel
+    adds ``s_min`` itself with outward rounding). Rounded to nearest, the split loses up to an ulp of the
+    distance, enough to prove a pair that meets exactly at the safety distance (tests/unit/test_box_rounding)."""
+    return np.maximum(sub_up(cs, s_min), 0.0)
+
+
+# Outward rounding on the cycle's hot paths (_affine, _shift, _windows_batch: thousands of calls on small
+# arrays): one round-to-nearest operation is within half an ulp of its exact result, so one step outward
+# (np.nextafter) bounds it; one ulp looser than common.intervals' exact directed rounding and several times
+# cheaper (one ufunc, no error-free transformation). Overflow stays sound (a lower bound of +inf steps back to
+# the largest float, an upper one stays +inf). The bounds here are finite (collision_free refuses others).
+_DOWN, _UP = -np.inf, np.inf
+
+
+def _sum_lo(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.add(x, y), _DOWN)
+    return out
+
+
+def _sum_hi(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.add(x, y), _UP)
+    return out
+
+
+def _mul_lo(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.multiply(x, y), _DOWN)
+    return out
+
+
+def _mul_hi(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.multiply(x, y), _UP)
+    return out
+
+
+def _affine(b: Array, a: Array, d_lo: Array | float, d_hi: Array | float) -> Array:
+    """``[b] + [d_lo, d_hi] * [a]`` (interval product, ``d_lo <= d_hi``), rounded outward; boxes (..., 2).
+
+    Two products per bound instead of four corners: ``f(d) = min(a_lo d, a_hi d)`` is concave in d (the
+    minimum of two linear functions), so its minimum over ``[d_lo, d_hi]`` is at an end point, where it is
+    ``a_lo d`` for ``d >= 0`` and ``a_hi d`` otherwise (likewise the maximum, of a convex function).
+    """
+    dl = np.asarray(d_lo, dtype=np.float64)
+    dh = np.asarray(d_hi, dtype=np.float64)
+    a_lo, a_hi = a[..., 0], a[..., 1]
+    with np.errstate(over="ignore", under="ignore"):
+        lo = np.minimum(_mul_lo(np.where(dl >= 0, a_lo, a_hi), dl), _mul_lo(np.where(dh >= 0, a_lo, a_hi), dh))
+        hi = np.maximum(_mul_hi(np.where(dl >= 0, a_hi, a_lo), dl), _mul_hi(np.where(dh >= 0, a_hi, a_lo), dh))
+        out: Array = np.stack([_sum_lo(b[..., 0], lo), _sum_hi(b[..., 1], hi)], axis=-1)
     return out
 
 
 def _shift(b: Array, a: Array, t0: float, t1: float) -> Array:
-    """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1): where a box trajectory is at some t in [t0, t1]."""
-    out = np.empty(b.shape if b.shape == a.shape else np.broadcast_shapes(b.shape, a.shape))
-    if t0 == t1:  # a point in time (the common case): no min/max over four products
-        lo, hi = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])
-        out[..., 0] = b[..., 0] + lo * t0
-        out[..., 1] = b[..., 1] + hi * t0
-        return out
-    p00, p01, p10, p11 = a[..., 0] * t0, a[..., 0] * t1, a[..., 1] * t0, a[..., 1] * t1
-    out[..., 0] = b[..., 0] + np.minimum(np.minimum(p00, p01), np.minimum(p10, p11))
-    out[..., 1] = b[..., 1] + np.maximum(np.maximum(p00, p01), np.maximum(p10, p11))
+    """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1), rounded outward: where a box trajectory is at
+    some t in [t0, t1]."""
+    if t0 != t1:
+        return _affine(b, a, t0, t1)
+    lo_a, hi_a = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])  # a point in time: one product
+    with np.errstate(over="ignore", under="ignore"):
+        out: Array = np.stack(
+            np.broadcast_arrays(_sum_lo(b[..., 0], _mul_lo(lo_a, t0)), _sum_hi(b[..., 1], _mul_hi(hi_a, t0))), axis=-1
+        )
     return out
+
+
+def _elapsed(t_s: float, since_s: float) -> tuple[float, float]:
+    """``[lo, hi]`` around the exact ``max(0, t - since)`` (a float difference of two times may round: one
+    step each way bounds a round-to-nearest difference)."""
+    d = t_s - since_s
+    return max(0.0, math.nextafter(d, -math.inf)), max(0.0, math.nextafter(d, math.inf))
 
 
 _DENSE_PAIRS = 20_000  # below this many (own x contact) pairs, one dense call over every window is cheaper
 
 
 def _mul_out(x: Array, f: Array, direction: int) -> Array:
-    """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound."""
+    """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound.
+
+    One round-to-nearest product is within half an ulp of the exact one, so one step outward bounds it
+    (overflow included: a lower bound of +inf steps back to the largest float); cheaper than the exact
+    directed rounding of :func:`common.intervals.mul_down` on the cycle's largest arrays, one ulp looser.
+    The velocity bounds here are finite (no ``0 * inf``)."""
     with np.errstate(over="ignore", under="ignore"):
         out: Array = np.nextafter(x * f, direction * np.inf)
     return out
+
+
+def _v_map(speed_mps: float, g: _Geometry) -> float:
+    """A true speed as an upper bound of the map speed: ``speed SPHERE_SCALE_HI (1 + eps) + 1e-9``, rounded up."""
+    return _sum_up(_prod_up(speed_mps, SPHERE_SCALE_HI, _sum_up(1.0, g.eps)), _TINY_MPS)
 
 
 def _square(speed_mps: float) -> Array:
@@ -411,7 +511,8 @@ class _Geometry:
     """Per-boat quantities of one cycle in the frame (scale factors cover the map's distortions)."""
 
     xy: Array  # (2,) map position at the status time
-    dt_s: float  # cycle time - status time (>= 0)
+    dt_s: float  # cycle time - status time (>= 0), rounded up
+    dt_lo_s: float  # the same rounded down
     k: float  # length scale of the map over the boat's reach
     eps: float  # velocity distortion bound
     psi: float | None
@@ -483,11 +584,15 @@ def _windows_batch(
     if none.any():  # not reached (the pieces cover the horizon); stay sound: carry the last piece on
         overlap[none, -1] = True
     zero_in = np.all(a[..., 0] <= 0.0, axis=-1) & np.all(a[..., 1] >= 0.0, axis=-1)  # (P, K)
-    dt = np.broadcast_to((g0 - t0[None])[..., None], (len(grid), len(pieces), k))  # (W, P, K)
-    dt = np.where((dt < 0) & zero_in[None], 0.0, dt)
-    d = dt[..., None]  # (W, P, K, 1) against the (P, K, 2) bounds
-    lo = b[None, ..., 0] + np.where(d >= 0, a[None, ..., 0] * d, a[None, ..., 1] * d)
-    hi = b[None, ..., 1] + np.where(d >= 0, a[None, ..., 1] * d, a[None, ..., 0] * d)
+    # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
+    # velocity box (_from); the box at g0 is then b + [g0 - t0] a, rounded outward.
+    later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
+    with np.errstate(over="ignore", under="ignore"):
+        diff = g0 - t0[None]
+        dt_lo = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _DOWN)[..., None], later.shape))[..., None]
+        dt_hi = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _UP)[..., None], later.shape))[..., None]
+    at_g0 = _affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
+    lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
     if regions is not None and any(r is not None for r in regions):
@@ -497,9 +602,11 @@ def _windows_batch(
         r_hi = reg[None, :, None, :, 1]
         c_lo = np.maximum(lo, r_lo)
         c_hi = np.minimum(hi, r_hi)
-        length = (g1 - g0)[:, :, None, None]  # (W, 1, 1, 1)
-        h_lo = c_lo + np.minimum(0.0, av_lo * length)  # hull over the window of the clipped dynamic box
-        h_hi = c_hi + np.maximum(0.0, av_hi * length)
+        length = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
+        # The hull over the window of the clipped dynamic box.
+        with np.errstate(over="ignore", under="ignore"):
+            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, length)))
+            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, length)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
         valid = overlap[:, :, None] & ~empty
@@ -521,9 +628,10 @@ def _windows_batch(
     # (a leg ending, the next one starting) that can spread the window far beyond any of them. The static
     # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
     # case above shows it holds the boat), is used when it is smaller.
-    span = (g1 - g0)[:, :, None, None]  # (W, 1, 1, 1)
-    s_lo = np.where(m, lo + np.minimum(0.0, av_lo * span), np.inf).min(axis=1)  # (W, K, 2)
-    s_hi = np.where(m, hi + np.maximum(0.0, av_hi * span), -np.inf).max(axis=1)
+    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
+    with np.errstate(over="ignore", under="ignore"):
+        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
+        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span))), -np.inf).max(axis=1)
     span_k = span[:, 0]  # (W, 1, 1)
     d_lo = out_b[..., 0] + np.minimum(0.0, a_lo * span_k)
     d_hi = out_b[..., 1] + np.maximum(0.0, a_hi * span_k)
@@ -542,7 +650,7 @@ def _from(g0: float, t0: float, a: Array, b: Array) -> Array:
     """
     if t0 > g0 and bool(np.all(a[..., 0] <= 0.0)) and bool(np.all(a[..., 1] >= 0.0)):
         return b
-    return _shift(b, a, g0 - t0, g0 - t0)
+    return _affine(b, a, sub_down(g0, t0), sub_up(g0, t0))
 
 
 def _grid(p: EngineParams) -> tuple[tuple[float, float], ...]:
@@ -599,14 +707,14 @@ def _line_traj(
     st = boat.status
     mission = boat.mission
     horizon = p.horizon_s
-    gps = p.gps_accuracy_m * g.k * SPHERE_SCALE_HI + 1e-6
-    v_max_map = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS
-    start_any = _point_box(g.xy, gps + v_max_map * (g.dt_s + p.reaction_s))
+    gps = _sum_up(_prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), 1e-6)
+    v_max_map = _v_map(g.v_max, g)
+    start_any = _point_box(g.xy, _sum_up(gps, _prod_up(v_max_map, _sum_up(g.dt_s, p.reaction_s))))
     holding = st.mode in ("hold", "done")
     if holding or mission is None or g.psi is None or st.leg_index + 1 >= len(mission.waypoints):
-        speed = p.drift_mps * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS if holding and mission else v_max_map
+        speed = _v_map(p.drift_mps, g) if holding and mission else v_max_map
         a = _square(speed)
-        b = _shift(_point_box(g.xy, gps), a, g.dt_s, g.dt_s)
+        b = _shift(_point_box(g.xy, gps), a, g.dt_lo_s, g.dt_s)
         return _Traj(((0.0, horizon, a, b),), _shift(b, a, 0.0, p.reaction_s))
     wps = [latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in mission.waypoints]
     m_ll = latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg)
@@ -634,14 +742,14 @@ def _line_traj(
     # it for r more seconds, anywhere within v_max r: then it follows the model from there, so it is in
     # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
     # (tau - r)[a0] lies in tau hull(a0, 0)).
-    turning_s = max(0.0, p.switch_turn_s - (st.t - boat.leg_switch_t_s))
-    turn_left_m = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) * turning_s + (1e-6 if turning_s > 0.0 else 0.0)
+    turning_s = max(0.0, _up(p.switch_turn_s - math.nextafter(st.t - boat.leg_switch_t_s, -math.inf)))
+    turn_left_m = _prod_up(_v_map(g.v_max, g), turning_s) + (1e-6 if turning_s > 0.0 else 0.0)
     if turning_s > 0.0:
         b0 = _grow(b0, turn_left_m)
         a0 = a0.copy()
         a0[:, 0] = np.minimum(a0[:, 0], 0.0)
         a0[:, 1] = np.maximum(a0[:, 1], 0.0)
-    b_now = _shift(b0, a0, g.dt_s, g.dt_s)
+    b_now = _shift(b0, a0, g.dt_lo_s, g.dt_s)
     # Along-track speeds of the box: the projection of [a0] on the line's direction.
     u = np.array([math.cos(phi), math.sin(phi)])
     w_hi = float(np.maximum(a0[:, 0] * u, a0[:, 1] * u).sum()) + 1e-9
@@ -680,10 +788,10 @@ def _line_traj(
     pieces: list[tuple[float, float, Array, Array]] = [(0.0, horizon, a0, b_now)]
     regions: list[Array | None] = [region_i]
     reach = g.v_max * (g.dt_s + horizon)
-    corridor = (corridor_m + p.gps_accuracy_m) * g.k * SPHERE_SCALE_HI + 1e-6
+    corridor = _sum_up(_prod_up(_sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
     # At a leg switch (and on stopping at the last waypoint) the boat turns onto the new course: for up to
     # switch_turn_s its headings are those of neither leg. It stays within v_max switch_turn_s of the switch.
-    turn_m = g.v_max * p.switch_turn_s * g.k * SPHERE_SCALE_HI
+    turn_m = _prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)
     gamma_next = _gamma_eff(0.0, corridor_m)
     dist = ahead  # distance to waypoint j along the route
     arrive = t_end  # waypoint j is not reached before this (seconds after the cycle)
@@ -691,9 +799,9 @@ def _line_traj(
     while arrive < horizon:  # waypoint i + 1 is reachable (t_end < horizon); later ones while within reach
         t_j = _floor_to_grid(max(0.0, arrive), grid)
         w_xy = frame.project_rad(wps[j])
-        wb = _point_box(w_xy, corridor + turn_m)
+        wb = _point_box(w_xy, _sum_up(corridor, turn_m))
         if j + 1 >= len(wps):
-            pieces.append((t_j, horizon, _square(p.drift_mps * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS), wb))
+            pieces.append((t_j, horizon, _square(_v_map(p.drift_mps, g)), wb))
             regions.append(None)
             break
         _, phi_j = line_frame(wps[j], wps[j], wps[j + 1])
@@ -783,7 +891,10 @@ def _leg_region(
     n = np.array([-math.sin(phi_rad), math.cos(phi_rad)])
     corners = np.array([origin_xy + s * u + c * n for s in (s_lo_m, s_hi_m) for c in (c_lo_m, c_hi_m)])
     spare = 10.0 + 0.01 * (abs(s_lo_m) + abs(s_hi_m) + abs(c_lo_m) + abs(c_hi_m))
-    return np.stack([corners.min(axis=0) - spare, corners.max(axis=0) + spare], axis=-1)
+    # The spare (10 m at least) also covers the rounding of the corners (a few ulp of coordinates within the
+    # frame's 5,000 km); the widening itself rounds outward.
+    out: Array = np.stack([sub_down(corners.min(axis=0), spare), add_up(corners.max(axis=0), spare)], axis=-1)
+    return out
 
 
 def _meet(x: Array, y: Array) -> Array:
@@ -802,7 +913,7 @@ def _anchor_traj(line: _Traj, g: _Geometry, p: EngineParams, anchored: bool) -> 
     of that point (the turn into the pattern included) for the whole horizon. A boat already anchored is
     within the radius of an unknown anchor point near it: twice the radius."""
     radius = (2.0 if anchored else 1.0) * p.anchor_radius_m
-    b = _grow(line.start, radius * g.k * SPHERE_SCALE_HI)
+    b = _grow(line.start, _prod_up(radius, g.k, SPHERE_SCALE_HI))
     return _Traj(((0.0, p.horizon_s, _square(_TINY_MPS), b),), b)
 
 
@@ -821,22 +932,23 @@ def _evade_trajs(courses_rad: Array, line: _Traj, g: _Geometry, p: EngineParams,
     # A boat slower than the evade speed (anchored, stalled) needs longer to get going on the new course.
     turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
     a = sector_box(
-        np.full(k, v_lo * SPHERE_SCALE_LO),
-        np.full(k, v_hi * SPHERE_SCALE_HI),
+        np.full(k, float(mul_down(v_lo, SPHERE_SCALE_LO))),
+        np.full(k, _prod_up(v_hi, SPHERE_SCALE_HI)),
         courses_rad - g.heading_h,
         np.full(k, 2.0 * g.heading_h),
     )
     if g.psi is not None and g.drift_mps > 0:
         # The hull drifts downwind by up to drift_mps on top of its speed through the water.
         dx, dy = g.drift_mps * math.cos(g.psi) * SPHERE_SCALE_HI, g.drift_mps * math.sin(g.psi) * SPHERE_SCALE_HI
-        a[:, 0, 0] += min(0.0, dx)
-        a[:, 0, 1] += max(0.0, dx)
-        a[:, 1, 0] += min(0.0, dy)
-        a[:, 1, 1] += max(0.0, dy)
-    a = _grow(a, g.eps * v_hi * SPHERE_SCALE_HI + 1e-12)
-    v_map = v_hi * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS
+        # (The 1e-12 below covers the rounding of cos, sin and these products: |error| < 1e-15 drift.)
+        a[:, 0, 0] = add_down(a[:, 0, 0], min(0.0, dx))
+        a[:, 0, 1] = add_up(a[:, 0, 1], max(0.0, dx))
+        a[:, 1, 0] = add_down(a[:, 1, 0], min(0.0, dy))
+        a[:, 1, 1] = add_up(a[:, 1, 1], max(0.0, dy))
+    a = _grow(a, _sum_up(_prod_up(g.eps, v_hi, SPHERE_SCALE_HI), 1e-12))
+    v_map = _v_map(v_hi, g)
     a_turn = _square(v_map)
-    b_turned = _grow(line.start, v_map * turn)
+    b_turned = _grow(line.start, _prod_up(v_map, turn))
     out = []
     for j in range(k):
         pieces: list[tuple[float, float, Array, Array]] = []
@@ -935,6 +1047,7 @@ class TrafficEngine:
         self.newest_t: float | None = None  # newest observation time (status t, wind t)
         self.last_cycle_t: float | None = None
         self._pending_missions: dict[str, Mission] = {}
+        self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _observe(self, t_s: float) -> None:
@@ -956,6 +1069,9 @@ class TrafficEngine:
                 boat.leg_switch_t_s = status.t
             boat.status = status
         self._observe(status.t)
+        if status.wind_from_deg is not None and status.wind_speed_mps is not None:
+            # The boat's own smoothed wind (CONTRACT §4): used unless a sensor frame is fresher (on_wind).
+            self.on_wind(status.boat_id, status.t, status.wind_from_deg, status.wind_speed_mps)
         return ""
 
     def on_mission(self, mission: Mission) -> None:
@@ -966,17 +1082,26 @@ class TrafficEngine:
         else:
             self._pending_missions[mission.boat_id] = mission
 
-    def on_wind(self, boat_id: str, t_s: float, wind_from_deg: float, wind_speed_mps: float) -> None:
-        """The wind a boat measures (wire conventions: degrees true it comes from, m/s)."""
+    def on_wind(self, boat_id: str, t_s: float, wind_from_deg: float, wind_speed_mps: float) -> str:
+        """The wind a boat measures (wire conventions: degrees true it comes from, m/s), from a SensorFrame or
+        its BoatStatus, whichever is newer. Never raises: returns '' when used (or harmlessly ignored: an
+        unknown boat, a wind older than the boat's latest), else what was wrong (NaN, infinity, a speed
+        outside [0, MAX_WIND_MPS]), for the caller to count."""
+        for name, value in (("t_s", t_s), ("wind_from_deg", wind_from_deg), ("wind_speed_mps", wind_speed_mps)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                return f"{name}={value!r} is not a finite number"
+        if not 0.0 <= wind_speed_mps <= MAX_WIND_MPS:
+            return f"wind_speed_mps={wind_speed_mps!r} outside [0, {MAX_WIND_MPS:g}]"
         boat = self.boats.get(boat_id)
         if boat is None or t_s < boat.wind_t_s:
-            return
+            return ""
         # Smoothed over a minute (common.filters.WindFilter): a boat's next ten minutes are boxed from this
         # wind, and one noisy vane sample would swing its heading arcs by the vane's noise.
         boat.wind_psi_rad, boat.wind_speed_mps = boat.wind_filter.update(
-            t_s, wind_from_deg_to_psi(wind_from_deg), wind_speed_mps
+            float(t_s), wind_from_deg_to_psi(float(wind_from_deg)), float(wind_speed_mps)
         )
-        boat.wind_t_s = t_s
+        boat.wind_t_s = float(t_s)
+        return ""
 
     def on_verdict(self, verdict: SafetyVerdict) -> None:
         """A verdict any replica sent (ours included): other fleet boats' evade courses shape their boxes."""
@@ -1040,6 +1165,7 @@ class TrafficEngine:
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
         stats.boats = len(mine)
+        stats.without_wind = self._note_without_wind(mine)
         if not mine:
             return CycleResult((), snapshot, stats)
         stats.fleet_contacts = len(fleet)
@@ -1083,9 +1209,12 @@ class TrafficEngine:
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = _grid(p)
         starts = np.array([g0 for g0, _ in grid])
-        lengths = [g1 - g0 for g0, g1 in grid]
+        # Window lengths rounded up: proving a window's boxes over a little more time is sound (both sides
+        # follow their affine families), proving them over less would leave an instant unproven. Likewise the
+        # dense call's rescaling covers [0, L0 * scale] with scale >= L_w / L0.
+        lengths = [float(sub_up(g1, g0)) for g0, g1 in grid]
         base_len = max(lengths)
-        scales = np.array([length / base_len for length in lengths])
+        scales = np.array([_up(length / base_len) for length in lengths])
         geo = {b.boat_id: self._geometry(b, frame, t) for b in fleet}
         line = {b.boat_id: _line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
         # Contacts per window (M, W, 2, 2): AIS (other than fresh fleet boats), then every fleet boat's plan.
@@ -1104,10 +1233,11 @@ class TrafficEngine:
         col = {}
         for n, b in enumerate(fleet):
             c = col[b.boat_id] = m_ais + n
-            cs[c] = (2.0 * p.own_extent_m + p.margin_m) * SPHERE_SCALE_HI * geo[b.boat_id].k
+            cs[c] = _prod_up(_sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
             con_mmsi.append(b.status.mmsi)
         s_min = float(cs.min()) if n_con else 0.0
-        extra = cs - s_min  # per-contact safety beyond the common one: widens that contact's position box
+        # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
+        extra = _safety_extra(cs, s_min)
 
         def set_plan(b: FleetBoat) -> None:
             pa, pb = self._plan(b, line[b.boat_id], geo[b.boat_id], t, grid)
@@ -1275,22 +1405,50 @@ class TrafficEngine:
         return LocalFrame.from_deg(0.0, 0.0)
 
     def _wind(self, boat: FleetBoat) -> tuple[float | None, float]:
-        if boat.wind_psi_rad is not None and boat.wind_speed_mps is not None:
+        """``(psi, speed)`` of the boat's own wind, or ``(None, rated_wind_mps)`` when it is unknown or stale
+        (docs/traffic.md §3.10: another boat's wind is no bound on this one's, a default speed no bound at all;
+        the bound the engine can stand on is the wind the boats are rated to sail in)."""
+        p = self.params
+        if (
+            boat.wind_psi_rad is not None
+            and boat.wind_speed_mps is not None
+            and boat.status.t - boat.wind_t_s <= p.wind_stale_s
+        ):
             return boat.wind_psi_rad, boat.wind_speed_mps
-        # Another boat's wind (the newest): the wind is a regional quantity.
-        others = [b for b in self.boats.values() if b.wind_psi_rad is not None and b.wind_speed_mps is not None]
-        if others:
-            best = max(others, key=lambda b: b.wind_t_s)
-            return best.wind_psi_rad, float(best.wind_speed_mps or 0.0)
-        return None, self.params.default_wind_mps
+        return None, p.rated_wind_mps
+
+    def wind_known(self, boat: FleetBoat) -> bool:
+        """Whether the boat's own wind is known and fresh (else it is boxed by ``rated_wind_mps``)."""
+        return self._wind(boat)[0] is not None
+
+    def _note_without_wind(self, mine: Sequence[FleetBoat]) -> tuple[str, ...]:
+        """The boats of this shard without a known wind; logs each once when it loses (and gains) one."""
+        p = self.params
+        now = {b.boat_id for b in mine if not self.wind_known(b)}
+        for boat_id in sorted(now - self._without_wind):
+            log.warning(
+                "boat %s: no wind known (no SensorFrame, no wind in its BoatStatus, or older than %.0f s): "
+                "boxed in any direction at up to %.1f m/s (the rated %.0f m/s of wind)",
+                boat_id,
+                p.wind_stale_s,
+                p.boat_speed_per_wind * p.rated_wind_mps + 0.5,
+                p.rated_wind_mps,
+            )
+        for boat_id in sorted((self._without_wind - now) & {b.boat_id for b in mine}):
+            log.info("boat %s: wind known again", boat_id)
+        self._without_wind = (self._without_wind - {b.boat_id for b in mine}) | now
+        return tuple(sorted(now))
 
     def _geometry(self, boat: FleetBoat, frame: LocalFrame, t: float) -> _Geometry:
         p = self.params
         st = boat.status
         xy = frame.project_deg(st.lat_deg, st.lon_deg)
         psi, wind = self._wind(boat)
-        v_max = max(p.boat_speed_per_wind * wind + 0.5, st.sog_mps * (1.0 + p.speed_rel) + p.speed_abs_mps)
-        dt = max(0.0, t - st.t)
+        v_max = max(
+            _sum_up(_prod_up(p.boat_speed_per_wind, wind), 0.5),
+            _sum_up(_prod_up(st.sog_mps, _sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
+        )
+        dt_lo, dt = _elapsed(t, st.t)
         radius = float(math.hypot(xy[0], xy[1])) + v_max * (dt + p.horizon_s) * 1.01 + 100.0
         k = float(frame.length_scale(radius))
         eps = float(frame.velocity_distortion(radius))
@@ -1299,6 +1457,7 @@ class TrafficEngine:
         return _Geometry(
             xy=xy,
             dt_s=dt,
+            dt_lo_s=dt_lo,
             k=k,
             eps=eps,
             psi=psi,
@@ -1326,15 +1485,17 @@ class TrafficEngine:
         one that decided last (docs/traffic.md §3.4; replicas deciding in the same instant are the exception).
         """
         p = self.params
-        v_map = g.v_max * SPHERE_SCALE_HI * (1.0 + g.eps) + _TINY_MPS
-        radius = p.anchor_radius_m * g.k * SPHERE_SCALE_HI
+        v_map = _v_map(g.v_max, g)
+        radius = _prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
         v = boat.verdict if p.verdicts_obeyed else None
         if v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
-            gps = p.gps_accuracy_m * g.k * SPHERE_SCALE_HI + v_map * g.dt_s
+            gps = _sum_up(_prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), _prod_up(v_map, g.dt_s))
             here = _grow(_point_box(g.xy, gps), 2.0 * radius)
             return _Traj(((0.0, p.horizon_s, _square(_TINY_MPS), here),), here).windows(grid)
         if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
-            _, wind = self._wind(boat)
+            psi, wind = self._wind(boat)
+            # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
+            wind = wind if psi is not None else 0.0
             course = np.array([compass_deg_to_theta(v.evade_course_deg)])
             a, b = _evade_trajs(course, line, g, p, wind)[0].windows(grid)
         else:

@@ -539,7 +539,9 @@ class TrafficService:
                 if frame.boat_id != boat_id:
                     self.counters.count("implausible SensorFrame", f"boat_id {frame.boat_id!r} on {sample.key}")
                     continue
-                self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+                why = self.engine.on_wind(frame.boat_id, frame.t, frame.wind_from_deg, frame.wind_speed_mps)
+                if why:
+                    self.counters.count("implausible SensorFrame", f"{boat_id}: {why}")
             except Exception as exc:
                 self._failed("wind", exc)
 
@@ -634,6 +636,8 @@ class TrafficService:
                 f"{elapsed_s:.2f} wall s = {elapsed_s * rate:.1f} s of the time base > --period-s {period:g}",
             )
         s = result.stats
+        for boat_id in s.without_wind:  # boxed by the rated wind (docs/traffic.md §3.10); the engine logs it
+            self.counters.count("boat without wind", f"{boat_id}: no SensorFrame and no wind in its BoatStatus")
         log.info(
             "cycle t=%.1f: %d boats, %d contacts (+%d fleet), verdicts normal %d / anchor %d / evade %d "
             "(%d not proven), %.1f ms",
@@ -700,7 +704,7 @@ class TrafficService:
             last_cycle_ms=self.last_cycle_ms,
             boats=len(mine),
             boats_without_verdict=without_verdict,
-            boats_without_wind=sum(1 for b in mine if b.wind_speed_mps is None),
+            boats_without_wind=sum(1 for b in mine if not eng.wind_known(b)),
             contacts=len(eng.table),
             stale_contacts=stale,
             counters={k[:200]: n for k, n in sorted(counts.items())[:MAX_HEALTH_KINDS]},

@@ -139,7 +139,8 @@ def test_wall_time_base_with_boats_on_the_wall_clock_cycles(net: FakeNetwork) ->
     svc = make(net, wall, time_base="wall", warmup_s=5.0)
     fired = run(fleet, svc, wall, [UNIX0 + wall.now + 1.0 + k for k in range(130)])
     assert len(fired) >= 2
-    assert svc.counters.snapshot() == {}
+    # Nothing wrong with the time base; the fleet's statuses carry no wind (counted, docs/traffic.md §3.10).
+    assert {k: n for k, n in svc.counters.snapshot().items() if k != "boat without wind"} == {}
 
 
 @pytest.mark.parametrize("back_s", [100.0, 500.0, 3000.0])
