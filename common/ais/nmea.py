@@ -162,7 +162,8 @@ _DIGIT = {ord(str(i)): i for i in range(10)}
 _CHANNELS = frozenset(b"ABCD12")
 _AIS_KINDS = frozenset((b"VDM", b"VDO"))
 _CHANNEL_NAME = {bytes([c]): chr(c) for c in _CHANNELS} | {b"": ""}
-_HEXVAL = {f"{i:02X}".encode(): i for i in range(256)} | {f"{i:02x}".encode(): i for i in range(256)}
+# Every pair of hex digits in any mix of cases ("aA" too: a checksum is compared, never a spelling).
+_HEXVAL = {bytes((hi, lo)): int(bytes((hi, lo)), 16) for hi in _HEX for lo in _HEX}
 _FAST = re.compile(
     rb"!([A-Z]{2})VD([MO]),([1-9]),([1-9]),([0-9]?),([ABCD12]?),([0-W`-w]{0,82}),([0-5])\*([0-9A-Fa-f]{2})(?:,[^\r\n]*)?\Z"
 )
