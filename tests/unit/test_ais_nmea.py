@@ -80,7 +80,6 @@ def test_parse_a_real_sentence() -> None:
     assert parse_sentence(TYPE1.replace("VDM", "VDO")[:-2] + f"{_xor(TYPE1[1:-3].replace('VDM', 'VDO')):02X}").own
 
 
-
 def test_a_checksum_in_mixed_case_is_read_as_hex() -> None:
     # Receivers write the checksum in upper case; the hex digits of any case mean the same number.
     hh = f"{_xor(TYPE1[1:-3]):02X}"
@@ -89,6 +88,7 @@ def test_a_checksum_in_mixed_case_is_read_as_hex() -> None:
         assert parse_sentence(TYPE1[:-2] + mixed) == parse_sentence(TYPE1)
     with pytest.raises(BadChecksumError):
         parse_sentence(TYPE1[:-2] + ("aA" if hh.upper() != "AA" else "bB"))
+
 
 @pytest.mark.parametrize(
     ("line", "error", "words"),
