@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 PYTEST_ARGS ?=
 
-.PHONY: install system-deps run test test-deploy lint typecheck pytest bench clean
+.PHONY: install system-deps run test test-deploy lint typecheck pytest bench fuzz clean
 
 $(STAMP): pyproject.toml deploy/constraints.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -58,6 +58,11 @@ test-deploy: $(STAMP) system-deps
 ## make bench: benchmarks, each against a baseline measured in the same run
 bench: $(STAMP)
 	$(PY) -m tests.bench
+
+## make fuzz: the long black-box fuzz campaign of every service (1,000,000 inputs; docs/fuzzing.md)
+FUZZ_ARGS ?=
+fuzz: $(STAMP)
+	$(PY) -m tests.fuzz $(FUZZ_ARGS)
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis out

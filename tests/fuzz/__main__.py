@@ -7,6 +7,7 @@ every kind of bad input sent counted), 1 otherwise. New crash reproducers are wr
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-restarts", type=int, default=20, help="restarts of a crashing service before its "
                    "inputs are no longer sent (20)")  # fmt: skip
     p.add_argument("--save-crashes", type=Path, default=CORPUS_DIR, help=f"where reproducers go ({CORPUS_DIR})")
+    p.add_argument("--log-dir", type=Path, default=Path("out/fuzz"), help="each service's output (out/fuzz)")
     p.add_argument("--no-triage", action="store_true", help="do not bisect crashes down to one input")
     p.add_argument("--skip-known", action="store_true",
                    help="do not send the tag blocks of issue 13 §1 (non-ASCII s:, c: of 300+ digits)")  # fmt: skip
@@ -42,8 +44,18 @@ def main(argv: list[str] | None = None) -> int:
         max_restarts=args.max_restarts,
         save_dir=args.save_crashes,
         exclude=known_crasher if args.skip_known else None,
+        log_dir=args.log_dir,
         log=lambda line: print(line, flush=True),
     )
+
+    def on_signal(signum: int, frame: object) -> None:
+        if campaign.stop.is_set():
+            raise KeyboardInterrupt  # a second one: stop now (the processes are still terminated)
+        print(f"fuzz: {signal.Signals(signum).name}: ending the campaign, then the report", flush=True)
+        campaign.stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     report = campaign.run()
     print(report.table(), flush=True)
     failures = report.failures

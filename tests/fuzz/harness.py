@@ -71,6 +71,9 @@ MODELS: Final[dict[str, type[WireModel]]] = {
 _SUMMARY_RE: Final = re.compile(r"bad input: (.*)$")
 _AIS_RE: Final = re.compile(r"AIS: (\{.*\})\s*$")
 _RECENT = 256  # inputs remembered per service for triage
+#: The traffic service's time base: the probe boat's status times are UNIX seconds (a fleet at sea), so that
+#: the tag blocks of the seed sentences (c: near this) are plausible and only mutated ones are far off.
+TIME_BASE_S: Final = seeds.TAG_TIME_S
 
 
 def _poll(condition: Callable[[], object], timeout_s: float, interval_s: float = 0.02) -> bool:
@@ -114,6 +117,8 @@ class Crash:
     reproducer: Input | None = None
     saved: Path | None = None
     during: str = "campaign"
+    #: "crash" (the process died) or "failed cycles" (alive, but every cycle fails: no verdicts for anyone)
+    kind: str = "crash"
 
 
 def crash_signature(output: str) -> str:
@@ -184,6 +189,7 @@ class Target:
 
     name = "?"
     up_line = ""
+    can_sicken = False  # whether sick() can ever be true (else nothing waits for it)
 
     def __init__(self, campaign: Campaign) -> None:
         self.c = campaign
@@ -233,6 +239,10 @@ class Target:
         """'' if the service still does its job, else what it failed to do."""
         return ""
 
+    def sick(self) -> str:
+        """'' unless the (running) service's log says it stopped doing its job; else the cause's signature."""
+        return ""
+
     def close(self) -> None:
         """Release what the target holds in the harness (sockets, threads)."""
 
@@ -264,6 +274,7 @@ class Target:
 class TrafficTarget(Target):
     name = "traffic"
     up_line = r"traffic service .* up"
+    can_sicken = True
     boats = ("probe", "fz1", "fz2")
 
     def __init__(self, campaign: Campaign) -> None:
@@ -322,6 +333,10 @@ class TrafficTarget(Target):
     def _send_udp(self, item: Input) -> None:
         self.c.udp.sendto(item.payload[:65_000], ("127.0.0.1", self.udp_port))
 
+    def start(self) -> None:
+        self.tcp.reset()
+        super().start()
+
     def _send_tcp(self, item: Input) -> None:
         self.tcp.send(item.payload)
 
@@ -337,8 +352,8 @@ class TrafficTarget(Target):
             with self._lock:
                 self.verdicts[v.boat_id] = v.t
 
-    def probe_status(self, boat_id: str = "probe", base: float = 1e6) -> bytes:
-        return encode(seeds.boat_status(boat_id, base + (time.monotonic() - self.t0)))
+    def probe_status(self, boat_id: str = "probe") -> bytes:
+        return encode(seeds.boat_status(boat_id, TIME_BASE_S + (time.monotonic() - self.t0)))
 
     def prepare(self) -> None:
         # The time base starts with a BoatStatus: AIS heard before it is dropped (and counted).
@@ -349,10 +364,14 @@ class TrafficTarget(Target):
             raise RuntimeError("traffic: no verdict for the probe boat after its start")
         self.tcp.wait_connected(10.0)
 
-    def _publish_probe(self, boat_id: str, base: float = 1e6) -> bool:
+    def _publish_probe(self, boat_id: str) -> bool:
         with contextlib.suppress(BusError):
-            self.c.bus.publish(self.keys.status(boat_id), self.probe_status(boat_id, base))
+            self.c.bus.publish(self.keys.status(boat_id), self.probe_status(boat_id))
         return False
+
+    def sick(self) -> str:
+        out = self.proc.output() if self.proc is not None else ""
+        return crash_signature(out) if "failed cycle #" in out else ""
 
     def keep_time_base(self) -> None:
         self._publish_probe("probe")
@@ -551,6 +570,12 @@ class _FeedServer:
             if old is not None:
                 old.close()
 
+    def reset(self) -> None:
+        """Forget the current connection (its service is being restarted): wait_connected waits for the next."""
+        conn, self._conn = self._conn, None
+        if conn is not None:
+            conn.close()
+
     def wait_connected(self, timeout_s: float) -> bool:
         return _poll(lambda: self._conn is not None, timeout_s)
 
@@ -659,7 +684,12 @@ class CampaignReport:
     @property
     def failures(self) -> list[str]:
         """What violates the oracle (empty: the campaign passed)."""
-        out = [f"{c.target} crashed ({c.during}): {c.signature}" for c in self.crashes]
+        out = [
+            f"{c.target} crashed ({c.during}): {c.signature}"
+            if c.kind == "crash"
+            else f"{c.target}: cycles fail after an input ({c.during}): {c.signature}"
+            for c in self.crashes
+        ]
         for t in self.targets.values():
             if t.probe_result:
                 out.append(f"{t.name}: liveness probe failed: {t.probe_result}")
@@ -714,7 +744,8 @@ class CampaignReport:
         for c in self.crashes:
             saved = f" -> {c.saved}" if c.saved else ""
             rep = f"; reproducer {c.reproducer.channel} {c.reproducer.payload[:100]!r}" if c.reproducer else ""
-            rows.append(f"  {c.target} ({c.during}): {c.signature}, exit {c.exit_code}{rep}{saved}")
+            what = f"exit {c.exit_code}" if c.kind == "crash" else "alive, every cycle fails"
+            rows.append(f"  {c.target} ({c.during}): {c.signature}, {what}{rep}{saved}")
         rows.append(
             f"total {self.inputs} inputs in {self.duration_s:.1f} s "
             f"({self.inputs / max(self.duration_s, 1e-9):.0f}/s), "
@@ -763,6 +794,7 @@ class Campaign:
         save_dir: Path | None = None,
         corpus_dir: Path = CORPUS_DIR,
         exclude: Callable[[Input], bool] | None = None,
+        log_dir: Path | None = None,
         log: Callable[[str], None] = print,
     ) -> None:
         self.seed = seed
@@ -776,12 +808,15 @@ class Campaign:
         self.save_dir = save_dir
         self.corpus_dir = corpus_dir
         self.exclude = exclude
+        self.log_dir = log_dir
         self.log = log
         self.processes: list[ServiceProcess] = []
         self.crashes: list[Crash] = []
         self.findings: list[str] = []
         self._tokens: collections.deque[Handle] = collections.deque()
         self._signatures: set[str] = set()
+        #: Set it (e.g. from a SIGINT handler) to end the campaign early: the probes, stops and report still run.
+        self.stop = threading.Event()
 
     # -- transports (used by the channels) ----------------------------------------------------------------
     def publish(self, item: Input) -> None:
@@ -899,7 +934,7 @@ class Campaign:
 
     def _run_files(self, stop: threading.Event) -> None:
         assert self.files is not None
-        while not stop.is_set() and self._file_runs() < self.files_n:
+        while not stop.is_set() and not self.stop.is_set() and self._file_runs() < self.files_n:
             self.files.one()
 
     def _replay_corpus(self) -> int:
@@ -915,13 +950,16 @@ class Campaign:
             target = self.targets[name]
             for _path, item in items:
                 self._send(target, item)
-            if self._dies(target):
-                # One at a time to say which ones kill it.
+            if self._dies(target) or self._sickens(target):
+                # One at a time to say which ones kill it (or make its cycles fail).
                 self._restart_after(target, "corpus", None, record=False)
                 for path, item in items:
                     self._send(target, item)
                     if self._dies(target):
                         self._record(target, "corpus", item, path)
+                        self._restart_after(target, "corpus", None, record=False)
+                    elif self._sickens(target):
+                        self._record_sick(target, "corpus", item, path)
                         self._restart_after(target, "corpus", None, record=False)
         return len(entries)
 
@@ -948,7 +986,7 @@ class Campaign:
         sent = 0
         last_report = begin
         next_keep = begin
-        while sent < self.inputs and time.monotonic() < deadline:
+        while sent < self.inputs and time.monotonic() < deadline and not self.stop.is_set():
             target, ch = rng.choices(channels, weights)[0]
             if ch.stats.disabled:
                 continue
@@ -974,6 +1012,8 @@ class Campaign:
                 for t in self.targets.values():
                     if not t.running:
                         self._crashed(t)
+                    elif t.sick():
+                        self._sickened(t)
             if sent % self.progress_every == 0:
                 now = time.monotonic()
                 per_target = collections.Counter(
@@ -995,15 +1035,42 @@ class Campaign:
     def _dies(target: Target, within_s: float = 1.5) -> bool:
         return _poll(lambda: not target.running, within_s)
 
+    @staticmethod
+    def _sickens(target: Target, within_s: float = 3.5) -> bool:
+        # A traffic cycle every second (--period-s 1): a poisoned engine fails the next one.
+        return target.can_sicken and _poll(target.sick, within_s)
+
     def _crashed(self, target: Target) -> None:
         crash = self._record(target, "campaign", None, None)
         if crash.signature not in self._signatures and self.triage_on:
             self._signatures.add(crash.signature)
-            crash.reproducer = self._bisect(target, list(target.recent)[-64:])
+            crash.reproducer = self._bisect(target, list(target.recent)[-64:], lambda: self._dies(target))
             if crash.reproducer is not None and self.save_dir is not None:
                 crash.saved = save_input(self.save_dir, crash.reproducer, crash.signature)
         self._signatures.add(crash.signature)
         self._restart_after(target, "campaign", crash, record=False)
+
+    def _sickened(self, target: Target) -> None:
+        """The service is alive but its cycles fail: find the input (as for a crash), then restart it."""
+        crash = self._record_sick(target, "campaign", None, None)
+        if crash.signature not in self._signatures and self.triage_on:
+            self._signatures.add(crash.signature)
+            crash.reproducer = self._bisect(target, list(target.recent)[-64:], lambda: self._sickens(target))
+            if crash.reproducer is not None and self.save_dir is not None:
+                crash.saved = save_input(self.save_dir, crash.reproducer, "every cycle fails: " + crash.signature)
+        self._signatures.add(crash.signature)
+        self._restart_after(target, "campaign", crash, record=False)
+
+    def _record_sick(self, target: Target, during: str, item: Input | None, path: Path | None) -> Crash:
+        assert target.proc is not None
+        out = target.proc.output()
+        tail = "\n".join(out.replace(" | ", "\n").splitlines()[-25:])
+        crash = Crash(target.name, None, target.sick(), tail, item, path, during, kind="failed cycles")
+        self.crashes.append(crash)
+        if during == "corpus":
+            self._signatures.add(crash.signature)
+        self.log(f"fuzz: FAILED CYCLES of {target.name} ({during}): {crash.signature}")
+        return crash
 
     def _record(self, target: Target, during: str, item: Input | None, path: Path | None) -> Crash:
         assert target.proc is not None
@@ -1031,20 +1098,21 @@ class Campaign:
             return
         target.restart()
 
-    def _bisect(self, target: Target, items: list[Input]) -> Input | None:
-        """Restart ``target`` and replay halves of ``items`` until one input kills it (None: none alone does)."""
+    def _bisect(self, target: Target, items: list[Input], bad: Callable[[], bool]) -> Input | None:
+        """Restart ``target`` and replay halves of ``items`` until one input alone makes ``bad()`` true (None: no
+        single input does; the newer half is tried first)."""
         self.log(f"fuzz: bisecting {len(items)} inputs for {target.name}")
-        while len(items) > 1:
+        while len(items) > 1 and not self.stop.is_set():
             newer = items[len(items) // 2 :]
             target.restart()
             for item in newer:
                 self._send(target, item)
-            items = newer if _poll(lambda: not target.running, 1.5) else items[: len(items) // 2]
-        if not items:
+            items = newer if bad() else items[: len(items) // 2]
+        if len(items) != 1:
             return None
         target.restart()
         self._send(target, items[0])
-        return items[0] if _poll(lambda: not target.running, 1.5) else None
+        return items[0] if bad() else None
 
     def _finish(self) -> None:
         for t in self.targets.values():
@@ -1064,6 +1132,12 @@ class Campaign:
             t.proc.terminate_quietly()
             t.exit_code = t.proc.proc.returncode if t.proc.proc is not None else None
             t.counters, t.ais = parse_summary(t.proc.output())
+            if t.counters.get("failed cycle"):
+                self.findings.append(f"{t.name}: {t.counters['failed cycle']} failed cycles (see its log)")
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                path = self.log_dir / f"{t.name}.log"
+                path.write_text("\n\n".join([*t.outputs, t.proc.output()]), encoding="utf-8")
 
 
 def parse_summary(output: str) -> tuple[dict[str, int], dict[str, Any]]:
@@ -1086,7 +1160,8 @@ def parse_summary(output: str) -> tuple[dict[str, int], dict[str, Any]]:
 
 def known_crasher(item: Input) -> bool:
     """Whether ``item`` holds a tag block with a non-ASCII ``s:`` or a ``c:`` of more than 300 digits (issue 13
-    §1, fixed in common/ais/nmea.py): lets a campaign measure everything else on code without that fix."""
+    §1: the process dies), or a ``c:`` time more than a day off the time base (§4: the contact's box becomes
+    infinite and every cycle fails). Lets a campaign measure everything else on code without those fixes."""
     if not item.channel.endswith((".udp", ".tcp", ".ais")):
         return False
     for raw in item.payload.splitlines():
@@ -1095,9 +1170,15 @@ def known_crasher(item: Input) -> bool:
             continue
         end = line.find(b"\\", 1)
         tag = line[1:end] if end > 0 else b""
-        for f in tag.split(b"*")[0].split(b","):
+        star = tag.rfind(b"*")  # as the parser splits it: the last '*' opens the checksum
+        for f in (tag[:star] if star >= 0 else tag).split(b","):
             if f.startswith(b"s:") and not f.isascii():
                 return True
             if f.startswith(b"c:") and len(f) > 2 + 300:
                 return True
+            if f.startswith(b"c:") and f[2:].isdigit():
+                stamp = int(f[2:])
+                stamp_s = stamp / 1000.0 if stamp > 1e11 else stamp
+                if abs(stamp_s - TIME_BASE_S) > 86_400.0:
+                    return True
     return False

@@ -31,6 +31,8 @@ ROOT: Final = Path(__file__).resolve().parents[2]
 AIS_DATA: Final = ROOT / "tests" / "data" / "ais"
 SCENARIOS: Final = ROOT / "deploy" / "scenarios"
 LAT0, LON0 = 48.25, -4.95
+#: UNIX time of the tag blocks of the simulated seed sentences (c:), near the harness's time base.
+TAG_TIME_S: Final = 1_700_000_000.0
 
 
 def _dict(model: WireModel) -> dict[str, Any]:
@@ -153,7 +155,7 @@ def _simulated_lines() -> list[bytes]:
         for line in [*enc.static(ident), *enc.position(ident, fix, 1000.0 + i)]:
             raw = line.encode("ascii")
             if i % 2:  # a tag block as shore receivers add them: source and UNIX time of reception
-                raw = tag_block(b"s:rx%d,c:%d" % (i, 1_700_000_000 + i)) + raw
+                raw = tag_block(b"s:rx%d,c:%d" % (i, TAG_TIME_S + i)) + raw
             out.append(raw)
     return out
 
