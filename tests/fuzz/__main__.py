@@ -27,6 +27,8 @@ def main(argv: list[str] | None = None) -> int:
                    "inputs are no longer sent (20)")  # fmt: skip
     p.add_argument("--save-crashes", type=Path, default=CORPUS_DIR, help=f"where reproducers go ({CORPUS_DIR})")
     p.add_argument("--log-dir", type=Path, default=Path("out/fuzz"), help="each service's output (out/fuzz)")
+    p.add_argument("--only", action="append", choices=("traffic", "boat", "sim", "monitor"), default=None,
+                   help="fuzz only the inputs of this service (repeatable; all still run)")  # fmt: skip
     p.add_argument("--no-triage", action="store_true", help="do not bisect crashes down to one input")
     p.add_argument("--skip-known", action="store_true",
                    help="do not send the tag blocks of issue 13 §1 (non-ASCII s:, c: of 300+ digits)")  # fmt: skip
@@ -44,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         max_restarts=args.max_restarts,
         save_dir=args.save_crashes,
         exclude=known_crasher if args.skip_known else None,
+        only=frozenset(args.only) if args.only else None,
         log_dir=args.log_dir,
         log=lambda line: print(line, flush=True),
     )

@@ -74,6 +74,12 @@ _RECENT = 256  # inputs remembered per service for triage
 #: The traffic service's time base: the probe boat's status times are UNIX seconds (a fleet at sea), so that
 #: the tag blocks of the seed sentences (c: near this) are plausible and only mutated ones are far off.
 TIME_BASE_S: Final = seeds.TAG_TIME_S
+_T0: Final = time.monotonic()
+
+
+def fleet_time_s() -> float:
+    """The probe boats' clock: TIME_BASE_S at the import of this module, then real time."""
+    return TIME_BASE_S + (time.monotonic() - _T0)
 
 
 def _poll(condition: Callable[[], object], timeout_s: float, interval_s: float = 0.02) -> bool:
@@ -295,6 +301,7 @@ class TrafficTarget(Target):
             self._json_channel("safety", "SafetyVerdict", 1.0, self.boats),
             self._json_channel("mission", "Mission", 1.0, self.boats),
             Channel("traffic.alive", 0.05, self._token, c.token),
+            Channel("traffic.mission-reply", 0.0, self._token, c.publish, "Mission"),  # sent by a queryable
         ]
 
     def args(self) -> list[str]:
@@ -353,7 +360,7 @@ class TrafficTarget(Target):
                 self.verdicts[v.boat_id] = v.t
 
     def probe_status(self, boat_id: str = "probe") -> bytes:
-        return encode(seeds.boat_status(boat_id, TIME_BASE_S + (time.monotonic() - self.t0)))
+        return encode(seeds.boat_status(boat_id, fleet_time_s()))
 
     def prepare(self) -> None:
         # The time base starts with a BoatStatus: AIS heard before it is dropped (and counted).
@@ -473,6 +480,7 @@ class MonitorTarget(Target):
             self._json_channel("contacts", "ContactSnapshot", 1.0, self.boats, k.contacts()),
             Channel("monitor.alive", 0.05, self._token, c.token),
             Channel("monitor.http", 0.1, self._http, self._send_http),
+            Channel("monitor.mission-reply", 0.0, self._token, c.publish, "Mission"),  # sent by a queryable
         ]
 
     def args(self) -> list[str]:
@@ -794,6 +802,7 @@ class Campaign:
         save_dir: Path | None = None,
         corpus_dir: Path = CORPUS_DIR,
         exclude: Callable[[Input], bool] | None = None,
+        only: frozenset[str] | None = None,
         log_dir: Path | None = None,
         log: Callable[[str], None] = print,
     ) -> None:
@@ -808,6 +817,7 @@ class Campaign:
         self.save_dir = save_dir
         self.corpus_dir = corpus_dir
         self.exclude = exclude
+        self.only = only
         self.log_dir = log_dir
         self.log = log
         self.processes: list[ServiceProcess] = []
@@ -845,9 +855,12 @@ class Campaign:
             boat = query.key_expr.split("/")[-2]
             boat = boat if boat in seeds_ok else "fz1"
             payload = mu.mutate_json(rng, rng.choice(seeds.message_seeds(boat)["Mission"]))
+            key = f"{prefix}/@v1/boat/{boat}/mission"
             with contextlib.suppress(Exception):
-                query.reply(f"{prefix}/@v1/boat/{boat}/mission", payload)
+                query.reply(key, payload)
                 stats.sent += 1
+                # Replayed (bisection, corpus) as a put on the same key, which the service also reads.
+                self.targets[target_name].recent.append(Input(f"{target_name}.mission-reply", payload, key))
 
         return handler
 
@@ -903,6 +916,7 @@ class Campaign:
             tmp.cleanup()
         by_channel = {ch.name: ch.stats for t in self.targets.values() for ch in t.channels}
         for name, st in self.queries.items():
+            st.sent += by_channel[f"{name}.mission-reply"].sent  # replayed from the corpus or in a bisection
             by_channel[f"{name}.mission-reply"] = st
         return CampaignReport(
             seed=self.seed,
@@ -977,7 +991,12 @@ class Campaign:
 
     def _fuzz(self, started: float) -> int:
         rng = random.Random(self.seed)
-        channels = [(t, ch) for t in self.targets.values() for ch in t.channels]
+        channels = [
+            (t, ch)
+            for t in self.targets.values()
+            for ch in t.channels
+            if ch.weight > 0 and (self.only is None or t.name in self.only)
+        ]
         weights = [ch.weight for _, ch in channels]
         tr = self.targets["traffic"]
         assert isinstance(tr, TrafficTarget)
@@ -989,6 +1008,8 @@ class Campaign:
         while sent < self.inputs and time.monotonic() < deadline and not self.stop.is_set():
             target, ch = rng.choices(channels, weights)[0]
             if ch.stats.disabled:
+                if all(c.stats.disabled for _, c in channels):
+                    break
                 continue
             item = ch.make(rng)
             if self.exclude is not None and self.exclude(item):
@@ -1007,6 +1028,8 @@ class Campaign:
                     tr.keep_time_base()
                     next_keep = now + 0.5
                 ahead = sent / self.rate - (now - begin)
+                if ahead < -1.0:  # behind (a restart, a bisection): catch up by at most a second's worth
+                    begin = now - sent / self.rate - 1.0
                 if ahead > 0:
                     time.sleep(ahead)  # pacing the sender, not waiting for a result
                 for t in self.targets.values():
@@ -1053,8 +1076,9 @@ class Campaign:
     def _sickened(self, target: Target) -> None:
         """The service is alive but its cycles fail: find the input (as for a crash), then restart it."""
         crash = self._record_sick(target, "campaign", None, None)
-        if crash.signature not in self._signatures and self.triage_on:
-            self._signatures.add(crash.signature)
+        # Bisected once per campaign even when the corpus showed the same exception: another input may cause it.
+        if "campaign " + crash.signature not in self._signatures and self.triage_on:
+            self._signatures.add("campaign " + crash.signature)
             crash.reproducer = self._bisect(target, list(target.recent)[-64:], lambda: self._sickens(target))
             if crash.reproducer is not None and self.save_dir is not None:
                 crash.saved = save_input(self.save_dir, crash.reproducer, "every cycle fails: " + crash.signature)
@@ -1160,8 +1184,20 @@ def parse_summary(output: str) -> tuple[dict[str, int], dict[str, Any]]:
 
 def known_crasher(item: Input) -> bool:
     """Whether ``item`` holds a tag block with a non-ASCII ``s:`` or a ``c:`` of more than 300 digits (issue 13
-    §1: the process dies), or a ``c:`` time more than a day off the time base (§4: the contact's box becomes
-    infinite and every cycle fails). Lets a campaign measure everything else on code without those fixes."""
+    §1: the process dies), a ``c:`` time more than a day off the time base (§4: the contact's box becomes
+    infinite and every cycle fails), or is a valid BoatStatus an hour or more older than the time base, or ahead
+    of it (§2: the observed clock resets, or runs ahead of the fleet and stops).
+    Lets a campaign measure everything else on code without those fixes (``--skip-known``)."""
+    if item.channel in ("traffic.status", "traffic.status-key"):
+        # §2: a valid status more than an hour older than the time base resets the observed clock; cycles then
+        # fail (infinite boxes of the boats still dated on the old clock) or run at every loop.
+        # A valid status up to an hour ahead (the engine's max_future_s) moves the clock there: the real boats'
+        # statuses are then older than the clock, which stops until real time catches up (no cycle, no verdict).
+        try:
+            t = decode(BoatStatus, item.payload).t
+        except MessageError:
+            return False
+        return not fleet_time_s() - 3600.0 <= t <= fleet_time_s() + 5.0
     if not item.channel.endswith((".udp", ".tcp", ".ais")):
         return False
     for raw in item.payload.splitlines():

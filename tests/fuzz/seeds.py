@@ -82,7 +82,7 @@ def mission(boat_id: str, mission_id: str = "fz1") -> Mission:
 @cache
 def message_seeds(boat_id: str) -> dict[str, list[dict[str, Any]]]:
     """Valid messages of every type for ``boat_id``, as JSON objects, by model name."""
-    t = 1000.0
+    t = TAG_TIME_S  # the fleet's time: a plain valid message is current, only mutated times are off
     box = ContactBox(
         origin_lat_deg=LAT0,
         origin_lon_deg=LON0,
@@ -92,7 +92,7 @@ def message_seeds(boat_id: str) -> dict[str, list[dict[str, Any]]]:
     )
     contact = Contact(mmsi=228000001, lat_deg=LAT0, lon_deg=LON0, sog_mps=3.0, cog_deg=10.0, age_s=2.0, box=box)
     return {
-        "SensorFrame": [_dict(sensor_frame(boat_id, t)), _dict(sensor_frame(boat_id, 5e8, wind_speed_mps=0.0))],
+        "SensorFrame": [_dict(sensor_frame(boat_id, t)), _dict(sensor_frame(boat_id, t + 0.5, wind_speed_mps=0.0))],
         "BoatStatus": [
             _dict(boat_status(boat_id, t)),
             _dict(boat_status(boat_id, t, mode="anchor", anchor_until=t + 600.0, mmsi=None)),
