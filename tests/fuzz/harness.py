@@ -71,6 +71,7 @@ MODELS: Final[dict[str, type[WireModel]]] = {
 _SUMMARY_RE: Final = re.compile(r"bad input: (.*)$")
 _AIS_RE: Final = re.compile(r"AIS: (\{.*\})\s*$")
 _RECENT = 256  # inputs remembered per service for triage
+_NMEA_CHANNELS: Final = (".udp", ".tcp", ".ais")
 #: The traffic service's time base: the probe boat's status times are UNIX seconds (a fleet at sea), so that
 #: the tag blocks of the seed sentences (c: near this) are plausible and only mutated ones are far off.
 TIME_BASE_S: Final = seeds.TAG_TIME_S
@@ -110,6 +111,8 @@ class Input:
 class ChannelStats:
     sent: int = 0
     invalid: int = 0  # rejected by the harness's own decode with the channel's model: the service must count it
+    invalid_last: int = 0  # the same, since the service's last start (its stop summary counts only those)
+    lines_last: int = 0  # NMEA channels: non-empty lines sent since the service's last start
     refused: int = 0  # the transport would not take it (a key Zenoh refuses, a socket error)
     disabled: bool = False
 
@@ -217,6 +220,8 @@ class Target:
         raise NotImplementedError
 
     def start(self) -> None:
+        for ch in self.channels:
+            ch.stats.invalid_last = ch.stats.lines_last = 0
         self.proc = ServiceProcess(f"services.{self.name}", *self.args())
         self.c.processes.append(self.proc)
         self.proc.start()
@@ -668,6 +673,8 @@ class FileFuzzer:
             st.exit2 += 1
             if not errors:
                 st.bad.append(f"{kind}: exit 2 without an error line; input {data[:300]!r}")
+            elif path.name not in errors[-1]:
+                st.bad.append(f"{kind}: the error does not name the file: {errors[-1][-200:]}")
             elif len(st.messages) < 8:
                 st.messages.append(errors[-1].split(": ", 1)[-1][:200])
         else:
@@ -715,14 +722,18 @@ class CampaignReport:
         for name, st in self.by_channel.items():
             target = self.targets[name.split(".")[0]]
             kind = _COUNTER_OF.get(name)
-            if kind is None or st.invalid == 0 or st.disabled or target.exit_code != 0:
+            if kind is None or st.invalid_last == 0 or st.disabled or target.exit_code != 0:
                 continue
             if not any(k.startswith(kind) for k in target.counters):
-                out.append(f"{target.name}: {st.invalid} invalid inputs on {name}, no {kind!r} in its summary")
+                out.append(f"{target.name}: {st.invalid_last} invalid inputs on {name}, no {kind!r} in its summary")
         return out
 
     def table(self) -> str:
-        rows = [f"{'channel':<22} {'sent':>9} {'invalid':>9} {'counted by service':>44}"]
+        rows = [
+            "invalid: by the harness's own decode (in parentheses: since the service's last start, which is what its "
+            "stop summary counts)",
+            f"{'channel':<22} {'sent':>9} {'invalid':>18} {'counted by service':>40}",
+        ]
         for name, st in sorted(self.by_channel.items()):
             target = self.targets[name.split(".")[0]]
             kind = _COUNTER_OF.get(name)
@@ -730,10 +741,12 @@ class CampaignReport:
             if kind is not None:
                 n = sum(v for k, v in target.counters.items() if k.startswith(kind))
                 counted = f"{kind}={n}"
-            elif name.endswith((".udp", ".tcp", ".ais")):
-                counted = "AIS lines (all 3 inputs)=" + str(target.ais.get("lines", "?"))
+            elif name.endswith(_NMEA_CHANNELS):
+                sent_lines = sum(c.stats.lines_last for c in target.channels if c.name.endswith(_NMEA_CHANNELS))
+                counted = f"AIS lines {target.ais.get('lines', '?')} of {sent_lines} (3 inputs)"
             flag = " (disabled after crashes)" if st.disabled else ""
-            rows.append(f"{name:<22} {st.sent:>9} {st.invalid:>9} {counted:>44}{flag}")
+            invalid = f"{st.invalid} ({st.invalid_last})" if st.invalid != st.invalid_last else str(st.invalid)
+            rows.append(f"{name:<22} {st.sent:>9} {invalid:>18} {counted:>40}{flag}")
         rows.append("")
         for t in self.targets.values():
             rows.append(
@@ -748,6 +761,7 @@ class CampaignReport:
             rows.append(
                 f"files {kind:<14} runs {fst.runs}, exit 2 {fst.exit2}, still valid {fst.accepted}, bad {len(fst.bad)}"
             )
+            rows += [f"         e.g. {m}" for m in fst.messages[:3]]
         rows.append(f"crashes: {len(self.crashes)}")
         for c in self.crashes:
             saved = f" -> {c.saved}" if c.saved else ""
@@ -1019,8 +1033,11 @@ class Campaign:
                     decode(MODELS[ch.model], item.payload)
                 except MessageError:
                     ch.stats.invalid += 1
+                    ch.stats.invalid_last += 1
             if self._send(target, item):
                 ch.stats.sent += 1
+                if item.channel.endswith(_NMEA_CHANNELS):
+                    ch.stats.lines_last += sum(1 for ln in item.payload[:65_000].splitlines() if ln.strip())
             sent += 1
             if sent % 200 == 0:
                 now = time.monotonic()
@@ -1198,7 +1215,7 @@ def known_crasher(item: Input) -> bool:
         except MessageError:
             return False
         return not fleet_time_s() - 3600.0 <= t <= fleet_time_s() + 5.0
-    if not item.channel.endswith((".udp", ".tcp", ".ais")):
+    if not item.channel.endswith(_NMEA_CHANNELS):
         return False
     for raw in item.payload.splitlines():
         line = raw.strip()
