@@ -70,7 +70,7 @@ MODELS: Final[dict[str, type[WireModel]]] = {
 }
 _SUMMARY_RE: Final = re.compile(r"bad input: (.*)$")
 _AIS_RE: Final = re.compile(r"AIS: (\{.*\})\s*$")
-_RECENT = 256  # inputs remembered per service for triage
+_RECENT = 4096  # inputs remembered per service for triage: more than a traffic period (1 s) of them
 _NMEA_CHANNELS: Final = (".udp", ".tcp", ".ais")
 #: The traffic service's time base: the probe boat's status times are UNIX seconds (a fleet at sea), so that
 #: the tag blocks of the seed sentences (c: near this) are plausible and only mutated ones are far off.
@@ -1084,7 +1084,7 @@ class Campaign:
         crash = self._record(target, "campaign", None, None)
         if crash.signature not in self._signatures and self.triage_on:
             self._signatures.add(crash.signature)
-            crash.reproducer = self._bisect(target, list(target.recent)[-64:], lambda: self._dies(target))
+            crash.reproducer = self._bisect(target, list(target.recent), lambda: self._dies(target))
             if crash.reproducer is not None and self.save_dir is not None:
                 crash.saved = save_input(self.save_dir, crash.reproducer, crash.signature)
         self._signatures.add(crash.signature)
@@ -1096,7 +1096,7 @@ class Campaign:
         # Bisected once per campaign even when the corpus showed the same exception: another input may cause it.
         if "campaign " + crash.signature not in self._signatures and self.triage_on:
             self._signatures.add("campaign " + crash.signature)
-            crash.reproducer = self._bisect(target, list(target.recent)[-64:], lambda: self._sickens(target))
+            crash.reproducer = self._bisect(target, list(target.recent), lambda: self._sickens(target))
             if crash.reproducer is not None and self.save_dir is not None:
                 crash.saved = save_input(self.save_dir, crash.reproducer, "every cycle fails: " + crash.signature)
         self._signatures.add(crash.signature)
