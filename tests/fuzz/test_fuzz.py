@@ -124,6 +124,7 @@ def test_a_short_campaign_finds_no_crash_and_every_service_still_works(tmp_path:
         rate=1500.0,
         files=6,
         progress_every=10_000,
+        triage=False,  # bisection restarts the service a dozen times: make fuzz does it, not the bounded test
         max_restarts=1,
         save_dir=tmp_path,
         log=lines.append,
