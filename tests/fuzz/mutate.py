@@ -18,10 +18,8 @@ Mutators are *structure aware* where the format has a gate that random bytes alm
 from __future__ import annotations
 
 import json
-import math
 import random
 import re
-from collections.abc import Callable
 from functools import reduce
 from operator import xor
 from typing import Any, Final
@@ -457,12 +455,3 @@ def mutate_toml(rng: random.Random, text: str) -> bytes:
     if rng.random() < 0.1:
         out = mutate_bytes(rng, out)
     return out
-
-
-#: What the generators look like to the harness: (rng) -> bytes.
-Generator = Callable[[random.Random], bytes]
-
-
-def finite_or_none(value: float) -> float | None:
-    """``value`` if finite, else None (helper for seeds)."""
-    return value if math.isfinite(value) else None
