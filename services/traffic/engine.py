@@ -76,6 +76,7 @@ from common.messages import (
     MAX_HORIZON_S,
     MAX_THREATS,
     MAX_WIND_MPS,
+    MMSI_MAX,
     Action,
     BoatStatus,
     Contact,
@@ -1526,13 +1527,18 @@ class TrafficEngine:
 
     @staticmethod
     def _names(mask: NDArray[np.bool_], mmsi: Sequence[int | None]) -> list[int]:
-        return sorted({m for j in np.flatnonzero(mask) if (m := mmsi[int(j)]) is not None})
+        # An MMSI the wire cannot carry (30 bits hold up to 1,073,741,823; the schema stops at 9 digits) stays
+        # an obstacle in every proof but is not named.
+        return sorted({m for j in np.flatnonzero(mask) if (m := mmsi[int(j)]) is not None and 1 <= m <= MMSI_MAX})
 
     @staticmethod
     def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes) -> tuple[ContactSnapshot, int]:
         """Every AIS contact with its box (at most MAX_CONTACTS: the nearest to the frame's origin first)."""
         n = len(ais)
         order = np.argsort(np.hypot(ais.position_m[:, 0], ais.position_m[:, 1])) if n else np.zeros(0, dtype=int)
+        # Only contacts whose MMSI the schema can carry are shown (see _names); they are still proven against.
+        ids = np.asarray(ais.mmsi, dtype=np.int64)[order] if n else np.zeros(0, dtype=np.int64)
+        order = order[(ids >= 1) & (ids <= MMSI_MAX)]
         chosen = order[:MAX_CONTACTS]
         lat0, lon0 = math.degrees(frame.origin[1]), math.degrees(frame.origin[0])
         lon0 = (lon0 + 180.0) % 360.0 - 180.0

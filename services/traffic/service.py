@@ -35,7 +35,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Final, TypedDict
 
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
@@ -175,6 +175,30 @@ class ObservedClock:
 
 
 @dataclass
+class _OffClock:
+    """Statuses in a row off the clock in one direction: how many, from which boats, since when (wall)."""
+
+    count: int = 0
+    boats: set[str] = field(default_factory=set)
+    since_wall_s: float = math.inf
+
+    def __bool__(self) -> bool:
+        return self.count > 0
+
+    def add(self, boat_id: str, wall_s: float, known_boats: int) -> bool:
+        """One more: whether the time base itself moved (ROLLBACK_S) rather than one boat being off."""
+        self.count += 1
+        self.boats.add(boat_id)
+        self.since_wall_s = min(self.since_wall_s, wall_s)
+        majority = self.count >= 2 and 2 * len(self.boats) > known_boats
+        return majority or wall_s - self.since_wall_s >= ROLLBACK_PERSIST_S
+
+    def clear(self) -> None:
+        self.count, self.since_wall_s = 0, math.inf
+        self.boats.clear()
+
+
+@dataclass
 class _Pending:
     wall_s: float
     payload: bytes
@@ -297,11 +321,10 @@ class TrafficService:
         self.publish_errors = 0
         self.last_cycle_ms: float | None = None
         self.last_cycle_wall_t: float | None = None
-        # Statuses in a row behind the observed clock by more than its tolerance: how many, from which boats,
-        # since when (wall); see ROLLBACK_S.
-        self._behind = 0
-        self._behind_boats: set[str] = set()
-        self._behind_since_wall = math.inf
+        # Statuses in a row behind the observed clock by more than its tolerance, or ahead of the newest
+        # observation by more than the engine's max_future_s; see ROLLBACK_S.
+        self._behind = _OffClock()
+        self._ahead = _OffClock()
         self._last_t: float | None = None  # the time base at the previous step (wall time base: NTP steps)
         # Health (docs/traffic.md §7): per boat of this shard, the t of our newest verdict and its valid_until,
         # when it was first seen, and whether it was warned about (no verdict for two periods).
@@ -436,16 +459,8 @@ class TrafficService:
         self._mission_asked_wall = -math.inf
 
     def _on_time(self) -> None:
-        self._behind, self._behind_since_wall = 0, math.inf
-        self._behind_boats.clear()
-
-    def _went_back(self, boat_id: str, wall_s: float) -> bool:
-        """One more status behind the clock: whether the clock went back (ROLLBACK_S) rather than a late one."""
-        self._behind += 1
-        self._behind_boats.add(boat_id)
-        self._behind_since_wall = min(self._behind_since_wall, wall_s)
-        majority = self._behind >= 2 and 2 * len(self._behind_boats) > len(self.engine.boats)
-        return majority or wall_s - self._behind_since_wall >= ROLLBACK_PERSIST_S
+        self._behind.clear()
+        self._ahead.clear()
 
     def _take_status(self, item: _Pending) -> None:
         status = runtime.decode_or_count(BoatStatus, item.payload, self.counters)
@@ -468,11 +483,20 @@ class TrafficService:
                 )
         elif self.clock.behind(status.t):
             behind = f"t={status.t:.1f} is {(self.clock.t_s or 0.0) - status.t:.1f} s behind the time base"
-            if self._went_back(status.boat_id, item.wall_s):
+            if self._behind.add(status.boat_id, item.wall_s, len(self.engine.boats)):
                 self._restart(f"the observed time went back ({status.boat_id}: {behind})")
             else:
                 self.counters.count("late BoatStatus", f"{status.boat_id}: {behind}")
-        elif self._behind:
+        elif (newest := self.engine.newest_t) is not None and status.t > newest + self.engine.params.max_future_s:
+            # The mirror image: the fleet's clock jumped ahead (or a few boats' clocks, or a bogus status set it
+            # back). The engine refuses such a status; the same rule as above tells a jump of the fleet from one
+            # boat off the clock, so that no status, however wrong, shuts the fleet out for good.
+            ahead = f"t={status.t:.1f} is {status.t - newest:.1f} s ahead of the time base"
+            if not self._ahead.add(status.boat_id, item.wall_s, len(self.engine.boats)):
+                self.counters.count("early BoatStatus", f"{status.boat_id}: {ahead}")
+                return
+            self._restart(f"the observed time jumped ahead ({status.boat_id}: {ahead})")
+        elif self._behind or self._ahead:
             self._on_time()
         why = self.engine.on_status(status)
         if why:

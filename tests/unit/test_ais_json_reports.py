@@ -339,12 +339,16 @@ def test_arbitrary_json_never_raises(obj: object, rx_s: float) -> None:
 
 
 @given(st.text(max_size=30), st.floats(), st.sampled_from([1.0, 0.001]))
+@example("", 1e11, 1.0)
 def test_any_tag_block_built_here_parses(source: str, time_s: float, res: float) -> None:
     payload, fill = jr.encode_payload({"type": 1, "mmsi": 211000000})
     if not math.isfinite(time_s) or abs(time_s) > 1e12:
         time_s = RX_S
     (line,) = jr.sentences(payload, fill, source=source or None, time_s=abs(time_s), time_res_s=res)
     s = parse_sentence(line)
+    if abs(time_s) >= 1e11:  # the year 5138 on: no c: is written (the decoder would read it as milliseconds)
+        assert s.tag_time_s is None
+        return
     assert s.tag_time_s is not None
     assert s.tag_time_s <= abs(time_s) < s.tag_time_s + s.tag_time_res_s
 

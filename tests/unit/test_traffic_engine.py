@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 import zlib
 
+import attrs
 import numpy as np
+import pyais
 import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
@@ -131,6 +133,21 @@ def test_a_vessel_crossing_our_line_ahead_anchors_us_and_is_named() -> None:
     # The paper's Step 2: the anchor lasts 10 minutes whatever the next checks say.
     eng.on_status(status(160.0))
     assert verdict(eng, 160.0).action == "anchor"
+
+
+def test_an_mmsi_beyond_nine_digits_is_an_obstacle_but_never_named() -> None:
+    # 30 bits hold MMSIs up to 1,073,741,823; the wire schema stops at 999,999,999. Such a transmitter is still a
+    # vessel: proven against, but left out of the threats and the snapshot (or every cycle would fail).
+    eng = engine()
+    lines = ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0).split("\r\n")
+    position = pyais.decode(lines[-2])
+    odd = pyais.encode_msg(attrs.evolve(position, mmsi=1_033_306_403), sentence_type="VDM")[0]
+    assert eng.ingest_nmea(odd + "\r\n", 101.0) == 1
+    result = eng.cycle(100.0)
+    (v,) = result.verdicts
+    assert v.action == "anchor"  # as for the same vessel with a 9-digit MMSI (the test above)
+    assert v.threats == ()
+    assert result.snapshot.contacts == ()
 
 
 def test_anchor_ends_and_the_line_is_checked_again() -> None:

@@ -547,3 +547,39 @@ def test_every_accepted_option_set_gives_verdicts(argv: list[str], speed: float)
     assert first is not None, f"no verdict by t0 + {times[-1] - t0:g} s; counters {svc.counters.snapshot()}"
     assert first - t0 <= warmup + 2.0 * period + fine
     assert not {k for k in svc.counters.snapshot() if k.startswith(("drain failed", "failed cycle"))}
+
+
+def test_bogus_statuses_that_restart_the_time_base_do_not_shut_the_fleet_out(net: FakeNetwork) -> None:
+    # The fuzz campaign's sequence (tests/fuzz/corpus/sequences): two made-up boats report times far behind
+    # the fleet's, a majority of the boats then known, so the time base restarts on the second one's clock; the
+    # real boats, now far ahead of it, restart it again and get verdicts.
+    wall = Wall()
+    fleet = Fleet(net, ["b1"])
+    svc = make(net, wall, engine=TrafficEngine(EngineParams(period_s=10.0, horizon_s=600.0)), warmup_s=0.0)
+    run(fleet, svc, wall, [UNIX0 + k for k in range(20)])
+    fleet.bus.publish(KEYS.status("fz2"), fleet_status(UNIX0 + 20.0 - 200.0, "fz2"))
+    fleet.bus.publish(KEYS.status("fz1"), fleet_status(656_694.0, "fz1"))
+    wall.now += 1.0
+    svc.step()
+    assert svc.counters.get("time base restarted") == 1
+    n = len(fleet.verdicts["b1"])
+    fired = run(fleet, svc, wall, [UNIX0 + 21.0 + k for k in range(30)])
+    assert svc.counters.get("time base restarted") == 2
+    assert svc.counters.get("early BoatStatus") == 1  # one, then the second restarted it
+    assert fired
+    assert fired[0] <= UNIX0 + 21.0 + 2 * 10.0
+    assert len(fleet.verdicts["b1"]) > n
+
+
+def test_one_boat_with_a_clock_ahead_of_the_fleets_does_not_restart_it(net: FakeNetwork) -> None:
+    wall = Wall()
+    fleet = Fleet(net, ["b1", "b2"])
+    svc = make(net, wall, warmup_s=0.0)
+    for k in range(30):
+        fleet.report(5000.0 + k)
+        fleet.bus.publish(KEYS.status("b3"), fleet_status(5000.0 + k + 7200.0, "b3"))
+        wall.now += 1.0
+        svc.step()
+    assert svc.counters.get("early BoatStatus") == 30
+    assert svc.counters.get("time base restarted") == 0
+    assert len(fleet.verdicts["b1"]) >= 1
