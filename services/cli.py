@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("services.replay", "republish a recorded voyage on Zenoh"),
     "plot": ("services.plot", "render plots of a recorded voyage"),
     "bridge": ("services.bridge", "a boat's NMEA 0183 instruments and actuators <-> its sensor and command keys"),
+    "signalk": ("services.signalk", "the fleet's boats and AIS contacts -> a Signal K server (chart plotters)"),
     "offline": ("services.offline", "closed-loop sailing in the model without Zenoh: metrics and plots"),
 }
 

@@ -35,9 +35,11 @@ from common.errors import BusError, ConfigError, SailfleetError
 from common.keys import KeySpace, check_id
 from common.messages import ActuatorCommand, BoatStatus, Mission, encode
 from common.nmea0183 import FAILSAFE_SENTENCE, FIELDS, Failure, InstrumentAssembler, actuator_sentence
+from common.nmea0183.instruments import Reading
 from common.nmea0183.outputs import autopilot_sentences
 from services import runtime
 from services.bridge.links import Link, LinkSpec, open_link, parse_spec
+from services.bridge.signalk import SignalKSource, stream_url
 from services.bus.base import Bus, Sample
 
 __all__ = ["BridgeConfig", "BridgeService", "build_parser", "main"]
@@ -112,6 +114,12 @@ class BridgeService:
             error = self.assembler.feed_line(line, now_s)
         if error is not None and error.failure in _FAULTS:
             self.counters.count(f"nmea {error.failure.value}", error.reason)
+
+    def on_readings(self, readings: list[Reading], now_s: float) -> None:
+        """Readings received at ``now_s`` from a source that is not NMEA 0183 (Signal K): same assembler, same rules."""
+        with self._lock:
+            for reading in readings:
+                self.assembler.feed(reading, now_s)
 
     def subscribe(self) -> None:
         """Subscribe to the boat's command, status and mission; ask the current mission. Raises BusError."""
@@ -260,6 +268,24 @@ def _spec_arg(text: str) -> LinkSpec:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _signalk_arg(text: str) -> str:
+    try:
+        stream_url(text, "")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _token_arg(text: str) -> str:
+    if not text.startswith("@"):
+        raise argparse.ArgumentTypeError("expected @FILE (a file holding the token)")
+    try:
+        with open(text[1:], encoding="utf-8") as f:
+            return f.read().strip()
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot read {text[1:]!r}: {exc.strerror}") from None
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -293,12 +319,25 @@ def build_parser() -> argparse.ArgumentParser:
         description="A boat's NMEA 0183 instruments -> SensorFrames; its commands -> actuator board and autopilot.",
     )
     parser.add_argument("--id", required=True, help="the boat's id (its keys boat/{id}/...)")
-    parser.add_argument(
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument(
         "--nmea",
-        required=True,
         type=_spec_arg,
         metavar="SOURCE",
         help="instruments: serial:/dev/ttyUSB0[:4800], udp:HOST:PORT (listen) or tcp:HOST:PORT (client)",
+    )
+    source.add_argument(
+        "--signalk",
+        type=_signalk_arg,
+        metavar="URL",
+        help="instruments from a Signal K server: ws://HOST:PORT (its self stream; docs/real-boat.md §3)",
+    )
+    parser.add_argument(
+        "--signalk-token",
+        type=_token_arg,
+        metavar="@FILE",
+        default=None,
+        help="a Signal K access token (a server with security on), read from FILE: kept out of the process list",
     )
     parser.add_argument("--actuator-out", type=_spec_arg, metavar="SINK", help="actuator board ($PSFLC)")
     parser.add_argument("--autopilot-out", type=_spec_arg, metavar="SINK", help="track-mode autopilot (XTE APB RMB)")
@@ -367,8 +406,7 @@ def main(argv: list[str] | None = None) -> int:
         links[spec if shared else LinkSpec(spec.kind + ("<" if listen else ">"), spec.target, spec.number)] = link
         return link
 
-    source = link_for(args.nmea, listen=True)
-    assert source is not None
+    source = link_for(args.nmea, listen=True) if args.nmea is not None else None
     actuator = link_for(args.actuator_out, listen=False)
     autopilot = link_for(args.autopilot_out, listen=False)
     config = BridgeConfig(
@@ -392,12 +430,19 @@ def main(argv: list[str] | None = None) -> int:
             token = runtime.declare_alive(bus, keys, "bridge", boat_id)
             try:
                 service.subscribe()
-                reader = threading.Thread(target=_read_loop, args=(source, service, stop), name="nmea-in", daemon=True)
-                reader.start()
+                signalk: SignalKSource | None = None
+                if source is not None:
+                    reader = threading.Thread(
+                        target=_read_loop, args=(source, service, stop), name="nmea-in", daemon=True
+                    )
+                    reader.start()
+                else:
+                    signalk = SignalKSource(args.signalk, service.on_readings, counters, token=args.signalk_token)
+                    signalk.start()
                 log.info(
                     "bridge %s: instruments from %s, actuators to %s, autopilot to %s; frames at %g Hz",
                     boat_id,
-                    args.nmea,
+                    args.nmea or (signalk.url if signalk is not None else "-"),
                     args.actuator_out or "-",
                     args.autopilot_out or "-",
                     config.rate_hz,
@@ -407,10 +452,14 @@ def main(argv: list[str] | None = None) -> int:
                     now = time.monotonic()
                     service.tick(now)
                     if now >= next_progress:
-                        log.info("progress: %s", service.progress())
+                        extra = f"; {signalk.progress()}" if signalk is not None else ""
+                        log.info("progress: %s%s", service.progress(), extra)
                         next_progress = now + args.progress_s
                     stop.wait(max(0.0, min(service.next_due_s(), next_progress) - time.monotonic()))
-                reader.join(timeout=2.0)
+                if signalk is not None:
+                    signalk.close()
+                else:
+                    reader.join(timeout=2.0)
                 log.info("bridge %s stopped: %s", boat_id, service.progress())
             except BusError as exc:
                 log.error("bus failed: %s", exc)

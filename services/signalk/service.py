@@ -1,0 +1,183 @@
+"""``sailfleet signalk``: the fleet's boats and the traffic contacts as Signal K vessels, for chart plotters.
+
+Subscribes to every boat's ``boat/*/status`` and to ``traffic/contacts``, turns them into Signal K deltas
+(:func:`common.signalk.status_delta`, :func:`common.signalk.contact_delta`) and sends them over one WebSocket to
+a Signal K server (``ws://HOST:PORT/signalk/v1/stream?subscribe=none``), which keeps them in its vessel tree
+and passes them to every chart plotter connected to it. The latest delta of each vessel is kept and sent every
+``1 / --rate-hz`` seconds, so a burst of statuses costs one delta per vessel and a server that is away costs
+memory for one delta per vessel, sent when it is back (reconnecting with backoff). A contact with the MMSI of a
+fleet boat is not sent again: the boat's own status is the better source.
+
+Bad input on the bus is counted (``bad BoatStatus``, ``bad ContactSnapshot``) and never stops the service;
+liveliness token ``alive/signalk/{--id}``; SIGINT/SIGTERM stop it (exit 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from common.errors import BusError, ConfigError, SailfleetError
+from common.keys import KeySpace, check_id
+from common.messages import BoatStatus, ContactSnapshot
+from common.signalk import contact_delta, status_delta
+from services import runtime
+from services.bridge.signalk import SignalKConnection, stream_url
+from services.bus.base import Bus, Sample
+
+__all__ = ["SignalKPublisher", "build_parser", "main"]
+
+log = logging.getLogger("services.signalk")
+
+
+class SignalKPublisher:
+    """Latest delta per vessel from the bus callbacks; :meth:`flush` sends them (thread-safe)."""
+
+    def __init__(
+        self, bus: Bus, keys: KeySpace, counters: runtime.Counters, *, wall: Callable[[], float] = time.time
+    ) -> None:
+        self.bus, self.keys, self.counters, self.wall = bus, keys, counters, wall
+        self._lock = threading.Lock()
+        self._pending: dict[str, dict[str, Any]] = {}
+        self._fleet_mmsi: dict[str, int] = {}
+        self.sent = 0
+        self.unsent = 0
+
+    def subscribe(self) -> None:
+        """Raises BusError."""
+        self.bus.subscribe(self.keys.all_boats("status"), self.on_status)
+        self.bus.subscribe(self.keys.contacts(), self.on_contacts)
+
+    def on_status(self, sample: Sample) -> None:
+        status = runtime.decode_or_count(BoatStatus, sample, self.counters)
+        if status is None:
+            return
+        # Dated by this clock: a status's t is the fleet's time base, which may be a simulation's.
+        delta = status_delta(status, self.wall())
+        with self._lock:
+            if status.mmsi is not None:
+                self._fleet_mmsi[status.boat_id] = status.mmsi
+            self._pending[delta["context"]] = delta
+
+    def on_contacts(self, sample: Sample) -> None:
+        snapshot = runtime.decode_or_count(ContactSnapshot, sample, self.counters)
+        if snapshot is None:
+            return
+        now = self.wall()
+        with self._lock:
+            fleet = set(self._fleet_mmsi.values())
+            for contact in snapshot.contacts:
+                if contact.mmsi not in fleet:
+                    delta = contact_delta(contact, now)
+                    self._pending[delta["context"]] = delta
+
+    def flush(self, send: Callable[[str], bool]) -> int:
+        """Send every pending delta; those that could not be sent stay pending (unless newer ones replace them)."""
+        with self._lock:
+            pending, self._pending = self._pending, {}
+        done = 0
+        for context, delta in pending.items():
+            if send(json.dumps(delta, separators=(",", ":"))):
+                done += 1
+                continue
+            with self._lock:
+                self._pending.setdefault(context, delta)
+        self.sent += done
+        return done
+
+    def progress(self) -> str:
+        with self._lock:
+            waiting = len(self._pending)
+        return f"deltas sent {self.sent}, waiting {waiting}, bad input {self.counters.total}"
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def _url(text: str) -> str:
+    try:
+        return stream_url(text, "subscribe=none")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _token(text: str) -> str:
+    if not text.startswith("@"):
+        raise argparse.ArgumentTypeError("expected @FILE (a file holding the token)")
+    try:
+        with open(text[1:], encoding="utf-8") as f:
+            return f.read().strip()
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot read {text[1:]!r}: {exc.strerror}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sailfleet signalk", description="Publish the fleet's boats and AIS contacts to a Signal K server."
+    )
+    parser.add_argument("--server", required=True, type=_url, metavar="URL", help="the Signal K server: ws://HOST:PORT")
+    parser.add_argument("--token", type=_token, metavar="@FILE", default=None, help="access token (security on)")
+    parser.add_argument("--id", default="signalk", help="this service's id (its liveliness token)")
+    parser.add_argument("--rate-hz", type=_positive, default=1.0, metavar="HZ", help="deltas per vessel per second")
+    parser.add_argument("--progress-s", type=_positive, default=10.0, metavar="S", help="seconds between progress")
+    runtime.add_bus_arguments(parser)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run until SIGINT/SIGTERM; exit 0, 2 for bad usage, 1 if the bus fails."""
+    args = build_parser().parse_args(argv)
+    runtime.setup_logging(args.log_level)
+    stop = runtime.install_stop_handlers()
+    counters = runtime.Counters(log)
+    try:
+        service_id = check_id("--id", args.id)
+    except (SailfleetError, ValueError) as exc:
+        log.error("signalk cannot start: %s", exc)
+        return 2
+    try:
+        bus = runtime.open_bus(args, stop=stop)
+    except runtime.ConnectAbortedError:
+        return 0
+    except SailfleetError as exc:
+        log.error("signalk cannot connect: %s", exc)
+        return 1
+    # Replies of the server to our deltas (none normally) and other messages are not data here.
+    connection = SignalKConnection(args.server, "signalk-out", lambda _text, _now: None, token=args.token)
+    with bus:
+        publisher = SignalKPublisher(bus, runtime.keyspace(args), counters)
+        token = runtime.declare_alive(bus, runtime.keyspace(args), "signalk", service_id)
+        try:
+            publisher.subscribe()
+            connection.start()
+            log.info("signalk %s: fleet and contacts to %s at %g Hz per vessel", service_id, args.server, args.rate_hz)
+            period = 1.0 / args.rate_hz
+            next_progress = time.monotonic() + args.progress_s
+            while not stop.wait(period):
+                if connection.connected:
+                    publisher.flush(connection.send)
+                if time.monotonic() >= next_progress:
+                    log.info("progress: %s", publisher.progress())
+                    next_progress = time.monotonic() + args.progress_s
+            log.info("signalk %s stopped: %s", service_id, publisher.progress())
+        except BusError as exc:
+            log.error("bus failed: %s", exc)
+            return 1
+        finally:
+            connection.close()
+            token.close()
+    counters.log_summary()
+    return 0
