@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 PYTEST_ARGS ?=
 
-.PHONY: install system-deps run test test-deploy lint typecheck pytest bench clean
+.PHONY: install system-deps run test test-deploy test-signalk signalk-server lint typecheck pytest bench clean
 
 $(STAMP): pyproject.toml deploy/constraints.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -56,9 +56,26 @@ test-deploy: $(STAMP) system-deps
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; fi
 	SAILFLEET_DEPLOY_TESTS=1 $(PY) -m pytest -s tests/deploy $(PYTEST_ARGS)
 
+## make test-signalk: the Signal K tests against a real signalk-server (npm; 243 MB, about 90 s to install once, so
+## not in make test, which runs them only when the server is already installed)
+SIGNALK_VERSION := 2.23.0
+SIGNALK_DIR     := .cache/signalk
+SIGNALK_BIN     := $(SIGNALK_DIR)/node_modules/.bin/signalk-server
+
+$(SIGNALK_BIN):
+	@command -v npm >/dev/null 2>&1 || { echo "npm (Node.js >= 20) is needed for signalk-server"; exit 1; }
+	@mkdir -p $(SIGNALK_DIR)
+	@echo "installing signalk-server $(SIGNALK_VERSION) into $(SIGNALK_DIR) (once; about 240 MB)"
+	cd $(SIGNALK_DIR) && npm install --no-audit --no-fund --loglevel=error --save-exact signalk-server@$(SIGNALK_VERSION)
+
+signalk-server: $(SIGNALK_BIN)
+
+test-signalk: $(STAMP) $(SIGNALK_BIN)
+	SAILFLEET_SIGNALK_TESTS=1 $(PY) -m pytest -p no:cacheprovider tests/unit/test_signalk.py tests/integration/test_signalk.py $(PYTEST_ARGS)
+
 ## make bench: benchmarks, each against a baseline measured in the same run
 bench: $(STAMP)
 	$(PY) -m tests.bench
 
 clean:
-	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis out
+	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache .hypothesis out .cache
