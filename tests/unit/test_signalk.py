@@ -283,3 +283,63 @@ def test_source_reconnects_and_counts_bad_messages(flaky: FlakyServer) -> None:
     assert source.connection.connects >= 2
     assert counters.get("signalk bad delta") >= 2
     assert flaky.paths[0] == "/signalk/v1/stream?subscribe=self&sendCachedValues=false"
+
+
+# -- the publisher's logic on the fake bus ------------------------------------------------------------------
+def test_publisher_keeps_the_latest_per_vessel_and_skips_fleet_contacts() -> None:
+    from common.keys import KeySpace
+    from common.messages import ContactSnapshot, encode
+    from services.bus.fake import FakeBus
+    from services.signalk.service import SignalKPublisher
+
+    keys = KeySpace()
+    bus = FakeBus()
+    counters = runtime.Counters(log_interval_s=1e9)
+    publisher = SignalKPublisher(bus, keys, counters, wall=lambda: 1000.0)
+    publisher.subscribe()
+    status = BoatStatus(
+        boat_id="vaimos", mmsi=227000001, t=1.0, lat_deg=48.0, lon_deg=-4.0, heading_deg=0.0, sog_mps=1.0,
+        cog_deg=0.0, mode="follow", leg_index=0, cross_track_m=0.0, tack=1, anchor_until=None,
+    )  # fmt: skip
+    for lat in (48.0, 48.5):  # two statuses before a flush: only the latest is sent
+        bus.publish(keys.status("vaimos"), encode(status.model_copy(update={"lat_deg": lat})))
+    box = ContactBox(
+        origin_lat_deg=0.5, origin_lon_deg=0.5, t0=90.0, a_mps=((0.0, 0.0), (0.0, 0.0)), b_m=((0.0, 0.0), (0.0, 0.0))
+    )
+    own = Contact(mmsi=227000001, lat_deg=0.5, lon_deg=0.5, sog_mps=None, cog_deg=None, age_s=1.0, box=box)
+    other = own.model_copy(update={"mmsi": 227000002})
+    bus.publish(keys.contacts(), encode(ContactSnapshot(t=1.0, contacts=(own, other))))
+    bus.publish(keys.status("vaimos"), b"[1]")
+    bus.publish(keys.contacts(), b"{}")
+    assert counters.get("bad BoatStatus") == 1
+    assert counters.get("bad ContactSnapshot") == 1
+
+    assert publisher.flush(lambda _text: False) == 0  # the server away: kept for later
+    sent: list[dict[str, Any]] = []
+
+    def send(text: str) -> bool:
+        sent.append(json.loads(text))
+        return True
+
+    assert publisher.flush(send) == 2
+    contexts = {d["context"]: d for d in sent}
+    assert set(contexts) == {"vessels.urn:mrn:imo:mmsi:227000001", "vessels.urn:mrn:imo:mmsi:227000002"}
+    values = contexts["vessels.urn:mrn:imo:mmsi:227000001"]["updates"][0]["values"]
+    assert values[0]["value"] == {"latitude": 48.5, "longitude": -4.0}
+    assert publisher.flush(lambda _text: True) == 0
+
+
+def test_bridge_takes_one_source() -> None:
+    from services.bridge.service import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["--id", "vaimos", "--signalk", "ws://127.0.0.1:3000"])
+    assert args.signalk == "ws://127.0.0.1:3000"
+    assert args.nmea is None
+    for argv in (
+        ["--id", "v"],
+        ["--id", "v", "--signalk", "ws://h:1", "--nmea", "udp:127.0.0.1:10110"],
+        ["--id", "v", "--signalk", "http://h:1"],
+    ):
+        with pytest.raises(SystemExit):
+            parser.parse_args(argv)
