@@ -227,11 +227,12 @@ class DeltaReader:
 
     def _value(self, path: str, value: object, now_s: float, changed: set[str]) -> Reading | None:
         if path in _HALVES:
-            changed.add(path)
             if value is None:
                 self._halves.pop(path, None)
             else:
+                # Converted before it counts as changed: a refused half must not re-date the other, older one.
                 self._halves[path] = (_HALVES[path](path, value), now_s)
+            changed.add(path)
             return None
         if value is None:
             return None

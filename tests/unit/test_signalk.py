@@ -110,6 +110,11 @@ def test_pairs_need_both_halves_fresh_and_null_forgets() -> None:
     reader.feed(delta(("environment.wind.angleApparent", 0.5)), 4.0)
     assert reader.feed(delta(("environment.wind.speedApparent", None)), 4.1).readings == ()
     assert reader.feed(delta(("environment.wind.angleApparent", 0.5)), 4.2).readings == ()
+    # A refused half re-dates nothing: a bad speed 1 s after a good pair gives no wind (not the old pair again).
+    reader.feed(delta(("environment.wind.speedApparent", 4.0), ("environment.wind.angleApparent", 0.5)), 10.0)
+    refused = reader.feed(delta(("environment.wind.speedApparent", "x")), 11.0)
+    assert refused.readings == ()
+    assert len(refused.bad) == 1
     # A speed over ground without a course: a Course without one (the assembler then uses the heading).
     assert reader.feed(delta(("navigation.speedOverGround", 0.0)), 5.0).readings == (Course(None, 0.0),)
 
