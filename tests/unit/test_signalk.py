@@ -257,6 +257,16 @@ class FlakyServer:
         with __import__("contextlib").suppress(Exception):
             conn.recv()  # hold the connection open until the client leaves
 
+    @staticmethod
+    def free_port() -> int:
+        """A loopback TCP port nobody listens on (a moment ago)."""
+        import socket
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port: int = s.getsockname()[1]
+            return port
+
     def close(self) -> None:
         self.server.shutdown()
         self._thread.join(2.0)
@@ -348,3 +358,25 @@ def test_bridge_takes_one_source() -> None:
     ):
         with pytest.raises(SystemExit):
             parser.parse_args(argv)
+
+
+def test_connection_backs_off_while_the_server_is_away() -> None:
+    from services.bridge.signalk import RETRY_MAX_S, SignalKConnection
+
+    delays: list[float] = []
+
+    class Stop(threading.Event):
+        def wait(self, timeout: float | None = None) -> bool:
+            if timeout is not None:
+                delays.append(timeout)
+            if len(delays) >= 10:
+                self.set()
+            return self.is_set()
+
+    port = FlakyServer.free_port()
+    conn = SignalKConnection(f"ws://127.0.0.1:{port}/signalk/v1/stream", "t", lambda _t, _n: None, retry_s=0.5)
+    conn._stop = Stop()
+    conn._run()  # on this thread: returns once stopped
+    assert delays[:8] == [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, RETRY_MAX_S, RETRY_MAX_S]
+    assert conn.failures == 10
+    assert conn.connects == 0
