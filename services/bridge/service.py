@@ -428,9 +428,9 @@ def main(argv: list[str] | None = None) -> int:
                 boat_id, bus, keys, assembler, counters, config=config, actuator=actuator, autopilot=autopilot
             )
             token = runtime.declare_alive(bus, keys, "bridge", boat_id)
+            signalk: SignalKSource | None = None
             try:
                 service.subscribe()
-                signalk: SignalKSource | None = None
                 if source is not None:
                     reader = threading.Thread(
                         target=_read_loop, args=(source, service, stop), name="nmea-in", daemon=True
@@ -460,11 +460,14 @@ def main(argv: list[str] | None = None) -> int:
                     signalk.close()
                 else:
                     reader.join(timeout=2.0)
-                log.info("bridge %s stopped: %s", boat_id, service.progress())
+                extra = f"; {signalk.progress()}" if signalk is not None else ""
+                log.info("bridge %s stopped: %s%s", boat_id, service.progress(), extra)
             except BusError as exc:
                 log.error("bus failed: %s", exc)
                 return 1
             finally:
+                if signalk is not None:
+                    signalk.close()  # idempotent: also after a bus failure
                 token.close()
         counters.log_summary()
     finally:
