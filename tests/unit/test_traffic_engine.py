@@ -141,7 +141,7 @@ def test_an_mmsi_beyond_nine_digits_is_an_obstacle_but_never_named() -> None:
     eng = engine()
     lines = ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0).split("\r\n")
     position = pyais.decode(lines[-2])
-    odd = pyais.encode_msg(attrs.evolve(position, mmsi=1_033_306_403), sentence_type="VDM")[0]
+    odd = pyais.encode_msg(attrs.evolve(position, mmsi=1_033_306_403), sentence_type="VDM")[0]  # type: ignore[call-arg]
     assert eng.ingest_nmea(odd + "\r\n", 101.0) == 1
     result = eng.cycle(100.0)
     (v,) = result.verdicts
