@@ -17,8 +17,9 @@ serves a handful of operators, and a web framework would be a dependency for not
 ``/healthz``                       ``ok``
 =================================  ==========================================================================
 
-Answers are compact JSON (``application/json``) with ``Cache-Control: no-store``. Unknown paths are 404, other
-methods 405. The server never raises into the monitor: a failing request is logged and answered 500.
+Answers are compact JSON (``application/json``) with ``Cache-Control: no-store``. Unknown paths are 404, the
+other methods of HTTP 405, and a method HTTP does not define 501 (RFC 9110 §15.6.2). The server never raises
+into the monitor: a failing request is logged and answered 500.
 """
 
 from __future__ import annotations
@@ -118,6 +119,12 @@ class _Handler(BaseHTTPRequestHandler):
         self._not_allowed()
 
     def do_DELETE(self) -> None:
+        self._not_allowed()
+
+    def do_PATCH(self) -> None:
+        self._not_allowed()
+
+    def do_OPTIONS(self) -> None:
         self._not_allowed()
 
     def _route(self, path: str) -> None:

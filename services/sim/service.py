@@ -129,6 +129,9 @@ def load_scenario(path: str) -> Scenario:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        bad = exc.object[exc.start : exc.start + 1]
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start} is {bad!r})") from None
     return parse_scenario(text, source=path)
 
 

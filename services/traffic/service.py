@@ -401,8 +401,18 @@ class TrafficService:
             self._found(boat_id)
 
     def _on_boat_alive(self, event: LivelinessEvent) -> None:
-        if event.alive:
-            self._found(event.key.rsplit("/", 1)[-1])
+        if event.alive and (boat_id := self._token_name(event.key)) is not None:
+            self._found(boat_id)
+
+    def _token_name(self, key: str) -> str | None:
+        """The id of a liveliness token's key, or None (counted) when it is no id: a name that is logged must
+        be one (no control or right-to-left characters in the log)."""
+        name = key.rsplit("/", 1)[-1]
+        try:
+            return check_id("service id", name)
+        except InvalidArgumentError:
+            self.counters.count("bad liveliness token", f"{key!r} does not end in an id")
+            return None
 
     def _on_status(self, sample: Sample) -> None:
         if sample.kind == "put":
@@ -417,8 +427,8 @@ class TrafficService:
             self._verdicts.append(sample.payload)
 
     def _on_alive(self, event: LivelinessEvent) -> None:
-        name = event.key.rsplit("/", 1)[-1]
-        if name == self.service_id:
+        name = self._token_name(event.key)
+        if name is None or name == self.service_id:
             return
         if event.alive:
             if name not in self.replicas:

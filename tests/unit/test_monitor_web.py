@@ -80,6 +80,9 @@ def test_static_files_and_errors(server: MonitorHttpServer) -> None:
     assert _get(server, "/api/boats/bad$id")[0] == 404
     assert _get(server, "/nothing")[0] == 404
     assert _get(server, "/api/state", method="POST")[0] == 405
+    for method in ("PUT", "DELETE", "PATCH", "OPTIONS"):
+        assert _get(server, "/api/state", method=method)[0] == 405, method
+    assert _get(server, "/api/state", method="BREW")[0] == 501  # not an HTTP method at all
     assert _get(server, "/healthz")[2] == b"ok\n"
     code, _, body = _get(server, "/api/state", method="HEAD")
     assert (code, body) == (200, b"")

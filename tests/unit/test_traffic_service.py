@@ -427,3 +427,15 @@ def test_boats_without_wind_are_counted_and_the_status_wind_is_used(net: FakeNet
     assert svc.last.stats.without_wind == ("b1",)
     assert svc.counters.get("boat without wind") >= 1
     assert svc.engine.boats["b2"].wind_speed_mps == pytest.approx(5.0)
+
+
+def test_liveliness_tokens_not_ending_in_an_id_are_counted_and_never_logged_as_names(net: FakeNetwork) -> None:
+    wall = Wall()
+    other = net.connect()
+    svc = make_service(net, wall)
+    other.declare_token(f"{KEYS.root}/alive/boat/b 1")  # a space: Zenoh allows it, our ids do not
+    other.declare_token(f"{KEYS.root}/alive/traffic/r\u202eplica")  # a right-to-left override
+    svc.step()
+    assert svc.counters.get("bad liveliness token") == 2
+    assert not svc.replicas
+    assert "b 1" not in svc.engine.boats
