@@ -10,6 +10,7 @@ Every key is ``{prefix}/@v1/...``::
     {prefix}/@v1/ais/nmea/{source}      NMEA 0183 text       AIS receivers, simulator -> traffic
     {prefix}/@v1/traffic/contacts       ContactSnapshot      traffic -> monitor
     {prefix}/@v1/traffic/health/{id}    TrafficHealth        traffic -> monitor (extension, not in CONTRACT)
+    {prefix}/@v1/encounters/{source}    EncounterEvent       simulator, traffic -> monitor (extension)
     {prefix}/@v1/alive/{role}/{id}      liveliness token     every service
 
 ``@v1`` is a Zenoh *verbatim* chunk: wildcards never match it, so ``sailfleet/**`` does **not** select
@@ -56,7 +57,16 @@ BoatTopic = Literal["sensors", "command", "status", "mission", "safety"]
 BOAT_TOPICS: Final[tuple[BoatTopic, ...]] = get_args(BoatTopic)
 #: What a key of our space is: one of the boat topics, or "ais_nmea", "contacts", "alive", "traffic_health".
 KeyKind = Literal[
-    "sensors", "command", "status", "mission", "safety", "ais_nmea", "contacts", "alive", "traffic_health"
+    "sensors",
+    "command",
+    "status",
+    "mission",
+    "safety",
+    "ais_nmea",
+    "contacts",
+    "alive",
+    "traffic_health",
+    "encounters",
 ]
 
 
@@ -100,8 +110,8 @@ class ParsedKey:
     """A key of our space taken apart.
 
     ``id`` is the boat id (boat topics), the AIS source (``ais_nmea``; may contain '/' when an outside
-    receiver publishes below ``ais/nmea``), the service id (``alive``, ``traffic_health``) or ``None``
-    (``contacts``);
+    receiver publishes below ``ais/nmea``), the service id (``alive``, ``traffic_health``), the source
+    (``encounters``) or ``None`` (``contacts``);
     ``role`` is set only for ``alive``.
     """
 
@@ -176,6 +186,10 @@ class KeySpace:
         """Key of one traffic service's TrafficHealth (an extension key: boats never read it)."""
         return f"{self._root}/traffic/health/{check_id('service_id', service_id)}"
 
+    def encounters(self, source: str) -> str:
+        """Key of the EncounterEvents computed by ``source`` (``sim``, ``traffic``; an extension key)."""
+        return f"{self._root}/encounters/{check_id('source', source)}"
+
     def alive(self, role: str, service_id: str) -> str:
         """Key of the liveliness token of one running service."""
         return f"{self._root}/alive/{check_id('role', role)}/{check_id('service_id', service_id)}"
@@ -205,6 +219,10 @@ class KeySpace:
         """``{root}/traffic/health/*``: the TrafficHealth of every traffic service."""
         return f"{self._root}/traffic/health/*"
 
+    def all_encounters(self) -> str:
+        """``{root}/encounters/*``: the EncounterEvents of every source."""
+        return f"{self._root}/encounters/*"
+
     def everything(self) -> str:
         """``{root}/**``: every key of this space (a recorder's selector)."""
         return f"{self._root}/**"
@@ -231,6 +249,9 @@ class KeySpace:
             case ["traffic", "health", service_id]:
                 check_id("key", service_id)
                 return ParsedKey(kind="traffic_health", id=service_id)
+            case ["encounters", source]:
+                check_id("key", source)
+                return ParsedKey(kind="encounters", id=source)
             case ["alive", role, service_id]:
                 check_id("key", role)
                 check_id("key", service_id)

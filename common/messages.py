@@ -60,6 +60,8 @@ __all__ = [
     "Contact",
     "ContactBox",
     "ContactSnapshot",
+    "EncounterEvent",
+    "EncounterVessel",
     "Interval2",
     "Mission",
     "SafetyVerdict",
@@ -325,6 +327,48 @@ class TrafficHealth(WireModel):
     contacts: FleetCount
     stale_contacts: FleetCount
     counters: Annotated[dict[Annotated[str, Field(max_length=200)], Count], Field(max_length=MAX_HEALTH_KINDS)]
+
+
+class EncounterVessel(WirePart):
+    """One vessel of an encounter at its closest point of approach (docs/encounters.md).
+
+    ``id`` is the boat id (``kind == "boat"``) or the MMSI as text (``"contact"``); the position is the
+    reference point (GNSS antenna) at the CPA; ``bearing_deg`` is the other vessel's bearing relative to this
+    one's bow (clockwise, 0 dead ahead) and ``other_passed`` where the other crossed this one's heading line
+    (``ahead`` of the bow, ``astern``, or ``alongside``); both null without a known heading.
+    """
+
+    kind: Literal["boat", "contact"]
+    id: BoatId
+    name: Annotated[str, Field(strict=True, max_length=64)]
+    mmsi: Mmsi | None
+    lat_deg: LatDeg
+    lon_deg: LonDeg
+    sog_mps: Annotated[StrictFloat, Field(ge=0.0, le=MAX_BOX_SPEED_MPS)]
+    cog_deg: CompassDeg | None
+    heading_deg: CompassDeg | None
+    bearing_deg: CompassDeg | None
+    other_passed: Literal["ahead", "astern", "alongside"] | None
+
+
+class EncounterEvent(WireModel):
+    """The closest point of approach of one encounter (an extension key ``encounters/{source}``).
+
+    ``source`` says who computed it: ``sim`` from the simulator's truth, ``traffic`` from AIS and statuses.
+    ``t`` is when the event was emitted (the range had opened again, or the pair left ``encounter_m``: ``end``),
+    ``t_cpa`` the time of the CPA, ``distance_m`` its distance between reference points, ``rank`` collision /
+    near miss / encounter by the emitter's configured distances. ``a`` is always one of our boats.
+    """
+
+    source: Annotated[str, Field(strict=True, pattern=ID_PATTERN)]
+    t: Time
+    t_cpa: Time
+    rank: Literal["collision", "near_miss", "encounter"]
+    end: Literal["opened", "left", "lost", "ended"]
+    distance_m: Annotated[StrictFloat, Field(ge=0.0, le=MAX_CROSS_TRACK_M)]
+    relative_speed_mps: Annotated[StrictFloat, Field(ge=0.0, le=2 * MAX_BOX_SPEED_MPS)]
+    a: EncounterVessel
+    b: EncounterVessel
 
 
 #: The top-level messages of CONTRACT §4 (Waypoint, Contact and ContactBox only occur inside them).

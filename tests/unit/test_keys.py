@@ -40,6 +40,17 @@ def test_the_traffic_health_extension_key() -> None:
         KEYS.parse("sailfleet/@v1/traffic/health/a/b")
 
 
+def test_the_encounters_extension_key() -> None:
+    # Not in CONTRACT §4: encounter events (docs/encounters.md), one key per source.
+    assert KEYS.encounters("sim") == "sailfleet/@v1/encounters/sim"
+    assert KEYS.all_encounters() == "sailfleet/@v1/encounters/*"
+    assert KEYS.parse(KEYS.encounters("traffic")) == ParsedKey(kind="encounters", id="traffic")
+    with pytest.raises(InvalidArgumentError, match="source"):
+        KEYS.encounters("a/*")
+    with pytest.raises(InvalidArgumentError):
+        KEYS.parse("sailfleet/@v1/encounters/a/b")
+
+
 def _all_keys(ks: KeySpace, ident: str) -> list[str]:
     return [
         *(ks.boat(t, ident) for t in BOAT_TOPICS),
@@ -47,6 +58,7 @@ def _all_keys(ks: KeySpace, ident: str) -> list[str]:
         ks.contacts(),
         ks.alive("boat", ident),
         ks.traffic_health(ident),
+        ks.encounters(ident),
     ]
 
 
@@ -58,6 +70,7 @@ def _all_selectors(ks: KeySpace) -> list[str]:
         ks.all_alive(),
         ks.all_alive("boat"),
         ks.all_traffic_health(),
+        ks.all_encounters(),
         ks.everything(),
     ]
 
@@ -105,6 +118,7 @@ def test_parse_inverts_every_key(ident: str) -> None:
     assert KEYS.parse(KEYS.ais_nmea(ident)) == ParsedKey(kind="ais_nmea", id=ident)
     assert KEYS.parse(KEYS.alive("sim", ident)) == ParsedKey(kind="alive", id=ident, role="sim")
     assert KEYS.parse(KEYS.contacts()) == ParsedKey(kind="contacts", id=None)
+    assert KEYS.parse(KEYS.encounters(ident)) == ParsedKey(kind="encounters", id=ident)
     zenoh.KeyExpr(KEYS.status(ident))  # an id that passes check_id is always a valid chunk
 
 

@@ -1,0 +1,478 @@
+"""Encounter events: the closest point of approach (CPA) of every pair of vessels that came within a range.
+
+What MOOS-IvP's ``uFldCollisionDetect`` gives its users, for our fleet: per pair (one of our boats with another
+boat, or with an AIS contact; contacts with each other are not our business) that comes within
+``encounter_m``, one event when the range starts opening again after its minimum, with the CPA's distance,
+time and geometry, ranked ``collision`` / ``near_miss`` / ``encounter`` by ``collision_m`` / ``near_miss_m`` /
+``encounter_m`` (docs/encounters.md).
+
+Frame: a local flat frame, x East and y North in metres (the simulator's scenario plane, or the traffic
+service's tangent plane); headings and courses are compass degrees clockwise from North in that frame.
+
+Between two observations of a pair the relative position is taken to move on a straight segment, and the CPA
+is the closest point of that segment to the origin (:func:`segment_cpa`): exact for two vessels on straight
+tracks at constant speeds whatever the sampling, so an AIS-rate observation (every few seconds) does not miss a
+fast crossing's minimum between two fixes.
+
+Hysteresis (why one event per encounter): a noisy range (GNSS noise of a few metres on both vessels) jitters
+around its minimum. A pair's encounter starts when the range comes within ``encounter_m`` *and* at least
+``opening_m`` below the largest range since the previous event; it ends, and its event is emitted, when the
+range has opened ``opening_m`` beyond the minimum (``end`` says whether it was then beyond ``encounter_m``:
+``left``, the pair crossed the encounter range between two updates). A range within ``opening_m / 2``
+of the true one (errors below ``opening_m / 4`` on each vessel) can neither end an encounter early nor start
+a new one.
+
+Pure: time is an argument, no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Final, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.errors import InvalidArgumentError
+from common.messages import EncounterEvent, EncounterVessel
+
+__all__ = [
+    "DEFAULT_COLLISION_M",
+    "DEFAULT_ENCOUNTER_M",
+    "DEFAULT_NEAR_MISS_M",
+    "DEFAULT_OPENING_M",
+    "Encounter",
+    "EncounterParams",
+    "EncounterTracker",
+    "End",
+    "Fleet",
+    "Passed",
+    "Rank",
+    "VesselAtCpa",
+    "VesselKind",
+    "passed",
+    "rank",
+    "relative_bearing_deg",
+    "segment_cpa",
+    "to_event",
+]
+
+Array = NDArray[np.float64]
+Rank = Literal["collision", "near_miss", "encounter"]
+Passed = Literal["ahead", "astern", "alongside"]
+VesselKind = Literal["boat", "contact"]
+#: Why an event was emitted: the range opened after its minimum (within the encounter range, or beyond it:
+#: "left"), one of the
+#: two was not observed for ``stale_s``, or the run ended (:meth:`EncounterTracker.flush`).
+End = Literal["opened", "left", "lost", "ended"]
+
+#: Antenna-to-antenna distance under which hulls may touch: half a 20 m ship's length (the simulator's default
+#: traffic hull) plus a few metres of our own boat: the reference points are GNSS antennas, not hull outlines.
+DEFAULT_COLLISION_M: Final = 10.0
+#: A near miss: inside the traffic service's default safety distance scale (its boxes keep ~100 m of margin);
+#: noteworthy, should be rare.
+DEFAULT_NEAR_MISS_M: Final = 100.0
+#: An encounter: within the range where avoidance is likely in play (the traffic service acts on ships a few
+#: km away); the same 1 km the demo's end table used for its closest approaches.
+DEFAULT_ENCOUNTER_M: Final = 1000.0
+#: Opening beyond the minimum that ends an encounter: the range between two GNSS fixes with errors of up to
+#: 7.5 m each jitters by less than 30 m peak to peak, so it neither ends an encounter early nor starts a new one.
+DEFAULT_OPENING_M: Final = 30.0
+
+_MAX_CHUNK: Final = 200_000  # pair distances computed per numpy block (bounded memory at fleet scale)
+
+
+def _positive(name: str, value: float) -> float:
+    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise InvalidArgumentError(name, f"must be a finite number > 0 (got {value!r})")
+    return float(value)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class EncounterParams:
+    """The ranges (metres) and timings (seconds) of the event logic (see the module docstring).
+
+    ``watch_margin_m``: pairs are watched (their previous sample kept) from ``encounter_m + watch_margin_m``,
+    so that a crossing between two samples is still seen; the default covers two vessels closing at 50 m/s
+    (AIS's top speed) for 10 s between two updates. ``stale_s``: a pair one of whose vessels is not observed
+    for that long is closed (its event emitted with ``end="lost"``).
+
+    Raises:
+        InvalidArgumentError: naming the argument, unless 0 < collision_m <= near_miss_m <= encounter_m,
+            opening_m > 0, watch_margin_m >= opening_m and stale_s > 0.
+    """
+
+    encounter_m: float = DEFAULT_ENCOUNTER_M
+    near_miss_m: float = DEFAULT_NEAR_MISS_M
+    collision_m: float = DEFAULT_COLLISION_M
+    opening_m: float = DEFAULT_OPENING_M
+    watch_margin_m: float = 500.0
+    stale_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        for name in ("encounter_m", "near_miss_m", "collision_m", "opening_m", "watch_margin_m", "stale_s"):
+            _positive(name, getattr(self, name))
+        if self.near_miss_m > self.encounter_m:
+            raise InvalidArgumentError("near_miss_m", f"must be <= encounter_m {self.encounter_m!r}")
+        if self.collision_m > self.near_miss_m:
+            raise InvalidArgumentError("collision_m", f"must be <= near_miss_m {self.near_miss_m!r}")
+        # A pair dropped from the watch must have opened by opening_m, or hysteresis would be lost with it.
+        if self.watch_margin_m < self.opening_m:
+            raise InvalidArgumentError("watch_margin_m", f"must be >= opening_m {self.opening_m!r}")
+
+
+def rank(distance_m: float, params: EncounterParams) -> Rank | None:
+    """The rank of a CPA at ``distance_m``: collision, near miss, encounter, or None beyond ``encounter_m``.
+    Monotone: a closer CPA never ranks lower."""
+    if distance_m <= params.collision_m:
+        return "collision"
+    if distance_m <= params.near_miss_m:
+        return "near_miss"
+    if distance_m <= params.encounter_m:
+        return "encounter"
+    return None
+
+
+def segment_cpa(d0: tuple[float, float], d1: tuple[float, float]) -> tuple[float, float]:
+    """Closest point to the origin of the segment from ``d0`` to ``d1`` (relative positions, metres).
+
+    Returns ``(s, distance_m)`` with ``s`` in [0, 1] the fraction of the segment where the minimum lies (the
+    earliest such point when the segment is degenerate). For two straight tracks at constant speeds sampled at
+    t0 and t1 this is the exact CPA over [t0, t1] (at t0 + s (t1 - t0)).
+    """
+    x0, y0 = d0
+    wx, wy = d1[0] - x0, d1[1] - y0
+    ww = wx * wx + wy * wy
+    s = 0.0 if ww <= 0.0 else min(1.0, max(0.0, -(x0 * wx + y0 * wy) / ww))
+    return s, math.hypot(x0 + s * wx, y0 + s * wy)
+
+
+def relative_bearing_deg(heading_deg: float, dx_m: float, dy_m: float) -> float:
+    """Bearing of the point (dx East, dy North) from a vessel heading ``heading_deg``, relative to its bow:
+    degrees clockwise in [0, 360) (0 dead ahead, 90 starboard beam, 180 astern, 270 port beam)."""
+    absolute = math.degrees(math.atan2(dx_m, dy_m))
+    return (absolute - heading_deg) % 360.0 % 360.0
+
+
+def passed(heading_deg: float, dx_m: float, dy_m: float, wx_mps: float, wy_mps: float) -> Passed:
+    """Where the other vessel crossed this vessel's heading line: ``ahead`` (across its bow), ``astern``, or
+    ``alongside`` (the relative track parallel to the heading: head-on, overtaking, or no relative motion).
+
+    ``(dx, dy)`` is the other's position relative to this vessel (metres East/North), ``(wx, wy)`` its
+    velocity relative to this vessel (m/s). As a radar's bow-crossing range, the crossing is that of the
+    relative track (the line through d along w) with the heading line, in this vessel's frame at the CPA.
+    """
+    h = math.radians(heading_deg)
+    fx, fy = math.sin(h), math.cos(h)  # forward
+    along, across = dx_m * fx + dy_m * fy, dx_m * fy - dy_m * fx
+    w_along, w_across = wx_mps * fx + wy_mps * fy, wx_mps * fy - wy_mps * fx
+    w = math.hypot(wx_mps, wy_mps)
+    if w == 0.0 or abs(w_across) <= 1e-6 * w:
+        return "alongside"
+    crossing_along_m = along - w_along * across / w_across
+    return "ahead" if crossing_along_m >= 0.0 else "astern"
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class Fleet:
+    """Every vessel observed at one time: the first ``n_boats`` are our boats, the rest AIS contacts.
+
+    ``ids`` are unique per kind (boat ids; contacts by MMSI as text), ``xy_m`` (N, 2) positions and ``v_mps``
+    (N, 2) velocities (East, North), ``heading_deg`` (N,) compass headings with NaN where unknown, ``names``
+    and ``mmsis`` as known (empty / None otherwise).
+    """
+
+    ids: Sequence[str]
+    n_boats: int
+    xy_m: Array
+    v_mps: Array
+    heading_deg: Array
+    names: Sequence[str] = ()
+    mmsis: Sequence[int | None] = ()
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        if not 0 <= self.n_boats <= n:
+            raise InvalidArgumentError("n_boats", f"must be in [0, {n}] (got {self.n_boats!r})")
+        for name, arr, shape in (
+            ("xy_m", self.xy_m, (n, 2)),
+            ("v_mps", self.v_mps, (n, 2)),
+            ("heading_deg", self.heading_deg, (n,)),
+        ):
+            if np.shape(arr) != shape:
+                raise InvalidArgumentError(name, f"must have shape {shape} (got {np.shape(arr)})")
+        if not (np.isfinite(self.xy_m).all() and np.isfinite(self.v_mps).all()):
+            raise InvalidArgumentError("xy_m", "positions and velocities must be finite")
+        for name, seq in (("names", self.names), ("mmsis", self.mmsis)):
+            if seq and len(seq) != n:
+                raise InvalidArgumentError(name, f"must be empty or have {n} items (got {len(seq)})")
+        keys = {(i < self.n_boats, x) for i, x in enumerate(self.ids)}
+        if len(keys) != n:
+            raise InvalidArgumentError("ids", "must be unique per kind (boats, contacts)")
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class VesselAtCpa:
+    """One vessel of an encounter at its CPA: position (interpolated between the samples around it), velocity,
+    heading, and the other vessel seen from it (``bearing_deg`` relative to its bow, ``other_passed``; None
+    without a known heading)."""
+
+    kind: VesselKind
+    id: str
+    name: str
+    mmsi: int | None
+    x_m: float
+    y_m: float
+    vx_mps: float
+    vy_mps: float
+    heading_deg: float | None
+    bearing_deg: float | None
+    other_passed: Passed | None
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class Encounter:
+    """One encounter's event: ``a`` is always one of our boats (for two boats, the one with the smaller id)."""
+
+    t_s: float  # when the event was emitted
+    t_cpa_s: float
+    distance_m: float
+    relative_speed_mps: float
+    rank: Rank
+    end: End
+    a: VesselAtCpa
+    b: VesselAtCpa
+
+
+@dataclass(frozen=True, slots=True)
+class _Sample:
+    t_s: float
+    ia: int  # row in the fleet of that update
+    ib: int
+    fleet: Fleet
+
+
+@dataclass(slots=True)
+class _Pair:
+    last: _Sample
+    active: bool = False
+    max_since_m: float = math.inf
+    best: tuple[float, float, float, _Sample, _Sample] | None = None  # (distance, t_cpa, s, before, after)
+
+
+PairKey = tuple[str, str, str]  # (boat id a, kind of b, id of b)
+
+
+@dataclass
+class EncounterTracker:
+    """The per-pair state machine of the module docstring. Feed :meth:`update` in increasing time."""
+
+    params: EncounterParams = field(default_factory=EncounterParams)
+    _pairs: dict[PairKey, _Pair] = field(default_factory=dict)
+    _t_s: float = -math.inf
+
+    @property
+    def watched(self) -> int:
+        """Pairs whose state is kept now."""
+        return len(self._pairs)
+
+    def update(self, t_s: float, fleet: Fleet) -> list[Encounter]:
+        """Observe every vessel at ``t_s`` (seconds); returns the events that ended with this observation.
+
+        Raises:
+            InvalidArgumentError: ``t_s`` not finite or not after the previous update's.
+        """
+        if not math.isfinite(t_s) or t_s <= self._t_s:
+            raise InvalidArgumentError("t_s", f"must be finite and after the previous update {self._t_s!r}")
+        self._t_s = t_s
+        p = self.params
+        watch_m = p.encounter_m + p.watch_margin_m
+        rows = {self._key(fleet, i, j): (i, j) for i, j in self._near_pairs(fleet, watch_m)}
+        index = {(i < fleet.n_boats, x): i for i, x in enumerate(fleet.ids)}
+        for key in self._pairs.keys() - rows.keys():  # watched pairs that moved beyond watch_m, or not seen
+            ia = index.get((True, key[0]))
+            ib = index.get((key[1] == "boat", key[2]))
+            if ia is not None and ib is not None:
+                rows[key] = (ia, ib)
+        events: list[Encounter] = []
+        for key, (ia, ib) in rows.items():
+            ev = self._step(key, _Sample(t_s, ia, ib, fleet))
+            if ev is not None:
+                events.append(ev)
+        for key in [k for k, pair in self._pairs.items() if t_s - pair.last.t_s > p.stale_s]:
+            pair = self._pairs.pop(key)
+            if pair.active:
+                events.append(self._emit(pair, t_s, "lost"))
+        return events
+
+    def flush(self, t_s: float) -> list[Encounter]:
+        """Emit every encounter still under way (``end="ended"``), e.g. when a run stops; forget every pair."""
+        events = [self._emit(pair, t_s, "ended") for pair in self._pairs.values() if pair.active]
+        self._pairs.clear()
+        return events
+
+    # -- internals --------------------------------------------------------------------------------------
+    @staticmethod
+    def _key(fleet: Fleet, ia: int, ib: int) -> PairKey:
+        return (fleet.ids[ia], "boat" if ib < fleet.n_boats else "contact", fleet.ids[ib])
+
+    @staticmethod
+    def _near_pairs(fleet: Fleet, watch_m: float) -> list[tuple[int, int]]:
+        """Pairs (boat i, vessel j) within ``watch_m`` now; boat pairs once, the smaller id as ``a``."""
+        n, total = fleet.n_boats, len(fleet.ids)
+        if n == 0 or total < 2:
+            return []
+        xy = np.asarray(fleet.xy_m, dtype=np.float64)
+        out: list[tuple[int, int]] = []
+        step = max(1, _MAX_CHUNK // total)
+        for lo in range(0, n, step):
+            d = xy[None, :, :] - xy[lo : min(n, lo + step), None, :]
+            near = np.argwhere(np.hypot(d[..., 0], d[..., 1]) <= watch_m)
+            for di, j in near.tolist():
+                i = lo + di
+                if j == i:
+                    continue
+                if j < n and not fleet.ids[i] < fleet.ids[j]:
+                    continue  # the boat pair is taken once, from the boat with the smaller id
+                out.append((i, j))
+        return out
+
+    def _step(self, key: PairKey, now: _Sample) -> Encounter | None:
+        p = self.params
+        d_now = _rel(now)
+        r_now = math.hypot(*d_now)
+        pair = self._pairs.get(key)
+        if pair is None:
+            pair = self._pairs[key] = _Pair(last=now)
+            prev = now
+            s, seg_m = 0.0, r_now
+        else:
+            prev = pair.last
+            s, seg_m = segment_cpa(_rel(prev), d_now)
+        t_seg = prev.t_s + s * (now.t_s - prev.t_s)
+        event = None
+        if not pair.active:
+            if seg_m <= p.encounter_m and seg_m <= pair.max_since_m - p.opening_m:
+                pair.active, pair.best = True, (seg_m, t_seg, s, prev, now)
+        elif pair.best is not None and seg_m < pair.best[0]:
+            pair.best = (seg_m, t_seg, s, prev, now)
+        if pair.active and pair.best is not None:
+            if r_now >= pair.best[0] + p.opening_m:
+                event = self._emit(pair, now.t_s, "left" if r_now > p.encounter_m else "opened")
+                pair.max_since_m = r_now
+        elif not pair.active:
+            pair.max_since_m = max(pair.max_since_m, r_now)
+        pair.last = now
+        if not pair.active and r_now > p.encounter_m + p.watch_margin_m:
+            del self._pairs[key]
+        return event
+
+    def _emit(self, pair: _Pair, t_s: float, end: End) -> Encounter:
+        assert pair.best is not None
+        distance, t_cpa, s, before, after = pair.best
+        pair.active, pair.best = False, None
+        near = before if s <= 0.5 else after  # velocities and headings of the sample nearer the CPA
+        fa = _vessel(before, after, s, near, a=True)
+        fb = _vessel(before, after, s, near, a=False)
+        dx, dy = fb[0] - fa[0], fb[1] - fa[1]
+        wx, wy = fb[2] - fa[2], fb[3] - fa[3]
+        rk = rank(distance, self.params)
+        assert rk is not None
+        return Encounter(
+            t_s=t_s,
+            t_cpa_s=t_cpa,
+            distance_m=distance,
+            relative_speed_mps=math.hypot(wx, wy),
+            rank=rk,
+            end=end,
+            a=_at_cpa(near, a=True, pos=fa, d=(dx, dy), w=(wx, wy)),
+            b=_at_cpa(near, a=False, pos=fb, d=(-dx, -dy), w=(-wx, -wy)),
+        )
+
+
+def _rel(sample: _Sample) -> tuple[float, float]:
+    xy = sample.fleet.xy_m
+    return float(xy[sample.ib, 0] - xy[sample.ia, 0]), float(xy[sample.ib, 1] - xy[sample.ia, 1])
+
+
+def _vessel(before: _Sample, after: _Sample, s: float, near: _Sample, *, a: bool) -> tuple[float, float, float, float]:
+    i0 = before.ia if a else before.ib
+    i1 = after.ia if a else after.ib
+    p0, p1 = before.fleet.xy_m[i0], after.fleet.xy_m[i1]
+    v = near.fleet.v_mps[near.ia if a else near.ib]
+    return (
+        float(p0[0] + s * (p1[0] - p0[0])),
+        float(p0[1] + s * (p1[1] - p0[1])),
+        float(v[0]),
+        float(v[1]),
+    )
+
+
+def _at_cpa(
+    near: _Sample,
+    *,
+    a: bool,
+    pos: tuple[float, float, float, float],
+    d: tuple[float, float],
+    w: tuple[float, float],
+) -> VesselAtCpa:
+    fleet = near.fleet
+    i = near.ia if a else near.ib
+    h = float(fleet.heading_deg[i])
+    heading = None if math.isnan(h) else h % 360.0
+    return VesselAtCpa(
+        kind="boat" if i < fleet.n_boats else "contact",
+        id=fleet.ids[i],
+        name=fleet.names[i] if fleet.names else "",
+        mmsi=fleet.mmsis[i] if fleet.mmsis else None,
+        x_m=pos[0],
+        y_m=pos[1],
+        vx_mps=pos[2],
+        vy_mps=pos[3],
+        heading_deg=heading,
+        bearing_deg=None if heading is None else relative_bearing_deg(heading, *d),
+        other_passed=None if heading is None else passed(heading, d[0], d[1], w[0], w[1]),
+    )
+
+
+def _wire_vessel(v: VesselAtCpa, latlon_deg: Callable[[float, float], tuple[float, float]]) -> EncounterVessel:
+    lat, lon = latlon_deg(v.x_m, v.y_m)
+    sog = math.hypot(v.vx_mps, v.vy_mps)
+    # A course over ground means nothing below a few cm/s (the vessel drifts or lies at anchor).
+    cog = math.degrees(math.atan2(v.vx_mps, v.vy_mps)) % 360.0 % 360.0 if sog > 0.05 else None
+    return EncounterVessel(
+        kind=v.kind,
+        id=v.id,
+        name=v.name[:64],
+        mmsi=v.mmsi,
+        lat_deg=min(90.0, max(-90.0, lat)),
+        lon_deg=min(180.0, max(-180.0, lon)),
+        sog_mps=sog,
+        cog_deg=cog,
+        heading_deg=v.heading_deg,
+        bearing_deg=v.bearing_deg,
+        other_passed=v.other_passed,
+    )
+
+
+def to_event(
+    encounter: Encounter, *, source: str, latlon_deg: Callable[[float, float], tuple[float, float]]
+) -> EncounterEvent:
+    """The wire message of ``encounter``; ``latlon_deg(x_m, y_m)`` maps the local frame to WGS84 degrees.
+
+    Raises:
+        pydantic.ValidationError: for values outside the wire schema (e.g. times beyond its range).
+    """
+    return EncounterEvent(
+        source=source,
+        t=encounter.t_s,
+        t_cpa=encounter.t_cpa_s,
+        rank=encounter.rank,
+        end=encounter.end,
+        distance_m=encounter.distance_m,
+        relative_speed_mps=encounter.relative_speed_mps,
+        a=_wire_vessel(encounter.a, latlon_deg),
+        b=_wire_vessel(encounter.b, latlon_deg),
+    )
