@@ -40,6 +40,8 @@ from dataclasses import dataclass
 from types import FrameType
 from typing import Final, TypeVar
 
+from common import encounters as enc
+from common.encounters import EncounterParams
 from common.errors import InvalidArgumentError, MessageError, SailfleetError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_id, check_prefix
 from common.messages import WireModel, decode
@@ -60,8 +62,10 @@ __all__ = [
     "ConnectAbortedError",
     "Counters",
     "add_bus_arguments",
+    "add_encounter_arguments",
     "declare_alive",
     "decode_or_count",
+    "encounter_params",
     "install_stop_handlers",
     "keyspace",
     "open_bus",
@@ -326,3 +330,33 @@ def declare_alive(bus: Bus, keys: KeySpace, role: str, service_id: str) -> Handl
     check_id("role", role)
     check_id("service_id", service_id)
     return bus.declare_token(keys.alive(role, service_id))
+
+
+def _metres_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number of metres > 0, got {text!r}")
+    return value
+
+
+def add_encounter_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ranges of the encounter events (docs/encounters.md), for the services that compute them."""
+    group = parser.add_argument_group("encounter events (docs/encounters.md)")
+    for flag, default, what in (
+        ("--encounter-m", enc.DEFAULT_ENCOUNTER_M, "pairs whose CPA is within this range are an encounter"),
+        ("--near-miss-m", enc.DEFAULT_NEAR_MISS_M, "an encounter at most this close is a near miss"),
+        ("--collision-m", enc.DEFAULT_COLLISION_M, "an encounter at most this close is a collision"),
+    ):
+        group.add_argument(flag, type=_metres_arg, default=default, metavar="M", help=f"{what} (default {default:g})")
+
+
+def encounter_params(args: argparse.Namespace) -> EncounterParams:
+    """The :class:`common.encounters.EncounterParams` of the parsed arguments.
+
+    Raises:
+        InvalidArgumentError: naming the option whose value breaks collision <= near miss <= encounter.
+    """
+    return EncounterParams(encounter_m=args.encounter_m, near_miss_m=args.near_miss_m, collision_m=args.collision_m)

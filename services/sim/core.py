@@ -32,13 +32,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from common import frames
+from common.encounters import EncounterParams, EncounterTracker, Fleet, to_event
 from common.errors import InvalidArgumentError, MessageError
 from common.geodesy import enu_from_lonlat, lonlat_from_enu
 from common.messages import ActuatorCommand, SensorFrame, decode
@@ -155,6 +156,8 @@ class CoreOptions:
     command_timeout_s: float = 2.0
     speed: float = 1.0  # only for the wall clause of command staleness
     truth_period_s: float = 1.0
+    #: Encounter events from the exact positions, every tick (None: none computed).
+    encounters: EncounterParams | None = field(default_factory=EncounterParams)
 
     def __post_init__(self) -> None:
         for name in ("command_timeout_s", "truth_period_s"):
@@ -173,6 +176,7 @@ class TickOutput:
     sensors: list[tuple[str, bytes]]
     nmea: list[str]
     truth: bytes | None
+    encounters: tuple[bytes, ...] = ()  # encoded EncounterEvents (source "sim") that ended this tick
 
 
 def point_xy_m(point: GeoPoint | OffsetPoint, origin: GeoPoint) -> tuple[float, float]:
@@ -298,6 +302,8 @@ class SimCore:
         self._gamma: Array | None = None
         self._gamma_next_tick = 0
         self._next_truth_s = self.options.truth_period_s
+        params = self.options.encounters
+        self.encounters: EncounterTracker | None = None if params is None else EncounterTracker(params)
 
     # -- time -------------------------------------------------------------------------------------------
     @property
@@ -431,7 +437,56 @@ class SimCore:
             )
             snapshot = self.truth()
             truth = snapshot.__pydantic_serializer__.to_json(snapshot)
-        return TickOutput(t_s=t, sensors=sensors, nmea=nmea, truth=truth)
+        return TickOutput(t_s=t, sensors=sensors, nmea=nmea, truth=truth, encounters=self._encounters(t))
+
+    # -- encounter events -------------------------------------------------------------------------------
+    def _fleet_now(self, t: float) -> Fleet:
+        """Every boat and traffic vessel now, exact, in the scenario's plane (headings from the grid North:
+        within 0.3 deg of the true North over the scenario's 25 km, far below what a CPA's bearing needs)."""
+        st = self.model.state
+        vx, vy = self.model.ground_velocity_mps()
+        xy = [np.asarray(st[:, :2], dtype=np.float64)]
+        v = [np.stack([np.asarray(vx, dtype=np.float64), np.asarray(vy, dtype=np.float64)], axis=1)]
+        heading = [np.asarray(frames.theta_to_compass_deg(st[:, 2]), dtype=np.float64)]
+        ids = list(self.boat_ids)
+        names = list(self.boat_ids)
+        mmsis: list[int | None] = [b.mmsi for b in self.scenario.boats]
+        if len(self.traffic):
+            tv = self.traffic.velocities_mps
+            xy.append(self.traffic.positions_m(t))
+            v.append(tv)
+            heading.append(np.degrees(np.arctan2(tv[:, 0], tv[:, 1])) % 360.0)
+            ids += [str(x.mmsi) for x in self.traffic.vessels]
+            names += [x.name for x in self.traffic.vessels]
+            mmsis += [x.mmsi for x in self.traffic.vessels]
+        return Fleet(
+            ids=ids,
+            n_boats=len(self.boat_ids),
+            xy_m=np.concatenate(xy),
+            v_mps=np.concatenate(v),
+            heading_deg=np.concatenate(heading),
+            names=names,
+            mmsis=mmsis,
+        )
+
+    def _encounters(self, t: float, *, flush: bool = False) -> tuple[bytes, ...]:
+        tracker = self.encounters
+        if tracker is None:
+            return ()
+        found = tracker.flush(t) if flush else tracker.update(t, self._fleet_now(t))
+        out = []
+        for e in found:
+            event = to_event(e, source="sim", latlon_deg=self._latlon_one)
+            out.append(event.__pydantic_serializer__.to_json(event))
+        return tuple(out)
+
+    def _latlon_one(self, x_m: float, y_m: float) -> tuple[float, float]:
+        lat, lon = self._latlon_deg(np.array([[x_m, y_m]], dtype=np.float64))
+        return lat[0], lon[0]
+
+    def finish_encounters(self) -> tuple[bytes, ...]:
+        """The encounters still under way at the end of the run (``end="ended"``), encoded."""
+        return self._encounters(self.t_s, flush=True)
 
     def _ais(
         self,

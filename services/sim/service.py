@@ -6,6 +6,8 @@ Publishes, per tick of simulation time (``1 / sensor_rate_hz``, 10 Hz by default
 - ``{prefix}/@v1/ais/nmea/sim``: the AIS sentences due in this tick (text/plain, CR LF after each line), also
   sent as UDP datagrams to ``--udp HOST:PORT`` (or the scenario's ``ais.udp_target``), e.g. OpenCPN on 10110;
 - ``{prefix}/@v1/sim/truth``: the ground truth every second of simulation time (:mod:`services.sim.truth`).
+- ``{prefix}/@v1/encounters/sim``: an EncounterEvent per encounter, from the exact positions of every tick
+  (docs/encounters.md).
 
 Receives ``{prefix}/@v1/boat/{id}/command`` of each of its boats (one subscription per boat, into an inbox it
 empties before every tick; see :meth:`SimService.subscribe_commands`). Declares the liveliness token
@@ -115,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--progress-s", type=_positive_float, default=5.0, metavar="S", help="wall seconds between progress lines"
     )
+    runtime.add_encounter_arguments(parser)
     runtime.add_bus_arguments(parser)
     return parser
 
@@ -225,6 +228,8 @@ class SimService:
         self._sensor_keys = {b: keys.sensors(b) for b in core.boat_ids}
         self._ais_key = keys.ais_nmea("sim")
         self._truth_key = truth_key(keys)
+        self._encounters_key = keys.encounters("sim")
+        self.encounters_published = 0
         self.publish_errors = 0
         self.frames_published = 0
         self._commands: Inbox | None = None
@@ -244,7 +249,7 @@ class SimService:
         Raises BusError."""
         # Declared lazily, the first tick's 1,000 declarations (and the routes they set up) held the first
         # 0.3-1 s of frames back: they reached the boats in one burst, most of them already superseded.
-        self.bus.declare_publishers([*self._sensor_keys.values(), self._truth_key])
+        self.bus.declare_publishers([*self._sensor_keys.values(), self._truth_key, self._encounters_key])
         self.bus.declare_publishers([self._ais_key], encoding=TEXT)
 
     def take_commands(self) -> int:
@@ -287,6 +292,11 @@ class SimService:
                 raise
             if self.publish_errors == 1 or self.publish_errors % 1000 == 0:
                 log.warning("publish failed (%d so far): %s", self.publish_errors, exc)
+
+    def _publish_encounters(self, events: tuple[bytes, ...]) -> None:
+        for payload in events:
+            self._publish(self._encounters_key, payload)
+            self.encounters_published += 1
 
     def _publish_frames(self, frames: list[tuple[str, bytes]], *, until_s: float) -> None:
         """Publish a tick's SensorFrames, spread over the time left before the next tick (``until_s``).
@@ -345,6 +355,7 @@ class SimService:
             pace.tick_done()
             if out.truth is not None:
                 self._publish(self._truth_key, out.truth)
+            self._publish_encounters(out.encounters)
             if out.nmea:
                 self._publish(self._ais_key, join_lines(out.nmea).encode("ascii"), TEXT)
                 if self.udp is not None:
@@ -385,6 +396,8 @@ class SimService:
                 )
                 last_report_sim, last_report_wall = out.t_s, now
                 next_progress = now + self.progress_s
+        with self._lock:
+            self._publish_encounters(core.finish_encounters())
         summary = RunSummary(
             sim_s=pace.sim_time_s,
             wall_s=pace.elapsed_wall_s(),
@@ -419,7 +432,11 @@ def main(argv: list[str] | None = None) -> int:
         core = SimCore(
             scenario,
             seed=args.seed,
-            options=CoreOptions(command_timeout_s=args.command_timeout_s, speed=args.speed),
+            options=CoreOptions(
+                command_timeout_s=args.command_timeout_s,
+                speed=args.speed,
+                encounters=runtime.encounter_params(args),
+            ),
             counters=counters,
         )
     except (SailfleetError, ValueError) as exc:

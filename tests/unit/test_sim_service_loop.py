@@ -139,3 +139,33 @@ def test_frames_of_a_tick_are_spread_over_the_tick() -> None:
     seen.clear()
     service._publish_frames(frames, until_s=now[0] + 1.0)
     assert set(seen) == {seen[0]}
+
+
+def test_loop_publishes_one_encounter_event_per_scripted_encounter() -> None:
+    """Boat a sails East at 2 m/s from the origin (stub model); SHIP A overtakes it on the same line (5 m/s from
+    1 km astern: through it at t = 333 s), SHIP B crosses from 1 km North heading South at 2 m/s (CPA 707 m at
+    t = 250 s, crossing a's heading line 1 km astern of it). Boat b, 28 km away, meets nobody."""
+    from common.messages import EncounterEvent
+
+    service, _, net = _service(700.0)
+    events: list[EncounterEvent] = []
+    listener = net.connect()
+    listener.subscribe(KEYS.all_encounters(), lambda s: events.append(decode(EncounterEvent, s.payload)))
+    service.run()
+    by_ship = {e.b.id: e for e in events}
+    assert len(events) == 2, events
+    assert set(by_ship) == {"228100001", "228100002"}
+    overtaking, crossing = by_ship["228100001"], by_ship["228100002"]
+    assert overtaking.source == "sim"
+    assert overtaking.rank == "collision"
+    assert overtaking.distance_m == pytest.approx(0.0, abs=0.5)
+    assert overtaking.t_cpa == pytest.approx(1000.0 / 3.0, abs=0.2)
+    assert overtaking.a.other_passed == "alongside"
+    assert crossing.rank == "encounter"
+    assert crossing.distance_m == pytest.approx(500.0 * 2**0.5, abs=0.5)
+    assert crossing.t_cpa == pytest.approx(250.0, abs=0.2)
+    assert crossing.a.other_passed == "astern"
+    assert crossing.a.bearing_deg == pytest.approx(225.0, abs=0.5)  # NW of a heading East: abaft its port beam
+    assert crossing.b.name == "SHIP B"
+    assert crossing.t > crossing.t_cpa
+    assert service.encounters_published == 2
