@@ -272,6 +272,9 @@ class EncounterTracker:
     params: EncounterParams = field(default_factory=EncounterParams)
     _pairs: dict[PairKey, _Pair] = field(default_factory=dict)
     _t_s: float = -math.inf
+    _prev: Fleet | None = None  # the previous update: the start of every pair's segment without a state
+    _prev_index: dict[tuple[bool, str], int] = field(default_factory=dict)
+    _prev_t: float = -math.inf
 
     @property
     def watched(self) -> int:
@@ -281,6 +284,9 @@ class EncounterTracker:
     def update(self, t_s: float, fleet: Fleet) -> list[Encounter]:
         """Observe every vessel at ``t_s`` (seconds); returns the events that ended with this observation.
 
+        Cost: one numpy pass over the (boats x vessels) ranges; Python work only for the pairs within
+        ``encounter_m`` (or in an encounter, or since their event until they are beyond the watch range).
+
         Raises:
             InvalidArgumentError: ``t_s`` not finite or not after the previous update's.
         """
@@ -288,29 +294,44 @@ class EncounterTracker:
             raise InvalidArgumentError("t_s", f"must be finite and after the previous update {self._t_s!r}")
         self._t_s = t_s
         p = self.params
-        watch_m = p.encounter_m + p.watch_margin_m
-        rows = {self._key(fleet, i, j): (i, j) for i, j in self._near_pairs(fleet, watch_m)}
-        index = {(i < fleet.n_boats, x): i for i, x in enumerate(fleet.ids)}
-        for key in self._pairs.keys() - rows.keys():  # watched pairs that moved beyond watch_m, or not seen
-            ia = index.get((True, key[0]))
-            ib = index.get((key[1] == "boat", key[2]))
-            if ia is not None and ib is not None:
-                rows[key] = (ia, ib)
+        n = fleet.n_boats
+        index = {(i < n, x): i for i, x in enumerate(fleet.ids)}
+        ia, ib = self._near_pairs(fleet, p.encounter_m + p.watch_margin_m)
+        prev, prev_index = self._prev, self._prev_index
+        seg = self._segment_minima(fleet, ia, ib, prev, prev_index)
+        rows: dict[PairKey, tuple[int, int]] = {}
+        for k in np.flatnonzero(seg <= p.encounter_m).tolist():
+            i, j = int(ia[k]), int(ib[k])
+            rows[self._key(fleet, i, j)] = (i, j)
+        for key in self._pairs.keys() - rows.keys():  # pairs with a state that are not within range now
+            i_a = index.get((True, key[0]))
+            i_b = index.get((key[1] == "boat", key[2]))
+            if i_a is not None and i_b is not None:
+                rows[key] = (i_a, i_b)
         events: list[Encounter] = []
-        for key, (ia, ib) in rows.items():
-            ev = self._step(key, _Sample(t_s, ia, ib, fleet))
+        for key, (i, j) in rows.items():
+            pair = self._pairs.get(key)
+            before = None if pair is None else pair.last
+            if pair is None and prev is not None:
+                pi = prev_index.get((True, key[0]))
+                pj = prev_index.get((key[1] == "boat", key[2]))
+                if pi is not None and pj is not None:
+                    before = _Sample(self._prev_t, pi, pj, prev)
+            ev = self._step(key, _Sample(t_s, i, j, fleet), before)
             if ev is not None:
                 events.append(ev)
         for key in [k for k, pair in self._pairs.items() if t_s - pair.last.t_s > p.stale_s]:
             pair = self._pairs.pop(key)
             if pair.active:
                 events.append(self._emit(pair, t_s, "lost"))
+        self._prev, self._prev_index, self._prev_t = fleet, index, t_s
         return events
 
     def flush(self, t_s: float) -> list[Encounter]:
         """Emit every encounter still under way (``end="ended"``), e.g. when a run stops; forget every pair."""
         events = [self._emit(pair, t_s, "ended") for pair in self._pairs.values() if pair.active]
         self._pairs.clear()
+        self._prev, self._prev_index = None, {}
         return events
 
     # -- internals --------------------------------------------------------------------------------------
@@ -319,39 +340,69 @@ class EncounterTracker:
         return (fleet.ids[ia], "boat" if ib < fleet.n_boats else "contact", fleet.ids[ib])
 
     @staticmethod
-    def _near_pairs(fleet: Fleet, watch_m: float) -> list[tuple[int, int]]:
+    def _near_pairs(fleet: Fleet, watch_m: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """Pairs (boat i, vessel j) within ``watch_m`` now; boat pairs once, the smaller id as ``a``."""
         n, total = fleet.n_boats, len(fleet.ids)
+        empty = np.zeros(0, dtype=np.intp)
         if n == 0 or total < 2:
-            return []
+            return empty, empty
         xy = np.asarray(fleet.xy_m, dtype=np.float64)
-        out: list[tuple[int, int]] = []
+        order = np.full(total, -1, dtype=np.intp)  # rank of each boat's id; -1 for contacts
+        order[np.argsort(np.asarray(fleet.ids[:n], dtype=object))] = np.arange(n)
+        w2 = watch_m * watch_m
+        out_a, out_b = [], []
         step = max(1, _MAX_CHUNK // total)
         for lo in range(0, n, step):
-            d = xy[None, :, :] - xy[lo : min(n, lo + step), None, :]
-            near = np.argwhere(np.hypot(d[..., 0], d[..., 1]) <= watch_m)
-            for di, j in near.tolist():
-                i = lo + di
-                if j == i:
-                    continue
-                if j < n and not fleet.ids[i] < fleet.ids[j]:
-                    continue  # the boat pair is taken once, from the boat with the smaller id
-                out.append((i, j))
-        return out
+            hi = min(n, lo + step)
+            d = xy[None, :, :] - xy[lo:hi, None, :]
+            near = (d[..., 0] ** 2 + d[..., 1] ** 2) <= w2
+            # A boat pair once: from the boat whose id ranks first (this also drops a boat with itself).
+            near[:, :n] &= order[None, :n] > order[lo:hi, None]
+            ii, jj = np.nonzero(near)
+            out_a.append(ii + lo)
+            out_b.append(jj)
+        return np.concatenate(out_a).astype(np.intp), np.concatenate(out_b).astype(np.intp)
 
-    def _step(self, key: PairKey, now: _Sample) -> Encounter | None:
+    @staticmethod
+    def _segment_minima(
+        fleet: Fleet,
+        ia: NDArray[np.intp],
+        ib: NDArray[np.intp],
+        prev: Fleet | None,
+        prev_index: dict[tuple[bool, str], int],
+    ) -> Array:
+        """:func:`segment_cpa` of every pair from the previous update to this one, vectorised (the range now
+        for pairs not both in the previous update)."""
+        xy = np.asarray(fleet.xy_m, dtype=np.float64)
+        d1 = xy[ib] - xy[ia]
+        seg: Array = np.hypot(d1[:, 0], d1[:, 1])
+        if prev is None or ia.size == 0:
+            return seg
+        n = fleet.n_boats
+        prow = np.array([prev_index.get((i < n, x), -1) for i, x in enumerate(fleet.ids)], dtype=np.intp)
+        pa, pb = prow[ia], prow[ib]
+        ok = (pa >= 0) & (pb >= 0)
+        pxy = np.asarray(prev.xy_m, dtype=np.float64)
+        d0 = pxy[pb[ok]] - pxy[pa[ok]]
+        w = d1[ok] - d0
+        ww = (w * w).sum(axis=1)
+        s = np.where(ww > 0.0, np.clip(-(d0 * w).sum(axis=1) / np.where(ww > 0.0, ww, 1.0), 0.0, 1.0), 0.0)
+        c = d0 + s[:, None] * w
+        seg[ok] = np.hypot(c[:, 0], c[:, 1])
+        return seg
+
+    def _step(self, key: PairKey, now: _Sample, before: _Sample | None) -> Encounter | None:
         p = self.params
         d_now = _rel(now)
         r_now = math.hypot(*d_now)
+        prev = now if before is None else before
+        s, seg_m = (0.0, r_now) if before is None else segment_cpa(_rel(before), d_now)
+        t_seg = prev.t_s + s * (now.t_s - prev.t_s)
         pair = self._pairs.get(key)
         if pair is None:
+            if seg_m > p.encounter_m:
+                return None  # a pair out of range without a history needs no state
             pair = self._pairs[key] = _Pair(last=now)
-            prev = now
-            s, seg_m = 0.0, r_now
-        else:
-            prev = pair.last
-            s, seg_m = segment_cpa(_rel(prev), d_now)
-        t_seg = prev.t_s + s * (now.t_s - prev.t_s)
         event = None
         if not pair.active:
             if seg_m <= p.encounter_m and seg_m <= pair.max_since_m - p.opening_m:
@@ -362,7 +413,7 @@ class EncounterTracker:
             if r_now >= pair.best[0] + p.opening_m:
                 event = self._emit(pair, now.t_s, "left" if r_now > p.encounter_m else "opened")
                 pair.max_since_m = r_now
-        elif not pair.active:
+        else:
             pair.max_since_m = max(pair.max_since_m, r_now)
         pair.last = now
         if not pair.active and r_now > p.encounter_m + p.watch_margin_m:

@@ -156,11 +156,15 @@ class CoreOptions:
     command_timeout_s: float = 2.0
     speed: float = 1.0  # only for the wall clause of command staleness
     truth_period_s: float = 1.0
-    #: Encounter events from the exact positions, every tick (None: none computed).
+    #: Encounter events from the exact positions (None: none computed), sampled every ``encounter_period_s``
+    #: (every tick when it is at most one tick). Between two samples the CPA is that of the chords of the two
+    #: tracks (common.encounters.segment_cpa): at 1 s a boat at 3 m/s turning 10 deg/s leaves its chord by
+    #: under 7 cm, while a tracker update costs ~40 ms for 1,000 boats (0.04 ms for the demo's five).
     encounters: EncounterParams | None = field(default_factory=EncounterParams)
+    encounter_period_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("command_timeout_s", "truth_period_s"):
+        for name in ("command_timeout_s", "truth_period_s", "encounter_period_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise InvalidArgumentError(name, f"must be a finite number > 0, got {value!r}")
@@ -304,6 +308,7 @@ class SimCore:
         self._next_truth_s = self.options.truth_period_s
         params = self.options.encounters
         self.encounters: EncounterTracker | None = None if params is None else EncounterTracker(params)
+        self._next_encounters_s = 0.0
 
     # -- time -------------------------------------------------------------------------------------------
     @property
@@ -473,7 +478,13 @@ class SimCore:
         tracker = self.encounters
         if tracker is None:
             return ()
-        found = tracker.flush(t) if flush else tracker.update(t, self._fleet_now(t))
+        if flush:
+            found = tracker.flush(t)
+        elif t + 1e-9 >= self._next_encounters_s:
+            self._next_encounters_s = t + self.options.encounter_period_s - 1e-9
+            found = tracker.update(t, self._fleet_now(t))
+        else:
+            return ()
         out = []
         for e in found:
             event = to_event(e, source="sim", latlon_deg=self._latlon_one)

@@ -118,6 +118,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--progress-s", type=_positive_float, default=5.0, metavar="S", help="wall seconds between progress lines"
     )
     runtime.add_encounter_arguments(parser)
+    parser.add_argument(
+        "--encounter-period-s",
+        type=_positive_float,
+        default=1.0,
+        metavar="S",
+        help="simulation seconds between two encounter samples of the exact positions (default 1; "
+        "at most one tick: every tick)",
+    )
     runtime.add_bus_arguments(parser)
     return parser
 
@@ -436,6 +444,7 @@ def main(argv: list[str] | None = None) -> int:
                 command_timeout_s=args.command_timeout_s,
                 speed=args.speed,
                 encounters=runtime.encounter_params(args),
+                encounter_period_s=args.encounter_period_s,
             ),
             counters=counters,
         )
