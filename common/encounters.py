@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
+from common.geodesy import enu_from_lonlat, lonlat_from_enu
 from common.messages import EncounterEvent, EncounterVessel
 
 __all__ = [
@@ -50,8 +51,11 @@ __all__ = [
     "Fleet",
     "Passed",
     "Rank",
+    "Report",
     "VesselAtCpa",
     "VesselKind",
+    "fleet_from_reports",
+    "latlon_in_plane",
     "passed",
     "rank",
     "relative_bearing_deg",
@@ -527,3 +531,70 @@ def to_event(
         a=_wire_vessel(encounter.a, latlon_deg),
         b=_wire_vessel(encounter.b, latlon_deg),
     )
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class Report:
+    """The latest report of one vessel as received (a boat's status, an AIS contact): WGS84 degrees, its
+    time ``t_s``, course and speed over ground (None when not reported), heading (None when unknown)."""
+
+    kind: VesselKind
+    id: str
+    t_s: float
+    lat_deg: float
+    lon_deg: float
+    sog_mps: float | None
+    cog_deg: float | None
+    heading_deg: float | None = None
+    name: str = ""
+    mmsi: int | None = None
+
+
+def fleet_from_reports(
+    t_s: float, reports: Sequence[Report], *, origin_lonlat_rad: tuple[float, float], max_age_s: float = 60.0
+) -> Fleet:
+    """The fleet at ``t_s`` from the latest reports, in the tangent plane at ``origin_lonlat_rad``.
+
+    Each position is dead-reckoned from its report's time to ``t_s`` on its reported course and speed (a
+    vessel without both is taken as still); reports older than ``max_age_s`` (or from the future by more than
+    that) are left out: a vessel not heard for a minute is not where it was. Boats come first, as
+    :class:`Fleet` requires. The heading is the reported one, else the course when moving.
+    """
+    kept = sorted((r for r in reports if abs(t_s - r.t_s) <= max_age_s), key=lambda r: (r.kind != "boat", r.kind, r.id))
+    n = len(kept)
+    if n == 0:
+        z = np.zeros((0, 2))
+        return Fleet(ids=[], n_boats=0, xy_m=z, v_mps=z.copy(), heading_deg=np.zeros(0))
+    ll = np.radians(np.array([[r.lon_deg, r.lat_deg] for r in kept], dtype=np.float64))
+    xy = np.asarray(enu_from_lonlat(np.asarray(origin_lonlat_rad, dtype=np.float64), ll), dtype=np.float64)
+    v = np.zeros((n, 2))
+    heading = np.full(n, np.nan)
+    for k, r in enumerate(kept):
+        if r.sog_mps is not None and r.cog_deg is not None:
+            c = math.radians(r.cog_deg)
+            v[k] = (r.sog_mps * math.sin(c), r.sog_mps * math.cos(c))
+        if r.heading_deg is not None:
+            heading[k] = r.heading_deg
+        elif r.cog_deg is not None and r.sog_mps is not None and r.sog_mps > 0.05:
+            heading[k] = r.cog_deg
+    dt = np.array([t_s - r.t_s for r in kept], dtype=np.float64)
+    return Fleet(
+        ids=[r.id for r in kept],
+        n_boats=sum(1 for r in kept if r.kind == "boat"),
+        xy_m=xy + v * dt[:, None],
+        v_mps=v,
+        heading_deg=heading,
+        names=[r.name for r in kept],
+        mmsis=[r.mmsi for r in kept],
+    )
+
+
+def latlon_in_plane(origin_lonlat_rad: tuple[float, float]) -> Callable[[float, float], tuple[float, float]]:
+    """``(x_m, y_m) -> (lat_deg, lon_deg)`` in the tangent plane at ``origin_lonlat_rad`` (for :func:`to_event`)."""
+    origin = np.asarray(origin_lonlat_rad, dtype=np.float64)
+
+    def latlon_deg(x_m: float, y_m: float) -> tuple[float, float]:
+        lon, lat = np.asarray(lonlat_from_enu(origin, np.array([x_m, y_m], dtype=np.float64))).tolist()
+        return math.degrees(lat), (math.degrees(lon) + 180.0) % 360.0 - 180.0
+
+    return latlon_deg

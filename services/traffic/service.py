@@ -8,7 +8,8 @@ cycle time) and ``boat/{id}/safety`` (every replica's verdicts: other boats' eva
 queryables for boats whose mission is unknown), ``ais/nmea/**``, UDP, TCP.
 Outputs every period: ``boat/{id}/safety`` for the boats of this shard (or, with ``--advisory``, the extension
 key ``traffic/advice/{service_id}/{id}`` that boats do not read: avoidance off, verdicts still computed and
-recorded) and ``traffic/contacts``; the service's health ``traffic/health/{service_id}`` (TrafficHealth,
+recorded) and ``traffic/contacts``; encounter events ``encounters/traffic`` (EncounterEvent, docs/encounters.md;
+shard 0 only, for the whole fleet); the service's health ``traffic/health/{service_id}`` (TrafficHealth,
 docs/traffic.md §7) after every cycle and every HEALTH_EVERY_S wall seconds between them. Liveliness token
 ``alive/traffic/{id}``; the other replicas' tokens are watched and a replica that disappears is logged (its
 boats fall back to their stale-verdict policy).
@@ -38,6 +39,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final, TypedDict
 
+from common import encounters as enc
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
 from common.keys import KeySpace, check_id
 from common.messages import (
@@ -46,6 +48,7 @@ from common.messages import (
     MAX_T_S,
     TIME_BASES,
     BoatStatus,
+    ContactSnapshot,
     Mission,
     SafetyVerdict,
     SensorFrame,
@@ -231,6 +234,7 @@ class ServiceOptions(TypedDict):
     ais_guard_s: float
     extrapolate_s: float
     warmup_s: float
+    encounters: enc.EncounterParams | None
 
 
 class TrafficService:
@@ -254,6 +258,7 @@ class TrafficService:
         ais_guard_s: float = 5.0,
         extrapolate_s: float = 2.0,
         warmup_s: float = 5.0,
+        encounters: enc.EncounterParams | None = None,
         wall: Callable[[], float] = time.monotonic,
         unix: Callable[[], float] = time.time,
     ) -> None:
@@ -276,6 +281,9 @@ class TrafficService:
         self.wall = wall
         self.unix = unix
         self.clock = ObservedClock(extrapolate_s=extrapolate_s)
+        self.encounters = None if encounters is None else enc.EncounterTracker(encounters)
+        self._encounter_origin: tuple[float, float] | None = None
+        self.encounters_published = 0
         self.ais = AisQueue(clock=wall)
         self._statuses: deque[_Pending] = deque(maxlen=100_000)
         self._verdicts: deque[bytes] = deque(maxlen=100_000)
@@ -434,6 +442,8 @@ class TrafficService:
         self._known_since.clear()
         self._warned.clear()
         self._mission_asked_wall = -math.inf
+        if self.encounters is not None:
+            self.encounters = enc.EncounterTracker(self.encounters.params)
 
     def _on_time(self) -> None:
         self._behind, self._behind_since_wall = 0, math.inf
@@ -621,6 +631,7 @@ class TrafficService:
         elapsed_ms = elapsed_s * 1000.0
         self._next_cycle_t = result.stats.t_s + period
         self._publish(result)
+        self._publish_encounters(result)
         self.cycles += 1
         self.last = result
         self.last_cycle_ms, self.last_cycle_wall_t = elapsed_ms, self.unix()
@@ -739,6 +750,77 @@ class TrafficService:
                 if self.bus.closed:
                     raise
                 log.warning("publish on %s failed: %s", key, exc)
+
+    # -- encounter events -------------------------------------------------------------------------------
+    def encounter_reports(self, snapshot: ContactSnapshot) -> list[enc.Report]:
+        """The latest position of every boat (its status: the GNSS antenna) and every AIS contact of the
+        snapshot (its reported position: the AIS transponder's GNSS antenna, offsets from static data not
+        applied), as received. A contact whose MMSI is a fleet boat's is that boat: left out."""
+        boats = list(self.engine.boats.values())
+        fleet_mmsi = {b.status.mmsi for b in boats if b.status.mmsi is not None}
+        reports = [
+            enc.Report(
+                kind="boat",
+                id=b.boat_id,
+                t_s=b.status.t,
+                lat_deg=b.status.lat_deg,
+                lon_deg=b.status.lon_deg,
+                sog_mps=b.status.sog_mps,
+                cog_deg=b.status.cog_deg,
+                heading_deg=b.status.heading_deg,
+                name=b.boat_id,
+                mmsi=b.status.mmsi,
+            )
+            for b in boats
+        ]
+        reports += [
+            enc.Report(
+                kind="contact",
+                id=str(c.mmsi),
+                t_s=snapshot.t - c.age_s,
+                lat_deg=c.lat_deg,
+                lon_deg=c.lon_deg,
+                sog_mps=c.sog_mps,
+                cog_deg=c.cog_deg,
+                mmsi=c.mmsi,
+            )
+            for c in snapshot.contacts
+            if c.mmsi not in fleet_mmsi
+        ]
+        return reports
+
+    def _publish_encounters(self, result: CycleResult) -> None:
+        """Feed the cycle's boats and contacts to the encounter tracker; publish the events that ended. A
+        failure is counted, never raised: encounter events must never stop the verdicts."""
+        tracker = self.encounters
+        if tracker is None:
+            return
+        try:
+            t = result.snapshot.t
+            reports = self.encounter_reports(result.snapshot)
+            if not reports:
+                return
+            if self._encounter_origin is None:
+                first = next((r for r in reports if r.kind == "boat"), reports[0])
+                self._encounter_origin = (math.radians(first.lon_deg), math.radians(first.lat_deg))
+            origin = self._encounter_origin
+            fleet = enc.fleet_from_reports(t, reports, origin_lonlat_rad=origin)
+            found = tracker.update(t, fleet)
+            payloads = [
+                encode(enc.to_event(e, source="traffic", latlon_deg=enc.latlon_in_plane(origin))) for e in found
+            ]
+        except Exception as exc:  # a bug here must never stop the verdicts: counted and logged
+            if self.counters.count("encounters failed", f"{type(exc).__name__}: {exc}"[:300]) == 1:
+                log.error("encounter events failed; the verdicts go on", exc_info=exc)
+            return
+        for payload in payloads:
+            try:
+                self.bus.publish(self.keys.encounters("traffic"), payload)
+                self.encounters_published += 1
+            except BusError as exc:
+                if self.bus.closed:
+                    raise
+                self.counters.count("encounter not published", str(exc))
 
     def run(self, stop: threading.Event) -> None:
         """Step until ``stop`` is set; a cycle under way when it is set is abandoned (no verdicts sent)."""
@@ -865,6 +947,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time base seconds from the first status to the first cycle, <= 3600 (5)")  # fmt: skip
     p.add_argument("--no-wind-from-sensors", action="store_true", help="do not read the wind from boat/*/sensors")
     p.add_argument("--id", default=None, help="service id of the liveliness token (default shard-I-of-N)")
+    runtime.add_encounter_arguments(p)
     runtime.add_bus_arguments(p)
     return p
 
@@ -935,6 +1018,9 @@ def configure(args: argparse.Namespace) -> tuple[EngineParams, ServiceOptions]:
         ais_guard_s=args.ais_guard_s,
         extrapolate_s=args.extrapolate_s,
         warmup_s=args.warmup_s,
+        # Shard 0 computes the events for the whole fleet (every service knows every boat's status), so that
+        # a sharded deployment publishes each encounter once.
+        encounters=runtime.encounter_params(args) if args.shard[0] == 0 else None,
     )
     check_service_options(
         time_base=args.time_base, warmup_s=args.warmup_s, extrapolate_s=args.extrapolate_s, ais_guard_s=args.ais_guard_s

@@ -409,3 +409,44 @@ def test_a_second_resolves_to_the_nearest_instant(second: int, t_s: float, expec
     from services.traffic.inputs import resolve_second
 
     assert resolve_second(second, t_s) == expected
+
+
+def test_encounter_events_from_the_statuses_and_the_ais_contacts(net: FakeNetwork) -> None:
+    """b1 sails East at 4 m/s along y = 0 and b2 West at 4 m/s along y = 200 m: they pass abeam, 200 m apart,
+    at t = 625 s; the cycles (every 60 s) see them 480 m apart, and the segment between two cycles finds the
+    CPA. A ship heard on AIS heading North through (3000, -5000) never comes within 1 km: no event."""
+    from common.encounters import EncounterParams
+    from common.messages import EncounterEvent
+
+    wall = Wall()
+    fleet = Fleet(net, ["b1", "b2"])
+    events: list[EncounterEvent] = []
+    fleet.bus.subscribe(KEYS.all_encounters(), lambda s: events.append(decode(EncounterEvent, s.payload)))
+    svc = TrafficService(
+        net.connect(), KEYS, TrafficEngine(EngineParams()), runtime.Counters(), service_id="s0", wall=wall,
+        warmup_s=0.0, encounters=EncounterParams(),
+    )  # fmt: skip
+    svc.start()
+    for k in range(131):
+        t = 10.0 * k
+        b1 = status(t, 4.0 * t, 0.0, boat_id="b1", heading_deg=90.0, cog_deg=90.0)
+        b2 = status(t, 5000.0 - 4.0 * t, 200.0, boat_id="b2", heading_deg=270.0, cog_deg=270.0)
+        fleet.bus.publish(KEYS.status("b1"), encode(b1))
+        fleet.bus.publish(KEYS.status("b2"), encode(b2))
+        if k % 6 == 0:
+            ship = ais(228000002, 3000.0, -5000.0 + 3.0 * t, 0.0, 3.0, t)
+            fleet.bus.publish(KEYS.ais_nmea("rx1"), ship.encode(), encoding="text/plain")
+        wall.now += 0.5
+        svc.step()
+    assert svc.cycles >= 20
+    assert len(events) == 1, events
+    (e,) = events
+    assert e.source == "traffic"
+    assert (e.a.id, e.b.id, e.b.kind) == ("b1", "b2", "boat")
+    assert e.rank == "encounter"
+    assert e.distance_m == pytest.approx(200.0, abs=2.0)
+    assert e.t_cpa == pytest.approx(625.0, abs=1.0)
+    assert e.a.other_passed == "alongside"
+    assert e.a.bearing_deg == pytest.approx(270.0, abs=1.0)  # b2 abeam to port of b1 heading East
+    assert e.relative_speed_mps == pytest.approx(8.0, abs=0.1)
+    assert svc.encounters_published == 1
