@@ -1,5 +1,5 @@
-"""The voyage recorder: every status, command, mission, verdict, contact snapshot and liveliness change of a
-run, in one SQLite database (schema below and in docs/monitor.md).
+"""The voyage recorder: every status, command, mission, verdict, contact snapshot, encounter event and
+liveliness change of a run, in one SQLite database (schema below and in docs/monitor.md).
 
 Writes go through a queue to one writer thread that owns the connection: bus callbacks (Zenoh threads) only
 append a tuple, never touch SQLite. The writer inserts whatever has arrived in one transaction and commits
@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from common.errors import ConfigError, ServiceError
-from common.messages import ActuatorCommand, BoatStatus, ContactSnapshot, Mission, SafetyVerdict
+from common.messages import ActuatorCommand, BoatStatus, ContactSnapshot, EncounterEvent, Mission, SafetyVerdict
 
 __all__ = [
     "SCHEMA",
@@ -51,7 +51,7 @@ log = logging.getLogger(__name__)
 
 SCHEMA_VERSION: Final = 1
 #: The message tables (``alive`` and ``runs`` are bookkeeping, not republished by replay).
-TABLES: Final = ("status", "command", "mission", "verdict", "contacts")
+TABLES: Final = ("status", "command", "mission", "verdict", "contacts", "encounter")
 
 SCHEMA: Final = """
 CREATE TABLE IF NOT EXISTS meta (
@@ -97,6 +97,16 @@ CREATE TABLE IF NOT EXISTS contacts (
     id INTEGER PRIMARY KEY, run INTEGER NOT NULL, rx_s REAL NOT NULL, key TEXT NOT NULL,
     t REAL NOT NULL, n_contacts INTEGER NOT NULL, raw TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS encounter (
+    id INTEGER PRIMARY KEY, run INTEGER NOT NULL, rx_s REAL NOT NULL, key TEXT NOT NULL,
+    source TEXT NOT NULL,              -- 'sim' (the simulator's truth) or 'traffic' (AIS and statuses)
+    t REAL NOT NULL, t_cpa REAL NOT NULL, rank TEXT NOT NULL, ended_by TEXT NOT NULL,
+    distance_m REAL NOT NULL, relative_speed_mps REAL NOT NULL,
+    a_id TEXT NOT NULL,                -- always one of our boats
+    b_kind TEXT NOT NULL, b_id TEXT NOT NULL,
+    a_bearing_deg REAL, a_other_passed TEXT, raw TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS encounter_t ON encounter (run, t);
 CREATE TABLE IF NOT EXISTS alive (
     id INTEGER PRIMARY KEY, run INTEGER NOT NULL, rx_s REAL NOT NULL, key TEXT NOT NULL,
     role TEXT NOT NULL, service_id TEXT NOT NULL, alive INTEGER NOT NULL
@@ -113,6 +123,9 @@ _INSERT: Final = {
     "verdict": "INSERT INTO verdict (run, rx_s, key, boat_id, t, horizon_s, proven_safe, action, anchor_until, "
     "evade_course_deg, n_threats, threats, valid_until, raw) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
     "contacts": "INSERT INTO contacts (run, rx_s, key, t, n_contacts, raw) VALUES (?,?,?,?,?,?)",
+    "encounter": "INSERT INTO encounter (run, rx_s, key, source, t, t_cpa, rank, ended_by, distance_m, "
+    "relative_speed_mps, a_id, b_kind, b_id, a_bearing_deg, a_other_passed, raw) "
+    "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
     "alive": "INSERT INTO alive (run, rx_s, key, role, service_id, alive) VALUES (?,?,?,?,?,?)",
 }
 
@@ -186,7 +199,11 @@ def latest_run(conn: sqlite3.Connection) -> int | None:
 def table_counts(conn: sqlite3.Connection, run: int | None = None) -> dict[str, int]:
     """Rows per table (every message table plus ``alive``), of one run or of all runs."""
     out: dict[str, int] = {}
+    present = {row[0] for row in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     for table in (*TABLES, "alive"):
+        if table not in present:  # a recording made before the table existed
+            out[table] = 0
+            continue
         if run is None:
             row = conn.execute(f"SELECT COUNT(*) FROM {table}").fetchone()
         else:
@@ -333,6 +350,12 @@ class Recorder:
     def record_contacts(self, rx_s: float, key: str, snapshot: ContactSnapshot, raw: bytes) -> None:
         """Queue one ContactSnapshot."""
         self._put("contacts", (rx_s, key, snapshot.t, len(snapshot.contacts), raw.decode()))
+
+    def record_encounter(self, rx_s: float, key: str, event: EncounterEvent, raw: bytes) -> None:
+        """Queue one EncounterEvent."""
+        e = event
+        row = (rx_s, key, e.source, e.t, e.t_cpa, e.rank, e.end, e.distance_m, e.relative_speed_mps, e.a.id)
+        self._put("encounter", (*row, e.b.kind, e.b.id, e.a.bearing_deg, e.a.other_passed, raw.decode()))
 
     def record_alive(self, rx_s: float, key: str, role: str, service_id: str, alive: bool) -> None:
         """Queue one liveliness change."""

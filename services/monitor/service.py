@@ -2,10 +2,10 @@
 
 Subscriptions (CONTRACT §4 under ``--prefix``): ``boat/*/status``, ``boat/*/command``, ``boat/*/mission``,
 ``boat/*/safety``, ``traffic/contacts``, ``traffic/health/*`` (each traffic service's TrafficHealth, an
-extension key) and the liveliness of ``alive/**`` (with history: services already
-running are listed at once). Missions are also *queried* (``boat/*/mission`` queryables, answered by the
-boats): once at start, so a monitor started late still draws them, and then for every boat seen without a
-mission, at most every :data:`MISSION_QUERY_PERIOD_S`.
+extension key), ``encounters/*`` (EncounterEvents, an extension key: docs/encounters.md) and the liveliness
+of ``alive/**`` (with history: services already running are listed at once). Missions are also *queried*
+(``boat/*/mission`` queryables, answered by the boats): once at start, so a monitor started late still draws
+them, and then for every boat seen without a mission, at most every :data:`MISSION_QUERY_PERIOD_S`.
 
 Every payload is validated (:func:`services.runtime.decode_or_count`); a bad one, a delete, a payload whose
 ``boat_id`` differs from its key, or a key outside the space is counted by kind and logged (rate-limited),
@@ -32,6 +32,7 @@ from common.messages import (
     ActuatorCommand,
     BoatStatus,
     ContactSnapshot,
+    EncounterEvent,
     Mission,
     SafetyVerdict,
     TrafficHealth,
@@ -96,6 +97,7 @@ class MonitorService:
             self.bus.subscribe(k.all_boats("safety"), self.on_safety),
             self.bus.subscribe(k.contacts(), self.on_contacts),
             self.bus.subscribe(k.all_traffic_health(), self.on_health),
+            self.bus.subscribe(k.all_encounters(), self.on_encounter),
             self.bus.subscribe_liveliness(k.all_alive(), self.on_alive, history=True),
         ]
 
@@ -182,6 +184,20 @@ class MonitorService:
         self.state.on_contacts(got[0], rx_s)
         if self.recorder is not None:
             self.recorder.record_contacts(rx_s, got[1], got[0], sample.payload)
+
+    def on_encounter(self, sample: Sample) -> None:
+        """An EncounterEvent (``encounters/{source}``): state and recorder. The key's source must be the event's."""
+        got = self._decode(sample, EncounterEvent, "encounters")
+        if got is None:
+            return
+        event: EncounterEvent = got[0]
+        if self.keys.parse(sample.key).id != event.source:
+            self.counters.count("EncounterEvent source mismatch", f"{event.source!r} on {sample.key}")
+            return
+        rx_s = self.clock()
+        self.state.on_encounter(event, rx_s)
+        if self.recorder is not None:
+            self.recorder.record_encounter(rx_s, got[1], event, sample.payload)
 
     def on_health(self, sample: Sample) -> None:
         """A traffic service's TrafficHealth: state only (the recorder keeps the fleet's messages)."""

@@ -2,7 +2,8 @@
 
 :class:`FleetState` keeps, per boat, the latest :class:`~common.messages.BoatStatus` and its track, the latest
 command, mission and safety verdict; the latest :class:`~common.messages.ContactSnapshot`; the services
-whose liveliness tokens are alive; and each traffic service's newest :class:`~common.messages.TrafficHealth`.
+whose liveliness tokens are alive; each traffic service's newest :class:`~common.messages.TrafficHealth`; and
+the newest :data:`ENCOUNTERS_KEPT` :class:`~common.messages.EncounterEvent` s (docs/encounters.md).
 Every change bumps :attr:`FleetState.version` and wakes the threads waiting in
 :meth:`FleetState.wait_change` (the SSE streams of :mod:`services.monitor.web`).
 
@@ -25,14 +26,33 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Final
 
-from common.messages import ActuatorCommand, BoatStatus, ContactSnapshot, Mission, SafetyVerdict, TrafficHealth
+from common.messages import (
+    ActuatorCommand,
+    BoatStatus,
+    ContactSnapshot,
+    EncounterEvent,
+    Mission,
+    SafetyVerdict,
+    TrafficHealth,
+)
 
-__all__ = ["DEFAULT_TRACK_MAX_POINTS", "RESTART_BACKWARDS_S", "BoatView", "FleetState", "ServiceView"]
+__all__ = [
+    "DEFAULT_TRACK_MAX_POINTS",
+    "ENCOUNTERS_IN_SNAPSHOT",
+    "ENCOUNTERS_KEPT",
+    "RESTART_BACKWARDS_S",
+    "BoatView",
+    "FleetState",
+    "ServiceView",
+]
 
 #: Points kept per boat track: 6 hours of 1 Hz statuses.
 DEFAULT_TRACK_MAX_POINTS: Final = 21_600
 #: A status this many seconds older than the track's last point starts a new track (new run).
 RESTART_BACKWARDS_S: Final = 5.0
+#: Encounter events kept (newest), and how many of them every state snapshot (each SSE push) carries.
+ENCOUNTERS_KEPT: Final = 1000
+ENCOUNTERS_IN_SNAPSHOT: Final = 20
 
 
 @dataclass
@@ -116,8 +136,16 @@ class FleetState:
         self._contacts_rx_s: float | None = None
         self._services: dict[str, ServiceView] = {}
         self._health: dict[str, tuple[TrafficHealth, float]] = {}  # service id -> (newest health, rx_s)
+        self._encounters: deque[tuple[EncounterEvent, float]] = deque(maxlen=ENCOUNTERS_KEPT)
         self._version = 0
-        self.received: dict[str, int] = {"status": 0, "command": 0, "mission": 0, "verdict": 0, "contacts": 0}
+        self.received: dict[str, int] = {
+            "status": 0,
+            "command": 0,
+            "mission": 0,
+            "verdict": 0,
+            "contacts": 0,
+            "encounter": 0,
+        }
 
     # -- updates ---------------------------------------------------------------------------------------
     def _boat(self, boat_id: str) -> BoatView:
@@ -168,6 +196,21 @@ class FleetState:
         with self._cond:
             self._contacts, self._contacts_rx_s = snapshot, rx_s
             self._changed("contacts")
+
+    def on_encounter(self, event: EncounterEvent, rx_s: float) -> None:
+        """An EncounterEvent arrived (from the simulator or a traffic service)."""
+        with self._cond:
+            self._encounters.append((event, rx_s))
+            self._changed("encounter")
+
+    def encounters(self, limit: int = ENCOUNTERS_KEPT) -> list[dict[str, Any]]:
+        """The newest ``limit`` encounter events, newest first, as JSON-ready data (plus ``rx_s``)."""
+        with self._cond:
+            return self._encounters_json(limit)
+
+    def _encounters_json(self, limit: int) -> list[dict[str, Any]]:
+        newest = list(self._encounters)[-limit:] if limit > 0 else []
+        return [{**e.model_dump(mode="json"), "rx_s": rx} for e, rx in reversed(newest)]
 
     def on_health(self, health: TrafficHealth, rx_s: float) -> None:
         """A traffic service's TrafficHealth arrived; it replaces that service's previous one."""
@@ -249,5 +292,6 @@ class FleetState:
                 else {**self._contacts.model_dump(mode="json"), "rx_s": self._contacts_rx_s},
                 "services": [self._services[k].to_json() for k in sorted(self._services)],
                 "traffic_health": self._health_json(),
+                "encounters": self._encounters_json(ENCOUNTERS_IN_SNAPSHOT),
                 "received": dict(self.received),
             }

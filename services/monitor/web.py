@@ -11,6 +11,7 @@ serves a handful of operators, and a web framework would be a dependency for not
 ``/api/boats/{id}/track``          ``{"boat_id", "epoch", "points": [[t, lat_deg, lon_deg], ...]}``
 ``/api/contacts``                  the latest ContactSnapshot (``null`` before the first)
 ``/api/services``                  liveliness tokens seen: ``[{"key", "role", "id", "alive", ...}]``
+``/api/encounters``                every EncounterEvent kept (newest first; the state carries the newest 20)
 ``/api/config``                    what the page needs to draw: tile URL, track limit
 ``/api/events``                    SSE: an ``event: state`` with the whole state at most every
                                    ``min_push_s`` while it changes, a comment line every 15 s otherwise
@@ -137,6 +138,8 @@ class _Handler(BaseHTTPRequestHandler):
             self._json(state.contacts())
         elif path == "/api/services":
             self._json(state.services())
+        elif path == "/api/encounters":
+            self._json(state.encounters())
         elif path == "/api/config":
             self._json(mon.config)
         elif path == "/healthz":

@@ -29,6 +29,8 @@ EXPECTED_COLUMNS = {
     "verdict": {"id", "run", "rx_s", "key", "boat_id", "t", "horizon_s", "proven_safe", "action", "anchor_until",
                 "evade_course_deg", "n_threats", "threats", "valid_until", "raw"},
     "contacts": {"id", "run", "rx_s", "key", "t", "n_contacts", "raw"},
+    "encounter": {"id", "run", "rx_s", "key", "source", "t", "t_cpa", "rank", "ended_by", "distance_m",
+                  "relative_speed_mps", "a_id", "b_kind", "b_id", "a_bearing_deg", "a_other_passed", "raw"},
     "alive": {"id", "run", "rx_s", "key", "role", "service_id", "alive"},
     "runs": {"run", "started_s", "stopped_s", "prefix", "note"},
     "meta": {"name", "value"},
@@ -69,7 +71,9 @@ def test_rows_and_key_fields(tmp_path: Path) -> None:
     assert rec.written == 12
     assert rec.dropped == 0
     conn = open_readonly(db)
-    assert table_counts(conn) == {"status": 7, "command": 1, "mission": 1, "verdict": 1, "contacts": 1, "alive": 1}
+    assert table_counts(conn) == {
+        "status": 7, "command": 1, "mission": 1, "verdict": 1, "contacts": 1, "encounter": 0, "alive": 1,
+    }  # fmt: skip
     row = conn.execute("SELECT boat_id, t, lat_deg, mode, tack, raw FROM status ORDER BY id DESC LIMIT 1").fetchone()
     assert row[:5] == ("b1", 6.0, pytest.approx(48.25006), "follow", 1)
     assert row[5].encode() == encode(status(t=6.0, lat=48.25 + 6 * 1e-5))
@@ -150,3 +154,37 @@ def test_bad_files(tmp_path: Path) -> None:
 
 def test_tables_constant_matches_schema() -> None:
     assert set(TABLES) <= set(EXPECTED_COLUMNS)
+
+
+def test_encounter_events_are_recorded_with_their_key_fields(tmp_path: Path) -> None:
+    from tests.unit.test_monitor_state import encounter
+
+    db = tmp_path / "v.sqlite"
+    with Recorder(db) as rec:
+        for source, d in (("sim", 4.0), ("traffic", 80.0)):
+            e = encounter(source=source, distance_m=d)
+            rec.record_encounter(1000.0 + d, f"encounters/{source}", e, encode(e))
+    conn = open_readonly(db)
+    rows = conn.execute(
+        "SELECT source, rank, ended_by, distance_m, a_id, b_kind, b_id, a_other_passed, raw FROM encounter ORDER BY id"
+    ).fetchall()
+    assert [r[:8] for r in rows] == [
+        ("sim", "collision", "opened", 4.0, "b1", "contact", "228100101", "ahead"),
+        ("traffic", "near_miss", "opened", 80.0, "b1", "contact", "228100101", "ahead"),
+    ]
+    assert rows[0][8].encode() == encode(encounter(source="sim", distance_m=4.0))
+    (msg,) = [m for m in read_messages(conn, run=1, tables=("encounter",)) if m.key == "encounters/sim"]
+    assert msg.raw == encode(encounter(source="sim", distance_m=4.0))
+    conn.close()
+
+
+def test_an_older_recording_without_the_encounter_table_still_counts(tmp_path: Path) -> None:
+    db = tmp_path / "v.sqlite"
+    Recorder(db).close()
+    conn = sqlite3.connect(db)
+    conn.execute("DROP TABLE encounter")
+    conn.commit()
+    conn.close()
+    ro = open_readonly(db)
+    assert table_counts(ro)["encounter"] == 0
+    ro.close()

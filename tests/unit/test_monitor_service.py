@@ -19,7 +19,7 @@ from services.monitor.recorder import Recorder as VoyageRecorder
 from services.monitor.service import MISSION_QUERY_PERIOD_S, MonitorService, build_parser
 from services.monitor.state import FleetState
 from services.replay.service import Replayer
-from tests.unit.test_monitor_state import command, mission, snapshot, status, verdict
+from tests.unit.test_monitor_state import command, encounter, mission, snapshot, status, verdict
 
 KEYS = KeySpace("t")
 
@@ -46,14 +46,19 @@ def test_valid_messages_reach_the_state_and_the_recorder(tmp_path: Path) -> None
         pub.publish(KEYS.mission("b1"), encode(mission()))
         pub.publish(KEYS.safety("b1"), encode(verdict()))
         pub.publish(KEYS.contacts(), encode(snapshot()))
+        pub.publish(KEYS.encounters("sim"), encode(encounter()))
+        pub.publish(KEYS.encounters("traffic"), encode(encounter()))  # source "sim" on the traffic key: refused
         token = pub.declare_token(KEYS.alive("traffic", "shore1"))
         token.close()
         service.close()
-    assert state.received == {"status": 3, "command": 1, "mission": 1, "verdict": 1, "contacts": 1}
-    assert service.counters.total == 0
+    assert state.received == {"status": 3, "command": 1, "mission": 1, "verdict": 1, "contacts": 1, "encounter": 1}
+    assert service.counters.snapshot() == {"EncounterEvent source mismatch": 1}
+    assert [e["source"] for e in state.encounters()] == ["sim"]
     assert state.services()[0]["alive"] is False
     conn = open_readonly(tmp_path / "v.sqlite")
-    assert table_counts(conn) == {"status": 3, "command": 1, "mission": 1, "verdict": 1, "contacts": 1, "alive": 2}
+    assert table_counts(conn) == {
+        "status": 3, "command": 1, "mission": 1, "verdict": 1, "contacts": 1, "encounter": 1, "alive": 2,
+    }  # fmt: skip
     assert conn.execute("SELECT DISTINCT key FROM status").fetchall() == [("boat/b1/status",)]
     conn.close()
 

@@ -17,6 +17,7 @@ from common.messages import (
     Contact,
     ContactBox,
     ContactSnapshot,
+    EncounterEvent,
     Mission,
     SafetyVerdict,
     Waypoint,
@@ -63,6 +64,39 @@ def snapshot(t: float = 10.0, mmsis: tuple[int, ...] = (228100101,)) -> ContactS
         Contact(mmsi=m, lat_deg=48.252, lon_deg=-4.948, sog_mps=4.5, cog_deg=90.0, age_s=2.0, box=box) for m in mmsis
     )
     return ContactSnapshot(t=t, contacts=contacts)
+
+
+def encounter(source: str = "sim", distance_m: float = 42.0, t: float = 120.0) -> EncounterEvent:
+    vessel = {"lat_deg": 48.25, "lon_deg": -4.95, "sog_mps": 2.0, "cog_deg": 90.0, "heading_deg": 90.0}
+    return EncounterEvent.model_validate(
+        {
+            "source": source,
+            "t": t,
+            "t_cpa": t - 10.0,
+            "rank": "collision" if distance_m <= 10 else "near_miss" if distance_m <= 100 else "encounter",
+            "end": "opened",
+            "distance_m": distance_m,
+            "relative_speed_mps": 5.0,
+            "a": {"kind": "boat", "id": "b1", "name": "b1", "mmsi": None, **vessel,
+                  "bearing_deg": 10.0, "other_passed": "ahead"},
+            "b": {"kind": "contact", "id": "228100101", "name": "SHIP", "mmsi": 228100101, **vessel,
+                  "bearing_deg": None, "other_passed": None},
+        }
+    )  # fmt: skip
+
+
+def test_encounters_newest_first_and_a_few_in_the_snapshot() -> None:
+    state = FleetState()
+    for k in range(30):
+        state.on_encounter(encounter(t=100.0 + k), rx_s=float(k))
+    got = state.encounters()
+    assert [e["t"] for e in got[:2]] == [129.0, 128.0]
+    assert len(got) == 30
+    snap = state.snapshot()
+    assert len(snap["encounters"]) == 20
+    assert snap["encounters"][0]["rx_s"] == 29.0
+    assert state.received["encounter"] == 30
+    json.dumps(snap)
 
 
 def test_status_builds_the_track_and_latest() -> None:
@@ -142,7 +176,7 @@ def test_missions_verdicts_commands_contacts_and_services() -> None:
     assert snap["services"] == [
         {"key": "sailfleet/@v1/alive/boat/b1", "role": "boat", "id": "b1", "alive": False, "since_rx_s": 7.0}
     ]
-    assert snap["received"] == {"status": 1, "command": 1, "mission": 1, "verdict": 2, "contacts": 1}
+    assert snap["received"] == {"status": 1, "command": 1, "mission": 1, "verdict": 2, "contacts": 1, "encounter": 0}
     json.dumps(snap, allow_nan=False)  # the API serves it as is
 
 

@@ -203,6 +203,21 @@ function renderPanels() {
       Math.round(now - h.rx_s) + " s" : "") + (kinds ? "; " + kinds : "")));
   }
 
+  // Encounter events (encounters/{source}), newest first: the closest point of approach of every pair.
+  const el_ = document.getElementById("encounters");
+  el_.replaceChildren();
+  const rankCls = { collision: "unsafe", near_miss: "unsafe", encounter: "" };
+  for (const e of s.encounters || []) {
+    const other = e.b.kind === "boat" ? e.b.id : (e.b.name || e.b.id);
+    const where = e.a.bearing_deg === null ? "" : " bearing " + fmt(e.a.bearing_deg, 0) + "°";
+    const passed = e.a.other_passed ? ", passed " + e.a.other_passed : "";
+    el_.append(el("li", {
+      class: rankCls[e.rank], "data-source": e.source, "data-rank": e.rank, "data-a": e.a.id, "data-b": e.b.id,
+      "data-distance": e.distance_m, "data-t-cpa": e.t_cpa,
+    }, e.rank.replace("_", " ") + ": " + e.a.id + " / " + other + " " + fmt(e.distance_m, 0) + " m at t " +
+      fmt(e.t_cpa, 0) + where + passed + " (" + e.source + ")"));
+  }
+
   const cl = document.getElementById("contacts");
   cl.replaceChildren();
   const contacts = s.contacts ? s.contacts.contacts : [];
