@@ -26,7 +26,7 @@ from typing import IO
 
 from common.errors import SailfleetError, ServiceError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_prefix
-from common.messages import BoatStatus, SafetyVerdict, decode
+from common.messages import BoatStatus, EncounterEvent, SafetyVerdict, decode
 from common.scenario import Scenario
 from services.bus.base import Bus, Sample
 from services.demo.orchestrate import (
@@ -40,8 +40,7 @@ from services.demo.orchestrate import (
     parse_tcp_endpoint,
     wait_for_port,
 )
-from services.demo.table import FleetBoard, render_metrics, render_progress
-from services.sim.truth import SimTruth, truth_key
+from services.demo.table import EncounterTally, FleetBoard, render_metrics, render_progress
 from services.traffic.encounters import EncounterBoard
 
 __all__ = ["DEFAULT_LISTEN", "DEFAULT_SCENARIO", "DEFAULT_SHORE_SERVICES", "build_parser", "main"]
@@ -191,19 +190,21 @@ class _Demo:
         self.reason = "interrupted while starting"
         self._log_file: IO[str] | None = None
         # With the traffic service, the boats require verdicts (fail-safe: anchor until the first one) and the
-        # end-of-run table adds anchors per boat and the closest approach of every encounter (sim truth).
+        # end-of-run table adds anchors per boat; the simulator's encounter events (encounters/sim) give the
+        # collisions, near misses, encounters and closest approach per boat.
         wanted = dict.fromkeys([*DEFAULT_SHORE_SERVICES, *args.extras])
         self.shore = [n for n in wanted if n not in args.excluded]
         self.traffic = "traffic" in self.shore and module_available("services.traffic")
         self.encounters = EncounterBoard()
+        self.events = EncounterTally(source="sim")
 
-    def on_truth(self, sample: Sample) -> None:
+    def on_encounter(self, sample: Sample) -> None:
         try:
-            truth = decode(SimTruth, sample.payload)
+            event = decode(EncounterEvent, sample.payload)
         except SailfleetError:
             return
         with self.lock:
-            self.encounters.add_truth(truth)
+            self.events.add(event)
 
     def on_verdict(self, sample: Sample) -> None:
         try:
@@ -269,8 +270,8 @@ class _Demo:
             raise ServiceError(f"cannot connect to the demo's own router at {self.connect}") from None
         try:
             bus.subscribe(self.keys.all_boats("status"), self.on_status)
+            bus.subscribe(self.keys.encounters("sim"), self.on_encounter)
             if self.traffic:
-                bus.subscribe(truth_key(self.keys), self.on_truth)
                 bus.subscribe(self.keys.all_boats("safety"), self.on_verdict)
             scenario_file = str(self.args.scenario)
             boats = [
@@ -345,6 +346,8 @@ class _Demo:
                     f"end of run ({self.reason.splitlines()[0]}):",
                     *render_metrics([t.metrics() for t in self.board.tracks.values()]),
                     *(["", *self.encounters.render()] if self.traffic else []),
+                    "",
+                    *self.events.render(list(self.board.tracks)),
                 ]
             )
         return 0

@@ -34,10 +34,12 @@ class EncounterBoard:
     anchors: dict[str, int] = field(default_factory=dict)
     evasions: dict[str, int] = field(default_factory=dict)
     unproven: dict[str, int] = field(default_factory=dict)
+    truths: int = 0
     _last_action: dict[str, str] = field(default_factory=dict)
 
     def add_truth(self, truth: SimTruth) -> None:
         """One truth snapshot: update the closest approach of every boat to every vessel and other boat."""
+        self.truths += 1
         others = [(f"boat {b.boat_id}", b.x_m, b.y_m) for b in truth.boats]
         others += [(f"{v.name or 'vessel'} ({v.mmsi})", v.x_m, v.y_m) for v in truth.traffic]
         for b in truth.boats:
@@ -65,13 +67,16 @@ class EncounterBoard:
         self._last_action[b] = verdict.action
 
     def render(self) -> list[str]:
-        """The table: per boat its anchors, evasions, unproven verdicts; then every approach within near_m."""
+        """The table: per boat its anchors, evasions, unproven verdicts; then every approach within near_m (when
+        truth snapshots were added: the demo counts the simulator's encounter events instead)."""
         boats = sorted({b for b, _ in self.approaches} | set(self._last_action))
         lines = ["traffic: anchors / evasions / unproven verdicts per boat"]
         lines += [
             f"  {b:<16} {self.anchors.get(b, 0):>3} / {self.evasions.get(b, 0):>3} / {self.unproven.get(b, 0):>3}"
             for b in boats
         ]
+        if not self.truths:
+            return lines
         close = sorted(
             ((b, o, a) for (b, o), a in self.approaches.items() if a.distance_m <= self.near_m),
             key=lambda item: item[2].distance_m,

@@ -51,9 +51,11 @@ def test_demo_runs_and_stops_cleanly_on_sigint(start_service: Callable[..., Serv
     out = demo.output()
     assert "end of run (stopped by signal):" in out
     metrics = out[out.index("end of run") :].splitlines()
-    rows = {line.split()[0]: line.split() for line in metrics[2:] if line.strip()}
+    table = metrics[2 : metrics.index("", 2)] if "" in metrics[2:] else metrics[2:]  # up to the encounter table
+    rows = {line.split()[0]: line.split() for line in table if line.strip()}
     assert set(rows) >= {"reach", "run", "beat"}
     assert all(float(rows[b][2]) > 0 for b in ("reach", "run", "beat"))  # distance sailed
+    assert re.search(r"^encounter events \(sim\): \d+ collisions", out, re.MULTILINE)
     wait_for(lambda: all(_gone(p) for p in pids), timeout_s=5.0, what="every child process gone")
     assert {p.name for p in tmp_path.iterdir()} == {
         "router.log",

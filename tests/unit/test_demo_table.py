@@ -120,3 +120,42 @@ def test_render_metrics_lines() -> None:
     lines = render_metrics([track.metrics(), BoatTrack(boat_id="x", legs_total=2, distance_fn=flat).metrics()])
     assert lines[1].split() == ["vaimos", "3/3", "500", "4.0", "4.0", "100.0", "%", "0"]
     assert lines[2].split()[:4] == ["x", "0/2", "0", "-"]
+
+
+def test_encounter_tally_counts_by_rank_per_boat_and_keeps_the_closest() -> None:
+    from common.messages import EncounterEvent
+    from services.demo.table import EncounterTally
+
+    def event(source: str, a: str, b: str, kind: str, d: float, t: float) -> EncounterEvent:
+        v = {
+            "lat_deg": 48.0,
+            "lon_deg": -5.0,
+            "sog_mps": 2.0,
+            "cog_deg": None,
+            "heading_deg": None,
+            "bearing_deg": None,
+            "other_passed": None,
+        }
+        rank = "collision" if d <= 10 else "near_miss" if d <= 100 else "encounter"
+        return EncounterEvent.model_validate({
+            "source": source, "t": t + 5, "t_cpa": t, "rank": rank, "end": "opened", "distance_m": d,
+            "relative_speed_mps": 1.0,
+            "a": {"kind": "boat", "id": a, "name": a, "mmsi": None, **v},
+            "b": {"kind": kind, "id": b, "name": "SHIP" if kind == "contact" else b, "mmsi": None, **v},
+        })  # fmt: skip
+
+    tally = EncounterTally(source="sim")
+    tally.add(event("sim", "b1", "228000001", "contact", 450.0, 100.0))
+    tally.add(event("sim", "b1", "b2", "boat", 60.0, 200.0))
+    tally.add(event("sim", "b2", "228000001", "contact", 5.0, 300.0))
+    tally.add(event("traffic", "b1", "228000001", "contact", 1.0, 300.0))  # another source: not counted
+    assert tally.counts == {"collision": 1, "near_miss": 1, "encounter": 1}
+    assert tally.per_boat["b1"] == {"collision": 0, "near_miss": 1, "encounter": 1}
+    assert tally.per_boat["b2"] == {"collision": 1, "near_miss": 1, "encounter": 0}
+    assert tally.closest["b1"] == (60.0, "b2", 200.0)
+    assert tally.closest["b2"] == (5.0, "SHIP (228000001)", 300.0)
+    lines = tally.render(["b1", "b2", "b3"])
+    assert lines[0] == "encounter events (sim): 1 collisions, 1 near misses, 1 encounters"
+    assert lines[2].split()[:4] == ["b1", "0", "1", "1"]
+    assert "60.0 m to b2 at t=200 s" in lines[2]
+    assert lines[4].split() == ["b3", "0", "0", "0", "-"]
