@@ -38,7 +38,7 @@ from services.bus.base import Query
 from services.bus.zenoh_bus import ZenohBus
 from tests.integration.conftest import RouterProcess, ServiceProcess, wait_for
 from tests.unit.test_monitor_health import health
-from tests.unit.test_monitor_state import mission, snapshot, status, verdict
+from tests.unit.test_monitor_state import encounter, mission, snapshot, status, verdict
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
 
@@ -177,6 +177,7 @@ PAGE_STATE = """!window.sailfleet ? JSON.stringify({ready: "0"}) : JSON.stringif
   threats: [...document.querySelectorAll("#verdicts li")].map(li => [li.dataset.boat, li.dataset.threats]),
   services: [...document.querySelectorAll("#services li")].map(li => [li.dataset.key, li.dataset.alive]),
   health: [...document.querySelectorAll("#health li")].map(li => ({...li.dataset})),
+  encounters: [...document.querySelectorAll("#encounters li")].map(li => ({...li.dataset, text: li.textContent})),
   tracks: Object.fromEntries([...window.sailfleet.tracks].map(([k, v]) => [k, v.points.length])),
   canvas: (u => u.length + ":" + u.slice(-64))(document.getElementById("map").toDataURL()),
 })"""
@@ -208,6 +209,9 @@ class FleetPublisher:
                 )
                 self.bus.publish(self.keys.contacts(), encode(snapshot(t=self.t, mmsis=(228100101, 228100102))))
                 self.bus.publish(self.keys.traffic_health("shore1"), encode(health("shore1", cycles=int(self.t))))
+                self.bus.publish(
+                    self.keys.encounters("sim"), encode(encounter("sim", distance_m=42.0, t=self.t + 10.0))
+                )
 
     def close(self) -> None:
         self.stop.set()
@@ -252,6 +256,7 @@ def test_page_shows_the_fleet_moving(
             return (
                 p["ready"] == "1" and len(p["boats"]) == 2 and p["missions"] == 2 and len(p["contacts"]) == 2
                 and p["updates"] >= 1 and p["link"] == "live" and bool(p["threats"]) and bool(p["health"])
+                and bool(p["encounters"])
             )  # fmt: skip
 
         def shown() -> dict[str, Any] | None:
@@ -286,6 +291,10 @@ def test_page_shows_the_fleet_moving(
     panel: dict[str, str] = second["health"][0]
     assert (panel["service"], panel["boats"], panel["late"]) == ("shore1", "2", "false")
     assert int(panel["cycles"]) >= 5
+    newest = second["encounters"][0]  # the encounter events, newest first
+    assert (newest["source"], newest["rank"], newest["a"], newest["b"]) == ("sim", "near_miss", "b1", "228100101")
+    assert newest["text"].startswith("near miss: b1 / SHIP 42 m at t ")
+    assert len(second["encounters"]) > len(first["encounters"])
     assert [keys.alive("boat", "b1"), "true"] in second["services"]
     assert any(k.startswith(keys.alive("monitor", "monitor-")) for k, _ in second["services"])
     assert all(n >= 5 for n in second["tracks"].values()), second["tracks"]  # tracks grow on the page
