@@ -98,10 +98,12 @@ def _positive(name: str, value: float) -> float:
 class EncounterParams:
     """The ranges (metres) and timings (seconds) of the event logic (see the module docstring).
 
-    ``watch_margin_m``: pairs are watched (their previous sample kept) from ``encounter_m + watch_margin_m``,
-    so that a crossing between two samples is still seen; the default covers two vessels closing at 50 m/s
-    (AIS's top speed) for 10 s between two updates. ``stale_s``: a pair one of whose vessels is not observed
-    for that long is closed (its event emitted with ``end="lost"``).
+    ``watch_margin_m``: after its event a pair keeps its state (the largest range since) until it is beyond
+    ``encounter_m + watch_margin_m``; it must be at least ``opening_m`` so that dropping that state never
+    loses the hysteresis. Pairs are examined from that range plus twice the largest move of any vessel since
+    the previous update, so that a fast crossing between two sparse samples is never missed. ``stale_s``: a
+    pair one of whose vessels is not observed for that long is closed (its event emitted with
+    ``end="lost"``).
 
     Raises:
         InvalidArgumentError: naming the argument, unless 0 < collision_m <= near_miss_m <= encounter_m,
@@ -300,9 +302,17 @@ class EncounterTracker:
         p = self.params
         n = fleet.n_boats
         index = {(i < n, x): i for i, x in enumerate(fleet.ids)}
-        ia, ib = self._near_pairs(fleet, p.encounter_m + p.watch_margin_m)
         prev, prev_index = self._prev, self._prev_index
-        seg = self._segment_minima(fleet, ia, ib, prev, prev_index)
+        prow = np.array([prev_index.get((i < n, x), -1) for i, x in enumerate(fleet.ids)], dtype=np.intp)
+        # A pair whose segment starts within the watch range must be examined too: its range now is at most
+        # the watch range plus twice the largest move of any vessel since the previous update.
+        moved = prow >= 0
+        reach_m = 0.0
+        if prev is not None and moved.any():
+            step = np.asarray(fleet.xy_m)[moved] - np.asarray(prev.xy_m)[prow[moved]]
+            reach_m = 2.0 * float(np.max(np.hypot(step[:, 0], step[:, 1])))
+        ia, ib = self._near_pairs(fleet, p.encounter_m + p.watch_margin_m + reach_m)
+        seg = self._segment_minima(fleet, ia, ib, prev, prow)
         rows: dict[PairKey, tuple[int, int]] = {}
         for k in np.flatnonzero(seg <= p.encounter_m).tolist():
             i, j = int(ia[k]), int(ib[k])
@@ -373,7 +383,7 @@ class EncounterTracker:
         ia: NDArray[np.intp],
         ib: NDArray[np.intp],
         prev: Fleet | None,
-        prev_index: dict[tuple[bool, str], int],
+        prow: NDArray[np.intp],
     ) -> Array:
         """:func:`segment_cpa` of every pair from the previous update to this one, vectorised (the range now
         for pairs not both in the previous update)."""
@@ -382,8 +392,6 @@ class EncounterTracker:
         seg: Array = np.hypot(d1[:, 0], d1[:, 1])
         if prev is None or ia.size == 0:
             return seg
-        n = fleet.n_boats
-        prow = np.array([prev_index.get((i < n, x), -1) for i, x in enumerate(fleet.ids)], dtype=np.intp)
         pa, pb = prow[ia], prow[ib]
         ok = (pa >= 0) & (pb >= 0)
         pxy = np.asarray(prev.xy_m, dtype=np.float64)

@@ -203,3 +203,17 @@ def test_event_wire_round_trip_and_argument_checks() -> None:
         tracker.update(1.0, _fleet(1.0, tracks))
     with pytest.raises(InvalidArgumentError, match="ids"):
         Fleet(ids=["a", "a"], n_boats=2, xy_m=np.zeros((2, 2)), v_mps=np.zeros((2, 2)), heading_deg=np.zeros(2))
+
+
+def test_a_fast_crossing_between_two_sparse_samples_is_found() -> None:
+    """A ship at 60 m/s seen once a minute passes 500 m from a still boat between two samples, both 1.87 km
+    away (beyond the watch range): the segment between them still gives the exact CPA."""
+    tracks = [("b1", True, (0.0, 0.0), (0.0, 0.0)), ("228000001", False, (500.0, -1800.0), (0.0, 60.0))]
+    tracker = EncounterTracker()
+    events = []
+    for k in range(4):
+        events += tracker.update(60.0 * k, _fleet(60.0 * k, tracks))
+    assert len(events) == 1
+    assert events[0].distance_m == pytest.approx(500.0)
+    assert events[0].t_cpa_s == pytest.approx(30.0)
+    assert events[0].end == "left"
