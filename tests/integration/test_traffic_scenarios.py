@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from common.keys import KeySpace
-from common.messages import SafetyVerdict, decode
+from common.messages import EncounterEvent, SafetyVerdict, decode
 from services.bus.base import Sample
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
 from services.sim.truth import SimTruth, truth_key
@@ -55,6 +55,7 @@ class Run:
 
     truth: list[SimTruth] = field(default_factory=list)
     verdicts: dict[str, list[SafetyVerdict]] = field(default_factory=lambda: collections.defaultdict(list))
+    events: list[EncounterEvent] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def arrays(self) -> tuple[np.ndarray, list[str], np.ndarray, list[int], np.ndarray]:
@@ -89,7 +90,13 @@ def _simulate(
 
             return callback
 
+        def on_event(sample: Sample) -> None:
+            event = decode(EncounterEvent, sample.payload)
+            with run.lock:
+                run.events.append(event)
+
         bus.subscribe(truth_key(keys), on_truth)
+        bus.subscribe(keys.all_encounters(), on_event)
         bus.subscribe(keys.all_boats("safety"), on_verdict("safety"))
         bus.subscribe(f"{keys.root}/traffic/advice/*/*", on_verdict(""))
         boat_args = ["--all-boats", "--scenario", SCENARIO, "--no-fsync", *common]
@@ -200,6 +207,18 @@ def test_without_avoidance_the_encounters_are_close_and_proofs_hold(
         assert closest[boat][0] < VESSEL_SAFETY_M, f"{boat}: closest {closest[boat][0]:.1f} m, expected a close call"
     assert closest["east"][1] < BOAT_SAFETY_M
     assert closest["clear"][0] > 1000.0
+    # Encounter events (docs/encounters.md): the simulator's CPA of each close call agrees with the truth
+    # sampled every second (the events' segments can only find a closer point), and every traffic service
+    # (each is shard 0 here) saw it too, from AIS and the statuses, as a near miss at worst.
+    sim_events = {(e.a.id, e.b.id): e for e in run.events if e.source == "sim"}
+    for boat, mmsi in ENCOUNTERS.items():
+        e = sim_events[(boat, str(mmsi))]
+        assert closest[boat][0] - 5.0 <= e.distance_m <= closest[boat][0] + 1e-6, (boat, e.distance_m)
+        assert e.rank in {"collision", "near_miss"}, (boat, e.rank)
+        seen = [x for x in run.events if x.source == "traffic" and (x.a.id, x.b.id) == (boat, str(mmsi))]
+        assert seen, f"{boat}: no traffic encounter event"
+        assert min(x.distance_m for x in seen) < 100.0, (boat, [x.distance_m for x in seen])
+    assert not [e for e in run.events if e.source == "sim" and e.a.id == "clear"]
     rates: dict[str, dict[str, object]] = {}
     for k in ("paper", "k1", "k8"):
         verdicts = run.verdicts[k]
@@ -221,4 +240,5 @@ def test_without_avoidance_the_encounters_are_close_and_proofs_hold(
         }
     # Measured, not asserted (docs/traffic.md §5): each service's anchors last ten minutes, so the two
     # sequences of checks differ after the first anchor and the counts are not comparable check by check.
-    _record("avoidance_off", {"closest_m": closest, "unnecessary_anchors": rates})
+    events = [(e.source, e.a.id, e.b.id, e.rank, round(e.distance_m, 1)) for e in run.events]
+    _record("avoidance_off", {"closest_m": closest, "unnecessary_anchors": rates, "encounter_events": events})
