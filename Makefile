@@ -30,7 +30,8 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
 # Debian packages that tests of real components need: Chromium (the monitor's browser test), iproute2
-# (network-namespace hosts), openssl (TLS certificates). Installed only when missing, and only as root.
+# (network-namespace hosts), openssl (TLS certificates). Installed only when missing, and only as root;
+# deploy/apt/install.sh waits (up to APT_LOCK_TIMEOUT_S, 300 s) for another package install to finish.
 SYSTEM_TOOLS := chromium:chromium ip:iproute2 openssl:openssl
 system-deps:
 	@missing=""; for pair in $(SYSTEM_TOOLS); do \
@@ -38,7 +39,7 @@ system-deps:
 	if [ -n "$$missing" ]; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	    echo "installing Debian packages:$$missing (needed by the browser, namespace and TLS tests)"; \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing >/dev/null; \
+	    deploy/apt/install.sh $$missing; \
 	  else echo "warning: missing$$missing and not root: the tests that need them will skip (fail under CI)"; fi; \
 	fi
 
@@ -52,7 +53,7 @@ test-deploy: $(STAMP) system-deps
 	  command -v $${pair%%:*} >/dev/null 2>&1 || missing="$$missing $${pair##*:}"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing (container tests)"; \
-	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; fi
+	  deploy/apt/install.sh --with-recommends $$missing; fi
 	SAILFLEET_DEPLOY_TESTS=1 $(PY) -m pytest -s tests/deploy $(PYTEST_ARGS)
 
 ## make bench: benchmarks, each against a baseline measured in the same run

@@ -156,8 +156,11 @@ def open_bus(args: argparse.Namespace, *, stop: threading.Event | None = None) -
     # CONTRACT §3: --connect is repeatable and any one router must do. With connect/timeout_ms > 0, zenoh 1.10
     # keeps retrying the FIRST endpoint until the timeout and never tries the next one (measured: a dead first
     # endpoint made a live second one unreachable). Timeout 0 tries every endpoint once per attempt; ZenohBus.open
-    # then retries the whole list (every 0.1 s). A file's own timeout is kept unless several --connect are given.
-    if config_value(config, "connect/timeout_ms") is None or len(connect) > 1:
+    # then retries the whole list (every 0.1 s). A file's own timeout is kept unless several endpoints are in
+    # use (given by --connect or listed in the file).
+    endpoints = config_value(config, "connect/endpoints")
+    several = isinstance(endpoints, list) and len(endpoints) > 1
+    if config_value(config, "connect/timeout_ms") is None or several:
         config.insert_json5("connect/timeout_ms", "0")
     where = ", ".join(connect) if connect else (f"the endpoints of {config_file}" if config_file else DEFAULT_ENDPOINT)
     return ZenohBus.open(config, stop=stop, wait_s=getattr(args, "connect_wait_s", None), describe=where)

@@ -260,7 +260,7 @@ def test_zenoh_config_from_file_keeps_the_file_and_overrides_endpoints(tmp_path:
     config = zenoh_config(config_file=ROOT / "deploy" / "zenoh" / "client.json5", connect=["tcp/127.0.0.1:9"])
     assert config_value(config, "mode") == "client"
     assert config_value(config, "connect/endpoints") == ["tcp/127.0.0.1:9"]
-    assert config_value(config, "connect/timeout_ms") == 1000
+    assert config_value(config, "connect/timeout_ms") == 0  # every endpoint tried per attempt (failover)
     bare = tmp_path / "bare.json5"
     bare.write_text('{ connect: { endpoints: ["tcp/127.0.0.1:7"] } }')
     config = zenoh_config(config_file=bare)

@@ -336,7 +336,11 @@ def client_config(
         "mode": "client",
         "connect": {
             "endpoints": list(connect),
-            "timeout_ms": 1000,
+            # 0 = one attempt at every endpoint in turn. With a positive timeout Zenoh 1.10 retries only the
+            # FIRST endpoint until the timeout and never tries the others (measured), so a dead first router
+            # would hide a live second one. sailfleet services retry the whole list every 0.1 s themselves
+            # (ZenohBus.open); at run time a client that loses its router moves to any other one listed.
+            "timeout_ms": 0,
             "retry": {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2},
         },
         "scouting": {"multicast": {"enabled": False}},
