@@ -23,6 +23,12 @@ Semantics every implementation keeps:
 - Liveliness: a token is alive until its handle is closed, its bus closes or its process dies; a
   liveliness subscriber sees ``alive=True``/``alive=False`` events, and with ``history=True`` also an
   ``alive=True`` event for every token already alive when it subscribes.
+- Recovery (``declare_publishers(keys, history=N)`` with ``subscribe(..., recover=True)``): a publisher keeps
+  the last ``N`` samples of each such key and numbers them; a recovering subscriber gets, in order and without
+  duplicates, what it missed of them (a link cut, a router restart) as soon as the publisher is reachable
+  again, and at subscription the samples still cached (history). Samples already gone from the cache are
+  counted in :attr:`Bus.missed_samples` (and logged). Plain subscribers and plain publishers are unaffected:
+  what is published while no route exists is lost for them.
 - Queries: ``get`` collects replies from every matching queryable until all have answered or ``timeout_s``
   expires; replies are not de-duplicated. A queryable handler replies synchronously through ``query.reply``
   (a reply key must intersect the query's key expression, else BusError).
@@ -214,29 +220,45 @@ class Bus(abc.ABC):
     def publish(self, key: str, payload: bytes, *, encoding: str = JSON) -> None:
         """Put ``payload`` on the concrete ``key`` (no wildcards). Fire and forget: no subscriber, no error."""
 
-    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON, history: int = 0) -> None:
         """Get ready to publish on the concrete ``keys`` with ``encoding``, now rather than at each key's first
         :meth:`publish`: a process that starts publishing on hundreds of keys at once (the simulator's first
         tick, a boat process's first commands) otherwise declares them all in the middle of its first frames.
         Publishing works the same with or without it.
 
+        ``history`` > 0: keep the last ``history`` samples of each key for recovering subscribers (see the
+        module docstring); the memory is bounded by ``history`` samples per key. 0 (default): plain.
+
         This default only checks that the bus is open (an invalid key raises at its first publish); the fake
         also checks the keys, the Zenoh bus declares (and keeps) a publisher per key.
 
         Raises:
-            BusError: a closed bus; with the fake and Zenoh buses also a key that is invalid or not concrete.
+            BusError: a closed bus, a negative ``history``; with the fake and Zenoh buses also a key that is
+                invalid or not concrete.
         """
         if self.closed:
             raise BusError("bus is closed")
+        if history < 0:
+            raise BusError(f"history must be >= 0 (got {history})")
         del keys, encoding
 
     @abc.abstractmethod
-    def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
+    def subscribe(
+        self, key_expr: str, callback: SampleCallback, *, inline: bool = False, recover: bool = False
+    ) -> Handle:
         """Call ``callback(sample)`` for every publication on a key intersecting ``key_expr``.
 
         ``inline``: run the callback on the receiving thread (see the module docstring); for short callbacks
         on high-rate keys. Delivery order and semantics are the same either way.
+
+        ``recover``: also receive, in order, what publishers declared with ``history`` published while this
+        subscriber could not hear them, and at subscription what they still cache (see the module docstring).
         """
+
+    @property
+    def missed_samples(self) -> int:
+        """Samples that recovering subscriptions of this bus know they missed for good (gone from the cache)."""
+        return 0
 
     def inbox(self, key_exprs: Sequence[str]) -> Inbox:
         """Queue every publication on a key intersecting one of ``key_exprs`` for :meth:`Inbox.take`.

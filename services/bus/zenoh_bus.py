@@ -26,12 +26,21 @@ Facts it is built around (see /work/shared/ZENOH-NOTES.md and docs/messaging.md)
   frame 58 us with an inline Python callback -> 19 us.
 - ``get`` uses target ALL and no consolidation, so every matching queryable's reply is returned
   (Zenoh's default would merge replies on the same key).
+- Recovery is ``zenoh.ext``'s: a key declared with ``history=N`` gets an ``AdvancedPublisher`` (a cache of
+  the last N samples, sequence numbers, a liveliness token so subscribers detect it);
+  ``subscribe(..., recover=True)`` an ``AdvancedSubscriber`` with history from late-detected publishers and
+  periodic recovery queries (:data:`RECOVERY_QUERY_S`), plus a miss listener counting what could not be
+  recovered. Measured across a router restart (20 samples published while it was down, none after): every
+  sample arrived 0.6 s after the restart, in order, no duplicate. With Zenoh's heartbeat recovery instead of
+  the periodic queries none came back until the publisher's next sample revealed the gap. Their entities live
+  under ``KEY/@adv/pub/...`` (``@adv`` is a verbatim chunk, so an ACL must name it: make_acl.py).
 """
 
 from __future__ import annotations
 
 import atexit
 import collections
+import datetime
 import json
 import logging
 import queue
@@ -43,6 +52,7 @@ from pathlib import Path
 from typing import Any, Final, Literal
 
 import zenoh
+import zenoh.ext
 
 from common.errors import BusError, ConfigError
 from services.bus.base import (
@@ -63,6 +73,7 @@ from services.bus.base import (
 __all__ = [
     "ATTEMPT_TIMEOUT_MS",
     "DEFAULT_ENDPOINT",
+    "RECOVERY_QUERY_S",
     "RETRY",
     "ConnectAbortedError",
     "ZenohBus",
@@ -79,6 +90,11 @@ RETRY: Final = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_fa
 #: How long one zenoh.open attempt waits for a router before we log and try again.
 ATTEMPT_TIMEOUT_MS: Final = 1000
 _REMIND_S: Final = 10.0
+#: How often a recovering subscriber asks each history publisher it knows for samples it has not had yet. A
+#: later sample shows a gap by its sequence number (and the gap is fetched at once); this query is what
+#: finds the *last* samples of a cut when nothing follows them (a mission sent once). Zenoh's heartbeat
+#: alternative (the publisher sends its last sequence number) recovered nothing after a router restart here.
+RECOVERY_QUERY_S: Final = 2.0
 # A boat process publishes on two keys per boat (command, status): 1,000 boats must not thrash the cache.
 _MAX_PUBLISHERS: Final = 16384
 
@@ -232,6 +248,22 @@ def _undeclare(entity: Any, name: str) -> None:
         log.debug("undeclare %s: %s", name, _short_zerror(exc))
 
 
+class _Advanced:
+    """An advanced subscriber and its miss listener, undeclared together."""
+
+    __slots__ = ("listener", "subscriber")
+
+    def __init__(self, subscriber: Any, listener: Any) -> None:
+        self.subscriber = subscriber
+        self.listener = listener
+
+    def undeclare(self) -> None:
+        try:
+            self.listener.undeclare()
+        finally:
+            self.subscriber.undeclare()
+
+
 class _ZQuery:
     """Our :class:`services.bus.base.Query` over a ``zenoh.Query`` (valid only during the handler call)."""
 
@@ -343,7 +375,10 @@ class ZenohBus(Bus):
         self._closed = False
         # Strong references: a dropped handle stays declared until closed (a Zenoh token dies when dropped).
         self._handles: set[_ZHandle] = set()
-        self._publishers: collections.OrderedDict[str, tuple[zenoh.Publisher, str]] = collections.OrderedDict()
+        self._publishers: collections.OrderedDict[str, tuple[Any, str]] = collections.OrderedDict()
+        self._history: dict[str, int] = {}  # keys declared with history > 0
+        self._missed = 0
+        self._missed_lock = threading.Lock()
         _open_buses.add(self)
 
     @classmethod
@@ -449,9 +484,30 @@ class ZenohBus(Bus):
             self._handles.add(handle)
         return handle
 
-    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
+    @property
+    def missed_samples(self) -> int:
+        return self._missed
+
+    def _on_miss(self, what: str, miss: Any) -> None:
+        with self._missed_lock:
+            self._missed += int(miss.nb)
+            total = self._missed
+        log.warning(
+            "%s: %d sample(s) missed for good (gone from the publisher's cache); %d so far", what, miss.nb, total
+        )
+
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON, history: int = 0) -> None:
         self._check_open()
+        if history < 0:
+            raise BusError(f"history must be >= 0 (got {history})")
         for key in keys:
+            if history > 0 and self._history.get(key) != history:
+                self._key(key, concrete=True)
+                with self._lock:
+                    self._history[key] = history
+                    old = self._publishers.pop(key, None)
+                if old is not None:
+                    _undeclare(old[0], "publisher")
             if key not in self._publishers:
                 self._publisher(key, encoding)
 
@@ -481,7 +537,7 @@ class ZenohBus(Bus):
             self._check_open()
             raise BusError(f"publish on {key!r}: {_short_zerror(exc)}") from None
 
-    def _publisher(self, key: str, encoding: str) -> tuple[zenoh.Publisher, str]:
+    def _publisher(self, key: str, encoding: str) -> tuple[Any, str]:
         # Declared publishers are cached per key, with the encoding of their first put as their own: a put
         # through one is cheaper than session.put, and cheaper still without an encoding to convert.
         ke = self._key(key, concrete=True)
@@ -489,24 +545,50 @@ class ZenohBus(Bus):
             self._check_open()
             entry = self._publishers.get(key)
             if entry is None:
+                history = self._history.get(key, 0)
                 try:
-                    publisher = self._session.declare_publisher(
-                        ke, encoding=encoding, congestion_control=self._congestion
-                    )
+                    publisher: Any
+                    if history > 0:
+                        publisher = zenoh.ext.declare_advanced_publisher(
+                            self._session,
+                            ke,
+                            encoding=encoding,
+                            congestion_control=self._congestion,
+                            cache=zenoh.ext.CacheConfig(history),
+                            # Sequence numbers only: recovering subscribers ask (RECOVERY_QUERY_S), no heartbeat.
+                            sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                                heartbeat=None, sporadic_heartbeat=None
+                            ),
+                            publisher_detection=True,
+                        )
+                    else:
+                        publisher = self._session.declare_publisher(
+                            ke, encoding=encoding, congestion_control=self._congestion
+                        )
                 except zenoh.ZError as exc:
                     raise BusError(f"declare publisher {key!r}: {_short_zerror(exc)}") from None
                 entry = self._publishers[key] = (publisher, encoding)
                 if len(self._publishers) > _MAX_PUBLISHERS:
-                    _, (oldest, _enc) = self._publishers.popitem(last=False)
-                    _undeclare(oldest, "publisher")
+                    # History publishers are never evicted: their cache is what recovering subscribers ask.
+                    for old_key in self._publishers:
+                        if old_key not in self._history:
+                            oldest, _enc = self._publishers.pop(old_key)
+                            _undeclare(oldest, "publisher")
+                            break
             return entry
 
-    def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
+    def subscribe(
+        self, key_expr: str, callback: SampleCallback, *, inline: bool = False, recover: bool = False
+    ) -> Handle:
         ke = self._key(key_expr)
 
         def on_sample(sample: zenoh.Sample) -> None:
             callback(_to_sample(sample))
 
+        if recover:
+            return self._declare(
+                f"recovering subscriber {key_expr!r}", lambda h: self._advanced(h, ke, on_sample, inline)
+            )
         return self._declare(
             f"subscriber {key_expr!r}",
             lambda h: self._session.declare_subscriber(
@@ -515,6 +597,30 @@ class ZenohBus(Bus):
                 zenoh.handlers.Callback(self._guard(h, key_expr, on_sample), indirect=not inline),
             ),
         )
+
+    def _advanced(
+        self, handle: _ZHandle, ke: zenoh.KeyExpr, on_sample: Callable[[zenoh.Sample], None], inline: bool
+    ) -> _Advanced:
+        what = str(ke)
+        subscriber = zenoh.ext.declare_advanced_subscriber(
+            self._session,
+            ke,
+            zenoh.handlers.Callback(self._guard(handle, what, on_sample), indirect=not inline),
+            # History from publishers detected late, i.e. also when a publisher is reachable again after a
+            # cut. All their cache (no bound here: each publisher bounds its own).
+            history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+            # The stub says float; the 1.10.2 binding refuses one ("cannot be converted to 'PyDelta'").
+            recovery=zenoh.ext.RecoveryConfig(
+                heartbeat=None,
+                periodic_queries=datetime.timedelta(seconds=RECOVERY_QUERY_S),  # type: ignore[arg-type]
+            ),
+        )
+        try:
+            listener = subscriber.sample_miss_listener(lambda miss: self._on_miss(what, miss))
+        except BaseException:
+            subscriber.undeclare()  # type: ignore[no-untyped-call]
+            raise
+        return _Advanced(subscriber, listener)
 
     def inbox(self, key_exprs: Sequence[str]) -> Inbox:
         inbox = _ZInbox()

@@ -233,11 +233,13 @@ class _StampingBus(Bus):
         self._stamp(key, payload)
         self._inner.publish(key, payload, encoding=encoding)
 
-    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON) -> None:
-        self._inner.declare_publishers(keys, encoding=encoding)
+    def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON, history: int = 0) -> None:
+        self._inner.declare_publishers(keys, encoding=encoding, history=history)
 
-    def subscribe(self, key_expr: str, callback: SampleCallback, *, inline: bool = False) -> Handle:
-        return self._inner.subscribe(key_expr, callback, inline=inline)
+    def subscribe(
+        self, key_expr: str, callback: SampleCallback, *, inline: bool = False, recover: bool = False
+    ) -> Handle:
+        return self._inner.subscribe(key_expr, callback, inline=inline, recover=recover)
 
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:
         return self._inner.declare_queryable(key_expr, handler)

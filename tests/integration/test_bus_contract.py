@@ -7,6 +7,7 @@ fake's key-expression matcher is also checked against ``zenoh.KeyExpr`` (an inde
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import signal
 import subprocess
@@ -27,7 +28,7 @@ from common.keys import KeySpace
 from services.bus.base import JSON, TEXT, Bus, LivelinessEvent, Query, Reply, Sample
 from services.bus.fake import FakeNetwork, check_key_expr, intersects
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from tests.integration.conftest import ROOT, RouterProcess, publish_until, wait_for
+from tests.integration.conftest import ROOT, RouterProcess, free_port, publish_until, wait_for
 
 
 class Crashable(Protocol):
@@ -41,6 +42,14 @@ class Harness(Protocol):
     def bus(self) -> Bus: ...
 
     def token_owner(self, key: str) -> Crashable: ...
+
+    def outage_bus(self) -> Bus:
+        """A bus that :meth:`outage` cuts off (zenoh: on a router of the test's own)."""
+        ...
+
+    def outage(self) -> contextlib.AbstractContextManager[None]:
+        """Inside the block no message crosses between outage buses (zenoh: their router is down)."""
+        ...
 
 
 @dataclass
@@ -64,6 +73,12 @@ class FakeHarness:
         owner = self.network.connect()
         owner.declare_token(key)
         return _FakeOwner(owner)
+
+    def outage_bus(self) -> Bus:
+        return self.network.connect()
+
+    def outage(self) -> contextlib.AbstractContextManager[None]:
+        return self.network.outage()
 
 
 _OWNER_SCRIPT = """
@@ -94,11 +109,28 @@ class ZenohHarness:
     name: str = "zenoh"
     procs: list[subprocess.Popen[str]] = field(default_factory=list)
     buses: list[ZenohBus] = field(default_factory=list)
+    private: RouterProcess | None = None
 
     def bus(self) -> Bus:
         bus = ZenohBus.open(zenoh_config(connect=[self.router.endpoint]), wait_s=10.0)
         self.buses.append(bus)
         return bus
+
+    def outage_bus(self) -> Bus:
+        if self.private is None:
+            self.private = RouterProcess(free_port()).start()
+        bus = ZenohBus.open(zenoh_config(connect=[self.private.endpoint]), wait_s=10.0)
+        self.buses.append(bus)
+        return bus
+
+    @contextlib.contextmanager
+    def outage(self) -> Iterator[None]:
+        assert self.private is not None, "outage() needs outage_bus() first"
+        self.private.kill()
+        try:
+            yield
+        finally:
+            self.private.start()
 
     def token_owner(self, key: str) -> Crashable:
         proc = subprocess.Popen(
@@ -135,6 +167,8 @@ def harness(request: pytest.FixtureRequest) -> Iterator[Harness]:
                 proc.wait(5)
             if proc.stdout is not None:
                 proc.stdout.close()
+        if h.private is not None:
+            h.private.terminate_quietly()
 
 
 class Inbox:
@@ -256,6 +290,73 @@ def test_order_is_kept_and_nothing_is_lost_on_one_key(harness: Harness) -> None:
         a.publish(KS.sensors("b1"), payload)
     wait_for(lambda: len(inbox.payloads()) >= len(sent) + 1, what="500 samples")
     assert [p for p in inbox.payloads() if p != b"probe"] == sent
+
+
+# -- recovery: history publishers and recovering subscribers ----------------------------------------------
+def _numbered(inbox: Inbox) -> list[int]:
+    return [int(p) for p in inbox.payloads() if p.isdigit()]
+
+
+def test_a_recovering_subscriber_gets_the_history_still_cached(harness: Harness) -> None:
+    KS = harness.keys
+    pub, late, plain = harness.bus(), harness.bus(), harness.bus()
+    pub.declare_publishers([KS.status("b1")], history=5)
+    for i in range(8):
+        pub.publish(KS.status("b1"), str(i).encode())
+    got, none = Inbox(), Inbox()
+    plain.subscribe(KS.status("b1"), none)
+    late.subscribe(KS.all_boats("status"), got, recover=True)
+    wait_for(lambda: len(_numbered(got)) >= 5, what="the 5 cached samples")
+    assert _numbered(got) == [3, 4, 5, 6, 7]  # the bound: the 5 newest, oldest first
+    pub.publish(KS.status("b1"), b"8")
+    wait_for(lambda: 8 in _numbered(got), what="a live sample after the history")
+    assert _numbered(got) == [3, 4, 5, 6, 7, 8]
+    assert all(i >= 8 for i in _numbered(none))  # a plain subscriber gets no history
+    assert late.missed_samples == 0
+    with pytest.raises(BusError):
+        pub.declare_publishers([KS.status("b2")], history=-1)
+
+
+def test_nothing_published_during_an_outage_is_lost_for_a_recovering_subscriber(harness: Harness) -> None:
+    KS = harness.keys
+    key = KS.status("b1")
+    pub, rec_bus, plain_bus = harness.outage_bus(), harness.outage_bus(), harness.outage_bus()
+    pub.declare_publishers([key], history=100)
+    rec, plain = Inbox(), Inbox()
+    rec_bus.subscribe(key, rec, recover=True)
+    plain_bus.subscribe(key, plain)
+    probe(pub, key, plain)
+    wait_for(lambda: b"probe" in rec.payloads(), what="the recovering subscriber to hear the publisher")
+    for i in range(5):
+        pub.publish(key, str(i).encode())
+    wait_for(lambda: len(_numbered(rec)) == 5 and len(_numbered(plain)) == 5, what="samples before the outage")
+    with harness.outage():
+        for i in range(5, 25):
+            pub.publish(key, str(i).encode())
+    wait_for(lambda: len(_numbered(rec)) >= 25, 20.0, "the outage's samples to be recovered")
+    assert _numbered(rec) == list(range(25))  # every one, in order, no duplicate
+    assert not set(_numbered(plain)) & set(range(5, 25))  # plain pub/sub lost them
+    assert rec_bus.missed_samples == 0
+    # Live traffic goes on for both after the outage.
+    publish_until(pub, key, b"after", lambda: b"after" in plain.payloads() and b"after" in rec.payloads())
+
+
+def test_what_the_cache_no_longer_holds_is_counted_as_missed(harness: Harness) -> None:
+    KS = harness.keys
+    key = KS.status("b1")
+    pub, rec_bus = harness.outage_bus(), harness.outage_bus()
+    pub.declare_publishers([key], history=3)
+    rec = Inbox()
+    rec_bus.subscribe(key, rec, recover=True)
+    probe(pub, key, rec)
+    pub.publish(key, b"0")
+    wait_for(lambda: _numbered(rec) == [0], what="a sample before the outage")
+    with harness.outage():
+        for i in range(1, 11):
+            pub.publish(key, str(i).encode())
+    wait_for(lambda: rec_bus.missed_samples >= 7 and len(_numbered(rec)) >= 4, 20.0, "the gap to be counted")
+    assert _numbered(rec) == [0, 8, 9, 10]
+    assert rec_bus.missed_samples == 7
 
 
 def test_inline_and_threaded_subscriptions_receive_the_same_samples(harness: Harness) -> None:
