@@ -54,6 +54,11 @@ log = logging.getLogger("services.boat")
 
 #: Main-loop period (wall seconds): how quickly stale sensors are noticed and state files written.
 TICK_S: Final = 0.1
+#: Statuses a boat keeps for the shore's recovering subscribers (the monitor's recorder): 300 at the default
+#: one a second is 5 minutes of link cut, 2.5 times the 120 s cut the fault test makes, including the extra
+#: statuses of leg switches. Bounded memory: a status encodes to 250-300 bytes, so about 90 KB of payloads per
+#: boat (22 MB for a process of 250 boats). A longer cut loses the oldest statuses, counted as missed ashore.
+STATUS_HISTORY: Final = 300
 #: The conflate worker yields the interpreter lock at least this often (seconds of work).
 _YIELD_EVERY_S: Final = 0.001
 #: Above this many frames a second the process is loaded: the worker then waits _COALESCE_S after each batch.
@@ -168,8 +173,11 @@ class BoatService:
         progress_period_s: float = 10.0,
         wildcard: bool | None = None,
         conflate: bool = False,
+        status_history: int = 0,
     ) -> None:
         self.bus = bus
+        # Statuses kept for recovering subscribers ashore (docs/deploy.md, faults): 0 = plain pub/sub.
+        self.status_history = status_history
         self.keys = keys
         self.counters = counters
         self.store = store
@@ -220,11 +228,15 @@ class BoatService:
             topics = topics[1:]
         for topic, callback in topics:
             # Inline: each callback decodes and applies one message (a frame: steers) in well under a millisecond.
+            # Missions and verdicts with recovery: one sent while the shore link was cut arrives when it is back
+            # (an expired verdict is then ignored by the node like any other).
+            recover = topic != "sensors"
             if self.wildcard:
-                self._handles.append(self.bus.subscribe(self.keys.all_boats(topic), callback, inline=True))  # type: ignore[arg-type]
+                key_exprs = [self.keys.all_boats(topic)]  # type: ignore[arg-type]
             else:
-                for boat_id in self._boats:
-                    self._handles.append(self.bus.subscribe(self.keys.boat(topic, boat_id), callback, inline=True))  # type: ignore[arg-type]
+                key_exprs = [self.keys.boat(topic, boat_id) for boat_id in self._boats]  # type: ignore[arg-type]
+            for key_expr in key_exprs:
+                self._handles.append(self.bus.subscribe(key_expr, callback, inline=True, recover=recover))
         if self.wildcard_queryables:
             self._handles.append(self.bus.declare_queryable(self.keys.all_boats("status"), self.on_status_query))
             self._handles.append(self.bus.declare_queryable(self.keys.all_boats("mission"), self.on_mission_query))
@@ -236,7 +248,8 @@ class BoatService:
             self._handles.append(runtime.declare_alive(self.bus, self.keys, "boat", boat_id))
         # Now rather than on each boat's first frame: a process of 250 boats would declare 500 publishers in
         # the middle of its first frames (measured: the first 0.3 s of frames then arrive late, in one burst).
-        self.bus.declare_publishers([k for b in self._boats.values() for k in (b.command_key, b.status_key)])
+        self.bus.declare_publishers([b.command_key for b in self._boats.values()])
+        self.bus.declare_publishers([b.status_key for b in self._boats.values()], history=self.status_history)
 
     def close(self) -> None:
         """Save every boat's state and undeclare everything (the bus itself is closed by its owner)."""
@@ -539,6 +552,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sensor-timeout-s", type=_positive, default=2.0,
                         help="wall seconds without a sensor frame before holding (default 2)")  # fmt: skip
     parser.add_argument("--status-period-s", type=_positive, default=1.0, help="status at least this often (1 s)")
+    parser.add_argument(
+        "--status-history",
+        type=int,
+        default=STATUS_HISTORY,
+        metavar="N",
+        help=f"statuses kept per boat for the shore to recover after a link cut, 0 = none "
+        f"(default {STATUS_HISTORY}: over 4 minutes at one a second)",
+    )
     parser.add_argument("--save-period-s", type=_positive, default=5.0, help="periodic state save (default 5 s)")
     parser.add_argument("--progress-s", type=float, default=10.0, help="progress log period, 0 = off (10 s)")
     parser.add_argument("--bad-input-log-s", type=float, default=10.0,
@@ -647,7 +668,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         # One boat: steer in the bus callback (a command for every frame, one Python thread busy). Many boats:
         # the conflating worker (newest frame per boat when the process falls behind; docs/boat.md).
         service = BoatService(
-            bus, keys, nodes, counters, store=store, progress_period_s=args.progress_s, conflate=len(nodes) > 1
+            bus,
+            keys,
+            nodes,
+            counters,
+            store=store,
+            progress_period_s=args.progress_s,
+            conflate=len(nodes) > 1,
+            status_history=max(0, args.status_history),
         )
         try:
             service.start()

@@ -15,10 +15,17 @@ Every row has ``run`` (the ``runs`` row of the monitor process that recorded it)
 when the monitor received it: the timing replay reproduces) and ``key`` (the key *relative to* the key-space
 root ``{prefix}/@v1/``, e.g. ``boat/b1/status``, so a replay can use another prefix). ``t`` is the sender's
 clock (UNIX epoch or simulation time, CONTRACT §1).
+
+Statuses and verdicts are recorded once per ``(boat, t)``: the monitor subscribes with recovery (statuses a
+boat published during a link cut arrive when the link is back, docs/deploy.md), and a recovered sample may
+also reach the monitor live, or twice through two routers; a second copy is counted in
+:attr:`Recorder.duplicates`, not written. The memory of what was seen is bounded: the last
+:data:`DEDUPE_WINDOW` times per boat and table (about 70 minutes of statuses at one a second).
 """
 
 from __future__ import annotations
 
+import collections
 import json
 import logging
 import queue
@@ -122,6 +129,31 @@ _WAIT_S: Final = 0.25
 _MAX_BATCH: Final = 1000
 #: Rows queued beyond this are dropped and counted (a writer that cannot keep up must not eat the memory).
 DEFAULT_MAX_QUEUE: Final = 200_000
+#: Times remembered per boat and table for de-duplication (module docstring).
+DEDUPE_WINDOW: Final = 4096
+
+
+class _Recent:
+    """The last ``window`` keys seen per boat: ``first(boat, t)`` is True once per pair (thread-safe)."""
+
+    def __init__(self, window: int) -> None:
+        self._window = window
+        self._seen: dict[str, tuple[set[float], collections.deque[float]]] = {}
+        self._lock = threading.Lock()
+
+    def first(self, boat_id: str, t: float) -> bool:
+        with self._lock:
+            entry = self._seen.get(boat_id)
+            if entry is None:
+                entry = self._seen[boat_id] = (set(), collections.deque())
+            seen, order = entry
+            if t in seen:
+                return False
+            seen.add(t)
+            order.append(t)
+            if len(order) > self._window:
+                seen.discard(order.popleft())
+            return True
 
 
 class RecorderError(ServiceError):
@@ -258,6 +290,9 @@ class Recorder:
         self._clock = clock
         self._queue: queue.Queue[tuple[str, tuple[Any, ...]] | None] = queue.Queue(maxsize=max_queue)
         self.dropped = 0
+        #: Statuses and verdicts not written because one of the same (boat, t) already was.
+        self.duplicates = 0
+        self._recent = {"status": _Recent(DEDUPE_WINDOW), "verdict": _Recent(DEDUPE_WINDOW)}
         self.written = 0
         self.commits = 0
         self._closed = False
@@ -302,9 +337,19 @@ class Recorder:
             with self._lock:
                 self.dropped += 1
 
+    def _first(self, table: str, boat_id: str, t: float) -> bool:
+        if self._recent[table].first(boat_id, t):
+            return True
+        with self._lock:
+            self.duplicates += 1
+        return False
+
     def record_status(self, rx_s: float, key: str, status: BoatStatus, raw: bytes) -> None:
-        """Queue one BoatStatus received at ``rx_s`` (UNIX s) on the relative ``key`` with its payload."""
+        """Queue one BoatStatus received at ``rx_s`` (UNIX s) on the relative ``key`` with its payload (once
+        per boat and ``t``)."""
         s = status
+        if not self._first("status", s.boat_id, s.t):
+            return
         self._put(
             "status",
             (rx_s, key, s.boat_id, s.mmsi, s.t, s.lat_deg, s.lon_deg, s.heading_deg, s.sog_mps, s.cog_deg, s.mode,
@@ -322,8 +367,10 @@ class Recorder:
         self._put("mission", (rx_s, key, m.boat_id, m.mission_id, m.corridor_m, len(m.waypoints), source, raw.decode()))
 
     def record_verdict(self, rx_s: float, key: str, verdict: SafetyVerdict, raw: bytes) -> None:
-        """Queue one SafetyVerdict."""
+        """Queue one SafetyVerdict (once per boat and ``t``)."""
         v = verdict
+        if not self._first("verdict", v.boat_id, v.t):
+            return
         self._put(
             "verdict",
             (rx_s, key, v.boat_id, v.t, v.horizon_s, int(v.proven_safe), v.action, v.anchor_until, v.evade_course_deg,

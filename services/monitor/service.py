@@ -81,10 +81,12 @@ class MonitorService:
         """Declare the subscribers and the liveliness subscriber. Raises BusError if the bus refuses."""
         k = self.keys
         self._handles += [
-            self.bus.subscribe(k.all_boats("status"), self.on_status),
+            # Recovery: what boats and the traffic service published while their link was cut reaches the
+            # record when it is back (the recorder writes each (boat, t) once).
+            self.bus.subscribe(k.all_boats("status"), self.on_status, recover=True),
             self.bus.subscribe(k.all_boats("command"), self.on_command),
-            self.bus.subscribe(k.all_boats("mission"), self.on_mission),
-            self.bus.subscribe(k.all_boats("safety"), self.on_safety),
+            self.bus.subscribe(k.all_boats("mission"), self.on_mission, recover=True),
+            self.bus.subscribe(k.all_boats("safety"), self.on_safety, recover=True),
             self.bus.subscribe(k.contacts(), self.on_contacts),
             self.bus.subscribe_liveliness(k.all_alive(), self.on_alive, history=True),
         ]

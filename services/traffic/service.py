@@ -57,6 +57,8 @@ log = logging.getLogger("services.traffic")
 _LOOP_S = 0.02  # wall seconds between two drains of the inputs
 #: Boats given subscriptions of their own; beyond this (a flood of made-up ids) the wildcard serves them.
 MAX_WATCHED_BOATS: Final = 20_000
+#: Verdicts kept per boat for recovery after a link cut (more than the 2.5 periods a verdict is valid).
+VERDICT_HISTORY: Final = 4
 _MISSION_RETRY_S = 2.0
 
 
@@ -240,7 +242,9 @@ class TrafficService:
                 self._winds_of[boat_id] = wind
                 handles.append(wind)
             if not self.advisory:
-                self.bus.declare_publishers([k.safety(boat_id)])
+                # A few verdicts kept for the boat to recover after a cut of its link (docs/deploy.md): a
+                # verdict older than its validity (2.5 periods) is of no use, so four cover every useful one.
+                self.bus.declare_publishers([k.safety(boat_id)], history=VERDICT_HISTORY)
             self._handles += handles
             self._watched.add(boat_id)
 

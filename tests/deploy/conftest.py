@@ -234,6 +234,11 @@ class Fleet:
     up_s: float = float("nan")
 
     @property
+    def voyage_db(self) -> Path:
+        """The monitor's recording (``--db``)."""
+        return self.tmp / "voyage.sqlite"
+
+    @property
     def router_endpoint(self) -> str:
         return f"tcp/{self.topo.hosts['router'].address}:7447"
 
@@ -314,20 +319,18 @@ waypoints = [{{ east_m = {east}, north_m = 0.0 }}, {{ east_m = {east + 50.0}, no
 """
 
 
-def _onboard_router_config(fleet: Fleet, path: Path, shore: str) -> Path:
-    """The onboard router: the fleet's credentials and access control (its local services log in too: a node
-    with usrpwd refuses unauthenticated sessions), listening on the boat's loopback only, connected to the
-    shore router as the user ``router``; its link to the shore (eth0) is trusted as a router link
-    (``uplink_interfaces``: the shore presents no user name to the connector)."""
-    config = make_acl.router_config(
-        "sailfleet",
-        fleet.boats,
-        listen=["tcp/127.0.0.1:7447"],
-        dictionary_file=str(fleet.bundle["credentials"]),
-        router_password=fleet.passwords["router"],
-        uplink_interfaces=["eth0"],
+def _onboard_router_config(fleet: Fleet, boat: str, path: Path, shore: str) -> Path:
+    """The onboard router of ``boat``, as generated (``make_acl.onboard_router_config``): it logs in to the
+    shore router as ``boat-{boat}`` (the boat's own principal), its local services log in with a dictionary of
+    this boat's users only, it listens on the boat's loopback only; its link to the shore (eth0) is trusted
+    as a router link (``uplink_interfaces``: the shore presents no user name to the connector)."""
+    # The generated onboard dictionary plus the test's observer (the onboard probe logs in as monitor).
+    dictionary = path.with_suffix(".credentials.txt")
+    observer = f"monitor:{fleet.passwords['monitor']}\n"
+    dictionary.write_text(fleet.bundle[f"onboard-credentials/{boat}"].read_text() + observer)
+    config = make_acl.onboard_router_config(
+        "sailfleet", boat, fleet.passwords[f"boat-{boat}"], shore=[shore], dictionary_file=str(dictionary), sim=True
     )
-    config["connect"]["endpoints"] = [shore]
     path.write_text(json.dumps(config, indent=2))
     return path
 
@@ -336,10 +339,10 @@ def _onboard_router_config(fleet: Fleet, path: Path, shore: str) -> Path:
 def running_fleet(tmp: Path, boats: tuple[str, ...] = ("b1", "b2"), *, monitor: bool = True) -> Iterator[Fleet]:
     """Build the namespaces, start every service, wait until verdicts reach every boat; tear all down."""
     with Topology() as topo:
-        passwords = make_acl.random_passwords(make_acl.usernames(boats))
+        passwords = make_acl.random_passwords(make_acl.usernames(boats, sim=True))
         shore_ip = f"{SUBNET}.2"
         bundle = make_acl.write_bundle(
-            tmp / "acl", boats, passwords, router_host=shore_ip, listen_host=shore_ip, variants=["tcp"]
+            tmp / "acl", boats, passwords, router_host=shore_ip, listen_host=shore_ip, variants=["tcp"], sim=True
         )
         fleet = Fleet(topo, tmp, boats, passwords, bundle)
         try:
@@ -380,6 +383,19 @@ def _start_fleet(fleet: Fleet, *, monitor: bool) -> None:
         f"{R}/boat/*/safety",
     )
     fleet.probes["shore"].start()
+    # The same statuses through a recovering subscriber (as the monitor's recorder subscribes).
+    fleet.probes["shore-recover"] = Probe(
+        shore,
+        "tests.deploy.probe",
+        "--connect",
+        endpoint,
+        "--zenoh-config",
+        str(bundle["tcp/monitor"]),
+        "--recover",
+        "--key",
+        f"{R}/boat/*/status",
+    )
+    fleet.probes["shore-recover"].start()
     common = ["--connect", endpoint, "--connect-wait-s", "120"]
     add(
         "traffic",
@@ -401,14 +417,22 @@ def _start_fleet(fleet: Fleet, *, monitor: bool) -> None:
         add(
             "monitor",
             NsProcess(
-                mon, "services.monitor", *common, "--zenoh-config", str(bundle["tcp/monitor"]), "--http", "127.0.0.1:0"
+                mon,
+                "services.monitor",
+                *common,
+                "--zenoh-config",
+                str(bundle["tcp/monitor"]),
+                "--http",
+                "127.0.0.1:0",
+                "--db",
+                str(fleet.voyage_db),
             ),
         )
     for index, b in enumerate(fleet.boats):
         host = topo.add_host(f"boat-{b}", 11 + index)
         scenario = tmp / f"{b}.toml"
         scenario.write_text(_scenario(b, index))
-        onboard = _onboard_router_config(fleet, tmp / f"onboard-{b}.json5", endpoint)
+        onboard = _onboard_router_config(fleet, b, tmp / f"onboard-{b}.json5", endpoint)
         local = ["--connect", "tcp/127.0.0.1:7447", "--connect-wait-s", "120"]
         add(f"router-{b}", NsProcess(host, "services.router", "--config", str(onboard)))
         fleet.probes[b] = Probe(

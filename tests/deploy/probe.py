@@ -1,6 +1,9 @@
 """A passive Zenoh observer for the deployment tests: one JSON line per sample on stdout.
 
-``python -m tests.deploy.probe --connect ENDPOINT [--zenoh-config FILE] --key KEYEXPR [--key ...]``
+``python -m tests.deploy.probe --connect ENDPOINT [--zenoh-config FILE] [--recover] --key KEYEXPR [--key ...]``
+
+``--recover``: subscribe through the bus seam with recovery (``Bus.subscribe(..., recover=True)``), as the
+monitor's recorder does: it then also prints what history publishers published while it could not hear them.
 
 Each line is ``{"w": wall time (UNIX s), "k": key, ...}`` plus, for JSON payloads, the fields the tests
 look at (``t``, ``mode``, ``leg_index``, ``action``, ``valid_until``, ``boat_id``). Prints ``probe ready``
@@ -19,7 +22,8 @@ import time
 import zenoh
 
 from services import runtime
-from services.bus.zenoh_bus import zenoh_config
+from services.bus.base import Sample
+from services.bus.zenoh_bus import ZenohBus, zenoh_config
 
 __all__ = ["main"]
 
@@ -31,14 +35,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--connect", action="append", default=[])
     parser.add_argument("--zenoh-config", default=None)
     parser.add_argument("--key", action="append", required=True)
+    parser.add_argument("--recover", action="store_true")
     args = parser.parse_args(argv)
     stop = runtime.install_stop_handlers()
     lock = threading.Lock()
 
-    def on_sample(sample: zenoh.Sample) -> None:
-        line: dict[str, object] = {"w": time.time(), "k": str(sample.key_expr)}
+    def emit(key: str, payload: bytes) -> None:
+        line: dict[str, object] = {"w": time.time(), "k": key}
         try:
-            body = json.loads(sample.payload.to_bytes())
+            body = json.loads(payload)
         except ValueError:
             body = None
         if isinstance(body, dict):
@@ -48,9 +53,26 @@ def main(argv: list[str] | None = None) -> int:
             sys.stdout.flush()
 
     config = zenoh_config(connect=args.connect, config_file=args.zenoh_config)
+    if args.recover:
+        with ZenohBus.open(config, stop=stop) as bus:
+
+            def on_sample(sample: Sample) -> None:
+                emit(sample.key, sample.payload)
+
+            for key in args.key:
+                bus.subscribe(key, on_sample, recover=True)
+            sys.stdout.write("probe ready\n")
+            sys.stdout.flush()
+            stop.wait()
+            sys.stdout.write(f"probe missed {bus.missed_samples}\n")
+        return 0
+
+    def on_zsample(sample: zenoh.Sample) -> None:
+        emit(str(sample.key_expr), sample.payload.to_bytes())
+
     config.insert_json5("connect/timeout_ms", "-1")  # wait for the router (it may start after us)
     with zenoh.open(config) as session:
-        subscribers = [session.declare_subscriber(key, on_sample) for key in args.key]
+        subscribers = [session.declare_subscriber(key, on_zsample) for key in args.key]
         sys.stdout.write("probe ready\n")
         sys.stdout.flush()
         stop.wait()

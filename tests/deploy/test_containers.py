@@ -155,11 +155,11 @@ def test_image_runs_every_subcommand(podman: Podman, image: str) -> None:
 def test_fleet_in_containers_on_the_namespace_topology(podman: Podman, image: str, tmp_path: Path) -> None:
     boats = ("reach", "run", "beat")  # deploy/scenarios/three_boats.toml
     shore_ip = "10.77.0.2"
-    passwords = make_acl.random_passwords(make_acl.usernames(boats))
+    passwords = make_acl.random_passwords(make_acl.usernames(boats, sim=True))
     acl = tmp_path / "acl"
     make_acl.write_bundle(
         acl, boats, passwords, router_host=shore_ip, listen_host=shore_ip, variants=["tcp"],
-        dictionary_file="/run/sailfleet/credentials.txt",
+        dictionary_file="/run/sailfleet/credentials.txt", sim=True,
     )  # fmt: skip
     for path in [acl, *acl.rglob("*")]:
         os.chown(path, 7447, 7447)  # the image's service user

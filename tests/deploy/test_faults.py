@@ -11,11 +11,13 @@ Measured numbers go to stdout (``-s`` shows them) and to the junit report (``rec
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable
 
 import pytest
 
+from services.monitor.recorder import open_readonly
 from tests.deploy.conftest import PERIOD_S, SPEED, Fleet
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("sailfleet-netns")]
@@ -123,19 +125,76 @@ def test_traffic_killed_then_restarted(fleet: Fleet, record_property: Record) ->
         _wait_mode(fleet, b, up, 30, stale=False)
 
 
-def test_boat_link_to_shore_cut_for_15_s(fleet: Fleet, record_property: Record) -> None:
-    """Boat b1 loses its shore link for 15 s: it keeps sailing onboard (commands keep reaching its actuators),
-    applies its stale-verdict policy, and reports again once the link is back."""
-    boat, other = fleet.boats[0], fleet.boats[1]
+def _recorded(fleet: Fleet, boat: str) -> list[float]:
+    """The ``t`` of every status row of ``boat`` in the monitor's recording (all runs), in row order."""
+    if not fleet.voyage_db.exists():
+        return []
+    conn = open_readonly(fleet.voyage_db)
+    try:
+        return [float(t) for (t,) in conn.execute("SELECT t FROM status WHERE boat_id = ? ORDER BY id", (boat,))]
+    finally:
+        conn.close()
+
+
+def _measure_cut_statuses(fleet: Fleet, record: Record, boat: str, cut: float, restored: float, tag: str) -> None:
+    """What the shore got of the statuses ``boat`` published during its cut: through a plain subscriber (the
+    ``shore`` probe), a recovering one (``shore-recover``) and the monitor's recorder (``--db``)."""
+    onboard_t = {e["t"] for e in fleet.statuses(boat, boat, cut) if e["w"] <= restored}
+    assert onboard_t, "the boat published no status during the cut"
+
+    def recovered() -> bool:
+        got = {e["t"] for e in fleet.statuses("shore-recover", boat)}
+        return onboard_t <= got and onboard_t <= set(_recorded(fleet, boat))
+
+    # Recovery runs when the boat's router is back and the subscribers query its status cache (every 2 s).
+    wait_s = 60.0
+    deadline = time.time() + wait_s
+    while not recovered() and time.time() < deadline:
+        time.sleep(0.2)
+    recovered_s = time.time() - restored
+    plain_t = {e["t"] for e in fleet.statuses("shore", boat, cut)}
+    rec_events = [e["t"] for e in fleet.statuses("shore-recover", boat)]
+    recorded = _recorded(fleet, boat)
+    published_t = {e["t"] for e in fleet.statuses(boat, boat)}  # everything the onboard probe saw
+    lost = len(onboard_t - set(rec_events))
+    _report(record, f"{tag}_statuses_onboard", len(onboard_t))
+    _report(record, f"{tag}_statuses_lost_plain", len(onboard_t - plain_t))
+    _report(record, f"{tag}_statuses_lost_recovering", lost)
+    _report(record, f"{tag}_statuses_lost_recorder", len(onboard_t - set(recorded)))
+    _report(record, f"{tag}_duplicates_recovering", len(rec_events) - len(set(rec_events)))
+    _report(record, f"{tag}_duplicates_recorder", len(recorded) - len(set(recorded)))
+    _report(record, f"{tag}_recovered_after_s", recovered_s)
+    for b in fleet.boats:
+        rows = set(_recorded(fleet, b))
+        mine = {e["t"] for e in fleet.statuses(b, b)}
+        print(f"[deploy] {tag}: {b} published {len(mine)} statuses seen onboard, recorder has {len(rows)} rows, "
+              f"{len(mine - rows)} of the onboard ones missing")  # fmt: skip
+    assert lost == 0, f"{lost} statuses of the cut never reached the recovering subscriber"
+    assert not onboard_t - set(recorded), "statuses of the cut missing from the recording"
+    assert len(recorded) == len(set(recorded)), "duplicate status rows in the recording"
+    assert len(rec_events) == len(set(rec_events)), "a recovered status was delivered twice"
+    assert published_t  # the onboard probe works (the comparison above is not vacuous)
+
+
+def _cut_link(fleet: Fleet, boat: str, seconds: float) -> tuple[float, float, float]:
+    """Cut ``boat``'s shore link for ``seconds``; return (cut, stale policy time, restored) wall times."""
     cut = time.time()
     fleet.topo.cut(f"boat-{boat}")
     try:
         stale = _wait_mode(fleet, boat, cut, 25, stale=True)
-        deadline = cut + 15.0
-        fleet.wait(lambda: time.time() >= deadline, 20, "the end of the cut")
+        deadline = cut + seconds
+        fleet.wait(lambda: time.time() >= deadline, seconds + 5.0, "the end of the cut")
     finally:
         fleet.topo.restore(f"boat-{boat}")
-    restored = time.time()
+    return cut, stale, time.time()
+
+
+def test_boat_link_to_shore_cut_for_15_s(fleet: Fleet, record_property: Record) -> None:
+    """Boat b1 loses its shore link for 15 s: it keeps sailing onboard (commands keep reaching its actuators),
+    applies its stale-verdict policy, and reports again once the link is back; every status it published
+    during the cut reaches the shore's recovering subscribers and the recorder, once."""
+    boat, other = fleet.boats[0], fleet.boats[1]
+    cut, stale, restored = _cut_link(fleet, boat, 15.0)
     commands = fleet.probes[boat].events("/command", since=cut)
     during = [e for e in commands if e["w"] <= restored]
     rate = len(during) / (restored - cut)
@@ -152,14 +211,8 @@ def test_boat_link_to_shore_cut_for_15_s(fleet: Fleet, record_property: Record) 
     _report(record_property, "link_restored_to_status_ashore_s", back_s)
     verdict = fleet.wait(lambda: fleet.probes[boat].events("/safety", since=restored), 60, f"a verdict at {boat}")
     _report(record_property, "link_restored_to_verdict_s", verdict[0]["w"] - restored)
-    # Statuses published onboard during the cut that never reached the shore (plain pub/sub: lost).
-    onboard_t = {e["t"] for e in fleet.statuses(boat, boat, cut) if e["w"] <= restored}
-    ashore_t = {e["t"] for e in fleet.statuses("shore", boat, cut)}
-    lost = len(onboard_t - ashore_t)
-    _report(record_property, "link_cut_statuses_onboard", len(onboard_t))
-    _report(record_property, "link_cut_statuses_lost", lost)
-    assert onboard_t, "the boat published no status during the cut"
     assert back_s < 30.0
+    _measure_cut_statuses(fleet, record_property, boat, cut, restored, "link_cut_15s")
 
 
 def test_boat_service_killed_and_restarted_resumes_its_mission(fleet: Fleet, record_property: Record) -> None:
@@ -191,3 +244,16 @@ def _leg_of(state: dict[str, object]) -> int:
                 return int(item["leg_index"])
             stack.extend(item.values())
     raise AssertionError(f"no leg_index in the state file: {state}")
+
+
+@pytest.mark.skipif(
+    os.environ.get("SAILFLEET_DEPLOY_TESTS") != "1",
+    reason="2 minutes long: make test-deploy (SAILFLEET_DEPLOY_TESTS=1)",
+)
+def test_boat_link_to_shore_cut_for_120_s(fleet: Fleet, record_property: Record) -> None:
+    """A cut much longer than Zenoh's 10 s lease (the sessions across it are closed and opened again): still
+    no status lost for the recovering subscribers, none twice in the recording."""
+    boat = fleet.boats[0]
+    cut, _stale, restored = _cut_link(fleet, boat, 120.0)
+    _ashore(fleet, boat, restored, 60)
+    _measure_cut_statuses(fleet, record_property, boat, cut, restored, "link_cut_120s")

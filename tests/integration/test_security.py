@@ -86,7 +86,7 @@ class SecureRouter:
 
 def _start_router(tmp: Path, variant: str, certs: Path | None) -> Iterator[SecureRouter]:
     port = free_port()
-    passwords = make_acl.random_passwords(make_acl.usernames(BOATS))
+    passwords = make_acl.random_passwords(make_acl.usernames(BOATS, sim=True))
     paths = make_acl.write_bundle(
         tmp / variant,
         BOATS,
@@ -96,6 +96,7 @@ def _start_router(tmp: Path, variant: str, certs: Path | None) -> Iterator[Secur
         listen_host="127.0.0.1",
         variants=[variant, "tls"] if variant == "mtls" else [variant],  # mtls tests also use TLS-only clients
         certs_dir=str(certs) if certs is not None else "unused",
+        sim=True,
     )
     proc = ServiceProcess("services.router", "--config", str(paths[f"router-{variant}"]), "--log-level", "INFO")
     router = SecureRouter(variant, port, paths, passwords, proc)
@@ -185,7 +186,7 @@ def test_committed_demo_configs_are_the_generators_output(tmp_path: Path) -> Non
     """deploy/zenoh/acl/ is exactly what ``make_acl.py --demo`` writes (no hand edits that drift)."""
     out = tmp_path / "demo"
     subprocess.run(
-        [sys.executable, str(ROOT / "deploy" / "zenoh" / "acl" / "make_acl.py"), "--demo", "--out", str(out)],
+        [sys.executable, str(ROOT / "deploy" / "zenoh" / "acl" / "make_acl.py"), "--demo", "--sim", "--out", str(out)],
         check=True,
         capture_output=True,
         timeout=60,

@@ -10,6 +10,7 @@ import pytest
 
 from common.messages import encode
 from services.monitor.recorder import (
+    DEDUPE_WINDOW,
     SCHEMA_VERSION,
     TABLES,
     Recorder,
@@ -123,12 +124,47 @@ def test_runs_append_and_read_messages_in_receive_order(tmp_path: Path) -> None:
 
 def test_queue_full_drops_and_counts(tmp_path: Path) -> None:
     rec = Recorder(tmp_path / "v.sqlite", max_queue=1)
-    s = status()
-    for _ in range(2000):
+    for i in range(2000):
+        s = status(t=float(i))
         rec.record_status(1.0, "boat/b1/status", s, encode(s))
     rec.close()
     assert rec.dropped > 0
     assert rec.written + rec.dropped == 2000
+
+
+def test_statuses_and_verdicts_are_recorded_once_per_boat_and_time(tmp_path: Path) -> None:
+    db = tmp_path / "v.sqlite"
+    with Recorder(db) as rec:
+        for t in (1.0, 2.0, 1.0, 3.0, 2.0):  # a recovered sample arriving again
+            for boat in ("b1", "b2"):
+                s = status(boat_id=boat, t=t)
+                rec.record_status(10.0 + t, f"boat/{boat}/status", s, encode(s))
+        for t in (10.0, 10.0, 20.0):
+            v = verdict(t=t)
+            rec.record_verdict(t, "boat/b1/safety", v, encode(v))
+        c = command()  # commands are not de-duplicated (never recovered)
+        rec.record_command(1.0, "boat/b1/command", c, encode(c))
+        rec.record_command(1.0, "boat/b1/command", c, encode(c))
+    assert rec.duplicates == 4 + 1
+    conn = open_readonly(db)
+    rows = conn.execute("SELECT boat_id, t FROM status ORDER BY boat_id, t").fetchall()
+    assert rows == [("b1", 1.0), ("b1", 2.0), ("b1", 3.0), ("b2", 1.0), ("b2", 2.0), ("b2", 3.0)]
+    assert table_counts(conn)["verdict"] == 2
+    assert table_counts(conn)["command"] == 2
+    conn.close()
+
+
+def test_the_dedupe_memory_is_bounded(tmp_path: Path) -> None:
+    with Recorder(tmp_path / "v.sqlite") as rec:
+        for i in range(DEDUPE_WINDOW + 1):
+            s = status(t=float(i))
+            rec.record_status(1.0, "boat/b1/status", s, encode(s))
+        old = status(t=0.0)  # forgotten: beyond the window
+        rec.record_status(1.0, "boat/b1/status", old, encode(old))
+        recent = status(t=float(DEDUPE_WINDOW))
+        rec.record_status(1.0, "boat/b1/status", recent, encode(recent))
+    assert rec.duplicates == 1
+    assert rec.written == DEDUPE_WINDOW + 2
 
 
 def test_bad_files(tmp_path: Path) -> None:

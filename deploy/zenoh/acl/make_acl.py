@@ -74,8 +74,8 @@ Variant = Literal["tcp", "tls", "mtls"]
 VARIANTS: Final[tuple[Variant, ...]] = ("tcp", "tls", "mtls")
 #: The boats of deploy/scenarios/demo.toml: the committed demo configuration covers them.
 DEMO_BOATS: Final = ("vaimos", "breizh", "iroise", "ouessant", "molene")
-#: Shore/simulation service users (boats add ``boat-{id}`` and ``bridge-{id}``).
-ROLES: Final = ("router", "sim", "traffic", "monitor", "operator", "ais")
+#: Shore service users (boats add ``boat-{id}`` and ``bridge-{id}``; ``sim`` only when asked for).
+ROLES: Final = ("router", "traffic", "monitor", "operator", "ais")
 _ID_RE: Final = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$")  # common.keys.ID_PATTERN
 _PREFIX_RE: Final = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*(/[A-Za-z0-9_][A-Za-z0-9_.-]*)*$")
 
@@ -104,10 +104,11 @@ def _check_ids(boats: Iterable[str]) -> list[str]:
     return out
 
 
-def usernames(boats: Sequence[str]) -> list[str]:
-    """Every user of a fleet of ``boats``: :data:`ROLES`, then ``boat-{id}`` and ``bridge-{id}`` per boat."""
+def usernames(boats: Sequence[str], *, sim: bool = False) -> list[str]:
+    """Every user of a fleet of ``boats``: :data:`ROLES` (and ``sim`` with ``sim``), then ``boat-{id}`` and
+    ``bridge-{id}`` per boat."""
     ids = _check_ids(boats)
-    return [*ROLES, *(f"boat-{b}" for b in ids), *(f"bridge-{b}" for b in ids)]
+    return [*ROLES, *(["sim"] if sim else []), *(f"boat-{b}" for b in ids), *(f"bridge-{b}" for b in ids)]
 
 
 def demo_passwords(users: Iterable[str]) -> dict[str, str]:
@@ -133,9 +134,16 @@ def _rule(rule_id: str, messages: Sequence[str], flow: str, keys: Sequence[str])
     return {"id": rule_id, "messages": list(messages), "flows": [flow], "permission": "allow", "key_exprs": list(keys)}
 
 
-def _grants(prefix: str, boats: Sequence[str]) -> dict[str, list[dict[str, Any]]]:
+def _adv(keys: Sequence[str]) -> list[str]:
+    """The ``zenoh.ext`` entities of ``keys``: an advanced publisher's cache queryable, liveliness token and
+    heartbeat live under ``KEY/@adv/pub/...`` (``@adv`` is verbatim: ``R/**`` never matches it)."""
+    return [f"{k}/@adv/**" for k in keys]
+
+
+def _grants(prefix: str, boats: Sequence[str], *, sim: bool = False) -> dict[str, list[dict[str, Any]]]:
     """Rules per user (rule ids are unique over the whole file)."""
     r = f"{prefix}/@v1"
+    everything = [f"{r}/**", f"{r}/**/@adv/**"]
 
     def routes(uid: str) -> dict[str, Any]:
         # A declared publisher (what the services use) only sends when the router has told it of a matching
@@ -143,13 +151,37 @@ def _grants(prefix: str, boats: Sequence[str]) -> dict[str, list[dict[str, Any]]
         # to send those declarations. Their key is the *subscriber's* expression (boat/*/command for the
         # simulator), so a rule naming only the publisher's own keys would not include it: allow every
         # declaration under R (they reveal which keys are subscribed, never any data).
-        return _rule(f"{uid}-routes", ("declare_subscriber", "declare_queryable"), "egress", [f"{r}/**"])
+        return _rule(f"{uid}-routes", ("declare_subscriber", "declare_queryable"), "egress", everything)
 
-    def read(uid: str, keys: Sequence[str]) -> list[dict[str, Any]]:
-        return [_rule(f"{uid}-sub", _READ, "ingress", keys), _rule(f"{uid}-recv", ("put", "delete"), "egress", keys)]
+    def read(uid: str, keys: Sequence[str], *, recover: bool = False) -> list[dict[str, Any]]:
+        rules = [_rule(f"{uid}-sub", _READ, "ingress", keys), _rule(f"{uid}-recv", ("put", "delete"), "egress", keys)]
+        if recover:
+            # An advanced subscriber (services/bus: recover=True) watches the publishers' tokens and queries
+            # their caches under KEY/@adv/**.
+            adv = _adv(keys)
+            rules += [
+                _rule(
+                    f"{uid}-rsub",
+                    (*_READ, "declare_liveliness_subscriber", "liveliness_query", "query"),
+                    "ingress",
+                    adv,
+                ),
+                _rule(f"{uid}-rrecv", ("put", "liveliness_token", "reply"), "egress", adv),
+            ]
+        return rules
 
-    def write(uid: str, keys: Sequence[str]) -> list[dict[str, Any]]:
-        return [_rule(f"{uid}-put", ("put",), "ingress", keys)]
+    def write(uid: str, keys: Sequence[str], *, history: Sequence[str] = ()) -> list[dict[str, Any]]:
+        rules = [_rule(f"{uid}-put", ("put",), "ingress", keys)]
+        if history:
+            # An advanced publisher (services/bus: history=N): its cache queryable and replies, its token and
+            # heartbeat, and the recovering subscribers' queries it answers (a query may name every boat).
+            adv = _adv(history)
+            asked = sorted({*adv, *_adv([re.sub(r"/boat/[^/]+/", "/boat/*/", k) for k in history])})
+            rules += [
+                _rule(f"{uid}-cache", ("put", "declare_queryable", "reply", "liveliness_token"), "ingress", adv),
+                _rule(f"{uid}-cacheq", ("query",), "egress", asked),
+            ]
+        return rules
 
     def token(uid: str, keys: Sequence[str]) -> list[dict[str, Any]]:
         return [_rule(f"{uid}-token", ("liveliness_token",), "ingress", keys)]
@@ -167,14 +199,9 @@ def _grants(prefix: str, boats: Sequence[str]) -> dict[str, list[dict[str, Any]]
         ]
 
     grants: dict[str, list[dict[str, Any]]] = {
-        "router": [_rule(f"router-{flow}", _ALL_MESSAGES, flow, [f"{r}/**"]) for flow in ("ingress", "egress")],
-        "sim": [
-            *write("sim", [f"{r}/boat/*/sensors", f"{r}/ais/nmea/*", f"{r}/sim/**"]),
-            *read("sim", [f"{r}/boat/*/command"]),
-            *token("sim", [f"{r}/alive/sim/*"]),
-        ],
+        "router": [_rule(f"router-{flow}", _ALL_MESSAGES, flow, everything) for flow in ("ingress", "egress")],
         "traffic": [
-            *write("traffic", [f"{r}/boat/*/safety", f"{r}/traffic/**"]),
+            *write("traffic", [f"{r}/boat/*/safety", f"{r}/traffic/**"], history=[f"{r}/boat/*/safety"]),
             *read(
                 "traffic",
                 [*(f"{r}/boat/*/{t}" for t in ("status", "mission", "safety", "sensors")), f"{r}/ais/nmea/**"],
@@ -184,20 +211,35 @@ def _grants(prefix: str, boats: Sequence[str]) -> dict[str, list[dict[str, Any]]
             *watch("traffic", [f"{r}/alive/traffic/*"]),
         ],
         "ais": write("ais", [f"{r}/ais/nmea/**"]),
-        "monitor": [*read("monitor", [f"{r}/**"]), *ask("monitor", [f"{r}/**"]), *watch("monitor", [f"{r}/**"])],
+        "monitor": [
+            *read("monitor", [f"{r}/**"], recover=True),
+            *ask("monitor", [f"{r}/**"]),
+            *watch("monitor", [f"{r}/**"]),
+        ],
         "operator": [
-            *read("operator", [f"{r}/**"]),
+            *read("operator", [f"{r}/**"], recover=True),
             *ask("operator", [f"{r}/**"]),
             *watch("operator", [f"{r}/**"]),
-            *write("operator", [f"{r}/boat/*/mission"]),
+            *write("operator", [f"{r}/boat/*/mission"], history=[f"{r}/boat/*/mission"]),
         ],
     }
+    if sim:
+        grants["sim"] = [
+            *write("sim", [f"{r}/boat/*/sensors", f"{r}/ais/nmea/*", f"{r}/sim/**"]),
+            *read("sim", [f"{r}/boat/*/command"]),
+            *token("sim", [f"{r}/alive/sim/*"]),
+        ]
     for b in _check_ids(boats):
         uid = f"boat-{b}"
         own = f"{r}/boat/{b}"
+        # The boat is one principal: its boat service logs in as boat-{id} on its onboard router, and that
+        # router logs in to the shore as boat-{id} too, carrying the boat's whole traffic (the service's and
+        # its sensor bridge's: own sensors go ashore for the traffic service's wind). Nothing of another boat,
+        # no verdict, no mission put: those come from the shore only.
         grants[uid] = [
-            *write(uid, [f"{own}/command", f"{own}/status"]),
-            *read(uid, [f"{own}/sensors", f"{own}/mission", f"{own}/safety"]),
+            *write(uid, [f"{own}/command", f"{own}/status", f"{own}/sensors"], history=[f"{own}/status"]),
+            *read(uid, [f"{own}/sensors"]),
+            *read(f"{uid}-r", [f"{own}/mission", f"{own}/safety"], recover=True),
             _rule(f"{uid}-serve", _SERVE_IN, "ingress", [f"{own}/status", f"{own}/mission"]),
             # A shore query may name every boat (boat/*/mission): it reaches this boat's queryable, which
             # answers for its own key only (its replies are limited by the ingress rule above).
@@ -207,7 +249,7 @@ def _grants(prefix: str, boats: Sequence[str]) -> dict[str, list[dict[str, Any]]
                 "egress",
                 [f"{own}/status", f"{own}/mission", f"{r}/boat/*/status", f"{r}/boat/*/mission"],
             ),
-            *token(uid, [f"{r}/alive/boat/{b}"]),
+            *token(uid, [f"{r}/alive/boat/{b}", f"{r}/alive/bridge/{b}"]),
         ]
         uid = f"bridge-{b}"
         grants[uid] = [
@@ -227,6 +269,7 @@ def access_control(
     *,
     by: Literal["usernames", "cert_common_names"],
     uplink_interfaces: Sequence[str] = (),
+    sim: bool = False,
 ) -> dict[str, Any]:
     """The ``access_control`` block: default deny, one subject per user (matched by ``by``), its rules.
 
@@ -241,7 +284,7 @@ def access_control(
     """
     if not _PREFIX_RE.fullmatch(prefix):
         raise ValueError(f"prefix: {prefix!r} must be '/'-separated safe chunks")
-    grants = _grants(prefix, boats)
+    grants = _grants(prefix, boats, sim=sim)
     subjects: list[dict[str, Any]] = [{"id": user, by: [user]} for user in grants]
     policies = [
         {"id": f"{user}-policy", "subjects": [user], "rules": [rule["id"] for rule in rules]}
@@ -282,13 +325,16 @@ def router_config(
     router_password: str = "",
     certs_dir: str = "deploy/certs/out",
     uplink_interfaces: Sequence[str] = (),
+    sim: bool = False,
+    router_user: str = "router",
 ) -> dict[str, Any]:
     """A zenohd router configuration with authentication and ``access_control``.
 
-    ``tcp``/``tls``: user/password (the router's own ``router`` user is what it presents to peer routers);
-    ``mtls``: clients are identified by the common name of their certificate, no passwords. Relative paths
-    are resolved by Zenoh against the working directory (the repository root, ``/app`` in the image).
-    ``uplink_interfaces``: for an onboard router (see :func:`access_control`).
+    ``tcp``/``tls``: user/password (``router_user`` with ``router_password`` is what it presents to the
+    routers it connects to); ``mtls``: clients are identified by the common name of their certificate, no
+    passwords. Relative paths are resolved by Zenoh against the working directory (the repository root,
+    ``/app`` in the image). ``uplink_interfaces``: for an onboard router (see :func:`access_control`).
+    ``sim``: the ``sim`` user's rules (only for simulations).
     """
     config: dict[str, Any] = {
         "mode": "router",
@@ -309,18 +355,56 @@ def router_config(
             boats,
             by="cert_common_names" if variant == "mtls" else "usernames",
             uplink_interfaces=uplink_interfaces,
+            sim=sim,
         ),
     }
     transport: dict[str, Any] = {}
     if variant != "mtls":
         auth: dict[str, Any] = {"dictionary_file": dictionary_file}
         if router_password:
-            auth |= {"user": "router", "password": router_password}
+            auth |= {"user": router_user, "password": router_password}
         transport["auth"] = {"usrpwd": auth}
     if variant != "tcp":
         transport["link"] = {"tls": _tls_block(variant, certs_dir, side="router", user="router")}
     config["transport"] = transport
     return config
+
+
+def onboard_router_config(
+    prefix: str,
+    boat: str,
+    password: str,
+    *,
+    shore: Sequence[str],
+    dictionary_file: str,
+    listen: Sequence[str] = ("tcp/127.0.0.1:7447",),
+    uplink_interfaces: Sequence[str] = ("eth0",),
+    sim: bool = False,
+) -> dict[str, Any]:
+    """The router on board ``boat``: it logs in to the shore router(s) ``shore`` as ``boat-{boat}`` with
+    ``password`` (the boat is one principal: the shore's ACL gives that user the boat's own keys only), and
+    enforces the same rules for the boat's local services, which log in with the onboard dictionary
+    ``dictionary_file`` (:func:`onboard_credentials`: this boat's users only, never another boat's
+    password). It listens on the boat's loopback only (``listen``), which is what makes the ``uplink``
+    subject safe (:func:`access_control`)."""
+    config = router_config(
+        prefix,
+        [boat],
+        listen=listen,
+        dictionary_file=dictionary_file,
+        router_password=password,
+        router_user=f"boat-{boat}",
+        uplink_interfaces=uplink_interfaces,
+        sim=sim,
+    )
+    config["connect"]["endpoints"] = list(shore)
+    return config
+
+
+def onboard_users(boat: str, *, sim: bool = False) -> list[str]:
+    """The users an onboard router of ``boat`` knows: the boat, its bridge (and ``sim`` in a simulation)."""
+    _check_ids([boat])
+    return [f"boat-{boat}", f"bridge-{boat}", *(["sim"] if sim else [])]
 
 
 def client_config(
@@ -374,13 +458,16 @@ def write_bundle(
     dictionary_file: str | None = None,
     certs_dir: str = "deploy/certs/out",
     variants: Sequence[Variant] = VARIANTS,
+    sim: bool = False,
 ) -> dict[str, Path]:
     """Write credentials, router configs and client configs into ``out``; return the paths by name.
 
-    Names: ``credentials``, ``router-<variant>``, ``<variant>/<user>``. ``dictionary_file`` is the path the
-    router config names (default: the credentials file written here, as given in ``out``).
+    Names: ``credentials``, ``router-<variant>``, ``<variant>/<user>``, and per boat (TCP)
+    ``onboard/<boat>`` (its router) and ``onboard-credentials/<boat>`` (its users only).
+    ``dictionary_file`` is the path the router config names (default: the credentials file written here, as
+    given in ``out``). ``sim``: also the ``sim`` user (simulations only: it may put every boat's sensors).
     """
-    users = usernames(boats)
+    users = usernames(boats, sim=sim)
     missing = [u for u in users if u not in passwords]
     if missing:
         raise ValueError(f"passwords: no password for {missing}")
@@ -407,6 +494,7 @@ def write_bundle(
                 dictionary_file=dictionary,
                 router_password=passwords["router"],
                 certs_dir=certs_dir,
+                sim=sim,
             ),
         )
         folder = "clients" if variant == "tcp" else f"clients-{variant}"
@@ -425,6 +513,31 @@ def write_bundle(
                     certs_dir=certs_dir,
                 ),
             )
+    for b in _check_ids(boats):
+        # Each boat gets its own router config and a dictionary of its own users: a boat host never holds
+        # another boat's password, nor the shore's router password.
+        folder = out / "onboard" / b
+        folder.mkdir(parents=True, exist_ok=True)
+        local = folder / "credentials.txt"
+        local.write_text(credentials_text({u: passwords[u] for u in onboard_users(b, sim=sim)}), encoding="utf-8")
+        local.chmod(0o600)
+        paths[f"onboard-credentials/{b}"] = local
+        seen_as = (
+            str(Path(dictionary_file).parent / "onboard" / b / "credentials.txt") if dictionary_file else str(local)
+        )
+        paths[f"onboard/{b}"] = _dump(
+            folder / "router.json5",
+            f"The onboard router of boat {b!r}: logs in to the shore as boat-{b}; its local services log in with\n"
+            f"the dictionary next to this file (this boat's users only). {generated}.",
+            onboard_router_config(
+                prefix,
+                b,
+                passwords[f"boat-{b}"],
+                shore=[f"tcp/{router_host}:{port}"],
+                dictionary_file=seen_as,
+                sim=sim,
+            ),
+        )
     return paths
 
 
@@ -439,12 +552,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--port", type=int, default=7447, help="router port (default 7447)")
     parser.add_argument("--certs-dir", default="deploy/certs/out", help="where make-certs.sh wrote the certificates")
     parser.add_argument("--dictionary-file", default=None, help="credentials path as the router sees it")
+    parser.add_argument(
+        "--sim",
+        action="store_true",
+        help="add the simulator's user 'sim' (may put every boat's sensors: simulations only)",
+    )
     args = parser.parse_args(argv)
     boats = list(args.boats) if args.boats else (list(DEMO_BOATS) if args.demo else [])
     if not boats:
         parser.error("--boats is required without --demo")
     try:
-        users = usernames(boats)
+        users = usernames(boats, sim=args.sim)
         passwords = demo_passwords(users) if args.demo else random_passwords(users)
         dictionary = args.dictionary_file
         if dictionary is None and args.demo:
@@ -458,6 +576,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             port=args.port,
             dictionary_file=dictionary,
             certs_dir=args.certs_dir,
+            sim=args.sim,
         )
     except ValueError as exc:
         parser.error(str(exc))
