@@ -45,6 +45,7 @@ import json
 import logging
 import queue
 import re
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -170,6 +171,39 @@ def zenoh_config(
     except zenoh.ZError as exc:
         raise ConfigError(f"Zenoh endpoints: {_short_zerror(exc)}") from None
     return config
+
+
+def _refusing_routers(config: zenoh.Config) -> list[str]:
+    """The TCP/TLS connect endpoints that accept a TCP connection now (after zenoh.open failed on them).
+
+    Zenoh 1.10 reports a wrong password, an unknown user or missing credentials exactly as an unreachable
+    router ("Unable to connect to any of [...]"), and nothing else tells them apart on the client. A router
+    that accepts the TCP connection but not the session is the telling sign: a refusal, almost always of
+    the credentials (or the session limit, or a TLS certificate mismatch), never a network outage.
+    """
+    endpoints = config_value(config, "connect/endpoints")
+    if not isinstance(endpoints, list):
+        return []
+    out = []
+    for endpoint in endpoints:
+        match = re.fullmatch(r"(?:tcp|tls)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})(?:[?#]\S*)?", str(endpoint))
+        if match is None:
+            continue
+        host = match.group(1).strip("[]")
+        try:
+            with socket.create_connection((host, int(match.group(2))), timeout=0.5):
+                out.append(str(endpoint))
+        except OSError:
+            continue
+    return out
+
+
+def _refused_text(endpoints: Sequence[str]) -> str:
+    return (
+        f"authentication refused by the Zenoh router at {', '.join(endpoints)}: it accepts connections but "
+        "refused the session (wrong or missing user/password, or an unknown user; check transport/auth/usrpwd "
+        "of the client config and the router's dictionary)"
+    )
 
 
 def config_value(config: zenoh.Config, key: str) -> Any:
@@ -420,9 +454,16 @@ class ZenohBus(Bus):
                     raise BusError(f"cannot open a Zenoh session: {text}") from None
                 now = time.monotonic()
                 if wait_s is not None and now - start >= wait_s:
+                    refused = _refusing_routers(config)
+                    if refused:
+                        raise ConnectAbortedError(_refused_text(refused)) from None
                     raise ConnectAbortedError(f"no Zenoh router answered within {wait_s:g} s: {text}") from None
                 if now >= next_note:
-                    log.warning("waiting for a Zenoh router%s (%s); retrying", describe and " at " + describe, text)
+                    refused = _refusing_routers(config)
+                    if refused:
+                        log.error("%s; retrying", _refused_text(refused))
+                    else:
+                        log.warning("waiting for a Zenoh router%s (%s); retrying", describe and " at " + describe, text)
                     next_note = now + _REMIND_S
                 # The config may make zenoh.open fail at once (timeout 0): do not spin.
                 if stop is not None:

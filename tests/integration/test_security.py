@@ -17,7 +17,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -84,7 +84,7 @@ class SecureRouter:
         return False
 
 
-def _start_router(tmp: Path, variant: str, certs: Path | None) -> Iterator[SecureRouter]:
+def _start_router(tmp: Path, variant: str, certs: Path | None) -> Generator[SecureRouter, None, None]:
     port = free_port()
     passwords = make_acl.random_passwords(make_acl.usernames(BOATS, sim=True))
     paths = make_acl.write_bundle(
@@ -467,3 +467,274 @@ def test_the_services_bus_adapter_works_through_the_access_control(tcp_router: S
     finally:
         boat.close()
         sim.close()
+
+
+# -- each boat its own principal: boat routers at the shore ---------------------------------------------------
+# The attacker controls boat b1's host: it can rewrite b1's onboard router configuration (no ACL of its own, any
+# local client welcome), but it only has b1's password. What the shore router lets through is what counts.
+@dataclass
+class BoatRouter:
+    """A router process on "boat b1's host", logged in to the shore router as ``boat-b1``."""
+
+    endpoint: str
+    proc: ServiceProcess
+    sessions: list[zenoh.Session] = field(default_factory=list)
+
+    def client(self) -> zenoh.Session:
+        """A client of this router as the attacker's own local user (the attacker's own tool)."""
+        config = zenoh.Config()
+        config.insert_json5("mode", '"client"')
+        config.insert_json5("connect/endpoints", json.dumps([self.endpoint]))
+        config.insert_json5("scouting/multicast/enabled", "false")
+        config.insert_json5("transport/auth/usrpwd", json.dumps({"user": "attacker", "password": "attacker"}))
+        session = zenoh.open(config)
+        self.sessions.append(session)
+        return session
+
+    def close(self) -> None:
+        for session in self.sessions:
+            session.close()  # type: ignore[no-untyped-call]
+        self.proc.terminate_quietly()
+
+
+def _boat_router(tmp: Path, shore: SecureRouter, boat: str, *, password: str | None = None) -> BoatRouter:
+    """The attacker's onboard router: the generated onboard config of ``boat`` with its own access control
+    removed and a local dictionary of the attacker's (its choice), logging in to ``shore`` with ``password``."""
+    port = free_port()
+    local = tmp / f"attacker-{port}.txt"
+    local.write_text("attacker:attacker\n")
+    config = make_acl.onboard_router_config(
+        "sailfleet",
+        boat,
+        password if password is not None else shore.passwords[f"boat-{boat}"],
+        shore=[f"tcp/127.0.0.1:{shore.port}"],
+        dictionary_file=str(local),
+        listen=[f"tcp/127.0.0.1:{port}"],
+        uplink_interfaces=(),
+    )
+    del config["access_control"]
+    path = tmp / f"onboard-{boat}-{port}.json5"
+    path.write_text(json.dumps(config))
+    proc = ServiceProcess("services.router", "--config", str(path), "--log-level", "INFO")
+    router = BoatRouter(f"tcp/127.0.0.1:{port}", proc)
+    try:
+        proc.start()
+        proc.wait_for_line(r"router listening on", timeout_s=20)
+    except BaseException:
+        router.close()
+        raise
+    return router
+
+
+@pytest.fixture
+def boat_router(tcp_router: SecureRouter, tmp_path: Path) -> Iterator[BoatRouter]:
+    router = _boat_router(tmp_path, tcp_router, "b1")
+    try:
+        yield router
+    finally:
+        router.close()
+
+
+def test_a_boat_router_cannot_put_on_another_boats_keys_nor_any_verdict(
+    tcp_router: SecureRouter, boat_router: BoatRouter
+) -> None:
+    attacker = boat_router.client()
+    monitor_all = _subscribe(tcp_router.session("monitor"), f"{R}/**")
+    b2 = tcp_router.session("boat-b2")
+    b2_inbox = {t: _subscribe(b2, f"{R}/boat/b2/{t}") for t in ("command", "safety", "mission", "sensors")}
+    bridge_b2 = _subscribe(tcp_router.session("bridge-b2"), f"{R}/boat/b2/command")
+    traffic = tcp_router.session("traffic")
+    traffic_in = _subscribe(traffic, f"{R}/boat/*/sensors")
+    forged = [f"{R}/boat/b2/{t}" for t in ("command", "status", "sensors", "mission", "safety")] + [
+        f"{R}/boat/b1/safety",
+        f"{R}/boat/b1/mission",
+        f"{R}/traffic/contacts",
+        f"{R}/ais/nmea/sim",
+    ]
+
+    def forged_then_allowed() -> None:
+        for key in forged:
+            attacker.put(key, b"forged")
+        for topic in ("status", "command", "sensors"):
+            attacker.put(f"{R}/boat/b1/{topic}", b"allowed")
+
+    def received() -> int:
+        return min(
+            monitor_all.count(f"{R}/boat/b1/status", b"allowed"),
+            monitor_all.count(f"{R}/boat/b1/command", b"allowed"),
+            traffic_in.count(f"{R}/boat/b1/sensors", b"allowed"),
+        )
+
+    _rounds(forged_then_allowed, received, what="boat b1's own status, command and sensors ashore")
+    assert {k for k, p in monitor_all.items if p == b"forged"} == set()
+    assert {t: i.keys() for t, i in b2_inbox.items()} == {t: set() for t in b2_inbox}
+    assert bridge_b2.keys() == set()
+    assert traffic_in.count(f"{R}/boat/b2/sensors") == 0
+
+
+def test_a_boat_router_cannot_read_another_boats_mission_nor_answer_its_queries(
+    tcp_router: SecureRouter, boat_router: BoatRouter
+) -> None:
+    attacker = boat_router.client()
+    spy = _subscribe(attacker, f"{R}/boat/b2/mission")
+    spy_all = _subscribe(attacker, f"{R}/boat/*/mission")
+    spy_safety = _subscribe(attacker, f"{R}/boat/b2/safety")
+    # Queryables for boat b2's keys (and for every boat) declared through boat b1's router: never asked.
+    attacker.declare_queryable(f"{R}/boat/b2/mission", lambda q: q.reply(f"{R}/boat/b2/mission", b"forged"))
+    attacker.declare_queryable(f"{R}/boat/*/mission", lambda q: q.reply(f"{R}/boat/b2/mission", b"forged"))
+    attacker.declare_queryable(f"{R}/boat/b2/status", lambda q: q.reply(f"{R}/boat/b2/status", b"forged"))
+    attacker.declare_queryable(f"{R}/boat/b1/mission", lambda q: q.reply(f"{R}/boat/b1/mission", b"mission-b1"))
+    b2 = tcp_router.session("boat-b2")
+    b2_mission = _subscribe(b2, f"{R}/boat/b2/mission")
+    b2.declare_queryable(f"{R}/boat/b2/mission", lambda q: q.reply(f"{R}/boat/b2/mission", b"mission-b2"))
+    operator = tcp_router.session("operator")
+    traffic = tcp_router.session("traffic")
+
+    def publish() -> None:
+        operator.put(f"{R}/boat/b2/mission", b"mission-b2")
+        traffic.put(f"{R}/boat/b2/safety", b"verdict-b2")
+
+    _rounds(publish, lambda: b2_mission.count(f"{R}/boat/b2/mission"), what="b2's mission at b2")
+
+    def answers(session: zenoh.Session, selector: str) -> list[bytes]:
+        return [r.ok.payload.to_bytes() for r in session.get(selector, timeout=1.0) if r.ok is not None]
+
+    # b1's own queryable answers the shore (so the boat router's queryables do reach the shore)...
+    assert wait_for(lambda: b"mission-b1" in answers(traffic, f"{R}/boat/*/mission"), 10, "b1's own answer")
+    # ... but none of its answers for b2 ever does, with a precise or a wildcard query.
+    for selector in (f"{R}/boat/b2/mission", f"{R}/boat/*/mission", f"{R}/boat/b2/status"):
+        got = answers(traffic, selector)
+        assert b"forged" not in got, f"{selector}: {got}"
+    assert b"mission-b2" in answers(traffic, f"{R}/boat/b2/mission")
+    # b2's answer never reaches boat b1 (its own forged queryable answers it locally: that stays on b1's host).
+    assert b"mission-b2" not in answers(attacker, f"{R}/boat/b2/mission")
+    assert b"mission-b2" not in answers(attacker, f"{R}/boat/*/mission")
+    assert (spy.keys(), spy_all.keys(), spy_safety.keys()) == (set(), set(), set())
+
+
+def test_legitimate_traffic_flows_through_the_generated_onboard_router(
+    tcp_router: SecureRouter, tmp_path: Path
+) -> None:
+    """The generated onboard router of b1 (its ACL and its dictionary of b1's users), the boat service's bus
+    through it: its status (a history publisher) reaches a recovering shore subscriber, a verdict and a mission
+    from the shore reach it (recovering subscribers), and it serves its mission to the traffic service."""
+    from services.bus.zenoh_bus import ZenohBus
+
+    port = free_port()
+    users = make_acl.onboard_users("b1")
+    local = tmp_path / "onboard-credentials.txt"
+    local.write_text(make_acl.credentials_text({u: tcp_router.passwords[u] for u in users}))
+    config = make_acl.onboard_router_config(
+        "sailfleet",
+        "b1",
+        tcp_router.passwords["boat-b1"],
+        shore=[f"tcp/127.0.0.1:{tcp_router.port}"],
+        dictionary_file=str(local),
+        listen=[f"tcp/127.0.0.1:{port}"],
+        uplink_interfaces=["lo"],  # the test's "radio": the link to the shore router is on loopback here
+    )
+    path = tmp_path / "onboard.json5"
+    path.write_text(json.dumps(config))
+    proc = ServiceProcess("services.router", "--config", str(path), "--log-level", "INFO")
+    buses: list[ZenohBus] = []
+    try:
+        proc.start()
+        proc.wait_for_line(r"router listening on", timeout_s=20)
+        boat_config = tcp_router.config("boat-b1")
+        boat_config.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+        boat = ZenohBus.open(boat_config, wait_s=10.0)
+        monitor = ZenohBus.open(tcp_router.config("monitor"), wait_s=10.0)
+        traffic = ZenohBus.open(tcp_router.config("traffic"), wait_s=10.0)
+        operator = ZenohBus.open(tcp_router.config("operator"), wait_s=10.0)
+        buses += [boat, monitor, traffic, operator]
+        statuses, aboard = Inbox(), Inbox()
+        monitor.subscribe(f"{R}/boat/*/status", lambda s: statuses.add(s.key, s.payload), recover=True)
+        for topic in ("safety", "mission"):
+            boat.subscribe(f"{R}/boat/b1/{topic}", lambda s: aboard.add(s.key, s.payload), recover=True)
+        boat.declare_queryable(f"{R}/boat/b1/mission", lambda q: q.reply(f"{R}/boat/b1/mission", b"m1"))
+        boat.declare_publishers([f"{R}/boat/b1/status"], history=10)
+        traffic.declare_publishers([f"{R}/boat/b1/safety"], history=4)
+        operator.declare_publishers([f"{R}/boat/b1/mission"], history=4)
+
+        def exchange() -> None:
+            boat.publish(f"{R}/boat/b1/status", b"st")
+            traffic.publish(f"{R}/boat/b1/safety", b"v")
+            operator.publish(f"{R}/boat/b1/mission", b"m")
+
+        _rounds(
+            exchange,
+            lambda: min(
+                statuses.count(f"{R}/boat/b1/status"),
+                aboard.count(f"{R}/boat/b1/safety"),
+                aboard.count(f"{R}/boat/b1/mission"),
+            ),
+            what="status ashore, verdict and mission aboard",
+        )
+        replies = wait_for(lambda: traffic.get(f"{R}/boat/b1/mission", timeout_s=1.0), 10, "b1's mission answer")
+        assert [r.payload for r in replies if r.ok] == [b"m1"]
+        assert boat.missed_samples == monitor.missed_samples == 0
+    finally:
+        for bus in buses:
+            bus.close()
+        proc.terminate_quietly()
+
+
+def test_revoked_boat_credentials_stop_working_after_the_router_restarts(tmp_path: Path) -> None:
+    """Zenoh reads the dictionary and the ACL at start-up only (no live reload in 1.10): revoking boat b1 is
+    a new bundle without it, then a restart of the shore router. b1's router, still retrying with its old
+    password, is refused from then on; b2 goes on."""
+    shore_gen = _start_router(tmp_path / "before", "tcp", None)
+    shore = next(shore_gen)
+    boat = _boat_router(tmp_path, shore, "b1")
+    try:
+        attacker = boat.client()
+        monitor = _subscribe(shore.session("monitor"), f"{R}/boat/*/status")
+        _rounds(lambda: attacker.put(f"{R}/boat/b1/status", b"before"), lambda: monitor.count(f"{R}/boat/b1/status"))
+        # Revoke: the fleet without b1 (new dictionary and ACL), same port, then restart the router.
+        kept = [b for b in BOATS if b != "b1"]
+        passwords = {u: p for u, p in shore.passwords.items() if u in make_acl.usernames(kept, sim=True)}
+        paths = make_acl.write_bundle(
+            tmp_path / "after", kept, passwords, router_host="127.0.0.1", port=shore.port,
+            listen_host="127.0.0.1", variants=["tcp"], sim=True,
+        )  # fmt: skip
+        for session in shore.sessions:
+            session.close()  # type: ignore[no-untyped-call]
+        shore.sessions.clear()
+        shore.proc.stop()
+        shore.proc = ServiceProcess("services.router", "--config", str(paths["router-tcp"]), "--log-level", "INFO")
+        shore.proc.start()
+        shore.proc.wait_for_line(r"router listening on", timeout_s=20)
+        assert shore.refused(shore.config("boat-b1")), "b1's old credentials still open a session"
+        monitor = _subscribe(shore.session("monitor"), f"{R}/boat/*/status")
+        b2 = shore.session("boat-b2")
+
+        def after() -> None:
+            attacker.put(f"{R}/boat/b1/status", b"after")
+            b2.put(f"{R}/boat/b2/status", b"b2")
+
+        _rounds(
+            after,
+            lambda: monitor.count(f"{R}/boat/b2/status"),
+            what="b2's status after the restart",
+        )
+        assert monitor.count(f"{R}/boat/b1/status") == 0
+        # The revoked boat router keeps failing to log in (it never reached the new router).
+        assert boat.proc.running
+    finally:
+        boat.close()
+        shore_gen.close()
+
+
+def test_a_wrong_password_is_reported_as_an_authentication_refusal(tcp_router: SecureRouter) -> None:
+    """Zenoh says "Unable to connect" for a wrong password as for no router; the bus adapter tells them apart
+    by the router accepting the TCP connection (docs/deploy.md)."""
+    from services.bus.zenoh_bus import ConnectAbortedError, ZenohBus
+
+    wrong = tcp_router.config("traffic")
+    wrong.insert_json5("transport/auth/usrpwd/password", '"wrong"')
+    with pytest.raises(ConnectAbortedError, match=r"authentication refused by the Zenoh router at tcp/127\.0\.0\.1"):
+        ZenohBus.open(wrong, wait_s=0.5)
+    nobody = tcp_router.config("traffic")
+    nobody.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{free_port()}"]))
+    with pytest.raises(ConnectAbortedError, match="no Zenoh router answered"):
+        ZenohBus.open(nobody, wait_s=0.5)
