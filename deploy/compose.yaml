@@ -1,7 +1,8 @@
 # The sailfleet fleet with Compose (docker compose or podman-compose), from deploy/:
 #
 #   podman build -f deploy/Containerfile -t localhost/sailfleet:latest .        # once, from the repository root
-#   python deploy/zenoh/acl/make_acl.py --out /etc/sailfleet/acl               # real passwords (see docs/deploy.md)
+#   python deploy/zenoh/acl/make_acl.py --boats vaimos breizh iroise ouessant molene --sim --out /etc/sailfleet/acl
+#                                            # real passwords; --sim: this simulation's `sim` user (docs/deploy.md)
 #   SAILFLEET_ACL=/etc/sailfleet/acl docker compose -f deploy/compose.yaml up -d
 #
 # Without SAILFLEET_ACL it uses the committed demo credentials of deploy/zenoh/acl (public: trials only).
@@ -10,7 +11,8 @@
 # password dictionary. The simulator stands in for the boats' sensors and actuators; on real boats run
 # `sailfleet boat` on board instead (docs/deploy.md: onboard router, several hosts).
 #
-# The official router image instead of ours (same configuration file, zenohd keys only):
+# The official router image instead of ours (same configuration file, zenohd keys only; UNTESTED here: no
+# registry was reachable, docs/deploy.md):
 #   ROUTER_IMAGE=docker.io/eclipse/zenoh:1.10.2 ROUTER_ENTRYPOINT="/zenohd -c" docker compose up -d
 # (the image's zenohd binary with -c: check `podman image inspect` for its path in the tag you use).
 name: sailfleet

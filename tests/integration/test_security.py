@@ -612,6 +612,33 @@ def test_a_boat_router_cannot_read_another_boats_mission_nor_answer_its_queries(
     assert (spy.keys(), spy_all.keys(), spy_safety.keys()) == (set(), set(), set())
 
 
+def test_a_boat_router_cannot_declare_another_boats_liveliness_or_status_cache(
+    tcp_router: SecureRouter, boat_router: BoatRouter
+) -> None:
+    attacker = boat_router.client()
+    monitor = tcp_router.session("monitor")
+    # Keep the tokens referenced: a dropped token object is undeclared.
+    tokens = [
+        attacker.liveliness().declare_token(f"{R}/alive/boat/b2"),
+        attacker.liveliness().declare_token(f"{R}/boat/b2/status/@adv/pub/forged/1/_"),  # a forged cache's token
+        attacker.liveliness().declare_token(f"{R}/alive/traffic/forged"),
+        attacker.liveliness().declare_token(f"{R}/alive/boat/b1"),
+    ]
+
+    def alive() -> set[str] | None:
+        seen = set()
+        for selector in (f"{R}/alive/**", f"{R}/boat/*/status/@adv/**"):
+            seen |= {str(r.ok.key_expr) for r in monitor.liveliness().get(selector, timeout=1.0) if r.ok is not None}
+        return seen if f"{R}/alive/boat/b1" in seen else None
+
+    seen = wait_for(alive, 10, "boat b1's own token through its router")
+    assert seen is not None
+    assert not {f"{R}/alive/boat/b2", f"{R}/alive/traffic/forged"} & seen
+    assert not any("/boat/b2/" in k for k in seen), seen
+    for token in tokens:
+        token.undeclare()  # type: ignore[no-untyped-call]
+
+
 def test_legitimate_traffic_flows_through_the_generated_onboard_router(
     tcp_router: SecureRouter, tmp_path: Path
 ) -> None:
@@ -738,3 +765,153 @@ def test_a_wrong_password_is_reported_as_an_authentication_refusal(tcp_router: S
     nobody.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{free_port()}"]))
     with pytest.raises(ConnectAbortedError, match="no Zenoh router answered"):
         ZenohBus.open(nobody, wait_s=0.5)
+
+
+# -- the ACL matrix of docs/deploy.md, cell by cell ---------------------------------------------------------------
+# Every user of a generated bundle (direct clients of the shore router) against the keys of boat b1, of
+# another boat (b2), of AIS and of the traffic service. docs/deploy.md's table is this data.
+MATRIX_USERS = ("boat-b1", "bridge-b1", "traffic", "monitor", "operator", "sim", "ais")
+MATRIX_KEYS = (
+    "boat/b1/sensors", "boat/b1/command", "boat/b1/status", "boat/b1/mission", "boat/b1/safety",
+    "boat/b2/sensors", "boat/b2/command", "boat/b2/status", "boat/b2/mission", "boat/b2/safety",
+    "ais/nmea/x", "traffic/contacts",
+)  # fmt: skip
+PUT_ALLOWED = {
+    "boat-b1": {"boat/b1/command", "boat/b1/status", "boat/b1/sensors"},
+    "bridge-b1": {"boat/b1/sensors"},
+    "traffic": {"boat/b1/safety", "boat/b2/safety", "traffic/contacts"},
+    "monitor": set(),
+    "operator": {"boat/b1/mission", "boat/b2/mission"},
+    "sim": {"boat/b1/sensors", "boat/b2/sensors", "ais/nmea/x"},
+    "ais": {"ais/nmea/x"},
+}
+_EVERY_BOAT_TOPIC = {f"boat/{b}/{t}" for b in BOATS for t in ("sensors", "command", "status", "mission", "safety")}
+READ_ALLOWED = {
+    "boat-b1": {"boat/b1/sensors", "boat/b1/mission", "boat/b1/safety"},
+    "bridge-b1": {"boat/b1/command"},
+    "traffic": {k for k in _EVERY_BOAT_TOPIC if not k.endswith("/command")} | {"ais/nmea/x"},
+    "monitor": set(MATRIX_KEYS),
+    "operator": set(MATRIX_KEYS),
+    "sim": {"boat/b1/command", "boat/b2/command"},
+    "ais": set(),
+}
+SERVE_KEYS = ("boat/b1/status", "boat/b1/mission", "boat/b2/status", "boat/b2/mission")
+SERVE_ALLOWED = {u: ({"boat/b1/status", "boat/b1/mission"} if u == "boat-b1" else set()) for u in MATRIX_USERS}
+ASK_ALLOWED = {
+    u: (set(SERVE_KEYS) if u in ("traffic", "monitor", "operator") else set()) for u in MATRIX_USERS
+}  # boats ask nothing, not even their own keys
+TOKEN_KEYS = ("alive/boat/b1", "alive/boat/b2", "alive/bridge/b1", "alive/traffic/x", "alive/sim/x", "alive/ais/x")
+TOKEN_ALLOWED = {
+    "boat-b1": {"alive/boat/b1", "alive/bridge/b1"},  # the boat's router carries its bridge's token too
+    "bridge-b1": {"alive/bridge/b1"},
+    "traffic": {"alive/traffic/x"},
+    "monitor": set(),
+    "operator": set(),
+    "sim": {"alive/sim/x"},
+    "ais": set(),
+}
+# The natural publisher of each key (for the read cells).
+_OWNER = {
+    **{f"boat/{b}/{t}": f"boat-{b}" for b in BOATS for t in ("command", "status")},
+    **{f"boat/{b}/sensors": "sim" for b in BOATS},
+    **{f"boat/{b}/mission": "operator" for b in BOATS},
+    **{f"boat/{b}/safety": "traffic" for b in BOATS},
+    "ais/nmea/x": "ais",
+    "traffic/contacts": "traffic",
+}
+
+
+def test_acl_matrix_put(tcp_router: SecureRouter) -> None:
+    seen = _subscribe(tcp_router.session("monitor"), f"{R}/**")
+    sessions = {u: tcp_router.session(u) for u in MATRIX_USERS}
+
+    def publish() -> None:
+        for user, session in sessions.items():
+            for key in MATRIX_KEYS:
+                if key not in PUT_ALLOWED[user]:
+                    session.put(f"{R}/{key}", user.encode())
+        for user, session in sessions.items():  # each user's allowed puts after its denied ones
+            for key in PUT_ALLOWED[user]:
+                session.put(f"{R}/{key}", user.encode())
+
+    cells = [(u, k) for u in MATRIX_USERS for k in PUT_ALLOWED[u]]
+    _rounds(publish, lambda: min(seen.count(f"{R}/{k}", u.encode()) for u, k in cells), 2, "every allowed put")
+    got = {(u, k) for u in MATRIX_USERS for k in MATRIX_KEYS if seen.count(f"{R}/{k}", u.encode())}
+    assert got == set(cells)
+
+
+def test_acl_matrix_read(tcp_router: SecureRouter) -> None:
+    inboxes = {(u, k): _subscribe(tcp_router.session(u), f"{R}/{k}") for u in MATRIX_USERS for k in MATRIX_KEYS}
+    owners = {u: tcp_router.session(u) for u in set(_OWNER.values()) | {"boat-b2"}}
+
+    def publish() -> None:
+        for key, owner in _OWNER.items():
+            owners[owner].put(f"{R}/{key}", b"m")
+
+    cells = [(u, k) for u in MATRIX_USERS for k in READ_ALLOWED[u]]
+    _rounds(publish, lambda: min(inboxes[c].count(f"{R}/{c[1]}") for c in cells), 2, "every allowed read")
+    got = {c for c, inbox in inboxes.items() if inbox.keys()}
+    assert got == set(cells)
+
+
+def test_acl_matrix_serve_and_ask(tcp_router: SecureRouter) -> None:
+    sessions = {u: tcp_router.session(u) for u in MATRIX_USERS}
+
+    def server(key: str, user: str) -> Callable[[zenoh.Query], None]:
+        def answer(query: zenoh.Query) -> None:
+            query.reply(f"{R}/{key}", user.encode())
+
+        return answer
+
+    for user, session in sessions.items():
+        for key in SERVE_KEYS:
+            session.declare_queryable(f"{R}/{key}", server(key, user))
+
+    def answers(session: zenoh.Session, key: str) -> set[bytes]:
+        return {r.ok.payload.to_bytes() for r in session.get(f"{R}/{key}", timeout=1.0) if r.ok is not None}
+
+    # Serve: who answers the monitor (allowed to ask everything).
+    expected = {k: {u.encode() for u in MATRIX_USERS if k in SERVE_ALLOWED[u]} for k in SERVE_KEYS}
+    monitor = tcp_router.session("monitor")
+    wait_for(lambda: answers(monitor, "boat/b1/mission") >= expected["boat/b1/mission"], 10, "b1's answer")
+    # The answers of users not allowed to serve come from... nobody: sessions of other modules' tests may
+    # serve b2's keys (boat-b2 of this module), never as one of these users.
+    for key in SERVE_KEYS:
+        got = answers(monitor, key) & {u.encode() for u in MATRIX_USERS}
+        assert got == expected[key], key
+    # Ask: who gets boat-b1's answer (b1/status, b1/mission), from a session of its own (a session answers
+    # its own queries locally, without the router).
+    for user in MATRIX_USERS:
+        session = tcp_router.session(user)
+        for key in ("boat/b1/status", "boat/b1/mission"):
+            asked = b"boat-b1" in answers(session, key)
+            assert asked == (key in ASK_ALLOWED[user]), (user, key)
+
+
+def test_acl_matrix_tokens(tcp_router: SecureRouter) -> None:
+    monitor = tcp_router.session("monitor")
+
+    def alive() -> set[str]:
+        replies = monitor.liveliness().get(f"{R}/alive/**", timeout=1.0)
+        return {str(r.ok.key_expr)[len(R) + 1 :] for r in replies if r.ok is not None}
+
+    before = alive()
+    assert not before & set(TOKEN_KEYS), before
+    traffic = tcp_router.session("traffic")
+    for user in MATRIX_USERS:
+        session = tcp_router.session(user)
+        tokens = [session.liveliness().declare_token(f"{R}/{key}") for key in TOKEN_KEYS]
+        # Declared after the user's: once it is seen, the user's allowed tokens have had as long.
+        tokens.append(traffic.liveliness().declare_token(f"{R}/alive/traffic/sentinel"))
+        wanted = TOKEN_ALLOWED[user] | {"alive/traffic/sentinel"}
+
+        def all_seen(wanted: set[str] = wanted) -> set[str] | None:
+            got = alive()
+            return got if wanted <= got else None
+
+        seen = wait_for(all_seen, 10, f"{user}'s tokens")
+        assert seen is not None
+        assert seen & set(TOKEN_KEYS) == TOKEN_ALLOWED[user], user
+        for token in tokens:
+            token.undeclare()  # type: ignore[no-untyped-call]
+        wait_for(lambda: not alive() & {*TOKEN_KEYS, "alive/traffic/sentinel"}, 10, f"{user}'s tokens gone")
