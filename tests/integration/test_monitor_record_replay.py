@@ -101,7 +101,8 @@ def test_recorder_counts_and_replay(
     recorded = [r[0].encode() for r in conn.execute("SELECT raw FROM status WHERE run = ? ORDER BY rx_s, id", (run,))]
     span_s = conn.execute("SELECT MAX(rx_s) - MIN(rx_s) FROM status WHERE run = ?", (run,)).fetchone()[0]
     conn.close()
-    assert len(recorded) >= sent["status"] + warm["status"]  # b1/b2 counted exactly above; warm-ups may repeat
+    # b1/b2 counted exactly above; the warm-up status repeats one (boat, t): recorded once (the recorder dedupes).
+    assert len(recorded) == sent["status"] + 1
 
     # Replay: a subscriber sees the same statuses, in the same order, paced (not all at once).
     got: list[bytes] = []

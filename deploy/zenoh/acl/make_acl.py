@@ -3,7 +3,7 @@
 Usage (from the repository root; standard library only, so it also runs on a bare host)::
 
     python deploy/zenoh/acl/make_acl.py --boats vaimos breizh --out /etc/sailfleet/zenoh   # random passwords
-    python deploy/zenoh/acl/make_acl.py --demo --out deploy/zenoh/acl                        # the committed demo set
+    python deploy/zenoh/acl/make_acl.py --demo --sim --out deploy/zenoh/acl                  # the committed demo set
 
 What it writes into ``--out`` (every file uses zenohd configuration keys only, so the same router file serves
 ``sailfleet router --config FILE`` and ``zenohd -c FILE`` in the official ``eclipse/zenoh`` image):
@@ -13,26 +13,33 @@ What it writes into ``--out`` (every file uses zenohd configuration keys only, s
   ``router-mtls.json5`` (mutual TLS: clients are identified by their certificate's common name): each with
   ``access_control`` (default deny, per-service rules below);
 - ``clients/<user>.json5``: one client config per service user (TCP), ``clients-tls/<user>.json5`` and
-  ``clients-mtls/<user>.json5`` the same for the TLS variants (certificates from deploy/certs/make-certs.sh).
+  ``clients-mtls/<user>.json5`` the same for the TLS variants (certificates from deploy/certs/make-certs.sh);
+- ``onboard/<boat>/router.json5``: the router on board each boat, logging in to the shore as ``boat-{id}``,
+  and ``onboard/<boat>/credentials.txt``: the dictionary of that boat's users only (its host never holds
+  another boat's password nor the shore router's).
 
 Users and what the router lets them do (``R`` = ``{prefix}/@v1``; "read" = declare a subscriber and receive
-puts; "serve" = declare a queryable, receive queries, send replies):
+puts; "serve" = declare a queryable, receive queries, send replies; "with history" / "with recovery" = also
+the ``zenoh.ext`` advanced publisher's / subscriber's entities under ``KEY/@adv/**``, docs/messaging.md):
 
 ======================  ======================================================================================
-``boat-{id}``           put ``R/boat/{id}/command`` and ``R/boat/{id}/status``; read ``R/boat/{id}/sensors``,
-                        ``/mission``, ``/safety``; serve ``R/boat/{id}/status`` and ``/mission``; liveliness
-                        token ``R/alive/boat/{id}``. Nothing of another boat.
+``boat-{id}``           one principal per boat, for its boat service and for its onboard router (which carries
+                        its bridge's traffic too): put ``R/boat/{id}/command``, ``/status`` (with history) and
+                        ``/sensors``; read ``R/boat/{id}/sensors``, and with recovery ``/mission``, ``/safety``;
+                        serve ``R/boat/{id}/status`` and ``/mission``; tokens ``R/alive/boat/{id}``,
+                        ``R/alive/bridge/{id}``. Nothing of another boat, no verdict, no mission.
 ``bridge-{id}``         onboard sensor/actuator bridge of one real boat: put ``R/boat/{id}/sensors``, read
                         ``R/boat/{id}/command``, token ``R/alive/bridge/{id}``.
-``sim``                 the simulator: put every boat's sensors, ``R/ais/nmea/*`` and ``R/sim/**``; read every
-                        boat's command; token ``R/alive/sim/*``.
-``traffic``             the ONLY user that may put ``R/boat/*/safety`` (and ``R/traffic/**``: contacts,
-                        advisories); reads status, mission, safety, sensors (wind) of every boat and
-                        ``R/ais/nmea/**``; queries missions; liveliness of ``R/alive/traffic/*`` (shards).
+``sim``                 only with ``--sim`` (simulations): put every boat's sensors, ``R/ais/nmea/*`` and
+                        ``R/sim/**``; read every boat's command; token ``R/alive/sim/*``.
+``traffic``             the ONLY user that may put ``R/boat/*/safety`` (with history) and ``R/traffic/**``;
+                        reads status, mission, safety, sensors (wind) of every boat and ``R/ais/nmea/**``;
+                        queries missions and statuses; liveliness of ``R/alive/traffic/*`` (shards).
 ``ais``                 an AIS receiver: put ``R/ais/nmea/**`` only.
-``monitor``             reads everything under ``R`` (subscriptions, queries, liveliness); puts nothing.
-``operator``            like monitor, and may put ``R/boat/*/mission`` (mission changes from shore).
-``router``              another router of the fleet (scale-out): everything.
+``monitor``             reads everything under ``R`` with recovery (subscriptions, queries, liveliness); puts
+                        nothing.
+``operator``            like monitor, and may put ``R/boat/*/mission`` (with history).
+``router``              another shore router of the fleet (scale-out): everything.
 ======================  ======================================================================================
 
 Denied puts are dropped silently by the router (the sender sees no error); a client with an unknown user
