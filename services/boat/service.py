@@ -56,8 +56,9 @@ log = logging.getLogger("services.boat")
 TICK_S: Final = 0.1
 #: Statuses a boat keeps for the shore's recovering subscribers (the monitor's recorder): 300 at the default
 #: one a second is 5 minutes of link cut, 2.5 times the 120 s cut the fault test makes, including the extra
-#: statuses of leg switches. Bounded memory: a status encodes to 250-300 bytes, so about 90 KB of payloads per
-#: boat (22 MB for a process of 250 boats). A longer cut loses the oldest statuses, counted as missed ashore.
+#: statuses of leg switches. Bounded memory: about 600 bytes per cached status (payload 250-300 bytes plus
+#: Zenoh's sample), 180 KB per boat (measured: +45 MB for a process of 250 boats, docs/messaging.md 3.1).
+#: A longer cut loses the oldest statuses, counted as missed ashore.
 STATUS_HISTORY: Final = 300
 #: The conflate worker yields the interpreter lock at least this often (seconds of work).
 _YIELD_EVERY_S: Final = 0.001
