@@ -26,7 +26,9 @@ import pytest
 from tests.deploy.conftest import Probe, R, Topology, make_acl, netns_unavailable
 from tests.integration.conftest import ROOT
 
-pytestmark = pytest.mark.slow
+# The first test also builds the base image (debootstrap, up to 20 minutes: the subprocess timeouts below) and
+# the image: beyond the suite's default 300 s per test on a loaded machine (measured: 5 min was not enough).
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]
 
 BASE_IMAGE = "localhost/sailfleet-base:bookworm"
 _CONTAINERS_CONF = """[containers]
@@ -95,9 +97,10 @@ def _base_image(podman: Podman, tmp: Path) -> None:
          "http://deb.debian.org/debian"],
         check=True, capture_output=True, timeout=1200,
     )  # fmt: skip
-    tar = subprocess.Popen(["tar", "-C", str(rootfs), "-c", "."], stdout=subprocess.PIPE)
-    subprocess.run(["podman", "import", "-", BASE_IMAGE], stdin=tar.stdout, env=podman.env, check=True, timeout=600)
-    assert tar.wait(60) == 0
+    with subprocess.Popen(["tar", "-C", str(rootfs), "-c", "."], stdout=subprocess.PIPE) as tar:
+        # The context manager closes our end of the pipe (an unclosed one fails the run under -W error).
+        subprocess.run(["podman", "import", "-", BASE_IMAGE], stdin=tar.stdout, env=podman.env, check=True, timeout=600)
+    assert tar.returncode == 0
     shutil.rmtree(rootfs, ignore_errors=True)
 
 
