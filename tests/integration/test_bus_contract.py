@@ -304,14 +304,16 @@ def test_a_recovering_subscriber_gets_the_history_still_cached(harness: Harness)
     for i in range(8):
         pub.publish(KS.status("b1"), str(i).encode())
     got, none = Inbox(), Inbox()
-    plain.subscribe(KS.status("b1"), none)
     late.subscribe(KS.all_boats("status"), got, recover=True)
     wait_for(lambda: len(_numbered(got)) >= 5, what="the 5 cached samples")
     assert _numbered(got) == [3, 4, 5, 6, 7]  # the bound: the 5 newest, oldest first
+    # A plain subscriber made now (the 8 samples are long delivered) gets no history, only what follows.
+    plain.subscribe(KS.status("b1"), none)
+    probe(pub, KS.status("b1"), none)
     pub.publish(KS.status("b1"), b"8")
-    wait_for(lambda: 8 in _numbered(got), what="a live sample after the history")
+    wait_for(lambda: 8 in _numbered(got) and 8 in _numbered(none), what="a live sample after the history")
     assert _numbered(got) == [3, 4, 5, 6, 7, 8]
-    assert all(i >= 8 for i in _numbered(none))  # a plain subscriber gets no history
+    assert _numbered(none) == [8]
     assert late.missed_samples == 0
     with pytest.raises(BusError):
         pub.declare_publishers([KS.status("b2")], history=-1)
