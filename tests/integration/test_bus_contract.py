@@ -159,16 +159,18 @@ def harness(request: pytest.FixtureRequest) -> Iterator[Harness]:
     try:
         yield h
     finally:
-        for bus in h.buses:
-            bus.close()
+        try:
+            for bus in h.buses:
+                bus.close()
+        finally:
+            if h.private is not None:
+                h.private.terminate_quietly()
         for proc in h.procs:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait(5)
             if proc.stdout is not None:
                 proc.stdout.close()
-        if h.private is not None:
-            h.private.terminate_quietly()
 
 
 class Inbox:

@@ -749,6 +749,7 @@ def test_revoked_boat_credentials_stop_working_after_the_router_restarts(tmp_pat
         assert boat.proc.running
     finally:
         boat.close()
+        shore.proc.terminate_quietly()  # the restarted router (the fixture generator knows the first one only)
         shore_gen.close()
 
 
