@@ -92,10 +92,13 @@ RETRY: Final = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_fa
 ATTEMPT_TIMEOUT_MS: Final = 1000
 _REMIND_S: Final = 10.0
 #: How often a recovering subscriber asks each history publisher it knows for samples it has not had yet. A
-#: later sample shows a gap by its sequence number (and the gap is fetched at once); this query is what
-#: finds the *last* samples of a cut when nothing follows them (a mission sent once). Zenoh's heartbeat
-#: alternative (the publisher sends its last sequence number) recovered nothing after a router restart here.
-RECOVERY_QUERY_S: Final = 2.0
+#: later sample shows a gap by its sequence number (and the gap is fetched at once: a boat's next status, a
+#: second after its link is back); this query is what finds the *last* samples of a cut when nothing follows
+#: them (a mission sent once). Zenoh's heartbeat alternative (the publisher sends its last sequence number)
+#: recovered nothing after a router restart here. Its cost grows with the publishers known: one publishing
+#: process of 1,000 history keys and one subscriber cost 74 % of a core in that process and 54 % in the
+#: router with 2 s, 10 % and 1 % with 10 s (plain pub/sub: 2 % and 1 %).
+RECOVERY_QUERY_S: Final = 10.0
 # A boat process publishes on two keys per boat (command, status): 1,000 boats must not thrash the cache.
 _MAX_PUBLISHERS: Final = 16384
 
@@ -412,6 +415,7 @@ class ZenohBus(Bus):
         self._publishers: collections.OrderedDict[str, tuple[Any, str]] = collections.OrderedDict()
         self._history: dict[str, int] = {}  # keys declared with history > 0
         self._missed = 0
+        self._next_miss_log = 0.0
         self._missed_lock = threading.Lock()
         _open_buses.add(self)
 
@@ -530,12 +534,16 @@ class ZenohBus(Bus):
         return self._missed
 
     def _on_miss(self, what: str, miss: Any) -> None:
+        # Logged at once, then at most once per _REMIND_S: a fleet-wide gap (a burst dropped for 1,000 boats)
+        # is hundreds of miss events.
+        now = time.monotonic()
         with self._missed_lock:
             self._missed += int(miss.nb)
             total = self._missed
-        log.warning(
-            "%s: %d sample(s) missed for good (gone from the publisher's cache); %d so far", what, miss.nb, total
-        )
+            if now < self._next_miss_log:
+                return
+            self._next_miss_log = now + _REMIND_S
+        log.warning("%s: %d sample(s) missed for good (not recovered); %d so far on this bus", what, miss.nb, total)
 
     def declare_publishers(self, keys: Iterable[str], *, encoding: str = JSON, history: int = 0) -> None:
         self._check_open()

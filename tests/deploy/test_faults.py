@@ -146,7 +146,7 @@ def _measure_cut_statuses(fleet: Fleet, record: Record, boat: str, cut: float, r
         got = {e["t"] for e in fleet.statuses("shore-recover", boat)}
         return onboard_t <= got and onboard_t <= set(_recorded(fleet, boat))
 
-    # Recovery runs when the boat's router is back and the subscribers query its status cache (every 2 s).
+    # Recovery runs when the boat's router is back: its next status shows the gap, the cache is queried at once.
     wait_s = 60.0
     deadline = time.time() + wait_s
     while not recovered() and time.time() < deadline:

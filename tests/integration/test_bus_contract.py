@@ -337,7 +337,7 @@ def test_nothing_published_during_an_outage_is_lost_for_a_recovering_subscriber(
     with harness.outage():
         for i in range(5, 25):
             pub.publish(key, str(i).encode())
-    wait_for(lambda: len(_numbered(rec)) >= 25, 20.0, "the outage's samples to be recovered")
+    wait_for(lambda: len(_numbered(rec)) >= 25, 30.0, "the outage's samples to be recovered")
     assert _numbered(rec) == list(range(25))  # every one, in order, no duplicate
     assert not set(_numbered(plain)) & set(range(5, 25))  # plain pub/sub lost them
     assert rec_bus.missed_samples == 0
@@ -358,7 +358,7 @@ def test_what_the_cache_no_longer_holds_is_counted_as_missed(harness: Harness) -
     with harness.outage():
         for i in range(1, 11):
             pub.publish(key, str(i).encode())
-    wait_for(lambda: rec_bus.missed_samples >= 7 and len(_numbered(rec)) >= 4, 20.0, "the gap to be counted")
+    wait_for(lambda: rec_bus.missed_samples >= 7 and len(_numbered(rec)) >= 4, 30.0, "the gap to be counted")
     assert _numbered(rec) == [0, 8, 9, 10]
     assert rec_bus.missed_samples == 7
 
