@@ -20,6 +20,7 @@ database, exits 0. Exit status 1 when it cannot start (HTTP address in use, data
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import threading
 import time
@@ -93,17 +94,18 @@ class MonitorService:
         c = self.counters
         # Fail-safe: an exception while handling one message (a bug met by one input, a full disk under the
         # recorder) is counted and logged; the next message is handled.
+        g = functools.partial(runtime.guarded, counters=c)
         self._handles += [
-            self.bus.subscribe(k.all_boats("status"), runtime.guarded(self.on_status, c, "the status handler")),
-            self.bus.subscribe(k.all_boats("command"), runtime.guarded(self.on_command, c, "the command handler")),
-            self.bus.subscribe(k.all_boats("mission"), runtime.guarded(self.on_mission, c, "the mission handler")),
-            self.bus.subscribe(k.all_boats("safety"), runtime.guarded(self.on_safety, c, "the safety handler")),
-            self.bus.subscribe(k.contacts(), runtime.guarded(self.on_contacts, c, "the contacts handler")),
-            self.bus.subscribe(k.all_traffic_health(), runtime.guarded(self.on_health, c, "the health handler")),
-            self.bus.subscribe(k.all_encounters(), runtime.guarded(self.on_encounter, c, "the encounter handler")),
-            self.bus.subscribe_liveliness(
-                k.all_alive(), runtime.guarded(self.on_alive, c, "the liveliness handler"), history=True
-            ),
+            # Recovery: what boats and the traffic service published while their link was cut reaches the
+            # record when it is back (the recorder writes each (boat, t) once).
+            self.bus.subscribe(k.all_boats("status"), g(self.on_status, what="the status handler"), recover=True),
+            self.bus.subscribe(k.all_boats("command"), g(self.on_command, what="the command handler")),
+            self.bus.subscribe(k.all_boats("mission"), g(self.on_mission, what="the mission handler"), recover=True),
+            self.bus.subscribe(k.all_boats("safety"), g(self.on_safety, what="the safety handler"), recover=True),
+            self.bus.subscribe(k.contacts(), g(self.on_contacts, what="the contacts handler")),
+            self.bus.subscribe(k.all_traffic_health(), g(self.on_health, what="the health handler")),
+            self.bus.subscribe(k.all_encounters(), g(self.on_encounter, what="the encounter handler")),
+            self.bus.subscribe_liveliness(k.all_alive(), g(self.on_alive, what="the liveliness handler"), history=True),
         ]
 
     def close(self) -> None:
