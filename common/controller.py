@@ -1,6 +1,6 @@
 """The line-following controller of the sailboat robot Vaimos (Jaulin & Le Bars, Section 2), flat Earth.
 
-Frame (CONTRACT §1): positions in metres, x East, y North; angles in radians from East, counter-clockwise;
+Frame (docs/contract.md §1): positions in metres, x East, y North; angles in radians from East, counter-clockwise;
 ``theta`` the heading, ``psi`` the direction the wind blows **toward**; rudder > 0 turns the boat clockwise
 (theta decreases); the sail command is the mainsheet limit ``sail_max`` in [0, pi/2].
 
@@ -60,7 +60,7 @@ _INTS = frozenset({int, np.int64})
 
 @dataclass(frozen=True, kw_only=True)
 class ControllerParams:
-    """Parameters of the controller (the paper's Section 2 values are the defaults, CONTRACT §2).
+    """Parameters of the controller (the paper's Section 2 values are the defaults, docs/contract.md §2).
 
     Attributes:
         r: cutoff distance in metres (> 0): the boat should stay within r of the line; also the hysteresis
@@ -499,7 +499,7 @@ def follow_line(
     q: ArrayLike,
     params: ControllerParams = ...,
 ) -> tuple[Any, Any, Any]: ...
-def follow_line(  # noqa: PLR0917 - CONTRACT §2
+def follow_line(  # noqa: PLR0917 - docs/contract.md §2
     m: Any,
     theta: Any,
     psi: Any,
@@ -510,7 +510,7 @@ def follow_line(  # noqa: PLR0917 - CONTRACT §2
 ) -> tuple[Any, Any, Any]:
     """One call of the paper's Section 2 controller: ``rudder, sail_max, q = follow_line(m, theta, psi, a, b, q)``.
 
-    CONTRACT §2. Pure: the tack variable q is passed in and returned; nothing is remembered between calls.
+    docs/contract.md §2. Pure: the tack variable q is passed in and returned; nothing is remembered between calls.
 
     Args:
         m: boat position (x East, y North) in metres: shape (2,) or (N, 2).

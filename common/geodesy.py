@@ -1,6 +1,6 @@
 """Line following on a spherical Earth: the paper's Section 3 ("Earth is not flat"), re-derived.
 
-Points are ``(lon_rad, lat_rad)`` on the sphere of radius :data:`RHO_M` (CONTRACT §1); local frames are
+Points are ``(lon_rad, lat_rad)`` on the sphere of radius :data:`RHO_M` (docs/contract.md §1); local frames are
 East-North in metres; angles of directions are radians from East, counter-clockwise (the paper's frame).
 
 What the paper prints, and what this module computes instead (derivations in docs/geodesy.md)::
@@ -71,7 +71,7 @@ Array = NDArray[np.float64]
 LonLat = tuple[float, float]
 
 RHO_M = 6_371_000.0
-"""Radius of the Earth sphere in metres (the paper's rho, CONTRACT §1)."""
+"""Radius of the Earth sphere in metres (the paper's rho, docs/contract.md §1)."""
 
 MIN_LINE_M = 1e-3
 """A line whose ends are closer than this (in metres of rho sin(aob)) has no usable great circle."""
@@ -389,7 +389,7 @@ def cross_track_m(m: LonLat, a: LonLat, b: LonLat) -> float: ...
 @overload
 def cross_track_m(m: ArrayLike, a: ArrayLike, b: ArrayLike) -> float | Array: ...
 def cross_track_m(m: Any, a: Any, b: Any) -> float | Array:
-    """Signed distance in metres, along the sphere, from m to the great circle through a and b (CONTRACT §2).
+    """Signed distance in metres, along the sphere, from m to the great circle through a and b (docs/contract.md §2).
 
     ``e = rho * asin(m_hat . n)``, n = a^b/|a^b| (the paper's Step 2 with the normal made unit, docs §2),
     evaluated as ``rho * atan2(m_hat . n, |n ^ m_hat|)`` so that it stays exact up to the poles of the circle.
@@ -655,18 +655,18 @@ def _angles(name: str, value: Any, n: int) -> Array:
     return np.broadcast_to(arr, (n,))
 
 
-def follow_line_geodetic(  # noqa: PLR0917 - CONTRACT §2 fixes this positional order
+def follow_line_geodetic(  # noqa: PLR0917 - docs/contract.md §2 fixes this positional order
     theta: Any,
     psi: Any,
     a: Any,
     b: Any,
     m: Any,
     q: Any,
-    params: ControllerParams = ControllerParams(),  # noqa: B008 - frozen, shared, the CONTRACT's default
+    params: ControllerParams = ControllerParams(),  # noqa: B008 - frozen, shared, the contract's default
 ) -> tuple[Any, Any, Any]:
     """The paper's Section 3 controller: ``rudder, sail_max, q = follow_line_geodetic(theta, psi, a, b, m, q)``.
 
-    CONTRACT §2; note the paper's argument order (theta, psi, a, b, m). Steps 1-2 and 4-5 are
+    docs/contract.md §2; note the paper's argument order (theta, psi, a, b, m). Steps 1-2 and 4-5 are
     :func:`line_frame` (corrected, see the module docstring), Steps 3 and 6-14 are
     :func:`common.controller.decide` (Steps 2 and 4-12 of Section 2). Pure: q goes in and comes out.
 

@@ -1,4 +1,4 @@
-"""The Zenoh key space of CONTRACT §4, under a configurable prefix.
+"""The Zenoh key space of docs/contract.md §4, under a configurable prefix.
 
 Every key is ``{prefix}/@v1/...``::
 
@@ -9,7 +9,7 @@ Every key is ``{prefix}/@v1/...``::
     {prefix}/@v1/boat/{id}/safety       SafetyVerdict        traffic -> boat
     {prefix}/@v1/ais/nmea/{source}      NMEA 0183 text       AIS receivers, simulator -> traffic
     {prefix}/@v1/traffic/contacts       ContactSnapshot      traffic -> monitor
-    {prefix}/@v1/traffic/health/{id}    TrafficHealth        traffic -> monitor (extension, not in CONTRACT)
+    {prefix}/@v1/traffic/health/{id}    TrafficHealth        traffic -> monitor (extension, docs/contract.md §5)
     {prefix}/@v1/encounters/{source}    EncounterEvent       simulator, traffic -> monitor (extension)
     {prefix}/@v1/alive/{role}/{id}      liveliness token     every service
 
@@ -121,7 +121,7 @@ class ParsedKey:
 
 
 class KeySpace:
-    """Keys and selectors of CONTRACT §4 under ``prefix`` (default ``sailfleet``).
+    """Keys and selectors of docs/contract.md §4 under ``prefix`` (default ``sailfleet``).
 
     Every method validates its ids with :func:`check_id` and raises InvalidArgumentError naming the
     argument. The returned strings are valid, canonical Zenoh key expressions.

@@ -1,7 +1,7 @@
-"""The wire schema: pydantic models of every message of CONTRACT §4, and their one encoder/decoder.
+"""The wire schema: pydantic models of every message of docs/contract.md §4, and their one encoder/decoder.
 
 Every payload is compact UTF-8 JSON (``application/json``) of one of these models. Conventions are the
-wire conventions of CONTRACT §1 (degrees clockwise from true North in [0, 360), wind *from*, m/s, radians
+wire conventions of docs/contract.md §1 (degrees clockwise from true North in [0, 360), wind *from*, m/s, radians
 for actuators, ``t`` in seconds); conversion to the paper's frame lives only in :mod:`common.frames`.
 
 Rules shared by every model:
@@ -20,7 +20,7 @@ model and field, e.g. ``SensorFrame.lat_deg: must be <= 90 (got 91.5)``. :func:`
 
 The contact box (:class:`ContactBox`) carries the uncertainty of a contact's straight-line trajectory
 ``m(t) = a * (t - t0) + b`` in a local flat frame (metres, x East, y North, tangent at ``origin``), in the
-box layout of CONTRACT §2: ``a_mps[k] = (lower, upper)`` of the velocity component k (0 East, 1 North) in
+box layout of docs/contract.md §2: ``a_mps[k] = (lower, upper)`` of the velocity component k (0 East, 1 North) in
 m/s, ``b_m[k] = (lower, upper)`` of the position component k at time ``t0``, in metres. Each box carries its
 own frame origin and time base, so it can be read alone (the monitor draws it, a boat checks it against its
 own box) without knowing how the traffic service chose its frames.
@@ -103,7 +103,7 @@ ACTIONS: Final = ("normal", "anchor", "evade")
 
 TIME_BASES: Final = ("observed", "wall")
 
-#: "evade": sailing a proven evasive course (a verdict's ``evade_course_deg``); CONTRACT §4.
+#: "evade": sailing a proven evasive course (a verdict's ``evade_course_deg``); docs/contract.md §4.
 Mode = Literal["follow", "anchor", "evade", "hold", "done"]
 Action = Literal["normal", "anchor", "evade"]
 
@@ -129,7 +129,7 @@ def _exact_int(value: object) -> object:
 
 Version = Annotated[Literal[1], BeforeValidator(_exact_int)]
 Tack = Annotated[Literal[-1, 1], BeforeValidator(_exact_int)]
-#: ((lower_x, upper_x), (lower_y, upper_y)): CONTRACT §2's (2, 2) box, row k = coordinate (0 East, 1 North).
+#: ((lower_x, upper_x), (lower_y, upper_y)): docs/contract.md §2's (2, 2) box, row k = coordinate (0 East, 1 North).
 Interval2 = tuple[tuple[float, float], tuple[float, float]]
 
 
@@ -163,7 +163,7 @@ class SensorFrame(WireModel):
 
 
 class ActuatorCommand(WireModel):
-    """What a boat's controller asks of its actuators (CONTRACT §1: rudder > 0 turns clockwise)."""
+    """What a boat's controller asks of its actuators (docs/contract.md §1: rudder > 0 turns clockwise)."""
 
     boat_id: BoatId
     t: Time
@@ -175,7 +175,7 @@ class ActuatorCommand(WireModel):
 class BoatStatus(WireModel):
     """A boat's state for the shore: position, motion, mission progress (``tack`` is the paper's q).
 
-    ``wind_from_deg``, ``wind_speed_mps`` (optional, CONTRACT §4, same ranges as :class:`SensorFrame`'s): the
+    ``wind_from_deg``, ``wind_speed_mps`` (optional, docs/contract.md §4, same ranges as :class:`SensorFrame`'s): the
     boat's own smoothed true wind at ``t``, so that the shore needs no sensor stream; a consumer uses them only
     when both are given.
     """
@@ -266,7 +266,7 @@ class ContactBox(WirePart):
 
     ``a_mps``/``b_m`` are ((lower_x, upper_x), (lower_y, upper_y)) with lower <= upper, x East, y North, in
     m/s and metres; the frame is tangent to the sphere at (``origin_lat_deg``, ``origin_lon_deg``).
-    ``numpy.asarray(box.a_mps)`` is the (2, 2) array of CONTRACT §2.
+    ``numpy.asarray(box.a_mps)`` is the (2, 2) array of docs/contract.md §2.
     """
 
     origin_lat_deg: LatDeg
@@ -380,7 +380,7 @@ class EncounterEvent(WireModel):
     b: EncounterVessel
 
 
-#: The top-level messages of CONTRACT §4 (Waypoint, Contact and ContactBox only occur inside them).
+#: The top-level messages of docs/contract.md §4 (Waypoint, Contact and ContactBox only occur inside them).
 MESSAGE_TYPES: Final = (SensorFrame, ActuatorCommand, BoatStatus, Mission, SafetyVerdict, ContactSnapshot)
 
 M = TypeVar("M", bound=WireModel)

@@ -7,7 +7,7 @@ State of one boat (a row of an ``(N, 5)`` array, the columns named by :data:`STA
     v_mps          speed through the water along the boat's axis, m/s
     omega_radps    yaw rate d(theta)/dt, rad/s (> 0 counter-clockwise)
 
-Inputs: the rudder angle ``rudder_rad`` (δr, > 0 turns the boat clockwise, CONTRACT §1) and the mainsheet
+Inputs: the rudder angle ``rudder_rad`` (δr, > 0 turns the boat clockwise, docs/contract.md §1) and the mainsheet
 limit ``sail_max_rad`` (δs_max in [0, π/2]). Environment: the true wind speed ``wind_speed_mps`` (a) and the
 direction it blows **toward** ``psi_rad`` (ψ, radians from East, CCW).
 
@@ -26,7 +26,7 @@ rudder) whose boom points aft along ``-(cos δs, sin δs)`` (δs > 0: boom to st
 The yaw moments are the z components of r × F about G: the sail's centre of effort sits at
 ``(p6 - p5 cos δs, -p5 sin δs)`` (mast p6 ahead of G, centre of effort p5 aft of the mast along the boom), which
 gives ``fs (p5 - p6 cos δs)``; the rudder at ``(-p7, 0)`` gives ``-p7 fr cos δr``. So δr > 0 with v > 0 gives a
-negative moment: the boat turns clockwise, as the CONTRACT wants (no sign flip needed).
+negative moment: the boat turns clockwise, as the contract wants (docs/contract.md §1) (no sign flip needed).
 
 The sheet only limits the boom: the boom is free in [-δs_max, δs_max] and the wind pushes it toward the wind's
 own direction ``ψ_ap`` (a free sail weathervanes, δs = ψ_ap + π). If that feathered angle is within reach,

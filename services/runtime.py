@@ -116,7 +116,7 @@ def _seconds_arg(text: str) -> float:
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the options of CONTRACT §3 every Zenoh service takes, plus logging.
+    """Add the options of docs/contract.md §3 every Zenoh service takes, plus logging.
 
     ``--connect ENDPOINT`` (repeatable; default ``tcp/127.0.0.1:7447`` when no config file is given),
     ``--zenoh-config FILE`` (a Zenoh JSON5 config; ``--connect`` overrides its endpoints), ``--prefix``
@@ -164,7 +164,7 @@ def open_bus(args: argparse.Namespace, *, stop: threading.Event | None = None) -
     connect: list[str] = list(getattr(args, "connect", None) or [])
     config_file = getattr(args, "zenoh_config", None)
     config = zenoh_config(connect=connect, config_file=config_file)
-    # CONTRACT §3: --connect is repeatable and any one router must do. With connect/timeout_ms > 0, zenoh 1.10
+    # docs/contract.md §3: --connect is repeatable and any one router must do. With connect/timeout_ms > 0, zenoh 1.10
     # keeps retrying the FIRST endpoint until the timeout and never tries the next one (measured: a dead first
     # endpoint made a live second one unreachable). Timeout 0 tries every endpoint once per attempt; ZenohBus.open
     # then retries the whole list (every 0.1 s). A file's own timeout is kept unless several endpoints are in

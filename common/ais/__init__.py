@@ -5,7 +5,7 @@
 - :mod:`common.ais.contacts`: the contact table keyed by MMSI, fixes dated from the AIS time stamp;
 - :mod:`common.ais.projection`: the local flat frame and the bounds on its errors;
 - :mod:`common.ais.boxes`: the boxes ``[a_i]``, ``[b_i]`` of contacts and ``[a_0]``, ``[b_0]`` of our boat
-  (the paper's Section 4), in the layout of CONTRACT §2.
+  (the paper's Section 4), in the layout of docs/contract.md §2.
 
 Typical use (the traffic service)::
 

@@ -14,7 +14,7 @@ MWV      angle, R/T, speed, K/M/N/S, status A/V                       wind relat
 MWD      dir T, T, dir M, M, speed kn, N, speed m/s, M                true wind direction ("from") and speed
 =======  =========================================================  ===========================================
 
-Conversions to the wire conventions (CONTRACT §1): speeds knots -> m/s (1 kn = 1852/3600 m/s), km/h and mph
+Conversions to the wire conventions (docs/contract.md §1): speeds knots -> m/s (1 kn = 1852/3600 m/s), km/h and mph
 likewise; true heading = magnetic + variation (East positive), and a compass sensor's reading (HDG) first gets its
 deviation (East positive): ``true = sensor + deviation + variation``; wind "from" in degrees true.
 

@@ -22,7 +22,7 @@ Actuator board, proprietary (manufacturer code ``SFL``, sentence ``C``)::
 
     $PSFLC,<rudder_rad>,<sail_max_rad>,<mode>*hh
 
-rudder in radians, > 0 turns the boat clockwise (CONTRACT §1), 4 decimals, in [-pi/2, pi/2]; sail_max the
+rudder in radians, > 0 turns the boat clockwise (docs/contract.md §1), 4 decimals, in [-pi/2, pi/2]; sail_max the
 mainsheet limit in [0, pi/2]; mode an ActuatorCommand mode, or ``failsafe`` for :data:`FAILSAFE_SENTENCE`
 (rudder 0, sail eased to pi/2), which the bridge sends when no command came for its watchdog time.
 """

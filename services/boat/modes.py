@@ -1,6 +1,6 @@
 """The boat's steering modes other than line following: hold, done, course holding (evade), virtual anchor.
 
-Pure functions of the paper's frame (CONTRACT §1: radians from East, counter-clockwise; ``psi`` the direction
+Pure functions of the paper's frame (docs/contract.md §1: radians from East, counter-clockwise; ``psi`` the direction
 the wind blows **toward**; positions in metres East/North of a local origin). No clocks, no I/O.
 
 Why these commands (measured in the model :mod:`common.sailboat`; numbers and commands in docs/boat.md):

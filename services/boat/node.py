@@ -21,7 +21,7 @@ Two clocks, on purpose (docs/boat.md):
   ``t`` of the latest frame, as the traffic service computes them on that same time base.
 
 Modes (the wire's ``mode``; docs/boat.md): ``follow`` the mission line (or the evade course, see below),
-``anchor`` the virtual anchor, ``evade`` holding a verdict's proven evasive course (CONTRACT §4), ``hold``
+``anchor`` the virtual anchor, ``evade`` holding a verdict's proven evasive course (docs/contract.md §4), ``hold``
 rudder hard over and sheet in (no mission, stale sensors, controller error), ``done`` after the last leg (the
 same actuators as hold). Priority: hold > verdict (anchor, evade) > done/follow.
 

@@ -1,6 +1,6 @@
 """``sailfleet boat``: the controller service of one boat, or of many boats in one process.
 
-Wiring (keys of CONTRACT §4 under ``--prefix``):
+Wiring (keys of docs/contract.md §4 under ``--prefix``):
 
 - subscribes to ``boat/{id}/sensors``, ``boat/{id}/mission`` and ``boat/{id}/safety`` of each boat, one
   subscription per boat and key, with inline callbacks (:meth:`services.bus.base.Bus.subscribe`): the router
@@ -549,7 +549,7 @@ def _boat_id(text: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``sailfleet boat`` (CONTRACT §3)."""
+    """The command line of ``sailfleet boat`` (docs/contract.md §3)."""
     parser = argparse.ArgumentParser(
         prog="sailfleet boat",
         description="The controller service of one boat (or of several in one process): sensors in, actuator "

@@ -1,6 +1,6 @@
 """The Zenoh adapter of the bus seam (:mod:`services.bus.base`), on eclipse-zenoh 1.10 (Python).
 
-Facts it is built around (see /work/shared/ZENOH-NOTES.md and docs/messaging.md):
+Facts it is built around (docs/messaging.md §8 lists every Zenoh fact the project relies on):
 
 - Callbacks run on Zenoh-owned threads. Every callback is wrapped: a raising callback is logged and Zenoh
   goes on; the wrapper also records that this thread is inside a callback, so ``close()`` of the bus from

@@ -36,7 +36,7 @@ log = logging.getLogger("services.demo")
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "deploy" / "scenarios" / "demo.toml"
-#: The shore services the demo starts unless ``--without NAME`` (CONTRACT §3: "all of the above"). With the
+#: The shore services the demo starts unless ``--without NAME`` (docs/contract.md §3: "all of the above"). With the
 #: traffic service the boats require verdicts (fail-safe: anchored until the first one arrives).
 DEFAULT_SHORE_SERVICES: tuple[str, ...] = ("monitor", "traffic")
 DEFAULT_MONITOR_HTTP = "127.0.0.1:8080"
@@ -66,7 +66,7 @@ def _prefix(text: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``sailfleet demo`` (CONTRACT §3)."""
+    """The command line of ``sailfleet demo`` (docs/contract.md §3)."""
     parser = argparse.ArgumentParser(
         prog="sailfleet demo",
         description="Router, simulator and one boat process per boat on this machine, with a live table.",

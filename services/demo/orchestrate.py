@@ -1,7 +1,7 @@
 """The demo's processes: a router, the simulator, one boat process per boat, optional shore services.
 
 Every service runs as its own ``python -m services.<name>`` process started with :mod:`subprocess` (never a
-fork of a process that holds a Zenoh session, ZENOH-NOTES), in a new session (``start_new_session``) so a
+fork of a process that holds a Zenoh session, docs/messaging.md §8), in a new session (``start_new_session``) so a
 Ctrl-C in the terminal reaches only the demo; the demo then stops the children in order: services first
 (SIGTERM, wait, SIGKILL after a timeout), the router last, so every service can close its session cleanly.
 

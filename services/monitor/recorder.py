@@ -14,7 +14,7 @@ payload exactly as received (``raw``, UTF-8 JSON) so that ``sailfleet replay`` r
 Every row has ``run`` (the ``runs`` row of the monitor process that recorded it), ``rx_s`` (UNIX seconds
 when the monitor received it: the timing replay reproduces) and ``key`` (the key *relative to* the key-space
 root ``{prefix}/@v1/``, e.g. ``boat/b1/status``, so a replay can use another prefix). ``t`` is the sender's
-clock (UNIX epoch or simulation time, CONTRACT §1).
+clock (UNIX epoch or simulation time, docs/contract.md §1).
 
 Statuses and verdicts are recorded once per ``(boat, t)``: the monitor subscribes with recovery (statuses a
 boat published during a link cut arrive when the link is back, docs/deploy.md), and a recovered sample may

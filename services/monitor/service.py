@@ -1,6 +1,6 @@
 """``sailfleet monitor``: bus wiring of the shore monitor (state, recorder, web server) and its command line.
 
-Subscriptions (CONTRACT §4 under ``--prefix``): ``boat/*/status``, ``boat/*/command``, ``boat/*/mission``,
+Subscriptions (docs/contract.md §4 under ``--prefix``): ``boat/*/status``, ``boat/*/command``, ``boat/*/mission``,
 ``boat/*/safety``, ``traffic/contacts``, ``traffic/health/*`` (each traffic service's TrafficHealth, an
 extension key), ``encounters/*`` (EncounterEvents, an extension key: docs/encounters.md) and the liveliness
 of ``alive/**`` (with history: services already running are listed at once). Missions are also *queried*
@@ -298,7 +298,7 @@ def _track_points(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``sailfleet monitor`` (CONTRACT §3)."""
+    """The command line of ``sailfleet monitor`` (docs/contract.md §3)."""
     parser = argparse.ArgumentParser(
         prog="sailfleet monitor",
         description="The shore monitor: a live web page of the fleet (boats, tracks, missions, AIS contacts, "

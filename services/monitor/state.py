@@ -15,7 +15,7 @@ same boat id (a restarted simulation, a replay): the track restarts and ``track_
 page knows to fetch the track again. Smaller steps back (reordered messages) are ignored for the track.
 Each track keeps at most ``track_max_points`` points (the oldest are dropped).
 
-Times: ``t`` fields are the senders' clocks (CONTRACT §1); ``rx_s`` arguments are the monitor's wall clock
+Times: ``t`` fields are the senders' clocks (docs/contract.md §1); ``rx_s`` arguments are the monitor's wall clock
 (UNIX seconds) when a message arrived, passed in by the caller.
 """
 

@@ -43,7 +43,7 @@ def _listen_endpoints(value: Any) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``sailfleet router`` (CONTRACT §3)."""
+    """The command line of ``sailfleet router`` (docs/contract.md §3)."""
     parser = argparse.ArgumentParser(
         prog="sailfleet router", description="A Zenoh router (mode router) running in this process."
     )

@@ -64,7 +64,7 @@ def _udp_target(text: str) -> tuple[str, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``sailfleet sim`` (CONTRACT §3)."""
+    """The command line of ``sailfleet sim`` (docs/contract.md §3)."""
     parser = argparse.ArgumentParser(
         prog="sailfleet sim",
         description="The simulator: boats of the 5-state model, wind and sensor noise, AIS traffic, on Zenoh.",

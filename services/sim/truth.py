@@ -1,11 +1,11 @@
 """The simulator's ground truth: an extension key of the key space, for tests and tools.
 
 Key: ``{prefix}/@v1/sim/truth`` (:func:`truth_key`), JSON (``application/json``), one :class:`SimTruth` per
-second of simulation time (every ``truth_period_s``). It is **not** part of CONTRACT §4: only test harnesses,
+second of simulation time (every ``truth_period_s``). It is **not** part of docs/contract.md §4: only test harnesses,
 the bench and visualisers read it (e.g. the traffic-service tests check their safety verdicts against the real
 trajectories). Services that sail must never use it.
 
-Conventions are the wire conventions (CONTRACT §1) plus the scenario's local frame: ``x_m``/``y_m`` are metres
+Conventions are the wire conventions (docs/contract.md §1) plus the scenario's local frame: ``x_m``/``y_m`` are metres
 East/North of the scenario origin in its azimuthal-equidistant tangent plane (:func:`common.geodesy.
 enu_from_lonlat`), ``vx_mps``/``vy_mps`` the velocity over ground in that plane (the frame's grid axes);
 ``cog_deg``/``heading_deg`` are degrees clockwise from the *true* North at the vessel (corrected for the

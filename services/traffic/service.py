@@ -936,7 +936,7 @@ def _port(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``sailfleet traffic`` (CONTRACT §3)."""
+    """The command line of ``sailfleet traffic`` (docs/contract.md §3)."""
     p = argparse.ArgumentParser(
         prog="sailfleet traffic",
         description="The shore traffic service: AIS contacts and fleet statuses in, a SafetyVerdict per boat and "

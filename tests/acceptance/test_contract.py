@@ -1,4 +1,4 @@
-"""CONTRACT acceptance: the outside contract (/work/shared/CONTRACT.md §2-§4) used as an outside program would.
+"""Contract acceptance: the outside contract (docs/contract.md §2-§4) used as an outside program would.
 
 §2 Python API: ``follow_line`` is checked against an independent re-implementation of the paper's algorithm
 (written here from its definitions, corrected signs), ``cross_track_m``/``follow_line_geodetic`` against exact
@@ -668,7 +668,7 @@ def test_boat_keys_and_payloads(
     assert echoed is not None
     assert echoed["t"] == t_first  # a command carries the t of the frame it answers
     # End to end through the wire frames (compass degrees, wind from): 5.6 m left of an eastward leg, heading
-    # East, wind from the North (abeam). The paper's controller turns clockwise: rudder > 0 (CONTRACT §1).
+    # East, wind from the North (abeam). The paper's controller turns clockwise: rudder > 0 (docs/contract.md §1).
     e_m = math.radians(0.00005) * RHO_M
     want = paper_follow_line((0.0, e_m), 0.0, -PI / 2, (-100.0, 0.0), (300.0, 0.0), 1)
     assert echoed["mode"] == "follow"
@@ -702,7 +702,7 @@ def test_boat_keys_and_payloads(
     assert status["mode"] == "follow"  # a mission from the scenario, fresh sensors, no verdict required
     # The frame is 0.00005 deg (5.6 m) north of the first leg, which runs East: left of the line, e > 0.
     assert status["cross_track_m"] == pytest.approx(0.00005 * PI / 180 * RHO_M, abs=0.5)
-    # Optional (CONTRACT §4): the boat's own smoothed true wind, here the frames' steady northerly of 5 m/s.
+    # Optional (docs/contract.md §4): the boat's own smoothed true wind, here the frames' steady northerly of 5 m/s.
     assert 0.0 <= status["wind_from_deg"] < 360.0
     assert abs((status["wind_from_deg"] + 180.0) % 360.0 - 180.0) < 1e-6
     assert status["wind_speed_mps"] == pytest.approx(5.0)
@@ -792,7 +792,7 @@ def test_boat_keys_and_payloads(
     assert status_now["mode"] == "anchor"
     assert status_now["anchor_until"] == pytest.approx(t_verdict + 100.0)
 
-    # A newer verdict with a proven evasive course: mode "evade" in the commands and the status (CONTRACT §4).
+    # A newer verdict with a proven evasive course: mode "evade" in the commands and the status (docs/contract.md §4).
     t_evade = t[0] + 0.1
     evade = {"v": 1, "boat_id": "acc1", "t": t_evade, "horizon_s": 600.0, "proven_safe": True,
              "action": "evade", "anchor_until": None, "evade_course_deg": 135.0, "threats": [227000001],

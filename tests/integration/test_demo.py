@@ -131,7 +131,7 @@ def test_demo_with_traffic_reports_verdicts(start_service: Callable[..., Service
     demo.wait_for_line(r"started traffic \(pid \d+\)", timeout_s=40.0)
     demo.wait_for_line(r"started boat-beat \(pid \d+\): .*--require-verdicts", timeout_s=5.0)
     # A boat leaves its fail-safe anchor only once a verdict has proven its course: "follow" (its line) or
-    # "evade" (a proven evasive course, CONTRACT §4) means one arrived.
+    # "evade" (a proven evasive course, docs/contract.md §4) means one arrived.
     demo.wait_for_line(r"^\w+\s+\d/2\s+(follow|evade)\s+\S+\s+\S+\s+[1-9]\d*$", timeout_s=60.0)
     assert demo.stop(signal.SIGINT, timeout_s=30.0) == 0
     out = demo.output()

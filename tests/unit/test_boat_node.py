@@ -1,7 +1,7 @@
 """The boat's logic with no bus (services.boat.node), then wired to the in-memory fake bus (services.boat.service).
 
 Positions are built in metres East/North of an origin off Brest and converted with common.geodesy; the expected
-commands are computed independently with the CONTRACT's follow_line_geodetic.
+commands are computed independently with the contract's follow_line_geodetic.
 """
 
 from __future__ import annotations
@@ -123,7 +123,7 @@ def activity(node: BoatNode) -> str:
 def expected_actuators(
     f: SensorFrame, a_m: tuple[float, float], b_m: tuple[float, float], q: int
 ) -> tuple[float, float]:
-    """The CONTRACT §2 geodetic controller, called independently of the node."""
+    """The docs/contract.md §2 geodetic controller, called independently of the node."""
     a = latlon_deg_to_lonlat_rad(*latlon(*a_m))
     b = latlon_deg_to_lonlat_rad(*latlon(*b_m))
     m = latlon_deg_to_lonlat_rad(f.lat_deg, f.lon_deg)
@@ -394,12 +394,12 @@ def test_evade_holds_the_course_and_normal_returns_to_the_line() -> None:
     node.on_verdict(verdict(1.0, "evade", course=90.0), now_s=0.0)
     r = node.on_sensors(frame(2.0, 0.0, 10.0, heading_deg=0.0, wind_from_deg=270.0), now_s=0.1)
     assert r.command is not None
-    assert r.command.mode == "evade"  # CONTRACT §4: a proven evasive course is reported as such
+    assert r.command.mode == "evade"  # docs/contract.md §4: a proven evasive course is reported as such
     assert node.activity == "evade"
     status = node.current_status()
     assert status is not None
     assert status.mode == "evade"
-    # heading North, wanted East: turn clockwise, i.e. rudder > 0 (CONTRACT §1), and at full rudder_max sin(90°)
+    # heading North, wanted East: turn clockwise, i.e. rudder > 0 (docs/contract.md §1), and at full rudder_max sin(90°)
     assert r.command.rudder_rad == pytest.approx(math.pi / 4)
     # on course East with the wind from the West: dead downwind, sheet fully eased
     r = node.on_sensors(frame(3.0, 0.0, 10.0, heading_deg=90.0, wind_from_deg=270.0), now_s=0.2)

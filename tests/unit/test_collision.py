@@ -1,4 +1,4 @@
-"""collision_free (CONTRACT §2), its sliced variant and the pre-filter: soundness, exactness, tightness.
+"""collision_free (docs/contract.md §2), its sliced variant and the pre-filter: soundness, exactness, tightness.
 
 Independent oracles used here:
 - the exact collision condition in rational arithmetic (fractions.Fraction): for fixed t the reachable

@@ -207,7 +207,7 @@ def test_keep_close_hauled_only_within_r() -> None:
                                        135.0, 179.0])  # fmt: skip
 def test_four_quarter_rudder(delta_deg: float) -> None:
     """Proportional rudder_max sin(theta - theta_bar) within 90 degrees, bang-bang beyond; rudder > 0 when
-    theta > theta_bar, i.e. turning clockwise (CONTRACT) brings theta down to theta_bar."""
+    theta > theta_bar, i.e. turning clockwise (docs/contract.md §1) brings theta down to theta_bar."""
     theta_bar = 0.7  # wind astern, e = 0: theta_bar = phi
     theta = theta_bar + math.radians(delta_deg)
     d = decide(0.0, theta_bar, theta, theta_bar, 1, P)

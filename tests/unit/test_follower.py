@@ -111,7 +111,7 @@ def test_a_done_follower_stays_done_after_a_restart() -> None:
     )
 )
 def test_paper_options_are_exactly_follow_line(updates: list[tuple[float, float, float, float, float]]) -> None:
-    """With every improvement off and no integrator, each update is the stateless CONTRACT function with q
+    """With every improvement off and no integrator, each update is the stateless contract function with q
     carried along: the paper's algorithm, reachable as it is."""
     a, b = (0.0, 0.0), (2000.0, 500.0)
     f = LineFollower([a, b], options=PAPER)

@@ -1,7 +1,7 @@
 """common.geodesy against independent computations: geographiclib (Karney's geodesics), finite differences,
 closed-form spherical cases, and the flat controller of Section 2 in a local tangent frame.
 
-The oracle for cross-track distances is geographiclib's ``Geodesic(6371000, 0)``, a sphere of the CONTRACT's
+The oracle for cross-track distances is geographiclib's ``Geodesic(6371000, 0)``, a sphere of the contract's
 radius; it never calls common.geodesy. ``Geodesic.WGS84`` measures how far the spherical model is from the
 ellipsoid (documented in docs/geodesy.md; asserted here only as a bound).
 """
@@ -717,7 +717,7 @@ def test_follow_line_geodetic_known_case() -> None:
 def test_geodetic_geometry_drives_the_line_follower() -> None:
     """GEODETIC is a LineGeometry: a kinematic boat follows a lon/lat mission across the antimeridian.
 
-    Boat: 2 m/s along its heading, rudder > 0 turns it clockwise at 0.5 rad/s per rad (CONTRACT §1), moved
+    Boat: 2 m/s along its heading, rudder > 0 turns it clockwise at 0.5 rad/s per rad (docs/contract.md §1), moved
     along great circles with ``destination``; wind blowing toward the East (beam reach on the North/South legs).
     """
     from common.follower import LineFollower, LineGeometry

@@ -1,4 +1,4 @@
-"""The key space of CONTRACT §4: exact keys, selectors (checked with zenoh.KeyExpr), parsing, validation."""
+"""The key space of docs/contract.md §4: exact keys, selectors (checked with zenoh.KeyExpr), parsing, validation."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def test_keys_are_exactly_the_contract_table() -> None:
 
 
 def test_the_traffic_health_extension_key() -> None:
-    # Not in CONTRACT §4: the traffic service's own health (docs/traffic.md §7), one key per service.
+    # Not in docs/contract.md §4: the traffic service's own health (docs/traffic.md §7), one key per service.
     assert KEYS.traffic_health("shard-0-of-1") == "sailfleet/@v1/traffic/health/shard-0-of-1"
     assert KEYS.all_traffic_health() == "sailfleet/@v1/traffic/health/*"
     assert KEYS.parse(KEYS.traffic_health("s1")) == ParsedKey(kind="traffic_health", id="s1")
@@ -41,7 +41,7 @@ def test_the_traffic_health_extension_key() -> None:
 
 
 def test_the_encounters_extension_key() -> None:
-    # Not in CONTRACT §4: encounter events (docs/encounters.md), one key per source.
+    # Not in docs/contract.md §4: encounter events (docs/encounters.md), one key per source.
     assert KEYS.encounters("sim") == "sailfleet/@v1/encounters/sim"
     assert KEYS.all_encounters() == "sailfleet/@v1/encounters/*"
     assert KEYS.parse(KEYS.encounters("traffic")) == ParsedKey(kind="encounters", id="traffic")

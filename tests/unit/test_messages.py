@@ -74,7 +74,7 @@ def test_golden_decodes_and_encodes_back_byte_for_byte(model_type: type[WireMode
 
 
 def test_a_status_without_the_optional_wind_is_still_version_1() -> None:
-    # CONTRACT §4: the wind fields are optional; a status of a producer that knows nothing of them decodes.
+    # docs/contract.md §4: the wind fields are optional; a status of a producer that knows nothing of them decodes.
     text = GOLDEN[BoatStatus].replace(',"wind_from_deg":270.0,"wind_speed_mps":5.5', "")
     status = decode(BoatStatus, text.encode())
     assert (status.v, status.wind_from_deg, status.wind_speed_mps) == (1, None, None)

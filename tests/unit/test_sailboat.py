@@ -118,7 +118,7 @@ def test_other_parameters_match_the_reference() -> None:
 
 
 def test_positive_rudder_at_speed_turns_clockwise() -> None:
-    # CONTRACT §1: rudder > 0 turns the boat clockwise. No wind, so only the rudder acts.
+    # docs/contract.md §1: rudder > 0 turns the boat clockwise. No wind, so only the rudder acts.
     start = np.array([[0.0, 0.0, 0.3, 3.0, 0.0]])
     deriv = sb.derivatives(start, 0.3, 0.0, 0.0, 0.0)
     assert deriv[0, OMEGA] < 0.0
