@@ -3,8 +3,8 @@
 Runs only with ``SAILFLEET_DEPLOY_TESTS=1`` (slow: a debootstrap base image, a podman build with pip, then
 the services), as root with podman, runc and debootstrap installed. Following docs/messaging.md §8 and
 docs/deploy.md §6: ``CONTAINERS_CONF`` points to a config of our own with ``runtime = "runc"`` and raised
-``default_ulimits``; no registry is used (the base image is ``debootstrap --variant=minbase bookworm`` piped into ``podman
-import``); ``podman build --network host`` (no podman bridge: it would change the machine's own network
+``default_ulimits``; no registry is used (the base image is ``debootstrap --variant=minbase bookworm`` piped
+into ``podman import``); ``podman build --network host`` (no podman bridge: it would change the machine's own network
 namespace); each container joins one of our namespaces with ``--network ns:/run/netns/NAME``.
 
 Cleans up its containers, the test image and the namespaces; the base image is kept as a cache
