@@ -67,6 +67,7 @@ __all__ = [
     "Counters",
     "add_bus_arguments",
     "add_encounter_arguments",
+    "connect_aborted",
     "declare_alive",
     "decode_or_count",
     "encounter_params",
@@ -175,6 +176,16 @@ def open_bus(args: argparse.Namespace, *, stop: threading.Event | None = None) -
         config.insert_json5("connect/timeout_ms", "0")
     where = ", ".join(connect) if connect else (f"the endpoints of {config_file}" if config_file else DEFAULT_ENDPOINT)
     return ZenohBus.open(config, stop=stop, wait_s=getattr(args, "connect_wait_s", None), describe=where)
+
+
+def connect_aborted(exc: ConnectAbortedError, stop: threading.Event | None, logger: logging.Logger) -> int:
+    """The exit status of a service whose :func:`open_bus` gave up (docs/contract.md §3): 0 when it was stopped
+    (SIGINT/SIGTERM while waiting: a clean stop), 1 when ``--connect-wait-s`` ran out (it could not start)."""
+    if stop is not None and stop.is_set():
+        logger.info("%s", exc)
+        return 0
+    logger.error("%s", exc)
+    return 1
 
 
 # -- logging ------------------------------------------------------------------------------------------------

@@ -677,11 +677,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         bus = runtime.open_bus(args, stop=stop)
     except runtime.ConnectAbortedError as exc:
-        if stop.is_set():  # SIGINT/SIGTERM while waiting for a router: a clean stop
-            log.info("%s", exc)
-            return 0
-        log.error("%s", exc)  # --connect-wait-s expired: the service could not start
-        return 1
+        return runtime.connect_aborted(exc, stop, log)
     except (ConfigError, BusError) as exc:
         log.error("%s", exc)
         return 1

@@ -400,8 +400,7 @@ def _serve(  # noqa: PLR0917 - the pieces main() made, passed on once
         try:
             bus = runtime.open_bus(args, stop=stop)
         except runtime.ConnectAbortedError as exc:
-            log.info("%s", exc)
-            return 0
+            return runtime.connect_aborted(exc, stop, log)
         except BusError as exc:
             log.error("%s", exc)
             return 1

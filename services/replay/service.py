@@ -18,8 +18,9 @@ router of its own.
 ``--start-delay-s`` (default 1 s) waits after connecting before the first message, so the router has told this
 session about the subscribers already there (plain pub/sub drops what is put before that).
 
-Exit status: 0 at the end of the run and on SIGINT/SIGTERM, 1 for an unusable recording or a bus failure,
-2 for a usage error.
+Exit status (docs/contract.md §3): 0 at the end of the run and on SIGINT/SIGTERM, 2 for a usage error or an
+unusable recording (the file the command line names is refused), 1 for a bus failure or no router within
+``--connect-wait-s``.
 """
 
 from __future__ import annotations
@@ -205,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         run, messages, missions = _load(args)
     except (SailfleetError, OSError) as exc:
         log.error("replay cannot start: %s", exc)
-        return 1
+        return 2  # the file the command line names is refused (docs/contract.md §3)
     span = messages[-1].rx_s - messages[0].rx_s if messages else 0.0
     log.info(
         "replaying run %d of %s: %d messages over %.1f s at speed %g, %d mission(s) served",
@@ -215,8 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         bus = runtime.open_bus(args, stop=stop)
     except runtime.ConnectAbortedError as exc:
-        log.info("%s", exc)
-        return 0
+        return runtime.connect_aborted(exc, stop, log)
     except (ConfigError, BusError) as exc:
         log.error("%s", exc)
         return 1

@@ -97,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         bus = ZenohBus.open(config, stop=stop, wait_s=0)
-    except ConnectAbortedError:
-        return 0
+    except ConnectAbortedError as exc:
+        return runtime.connect_aborted(exc, stop, log)
     except BusError as exc:
         log.error("router cannot start: %s", exc)
         return 1

@@ -491,8 +491,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             bus = runtime.open_bus(args, stop=stop)
-        except runtime.ConnectAbortedError:
-            return 0
+        except runtime.ConnectAbortedError as exc:
+            return runtime.connect_aborted(exc, stop, log)
         except SailfleetError as exc:
             log.error("sim cannot connect: %s", exc)
             return 1

@@ -1094,8 +1094,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         bus = runtime.open_bus(args, stop=stop)
     except runtime.ConnectAbortedError as exc:
-        log.info("%s", exc)
-        return 0
+        return runtime.connect_aborted(exc, stop, log)
     except (ConfigError, BusError) as exc:
         log.error("%s", exc)
         return 1

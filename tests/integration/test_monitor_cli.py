@@ -47,7 +47,7 @@ def test_usage_errors(start_service: Callable[..., ServiceProcess], tmp_path: Pa
     bad_http = start_service("services.monitor", "--http", "nonsense")
     assert export.wait_exit(30) == 2
     assert "--export needs --db FILE" in export.output()
-    assert replay.wait_exit(30) == 1
+    assert replay.wait_exit(30) == 2
     assert "missing.sqlite: no such file" in replay.output()
     assert bad_http.wait_exit(30) == 2
     assert "expected HOST:PORT" in bad_http.output()

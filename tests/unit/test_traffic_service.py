@@ -371,10 +371,10 @@ def test_command_line() -> None:
     assert parse_host_port("--tcp", "[::1]:5000") == ("::1", 5000)
 
 
-def test_main_stops_cleanly_when_no_router_answers() -> None:
+def test_main_exits_1_when_no_router_answers_in_time() -> None:
     from services.traffic import main
 
-    assert main(["--connect", "tcp/127.0.0.1:1", "--connect-wait-s", "0.2", "--log-level", "ERROR"]) == 0
+    assert main(["--connect", "tcp/127.0.0.1:1", "--connect-wait-s", "0.2", "--log-level", "ERROR"]) == 1
 
 
 def test_the_utc_second_peek_agrees_with_pyais_on_the_recorded_corpus() -> None:
