@@ -1,4 +1,7 @@
-"""The one place where wire conventions meet the paper's frame.
+"""Where wire conventions meet the paper's frame: the conversions, defined once.
+
+(``services.boat.node`` repeats the scalar operations on frames the wire schema validated, without the checks;
+a property test shows its commands equal to those made with these functions.)
 
 Paper frame (inside ``common``): angles in radians from East, counter-clockwise; ``theta`` the heading,
 ``psi`` the direction the wind blows **toward**; geodetic points as ``(lon_rad, lat_rad)``; local positions

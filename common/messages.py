@@ -2,7 +2,7 @@
 
 Every payload is compact UTF-8 JSON (``application/json``) of one of these models. Conventions are the
 wire conventions of docs/contract.md §1 (degrees clockwise from true North in [0, 360), wind *from*, m/s, radians
-for actuators, ``t`` in seconds); conversion to the paper's frame lives only in :mod:`common.frames`.
+for actuators, ``t`` in seconds); conversion to the paper's frame is defined in :mod:`common.frames`.
 
 Rules shared by every model:
 
