@@ -18,12 +18,13 @@ Facts it is built around (docs/messaging.md §8 lists every Zenoh fact the proje
 - Every Python callback object gets a Python thread of its own by default, and each sample is handed to it
   (a thread wake-up and a GIL hand-off per message). ``subscribe(..., inline=True)`` uses
   ``zenoh.handlers.Callback(indirect=False)`` instead: the callback runs on Zenoh's receiving thread.
-  Measured on 1,000 boats at 10 Hz in four boat processes (docs/benchmarks.md): CPU per frame 190-220 us
-  -> about 110 us, and hundreds of per-subscriber threads gone.
+  Measured on 250 boats at 10 Hz in one boat process (docs/benchmarks.md, "Fleet measurements"): 229-248 us
+  of CPU per frame with callback threads on one wildcard subscription, 213-220 us with inline callbacks on
+  per-boat subscriptions, and no thread per subscriber.
 - ``inbox`` goes further: its subscriptions' callback is ``queue.SimpleQueue.put`` itself (C code, run
   inline), so Zenoh's receiving thread runs no Python bytecode at all; the owner converts the samples when it
-  takes them. Measured with 250 boats in one process (docs/benchmarks.md): the receiving thread's CPU per
-  frame 58 us with an inline Python callback -> 19 us.
+  takes them. Measured with 250 boats in one process (docs/benchmarks.md, "Fleet measurements"): the receiving
+  thread's CPU per frame is 57-58 us with an inline Python callback, 17-20 us with the inbox.
 - ``get`` uses target ALL and no consolidation, so every matching queryable's reply is returned
   (Zenoh's default would merge replies on the same key).
 - Recovery is ``zenoh.ext``'s: a key declared with ``history=N`` gets an ``AdvancedPublisher`` (a cache of
