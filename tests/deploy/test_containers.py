@@ -78,7 +78,7 @@ class Podman:
 
     def cleanup(self) -> None:
         """Remove our containers; retried, because `rm -f` of a container that is exiting at that moment can
-        fail (seen once here with the simulator)."""
+        fail, and a container left behind would take the next run's name."""
         for _ in range(5):
             listed = self.run("ps", "-a", "--format", "{{.Names}}", check=False).stdout.split()
             left = [name for name in self.containers if name in listed]

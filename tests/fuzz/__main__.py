@@ -31,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="fuzz only the inputs of this service (repeatable; all still run)")  # fmt: skip
     p.add_argument("--no-triage", action="store_true", help="do not bisect crashes down to one input")
     p.add_argument("--skip-known", action="store_true",
-                   help="do not send the tag blocks of issue 13 §1 (non-ASCII s:, c: of 300+ digits)")  # fmt: skip
+                   help="do not send the known crashers (docs/fuzzing.md, The corpus)")  # fmt: skip
     args = p.parse_args(argv)
     seed = args.seed if args.seed is not None else int(time.time()) % 100_000
     print(f"fuzz: seed {seed}, {args.inputs} inputs at {args.rate:g}/s, {args.files} files", flush=True)

@@ -1200,13 +1200,13 @@ def parse_summary(output: str) -> tuple[dict[str, int], dict[str, Any]]:
 
 
 def known_crasher(item: Input) -> bool:
-    """Whether ``item`` holds a tag block with a non-ASCII ``s:`` or a ``c:`` of more than 300 digits (issue 13
-    §1: the process dies), a ``c:`` time more than a day off the time base (§4: the contact's box becomes
+    """Whether ``item`` holds a tag block with a non-ASCII ``s:`` or a ``c:`` of more than 300 digits (a traffic
+    service without its guard dies), a ``c:`` time more than a day off the time base (the contact's box becomes
     infinite and every cycle fails), or is a valid BoatStatus an hour or more older than the time base, or ahead
-    of it (§2: the observed clock resets, or runs ahead of the fleet and stops).
-    Lets a campaign measure everything else on code without those fixes (``--skip-known``)."""
+    of it (the observed clock resets, or runs ahead of the fleet and stops): docs/fuzzing.md, "The corpus".
+    Lets a campaign measure everything else on code without those guards (``--skip-known``)."""
     if item.channel in ("traffic.status", "traffic.status-key"):
-        # §2: a valid status more than an hour older than the time base resets the observed clock; cycles then
+        # A valid status more than an hour older than the time base resets the observed clock; cycles then
         # fail (infinite boxes of the boats still dated on the old clock) or run at every loop.
         # A valid status up to an hour ahead (the engine's max_future_s) moves the clock there: the real boats'
         # statuses are then older than the clock, which stops until real time catches up (no cycle, no verdict).

@@ -192,8 +192,8 @@ def test_commands_status_bad_input_stale_and_sigterm(
     a_equals_b = json.dumps({"v": 1, "boat_id": BOAT, "mission_id": "ab", "waypoints": [point, point]}).encode()
     tiny_leg = mission_json("tiny", [(0.0, 0.0), (0.0, 0.2)])  # passes the schema, refused by the boat
     # Plain puts are best effort: a burst with 70 kB payloads may overflow a transmission queue on a loaded
-    # machine, and everything put while it is full is dropped (seen twice in full parallel runs: the mission's
-    # 70 kB payload and all six safety payloads after it). So each key's burst is put again until its kind is
+    # machine, and everything put while it is full is dropped (in a full parallel run, e.g., the mission's 70 kB
+    # payload and all six safety payloads after it). So each key's burst is put again until its kind is
     # logged, and so is each of the single payloads below.
     for key, kind in (
         (KEYS.sensors(BOAT), "bad SensorFrame"),

@@ -68,8 +68,8 @@ class Boat:
 def test_a_two_second_period_gives_verdicts(
     router: RouterProcess, start_service: Callable[..., ServiceProcess], zenoh_bus: Callable[[], ZenohBus]
 ) -> None:
-    # `--period-s 2` with the default `--warmup-s 5` (warmup > 2 periods): the first cycle used to be put off
-    # at every turn of the loop, for ever.
+    # `--period-s 2` with the default `--warmup-s 5` (warmup > 2 periods): a scheduler that puts the first cycle
+    # off by a period at every turn of the loop would never run it.
     keys = KeySpace("short")
     svc = start_service("services.traffic", "--connect", router.endpoint, "--prefix", "short", "--period-s", "2")
     svc.wait_for_line("traffic service .* up: period 2 s", timeout_s=30.0)

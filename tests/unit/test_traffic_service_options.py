@@ -96,11 +96,11 @@ def root_logging() -> Iterator[None]:
         root.setLevel(level)
 
 
-# -------------------------------------------------------------------------------- the cases of issue 13 §2
+# ------------------------------------------------------------- the time base and the schedule (docs/traffic.md §2)
 
 
 def test_a_period_shorter_than_half_the_warmup_still_cycles(net: FakeNetwork) -> None:
-    # --period-s 2 with the default --warmup-s 5: the first cycle used to be rescheduled at every step.
+    # --period-s 2 with the default --warmup-s 5: a first cycle rescheduled at every step would never run.
     wall = Wall()
     fleet = Fleet(net, ["b1"])
     params = EngineParams(period_s=2.0, horizon_s=600.0)
@@ -147,7 +147,8 @@ def test_wall_time_base_with_boats_on_the_wall_clock_cycles(net: FakeNetwork) ->
 def test_a_restarted_simulation_restarts_the_time_base(
     net: FakeNetwork, back_s: float, caplog: pytest.LogCaptureFixture
 ) -> None:
-    # The clock goes back by less than an hour: no cycle used to run until the new time passed the old one.
+    # The clock goes back by less than an hour: without a restart of the time base, no cycle would run until
+    # the new time passed the old one.
     wall = Wall()
     fleet = Fleet(net, ["b1"])
     params = EngineParams(period_s=10.0, horizon_s=600.0)
