@@ -223,7 +223,7 @@ def _cos_sin(angle: Array) -> tuple[Array, Array]:
 
     ``cos α = (1 - t²) / (1 + t²)``, ``sin α = 2t / (1 + t²)`` after wrapping α to [-π, π] (so |t| <= 1.6e16,
     no overflow). Why: numpy 2 vectorises float64 tan with SIMD but not float64 sin/cos, which are 3-4 times
-    slower and were the largest cost of the model. Accuracy is a few ulps (absolute error < 1e-15 for
+    slower and would be the largest cost of the model. Accuracy is a few ulps (absolute error < 1e-15 for
     |α| < 100; tests compare with np.cos/np.sin); near α = ±π the relative error of t is large but that of
     sin α = 2/t-ish stays an absolute few 1e-16.
     """
