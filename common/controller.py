@@ -203,7 +203,7 @@ def _check_q(q: object) -> int:
     raise InvalidArgumentError("q", f"must be +1 or -1, got {q!r}")
 
 
-def decide(  # noqa: PLR0917 - a fixed positional interface, like follow_line's (docs/contract.md §2)
+def decide(  # noqa: PLR0917 - positional in the paper's order, as follow_line (docs/contract.md §2)
     e_m: float,
     phi_rad: float,
     theta_rad: float,
