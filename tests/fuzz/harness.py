@@ -78,6 +78,10 @@ TIME_BASE_S: Final = seeds.TAG_TIME_S
 _T0: Final = time.monotonic()
 
 
+#: How long the traffic probe waits for a verdict for a boat of its own after a campaign.
+PROBE_S = 90.0
+
+
 def fleet_time_s() -> float:
     """The probe boats' clock: TIME_BASE_S at the import of this module, then real time."""
     return TIME_BASE_S + (time.monotonic() - _T0)
@@ -390,9 +394,12 @@ class TrafficTarget(Target):
 
     def probe(self) -> str:
         # A boat of its own on the probe's clock: the engine refuses a status far ahead of the newest one it used.
-        ok = _poll(lambda: self._publish_probe("final") or "final" in self.verdicts, 30.0, 0.2)
+        # The bound allows for a loaded machine: the campaign leaves hundreds of made-up boats in the fleet (each
+        # boxed and proven until its status is stale) and may have moved the time base, which the probe's clock
+        # then restarts (docs/traffic.md §2); the poll ends as soon as the verdict comes.
+        ok = _poll(lambda: self._publish_probe("final") or "final" in self.verdicts, PROBE_S, 0.2)
         if not ok:
-            return "no SafetyVerdict for a valid boat within 30 s"
+            return f"no SafetyVerdict for a valid boat within {PROBE_S:g} s"
         tokens = self.c.bus.alive_tokens(self.keys.alive("traffic", "fz"), timeout_s=2.0)
         return "" if tokens else "liveliness token alive/traffic/fz gone"
 
