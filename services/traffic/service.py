@@ -152,6 +152,11 @@ class ObservedClock:
         """Whether ``t_s`` is farther behind the newest observation than :meth:`rollback_s`."""
         return self.t_s is not None and t_s < self.t_s - self.rollback_s()
 
+    def stalled_by(self, t_s: float, wall_s: float) -> bool:
+        """Whether an observation older than the newest comes while the clock has stood still (no newer one for
+        longer than it extrapolates, at least a second): the fleet reports, but behind a time no boat keeps up."""
+        return self.t_s is not None and t_s < self.t_s and wall_s - self.wall_s > max(self.extrapolate_s, 1.0)
+
     def restart(self) -> None:
         """Forget every observation (the time base went back: a restarted simulation)."""
         self.t_s, self._ref, self.rate, self._measured = None, None, 1.0, False
@@ -505,7 +510,11 @@ class TrafficService:
                     "BoatStatus far from the wall clock",
                     f"boat {status.boat_id} t is {skew:+.0f} s from the wall clock (--time-base wall)",
                 )
-        elif self.clock.behind(status.t):
+        elif self.clock.behind(status.t) or self.clock.stalled_by(status.t, item.wall_s):
+            # Far behind; or behind a clock that stands still while statuses still come: one status far ahead
+            # (up to the engine's max_future_s is accepted) moved the clock, and its jump made the measured rate,
+            # and so rollback_s, so large that the fleet's own statuses no longer count as behind; no cycle
+            # would run again. Both are the time base moving, told from one late boat by the rule below.
             behind = f"t={status.t:.1f} is {(self.clock.t_s or 0.0) - status.t:.1f} s behind the time base"
             if self._behind.add(status.boat_id, item.wall_s, len(self.engine.boats)):
                 self._restart(f"the observed time went back ({status.boat_id}: {behind})")

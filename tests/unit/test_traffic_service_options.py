@@ -584,3 +584,23 @@ def test_one_boat_with_a_clock_ahead_of_the_fleets_does_not_restart_it(net: Fake
     assert svc.counters.get("early BoatStatus") == 30
     assert svc.counters.get("time base restarted") == 0
     assert len(fleet.verdicts["b1"]) >= 1
+
+
+def test_one_status_far_ahead_that_stalls_the_clock_is_outlived(net: FakeNetwork) -> None:
+    # The long fuzz campaign's finding: a status half an hour ahead (within what the engine accepts) moves the
+    # clock and, by its jump, the measured rate; the fleet's statuses are then behind by less than the rate's
+    # tolerance, so they neither move the clock nor restart it: no cycle would run again, and nothing is said.
+    wall = Wall()
+    fleet = Fleet(net, ["b1"])
+    svc = make(net, wall, engine=TrafficEngine(EngineParams(period_s=10.0, horizon_s=600.0)), warmup_s=0.0)
+    run(fleet, svc, wall, [5000.0 + k for k in range(20)])
+    fleet.bus.publish(KEYS.status("fz"), fleet_status(5020.0 + 1800.0, "fz"))
+    wall.now += 1.0
+    svc.step()
+    assert svc.clock.behind(5021.0) is False  # within the tolerance the bogus jump made
+    n = len(fleet.verdicts["b1"])
+    fired = run(fleet, svc, wall, [5021.0 + k for k in range(40)])
+    assert svc.counters.get("time base restarted") == 1
+    assert fired
+    assert fired[0] <= 5021.0 + 10.0 + 2 * 10.0 + 2.0  # the persistence rule, then two periods
+    assert len(fleet.verdicts["b1"]) > n
