@@ -48,6 +48,7 @@ from common.keys import ID_PATTERN
 
 __all__ = [
     "ACTIONS",
+    "MAX_AIS_NAME_CHARS",
     "MAX_HEALTH_KINDS",
     "MAX_PAYLOAD_BYTES",
     "MAX_SNAPSHOT_BYTES",
@@ -284,8 +285,31 @@ class ContactBox(WirePart):
         return box
 
 
+#: AIS carries a vessel name in 20 six-bit characters (ITU-R M.1371, types 5 and 24A).
+MAX_AIS_NAME_CHARS: Final = 20
+
+
+def _ais_name(value: object) -> object:
+    # AIS pads a name with '@' (six-bit 0) and blanks; a name of padding only is no name.
+    if isinstance(value, str):
+        value = value.rstrip("@ ").strip()
+        return value or None
+    return value
+
+
+#: Printable ASCII only: the AIS six-bit alphabet is a subset, and a page or a log shows it as it is.
+AisName = Annotated[
+    Annotated[str, Field(strict=True, max_length=MAX_AIS_NAME_CHARS, pattern=r"^[\x20-\x7e]+$")] | None,
+    BeforeValidator(_ais_name),
+]
+
+
 class Contact(WirePart):
-    """One AIS contact as the traffic service sees it; ``sog_mps``/``cog_deg`` are null when not reported."""
+    """One AIS contact as the traffic service sees it; ``sog_mps``/``cog_deg`` are null when not reported.
+
+    ``name`` is the vessel name of its static reports (types 5, 24A), null until one came: padding '@' and
+    blanks stripped, printable ASCII, at most 20 characters.
+    """
 
     mmsi: Mmsi
     lat_deg: LatDeg
@@ -294,6 +318,8 @@ class Contact(WirePart):
     cog_deg: CompassDeg | None
     age_s: Annotated[StrictFloat, Field(ge=0.0, le=MAX_AGE_S)]
     box: ContactBox
+    # Left out of the encoding while unknown: a snapshot without names encodes as one before the field existed.
+    name: Annotated[AisName, Field(exclude_if=lambda v: v is None)] = None
 
 
 class ContactSnapshot(WireModel):

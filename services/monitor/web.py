@@ -50,6 +50,9 @@ STATIC_DIR: Final = Path(__file__).resolve().parent / "static"
 _STATIC_FILES: Final = {"index.html", "app.js", "style.css"}
 _BOAT_RE: Final = re.compile(r"^/api/boats/([A-Za-z0-9_][A-Za-z0-9_.-]{0,63})(/track)?$")
 _HEARTBEAT_S: Final = 15.0
+#: The reconnection period the SSE stream asks browsers for (its ``retry:``); the page polls /api/state at the
+#: same period while the stream is down, and says so.
+SSE_RETRY_S: Final = 2
 
 
 def parse_http_address(text: str) -> tuple[str, int]:
@@ -179,7 +182,7 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("Connection", "close")
         self.end_headers()
         self.close_connection = True
-        self.wfile.write(b"retry: 2000\n\n")
+        self.wfile.write(f"retry: {SSE_RETRY_S * 1000}\n\n".encode())
         version = -1
         last_beat = time.monotonic()
         while not mon.stopping.is_set():
@@ -222,7 +225,7 @@ class MonitorHttpServer:
         min_push_s: float = 0.25,
     ) -> None:
         self.state = state
-        self.config: dict[str, Any] = dict(config or {})
+        self.config: dict[str, Any] = {**dict(config or {}), "sse_retry_s": SSE_RETRY_S}
         self.extra = extra
         self.static_dir = static_dir
         self.min_push_s = min_push_s

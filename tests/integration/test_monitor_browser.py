@@ -19,6 +19,7 @@ import base64
 import fcntl
 import json
 import os
+import re
 import select
 import shutil
 import signal
@@ -300,3 +301,118 @@ def test_page_shows_the_fleet_moving(
     assert all(n >= 5 for n in second["tracks"].values()), second["tracks"]  # tracks grow on the page
     assert second["canvas"] != first["canvas"]  # the drawing changed as the boats moved
     assert monitor.stop(signal.SIGINT) == 0
+
+
+# The map's labels as the page placed them (app.labels) and as the browser laid them out (the DOM boxes).
+LABELS = """!window.sailfleet ? JSON.stringify({state: "", dom: [], panel: []}) : JSON.stringify({
+  link: document.getElementById("link").textContent,
+  state: document.getElementById("link").dataset.state,
+  hidden: window.sailfleet.labelsHidden,
+  placed: window.sailfleet.labels || [],
+  dom: [...document.querySelectorAll("#labels .label")].map(n => {
+    const r = n.getBoundingClientRect();
+    return {kind: n.dataset.kind, id: n.dataset.id, text: n.textContent, title: n.title,
+            x: r.left, y: r.top, w: r.width, h: r.height};
+  }),
+  panel: [...document.querySelectorAll("#contacts li")].map(li => [Number(li.dataset.mmsi), li.dataset.name,
+    li.title, li.textContent]),
+})"""
+
+# A clustered fleet: four boats and eight contacts within about 15 m, so that labels placed naively overlap.
+CLUSTER_BOATS = ("b1", "b2", "b3", "b4")
+CLUSTER_NAMES = {228200001: "SEA STAR", 228200002: "ARMEN", 228200003: "PEN AR BED", 228200005: "KORRIGAN"}
+CLUSTER_MMSIS = (228200001, 228200002, 228200003, 228200004, 228200005, 228200006, 228200007, 228200008)
+
+
+def _overlap(a: dict[str, float], b: dict[str, float]) -> bool:
+    return (
+        a["x"] < b["x"] + b["w"] and b["x"] < a["x"] + a["w"] and a["y"] < b["y"] + b["h"] and b["y"] < a["y"] + a["h"]
+    )
+
+
+def test_labels_by_name_decluttered_and_stream_loss_explained(
+    router: RouterProcess,
+    zenoh_bus: Callable[[], ZenohBus],
+    start_service: Callable[..., ServiceProcess],
+    browser: DevTools,
+    tmp_path: Path,
+) -> None:
+    keys = KeySpace("labels")
+    bus = zenoh_bus()
+    stop = threading.Event()
+    positions = {m: (48.25 + 0.00004 * (i % 3), -4.95 + 0.00005 * (i // 3)) for i, m in enumerate(CLUSTER_MMSIS)}
+
+    def publish() -> None:
+        t = 0.0
+        while not stop.wait(0.2):
+            t += 1.0
+            for i, boat_id in enumerate(CLUSTER_BOATS):
+                s = status(boat_id, t=t, lat=48.25002 + 0.00003 * i, lon=-4.94998 + 0.00002 * i, heading_deg=45.0)
+                bus.publish(keys.status(boat_id), encode(s))
+            snap = snapshot(t=t, mmsis=CLUSTER_MMSIS, names=CLUSTER_NAMES, positions=positions)
+            bus.publish(keys.contacts(), encode(snap))
+
+    monitor = start_service(
+        "services.monitor", "--http", "127.0.0.1:0", "--connect", router.endpoint, "--prefix", keys.prefix
+    )
+    url = monitor.wait_for_line(r"monitor page at (http://\S+)", timeout_s=30).group(1)
+    monitor.wait_for_line(r"monitor subscribed under labels/@v1", timeout_s=30)
+    thread = threading.Thread(target=publish, daemon=True)
+    thread.start()
+    try:
+        browser.open(url)
+
+        def labels() -> dict[str, Any]:
+            data: dict[str, Any] = json.loads(browser.evaluate(LABELS))
+            return data
+
+        def complete() -> dict[str, Any] | None:
+            p = labels()
+            boats = sorted(d["id"] for d in p["dom"] if d["kind"] == "boat")
+            return p if p["state"] == "live" and boats == list(CLUSTER_BOATS) and len(p["panel"]) == 8 else None
+
+        shown = wait_for(complete, timeout_s=40, what="the clustered fleet labelled on the page")
+        assert shown is not None
+        browser.screenshot(tmp_path / "labels.png")
+    finally:
+        stop.set()
+        thread.join(5)
+    # No two labels overlap, as placed by the page and as laid out by the browser; the cluster hides some.
+    for boxes in (shown["placed"], shown["dom"]):
+        assert len(boxes) == len(shown["dom"])
+        for i, a in enumerate(boxes):
+            for b in boxes[i + 1 :]:
+                assert not _overlap(a, b), (a, b)
+    assert shown["hidden"] >= 1, shown
+    assert len(shown["dom"]) + shown["hidden"] == len(CLUSTER_BOATS) + len(CLUSTER_MMSIS), shown
+    # Contacts by name when one came, by MMSI otherwise; the MMSI always on hover.
+    contacts = [d for d in shown["dom"] if d["kind"] == "contact"]
+    assert contacts, shown
+    for d in contacts:
+        mmsi = int(d["id"])
+        assert d["text"] == CLUSTER_NAMES.get(mmsi, str(mmsi)), d
+        assert d["title"].startswith(f"MMSI {mmsi}"), d
+    assert any(int(d["id"]) in CLUSTER_NAMES for d in contacts), contacts
+    for mmsi, name, title, text in shown["panel"]:
+        assert (name, title) == (CLUSTER_NAMES.get(mmsi, ""), f"MMSI {mmsi}")
+        assert text.startswith(f"{CLUSTER_NAMES[mmsi]} ({mmsi})" if mmsi in CLUSTER_NAMES else str(mmsi))
+
+    # The monitor stops: the page says the push stream is lost, since when, that it retries, and how old its
+    # state is; its polling of /api/state fails too, which it says.
+    port = url.rsplit(":", 1)[1].strip("/")
+    assert monitor.stop(signal.SIGINT) == 0
+    lost = re.compile(r"^push stream lost at \d\d:\d\d:\d\d, retrying every 2 s; last state (\d+) s old")
+
+    def explained() -> dict[str, Any] | None:
+        p = labels()
+        m = lost.match(p["link"])
+        return p if p["state"] == "lost" and m and int(m.group(1)) >= 3 and "unreachable" in p["link"] else None
+
+    down = wait_for(explained, timeout_s=30, what="the page explaining the lost stream")
+    assert down is not None
+    assert down["link"].endswith("/api/state unreachable too: is the monitor running?"), down["link"]
+    browser.screenshot(tmp_path / "lost.png")
+    # A monitor back on the same address: the page is live again by itself.
+    start_service("services.monitor", "--http", f"127.0.0.1:{port}", "--connect", router.endpoint,
+                  "--prefix", keys.prefix)  # fmt: skip
+    wait_for(lambda: labels()["state"] == "live", 30, "the page live again once the monitor is back")

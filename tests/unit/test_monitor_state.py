@@ -10,7 +10,10 @@ import json
 import threading
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+from common.errors import MessageError
 from common.messages import (
     ActuatorCommand,
     BoatStatus,
@@ -21,6 +24,8 @@ from common.messages import (
     Mission,
     SafetyVerdict,
     Waypoint,
+    decode,
+    encode,
 )
 from services.monitor.state import RESTART_BACKWARDS_S, FleetState
 
@@ -55,15 +60,26 @@ def command(boat_id: str = "b1", t: float = 1.0) -> ActuatorCommand:
     return ActuatorCommand(boat_id=boat_id, t=t, rudder_rad=0.1, sail_max_rad=0.5, mode="follow")
 
 
-def snapshot(t: float = 10.0, mmsis: tuple[int, ...] = (228100101,)) -> ContactSnapshot:
+def snapshot(
+    t: float = 10.0,
+    mmsis: tuple[int, ...] = (228100101,),
+    *,
+    names: dict[int, str] | None = None,
+    positions: dict[int, tuple[float, float]] | None = None,
+) -> ContactSnapshot:
     box = ContactBox(
         origin_lat_deg=48.25, origin_lon_deg=-4.95, t0=t, a_mps=((4.0, 5.0), (-0.5, 0.5)),
         b_m=((100.0, 120.0), (200.0, 215.0)),
     )  # fmt: skip
-    contacts = tuple(
-        Contact(mmsi=m, lat_deg=48.252, lon_deg=-4.948, sog_mps=4.5, cog_deg=90.0, age_s=2.0, box=box) for m in mmsis
-    )
-    return ContactSnapshot(t=t, contacts=contacts)
+    names = names or {}
+    where = positions or {}
+    contacts = []
+    for m in mmsis:
+        lat, lon = where.get(m, (48.252, -4.948))
+        contacts.append(
+            Contact(mmsi=m, lat_deg=lat, lon_deg=lon, sog_mps=4.5, cog_deg=90.0, age_s=2.0, box=box, name=names.get(m))
+        )
+    return ContactSnapshot(t=t, contacts=tuple(contacts))
 
 
 def encounter(source: str = "sim", distance_m: float = 42.0, t: float = 120.0) -> EncounterEvent:
@@ -206,3 +222,41 @@ def test_wait_change_wakes_on_an_update() -> None:
     waiter.join(10.0)
     assert got == [version + 1]
     assert state.wait_change(version + 1, timeout_s=0.01) == version + 1  # no change: returns on timeout
+
+
+def test_contact_names_on_the_wire_and_in_the_snapshot() -> None:
+    # AIS pads a name with '@' and blanks (types 5, 24A); the wire carries it stripped, or null.
+    snap = snapshot(mmsis=(228100101, 228100102, 228100103), names={228100101: "SEA STAR@@@@", 228100102: "@@@"})
+    assert [c.name for c in snap.contacts] == ["SEA STAR", None, None]
+    wire = json.loads(encode(snap))
+    # Encoded only when known: a snapshot without names is byte for byte what it was without the field.
+    assert [c.get("name", "absent") for c in wire["contacts"]] == ["SEA STAR", "absent", "absent"]
+    assert decode(ContactSnapshot, encode(snap)) == snap
+    state = FleetState()
+    state.on_contacts(snap, 1.0)
+    assert [c.get("name") for c in state.snapshot()["contacts"]["contacts"]] == ["SEA STAR", None, None]
+
+
+@pytest.mark.parametrize(
+    ("name", "why"),
+    [
+        ("A" * 21, "string should have at most 20 characters"),
+        ("SEA\x00STAR", "must match"),
+        ("MARÉE", "must match"),
+        (7, "must be a string"),
+    ],
+)
+def test_contact_name_refused(name: object, why: str) -> None:
+    wire = json.loads(encode(snapshot()))
+    wire["contacts"][0]["name"] = name
+    with pytest.raises(MessageError, match=r"contacts\[0\]\.name: " + why):
+        decode(ContactSnapshot, json.dumps(wire))
+
+
+@given(st.text(alphabet=st.characters(min_codepoint=0x21, max_codepoint=0x3F), min_size=1, max_size=20),
+       st.integers(0, 20))  # fmt: skip
+def test_padded_names_come_out_stripped(name: str, pad: int) -> None:
+    # The AIS six-bit alphabet without '@': a name of n characters padded with '@' to the field's 20.
+    padded = (name + "@" * pad)[: max(20, len(name))]
+    c = Contact.model_validate({**snapshot().contacts[0].model_dump(), "name": padded})
+    assert c.name == name

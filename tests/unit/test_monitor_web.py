@@ -11,7 +11,7 @@ import pytest
 
 from common.errors import ServiceError
 from services.monitor.state import FleetState
-from services.monitor.web import MonitorHttpServer, parse_http_address
+from services.monitor.web import SSE_RETRY_S, MonitorHttpServer, parse_http_address
 from tests.unit.test_monitor_state import mission, snapshot, status, verdict
 
 
@@ -60,7 +60,8 @@ def test_state_boats_track_contacts_services(server: MonitorHttpServer) -> None:
     assert json.loads(_get(server, "/api/boats/b1")[2])["verdict"]["action"] == "normal"
     assert json.loads(_get(server, "/api/contacts")[2])["contacts"][0]["mmsi"] == 228100101
     assert json.loads(_get(server, "/api/services")[2])[0]["role"] == "boat"
-    assert json.loads(_get(server, "/api/config")[2]) == {"tile_url": None}
+    # The page polls /api/state at the stream's reconnection period while the stream is down.
+    assert json.loads(_get(server, "/api/config")[2]) == {"tile_url": None, "sse_retry_s": SSE_RETRY_S}
 
 
 def test_static_files_and_errors(server: MonitorHttpServer) -> None:
@@ -108,6 +109,7 @@ def test_sse_pushes_the_state_on_change(server: MonitorHttpServer) -> None:
         resp = conn.getresponse()
         assert resp.status == 200
         assert resp.getheader("Content-Type") == "text/event-stream"
+        assert resp.readline() == f"retry: {SSE_RETRY_S * 1000}\n".encode()  # what the page says it does
         (first,) = _events(resp, 1)
         assert first["boats"] == {}
         server.state.on_status(status("b9", t=5.0), 1.0)

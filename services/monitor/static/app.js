@@ -107,6 +107,18 @@ function applyState(s) {
   document.body.dataset.ready = "1";
 }
 
+// A contact is shown by the name of its AIS static reports (types 5, 24A) when one came, by its MMSI otherwise.
+function contactLabel(c) { return c.name ? c.name : String(c.mmsi); }
+function contactsByMmsi() {
+  const m = new Map();
+  if (app.state && app.state.contacts) for (const c of app.state.contacts.contacts) m.set(c.mmsi, c);
+  return m;
+}
+function threatText(mmsi, known) {
+  const c = known.get(mmsi);
+  return c && c.name ? c.name + " (" + mmsi + ")" : String(mmsi);
+}
+
 // -- panels (also the DOM the browser test reads) ---------------------------------------------------------
 function el(tag, attrs, text) {
   const e = document.createElement(tag);
@@ -169,10 +181,11 @@ function renderPanels() {
 
   const vl = document.getElementById("verdicts");
   vl.replaceChildren();
+  const known = contactsByMmsi();
   for (const b of boats()) {
     if (!b.verdict) continue;
     const v = b.verdict, vs = verdictState(b);
-    const threats = v.threats.length ? " threats " + v.threats.join(", ") : "";
+    const threats = v.threats.length ? " threats " + v.threats.map(m => threatText(m, known)).join(", ") : "";
     const course = v.evade_course_deg !== null ? " evade " + fmt(v.evade_course_deg, 0) + "°" : "";
     vl.append(el("li", { class: vs.cls, "data-boat": b.boat_id, "data-threats": v.threats.join(",") },
       b.boat_id + ": " + vs.text + course + threats + " (horizon " + fmt(v.horizon_s, 0) + " s)"));
@@ -225,8 +238,9 @@ function renderPanels() {
   const threats = new Set();
   for (const b of boats()) if (b.verdict && verdictState(b).live) for (const m of b.verdict.threats) threats.add(m);
   for (const c of contacts) {
-    cl.append(el("li", { class: threats.has(c.mmsi) ? "unsafe" : "", "data-mmsi": c.mmsi },
-      c.mmsi + "  " + fmt(c.sog_mps, 1) + " m/s  " + fmt(c.cog_deg, 0) + "°  age " + fmt(c.age_s, 0) + " s"));
+    cl.append(el("li", { class: threats.has(c.mmsi) ? "unsafe" : "", "data-mmsi": c.mmsi,
+      "data-name": c.name || "", title: "MMSI " + c.mmsi },
+      contactLabel(c) + (c.name ? " (" + c.mmsi + ")" : "") + "  " + fmt(c.sog_mps, 1) + " m/s  " + fmt(c.cog_deg, 0) + "°  age " + fmt(c.age_s, 0) + " s"));
   }
 
   const srv = document.getElementById("server");
@@ -319,9 +333,10 @@ function drawBoat(b) {
       ctx.lineTo(sx + Math.sin(c) * 60, sy - Math.cos(c) * 60); ctx.stroke(); ctx.setLineDash([]);
     }
   }
-  ctx.fillStyle = "#dfe8ef"; ctx.font = "12px system-ui, sans-serif";
-  ctx.fillText(b.boat_id + " " + st.mode, sx + size + 6, sy - 6);
   ctx.restore();
+  labels.push({ key: "boat:" + b.boat_id, kind: "boat", id: b.boat_id, text: b.boat_id + " " + st.mode,
+    title: "boat " + b.boat_id + (st.mmsi ? ", MMSI " + st.mmsi : ""), sx, sy, r: size + 5,
+    faded: staleFor(b) > 0 });
 }
 
 function contactBox(c, t) {
@@ -372,8 +387,9 @@ function drawContacts() {
       ctx.strokeStyle = ctx.fillStyle; ctx.beginPath(); ctx.moveTo(sx, sy);
       ctx.lineTo(sx + Math.sin(h) * len, sy - Math.cos(h) * len); ctx.stroke();
     }
-    ctx.fillStyle = "#c8d4de"; ctx.font = "11px system-ui, sans-serif"; ctx.fillText(String(c.mmsi), sx + 6, sy + 12);
     ctx.restore();
+    labels.push({ key: "contact:" + c.mmsi, kind: "contact", id: String(c.mmsi), text: contactLabel(c),
+      title: "MMSI " + c.mmsi + (c.name ? " (" + c.name + ")" : ""), sx, sy, r: 5, threat });
   }
 }
 
@@ -397,9 +413,85 @@ function draw() {
     ctx.strokeStyle = (MODE_COLOURS[b.status ? b.status.mode : "hold"] || "#fff") + "aa"; ctx.lineWidth = 1.5;
     path(tr.points.map(p => enu(p[1], p[2]))); ctx.stroke();
   }
+  labels = [];
   drawContacts();
   for (const b of boats()) if (b.status) drawBoat(b);
+  placeLabels(labels);
   drawScale();
+}
+
+// -- labels -----------------------------------------------------------------------------------------------
+// Labels are HTML boxes over the canvas (the title gives the MMSI on hover), placed greedily so that no two
+// overlap: our boats first, then threatening contacts, then the others; each tries a few spots around its
+// point, preferring ones that cover no other marker; a label that finds no free spot is left out (counted
+// in the legend) until a zoom makes room. A uniform grid of cells makes each test cost a few box checks.
+const LABEL_H = 15, LABEL_PAD = 3, LABEL_CELL = 64;
+let labels = [];
+const labelLayer = document.getElementById("labels");
+const labelNodes = new Map();
+
+function overlaps(a, b) { return a.x < b.x + b.w && b.x < a.x + a.w && a.y < b.y + b.h && b.y < a.y + a.h; }
+
+class BoxGrid {
+  constructor() { this.cells = new Map(); }
+  *near(b) {
+    for (let i = Math.floor(b.x / LABEL_CELL); i <= Math.floor((b.x + b.w) / LABEL_CELL); i++)
+      for (let j = Math.floor(b.y / LABEL_CELL); j <= Math.floor((b.y + b.h) / LABEL_CELL); j++) {
+        const cell = this.cells.get(i + "," + j);
+        if (cell) yield* cell;
+      }
+  }
+  hits(b, own) {  // does b overlap a box here (other than own's marker)?
+    for (const o of this.near(b)) if ((own === undefined || o.owner !== own) && overlaps(o, b)) return true;
+    return false;
+  }
+  add(b) {
+    for (let i = Math.floor(b.x / LABEL_CELL); i <= Math.floor((b.x + b.w) / LABEL_CELL); i++)
+      for (let j = Math.floor(b.y / LABEL_CELL); j <= Math.floor((b.y + b.h) / LABEL_CELL); j++) {
+        const k = i + "," + j;
+        if (!this.cells.has(k)) this.cells.set(k, []);
+        this.cells.get(k).push(b);
+      }
+  }
+}
+
+function placeLabels(requests) {
+  const W = canvas.width, H = canvas.height;
+  const rank = q => q.kind === "boat" ? 0 : q.threat ? 1 : 2;
+  const order = requests.filter(q => q.sx > -50 && q.sx < W + 50 && q.sy > -50 && q.sy < H + 50)
+    .sort((a, b) => rank(a) - rank(b));
+  const markers = new BoxGrid(), placed = new BoxGrid();
+  for (const q of order) markers.add({ x: q.sx - q.r, y: q.sy - q.r, w: 2 * q.r, h: 2 * q.r, owner: q.key });
+  const shown = [];
+  let hidden = 0;
+  for (const q of order) {
+    ctx.font = (q.kind === "boat" ? "600 " : "") + "11px system-ui, sans-serif";  // as style.css draws it
+    const w = Math.ceil(ctx.measureText(q.text).width) + 2 * LABEL_PAD, h = LABEL_H, g = q.r + 2;
+    const spots = [[g, -h + 2], [g, -2], [-g - w, -h + 2], [-g - w, -2], [-w / 2, -g - h], [-w / 2, g],
+      [g, -h - g], [g, g], [-g - w, -h - g], [-g - w, g]];
+    const boxes = spots.map(([dx, dy]) => ({ x: Math.round(q.sx + dx), y: Math.round(q.sy + dy), w, h }))
+      .filter(b => b.x >= 0 && b.y >= 0 && b.x + b.w <= W && b.y + b.h <= H);
+    const free = boxes.filter(b => !placed.hits(b));
+    const box = free.find(b => !markers.hits(b, q.key)) || free[0];
+    if (!box) { hidden += 1; continue; }
+    placed.add(box);
+    shown.push({ ...box, key: q.key, kind: q.kind, id: q.id, text: q.text, title: q.title, q });
+  }
+  const keep = new Set(shown.map(l => l.key));
+  for (const [k, node] of labelNodes) if (!keep.has(k)) { node.remove(); labelNodes.delete(k); }
+  for (const l of shown) {
+    let node = labelNodes.get(l.key);
+    if (!node) { node = el("span", {}); labelLayer.append(node); labelNodes.set(l.key, node); }
+    node.className = "label " + l.kind + (l.q.threat ? " threat" : "") + (l.q.faded ? " faded" : "");
+    node.textContent = l.text; node.title = l.title;
+    node.dataset.kind = l.kind; node.dataset.id = l.id;
+    if (l.kind === "contact") node.dataset.mmsi = l.id; else node.dataset.boat = l.id;
+    Object.assign(node.style, { left: l.x + "px", top: l.y + "px", width: l.w + "px", height: l.h + "px" });
+  }
+  app.labels = shown.map(({ q, ...l }) => l);
+  app.labelsHidden = hidden;
+  const note = document.getElementById("labels-hidden");
+  note.textContent = hidden ? hidden + " label" + (hidden > 1 ? "s" : "") + " hidden: zoom in" : "";
 }
 
 // -- interaction ------------------------------------------------------------------------------------------
@@ -407,7 +499,15 @@ let drag = null;
 canvas.addEventListener("mousedown", e => { drag = [e.offsetX, e.offsetY]; app.view.auto = false; });
 window.addEventListener("mouseup", () => { drag = null; });
 canvas.addEventListener("mousemove", e => {
-  if (!drag) return;
+  if (!drag) {  // hovering a marker names it, labelled or not
+    let best = null, d2 = 144;
+    for (const q of labels) {
+      const d = (q.sx - e.offsetX) ** 2 + (q.sy - e.offsetY) ** 2;
+      if (d < d2) { d2 = d; best = q; }
+    }
+    canvas.title = best ? best.text + " - " + best.title : "";
+    return;
+  }
   app.view.cx -= (e.offsetX - drag[0]) * app.view.mpp; app.view.cy += (e.offsetY - drag[1]) * app.view.mpp;
   drag = [e.offsetX, e.offsetY]; draw();
 });
@@ -421,19 +521,75 @@ document.getElementById("show-boxes").addEventListener("change", draw);
 window.addEventListener("resize", draw);
 
 // -- start ------------------------------------------------------------------------------------------------
-async function start() {
-  try { app.config = await fetchJson("/api/config"); } catch (e) { app.config = {}; }
-  try { applyState(await fetchJson("/api/state")); } catch (e) { /* the stream brings it */ }
+// -- the push stream and its fallback ----------------------------------------------------------------------
+// EventSource reconnects by itself every `retry` (the server's sse_retry_s). While the stream is down the page
+// says since when and how old its state is, and polls /api/state at the same period, so that a proxy that
+// breaks streaming, or a stream that keeps failing, still leaves a page that updates.
+const stream = { state: "connecting", lostAt: null, lastStateMs: null, poll: null, pollOk: null, polls: 0, es: null };
+app.stream = stream;
+
+function hhmmss(ms) { return new Date(ms).toTimeString().slice(0, 8); }
+function retryS() { return app.config.sse_retry_s || 2; }
+
+function renderLink() {
   const link = document.getElementById("link");
+  link.dataset.state = stream.state;
+  if (stream.state === "live") {
+    link.textContent = "live"; link.className = "link up"; link.title = "server push (SSE) connected";
+    return;
+  }
+  link.className = "link down";
+  if (stream.state === "connecting") {
+    link.textContent = "connecting to the push stream (/api/events)...";
+    return;
+  }
+  const age = stream.lastStateMs === null ? "no state yet" :
+    "last state " + Math.round((Date.now() - stream.lastStateMs) / 1000) + " s old";
+  const polled = stream.pollOk === null ? "" : stream.pollOk ? "; polling /api/state" :
+    "; /api/state unreachable too: is the monitor running?";
+  link.textContent = "push stream lost at " + hhmmss(stream.lostAt) + ", retrying every " + retryS() + " s; " +
+    age + polled;
+  link.title = "the server push (SSE, /api/events) is down; the browser reconnects by itself";
+}
+
+async function pollOnce() {
+  try {
+    const s = await fetchJson("/api/state");
+    if (stream.state === "live") return;
+    stream.pollOk = true; stream.polls += 1; stream.lastStateMs = Date.now();
+    applyState(s);
+  } catch (e) { stream.pollOk = false; }
+  renderLink();
+}
+
+function openStream() {
   const es = new EventSource("/api/events");
-  es.onopen = () => { link.textContent = "live"; link.className = "link up"; };
-  es.onerror = () => { link.textContent = "reconnecting"; link.className = "link down"; };
+  stream.es = es;
+  es.onopen = () => {
+    stream.state = "live"; stream.lostAt = null; stream.pollOk = null;
+    if (stream.poll !== null) { clearInterval(stream.poll); stream.poll = null; }
+    renderLink();
+  };
+  es.onerror = () => {
+    if (stream.state !== "lost") { stream.state = "lost"; stream.lostAt = Date.now(); }
+    if (stream.poll === null) stream.poll = setInterval(pollOnce, retryS() * 1000);
+    // A stream the browser gave up on (an HTTP error, a wrong content type) is opened again by hand.
+    if (es.readyState === EventSource.CLOSED) setTimeout(() => { if (stream.es === es) openStream(); }, retryS() * 1000);
+    renderLink();
+  };
   es.addEventListener("state", ev => {
-    app.updates += 1;
+    app.updates += 1; stream.lastStateMs = Date.now();
     document.getElementById("updates").textContent = app.updates;
     applyState(JSON.parse(ev.data));
   });
 }
-// Re-render now and then without a push: a silent boat must turn stale on the page.
-setInterval(() => { if (app.state) { renderPanels(); draw(); } }, 1000);
+
+async function start() {
+  try { app.config = await fetchJson("/api/config"); } catch (e) { app.config = {}; }
+  try { applyState(await fetchJson("/api/state")); stream.lastStateMs = Date.now(); } catch (e) { /* the stream brings it */ }
+  renderLink();
+  openStream();
+}
+// Re-render now and then without a push: a silent boat must turn stale on the page, the state's age grow.
+setInterval(() => { if (app.state) { renderPanels(); draw(); } renderLink(); }, 1000);
 start();
