@@ -416,8 +416,8 @@ function draw() {
   labels = [];
   drawContacts();
   for (const b of boats()) if (b.status) drawBoat(b);
-  placeLabels(labels);
   drawScale();
+  placeLabels(labels);
 }
 
 // -- labels -----------------------------------------------------------------------------------------------
@@ -461,6 +461,11 @@ function placeLabels(requests) {
   const order = requests.filter(q => q.sx > -50 && q.sx < W + 50 && q.sy > -50 && q.sy < H + 50)
     .sort((a, b) => rank(a) - rank(b));
   const markers = new BoxGrid(), placed = new BoxGrid();
+  const cr = canvas.getBoundingClientRect();
+  for (const id of ["legend", "scale"]) {  // the map's own captions stay readable
+    const r = document.getElementById(id).getBoundingClientRect();
+    if (r.width) placed.add({ x: r.left - cr.left, y: r.top - cr.top, w: r.width, h: r.height });
+  }
   for (const q of order) markers.add({ x: q.sx - q.r, y: q.sy - q.r, w: 2 * q.r, h: 2 * q.r, owner: q.key });
   const shown = [];
   let hidden = 0;
@@ -495,32 +500,36 @@ function placeLabels(requests) {
 }
 
 // -- interaction ------------------------------------------------------------------------------------------
+// On the map area, labels included (they sit over the canvas): drag pans, the wheel zooms at the pointer.
+const mapWrap = document.getElementById("map-wrap");
+function onCanvas(e) { const r = canvas.getBoundingClientRect(); return [e.clientX - r.left, e.clientY - r.top]; }
 let drag = null;
-canvas.addEventListener("mousedown", e => { drag = [e.offsetX, e.offsetY]; app.view.auto = false; });
+mapWrap.addEventListener("mousedown", e => { drag = [e.clientX, e.clientY]; app.view.auto = false; });
 window.addEventListener("mouseup", () => { drag = null; });
-canvas.addEventListener("mousemove", e => {
-  if (!drag) {  // hovering a marker names it, labelled or not
-    let best = null, d2 = 144;
-    for (const q of labels) {
-      const d = (q.sx - e.offsetX) ** 2 + (q.sy - e.offsetY) ** 2;
-      if (d < d2) { d2 = d; best = q; }
-    }
-    canvas.title = best ? best.text + " - " + best.title : "";
-    return;
-  }
-  app.view.cx -= (e.offsetX - drag[0]) * app.view.mpp; app.view.cy += (e.offsetY - drag[1]) * app.view.mpp;
-  drag = [e.offsetX, e.offsetY]; draw();
+window.addEventListener("mousemove", e => {
+  if (!drag) return;
+  app.view.cx -= (e.clientX - drag[0]) * app.view.mpp; app.view.cy += (e.clientY - drag[1]) * app.view.mpp;
+  drag = [e.clientX, e.clientY]; draw();
 });
-canvas.addEventListener("wheel", e => {
+canvas.addEventListener("mousemove", e => {  // hovering a marker names it, labelled or not
+  if (drag) return;
+  const [px, py] = onCanvas(e);
+  let best = null, d2 = 144;
+  for (const q of labels) {
+    const d = (q.sx - px) ** 2 + (q.sy - py) ** 2;
+    if (d < d2) { d2 = d; best = q; }
+  }
+  canvas.title = best ? best.text + " - " + best.title : "";
+});
+mapWrap.addEventListener("wheel", e => {
   e.preventDefault(); app.view.auto = false;
-  const [wx, wy] = world(e.offsetX, e.offsetY), k = Math.exp(e.deltaY * 0.0015);
+  const [wx, wy] = world(...onCanvas(e)), k = Math.exp(e.deltaY * 0.0015);
   app.view.mpp *= k; app.view.cx = wx - (wx - app.view.cx) * k; app.view.cy = wy - (wy - app.view.cy) * k; draw();
 }, { passive: false });
 document.getElementById("fit").addEventListener("click", () => { app.view.auto = true; fit(); draw(); });
 document.getElementById("show-boxes").addEventListener("change", draw);
 window.addEventListener("resize", draw);
 
-// -- start ------------------------------------------------------------------------------------------------
 // -- the push stream and its fallback ----------------------------------------------------------------------
 // EventSource reconnects by itself every `retry` (the server's sse_retry_s). While the stream is down the page
 // says since when and how old its state is, and polls /api/state at the same period, so that a proxy that
@@ -584,6 +593,7 @@ function openStream() {
   });
 }
 
+// -- start ------------------------------------------------------------------------------------------------
 async function start() {
   try { app.config = await fetchJson("/api/config"); } catch (e) { app.config = {}; }
   try { applyState(await fetchJson("/api/state")); stream.lastStateMs = Date.now(); } catch (e) { /* the stream brings it */ }
