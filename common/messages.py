@@ -318,7 +318,7 @@ class Contact(WirePart):
     cog_deg: CompassDeg | None
     age_s: Annotated[StrictFloat, Field(ge=0.0, le=MAX_AGE_S)]
     box: ContactBox
-    # Left out of the encoding while unknown: a snapshot without names encodes as one before the field existed.
+    # Left out of the encoding while unknown: a contact without a name encodes as its other fields only.
     name: Annotated[AisName, Field(exclude_if=lambda v: v is None)] = None
 
 

@@ -12,7 +12,7 @@ serves a handful of operators, and a web framework would be a dependency for not
 ``/api/contacts``                  the latest ContactSnapshot (``null`` before the first)
 ``/api/services``                  liveliness tokens seen: ``[{"key", "role", "id", "alive", ...}]``
 ``/api/encounters``                every EncounterEvent kept (newest first; the state carries the newest 20)
-``/api/config``                    what the page needs to draw: tile URL, track limit
+``/api/config``                    what the page needs: tile URL, track limit, SSE retry
 ``/api/events``                    SSE: an ``event: state`` with the whole state at most every
                                    ``min_push_s`` while it changes, a comment line every 15 s otherwise
 ``/healthz``                       ``ok``

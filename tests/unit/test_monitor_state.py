@@ -229,7 +229,7 @@ def test_contact_names_on_the_wire_and_in_the_snapshot() -> None:
     snap = snapshot(mmsis=(228100101, 228100102, 228100103), names={228100101: "SEA STAR@@@@", 228100102: "@@@"})
     assert [c.name for c in snap.contacts] == ["SEA STAR", None, None]
     wire = json.loads(encode(snap))
-    # Encoded only when known: a snapshot without names is byte for byte what it was without the field.
+    # Encoded only when known: a contact without a name carries no "name" key (the golden files stay valid).
     assert [c.get("name", "absent") for c in wire["contacts"]] == ["SEA STAR", "absent", "absent"]
     assert decode(ContactSnapshot, encode(snap)) == snap
     state = FleetState()
