@@ -6,7 +6,9 @@ Chromium is driven through the DevTools protocol over ``--remote-debugging-pipe`
 NUL bytes on file descriptors 3 and 4): no websocket library, no new dependency. The test reads the page's
 DOM and JavaScript state (``window.sailfleet``) twice and checks that the boats moved *on the page*, pushed by
 SSE without a reload, and that missions, contacts, verdicts and services are shown; the canvas drawing must
-change too.
+change too. A second test puts a clustered fleet on the page (labels by AIS name, MMSI on hover, none
+overlapping), then takes the push stream away: the monitor stopped (the page says what is wrong and what it
+does), back (live again), and a stream the browser cannot open while /api/state answers (the page polls).
 
 Chromium comes from Debian (``apt-get install -y chromium``, done by the CI entry point). Without it the test is
 skipped with the reason, except when ``CI`` is set (then it fails: in CI it must run). With
@@ -29,7 +31,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import pytest
 
@@ -132,6 +134,13 @@ class DevTools:
     def open(self, url: str) -> None:
         target = self.call("Target.createTarget", {"url": url})["targetId"]
         self.session = self.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+
+    def open_with(self, url: str, script: str) -> None:
+        """Open ``url`` in a new tab whose pages run ``script`` before their own."""
+        self.open("about:blank")
+        self.call("Page.enable")
+        self.call("Page.addScriptToEvaluateOnNewDocument", {"source": script})
+        self.call("Page.navigate", {"url": url})
 
     def evaluate(self, expression: str) -> Any:
         result = self.call("Runtime.evaluate", {"expression": expression, "returnByValue": True})
@@ -308,6 +317,8 @@ LABELS = """!window.sailfleet ? JSON.stringify({state: "", dom: [], panel: []}) 
   link: document.getElementById("link").textContent,
   state: document.getElementById("link").dataset.state,
   hidden: window.sailfleet.labelsHidden,
+  updates: window.sailfleet.updates,
+  polls: window.sailfleet.stream.polls,
   placed: window.sailfleet.labels || [],
   dom: [...document.querySelectorAll("#labels .label")].map(n => {
     const r = n.getBoundingClientRect();
@@ -317,6 +328,19 @@ LABELS = """!window.sailfleet ? JSON.stringify({state: "", dom: [], panel: []}) 
   panel: [...document.querySelectorAll("#contacts li")].map(li => [Number(li.dataset.mmsi), li.dataset.name,
     li.title, li.textContent]),
 })"""
+
+LOST_RE: Final = r"^push stream lost at \d\d:\d\d:\d\d, retrying every 2 s; last state (\d+) s old"
+
+# An EventSource that fails at once and for good, as the browser's does for an error answer (not a stream).
+REFUSED_STREAM = """window.EventSource = class {
+  static CLOSED = 2;
+  constructor() {
+    this.readyState = 0;
+    setTimeout(() => { this.readyState = 2; if (this.onerror) this.onerror(new Event("error")); }, 50);
+  }
+  addEventListener() {}
+  close() { this.readyState = 2; }
+};"""
 
 # A clustered fleet: four boats and eight contacts within about 15 m, so that labels placed naively overlap.
 CLUSTER_BOATS = ("b1", "b2", "b3", "b4")
@@ -338,6 +362,7 @@ def test_labels_by_name_decluttered_and_stream_loss_explained(
     tmp_path: Path,
 ) -> None:
     keys = KeySpace("labels")
+    lost_re = re.compile(LOST_RE)
     bus = zenoh_bus()
     stop = threading.Event()
     positions = {m: (48.25 + 0.00004 * (i % 3), -4.95 + 0.00005 * (i // 3)) for i, m in enumerate(CLUSTER_MMSIS)}
@@ -374,45 +399,57 @@ def test_labels_by_name_decluttered_and_stream_loss_explained(
         shown = wait_for(complete, timeout_s=40, what="the clustered fleet labelled on the page")
         assert shown is not None
         browser.screenshot(tmp_path / "labels.png")
+        # No two labels overlap, as placed by the page and as laid out by the browser; the cluster hides some.
+        for boxes in (shown["placed"], shown["dom"]):
+            assert len(boxes) == len(shown["dom"])
+            for i, a in enumerate(boxes):
+                for b in boxes[i + 1 :]:
+                    assert not _overlap(a, b), (a, b)
+        assert shown["hidden"] >= 1, shown
+        assert len(shown["dom"]) + shown["hidden"] == len(CLUSTER_BOATS) + len(CLUSTER_MMSIS), shown
+        # Contacts by name when one came, by MMSI otherwise; the MMSI always on hover.
+        contacts = [d for d in shown["dom"] if d["kind"] == "contact"]
+        assert contacts, shown
+        for d in contacts:
+            mmsi = int(d["id"])
+            assert d["text"] == CLUSTER_NAMES.get(mmsi, str(mmsi)), d
+            assert d["title"].startswith(f"MMSI {mmsi}"), d
+        assert any(int(d["id"]) in CLUSTER_NAMES for d in contacts), contacts
+        for mmsi, name, title, text in shown["panel"]:
+            assert (name, title) == (CLUSTER_NAMES.get(mmsi, ""), f"MMSI {mmsi}")
+            assert text.startswith(f"{CLUSTER_NAMES[mmsi]} ({mmsi})" if mmsi in CLUSTER_NAMES else str(mmsi))
+
+        # The monitor stops: the page says the push stream is lost, since when, that it retries, and how old its
+        # state is; its polling of /api/state fails too, which it says.
+        port = url.rsplit(":", 1)[1].strip("/")
+        assert monitor.stop(signal.SIGINT) == 0
+
+        def explained() -> dict[str, Any] | None:
+            p = labels()
+            m = lost_re.match(p["link"])
+            return p if p["state"] == "lost" and m and int(m.group(1)) >= 3 and "unreachable" in p["link"] else None
+
+        down = wait_for(explained, timeout_s=30, what="the page explaining the lost stream")
+        assert down is not None
+        assert down["link"].endswith("/api/state unreachable too: is the monitor running?"), down["link"]
+        browser.screenshot(tmp_path / "lost.png")
+        # A monitor back on the same address: the page is live again by itself.
+        start_service("services.monitor", "--http", f"127.0.0.1:{port}", "--connect", router.endpoint,
+                      "--prefix", keys.prefix)  # fmt: skip
+        wait_for(lambda: labels()["state"] == "live", 30, "the page live again once the monitor is back")
+
+        # A stream that cannot be opened (as behind a proxy that answers /api/events with an error: the browser
+        # gives up on it) while /api/state answers: the page says so and keeps its state by polling.
+        browser.open_with(url, REFUSED_STREAM)
+
+        def polling() -> dict[str, Any] | None:
+            p = labels()
+            ok = p["state"] == "lost" and p["link"].endswith("; polling /api/state") and p["polls"] >= 2
+            return p if ok and p["updates"] == 0 and len(p["panel"]) == 8 else None
+
+        polled = wait_for(polling, timeout_s=30, what="the page polling /api/state without a stream")
+        assert polled is not None
+        assert lost_re.match(polled["link"]), polled["link"]
     finally:
         stop.set()
         thread.join(5)
-    # No two labels overlap, as placed by the page and as laid out by the browser; the cluster hides some.
-    for boxes in (shown["placed"], shown["dom"]):
-        assert len(boxes) == len(shown["dom"])
-        for i, a in enumerate(boxes):
-            for b in boxes[i + 1 :]:
-                assert not _overlap(a, b), (a, b)
-    assert shown["hidden"] >= 1, shown
-    assert len(shown["dom"]) + shown["hidden"] == len(CLUSTER_BOATS) + len(CLUSTER_MMSIS), shown
-    # Contacts by name when one came, by MMSI otherwise; the MMSI always on hover.
-    contacts = [d for d in shown["dom"] if d["kind"] == "contact"]
-    assert contacts, shown
-    for d in contacts:
-        mmsi = int(d["id"])
-        assert d["text"] == CLUSTER_NAMES.get(mmsi, str(mmsi)), d
-        assert d["title"].startswith(f"MMSI {mmsi}"), d
-    assert any(int(d["id"]) in CLUSTER_NAMES for d in contacts), contacts
-    for mmsi, name, title, text in shown["panel"]:
-        assert (name, title) == (CLUSTER_NAMES.get(mmsi, ""), f"MMSI {mmsi}")
-        assert text.startswith(f"{CLUSTER_NAMES[mmsi]} ({mmsi})" if mmsi in CLUSTER_NAMES else str(mmsi))
-
-    # The monitor stops: the page says the push stream is lost, since when, that it retries, and how old its
-    # state is; its polling of /api/state fails too, which it says.
-    port = url.rsplit(":", 1)[1].strip("/")
-    assert monitor.stop(signal.SIGINT) == 0
-    lost = re.compile(r"^push stream lost at \d\d:\d\d:\d\d, retrying every 2 s; last state (\d+) s old")
-
-    def explained() -> dict[str, Any] | None:
-        p = labels()
-        m = lost.match(p["link"])
-        return p if p["state"] == "lost" and m and int(m.group(1)) >= 3 and "unreachable" in p["link"] else None
-
-    down = wait_for(explained, timeout_s=30, what="the page explaining the lost stream")
-    assert down is not None
-    assert down["link"].endswith("/api/state unreachable too: is the monitor running?"), down["link"]
-    browser.screenshot(tmp_path / "lost.png")
-    # A monitor back on the same address: the page is live again by itself.
-    start_service("services.monitor", "--http", f"127.0.0.1:{port}", "--connect", router.endpoint,
-                  "--prefix", keys.prefix)  # fmt: skip
-    wait_for(lambda: labels()["state"] == "live", 30, "the page live again once the monitor is back")
