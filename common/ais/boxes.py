@@ -707,7 +707,7 @@ def own_support(
     drift segment, map distortion), taken as the set itself rather than its bounding box: an arc of more than
     90 degrees has box corners (e.g. straight backwards with no cross-track motion) that no heading of the
     arc gives. Used for the Lagrangian bound on how far back along a leg the boat can get
-    (:func:`services.traffic.engine._backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
+    (:func:`services.traffic.reach.backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
 
     Raises:
         InvalidArgumentError: naming the argument (NaN, negative speed).

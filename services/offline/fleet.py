@@ -1,7 +1,7 @@
 """The whole fleet in one process, without a bus: simulator core, boat nodes and traffic engine in lock step.
 
 The services' pure parts (:class:`services.sim.core.SimCore`, :class:`services.boat.node.BoatNode`,
-:class:`services.traffic.engine.TrafficEngine`) wired the way the Zenoh services wire them, on one simulated
+:class:`common.traffic.TrafficEngine`) wired the way the Zenoh services wire them, on one simulated
 clock and as fast as the CPU allows: messages are encoded and decoded exactly as on the wire (the schema and
 its validation are in the loop), but nothing is lost, late or reordered. What it is for:
 
@@ -24,13 +24,13 @@ from common.ais.boxes import contact_extent_m
 from common.ais.contacts import Contact
 from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, decode
 from common.scenario import Scenario, TrafficSpec
+from common.traffic import CycleResult, EngineParams, TrafficEngine
 from services.boat.node import BoatNode, NodeConfig
 from services.boat.service import mission_from_scenario
 from services.sim.ais_out import VesselIdentity, ais_dimensions
 from services.sim.core import CoreOptions, SimCore
 from services.sim.truth import SimTruth
 from services.traffic.encounters import EncounterBoard
-from services.traffic.engine import CycleResult, EngineParams, TrafficEngine
 
 __all__ = ["FleetRun", "VerdictCheck", "run_fleet"]
 

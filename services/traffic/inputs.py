@@ -3,7 +3,7 @@ decoded-JSON feeds (gpsd, AIS-catcher over UDP or HTTP, aisstream-style WebSocke
 
 Every input only *queues* raw bytes with the wall time (monotonic seconds) they arrived and a source name;
 the service's one engine thread drains the queue, stamps each chunk on the fleet's time base and feeds the
-contact table (:meth:`services.traffic.engine.TrafficEngine.ingest_nmea`). So a Zenoh callback or a socket
+contact table (:meth:`common.traffic.TrafficEngine.ingest_nmea`). So a Zenoh callback or a socket
 thread never waits for a cycle, and the engine needs no lock.
 
 A JSON feed's messages are turned back into the sentences they carry (:mod:`common.ais.json_reports`) before

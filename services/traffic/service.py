@@ -52,9 +52,7 @@ from common.messages import (
     TrafficHealth,
     encode,
 )
-from services import runtime
-from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
-from services.traffic.engine import (
+from common.traffic import (
     CycleCancelledError,
     CycleResult,
     EngineParams,
@@ -62,6 +60,8 @@ from services.traffic.engine import (
     in_shard,
     parse_shard,
 )
+from services import runtime
+from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
 from services.traffic.inputs import (
     AisCatcherHttpInput,
     AisCatcherUdpInput,

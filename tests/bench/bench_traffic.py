@@ -31,9 +31,9 @@ from common.collision import collision_free
 from common.geodesy import lonlat_from_enu
 from common.keys import KeySpace
 from common.messages import BoatStatus, Mission, Waypoint, encode
+from common.traffic import EngineParams, TrafficEngine
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
 from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
-from services.traffic.engine import EngineParams, TrafficEngine
 from services.traffic.inputs import AisQueue, fix_second, resolve_second
 from services.traffic.service import ingest_resolved
 from tests.bench.harness import Row
@@ -137,9 +137,9 @@ def _cycle_row(progress: Callable[[str], None]) -> list[Row]:
         f"{s.pairs_unproven} unproven pairs"
     )
     # Baseline: the same pairs, dense, one window, k = 1 (the boxes taken from the engine's own cycle).
-    boxes = eng.table.boxes(t_s=1000.0, frame=eng._frame(list(eng.boats.values())), horizon_s=600.0)
+    boxes = eng.table.boxes(t_s=1000.0, frame=eng.frame_for(list(eng.boats.values())), horizon_s=600.0)
     geo_a = np.stack([np.array([[-5.3, 5.3], [-5.3, 5.3]])] * N_BOATS)
-    pos = np.stack([eng._frame(list(eng.boats.values())).project_deg(st.lat_deg, st.lon_deg) for st in statuses])
+    pos = np.stack([eng.frame_for(list(eng.boats.values())).project_deg(st.lat_deg, st.lon_deg) for st in statuses])
     geo_b = np.stack([[[x - 60, x + 60], [y - 60, y + 60]] for x, y in pos])
     ca = np.concatenate([boxes.a, geo_a])
     cb = np.concatenate([boxes.b, geo_b])

@@ -12,9 +12,9 @@ import pytest
 
 from common.keys import KeySpace
 from common.messages import BoatStatus, ContactSnapshot, SafetyVerdict, decode, encode
+from common.traffic import shard_of
 from services.bus.base import TEXT, Sample
 from services.bus.zenoh_bus import ZenohBus
-from services.traffic.engine import shard_of
 from tests.integration.conftest import ROOT, RouterProcess, ServiceProcess, publish_until, wait_for
 from tests.unit.test_traffic_engine import ais, status
 

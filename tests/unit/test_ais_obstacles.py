@@ -12,7 +12,7 @@ import pytest
 
 from common.geodesy import lonlat_from_enu
 from common.messages import BoatStatus, Mission, Waypoint
-from services.traffic.engine import EngineParams, TrafficEngine
+from common.traffic import EngineParams, TrafficEngine
 
 ORIGIN = (math.radians(-4.95), math.radians(48.25))
 T = 100.0  # the engine's time: the boat's status, the AIS time stamps (second 40) and reception

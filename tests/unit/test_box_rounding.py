@@ -17,8 +17,8 @@ from common.ais import ContactTable, LocalFrame, boxes
 from common.ais.projection import SPHERE_SCALE_HI, length_scale
 from common.collision import collision_free
 from common.intervals import sub_down, sub_up
+from common.traffic import reach
 from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
-from services.traffic import engine
 
 
 def test_split_safety_distance_keeps_the_verdict_of_the_whole_one() -> None:
@@ -32,8 +32,8 @@ def test_split_safety_distance_keeps_the_verdict_of_the_whole_one() -> None:
     assert Fraction(bi[0, 0]) - Fraction(b0[0, 0]) == Fraction(cs)
     assert not collision_free(a0, b0, ai, bi, 120.0, cs)
     # The engine's pattern: the contact box grown by the part of cs beyond the common s_min.
-    extra = engine._safety_extra(np.array([cs]), s_min)
-    grown = engine._grow(bi, float(extra[0]))
+    extra = reach.safety_extra(np.array([cs]), s_min)
+    grown = reach.grow(bi, float(extra[0]))
     assert not collision_free(a0, b0, ai, grown, 120.0, s_min)
 
 
@@ -67,7 +67,7 @@ pairs = st.tuples(reals, reals)
 @example(((-0.0, 0.0), (1e-300, 1e-300)), 5e-324)
 def test_grow_contains_the_exact_box(b: tuple[tuple[float, float], ...], r: float) -> None:
     box = _box(*b)
-    out = engine._grow(box, r)
+    out = reach.grow(box, r)
     for k in range(2):
         assert _contains(out[k, 0], out[k, 1], F(box[k, 0]) - F(r), F(box[k, 1]) + F(r))
 
@@ -76,7 +76,7 @@ def test_grow_contains_the_exact_box(b: tuple[tuple[float, float], ...], r: floa
 @example(115.62661376865155, 16.08992108844601)
 def test_safety_extra_is_at_least_the_exact_difference(cs: float, s_min: float) -> None:
     cs, s_min = max(cs, s_min), min(cs, s_min)
-    extra = float(engine._safety_extra(np.array([cs]), s_min)[0])
+    extra = float(reach.safety_extra(np.array([cs]), s_min)[0])
     assert F(extra) >= F(cs) - F(s_min)
 
 
@@ -93,7 +93,7 @@ def test_shift_contains_the_exact_interval_product(
     box_b, box_a = _box(*b), _box(*a)
     t0, t1 = _ordered(*t)
     for lo_t, hi_t in ((t0, t1), (t0, t0), (t1, t1)):
-        out = engine._shift(box_b, box_a, lo_t, hi_t)
+        out = reach.shift(box_b, box_a, lo_t, hi_t)
         for k in range(2):
             assert _contains(out[k, 0], out[k, 1], *_exact_affine(box_b, box_a, F(lo_t), F(hi_t), k))
 
@@ -102,7 +102,7 @@ def test_shift_contains_the_exact_interval_product(
 @example(100.3, 0.1)
 @example(1.7e9 + 0.1, 0.3)
 def test_elapsed_brackets_the_exact_difference(t: float, since: float) -> None:
-    lo, hi = engine._elapsed(t, since)
+    lo, hi = reach.elapsed(t, since)
     exact = max(F(0), F(t) - F(since))
     assert F(lo) <= exact <= F(hi)
 
@@ -114,14 +114,14 @@ def test_products_and_sums_round_up(xs: list[float]) -> None:
     for x in xs:
         exact_p *= F(x)
         exact_s += F(x)
-    p, q = engine._prod_up(*xs), engine._sum_up(*xs)
+    p, q = reach.prod_up(*xs), reach.sum_up(*xs)
     assert p == math.inf or F(p) >= exact_p
     assert q == math.inf or F(q) >= exact_s
 
 
 @given(reals, st.floats(0, 2.0), st.sampled_from([-1, 1]))
 def test_mul_out_rounds_the_scaled_bound_outward(x: float, f: float, direction: int) -> None:
-    out = float(engine._mul_out(np.array([x]), np.array([f]), direction)[0])
+    out = float(reach.mul_out(np.array([x]), np.array([f]), direction)[0])
     assert (F(out) <= F(x) * F(f)) if direction < 0 else (F(out) >= F(x) * F(f))
 
 
@@ -166,7 +166,7 @@ def test_window_box_at_its_start_contains_the_exact_one(
 ) -> None:
     box_b, box_a = _box(*b), _box(*a)
     grid = ((g0, g0 + 100.0),)
-    _, wb = engine._windows_batch([(t0, 1000.0, box_a, box_b)], grid)
+    _, wb = reach.windows_batch([(t0, 1000.0, box_a, box_b)], grid)
     zero_in = bool(np.all(box_a[:, 0] <= 0.0) and np.all(box_a[:, 1] >= 0.0))
     d = F(0) if (g0 < t0 and zero_in) else F(g0) - F(t0)
     for k in range(2):
@@ -227,7 +227,7 @@ def test_window_holds_the_piece_at_every_instant_in_exact_arithmetic(
     reg = None
     if region:  # a region around the piece's start, cutting it somewhere in the window (or not at all)
         reg = np.array([[box_b[0, 0] - 50.0, box_b[0, 1] + 50.0], [box_b[1, 0] - 50.0, box_b[1, 1] + 50.0]])
-    wa, wb = engine._windows_batch([(t0, 1e4, box_a, box_b)], ((g0, g1),), None if reg is None else [reg])
+    wa, wb = reach.windows_batch([(t0, 1e4, box_a, box_b)], ((g0, g1),), None if reg is None else [reg])
     for t in (g0, g1, (g0 + g1) / 2.0):
         if t < t0:
             continue
@@ -298,8 +298,8 @@ def test_corridor_offsets_contain_the_exact_ones(
 @given(st.tuples(pairs, pairs), st.floats(0, 1e4))
 def test_may_anchor_and_point_boxes_widen_outward(b: tuple[tuple[float, float], ...], r: float) -> None:
     box_b = _box(*b)
-    _, out_b = engine._may_anchor(np.zeros((2, 2, 2)), np.stack([box_b, box_b]), r)
-    pb = engine._point_box(box_b[:, 0], r)
+    _, out_b = reach.may_anchor(np.zeros((2, 2, 2)), np.stack([box_b, box_b]), r)
+    pb = reach.point_box(box_b[:, 0], r)
     for k in range(2):
         assert _contains(out_b[1, k, 0], out_b[1, k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 1]) + F(r))
         assert _contains(pb[k, 0], pb[k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 0]) + F(r))

@@ -8,12 +8,12 @@ from pathlib import Path
 
 from common.keys import KeySpace
 from common.messages import TrafficHealth, encode
+from common.traffic import EngineParams, TrafficEngine
 from services import runtime
 from services.bus import FakeNetwork
 from services.monitor.service import MonitorService
 from services.monitor.state import FleetState
 from services.monitor.web import MonitorHttpServer
-from services.traffic.engine import EngineParams, TrafficEngine
 from services.traffic.service import TrafficService
 from tests.unit.test_monitor_web import _get
 from tests.unit.test_traffic_service import Fleet, Wall

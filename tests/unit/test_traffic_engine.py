@@ -13,8 +13,7 @@ from hypothesis import strategies as st
 from common.errors import InvalidArgumentError
 from common.geodesy import lonlat_from_enu
 from common.messages import BoatStatus, Mission, SafetyVerdict, Waypoint
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
-from services.traffic.engine import (
+from common.traffic import (
     CycleCancelledError,
     EngineParams,
     TrafficEngine,
@@ -22,6 +21,7 @@ from services.traffic.engine import (
     parse_shard,
     shard_of,
 )
+from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 
 ORIGIN = (math.radians(-4.95), math.radians(48.25))
 BOAT_MMSI = 227900001
@@ -318,19 +318,19 @@ def test_params_are_validated_naming_the_field() -> None:
 def test_window_boxes_hold_every_sampled_trajectory() -> None:
     # Pieces starting inside windows, with and without 0 in the velocity box: sample straight-line motions
     # inside each piece and check the window boxes (and the may-anchor boxes) hold them.
-    from services.traffic.engine import _grid, _may_anchor, _Traj
+    from common.traffic.reach import Traj, may_anchor, time_grid
 
     rng = np.random.default_rng(3)
-    grid = _grid(EngineParams())
+    grid = time_grid(EngineParams())
     for _ in range(30):
         pieces = []
         for t0, t1 in ((0.0, 35.0), (35.0, 600.0), (180.0, 600.0)):
             a = np.sort(rng.uniform(-6, 6, (2, 2)), axis=1)
             b = np.sort(rng.uniform(-500, 500, (2, 2)), axis=1)
             pieces.append((t0, t1, a, b))
-        traj = _Traj(tuple(pieces), pieces[0][3])
+        traj = Traj(tuple(pieces), pieces[0][3])
         wa, wb = traj.windows(grid)
-        ma, mb = _may_anchor(wa, wb, 50.0)
+        ma, mb = may_anchor(wa, wb, 50.0)
         for t0, t1, a, b in pieces:
             v = rng.uniform(a[:, 0], a[:, 1])
             p0 = rng.uniform(b[:, 0], b[:, 1])
@@ -352,10 +352,10 @@ def test_window_boxes_with_leg_regions_hold_every_sampled_trajectory() -> None:
     # Leg pieces clipped to their strips (regions): a boat on the current leg from t = 0, and one that
     # enters a later leg at some T >= t0 at a point of b (0 in a); each is on its piece only while inside
     # the region (it switches legs when it leaves, never to come back). The window boxes must hold it.
-    from services.traffic.engine import _grid, _may_anchor, _Traj
+    from common.traffic.reach import Traj, may_anchor, time_grid
 
     rng = np.random.default_rng(11)
-    grid = _grid(EngineParams())
+    grid = time_grid(EngineParams())
     for _ in range(40):
         a0 = np.sort(rng.uniform(-6, 6, (2, 2)), axis=1)
         b0 = np.sort(rng.uniform(-50, 50, (2, 2)), axis=1)
@@ -367,9 +367,9 @@ def test_window_boxes_with_leg_regions_hold_every_sampled_trajectory() -> None:
         r0 = np.stack([b0[:, 0] - rng.uniform(0, 1500, 2), b0[:, 1] + rng.uniform(0, 1500, 2)], axis=-1)
         r1 = np.stack([b1[:, 0] - rng.uniform(0, 1500, 2), b1[:, 1] + rng.uniform(0, 1500, 2)], axis=-1)
         pieces = ((0.0, 600.0, a0, b0), (t1, 600.0, a1, b1))
-        traj = _Traj(pieces, b0, (r0, r1))
+        traj = Traj(pieces, b0, (r0, r1))
         wa, wb = traj.windows(grid)
-        ma, mb = _may_anchor(wa, wb, 50.0)
+        ma, mb = may_anchor(wa, wb, 50.0)
         starts = [(0.0, a0, rng.uniform(b0[:, 0], b0[:, 1]), r0)]
         starts.append((float(rng.uniform(t1, 600.0)), a1, rng.uniform(b1[:, 0], b1[:, 1]), r1))
         checked = 0
@@ -438,7 +438,7 @@ def test_demo_like_fleet_far_from_traffic_sails_normal() -> None:
 def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
     """A status with a new leg index starts the turn allowance: for switch_turn_s the current leg's box holds
     every position within v_max of the turn's time, and its velocity box holds 0 (docs/traffic.md §3.1)."""
-    from services.traffic.engine import _grid, _line_traj
+    from common.traffic.reach import line_traj, time_grid
 
     points = ((0.0, 0.0), (1500.0, 0.0), (1500.0, 3000.0))
 
@@ -449,9 +449,9 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
         eng.on_wind("b1", 100.0, 0.0, 5.0)
         assert eng.on_status(status(101.0, 1505.0, 0.0, leg_index=1)) == ""
         boat = eng.boats["b1"]
-        frame = eng._frame([boat])
-        grid = _grid(eng.params)
-        a, b = _line_traj(boat, frame, eng._geometry(boat, frame, 101.0), eng.params, grid).windows(grid)
+        frame = eng.frame_for([boat])
+        grid = time_grid(eng.params)
+        a, b = line_traj(boat, frame, eng.geometry(boat, frame, 101.0), eng.params, grid).windows(grid)
         return a[0], b[0]
 
     a_turn, b_turn = first_window(True)
@@ -488,7 +488,7 @@ def test_a_ship_steaming_away_ahead_is_no_threat_when_the_status_carries_the_win
 
 def test_a_boat_without_wind_is_boxed_by_the_rated_wind_counted_and_logged(caplog: pytest.LogCaptureFixture) -> None:
     eng = _tight(wind=False)
-    with caplog.at_level("WARNING", logger="services.traffic.engine"):
+    with caplog.at_level("WARNING", logger="common.traffic.engine"):
         result = eng.cycle(100.0)
         eng.cycle(160.0)
     assert result.stats.without_wind == ("b1",)
@@ -509,8 +509,8 @@ def test_the_rated_wind_bounds_what_the_boat_model_sails() -> None:
     # unknown wind takes the rated one, so any wind up to it is covered.
     eng = _tight(wind=False)
     (boat,) = eng.boats.values()
-    frame = eng._frame([boat])
-    g = eng._geometry(boat, frame, 100.0)
+    frame = eng.frame_for([boat])
+    g = eng.geometry(boat, frame, 100.0)
     p = eng.params
     assert g.psi is None
     for w in (0.0, 5.0, 10.0, 20.0, p.rated_wind_mps):

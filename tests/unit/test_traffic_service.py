@@ -13,9 +13,9 @@ import pytest
 
 from common.keys import KeySpace
 from common.messages import ContactSnapshot, Mission, SafetyVerdict, SensorFrame, decode, encode
+from common.traffic import CycleResult, EngineParams, TrafficEngine, shard_of
 from services import runtime
 from services.bus import FakeBus, FakeNetwork, Query, Sample
-from services.traffic.engine import CycleResult, EngineParams, TrafficEngine, shard_of
 from services.traffic.inputs import AisQueue, TcpAisInput, UdpAisInput, parse_host_port
 from services.traffic.service import ObservedClock, TrafficService, advice_key, build_parser
 from tests.unit.test_traffic_engine import ais, mission, status

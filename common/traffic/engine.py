@@ -1,0 +1,666 @@
+"""The traffic service's cycle: contacts + fleet statuses + a time -> one SafetyVerdict per boat and a snapshot.
+
+No bus, no clock, no sockets: :class:`TrafficEngine` is fed validated messages and raw NMEA with their times
+and asked for a :meth:`TrafficEngine.cycle` at a time ``t_s`` of the fleet's time base (docs/traffic.md §2).
+Everything is in the local flat frame of the cycle (:class:`common.ais.LocalFrame` around the fleet's mean
+position; x East, y North, metres) and in the paper's angles (radians from East, counter-clockwise).
+
+**What is proven** (paper Section 4, Proposition 1, as corrected in :mod:`common.collision`). For every boat
+of this shard the engine builds trajectory boxes ``m0(tau) in [b0] + tau [a0]``, ``tau in [0, horizon_s]``
+after ``t_s``, for each thing the boat may do:
+
+- *line*: following its mission (current leg inside its corridor, then the next legs if reachable within
+  the horizon, then holding at the end), :func:`_line_boxes`;
+- *anchor*: the virtual anchor of the boat service started somewhere the boat can reach within
+  ``reaction_s``, :func:`_anchor_boxes`;
+- *evade* on a course c: a turn of at most ``turn_s`` then course c at a speed between
+  ``evade_min_speed`` and the boat's maximum, :func:`_evade_boxes`.
+
+and tests them against every contact: AIS contacts (:mod:`common.ais` boxes) and the other fleet boats,
+whose box is the hull of everything *they* may do (line and anchor, plus their evade course if their latest
+verdict says so). A contact's hull radius, our hull radius and a margin give a per-contact safety distance,
+applied by widening that contact's position box (exact: being within s per coordinate is ``u t + w' = 0``
+for some ``w'`` in ``[w] + [-s, s]^2``).
+
+**The decision per boat** (paper Section 4 "Method for avoiding collisions", :mod:`common.avoidance`, then
+beyond the paper):
+
+1. Step 1: the line is checked; the paper's state machine (:func:`common.avoidance.step`) turns the verdict
+   into normal or anchor (anchor for ``anchor_s``, then check again).
+2. When the machine says anchor, the anchor box is checked too. A vessel heading for where we are (head-on
+   on our line, overtaking from astern) makes anchoring unprovable as well: then candidate courses (both
+   close-hauled tacks, and a grid of courses outside the no-go zone, bearing away and 90 deg off included)
+   are tested with the same proof and the proven one nearest to the line's course is recommended
+   (``action="evade"``). If nothing is proven, the verdict says so: anchor, ``proven_safe=False``, threats.
+
+``proven_safe`` is True exactly when the recommended action's trajectory box is proven collision-free over
+``horizon_s`` from ``t``; ``threats`` are the MMSIs of the contacts not proven safe for the line (plus, when
+nothing is proven, those not proven for the anchor). Fleet boats without an MMSI cannot be named.
+
+Bad input never raises here: :meth:`TrafficEngine.on_status` returns a rejection reason for implausible
+statuses (the service counts it), NMEA goes through the :class:`common.ais.ContactTable`, which counts.
+"""
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.ais import ContactTable, LocalFrame
+from common.ais.boxes import ContactBoxes
+from common.ais.projection import SPHERE_SCALE_HI
+from common.avoidance import step
+from common.collision import collision_free, collision_free_matrix
+from common.errors import ServiceError
+from common.frames import (
+    compass_deg_to_theta,
+    latlon_deg_to_lonlat_rad,
+    theta_to_compass_deg,
+    wind_from_deg_to_psi,
+    wrap_360,
+)
+from common.geodesy import distance_m, line_frame
+from common.intervals import sub_up
+from common.messages import (
+    MAX_CONTACTS,
+    MAX_THREATS,
+    MAX_WIND_MPS,
+    Action,
+    BoatStatus,
+    Contact,
+    ContactBox,
+    ContactSnapshot,
+    Mission,
+    SafetyVerdict,
+)
+from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
+from common.traffic.reach import (
+    DENSE_PAIRS,
+    TINY_MPS,
+    Geometry,
+    Traj,
+    anchor_traj,
+    candidate_courses,
+    elapsed,
+    evade_trajs,
+    grow,
+    line_traj,
+    map_speed,
+    may_anchor,
+    mul_out,
+    point_box,
+    prod_up,
+    safety_extra,
+    shift,
+    square,
+    step_up,
+    sum_up,
+    time_grid,
+    windows_batch,
+)
+from common.traffic.shard import in_shard
+from common.validate import finite_float
+
+Array = NDArray[np.float64]
+log = logging.getLogger(__name__)
+
+
+def _plausible(status: BoatStatus, previous: BoatStatus | None, newest_t: float | None, p: EngineParams) -> str:
+    """'' if the status is usable, else why not (beyond the schema: times, jumps, dead fixes)."""
+    if newest_t is not None and status.t > newest_t + p.max_future_s:
+        return f"t={status.t!r} is {status.t - newest_t:.0f} s ahead of the newest observation"
+    if status.lat_deg == 0.0 and status.lon_deg == 0.0:
+        return "position 0, 0 (no GNSS fix)"
+    if abs(status.lat_deg) > 85.0:
+        return f"latitude {status.lat_deg!r} beyond 85 deg (no flat frame there)"
+    if status.anchor_until is not None and status.anchor_until < status.t - 86_400.0:
+        return f"anchor_until={status.anchor_until!r} a day before t"
+    if previous is not None:
+        if status.t < previous.t:
+            return f"older than the previous status (t={status.t!r} < {previous.t!r})"
+        dt = status.t - previous.t
+        jump = distance_m(
+            latlon_deg_to_lonlat_rad(previous.lat_deg, previous.lon_deg),
+            latlon_deg_to_lonlat_rad(status.lat_deg, status.lon_deg),
+        )
+        if jump > p.max_jump_mps * dt + 5.0 * p.gps_accuracy_m:
+            return f"moved {jump:.0f} m in {dt:.1f} s since the previous status"
+    return ""
+
+
+class CycleCancelledError(ServiceError):
+    """:meth:`TrafficEngine.cycle` gave up because its ``cancelled()`` turned true (the service is stopping).
+
+    The boats decided before that point have had their avoidance state advanced; nothing is returned, so use
+    it only to stop."""
+
+
+_NEVER: Callable[[], bool] = lambda: False  # noqa: E731 - the default of cycle(cancelled=...)
+
+
+class TrafficEngine:
+    """The traffic service's state and cycle (module docstring). Not thread-safe: one thread drives it."""
+
+    def __init__(self, params: EngineParams | None = None) -> None:
+        self.params = params if params is not None else EngineParams()
+        self.table = ContactTable(self.params.table_params)
+        self.boats: dict[str, FleetBoat] = {}
+        self.newest_t: float | None = None  # newest observation time (status t, wind t)
+        self.last_cycle_t: float | None = None
+        self._pending_missions: dict[str, Mission] = {}
+        self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
+
+    # -- inputs -----------------------------------------------------------------------------------------
+    def _observe(self, t_s: float) -> None:
+        if self.newest_t is None or t_s > self.newest_t:
+            self.newest_t = t_s
+
+    def on_status(self, status: BoatStatus) -> str:
+        """Take a validated BoatStatus; return '' if used, else the reason it was rejected (to be counted)."""
+        boat = self.boats.get(status.boat_id)
+        why = _plausible(status, boat.status if boat is not None else None, self.newest_t, self.params)
+        if why:
+            return why
+        if boat is None:
+            self.boats[status.boat_id] = FleetBoat(boat_id=status.boat_id, status=status)
+        else:
+            if status.leg_index != boat.status.leg_index:
+                # The boat service sends a status at once on a leg switch: the turn onto the new leg starts
+                # about now (line_traj allows switch_turn_s for it).
+                boat.leg_switch_t_s = status.t
+            boat.status = status
+        self._observe(status.t)
+        if status.wind_from_deg is not None and status.wind_speed_mps is not None:
+            # The boat's own smoothed wind (CONTRACT §4): used unless a sensor frame is fresher (on_wind).
+            self.on_wind(status.boat_id, status.t, status.wind_from_deg, status.wind_speed_mps)
+        return ""
+
+    def on_mission(self, mission: Mission) -> None:
+        """Take a boat's mission (from its queryable or a put); kept until replaced."""
+        boat = self.boats.get(mission.boat_id)
+        if boat is not None:
+            boat.mission = mission
+        else:
+            self._pending_missions[mission.boat_id] = mission
+
+    def on_wind(self, boat_id: str, t_s: float, wind_from_deg: float, wind_speed_mps: float) -> str:
+        """The wind a boat measures (wire conventions: degrees true it comes from, m/s), from a SensorFrame or
+        its BoatStatus, whichever is newer. Never raises: returns '' when used (or harmlessly ignored: an
+        unknown boat, a wind older than the boat's latest), else what was wrong (NaN, infinity, a speed
+        outside [0, MAX_WIND_MPS]), for the caller to count."""
+        for name, value in (("t_s", t_s), ("wind_from_deg", wind_from_deg), ("wind_speed_mps", wind_speed_mps)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                return f"{name}={value!r} is not a finite number"
+        if not 0.0 <= wind_speed_mps <= MAX_WIND_MPS:
+            return f"wind_speed_mps={wind_speed_mps!r} outside [0, {MAX_WIND_MPS:g}]"
+        boat = self.boats.get(boat_id)
+        if boat is None or t_s < boat.wind_t_s:
+            return ""
+        # Smoothed over a minute (common.filters.WindFilter): a boat's next ten minutes are boxed from this
+        # wind, and one noisy vane sample would swing its heading arcs by the vane's noise.
+        boat.wind_psi_rad, boat.wind_speed_mps = boat.wind_filter.update(
+            float(t_s), wind_from_deg_to_psi(float(wind_from_deg)), float(wind_speed_mps)
+        )
+        boat.wind_t_s = float(t_s)
+        return ""
+
+    def on_verdict(self, verdict: SafetyVerdict) -> None:
+        """A verdict any replica sent (ours included): other fleet boats' evade courses shape their boxes."""
+        boat = self.boats.get(verdict.boat_id)
+        if boat is not None and (boat.verdict is None or verdict.t >= boat.verdict.t):
+            boat.verdict = verdict
+
+    def ingest_nmea(self, data: bytes | str, t_s: float, source: str = "") -> int:
+        """Feed raw NMEA (one or more lines) received at ``t_s``; returns the contacts updated. Never raises."""
+        return self.table.ingest(data, t_s, source)
+
+    def ingest_nmea_line(self, line: bytes | str, t_s: float, source: str = "") -> bool:
+        """Feed one NMEA line received at ``t_s``; True when it updated a contact. Never raises."""
+        return self.table.ingest_line(line, t_s, source)
+
+    def ingest_nmea_lines(self, lines: list[bytes], t_s: float, source: str = "") -> int:
+        """Feed NMEA lines all received at ``t_s``; returns the contacts updated. Never raises."""
+        return self.table.ingest_lines(lines, t_s, source)
+
+    def needs_mission(self) -> list[str]:
+        """Boats of this shard (or any: fleet contacts need missions too) without a known mission."""
+        pending = self._pending_missions
+        out = []
+        for boat_id, boat in self.boats.items():
+            if boat.mission is None:
+                if boat_id in pending:
+                    boat.mission = pending.pop(boat_id)
+                else:
+                    out.append(boat_id)
+        return out
+
+    # -- the cycle --------------------------------------------------------------------------------------
+    def cycle(self, t_s: float, *, cancelled: Callable[[], bool] = _NEVER) -> CycleResult:
+        """Verdicts for every boat of this shard with a fresh status, and the contact snapshot, at ``t_s``.
+
+        ``cancelled`` is asked before each group of boats and each boat's decision: a cycle of 1,000 boats
+        takes 10 s or more, and a stopping service must not wait for it (raises :class:`CycleCancelledError`).
+
+        ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
+        Boats are grouped in cells of ``cluster_m``; each group is proven in its own flat frame (centred on
+        it: the map's distortion bounds stay small) against every contact within reach. Boats are decided
+        one after the other (sorted by id); a boat decided earlier in the cycle is a contact of the later
+        ones with its new plan (so two fleet boats meeting do not both anchor forever).
+
+        Raises:
+            InvalidArgumentError: naming ``t_s`` when it is not finite.
+        """
+        p = self.params
+        t = finite_float("t_s", t_s)
+        self._forget(t)
+        fleet = sorted((b for b in self.boats.values() if t - b.status.t <= p.status_stale_s), key=lambda b: b.boat_id)
+        if fleet:
+            t = max(t, *(b.status.t for b in fleet))
+        self.last_cycle_t = t
+        self.needs_mission()
+        stats = CycleStats(t_s=t)
+        frame = self.frame_for(fleet)
+        fresh_mmsi = {b.status.mmsi for b in fleet if b.status.mmsi is not None}
+        ais = self.table.boxes(t_s=t, frame=frame, horizon_s=p.horizon_s, params=p.box_params)
+        stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
+        snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais)
+        mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
+        stats.boats = len(mine)
+        stats.without_wind = self._note_without_wind(mine)
+        if not mine:
+            return CycleResult((), snapshot, stats)
+        stats.fleet_contacts = len(fleet)
+        # Cells of cluster_m in the global frame; each is proven in a frame of its own.
+        xy = {b.boat_id: frame.project_deg(b.status.lat_deg, b.status.lon_deg) for b in fleet}
+        cells: dict[tuple[int, int], list[FleetBoat]] = {}
+        if max(float(np.hypot(*xy[b.boat_id])) for b in mine) <= p.cluster_m:
+            cells[(0, 0)] = list(mine)  # all close to the frame's origin: one group, one frame
+        else:
+            for b in mine:
+                key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
+                cells.setdefault(key, []).append(b)
+        verdicts: list[SafetyVerdict] = []
+        for group in cells.values():
+            if cancelled():
+                raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
+            local = self.frame_for(group)
+            centre = np.mean([xy[b.boat_id] for b in group], axis=0)
+            spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
+            reach = spread + p.reach_m
+            near = [b for b in fleet if float(np.hypot(*(xy[b.boat_id] - centre))) <= reach + spread]
+            box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
+            local_ais = self.table.boxes(t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
+            verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
+        stats.verdicts = len(verdicts)
+        return CycleResult(tuple(verdicts), snapshot, stats)
+
+    def _decide(  # noqa: PLR0917 - one group of the cycle: all of it is the cycle's state
+        self,
+        t: float,
+        frame: LocalFrame,
+        mine: Sequence[FleetBoat],
+        fleet: Sequence[FleetBoat],
+        ais: ContactBoxes,
+        fresh_mmsi: set[int],
+        stats: CycleStats,
+        cancelled: Callable[[], bool] = _NEVER,
+    ) -> list[SafetyVerdict]:
+        """The verdicts of ``mine`` (sorted by id) against ``ais`` and the fleet boats ``fleet``, in ``frame``."""
+        p = self.params
+        keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
+        grid = time_grid(p)
+        starts = np.array([g0 for g0, _ in grid])
+        # Window lengths rounded up: proving a window's boxes over a little more time is sound (both sides
+        # follow their affine families), proving them over less would leave an instant unproven. Likewise the
+        # dense call's rescaling covers [0, L0 * scale] with scale >= L_w / L0.
+        lengths = [float(sub_up(g1, g0)) for g0, g1 in grid]
+        base_len = max(lengths)
+        scales = np.array([step_up(length / base_len) for length in lengths])
+        geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
+        line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
+        # Contacts per window (M, W, 2, 2): AIS (other than fresh fleet boats), then every fleet boat's plan.
+        a_ais = ais.a[keep]
+        b_ais = ais.b[keep]
+        m_ais = a_ais.shape[0]
+        n_con = m_ais + len(fleet)
+        ca = np.empty((n_con, len(grid), 2, 2))
+        cb = np.empty((n_con, len(grid), 2, 2))
+        ca[:m_ais] = a_ais[:, None]
+        for w, g0 in enumerate(starts):
+            cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
+        cs = np.empty(n_con)
+        cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, self._own_radius(geo))[keep]
+        con_mmsi: list[int | None] = [int(m) for m in ais.mmsi[keep]]
+        col = {}
+        for n, b in enumerate(fleet):
+            c = col[b.boat_id] = m_ais + n
+            cs[c] = prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
+            con_mmsi.append(b.status.mmsi)
+        s_min = float(cs.min()) if n_con else 0.0
+        # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
+        extra = safety_extra(cs, s_min)
+
+        def set_plan(b: FleetBoat) -> None:
+            pa, pb = self._plan(b, line[b.boat_id], geo[b.boat_id], t, grid)
+            c = col[b.boat_id]
+            ca[c] = pa
+            cb[c] = grow(pb, float(extra[c]))
+
+        for b in fleet:
+            set_plan(b)
+        cb[:m_ais] = grow(cb[:m_ais], extra[:m_ais, None])
+
+        def proven(
+            own: Sequence[tuple[Array, Array]], owners: Sequence[str], cols: NDArray[np.intp] | None = None
+        ) -> NDArray[np.bool_]:
+            """(len(own), contacts): proven collision-free in every window; own = per-window (a, b) boxes."""
+            idx = np.arange(n_con) if cols is None else cols
+            ok = np.ones((len(own), idx.size), dtype=bool)
+            if idx.size == 0 or not own:
+                return ok
+            oa = np.stack([x[0] for x in own])
+            ob = np.stack([x[1] for x in own])
+            if len(own) * idx.size <= DENSE_PAIRS:
+                # Few pairs: every window in one dense call. Window w's time [0, L_w] is rescaled to [0, L0]
+                # (velocities times L_w / L0, rounded outward): the same set of positions, one t_max.
+                scale = scales[None, :, None]
+                sa = np.empty_like(oa)
+                sa[..., 0], sa[..., 1] = mul_out(oa[..., 0], scale, -1), mul_out(oa[..., 1], scale, 1)
+                sc = np.empty((idx.size, *ca.shape[1:]))
+                sc[..., 0], sc[..., 1] = mul_out(ca[idx, ..., 0], scale, -1), mul_out(ca[idx, ..., 1], scale, 1)
+                res = collision_free(
+                    np.moveaxis(sa, 1, 0)[:, :, None],
+                    np.moveaxis(ob, 1, 0)[:, :, None],
+                    np.moveaxis(sc, 1, 0)[:, None],
+                    np.moveaxis(cb[idx], 1, 0)[:, None],
+                    base_len,
+                    s_min,
+                    slices=p.slices,
+                )
+                ok &= res.all(axis=0)
+            else:
+                for w, length in enumerate(lengths):
+                    ok &= collision_free_matrix(
+                        oa[:, w], ob[:, w], ca[idx, w], cb[idx, w], length, s_min, slices=p.slices
+                    )
+            # A boat is no threat to itself (its own AIS reports are already out: fresh fleet MMSIs are).
+            where = {int(c): j for j, c in enumerate(idx)}
+            for r, bid in enumerate(owners):
+                j = where.get(col[bid])
+                if j is not None:
+                    ok[r, j] = True
+            return ok
+
+        ids = [b.boat_id for b in mine]
+        line_win = {i: line[i].windows(grid) for i in ids}
+        ok_line = proven([line_win[i] for i in ids], ids)
+        stats.pairs_unproven += int((~ok_line).sum())
+        ais_cols = np.arange(m_ais, dtype=np.intp)
+        # Fleet boats near each of ours (others cannot meet it within the horizon): the sequential part of
+        # the cycle only looks at those columns.
+        pos = np.array([geo[b.boat_id].xy for b in fleet])
+        far = max(g.v_max for g in geo.values()) * (p.horizon_s + max(g.dt_s for g in geo.values()))
+        near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
+        fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
+        near_cols: dict[str, NDArray[np.intp]] = {}
+        for b in mine:
+            d = np.hypot(*(pos - geo[b.boat_id].xy).T)
+            near_cols[b.boat_id] = fleet_col[d <= near_m]
+        # Batched against the AIS contacts (their boxes do not change within the cycle): the anchor of every
+        # boat that may anchor, and the escape courses of those whose anchor is not proven by that alone.
+        may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
+        anchor_win = {
+            r: anchor_traj(line[ids[r]], geo[ids[r]], p, mine[r].status.mode == "anchor").windows(grid) for r in may
+        }
+        res = proven([anchor_win[r] for r in may], [ids[r] for r in may], ais_cols)
+        ok_anchor_ais = {r: res[n] for n, r in enumerate(may)}
+        escape: dict[int, tuple[Array, list[tuple[Array, Array]], NDArray[np.bool_]]] = {}
+        if p.evade:
+            need = [r for r in may if not ok_anchor_ais[r].all()]
+            cands = {r: self._escapes(mine[r], line[ids[r]], geo[ids[r]], grid) for r in need}
+            flat = [w for r in need for w in cands[r][1]]
+            if flat:
+                res = proven(flat, [ids[r] for r in need for _ in cands[r][1]], ais_cols)
+                at = 0
+                for r in need:
+                    k = len(cands[r][1])
+                    escape[r] = (cands[r][0], cands[r][1], np.asarray(res[at : at + k].all(axis=1), dtype=bool))
+                    at += k
+        changed: set[int] = set()  # fleet columns re-planned earlier in this cycle
+        verdicts: list[SafetyVerdict] = []
+        for r, b in enumerate(mine):
+            if cancelled():
+                raise CycleCancelledError(f"cycle at t={t:.1f} cancelled at boat {b.boat_id}")
+            near = near_cols[b.boat_id]
+            recheck = np.array([c for c in near if c in changed], dtype=np.intp)
+            if recheck.size:
+                ok_line[r, recheck] = proven([line_win[b.boat_id]], [b.boat_id], recheck)[0]
+            line_ok = ok_line[r]
+            b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
+            action: Action = paper_action
+            threats = self._names(~line_ok, con_mmsi)
+            proven_safe = action == "normal"
+            course_deg: float | None = None
+            if action == "anchor":
+                win = anchor_win.get(r)
+                if win is None:  # not foreseen above (cannot happen: the machine anchors only then)
+                    win = anchor_traj(line[b.boat_id], geo[b.boat_id], p, b.status.mode == "anchor").windows(grid)
+                    ok_ais = proven([win], [b.boat_id], ais_cols)[0]
+                else:
+                    ok_ais = ok_anchor_ais[r]
+                ok_fleet = proven([win], [b.boat_id], near)[0]
+                if ok_ais.all() and ok_fleet.all():
+                    proven_safe = True
+                else:
+                    course = None
+                    if r in escape:
+                        courses, trajs, ok_esc = escape[r]
+                        for j in np.flatnonzero(ok_esc):  # nearest to the line's course first
+                            if proven([trajs[int(j)]], [b.boat_id], near)[0].all():
+                                course = float(courses[int(j)])
+                                break
+                    if course is not None:
+                        action, until, proven_safe = "evade", None, True
+                        course_deg = float(wrap_360(theta_to_compass_deg(course)))
+                        course_deg = 0.0 if course_deg >= 360.0 else course_deg
+                    else:
+                        bad = set(self._names(~ok_ais, con_mmsi[:m_ais]))
+                        bad |= set(self._names(~ok_fleet, [con_mmsi[int(j)] for j in near]))
+                        threats = sorted(set(threats) | bad)
+            v = SafetyVerdict(
+                boat_id=b.boat_id,
+                t=t,
+                horizon_s=p.horizon_s,
+                proven_safe=proven_safe,
+                action=action,
+                anchor_until=until if action == "anchor" else None,
+                evade_course_deg=course_deg,
+                threats=tuple(threats[:MAX_THREATS]),
+                valid_until=t + p.valid_s,
+            )
+            verdicts.append(v)
+            b.verdict = v
+            set_plan(b)
+            changed.add(col[b.boat_id])
+            setattr(stats, action, getattr(stats, action) + 1)
+            stats.unproven += not proven_safe
+        return verdicts
+
+    # -- helpers ----------------------------------------------------------------------------------------
+    def _forget(self, t: float) -> None:
+        p = self.params
+        for boat_id in [k for k, b in self.boats.items() if t - b.status.t > p.drop_after_s]:
+            del self.boats[boat_id]
+        self.table.prune(t, p.box_params.drop_after_s)
+
+    def frame_for(self, fleet: Sequence[FleetBoat]) -> LocalFrame:
+        if fleet:
+            lat = float(np.mean([b.status.lat_deg for b in fleet]))
+            # Mean of unit vectors: longitudes near the antimeridian average correctly.
+            lon_r = np.radians([b.status.lon_deg for b in fleet])
+            lon = math.degrees(math.atan2(float(np.sin(lon_r).sum()), float(np.cos(lon_r).sum())))
+            return LocalFrame.from_deg(lat, max(-180.0, min(180.0, lon)))
+        fix = next((c.latest for c in self.table.values() if c.latest is not None), None)
+        if fix is not None:
+            return LocalFrame.from_deg(fix.lat_deg, fix.lon_deg)
+        return LocalFrame.from_deg(0.0, 0.0)
+
+    def _wind(self, boat: FleetBoat) -> tuple[float | None, float]:
+        """``(psi, speed)`` of the boat's own wind, or ``(None, rated_wind_mps)`` when it is unknown or stale
+        (docs/traffic.md §3.10: another boat's wind is no bound on this one's, a default speed no bound at all;
+        the bound the engine can stand on is the wind the boats are rated to sail in)."""
+        p = self.params
+        if (
+            boat.wind_psi_rad is not None
+            and boat.wind_speed_mps is not None
+            and boat.status.t - boat.wind_t_s <= p.wind_stale_s
+        ):
+            return boat.wind_psi_rad, boat.wind_speed_mps
+        return None, p.rated_wind_mps
+
+    def wind_known(self, boat: FleetBoat) -> bool:
+        """Whether the boat's own wind is known and fresh (else it is boxed by ``rated_wind_mps``)."""
+        return self._wind(boat)[0] is not None
+
+    def _note_without_wind(self, mine: Sequence[FleetBoat]) -> tuple[str, ...]:
+        """The boats of this shard without a known wind; logs each once when it loses (and gains) one."""
+        p = self.params
+        now = {b.boat_id for b in mine if not self.wind_known(b)}
+        for boat_id in sorted(now - self._without_wind):
+            log.warning(
+                "boat %s: no wind known (no SensorFrame, no wind in its BoatStatus, or older than %.0f s): "
+                "boxed in any direction at up to %.1f m/s (the rated %.0f m/s of wind)",
+                boat_id,
+                p.wind_stale_s,
+                p.boat_speed_per_wind * p.rated_wind_mps + 0.5,
+                p.rated_wind_mps,
+            )
+        for boat_id in sorted((self._without_wind - now) & {b.boat_id for b in mine}):
+            log.info("boat %s: wind known again", boat_id)
+        self._without_wind = (self._without_wind - {b.boat_id for b in mine}) | now
+        return tuple(sorted(now))
+
+    def geometry(self, boat: FleetBoat, frame: LocalFrame, t: float) -> Geometry:
+        p = self.params
+        st = boat.status
+        xy = frame.project_deg(st.lat_deg, st.lon_deg)
+        psi, wind = self._wind(boat)
+        v_max = max(
+            sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
+            sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
+        )
+        dt_lo, dt = elapsed(t, st.t)
+        radius = float(math.hypot(xy[0], xy[1])) + v_max * (dt + p.horizon_s) * 1.01 + 100.0
+        k = float(frame.length_scale(radius))
+        eps = float(frame.velocity_distortion(radius))
+        if not (math.isfinite(k) and math.isfinite(eps)):
+            k, eps = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
+        return Geometry(
+            xy=xy,
+            dt_s=dt,
+            dt_lo_s=dt_lo,
+            k=k,
+            eps=eps,
+            psi=psi,
+            v_max=v_max,
+            heading_h=math.radians(p.heading_allowance_deg),
+            drift_mps=p.drift_per_wind * wind,
+            sog_mps=st.sog_mps,
+        )
+
+    def _own_radius(self, geo: dict[str, Geometry]) -> float:
+        h = self.params.horizon_s
+        return max((float(math.hypot(*g.xy)) + g.v_max * (g.dt_s + h) for g in geo.values()), default=0.0)
+
+    def _plan(
+        self, boat: FleetBoat, line: Traj, g: Geometry, t: float, grid: Sequence[tuple[float, float]]
+    ) -> tuple[Array, Array]:
+        """A fleet boat as a contact, per window (docs/traffic.md §3.4): what its latest verdict makes it do.
+
+        - anchored (``anchor_until`` after t): within twice the anchor radius of where it is;
+        - evading (a verdict still valid): its course, and it may drop anchor at any time;
+        - otherwise (normal, no verdict, stale verdict): its line, and it may drop anchor at any time (a boat
+          whose verdicts stop anchors by its stale-verdict policy).
+        Each later decision of that boat is proven against this boat's plan at that time, and each decision
+        of this boat against that boat's plan: so every pair's current plans were proven compatible by the
+        one that decided last (docs/traffic.md §3.4; replicas deciding in the same instant are the exception).
+        """
+        p = self.params
+        v_map = map_speed(g.v_max, g)
+        radius = prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
+        v = boat.verdict if p.verdicts_obeyed else None
+        if v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
+            gps = sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), prod_up(v_map, g.dt_s))
+            here = grow(point_box(g.xy, gps), 2.0 * radius)
+            return Traj(((0.0, p.horizon_s, square(TINY_MPS), here),), here).windows(grid)
+        if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
+            psi, wind = self._wind(boat)
+            # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
+            wind = wind if psi is not None else 0.0
+            course = np.array([compass_deg_to_theta(v.evade_course_deg)])
+            a, b = evade_trajs(course, line, g, p, wind)[0].windows(grid)
+        else:
+            a, b = line.windows(grid)
+        return may_anchor(a, b, radius)
+
+    def _escapes(
+        self, boat: FleetBoat, line: Traj, g: Geometry, grid: Sequence[tuple[float, float]]
+    ) -> tuple[Array, list[tuple[Array, Array]]]:
+        """The candidate escape courses (paper frame, nearest to the line's course first) and their windows."""
+        psi, wind = self._wind(boat)
+        st = boat.status
+        if psi is None or boat.mission is None or st.leg_index + 1 >= len(boat.mission.waypoints):
+            return np.zeros(0), []
+        wps = boat.mission.waypoints
+        a_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index].lat_deg, wps[st.leg_index].lon_deg)
+        b_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index + 1].lat_deg, wps[st.leg_index + 1].lon_deg)
+        _, phi = line_frame(latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg), a_ll, b_ll)
+        courses = candidate_courses(phi, psi, self.params)
+        if courses.size == 0:
+            return courses, []
+        trajs = evade_trajs(courses, line, g, self.params, wind)
+        # Every candidate shares the piece times: one vectorised window computation for all of them.
+        pieces = [(t0, t1, np.stack([tr.pieces[n][2] for tr in trajs]), np.stack([tr.pieces[n][3] for tr in trajs]))
+                  for n, (t0, t1, _, _) in enumerate(trajs[0].pieces)]  # fmt: skip
+        wa, wb = windows_batch(pieces, grid)
+        return courses, [(wa[j], wb[j]) for j in range(courses.size)]
+
+    @staticmethod
+    def _names(mask: NDArray[np.bool_], mmsi: Sequence[int | None]) -> list[int]:
+        return sorted({m for j in np.flatnonzero(mask) if (m := mmsi[int(j)]) is not None})
+
+    @staticmethod
+    def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes) -> tuple[ContactSnapshot, int]:
+        """Every AIS contact with its box (at most MAX_CONTACTS: the nearest to the frame's origin first)."""
+        n = len(ais)
+        order = np.argsort(np.hypot(ais.position_m[:, 0], ais.position_m[:, 1])) if n else np.zeros(0, dtype=int)
+        chosen = order[:MAX_CONTACTS]
+        lat0, lon0 = math.degrees(frame.origin[1]), math.degrees(frame.origin[0])
+        lon0 = (lon0 + 180.0) % 360.0 - 180.0
+        contacts = []
+        for j in chosen:
+            sog = float(ais.sog_mps[j])
+            cog = float(ais.cog_deg[j])
+            a = np.clip(ais.a[j], -1000.0, 1000.0)
+            b = np.clip(ais.b[j], -2.0e7, 2.0e7)
+            contacts.append(
+                Contact(
+                    mmsi=int(ais.mmsi[j]),
+                    lat_deg=float(ais.lat_deg[j]),
+                    lon_deg=float(ais.lon_deg[j]),
+                    sog_mps=None if math.isnan(sog) or sog > 60.0 else sog,
+                    cog_deg=None if math.isnan(cog) or not 0.0 <= cog < 360.0 else cog,
+                    age_s=float(min(max(ais.age_s[j], 0.0), 86_400.0)),
+                    box=ContactBox(
+                        origin_lat_deg=lat0,
+                        origin_lon_deg=lon0,
+                        t0=t,
+                        a_mps=((float(a[0, 0]), float(a[0, 1])), (float(a[1, 0]), float(a[1, 1]))),
+                        b_m=((float(b[0, 0]), float(b[0, 1])), (float(b[1, 0]), float(b[1, 1]))),
+                    ),
+                )
+            )
+        return ContactSnapshot(t=t, contacts=tuple(contacts)), max(0, n - MAX_CONTACTS)

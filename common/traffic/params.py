@@ -1,0 +1,247 @@
+"""The traffic engine's parameters, its per-boat state and the figures of a cycle (pure data)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.ais import TableParams
+from common.ais.boxes import BoxParams
+from common.avoidance import AvoidanceParams, AvoidanceState
+from common.errors import InvalidArgumentError
+from common.filters import WindFilter
+from common.messages import (
+    MAX_HORIZON_S,
+    BoatStatus,
+    ContactSnapshot,
+    Mission,
+    SafetyVerdict,
+)
+from common.validate import finite_float
+
+Array = NDArray[np.float64]
+
+
+#: Shortest period: statuses come about once a second, and a shorter verdict life is spent in transit.
+MIN_PERIOD_S = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class EngineParams:
+    """Everything the cycle assumes (docs/traffic.md §3 justifies each default). Seconds, metres, m/s.
+
+    Attributes:
+        period_s, horizon_s, anchor_s: the paper's timing (every minute, t_max = 10 min, anchor 10 min);
+            period_s >= MIN_PERIOD_S, 2 x period_s <= horizon_s <= a day, anchor_s <= a day.
+        valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
+            verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
+            jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
+        slices: time slices of the proof in each window (1 = Proposition 1 exactly; more = tighter, still
+            sound).
+        windows: the horizon is proven in this many equal windows (plus a first one of ``turn_s``), each
+            with its own boxes (leg switches, turns: exact per window rather than one loose box).
+        evade: test escape courses when anchoring cannot be proven (beyond the paper).
+        verdicts_obeyed: the boats act on the verdicts (False for an advisory service: another fleet boat is
+            then a contact that follows its line, whatever its verdict says).
+        shard: ``(index, count)``: verdicts only for the boats of this shard (every contact is still used).
+        margin_m: clearance kept beyond the two hulls.
+        own_extent_m: our hull's radius around its GNSS antenna (Vaimos: 3.65 m long).
+        gps_accuracy_m: our boats' position error bound.
+        speed_rel, speed_abs_mps: allowance on our speed along the line (SOG of the status).
+        heading_allowance_deg: our heading noise, leeway and wind shifts, added to every heading arc.
+        boat_speed_per_wind: our boats' top speed over ground as a multiple of the wind speed (plus 0.5 m/s);
+            the simulator's model makes 1.05 running and 1.09 on a beam reach (drift included), so 1.2 (6.5
+            m/s in 5 m/s of wind) leaves room for gusts.
+        rated_wind_mps: the most wind the fleet's boats are rated to sail in (the premise of the bound for a
+            boat whose wind is unknown, docs/traffic.md §3.10): such a boat is boxed in any direction at up to
+            ``boat_speed_per_wind * rated_wind_mps + 0.5`` (30.5 m/s by default), with no evade speed floor.
+        wind_stale_s: a boat's wind older than this (before its status) counts as unknown.
+        evade_min_speed_per_wind: slowest speed through the water on an evade course (at least 65 deg off
+            the wind) after the turn, as a multiple of the wind speed (the model sails at 0.86 of it 45 deg
+            off the wind and faster elsewhere; 0.6 leaves room for lulls).
+        turn_s: longest time to turn onto an evade course and reach its speed (measured in the simulator:
+            up to 34 s for turns of 60-105 deg under way).
+        turn_from_rest_s: the same for a boat slower than the evade speed (anchored: measured up to 34 s).
+        switch_turn_s: longest turn onto a new leg's heading arc at a leg switch (measured with the in-process
+            fleet, services.offline.fleet: at most 15.9 s over 39 switches of turns up to 135 deg, demo and
+            three_boats scenarios, seeds 1-3; 25 s leaves room for a 180 deg turn).
+        reaction_s: time base seconds between the cycle's ``t`` and the boat acting on the verdict.
+        anchor_radius_m: how far from its anchor point the virtual anchor may take a boat (measured in the
+            simulator: at most 74 m over 10 minutes).
+        drift_mps: speed of a boat holding (done, hold): drift in the wind.
+        drift_per_wind: the hull's downwind drift while sailing, per m/s of wind (the model's p0 = 0.1).
+        evade_step_deg: spacing of the candidate courses; no_go_margin_deg: their distance from the no-go zone.
+        status_stale_s: a status older than this (time base seconds) makes the boat's own AIS report
+            preferred as its contact and earns the boat no verdict; statuses older than ``drop_after_s`` are
+            forgotten.
+        max_future_s: a status (or the clock) more than this ahead of the newest observation is rejected.
+        max_jump_mps: a status implying a faster move since the previous one is rejected.
+        cluster_m: boats are proven in groups of this cell size, each in a flat frame centred on it (the
+            map's distortion bounds grow with the distance from the frame's origin).
+        reach_m: contacts farther than this from a group are left out of its proofs (a class A vessel at
+            25 m/s covers 15 km in 10 minutes, our boats 4 km).
+        box_params, table_params: of :mod:`common.ais`.
+    """
+
+    period_s: float = 60.0
+    horizon_s: float = 600.0
+    anchor_s: float = 600.0
+    valid_periods: float = 2.5
+    slices: int = 1
+    windows: int = 5
+    evade: bool = True
+    verdicts_obeyed: bool = True
+    shard: tuple[int, int] = (0, 1)
+    margin_m: float = 10.0
+    own_extent_m: float = 3.0
+    gps_accuracy_m: float = 10.0
+    speed_rel: float = 0.25
+    speed_abs_mps: float = 0.3
+    heading_allowance_deg: float = 10.0
+    boat_speed_per_wind: float = 1.2
+    rated_wind_mps: float = 25.0
+    wind_stale_s: float = 300.0
+    evade_min_speed_per_wind: float = 0.6
+    turn_s: float = 35.0
+    turn_from_rest_s: float = 50.0
+    switch_turn_s: float = 25.0
+    reaction_s: float = 10.0
+    anchor_radius_m: float = 100.0
+    drift_mps: float = 1.0
+    drift_per_wind: float = 0.1
+    evade_step_deg: float = 15.0
+    no_go_margin_deg: float = 5.0
+    status_stale_s: float = 120.0
+    drop_after_s: float = 600.0
+    max_future_s: float = 3600.0
+    max_jump_mps: float = 60.0
+    cluster_m: float = 40_000.0
+    reach_m: float = 25_000.0
+    box_params: BoxParams = field(default_factory=BoxParams)
+    table_params: TableParams = field(default_factory=TableParams)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "period_s",
+            "horizon_s",
+            "anchor_s",
+            "valid_periods",
+            "boat_speed_per_wind",
+            "rated_wind_mps",
+            "wind_stale_s",
+            "turn_s",
+            "turn_from_rest_s",
+            "switch_turn_s",
+            "evade_step_deg",
+            "status_stale_s",
+            "drop_after_s",
+            "max_future_s",
+            "max_jump_mps",
+            "cluster_m",
+            "reach_m",
+        ):
+            if finite_float(name, getattr(self, name)) <= 0:
+                raise InvalidArgumentError(name, f"must be > 0, got {getattr(self, name)!r}")
+        for name in (
+            "margin_m",
+            "own_extent_m",
+            "gps_accuracy_m",
+            "speed_rel",
+            "speed_abs_mps",
+            "heading_allowance_deg",
+            "evade_min_speed_per_wind",
+            "reaction_s",
+            "anchor_radius_m",
+            "drift_mps",
+            "drift_per_wind",
+            "no_go_margin_deg",
+        ):
+            if finite_float(name, getattr(self, name)) < 0:
+                raise InvalidArgumentError(name, f"must be >= 0, got {getattr(self, name)!r}")
+        if isinstance(self.windows, bool) or not isinstance(self.windows, int) or not 1 <= self.windows <= 60:
+            raise InvalidArgumentError("windows", f"must be an integer in [1, 60], got {self.windows!r}")
+        if isinstance(self.slices, bool) or not isinstance(self.slices, int) or not 1 <= self.slices <= 4096:
+            raise InvalidArgumentError("slices", f"must be an integer in [1, 4096], got {self.slices!r}")
+        i, n = self.shard
+        if not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
+            raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")
+        if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
+            raise InvalidArgumentError("evade_min_speed_per_wind", "must be below boat_speed_per_wind")
+        self._check_timing()
+
+    def _check_timing(self) -> None:
+        """The timing rules of docs/traffic.md §2.1: every verdict fits the wire schema, and each stays valid until
+        the next one is due, with one lost cycle to spare."""
+        if self.period_s < MIN_PERIOD_S:
+            raise InvalidArgumentError("period_s", f"must be >= {MIN_PERIOD_S:g} s, got {self.period_s!r}")
+        for name in ("horizon_s", "anchor_s"):
+            if getattr(self, name) > MAX_HORIZON_S:
+                # SafetyVerdict.horizon_s is at most a day; anchor_until = t + anchor_s must stay a plausible time.
+                raise InvalidArgumentError(name, f"must be <= {MAX_HORIZON_S:g} s (a day), got {getattr(self, name)!r}")
+        if self.valid_periods < 2.0:
+            raise InvalidArgumentError("valid_periods", f"must be >= 2 (one lost cycle), got {self.valid_periods!r}")
+        if self.horizon_s < 2.0 * self.period_s:
+            # valid_s = min(valid_periods * period_s, horizon_s) must outlast the next cycle and one lost one.
+            raise InvalidArgumentError(
+                "horizon_s",
+                f"must be >= 2 x period_s = {2.0 * self.period_s:g} s, got {self.horizon_s!r}: a verdict is valid "
+                "for at most the horizon, and must outlast the next period and one lost cycle",
+            )
+
+    @property
+    def valid_s(self) -> float:
+        """How long after ``t`` a verdict may be used: ``min(valid_periods * period_s, horizon_s)``."""
+        return min(self.valid_periods * self.period_s, self.horizon_s)
+
+    @property
+    def avoidance(self) -> AvoidanceParams:
+        return AvoidanceParams(period_s=self.period_s, horizon_s=self.horizon_s, anchor_s=self.anchor_s)
+
+
+# ------------------------------------------------------------------------------------------------ state
+
+
+@dataclass
+class FleetBoat:
+    """What the engine knows of one fleet boat (its latest status, mission, wind, verdict, avoidance state)."""
+
+    boat_id: str
+    status: BoatStatus
+    mission: Mission | None = None
+    wind_psi_rad: float | None = None  # direction the wind blows toward, paper frame
+    wind_speed_mps: float | None = None
+    wind_t_s: float = -math.inf
+    wind_filter: WindFilter = field(default_factory=lambda: WindFilter(tau_s=30.0, reset_after_s=300.0))
+    verdict: SafetyVerdict | None = None  # the latest verdict any replica sent this boat
+    avoidance: AvoidanceState = field(default_factory=AvoidanceState)
+    leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
+
+
+@dataclass
+class CycleStats:
+    """Figures of one cycle (for logs and the bench)."""
+
+    t_s: float = 0.0
+    boats: int = 0
+    verdicts: int = 0
+    contacts: int = 0
+    fleet_contacts: int = 0
+    pairs_unproven: int = 0
+    normal: int = 0
+    anchor: int = 0
+    evade: int = 0
+    unproven: int = 0
+    snapshot_truncated: int = 0
+    without_wind: tuple[str, ...] = ()  # boats of this shard whose wind is unknown (boxed by rated_wind_mps)
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """Verdicts (one per boat of this shard with a fresh status), the snapshot, and figures."""
+
+    verdicts: tuple[SafetyVerdict, ...]
+    snapshot: ContactSnapshot
+    stats: CycleStats

@@ -1,0 +1,670 @@
+"""The own-boat reach model: where a fleet boat may be after the cycle time, as boxes per time window.
+
+For each thing a boat may do (docs/traffic.md §3): *line* (following its mission, :func:`line_traj`),
+*anchor* (the virtual anchor started within ``reaction_s``, :func:`anchor_traj`), *evade* on a course
+(:func:`evade_trajs`), and a fleet boat as a contact that may drop anchor at any time (:func:`may_anchor`).
+Trajectories are pieces ``b + (t - t0) a`` (:class:`Traj`), turned into one affine box family per window of
+:func:`time_grid` by :func:`windows_batch`. Every float operation that widens or shifts a box rounds outward
+(tested against exact Fraction arithmetic in tests/unit/test_box_rounding.py).
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.ais import LocalFrame
+from common.ais.boxes import own_boxes, own_support, sector_box
+from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
+from common.frames import (
+    latlon_deg_to_lonlat_rad,
+)
+from common.geodesy import distance_m, line_frame, remaining_m
+from common.intervals import add_down, add_up, mul_down, sub_down, sub_up
+from common.traffic.params import EngineParams, FleetBoat
+
+Array = NDArray[np.float64]
+TINY_MPS = 1e-9
+
+
+# ------------------------------------------------------------------------------------------------ boxes
+
+
+def box_hull(*boxes: Array) -> Array:
+    out = boxes[0].copy()
+    for b in boxes[1:]:
+        out[..., 0] = np.minimum(out[..., 0], b[..., 0])
+        out[..., 1] = np.maximum(out[..., 1], b[..., 1])
+    return out
+
+
+def grow(box: Array, r: float | Array) -> Array:
+    """``box`` widened by ``r >= 0`` on every side, rounded outward (the lower bound down, the upper up)."""
+    out = box.copy()
+    r_arr = np.asarray(r, dtype=np.float64)
+    rr = r_arr[..., None] if r_arr.ndim else r_arr
+    with np.errstate(over="ignore", under="ignore"):
+        out[..., 0] = _sum_lo(box[..., 0], -rr)
+        out[..., 1] = _sum_hi(box[..., 1], rr)
+    return out
+
+
+def step_up(x: float) -> float:
+    """A float above the exact result of the one round-to-nearest operation that gave ``x``."""
+    return math.nextafter(x, math.inf)
+
+
+def prod_up(*factors: float) -> float:
+    """An upper bound of the exact product of non-negative floats (each product rounded up)."""
+    out = factors[0]
+    for f in factors[1:]:
+        out = step_up(out * f)
+    return out
+
+
+def sum_up(*terms: float) -> float:
+    """An upper bound of the exact sum of floats (each sum rounded up)."""
+    out = terms[0]
+    for x in terms[1:]:
+        out = step_up(out + x)
+    return out
+
+
+def safety_extra(cs: Array, s_min: float) -> Array:
+    """``cs - s_min`` rounded up: the part of each contact's safety distance that widens its box (the kernel
+    adds ``s_min`` itself with outward rounding). Rounded to nearest, the split loses up to an ulp of the
+    distance, enough to prove a pair that meets exactly at the safety distance (tests/unit/test_box_rounding)."""
+    return np.maximum(sub_up(cs, s_min), 0.0)
+
+
+# Outward rounding on the cycle's hot paths (affine, shift, windows_batch: thousands of calls on small
+# arrays): one round-to-nearest operation is within half an ulp of its exact result, so one step outward
+# (np.nextafter) bounds it; one ulp looser than common.intervals' exact directed rounding and several times
+# cheaper (one ufunc, no error-free transformation). Overflow stays sound (a lower bound of +inf steps back to
+# the largest float, an upper one stays +inf). The bounds here are finite (collision_free refuses others).
+_DOWN, _UP = -np.inf, np.inf
+
+
+def _sum_lo(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.add(x, y), _DOWN)
+    return out
+
+
+def _sum_hi(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.add(x, y), _UP)
+    return out
+
+
+def _mul_lo(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.multiply(x, y), _DOWN)
+    return out
+
+
+def _mul_hi(x: Array | float, y: Array | float) -> Array:
+    out: Array = np.nextafter(np.multiply(x, y), _UP)
+    return out
+
+
+def affine(b: Array, a: Array, d_lo: Array | float, d_hi: Array | float) -> Array:
+    """``[b] + [d_lo, d_hi] * [a]`` (interval product, ``d_lo <= d_hi``), rounded outward; boxes (..., 2).
+
+    Two products per bound instead of four corners: ``f(d) = min(a_lo d, a_hi d)`` is concave in d (the
+    minimum of two linear functions), so its minimum over ``[d_lo, d_hi]`` is at an end point, where it is
+    ``a_lo d`` for ``d >= 0`` and ``a_hi d`` otherwise (likewise the maximum, of a convex function).
+    """
+    dl = np.asarray(d_lo, dtype=np.float64)
+    dh = np.asarray(d_hi, dtype=np.float64)
+    a_lo, a_hi = a[..., 0], a[..., 1]
+    with np.errstate(over="ignore", under="ignore"):
+        lo = np.minimum(_mul_lo(np.where(dl >= 0, a_lo, a_hi), dl), _mul_lo(np.where(dh >= 0, a_lo, a_hi), dh))
+        hi = np.maximum(_mul_hi(np.where(dl >= 0, a_hi, a_lo), dl), _mul_hi(np.where(dh >= 0, a_hi, a_lo), dh))
+        out: Array = np.stack([_sum_lo(b[..., 0], lo), _sum_hi(b[..., 1], hi)], axis=-1)
+    return out
+
+
+def shift(b: Array, a: Array, t0: float, t1: float) -> Array:
+    """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1), rounded outward: where a box trajectory is at
+    some t in [t0, t1]."""
+    if t0 != t1:
+        return affine(b, a, t0, t1)
+    lo_a, hi_a = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])  # a point in time: one product
+    with np.errstate(over="ignore", under="ignore"):
+        out: Array = np.stack(
+            np.broadcast_arrays(_sum_lo(b[..., 0], _mul_lo(lo_a, t0)), _sum_hi(b[..., 1], _mul_hi(hi_a, t0))), axis=-1
+        )
+    return out
+
+
+def elapsed(t_s: float, since_s: float) -> tuple[float, float]:
+    """``[lo, hi]`` around the exact ``max(0, t - since)`` (a float difference of two times may round: one
+    step each way bounds a round-to-nearest difference)."""
+    d = t_s - since_s
+    return max(0.0, math.nextafter(d, -math.inf)), max(0.0, math.nextafter(d, math.inf))
+
+
+DENSE_PAIRS = 20_000  # below this many (own x contact) pairs, one dense call over every window is cheaper
+
+
+def mul_out(x: Array, f: Array, direction: int) -> Array:
+    """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound.
+
+    One round-to-nearest product is within half an ulp of the exact one, so one step outward bounds it
+    (overflow included: a lower bound of +inf steps back to the largest float); cheaper than the exact
+    directed rounding of :func:`common.intervals.mul_down` on the cycle's largest arrays, one ulp looser.
+    The velocity bounds here are finite (no ``0 * inf``)."""
+    with np.errstate(over="ignore", under="ignore"):
+        out: Array = np.nextafter(x * f, direction * np.inf)
+    return out
+
+
+def map_speed(speed_mps: float, g: Geometry) -> float:
+    """A true speed as an upper bound of the map speed: ``speed SPHERE_SCALE_HI (1 + eps) + 1e-9``, rounded up."""
+    return sum_up(prod_up(speed_mps, SPHERE_SCALE_HI, sum_up(1.0, g.eps)), TINY_MPS)
+
+
+def square(speed_mps: float) -> Array:
+    """The velocity box of every direction at up to ``speed_mps``."""
+    return np.array([[-speed_mps, speed_mps], [-speed_mps, speed_mps]])
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Per-boat quantities of one cycle in the frame (scale factors cover the map's distortions)."""
+
+    xy: Array  # (2,) map position at the status time
+    dt_s: float  # cycle time - status time (>= 0), rounded up
+    dt_lo_s: float  # the same rounded down
+    k: float  # length scale of the map over the boat's reach
+    eps: float  # velocity distortion bound
+    psi: float | None
+    v_max: float  # top speed over ground, true m/s
+    heading_h: float
+    drift_mps: float  # the hull's downwind drift (the model's p0 * wind speed)
+    sog_mps: float  # of the status
+
+
+@dataclass(frozen=True)
+class Traj:
+    """A boat's possible positions after the cycle time, as pieces ``(t0, t1, a, b)``: for ``t`` in
+    ``[t0, t1]`` (seconds after the cycle time) the boat is in ``b + (t - t0) a`` for one of the pieces that
+    cover t (pieces may overlap: alternatives). ``start`` holds the boat during ``[0, reaction_s]`` (where an
+    anchor or an evasion begins)."""
+
+    pieces: tuple[tuple[float, float, Array, Array], ...]
+    start: Array
+    regions: tuple[Array | None, ...] | None = None
+
+    def windows(self, grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
+        """Per grid window ``[g0, g1]``: ``(a, b)`` with the boat in ``b + (t - g0) a`` for t in the window.
+
+        The hull over the pieces that overlap the window of ``(a_p, from(g0, piece))`` (:func:`_from`: each
+        piece's own family written from g0, exact on the piece's times), so the hull holds the boat.
+        ``regions`` (one per piece, None = unbounded): a fixed box that holds the boat for as long as it is
+        on that piece (a leg's strip: corridor across, the leg's end along); each piece is clipped to it
+        (:func:`windows_batch`). Shapes (W, 2, 2).
+        """
+        a, b = windows_batch(self.pieces, grid, self.regions)
+        return a[0], b[0]
+
+
+def windows_batch(
+    pieces: Sequence[tuple[float, float, Array, Array]],
+    grid: Sequence[tuple[float, float]],
+    regions: Sequence[Array | None] | None = None,
+) -> tuple[Array, Array]:
+    """:meth:`Traj.windows` for K trajectories sharing piece times: boxes of shape (2, 2) or (K, 2, 2).
+
+    Vectorised over windows, pieces and trajectories (it runs for every trajectory of a cycle). Returns
+    (K, W, 2, 2) arrays.
+
+    **Regions** (why they are sound). A piece with a region R is a leg: the boat enters it at most once, at
+    a time ``T >= t0`` and at a point of ``b`` (when ``T > t0``, 0 is in ``a``), stays in R while on it, and
+    never comes back to it. Write ``B = b + (g0 - t0) a`` (the piece's box at g0, :func:`_from`).
+
+    - *Dynamic, clipped*: if the boat is on the piece at g0 it is in ``B`` and in R, so in ``B & R``, and
+      then in ``(B & R) + (t - g0) a``. If it enters within the window at T, it is in ``b & R``, inside
+      ``B & R`` (``b`` is inside ``B`` since 0 is in ``a``), and then in ``(B & R) + (t - T) a``, inside
+      ``(B & R) + (t - g0) a`` (0 in ``a``). ``B & R`` empty: the boat is not on the piece in this window
+      (it would be in it at g0 or at its entry), so the piece is left out of the window.
+    - *Static*: the boat is also in ``H & R`` for the whole window, H the hull over the window of the
+      dynamic box; written as ``H & R + (t - g0) {0}``. Used when R cuts H (the leg ends within the
+      window): the dynamic box would run past the leg's end for the rest of the window.
+
+    The hull of dynamic pieces and static ones holds the boat: each piece's family lies in the hull's
+    (0 joins the velocity box when a static piece is in it, and ``b`` of every piece is in the hull's).
+    """
+    t0 = np.array([pc[0] for pc in pieces])
+    t1 = np.array([pc[1] for pc in pieces])
+    k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
+    a = np.stack([np.broadcast_to(pc[2], (k, 2, 2)) for pc in pieces])  # (P, K, 2, 2)
+    b = np.stack([np.broadcast_to(pc[3], (k, 2, 2)) for pc in pieces])
+    g0 = np.array([g[0] for g in grid])[:, None]  # (W, 1)
+    g1 = np.array([g[1] for g in grid])[:, None]
+    overlap = (t0[None] < g1) & (t1[None] > g0)  # (W, P)
+    none = ~overlap.any(axis=1)
+    if none.any():  # not reached (the pieces cover the horizon); stay sound: carry the last piece on
+        overlap[none, -1] = True
+    zero_in = np.all(a[..., 0] <= 0.0, axis=-1) & np.all(a[..., 1] >= 0.0, axis=-1)  # (P, K)
+    # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
+    # velocity box (_from); the box at g0 is then b + [g0 - t0] a, rounded outward.
+    later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
+    with np.errstate(over="ignore", under="ignore"):
+        diff = g0 - t0[None]
+        dt_lo = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _DOWN)[..., None], later.shape))[..., None]
+        dt_hi = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _UP)[..., None], later.shape))[..., None]
+    at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
+    lo, hi = at_g0[..., 0], at_g0[..., 1]
+    av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
+    av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
+    if regions is not None and any(r is not None for r in regions):
+        unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
+        reg = np.stack([unbounded if r is None else r for r in regions])  # (P, 2, 2)
+        r_lo = reg[None, :, None, :, 0]  # (1, P, 1, 2)
+        r_hi = reg[None, :, None, :, 1]
+        c_lo = np.maximum(lo, r_lo)
+        c_hi = np.minimum(hi, r_hi)
+        length = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
+        # The hull over the window of the clipped dynamic box.
+        with np.errstate(over="ignore", under="ignore"):
+            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, length)))
+            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, length)))
+        cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
+        empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
+        valid = overlap[:, :, None] & ~empty
+        # Every piece of a trajectory absent from a window cannot happen (the last piece contains its
+        # waypoint box); should rounding say so, keep the unclipped pieces (the sound hull of before).
+        keep_all = ~valid.any(axis=1, keepdims=True)[..., None]  # (W, 1, K, 1)
+        lo = np.where(keep_all, lo, np.where(cut, np.maximum(h_lo, r_lo), c_lo))
+        hi = np.where(keep_all, hi, np.where(cut, np.minimum(h_hi, r_hi), c_hi))
+        av_lo = np.where(keep_all | ~cut, av_lo, 0.0)
+        av_hi = np.where(keep_all | ~cut, av_hi, 0.0)
+        m = np.where(keep_all, overlap[:, :, None, None], valid[..., None])
+    else:
+        m = np.broadcast_to(overlap[:, :, None, None], (*lo.shape[:-1], 1))
+    out_b = np.stack([np.where(m, lo, np.inf).min(axis=1), np.where(m, hi, -np.inf).max(axis=1)], axis=-1)
+    a_lo = np.where(m, av_lo, np.inf).min(axis=1)
+    a_hi = np.where(m, av_hi, -np.inf).max(axis=1)
+    out_a = np.stack([a_lo, a_hi], axis=-1)  # (W, K, 2, 2)
+    # The hull applies the velocity box of one piece to the position box of another: with several pieces
+    # (a leg ending, the next one starting) that can spread the window far beyond any of them. The static
+    # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
+    # case above shows it holds the boat), is used when it is smaller.
+    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
+    with np.errstate(over="ignore", under="ignore"):
+        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
+        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span))), -np.inf).max(axis=1)
+    span_k = span[:, 0]  # (W, 1, 1)
+    d_lo = out_b[..., 0] + np.minimum(0.0, a_lo * span_k)
+    d_hi = out_b[..., 1] + np.maximum(0.0, a_hi * span_k)
+    static = ((s_hi - s_lo).sum(axis=-1) < (d_hi - d_lo).sum(axis=-1) - 1e-9)[..., None]  # (W, K, 1)
+    out_b = np.where(static[..., None], np.stack([s_lo, s_hi], axis=-1), out_b)
+    out_a = np.where(static[..., None], 0.0, out_a)
+    return np.moveaxis(out_a, 1, 0), np.moveaxis(out_b, 1, 0)
+
+
+def _from(g0: float, t0: float, a: Array, b: Array) -> Array:
+    """The box at ``g0`` of the family ``b + (t - t0) a`` (valid for t >= t0) written as ``b' + (t - g0) a``.
+
+    For ``t0 <= g0``: ``b + (g0 - t0) a``. For ``t0 > g0`` (a piece starting inside the window):
+    ``b - (t0 - g0) a`` in general, but just ``b`` when 0 is in ``a`` (then ``(t - t0) a`` lies inside
+    ``(t - g0) a``: the box is convex and contains 0), which is much tighter.
+    """
+    if t0 > g0 and bool(np.all(a[..., 0] <= 0.0)) and bool(np.all(a[..., 1] >= 0.0)):
+        return b
+    return affine(b, a, sub_down(g0, t0), sub_up(g0, t0))
+
+
+def time_grid(p: EngineParams) -> tuple[tuple[float, float], ...]:
+    """The time windows of every proof: ``[0, turn_s]`` (turns, stops), then ``windows`` equal steps up to the
+    horizon. Each window is one call of the proof (its own ``t_max``): a trajectory whose velocity box changes
+    (a leg switch, the end of a turn) is exact per window instead of one loose box over the horizon."""
+    h = p.horizon_s
+    if p.windows == 1:
+        return ((0.0, h),)  # Proposition 1 over the whole horizon: one box pair per trajectory
+    points = {0.0, h}
+    points.update(h * k / p.windows for k in range(1, p.windows))
+    for turn in (p.turn_s, p.turn_from_rest_s):
+        if 0.0 < turn < h:
+            points.add(turn)
+    pts = sorted(points)
+    return tuple(itertools.pairwise(pts))
+
+
+def floor_to_grid(t: float, grid: Sequence[tuple[float, float]]) -> float:
+    best = 0.0
+    for g0, _ in grid:
+        if g0 <= t:
+            best = g0
+    return best
+
+
+def gamma_eff(e_m: float, corridor_m: float) -> float:
+    """The largest deviation of the paper's Step 4 course ``theta* = phi - (2 gamma/pi) atan(e/r)`` from phi
+    while the cross-track error stays within ``max(|e|, r)``: ``(2 gamma/pi) atan(max(|e|, r)/r)`` (gamma/2
+    inside the corridor: atan(1) = pi/4), plus a hair for rounding."""
+    gamma = math.pi / 4
+    return min(gamma, 2.0 * gamma / math.pi * math.atan(max(abs(e_m), corridor_m) / corridor_m)) + 1e-9
+
+
+def point_box(xy: Array, r: float) -> Array:
+    return grow(np.array([[xy[0], xy[0]], [xy[1], xy[1]]]), r)
+
+
+def line_traj(
+    boat: FleetBoat, frame: LocalFrame, g: Geometry, p: EngineParams, grid: Sequence[tuple[float, float]]
+) -> Traj:
+    """The boat following its mission from the cycle time on (module docstring; docs/traffic.md §3.1).
+
+    Piece 1, ``[0, T1]``: the current leg, :func:`common.ais.own_boxes` with the corridor model (along-track
+    speed from the status' SOG, cross-track within the corridor, heading within ``gamma_eff`` of the line or,
+    if the line is near the wind, on either close-hauled tack), dead-reckoned from the status time.
+    ``T1`` is the earliest the boat can reach the leg's end at the box's top along-track speed, rounded down
+    to a window boundary. From ``T1`` on, alternatives: the leg-1 box carried on, and every later leg j
+    reachable at top speed, ``W_j +- (corridor + gps) + (t - T1) [a_j]`` with ``[a_j]`` the heading sector of
+    leg j at speeds ``[0, v_max]`` (0 is in it, so ``(t - T_j) [a_j]`` lies in ``(t - T1) [a_j]`` for the
+    unknown arrival time ``T_j >= T1``), and after the last waypoint the holding drift.
+    Without a mission or a wind: every heading at up to v_max from the status position.
+    """
+    st = boat.status
+    mission = boat.mission
+    horizon = p.horizon_s
+    gps = sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), 1e-6)
+    v_max_map = map_speed(g.v_max, g)
+    start_any = point_box(g.xy, sum_up(gps, prod_up(v_max_map, sum_up(g.dt_s, p.reaction_s))))
+    holding = st.mode in ("hold", "done")
+    if holding or mission is None or g.psi is None or st.leg_index + 1 >= len(mission.waypoints):
+        speed = map_speed(p.drift_mps, g) if holding and mission else v_max_map
+        a = square(speed)
+        b = shift(point_box(g.xy, gps), a, g.dt_lo_s, g.dt_s)
+        return Traj(((0.0, horizon, a, b),), shift(b, a, 0.0, p.reaction_s))
+    wps = [latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in mission.waypoints]
+    m_ll = latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg)
+    i = st.leg_index
+    _, phi = line_frame(m_ll, wps[i], wps[i + 1])
+    corridor_m = mission.corridor_m
+    # The boat's own boxes, once with the corridor model and once without it (every velocity, below).
+    box_args: dict[str, Any] = {
+        "m_xy_m": g.xy,
+        "speed_mps": st.sog_mps,
+        "phi_rad": phi,
+        "psi_rad": g.psi,
+        "gamma_inf_rad": gamma_eff(st.cross_track_m, corridor_m),
+        "gps_accuracy_m": p.gps_accuracy_m,
+        "speed_rel": p.speed_rel,
+        "speed_abs_mps": p.speed_abs_mps,
+        "max_speed_mps": g.v_max,
+        "heading_allowance_rad": g.heading_h,
+        "drift_mps": g.drift_mps,
+        "velocity_distortion": g.eps,
+        "length_scale": g.k,
+    }
+    a0, b0 = own_boxes(e_m=st.cross_track_m, corridor_m=corridor_m, **box_args)
+    # A boat that switched to this leg less than switch_turn_s before its status may still be turning onto
+    # it for r more seconds, anywhere within v_max r: then it follows the model from there, so it is in
+    # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
+    # (tau - r)[a0] lies in tau hull(a0, 0)).
+    turning_s = max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - boat.leg_switch_t_s, -math.inf)))
+    turn_left_m = prod_up(map_speed(g.v_max, g), turning_s) + (1e-6 if turning_s > 0.0 else 0.0)
+    if turning_s > 0.0:
+        b0 = grow(b0, turn_left_m)
+        a0 = a0.copy()
+        a0[:, 0] = np.minimum(a0[:, 0], 0.0)
+        a0[:, 1] = np.maximum(a0[:, 1], 0.0)
+    b_now = shift(b0, a0, g.dt_lo_s, g.dt_s)
+    # Along-track speeds of the box: the projection of [a0] on the line's direction.
+    u = np.array([math.cos(phi), math.sin(phi)])
+    w_hi = float(np.maximum(a0[:, 0] * u, a0[:, 1] * u).sum()) + 1e-9
+    w_lo = float(np.minimum(a0[:, 0] * u, a0[:, 1] * u).sum()) - 1e-9
+    ahead = max(0.0, float(remaining_m(m_ll, wps[i], wps[i + 1])))
+    # The leg's end is not reached before this (seconds after the cycle); a turn may have moved it closer.
+    t_end = max(0.0, ahead - g.v_max * turning_s) / w_hi - g.dt_s
+    start = meet(shift(b_now, a0, 0.0, p.reaction_s), start_any) if t_end >= p.reaction_s else start_any
+    # The strip of the current leg (leg_region): from where the boat is (minus any backward progress the
+    # box allows) to the line through the leg's end, within the corridor (or |e| if outside it) across.
+    scale = g.k * SPHERE_SCALE_HI
+    e0 = st.cross_track_m
+    # Turning (turn_left_m > 0): within turn_left_m of here during the turn, then within the corridor of
+    # wherever the turn left it, so across within turn_left_m more; the backward bound then runs from a
+    # point up to turn_left_m away (cross-track displacements widened by as much), plus the turn itself.
+    tl = turn_left_m
+    c_lo = (min(-corridor_m, e0) - e0) * scale - gps - tl
+    c_hi = (max(corridor_m, e0) - e0) * scale + gps + tl
+    # Every velocity of the boat (the set, not its box: no corridor model) for the backward bound.
+    support_args = {k: v for k, v in box_args.items() if k not in {"m_xy_m", "gps_accuracy_m"}}
+    support = functools.partial(own_support, **support_args)
+    back_i = tl + min(
+        -min(0.0, w_lo) * (g.dt_s + horizon),
+        backward_m(support, phi, c_lo - gps - tl, c_hi + gps + tl, g.dt_s + horizon),
+    )
+    region_i = leg_region(
+        g.xy,
+        phi,
+        s_lo_m=-back_i - gps,
+        s_hi_m=ahead * scale + gps,
+        c_lo_m=c_lo,
+        c_hi_m=c_hi,
+    )
+    if t_end >= horizon:
+        return Traj(((0.0, horizon, a0, b_now),), start, (region_i,))
+    pieces: list[tuple[float, float, Array, Array]] = [(0.0, horizon, a0, b_now)]
+    regions: list[Array | None] = [region_i]
+    reach = g.v_max * (g.dt_s + horizon)
+    corridor = sum_up(prod_up(sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
+    # At a leg switch (and on stopping at the last waypoint) the boat turns onto the new course: for up to
+    # switch_turn_s its headings are those of neither leg. It stays within v_max switch_turn_s of the switch.
+    turn_m = prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)
+    gamma_next = gamma_eff(0.0, corridor_m)
+    dist = ahead  # distance to waypoint j along the route
+    arrive = t_end  # waypoint j is not reached before this (seconds after the cycle)
+    j = i + 1
+    while arrive < horizon:  # waypoint i + 1 is reachable (t_end < horizon); later ones while within reach
+        t_j = floor_to_grid(max(0.0, arrive), grid)
+        w_xy = frame.project_rad(wps[j])
+        wb = point_box(w_xy, sum_up(corridor, turn_m))
+        if j + 1 >= len(wps):
+            pieces.append((t_j, horizon, square(map_speed(p.drift_mps, g)), wb))
+            regions.append(None)
+            break
+        _, phi_j = line_frame(wps[j], wps[j], wps[j + 1])
+        # Speeds [0, v_max]: own_boxes with speed 0 and an absolute allowance of v_max.
+        leg_args: dict[str, Any] = {
+            "speed_mps": 0.0,
+            "phi_rad": phi_j,
+            "psi_rad": g.psi,
+            "gamma_inf_rad": gamma_next,
+            "speed_rel": 0.0,
+            "speed_abs_mps": g.v_max,
+            "heading_allowance_rad": g.heading_h,
+            "drift_mps": g.drift_mps,
+            "velocity_distortion": g.eps,
+            "length_scale": g.k,
+        }
+        aj, _ = own_boxes(m_xy_m=w_xy, gps_accuracy_m=p.gps_accuracy_m, **leg_args)
+        support_j = functools.partial(own_support, **leg_args)
+        leg_m = distance_m(wps[j], wps[j + 1])
+        u_j = np.array([math.cos(phi_j), math.sin(phi_j)])
+        wj_lo = float(np.minimum(aj[:, 0] * u_j, aj[:, 1] * u_j).sum()) - 1e-9
+        # Leg j starts within `corridor` (Euclidean) of W_j, turns within `turn_m` of there, and then stays in
+        # its corridor (or within `span` of the line, where the turn left it) until the line through W_j+1.
+        # After the turn the velocity is in leg j's set: from a point within `span` of W_j, the Lagrangian
+        # bound with cross-track displacements within +-2 span (the strip; docs/traffic.md §3.1).
+        span = corridor + turn_m
+        regions.append(
+            leg_region(
+                w_xy,
+                phi_j,
+                s_lo_m=-min(
+                    -min(0.0, wj_lo) * (horizon - max(0.0, arrive)),
+                    backward_m(support_j, phi_j, -2.0 * span, 2.0 * span, horizon - max(0.0, arrive)),
+                )
+                - span,
+                s_hi_m=leg_m * scale + corridor,
+                c_lo_m=-span,
+                c_hi_m=span,
+            )
+        )
+        pieces.append((t_j, horizon, aj, wb))
+        # The next waypoint cannot be reached before: the path from within `corridor` of W_j to within
+        # `corridor` of W_j+1 is at least leg - 2 corridor long (sphere metres), covered at no more than the
+        # box's top speed (map speeds over-state sphere speeds by at most 1 + eps; 1 % and 20 m spare).
+        top = float(math.hypot(np.abs(aj[0]).max(), np.abs(aj[1]).max())) * (1.0 + g.eps) + 1e-9
+        arrive += max(0.0, 0.99 * leg_m - 2.0 * corridor - 20.0) / top
+        dist += leg_m
+        j += 1
+        if dist > reach:
+            break
+    return Traj(tuple(pieces), start, tuple(regions))
+
+
+def backward_m(support: Callable[[Array], Array], phi_rad: float, d_lo_m: float, d_hi_m: float, time_s: float) -> float:
+    """How far back along a leg the boat can get within ``time_s``, given ``support(b)``, the minimum of
+    ``v . (cos b, sin b)`` over every velocity it may have (map m/s; :func:`common.ais.boxes.own_support`), and
+    that its cross-track displacement stays in ``[d_lo, d_hi]`` (the corridor, ``d_lo <= 0 <= d_hi``; map
+    metres).
+
+    Derivation (Lagrangian bound): for any lambda, ``v.u + lambda v.n >= m(lambda)`` for every v of the set,
+    with ``m(lambda) = |w| support(angle of w)``, ``w = u + lambda n``. Integrating over the time on the leg,
+    ``s = int v.u >= T m(lambda) - lambda int v.n >= -T max(0, -m(lambda)) - max(lambda d_hi, lambda d_lo)``.
+    ``lambda = 0`` is the plain bound ``T min(0, w_lo)``; a lambda that tilts the half-plane toward the
+    corridor's side of the backward headings trades the time term for a corridor term: a boat whose headings
+    span less than 180 degrees (a beat: both tacks and the turn between them) cannot sail backwards for long
+    inside its corridor, whatever the tacks; what is left is the downwind drift of a stalled hull. The best
+    lambda over a grid of directions (1 degree) is returned."""
+    angles = np.radians(np.arange(-85.0, 85.5, 1.0))
+    low = np.asarray(support(phi_rad + angles)) / np.cos(angles)  # m(lambda) for lambda = tan(angle)
+    lam = np.tan(angles)
+    t = max(0.0, time_s)
+    bounds = t * np.maximum(0.0, -low) + np.maximum(lam * d_hi_m, lam * d_lo_m)
+    return float(bounds.min())
+
+
+def leg_region(
+    origin_xy: Array, phi_rad: float, *, s_lo_m: float, s_hi_m: float, c_lo_m: float, c_hi_m: float
+) -> Array:
+    """The box of the strip ``origin + s u + c n`` (``u`` along phi, ``n`` to its left, map metres) for
+    ``s`` in ``[s_lo, s_hi]`` and ``c`` in ``[c_lo, c_hi]``: the bounding box of its four corners, grown by
+    ``10 m + 1 %`` of the strip's size for what the flat frame does to a great-circle leg (its direction in
+    the map differs from phi at the boat by the velocity distortion, 1e-3 within 10 km; its length by
+    ``k - 1``), for the GPS jitter at the leg switch and for one control step past the end line."""
+    u = np.array([math.cos(phi_rad), math.sin(phi_rad)])
+    n = np.array([-math.sin(phi_rad), math.cos(phi_rad)])
+    corners = np.array([origin_xy + s * u + c * n for s in (s_lo_m, s_hi_m) for c in (c_lo_m, c_hi_m)])
+    spare = 10.0 + 0.01 * (abs(s_lo_m) + abs(s_hi_m) + abs(c_lo_m) + abs(c_hi_m))
+    # The spare (10 m at least) also covers the rounding of the corners (a few ulp of coordinates within the
+    # frame's 5,000 km); the widening itself rounds outward.
+    out: Array = np.stack([sub_down(corners.min(axis=0), spare), add_up(corners.max(axis=0), spare)], axis=-1)
+    return out
+
+
+def meet(x: Array, y: Array) -> Array:
+    """Intersection of two sound boxes of the same quantity (their hull if rounding made them disjoint)."""
+    lo = np.maximum(x[..., 0], y[..., 0])
+    hi = np.minimum(x[..., 1], y[..., 1])
+    bad = lo > hi
+    lo = np.where(bad, np.minimum(x[..., 0], y[..., 0]), lo)
+    hi = np.where(bad, np.maximum(x[..., 1], y[..., 1]), hi)
+    out: Array = np.stack([lo, hi], axis=-1)
+    return out
+
+
+def anchor_traj(line: Traj, g: Geometry, p: EngineParams, anchored: bool) -> Traj:
+    """The virtual anchor: started where the boat is within ``reaction_s``, then within ``anchor_radius_m``
+    of that point (the turn into the pattern included) for the whole horizon. A boat already anchored is
+    within the radius of an unknown anchor point near it: twice the radius."""
+    radius = (2.0 if anchored else 1.0) * p.anchor_radius_m
+    b = grow(line.start, prod_up(radius, g.k, SPHERE_SCALE_HI))
+    return Traj(((0.0, p.horizon_s, square(TINY_MPS), b),), b)
+
+
+def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wind_mps: float) -> list[Traj]:
+    """Trajectories of evade courses (K,): a turn of at most ``turn_s`` at up to v_max, then the course.
+
+    Piece 1, ``[0, T]`` (T = turn_s): anywhere within ``v_max t`` of where the turn starts (the ``start``
+    box of the line). Piece 2, ``[T, horizon]``: ``start + B(v_max T) + (t - T) [a_c]``, with ``[a_c]`` the
+    sector of the course (+- heading allowance) at speeds through the water between
+    ``evade_min_speed_per_wind`` times the wind and v_max (on a course outside the no-go zone a sailing boat
+    keeps some speed; docs/traffic.md §3.3), plus the downwind drift of the hull.
+    """
+    v_hi = g.v_max
+    v_lo = min(p.evade_min_speed_per_wind * wind_mps, v_hi)
+    k = courses_rad.size
+    # A boat slower than the evade speed (anchored, stalled) needs longer to get going on the new course.
+    turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
+    a = sector_box(
+        np.full(k, float(mul_down(v_lo, SPHERE_SCALE_LO))),
+        np.full(k, prod_up(v_hi, SPHERE_SCALE_HI)),
+        courses_rad - g.heading_h,
+        np.full(k, 2.0 * g.heading_h),
+    )
+    if g.psi is not None and g.drift_mps > 0:
+        # The hull drifts downwind by up to drift_mps on top of its speed through the water.
+        dx, dy = g.drift_mps * math.cos(g.psi) * SPHERE_SCALE_HI, g.drift_mps * math.sin(g.psi) * SPHERE_SCALE_HI
+        # (The 1e-12 below covers the rounding of cos, sin and these products: |error| < 1e-15 drift.)
+        a[:, 0, 0] = add_down(a[:, 0, 0], min(0.0, dx))
+        a[:, 0, 1] = add_up(a[:, 0, 1], max(0.0, dx))
+        a[:, 1, 0] = add_down(a[:, 1, 0], min(0.0, dy))
+        a[:, 1, 1] = add_up(a[:, 1, 1], max(0.0, dy))
+    a = grow(a, sum_up(prod_up(g.eps, v_hi, SPHERE_SCALE_HI), 1e-12))
+    v_map = map_speed(v_hi, g)
+    a_turn = square(v_map)
+    b_turned = grow(line.start, prod_up(v_map, turn))
+    out = []
+    for j in range(k):
+        pieces: list[tuple[float, float, Array, Array]] = []
+        if turn > 0:
+            pieces.append((0.0, turn, a_turn, line.start))
+        if turn < p.horizon_s:
+            pieces.append((turn, p.horizon_s, a[j], b_turned))
+        out.append(Traj(tuple(pieces), line.start))
+    return out
+
+
+def may_anchor(a: Array, b: Array, radius_m: float) -> tuple[Array, Array]:
+    """Windows of a boat that follows ``(a, b)`` (per window, from :meth:`Traj.windows`) but may drop its
+    virtual anchor at any time: ``b`` is replaced by the hull of every window start so far (where an anchored
+    boat may have stopped) grown by the radius, and 0 joins each velocity box (derivation in docs/traffic.md
+    §3.4: a boat anchored at ``t_a`` in window v is in ``b_v + (t_a - g0_v) a_v``, inside that hull)."""
+    out_a = a.copy()
+    out_a[..., 0] = np.minimum(out_a[..., 0], 0.0)
+    out_a[..., 1] = np.maximum(out_a[..., 1], 0.0)
+    out_b = np.empty_like(b)
+    cum = b[0].copy()
+    for w in range(b.shape[0]):
+        cum = box_hull(cum, b[w])
+        out_b[w] = grow(cum, radius_m)
+    return out_a, out_b
+
+
+def _wrap(angle: float) -> float:
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:
+    """Escape courses (paper frame, radians), nearest to the line's course phi first.
+
+    Both close-hauled courses ``psi + pi +- (zeta + margin)`` and every ``evade_step_deg`` grid course
+    around phi outside the no-go zone ``|wrap(theta - psi - pi)| < zeta + margin`` (bearing away, beam
+    reaches and 90 degrees off any threat are on the grid). The line's own course is left out (it was checked).
+    """
+    zeta = math.pi / 3
+    limit = zeta + math.radians(p.no_go_margin_deg)
+    upwind = psi + math.pi
+    cands = [upwind + limit, upwind - limit]
+    step_rad = math.radians(p.evade_step_deg)
+    n = math.floor(math.pi / step_rad)
+    for j in range(1, n + 1):
+        cands += [phi + j * step_rad, phi - j * step_rad]
+    out: list[float] = []
+    for raw in sorted((_wrap(c) for c in cands), key=lambda c: abs(_wrap(c - phi))):
+        if abs(_wrap(raw - upwind)) < limit - 1e-9 or abs(_wrap(raw - phi)) <= 1e-6:
+            continue  # in the no-go zone, or the line itself
+        if all(abs(_wrap(raw - u)) > 1e-6 for u in out):
+            out.append(raw)
+    return np.array(out, dtype=np.float64)
