@@ -44,7 +44,7 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,14 +53,11 @@ from common.ais import ContactTable, LocalFrame
 from common.ais.boxes import ContactBoxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import step
-from common.collision import collision_free, collision_free_matrix
 from common.errors import ServiceError
 from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
-    theta_to_compass_deg,
     wind_from_deg_to_psi,
-    wrap_360,
 )
 from common.geodesy import distance_m, line_frame
 from common.intervals import sub_up
@@ -68,7 +65,6 @@ from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
     MAX_WIND_MPS,
-    Action,
     BoatStatus,
     Contact,
     ContactBox,
@@ -76,9 +72,10 @@ from common.messages import (
     Mission,
     SafetyVerdict,
 )
+from common.traffic.decide import decide
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
+from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
-    DENSE_PAIRS,
     TINY_MPS,
     Geometry,
     Traj,
@@ -90,13 +87,11 @@ from common.traffic.reach import (
     line_traj,
     map_speed,
     may_anchor,
-    mul_out,
     point_box,
     prod_up,
     safety_extra,
     shift,
     square,
-    step_up,
     sum_up,
     time_grid,
     windows_batch,
@@ -141,11 +136,45 @@ class CycleCancelledError(ServiceError):
 _NEVER: Callable[[], bool] = lambda: False  # noqa: E731 - the default of cycle(cancelled=...)
 
 
+@dataclass
+class _Group:
+    """One group's cycle state (:meth:`TrafficEngine._group`): its boats' geometry and lines, the contacts."""
+
+    t: float
+    grid: tuple[tuple[float, float], ...]
+    geo: dict[str, Geometry]
+    line: dict[str, Traj]
+    line_win: dict[str, tuple[Array, Array]]
+    proof: WindowedContacts
+    extra: Array  # per-contact safety beyond the common one
+    col: dict[str, int]  # fleet boat -> its contact column
+    con_mmsi: list[int | None]
+    m_ais: int
+    pos: Array  # fleet boats' positions
+    fleet_col: NDArray[np.intp]
+    near_m: float
+
+
+@dataclass
+class _Batch:
+    """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
+
+    ok_line: NDArray[np.bool_]  # (boats, contacts), rechecked against re-planned fleet boats
+    anchor_win: dict[int, tuple[Array, Array]]
+    ok_anchor_ais: dict[int, NDArray[np.bool_]]
+    escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]]  # courses, windows a, b, proven vs AIS
+    near_cols: dict[str, NDArray[np.intp]]
+    changed: set[int]  # fleet columns re-planned earlier in this cycle
+
+
 class TrafficEngine:
     """The traffic service's state and cycle (module docstring). Not thread-safe: one thread drives it."""
 
-    def __init__(self, params: EngineParams | None = None) -> None:
+    def __init__(self, params: EngineParams | None = None, *, batch_boats: bool = True) -> None:
+        """``batch_boats=False`` proves each boat's line, anchor and escapes on its own (the straightforward
+        reference of the batched proofs, for tests and benchmarks; the verdicts are the same)."""
         self.params = params if params is not None else EngineParams()
+        self.batch_boats = batch_boats
         self.table = ContactTable(self.params.table_params)
         self.boats: dict[str, FleetBoat] = {}
         self.newest_t: float | None = None  # newest observation time (status t, wind t)
@@ -308,20 +337,37 @@ class TrafficEngine:
         stats: CycleStats,
         cancelled: Callable[[], bool] = _NEVER,
     ) -> list[SafetyVerdict]:
-        """The verdicts of ``mine`` (sorted by id) against ``ais`` and the fleet boats ``fleet``, in ``frame``."""
+        """The verdicts of ``mine`` (sorted by id) against ``ais`` and the fleet boats ``fleet``, in ``frame``.
+
+        Steps: the group's contacts (:meth:`_group`), the proofs against the AIS contacts batched over every
+        boat of the group (:meth:`_batched`), then each boat in turn against the fleet boats near it, whose
+        plans change as boats are decided (:meth:`_decide_boat`)."""
+        g = self._group(t, frame, fleet, ais, fresh_mmsi)
+        batch = self._batched(g, mine)
+        stats.pairs_unproven += int((~batch.ok_line).sum())
+        verdicts: list[SafetyVerdict] = []
+        for r, b in enumerate(mine):
+            if cancelled():
+                raise CycleCancelledError(f"cycle at t={t:.1f} cancelled at boat {b.boat_id}")
+            v = self._decide_boat(g, batch, r, b)
+            verdicts.append(v)
+            b.verdict = v
+            self._set_plan(g, b)
+            batch.changed.add(g.col[b.boat_id])
+            setattr(stats, v.action, getattr(stats, v.action) + 1)
+            stats.unproven += not v.proven_safe
+        return verdicts
+
+    def _group(
+        self, t: float, frame: LocalFrame, fleet: Sequence[FleetBoat], ais: ContactBoxes, fresh_mmsi: set[int]
+    ) -> _Group:
+        """A group's contacts per window: AIS (other than fresh fleet boats), then every fleet boat's plan."""
         p = self.params
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = time_grid(p)
-        starts = np.array([g0 for g0, _ in grid])
-        # Window lengths rounded up: proving a window's boxes over a little more time is sound (both sides
-        # follow their affine families), proving them over less would leave an instant unproven. Likewise the
-        # dense call's rescaling covers [0, L0 * scale] with scale >= L_w / L0.
-        lengths = [float(sub_up(g1, g0)) for g0, g1 in grid]
-        base_len = max(lengths)
-        scales = np.array([step_up(length / base_len) for length in lengths])
         geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
         line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
-        # Contacts per window (M, W, 2, 2): AIS (other than fresh fleet boats), then every fleet boat's plan.
+        line_win = {i: tr.windows(grid) for i, tr in line.items()}
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]
         m_ais = a_ais.shape[0]
@@ -329,7 +375,7 @@ class TrafficEngine:
         ca = np.empty((n_con, len(grid), 2, 2))
         cb = np.empty((n_con, len(grid), 2, 2))
         ca[:m_ais] = a_ais[:, None]
-        for w, g0 in enumerate(starts):
+        for w, (g0, _) in enumerate(grid):
             cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
         cs = np.empty(n_con)
         cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, self._own_radius(geo))[keep]
@@ -342,152 +388,131 @@ class TrafficEngine:
         s_min = float(cs.min()) if n_con else 0.0
         # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
         extra = safety_extra(cs, s_min)
-
-        def set_plan(b: FleetBoat) -> None:
-            pa, pb = self._plan(b, line[b.boat_id], geo[b.boat_id], t, grid)
-            c = col[b.boat_id]
-            ca[c] = pa
-            cb[c] = grow(pb, float(extra[c]))
-
-        for b in fleet:
-            set_plan(b)
         cb[:m_ais] = grow(cb[:m_ais], extra[:m_ais, None])
-
-        def proven(
-            own: Sequence[tuple[Array, Array]], owners: Sequence[str], cols: NDArray[np.intp] | None = None
-        ) -> NDArray[np.bool_]:
-            """(len(own), contacts): proven collision-free in every window; own = per-window (a, b) boxes."""
-            idx = np.arange(n_con) if cols is None else cols
-            ok = np.ones((len(own), idx.size), dtype=bool)
-            if idx.size == 0 or not own:
-                return ok
-            oa = np.stack([x[0] for x in own])
-            ob = np.stack([x[1] for x in own])
-            if len(own) * idx.size <= DENSE_PAIRS:
-                # Few pairs: every window in one dense call. Window w's time [0, L_w] is rescaled to [0, L0]
-                # (velocities times L_w / L0, rounded outward): the same set of positions, one t_max.
-                scale = scales[None, :, None]
-                sa = np.empty_like(oa)
-                sa[..., 0], sa[..., 1] = mul_out(oa[..., 0], scale, -1), mul_out(oa[..., 1], scale, 1)
-                sc = np.empty((idx.size, *ca.shape[1:]))
-                sc[..., 0], sc[..., 1] = mul_out(ca[idx, ..., 0], scale, -1), mul_out(ca[idx, ..., 1], scale, 1)
-                res = collision_free(
-                    np.moveaxis(sa, 1, 0)[:, :, None],
-                    np.moveaxis(ob, 1, 0)[:, :, None],
-                    np.moveaxis(sc, 1, 0)[:, None],
-                    np.moveaxis(cb[idx], 1, 0)[:, None],
-                    base_len,
-                    s_min,
-                    slices=p.slices,
-                )
-                ok &= res.all(axis=0)
-            else:
-                for w, length in enumerate(lengths):
-                    ok &= collision_free_matrix(
-                        oa[:, w], ob[:, w], ca[idx, w], cb[idx, w], length, s_min, slices=p.slices
-                    )
-            # A boat is no threat to itself (its own AIS reports are already out: fresh fleet MMSIs are).
-            where = {int(c): j for j, c in enumerate(idx)}
-            for r, bid in enumerate(owners):
-                j = where.get(col[bid])
-                if j is not None:
-                    ok[r, j] = True
-            return ok
-
-        ids = [b.boat_id for b in mine]
-        line_win = {i: line[i].windows(grid) for i in ids}
-        ok_line = proven([line_win[i] for i in ids], ids)
-        stats.pairs_unproven += int((~ok_line).sum())
-        ais_cols = np.arange(m_ais, dtype=np.intp)
+        # Window lengths rounded up (proofs.WindowedContacts).
+        lengths = tuple(float(sub_up(g1, g0)) for g0, g1 in grid)
+        proof = WindowedContacts(ca, cb, lengths, s_min, p.slices)
         # Fleet boats near each of ours (others cannot meet it within the horizon): the sequential part of
         # the cycle only looks at those columns.
         pos = np.array([geo[b.boat_id].xy for b in fleet])
-        far = max(g.v_max for g in geo.values()) * (p.horizon_s + max(g.dt_s for g in geo.values()))
+        far = max(x.v_max for x in geo.values()) * (p.horizon_s + max(x.dt_s for x in geo.values()))
         near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
         fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
-        near_cols: dict[str, NDArray[np.intp]] = {}
-        for b in mine:
-            d = np.hypot(*(pos - geo[b.boat_id].xy).T)
-            near_cols[b.boat_id] = fleet_col[d <= near_m]
-        # Batched against the AIS contacts (their boxes do not change within the cycle): the anchor of every
-        # boat that may anchor, and the escape courses of those whose anchor is not proven by that alone.
+        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m)
+        for b in fleet:
+            self._set_plan(g, b)
+        return g
+
+    def _anchor_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array]:
+        return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
+
+    def _set_plan(self, g: _Group, b: FleetBoat) -> None:
+        pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], g.geo[b.boat_id], g.t, g.grid)
+        c = g.col[b.boat_id]
+        g.proof.set_plan(c, pa, grow(pb, float(g.extra[c])))
+
+    def _batched(self, g: _Group, mine: Sequence[FleetBoat]) -> _Batch:
+        """The proofs against the AIS contacts (their boxes do not change within the cycle), over every boat
+        of the group at once: the line of every boat against every contact; the anchor of every boat that may
+        anchor; the escape courses of those whose anchor is not proven by that alone. With ``batch_boats``
+        off, the same proofs one boat at a time (the reference the batched cycle is tested against)."""
+        p = self.params
+        ids = [b.boat_id for b in mine]
+        ais_cols = np.arange(g.m_ais, dtype=np.intp)
+        per = [[r] for r in range(len(mine))] if not self.batch_boats else [list(range(len(mine)))]
+
+        def stack(wins: Sequence[tuple[Array, Array]]) -> tuple[Array, Array]:
+            return np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins])
+
+        ok_line = np.ones((len(mine), len(g.proof)), dtype=bool)
+        for rows in per:
+            oa, ob = stack([g.line_win[ids[r]] for r in rows])
+            ok_line[rows] = g.proof.matrix(oa, ob, None, [g.col[ids[r]] for r in rows])
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
         anchor_win = {
-            r: anchor_traj(line[ids[r]], geo[ids[r]], p, mine[r].status.mode == "anchor").windows(grid) for r in may
+            r: anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor").windows(g.grid)
+            for r in may
         }
-        res = proven([anchor_win[r] for r in may], [ids[r] for r in may], ais_cols)
-        ok_anchor_ais = {r: res[n] for n, r in enumerate(may)}
-        escape: dict[int, tuple[Array, list[tuple[Array, Array]], NDArray[np.bool_]]] = {}
+        ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
+        for rows in [may] if self.batch_boats else [[r] for r in may]:
+            if rows:
+                res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), ais_cols)
+                ok_anchor_ais.update((r, res[n]) for n, r in enumerate(rows))
+        escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]] = {}
         if p.evade:
             need = [r for r in may if not ok_anchor_ais[r].all()]
-            cands = {r: self._escapes(mine[r], line[ids[r]], geo[ids[r]], grid) for r in need}
-            flat = [w for r in need for w in cands[r][1]]
-            if flat:
-                res = proven(flat, [ids[r] for r in need for _ in cands[r][1]], ais_cols)
+            cands = {r: self._escapes(mine[r], g.line[ids[r]], g.geo[ids[r]], g.grid) for r in need}
+            need = [r for r in need if cands[r][0].size]
+            for rows in [need] if self.batch_boats else [[r] for r in need]:
+                if not rows:
+                    continue
+                oa = np.concatenate([cands[r][1] for r in rows])
+                ob = np.concatenate([cands[r][2] for r in rows])
+                if self.batch_boats:
+                    ok = g.proof.rows(oa, ob, ais_cols)
+                else:
+                    ok = np.asarray(g.proof.matrix(oa, ob, ais_cols).all(axis=1), dtype=bool)
                 at = 0
-                for r in need:
-                    k = len(cands[r][1])
-                    escape[r] = (cands[r][0], cands[r][1], np.asarray(res[at : at + k].all(axis=1), dtype=bool))
+                for r in rows:
+                    k = cands[r][0].size
+                    escape[r] = (*cands[r], np.asarray(ok[at : at + k], dtype=bool))
                     at += k
-        changed: set[int] = set()  # fleet columns re-planned earlier in this cycle
-        verdicts: list[SafetyVerdict] = []
-        for r, b in enumerate(mine):
-            if cancelled():
-                raise CycleCancelledError(f"cycle at t={t:.1f} cancelled at boat {b.boat_id}")
-            near = near_cols[b.boat_id]
-            recheck = np.array([c for c in near if c in changed], dtype=np.intp)
-            if recheck.size:
-                ok_line[r, recheck] = proven([line_win[b.boat_id]], [b.boat_id], recheck)[0]
-            line_ok = ok_line[r]
-            b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
-            action: Action = paper_action
-            threats = self._names(~line_ok, con_mmsi)
-            proven_safe = action == "normal"
-            course_deg: float | None = None
-            if action == "anchor":
-                win = anchor_win.get(r)
-                if win is None:  # not foreseen above (cannot happen: the machine anchors only then)
-                    win = anchor_traj(line[b.boat_id], geo[b.boat_id], p, b.status.mode == "anchor").windows(grid)
-                    ok_ais = proven([win], [b.boat_id], ais_cols)[0]
-                else:
-                    ok_ais = ok_anchor_ais[r]
-                ok_fleet = proven([win], [b.boat_id], near)[0]
-                if ok_ais.all() and ok_fleet.all():
-                    proven_safe = True
-                else:
-                    course = None
-                    if r in escape:
-                        courses, trajs, ok_esc = escape[r]
-                        for j in np.flatnonzero(ok_esc):  # nearest to the line's course first
-                            if proven([trajs[int(j)]], [b.boat_id], near)[0].all():
-                                course = float(courses[int(j)])
-                                break
-                    if course is not None:
-                        action, until, proven_safe = "evade", None, True
-                        course_deg = float(wrap_360(theta_to_compass_deg(course)))
-                        course_deg = 0.0 if course_deg >= 360.0 else course_deg
-                    else:
-                        bad = set(self._names(~ok_ais, con_mmsi[:m_ais]))
-                        bad |= set(self._names(~ok_fleet, [con_mmsi[int(j)] for j in near]))
-                        threats = sorted(set(threats) | bad)
-            v = SafetyVerdict(
-                boat_id=b.boat_id,
-                t=t,
-                horizon_s=p.horizon_s,
-                proven_safe=proven_safe,
-                action=action,
-                anchor_until=until if action == "anchor" else None,
-                evade_course_deg=course_deg,
-                threats=tuple(threats[:MAX_THREATS]),
-                valid_until=t + p.valid_s,
-            )
-            verdicts.append(v)
-            b.verdict = v
-            set_plan(b)
-            changed.add(col[b.boat_id])
-            setattr(stats, action, getattr(stats, action) + 1)
-            stats.unproven += not proven_safe
-        return verdicts
+        near_cols = {}
+        for b in mine:
+            d = np.hypot(*(g.pos - g.geo[b.boat_id].xy).T)
+            near_cols[b.boat_id] = g.fleet_col[d <= g.near_m]
+        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, set())
+
+    def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
+        """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
+        paper's machine, then (:func:`common.traffic.decide.decide`) the anchor and the escapes against the
+        fleet boats near it."""
+        p = self.params
+        t = g.t
+        near = batch.near_cols[b.boat_id]
+        own_col = [g.col[b.boat_id]]
+        recheck = np.array([c for c in near if c in batch.changed], dtype=np.intp)
+        if recheck.size:
+            oa, ob = g.line_win[b.boat_id]
+            batch.ok_line[r, recheck] = g.proof.matrix(oa[None], ob[None], recheck, own_col)[0]
+        line_ok = batch.ok_line[r]
+        b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
+
+        def anchor_proof() -> tuple[bool, list[int]]:
+            win = batch.anchor_win.get(r)
+            if win is None:  # not foreseen (cannot happen: the machine anchors only then)
+                win = self._anchor_win(g, b)
+                ok_ais = g.proof.matrix(win[0][None], win[1][None], np.arange(g.m_ais, dtype=np.intp))[0]
+            else:
+                ok_ais = batch.ok_anchor_ais[r]
+            ok_fleet = g.proof.matrix(win[0][None], win[1][None], near, own_col)[0]
+            if ok_ais.all() and ok_fleet.all():
+                return True, []
+            bad = set(self._names(~ok_ais, g.con_mmsi[: g.m_ais]))
+            bad |= set(self._names(~ok_fleet, [g.con_mmsi[int(j)] for j in near]))
+            return False, sorted(bad)
+
+        def escape_course() -> float | None:
+            if r not in batch.escape:
+                return None
+            courses, wa, wb, ok_esc = batch.escape[r]
+            for j in np.flatnonzero(ok_esc):  # nearest to the line's course first
+                if g.proof.matrix(wa[j][None], wb[j][None], near, own_col)[0].all():
+                    return float(courses[int(j)])
+            return None
+
+        d = decide(paper_action, until, self._names(~line_ok, g.con_mmsi), anchor_proof, escape_course)
+        return SafetyVerdict(
+            boat_id=b.boat_id,
+            t=t,
+            horizon_s=p.horizon_s,
+            proven_safe=d.proven_safe,
+            action=d.action,
+            anchor_until=d.anchor_until,
+            evade_course_deg=d.evade_course_deg,
+            threats=d.threats[:MAX_THREATS],
+            valid_until=t + p.valid_s,
+        )
 
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:
@@ -575,8 +600,14 @@ class TrafficEngine:
         h = self.params.horizon_s
         return max((float(math.hypot(*g.xy)) + g.v_max * (g.dt_s + h) for g in geo.values()), default=0.0)
 
-    def _plan(
-        self, boat: FleetBoat, line: Traj, g: Geometry, t: float, grid: Sequence[tuple[float, float]]
+    def _plan(  # noqa: PLR0917
+        self,
+        boat: FleetBoat,
+        line: Traj,
+        line_win: tuple[Array, Array],
+        g: Geometry,
+        t: float,
+        grid: Sequence[tuple[float, float]],
     ) -> tuple[Array, Array]:
         """A fleet boat as a contact, per window (docs/traffic.md §3.4): what its latest verdict makes it do.
 
@@ -603,30 +634,31 @@ class TrafficEngine:
             course = np.array([compass_deg_to_theta(v.evade_course_deg)])
             a, b = evade_trajs(course, line, g, p, wind)[0].windows(grid)
         else:
-            a, b = line.windows(grid)
+            a, b = line_win
         return may_anchor(a, b, radius)
 
     def _escapes(
         self, boat: FleetBoat, line: Traj, g: Geometry, grid: Sequence[tuple[float, float]]
-    ) -> tuple[Array, list[tuple[Array, Array]]]:
-        """The candidate escape courses (paper frame, nearest to the line's course first) and their windows."""
+    ) -> tuple[Array, Array, Array]:
+        """The candidate escape courses (paper frame, nearest to the line's course first) and their windows
+        (K, W, 2, 2)."""
         psi, wind = self._wind(boat)
         st = boat.status
         if psi is None or boat.mission is None or st.leg_index + 1 >= len(boat.mission.waypoints):
-            return np.zeros(0), []
+            return np.zeros(0), np.zeros((0, len(grid), 2, 2)), np.zeros((0, len(grid), 2, 2))
         wps = boat.mission.waypoints
         a_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index].lat_deg, wps[st.leg_index].lon_deg)
         b_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index + 1].lat_deg, wps[st.leg_index + 1].lon_deg)
         _, phi = line_frame(latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg), a_ll, b_ll)
         courses = candidate_courses(phi, psi, self.params)
         if courses.size == 0:
-            return courses, []
+            return courses, np.zeros((0, len(grid), 2, 2)), np.zeros((0, len(grid), 2, 2))
         trajs = evade_trajs(courses, line, g, self.params, wind)
         # Every candidate shares the piece times: one vectorised window computation for all of them.
         pieces = [(t0, t1, np.stack([tr.pieces[n][2] for tr in trajs]), np.stack([tr.pieces[n][3] for tr in trajs]))
                   for n, (t0, t1, _, _) in enumerate(trajs[0].pieces)]  # fmt: skip
         wa, wb = windows_batch(pieces, grid)
-        return courses, [(wa[j], wb[j]) for j in range(courses.size)]
+        return courses, wa, wb
 
     @staticmethod
     def _names(mask: NDArray[np.bool_], mmsi: Sequence[int | None]) -> list[int]:

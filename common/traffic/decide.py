@@ -1,0 +1,53 @@
+"""The decision per boat (paper Section 4 "Method for avoiding collisions", then beyond the paper).
+
+Given what was proven, :func:`decide` picks the action: the paper's state machine
+(:func:`common.avoidance.step`) says normal or anchor from the line's proof; an anchor that is not proven is
+replaced by the proven escape course nearest to the line's course; if nothing is proven the verdict says so
+(anchor, ``proven_safe=False``) and names the threats of the line and of the anchor. The proofs are asked
+lazily (callables): a boat on a proven line costs no anchor or escape proof.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from common.frames import theta_to_compass_deg, wrap_360
+from common.messages import Action
+
+__all__ = ["Decision", "decide"]
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one boat is told (the fields of its SafetyVerdict that the proofs decide)."""
+
+    action: Action
+    proven_safe: bool
+    anchor_until: float | None
+    evade_course_deg: float | None
+    threats: tuple[int, ...]
+
+
+def decide(
+    paper_action: Action,
+    anchor_until: float | None,
+    line_threats: Sequence[int],
+    anchor_proof: Callable[[], tuple[bool, Sequence[int]]],
+    escape_course: Callable[[], float | None],
+) -> Decision:
+    """The action for a boat whose line proof led the paper's machine to ``paper_action``.
+
+    ``anchor_proof()`` gives (anchor proven, the threats not proven for the anchor); ``escape_course()``
+    the first proven escape course (paper frame, radians), or None.
+    """
+    if paper_action != "anchor":
+        return Decision(paper_action, True, None, None, tuple(line_threats))
+    anchored, anchor_threats = anchor_proof()
+    if anchored:
+        return Decision("anchor", True, anchor_until, None, tuple(line_threats))
+    course = escape_course()
+    if course is not None:
+        deg = float(wrap_360(theta_to_compass_deg(course)))
+        return Decision("evade", True, None, 0.0 if deg >= 360.0 else deg, tuple(line_threats))
+    return Decision("anchor", False, anchor_until, None, tuple(sorted(set(line_threats) | set(anchor_threats))))

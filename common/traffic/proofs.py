@@ -1,0 +1,141 @@
+"""The windowed proof: many trajectories (per-window affine boxes) against many contacts, every window.
+
+A trajectory of :mod:`common.traffic.reach` is one box family ``b_w + (t - g0_w) a_w`` per window
+``[g0_w, g1_w]`` of :func:`common.traffic.reach.time_grid`; a contact likewise. A pair is proven
+collision-free over the horizon when :func:`common.collision.collision_free` proves it in every window, each
+window with its own ``t_max`` (docs/traffic.md §3). The contacts are fixed for a cycle's group of boats
+(:class:`WindowedContacts`); fleet boats' plans change in it as boats are decided (:meth:`set_plan`).
+
+Two ways to ask:
+
+- :meth:`WindowedContacts.matrix`: the (trajectories, contacts) verdicts, every pair (threats are named
+  from it);
+- :meth:`WindowedContacts.rows`: one verdict per trajectory (proven against every contact), window by
+  window, each window asked only for the trajectories still proven after the earlier ones (an escape course
+  is only of use when it is proven against everything: a pair unproven in one window settles its row).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.collision import collision_free, collision_free_matrix
+from common.traffic.reach import mul_out
+
+__all__ = ["DENSE_PAIRS", "WindowedContacts"]
+
+Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IndexArray = NDArray[np.intp]
+
+#: Below this many (trajectory x contact) pairs, one dense call over every window is cheaper than the
+#: pre-filtered call per window.
+DENSE_PAIRS = 20_000
+
+
+@dataclass
+class WindowedContacts:
+    """Contacts per window, ``a`` and ``b`` of shape (M, W, 2, 2) (per-contact safety beyond ``safety_m``
+    already in ``b``), the window lengths (rounded up: proving a window's boxes over a little more time is
+    sound, over less would leave an instant unproven) and the common safety distance."""
+
+    a: Array
+    b: Array
+    lengths: tuple[float, ...]
+    safety_m: float
+    slices: int
+
+    def __post_init__(self) -> None:
+        # The dense call rescales window w's time [0, L_w] to [0, L0] (velocities times L_w / L0, rounded
+        # outward): the same set of positions under one t_max; the scale is rounded up (covers [0, L_w]).
+        self.base_len = max(self.lengths)
+        self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
+
+    def __len__(self) -> int:
+        return int(self.a.shape[0])
+
+    def set_plan(self, col: int, a: Array, b: Array) -> None:
+        """Replace contact ``col``'s boxes (a fleet boat's new plan)."""
+        self.a[col] = a
+        self.b[col] = b
+
+    def matrix(
+        self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
+    ) -> BoolArray:
+        """(N, len(cols)): proven in every window; ``own_a``, ``own_b`` (N, W, 2, 2).
+
+        ``owner_cols[r]`` is the contact column of trajectory r's own boat (-1 for none): a boat is no threat to
+        itself, so that entry is True.
+        """
+        idx = np.arange(len(self), dtype=np.intp) if cols is None else cols
+        n = own_a.shape[0]
+        ok = np.ones((n, idx.size), dtype=bool)
+        if idx.size and n:
+            if n * idx.size <= DENSE_PAIRS:
+                ok &= self._dense(own_a, own_b, idx)
+            else:
+                for w in range(len(self.lengths)):
+                    ok &= self._window(own_a[:, w], own_b[:, w], idx, w)
+        self._exclude(ok, idx, owner_cols)
+        return ok
+
+    def rows(
+        self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
+    ) -> BoolArray:
+        """(N,): proven against every contact of ``cols`` in every window (:meth:`matrix` ``.all(axis=1)``)."""
+        idx = np.arange(len(self), dtype=np.intp) if cols is None else cols
+        n = own_a.shape[0]
+        alive = np.arange(n, dtype=np.intp)
+        if idx.size == 0 or n == 0:
+            return np.ones(n, dtype=bool)
+        if n * idx.size <= DENSE_PAIRS:
+            return np.asarray(self.matrix(own_a, own_b, idx, owner_cols).all(axis=1), dtype=bool)
+        owners = np.full(n, -1, dtype=np.intp) if owner_cols is None else np.asarray(owner_cols, dtype=np.intp)
+        for w in range(len(self.lengths)):
+            ok = self._window(own_a[alive, w], own_b[alive, w], idx, w)
+            self._exclude(ok, idx, owners[alive])
+            alive = alive[ok.all(axis=1)]
+            if alive.size == 0:
+                break
+        out = np.zeros(n, dtype=bool)
+        out[alive] = True
+        return out
+
+    # -- the kernel calls -------------------------------------------------------------------------------
+    def _window(self, own_a: Array, own_b: Array, idx: IndexArray, w: int) -> BoolArray:
+        return collision_free_matrix(
+            own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
+        )
+
+    def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
+        scale = self.scales[None, :, None]
+        sa = np.empty_like(own_a)
+        sa[..., 0], sa[..., 1] = mul_out(own_a[..., 0], scale, -1), mul_out(own_a[..., 1], scale, 1)
+        ca = self.a[idx]
+        sc = np.empty_like(ca)
+        sc[..., 0], sc[..., 1] = mul_out(ca[..., 0], scale, -1), mul_out(ca[..., 1], scale, 1)
+        res = collision_free(
+            np.moveaxis(sa, 1, 0)[:, :, None],
+            np.moveaxis(own_b, 1, 0)[:, :, None],
+            np.moveaxis(sc, 1, 0)[:, None],
+            np.moveaxis(self.b[idx], 1, 0)[:, None],
+            self.base_len,
+            self.safety_m,
+            slices=self.slices,
+        )
+        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
+        return out
+
+    @staticmethod
+    def _exclude(ok: BoolArray, idx: IndexArray, owner_cols: Sequence[int] | NDArray[np.intp] | None) -> None:
+        if owner_cols is None or idx.size == 0:
+            return
+        owners = np.asarray(owner_cols, dtype=np.intp)
+        order = np.argsort(idx, kind="stable")
+        pos = np.minimum(np.searchsorted(idx[order], owners), idx.size - 1)
+        hit = idx[order][pos] == owners
+        ok[np.flatnonzero(hit), order[pos[hit]]] = True
