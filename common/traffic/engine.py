@@ -164,7 +164,8 @@ class _Batch:
     ok_anchor_ais: dict[int, NDArray[np.bool_]]
     escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]]  # courses, windows a, b, proven vs AIS
     near_cols: dict[str, NDArray[np.intp]]
-    changed: set[int]  # fleet columns re-planned earlier in this cycle
+    ok_anchor_fleet: dict[int, NDArray[np.bool_]]  # against every fleet boat's plan at the start of the group
+    changed: NDArray[np.bool_]  # per contact column: a fleet boat re-planned earlier in this cycle
 
 
 class TrafficEngine:
@@ -353,7 +354,7 @@ class TrafficEngine:
             verdicts.append(v)
             b.verdict = v
             self._set_plan(g, b)
-            batch.changed.add(g.col[b.boat_id])
+            batch.changed[g.col[b.boat_id]] = True
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
         return verdicts
@@ -461,7 +462,15 @@ class TrafficEngine:
         for b in mine:
             d = np.hypot(*(g.pos - g.geo[b.boat_id].xy).T)
             near_cols[b.boat_id] = g.fleet_col[d <= g.near_m]
-        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, set())
+        # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
+        # columns of boats re-planned before it (_decide_boat).
+        ok_anchor_fleet: dict[int, NDArray[np.bool_]] = {}
+        for rows in [may] if self.batch_boats else [[r] for r in may]:
+            if rows:
+                res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), g.fleet_col, [g.col[ids[r]] for r in rows])
+                ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
+        changed = np.zeros(len(g.proof), dtype=bool)
+        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed)
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
@@ -471,25 +480,33 @@ class TrafficEngine:
         t = g.t
         near = batch.near_cols[b.boat_id]
         own_col = [g.col[b.boat_id]]
-        recheck = np.array([c for c in near if c in batch.changed], dtype=np.intp)
+        win = batch.anchor_win.get(r)
+        ok_fleet = batch.ok_anchor_fleet[r][near - g.m_ais] if win is not None else None
+        # Fleet boats re-planned earlier in this cycle: the line (and the anchor, should the machine ask for
+        # it) is proven against their new plans, in one call; the other columns keep the batched verdicts.
+        recheck = near[batch.changed[near]]
         if recheck.size:
             oa, ob = g.line_win[b.boat_id]
-            batch.ok_line[r, recheck] = g.proof.matrix(oa[None], ob[None], recheck, own_col)[0]
+            if win is not None and ok_fleet is not None:
+                res = g.proof.matrix(np.stack([oa, win[0]]), np.stack([ob, win[1]]), recheck, own_col * 2)
+                ok_fleet[batch.changed[near]] = res[1]
+            else:
+                res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
+            batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
         b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
 
         def anchor_proof() -> tuple[bool, list[int]]:
-            win = batch.anchor_win.get(r)
-            if win is None:  # not foreseen (cannot happen: the machine anchors only then)
-                win = self._anchor_win(g, b)
-                ok_ais = g.proof.matrix(win[0][None], win[1][None], np.arange(g.m_ais, dtype=np.intp))[0]
+            if win is None or ok_fleet is None:  # not foreseen (cannot happen: the machine anchors only then)
+                w = self._anchor_win(g, b)
+                ok_ais = g.proof.matrix(w[0][None], w[1][None], np.arange(g.m_ais, dtype=np.intp))[0]
+                ok_near = g.proof.matrix(w[0][None], w[1][None], near, own_col)[0]
             else:
-                ok_ais = batch.ok_anchor_ais[r]
-            ok_fleet = g.proof.matrix(win[0][None], win[1][None], near, own_col)[0]
-            if ok_ais.all() and ok_fleet.all():
+                ok_ais, ok_near = batch.ok_anchor_ais[r], ok_fleet
+            if ok_ais.all() and ok_near.all():
                 return True, []
             bad = set(self._names(~ok_ais, g.con_mmsi[: g.m_ais]))
-            bad |= set(self._names(~ok_fleet, [g.con_mmsi[int(j)] for j in near]))
+            bad |= set(self._names(~ok_near, [g.con_mmsi[int(j)] for j in near]))
             return False, sorted(bad)
 
         def escape_course() -> float | None:
