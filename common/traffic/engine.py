@@ -94,7 +94,7 @@ from common.traffic.reach import (
     square,
     sum_up,
     time_grid,
-    windows_batch,
+    windows_many,
 )
 from common.traffic.shard import in_shard
 from common.validate import finite_float
@@ -430,10 +430,9 @@ class TrafficEngine:
             oa, ob = stack([g.line_win[ids[r]] for r in rows])
             ok_line[rows] = g.proof.matrix(oa, ob, None, [g.col[ids[r]] for r in rows])
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
-        anchor_win = {
-            r: anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor").windows(g.grid)
-            for r in may
-        }
+        anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
+        anchor_a, anchor_b = windows_many(anchor_trajs, g.grid)
+        anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
@@ -442,8 +441,16 @@ class TrafficEngine:
         escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]] = {}
         if p.evade:
             need = [r for r in may if not ok_anchor_ais[r].all()]
-            cands = {r: self._escapes(mine[r], g.line[ids[r]], g.geo[ids[r]], g.grid) for r in need}
-            need = [r for r in need if cands[r][0].size]
+            courses = {r: self._escape_courses(mine[r]) for r in need}
+            need = [r for r in need if courses[r].size]
+            trajs = {r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need}
+            esc_a, esc_b = windows_many([tr for r in need for tr in trajs[r]], g.grid)
+            cands: dict[int, tuple[Array, Array, Array]] = {}
+            at = 0
+            for r in need:
+                k = courses[r].size
+                cands[r] = (courses[r], esc_a[at : at + k], esc_b[at : at + k])
+                at += k
             for rows in [need] if self.batch_boats else [[r] for r in need]:
                 if not rows:
                     continue
@@ -654,28 +661,18 @@ class TrafficEngine:
             a, b = line_win
         return may_anchor(a, b, radius)
 
-    def _escapes(
-        self, boat: FleetBoat, line: Traj, g: Geometry, grid: Sequence[tuple[float, float]]
-    ) -> tuple[Array, Array, Array]:
-        """The candidate escape courses (paper frame, nearest to the line's course first) and their windows
-        (K, W, 2, 2)."""
-        psi, wind = self._wind(boat)
+    def _escape_courses(self, boat: FleetBoat) -> Array:
+        """The candidate escape courses (paper frame, nearest to the line's course first); none without a
+        known wind or a next waypoint."""
+        psi, _ = self._wind(boat)
         st = boat.status
         if psi is None or boat.mission is None or st.leg_index + 1 >= len(boat.mission.waypoints):
-            return np.zeros(0), np.zeros((0, len(grid), 2, 2)), np.zeros((0, len(grid), 2, 2))
+            return np.zeros(0)
         wps = boat.mission.waypoints
         a_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index].lat_deg, wps[st.leg_index].lon_deg)
         b_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index + 1].lat_deg, wps[st.leg_index + 1].lon_deg)
         _, phi = line_frame(latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg), a_ll, b_ll)
-        courses = candidate_courses(phi, psi, self.params)
-        if courses.size == 0:
-            return courses, np.zeros((0, len(grid), 2, 2)), np.zeros((0, len(grid), 2, 2))
-        trajs = evade_trajs(courses, line, g, self.params, wind)
-        # Every candidate shares the piece times: one vectorised window computation for all of them.
-        pieces = [(t0, t1, np.stack([tr.pieces[n][2] for tr in trajs]), np.stack([tr.pieces[n][3] for tr in trajs]))
-                  for n, (t0, t1, _, _) in enumerate(trajs[0].pieces)]  # fmt: skip
-        wa, wb = windows_batch(pieces, grid)
-        return courses, wa, wb
+        return candidate_courses(phi, psi, self.params)
 
     @staticmethod
     def _names(mask: NDArray[np.bool_], mmsi: Sequence[int | None]) -> list[int]:

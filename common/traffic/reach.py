@@ -214,6 +214,29 @@ class Traj:
         return a[0], b[0]
 
 
+def windows_many(trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
+    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with the same piece times and no regions
+    in one :func:`windows_batch` call (the same per-trajectory arithmetic, vectorised)."""
+    n = len(trajs)
+    out_a = np.empty((n, len(grid), 2, 2))
+    out_b = np.empty((n, len(grid), 2, 2))
+    groups: dict[tuple[tuple[float, float], ...] | None, list[int]] = {}
+    for j, tr in enumerate(trajs):
+        key = None if tr.regions is not None else tuple((pc[0], pc[1]) for pc in tr.pieces)
+        groups.setdefault(key, []).append(j)
+    for key, idx in groups.items():
+        if key is None:
+            for j in idx:
+                out_a[j], out_b[j] = trajs[j].windows(grid)
+            continue
+        pieces = [
+            (t0, t1, np.stack([trajs[j].pieces[m][2] for j in idx]), np.stack([trajs[j].pieces[m][3] for j in idx]))
+            for m, (t0, t1) in enumerate(key)
+        ]
+        out_a[idx], out_b[idx] = windows_batch(pieces, grid)
+    return out_a, out_b
+
+
 def windows_batch(
     pieces: Sequence[tuple[float, float, Array, Array]],
     grid: Sequence[tuple[float, float]],
