@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.collision import collision_free, collision_free_matrix
+from common.collision import collision_free, unproven_pairs
 from common.traffic.reach import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
@@ -73,13 +73,13 @@ class WindowedContacts:
         """
         idx = np.arange(len(self), dtype=np.intp) if cols is None else cols
         n = own_a.shape[0]
-        ok = np.ones((n, idx.size), dtype=bool)
-        if idx.size and n:
-            if n * idx.size <= DENSE_PAIRS:
-                ok &= self._dense(own_a, own_b, idx)
-            else:
+        if idx.size and n and n * idx.size <= DENSE_PAIRS:
+            ok = self._dense(own_a, own_b, idx)
+        else:
+            ok = np.ones((n, idx.size), dtype=bool)
+            if idx.size and n:
                 for w in range(len(self.lengths)):
-                    ok &= self._window(own_a[:, w], own_b[:, w], idx, w)
+                    ok[self._window(own_a[:, w], own_b[:, w], idx, w)] = False
         self._exclude(ok, idx, owner_cols)
         return ok
 
@@ -96,9 +96,11 @@ class WindowedContacts:
             return np.asarray(self.matrix(own_a, own_b, idx, owner_cols).all(axis=1), dtype=bool)
         owners = np.full(n, -1, dtype=np.intp) if owner_cols is None else np.asarray(owner_cols, dtype=np.intp)
         for w in range(len(self.lengths)):
-            ok = self._window(own_a[alive, w], own_b[alive, w], idx, w)
-            self._exclude(ok, idx, owners[alive])
-            alive = alive[ok.all(axis=1)]
+            bad_r, bad_c = self._window(own_a[alive, w], own_b[alive, w], idx, w)
+            real = idx[bad_c] != owners[alive][bad_r]  # a boat is no threat to itself
+            failed = np.zeros(alive.size, dtype=bool)
+            failed[bad_r[real]] = True
+            alive = alive[~failed]
             if alive.size == 0:
                 break
         out = np.zeros(n, dtype=bool)
@@ -106,8 +108,9 @@ class WindowedContacts:
         return out
 
     # -- the kernel calls -------------------------------------------------------------------------------
-    def _window(self, own_a: Array, own_b: Array, idx: IndexArray, w: int) -> BoolArray:
-        return collision_free_matrix(
+    def _window(self, own_a: Array, own_b: Array, idx: IndexArray, w: int) -> tuple[IndexArray, IndexArray]:
+        """The (trajectory, position in idx) pairs not proven in window w."""
+        return unproven_pairs(
             own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
         )
 

@@ -657,12 +657,8 @@ def may_anchor(a: Array, b: Array, radius_m: float) -> tuple[Array, Array]:
     out_a = a.copy()
     out_a[..., 0] = np.minimum(out_a[..., 0], 0.0)
     out_a[..., 1] = np.maximum(out_a[..., 1], 0.0)
-    out_b = np.empty_like(b)
-    cum = b[0].copy()
-    for w in range(b.shape[0]):
-        cum = box_hull(cum, b[w])
-        out_b[w] = grow(cum, radius_m)
-    return out_a, out_b
+    cum = np.stack([np.minimum.accumulate(b[..., 0], axis=0), np.maximum.accumulate(b[..., 1], axis=0)], axis=-1)
+    return out_a, grow(cum, radius_m)
 
 
 def _wrap(angle: float) -> float:
