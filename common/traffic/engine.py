@@ -343,7 +343,7 @@ class TrafficEngine:
         Steps: the group's contacts (:meth:`_group`), the proofs against the AIS contacts batched over every
         boat of the group (:meth:`_batched`), then each boat in turn against the fleet boats near it, whose
         plans change as boats are decided (:meth:`_decide_boat`)."""
-        g = self._group(t, frame, fleet, ais, fresh_mmsi)
+        g = self._group(t, frame, mine, fleet, ais, fresh_mmsi)
         batch = self._batched(g, mine)
         stats.pairs_unproven += int((~batch.ok_line).sum())
         verdicts: list[SafetyVerdict] = []
@@ -359,14 +359,38 @@ class TrafficEngine:
             stats.unproven += not v.proven_safe
         return verdicts
 
-    def _group(
-        self, t: float, frame: LocalFrame, fleet: Sequence[FleetBoat], ais: ContactBoxes, fresh_mmsi: set[int]
+    def _group(  # noqa: PLR0917
+        self,
+        t: float,
+        frame: LocalFrame,
+        mine: Sequence[FleetBoat],
+        fleet: Sequence[FleetBoat],
+        ais: ContactBoxes,
+        fresh_mmsi: set[int],
     ) -> _Group:
         """A group's contacts per window: AIS (other than fresh fleet boats), then every fleet boat's plan."""
         p = self.params
+        mine_ids = {b.boat_id for b in mine}
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = time_grid(p)
         geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
+        own_radius = self._own_radius(geo)
+        fleet_cs = {
+            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
+            for b in fleet
+        }
+        # Fleet boats near some boat of the group (others cannot meet it within the horizon: their boxes are
+        # apart, the kernel proves them): only those are the group's fleet contacts, and the sequential part
+        # of the cycle only looks at the columns of those near each boat.
+        far = max(x.v_max for x in geo.values()) * (p.horizon_s + max(x.dt_s for x in geo.values()))
+        near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
+        all_pos = np.array([geo[b.boat_id].xy for b in fleet])
+        ours = np.array([b.boat_id in mine_ids for b in fleet])
+        if ours.all():
+            fleet = list(fleet)
+        else:
+            d = np.hypot(*(all_pos[:, None] - all_pos[None, ours]).transpose(2, 0, 1)).min(axis=1)
+            fleet = [b for b, o, x in zip(fleet, ours, d, strict=True) if o or x <= near_m]
         line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
         line_win = {i: tr.windows(grid) for i, tr in line.items()}
         a_ais = ais.a[keep]
@@ -379,25 +403,23 @@ class TrafficEngine:
         for w, (g0, _) in enumerate(grid):
             cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
         cs = np.empty(n_con)
-        cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, self._own_radius(geo))[keep]
+        cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)[keep]
         con_mmsi: list[int | None] = [int(m) for m in ais.mmsi[keep]]
         col = {}
         for n, b in enumerate(fleet):
             c = col[b.boat_id] = m_ais + n
-            cs[c] = prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
+            cs[c] = fleet_cs[b.boat_id]
             con_mmsi.append(b.status.mmsi)
-        s_min = float(cs.min()) if n_con else 0.0
+        # The common part of the safety distances: the smallest over every contact in reach (the boats left
+        # out above included), so that it does not depend on which boats were left out.
+        s_min = min(float(cs[:m_ais].min(initial=math.inf)), *fleet_cs.values()) if n_con else 0.0
         # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
         extra = safety_extra(cs, s_min)
         cb[:m_ais] = grow(cb[:m_ais], extra[:m_ais, None])
         # Window lengths rounded up (proofs.WindowedContacts).
         lengths = tuple(float(sub_up(g1, g0)) for g0, g1 in grid)
         proof = WindowedContacts(ca, cb, lengths, s_min, p.slices)
-        # Fleet boats near each of ours (others cannot meet it within the horizon): the sequential part of
-        # the cycle only looks at those columns.
         pos = np.array([geo[b.boat_id].xy for b in fleet])
-        far = max(x.v_max for x in geo.values()) * (p.horizon_s + max(x.dt_s for x in geo.values()))
-        near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
         fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
         g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m)
         for b in fleet:

@@ -2,10 +2,14 @@
 
 Rows:
 
-1. End-to-end cycle for 1,000 boats and 10,000 AIS contacts (statuses, missions and wind known; the NMEA of
-   every contact ingested): AIS ingest, boxes, proofs (line, anchor, evasion), verdicts and snapshot encoded,
-   ms per cycle. Baseline: the raw :func:`common.collision.collision_free` of the same pairs (every boat's
-   line box against every contact and boat, one window, k = 1), with no pre-filter, dates, frames or plans.
+1. The cycle for 1,000 boats and 10,000 AIS contacts (statuses, missions and wind known; the NMEA of every
+   contact ingested), twice: the *worst case* (every boat among the contacts: all anchor, none proven, every
+   anchor and escape proof runs; target <= 1 s) and a *typical* cycle (20 boats among the contacts, the
+   others spread over open water 60-260 km away; target <= 3x the kernel). Rows: boxes and proofs (wall and CPU), end to end (AIS
+   ingest, boxes, proofs, verdicts and snapshot encoded), and the cycle's memory high-water mark
+   (tracemalloc peak, numpy buffers included, on a fresh engine with the same inputs). Baseline: the raw
+   :func:`common.collision.collision_free` of the same pairs measured in the same run (every boat's line box
+   against every contact and boat, one window, k = 1), with no pre-filter, dates, frames or plans.
 2. Sustained AIS ingest through Zenoh: a publisher process puts NMEA chunks (the simulator's way: one
    sample per tick holding many sentences) through a router to a traffic service's ingest path (queue,
    time stamping, contact table), sentences/s. Target >= 50,000/s. Baseline: the same sentences decoded
@@ -22,6 +26,7 @@ import subprocess
 import sys
 import threading
 import time
+import tracemalloc
 from collections.abc import Callable
 
 import numpy as np
@@ -36,7 +41,7 @@ from services.bus.zenoh_bus import ZenohBus, zenoh_config
 from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 from services.traffic.inputs import AisQueue, fix_second, resolve_second
 from services.traffic.service import ingest_resolved
-from tests.bench.harness import Row
+from tests.bench.harness import Row, best_time_s
 
 __all__ = ["run"]
 
@@ -44,6 +49,9 @@ ORIGIN = (math.radians(-4.95), math.radians(48.25))
 N_BOATS = 1000
 N_CONTACTS = 10_000
 AREA_M = 50_000.0  # boats and contacts spread over 50 km x 50 km (one frame: within cluster_m of its centre)
+N_NEAR = 20  # the typical cycle: this many boats among the contacts, the others far from them
+WORST_TARGET_S = 1.0
+TYPICAL_RATIO = 3.0
 INGEST_TARGET = 50_000.0
 
 
@@ -52,8 +60,14 @@ def _latlon(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.degrees(ll[..., 1]), np.degrees(ll[..., 0])
 
 
-def _fleet(rng: np.random.Generator) -> tuple[list[BoatStatus], list[Mission]]:
+def _fleet(rng: np.random.Generator, kind: str = "worst") -> tuple[list[BoatStatus], list[Mission]]:
+    """``worst``: every boat among the contacts (all anchor); ``typical``: ``N_NEAR`` boats among them, the
+    others spread over 200 km x 200 km of open water east of them (their own group frames, no contact within
+    reach, a few fleet boats near each)."""
     start = rng.uniform(-AREA_M / 2, AREA_M / 2, (N_BOATS, 2))
+    if kind == "typical":
+        # Open water east of the traffic: 200 km x 200 km, boats about 6 km apart.
+        start[N_NEAR:] = rng.uniform((60_000.0, -100_000.0), (260_000.0, 100_000.0), (N_BOATS - N_NEAR, 2))
     course = rng.uniform(0, 2 * math.pi, N_BOATS)
     end = start + 3000.0 * np.stack([np.cos(course), np.sin(course)], axis=1)
     lat0, lon0 = _latlon(start)
@@ -103,8 +117,8 @@ def _nmea(rng: np.random.Generator, t_s: float) -> list[bytes]:
     return lines
 
 
-def _engine(statuses: list[BoatStatus], missions: list[Mission]) -> TrafficEngine:
-    eng = TrafficEngine(EngineParams())
+def _engine(statuses: list[BoatStatus], missions: list[Mission], *, batch_boats: bool = True) -> TrafficEngine:
+    eng = TrafficEngine(EngineParams(), batch_boats=batch_boats)
     for st, m in zip(statuses, missions, strict=True):
         eng.on_status(st)
         eng.on_mission(m)
@@ -112,50 +126,111 @@ def _engine(statuses: list[BoatStatus], missions: list[Mission]) -> TrafficEngin
     return eng
 
 
-def _cycle_row(progress: Callable[[str], None]) -> list[Row]:
-    rng = np.random.default_rng(11)
-    statuses, missions = _fleet(rng)
-    lines = _nmea(rng, 999.0)
-    progress(f"fleet of {N_BOATS} boats, {len(lines)} AIS sentences")
-    eng = _engine(statuses, missions)
-    t0 = time.perf_counter()
+def _ingest(eng: TrafficEngine, lines: list[bytes]) -> None:
     for line in lines:
         second = fix_second(line)
         rx = 1000.0 if second is None else resolve_second(second, 1000.0) + 1.0
         eng.ingest_nmea_line(line, rx, "bench")
+
+
+def _raw_kernel(eng: TrafficEngine, statuses: list[BoatStatus]) -> Callable[[], object]:
+    """The baseline: the same pairs, dense, one window, k = 1 (the contact boxes taken from the engine's own
+    table, every boat a +-60 m, +-5.3 m/s box), with no pre-filter, dates, frames or plans."""
+    frame = eng.frame_for(list(eng.boats.values()))
+    boxes = eng.table.boxes(t_s=1000.0, frame=frame, horizon_s=600.0)
+    geo_a = np.stack([np.array([[-5.3, 5.3], [-5.3, 5.3]])] * N_BOATS)
+    pos = np.stack([frame.project_deg(st.lat_deg, st.lon_deg) for st in statuses])
+    geo_b = np.stack([[[x - 60, x + 60], [y - 60, y + 60]] for x, y in pos])
+    ca = np.concatenate([boxes.a, geo_a])
+    cb = np.concatenate([boxes.b, geo_b])
+    return lambda: collision_free(geo_a[:, None], geo_b[:, None], ca[None], cb[None], 600.0, 16.0)
+
+
+def _peak_mb(fn: Callable[[], object]) -> float:
+    """tracemalloc's peak (numpy's buffers included) during ``fn``, MB, above what was allocated before."""
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        fn()
+        return (tracemalloc.get_traced_memory()[1] - base) / 1e6
+    finally:
+        tracemalloc.stop()
+
+
+def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
+    rng = np.random.default_rng(11)
+    statuses, missions = _fleet(rng, kind)
+    lines = _nmea(rng, 999.0)
+    progress(f"{kind}: fleet of {N_BOATS} boats, {len(lines)} AIS sentences")
+    eng = _engine(statuses, missions)
+    t0 = time.perf_counter()
+    _ingest(eng, lines)
     t_ingest = time.perf_counter() - t0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     result = eng.cycle(1000.0)
     t_cycle = time.perf_counter() - t0
+    cpu_cycle = time.process_time() - c0
     t0 = time.perf_counter()
     payloads = [encode(v) for v in result.verdicts] + [encode(result.snapshot)]
     t_encode = time.perf_counter() - t0
     s = result.stats
     progress(
-        f"cycle: ingest {t_ingest * 1e3:.0f} ms, proofs {t_cycle * 1e3:.0f} ms, encode {t_encode * 1e3:.0f} ms "
-        f"({len(payloads)} payloads); normal {s.normal} anchor {s.anchor} evade {s.evade}, "
-        f"{s.pairs_unproven} unproven pairs"
+        f"{kind} cycle: ingest {t_ingest * 1e3:.0f} ms, proofs {t_cycle * 1e3:.0f} ms ({cpu_cycle * 1e3:.0f} ms CPU), "
+        f"encode {t_encode * 1e3:.0f} ms ({len(payloads)} payloads); normal {s.normal} anchor {s.anchor} "
+        f"evade {s.evade} unproven {s.unproven}, {s.pairs_unproven} unproven pairs"
     )
-    # Baseline: the same pairs, dense, one window, k = 1 (the boxes taken from the engine's own cycle).
-    boxes = eng.table.boxes(t_s=1000.0, frame=eng.frame_for(list(eng.boats.values())), horizon_s=600.0)
-    geo_a = np.stack([np.array([[-5.3, 5.3], [-5.3, 5.3]])] * N_BOATS)
-    pos = np.stack([eng.frame_for(list(eng.boats.values())).project_deg(st.lat_deg, st.lon_deg) for st in statuses])
-    geo_b = np.stack([[[x - 60, x + 60], [y - 60, y + 60]] for x, y in pos])
-    ca = np.concatenate([boxes.a, geo_a])
-    cb = np.concatenate([boxes.b, geo_b])
-    t0 = time.perf_counter()
-    collision_free(geo_a[:, None], geo_b[:, None], ca[None], cb[None], 600.0, 16.0)
-    t_raw = time.perf_counter() - t0
-    total = t_ingest + t_cycle + t_encode
+    raw = _raw_kernel(eng, statuses)
+    t_raw = best_time_s(raw, repeat=3, min_time_s=0.0)
+    n_pairs = N_BOATS * (N_CONTACTS + N_BOATS)
+    # Memory: a fresh engine on the same inputs (tracemalloc slows the cycle: not the timed run).
+    fresh = _engine(statuses, missions)
+    _ingest(fresh, lines)
+    peak = _peak_mb(lambda: fresh.cycle(1000.0))
+    peak_raw = _peak_mb(raw)
+    progress(f"{kind}: raw kernel {t_raw * 1e3:.0f} ms; peak memory cycle {peak:.0f} MB, kernel {peak_raw:.0f} MB")
+    label = {"worst": "worst case, every boat anchoring", "typical": f"typical, {N_NEAR} boats near traffic"}[kind]
+    ratio = t_cycle / t_raw
+    if kind == "worst":
+        target, met = f"<= {WORST_TARGET_S:g} s", t_cycle <= WORST_TARGET_S
+    else:
+        target, met = f"<= {TYPICAL_RATIO:g}x the kernel", ratio <= TYPICAL_RATIO
+    base = f"raw collision_free of the {N_BOATS} x {N_CONTACTS + N_BOATS} pairs (dense, k=1)"
     return [
         Row(
-            name=f"cycle {N_BOATS} boats x {N_CONTACTS} contacts (ingest+boxes+proofs+encode)",
-            value=total * 1e3,
+            name=f"cycle {N_BOATS} boats x {N_CONTACTS} contacts, {label} (boxes+proofs)",
+            value=t_cycle * 1e3,
             unit="ms",
-            baseline_name=f"raw collision_free of the {N_BOATS} x {ca.shape[0]} pairs (dense, k=1)",
+            baseline_name=base,
             baseline_value=t_raw * 1e3,
             higher_is_better=False,
-        )
+            target=target,
+            target_met=met,
+        ),
+        Row(
+            name=f"same, CPU time ({n_pairs:,} pairs)",
+            value=cpu_cycle * 1e3,
+            unit="ms",
+            baseline_name=base,
+            baseline_value=t_raw * 1e3,
+            higher_is_better=False,
+        ),
+        Row(
+            name="same, end to end (ingest+boxes+proofs+encode)",
+            value=(t_ingest + t_cycle + t_encode) * 1e3,
+            unit="ms",
+            baseline_name=base,
+            baseline_value=t_raw * 1e3,
+            higher_is_better=False,
+        ),
+        Row(
+            name="same, peak memory of the cycle (tracemalloc)",
+            value=peak,
+            unit="MB",
+            baseline_name="the raw kernel's peak",
+            baseline_value=peak_raw,
+            higher_is_better=False,
+        ),
     ]
 
 
@@ -246,4 +321,4 @@ def _ingest_row(progress: Callable[[str], None]) -> list[Row]:
 
 def run(progress: Callable[[str], None]) -> list[Row]:
     """The bench's rows (module docstring)."""
-    return _cycle_row(progress) + _ingest_row(progress)
+    return _cycle_rows(progress, "worst") + _cycle_rows(progress, "typical") + _ingest_row(progress)
