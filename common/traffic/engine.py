@@ -386,7 +386,7 @@ class TrafficEngine:
         near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
         all_pos = np.array([geo[b.boat_id].xy for b in fleet])
         ours = np.array([b.boat_id in mine_ids for b in fleet])
-        if ours.all():
+        if ours.all() or not self.batch_boats:
             fleet = list(fleet)
         else:
             d = np.hypot(*(all_pos[:, None] - all_pos[None, ours]).transpose(2, 0, 1)).min(axis=1)
@@ -426,6 +426,15 @@ class TrafficEngine:
             self._set_plan(g, b)
         return g
 
+    def _windows(self, trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
+        if self.batch_boats:
+            return windows_many(trajs, grid)
+        wins = [tr.windows(grid) for tr in trajs]
+        shape = (0, len(grid), 2, 2)
+        if not wins:
+            return np.zeros(shape), np.zeros(shape)
+        return np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins])
+
     def _anchor_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array]:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
@@ -453,7 +462,7 @@ class TrafficEngine:
             ok_line[rows] = g.proof.matrix(oa, ob, None, [g.col[ids[r]] for r in rows])
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
         anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
-        anchor_a, anchor_b = windows_many(anchor_trajs, g.grid)
+        anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
         anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
         for rows in [may] if self.batch_boats else [[r] for r in may]:
@@ -466,7 +475,7 @@ class TrafficEngine:
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
             trajs = {r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need}
-            esc_a, esc_b = windows_many([tr for r in need for tr in trajs[r]], g.grid)
+            esc_a, esc_b = self._windows([tr for r in need for tr in trajs[r]], g.grid)
             cands: dict[int, tuple[Array, Array, Array]] = {}
             at = 0
             for r in need:
@@ -494,7 +503,7 @@ class TrafficEngine:
         # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
         # columns of boats re-planned before it (_decide_boat).
         ok_anchor_fleet: dict[int, NDArray[np.bool_]] = {}
-        for rows in [may] if self.batch_boats else [[r] for r in may]:
+        for rows in [may] if self.batch_boats else []:
             if rows:
                 res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), g.fleet_col, [g.col[ids[r]] for r in rows])
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
@@ -510,7 +519,7 @@ class TrafficEngine:
         near = batch.near_cols[b.boat_id]
         own_col = [g.col[b.boat_id]]
         win = batch.anchor_win.get(r)
-        ok_fleet = batch.ok_anchor_fleet[r][near - g.m_ais] if win is not None else None
+        ok_fleet = batch.ok_anchor_fleet[r][near - g.m_ais] if win is not None and self.batch_boats else None
         # Fleet boats re-planned earlier in this cycle: the line (and the anchor, should the machine ask for
         # it) is proven against their new plans, in one call; the other columns keep the batched verdicts.
         recheck = near[batch.changed[near]]
@@ -526,10 +535,13 @@ class TrafficEngine:
         b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
 
         def anchor_proof() -> tuple[bool, list[int]]:
-            if win is None or ok_fleet is None:  # not foreseen (cannot happen: the machine anchors only then)
+            if win is None:  # not foreseen (cannot happen: the machine anchors only then)
                 w = self._anchor_win(g, b)
                 ok_ais = g.proof.matrix(w[0][None], w[1][None], np.arange(g.m_ais, dtype=np.intp))[0]
                 ok_near = g.proof.matrix(w[0][None], w[1][None], near, own_col)[0]
+            elif ok_fleet is None:  # the reference: against the fleet's current plans, one boat at a time
+                ok_ais = batch.ok_anchor_ais[r]
+                ok_near = g.proof.matrix(win[0][None], win[1][None], near, own_col)[0]
             else:
                 ok_ais, ok_near = batch.ok_anchor_ais[r], ok_fleet
             if ok_ais.all() and ok_near.all():

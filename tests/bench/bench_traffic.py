@@ -5,8 +5,9 @@ Rows:
 1. The cycle for 1,000 boats and 10,000 AIS contacts (statuses, missions and wind known; the NMEA of every
    contact ingested), twice: the *worst case* (every boat among the contacts: all anchor, none proven, every
    anchor and escape proof runs; target <= 1 s) and a *typical* cycle (20 boats among the contacts, the
-   others spread over open water 60-260 km away; target <= 3x the kernel). Rows: boxes and proofs (wall and CPU), end to end (AIS
-   ingest, boxes, proofs, verdicts and snapshot encoded), and the cycle's memory high-water mark
+   others spread over open water 60-260 km away; target <= 3x the kernel). Rows: boxes and proofs (wall
+   and CPU), end to end (AIS ingest, boxes, proofs, verdicts and snapshot encoded), and the cycle's memory
+   high-water mark
    (tracemalloc peak, numpy buffers included, on a fresh engine with the same inputs). Baseline: the raw
    :func:`common.collision.collision_free` of the same pairs measured in the same run (every boat's line box
    against every contact and boat, one window, k = 1), with no pre-filter, dates, frames or plans.

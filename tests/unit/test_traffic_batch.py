@@ -1,0 +1,113 @@
+"""The batched cycle gives the same verdicts as the straightforward one (each boat proven on its own).
+
+``TrafficEngine(batch_boats=False)`` proves each boat's line, anchor and escape courses on its own, every
+fleet boat of the group a contact, each anchor against the fleet's current plans: the cycle as written in
+the paper's terms. The batched cycle stacks the boats, settles escape courses window by window, proves the
+anchors against the fleet's starting plans and rechecks only re-planned boats, and leaves out fleet boats
+beyond reach of a group. Seeded random fleets (small: a few boats meeting each other and AIS traffic, wind
+known or not, several cycles so that anchored and evading boats are contacts too) must give identical
+verdicts, cycle after cycle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from common.traffic import EngineParams, TrafficEngine
+from tests.unit.test_traffic_engine import ais, mission, status
+
+
+def _feed(eng: TrafficEngine, rng_seed: int, t: float) -> None:
+    rng = np.random.default_rng(rng_seed)
+    n_boats = int(rng.integers(2, 7))
+    spread = float(rng.choice([1500.0, 4000.0, 60_000.0]))  # 60 km: several groups, some boats out of reach
+    for i in range(n_boats):
+        x, y = rng.uniform(-spread, spread, 2)
+        course = rng.uniform(0, 2 * np.pi)
+        end = (x + 3000.0 * np.cos(course), y + 3000.0 * np.sin(course))
+        cog = float((90.0 - np.degrees(course)) % 360.0)
+        bid = f"b{i + 1}"
+        eng.on_mission(mission(bid, ((x, y), end)))
+        assert (
+            eng.on_status(status(t, x, y, boat_id=bid, sog=float(rng.uniform(0.5, 5.0)), heading_deg=cog, cog_deg=cog))
+            == ""
+        )
+        if rng.random() < 0.8:  # some boats without a known wind: boxed by the rated wind
+            eng.on_wind(bid, t, float(rng.uniform(0, 360)), float(rng.uniform(2.0, 12.0)))
+    for j in range(int(rng.integers(0, 12))):
+        x, y = rng.uniform(-spread, spread, 2)
+        eng.ingest_nmea(ais(300_000_000 + j, x, y, float(rng.uniform(0, 360)), float(rng.uniform(0, 9)), t - 1.0), t)
+
+
+def _moved(eng: TrafficEngine, t: float) -> None:
+    """Every boat's status again at ``t`` (the next cycle: its avoidance state and plan carry over)."""
+    for boat in list(eng.boats.values()):
+        st = boat.status
+        eng.on_status(st.model_copy(update={"t": t}))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_batched_verdicts_equal_the_per_boat_ones(seed: int) -> None:
+    params = EngineParams(period_s=60.0)
+    batched, reference = TrafficEngine(params), TrafficEngine(params, batch_boats=False)
+    for eng in (batched, reference):
+        _feed(eng, seed, 100.0)
+    for k in range(3):
+        t = 100.0 + 60.0 * k
+        if k:
+            for eng in (batched, reference):
+                _moved(eng, t)
+        got = batched.cycle(t)
+        want = reference.cycle(t)
+        assert got.verdicts == want.verdicts
+        assert got.stats == want.stats
+
+
+def test_the_random_fleets_exercise_every_action() -> None:
+    """The comparison above is only worth something if the fleets anchor, evade and sail on."""
+    seen: dict[str, int] = {}
+    for seed in range(40):
+        eng = TrafficEngine(EngineParams(period_s=60.0))
+        _feed(eng, seed, 100.0)
+        for v in eng.cycle(100.0).verdicts:
+            key = f"{v.action}/{v.proven_safe}"
+            seen[key] = seen.get(key, 0) + 1
+    assert {"normal/True", "anchor/True", "evade/True", "anchor/False"} <= set(seen), seen
+
+
+def _boxes(rng: np.random.Generator, n: int, w: int, spread_m: float) -> tuple[np.ndarray, np.ndarray]:
+    centre = rng.uniform(-spread_m, spread_m, (n, 1, 2))
+    vel = rng.uniform(-6.0, 6.0, (n, 1, 2))
+    half_b = rng.uniform(5.0, 300.0, (n, w, 2))
+    half_a = rng.uniform(0.0, 1.5, (n, w, 2))
+    b = np.stack([centre - half_b, centre + half_b], axis=-1)
+    a = np.stack([vel - half_a, vel + half_a], axis=-1)
+    return a, b
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_windowed_rows_equal_the_full_matrix(seed: int) -> None:
+    """Above DENSE_PAIRS the proofs run window by window through the pre-filter: ``rows`` (settled early)
+    must equal ``matrix(...).all(axis=1)``, and ``matrix`` the AND of every window's collision_free_matrix."""
+    from common.collision import collision_free_matrix
+    from common.traffic.proofs import DENSE_PAIRS, WindowedContacts
+
+    rng = np.random.default_rng(seed)
+    lengths = (60.0, 120.0, 120.0, 300.0)
+    ca, cb = _boxes(rng, 400, len(lengths), 8000.0)
+    oa, ob = _boxes(rng, 120, len(lengths), 8000.0)
+    assert oa.shape[0] * ca.shape[0] > DENSE_PAIRS
+    proof = WindowedContacts(ca, cb, lengths, 16.0, 8)
+    owners = [int(c) for c in rng.integers(-1, 400, oa.shape[0])]
+    cols = np.sort(rng.choice(400, 300, replace=False)).astype(np.intp)
+    full = proof.matrix(oa, ob, cols, owners)
+    want = np.ones_like(full)
+    for w, length in enumerate(lengths):
+        want &= collision_free_matrix(oa[:, w], ob[:, w], ca[cols, w], cb[cols, w], length, 16.0, slices=8)
+    for r, c in enumerate(owners):
+        want[r, cols == c] = True
+    assert (full == want).all()
+    rows = proof.rows(oa, ob, cols, owners)
+    assert (rows == full.all(axis=1)).all()
+    assert 0 < rows.sum() < rows.size  # some rows proven, some not: the test can tell them apart
