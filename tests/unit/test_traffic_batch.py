@@ -99,7 +99,7 @@ def test_windowed_rows_equal_the_full_matrix(seed: int) -> None:
     oa, ob = _boxes(rng, 120, len(lengths), 8000.0)
     assert oa.shape[0] * ca.shape[0] > DENSE_PAIRS
     proof = WindowedContacts(ca, cb, lengths, 16.0, 8)
-    owners = [int(c) for c in rng.integers(-1, 400, oa.shape[0])]
+    owners = [int(c) for c in np.asarray(rng.integers(-1, 400, size=oa.shape[0]))]
     cols = np.sort(rng.choice(400, 300, replace=False)).astype(np.intp)
     full = proof.matrix(oa, ob, cols, owners)
     want = np.ones_like(full)
