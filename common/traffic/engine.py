@@ -44,7 +44,7 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -153,6 +153,7 @@ class _Group:
     pos: Array  # fleet boats' positions
     fleet_col: NDArray[np.intp]
     near_m: float
+    anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
 
 
 @dataclass
@@ -439,7 +440,8 @@ class TrafficEngine:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
     def _set_plan(self, g: _Group, b: FleetBoat) -> None:
-        pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], g.geo[b.boat_id], g.t, g.grid)
+        geo = g.geo[b.boat_id]
+        pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
         c = g.col[b.boat_id]
         g.proof.set_plan(c, pa, grow(pb, float(g.extra[c])))
 
@@ -464,6 +466,10 @@ class TrafficEngine:
         anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
         anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
         anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
+        # Their plans as contacts once anchored (the later boats' rechecks), for every boat that may anchor.
+        if self.batch_boats and may:
+            plan_a, plan_b = windows_many([self._anchored_traj(g.geo[ids[r]]) for r in may], g.grid)
+            g.anchored.update((ids[r], (plan_a[n], plan_b[n])) for n, r in enumerate(may))
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
@@ -666,6 +672,7 @@ class TrafficEngine:
         g: Geometry,
         t: float,
         grid: Sequence[tuple[float, float]],
+        anchored: tuple[Array, Array] | None = None,
     ) -> tuple[Array, Array]:
         """A fleet boat as a contact, per window (docs/traffic.md §3.4): what its latest verdict makes it do.
 
@@ -678,13 +685,10 @@ class TrafficEngine:
         one that decided last (docs/traffic.md §3.4; replicas deciding in the same instant are the exception).
         """
         p = self.params
-        v_map = map_speed(g.v_max, g)
         radius = prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
         v = boat.verdict if p.verdicts_obeyed else None
         if v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
-            gps = sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), prod_up(v_map, g.dt_s))
-            here = grow(point_box(g.xy, gps), 2.0 * radius)
-            return Traj(((0.0, p.horizon_s, square(TINY_MPS), here),), here).windows(grid)
+            return anchored if anchored is not None else self._anchored_traj(g).windows(grid)
         if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
             psi, wind = self._wind(boat)
             # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
@@ -694,6 +698,14 @@ class TrafficEngine:
         else:
             a, b = line_win
         return may_anchor(a, b, radius)
+
+    def _anchored_traj(self, g: Geometry) -> Traj:
+        """An anchored fleet boat as a contact: within twice the anchor radius of where it is."""
+        p = self.params
+        radius = prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
+        gps = sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), prod_up(map_speed(g.v_max, g), g.dt_s))
+        here = grow(point_box(g.xy, gps), 2.0 * radius)
+        return Traj(((0.0, p.horizon_s, square(TINY_MPS), here),), here)
 
     def _escape_courses(self, boat: FleetBoat) -> Array:
         """The candidate escape courses (paper frame, nearest to the line's course first); none without a
