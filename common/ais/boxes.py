@@ -49,6 +49,7 @@ __all__ = [
     "contact_boxes",
     "contact_extent_m",
     "course_sector",
+    "fix_rows",
     "interval_mul",
     "own_boxes",
     "own_support",
@@ -532,6 +533,37 @@ def contact_boxes(
         stale=stale[first] & stale[second],
         extent_m=np.array([contact_extent_m(c, p) for c in chosen]),
         radius_m=np.maximum(radius[first], radius[second]),
+    )
+
+
+def fix_rows(
+    contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None
+) -> tuple[NDArray[np.int64], Array, NDArray[np.bool_]]:
+    """The fixes :func:`contact_boxes` considers at ``t_s``, frame-independent (computed once for many frames):
+    per fix its contact's MMSI, its (lon, lat) in radians, and whether it may be kept beyond ``max_range_m``
+    (a speed bound above a vessel's, the test of :func:`contact_boxes`). A contact with no fix within
+    ``max_range_m`` of a frame's origin (great-circle distance: the map's radial distance) and none that
+    may be kept beyond it is left out by :func:`contact_boxes` in that frame."""
+    p = params if params is not None else BoxParams()
+    now = float(t_s)
+    mmsi: list[int] = []
+    lonlat: list[tuple[float, float]] = []
+    afar: list[bool] = []
+    amax = p.max_speed_a_mps
+    for c in contacts:
+        for fix in (c.fine, c.coarse):
+            if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
+                v_row, _ = _row_bounds(c, fix.report.msg_type, p)
+                far = not (v_row <= amax and fix.report.sog_mps is None)
+                far = far and _top_speed(fix, v_row, c.ais_class, now, p) > amax
+                lon, lat = fix.report.lon_deg, fix.report.lat_deg
+                mmsi.append(c.mmsi)
+                lonlat.append((0.0, 0.0) if lon is None or lat is None else (math.radians(lon), math.radians(lat)))
+                afar.append(far or lon is None or lat is None)  # no position to test: kept (contact_boxes decides)
+    return (
+        np.array(mmsi, dtype=np.int64),
+        np.array(lonlat, dtype=np.float64).reshape(-1, 2),
+        np.array(afar, dtype=bool),
     )
 
 

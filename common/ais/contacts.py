@@ -27,7 +27,7 @@ Own-ship messages (``!AIVDO``) update :attr:`ContactTable.own_ship`, never the c
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Container, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -433,10 +433,15 @@ class ContactTable(Mapping[int, Contact]):
         horizon_s: float,
         params: BoxParams | None = None,
         exclude_mmsi: Iterable[int] = (),
+        only_mmsi: Container[int] | None = None,
     ) -> ContactBoxes:
-        """Uncertainty boxes of every contact with a position at ``t_s``: see :func:`common.ais.boxes.contact_boxes`."""
+        """Uncertainty boxes of every contact with a position at ``t_s``: see :func:`common.ais.boxes.contact_boxes`.
+
+        ``only_mmsi``: if given, the contacts to consider (the others are left out)."""
         from common.ais.boxes import contact_boxes
 
         skip = set(exclude_mmsi)
-        chosen = [c for c in self._contacts.values() if c.mmsi not in skip]
+        chosen = [
+            c for c in self._contacts.values() if c.mmsi not in skip and (only_mmsi is None or c.mmsi in only_mmsi)
+        ]
         return contact_boxes(chosen, t_s=t_s, frame=frame, horizon_s=horizon_s, params=params)

@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes
+from common.ais.boxes import ContactBoxes, fix_rows
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import step
 from common.errors import ServiceError
@@ -314,6 +314,7 @@ class TrafficEngine:
                 key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
                 cells.setdefault(key, []).append(b)
         verdicts: list[SafetyVerdict] = []
+        fix_mmsi, fix_lonlat, fix_afar = fix_rows(self.table.values(), t_s=t, params=p.box_params)
         for group in cells.values():
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
@@ -323,7 +324,11 @@ class TrafficEngine:
             reach = spread + p.reach_m
             near = [b for b in fleet if float(np.hypot(*(xy[b.boat_id] - centre))) <= reach + spread]
             box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
-            local_ais = self.table.boxes(t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
+            # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
+            # this frame; the margin covers the rounding of the map's radial distance against the sphere's.
+            near_fix = distance_m(local.origin, fix_lonlat) <= box_params.max_range_m * (1.0 + 1e-9) + 1.0
+            only = set(fix_mmsi[near_fix | fix_afar].tolist())
+            local_ais = self.table.boxes(t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only)
             verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)

@@ -111,3 +111,43 @@ def test_windowed_rows_equal_the_full_matrix(seed: int) -> None:
     rows = proof.rows(oa, ob, cols, owners)
     assert (rows == full.all(axis=1)).all()
     assert 0 < rows.sum() < rows.size  # some rows proven, some not: the test can tell them apart
+
+
+def test_the_per_frame_contact_prefilter_keeps_every_contact_boxes_keeps() -> None:
+    """The cycle boxes a group's contacts only among those with a fix within the group's range (great-circle
+    distance) or that may come from beyond it (``fix_rows``): the boxes must be those of the whole table."""
+    from dataclasses import replace
+
+    from common.ais import ContactTable, LocalFrame
+    from common.ais.boxes import BoxParams, fix_rows
+    from common.geodesy import distance_m
+    from tests.unit.test_ais_obstacles import _line
+    from tests.unit.test_traffic_engine import latlon
+
+    rng = np.random.default_rng(5)
+    table = ContactTable()
+    t = 100.0
+    for j in range(300):
+        x, y = rng.uniform(-150_000.0, 150_000.0, 2)
+        fields = {"msg_type": 1, "mmsi": 300_000_000 + j, "speed": float(rng.uniform(0, 20)), "course": 90.0}
+        if j % 3 == 0:
+            fields.pop("speed")  # SOG unknown
+        assert table.ingest_line(_line(float(x), float(y), **fields), t)
+    for j, (x, speed) in enumerate([(-90_000.0, 1022), (120_000.0, 200), (40_000.0, 90)]):  # SAR aircraft
+        sar = {"msg_type": 9, "mmsi": 111_227_001 + j, "alt": 150, "speed": speed, "course": 90.0}
+        assert table.ingest_line(_line(x, 0.0, **sar), t)
+    params = BoxParams()
+    mmsi, lonlat, afar = fix_rows(table.values(), t_s=t, params=params)
+    assert afar.any()
+    assert not afar.all()
+    for east, north, range_m in [(0.0, 0.0, 30_000.0), (100_000.0, -50_000.0, 40_000.0), (-140_000.0, 0.0, 5_000.0)]:
+        frame = LocalFrame.from_deg(*latlon(east, north))
+        p = replace(params, max_range_m=range_m)
+        near = distance_m(frame.origin, lonlat) <= range_m * (1.0 + 1e-9) + 1.0
+        only = set(mmsi[near | afar].tolist())
+        full = table.boxes(t_s=t, frame=frame, horizon_s=600.0, params=p)
+        some = table.boxes(t_s=t, frame=frame, horizon_s=600.0, params=p, only_mmsi=only)
+        assert len(full) < 300  # the range leaves contacts out: the comparison means something
+        assert (full.mmsi == some.mmsi).all()
+        assert np.array_equal(full.a, some.a)
+        assert np.array_equal(full.b, some.b)
