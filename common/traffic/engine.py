@@ -99,6 +99,11 @@ from common.traffic.reach import (
 from common.traffic.shard import in_shard
 from common.validate import finite_float
 
+__all__ = [
+    "CycleCancelledError",
+    "TrafficEngine",
+]
+
 Array = NDArray[np.float64]
 log = logging.getLogger(__name__)
 

@@ -22,6 +22,14 @@ from common.messages import (
 )
 from common.validate import finite_float
 
+__all__ = [
+    "MIN_PERIOD_S",
+    "CycleResult",
+    "CycleStats",
+    "EngineParams",
+    "FleetBoat",
+]
+
 Array = NDArray[np.float64]
 
 

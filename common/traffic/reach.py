@@ -30,6 +30,38 @@ from common.geodesy import distance_m, line_frame, remaining_m
 from common.intervals import add_down, add_up, mul_down, sub_down, sub_up
 from common.traffic.params import EngineParams, FleetBoat
 
+__all__ = [
+    "TINY_MPS",
+    "Geometry",
+    "Traj",
+    "affine",
+    "anchor_traj",
+    "backward_m",
+    "box_hull",
+    "candidate_courses",
+    "elapsed",
+    "evade_trajs",
+    "floor_to_grid",
+    "gamma_eff",
+    "grow",
+    "leg_region",
+    "line_traj",
+    "map_speed",
+    "may_anchor",
+    "meet",
+    "mul_out",
+    "point_box",
+    "prod_up",
+    "safety_extra",
+    "shift",
+    "square",
+    "step_up",
+    "sum_up",
+    "time_grid",
+    "windows_batch",
+    "windows_many",
+]
+
 Array = NDArray[np.float64]
 TINY_MPS = 1e-9
 
@@ -147,9 +179,6 @@ def elapsed(t_s: float, since_s: float) -> tuple[float, float]:
     step each way bounds a round-to-nearest difference)."""
     d = t_s - since_s
     return max(0.0, math.nextafter(d, -math.inf)), max(0.0, math.nextafter(d, math.inf))
-
-
-DENSE_PAIRS = 20_000  # below this many (own x contact) pairs, one dense call over every window is cheaper
 
 
 def mul_out(x: Array, f: Array, direction: int) -> Array:
