@@ -10,11 +10,11 @@ of this shard the engine builds trajectory boxes ``m0(tau) in [b0] + tau [a0]``,
 after ``t_s``, for each thing the boat may do:
 
 - *line*: following its mission (current leg inside its corridor, then the next legs if reachable within
-  the horizon, then holding at the end), :func:`_line_boxes`;
+  the horizon, then holding at the end), :func:`common.traffic.reach.line_traj`;
 - *anchor*: the virtual anchor of the boat service started somewhere the boat can reach within
-  ``reaction_s``, :func:`_anchor_boxes`;
+  ``reaction_s``, :func:`common.traffic.reach.anchor_traj`;
 - *evade* on a course c: a turn of at most ``turn_s`` then course c at a speed between
-  ``evade_min_speed`` and the boat's maximum, :func:`_evade_boxes`.
+  ``evade_min_speed`` and the boat's maximum, :func:`common.traffic.reach.evade_trajs`.
 
 and tests them against every contact: AIS contacts (:mod:`common.ais` boxes) and the other fleet boats,
 whose box is the hull of everything *they* may do (line and anchor, plus their evade course if their latest
