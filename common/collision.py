@@ -405,7 +405,7 @@ def _view(side: _Side, key: tuple[slice, ...]) -> _Side:
 # ------------------------------------------------------------------------------------------- public API
 
 
-def collision_free(  # noqa: PLR0917 (CONTRACT §2 fixes six positional arguments)
+def collision_free(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional arguments)
     a0: ArrayLike,
     b0: ArrayLike,
     ai: ArrayLike,
@@ -417,7 +417,7 @@ def collision_free(  # noqa: PLR0917 (CONTRACT §2 fixes six positional argument
 ) -> BoolArray:
     """True where it is proven that the two boats never come within ``safety_m`` (per coordinate) in [0, t_max].
 
-    CONTRACT §2. Trajectories ``m0(t) = a0 t + b0`` (our boat) and ``mi(t) = ai t + bi`` (a contact).
+    docs/contract.md §2. Trajectories ``m0(t) = a0 t + b0`` (our boat) and ``mi(t) = ai t + bi`` (a contact).
 
     Args:
         a0, b0, ai, bi: boxes, float arrays of shape (..., 2, 2): ``[..., k, 0]`` lower and ``[..., k, 1]``
@@ -454,7 +454,7 @@ def collision_free(  # noqa: PLR0917 (CONTRACT §2 fixes six positional argument
     return out
 
 
-def collision_free_sliced(  # noqa: PLR0917 (CONTRACT §2 fixes six positional arguments)
+def collision_free_sliced(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional arguments)
     a0: ArrayLike,
     b0: ArrayLike,
     ai: ArrayLike,
@@ -573,7 +573,7 @@ def _take(side: _Side, idx: IndexArray) -> _Side:
     return _Side(*(np.take(arr, idx, axis=-1) for arr in side))
 
 
-def unproven_pairs(  # noqa: PLR0917 (CONTRACT §2 fixes six positional arguments)
+def unproven_pairs(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional arguments)
     own_a: ArrayLike,
     own_b: ArrayLike,
     contact_a: ArrayLike,
@@ -640,7 +640,7 @@ def unproven_pairs(  # noqa: PLR0917 (CONTRACT §2 fixes six positional argument
     return res_o[order], res_c[order]
 
 
-def collision_free_matrix(  # noqa: PLR0917 (CONTRACT §2 fixes six positional arguments)
+def collision_free_matrix(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional arguments)
     own_a: ArrayLike,
     own_b: ArrayLike,
     contact_a: ArrayLike,

@@ -1,6 +1,6 @@
 """Uncertainty boxes of AIS contacts and of our own boat for the paper's Proposition 1 (Section 4).
 
-Layout (CONTRACT §2): a box is a float array of shape (..., 2, 2); ``[..., k, 0]`` is the lower and
+Layout (docs/contract.md §2): a box is a float array of shape (..., 2, 2); ``[..., k, 0]`` is the lower and
 ``[..., k, 1]`` the upper bound of coordinate k (0 = x East, 1 = y North) of the local flat frame
 (:class:`common.ais.projection.LocalFrame`), in m/s for the velocity boxes ``[a]`` and metres for the
 position boxes ``[b]`` at the reference time ``t_s`` (the paper's t = 0).
@@ -49,6 +49,7 @@ __all__ = [
     "contact_boxes",
     "contact_extent_m",
     "course_sector",
+    "fix_rows",
     "interval_mul",
     "own_boxes",
     "own_support",
@@ -181,7 +182,7 @@ def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike
     """Exact bounding box of the annular sector ``{s (cos t, sin t) : s in [lo, hi], t in [t_lo, t_lo + w]}``.
 
     Angles in the paper's frame (radians from East, counter-clockwise); ``0 <= speed_lo <= speed_hi``;
-    ``width_rad >= 2 pi`` means every direction. Returns shape (..., 2, 2) (CONTRACT §2 layout).
+    ``width_rad >= 2 pi`` means every direction. Returns shape (..., 2, 2) (docs/contract.md §2 layout).
 
     Derivation: s and t are independent, so the x-range is the interval product ``[lo, hi] * cos([t])``
     and the y-range ``[lo, hi] * sin([t])``; ``cos`` over the arc reaches +1 (-1) only if the arc contains
@@ -301,7 +302,7 @@ class ContactBoxes:
     Attributes:
         t_s: the reference time (the paper's t = 0), seconds.
         mmsi: (M,) int64.
-        a, b: (M, 2, 2) velocity (m/s) and position (m) boxes in the frame (CONTRACT §2 layout).
+        a, b: (M, 2, 2) velocity (m/s) and position (m) boxes in the frame (docs/contract.md §2 layout).
         position_m: (M, 2) map position of the latest fix (not dead-reckoned).
         lat_deg, lon_deg, sog_mps, cog_deg, heading_deg: (M,) of the latest fix (NaN where not available).
         age_s: (M,) seconds from the newest possible instant of the latest fix to ``t_s``.
@@ -535,6 +536,37 @@ def contact_boxes(
     )
 
 
+def fix_rows(
+    contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None
+) -> tuple[NDArray[np.int64], Array, NDArray[np.bool_]]:
+    """The fixes :func:`contact_boxes` considers at ``t_s``, frame-independent (computed once for many frames):
+    per fix its contact's MMSI, its (lon, lat) in radians, and whether it may be kept beyond ``max_range_m``
+    (a speed bound above a vessel's, the test of :func:`contact_boxes`). A contact with no fix within
+    ``max_range_m`` of a frame's origin (great-circle distance: the map's radial distance) and none that
+    may be kept beyond it is left out by :func:`contact_boxes` in that frame."""
+    p = params if params is not None else BoxParams()
+    now = float(t_s)
+    mmsi: list[int] = []
+    lonlat: list[tuple[float, float]] = []
+    afar: list[bool] = []
+    amax = p.max_speed_a_mps
+    for c in contacts:
+        for fix in (c.fine, c.coarse):
+            if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
+                v_row, _ = _row_bounds(c, fix.report.msg_type, p)
+                far = not (v_row <= amax and fix.report.sog_mps is None)
+                far = far and _top_speed(fix, v_row, c.ais_class, now, p) > amax
+                lon, lat = fix.report.lon_deg, fix.report.lat_deg
+                mmsi.append(c.mmsi)
+                lonlat.append((0.0, 0.0) if lon is None or lat is None else (math.radians(lon), math.radians(lat)))
+                afar.append(far or lon is None or lat is None)  # no position to test: kept (contact_boxes decides)
+    return (
+        np.array(mmsi, dtype=np.int64),
+        np.array(lonlat, dtype=np.float64).reshape(-1, 2),
+        np.array(afar, dtype=bool),
+    )
+
+
 def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, float]:
     """``(speed bound when unknown or stale, position swing)`` of one fix of ``contact``, true m/s and m."""
     if msg_type == 9:
@@ -707,7 +739,7 @@ def own_support(
     drift segment, map distortion), taken as the set itself rather than its bounding box: an arc of more than
     90 degrees has box corners (e.g. straight backwards with no cross-track motion) that no heading of the
     arc gives. Used for the Lagrangian bound on how far back along a leg the boat can get
-    (:func:`services.traffic.engine._backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
+    (:func:`services.traffic.reach.backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
 
     Raises:
         InvalidArgumentError: naming the argument (NaN, negative speed).
