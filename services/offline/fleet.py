@@ -16,6 +16,7 @@ wall-clock timeouts become simulated seconds; the traffic engine cycles every ``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,7 +33,7 @@ from services.sim.truth import SimTruth
 from services.traffic.encounters import EncounterBoard
 from services.traffic.engine import CycleResult, EngineParams, TrafficEngine
 
-__all__ = ["FleetRun", "VerdictCheck", "run_fleet"]
+__all__ = ["Closest", "FleetRun", "VerdictCheck", "check_verdict", "closest_approach", "run_fleet"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,16 @@ class VerdictCheck:
     safety_m: float  # the distance the proof kept from that vessel (hulls + margin)
 
 
+@dataclass(frozen=True)
+class Closest:
+    """A boat's closest approach over a whole run (truth every second): the vessel nearest to its safety distance."""
+
+    distance_m: float  # centre to centre
+    to: str
+    safety_m: float
+    t_s: float
+
+
 @dataclass
 class FleetRun:
     """What :func:`run_fleet` saw. Distances in metres, times in simulated seconds."""
@@ -59,6 +70,11 @@ class FleetRun:
     checks: list[VerdictCheck] = field(default_factory=list)
     cycles: int = 0
     verdict_actions: dict[str, int] = field(default_factory=dict)
+    done_t_s: dict[str, float] = field(default_factory=dict)  # when each boat finished its last leg
+    closest: dict[str, Closest] = field(default_factory=dict)
+    #: Per boat, the starts of anchors and evasions it was given: (t, action). A verdict repeating the
+    #: previous one's action (and, for an anchor, its anchor_until) continues it.
+    starts: dict[str, list[tuple[float, str]]] = field(default_factory=dict)
 
     @property
     def violations(self) -> list[VerdictCheck]:
@@ -99,24 +115,29 @@ def run_fleet(
     duration_s: float | None = None,
     seed: int | None = None,
     stop_when_done: bool = True,
+    obey: bool = True,
     on_cycle: Callable[[CycleResult, SimTruth], None] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> FleetRun:
     """Run ``scenario`` to its duration (or until every boat is done) and return what happened.
 
     With ``traffic`` the boats require verdicts (stale-verdict policy: anchor) and an engine with ``params``
-    cycles every ``params.period_s``; without it the boats just follow their lines.
+    cycles every ``params.period_s``; without it the boats just follow their lines. With ``traffic`` and not
+    ``obey`` the run is advisory: the engine computes its verdicts (``verdicts_obeyed=False``: the boats are
+    modelled on their lines) but the boats never see them, so the run shows what keeping the line does.
 
     Raises:
         ConfigError: a boat of the scenario whose mission cannot be sailed.
     """
     p = params or EngineParams()
+    if traffic and not obey:
+        p = dataclasses.replace(p, verdicts_obeyed=False)
     core = SimCore(scenario, seed=seed, options=CoreOptions(speed=1.0))
     nodes: dict[str, BoatNode] = {}
     run = FleetRun()
     for spec in scenario.boats:
         mission, mmsi = mission_from_scenario(scenario, spec.id)
-        nodes[spec.id] = BoatNode(NodeConfig(boat_id=spec.id, mmsi=mmsi, require_verdicts=traffic), mission)
+        nodes[spec.id] = BoatNode(NodeConfig(boat_id=spec.id, mmsi=mmsi, require_verdicts=traffic and obey), mission)
         run.legs_total[spec.id] = len(mission.waypoints) - 1
     engine = TrafficEngine(p) if traffic else None
     if engine is not None:
@@ -127,6 +148,7 @@ def run_fleet(
     end = scenario.duration_s if duration_s is None else duration_s
     truths: list[SimTruth] = []
     pending: list[SafetyVerdict] = []
+    last_action: dict[str, tuple[str, float | None]] = {}
     next_cycle = 5.0  # as the service: the first cycle after one AIS interval
     next_wind = 0.0
     next_progress = 0.0
@@ -159,7 +181,13 @@ def run_fleet(
             run.cycles += 1
             next_cycle = result.stats.t_s + p.period_s
             for verdict in result.verdicts:
-                nodes[verdict.boat_id].on_verdict(verdict, t)
+                if obey:
+                    nodes[verdict.boat_id].on_verdict(verdict, t)
+                # An anchor with a new anchor_until is a new anchor (the previous one ran out and was renewed).
+                key = (verdict.action, verdict.anchor_until if verdict.action == "anchor" else None)
+                if verdict.action != "normal" and key != last_action.get(verdict.boat_id):
+                    run.starts.setdefault(verdict.boat_id, []).append((verdict.t, verdict.action))
+                last_action[verdict.boat_id] = key
                 run.board.add_verdict(verdict)
                 run.verdict_actions[verdict.action] = run.verdict_actions.get(verdict.action, 0) + 1
                 pending.append(verdict)
@@ -169,28 +197,55 @@ def run_fleet(
             legs = " ".join(f"{b}:{n.leg_index}/{run.legs_total[b]}:{n.mode}" for b, n in nodes.items())
             progress(f"t={t:7.1f} s  {legs}")
             next_progress = t + 60.0
+        for boat_id, node in nodes.items():
+            if node.mode == "done" and boat_id not in run.done_t_s:
+                run.done_t_s[boat_id] = t
         if stop_when_done and all(n.mode == "done" for n in nodes.values()):
             break
     run.t_end_s = core.t_s
     for boat_id, node in nodes.items():
         run.legs_done[boat_id] = node.leg_index if node.mode != "done" else run.legs_total[boat_id]
-    run.checks = [_check(v, truths, p, extents) for v in pending]
+    run.checks = [check_verdict(v, truths, p, extents) for v in pending]
+    run.closest = {b: closest_approach(b, truths, p, extents) for b in nodes}
     return run
 
 
-def _check(verdict: SafetyVerdict, truths: list[SimTruth], p: EngineParams, extents: dict[int, float]) -> VerdictCheck:
+def _others(
+    truth: SimTruth, boat_id: str, p: EngineParams, extents: dict[int, float]
+) -> list[tuple[str, float, float, float]]:
+    others = [(f"boat {b.boat_id}", b.x_m, b.y_m, p.own_extent_m) for b in truth.boats if b.boat_id != boat_id]
+    others += [(f"{v.name} ({v.mmsi})", v.x_m, v.y_m, extents[v.mmsi]) for v in truth.traffic]
+    return others
+
+
+def closest_approach(boat_id: str, truths: list[SimTruth], p: EngineParams, extents: dict[int, float]) -> Closest:
+    """The boat's approach nearest to its safety distance over all of ``truths``."""
+    best = Closest(math.inf, "", math.inf, math.nan)
+    best_margin_m = math.inf  # kept apart: inf - inf is NaN, and no distance compares below NaN
+    for truth in truths:
+        me = next(b for b in truth.boats if b.boat_id == boat_id)
+        for name, x, y, extent in _others(truth, boat_id, p, extents):
+            d = math.hypot(me.x_m - x, me.y_m - y)
+            s = _safety_m(p, extent)
+            if d - s < best_margin_m:
+                best, best_margin_m = Closest(d, name, s, truth.t), d - s
+    return best
+
+
+def check_verdict(
+    verdict: SafetyVerdict, truths: list[SimTruth], p: EngineParams, extents: dict[int, float]
+) -> VerdictCheck:
     closest, to, safety = math.inf, "", math.inf
+    margin_m = math.inf  # kept apart: inf - inf is NaN, and no distance compares below NaN
     for truth in truths:
         if truth.t < verdict.t or truth.t > verdict.t + p.horizon_s:
             continue
         me = next(b for b in truth.boats if b.boat_id == verdict.boat_id)
-        others = [(f"boat {b.boat_id}", b.x_m, b.y_m, p.own_extent_m) for b in truth.boats if b.boat_id != me.boat_id]
-        others += [(f"{v.name} ({v.mmsi})", v.x_m, v.y_m, extents[v.mmsi]) for v in truth.traffic]
-        for name, x, y, extent in others:
+        for name, x, y, extent in _others(truth, me.boat_id, p, extents):
             d = math.hypot(me.x_m - x, me.y_m - y)
             s = _safety_m(p, extent)
-            if d - s < closest - safety:
-                closest, to, safety = d, name, s
+            if d - s < margin_m:
+                closest, to, safety, margin_m = d, name, s, d - s
     return VerdictCheck(
         boat_id=verdict.boat_id,
         t_s=verdict.t,

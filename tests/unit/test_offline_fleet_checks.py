@@ -1,0 +1,78 @@
+"""The offline harness's checks against the truth (services.offline.fleet): they must be able to fail."""
+
+from __future__ import annotations
+
+import math
+
+from common.messages import SafetyVerdict
+from services.offline.fleet import check_verdict, closest_approach
+from services.sim.truth import SimTruth, TruthBoat, TruthTraffic
+from services.traffic.engine import EngineParams
+
+P = EngineParams()
+MMSI = 228000001
+EXTENT_M = 10.0
+
+
+def _motion(xy: tuple[float, float]) -> dict[str, float]:
+    # Only the ids, t and x/y matter to the checks; the rest is a plausible still vessel.
+    return {
+        "lat_deg": 48.0,
+        "lon_deg": -5.0,
+        "x_m": xy[0],
+        "y_m": xy[1],
+        "vx_mps": 0.0,
+        "vy_mps": 0.0,
+        "sog_mps": 0.0,
+        "cog_deg": 0.0,
+        "heading_deg": 0.0,
+    }
+
+
+def _truth(t: float, boat_xy: tuple[float, float], ship_xy: tuple[float, float]) -> SimTruth:
+    boat = TruthBoat(
+        boat_id="b", mmsi=None, speed_mps=0.0, rudder_rad=0.0, sail_max_rad=0.0, command="fresh", **_motion(boat_xy)
+    )
+    ship = TruthTraffic(mmsi=MMSI, name="SHIP", **_motion(ship_xy))
+    return SimTruth(
+        t=t,
+        origin_lat_deg=48.0,
+        origin_lon_deg=-5.0,
+        wind_from_deg=0.0,
+        wind_speed_mps=5.0,
+        boats=(boat,),
+        traffic=(ship,),
+    )
+
+
+def _verdict(proven: bool) -> SafetyVerdict:
+    return SafetyVerdict(
+        boat_id="b",
+        t=0.0,
+        horizon_s=600.0,
+        proven_safe=proven,
+        action="normal",
+        anchor_until=None,
+        evade_course_deg=None,
+        threats=(),
+        valid_until=150.0,
+    )
+
+
+def test_a_proven_verdict_the_truth_comes_within_the_safety_distance_of_is_a_violation() -> None:
+    safety_m = P.own_extent_m + P.margin_m + EXTENT_M
+    truths = [_truth(float(k), (0.0, 0.0), (1000.0 - 100.0 * k, 0.0)) for k in range(11)]  # passes through us
+    check = check_verdict(_verdict(True), truths, P, {MMSI: EXTENT_M})
+    assert check.closest_m == 0.0
+    assert check.safety_m == safety_m
+    assert check.closest_m < check.safety_m  # FleetRun.violations counts it
+    closest = closest_approach("b", truths, P, {MMSI: EXTENT_M})
+    assert (closest.distance_m, closest.t_s, closest.to) == (0.0, 10.0, f"SHIP ({MMSI})")
+
+
+def test_a_vessel_passing_clear_is_no_violation_and_its_distance_is_reported() -> None:
+    truths = [_truth(float(k), (0.0, 0.0), (100.0 * k, 500.0)) for k in range(11)]
+    check = check_verdict(_verdict(True), truths, P, {MMSI: EXTENT_M})
+    assert check.closest_m == 500.0
+    assert check.closest_m >= check.safety_m
+    assert math.isfinite(closest_approach("b", truths, P, {MMSI: EXTENT_M}).distance_m)
