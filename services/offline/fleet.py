@@ -17,13 +17,16 @@ wall-clock timeouts become simulated seconds; the traffic engine cycles every ``
 from __future__ import annotations
 
 import dataclasses
+import heapq
+import itertools
 import math
+import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from common.ais.boxes import contact_extent_m
 from common.ais.contacts import Contact
-from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, decode
+from common.messages import ActuatorCommand, BoatStatus, SafetyVerdict, SensorFrame, decode
 from common.scenario import Scenario, TrafficSpec
 from services.boat.node import BoatNode, NodeConfig
 from services.boat.service import mission_from_scenario
@@ -116,6 +119,9 @@ def run_fleet(
     seed: int | None = None,
     stop_when_done: bool = True,
     obey: bool = True,
+    max_status_delay_s: float = 0.0,
+    max_verdict_delay_s: float = 0.0,
+    delay_seed: int = 0,
     on_cycle: Callable[[CycleResult, SimTruth], None] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> FleetRun:
@@ -125,6 +131,10 @@ def run_fleet(
     cycles every ``params.period_s``; without it the boats just follow their lines. With ``traffic`` and not
     ``obey`` the run is advisory: the engine computes its verdicts (``verdicts_obeyed=False``: the boats are
     modelled on their lines) but the boats never see them, so the run shows what keeping the line does.
+
+    ``max_status_delay_s`` / ``max_verdict_delay_s``: each status reaches the engine, each verdict its boat,
+    that many simulated seconds late at most (uniform, seeded by ``delay_seed``): what a loaded host does to
+    the real services at 20x (docs/decisions.md §2), reproducibly. 0 (the default): in lock step.
 
     Raises:
         ConfigError: a boat of the scenario whose mission cannot be sailed.
@@ -148,6 +158,12 @@ def run_fleet(
     end = scenario.duration_s if duration_s is None else duration_s
     truths: list[SimTruth] = []
     pending: list[SafetyVerdict] = []
+    delays = random.Random(delay_seed)
+    # (due t, sequence, item): statuses for the engine and verdicts for the boats, delivered when due.
+    status_queue: list[tuple[float, int, BoatStatus]] = []
+    verdict_queue: list[tuple[float, int, SafetyVerdict]] = []
+    sequence = itertools.count()
+    last_due: dict[str, float] = {}
     last_action: dict[str, tuple[str, float | None]] = {}
     next_cycle = 5.0  # as the service: the first cycle after one AIS interval
     next_wind = 0.0
@@ -164,7 +180,15 @@ def run_fleet(
                     command: ActuatorCommand = r.command
                     core.on_command(boat_id, command.__pydantic_serializer__.to_json(command), wall_s=t)
                 if r.status is not None and engine is not None:
-                    engine.on_status(r.status)
+                    due = t + delays.uniform(0.0, max_status_delay_s) if max_status_delay_s > 0 else t
+                    # In order per boat, as one publisher's samples over Zenoh.
+                    due = last_due[boat_id] = max(due, last_due.get(boat_id, due))
+                    heapq.heappush(status_queue, (due, next(sequence), r.status))
+        while status_queue and status_queue[0][0] <= t and engine is not None:
+            engine.on_status(heapq.heappop(status_queue)[2])
+        while verdict_queue and verdict_queue[0][0] <= t:
+            delayed = heapq.heappop(verdict_queue)[2]
+            nodes[delayed.boat_id].on_verdict(delayed, t)
         if engine is not None:
             if out.nmea:
                 engine.ingest_nmea_lines([s.encode() for s in out.nmea], t)
@@ -181,7 +205,10 @@ def run_fleet(
             run.cycles += 1
             next_cycle = result.stats.t_s + p.period_s
             for verdict in result.verdicts:
-                if obey:
+                if obey and max_verdict_delay_s > 0:
+                    due = t + delays.uniform(0.0, max_verdict_delay_s)
+                    heapq.heappush(verdict_queue, (due, next(sequence), verdict))
+                elif obey:
                     nodes[verdict.boat_id].on_verdict(verdict, t)
                 # An anchor with a new anchor_until is a new anchor (the previous one ran out and was renewed).
                 key = (verdict.action, verdict.anchor_until if verdict.action == "anchor" else None)

@@ -8,6 +8,7 @@ from common.messages import SafetyVerdict
 from services.offline.fleet import check_verdict, closest_approach
 from services.sim.truth import SimTruth, TruthBoat, TruthTraffic
 from services.traffic.engine import EngineParams
+from tests.bench.bench_encounters_decisions import SCENARIO, load, scenario_toml
 
 P = EngineParams()
 MMSI = 228000001
@@ -76,3 +77,8 @@ def test_a_vessel_passing_clear_is_no_violation_and_its_distance_is_reported() -
     assert check.closest_m == 500.0
     assert check.closest_m >= check.safety_m
     assert math.isfinite(closest_approach("b", truths, P, {MMSI: EXTENT_M}).distance_m)
+
+
+def test_the_committed_encounter_bench_scenario_is_what_its_generator_writes() -> None:
+    assert SCENARIO.read_text() == scenario_toml()
+    assert len(load().boats) == 16
