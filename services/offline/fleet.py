@@ -122,6 +122,7 @@ def run_fleet(
     max_status_delay_s: float = 0.0,
     max_verdict_delay_s: float = 0.0,
     delay_seed: int = 0,
+    status_period_s: float = 1.0,
     on_cycle: Callable[[CycleResult, SimTruth], None] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> FleetRun:
@@ -135,6 +136,8 @@ def run_fleet(
     ``max_status_delay_s`` / ``max_verdict_delay_s``: each status reaches the engine, each verdict its boat,
     that many simulated seconds late at most (uniform, seeded by ``delay_seed``): what a loaded host does to
     the real services at 20x (docs/decisions.md §2), reproducibly. 0 (the default): in lock step.
+    ``status_period_s``: the boats' status period in simulated seconds (the boat service's is 1 wall second:
+    20 simulated seconds at 20x).
 
     Raises:
         ConfigError: a boat of the scenario whose mission cannot be sailed.
@@ -147,7 +150,10 @@ def run_fleet(
     run = FleetRun()
     for spec in scenario.boats:
         mission, mmsi = mission_from_scenario(scenario, spec.id)
-        nodes[spec.id] = BoatNode(NodeConfig(boat_id=spec.id, mmsi=mmsi, require_verdicts=traffic and obey), mission)
+        nodes[spec.id] = BoatNode(
+            NodeConfig(boat_id=spec.id, mmsi=mmsi, require_verdicts=traffic and obey, status_period_s=status_period_s),
+            mission,
+        )
         run.legs_total[spec.id] = len(mission.waypoints) - 1
     engine = TrafficEngine(p) if traffic else None
     if engine is not None:
