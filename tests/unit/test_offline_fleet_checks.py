@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 from common.messages import SafetyVerdict
+from common.traffic import EngineParams
 from services.offline.fleet import check_verdict, closest_approach
 from services.sim.truth import SimTruth, TruthBoat, TruthTraffic
-from common.traffic import EngineParams
 from tests.bench.bench_encounters_decisions import SCENARIO, load, scenario_toml
 
 P = EngineParams()
