@@ -190,6 +190,16 @@ class KeySpace:
         """Key of the EncounterEvents computed by ``source`` (``sim``, ``traffic``; an extension key)."""
         return f"{self._root}/encounters/{check_id('source', source)}"
 
+    def truth(self) -> str:
+        """``{root}/sim/truth``: the simulator's ground truth (:class:`common.messages.SimTruth`; an extension key
+        for tests and tools, never read by services that sail)."""
+        return f"{self._root}/sim/truth"
+
+    def advice(self, service_id: str, boat_id: str) -> str:
+        """``{root}/traffic/advice/{service_id}/{boat_id}``: where ``--advisory`` publishes verdicts (an extension
+        key no boat reads; one subtree per service, so that replicas with other settings can be compared)."""
+        return f"{self._root}/traffic/advice/{check_id('service_id', service_id)}/{check_id('boat_id', boat_id)}"
+
     def alive(self, role: str, service_id: str) -> str:
         """Key of the liveliness token of one running service."""
         return f"{self._root}/alive/{check_id('role', role)}/{check_id('service_id', service_id)}"

@@ -11,12 +11,16 @@ metres (``{east_m, north_m}``); both are wire conventions (degrees, compass cour
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from typing import Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
 from common.errors import ConfigError
+from common.frames import latlon_deg_to_lonlat_rad, lonlat_rad_to_latlon_deg
+from common.geodesy import lonlat_from_enu
+from common.messages import Mission, Waypoint
 
 __all__ = [
     "AisSettings",
@@ -29,6 +33,7 @@ __all__ = [
     "StartPose",
     "TrafficSpec",
     "WindSettings",
+    "mission_from_scenario",
     "parse_scenario",
 ]
 
@@ -191,3 +196,40 @@ def parse_scenario(text: str, *, source: str = "<scenario>") -> Scenario:
     if not math.isfinite(scenario.duration_s):
         raise ConfigError(f"{source}: duration_s must be finite")
     return scenario
+
+
+def _safe_chunk(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.:-]", "_", text) or "_"
+
+
+def mission_from_scenario(scenario: Scenario, boat_id: str) -> tuple[Mission, int | None]:
+    """The mission (and MMSI) of ``boat_id`` in a scenario; offset points are converted around its origin.
+
+    Offsets ``{east_m, north_m}`` are azimuthal-equidistant coordinates around the scenario's origin
+    (:func:`common.geodesy.lonlat_from_enu`). The mission id is ``scenario.<name>.<id>``: the same file gives
+    the same id, so restarting with it never resets a mission in progress.
+
+    Raises:
+        ConfigError: if the scenario has no boat ``boat_id`` or its mission fails the wire schema.
+    """
+    spec = next((b for b in scenario.boats if b.id == boat_id), None)
+    if spec is None:
+        known = ", ".join(b.id for b in scenario.boats[:20])
+        raise ConfigError(f"scenario {scenario.name!r} has no boat {boat_id!r} (boats: {known})")
+    origin = latlon_deg_to_lonlat_rad(scenario.origin.lat_deg, scenario.origin.lon_deg)
+    waypoints: list[Waypoint] = []
+    for point in spec.waypoints:
+        if isinstance(point, GeoPoint):
+            waypoints.append(Waypoint(lat_deg=point.lat_deg, lon_deg=point.lon_deg))
+        else:
+            lonlat = lonlat_from_enu(origin, (point.east_m, point.north_m))
+            lat, lon = lonlat_rad_to_latlon_deg(float(lonlat[0]), float(lonlat[1]))
+            waypoints.append(Waypoint(lat_deg=lat, lon_deg=lon))
+    mission_id = f"scenario.{_safe_chunk(scenario.name)}.{boat_id}"[:128]
+    try:
+        mission = Mission(
+            boat_id=boat_id, mission_id=mission_id, waypoints=tuple(waypoints), corridor_m=spec.corridor_m
+        )
+    except ValueError as exc:
+        raise ConfigError(f"scenario {scenario.name!r}, boat {boat_id!r}: {exc}") from None
+    return mission, spec.mmsi

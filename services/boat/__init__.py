@@ -1,6 +1,6 @@
 """``sailfleet boat``: the controller service of one boat or many (see :mod:`services.boat.service`, docs/boat.md).
 
-Layout: :mod:`services.boat.node` (the boat's logic, no bus), :mod:`services.boat.modes` (hold, anchor, evade
+Layout: :mod:`common.boat.node` (the boat's logic, no bus), :mod:`common.boat.modes` (hold, anchor, evade
 steering), :mod:`services.boat.state` (state files for restart), :mod:`services.boat.service` (bus wiring, CLI).
 """
 

@@ -13,7 +13,7 @@ Wiring (keys of docs/contract.md §4 under ``--prefix``):
   with one ``boat/*/...`` queryable per key when it serves more than one boat;
 - holds the liveliness token ``alive/boat/{id}`` for each boat.
 
-Bus callbacks run on Zenoh threads; each boat's :class:`services.boat.node.BoatNode` has its own lock, so a
+Bus callbacks run on Zenoh threads; each boat's :class:`common.boat.node.BoatNode` has its own lock, so a
 boat's frames, missions, verdicts and ticks are serialised while boats run independently. The main thread
 ticks every node (stale sensors, status cadence), writes the state files asked for and logs progress, until
 SIGINT/SIGTERM; then it saves every boat's state, closes the Zenoh session and exits 0.
@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import re
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -35,20 +34,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from common.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reaction
 from common.controller import ControllerParams
 from common.errors import BusError, ConfigError, MessageError, SailfleetError
-from common.frames import latlon_deg_to_lonlat_rad, lonlat_rad_to_latlon_deg
-from common.geodesy import lonlat_from_enu
 from common.keys import KeySpace, check_id
-from common.messages import Mission, SafetyVerdict, SensorFrame, Waypoint, WireModel, decode, encode
-from common.scenario import GeoPoint, Scenario, parse_scenario
+from common.messages import Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
+from common.scenario import Scenario, mission_from_scenario, parse_scenario
 from services import runtime
-from services.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reaction
 from services.boat.state import StateFileError, StateStore
 from services.bus.base import Bus, Handle, Inbox, Query, Sample
-from services.bus.fake import intersects
+from services.bus.keyexpr import intersects
 
-__all__ = ["BoatService", "build_parser", "main", "mission_from_scenario"]
+__all__ = ["BoatService", "build_parser", "main"]
 
 log = logging.getLogger("services.boat")
 
@@ -71,43 +68,6 @@ _PER_BOAT_LOG_MAX: Final = 50
 
 
 # -- missions from files ------------------------------------------------------------------------------------
-def _safe_chunk(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.:-]", "_", text) or "_"
-
-
-def mission_from_scenario(scenario: Scenario, boat_id: str) -> tuple[Mission, int | None]:
-    """The mission (and MMSI) of ``boat_id`` in a scenario; offset points are converted around its origin.
-
-    Offsets ``{east_m, north_m}`` are azimuthal-equidistant coordinates around the scenario's origin
-    (:func:`common.geodesy.lonlat_from_enu`). The mission id is ``scenario.<name>.<id>``: the same file gives
-    the same id, so restarting with it never resets a mission in progress.
-
-    Raises:
-        ConfigError: if the scenario has no boat ``boat_id`` or its mission fails the wire schema.
-    """
-    spec = next((b for b in scenario.boats if b.id == boat_id), None)
-    if spec is None:
-        known = ", ".join(b.id for b in scenario.boats[:20])
-        raise ConfigError(f"scenario {scenario.name!r} has no boat {boat_id!r} (boats: {known})")
-    origin = latlon_deg_to_lonlat_rad(scenario.origin.lat_deg, scenario.origin.lon_deg)
-    waypoints: list[Waypoint] = []
-    for point in spec.waypoints:
-        if isinstance(point, GeoPoint):
-            waypoints.append(Waypoint(lat_deg=point.lat_deg, lon_deg=point.lon_deg))
-        else:
-            lonlat = lonlat_from_enu(origin, (point.east_m, point.north_m))
-            lat, lon = lonlat_rad_to_latlon_deg(float(lonlat[0]), float(lonlat[1]))
-            waypoints.append(Waypoint(lat_deg=lat, lon_deg=lon))
-    mission_id = f"scenario.{_safe_chunk(scenario.name)}.{boat_id}"[:128]
-    try:
-        mission = Mission(
-            boat_id=boat_id, mission_id=mission_id, waypoints=tuple(waypoints), corridor_m=spec.corridor_m
-        )
-    except ValueError as exc:
-        raise ConfigError(f"scenario {scenario.name!r}, boat {boat_id!r}: {exc}") from None
-    return mission, spec.mmsi
-
-
 def _read(path: str, what: str) -> bytes:
     try:
         return Path(path).read_bytes()

@@ -1,6 +1,6 @@
 """The whole fleet in one process, without a bus: simulator core, boat nodes and traffic engine in lock step.
 
-The services' pure parts (:class:`services.sim.core.SimCore`, :class:`services.boat.node.BoatNode`,
+The services' pure parts (:class:`common.simcore.SimCore`, :class:`common.boat.node.BoatNode`,
 :class:`services.traffic.engine.TrafficEngine`) wired the way the Zenoh services wire them, on one simulated
 clock and as fast as the CPU allows: messages are encoded and decoded exactly as on the wire (the schema and
 its validation are in the loop), but nothing is lost, late or reordered. What it is for:
@@ -22,13 +22,11 @@ from dataclasses import dataclass, field
 
 from common.ais.boxes import contact_extent_m
 from common.ais.contacts import Contact
-from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, decode
-from common.scenario import Scenario, TrafficSpec
-from services.boat.node import BoatNode, NodeConfig
-from services.boat.service import mission_from_scenario
-from services.sim.ais_out import VesselIdentity, ais_dimensions
-from services.sim.core import CoreOptions, SimCore
-from services.sim.truth import SimTruth
+from common.ais.encode import VesselIdentity, ais_dimensions
+from common.boat.node import BoatNode, NodeConfig
+from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, SimTruth, decode
+from common.scenario import Scenario, TrafficSpec, mission_from_scenario
+from common.simcore import CoreOptions, SimCore
 from services.traffic.encounters import EncounterBoard
 from services.traffic.engine import CycleResult, EngineParams, TrafficEngine
 
@@ -73,7 +71,7 @@ class FleetRun:
 
 def _vessel_extent_m(vessel: TrafficSpec) -> float:
     """The hull radius the traffic engine gives this vessel: common.ais.boxes.contact_extent_m of the
-    dimensions the simulator broadcasts for it (services.sim.ais_out)."""
+    dimensions the simulator broadcasts for it (common.ais.encode)."""
     dims = ais_dimensions(VesselIdentity(mmsi=vessel.mmsi, length_m=vessel.length_m, beam_m=vessel.beam_m))
     contact = Contact(
         vessel.mmsi,

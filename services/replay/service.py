@@ -39,7 +39,7 @@ from common.keys import KeySpace
 from common.messages import Mission, decode
 from services import runtime
 from services.bus.base import Bus, Query
-from services.bus.fake import intersects
+from services.bus.keyexpr import intersects
 from services.monitor.recorder import (
     TABLES,
     RecordedMessage,

@@ -5,7 +5,7 @@ Publishes, per tick of simulation time (``1 / sensor_rate_hz``, 10 Hz by default
 - ``{prefix}/@v1/boat/{id}/sensors``: one SensorFrame per boat (``t`` = simulation seconds since start);
 - ``{prefix}/@v1/ais/nmea/sim``: the AIS sentences due in this tick (text/plain, CR LF after each line), also
   sent as UDP datagrams to ``--udp HOST:PORT`` (or the scenario's ``ais.udp_target``), e.g. OpenCPN on 10110;
-- ``{prefix}/@v1/sim/truth``: the ground truth every second of simulation time (:mod:`services.sim.truth`).
+- ``{prefix}/@v1/sim/truth``: the ground truth every second of simulation time (:class:`common.messages.SimTruth`).
 - ``{prefix}/@v1/encounters/sim``: an EncounterEvent per encounter, from the exact positions of every tick
   (docs/encounters.md).
 
@@ -26,16 +26,15 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from common.ais.encode import join_lines
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace
 from common.scenario import Scenario, parse_scenario
+from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
 from services.bus.base import TEXT, Bus, Inbox, Sample
-from services.sim.ais_out import join_lines
-from services.sim.core import CoreOptions, SimCore, TickOutput
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
 from services.sim.pacing import PacingClock
-from services.sim.truth import truth_key
 
 __all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "load_scenario", "main"]
 
@@ -238,7 +237,7 @@ class SimService:
         self._lock = threading.Lock()
         self._sensor_keys = {b: keys.sensors(b) for b in core.boat_ids}
         self._ais_key = keys.ais_nmea("sim")
-        self._truth_key = truth_key(keys)
+        self._truth_key = keys.truth()
         self._encounters_key = keys.encounters("sim")
         self.encounters_published = 0
         self.publish_errors = 0

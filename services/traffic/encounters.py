@@ -11,8 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from common.messages import SafetyVerdict
-from services.sim.truth import SimTruth
+from common.messages import SafetyVerdict, SimTruth
 
 __all__ = ["Approach", "EncounterBoard"]
 

@@ -83,7 +83,6 @@ __all__ = [
     "ObservedClock",
     "ServiceOptions",
     "TrafficService",
-    "advice_key",
     "build_parser",
     "check_service_options",
     "configure",
@@ -119,12 +118,6 @@ T_LIMIT_S: Final = MAX_T_S - 2.0 * MAX_HORIZON_S
 MAX_WARMUP_S: Final = 3600.0
 MAX_EXTRAPOLATE_S: Final = 60.0
 MAX_AIS_GUARD_S: Final = 30.0
-
-
-def advice_key(keys: KeySpace, service_id: str, boat_id: str) -> str:
-    """``{root}/traffic/advice/{service_id}/{boat_id}``: where ``--advisory`` publishes verdicts (an extension
-    key no boat reads; one subtree per service, so that replicas with other settings can be compared)."""
-    return f"{keys.root}/traffic/advice/{check_id('service_id', service_id)}/{check_id('boat_id', boat_id)}"
 
 
 class ObservedClock:
@@ -778,7 +771,7 @@ class TrafficService:
     def _publish(self, result: CycleResult) -> None:
         items = [
             (
-                advice_key(self.keys, self.service_id, v.boat_id) if self.advisory else self.keys.safety(v.boat_id),
+                self.keys.advice(self.service_id, v.boat_id) if self.advisory else self.keys.safety(v.boat_id),
                 encode(v),
             )
             for v in result.verdicts

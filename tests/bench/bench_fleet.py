@@ -34,6 +34,7 @@ import zenoh
 
 from common.keys import KeySpace
 from common.scenario import Scenario, parse_scenario
+from common.simcore import SimCore
 from services.bus.base import (
     JSON,
     Bus,
@@ -46,7 +47,6 @@ from services.bus.base import (
 )
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
 from services.runtime import Counters
-from services.sim.core import SimCore
 from services.sim.service import SimService
 from tests.bench.harness import Row
 

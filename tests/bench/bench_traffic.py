@@ -27,12 +27,12 @@ from collections.abc import Callable
 import numpy as np
 
 from common.ais import ContactTable
+from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.collision import collision_free
 from common.geodesy import lonlat_from_enu
 from common.keys import KeySpace
 from common.messages import BoatStatus, Mission, Waypoint, encode
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 from services.traffic.engine import EngineParams, TrafficEngine
 from services.traffic.inputs import AisQueue, fix_second, resolve_second
 from services.traffic.service import ingest_resolved

@@ -9,6 +9,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any, Final
 
+from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.messages import (
     ActuatorCommand,
     BoatStatus,
@@ -22,7 +23,6 @@ from common.messages import (
     WireModel,
     encode,
 )
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 from tests.fuzz.mutate import tag_block
 
 __all__ = ["AIS_DATA", "ROOT", "SCENARIOS", "message_seeds", "nmea_seeds", "scenario_seeds"]

@@ -26,7 +26,8 @@ from hypothesis import strategies as st
 from common.errors import BusError
 from common.keys import KeySpace
 from services.bus.base import JSON, TEXT, Bus, LivelinessEvent, Query, Reply, Sample
-from services.bus.fake import FakeNetwork, check_key_expr, intersects
+from services.bus.fake import FakeNetwork
+from services.bus.keyexpr import check_key_expr, intersects
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
 from tests.integration.conftest import ROOT, RouterProcess, free_port, publish_until, wait_for
 

@@ -13,10 +13,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from common.keys import KeySpace
-from common.messages import BoatStatus, decode
+from common.messages import BoatStatus, SimTruth, decode
 from services.bus.base import Sample
 from services.bus.zenoh_bus import ZenohBus
-from services.sim.truth import SimTruth, truth_key
 from tests.integration.conftest import RouterProcess, ServiceProcess, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,7 +35,7 @@ class Watcher:
         self.truth: list[tuple[float, SimTruth]] = []
         self.ais_lines = 0
         bus.subscribe(KEYS.all_boats("status"), self._on_status)
-        bus.subscribe(truth_key(KEYS), self._on_truth)
+        bus.subscribe(KEYS.truth(), self._on_truth)
         bus.subscribe(KEYS.all_ais(), self._on_ais)
 
     def _on_status(self, sample: Sample) -> None:

@@ -31,10 +31,9 @@ import numpy as np
 import pytest
 
 from common.keys import KeySpace
-from common.messages import EncounterEvent, SafetyVerdict, decode
+from common.messages import EncounterEvent, SafetyVerdict, SimTruth, decode
 from services.bus.base import Sample
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from services.sim.truth import SimTruth, truth_key
 from tests.integration.conftest import ROOT, RouterProcess, ServiceProcess, wait_for
 
 SCENARIO = str(ROOT / "deploy" / "scenarios" / "encounter_all.toml")
@@ -95,7 +94,7 @@ def _simulate(
             with run.lock:
                 run.events.append(event)
 
-        bus.subscribe(truth_key(keys), on_truth)
+        bus.subscribe(keys.truth(), on_truth)
         bus.subscribe(keys.all_encounters(), on_event)
         bus.subscribe(keys.all_boats("safety"), on_verdict("safety"))
         bus.subscribe(f"{keys.root}/traffic/advice/*/*", on_verdict(""))

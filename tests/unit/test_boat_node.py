@@ -1,4 +1,4 @@
-"""The boat's logic with no bus (services.boat.node), then wired to the in-memory fake bus (services.boat.service).
+"""The boat's logic with no bus (common.boat.node), then wired to the in-memory fake bus (services.boat.service).
 
 Positions are built in metres East/North of an origin off Brest and converted with common.geodesy; the expected
 commands are computed independently with the contract's follow_line_geodetic.
@@ -18,6 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common import sailboat
+from common.boat.node import BoatNode, MissionRejectedError, NodeConfig
+from common.boat.state import BoatState
 from common.errors import ConfigError, DegenerateLineError
 from common.filters import WindFilter
 from common.follower import LineFollower
@@ -31,10 +33,9 @@ from common.frames import (
 from common.geodesy import GEODETIC, course_rad, distance_m, follow_line_geodetic, lonlat_from_enu
 from common.keys import KeySpace
 from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, Waypoint, decode, encode
+from common.scenario import mission_from_scenario
 from services import runtime
-from services.boat.node import BoatNode, MissionRejectedError, NodeConfig
-from services.boat.service import BoatService, build_nodes, build_parser, load_scenario, mission_from_scenario
-from services.boat.state import BoatState
+from services.boat.service import BoatService, build_nodes, build_parser, load_scenario
 from services.bus.base import Sample
 from services.bus.fake import FakeNetwork
 

@@ -8,9 +8,10 @@ import pathlib
 
 import pytest
 
+from common.boat.state import AnchorRecord, BoatState
 from common.errors import ConfigError
 from common.messages import Mission, SafetyVerdict, Waypoint
-from services.boat.state import AnchorRecord, BoatState, StateFileError, StateStore
+from services.boat.state import StateFileError, StateStore
 
 
 def sample_state(boat_id: str = "b1", leg: int = 2, q: int = -1) -> BoatState:

@@ -14,10 +14,10 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from common.ais import ContactTable, LocalFrame, boxes
+from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.ais.projection import SPHERE_SCALE_HI, length_scale
 from common.collision import collision_free
 from common.intervals import sub_down, sub_up
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 from services.traffic import engine
 
 

@@ -11,17 +11,17 @@ from typing import Any
 
 import pytest
 
+from common.boat.node import BoatNode, NodeConfig
 from common.keys import KeySpace
 from common.messages import ActuatorCommand, BoatStatus, decode, encode
 from common.scenario import parse_scenario
+from common.simcore import CoreOptions, SimCore
 from services import runtime
-from services.boat.node import BoatNode, NodeConfig
 from services.boat.service import BoatService
 from services.bus.base import Sample
 from services.bus.fake import FakeNetwork
 from services.monitor.service import MonitorService
 from services.monitor.state import FleetState
-from services.sim.core import CoreOptions, SimCore
 from services.sim.service import SimService
 from tests.unit import test_monitor_state as mon
 from tests.unit.test_boat_node import LEGS_M, frame, mission, verdict

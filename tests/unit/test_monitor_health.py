@@ -9,7 +9,7 @@ from pathlib import Path
 from common.keys import KeySpace
 from common.messages import TrafficHealth, encode
 from services import runtime
-from services.bus import FakeNetwork
+from services.bus.fake import FakeNetwork
 from services.monitor.service import MonitorService
 from services.monitor.state import FleetState
 from services.monitor.web import MonitorHttpServer

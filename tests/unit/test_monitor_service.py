@@ -13,7 +13,8 @@ import pytest
 from common.keys import KeySpace
 from common.messages import encode
 from services import runtime
-from services.bus import FakeNetwork, Query, Sample
+from services.bus import Query, Sample
+from services.bus.fake import FakeNetwork
 from services.monitor.recorder import RecordedMessage, open_readonly, table_counts
 from services.monitor.recorder import Recorder as VoyageRecorder
 from services.monitor.service import MISSION_QUERY_PERIOD_S, MonitorService, build_parser

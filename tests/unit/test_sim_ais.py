@@ -11,8 +11,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 from pyais import decode
 
-from common.errors import InvalidArgumentError
-from services.sim.ais_out import (
+from common.ais.encode import (
     KNOTS_PER_MPS,
     SHIP_TYPE_SAILING,
     AisSchedule,
@@ -23,6 +22,7 @@ from services.sim.ais_out import (
     join_lines,
     nmea_checksum,
 )
+from common.errors import InvalidArgumentError
 
 SENTENCE = re.compile(r"^!AIVDM,(\d),(\d),(\d?),([AB]),([0-?@-W`-w]+),([0-5])\*([0-9A-F]{2})$")
 

@@ -16,10 +16,9 @@ from geographiclib.geodesic import Geodesic
 from pyais import decode as ais_decode
 
 from common.geodesy import lonlat_from_enu
-from common.messages import ActuatorCommand, SensorFrame, decode, encode
+from common.messages import ActuatorCommand, SensorFrame, SimTruth, decode, encode
 from common.scenario import Scenario, parse_scenario
-from services.sim.core import FAILSAFE_SAIL_MAX_RAD, CoreOptions, Readings, SimCore
-from services.sim.truth import SimTruth
+from common.simcore import FAILSAFE_SAIL_MAX_RAD, CoreOptions, Readings, SimCore
 
 SPHERE = Geodesic(6_371_000.0, 0.0)
 

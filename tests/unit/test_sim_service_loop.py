@@ -8,14 +8,13 @@ from typing import Any
 import pytest
 
 from common.keys import KeySpace
-from common.messages import ActuatorCommand, SensorFrame, decode, encode
+from common.messages import ActuatorCommand, SensorFrame, SimTruth, decode, encode
 from common.scenario import parse_scenario
+from common.simcore import CoreOptions, SimCore
 from services.bus.base import TEXT, Sample
 from services.bus.fake import FakeNetwork
 from services.runtime import Counters
-from services.sim.core import CoreOptions, SimCore
 from services.sim.service import SimService, UdpSink
-from services.sim.truth import SimTruth, truth_key
 from tests.unit.test_sim_core import SCENARIO, StubModel
 
 KEYS = KeySpace()
@@ -55,7 +54,7 @@ def test_loop_publishes_frames_ais_truth_and_applies_commands() -> None:
 
     boat.subscribe(KEYS.all_boats("sensors"), on_frame)
     boat.subscribe(KEYS.all_ais(), ais.append)
-    boat.subscribe(truth_key(KEYS), lambda s: truths.append(decode(SimTruth, s.payload)))
+    boat.subscribe(KEYS.truth(), lambda s: truths.append(decode(SimTruth, s.payload)))
     summary = service.run()
     assert summary.ticks == 50
     assert len(frames) == 100  # 2 boats x 50 ticks

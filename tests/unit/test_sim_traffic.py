@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from common.errors import InvalidArgumentError
-from services.sim.traffic import TrafficFleet, TrafficVessel
+from common.simtraffic import TrafficFleet, TrafficVessel
 
 
 def _vessel(cog: float, sog: float, start: tuple[float, float] = (0.0, 0.0)) -> TrafficVessel:

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from common.messages import SafetyVerdict
-from services.sim.truth import SimTruth, TruthBoat, TruthTraffic
+from common.messages import SafetyVerdict, SimTruth, TruthBoat, TruthTraffic
 from services.traffic.encounters import EncounterBoard
 
 

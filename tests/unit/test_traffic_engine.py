@@ -12,10 +12,10 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
+from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.errors import InvalidArgumentError
 from common.geodesy import lonlat_from_enu
 from common.messages import BoatStatus, Mission, SafetyVerdict, Waypoint
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 from services.traffic.engine import (
     CycleCancelledError,
     EngineParams,

@@ -14,10 +14,11 @@ import pytest
 from common.keys import KeySpace
 from common.messages import ContactSnapshot, Mission, SafetyVerdict, SensorFrame, decode, encode
 from services import runtime
-from services.bus import FakeBus, FakeNetwork, Query, Sample
+from services.bus import Query, Sample
+from services.bus.fake import FakeBus, FakeNetwork
 from services.traffic.engine import CycleResult, EngineParams, TrafficEngine, shard_of
 from services.traffic.inputs import AisQueue, TcpAisInput, UdpAisInput, parse_host_port
-from services.traffic.service import ObservedClock, TrafficService, advice_key, build_parser
+from services.traffic.service import ObservedClock, TrafficService, build_parser
 from tests.unit.test_traffic_engine import ais, mission, status
 
 KEYS = KeySpace("test")
@@ -177,7 +178,7 @@ def test_advisory_mode_leaves_the_safety_keys_alone(net: FakeNetwork) -> None:
     svc.step()
     assert fleet.verdicts["b1"] == []
     assert [v.boat_id for v in fleet.advice] == ["b1"]
-    assert advice_key(KEYS, "s0", "b1") == "test/@v1/traffic/advice/s0/b1"
+    assert KEYS.advice("s0", "b1") == "test/@v1/traffic/advice/s0/b1"
 
 
 def test_two_shards_serve_every_boat_exactly_once(net: FakeNetwork) -> None:

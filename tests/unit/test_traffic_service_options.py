@@ -21,7 +21,8 @@ from hypothesis import strategies as st
 from common.errors import InvalidArgumentError
 from common.messages import MAX_HORIZON_S, SafetyVerdict, TrafficHealth, decode, encode
 from services import runtime
-from services.bus import FakeNetwork, Sample
+from services.bus import Sample
+from services.bus.fake import FakeNetwork
 from services.traffic.engine import EngineParams, TrafficEngine, in_shard
 from services.traffic.service import (
     HEALTH_EVERY_S,

@@ -40,6 +40,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Final, Literal, NamedTuple
 
+from common.boat.modes import AnchorParams, AnchorState, anchor_step, course_hold, hold_actuators
+from common.boat.state import AnchorRecord, BoatState
 from common.controller import ControllerParams
 from common.errors import ConfigError, SailfleetError
 from common.filters import WindFilter
@@ -48,8 +50,6 @@ from common.frames import _wrap_pi_scalar, compass_deg_to_theta, latlon_deg_to_l
 from common.geodesy import GEODETIC, course_rad, distance_m
 from common.keys import ID_PATTERN
 from common.messages import MAX_WIND_MPS, ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, trusted
-from services.boat.modes import AnchorParams, AnchorState, anchor_step, course_hold, hold_actuators
-from services.boat.state import AnchorRecord, BoatState
 
 __all__ = [
     "Activity",

@@ -39,14 +39,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common import frames
+from common.ais.encode import SHIP_TYPE_CARGO, SHIP_TYPE_SAILING, AisSchedule, NmeaEncoder, VesselFix, VesselIdentity
 from common.encounters import EncounterParams, EncounterTracker, Fleet, to_event
 from common.errors import InvalidArgumentError, MessageError
 from common.geodesy import enu_from_lonlat, lonlat_from_enu
-from common.messages import ActuatorCommand, SensorFrame, decode
+from common.messages import ActuatorCommand, SensorFrame, SimTruth, TruthBoat, TruthTraffic, decode
 from common.scenario import GeoPoint, OffsetPoint, Scenario
-from services.sim.ais_out import SHIP_TYPE_CARGO, SHIP_TYPE_SAILING, AisSchedule, NmeaEncoder, VesselFix, VesselIdentity
-from services.sim.traffic import TrafficFleet, TrafficVessel
-from services.sim.truth import SimTruth, TruthBoat, TruthTraffic
+from common.simtraffic import TrafficFleet, TrafficVessel
 
 __all__ = [
     "FAILSAFE_RUDDER_RAD",
