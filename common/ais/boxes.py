@@ -34,9 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from common.ais.contacts import Contact, Fix
 from common.ais.decode import MPS_PER_KNOT
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
+from common.ais.records import Contact, Fix
 from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
 from common.geodesy import RHO_M

@@ -29,10 +29,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, NamedTuple
 
+from common.ais.boxes import BoxParams, ContactBoxes, contact_boxes
 from common.ais.decode import (
-    FLOATING_AID_TYPES,
     POSITION_TYPES,
     AtonReport,
     PositionReport,
@@ -44,12 +43,10 @@ from common.ais.decode import (
     static_report,
 )
 from common.ais.nmea import TAG_TIME_TOLERANCE_S, AisMessage, AisNmeaError, AisStreamDecoder
+from common.ais.projection import LocalFrame
+from common.ais.records import Contact, Fix
 from common.errors import InvalidArgumentError
 from common.validate import finite_float
-
-if TYPE_CHECKING:
-    from common.ais.boxes import BoxParams, ContactBoxes
-    from common.ais.projection import LocalFrame
 
 __all__ = [
     "Contact",
@@ -103,53 +100,6 @@ class TableParams:
             raise InvalidArgumentError("max_contacts", f"must be >= 1, got {self.max_contacts!r}")
 
 
-class Fix(NamedTuple):
-    """One stored position of a contact: its report and the interval containing the instant it was measured.
-
-    ``t_lo_s <= instant of the position <= t_hi_s`` (seconds). The report's fields (degrees, m/s, courses
-    clockwise from true North) are also readable on the fix itself.
-    """
-
-    report: PositionReport
-    t_lo_s: float
-    t_hi_s: float
-
-    @property
-    def msg_type(self) -> int:
-        return self.report.msg_type
-
-    @property
-    def lat_deg(self) -> float:
-        lat = self.report.lat_deg  # never None: a fix is only stored with a position
-        return math.nan if lat is None else lat
-
-    @property
-    def lon_deg(self) -> float:
-        lon = self.report.lon_deg
-        return math.nan if lon is None else lon
-
-    @property
-    def sog_mps(self) -> float | None:
-        return self.report.sog_mps
-
-    @property
-    def cog_deg(self) -> float | None:
-        return self.report.cog_deg
-
-    @property
-    def heading_deg(self) -> float | None:
-        return self.report.heading_deg
-
-    @property
-    def t_rx_s(self) -> float:
-        return self.report.t_s
-
-    @property
-    def coarse(self) -> bool:
-        """True for a type 27 (1/10 minute) fix."""
-        return self.report.msg_type == 27
-
-
 _new_fix = tuple.__new__  # Fix((r, lo, hi)) without NamedTuple's Python-level __new__ (hot path)
 
 
@@ -169,56 +119,6 @@ def fix_time_interval(report: PositionReport, params: TableParams) -> tuple[floa
             hi = s + 1.0 + tol
             return s - tol, hi if hi < rx_hi else rx_hi
     return rx_lo - params.latency_s, rx_hi
-
-
-@dataclass(slots=True)
-class Contact:
-    """What the table knows of one MMSI. Positions in WGS84 degrees, speeds m/s, courses degrees true.
-
-    ``to_*_m`` are the distances from the position reference point (the GNSS antenna) to the hull's ends,
-    None when not reported. ``ais_class`` is "A", "B" or None (only type 27 heard so far, or not a vessel).
-    ``kind`` is "vessel", "sar" (type 9) or "aton" (type 21: then ``aid_type``, ``virtual`` and
-    ``off_position`` are those of its latest report, see :class:`common.ais.decode.AtonReport`).
-    """
-
-    mmsi: int
-    ais_class: str | None = None
-    fine: Fix | None = None
-    coarse: Fix | None = None
-    name: str | None = None
-    callsign: str | None = None
-    ship_type: int | None = None
-    to_bow_m: int | None = None
-    to_stern_m: int | None = None
-    to_port_m: int | None = None
-    to_starboard_m: int | None = None
-    t_last_s: float = -math.inf
-    n_positions: int = 0
-    n_static: int = 0
-    kind: str = "vessel"
-    aid_type: int | None = None
-    virtual: bool = False
-    off_position: bool | None = None
-
-    @property
-    def floating(self) -> bool:
-        """True for an aid to navigation that may float (``FLOATING_AID_TYPES``)."""
-        return self.kind == "aton" and self.aid_type is not None and self.aid_type in FLOATING_AID_TYPES
-
-    @property
-    def latest(self) -> Fix | None:
-        """The most recent fix (fine or coarse), None before any position."""
-        fine, coarse = self.fine, self.coarse
-        if fine is None:
-            return coarse
-        if coarse is None or fine.t_hi_s >= coarse.t_hi_s:
-            return fine
-        return coarse
-
-    def age_s(self, t_s: float) -> float:
-        """Seconds from the newest possible instant of the latest fix to ``t_s`` (inf without a position)."""
-        fix = self.latest
-        return math.inf if fix is None else t_s - fix.t_hi_s
 
 
 @dataclass
@@ -435,8 +335,6 @@ class ContactTable(Mapping[int, Contact]):
         exclude_mmsi: Iterable[int] = (),
     ) -> ContactBoxes:
         """Uncertainty boxes of every contact with a position at ``t_s``: see :func:`common.ais.boxes.contact_boxes`."""
-        from common.ais.boxes import contact_boxes
-
         skip = set(exclude_mmsi)
         chosen = [c for c in self._contacts.values() if c.mmsi not in skip]
         return contact_boxes(chosen, t_s=t_s, frame=frame, horizon_s=horizon_s, params=params)
