@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 PYTEST_ARGS ?=
 
-.PHONY: install system-deps run test test-deploy test-signalk signalk-server lint typecheck pytest bench fuzz clean
+.PHONY: install system-deps run test test-deploy test-signalk signalk-server lint typecheck layers pytest bench fuzz clean
 
 $(STAMP): pyproject.toml deploy/constraints.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,8 +19,8 @@ install: $(STAMP)
 run: $(STAMP)
 	$(VENV)/bin/sailfleet demo
 
-## make test: lint, type check, then every test
-test: lint typecheck pytest
+## make test: lint, type check, the import contracts, then every test
+test: lint typecheck layers pytest
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -28,6 +28,11 @@ lint: $(STAMP)
 
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
+
+# The architecture as contracts (pyproject.toml [tool.importlinter]): common imports no services, no subcommand's
+# package imports another's, only tests import the fake bus, no import cycles within common.
+layers: $(STAMP)
+	$(VENV)/bin/lint-imports
 
 # Debian packages that tests of real components need: Chromium (the monitor's browser test), iproute2
 # (network-namespace hosts), openssl (TLS certificates), gpsd (the traffic service's gpsd AIS input). Installed only

@@ -39,11 +39,12 @@ from common.controller import ControllerParams
 from common.errors import BusError, ConfigError, MessageError, SailfleetError
 from common.keys import KeySpace, check_id
 from common.messages import Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
-from common.scenario import Scenario, mission_from_scenario, parse_scenario
+from common.scenario import mission_from_scenario
 from services import runtime
 from services.boat.state import StateFileError, StateStore
 from services.bus.base import Bus, Handle, Inbox, Query, Sample
 from services.bus.keyexpr import intersects
+from services.files import load_scenario
 
 __all__ = ["BoatService", "build_parser", "main"]
 
@@ -73,15 +74,6 @@ def _read(path: str, what: str) -> bytes:
         return Path(path).read_bytes()
     except OSError as exc:
         raise ConfigError(f"{what} {path}: {exc.strerror}") from None
-
-
-def load_scenario(path: str) -> Scenario:
-    """Read and validate a scenario TOML file. Raises ConfigError naming the file and key."""
-    try:
-        text = _read(path, "--scenario").decode()
-    except UnicodeDecodeError:
-        raise ConfigError(f"--scenario {path}: not UTF-8 text") from None
-    return parse_scenario(text, source=path)
 
 
 def load_mission(path: str) -> Mission:

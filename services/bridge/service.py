@@ -39,8 +39,8 @@ from common.nmea0183.instruments import Reading
 from common.nmea0183.outputs import autopilot_sentences
 from services import runtime
 from services.bridge.links import Link, LinkSpec, open_link, parse_spec
-from services.bridge.signalk import SignalKSource, stream_url
 from services.bus.base import Bus, Sample
+from services.signalk_client import SignalKSource, stream_url
 
 __all__ = ["BridgeConfig", "BridgeService", "build_parser", "main"]
 

@@ -142,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None, stop: threading.Event) -> int:
     args = build_parser().parse_args(argv)
     from services import runtime
-    from services.demo.app import Demo, load_scenario
+    from services.demo.app import Demo
+    from services.files import load_scenario
 
     runtime.setup_logging(args.log_level)
     try:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import IO
 
+from common.approaches import EncounterBoard
 from common.errors import SailfleetError, ServiceError
 from common.keys import KeySpace
 from common.messages import BoatStatus, EncounterEvent, SafetyVerdict, decode
@@ -33,9 +34,8 @@ from services.demo.orchestrate import (
     wait_for_port,
 )
 from services.demo.table import EncounterTally, FleetBoard, render_metrics, render_progress
-from services.traffic.encounters import EncounterBoard
 
-__all__ = ["Demo", "load_scenario"]
+__all__ = ["Demo"]
 
 log = logging.getLogger("services.demo")
 
@@ -65,13 +65,6 @@ class _Screen:
         self._drawn = 0  # never overwrite the last live table
         self.out.write("\n".join(lines) + "\n")
         self.out.flush()
-
-
-def load_scenario(path: str) -> Scenario:
-    """The scenario file, validated (raises ConfigError naming the file and key)."""
-    from services.sim.service import load_scenario
-
-    return load_scenario(path)
 
 
 def _wait_alive(bus: Bus, keys: KeySpace, role: str, count: int, *, timeout_s: float, stop: threading.Event) -> int:

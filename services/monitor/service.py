@@ -10,7 +10,7 @@ them, and then for every boat seen without a mission, at most every :data:`MISSI
 Every payload is validated (:func:`services.runtime.decode_or_count`); a bad one, a delete, a payload whose
 ``boat_id`` differs from its key, or a key outside the space is counted by kind and logged (rate-limited),
 never fatal. Valid messages update :class:`services.monitor.state.FleetState` and, with ``--db``, are queued
-for the :class:`services.monitor.recorder.Recorder`.
+for the :class:`services.recording.recorder.Recorder`.
 
 Stops on SIGINT/SIGTERM: undeclares, closes the Zenoh session, stops the HTTP server, flushes and closes the
 database, exits 0. Exit status 1 when it cannot start (HTTP address in use, database unusable, bus failure),
@@ -41,9 +41,9 @@ from common.messages import (
 )
 from services import runtime
 from services.bus.base import Bus, Handle, LivelinessEvent, Sample
-from services.monitor.recorder import Recorder
 from services.monitor.state import DEFAULT_TRACK_MAX_POINTS, FleetState
 from services.monitor.web import MonitorHttpServer, parse_http_address
+from services.recording.recorder import Recorder
 
 __all__ = ["DEFAULT_HTTP", "MISSION_QUERY_PERIOD_S", "MonitorService", "build_parser", "main"]
 
@@ -319,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from services.monitor.export import export_tracks
+    from services.recording.export import export_tracks
 
     if args.db is None:
         log.error("--export needs --db FILE (the recording to export)")

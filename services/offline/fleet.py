@@ -23,11 +23,11 @@ from dataclasses import dataclass, field
 from common.ais.boxes import contact_extent_m
 from common.ais.contacts import Contact
 from common.ais.encode import VesselIdentity, ais_dimensions
+from common.approaches import EncounterBoard
 from common.boat.node import BoatNode, NodeConfig
 from common.messages import ActuatorCommand, SafetyVerdict, SensorFrame, SimTruth, decode
 from common.scenario import Scenario, TrafficSpec, mission_from_scenario
 from common.simcore import CoreOptions, SimCore
-from services.traffic.encounters import EncounterBoard
 from services.traffic.engine import CycleResult, EngineParams, TrafficEngine
 
 __all__ = ["FleetRun", "VerdictCheck", "run_fleet"]

@@ -31,8 +31,8 @@ from common.errors import SailfleetError, ServiceError
 from common.frames import latlon_deg_to_lonlat_rad
 from common.geodesy import enu_from_lonlat
 from services import runtime
-from services.monitor.export import BoatTrack, read_tracks
-from services.monitor.recorder import RecorderError, latest_run, open_readonly
+from services.recording.export import BoatTrack, read_tracks
+from services.recording.recorder import RecorderError, latest_run, open_readonly
 
 __all__ = ["PLOTS", "build_parser", "main", "render"]
 

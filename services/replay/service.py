@@ -1,6 +1,6 @@
 """``sailfleet replay --db FILE [--speed X]``: republish a recorded run on Zenoh with its original timing.
 
-Reads one run of a recording made by ``sailfleet monitor --db FILE`` (:mod:`services.monitor.recorder`) and
+Reads one run of a recording made by ``sailfleet monitor --db FILE`` (:mod:`services.recording.recorder`) and
 publishes its messages, in the order they were received, on their original keys under ``--prefix`` (keys are
 recorded relative to the key-space root, so a run recorded under ``sailfleet`` can be replayed under
 ``--prefix replay``), with the recorded payload bytes unchanged. Message ``i`` is published at wall time
@@ -40,7 +40,7 @@ from common.messages import Mission, decode
 from services import runtime
 from services.bus.base import Bus, Query
 from services.bus.keyexpr import intersects
-from services.monitor.recorder import (
+from services.recording.recorder import (
     TABLES,
     RecordedMessage,
     RecorderError,

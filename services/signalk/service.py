@@ -28,8 +28,8 @@ from common.keys import KeySpace, check_id
 from common.messages import BoatStatus, ContactSnapshot
 from common.signalk import contact_delta, status_delta
 from services import runtime
-from services.bridge.signalk import SignalKConnection, stream_url
 from services.bus.base import Bus, Sample
+from services.signalk_client import SignalKConnection, stream_url
 
 __all__ = ["SignalKPublisher", "build_parser", "main"]
 

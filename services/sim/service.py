@@ -24,19 +24,18 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 from common.ais.encode import join_lines
-from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError
+from common.errors import BusError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace
-from common.scenario import Scenario, parse_scenario
 from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
 from services.bus.base import TEXT, Bus, Inbox, Sample
+from services.files import load_scenario
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
 from services.sim.pacing import PacingClock
 
-__all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "load_scenario", "main"]
+__all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "main"]
 
 log = logging.getLogger("services.sim")
 
@@ -127,22 +126,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     runtime.add_bus_arguments(parser)
     return parser
-
-
-def load_scenario(path: str) -> Scenario:
-    """Read and validate a scenario file.
-
-    Raises:
-        ConfigError: the file cannot be read or is invalid (the message names the file and key).
-    """
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        bad = exc.object[exc.start : exc.start + 1]
-        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start} is {bad!r})") from None
-    return parse_scenario(text, source=path)
 
 
 class UdpSink:

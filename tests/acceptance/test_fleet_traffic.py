@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from services.boat.service import load_scenario
+from services.files import load_scenario
 from services.offline.fleet import run_fleet
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "deploy" / "scenarios"

@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import pytest
 
-from services.monitor.recorder import open_readonly
+from services.recording.recorder import open_readonly
 from tests.deploy.conftest import PERIOD_S, SPEED, Fleet
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("sailfleet-netns")]

@@ -17,7 +17,7 @@ from common.keys import KeySpace
 from common.messages import encode
 from services.bus.base import Sample
 from services.bus.zenoh_bus import ZenohBus
-from services.monitor.recorder import latest_run, open_readonly
+from services.recording.recorder import latest_run, open_readonly
 from tests.integration.conftest import RouterProcess, ServiceProcess, publish_until, wait_for
 from tests.unit.test_monitor_state import command, snapshot, status, verdict
 

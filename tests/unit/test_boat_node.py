@@ -35,9 +35,10 @@ from common.keys import KeySpace
 from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, Waypoint, decode, encode
 from common.scenario import mission_from_scenario
 from services import runtime
-from services.boat.service import BoatService, build_nodes, build_parser, load_scenario
+from services.boat.service import BoatService, build_nodes, build_parser
 from services.bus.base import Sample
 from services.bus.fake import FakeNetwork
+from services.files import load_scenario
 
 ORIGIN_LATLON = (48.25, -4.95)
 ORIGIN = latlon_deg_to_lonlat_rad(*ORIGIN_LATLON)

@@ -1,4 +1,4 @@
-"""services.monitor.export: GPX 1.1 (XML parse, namespace, schema order) and GeoJSON (RFC 7946 structure)."""
+"""services.recording.export: GPX 1.1 (XML parse, namespace, schema order) and GeoJSON (RFC 7946 structure)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from common.messages import encode
-from services.monitor.export import GPX_NS, SAILFLEET_NS, BoatTrack, export_tracks, read_tracks, to_geojson, to_gpx
-from services.monitor.recorder import Recorder, RecorderError, open_readonly
+from services.recording.export import GPX_NS, SAILFLEET_NS, BoatTrack, export_tracks, read_tracks, to_geojson, to_gpx
+from services.recording.recorder import Recorder, RecorderError, open_readonly
 from tests.unit.test_monitor_state import mission, status
 
 G = f"{{{GPX_NS}}}"

@@ -9,8 +9,8 @@ import pytest
 
 from common.errors import ServiceError
 from common.messages import encode
-from services.monitor.recorder import Recorder, RecorderError
 from services.plot.render import PLOTS, render
+from services.recording.recorder import Recorder, RecorderError
 from tests.unit.test_monitor_state import mission, status, verdict
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -1,4 +1,4 @@
-"""services.monitor.recorder: schema, writer thread (batches, commit latency), runs, reading back."""
+"""services.recording.recorder: schema, writer thread (batches, commit latency), runs, reading back."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from common.messages import encode
-from services.monitor.recorder import (
+from services.recording.recorder import (
     DEDUPE_WINDOW,
     SCHEMA_VERSION,
     TABLES,

@@ -15,10 +15,10 @@ from common.messages import encode
 from services import runtime
 from services.bus import Query, Sample
 from services.bus.fake import FakeNetwork
-from services.monitor.recorder import RecordedMessage, open_readonly, table_counts
-from services.monitor.recorder import Recorder as VoyageRecorder
 from services.monitor.service import MISSION_QUERY_PERIOD_S, MonitorService, build_parser
 from services.monitor.state import FleetState
+from services.recording.recorder import RecordedMessage, open_readonly, table_counts
+from services.recording.recorder import Recorder as VoyageRecorder
 from services.replay.service import Replayer
 from tests.unit.test_monitor_state import command, encounter, mission, snapshot, status, verdict
 

@@ -29,7 +29,7 @@ from common.nmea0183.instruments import (
 from common.nmea0183.wind import true_wind
 from common.signalk import PATHS, DeltaReader, boat_uuid, contact_delta, status_delta, vessel_context
 from services import runtime
-from services.bridge.signalk import SignalKSource, stream_url
+from services.signalk_client import SignalKSource, stream_url
 
 SELF = "vessels.urn:mrn:signalk:uuid:219a04a9-bca1-46e9-b423-ee20579bd95e"
 HELLO = {"name": "signalk-server", "version": "2.23.0", "self": SELF, "roles": ["master", "main"]}
@@ -361,7 +361,7 @@ def test_bridge_takes_one_source() -> None:
 
 
 def test_connection_backs_off_while_the_server_is_away() -> None:
-    from services.bridge.signalk import RETRY_MAX_S, SignalKConnection
+    from services.signalk_client import RETRY_MAX_S, SignalKConnection
 
     delays: list[float] = []
 

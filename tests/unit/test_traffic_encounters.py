@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from common.approaches import EncounterBoard
 from common.messages import SafetyVerdict, SimTruth, TruthBoat, TruthTraffic
-from services.traffic.encounters import EncounterBoard
 
 
 def _truth(t: float, boat_x: float, vessel_x: float) -> SimTruth:

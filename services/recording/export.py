@@ -31,7 +31,7 @@ from typing import Any, Final
 
 from common.errors import MessageError
 from common.messages import Mission, decode
-from services.monitor.recorder import RecorderError, latest_run, open_readonly
+from services.recording.recorder import RecorderError, latest_run, open_readonly
 
 __all__ = [
     "GPX_NS",
