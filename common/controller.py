@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.errors import DegenerateLineError, InvalidArgumentError
+from common.frames import wrap_pi_unchecked
 from common.validate import finite_array, finite_float
 
 __all__ = ["ControllerParams", "Decision", "decide", "follow_line", "line_error", "steer"]
@@ -129,11 +130,6 @@ class Decision:
     q: int
     theta_bar_rad: float
     close_hauled: bool
-
-
-def _wrap_pi(angle: float) -> float:
-    out = math.remainder(angle, _TWO_PI)
-    return _PI if out <= -_PI else out
 
 
 def _decide_core(  # noqa: PLR0917 - private hot path, positional for speed
@@ -237,7 +233,7 @@ def decide(  # noqa: PLR0917 - the team's fixed interface (brief) is positional
     qq = _check_q(q)
     rudder, sail, q_out, theta_bar, close = _decide_core(e, phi, theta, psi, qq, params, z)
     return Decision(
-        rudder_rad=rudder, sail_max_rad=sail, q=q_out, theta_bar_rad=_wrap_pi(theta_bar), close_hauled=close
+        rudder_rad=rudder, sail_max_rad=sail, q=q_out, theta_bar_rad=wrap_pi_unchecked(theta_bar), close_hauled=close
     )
 
 

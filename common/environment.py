@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
+from common.frames import wrap_pi_array_unchecked
 from common.validate import finite_array, finite_float
 
 __all__ = [
@@ -248,11 +249,6 @@ class SensorState:
     gps_error_m: Array
 
 
-def _wrap(angle: Array) -> Array:
-    out = np.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
-    return np.where(out <= -math.pi, math.pi, out)
-
-
 @dataclass(frozen=True, kw_only=True)
 class SensorNoise:
     """Sensor error levels (standard deviations); every 0 means exact readings.
@@ -321,12 +317,12 @@ class SensorNoise:
         readings = SensorReadings(
             x_m=arrays["x_m"] + new_state.gps_error_m[:, 0],
             y_m=arrays["y_m"] + new_state.gps_error_m[:, 1],
-            theta_rad=_wrap(arrays["theta_rad"] + math.radians(self.compass_sigma_deg) * white[0]),
-            psi_rad=_wrap(arrays["psi_rad"] + math.radians(self.vane_sigma_deg) * white[1]),
+            theta_rad=wrap_pi_array_unchecked(arrays["theta_rad"] + math.radians(self.compass_sigma_deg) * white[0]),
+            psi_rad=wrap_pi_array_unchecked(arrays["psi_rad"] + math.radians(self.vane_sigma_deg) * white[1]),
             wind_speed_mps=np.maximum(arrays["wind_speed_mps"] + self.anemometer_sigma_mps * white[2], 0.0),
             vx_mps=vx,
             vy_mps=vy,
             sog_mps=np.hypot(vx, vy),
-            cog_rad=_wrap(np.arctan2(vy, vx)),
+            cog_rad=wrap_pi_array_unchecked(np.arctan2(vy, vx)),
         )
         return readings, new_state

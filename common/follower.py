@@ -66,8 +66,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
-from common.controller import ControllerParams, _decide_core, _steer_core, _wrap_pi
+from common.controller import ControllerParams, _decide_core, _steer_core
 from common.errors import DegenerateLineError, InvalidArgumentError
+from common.frames import wrap_pi_unchecked
 from common.validate import finite_float, finite_point
 
 __all__ = [
@@ -459,7 +460,7 @@ class LineFollower:
                 q=st.q,
                 e_m=e,
                 phi_rad=phi,
-                theta_bar_rad=_wrap_pi(theta),
+                theta_bar_rad=wrap_pi_unchecked(theta),
                 close_hauled=False,
                 leg_index=n_legs,
                 leg_switched=switched,
@@ -546,7 +547,7 @@ class LineFollower:
             }
         )
         # Positional, in the field order (rudder, sail, q, e, phi, theta_bar, close, leg, switched, done, tacked).
-        return Steering(rudder, sail, q, e, phi, _wrap_pi(theta_bar), close, leg, switched, False, tacked)
+        return Steering(rudder, sail, q, e, phi, wrap_pi_unchecked(theta_bar), close, leg, switched, False, tacked)
 
     def _nearest_tack(  # noqa: PLR0917 - private helper of update
         self, e: float, phi: float, theta: float, psi: float, q: int, theta_bar: float, rudder: float, sail: float

@@ -33,16 +33,30 @@ __all__ = [
     "wind_from_deg_to_psi",
     "wrap_360",
     "wrap_pi",
+    "wrap_pi_array_unchecked",
+    "wrap_pi_unchecked",
 ]
 
 Array = NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
 
 
-def _wrap_pi_scalar(angle: float) -> float:
+def wrap_pi_unchecked(angle_rad: float) -> float:
+    """:func:`wrap_pi` of a float without the finiteness check, for hot paths whose input is already validated.
+
+    The one scalar angle wrap of the project: the result is in (-pi, pi] and equals ``angle_rad`` minus an exact
+    multiple of the float ``2 pi`` (``math.remainder`` is exact). ``nan`` gives ``nan``; an infinity raises
+    ValueError (from ``math.remainder``).
+    """
     # math.remainder gives a result in [-pi, pi]; fold -pi onto +pi so the range is (-pi, pi].
-    out = math.remainder(angle, _TWO_PI)
+    out = math.remainder(angle_rad, _TWO_PI)
     return math.pi if out <= -math.pi else out
+
+
+def wrap_pi_array_unchecked(angle_rad: Array) -> Array:
+    """:func:`wrap_pi` of an array without the finiteness check (``nan`` stays ``nan``), result in (-pi, pi]."""
+    out = np.remainder(angle_rad + math.pi, _TWO_PI) - math.pi
+    return np.where(out <= -math.pi, math.pi, out)
 
 
 def _wrap_360_scalar(deg: float) -> float:
@@ -58,10 +72,8 @@ def wrap_pi(angle_rad: Array) -> Array: ...
 def wrap_pi(angle_rad: float | Array) -> float | Array:
     """Wrap an angle in radians to (-pi, pi]. Raises InvalidArgumentError for non-finite input."""
     if isinstance(angle_rad, np.ndarray):
-        arr = finite_array("angle_rad", angle_rad)
-        out = np.remainder(arr + math.pi, _TWO_PI) - math.pi
-        return np.where(out <= -math.pi, math.pi, out)
-    return _wrap_pi_scalar(finite_float("angle_rad", angle_rad))
+        return wrap_pi_array_unchecked(finite_array("angle_rad", angle_rad))
+    return wrap_pi_unchecked(finite_float("angle_rad", angle_rad))
 
 
 @overload
@@ -88,7 +100,7 @@ def compass_deg_to_theta(heading_deg: float | Array) -> float | Array:
     """
     if isinstance(heading_deg, np.ndarray):
         return wrap_pi(math.pi / 2 - np.radians(finite_array("heading_deg", heading_deg)))
-    return _wrap_pi_scalar(math.pi / 2 - math.radians(finite_float("heading_deg", heading_deg)))
+    return wrap_pi_unchecked(math.pi / 2 - math.radians(finite_float("heading_deg", heading_deg)))
 
 
 @overload

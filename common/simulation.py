@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from common import sailboat
 from common.environment import SensorNoise, SensorReadings, SensorState, Truth, WindModel, WindState
 from common.errors import InvalidArgumentError
+from common.frames import wrap_pi_array_unchecked
 from common.sailboat import THETA, BoatParams, V, X, Y
 from common.validate import finite_array, finite_float
 
@@ -42,11 +43,6 @@ __all__ = ["WIND_HOLD_S", "FleetSimulation"]
 WIND_HOLD_S = 1.0
 
 Array = NDArray[np.float64]
-
-
-def _wrap(angle: Array) -> Array:
-    out = np.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
-    return np.where(out <= -math.pi, math.pi, out)
 
 
 class FleetSimulation:
@@ -137,7 +133,7 @@ class FleetSimulation:
         if arr.shape != (self._n, 5):
             raise InvalidArgumentError("state", f"expected shape ({self._n}, 5), got {arr.shape}")
         out = arr.astype(np.float64, copy=True)
-        out[:, THETA] = _wrap(out[:, THETA])
+        out[:, THETA] = wrap_pi_array_unchecked(out[:, THETA])
         return out
 
     # ------------------------------------------------------------------------------------------- public
@@ -177,7 +173,7 @@ class FleetSimulation:
 
     def true_wind(self) -> tuple[Array, Array]:
         """The exact true wind now: (speed m/s, ψ radians toward which it blows, in (-π, π]), each (N,)."""
-        return self._wind_state.speed_mps.copy(), _wrap(self._wind_state.psi_rad)
+        return self._wind_state.speed_mps.copy(), wrap_pi_array_unchecked(self._wind_state.psi_rad)
 
     def ground_velocity_mps(self) -> tuple[Array, Array]:
         """The exact velocity over ground (East, North) in m/s, each (N,): ``v (cos θ, sin θ)`` plus the drift."""
@@ -250,7 +246,7 @@ class FleetSimulation:
             self._wind_state = self._wind.advance(wind, chunk_s, self._rng)
         # One addition per step (not one per internal step): fewer rounding errors in the clock.
         self._t_s = t_end
-        state[:, THETA] = _wrap(state[:, THETA])
+        state[:, THETA] = wrap_pi_array_unchecked(state[:, THETA])
         self._state = state
         # The leeward side where the apparent wind has a side (w_y = a sin(ψ - θ) != 0), else the previous one.
         wy = self._wind_state.speed_mps * np.sin(self._wind_state.psi_rad - state[:, THETA])

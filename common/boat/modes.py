@@ -39,6 +39,7 @@ from typing import Final
 
 from common.controller import ControllerParams, Decision, decide
 from common.errors import InvalidArgumentError
+from common.frames import wrap_pi_unchecked
 from common.validate import finite_float
 
 __all__ = [
@@ -60,15 +61,10 @@ def hold_actuators(rudder_max_rad: float) -> tuple[float, float]:
     return rudder_max_rad, HOLD_SAIL_RAD
 
 
-def _wrap_pi(angle: float) -> float:
-    out = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if out <= -math.pi else out
-
-
 def nearest_tack(course_rad: float, psi_rad: float, zeta_rad: float) -> int:
     """The tack q (+1/-1) whose close-hauled course ``pi + psi - q zeta`` (Step 7) is nearer to ``course_rad``."""
-    plus = abs(_wrap_pi(math.pi + psi_rad - zeta_rad - course_rad))
-    minus = abs(_wrap_pi(math.pi + psi_rad + zeta_rad - course_rad))
+    plus = abs(wrap_pi_unchecked(math.pi + psi_rad - zeta_rad - course_rad))
+    minus = abs(wrap_pi_unchecked(math.pi + psi_rad + zeta_rad - course_rad))
     return 1 if plus <= minus else -1
 
 
@@ -158,13 +154,13 @@ def anchor_step(  # noqa: PLR0917 - a pure step function: state, position, headi
         # The two beam reaches are psi +- pi/2; pick the one within 90 degrees of the heading.
         across = psi + 0.5 * math.pi
         line = across if math.cos(theta - across) >= 0.0 else across + math.pi
-        state = AnchorState(line_rad=_wrap_pi(line), q=1)
+        state = AnchorState(line_rad=wrap_pi_unchecked(line), q=1)
     ux, uy = math.cos(state.line_rad), math.sin(state.line_rad)
     if ux * x + uy * y > params.half_length_m:
         # Past the end: turn around, square to the present wind, keeping the sense opposite to the old one.
         across = psi + 0.5 * math.pi
         line = across if math.cos(across - state.line_rad) <= 0.0 else across + math.pi
-        state = replace(state, line_rad=_wrap_pi(line))
+        state = replace(state, line_rad=wrap_pi_unchecked(line))
         ux, uy = math.cos(state.line_rad), math.sin(state.line_rad)
     # Step 1 on the line through the origin with direction u: e = det(u, m).
     e = ux * y - uy * x

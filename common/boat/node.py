@@ -46,7 +46,7 @@ from common.controller import ControllerParams
 from common.errors import ConfigError, SailfleetError
 from common.filters import WindFilter
 from common.follower import FollowerOptions, FollowerState, LineFollower, Steering
-from common.frames import _wrap_pi_scalar, compass_deg_to_theta, latlon_deg_to_lonlat_rad, psi_to_wind_from_deg
+from common.frames import compass_deg_to_theta, latlon_deg_to_lonlat_rad, psi_to_wind_from_deg, wrap_pi_unchecked
 from common.geodesy import GEODETIC, course_rad, distance_m
 from common.keys import ID_PATTERN
 from common.messages import MAX_WIND_MPS, ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, trusted
@@ -266,8 +266,8 @@ class BoatNode:
         try:
             # The frame passed the wire schema (finite, in range): the frames' conversions without their checks.
             m = (frame.lon_deg * _RAD_PER_DEG, frame.lat_deg * _RAD_PER_DEG)
-            theta = _wrap_pi_scalar(_HALF_PI - frame.heading_deg * _RAD_PER_DEG)
-            psi_raw = _wrap_pi_scalar(_HALF_PI - (frame.wind_from_deg + 180.0) * _RAD_PER_DEG)
+            theta = wrap_pi_unchecked(_HALF_PI - frame.heading_deg * _RAD_PER_DEG)
+            psi_raw = wrap_pi_unchecked(_HALF_PI - (frame.wind_from_deg + 180.0) * _RAD_PER_DEG)
             psi, self._wind_mps = self._wind.update(frame.t, psi_raw, frame.wind_speed_mps)
             self._wind_psi = psi
             activity = self._select(frame.t)
