@@ -14,7 +14,15 @@ from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
 
-__all__ = ["finite_array", "finite_float", "finite_point", "float_in_range"]
+__all__ = [
+    "finite_array",
+    "finite_float",
+    "finite_point",
+    "float_in_range",
+    "int_in_range",
+    "non_negative",
+    "positive",
+]
 
 
 def finite_float(name: str, value: object) -> float:
@@ -35,6 +43,46 @@ def finite_float(name: str, value: object) -> float:
 def float_in_range(name: str, value: object, lo: float, hi: float) -> float:
     """Return ``value`` as a finite float in the closed range [lo, hi], or raise InvalidArgumentError."""
     out = finite_float(name, value)
+    if not lo <= out <= hi:
+        raise InvalidArgumentError(name, f"must lie in [{lo}, {hi}], got {out!r}")
+    return out
+
+
+def _real(name: str, value: object, *, allow_inf: bool) -> float:
+    if not allow_inf:
+        return finite_float(name, value)
+    if isinstance(value, float) and math.isinf(value):
+        return value
+    return finite_float(name, value)
+
+
+def positive(name: str, value: object, *, allow_inf: bool = False) -> float:
+    """Return ``value`` as a float > 0, or raise InvalidArgumentError naming ``name``.
+
+    NaN is always refused; +inf only with ``allow_inf`` (for an option that documents it, e.g. "inf = unpaced").
+    """
+    out = _real(name, value, allow_inf=allow_inf)
+    if not out > 0:
+        raise InvalidArgumentError(name, f"must be > 0, got {out!r}")
+    return out
+
+
+def non_negative(name: str, value: object, *, allow_inf: bool = False) -> float:
+    """Return ``value`` as a float >= 0 (``-0.0`` becomes ``0.0``), or raise InvalidArgumentError naming ``name``.
+
+    NaN is always refused; +inf only with ``allow_inf``.
+    """
+    out = _real(name, value, allow_inf=allow_inf)
+    if not out >= 0:
+        raise InvalidArgumentError(name, f"must be >= 0, got {out!r}")
+    return out + 0.0
+
+
+def int_in_range(name: str, value: object, lo: int, hi: int) -> int:
+    """Return ``value`` if it is an int (not a bool) in the closed range [lo, hi], or raise InvalidArgumentError."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InvalidArgumentError(name, f"expected an integer, got {type(value).__name__}")
+    out = int(value)
     if not lo <= out <= hi:
         raise InvalidArgumentError(name, f"must lie in [{lo}, {hi}], got {out!r}")
     return out

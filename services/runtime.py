@@ -48,6 +48,7 @@ from common.encounters import EncounterParams
 from common.errors import InvalidArgumentError, MessageError, SailfleetError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_id, check_prefix
 from common.messages import WireModel, decode
+from services.args import non_negative_arg
 from services.bus.base import Bus, Handle, Sample
 from services.bus.zenoh_bus import (
     DEFAULT_ENDPOINT,
@@ -106,16 +107,6 @@ def _prefix_arg(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _seconds_arg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
-
-
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of docs/contract.md §3 every Zenoh service takes, plus logging.
 
@@ -140,7 +131,7 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--connect-wait-s",
         metavar="S",
-        type=_seconds_arg,
+        type=non_negative_arg,
         default=None,
         help="give up when no router answers within S seconds (default: wait until stopped)",
     )

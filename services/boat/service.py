@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -41,6 +40,7 @@ from common.keys import KeySpace, check_id
 from common.messages import Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
 from common.scenario import mission_from_scenario
 from services import runtime
+from services.args import positive_arg
 from services.boat.state import StateFileError, StateStore
 from services.bus.base import Bus, Handle, Inbox, Query, Sample
 from services.bus.keyexpr import intersects
@@ -483,14 +483,6 @@ class BoatService:
 
 
 # -- command line -------------------------------------------------------------------------------------------
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
 
 
 def _boat_id(text: str) -> str:
@@ -522,9 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="apply --stale-verdict-policy while no valid safety verdict is known")  # fmt: skip
     parser.add_argument("--stale-verdict-policy", choices=("anchor", "continue"), default="anchor",
                         help="with --require-verdicts: anchor (fail-safe, default) or continue the line")  # fmt: skip
-    parser.add_argument("--sensor-timeout-s", type=_positive, default=2.0,
+    parser.add_argument("--sensor-timeout-s", type=positive_arg, default=2.0,
                         help="wall seconds without a sensor frame before holding (default 2)")  # fmt: skip
-    parser.add_argument("--status-period-s", type=_positive, default=1.0, help="status at least this often (1 s)")
+    parser.add_argument("--status-period-s", type=positive_arg, default=1.0, help="status at least this often (1 s)")
     parser.add_argument(
         "--status-history",
         type=int,
@@ -533,7 +525,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"statuses kept per boat for the shore to recover after a link cut, 0 = none "
         f"(default {STATUS_HISTORY}: over 4 minutes at one a second)",
     )
-    parser.add_argument("--save-period-s", type=_positive, default=5.0, help="periodic state save (default 5 s)")
+    parser.add_argument("--save-period-s", type=positive_arg, default=5.0, help="periodic state save (default 5 s)")
     parser.add_argument("--progress-s", type=float, default=10.0, help="progress log period, 0 = off (10 s)")
     parser.add_argument("--bad-input-log-s", type=float, default=10.0,
                         help="log a kind of bad input at most once per S s (default 10; 0: all)")  # fmt: skip

@@ -38,6 +38,7 @@ from common.nmea0183 import FAILSAFE_SENTENCE, FIELDS, Failure, InstrumentAssemb
 from common.nmea0183.instruments import Reading
 from common.nmea0183.outputs import autopilot_sentences
 from services import runtime
+from services.args import positive_arg
 from services.bridge.links import Link, LinkSpec, open_link, parse_spec
 from services.bus.base import Bus, Sample
 from services.signalk_client import SignalKSource, stream_url
@@ -286,21 +287,11 @@ def _token_arg(text: str) -> str:
         raise argparse.ArgumentTypeError(f"cannot read {text[1:]!r}: {exc.strerror}") from None
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
 def _max_age(text: str) -> tuple[str, float]:
     name, _, age = text.partition("=")
     if name not in FIELDS:
         raise argparse.ArgumentTypeError(f"expected FIELD=SECONDS with FIELD one of {', '.join(FIELDS)}")
-    return name, _positive(age)
+    return name, positive_arg(age)
 
 
 def _variation(text: str) -> float:
@@ -342,16 +333,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--actuator-out", type=_spec_arg, metavar="SINK", help="actuator board ($PSFLC)")
     parser.add_argument("--autopilot-out", type=_spec_arg, metavar="SINK", help="track-mode autopilot (XTE APB RMB)")
     parser.add_argument(
-        "--rate-hz", type=_positive, metavar="HZ", default=10.0, help="SensorFrames per second (default 10)"
+        "--rate-hz", type=positive_arg, metavar="HZ", default=10.0, help="SensorFrames per second (default 10)"
     )
     parser.add_argument(
-        "--actuator-rate-hz", type=_positive, metavar="HZ", default=10.0, help="$PSFLC per second (default 10)"
+        "--actuator-rate-hz", type=positive_arg, metavar="HZ", default=10.0, help="$PSFLC per second (default 10)"
     )
     parser.add_argument(
-        "--autopilot-rate-hz", type=_positive, metavar="HZ", default=1.0, help="XTE/APB/RMB per second (default 1)"
+        "--autopilot-rate-hz", type=positive_arg, metavar="HZ", default=1.0, help="XTE/APB/RMB per second (default 1)"
     )
     parser.add_argument(
-        "--watchdog-s", type=_positive, metavar="S", default=2.0, help="no command for S seconds: fail-safe (default 2)"
+        "--watchdog-s",
+        type=positive_arg,
+        metavar="S",
+        default=2.0,
+        help="no command for S seconds: fail-safe (default 2)",
     )
     parser.add_argument(
         "--max-age",
@@ -369,7 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="magnetic variation (E > 0) if no instrument sends one",
     )
     parser.add_argument(
-        "--progress-s", type=_positive, default=10.0, metavar="S", help="seconds between progress lines"
+        "--progress-s", type=positive_arg, default=10.0, metavar="S", help="seconds between progress lines"
     )
     runtime.add_bus_arguments(parser)
     return parser

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import logging
-import math
 import signal
 import sys
 import threading
@@ -25,6 +24,7 @@ from types import FrameType
 
 from common.errors import SailfleetError, ServiceError
 from common.keys import DEFAULT_PREFIX, check_prefix
+from services.args import positive_arg
 from services.demo.orchestrate import OPTIONAL_SERVICES, parse_tcp_endpoint
 
 # This package stays light to import (the fleet itself is in services.demo.app, imported by main() once the
@@ -48,16 +48,6 @@ CHILD_STOP_S = 4.0
 STUCK_STOP_S = 12.0
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if math.isnan(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
-
-
 def _prefix(text: str) -> str:
     try:
         return check_prefix(text)
@@ -72,9 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Router, simulator and one boat process per boat on this machine, with a live table.",
     )
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO), metavar="FILE", help="scenario TOML")
-    parser.add_argument("--speed", type=_positive_float, default=20.0, help="simulation speed factor (default 20)")
+    parser.add_argument("--speed", type=positive_arg, default=20.0, help="simulation speed factor (default 20)")
     parser.add_argument(
-        "--duration", type=_positive_float, default=None, metavar="S", help="simulation seconds (default: scenario's)"
+        "--duration", type=positive_arg, default=None, metavar="S", help="simulation seconds (default: scenario's)"
     )
     parser.add_argument(
         "--listen", default=DEFAULT_LISTEN, metavar="ENDPOINT", help=f"router endpoint (default {DEFAULT_LISTEN})"
@@ -104,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--log-dir", default="out/demo", metavar="DIR", help="children's logs (default out/demo)")
     parser.add_argument(
-        "--refresh-s", type=_positive_float, default=None, metavar="S", help="table refresh (0.5 s TTY, 5 s otherwise)"
+        "--refresh-s", type=positive_arg, default=None, metavar="S", help="table refresh (0.5 s TTY, 5 s otherwise)"
     )
     parser.add_argument("--seed", type=int, default=None, help="simulation seed (default: the scenario's)")
     parser.add_argument("--log-level", type=str.upper, choices=("DEBUG", "INFO", "WARNING", "ERROR"), default="INFO")

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -28,6 +27,7 @@ from common.keys import KeySpace, check_id
 from common.messages import BoatStatus, ContactSnapshot
 from common.signalk import contact_delta, status_delta
 from services import runtime
+from services.args import positive_arg
 from services.bus.base import Bus, Sample
 from services.signalk_client import SignalKConnection, stream_url
 
@@ -97,16 +97,6 @@ class SignalKPublisher:
         return f"deltas sent {self.sent}, waiting {waiting}, bad input {self.counters.total}"
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
 def _url(text: str) -> str:
     try:
         return stream_url(text, "subscribe=none")
@@ -131,8 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--server", required=True, type=_url, metavar="URL", help="the Signal K server: ws://HOST:PORT")
     parser.add_argument("--token", type=_token, metavar="@FILE", default=None, help="access token (security on)")
     parser.add_argument("--id", default="signalk", help="this service's id (its liveliness token)")
-    parser.add_argument("--rate-hz", type=_positive, default=1.0, metavar="HZ", help="deltas per vessel per second")
-    parser.add_argument("--progress-s", type=_positive, default=10.0, metavar="S", help="seconds between progress")
+    parser.add_argument("--rate-hz", type=positive_arg, default=1.0, metavar="HZ", help="deltas per vessel per second")
+    parser.add_argument("--progress-s", type=positive_arg, default=10.0, metavar="S", help="seconds between progress")
     runtime.add_bus_arguments(parser)
     return parser
 

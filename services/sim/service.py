@@ -30,6 +30,7 @@ from common.errors import BusError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace
 from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
+from services.args import positive_arg, positive_or_inf_arg
 from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.files import load_scenario
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
@@ -42,16 +43,6 @@ log = logging.getLogger("services.sim")
 _UDP_CHUNK_BYTES = 1400  # below a typical MTU: one datagram per packet, lines never split
 _MAX_SLICES = 50  # a tick's frames go out in at most this many slices
 _MIN_SLICE_S = 0.0005  # sleeping less than this costs more (wake-ups, overshoot) than it smooths
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if math.isnan(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
 
 
 def _udp_target(text: str) -> tuple[str, int]:
@@ -70,13 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML (deploy/scenarios/)")
     parser.add_argument(
         "--speed",
-        type=_positive_float,
+        type=positive_or_inf_arg,
         default=1.0,
         help="simulation seconds per wall second (default 1; inf = unpaced)",
     )
     parser.add_argument(
         "--duration",
-        type=_positive_float,
+        type=positive_arg,
         default=None,
         metavar="S",
         help="simulation seconds (default: the scenario's)",
@@ -95,14 +86,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--command-timeout-s",
-        type=_positive_float,
+        type=positive_arg,
         default=2.0,
         metavar="S",
         help="simulation seconds after which a boat's last command is stale (fail-safe: rudder 0, sail eased)",
     )
     parser.add_argument(
         "--max-lag-s",
-        type=_positive_float,
+        type=positive_arg,
         default=1.0,
         metavar="S",
         help="wall seconds the simulation may fall behind before its schedule slips (default 1)",
@@ -113,12 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="publish every boat's frame at the start of its tick (default: spread over the tick)",
     )
     parser.add_argument(
-        "--progress-s", type=_positive_float, default=5.0, metavar="S", help="wall seconds between progress lines"
+        "--progress-s", type=positive_arg, default=5.0, metavar="S", help="wall seconds between progress lines"
     )
     runtime.add_encounter_arguments(parser)
     parser.add_argument(
         "--encounter-period-s",
-        type=_positive_float,
+        type=positive_arg,
         default=1.0,
         metavar="S",
         help="simulation seconds between two encounter samples of the exact positions (default 1; "

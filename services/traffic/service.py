@@ -56,6 +56,7 @@ from common.messages import (
     encode,
 )
 from services import runtime
+from services.args import int_arg, non_negative_arg, positive_arg
 from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
 from services.traffic.engine import (
     CycleCancelledError,
@@ -883,26 +884,6 @@ class TrafficService:
 # ------------------------------------------------------------------------------------------------ CLI
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
-def _nonneg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
-
-
 def _shard(text: str) -> tuple[int, int]:
     try:
         return parse_shard(text)
@@ -910,22 +891,9 @@ def _shard(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _slices(text: str) -> int:
-    if not text.isdigit() or not 1 <= int(text) <= 4096:
-        raise argparse.ArgumentTypeError(f"expected an integer in [1, 4096], got {text!r}")
-    return int(text)
-
-
-def _windows(text: str) -> int:
-    if not text.isdigit() or not 1 <= int(text) <= 60:
-        raise argparse.ArgumentTypeError(f"expected an integer in [1, 60], got {text!r}")
-    return int(text)
-
-
-def _port(text: str) -> int:
-    if not text.isdigit() or not 0 <= int(text) < 65536:
-        raise argparse.ArgumentTypeError(f"expected a UDP port in [0, 65535], got {text!r}")
-    return int(text)
+_SLICES: Final = int_arg(1, 4096)
+_WINDOWS: Final = int_arg(1, 60)
+_PORT: Final = int_arg(0, 65535, "a UDP port")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -936,16 +904,16 @@ def build_parser() -> argparse.ArgumentParser:
         "a ContactSnapshot out every period (collision proofs by interval analysis). See docs/traffic.md.",
     )
     p.add_argument(
-        "--period-s", type=_positive, default=60.0, help="seconds of the time base between cycles, >= 1 (60)"
+        "--period-s", type=positive_arg, default=60.0, help="seconds of the time base between cycles, >= 1 (60)"
     )
     p.add_argument(
         "--horizon-s",
-        type=_positive,
+        type=positive_arg,
         default=600.0,
         help="proof horizon t_max in seconds, in [2 x period, 86400] (600)",
     )
-    p.add_argument("--anchor-s", type=_positive, default=600.0, help="how long a boat anchors, <= 86400 (600)")
-    p.add_argument("--udp-port", type=_port, default=None, metavar="PORT",
+    p.add_argument("--anchor-s", type=positive_arg, default=600.0, help="how long a boat anchors, <= 86400 (600)")
+    p.add_argument("--udp-port", type=_PORT, default=None, metavar="PORT",
                    help="also listen for NMEA over UDP on PORT (10110 is usual; 0 = any free port)")  # fmt: skip
     p.add_argument("--udp-host", default="127.0.0.1",
                    help="address of the UDP and AIS-catcher listeners (default 127.0.0.1; 0.0.0.0 = all)")  # fmt: skip
@@ -953,9 +921,9 @@ def build_parser() -> argparse.ArgumentParser:
     # Decoded-JSON AIS feeds (docs/real-boat.md, "Shore station"); listeners bind --udp-host.
     p.add_argument("--gpsd", metavar="HOST:PORT", default=None,
                    help="also read AIS from gpsd's JSON protocol (e.g. 127.0.0.1:2947)")  # fmt: skip
-    p.add_argument("--aiscatcher-udp-port", type=_port, default=None, metavar="PORT",
+    p.add_argument("--aiscatcher-udp-port", type=_PORT, default=None, metavar="PORT",
                    help="also listen for AIS-catcher JSON over UDP (AIS-catcher -u HOST PORT JSON on)")  # fmt: skip
-    p.add_argument("--aiscatcher-http-port", type=_port, default=None, metavar="PORT",
+    p.add_argument("--aiscatcher-http-port", type=_PORT, default=None, metavar="PORT",
                    help="also accept AIS-catcher JSON HTTP POSTs (AIS-catcher -H http://HOST:PORT/)")  # fmt: skip
     p.add_argument("--websocket", metavar="URL", default=None,
                    help="also read aisstream-style decoded AIS JSON from a WebSocket (ws:// or wss://)")  # fmt: skip
@@ -963,22 +931,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="text sent on each WebSocket connection (aisstream: API key, bounding boxes)")  # fmt: skip
     p.add_argument("--shard", type=_shard, default=(0, 1), metavar="I/N",
                    help="serve the boats whose crc32(id) mod N == I (default 0/1: all)")  # fmt: skip
-    p.add_argument("--slices", type=_slices, default=1, metavar="K",
+    p.add_argument("--slices", type=_SLICES, default=1, metavar="K",
                    help="time slices of the proof (1 = the paper's Proposition 1; 8 = tighter)")  # fmt: skip
-    p.add_argument("--windows", type=_windows, default=5, metavar="W",
+    p.add_argument("--windows", type=_WINDOWS, default=5, metavar="W",
                    help="prove the horizon in W windows, each with its own boxes (5; 1 = one box pair)")  # fmt: skip
     p.add_argument("--no-evade", action="store_true", help="the paper's method only: anchor, never evade")
     p.add_argument("--advisory", action="store_true",
                    help="publish verdicts on traffic/advice/{id} instead of the boats' safety keys "
                    "(avoidance off; for measurements)")  # fmt: skip
-    p.add_argument("--margin-m", type=_nonneg, default=10.0, help="clearance beyond both hulls, metres (10)")
-    p.add_argument("--own-extent-m", type=_nonneg, default=3.0, help="our hull radius around the antenna (3)")
+    p.add_argument("--margin-m", type=non_negative_arg, default=10.0, help="clearance beyond both hulls, metres (10)")
+    p.add_argument("--own-extent-m", type=non_negative_arg, default=3.0, help="our hull radius around the antenna (3)")
     p.add_argument("--time-base", choices=("observed", "wall"), default="observed",
                    help="observed: newest BoatStatus t (simulation or UNIX); wall: this host's UNIX time")  # fmt: skip
-    p.add_argument("--ais-guard-s", type=_nonneg, default=5.0, help="AIS reception stamped this much late, <= 30 (5)")
-    p.add_argument("--extrapolate-s", type=_nonneg, default=2.0,
+    p.add_argument(
+        "--ais-guard-s", type=non_negative_arg, default=5.0, help="AIS reception stamped this much late, <= 30 (5)"
+    )
+    p.add_argument("--extrapolate-s", type=non_negative_arg, default=2.0,
                    help="wall seconds the observed clock runs on without a new status, <= 60 (2)")  # fmt: skip
-    p.add_argument("--warmup-s", type=_nonneg, default=5.0,
+    p.add_argument("--warmup-s", type=non_negative_arg, default=5.0,
                    help="time base seconds from the first status to the first cycle, <= 3600 (5)")  # fmt: skip
     p.add_argument("--no-wind-from-sensors", action="store_true", help="do not read the wind from boat/*/sensors")
     p.add_argument("--id", default=None, help="service id of the liveliness token (default shard-I-of-N)")

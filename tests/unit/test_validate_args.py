@@ -1,0 +1,120 @@
+"""One set of argument checks (common.validate) and the CLI number types over them (services.args): every
+subcommand refuses nan and inf for its number options, except the options whose help documents inf."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from common.errors import InvalidArgumentError
+from common.validate import int_in_range, non_negative, positive
+from services.args import int_arg, non_negative_arg, positive_arg, positive_or_inf_arg
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.0, -1.0, math.nan, math.inf, -math.inf, "1", None, True])
+def test_positive_refuses_and_names_the_argument(bad: object) -> None:
+    with pytest.raises(InvalidArgumentError, match=r"^period_s: ") as info:
+        positive("period_s", bad)
+    assert info.value.argument == "period_s"
+
+
+def test_positive_allows_inf_only_when_asked() -> None:
+    assert positive("speed", math.inf, allow_inf=True) == math.inf
+    assert positive("speed", 2, allow_inf=True) == 2.0
+    for bad in (math.nan, -math.inf, 0.0):
+        with pytest.raises(InvalidArgumentError, match="speed"):
+            positive("speed", bad, allow_inf=True)
+
+
+@given(st.floats(allow_nan=True, allow_infinity=True))
+@example(-0.0)
+@example(5e-324)
+def test_non_negative_is_finite_and_at_least_zero(x: float) -> None:
+    if math.isfinite(x) and x >= 0:
+        out = non_negative("guard_s", x)
+        assert out == x
+        assert math.copysign(1.0, out) == 1.0  # -0.0 comes back as 0.0
+    else:
+        with pytest.raises(InvalidArgumentError, match="guard_s"):
+            non_negative("guard_s", x)
+
+
+@pytest.mark.parametrize(("value", "ok"), [(1, True), (4096, True), (0, False), (4097, False), (np.int64(3), True)])
+def test_int_in_range(value: object, ok: bool) -> None:
+    if ok:
+        assert int_in_range("slices", value, 1, 4096) == int(value)  # type: ignore[call-overload]
+    else:
+        with pytest.raises(InvalidArgumentError, match=r"slices: must lie in \[1, 4096\]"):
+            int_in_range("slices", value, 1, 4096)
+
+
+@pytest.mark.parametrize("bad", [True, 1.0, "1", None])
+def test_int_in_range_refuses_non_integers(bad: object) -> None:
+    with pytest.raises(InvalidArgumentError, match="slices: expected an integer"):
+        int_in_range("slices", bad, 1, 4096)
+
+
+@pytest.mark.parametrize("text", ["inf", "-inf", "nan", "infinity", "0", "-1", "x", ""])
+def test_positive_arg_refuses(text: str) -> None:
+    with pytest.raises(argparse.ArgumentTypeError):
+        positive_arg(text)
+
+
+@pytest.mark.parametrize("text", ["inf", "nan", "-0.5", "x"])
+def test_non_negative_arg_refuses(text: str) -> None:
+    with pytest.raises(argparse.ArgumentTypeError):
+        non_negative_arg(text)
+
+
+def test_number_args_accept() -> None:
+    assert positive_arg("2.5") == 2.5
+    assert non_negative_arg("0") == 0.0
+    assert non_negative_arg("-0") == 0.0
+    assert positive_or_inf_arg("inf") == math.inf
+    with pytest.raises(argparse.ArgumentTypeError):
+        positive_or_inf_arg("nan")
+
+
+@pytest.mark.parametrize("text", ["-1", "+1", " 1", "1.0", "٣", "65536", ""])
+def test_int_arg_refuses(text: str) -> None:
+    with pytest.raises(argparse.ArgumentTypeError, match=r"expected a UDP port in \[0, 65535\]"):
+        int_arg(0, 65535, "a UDP port")(text)
+
+
+def _parsers() -> dict[str, Callable[[], argparse.ArgumentParser]]:
+    from services.boat.service import build_parser as boat
+    from services.bridge.service import build_parser as bridge
+    from services.demo import build_parser as demo
+    from services.signalk.service import build_parser as signalk
+    from services.sim.service import build_parser as sim
+    from services.traffic.service import build_parser as traffic
+
+    return {"boat": boat, "bridge": bridge, "demo": demo, "signalk": signalk, "sim": sim, "traffic": traffic}
+
+
+#: The number options whose help documents what inf means.
+INF_ALLOWED = {("sim", "--speed")}
+
+
+@pytest.mark.parametrize("name", sorted(_parsers()))
+def test_every_number_option_refuses_nan_and_inf_unless_documented(name: str) -> None:
+    parser = _parsers()[name]()
+    checked = 0
+    for action in parser._actions:
+        if action.type not in (positive_arg, non_negative_arg, positive_or_inf_arg) or not action.option_strings:
+            continue
+        option = action.option_strings[-1]
+        checked += 1
+        assert action.type is not positive_or_inf_arg or (name, option) in INF_ALLOWED, option
+        if (name, option) in INF_ALLOWED:
+            assert "inf" in (action.help or ""), f"{name} {option} accepts inf without saying what it means"
+        for bad in ("nan", "inf") if (name, option) not in INF_ALLOWED else ("nan",):
+            with pytest.raises(argparse.ArgumentTypeError):
+                action.type(bad)
+    assert checked > 0, f"{name}: no number options found"
