@@ -48,7 +48,7 @@ from common.encounters import EncounterParams
 from common.errors import InvalidArgumentError, MessageError, SailfleetError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_id, check_prefix
 from common.messages import WireModel, decode
-from services.args import non_negative_arg
+from services.args import non_negative_arg, positive_arg
 from services.bus.base import Bus, Handle, Sample
 from services.bus.zenoh_bus import (
     DEFAULT_ENDPOINT,
@@ -470,16 +470,6 @@ def declare_alive(bus: Bus, keys: KeySpace, role: str, service_id: str) -> Handl
     return bus.declare_token(keys.alive(role, service_id))
 
 
-def _metres_arg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number of metres > 0, got {text!r}")
-    return value
-
-
 def add_encounter_arguments(parser: argparse.ArgumentParser) -> None:
     """The ranges of the encounter events (docs/encounters.md), for the services that compute them."""
     group = parser.add_argument_group("encounter events (docs/encounters.md)")
@@ -488,7 +478,7 @@ def add_encounter_arguments(parser: argparse.ArgumentParser) -> None:
         ("--near-miss-m", enc.DEFAULT_NEAR_MISS_M, "an encounter at most this close is a near miss"),
         ("--collision-m", enc.DEFAULT_COLLISION_M, "an encounter at most this close is a collision"),
     ):
-        group.add_argument(flag, type=_metres_arg, default=default, metavar="M", help=f"{what} (default {default:g})")
+        group.add_argument(flag, type=positive_arg, default=default, metavar="M", help=f"{what} (default {default:g})")
 
 
 def encounter_params(args: argparse.Namespace) -> EncounterParams:

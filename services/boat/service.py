@@ -40,7 +40,7 @@ from common.keys import KeySpace, check_id
 from common.messages import Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
 from common.scenario import mission_from_scenario
 from services import runtime
-from services.args import positive_arg
+from services.args import non_negative_arg, positive_arg
 from services.boat.state import StateFileError, StateStore
 from services.bus.base import Bus, Handle, Inbox, Query, Sample
 from services.bus.keyexpr import intersects
@@ -526,8 +526,8 @@ def build_parser() -> argparse.ArgumentParser:
         f"(default {STATUS_HISTORY}: over 4 minutes at one a second)",
     )
     parser.add_argument("--save-period-s", type=positive_arg, default=5.0, help="periodic state save (default 5 s)")
-    parser.add_argument("--progress-s", type=float, default=10.0, help="progress log period, 0 = off (10 s)")
-    parser.add_argument("--bad-input-log-s", type=float, default=10.0,
+    parser.add_argument("--progress-s", type=non_negative_arg, default=10.0, help="progress log period, 0 = off (10 s)")
+    parser.add_argument("--bad-input-log-s", type=non_negative_arg, default=10.0,
                         help="log a kind of bad input at most once per S s (default 10; 0: all)")  # fmt: skip
     parser.add_argument("--integrator-gain", type=float, default=0.0,
                         help="the paper's integrator alpha in 1/s (default 0: off)")  # fmt: skip

@@ -38,6 +38,7 @@ from common.errors import BusError, ConfigError, MessageError, SailfleetError
 from common.keys import KeySpace
 from common.messages import Mission, decode
 from services import runtime
+from services.args import non_negative_arg, positive_or_inf_arg
 from services.bus.base import Bus, Query
 from services.bus.keyexpr import intersects
 from services.recording.recorder import (
@@ -142,14 +143,6 @@ class Replayer:
 
 
 # -- command line -------------------------------------------------------------------------------------------
-def _speed(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if math.isnan(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0 (inf = as fast as possible), got {text!r}")
-    return value
 
 
 def _kinds(text: str) -> tuple[str, ...]:
@@ -168,11 +161,13 @@ def build_parser() -> argparse.ArgumentParser:
         "(scaled by --speed), so a monitor or any Zenoh client can watch it again. See docs/monitor.md.",
     )
     parser.add_argument("--db", required=True, metavar="FILE", help="the recording (SQLite)")
-    parser.add_argument("--speed", type=_speed, default=1.0, help="replay speed factor (default 1; inf = no pacing)")
+    parser.add_argument(
+        "--speed", type=positive_or_inf_arg, default=1.0, help="replay speed factor (default 1; inf = no pacing)"
+    )
     parser.add_argument("--run", type=int, default=None, help="which recorded run (default: the last)")
     parser.add_argument("--kinds", type=_kinds, default=DEFAULT_KINDS,
                         help=f"message tables to republish (default {','.join(DEFAULT_KINDS)})")  # fmt: skip
-    parser.add_argument("--start-delay-s", type=float, default=1.0, metavar="S",
+    parser.add_argument("--start-delay-s", type=non_negative_arg, default=1.0, metavar="S",
                         help="wait after connecting, before the first message (default 1)")  # fmt: skip
     runtime.add_bus_arguments(parser)
     return parser

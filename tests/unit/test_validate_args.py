@@ -91,15 +91,26 @@ def _parsers() -> dict[str, Callable[[], argparse.ArgumentParser]]:
     from services.boat.service import build_parser as boat
     from services.bridge.service import build_parser as bridge
     from services.demo import build_parser as demo
+    from services.offline import _parser as offline
+    from services.replay.service import build_parser as replay
     from services.signalk.service import build_parser as signalk
     from services.sim.service import build_parser as sim
     from services.traffic.service import build_parser as traffic
 
-    return {"boat": boat, "bridge": bridge, "demo": demo, "signalk": signalk, "sim": sim, "traffic": traffic}
+    return {
+        "boat": boat,
+        "bridge": bridge,
+        "demo": demo,
+        "offline": offline,
+        "replay": replay,
+        "signalk": signalk,
+        "sim": sim,
+        "traffic": traffic,
+    }
 
 
 #: The number options whose help documents what inf means.
-INF_ALLOWED = {("sim", "--speed")}
+INF_ALLOWED = {("sim", "--speed"), ("replay", "--speed")}
 
 
 @pytest.mark.parametrize("name", sorted(_parsers()))
