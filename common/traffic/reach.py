@@ -23,9 +23,7 @@ from numpy.typing import NDArray
 from common.ais import LocalFrame
 from common.ais.boxes import own_boxes, own_support, sector_box
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
-from common.frames import (
-    latlon_deg_to_lonlat_rad,
-)
+from common.frames import latlon_deg_to_lonlat_rad, wrap_pi_unchecked
 from common.geodesy import distance_m, line_frame, remaining_m
 from common.intervals import add_down, add_up, mul_down, sub_down, sub_up
 from common.traffic.params import EngineParams, FleetBoat
@@ -690,10 +688,6 @@ def may_anchor(a: Array, b: Array, radius_m: float) -> tuple[Array, Array]:
     return out_a, grow(cum, radius_m)
 
 
-def _wrap(angle: float) -> float:
-    return math.remainder(angle, 2.0 * math.pi)
-
-
 def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:
     """Escape courses (paper frame, radians), nearest to the line's course phi first.
 
@@ -710,9 +704,9 @@ def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:
     for j in range(1, n + 1):
         cands += [phi + j * step_rad, phi - j * step_rad]
     out: list[float] = []
-    for raw in sorted((_wrap(c) for c in cands), key=lambda c: abs(_wrap(c - phi))):
-        if abs(_wrap(raw - upwind)) < limit - 1e-9 or abs(_wrap(raw - phi)) <= 1e-6:
+    for raw in sorted((wrap_pi_unchecked(c) for c in cands), key=lambda c: abs(wrap_pi_unchecked(c - phi))):
+        if abs(wrap_pi_unchecked(raw - upwind)) < limit - 1e-9 or abs(wrap_pi_unchecked(raw - phi)) <= 1e-6:
             continue  # in the no-go zone, or the line itself
-        if all(abs(_wrap(raw - u)) > 1e-6 for u in out):
+        if all(abs(wrap_pi_unchecked(raw - u)) > 1e-6 for u in out):
             out.append(raw)
     return np.array(out, dtype=np.float64)

@@ -13,7 +13,7 @@ Wiring (keys of docs/contract.md §4 under ``--prefix``):
   with one ``boat/*/...`` queryable per key when it serves more than one boat;
 - holds the liveliness token ``alive/boat/{id}`` for each boat.
 
-Bus callbacks run on Zenoh threads; each boat's :class:`services.boat.node.BoatNode` has its own lock, so a
+Bus callbacks run on Zenoh threads; each boat's :class:`common.boat.node.BoatNode` has its own lock, so a
 boat's frames, missions, verdicts and ticks are serialised while boats run independently. The main thread
 ticks every node (stale sensors, status cadence), writes the state files asked for and logs progress, until
 SIGINT/SIGTERM; then it saves every boat's state, closes the Zenoh session and exits 0.
@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
-import re
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -35,20 +33,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
+from common.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reaction
 from common.controller import ControllerParams
 from common.errors import BusError, ConfigError, MessageError, SailfleetError
-from common.frames import latlon_deg_to_lonlat_rad, lonlat_rad_to_latlon_deg
-from common.geodesy import lonlat_from_enu
 from common.keys import KeySpace, check_id
-from common.messages import Mission, SafetyVerdict, SensorFrame, Waypoint, WireModel, decode, encode
-from common.scenario import GeoPoint, Scenario, parse_scenario
+from common.messages import Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
+from common.scenario import mission_from_scenario
 from services import runtime
-from services.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reaction
+from services.args import non_negative_arg, positive_arg
 from services.boat.state import StateFileError, StateStore
 from services.bus.base import Bus, Handle, Inbox, Query, Sample
-from services.bus.fake import intersects
+from services.bus.keyexpr import intersects
+from services.files import load_scenario
 
-__all__ = ["BoatService", "build_parser", "main", "mission_from_scenario"]
+__all__ = ["BoatService", "build_parser", "main"]
 
 log = logging.getLogger("services.boat")
 
@@ -71,57 +69,11 @@ _PER_BOAT_LOG_MAX: Final = 50
 
 
 # -- missions from files ------------------------------------------------------------------------------------
-def _safe_chunk(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.:-]", "_", text) or "_"
-
-
-def mission_from_scenario(scenario: Scenario, boat_id: str) -> tuple[Mission, int | None]:
-    """The mission (and MMSI) of ``boat_id`` in a scenario; offset points are converted around its origin.
-
-    Offsets ``{east_m, north_m}`` are azimuthal-equidistant coordinates around the scenario's origin
-    (:func:`common.geodesy.lonlat_from_enu`). The mission id is ``scenario.<name>.<id>``: the same file gives
-    the same id, so restarting with it never resets a mission in progress.
-
-    Raises:
-        ConfigError: if the scenario has no boat ``boat_id`` or its mission fails the wire schema.
-    """
-    spec = next((b for b in scenario.boats if b.id == boat_id), None)
-    if spec is None:
-        known = ", ".join(b.id for b in scenario.boats[:20])
-        raise ConfigError(f"scenario {scenario.name!r} has no boat {boat_id!r} (boats: {known})")
-    origin = latlon_deg_to_lonlat_rad(scenario.origin.lat_deg, scenario.origin.lon_deg)
-    waypoints: list[Waypoint] = []
-    for point in spec.waypoints:
-        if isinstance(point, GeoPoint):
-            waypoints.append(Waypoint(lat_deg=point.lat_deg, lon_deg=point.lon_deg))
-        else:
-            lonlat = lonlat_from_enu(origin, (point.east_m, point.north_m))
-            lat, lon = lonlat_rad_to_latlon_deg(float(lonlat[0]), float(lonlat[1]))
-            waypoints.append(Waypoint(lat_deg=lat, lon_deg=lon))
-    mission_id = f"scenario.{_safe_chunk(scenario.name)}.{boat_id}"[:128]
-    try:
-        mission = Mission(
-            boat_id=boat_id, mission_id=mission_id, waypoints=tuple(waypoints), corridor_m=spec.corridor_m
-        )
-    except ValueError as exc:
-        raise ConfigError(f"scenario {scenario.name!r}, boat {boat_id!r}: {exc}") from None
-    return mission, spec.mmsi
-
-
 def _read(path: str, what: str) -> bytes:
     try:
         return Path(path).read_bytes()
     except OSError as exc:
         raise ConfigError(f"{what} {path}: {exc.strerror}") from None
-
-
-def load_scenario(path: str) -> Scenario:
-    """Read and validate a scenario TOML file. Raises ConfigError naming the file and key."""
-    try:
-        text = _read(path, "--scenario").decode()
-    except UnicodeDecodeError:
-        raise ConfigError(f"--scenario {path}: not UTF-8 text") from None
-    return parse_scenario(text, source=path)
 
 
 def load_mission(path: str) -> Mission:
@@ -531,14 +483,6 @@ class BoatService:
 
 
 # -- command line -------------------------------------------------------------------------------------------
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
 
 
 def _boat_id(text: str) -> str:
@@ -570,9 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="apply --stale-verdict-policy while no valid safety verdict is known")  # fmt: skip
     parser.add_argument("--stale-verdict-policy", choices=("anchor", "continue"), default="anchor",
                         help="with --require-verdicts: anchor (fail-safe, default) or continue the line")  # fmt: skip
-    parser.add_argument("--sensor-timeout-s", type=_positive, default=2.0,
+    parser.add_argument("--sensor-timeout-s", type=positive_arg, default=2.0,
                         help="wall seconds without a sensor frame before holding (default 2)")  # fmt: skip
-    parser.add_argument("--status-period-s", type=_positive, default=1.0, help="status at least this often (1 s)")
+    parser.add_argument("--status-period-s", type=positive_arg, default=1.0, help="status at least this often (1 s)")
     parser.add_argument(
         "--status-history",
         type=int,
@@ -581,9 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"statuses kept per boat for the shore to recover after a link cut, 0 = none "
         f"(default {STATUS_HISTORY}: over 4 minutes at one a second)",
     )
-    parser.add_argument("--save-period-s", type=_positive, default=5.0, help="periodic state save (default 5 s)")
-    parser.add_argument("--progress-s", type=float, default=10.0, help="progress log period, 0 = off (10 s)")
-    parser.add_argument("--bad-input-log-s", type=float, default=10.0,
+    parser.add_argument("--save-period-s", type=positive_arg, default=5.0, help="periodic state save (default 5 s)")
+    parser.add_argument("--progress-s", type=non_negative_arg, default=10.0, help="progress log period, 0 = off (10 s)")
+    parser.add_argument("--bad-input-log-s", type=non_negative_arg, default=10.0,
                         help="log a kind of bad input at most once per S s (default 10; 0: all)")  # fmt: skip
     parser.add_argument("--integrator-gain", type=float, default=0.0,
                         help="the paper's integrator alpha in 1/s (default 0: off)")  # fmt: skip

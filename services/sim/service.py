@@ -5,7 +5,7 @@ Publishes, per tick of simulation time (``1 / sensor_rate_hz``, 10 Hz by default
 - ``{prefix}/@v1/boat/{id}/sensors``: one SensorFrame per boat (``t`` = simulation seconds since start);
 - ``{prefix}/@v1/ais/nmea/sim``: the AIS sentences due in this tick (text/plain, CR LF after each line), also
   sent as UDP datagrams to ``--udp HOST:PORT`` (or the scenario's ``ais.udp_target``), e.g. OpenCPN on 10110;
-- ``{prefix}/@v1/sim/truth``: the ground truth every second of simulation time (:mod:`services.sim.truth`).
+- ``{prefix}/@v1/sim/truth``: the ground truth every second of simulation time (:class:`common.messages.SimTruth`).
 - ``{prefix}/@v1/encounters/sim``: an EncounterEvent per encounter, from the exact positions of every tick
   (docs/encounters.md).
 
@@ -24,36 +24,25 @@ import socket
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 
-from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError
+from common.ais.encode import join_lines
+from common.errors import BusError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace
-from common.scenario import Scenario, parse_scenario
+from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
+from services.args import positive_arg, positive_or_inf_arg
 from services.bus.base import TEXT, Bus, Inbox, Sample
-from services.sim.ais_out import join_lines
-from services.sim.core import CoreOptions, SimCore, TickOutput
+from services.files import load_scenario
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
 from services.sim.pacing import PacingClock
-from services.sim.truth import truth_key
 
-__all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "load_scenario", "main"]
+__all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "main"]
 
 log = logging.getLogger("services.sim")
 
 _UDP_CHUNK_BYTES = 1400  # below a typical MTU: one datagram per packet, lines never split
 _MAX_SLICES = 50  # a tick's frames go out in at most this many slices
 _MIN_SLICE_S = 0.0005  # sleeping less than this costs more (wake-ups, overshoot) than it smooths
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if math.isnan(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return value
 
 
 def _udp_target(text: str) -> tuple[str, int]:
@@ -72,13 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario", required=True, metavar="FILE", help="scenario TOML (deploy/scenarios/)")
     parser.add_argument(
         "--speed",
-        type=_positive_float,
+        type=positive_or_inf_arg,
         default=1.0,
         help="simulation seconds per wall second (default 1; inf = unpaced)",
     )
     parser.add_argument(
         "--duration",
-        type=_positive_float,
+        type=positive_arg,
         default=None,
         metavar="S",
         help="simulation seconds (default: the scenario's)",
@@ -97,14 +86,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--command-timeout-s",
-        type=_positive_float,
+        type=positive_arg,
         default=2.0,
         metavar="S",
         help="simulation seconds after which a boat's last command is stale (fail-safe: rudder 0, sail eased)",
     )
     parser.add_argument(
         "--max-lag-s",
-        type=_positive_float,
+        type=positive_arg,
         default=1.0,
         metavar="S",
         help="wall seconds the simulation may fall behind before its schedule slips (default 1)",
@@ -115,12 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="publish every boat's frame at the start of its tick (default: spread over the tick)",
     )
     parser.add_argument(
-        "--progress-s", type=_positive_float, default=5.0, metavar="S", help="wall seconds between progress lines"
+        "--progress-s", type=positive_arg, default=5.0, metavar="S", help="wall seconds between progress lines"
     )
     runtime.add_encounter_arguments(parser)
     parser.add_argument(
         "--encounter-period-s",
-        type=_positive_float,
+        type=positive_arg,
         default=1.0,
         metavar="S",
         help="simulation seconds between two encounter samples of the exact positions (default 1; "
@@ -128,22 +117,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     runtime.add_bus_arguments(parser)
     return parser
-
-
-def load_scenario(path: str) -> Scenario:
-    """Read and validate a scenario file.
-
-    Raises:
-        ConfigError: the file cannot be read or is invalid (the message names the file and key).
-    """
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        bad = exc.object[exc.start : exc.start + 1]
-        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start} is {bad!r})") from None
-    return parse_scenario(text, source=path)
 
 
 class UdpSink:
@@ -238,7 +211,7 @@ class SimService:
         self._lock = threading.Lock()
         self._sensor_keys = {b: keys.sensors(b) for b in core.boat_ids}
         self._ais_key = keys.ais_nmea("sim")
-        self._truth_key = truth_key(keys)
+        self._truth_key = keys.truth()
         self._encounters_key = keys.encounters("sim")
         self.encounters_published = 0
         self.publish_errors = 0

@@ -14,11 +14,11 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from common.ais import ContactTable, LocalFrame, boxes
+from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.ais.projection import SPHERE_SCALE_HI, length_scale
 from common.collision import collision_free
 from common.intervals import sub_down, sub_up
 from common.traffic import reach
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 
 
 def test_split_safety_distance_keeps_the_verdict_of_the_whole_one() -> None:

@@ -10,7 +10,7 @@ from common.keys import KeySpace
 from common.messages import TrafficHealth, encode
 from common.traffic import EngineParams, TrafficEngine
 from services import runtime
-from services.bus import FakeNetwork
+from services.bus.fake import FakeNetwork
 from services.monitor.service import MonitorService
 from services.monitor.state import FleetState
 from services.monitor.web import MonitorHttpServer

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from common.messages import SafetyVerdict
-from services.sim.truth import SimTruth, TruthBoat, TruthTraffic
-from services.traffic.encounters import EncounterBoard
+from common.approaches import EncounterBoard
+from common.messages import SafetyVerdict, SimTruth, TruthBoat, TruthTraffic
 
 
 def _truth(t: float, boat_x: float, vessel_x: float) -> SimTruth:

@@ -12,6 +12,7 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
+from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.errors import InvalidArgumentError
 from common.geodesy import lonlat_from_enu
 from common.messages import BoatStatus, Mission, SafetyVerdict, Waypoint
@@ -23,7 +24,6 @@ from common.traffic import (
     parse_shard,
     shard_of,
 )
-from services.sim.ais_out import NmeaEncoder, VesselFix, VesselIdentity
 
 ORIGIN = (math.radians(-4.95), math.radians(48.25))
 BOAT_MMSI = 227900001
