@@ -78,6 +78,7 @@ __all__ = [
     "decode",
     "encode",
     "trusted",
+    "wire_ais_name",
 ]
 
 SCHEMA_VERSION: Final = 1
@@ -289,8 +290,9 @@ class ContactBox(WirePart):
         return box
 
 
-#: AIS carries a vessel name in 20 six-bit characters (ITU-R M.1371, types 5 and 24A).
-MAX_AIS_NAME_CHARS: Final = 20
+#: AIS carries a vessel name in 20 six-bit characters (ITU-R M.1371, types 5 and 24A); an aid to navigation's
+#: name (type 21) has up to 14 more in its extension.
+MAX_AIS_NAME_CHARS: Final = 34
 
 
 def _ais_name(value: object) -> object:
@@ -299,6 +301,16 @@ def _ais_name(value: object) -> object:
         value = value.rstrip("@ ").strip()
         return value or None
     return value
+
+
+def wire_ais_name(value: str | None) -> str | None:
+    """``value`` as the wire's ``Contact.name`` takes it (padding stripped), or None when it cannot be one: what a
+    decoder read from a malformed report must not make the snapshot that carries it fail."""
+    if value is None:
+        return None
+    name = value.rstrip("@ ").strip()
+    ok = 0 < len(name) <= MAX_AIS_NAME_CHARS and all(" " <= ch <= "~" for ch in name)
+    return name if ok else None
 
 
 #: Printable ASCII only: the AIS six-bit alphabet is a subset, and a page or a log shows it as it is.

@@ -72,6 +72,7 @@ from common.messages import (
     ContactSnapshot,
     Mission,
     SafetyVerdict,
+    wire_ais_name,
 )
 from common.traffic.decide import decide
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
@@ -763,7 +764,7 @@ class TrafficEngine:
                     sog_mps=None if math.isnan(sog) or sog > 60.0 else sog,
                     cog_deg=None if math.isnan(cog) or not 0.0 <= cog < 360.0 else cog,
                     age_s=float(min(max(ais.age_s[j], 0.0), 86_400.0)),
-                    name=table[m].name if (m := int(ais.mmsi[j])) in table else None,
+                    name=wire_ais_name(table[m].name) if (m := int(ais.mmsi[j])) in table else None,
                     box=ContactBox(
                         origin_lat_deg=lat0,
                         origin_lon_deg=lon0,

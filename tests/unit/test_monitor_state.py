@@ -240,7 +240,7 @@ def test_contact_names_on_the_wire_and_in_the_snapshot() -> None:
 @pytest.mark.parametrize(
     ("name", "why"),
     [
-        ("A" * 21, "string should have at most 20 characters"),
+        ("A" * 35, "string should have at most 34 characters"),
         ("SEA\x00STAR", "must match"),
         ("MARÉE", "must match"),
         (7, "must be a string"),

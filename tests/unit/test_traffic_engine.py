@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.errors import InvalidArgumentError
 from common.geodesy import lonlat_from_enu
-from common.messages import BoatStatus, Mission, SafetyVerdict, Waypoint
+from common.messages import BoatStatus, Mission, SafetyVerdict, Waypoint, wire_ais_name
 from common.traffic import (
     CycleCancelledError,
     EngineParams,
@@ -573,3 +573,23 @@ def test_on_wind_never_raises_and_keeps_the_wind_finite(t: float, wind_from: flo
     assert boat.wind_speed_mps is not None
     assert 0.0 <= boat.wind_speed_mps <= 100.0
     eng.cycle(100.0)  # and the cycle still runs
+
+
+def test_an_aid_to_navigation_with_a_long_name_is_shown_by_it_and_a_cycle_still_runs() -> None:
+    # Type 21 carries 20 characters of name and up to 14 more in its extension: 34 in all on the wire.
+    eng = engine()
+    lat, lon = latlon(1200.0, 800.0)
+    fields: dict[str, str | int | float | bytes | bool] = {"type": 21, "mmsi": 992271234, "aid_type": 1, "second": 10}
+    fields |= {"name": "ABCDEFGHIJKLMNOPQRST", "name_ext": "UVWXYZ0123", "lat": lat, "lon": lon}
+    lines = pyais.encode_dict(fields, sentence_type="VDM")
+    assert eng.ingest_nmea("\r\n".join(lines) + "\r\n", 101.0) == 1
+    result = eng.cycle(100.0)
+    assert [c.name for c in result.snapshot.contacts] == ["ABCDEFGHIJKLMNOPQRSTUVWXYZ0123"]
+
+
+@pytest.mark.parametrize(
+    ("raw", "wire"),
+    [(None, None), ("EVER DIADEM@@@@", "EVER DIADEM"), ("@@@@", None), ("X" * 35, None), ("BAD\x01NAME", None)],
+)
+def test_names_the_wire_cannot_carry_are_left_out(raw: str | None, wire: str | None) -> None:
+    assert wire_ais_name(raw) == wire
