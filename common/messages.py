@@ -324,7 +324,7 @@ class Contact(WirePart):
     """One AIS contact as the traffic service sees it; ``sog_mps``/``cog_deg`` are null when not reported.
 
     ``name`` is the vessel name of its static reports (types 5, 24A), null until one came: padding '@' and
-    blanks stripped, printable ASCII, at most 20 characters.
+    blanks stripped, printable ASCII, at most :data:`MAX_AIS_NAME_CHARS` characters.
     """
 
     mmsi: Mmsi
