@@ -41,7 +41,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
-from typing import Final, ParamSpec, TypeVar
+from typing import Final, ParamSpec, Protocol, TypeVar
 
 from common import encounters as enc
 from common.encounters import EncounterParams
@@ -66,6 +66,7 @@ __all__ = [
     "STUCK_STOP_S",
     "ConnectAbortedError",
     "Counters",
+    "Reconnecting",
     "add_bus_arguments",
     "add_encounter_arguments",
     "connect_aborted",
@@ -76,6 +77,7 @@ __all__ = [
     "install_stop_handlers",
     "keyspace",
     "open_bus",
+    "reconnect_forever",
     "setup_logging",
     "survive",
     "wait_until_stopped",
@@ -457,6 +459,49 @@ def guarded(callback: Callable[P, None], counters: Counters, what: str) -> Calla
             survive(counters, what, exc)
 
     return run
+
+
+class Reconnecting(Protocol):
+    """What :func:`reconnect_forever` keeps up to date on the input that owns the connection."""
+
+    failures: int  # connections that failed
+    messages: int  # messages taken so far: a connection that added some resets the backoff
+
+
+def reconnect_forever(
+    owner: Reconnecting,
+    session: Callable[[], None],
+    stop: threading.Event,
+    *,
+    retry_s: float,
+    max_retry_s: float,
+    describe: str,
+    logger: logging.Logger,
+) -> None:
+    """Run ``session`` (one connection: it returns when the peer goes away, raises to be retried) until ``stop``.
+
+    Between two connections it waits ``retry_s``, doubling up to ``max_retry_s``, back to ``retry_s`` after a
+    connection that delivered messages. Every failure is counted on ``owner``; the first and every tenth are
+    logged (``describe``: what is connected to). Any exception of one connection is retried, never the end of
+    the input.
+    """
+    delay = retry_s
+    while not stop.is_set():
+        before = owner.messages
+        try:
+            session()
+        except Exception as exc:
+            if stop.is_set():
+                return
+            owner.failures += 1
+            if owner.failures == 1 or owner.failures % 10 == 0:
+                logger.warning("%s: %s (failure %d, retrying in %.1f s)", describe, exc or type(exc).__name__,
+                               owner.failures, delay)  # fmt: skip
+        if owner.messages > before:
+            delay = retry_s
+        if stop.wait(delay):
+            return
+        delay = min(max_retry_s, delay * 2.0)
 
 
 def declare_alive(bus: Bus, keys: KeySpace, role: str, service_id: str) -> Handle:

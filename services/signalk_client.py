@@ -121,23 +121,8 @@ class SignalKConnection:
                 self._conn = None
 
     def _run(self) -> None:
-        delay = self.retry_s
-        while not self._stop.is_set():
-            before = self.messages
-            try:
-                self._session()
-            except Exception as exc:  # any failure of one connection is retried, never the end of the input
-                if self._stop.is_set():
-                    return
-                self.failures += 1
-                if self.failures == 1 or self.failures % 10 == 0:
-                    log.warning("%s %s: %s (failure %d, retrying in %.1f s)", self.name, self.url,
-                                exc or type(exc).__name__, self.failures, delay)  # fmt: skip
-            if self.messages > before:
-                delay = self.retry_s
-            if self._stop.wait(delay):
-                return
-            delay = min(RETRY_MAX_S, delay * 2.0)
+        runtime.reconnect_forever(self, self._session, self._stop, retry_s=self.retry_s, max_retry_s=RETRY_MAX_S,
+                                  describe=f"{self.name} {self.url}", logger=log)  # fmt: skip
 
     def close(self) -> None:
         self._stop.set()

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any, Self
 from common.ais.json_reports import JsonLines, aiscatcher_to_nmea, aisstream_to_nmea, gpsd_to_nmea
 from common.errors import InvalidArgumentError, ServiceError
 from common.keys import KeySpace
+from services import runtime
 from services.bus.base import Bus, Handle, Sample
 
 if TYPE_CHECKING:
@@ -381,23 +382,8 @@ class _Reconnecting(_JsonFeed):
         raise NotImplementedError
 
     def _run(self) -> None:
-        delay = self.retry_s
-        while not self._stop.is_set():
-            before = self.messages
-            try:
-                self._session()
-            except Exception as exc:  # any failure of one connection: retried, never the end of the input
-                if self._stop.is_set():
-                    return
-                self.failures += 1
-                if self.failures == 1 or self.failures % 10 == 0:
-                    log.warning("%s feed %s: %s (failure %d, retrying in %.1f s)", self.name, self.source,
-                                exc or type(exc).__name__, self.failures, delay)  # fmt: skip
-            if self.messages > before:
-                delay = self.retry_s
-            if self._stop.wait(delay):
-                return
-            delay = min(30.0, delay * 2.0)
+        runtime.reconnect_forever(self, self._session, self._stop, retry_s=self.retry_s, max_retry_s=30.0,
+                                  describe=f"{self.name} feed {self.source}", logger=log)  # fmt: skip
 
     def _connected(self) -> None:
         self.connects += 1
