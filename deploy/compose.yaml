@@ -1,7 +1,7 @@
 # The sailfleet fleet with Compose (docker compose or podman-compose), from deploy/:
 #
 #   podman build -f deploy/Containerfile -t localhost/sailfleet:latest .        # once, from the repository root
-#   python deploy/zenoh/acl/make_acl.py --boats vaimos breizh iroise ouessant molene --sim --out /etc/sailfleet/acl
+#   sailfleet acl --boats vaimos breizh iroise ouessant molene --sim --out /etc/sailfleet/acl
 #                                            # real passwords; --sim: this simulation's `sim` user (docs/deploy.md)
 #   SAILFLEET_ACL=/etc/sailfleet/acl docker compose -f deploy/compose.yaml up -d
 #

@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "bridge": ("services.bridge", "a boat's NMEA 0183 instruments and actuators <-> its sensor and command keys"),
     "signalk": ("services.signalk", "the fleet's boats and AIS contacts -> a Signal K server (chart plotters)"),
     "offline": ("services.offline", "closed-loop sailing in the model without Zenoh: metrics and plots"),
+    "acl": ("services.acl", "write a fleet's Zenoh credentials, router access control and client configs"),
 }
 
 

@@ -34,7 +34,7 @@ Facts it is built around (docs/messaging.md §8 lists every Zenoh fact the proje
   recovered. Measured across a router restart (20 samples published while it was down, none after): every
   sample arrived 0.6 s after the restart, in order, no duplicate. With Zenoh's heartbeat recovery instead of
   the periodic queries none came back until the publisher's next sample revealed the gap. Their entities live
-  under ``KEY/@adv/pub/...`` (``@adv`` is a verbatim chunk, so an ACL must name it: make_acl.py).
+  under ``KEY/@adv/pub/...`` (``@adv`` is a verbatim chunk, so an ACL must name it: services/acl).
 """
 
 from __future__ import annotations

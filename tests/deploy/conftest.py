@@ -10,7 +10,7 @@ namespaces left by a run that died (its pid is gone) are removed at the next sta
 
 The fleet (:class:`Fleet`, module fixture ``fleet``)::
 
-    10.77.0.2  router    shore Zenoh router, usrpwd + access control (deploy/zenoh/acl/make_acl.py bundle)
+    10.77.0.2  router    shore Zenoh router, usrpwd + access control (a `sailfleet acl` bundle)
     10.77.0.3  traffic   traffic service (user traffic)
     10.77.0.4  monitor   monitor service (user monitor)
     10.77.0.5  shore     probe: what reaches the shore (user monitor)
@@ -24,7 +24,6 @@ Needs root and iproute2 (``ip``); skipped otherwise, with the reason.
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import json
 import os
 import re
@@ -38,26 +37,12 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
 from typing import Any, TypeVar
 
 import pytest
 
-from tests.integration.conftest import ROOT, ServiceProcess, wait_for
-
-
-def _load_make_acl() -> ModuleType:
-    path = ROOT / "deploy" / "zenoh" / "acl" / "make_acl.py"
-    spec = importlib.util.spec_from_file_location("sailfleet_make_acl", path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-make_acl = _load_make_acl()
+from services import acl as make_acl
+from tests.integration.conftest import ServiceProcess, wait_for
 
 __all__ = ["Fleet", "Host", "NsProcess", "Probe", "Topology", "netns_unavailable"]
 

@@ -23,7 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.deploy.conftest import Probe, R, Topology, make_acl, netns_unavailable
+from services import acl as make_acl
+from tests.deploy.conftest import Probe, R, Topology, netns_unavailable
 from tests.integration.conftest import ROOT
 
 # The first test also builds the base image (debootstrap, up to 20 minutes: the subprocess timeouts below) and

@@ -8,34 +8,16 @@ such a file, as a service started with ``--zenoh-config FILE`` does, against rea
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
-import sys
 import threading
 from pathlib import Path
-from types import ModuleType
 
 import zenoh
 
+from services import acl as make_acl
 from services import runtime
 from services.bus.base import Sample
-from tests.integration.conftest import ROOT, RouterProcess, free_port, publish_until, wait_for
-
-
-def _load_make_acl() -> ModuleType:
-    name = "sailfleet_make_acl"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, ROOT / "deploy" / "zenoh" / "acl" / "make_acl.py")
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-make_acl = _load_make_acl()
+from tests.integration.conftest import RouterProcess, free_port, publish_until, wait_for
 
 
 def _client_file(tmp_path: Path, endpoints: list[str]) -> Path:

@@ -1,7 +1,7 @@
 """Security of the fleet bus: user/password authentication, access control, TLS and mutual TLS.
 
 Every test runs a real ``python -m services.router --config FILE`` on a random loopback port with a
-configuration written by ``deploy/zenoh/acl/make_acl.py`` (random passwords) into a tmp directory, and
+configuration written by ``sailfleet acl`` (:mod:`services.acl`, random passwords) into a tmp directory, and
 raw Zenoh client sessions as the services. Denied puts are dropped silently by the router, so a denial is
 asserted as: a legitimate subscriber (in another session: a session delivers its own puts locally, without
 the router) keeps receiving the allowed messages of the same sender, published after the forbidden ones,
@@ -10,7 +10,6 @@ and never one forbidden message. Every wait is on a condition, never a fixed sle
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import shutil
 import subprocess
@@ -20,31 +19,17 @@ import time
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
 import zenoh
 
+from services import acl as make_acl
 from tests.integration.conftest import ROOT, ServiceProcess, free_port, wait_for
 
 R = "sailfleet/@v1"
 BOATS = ("b1", "b2")
 _REFUSE_TIMEOUT_MS = 500
-
-
-def _load_make_acl() -> ModuleType:
-    path = ROOT / "deploy" / "zenoh" / "acl" / "make_acl.py"
-    spec = importlib.util.spec_from_file_location("sailfleet_make_acl", path)
-    assert spec is not None
-    assert spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-make_acl = _load_make_acl()
 
 
 # -- fixtures ----------------------------------------------------------------------------------------------
@@ -84,7 +69,7 @@ class SecureRouter:
         return False
 
 
-def _start_router(tmp: Path, variant: str, certs: Path | None) -> Generator[SecureRouter, None, None]:
+def _start_router(tmp: Path, variant: make_acl.Variant, certs: Path | None) -> Generator[SecureRouter, None, None]:
     port = free_port()
     passwords = make_acl.random_passwords(make_acl.usernames(BOATS, sim=True))
     paths = make_acl.write_bundle(
@@ -183,7 +168,8 @@ def _rounds(publish: Callable[[], None], received: Callable[[], int], rounds: in
 
 # -- the committed demo set -----------------------------------------------------------------------------
 def test_committed_demo_configs_are_the_generators_output(tmp_path: Path) -> None:
-    """deploy/zenoh/acl/ is exactly what ``make_acl.py --demo`` writes (no hand edits that drift)."""
+    """deploy/zenoh/acl/ is exactly what ``sailfleet acl --demo`` writes, run through the checkout's shim
+    ``deploy/zenoh/acl/make_acl.py`` (no hand edits that drift)."""
     out = tmp_path / "demo"
     subprocess.run(
         [sys.executable, str(ROOT / "deploy" / "zenoh" / "acl" / "make_acl.py"), "--demo", "--sim", "--out", str(out)],
