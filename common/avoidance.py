@@ -37,7 +37,7 @@ from typing import Literal
 import numpy as np
 
 from common.errors import InvalidArgumentError
-from common.validate import finite_float
+from common.validate import check_fields, finite_float
 
 __all__ = [
     "ANCHOR_S",
@@ -74,10 +74,7 @@ class AvoidanceParams:
     anchor_s: float = ANCHOR_S
 
     def __post_init__(self) -> None:
-        for name in ("period_s", "horizon_s", "anchor_s"):
-            value = finite_float(name, getattr(self, name))
-            if value <= 0.0:
-                raise InvalidArgumentError(name, f"must be > 0 seconds, got {value!r}")
+        check_fields(self, positive=("period_s", "horizon_s", "anchor_s"))
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from common.errors import InvalidArgumentError
 from common.geodesy import enu_from_lonlat, lonlat_from_enu
 from common.messages import EncounterEvent, EncounterVessel
+from common.validate import check_fields
 
 __all__ = [
     "DEFAULT_COLLISION_M",
@@ -88,12 +89,6 @@ DEFAULT_OPENING_M: Final = 30.0
 _MAX_CHUNK: Final = 200_000  # pair distances computed per numpy block (bounded memory at fleet scale)
 
 
-def _positive(name: str, value: float) -> float:
-    if not isinstance(value, int | float) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-        raise InvalidArgumentError(name, f"must be a finite number > 0 (got {value!r})")
-    return float(value)
-
-
 @dataclass(frozen=True, kw_only=True, slots=True)
 class EncounterParams:
     """The ranges (metres) and timings (seconds) of the event logic (see the module docstring).
@@ -118,8 +113,9 @@ class EncounterParams:
     stale_s: float = 60.0
 
     def __post_init__(self) -> None:
-        for name in ("encounter_m", "near_miss_m", "collision_m", "opening_m", "watch_margin_m", "stale_s"):
-            _positive(name, getattr(self, name))
+        check_fields(
+            self, positive=("encounter_m", "near_miss_m", "collision_m", "opening_m", "watch_margin_m", "stale_s")
+        )
         if self.near_miss_m > self.encounter_m:
             raise InvalidArgumentError("near_miss_m", f"must be <= encounter_m {self.encounter_m!r}")
         if self.collision_m > self.near_miss_m:

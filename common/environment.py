@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
 from common.frames import wrap_pi_array_unchecked
-from common.validate import finite_array, finite_float
+from common.validate import check_fields, finite_array, finite_float
 
 __all__ = [
     "SensorNoise",
@@ -48,13 +48,6 @@ def _non_negative(name: str, value: object) -> float:
     out = finite_float(name, value)
     if out < 0.0:
         raise InvalidArgumentError(name, f"must be >= 0, got {out!r}")
-    return out
-
-
-def _positive(name: str, value: object) -> float:
-    out = finite_float(name, value)
-    if out <= 0.0:
-        raise InvalidArgumentError(name, f"must be > 0, got {out!r}")
     return out
 
 
@@ -144,15 +137,14 @@ class WindModel:
     local_direction_tau_s: float = 600.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            name = f.name
-            if name in {"psi_rad", "shift_radps"}:
-                value = finite_float(name, getattr(self, name))
-            elif name.endswith("_tau_s"):
-                value = _positive(name, getattr(self, name))
-            else:
-                value = _non_negative(name, getattr(self, name))
-            object.__setattr__(self, name, value)
+        names = [f.name for f in fields(self) if f.name not in {"psi_rad", "shift_radps"}]
+        check_fields(
+            self,
+            positive=[n for n in names if n.endswith("_tau_s")],
+            non_negative=[n for n in names if not n.endswith("_tau_s")],
+            finite=("psi_rad", "shift_radps"),
+            store=True,
+        )
 
     def _compose(self, t_s: float, gust: float, wander: float, local_gust: Array, local_wander: Array) -> WindState:
         speed = np.maximum(self.mean_speed_mps + gust + local_gust, 0.0)
@@ -273,8 +265,7 @@ class SensorNoise:
     velocity_sigma_mps: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, _non_negative(f.name, getattr(self, f.name)))
+        check_fields(self, non_negative=[f.name for f in fields(self)], store=True)
 
     def initial(self, n_boats: int, rng: np.random.Generator, *, t_s: float = 0.0) -> SensorState:
         """The GPS error at ``t_s`` for ``n_boats`` boats, drawn from its stationary law."""

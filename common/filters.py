@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from common.errors import InvalidArgumentError
-from common.validate import finite_float
+from common.validate import check_fields, finite_float
 
 __all__ = ["WindFilter"]
 
@@ -41,8 +41,7 @@ class WindFilter:
     _t: float | None = None
 
     def __post_init__(self) -> None:
-        if not finite_float("tau_s", self.tau_s) > 0:
-            raise InvalidArgumentError("tau_s", f"must be > 0, got {self.tau_s!r}")
+        check_fields(self, positive=("tau_s",))
 
     @property
     def psi_rad(self) -> float | None:

@@ -59,7 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
-from common.validate import finite_array, finite_float, float_in_range
+from common.validate import check_fields, finite_array, finite_float, float_in_range
 
 __all__ = [
     "DEFAULT_MAX_STEP_S",
@@ -133,14 +133,12 @@ class BoatParams:
     inertia_kgm2: float = 10000.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = finite_float(f.name, getattr(self, f.name))
-            if value < 0.0:
-                raise InvalidArgumentError(f.name, f"must be >= 0, got {value!r}")
-            object.__setattr__(self, f.name, value)
-        for name in ("mass_kg", "inertia_kgm2"):
-            if getattr(self, name) <= 0.0:
-                raise InvalidArgumentError(name, "must be > 0")
+        check_fields(
+            self,
+            positive=("mass_kg", "inertia_kgm2"),
+            non_negative=[f.name for f in fields(self) if f.name not in {"mass_kg", "inertia_kgm2"}],
+            store=True,
+        )
 
     def as_tuple(self) -> tuple[float, ...]:
         """(p0, ..., p9) in the order of the model's equations."""

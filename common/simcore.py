@@ -41,11 +41,12 @@ from numpy.typing import NDArray
 from common import frames
 from common.ais.encode import SHIP_TYPE_CARGO, SHIP_TYPE_SAILING, AisSchedule, NmeaEncoder, VesselFix, VesselIdentity
 from common.encounters import EncounterParams, EncounterTracker, Fleet, to_event
-from common.errors import InvalidArgumentError, MessageError
+from common.errors import MessageError
 from common.geodesy import enu_from_lonlat, lonlat_from_enu
 from common.messages import ActuatorCommand, SensorFrame, SimTruth, TruthBoat, TruthTraffic, decode
 from common.scenario import GeoPoint, OffsetPoint, Scenario
 from common.simtraffic import TrafficFleet, TrafficVessel
+from common.validate import check_fields
 
 __all__ = [
     "FAILSAFE_RUDDER_RAD",
@@ -164,12 +165,10 @@ class CoreOptions:
     encounter_period_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("command_timeout_s", "truth_period_s", "encounter_period_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise InvalidArgumentError(name, f"must be a finite number > 0, got {value!r}")
-        if not (isinstance(self.speed, int | float) and self.speed > 0):
-            raise InvalidArgumentError("speed", f"must be > 0, got {self.speed!r}")
+        # speed may be +inf, an unpaced run: the wall clause of command staleness then always holds (timeout 0 s).
+        check_fields(
+            self, positive=("command_timeout_s", "truth_period_s", "encounter_period_s", "speed"), allow_inf=("speed",)
+        )
 
 
 @dataclass(frozen=True, slots=True)

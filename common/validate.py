@@ -7,6 +7,7 @@ into a silent NaN command or a traceback from deep inside numpy.
 from __future__ import annotations
 
 import math
+from collections.abc import Collection, Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,7 @@ from numpy.typing import NDArray
 from common.errors import InvalidArgumentError
 
 __all__ = [
+    "check_fields",
     "finite_array",
     "finite_float",
     "finite_point",
@@ -113,3 +115,48 @@ def finite_array(name: str, value: Any, *, last_dims: tuple[int, ...] = ()) -> N
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise InvalidArgumentError(name, f"must be finite, found {arr[tuple(bad)]!r} at index {tuple(bad)}")
     return arr
+
+
+def check_fields(
+    obj: object,
+    *,
+    positive: Iterable[str] = (),
+    non_negative: Iterable[str] = (),
+    finite: Iterable[str] = (),
+    ints: Mapping[str, tuple[int, int]] | None = None,
+    allow_inf: Collection[str] = (),
+    store: bool = False,
+) -> None:
+    """Check the named attributes of a parameter object (a dataclass's ``__post_init__``), one rule per group:
+
+    ``positive`` (finite float > 0), ``non_negative`` (finite float >= 0), ``finite`` (any finite float),
+    ``ints`` (name -> closed range ``(lo, hi)``, an int that is not a bool). A name in ``allow_inf`` may also be
+    +inf (positive and non_negative only; NaN is always refused). With ``store`` each checked value is written
+    back as what the check returned (a plain ``float`` or ``int``, ``-0.0`` as ``0.0``), through
+    ``object.__setattr__`` so that frozen and slotted dataclasses work too: numpy scalars or ints a caller
+    gave then never leak into the arithmetic.
+
+    Groups are checked in the order above, names in the order given; relations between fields (``a <= b``)
+    stay with the class, after this call.
+
+    Raises:
+        InvalidArgumentError: naming the first field that breaks its rule (the messages of :func:`positive`,
+            :func:`non_negative`, :func:`finite_float`, :func:`int_in_range`).
+    """
+    checked: list[tuple[str, float | int]] = []
+    for name in positive:
+        checked.append((name, _positive(name, getattr(obj, name), allow_inf=name in allow_inf)))
+    for name in non_negative:
+        checked.append((name, _non_negative(name, getattr(obj, name), allow_inf=name in allow_inf)))
+    for name in finite:
+        checked.append((name, finite_float(name, getattr(obj, name))))
+    for name, (lo, hi) in (ints or {}).items():
+        checked.append((name, int_in_range(name, getattr(obj, name), lo, hi)))
+    if store:
+        for name, value in checked:
+            object.__setattr__(obj, name, value)
+
+
+# check_fields' keyword arguments shadow the checks of the same name inside it.
+_positive = positive
+_non_negative = non_negative

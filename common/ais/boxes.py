@@ -41,7 +41,7 @@ from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
 from common.geodesy import RHO_M
 from common.intervals import add_down, add_up, mul_down, mul_up, sub_down, sub_up
-from common.validate import finite_array, finite_float
+from common.validate import check_fields, finite_array, finite_float
 
 __all__ = [
     "BoxParams",
@@ -132,9 +132,7 @@ class BoxParams:
     extent_sar_m: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            if finite_float(name, getattr(self, name)) < 0:
-                raise InvalidArgumentError(name, f"must be >= 0, got {getattr(self, name)!r}")
+        check_fields(self, non_negative=self.__dataclass_fields__)
         if self.drop_after_s < self.stale_after_s:
             raise InvalidArgumentError("drop_after_s", "must be >= stale_after_s")
         if self.max_range_m > _MAX_RANGE_M:

@@ -27,6 +27,7 @@ Own-ship messages (``!AIVDO``) update :attr:`ContactTable.own_ship`, never the c
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Container, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
@@ -45,8 +46,7 @@ from common.ais.decode import (
 from common.ais.nmea import TAG_TIME_TOLERANCE_S, AisMessage, AisNmeaError, AisStreamDecoder
 from common.ais.projection import LocalFrame
 from common.ais.records import Contact, Fix
-from common.errors import InvalidArgumentError
-from common.validate import finite_float
+from common.validate import check_fields, finite_float
 
 __all__ = [
     "Contact",
@@ -87,17 +87,17 @@ class TableParams:
     tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S
 
     def __post_init__(self) -> None:
-        for name in (
-            "second_window_s",
-            "clock_tolerance_s",
-            "latency_s",
-            "long_range_latency_s",
-            "tag_time_tolerance_s",
-        ):
-            if finite_float(name, getattr(self, name)) < 0:
-                raise InvalidArgumentError(name, f"must be >= 0, got {getattr(self, name)!r}")
-        if self.max_contacts < 1:
-            raise InvalidArgumentError("max_contacts", f"must be >= 1, got {self.max_contacts!r}")
+        check_fields(
+            self,
+            non_negative=(
+                "second_window_s",
+                "clock_tolerance_s",
+                "latency_s",
+                "long_range_latency_s",
+                "tag_time_tolerance_s",
+            ),
+            ints={"max_contacts": (1, sys.maxsize)},
+        )
 
 
 _new_fix = tuple.__new__  # Fix((r, lo, hi)) without NamedTuple's Python-level __new__ (hot path)

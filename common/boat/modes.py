@@ -40,7 +40,7 @@ from typing import Final
 from common.controller import ControllerParams, Decision, decide
 from common.errors import InvalidArgumentError
 from common.frames import wrap_pi_unchecked
-from common.validate import finite_float
+from common.validate import check_fields, finite_float
 
 __all__ = [
     "HOLD_SAIL_RAD",
@@ -99,11 +99,7 @@ class AnchorParams:
     gamma_inf_rad: float = math.pi / 8
 
     def __post_init__(self) -> None:
-        for name in ("half_length_m", "corridor_m", "gamma_inf_rad"):
-            value = finite_float(name, getattr(self, name))
-            if value <= 0.0:
-                raise InvalidArgumentError(name, f"must be > 0, got {value!r}")
-            object.__setattr__(self, name, value)
+        check_fields(self, positive=("half_length_m", "corridor_m", "gamma_inf_rad"), store=True)
         if self.gamma_inf_rad > math.pi / 2:
             raise InvalidArgumentError("gamma_inf_rad", f"must be <= pi/2, got {self.gamma_inf_rad!r}")
 

@@ -20,7 +20,7 @@ from common.messages import (
     Mission,
     SafetyVerdict,
 )
-from common.validate import finite_float
+from common.validate import check_fields
 
 __all__ = [
     "MIN_PERIOD_S",
@@ -132,47 +132,43 @@ class EngineParams:
     table_params: TableParams = field(default_factory=TableParams)
 
     def __post_init__(self) -> None:
-        for name in (
-            "period_s",
-            "horizon_s",
-            "anchor_s",
-            "valid_periods",
-            "boat_speed_per_wind",
-            "rated_wind_mps",
-            "wind_stale_s",
-            "turn_s",
-            "turn_from_rest_s",
-            "switch_turn_s",
-            "evade_step_deg",
-            "status_stale_s",
-            "drop_after_s",
-            "max_future_s",
-            "max_jump_mps",
-            "cluster_m",
-            "reach_m",
-        ):
-            if finite_float(name, getattr(self, name)) <= 0:
-                raise InvalidArgumentError(name, f"must be > 0, got {getattr(self, name)!r}")
-        for name in (
-            "margin_m",
-            "own_extent_m",
-            "gps_accuracy_m",
-            "speed_rel",
-            "speed_abs_mps",
-            "heading_allowance_deg",
-            "evade_min_speed_per_wind",
-            "reaction_s",
-            "anchor_radius_m",
-            "drift_mps",
-            "drift_per_wind",
-            "no_go_margin_deg",
-        ):
-            if finite_float(name, getattr(self, name)) < 0:
-                raise InvalidArgumentError(name, f"must be >= 0, got {getattr(self, name)!r}")
-        if isinstance(self.windows, bool) or not isinstance(self.windows, int) or not 1 <= self.windows <= 60:
-            raise InvalidArgumentError("windows", f"must be an integer in [1, 60], got {self.windows!r}")
-        if isinstance(self.slices, bool) or not isinstance(self.slices, int) or not 1 <= self.slices <= 4096:
-            raise InvalidArgumentError("slices", f"must be an integer in [1, 4096], got {self.slices!r}")
+        check_fields(
+            self,
+            positive=(
+                "period_s",
+                "horizon_s",
+                "anchor_s",
+                "valid_periods",
+                "boat_speed_per_wind",
+                "rated_wind_mps",
+                "wind_stale_s",
+                "turn_s",
+                "turn_from_rest_s",
+                "switch_turn_s",
+                "evade_step_deg",
+                "status_stale_s",
+                "drop_after_s",
+                "max_future_s",
+                "max_jump_mps",
+                "cluster_m",
+                "reach_m",
+            ),
+            non_negative=(
+                "margin_m",
+                "own_extent_m",
+                "gps_accuracy_m",
+                "speed_rel",
+                "speed_abs_mps",
+                "heading_allowance_deg",
+                "evade_min_speed_per_wind",
+                "reaction_s",
+                "anchor_radius_m",
+                "drift_mps",
+                "drift_per_wind",
+                "no_go_margin_deg",
+            ),
+            ints={"windows": (1, 60), "slices": (1, 4096)},
+        )
         i, n = self.shard
         if not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
             raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")

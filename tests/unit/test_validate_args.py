@@ -4,8 +4,10 @@ subcommand refuses nan and inf for its number options, except the options whose 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from common.errors import InvalidArgumentError
-from common.validate import int_in_range, non_negative, positive
+from common.validate import check_fields, int_in_range, non_negative, positive
 from services.args import int_arg, non_negative_arg, positive_arg, positive_or_inf_arg
 
 
@@ -58,6 +60,78 @@ def test_int_in_range(value: object, ok: bool) -> None:
 def test_int_in_range_refuses_non_integers(bad: object) -> None:
     with pytest.raises(InvalidArgumentError, match="slices: expected an integer"):
         int_in_range("slices", bad, 1, 4096)
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class _Params:
+    period_s: float = 1.0
+    margin_m: float = 0.0
+    offset_m: float = -3.0
+    windows: int = 5
+    speed: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=("period_s", "speed"),
+            non_negative=("margin_m",),
+            finite=("offset_m",),
+            ints={"windows": (1, 60)},
+            allow_inf=("speed",),
+            store=True,
+        )
+
+
+@pytest.mark.parametrize(
+    ("field", "bad", "message"),
+    [
+        ("period_s", 0.0, r"^period_s: must be > 0, got 0\.0$"),
+        ("period_s", math.inf, r"^period_s: must be finite"),
+        ("speed", math.nan, r"^speed: must be finite"),
+        ("speed", -math.inf, r"^speed: must be > 0, got -inf$"),
+        ("margin_m", -1.0, r"^margin_m: must be >= 0, got -1\.0$"),
+        ("margin_m", math.inf, r"^margin_m: must be finite"),
+        ("offset_m", math.nan, r"^offset_m: must be finite"),
+        ("offset_m", "1", r"^offset_m: expected a real number, got str$"),
+        ("windows", 0, r"^windows: must lie in \[1, 60\], got 0$"),
+        ("windows", 2.0, r"^windows: expected an integer, got float$"),
+        ("windows", True, r"^windows: expected an integer, got bool$"),
+    ],
+)
+def test_check_fields_names_the_field(field: str, bad: object, message: str) -> None:
+    with pytest.raises(InvalidArgumentError, match=message) as info:
+        _Params(**{field: bad})  # type: ignore[arg-type]
+    assert info.value.argument == field
+
+
+def test_check_fields_stores_plain_values_in_a_frozen_slotted_dataclass() -> None:
+    given: dict[str, Any] = {
+        "period_s": np.float32(2.5),
+        "margin_m": -0.0,
+        "offset_m": np.int64(-4),
+        "windows": np.int64(7),
+        "speed": math.inf,
+    }
+    params = _Params(**given)
+    assert type(params.period_s) is float
+    assert params.period_s == 2.5
+    assert math.copysign(1.0, params.margin_m) == 1.0  # -0.0 stored as 0.0
+    assert type(params.offset_m) is float
+    assert params.offset_m == -4.0
+    assert type(params.windows) is int
+    assert params.windows == 7
+    assert params.speed == math.inf
+
+
+def test_check_fields_without_store_leaves_the_values() -> None:
+    @dataclasses.dataclass
+    class Loose:
+        a: object = 3
+
+        def __post_init__(self) -> None:
+            check_fields(self, positive=("a",))
+
+    assert type(Loose().a) is int
 
 
 @pytest.mark.parametrize("text", ["inf", "-inf", "nan", "infinity", "0", "-1", "x", ""])
