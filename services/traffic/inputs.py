@@ -54,6 +54,7 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 _UDP_MAX_BYTES = 65_535
+_UDP_RCVBUF_BYTES = 4 * 1024 * 1024
 _TCP_MAX_LINE_BYTES = 4096  # an NMEA sentence is at most 82 characters; tag blocks and receiver extras add some
 _JSON_MAX_BYTES = 1 << 20  # one decoded AIS message in JSON is well under 2 KiB
 _HTTP_MAX_BYTES = 8 << 20  # an AIS-catcher POST holds the messages of one interval
@@ -166,39 +167,43 @@ def parse_host_port(name: str, text: str) -> tuple[str, int]:
     return host.strip("[]"), int(port)
 
 
-class UdpAisInput:
-    """Listens for NMEA datagrams (one or more lines each) on ``host:port`` in a thread.
+class _UdpReceiver:
+    """A bound UDP socket and the thread that receives on it: every datagram goes to ``deliver`` (which must
+    not raise: the inputs queue or convert and count). Both UDP inputs share it, so they bind, time out, stop
+    and close alike.
 
-    ``port=0`` binds an ephemeral port (see :attr:`port`). 10110 is the usual NMEA-over-UDP port; tests bind
-    127.0.0.1. Raises ServiceError if the port cannot be bound.
+    ``option`` names the command-line option in the error when the port cannot be bound (ServiceError).
+    ``reuse_addr`` sets ``SO_REUSEADDR``: another program on the host (a chart plotter) may listen to the same
+    NMEA broadcast port.
+    The receive buffer is asked to hold 4 MiB: a burst of datagrams while the thread is descheduled is kept
+    by the kernel rather than dropped.
     """
 
-    def __init__(self, queue: AisQueue, host: str = "127.0.0.1", port: int = 10110) -> None:
-        self.queue = queue
+    def __init__(self, host: str, port: int, *, option: str, thread_name: str, deliver: Callable[[bytes], None],
+                 reuse_addr: bool = False) -> None:  # fmt: skip
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
         family, _, _, _, address = infos[0]
         self._sock = socket.socket(family, socket.SOCK_DGRAM)
         try:
-            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+            if reuse_addr:
+                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _UDP_RCVBUF_BYTES)
             self._sock.bind(address)
         except OSError as exc:
             self._sock.close()
-            raise ServiceError(f"--udp-port: cannot bind UDP {host}:{port}: {exc.strerror}") from None
-        self._sock.settimeout(0.2)
-        self.port: int = self._sock.getsockname()[1]
+            raise ServiceError(f"{option}: cannot bind UDP {host}:{port}: {exc.strerror}") from None
+        self._sock.settimeout(0.2)  # how soon the thread sees a stop
         self.host = host
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="traffic-udp", daemon=True)
+        self.port: int = self._sock.getsockname()[1]
         self.datagrams = 0
+        self._deliver = deliver
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=thread_name, daemon=True)
 
-    def start(self) -> UdpAisInput:
+    def start(self) -> None:
         self._thread.start()
-        log.info("AIS over UDP on %s:%d", self.host, self.port)
-        return self
 
     def _run(self) -> None:
-        source = f"udp:{self.port}"
         while not self._stop.is_set():
             try:
                 data = self._sock.recv(_UDP_MAX_BYTES)
@@ -209,13 +214,44 @@ class UdpAisInput:
                     return
                 continue
             self.datagrams += 1
-            self.queue.put(source, data)
+            self._deliver(data)
 
     def close(self) -> None:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(2.0)
         self._sock.close()
+
+
+class UdpAisInput:
+    """Listens for NMEA datagrams (one or more lines each) on ``host:port`` in a thread.
+
+    ``port=0`` binds an ephemeral port (see :attr:`port`). 10110 is the usual NMEA-over-UDP port; tests bind
+    127.0.0.1. Raises ServiceError if the port cannot be bound.
+    """
+
+    def __init__(self, queue: AisQueue, host: str = "127.0.0.1", port: int = 10110) -> None:
+        self.queue = queue
+        self._udp = _UdpReceiver(host, port, option="--udp-port", thread_name="traffic-udp", deliver=self._deliver,
+                                 reuse_addr=True)  # fmt: skip
+        self.host = host
+        self.port = self._udp.port
+        self._source = f"udp:{self.port}"
+
+    @property
+    def datagrams(self) -> int:
+        return self._udp.datagrams
+
+    def _deliver(self, data: bytes) -> None:
+        self.queue.put(self._source, data)
+
+    def start(self) -> UdpAisInput:
+        self._udp.start()
+        log.info("AIS over UDP on %s:%d", self.host, self.port)
+        return self
+
+    def close(self) -> None:
+        self._udp.close()
 
 
 class TcpAisInput:
@@ -516,45 +552,26 @@ class AisCatcherUdpInput(_JsonFeed):
 
     def __init__(self, queue: AisQueue, host: str, port: int, counters: Counters | None = None,
                  *, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
-        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
-        family, _, _, _, address = infos[0]
-        self._sock = socket.socket(family, socket.SOCK_DGRAM)
-        try:
-            self._sock.bind(address)
-        except OSError as exc:
-            self._sock.close()
-            raise ServiceError(f"--aiscatcher-udp-port: cannot bind UDP {host}:{port}: {exc.strerror}") from None
-        self._sock.settimeout(0.2)
-        self.port: int = self._sock.getsockname()[1]
+        self._udp = _UdpReceiver(host, port, option="--aiscatcher-udp-port", thread_name="traffic-aiscatcher-udp",
+                                 deliver=self._deliver)  # fmt: skip
+        self.port = self._udp.port
         super().__init__(queue, counters, f"aiscatcher-udp:{self.port}")
         self.unix = unix
-        self._thread = threading.Thread(target=self._run, name="traffic-aiscatcher-udp", daemon=True)
 
     def _convert(self, obj: object, rx_s: float) -> JsonLines:
         return aiscatcher_to_nmea(obj, rx_s, seq_id=self._seq)
 
+    def _deliver(self, data: bytes) -> None:
+        self.take_text(data, self.unix())
+
     def start(self) -> Self:
-        self._thread.start()
+        self._udp.start()
         log.info("AIS-catcher JSON over UDP on port %d", self.port)
         return self
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self._sock.recv(_UDP_MAX_BYTES)
-            except TimeoutError:
-                continue
-            except OSError:
-                if self._stop.is_set():
-                    return
-                continue
-            self.take_text(data, self.unix())
-
     def close(self) -> None:
         super().close()
-        if self._thread.is_alive():
-            self._thread.join(2.0)
-        self._sock.close()
+        self._udp.close()
 
 
 class AisCatcherHttpInput(_JsonFeed):

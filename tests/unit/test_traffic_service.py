@@ -11,13 +11,14 @@ from typing import Any
 
 import pytest
 
+from common.errors import ServiceError
 from common.keys import KeySpace
 from common.messages import ContactSnapshot, Mission, SafetyVerdict, SensorFrame, decode, encode
 from common.traffic import CycleResult, EngineParams, TrafficEngine, shard_of
 from services import runtime
 from services.bus import Query, Sample
 from services.bus.fake import FakeBus, FakeNetwork
-from services.traffic.inputs import AisQueue, TcpAisInput, UdpAisInput, parse_host_port
+from services.traffic.inputs import AisCatcherUdpInput, AisQueue, TcpAisInput, UdpAisInput, parse_host_port
 from services.traffic.service import ObservedClock, TrafficService, build_parser
 from tests.unit.test_traffic_engine import ais, mission, status
 
@@ -273,6 +274,35 @@ def test_udp_input_queues_datagrams() -> None:
     (chunk,) = queue.drain()
     assert chunk.source == f"udp:{udp.port}"
     assert chunk.data.startswith(b"!AIVDM")
+
+
+@pytest.mark.parametrize(
+    ("make", "option"),
+    [
+        (lambda port: UdpAisInput(AisQueue(), "127.0.0.1", port), "--udp-port"),
+        (lambda port: AisCatcherUdpInput(AisQueue(), "127.0.0.1", port), "--aiscatcher-udp-port"),
+    ],
+)
+def test_udp_inputs_refuse_a_taken_port_naming_the_option(make: Callable[[int], object], option: str) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))  # no SO_REUSEADDR: nobody else may bind it
+        with pytest.raises(ServiceError, match=f"^{option}: cannot bind UDP 127.0.0.1:"):
+            make(taken.getsockname()[1])
+
+
+def test_udp_inputs_stop_promptly_and_count_datagrams() -> None:
+    queue = AisQueue()
+    udp = UdpAisInput(queue, "127.0.0.1", 0).start()
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(3):
+                s.sendto(b"!AIVDM,1,1,,A,x,0*00\r\n", ("127.0.0.1", udp.port))
+            _wait(lambda: udp.datagrams == 3)
+    finally:
+        started = time.monotonic()
+        udp.close()
+    assert time.monotonic() - started < 1.5  # the receive timeout, not the 2 s join limit
+    assert len(queue) == 3
 
 
 def test_tcp_input_reads_lines_and_reconnects() -> None:
