@@ -98,6 +98,12 @@ _LOOP_S = 0.02  # wall seconds between two drains of the inputs
 MAX_WATCHED_BOATS: Final = 20_000
 #: Verdicts kept per boat for recovery after a link cut (more than the 2.5 periods a verdict is valid).
 VERDICT_HISTORY: Final = 4
+#: Boats whose verdicts are published with that history. Each takes an advanced publisher that is never undeclared
+#: (its cache is what a recovering boat asks for) and router state (its liveliness token and queryable), so only
+#: a boat that got a verdict from this replica takes one, and at most this many (five times the largest fleet
+#: measured, docs/traffic.md §5): beyond, made-up boat ids on an open bus, verdicts go out without history,
+#: counted as "verdict without history".
+MAX_VERDICT_PUBLISHERS: Final = 5_000
 _MISSION_RETRY_S = 2.0
 #: Wall seconds between two TrafficHealth publications when no cycle runs (a stuck service stays visible).
 HEALTH_EVERY_S: Final = 2.0
@@ -320,6 +326,7 @@ class TrafficService:
         # the wildcard status callback; ids found by the callbacks wait in _new_boats for the loop.
         self._watched: set[str] = set()
         self._queued: set[str] = set()
+        self._verdict_publishers: set[str] = set()  # safety keys declared with history (_safety_key)
         self._new_boats: deque[str] = deque()
         self._next_cycle_t: float | None = None
         self._stop: threading.Event | None = None  # run()'s: a cycle under way gives up when it is set
@@ -364,8 +371,9 @@ class TrafficService:
             self._new_boats.append(boat_id)
 
     def _watch_new_boats(self) -> None:
-        """Subscribe to the status and safety keys of every boat found since the last call, keep its newest frame
-        (:meth:`Bus.latest`) and declare its safety publisher (loop thread). Raises BusError if the bus refuses.
+        """Subscribe to the status and safety keys of every boat found since the last call and keep its newest
+        frame (:meth:`Bus.latest`) (loop thread; the verdicts' publishers are declared on the first verdict,
+        :meth:`_safety_key`). Raises BusError if the bus refuses.
 
         Why per boat: in a session that declares a publisher per boat (the verdicts), Zenoh matches every sample
         that arrives on an undeclared key (through ``boat/*/...``) against all of the session's declarations.
@@ -389,10 +397,6 @@ class TrafficService:
                 wind = self.bus.latest(k.sensors(boat_id))
                 self._winds_of[boat_id] = wind
                 handles.append(wind)
-            if not self.advisory:
-                # A few verdicts kept for the boat to recover after a cut of its link (docs/deploy.md): a
-                # verdict older than its validity (2.5 periods) is of no use, so four cover every useful one.
-                self.bus.declare_publishers([k.safety(boat_id)], history=VERDICT_HISTORY)
             self._handles += handles
             self._watched.add(boat_id)
 
@@ -778,10 +782,33 @@ class TrafficService:
                 raise
             self.counters.count("health not published", str(exc))
 
+    def _safety_key(self, boat_id: str) -> str:
+        """The safety key of ``boat_id``, its publisher declared with VERDICT_HISTORY on the first verdict while
+        fewer than MAX_VERDICT_PUBLISHERS are (loop thread). A few verdicts are kept for the boat to recover after
+        a cut of its link (docs/deploy.md): one older than its validity (2.5 periods) is of no use, so four cover
+        every useful one. A declaration the bus refuses is counted and tried again at the next verdict; raises
+        BusError only when the bus is closed."""
+        key = self.keys.safety(boat_id)
+        if key not in self._verdict_publishers:
+            if len(self._verdict_publishers) >= MAX_VERDICT_PUBLISHERS:
+                self.counters.count(
+                    "verdict without history", f"boat {boat_id}: {MAX_VERDICT_PUBLISHERS} boats have one"
+                )
+                return key
+            try:
+                self.bus.declare_publishers([key], history=VERDICT_HISTORY)
+            except BusError as exc:
+                if self.bus.closed:
+                    raise
+                self.counters.count("verdict without history", f"boat {boat_id}: {exc}")  # tried again next cycle
+                return key
+            self._verdict_publishers.add(key)
+        return key
+
     def _publish(self, result: CycleResult) -> None:
         items = [
             (
-                self.keys.advice(self.service_id, v.boat_id) if self.advisory else self.keys.safety(v.boat_id),
+                self.keys.advice(self.service_id, v.boat_id) if self.advisory else self._safety_key(v.boat_id),
                 encode(v),
             )
             for v in result.verdicts

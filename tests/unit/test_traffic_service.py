@@ -18,6 +18,7 @@ from common.traffic import CycleResult, EngineParams, TrafficEngine, shard_of
 from services import runtime
 from services.bus import Query, Sample
 from services.bus.fake import FakeBus, FakeNetwork
+from services.traffic import service as traffic_service
 from services.traffic.inputs import AisCatcherUdpInput, AisQueue, TcpAisInput, UdpAisInput, parse_host_port
 from services.traffic.service import ObservedClock, TrafficService, build_parser
 from tests.unit.test_traffic_engine import ais, mission, status
@@ -384,6 +385,42 @@ def test_boats_found_by_status_or_token_are_read_on_keys_of_their_own(
     wild = [k for k in subscribed if "*" in k]
     assert wild == [KEYS.all_boats("status"), KEYS.all_boats("mission"), KEYS.all_ais()]
     assert {KEYS.sensors("b1"), KEYS.safety("b1"), KEYS.status("b2"), KEYS.sensors("b2")} <= set(subscribed)
+
+
+def test_verdict_publishers_only_for_boats_with_a_verdict_and_bounded(
+    net: FakeNetwork, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A history publisher (never undeclared) only for a boat this replica gave a verdict, at most
+    MAX_VERDICT_PUBLISHERS of them: boats of another shard and made-up ids take none, and beyond the bound the
+    verdicts still go out, without history, counted."""
+    declared: list[tuple[str, int]] = []
+    declare = FakeBus.declare_publishers
+
+    def recording(self: FakeBus, keys: Any, *, encoding: str = "application/json", history: int = 0) -> None:
+        keys = list(keys)
+        declared.extend((k, history) for k in keys)
+        declare(self, keys, encoding=encoding, history=history)
+
+    monkeypatch.setattr(FakeBus, "declare_publishers", recording)
+    monkeypatch.setattr(traffic_service, "MAX_VERDICT_PUBLISHERS", 2)
+    wall = Wall()
+    boats = [f"boat{i}" for i in range(8)]
+    mine = [b for b in boats if shard_of(b, 2) == 0]
+    assert len(mine) > 2
+    fleet = Fleet(net, boats)
+    for n in range(50):  # ids heard of by their tokens only: no status, no verdict
+        fleet.bus.declare_token(KEYS.alive("boat", f"ghost{n}"))
+    svc = make_service(net, wall, shard=(0, 2))
+    for cycle in range(2):
+        fleet.report(100.0 + 60.0 * cycle)
+        wall.now += 60.0
+        assert svc.step() is not None
+    with_history = [k for k, h in declared if h == traffic_service.VERDICT_HISTORY]
+    assert len(with_history) == 2  # declared once, kept for the second cycle
+    assert set(with_history) <= {KEYS.safety(b) for b in mine}
+    for b in boats:
+        assert len(fleet.verdicts[b]) == (2 if b in mine else 0)  # every boat of the shard still told
+    assert svc.counters.get("verdict without history") == 2 * (len(mine) - 2)
 
 
 def test_queue_drops_the_oldest_when_full() -> None:
