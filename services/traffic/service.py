@@ -658,8 +658,8 @@ class TrafficService:
         if t < self._next_cycle_t:
             return None
         # A boat without a known mission is boxed as "any course at top speed" (sound, but a threat to every
-        # boat within 8 km): the first cycle of the demo came 1 s after the first status, when only the first
-        # boat's mission had been asked for, and anchored the other four for 10 minutes. Ask again now.
+        # boat within 8 km): in the demo the first cycle may come 1 s after the first status, when only the first
+        # boat's mission has been asked for, and would anchor the other four for 10 minutes. So ask again here.
         self._fetch_missions(force=True)
         self._winds()
         started = time.perf_counter()

@@ -412,9 +412,9 @@ def test_window_boxes_with_leg_regions_hold_every_sampled_trajectory() -> None:
 def test_demo_like_fleet_far_from_traffic_sails_normal() -> None:
     # The default demo's layout (deploy/scenarios/demo.toml): five boats 3 km apart on 3-leg missions of
     # 1.2-1.5 km legs in a 5 m/s northerly, shipping lanes 9 and 11 km to the South. Nothing can meet
-    # within 10 minutes, so every boat must be told "normal", cycle after cycle (the bug: the boxes of the
-    # later legs, and of the current leg carried on past its end, spread over 3-4 km, so every fleet boat
-    # was a threat to every other and all of them anchored from the 2nd cycle on).
+    # within 10 minutes, so every boat must be told "normal", cycle after cycle (boxes of the later legs, or
+    # of the current leg carried on past its end, would spread over 3-4 km, make every fleet boat a threat to
+    # every other and anchor all of them from the 2nd cycle on).
     boats = {
         "vaimos": ((0.0, 0.0), (0.0, 1200.0), (1200.0, 1200.0), (0.0, 0.0)),
         "breizh": ((3000.0, 0.0), (4500.0, 0.0), (4500.0, -1500.0), (3000.0, 0.0)),
