@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import time
+import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -128,10 +129,13 @@ def image(podman: Podman, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     tag = f"localhost/sailfleet:test-{os.getpid()}"
     started = time.monotonic()
     # The wheels come through this host's own pip (its index and certificates), the build needs no network.
+    # The same list the Containerfile installs: pyproject.toml's [project] dependencies.
     wheels = tmp_path_factory.mktemp("wheels")
+    with (ROOT / "pyproject.toml").open("rb") as f:
+        dependencies = tomllib.load(f)["project"]["dependencies"]
     subprocess.run(
         [sys.executable, "-m", "pip", "download", "-q", "-d", str(wheels),
-         "-c", str(ROOT / "deploy" / "constraints.txt"), "eclipse-zenoh", "numpy", "pydantic", "pyais"],
+         "-c", str(ROOT / "deploy" / "constraints.txt"), *dependencies],
         check=True, capture_output=True, timeout=600,
     )  # fmt: skip
     podman.run(
@@ -147,9 +151,12 @@ def image(podman: Podman, tmp_path_factory: pytest.TempPathFactory) -> Iterator[
 
 
 def test_image_runs_every_subcommand(podman: Podman, image: str) -> None:
-    for sub in ("router", "boat", "sim", "traffic", "monitor"):
+    # bridge imports pyserial, signalk and the bridge's Signal K link websockets: the image has every dependency.
+    for sub in ("router", "boat", "sim", "traffic", "monitor", "bridge", "signalk", "acl"):
         done = podman.run("run", "--rm", "--network", "none", image, sub, "--help")
-        assert f"sailfleet {sub}" in done.stdout
+        assert f"sailfleet {sub}" in done.stdout, done.stdout
+    podman.run("run", "--rm", "--network", "none", "--entrypoint", "/opt/sailfleet/bin/python", image, "-c",
+               "import serial, websockets, zenoh")  # fmt: skip
     # The demo credentials are not baked into the image (mount the dictionary at run time).
     done = podman.run("run", "--rm", "--network", "none", "--entrypoint", "ls", image, "deploy/zenoh/acl", check=False)
     assert "credentials.txt" not in done.stdout
