@@ -376,7 +376,7 @@ def test_collision_free_is_sound_on_sampled_boxes() -> None:
 
 
 # ============================================================================================ §3 command line
-SUBCOMMANDS = ("router", "boat", "sim", "traffic", "monitor", "demo")
+SUBCOMMANDS = ("router", "boat", "sim", "traffic", "monitor", "demo", "acl")
 ZENOH_CLIENTS = ("router", "boat", "sim", "traffic", "monitor")
 OPTIONS: dict[str, tuple[str, ...]] = {
     "router": ("--listen", "--config"),
@@ -385,6 +385,7 @@ OPTIONS: dict[str, tuple[str, ...]] = {
     "traffic": ("--period-s", "--horizon-s", "--udp-port", "--shard"),
     "monitor": ("--http", "--db"),
     "demo": ("--scenario", "--speed", "--duration", "--listen"),
+    "acl": ("--boats", "--out", "--sim", "--demo", "--prefix"),
 }
 
 
