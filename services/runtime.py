@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import faulthandler
-import functools
 import logging
 import os
 import signal
@@ -41,15 +40,15 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
-from typing import Final, ParamSpec, Protocol, TypeVar
+from typing import Final, Protocol, TypeVar, cast
 
 from common import encounters as enc
 from common.encounters import EncounterParams
-from common.errors import InvalidArgumentError, MessageError, SailfleetError
+from common.errors import BusError, ConfigError, InvalidArgumentError, MessageError, SailfleetError, ServiceError
 from common.keys import DEFAULT_PREFIX, KeySpace, check_id, check_prefix
 from common.messages import WireModel, decode
 from services.args import non_negative_arg, positive_arg
-from services.bus.base import Bus, Handle, Sample
+from services.bus.base import Bus, Handle, Sample, decode_sample, guarded, survive
 from services.bus.zenoh_bus import (
     DEFAULT_ENDPOINT,
     ConnectAbortedError,
@@ -67,6 +66,7 @@ __all__ = [
     "ConnectAbortedError",
     "Counters",
     "Reconnecting",
+    "Service",
     "add_bus_arguments",
     "add_encounter_arguments",
     "connect_aborted",
@@ -78,6 +78,7 @@ __all__ = [
     "keyspace",
     "open_bus",
     "reconnect_forever",
+    "run_service",
     "setup_logging",
     "survive",
     "wait_until_stopped",
@@ -411,54 +412,17 @@ class Counters:
 
 def decode_or_count(model_type: type[M], message: Sample | bytes, counters: Counters, *, kind: str = "") -> M | None:
     """Decode a sample (or bytes) into ``model_type``; on failure count it under ``kind`` (default
-    ``"bad <Model>"``), log the reason naming the field and the key (rate-limited), and return None.
-    Never raises for bad input.
+    ``"bad <Model>"``), log the reason naming the field and the key (rate-limited), and return None; a
+    delete sample is refused the same way (:func:`services.bus.base.decode_sample`). Never raises for bad input.
+    For subscriptions, :meth:`services.bus.base.Bus.subscribe_model` does this before the handler runs.
     """
     if isinstance(message, Sample):
-        payload, where = message.payload, f" on {message.key}"
-    else:
-        payload, where = message, ""
+        return decode_sample(model_type, message, counters, kind=kind)
     try:
-        return decode(model_type, payload)
+        return decode(model_type, message)
     except MessageError as exc:
-        counters.count(kind or f"bad {model_type.__name__}", f"{exc}{where}")
+        counters.count(kind or f"bad {model_type.__name__}", str(exc))
         return None
-
-
-def survive(counters: Counters, what: str, exc: BaseException, logger: logging.Logger | None = None) -> int:
-    """Count (kind ``"internal error in <what>"``) and log an exception raised while processing one input,
-    so that the loop or callback that caught it goes on; return the count of that kind.
-
-    The first of a kind is logged with its traceback (ERROR); later ones go through the counters' rate-limited
-    log, with the place where they were raised. For the ``except Exception`` of a service loop: one bad input
-    or one bug met by one input must never stop a service (its boats would all lose their commands or verdicts).
-    """
-    kind = f"internal error in {what}"
-    tb = exc.__traceback__
-    while tb is not None and tb.tb_next is not None:
-        tb = tb.tb_next
-    where = "" if tb is None else f" at {os.path.basename(tb.tb_frame.f_code.co_filename)}:{tb.tb_lineno}"
-    n = counters.count(kind, f"{type(exc).__name__}: {exc}{where}"[:500])
-    if n == 1:
-        (logger or log).error("%s raised (the service goes on)", what, exc_info=exc)
-    return n
-
-
-P = ParamSpec("P")
-
-
-def guarded(callback: Callable[P, None], counters: Counters, what: str) -> Callable[P, None]:
-    """``callback`` wrapped so that an ``Exception`` it raises goes to :func:`survive` (counted and logged)
-    instead of propagating: for bus callbacks and the per-input steps of a service's loop."""
-
-    @functools.wraps(callback)
-    def run(*args: P.args, **kwargs: P.kwargs) -> None:
-        try:
-            callback(*args, **kwargs)
-        except Exception as exc:
-            survive(counters, what, exc)
-
-    return run
 
 
 class Reconnecting(Protocol):
@@ -513,6 +477,149 @@ def declare_alive(bus: Bus, keys: KeySpace, role: str, service_id: str) -> Handl
     check_id("role", role)
     check_id("service_id", service_id)
     return bus.declare_token(keys.alive(role, service_id))
+
+
+# -- the service skeleton -----------------------------------------------------------------------------------
+T = TypeVar("T")
+
+
+class Service:
+    """What :func:`run_service` hands a service's ``prepare`` and ``serve``: its parsed arguments, key space,
+    stop event, bad-input counters and logger; in ``serve`` also the connected :attr:`bus`.
+
+    What is declared or opened through it is undone by the skeleton whatever happens, last first:
+    :meth:`declare_alive`'s tokens and :meth:`on_exit`'s callbacks registered in ``serve`` before the bus
+    closes, those registered in ``prepare`` after it.
+    """
+
+    def __init__(
+        self, name: str, args: argparse.Namespace, stop: threading.Event, counters: Counters, logger: logging.Logger
+    ) -> None:
+        self.name = name
+        self.args = args
+        self.keys = keyspace(args)
+        self.stop = stop
+        self.counters = counters
+        self.log = logger
+        self._bus: Bus | None = None
+        self._exits: list[tuple[str, Callable[[], None]]] = []
+
+    @property
+    def bus(self) -> Bus:
+        """The connected bus (in ``serve``). Raises BusError before :func:`run_service` has connected."""
+        if self._bus is None:
+            raise BusError(f"{self.name}: no bus before the service is connected")
+        return self._bus
+
+    def on_exit(self, callback: Callable[[], None], what: str = "") -> None:
+        """Call ``callback()`` when the service ends (last registered, first called); an exception it raises is
+        logged, and the other callbacks still run."""
+        self._exits.append((what or getattr(callback, "__qualname__", "a clean-up"), callback))
+
+    def declare_alive(self, role: str, service_id: str) -> Handle:
+        """Declare the liveliness token ``alive/{role}/{service_id}`` (:func:`declare_alive`) now: call it once
+        the service answers (subscribed, publishers declared). It is closed before the bus is (a goodbye the
+        others see at once, not when the session's end reaches them)."""
+        token = declare_alive(self.bus, self.keys, role, service_id)
+        self.on_exit(token.close, f"the token alive/{role}/{service_id}")
+        return token
+
+    def every(self, period_s: float, step: Callable[[], object], *, what: str = "the main loop") -> None:
+        """Call ``step()`` every ``period_s`` seconds until stopped. An exception it raises is counted and logged
+        (:func:`survive`) and the loop goes on, except a BusError: the bus is gone, the service ends (exit 1)."""
+        while not self.stop.wait(period_s):
+            try:
+                step()
+            except BusError:
+                raise
+            except Exception as exc:
+                survive(self.counters, what, exc, self.log)
+
+    def _unwind(self, depth: int) -> None:
+        while len(self._exits) > depth:
+            what, callback = self._exits.pop()
+            try:
+                callback()
+            except Exception as exc:
+                self.log.warning("%s: closing %s failed: %s: %s", self.name, what, type(exc).__name__, exc)
+
+
+def _connect(service: Service, _prepared: object) -> Bus:
+    return open_bus(service.args, stop=service.stop)
+
+
+def run_service(
+    name: str,
+    args: argparse.Namespace,
+    serve: Callable[[Service, T], int | None],
+    *,
+    prepare: Callable[[Service], T] | None = None,
+    logger: logging.Logger,
+    connect: Callable[[Service, T], Bus] = _connect,
+    install_signals: bool = True,
+) -> int:
+    """The ``main`` of every service: logging, stop signals, counters, the bus, the liveliness token, clean-up
+    and the exit status of docs/contract.md §3, in one place.
+
+    In order: logging at ``--log-level``; SIGINT/SIGTERM handlers (:func:`install_stop_handlers`); the
+    counters (rate-limited by ``--bad-input-log-s`` when the parser has it); ``prepare(service)`` checks the
+    options and loads the files (no bus yet) and returns what ``serve`` needs; ``connect`` opens the bus
+    (:func:`open_bus`: waits for a router, logging, until stopped or ``--connect-wait-s``); ``serve(service,
+    prepared)`` subscribes, declares its token (:meth:`Service.declare_alive`) and runs until stopped or done.
+    Then the clean-ups (:meth:`Service.on_exit`), the bus closed, the bad-input summary logged.
+
+    Exit status (returned; ``serve`` may return another one):
+
+    - 0: ``serve`` returned (stopped by a signal, or done), or a signal came while waiting for a router;
+    - 2: a usage error, the message naming the option or file: ``prepare`` raised a SailfleetError (not a
+      ServiceError), a ValueError or an OSError, or the Zenoh configuration file was refused (ConfigError);
+    - 1: it cannot do its job: ``prepare`` raised a ServiceError (a port in use), no router answered within
+      ``--connect-wait-s``, the bus refused to open or failed (BusError), ``serve`` raised a ServiceError.
+
+    argparse itself exits 2 for an option it refuses, before this runs. ``install_signals`` False (tests
+    running a service in a thread) leaves the signal handlers alone.
+    """
+    setup_logging(args.log_level)
+    stop = install_stop_handlers() if install_signals else threading.Event()
+    interval_s = getattr(args, "bad_input_log_s", None)
+    counters = Counters(logger) if interval_s is None else Counters(logger, log_interval_s=max(0.0, interval_s))
+    service = Service(name, args, stop, counters, logger)
+    try:
+        try:
+            prepared = prepare(service) if prepare is not None else cast("T", None)
+        except ServiceError as exc:
+            logger.error("%s cannot start: %s", name, exc)
+            return 1
+        except (SailfleetError, ValueError, OSError) as exc:
+            logger.error("%s cannot start: %s", name, exc)
+            return 2
+        depth = len(service._exits)
+        try:
+            bus = connect(service, prepared)
+        except ConnectAbortedError as exc:
+            return connect_aborted(exc, stop, logger)
+        except ConfigError as exc:
+            logger.error("%s cannot start: %s", name, exc)
+            return 2
+        except SailfleetError as exc:
+            logger.error("%s cannot start: %s", name, exc)
+            return 1
+        with bus:
+            service._bus = bus
+            try:
+                status = serve(service, prepared)
+            except BusError as exc:
+                logger.error("bus failure: %s", exc)
+                return 1
+            except ServiceError as exc:
+                logger.error("%s: %s", name, exc)
+                return 1
+            finally:
+                service._unwind(depth)
+        return 0 if status is None else status
+    finally:
+        service._unwind(0)
+        counters.log_summary()
 
 
 def add_encounter_arguments(parser: argparse.ArgumentParser) -> None:

@@ -29,6 +29,10 @@ Semantics every implementation keeps:
   again, and at subscription the samples still cached (history). Samples already gone from the cache are
   counted in :attr:`Bus.missed_samples` (and logged). Plain subscribers and plain publishers are unaffected:
   what is published while no route exists is lost for them.
+- Typed subscriptions (:meth:`Bus.subscribe_model`): the sample's kind, its decoding and validation into a
+  wire model of :mod:`common.messages` and the counting of what is refused happen once, here, for every
+  implementation; the handler receives a validated model (and the sample, for its key and bytes) and an
+  exception it raises is counted (``internal error in <what>``) and logged, never propagated.
 - Queries: ``get`` collects replies from every matching queryable until all have answered or ``timeout_s``
   expires; replies are not de-duplicated. A queryable handler replies synchronously through ``query.reply``
   (a reply key must intersect the query's key expression, else BusError).
@@ -38,17 +42,22 @@ from __future__ import annotations
 
 import abc
 import collections
+import functools
+import logging
+import os
 import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Final, Literal, NamedTuple, Protocol, Self
+from typing import Final, Literal, NamedTuple, ParamSpec, Protocol, Self, TypeVar
 
-from common.errors import BusError
+from common.errors import BusError, MessageError
+from common.messages import WireModel, decode
 
 __all__ = [
     "JSON",
     "TEXT",
+    "BadInput",
     "Bus",
     "Handle",
     "Inbox",
@@ -60,7 +69,12 @@ __all__ = [
     "Reply",
     "Sample",
     "SampleCallback",
+    "decode_sample",
+    "guarded",
+    "survive",
 ]
+
+log = logging.getLogger(__name__)
 
 JSON: Final = "application/json"
 TEXT: Final = "text/plain"
@@ -123,6 +137,8 @@ class Query(Protocol):
 
 
 SampleCallback = Callable[[Sample], None]
+M = TypeVar("M", bound=WireModel)
+P = ParamSpec("P")
 QueryHandler = Callable[[Query], None]
 LivelinessCallback = Callable[[LivelinessEvent], None]
 
@@ -210,6 +226,60 @@ class _CallbackInbox(Inbox):
             self._items.clear()
 
 
+class BadInput(Protocol):
+    """Where refused input is counted by kind (:class:`services.runtime.Counters` is one): ``count`` returns the
+    kind's count so far and logs ``detail`` (rate-limited)."""
+
+    def count(self, kind: str, detail: str = "") -> int: ...
+
+
+def decode_sample(model_type: type[M], sample: Sample, counters: BadInput, *, kind: str = "") -> M | None:
+    """``sample`` decoded and validated into ``model_type``, or None when refused: a delete (the fleet's keys
+    carry states and events, never removals) or a payload the model refuses, counted under ``kind`` (default
+    ``"bad <Model>"``) with the reason, naming the field, and the key. Never raises for bad input."""
+    if sample.kind == "delete":
+        counters.count(kind or f"bad {model_type.__name__}", f"delete on {sample.key}")
+        return None
+    try:
+        return decode(model_type, sample.payload)
+    except MessageError as exc:
+        counters.count(kind or f"bad {model_type.__name__}", f"{exc} on {sample.key}")
+        return None
+
+
+def survive(counters: BadInput, what: str, exc: BaseException, logger: logging.Logger | None = None) -> int:
+    """Count (kind ``"internal error in <what>"``) and log an exception raised while processing one input,
+    so that the loop or callback that caught it goes on; return the count of that kind.
+
+    The first of a kind is logged with its traceback (ERROR); later ones go through the counters' rate-limited
+    log, with the place where they were raised. For the ``except Exception`` of a service loop: one bad input
+    or one bug met by one input must never stop a service (its boats would all lose their commands or verdicts).
+    """
+    kind = f"internal error in {what}"
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    where = "" if tb is None else f" at {os.path.basename(tb.tb_frame.f_code.co_filename)}:{tb.tb_lineno}"
+    n = counters.count(kind, f"{type(exc).__name__}: {exc}{where}"[:500])
+    if n == 1:
+        (logger or log).error("%s raised (the service goes on)", what, exc_info=exc)
+    return n
+
+
+def guarded(callback: Callable[P, None], counters: BadInput, what: str) -> Callable[P, None]:
+    """``callback`` wrapped so that an ``Exception`` it raises goes to :func:`survive` (counted and logged)
+    instead of propagating: for bus callbacks and the per-input steps of a service's loop."""
+
+    @functools.wraps(callback)
+    def run(*args: P.args, **kwargs: P.kwargs) -> None:
+        try:
+            callback(*args, **kwargs)
+        except Exception as exc:
+            survive(counters, what, exc)
+
+    return run
+
+
 class Bus(abc.ABC):
     """A connection to the fleet's message bus. Use as a context manager so it is closed on every exit path.
 
@@ -254,6 +324,43 @@ class Bus(abc.ABC):
         ``recover``: also receive, in order, what publishers declared with ``history`` published while this
         subscriber could not hear them, and at subscription what they still cache (see the module docstring).
         """
+
+    def subscribe_model(
+        self,
+        key_expr: str,
+        model_type: type[M],
+        handler: Callable[[M, Sample], None],
+        *,
+        counters: BadInput,
+        what: str = "",
+        kind: str = "",
+        inline: bool = False,
+        recover: bool = False,
+    ) -> Handle:
+        """:meth:`subscribe` with the messages decoded: ``handler(model, sample)`` for every publication on
+        ``key_expr`` that decodes and validates as ``model_type``; ``sample`` gives its key and its bytes.
+
+        What is refused never reaches the handler and is counted in ``counters`` under ``kind`` (default
+        ``"bad <Model>"``, e.g. ``"bad SensorFrame"``) with the reason, naming the field, and the key
+        (:func:`decode_sample`): a payload the model refuses, and a delete. An exception the handler raises is
+        counted as ``"internal error in <what>"`` (default ``what``: ``"the <Model> handler"``) and logged with
+        its traceback the first time (:func:`survive`); the next message is handled. ``inline`` and
+        ``recover`` are :meth:`subscribe`'s.
+
+        Raises:
+            BusError: an invalid key expression or a closed bus.
+        """
+        name = what or f"the {model_type.__name__} handler"
+
+        def on_sample(sample: Sample) -> None:
+            try:
+                message = decode_sample(model_type, sample, counters, kind=kind)
+                if message is not None:
+                    handler(message, sample)
+            except Exception as exc:
+                survive(counters, name, exc)
+
+        return self.subscribe(key_expr, on_sample, inline=inline, recover=recover)
 
     @property
     def missed_samples(self) -> int:
