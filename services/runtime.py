@@ -1,28 +1,23 @@
 """What every service shares: bus arguments, logging, the stop event, bad-input counters, liveliness.
 
-A service's ``main`` looks like this (see docs/messaging.md)::
+A service's ``main`` is :func:`run_service` around two functions of its own (see docs/messaging.md)::
 
     def main(argv: list[str] | None = None) -> int:
-        parser = argparse.ArgumentParser(prog="sailfleet boat", description=...)
-        runtime.add_bus_arguments(parser)
-        args = parser.parse_args(argv)
-        runtime.setup_logging(args.log_level)
-        stop = runtime.install_stop_handlers()            # SIGINT/SIGTERM set it; a second one forces exit
-        keys = runtime.keyspace(args)
-        counters = runtime.Counters(log)
-        try:
-            bus = runtime.open_bus(args, stop=stop)        # waits for a router, logging, until stop
-        except runtime.ConnectAbortedError:
-            return 0                                      # stopped before a router answered
-        with bus, runtime.declare_alive(bus, keys, "boat", "b1"):
-            def on_sensors(sample: Sample) -> None:       # runs on a Zenoh thread: keep it short
-                frame = runtime.decode_or_count(SensorFrame, sample, counters)
-                if frame is None:
-                    return                                # counted and logged (rate-limited), never raised
-                ...
-            bus.subscribe(keys.sensors("b1"), on_sensors)
-            runtime.wait_until_stopped(stop)
-        return 0
+        args = build_parser().parse_args(argv)            # runtime.add_bus_arguments(parser) in it
+        return runtime.run_service("boat", args, serve, prepare=prepare, logger=log)
+
+    def prepare(svc: runtime.Service) -> Mission:          # no bus yet: options and files (refused: exit 2)
+        return load_mission(svc.args.mission)
+
+    def serve(svc: runtime.Service, mission: Mission) -> None:   # connected; return (or stop) = exit 0
+        def on_sensors(frame: SensorFrame, sample: Sample) -> None:   # a Zenoh thread: keep it short
+            ...                                           # only valid frames come here
+        svc.bus.subscribe_model(svc.keys.sensors("b1"), SensorFrame, on_sensors, counters=svc.counters)
+        svc.declare_alive("boat", "b1")                   # closed by the skeleton, before the bus
+        runtime.wait_until_stopped(svc.stop)
+
+A refused payload or a delete is counted as ``bad SensorFrame`` (rate-limited log naming the field and the
+key) and never reaches the handler; an exception in the handler is counted as an internal error.
 """
 
 from __future__ import annotations

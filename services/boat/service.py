@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Final, TypeVar
 
 from common.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reaction
 from common.controller import ControllerParams
@@ -42,13 +42,14 @@ from common.scenario import mission_from_scenario
 from services import runtime
 from services.args import non_negative_arg, positive_arg
 from services.boat.state import StateFileError, StateStore
-from services.bus.base import Bus, Handle, Inbox, Query, Sample
+from services.bus.base import Bus, Handle, Inbox, Query, Sample, decode_sample
 from services.bus.keyexpr import intersects
 from services.files import load_scenario
 
 __all__ = ["BoatService", "build_parser", "main"]
 
 log = logging.getLogger("services.boat")
+M = TypeVar("M", bound=WireModel)
 
 #: Main-loop period (wall seconds): how quickly stale sensors are noticed and state files written.
 TICK_S: Final = 0.1
@@ -170,28 +171,15 @@ class BoatService:
     # -- declaration ----------------------------------------------------------------------------------------
     def start(self) -> None:
         """Declare subscribers, queryables and liveliness tokens. Raises BusError if the bus refuses."""
-        topics: tuple[tuple[str, Callable[[Sample], None]], ...] = (
-            ("sensors", self.on_sensors),
-            ("mission", self.on_mission),
-            ("safety", self.on_safety),
-        )
         if self.conflate:
             sensors = [self.keys.all_boats("sensors")] if self.wildcard else [self.keys.sensors(i) for i in self._boats]
             self._inbox = self.bus.inbox(sensors)
-            topics = topics[1:]
-        for topic, handler in topics:
-            # Fail-safe: an exception while handling one message is counted and logged, the next one is handled.
-            callback = runtime.guarded(handler, self.counters, f"the {topic} handler")
-            # Inline: each callback decodes and applies one message (a frame: steers) in well under a millisecond.
-            # Missions and verdicts with recovery: one sent while the shore link was cut arrives when it is back
-            # (an expired verdict is then ignored by the node like any other).
-            recover = topic != "sensors"
-            if self.wildcard:
-                key_exprs = [self.keys.all_boats(topic)]  # type: ignore[arg-type]
-            else:
-                key_exprs = [self.keys.boat(topic, boat_id) for boat_id in self._boats]  # type: ignore[arg-type]
-            for key_expr in key_exprs:
-                self._handles.append(self.bus.subscribe(key_expr, callback, inline=True, recover=recover))
+        else:
+            self._subscribe("sensors", SensorFrame, self.on_sensors)
+        # Missions and verdicts with recovery: one sent while the shore link was cut arrives when it is back (an
+        # expired verdict is then ignored by the node like any other).
+        self._subscribe("mission", Mission, self.on_mission, recover=True)
+        self._subscribe("safety", SafetyVerdict, self.on_safety, recover=True)
         on_status_query = runtime.guarded(self.on_status_query, self.counters, "the status query handler")
         on_mission_query = runtime.guarded(self.on_mission_query, self.counters, "the mission query handler")
         if self.wildcard_queryables:
@@ -207,6 +195,22 @@ class BoatService:
         # the middle of its first frames (measured: the first 0.3 s of frames then arrive late, in one burst).
         self.bus.declare_publishers([b.command_key for b in self._boats.values()])
         self.bus.declare_publishers([b.status_key for b in self._boats.values()], history=self.status_history)
+
+    def _subscribe(
+        self, topic: str, model: type[M], handler: Callable[[M, Sample], None], *, recover: bool = False
+    ) -> None:
+        # Inline: each callback decodes and applies one message (a frame: steers) in well under a millisecond.
+        # Typed (Bus.subscribe_model): a refused payload or a delete is counted as "bad <Model>", and an
+        # exception while handling one message is counted and logged; the next one is handled.
+        if self.wildcard:
+            key_exprs = [self.keys.all_boats(topic)]  # type: ignore[arg-type]
+        else:
+            key_exprs = [self.keys.boat(topic, boat_id) for boat_id in self._boats]  # type: ignore[arg-type]
+        for key_expr in key_exprs:
+            self._handles.append(
+                self.bus.subscribe_model(key_expr, model, handler, counters=self.counters,
+                                         what=f"the {topic} handler", inline=True, recover=recover)
+            )  # fmt: skip
 
     def close(self) -> None:
         """Save every boat's state and undeclare everything (the bus itself is closed by its owner)."""
@@ -238,20 +242,14 @@ class BoatService:
         self.counters.count(f"{topic} on a bad key", key[:200])
         return None
 
-    def on_sensors(self, sample: Sample) -> None:
-        """Bus callback of the sensors keys (without ``conflate``): steer and publish the command (and a
+    def on_sensors(self, frame: SensorFrame, sample: Sample) -> None:
+        """Bus handler of the sensors keys (without ``conflate``): steer and publish the command (and a
         status when due)."""
         boat = self._boat_of(sample.key, "sensors")
         if boat is not None:
-            self._steer(boat, sample, self.clock())
+            self._steer(boat, frame, self.clock())
 
-    def _steer(self, boat: _Boat, sample: Sample, arrived_s: float) -> None:
-        if sample.kind == "delete":
-            self.counters.count("bad SensorFrame", f"delete on {sample.key}")
-            return
-        frame = runtime.decode_or_count(SensorFrame, sample, self.counters)
-        if frame is None:
-            return
+    def _steer(self, boat: _Boat, frame: SensorFrame, arrived_s: float) -> None:
         with boat.lock:
             reaction = boat.node.on_sensors(frame, arrived_s)
             self._apply(boat, reaction)
@@ -277,7 +275,9 @@ class BoatService:
         yielded_s = time.perf_counter()
         for boat, sample in newest.values():
             try:
-                self._steer(boat, sample, arrived_s)
+                frame = decode_sample(SensorFrame, sample, self.counters)
+                if frame is not None:
+                    self._steer(boat, frame, arrived_s)
             except Exception as exc:  # never let one frame stop the worker (the node itself never raises)
                 runtime.survive(self.counters, "the sensors handler", exc, log)
             # Yield the GIL every millisecond of work: Zenoh's receiving thread, which queues the next frames,
@@ -317,16 +317,10 @@ class BoatService:
             if loaded:
                 time.sleep(_COALESCE_S)
 
-    def on_mission(self, sample: Sample) -> None:
-        """Bus callback of the mission keys: a valid new mission replaces the current one (new id -> leg 0)."""
+    def on_mission(self, mission: Mission, sample: Sample) -> None:
+        """Bus handler of the mission keys: a valid new mission replaces the current one (new id -> leg 0)."""
         boat = self._boat_of(sample.key, "mission")
         if boat is None:
-            return
-        if sample.kind == "delete":
-            self.counters.count("bad Mission", f"delete on {sample.key} (a mission is replaced, never deleted)")
-            return
-        mission = runtime.decode_or_count(Mission, sample, self.counters)
-        if mission is None:
             return
         with boat.lock:
             try:
@@ -336,16 +330,10 @@ class BoatService:
                 return
             self._apply(boat, reaction)
 
-    def on_safety(self, sample: Sample) -> None:
-        """Bus callback of the safety keys: the newest verdict steers the next frames."""
+    def on_safety(self, verdict: SafetyVerdict, sample: Sample) -> None:
+        """Bus handler of the safety keys: the newest verdict steers the next frames."""
         boat = self._boat_of(sample.key, "safety")
         if boat is None:
-            return
-        if sample.kind == "delete":
-            self.counters.count("bad SafetyVerdict", f"delete on {sample.key}")
-            return
-        verdict = runtime.decode_or_count(SafetyVerdict, sample, self.counters)
-        if verdict is None:
             return
         with boat.lock:
             self._apply(boat, boat.node.on_verdict(verdict, self.clock()))
@@ -607,50 +595,35 @@ def build_nodes(args: argparse.Namespace, counters: runtime.Counters) -> tuple[l
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet boat``; returns the exit status (see the module docstring)."""
-    parser = build_parser()
-    args = parser.parse_args(None if argv is None else list(argv))
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
-    keys = runtime.keyspace(args)
-    counters = runtime.Counters(log, log_interval_s=max(0.0, args.bad_input_log_s))
-    try:
-        nodes, store = build_nodes(args, counters)
-    except (ConfigError, ValueError) as exc:
-        log.error("%s", exc)
-        return 2
-    try:
-        bus = runtime.open_bus(args, stop=stop)
-    except runtime.ConnectAbortedError as exc:
-        return runtime.connect_aborted(exc, stop, log)
-    except (ConfigError, BusError) as exc:
-        log.error("%s", exc)
-        return 1
-    with bus:
-        # One boat: steer in the bus callback (a command for every frame, one Python thread busy). Many boats:
-        # the conflating worker (newest frame per boat when the process falls behind; docs/boat.md).
-        service = BoatService(
-            bus,
-            keys,
-            nodes,
-            counters,
-            store=store,
-            progress_period_s=args.progress_s,
-            conflate=len(nodes) > 1,
-            status_history=max(0, args.status_history),
-        )
-        try:
-            service.start()
-            log.info(
-                "boat service up: %s (%s subscriptions)",
-                ", ".join(n.boat_id for n in nodes[:10]) + (f" and {len(nodes) - 10} more" if len(nodes) > 10 else ""),
-                "wildcard" if service.wildcard else "per-boat",
-            )
-            service.run(stop)
-        except BusError as exc:
-            log.error("bus failure: %s", exc)
-            return 1
-        finally:
-            service.close()
-            counters.log_summary()
+    args = build_parser().parse_args(None if argv is None else list(argv))
+    return runtime.run_service("boat", args, _serve, prepare=_prepare, logger=log)
+
+
+def _prepare(svc: runtime.Service) -> tuple[list[BoatNode], StateStore | None]:
+    return build_nodes(svc.args, svc.counters)
+
+
+def _serve(svc: runtime.Service, prepared: tuple[list[BoatNode], StateStore | None]) -> None:
+    nodes, store = prepared
+    # One boat: steer in the bus callback (a command for every frame, one Python thread busy). Many boats: the
+    # conflating worker (newest frame per boat when the process falls behind; docs/boat.md).
+    service = BoatService(
+        svc.bus,
+        svc.keys,
+        nodes,
+        svc.counters,
+        store=store,
+        progress_period_s=svc.args.progress_s,
+        conflate=len(nodes) > 1,
+        status_history=max(0, svc.args.status_history),
+    )
+    # Saves every boat's state and undeclares (the tokens included: BoatService declares one per boat).
+    svc.on_exit(service.close, "the boat service")
+    service.start()
+    log.info(
+        "boat service up: %s (%s subscriptions)",
+        ", ".join(n.boat_id for n in nodes[:10]) + (f" and {len(nodes) - 10} more" if len(nodes) > 10 else ""),
+        "wildcard" if service.wildcard else "per-boat",
+    )
+    service.run(svc.stop)
     log.info("boat service stopped: %d sensor frames steered", service.frames)
-    return 0

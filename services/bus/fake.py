@@ -275,6 +275,17 @@ class FakeBus(Bus):
                     sub.seen[cache.ident] = seq
             _guarded(sub.bus, sub.key_expr, functools.partial(sub.callback, sample))
 
+    def delete(self, key: str) -> None:
+        """Put a delete on the concrete ``key`` (``Sample.kind == "delete"``, no payload), as another program's
+        Zenoh session may: services never delete, and the tests check what they do with one."""
+        self._check_open()
+        check_key_expr(key, concrete=True)
+        sample = Sample(key=key, payload=b"", kind="delete")
+        down = self._network._down
+        for sub in self._network._matching("sub", key):
+            if not sub.closed and not (down and sub.bus is not self):
+                _guarded(sub.bus, sub.key_expr, functools.partial(sub.callback, sample))
+
     def _deliver_history(self, sub: _Entity, cache: _Cache) -> None:
         """Deliver to a recovering subscriber what ``cache`` holds that it has not had yet; count the gap."""
         with self._network._lock:

@@ -7,7 +7,7 @@ of ``alive/**`` (with history: services already running are listed at once). Mis
 (``boat/*/mission`` queryables, answered by the boats): once at start, so a monitor started late still draws
 them, and then for every boat seen without a mission, at most every :data:`MISSION_QUERY_PERIOD_S`.
 
-Every payload is validated (:func:`services.runtime.decode_or_count`); a bad one, a delete, a payload whose
+Every payload is validated (:meth:`services.bus.base.Bus.subscribe_model`); a bad one, a delete, a payload whose
 ``boat_id`` differs from its key, or a key outside the space is counted by kind and logged (rate-limited),
 never fatal. Valid messages update :class:`services.monitor.state.FleetState` and, with ``--db``, are queued
 for the :class:`services.recording.recorder.Recorder`.
@@ -20,14 +20,14 @@ database, exits 0. Exit status 1 when it cannot start (HTTP address in use, data
 from __future__ import annotations
 
 import argparse
-import functools
 import logging
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Final
+from dataclasses import dataclass
+from typing import Any, Final, TypeVar
 
-from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
+from common.errors import BusError, InvalidArgumentError, SailfleetError, ServiceError
 from common.keys import KeySpace
 from common.messages import (
     ActuatorCommand,
@@ -40,7 +40,7 @@ from common.messages import (
     WireModel,
 )
 from services import runtime
-from services.bus.base import Bus, Handle, LivelinessEvent, Sample
+from services.bus.base import Bus, Handle, LivelinessEvent, Sample, decode_sample
 from services.monitor.state import DEFAULT_TRACK_MAX_POINTS, FleetState
 from services.monitor.web import MonitorHttpServer, parse_http_address
 from services.recording.recorder import Recorder
@@ -48,6 +48,7 @@ from services.recording.recorder import Recorder
 __all__ = ["DEFAULT_HTTP", "MISSION_QUERY_PERIOD_S", "MonitorService", "build_parser", "main"]
 
 log = logging.getLogger("services.monitor")
+M = TypeVar("M", bound=WireModel)
 
 DEFAULT_HTTP: Final = "127.0.0.1:8080"
 #: Seconds between two mission queries for the same boat still without a mission.
@@ -92,20 +93,27 @@ class MonitorService:
         """Declare the subscribers and the liveliness subscriber. Raises BusError if the bus refuses."""
         k = self.keys
         c = self.counters
-        # Fail-safe: an exception while handling one message (a bug met by one input, a full disk under the
-        # recorder) is counted and logged; the next message is handled.
-        g = functools.partial(runtime.guarded, counters=c)
+
+        def typed(key_expr: str, model: type[M], handler: Callable[[M, Sample], None], what: str, *,
+                  recover: bool = False) -> Handle:  # fmt: skip
+            # Typed: a refused payload or a delete is counted as "bad <Model>" before the handler; an exception
+            # while handling one message (a bug met by one input, a full disk under the recorder) is counted and
+            # logged, and the next message is handled.
+            return self.bus.subscribe_model(key_expr, model, handler, counters=c, what=what, recover=recover)
+
         self._handles += [
             # Recovery: what boats and the traffic service published while their link was cut reaches the
             # record when it is back (the recorder writes each (boat, t) once).
-            self.bus.subscribe(k.all_boats("status"), g(self.on_status, what="the status handler"), recover=True),
-            self.bus.subscribe(k.all_boats("command"), g(self.on_command, what="the command handler")),
-            self.bus.subscribe(k.all_boats("mission"), g(self.on_mission, what="the mission handler"), recover=True),
-            self.bus.subscribe(k.all_boats("safety"), g(self.on_safety, what="the safety handler"), recover=True),
-            self.bus.subscribe(k.contacts(), g(self.on_contacts, what="the contacts handler")),
-            self.bus.subscribe(k.all_traffic_health(), g(self.on_health, what="the health handler")),
-            self.bus.subscribe(k.all_encounters(), g(self.on_encounter, what="the encounter handler")),
-            self.bus.subscribe_liveliness(k.all_alive(), g(self.on_alive, what="the liveliness handler"), history=True),
+            typed(k.all_boats("status"), BoatStatus, self.on_status, "the status handler", recover=True),
+            typed(k.all_boats("command"), ActuatorCommand, self.on_command, "the command handler"),
+            typed(k.all_boats("mission"), Mission, self.on_mission, "the mission handler", recover=True),
+            typed(k.all_boats("safety"), SafetyVerdict, self.on_safety, "the safety handler", recover=True),
+            typed(k.contacts(), ContactSnapshot, self.on_contacts, "the contacts handler"),
+            typed(k.all_traffic_health(), TrafficHealth, self.on_health, "the health handler"),
+            typed(k.all_encounters(), EncounterEvent, self.on_encounter, "the encounter handler"),
+            self.bus.subscribe_liveliness(
+                k.all_alive(), runtime.guarded(self.on_alive, c, "the liveliness handler"), history=True
+            ),
         ]
 
     def close(self) -> None:
@@ -121,97 +129,89 @@ class MonitorService:
     def _relative(self, key: str) -> str:
         return key[len(self._root) :] if key.startswith(self._root) else key
 
-    def _decode(self, sample: Sample, model: type[WireModel], kind: str) -> tuple[Any, str] | None:
-        """(model, boat id of the key or None) or None when counted as bad."""
-        if sample.kind == "delete":
-            self.counters.count(f"bad {model.__name__}", f"delete on {sample.key}")
-            return None
+    def _where(self, message: WireModel, sample: Sample, kind: str) -> str | None:
+        """The key relative to the root, or None when counted as bad: a key outside the space, a ``boat_id``
+        that is not the key's."""
         try:
             parsed = self.keys.parse(sample.key)
         except InvalidArgumentError:
             self.counters.count(f"{kind} on a bad key", sample.key[:200])
             return None
-        message = runtime.decode_or_count(model, sample, self.counters)
-        if message is None:
-            return None
         key_id = parsed.id if parsed.kind == kind else None
         payload_id = getattr(message, "boat_id", None)
         if payload_id is not None and key_id != payload_id:
-            self.counters.count(f"{model.__name__} boat_id mismatch", f"{payload_id!r} on {sample.key}")
+            self.counters.count(f"{type(message).__name__} boat_id mismatch", f"{payload_id!r} on {sample.key}")
             return None
-        return message, self._relative(sample.key)
+        return self._relative(sample.key)
 
-    # -- callbacks (Zenoh threads) ------------------------------------------------------------------------
-    def on_status(self, sample: Sample) -> None:
+    # -- handlers (Zenoh threads; only valid models reach them: Bus.subscribe_model) --------------------------
+    def on_status(self, status: BoatStatus, sample: Sample) -> None:
         """A BoatStatus: state and recorder."""
-        got = self._decode(sample, BoatStatus, "status")
-        if got is None:
+        where = self._where(status, sample, "status")
+        if where is None:
             return
         rx_s = self.clock()
-        self.state.on_status(got[0], rx_s)
+        self.state.on_status(status, rx_s)
         if self.recorder is not None:
-            self.recorder.record_status(rx_s, got[1], got[0], sample.payload)
+            self.recorder.record_status(rx_s, where, status, sample.payload)
 
-    def on_command(self, sample: Sample) -> None:
+    def on_command(self, command: ActuatorCommand, sample: Sample) -> None:
         """An ActuatorCommand: state (the page shows rudder and sheet) and recorder."""
-        got = self._decode(sample, ActuatorCommand, "command")
-        if got is None:
+        where = self._where(command, sample, "command")
+        if where is None:
             return
         rx_s = self.clock()
-        self.state.on_command(got[0], rx_s)
+        self.state.on_command(command, rx_s)
         if self.recorder is not None:
-            self.recorder.record_command(rx_s, got[1], got[0], sample.payload)
+            self.recorder.record_command(rx_s, where, command, sample.payload)
 
-    def on_mission(self, sample: Sample, *, source: str = "put") -> None:
+    def on_mission(self, mission: Mission, sample: Sample, *, source: str = "put") -> None:
         """A Mission (published, or a reply to our query with ``source="query"``)."""
-        got = self._decode(sample, Mission, "mission")
-        if got is None:
+        where = self._where(mission, sample, "mission")
+        if where is None:
             return
         rx_s = self.clock()
-        self.state.on_mission(got[0], rx_s)
+        self.state.on_mission(mission, rx_s)
         if self.recorder is not None:
-            self.recorder.record_mission(rx_s, got[1], got[0], sample.payload, source=source)
+            self.recorder.record_mission(rx_s, where, mission, sample.payload, source=source)
 
-    def on_safety(self, sample: Sample) -> None:
+    def on_safety(self, verdict: SafetyVerdict, sample: Sample) -> None:
         """A SafetyVerdict: state and recorder."""
-        got = self._decode(sample, SafetyVerdict, "safety")
-        if got is None:
+        where = self._where(verdict, sample, "safety")
+        if where is None:
             return
         rx_s = self.clock()
-        self.state.on_verdict(got[0], rx_s)
+        self.state.on_verdict(verdict, rx_s)
         if self.recorder is not None:
-            self.recorder.record_verdict(rx_s, got[1], got[0], sample.payload)
+            self.recorder.record_verdict(rx_s, where, verdict, sample.payload)
 
-    def on_contacts(self, sample: Sample) -> None:
+    def on_contacts(self, snapshot: ContactSnapshot, sample: Sample) -> None:
         """A ContactSnapshot: state and recorder."""
-        got = self._decode(sample, ContactSnapshot, "contacts")
-        if got is None:
+        where = self._where(snapshot, sample, "contacts")
+        if where is None:
             return
         rx_s = self.clock()
-        self.state.on_contacts(got[0], rx_s)
+        self.state.on_contacts(snapshot, rx_s)
         if self.recorder is not None:
-            self.recorder.record_contacts(rx_s, got[1], got[0], sample.payload)
+            self.recorder.record_contacts(rx_s, where, snapshot, sample.payload)
 
-    def on_encounter(self, sample: Sample) -> None:
+    def on_encounter(self, event: EncounterEvent, sample: Sample) -> None:
         """An EncounterEvent (``encounters/{source}``): state and recorder. The key's source must be the event's."""
-        got = self._decode(sample, EncounterEvent, "encounters")
-        if got is None:
+        where = self._where(event, sample, "encounters")
+        if where is None:
             return
-        event: EncounterEvent = got[0]
         if self.keys.parse(sample.key).id != event.source:
             self.counters.count("EncounterEvent source mismatch", f"{event.source!r} on {sample.key}")
             return
         rx_s = self.clock()
         self.state.on_encounter(event, rx_s)
         if self.recorder is not None:
-            self.recorder.record_encounter(rx_s, got[1], event, sample.payload)
+            self.recorder.record_encounter(rx_s, where, event, sample.payload)
 
-    def on_health(self, sample: Sample) -> None:
+    def on_health(self, health: TrafficHealth, sample: Sample) -> None:
         """A traffic service's TrafficHealth: state only (the recorder keeps the fleet's messages)."""
-        got = self._decode(sample, TrafficHealth, "traffic_health")
-        if got is None:
+        if self._where(health, sample, "traffic_health") is None:
             return
-        health: TrafficHealth = got[0]
         if self.keys.parse(sample.key).id != health.service_id:
             self.counters.count("TrafficHealth service_id mismatch", f"{health.service_id!r} on {sample.key}")
             return
@@ -245,7 +245,9 @@ class MonitorService:
                 before = self.state.received["mission"]
                 sample = Sample(key=reply.key, payload=reply.payload, encoding=reply.encoding)
                 try:
-                    self.on_mission(sample, source="query")
+                    mission = decode_sample(Mission, sample, self.counters)
+                    if mission is not None:
+                        self.on_mission(mission, sample, source="query")
                 except Exception as exc:
                     runtime.survive(self.counters, "the mission handler", exc, log)
                 got += self.state.received["mission"] - before
@@ -340,31 +342,53 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet monitor``; return the exit status (see the module docstring)."""
     parser = build_parser()
     args = parser.parse_args(None if argv is None else list(argv))
-    runtime.setup_logging(args.log_level)
     if args.export is not None:
+        runtime.setup_logging(args.log_level)
         return _export(args)
     try:
-        host, port = parse_http_address(args.http)
+        parse_http_address(args.http)
     except ServiceError as exc:
         parser.error(str(exc))
-    stop = runtime.install_stop_handlers()
-    keys = runtime.keyspace(args)
-    counters = runtime.Counters(log)
-    state = FleetState(track_max_points=args.track_max_points)
+    return runtime.run_service("monitor", args, _serve, prepare=_prepare, logger=log)
+
+
+@dataclass
+class _Shore:
+    """What the monitor opens before the bus: its state, the page (served while waiting for a router), the
+    recorder; ``service`` once connected (the page's ``extra`` figures)."""
+
+    state: FleetState
+    http: MonitorHttpServer
+    recorder: Recorder | None
+    service: MonitorService | None = None
+
+
+def _prepare(svc: runtime.Service) -> _Shore:
+    args = svc.args
+    host, port = parse_http_address(args.http)
     recorder: Recorder | None = None
-    try:
-        if args.db is not None:
-            recorder = Recorder(args.db, prefix=keys.prefix)
-            log.info("recording into %s (run %d)", args.db, recorder.run)
-        return _serve(args, (host, port), stop, keys, counters, state, recorder)
-    except (ServiceError, ConfigError) as exc:
-        log.error("monitor cannot start: %s", exc)
-        return 1
-    finally:
-        if recorder is not None:
-            recorder.close()
-            log.info("recorder closed: %d rows written, %d dropped", recorder.written, recorder.dropped)
-        counters.log_summary()
+    if args.db is not None:
+        recorder = Recorder(args.db, prefix=svc.keys.prefix)
+        log.info("recording into %s (run %d)", args.db, recorder.run)
+
+        def close_recorder(rec: Recorder = recorder) -> None:
+            rec.close()
+            log.info("recorder closed: %d rows written, %d dropped", rec.written, rec.dropped)
+
+        svc.on_exit(close_recorder, "the recorder")
+    state = FleetState(track_max_points=args.track_max_points)
+    shore: _Shore
+
+    def extra() -> dict[str, Any]:
+        return {} if shore.service is None else shore.service.extra()
+
+    config = {"tile_url": args.tile_url, "track_max_points": args.track_max_points, "prefix": svc.keys.prefix}
+    shore = _Shore(state, MonitorHttpServer(state, host, port, config=config, extra=extra), recorder)
+    svc.on_exit(shore.http.close, "the HTTP server")
+    shore.http.start()
+    # The URL first: with port 0 it is the only way to find the page (tests and the demo read this line).
+    log.info("monitor page at %s", shore.http.url)
+    return shore
 
 
 def _mission_round(service: MonitorService, stop: threading.Event, *, first: bool = False) -> int:
@@ -376,51 +400,13 @@ def _mission_round(service: MonitorService, stop: threading.Event, *, first: boo
         return 0
 
 
-def _serve(  # noqa: PLR0917 - the pieces main() made, passed on once
-    args: argparse.Namespace,
-    address: tuple[str, int],
-    stop: threading.Event,
-    keys: KeySpace,
-    counters: runtime.Counters,
-    state: FleetState,
-    recorder: Recorder | None,
-) -> int:
-    holder: dict[str, MonitorService] = {}
-
-    def extra() -> dict[str, Any]:
-        service = holder.get("service")
-        return {} if service is None else service.extra()
-
-    config = {"tile_url": args.tile_url, "track_max_points": args.track_max_points, "prefix": keys.prefix}
-    http = MonitorHttpServer(state, *address, config=config, extra=extra)
-    try:
-        http.start()
-        # The URL first: with port 0 it is the only way to find the page (tests and the demo read this line).
-        log.info("monitor page at %s", http.url)
-        try:
-            bus = runtime.open_bus(args, stop=stop)
-        except runtime.ConnectAbortedError as exc:
-            return runtime.connect_aborted(exc, stop, log)
-        except BusError as exc:
-            log.error("%s", exc)
-            return 1
-        with bus:
-            service = MonitorService(bus, keys, state, counters, recorder=recorder)
-            holder["service"] = service
-            try:
-                service.start()
-                token = runtime.declare_alive(bus, keys, "monitor", f"monitor-{http.address[1]}")
-                known = _mission_round(service, stop, first=True)
-                log.info("monitor subscribed under %s; %d mission(s) known", keys.root, known)
-                while not stop.wait(1.0):
-                    _mission_round(service, stop)
-                token.close()
-            except BusError as exc:
-                log.error("bus failure: %s", exc)
-                return 1
-            finally:
-                service.close()
-        log.info("monitor stopped")
-        return 0
-    finally:
-        http.close()
+def _serve(svc: runtime.Service, shore: _Shore) -> None:
+    service = MonitorService(svc.bus, svc.keys, shore.state, svc.counters, recorder=shore.recorder)
+    shore.service = service
+    svc.on_exit(service.close, "the monitor's subscriptions")
+    service.start()
+    svc.declare_alive("monitor", f"monitor-{shore.http.address[1]}")
+    known = _mission_round(service, svc.stop, first=True)
+    log.info("monitor subscribed under %s; %d mission(s) known", svc.keys.root, known)
+    svc.every(1.0, lambda: _mission_round(service, svc.stop))
+    log.info("monitor stopped")

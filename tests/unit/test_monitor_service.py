@@ -88,8 +88,8 @@ def test_bad_messages_are_counted_never_raised(key: str, payload: bytes, kind: s
 def test_deletes_and_bad_keys_are_counted() -> None:
     net = FakeNetwork()
     service, state = _monitor(net)
-    service.on_status(Sample(key=KEYS.status("b1"), payload=b"", kind="delete"))
-    service.on_status(Sample(key="elsewhere/x", payload=encode(status())))
+    net.connect().delete(KEYS.status("b1"))
+    service.on_status(status(), Sample(key="elsewhere/x", payload=encode(status())))
     assert service.counters.get("bad BoatStatus") == 1
     assert service.counters.get("status on a bad key") == 1
     assert state.boat_ids() == []
