@@ -578,7 +578,11 @@ def run_service(
     stop = install_stop_handlers() if install_signals else threading.Event()
     interval_s = getattr(args, "bad_input_log_s", None)
     counters = Counters(logger) if interval_s is None else Counters(logger, log_interval_s=max(0.0, interval_s))
-    service = Service(name, args, stop, counters, logger)
+    try:
+        service = Service(name, args, stop, counters, logger)
+    except (SailfleetError, ValueError) as exc:  # --prefix
+        logger.error("%s cannot start: %s", name, exc)
+        return 2
     try:
         try:
             prepared = prepare(service) if prepare is not None else cast("T", None)

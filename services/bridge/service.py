@@ -40,7 +40,7 @@ from common.nmea0183.outputs import autopilot_sentences
 from services import runtime
 from services.args import positive_arg
 from services.bridge.links import Link, LinkSpec, open_link, parse_spec
-from services.bus.base import Bus, Sample
+from services.bus.base import Bus, Sample, decode_sample
 from services.signalk_client import SignalKSource, stream_url
 
 __all__ = ["BridgeConfig", "BridgeService", "build_parser", "main"]
@@ -124,14 +124,17 @@ class BridgeService:
 
     def subscribe(self) -> None:
         """Subscribe to the boat's command, status and mission; ask the current mission. Raises BusError."""
-        self.bus.subscribe(self.keys.command(self.boat_id), self.on_command)
-        self.bus.subscribe(self.keys.status(self.boat_id), self.on_status)
-        self.bus.subscribe(self.keys.mission(self.boat_id), self.on_mission)
+        # Typed: a refused payload or a delete is counted ("bad ActuatorCommand", ...) before the handler.
+        c = self.counters
+        self.bus.subscribe_model(self.keys.command(self.boat_id), ActuatorCommand, self.on_command, counters=c)
+        self.bus.subscribe_model(self.keys.status(self.boat_id), BoatStatus, self.on_status, counters=c)
+        self.bus.subscribe_model(self.keys.mission(self.boat_id), Mission, self.on_mission, counters=c)
         self.bus.declare_publishers([self._sensors_key])
         if self.autopilot is not None:
             for reply in self.bus.get(self.keys.mission(self.boat_id), timeout_s=1.0):
-                if reply.ok:
-                    self.on_mission(Sample(reply.key, reply.payload))
+                sample = Sample(reply.key, reply.payload)
+                if reply.ok and (mission := decode_sample(Mission, sample, c)) is not None:
+                    self.on_mission(mission, sample)
 
     def _mine(self, boat_id: str, what: str, key: str) -> bool:
         if boat_id != self.boat_id:
@@ -139,26 +142,23 @@ class BridgeService:
             return False
         return True
 
-    def on_command(self, sample: Sample, now_s: float | None = None) -> None:
-        """Bus callback for ``boat/{id}/command``: the latest command and its reception time (the watchdog's).
+    def on_command(self, cmd: ActuatorCommand, sample: Sample, now_s: float | None = None) -> None:
+        """Bus handler of ``boat/{id}/command``: the latest command and its reception time (the watchdog's).
 
-        Bad input is counted; ``now_s`` (monotonic seconds) replaces the clock in tests."""
-        cmd = runtime.decode_or_count(ActuatorCommand, sample, self.counters)
-        if cmd is not None and self._mine(cmd.boat_id, "ActuatorCommand", sample.key):
+        A command for another boat is counted; ``now_s`` (monotonic seconds) replaces the clock in tests."""
+        if self._mine(cmd.boat_id, "ActuatorCommand", sample.key):
             with self._lock:
                 self._command = (cmd, time.monotonic() if now_s is None else now_s)
 
-    def on_status(self, sample: Sample, now_s: float | None = None) -> None:
-        """Bus callback for ``boat/{id}/status``: the autopilot sentences' position, cross-track error, leg, mode."""
-        status = runtime.decode_or_count(BoatStatus, sample, self.counters)
-        if status is not None and self._mine(status.boat_id, "BoatStatus", sample.key):
+    def on_status(self, status: BoatStatus, sample: Sample, now_s: float | None = None) -> None:
+        """Bus handler of ``boat/{id}/status``: the autopilot sentences' position, cross-track error, leg, mode."""
+        if self._mine(status.boat_id, "BoatStatus", sample.key):
             with self._lock:
                 self._status = (status, time.monotonic() if now_s is None else now_s)
 
-    def on_mission(self, sample: Sample, now_s: float | None = None) -> None:
-        """Bus callback for ``boat/{id}/mission``: the legs' waypoints (bad input counted)."""
-        mission = runtime.decode_or_count(Mission, sample, self.counters)
-        if mission is not None and self._mine(mission.boat_id, "Mission", sample.key):
+    def on_mission(self, mission: Mission, sample: Sample) -> None:
+        """Bus handler of ``boat/{id}/mission``: the legs' waypoints (another boat's counted)."""
+        if self._mine(mission.boat_id, "Mission", sample.key):
             with self._lock:
                 changed = self._mission is None or self._mission.mission_id != mission.mission_id
                 self._mission = mission
@@ -378,18 +378,30 @@ def _read_loop(link: Link, service: BridgeService, stop: threading.Event) -> Non
 
 def main(argv: list[str] | None = None) -> int:
     """``sailfleet bridge``: run until SIGINT/SIGTERM; exit 0, 2 for bad usage, 1 if the bus fails."""
-    args = build_parser().parse_args(argv)
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
-    counters = runtime.Counters(log)
-    try:
-        boat_id = check_id("--id", args.id)
-        assembler = InstrumentAssembler(max_age_s=dict(args.max_age), variation_deg=args.variation_deg)
-    except (SailfleetError, ValueError) as exc:
-        log.error("bridge cannot start: %s", exc)
-        return 2
-    keys = runtime.keyspace(args)
+    return runtime.run_service("bridge", build_parser().parse_args(argv), _serve, prepare=_prepare, logger=log)
+
+
+@dataclass
+class _Wiring:
+    boat_id: str
+    assembler: InstrumentAssembler
+    config: BridgeConfig
+    source: Link | None
+    actuator: Link | None
+    autopilot: Link | None
+
+
+def _prepare(svc: runtime.Service) -> _Wiring:
+    args = svc.args
+    boat_id = check_id("--id", args.id)
+    assembler = InstrumentAssembler(max_age_s=dict(args.max_age), variation_deg=args.variation_deg)
     links: dict[LinkSpec, Link] = {}
+
+    def close_links() -> None:
+        for link in links.values():
+            link.close()
+
+    svc.on_exit(close_links, "the NMEA links")
 
     def link_for(spec: LinkSpec | None, *, listen: bool) -> Link | None:
         if spec is None:
@@ -410,62 +422,46 @@ def main(argv: list[str] | None = None) -> int:
         autopilot_rate_hz=args.autopilot_rate_hz,
         watchdog_s=args.watchdog_s,
     )
-    try:
-        try:
-            bus = runtime.open_bus(args, stop=stop)
-        except runtime.ConnectAbortedError as exc:
-            return runtime.connect_aborted(exc, stop, log)
-        except SailfleetError as exc:
-            log.error("bridge cannot connect: %s", exc)
-            return 1
-        with bus:
-            service = BridgeService(
-                boat_id, bus, keys, assembler, counters, config=config, actuator=actuator, autopilot=autopilot
-            )
-            token = runtime.declare_alive(bus, keys, "bridge", boat_id)
-            signalk: SignalKSource | None = None
-            try:
-                service.subscribe()
-                if source is not None:
-                    reader = threading.Thread(
-                        target=_read_loop, args=(source, service, stop), name="nmea-in", daemon=True
-                    )
-                    reader.start()
-                else:
-                    signalk = SignalKSource(args.signalk, service.on_readings, counters, token=args.signalk_token)
-                    signalk.start()
-                log.info(
-                    "bridge %s: instruments from %s, actuators to %s, autopilot to %s; frames at %g Hz",
-                    boat_id,
-                    args.nmea or (signalk.url if signalk is not None else "-"),
-                    args.actuator_out or "-",
-                    args.autopilot_out or "-",
-                    config.rate_hz,
-                )
-                next_progress = time.monotonic() + args.progress_s
-                while not stop.is_set():
-                    now = time.monotonic()
-                    service.tick(now)
-                    if now >= next_progress:
-                        extra = f"; {signalk.progress()}" if signalk is not None else ""
-                        log.info("progress: %s%s", service.progress(), extra)
-                        next_progress = now + args.progress_s
-                    stop.wait(max(0.0, min(service.next_due_s(), next_progress) - time.monotonic()))
-                if signalk is not None:
-                    signalk.close()
-                else:
-                    reader.join(timeout=2.0)
-                extra = f"; {signalk.progress()}" if signalk is not None else ""
-                log.info("bridge %s stopped: %s%s", boat_id, service.progress(), extra)
-            except BusError as exc:
-                log.error("bus failed: %s", exc)
-                return 1
-            finally:
-                if signalk is not None:
-                    signalk.close()  # idempotent: also after a bus failure
-                token.close()
-        counters.log_summary()
-    finally:
-        for link in links.values():
-            link.close()
-    return 0
+    return _Wiring(boat_id, assembler, config, source, actuator, autopilot)
+
+
+def _serve(svc: runtime.Service, w: _Wiring) -> None:
+    args, stop = svc.args, svc.stop
+    service = BridgeService(
+        w.boat_id, svc.bus, svc.keys, w.assembler, svc.counters, config=w.config, actuator=w.actuator,
+        autopilot=w.autopilot,
+    )  # fmt: skip
+    service.subscribe()
+    svc.declare_alive("bridge", w.boat_id)
+    signalk: SignalKSource | None = None
+    reader: threading.Thread | None = None
+    if w.source is not None:
+        reader = threading.Thread(target=_read_loop, args=(w.source, service, stop), name="nmea-in", daemon=True)
+        reader.start()
+    else:
+        signalk = SignalKSource(args.signalk, service.on_readings, svc.counters, token=args.signalk_token)
+        svc.on_exit(signalk.close, "the Signal K source")  # idempotent
+        signalk.start()
+    log.info(
+        "bridge %s: instruments from %s, actuators to %s, autopilot to %s; frames at %g Hz",
+        w.boat_id,
+        args.nmea or (signalk.url if signalk is not None else "-"),
+        args.actuator_out or "-",
+        args.autopilot_out or "-",
+        w.config.rate_hz,
+    )
+    next_progress = time.monotonic() + args.progress_s
+    while not stop.is_set():
+        now = time.monotonic()
+        service.tick(now)
+        if now >= next_progress:
+            extra = f"; {signalk.progress()}" if signalk is not None else ""
+            log.info("progress: %s%s", service.progress(), extra)
+            next_progress = now + args.progress_s
+        stop.wait(max(0.0, min(service.next_due_s(), next_progress) - time.monotonic()))
+    if signalk is not None:
+        signalk.close()
+    if reader is not None:
+        reader.join(timeout=2.0)
+    extra = f"; {signalk.progress()}" if signalk is not None else ""
+    log.info("bridge %s stopped: %s%s", w.boat_id, service.progress(), extra)

@@ -34,7 +34,7 @@ import time
 from collections.abc import Sequence
 from typing import Final
 
-from common.errors import BusError, ConfigError, MessageError, SailfleetError
+from common.errors import BusError, ConfigError, MessageError
 from common.keys import KeySpace
 from common.messages import Mission, decode
 from services import runtime
@@ -194,48 +194,41 @@ def _load(args: argparse.Namespace) -> tuple[int, list[RecordedMessage], list[tu
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet replay``; return the exit status (see the module docstring)."""
     args = build_parser().parse_args(None if argv is None else list(argv))
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
-    keys = runtime.keyspace(args)
+    return runtime.run_service("replay", args, _serve, prepare=_prepare, logger=log)
+
+
+_Loaded = tuple[int, list[RecordedMessage], list[tuple[float, Mission, bytes]]]
+
+
+def _prepare(svc: runtime.Service) -> _Loaded:
+    args = svc.args
     try:
         run, messages, missions = _load(args)
-    except (SailfleetError, OSError) as exc:
-        log.error("replay cannot start: %s", exc)
-        return 2  # the file the command line names is refused (docs/contract.md §3)
+    except RecorderError as exc:
+        # The file the command line names is refused: a usage error (docs/contract.md §3), not a failure.
+        raise ConfigError(str(exc)) from None
     span = messages[-1].rx_s - messages[0].rx_s if messages else 0.0
     log.info(
         "replaying run %d of %s: %d messages over %.1f s at speed %g, %d mission(s) served",
         run, args.db, len(messages), span, args.speed, len(missions),
     )  # fmt: skip
-    counters = runtime.Counters(log)
-    try:
-        bus = runtime.open_bus(args, stop=stop)
-    except runtime.ConnectAbortedError as exc:
-        return runtime.connect_aborted(exc, stop, log)
-    except (ConfigError, BusError) as exc:
-        log.error("%s", exc)
-        return 1
-    with bus:
-        replayer = Replayer(bus, keys, speed=args.speed, missions=missions, counters=counters)
-        try:
-            handles = [
-                bus.declare_queryable(keys.all_boats("mission"), replayer.on_mission_query),
-                runtime.declare_alive(bus, keys, "replay", f"replay-{os.getpid()}"),
-            ]
-            if not stop.wait(max(0.0, args.start_delay_s)):
-                started = time.monotonic()
-                done = replayer.run(messages, stop)
-                replayer.finish()
-                log.info(
-                    "replay %s: %d of %d messages in %.1f s (%s)",
-                    "stopped" if stop.is_set() else "done", done, len(messages), time.monotonic() - started,
-                    ", ".join(f"{k} {n}" for k, n in sorted(replayer.published.items())) or "nothing",
-                )  # fmt: skip
-            for handle in handles:
-                handle.close()
-        except BusError as exc:
-            log.error("bus failure: %s", exc)
-            return 1
-        finally:
-            counters.log_summary()
-    return 0
+    return run, messages, missions
+
+
+def _serve(svc: runtime.Service, loaded: _Loaded) -> None:
+    _, messages, missions = loaded
+    args, stop = svc.args, svc.stop
+    replayer = Replayer(svc.bus, svc.keys, speed=args.speed, missions=missions, counters=svc.counters)
+    queryable = svc.bus.declare_queryable(svc.keys.all_boats("mission"), replayer.on_mission_query)
+    svc.on_exit(queryable.close, "the mission queryable")
+    svc.declare_alive("replay", f"replay-{os.getpid()}")
+    if stop.wait(max(0.0, args.start_delay_s)):
+        return
+    started = time.monotonic()
+    done = replayer.run(messages, stop)
+    replayer.finish()
+    log.info(
+        "replay %s: %d of %d messages in %.1f s (%s)",
+        "stopped" if stop.is_set() else "done", done, len(messages), time.monotonic() - started,
+        ", ".join(f"{k} {n}" for k, n in sorted(replayer.published.items())) or "nothing",
+    )  # fmt: skip

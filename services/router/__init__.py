@@ -15,9 +15,9 @@ import time
 from pathlib import Path
 from typing import Any, Final
 
-from common.errors import BusError, ConfigError
+from common.errors import ConfigError
 from services import runtime
-from services.bus.zenoh_bus import ConnectAbortedError, ZenohBus, check_endpoint, config_value, zenoh_config
+from services.bus.zenoh_bus import ZenohBus, check_endpoint, config_value, zenoh_config
 
 __all__ = ["DEFAULT_CONFIG", "DEFAULT_LISTEN", "build_parser", "main"]
 
@@ -78,43 +78,55 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the router until SIGINT/SIGTERM; return the exit status."""
-    args = build_parser().parse_args(argv)
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
     started = time.perf_counter()
-    try:
-        keys = runtime.keyspace(args)
-        config_file = args.config if args.config is not None else (DEFAULT_CONFIG if DEFAULT_CONFIG.is_file() else None)
-        listen = list(args.listen) or ([] if config_file is not None else [DEFAULT_LISTEN])
-        config = zenoh_config(mode="router", listen=listen, connect=args.connect, config_file=config_file)
-        # A router never waits for its peers: with -1 (and exit_on_failure false) it opens at once and keeps
-        # retrying absent ones in the background; 0 would try once, so a peer started later is never reached.
-        config.insert_json5("connect/timeout_ms", "-1")
-        config.insert_json5("connect/exit_on_failure", "false")
-        endpoints = listen or _listen_endpoints(config_value(config, "listen/endpoints"))
-    except (ConfigError, ValueError) as exc:
-        log.error("router cannot start: %s", exc)
-        return 2
-    try:
-        bus = ZenohBus.open(config, stop=stop, wait_s=0)
-    except ConnectAbortedError as exc:
-        return runtime.connect_aborted(exc, stop, log)
-    except BusError as exc:
-        log.error("router cannot start: %s", exc)
-        return 1
-    with bus:
-        zid = str(bus.session.zid())
-        bus.declare_token(keys.alive("router", zid))
-        log.info(
-            "router listening on %s (zid %s, config %s, ready in %.0f ms)",
-            ", ".join(map(str, endpoints)),
-            zid,
-            config_file or "built-in",
-            (time.perf_counter() - started) * 1000.0,
-        )
-        if args.connect:
-            log.info("router peering with %s", ", ".join(args.connect))
-        runtime.wait_until_stopped(stop)
-        log.info("router stopping")
-    log.info("router stopped")
-    return 0
+    status = runtime.run_service(
+        "router",
+        build_parser().parse_args(argv),
+        lambda svc, prepared: _serve(svc, prepared, started),
+        prepare=_prepare,
+        connect=_open,
+        logger=log,
+    )
+    if status == 0:
+        log.info("router stopped")
+    return status
+
+
+_Prepared = tuple[Any, list[str], "Path | None"]
+
+
+def _prepare(svc: runtime.Service) -> _Prepared:
+    args = svc.args
+    config_file = args.config if args.config is not None else (DEFAULT_CONFIG if DEFAULT_CONFIG.is_file() else None)
+    listen = list(args.listen) or ([] if config_file is not None else [DEFAULT_LISTEN])
+    config = zenoh_config(mode="router", listen=listen, connect=args.connect, config_file=config_file)
+    # A router never waits for its peers: with -1 (and exit_on_failure false) it opens at once and keeps
+    # retrying absent ones in the background; 0 would try once, so a peer started later is never reached.
+    config.insert_json5("connect/timeout_ms", "-1")
+    config.insert_json5("connect/exit_on_failure", "false")
+    endpoints = listen or _listen_endpoints(config_value(config, "listen/endpoints"))
+    return config, endpoints, config_file
+
+
+def _open(svc: runtime.Service, prepared: _Prepared) -> ZenohBus:
+    # A port already in use is a BusError: exit 1 (it cannot do its job), "router cannot start: ...".
+    return ZenohBus.open(prepared[0], stop=svc.stop, wait_s=0)
+
+
+def _serve(svc: runtime.Service, prepared: _Prepared, started: float) -> None:
+    _, endpoints, config_file = prepared
+    bus = svc.bus
+    assert isinstance(bus, ZenohBus)
+    zid = str(bus.session.zid())
+    svc.declare_alive("router", zid)
+    log.info(
+        "router listening on %s (zid %s, config %s, ready in %.0f ms)",
+        ", ".join(map(str, endpoints)),
+        zid,
+        config_file or "built-in",
+        (time.perf_counter() - started) * 1000.0,
+    )
+    if svc.args.connect:
+        log.info("router peering with %s", ", ".join(svc.args.connect))
+    runtime.wait_until_stopped(svc.stop)
+    log.info("router stopping")

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from common.errors import BusError, ConfigError, SailfleetError
+from common.errors import ConfigError
 from common.keys import KeySpace, check_id
 from common.messages import BoatStatus, ContactSnapshot
 from common.signalk import contact_delta, status_delta
@@ -51,13 +51,11 @@ class SignalKPublisher:
 
     def subscribe(self) -> None:
         """Raises BusError."""
-        self.bus.subscribe(self.keys.all_boats("status"), self.on_status)
-        self.bus.subscribe(self.keys.contacts(), self.on_contacts)
+        c = self.counters
+        self.bus.subscribe_model(self.keys.all_boats("status"), BoatStatus, self.on_status, counters=c)
+        self.bus.subscribe_model(self.keys.contacts(), ContactSnapshot, self.on_contacts, counters=c)
 
-    def on_status(self, sample: Sample) -> None:
-        status = runtime.decode_or_count(BoatStatus, sample, self.counters)
-        if status is None:
-            return
+    def on_status(self, status: BoatStatus, sample: Sample) -> None:
         # Dated by this clock: a status's t is the fleet's time base, which may be a simulation's.
         delta = status_delta(status, self.wall())
         with self._lock:
@@ -65,10 +63,7 @@ class SignalKPublisher:
                 self._fleet_mmsi[status.boat_id] = status.mmsi
             self._pending[delta["context"]] = delta
 
-    def on_contacts(self, sample: Sample) -> None:
-        snapshot = runtime.decode_or_count(ContactSnapshot, sample, self.counters)
-        if snapshot is None:
-            return
+    def on_contacts(self, snapshot: ContactSnapshot, sample: Sample) -> None:
         now = self.wall()
         with self._lock:
             fleet = set(self._fleet_mmsi.values())
@@ -129,45 +124,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run until SIGINT/SIGTERM; exit 0, 2 for bad usage, 1 if the bus fails."""
-    args = build_parser().parse_args(argv)
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
-    counters = runtime.Counters(log)
-    try:
-        service_id = check_id("--id", args.id)
-    except (SailfleetError, ValueError) as exc:
-        log.error("signalk cannot start: %s", exc)
-        return 2
-    try:
-        bus = runtime.open_bus(args, stop=stop)
-    except runtime.ConnectAbortedError as exc:
-        return runtime.connect_aborted(exc, stop, log)
-    except SailfleetError as exc:
-        log.error("signalk cannot connect: %s", exc)
-        return 1
+    return runtime.run_service("signalk", build_parser().parse_args(argv), _serve, prepare=_prepare, logger=log)
+
+
+def _prepare(svc: runtime.Service) -> str:
+    return check_id("--id", svc.args.id)
+
+
+def _serve(svc: runtime.Service, service_id: str) -> None:
+    args = svc.args
     # Replies of the server to our deltas (none normally) and other messages are not data here.
     connection = SignalKConnection(args.server, "signalk-out", lambda _text, _now: None, token=args.token)
-    with bus:
-        publisher = SignalKPublisher(bus, runtime.keyspace(args), counters)
-        token = runtime.declare_alive(bus, runtime.keyspace(args), "signalk", service_id)
-        try:
-            publisher.subscribe()
-            connection.start()
-            log.info("signalk %s: fleet and contacts to %s at %g Hz per vessel", service_id, args.server, args.rate_hz)
-            period = 1.0 / args.rate_hz
+    svc.on_exit(connection.close, "the Signal K connection")
+    publisher = SignalKPublisher(svc.bus, svc.keys, svc.counters)
+    publisher.subscribe()
+    svc.declare_alive("signalk", service_id)
+    connection.start()
+    log.info("signalk %s: fleet and contacts to %s at %g Hz per vessel", service_id, args.server, args.rate_hz)
+    next_progress = time.monotonic() + args.progress_s
+
+    def step() -> None:
+        nonlocal next_progress
+        if connection.connected:
+            publisher.flush(connection.send)
+        if time.monotonic() >= next_progress:
+            log.info("progress: %s", publisher.progress())
             next_progress = time.monotonic() + args.progress_s
-            while not stop.wait(period):
-                if connection.connected:
-                    publisher.flush(connection.send)
-                if time.monotonic() >= next_progress:
-                    log.info("progress: %s", publisher.progress())
-                    next_progress = time.monotonic() + args.progress_s
-            log.info("signalk %s stopped: %s", service_id, publisher.progress())
-        except BusError as exc:
-            log.error("bus failed: %s", exc)
-            return 1
-        finally:
-            connection.close()
-            token.close()
-    counters.log_summary()
-    return 0
+
+    svc.every(1.0 / args.rate_hz, step)
+    log.info("signalk %s stopped: %s", service_id, publisher.progress())

@@ -24,9 +24,10 @@ import socket
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from common.ais.encode import join_lines
-from common.errors import BusError, InvalidArgumentError, SailfleetError
+from common.errors import BusError, ConfigError, InvalidArgumentError
 from common.keys import KeySpace
 from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
@@ -431,78 +432,67 @@ class SimService:
 
 def main(argv: list[str] | None = None) -> int:
     """``sailfleet sim``: run the scenario; exit 0 at its end or on SIGINT/SIGTERM."""
-    args = build_parser().parse_args(argv)
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
-    counters = runtime.Counters(log)
-    try:
-        scenario = load_scenario(args.scenario)
-        keys = runtime.keyspace(args)
-        core = SimCore(
-            scenario,
-            seed=args.seed,
-            options=CoreOptions(
-                command_timeout_s=args.command_timeout_s,
-                speed=args.speed,
-                encounters=runtime.encounter_params(args),
-                encounter_period_s=args.encounter_period_s,
-            ),
-            counters=counters,
-        )
-    except (SailfleetError, ValueError) as exc:
-        log.error("sim cannot start: %s", exc)
-        return 2
+    return runtime.run_service("sim", build_parser().parse_args(argv), _serve, prepare=_prepare, logger=log)
+
+
+@dataclass
+class _Prepared:
+    core: SimCore
+    udp: UdpSink | None
+    nmea_out: dict[str, UdpSink]
+
+
+def _prepare(svc: runtime.Service) -> _Prepared:
+    args = svc.args
+    scenario = load_scenario(args.scenario)
+    core = SimCore(
+        scenario,
+        seed=args.seed,
+        options=CoreOptions(
+            command_timeout_s=args.command_timeout_s,
+            speed=args.speed,
+            encounters=runtime.encounter_params(args),
+            encounter_period_s=args.encounter_period_s,
+        ),
+        counters=svc.counters,
+    )
+    unknown = {boat_id for boat_id, _, _ in args.nmea_out} - set(core.boat_ids)
+    if unknown:
+        raise ConfigError(f"--nmea-out names boats not in the scenario: {', '.join(sorted(unknown))}")
     udp_target = args.udp
     if udp_target is None and scenario.ais.udp_target is not None:
         udp_target = _udp_target(scenario.ais.udp_target)
     udp = UdpSink(*udp_target) if udp_target is not None else None
+    if udp is not None:
+        svc.on_exit(udp.close, "the AIS UDP sink")
     nmea_out = {boat_id: UdpSink(host, port) for boat_id, host, port in args.nmea_out}
-    unknown = set(nmea_out) - set(core.boat_ids)
-    if unknown:
-        log.error("sim cannot start: --nmea-out names boats not in the scenario: %s", ", ".join(sorted(unknown)))
-        return 2
-    try:
-        try:
-            bus = runtime.open_bus(args, stop=stop)
-        except runtime.ConnectAbortedError as exc:
-            return runtime.connect_aborted(exc, stop, log)
-        except SailfleetError as exc:
-            log.error("sim cannot connect: %s", exc)
-            return 1
-        with bus:
-            token = runtime.declare_alive(bus, keys, "sim", _service_id(scenario.name))
-            service = SimService(
-                core,
-                bus,
-                keys,
-                speed=args.speed,
-                duration_s=args.duration if args.duration is not None else scenario.duration_s,
-                counters=counters,
-                stop=stop,
-                udp=udp,
-                nmea_out=nmea_out,
-                max_lag_s=args.max_lag_s,
-                progress_s=args.progress_s,
-                spread=not args.burst,
-            )
-            service.subscribe_commands()
-            service.declare_publishers()
-            if udp is not None:
-                log.info("AIS also over UDP to %s:%d", *udp.target)
-            try:
-                service.run()
-            except BusError as exc:
-                log.error("bus failed: %s", exc)
-                return 1
-            finally:
-                token.close()  # closing the bus would undeclare it too; say goodbye first
-        counters.log_summary()
-    finally:
-        if udp is not None:
-            udp.close()
-        for sink in nmea_out.values():
-            sink.close()
-    return 0
+    for sink in nmea_out.values():
+        svc.on_exit(sink.close, "an NMEA UDP sink")
+    return _Prepared(core, udp, nmea_out)
+
+
+def _serve(svc: runtime.Service, p: _Prepared) -> None:
+    args = svc.args
+    service = SimService(
+        p.core,
+        svc.bus,
+        svc.keys,
+        speed=args.speed,
+        duration_s=args.duration if args.duration is not None else p.core.scenario.duration_s,
+        counters=svc.counters,
+        stop=svc.stop,
+        udp=p.udp,
+        nmea_out=p.nmea_out,
+        max_lag_s=args.max_lag_s,
+        progress_s=args.progress_s,
+        spread=not args.burst,
+    )
+    svc.declare_alive("sim", _service_id(p.core.scenario.name))
+    service.subscribe_commands()
+    service.declare_publishers()
+    if p.udp is not None:
+        log.info("AIS also over UDP to %s:%d", *p.udp.target)
+    service.run()
 
 
 def _service_id(name: str) -> str:

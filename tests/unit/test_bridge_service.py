@@ -93,7 +93,7 @@ def test_watchdog_failsafe_before_between_and_after_commands(setup) -> None:
     service.tick(0.0)
     assert actuator.sent == [FAILSAFE_SENTENCE]
     cmd = ActuatorCommand(boat_id="b1", t=5.0, rudder_rad=0.2, sail_max_rad=0.4, mode="follow")
-    service.on_command(Sample(KEYS.command("b1"), encode(cmd)), now_s=0.1)
+    service.on_command(cmd, Sample(KEYS.command("b1"), encode(cmd)), now_s=0.1)
     service.tick(0.1)
     assert parse_actuator(actuator.sent[-1]) == (0.2, 0.4, "follow")
     service.tick(2.1)
@@ -101,8 +101,8 @@ def test_watchdog_failsafe_before_between_and_after_commands(setup) -> None:
     service.tick(2.2)
     assert actuator.sent[-1] == FAILSAFE_SENTENCE
     other = cmd.model_copy(update={"boat_id": "b2"})
-    service.on_command(Sample(KEYS.command("b1"), encode(other)), now_s=2.3)
-    service.on_command(Sample(KEYS.command("b1"), b"{not json"), now_s=2.3)
+    service.on_command(other, Sample(KEYS.command("b1"), encode(other)), now_s=2.3)
+    service.bus.publish(KEYS.command("b1"), b"{not json")  # refused by the typed subscription
     service.tick(2.3)
     assert actuator.sent[-1] == FAILSAFE_SENTENCE
     assert counters.get("bad ActuatorCommand") == 2
@@ -132,8 +132,8 @@ def test_autopilot_needs_status_and_mission_and_goes_invalid_when_old(setup) -> 
         tack=1,
         anchor_until=None,
     )
-    service.on_mission(Sample(KEYS.mission("b1"), encode(mission)))
-    service.on_status(Sample(KEYS.status("b1"), encode(status)), now_s=0.0)
+    service.on_mission(mission, Sample(KEYS.mission("b1"), encode(mission)))
+    service.on_status(status, Sample(KEYS.status("b1"), encode(status)), now_s=0.0)
     service.tick(0.2)
     assert [s[3:6] for s in autopilot.sent] == ["XTE", "APB", "RMB"]
     assert autopilot.sent[1].startswith("$GPAPB,A,A,0.002,R,N,")
