@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Final, TypedDict
 
 from common import encounters as enc
-from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError, ServiceError
+from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace, check_id
 from common.messages import (
     MAX_HEALTH_KINDS,
@@ -312,7 +312,7 @@ class TrafficService:
         self.ais = AisQueue(clock=wall)
         self._statuses: deque[_Pending] = deque(maxlen=100_000)
         self._verdicts: deque[bytes] = deque(maxlen=100_000)
-        self._missions: deque[bytes] = deque(maxlen=10_000)
+        self._missions: deque[Mission] = deque(maxlen=10_000)
         # Each watched boat's newest frame, kept by the bus (Bus.latest): only the wind is read, once a cycle.
         self._winds_of: dict[str, Latest] = {}
         self._handles: list[Handle] = []
@@ -350,7 +350,11 @@ class TrafficService:
             # Inline (no thread hand-off): these callbacks only append or store bytes.
             # boat/*/status finds the boats; each boat found gets subscriptions of its own (_watch_new_boats).
             self.bus.subscribe(k.all_boats("status"), self._on_any_status, inline=True),
-            self.bus.subscribe(k.all_boats("mission"), self._on_mission),
+            # Missions are few: decoded and counted on arrival (Bus.subscribe_model); statuses and verdicts, many,
+            # are queued as bytes and decoded by the loop, in arrival order.
+            self.bus.subscribe_model(
+                k.all_boats("mission"), Mission, self._on_mission, counters=self.counters, what="the mission handler"
+            ),
             subscribe_zenoh_ais(self.bus, k, self.ais),
             self.bus.subscribe_liveliness(k.all_alive("traffic"), self._on_alive, history=True),
             self.bus.subscribe_liveliness(k.all_alive("boat"), self._on_boat_alive, history=True),
@@ -429,9 +433,8 @@ class TrafficService:
         if sample.kind == "put":
             self._statuses.append(_Pending(self.wall(), sample.payload, sample.key))
 
-    def _on_mission(self, sample: Sample) -> None:
-        if sample.kind == "put":
-            self._missions.append(sample.payload)
+    def _on_mission(self, mission: Mission, sample: Sample) -> None:
+        self._missions.append(mission)
 
     def _on_safety(self, sample: Sample) -> None:
         if sample.kind == "put":
@@ -557,11 +560,9 @@ class TrafficService:
             except Exception as exc:  # a bug must not stop the service: see _failed
                 self._failed("status", exc)
         while self._missions:
-            payload = self._missions.popleft()
+            mission = self._missions.popleft()
             try:
-                mission = runtime.decode_or_count(Mission, payload, self.counters)
-                if mission is not None:
-                    self.engine.on_mission(mission)
+                self.engine.on_mission(mission)
             except Exception as exc:
                 self._failed("mission", exc)
         while self._verdicts:
@@ -1045,11 +1046,22 @@ def configure(args: argparse.Namespace) -> tuple[EngineParams, ServiceOptions]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet traffic``: 0 when stopped by SIGINT/SIGTERM, 2 for a usage error, 1 if the bus fails."""
     args = build_parser().parse_args(None if argv is None else list(argv))
-    runtime.setup_logging(args.log_level)
-    stop = runtime.install_stop_handlers()
-    counters = runtime.Counters(log)
+    return runtime.run_service("traffic", args, _serve, prepare=_prepare, logger=log)
+
+
+@dataclass(frozen=True)
+class _Options:
+    params: EngineParams
+    options: ServiceOptions
+    service_id: str
+    tcp: tuple[str, int] | None
+    gpsd: tuple[str, int] | None
+    subscribe: str | None
+
+
+def _prepare(svc: runtime.Service) -> _Options:
+    args = svc.args
     try:
-        keys = runtime.keyspace(args)
         params, options = configure(args)
         service_id = check_id("--id", args.id or f"shard-{args.shard[0]}-of-{args.shard[1]}")
         tcp = parse_host_port("--tcp", args.tcp) if args.tcp else None
@@ -1058,63 +1070,41 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.websocket is not None and not args.websocket.startswith(("ws://", "wss://")):
             raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {args.websocket!r}")
     except (SailfleetError, ValueError, OSError) as exc:
-        log.error("traffic cannot start: %s", _name_options(str(exc)))
-        return 2
+        raise ConfigError(_name_options(str(exc))) from None
+    return _Options(params, options, service_id, tcp, gpsd, subscribe)
+
+
+def _serve(svc: runtime.Service, o: _Options) -> None:
+    args, counters = svc.args, svc.counters
+    service = TrafficService(svc.bus, svc.keys, TrafficEngine(o.params), counters, service_id=o.service_id,
+                             **o.options)  # fmt: skip
+
+    def close() -> None:
+        service.close()
+        log.info("AIS: %s", service.engine.table.decoder.stats.as_dict())
+
+    svc.on_exit(close, "the traffic service")
     udp: UdpAisInput | None = None
-    feed: TcpAisInput | None = None
-    json_feeds: list[_JsonInput] = []
-    try:
-        bus = runtime.open_bus(args, stop=stop)
-    except runtime.ConnectAbortedError as exc:
-        return runtime.connect_aborted(exc, stop, log)
-    except (ConfigError, BusError) as exc:
-        log.error("%s", exc)
-        return 1
-    with bus:
-        service = TrafficService(
-            bus,
-            keys,
-            TrafficEngine(params),
-            counters,
-            service_id=service_id,
-            **options,
-        )
-        try:
-            if args.udp_port is not None:
-                udp = UdpAisInput(service.ais, args.udp_host, args.udp_port).start()
-            if tcp is not None:
-                feed = TcpAisInput(service.ais, *tcp).start()
-            json_feeds = _start_json_feeds(args, service.ais, counters, gpsd, subscribe)
-            service.start()
-            token = runtime.declare_alive(bus, keys, "traffic", service_id)
-            log.info(
-                "traffic service %s up: period %g s, horizon %g s, slices %d, shard %d/%d%s%s%s",
-                service_id,
-                params.period_s,
-                params.horizon_s,
-                params.slices,
-                *params.shard,
-                "" if params.evade else ", no evade",
-                ", advisory" if args.advisory else "",
-                f", UDP {udp.host}:{udp.port}" if udp is not None else "",
-            )
-            service.run(stop)
-            token.close()
-        except ServiceError as exc:
-            log.error("%s", exc)
-            return 1
-        except BusError as exc:
-            log.error("bus failure: %s", exc)
-            return 1
-        finally:
-            service.close()
-            if udp is not None:
-                udp.close()
-            if feed is not None:
-                feed.close()
-            for json_feed in json_feeds:
-                json_feed.close()
-            counters.log_summary()
-            log.info("AIS: %s", service.engine.table.decoder.stats.as_dict())
+    if args.udp_port is not None:
+        udp = UdpAisInput(service.ais, args.udp_host, args.udp_port).start()
+        svc.on_exit(udp.close, "the AIS UDP input")
+    if o.tcp is not None:
+        svc.on_exit(TcpAisInput(service.ais, *o.tcp).start().close, "the AIS TCP feed")
+    for json_feed in _start_json_feeds(args, service.ais, counters, o.gpsd, o.subscribe):
+        svc.on_exit(json_feed.close, "a JSON feed")
+    service.start()
+    svc.declare_alive("traffic", o.service_id)
+    params = o.params
+    log.info(
+        "traffic service %s up: period %g s, horizon %g s, slices %d, shard %d/%d%s%s%s",
+        o.service_id,
+        params.period_s,
+        params.horizon_s,
+        params.slices,
+        *params.shard,
+        "" if params.evade else ", no evade",
+        ", advisory" if args.advisory else "",
+        f", UDP {udp.host}:{udp.port}" if udp is not None else "",
+    )
+    service.run(svc.stop)
     log.info("traffic service stopped")
-    return 0
