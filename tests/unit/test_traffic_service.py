@@ -327,9 +327,9 @@ def test_boats_found_by_status_or_token_are_read_on_keys_of_their_own(
     subscribed: list[str] = []
     subscribe = FakeBus.subscribe
 
-    def recording(self: FakeBus, key_expr: str, callback: Any, *, inline: bool = False) -> Any:
+    def recording(self: FakeBus, key_expr: str, callback: Any, *, inline: bool = False, recover: bool = False) -> Any:
         subscribed.append(key_expr)
-        return subscribe(self, key_expr, callback, inline=inline)
+        return subscribe(self, key_expr, callback, inline=inline, recover=recover)
 
     monkeypatch.setattr(FakeBus, "subscribe", recording)
     svc = make_service(net, wall, warmup_s=1000.0)
