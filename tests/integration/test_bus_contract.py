@@ -25,8 +25,10 @@ from hypothesis import strategies as st
 
 from common.errors import BusError
 from common.keys import KeySpace
+from common.messages import ActuatorCommand, encode
+from services import runtime
 from services.bus.base import JSON, TEXT, Bus, LivelinessEvent, Query, Reply, Sample
-from services.bus.fake import FakeNetwork
+from services.bus.fake import FakeBus, FakeNetwork
 from services.bus.keyexpr import check_key_expr, intersects
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
 from tests.integration.conftest import ROOT, RouterProcess, free_port, publish_until, wait_for
@@ -861,3 +863,45 @@ def test_a_process_that_forgets_to_close_still_exits(shared_router: RouterProces
     )
     assert proc.stdout.strip() == "ready", proc.stderr
     assert proc.returncode == 0, proc.stderr
+
+
+# -- typed subscriptions (Bus.subscribe_model, implemented once in base.Bus) --------------------------------
+def _put_delete(bus: Bus, key: str) -> None:
+    """A delete on ``key``, as another program's Zenoh session may put one (services never do)."""
+    if isinstance(bus, ZenohBus):
+        bus.session.delete(key)
+    else:
+        assert isinstance(bus, FakeBus)
+        bus.delete(key)
+
+
+def _command(t: float) -> ActuatorCommand:
+    return ActuatorCommand(boat_id="b1", t=t, rudder_rad=0.1, sail_max_rad=0.3, mode="follow")
+
+
+def test_a_typed_subscription_hands_models_and_counts_what_it_refuses(harness: Harness) -> None:
+    key = harness.keys.command("b1")
+    sub, pub = harness.bus(), harness.bus()
+    counters = runtime.Counters(log_interval_s=0.0)
+    got: list[tuple[ActuatorCommand, str]] = []
+    lock = threading.Lock()
+
+    def on_command(command: ActuatorCommand, sample: Sample) -> None:
+        with lock:
+            got.append((command, sample.key))
+        if command.t == 2.0:
+            raise RuntimeError("injected")
+
+    sub.subscribe_model(harness.keys.all_boats("command"), ActuatorCommand, on_command, counters=counters)
+    publish_until(pub, key, encode(_command(1.0)), lambda: got, what="the first command")
+    pub.publish(key, b'{"boat_id": "b1"}')  # fields missing
+    _put_delete(pub, key)
+    pub.publish(key, encode(_command(2.0)))  # the handler raises on this one
+    pub.publish(key, encode(_command(3.0)))
+    wait_for(lambda: any(c.t == 3.0 for c, _ in got), what="the last command")
+    wait_for(lambda: counters.get("bad ActuatorCommand") == 2, what="two refusals counted")
+    with lock:
+        assert all(isinstance(c, ActuatorCommand) and k == key for c, k in got)
+        assert {c.t for c, _ in got} == {1.0, 2.0, 3.0}
+    assert counters.get("internal error in the ActuatorCommand handler") == 1
+    assert set(counters.snapshot()) == {"bad ActuatorCommand", "internal error in the ActuatorCommand handler"}

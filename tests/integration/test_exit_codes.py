@@ -1,5 +1,6 @@
-"""Every subcommand's exit status (docs/contract.md §3), as a process: 2 for a usage error, 1 when no router
-answers within ``--connect-wait-s``, 0 when stopped by SIGINT or SIGTERM while waiting for one."""
+"""Every subcommand's exit status (docs/contract.md §3), as a process: 2 for a usage error (an option, a file,
+the Zenoh configuration file refused), 1 when no router answers within ``--connect-wait-s``, 0 when stopped by
+SIGINT or SIGTERM while waiting for one. Every service's ``main`` is :func:`services.runtime.run_service`."""
 
 from __future__ import annotations
 
@@ -60,3 +61,27 @@ def test_a_usage_error_exits_2_naming_the_option(
     svc = start_service(module, *args, *BAD_OPTION)
     assert svc.wait_exit(60) == 2, svc.output()
     assert "--connect-wait-s" in svc.output()
+
+
+@pytest.mark.parametrize("module", [*MODULES, "services.replay", "services.router"])
+def test_a_refused_zenoh_config_exits_2_naming_the_file(
+    module: str, start_service: Callable[..., ServiceProcess], tmp_path: Path
+) -> None:
+    if module == "services.replay":
+        args: tuple[str, ...] = ("--db", str(tmp_path / "r.sqlite"))
+        _record_an_empty_run(tmp_path / "r.sqlite")
+    elif module == "services.router":
+        args = ("--listen", f"tcp/127.0.0.1:{free_port()}")
+    else:
+        args = _services(tmp_path)[module]
+    bad = tmp_path / "zenoh.json5"
+    bad.write_text("{ this is not json5", encoding="utf-8")
+    svc = start_service(module, *args, "--zenoh-config", str(bad))
+    assert svc.wait_exit(60) == 2, svc.output()
+    assert str(bad) in svc.output()
+
+
+def _record_an_empty_run(path: Path) -> None:
+    from services.recording.recorder import Recorder
+
+    Recorder(path).close()
