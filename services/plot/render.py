@@ -199,11 +199,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``sailfleet plot``: 0 when the plots are written, 1 when they cannot be (message says why)."""
+    """Run ``sailfleet plot``: 0 when the plots are written, 2 when the ``--db`` recording is refused (no such
+    file, not a recording, no such run: docs/contract.md §3), 1 when they cannot be written (message says why)."""
     args = build_parser().parse_args(None if argv is None else list(argv))
     runtime.setup_logging(args.log_level)
     try:
         paths = render(args.db, args.out, run=args.run)
+    except RecorderError as exc:
+        log.error("plot: %s", exc)
+        return 2
     except (SailfleetError, OSError) as exc:
         log.error("plot: %s", exc)
         return 1

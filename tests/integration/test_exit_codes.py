@@ -85,3 +85,21 @@ def _record_an_empty_run(path: Path) -> None:
     from services.recording.recorder import Recorder
 
     Recorder(path).close()
+
+
+@pytest.mark.parametrize(
+    ("module", "args", "named"),
+    [
+        ("services.demo", ("--speed", "-1"), "--speed"),
+        ("services.offline", ("--wind-mps", "-3", "--no-plots"), "--wind-mps"),
+        ("services.plot", ("--db", "missing.sqlite"), "missing.sqlite"),
+        ("services.cli", ("no-such-command",), "no-such-command"),
+    ],
+)
+def test_the_other_subcommands_exit_2_for_a_usage_error(
+    module: str, args: tuple[str, ...], named: str, start_service: Callable[..., ServiceProcess], tmp_path: Path
+) -> None:
+    args = tuple(str(tmp_path / a) if a.endswith(".sqlite") else a for a in args)
+    svc = start_service(module, *args)
+    assert svc.wait_exit(60) == 2, svc.output()
+    assert named in svc.output()
