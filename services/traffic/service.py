@@ -429,9 +429,13 @@ class TrafficService:
             self.counters.count("bad liveliness token", f"{key!r} does not end in an id")
             return None
 
+    # Statuses and verdicts are queued as bytes and decoded by the loop (runtime.decode_or_count); a delete is
+    # refused here as the typed subscriptions refuse it, under the same counter.
     def _on_status(self, sample: Sample) -> None:
         if sample.kind == "put":
             self._statuses.append(_Pending(self.wall(), sample.payload, sample.key))
+        else:
+            self.counters.count("bad BoatStatus", f"delete on {sample.key}")
 
     def _on_mission(self, mission: Mission, sample: Sample) -> None:
         self._missions.append(mission)
@@ -439,6 +443,8 @@ class TrafficService:
     def _on_safety(self, sample: Sample) -> None:
         if sample.kind == "put":
             self._verdicts.append(sample.payload)
+        else:
+            self.counters.count("bad SafetyVerdict", f"delete on {sample.key}")
 
     def _on_alive(self, event: LivelinessEvent) -> None:
         name = self._token_name(event.key)

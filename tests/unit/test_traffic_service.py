@@ -481,3 +481,21 @@ def test_encounter_events_from_the_statuses_and_the_ais_contacts(net: FakeNetwor
     assert e.a.bearing_deg == pytest.approx(270.0, abs=1.0)  # b2 abeam to port of b1 heading East
     assert e.relative_speed_mps == pytest.approx(8.0, abs=0.1)
     assert svc.encounters_published == 1
+
+
+def test_deletes_and_bad_missions_are_counted_and_a_valid_mission_reaches_the_engine(net: FakeNetwork) -> None:
+    svc = make_service(net, Wall())
+    other = net.connect()
+    other.publish(KEYS.status("b1"), encode(status(100.0, boat_id="b1")))
+    svc.step()  # b1 found: its own status and safety subscriptions
+    assert "b1" in svc.engine.needs_mission()
+    other.delete(KEYS.status("b1"))
+    other.delete(KEYS.safety("b1"))
+    other.delete(KEYS.mission("b1"))
+    other.publish(KEYS.mission("b1"), b'{"boat_id": "b1"}')
+    other.publish(KEYS.mission("b1"), encode(mission("b1")))
+    svc.step()
+    assert svc.counters.get("bad BoatStatus") == 1
+    assert svc.counters.get("bad SafetyVerdict") == 1
+    assert svc.counters.get("bad Mission") == 2
+    assert "b1" not in svc.engine.needs_mission()
