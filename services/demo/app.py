@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import IO
 
 from common.approaches import EncounterBoard
-from common.errors import SailfleetError, ServiceError
+from common.errors import ServiceError
 from common.keys import KeySpace
-from common.messages import BoatStatus, EncounterEvent, SafetyVerdict, decode
+from common.messages import BoatStatus, EncounterEvent, SafetyVerdict
 from common.scenario import Scenario
 from services.bus.base import Bus, LivelinessEvent, Sample
 from services.demo import CHILD_STOP_S, DEFAULT_SHORE_SERVICES, STUCK_STOP_S
@@ -119,7 +119,10 @@ class Demo:
         self.stop = threading.Event() if stop is None else stop  # set by the signal handlers of services.demo
         self.board = FleetBoard.for_boats((b.id, len(b.waypoints) - 1, b.corridor_m) for b in scenario.boats)
         self.lock = threading.Lock()
-        self.bad_status = 0
+        from services import runtime
+
+        # What the demo's own subscriptions refuse (bad BoatStatus, ...): counted and logged, never fatal.
+        self.counters = runtime.Counters(log)
         self.group = ProcessGroup(log_dir=Path(args.log_dir))
         self.connect = connect_endpoint(args.listen)
         self.duration_s = args.duration if args.duration is not None else scenario.duration_s
@@ -134,28 +137,15 @@ class Demo:
         self.encounters = EncounterBoard()
         self.events = EncounterTally(source="sim")
 
-    def on_encounter(self, sample: Sample) -> None:
-        try:
-            event = decode(EncounterEvent, sample.payload)
-        except SailfleetError:
-            return
+    def on_encounter(self, event: EncounterEvent, sample: Sample) -> None:
         with self.lock:
             self.events.add(event)
 
-    def on_verdict(self, sample: Sample) -> None:
-        try:
-            verdict = decode(SafetyVerdict, sample.payload)
-        except SailfleetError:
-            return
+    def on_verdict(self, verdict: SafetyVerdict, sample: Sample) -> None:
         with self.lock:
             self.encounters.add_verdict(verdict)
 
-    def on_status(self, sample: Sample) -> None:
-        try:
-            status = decode(BoatStatus, sample.payload)
-        except SailfleetError:
-            self.bad_status += 1
-            return
+    def on_status(self, status: BoatStatus, sample: Sample) -> None:
         with self.lock:
             self.board.add(status)
 
@@ -210,10 +200,11 @@ class Demo:
                 return 0
             raise ServiceError(f"cannot connect to the demo's own router at {self.connect}") from None
         try:
-            bus.subscribe(self.keys.all_boats("status"), self.on_status)
-            bus.subscribe(self.keys.encounters("sim"), self.on_encounter)
+            c = self.counters
+            bus.subscribe_model(self.keys.all_boats("status"), BoatStatus, self.on_status, counters=c)
+            bus.subscribe_model(self.keys.encounters("sim"), EncounterEvent, self.on_encounter, counters=c)
             if self.traffic:
-                bus.subscribe(self.keys.all_boats("safety"), self.on_verdict)
+                bus.subscribe_model(self.keys.all_boats("safety"), SafetyVerdict, self.on_verdict, counters=c)
             scenario_file = str(self.args.scenario)
             boats = [
                 self.group.start(
