@@ -358,9 +358,9 @@ def test_boats_found_by_status_or_token_are_read_on_keys_of_their_own(
     subscribed: list[str] = []
     subscribe = FakeBus.subscribe
 
-    def recording(self: FakeBus, key_expr: str, callback: Any, *, inline: bool = False) -> Any:
+    def recording(self: FakeBus, key_expr: str, callback: Any, *, inline: bool = False, recover: bool = False) -> Any:
         subscribed.append(key_expr)
-        return subscribe(self, key_expr, callback, inline=inline)
+        return subscribe(self, key_expr, callback, inline=inline, recover=recover)
 
     monkeypatch.setattr(FakeBus, "subscribe", recording)
     svc = make_service(net, wall, warmup_s=1000.0)
@@ -548,3 +548,21 @@ def test_encounter_events_from_the_statuses_and_the_ais_contacts(net: FakeNetwor
     assert e.a.bearing_deg == pytest.approx(270.0, abs=1.0)  # b2 abeam to port of b1 heading East
     assert e.relative_speed_mps == pytest.approx(8.0, abs=0.1)
     assert svc.encounters_published == 1
+
+
+def test_deletes_and_bad_missions_are_counted_and_a_valid_mission_reaches_the_engine(net: FakeNetwork) -> None:
+    svc = make_service(net, Wall())
+    other = net.connect()
+    other.publish(KEYS.status("b1"), encode(status(100.0, boat_id="b1")))
+    svc.step()  # b1 found: its own status and safety subscriptions
+    assert "b1" in svc.engine.needs_mission()
+    other.delete(KEYS.status("b1"))
+    other.delete(KEYS.safety("b1"))
+    other.delete(KEYS.mission("b1"))
+    other.publish(KEYS.mission("b1"), b'{"boat_id": "b1"}')
+    other.publish(KEYS.mission("b1"), encode(mission("b1")))
+    svc.step()
+    assert svc.counters.get("bad BoatStatus") == 1
+    assert svc.counters.get("bad SafetyVerdict") == 1
+    assert svc.counters.get("bad Mission") == 2
+    assert "b1" not in svc.engine.needs_mission()
