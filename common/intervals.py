@@ -33,9 +33,23 @@ taken as ``0`` (IEEE would give NaN). ``[0, 1] * [-inf, inf] = [-inf, inf]`` and
 [3, inf]`` follow from the other corners.
 
 The scalar helpers :func:`add_down`, :func:`add_up`, :func:`sub_down`, :func:`sub_up`, :func:`mul_down`,
-:func:`mul_up`, :func:`next_down`, :func:`next_up` expose the same directed rounding on plain arrays;
-:mod:`common.collision` uses them for its per-boat precomputations, :mod:`common.ais.boxes` and the traffic
-engine for every widening and shift of a box.
+:func:`mul_up`, :func:`next_down`, :func:`next_up` expose the same directed rounding on plain arrays, and
+:func:`mul_bounds` the interval product on raw bound arrays; :mod:`common.collision` uses them for its
+per-boat precomputations, :mod:`common.ais.boxes` and the traffic engine for every widening and shift of a box.
+
+**One step outward (the fast variants).** One round-to-nearest operation is within half an ulp of its exact
+result, so the float one step outward (``nextafter``) bounds it: :func:`fast_add_down`, :func:`fast_add_up`,
+:func:`fast_sub_down`, :func:`fast_sub_up`, :func:`fast_mul_down`, :func:`fast_mul_up`, :func:`mul_out`,
+:func:`fast_scale` on arrays, and :func:`step_down`, :func:`step_up`, :func:`sum_up`, :func:`prod_up` on
+Python floats. They are one ulp looser than the exact directed rounding (a result that is exact still moves)
+and several times cheaper (one ufunc, no error-free transformation, no validation), for the per-boat hot paths
+called thousands of times a cycle on small arrays (docs/traffic.md §3.9). Overflow stays sound (a lower bound
+that rounded to ``+inf`` steps back to the largest float, an upper one stays ``+inf``), and so does underflow
+(one subnormal outward covers the half-subnormal error). The array variants do not enter ``np.errstate``
+(it costs more than the operation): call them inside ``np.errstate(over="ignore", under="ignore")`` where
+bounds may overflow or underflow, or numpy warns (the result is sound either way). Unlike the exact helpers
+they do not define ``0 * inf``: their operands are finite. :mod:`common.box` builds the box operations
+(grow, shift, hull, meet) on them.
 
 Everything here raises :class:`common.errors.InvalidArgumentError` (a ValueError) naming the argument for
 NaN bounds, a lower bound above its upper bound, an empty interval, or shapes that do not broadcast.
@@ -43,6 +57,7 @@ NaN bounds, a lower bound above its upper bound, an empty interval, or shapes th
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -56,18 +71,31 @@ __all__ = [
     "add_down",
     "add_up",
     "contains_zero",
+    "fast_add_down",
+    "fast_add_up",
+    "fast_mul_down",
+    "fast_mul_up",
+    "fast_scale",
+    "fast_sub_down",
+    "fast_sub_up",
     "hull",
     "intersection",
     "mul",
+    "mul_bounds",
     "mul_down",
+    "mul_out",
     "mul_up",
     "neg",
     "next_down",
     "next_up",
     "overlaps",
+    "prod_up",
+    "step_down",
+    "step_up",
     "sub",
     "sub_down",
     "sub_up",
+    "sum_up",
 ]
 
 Array = NDArray[np.float64]
@@ -177,6 +205,98 @@ def mul_up(x: ArrayLike, y: ArrayLike) -> Array:
     """The smallest float ``>= x * y`` (exact real product, with ``0 * inf = 0``); see :func:`mul_down`."""
     p, e, _ = _product(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
     return np.where(e <= 0.0, p, _step(p, np.inf))
+
+
+def mul_bounds(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayLike) -> tuple[Array, Array]:
+    """``[a_lo, a_hi] * [b_lo, b_hi]`` on raw bound arrays (the paper's rule: min and max of the 4 corner
+    products), each corner rounded with :func:`mul_down` / :func:`mul_up`: the result contains the exact real
+    product. The unchecked form of :func:`mul`, for bounds that are valid by construction; broadcasts."""
+    corners = [(x, y) for x in (a_lo, a_hi) for y in (b_lo, b_hi)]
+    lo: Array = np.minimum.reduce(np.broadcast_arrays(*(mul_down(x, y) for x, y in corners)))
+    hi: Array = np.maximum.reduce(np.broadcast_arrays(*(mul_up(x, y) for x, y in corners)))
+    return lo, hi
+
+
+# ---------------------------------------------------------------------------------------------------------
+# One step outward (module docstring): np.nextafter of one round-to-nearest result.
+
+_DOWN, _UP = -np.inf, np.inf
+
+
+def fast_add_down(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``<= x + y`` (exact real sum): the rounded sum one step down (one ulp looser than :func:`add_down`)."""
+    out: Array = np.nextafter(np.add(x, y), _DOWN)
+    return out
+
+
+def fast_add_up(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``>= x + y`` (exact real sum): the rounded sum one step up (see :func:`fast_add_down`)."""
+    out: Array = np.nextafter(np.add(x, y), _UP)
+    return out
+
+
+def fast_sub_down(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``<= x - y`` (exact real difference), one step below the rounded difference."""
+    out: Array = np.nextafter(np.subtract(x, y), _DOWN)
+    return out
+
+
+def fast_sub_up(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``>= x - y`` (exact real difference), one step above the rounded difference."""
+    out: Array = np.nextafter(np.subtract(x, y), _UP)
+    return out
+
+
+def fast_mul_down(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``<= x * y`` (exact real product of finite floats), one step below the rounded product."""
+    out: Array = np.nextafter(np.multiply(x, y), _DOWN)
+    return out
+
+
+def fast_mul_up(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``>= x * y`` (exact real product of finite floats), one step above the rounded product."""
+    out: Array = np.nextafter(np.multiply(x, y), _UP)
+    return out
+
+
+def mul_out(x: ArrayLike, f: ArrayLike, direction: int) -> Array:
+    """``x * f`` rounded outward one step: down for ``direction`` -1 (``x`` a lower bound), up for +1 (an
+    upper bound), so a scaled bound stays a bound (:func:`fast_mul_down`, :func:`fast_mul_up`)."""
+    out: Array = np.nextafter(np.multiply(x, f), direction * np.inf)
+    return out
+
+
+def fast_scale(lo: ArrayLike, hi: ArrayLike, c: ArrayLike) -> tuple[Array, Array]:
+    """``[lo, hi] * c`` for a real (point) ``c`` of any sign, rounded outward one step: ``(lower, upper)``."""
+    p, q = np.multiply(lo, c), np.multiply(hi, c)
+    return np.nextafter(np.minimum(p, q), _DOWN), np.nextafter(np.maximum(p, q), _UP)
+
+
+def step_down(x: float) -> float:
+    """The float below ``x``: below the exact result of the one round-to-nearest operation that gave ``x``."""
+    return math.nextafter(x, -math.inf)
+
+
+def step_up(x: float) -> float:
+    """The float above ``x``: above the exact result of the one round-to-nearest operation that gave ``x``."""
+    return math.nextafter(x, math.inf)
+
+
+def sum_up(*terms: float) -> float:
+    """An upper bound of the exact sum of floats, left to right (each partial sum rounded up one step)."""
+    out = terms[0]
+    for x in terms[1:]:
+        out = math.nextafter(out + x, math.inf)
+    return out
+
+
+def prod_up(*factors: float) -> float:
+    """An upper bound of the exact product of **non-negative** floats (each partial product rounded up one
+    step; with a negative factor the running upper bound would turn into a lower one)."""
+    out = factors[0]
+    for f in factors[1:]:
+        out = math.nextafter(out * f, math.inf)
+    return out
 
 
 def _as_bounds(name: str, value: ArrayLike) -> Array:
@@ -346,10 +466,7 @@ def mul(a: Interval | ArrayLike, b: Interval | ArrayLike) -> Interval:
     """``[a] * [b]`` = hull of the four corner products, outward rounded; ``0 * inf`` corners count as 0."""
     ia, ib = _coerce(a, "a"), _coerce(b, "b")
     _check_broadcast(ia, ib)
-    corners = ((ia.lo, ib.lo), (ia.lo, ib.hi), (ia.hi, ib.lo), (ia.hi, ib.hi))
-    lo = np.minimum.reduce([mul_down(x, y) for x, y in corners])
-    hi = np.maximum.reduce([mul_up(x, y) for x, y in corners])
-    return Interval._trusted(lo, hi)
+    return Interval._trusted(*mul_bounds(ia.lo, ia.hi, ib.lo, ib.hi))
 
 
 def contains_zero(a: Interval) -> NDArray[np.bool_]:

@@ -37,10 +37,26 @@ from numpy.typing import ArrayLike, NDArray
 from common.ais.decode import MPS_PER_KNOT
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
 from common.ais.records import Contact, Fix
+from common.box import meet
 from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
 from common.geodesy import RHO_M
-from common.intervals import add_down, add_up, mul_down, mul_up, sub_down, sub_up
+from common.intervals import (
+    add_down,
+    add_up,
+    fast_add_down,
+    fast_add_up,
+    fast_mul_down,
+    fast_mul_up,
+    fast_scale,
+    fast_sub_down,
+    fast_sub_up,
+    mul_bounds,
+    mul_down,
+    mul_up,
+    sub_down,
+    sub_up,
+)
 from common.validate import finite_array, finite_float
 
 __all__ = [
@@ -50,7 +66,6 @@ __all__ = [
     "contact_extent_m",
     "course_sector",
     "fix_rows",
-    "interval_mul",
     "own_boxes",
     "own_support",
     "reporting_interval_s",
@@ -143,41 +158,6 @@ class BoxParams:
             )
 
 
-# ----------------------------------------------------------------------------------------------------------
-# Interval helpers
-
-
-def interval_mul(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayLike) -> tuple[Array, Array]:
-    """The interval product ``[a_lo, a_hi] * [b_lo, b_hi]`` (the paper's rule: min and max of the 4 products),
-    rounded outward (:func:`common.intervals.mul_down`, :func:`common.intervals.mul_up`): the result contains
-    the exact real product of the two float intervals."""
-    corners = [(x, y) for x in (a_lo, a_hi) for y in (b_lo, b_hi)]
-    lo = np.stack(np.broadcast_arrays(*(mul_down(x, y) for x, y in corners))).min(axis=0)
-    hi = np.stack(np.broadcast_arrays(*(mul_up(x, y) for x, y in corners))).max(axis=0)
-    return lo, hi
-
-
-def _dn(x: ArrayLike) -> Array:
-    """One float toward -inf: below the exact result of the one round-to-nearest operation that gave ``x``
-    (within half an ulp of it; an overflow to +inf steps back to the largest float). For the per-boat paths
-    called thousands of times a cycle (:func:`own_boxes`, :func:`own_support`), where the exact directed
-    rounding of :mod:`common.intervals` costs more than the box; call inside ``np.errstate(over="ignore")``."""
-    out: Array = np.nextafter(x, -np.inf)
-    return out
-
-
-def _up(x: ArrayLike) -> Array:
-    """One float toward +inf (see :func:`_dn`)."""
-    out: Array = np.nextafter(x, np.inf)
-    return out
-
-
-def _scale_out(lo: Array, hi: Array, c: Array) -> tuple[Array, Array]:
-    """``[lo, hi] * c`` for a real c, rounded outward one step (see :func:`_dn`)."""
-    p, q = lo * c, hi * c
-    return _dn(np.minimum(p, q)), _up(np.maximum(p, q))
-
-
 def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike, width_rad: ArrayLike) -> Array:
     """Exact bounding box of the annular sector ``{s (cos t, sin t) : s in [lo, hi], t in [t_lo, t_lo + w]}``.
 
@@ -208,11 +188,11 @@ def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike
     out = np.empty((*s_lo.shape, 2, 2))
     with np.errstate(over="ignore", under="ignore"):
         # The pad covers cos and sin (within 1e-16 relative); the products and the widening round outward.
-        pad = _up(1e-12 * (1.0 + s_hi))
-        out[..., 0, 0] = _dn(_dn(np.where(cos_lo < 0, s_hi * cos_lo, s_lo * cos_lo)) - pad)
-        out[..., 0, 1] = _up(_up(np.where(cos_hi > 0, s_hi * cos_hi, s_lo * cos_hi)) + pad)
-        out[..., 1, 0] = _dn(_dn(np.where(sin_lo < 0, s_hi * sin_lo, s_lo * sin_lo)) - pad)
-        out[..., 1, 1] = _up(_up(np.where(sin_hi > 0, s_hi * sin_hi, s_lo * sin_hi)) + pad)
+        pad = fast_mul_up(1e-12, fast_add_up(1.0, s_hi))
+        out[..., 0, 0] = fast_sub_down(fast_mul_down(np.where(cos_lo < 0, s_hi, s_lo), cos_lo), pad)
+        out[..., 0, 1] = fast_add_up(fast_mul_up(np.where(cos_hi > 0, s_hi, s_lo), cos_hi), pad)
+        out[..., 1, 0] = fast_sub_down(fast_mul_down(np.where(sin_lo < 0, s_hi, s_lo), sin_lo), pad)
+        out[..., 1, 1] = fast_add_up(fast_mul_up(np.where(sin_hi > 0, s_hi, s_lo), sin_hi), pad)
     return out
 
 
@@ -498,7 +478,7 @@ def contact_boxes(
     # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too).
     b_rows = np.empty_like(a_rows)
     for axis in (0, 1):
-        lo, hi = interval_mul(a_rows[:, axis, 0], a_rows[:, axis, 1], sub_down(now, t_hi), sub_up(now, t_lo))
+        lo, hi = mul_bounds(a_rows[:, axis, 0], a_rows[:, axis, 1], sub_down(now, t_hi), sub_up(now, t_lo))
         b_rows[:, axis, 0] = add_down(sub_down(pos[:, axis], r_pos), lo)
         b_rows[:, axis, 1] = add_up(add_up(pos[:, axis], r_pos), hi)
 
@@ -511,8 +491,8 @@ def contact_boxes(
         else:
             second[o] = i
     second = np.where(second < 0, first, second)
-    a = _meet(a_rows[first], a_rows[second])
-    b = _meet(b_rows[first], b_rows[second])
+    a = meet(a_rows[first], a_rows[second])
+    b = meet(b_rows[first], b_rows[second])
 
     # Nominal values of the latest fix.
     latest = np.where(t_hi[second] > t_hi[first], second, first)
@@ -589,17 +569,6 @@ def _top_speed(fix: Fix, vmax: float, ais_class: str | None, now: float, p: BoxP
     if r.msg_type == 21:
         return 0.0
     return r.sog_mps + r.sog_res_mps + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * r.sog_mps
-
-
-def _meet(x: Array, y: Array) -> Array:
-    """Intersection of two boxes per row, or their hull where they do not meet."""
-    lo = np.maximum(x[..., 0], y[..., 0])
-    hi = np.minimum(x[..., 1], y[..., 1])
-    empty = np.any(lo > hi, axis=-1)
-    lo = np.where(empty[:, None], np.minimum(x[..., 0], y[..., 0]), lo)
-    hi = np.where(empty[:, None], np.maximum(x[..., 1], y[..., 1]), hi)
-    out: Array = np.stack([lo, hi], axis=-1)
-    return out
 
 
 def _empty(t_s: float) -> ContactBoxes:
@@ -703,16 +672,17 @@ def _own_velocity(
     cap = None if max_speed_mps is None else finite_float("max_speed_mps", max_speed_mps)
     with np.errstate(over="ignore", under="ignore"):
         # Speed bounds rounded outward (the lower one down, the upper one up), one step per operation.
-        v_hi = _up(_up(v * _up(1.0 + rel)) + vabs)
+        v_hi = fast_add_up(fast_mul_up(v, fast_add_up(1.0, rel)), vabs)
         if cap is not None:
             v_hi = np.maximum(v, np.minimum(v_hi, cap))
-        v_hi = _up(v_hi + drift)
-        v_lo = np.where(may_tack, 0.0, np.maximum(0.0, _dn(_dn(_dn(v * _dn(1.0 - rel)) - vabs) - drift)))
+        v_hi = fast_add_up(v_hi, drift)
+        v_lo_sail = fast_sub_down(fast_sub_down(fast_mul_down(v, fast_sub_down(1.0, rel)), vabs), drift)
+        v_lo = np.where(may_tack, 0.0, np.maximum(0.0, v_lo_sail))
         # The drift segment {delta (cos psi, sin psi), delta in [0, d]}: its box, in sphere metres per second.
         dx, dy = drift * np.cos(psi) * SPHERE_SCALE_HI, drift * np.sin(psi) * SPHERE_SCALE_HI
-        v_hi_map = _up(v_hi * SPHERE_SCALE_HI)
-        grow = _up(np.where(np.isfinite(eps), eps, _up(1.0 + k)) * v_hi_map)
-        v_lo_map = _dn(v_lo * SPHERE_SCALE_LO)
+        v_hi_map = fast_mul_up(v_hi, SPHERE_SCALE_HI)
+        grow = fast_mul_up(np.where(np.isfinite(eps), eps, fast_add_up(1.0, k)), v_hi_map)
+        v_lo_map = fast_mul_down(v_lo, SPHERE_SCALE_LO)
     return _OwnVelocity(start, width, may_tack, v_lo_map, v_hi_map, dx, dy, grow)
 
 
@@ -891,20 +861,21 @@ def own_boxes(
     start, width = ov.start, ov.width
     dx, dy, grow = ov.dx, ov.dy, ov.grow
     v_lo_map, v_hi_map = ov.v_lo_map, ov.v_hi_map
-    # Every widening and shift below rounds outward (one step per operation, _dn/_up); the 1e-6 m and 1e-12 m/s
-    # pads cover what cos, sin and the projection's constants round (relative errors of 1e-16).
+    # Every widening and shift below rounds outward (one step per operation, common.intervals' fast_ variants);
+    # the 1e-6 m and 1e-12 m/s pads cover what cos, sin and the projection's constants round (relative errors
+    # of 1e-16).
     with np.errstate(over="ignore", under="ignore"):
-        scale = _up(k * SPHERE_SCALE_HI)
-        r_gps = _up(_up(scale * acc) + 1e-6)
+        scale = fast_mul_up(k, SPHERE_SCALE_HI)
+        r_gps = fast_add_up(fast_mul_up(scale, acc), 1e-6)
         b0 = np.empty((*shape, 2, 2))
         if corridor_m is None:
             a0 = sector_box(v_lo_map, v_hi_map, phi + start, width)
-            a0[..., 0, 0] = _dn(a0[..., 0, 0] + np.minimum(dx, 0.0))
-            a0[..., 0, 1] = _up(a0[..., 0, 1] + np.maximum(dx, 0.0))
-            a0[..., 1, 0] = _dn(a0[..., 1, 0] + np.minimum(dy, 0.0))
-            a0[..., 1, 1] = _up(a0[..., 1, 1] + np.maximum(dy, 0.0))
-            b0[..., 0, 0], b0[..., 0, 1] = _dn(mx - r_gps), _up(mx + r_gps)
-            b0[..., 1, 0], b0[..., 1, 1] = _dn(my - r_gps), _up(my + r_gps)
+            a0[..., 0, 0] = fast_add_down(a0[..., 0, 0], np.minimum(dx, 0.0))
+            a0[..., 0, 1] = fast_add_up(a0[..., 0, 1], np.maximum(dx, 0.0))
+            a0[..., 1, 0] = fast_add_down(a0[..., 1, 0], np.minimum(dy, 0.0))
+            a0[..., 1, 1] = fast_add_up(a0[..., 1, 1], np.maximum(dy, 0.0))
+            b0[..., 0, 0], b0[..., 0, 1] = fast_sub_down(mx, r_gps), fast_add_up(mx, r_gps)
+            b0[..., 1, 0], b0[..., 1, 1] = fast_sub_down(my, r_gps), fast_add_up(my, r_gps)
         else:
             corridor = finite_float("corridor_m", corridor_m)
             if corridor < 0:
@@ -914,22 +885,22 @@ def own_boxes(
             e = np.broadcast_to(finite_array("e_m", e_m), shape)
             rel_box = sector_box(v_lo_map, v_hi_map, start, width)  # in the line's frame: x along, y across
             along = dx * np.cos(phi) + dy * np.sin(phi)  # the drift's along-track component
-            w_lo = _dn(rel_box[..., 0, 0] + np.minimum(along, 0.0))
-            w_hi = _up(rel_box[..., 0, 1] + np.maximum(along, 0.0))
+            w_lo = fast_add_down(rel_box[..., 0, 0], np.minimum(along, 0.0))
+            w_hi = fast_add_up(rel_box[..., 0, 1], np.maximum(along, 0.0))
             # c_lo <= 0: the larger scale gives the lower bound.
-            c_lo = _dn(_dn(np.minimum(-corridor, e) - e) * scale)
-            c_hi = _up(_up(np.maximum(corridor, e) - e) * scale)
+            c_lo = fast_mul_down(fast_sub_down(np.minimum(-corridor, e), e), scale)
+            c_hi = fast_mul_up(fast_sub_up(np.maximum(corridor, e), e), scale)
             ux, uy = np.cos(phi), np.sin(phi)
             a0 = np.empty((*shape, 2, 2))
             for axis, comp in enumerate((ux, uy)):
-                a0[..., axis, 0], a0[..., axis, 1] = _scale_out(w_lo, w_hi, comp)
+                a0[..., axis, 0], a0[..., axis, 1] = fast_scale(w_lo, w_hi, comp)
             for axis, (comp, pos) in enumerate(((-uy, mx), (ux, my))):
-                lo, hi = _scale_out(c_lo, c_hi, comp)
-                b0[..., axis, 0] = _dn(_dn(pos + lo) - r_gps)
-                b0[..., axis, 1] = _up(_up(pos + hi) + r_gps)
+                lo, hi = fast_scale(c_lo, c_hi, comp)
+                b0[..., axis, 0] = fast_sub_down(fast_add_down(pos, lo), r_gps)
+                b0[..., axis, 1] = fast_add_up(fast_add_up(pos, hi), r_gps)
             pad = (1e-12 * (1.0 + v_hi_map))[..., None]  # the rounding of cos and sin in the line's frame
-            a0[..., :, 0] = _dn(a0[..., :, 0] - pad)
-            a0[..., :, 1] = _up(a0[..., :, 1] + pad)
-        a0[..., :, 0] = _dn(a0[..., :, 0] - grow[..., None])
-        a0[..., :, 1] = _up(a0[..., :, 1] + grow[..., None])
+            a0[..., :, 0] = fast_sub_down(a0[..., :, 0], pad)
+            a0[..., :, 1] = fast_add_up(a0[..., :, 1], pad)
+        a0[..., :, 0] = fast_sub_down(a0[..., :, 0], grow[..., None])
+        a0[..., :, 1] = fast_add_up(a0[..., :, 1], grow[..., None])
     return a0, b0

@@ -4,8 +4,10 @@ For each thing a boat may do (docs/traffic.md §3): *line* (following its missio
 *anchor* (the virtual anchor started within ``reaction_s``, :func:`anchor_traj`), *evade* on a course
 (:func:`evade_trajs`), and a fleet boat as a contact that may drop anchor at any time (:func:`may_anchor`).
 Trajectories are pieces ``b + (t - t0) a`` (:class:`Traj`), turned into one affine box family per window of
-:func:`time_grid` by :func:`windows_batch`. Every float operation that widens or shifts a box rounds outward
-(tested against exact Fraction arithmetic in tests/unit/test_box_rounding.py).
+:func:`time_grid` by :func:`windows_batch`. Every float operation that widens or shifts a box rounds outward,
+with the box operations of :mod:`common.box` and the rounding of :mod:`common.intervals` (tested against exact
+Fraction arithmetic in tests/unit/test_box_rounding.py); the engine imports those (``grow``, ``shift``,
+``point_box``, ``square``, ``prod_up``, ``sum_up``, ...) through this module.
 """
 
 from __future__ import annotations
@@ -23,9 +25,15 @@ from numpy.typing import NDArray
 from common.ais import LocalFrame
 from common.ais.boxes import own_boxes, own_support, sector_box
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
+from common.box import affine, grow, meet, point_box, shift, square
+from common.box import hull as box_hull
 from common.frames import latlon_deg_to_lonlat_rad, wrap_pi_unchecked
 from common.geodesy import distance_m, line_frame, remaining_m
-from common.intervals import add_down, add_up, mul_down, sub_down, sub_up
+from common.intervals import add_down, add_up, mul_down, mul_out, prod_up, step_down, step_up, sub_down, sub_up, sum_up
+from common.intervals import fast_add_down as _sum_lo
+from common.intervals import fast_add_up as _sum_hi
+from common.intervals import fast_mul_down as _mul_lo
+from common.intervals import fast_mul_up as _mul_hi
 from common.traffic.params import EngineParams, FleetBoat
 
 __all__ = [
@@ -62,49 +70,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 TINY_MPS = 1e-9
-
-
-# ------------------------------------------------------------------------------------------------ boxes
-
-
-def box_hull(*boxes: Array) -> Array:
-    out = boxes[0].copy()
-    for b in boxes[1:]:
-        out[..., 0] = np.minimum(out[..., 0], b[..., 0])
-        out[..., 1] = np.maximum(out[..., 1], b[..., 1])
-    return out
-
-
-def grow(box: Array, r: float | Array) -> Array:
-    """``box`` widened by ``r >= 0`` on every side, rounded outward (the lower bound down, the upper up)."""
-    out = box.copy()
-    r_arr = np.asarray(r, dtype=np.float64)
-    rr = r_arr[..., None] if r_arr.ndim else r_arr
-    with np.errstate(over="ignore", under="ignore"):
-        out[..., 0] = _sum_lo(box[..., 0], -rr)
-        out[..., 1] = _sum_hi(box[..., 1], rr)
-    return out
-
-
-def step_up(x: float) -> float:
-    """A float above the exact result of the one round-to-nearest operation that gave ``x``."""
-    return math.nextafter(x, math.inf)
-
-
-def prod_up(*factors: float) -> float:
-    """An upper bound of the exact product of non-negative floats (each product rounded up)."""
-    out = factors[0]
-    for f in factors[1:]:
-        out = step_up(out * f)
-    return out
-
-
-def sum_up(*terms: float) -> float:
-    """An upper bound of the exact sum of floats (each sum rounded up)."""
-    out = terms[0]
-    for x in terms[1:]:
-        out = step_up(out + x)
-    return out
+_DOWN, _UP = -np.inf, np.inf  # np.nextafter directions of the window-time differences (windows_batch)
 
 
 def safety_extra(cs: Array, s_min: float) -> Array:
@@ -114,91 +80,16 @@ def safety_extra(cs: Array, s_min: float) -> Array:
     return np.maximum(sub_up(cs, s_min), 0.0)
 
 
-# Outward rounding on the cycle's hot paths (affine, shift, windows_batch: thousands of calls on small
-# arrays): one round-to-nearest operation is within half an ulp of its exact result, so one step outward
-# (np.nextafter) bounds it; one ulp looser than common.intervals' exact directed rounding and several times
-# cheaper (one ufunc, no error-free transformation). Overflow stays sound (a lower bound of +inf steps back to
-# the largest float, an upper one stays +inf). The bounds here are finite (collision_free refuses others).
-_DOWN, _UP = -np.inf, np.inf
-
-
-def _sum_lo(x: Array | float, y: Array | float) -> Array:
-    out: Array = np.nextafter(np.add(x, y), _DOWN)
-    return out
-
-
-def _sum_hi(x: Array | float, y: Array | float) -> Array:
-    out: Array = np.nextafter(np.add(x, y), _UP)
-    return out
-
-
-def _mul_lo(x: Array | float, y: Array | float) -> Array:
-    out: Array = np.nextafter(np.multiply(x, y), _DOWN)
-    return out
-
-
-def _mul_hi(x: Array | float, y: Array | float) -> Array:
-    out: Array = np.nextafter(np.multiply(x, y), _UP)
-    return out
-
-
-def affine(b: Array, a: Array, d_lo: Array | float, d_hi: Array | float) -> Array:
-    """``[b] + [d_lo, d_hi] * [a]`` (interval product, ``d_lo <= d_hi``), rounded outward; boxes (..., 2).
-
-    Two products per bound instead of four corners: ``f(d) = min(a_lo d, a_hi d)`` is concave in d (the
-    minimum of two linear functions), so its minimum over ``[d_lo, d_hi]`` is at an end point, where it is
-    ``a_lo d`` for ``d >= 0`` and ``a_hi d`` otherwise (likewise the maximum, of a convex function).
-    """
-    dl = np.asarray(d_lo, dtype=np.float64)
-    dh = np.asarray(d_hi, dtype=np.float64)
-    a_lo, a_hi = a[..., 0], a[..., 1]
-    with np.errstate(over="ignore", under="ignore"):
-        lo = np.minimum(_mul_lo(np.where(dl >= 0, a_lo, a_hi), dl), _mul_lo(np.where(dh >= 0, a_lo, a_hi), dh))
-        hi = np.maximum(_mul_hi(np.where(dl >= 0, a_hi, a_lo), dl), _mul_hi(np.where(dh >= 0, a_hi, a_lo), dh))
-        out: Array = np.stack([_sum_lo(b[..., 0], lo), _sum_hi(b[..., 1], hi)], axis=-1)
-    return out
-
-
-def shift(b: Array, a: Array, t0: float, t1: float) -> Array:
-    """``[b] + [t0, t1] * [a]`` (interval product; t0 <= t1), rounded outward: where a box trajectory is at
-    some t in [t0, t1]."""
-    if t0 != t1:
-        return affine(b, a, t0, t1)
-    lo_a, hi_a = (a[..., 0], a[..., 1]) if t0 >= 0 else (a[..., 1], a[..., 0])  # a point in time: one product
-    with np.errstate(over="ignore", under="ignore"):
-        out: Array = np.stack(
-            np.broadcast_arrays(_sum_lo(b[..., 0], _mul_lo(lo_a, t0)), _sum_hi(b[..., 1], _mul_hi(hi_a, t0))), axis=-1
-        )
-    return out
-
-
 def elapsed(t_s: float, since_s: float) -> tuple[float, float]:
     """``[lo, hi]`` around the exact ``max(0, t - since)`` (a float difference of two times may round: one
     step each way bounds a round-to-nearest difference)."""
     d = t_s - since_s
-    return max(0.0, math.nextafter(d, -math.inf)), max(0.0, math.nextafter(d, math.inf))
-
-
-def mul_out(x: Array, f: Array, direction: int) -> Array:
-    """``x * f`` rounded outward (down for direction -1, up for +1): the scaled bound stays a bound.
-
-    One round-to-nearest product is within half an ulp of the exact one, so one step outward bounds it
-    (overflow included: a lower bound of +inf steps back to the largest float); cheaper than the exact
-    directed rounding of :func:`common.intervals.mul_down` on the cycle's largest arrays, one ulp looser.
-    The velocity bounds here are finite (no ``0 * inf``)."""
-    with np.errstate(over="ignore", under="ignore"):
-        out: Array = np.nextafter(x * f, direction * np.inf)
-    return out
+    return max(0.0, step_down(d)), max(0.0, step_up(d))
 
 
 def map_speed(speed_mps: float, g: Geometry) -> float:
     """A true speed as an upper bound of the map speed: ``speed SPHERE_SCALE_HI (1 + eps) + 1e-9``, rounded up."""
     return sum_up(prod_up(speed_mps, SPHERE_SCALE_HI, sum_up(1.0, g.eps)), TINY_MPS)
-
-
-def square(speed_mps: float) -> Array:
-    """The velocity box of every direction at up to ``speed_mps``."""
-    return np.array([[-speed_mps, speed_mps], [-speed_mps, speed_mps]])
 
 
 @dataclass(frozen=True)
@@ -401,10 +292,6 @@ def gamma_eff(e_m: float, corridor_m: float) -> float:
     inside the corridor: atan(1) = pi/4), plus a hair for rounding."""
     gamma = math.pi / 4
     return min(gamma, 2.0 * gamma / math.pi * math.atan(max(abs(e_m), corridor_m) / corridor_m)) + 1e-9
-
-
-def point_box(xy: Array, r: float) -> Array:
-    return grow(np.array([[xy[0], xy[0]], [xy[1], xy[1]]]), r)
 
 
 def line_traj(
@@ -610,17 +497,6 @@ def leg_region(
     # The spare (10 m at least) also covers the rounding of the corners (a few ulp of coordinates within the
     # frame's 5,000 km); the widening itself rounds outward.
     out: Array = np.stack([sub_down(corners.min(axis=0), spare), add_up(corners.max(axis=0), spare)], axis=-1)
-    return out
-
-
-def meet(x: Array, y: Array) -> Array:
-    """Intersection of two sound boxes of the same quantity (their hull if rounding made them disjoint)."""
-    lo = np.maximum(x[..., 0], y[..., 0])
-    hi = np.minimum(x[..., 1], y[..., 1])
-    bad = lo > hi
-    lo = np.where(bad, np.minimum(x[..., 0], y[..., 0]), lo)
-    hi = np.where(bad, np.maximum(x[..., 1], y[..., 1]), hi)
-    out: Array = np.stack([lo, hi], axis=-1)
     return out
 
 

@@ -21,7 +21,6 @@ from common.ais.boxes import (
     ContactBoxes,
     contact_extent_m,
     course_sector,
-    interval_mul,
     own_boxes,
     own_support,
     reporting_interval_s,
@@ -55,20 +54,7 @@ def _reach(a: np.ndarray, b: np.ndarray, t: float) -> np.ndarray:
     return b + t * a
 
 
-# --- interval product and sector box ----------------------------------------------------------------------
-
-
-@given(*(st.floats(-100, 100) for _ in range(4)))
-@example(0.0, 0.0, -1.0, 2.0)
-@example(-3.0, -1.0, -2.0, -1.0)
-def test_interval_product_is_the_range_of_products(a1: float, a2: float, b1: float, b2: float) -> None:
-    alo, ahi, blo, bhi = min(a1, a2), max(a1, a2), min(b1, b2), max(b1, b2)
-    lo, hi = interval_mul(alo, ahi, blo, bhi)
-    grid = np.outer(np.linspace(alo, ahi, 41), np.linspace(blo, bhi, 41))
-    assert lo <= grid.min() + 1e-9
-    assert grid.max() <= hi + 1e-9
-    assert lo == pytest.approx(grid.min(), abs=1e-9)
-    assert hi == pytest.approx(grid.max(), abs=1e-9)
+# --- sector box --------------------------------------------------------------------------------------------
 
 
 def _sector_samples(s_lo: float, s_hi: float, t0: float, w: float) -> np.ndarray:

@@ -1,7 +1,10 @@
 """Every widening and shift of a box outside the collision kernel rounds outward (docs/traffic.md §3.9).
 
 Each site is tested against exact rational arithmetic (``fractions.Fraction``): for random floats, the float
-box must contain the exact one. The first test is the counterexample that showed the need (issue 13 §3).
+box must contain the exact one. The first test is the counterexample that showed the need (issue 13 §3). The box
+operations are :mod:`common.box`'s and the one-step rounding :mod:`common.intervals`' (tests/unit/test_intervals.py
+tests the scalar operations); :mod:`common.traffic.reach` imports them (the first test below checks they are the
+same functions, so testing one tests the other).
 """
 
 from __future__ import annotations
@@ -13,12 +16,21 @@ import numpy as np
 from hypothesis import example, given
 from hypothesis import strategies as st
 
+from common import box, intervals
 from common.ais import ContactTable, LocalFrame, boxes
 from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
 from common.ais.projection import SPHERE_SCALE_HI, length_scale
 from common.collision import collision_free
 from common.intervals import sub_down, sub_up
 from common.traffic import reach
+
+
+def test_reach_uses_the_one_box_module() -> None:
+    for name in ("affine", "grow", "meet", "point_box", "shift", "square"):
+        assert getattr(reach, name) is getattr(box, name), name
+    assert reach.box_hull is box.hull
+    for name in ("mul_out", "prod_up", "step_up", "sum_up"):
+        assert getattr(reach, name) is getattr(intervals, name), name
 
 
 def test_split_safety_distance_keeps_the_verdict_of_the_whole_one() -> None:
@@ -33,7 +45,7 @@ def test_split_safety_distance_keeps_the_verdict_of_the_whole_one() -> None:
     assert not collision_free(a0, b0, ai, bi, 120.0, cs)
     # The engine's pattern: the contact box grown by the part of cs beyond the common s_min.
     extra = reach.safety_extra(np.array([cs]), s_min)
-    grown = reach.grow(bi, float(extra[0]))
+    grown = box.grow(bi, float(extra[0]))
     assert not collision_free(a0, b0, ai, grown, 120.0, s_min)
 
 
@@ -66,10 +78,51 @@ pairs = st.tuples(reals, reals)
 @example(((135.7558193977094, 135.7558193977094), (0.0, 0.0)), 99.53669268020554)
 @example(((-0.0, 0.0), (1e-300, 1e-300)), 5e-324)
 def test_grow_contains_the_exact_box(b: tuple[tuple[float, float], ...], r: float) -> None:
-    box = _box(*b)
-    out = reach.grow(box, r)
+    bx = _box(*b)
+    out = box.grow(bx, r)
     for k in range(2):
-        assert _contains(out[k, 0], out[k, 1], F(box[k, 0]) - F(r), F(box[k, 1]) + F(r))
+        assert _contains(out[k, 0], out[k, 1], F(bx[k, 0]) - F(r), F(bx[k, 1]) + F(r))
+
+
+@given(st.tuples(pairs, pairs), st.tuples(pairs, pairs), st.tuples(reals, reals))
+@example(((1e6, 1e6), (0.0, 0.0)), ((0.1, 0.3), (-0.0, 0.0)), (-0.1, 0.7))
+@example(((0.1, 0.2), (0.3, 0.3)), ((-0.3, -0.1), (0.1, 0.7)), (-3.0, -1.0))
+def test_affine_contains_the_exact_interval_product(
+    b: tuple[tuple[float, float], ...], a: tuple[tuple[float, float], ...], d: tuple[float, float]
+) -> None:
+    box_b, box_a = _box(*b), _box(*a)
+    d_lo, d_hi = _ordered(*d)
+    out = box.affine(box_b, box_a, d_lo, d_hi)
+    for k in range(2):
+        assert _contains(out[k, 0], out[k, 1], *_exact_affine(box_b, box_a, F(d_lo), F(d_hi), k))
+
+
+@given(st.tuples(pairs, pairs), st.tuples(pairs, pairs))
+def test_hull_holds_both_and_meet_holds_what_both_hold(
+    x: tuple[tuple[float, float], ...], y: tuple[tuple[float, float], ...]
+) -> None:
+    bx, by = _box(*x), _box(*y)
+    h = box.hull(bx, by)
+    m = box.meet(bx, by)
+    for k in range(2):
+        for b in (bx, by):
+            assert h[k, 0] <= b[k, 0]
+            assert b[k, 1] <= h[k, 1]
+    overlap = all(max(bx[k, 0], by[k, 0]) <= min(bx[k, 1], by[k, 1]) for k in range(2))
+    if overlap:  # the intersection, exactly
+        for k in range(2):
+            assert (m[k, 0], m[k, 1]) == (max(bx[k, 0], by[k, 0]), min(bx[k, 1], by[k, 1]))
+    else:  # they contradict each other: whichever was right, its box is inside
+        np.testing.assert_array_equal(m, h)
+
+
+def test_meet_is_per_box_on_stacks_and_square_is_exact() -> None:
+    x = np.array([[[0.0, 1.0], [0.0, 1.0]], [[0.0, 1.0], [0.0, 1.0]]])
+    y = np.array([[[0.5, 2.0], [0.5, 2.0]], [[2.0, 3.0], [0.5, 0.7]]])  # the second pair is disjoint in x only
+    m = box.meet(x, y)
+    np.testing.assert_array_equal(m[0], [[0.5, 1.0], [0.5, 1.0]])
+    np.testing.assert_array_equal(m[1], [[0.0, 3.0], [0.0, 1.0]])
+    np.testing.assert_array_equal(box.square(0.1), [[-0.1, 0.1], [-0.1, 0.1]])
 
 
 @given(reals, reals)
@@ -93,7 +146,7 @@ def test_shift_contains_the_exact_interval_product(
     box_b, box_a = _box(*b), _box(*a)
     t0, t1 = _ordered(*t)
     for lo_t, hi_t in ((t0, t1), (t0, t0), (t1, t1)):
-        out = reach.shift(box_b, box_a, lo_t, hi_t)
+        out = box.shift(box_b, box_a, lo_t, hi_t)
         for k in range(2):
             assert _contains(out[k, 0], out[k, 1], *_exact_affine(box_b, box_a, F(lo_t), F(hi_t), k))
 
@@ -105,34 +158,6 @@ def test_elapsed_brackets_the_exact_difference(t: float, since: float) -> None:
     lo, hi = reach.elapsed(t, since)
     exact = max(F(0), F(t) - F(since))
     assert F(lo) <= exact <= F(hi)
-
-
-@given(st.lists(st.floats(0, 1e100), min_size=1, max_size=5))
-def test_products_and_sums_round_up(xs: list[float]) -> None:
-    exact_p = F(1)
-    exact_s = F(0)
-    for x in xs:
-        exact_p *= F(x)
-        exact_s += F(x)
-    p, q = reach.prod_up(*xs), reach.sum_up(*xs)
-    assert p == math.inf or F(p) >= exact_p
-    assert q == math.inf or F(q) >= exact_s
-
-
-@given(reals, st.floats(0, 2.0), st.sampled_from([-1, 1]))
-def test_mul_out_rounds_the_scaled_bound_outward(x: float, f: float, direction: int) -> None:
-    out = float(reach.mul_out(np.array([x]), np.array([f]), direction)[0])
-    assert (F(out) <= F(x) * F(f)) if direction < 0 else (F(out) >= F(x) * F(f))
-
-
-@given(st.tuples(reals, reals), st.tuples(reals, reals))
-@example((0.1, 0.2), (0.3, 0.7))
-@example((-1e300, 1e300), (1e10, 1e10))
-def test_interval_mul_contains_the_exact_product(a: tuple[float, float], b: tuple[float, float]) -> None:
-    (a0, a1), (b0, b1) = _ordered(*a), _ordered(*b)
-    lo, hi = boxes.interval_mul(a0, a1, b0, b1)
-    prods = [F(x) * F(y) for x in (a0, a1) for y in (b0, b1)]
-    assert _contains(float(lo), float(hi), min(prods), max(prods))
 
 
 @given(st.tuples(wide, wide), wide)
@@ -299,7 +324,7 @@ def test_corridor_offsets_contain_the_exact_ones(
 def test_may_anchor_and_point_boxes_widen_outward(b: tuple[tuple[float, float], ...], r: float) -> None:
     box_b = _box(*b)
     _, out_b = reach.may_anchor(np.zeros((2, 2, 2)), np.stack([box_b, box_b]), r)
-    pb = reach.point_box(box_b[:, 0], r)
+    pb = box.point_box(box_b[:, 0], r)
     for k in range(2):
         assert _contains(out_b[1, k, 0], out_b[1, k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 1]) + F(r))
         assert _contains(pb[k, 0], pb[k, 1], F(box_b[k, 0]) - F(r), F(box_b[k, 0]) + F(r))
@@ -314,3 +339,41 @@ def test_sector_box_of_every_direction_contains_the_exact_disc_box(s1: float, s2
     box = boxes.sector_box(lo, hi, 0.3, 2.0 * math.pi)
     for k in range(2):
         assert _contains(box[k, 0], box[k, 1], -F(hi), F(hi))
+
+
+@given(st.floats(0, 1e6), st.floats(0, 1e6), st.floats(-10.0, 10.0), st.floats(0.0, 7.0))
+@example(3.0000000000000004, 7.1, 0.3, 1.0)
+@example(0.0, 1e-300, -2.0, 0.5)
+def test_sector_box_contains_the_exact_products_at_the_arc_ends(s1: float, s2: float, t0: float, w: float) -> None:
+    # The arc's ends: the box holds s (cos t, sin t) for s at both speed bounds, with cos and sin as numpy
+    # gives them taken exactly (the pad covers their own rounding; the products and the pad round outward).
+    lo, hi = min(s1, s2), max(s1, s2)
+    out = boxes.sector_box(lo, hi, t0, w)
+    for t in (t0, t0 + w):
+        c, n = F(float(np.cos(t))), F(float(np.sin(t)))
+        for s_ in (lo, hi):
+            for k, comp in ((0, c), (1, n)):
+                assert _contains(out[k, 0], out[k, 1], F(s_) * comp, F(s_) * comp)
+
+
+@given(st.floats(0, 30.0), st.floats(0, 0.5), st.floats(0, 2.0), st.floats(0, 1.0), st.floats(1.0, 1.01))
+@example(2.0, 0.1, 0.3, 0.1, 1.0000001)
+@example(0.1, 0.3, 0.1, 0.7, 1.0)
+def test_own_velocity_box_holds_the_exact_top_speed_downwind(
+    v: float, rel: float, vabs: float, drift: float, k: float
+) -> None:
+    # The wind blows toward East (psi = 0) and the line runs East: heading East is in the arc, so the x upper
+    # bound holds the exact top speed (v (1 + rel) + vabs) plus the downwind drift, as map speed. (The 1e-12 pad
+    # hides a one-ulp slip; this catches a bound rounded or combined the wrong way.)
+    a0, _ = boxes.own_boxes(
+        m_xy_m=np.zeros(2),
+        speed_mps=v,
+        phi_rad=0.0,
+        psi_rad=0.0,
+        speed_rel=rel,
+        speed_abs_mps=vabs,
+        drift_mps=drift,
+        length_scale=k,
+    )
+    top = (F(v) * (1 + F(rel)) + F(vabs) + F(drift)) * F(SPHERE_SCALE_HI)
+    assert F(a0[0, 1]) >= top

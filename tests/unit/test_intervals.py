@@ -17,16 +17,29 @@ from common.intervals import (
     add_down,
     add_up,
     contains_zero,
+    fast_add_down,
+    fast_add_up,
+    fast_mul_down,
+    fast_mul_up,
+    fast_scale,
+    fast_sub_down,
+    fast_sub_up,
     hull,
     intersection,
     mul,
+    mul_bounds,
     mul_down,
+    mul_out,
     mul_up,
     neg,
     next_down,
     next_up,
     overlaps,
+    prod_up,
+    step_down,
+    step_up,
     sub,
+    sum_up,
 )
 
 MAX = float(np.finfo(np.float64).max)
@@ -212,6 +225,134 @@ def test_directed_helpers_against_fractions() -> None:
 def test_next_down_up() -> None:
     np.testing.assert_array_equal(next_down([0.0, INF, 1.0]), [-TINY, MAX, math.nextafter(1.0, -INF)])
     np.testing.assert_array_equal(next_up([-0.0, -INF, -1.0]), [TINY, -MAX, math.nextafter(-1.0, INF)])
+
+
+@given(*(st.floats(-100, 100) for _ in range(4)))
+@example(0.0, 0.0, -1.0, 2.0)
+@example(-3.0, -1.0, -2.0, -1.0)
+def test_mul_bounds_is_the_range_of_products(a1: float, a2: float, b1: float, b2: float) -> None:
+    alo, ahi, blo, bhi = min(a1, a2), max(a1, a2), min(b1, b2), max(b1, b2)
+    lo, hi = mul_bounds(alo, ahi, blo, bhi)
+    grid = np.outer(np.linspace(alo, ahi, 41), np.linspace(blo, bhi, 41))
+    assert lo <= grid.min() + 1e-9
+    assert grid.max() <= hi + 1e-9
+    assert lo == pytest.approx(grid.min(), abs=1e-9)
+    assert hi == pytest.approx(grid.max(), abs=1e-9)
+
+
+@given(finite, finite, finite, finite)
+@example(0.1, 0.2, 0.3, 0.7)
+@example(-1e300, 1e300, 1e10, 1e10)  # overflow both ways
+@example(TINY, TINY, 0.5, 0.5)
+def test_mul_bounds_encloses_the_exact_product_like_mul(x1: float, x2: float, y1: float, y2: float) -> None:
+    (a0, a1), (b0, b1) = sorted((x1, x2)), sorted((y1, y2))
+    with np.errstate(all="ignore"):
+        lo, hi = mul_bounds(np.array([a0]), np.array([a1]), b0, b1)
+    corners = [Fraction(p) * Fraction(q) for p in (a0, a1) for q in (b0, b1)]
+    check_enclosure(Interval(lo[0], hi[0]), min(corners), max(corners), tight=False)
+    r = mul(Interval(a0, a1), Interval(b0, b1))
+    assert (float(lo[0]), float(hi[0])) == (float(r.lo), float(r.hi))
+
+
+# ------------------------------------------------------------------------------ one step outward (fast)
+
+
+def _below(value: float, exact: Fraction) -> bool:
+    return value == -INF or Fraction(value) <= exact
+
+
+def _above(value: float, exact: Fraction) -> bool:
+    return value == INF or Fraction(value) >= exact
+
+
+def _one_step_looser(value: float, tight: float, toward: float) -> bool:
+    # The fast variants step once from round-to-nearest: at most one float beyond the tightest bound.
+    return value in (tight, math.nextafter(tight, toward), math.nextafter(math.nextafter(tight, toward), toward))
+
+
+@given(finite, finite)
+@example(0.1, 0.2)
+@example(MAX, MAX)  # the sum overflows: the lower bound steps back from inf
+@example(-MAX, -MAX)
+@example(TINY, -TINY)
+@example(1.0, 2.0**-60)
+def test_fast_sums_and_differences_enclose_the_exact_ones(x: float, y: float) -> None:
+    with np.errstate(all="ignore"):
+        lo_s, hi_s = float(fast_add_down(x, y)), float(fast_add_up(x, y))
+        lo_d, hi_d = float(fast_sub_down(x, y)), float(fast_sub_up(x, y))
+    s, d = Fraction(x) + Fraction(y), Fraction(x) - Fraction(y)
+    assert _below(lo_s, s)
+    assert _above(hi_s, s)
+    assert _below(lo_d, d)
+    assert _above(hi_d, d)
+    if abs(s) < Fraction(MAX):
+        assert _one_step_looser(lo_s, largest_float_below(s), -INF)
+        assert _one_step_looser(hi_s, smallest_float_above(s), INF)
+
+
+@given(finite, finite)
+@example(0.1, 0.3)
+@example(MAX, 2.0)
+@example(-MAX, 2.0)
+@example(TINY, 0.5)  # underflow: the exact product is half a subnormal
+@example(-TINY, 0.5)
+@example(1e-200, 1e-200)
+def test_fast_products_enclose_the_exact_one(x: float, y: float) -> None:
+    with np.errstate(all="ignore"):
+        lo, hi = float(fast_mul_down(x, y)), float(fast_mul_up(x, y))
+        out_lo, out_hi = float(mul_out(x, y, -1)), float(mul_out(x, y, 1))
+    p = Fraction(x) * Fraction(y)
+    assert _below(lo, p)
+    assert _above(hi, p)
+    assert (out_lo, out_hi) == (lo, hi)
+
+
+@given(finite, finite, finite)
+@example(1.0, 3.0, -0.1)
+@example(-MAX, MAX, 2.0)
+@example(-1.0, 2.0, 0.0)
+def test_fast_scale_encloses_the_exact_interval_times_a_real(x1: float, x2: float, c: float) -> None:
+    lo_in, hi_in = sorted((x1, x2))
+    with np.errstate(all="ignore"):
+        lo, hi = fast_scale(lo_in, hi_in, c)
+    ends = [Fraction(lo_in) * Fraction(c), Fraction(hi_in) * Fraction(c)]
+    assert _below(float(lo), min(ends))
+    assert _above(float(hi), max(ends))
+
+
+@given(finite, finite)
+@example(100.3, 0.1)
+@example(TINY, -TINY)
+def test_scalar_steps_bound_one_rounded_operation(x: float, y: float) -> None:
+    # x - y rounded to nearest, then one step each way: around the exact difference.
+    d = x - y
+    if math.isinf(d):
+        return
+    exact = Fraction(x) - Fraction(y)
+    assert _below(step_down(d), exact)
+    assert _above(step_up(d), exact)
+
+
+@given(st.lists(st.floats(0, 1e300), min_size=1, max_size=6))
+@example([0.1, 0.2, 0.3])
+@example([1e300, 1e300])  # overflow: +inf is an upper bound
+@example([TINY, 0.5, 0.5])
+def test_sum_up_and_prod_up_bound_the_exact_chains(xs: list[float]) -> None:
+    exact_p, exact_s = Fraction(1), Fraction(0)
+    for x in xs:
+        exact_p *= Fraction(x)
+        exact_s += Fraction(x)
+    assert _above(prod_up(*xs), exact_p)
+    assert _above(sum_up(*xs), exact_s)
+
+
+@given(st.lists(finite, min_size=1, max_size=6))
+@example([0.1, -0.3, 0.2])
+def test_sum_up_bounds_sums_of_any_sign(xs: list[float]) -> None:
+    exact = sum((Fraction(x) for x in xs), Fraction(0))
+    total = sum_up(*xs)
+    assert not math.isnan(total)
+    assert _above(total, exact)
 
 
 # ------------------------------------------------------------------------------------------ set operations
