@@ -49,7 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.errors import InvalidArgumentError
-from common.intervals import add_down, add_up
+from common.intervals import add_down, add_up, prod_up, sum_up
 from common.validate import finite_array, finite_float
 
 __all__ = [
@@ -222,17 +222,13 @@ def _test3_margin(own: _Side, con: _Side) -> float:
     """
     # Sums rounded up (round to nearest, one step up); an overflow gives inf and disables test 3. Not
     # math.fsum: it raises OverflowError for finite terms whose sum overflows (1.7e308 + 1.7e308).
-    u_max = math.nextafter(
-        float(np.max(np.abs(own.vel), initial=0.0)) + float(np.max(np.abs(con.vel), initial=0.0)), math.inf
-    )
-    w_max = math.nextafter(
-        float(np.max(np.abs(own.pos), initial=0.0)) + float(np.max(np.abs(con.pos), initial=0.0)), math.inf
-    )
-    bound = math.nextafter(u_max * w_max, math.inf)
+    u_max = sum_up(float(np.max(np.abs(own.vel), initial=0.0)), float(np.max(np.abs(con.vel), initial=0.0)))
+    w_max = sum_up(float(np.max(np.abs(own.pos), initial=0.0)), float(np.max(np.abs(con.pos), initial=0.0)))
+    bound = prod_up(u_max, w_max)
     if not bound < 2.0**1000:
         return math.inf
     # 2 * 3.000001 u = 6.000002 * 2^-53 < 2^-50: the extra factor 8/6 absorbs the rounding of this formula.
-    return math.nextafter(bound * 2.0**-50 + 2.0**-1070, math.inf)
+    return sum_up(bound * 2.0**-50, 2.0**-1070)
 
 
 # ------------------------------------------------------------------------------------------- the kernel

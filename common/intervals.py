@@ -39,7 +39,8 @@ per-boat precomputations, :mod:`common.ais.boxes` and the traffic engine for eve
 
 **One step outward (the fast variants).** One round-to-nearest operation is within half an ulp of its exact
 result, so the float one step outward (``nextafter``) bounds it: :func:`fast_add_down`, :func:`fast_add_up`,
-:func:`fast_sub_down`, :func:`fast_sub_up`, :func:`fast_mul_down`, :func:`fast_mul_up`, :func:`mul_out`,
+:func:`fast_sub_down`, :func:`fast_sub_up`, :func:`fast_mul_down`, :func:`fast_mul_up`, :func:`fast_div_up`,
+:func:`mul_out`,
 :func:`fast_scale` on arrays, and :func:`step_down`, :func:`step_up`, :func:`sum_up`, :func:`prod_up` on
 Python floats. They are one ulp looser than the exact directed rounding (a result that is exact still moves)
 and several times cheaper (one ufunc, no error-free transformation, no validation), for the per-boat hot paths
@@ -73,6 +74,7 @@ __all__ = [
     "contains_zero",
     "fast_add_down",
     "fast_add_up",
+    "fast_div_up",
     "fast_mul_down",
     "fast_mul_up",
     "fast_scale",
@@ -259,6 +261,12 @@ def fast_mul_up(x: ArrayLike, y: ArrayLike) -> Array:
     return out
 
 
+def fast_div_up(x: ArrayLike, y: ArrayLike) -> Array:
+    """A float ``>= x / y`` (exact real quotient of finite floats, ``y != 0``), one step above the rounded one."""
+    out: Array = np.nextafter(np.divide(x, y), _UP)
+    return out
+
+
 def mul_out(x: ArrayLike, f: ArrayLike, direction: int) -> Array:
     """``x * f`` rounded outward one step: down for ``direction`` -1 (``x`` a lower bound), up for +1 (an
     upper bound), so a scaled bound stays a bound (:func:`fast_mul_down`, :func:`fast_mul_up`)."""
@@ -292,7 +300,10 @@ def sum_up(*terms: float) -> float:
 
 def prod_up(*factors: float) -> float:
     """An upper bound of the exact product of **non-negative** floats (each partial product rounded up one
-    step; with a negative factor the running upper bound would turn into a lower one)."""
+    step; with a negative factor the running upper bound would turn into a lower one). A zero factor gives 0
+    (exact) even when the partial product before it overflowed to ``inf``."""
+    if 0.0 in factors:
+        return 0.0
     out = factors[0]
     for f in factors[1:]:
         out = math.nextafter(out * f, math.inf)

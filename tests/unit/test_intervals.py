@@ -19,6 +19,7 @@ from common.intervals import (
     contains_zero,
     fast_add_down,
     fast_add_up,
+    fast_div_up,
     fast_mul_down,
     fast_mul_up,
     fast_scale,
@@ -307,6 +308,17 @@ def test_fast_products_enclose_the_exact_one(x: float, y: float) -> None:
     assert (out_lo, out_hi) == (lo, hi)
 
 
+@given(finite, finite.filter(lambda y: y != 0.0))
+@example(1.0, 3.0)
+@example(35.0, 120.0)
+@example(MAX, 0.5)  # overflow: +inf is an upper bound
+@example(TINY, 3.0)  # underflow
+def test_fast_div_up_bounds_the_exact_quotient(x: float, y: float) -> None:
+    with np.errstate(all="ignore"):
+        q = float(fast_div_up(x, y))
+    assert _above(q, Fraction(x) / Fraction(y))
+
+
 @given(finite, finite, finite)
 @example(1.0, 3.0, -0.1)
 @example(-MAX, MAX, 2.0)
@@ -337,6 +349,7 @@ def test_scalar_steps_bound_one_rounded_operation(x: float, y: float) -> None:
 @example([0.1, 0.2, 0.3])
 @example([1e300, 1e300])  # overflow: +inf is an upper bound
 @example([TINY, 0.5, 0.5])
+@example([6.088303039599161e16, 2.9526998297717313e291, 0.0])  # overflow, then a zero factor: 0, not NaN
 def test_sum_up_and_prod_up_bound_the_exact_chains(xs: list[float]) -> None:
     exact_p, exact_s = Fraction(1), Fraction(0)
     for x in xs:
