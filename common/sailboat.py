@@ -74,6 +74,7 @@ __all__ = [
     "apparent_wind",
     "boom_side",
     "check_actuators",
+    "cos_sin",
     "derivatives",
     "equilibrium",
     "sail_angle_rad",
@@ -218,7 +219,7 @@ def check_actuators(rudder_rad: Any, sail_max_rad: Any, n_boats: int) -> tuple[A
 _TWO_PI = 2.0 * math.pi
 
 
-def _cos_sin(angle: Array) -> tuple[Array, Array]:
+def cos_sin(angle: Array) -> tuple[Array, Array]:
     """cos and sin of an array of angles (radians) from the half-angle tangent t = tan(α/2).
 
     ``cos α = (1 - t²) / (1 + t²)``, ``sin α = 2t / (1 + t²)`` after wrapping α to [-π, π] (so |t| <= 1.6e16,
@@ -264,9 +265,9 @@ def _coefficients(
     rudder: Array, sail_max: Array, a: Array, psi: Array, *, side: Array, p: tuple[float, ...]
 ) -> _Coefficients:
     p0, p1, p2, p3, p4, p5, p6, p7, p8, p9 = p
-    cos_r, sin_r = _cos_sin(rudder)
-    cos_s, sin_s = _cos_sin(sail_max)
-    cos_p, sin_p = _cos_sin(psi)
+    cos_r, sin_r = cos_sin(rudder)
+    cos_s, sin_s = cos_sin(sail_max)
+    cos_p, sin_p = cos_sin(psi)
     acp, asp = a * cos_p, a * sin_p
     return _Coefficients(
         a_cos_psi=acp,
@@ -404,11 +405,11 @@ def _rk4(cols: Array, h: float, c: _Coefficients, w: Workspace, out: Array) -> A
 
     RK4 is applied to the state augmented with (cos θ, sin θ), whose equations d(cos θ)/dt = -ω sin θ and
     d(sin θ)/dt = ω cos θ are linear in them: the stages then need no trigonometry (float64 np.cos/np.sin are
-    not SIMD-vectorised, and even :func:`_cos_sin` costs as much as half a right-hand side). The pair is
+    not SIMD-vectorised, and even :func:`cos_sin` costs as much as half a right-hand side). The pair is
     restarted from θ at every step, so it cannot drift; the method is still a 4th-order RK4.
     """
     v, om = cols[V], cols[OMEGA]
-    c1, s1 = _cos_sin(cols[THETA])
+    c1, s1 = cos_sin(cols[THETA])
     half = 0.5 * h
     k1 = (w.dx1, w.dy1, w.dv1, w.dom1)
     _rhs(c1, s1, v, om, c, w, k1)
@@ -494,7 +495,7 @@ def derivatives(  # noqa: PLR0917 - the positional order is the team's fixed int
     cols = np.ascontiguousarray(s.T)
     w = Workspace(n)
     out = (np.empty(n), np.empty(n), np.empty(n), np.empty(n))
-    _rhs(*_cos_sin(cols[THETA]), cols[V], cols[OMEGA], c, w, out)
+    _rhs(*cos_sin(cols[THETA]), cols[V], cols[OMEGA], c, w, out)
     return np.stack((out[0], out[1], cols[OMEGA], out[2], out[3]), axis=1)
 
 

@@ -65,6 +65,7 @@ __all__ = [
     "decode_report",
     "fine_position",
     "position_report",
+    "position_report_pyais",
     "static_report",
 ]
 
@@ -322,10 +323,12 @@ def position_report(msg: AisMessage) -> PositionReport:
             (lo >> 31) & 0x1FF,
             (lo >> 25) & 0x3F,
         )
-    return _position_report_pyais(msg, n_bits)
+    return position_report_pyais(msg, n_bits)
 
 
-def _position_report_pyais(msg: AisMessage, n_bits: int) -> PositionReport:
+def position_report_pyais(msg: AisMessage, n_bits: int) -> PositionReport:
+    """:func:`position_report` decoded field by field through pyais (``n_bits`` the payload's length): the
+    path for what the bit-level fast path does not handle, and the reference the tests hold it to."""
     t = msg.msg_type
     if t == 27:
         if n_bits not in _TYPE_27_BITS:

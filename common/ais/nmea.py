@@ -71,6 +71,7 @@ __all__ = [
     "assemble",
     "nmea_checksum",
     "parse_sentence",
+    "parse_sentence_slow",
     "tag_time_interval",
 ]
 
@@ -326,7 +327,7 @@ def parse_sentence(line: bytes | str) -> AisSentence:
     m = _FAST.match(raw)
     if m is not None:
         # Fast path: one regular expression checks the syntax of every field; the checksum and the
-        # fragment number (<= count) are all that is left. Anything it rejects goes to _parse_slow, which
+        # fragment number (<= count) are all that is left. Anything it rejects goes to parse_sentence_slow, which
         # finds and names the problem.
         talker, vd, f_count, f_number, f_seq, f_channel, payload, f_fill, hh = m.groups()
         count = f_count[0] - 48
@@ -348,17 +349,21 @@ def parse_sentence(line: bytes | str) -> AisSentence:
                 tag_source,
                 tag_fault,
             )
-    return _parse_slow(raw, tag_time_s, tag_res_s, tag_source, tag_fault)
+    return parse_sentence_slow(raw, tag_time_s, tag_res_s, tag_source, tag_fault)
 
 
-def _parse_slow(
+def parse_sentence_slow(
     raw: bytes,
     tag_time_s: float | None,
     tag_res_s: float,
     tag_source: str | None,
     tag_fault: tuple[TagFault, str] | None = None,
 ) -> AisSentence:
-    """The field-by-field checks of :func:`parse_sentence`, raising the error that names the problem."""
+    """The field-by-field checks of :func:`parse_sentence`, raising the error that names the problem.
+
+    ``raw`` is the sentence after its tag block (stripped), the tag fields as :func:`parse_sentence` read them.
+    :func:`parse_sentence` takes this path for whatever its fast path does not accept; public so that the
+    tests can hold the two paths to the same outcome on any input."""
     if not raw or raw[0] != 0x21:  # '!' starts an encapsulated sentence
         if raw[:1] == b"$":
             raise NotAisError(f"'{_show(raw[:6])}' is a '$' sentence, not AIS encapsulation")

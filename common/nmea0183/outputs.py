@@ -50,6 +50,7 @@ __all__ = [
     "autopilot_sentences",
     "instrument_sentences",
     "parse_actuator",
+    "utc_fields",
 ]
 
 METRES_PER_NM: Final = 1852.0
@@ -191,7 +192,7 @@ def parse_actuator(line: bytes | str) -> ActuatorSentence:
     return ActuatorSentence(rudder, sail, s.fields[2])
 
 
-def _utc(t_s: float) -> tuple[str, str]:
+def utc_fields(t_s: float) -> tuple[str, str]:
     """hhmmss.ss and ddmmyy of a UNIX time (proleptic Gregorian, no leap seconds)."""
     days, sec = divmod(t_s, 86_400.0)
     h, rest = divmod(sec, 3600.0)
@@ -223,7 +224,7 @@ def instrument_sentences(
     """What a boat's instruments would send for this state: ``$GPRMC`` (position, SOG, COG at UNIX time ``t_s``),
     ``$HEHDT`` (true heading) and ``$WIMWV`` with reference R (the apparent wind a masthead unit would read,
     :func:`common.nmea0183.wind.apparent_wind`, in knots). The simulator plays a boat's instruments with it."""
-    hms, date = _utc(t_s)
+    hms, date = utc_fields(t_s)
     lat, ns = _fmt_lat(lat_deg)
     lon, ew = _fmt_lon(lon_deg)
     awa, aws = apparent_wind(wind_from_deg, wind_speed_mps, heading_deg, cog_deg, sog_mps)

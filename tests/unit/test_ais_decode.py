@@ -17,11 +17,11 @@ from pyais.messages import MSG_CLASS
 from common.ais.decode import (
     FLOATING_AID_TYPES,
     MPS_PER_KNOT,
-    _position_report_pyais,
     aton_report,
     decode_fields,
     decode_report,
     position_report,
+    position_report_pyais,
     static_report,
 )
 from common.ais.nmea import AisMessage, AisNmeaError, AisStreamDecoder, BadPayloadError, FailureKind
@@ -265,7 +265,7 @@ def test_fast_position_path_equals_the_pyais_path_on_the_whole_corpus() -> None:
     hot = [m for m in _corpus() if m.msg_type in {1, 2, 3, 18} and m.n_bits == 168]
     assert len(hot) > 1500
     for m in hot:
-        assert position_report(m) == _position_report_pyais(m, m.n_bits)
+        assert position_report(m) == position_report_pyais(m, m.n_bits)
 
 
 def test_type_27_and_static_reads_equal_pyais_fields_on_the_whole_corpus() -> None:
@@ -328,7 +328,7 @@ def test_fast_path_equals_pyais_on_encoded_reports(
         second=second,
     )
     try:
-        expected = _position_report_pyais(msg, msg.n_bits)
+        expected = position_report_pyais(msg, msg.n_bits)
     except AisNmeaError:
         return
     assert position_report(msg) == expected

@@ -20,10 +20,10 @@ from common.ais.nmea import (
     NotAisError,
     OrphanFragmentError,
     TagFault,
-    _parse_slow,
     assemble,
     nmea_checksum,
     parse_sentence,
+    parse_sentence_slow,
     tag_time_interval,
 )
 from common.errors import InvalidArgumentError, NmeaError
@@ -212,7 +212,7 @@ def test_fast_path_agrees_with_the_field_by_field_path(line: str, where: int, ed
         i = where % len(raw)
         raw = raw[:i] + edit.encode() + raw[i + 1 :]
     fast = _outcome(parse_sentence, raw)
-    slow = _outcome(lambda r: _parse_slow(r.strip(), None, 0.0, None), raw)
+    slow = _outcome(lambda r: parse_sentence_slow(r.strip(), None, 0.0, None), raw)
     assert fast == slow
 
 

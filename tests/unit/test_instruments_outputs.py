@@ -22,7 +22,7 @@ from common.nmea0183 import (
     parse_actuator,
 )
 from common.nmea0183.instruments import KNOT_MPS
-from common.nmea0183.outputs import _utc
+from common.nmea0183.outputs import utc_fields
 
 MISSION = Mission(
     boat_id="b1",
@@ -110,7 +110,7 @@ def test_actuator_sentence_round_trip_and_failsafe() -> None:
 
 @given(st.floats(0.0, 4e9))
 def test_utc_fields_match_datetime(t: float) -> None:
-    hms, date = _utc(t)
+    hms, date = utc_fields(t)
     d = dt.datetime.fromtimestamp(t, tz=dt.UTC)
     assert date == d.strftime("%d%m%y")
     assert hms[:4] == d.strftime("%H%M")

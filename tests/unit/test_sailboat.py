@@ -338,7 +338,7 @@ def test_cos_sin_helper_matches_numpy() -> None:
     angles = np.concatenate(
         [np.linspace(-60, 60, 100_001), [math.pi, -math.pi, 0.0, -0.0, math.pi / 2, 1e-300, math.nextafter(math.pi, 0)]]
     )
-    c, s = sb._cos_sin(angles)
+    c, s = sb.cos_sin(angles)
     assert np.max(np.abs(c - np.cos(angles))) < 1e-14
     assert np.max(np.abs(s - np.sin(angles))) < 1e-14
 
