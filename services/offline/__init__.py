@@ -43,7 +43,15 @@ from common.frames import psi_to_wind_from_deg
 from common.voyage import BoatMission, VoyageMetrics, VoyageResult, run_voyage
 from services.args import non_negative_arg, positive_arg
 
-__all__ = ["STANDARD_LINES", "main", "standard_missions", "standard_noise", "standard_wind"]
+__all__ = [
+    "STANDARD_LINES",
+    "build_parser",
+    "main",
+    "standard_missions",
+    "standard_noise",
+    "standard_wind",
+    "write_plots",
+]
 
 _LOG = logging.getLogger("sailfleet.offline")
 
@@ -164,7 +172,9 @@ def metrics_table(metrics: tuple[VoyageMetrics, ...]) -> str:
     return "\n".join(lines)
 
 
-def _write_plots(result: VoyageResult, out: Path, params: ControllerParams, write: Any) -> None:
+def write_plots(result: VoyageResult, out: Path, params: ControllerParams, write: Any) -> None:
+    """The run's plots (trajectories, cross-track, the paper's Figures 5 and 6) into ``out``, each path told
+    through ``write``; without matplotlib one line says they were skipped."""
     from services.offline import plots
 
     try:
@@ -184,7 +194,7 @@ def _write_plots(result: VoyageResult, out: Path, params: ControllerParams, writ
         write(f"plot: {path}\n")
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sailfleet offline",
         description="Sail the standard scenarios in the model (no Zenoh): progress, a metrics table, plots.",
@@ -201,9 +211,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the scenario set; return 0, or 2 for bad arguments."""
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
     if not (math.isfinite(args.wind_mps) and 0.0 < args.wind_mps <= 40.0):
-        _parser().error("--wind-mps must lie in (0, 40]")
+        build_parser().error("--wind-mps must lie in (0, 40]")
     write = sys.stdout.write
     params = ControllerParams()
     missions = standard_missions(quick=args.quick, params=params)
@@ -239,6 +249,6 @@ def main(argv: list[str] | None = None) -> int:
     (out / "offline_metrics.json").write_text(json.dumps([asdict(m) for m in result.metrics], indent=2) + "\n")
     write(f"metrics: {out / 'offline_metrics.json'}\n")
     if not args.no_plots:
-        _write_plots(result, out, params, write)
+        write_plots(result, out, params, write)
     _LOG.debug("offline run done")
     return 0

@@ -91,7 +91,7 @@ def _parsers() -> dict[str, Callable[[], argparse.ArgumentParser]]:
     from services.boat.service import build_parser as boat
     from services.bridge.service import build_parser as bridge
     from services.demo import build_parser as demo
-    from services.offline import _parser as offline
+    from services.offline import build_parser as offline
     from services.replay.service import build_parser as replay
     from services.signalk.service import build_parser as signalk
     from services.sim.service import build_parser as sim

@@ -218,7 +218,7 @@ def test_plots_degrade_without_matplotlib(monkeypatch: pytest.MonkeyPatch, tmp_p
         plots.plot_field(tmp_path / "f.png", psi_rad=PSI, params=ControllerParams(), keep_close_hauled=True)
     written: list[str] = []
     result = _run([BoatMission(waypoints=_line(90.0, 100.0))], duration_s=5.0)
-    offline._write_plots(result, tmp_path, ControllerParams(), written.append)
+    offline.write_plots(result, tmp_path, ControllerParams(), written.append)
     assert any("plots skipped: matplotlib is not installed" in w for w in written)
     assert not list(tmp_path.glob("*.png"))
 
