@@ -243,6 +243,21 @@ class BoatNode:
             return None
         return self._verdict_anchor_until(self._verdict)
 
+    @property
+    def anchor_point(self) -> tuple[float, float] | None:
+        """The virtual anchor's point ``(lat_deg, lon_deg)`` from the first frame at anchor on, else None."""
+        return self._anchor_point
+
+    @property
+    def follower(self) -> LineFollower | None:
+        """The line follower of the current mission (None without a mission)."""
+        return self._follower
+
+    @property
+    def controller_params(self) -> ControllerParams:
+        """The controller's parameters: the configured ones, with the current mission's corridor as ``r``."""
+        return self._line_params
+
     # -- inputs ------------------------------------------------------------------------------------------
     def on_sensors(self, frame: SensorFrame, now_s: float) -> Reaction:
         """Steer for one frame: always one command with ``t = frame.t``; a status when due.

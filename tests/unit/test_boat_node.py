@@ -180,7 +180,7 @@ def test_commands_are_the_followers_on_the_checked_conversions(
     frames, its commands are exactly those of a LineFollower fed by the checked conversions and the wind filter."""
     node = make_node()
     follower = LineFollower(
-        [latlon_deg_to_lonlat_rad(*latlon(*p)) for p in LEGS_M], geometry=GEODETIC, params=node._params()
+        [latlon_deg_to_lonlat_rad(*latlon(*p)) for p in LEGS_M], geometry=GEODETIC, params=node.controller_params
     )
     wind = WindFilter(tau_s=node.config.wind_tau_s)
     t = 0.0
@@ -206,7 +206,7 @@ def test_commands_are_the_followers_on_the_checked_conversions(
 
 @pytest.mark.parametrize("bad_id", ["", "b 1", "b/1", "x" * 65, "*"])
 def test_a_node_refuses_an_id_that_is_not_a_key_chunk(bad_id: str) -> None:
-    # Its commands are built without validation (BoatNode._command): the id is checked once, here.
+    # Its commands are built without validation (inside the node): the id is checked once, here.
     with pytest.raises(ConfigError, match="boat_id"):
         NodeConfig(boat_id=bad_id)
 
@@ -324,12 +324,12 @@ def test_fast_simulation_time_does_not_make_sensors_stale() -> None:
 def test_controller_error_gives_hold_and_is_reported(monkeypatch: pytest.MonkeyPatch) -> None:
     reports = Reports()
     node = make_node(reports=reports)
-    assert node._follower is not None
+    assert node.follower is not None
 
     def broken(**kwargs: Any) -> Any:
         raise DegenerateLineError("b", "coincides with a")
 
-    monkeypatch.setattr(node._follower, "update", broken)
+    monkeypatch.setattr(node.follower, "update", broken)
     r = node.on_sensors(frame(1.0, 0.0, 10.0), now_s=1.0)
     assert r.command is not None
     assert r.command.mode == "hold"
@@ -377,17 +377,17 @@ def test_anchor_point_survives_a_sensor_outage() -> None:
     node = make_node()
     node.on_verdict(verdict(0.0, "anchor", anchor_until=600.0), now_s=0.0)
     node.on_sensors(frame(1.0, 0.0, 10.0), now_s=0.0)
-    point = node._anchor_point
+    point = node.anchor_point
     assert point is not None
     assert node.tick(3.0).command is not None  # stale: hold
     assert node.mode == "hold"
     r = node.on_sensors(frame(40.0, 0.0, -30.0), now_s=3.5)  # back 40 m downwind of the anchor point
     assert r.command is not None
     assert r.command.mode == "anchor"
-    assert node._anchor_point == point
+    assert node.anchor_point == point
     node.on_verdict(verdict(41.0, "normal"), now_s=3.6)
     node.on_sensors(frame(42.0, 0.0, -30.0), now_s=3.7)
-    assert node._anchor_point is None
+    assert node.anchor_point is None
 
 
 def test_evade_holds_the_course_and_normal_returns_to_the_line() -> None:
@@ -559,7 +559,7 @@ def test_restart_from_snapshot_resumes_leg_tack_and_anchor() -> None:
     assert r.command is not None
     assert r.command.mode == "anchor"
     assert saved.anchor is not None
-    assert again._anchor_point == (saved.anchor.lat_deg, saved.anchor.lon_deg)
+    assert again.anchor_point == (saved.anchor.lat_deg, saved.anchor.lon_deg)
 
 
 def test_periodic_save_while_following() -> None:
