@@ -49,7 +49,8 @@ that rounded to ``+inf`` steps back to the largest float, an upper one stays ``+
 (one subnormal outward covers the half-subnormal error). The array variants do not enter ``np.errstate``
 (it costs more than the operation): call them inside ``np.errstate(over="ignore", under="ignore")`` where
 bounds may overflow or underflow, or numpy warns (the result is sound either way). Unlike the exact helpers
-they do not define ``0 * inf``: their operands are finite. :mod:`common.box` builds the box operations
+they do not define ``0 * inf`` (their operands are finite) and take float arrays or Python floats, not any
+array-like (the operators stay numpy's; a list would concatenate). :mod:`common.box` builds the box operations
 (grow, shift, hull, meet) on them.
 
 Everything here raises :class:`common.errors.InvalidArgumentError` (a ValueError) naming the argument for
@@ -225,58 +226,58 @@ def mul_bounds(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayLik
 _DOWN, _UP = -np.inf, np.inf
 
 
-def fast_add_down(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_add_down(x: Array | float, y: Array | float) -> Array:
     """A float ``<= x + y`` (exact real sum): the rounded sum one step down (one ulp looser than :func:`add_down`)."""
-    out: Array = np.nextafter(np.add(x, y), _DOWN)
+    out: Array = np.nextafter(x + y, _DOWN)
     return out
 
 
-def fast_add_up(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_add_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x + y`` (exact real sum): the rounded sum one step up (see :func:`fast_add_down`)."""
-    out: Array = np.nextafter(np.add(x, y), _UP)
+    out: Array = np.nextafter(x + y, _UP)
     return out
 
 
-def fast_sub_down(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_sub_down(x: Array | float, y: Array | float) -> Array:
     """A float ``<= x - y`` (exact real difference), one step below the rounded difference."""
-    out: Array = np.nextafter(np.subtract(x, y), _DOWN)
+    out: Array = np.nextafter(x - y, _DOWN)
     return out
 
 
-def fast_sub_up(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_sub_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x - y`` (exact real difference), one step above the rounded difference."""
-    out: Array = np.nextafter(np.subtract(x, y), _UP)
+    out: Array = np.nextafter(x - y, _UP)
     return out
 
 
-def fast_mul_down(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_mul_down(x: Array | float, y: Array | float) -> Array:
     """A float ``<= x * y`` (exact real product of finite floats), one step below the rounded product."""
-    out: Array = np.nextafter(np.multiply(x, y), _DOWN)
+    out: Array = np.nextafter(x * y, _DOWN)
     return out
 
 
-def fast_mul_up(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_mul_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x * y`` (exact real product of finite floats), one step above the rounded product."""
-    out: Array = np.nextafter(np.multiply(x, y), _UP)
+    out: Array = np.nextafter(x * y, _UP)
     return out
 
 
-def fast_div_up(x: ArrayLike, y: ArrayLike) -> Array:
+def fast_div_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x / y`` (exact real quotient of finite floats, ``y != 0``), one step above the rounded one."""
-    out: Array = np.nextafter(np.divide(x, y), _UP)
+    out: Array = np.nextafter(x / y, _UP)
     return out
 
 
-def mul_out(x: ArrayLike, f: ArrayLike, direction: int) -> Array:
+def mul_out(x: Array | float, f: Array | float, direction: int) -> Array:
     """``x * f`` rounded outward one step: down for ``direction`` -1 (``x`` a lower bound), up for +1 (an
     upper bound), so a scaled bound stays a bound (:func:`fast_mul_down`, :func:`fast_mul_up`)."""
-    out: Array = np.nextafter(np.multiply(x, f), direction * np.inf)
+    out: Array = np.nextafter(x * f, direction * np.inf)
     return out
 
 
-def fast_scale(lo: ArrayLike, hi: ArrayLike, c: ArrayLike) -> tuple[Array, Array]:
+def fast_scale(lo: Array | float, hi: Array | float, c: Array | float) -> tuple[Array, Array]:
     """``[lo, hi] * c`` for a real (point) ``c`` of any sign, rounded outward one step: ``(lower, upper)``."""
-    p, q = np.multiply(lo, c), np.multiply(hi, c)
+    p, q = lo * c, hi * c
     return np.nextafter(np.minimum(p, q), _DOWN), np.nextafter(np.maximum(p, q), _UP)
 
 
