@@ -40,18 +40,17 @@ per-boat precomputations, :mod:`common.ais.boxes` and the traffic engine for eve
 **One step outward (the fast variants).** One round-to-nearest operation is within half an ulp of its exact
 result, so the float one step outward (``nextafter``) bounds it: :func:`fast_add_down`, :func:`fast_add_up`,
 :func:`fast_sub_down`, :func:`fast_sub_up`, :func:`fast_mul_down`, :func:`fast_mul_up`, :func:`fast_div_up`,
-:func:`mul_out`,
-:func:`fast_scale` on arrays, and :func:`step_down`, :func:`step_up`, :func:`sum_up`, :func:`prod_up` on
-Python floats. They are one ulp looser than the exact directed rounding (a result that is exact still moves)
-and several times cheaper (one ufunc, no error-free transformation, no validation), for the per-boat hot paths
-called thousands of times a cycle on small arrays (docs/traffic.md §3.9). Overflow stays sound (a lower bound
-that rounded to ``+inf`` steps back to the largest float, an upper one stays ``+inf``), and so does underflow
-(one subnormal outward covers the half-subnormal error). The array variants do not enter ``np.errstate``
-(it costs more than the operation): call them inside ``np.errstate(over="ignore", under="ignore")`` where
-bounds may overflow or underflow, or numpy warns (the result is sound either way). Unlike the exact helpers
-they do not define ``0 * inf`` (their operands are finite) and take float arrays or Python floats, not any
-array-like (the operators stay numpy's; a list would concatenate). :mod:`common.box` builds the box operations
-(grow, shift, hull, meet) on them.
+:func:`mul_out`, :func:`fast_scale` on arrays, and :func:`step_down`, :func:`step_up`, :func:`sum_up`,
+:func:`prod_up` on Python floats. They are one ulp looser than the exact directed rounding (a result that is
+exact still moves) and several times cheaper (one ufunc, no error-free transformation, no validation), for the
+per-boat hot paths called thousands of times a cycle on small arrays (docs/traffic.md §3.9). Overflow stays
+sound (a lower bound that rounded to ``+inf`` steps back to the largest float, an upper one stays ``+inf``), and
+so does underflow (one subnormal outward covers the half-subnormal error). The array variants do not enter
+``np.errstate`` (it costs more than the operation): call them inside ``np.errstate(over="ignore",
+under="ignore")`` where bounds may overflow or underflow, or numpy warns (the result is sound either way).
+Unlike the exact helpers they do not define ``0 * inf`` (their operands are finite) and take float arrays or
+Python floats, not any array-like (the operators stay numpy's; a list would concatenate). :mod:`common.box`
+builds the box operations (grow, shift, hull, meet) on them.
 
 Everything here raises :class:`common.errors.InvalidArgumentError` (a ValueError) naming the argument for
 NaN bounds, a lower bound above its upper bound, an empty interval, or shapes that do not broadcast.
