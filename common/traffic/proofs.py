@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.collision import collision_free, unproven_pairs
-from common.intervals import fast_div_up, mul_out
+from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
 
@@ -53,7 +53,7 @@ class WindowedContacts:
         # The dense call rescales window w's time [0, L_w] to [0, L0] (velocities times L_w / L0, rounded
         # outward): the same set of positions under one t_max; the scale is rounded up (covers [0, L_w]).
         self.base_len = max(self.lengths)
-        self.scales = fast_div_up(np.asarray(self.lengths, dtype=np.float64), self.base_len)
+        self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
