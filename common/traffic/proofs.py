@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.collision import collision_free, unproven_pairs
-from common.traffic.reach import mul_out
+from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
 
