@@ -1,4 +1,4 @@
-"""Closed-loop sailing of LineFollower in the model (issue #2 acceptance criteria).
+"""Closed-loop sailing of LineFollower in the model.
 
 The boats are the model engineer's (common.sailboat via common.simulation.FleetSimulation, wind and sensors
 from common.environment); every boat has its own LineFollower fed with its noisy readings, and is measured on

@@ -1,4 +1,4 @@
-"""Stopping, many times in a row (issue 13 §1): every service and the demo exit 0 within a bound on SIGINT and
+"""Stopping, many times in a row: every service and the demo exit 0 within a bound on SIGINT and
 SIGTERM at any moment (while starting, once running, with the router gone), and the demo's children never
 outlive it, even when it is SIGKILLed (their stdin lifeline closes; docs/deploy.md, "Stopping")."""
 

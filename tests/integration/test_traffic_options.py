@@ -1,4 +1,4 @@
-"""``sailfleet traffic`` as a real process on a real router: a short period gives verdicts (issue 13 §2), its
+"""``sailfleet traffic`` as a real process on a real router: a short period gives verdicts, its
 health is published, and an option set that would silence it is refused at start."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Every widening and shift of a box outside the collision kernel rounds outward (docs/traffic.md §3.9).
 
 Each site is tested against exact rational arithmetic (``fractions.Fraction``): for random floats, the float
-box must contain the exact one. The first test is the counterexample that showed the need (issue 13 §3). The box
+box must contain the exact one. The first test is the counterexample that showed the need. The box
 operations are :mod:`common.box`'s and the one-step rounding :mod:`common.intervals`' (tests/unit/test_intervals.py
 tests the scalar operations); :mod:`common.traffic.reach` imports them (the first test below checks they are the
 same functions, so testing one tests the other).

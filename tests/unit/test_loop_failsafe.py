@@ -1,4 +1,4 @@
-"""Fail-safe loops (issue 13 §1): in the boat, sim and monitor services an exception raised while processing one
+"""Fail-safe loops: in the boat, sim and monitor services an exception raised while processing one
 input (a handler bug, a decoding surprise) is counted (``internal error in ...``), logged and survived; the next
 input is processed as usual. Each failure is injected into the real service on the in-memory bus."""
 

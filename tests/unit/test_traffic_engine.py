@@ -486,7 +486,7 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
 
 
 def _tight(wind: bool) -> TrafficEngine:
-    """Issue 13 §3: a boat doing 2 m/s on a line due East, a ship 1 km ahead steaming away at 16 kn."""
+    """A boat doing 2 m/s on a line due East, a ship 1 km ahead steaming away at 16 kn."""
     eng = TrafficEngine(EngineParams())
     st_ = status(100.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0) if wind else status(100.0, sog=2.0)
     assert eng.on_status(st_) == ""

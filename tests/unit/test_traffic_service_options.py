@@ -1,6 +1,6 @@
-"""No option set may silently produce no verdicts (issue 13 §2), the loop fails safe (§1), and the health key.
+"""No option set may silently produce no verdicts, the loop fails safe, and the health key.
 
-Each case of the issue is reproduced on the in-memory bus with a hand-driven wall clock; the property at the end
+Each case is reproduced on the in-memory bus with a hand-driven wall clock; the property at the end
 draws command lines from the whole option space: either they are refused naming the option, or verdicts arrive
 within warmup + 2 periods of the first status and keep arriving.
 """
