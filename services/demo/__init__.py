@@ -5,7 +5,7 @@ monitor or ``z_sub`` can join), then one ``sailfleet boat`` process per boat of 
 simulator, each a separate process (:mod:`services.demo.orchestrate`). Shows a live table of the fleet from the
 BoatStatus stream (redrawn in place on a terminal, plain lines every few seconds otherwise), and ends when
 every boat is done, when the simulation's duration has elapsed, or on Ctrl-C / SIGTERM; then stops the children
-(services first, the router last) and prints the metrics of every boat (:mod:`services.demo.table`).
+(services first, the router last) and prints the metrics of every boat (:mod:`common.demo_table`).
 
 Exit status: 0 after a run (also when stopped by Ctrl-C), 1 when it cannot start (port taken, a service
 died at start-up), 2 for a usage error or a bad scenario.

@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 from typing import IO
 
-from common.approaches import EncounterBoard
+from common.approaches import EncounterBoard, EncounterTally
+from common.demo_table import FleetBoard, render_metrics, render_progress
 from common.errors import ServiceError
 from common.keys import KeySpace
 from common.messages import BoatStatus, EncounterEvent, SafetyVerdict
@@ -33,7 +34,6 @@ from services.demo.orchestrate import (
     parse_tcp_endpoint,
     wait_for_port,
 )
-from services.demo.table import EncounterTally, FleetBoard, render_metrics, render_progress
 
 __all__ = ["Demo"]
 

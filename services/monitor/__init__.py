@@ -1,6 +1,7 @@
 """``sailfleet monitor``: the shore monitor: live web page, JSON API and voyage recorder (docs/monitor.md).
 
-Layout: :mod:`services.monitor.state` (the fleet state aggregated from messages, no I/O),
+Layout: :mod:`common.fleet_view` (the fleet state aggregated from messages, pure), :mod:`services.monitor.state`
+(that state under a lock, shared by the bus and HTTP threads),
 :mod:`services.recording.recorder` (SQLite voyage recorder, shared), :mod:`services.monitor.web` (HTTP server, SSE,
 the page in ``static/``), :mod:`services.recording.export` (GPX and GeoJSON tracks),
 :mod:`services.monitor.service` (bus wiring and the command line).

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any, Final, TypeVar
 
 from common.errors import BusError, InvalidArgumentError, SailfleetError, ServiceError
+from common.fleet_view import DEFAULT_TRACK_MAX_POINTS
 from common.keys import KeySpace
 from common.messages import (
     ActuatorCommand,
@@ -41,7 +42,7 @@ from common.messages import (
 )
 from services import runtime
 from services.bus.base import Bus, Handle, LivelinessEvent, Sample, decode_sample
-from services.monitor.state import DEFAULT_TRACK_MAX_POINTS, FleetState
+from services.monitor.state import FleetState
 from services.monitor.web import MonitorHttpServer, parse_http_address
 from services.recording.recorder import Recorder
 

@@ -1,31 +1,17 @@
-"""The live fleet state of the monitor, aggregated from validated messages (no bus, no HTTP, no SQLite).
+"""The monitor's fleet state shared between threads: a :class:`common.fleet_view.FleetView` under one lock.
 
-:class:`FleetState` keeps, per boat, the latest :class:`~common.messages.BoatStatus` and its track, the latest
-command, mission and safety verdict; the latest :class:`~common.messages.ContactSnapshot`; the services
-whose liveliness tokens are alive; each traffic service's newest :class:`~common.messages.TrafficHealth`; and
-the newest :data:`ENCOUNTERS_KEPT` :class:`~common.messages.EncounterEvent` s (docs/encounters.md).
-Every change bumps :attr:`FleetState.version` and wakes the threads waiting in
-:meth:`FleetState.wait_change` (the SSE streams of :mod:`services.monitor.web`).
-
-Thread-safe: bus callbacks (several Zenoh threads) update it, HTTP threads read it; one lock guards it.
-
-Tracks: one point ``(t, lat_deg, lon_deg)`` per status whose ``t`` is later than the previous point's. A
-status whose ``t`` is more than :data:`RESTART_BACKWARDS_S` *earlier* than the last point is a new run of the
-same boat id (a restarted simulation, a replay): the track restarts and ``track_epoch`` is incremented, so a
-page knows to fetch the track again. Smaller steps back (reordered messages) are ignored for the track.
-Each track keeps at most ``track_max_points`` points (the oldest are dropped).
-
-Times: ``t`` fields are the senders' clocks (docs/contract.md §1); ``rx_s`` arguments are the monitor's wall clock
-(UNIX seconds) when a message arrived, passed in by the caller.
+Bus callbacks (several Zenoh threads) update it, HTTP threads read it, and the SSE streams of
+:mod:`services.monitor.web` wait in :meth:`FleetState.wait_change` until it changes. The aggregation itself
+(tracks, restarts, which verdict wins, the JSON shapes) is pure and lives in :mod:`common.fleet_view`; this
+module adds only the lock and the wake-ups.
 """
 
 from __future__ import annotations
 
 import threading
-from collections import deque
-from dataclasses import dataclass, field
-from typing import Any, Final
+from typing import Any
 
+from common.fleet_view import DEFAULT_TRACK_MAX_POINTS, ENCOUNTERS_KEPT, FleetView
 from common.messages import (
     ActuatorCommand,
     BoatStatus,
@@ -36,262 +22,134 @@ from common.messages import (
     TrafficHealth,
 )
 
-__all__ = [
-    "DEFAULT_TRACK_MAX_POINTS",
-    "ENCOUNTERS_IN_SNAPSHOT",
-    "ENCOUNTERS_KEPT",
-    "RESTART_BACKWARDS_S",
-    "BoatView",
-    "FleetState",
-    "ServiceView",
-]
-
-#: Points kept per boat track: 6 hours of 1 Hz statuses.
-DEFAULT_TRACK_MAX_POINTS: Final = 21_600
-#: A status this many seconds older than the track's last point starts a new track (new run).
-RESTART_BACKWARDS_S: Final = 5.0
-#: Encounter events kept (newest), and how many of them every state snapshot (each SSE push) carries.
-ENCOUNTERS_KEPT: Final = 1000
-ENCOUNTERS_IN_SNAPSHOT: Final = 20
-
-
-@dataclass
-class BoatView:
-    """What the monitor knows of one boat."""
-
-    boat_id: str
-    track_max_points: int = DEFAULT_TRACK_MAX_POINTS
-    status: BoatStatus | None = None
-    status_rx_s: float | None = None
-    command: ActuatorCommand | None = None
-    command_rx_s: float | None = None
-    mission: Mission | None = None
-    mission_rx_s: float | None = None
-    verdict: SafetyVerdict | None = None
-    verdict_rx_s: float | None = None
-    track_epoch: int = 0
-    statuses: int = 0
-    track: deque[tuple[float, float, float]] = field(default_factory=deque)
-
-    def __post_init__(self) -> None:
-        self.track = deque(self.track, maxlen=self.track_max_points)
-
-    def add_status(self, status: BoatStatus, rx_s: float) -> None:
-        self.status, self.status_rx_s = status, rx_s
-        self.statuses += 1
-        if self.track:
-            last_t = self.track[-1][0]
-            if status.t < last_t - RESTART_BACKWARDS_S:
-                self.track.clear()
-                self.track_epoch += 1
-            elif status.t <= last_t:
-                return
-        self.track.append((status.t, status.lat_deg, status.lon_deg))
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "boat_id": self.boat_id,
-            "status": None if self.status is None else self.status.model_dump(mode="json"),
-            "status_rx_s": self.status_rx_s,
-            "command": None if self.command is None else self.command.model_dump(mode="json"),
-            "mission": None if self.mission is None else self.mission.model_dump(mode="json"),
-            "verdict": None if self.verdict is None else self.verdict.model_dump(mode="json"),
-            "verdict_rx_s": self.verdict_rx_s,
-            "track_epoch": self.track_epoch,
-            "track_len": len(self.track),
-            "statuses": self.statuses,
-        }
-
-
-@dataclass
-class ServiceView:
-    """One liveliness token seen: ``alive`` False once it disappeared (kept so the page shows it gone)."""
-
-    key: str
-    role: str
-    service_id: str
-    alive: bool
-    since_rx_s: float
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "key": self.key,
-            "role": self.role,
-            "id": self.service_id,
-            "alive": self.alive,
-            "since_rx_s": self.since_rx_s,
-        }
+__all__ = ["FleetState"]
 
 
 class FleetState:
-    """The aggregated fleet state (see the module docstring). Every method is thread-safe."""
+    """The aggregated fleet state (:class:`common.fleet_view.FleetView`); every method is thread-safe.
+
+    Raises:
+        ValueError: ``track_max_points`` < 2.
+    """
 
     def __init__(self, *, track_max_points: int = DEFAULT_TRACK_MAX_POINTS) -> None:
-        if track_max_points < 2:
-            raise ValueError(f"track_max_points: must be >= 2, got {track_max_points!r}")
-        self.track_max_points = track_max_points
+        self._view = FleetView(track_max_points=track_max_points)
         self._cond = threading.Condition()
-        self._boats: dict[str, BoatView] = {}
-        self._contacts: ContactSnapshot | None = None
-        self._contacts_rx_s: float | None = None
-        self._services: dict[str, ServiceView] = {}
-        self._health: dict[str, tuple[TrafficHealth, float]] = {}  # service id -> (newest health, rx_s)
-        self._encounters: deque[tuple[EncounterEvent, float]] = deque(maxlen=ENCOUNTERS_KEPT)
-        self._version = 0
-        self.received: dict[str, int] = {
-            "status": 0,
-            "command": 0,
-            "mission": 0,
-            "verdict": 0,
-            "contacts": 0,
-            "encounter": 0,
-        }
 
-    # -- updates ---------------------------------------------------------------------------------------
-    def _boat(self, boat_id: str) -> BoatView:
-        view = self._boats.get(boat_id)
-        if view is None:
-            view = self._boats[boat_id] = BoatView(boat_id, track_max_points=self.track_max_points)
-        return view
+    @property
+    def track_max_points(self) -> int:
+        """Points kept per boat track."""
+        return self._view.track_max_points
 
-    def _changed(self, kind: str | None) -> None:
-        # Called with the lock held.
-        if kind is not None:
-            self.received[kind] += 1
-        self._version += 1
-        self._cond.notify_all()
-
+    # -- updates: each wakes the waiters of wait_change ------------------------------------------------
     def on_status(self, status: BoatStatus, rx_s: float) -> None:
-        """A BoatStatus arrived at ``rx_s``: latest status and one track point."""
+        """A BoatStatus arrived at ``rx_s`` (the monitor's UNIX seconds): latest status and one track point."""
         with self._cond:
-            self._boat(status.boat_id).add_status(status, rx_s)
-            self._changed("status")
+            self._view.on_status(status, rx_s)
+            self._cond.notify_all()
 
     def on_command(self, command: ActuatorCommand, rx_s: float) -> None:
         """An ActuatorCommand arrived."""
         with self._cond:
-            view = self._boat(command.boat_id)
-            view.command, view.command_rx_s = command, rx_s
-            self._changed("command")
+            self._view.on_command(command, rx_s)
+            self._cond.notify_all()
 
     def on_mission(self, mission: Mission, rx_s: float) -> None:
         """A Mission arrived (published, or answering our query); replaces the boat's current one."""
         with self._cond:
-            view = self._boat(mission.boat_id)
-            view.mission, view.mission_rx_s = mission, rx_s
-            self._changed("mission")
+            self._view.on_mission(mission, rx_s)
+            self._cond.notify_all()
 
     def on_verdict(self, verdict: SafetyVerdict, rx_s: float) -> None:
         """A SafetyVerdict arrived; a verdict older (by ``t``) than the one held is ignored."""
         with self._cond:
-            view = self._boat(verdict.boat_id)
-            if view.verdict is not None and verdict.t < view.verdict.t - RESTART_BACKWARDS_S:
-                view.verdict = None  # a new run: the old verdict is meaningless
-            if view.verdict is None or verdict.t >= view.verdict.t:
-                view.verdict, view.verdict_rx_s = verdict, rx_s
-            self._changed("verdict")
+            self._view.on_verdict(verdict, rx_s)
+            self._cond.notify_all()
 
     def on_contacts(self, snapshot: ContactSnapshot, rx_s: float) -> None:
         """A ContactSnapshot arrived; it replaces the previous one."""
         with self._cond:
-            self._contacts, self._contacts_rx_s = snapshot, rx_s
-            self._changed("contacts")
+            self._view.on_contacts(snapshot, rx_s)
+            self._cond.notify_all()
 
     def on_encounter(self, event: EncounterEvent, rx_s: float) -> None:
         """An EncounterEvent arrived (from the simulator or a traffic service)."""
         with self._cond:
-            self._encounters.append((event, rx_s))
-            self._changed("encounter")
-
-    def encounters(self, limit: int = ENCOUNTERS_KEPT) -> list[dict[str, Any]]:
-        """The newest ``limit`` encounter events, newest first, as JSON-ready data (plus ``rx_s``)."""
-        with self._cond:
-            return self._encounters_json(limit)
-
-    def _encounters_json(self, limit: int) -> list[dict[str, Any]]:
-        newest = list(self._encounters)[-limit:] if limit > 0 else []
-        return [{**e.model_dump(mode="json"), "rx_s": rx} for e, rx in reversed(newest)]
+            self._view.on_encounter(event, rx_s)
+            self._cond.notify_all()
 
     def on_health(self, health: TrafficHealth, rx_s: float) -> None:
         """A traffic service's TrafficHealth arrived; it replaces that service's previous one."""
         with self._cond:
-            self._health[health.service_id] = (health, rx_s)
-            self._changed(None)
-
-    def traffic_health(self) -> dict[str, dict[str, Any]]:
-        """The newest TrafficHealth of every traffic service (plus ``rx_s``), by service id."""
-        with self._cond:
-            return self._health_json()
-
-    def _health_json(self) -> dict[str, dict[str, Any]]:
-        return {k: {**h.model_dump(mode="json"), "rx_s": rx} for k, (h, rx) in sorted(self._health.items())}
+            self._view.on_health(health, rx_s)
+            self._cond.notify_all()
 
     def on_alive(self, key: str, role: str, service_id: str, alive: bool, rx_s: float) -> None:
         """A liveliness token appeared (``alive``) or disappeared on ``key``."""
         with self._cond:
-            self._services[key] = ServiceView(key, role, service_id, alive, rx_s)
-            self._changed(None)
+            self._view.on_alive(key, role, service_id, alive, rx_s)
+            self._cond.notify_all()
 
     # -- reads -----------------------------------------------------------------------------------------
     @property
     def version(self) -> int:
         """Incremented by every update."""
         with self._cond:
-            return self._version
+            return self._view.version
+
+    @property
+    def received(self) -> dict[str, int]:
+        """Messages taken in so far, by kind (a copy)."""
+        with self._cond:
+            return dict(self._view.received)
 
     def wait_change(self, version: int, timeout_s: float) -> int:
         """Wait until :attr:`version` differs from ``version`` or ``timeout_s`` passes; return the version."""
         with self._cond:
-            self._cond.wait_for(lambda: self._version != version, timeout=timeout_s)
-            return self._version
+            self._cond.wait_for(lambda: self._view.version != version, timeout=timeout_s)
+            return self._view.version
+
+    def encounters(self, limit: int = ENCOUNTERS_KEPT) -> list[dict[str, Any]]:
+        """The newest ``limit`` encounter events, newest first, as JSON-ready data (plus ``rx_s``)."""
+        with self._cond:
+            return self._view.encounters(limit)
+
+    def traffic_health(self) -> dict[str, dict[str, Any]]:
+        """The newest TrafficHealth of every traffic service (plus ``rx_s``), by service id."""
+        with self._cond:
+            return self._view.traffic_health()
 
     def boat_ids(self) -> list[str]:
         """Every boat seen, sorted."""
         with self._cond:
-            return sorted(self._boats)
+            return self._view.boat_ids()
 
     def boats_without_mission(self) -> list[str]:
         """Boats seen (by any message) whose mission is not known yet, sorted."""
         with self._cond:
-            return sorted(b for b, v in self._boats.items() if v.mission is None)
+            return self._view.boats_without_mission()
 
     def boat(self, boat_id: str) -> dict[str, Any] | None:
         """One boat as JSON-ready data, or None if never seen."""
         with self._cond:
-            view = self._boats.get(boat_id)
-            return None if view is None else view.to_json()
+            return self._view.boat(boat_id)
 
     def track(self, boat_id: str) -> dict[str, Any] | None:
         """``{"boat_id", "epoch", "points": [[t, lat_deg, lon_deg], ...]}`` oldest first, or None."""
         with self._cond:
-            view = self._boats.get(boat_id)
-            if view is None:
-                return None
-            return {"boat_id": boat_id, "epoch": view.track_epoch, "points": [list(p) for p in view.track]}
+            return self._view.track(boat_id)
 
     def contacts(self) -> dict[str, Any] | None:
         """The latest ContactSnapshot as JSON-ready data (plus ``rx_s``), or None."""
         with self._cond:
-            if self._contacts is None:
-                return None
-            return {**self._contacts.model_dump(mode="json"), "rx_s": self._contacts_rx_s}
+            return self._view.contacts()
 
     def services(self) -> list[dict[str, Any]]:
         """Every liveliness token seen (alive or gone), sorted by key."""
         with self._cond:
-            return [self._services[k].to_json() for k in sorted(self._services)]
+            return self._view.services()
 
     def snapshot(self) -> dict[str, Any]:
         """The whole state as JSON-ready data (``/api/state`` and every SSE event; tracks not included)."""
         with self._cond:
-            return {
-                "version": self._version,
-                "boats": {b: self._boats[b].to_json() for b in sorted(self._boats)},
-                "contacts": None
-                if self._contacts is None
-                else {**self._contacts.model_dump(mode="json"), "rx_s": self._contacts_rx_s},
-                "services": [self._services[k].to_json() for k in sorted(self._services)],
-                "traffic_health": self._health_json(),
-                "encounters": self._encounters_json(ENCOUNTERS_IN_SNAPSHOT),
-                "received": dict(self.received),
-            }
+            return self._view.snapshot()

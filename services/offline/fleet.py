@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
-import math
 import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,37 +26,14 @@ from dataclasses import dataclass, field
 from common.ais.boxes import contact_extent_m
 from common.ais.contacts import Contact
 from common.ais.encode import VesselIdentity, ais_dimensions
-from common.approaches import EncounterBoard
+from common.approaches import Closest, EncounterBoard, VerdictCheck, check_verdict, closest_approach
 from common.boat.node import BoatNode, NodeConfig
 from common.messages import ActuatorCommand, BoatStatus, SafetyVerdict, SensorFrame, SimTruth, decode
 from common.scenario import Scenario, TrafficSpec, mission_from_scenario
 from common.simcore import CoreOptions, SimCore
 from common.traffic import CycleResult, EngineParams, TrafficEngine
 
-__all__ = ["Closest", "FleetRun", "VerdictCheck", "check_verdict", "closest_approach", "run_fleet"]
-
-
-@dataclass(frozen=True)
-class VerdictCheck:
-    """One verdict against the truth over its horizon: the closest the boat came to any other vessel."""
-
-    boat_id: str
-    t_s: float
-    action: str
-    proven_safe: bool
-    closest_m: float  # over [t, t + horizon] (or to the end of the run), centre to centre
-    closest_to: str
-    safety_m: float  # the distance the proof kept from that vessel (hulls + margin)
-
-
-@dataclass(frozen=True)
-class Closest:
-    """A boat's closest approach over a whole run (truth every second): the vessel nearest to its safety distance."""
-
-    distance_m: float  # centre to centre
-    to: str
-    safety_m: float
-    t_s: float
+__all__ = ["FleetRun", "run_fleet"]
 
 
 @dataclass
@@ -101,11 +77,6 @@ def _vessel_extent_m(vessel: TrafficSpec) -> float:
         to_starboard_m=dims["to_starboard"],
     )
     return contact_extent_m(contact)
-
-
-def _safety_m(params: EngineParams, other_extent_m: float) -> float:
-    # Our hull + margin + the other hull (a fleet boat: our own extent): the per-contact distance proven.
-    return params.own_extent_m + params.margin_m + other_extent_m
 
 
 def run_fleet(
@@ -239,50 +210,3 @@ def run_fleet(
     run.checks = [check_verdict(v, truths, p, extents) for v in pending]
     run.closest = {b: closest_approach(b, truths, p, extents) for b in nodes}
     return run
-
-
-def _others(
-    truth: SimTruth, boat_id: str, p: EngineParams, extents: dict[int, float]
-) -> list[tuple[str, float, float, float]]:
-    others = [(f"boat {b.boat_id}", b.x_m, b.y_m, p.own_extent_m) for b in truth.boats if b.boat_id != boat_id]
-    others += [(f"{v.name} ({v.mmsi})", v.x_m, v.y_m, extents[v.mmsi]) for v in truth.traffic]
-    return others
-
-
-def closest_approach(boat_id: str, truths: list[SimTruth], p: EngineParams, extents: dict[int, float]) -> Closest:
-    """The boat's approach nearest to its safety distance over all of ``truths``."""
-    best = Closest(math.inf, "", math.inf, math.nan)
-    best_margin_m = math.inf  # kept apart: inf - inf is NaN, and no distance compares below NaN
-    for truth in truths:
-        me = next(b for b in truth.boats if b.boat_id == boat_id)
-        for name, x, y, extent in _others(truth, boat_id, p, extents):
-            d = math.hypot(me.x_m - x, me.y_m - y)
-            s = _safety_m(p, extent)
-            if d - s < best_margin_m:
-                best, best_margin_m = Closest(d, name, s, truth.t), d - s
-    return best
-
-
-def check_verdict(
-    verdict: SafetyVerdict, truths: list[SimTruth], p: EngineParams, extents: dict[int, float]
-) -> VerdictCheck:
-    closest, to, safety = math.inf, "", math.inf
-    margin_m = math.inf  # kept apart: inf - inf is NaN, and no distance compares below NaN
-    for truth in truths:
-        if truth.t < verdict.t or truth.t > verdict.t + p.horizon_s:
-            continue
-        me = next(b for b in truth.boats if b.boat_id == verdict.boat_id)
-        for name, x, y, extent in _others(truth, me.boat_id, p, extents):
-            d = math.hypot(me.x_m - x, me.y_m - y)
-            s = _safety_m(p, extent)
-            if d - s < margin_m:
-                closest, to, safety, margin_m = d, name, s, d - s
-    return VerdictCheck(
-        boat_id=verdict.boat_id,
-        t_s=verdict.t,
-        action=verdict.action,
-        proven_safe=verdict.proven_safe,
-        closest_m=closest,
-        closest_to=to,
-        safety_m=safety,
-    )

@@ -29,13 +29,13 @@ from dataclasses import dataclass
 from common.ais.encode import join_lines
 from common.errors import BusError, ConfigError, InvalidArgumentError
 from common.keys import KeySpace
+from common.pacing import PacingClock
 from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
 from services.args import positive_arg, positive_or_inf_arg
 from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.files import load_scenario
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
-from services.sim.pacing import PacingClock
 
 __all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "main"]
 
@@ -344,7 +344,7 @@ class SimService:
     def run(self) -> RunSummary:
         """Run until ``duration_s`` of simulation time have passed or ``stop`` is set."""
         core = self.core
-        pace = PacingClock(speed=self.speed, tick_s=core.tick_s, now=self.clock, max_lag_s=self.max_lag_s)
+        pace = PacingClock(speed=self.speed, tick_s=core.tick_s, start_s=self.clock(), max_lag_s=self.max_lag_s)
         end_ticks = max(1, round(self.duration_s / core.tick_s))
         next_progress = self.clock() + self.progress_s
         last_slips = 0
@@ -361,7 +361,7 @@ class SimService:
             core.seed,
         )
         while pace.ticks < end_ticks and not self.stop.is_set():
-            wait = pace.wait_s()
+            wait = pace.wait_s(self.clock())
             if wait > 0:
                 self.stop.wait(wait)
                 continue
@@ -386,7 +386,7 @@ class SimService:
                     "cannot keep up with %sx: %.1f s of wall time slipped so far (achieved %.1fx)",
                     f"{self.speed:g}",
                     pace.slipped_s,
-                    pace.real_time_factor,
+                    pace.real_time_factor(now),
                 )
                 last_slips = pace.slips
                 last_warn = now
@@ -410,7 +410,7 @@ class SimService:
             self._publish_encounters(core.finish_encounters())
         summary = RunSummary(
             sim_s=pace.sim_time_s,
-            wall_s=pace.elapsed_wall_s(),
+            wall_s=pace.elapsed_wall_s(self.clock()),
             ticks=pace.ticks,
             slips=pace.slips,
             slipped_s=pace.slipped_s,

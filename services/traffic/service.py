@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from typing import Final, TypedDict
 
 from common import encounters as enc
+from common.ais.time_stamp import fix_second, resolve_second
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace, check_id
 from common.messages import (
@@ -74,9 +75,7 @@ from services.traffic.inputs import (
     TcpAisInput,
     UdpAisInput,
     WebSocketAisInput,
-    fix_second,
     parse_host_port,
-    resolve_second,
     subscribe_zenoh_ais,
 )
 

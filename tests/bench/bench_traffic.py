@@ -34,13 +34,14 @@ import numpy as np
 
 from common.ais import ContactTable
 from common.ais.encode import NmeaEncoder, VesselFix, VesselIdentity
+from common.ais.time_stamp import fix_second, resolve_second
 from common.collision import collision_free
 from common.geodesy import lonlat_from_enu
 from common.keys import KeySpace
 from common.messages import BoatStatus, Mission, Waypoint, encode
 from common.traffic import EngineParams, TrafficEngine
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from services.traffic.inputs import AisQueue, fix_second, resolve_second
+from services.traffic.inputs import AisQueue
 from services.traffic.service import ingest_resolved
 from tests.bench.harness import Row, best_time_s
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from services.demo.table import BoatTrack, FleetBoard, render_metrics, render_progress
+from common.demo_table import BoatTrack, FleetBoard, render_metrics, render_progress
 
 R = 6_371_000.0
 
@@ -123,8 +123,8 @@ def test_render_metrics_lines() -> None:
 
 
 def test_encounter_tally_counts_by_rank_per_boat_and_keeps_the_closest() -> None:
+    from common.approaches import EncounterTally
     from common.messages import EncounterEvent
-    from services.demo.table import EncounterTally
 
     def event(source: str, a: str, b: str, kind: str, d: float, t: float) -> EncounterEvent:
         v = {

@@ -1,4 +1,5 @@
-"""services.monitor.state: aggregation of statuses, tracks, missions, verdicts, contacts and liveliness.
+"""common.fleet_view through services.monitor.state (its lock and wake-ups): aggregation of statuses, tracks,
+missions, verdicts, contacts and liveliness.
 
 The message factories here (``status``, ``mission``, ``verdict``, ``snapshot``, ``command``) are shared by the
 other monitor tests.
@@ -14,6 +15,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from common.errors import MessageError
+from common.fleet_view import RESTART_BACKWARDS_S
 from common.messages import (
     ActuatorCommand,
     BoatStatus,
@@ -27,7 +29,7 @@ from common.messages import (
     decode,
     encode,
 )
-from services.monitor.state import RESTART_BACKWARDS_S, FleetState
+from services.monitor.state import FleetState
 
 
 def status(boat_id: str = "b1", t: float = 1.0, lat: float = 48.25, lon: float = -4.95, **kw: object) -> BoatStatus:

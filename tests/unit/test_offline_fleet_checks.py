@@ -1,12 +1,12 @@
-"""The offline harness's checks against the truth (services.offline.fleet): they must be able to fail."""
+"""The offline harness's checks against the truth (common.approaches): they must be able to fail."""
 
 from __future__ import annotations
 
 import math
 
+from common.approaches import check_verdict, closest_approach
 from common.messages import SafetyVerdict, SimTruth, TruthBoat, TruthTraffic
 from common.traffic import EngineParams
-from services.offline.fleet import check_verdict, closest_approach
 from tests.bench.bench_encounters_decisions import SCENARIO, load, scenario_toml
 
 P = EngineParams()

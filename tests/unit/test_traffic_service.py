@@ -445,40 +445,6 @@ def test_main_exits_1_when_no_router_answers_in_time() -> None:
     assert main(["--connect", "tcp/127.0.0.1:1", "--connect-wait-s", "0.2", "--log-level", "ERROR"]) == 1
 
 
-def test_the_utc_second_peek_agrees_with_pyais_on_the_recorded_corpus() -> None:
-    from pathlib import Path
-
-    from common.ais.decode import POSITION_TYPES, position_report
-    from common.ais.nmea import AisNmeaError, AisStreamDecoder
-    from services.traffic.inputs import fix_second
-
-    data = Path(__file__).resolve().parents[1] / "data" / "ais"
-    checked = 0
-    for path in sorted(data.glob("*")):
-        if path.suffix not in {".log", ".aivdm", ".txt"}:
-            continue
-        for line in path.read_bytes().splitlines():
-            decoder = AisStreamDecoder()
-            msg = decoder.feed_line(line, 0.0)
-            peek = fix_second(line)
-            if msg is None or msg.msg_type not in POSITION_TYPES or msg.msg_type == 27 or b",1,1," not in line:
-                continue
-            try:
-                second = position_report(msg).second
-            except AisNmeaError:
-                continue
-            assert peek == second, line
-            checked += 1
-    assert checked > 500
-
-
-@pytest.mark.parametrize(("second", "t_s", "expected"), [(5, 125.0, 125.0), (5, 150.0, 125.0), (59, 121.0, 119.0)])
-def test_a_second_resolves_to_the_nearest_instant(second: int, t_s: float, expected: float) -> None:
-    from services.traffic.inputs import resolve_second
-
-    assert resolve_second(second, t_s) == expected
-
-
 def test_boats_without_wind_are_counted_and_the_status_wind_is_used(net: FakeNetwork) -> None:
     # docs/traffic.md §3.10: no SensorFrame and no wind in the status -> boxed by the rated wind, counted.
     wall = Wall()

@@ -10,17 +10,17 @@ speed, or it was stopped for a while) the schedule *slips*: the anchor moves for
 ``max_lag_s`` again. Without this a long stall would be followed by a sprint of simulation time in which the
 boats' controllers, running at wall-clock pace, could not follow. Slips are counted (``slips``, ``slipped_s``)
 so the service can log a warning; the achieved real-time factor (simulation seconds per wall second) is
-reported by :attr:`PacingClock.real_time_factor`.
+reported by :meth:`PacingClock.real_time_factor`.
 
 ``speed = inf`` means unpaced: every tick is due at once (benchmarks).
 
-The wall clock is injected (``now``, seconds, monotonic) so tests drive it by hand.
+Pure: the wall time is an argument (``now_s``, monotonic seconds) of every call that needs it; the simulator
+service reads its clock and passes it in, tests pass the times they choose.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 from common.errors import InvalidArgumentError
 from common.validate import finite_float
@@ -34,14 +34,14 @@ class PacingClock:
     Args:
         speed: simulation seconds per wall second (> 0; ``math.inf`` = as fast as possible).
         tick_s: simulation seconds per tick (> 0).
-        now: a monotonic wall clock in seconds.
+        start_s: the wall time (monotonic seconds) at which tick 0 is due.
         max_lag_s: wall seconds the loop may fall behind before the schedule slips (> 0).
 
     Raises:
         InvalidArgumentError: a non-positive or non-finite argument, named.
     """
 
-    def __init__(self, *, speed: float, tick_s: float, now: Callable[[], float], max_lag_s: float = 1.0) -> None:
+    def __init__(self, *, speed: float, tick_s: float, start_s: float, max_lag_s: float = 1.0) -> None:
         if isinstance(speed, bool) or not isinstance(speed, int | float) or math.isnan(speed) or speed <= 0:
             raise InvalidArgumentError("speed", f"must be > 0 (inf for unpaced), got {speed!r}")
         self.speed = float(speed)
@@ -51,8 +51,7 @@ class PacingClock:
         self.max_lag_s = finite_float("max_lag_s", max_lag_s)
         if self.max_lag_s <= 0:
             raise InvalidArgumentError("max_lag_s", f"must be > 0, got {max_lag_s!r}")
-        self._now = now
-        self._start = now()
+        self._start = finite_float("start_s", start_s)
         self._anchor = self._start
         self.ticks = 0
         self.slips = 0
@@ -66,12 +65,12 @@ class PacingClock:
     def _deadline(self, k: int) -> float:
         return self._anchor + k * self.tick_s / self.speed
 
-    def wait_s(self) -> float:
-        """Wall seconds until the next tick is due (<= 0: due now). Slips the schedule if too far behind."""
+    def wait_s(self, now_s: float) -> float:
+        """Wall seconds from ``now_s`` until the next tick is due (<= 0: due now). Slips the schedule if too far
+        behind."""
         if math.isinf(self.speed):
             return 0.0
-        now = self._now()
-        late = now - self._deadline(self.ticks)
+        late = now_s - self._deadline(self.ticks)
         if late > self.max_lag_s:
             shift = late - self.max_lag_s
             self._anchor += shift
@@ -81,27 +80,27 @@ class PacingClock:
         return -late
 
     def next_deadline_s(self) -> float:
-        """Wall time (the injected clock's) at which the next tick is due; ``-inf`` when unpaced."""
+        """Wall time (on the clock of ``start_s``) at which the next tick is due; ``-inf`` when unpaced."""
         if math.isinf(self.speed):
             return -math.inf
         return self._deadline(self.ticks)
 
-    def lag_s(self) -> float:
-        """Wall seconds the next tick is overdue (0 when on time)."""
+    def lag_s(self, now_s: float) -> float:
+        """Wall seconds the next tick is overdue at ``now_s`` (0 when on time)."""
         if math.isinf(self.speed):
             return 0.0
-        return max(0.0, self._now() - self._deadline(self.ticks))
+        return max(0.0, now_s - self._deadline(self.ticks))
 
     def tick_done(self) -> None:
         """Record that one more tick has been simulated."""
         self.ticks += 1
 
-    def elapsed_wall_s(self) -> float:
-        """Wall seconds since the clock was created."""
-        return self._now() - self._start
+    def elapsed_wall_s(self, now_s: float) -> float:
+        """Wall seconds from ``start_s`` to ``now_s``."""
+        return now_s - self._start
 
-    @property
-    def real_time_factor(self) -> float:
-        """Achieved simulation seconds per wall second since start (0 before any wall time passed)."""
-        wall = self.elapsed_wall_s()
+    def real_time_factor(self, now_s: float) -> float:
+        """Achieved simulation seconds per wall second from ``start_s`` to ``now_s`` (0 before any wall time
+        passed)."""
+        wall = self.elapsed_wall_s(now_s)
         return self.sim_time_s / wall if wall > 0 else 0.0

@@ -1,8 +1,8 @@
 """The demo's live progress table and its end-of-run metrics, computed from the BoatStatus stream.
 
-Pure apart from the text it returns: the orchestrator feeds statuses in (:meth:`FleetBoard.add`) and writes the
-lines out. Times are the statuses' own ``t`` (simulation seconds), so metrics do not depend on how fast the
-demo ran.
+Pure: the demo (``services/demo/app.py``) feeds statuses in (:meth:`FleetBoard.add`) and writes the lines the
+``render_*`` functions return. Times are the statuses' own ``t`` (simulation seconds), so metrics do not depend on
+how fast the demo ran.
 
 Metrics of one boat (:class:`BoatMetrics`):
 
@@ -17,8 +17,8 @@ Metrics of one boat (:class:`BoatMetrics`):
 - ``tacks``: changes of the favoured tack q (the paper's Step 2) while following.
 - ``legs_done``: legs completed: the current leg index, or every leg once the boat reports ``done``.
 
-Encounters (:class:`EncounterTally`): the simulator's EncounterEvents (``encounters/sim``, computed from its
-exact positions: docs/encounters.md) counted by rank, in all and per boat, with each boat's closest approach.
+The encounters and verdicts of the run have their own tallies, next to the other closest-approach figures:
+:mod:`common.approaches`.
 """
 
 from __future__ import annotations
@@ -26,23 +26,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Final, Protocol
-
-from common.messages import EncounterEvent
+from typing import Protocol
 
 __all__ = [
-    "RANKS",
     "BoatMetrics",
     "BoatTrack",
-    "EncounterTally",
     "FleetBoard",
     "StatusLike",
     "render_metrics",
     "render_progress",
 ]
-
-#: Encounter ranks, worst first.
-RANKS: Final = ("collision", "near_miss", "encounter")
 
 DistanceFn = Callable[[tuple[float, float], tuple[float, float]], float]
 
@@ -253,48 +246,3 @@ def render_metrics(metrics: Sequence[BoatMetrics]) -> list[str]:
             f"{_fmt(m.max_e_m, '8.1f')}  {pct:>11}  {m.tacks:5d}"
         )
     return lines
-
-
-@dataclass
-class EncounterTally:
-    """Counts the EncounterEvents of one ``source`` (others are ignored) by rank, in all and per boat, and keeps
-    each boat's closest approach ``(distance_m, other vessel, t_cpa)``. A boat-boat event counts for both."""
-
-    source: str = "sim"
-    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(RANKS, 0))
-    per_boat: dict[str, dict[str, int]] = field(default_factory=dict)
-    closest: dict[str, tuple[float, str, float]] = field(default_factory=dict)
-
-    def add(self, event: EncounterEvent) -> None:
-        """Count one event."""
-        if event.source != self.source:
-            return
-        self.counts[event.rank] += 1
-        other = event.b.id if event.b.kind == "boat" else f"{event.b.name or 'vessel'} ({event.b.id})"
-        sides = [(event.a.id, other)]
-        if event.b.kind == "boat":
-            sides.append((event.b.id, event.a.id))
-        for boat, seen in sides:
-            counts = self.per_boat.setdefault(boat, dict.fromkeys(RANKS, 0))
-            counts[event.rank] += 1
-            best = self.closest.get(boat)
-            if best is None or event.distance_m < best[0]:
-                self.closest[boat] = (event.distance_m, seen, event.t_cpa)
-
-    def render(self, boat_ids: Sequence[str] = ()) -> list[str]:
-        """The table: the totals, then per boat (``boat_ids`` first, in their order, then any other) its
-        collisions / near misses / encounters and its closest approach."""
-        c = self.counts
-        lines = [
-            f"encounter events ({self.source}): {c['collision']} collisions, {c['near_miss']} near misses, "
-            f"{c['encounter']} encounters",
-        ]
-        boats = [*boat_ids, *sorted(set(self.per_boat) - set(boat_ids))]
-        width = max([4, *(len(b) for b in boats)])
-        lines.append(f"  {'boat':<{width}}  {'coll.':>5}  {'near':>4}  {'enc.':>4}  closest approach")
-        for b in boats:
-            n = self.per_boat.get(b, dict.fromkeys(RANKS, 0))
-            best = self.closest.get(b)
-            where = "-" if best is None else f"{best[0]:.1f} m to {best[1]} at t={best[2]:.0f} s"
-            lines.append(f"  {b:<{width}}  {n['collision']:>5}  {n['near_miss']:>4}  {n['encounter']:>4}  {where}")
-        return lines
