@@ -15,7 +15,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from common.errors import MessageError
-from common.fleet_view import RESTART_BACKWARDS_S
+from common.fleet_view import RESTART_BACKWARDS_S, FleetView
 from common.messages import (
     ActuatorCommand,
     BoatStatus,
@@ -196,6 +196,27 @@ def test_missions_verdicts_commands_contacts_and_services() -> None:
     ]
     assert snap["received"] == {"status": 1, "command": 1, "mission": 1, "verdict": 2, "contacts": 1, "encounter": 0}
     json.dumps(snap, allow_nan=False)  # the API serves it as is
+
+
+def test_the_locked_state_is_the_pure_view_and_changes_with_every_kind_of_update() -> None:
+    """services.monitor.state adds only the lock and the wake-ups: the same updates give the same data."""
+    view, state = FleetView(), FleetState()
+    updates: list[tuple[str, tuple[object, ...]]] = [
+        ("on_status", (status(t=1.0), 1.0)),
+        ("on_mission", (mission(), 2.0)),
+        ("on_command", (command(), 3.0)),
+        ("on_verdict", (verdict(t=20.0), 4.0)),
+        ("on_contacts", (snapshot(), 5.0)),
+        ("on_alive", ("sailfleet/@v1/alive/boat/b1", "boat", "b1", True, 6.0)),
+    ]
+    for name, args in updates:
+        version = state.version
+        getattr(view, name)(*args)
+        getattr(state, name)(*args)
+        assert state.wait_change(version, timeout_s=0.0) == version + 1 == view.version, name
+    assert state.snapshot() == view.snapshot()
+    assert state.track("b1") == view.track("b1")
+    assert state.received == view.received
 
 
 def test_verdict_of_a_new_run_replaces_the_old_one() -> None:

@@ -81,3 +81,14 @@ def test_a_vessel_passing_clear_is_no_violation_and_its_distance_is_reported() -
 def test_the_committed_encounter_bench_scenario_is_what_its_generator_writes() -> None:
     assert SCENARIO.read_text() == scenario_toml()
     assert len(load().boats) == 16
+
+
+def test_a_verdict_is_checked_over_its_horizon_only_and_the_run_over_every_truth() -> None:
+    # The ship passes through us 100 s after the verdict's horizon ends: the verdict was right, the run was not.
+    after_s = P.horizon_s + 100.0
+    truths = [_truth(t, (0.0, 0.0), (max(0.0, 1000.0 - t), 0.0)) for t in (0.0, P.horizon_s, after_s, 1000.0)]
+    check = check_verdict(_verdict(True), truths, P, {MMSI: EXTENT_M})
+    assert check.closest_m == 1000.0 - P.horizon_s
+    assert check.closest_m >= check.safety_m
+    closest = closest_approach("b", truths, P, {MMSI: EXTENT_M})
+    assert (closest.distance_m, closest.t_s) == (0.0, 1000.0)
