@@ -1,7 +1,7 @@
 """Closest approaches of a run, for its end-of-run tables and its soundness checks. Pure: figures are fed in and
 read out; distances are metres, times the messages' own ``t`` (seconds).
 
-Three tallies, one per source and purpose, so that none computes what another one does:
+Three tallies, which differ in what they are fed and what they are for:
 
 - :class:`EncounterTally`: the simulator's :class:`~common.messages.EncounterEvent` s (``encounters/sim``, whose
   closest point of approach the simulator computed from its exact positions: docs/encounters.md), counted by
