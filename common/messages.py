@@ -359,7 +359,10 @@ class TrafficHealth(WireModel):
     time of publication. ``boats`` are the known boats of its shard; ``boats_without_verdict`` those of them
     without a verdict valid at ``t``; ``boats_without_wind`` those of them with no wind known; ``contacts`` the
     AIS contacts tracked, ``stale_contacts`` those whose newest fix is older than a minute (boxed as any course
-    at top speed). ``counters`` are its bad-input and failure counters by kind since start.
+    at top speed). ``counters`` are its bad-input and failure counters by kind since start. Optional:
+    ``last_cycle_delay_s``, time base seconds from the newest cycle's ``t`` to its publication, and
+    ``late_cycles``, runs of a cycle whose verdicts came out later than half of ``reaction_s`` (docs/traffic.md
+    §2.3).
     """
 
     service_id: Annotated[str, Field(strict=True, pattern=ID_PATTERN)]
@@ -378,6 +381,9 @@ class TrafficHealth(WireModel):
     contacts: FleetCount
     stale_contacts: FleetCount
     counters: Annotated[dict[Annotated[str, Field(max_length=200)], Count], Field(max_length=MAX_HEALTH_KINDS)]
+    # Optional (a reader of an older service gets the defaults; an older reader ignores them).
+    late_cycles: Count = 0
+    last_cycle_delay_s: Annotated[StrictFloat, Field(ge=0.0, le=MAX_T_S)] | None = None
 
 
 class EncounterVessel(WirePart):

@@ -142,6 +142,10 @@ class Reaction(NamedTuple):
 
 Report = Callable[[str, str], object]
 
+#: A verdict taken more than this after its ``t`` (the newest frame's ``t``) is reported ``late verdict``: the
+#: traffic service proves its verdicts for a boat acting within ``reaction_s`` (10 s) of their ``t``.
+LATE_VERDICT_S: Final = 10.0
+
 
 def _collect(kind: str, detail: str) -> None:
     log.warning("%s: %s", kind, detail)
@@ -341,6 +345,13 @@ class BoatNode:
         if self._verdict is not None and verdict.t < self._verdict.t:
             self._report("old verdict", f"{self.boat_id}: verdict of t={verdict.t!r} after t={self._verdict.t!r}")
             return Reaction()
+        if self._frame is not None and verdict.t < self._frame.t - LATE_VERDICT_S:
+            # Obeyed all the same: it is the newest verdict there is, and the one before it is older still.
+            self._report(
+                "late verdict",
+                f"{self.boat_id}: verdict of t={verdict.t:.1f} taken at t={self._frame.t:.1f}, more than the "
+                f"{LATE_VERDICT_S:g} s its proof allows for acting on it (docs/boat.md)",
+            )
         self._verdict = verdict
         return Reaction(persist=True)
 

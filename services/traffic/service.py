@@ -36,7 +36,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Final, TypedDict
 
 from common import encounters as enc
@@ -119,6 +119,13 @@ T_LIMIT_S: Final = MAX_T_S - 2.0 * MAX_HORIZON_S
 MAX_WARMUP_S: Final = 3600.0
 MAX_EXTRAPOLATE_S: Final = 60.0
 MAX_AIS_GUARD_S: Final = 30.0
+#: A cycle's verdicts are *late* when more than this fraction of ``EngineParams.reaction_s`` has passed on the
+#: time base between the cycle's ``t`` and their publication: the proofs assume the boat acts on a verdict
+#: within ``reaction_s`` of its ``t`` (``common.traffic.reach``: the ``start`` box), and the rest is left for
+#: the transit to the boat and its next control step (docs/traffic.md §2.3).
+LATE_FRACTION: Final = 0.5
+#: Re-runs of a late cycle at the current time before its verdicts go out with ``proven_safe=False``.
+MAX_LATE_RERUNS: Final = 2
 
 
 class ObservedClock:
@@ -286,6 +293,7 @@ class TrafficService:
         encounters: enc.EncounterParams | None = None,
         wall: Callable[[], float] = time.monotonic,
         unix: Callable[[], float] = time.time,
+        cpu: Callable[[], float] = time.thread_time,
     ) -> None:
         check_service_options(
             time_base=time_base, warmup_s=warmup_s, extrapolate_s=extrapolate_s, ais_guard_s=ais_guard_s
@@ -305,6 +313,7 @@ class TrafficService:
         self.warmup_s = warmup_s
         self.wall = wall
         self.unix = unix
+        self.cpu = cpu  # this thread's CPU time: what a re-run of a cycle costs, whatever the host's load
         self.clock = ObservedClock(extrapolate_s=extrapolate_s)
         self.encounters = None if encounters is None else enc.EncounterTracker(encounters)
         self._encounter_origin: tuple[float, float] | None = None
@@ -330,6 +339,11 @@ class TrafficService:
         self.publish_errors = 0
         self.last_cycle_ms: float | None = None
         self.last_cycle_wall_t: float | None = None
+        # Late verdicts (LATE_FRACTION): the newest cycle's delay from its t to publication (time base s),
+        # cycles found late, and of them those published with proven_safe=False.
+        self.last_delay_s: float | None = None
+        self.late_cycles = 0
+        self.late_unproven = 0
         # Statuses in a row behind the observed clock by more than its tolerance, or ahead of the newest
         # observation by more than the engine's max_future_s; see ROLLBACK_S.
         self._behind = _OffClock()
@@ -633,7 +647,7 @@ class TrafficService:
         return result
 
     def _cycle_if_due(self) -> CycleResult | None:
-        t = self.now()
+        t, t_wall = self.now(), self.wall()
         if t is None:
             return None
         if self.time_base == "wall" and self._last_t is not None and t < self._last_t - ROLLBACK_S:
@@ -659,9 +673,11 @@ class TrafficService:
         self._fetch_missions(force=True)
         self._winds()
         started = time.perf_counter()
-        stop = self._stop
         try:
-            result = self.engine.cycle(t) if stop is None else self.engine.cycle(t, cancelled=stop.is_set)
+            timely = self._timely_cycle(t, t_wall)
+            if timely is None:
+                return None
+            result = timely
         except CycleCancelledError:
             log.info("cycle at t=%.1f abandoned after %.1f s: stopping", t, time.perf_counter() - started)
             return None
@@ -704,6 +720,66 @@ class TrafficService:
             elapsed_ms,
         )
         return result
+
+    def _run_cycle(self, t: float) -> CycleResult:
+        stop = self._stop
+        return self.engine.cycle(t) if stop is None else self.engine.cycle(t, cancelled=stop.is_set)
+
+    def delay_s(self, cycle_t: float, t_read: float, wall_read: float) -> float:
+        """Time base seconds from a cycle's ``t`` to now, the time base having read ``t_read`` at wall time
+        ``wall_read``. The observed clock moves only when statuses are drained (not while a cycle runs) and
+        stops after ``--extrapolate-s``; the wall time passed since, at the observed rate, is how far the
+        fleet's clock got meanwhile (a process that got no CPU for 1.3 s of a 20x simulation: 26 s)."""
+        if self.time_base == "wall":
+            return self.unix() - cycle_t
+        clock = self.now()
+        now = max(t_read if clock is None else clock, t_read + self.clock.rate * (self.wall() - wall_read))
+        return now - cycle_t
+
+    def _timely_cycle(self, t: float, t_wall: float) -> CycleResult | None:
+        """The cycle at ``t``, its delay checked right before publication (docs/traffic.md §2.3).
+
+        Verdicts later than ``LATE_FRACTION * reaction_s`` after their ``t`` are counted ``verdict late``; the
+        cycle is run again at the current time, with the inputs that came meanwhile, at most
+        :data:`MAX_LATE_RERUNS` times and only while a run's own CPU time (at the observed rate) fits the
+        bound; otherwise its verdicts go out with ``proven_safe=False``: the proof's premise, the boat acting
+        within ``reaction_s`` of ``t``, no longer holds. None when the time base restarted meanwhile.
+        Raises what :meth:`TrafficEngine.cycle` raises.
+        """
+        engine = self.engine
+        bound = LATE_FRACTION * engine.params.reaction_s
+        for rerun in range(MAX_LATE_RERUNS + 1):
+            cpu0 = self.cpu()
+            result = self._run_cycle(t)
+            cost_s = (self.cpu() - cpu0) * (self.clock.rate if self.time_base == "observed" else 1.0)
+            delay = self.delay_s(result.stats.t_s, t, t_wall)
+            self.last_delay_s = max(0.0, delay)
+            if delay <= bound or not any(v.proven_safe for v in result.verdicts):
+                return result
+            self.late_cycles += 1
+            again = rerun < MAX_LATE_RERUNS and cost_s <= bound
+            self.counters.count(
+                "verdict late",
+                f"cycle t={result.stats.t_s:.1f}: {delay:.1f} s of the time base before publication "
+                f"> {bound:g} s ({LATE_FRACTION:g} x reaction_s; its CPU {cost_s:.1f} s): "
+                + ("run again at the current time" if again else "published with proven_safe=False"),
+            )
+            if not again:
+                return self._unproven(result)
+            self.drain()  # the statuses and AIS that came meanwhile: the re-run starts from them
+            now = self.now()
+            if now is None or self.engine is not engine:
+                return None  # the time base restarted: its first cycle comes after the warmup
+            t, t_wall = now, self.wall()
+        raise AssertionError("unreachable: the last run returns")  # pragma: no cover
+
+    def _unproven(self, result: CycleResult) -> CycleResult:
+        """The cycle's verdicts with ``proven_safe=False`` (their action kept: still the best advice known)."""
+        self.late_unproven += 1
+        proven = sum(v.proven_safe for v in result.verdicts)
+        result.stats.unproven += proven
+        verdicts = tuple(v.model_copy(update={"proven_safe": False}) for v in result.verdicts)
+        return replace(result, verdicts=verdicts)
 
     # -- health -----------------------------------------------------------------------------------------
     def health(self) -> TrafficHealth:
@@ -759,6 +835,8 @@ class TrafficService:
             boats_without_wind=sum(1 for b in mine if not eng.wind_known(b)),
             contacts=len(eng.table),
             stale_contacts=stale,
+            late_cycles=self.late_cycles,
+            last_cycle_delay_s=self.last_delay_s,
             counters={k[:200]: n for k, n in sorted(counts.items())[:MAX_HEALTH_KINDS]},
         )
 

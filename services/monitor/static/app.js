@@ -210,7 +210,9 @@ function renderPanels() {
       class: bad ? "unsafe" : "safe", "data-service": h.service_id, "data-cycles": h.cycles,
       "data-boats": h.boats, "data-without-verdict": h.boats_without_verdict, "data-late": String(late),
     }, h.service_id + ": " + h.cycles + " cycles" + (h.failed_cycles ? " (" + h.failed_cycles + " failed)" : "") +
-      ", last t " + fmt(h.last_cycle_t, 1) + " in " + fmt(h.last_cycle_ms, 0) + " ms; boats " + h.boats +
+      ", last t " + fmt(h.last_cycle_t, 1) + " in " + fmt(h.last_cycle_ms, 0) + " ms" +
+      (h.last_cycle_delay_s == null ? "" : ", published " + fmt(h.last_cycle_delay_s, 1) + " s after its t") +
+      (h.late_cycles ? " (" + h.late_cycles + " late)" : "") + "; boats " + h.boats +
       ", without verdict " + h.boats_without_verdict + ", without wind " + h.boats_without_wind +
       "; contacts " + h.contacts + " (" + h.stale_contacts + " stale)" + (late ? "; silent " +
       Math.round(now - h.rx_s) + " s" : "") + (kinds ? "; " + kinds : "")));
