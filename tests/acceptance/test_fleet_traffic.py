@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from common.encounters import DEFAULT_ENCOUNTER_M
 from services.files import load_scenario
 from services.offline.fleet import run_fleet
 
@@ -23,16 +24,21 @@ pytestmark = pytest.mark.xdist_group("fleet_traffic")
 def test_demo_with_traffic_finishes_every_leg_without_needless_anchors() -> None:
     run = run_fleet(load_scenario(str(SCENARIOS / "demo.toml")))
     assert run.legs_done == run.legs_total, run.legs_done
-    # The demo's boats are 1.4 km or more apart and the traffic lanes 9 km south: nothing to avoid.
+    # The demo's boats are 1.4 km or more apart and the traffic lanes 9 km south; two coasters pass 500-700 m
+    # from molene and ouessant in the first minute (the demo's encounter events) and head away from the fleet.
     closest = min(a.distance_m for a in run.board.approaches.values())
-    assert closest > 500.0
+    assert closest > 300.0
+    coasters = {o: a.distance_m for (_, o), a in run.board.approaches.items() if "LE FOUR" in o or "BENIGUET" in o}
+    assert len(coasters) == 2
+    assert min(coasters.values()) < DEFAULT_ENCOUNTER_M, coasters
     total = sum(run.verdict_actions.values())
     assert run.cycles >= 15
     assert total >= 5 * 15
-    # Measured: 105 of 115 verdicts normal, one 10-minute anchor (molene at t = 65 s, for vaimos 3 km away: the next
-    # legs' strips allow for the turn at each waypoint). Loose boxes made it 174 of 225, several per boat.
-    assert run.verdict_actions.get("normal", 0) >= 0.85 * total, run.verdict_actions
-    assert sum(run.board.anchors.values()) <= 2, run.board.anchors
+    # Measured: 105 of 125 verdicts normal, two 10-minute anchors (molene at t = 65 s, for vaimos 3 km away: the
+    # next legs' strips allow for the turn at each waypoint; ouessant for the coaster passing it), every boat done
+    # at t = 1489 s. Loose boxes made it 174 of 225 normal, several anchors per boat.
+    assert run.verdict_actions.get("normal", 0) >= 0.8 * total, run.verdict_actions
+    assert sum(run.board.anchors.values()) <= 3, run.board.anchors
     assert run.violations == []
 
 
