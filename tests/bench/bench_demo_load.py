@@ -111,6 +111,7 @@ class DemoRun:
     lag_max_s: float
     late_cycles: int
     exit_code: int | None
+    log_dir: Path
 
 
 def _free_port() -> int:
@@ -219,6 +220,7 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         lag_max_s=max(rec.arrival_lag_s, default=math.nan),
         late_cycles=late,
         exit_code=demo.returncode,
+        log_dir=log_dir,
     )
 
 
@@ -227,7 +229,7 @@ def describe(r: DemoRun) -> list[str]:
     lines = [
         f"{r.label} ({r.hogs} hogs): {r.wall_s:.0f} s wall, simulation to t = {r.end_t:.0f} s at ~{r.sim_factor:.1f}x, "
         f"verdict arrival after its t p90 {r.lag_p90_s:.1f} s / max {r.lag_max_s:.1f} s, "
-        f"'verdict late' {r.late_cycles}, demo exit {r.exit_code}",
+        f"'verdict late' {r.late_cycles}, demo exit {r.exit_code}, logs in {r.log_dir}",
         "  boat       anchors evasions unproven  done at t",
     ]
     for b in r.boats:
@@ -257,8 +259,8 @@ def run(progress: Callable[[str], None]) -> list[Row]:
         agree += ok
         rows.append(
             Row(
-                name=f"demo, {HOGS} CPU hogs: {b} anchors (evasions {loaded.evasions.get(b, 0)}, unproven "
-                f"{loaded.unproven.get(b, 0)}; idle {idle.evasions.get(b, 0)}, {idle.unproven.get(b, 0)})",
+                name=f"demo, {HOGS} CPU hogs: {b} anchors (evasions / unproven {loaded.evasions.get(b, 0)} / "
+                f"{loaded.unproven.get(b, 0)}, idle {idle.evasions.get(b, 0)} / {idle.unproven.get(b, 0)})",
                 value=float(a_load),
                 unit="anchors",
                 baseline_name="idle run, same seed",
