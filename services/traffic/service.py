@@ -672,6 +672,8 @@ class TrafficService:
         # boat's mission had been asked for, and anchored the other four for 10 minutes. Ask again now.
         self._fetch_missions(force=True)
         self._winds()
+        # The mission query waits up to a second for replies: the cycle is dated when it starts (§2.3).
+        t, t_wall = max(t, self.now() or t), self.wall()
         started = time.perf_counter()
         try:
             timely = self._timely_cycle(t, t_wall)
@@ -748,7 +750,8 @@ class TrafficService:
         """
         engine = self.engine
         bound = LATE_FRACTION * engine.params.reaction_s
-        for rerun in range(MAX_LATE_RERUNS + 1):
+        reruns = 0
+        while True:
             cpu0 = self.cpu()
             result = self._run_cycle(t)
             cost_s = (self.cpu() - cpu0) * (self.clock.rate if self.time_base == "observed" else 1.0)
@@ -757,7 +760,7 @@ class TrafficService:
             if delay <= bound or not any(v.proven_safe for v in result.verdicts):
                 return result
             self.late_cycles += 1
-            again = rerun < MAX_LATE_RERUNS and cost_s <= bound
+            again = reruns < MAX_LATE_RERUNS and cost_s <= bound
             self.counters.count(
                 "verdict late",
                 f"cycle t={result.stats.t_s:.1f}: {delay:.1f} s of the time base before publication "
@@ -771,7 +774,7 @@ class TrafficService:
             if now is None or self.engine is not engine:
                 return None  # the time base restarted: its first cycle comes after the warmup
             t, t_wall = now, self.wall()
-        raise AssertionError("unreachable: the last run returns")  # pragma: no cover
+            reruns += 1
 
     def _unproven(self, result: CycleResult) -> CycleResult:
         """The cycle's verdicts with ``proven_safe=False`` (their action kept: still the best advice known)."""

@@ -96,6 +96,10 @@ def test_a_two_second_period_gives_verdicts(
     assert all(v.valid_until - v.t >= 2 * 2.0 for _, v in got)
     last = wait_for(lambda: [h for h in boat.healths() if h.cycles >= 5], 10.0, "health after five cycles")[-1]
     assert (last.boats, last.period_s, last.failed_cycles) == (1, 2.0, 0)
+    # Its verdicts' delay from their t to publication (docs/traffic.md §2.3): at 1x, well within 5 s.
+    assert last.last_cycle_delay_s is not None
+    assert 0.0 <= last.last_cycle_delay_s < 5.0
+    assert last.late_cycles == 0
     assert svc.stop(signal.SIGINT) == 0
     assert "failed cycle" not in svc.output()
 

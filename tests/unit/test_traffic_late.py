@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from typing import Any
 
 import pytest
 
@@ -169,3 +170,32 @@ def test_a_boat_reports_a_verdict_older_than_its_clock_by_more_than_reaction_s_a
     assert reports.kinds == ["old verdict", "late verdict"]
     node.on_sensors(frame(131.0, 0.0, 12.0), now_s=0.2)
     assert node.mode == "anchor"  # obeyed: the newest verdict there is
+
+
+def test_a_cycle_is_dated_after_the_mission_query_it_waited_for(net: FakeNetwork) -> None:
+    # A boat whose mission is unknown: the query right before the cycle waits up to a wall second for
+    # replies, 20 s of a 20x simulation. Dated before the query, every such cycle would be late.
+    wall, cpu = Wall(), Cpu()
+    fleet = Fleet(net, ["b1"])
+    fleet.missions.clear()  # the boat's queryable answers nothing
+    engine = Paused(EngineParams(), wall, cpu, [])
+    svc = TrafficService(
+        net.connect(), KEYS, engine, runtime.Counters(), service_id="s0", wall=wall, warmup_s=5.0, cpu=cpu
+    )
+    svc.start()
+    real_get = svc.bus.get
+
+    def slow_get(selector: str, **kw: Any) -> Any:
+        wall.now += 1.0
+        return real_get(selector, **kw)
+
+    svc.bus.get = slow_get  # type: ignore[method-assign]
+    for k in range(2):
+        fleet.report(10.0 * k)
+        svc.step()
+        wall.now += 0.5
+    # Dated at the status (t = 10) plus the wall second of the query at the observed rate.
+    assert engine.runs == [pytest.approx(10.0 + svc.clock.rate * 1.0)]
+    assert svc.clock.rate > 5.0
+    assert svc.counters.get("verdict late") == 0
+    assert fleet.verdicts["b1"][0].proven_safe
