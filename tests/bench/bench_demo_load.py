@@ -19,10 +19,10 @@ from __future__ import annotations
 import math
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -138,7 +138,9 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
     from services.bus.zenoh_bus import ZenohBus, zenoh_config
 
     port = _free_port()
-    log_dir = Path(tempfile.mkdtemp(prefix=f"bench-demo-{label}-"))
+    log_dir = ROOT / "out" / "bench_demo_load" / label  # the newest run's logs, beside out/bench.json
+    shutil.rmtree(log_dir, ignore_errors=True)
+    log_dir.mkdir(parents=True)
     cmd = [
         *_sailfleet(),
         "demo",
