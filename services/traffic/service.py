@@ -344,6 +344,7 @@ class TrafficService:
         self.last_delay_s: float | None = None
         self.late_cycles = 0
         self.late_unproven = 0
+        self._late_before = False  # the previous period's cycle went out unproven for lateness
         # Statuses in a row behind the observed clock by more than its tolerance, or ahead of the newest
         # observation by more than the engine's max_future_s; see ROLLBACK_S.
         self._behind = _OffClock()
@@ -743,9 +744,11 @@ class TrafficService:
 
         Verdicts later than ``LATE_FRACTION * reaction_s`` after their ``t`` are counted ``verdict late``; the
         cycle is run again at the current time, with the inputs that came meanwhile, at most
-        :data:`MAX_LATE_RERUNS` times and only while a run's own CPU time (at the observed rate) fits the
-        bound; otherwise its verdicts go out with ``proven_safe=False``: the proof's premise, the boat acting
-        within ``reaction_s`` of ``t``, no longer holds. None when the time base restarted meanwhile.
+        :data:`MAX_LATE_RERUNS` times, only while a run's own CPU time (at the observed rate) fits the bound,
+        and not when the previous period's cycle was late to the end (a host loaded for good: re-runs would
+        triple the load and be late too); otherwise its verdicts go out with ``proven_safe=False``: the proof's
+        premise, the boat acting within ``reaction_s`` of ``t``, no longer holds. None when the time base
+        restarted meanwhile.
         Raises what :meth:`TrafficEngine.cycle` raises.
         """
         engine = self.engine
@@ -758,9 +761,10 @@ class TrafficService:
             delay = self.delay_s(result.stats.t_s, t, t_wall)
             self.last_delay_s = max(0.0, delay)
             if delay <= bound or not any(v.proven_safe for v in result.verdicts):
+                self._late_before = False
                 return result
             self.late_cycles += 1
-            again = reruns < MAX_LATE_RERUNS and cost_s <= bound
+            again = reruns < MAX_LATE_RERUNS and cost_s <= bound and not self._late_before
             self.counters.count(
                 "verdict late",
                 f"cycle t={result.stats.t_s:.1f}: {delay:.1f} s of the time base before publication "
@@ -768,6 +772,7 @@ class TrafficService:
                 + ("run again at the current time" if again else "published with proven_safe=False"),
             )
             if not again:
+                self._late_before = True
                 return self._unproven(result)
             self.drain()  # the statuses and AIS that came meanwhile: the re-run starts from them
             now = self.now()

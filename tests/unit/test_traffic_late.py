@@ -114,6 +114,25 @@ def test_a_cycle_late_every_time_is_published_unproven(net: FakeNetwork) -> None
     assert svc.late_unproven == 1
     assert svc.last is not None
     assert svc.last.stats.unproven == 1
+    # Late to the end again a period later: a host loaded for good; one run, not three, until one is on time.
+    wall, t = engine.wall, engine.runs[-1]
+
+    def next_period() -> None:
+        nonlocal t
+        for _ in range(30):  # a status every 10 s of the simulation until the next cycle (or 300 s)
+            t += 10.0
+            fleet.report(t)
+            wall.now += 0.5
+            if svc.step() is not None:
+                return
+
+    next_period()
+    assert len(engine.runs) == 1 + MAX_LATE_RERUNS + 1
+    assert [v.proven_safe for v in fleet.verdicts["b1"]] == [False, False]
+    engine.pauses.clear()
+    next_period()
+    assert [v.proven_safe for v in fleet.verdicts["b1"]] == [False, False, True]
+    assert len(engine.runs) == 1 + MAX_LATE_RERUNS + 2
 
 
 def test_a_cycle_too_costly_to_be_on_time_is_not_run_again(net: FakeNetwork) -> None:
