@@ -58,6 +58,7 @@ class Recorder:
     first_truth: tuple[float, float] | None = None  # (t, wall monotonic)
     last_truth: tuple[float, float] | None = None
     arrival_lag_s: list[float] = field(default_factory=list)
+    proven_lag_s: list[float] = field(default_factory=list)  # of the verdicts sent as proven only
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_truth(self, sample: Sample) -> None:
@@ -91,6 +92,8 @@ class Recorder:
             self.board.add_verdict(v)
             if self.sim_t > 0.0:
                 self.arrival_lag_s.append(self.sim_t - v.t)
+                if v.proven_safe:
+                    self.proven_lag_s.append(self.sim_t - v.t)
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,7 @@ class DemoRun:
     sim_factor: float
     lag_p90_s: float
     lag_max_s: float
+    proven_lag_max_s: float
     late_cycles: int
     exit_code: int | None
     log_dir: Path
@@ -220,6 +224,7 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         sim_factor=factor,
         lag_p90_s=_quantile(rec.arrival_lag_s, 0.9),
         lag_max_s=max(rec.arrival_lag_s, default=math.nan),
+        proven_lag_max_s=max(rec.proven_lag_s, default=math.nan),
         late_cycles=late,
         exit_code=demo.returncode,
         log_dir=log_dir,
@@ -230,7 +235,8 @@ def describe(r: DemoRun) -> list[str]:
     """A text table of one run (printed as progress)."""
     lines = [
         f"{r.label} ({r.hogs} hogs): {r.wall_s:.0f} s wall, simulation to t = {r.end_t:.0f} s at ~{r.sim_factor:.1f}x, "
-        f"verdict arrival after its t p90 {r.lag_p90_s:.1f} s / max {r.lag_max_s:.1f} s, "
+        f"verdict arrival after its t p90 {r.lag_p90_s:.1f} s / max {r.lag_max_s:.1f} s (proven ones: max "
+        f"{r.proven_lag_max_s:.1f} s), "
         f"'verdict late' {r.late_cycles}, demo exit {r.exit_code}, logs in {r.log_dir}",
         "  boat       anchors evasions unproven  done at t",
     ]
@@ -300,6 +306,16 @@ def run(progress: Callable[[str], None]) -> list[Row]:
             baseline_name=f"idle run (p90 {idle.lag_p90_s:.1f} s)",
             baseline_value=idle.lag_max_s,
             higher_is_better=False,
+        ),
+        Row(
+            name=f"demo, {HOGS} CPU hogs: arrival after its t of the verdicts sent as proven, max",
+            value=loaded.proven_lag_max_s,
+            unit="s (sim)",
+            baseline_name="idle run",
+            baseline_value=idle.proven_lag_max_s,
+            higher_is_better=False,
+            target="<= reaction_s (10 s)",
+            target_met=loaded.proven_lag_max_s <= 10.0,
         ),
         Row(
             name=f"demo, {HOGS} CPU hogs: cycles found late ('verdict late')",
