@@ -45,6 +45,8 @@ HOGS = 2
 RUN_TIMEOUT_S = 420.0
 PROGRESS_EVERY_S = 15.0
 _LATE = re.compile(r"verdict late #(\d+)")
+#: The boats' own count (common.boat.node.LATE_VERDICT_S), in the summary each boat process logs at exit.
+_TAKEN_LATE = re.compile(r"late verdict=(\d+)")
 
 
 @dataclass
@@ -114,6 +116,7 @@ class DemoRun:
     lag_max_s: float
     proven_lag_max_s: float
     late_cycles: int
+    taken_late: int
     exit_code: int | None
     log_dir: Path
 
@@ -206,6 +209,10 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
     wall_s = time.monotonic() - started
     traffic_log = (log_dir / "traffic.log").read_text(errors="replace") if (log_dir / "traffic.log").exists() else ""
     late = max((int(m.group(1)) for m in _LATE.finditer(traffic_log)), default=0)
+    taken_late = sum(
+        max((int(m.group(1)) for m in _TAKEN_LATE.finditer(f.read_text(errors="replace"))), default=0)
+        for f in log_dir.glob("boat-*.log")
+    )
     boats = tuple(sorted(rec.legs))
     factor = math.nan
     if rec.last_truth is not None and rec.first_truth is not None:
@@ -226,6 +233,7 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         lag_max_s=max(rec.arrival_lag_s, default=math.nan),
         proven_lag_max_s=max(rec.proven_lag_s, default=math.nan),
         late_cycles=late,
+        taken_late=taken_late,
         exit_code=demo.returncode,
         log_dir=log_dir,
     )
@@ -237,7 +245,8 @@ def describe(r: DemoRun) -> list[str]:
         f"{r.label} ({r.hogs} hogs): {r.wall_s:.0f} s wall, simulation to t = {r.end_t:.0f} s at ~{r.sim_factor:.1f}x, "
         f"verdict arrival after its t p90 {r.lag_p90_s:.1f} s / max {r.lag_max_s:.1f} s (proven ones: max "
         f"{r.proven_lag_max_s:.1f} s), "
-        f"'verdict late' {r.late_cycles}, demo exit {r.exit_code}, logs in {r.log_dir}",
+        f"'verdict late' {r.late_cycles}, taken late by the boats {r.taken_late}, demo exit {r.exit_code}, "
+        f"logs in {r.log_dir}",
         "  boat       anchors evasions unproven  done at t",
     ]
     for b in r.boats:
@@ -323,6 +332,14 @@ def run(progress: Callable[[str], None]) -> list[Row]:
             unit="runs",
             baseline_name="idle run",
             baseline_value=float(idle.late_cycles),
+            higher_is_better=False,
+        ),
+        Row(
+            name=f"demo, {HOGS} CPU hogs: verdicts taken late by the boats (> 10 s after their t, boats' clocks)",
+            value=float(loaded.taken_late),
+            unit="verdicts",
+            baseline_name="idle run",
+            baseline_value=float(idle.taken_late),
             higher_is_better=False,
         ),
         Row(
