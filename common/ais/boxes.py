@@ -627,7 +627,7 @@ def _empty(t_s: float) -> ContactBoxes:
 
 
 def _heading_arc(  # noqa: PLR0917 - private, positional like its callers' model parameters
-    phi: Array, psi: Array, zeta: float, gamma_inf: float, h: Array, upwind_margin: float
+    phi: Array, psi: Array, zeta: float, gamma_inf: float | Array, h: Array, upwind_margin: float
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
     """Headings the controller can steer, as an arc (start relative to phi, width), and whether it may tack.
 
@@ -691,16 +691,16 @@ def _own_velocity(
     eps: Array,
     k: Array,
     zeta: float,
-    gamma: float,
+    gamma: float | Array,
     h: float,
     rel: float,
     vabs: float,
-    max_speed_mps: float | None,
-    drift: float,
+    max_speed_mps: ArrayLike | None,
+    drift: float | Array,
     upwind_margin: float,
 ) -> _OwnVelocity:
     start, width, may_tack = _heading_arc(phi, psi, zeta, gamma, np.asarray(h), upwind_margin)
-    cap = None if max_speed_mps is None else finite_float("max_speed_mps", max_speed_mps)
+    cap = None if max_speed_mps is None else finite_array("max_speed_mps", max_speed_mps)
     with np.errstate(over="ignore", under="ignore"):
         # Speed bounds rounded outward (the lower one down, the upper one up), one step per operation.
         v_hi = _up(_up(v * _up(1.0 + rel)) + vabs)
@@ -719,19 +719,19 @@ def _own_velocity(
 def own_support(
     directions_rad: ArrayLike,
     *,
-    speed_mps: float,
-    phi_rad: float,
-    psi_rad: float,
+    speed_mps: ArrayLike,
+    phi_rad: ArrayLike,
+    psi_rad: ArrayLike,
     zeta_rad: float = math.pi / 3,
-    gamma_inf_rad: float = math.pi / 4,
+    gamma_inf_rad: ArrayLike = math.pi / 4,
     speed_rel: float = 0.25,
     speed_abs_mps: float = 0.3,
-    max_speed_mps: float | None = None,
+    max_speed_mps: ArrayLike | None = None,
     heading_allowance_rad: float = math.radians(10.0),
     upwind_margin_rad: float = math.radians(10.0),
-    drift_mps: float = 0.0,
-    velocity_distortion: float = 0.0,
-    length_scale: float = 1.0,
+    drift_mps: ArrayLike = 0.0,
+    velocity_distortion: ArrayLike = 0.0,
+    length_scale: ArrayLike = 1.0,
 ) -> Array:
     """``min v . (cos b, sin b)`` over our boat's velocity set (map m/s), for each direction b (radians).
 
@@ -741,39 +741,48 @@ def own_support(
     arc gives. Used for the Lagrangian bound on how far back along a leg the boat can get
     (:func:`services.traffic.reach.backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
 
+    Many boats at once: the boat arguments (``speed_mps`` ... ``length_scale``) may be arrays of one shape S
+    (one boat each) and ``directions_rad`` then of shape ``S + (D,)`` (or (D,)); the result is per boat and
+    direction, with the same arithmetic as one boat at a time.
+
     Raises:
         InvalidArgumentError: naming the argument (NaN, negative speed).
     """
     b = finite_array("directions_rad", directions_rad)
-    v = finite_float("speed_mps", speed_mps)
-    if v < 0:
-        raise InvalidArgumentError("speed_mps", f"must be >= 0, got {v!r}")
-    phi = finite_float("phi_rad", phi_rad)
+    v = finite_array("speed_mps", speed_mps)
+    if np.any(v < 0):
+        raise InvalidArgumentError("speed_mps", f"must be >= 0, got {float(np.min(v))!r}")
+    phi = finite_array("phi_rad", phi_rad)
     ov = _own_velocity(
-        phi=np.asarray(phi),
-        psi=np.asarray(finite_float("psi_rad", psi_rad)),
-        v=np.asarray(v),
-        eps=np.asarray(finite_float("velocity_distortion", velocity_distortion)),
-        k=np.asarray(finite_float("length_scale", length_scale)),
+        phi=phi,
+        psi=finite_array("psi_rad", psi_rad),
+        v=v,
+        eps=finite_array("velocity_distortion", velocity_distortion),
+        k=finite_array("length_scale", length_scale),
         zeta=finite_float("zeta_rad", zeta_rad),
-        gamma=finite_float("gamma_inf_rad", gamma_inf_rad),
+        gamma=finite_array("gamma_inf_rad", gamma_inf_rad),
         h=finite_float("heading_allowance_rad", heading_allowance_rad),
         rel=finite_float("speed_rel", speed_rel),
         vabs=finite_float("speed_abs_mps", speed_abs_mps),
         max_speed_mps=max_speed_mps,
-        drift=finite_float("drift_mps", drift_mps),
+        drift=finite_array("drift_mps", drift_mps),
         upwind_margin=finite_float("upwind_margin_rad", upwind_margin_rad),
     )
+
+    def per_boat(x: ArrayLike) -> Array:
+        return np.asarray(x, dtype=np.float64)[..., None]  # the boat's value against each of its directions
+
     # cos(t - b) over the arc: -1 if the arc holds b + pi, else its smaller end value.
-    t0 = phi + float(ov.start)
-    w = float(ov.width)
+    t0 = per_boat(phi) + per_boat(ov.start)
+    w = per_boat(ov.width)
     ends = np.minimum(np.cos(t0 - b), np.cos(t0 + w - b))
     opposite = (w >= _TWO_PI) | (np.remainder(b + math.pi - t0, _TWO_PI) <= w)
     c_min = np.where(opposite, -1.0, ends)
-    sail = np.where(c_min >= 0.0, float(ov.v_lo_map) * c_min, float(ov.v_hi_map) * c_min)
-    drift = np.minimum(0.0, float(ov.dx) * np.cos(b) + float(ov.dy) * np.sin(b))
-    grow = float(ov.grow) * (np.abs(np.cos(b)) + np.abs(np.sin(b)))
-    out: Array = sail + drift - grow - 1e-12 * (1.0 + float(ov.v_hi_map))
+    v_lo_map, v_hi_map = per_boat(ov.v_lo_map), per_boat(ov.v_hi_map)
+    sail = np.where(c_min >= 0.0, v_lo_map * c_min, v_hi_map * c_min)
+    drift = np.minimum(0.0, per_boat(ov.dx) * np.cos(b) + per_boat(ov.dy) * np.sin(b))
+    grow = per_boat(ov.grow) * (np.abs(np.cos(b)) + np.abs(np.sin(b)))
+    out: Array = sail + drift - grow - 1e-12 * (1.0 + v_hi_map)
     return out
 
 
@@ -786,14 +795,14 @@ def own_boxes(
     e_m: ArrayLike | None = None,
     corridor_m: float | None = None,
     zeta_rad: float = math.pi / 3,
-    gamma_inf_rad: float = math.pi / 4,
+    gamma_inf_rad: ArrayLike = math.pi / 4,
     gps_accuracy_m: float = 10.0,
     speed_rel: float = 0.25,
     speed_abs_mps: float = 0.3,
-    max_speed_mps: float | None = None,
+    max_speed_mps: ArrayLike | None = None,
     heading_allowance_rad: float = math.radians(10.0),
     upwind_margin_rad: float = math.radians(10.0),
-    drift_mps: float = 0.0,
+    drift_mps: ArrayLike = 0.0,
     velocity_distortion: ArrayLike = 0.0,
     length_scale: ArrayLike = 1.0,
 ) -> tuple[Array, Array]:
@@ -803,7 +812,8 @@ def own_boxes(
     (2,) or (N, 2)); ``phi_rad`` the line's angle and ``psi_rad`` the direction the wind blows toward
     (radians from East, CCW, in the local frame at the boat, e.g. from :func:`common.geodesy.line_frame`);
     ``speed_mps`` the speed estimated from GPS; ``e_m`` the cross-track distance (> 0 left of the line).
-    Scalars or arrays of shape (N,) broadcast; returns two arrays of shape (..., 2, 2).
+    Scalars or arrays of shape (N,) broadcast (``gamma_inf_rad``, ``max_speed_mps`` and ``drift_mps`` too: one
+    boat per entry); returns two arrays of shape (..., 2, 2).
 
     Velocity: the boat's heading stays in the arc of :func:`_heading_arc` (its course along phi within
     +-gamma_inf; when the line may be against the wind (within ``heading_allowance_rad +
@@ -843,14 +853,14 @@ def own_boxes(
     eps = finite_array("velocity_distortion", velocity_distortion)
     k = finite_array("length_scale", length_scale)
     zeta = finite_float("zeta_rad", zeta_rad)
-    gamma = finite_float("gamma_inf_rad", gamma_inf_rad)
+    gamma = finite_array("gamma_inf_rad", gamma_inf_rad)
     h = finite_float("heading_allowance_rad", heading_allowance_rad)
     acc = finite_float("gps_accuracy_m", gps_accuracy_m)
     rel = finite_float("speed_rel", speed_rel)
     vabs = finite_float("speed_abs_mps", speed_abs_mps)
-    drift = finite_float("drift_mps", drift_mps)
+    drift = finite_array("drift_mps", drift_mps)
     for name, val in (
-        ("drift_mps", drift),
+        ("drift_mps", float(np.min(drift, initial=0.0))),
         ("speed_mps", float(np.min(v, initial=0.0))),
         ("gps_accuracy_m", acc),
         ("speed_rel", rel),
@@ -861,10 +871,12 @@ def own_boxes(
             raise InvalidArgumentError(name, f"must be >= 0, got {val!r}")
     if not 0 < zeta < math.pi / 2:
         raise InvalidArgumentError("zeta_rad", f"must lie in (0, pi/2) (tacks turn through the wind), got {zeta!r}")
-    if not 0 <= gamma < math.pi / 2:
+    if not np.all((gamma >= 0) & (gamma < math.pi / 2)):
         raise InvalidArgumentError("gamma_inf_rad", f"must lie in [0, pi/2), got {gamma!r}")
     try:
-        shape = np.broadcast_shapes(m.shape[:-1], v.shape, phi.shape, psi.shape, eps.shape, k.shape)
+        shape = np.broadcast_shapes(
+            m.shape[:-1], v.shape, phi.shape, psi.shape, eps.shape, k.shape, gamma.shape, drift.shape
+        )
     except ValueError:
         raise InvalidArgumentError(
             "m_xy_m", "shapes of m_xy_m[..., 0], speed_mps, phi_rad, psi_rad do not broadcast"

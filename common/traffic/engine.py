@@ -87,6 +87,7 @@ from common.traffic.reach import (
     evade_trajs,
     grow,
     line_traj,
+    line_trajs,
     map_speed,
     may_anchor,
     point_box,
@@ -386,7 +387,10 @@ class TrafficEngine:
         mine_ids = {b.boat_id for b in mine}
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = time_grid(p)
-        geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
+        if self.batch_boats:
+            geo = dict(zip((b.boat_id for b in fleet), self.geometries(fleet, frame, t), strict=True))
+        else:
+            geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
         own_radius = self._own_radius(geo)
         fleet_cs = {
             b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
@@ -404,8 +408,18 @@ class TrafficEngine:
         else:
             d = np.hypot(*(all_pos[:, None] - all_pos[None, ours]).transpose(2, 0, 1)).min(axis=1)
             fleet = [b for b, o, x in zip(fleet, ours, d, strict=True) if o or x <= near_m]
-        line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
-        line_win = {i: tr.windows(grid) for i, tr in line.items()}
+        if self.batch_boats:
+            line = dict(
+                zip(
+                    geo_ids := [b.boat_id for b in fleet],
+                    line_trajs(fleet, frame, [geo[i] for i in geo_ids], p, grid),
+                    strict=True,
+                )
+            )
+        else:
+            line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
+        win_a, win_b = self._windows(list(line.values()), grid)
+        line_win = {i: (win_a[n], win_b[n]) for n, i in enumerate(line)}
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]
         m_ais = a_ais.shape[0]
@@ -643,6 +657,51 @@ class TrafficEngine:
             log.info("boat %s: wind known again", boat_id)
         self._without_wind = (self._without_wind - {b.boat_id for b in mine}) | now
         return tuple(sorted(now))
+
+    def geometries(self, boats: Sequence[FleetBoat], frame: LocalFrame, t: float) -> list[Geometry]:
+        """:meth:`geometry` of many boats: the positions and the map's bounds in one array call each (the
+        same arithmetic per boat, so the same floats: tests/unit/test_line_batch.py)."""
+        if not boats:
+            return []
+        p = self.params
+        xy = frame.project_deg(
+            np.array([b.status.lat_deg for b in boats]), np.array([b.status.lon_deg for b in boats])
+        ).reshape(len(boats), 2)
+        heading_h = math.radians(p.heading_allowance_deg)
+        rows = []
+        radius = []
+        for b, (x, y) in zip(boats, xy.tolist(), strict=True):
+            st = b.status
+            psi, wind = self._wind(b)
+            v_max = max(
+                sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
+                sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
+            )
+            dt_lo, dt = elapsed(t, st.t)
+            rows.append((psi, wind, v_max, dt_lo, dt))
+            radius.append(float(math.hypot(x, y)) + v_max * (dt + p.horizon_s) * 1.01 + 100.0)
+        ks = frame.length_scale(np.array(radius)).tolist()
+        epss = frame.velocity_distortion(np.array(radius)).tolist()
+        out = []
+        for n, (b, (psi, wind, v_max, dt_lo, dt)) in enumerate(zip(boats, rows, strict=True)):
+            k, eps = ks[n], epss[n]
+            if not (math.isfinite(k) and math.isfinite(eps)):
+                k, eps = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
+            out.append(
+                Geometry(
+                    xy=xy[n],
+                    dt_s=dt,
+                    dt_lo_s=dt_lo,
+                    k=k,
+                    eps=eps,
+                    psi=psi,
+                    v_max=v_max,
+                    heading_h=heading_h,
+                    drift_mps=p.drift_per_wind * wind,
+                    sog_mps=b.status.sog_mps,
+                )
+            )
+        return out
 
     def geometry(self, boat: FleetBoat, frame: LocalFrame, t: float) -> Geometry:
         p = self.params

@@ -15,7 +15,7 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +44,7 @@ __all__ = [
     "grow",
     "leg_region",
     "line_traj",
+    "line_trajs",
     "map_speed",
     "may_anchor",
     "meet",
@@ -242,25 +243,27 @@ class Traj:
 
 
 def windows_many(trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
-    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with the same piece times and no regions
-    in one :func:`windows_batch` call (the same per-trajectory arithmetic, vectorised)."""
+    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with the same piece times and regions on
+    the same pieces in one :func:`windows_batch` call (the same per-trajectory arithmetic, vectorised)."""
     n = len(trajs)
     out_a = np.empty((n, len(grid), 2, 2))
     out_b = np.empty((n, len(grid), 2, 2))
-    groups: dict[tuple[tuple[float, float], ...] | None, list[int]] = {}
+    groups: dict[tuple[tuple[tuple[float, float], ...], tuple[bool, ...] | None], list[int]] = {}
     for j, tr in enumerate(trajs):
-        key = None if tr.regions is not None else tuple((pc[0], pc[1]) for pc in tr.pieces)
-        groups.setdefault(key, []).append(j)
-    for key, idx in groups.items():
-        if key is None:
-            for j in idx:
-                out_a[j], out_b[j] = trajs[j].windows(grid)
-            continue
+        bounded = None if tr.regions is None else tuple(r is not None for r in tr.regions)
+        groups.setdefault((tuple((pc[0], pc[1]) for pc in tr.pieces), bounded), []).append(j)
+    for (times, bounded), idx in groups.items():
         pieces = [
             (t0, t1, np.stack([trajs[j].pieces[m][2] for j in idx]), np.stack([trajs[j].pieces[m][3] for j in idx]))
-            for m, (t0, t1) in enumerate(key)
+            for m, (t0, t1) in enumerate(times)
         ]
-        out_a[idx], out_b[idx] = windows_batch(pieces, grid)
+        regions: list[Array | None] | None = None
+        if bounded is not None:
+            regions = [
+                np.stack([cast("Array", trajs[j].regions[m]) for j in idx]) if on else None  # type: ignore[index]
+                for m, on in enumerate(bounded)
+            ]
+        out_a[idx], out_b[idx] = windows_batch(pieces, grid, regions)
     return out_a, out_b
 
 
@@ -269,7 +272,8 @@ def windows_batch(
     grid: Sequence[tuple[float, float]],
     regions: Sequence[Array | None] | None = None,
 ) -> tuple[Array, Array]:
-    """:meth:`Traj.windows` for K trajectories sharing piece times: boxes of shape (2, 2) or (K, 2, 2).
+    """:meth:`Traj.windows` for K trajectories sharing piece times: boxes of shape (2, 2) or (K, 2, 2), regions
+    likewise (one for all K, or one each).
 
     Vectorised over windows, pieces and trajectories (it runs for every trajectory of a cycle). Returns
     (K, W, 2, 2) arrays.
@@ -315,9 +319,10 @@ def windows_batch(
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
     if regions is not None and any(r is not None for r in regions):
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
-        reg = np.stack([unbounded if r is None else r for r in regions])  # (P, 2, 2)
-        r_lo = reg[None, :, None, :, 0]  # (1, P, 1, 2)
-        r_hi = reg[None, :, None, :, 1]
+        # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
+        reg = np.stack([np.broadcast_to(unbounded if r is None else r, (k, 2, 2)) for r in regions])
+        r_lo = reg[None, ..., 0]  # (1, P, K, 2)
+        r_hi = reg[None, ..., 1]
         c_lo = np.maximum(lo, r_lo)
         c_hi = np.minimum(hi, r_hi)
         length = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
@@ -503,6 +508,26 @@ def line_traj(
     )
     if t_end >= horizon:
         return Traj(((0.0, horizon, a0, b_now),), start, (region_i,))
+    return _later_legs(frame, g, p, grid, wps, i, corridor_m, ahead, t_end, (a0, b_now, start, region_i))
+
+
+def _later_legs(  # noqa: PLR0917 - the state of line_traj where the current leg ends within the horizon
+    frame: LocalFrame,
+    g: Geometry,
+    p: EngineParams,
+    grid: Sequence[tuple[float, float]],
+    wps: Sequence[tuple[float, float]],
+    i: int,
+    corridor_m: float,
+    ahead: float,
+    t_end: float,
+    leg: tuple[Array, Array, Array, Array],
+) -> Traj:
+    """:func:`line_traj` once the current leg ``i`` (its ``a0``, ``b_now``, ``start`` and region in ``leg``)
+    may end within the horizon: the later legs reachable, then the holding drift at the last waypoint."""
+    horizon = p.horizon_s
+    a0, b_now, start, region_i = leg
+    scale = g.k * SPHERE_SCALE_HI
     pieces: list[tuple[float, float, Array, Array]] = [(0.0, horizon, a0, b_now)]
     regions: list[Array | None] = [region_i]
     reach = g.v_max * (g.dt_s + horizon)
@@ -573,6 +598,188 @@ def line_traj(
     return Traj(tuple(pieces), start, tuple(regions))
 
 
+def line_trajs(
+    boats: Sequence[FleetBoat],
+    frame: LocalFrame,
+    geos: Sequence[Geometry],
+    p: EngineParams,
+    grid: Sequence[tuple[float, float]],
+) -> list[Traj]:
+    """:func:`line_traj` of many boats: the boats on a leg with a known wind (the cycle's bulk) in one pass of
+    array arithmetic over the boats, every operation the one :func:`line_traj` does for one boat, in the same
+    order (so the boxes are the same floats: tests/unit/test_line_batch.py). Boats holding, without a mission
+    or a wind take :func:`line_traj` itself, and so do the later legs of a boat that may reach the end of its
+    leg within the horizon, unless that end is the last waypoint (then the holding piece is batched too)."""
+    out: list[Traj | None] = [None] * len(boats)
+    batches: dict[tuple[float, float], list[int]] = {}
+    for r, (boat, g) in enumerate(zip(boats, geos, strict=True)):
+        st, mission = boat.status, boat.mission
+        if (
+            st.mode in ("hold", "done")
+            or mission is None
+            or g.psi is None
+            or st.leg_index + 1 >= len(mission.waypoints)
+        ):
+            out[r] = line_traj(boat, frame, g, p, grid)
+        else:
+            batches.setdefault((mission.corridor_m, g.heading_h), []).append(r)
+    for (corridor_m, heading_h), rows in batches.items():
+        trajs = _line_batch([boats[r] for r in rows], frame, [geos[r] for r in rows], p, grid, corridor_m, heading_h)
+        for r, tr in zip(rows, trajs, strict=True):
+            out[r] = tr
+    return [tr for tr in out if tr is not None]
+
+
+def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of the batch
+    boats: Sequence[FleetBoat],
+    frame: LocalFrame,
+    geos: Sequence[Geometry],
+    p: EngineParams,
+    grid: Sequence[tuple[float, float]],
+    corridor_m: float,
+    heading_h: float,
+) -> list[Traj]:
+    """:func:`line_traj` of boats on a leg with a known wind, one corridor and heading allowance (same steps)."""
+    horizon = p.horizon_s
+    n = len(boats)
+    sts = [b.status for b in boats]
+    gps = [sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), 1e-6) for g in geos]
+    v_max_map = [map_speed(g.v_max, g) for g in geos]
+    xy = np.array([g.xy for g in geos], dtype=np.float64).reshape(n, 2)
+    start_any = _point_boxes(
+        xy, [sum_up(q, prod_up(v, sum_up(g.dt_s, p.reaction_s))) for q, v, g in zip(gps, v_max_map, geos, strict=True)]
+    )
+    wps = [[latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in b.mission.waypoints] for b in boats if b.mission]
+    m_ll = [latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg) for st in sts]
+    legs = [st.leg_index for st in sts]
+    phi = [line_frame(m, w[i], w[i + 1])[1] for m, w, i in zip(m_ll, wps, legs, strict=True)]
+    col = np.array
+    box_args: dict[str, Any] = {
+        "speed_mps": col([st.sog_mps for st in sts]),
+        "phi_rad": col(phi),
+        "psi_rad": col([g.psi for g in geos]),
+        "gamma_inf_rad": col([gamma_eff(st.cross_track_m, corridor_m) for st in sts]),
+        "speed_rel": p.speed_rel,
+        "speed_abs_mps": p.speed_abs_mps,
+        "max_speed_mps": col([g.v_max for g in geos]),
+        "heading_allowance_rad": heading_h,
+        "drift_mps": col([g.drift_mps for g in geos]),
+        "velocity_distortion": col([g.eps for g in geos]),
+        "length_scale": col([g.k for g in geos]),
+    }
+    a0, b0 = own_boxes(
+        m_xy_m=xy,
+        gps_accuracy_m=p.gps_accuracy_m,
+        e_m=col([st.cross_track_m for st in sts]),
+        corridor_m=corridor_m,
+        **box_args,
+    )
+    turning_s = [
+        max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - b.leg_switch_t_s, -math.inf)))
+        for st, b in zip(sts, boats, strict=True)
+    ]
+    turn_left_m = [
+        prod_up(map_speed(g.v_max, g), ts) + (1e-6 if ts > 0.0 else 0.0) for g, ts in zip(geos, turning_s, strict=True)
+    ]
+    turning = np.array([ts > 0.0 for ts in turning_s])
+    if turning.any():
+        tb = turning[:, None, None]
+        b0 = np.where(tb, grow(b0, np.array(turn_left_m)), b0)
+        a0 = np.where(tb, np.stack([np.minimum(a0[..., 0], 0.0), np.maximum(a0[..., 1], 0.0)], axis=-1), a0)
+    b_now = affine(b0, a0, col([g.dt_lo_s for g in geos])[:, None], col([g.dt_s for g in geos])[:, None])
+    u = np.array([[math.cos(f), math.sin(f)] for f in phi]).reshape(n, 2)
+    w_hi = (np.maximum(a0[..., 0] * u, a0[..., 1] * u).sum(axis=-1) + 1e-9).tolist()
+    w_lo = (np.minimum(a0[..., 0] * u, a0[..., 1] * u).sum(axis=-1) - 1e-9).tolist()
+    ahead = [max(0.0, float(remaining_m(m, w[i], w[i + 1]))) for m, w, i in zip(m_ll, wps, legs, strict=True)]
+    t_end = [
+        max(0.0, a - g.v_max * ts) / wh - g.dt_s for a, g, ts, wh in zip(ahead, geos, turning_s, w_hi, strict=True)
+    ]
+    soon = np.array([te >= p.reaction_s for te in t_end])[:, None, None]
+    start = np.where(soon, meet(affine(b_now, a0, 0.0, p.reaction_s), start_any), start_any)
+    scale = [g.k * SPHERE_SCALE_HI for g in geos]
+    e0 = [st.cross_track_m for st in sts]
+    c_lo = [(min(-corridor_m, e) - e) * sc - q - tl for e, sc, q, tl in zip(e0, scale, gps, turn_left_m, strict=True)]
+    c_hi = [(max(corridor_m, e) - e) * sc + q + tl for e, sc, q, tl in zip(e0, scale, gps, turn_left_m, strict=True)]
+    span = [g.dt_s + horizon for g in geos]
+    support = own_support(
+        col(phi)[:, None] + _BACK_ANGLES, phi_rad=col(phi), **{k: v for k, v in box_args.items() if k != "phi_rad"}
+    )
+    back = _backward_from(
+        support,
+        col([lo - q - tl for lo, q, tl in zip(c_lo, gps, turn_left_m, strict=True)]),
+        col([hi + q + tl for hi, q, tl in zip(c_hi, gps, turn_left_m, strict=True)]),
+        col(span),
+    ).tolist()
+    back_i = [tl + min(-min(0.0, wl) * sp, bk) for tl, wl, sp, bk in zip(turn_left_m, w_lo, span, back, strict=True)]
+    region = _leg_regions(
+        xy,
+        phi,
+        [-bi - q for bi, q in zip(back_i, gps, strict=True)],
+        [a * sc + q for a, sc, q in zip(ahead, scale, gps, strict=True)],
+        c_lo,
+        c_hi,
+    )
+    out: list[Traj] = []
+    for r in range(n):
+        leg = (a0[r], b_now[r], start[r], region[r])
+        if t_end[r] >= horizon:
+            out.append(Traj(((0.0, horizon, a0[r], b_now[r]),), start[r], (region[r],)))
+        elif legs[r] + 2 >= len(wps[r]):  # the leg's end is the last waypoint: the holding drift there
+            g = geos[r]
+            corridor = sum_up(prod_up(sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
+            turn_m = prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)
+            t_j = floor_to_grid(max(0.0, t_end[r]), grid)
+            wb = point_box(frame.project_rad(wps[r][legs[r] + 1]), sum_up(corridor, turn_m))
+            hold = (t_j, horizon, square(map_speed(p.drift_mps, g)), wb)
+            out.append(Traj(((0.0, horizon, a0[r], b_now[r]), hold), start[r], (region[r], None)))
+        else:
+            out.append(_later_legs(frame, geos[r], p, grid, wps[r], legs[r], corridor_m, ahead[r], t_end[r], leg))
+    return out
+
+
+def _point_boxes(xy: Array, r: Sequence[float]) -> Array:
+    """:func:`point_box` of many points (N, 2), each with its own radius: (N, 2, 2)."""
+    return grow(np.stack([xy, xy], axis=-1), np.array(r, dtype=np.float64))
+
+
+def _leg_regions(  # noqa: PLR0917 - leg_region's arguments, one entry per boat
+    origin_xy: Array,
+    phi_rad: Sequence[float],
+    s_lo_m: Sequence[float],
+    s_hi_m: Sequence[float],
+    c_lo_m: Sequence[float],
+    c_hi_m: Sequence[float],
+) -> Array:
+    """:func:`leg_region` of many strips (the same arithmetic): (N, 2, 2)."""
+    n = len(phi_rad)
+    u = np.array([[math.cos(f), math.sin(f)] for f in phi_rad]).reshape(n, 1, 2)
+    nv = np.array([[-math.sin(f), math.cos(f)] for f in phi_rad]).reshape(n, 1, 2)
+    s = np.array([[a, a, b, b] for a, b in zip(s_lo_m, s_hi_m, strict=True)]).reshape(n, 4, 1)
+    c = np.array([[a, b, a, b] for a, b in zip(c_lo_m, c_hi_m, strict=True)]).reshape(n, 4, 1)
+    corners = origin_xy[:, None, :] + s * u + c * nv  # (N, 4, 2), in leg_region's order
+    spare = np.array(
+        [
+            10.0 + 0.01 * (abs(a) + abs(b) + abs(c_) + abs(d))
+            for a, b, c_, d in zip(s_lo_m, s_hi_m, c_lo_m, c_hi_m, strict=True)
+        ]
+    ).reshape(n, 1)
+    out: Array = np.stack([sub_down(corners.min(axis=1), spare), add_up(corners.max(axis=1), spare)], axis=-1)
+    return out
+
+
+_BACK_ANGLES = np.radians(np.arange(-85.0, 85.5, 1.0))
+
+
+def _backward_from(support: Array, d_lo_m: Array, d_hi_m: Array, time_s: Array) -> Array:
+    """:func:`backward_m` of many boats from their supports on ``phi + _BACK_ANGLES`` (N, D): (N,)."""
+    low = support / np.cos(_BACK_ANGLES)
+    lam = np.tan(_BACK_ANGLES)
+    t = np.maximum(0.0, time_s)[:, None]
+    bounds = t * np.maximum(0.0, -low) + np.maximum(lam * d_hi_m[:, None], lam * d_lo_m[:, None])
+    out: Array = bounds.min(axis=1)
+    return out
+
+
 def backward_m(support: Callable[[Array], Array], phi_rad: float, d_lo_m: float, d_hi_m: float, time_s: float) -> float:
     """How far back along a leg the boat can get within ``time_s``, given ``support(b)``, the minimum of
     ``v . (cos b, sin b)`` over every velocity it may have (map m/s; :func:`common.ais.boxes.own_support`), and
@@ -587,7 +794,7 @@ def backward_m(support: Callable[[Array], Array], phi_rad: float, d_lo_m: float,
     span less than 180 degrees (a beat: both tacks and the turn between them) cannot sail backwards for long
     inside its corridor, whatever the tacks; what is left is the downwind drift of a stalled hull. The best
     lambda over a grid of directions (1 degree) is returned."""
-    angles = np.radians(np.arange(-85.0, 85.5, 1.0))
+    angles = _BACK_ANGLES
     low = np.asarray(support(phi_rad + angles)) / np.cos(angles)  # m(lambda) for lambda = tan(angle)
     lam = np.tan(angles)
     t = max(0.0, time_s)

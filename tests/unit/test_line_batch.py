@@ -1,0 +1,125 @@
+"""The batched own-boat boxes are the scalar ones: :meth:`TrafficEngine.geometries` against
+:meth:`TrafficEngine.geometry`, :func:`common.traffic.reach.line_trajs` against
+:func:`common.traffic.reach.line_traj` (kept as the reference) and :func:`common.traffic.reach.windows_many`
+against :meth:`Traj.windows`, on random fleets (hypothesis): boats on any leg of multi-leg missions, inside
+and outside their corridor, turning onto a new leg, with stale statuses, holding, without a wind.
+
+Each batched box must contain the scalar one (what soundness needs: the scalar boxes are the proven ones)
+and be the same floats (what makes the batched cycle's verdicts those of the reference cycle).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from common.traffic import EngineParams, TrafficEngine
+from common.traffic.reach import Traj, line_traj, line_trajs, time_grid, windows_many
+from tests.unit.test_traffic_engine import mission, status
+
+Boat = tuple[float, float, float, float, int, float, float, str, float | None, float, float]
+
+_boat = st.tuples(
+    st.floats(-30_000.0, 30_000.0),  # east, m
+    st.floats(-30_000.0, 30_000.0),  # north, m
+    st.floats(0.0, 2 * np.pi),  # course of the first leg
+    st.sampled_from([300.0, 1500.0, 3000.0, 8000.0]),  # leg length, m
+    st.integers(2, 5),  # waypoints
+    st.floats(0.0, 7.0),  # sog, m/s
+    st.floats(-200.0, 200.0),  # cross-track error, m (corridor 50 m by default: inside and outside)
+    st.sampled_from(["follow", "follow", "follow", "hold", "anchor", "done"]),
+    st.one_of(st.none(), st.floats(0.0, 359.9)),  # wind from, deg (None: unknown)
+    st.floats(0.0, 90.0),  # status age at the cycle, s
+    st.floats(0.0, 60.0),  # seconds since the leg switch
+)
+
+
+def _fleet(boats: list[Boat], t: float) -> TrafficEngine:
+    eng = TrafficEngine(EngineParams())
+    for n, (x, y, course, leg_m, n_wps, sog, e, mode, wind, age, since) in enumerate(boats):
+        bid = f"b{n}"
+        pts = [(x, y)]
+        for k in range(1, n_wps):
+            c = course + 0.7 * k
+            pts.append((pts[-1][0] + leg_m * np.cos(c), pts[-1][1] + leg_m * np.sin(c)))
+        leg = n % (n_wps - 1)
+        at = pts[leg]
+        cog = float((90.0 - np.degrees(course)) % 360.0)
+        eng.on_mission(mission(bid, tuple(pts)))
+        st_t = t - age
+        switch = st_t - since
+        first = status(
+            switch, at[0], at[1], boat_id=bid, sog=sog, cog_deg=cog, heading_deg=cog, leg_index=max(0, leg - 1)
+        )
+        assert eng.on_status(first) == ""
+        later = status(
+            st_t,
+            at[0],
+            at[1],
+            boat_id=bid,
+            sog=sog,
+            cog_deg=cog,
+            heading_deg=cog,
+            leg_index=leg,
+            cross_track_m=e,
+            mode=mode,
+        )
+        assert eng.on_status(later) == ""
+        if wind is not None:
+            eng.on_wind(bid, st_t, wind, 6.0)
+    eng.needs_mission()
+    return eng
+
+
+def _same(batched: np.ndarray, scalar: np.ndarray) -> None:
+    assert np.all(batched[..., 0] <= scalar[..., 0])  # contains
+    assert np.all(batched[..., 1] >= scalar[..., 1])
+    assert np.array_equal(batched, scalar)  # the same floats
+
+
+def _same_traj(got: Traj, want: Traj) -> None:
+    assert [(pc[0], pc[1]) for pc in got.pieces] == [(pc[0], pc[1]) for pc in want.pieces]
+    for pg, pw in zip(got.pieces, want.pieces, strict=True):
+        _same(pg[2], pw[2])
+        _same(pg[3], pw[3])
+    _same(got.start, want.start)
+    assert (got.regions is None) == (want.regions is None)
+    for rg, rw in zip(got.regions or (), want.regions or (), strict=True):
+        assert (rg is None) == (rw is None)
+        if rg is not None and rw is not None:
+            _same(rg, rw)
+
+
+@given(st.lists(_boat, min_size=1, max_size=12))
+def test_batched_line_boxes_are_the_scalar_ones(boats: list[Boat]) -> None:
+    t = 1000.0
+    eng = _fleet(boats, t)
+    fleet = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    frame = eng.frame_for(fleet)
+    p = eng.params
+    grid = time_grid(p)
+    geos = eng.geometries(fleet, frame, t)
+    for b, g in zip(fleet, geos, strict=True):
+        want = eng.geometry(b, frame, t)
+        assert np.array_equal(g.xy, want.xy)
+        assert (g.dt_s, g.dt_lo_s, g.k, g.eps, g.psi, g.v_max, g.heading_h, g.drift_mps, g.sog_mps) == (
+            want.dt_s,
+            want.dt_lo_s,
+            want.k,
+            want.eps,
+            want.psi,
+            want.v_max,
+            want.heading_h,
+            want.drift_mps,
+            want.sog_mps,
+        )
+    got = line_trajs(fleet, frame, geos, p, grid)
+    want_trajs = [line_traj(b, frame, g, p, grid) for b, g in zip(fleet, geos, strict=True)]
+    for tg, tw in zip(got, want_trajs, strict=True):
+        _same_traj(tg, tw)
+    win_a, win_b = windows_many(got, grid)
+    for n, tw in enumerate(want_trajs):
+        wa, wb = tw.windows(grid)
+        _same(win_a[n], wa)
+        _same(win_b[n], wb)
