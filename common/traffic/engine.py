@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes, fix_rows
+from common.ais.boxes import ContactBoxes, contact_boxes, fix_rows
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import step
 from common.errors import ServiceError
@@ -313,7 +313,11 @@ class TrafficEngine:
             return CycleResult((), snapshot, stats)
         stats.fleet_contacts = len(fleet)
         # Cells of cluster_m in the global frame; each is proven in a frame of its own.
-        xy = {b.boat_id: frame.project_deg(b.status.lat_deg, b.status.lon_deg) for b in fleet}
+        # One projection of every fleet boat (array arithmetic: the floats of one call per boat).
+        fleet_xy = frame.project_deg(
+            np.array([b.status.lat_deg for b in fleet]), np.array([b.status.lon_deg for b in fleet])
+        ).reshape(len(fleet), 2)
+        xy = {b.boat_id: fleet_xy[n] for n, b in enumerate(fleet)}
         cells: dict[tuple[int, int], list[FleetBoat]] = {}
         if max(float(np.hypot(*xy[b.boat_id])) for b in mine) <= p.cluster_m:
             cells[(0, 0)] = list(mine)  # all close to the frame's origin: one group, one frame
@@ -330,13 +334,19 @@ class TrafficEngine:
             centre = np.mean([xy[b.boat_id] for b in group], axis=0)
             spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
             reach = spread + p.reach_m
-            near = [b for b in fleet if float(np.hypot(*(xy[b.boat_id] - centre))) <= reach + spread]
+            d_centre = np.hypot(*(fleet_xy - centre).T)
+            near = [b for b, d in zip(fleet, d_centre.tolist(), strict=True) if d <= reach + spread]
             box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
             # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
             # this frame; the margin covers the rounding of the map's radial distance against the sphere's.
             near_fix = distance_m(local.origin, fix_lonlat) <= box_params.max_range_m * (1.0 + 1e-9) + 1.0
             only = set(fix_mmsi[near_fix | fix_afar].tolist())
-            local_ais = self.table.boxes(t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only)
+            if only:
+                local_ais = self.table.boxes(
+                    t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only
+                )
+            else:  # open water: no contact to box (what the table would give, without a pass over it)
+                local_ais = contact_boxes((), t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
             verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
@@ -367,8 +377,9 @@ class TrafficEngine:
             v = self._decide_boat(g, batch, r, b)
             verdicts.append(v)
             b.verdict = v
-            self._set_plan(g, b)
-            batch.changed[g.col[b.boat_id]] = True
+            # A plan that the verdict left as it was (a boat sailing on) keeps the batched proofs against it.
+            if self._set_plan(g, b) or not self.batch_boats:
+                batch.changed[g.col[b.boat_id]] = True
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
         return verdicts
@@ -465,11 +476,15 @@ class TrafficEngine:
     def _anchor_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array]:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
-    def _set_plan(self, g: _Group, b: FleetBoat) -> None:
+    def _set_plan(self, g: _Group, b: FleetBoat) -> bool:
+        """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
         geo = g.geo[b.boat_id]
         pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
         c = g.col[b.boat_id]
-        g.proof.set_plan(c, pa, grow(pb, float(g.extra[c])))
+        pb = grow(pb, float(g.extra[c]))
+        same = np.array_equal(g.proof.a[c], pa) and np.array_equal(g.proof.b[c], pb)
+        g.proof.set_plan(c, pa, pb)
+        return not same
 
     def _batched(self, g: _Group, mine: Sequence[FleetBoat]) -> _Batch:
         """The proofs against the AIS contacts (their boxes do not change within the cycle), over every boat
@@ -539,8 +554,45 @@ class TrafficEngine:
             if rows:
                 res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), g.fleet_col, [g.col[ids[r]] for r in rows])
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
+        if self.batch_boats:
+            self._prime(g, mine, may, anchor_win, near_cols)
         changed = np.zeros(len(g.proof), dtype=bool)
         return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed)
+
+    def _prime(
+        self,
+        g: _Group,
+        mine: Sequence[FleetBoat],
+        may: Sequence[int],
+        anchor_win: dict[int, tuple[Array, Array]],
+        near_cols: dict[str, NDArray[np.intp]],
+    ) -> None:
+        """The rechecks of :meth:`_decide_boat` foreseen, in one kernel call: each boat's line (and anchor)
+        against the anchored plan of every boat near it that may anchor and is decided before it
+        (:meth:`WindowedContacts.prime`; a boat that takes another plan is proven when asked)."""
+        if not may:
+            return
+        order = np.full(len(g.proof), len(mine), dtype=np.intp)  # per column: when its boat is decided
+        for r in may:
+            bid = mine[r].boat_id
+            c = g.col[bid]
+            a, b = g.anchored[bid]
+            g.proof.expect(c, a, grow(b, float(g.extra[c])))
+            order[c] = r
+        trajs_a, trajs_b, rows, cols = [], [], [], []
+        for r, b in enumerate(mine):
+            near = near_cols[b.boat_id]
+            earlier = near[order[near] < r]
+            if not earlier.size:
+                continue
+            wins = [g.line_win[b.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
+            for w in wins:
+                rows.append(np.full(earlier.size, len(trajs_a), dtype=np.intp))
+                cols.append(earlier)
+                trajs_a.append(w[0])
+                trajs_b.append(w[1])
+        if rows:
+            g.proof.prime(np.stack(trajs_a), np.stack(trajs_b), np.concatenate(rows), np.concatenate(cols))
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the

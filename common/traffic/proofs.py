@@ -54,6 +54,9 @@ class WindowedContacts:
         # outward): the same set of positions under one t_max; the scale is rounded up (covers [0, L_w]).
         self.base_len = max(self.lengths)
         self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
+        self._expected: dict[int, tuple[Array, Array]] = {}  # column -> the plan it is expected to take
+        self._on_expected: set[int] = set()  # columns holding their expected plan now
+        self._known: dict[bytes, dict[int, bool]] = {}  # trajectory -> column -> verdict against that plan
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
@@ -62,6 +65,49 @@ class WindowedContacts:
         """Replace contact ``col``'s boxes (a fleet boat's new plan)."""
         self.a[col] = a
         self.b[col] = b
+        want = self._expected.get(col)
+        if want is not None and np.array_equal(want[0], a) and np.array_equal(want[1], b):
+            self._on_expected.add(col)
+        else:
+            self._on_expected.discard(col)
+
+    def expect(self, col: int, a: Array, b: Array) -> None:
+        """The plan contact ``col`` is likely to take within the cycle (a fleet boat that may anchor), for
+        :meth:`prime`."""
+        self._expected[col] = (a.copy(), b.copy())
+        self._on_expected.discard(col)
+
+    def prime(self, own_a: Array, own_b: Array, rows: IndexArray, cols: IndexArray) -> None:
+        """Prove trajectory ``rows[i]`` of ``own_a``, ``own_b`` (N, W, 2, 2) against the expected plan
+        (:meth:`expect`) of contact ``cols[i]``, every pair in one kernel call, with :meth:`matrix`'s
+        arithmetic for a few pairs (windows rescaled to one ``t_max``); :meth:`matrix` then answers from
+        these verdicts, without a kernel call, when asked about primed trajectories and columns that hold
+        their expected plan (the sequential part of a cycle: each boat against the boats anchored before it).
+        """
+        if rows.size == 0:
+            return
+        alt_a = np.stack([self._expected[int(c)][0] for c in cols])
+        alt_b = np.stack([self._expected[int(c)][1] for c in cols])
+        ok = self._pairs(own_a[rows], own_b[rows], alt_a, alt_b)
+        keys = [own_a[i].tobytes() + own_b[i].tobytes() for i in range(own_a.shape[0])]
+        for i, c, v in zip(rows.tolist(), cols.tolist(), ok.tolist(), strict=True):
+            self._known.setdefault(keys[i], {})[c] = v
+
+    def _recall(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray | None:
+        """:meth:`matrix` from the primed verdicts, or None unless every pair asked was primed."""
+        cols = idx.tolist()
+        if not self._known or not self._on_expected.issuperset(cols):
+            return None
+        out = np.empty((own_a.shape[0], len(cols)), dtype=bool)
+        for i in range(own_a.shape[0]):
+            known = self._known.get(own_a[i].tobytes() + own_b[i].tobytes())
+            if known is None:
+                return None
+            try:
+                out[i] = [known[c] for c in cols]
+            except KeyError:
+                return None
+        return out
 
     def matrix(
         self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
@@ -73,7 +119,10 @@ class WindowedContacts:
         """
         idx = np.arange(len(self), dtype=np.intp) if cols is None else cols
         n = own_a.shape[0]
-        if idx.size and n and n * idx.size <= DENSE_PAIRS:
+        known = self._recall(own_a, own_b, idx) if cols is not None and idx.size and n else None
+        if known is not None:
+            ok = known
+        elif idx.size and n and n * idx.size <= DENSE_PAIRS:
             ok = self._dense(own_a, own_b, idx)
         else:
             ok = np.ones((n, idx.size), dtype=bool)
@@ -114,18 +163,33 @@ class WindowedContacts:
             own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
         )
 
-    def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
+    def _scaled(self, a: Array) -> Array:
+        """Velocity boxes (..., W, 2, 2) of window w times its scale (rounded outward): see __post_init__."""
         scale = self.scales[None, :, None]
-        sa = np.empty_like(own_a)
-        sa[..., 0], sa[..., 1] = mul_out(own_a[..., 0], scale, -1), mul_out(own_a[..., 1], scale, 1)
-        ca = self.a[idx]
-        sc = np.empty_like(ca)
-        sc[..., 0], sc[..., 1] = mul_out(ca[..., 0], scale, -1), mul_out(ca[..., 1], scale, 1)
+        out = np.empty_like(a)
+        out[..., 0], out[..., 1] = mul_out(a[..., 0], scale, -1), mul_out(a[..., 1], scale, 1)
+        return out
+
+    def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
         res = collision_free(
-            np.moveaxis(sa, 1, 0)[:, :, None],
+            np.moveaxis(self._scaled(own_a), 1, 0)[:, :, None],
             np.moveaxis(own_b, 1, 0)[:, :, None],
-            np.moveaxis(sc, 1, 0)[:, None],
+            np.moveaxis(self._scaled(self.a[idx]), 1, 0)[:, None],
             np.moveaxis(self.b[idx], 1, 0)[:, None],
+            self.base_len,
+            self.safety_m,
+            slices=self.slices,
+        )
+        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
+        return out
+
+    def _pairs(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
+        """Pair i is own i against contact i, (P, W, 2, 2) each: :meth:`_dense`'s arithmetic, pairwise."""
+        res = collision_free(
+            np.moveaxis(self._scaled(own_a), 1, 0),
+            np.moveaxis(own_b, 1, 0),
+            np.moveaxis(self._scaled(con_a), 1, 0),
+            np.moveaxis(con_b, 1, 0),
             self.base_len,
             self.safety_m,
             slices=self.slices,

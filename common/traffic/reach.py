@@ -719,18 +719,25 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
         c_lo,
         c_hi,
     )
+    # The boats whose leg's end, reachable within the horizon, is the last waypoint: the holding drift there.
+    last = [r for r in range(n) if t_end[r] < horizon and legs[r] + 2 >= len(wps[r])]
+    end_box: dict[int, Array] = {}
+    if last:
+        end_xy = frame.project_rad(np.array([wps[r][legs[r] + 1] for r in last]).reshape(len(last), 2))
+        radii = []
+        for r in last:
+            g = geos[r]
+            corridor = sum_up(prod_up(sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
+            radii.append(sum_up(corridor, prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)))
+        end_box = dict(zip(last, _point_boxes(end_xy, radii), strict=True))
     out: list[Traj] = []
     for r in range(n):
         leg = (a0[r], b_now[r], start[r], region[r])
         if t_end[r] >= horizon:
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]),), start[r], (region[r],)))
-        elif legs[r] + 2 >= len(wps[r]):  # the leg's end is the last waypoint: the holding drift there
-            g = geos[r]
-            corridor = sum_up(prod_up(sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
-            turn_m = prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)
+        elif r in end_box:
             t_j = floor_to_grid(max(0.0, t_end[r]), grid)
-            wb = point_box(frame.project_rad(wps[r][legs[r] + 1]), sum_up(corridor, turn_m))
-            hold = (t_j, horizon, square(map_speed(p.drift_mps, g)), wb)
+            hold = (t_j, horizon, square(map_speed(p.drift_mps, geos[r])), end_box[r])
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]), hold), start[r], (region[r], None)))
         else:
             out.append(_later_legs(frame, geos[r], p, grid, wps[r], legs[r], corridor_m, ahead[r], t_end[r], leg))
