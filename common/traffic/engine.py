@@ -576,16 +576,19 @@ class TrafficEngine:
         for r in may:
             bid = mine[r].boat_id
             c = g.col[bid]
-            a, b = g.anchored[bid]
-            g.proof.expect(c, a, grow(b, float(g.extra[c])))
+            plan_a, plan_b = g.anchored[bid]
+            g.proof.expect(c, plan_a, grow(plan_b, float(g.extra[c])))
             order[c] = r
-        trajs_a, trajs_b, rows, cols = [], [], [], []
-        for r, b in enumerate(mine):
-            near = near_cols[b.boat_id]
+        trajs_a: list[Array] = []
+        trajs_b: list[Array] = []
+        rows: list[NDArray[np.intp]] = []
+        cols: list[NDArray[np.intp]] = []
+        for r, boat in enumerate(mine):
+            near = near_cols[boat.boat_id]
             earlier = near[order[near] < r]
             if not earlier.size:
                 continue
-            wins = [g.line_win[b.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
+            wins = [g.line_win[boat.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
             for w in wins:
                 rows.append(np.full(earlier.size, len(trajs_a), dtype=np.intp))
                 cols.append(earlier)
