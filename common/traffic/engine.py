@@ -567,9 +567,9 @@ class TrafficEngine:
         anchor_win: dict[int, tuple[Array, Array]],
         near_cols: dict[str, NDArray[np.intp]],
     ) -> None:
-        """The rechecks of :meth:`_decide_boat` foreseen, in one kernel call: each boat's line (and anchor)
-        against the anchored plan of every boat near it that may anchor and is decided before it
-        (:meth:`WindowedContacts.prime`; a boat that takes another plan is proven when asked)."""
+        """The rechecks of :meth:`_decide_boat` foreseen, in one kernel call: the line (and anchor) of each boat
+        with a boat near it that may anchor and is decided before it, against the anchored plans of the boats
+        that may anchor (:meth:`WindowedContacts.prime`; a boat that takes another plan is proven when asked)."""
         if not may:
             return
         order = np.full(len(g.proof), len(mine), dtype=np.intp)  # per column: when its boat is decided
@@ -579,23 +579,13 @@ class TrafficEngine:
             plan_a, plan_b = g.anchored[bid]
             g.proof.expect(c, plan_a, grow(plan_b, float(g.extra[c])))
             order[c] = r
-        trajs_a: list[Array] = []
-        trajs_b: list[Array] = []
-        rows: list[NDArray[np.intp]] = []
-        cols: list[NDArray[np.intp]] = []
+        wins = []
         for r, boat in enumerate(mine):
             near = near_cols[boat.boat_id]
-            earlier = near[order[near] < r]
-            if not earlier.size:
-                continue
-            wins = [g.line_win[boat.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
-            for w in wins:
-                rows.append(np.full(earlier.size, len(trajs_a), dtype=np.intp))
-                cols.append(earlier)
-                trajs_a.append(w[0])
-                trajs_b.append(w[1])
-        if rows:
-            g.proof.prime(np.stack(trajs_a), np.stack(trajs_b), np.concatenate(rows), np.concatenate(cols))
+            if np.any(order[near] < r):
+                wins += [g.line_win[boat.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
+        if wins:
+            g.proof.prime(np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins]))
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the

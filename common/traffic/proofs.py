@@ -56,7 +56,10 @@ class WindowedContacts:
         self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
         self._expected: dict[int, tuple[Array, Array]] = {}  # column -> the plan it is expected to take
         self._on_expected: set[int] = set()  # columns holding their expected plan now
-        self._known: dict[bytes, dict[int, bool]] = {}  # trajectory -> column -> verdict against that plan
+        # prime(): verdicts of trajectories (rows, by their boxes' bytes) against the expected plans (columns).
+        self._primed: BoolArray | None = None
+        self._primed_row: dict[bytes, int] = {}
+        self._primed_col = np.zeros(0, dtype=np.intp)
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
@@ -77,36 +80,30 @@ class WindowedContacts:
         self._expected[col] = (a.copy(), b.copy())
         self._on_expected.discard(col)
 
-    def prime(self, own_a: Array, own_b: Array, rows: IndexArray, cols: IndexArray) -> None:
-        """Prove trajectory ``rows[i]`` of ``own_a``, ``own_b`` (N, W, 2, 2) against the expected plan
-        (:meth:`expect`) of contact ``cols[i]``, every pair in one kernel call, with :meth:`matrix`'s
-        arithmetic for a few pairs (windows rescaled to one ``t_max``); :meth:`matrix` then answers from
-        these verdicts, without a kernel call, when asked about primed trajectories and columns that hold
-        their expected plan (the sequential part of a cycle: each boat against the boats anchored before it).
-        """
-        if rows.size == 0:
+    def prime(self, own_a: Array, own_b: Array) -> None:
+        """Prove the trajectories ``own_a``, ``own_b`` (N, W, 2, 2) against the expected plan (:meth:`expect`)
+        of every column, in one dense kernel call with :meth:`matrix`'s arithmetic for a few pairs (windows
+        rescaled to one ``t_max``). :meth:`matrix` then answers from these verdicts, without a kernel call,
+        when asked about primed trajectories and columns that hold their expected plan (the sequential part of
+        a cycle: each boat against the boats anchored before it)."""
+        if not self._expected or own_a.shape[0] == 0:
             return
-        alt_a = np.stack([self._expected[int(c)][0] for c in cols])
-        alt_b = np.stack([self._expected[int(c)][1] for c in cols])
-        ok = self._pairs(own_a[rows], own_b[rows], alt_a, alt_b)
-        keys = [own_a[i].tobytes() + own_b[i].tobytes() for i in range(own_a.shape[0])]
-        for i, c, v in zip(rows.tolist(), cols.tolist(), ok.tolist(), strict=True):
-            self._known.setdefault(keys[i], {})[c] = v
+        cols = sorted(self._expected)
+        self._primed_col = np.full(len(self), -1, dtype=np.intp)
+        self._primed_col[cols] = np.arange(len(cols), dtype=np.intp)
+        alt_a = np.stack([self._expected[c][0] for c in cols])
+        alt_b = np.stack([self._expected[c][1] for c in cols])
+        self._primed = self._dense_against(own_a, own_b, alt_a, alt_b)
+        self._primed_row = {own_a[i].tobytes() + own_b[i].tobytes(): i for i in range(own_a.shape[0])}
 
     def _recall(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray | None:
         """:meth:`matrix` from the primed verdicts, or None unless every pair asked was primed."""
-        cols = idx.tolist()
-        if not self._known or not self._on_expected.issuperset(cols):
+        if self._primed is None or not self._on_expected.issuperset(idx.tolist()):
             return None
-        out = np.empty((own_a.shape[0], len(cols)), dtype=bool)
-        for i in range(own_a.shape[0]):
-            known = self._known.get(own_a[i].tobytes() + own_b[i].tobytes())
-            if known is None:
-                return None
-            try:
-                out[i] = [known[c] for c in cols]
-            except KeyError:
-                return None
+        rows = [self._primed_row.get(own_a[i].tobytes() + own_b[i].tobytes()) for i in range(own_a.shape[0])]
+        if any(r is None for r in rows):
+            return None
+        out: BoolArray = self._primed[np.array(rows, dtype=np.intp)][:, self._primed_col[idx]]
         return out
 
     def matrix(
@@ -171,25 +168,15 @@ class WindowedContacts:
         return out
 
     def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
+        return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
+
+    def _dense_against(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
+        """(N, M): every window at once, each rescaled to ``base_len`` (__post_init__)."""
         res = collision_free(
             np.moveaxis(self._scaled(own_a), 1, 0)[:, :, None],
             np.moveaxis(own_b, 1, 0)[:, :, None],
-            np.moveaxis(self._scaled(self.a[idx]), 1, 0)[:, None],
-            np.moveaxis(self.b[idx], 1, 0)[:, None],
-            self.base_len,
-            self.safety_m,
-            slices=self.slices,
-        )
-        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
-        return out
-
-    def _pairs(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
-        """Pair i is own i against contact i, (P, W, 2, 2) each: :meth:`_dense`'s arithmetic, pairwise."""
-        res = collision_free(
-            np.moveaxis(self._scaled(own_a), 1, 0),
-            np.moveaxis(own_b, 1, 0),
-            np.moveaxis(self._scaled(con_a), 1, 0),
-            np.moveaxis(con_b, 1, 0),
+            np.moveaxis(self._scaled(con_a), 1, 0)[:, None],
+            np.moveaxis(con_b, 1, 0)[:, None],
             self.base_len,
             self.safety_m,
             slices=self.slices,
