@@ -85,6 +85,7 @@ from common.traffic.reach import (
     candidate_courses,
     elapsed,
     evade_trajs,
+    evade_trajs_many,
     grow,
     line_traj,
     line_trajs,
@@ -521,7 +522,19 @@ class TrafficEngine:
             need = [r for r in may if not ok_anchor_ais[r].all()]
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
-            trajs = {r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need}
+            if self.batch_boats:
+                many = evade_trajs_many(
+                    [courses[r] for r in need],
+                    [g.line[ids[r]] for r in need],
+                    [g.geo[ids[r]] for r in need],
+                    p,
+                    [self._wind(mine[r])[1] for r in need],
+                )
+                trajs = dict(zip(need, many, strict=True))
+            else:
+                trajs = {
+                    r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need
+                }
             esc_a, esc_b = self._windows([tr for r in need for tr in trajs[r]], g.grid)
             cands: dict[int, tuple[Array, Array, Array]] = {}
             at = 0

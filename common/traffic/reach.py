@@ -39,6 +39,7 @@ __all__ = [
     "candidate_courses",
     "elapsed",
     "evade_trajs",
+    "evade_trajs_many",
     "floor_to_grid",
     "gamma_eff",
     "grow",
@@ -887,6 +888,69 @@ def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wi
         if turn < p.horizon_s:
             pieces.append((turn, p.horizon_s, a[j], b_turned))
         out.append(Traj(tuple(pieces), line.start))
+    return out
+
+
+def evade_trajs_many(
+    courses_rad: Sequence[Array],
+    lines: Sequence[Traj],
+    geos: Sequence[Geometry],
+    p: EngineParams,
+    winds_mps: Sequence[float],
+) -> list[list[Traj]]:
+    """:func:`evade_trajs` of many boats (their courses, lines, geometries, winds): the same arithmetic, the
+    velocity boxes of every course of every boat in one pass (tests/unit/test_line_batch.py)."""
+    sizes = [c.size for c in courses_rad]
+    if not sum(sizes):
+        return [[] for _ in sizes]
+    per = []  # per boat: v_lo, v_hi, turn, grow, drift (dx, dy) or None
+    for g, wind in zip(geos, winds_mps, strict=True):
+        v_hi = g.v_max
+        v_lo = min(p.evade_min_speed_per_wind * wind, v_hi)
+        turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
+        drift = None
+        if g.psi is not None and g.drift_mps > 0:
+            drift = (
+                g.drift_mps * math.cos(g.psi) * SPHERE_SCALE_HI,
+                g.drift_mps * math.sin(g.psi) * SPHERE_SCALE_HI,
+            )
+        per.append((v_lo, v_hi, turn, sum_up(prod_up(g.eps, v_hi, SPHERE_SCALE_HI), 1e-12), drift))
+
+    def rep(values: Sequence[float]) -> Array:
+        return np.repeat(np.array(values, dtype=np.float64), sizes)
+
+    course = np.concatenate(list(courses_rad))
+    heading_h = rep([g.heading_h for g in geos])
+    a = sector_box(
+        rep([float(mul_down(v[0], SPHERE_SCALE_LO)) for v in per]),
+        rep([prod_up(v[1], SPHERE_SCALE_HI) for v in per]),
+        course - heading_h,
+        2.0 * heading_h,
+    )
+    drifting = rep([v[4] is not None for v in per]).astype(bool)
+    if drifting.any():
+        dx = rep([v[4][0] if v[4] is not None else 0.0 for v in per])
+        dy = rep([v[4][1] if v[4] is not None else 0.0 for v in per])
+        for axis, d in ((0, dx), (1, dy)):
+            a[:, axis, 0] = np.where(drifting, add_down(a[:, axis, 0], np.minimum(0.0, d)), a[:, axis, 0])
+            a[:, axis, 1] = np.where(drifting, add_up(a[:, axis, 1], np.maximum(0.0, d)), a[:, axis, 1])
+    a = grow(a, rep([v[3] for v in per]))
+    out: list[list[Traj]] = []
+    at = 0
+    for k, line, g, (_, v_hi, turn, _, _) in zip(sizes, lines, geos, per, strict=True):
+        v_map = map_speed(v_hi, g)
+        a_turn = square(v_map)
+        b_turned = grow(line.start, prod_up(v_map, turn))
+        trajs = []
+        for j in range(at, at + k):
+            pieces: list[tuple[float, float, Array, Array]] = []
+            if turn > 0:
+                pieces.append((0.0, turn, a_turn, line.start))
+            if turn < p.horizon_s:
+                pieces.append((turn, p.horizon_s, a[j], b_turned))
+            trajs.append(Traj(tuple(pieces), line.start))
+        out.append(trajs)
+        at += k
     return out
 
 

@@ -1,7 +1,8 @@
 """The batched own-boat boxes are the scalar ones: :meth:`TrafficEngine.geometries` against
 :meth:`TrafficEngine.geometry`, :func:`common.traffic.reach.line_trajs` against
 :func:`common.traffic.reach.line_traj` (kept as the reference) and :func:`common.traffic.reach.windows_many`
-against :meth:`Traj.windows`, on random fleets (hypothesis): boats on any leg of multi-leg missions, inside
+against :meth:`Traj.windows`, :func:`common.traffic.reach.evade_trajs_many` against
+:func:`common.traffic.reach.evade_trajs`, on random fleets (hypothesis): boats on any leg of multi-leg missions, inside
 and outside their corridor, turning onto a new leg, with stale statuses, holding, without a wind.
 
 Each batched box must contain the scalar one (what soundness needs: the scalar boxes are the proven ones)
@@ -15,7 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.reach import Traj, line_traj, line_trajs, time_grid, windows_many
+from common.traffic.reach import Traj, evade_trajs, evade_trajs_many, line_traj, line_trajs, time_grid, windows_many
 from tests.unit.test_traffic_engine import mission, status
 
 Boat = tuple[float, float, float, float, int, float, float, str, float | None, float, float]
@@ -123,3 +124,11 @@ def test_batched_line_boxes_are_the_scalar_ones(boats: list[Boat]) -> None:
         wa, wb = tw.windows(grid)
         _same(win_a[n], wa)
         _same(win_b[n], wb)
+    courses = [np.linspace(-np.pi, np.pi, n % 4 * 3, endpoint=False) + 0.1 * n for n in range(len(fleet))]
+    winds = [6.0 if g.psi is not None else p.rated_wind_mps for g in geos]
+    many = evade_trajs_many(courses, got, geos, p, winds)
+    for c, tr, g, wind, trajs in zip(courses, got, geos, winds, many, strict=True):
+        want_evade = evade_trajs(c, tr, g, p, wind)
+        assert len(trajs) == len(want_evade)
+        for te, tw in zip(trajs, want_evade, strict=True):
+            _same_traj(te, tw)
