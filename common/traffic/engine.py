@@ -166,6 +166,18 @@ class _Group:
 
 
 @dataclass
+class _Reach:
+    """:meth:`TrafficEngine._reach_of`: per boat its position, ``(psi, wind, v_max, dt_lo, dt)``, and the map's
+    length scale and velocity distortion over its reach from the frame's origin (2 and 1 beyond any bound)."""
+
+    boats: Sequence[FleetBoat]
+    xy: Array
+    rows: list[tuple[float | None, float, float, float, float]]
+    k: list[float]
+    eps: list[float]
+
+
+@dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
 
@@ -192,6 +204,14 @@ class TrafficEngine:
         self.last_cycle_t: float | None = None
         self._pending_missions: dict[str, Mission] = {}
         self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
+        # Per boat, the frame-independent part of its geometry at the cycle time _speeds_t (_reach_of).
+        self._speeds_t: float | None = None
+        self._speeds: dict[
+            str,
+            tuple[
+                BoatStatus, tuple[float | None, float | None, float], tuple[float | None, float, float, float, float]
+            ],
+        ] = {}
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _observe(self, t_s: float) -> None:
@@ -399,27 +419,47 @@ class TrafficEngine:
         mine_ids = {b.boat_id for b in mine}
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = time_grid(p)
+        h = p.horizon_s
         if self.batch_boats:
-            geo = dict(zip((b.boat_id for b in fleet), self.geometries(fleet, frame, t), strict=True))
+            # Speeds, positions and length scales of every fleet boat in reach (the safety distances and the
+            # bounds below need them all); the full geometry only for the boats kept.
+            rch = self._reach_of(fleet, frame, t)
+            own_radius = max(
+                (
+                    float(math.hypot(x, y)) + v[2] * (v[4] + h)
+                    for (x, y), v in zip(rch.xy.tolist(), rch.rows, strict=True)
+                ),
+                default=0.0,
+            )
+            ks = rch.k
+            v_top = max(v[2] for v in rch.rows)
+            dt_top = max(v[4] for v in rch.rows)
+            all_pos = rch.xy
         else:
             geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
-        own_radius = self._own_radius(geo)
+            own_radius = self._own_radius(geo)
+            ks = [geo[b.boat_id].k for b in fleet]
+            v_top = max(x.v_max for x in geo.values())
+            dt_top = max(x.dt_s for x in geo.values())
+            all_pos = np.array([geo[b.boat_id].xy for b in fleet])
         fleet_cs = {
-            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
-            for b in fleet
+            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, k)
+            for b, k in zip(fleet, ks, strict=True)
         }
         # Fleet boats near some boat of the group (others cannot meet it within the horizon: their boxes are
         # apart, the kernel proves them): only those are the group's fleet contacts, and the sequential part
         # of the cycle only looks at the columns of those near each boat.
-        far = max(x.v_max for x in geo.values()) * (p.horizon_s + max(x.dt_s for x in geo.values()))
+        far = v_top * (h + dt_top)
         near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
-        all_pos = np.array([geo[b.boat_id].xy for b in fleet])
         ours = np.array([b.boat_id in mine_ids for b in fleet])
         if ours.all() or not self.batch_boats:
-            fleet = list(fleet)
+            kept = list(range(len(fleet)))
         else:
             d = np.hypot(*(all_pos[:, None] - all_pos[None, ours]).transpose(2, 0, 1)).min(axis=1)
-            fleet = [b for b, o, x in zip(fleet, ours, d, strict=True) if o or x <= near_m]
+            kept = [n for n, (o, x) in enumerate(zip(ours, d, strict=True)) if o or x <= near_m]
+        if self.batch_boats:
+            geo = dict(zip((fleet[n].boat_id for n in kept), self._geometries(rch, kept), strict=True))
+        fleet = [fleet[n] for n in kept]
         if self.batch_boats:
             line = dict(
                 zip(
@@ -719,35 +759,57 @@ class TrafficEngine:
     def geometries(self, boats: Sequence[FleetBoat], frame: LocalFrame, t: float) -> list[Geometry]:
         """:meth:`geometry` of many boats: the positions and the map's bounds in one array call each (the
         same arithmetic per boat, so the same floats: tests/unit/test_line_batch.py)."""
-        if not boats:
-            return []
+        return self._geometries(self._reach_of(boats, frame, t))
+
+    def _reach_of(self, boats: Sequence[FleetBoat], frame: LocalFrame, t: float) -> _Reach:
+        """The first half of :meth:`geometries`: what bounds how far each boat gets (a group's set-up needs
+        it for every boat in reach, the rest only for the boats it keeps)."""
         p = self.params
-        xy = frame.project_deg(
-            np.array([b.status.lat_deg for b in boats]), np.array([b.status.lon_deg for b in boats])
-        ).reshape(len(boats), 2)
-        heading_h = math.radians(p.heading_allowance_deg)
+        n = len(boats)
+        if n:
+            xy = frame.project_deg(
+                np.array([b.status.lat_deg for b in boats]), np.array([b.status.lon_deg for b in boats])
+            ).reshape(n, 2)
+        else:
+            xy = np.zeros((0, 2))
+        if self._speeds_t != t:
+            self._speeds_t, self._speeds = t, {}
         rows = []
         radius = []
         for b, (x, y) in zip(boats, xy.tolist(), strict=True):
             st = b.status
-            psi, wind = self._wind(b)
-            v_max = max(
-                sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
-                sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
-            )
-            dt_lo, dt = elapsed(t, st.t)
-            rows.append((psi, wind, v_max, dt_lo, dt))
+            # Frame-independent, so computed once a cycle (keyed on the inputs: a status or wind replaced at
+            # the same cycle time is computed again).
+            key = (b.wind_psi_rad, b.wind_speed_mps, b.wind_t_s)
+            hit = self._speeds.get(b.boat_id)
+            if hit is None or hit[0] is not st or hit[1] != key:
+                psi, wind = self._wind(b)
+                v_max = max(
+                    sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
+                    sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
+                )
+                hit = self._speeds[b.boat_id] = (st, key, (psi, wind, v_max, *elapsed(t, st.t)))
+            rows.append(hit[2])
+            v_max, dt = hit[2][2], hit[2][4]
             radius.append(float(math.hypot(x, y)) + v_max * (dt + p.horizon_s) * 1.01 + 100.0)
         ks = frame.length_scale(np.array(radius)).tolist()
         epss = frame.velocity_distortion(np.array(radius)).tolist()
-        out = []
-        for n, (b, (psi, wind, v_max, dt_lo, dt)) in enumerate(zip(boats, rows, strict=True)):
-            k, eps = ks[n], epss[n]
+        for n, (k, eps) in enumerate(zip(ks, epss, strict=True)):
             if not (math.isfinite(k) and math.isfinite(eps)):
-                k, eps = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
+                ks[n], epss[n] = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
+        return _Reach(boats, xy, rows, ks, epss)
+
+    def _geometries(self, r: _Reach, keep: Sequence[int] | None = None) -> list[Geometry]:
+        """The second half of :meth:`geometries`, for the boats ``keep`` (indices into ``r``; all if None)."""
+        p = self.params
+        heading_h = math.radians(p.heading_allowance_deg)
+        out = []
+        for n in range(len(r.boats)) if keep is None else keep:
+            psi, wind, v_max, dt_lo, dt = r.rows[n]
+            k, eps = r.k[n], r.eps[n]
             out.append(
                 Geometry(
-                    xy=xy[n],
+                    xy=r.xy[n],
                     dt_s=dt,
                     dt_lo_s=dt_lo,
                     k=k,
@@ -756,7 +818,7 @@ class TrafficEngine:
                     v_max=v_max,
                     heading_h=heading_h,
                     drift_mps=p.drift_per_wind * wind,
-                    sog_mps=b.status.sog_mps,
+                    sog_mps=r.boats[n].status.sog_mps,
                 )
             )
         return out
