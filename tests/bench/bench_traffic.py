@@ -7,8 +7,8 @@ Rows:
    anchor and escape proof runs; target <= 1 s) and a *typical* cycle (20 boats among the contacts, the
    others spread over open water 60-260 km away; target <= 3x the kernel). Rows: boxes and proofs (wall
    and CPU), end to end (AIS ingest, boxes, proofs, verdicts and snapshot encoded), and the cycle's memory
-   high-water mark
-   (tracemalloc peak, numpy buffers included, on a fresh engine with the same inputs). Baseline: the raw
+   high-water mark (tracemalloc peak, numpy buffers included, on a fresh engine with the same inputs; and the
+   process's resident-set high-water mark, ``ru_maxrss``, before and after the timed cycle). Baseline: the raw
    :func:`common.collision.collision_free` of the same pairs measured in the same run (every boat's line box
    against every contact and boat, one window, k = 1), with no pre-filter, dates, frames or plans.
 2. Sustained AIS ingest through Zenoh: a publisher process puts NMEA chunks (the simulator's way: one
@@ -22,6 +22,7 @@ Run: ``python -m tests.bench bench_traffic`` (< 60 s on the team's 2-core machin
 from __future__ import annotations
 
 import math
+import resource
 import signal
 import subprocess
 import sys
@@ -158,6 +159,11 @@ def _peak_mb(fn: Callable[[], object]) -> float:
         tracemalloc.stop()
 
 
+def _rss_mb() -> float:
+    """The process's resident-set high-water mark so far (``ru_maxrss``, kB on Linux), MB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
+
+
 def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
     rng = np.random.default_rng(11)
     statuses, missions = _fleet(rng, kind)
@@ -167,11 +173,13 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
     t0 = time.perf_counter()
     _ingest(eng, lines)
     t_ingest = time.perf_counter() - t0
+    rss_before = _rss_mb()
     t0 = time.perf_counter()
     c0 = time.process_time()
     result = eng.cycle(1000.0)
     t_cycle = time.perf_counter() - t0
     cpu_cycle = time.process_time() - c0
+    rss_after = _rss_mb()
     t0 = time.perf_counter()
     payloads = [encode(v) for v in result.verdicts] + [encode(result.snapshot)]
     t_encode = time.perf_counter() - t0
@@ -189,7 +197,10 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
     _ingest(fresh, lines)
     peak = _peak_mb(lambda: fresh.cycle(1000.0))
     peak_raw = _peak_mb(raw)
-    progress(f"{kind}: raw kernel {t_raw * 1e3:.0f} ms; peak memory cycle {peak:.0f} MB, kernel {peak_raw:.0f} MB")
+    progress(
+        f"{kind}: raw kernel {t_raw * 1e3:.0f} ms; peak memory cycle {peak:.0f} MB, kernel {peak_raw:.0f} MB; "
+        f"process RSS high-water {rss_before:.0f} MB before the cycle, {rss_after:.0f} MB after"
+    )
     label = {"worst": "worst case, every boat anchoring", "typical": f"typical, {N_NEAR} boats near traffic"}[kind]
     ratio = t_cycle / t_raw
     if kind == "worst":
@@ -230,6 +241,14 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
             unit="MB",
             baseline_name="the raw kernel's peak",
             baseline_value=peak_raw,
+            higher_is_better=False,
+        ),
+        Row(
+            name="same, process RSS high-water mark after the cycle (ru_maxrss)",
+            value=rss_after,
+            unit="MB",
+            baseline_name="the same before the cycle (fleet, table, contacts loaded)",
+            baseline_value=rss_before,
             higher_is_better=False,
         ),
     ]
