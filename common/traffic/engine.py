@@ -501,8 +501,21 @@ class TrafficEngine:
         pos = np.array([geo[b.boat_id].xy for b in fleet])
         fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
         g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m)
+        on_line = [b for b in fleet if self._plans_line(b, t)] if self.batch_boats else []
+        if on_line:
+            # The boats planning their lines, in one pass (the arithmetic of _set_plan for each).
+            cols = [col[b.boat_id] for b in on_line]
+            radius = np.array([prod_up(p.anchor_radius_m, geo[b.boat_id].k, SPHERE_SCALE_HI) for b in on_line])
+            pa, pb = may_anchor(
+                np.stack([line_win[b.boat_id][0] for b in on_line]),
+                np.stack([line_win[b.boat_id][1] for b in on_line]),
+                radius,
+            )
+            proof.set_plans(np.array(cols, dtype=np.intp), pa, grow(pb, extra[cols][:, None]))
+        planned = {b.boat_id for b in on_line}
         for b in fleet:
-            self._set_plan(g, b)
+            if b.boat_id not in planned:
+                self._set_plan(g, b)
         return g
 
     def _windows(self, trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
@@ -878,9 +891,12 @@ class TrafficEngine:
         p = self.params
         radius = prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
         v = boat.verdict if p.verdicts_obeyed else None
-        if v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
+        if self._plans_line(boat, t):
+            return may_anchor(*line_win, radius)
+        assert v is not None  # (a boat without an obeyed verdict plans its line)
+        if v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
             return anchored if anchored is not None else self._anchored_traj(g).windows(grid)
-        if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
+        if v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
             psi, wind = self._wind(boat)
             # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
             wind = wind if psi is not None else 0.0
@@ -889,6 +905,15 @@ class TrafficEngine:
         else:
             a, b = line_win
         return may_anchor(a, b, radius)
+
+    def _plans_line(self, boat: FleetBoat, t: float) -> bool:
+        """Whether :meth:`_plan` gives the boat's line (no anchored or evading verdict in force at ``t``)."""
+        v = boat.verdict if self.params.verdicts_obeyed else None
+        if v is None:
+            return True
+        anchored = v.action == "anchor" and (v.anchor_until or v.valid_until) > t
+        evading = v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until
+        return not (anchored or evading)
 
     def _anchored_traj(self, g: Geometry) -> Traj:
         """An anchored fleet boat as a contact: within twice the anchor radius of where it is."""

@@ -74,6 +74,14 @@ class WindowedContacts:
         else:
             self._on_expected.discard(col)
 
+    def set_plans(self, cols: IndexArray, a: Array, b: Array) -> None:
+        """:meth:`set_plan` of many columns (a group's set-up: before any :meth:`expect`)."""
+        self.a[cols] = a
+        self.b[cols] = b
+        self._on_expected.difference_update(cols.tolist())
+        for c in set(cols.tolist()) & set(self._expected):
+            self.set_plan(c, self.a[c], self.b[c])
+
     def expect(self, col: int, a: Array, b: Array) -> None:
         """The plan contact ``col`` is likely to take within the cycle (a fleet boat that may anchor), for
         :meth:`prime`."""

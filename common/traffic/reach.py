@@ -954,16 +954,19 @@ def evade_trajs_many(
     return out
 
 
-def may_anchor(a: Array, b: Array, radius_m: float) -> tuple[Array, Array]:
+def may_anchor(a: Array, b: Array, radius_m: float | Array) -> tuple[Array, Array]:
     """Windows of a boat that follows ``(a, b)`` (per window, from :meth:`Traj.windows`) but may drop its
     virtual anchor at any time: ``b`` is replaced by the hull of every window start so far (where an anchored
     boat may have stopped) grown by the radius, and 0 joins each velocity box (derivation in docs/traffic.md
-    §3.4: a boat anchored at ``t_a`` in window v is in ``b_v + (t_a - g0_v) a_v``, inside that hull)."""
+    §3.4: a boat anchored at ``t_a`` in window v is in ``b_v + (t_a - g0_v) a_v``, inside that hull).
+
+    Shapes (W, 2, 2), or (N, W, 2, 2) for N boats with a radius each (N,)."""
     out_a = a.copy()
     out_a[..., 0] = np.minimum(out_a[..., 0], 0.0)
     out_a[..., 1] = np.maximum(out_a[..., 1], 0.0)
-    cum = np.stack([np.minimum.accumulate(b[..., 0], axis=0), np.maximum.accumulate(b[..., 1], axis=0)], axis=-1)
-    return out_a, grow(cum, radius_m)
+    cum = np.stack([np.minimum.accumulate(b[..., 0], axis=-2), np.maximum.accumulate(b[..., 1], axis=-2)], axis=-1)
+    r = np.asarray(radius_m, dtype=np.float64)
+    return out_a, grow(cum, r[:, None] if r.ndim else r)
 
 
 def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:
