@@ -203,10 +203,14 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
     )
     label = {"worst": "worst case, every boat anchoring", "typical": f"typical, {N_NEAR} boats near traffic"}[kind]
     ratio = t_cycle / t_raw
+    # The target is read on the wall time and, since the team's machine is shared (wall times 2-5x the CPU
+    # times under other helpers' load), on the CPU time too.
     if kind == "worst":
         target, met = f"<= {WORST_TARGET_S:g} s", t_cycle <= WORST_TARGET_S
+        met_cpu = cpu_cycle <= WORST_TARGET_S
     else:
         target, met = f"<= {TYPICAL_RATIO:g}x the kernel", ratio <= TYPICAL_RATIO
+        met_cpu = cpu_cycle / t_raw <= TYPICAL_RATIO
     base = f"raw collision_free of the {N_BOATS} x {N_CONTACTS + N_BOATS} pairs (dense, k=1)"
     return [
         Row(
@@ -226,6 +230,8 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
             baseline_name=base,
             baseline_value=t_raw * 1e3,
             higher_is_better=False,
+            target=f"{target} (CPU)",
+            target_met=met_cpu,
         ),
         Row(
             name="same, end to end (ingest+boxes+proofs+encode)",
