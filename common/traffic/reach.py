@@ -64,6 +64,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 TINY_MPS = 1e-9
+_TWO_PI = 2.0 * math.pi  # as common.frames'
 
 
 # ------------------------------------------------------------------------------------------------ boxes
@@ -984,10 +985,16 @@ def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:
     n = math.floor(math.pi / step_rad)
     for j in range(1, n + 1):
         cands += [phi + j * step_rad, phi - j * step_rad]
+    # |wrap_pi(x)| is |remainder(x, 2 pi)| exactly (wrap_pi only folds -pi onto pi): the distances below take
+    # the remainder alone (this runs for every boat that may escape, ~30 candidates each).
+    rem = math.remainder
     out: list[float] = []
-    for raw in sorted((wrap_pi_unchecked(c) for c in cands), key=lambda c: abs(wrap_pi_unchecked(c - phi))):
-        if abs(wrap_pi_unchecked(raw - upwind)) < limit - 1e-9 or abs(wrap_pi_unchecked(raw - phi)) <= 1e-6:
+    for raw in sorted((wrap_pi_unchecked(c) for c in cands), key=lambda c: abs(rem(c - phi, _TWO_PI))):
+        if abs(rem(raw - upwind, _TWO_PI)) < limit - 1e-9 or abs(rem(raw - phi, _TWO_PI)) <= 1e-6:
             continue  # in the no-go zone, or the line itself
-        if all(abs(wrap_pi_unchecked(raw - u)) > 1e-6 for u in out):
+        for u in out:
+            if abs(rem(raw - u, _TWO_PI)) <= 1e-6:
+                break  # the same course as one already kept
+        else:
             out.append(raw)
     return np.array(out, dtype=np.float64)

@@ -2,7 +2,8 @@
 :meth:`TrafficEngine.geometry`, :func:`common.traffic.reach.line_trajs` against
 :func:`common.traffic.reach.line_traj` (kept as the reference) and :func:`common.traffic.reach.windows_many`
 against :meth:`Traj.windows`, :func:`common.traffic.reach.evade_trajs_many` against
-:func:`common.traffic.reach.evade_trajs`, on random fleets (hypothesis): boats on any leg of multi-leg missions, inside
+:func:`common.traffic.reach.evade_trajs`, on random fleets (and :func:`common.traffic.reach.candidate_courses` against
+its definition written with ``wrap_pi`` throughout) (hypothesis): boats on any leg of multi-leg missions, inside
 and outside their corridor, turning onto a new leg, with stale statuses, holding, without a wind.
 
 Each batched box must contain the scalar one (what soundness needs: the scalar boxes are the proven ones)
@@ -15,8 +16,18 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from common.frames import wrap_pi_unchecked
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.reach import Traj, evade_trajs, evade_trajs_many, line_traj, line_trajs, time_grid, windows_many
+from common.traffic.reach import (
+    Traj,
+    candidate_courses,
+    evade_trajs,
+    evade_trajs_many,
+    line_traj,
+    line_trajs,
+    time_grid,
+    windows_many,
+)
 from tests.unit.test_traffic_engine import mission, status
 
 Boat = tuple[float, float, float, float, int, float, float, str, float | None, float, float]
@@ -132,3 +143,32 @@ def test_batched_line_boxes_are_the_scalar_ones(boats: list[Boat]) -> None:
         assert len(trajs) == len(want_evade)
         for te, tw in zip(trajs, want_evade, strict=True):
             _same_traj(te, tw)
+
+
+def _courses_reference(phi: float, psi: float, p: EngineParams) -> list[float]:
+    """candidate_courses written with wrap_pi everywhere (the definition)."""
+    zeta = np.pi / 3
+    limit = zeta + np.radians(p.no_go_margin_deg)
+    upwind = psi + np.pi
+    step = np.radians(p.evade_step_deg)
+    cands = [upwind + limit, upwind - limit]
+    for j in range(1, int(np.floor(np.pi / step)) + 1):
+        cands += [phi + j * step, phi - j * step]
+    out: list[float] = []
+    for raw in sorted((wrap_pi_unchecked(c) for c in cands), key=lambda c: abs(wrap_pi_unchecked(c - phi))):
+        if abs(wrap_pi_unchecked(raw - upwind)) < limit - 1e-9 or abs(wrap_pi_unchecked(raw - phi)) <= 1e-6:
+            continue
+        if all(abs(wrap_pi_unchecked(raw - u)) > 1e-6 for u in out):
+            out.append(raw)
+    return out
+
+
+@given(
+    st.floats(-4.0, 4.0),
+    st.one_of(st.floats(-4.0, 4.0), st.sampled_from([0.0, np.pi, -np.pi, np.pi / 2])),
+    st.sampled_from([5.0, 7.5, 15.0, 30.0, 45.0]),
+    st.sampled_from([0.0, 5.0, 10.0]),
+)
+def test_candidate_courses_are_those_of_the_definition(phi: float, psi: float, step: float, margin: float) -> None:
+    p = EngineParams(evade_step_deg=step, no_go_margin_deg=margin)
+    assert candidate_courses(phi, psi, p).tolist() == _courses_reference(phi, psi, p)
