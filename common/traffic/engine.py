@@ -85,7 +85,7 @@ from common.traffic.reach import (
     candidate_courses,
     elapsed,
     evade_trajs,
-    evade_trajs_many,
+    evade_windows_many,
     grow,
     line_traj,
     line_trajs,
@@ -576,19 +576,19 @@ class TrafficEngine:
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
             if self.batch_boats:
-                many = evade_trajs_many(
+                esc_a, esc_b = evade_windows_many(
                     [courses[r] for r in need],
                     [g.line[ids[r]] for r in need],
                     [g.geo[ids[r]] for r in need],
                     p,
                     [self._wind(mine[r])[1] for r in need],
+                    g.grid,
                 )
-                trajs = dict(zip(need, many, strict=True))
             else:
                 trajs = {
                     r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need
                 }
-            esc_a, esc_b = self._windows([tr for r in need for tr in trajs[r]], g.grid)
+                esc_a, esc_b = self._windows([tr for r in need for tr in trajs[r]], g.grid)
             cands: dict[int, tuple[Array, Array, Array]] = {}
             at = 0
             for r in need:

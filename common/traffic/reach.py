@@ -39,7 +39,7 @@ __all__ = [
     "candidate_courses",
     "elapsed",
     "evade_trajs",
-    "evade_trajs_many",
+    "evade_windows_many",
     "floor_to_grid",
     "gamma_eff",
     "grow",
@@ -892,18 +892,24 @@ def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wi
     return out
 
 
-def evade_trajs_many(
+def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per boat, and the grid
     courses_rad: Sequence[Array],
     lines: Sequence[Traj],
     geos: Sequence[Geometry],
     p: EngineParams,
     winds_mps: Sequence[float],
-) -> list[list[Traj]]:
-    """:func:`evade_trajs` of many boats (their courses, lines, geometries, winds): the same arithmetic, the
-    velocity boxes of every course of every boat in one pass (tests/unit/test_line_batch.py)."""
+    grid: Sequence[tuple[float, float]],
+) -> tuple[Array, Array]:
+    """The windows (:meth:`Traj.windows`) of :func:`evade_trajs` of many boats (their courses, lines,
+    geometries, winds), one row per course in order, (K, W, 2, 2): the same arithmetic, the velocity boxes of
+    every course of every boat in one pass and the windows of every course with the same turn in one
+    :func:`windows_batch` call (tests/unit/test_line_batch.py)."""
     sizes = [c.size for c in courses_rad]
-    if not sum(sizes):
-        return [[] for _ in sizes]
+    total = sum(sizes)
+    out_a = np.empty((total, len(grid), 2, 2))
+    out_b = np.empty((total, len(grid), 2, 2))
+    if not total:
+        return out_a, out_b
     per = []  # per boat: v_lo, v_hi, turn, grow, drift (dx, dy) or None
     for g, wind in zip(geos, winds_mps, strict=True):
         v_hi = g.v_max
@@ -936,23 +942,26 @@ def evade_trajs_many(
             a[:, axis, 0] = np.where(drifting, add_down(a[:, axis, 0], np.minimum(0.0, d)), a[:, axis, 0])
             a[:, axis, 1] = np.where(drifting, add_up(a[:, axis, 1], np.maximum(0.0, d)), a[:, axis, 1])
     a = grow(a, rep([v[3] for v in per]))
-    out: list[list[Traj]] = []
-    at = 0
-    for k, line, g, (_, v_hi, turn, _, _) in zip(sizes, lines, geos, per, strict=True):
-        v_map = map_speed(v_hi, g)
-        a_turn = square(v_map)
-        b_turned = grow(line.start, prod_up(v_map, turn))
-        trajs = []
-        for j in range(at, at + k):
-            pieces: list[tuple[float, float, Array, Array]] = []
-            if turn > 0:
-                pieces.append((0.0, turn, a_turn, line.start))
-            if turn < p.horizon_s:
-                pieces.append((turn, p.horizon_s, a[j], b_turned))
-            trajs.append(Traj(tuple(pieces), line.start))
-        out.append(trajs)
-        at += k
-    return out
+    # Per course: its boat's turn box, start box and box once turned (evade_trajs' pieces).
+    a_turn = np.repeat(np.stack([square(map_speed(v[1], g)) for v, g in zip(per, geos, strict=True)]), sizes, axis=0)
+    start = np.repeat(np.stack([line.start for line in lines]), sizes, axis=0)
+    turned = np.repeat(
+        np.stack(
+            [grow(line.start, prod_up(map_speed(v[1], g), v[2])) for v, g, line in zip(per, geos, lines, strict=True)]
+        ),
+        sizes,
+        axis=0,
+    )
+    turns = rep([v[2] for v in per])
+    for turn in sorted(set(turns.tolist())):
+        idx = np.flatnonzero(turns == turn)
+        pieces: list[tuple[float, float, Array, Array]] = []
+        if turn > 0:
+            pieces.append((0.0, turn, a_turn[idx], start[idx]))
+        if turn < p.horizon_s:
+            pieces.append((turn, p.horizon_s, a[idx], turned[idx]))
+        out_a[idx], out_b[idx] = windows_batch(pieces, grid)
+    return out_a, out_b
 
 
 def may_anchor(a: Array, b: Array, radius_m: float | Array) -> tuple[Array, Array]:

@@ -1,10 +1,12 @@
-"""The batched own-boat boxes are the scalar ones: :meth:`TrafficEngine.geometries` against
-:meth:`TrafficEngine.geometry`, :func:`common.traffic.reach.line_trajs` against
-:func:`common.traffic.reach.line_traj` (kept as the reference) and :func:`common.traffic.reach.windows_many`
-against :meth:`Traj.windows`, :func:`common.traffic.reach.evade_trajs_many` against
-:func:`common.traffic.reach.evade_trajs`, on random fleets (and :func:`common.traffic.reach.candidate_courses` against
-its definition written with ``wrap_pi`` throughout) (hypothesis): boats on any leg of multi-leg missions, inside
-and outside their corridor, turning onto a new leg, with stale statuses, holding, without a wind.
+"""The batched own-boat boxes are the scalar ones, on random fleets (hypothesis): boats on any leg of
+multi-leg missions, inside and outside their corridor, turning onto a new leg, with stale statuses, holding,
+without a wind.
+
+- :meth:`TrafficEngine.geometries` against :meth:`TrafficEngine.geometry`;
+- :func:`common.traffic.reach.line_trajs` against :func:`common.traffic.reach.line_traj` (kept as the
+  reference), and :func:`common.traffic.reach.windows_many` against :meth:`Traj.windows`;
+- :func:`common.traffic.reach.evade_windows_many` against the windows of :func:`common.traffic.reach.evade_trajs`;
+- :func:`common.traffic.reach.candidate_courses` against its definition written with ``wrap_pi`` throughout.
 
 Each batched box must contain the scalar one (what soundness needs: the scalar boxes are the proven ones)
 and be the same floats (what makes the batched cycle's verdicts those of the reference cycle).
@@ -22,7 +24,7 @@ from common.traffic.reach import (
     Traj,
     candidate_courses,
     evade_trajs,
-    evade_trajs_many,
+    evade_windows_many,
     line_traj,
     line_trajs,
     time_grid,
@@ -137,12 +139,15 @@ def test_batched_line_boxes_are_the_scalar_ones(boats: list[Boat]) -> None:
         _same(win_b[n], wb)
     courses = [np.linspace(-np.pi, np.pi, n % 4 * 3, endpoint=False) + 0.1 * n for n in range(len(fleet))]
     winds = [6.0 if g.psi is not None else p.rated_wind_mps for g in geos]
-    many = evade_trajs_many(courses, got, geos, p, winds)
-    for c, tr, g, wind, trajs in zip(courses, got, geos, winds, many, strict=True):
-        want_evade = evade_trajs(c, tr, g, p, wind)
-        assert len(trajs) == len(want_evade)
-        for te, tw in zip(trajs, want_evade, strict=True):
-            _same_traj(te, tw)
+    esc_a, esc_b = evade_windows_many(courses, got, geos, p, winds, grid)
+    at = 0
+    for c, tr, g, wind in zip(courses, got, geos, winds, strict=True):
+        for te in evade_trajs(c, tr, g, p, wind):
+            wa, wb = te.windows(grid)
+            _same(esc_a[at], wa)
+            _same(esc_b[at], wb)
+            at += 1
+    assert at == esc_a.shape[0]
 
 
 def _courses_reference(phi: float, psi: float, p: EngineParams) -> list[float]:
