@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes, fix_rows
+from common.ais.boxes import ContactBoxes, contact_boxes, fix_rows
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import step
 from common.errors import ServiceError
@@ -85,8 +85,10 @@ from common.traffic.reach import (
     candidate_courses,
     elapsed,
     evade_trajs,
+    evade_windows_many,
     grow,
     line_traj,
+    line_trajs,
     map_speed,
     may_anchor,
     point_box,
@@ -164,6 +166,18 @@ class _Group:
 
 
 @dataclass
+class _Reach:
+    """:meth:`TrafficEngine._reach_of`: per boat its position, ``(psi, wind, v_max, dt_lo, dt)``, and the map's
+    length scale and velocity distortion over its reach from the frame's origin (2 and 1 beyond any bound)."""
+
+    boats: Sequence[FleetBoat]
+    xy: Array
+    rows: list[tuple[float | None, float, float, float, float]]
+    k: list[float]
+    eps: list[float]
+
+
+@dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
 
@@ -190,6 +204,14 @@ class TrafficEngine:
         self.last_cycle_t: float | None = None
         self._pending_missions: dict[str, Mission] = {}
         self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
+        # Per boat, the frame-independent part of its geometry at the cycle time _speeds_t (_reach_of).
+        self._speeds_t: float | None = None
+        self._speeds: dict[
+            str,
+            tuple[
+                BoatStatus, tuple[float | None, float | None, float], tuple[float | None, float, float, float, float]
+            ],
+        ] = {}
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _observe(self, t_s: float) -> None:
@@ -280,7 +302,8 @@ class TrafficEngine:
         """Verdicts for every boat of this shard with a fresh status, and the contact snapshot, at ``t_s``.
 
         ``cancelled`` is asked before each group of boats and each boat's decision: a cycle of 1,000 boats
-        takes 10 s or more, and a stopping service must not wait for it (raises :class:`CycleCancelledError`).
+        takes about a second of CPU (more on a loaded host), and a stopping service must not wait for it
+        (raises :class:`CycleCancelledError`).
 
         ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
         Boats are grouped in cells of ``cluster_m``; each group is proven in its own flat frame (centred on
@@ -312,7 +335,11 @@ class TrafficEngine:
             return CycleResult((), snapshot, stats)
         stats.fleet_contacts = len(fleet)
         # Cells of cluster_m in the global frame; each is proven in a frame of its own.
-        xy = {b.boat_id: frame.project_deg(b.status.lat_deg, b.status.lon_deg) for b in fleet}
+        # One projection of every fleet boat (array arithmetic: the floats of one call per boat).
+        fleet_xy = frame.project_deg(
+            np.array([b.status.lat_deg for b in fleet]), np.array([b.status.lon_deg for b in fleet])
+        ).reshape(len(fleet), 2)
+        xy = {b.boat_id: fleet_xy[n] for n, b in enumerate(fleet)}
         cells: dict[tuple[int, int], list[FleetBoat]] = {}
         if max(float(np.hypot(*xy[b.boat_id])) for b in mine) <= p.cluster_m:
             cells[(0, 0)] = list(mine)  # all close to the frame's origin: one group, one frame
@@ -329,13 +356,19 @@ class TrafficEngine:
             centre = np.mean([xy[b.boat_id] for b in group], axis=0)
             spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
             reach = spread + p.reach_m
-            near = [b for b in fleet if float(np.hypot(*(xy[b.boat_id] - centre))) <= reach + spread]
+            d_centre = np.hypot(*(fleet_xy - centre).T)
+            near = [b for b, d in zip(fleet, d_centre.tolist(), strict=True) if d <= reach + spread]
             box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
             # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
             # this frame; the margin covers the rounding of the map's radial distance against the sphere's.
             near_fix = distance_m(local.origin, fix_lonlat) <= box_params.max_range_m * (1.0 + 1e-9) + 1.0
             only = set(fix_mmsi[near_fix | fix_afar].tolist())
-            local_ais = self.table.boxes(t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only)
+            if only:
+                local_ais = self.table.boxes(
+                    t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only
+                )
+            else:  # open water: no contact to box (what the table would give, without a pass over it)
+                local_ais = contact_boxes((), t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
             verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
@@ -366,8 +399,9 @@ class TrafficEngine:
             v = self._decide_boat(g, batch, r, b)
             verdicts.append(v)
             b.verdict = v
-            self._set_plan(g, b)
-            batch.changed[g.col[b.boat_id]] = True
+            # A plan that the verdict left as it was (a boat sailing on) keeps the batched proofs against it.
+            if self._set_plan(g, b) or not self.batch_boats:
+                batch.changed[g.col[b.boat_id]] = True
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
         return verdicts
@@ -386,26 +420,59 @@ class TrafficEngine:
         mine_ids = {b.boat_id for b in mine}
         keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
         grid = time_grid(p)
-        geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
-        own_radius = self._own_radius(geo)
+        h = p.horizon_s
+        if self.batch_boats:
+            # Speeds, positions and length scales of every fleet boat in reach (the safety distances and the
+            # bounds below need them all); the full geometry only for the boats kept.
+            rch = self._reach_of(fleet, frame, t)
+            own_radius = max(
+                (
+                    float(math.hypot(x, y)) + v[2] * (v[4] + h)
+                    for (x, y), v in zip(rch.xy.tolist(), rch.rows, strict=True)
+                ),
+                default=0.0,
+            )
+            ks = rch.k
+            v_top = max(v[2] for v in rch.rows)
+            dt_top = max(v[4] for v in rch.rows)
+            all_pos = rch.xy
+        else:
+            geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
+            own_radius = self._own_radius(geo)
+            ks = [geo[b.boat_id].k for b in fleet]
+            v_top = max(x.v_max for x in geo.values())
+            dt_top = max(x.dt_s for x in geo.values())
+            all_pos = np.array([geo[b.boat_id].xy for b in fleet])
         fleet_cs = {
-            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, geo[b.boat_id].k)
-            for b in fleet
+            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, k)
+            for b, k in zip(fleet, ks, strict=True)
         }
         # Fleet boats near some boat of the group (others cannot meet it within the horizon: their boxes are
         # apart, the kernel proves them): only those are the group's fleet contacts, and the sequential part
         # of the cycle only looks at the columns of those near each boat.
-        far = max(x.v_max for x in geo.values()) * (p.horizon_s + max(x.dt_s for x in geo.values()))
+        far = v_top * (h + dt_top)
         near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
-        all_pos = np.array([geo[b.boat_id].xy for b in fleet])
         ours = np.array([b.boat_id in mine_ids for b in fleet])
         if ours.all() or not self.batch_boats:
-            fleet = list(fleet)
+            kept = list(range(len(fleet)))
         else:
             d = np.hypot(*(all_pos[:, None] - all_pos[None, ours]).transpose(2, 0, 1)).min(axis=1)
-            fleet = [b for b, o, x in zip(fleet, ours, d, strict=True) if o or x <= near_m]
-        line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
-        line_win = {i: tr.windows(grid) for i, tr in line.items()}
+            kept = [n for n, (o, x) in enumerate(zip(ours, d, strict=True)) if o or x <= near_m]
+        if self.batch_boats:
+            geo = dict(zip((fleet[n].boat_id for n in kept), self._geometries(rch, kept), strict=True))
+        fleet = [fleet[n] for n in kept]
+        if self.batch_boats:
+            line = dict(
+                zip(
+                    geo_ids := [b.boat_id for b in fleet],
+                    line_trajs(fleet, frame, [geo[i] for i in geo_ids], p, grid),
+                    strict=True,
+                )
+            )
+        else:
+            line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
+        win_a, win_b = self._windows(list(line.values()), grid)
+        line_win = {i: (win_a[n], win_b[n]) for n, i in enumerate(line)}
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]
         m_ais = a_ais.shape[0]
@@ -435,8 +502,21 @@ class TrafficEngine:
         pos = np.array([geo[b.boat_id].xy for b in fleet])
         fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
         g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m)
+        on_line = [b for b in fleet if self._plans_line(b, t)] if self.batch_boats else []
+        if on_line:
+            # The boats planning their lines, in one pass (the arithmetic of _set_plan for each).
+            cols = [col[b.boat_id] for b in on_line]
+            radius = np.array([prod_up(p.anchor_radius_m, geo[b.boat_id].k, SPHERE_SCALE_HI) for b in on_line])
+            pa, pb = may_anchor(
+                np.stack([line_win[b.boat_id][0] for b in on_line]),
+                np.stack([line_win[b.boat_id][1] for b in on_line]),
+                radius,
+            )
+            proof.set_plans(np.array(cols, dtype=np.intp), pa, grow(pb, extra[cols][:, None]))
+        planned = {b.boat_id for b in on_line}
         for b in fleet:
-            self._set_plan(g, b)
+            if b.boat_id not in planned:
+                self._set_plan(g, b)
         return g
 
     def _windows(self, trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
@@ -451,11 +531,15 @@ class TrafficEngine:
     def _anchor_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array]:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
-    def _set_plan(self, g: _Group, b: FleetBoat) -> None:
+    def _set_plan(self, g: _Group, b: FleetBoat) -> bool:
+        """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
         geo = g.geo[b.boat_id]
         pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
         c = g.col[b.boat_id]
-        g.proof.set_plan(c, pa, grow(pb, float(g.extra[c])))
+        pb = grow(pb, float(g.extra[c]))
+        same = np.array_equal(g.proof.a[c], pa) and np.array_equal(g.proof.b[c], pb)
+        g.proof.set_plan(c, pa, pb)
+        return not same
 
     def _batched(self, g: _Group, mine: Sequence[FleetBoat]) -> _Batch:
         """The proofs against the AIS contacts (their boxes do not change within the cycle), over every boat
@@ -492,8 +576,20 @@ class TrafficEngine:
             need = [r for r in may if not ok_anchor_ais[r].all()]
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
-            trajs = {r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need}
-            esc_a, esc_b = self._windows([tr for r in need for tr in trajs[r]], g.grid)
+            if self.batch_boats:
+                esc_a, esc_b = evade_windows_many(
+                    [courses[r] for r in need],
+                    [g.line[ids[r]] for r in need],
+                    [g.geo[ids[r]] for r in need],
+                    p,
+                    [self._wind(mine[r])[1] for r in need],
+                    g.grid,
+                )
+            else:
+                trajs = {
+                    r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need
+                }
+                esc_a, esc_b = self._windows([tr for r in need for tr in trajs[r]], g.grid)
             cands: dict[int, tuple[Array, Array, Array]] = {}
             at = 0
             for r in need:
@@ -525,8 +621,38 @@ class TrafficEngine:
             if rows:
                 res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), g.fleet_col, [g.col[ids[r]] for r in rows])
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
+        if self.batch_boats:
+            self._prime(g, mine, may, anchor_win, near_cols)
         changed = np.zeros(len(g.proof), dtype=bool)
         return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed)
+
+    def _prime(
+        self,
+        g: _Group,
+        mine: Sequence[FleetBoat],
+        may: Sequence[int],
+        anchor_win: dict[int, tuple[Array, Array]],
+        near_cols: dict[str, NDArray[np.intp]],
+    ) -> None:
+        """The rechecks of :meth:`_decide_boat` foreseen, in one kernel call: the line (and anchor) of each boat
+        with a boat near it that may anchor and is decided before it, against the anchored plans of the boats
+        that may anchor (:meth:`WindowedContacts.prime`; a boat that takes another plan is proven when asked)."""
+        if not may:
+            return
+        order = np.full(len(g.proof), len(mine), dtype=np.intp)  # per column: when its boat is decided
+        for r in may:
+            bid = mine[r].boat_id
+            c = g.col[bid]
+            plan_a, plan_b = g.anchored[bid]
+            g.proof.expect(c, plan_a, grow(plan_b, float(g.extra[c])))
+            order[c] = r
+        wins = []
+        for r, boat in enumerate(mine):
+            near = near_cols[boat.boat_id]
+            if np.any(order[near] < r):
+                wins += [g.line_win[boat.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
+        if wins:
+            g.proof.prime(np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins]))
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
@@ -644,6 +770,73 @@ class TrafficEngine:
         self._without_wind = (self._without_wind - {b.boat_id for b in mine}) | now
         return tuple(sorted(now))
 
+    def geometries(self, boats: Sequence[FleetBoat], frame: LocalFrame, t: float) -> list[Geometry]:
+        """:meth:`geometry` of many boats: the positions and the map's bounds in one array call each (the
+        same arithmetic per boat, so the same floats: tests/unit/test_line_batch.py)."""
+        return self._geometries(self._reach_of(boats, frame, t))
+
+    def _reach_of(self, boats: Sequence[FleetBoat], frame: LocalFrame, t: float) -> _Reach:
+        """The first half of :meth:`geometries`: what bounds how far each boat gets (a group's set-up needs
+        it for every boat in reach, the rest only for the boats it keeps)."""
+        p = self.params
+        n = len(boats)
+        if n:
+            xy = frame.project_deg(
+                np.array([b.status.lat_deg for b in boats]), np.array([b.status.lon_deg for b in boats])
+            ).reshape(n, 2)
+        else:
+            xy = np.zeros((0, 2))
+        if self._speeds_t != t:
+            self._speeds_t, self._speeds = t, {}
+        rows = []
+        radius = []
+        for b, (x, y) in zip(boats, xy.tolist(), strict=True):
+            st = b.status
+            # Frame-independent, so computed once a cycle (keyed on the inputs: a status or wind replaced at
+            # the same cycle time is computed again).
+            key = (b.wind_psi_rad, b.wind_speed_mps, b.wind_t_s)
+            hit = self._speeds.get(b.boat_id)
+            if hit is None or hit[0] is not st or hit[1] != key:
+                psi, wind = self._wind(b)
+                v_max = max(
+                    sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
+                    sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
+                )
+                hit = self._speeds[b.boat_id] = (st, key, (psi, wind, v_max, *elapsed(t, st.t)))
+            rows.append(hit[2])
+            v_max, dt = hit[2][2], hit[2][4]
+            radius.append(float(math.hypot(x, y)) + v_max * (dt + p.horizon_s) * 1.01 + 100.0)
+        ks = frame.length_scale(np.array(radius)).tolist()
+        epss = frame.velocity_distortion(np.array(radius)).tolist()
+        for n, (k, eps) in enumerate(zip(ks, epss, strict=True)):
+            if not (math.isfinite(k) and math.isfinite(eps)):
+                ks[n], epss[n] = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
+        return _Reach(boats, xy, rows, ks, epss)
+
+    def _geometries(self, r: _Reach, keep: Sequence[int] | None = None) -> list[Geometry]:
+        """The second half of :meth:`geometries`, for the boats ``keep`` (indices into ``r``; all if None)."""
+        p = self.params
+        heading_h = math.radians(p.heading_allowance_deg)
+        out = []
+        for n in range(len(r.boats)) if keep is None else keep:
+            psi, wind, v_max, dt_lo, dt = r.rows[n]
+            k, eps = r.k[n], r.eps[n]
+            out.append(
+                Geometry(
+                    xy=r.xy[n],
+                    dt_s=dt,
+                    dt_lo_s=dt_lo,
+                    k=k,
+                    eps=eps,
+                    psi=psi,
+                    v_max=v_max,
+                    heading_h=heading_h,
+                    drift_mps=p.drift_per_wind * wind,
+                    sog_mps=r.boats[n].status.sog_mps,
+                )
+            )
+        return out
+
     def geometry(self, boat: FleetBoat, frame: LocalFrame, t: float) -> Geometry:
         p = self.params
         st = boat.status
@@ -699,9 +892,12 @@ class TrafficEngine:
         p = self.params
         radius = prod_up(p.anchor_radius_m, g.k, SPHERE_SCALE_HI)
         v = boat.verdict if p.verdicts_obeyed else None
-        if v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
+        if self._plans_line(boat, t):
+            return may_anchor(*line_win, radius)
+        assert v is not None  # (a boat without an obeyed verdict plans its line)
+        if v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
             return anchored if anchored is not None else self._anchored_traj(g).windows(grid)
-        if v is not None and v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
+        if v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
             psi, wind = self._wind(boat)
             # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
             wind = wind if psi is not None else 0.0
@@ -710,6 +906,15 @@ class TrafficEngine:
         else:
             a, b = line_win
         return may_anchor(a, b, radius)
+
+    def _plans_line(self, boat: FleetBoat, t: float) -> bool:
+        """Whether :meth:`_plan` gives the boat's line (no anchored or evading verdict in force at ``t``)."""
+        v = boat.verdict if self.params.verdicts_obeyed else None
+        if v is None:
+            return True
+        anchored = v.action == "anchor" and (v.anchor_until or v.valid_until) > t
+        evading = v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until
+        return not (anchored or evading)
 
     def _anchored_traj(self, g: Geometry) -> Traj:
         """An anchored fleet boat as a contact: within twice the anchor radius of where it is."""
