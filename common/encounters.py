@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
+from common.frames import wrap_360, wrap_lon_deg
 from common.geodesy import enu_from_lonlat, lonlat_from_enu
 from common.messages import EncounterEvent, EncounterVessel
 from common.validate import check_fields
@@ -155,7 +156,7 @@ def relative_bearing_deg(heading_deg: float, dx_m: float, dy_m: float) -> float:
     """Bearing of the point (dx East, dy North) from a vessel heading ``heading_deg``, relative to its bow:
     degrees clockwise in [0, 360) (0 dead ahead, 90 starboard beam, 180 astern, 270 port beam)."""
     absolute = math.degrees(math.atan2(dx_m, dy_m))
-    return (absolute - heading_deg) % 360.0 % 360.0
+    return wrap_360(absolute - heading_deg)
 
 
 def passed(heading_deg: float, dx_m: float, dy_m: float, wx_mps: float, wy_mps: float) -> Passed:
@@ -480,7 +481,7 @@ def _at_cpa(
     fleet = near.fleet
     i = near.ia if a else near.ib
     h = float(fleet.heading_deg[i])
-    heading = None if math.isnan(h) else h % 360.0
+    heading = None if math.isnan(h) else wrap_360(h)
     return VesselAtCpa(
         kind="boat" if i < fleet.n_boats else "contact",
         id=fleet.ids[i],
@@ -500,7 +501,7 @@ def _wire_vessel(v: VesselAtCpa, latlon_deg: Callable[[float, float], tuple[floa
     lat, lon = latlon_deg(v.x_m, v.y_m)
     sog = math.hypot(v.vx_mps, v.vy_mps)
     # A course over ground means nothing below a few cm/s (the vessel drifts or lies at anchor).
-    cog = math.degrees(math.atan2(v.vx_mps, v.vy_mps)) % 360.0 % 360.0 if sog > 0.05 else None
+    cog = wrap_360(math.degrees(math.atan2(v.vx_mps, v.vy_mps))) if sog > 0.05 else None
     return EncounterVessel(
         kind=v.kind,
         id=v.id,
@@ -599,6 +600,6 @@ def latlon_in_plane(origin_lonlat_rad: tuple[float, float]) -> Callable[[float, 
 
     def latlon_deg(x_m: float, y_m: float) -> tuple[float, float]:
         lon, lat = np.asarray(lonlat_from_enu(origin, np.array([x_m, y_m], dtype=np.float64))).tolist()
-        return math.degrees(lat), (math.degrees(lon) + 180.0) % 360.0 - 180.0
+        return math.degrees(lat), wrap_lon_deg(math.degrees(lon))
 
     return latlon_deg

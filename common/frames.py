@@ -35,6 +35,7 @@ __all__ = [
     "theta_to_compass_deg",
     "wind_from_deg_to_psi",
     "wrap_360",
+    "wrap_lon_deg",
     "wrap_pi",
     "wrap_pi_array_unchecked",
     "wrap_pi_unchecked",
@@ -57,15 +58,27 @@ def wrap_pi_unchecked(angle_rad: float) -> float:
 
 
 def wrap_pi_array_unchecked(angle_rad: Array) -> Array:
-    """:func:`wrap_pi` of an array without the finiteness check (``nan`` stays ``nan``), result in (-pi, pi]."""
-    out = np.remainder(angle_rad + math.pi, _TWO_PI) - math.pi
-    return np.where(out <= -math.pi, math.pi, out)
+    """:func:`wrap_pi` of an array without the finiteness check (``nan`` stays ``nan``), result in (-pi, pi].
+
+    Element by element the same value as :func:`wrap_pi_unchecked` (``-0.0`` comes back as ``0.0``): ``fmod`` is
+    exact, and shifting its result, which lies in (-2 pi, 2 pi), by the float ``2 pi`` into (-pi, pi] is exact
+    too (Sterbenz's lemma). Multiplying the masks costs less than ``np.where`` on the few boats of a simulation.
+    """
+    out: Array = np.fmod(angle_rad, _TWO_PI)
+    wrapped: Array = out - (out > math.pi) * _TWO_PI + (out <= -math.pi) * _TWO_PI
+    return wrapped
 
 
 def _wrap_360_scalar(deg: float) -> float:
     out = deg % 360.0
     # A tiny negative input gives 360.0 after rounding; and -0.0 % 360 is 0.0 already.
     return 0.0 if out >= 360.0 else out + 0.0
+
+
+def _wrap_360_array(deg: Array) -> Array:
+    # np.remainder is Python's float % element by element (fmod, then one add of 360): the same floats.
+    out = np.remainder(deg, 360.0)
+    return np.where(out >= 360.0, 0.0, out) + 0.0
 
 
 @overload
@@ -86,10 +99,29 @@ def wrap_360(angle_deg: Array) -> Array: ...
 def wrap_360(angle_deg: float | Array) -> float | Array:
     """Wrap an angle in degrees to [0, 360). Raises InvalidArgumentError for non-finite input."""
     if isinstance(angle_deg, np.ndarray):
-        arr = finite_array("angle_deg", angle_deg)
-        out = np.remainder(arr, 360.0)
-        return np.where(out >= 360.0, 0.0, out) + 0.0
+        return _wrap_360_array(finite_array("angle_deg", angle_deg))
     return _wrap_360_scalar(finite_float("angle_deg", angle_deg))
+
+
+@overload
+def wrap_lon_deg(lon_deg: float) -> float: ...
+@overload
+def wrap_lon_deg(lon_deg: Array) -> Array: ...
+def wrap_lon_deg(lon_deg: float | Array) -> float | Array:
+    """Wrap a longitude in degrees to [-180, 180) (``-0.0`` becomes ``0.0``; 180 becomes -180).
+
+    A longitude already in range is returned unchanged, to the last bit. Raises InvalidArgumentError naming
+    ``lon_deg`` for non-finite input.
+    """
+    if isinstance(lon_deg, np.ndarray):
+        arr = finite_array("lon_deg", lon_deg)
+        inside = (arr >= -180.0) & (arr < 180.0)
+        return np.where(inside, arr, _wrap_360_array(arr + 180.0) - 180.0) + 0.0
+    lon = finite_float("lon_deg", lon_deg)
+    if -180.0 <= lon < 180.0:
+        return lon + 0.0
+    # wrap_360 gives [0, 360); minus 180 that is below 180 (exact from 180 up, by Sterbenz's lemma) and >= -180.
+    return _wrap_360_scalar(lon + 180.0) - 180.0
 
 
 @overload
@@ -171,4 +203,4 @@ def lonlat_rad_to_latlon_deg(lon_rad: float, lat_rad: float) -> tuple[float, flo
     lat = math.degrees(finite_float("lat_rad", lat_rad))
     if not -90.0 - 1e-9 <= lat <= 90.0 + 1e-9:
         raise InvalidArgumentError("lat_rad", f"must lie in [-pi/2, pi/2], got {lat_rad!r}")
-    return max(-90.0, min(90.0, lat)), (lon + 180.0) % 360.0 - 180.0
+    return max(-90.0, min(90.0, lat)), wrap_lon_deg(lon)

@@ -46,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from common.controller import ControllerParams, decide
 from common.errors import DegenerateLineError, InvalidArgumentError
+from common.frames import wrap_pi_array_unchecked, wrap_pi_unchecked
 from common.validate import finite_array, finite_float, finite_point
 
 __all__ = [
@@ -199,7 +200,7 @@ def _enu_scalar(o_lon: float, o_lat: float, p_lon: float, p_lat: float) -> tuple
     U.p = cos(lat_p - lat_o) - 2 cos(lat_o) cos(lat_p) sin^2(dlon/2). These are E^T p, N^T p, U^T p with the
     columns of R (docs/geodesy.md §1), rewritten so that nothing cancels for nearby points.
     """
-    dlon = math.remainder(p_lon - o_lon, _TWO_PI)
+    dlon = wrap_pi_unchecked(p_lon - o_lon)
     cp = math.cos(p_lat)
     h = 2.0 * cp * math.sin(0.5 * dlon) ** 2
     dlat = p_lat - o_lat
@@ -305,7 +306,7 @@ def _remaining_scalar(m: LonLat, a: LonLat, b: LonLat) -> float:
 
 
 def _enu_np(o: Array, p: Array) -> tuple[Array, Array, Array]:
-    dlon = np.remainder(p[..., 0] - o[..., 0] + _PI, _TWO_PI) - _PI
+    dlon = wrap_pi_array_unchecked(p[..., 0] - o[..., 0])
     cp = np.cos(p[..., 1])
     h = 2.0 * cp * np.sin(0.5 * dlon) ** 2
     dlat = p[..., 1] - o[..., 1]
@@ -613,7 +614,8 @@ def grid_convergence_rad(origin: Any, points: Any) -> float | Array:
     (c/sin(c) - 1) sin(2 A)/2 ~ (d/rho)^2/12 (2e-5 rad at 100 km), which gamma leaves out. 0 at the origin.
 
     Returns:
-        A float for single points, else an array of the broadcast shape.
+        gamma in (-pi, pi] (:func:`common.frames.wrap_pi`): a float for single points, else an array of the
+        broadcast shape.
     """
     fast = _fast_points(origin, points)
     if fast is not None:
@@ -623,13 +625,13 @@ def grid_convergence_rad(origin: Any, points: Any) -> float | Array:
             return 0.0
         e2, n2, _ = _enu_scalar(p_lon, p_lat, o_lon, o_lat)
         # beta2 = azimuth at p back toward the origin + pi; the pi cancels in the paper's CCW angles.
-        return math.remainder(math.atan2(-e2, -n2) - math.atan2(e, n), _TWO_PI)
+        return wrap_pi_unchecked(math.atan2(-e2, -n2) - math.atan2(e, n))
     o = _as_array(_parse("origin", origin))
     p = _as_array(_parse("points", points))
     o, p = _broadcast(origin=o, points=p)
     e_, n_, _ = _enu_np(o, p)
     e2_, n2_, _ = _enu_np(p, o)
-    gamma = np.remainder(np.arctan2(-e2_, -n2_) - np.arctan2(e_, n_) + _PI, _TWO_PI) - _PI
+    gamma = wrap_pi_array_unchecked(np.arctan2(-e2_, -n2_) - np.arctan2(e_, n_))
     out: Array = np.where((e_ == 0.0) & (n_ == 0.0), 0.0, gamma)
     return out
 

@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.errors import InvalidArgumentError
+from common.frames import wrap_pi_array_unchecked
 from common.validate import check_fields, finite_array, finite_float, float_in_range
 
 __all__ = [
@@ -620,8 +621,7 @@ def sail_angle_rad(state: Any, sail_max_rad: Any, wind_speed_mps: Any, psi_rad: 
     tight = (speed == 0.0) | (np.cos(psi_ap) + np.cos(smax) > 0.0)
     wy_sign = np.sign(np.sin(psi_ap))
     tight_angle = np.where(wy_sign == 0.0, side, -wy_sign) * smax
-    free = np.remainder(psi_ap + 2.0 * math.pi, 2.0 * math.pi) - math.pi  # ψ_ap + π wrapped to [-π, π)
-    free = np.where(free <= -math.pi, math.pi, free)
+    free = wrap_pi_array_unchecked(psi_ap + math.pi)
     return np.where(tight, tight_angle, free)
 
 

@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any, Final
 
+from common.frames import wrap_360
 from common.messages import MAX_SPEED_MPS, MAX_WIND_MPS, BoatStatus, Contact
 from common.nmea0183.instruments import (
     Course,
@@ -101,8 +102,7 @@ def _angle_deg(path: str, value: object) -> float:
     rad = _number(path, value)
     if not -_TWO_PI <= rad <= _TWO_PI:
         raise _BadValueError(f"{path}: {rad!r} rad out of [-2 pi, 2 pi]")
-    deg = math.degrees(rad) % 360.0
-    return 0.0 if deg >= 360.0 else deg + 0.0
+    return wrap_360(math.degrees(rad))
 
 
 def _signed_deg(path: str, value: object) -> float:

@@ -398,7 +398,7 @@ class SimCore:
     def _latlon_deg(self, xy: Array) -> tuple[list[float], list[float]]:
         ll = lonlat_from_enu(self._origin, xy)
         lat = np.degrees(ll[:, 1])
-        lon = (np.degrees(ll[:, 0]) + 180.0) % 360.0 - 180.0
+        lon = frames.wrap_lon_deg(np.degrees(ll[:, 0]))
         return np.clip(lat, -90.0, 90.0).tolist(), lon.tolist()
 
     # -- the step ---------------------------------------------------------------------------------------
@@ -459,7 +459,7 @@ class SimCore:
             tv = self.traffic.velocities_mps
             xy.append(self.traffic.positions_m(t))
             v.append(tv)
-            heading.append(np.degrees(np.arctan2(tv[:, 0], tv[:, 1])) % 360.0)
+            heading.append(frames.wrap_360(np.degrees(np.arctan2(tv[:, 0], tv[:, 1]))))
             ids += [str(x.mmsi) for x in self.traffic.vessels]
             names += [x.name for x in self.traffic.vessels]
             mmsis += [x.mmsi for x in self.traffic.vessels]

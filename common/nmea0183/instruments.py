@@ -42,9 +42,12 @@ from typing import Final
 
 from pydantic import ValidationError
 
+from common.errors import InvalidArgumentError
+from common.frames import wrap_360
 from common.messages import MAX_SPEED_MPS, MAX_WIND_MPS, SensorFrame
 from common.nmea0183.framing import Failure, InstrumentError, Sentence, split_sentence
 from common.nmea0183.wind import true_wind
+from common.validate import positive
 
 __all__ = [
     "DEFAULT_MAX_AGE_S",
@@ -345,6 +348,10 @@ class InstrumentAssembler:
         max_age_s: per field of :data:`FIELDS`, the oldest reading (seconds) still used; missing keys default
             to :data:`DEFAULT_MAX_AGE_S`.
         variation_deg: magnetic variation (East positive) to use when no instrument sends one, or None.
+
+    Raises:
+        InvalidArgumentError: naming ``max_age_s[FIELD]`` for an unknown field or an age that is not a finite
+            number > 0.
     """
 
     max_age_s: Mapping[str, float] = field(default_factory=dict)
@@ -354,10 +361,12 @@ class InstrumentAssembler:
     _latest: dict[str, tuple[Reading, float]] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        ages = dict.fromkeys(FIELDS, DEFAULT_MAX_AGE_S)
         for name, age in self.max_age_s.items():
-            if name not in FIELDS or not age > 0 or not math.isfinite(age):
-                raise ValueError(f"max_age_s[{name!r}]: a field of {FIELDS} and a finite age > 0 (got {age!r})")
-        self._ages = {f: float(self.max_age_s.get(f, DEFAULT_MAX_AGE_S)) for f in FIELDS}
+            if name not in FIELDS:
+                raise InvalidArgumentError(f"max_age_s[{name!r}]", f"not a field; the fields are {', '.join(FIELDS)}")
+            ages[name] = positive(f"max_age_s[{name!r}]", age)
+        self._ages = ages
 
     def feed_line(self, line: bytes | str, now_s: float) -> InstrumentError | None:
         """Take one line received at ``now_s``; return why it gave nothing (never raises), None if used."""
@@ -406,7 +415,7 @@ class InstrumentAssembler:
         var = self._variation(mag.variation_deg, now_s)
         if var is None:
             return None
-        return (mag.heading_deg + (mag.deviation_deg or 0.0) + var) % 360.0
+        return wrap_360(mag.heading_deg + (mag.deviation_deg or 0.0) + var)
 
     def frame(self, boat_id: str, now_s: float, t: float) -> FrameResult:
         """A SensorFrame of ``boat_id`` at time ``t`` (seconds, the frame's time base) if every field is fresh at
@@ -441,7 +450,7 @@ class InstrumentAssembler:
         if wind is None and heading is not None:
             rel = self._fresh("WindT", wind_age, now_s)
             if isinstance(rel, Wind):
-                wind, source = ((heading + rel.angle_deg) % 360.0, rel.speed_mps), "MWV T"
+                wind, source = (wrap_360(heading + rel.angle_deg), rel.speed_mps), "MWV T"
         if wind is None:
             stale.append("wind")
         if stale:
@@ -456,11 +465,11 @@ class InstrumentAssembler:
             "t": float(t),
             "lat_deg": pos.lat_deg,
             "lon_deg": pos.lon_deg,
-            "heading_deg": _compass(heading),
-            "wind_from_deg": _compass(wind[0]),
+            "heading_deg": wrap_360(heading),
+            "wind_from_deg": wrap_360(wind[0]),
             "wind_speed_mps": min(wind[1], MAX_WIND_MPS),
             "sog_mps": course.sog_mps,
-            "cog_deg": _compass(cog),
+            "cog_deg": wrap_360(cog),
         }
         # Validated although every value was range-checked when parsed: at 10 Hz the 5 us cost nothing, and a
         # combination the schema refuses must never reach the boat.
@@ -469,8 +478,3 @@ class InstrumentAssembler:
         except ValidationError as exc:
             raise ValueError(f"SensorFrame from the instruments refused: {exc}") from None
         return FrameResult(frame, (), source)
-
-
-def _compass(deg: float) -> float:
-    out = deg % 360.0
-    return 0.0 if out >= 360.0 else out + 0.0

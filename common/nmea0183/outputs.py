@@ -33,7 +33,7 @@ import math
 from typing import Final, NamedTuple
 
 from common.errors import DegenerateLineError
-from common.frames import latlon_deg_to_lonlat_rad, theta_to_compass_deg
+from common.frames import latlon_deg_to_lonlat_rad, theta_to_compass_deg, wrap_360
 from common.geodesy import course_rad, distance_m, remaining_m
 from common.messages import BoatStatus, Mission
 from common.nmea0183.framing import Failure, InstrumentError, encode_sentence, split_sentence
@@ -76,8 +76,10 @@ def _fmt_lon(lon_deg: float) -> tuple[str, str]:
     return f"{d:03d}{m:07.4f}", "E" if lon_deg >= 0 else "W"
 
 
-def _deg(x: float) -> str:
-    return f"{x % 360.0:05.1f}" if round(x % 360.0, 1) < 360.0 else "000.0"
+def _deg(x: float, spec: str = "05.1f") -> str:
+    # Wrapped first, then formatted: 359.96 printed at one decimal would read 360.0, which is 000.0.
+    out = format(wrap_360(x), spec)
+    return format(0.0, spec) if float(out) >= 360.0 else out
 
 
 def _bearing_deg(p: tuple[float, float], q: tuple[float, float], fallback: float) -> float:
@@ -230,8 +232,8 @@ def instrument_sentences(
     return [
         encode_sentence(
             "GPRMC",
-            [hms, "A", lat, ns, lon, ew, f"{sog_mps / KNOT_MPS:.3f}", f"{cog_deg % 360.0:.2f}", date, "", "", "A"],
+            [hms, "A", lat, ns, lon, ew, f"{sog_mps / KNOT_MPS:.3f}", _deg(cog_deg, ".2f"), date, "", "", "A"],
         ),
-        encode_sentence("HEHDT", [f"{heading_deg % 360.0:.2f}", "T"]),
-        encode_sentence("WIMWV", [f"{awa:.2f}", "R", f"{aws / KNOT_MPS:.3f}", "N", "A"]),
+        encode_sentence("HEHDT", [_deg(heading_deg, ".2f"), "T"]),
+        encode_sentence("WIMWV", [_deg(awa, ".2f"), "R", f"{aws / KNOT_MPS:.3f}", "N", "A"]),
     ]

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+from common.frames import wrap_360
 from common.validate import finite_float
 
 __all__ = ["apparent_wind", "true_wind"]
@@ -30,8 +31,7 @@ CALM_MPS = 1e-9
 
 
 def _bearing_deg(east: float, north: float) -> float:
-    deg = math.degrees(math.atan2(east, north)) % 360.0
-    return 0.0 if deg >= 360.0 else deg + 0.0
+    return wrap_360(math.degrees(math.atan2(east, north)))
 
 
 def true_wind(
@@ -71,6 +71,5 @@ def apparent_wind(
     north = -s * math.cos(f) - v * math.cos(c)
     speed = math.hypot(east, north)
     if speed < CALM_MPS:
-        return (math.degrees(f) - h) % 360.0, 0.0
-    angle = (_bearing_deg(-east, -north) - h) % 360.0
-    return (0.0 if angle >= 360.0 else angle), speed
+        return wrap_360(math.degrees(f) - h), 0.0
+    return wrap_360(_bearing_deg(-east, -north) - h), speed

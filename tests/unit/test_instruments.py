@@ -17,6 +17,7 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
+from common.errors import InvalidArgumentError
 from common.nmea0183 import (
     Failure,
     InstrumentAssembler,
@@ -425,10 +426,12 @@ def test_wind_sources_in_order() -> None:
 
 
 def test_bad_max_age_is_refused() -> None:
-    with pytest.raises(ValueError, match="depth"):
+    with pytest.raises(InvalidArgumentError, match=r"^max_age_s\['depth'\]: not a field"):
         InstrumentAssembler(max_age_s={"depth": 1.0})
-    with pytest.raises(ValueError, match="heading"):
+    with pytest.raises(InvalidArgumentError, match=r"^max_age_s\['heading'\]: must be finite"):
         InstrumentAssembler(max_age_s={"heading": float("nan")})
+    with pytest.raises(InvalidArgumentError, match=r"^max_age_s\['heading'\]: must be > 0"):
+        InstrumentAssembler(max_age_s={"heading": 0.0})
 
 
 # -- hostile input ---------------------------------------------------------------------------------------------
@@ -469,3 +472,12 @@ def test_well_framed_garbage_only_raises_instrument_errors(formatter: str, field
     a.feed_line(RMC, 0.0)
     a.feed_line(HDT, 0.0)
     a.frame("b1", 0.0, 0.0)  # never raises: every stored value was range-checked
+
+
+def test_corrected_heading_of_a_tiny_negative_sum_is_zero_not_360() -> None:
+    # 0.3 - 0.1 - 0.2 is -2.8e-17 in floats, and -2.8e-17 % 360 is 360.0: the heading must stay in [0, 360).
+    asm = InstrumentAssembler()
+    asm.feed(MagneticHeading(0.3, -0.1, -0.2), 0.0)
+    heading = asm.heading_deg(0.0)
+    assert heading is not None
+    assert 0.0 <= heading < 360.0
