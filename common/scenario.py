@@ -13,16 +13,18 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from typing import Annotated, Literal, Self
+from typing import Annotated, Final, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
 from common.errors import ConfigError
 from common.frames import latlon_deg_to_lonlat_rad, lonlat_rad_to_latlon_deg
 from common.geodesy import lonlat_from_enu
+from common.keys import ID_PATTERN
 from common.messages import Mission, Waypoint
 
 __all__ = [
+    "SEED_MAX",
     "AisSettings",
     "BoatSpec",
     "GeoPoint",
@@ -37,8 +39,9 @@ __all__ = [
     "parse_scenario",
 ]
 
-# Key chunks become Zenoh key segments (boat/{id}/...): keep them to a safe alphabet.
-BOAT_ID_PATTERN = r"^[A-Za-z0-9_.-]{1,64}$"
+#: The largest seed (a scenario's ``seed``, the ``--seed`` options): numpy's generators take any integer >= 0;
+#: this bound keeps a seed an int64, as a recording or a JSON reader stores it.
+SEED_MAX: Final = 2**63 - 1
 Mmsi = Annotated[int, Field(ge=100_000_000, le=999_999_999)]
 Course = Annotated[float, Field(ge=0.0, lt=360.0)]
 
@@ -87,7 +90,7 @@ class StartPose(_Model):
 class BoatSpec(_Model):
     """One boat of the fleet: identity, start, mission (waypoints followed leg by leg) and size."""
 
-    id: Annotated[str, Field(pattern=BOAT_ID_PATTERN)]
+    id: Annotated[str, Field(pattern=ID_PATTERN)]  # a key chunk of boat/{id}/...: common.keys.check_id's rule
     mmsi: Mmsi | None = None
     start: StartPose
     waypoints: Annotated[tuple[Point, ...], Field(min_length=2, max_length=1000)]
@@ -146,7 +149,7 @@ class Scenario(_Model):
     origin: GeoPoint
     duration_s: Annotated[float, Field(gt=0.0, le=30 * 86_400.0)] = 3600.0
     sensor_rate_hz: Annotated[float, Field(gt=0.0, le=100.0)] = 10.0
-    seed: int = 0
+    seed: Annotated[int, Field(ge=0, le=SEED_MAX)] = 0
     wind: WindSettings
     noise: NoiseSettings = NoiseSettings()
     ais: AisSettings = AisSettings()

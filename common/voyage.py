@@ -41,7 +41,7 @@ from common.errors import InvalidArgumentError
 from common.follower import FollowerOptions, LineFollower
 from common.sailboat import THETA, BoatParams, V, X, Y
 from common.simulation import FleetSimulation
-from common.validate import finite_float, finite_point
+from common.validate import check_fields, finite_float, finite_point
 
 __all__ = ["BoatMission", "VoyageMetrics", "VoyageResult", "VoyageTrace", "run_voyage"]
 
@@ -82,9 +82,7 @@ class BoatMission:
             object.__setattr__(self, "start_xy_m", finite_point("start_xy_m", self.start_xy_m))
         if self.start_theta_rad is not None:
             object.__setattr__(self, "start_theta_rad", finite_float("start_theta_rad", self.start_theta_rad))
-        speed = finite_float("start_speed_mps", self.start_speed_mps)
-        if speed < 0.0:
-            raise InvalidArgumentError("start_speed_mps", f"must be >= 0, got {speed!r}")
+        check_fields(self, non_negative=("start_speed_mps",), store=True)
 
     def initial_state(self) -> tuple[float, float, float, float, float]:
         """(x_m, y_m, theta_rad, v_mps, omega_radps) at the start."""

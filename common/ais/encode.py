@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from pyais import encode_dict
 
 from common.errors import InvalidArgumentError
-from common.validate import finite_float
+from common.validate import check_fields, finite_float
 
 __all__ = [
     "KNOTS_PER_MPS",
@@ -72,8 +72,8 @@ class VesselIdentity:
     callsign: str = ""
 
     def __post_init__(self) -> None:
-        if not 100_000_000 <= self.mmsi <= 999_999_999:
-            raise InvalidArgumentError("mmsi", f"must have 9 digits, got {self.mmsi!r}")
+        # A vessel's MMSI has 9 digits; an int, not a float or bool that would pass the range test.
+        check_fields(self, ints={"mmsi": (100_000_000, 999_999_999)})
 
 
 @dataclass(frozen=True, slots=True)

@@ -35,7 +35,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Final, Literal, NamedTuple
@@ -43,12 +42,12 @@ from typing import Any, Final, Literal, NamedTuple
 from common.boat.modes import AnchorParams, AnchorState, anchor_step, course_hold, hold_actuators
 from common.boat.state import AnchorRecord, BoatState
 from common.controller import ControllerParams
-from common.errors import ConfigError, SailfleetError
+from common.errors import ConfigError, InvalidArgumentError, SailfleetError
 from common.filters import WindFilter
 from common.follower import FollowerOptions, FollowerState, LineFollower, Steering
 from common.frames import compass_deg_to_theta, latlon_deg_to_lonlat_rad, psi_to_wind_from_deg, wrap_pi_unchecked
 from common.geodesy import GEODETIC, course_rad, distance_m
-from common.keys import ID_PATTERN
+from common.keys import check_id
 from common.messages import MAX_WIND_MPS, ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, trusted
 
 __all__ = [
@@ -126,8 +125,10 @@ class NodeConfig:
 
     def __post_init__(self) -> None:
         # The node builds its commands without validating them (BoatNode._command): the id is checked here.
-        if not isinstance(self.boat_id, str) or re.fullmatch(ID_PATTERN, self.boat_id) is None:
-            raise ConfigError(f"boat_id: {self.boat_id!r} is not a valid id (letters, digits, _ . -; 1-64)")
+        try:
+            check_id("boat_id", self.boat_id)
+        except InvalidArgumentError as exc:
+            raise ConfigError(str(exc)) from None
 
 
 class Reaction(NamedTuple):

@@ -63,6 +63,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final, Literal
 
+from common.keys import check_id, check_prefix
+
 __all__ = [
     "DEMO_BOATS",
     "ROLES",
@@ -86,8 +88,6 @@ VARIANTS: Final[tuple[Variant, ...]] = ("tcp", "tls", "mtls")
 DEMO_BOATS: Final = ("vaimos", "breizh", "iroise", "ouessant", "molene")
 #: Shore service users (boats add ``boat-{id}`` and ``bridge-{id}``; ``sim`` only when asked for).
 ROLES: Final = ("router", "traffic", "monitor", "operator", "ais")
-_ID_RE: Final = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$")  # common.keys.ID_PATTERN
-_PREFIX_RE: Final = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*(/[A-Za-z0-9_][A-Za-z0-9_.-]*)*$")
 
 _READ: Final = ("declare_subscriber",)  # ingress; the puts themselves are egress
 _SERVE_IN: Final = ("declare_queryable", "reply")
@@ -107,8 +107,7 @@ _ALL_MESSAGES: Final = (
 def _check_ids(boats: Iterable[str]) -> list[str]:
     out = list(boats)
     for b in out:
-        if not isinstance(b, str) or not _ID_RE.fullmatch(b):
-            raise ValueError(f"boats: {b!r} is not a safe key chunk ([A-Za-z0-9_.-], 1-64 characters)")
+        check_id("boats", b)
     if len(set(out)) != len(out):
         raise ValueError(f"boats: duplicate ids in {out}")
     return out
@@ -292,8 +291,7 @@ def access_control(
     Raises:
         ValueError: a bad ``prefix`` or boat id (named).
     """
-    if not _PREFIX_RE.fullmatch(prefix):
-        raise ValueError(f"prefix: {prefix!r} must be '/'-separated safe chunks")
+    check_prefix(prefix)
     grants = _grants(prefix, boats, sim=sim)
     subjects: list[dict[str, Any]] = [{"id": user, by: [user]} for user in grants]
     policies = [
