@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from typing import Annotated, Final, Literal, Self
+from typing import Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
@@ -21,10 +21,10 @@ from common.errors import ConfigError
 from common.frames import latlon_deg_to_lonlat_rad, lonlat_rad_to_latlon_deg
 from common.geodesy import lonlat_from_enu
 from common.keys import ID_PATTERN
+from common.limits import SEED_MAX
 from common.messages import Mission, Waypoint
 
 __all__ = [
-    "SEED_MAX",
     "AisSettings",
     "BoatSpec",
     "GeoPoint",
@@ -39,9 +39,6 @@ __all__ = [
     "parse_scenario",
 ]
 
-#: The largest seed (a scenario's ``seed``, the ``--seed`` options): numpy's generators take any integer >= 0;
-#: this bound keeps a seed an int64, as a recording or a JSON reader stores it.
-SEED_MAX: Final = 2**63 - 1
 Mmsi = Annotated[int, Field(ge=100_000_000, le=999_999_999)]
 Course = Annotated[float, Field(ge=0.0, lt=360.0)]
 

@@ -64,12 +64,14 @@ from pathlib import Path
 from typing import Any, Final, Literal
 
 from common.keys import check_id, check_prefix
+from services.args import int_arg
 
 __all__ = [
     "DEMO_BOATS",
     "ROLES",
     "Variant",
     "access_control",
+    "build_parser",
     "client_config",
     "credentials_text",
     "demo_passwords",
@@ -549,8 +551,8 @@ def write_bundle(
     return paths
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line (see the module docstring); returns the exit status."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``sailfleet acl`` (docs/contract.md §3)."""
     parser = argparse.ArgumentParser(
         prog="sailfleet acl", description="Generate sailfleet Zenoh credentials, router ACL and clients."
     )
@@ -559,7 +561,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--prefix", default="sailfleet", help="key space prefix (default sailfleet)")
     parser.add_argument("--demo", action="store_true", help="public demo passwords (committed set; never in use)")
     parser.add_argument("--router-host", default="router", help="host name of the router in client configs")
-    parser.add_argument("--port", type=int, default=7447, help="router port (default 7447)")
+    parser.add_argument("--port", type=int_arg(1, 65535, "a TCP port"), default=7447, help="router port (default 7447)")
     parser.add_argument("--certs-dir", default="deploy/certs/out", help="where make-certs.sh wrote the certificates")
     parser.add_argument("--dictionary-file", default=None, help="credentials path as the router sees it")
     parser.add_argument(
@@ -567,12 +569,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="add the simulator's user 'sim' (may put every boat's sensors: simulations only)",
     )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line (see the module docstring); returns the exit status."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     boats = list(args.boats) if args.boats else (list(DEMO_BOATS) if args.demo else [])
     if not boats:
         parser.error("--boats is required without --demo")
-    if not 0 < args.port <= 65535:
-        parser.error(f"--port: expected a TCP port in [1, 65535], got {args.port}")
     try:
         users = usernames(boats, sim=args.sim)
         passwords = demo_passwords(users) if args.demo else random_passwords(users)

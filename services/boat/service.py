@@ -37,10 +37,10 @@ from common.boat.node import BoatNode, MissionRejectedError, NodeConfig, Reactio
 from common.controller import ControllerParams
 from common.errors import BusError, ConfigError, MessageError, SailfleetError
 from common.keys import KeySpace, check_id
-from common.messages import Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
+from common.messages import MMSI_MAX, Mission, SafetyVerdict, SensorFrame, WireModel, decode, encode
 from common.scenario import mission_from_scenario
 from services import runtime
-from services.args import non_negative_arg, positive_arg
+from services.args import int_arg, non_negative_arg, positive_arg
 from services.boat.state import StateFileError, StateStore
 from services.bus.base import Bus, Handle, Inbox, Query, Sample
 from services.bus.keyexpr import intersects
@@ -58,6 +58,8 @@ TICK_S: Final = 0.1
 #: Zenoh's sample), 180 KB per boat (measured: +45 MB for a process of 250 boats, docs/messaging.md 3.1).
 #: A longer cut loses the oldest statuses, counted as missed ashore.
 STATUS_HISTORY: Final = 300
+#: The most statuses ``--status-history`` keeps per boat: a day at one a second.
+STATUS_HISTORY_MAX: Final = 86_400
 #: The conflate worker yields the interpreter lock at least this often (seconds of work).
 _YIELD_EVERY_S: Final = 0.001
 #: Above this many frames a second the process is loaded: the worker then waits _COALESCE_S after each batch.
@@ -505,7 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario", metavar="FILE", help="scenario TOML: each boat's mission and MMSI")
     parser.add_argument("--mission", metavar="FILE", action="append", default=[],
                         help="Mission JSON (repeatable; applies to its boat_id; overrides --scenario)")  # fmt: skip
-    parser.add_argument("--mmsi", type=int, default=None, help="the boat's MMSI (one boat only; else from --scenario)")
+    parser.add_argument("--mmsi", type=int_arg(1, MMSI_MAX, "an MMSI"), default=None,
+                        help="the boat's MMSI (one boat only; else from --scenario)")  # fmt: skip
     parser.add_argument("--state-dir", metavar="DIR", default=None,
                         help="keep each boat's state in DIR/<id>.json and resume from it on restart")  # fmt: skip
     parser.add_argument("--reset-state", action="store_true", help="ignore saved state files (start afresh)")
@@ -519,7 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--status-period-s", type=positive_arg, default=1.0, help="status at least this often (1 s)")
     parser.add_argument(
         "--status-history",
-        type=int,
+        type=int_arg(0, STATUS_HISTORY_MAX, "a number of statuses"),
         default=STATUS_HISTORY,
         metavar="N",
         help=f"statuses kept per boat for the shore to recover after a link cut, 0 = none "
@@ -529,7 +532,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--progress-s", type=non_negative_arg, default=10.0, help="progress log period, 0 = off (10 s)")
     parser.add_argument("--bad-input-log-s", type=non_negative_arg, default=10.0,
                         help="log a kind of bad input at most once per S s (default 10; 0: all)")  # fmt: skip
-    parser.add_argument("--integrator-gain", type=float, default=0.0,
+    parser.add_argument("--integrator-gain", type=non_negative_arg, default=0.0,
                         help="the paper's integrator alpha in 1/s (default 0: off)")  # fmt: skip
     runtime.add_bus_arguments(parser)
     return parser

@@ -24,7 +24,8 @@ from typing import Final
 
 import serial
 
-from common.errors import ConfigError
+from common.errors import ConfigError, InvalidArgumentError
+from services.args import parse_host_port
 
 __all__ = ["RETRY_S", "Link", "LinkSpec", "open_link", "parse_spec"]
 
@@ -34,6 +35,8 @@ RETRY_S: Final = 1.0
 MAX_PENDING: Final = 4096
 _READ_TIMEOUT_S: Final = 0.2
 DEFAULT_BAUD: Final = 4800
+#: Above any UART a boat carries (USB adapters top out at a few Mbaud): a larger number is a typo.
+MAX_BAUD: Final = 12_000_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,15 +53,18 @@ def parse_spec(text: str) -> LinkSpec:
     """Parse ``serial:DEV[:BAUD]``, ``udp:HOST:PORT`` or ``tcp:HOST:PORT``. Raises ConfigError naming the problem."""
     kind, _, rest = text.partition(":")
     if kind == "serial":
-        dev, _, baud = rest.rpartition(":") if rest.rsplit(":", 1)[-1].isdigit() else (rest, "", "")
-        if not dev:
-            raise ConfigError(f"{text!r}: expected serial:DEVICE[:BAUD]")
+        last = rest.rsplit(":", 1)[-1]
+        digits = last.isascii() and last.isdigit() and len(last) <= 8
+        dev, _, baud = rest.rpartition(":") if digits else (rest, "", "")
+        if not dev or (baud and not 0 < int(baud) <= MAX_BAUD):
+            raise ConfigError(f"{text!r}: expected serial:DEVICE[:BAUD], BAUD in [1, {MAX_BAUD}]")
         return LinkSpec("serial", dev, int(baud) if baud else DEFAULT_BAUD)
     if kind in ("udp", "tcp"):
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise ConfigError(f"{text!r}: expected {kind}:HOST:PORT")
-        return LinkSpec(kind, host.strip("[]"), int(port))
+        try:
+            host, port = parse_host_port(f"{kind}:HOST:PORT", rest)
+        except InvalidArgumentError as exc:
+            raise ConfigError(f"{text!r}: {exc}") from None
+        return LinkSpec(kind, host, port)
     raise ConfigError(f"{text!r}: expected serial:DEVICE[:BAUD], udp:HOST:PORT or tcp:HOST:PORT")
 
 

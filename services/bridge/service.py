@@ -30,6 +30,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Final
 
 from common.errors import BusError, ConfigError, SailfleetError
 from common.keys import KeySpace, check_id
@@ -38,9 +39,10 @@ from common.nmea0183 import FAILSAFE_SENTENCE, FIELDS, Failure, InstrumentAssemb
 from common.nmea0183.instruments import Reading
 from common.nmea0183.outputs import autopilot_sentences
 from services import runtime
-from services.args import positive_arg
+from services.args import float_arg, positive_arg
 from services.bridge.links import Link, LinkSpec, open_link, parse_spec
 from services.bus.base import Bus, Sample
+from services.files import at_file_arg
 from services.signalk_client import SignalKSource, stream_url
 
 __all__ = ["BridgeConfig", "BridgeService", "build_parser", "main"]
@@ -277,14 +279,7 @@ def _signalk_arg(text: str) -> str:
     return text
 
 
-def _token_arg(text: str) -> str:
-    if not text.startswith("@"):
-        raise argparse.ArgumentTypeError("expected @FILE (a file holding the token)")
-    try:
-        with open(text[1:], encoding="utf-8") as f:
-            return f.read().strip()
-    except OSError as exc:
-        raise argparse.ArgumentTypeError(f"cannot read {text[1:]!r}: {exc.strerror}") from None
+_token_arg: Final = at_file_arg("--token")
 
 
 def _max_age(text: str) -> tuple[str, float]:
@@ -294,14 +289,8 @@ def _max_age(text: str) -> tuple[str, float]:
     return name, positive_arg(age)
 
 
-def _variation(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected degrees (East positive), got {text!r}") from None
-    if not -180.0 <= value <= 180.0:
-        raise argparse.ArgumentTypeError(f"must lie in [-180, 180], got {text!r}")
-    return value
+#: ``--variation-deg``: degrees, East positive.
+_variation: Final = float_arg(-180.0, 180.0)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -24,7 +24,7 @@ from types import FrameType
 
 from common.errors import SailfleetError, ServiceError
 from common.keys import DEFAULT_PREFIX, check_prefix
-from services.args import positive_arg
+from services.args import positive_arg, seed_arg
 from services.demo.orchestrate import OPTIONAL_SERVICES, parse_tcp_endpoint
 
 # This package stays light to import (the fleet itself is in services.demo.app, imported by main() once the
@@ -96,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--refresh-s", type=positive_arg, default=None, metavar="S", help="table refresh (0.5 s TTY, 5 s otherwise)"
     )
-    parser.add_argument("--seed", type=int, default=None, help="simulation seed (default: the scenario's)")
+    parser.add_argument("--seed", type=seed_arg, default=None, help="simulation seed (default: the scenario's)")
     parser.add_argument("--log-level", type=str.upper, choices=("DEBUG", "INFO", "WARNING", "ERROR"), default="INFO")
     return parser
 

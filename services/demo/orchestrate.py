@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from common.errors import ServiceError
+from common.errors import InvalidArgumentError, ServiceError
+from services.args import parse_host_port
 
 __all__ = [
     "KILL_WAIT_S",
@@ -90,10 +91,12 @@ def parse_tcp_endpoint(endpoint: str) -> tuple[str, int]:
         ServiceError: for another protocol or a malformed endpoint (the demo checks and polls TCP ports).
     """
     proto, _, rest = endpoint.partition("/")
-    host, _, port = rest.rpartition(":")
-    if proto != "tcp" or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ServiceError(f"--listen: expected tcp/HOST:PORT, got {endpoint!r}")
-    return host.strip("[]"), int(port)
+    try:
+        if proto != "tcp":
+            raise InvalidArgumentError("--listen", "not tcp")
+        return parse_host_port("--listen", rest)
+    except InvalidArgumentError:
+        raise ServiceError(f"--listen: expected tcp/HOST:PORT with a port in [1, 65535], got {endpoint!r}") from None
 
 
 def connect_endpoint(listen: str) -> str:

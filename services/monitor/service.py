@@ -40,6 +40,7 @@ from common.messages import (
     WireModel,
 )
 from services import runtime
+from services.args import int_arg, run_arg
 from services.bus.base import Bus, Handle, LivelinessEvent, Sample
 from services.monitor.state import DEFAULT_TRACK_MAX_POINTS, FleetState
 from services.monitor.web import MonitorHttpServer, parse_http_address
@@ -287,14 +288,9 @@ class MonitorService:
 
 
 # -- command line -------------------------------------------------------------------------------------------
-def _track_points(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be >= 2, got {text!r}")
-    return value
+#: ``--track-max-points``: a track needs two points to be drawn; a million (11 days at one a second) bounds the
+#: memory a typo can ask for.
+_track_points: Final = int_arg(2, 1_000_000, "a number of points")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -309,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--db", metavar="FILE", default=None, help="record the voyage into this SQLite file")
     parser.add_argument("--export", metavar="DIR", default=None,
                         help="with --db: write GPX and GeoJSON tracks per boat to DIR, exit (no Zenoh)")  # fmt: skip
-    parser.add_argument("--run", type=int, default=None, help="with --export: the recorded run (default: last)")
+    parser.add_argument("--run", type=run_arg, default=None, help="with --export: the recorded run (default: last)")
     parser.add_argument("--tile-url", default=None, metavar="URL",
                         help="optional map tiles under the drawing, e.g. http://tiles/{z}/{x}/{y}.png")  # fmt: skip
     parser.add_argument("--track-max-points", type=_track_points, default=DEFAULT_TRACK_MAX_POINTS,

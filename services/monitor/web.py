@@ -39,7 +39,8 @@ from pathlib import Path
 from typing import Any, Final
 from urllib.parse import unquote, urlsplit
 
-from common.errors import ServiceError
+from common.errors import InvalidArgumentError, ServiceError
+from services.args import parse_host_port
 from services.monitor.state import FleetState
 
 __all__ = ["STATIC_DIR", "MonitorHttpServer", "parse_http_address"]
@@ -61,11 +62,10 @@ def parse_http_address(text: str) -> tuple[str, int]:
     Raises:
         ServiceError: naming ``--http`` for a malformed address or a port outside 0-65535.
     """
-    host, sep, port = text.rpartition(":")
-    host = host.strip("[]")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ServiceError(f"--http: expected HOST:PORT (e.g. 127.0.0.1:8080, port 0 = any free), got {text!r}")
-    return host, int(port)
+    try:
+        return parse_host_port("--http", text, allow_port_0=True)
+    except InvalidArgumentError as exc:
+        raise ServiceError(f"{exc} (e.g. 127.0.0.1:8080)") from None
 
 
 class _Server(ThreadingHTTPServer):

@@ -41,7 +41,7 @@ from common.controller import ControllerParams
 from common.environment import SensorNoise, WindModel
 from common.frames import psi_to_wind_from_deg
 from common.voyage import BoatMission, VoyageMetrics, VoyageResult, run_voyage
-from services.args import non_negative_arg, positive_arg
+from services.args import float_arg, positive_arg, seed_arg
 
 __all__ = ["STANDARD_LINES", "main", "standard_missions", "standard_noise", "standard_wind"]
 
@@ -190,10 +190,12 @@ def _parser() -> argparse.ArgumentParser:
         description="Sail the standard scenarios in the model (no Zenoh): progress, a metrics table, plots.",
     )
     parser.add_argument("--out", type=Path, default=Path("out"), help="directory for plots and metrics (default out)")
-    parser.add_argument("--seed", type=int, default=1, help="random seed of wind and sensors (default 1)")
+    parser.add_argument("--seed", type=seed_arg, default=1, help="random seed of wind and sensors (default 1)")
     parser.add_argument("--no-plots", action="store_true", help="do not draw plots (no matplotlib needed)")
     parser.add_argument("--quick", action="store_true", help="shorter lines (400 m): a few seconds")
-    parser.add_argument("--wind-mps", type=non_negative_arg, default=5.0, help="mean wind speed, m/s (default 5)")
+    parser.add_argument(
+        "--wind-mps", type=float_arg(0.0, 40.0, lo_open=True), default=5.0, help="mean wind speed, m/s, in (0, 40] (5)"
+    )
     parser.add_argument("--no-noise", action="store_true", help="steady wind and exact sensors")
     parser.add_argument("--duration-s", type=positive_arg, default=None, help="time limit in simulated seconds")
     return parser

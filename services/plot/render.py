@@ -31,6 +31,7 @@ from common.errors import SailfleetError, ServiceError
 from common.frames import latlon_deg_to_lonlat_rad
 from common.geodesy import enu_from_lonlat
 from services import runtime
+from services.args import run_arg
 from services.recording.export import BoatTrack, read_tracks
 from services.recording.recorder import RecorderError, latest_run, open_readonly
 
@@ -193,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--db", required=True, metavar="FILE", help="the recording (SQLite)")
     parser.add_argument("--out", default="out/plot", metavar="DIR", help="output directory (default out/plot)")
-    parser.add_argument("--run", type=int, default=None, help="which recorded run (default: the last)")
+    parser.add_argument("--run", type=run_arg, default=None, help="which recorded run (default: the last)")
     parser.add_argument("--log-level", type=str.upper, choices=("DEBUG", "INFO", "WARNING", "ERROR"), default="INFO")
     return parser
 

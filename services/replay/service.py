@@ -38,7 +38,7 @@ from common.errors import BusError, ConfigError, MessageError, SailfleetError
 from common.keys import KeySpace
 from common.messages import Mission, decode
 from services import runtime
-from services.args import non_negative_arg, positive_or_inf_arg
+from services.args import non_negative_arg, positive_or_inf_arg, run_arg
 from services.bus.base import Bus, Query
 from services.bus.keyexpr import intersects
 from services.recording.recorder import (
@@ -164,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--speed", type=positive_or_inf_arg, default=1.0, help="replay speed factor (default 1; inf = no pacing)"
     )
-    parser.add_argument("--run", type=int, default=None, help="which recorded run (default: the last)")
+    parser.add_argument("--run", type=run_arg, default=None, help="which recorded run (default: the last)")
     parser.add_argument("--kinds", type=_kinds, default=DEFAULT_KINDS,
                         help=f"message tables to republish (default {','.join(DEFAULT_KINDS)})")  # fmt: skip
     parser.add_argument("--start-delay-s", type=non_negative_arg, default=1.0, metavar="S",

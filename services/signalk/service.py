@@ -20,7 +20,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Final
 
 from common.errors import BusError, ConfigError, SailfleetError
 from common.keys import KeySpace, check_id
@@ -29,6 +29,7 @@ from common.signalk import contact_delta, status_delta
 from services import runtime
 from services.args import positive_arg
 from services.bus.base import Bus, Sample
+from services.files import at_file_arg
 from services.signalk_client import SignalKConnection, stream_url
 
 __all__ = ["SignalKPublisher", "build_parser", "main"]
@@ -104,14 +105,7 @@ def _url(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _token(text: str) -> str:
-    if not text.startswith("@"):
-        raise argparse.ArgumentTypeError("expected @FILE (a file holding the token)")
-    try:
-        with open(text[1:], encoding="utf-8") as f:
-            return f.read().strip()
-    except OSError as exc:
-        raise argparse.ArgumentTypeError(f"cannot read {text[1:]!r}: {exc.strerror}") from None
+_token: Final = at_file_arg("--token")
 
 
 def build_parser() -> argparse.ArgumentParser:

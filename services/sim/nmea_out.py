@@ -10,19 +10,25 @@ from __future__ import annotations
 
 import argparse
 
+from common.errors import InvalidArgumentError
+from common.keys import check_id
 from common.messages import SensorFrame, decode
 from common.nmea0183 import instrument_sentences
+from services.args import parse_host_port
 
 __all__ = ["frame_sentences", "nmea_out_arg"]
 
 
 def nmea_out_arg(text: str) -> tuple[str, str, int]:
-    """``ID=HOST:PORT`` -> (id, host, port) for argparse."""
+    """``ID=HOST:PORT`` -> (id, host, port) for argparse: a boat id (:func:`common.keys.check_id`) and an
+    address of :func:`services.args.parse_host_port` (port in [1, 65535])."""
     boat_id, _, target = text.partition("=")
-    host, _, port = target.rpartition(":")
-    if not boat_id or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected ID=HOST:PORT, got {text!r}")
-    return boat_id, host.strip("[]"), int(port)
+    try:
+        check_id("ID", boat_id)
+        host, port = parse_host_port("HOST:PORT", target)
+    except InvalidArgumentError as exc:
+        raise argparse.ArgumentTypeError(f"expected ID=HOST:PORT, got {text!r} ({exc})") from None
+    return boat_id, host, port
 
 
 def frame_sentences(payload: bytes) -> list[str]:

@@ -24,13 +24,14 @@ import socket
 import threading
 import time
 from collections.abc import Callable
+from typing import Final
 
 from common.ais.encode import join_lines
 from common.errors import BusError, InvalidArgumentError, SailfleetError
 from common.keys import KeySpace
 from common.simcore import CoreOptions, SimCore, TickOutput
 from services import runtime
-from services.args import positive_arg, positive_or_inf_arg
+from services.args import host_port_arg, positive_arg, positive_or_inf_arg, seed_arg
 from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.files import load_scenario
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
@@ -45,11 +46,8 @@ _MAX_SLICES = 50  # a tick's frames go out in at most this many slices
 _MIN_SLICE_S = 0.0005  # sleeping less than this costs more (wake-ups, overshoot) than it smooths
 
 
-def _udp_target(text: str) -> tuple[str, int]:
-    host, _, port = text.rpartition(":")
-    if not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
-    return host.strip("[]"), int(port)
+#: ``--udp`` and a scenario's ``ais.udp_target``: HOST:PORT, port in [1, 65535] (argparse.ArgumentTypeError).
+_udp_target: Final = host_port_arg()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="simulation seconds (default: the scenario's)",
     )
-    parser.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
+    parser.add_argument("--seed", type=seed_arg, default=None, help="random seed (default: the scenario's)")
     parser.add_argument(
         "--udp", type=_udp_target, default=None, metavar="HOST:PORT", help="also send AIS sentences as UDP datagrams"
     )

@@ -31,6 +31,7 @@ from common.ais.json_reports import JsonLines, aiscatcher_to_nmea, aisstream_to_
 from common.errors import InvalidArgumentError, ServiceError
 from common.keys import KeySpace
 from services import runtime
+from services.args import parse_host_port
 from services.bus.base import Bus, Handle, Sample
 
 if TYPE_CHECKING:
@@ -153,18 +154,6 @@ def subscribe_zenoh_ais(bus: Bus, keys: KeySpace, queue: AisQueue) -> Handle:
         queue.put("zenoh:" + source, sample.payload)
 
     return bus.subscribe(keys.all_ais(), on_sample)
-
-
-def parse_host_port(name: str, text: str) -> tuple[str, int]:
-    """``HOST:PORT`` (``[v6]:PORT`` too) -> (host, port).
-
-    Raises:
-        InvalidArgumentError: naming ``name``.
-    """
-    host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) < 65536:
-        raise InvalidArgumentError(name, f"expected HOST:PORT, got {text!r}")
-    return host.strip("[]"), int(port)
 
 
 class _UdpReceiver:

@@ -13,7 +13,8 @@ from common.ais.encode import VesselIdentity
 from common.boat.node import NodeConfig
 from common.errors import ConfigError, InvalidArgumentError
 from common.keys import check_id
-from common.scenario import SEED_MAX, parse_scenario
+from common.limits import SEED_MAX
+from common.scenario import parse_scenario
 from common.voyage import BoatMission
 from services.acl import usernames
 from tests.unit.test_scenario import MINIMAL

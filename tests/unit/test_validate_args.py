@@ -1,5 +1,6 @@
-"""One set of argument checks (common.validate) and the CLI number types over them (services.args): every
-subcommand refuses nan and inf for its number options, except the options whose help documents inf."""
+"""One set of argument checks (common.validate) and the CLI types over them (services.args): no option of any
+subcommand takes a bare int or float; every number option refuses nan, non-ASCII digits and (unless its help
+documents it) inf, with a message naming the option; HOST:PORT is parsed by one function."""
 
 from __future__ import annotations
 
@@ -16,7 +17,17 @@ from hypothesis import strategies as st
 
 from common.errors import InvalidArgumentError
 from common.validate import check_fields, int_in_range, non_negative, positive
-from services.args import int_arg, non_negative_arg, positive_arg, positive_or_inf_arg
+from services.args import (
+    NumberArg,
+    float_arg,
+    host_port_arg,
+    int_arg,
+    non_negative_arg,
+    parse_host_port,
+    positive_arg,
+    positive_or_inf_arg,
+)
+from services.cli import SUBCOMMANDS
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.0, -1.0, math.nan, math.inf, -math.inf, "1", None, True])
@@ -134,49 +145,130 @@ def test_check_fields_without_store_leaves_the_values() -> None:
     assert type(Loose().a) is int
 
 
-@pytest.mark.parametrize("text", ["inf", "-inf", "nan", "infinity", "0", "-1", "x", ""])
+@pytest.mark.parametrize("text", ["inf", "-inf", "nan", "infinity", "0", "-1", "x", "", "٣", "1_0", " 1", "0x1"])
 def test_positive_arg_refuses(text: str) -> None:
-    with pytest.raises(argparse.ArgumentTypeError):
+    with pytest.raises(argparse.ArgumentTypeError, match=r"must be a finite number > 0, got "):
         positive_arg(text)
 
 
-@pytest.mark.parametrize("text", ["inf", "nan", "-0.5", "x"])
+@pytest.mark.parametrize("text", ["inf", "nan", "-0.5", "x", "٣", "１"])
 def test_non_negative_arg_refuses(text: str) -> None:
-    with pytest.raises(argparse.ArgumentTypeError):
+    with pytest.raises(argparse.ArgumentTypeError, match=r"must be a finite number >= 0"):
         non_negative_arg(text)
 
 
 def test_number_args_accept() -> None:
     assert positive_arg("2.5") == 2.5
+    assert positive_arg("1e3") == 1000.0
+    assert positive_arg(".5") == 0.5
     assert non_negative_arg("0") == 0.0
-    assert non_negative_arg("-0") == 0.0
+    assert math.copysign(1.0, non_negative_arg("-0")) == 1.0
     assert positive_or_inf_arg("inf") == math.inf
-    with pytest.raises(argparse.ArgumentTypeError):
-        positive_or_inf_arg("nan")
+    assert positive_or_inf_arg("Infinity") == math.inf
+    for bad in ("nan", "-inf", "0", "٣"):
+        with pytest.raises(argparse.ArgumentTypeError, match=r"must be a number > 0 or inf"):
+            positive_or_inf_arg(bad)
 
 
-@pytest.mark.parametrize("text", ["-1", "+1", " 1", "1.0", "٣", "65536", ""])
+def test_float_arg_bounds() -> None:
+    wind = float_arg(0.0, 40.0, lo_open=True)
+    assert wind("40") == 40.0
+    for bad in ("0", "40.5", "inf", "nan"):
+        with pytest.raises(argparse.ArgumentTypeError, match=r"must be a finite number in \(0, 40\]"):
+            wind(bad)
+    assert float_arg(-180.0, 180.0)("-180") == -180.0
+
+
+@pytest.mark.parametrize("text", ["-1", "+1", " 1", "1.0", "٣", "１", "65536", "", "1" * 5000])
 def test_int_arg_refuses(text: str) -> None:
     with pytest.raises(argparse.ArgumentTypeError, match=r"expected a UDP port in \[0, 65535\]"):
         int_arg(0, 65535, "a UDP port")(text)
 
 
+# -- HOST:PORT ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("127.0.0.1:8080", ("127.0.0.1", 8080)), ("[::1]:1", ("::1", 1)), ("h:65535", ("h", 65535))],
+)
+def test_parse_host_port(text: str, expected: tuple[str, int]) -> None:
+    assert parse_host_port("--x", text) == expected
+    assert host_port_arg()(text) == expected
+
+
+@pytest.mark.parametrize("text", ["h", "h:", ":80", "h:0", "h:65536", "h:٣", "h:-1", "h:+80", "h: 80", "a b:80"])
+def test_parse_host_port_refuses_naming_the_option(text: str) -> None:
+    with pytest.raises(InvalidArgumentError, match=r"^--udp: expected HOST:PORT with a port in \[1, 65535\]"):
+        parse_host_port("--udp", text)
+    with pytest.raises(argparse.ArgumentTypeError):
+        host_port_arg()(text)
+
+
+def test_port_0_only_where_asked() -> None:
+    assert parse_host_port("--http", "127.0.0.1:0", allow_port_0=True) == ("127.0.0.1", 0)
+    with pytest.raises(InvalidArgumentError, match=r"\[0, 65535\] \(0 = any free port\)"):
+        parse_host_port("--http", "127.0.0.1:65536", allow_port_0=True)
+
+
+@given(st.text(max_size=12))
+@example("h:٣٣")
+@example("h:00080")
+def test_every_host_port_parser_agrees(text: str) -> None:
+    """The parsers of sim --udp, sim --nmea-out, demo --listen, bridge links, monitor --http and the traffic
+    inputs accept exactly what parse_host_port accepts (port 0 only for monitor --http)."""
+    from common.errors import ConfigError, ServiceError
+    from services.bridge.links import parse_spec
+    from services.demo.orchestrate import parse_tcp_endpoint
+    from services.monitor.web import parse_http_address
+    from services.sim.nmea_out import nmea_out_arg
+    from services.sim.service import _udp_target
+    from services.traffic.inputs import parse_host_port as traffic_host_port
+
+    def ok(f: Callable[[], object]) -> bool:
+        try:
+            f()
+        except (argparse.ArgumentTypeError, InvalidArgumentError, ConfigError, ServiceError):
+            return False
+        return True
+
+    expected = ok(lambda: parse_host_port("x", text))
+    assert ok(lambda: _udp_target(text)) == expected
+    assert ok(lambda: nmea_out_arg(f"b1={text}")) == expected
+    assert ok(lambda: parse_tcp_endpoint(f"tcp/{text}")) == expected
+    assert ok(lambda: parse_spec(f"udp:{text}")) == expected
+    assert ok(lambda: parse_spec(f"tcp:{text}")) == expected
+    assert ok(lambda: traffic_host_port("--tcp", text)) == expected
+    assert ok(lambda: parse_http_address(text)) == ok(lambda: parse_host_port("x", text, allow_port_0=True))
+
+
+# -- every subcommand's parser --------------------------------------------------------------------------------
+
+
 def _parsers() -> dict[str, Callable[[], argparse.ArgumentParser]]:
+    from services.acl import build_parser as acl
     from services.boat.service import build_parser as boat
     from services.bridge.service import build_parser as bridge
     from services.demo import build_parser as demo
+    from services.monitor.service import build_parser as monitor
     from services.offline import _parser as offline
+    from services.plot.render import build_parser as plot
     from services.replay.service import build_parser as replay
+    from services.router import build_parser as router
     from services.signalk.service import build_parser as signalk
     from services.sim.service import build_parser as sim
     from services.traffic.service import build_parser as traffic
 
     return {
+        "acl": acl,
         "boat": boat,
         "bridge": bridge,
         "demo": demo,
+        "monitor": monitor,
         "offline": offline,
+        "plot": plot,
         "replay": replay,
+        "router": router,
         "signalk": signalk,
         "sim": sim,
         "traffic": traffic,
@@ -185,21 +277,54 @@ def _parsers() -> dict[str, Callable[[], argparse.ArgumentParser]]:
 
 #: The number options whose help documents what inf means.
 INF_ALLOWED = {("sim", "--speed"), ("replay", "--speed")}
+#: Number options whose value is not a plain number (FIELD=SECONDS): their type calls a NumberArg inside.
+COMPOSITE = {("bridge", "--max-age")}
 
 
-@pytest.mark.parametrize("name", sorted(_parsers()))
-def test_every_number_option_refuses_nan_and_inf_unless_documented(name: str) -> None:
-    parser = _parsers()[name]()
-    checked = 0
-    for action in parser._actions:
-        if action.type not in (positive_arg, non_negative_arg, positive_or_inf_arg) or not action.option_strings:
-            continue
+def test_every_subcommand_has_its_parser_here() -> None:
+    assert set(_parsers()) == set(SUBCOMMANDS), "a subcommand's parser is missing from this test"
+
+
+def _options(name: str) -> list[argparse.Action]:
+    return [a for a in _parsers()[name]()._actions if a.option_strings]
+
+
+@pytest.mark.parametrize("name", sorted(SUBCOMMANDS))
+def test_no_option_takes_a_bare_int_or_float(name: str) -> None:
+    bare = [a.option_strings[-1] for a in _options(name) if a.type in (int, float)]
+    assert not bare, f"sailfleet {name}: {bare} take a bare int/float (use a services.args type)"
+    # A number default with a type that is not one of services.args: a hand-written number parser.
+    hand = [
+        a.option_strings[-1]
+        for a in _options(name)
+        if isinstance(a.default, int | float)
+        and not isinstance(a.default, bool)
+        and a.type is not None
+        and not isinstance(a.type, NumberArg)
+    ]
+    assert not hand, f"sailfleet {name}: {hand} parse numbers by hand (use a services.args type)"
+
+
+def _refused(parser: argparse.ArgumentParser, option: str, value: str) -> str:
+    parser.exit_on_error = False
+    with pytest.raises(argparse.ArgumentError) as info:
+        parser.parse_known_args([f"{option}={value}"])
+    return str(info.value)
+
+
+@pytest.mark.parametrize("name", sorted(SUBCOMMANDS))
+def test_every_number_option_refuses_nan_inf_and_foreign_digits_naming_it(name: str) -> None:
+    numbers = [a for a in _options(name) if isinstance(a.type, NumberArg)]
+    for action in numbers:
         option = action.option_strings[-1]
-        checked += 1
         assert action.type is not positive_or_inf_arg or (name, option) in INF_ALLOWED, option
         if (name, option) in INF_ALLOWED:
             assert "inf" in (action.help or ""), f"{name} {option} accepts inf without saying what it means"
-        for bad in ("nan", "inf") if (name, option) not in INF_ALLOWED else ("nan",):
-            with pytest.raises(argparse.ArgumentTypeError):
-                action.type(bad)
-    assert checked > 0, f"{name}: no number options found"
+        bad = ["nan", "NaN", "٣", "１", "1_0"] + ([] if (name, option) in INF_ALLOWED else ["inf", "-inf"])
+        for value in bad:
+            message = _refused(_parsers()[name](), option, value)
+            assert option in message, f"sailfleet {name} {option}={value}: {message!r} does not name the option"
+    for name_, option in COMPOSITE:
+        if name_ == name:
+            for value in ("wind=nan", "wind=inf", "wind=٣"):
+                assert option in _refused(_parsers()[name](), option, value)
