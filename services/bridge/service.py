@@ -279,7 +279,7 @@ def _signalk_arg(text: str) -> str:
     return text
 
 
-_token_arg: Final = at_file_arg("--token")
+_token_arg: Final = at_file_arg("--signalk-token")
 
 
 def _max_age(text: str) -> tuple[str, float]:

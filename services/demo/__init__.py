@@ -25,7 +25,13 @@ from types import FrameType
 from common.errors import SailfleetError, ServiceError
 from common.keys import DEFAULT_PREFIX, check_prefix
 from services.args import positive_arg, seed_arg
-from services.demo.orchestrate import OPTIONAL_SERVICES, parse_tcp_endpoint
+from services.demo.orchestrate import (
+    CHILD_STOP_S,
+    DEFAULT_SHORE_SERVICES,
+    OPTIONAL_SERVICES,
+    STUCK_STOP_S,
+    parse_tcp_endpoint,
+)
 
 # This package stays light to import (the fleet itself is in services.demo.app, imported by main() once the
 # signal handlers are in place): a Ctrl-C during the start-up's imports then stops the demo like any other.
@@ -36,16 +42,7 @@ log = logging.getLogger("services.demo")
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "deploy" / "scenarios" / "demo.toml"
-#: The shore services the demo starts unless ``--without NAME`` (docs/contract.md §3: "all of the above"). With the
-#: traffic service the boats require verdicts (fail-safe: anchored until the first one arrives).
-DEFAULT_SHORE_SERVICES: tuple[str, ...] = ("monitor", "traffic")
 DEFAULT_MONITOR_HTTP = "127.0.0.1:8080"
-#: Seconds each stop step waits for its children (the services together, then the router) before SIGKILL; a
-#: service stops in well under a second (its own watchdog ends it after runtime.STUCK_STOP_S).
-CHILD_STOP_S = 4.0
-#: Seconds after the stop signal after which the demo itself dumps its stacks and exits 1 (never reached when
-#: the steps above behave: 2 x CHILD_STOP_S plus closing our own session).
-STUCK_STOP_S = 12.0
 
 
 def _prefix(text: str) -> str:

@@ -21,9 +21,11 @@ from common.keys import KeySpace
 from common.messages import BoatStatus, EncounterEvent, SafetyVerdict, decode
 from common.scenario import Scenario
 from services.bus.base import Bus, LivelinessEvent, Sample
-from services.demo import CHILD_STOP_S, DEFAULT_SHORE_SERVICES, STUCK_STOP_S
 from services.demo.orchestrate import (
+    CHILD_STOP_S,
+    DEFAULT_SHORE_SERVICES,
     OPTIONAL_SERVICES,
+    STUCK_STOP_S,
     ManagedProcess,
     ProcessGroup,
     ServiceSpec,

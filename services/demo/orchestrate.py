@@ -36,14 +36,17 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Final
 
 from common.errors import InvalidArgumentError, ServiceError
 from services.args import parse_host_port
 
 __all__ = [
+    "CHILD_STOP_S",
+    "DEFAULT_SHORE_SERVICES",
     "KILL_WAIT_S",
     "OPTIONAL_SERVICES",
+    "STUCK_STOP_S",
     "ManagedProcess",
     "ProcessGroup",
     "ServiceSpec",
@@ -58,6 +61,12 @@ log = logging.getLogger(__name__)
 
 #: Seconds :meth:`ProcessGroup.stop` waits for a SIGKILLed child to be reaped.
 KILL_WAIT_S = 2.0
+#: Seconds each stop step waits for its children (the services together, then the router) before SIGKILL; a
+#: service stops in well under a second (its own watchdog ends it after runtime.STUCK_STOP_S).
+CHILD_STOP_S: Final = 4.0
+#: Seconds after the stop signal after which the demo itself dumps its stacks and exits 1 (never reached when
+#: the steps above behave: 2 x CHILD_STOP_S plus closing our own session).
+STUCK_STOP_S: Final = 12.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,6 +83,9 @@ OPTIONAL_SERVICES: dict[str, tuple[str, tuple[str, ...]]] = {
     "traffic": ("services.traffic", ()),
     "monitor": ("services.monitor", ()),
 }
+#: The shore services the demo starts unless ``--without NAME`` (docs/contract.md §3: "all of the above"). With the
+#: traffic service the boats require verdicts (fail-safe: anchored until the first one arrives).
+DEFAULT_SHORE_SERVICES: tuple[str, ...] = ("monitor", "traffic")
 
 
 def module_available(module: str) -> bool:
