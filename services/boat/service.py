@@ -545,6 +545,7 @@ def build_nodes(args: argparse.Namespace, counters: runtime.Counters) -> tuple[l
         ConfigError: a bad or missing file, an id absent from the scenario, a mission for no boat given.
     """
     scenario = load_scenario(args.scenario) if args.scenario else None
+    keys = runtime.keyspace(args)
     ids: list[str] = list(dict.fromkeys(args.ids))
     if args.all_boats:
         if scenario is None:
@@ -603,7 +604,7 @@ def build_nodes(args: argparse.Namespace, counters: runtime.Counters) -> tuple[l
                 store.path(boat_id) if store is not None else "?",
             )
         elif node.mission is None:
-            log.warning("%s: no mission yet: holding until one is put on %s", boat_id, f"boat/{boat_id}/mission")
+            log.warning("%s: no mission yet: holding until one is put on %s", boat_id, keys.mission(boat_id))
         nodes.append(node)
     return nodes, store
 
