@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 from common.ais.nmea import nmea_checksum
-from common.errors import NmeaError
+from common.errors import InvalidArgumentError, NmeaError
 
 __all__ = [
     "MAX_LINE_CHARS",
@@ -152,10 +152,12 @@ def encode_sentence(address: str, fields: Sequence[str]) -> str:
     """``$<address>,<fields...>*hh`` (no CR LF). ``address`` is e.g. ``GPAPB`` or ``PSFLC``.
 
     Raises:
-        ValueError: a field holds a character reserved by NMEA 0183 (``$ * ! , \\r \\n``) or non-ASCII text.
+        InvalidArgumentError: naming ``address`` or ``fields[i]``, for a character reserved by NMEA 0183
+            (``$ * ! , \\r \\n``) or non-ASCII text.
     """
-    for f in (address, *fields):
+    for i, f in enumerate((address, *fields)):
         if not f.isascii() or any(c in f for c in "$*!,\r\n\\^~"):
-            raise ValueError(f"NMEA field {f!r} holds a reserved or non-ASCII character")
+            name = "address" if i == 0 else f"fields[{i - 1}]"
+            raise InvalidArgumentError(name, f"NMEA field {f!r} holds a reserved or non-ASCII character")
     body = ",".join((address, *fields))
     return f"${body}*{checksum(body):02X}"

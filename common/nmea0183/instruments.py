@@ -42,7 +42,7 @@ from typing import Final
 
 from pydantic import ValidationError
 
-from common.errors import InvalidArgumentError
+from common.errors import InvalidArgumentError, MessageError
 from common.frames import wrap_360
 from common.messages import MAX_SPEED_MPS, MAX_WIND_MPS, SensorFrame
 from common.nmea0183.framing import Failure, InstrumentError, Sentence, split_sentence
@@ -422,7 +422,7 @@ class InstrumentAssembler:
         ``now_s`` (the clock of :meth:`feed`); otherwise the stale or missing fields, in :data:`FIELDS` order.
 
         Raises:
-            ValueError: ``boat_id`` is not a valid id of the wire schema (the caller checks it once, at start).
+            MessageError: ``boat_id`` is not a valid id of the wire schema (the caller checks it once, at start).
         """
         stale: list[str] = []
         pos = self._fresh("Position", self._ages["position"], now_s)
@@ -476,5 +476,5 @@ class InstrumentAssembler:
         try:
             frame = SensorFrame.model_validate(values)
         except ValidationError as exc:
-            raise ValueError(f"SensorFrame from the instruments refused: {exc}") from None
+            raise MessageError(f"SensorFrame from the instruments refused: {exc}") from None
         return FrameResult(frame, (), source)

@@ -32,13 +32,14 @@ from __future__ import annotations
 import math
 from typing import Final, NamedTuple
 
-from common.errors import DegenerateLineError
+from common.errors import DegenerateLineError, InvalidArgumentError
 from common.frames import latlon_deg_to_lonlat_rad, theta_to_compass_deg, wrap_360
 from common.geodesy import course_rad, distance_m, remaining_m
 from common.messages import BoatStatus, Mission
 from common.nmea0183.framing import Failure, InstrumentError, encode_sentence, split_sentence
 from common.nmea0183.instruments import KNOT_MPS
 from common.nmea0183.wind import apparent_wind
+from common.validate import finite_float
 
 __all__ = [
     "ACTUATOR_ADDRESS",
@@ -159,12 +160,12 @@ def actuator_sentence(rudder_rad: float, sail_max_rad: float, mode: str) -> str:
     """``$PSFLC,<rudder_rad>,<sail_max_rad>,<mode>*hh`` (values clamped to their ranges, 4 decimals).
 
     Raises:
-        ValueError: a non-finite value or an unknown mode.
+        InvalidArgumentError: naming the argument, for a non-finite value or an unknown mode.
     """
-    if not (math.isfinite(rudder_rad) and math.isfinite(sail_max_rad)) or mode not in _MODES:
-        raise ValueError(f"actuator sentence: bad rudder {rudder_rad!r}, sail {sail_max_rad!r} or mode {mode!r}")
-    rudder = max(-math.pi / 2, min(math.pi / 2, rudder_rad))
-    sail = max(0.0, min(math.pi / 2, sail_max_rad))
+    rudder = max(-math.pi / 2, min(math.pi / 2, finite_float("rudder_rad", rudder_rad)))
+    sail = max(0.0, min(math.pi / 2, finite_float("sail_max_rad", sail_max_rad)))
+    if mode not in _MODES:
+        raise InvalidArgumentError("mode", f"must be one of {', '.join(_MODES)}, got {mode!r}")
     return encode_sentence(ACTUATOR_ADDRESS, [f"{rudder:.4f}", f"{sail:.4f}", mode])
 
 
