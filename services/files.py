@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-from collections.abc import Callable
 from pathlib import Path
 
 from common.errors import ConfigError
@@ -31,37 +30,41 @@ def _read_text(name: str) -> str:
         raise ConfigError(f"{name}: not UTF-8 text (byte {exc.start} is {bad!r})") from None
 
 
+def _at_file(value: str, *, required: bool) -> str:
+    if not value.startswith("@"):
+        if required:
+            raise ConfigError("expected @FILE (a file holding the value), got text")
+        return value
+    name = value[1:]
+    if not name:
+        raise ConfigError("expected @FILE, got '@' alone")
+    text = _read_text(name).strip()
+    if not text:
+        raise ConfigError(f"{name} is empty")
+    return text
+
+
 def read_at_file(option: str, value: str, *, required: bool = False) -> str:
     """The text of an ``@FILE`` option value: the file's UTF-8 content, stripped of surrounding whitespace (the
     newline an editor adds); a value without ``@`` is the text itself, unless ``required``.
 
     Raises:
-        ConfigError: naming ``option``, for a value without ``@`` when ``required``, an empty file name, or a
-            file that is empty; naming the file, for one that cannot be read or is not UTF-8.
+        ConfigError: starting with ``option``, then the file's name where there is one: a value without ``@``
+            when ``required``, ``@`` alone, a file that cannot be read, is not UTF-8 or is empty.
     """
-    if not value.startswith("@"):
-        if required:
-            raise ConfigError(f"{option}: expected @FILE (a file holding the value), got text")
-        return value
-    name = value[1:]
-    if not name:
-        raise ConfigError(f"{option}: expected @FILE, got '@' alone")
-    text = _read_text(name).strip()
-    if not text:
-        raise ConfigError(f"{option}: {name} is empty")
-    return text
+    try:
+        return _at_file(value, required=required)
+    except ConfigError as exc:
+        raise ConfigError(f"{option}: {exc}") from None
 
 
-def at_file_arg(option: str) -> Callable[[str], str]:
-    """argparse type over :func:`read_at_file` with ``required``: ``@FILE`` -> the file's stripped text."""
-
-    def parse(value: str) -> str:
-        try:
-            return read_at_file(option, value, required=True)
-        except ConfigError as exc:
-            raise argparse.ArgumentTypeError(str(exc)) from None
-
-    return parse
+def at_file_arg(value: str) -> str:
+    """argparse type: ``@FILE`` -> the file's stripped text (:func:`read_at_file` with ``required``; argparse
+    names the option in its message)."""
+    try:
+        return _at_file(value, required=True)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:

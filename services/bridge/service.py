@@ -279,9 +279,6 @@ def _signalk_arg(text: str) -> str:
     return text
 
 
-_token_arg: Final = at_file_arg("--signalk-token")
-
-
 def _max_age(text: str) -> tuple[str, float]:
     name, _, age = text.partition("=")
     if name not in FIELDS:
@@ -314,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--signalk-token",
-        type=_token_arg,
+        type=at_file_arg,
         metavar="@FILE",
         default=None,
         help="a Signal K access token (a server with security on), read from FILE: kept out of the process list",

@@ -20,7 +20,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from typing import Any, Final
+from typing import Any
 
 from common.errors import BusError, ConfigError, SailfleetError
 from common.keys import KeySpace, check_id
@@ -105,15 +105,12 @@ def _url(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-_token: Final = at_file_arg("--token")
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sailfleet signalk", description="Publish the fleet's boats and AIS contacts to a Signal K server."
     )
     parser.add_argument("--server", required=True, type=_url, metavar="URL", help="the Signal K server: ws://HOST:PORT")
-    parser.add_argument("--token", type=_token, metavar="@FILE", default=None, help="access token (security on)")
+    parser.add_argument("--token", type=at_file_arg, metavar="@FILE", default=None, help="access token (security on)")
     parser.add_argument("--id", default="signalk", help="this service's id (its liveliness token)")
     parser.add_argument("--rate-hz", type=positive_arg, default=1.0, metavar="HZ", help="deltas per vessel per second")
     parser.add_argument("--progress-s", type=positive_arg, default=10.0, metavar="S", help="seconds between progress")

@@ -48,7 +48,7 @@ def test_read_at_file_reads_and_strips(tmp_path: Path) -> None:
     token = tmp_path / "token"
     token.write_text("  secret-value\n")
     assert read_at_file("--token", f"@{token}") == "secret-value"
-    assert at_file_arg("--token")(f"@{token}") == "secret-value"
+    assert at_file_arg(f"@{token}") == "secret-value"
     # Without '@' the value is the text itself, unless the option requires a file.
     assert read_at_file("--websocket-subscribe", '{"a": 1}') == '{"a": 1}'
 
@@ -56,18 +56,18 @@ def test_read_at_file_reads_and_strips(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("value", "message"),
     [
-        ("secret", r"^--token: expected @FILE"),
-        ("@", r"^--token: expected @FILE, got '@' alone"),
+        ("secret", r"expected @FILE"),
+        ("@", r"expected @FILE, got '@' alone"),
         ("@{missing}", r"missing: cannot read"),
-        ("@{empty}", r"^--token: .*empty is empty"),
+        ("@{empty}", r"empty is empty"),
         ("@{latin1}", r"latin1: not UTF-8 text"),
     ],
 )
-def test_read_at_file_refuses_naming_the_option_or_file(tmp_path: Path, value: str, message: str) -> None:
+def test_read_at_file_refuses_naming_the_option_and_file(tmp_path: Path, value: str, message: str) -> None:
     (tmp_path / "empty").write_text("\n")
     (tmp_path / "latin1").write_bytes(b"caf\xe9")
     value = value.format(missing=tmp_path / "missing", empty=tmp_path / "empty", latin1=tmp_path / "latin1")
-    with pytest.raises(ConfigError, match=message):
+    with pytest.raises(ConfigError, match=r"^--token: .*" + message):
         read_at_file("--token", value, required=True)
     with pytest.raises(argparse.ArgumentTypeError, match=message):
-        at_file_arg("--token")(value)
+        at_file_arg(value)
