@@ -29,6 +29,7 @@ from common.signalk import contact_delta, status_delta
 from services import runtime
 from services.args import positive_arg
 from services.bus.base import Bus, Sample
+from services.files import at_file_arg
 from services.signalk_client import SignalKConnection, stream_url
 
 __all__ = ["SignalKPublisher", "build_parser", "main"]
@@ -99,22 +100,12 @@ def _url(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _token(text: str) -> str:
-    if not text.startswith("@"):
-        raise argparse.ArgumentTypeError("expected @FILE (a file holding the token)")
-    try:
-        with open(text[1:], encoding="utf-8") as f:
-            return f.read().strip()
-    except OSError as exc:
-        raise argparse.ArgumentTypeError(f"cannot read {text[1:]!r}: {exc.strerror}") from None
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sailfleet signalk", description="Publish the fleet's boats and AIS contacts to a Signal K server."
     )
     parser.add_argument("--server", required=True, type=_url, metavar="URL", help="the Signal K server: ws://HOST:PORT")
-    parser.add_argument("--token", type=_token, metavar="@FILE", default=None, help="access token (security on)")
+    parser.add_argument("--token", type=at_file_arg, metavar="@FILE", default=None, help="access token (security on)")
     parser.add_argument("--id", default="signalk", help="this service's id (its liveliness token)")
     parser.add_argument("--rate-hz", type=positive_arg, default=1.0, metavar="HZ", help="deltas per vessel per second")
     parser.add_argument("--progress-s", type=positive_arg, default=10.0, metavar="S", help="seconds between progress")
