@@ -12,9 +12,18 @@ applies to. The machine decides:
 
 - normal mode: a proven-safe check keeps the course (next check due ``period_s`` later); a check that is
   not proven safe anchors until ``t + anchor_s``;
-- anchored, before ``anchor_until``: checks do not change anything; the paper anchors for the full 10 min
-  and checks again only afterwards (a fresh "safe" does not cut the anchor short, a fresh "unsafe" does not
-  extend it: it is acted upon at the end of the anchor time, since the next check is due then);
+- anchored, before ``anchor_until``, with ``AvoidanceParams(lift_early=False)`` (the paper): checks do not
+  change anything; the paper anchors for the full 10 min and checks again only afterwards (a fresh "safe"
+  does not cut the anchor short, a fresh "unsafe" does not extend it: it is acted upon at the end of the
+  anchor time, since the next check is due then);
+- anchored, before ``anchor_until``, with ``lift_early=True`` (the default, beyond the paper): ``anchor_s``
+  is a maximum. A check is due every period as under way; a proven-safe check lifts the anchor (normal mode),
+  one that is not proven keeps the anchor until the same ``anchor_until`` (not extended). The check must then
+  be of the course *as resumed from where the boat is anchored* (the caller's job: a boat at rest needs its
+  turn from rest before it is on its course, :func:`common.traffic.reach.line_traj` ``from_rest_s``). Why:
+  the paper's 10 minutes cost the full anchor time after a ship that has long passed (docs/decisions.md §1,
+  cause 1: 550-620 s of delay per encounter), and a spurious anchor (a fleet boat's plan, a late status)
+  then shifts the rest of the boat's run; checking again every period is the paper's own rhythm;
 - anchored, at or after ``anchor_until``: the check is Step 1 again: safe resumes normal mode, not proven
   anchors for another ``anchor_s``. Without a check the boat stays anchored: nothing has been proven.
 
@@ -72,12 +81,17 @@ class AvoidanceParams:
     period_s: float = PERIOD_S
     horizon_s: float = HORIZON_S
     anchor_s: float = ANCHOR_S
+    lift_early: bool = True
+    """``anchor_s`` as a maximum: a proven check lifts the anchor before ``anchor_until`` (module docstring);
+    False is the paper's machine (anchored for the full ``anchor_s``)."""
 
     def __post_init__(self) -> None:
         for name in ("period_s", "horizon_s", "anchor_s"):
             value = finite_float(name, getattr(self, name))
             if value <= 0.0:
                 raise InvalidArgumentError(name, f"must be > 0 seconds, got {value!r}")
+        if not isinstance(self.lift_early, bool):
+            raise InvalidArgumentError("lift_early", f"expected a bool, got {type(self.lift_early).__name__}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -108,8 +122,9 @@ class AvoidanceState:
 
 
 def check_due(state: AvoidanceState, t_s: float) -> bool:
-    """Whether a new check should be computed at ``t_s``: the first one, then every period, at the end of the
-    anchor time, and at once after a backward clock jump. Raises InvalidArgumentError for a non-finite t_s."""
+    """Whether a new check should be computed at ``t_s``: the first one, then every period (while anchored:
+    at the end of the anchor time, or every period with ``lift_early``), and at once after a backward clock
+    jump. Raises InvalidArgumentError for a non-finite t_s."""
     t = finite_float("t_s", t_s)
     if state.clock_s is not None and t < state.clock_s:
         return True
@@ -147,11 +162,19 @@ def step(
         # Backward clock jump: keep the anchor, but for at most anchor_s from the new time.
         anchor_until = min(anchor_until, t + params.anchor_s)
     if state.mode == "anchor" and anchor_until is not None and t < anchor_until:
-        # Step 2 is still running: stay anchored for the full anchor time, whatever the check says.
+        if params.lift_early and bool(proven_safe):
+            # anchor_s as a maximum: the course (resumed from the anchor) is proven again; Step 1 from here.
+            return AvoidanceState(mode="normal", next_check_s=t + params.period_s, clock_s=t), "normal", None
+        if params.lift_early:
+            # Not proven yet: stay anchored until the same anchor_until, check again a period later.
+            nxt = min(anchor_until, t + params.period_s)
+            return replace(state, anchor_until=anchor_until, next_check_s=nxt, clock_s=t), "anchor", anchor_until
+        # The paper: Step 2 is still running, stay anchored for the full anchor time, whatever the check says.
         return replace(state, anchor_until=anchor_until, next_check_s=anchor_until, clock_s=t), "anchor", anchor_until
     if bool(proven_safe):
         # Step 1: the course is proven collision-free; check again one period later.
         return AvoidanceState(mode="normal", next_check_s=t + params.period_s, clock_s=t), "normal", None
-    # Step 1 failed: Step 2, anchor for anchor_s, then check again.
+    # Step 1 failed: Step 2, anchor for anchor_s, then check again (with lift_early: every period until then).
     until = t + params.anchor_s
-    return AvoidanceState(mode="anchor", anchor_until=until, next_check_s=until, clock_s=t), "anchor", until
+    nxt = min(until, t + params.period_s) if params.lift_early else until
+    return AvoidanceState(mode="anchor", anchor_until=until, next_check_s=nxt, clock_s=t), "anchor", until

@@ -3,8 +3,17 @@
 Given what was proven, :func:`decide` picks the action: the paper's state machine
 (:func:`common.avoidance.step`) says normal or anchor from the line's proof; an anchor that is not proven is
 replaced by the proven escape course nearest to the line's course; if nothing is proven the verdict says so
-(anchor, ``proven_safe=False``) and names the threats of the line and of the anchor. The proofs are asked
-lazily (callables): a boat on a proven line costs no anchor or escape proof.
+(``proven_safe=False``) and names the threats of the line and of the anchor. The proofs are asked lazily
+(callables): a boat on a proven line costs no anchor or escape proof.
+
+Two choices beyond that (docs/traffic.md §3.3):
+
+- ``prefer_escape``: the anchor is proven but the line is blocked only by fleet boats (two fleet boats
+  anchored on each other's line wait for each other forever): a proven escape course is preferred to the
+  anchor.
+- ``fallback``: nothing is proven: instead of anchoring (on a ship's track, the anchor is where the ship
+  goes), the candidate with the largest *nominal* clearance (box midpoints of ours and of every contact's),
+  the anchor being one of them; still ``proven_safe=False``, threats named.
 """
 
 from __future__ import annotations
@@ -35,19 +44,35 @@ def decide(
     line_threats: Sequence[int],
     anchor_proof: Callable[[], tuple[bool, Sequence[int]]],
     escape_course: Callable[[], float | None],
+    *,
+    prefer_escape: bool = False,
+    fallback: Callable[[], float | None] | None = None,
 ) -> Decision:
     """The action for a boat whose line proof led the paper's machine to ``paper_action``.
 
     ``anchor_proof()`` gives (anchor proven, the threats not proven for the anchor); ``escape_course()``
-    the first proven escape course (paper frame, radians), or None.
+    the first proven escape course (paper frame, radians), or None. ``prefer_escape``: try the escape
+    courses before a proven anchor. ``fallback()``, when nothing is proven: the unproven course to take
+    (paper frame, radians), or None to anchor; without it, an unproven anchor.
     """
     if paper_action != "anchor":
         return Decision(paper_action, True, None, None, tuple(line_threats))
     anchored, anchor_threats = anchor_proof()
     if anchored:
+        course = escape_course() if prefer_escape else None
+        if course is not None:
+            return Decision("evade", True, None, _compass(course), tuple(line_threats))
         return Decision("anchor", True, anchor_until, None, tuple(line_threats))
     course = escape_course()
     if course is not None:
-        deg = float(wrap_360(theta_to_compass_deg(course)))
-        return Decision("evade", True, None, 0.0 if deg >= 360.0 else deg, tuple(line_threats))
-    return Decision("anchor", False, anchor_until, None, tuple(sorted(set(line_threats) | set(anchor_threats))))
+        return Decision("evade", True, None, _compass(course), tuple(line_threats))
+    threats = tuple(sorted(set(line_threats) | set(anchor_threats)))
+    course = fallback() if fallback is not None else None
+    if course is not None:
+        return Decision("evade", False, None, _compass(course), threats)
+    return Decision("anchor", False, anchor_until, None, threats)
+
+
+def _compass(course_rad: float) -> float:
+    deg = float(wrap_360(theta_to_compass_deg(course_rad)))
+    return 0.0 if deg >= 360.0 else deg

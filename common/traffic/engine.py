@@ -104,6 +104,7 @@ from common.validate import finite_float
 __all__ = [
     "CycleCancelledError",
     "TrafficEngine",
+    "nominal_clearance",
 ]
 
 Array = NDArray[np.float64]
@@ -160,6 +161,7 @@ class _Group:
     pos: Array  # fleet boats' positions
     fleet_col: NDArray[np.intp]
     near_m: float
+    fixed: NDArray[np.bool_]  # per contact column: a fleet boat whose plan is to stay where it is (anchored, holding)
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
 
 
@@ -176,6 +178,25 @@ class _Batch:
     changed: NDArray[np.bool_]  # per contact column: a fleet boat re-planned earlier in this cycle
 
 
+def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
+    """(K,): per trajectory, the smallest distance over every window and contact between the *midpoints* of
+    the boxes: ``mid(b_w) + s mid(a_w)`` for s in ``[0, L_w]``, own (K, W, 2, 2) against contacts (C, W, 2, 2).
+
+    A heuristic, not a proof (the midpoint is where the model expects a vessel, not where it must be): used
+    only to choose among unproven candidates."""
+    with np.errstate(all="ignore"):
+        p = own_b.mean(axis=-1)[:, None] - con_b.mean(axis=-1)[None]  # (K, C, W, 2)
+        v = own_a.mean(axis=-1)[:, None] - con_a.mean(axis=-1)[None]
+        length = np.asarray(lengths, dtype=np.float64)
+        vv = (v * v).sum(axis=-1)
+        s = np.where(vv > 0.0, -(p * v).sum(axis=-1) / np.where(vv > 0.0, vv, 1.0), 0.0)
+        s = np.clip(s, 0.0, length)
+        d = np.hypot(*np.moveaxis(p + s[..., None] * v, -1, 0))
+    d = np.where(np.isfinite(d), d, 0.0)  # a box without a finite midpoint: no clearance known
+    out: Array = d.min(axis=(1, 2)) if d.size else np.full(own_a.shape[0], np.inf)
+    return out
+
+
 class TrafficEngine:
     """The traffic service's state and cycle (module docstring). Not thread-safe: one thread drives it."""
 
@@ -190,11 +211,23 @@ class TrafficEngine:
         self.last_cycle_t: float | None = None
         self._pending_missions: dict[str, Mission] = {}
         self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
+        # Time of the first input (an accepted status or any NMEA): no verdict is proven safe before heard_s
+        # after it (EngineParams.heard_s: a ship not heard yet is no contact).
+        self.first_input_t: float | None = None
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _observe(self, t_s: float) -> None:
         if self.newest_t is None or t_s > self.newest_t:
             self.newest_t = t_s
+        self._heard_from(t_s)
+
+    def _heard_from(self, t_s: float) -> None:
+        if self.first_input_t is None and math.isfinite(t_s):
+            self.first_input_t = float(t_s)
+
+    def heard(self, t_s: float) -> bool:
+        """Whether every contact had time to report once by ``t_s``: ``heard_s`` since the first input."""
+        return self.first_input_t is not None and t_s >= self.first_input_t + self.params.heard_s
 
     def on_status(self, status: BoatStatus) -> str:
         """Take a validated BoatStatus; return '' if used, else the reason it was rejected (to be counted)."""
@@ -253,14 +286,17 @@ class TrafficEngine:
 
     def ingest_nmea(self, data: bytes | str, t_s: float, source: str = "") -> int:
         """Feed raw NMEA (one or more lines) received at ``t_s``; returns the contacts updated. Never raises."""
+        self._heard_from(t_s)
         return self.table.ingest(data, t_s, source)
 
     def ingest_nmea_line(self, line: bytes | str, t_s: float, source: str = "") -> bool:
         """Feed one NMEA line received at ``t_s``; True when it updated a contact. Never raises."""
+        self._heard_from(t_s)
         return self.table.ingest_line(line, t_s, source)
 
     def ingest_nmea_lines(self, lines: list[bytes], t_s: float, source: str = "") -> int:
         """Feed NMEA lines all received at ``t_s``; returns the contacts updated. Never raises."""
+        self._heard_from(t_s)
         return self.table.ingest_lines(lines, t_s, source)
 
     def needs_mission(self) -> list[str]:
@@ -359,6 +395,14 @@ class TrafficEngine:
         g = self._group(t, frame, mine, fleet, ais, fresh_mmsi)
         batch = self._batched(g, mine)
         stats.pairs_unproven += int((~batch.ok_line).sum())
+        if not self.heard(t):
+            stats.before_heard += len(mine)
+            log.info(
+                "t=%.1f: verdicts not proven safe: %.0f s since the first input, every contact heard after %.0f s",
+                t,
+                t - (self.first_input_t if self.first_input_t is not None else t),
+                self.params.heard_s,
+            )
         verdicts: list[SafetyVerdict] = []
         for r, b in enumerate(mine):
             if cancelled():
@@ -406,6 +450,13 @@ class TrafficEngine:
             fleet = [b for b, o, x in zip(fleet, ours, d, strict=True) if o or x <= near_m]
         line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
         line_win = {i: tr.windows(grid) for i, tr in line.items()}
+        # A boat at rest (anchored, or told to) that follows its line again starts from rest: its line as
+        # resumed (line_traj from_rest_s) is what is proven for it and what the others see as its plan. The
+        # trajectory above keeps its start box (where an anchor or an evasion begins).
+        rest_s = p.reaction_s + p.turn_from_rest_s
+        for b in fleet:
+            if self._at_rest(b, t):
+                line_win[b.boat_id] = line_traj(b, frame, geo[b.boat_id], p, grid, from_rest_s=rest_s).windows(grid)
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]
         m_ais = a_ais.shape[0]
@@ -434,10 +485,22 @@ class TrafficEngine:
         proof = WindowedContacts(ca, cb, lengths, s_min, p.slices)
         pos = np.array([geo[b.boat_id].xy for b in fleet])
         fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
-        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m)
+        fixed = np.zeros(n_con, dtype=bool)
+        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m, fixed)
         for b in fleet:
             self._set_plan(g, b)
         return g
+
+    def _at_rest(self, b: FleetBoat, t: float) -> bool:
+        """Whether the boat may be at rest at ``t``: its status says anchored, this engine anchored it, or its
+        latest verdict (any replica's) anchors it. A boat under way is inside its resumed line too (that model
+        allows every motion within reach until it is on its line), so erring this way is sound."""
+        v = b.verdict if self.params.verdicts_obeyed else None
+        return (
+            b.status.mode == "anchor"
+            or b.avoidance.mode == "anchor"
+            or (v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > b.status.t)
+        )
 
     def _windows(self, trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
         if self.batch_boats:
@@ -452,6 +515,10 @@ class TrafficEngine:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
     def _set_plan(self, g: _Group, b: FleetBoat) -> None:
+        v = b.verdict if self.params.verdicts_obeyed else None
+        g.fixed[g.col[b.boat_id]] = b.status.mode in ("hold", "done") or (
+            v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > g.t
+        )
         geo = g.geo[b.boat_id]
         pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
         c = g.col[b.boat_id]
@@ -489,7 +556,10 @@ class TrafficEngine:
                 ok_anchor_ais.update((r, res[n]) for n, r in enumerate(rows))
         escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]] = {}
         if p.evade:
-            need = [r for r in may if not ok_anchor_ais[r].all()]
+            # Those whose anchor is not proven, and (prefer_evasion_from_fleet) those whose line is blocked by
+            # fleet boats only (_decide_boat tries the escapes before a proven anchor for them).
+            only_fleet = np.asarray(ok_line[:, : g.m_ais].all(axis=1) & ~ok_line.all(axis=1), dtype=bool)
+            need = [r for r in may if not ok_anchor_ais[r].all() or (p.prefer_evasion_from_fleet and only_fleet[r])]
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
             trajs = {r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need}
@@ -577,18 +647,59 @@ class TrafficEngine:
                     return float(courses[int(j)])
             return None
 
-        d = decide(paper_action, until, self._names(~line_ok, g.con_mmsi), anchor_proof, escape_course)
+        def fallback() -> float | None:
+            return self._nominal_choice(g, batch, r, b, near)
+
+        # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
+        # evasion rather than waiting for each other. A boat under way moves off the line by itself.
+        only_fleet = p.prefer_evasion_from_fleet and not bool(line_ok.all()) and bool((line_ok | g.fixed).all())
+        d = decide(
+            paper_action,
+            until,
+            self._names(~line_ok, g.con_mmsi),
+            anchor_proof,
+            escape_course,
+            prefer_escape=p.evade and only_fleet,
+            fallback=fallback if p.nominal_fallback else None,
+        )
         return SafetyVerdict(
             boat_id=b.boat_id,
             t=t,
             horizon_s=p.horizon_s,
-            proven_safe=d.proven_safe,
+            # Before every contact was heard, "proven against the contacts known" is no proof.
+            proven_safe=d.proven_safe and self.heard(t),
             action=d.action,
             anchor_until=d.anchor_until,
             evade_course_deg=d.evade_course_deg,
             threats=d.threats[:MAX_THREATS],
             valid_until=t + p.valid_s,
         )
+
+    def _nominal_choice(self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]) -> float | None:
+        """Nothing proven: the first candidate (the anchor, then the escape courses nearest to the line's) whose
+        nominal clearance (:func:`nominal_clearance` against every AIS contact and the fleet boats near) is at
+        least ``nominal_clear_m``, else the one with the largest; its course (paper frame) or None (anchor).
+        "Enough" rather than "most": the course with the most clearance runs away from the line for as long as
+        nothing is proven (measured: 700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        win = batch.anchor_win.get(r)
+        if win is None:
+            win = self._anchor_win(g, b)
+        cands_a, cands_b = [win[0][None]], [win[1][None]]
+        courses: list[float | None] = [None]
+        if r in batch.escape:
+            cs, wa, wb, _ = batch.escape[r]
+            cands_a.append(wa)
+            cands_b.append(wb)
+            courses += [float(c) for c in cs]
+        own = g.col[b.boat_id]
+        cols = np.concatenate([np.arange(g.m_ais, dtype=np.intp), near[near != own]])
+        if cols.size == 0:
+            return None
+        clear = nominal_clearance(
+            np.concatenate(cands_a), np.concatenate(cands_b), g.proof.a[cols], g.proof.b[cols], g.proof.lengths
+        )
+        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
+        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
 
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:

@@ -44,6 +44,24 @@ class EngineParams:
     Attributes:
         period_s, horizon_s, anchor_s: the paper's timing (every minute, t_max = 10 min, anchor 10 min);
             period_s >= MIN_PERIOD_S, 2 x period_s <= horizon_s <= a day, anchor_s <= a day.
+        lift_anchor_early: ``anchor_s`` as a maximum (beyond the paper, docs/traffic.md §3.2): every cycle of
+            an anchored boat proves its line as resumed from where it is (from rest: ``reaction_s`` then
+            ``turn_from_rest_s`` anywhere within reach, then the line's model at speeds up to v_max) and lifts the
+            anchor (``normal``, proven) when that is proven. False: the paper's machine (anchored for the full
+            ``anchor_s``, checks while anchored change nothing).
+        heard_s: no verdict is proven safe before this long has passed since the engine's first input (status
+            or AIS): a ship that has not reported yet is no contact, and "proven against the contacts known"
+            is no proof then. 10 s is the longest position-report interval of a class A vessel under way
+            (ITU-R M.1371: 2-10 s); class B (30 s) and slow or anchored class A (3 min) are not waited for.
+        nominal_fallback: when nothing is proven (line, anchor, escapes), recommend the candidate (the anchor
+            or an escape course) with the largest nominal clearance (box midpoints) instead of the anchor;
+            still ``proven_safe=False`` (docs/traffic.md §3.3). False: an unproven anchor.
+        nominal_clear_m: the nominal clearance that is enough: the first candidate (anchor, then the courses
+            nearest to the line's) with at least this much is taken, else the one with the largest.
+        prefer_evasion_from_fleet: when the anchor is proven but the line is blocked by fleet boats only, a
+            proven escape course is preferred to the anchor (two fleet boats would otherwise each wait for
+            the other, docs/decisions.md §1 cause 4). Off by default: measured, the two boats then take turns
+            anchoring and evading (docs/decisions.md §3).
         valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
             verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
             jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
@@ -97,6 +115,11 @@ class EngineParams:
     period_s: float = 60.0
     horizon_s: float = 600.0
     anchor_s: float = 600.0
+    lift_anchor_early: bool = True
+    heard_s: float = 10.0
+    nominal_fallback: bool = True
+    nominal_clear_m: float = 100.0
+    prefer_evasion_from_fleet: bool = False
     valid_periods: float = 2.5
     slices: int = 1
     windows: int = 5
@@ -176,6 +199,13 @@ class EngineParams:
         i, n = self.shard
         if not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
             raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")
+        if finite_float("heard_s", self.heard_s) < 0:
+            raise InvalidArgumentError("heard_s", f"must be >= 0, got {self.heard_s!r}")
+        if finite_float("nominal_clear_m", self.nominal_clear_m) < 0:
+            raise InvalidArgumentError("nominal_clear_m", f"must be >= 0, got {self.nominal_clear_m!r}")
+        for name in ("lift_anchor_early", "nominal_fallback", "prefer_evasion_from_fleet"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
             raise InvalidArgumentError("evade_min_speed_per_wind", "must be below boat_speed_per_wind")
         self._check_timing()
@@ -206,7 +236,9 @@ class EngineParams:
 
     @property
     def avoidance(self) -> AvoidanceParams:
-        return AvoidanceParams(period_s=self.period_s, horizon_s=self.horizon_s, anchor_s=self.anchor_s)
+        return AvoidanceParams(
+            period_s=self.period_s, horizon_s=self.horizon_s, anchor_s=self.anchor_s, lift_early=self.lift_anchor_early
+        )
 
 
 # ------------------------------------------------------------------------------------------------ state
@@ -242,6 +274,7 @@ class CycleStats:
     anchor: int = 0
     evade: int = 0
     unproven: int = 0
+    before_heard: int = 0  # verdicts left unproven: the engine's first input was less than heard_s before
     snapshot_truncated: int = 0
     without_wind: tuple[str, ...] = ()  # boats of this shard whose wind is unknown (boxed by rated_wind_mps)
 

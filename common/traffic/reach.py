@@ -408,7 +408,13 @@ def point_box(xy: Array, r: float) -> Array:
 
 
 def line_traj(
-    boat: FleetBoat, frame: LocalFrame, g: Geometry, p: EngineParams, grid: Sequence[tuple[float, float]]
+    boat: FleetBoat,
+    frame: LocalFrame,
+    g: Geometry,
+    p: EngineParams,
+    grid: Sequence[tuple[float, float]],
+    *,
+    from_rest_s: float = 0.0,
 ) -> Traj:
     """The boat following its mission from the cycle time on (module docstring; docs/traffic.md §3.1).
 
@@ -421,6 +427,12 @@ def line_traj(
     leg j at speeds ``[0, v_max]`` (0 is in it, so ``(t - T_j) [a_j]`` lies in ``(t - T1) [a_j]`` for the
     unknown arrival time ``T_j >= T1``), and after the last waypoint the holding drift.
     Without a mission or a wind: every heading at up to v_max from the status position.
+
+    ``from_rest_s > 0``: the boat is at rest (anchored) and resumes its line within ``from_rest_s`` after the
+    cycle time (the verdict's delivery, then the turn from rest): until then it is anywhere within v_max of
+    the status position (the turn of a leg switch, below, lasting the status age plus ``from_rest_s``), then
+    it follows the model at any speed in ``[0, v_max]`` (its status' SOG says nothing of the speed it will
+    make), from a cross-track error up to that reach farther off the line (docs/traffic.md §3.2).
     """
     st = boat.status
     mission = boat.mission
@@ -439,16 +451,29 @@ def line_traj(
     i = st.leg_index
     _, phi = line_frame(m_ll, wps[i], wps[i + 1])
     corridor_m = mission.corridor_m
+    # A boat that switched to this leg less than switch_turn_s before its status may still be turning onto
+    # it for r more seconds (from_rest_s: a boat at rest, still at rest during the status age and then
+    # turning), anywhere within v_max r: then it follows the model from there, so it is in
+    # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
+    # (tau - r)[a0] lies in tau hull(a0, 0)).
+    turning_s = max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - boat.leg_switch_t_s, -math.inf)))
+    resting = from_rest_s > 0.0
+    if resting:
+        turning_s = max(turning_s, step_up(g.dt_s + from_rest_s))
+    turn_left_m = prod_up(map_speed(g.v_max, g), turning_s) + (1e-6 if turning_s > 0.0 else 0.0)
+    # From rest: speeds [0, v_max] (speed 0 with an absolute allowance of v_max), and the Step 4 course's
+    # deviation bound for a cross-track error up to turn_left_m beyond the status' (where the turn may end).
+    e_model = abs(st.cross_track_m) + turn_left_m if resting else st.cross_track_m
     # The boat's own boxes, once with the corridor model and once without it (every velocity, below).
     box_args: dict[str, Any] = {
         "m_xy_m": g.xy,
-        "speed_mps": st.sog_mps,
+        "speed_mps": 0.0 if resting else st.sog_mps,
         "phi_rad": phi,
         "psi_rad": g.psi,
-        "gamma_inf_rad": gamma_eff(st.cross_track_m, corridor_m),
+        "gamma_inf_rad": gamma_eff(e_model, corridor_m),
         "gps_accuracy_m": p.gps_accuracy_m,
-        "speed_rel": p.speed_rel,
-        "speed_abs_mps": p.speed_abs_mps,
+        "speed_rel": 0.0 if resting else p.speed_rel,
+        "speed_abs_mps": g.v_max if resting else p.speed_abs_mps,
         "max_speed_mps": g.v_max,
         "heading_allowance_rad": g.heading_h,
         "drift_mps": g.drift_mps,
@@ -456,12 +481,6 @@ def line_traj(
         "length_scale": g.k,
     }
     a0, b0 = own_boxes(e_m=st.cross_track_m, corridor_m=corridor_m, **box_args)
-    # A boat that switched to this leg less than switch_turn_s before its status may still be turning onto
-    # it for r more seconds, anywhere within v_max r: then it follows the model from there, so it is in
-    # grow(b0, v_max r) + tau hull(a0, 0) for every tau >= 0 after the status (0 joins [a0]: the model's
-    # (tau - r)[a0] lies in tau hull(a0, 0)).
-    turning_s = max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - boat.leg_switch_t_s, -math.inf)))
-    turn_left_m = prod_up(map_speed(g.v_max, g), turning_s) + (1e-6 if turning_s > 0.0 else 0.0)
     if turning_s > 0.0:
         b0 = grow(b0, turn_left_m)
         a0 = a0.copy()

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from common.scenario import Scenario, parse_scenario
+from common.traffic import EngineParams
 from services.offline.fleet import FleetRun, run_fleet
 from tests.bench.harness import Row
 
@@ -243,9 +244,10 @@ def _finish(run: FleetRun, boat_id: str) -> float:
 
 
 def measure(
-    scenario: Scenario, progress: Callable[[str], None]
+    scenario: Scenario, progress: Callable[[str], None], params: EngineParams | None = None
 ) -> tuple[list[Outcome], dict[str, FleetRun], dict[str, float]]:
-    """The three runs of the module docstring and each encounter's :class:`Outcome`; also the wall times."""
+    """The three runs of the module docstring and each encounter's :class:`Outcome`; also the wall times.
+    ``params``: the engine's (default ``EngineParams()``; the advisory run gets ``verdicts_obeyed=False``)."""
     runs: dict[str, FleetRun] = {}
     wall: dict[str, float] = {}
     for name, kwargs in (
@@ -255,7 +257,7 @@ def measure(
     ):
         progress(f"{name} run ...")
         start = time.perf_counter()
-        runs[name] = run_fleet(scenario, seed=SEED, duration_s=DURATION_S, **kwargs)  # type: ignore[arg-type]
+        runs[name] = run_fleet(scenario, seed=SEED, duration_s=DURATION_S, params=params, **kwargs)  # type: ignore[arg-type]
         wall[name] = time.perf_counter() - start
         progress(f"{name} run: {runs[name].t_end_s:.0f} s simulated in {wall[name]:.1f} s")
     base, obeyed, advisory = runs["baseline"], runs["obeyed"], runs["advisory"]
@@ -386,9 +388,17 @@ def run(progress: Callable[[str], None]) -> list[Row]:
 if __name__ == "__main__":
     # ``python -m tests.bench.bench_encounters_decisions [--write-scenario]``: the Markdown table of
     # docs/decisions.md; --write-scenario regenerates deploy/scenarios/encounter_bench.toml first.
+    # --set NAME=true|false: an engine option off or on (e.g. --set lift_anchor_early=false, what each fix gives).
     if "--write-scenario" in sys.argv:
         SCENARIO.write_text(scenario_toml())
-    results, fleet_runs, walls = measure(load(), lambda m: print(m, file=sys.stderr, flush=True))
+    options: dict[str, object] = {
+        k: v.lower() == "true"
+        for flag, arg in zip(sys.argv, sys.argv[1:], strict=False)
+        if flag == "--set"
+        for k, v in [arg.split("=", 1)]
+    }
+    params = dataclasses.replace(EngineParams(), **options) if options else None  # type: ignore[arg-type]
+    results, fleet_runs, walls = measure(load(), lambda m: print(m, file=sys.stderr, flush=True), params)
     print(table(results))
     print("wall s: " + ", ".join(f"{k} {v:.1f}" for k, v in walls.items()))
     # Every verdict against the truth, and the anchor/evasion starts, for a closer look.

@@ -373,6 +373,31 @@ def test_anchor_verdict_anchors_until_anchor_until_on_the_sensor_time_base() -> 
     assert node.anchor_until is None
 
 
+def test_a_normal_verdict_before_anchor_until_lifts_the_anchor() -> None:
+    """The traffic engine lifts an anchor as soon as the line is proven again (anchor_s as a maximum): the
+    newer normal verdict wins over the anchor's anchor_until, and the boat follows its line at once."""
+    node = make_node()
+    node.on_sensors(frame(100.0, 0.0, 10.0), now_s=0.0)
+    node.on_verdict(verdict(100.0, "anchor", anchor_until=700.0), now_s=0.0)
+    r = node.on_sensors(frame(101.0, 0.0, 10.0), now_s=0.1)
+    assert r.command is not None
+    assert r.command.mode == "anchor"
+    node.on_verdict(verdict(160.0, "normal"), now_s=0.2)
+    r = node.on_sensors(frame(161.0, 0.0, 10.0), now_s=0.3)
+    assert r.command is not None
+    assert r.command.mode == "follow"
+    assert r.status is not None
+    assert r.status.mode == "follow"
+    assert r.status.anchor_until is None
+    assert node.anchor_until is None
+    assert node._anchor_point is None  # a later anchor starts where the boat then is
+    # An older anchor verdict arriving late does not re-anchor the boat.
+    node.on_verdict(verdict(130.0, "anchor", anchor_until=730.0), now_s=0.4)
+    r = node.on_sensors(frame(162.0, 0.0, 10.0), now_s=0.5)
+    assert r.command is not None
+    assert r.command.mode == "follow"
+
+
 def test_anchor_point_survives_a_sensor_outage() -> None:
     node = make_node()
     node.on_verdict(verdict(0.0, "anchor", anchor_until=600.0), now_s=0.0)

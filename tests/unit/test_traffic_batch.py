@@ -68,12 +68,14 @@ def test_the_random_fleets_exercise_every_action() -> None:
     """The comparison above is only worth something if the fleets anchor, evade and sail on."""
     seen: dict[str, int] = {}
     for seed in range(40):
-        eng = TrafficEngine(EngineParams(period_s=60.0))
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
         _feed(eng, seed, 100.0)
         for v in eng.cycle(100.0).verdicts:
             key = f"{v.action}/{v.proven_safe}"
             seen[key] = seen.get(key, 0) + 1
-    assert {"normal/True", "anchor/True", "evade/True", "anchor/False"} <= set(seen), seen
+    assert {"normal/True", "anchor/True", "evade/True"} <= set(seen), seen
+    # Nothing proven: the nominal fallback (an anchor or a course, both unproven).
+    assert {"anchor/False", "evade/False"} & set(seen), seen
 
 
 def _boxes(rng: np.random.Generator, n: int, w: int, spread_m: float) -> tuple[np.ndarray, np.ndarray]:

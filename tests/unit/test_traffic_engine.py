@@ -71,6 +71,8 @@ def ais(mmsi: int, east_m: float, north_m: float, cog_deg: float, sog_mps: float
 
 
 def engine(t: float = 100.0, **params: object) -> TrafficEngine:
+    # These tests feed every contact before the first cycle: no heard window (tested on its own) unless asked.
+    params.setdefault("heard_s", 0.0)
     eng = TrafficEngine(EngineParams(**params))  # type: ignore[arg-type]
     assert eng.on_status(status(t)) == ""
     eng.on_mission(mission())
@@ -424,7 +426,7 @@ def test_demo_like_fleet_far_from_traffic_sails_normal() -> None:
     }
     lanes = [(228100001 + k, -8000.0 + 4000.0 * k, -9000.0, 270.0, 7.0) for k in range(4)]
     lanes += [(228100011 + k, -8000.0 + 4000.0 * k, -11000.0, 90.0, 6.5) for k in range(4)]
-    eng = TrafficEngine(EngineParams())
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
     sog = 4.0
     counts = {"normal": 0, "anchor": 0, "evade": 0}
     for n, t in enumerate((65.0, 125.0, 185.0, 245.0, 305.0)):
@@ -460,7 +462,7 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
     points = ((0.0, 0.0), (1500.0, 0.0), (1500.0, 3000.0))
 
     def first_window(switched: bool) -> tuple[np.ndarray, np.ndarray]:
-        eng = TrafficEngine(EngineParams())
+        eng = TrafficEngine(EngineParams(heard_s=0.0))
         assert eng.on_status(status(100.0, 1490.0, 0.0, leg_index=0 if switched else 1)) == ""
         eng.on_mission(mission(points=points))
         eng.on_wind("b1", 100.0, 0.0, 5.0)
@@ -487,7 +489,7 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
 
 def _tight(wind: bool) -> TrafficEngine:
     """Issue 13 §3: a boat doing 2 m/s on a line due East, a ship 1 km ahead steaming away at 16 kn."""
-    eng = TrafficEngine(EngineParams())
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
     st_ = status(100.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0) if wind else status(100.0, sog=2.0)
     assert eng.on_status(st_) == ""
     eng.on_mission(mission())
