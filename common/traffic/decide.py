@@ -12,8 +12,8 @@ Two choices beyond that (docs/traffic.md §3.3):
   anchored on each other's line wait for each other forever): a proven escape course is preferred to the
   anchor.
 - ``fallback``: nothing is proven: instead of anchoring (on a ship's track, the anchor is where the ship
-  goes), the candidate with the largest *nominal* clearance (box midpoints of ours and of every contact's),
-  the anchor being one of them; still ``proven_safe=False``, threats named.
+  goes), a candidate with enough *nominal* clearance (box midpoints of ours and of every contact's): the
+  line, the anchor or an escape course; still ``proven_safe=False``, threats named.
 """
 
 from __future__ import annotations
@@ -46,14 +46,14 @@ def decide(
     escape_course: Callable[[], float | None],
     *,
     prefer_escape: bool = False,
-    fallback: Callable[[], float | None] | None = None,
+    fallback: Callable[[], tuple[Action, float | None]] | None = None,
 ) -> Decision:
     """The action for a boat whose line proof led the paper's machine to ``paper_action``.
 
     ``anchor_proof()`` gives (anchor proven, the threats not proven for the anchor); ``escape_course()``
     the first proven escape course (paper frame, radians), or None. ``prefer_escape``: try the escape
-    courses before a proven anchor. ``fallback()``, when nothing is proven: the unproven course to take
-    (paper frame, radians), or None to anchor; without it, an unproven anchor.
+    courses before a proven anchor. ``fallback()``, when nothing is proven: the unproven action to take and,
+    for ``"evade"``, its course (paper frame, radians); without it, an unproven anchor.
     """
     if paper_action != "anchor":
         return Decision(paper_action, True, None, None, tuple(line_threats))
@@ -67,9 +67,11 @@ def decide(
     if course is not None:
         return Decision("evade", True, None, _compass(course), tuple(line_threats))
     threats = tuple(sorted(set(line_threats) | set(anchor_threats)))
-    course = fallback() if fallback is not None else None
-    if course is not None:
+    action, course = fallback() if fallback is not None else ("anchor", None)
+    if action == "evade" and course is not None:
         return Decision("evade", False, None, _compass(course), threats)
+    if action == "normal":
+        return Decision("normal", False, None, None, threats)
     return Decision("anchor", False, anchor_until, None, threats)
 
 

@@ -66,6 +66,7 @@ from common.messages import (
     MAX_THREATS,
     MAX_WIND_MPS,
     MMSI_MAX,
+    Action,
     BoatStatus,
     Contact,
     ContactBox,
@@ -409,6 +410,10 @@ class TrafficEngine:
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled at boat {b.boat_id}")
             v = self._decide_boat(g, batch, r, b)
             verdicts.append(v)
+            if v.action != "evade":
+                b.evading_since_t = None
+            elif b.evading_since_t is None:
+                b.evading_since_t = t
             b.verdict = v
             self._set_plan(g, b)
             batch.changed[g.col[b.boat_id]] = True
@@ -559,7 +564,11 @@ class TrafficEngine:
             # Those whose anchor is not proven, and (prefer_evasion_from_fleet) those whose line is blocked by
             # fleet boats only (_decide_boat tries the escapes before a proven anchor for them).
             only_fleet = np.asarray(ok_line[:, : g.m_ais].all(axis=1) & ~ok_line.all(axis=1), dtype=bool)
-            need = [r for r in may if not ok_anchor_ais[r].all() or (p.prefer_evasion_from_fleet and only_fleet[r])]
+            need = [
+                r
+                for r in may
+                if not ok_anchor_ais[r].all() or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
+            ]
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
             trajs = {r: evade_trajs(courses[r], g.line[ids[r]], g.geo[ids[r]], p, self._wind(mine[r])[1]) for r in need}
@@ -620,6 +629,7 @@ class TrafficEngine:
                 res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
             batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
+        was_anchored = b.avoidance.mode == "anchor"
         b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
 
         def anchor_proof() -> tuple[bool, list[int]]:
@@ -647,9 +657,19 @@ class TrafficEngine:
                     return float(courses[int(j)])
             return None
 
-        def fallback() -> float | None:
+        def fallback() -> tuple[Action, float | None]:
             return self._nominal_choice(g, batch, r, b, near)
 
+        # An evasion preferred to a proven anchor for at most prefer_evasion_max_s: a line that stays blocked
+        # (a slow vessel ahead on it, a fleet boat) would otherwise send the boat away for good.
+        long_evading = b.evading_since_t is not None and t - b.evading_since_t > p.prefer_evasion_max_s
+        # Not for a boat that is anchored already: it waits for its line (anchor_s as a maximum) rather than
+        # leave the anchor for a course (and the paper's machine keeps its anchor time).
+        # (Not its status' mode: a boat without a verdict yet is anchored by its stale-verdict policy.)
+        v_prev = b.verdict
+        anchored_now = (was_anchored and b.evading_since_t is None) or (
+            v_prev is not None and v_prev.action == "anchor" and (v_prev.anchor_until or v_prev.valid_until) > t
+        )
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
         only_fleet = p.prefer_evasion_from_fleet and not bool(line_ok.all()) and bool((line_ok | g.fixed).all())
@@ -659,7 +679,7 @@ class TrafficEngine:
             self._names(~line_ok, g.con_mmsi),
             anchor_proof,
             escape_course,
-            prefer_escape=p.evade and only_fleet,
+            prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
             fallback=fallback if p.nominal_fallback else None,
         )
         return SafetyVerdict(
@@ -675,26 +695,30 @@ class TrafficEngine:
             valid_until=t + p.valid_s,
         )
 
-    def _nominal_choice(self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]) -> float | None:
-        """Nothing proven: the first candidate (the anchor, then the escape courses nearest to the line's) whose
-        nominal clearance (:func:`nominal_clearance` against every AIS contact and the fleet boats near) is at
-        least ``nominal_clear_m``, else the one with the largest; its course (paper frame) or None (anchor).
+    def _nominal_choice(
+        self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
+    ) -> tuple[Action, float | None]:
+        """Nothing proven: the first candidate (the line, the anchor, then the escape courses nearest to the
+        line's) whose nominal clearance (:func:`nominal_clearance` against every AIS contact and the fleet
+        boats near) is at least ``nominal_clear_m``, else the one with the largest; the action and, for an
+        escape, its course (paper frame).
         "Enough" rather than "most": the course with the most clearance runs away from the line for as long as
         nothing is proven (measured: 700 m off the line in 4 minutes for a ship passing 200 m off)."""
         win = batch.anchor_win.get(r)
         if win is None:
             win = self._anchor_win(g, b)
-        cands_a, cands_b = [win[0][None]], [win[1][None]]
-        courses: list[float | None] = [None]
+        line_a, line_b = g.line_win[b.boat_id]
+        cands_a, cands_b = [line_a[None], win[0][None]], [line_b[None], win[1][None]]
+        courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
         if r in batch.escape:
             cs, wa, wb, _ = batch.escape[r]
             cands_a.append(wa)
             cands_b.append(wb)
-            courses += [float(c) for c in cs]
+            courses += [("evade", float(c)) for c in cs]
         own = g.col[b.boat_id]
         cols = np.concatenate([np.arange(g.m_ais, dtype=np.intp), near[near != own]])
         if cols.size == 0:
-            return None
+            return "anchor", None
         clear = nominal_clearance(
             np.concatenate(cands_a), np.concatenate(cands_b), g.proof.a[cols], g.proof.b[cols], g.proof.lengths
         )

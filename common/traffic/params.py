@@ -62,6 +62,12 @@ class EngineParams:
             proven escape course is preferred to the anchor (two fleet boats would otherwise each wait for
             the other, docs/decisions.md §1 cause 4). Off by default: measured, the two boats then take turns
             anchoring and evading (docs/decisions.md §3).
+        prefer_evasion: a proven escape course is preferred to a proven anchor (the first proven one nearest to
+            the line's course): a boat that sails on around a crossing ship loses a minute or two, one that
+            anchors waits until the ship has cleared its line's box (docs/decisions.md §3).
+        prefer_evasion_max_s: for at most this long in a row (six periods: a crossing is cleared in about five
+            here); after it a proven anchor is taken again: a line that stays blocked (a slow vessel ahead on
+            it, a fleet boat) would otherwise send the boat away for good.
         valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
             verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
             jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
@@ -120,6 +126,8 @@ class EngineParams:
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0
     prefer_evasion_from_fleet: bool = False
+    prefer_evasion: bool = True
+    prefer_evasion_max_s: float = 360.0
     valid_periods: float = 2.5
     slices: int = 1
     windows: int = 5
@@ -173,6 +181,7 @@ class EngineParams:
             "max_jump_mps",
             "cluster_m",
             "reach_m",
+            "prefer_evasion_max_s",
         ):
             if finite_float(name, getattr(self, name)) <= 0:
                 raise InvalidArgumentError(name, f"must be > 0, got {getattr(self, name)!r}")
@@ -203,7 +212,7 @@ class EngineParams:
             raise InvalidArgumentError("heard_s", f"must be >= 0, got {self.heard_s!r}")
         if finite_float("nominal_clear_m", self.nominal_clear_m) < 0:
             raise InvalidArgumentError("nominal_clear_m", f"must be >= 0, got {self.nominal_clear_m!r}")
-        for name in ("lift_anchor_early", "nominal_fallback", "prefer_evasion_from_fleet"):
+        for name in ("lift_anchor_early", "nominal_fallback", "prefer_evasion_from_fleet", "prefer_evasion"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
@@ -258,6 +267,7 @@ class FleetBoat:
     verdict: SafetyVerdict | None = None  # the latest verdict any replica sent this boat
     avoidance: AvoidanceState = field(default_factory=AvoidanceState)
     leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
+    evading_since_t: float | None = None  # cycle time of the first of this boat's evade verdicts in a row (ours)
 
 
 @dataclass

@@ -124,7 +124,7 @@ def test_open_sea_is_proven_safe_and_normal() -> None:
 
 
 def test_a_vessel_crossing_our_line_ahead_anchors_us_and_is_named() -> None:
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     # From the South at 5 m/s, crossing our line at x = 1200 m after 300 s, when we get there at 4 m/s.
     eng.ingest_nmea(ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0), 101.0)
     v = verdict(eng, 100.0)
@@ -140,7 +140,7 @@ def test_a_vessel_crossing_our_line_ahead_anchors_us_and_is_named() -> None:
 def test_an_mmsi_beyond_nine_digits_is_an_obstacle_but_never_named() -> None:
     # 30 bits hold MMSIs up to 1,073,741,823; the wire schema stops at 999,999,999. Such a transmitter is still a
     # vessel: proven against, but left out of the threats and the snapshot (or every cycle would fail).
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     lines = ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0).split("\r\n")
     position = pyais.decode(lines[-2])
     odd = pyais.encode_msg(attrs.evolve(position, mmsi=1_033_306_403), sentence_type="VDM")[0]  # type: ignore[call-arg]
@@ -153,7 +153,7 @@ def test_an_mmsi_beyond_nine_digits_is_an_obstacle_but_never_named() -> None:
 
 
 def test_anchor_ends_and_the_line_is_checked_again() -> None:
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     eng.ingest_nmea(ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0), 101.0)
     assert verdict(eng, 100.0).action == "anchor"
     # Ten minutes later the vessel is 3 km North of our line: resume.
@@ -205,7 +205,7 @@ def test_our_own_ais_report_is_no_threat() -> None:
 
 
 def test_two_fleet_boats_on_crossing_lines() -> None:
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     eng.on_status(status(100.0, 1200.0, -1200.0, boat_id="b2", heading_deg=0.0, cog_deg=0.0))
     eng.on_mission(mission("b2", ((1200.0, -1200.0), (1200.0, 1800.0))))
     eng.on_wind("b2", 100.0, 270.0, 5.0)

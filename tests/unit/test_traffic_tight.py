@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from common.avoidance import AvoidanceState
+from common.messages import Action
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import decide
 from common.traffic.engine import nominal_clearance
@@ -195,12 +196,16 @@ def test_decide_prefers_a_proven_escape_only_when_asked() -> None:
 
 
 def test_decide_falls_back_to_the_given_course_unproven_with_every_threat() -> None:
-    d = decide("anchor", 700.0, [1], lambda: (False, [2]), lambda: None, fallback=lambda: np.pi / 2)
+    d = decide("anchor", 700.0, [1], lambda: (False, [2]), lambda: None, fallback=lambda: ("evade", np.pi / 2))
     assert (d.action, d.proven_safe, d.evade_course_deg, d.threats) == ("evade", False, 0.0, (1, 2))
-    d = decide("anchor", 700.0, [1], lambda: (False, [2]), lambda: None, fallback=lambda: None)
+    d = decide("anchor", 700.0, [1], lambda: (False, [2]), lambda: None, fallback=lambda: ("anchor", None))
     assert (d.action, d.proven_safe, d.anchor_until, d.threats) == ("anchor", False, 700.0, (1, 2))
-    # A proven line never asks for anything else.
-    d = decide("normal", None, [], _never_proof, _never, fallback=_never)
+    d = decide("anchor", 700.0, [1], lambda: (False, [2]), lambda: None, fallback=lambda: ("normal", None))
+    assert (d.action, d.proven_safe, d.anchor_until, d.threats) == ("normal", False, None, (1, 2))
+    # Without a fallback: the unproven anchor. A proven line never asks for anything else.
+    d = decide("anchor", 700.0, [1], lambda: (False, [2]), lambda: None)
+    assert (d.action, d.proven_safe) == ("anchor", False)
+    d = decide("normal", None, [], _never_proof, _never, fallback=_never_fallback)
     assert (d.action, d.proven_safe) == ("normal", True)
 
 
@@ -208,8 +213,39 @@ def _never_proof() -> tuple[bool, list[int]]:
     raise AssertionError("not to be asked")
 
 
-def test_prefer_evasion_from_fleet_is_an_option_off_by_default() -> None:
+def _never_fallback() -> tuple[Action, float | None]:
+    raise AssertionError("not to be asked")
+
+
+def test_the_defaults_are_the_tight_choices_and_the_paper_stays_available() -> None:
     assert not EngineParams().prefer_evasion_from_fleet
+    assert EngineParams().prefer_evasion
     assert EngineParams().lift_anchor_early
     assert EngineParams().nominal_fallback
     assert EngineParams(lift_anchor_early=False).avoidance.lift_early is False
+
+
+# ------------------------------------------------------------------------------------ a proven evasion first
+
+
+def test_a_proven_evasion_is_preferred_to_a_proven_anchor_for_a_crossing_ship() -> None:
+    # From the South at 5 m/s, crossing our line at x = 1200 m after 300 s (anchoring is proven safe).
+    crossing = (SHIP, 1200.0, -1500.0, 0.0, 5.0)
+    eng = engine(prefer_evasion=False)
+    eng.ingest_nmea(ais(*crossing, 100.0), 101.0)
+    assert (verdict(eng, 100.0).action, verdict(eng, 100.0).proven_safe) == ("anchor", True)
+    eng = engine()
+    eng.ingest_nmea(ais(*crossing, 100.0), 101.0)
+    v = verdict(eng, 100.0)
+    assert (v.action, v.proven_safe, v.threats) == ("evade", True, (SHIP,))
+    assert eng.boats["b1"].evading_since_t == 100.0
+
+
+def test_the_evasion_is_preferred_for_prefer_evasion_max_s_only() -> None:
+    crossing = (SHIP, 1200.0, -1500.0, 0.0, 5.0)
+    eng = engine(prefer_evasion_max_s=60.0)
+    eng.ingest_nmea(ais(*crossing, 100.0), 101.0)
+    eng.boats["b1"].evading_since_t = 30.0  # evading for 70 s already
+    v = verdict(eng, 100.0)
+    assert (v.action, v.proven_safe) == ("anchor", True)
+    assert eng.boats["b1"].evading_since_t is None
