@@ -26,12 +26,16 @@ for some ``w'`` in ``[w] + [-s, s]^2``).
 beyond the paper):
 
 1. Step 1: the line is checked; the paper's state machine (:func:`common.avoidance.step`) turns the verdict
-   into normal or anchor (anchor for ``anchor_s``, then check again).
-2. When the machine says anchor, the anchor box is checked too. A vessel heading for where we are (head-on
-   on our line, overtaking from astern) makes anchoring unprovable as well: then candidate courses (both
-   close-hauled tacks, and a grid of courses outside the no-go zone, bearing away and 90 deg off included)
-   are tested with the same proof and the proven one nearest to the line's course is recommended
-   (``action="evade"``). If nothing is proven, the verdict says so: anchor, ``proven_safe=False``, threats.
+   into normal or anchor (anchor for at most ``anchor_s``: with ``lift_anchor_early`` an anchored boat's
+   line, as resumed from rest, is checked every cycle and a proven one lifts the anchor; docs/traffic.md §3.2).
+2. When the machine says anchor, the anchor box is checked too, and candidate courses (both close-hauled
+   tacks, and a grid of courses outside the no-go zone, bearing away and 90 deg off included) are tested with
+   the same proof: the proven one nearest to the line's course is recommended (``action="evade"``) when the
+   anchor is not proven (a vessel heading for where we are), and also before a proven anchor with
+   ``prefer_evasion``. If nothing is proven, the verdict says so (``proven_safe=False``, threats) and
+   recommends the line, the anchor or a course with enough nominal clearance (``nominal_fallback``).
+3. No verdict is proven safe before ``heard_s`` after the engine's first input (a ship not heard yet is no
+   contact).
 
 ``proven_safe`` is True exactly when the recommended action's trajectory box is proven collision-free over
 ``horizon_s`` from ``t``; ``threats`` are the MMSIs of the contacts not proven safe for the line (plus, when
