@@ -175,10 +175,11 @@ def test_with_avoidance_no_pair_comes_within_the_safety_distance(
     # Every boat got a verdict every period (60 s of the 720 s run: about 11), from the one service.
     assert all(len(a) >= 9 for a in by_boat.values()), by_boat
     assert set(by_boat) == set(boats)
-    # What the encounters asked for: anchors for the crossings, evasion for the vessels heading for us, the
-    # clear one left alone, one fleet boat giving way to the other.
+    # What the encounters asked for: way given to the crossings (a proven evasion is preferred to a proven
+    # anchor, EngineParams.prefer_evasion), evasion for the vessels heading for us, the clear one left alone,
+    # one fleet boat giving way to the other.
     for boat in ("stbd", "port"):
-        assert "anchor" in by_boat[boat], by_boat[boat]
+        assert {"anchor", "evade"} & set(by_boat[boat]), by_boat[boat]
     for boat in ("headon", "astern"):
         assert "evade" in by_boat[boat], by_boat[boat]
     assert set(by_boat["clear"]) == {"normal"}

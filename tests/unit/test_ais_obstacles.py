@@ -24,7 +24,9 @@ def _latlon(east_m: float, north_m: float) -> tuple[float, float]:
 
 
 def _engine(**params: Any) -> TrafficEngine:
-    """One boat at the origin, 4 m/s East along a 3 km line, a northerly (a beam reach)."""
+    """One boat at the origin, 4 m/s East along a 3 km line, a northerly (a beam reach). Every contact is fed
+    before the first cycle: no heard window (EngineParams.heard_s, tested in test_traffic_tight.py)."""
+    params.setdefault("heard_s", 0.0)
     eng = TrafficEngine(EngineParams(**params))
     lat, lon = _latlon(0.0, 0.0)
     status = BoatStatus(
