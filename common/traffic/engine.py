@@ -656,10 +656,13 @@ class TrafficEngine:
             if r not in batch.escape:
                 return None
             courses, wa, wb, ok_esc = batch.escape[r]
-            for j in np.flatnonzero(ok_esc):  # nearest to the line's course first
-                if g.proof.matrix(wa[j][None], wb[j][None], near, own_col)[0].all():
-                    return float(courses[int(j)])
-            return None
+            js = np.flatnonzero(ok_esc)  # nearest to the line's course first
+            if js.size == 0:
+                return None
+            # Every candidate proven against the AIS contacts, against the fleet boats near, in one call.
+            ok = g.proof.matrix(wa[js], wb[js], near, own_col * int(js.size)).all(axis=1)
+            first = np.flatnonzero(ok)
+            return float(courses[int(js[first[0]])]) if first.size else None
 
         def fallback() -> tuple[Action, float | None]:
             return self._nominal_choice(g, batch, r, b, near)
@@ -721,6 +724,14 @@ class TrafficEngine:
             courses += [("evade", float(c)) for c in cs]
         own = g.col[b.boat_id]
         cols = np.concatenate([np.arange(g.m_ais, dtype=np.intp), near[near != own]])
+        # Only the contacts that can come near within the horizon (start within their top speed plus ours
+        # times the horizon, 1 km spare): 10,000 contacts x 25 candidates x 7 windows cost 30 ms a boat.
+        geo = g.geo[b.boat_id]
+        with np.errstate(all="ignore"):
+            start = g.proof.b[cols, 0].mean(axis=-1)
+            top = np.abs(g.proof.a[cols]).max(axis=(1, 2, 3))
+            reach = (top + geo.v_max) * self.params.horizon_s + 1000.0
+            cols = cols[~(np.hypot(*(start - geo.xy).T) > reach)]  # NaN or infinite: kept
         if cols.size == 0:
             return "anchor", None
         clear = nominal_clearance(
