@@ -706,11 +706,11 @@ class TrafficEngine:
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
     ) -> tuple[Action, float | None]:
         """Nothing proven: the first candidate (the line, the anchor, then the escape courses nearest to the
-        line's) whose nominal clearance (:func:`nominal_clearance` against every AIS contact and the fleet
-        boats near) is at least ``nominal_clear_m``, else the one with the largest; the action and, for an
-        escape, its course (paper frame).
-        "Enough" rather than "most": the course with the most clearance runs away from the line for as long as
-        nothing is proven (measured: 700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        line's) whose nominal clearance (:func:`nominal_clearance` against the AIS contacts not proven for the
+        line or the anchor, and the fleet boats near) is at least ``nominal_clear_m``, else the one with the
+        largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
+        course with the most clearance runs away from the line for as long as nothing is proven (measured:
+        700 m off the line in 4 minutes for a ship passing 200 m off)."""
         win = batch.anchor_win.get(r)
         if win is None:
             win = self._anchor_win(g, b)
@@ -723,15 +723,13 @@ class TrafficEngine:
             cands_b.append(wb)
             courses += [("evade", float(c)) for c in cs]
         own = g.col[b.boat_id]
-        cols = np.concatenate([np.arange(g.m_ais, dtype=np.intp), near[near != own]])
-        # Only the contacts that can come near within the horizon (start within their top speed plus ours
-        # times the horizon, 1 km spare): 10,000 contacts x 25 candidates x 7 windows cost 30 ms a boat.
-        geo = g.geo[b.boat_id]
-        with np.errstate(all="ignore"):
-            start = g.proof.b[cols, 0].mean(axis=-1)
-            top = np.abs(g.proof.a[cols]).max(axis=(1, 2, 3))
-            reach = (top + geo.v_max) * self.params.horizon_s + 1000.0
-            cols = cols[~(np.hypot(*(start - geo.xy).T) > reach)]  # NaN or infinite: kept
+        # Against the threats only (the AIS contacts not proven for the line or for the anchor) and the fleet
+        # boats near: a contact proven clear of where we are and of where our line goes matters little for the
+        # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
+        unproven = ~batch.ok_line[r, : g.m_ais]
+        if r in batch.ok_anchor_ais:
+            unproven |= ~batch.ok_anchor_ais[r]
+        cols = np.concatenate([np.flatnonzero(unproven).astype(np.intp), near[near != own]])
         if cols.size == 0:
             return "anchor", None
         clear = nominal_clearance(
