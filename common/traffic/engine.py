@@ -706,8 +706,8 @@ class TrafficEngine:
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
     ) -> tuple[Action, float | None]:
         """Nothing proven: the first candidate (the line, the anchor, then the escape courses nearest to the
-        line's) whose nominal clearance (:func:`nominal_clearance` against the AIS contacts not proven for the
-        line or the anchor, and the fleet boats near) is at least ``nominal_clear_m``, else the one with the
+        line's) whose nominal clearance (:func:`nominal_clearance` against the contacts not proven for the line
+        and the AIS contacts not proven for the anchor) is at least ``nominal_clear_m``, else the one with the
         largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
         700 m off the line in 4 minutes for a ship passing 200 m off)."""
@@ -723,13 +723,14 @@ class TrafficEngine:
             cands_b.append(wb)
             courses += [("evade", float(c)) for c in cs]
         own = g.col[b.boat_id]
-        # Against the threats only (the AIS contacts not proven for the line or for the anchor) and the fleet
-        # boats near: a contact proven clear of where we are and of where our line goes matters little for the
+        # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
+        # anchor): a contact proven clear of where we are and of where our line goes matters little for the
         # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
-        unproven = ~batch.ok_line[r, : g.m_ais]
+        unproven = ~batch.ok_line[r]
         if r in batch.ok_anchor_ais:
-            unproven |= ~batch.ok_anchor_ais[r]
-        cols = np.concatenate([np.flatnonzero(unproven).astype(np.intp), near[near != own]])
+            unproven[: g.m_ais] |= ~batch.ok_anchor_ais[r]
+        unproven[own] = False
+        cols = np.flatnonzero(unproven).astype(np.intp)
         if cols.size == 0:
             return "anchor", None
         clear = nominal_clearance(
