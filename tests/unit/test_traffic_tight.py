@@ -249,3 +249,84 @@ def test_the_evasion_is_preferred_for_prefer_evasion_max_s_only() -> None:
     v = verdict(eng, 100.0)
     assert (v.action, v.proven_safe) == ("anchor", True)
     assert eng.boats["b1"].evading_since_t is None
+
+
+# ------------------------------------------------------------------------ the resumed line, in the model
+
+
+@pytest.mark.parametrize(("theta0", "wind_mps"), [(0.1, 5.0), (2.2, 5.0), (-2.0, 8.0)])
+def test_a_boat_resuming_its_line_from_anchor_stays_in_its_resumed_line_boxes(theta0: float, wind_mps: float) -> None:
+    """Closed loop (common.sailboat + the boat node): anchored for 120 s, then a normal verdict; every position
+    of the next ten minutes lies in the windows of ``line_traj(from_rest_s=reaction_s + turn_from_rest_s)``
+    built from the node's status at the verdict (what the engine proves before lifting an anchor)."""
+    from common import sailboat
+    from common.boat.node import BoatNode, NodeConfig
+    from common.frames import psi_to_wind_from_deg, theta_to_compass_deg
+    from common.geodesy import lonlat_from_enu as to_lonlat
+    from common.messages import SafetyVerdict, SensorFrame
+    from tests.unit.test_boat_node import ORIGIN as NODE_ORIGIN
+    from tests.unit.test_boat_node import mission as node_mission
+
+    legs = [(0.0, 0.0), (2000.0, 0.0), (2000.0, -1500.0)]  # East (a beam reach), then South (a run)
+    node = BoatNode(NodeConfig(boat_id="b1"), node_mission(legs))
+    node.on_verdict(
+        SafetyVerdict(boat_id="b1", t=0.0, horizon_s=600.0, proven_safe=True, action="anchor", anchor_until=600.0,
+                      evade_course_deg=None, threats=(), valid_until=600.0),
+        now_s=0.0,
+    )  # fmt: skip
+    psi = -math.pi / 2  # wind from the North
+    state = np.zeros((1, 5))
+    state[0, sailboat.THETA] = theta0
+    side = None
+    dt = 0.25
+    t_verdict = 120.0
+    track: list[tuple[float, float, float]] = []
+    status_at_verdict = None
+    for k in range(round((t_verdict + 600.0) / dt) + 1):
+        t = k * dt
+        lon, lat = (math.degrees(float(x)) for x in to_lonlat(NODE_ORIGIN, state[0, :2]))
+        f = SensorFrame(
+            boat_id="b1", t=t, lat_deg=lat, lon_deg=lon, heading_deg=theta_to_compass_deg(float(state[0, 2])),
+            wind_from_deg=psi_to_wind_from_deg(psi), wind_speed_mps=wind_mps,
+            sog_mps=min(60.0, abs(float(state[0, sailboat.V]))), cog_deg=theta_to_compass_deg(float(state[0, 2])),
+        )  # fmt: skip
+        if t == t_verdict:
+            node.on_verdict(
+                SafetyVerdict(boat_id="b1", t=t, horizon_s=600.0, proven_safe=True, action="normal",
+                              anchor_until=None, evade_course_deg=None, threats=(), valid_until=t + 600.0),
+                now_s=t,
+            )  # fmt: skip
+        reaction = node.on_sensors(f, now_s=t)
+        if t == t_verdict - dt:
+            status_at_verdict = node.current_status()
+        if t >= t_verdict:
+            track.append((t - t_verdict, lat, lon))
+        cmd = reaction.command
+        assert cmd is not None
+        side = sailboat.boom_side(state, wind_mps, psi, side)
+        state = sailboat.step(state, np.array([cmd.rudder_rad]), np.array([cmd.sail_max_rad]), wind_mps, psi, dt,
+                              boom_side=side)  # fmt: skip
+    assert status_at_verdict is not None
+    assert status_at_verdict.mode == "anchor"
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
+    assert eng.on_status(status_at_verdict) == ""
+    eng.on_mission(node_mission(legs))
+    eng.on_wind("b1", status_at_verdict.t, 0.0, wind_mps)
+    boat = eng.boats["b1"]
+    frame = eng.frame_for([boat])
+    g = eng.geometry(boat, frame, t_verdict)
+    grid = time_grid(eng.params)
+    p = eng.params
+    wa, wb = line_traj(boat, frame, g, p, grid, from_rest_s=p.reaction_s + p.turn_from_rest_s).windows(grid)
+    moved = 0.0
+    for tau, lat, lon in track:
+        m = frame.project_deg(lat, lon)
+        held = False
+        for w, (g0, g1) in enumerate(grid):
+            if g0 <= tau <= g1:
+                lo = wb[w, :, 0] + np.minimum(wa[w, :, 0] * (tau - g0), wa[w, :, 1] * (tau - g0))
+                hi = wb[w, :, 1] + np.maximum(wa[w, :, 0] * (tau - g0), wa[w, :, 1] * (tau - g0))
+                held |= bool(np.all(lo <= m) and np.all(m <= hi))
+        assert held, (tau, m)
+        moved = max(moved, float(np.hypot(*(m - g.xy))))
+    assert moved > 1000.0  # it did resume its line (not a boat that stayed put)
