@@ -26,12 +26,16 @@ for some ``w'`` in ``[w] + [-s, s]^2``).
 beyond the paper):
 
 1. Step 1: the line is checked; the paper's state machine (:func:`common.avoidance.step`) turns the verdict
-   into normal or anchor (anchor for ``anchor_s``, then check again).
-2. When the machine says anchor, the anchor box is checked too. A vessel heading for where we are (head-on
-   on our line, overtaking from astern) makes anchoring unprovable as well: then candidate courses (both
-   close-hauled tacks, and a grid of courses outside the no-go zone, bearing away and 90 deg off included)
-   are tested with the same proof and the proven one nearest to the line's course is recommended
-   (``action="evade"``). If nothing is proven, the verdict says so: anchor, ``proven_safe=False``, threats.
+   into normal or anchor (anchor for at most ``anchor_s``: with ``lift_anchor_early`` an anchored boat's
+   line, as resumed from rest, is checked every cycle and a proven one lifts the anchor; docs/traffic.md §3.2).
+2. When the machine says anchor, the anchor box is checked too, and candidate courses (both close-hauled
+   tacks, and a grid of courses outside the no-go zone, bearing away and 90 deg off included) are tested with
+   the same proof: the proven one nearest to the line's course is recommended (``action="evade"``) when the
+   anchor is not proven (a vessel heading for where we are), and also before a proven anchor with
+   ``prefer_evasion``. If nothing is proven, the verdict says so (``proven_safe=False``, threats) and
+   recommends the line, the anchor or a course with enough nominal clearance (``nominal_fallback``).
+3. No verdict is proven safe before ``heard_s`` after the engine's first input (a ship not heard yet is no
+   contact).
 
 ``proven_safe`` is True exactly when the recommended action's trajectory box is proven collision-free over
 ``horizon_s`` from ``t``; ``threats`` are the MMSIs of the contacts not proven safe for the line (plus, when
@@ -66,6 +70,7 @@ from common.messages import (
     MAX_THREATS,
     MAX_WIND_MPS,
     MMSI_MAX,
+    Action,
     BoatStatus,
     Contact,
     ContactBox,
@@ -106,6 +111,7 @@ from common.validate import finite_float
 __all__ = [
     "CycleCancelledError",
     "TrafficEngine",
+    "nominal_clearance",
 ]
 
 Array = NDArray[np.float64]
@@ -162,6 +168,7 @@ class _Group:
     pos: Array  # fleet boats' positions
     fleet_col: NDArray[np.intp]
     near_m: float
+    fixed: NDArray[np.bool_]  # per contact column: a fleet boat whose plan is to stay where it is (anchored, holding)
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
 
 
@@ -190,6 +197,25 @@ class _Batch:
     changed: NDArray[np.bool_]  # per contact column: a fleet boat re-planned earlier in this cycle
 
 
+def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
+    """(K,): per trajectory, the smallest distance over every window and contact between the *midpoints* of
+    the boxes: ``mid(b_w) + s mid(a_w)`` for s in ``[0, L_w]``, own (K, W, 2, 2) against contacts (C, W, 2, 2).
+
+    A heuristic, not a proof (the midpoint is where the model expects a vessel, not where it must be): used
+    only to choose among unproven candidates."""
+    with np.errstate(all="ignore"):
+        p = own_b.mean(axis=-1)[:, None] - con_b.mean(axis=-1)[None]  # (K, C, W, 2)
+        v = own_a.mean(axis=-1)[:, None] - con_a.mean(axis=-1)[None]
+        length = np.asarray(lengths, dtype=np.float64)
+        vv = (v * v).sum(axis=-1)
+        s = np.where(vv > 0.0, -(p * v).sum(axis=-1) / np.where(vv > 0.0, vv, 1.0), 0.0)
+        s = np.clip(s, 0.0, length)
+        d = np.hypot(*np.moveaxis(p + s[..., None] * v, -1, 0))
+    d = np.where(np.isfinite(d), d, 0.0)  # a box without a finite midpoint: no clearance known
+    out: Array = d.min(axis=(1, 2)) if d.size else np.full(own_a.shape[0], np.inf)
+    return out
+
+
 class TrafficEngine:
     """The traffic service's state and cycle (module docstring). Not thread-safe: one thread drives it."""
 
@@ -212,11 +238,23 @@ class TrafficEngine:
                 BoatStatus, tuple[float | None, float | None, float], tuple[float | None, float, float, float, float]
             ],
         ] = {}
+        # Time of the first input (an accepted status or any NMEA): no verdict is proven safe before heard_s
+        # after it (EngineParams.heard_s: a ship not heard yet is no contact).
+        self.first_input_t: float | None = None
 
     # -- inputs -----------------------------------------------------------------------------------------
     def _observe(self, t_s: float) -> None:
         if self.newest_t is None or t_s > self.newest_t:
             self.newest_t = t_s
+        self._heard_from(t_s)
+
+    def _heard_from(self, t_s: float) -> None:
+        if self.first_input_t is None and math.isfinite(t_s):
+            self.first_input_t = float(t_s)
+
+    def heard(self, t_s: float) -> bool:
+        """Whether every contact had time to report once by ``t_s``: ``heard_s`` since the first input."""
+        return self.first_input_t is not None and t_s >= self.first_input_t + self.params.heard_s
 
     def on_status(self, status: BoatStatus) -> str:
         """Take a validated BoatStatus; return '' if used, else the reason it was rejected (to be counted)."""
@@ -275,14 +313,17 @@ class TrafficEngine:
 
     def ingest_nmea(self, data: bytes | str, t_s: float, source: str = "") -> int:
         """Feed raw NMEA (one or more lines) received at ``t_s``; returns the contacts updated. Never raises."""
+        self._heard_from(t_s)
         return self.table.ingest(data, t_s, source)
 
     def ingest_nmea_line(self, line: bytes | str, t_s: float, source: str = "") -> bool:
         """Feed one NMEA line received at ``t_s``; True when it updated a contact. Never raises."""
+        self._heard_from(t_s)
         return self.table.ingest_line(line, t_s, source)
 
     def ingest_nmea_lines(self, lines: list[bytes], t_s: float, source: str = "") -> int:
         """Feed NMEA lines all received at ``t_s``; returns the contacts updated. Never raises."""
+        self._heard_from(t_s)
         return self.table.ingest_lines(lines, t_s, source)
 
     def needs_mission(self) -> list[str]:
@@ -392,12 +433,24 @@ class TrafficEngine:
         g = self._group(t, frame, mine, fleet, ais, fresh_mmsi)
         batch = self._batched(g, mine)
         stats.pairs_unproven += int((~batch.ok_line).sum())
+        if not self.heard(t):
+            stats.before_heard += len(mine)
+            log.info(
+                "t=%.1f: verdicts not proven safe: %.0f s since the first input, every contact heard after %.0f s",
+                t,
+                t - (self.first_input_t if self.first_input_t is not None else t),
+                self.params.heard_s,
+            )
         verdicts: list[SafetyVerdict] = []
         for r, b in enumerate(mine):
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled at boat {b.boat_id}")
             v = self._decide_boat(g, batch, r, b)
             verdicts.append(v)
+            if v.action != "evade":
+                b.evading_since_t = None
+            elif b.evading_since_t is None:
+                b.evading_since_t = t
             b.verdict = v
             # A plan that the verdict left as it was (a boat sailing on) keeps the batched proofs against it.
             if self._set_plan(g, b) or not self.batch_boats:
@@ -473,6 +526,13 @@ class TrafficEngine:
             line = {b.boat_id: line_traj(b, frame, geo[b.boat_id], p, grid) for b in fleet}
         win_a, win_b = self._windows(list(line.values()), grid)
         line_win = {i: (win_a[n], win_b[n]) for n, i in enumerate(line)}
+        # A boat at rest (anchored, or told to) that follows its line again starts from rest: its line as
+        # resumed (line_traj from_rest_s) is what is proven for it and what the others see as its plan. The
+        # trajectory above keeps its start box (where an anchor or an evasion begins).
+        rest_s = p.reaction_s + p.turn_from_rest_s
+        for b in fleet:
+            if self._at_rest(b, t):
+                line_win[b.boat_id] = line_traj(b, frame, geo[b.boat_id], p, grid, from_rest_s=rest_s).windows(grid)
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]
         m_ais = a_ais.shape[0]
@@ -501,7 +561,10 @@ class TrafficEngine:
         proof = WindowedContacts(ca, cb, lengths, s_min, p.slices)
         pos = np.array([geo[b.boat_id].xy for b in fleet])
         fleet_col = np.array([col[f.boat_id] for f in fleet], dtype=np.intp)
-        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m)
+        fixed = np.zeros(n_con, dtype=bool)
+        for b in fleet:
+            fixed[col[b.boat_id]] = self._fixed(b, t)
+        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m, fixed)
         on_line = [b for b in fleet if self._plans_line(b, t)] if self.batch_boats else []
         if on_line:
             # The boats planning their lines, in one pass (the arithmetic of _set_plan for each).
@@ -519,6 +582,24 @@ class TrafficEngine:
                 self._set_plan(g, b)
         return g
 
+    def _fixed(self, b: FleetBoat, t: float) -> bool:
+        """Whether the boat's plan at ``t`` is to stay where it is (holding, done, or anchored by its verdict)."""
+        v = b.verdict if self.params.verdicts_obeyed else None
+        return b.status.mode in ("hold", "done") or (
+            v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t
+        )
+
+    def _at_rest(self, b: FleetBoat, t: float) -> bool:
+        """Whether the boat may be at rest at ``t``: its status says anchored, this engine anchored it, or its
+        latest verdict (any replica's) anchors it. A boat under way is inside its resumed line too (that model
+        allows every motion within reach until it is on its line), so erring this way is sound."""
+        v = b.verdict if self.params.verdicts_obeyed else None
+        return (
+            b.status.mode == "anchor"
+            or b.avoidance.mode == "anchor"
+            or (v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > b.status.t)
+        )
+
     def _windows(self, trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
         if self.batch_boats:
             return windows_many(trajs, grid)
@@ -533,6 +614,7 @@ class TrafficEngine:
 
     def _set_plan(self, g: _Group, b: FleetBoat) -> bool:
         """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
+        g.fixed[g.col[b.boat_id]] = self._fixed(b, g.t)
         geo = g.geo[b.boat_id]
         pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
         c = g.col[b.boat_id]
@@ -573,7 +655,14 @@ class TrafficEngine:
                 ok_anchor_ais.update((r, res[n]) for n, r in enumerate(rows))
         escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]] = {}
         if p.evade:
-            need = [r for r in may if not ok_anchor_ais[r].all()]
+            # Those whose anchor is not proven, and (prefer_evasion_from_fleet) those whose line is blocked by
+            # fleet boats only (_decide_boat tries the escapes before a proven anchor for them).
+            only_fleet = np.asarray(ok_line[:, : g.m_ais].all(axis=1) & ~ok_line.all(axis=1), dtype=bool)
+            need = [
+                r
+                for r in may
+                if not ok_anchor_ais[r].all() or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
+            ]
             courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
             if self.batch_boats:
@@ -676,6 +765,7 @@ class TrafficEngine:
                 res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
             batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
+        was_anchored = b.avoidance.mode == "anchor"
         b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
 
         def anchor_proof() -> tuple[bool, list[int]]:
@@ -698,23 +788,88 @@ class TrafficEngine:
             if r not in batch.escape:
                 return None
             courses, wa, wb, ok_esc = batch.escape[r]
-            for j in np.flatnonzero(ok_esc):  # nearest to the line's course first
-                if g.proof.matrix(wa[j][None], wb[j][None], near, own_col)[0].all():
-                    return float(courses[int(j)])
-            return None
+            js = np.flatnonzero(ok_esc)  # nearest to the line's course first
+            if js.size == 0:
+                return None
+            # Every candidate proven against the AIS contacts, against the fleet boats near, in one call.
+            ok = g.proof.matrix(wa[js], wb[js], near, own_col * int(js.size)).all(axis=1)
+            first = np.flatnonzero(ok)
+            return float(courses[int(js[first[0]])]) if first.size else None
 
-        d = decide(paper_action, until, self._names(~line_ok, g.con_mmsi), anchor_proof, escape_course)
+        def fallback() -> tuple[Action, float | None]:
+            return self._nominal_choice(g, batch, r, b, near)
+
+        # An evasion preferred to a proven anchor for at most prefer_evasion_max_s: a line that stays blocked
+        # (a slow vessel ahead on it, a fleet boat) would otherwise send the boat away for good.
+        long_evading = b.evading_since_t is not None and t - b.evading_since_t > p.prefer_evasion_max_s
+        # Not for a boat that is anchored already: it waits for its line (anchor_s as a maximum) rather than
+        # leave the anchor for a course (and the paper's machine keeps its anchor time).
+        # (Not its status' mode: a boat without a verdict yet is anchored by its stale-verdict policy.)
+        v_prev = b.verdict
+        anchored_now = (was_anchored and b.evading_since_t is None) or (
+            v_prev is not None and v_prev.action == "anchor" and (v_prev.anchor_until or v_prev.valid_until) > t
+        )
+        # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
+        # evasion rather than waiting for each other. A boat under way moves off the line by itself.
+        only_fleet = p.prefer_evasion_from_fleet and not bool(line_ok.all()) and bool((line_ok | g.fixed).all())
+        d = decide(
+            paper_action,
+            until,
+            self._names(~line_ok, g.con_mmsi),
+            anchor_proof,
+            escape_course,
+            prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
+            fallback=fallback if p.nominal_fallback else None,
+        )
         return SafetyVerdict(
             boat_id=b.boat_id,
             t=t,
             horizon_s=p.horizon_s,
-            proven_safe=d.proven_safe,
+            # Before every contact was heard, "proven against the contacts known" is no proof.
+            proven_safe=d.proven_safe and self.heard(t),
             action=d.action,
             anchor_until=d.anchor_until,
             evade_course_deg=d.evade_course_deg,
             threats=d.threats[:MAX_THREATS],
             valid_until=t + p.valid_s,
         )
+
+    def _nominal_choice(
+        self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
+    ) -> tuple[Action, float | None]:
+        """Nothing proven: the first candidate (the line, the anchor, then the escape courses nearest to the
+        line's) whose nominal clearance (:func:`nominal_clearance` against the contacts not proven for the line
+        and the AIS contacts not proven for the anchor) is at least ``nominal_clear_m``, else the one with the
+        largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
+        course with the most clearance runs away from the line for as long as nothing is proven (measured:
+        700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        win = batch.anchor_win.get(r)
+        if win is None:
+            win = self._anchor_win(g, b)
+        line_a, line_b = g.line_win[b.boat_id]
+        cands_a, cands_b = [line_a[None], win[0][None]], [line_b[None], win[1][None]]
+        courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
+        if r in batch.escape:
+            cs, wa, wb, _ = batch.escape[r]
+            cands_a.append(wa)
+            cands_b.append(wb)
+            courses += [("evade", float(c)) for c in cs]
+        own = g.col[b.boat_id]
+        # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
+        # anchor): a contact proven clear of where we are and of where our line goes matters little for the
+        # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
+        unproven = ~batch.ok_line[r]
+        if r in batch.ok_anchor_ais:
+            unproven[: g.m_ais] |= ~batch.ok_anchor_ais[r]
+        unproven[own] = False
+        cols = np.flatnonzero(unproven).astype(np.intp)
+        if cols.size == 0:
+            return "anchor", None
+        clear = nominal_clearance(
+            np.concatenate(cands_a), np.concatenate(cands_b), g.proof.a[cols], g.proof.b[cols], g.proof.lengths
+        )
+        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
+        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
 
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:

@@ -44,6 +44,30 @@ class EngineParams:
     Attributes:
         period_s, horizon_s, anchor_s: the paper's timing (every minute, t_max = 10 min, anchor 10 min);
             period_s >= MIN_PERIOD_S, 2 x period_s <= horizon_s <= a day, anchor_s <= a day.
+        lift_anchor_early: ``anchor_s`` as a maximum (beyond the paper, docs/traffic.md §3.2): every cycle of
+            an anchored boat proves its line as resumed from where it is (from rest: ``reaction_s`` then
+            ``turn_from_rest_s`` anywhere within reach, then the line's model at speeds up to v_max) and lifts the
+            anchor (``normal``, proven) when that is proven. False: the paper's machine (anchored for the full
+            ``anchor_s``, checks while anchored change nothing).
+        heard_s: no verdict is proven safe before this long has passed since the engine's first input (status
+            or AIS): a ship that has not reported yet is no contact, and "proven against the contacts known"
+            is no proof then. 10 s is the longest position-report interval of a class A vessel under way
+            (ITU-R M.1371: 2-10 s); class B (30 s) and slow or anchored class A (3 min) are not waited for.
+        nominal_fallback: when nothing is proven (line, anchor, escapes), recommend the candidate (the anchor
+            or an escape course) with the largest nominal clearance (box midpoints) instead of the anchor;
+            still ``proven_safe=False`` (docs/traffic.md §3.3). False: an unproven anchor.
+        nominal_clear_m: the nominal clearance that is enough: the first candidate (anchor, then the courses
+            nearest to the line's) with at least this much is taken, else the one with the largest.
+        prefer_evasion_from_fleet: when the anchor is proven but the line is blocked by fleet boats only, a
+            proven escape course is preferred to the anchor (two fleet boats would otherwise each wait for
+            the other, docs/decisions.md §1 cause 4). Off by default: measured, the two boats then take turns
+            anchoring and evading (docs/decisions.md §3).
+        prefer_evasion: a proven escape course is preferred to a proven anchor (the first proven one nearest to
+            the line's course): a boat that sails on around a crossing ship loses a minute or two, one that
+            anchors waits until the ship has cleared its line's box (docs/decisions.md §3).
+        prefer_evasion_max_s: for at most this long in a row (six periods: a crossing is cleared in about five
+            here); after it a proven anchor is taken again: a line that stays blocked (a slow vessel ahead on
+            it, a fleet boat) would otherwise send the boat away for good.
         valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
             verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
             jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
@@ -97,6 +121,13 @@ class EngineParams:
     period_s: float = 60.0
     horizon_s: float = 600.0
     anchor_s: float = 600.0
+    lift_anchor_early: bool = True
+    heard_s: float = 10.0
+    nominal_fallback: bool = True
+    nominal_clear_m: float = 100.0
+    prefer_evasion_from_fleet: bool = False
+    prefer_evasion: bool = True
+    prefer_evasion_max_s: float = 360.0
     valid_periods: float = 2.5
     slices: int = 1
     windows: int = 5
@@ -152,6 +183,7 @@ class EngineParams:
                 "max_jump_mps",
                 "cluster_m",
                 "reach_m",
+                "prefer_evasion_max_s",
             ),
             non_negative=(
                 "margin_m",
@@ -166,12 +198,17 @@ class EngineParams:
                 "drift_mps",
                 "drift_per_wind",
                 "no_go_margin_deg",
+                "heard_s",
+                "nominal_clear_m",
             ),
             ints={"windows": (1, 60), "slices": (1, 4096)},
         )
         i, n = self.shard
         if not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
             raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")
+        for name in ("lift_anchor_early", "nominal_fallback", "prefer_evasion_from_fleet", "prefer_evasion"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
             raise InvalidArgumentError("evade_min_speed_per_wind", "must be below boat_speed_per_wind")
         self._check_timing()
@@ -202,7 +239,9 @@ class EngineParams:
 
     @property
     def avoidance(self) -> AvoidanceParams:
-        return AvoidanceParams(period_s=self.period_s, horizon_s=self.horizon_s, anchor_s=self.anchor_s)
+        return AvoidanceParams(
+            period_s=self.period_s, horizon_s=self.horizon_s, anchor_s=self.anchor_s, lift_early=self.lift_anchor_early
+        )
 
 
 # ------------------------------------------------------------------------------------------------ state
@@ -222,6 +261,7 @@ class FleetBoat:
     verdict: SafetyVerdict | None = None  # the latest verdict any replica sent this boat
     avoidance: AvoidanceState = field(default_factory=AvoidanceState)
     leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
+    evading_since_t: float | None = None  # cycle time of the first of this boat's evade verdicts in a row (ours)
 
 
 @dataclass
@@ -238,6 +278,7 @@ class CycleStats:
     anchor: int = 0
     evade: int = 0
     unproven: int = 0
+    before_heard: int = 0  # verdicts left unproven: the engine's first input was less than heard_s before
     snapshot_truncated: int = 0
     without_wind: tuple[str, ...] = ()  # boats of this shard whose wind is unknown (boxed by rated_wind_mps)
 

@@ -71,6 +71,8 @@ def ais(mmsi: int, east_m: float, north_m: float, cog_deg: float, sog_mps: float
 
 
 def engine(t: float = 100.0, **params: object) -> TrafficEngine:
+    # These tests feed every contact before the first cycle: no heard window (tested on its own) unless asked.
+    params.setdefault("heard_s", 0.0)
     eng = TrafficEngine(EngineParams(**params))  # type: ignore[arg-type]
     assert eng.on_status(status(t)) == ""
     eng.on_mission(mission())
@@ -122,7 +124,7 @@ def test_open_sea_is_proven_safe_and_normal() -> None:
 
 
 def test_a_vessel_crossing_our_line_ahead_anchors_us_and_is_named() -> None:
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     # From the South at 5 m/s, crossing our line at x = 1200 m after 300 s, when we get there at 4 m/s.
     eng.ingest_nmea(ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0), 101.0)
     v = verdict(eng, 100.0)
@@ -138,7 +140,7 @@ def test_a_vessel_crossing_our_line_ahead_anchors_us_and_is_named() -> None:
 def test_an_mmsi_beyond_nine_digits_is_an_obstacle_but_never_named() -> None:
     # 30 bits hold MMSIs up to 1,073,741,823; the wire schema stops at 999,999,999. Such a transmitter is still a
     # vessel: proven against, but left out of the threats and the snapshot (or every cycle would fail).
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     lines = ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0).split("\r\n")
     position = pyais.decode(lines[-2])
     odd = pyais.encode_msg(attrs.evolve(position, mmsi=1_033_306_403), sentence_type="VDM")[0]  # type: ignore[call-arg]
@@ -151,7 +153,7 @@ def test_an_mmsi_beyond_nine_digits_is_an_obstacle_but_never_named() -> None:
 
 
 def test_anchor_ends_and_the_line_is_checked_again() -> None:
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     eng.ingest_nmea(ais(228000002, 1200.0, -1500.0, 0.0, 5.0, 100.0), 101.0)
     assert verdict(eng, 100.0).action == "anchor"
     # Ten minutes later the vessel is 3 km North of our line: resume.
@@ -203,7 +205,7 @@ def test_our_own_ais_report_is_no_threat() -> None:
 
 
 def test_two_fleet_boats_on_crossing_lines() -> None:
-    eng = engine()
+    eng = engine(prefer_evasion=False)  # the anchor (a proven evasion is preferred by default)
     eng.on_status(status(100.0, 1200.0, -1200.0, boat_id="b2", heading_deg=0.0, cog_deg=0.0))
     eng.on_mission(mission("b2", ((1200.0, -1200.0), (1200.0, 1800.0))))
     eng.on_wind("b2", 100.0, 270.0, 5.0)
@@ -424,7 +426,7 @@ def test_demo_like_fleet_far_from_traffic_sails_normal() -> None:
     }
     lanes = [(228100001 + k, -8000.0 + 4000.0 * k, -9000.0, 270.0, 7.0) for k in range(4)]
     lanes += [(228100011 + k, -8000.0 + 4000.0 * k, -11000.0, 90.0, 6.5) for k in range(4)]
-    eng = TrafficEngine(EngineParams())
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
     sog = 4.0
     counts = {"normal": 0, "anchor": 0, "evade": 0}
     for n, t in enumerate((65.0, 125.0, 185.0, 245.0, 305.0)):
@@ -460,7 +462,7 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
     points = ((0.0, 0.0), (1500.0, 0.0), (1500.0, 3000.0))
 
     def first_window(switched: bool) -> tuple[np.ndarray, np.ndarray]:
-        eng = TrafficEngine(EngineParams())
+        eng = TrafficEngine(EngineParams(heard_s=0.0))
         assert eng.on_status(status(100.0, 1490.0, 0.0, leg_index=0 if switched else 1)) == ""
         eng.on_mission(mission(points=points))
         eng.on_wind("b1", 100.0, 0.0, 5.0)
@@ -487,7 +489,7 @@ def test_a_boat_that_just_switched_legs_is_boxed_with_its_turn() -> None:
 
 def _tight(wind: bool) -> TrafficEngine:
     """A boat doing 2 m/s on a line due East, a ship 1 km ahead steaming away at 16 kn."""
-    eng = TrafficEngine(EngineParams())
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
     st_ = status(100.0, sog=2.0, wind_from_deg=0.0, wind_speed_mps=5.0) if wind else status(100.0, sog=2.0)
     assert eng.on_status(st_) == ""
     eng.on_mission(mission())
