@@ -55,7 +55,7 @@ def net() -> FakeNetwork:
 def _service(net: FakeNetwork, pauses: list[float], cpu_s: float = 0.0) -> tuple[TrafficService, Paused, Fleet]:
     wall, cpu = Wall(), Cpu()
     fleet = Fleet(net, ["b1"])
-    engine = Paused(EngineParams(), wall, cpu, pauses, cpu_s)
+    engine = Paused(EngineParams(heard_s=0.0), wall, cpu, pauses, cpu_s)
     svc = TrafficService(
         net.connect(), KEYS, engine, runtime.Counters(), service_id="s0", wall=wall, warmup_s=5.0, cpu=cpu
     )
@@ -150,7 +150,7 @@ def test_the_wall_time_base_measures_the_delay_on_the_host_clock(net: FakeNetwor
     unix = [1.7e9]
     fleet = Fleet(net, ["b1"])
     svc = TrafficService(
-        net.connect(), KEYS, TrafficEngine(EngineParams()), runtime.Counters(), service_id="s0",
+        net.connect(), KEYS, TrafficEngine(EngineParams(heard_s=0.0)), runtime.Counters(), service_id="s0",
         wall=Wall(), unix=lambda: unix[0], time_base="wall", warmup_s=0.0,
     )  # fmt: skip
     svc.start()
@@ -197,7 +197,7 @@ def test_a_cycle_is_dated_after_the_mission_query_it_waited_for(net: FakeNetwork
     wall, cpu = Wall(), Cpu()
     fleet = Fleet(net, ["b1"])
     fleet.missions.clear()  # the boat's queryable answers nothing
-    engine = Paused(EngineParams(), wall, cpu, [])
+    engine = Paused(EngineParams(heard_s=0.0), wall, cpu, [])
     svc = TrafficService(
         net.connect(), KEYS, engine, runtime.Counters(), service_id="s0", wall=wall, warmup_s=5.0, cpu=cpu
     )
