@@ -10,7 +10,7 @@ Three tallies, which differ in what they are fed and what they are for:
 - :class:`EncounterBoard`: the simulator's truth snapshots (``sim/truth``) and the traffic service's verdicts:
   per boat its anchor and evade starts and unproven verdicts, and the closest approach of every pair, centre to
   centre between reference points (GNSS antennas) in the simulator's local plane (``x_m``/``y_m``). The offline
-  fleet's table (``services/offline/fleet.py``, which holds the truth in-process) and the demo's verdict counts.
+  fleet's table (``common/fleet_harness.py``, which holds the truth in-process) and the demo's verdict counts.
 - :func:`closest_approach` and :func:`check_verdict`: not a distance but the margin to the *safety distance*
   the traffic engine proves (our hull + margin + the other hull, :class:`~common.traffic.EngineParams`), over
   a whole run or over one verdict's horizon: what tells whether a ``proven_safe`` verdict was sound

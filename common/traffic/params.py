@@ -98,7 +98,7 @@ class EngineParams:
             up to 34 s for turns of 60-105 deg under way).
         turn_from_rest_s: the same for a boat slower than the evade speed (anchored: measured up to 34 s).
         switch_turn_s: longest turn onto a new leg's heading arc at a leg switch (measured with the in-process
-            fleet, services.offline.fleet: at most 15.9 s over 39 switches of turns up to 135 deg, demo and
+            fleet, common.fleet_harness: at most 15.9 s over 39 switches of turns up to 135 deg, demo and
             three_boats scenarios, seeds 1-3; 25 s leaves room for a 180 deg turn).
         reaction_s: time base seconds between the cycle's ``t`` and the boat acting on the verdict.
         anchor_radius_m: how far from its anchor point the virtual anchor may take a boat (measured in the

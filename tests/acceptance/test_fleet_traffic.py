@@ -1,4 +1,4 @@
-"""The demo scenario with the traffic service in the loop, in one process (services.offline.fleet).
+"""The demo scenario with the traffic service in the loop, in one process (common.fleet_harness).
 
 The real Zenoh path is covered by tests/integration (test_traffic_scenarios.py, test_demo.py); this runs the
 same pure service logic deterministically and fast, so that the *rate* of anchors can be asserted: boxes that
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from common.encounters import DEFAULT_ENCOUNTER_M
+from common.fleet_harness import run_fleet
 from services.files import load_scenario
-from services.offline.fleet import run_fleet
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "deploy" / "scenarios"
 

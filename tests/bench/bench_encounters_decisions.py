@@ -2,7 +2,7 @@
 
 ``python -m tests.bench bench_encounters_decisions``. One simulation holds every encounter
 (deploy/scenarios/encounter_bench.toml, written by :func:`scenario_toml`; each encounter in its own region
-20 km wide), sailed three times in the offline fleet harness (services.offline.fleet, no Zenoh) with the
+20 km wide), sailed three times in the offline fleet harness (common.fleet_harness, no Zenoh) with the
 same seed:
 
 - **no traffic service**: the boats follow their lines (the ships still sail; they do not touch the boats
@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from common.fleet_harness import FleetRun, run_fleet
 from common.scenario import Scenario, parse_scenario
 from common.traffic import EngineParams
-from services.offline.fleet import FleetRun, run_fleet
 from tests.bench.harness import Row
 
 __all__ = ["ENCOUNTERS", "Outcome", "measure", "run", "scenario_toml"]
