@@ -103,8 +103,8 @@ class EncounterBoard:
         self._last_action[b] = verdict.action
 
     def render(self) -> list[str]:
-        """The table: per boat its anchors, evasions, unproven verdicts; then every approach within near_m (when
-        truth snapshots were added: the demo counts the simulator's encounter events instead)."""
+        """The table: per boat its anchors, evasions, unproven verdicts; then every approach within near_m (only
+        when truth snapshots are added: the demo counts the simulator's encounter events instead)."""
         boats = sorted({b for b, _ in self.approaches} | set(self._last_action))
         lines = ["traffic: anchors / evasions / unproven verdicts per boat"]
         lines += [

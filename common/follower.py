@@ -18,8 +18,8 @@ at most :attr:`FollowerOptions.integrator_max_dt_s` after a long gap (a service 
 integrate the whole outage at once).
 
 Improvements beyond the paper, each a :class:`FollowerOptions` flag, on by default; with all of them off
-(:meth:`FollowerOptions.paper`) the follower is exactly the paper's algorithm plus leg switching. The cases
-that need them were found in the closed loop (tests/acceptance/test_closed_loop.py, docs/controller.md):
+(:meth:`FollowerOptions.paper`) the follower is exactly the paper's algorithm plus leg switching. The closed
+loop shows the cases that need them (tests/acceptance/test_closed_loop.py, docs/controller.md):
 
 - ``nearest_tack``: noise-free, a line just outside the no-go zone (61-63 degrees from the wind's origin with
   zeta = 60 degrees) is never finished by the paper's controller. The drift pushes the boat a few metres left
@@ -36,8 +36,9 @@ that need them were found in the closed loop (tests/acceptance/test_closed_loop.
   whose course points up to 150 degrees away from the line's: it sails backwards along the leg and tacks
   through the wind twice. The near tack also heads back to the line (both close-hauled courses lie on the
   line's side of the wind), forward, without a tack; the margin keeps the far tack for lines on the edge of
-  the no-go zone, where the near tack runs almost parallel to the line and the drift wins (measured: a line
-  60 degrees off a 3 m/s wind with noise strays 152 m without the margin, and stays within 2 r with it).
+  the no-go zone, where the near tack runs almost parallel to the line and the drift wins (a line 60 degrees
+  off a 3 m/s wind with noise strays far without the margin and stays within 2 r with it: docs/benchmarks.md,
+  "From the notes: code comments").
   It is what makes a reaching boat's motion boundable by the traffic service: its headings stay within 90
   degrees of the line's course
   (:func:`common.ais.boxes.own_boxes`, docs/traffic.md §3.1).

@@ -159,8 +159,8 @@ class CoreOptions:
     #: Encounter events from the exact positions (None: none computed), sampled every ``encounter_period_s``
     #: (every tick when it is at most one tick). Between two samples the CPA is that of the chords of the two
     #: tracks (common.encounters.segment_cpa): at 1 s a boat at 3 m/s turning 10 deg/s leaves its chord by
-    #: under 7 cm, while a tracker update costs ~50 ms for 1,000 boats (0.03 ms for the demo's five;
-    #: docs/encounters.md §6).
+    #: under 7 cm, while a tracker update is cheap for the demo's five boats and dear for 1,000 (docs/benchmarks.md,
+    #: "From the notes: encounter events").
     encounters: EncounterParams | None = field(default_factory=EncounterParams)
     encounter_period_s: float = 1.0
 

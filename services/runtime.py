@@ -155,10 +155,10 @@ def open_bus(args: argparse.Namespace, *, stop: threading.Event | None = None) -
     config_file = getattr(args, "zenoh_config", None)
     config = zenoh_config(connect=connect, config_file=config_file)
     # docs/contract.md §3: --connect is repeatable and any one router must do. With connect/timeout_ms > 0, zenoh 1.10
-    # keeps retrying the FIRST endpoint until the timeout and never tries the next one (measured: a dead first
-    # endpoint made a live second one unreachable). Timeout 0 tries every endpoint once per attempt; ZenohBus.open
-    # then retries the whole list (every 0.1 s). A file's own timeout is kept unless several endpoints are in
-    # use (given by --connect or listed in the file).
+    # keeps retrying the FIRST endpoint until the timeout and never tries the next one, so a dead first endpoint
+    # makes a live second one unreachable (docs/messaging.md §8). Timeout 0 tries every endpoint once per attempt;
+    # ZenohBus.open then retries the whole list (every 0.1 s). A file's own timeout is kept unless several
+    # endpoints are in use (given by --connect or listed in the file).
     endpoints = config_value(config, "connect/endpoints")
     several = isinstance(endpoints, list) and len(endpoints) > 1
     if config_value(config, "connect/timeout_ms") is None or several:

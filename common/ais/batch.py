@@ -5,8 +5,8 @@ Almost all of a busy feed (a simulator tick, a receiver's burst) is one shape of
 fill 0, ``*HH``: 47 bytes. For those, :func:`fast_positions` checks everything :func:`common.ais.nmea.
 parse_sentence` would (the exact syntax, the checksum, the six-bit alphabet) and reads the same raw fields as
 :func:`common.ais.decode.position_report`, with numpy over all of them, instead of one regular expression,
-one checksum loop and one integer decode per line in Python (the ingest's cost: measured 24 us per sentence,
-of which framing and decoding are two thirds).
+one checksum loop and one integer decode per line in Python: framing and decoding are most of the ingest's
+cost per sentence (docs/benchmarks.md, "From the notes: code comments").
 
 Every other line (tag blocks, AIVDO, multipart, other types, other lengths, anything malformed) is left to
 the per-line path, which names what is wrong. The result is per line, in order, so that the caller keeps the

@@ -175,7 +175,8 @@ class ContactTable(Mapping[int, Contact]):
         """Feed lines all received at ``t_s``; return how many updated a contact or own ship.
 
         Batches of at least 16 lines go through :meth:`AisStreamDecoder.feed_lines` (the commonest position
-        reports decoded in one vectorised pass; measured 1.7x faster per sentence), smaller ones line by line.
+        reports decoded in one vectorised pass, cheaper per sentence: docs/benchmarks.md, "From the notes: code
+        comments"), smaller ones line by line.
         """
         batch = lines if isinstance(lines, list) else list(lines)
         update = self.update

@@ -431,7 +431,7 @@ def client_config(
         "connect": {
             "endpoints": list(connect),
             # 0 = one attempt at every endpoint in turn. With a positive timeout Zenoh 1.10 retries only the
-            # FIRST endpoint until the timeout and never tries the others (measured), so a dead first router
+            # FIRST endpoint until the timeout and never tries the others (docs/messaging.md §8), so a dead first router
             # would hide a live second one. sailfleet services retry the whole list every 0.1 s themselves
             # (ZenohBus.open); at run time a client that loses its router moves to any other one listed.
             "timeout_ms": 0,

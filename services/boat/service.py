@@ -5,9 +5,9 @@ Wiring (keys of docs/contract.md §4 under ``--prefix``):
 - subscribes to ``boat/{id}/sensors``, ``boat/{id}/mission`` and ``boat/{id}/safety`` of each boat, one
   subscription per boat and key, with inline callbacks (:meth:`services.bus.base.Bus.subscribe`): the router
   then sends a process only its own boats' messages, and Zenoh routes each key through a cached route. One
-  ``boat/*/sensors`` subscription per process was measured 1.4-2x dearer per frame (docs/boat.md): every
-  process received every boat's frames, and Zenoh matched each one's key against the whole session's
-  declarations (it caches routes only for declared keys);
+  ``boat/*/sensors`` subscription per process is dearer per frame (docs/benchmarks.md, "From the notes: the
+  boat service"): every process receives every boat's frames, and Zenoh matches each one's key against the
+  whole session's declarations (it caches routes only for declared keys);
 - publishes ``boat/{id}/command`` (one ActuatorCommand per SensorFrame) and ``boat/{id}/status``;
 - answers queries on ``boat/{id}/status`` (the latest status) and ``boat/{id}/mission`` (the current mission),
   with one ``boat/*/...`` queryable per key when it serves more than one boat;
@@ -56,7 +56,7 @@ TICK_S: Final = 0.1
 #: Statuses a boat keeps for the shore's recovering subscribers (the monitor's recorder): 300 at the default
 #: one a second is 5 minutes of link cut, 2.5 times the 120 s cut the fault test makes, including the extra
 #: statuses of leg switches. Bounded memory: about 600 bytes per cached status (payload 250-300 bytes plus
-#: Zenoh's sample), 180 KB per boat (measured: +45 MB for a process of 250 boats, docs/messaging.md 3.1).
+#: Zenoh's sample), 180 KB per boat (docs/benchmarks.md, "From the notes: messaging").
 #: A longer cut loses the oldest statuses, counted as missed ashore.
 STATUS_HISTORY: Final = 300
 #: The most statuses ``--status-history`` keeps per boat: a day at one a second.
@@ -194,7 +194,8 @@ class BoatService:
         for boat_id in self._boats:
             self._handles.append(runtime.declare_alive(self.bus, self.keys, "boat", boat_id))
         # Now rather than on each boat's first frame: a process of 250 boats would declare 500 publishers in
-        # the middle of its first frames (measured: the first 0.3 s of frames then arrive late, in one burst).
+        # the middle of its first frames, which would then arrive late, in one burst (docs/benchmarks.md, "From
+        # the notes: the boat service").
         self.bus.declare_publishers([b.command_key for b in self._boats.values()])
         self.bus.declare_publishers([b.status_key for b in self._boats.values()], history=self.status_history)
 
@@ -284,8 +285,8 @@ class BoatService:
                 runtime.survive(self.counters, "the sensors handler", exc, log)
             # Yield the GIL every millisecond of work: Zenoh's receiving thread, which queues the next frames,
             # would otherwise wait up to the interpreter's switch interval (5 ms) for each sample while this
-            # loop runs; yielding after every boat costs a thread hand-off per frame (measured: 20-50 % more
-            # CPU per frame).
+            # loop runs; yielding after every boat costs a thread hand-off per frame (docs/benchmarks.md,
+            # "From the notes: the boat service").
             now = time.perf_counter()
             if now - yielded_s >= _YIELD_EVERY_S:
                 time.sleep(0)
@@ -297,9 +298,9 @@ class BoatService:
 
         While the process steers more than :data:`_COALESCE_RATE_HZ` frames a second (measured over the last
         second), it lets frames gather for :data:`_COALESCE_S` after each batch: a batch runs with the CPU
-        caches warm (measured: the same controller code costs 55 us per frame back to back, 75-105 us when
-        other processes run between every 3-10 frames), at the price of up to that much latency. Below that
-        rate (100 boats at 10 Hz), frames are steered as they come.
+        caches warm (the same controller code is cheaper per frame back to back than with other processes
+        running between frames: docs/benchmarks.md, "From the notes: the boat service"), at the price of up
+        to that much latency. Below that rate (100 boats at 10 Hz), frames are steered as they come.
         """
         window_start = time.perf_counter()
         window_frames = 0

@@ -14,26 +14,27 @@ Facts it is built around (docs/messaging.md §8 lists every Zenoh fact the proje
   ``wait_s`` runs out or until the ``stop`` event is set, so services can start before the router and a
   SIGTERM during the wait still stops them within about one attempt.
 - Reconnection after a router restart is Zenoh's own; ``connect/retry`` is set to 100 ms initial,
-  500 ms max, factor 2 (measured 0.2-0.25 s to the first message after a restart, 0.5-4 s with defaults).
+  500 ms max, factor 2: the first message after a restart comes several times sooner than with Zenoh's
+  defaults (docs/benchmarks.md, "From the notes: messaging").
 - Every Python callback object gets a Python thread of its own by default, and each sample is handed to it
   (a thread wake-up and a GIL hand-off per message). ``subscribe(..., inline=True)`` uses
   ``zenoh.handlers.Callback(indirect=False)`` instead: the callback runs on Zenoh's receiving thread.
-  Measured on 250 boats at 10 Hz in one boat process (docs/benchmarks.md, "Fleet measurements"): 229-248 us
-  of CPU per frame with callback threads on one wildcard subscription, 213-220 us with inline callbacks on
-  per-boat subscriptions, and no thread per subscriber.
+  On 250 boats at 10 Hz in one boat process inline callbacks on per-boat subscriptions cost less CPU per
+  frame than callback threads on one wildcard subscription, and need no thread per subscriber
+  (docs/benchmarks.md, "Fleet measurements").
 - ``inbox`` goes further: its subscriptions' callback is ``queue.SimpleQueue.put`` itself (C code, run
   inline), so Zenoh's receiving thread runs no Python bytecode at all; the owner converts the samples when it
-  takes them. Measured with 250 boats in one process (docs/benchmarks.md, "Fleet measurements"): the receiving
-  thread's CPU per frame is 57-58 us with an inline Python callback, 17-20 us with the inbox.
+  takes them. With 250 boats in one process the receiving thread's CPU per frame is a third of what an inline Python
+  callback costs it (docs/benchmarks.md, "From the notes: the boat service").
 - ``get`` uses target ALL and no consolidation, so every matching queryable's reply is returned
   (Zenoh's default would merge replies on the same key).
 - Recovery is ``zenoh.ext``'s: a key declared with ``history=N`` gets an ``AdvancedPublisher`` (a cache of
   the last N samples, sequence numbers, a liveliness token so subscribers detect it);
   ``subscribe(..., recover=True)`` an ``AdvancedSubscriber`` with history from late-detected publishers and
   periodic recovery queries (:data:`RECOVERY_QUERY_S`), plus a miss listener counting what could not be
-  recovered. Measured across a router restart (20 samples published while it was down, none after): every
-  sample arrived 0.6 s after the restart, in order, no duplicate. With Zenoh's heartbeat recovery instead of
-  the periodic queries none came back until the publisher's next sample revealed the gap. Their entities live
+  recovered. Across a router restart every sample published while it was down arrives, in order, without
+  duplicates; with Zenoh's heartbeat recovery instead of the periodic queries none comes back until the
+  publisher's next sample reveals the gap (docs/benchmarks.md, "From the notes: code comments"). Their entities live
   under ``KEY/@adv/pub/...`` (``@adv`` is a verbatim chunk, so an ACL must name it: services/acl).
 """
 
@@ -568,7 +569,8 @@ class ZenohBus(Bus):
         publisher, declared = entry
         try:
             if encoding == declared:
-                # The publisher's own encoding: no per-put encoding (measured 2 us a put instead of 7.5 us).
+                # The publisher's own encoding: no per-put encoding, a put several times cheaper (docs/benchmarks.md,
+                # "From the notes: the boat service").
                 publisher.put(payload)
             else:
                 publisher.put(payload, encoding=encoding)

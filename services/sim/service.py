@@ -223,8 +223,8 @@ class SimService:
         Python code runs on Zenoh's receiving thread). Raises BusError."""
         # One subscription per boat, not boat/*/command: Zenoh caches a route only for a declared key, and in a
         # session that declares 1,000 publishers (the frames) matching every undeclared key against all of
-        # them cost so much that the router dropped 85-90 % of the commands toward us (measured: 9,000-14,000
-        # of ~90,000 in 12 s with four boat processes; all of them with per-boat subscriptions).
+        # them costs so much that the router drops most of the commands toward us; with per-boat subscriptions
+        # every one arrives (docs/benchmarks.md, "From the notes: the boat service").
         self._commands = self.bus.inbox(list(self._command_keys))
 
     def declare_publishers(self) -> None:

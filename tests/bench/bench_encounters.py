@@ -1,4 +1,5 @@
-"""Cost of one encounter-tracker update (common.encounters): the numbers quoted in docs/encounters.md §6.
+"""Cost of one encounter-tracker update (common.encounters): its numbers are in docs/benchmarks.md,
+"From the notes: encounter events".
 
 ``python -m tests.bench bench_encounters``. Fleets: the demo's size, 100 boats with 100 contacts, and 1,000
 boats with 100 contacts spread uniformly over 25 km x 25 km, plus 1,000 boats on a 300 m grid (every boat
