@@ -285,7 +285,8 @@ class FollowerState:
 
 
 class Steering(NamedTuple):
-    """One update's result (a named tuple: built at every frame, ~0.5 us against ~4 us for a frozen dataclass).
+    """One update's result (a named tuple: built at every frame, several times cheaper than a frozen dataclass;
+    docs/benchmarks.md, "From the notes: code comments").
 
     Attributes:
         rudder_rad: rudder command, radians (> 0 turns clockwise); 0 once the mission is done.

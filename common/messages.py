@@ -505,8 +505,8 @@ _set_slot = object.__setattr__
 
 def trusted(model_type: type[M], values: dict[str, Any]) -> M:
     """A ``model_type`` holding ``values`` as they are, without validation: for messages a service computed
-    itself from validated inputs, on a per-frame path (a boat's command: 1.8 us with its dict, against 5.2 us
-    validated).
+    itself from validated inputs, on a per-frame path (a boat's command costs a third of its validated
+    build: docs/benchmarks.md, "From the notes: the boat service").
 
     ``values`` must name every field of the model (``v`` included) with a value that validation would keep
     unchanged: the caller guarantees it (tests check ``trusted(T, d) == T(**d)`` and the same encoding). It is

@@ -29,7 +29,7 @@ __all__ = [
 
 def finite_float(name: str, value: object) -> float:
     """Return ``value`` as a float; raise InvalidArgumentError naming ``name`` if it is not a finite real."""
-    if type(value) is float and math.isfinite(value):  # the common case first: ~5x cheaper than the checks below
+    if type(value) is float and math.isfinite(value):  # the common case first, far cheaper than the checks below
         return value
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise InvalidArgumentError(name, f"expected a real number, got {type(value).__name__}")

@@ -187,7 +187,8 @@ def nmea_checksum(body: bytes) -> int:
         return 0
     if n >= 12:
         return int(reduce(xor, body, 0))
-    # XOR eight bytes at a time in machine words, then fold the word: 3x faster than a byte loop.
+    # XOR eight bytes at a time in machine words, then fold the word: several times faster than a byte loop
+    # (docs/benchmarks.md, "From the notes: code comments").
     word: int = reduce(xor, _WORDS[n](body + b"\0" * ((n << 3) - len(body))))
     word ^= word >> 32
     word ^= word >> 16

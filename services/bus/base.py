@@ -83,7 +83,8 @@ TEXT: Final = "text/plain"
 class Sample(NamedTuple):
     """One received publication: the concrete key it was put on, its bytes and encoding.
 
-    A named tuple: one is built for every message received (0.4 us against 1.3 us for a frozen dataclass)."""
+    A named tuple: one is built for every message received, and it is cheaper to build than a frozen dataclass
+    (docs/benchmarks.md, "From the notes: code comments")."""
 
     key: str
     payload: bytes

@@ -97,9 +97,9 @@ _REMIND_S: Final = 10.0
 #: later sample shows a gap by its sequence number (and the gap is fetched at once: a boat's next status, a
 #: second after its link is back); this query is what finds the *last* samples of a cut when nothing follows
 #: them (a mission sent once). Zenoh's heartbeat alternative (the publisher sends its last sequence number)
-#: recovered nothing after a router restart here. Its cost grows with the publishers known: one publishing
-#: process of 1,000 history keys and one subscriber cost 74 % of a core in that process and 54 % in the
-#: router with 2 s, 10 % and 1 % with 10 s (plain pub/sub: 2 % and 1 %).
+#: recovers nothing after a router restart. Its cost grows with the publishers known: at 1,000 history keys a
+#: 2 s period costs most of a core, 10 s little more than plain pub/sub (docs/benchmarks.md, "From the notes:
+#: messaging").
 RECOVERY_QUERY_S: Final = 10.0
 # A boat process publishes on two keys per boat (command, status): 1,000 boats must not thrash the cache.
 _MAX_PUBLISHERS: Final = 16384
