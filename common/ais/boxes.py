@@ -40,7 +40,7 @@ from common.ais.records import Contact, Fix
 from common.box import meet
 from common.errors import InvalidArgumentError
 from common.frames import compass_deg_to_theta, wrap_pi
-from common.geodesy import RHO_M
+from common.geodesy import RHO_M, enu_from_lonlat
 from common.intervals import (
     add_down,
     add_up,
@@ -62,10 +62,13 @@ from common.validate import check_fields, finite_array, finite_float
 __all__ = [
     "BoxParams",
     "ContactBoxes",
+    "FixTable",
     "contact_boxes",
     "contact_extent_m",
     "course_sector",
     "fix_rows",
+    "fix_table",
+    "frame_boxes",
     "own_boxes",
     "own_support",
     "reporting_interval_s",
@@ -355,14 +358,70 @@ def contact_boxes(
     A contact with both a fine and a coarse (type 27) fix gets the intersection of their boxes (each is
     sound, so is their intersection), or their hull if they do not meet (inconsistent reports).
 
+    The same as :func:`frame_boxes` of :func:`fix_table` (steps 1 and 2 without the map's distortion are
+    frame-independent: one :class:`FixTable` serves many frames).
+
     Raises:
         InvalidArgumentError: naming ``t_s`` or ``horizon_s`` (non-finite, negative horizon).
     """
+    return frame_boxes(fix_table(contacts, t_s=t_s, params=params), frame=frame, horizon_s=horizon_s)
+
+
+@dataclass(frozen=True)
+class FixTable:
+    """The frame-independent part of :func:`contact_boxes` at ``t_s`` (:func:`fix_table`), per fix (R rows,
+    a contact's fine fix before its coarse one) and per contact (C, the order of the contacts given).
+
+    Attributes:
+        t_s, params: the reference time and the allowances.
+        contacts: (C,) the contacts with a fix not older than ``drop_after_s``; ``mmsi``, ``extent_m`` theirs.
+        owner: (R,) the row's contact (index into ``contacts``).
+        lonlat: (R, 2) the reported position, radians (longitude, latitude).
+        afar: (R,) whether the fix may be kept beyond ``max_range_m`` (a speed bound above a vessel's).
+        top: (R,) the upper speed of step 1 (true m/s, the range test's).
+        lat, lon, sog, cog, heading, t_lo, t_hi, age, stale: (R,) the fix's values (NaN where unknown).
+        a0: (R, 2, 2) the velocity box of step 2 before the map's distortion (sphere m/s).
+        s_hi_map: (R,) its upper speed (sphere m/s).
+        swing2: (R,) ``2 (accuracy + swing)`` (true metres, the reach of step 2).
+        r_pos0: (R,) the position radius of step 3 before the map's length scale.
+    """
+
+    t_s: float
+    params: BoxParams
+    contacts: tuple[Contact, ...]
+    mmsi: NDArray[np.int64]
+    extent_m: Array
+    owner: NDArray[np.intp]
+    lonlat: Array
+    afar: NDArray[np.bool_]
+    top: Array
+    lat: Array
+    lon: Array
+    sog: Array
+    cog: Array
+    heading: Array
+    t_lo: Array
+    t_hi: Array
+    age: Array
+    stale: NDArray[np.bool_]
+    a0: Array
+    s_hi_map: Array
+    swing2: Array
+    r_pos0: Array
+
+    def __len__(self) -> int:
+        return len(self.contacts)
+
+
+def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None) -> FixTable:
+    """The frame-independent part of :func:`contact_boxes` (steps 1 and 2 before the map, the position's
+    radius before the length scale, the range test's speeds), once for many frames (:func:`frame_boxes`).
+
+    Raises:
+        InvalidArgumentError: naming ``t_s`` (non-finite).
+    """
     p = params if params is not None else BoxParams()
     now = finite_float("t_s", t_s)
-    horizon = finite_float("horizon_s", horizon_s)
-    if horizon < 0:
-        raise InvalidArgumentError("horizon_s", f"must be >= 0, got {horizon!r}")
     chosen: list[Contact] = []
     rows: list[Fix] = []
     owners: list[int] = []
@@ -382,61 +441,34 @@ def contact_boxes(
                 used = True
         if used:
             chosen.append(c)
-    if rows:
-        # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is
-        # meant for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more)
-        # gets the extra distance it can cover over the horizon and the age of its fix.
-        pos_all = frame.project_deg(
-            np.array([f.report.lat_deg for f in rows]), np.array([f.report.lon_deg for f in rows])
-        )
-        dist = np.hypot(pos_all[:, 0], pos_all[:, 1])
-        near = dist <= p.max_range_m
-        amax = p.max_speed_a_mps
-        for i in np.flatnonzero(~near).tolist():
-            # Beyond the range: kept only if its speed bound at t_s is above a vessel's (then it may come nearer).
-            f = rows[i]
-            if vmax_rows[i] <= amax and f.report.sog_mps is None:
-                continue
-            top = _top_speed(f, vmax_rows[i], class_rows[i], now, p)
-            if top <= amax:
-                continue
-            span = horizon + max(0.0, now - f.t_lo_s)
-            near[i] = bool(dist[i] <= min(p.max_range_m + (top - amax) * _RANGE_SCALE * span, _MAX_RANGE_M))
-        if not np.all(near):
-            keep = [i for i in range(len(rows)) if near[i]]
-            kept_owners = sorted({owners[i] for i in keep})
-            renum = {o: k for k, o in enumerate(kept_owners)}
-            chosen = [chosen[o] for o in kept_owners]
-            rows, vmax_rows, class_rows, swing_rows = (
-                [rows[i] for i in keep],
-                [vmax_rows[i] for i in keep],
-                [class_rows[i] for i in keep],
-                [swing_rows[i] for i in keep],
-            )
-            owners = [renum[owners[i]] for i in keep]
-    m = len(chosen)
-    if m == 0:
-        return _empty(now)
 
     reps = [f.report for f in rows]
     lat = np.array([r.lat_deg for r in reps], dtype=np.float64)
     lon = np.array([r.lon_deg for r in reps], dtype=np.float64)
-    res_deg = np.array([r.position_res_deg for r in reps])
-    acc_m = np.where([r.accuracy_high for r in reps], p.accuracy_high_m, p.accuracy_low_m)
-    sog = np.array([_nan(r.sog_mps) for r in reps])
-    sog_res = np.array([r.sog_res_mps for r in reps])
-    at_least = np.array([r.sog_at_least for r in reps])
-    cog = np.array([_nan(r.cog_deg) for r in reps])
-    cog_res = np.array([r.cog_res_deg for r in reps])
-    t_lo = np.array([f.t_lo_s for f in rows])
-    t_hi = np.array([f.t_hi_s for f in rows])
-    vmax = np.array(vmax_rows)
-    swing = np.array(swing_rows)
-    kind = np.array([r.msg_type for r in reps])
+    # The checks of LocalFrame.project_deg, once for every frame.
+    finite_array("lat_deg", lat)
+    finite_array("lon_deg", lon)
+    if np.any(np.abs(lat) > 90.0):
+        raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
+    if np.any(np.abs(lon) > 180.0):
+        raise InvalidArgumentError("lon_deg", "must lie in [-180, 180]")
+    res_deg = np.array([r.position_res_deg for r in reps], dtype=np.float64)
+    acc_m = np.where(np.array([r.accuracy_high for r in reps], dtype=bool), p.accuracy_high_m, p.accuracy_low_m)
+    sog = np.array([_nan(r.sog_mps) for r in reps], dtype=np.float64)
+    sog_res = np.array([r.sog_res_mps for r in reps], dtype=np.float64)
+    at_least = np.array([r.sog_at_least for r in reps], dtype=bool)
+    cog = np.array([_nan(r.cog_deg) for r in reps], dtype=np.float64)
+    cog_res = np.array([r.cog_res_deg for r in reps], dtype=np.float64)
+    t_lo = np.array([f.t_lo_s for f in rows], dtype=np.float64)
+    t_hi = np.array([f.t_hi_s for f in rows], dtype=np.float64)
+    vmax = np.array(vmax_rows, dtype=np.float64)
+    swing = np.array(swing_rows, dtype=np.float64)
+    kind = np.array([r.msg_type for r in reps], dtype=np.int64)
     aton = kind == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
     sar = kind == 9
     interval = np.array(
-        [reporting_interval_s(k, r.msg_type, r.sog_mps, r.nav_status) for r, k in zip(reps, class_rows, strict=True)]
+        [reporting_interval_s(k, r.msg_type, r.sog_mps, r.nav_status) for r, k in zip(reps, class_rows, strict=True)],
+        dtype=np.float64,
     )
     age = now - t_hi
     stale = age > np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval))
@@ -454,13 +486,100 @@ def contact_boxes(
     theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
-    # 2. velocity box in the map.
+    # 2. velocity box in the map, before its distortion.
     s_lo_map = mul_down(s_lo, SPHERE_SCALE_LO)
     s_hi_map = mul_up(s_hi, SPHERE_SCALE_HI)
-    a_rows = sector_box(s_lo_map, s_hi_map, theta_lo, width)
-    pos = frame.project_deg(lat, lon)
+    a0 = sector_box(s_lo_map, s_hi_map, theta_lo, width).reshape(-1, 2, 2)
+    # 3. the position radius before the map's length scale.
+    res_rad = np.radians(res_deg)
+    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
+    r_pos0 = add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)
+
+    # The range test's speeds (_top_speed, as arrays: the same operations in the same order).
+    unknown = np.isnan(sog)
+    top = np.where(
+        unknown | stale,
+        vmax,
+        np.where(aton, 0.0, sog0 + sog_res + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * sog0),
+    )
+    amax = p.max_speed_a_mps
+    afar = ~((vmax <= amax) & unknown) & (top > amax)
+    return FixTable(
+        t_s=now,
+        params=p,
+        contacts=tuple(chosen),
+        mmsi=np.array([c.mmsi for c in chosen], dtype=np.int64),
+        extent_m=np.array([contact_extent_m(c, p) for c in chosen], dtype=np.float64),
+        owner=np.array(owners, dtype=np.intp),
+        lonlat=np.stack([np.radians(lon), np.radians(lat)], axis=-1).reshape(-1, 2),
+        afar=afar,
+        top=top,
+        lat=lat,
+        lon=lon,
+        sog=sog,
+        cog=cog,
+        heading=np.array([_nan(r.heading_deg) for r in reps], dtype=np.float64),
+        t_lo=t_lo,
+        t_hi=t_hi,
+        age=age,
+        stale=stale,
+        a0=a0,
+        s_hi_map=s_hi_map,
+        swing2=2.0 * (acc_m + swing),
+        r_pos0=r_pos0,
+    )
+
+
+def frame_boxes(
+    fixes: FixTable,
+    *,
+    frame: LocalFrame,
+    horizon_s: float,
+    max_range_m: float | None = None,
+    contacts: NDArray[np.bool_] | None = None,
+) -> ContactBoxes:
+    """:func:`contact_boxes` in ``frame`` from the frame-independent part ``fixes`` (:func:`fix_table`): the
+    same boxes, the same floats. ``max_range_m`` replaces the params' range; ``contacts`` (a mask over
+    ``fixes.contacts``) the contacts to consider (the others are left out).
+
+    Raises:
+        InvalidArgumentError: naming ``horizon_s`` (non-finite, negative).
+    """
+    p = fixes.params
+    now = fixes.t_s
+    horizon = finite_float("horizon_s", horizon_s)
+    if horizon < 0:
+        raise InvalidArgumentError("horizon_s", f"must be >= 0, got {horizon!r}")
+    max_range = p.max_range_m if max_range_m is None else max_range_m
+    cand = np.arange(len(fixes.owner)) if contacts is None else np.flatnonzero(contacts[fixes.owner])
+    if cand.size == 0:
+        return _empty(now)
+    pos_c = enu_from_lonlat(frame.origin, fixes.lonlat[cand])
+    # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is meant
+    # for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more) gets the
+    # extra distance it can cover over the horizon and the age of its fix.
+    dist = np.hypot(pos_c[:, 0], pos_c[:, 1])
+    near = dist <= max_range
+    beyond = np.flatnonzero(~near & fixes.afar[cand])
+    if beyond.size:
+        i = cand[beyond]
+        span_far = horizon + np.maximum(0.0, now - fixes.t_lo[i])
+        limit = np.minimum(max_range + (fixes.top[i] - p.max_speed_a_mps) * _RANGE_SCALE * span_far, _MAX_RANGE_M)
+        near[beyond] = dist[beyond] <= limit
+    sel = cand[near]
+    pos = pos_c[near]
+    if sel.size == 0:
+        return _empty(now)
+    owner = fixes.owner[sel]
+    kept, own = np.unique(owner, return_inverse=True)  # contacts in their order; each row's among them
+    m = kept.size
+    t_lo, t_hi = fixes.t_lo[sel], fixes.t_hi[sel]
+    s_hi_map = fixes.s_hi_map[sel]
+    a_rows = fixes.a0[sel].copy()
+
+    # 2. the map's velocity distortion over the region the vessel can reach.
     span = np.maximum(now + horizon, t_hi) - np.minimum(now, t_lo)
-    reach = np.hypot(pos[:, 0], pos[:, 1]) + 2.0 * (acc_m + swing) + s_hi_map * span
+    reach = np.hypot(pos[:, 0], pos[:, 1]) + fixes.swing2[sel] + s_hi_map * span
     radius = reach * (1.0 + 1e-6) + 1.0
     eps = frame.velocity_distortion(radius)
     # No bound where the region reaches a pole: |D v - v| <= (1 + k) |v| holds anyway (|D v| <= k |v|).
@@ -470,9 +589,7 @@ def contact_boxes(
 
     # 3. position box at the fix's instant.
     k = length_scale(radius)
-    res_rad = np.radians(res_deg)
-    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
-    r_pos = add_up(mul_up(k, add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)), 1e-6)
+    r_pos = add_up(mul_up(k, fixes.r_pos0[sel]), 1e-6)
     # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too).
     b_rows = np.empty_like(a_rows)
     for axis in (0, 1):
@@ -483,66 +600,47 @@ def contact_boxes(
     # Combine the fine and coarse fixes of each contact.
     first = np.full(m, -1)
     second = np.full(m, -1)
-    for i, o in enumerate(owners):
-        if first[o] < 0:
-            first[o] = i
-        else:
-            second[o] = i
+    rows_of = np.arange(own.size)
+    once = np.ones(own.size, dtype=bool)
+    once[1:] = own[1:] != own[:-1]  # a contact's rows are adjacent (fine before coarse)
+    first[own[once]] = rows_of[once]
+    second[own[~once]] = rows_of[~once]
     second = np.where(second < 0, first, second)
     a = meet(a_rows[first], a_rows[second])
     b = meet(b_rows[first], b_rows[second])
 
     # Nominal values of the latest fix.
     latest = np.where(t_hi[second] > t_hi[first], second, first)
-    sog_l = sog[latest]
-    cog_l = cog[latest]
+    at = sel[latest]
     return ContactBoxes(
         t_s=now,
-        mmsi=np.array([c.mmsi for c in chosen], dtype=np.int64),
+        mmsi=fixes.mmsi[kept],
         a=a,
         b=b,
         position_m=pos[latest],
-        lat_deg=lat[latest],
-        lon_deg=lon[latest],
-        sog_mps=sog_l,
-        cog_deg=cog_l,
-        heading_deg=np.array([_nan(reps[i].heading_deg) for i in latest]),
-        age_s=age[latest],
-        stale=stale[first] & stale[second],
-        extent_m=np.array([contact_extent_m(c, p) for c in chosen]),
+        lat_deg=fixes.lat[at],
+        lon_deg=fixes.lon[at],
+        sog_mps=fixes.sog[at],
+        cog_deg=fixes.cog[at],
+        heading_deg=fixes.heading[at],
+        age_s=fixes.age[at],
+        stale=fixes.stale[sel[first]] & fixes.stale[sel[second]],
+        extent_m=fixes.extent_m[kept],
         radius_m=np.maximum(radius[first], radius[second]),
     )
 
 
 def fix_rows(
-    contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None
+    contacts: Iterable[Contact] | FixTable, *, t_s: float, params: BoxParams | None = None
 ) -> tuple[NDArray[np.int64], Array, NDArray[np.bool_]]:
     """The fixes :func:`contact_boxes` considers at ``t_s``, frame-independent (computed once for many frames):
     per fix its contact's MMSI, its (lon, lat) in radians, and whether it may be kept beyond ``max_range_m``
     (a speed bound above a vessel's, the test of :func:`contact_boxes`). A contact with no fix within
     ``max_range_m`` of a frame's origin (great-circle distance: the map's radial distance) and none that
-    may be kept beyond it is left out by :func:`contact_boxes` in that frame."""
-    p = params if params is not None else BoxParams()
-    now = float(t_s)
-    mmsi: list[int] = []
-    lonlat: list[tuple[float, float]] = []
-    afar: list[bool] = []
-    amax = p.max_speed_a_mps
-    for c in contacts:
-        for fix in (c.fine, c.coarse):
-            if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
-                v_row, _ = _row_bounds(c, fix.report.msg_type, p)
-                far = not (v_row <= amax and fix.report.sog_mps is None)
-                far = far and _top_speed(fix, v_row, c.ais_class, now, p) > amax
-                lon, lat = fix.report.lon_deg, fix.report.lat_deg
-                mmsi.append(c.mmsi)
-                lonlat.append((0.0, 0.0) if lon is None or lat is None else (math.radians(lon), math.radians(lat)))
-                afar.append(far or lon is None or lat is None)  # no position to test: kept (contact_boxes decides)
-    return (
-        np.array(mmsi, dtype=np.int64),
-        np.array(lonlat, dtype=np.float64).reshape(-1, 2),
-        np.array(afar, dtype=bool),
-    )
+    may be kept beyond it is left out by :func:`contact_boxes` in that frame. ``contacts`` may be a
+    :class:`FixTable` already computed (``t_s`` and ``params`` are then its own)."""
+    fixes = contacts if isinstance(contacts, FixTable) else fix_table(contacts, t_s=t_s, params=params)
+    return fixes.mmsi[fixes.owner], fixes.lonlat, fixes.afar
 
 
 def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, float]:

@@ -44,13 +44,13 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes, contact_boxes, fix_rows
+from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import step
 from common.errors import ServiceError
@@ -325,7 +325,9 @@ class TrafficEngine:
         stats = CycleStats(t_s=t)
         frame = self.frame_for(fleet)
         fresh_mmsi = {b.status.mmsi for b in fleet if b.status.mmsi is not None}
-        ais = self.table.boxes(t_s=t, frame=frame, horizon_s=p.horizon_s, params=p.box_params)
+        # The frame-independent part of the contact boxes, once for the cycle's frame and every group's.
+        fixes = fix_table(self.table.values(), t_s=t, params=p.box_params)
+        ais = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
         stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais, self.table)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
@@ -348,7 +350,6 @@ class TrafficEngine:
                 key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
                 cells.setdefault(key, []).append(b)
         verdicts: list[SafetyVerdict] = []
-        fix_mmsi, fix_lonlat, fix_afar = fix_rows(self.table.values(), t_s=t, params=p.box_params)
         for group in cells.values():
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
@@ -358,17 +359,13 @@ class TrafficEngine:
             reach = spread + p.reach_m
             d_centre = np.hypot(*(fleet_xy - centre).T)
             near = [b for b, d in zip(fleet, d_centre.tolist(), strict=True) if d <= reach + spread]
-            box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
+            max_range = min(p.box_params.max_range_m, reach + spread)
             # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
             # this frame; the margin covers the rounding of the map's radial distance against the sphere's.
-            near_fix = distance_m(local.origin, fix_lonlat) <= box_params.max_range_m * (1.0 + 1e-9) + 1.0
-            only = set(fix_mmsi[near_fix | fix_afar].tolist())
-            if only:
-                local_ais = self.table.boxes(
-                    t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only
-                )
-            else:  # open water: no contact to box (what the table would give, without a pass over it)
-                local_ais = contact_boxes((), t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
+            near_fix = distance_m(local.origin, fixes.lonlat) <= max_range * (1.0 + 1e-9) + 1.0
+            only = np.zeros(len(fixes), dtype=bool)
+            only[fixes.owner[near_fix | fixes.afar]] = True
+            local_ais = frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only)
             verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)

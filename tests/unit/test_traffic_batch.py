@@ -119,7 +119,7 @@ def test_the_per_frame_contact_prefilter_keeps_every_contact_boxes_keeps() -> No
     from dataclasses import replace
 
     from common.ais import ContactTable, LocalFrame
-    from common.ais.boxes import BoxParams, fix_rows
+    from common.ais.boxes import BoxParams, fix_rows, fix_table, frame_boxes
     from common.geodesy import distance_m
     from tests.unit.test_ais_obstacles import _line
     from tests.unit.test_traffic_engine import latlon
@@ -151,3 +151,11 @@ def test_the_per_frame_contact_prefilter_keeps_every_contact_boxes_keeps() -> No
         assert (full.mmsi == some.mmsi).all()
         assert np.array_equal(full.a, some.a)
         assert np.array_equal(full.b, some.b)
+        # The cycle's way: one fix_table for every frame, each frame's range and contacts given to
+        # frame_boxes: every field the same as the table's own boxes.
+        fixes = fix_table(table.values(), t_s=t, params=params)
+        mask = np.zeros(len(fixes), dtype=bool)
+        mask[fixes.owner[near | afar]] = True
+        cycle_way = frame_boxes(fixes, frame=frame, horizon_s=600.0, max_range_m=range_m, contacts=mask)
+        for name in full.__dataclass_fields__:
+            assert np.array_equal(getattr(full, name), getattr(cycle_way, name), equal_nan=True), name
