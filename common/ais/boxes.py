@@ -377,6 +377,7 @@ class FixTable:
         contacts: (C,) the contacts with a fix not older than ``drop_after_s``; ``mmsi``, ``extent_m`` theirs.
         owner: (R,) the row's contact (index into ``contacts``).
         lonlat: (R, 2) the reported position, radians (longitude, latitude).
+        unit: (R, 3) the same as a unit vector (for :meth:`within`).
         afar: (R,) whether the fix may be kept beyond ``max_range_m`` (a speed bound above a vessel's).
         top: (R,) the upper speed of step 1 (true m/s, the range test's).
         lat, lon, sog, cog, heading, t_lo, t_hi, age, stale: (R,) the fix's values (NaN where unknown).
@@ -393,6 +394,7 @@ class FixTable:
     extent_m: Array
     owner: NDArray[np.intp]
     lonlat: Array
+    unit: Array
     afar: NDArray[np.bool_]
     top: Array
     lat: Array
@@ -411,6 +413,23 @@ class FixTable:
 
     def __len__(self) -> int:
         return len(self.contacts)
+
+    def within(self, origin: tuple[float, float], range_m: float) -> NDArray[np.bool_]:
+        """(C,) the contacts with a fix within ``range_m`` (great-circle) of ``origin`` (lon, lat radians) or
+        one that may come from beyond it (``afar``): a superset of those :func:`frame_boxes` keeps in a frame
+        at ``origin`` with that range (the map's radial distance is the great-circle one).
+
+        One dot product per fix: within ``d`` exactly when ``u . u0 >= cos(d / rho)``. The test is widened
+        far beyond its rounding (a dot product of unit vectors is within 1e-15 of the exact one, a few cm of
+        distance near 0): the range times ``1 + 1e-6`` plus 100 m; a contact slightly beyond is boxed and
+        then left out by the exact range test of :func:`frame_boxes`."""
+        lon0, lat0 = origin
+        u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
+        angle = (range_m * (1.0 + 1e-6) + 100.0) / RHO_M
+        near = self.unit @ u0 >= (math.cos(angle) if angle < math.pi else -2.0)
+        out = np.zeros(len(self.contacts), dtype=bool)
+        out[self.owner[near | self.afar]] = True
+        return out
 
 
 def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None) -> FixTable:
@@ -504,6 +523,7 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
     )
     amax = p.max_speed_a_mps
     afar = ~((vmax <= amax) & unknown) & (top > amax)
+    lon_r, lat_r = np.radians(lon), np.radians(lat)
     return FixTable(
         t_s=now,
         params=p,
@@ -511,7 +531,10 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
         mmsi=np.array([c.mmsi for c in chosen], dtype=np.int64),
         extent_m=np.array([contact_extent_m(c, p) for c in chosen], dtype=np.float64),
         owner=np.array(owners, dtype=np.intp),
-        lonlat=np.stack([np.radians(lon), np.radians(lat)], axis=-1).reshape(-1, 2),
+        lonlat=np.stack([lon_r, lat_r], axis=-1).reshape(-1, 2),
+        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1).reshape(
+            -1, 3
+        ),
         afar=afar,
         top=top,
         lat=lat,

@@ -163,6 +163,7 @@ class _Group:
     fleet_col: NDArray[np.intp]
     near_m: float
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
+    on_line: set[str] = field(default_factory=set)  # boats whose column holds their line's plan (set_plans)
 
 
 @dataclass
@@ -361,10 +362,8 @@ class TrafficEngine:
             near = [b for b, d in zip(fleet, d_centre.tolist(), strict=True) if d <= reach + spread]
             max_range = min(p.box_params.max_range_m, reach + spread)
             # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
-            # this frame; the margin covers the rounding of the map's radial distance against the sphere's.
-            near_fix = distance_m(local.origin, fixes.lonlat) <= max_range * (1.0 + 1e-9) + 1.0
-            only = np.zeros(len(fixes), dtype=bool)
-            only[fixes.owner[near_fix | fixes.afar]] = True
+            # this frame (FixTable.within: a superset of those the range test keeps).
+            only = fixes.within(local.origin, max_range)
             local_ais = frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only)
             verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
@@ -397,7 +396,14 @@ class TrafficEngine:
             verdicts.append(v)
             b.verdict = v
             # A plan that the verdict left as it was (a boat sailing on) keeps the batched proofs against it.
-            if self._set_plan(g, b) or not self.batch_boats:
+            # A boat that planned its line and still does keeps the boxes _group put in its column: the same
+            # arithmetic as _set_plan's, so they are not computed again.
+            if b.boat_id in g.on_line and self._plans_line(b, t):
+                replanned = False
+            else:
+                g.on_line.discard(b.boat_id)
+                replanned = self._set_plan(g, b)
+            if replanned or not self.batch_boats:
                 batch.changed[g.col[b.boat_id]] = True
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
@@ -415,7 +421,7 @@ class TrafficEngine:
         """A group's contacts per window: AIS (other than fresh fleet boats), then every fleet boat's plan."""
         p = self.params
         mine_ids = {b.boat_id for b in mine}
-        keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
+        keep = ~np.isin(ais.mmsi, np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi)))
         grid = time_grid(p)
         h = p.horizon_s
         if self.batch_boats:
@@ -440,10 +446,13 @@ class TrafficEngine:
             v_top = max(x.v_max for x in geo.values())
             dt_top = max(x.dt_s for x in geo.values())
             all_pos = np.array([geo[b.boat_id].xy for b in fleet])
-        fleet_cs = {
-            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, k)
-            for b, k in zip(fleet, ks, strict=True)
-        }
+        # prod_up(c, SPHERE_SCALE_HI, k) per boat, as arrays (each product rounded up one step: the same floats).
+        c_own = sum_up(2.0 * p.own_extent_m, p.margin_m)
+        if c_own == 0.0:
+            cs_fleet = [0.0] * len(fleet)
+        else:
+            cs_fleet = np.nextafter(np.nextafter(c_own * SPHERE_SCALE_HI, np.inf) * np.asarray(ks), np.inf).tolist()
+        fleet_cs = dict(zip((b.boat_id for b in fleet), cs_fleet, strict=True))
         # Fleet boats near some boat of the group (others cannot meet it within the horizon: their boxes are
         # apart, the kernel proves them): only those are the group's fleet contacts, and the sequential part
         # of the cycle only looks at the columns of those near each boat.
@@ -481,7 +490,7 @@ class TrafficEngine:
             cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
         cs = np.empty(n_con)
         cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)[keep]
-        con_mmsi: list[int | None] = [int(m) for m in ais.mmsi[keep]]
+        con_mmsi: list[int | None] = ais.mmsi[keep].tolist()
         col = {}
         for n, b in enumerate(fleet):
             c = col[b.boat_id] = m_ais + n
@@ -510,9 +519,9 @@ class TrafficEngine:
                 radius,
             )
             proof.set_plans(np.array(cols, dtype=np.intp), pa, grow(pb, extra[cols][:, None]))
-        planned = {b.boat_id for b in on_line}
+        g.on_line = {b.boat_id for b in on_line}
         for b in fleet:
-            if b.boat_id not in planned:
+            if b.boat_id not in g.on_line:
                 self._set_plan(g, b)
         return g
 

@@ -156,6 +156,9 @@ def test_the_per_frame_contact_prefilter_keeps_every_contact_boxes_keeps() -> No
         fixes = fix_table(table.values(), t_s=t, params=params)
         mask = np.zeros(len(fixes), dtype=bool)
         mask[fixes.owner[near | afar]] = True
-        cycle_way = frame_boxes(fixes, frame=frame, horizon_s=600.0, max_range_m=range_m, contacts=mask)
+        within = fixes.within(frame.origin, range_m)  # the cycle's cheaper pre-filter: a superset
+        assert (within | ~mask).all()
+        assert within.sum() < len(fixes)  # it leaves contacts out too
+        cycle_way = frame_boxes(fixes, frame=frame, horizon_s=600.0, max_range_m=range_m, contacts=within)
         for name in full.__dataclass_fields__:
             assert np.array_equal(getattr(full, name), getattr(cycle_way, name), equal_nan=True), name
