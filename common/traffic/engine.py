@@ -616,10 +616,11 @@ class TrafficEngine:
                     k = cands[r][0].size
                     escape[r] = (*cands[r], np.asarray(ok[at : at + k], dtype=bool))
                     at += k
-        near_cols = {}
-        for b in mine:
-            d = np.hypot(*(g.pos - g.geo[b.boat_id].xy).T)
-            near_cols[b.boat_id] = g.fleet_col[d <= g.near_m]
+        # Per boat, the fleet columns within near_m (one broadcast: the per-boat arithmetic, element by element).
+        own_xy = np.array([g.geo[i].xy for i in ids], dtype=np.float64).reshape(len(ids), 1, 2)
+        rel = g.pos[None] - own_xy
+        within = np.hypot(rel[..., 0], rel[..., 1]) <= g.near_m
+        near_cols = {i: g.fleet_col[within[n]] for n, i in enumerate(ids)}
         # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
         # columns of boats re-planned before it (_decide_boat).
         ok_anchor_fleet: dict[int, NDArray[np.bool_]] = {}
