@@ -162,3 +162,81 @@ def test_the_per_frame_contact_prefilter_keeps_every_contact_boxes_keeps() -> No
         cycle_way = frame_boxes(fixes, frame=frame, horizon_s=600.0, max_range_m=range_m, contacts=within)
         for name in full.__dataclass_fields__:
             assert np.array_equal(getattr(full, name), getattr(cycle_way, name), equal_nan=True), name
+
+
+def _feed_near_and_far(eng: TrafficEngine, rng_seed: int, t: float) -> None:
+    """Boats among AIS traffic (a 6 km square) and boats in open water 60-200 km away: alone, or a few
+    together (meeting each other, no contact within reach), so the cycle has groups of every kind."""
+    rng = np.random.default_rng(rng_seed)
+    spots = [(0.0, 0.0)] + [tuple(rng.uniform((60_000.0, -100_000.0), (200_000.0, 100_000.0))) for _ in range(3)]
+    n = 0
+    for k, (cx, cy) in enumerate(spots):
+        for _ in range(int(rng.integers(1, 4 if k else 5))):
+            n += 1
+            x, y = cx + rng.uniform(-3000.0, 3000.0), cy + rng.uniform(-3000.0, 3000.0)
+            course = rng.uniform(0, 2 * np.pi)
+            end = (x + 3000.0 * np.cos(course), y + 3000.0 * np.sin(course))
+            cog = float((90.0 - np.degrees(course)) % 360.0)
+            bid = f"b{n}"
+            eng.on_mission(mission(bid, ((x, y), end)))
+            st = status(t, x, y, boat_id=bid, sog=float(rng.uniform(0.5, 5.0)), heading_deg=cog, cog_deg=cog)
+            assert eng.on_status(st) == ""
+            if rng.random() < 0.8:
+                eng.on_wind(bid, t, float(rng.uniform(0, 360)), float(rng.uniform(2.0, 12.0)))
+    for j in range(int(rng.integers(3, 15))):
+        x, y = rng.uniform(-4000.0, 4000.0, 2)
+        eng.ingest_nmea(ais(300_000_000 + j, x, y, float(rng.uniform(0, 360)), float(rng.uniform(0, 9)), t - 1.0), t)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_pre_filtered_cycle_equals_the_full_one_near_and_far_from_traffic(
+    seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Boats near and far from traffic: the cycle (each group boxes only the contacts FixTable.within keeps,
+    boats still on their line keep their batched plans) gives the verdicts of the straightforward cycle
+    (``batch_boats=False``) and of a cycle that boxes every contact in every group's frame."""
+    import common.traffic.engine as engine_module
+    from common.ais.boxes import FixTable, frame_boxes
+
+    params = EngineParams(period_s=60.0)
+    engines = [TrafficEngine(params), TrafficEngine(params, batch_boats=False), TrafficEngine(params)]
+    for eng in engines:
+        _feed_near_and_far(eng, seed, 100.0)
+    within = FixTable.within
+    boxed: list[int] = []  # contacts boxed per frame (the cycle's frame, then each group's)
+
+    def counting(*args: object, **kw: object) -> object:
+        out = frame_boxes(*args, **kw)  # type: ignore[arg-type]
+        boxed.append(len(out))
+        return out
+
+    monkeypatch.setattr(engine_module, "frame_boxes", counting)
+    for k in range(3):
+        t = 100.0 + 60.0 * k
+        if k:
+            for eng in engines:
+                _moved(eng, t)
+        results = []
+        for n, eng in enumerate(engines):
+            if n == 2:  # every contact in every frame (the range test of frame_boxes alone decides)
+                monkeypatch.setattr(FixTable, "within", lambda self, origin, range_m: np.ones(len(self), dtype=bool))
+            else:
+                monkeypatch.setattr(FixTable, "within", within)
+            boxed.clear()
+            results.append(eng.cycle(t))
+            # Groups near the traffic and groups in open water (nothing boxed): both kinds are compared.
+            assert any(boxed[1:]), boxed
+            assert not all(boxed[1:]), boxed
+        assert results[0].verdicts == results[1].verdicts == results[2].verdicts
+        assert results[0].stats == results[1].stats == results[2].stats
+        assert len(results[0].verdicts) == len(engines[0].boats)
+
+
+def test_the_near_and_far_fleets_sail_on_and_anchor() -> None:
+    """The comparison above is only worth something if those fleets both sail on and anchor."""
+    seen: set[str] = set()
+    for seed in range(12):
+        eng = TrafficEngine(EngineParams(period_s=60.0))
+        _feed_near_and_far(eng, seed, 100.0)
+        seen |= {f"{v.action}/{v.proven_safe}" for v in eng.cycle(100.0).verdicts}
+    assert {"normal/True", "anchor/True"} <= seen, seen
