@@ -359,7 +359,7 @@ class TrafficEngine:
             spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
             reach = spread + p.reach_m
             d_centre = np.hypot(*(fleet_xy - centre).T)
-            near = [b for b, d in zip(fleet, d_centre.tolist(), strict=True) if d <= reach + spread]
+            near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
             max_range = min(p.box_params.max_range_m, reach + spread)
             # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
             # this frame (FixTable.within: a superset of those the range test keeps).
@@ -796,8 +796,7 @@ class TrafficEngine:
         if self._speeds_t != t:
             self._speeds_t, self._speeds = t, {}
         rows = []
-        radius = []
-        for b, (x, y) in zip(boats, xy.tolist(), strict=True):
+        for b in boats:
             st = b.status
             # Frame-independent, so computed once a cycle (keyed on the inputs: a status or wind replaced at
             # the same cycle time is computed again).
@@ -811,10 +810,13 @@ class TrafficEngine:
                 )
                 hit = self._speeds[b.boat_id] = (st, key, (psi, wind, v_max, *elapsed(t, st.t)))
             rows.append(hit[2])
-            v_max, dt = hit[2][2], hit[2][4]
-            radius.append(float(math.hypot(x, y)) + v_max * (dt + p.horizon_s) * 1.01 + 100.0)
-        ks = frame.length_scale(np.array(radius)).tolist()
-        epss = frame.velocity_distortion(np.array(radius)).tolist()
+        # hypot(x, y) + v_max (dt + horizon) 1.01 + 100 per boat (math.hypot, then the same float operations in
+        # the same order as arrays).
+        hyp = np.array([math.hypot(x, y) for x, y in xy.tolist()], dtype=np.float64)
+        v_dt = np.array([(v[2], v[4]) for v in rows], dtype=np.float64).reshape(n, 2)
+        radius = hyp + v_dt[:, 0] * (v_dt[:, 1] + p.horizon_s) * 1.01 + 100.0
+        ks = frame.length_scale(radius).tolist()
+        epss = frame.velocity_distortion(radius).tolist()
         for n, (k, eps) in enumerate(zip(ks, epss, strict=True)):
             if not (math.isfinite(k) and math.isfinite(eps)):
                 ks[n], epss[n] = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
