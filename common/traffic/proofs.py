@@ -33,8 +33,10 @@ BoolArray = NDArray[np.bool_]
 IndexArray = NDArray[np.intp]
 
 #: Below this many (trajectory x contact) pairs, one dense call over every window is cheaper than the
-#: pre-filtered call per window.
-DENSE_PAIRS = 20_000
+#: pre-filtered call per window (each of which sets up the contacts' features and grid again): measured on
+#: the bench's typical cycle, a group of 4-17 boats against 3,000-10,000 contacts (up to ~100,000 pairs) is
+#: proven faster dense (docs/benchmarks.md, 2026-12-20).
+DENSE_PAIRS = 200_000
 
 
 @dataclass

@@ -87,17 +87,19 @@ def _boxes(rng: np.random.Generator, n: int, w: int, spread_m: float) -> tuple[n
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_windowed_rows_equal_the_full_matrix(seed: int) -> None:
+def test_windowed_rows_equal_the_full_matrix(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """Above DENSE_PAIRS the proofs run window by window through the pre-filter: ``rows`` (settled early)
     must equal ``matrix(...).all(axis=1)``, and ``matrix`` the AND of every window's collision_free_matrix."""
     from common.collision import collision_free_matrix
-    from common.traffic.proofs import DENSE_PAIRS, WindowedContacts
+    from common.traffic import proofs
+    from common.traffic.proofs import WindowedContacts
 
+    monkeypatch.setattr(proofs, "DENSE_PAIRS", 20_000)  # the windowed path on small arrays
     rng = np.random.default_rng(seed)
     lengths = (60.0, 120.0, 120.0, 300.0)
     ca, cb = _boxes(rng, 400, len(lengths), 8000.0)
     oa, ob = _boxes(rng, 120, len(lengths), 8000.0)
-    assert oa.shape[0] * ca.shape[0] > DENSE_PAIRS
+    assert oa.shape[0] * ca.shape[0] > proofs.DENSE_PAIRS
     proof = WindowedContacts(ca, cb, lengths, 16.0, 8)
     owners = [int(c) for c in np.asarray(rng.integers(-1, 400, size=oa.shape[0]))]
     cols = np.sort(rng.choice(400, 300, replace=False)).astype(np.intp)
