@@ -48,13 +48,13 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes, contact_boxes, fix_rows
+from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import step
 from common.errors import ServiceError
@@ -170,6 +170,7 @@ class _Group:
     near_m: float
     fixed: NDArray[np.bool_]  # per contact column: a fleet boat whose plan is to stay where it is (anchored, holding)
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
+    on_line: set[str] = field(default_factory=set)  # boats whose column holds their line's plan (set_plans)
 
 
 @dataclass
@@ -366,7 +367,9 @@ class TrafficEngine:
         stats = CycleStats(t_s=t)
         frame = self.frame_for(fleet)
         fresh_mmsi = {b.status.mmsi for b in fleet if b.status.mmsi is not None}
-        ais = self.table.boxes(t_s=t, frame=frame, horizon_s=p.horizon_s, params=p.box_params)
+        # The frame-independent part of the contact boxes, once for the cycle's frame and every group's.
+        fixes = fix_table(self.table.values(), t_s=t, params=p.box_params)
+        ais = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
         stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais, self.table)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
@@ -389,7 +392,6 @@ class TrafficEngine:
                 key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
                 cells.setdefault(key, []).append(b)
         verdicts: list[SafetyVerdict] = []
-        fix_mmsi, fix_lonlat, fix_afar = fix_rows(self.table.values(), t_s=t, params=p.box_params)
         for group in cells.values():
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
@@ -398,18 +400,12 @@ class TrafficEngine:
             spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
             reach = spread + p.reach_m
             d_centre = np.hypot(*(fleet_xy - centre).T)
-            near = [b for b, d in zip(fleet, d_centre.tolist(), strict=True) if d <= reach + spread]
-            box_params = replace(p.box_params, max_range_m=min(p.box_params.max_range_m, reach + spread))
+            near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
+            max_range = min(p.box_params.max_range_m, reach + spread)
             # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
-            # this frame; the margin covers the rounding of the map's radial distance against the sphere's.
-            near_fix = distance_m(local.origin, fix_lonlat) <= box_params.max_range_m * (1.0 + 1e-9) + 1.0
-            only = set(fix_mmsi[near_fix | fix_afar].tolist())
-            if only:
-                local_ais = self.table.boxes(
-                    t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params, only_mmsi=only
-                )
-            else:  # open water: no contact to box (what the table would give, without a pass over it)
-                local_ais = contact_boxes((), t_s=t, frame=local, horizon_s=p.horizon_s, params=box_params)
+            # this frame (FixTable.within: a superset of those the range test keeps).
+            only = fixes.within(local.origin, max_range)
+            local_ais = frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only)
             verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
@@ -453,7 +449,14 @@ class TrafficEngine:
                 b.evading_since_t = t
             b.verdict = v
             # A plan that the verdict left as it was (a boat sailing on) keeps the batched proofs against it.
-            if self._set_plan(g, b) or not self.batch_boats:
+            # A boat that planned its line and still does keeps the boxes _group put in its column: the same
+            # arithmetic as _set_plan's, so they are not computed again.
+            if b.boat_id in g.on_line and self._plans_line(b, t):
+                replanned = False
+            else:
+                g.on_line.discard(b.boat_id)
+                replanned = self._set_plan(g, b)
+            if replanned or not self.batch_boats:
                 batch.changed[g.col[b.boat_id]] = True
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
@@ -471,7 +474,7 @@ class TrafficEngine:
         """A group's contacts per window: AIS (other than fresh fleet boats), then every fleet boat's plan."""
         p = self.params
         mine_ids = {b.boat_id for b in mine}
-        keep = np.array([int(m) not in fresh_mmsi for m in ais.mmsi], dtype=bool)
+        keep = ~np.isin(ais.mmsi, np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi)))
         grid = time_grid(p)
         h = p.horizon_s
         if self.batch_boats:
@@ -496,10 +499,13 @@ class TrafficEngine:
             v_top = max(x.v_max for x in geo.values())
             dt_top = max(x.dt_s for x in geo.values())
             all_pos = np.array([geo[b.boat_id].xy for b in fleet])
-        fleet_cs = {
-            b.boat_id: prod_up(sum_up(2.0 * p.own_extent_m, p.margin_m), SPHERE_SCALE_HI, k)
-            for b, k in zip(fleet, ks, strict=True)
-        }
+        # prod_up(c, SPHERE_SCALE_HI, k) per boat, as arrays (each product rounded up one step: the same floats).
+        c_own = sum_up(2.0 * p.own_extent_m, p.margin_m)
+        if c_own == 0.0:
+            cs_fleet = [0.0] * len(fleet)
+        else:
+            cs_fleet = np.nextafter(np.nextafter(c_own * SPHERE_SCALE_HI, np.inf) * np.asarray(ks), np.inf).tolist()
+        fleet_cs = dict(zip((b.boat_id for b in fleet), cs_fleet, strict=True))
         # Fleet boats near some boat of the group (others cannot meet it within the horizon: their boxes are
         # apart, the kernel proves them): only those are the group's fleet contacts, and the sequential part
         # of the cycle only looks at the columns of those near each boat.
@@ -544,7 +550,7 @@ class TrafficEngine:
             cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
         cs = np.empty(n_con)
         cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)[keep]
-        con_mmsi: list[int | None] = [int(m) for m in ais.mmsi[keep]]
+        con_mmsi: list[int | None] = ais.mmsi[keep].tolist()
         col = {}
         for n, b in enumerate(fleet):
             c = col[b.boat_id] = m_ais + n
@@ -576,9 +582,9 @@ class TrafficEngine:
                 radius,
             )
             proof.set_plans(np.array(cols, dtype=np.intp), pa, grow(pb, extra[cols][:, None]))
-        planned = {b.boat_id for b in on_line}
+        g.on_line = {b.boat_id for b in on_line}
         for b in fleet:
-            if b.boat_id not in planned:
+            if b.boat_id not in g.on_line:
                 self._set_plan(g, b)
         return g
 
@@ -699,10 +705,11 @@ class TrafficEngine:
                     k = cands[r][0].size
                     escape[r] = (*cands[r], np.asarray(ok[at : at + k], dtype=bool))
                     at += k
-        near_cols = {}
-        for b in mine:
-            d = np.hypot(*(g.pos - g.geo[b.boat_id].xy).T)
-            near_cols[b.boat_id] = g.fleet_col[d <= g.near_m]
+        # Per boat, the fleet columns within near_m (one broadcast: the per-boat arithmetic, element by element).
+        own_xy = np.array([g.geo[i].xy for i in ids], dtype=np.float64).reshape(len(ids), 1, 2)
+        rel = g.pos[None] - own_xy
+        within = np.hypot(rel[..., 0], rel[..., 1]) <= g.near_m
+        near_cols = {i: g.fleet_col[within[n]] for n, i in enumerate(ids)}
         # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
         # columns of boats re-planned before it (_decide_boat).
         ok_anchor_fleet: dict[int, NDArray[np.bool_]] = {}
@@ -944,8 +951,7 @@ class TrafficEngine:
         if self._speeds_t != t:
             self._speeds_t, self._speeds = t, {}
         rows = []
-        radius = []
-        for b, (x, y) in zip(boats, xy.tolist(), strict=True):
+        for b in boats:
             st = b.status
             # Frame-independent, so computed once a cycle (keyed on the inputs: a status or wind replaced at
             # the same cycle time is computed again).
@@ -959,10 +965,13 @@ class TrafficEngine:
                 )
                 hit = self._speeds[b.boat_id] = (st, key, (psi, wind, v_max, *elapsed(t, st.t)))
             rows.append(hit[2])
-            v_max, dt = hit[2][2], hit[2][4]
-            radius.append(float(math.hypot(x, y)) + v_max * (dt + p.horizon_s) * 1.01 + 100.0)
-        ks = frame.length_scale(np.array(radius)).tolist()
-        epss = frame.velocity_distortion(np.array(radius)).tolist()
+        # hypot(x, y) + v_max (dt + horizon) 1.01 + 100 per boat (math.hypot, then the same float operations in
+        # the same order as arrays).
+        hyp = np.array([math.hypot(x, y) for x, y in xy.tolist()], dtype=np.float64)
+        v_dt = np.array([(v[2], v[4]) for v in rows], dtype=np.float64).reshape(n, 2)
+        radius = hyp + v_dt[:, 0] * (v_dt[:, 1] + p.horizon_s) * 1.01 + 100.0
+        ks = frame.length_scale(radius).tolist()
+        epss = frame.velocity_distortion(radius).tolist()
         for n, (k, eps) in enumerate(zip(ks, epss, strict=True)):
             if not (math.isfinite(k) and math.isfinite(eps)):
                 ks[n], epss[n] = 2.0, 1.0  # beyond any bound: the whole disc (sound, useless)
