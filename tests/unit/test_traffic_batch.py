@@ -202,7 +202,7 @@ def test_pre_filtered_cycle_equals_the_full_one_near_and_far_from_traffic(
     import common.traffic.engine as engine_module
     from common.ais.boxes import FixTable, frame_boxes
 
-    params = EngineParams(period_s=60.0)
+    params = EngineParams(period_s=60.0, heard_s=0.0)
     engines = [TrafficEngine(params), TrafficEngine(params, batch_boats=False), TrafficEngine(params)]
     for eng in engines:
         _feed_near_and_far(eng, seed, 100.0)
@@ -240,7 +240,7 @@ def test_the_near_and_far_fleets_sail_on_and_anchor() -> None:
     """The comparison above is only worth something if those fleets both sail on and anchor."""
     seen: set[str] = set()
     for seed in range(12):
-        eng = TrafficEngine(EngineParams(period_s=60.0))
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
         _feed_near_and_far(eng, seed, 100.0)
         seen |= {f"{v.action}/{v.proven_safe}" for v in eng.cycle(100.0).verdicts}
     assert {"normal/True", "anchor/True"} <= seen, seen
