@@ -121,7 +121,8 @@ def _nmea(rng: np.random.Generator, t_s: float) -> list[bytes]:
 
 
 def _engine(statuses: list[BoatStatus], missions: list[Mission], *, batch_boats: bool = True) -> TrafficEngine:
-    eng = TrafficEngine(EngineParams(), batch_boats=batch_boats)
+    # A cycle of a service that has heard every contact (heard_s=0): the proofs it measures decide the verdicts.
+    eng = TrafficEngine(EngineParams(heard_s=0.0), batch_boats=batch_boats)
     for st, m in zip(statuses, missions, strict=True):
         eng.on_status(st)
         eng.on_mission(m)
@@ -296,7 +297,7 @@ def _ingest_row(progress: Callable[[str], None]) -> list[Row]:
             from services.traffic.inputs import subscribe_zenoh_ais
 
             subscribe_zenoh_ais(bus, keys, queue)
-            eng = TrafficEngine(EngineParams())
+            eng = TrafficEngine(EngineParams(heard_s=0.0))
             done = threading.Event()
             count = [0]
             last = [0.0]
