@@ -361,8 +361,9 @@ class TrafficHealth(WireModel):
     AIS contacts tracked, ``stale_contacts`` those whose newest fix is older than a minute (boxed as any course
     at top speed). ``counters`` are its bad-input and failure counters by kind since start. Optional:
     ``last_cycle_delay_s``, time base seconds from the newest cycle's ``t`` to its publication, and
-    ``late_cycles``, runs of a cycle whose verdicts came out later than half of ``reaction_s`` (docs/traffic.md
-    §2.3).
+    ``late_cycles``, runs of a cycle whose verdicts came out later than half of ``reaction_s``, and
+    ``reaction_s``, the reaction time the newest cycle's proofs assumed: at least the configured one, more on a
+    fast time base (docs/traffic.md §2.3).
     """
 
     service_id: Annotated[str, Field(strict=True, pattern=ID_PATTERN)]
@@ -384,6 +385,7 @@ class TrafficHealth(WireModel):
     # Optional (a reader of an older service gets the defaults; an older reader ignores them).
     late_cycles: Count = 0
     last_cycle_delay_s: Annotated[StrictFloat, Field(ge=0.0, le=MAX_T_S)] | None = None
+    reaction_s: Annotated[StrictFloat, Field(ge=0.0, le=MAX_T_S)] | None = None
 
 
 class EncounterVessel(WirePart):

@@ -42,6 +42,7 @@ from typing import Final, TypedDict
 from common import encounters as enc
 from common.ais.time_stamp import fix_second, resolve_second
 from common.errors import BusError, ConfigError, InvalidArgumentError, SailfleetError
+from common.intervals import prod_up
 from common.keys import KeySpace, check_id
 from common.messages import (
     MAX_HEALTH_KINDS,
@@ -65,7 +66,7 @@ from common.traffic import (
     parse_shard,
 )
 from services import runtime
-from services.args import int_arg, non_negative_arg, positive_arg
+from services.args import float_arg, int_arg, non_negative_arg, positive_arg
 from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
 from services.traffic.inputs import (
     AisCatcherHttpInput,
@@ -88,6 +89,7 @@ __all__ = [
     "configure",
     "ingest_resolved",
     "main",
+    "reaction_time_s",
 ]
 
 log = logging.getLogger("services.traffic")
@@ -131,6 +133,34 @@ MAX_AIS_GUARD_S: Final = 30.0
 LATE_FRACTION: Final = 0.5
 #: Re-runs of a late cycle at the current time before its verdicts go out with ``proven_safe=False``.
 MAX_LATE_RERUNS: Final = 2
+#: ``--wall-latency-s``: wall seconds from a cycle's ``t`` to the boat acting on its verdict that the proofs
+#: allow for (docs/traffic.md §2.3): the cycle's own run, the publication, the transit and the boat's next control
+#: step, and the fleet's clock running ahead of the service's estimate of it. Measured in the loaded demo at 18-20x:
+#: verdicts taken up to 15 s of the time base (0.8 wall s) after their ``t``. MAX_WALL_LATENCY_S: its top.
+WALL_LATENCY_S: Final = 1.0
+MAX_WALL_LATENCY_S: Final = 60.0
+#: The effective reaction time (:func:`reaction_time_s`) is set this much above what the observed rate needs and
+#: lowered only once the need falls below REACTION_SHRINK of it: the measured rate jitters by a few per cent from
+#: status to status, and the engine's premise (and the log line that says so) should change with the pace of the
+#: time base, not with every status.
+REACTION_HEADROOM: Final = 1.1
+REACTION_SHRINK: Final = 0.8
+
+
+def reaction_time_s(base_s: float, rate: float, wall_latency_s: float, current_s: float | None = None) -> float:
+    """The reaction time the proofs assume (``EngineParams.reaction_s``) on a time base that runs at ``rate``
+    seconds per wall second: at least ``base_s``, and at least ``rate x wall_latency_s`` (docs/traffic.md §2.3).
+
+    Above ``base_s`` it is rounded up to whole seconds with REACTION_HEADROOM; ``current_s`` (the value in use) is
+    kept while it covers the need and the need is not below REACTION_SHRINK of it. Never below the need: a wider
+    reaction time only widens the boxes, so keeping the larger value is sound.
+    """
+    need = max(base_s, prod_up(rate, wall_latency_s))
+    # The headroom is slack beyond the need (a product's last bit of rounding does not make 22 s into 23 s).
+    target = base_s if need <= base_s else max(need, float(math.ceil(need * REACTION_HEADROOM - 1e-9)))
+    if current_s is not None and need <= current_s and target >= REACTION_SHRINK * current_s:
+        return current_s
+    return target
 
 
 class ObservedClock:
@@ -245,11 +275,15 @@ def ingest_resolved(engine: TrafficEngine, data: bytes, estimate_s: float, defau
     return n
 
 
-def check_service_options(*, time_base: str, warmup_s: float, extrapolate_s: float, ais_guard_s: float) -> None:
-    """Refuse the service options that would leave it silent or date AIS wrongly (docs/traffic.md §2).
+def check_service_options(
+    *, time_base: str, warmup_s: float, extrapolate_s: float, ais_guard_s: float, wall_latency_s: float = WALL_LATENCY_S
+) -> None:
+    """Refuse the service options that would leave it silent or date AIS wrongly (docs/traffic.md §2), or make
+    the proofs' reaction time meaningless (``wall_latency_s``, §2.3).
 
     Raises:
-        InvalidArgumentError: naming the option (``time_base``, ``warmup_s``, ``extrapolate_s``, ``ais_guard_s``).
+        InvalidArgumentError: naming the option (``time_base``, ``warmup_s``, ``extrapolate_s``, ``ais_guard_s``,
+            ``wall_latency_s``).
     """
     if time_base not in TIME_BASES:
         raise InvalidArgumentError("time_base", f"must be one of {TIME_BASES}, got {time_base!r}")
@@ -257,6 +291,7 @@ def check_service_options(*, time_base: str, warmup_s: float, extrapolate_s: flo
         ("warmup_s", warmup_s, MAX_WARMUP_S),
         ("extrapolate_s", extrapolate_s, MAX_EXTRAPOLATE_S),
         ("ais_guard_s", ais_guard_s, MAX_AIS_GUARD_S),
+        ("wall_latency_s", wall_latency_s, MAX_WALL_LATENCY_S),
     ):
         if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 <= value <= top):
             raise InvalidArgumentError(name, f"must be a number in [0, {top:g}] seconds, got {value!r}")
@@ -271,6 +306,7 @@ class ServiceOptions(TypedDict):
     ais_guard_s: float
     extrapolate_s: float
     warmup_s: float
+    wall_latency_s: float
     encounters: enc.EncounterParams | None
 
 
@@ -295,20 +331,28 @@ class TrafficService:
         ais_guard_s: float = 5.0,
         extrapolate_s: float = 2.0,
         warmup_s: float = 5.0,
+        wall_latency_s: float = WALL_LATENCY_S,
         encounters: enc.EncounterParams | None = None,
         wall: Callable[[], float] = time.monotonic,
         unix: Callable[[], float] = time.time,
         cpu: Callable[[], float] = time.thread_time,
     ) -> None:
         check_service_options(
-            time_base=time_base, warmup_s=warmup_s, extrapolate_s=extrapolate_s, ais_guard_s=ais_guard_s
+            time_base=time_base,
+            warmup_s=warmup_s,
+            extrapolate_s=extrapolate_s,
+            ais_guard_s=ais_guard_s,
+            wall_latency_s=wall_latency_s,
         )
         self.bus = bus
         self.keys = keys
         self.engine = engine
+        # The parameters as configured: the engine's reaction_s is set from them and the observed rate before
+        # every cycle (_apply_reaction).
+        self.base_params = base = engine.params
         # A restarted time base starts the fleet's state over (its statuses would all be "older than the
         # previous"): a fresh engine of the same kind and parameters.
-        self._new_engine: Callable[[], TrafficEngine] = lambda: type(engine)(engine.params)
+        self._new_engine: Callable[[], TrafficEngine] = lambda: type(engine)(base)
         self.counters = counters
         self.service_id = service_id
         self.time_base = time_base
@@ -316,6 +360,11 @@ class TrafficService:
         self.wind_from_sensors = wind_from_sensors
         self.ais_guard_s = ais_guard_s
         self.warmup_s = warmup_s
+        self.wall_latency_s = wall_latency_s
+        # The reaction time the newest cycle's proofs assumed (EngineParams.reaction_s; docs/traffic.md §2.3),
+        # and how many times it grew (each logged at INFO).
+        self.reaction_s = base.reaction_s
+        self.reaction_widened = 0
         self.wall = wall
         self.unix = unix
         self.cpu = cpu  # this thread's CPU time: what a re-run of a cycle costs, whatever the host's load
@@ -710,7 +759,7 @@ class TrafficService:
         for v in result.verdicts:
             self._verdict_t[v.boat_id] = (v.t, v.valid_until)
             self._warned.discard(v.boat_id)
-        rate = self.clock.rate if self.time_base == "observed" else 1.0
+        rate = self.rate()
         if elapsed_s * rate > period:
             self.counters.count(
                 "cycle overran the period",
@@ -734,6 +783,34 @@ class TrafficService:
         )
         return result
 
+    def rate(self) -> float:
+        """Time base seconds per wall second: the observed clock's measured rate, 1 on the wall time base."""
+        return self.clock.rate if self.time_base == "observed" else 1.0
+
+    def _apply_reaction(self) -> float:
+        """Set the engine's ``reaction_s`` for the next run of a cycle from the observed rate
+        (:func:`reaction_time_s`, docs/traffic.md §2.3) and return it. Every other parameter stays as configured;
+        a change is logged (INFO) and a growth counted in ``reaction_widened``."""
+        base = self.base_params.reaction_s
+        rate = self.rate()
+        reaction = reaction_time_s(base, rate, self.wall_latency_s, self.reaction_s)
+        if reaction != self.reaction_s:
+            if reaction > self.reaction_s:
+                self.reaction_widened += 1
+            log.info(
+                "reaction time of the proofs %g -> %g s of the time base: the time base runs at %.1f s per wall "
+                "second, and --wall-latency-s %g (at least %g s)",
+                self.reaction_s,
+                reaction,
+                rate,
+                self.wall_latency_s,
+                base,
+            )
+            self.reaction_s = reaction
+        if self.engine.params.reaction_s != reaction:
+            self.engine.params = replace(self.engine.params, reaction_s=reaction)
+        return reaction
+
     def _run_cycle(self, t: float) -> CycleResult:
         stop = self._stop
         return self.engine.cycle(t) if stop is None else self.engine.cycle(t, cancelled=stop.is_set)
@@ -752,6 +829,7 @@ class TrafficService:
     def _timely_cycle(self, t: float, t_wall: float) -> CycleResult | None:
         """The cycle at ``t``, its delay checked right before publication (docs/traffic.md §2.3).
 
+        Each run first sets the engine's ``reaction_s`` from the observed rate (:meth:`_apply_reaction`).
         Verdicts later than ``LATE_FRACTION * reaction_s`` after their ``t`` are counted ``verdict late``; the
         cycle is run again at the current time, with the inputs that came meanwhile, at most
         :data:`MAX_LATE_RERUNS` times, only while a run's own CPU time (at the observed rate) fits the bound,
@@ -762,12 +840,13 @@ class TrafficService:
         Raises what :meth:`TrafficEngine.cycle` raises.
         """
         engine = self.engine
-        bound = LATE_FRACTION * engine.params.reaction_s
         reruns = 0
         while True:
+            # The same reaction time in the proofs and in the bound on their publication delay.
+            bound = LATE_FRACTION * self._apply_reaction()
             cpu0 = self.cpu()
             result = self._run_cycle(t)
-            cost_s = (self.cpu() - cpu0) * (self.clock.rate if self.time_base == "observed" else 1.0)
+            cost_s = (self.cpu() - cpu0) * self.rate()
             delay = self.delay_s(result.stats.t_s, t, t_wall)
             self.last_delay_s = max(0.0, delay)
             if delay <= bound or not any(v.proven_safe for v in result.verdicts):
@@ -778,7 +857,7 @@ class TrafficService:
             self.counters.count(
                 "verdict late",
                 f"cycle t={result.stats.t_s:.1f}: {delay:.1f} s of the time base before publication "
-                f"> {bound:g} s ({LATE_FRACTION:g} x reaction_s; its CPU {cost_s:.1f} s): "
+                f"> {bound:g} s ({LATE_FRACTION:g} x reaction_s {self.reaction_s:g} s; its CPU {cost_s:.1f} s): "
                 + ("run again at the current time" if again else "published with proven_safe=False"),
             )
             if not again:
@@ -855,6 +934,7 @@ class TrafficService:
             stale_contacts=stale,
             late_cycles=self.late_cycles,
             last_cycle_delay_s=self.last_delay_s,
+            reaction_s=float(min(self.reaction_s, MAX_T_S)),
             counters={k[:200]: n for k, n in sorted(counts.items())[:MAX_HEALTH_KINDS]},
         )
 
@@ -1022,6 +1102,7 @@ def _shard(text: str) -> tuple[int, int]:
 _SLICES: Final = int_arg(1, 4096)
 _WINDOWS: Final = int_arg(1, 60)
 _PORT: Final = int_arg(0, 65535, "a UDP port")
+_WALL_LATENCY: Final = float_arg(0.0, MAX_WALL_LATENCY_S)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1078,6 +1159,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall seconds the observed clock runs on without a new status, <= 60 (2)")  # fmt: skip
     p.add_argument("--warmup-s", type=non_negative_arg, default=5.0,
                    help="time base seconds from the first status to the first cycle, <= 3600 (5)")  # fmt: skip
+    p.add_argument("--wall-latency-s", type=_WALL_LATENCY, default=WALL_LATENCY_S,
+                   help="wall seconds the proofs allow from a verdict's t to the boat acting on it: their reaction "
+                   f"time is at least the time base's rate times this, in [0, {MAX_WALL_LATENCY_S:g}] "
+                   f"({WALL_LATENCY_S:g})")  # fmt: skip
     p.add_argument("--no-wind-from-sensors", action="store_true", help="do not read the wind from boat/*/sensors")
     p.add_argument("--id", default=None, help="service id of the liveliness token (default shard-I-of-N)")
     runtime.add_encounter_arguments(p)
@@ -1117,7 +1202,9 @@ def _start_json_feeds(
     return feeds
 
 
-_OPTION_NAMES: Final = re.compile(r"\b(period_s|horizon_s|anchor_s|warmup_s|extrapolate_s|ais_guard_s|time_base)\b")
+_OPTION_NAMES: Final = re.compile(
+    r"\b(period_s|horizon_s|anchor_s|warmup_s|extrapolate_s|ais_guard_s|wall_latency_s|time_base)\b"
+)
 
 
 def _name_options(text: str) -> str:
@@ -1151,12 +1238,17 @@ def configure(args: argparse.Namespace) -> tuple[EngineParams, ServiceOptions]:
         ais_guard_s=args.ais_guard_s,
         extrapolate_s=args.extrapolate_s,
         warmup_s=args.warmup_s,
+        wall_latency_s=args.wall_latency_s,
         # Shard 0 computes the events for the whole fleet (every service knows every boat's status), so that
         # a sharded deployment publishes each encounter once.
         encounters=runtime.encounter_params(args) if args.shard[0] == 0 else None,
     )
     check_service_options(
-        time_base=args.time_base, warmup_s=args.warmup_s, extrapolate_s=args.extrapolate_s, ais_guard_s=args.ais_guard_s
+        time_base=args.time_base,
+        warmup_s=args.warmup_s,
+        extrapolate_s=args.extrapolate_s,
+        ais_guard_s=args.ais_guard_s,
+        wall_latency_s=args.wall_latency_s,
     )
     return params, options
 

@@ -136,10 +136,12 @@ def test_a_cycle_late_every_time_is_published_unproven(net: FakeNetwork) -> None
 
 
 def test_a_cycle_too_costly_to_be_on_time_is_not_run_again(net: FakeNetwork) -> None:
-    # 0.5 s of CPU at 20x is 10 s of the time base: a re-run would be late too.
-    svc, engine, fleet = _service(net, pauses=[], cpu_s=0.5)
+    # 1 s of CPU at 20x is 20 s of the time base: a re-run would be late too (the bound, half the reaction time
+    # the proofs assumed at this rate, is 11 s).
+    svc, engine, fleet = _service(net, pauses=[], cpu_s=1.0)
     bound = LATE_FRACTION * engine.params.reaction_s
-    assert bound < 0.5 * 20.0
+    assert bound == LATE_FRACTION * svc.reaction_s == pytest.approx(11.0)
+    assert bound < 1.0 * 20.0
     assert engine.runs == [10.0]
     (v,) = fleet.verdicts["b1"]
     assert not v.proven_safe

@@ -274,6 +274,12 @@ def test_the_timing_rules_of_engine_params() -> None:
         assert err.value.argument == name
     with pytest.raises(InvalidArgumentError, match="time_base"):
         check_service_options(time_base="gps", warmup_s=0.0, extrapolate_s=0.0, ais_guard_s=0.0)
+    for bad in (-1.0, 61.0, math.nan, math.inf):
+        with pytest.raises(InvalidArgumentError) as err:
+            check_service_options(
+                time_base="observed", warmup_s=0.0, extrapolate_s=0.0, ais_guard_s=0.0, wall_latency_s=bad
+            )
+        assert err.value.argument == "wall_latency_s"
 
 
 def test_the_observed_clock_tolerance_grows_with_the_rate() -> None:
@@ -436,7 +442,8 @@ def _num(x: float) -> str:
 def command_lines(draw: st.DrawFn) -> list[str]:
     argv: list[str] = []
     if draw(st.integers(0, 3)) == 0:  # anything, mostly refused
-        for option in ("--period-s", "--horizon-s", "--anchor-s", "--warmup-s", "--extrapolate-s", "--ais-guard-s"):
+        options = ("--period-s", "--horizon-s", "--anchor-s", "--warmup-s", "--extrapolate-s", "--ais-guard-s")
+        for option in (*options, "--wall-latency-s"):
             if draw(st.booleans()):
                 argv += [option, draw(_seconds)]
     else:  # near and at the edges of the accepted region
@@ -448,6 +455,7 @@ def command_lines(draw: st.DrawFn) -> list[str]:
         argv += ["--warmup-s", _num(draw(st.one_of(st.sampled_from([0.0, 5.0, 3600.0]), st.floats(0.0, 3600.0))))]
         argv += ["--extrapolate-s", draw(st.sampled_from(["0", "2", "60"]))]
         argv += ["--ais-guard-s", draw(st.sampled_from(["0", "5", "30"]))]
+        argv += ["--wall-latency-s", draw(st.sampled_from(["0", "1", "2.5", "60"]))]
     if draw(st.booleans()):
         argv += ["--time-base", draw(st.sampled_from(["observed", "wall"]))]
     if draw(st.booleans()):
@@ -485,7 +493,7 @@ def test_every_accepted_option_set_gives_verdicts(argv: list[str], speed: float)
     else:
         refused = None
     if refused is not None:
-        names = {"period_s", "horizon_s", "anchor_s", "warmup_s", "extrapolate_s", "ais_guard_s"}
+        names = {"period_s", "horizon_s", "anchor_s", "warmup_s", "extrapolate_s", "ais_guard_s", "wall_latency_s"}
         assert refused.argument in names, refused
         event("refused by the parameter checks")
         return
