@@ -7,8 +7,9 @@ done), once with no load of ours and once with a CPU hog on each of the two core
 pass"``, killed by pid after the run); same scenario, same seed. A recorder on the demo's router counts per boat
 the anchors and evasions started and the unproven verdicts (:class:`common.approaches.EncounterBoard`, as the
 demo's end table does), the time of its first ``done`` status, and how far the simulation (``sim/truth``) was
-past a verdict's ``t`` when the verdict arrived; the traffic log gives the ``verdict late`` count
-(docs/traffic.md §2.3).
+past a verdict's ``t`` when the verdict arrived, against the reaction time its proofs assumed (the traffic
+service's health, ``reaction_s``: at least 10 s, more on a fast time base); the traffic log gives the ``verdict
+late`` count (docs/traffic.md §2.3).
 
 Target (issue 14): the same decisions within one anchor per boat. Each run takes 70-150 wall seconds; the
 whole module about 3-5 minutes. Not part of ``make test``: it measures the machine as much as the code.
@@ -32,7 +33,7 @@ from pathlib import Path
 from common.approaches import EncounterBoard
 from common.errors import SailfleetError
 from common.keys import KeySpace
-from common.messages import BoatStatus, SafetyVerdict, SimTruth, decode
+from common.messages import BoatStatus, SafetyVerdict, SimTruth, TrafficHealth, decode
 from services.bus.base import Sample
 from services.demo.orchestrate import wait_for_port
 from tests.bench.harness import Row
@@ -61,7 +62,22 @@ class Recorder:
     last_truth: tuple[float, float] | None = None
     arrival_lag_s: list[float] = field(default_factory=list)
     proven_lag_s: list[float] = field(default_factory=list)  # of the verdicts sent as proven only
+    # The reaction time of the traffic service's proofs (its health), and of the proven verdicts those that
+    # arrived later after their t than it (the proof's premise broken).
+    reaction_s: float = 10.0
+    reactions_s: set[float] = field(default_factory=set)
+    proven_beyond_reaction: int = 0
     lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def on_health(self, sample: Sample) -> None:
+        try:
+            h = decode(TrafficHealth, sample.payload)
+        except SailfleetError:
+            return
+        if h.reaction_s is not None:
+            with self.lock:
+                self.reaction_s = h.reaction_s
+                self.reactions_s.add(h.reaction_s)
 
     def on_truth(self, sample: Sample) -> None:
         try:
@@ -96,6 +112,7 @@ class Recorder:
                 self.arrival_lag_s.append(self.sim_t - v.t)
                 if v.proven_safe:
                     self.proven_lag_s.append(self.sim_t - v.t)
+                    self.proven_beyond_reaction += self.sim_t - v.t > self.reaction_s
 
 
 @dataclass(frozen=True)
@@ -115,6 +132,8 @@ class DemoRun:
     lag_p90_s: float
     lag_max_s: float
     proven_lag_max_s: float
+    proven_beyond_reaction: int
+    reactions_s: tuple[float, ...]
     late_cycles: int
     taken_late: int
     exit_code: int | None
@@ -176,6 +195,7 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         bus.subscribe(keys.truth(), rec.on_truth)
         bus.subscribe(keys.all_boats("status"), rec.on_status)
         bus.subscribe(keys.all_boats("safety"), rec.on_verdict)
+        bus.subscribe(keys.all_traffic_health(), rec.on_health)
         next_report = started + PROGRESS_EVERY_S
         while demo.poll() is None:
             now = time.monotonic()
@@ -232,6 +252,8 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         lag_p90_s=_quantile(rec.arrival_lag_s, 0.9),
         lag_max_s=max(rec.arrival_lag_s, default=math.nan),
         proven_lag_max_s=max(rec.proven_lag_s, default=math.nan),
+        proven_beyond_reaction=rec.proven_beyond_reaction,
+        reactions_s=tuple(sorted(rec.reactions_s)),
         late_cycles=late,
         taken_late=taken_late,
         exit_code=demo.returncode,
@@ -244,7 +266,8 @@ def describe(r: DemoRun) -> list[str]:
     lines = [
         f"{r.label} ({r.hogs} hogs): {r.wall_s:.0f} s wall, simulation to t = {r.end_t:.0f} s at ~{r.sim_factor:.1f}x, "
         f"verdict arrival after its t p90 {r.lag_p90_s:.1f} s / max {r.lag_max_s:.1f} s (proven ones: max "
-        f"{r.proven_lag_max_s:.1f} s), "
+        f"{r.proven_lag_max_s:.1f} s, {r.proven_beyond_reaction} beyond the proofs' reaction time, which was "
+        f"{', '.join(f'{x:g}' for x in r.reactions_s) or '?'} s), "
         f"'verdict late' {r.late_cycles}, taken late by the boats {r.taken_late}, demo exit {r.exit_code}, "
         f"logs in {r.log_dir}",
         "  boat       anchors evasions unproven  done at t",
@@ -317,14 +340,24 @@ def run(progress: Callable[[str], None]) -> list[Row]:
             higher_is_better=False,
         ),
         Row(
-            name=f"demo, {HOGS} CPU hogs: arrival after its t of the verdicts sent as proven, max",
+            name=f"demo, {HOGS} CPU hogs: arrival after its t of the verdicts sent as proven, max (reaction_s "
+            f"{'/'.join(f'{x:g}' for x in loaded.reactions_s) or '?'} s)",
             value=loaded.proven_lag_max_s,
             unit="s (sim)",
             baseline_name="idle run",
             baseline_value=idle.proven_lag_max_s,
             higher_is_better=False,
-            target="<= reaction_s (10 s)",
-            target_met=loaded.proven_lag_max_s <= 10.0,
+        ),
+        Row(
+            name=f"demo, {HOGS} CPU hogs: verdicts sent as proven that arrived later than the reaction time of "
+            "their proofs",
+            value=float(loaded.proven_beyond_reaction),
+            unit="verdicts",
+            baseline_name="idle run",
+            baseline_value=float(idle.proven_beyond_reaction),
+            higher_is_better=False,
+            target="0",
+            target_met=loaded.proven_beyond_reaction == 0 and idle.proven_beyond_reaction == 0,
         ),
         Row(
             name=f"demo, {HOGS} CPU hogs: cycles found late ('verdict late')",
