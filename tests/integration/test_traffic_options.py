@@ -100,6 +100,7 @@ def test_a_two_second_period_gives_verdicts(
     assert last.last_cycle_delay_s is not None
     assert 0.0 <= last.last_cycle_delay_s < 5.0
     assert last.late_cycles == 0
+    assert last.reaction_s == 10.0  # the time base is UNIX time: the configured reaction time
     assert svc.stop(signal.SIGINT) == 0
     assert "failed cycle" not in svc.output()
 
@@ -111,3 +112,36 @@ def test_an_option_set_that_would_silence_it_is_refused_at_start(
     assert svc.wait_exit(30.0) == 2
     out = svc.output()
     assert "traffic cannot start: --horizon-s: must be >= 2 x --period-s" in out, out
+
+
+def test_the_wall_latency_sets_the_reaction_time_of_the_proofs(
+    router: RouterProcess, start_service: Callable[..., ServiceProcess], zenoh_bus: Callable[[], ZenohBus]
+) -> None:
+    # At 1x, --wall-latency-s 20 asks for a reaction time of 20 s (22 with the headroom, docs/traffic.md §2.3).
+    keys = KeySpace("react")
+    svc = start_service(
+        "services.traffic", "--connect", router.endpoint, "--prefix", "react", "--period-s", "2", "--warmup-s", "1",
+        "--wall-latency-s", "20", "--log-level", "INFO",
+    )  # fmt: skip
+    svc.wait_for_line("traffic service .* up", timeout_s=30.0)
+    boat = Boat(zenoh_bus(), keys)
+    wait_for(boat.healths, 20.0, "the service's health before any status")
+    boat.start()
+    try:
+        last = wait_for(lambda: [h for h in boat.healths() if h.cycles >= 2], 30.0, "health after two cycles")[-1]
+    finally:
+        boat.close()
+    # The rate of UNIX time measured between statuses is 1 within a few per cent.
+    assert last.reaction_s is not None
+    assert 20.0 <= last.reaction_s <= 25.0, last.reaction_s
+    svc.wait_for_line(r"reaction time of the proofs 10 -> 2\d s", timeout_s=5.0)
+    assert svc.stop(signal.SIGINT) == 0
+
+
+def test_a_wall_latency_out_of_range_is_refused_naming_the_option(
+    start_service: Callable[..., ServiceProcess],
+) -> None:
+    for value in ("61", "-1", "nan"):
+        svc = start_service("services.traffic", "--wall-latency-s", value, "--connect", "tcp/127.0.0.1:1")
+        assert svc.wait_exit(30.0) == 2
+        assert "--wall-latency-s" in svc.output(), svc.output()
