@@ -136,9 +136,15 @@ MAX_LATE_RERUNS: Final = 2
 #: ``--wall-latency-s``: wall seconds from a cycle's ``t`` to the boat acting on its verdict that the proofs
 #: allow for (docs/traffic.md §2.3): the cycle's own run, the publication, the transit and the boat's next control
 #: step, and the fleet's clock running ahead of the service's estimate of it. Measured in the loaded demo at 18-20x:
-#: verdicts taken up to 15 s of the time base (0.8 wall s) after their ``t``. MAX_WALL_LATENCY_S: its top.
-WALL_LATENCY_S: Final = 1.0
+#: verdicts taken up to 22 s of the time base (1.1 wall s) after their ``t``. MAX_WALL_LATENCY_S: its top.
+WALL_LATENCY_S: Final = 1.5
 MAX_WALL_LATENCY_S: Final = 60.0
+#: The pace the reaction time is computed from: the time base's rate over the last PACE_WINDOW_S wall seconds
+#: (once PACE_MIN_SPAN_S are covered; the observed clock's own rate until then). The clock's rate, measured over
+#: half a second and smoothed, follows every burst of statuses (13-29x in a 20x demo beside two CPU hogs); the
+#: proofs' premise would follow it, and the decisions the host's load.
+PACE_WINDOW_S: Final = 10.0
+PACE_MIN_SPAN_S: Final = 2.0
 #: The effective reaction time (:func:`reaction_time_s`) is set this much above what the observed rate needs and
 #: lowered only once the need falls below REACTION_SHRINK of it: the measured rate jitters by a few per cent from
 #: status to status, and the engine's premise (and the log line that says so) should change with the pace of the
@@ -365,6 +371,7 @@ class TrafficService:
         # and how many times it grew (each logged at INFO).
         self.reaction_s = base.reaction_s
         self.reaction_widened = 0
+        self._pace: deque[tuple[float, float]] = deque()  # (t, wall) of the clock's moves, PACE_WINDOW_S of them
         self.wall = wall
         self.unix = unix
         self.cpu = cpu  # this thread's CPU time: what a re-run of a cycle costs, whatever the host's load
@@ -547,6 +554,7 @@ class TrafficService:
         """The time base went back (a restarted simulation): clock, timer and fleet state start over."""
         self.counters.count("time base restarted", f"{why}: clock, timer and fleet state start over")
         self.clock.restart()
+        self._pace.clear()
         self.engine = self._new_engine()
         self._next_cycle_t = self._last_t = None
         self._on_time()
@@ -605,8 +613,10 @@ class TrafficService:
         if why:
             self.counters.count("implausible BoatStatus", f"{status.boat_id}: {why}")
             return
-        if self.time_base == "observed":
-            self.clock.observe(status.t, item.wall_s)
+        if self.time_base == "observed" and self.clock.observe(status.t, item.wall_s):
+            self._pace.append((status.t, item.wall_s))
+            while len(self._pace) > 2 and item.wall_s - self._pace[1][1] >= PACE_WINDOW_S:
+                self._pace.popleft()
 
     def _take_ais(self, wall_s: float, data: bytes, source: str) -> None:
         t = self._stamp(wall_s)
@@ -787,12 +797,23 @@ class TrafficService:
         """Time base seconds per wall second: the observed clock's measured rate, 1 on the wall time base."""
         return self.clock.rate if self.time_base == "observed" else 1.0
 
+    def pace(self) -> float:
+        """The time base's rate over the last PACE_WINDOW_S wall seconds (the clock's rate before PACE_MIN_SPAN_S
+        of observations; 1 on the wall time base): what the reaction time is computed from."""
+        if self.time_base != "observed":
+            return 1.0
+        if len(self._pace) >= 2:
+            (t0, w0), (t1, w1) = self._pace[0], self._pace[-1]
+            if w1 - w0 >= PACE_MIN_SPAN_S:
+                return (t1 - t0) / (w1 - w0)
+        return self.clock.rate
+
     def _apply_reaction(self) -> float:
         """Set the engine's ``reaction_s`` for the next run of a cycle from the observed rate
         (:func:`reaction_time_s`, docs/traffic.md §2.3) and return it. Every other parameter stays as configured;
         a change is logged (INFO) and a growth counted in ``reaction_widened``."""
         base = self.base_params.reaction_s
-        rate = self.rate()
+        rate = self.pace()
         reaction = reaction_time_s(base, rate, self.wall_latency_s, self.reaction_s)
         if reaction != self.reaction_s:
             if reaction > self.reaction_s:

@@ -62,11 +62,10 @@ class Recorder:
     last_truth: tuple[float, float] | None = None
     arrival_lag_s: list[float] = field(default_factory=list)
     proven_lag_s: list[float] = field(default_factory=list)  # of the verdicts sent as proven only
-    # The reaction time of the traffic service's proofs (its health), and of the proven verdicts those that
-    # arrived later after their t than it (the proof's premise broken).
-    reaction_s: float = 10.0
-    reactions_s: set[float] = field(default_factory=set)
-    proven_beyond_reaction: int = 0
+    # The reaction time of the traffic service's proofs by cycle t (its health after the cycle), and the proven
+    # verdicts' (t, arrival lag): those later than their cycle's reaction time broke the proof's premise.
+    reaction_of: dict[float, float] = field(default_factory=dict)
+    proven_at: list[tuple[float, float]] = field(default_factory=list)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def on_health(self, sample: Sample) -> None:
@@ -74,10 +73,15 @@ class Recorder:
             h = decode(TrafficHealth, sample.payload)
         except SailfleetError:
             return
-        if h.reaction_s is not None:
+        if h.reaction_s is not None and h.last_cycle_t is not None:
             with self.lock:
-                self.reaction_s = h.reaction_s
-                self.reactions_s.add(h.reaction_s)
+                self.reaction_of[h.last_cycle_t] = h.reaction_s
+
+    def beyond_reaction(self) -> int:
+        """Proven verdicts that arrived later after their t than their cycle's reaction time (10 s when the
+        health did not say: a service without the field)."""
+        with self.lock:
+            return sum(lag > self.reaction_of.get(t, 10.0) for t, lag in self.proven_at)
 
     def on_truth(self, sample: Sample) -> None:
         try:
@@ -112,7 +116,7 @@ class Recorder:
                 self.arrival_lag_s.append(self.sim_t - v.t)
                 if v.proven_safe:
                     self.proven_lag_s.append(self.sim_t - v.t)
-                    self.proven_beyond_reaction += self.sim_t - v.t > self.reaction_s
+                    self.proven_at.append((v.t, self.sim_t - v.t))
 
 
 @dataclass(frozen=True)
@@ -252,8 +256,8 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         lag_p90_s=_quantile(rec.arrival_lag_s, 0.9),
         lag_max_s=max(rec.arrival_lag_s, default=math.nan),
         proven_lag_max_s=max(rec.proven_lag_s, default=math.nan),
-        proven_beyond_reaction=rec.proven_beyond_reaction,
-        reactions_s=tuple(sorted(rec.reactions_s)),
+        proven_beyond_reaction=rec.beyond_reaction(),
+        reactions_s=tuple(sorted(set(rec.reaction_of.values()))),
         late_cycles=late,
         taken_late=taken_late,
         exit_code=demo.returncode,
