@@ -136,15 +136,19 @@ MAX_LATE_RERUNS: Final = 2
 #: ``--wall-latency-s``: wall seconds from a cycle's ``t`` to the boat acting on its verdict that the proofs
 #: allow for (docs/traffic.md §2.3): the cycle's own run, the publication, the transit and the boat's next control
 #: step, and the fleet's clock running ahead of the service's estimate of it. Measured in the loaded demo at 18-20x:
-#: verdicts taken up to 22 s of the time base (1.1 wall s) after their ``t``. MAX_WALL_LATENCY_S: its top.
-WALL_LATENCY_S: Final = 1.5
+#: verdicts taken up to 22 s of the time base (1.1 wall s) after their ``t``, and 4 s on an idle machine; 1.5 wall
+#: s (33 s at 20x) widened the boxes so much that two of the five demo boats did not finish (docs/benchmarks.md).
+#: MAX_WALL_LATENCY_S: its top.
+WALL_LATENCY_S: Final = 1.0
 MAX_WALL_LATENCY_S: Final = 60.0
 #: The pace the reaction time is computed from: the time base's rate over the last PACE_WINDOW_S wall seconds
 #: (once PACE_MIN_SPAN_S are covered; the observed clock's own rate until then). The clock's rate, measured over
 #: half a second and smoothed, follows every burst of statuses (13-29x in a 20x demo beside two CPU hogs); the
-#: proofs' premise would follow it, and the decisions the host's load.
-PACE_WINDOW_S: Final = 10.0
+#: proofs' premise would follow it, and the decisions the host's load. A lower reaction time is taken only after
+#: the need stayed below it for REACTION_HOLD_S wall seconds (a dip of the pace is followed by its catching up).
+PACE_WINDOW_S: Final = 30.0
 PACE_MIN_SPAN_S: Final = 2.0
+REACTION_HOLD_S: Final = 60.0
 #: The effective reaction time (:func:`reaction_time_s`) is set this much above what the observed rate needs and
 #: lowered only once the need falls below REACTION_SHRINK of it: the measured rate jitters by a few per cent from
 #: status to status, and the engine's premise (and the log line that says so) should change with the pace of the
@@ -372,6 +376,7 @@ class TrafficService:
         self.reaction_s = base.reaction_s
         self.reaction_widened = 0
         self._pace: deque[tuple[float, float]] = deque()  # (t, wall) of the clock's moves, PACE_WINDOW_S of them
+        self._lower_since: float | None = None  # wall time since which a lower reaction time would do
         self.wall = wall
         self.unix = unix
         self.cpu = cpu  # this thread's CPU time: what a re-run of a cycle costs, whatever the host's load
@@ -555,6 +560,7 @@ class TrafficService:
         self.counters.count("time base restarted", f"{why}: clock, timer and fleet state start over")
         self.clock.restart()
         self._pace.clear()
+        self._lower_since = None
         self.engine = self._new_engine()
         self._next_cycle_t = self._last_t = None
         self._on_time()
@@ -809,13 +815,24 @@ class TrafficService:
         return self.clock.rate
 
     def _apply_reaction(self) -> float:
-        """Set the engine's ``reaction_s`` for the next run of a cycle from the observed rate
-        (:func:`reaction_time_s`, docs/traffic.md §2.3) and return it. Every other parameter stays as configured;
-        a change is logged (INFO) and a growth counted in ``reaction_widened``."""
+        """Set the engine's ``reaction_s`` for the next run of a cycle from the time base's pace
+        (:meth:`pace`, :func:`reaction_time_s`, docs/traffic.md §2.3) and return it: raised at once, lowered after
+        REACTION_HOLD_S. Every other parameter stays as configured; a change is logged (INFO) and a growth counted
+        in ``reaction_widened``."""
         base = self.base_params.reaction_s
         rate = self.pace()
         reaction = reaction_time_s(base, rate, self.wall_latency_s, self.reaction_s)
+        if reaction < self.reaction_s:
+            # Sound either way (the value in use covers the need); lowered only once the pace stayed low.
+            now = self.wall()
+            if self._lower_since is None:
+                self._lower_since = now
+            if now - self._lower_since < REACTION_HOLD_S:
+                reaction = self.reaction_s
+        else:
+            self._lower_since = None
         if reaction != self.reaction_s:
+            self._lower_since = None
             if reaction > self.reaction_s:
                 self.reaction_widened += 1
             log.info(

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Callable
+from dataclasses import replace
 from fractions import Fraction
 
 import pytest
@@ -105,7 +106,7 @@ def test_the_engines_reaction_time_follows_the_observed_rate(
     svc = TrafficService(net.connect(), KEYS, engine, runtime.Counters(), service_id="s0", wall=wall, warmup_s=0.0)
     svc.start()
     t = 0.0
-    rates: list[float] = []
+    paces: list[float] = []
 
     def sail(rate: float, seconds: float) -> None:
         """Statuses every 10 s of the time base at ``rate`` time base seconds per wall second."""
@@ -114,7 +115,7 @@ def test_the_engines_reaction_time_follows_the_observed_rate(
         while t < end:
             fleet.report(t)
             if svc.step() is not None:
-                rates.append(svc.clock.rate)
+                paces.append(svc.pace())
             t += 10.0
             wall.now += 10.0 / rate
 
@@ -122,14 +123,16 @@ def test_the_engines_reaction_time_follows_the_observed_rate(
         sail(1.0, 130.0)  # at sea, or a simulation at 1x
         assert engine.reactions == [10.0, 10.0, 10.0]
         assert _health(net, svc).reaction_s == 10.0
-        sail(20.0, 600.0)
-        assert svc.clock.rate == pytest.approx(20.0)
-        assert engine.reactions[-1] == svc.reaction_s == 22.0
+        sail(20.0, 1200.0)  # the pace over the last 30 wall s is 20x after 600 s of the time base
+        assert svc.pace() == pytest.approx(20.0)
+        assert engine.reactions[-1] == svc.reaction_s == 22.0  # a wall second, with the headroom
         assert _health(net, svc).reaction_s == 22.0
+        sail(1.0, 60.0)
+        assert engine.reactions[-1] == 22.0  # held: a dip of the pace is usually followed by its catching up
         sail(1.0, 300.0)
     assert engine.reactions[-1] == 10.0
-    # Every cycle's premise covered a wall second at the rate measured when it ran.
-    assert all(r >= max(10.0, rate * 1.0) for r, rate in zip(engine.reactions, rates, strict=True))
+    # Every cycle's premise covered the wall latency at the pace measured when it ran.
+    assert all(r >= max(10.0, pace * WALL_LATENCY_S) for r, pace in zip(engine.reactions, paces, strict=True))
     assert engine.params == base  # nothing else of the configuration changed
     assert svc.reaction_widened >= 1
     changes = [r.getMessage() for r in caplog.records if "reaction time of the proofs" in r.getMessage()]
@@ -137,6 +140,32 @@ def test_the_engines_reaction_time_follows_the_observed_rate(
     assert len(changes) == distinct  # once per change, not once per cycle
     assert all(r.levelno == logging.INFO for r in caplog.records if "reaction time of the proofs" in r.getMessage())
     assert "-> 10 s of the time base" in changes[-1]
+
+
+def test_a_burst_of_late_statuses_does_not_move_the_reaction_time(net: FakeNetwork) -> None:
+    # A 20x fleet whose statuses stop for 2 wall s (the service or the boats got no CPU), then arrive together:
+    # the clock's own rate, measured over half a second, swings; the pace over 10 wall s barely moves.
+    wall = Wall()
+    fleet = Fleet(net, ["b1"])
+    engine = Recording(EngineParams(heard_s=0.0))
+    svc = TrafficService(net.connect(), KEYS, engine, runtime.Counters(), service_id="s0", wall=wall, warmup_s=0.0)
+    svc.start()
+    rates: list[float] = []
+    t = 0.0
+    for k in range(200):
+        step = 0.5
+        if k % 40 == 39:
+            step = 2.0  # the gap
+        elif k % 40 in (0, 1, 2) and k > 40:
+            step = 0.05  # the burst: four statuses queued during the gap
+        fleet.report(t)
+        svc.step()
+        rates.append(svc.clock.rate)
+        t += 10.0
+        wall.now += step
+    assert max(rates[40:]) > 1.5 * min(rates[40:])  # the clock's rate swings
+    assert set(engine.reactions[2:]) == {22.0}  # the proofs' reaction time does not
+    assert svc.reaction_widened == 1
 
 
 def test_the_wall_time_base_keeps_the_configured_reaction_time(net: FakeNetwork) -> None:
@@ -181,12 +210,12 @@ def _crossing(net: FakeNetwork, rate: float, **options: object) -> tuple[SafetyV
 
 
 def test_a_fast_time_base_widens_the_proofs(net: FakeNetwork) -> None:
-    # At 1x the anchor 10 s ahead is proven clear of the ship's track.
+    # At 1x the anchor reached within 10 s is proven clear of the ship's track.
     v, svc = _crossing(net, 1.0)
     assert svc.reaction_s == 10.0
     assert (v.action, v.proven_safe) == ("anchor", True)
-    # At 20x a wall second is 20 s of the time base: the boat may sail 20 s more toward the ship before it acts,
-    # and that anchor is not proven.
+    # At 20x a wall second is 20 s of the time base: the boat may sail on 12 s more toward the ship before it
+    # acts, and that anchor is not proven.
     v, svc = _crossing(FakeNetwork(), 20.0)
     assert svc.clock.rate == pytest.approx(20.0)
     assert svc.reaction_s == 22.0
@@ -223,13 +252,12 @@ def test_the_late_guard_uses_the_reaction_time_of_the_proofs(
     assert fleet.verdicts["b1"][-1].proven_safe
 
 
-def test_a_restarted_time_base_starts_from_the_configured_parameters(net: FakeNetwork) -> None:
+def test_a_restarted_time_base_starts_a_fresh_engine_and_keeps_the_reaction_time(net: FakeNetwork) -> None:
     wall = Wall()
     fleet = Fleet(net, ["b1"])
     base = EngineParams(heard_s=0.0)
-    svc = TrafficService(
-        net.connect(), KEYS, TrafficEngine(base), runtime.Counters(), service_id="s0", wall=wall, warmup_s=0.0
-    )
+    engine = TrafficEngine(base)
+    svc = TrafficService(net.connect(), KEYS, engine, runtime.Counters(), service_id="s0", wall=wall, warmup_s=0.0)
     svc.start()
     for k in range(16):  # cycles at t = 0 (the rate not measured yet), 60 and 120 (20x)
         fleet.report(10.0 * k)
@@ -242,7 +270,11 @@ def test_a_restarted_time_base_starts_from_the_configured_parameters(net: FakeNe
         svc.step()
         wall.now += 0.5
     assert svc.counters.get("time base restarted") == 1
-    assert svc.engine.params == base  # a fresh engine, the configured parameters, the rate not measured yet
+    # A fresh engine (the first cycle of the new run came at once, warmup 0) on the configured parameters and
+    # the reaction time in use: the new run's rate is not measured yet, and a restarted simulation usually
+    # keeps its pace.
+    assert svc.engine is not engine
+    assert svc.engine.params == replace(base, reaction_s=22.0)
 
 
 def test_health_without_the_reaction_time_still_decodes() -> None:
