@@ -233,6 +233,7 @@ class TrafficEngine:
         self._without_wind: set[str] = set()  # boats logged as having no wind (logged again once they have one)
         # Per boat, the frame-independent part of its geometry at the cycle time _speeds_t (_reach_of).
         self._speeds_t: float | None = None
+        self._speeds_params: EngineParams | None = None
         self._speeds: dict[
             str,
             tuple[
@@ -948,8 +949,8 @@ class TrafficEngine:
             ).reshape(n, 2)
         else:
             xy = np.zeros((0, 2))
-        if self._speeds_t != t:
-            self._speeds_t, self._speeds = t, {}
+        if self._speeds_t != t or self._speeds_params is not p:  # params may be replaced between cycles
+            self._speeds_t, self._speeds_params, self._speeds = t, p, {}
         rows = []
         for b in boats:
             st = b.status
