@@ -3,7 +3,8 @@
 - :mod:`common.traffic.shard`: which shard serves which boat;
 - :mod:`common.traffic.params`: the engine's parameters, per-boat state, cycle figures;
 - :mod:`common.traffic.reach`: the own-boat reach model (line, anchor, evade trajectories and their boxes);
-- :mod:`common.traffic.engine`: :class:`TrafficEngine`, the fleet state, the cycle and the decision per boat.
+- :mod:`common.traffic.engine`: :class:`TrafficEngine`, the fleet state, the cycle and the decision per boat;
+- :mod:`common.traffic.timebase`: the fleet's time base as the service observes it, and the proofs' reaction time.
 
 The service (:mod:`services.traffic.service`) wires it to the bus, the time base and the period timer.
 """

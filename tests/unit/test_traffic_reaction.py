@@ -18,14 +18,13 @@ from hypothesis import strategies as st
 from common.errors import MessageError
 from common.messages import SafetyVerdict, TrafficHealth, decode, encode
 from common.traffic import CycleResult, EngineParams, TrafficEngine
+from common.traffic.timebase import REACTION_SHRINK, reaction_time_s
 from services import runtime
 from services.bus.fake import FakeNetwork
 from services.traffic.service import (
     LATE_FRACTION,
-    REACTION_SHRINK,
     WALL_LATENCY_S,
     TrafficService,
-    reaction_time_s,
 )
 from tests.unit.test_traffic_engine import ais, mission, status
 from tests.unit.test_traffic_late import Cpu, Paused

@@ -15,12 +15,13 @@ from common.errors import ServiceError
 from common.keys import KeySpace
 from common.messages import ContactSnapshot, Mission, SafetyVerdict, SensorFrame, decode, encode
 from common.traffic import CycleResult, EngineParams, TrafficEngine, shard_of
+from common.traffic.timebase import ObservedClock
 from services import runtime
 from services.bus import Query, Sample
 from services.bus.fake import FakeBus, FakeNetwork
 from services.traffic import service as traffic_service
 from services.traffic.inputs import AisCatcherUdpInput, AisQueue, TcpAisInput, UdpAisInput, parse_host_port
-from services.traffic.service import ObservedClock, TrafficService, build_parser
+from services.traffic.service import TrafficService, build_parser
 from tests.unit.test_traffic_engine import ais, mission, status
 
 KEYS = KeySpace("test")

@@ -21,12 +21,12 @@ from hypothesis import strategies as st
 from common.errors import InvalidArgumentError
 from common.messages import MAX_HORIZON_S, SafetyVerdict, TrafficHealth, decode, encode
 from common.traffic import EngineParams, TrafficEngine, in_shard
+from common.traffic.timebase import ObservedClock
 from services import runtime
 from services.bus import Sample
 from services.bus.fake import FakeNetwork
 from services.traffic.service import (
     HEALTH_EVERY_S,
-    ObservedClock,
     TrafficService,
     build_parser,
     check_service_options,
