@@ -131,9 +131,9 @@ LATE_FRACTION: Final = 0.5
 MAX_LATE_RERUNS: Final = 2
 #: ``--wall-latency-s``: wall seconds from a cycle's ``t`` to the boat acting on its verdict that the proofs
 #: allow for (docs/traffic.md §2.3): the cycle's own run, the publication, the transit and the boat's next control
-#: step, and the fleet's clock running ahead of the service's estimate of it. Measured in the loaded demo at 18-20x:
-#: verdicts taken up to 22 s of the time base (1.1 wall s) after their ``t``, and 4 s on an idle machine; 1.5 wall
-#: s (33 s at 20x) widened the boxes so much that two of the five demo boats did not finish (docs/benchmarks.md).
+#: step, and the fleet's clock running ahead of the service's estimate of it. The default covers what the loaded
+#: demo showed at 18-20x, and a larger one widens the boxes until boats stop finishing (docs/benchmarks.md, "The
+#: demo on a loaded machine").
 #: MAX_WALL_LATENCY_S: its top.
 WALL_LATENCY_S: Final = 1.0
 MAX_WALL_LATENCY_S: Final = 60.0
@@ -349,9 +349,9 @@ class TrafficService:
 
         Why per boat: in a session that declares a publisher per boat (the verdicts), Zenoh matches every sample
         that arrives on an undeclared key (through ``boat/*/...``) against all of the session's declarations.
-        Measured at 1,000 boats (10,000 frames and 1,000 statuses a second): 93 % of a core just receiving, after
-        the first cycle had declared the verdicts' publishers, against 31 % before it. A boat's sensors and the
-        replicas' verdicts for it are read from the moment it is found (its liveliness token or first status).
+        At fleet scale that matching costs most of a core (docs/traffic.md §5, docs/benchmarks.md). A boat's
+        sensors and the replicas' verdicts for it are read from the moment it is found (its liveliness token or
+        first status).
         """
         k = self.keys
         while self._new_boats:
