@@ -62,6 +62,7 @@ from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
     wind_from_deg_to_psi,
+    wrap_lon_deg,
 )
 from common.geodesy import distance_m, line_frame
 from common.intervals import sub_up
@@ -1119,7 +1120,7 @@ class TrafficEngine:
         order = order[(ids >= 1) & (ids <= MMSI_MAX)]
         chosen = order[:MAX_CONTACTS]
         lat0, lon0 = math.degrees(frame.origin[1]), math.degrees(frame.origin[0])
-        lon0 = (lon0 + 180.0) % 360.0 - 180.0
+        lon0 = wrap_lon_deg(lon0)
         contacts = []
         for j in chosen:
             sog = float(ais.sog_mps[j])

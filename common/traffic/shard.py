@@ -34,7 +34,8 @@ def parse_shard(text: str) -> tuple[int, int]:
         InvalidArgumentError: naming ``shard`` for anything else.
     """
     index, sep, count = text.partition("/")
-    if not sep or not index.isdigit() or not count.isdigit():
+    # ASCII digits only: str.isdigit also takes other scripts' digits and superscripts, which int() may refuse.
+    if not sep or not all(part.isascii() and part.isdigit() and len(part) <= 9 for part in (index, count)):
         raise InvalidArgumentError("shard", f"expected I/N with integers 0 <= I < N, got {text!r}")
     i, n = int(index), int(count)
     if not 0 <= i < n:

@@ -105,7 +105,7 @@ RECOVERY_QUERY_S: Final = 10.0
 _MAX_PUBLISHERS: Final = 16384
 
 _ENDPOINT_RE: Final = re.compile(
-    r"^(?:(?:tcp|udp|tls|quic|ws)/(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):\d{1,5}|unixsock-stream/\S+)(?:[?#]\S*)?$"
+    r"^(?:(?:tcp|udp|tls|quic|ws)/(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):[0-9]{1,5}|unixsock-stream/\S+)(?:[?#]\S*)?$"
 )
 
 
@@ -122,7 +122,7 @@ def check_endpoint(endpoint: str) -> str:
     """
     if not isinstance(endpoint, str) or not _ENDPOINT_RE.fullmatch(endpoint):
         raise ConfigError(f"endpoint {endpoint!r}: expected PROTO/HOST:PORT, e.g. {DEFAULT_ENDPOINT}")
-    port = re.search(r":(\d{1,5})(?:[?#]|$)", endpoint)
+    port = re.search(r":([0-9]{1,5})(?:[?#]|$)", endpoint)
     if port is not None and not 0 <= int(port.group(1)) <= 65535:
         raise ConfigError(f"endpoint {endpoint!r}: port must be in [0, 65535]")
     return endpoint
@@ -191,7 +191,9 @@ def _refusing_routers(config: zenoh.Config) -> list[str]:
         return []
     out = []
     for endpoint in endpoints:
-        match = re.fullmatch(r"(?:tcp|tls)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})(?:[?#]\S*)?", str(endpoint))
+        match = re.fullmatch(
+            r"(?:tcp|tls)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})(?:[?#]\S*)?", str(endpoint)
+        )
         if match is None:
             continue
         host = match.group(1).strip("[]")

@@ -73,6 +73,7 @@ from common.traffic.timebase import (
 from services import runtime
 from services.args import float_arg, int_arg, non_negative_arg, positive_arg
 from services.bus.base import Bus, Handle, Latest, LivelinessEvent, Sample
+from services.files import read_at_file
 from services.traffic.inputs import (
     AisCatcherHttpInput,
     AisCatcherUdpInput,
@@ -1032,7 +1033,7 @@ def _shard(text: str) -> tuple[int, int]:
 
 _SLICES: Final = int_arg(1, 4096)
 _WINDOWS: Final = int_arg(1, 60)
-_PORT: Final = int_arg(0, 65535, "a UDP port")
+_PORT: Final = int_arg(0, 65535, "a port")
 _WALL_LATENCY: Final = float_arg(0.0, MAX_WALL_LATENCY_S)
 
 
@@ -1102,15 +1103,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _JsonInput = GpsdAisInput | WebSocketAisInput | AisCatcherUdpInput | AisCatcherHttpInput
-
-
-def _subscribe_text(value: str | None) -> str | None:
-    """``--websocket-subscribe``: the text itself, or ``@FILE`` for a file's content (keeps an API key out of
-    the process list). Raises OSError if the file cannot be read."""
-    if value is None or not value.startswith("@"):
-        return value
-    with open(value[1:], encoding="utf-8") as f:
-        return f.read().strip()
 
 
 def _start_json_feeds(
@@ -1207,7 +1199,11 @@ def _prepare(svc: runtime.Service) -> _Options:
         service_id = check_id("--id", args.id or f"shard-{args.shard[0]}-of-{args.shard[1]}")
         tcp = parse_host_port("--tcp", args.tcp) if args.tcp else None
         gpsd = parse_host_port("--gpsd", args.gpsd) if args.gpsd else None
-        subscribe = _subscribe_text(args.websocket_subscribe)
+        subscribe = (
+            None
+            if args.websocket_subscribe is None
+            else read_at_file("--websocket-subscribe", args.websocket_subscribe)
+        )
         if args.websocket is not None and not args.websocket.startswith(("ws://", "wss://")):
             raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {args.websocket!r}")
     except (SailfleetError, ValueError, OSError) as exc:

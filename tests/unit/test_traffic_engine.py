@@ -595,3 +595,9 @@ def test_an_aid_to_navigation_with_a_long_name_is_shown_by_it_and_a_cycle_still_
 )
 def test_names_the_wire_cannot_carry_are_left_out(raw: str | None, wire: str | None) -> None:
     assert wire_ais_name(raw) == wire
+
+
+@pytest.mark.parametrize("text", ["０/２", "1/²", "١/٢", "1/2/3", "1/", "-1/2", "1/" + "9" * 12])
+def test_a_shard_takes_ascii_digits_only(text: str) -> None:
+    with pytest.raises(InvalidArgumentError, match="shard"):
+        parse_shard(text)
