@@ -366,6 +366,11 @@ class Counters:
         self._lock = threading.Lock()
         self._kinds: dict[str, _Kind] = {}
 
+    @property
+    def log_interval_s(self) -> float:
+        """The least time between two log lines of one kind, seconds (the constructor's ``log_interval_s``)."""
+        return self._interval_s
+
     def count(self, kind: str, detail: str = "") -> int:
         """Count one event of ``kind`` (e.g. ``"bad SensorFrame"``) and maybe log ``detail``; return its count."""
         now = self._clock()

@@ -50,6 +50,8 @@ class SignalKConnection:
     ``on_message(text, now_s)`` gets every message (``now_s``: monotonic seconds at reception);
     ``on_connect(conn)`` is called on each new connection before reading (a sender keeps ``conn`` to send).
     ``token``: a Signal K access token sent as ``Authorization: Bearer`` (a server with security enabled).
+    ``stop``: the event that ends the connection (a new one if None; :meth:`close` sets it), so a service can
+    share its own stop event.
     """
 
     def __init__(
@@ -61,6 +63,7 @@ class SignalKConnection:
         token: str | None = None,
         retry_s: float = RETRY_MIN_S,
         on_connect: Callable[[Any], None] | None = None,
+        stop: threading.Event | None = None,
     ) -> None:
         self.url, self.name, self.token = url, name, token
         self.on_message, self.on_connect = on_message, on_connect
@@ -68,10 +71,10 @@ class SignalKConnection:
         self.connects = 0
         self.failures = 0
         self.messages = 0
-        self._stop = threading.Event()
+        self._stop = threading.Event() if stop is None else stop
         self._conn: Any = None
         self._send_lock = threading.Lock()
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread = threading.Thread(target=self.run, name=name, daemon=True)
 
     def start(self) -> SignalKConnection:
         self._thread.start()
@@ -120,7 +123,9 @@ class SignalKConnection:
             finally:
                 self._conn = None
 
-    def _run(self) -> None:
+    def run(self) -> None:
+        """Connect, read and reconnect with backoff until stopped, on the calling thread (:meth:`start` runs it
+        on a thread of its own)."""
         runtime.reconnect_forever(self, self._session, self._stop, retry_s=self.retry_s, max_retry_s=RETRY_MAX_S,
                                   describe=f"{self.name} {self.url}", logger=log)  # fmt: skip
 

@@ -292,8 +292,9 @@ class SimService:
             self._publish(self._encounters_key, payload)
             self.encounters_published += 1
 
-    def _publish_frames(self, frames: list[tuple[str, bytes]], *, until_s: float) -> None:
-        """Publish a tick's SensorFrames, spread over the time left before the next tick (``until_s``).
+    def publish_frames(self, frames: list[tuple[str, bytes]], *, until_s: float) -> None:
+        """Publish a tick's SensorFrames ``(boat_id, payload)``, spread over the time left before the next tick
+        (``until_s``, on :attr:`clock`); :meth:`run` calls it once a tick.
 
         All the frames of a tick carry the same ``t``; sent in one burst, a process serving many boats would
         queue them and the last boat's command would wait for every other boat's controller. Spread in at most
@@ -337,7 +338,7 @@ class SimService:
                     sensors.append((boat_id, payload))
                 else:
                     sink.send(frame_sentences(payload))
-        self._publish_frames(sensors, until_s=until_s)
+        self.publish_frames(sensors, until_s=until_s)
 
     def run(self) -> RunSummary:
         """Run until ``duration_s`` of simulation time have passed or ``stop`` is set."""

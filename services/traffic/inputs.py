@@ -356,6 +356,11 @@ class _Reconnecting(_JsonFeed):
         self._thread.start()
         return self
 
+    @property
+    def running(self) -> bool:
+        """Whether the client thread runs: from :meth:`start` until :meth:`close` has stopped it."""
+        return self._thread.is_alive()
+
     def _session(self) -> None:
         """One connection: returns when the peer goes away; raises OSError (or the client's errors) to retry."""
         raise NotImplementedError

@@ -562,7 +562,11 @@ class TrafficService:
             except Exception as exc:
                 self._failed("AIS", exc)
 
-    def _winds(self) -> None:
+    def take_winds(self) -> None:
+        """Hand the engine each boat's latest wind (its last SensorFrame, if new since the last call).
+
+        A bad or implausible frame is counted, never raised; the service calls this just before each cycle.
+        """
         for boat_id, latest in list(self._winds_of.items()):
             sample = latest.take()
             if sample is None or sample.kind != "put":
@@ -641,7 +645,7 @@ class TrafficService:
         # boat within 8 km): in the demo the first cycle may come 1 s after the first status, when only the first
         # boat's mission has been asked for, and would anchor the other four for 10 minutes. So ask again here.
         self._fetch_missions(force=True)
-        self._winds()
+        self.take_winds()
         # The mission query waits up to a second for replies: the cycle is dated when it starts (§2.3).
         t, t_wall = max(t, self.now() or t), self.wall()
         started = time.perf_counter()

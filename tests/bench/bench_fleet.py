@@ -123,7 +123,8 @@ def _process(*args: str) -> Iterator[subprocess.Popen[bytes]]:
 
 
 @contextmanager
-def _router() -> Iterator[str]:
+def router() -> Iterator[str]:
+    """A ``services.router`` process listening on a free loopback port; yields its endpoint, stops it after."""
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     with _process("-m", "services.router", "--listen", endpoint):
@@ -360,8 +361,9 @@ def _loop_latency_ms(
     return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
 
 
-def _fleet_run(endpoint: str, n: int, procs: int, sim_s: float) -> tuple[float, float]:
-    """The simulator at 1x and ``procs`` ``sailfleet boat`` processes sharing n boats, on this machine.
+def fleet_run(endpoint: str, n: int, procs: int, sim_s: float) -> tuple[float, float]:
+    """Run the simulator at 1x for ``sim_s`` simulated seconds and ``procs`` ``sailfleet boat`` processes
+    sharing n boats, on this machine, through the router at ``endpoint``.
     Returns the simulator's own figures (no observer process competes for the two cores): its real-time
     factor and the commands it received per sensor frame it published (but the last tick's)."""
     scenario = parse_scenario(fleet_toml(n))
@@ -401,7 +403,7 @@ def _whole_fleet_rows(progress: Callable[[str], None], endpoint: str, sim_alone_
     """1,000 boats at 10 Hz end to end: four boat processes of 250 boats each; the simulator's real-time
     factor against the simulator alone (no boats to feed), and the share of frames answered."""
     n, procs = 1000, 4
-    rtf, answered = _fleet_run(endpoint, n, procs, 20.0)
+    rtf, answered = fleet_run(endpoint, n, procs, 20.0)
     progress(f"{n} boats end to end: sim real-time factor {rtf:.2f}x, {100 * answered:.1f} % of frames answered")
     name = f"{n} boats at 10 Hz end to end (sim + {procs} boat processes + router)"
     return [
@@ -434,7 +436,7 @@ def _one_process_row(progress: Callable[[str], None], endpoint: str) -> Row:
     most: the whole fleet in one process)."""
     served = 0
     for n in (200, 400, 600, 800, 1000):
-        rtf, answered = _fleet_run(endpoint, n, 1, 6.0)
+        rtf, answered = fleet_run(endpoint, n, 1, 6.0)
         progress(f"one boat process, {n} boats: {100 * answered:.1f} % of frames answered (sim {rtf:.2f}x)")
         if answered < 0.99 or rtf < 0.99:
             break
@@ -452,7 +454,7 @@ def _one_process_row(progress: Callable[[str], None], endpoint: str) -> Row:
 def run(progress: Callable[[str], None]) -> list[Row]:
     """Run the fleet benchmarks (about 2 minutes)."""
     rows: list[Row] = []
-    with _router() as endpoint:
+    with router() as endpoint:
         rows += _rtf_rows(progress, endpoint)
         alone = next(r.value for r in rows if r.name.startswith("sim real-time factor, 1000 boats"))
         rows.extend(_whole_fleet_rows(progress, endpoint, alone))

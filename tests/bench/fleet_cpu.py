@@ -2,7 +2,7 @@
 
 A diagnostic, not a benchmark row: the router, PROCS ``sailfleet boat`` processes sharing N boats (default 1000
 boats in 4 processes) and the simulator at 1x for SECONDS (default 12) of simulation, as
-``bench_fleet._fleet_run`` runs them; prints each process's CPU (``/proc/PID/stat``, over the middle of the run),
+``bench_fleet.fleet_run`` runs them; prints each process's CPU (``/proc/PID/stat``, over the middle of the run),
 the frames each boat process steered and superseded, the simulator's end-of-run line, and each boat process's
 CPU per steered frame (over the whole run). The router's own CPU is not shown (``top`` it). docs/boat.md
 quotes its numbers. Linux only (``/proc``).
@@ -21,7 +21,7 @@ from pathlib import Path
 
 from common.scenario import parse_scenario
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from tests.bench.bench_fleet import KEYS, ROOT, _router, fleet_toml
+from tests.bench.bench_fleet import KEYS, ROOT, fleet_toml, router
 
 _TICKS_PER_S = os.sysconf("SC_CLK_TCK")
 
@@ -43,7 +43,7 @@ def main(argv: list[str]) -> int:
     sim_s = float(argv[2]) if len(argv) > 2 else 12.0
     toml = fleet_toml(n)
     ids = [b.id for b in parse_scenario(toml).boats]
-    with _router() as endpoint, tempfile.TemporaryDirectory() as tmp:
+    with router() as endpoint, tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "fleet.toml"
         path.write_text(toml)
         logs = [Path(tmp) / f"boat{k}.log" for k in range(procs)]

@@ -192,8 +192,7 @@ class Probe(NsProcess):
     """A ``tests.deploy.probe`` process; :meth:`events` parses its JSON lines."""
 
     def events(self, suffix: str = "", *, since: float = 0.0, boat: str | None = None) -> list[dict[str, Any]]:
-        with self._cond:
-            lines = list(self.lines)
+        lines = self.lines_now()
         out = []
         for line in lines:
             if not line.startswith("{"):
@@ -238,10 +237,9 @@ class Fleet:
         """The last lines of every process (for failure messages)."""
         parts = []
         for name, proc in [*self.procs.items(), *self.probes.items()]:
-            with proc._cond:
-                lines = proc.lines[-tail:]
+            lines = proc.lines_now()
             state = "running" if proc.running else f"exited {proc.proc.returncode if proc.proc else '?'}"
-            parts.append(f"--- {name} ({state}, {len(proc.lines)} lines)\n" + "\n".join(lines))
+            parts.append(f"--- {name} ({state}, {len(lines)} lines)\n" + "\n".join(lines[-tail:]))
         return "\n".join(parts)
 
     def wait(self, condition: Callable[[], T | None], timeout_s: float, what: str) -> T:

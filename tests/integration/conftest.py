@@ -144,6 +144,11 @@ class ServiceProcess:
         with self._cond:
             return "\n".join(self.lines)
 
+    def lines_now(self) -> list[str]:
+        """A copy of the lines collected so far (taken under the reader thread's lock, so never half-appended)."""
+        with self._cond:
+            return list(self.lines)
+
     def wait_for_line(self, pattern: str, timeout_s: float = 10.0) -> re.Match[str]:
         """The first collected line matching ``pattern`` (regex search); fails the test on timeout or exit."""
         regex = re.compile(pattern)

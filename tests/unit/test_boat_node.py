@@ -390,7 +390,7 @@ def test_a_normal_verdict_before_anchor_until_lifts_the_anchor() -> None:
     assert r.status.mode == "follow"
     assert r.status.anchor_until is None
     assert node.anchor_until is None
-    assert node._anchor_point is None  # a later anchor starts where the boat then is
+    assert node.anchor_point is None  # a later anchor starts where the boat then is
     # An older anchor verdict arriving late does not re-anchor the boat.
     node.on_verdict(verdict(130.0, "anchor", anchor_until=730.0), now_s=0.4)
     r = node.on_sensors(frame(162.0, 0.0, 10.0), now_s=0.5)

@@ -197,7 +197,7 @@ def test_sim_survives_ticks_and_publications_that_raise() -> None:
     frames: list[Sample] = []
     net.connect().subscribe(KEYS.all_boats("sensors"), frames.append)
     service.core.tick = fail_once(service.core.tick, ArithmeticError("injected"))  # type: ignore[method-assign]
-    service._publish_frames = fail_once(service._publish_frames, TypeError("injected"))  # type: ignore[method-assign]
+    service.publish_frames = fail_once(service.publish_frames, TypeError("injected"))  # type: ignore[method-assign]
     summary = service.run()
     assert summary.ticks == 20  # the failed tick counts as one: the schedule goes on
     counts = service.counters.snapshot()

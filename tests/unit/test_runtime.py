@@ -434,10 +434,24 @@ _SIGNAL_WHILE_WAITING = """
 import signal, sys, threading
 from services import runtime
 
+
+class Guarded(threading.Event):
+    # A stop event whose set() takes ``lock``, as threading.Event.set takes the lock its wait() holds.
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.lock = threading.Lock()
+
+    def set(self) -> None:
+        with self.lock:
+            super().set()
+
+
 runtime.setup_logging("INFO")
-stop = runtime.install_stop_handlers(stuck_stop_s=float(sys.argv[1]))
-# The moment a loop's ``stop.wait(...)`` holds the event's internal lock: the signal's handler runs right here.
-with stop._cond:
+stop = Guarded()
+runtime.install_stop_handlers(stop, stuck_stop_s=float(sys.argv[1]))
+# The moment a loop's ``stop.wait(...)`` holds the event's lock: the signal's handler runs right here.
+with stop.lock:
     signal.raise_signal(signal.SIGINT)
 print("stopped" if stop.wait(10.0) else "not stopped", flush=True)
 """

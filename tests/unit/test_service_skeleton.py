@@ -265,7 +265,7 @@ def test_bad_input_log_interval_comes_from_the_option() -> None:
     args.bad_input_log_s = 0.0
 
     def serve(svc: runtime.Service, p: object) -> None:
-        assert svc.counters._interval_s == 0.0
+        assert svc.counters.log_interval_s == 0.0
 
     assert _run(serve, args=args) == 0
 

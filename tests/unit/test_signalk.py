@@ -374,9 +374,10 @@ def test_connection_backs_off_while_the_server_is_away() -> None:
             return self.is_set()
 
     port = FlakyServer.free_port()
-    conn = SignalKConnection(f"ws://127.0.0.1:{port}/signalk/v1/stream", "t", lambda _t, _n: None, retry_s=0.5)
-    conn._stop = Stop()
-    conn._run()  # on this thread: returns once stopped
+    conn = SignalKConnection(
+        f"ws://127.0.0.1:{port}/signalk/v1/stream", "t", lambda _t, _n: None, retry_s=0.5, stop=Stop()
+    )
+    conn.run()  # on this thread: returns once stopped
     assert delays[:8] == [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, RETRY_MAX_S, RETRY_MAX_S]
     assert conn.failures == 10
     assert conn.connects == 0

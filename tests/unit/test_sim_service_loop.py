@@ -124,7 +124,7 @@ def test_frames_of_a_tick_are_spread_over_the_tick() -> None:
     seen: list[float] = []
     net.connect().subscribe(KEYS.all_boats("sensors"), lambda s: seen.append(now[0]))
     frames = [("a", b"{}"), ("b", b"{}")] * 50
-    service._publish_frames(frames, until_s=0.1)
+    service.publish_frames(frames, until_s=0.1)
     assert len(seen) == 100
     # 50 slices over 80 % of the 0.1 s left: two frames every 1.6 ms, the last slice before 0.08 s.
     assert seen[0] == 0.0
@@ -132,11 +132,11 @@ def test_frames_of_a_tick_are_spread_over_the_tick() -> None:
     assert seen[2] == pytest.approx(0.0016)
     # Late (no time left) or spreading off: one burst.
     seen.clear()
-    service._publish_frames(frames, until_s=-1.0)
+    service.publish_frames(frames, until_s=-1.0)
     assert set(seen) == {seen[0]}
     service.spread = False
     seen.clear()
-    service._publish_frames(frames, until_s=now[0] + 1.0)
+    service.publish_frames(frames, until_s=now[0] + 1.0)
     assert set(seen) == {seen[0]}
 
 

@@ -98,7 +98,7 @@ def test_a_feed_that_is_not_there_is_retried_with_growing_delays(counters: runti
     finally:
         feed.close()
     assert feed.connects == 0
-    assert not feed._thread.is_alive()
+    assert not feed.running
 
 
 def test_websocket_input_refuses_other_urls() -> None:

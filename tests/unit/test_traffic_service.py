@@ -378,7 +378,7 @@ def test_boats_found_by_status_or_token_are_read_on_keys_of_their_own(
         assert fleet_boat.status.t == 101.0
         assert fleet_boat.verdict is not None
         assert fleet_boat.verdict.t == 101.0
-    svc._winds()
+    svc.take_winds()
     assert svc.engine.boats["b1"].wind_t_s == 101.0
     assert svc.engine.boats["b2"].wind_t_s == 101.0
     assert svc.counters.snapshot() == {}  # no status seen twice as "older", nothing bad

@@ -351,7 +351,7 @@ def test_the_loop_survives_a_step_that_raises(net: FakeNetwork) -> None:
         raise KeyError("loop bug")
 
     health = _health_of(net)
-    svc._fetch_missions = broken  # type: ignore[assignment,method-assign]
+    svc.step = broken  # type: ignore[method-assign]
     svc.run(stop)
     assert svc.counters.get("drain failed (loop)") == 3
     assert health  # published although no step got that far
