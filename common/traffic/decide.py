@@ -22,9 +22,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from common.frames import theta_to_compass_deg, wrap_360
-from common.messages import Action
+from common.messages import Action, Mode, SafetyVerdict
 
-__all__ = ["Decision", "decide"]
+__all__ = ["Decision", "decide", "resume_time"]
 
 
 @dataclass(frozen=True)
@@ -78,3 +78,21 @@ def decide(
 def _compass(course_rad: float) -> float:
     deg = float(wrap_360(theta_to_compass_deg(course_rad)))
     return 0.0 if deg >= 360.0 else deg
+
+
+def resume_time(
+    resume_t_s: float | None, previous: SafetyVerdict | None, status_mode: Mode, verdict: SafetyVerdict
+) -> float | None:
+    """When the boat was last told to follow its line again, after ``verdict`` (docs/traffic.md §3.2).
+
+    A line verdict after one that may have left the boat at rest or off its line (an anchor, an evasion, none
+    at all: the stale-verdict policy anchors, a verdict that ran out before this one) or while its status says
+    anchored starts a resumption at ``verdict.t``; a later line verdict keeps it; an anchor or an evasion ends
+    it (None: the engine then boxes the boat as at rest from those).
+    """
+    if verdict.action != "normal":
+        return None
+    may_rest = (
+        previous is None or previous.action != "normal" or previous.valid_until <= verdict.t or status_mode == "anchor"
+    )
+    return verdict.t if may_rest else resume_t_s

@@ -79,7 +79,7 @@ from common.messages import (
     SafetyVerdict,
     wire_ais_name,
 )
-from common.traffic.decide import decide
+from common.traffic.decide import decide, resume_time
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -309,6 +309,7 @@ class TrafficEngine:
         """A verdict any replica sent (ours included): other fleet boats' evade courses shape their boxes."""
         boat = self.boats.get(verdict.boat_id)
         if boat is not None and (boat.verdict is None or verdict.t >= boat.verdict.t):
+            boat.resume_t_s = resume_time(boat.resume_t_s, boat.verdict, boat.status.mode, verdict)
             boat.verdict = verdict
 
     def ingest_nmea(self, data: bytes | str, t_s: float, source: str = "") -> int:
@@ -529,10 +530,9 @@ class TrafficEngine:
         # A boat at rest (anchored, or told to) that follows its line again starts from rest: its line as
         # resumed (line_traj from_rest_s) is what is proven for it and what the others see as its plan. The
         # trajectory above keeps its start box (where an anchor or an evasion begins).
-        rest_s = p.reaction_s + p.turn_from_rest_s
         for b in fleet:
-            if self._at_rest(b, t):
-                line_win[b.boat_id] = line_traj(b, frame, geo[b.boat_id], p, grid, from_rest_s=rest_s).windows(grid)
+            if (rest := self._rest_left_s(b, t)) is not None:
+                line_win[b.boat_id] = line_traj(b, frame, geo[b.boat_id], p, grid, from_rest_s=rest).windows(grid)
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]
         m_ais = a_ais.shape[0]
@@ -588,6 +588,33 @@ class TrafficEngine:
         return b.status.mode in ("hold", "done") or (
             v is not None and v.action == "anchor" and (v.anchor_until or v.valid_until) > t
         )
+
+    def _rest_left_s(self, b: FleetBoat, t: float) -> float | None:
+        """``from_rest_s`` of :func:`common.traffic.reach.line_traj` for the boat's line at ``t``, or None for
+        a boat under way on it (its status' SOG bounds its speed).
+
+        ``rest_from_verdicts`` (docs/traffic.md §3.2): at rest (``reaction_s + turn_from_rest_s``) when its
+        status says anchored or its latest verdict (any replica's) anchors it or sends it on an evasion; a boat
+        told to follow its line again at ``resume_t_s`` (after one of those, or with no verdict before) is on
+        it ``reaction_s + turn_from_rest_s`` later at the latest, so a status taken before then leaves the rest
+        of that time (at least a hair: the status' age is added by line_traj); a status taken after it says
+        what the boat sails. Off: :meth:`_at_rest` (also the paper's machine in ``anchor``, whatever the boat
+        was told)."""
+        p = self.params
+        rest_s = p.reaction_s + p.turn_from_rest_s
+        if not (p.rest_from_verdicts and p.verdicts_obeyed):
+            return rest_s if self._at_rest(b, t) else None
+        v = b.verdict
+        st = b.status
+        if st.mode == "anchor" or (
+            v is not None and v.action in ("anchor", "evade") and (v.anchor_until or v.valid_until) > st.t
+        ):
+            return rest_s
+        if v is not None and v.valid_until <= t:
+            return rest_s  # its verdict ran out before now: its stale-verdict policy may have anchored it
+        if b.resume_t_s is not None and st.t < b.resume_t_s + rest_s:
+            return max(b.resume_t_s + rest_s - t, 1e-6)
+        return None
 
     def _at_rest(self, b: FleetBoat, t: float) -> bool:
         """Whether the boat may be at rest at ``t``: its status says anchored, this engine anchored it, or its
@@ -821,7 +848,7 @@ class TrafficEngine:
             prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
             fallback=fallback if p.nominal_fallback else None,
         )
-        return SafetyVerdict(
+        verdict = SafetyVerdict(
             boat_id=b.boat_id,
             t=t,
             horizon_s=p.horizon_s,
@@ -833,6 +860,8 @@ class TrafficEngine:
             threats=d.threats[:MAX_THREATS],
             valid_until=t + p.valid_s,
         )
+        b.resume_t_s = resume_time(b.resume_t_s, v_prev, b.status.mode, verdict)
+        return verdict
 
     def _nominal_choice(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]

@@ -49,6 +49,11 @@ class EngineParams:
             ``turn_from_rest_s`` anywhere within reach, then the line's model at speeds up to v_max) and lifts the
             anchor (``normal``, proven) when that is proven. False: the paper's machine (anchored for the full
             ``anchor_s``, checks while anchored change nothing).
+        rest_from_verdicts: which boats are boxed as resuming from rest (docs/traffic.md §3.2): those whose status
+            says anchored or whose latest verdict anchors them or sends them on an evasion, and those told to follow
+            their line again for ``reaction_s + turn_from_rest_s`` after that verdict; a boat sailing its line on an
+            unproven ``normal`` verdict (nothing proven, enough nominal clearance) is boxed from its status. False:
+            also every boat the paper's machine holds in ``anchor``, whatever it was told, for the full time.
         heard_s: no verdict is proven safe before this long has passed since the engine's first input (status
             or AIS): a ship that has not reported yet is no contact, and "proven against the contacts known"
             is no proof then. 10 s is the longest position-report interval of a class A vessel under way
@@ -122,6 +127,7 @@ class EngineParams:
     horizon_s: float = 600.0
     anchor_s: float = 600.0
     lift_anchor_early: bool = True
+    rest_from_verdicts: bool = True
     heard_s: float = 10.0
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0
@@ -206,7 +212,13 @@ class EngineParams:
         i, n = self.shard
         if not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
             raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")
-        for name in ("lift_anchor_early", "nominal_fallback", "prefer_evasion_from_fleet", "prefer_evasion"):
+        for name in (
+            "lift_anchor_early",
+            "rest_from_verdicts",
+            "nominal_fallback",
+            "prefer_evasion_from_fleet",
+            "prefer_evasion",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
@@ -262,6 +274,7 @@ class FleetBoat:
     avoidance: AvoidanceState = field(default_factory=AvoidanceState)
     leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
     evading_since_t: float | None = None  # cycle time of the first of this boat's evade verdicts in a row (ours)
+    resume_t_s: float | None = None  # the verdict that sent it back to its line after a rest (resume_time)
 
 
 @dataclass

@@ -1,0 +1,87 @@
+"""Which boats are boxed as resuming from rest (EngineParams.rest_from_verdicts, docs/traffic.md §3.2)."""
+
+from __future__ import annotations
+
+from common.avoidance import AvoidanceState
+from common.messages import Action, SafetyVerdict
+from common.traffic.decide import resume_time
+from tests.unit.test_traffic_engine import ais, engine, status, verdict
+
+SHIP = 228000043
+# From the South, crossing our line 800 m ahead about 200 s from now: a boat doing 0.3 m/s cannot get there
+# within the horizon, a boat resuming its line from rest (up to 6.5 m/s in 5 m/s of wind) can.
+CROSSING = (SHIP, 800.0, -1000.0, 0.0, 5.0)
+
+
+def _told(t: float, action: Action, anchor_until: float | None = None) -> SafetyVerdict:
+    return SafetyVerdict(
+        boat_id="b1",
+        t=t,
+        horizon_s=600.0,
+        proven_safe=False,
+        action=action,
+        anchor_until=anchor_until,
+        evade_course_deg=0.0 if action == "evade" else None,
+        threats=(),
+        valid_until=t + 150.0,
+    )
+
+
+def test_a_boat_sailing_its_line_on_an_unproven_normal_verdict_is_boxed_from_its_status() -> None:
+    """The paper's machine holds the boat in ``anchor`` (its line was not proven) but it was told to sail on
+    (nothing proven, enough nominal clearance): it sails its line at its status' speed, 0.3 m/s, and the ship
+    is proven clear of that. With the machine's state as the premise (rest_from_verdicts=False) the boat is
+    boxed as resuming from rest at up to its top speed, which meets the ship."""
+    for rest_from_verdicts, proven in ((True, True), (False, False)):
+        eng = engine(rest_from_verdicts=rest_from_verdicts)
+        eng.on_status(status(100.0, sog=0.3))
+        eng.on_wind("b1", 100.0, 0.0, 5.0)
+        b = eng.boats["b1"]
+        b.avoidance = AvoidanceState(mode="anchor", anchor_until=640.0, next_check_s=100.0, clock_s=40.0)
+        eng.on_verdict(_told(40.0, "normal"))
+        eng.ingest_nmea(ais(*CROSSING, 100.0), 101.0)
+        v = verdict(eng, 100.0)
+        assert (v.action == "normal" and v.proven_safe) is proven, (rest_from_verdicts, v)
+
+
+def test_a_boat_told_to_resume_is_boxed_from_rest_until_it_can_have_resumed() -> None:
+    """Anchored, then told to follow its line at t = 100: a status taken before 100 + reaction_s +
+    turn_from_rest_s (60 s) says nothing of the speed it will make (0.3 m/s while it gets going), so the line
+    is boxed from rest and the crossing ship is a threat; a status taken after that is what it sails."""
+    eng = engine()
+    eng.on_status(status(90.0, sog=0.3, mode="anchor", anchor_until=640.0))
+    eng.on_verdict(_told(40.0, "anchor", anchor_until=640.0))
+    eng.on_verdict(_told(100.0, "normal"))
+    assert eng.boats["b1"].resume_t_s == 100.0
+    eng.on_status(status(150.0, sog=0.3))
+    eng.on_wind("b1", 150.0, 0.0, 5.0)
+    eng.ingest_nmea(ais(SHIP, 800.0, -750.0, 0.0, 5.0, 150.0), 150.5)
+    v = verdict(eng, 150.0)
+    assert not (v.action == "normal" and v.proven_safe), v
+    assert SHIP in v.threats
+    # After the resumption, the status' speed bounds the boat again: proven clear.
+    eng = engine()
+    eng.on_verdict(_told(40.0, "anchor", anchor_until=640.0))
+    eng.on_verdict(_told(100.0, "normal"))
+    eng.on_status(status(161.0, sog=0.3))
+    eng.on_wind("b1", 161.0, 0.0, 5.0)
+    eng.ingest_nmea(ais(SHIP, 800.0, -945.0, 0.0, 5.0, 161.0), 161.5)
+    v = verdict(eng, 161.0)
+    assert (v.action, v.proven_safe) == ("normal", True), v
+
+
+def test_resume_time() -> None:
+    anchor, evade, line = _told(40.0, "anchor", 640.0), _told(40.0, "evade"), _told(40.0, "normal")
+    # After an anchor, an evasion, no verdict, or with an anchored status: resumes at the verdict's t.
+    assert resume_time(None, anchor, "anchor", _told(100.0, "normal")) == 100.0
+    assert resume_time(None, evade, "follow", _told(100.0, "normal")) == 100.0
+    assert resume_time(None, None, "follow", _told(100.0, "normal")) == 100.0
+    assert resume_time(None, line, "anchor", _told(100.0, "normal")) == 100.0
+    # A line verdict after a line verdict still valid keeps what was (never at rest: None).
+    assert resume_time(None, line, "follow", _told(100.0, "normal")) is None
+    assert resume_time(60.0, line, "follow", _told(100.0, "normal")) == 60.0
+    # ... unless the previous one ran out first (the stale-verdict policy may have anchored it).
+    assert resume_time(None, line, "follow", _told(200.0, "normal")) == 200.0
+    # An anchor or an evasion ends it.
+    assert resume_time(60.0, line, "follow", _told(100.0, "anchor", 700.0)) is None
+    assert resume_time(60.0, line, "follow", _told(100.0, "evade")) is None
