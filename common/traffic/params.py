@@ -54,6 +54,9 @@ class EngineParams:
             their line again for ``reaction_s + turn_from_rest_s`` after that verdict; a boat sailing its line on an
             unproven ``normal`` verdict (nothing proven, enough nominal clearance) is boxed from its status. False:
             also every boat the paper's machine holds in ``anchor``, whatever it was told, for the full time.
+        rest_turn_piece: a boat resuming from rest is boxed within ``v_max`` of where it is until its turn from
+            rest ends, then along its line from where the turn ended (two pieces); False: one piece, the turn's
+            reach grown onto the start box and the line's speeds from the cycle on (the reach counted twice).
         heard_s: no verdict is proven safe before this long has passed since the engine's first input (status
             or AIS): a ship that has not reported yet is no contact, and "proven against the contacts known"
             is no proof then. 10 s is the longest position-report interval of a class A vessel under way
@@ -128,6 +131,7 @@ class EngineParams:
     anchor_s: float = 600.0
     lift_anchor_early: bool = True
     rest_from_verdicts: bool = True
+    rest_turn_piece: bool = True
     heard_s: float = 10.0
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0

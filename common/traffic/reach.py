@@ -375,6 +375,7 @@ def line_traj(
         "length_scale": g.k,
     }
     a0, b0 = own_boxes(e_m=st.cross_track_m, corridor_m=corridor_m, **box_args)
+    b0_status = b0
     if turning_s > 0.0:
         b0 = grow(b0, turn_left_m)
         a0 = a0.copy()
@@ -415,8 +416,34 @@ def line_traj(
         c_hi_m=c_hi,
     )
     if t_end >= horizon:
-        return Traj(((0.0, horizon, a0, b_now),), start, (region_i,))
-    return _later_legs(frame, g, p, grid, wps, i, corridor_m, ahead, t_end, (a0, b_now, start, region_i))
+        traj = Traj(((0.0, horizon, a0, b_now),), start, (region_i,))
+    else:
+        traj = _later_legs(frame, g, p, grid, wps, i, corridor_m, ahead, t_end, (a0, b_now, start, region_i))
+    if resting and p.rest_turn_piece:
+        # The turn ends turning_s after the status, so no later than turning_s - dt_lo_s after the cycle.
+        turn_end = step_up(float(sub_up(turning_s, g.dt_lo_s)))
+        b_cycle = point_box(g.xy, sum_up(gps, prod_up(v_max_map, g.dt_s)))
+        b_turned = grow(b0_status, prod_up(v_max_map, sum_up(g.dt_s, turn_end)))
+        return _turn_then_leg(traj, b_cycle, v_max_map, turn_end, b_turned)
+    return traj
+
+
+def _turn_then_leg(traj: Traj, b_cycle: Array, v_max_map: float, turn_end: float, b_turned: Array) -> Traj:
+    """A boat resuming from rest (docs/traffic.md §3.2): the current leg's piece ``b_now + t hull(a0, 0)``
+    (within ``v_max r`` of the status box and moving along the leg from the start: the turn's reach counted
+    twice) split in two. During the turn, ``[0, turn_end]`` after the cycle, within ``v_max`` of where it
+    was at the cycle (``b_cycle``: its status position grown by ``v_max`` times the status' age): ``b_cycle +
+    t [-v_max, v_max]^2``; after it, the leg's model from where it is at ``turn_end``: ``b_turned + (t -
+    turn_end) hull(a0, 0)`` (``b_turned``: the status box grown by ``v_max`` times the time from the status
+    to ``turn_end``; the turn ended then or before, and from its end on the velocity is in ``[a0]``), the leg's
+    strip as region. The later pieces are kept: a leg switch during the turn is inside the turn's reach."""
+    (t0, t1, a0, _), *later = traj.pieces
+    assert traj.regions is not None
+    assert t0 == 0.0
+    if turn_end >= t1:
+        return traj
+    pieces = [(0.0, turn_end, square(v_max_map), b_cycle), (turn_end, t1, a0, b_turned), *later]
+    return Traj(tuple(pieces), traj.start, (None, *traj.regions))
 
 
 def _later_legs(  # noqa: PLR0917 - the state of line_traj where the current leg ends within the horizon

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from common.avoidance import AvoidanceState
 from common.messages import Action, SafetyVerdict
+from common.traffic import EngineParams
 from common.traffic.decide import resume_time
+from common.traffic.reach import line_traj, time_grid
 from tests.unit.test_traffic_engine import ais, engine, status, verdict
 
 SHIP = 228000043
@@ -85,3 +89,52 @@ def test_resume_time() -> None:
     # An anchor or an evasion ends it.
     assert resume_time(60.0, line, "follow", _told(100.0, "anchor", 700.0)) is None
     assert resume_time(60.0, line, "follow", _told(100.0, "evade")) is None
+
+
+def _holds(a: np.ndarray, b: np.ndarray, grid: tuple[tuple[float, float], ...], tau: float, xy: np.ndarray) -> bool:
+    """Whether some window's box at ``tau`` (seconds after the cycle) holds ``xy``."""
+    for w, (g0, g1) in enumerate(grid):
+        if g0 <= tau <= g1:
+            s = tau - g0
+            lo = b[w, :, 0] + np.minimum(a[w, :, 0] * s, a[w, :, 1] * s)
+            hi = b[w, :, 1] + np.maximum(a[w, :, 0] * s, a[w, :, 1] * s)
+            if bool(np.all(lo <= xy) and np.all(xy <= hi)):
+                return True
+    return False
+
+
+def test_the_resumed_line_is_the_turns_reach_then_the_line_and_holds_boats_that_do_that() -> None:
+    """rest_turn_piece: a boat resuming from rest is within v_max of its status position until the turn from
+    rest ends (60 s), then on its line from wherever that left it. Boats that sail any course at up to v_max
+    for the turn and then along the line at up to v_max stay in the boxes; the along-track reach is v_max
+    times the time (not the turn's reach plus that, as with one piece)."""
+    eng = engine()
+    eng.on_status(status(100.0, sog=0.3, mode="anchor", anchor_until=640.0))
+    eng.on_wind("b1", 100.0, 0.0, 5.0)
+    boat = eng.boats["b1"]
+    frame = eng.frame_for([boat])
+    g = eng.geometry(boat, frame, 100.0)
+    grid = time_grid(eng.params)
+    a, b = line_traj(boat, frame, g, eng.params, grid, from_rest_s=60.0).windows(grid)
+    one = EngineParams(heard_s=0.0, rest_turn_piece=False)
+    a1, b1 = line_traj(boat, frame, g, one, grid, from_rest_s=60.0).windows(grid)
+    v = g.v_max * 0.999  # true m/s near the map's origin
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        course = rng.uniform(-np.pi, np.pi)
+        turn = rng.uniform(0.0, 60.0)
+        speed = rng.uniform(0.0, v)
+        after = rng.uniform(0.0, v)
+        for tau in np.linspace(0.0, 600.0, 61):
+            d = speed * min(tau, turn)
+            xy = g.xy + d * np.array([np.cos(course), np.sin(course)]) + np.array([after * max(0.0, tau - turn), 0.0])
+            if xy[0] > 2900.0:  # the line ends at 3000 m, where the boat holds
+                break
+            assert _holds(a, b, grid, float(tau), xy), (course, turn, tau)
+            assert _holds(a1, b1, grid, float(tau), xy)
+    # The window from 120 s: the two pieces reach v_max (120 s + the turn's) farther along at most; one piece
+    # the turn's reach (v_max 60 s) more.
+    w = next(n for n, (g0, _) in enumerate(grid) if g0 == 120.0)
+    reach = g.xy[0] + g.v_max * 1.01 * 120.0 + 50.0  # the status box: GNSS, one control step
+    assert b[w, 0, 1] <= reach
+    assert b1[w, 0, 1] > b[w, 0, 1] + 0.9 * g.v_max * 60.0

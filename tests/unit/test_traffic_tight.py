@@ -83,8 +83,10 @@ def test_an_anchor_is_not_lifted_while_the_line_from_rest_is_not_proven() -> Non
 
 
 def test_the_line_from_rest_holds_the_naive_line_and_reaches_farther() -> None:
-    """line_traj(from_rest_s=...) against the status-speed line of an anchored boat: every window's box of
-    the resumed line holds the naive one (it allows every speed up to v_max), and reaches beyond it."""
+    """line_traj(from_rest_s=...) against the status-speed line of an anchored boat: once the turn from rest
+    is over (60 s), every window's box of the resumed line holds the naive one (it allows every speed up to
+    v_max, from anywhere the turn may have left it), and reaches beyond it. (During the turn the resumed box
+    is the reach from the status position, tighter across than the naive corridor.)"""
     eng = engine()
     _anchored(eng, 100.0)
     boat = eng.boats["b1"]
@@ -94,6 +96,8 @@ def test_the_line_from_rest_holds_the_naive_line_and_reaches_farther() -> None:
     na, nb = line_traj(boat, frame, g, eng.params, grid).windows(grid)
     ra, rb = line_traj(boat, frame, g, eng.params, grid, from_rest_s=60.0).windows(grid)
     for w, (g0, g1) in enumerate(grid):
+        if g0 < 60.0:
+            continue
         for tau in (0.0, g1 - g0):  # positions at both ends of each window: naive within resumed
             lo_n, hi_n = (
                 nb[w, :, 0] + np.minimum(na[w, :, 0] * tau, na[w, :, 1] * tau),
