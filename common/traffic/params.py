@@ -112,6 +112,10 @@ class EngineParams:
         anchor_radius_m: how far from its anchor point the virtual anchor may take a boat (measured in the
             simulator: at most 74 m over 10 minutes).
         drift_mps: speed of a boat holding (done, hold): drift in the wind.
+        hold_drift_from_wind: a holding boat with a known wind drifts downwind only (``reach.hold_velocity``:
+            ``drift_per_wind`` x wind with the line's speed allowances, the heading allowance around the wind's
+            direction), after coasting to a stop within ``hold_coast_m`` (measured in ``common.sailboat``: at most
+            9 m for winds up to 25 m/s, docs/decisions.md §1.1); False or no wind: ``drift_mps`` in every direction.
         drift_per_wind: the hull's downwind drift while sailing, per m/s of wind (the model's p0 = 0.1).
         evade_step_deg: spacing of the candidate courses; no_go_margin_deg: their distance from the no-go zone.
         status_stale_s: a status older than this (time base seconds) makes the boat's own AIS report
@@ -160,6 +164,8 @@ class EngineParams:
     reaction_s: float = 10.0
     anchor_radius_m: float = 100.0
     drift_mps: float = 1.0
+    hold_drift_from_wind: bool = True
+    hold_coast_m: float = 20.0
     drift_per_wind: float = 0.1
     evade_step_deg: float = 15.0
     no_go_margin_deg: float = 5.0
@@ -206,6 +212,7 @@ class EngineParams:
                 "reaction_s",
                 "anchor_radius_m",
                 "drift_mps",
+                "hold_coast_m",
                 "drift_per_wind",
                 "no_go_margin_deg",
                 "heard_s",

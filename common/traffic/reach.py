@@ -269,6 +269,31 @@ def _from(g0: float, t0: float, a: Array, b: Array) -> Array:
     return affine(b, a, sub_down(g0, t0), sub_up(g0, t0))
 
 
+def hold_velocity(g: Geometry, p: EngineParams) -> Array:
+    """Velocity box of a boat holding (``hold``, ``done``: rudder hard over, sheet in) after it has stopped.
+
+    ``hold_drift_from_wind`` and a known wind: the hull's downwind drift, at most ``drift_per_wind w (1 +
+    speed_rel) + speed_abs_mps`` toward ``psi +- heading allowance`` (measured in ``common.sailboat``: the boat
+    stops within 9 m, ``hold_coast_m``, and then drifts at exactly ``p0 w`` downwind; docs/decisions.md §1.1).
+    Else ``drift_mps`` in every direction."""
+    if not p.hold_drift_from_wind or g.psi is None:
+        return square(map_speed(p.drift_mps, g))
+    s = map_speed(sum_up(prod_up(g.drift_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps), g)
+    h = g.heading_h
+    angles = [g.psi - h, g.psi + h] + [
+        k * math.pi / 2 for k in range(-4, 5) if abs(math.remainder(k * math.pi / 2 - g.psi, 2 * math.pi)) <= h
+    ]
+    cs = [math.cos(x) for x in angles]
+    sn = [math.sin(x) for x in angles]
+    pad = prod_up(s, sum_up(g.eps, 1e-9))  # the map's rotation of directions, and rounding
+    return np.array(
+        [
+            [min(0.0, min(cs) * s) - pad, max(0.0, max(cs) * s) + pad],
+            [min(0.0, min(sn) * s) - pad, max(0.0, max(sn) * s) + pad],
+        ]
+    )
+
+
 def time_grid(p: EngineParams) -> tuple[tuple[float, float], ...]:
     """The time windows of every proof: ``[0, turn_s]`` (turns, stops), then ``windows`` equal steps up to the
     horizon. Each window is one call of the proof (its own ``t_max``): a trajectory whose velocity box changes
@@ -336,8 +361,7 @@ def line_traj(
     start_any = point_box(g.xy, sum_up(gps, prod_up(v_max_map, sum_up(g.dt_s, p.reaction_s))))
     holding = st.mode in ("hold", "done")
     if holding or mission is None or g.psi is None or st.leg_index + 1 >= len(mission.waypoints):
-        speed = map_speed(p.drift_mps, g) if holding and mission else v_max_map
-        a = square(speed)
+        a = hold_velocity(g, p) if holding and mission else square(v_max_map)
         b = shift(point_box(g.xy, gps), a, g.dt_lo_s, g.dt_s)
         return Traj(((0.0, horizon, a, b),), shift(b, a, 0.0, p.reaction_s))
     wps = [latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in mission.waypoints]
@@ -479,7 +503,9 @@ def _later_legs(  # noqa: PLR0917 - the state of line_traj where the current leg
         w_xy = frame.project_rad(wps[j])
         wb = point_box(w_xy, sum_up(corridor, turn_m))
         if j + 1 >= len(wps):
-            pieces.append((t_j, horizon, square(map_speed(p.drift_mps, g)), wb))
+            pieces.append(
+                (t_j, horizon, hold_velocity(g, p), grow(wb, p.hold_coast_m) if p.hold_drift_from_wind else wb)
+            )
             regions.append(None)
             break
         _, phi_j = line_frame(wps[j], wps[j], wps[j + 1])
@@ -672,7 +698,12 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]),), start[r], (region[r],)))
         elif r in end_box:
             t_j = floor_to_grid(max(0.0, t_end[r]), grid)
-            hold = (t_j, horizon, square(map_speed(p.drift_mps, geos[r])), end_box[r])
+            hold = (
+                t_j,
+                horizon,
+                hold_velocity(geos[r], p),
+                grow(end_box[r], p.hold_coast_m) if p.hold_drift_from_wind else end_box[r],
+            )
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]), hold), start[r], (region[r], None)))
         else:
             out.append(_later_legs(frame, geos[r], p, grid, wps[r], legs[r], corridor_m, ahead[r], t_end[r], leg))

@@ -138,3 +138,42 @@ def test_the_resumed_line_is_the_turns_reach_then_the_line_and_holds_boats_that_
     reach = g.xy[0] + g.v_max * 1.01 * 120.0 + 50.0  # the status box: GNSS, one control step
     assert b[w, 0, 1] <= reach
     assert b1[w, 0, 1] > b[w, 0, 1] + 0.9 * g.v_max * 60.0
+
+
+def test_a_holding_boat_stops_and_drifts_downwind_inside_its_hold_box() -> None:
+    """hold_drift_from_wind: ``common.sailboat`` with the hold's actuators (rudder hard over, sheet in), from
+    headings all round and speeds up to v_max, stays within ``hold_coast_m + t hold_velocity`` of its start
+    for 600 s; the box is the downwind sector, much smaller than drift_mps in every direction."""
+    from common import sailboat
+    from common.boat.modes import hold_actuators
+    from common.controller import ControllerParams
+    from common.traffic.reach import Geometry, hold_velocity
+
+    p = EngineParams()
+    rudder, sail = hold_actuators(ControllerParams().rudder_max)
+    for wind, psi in ((2.5, -np.pi / 2), (12.0, 0.4)):
+        g = Geometry(
+            xy=np.zeros(2),
+            dt_s=0.0,
+            dt_lo_s=0.0,
+            k=1.0,
+            eps=0.0,
+            psi=psi,
+            v_max=1.2 * wind + 0.5,
+            heading_h=np.radians(p.heading_allowance_deg),
+            drift_mps=p.drift_per_wind * wind,
+            sog_mps=0.0,
+        )
+        a = hold_velocity(g, p)
+        starts = [(th, v) for th in np.linspace(-np.pi, np.pi, 12, endpoint=False) for v in (0.0, g.v_max)]
+        st = np.array([[0.0, 0.0, th, v, 0.0] for th, v in starts])
+        n = len(st)
+        for k in range(1, 601):
+            st = sailboat.step(st, np.full(n, rudder), np.full(n, sail), wind, psi, 1.0)
+            lo = a[:, 0] * k - p.hold_coast_m
+            hi = a[:, 1] * k + p.hold_coast_m
+            assert np.all((st[:, :2] >= lo) & (st[:, :2] <= hi)), (wind, k)
+        if wind < 5.0:  # downwind only: much smaller than drift_mps in every direction (above 10 m/s: larger)
+            assert (a[:, 1] - a[:, 0]).sum() < 2.0 * p.drift_mps
+    off = EngineParams(hold_drift_from_wind=False)
+    assert np.array_equal(hold_velocity(g, off)[0], [-hold_velocity(g, off)[0, 1], hold_velocity(g, off)[0, 1]])
