@@ -49,6 +49,14 @@ class EngineParams:
             ``turn_from_rest_s`` anywhere within reach, then the line's model at speeds up to v_max) and lifts the
             anchor (``normal``, proven) when that is proven. False: the paper's machine (anchored for the full
             ``anchor_s``, checks while anchored change nothing).
+        rest_from_verdicts: which boats are boxed as resuming from rest (docs/traffic.md §3.2): those whose status
+            says anchored or whose latest verdict anchors them or sends them on an evasion, and those told to follow
+            their line again for ``reaction_s + turn_from_rest_s`` after that verdict; a boat sailing its line on an
+            unproven ``normal`` verdict (nothing proven, enough nominal clearance) is boxed from its status. False:
+            also every boat the paper's machine holds in ``anchor``, whatever it was told, for the full time.
+        rest_turn_piece: a boat resuming from rest is boxed within ``v_max`` of where it is until its turn from
+            rest ends, then along its line from where the turn ended (two pieces); False: one piece, the turn's
+            reach grown onto the start box and the line's speeds from the cycle on (the reach counted twice).
         heard_s: no verdict is proven safe before this long has passed since the engine's first input (status
             or AIS): a ship that has not reported yet is no contact, and "proven against the contacts known"
             is no proof then. 10 s is the longest position-report interval of a class A vessel under way
@@ -104,6 +112,10 @@ class EngineParams:
         anchor_radius_m: how far from its anchor point the virtual anchor may take a boat (measured in the
             simulator: at most 74 m over 10 minutes).
         drift_mps: speed of a boat holding (done, hold): drift in the wind.
+        hold_drift_from_wind: a holding boat with a known wind drifts downwind only (``reach.hold_velocity``:
+            ``drift_per_wind`` x wind with the line's speed allowances, the heading allowance around the wind's
+            direction), after coasting to a stop within ``hold_coast_m`` (measured in ``common.sailboat``: at most
+            9 m for winds up to 25 m/s, docs/decisions.md §1.1); False or no wind: ``drift_mps`` in every direction.
         drift_per_wind: the hull's downwind drift while sailing, per m/s of wind (the model's p0 = 0.1).
         evade_step_deg: spacing of the candidate courses; no_go_margin_deg: their distance from the no-go zone.
         status_stale_s: a status older than this (time base seconds) makes the boat's own AIS report
@@ -122,6 +134,8 @@ class EngineParams:
     horizon_s: float = 600.0
     anchor_s: float = 600.0
     lift_anchor_early: bool = True
+    rest_from_verdicts: bool = True
+    rest_turn_piece: bool = True
     heard_s: float = 10.0
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0
@@ -150,6 +164,8 @@ class EngineParams:
     reaction_s: float = 10.0
     anchor_radius_m: float = 100.0
     drift_mps: float = 1.0
+    hold_drift_from_wind: bool = True
+    hold_coast_m: float = 20.0
     drift_per_wind: float = 0.1
     evade_step_deg: float = 15.0
     no_go_margin_deg: float = 5.0
@@ -196,6 +212,7 @@ class EngineParams:
                 "reaction_s",
                 "anchor_radius_m",
                 "drift_mps",
+                "hold_coast_m",
                 "drift_per_wind",
                 "no_go_margin_deg",
                 "heard_s",
@@ -206,7 +223,13 @@ class EngineParams:
         i, n = self.shard
         if not (isinstance(i, int) and isinstance(n, int) and 0 <= i < n):
             raise InvalidArgumentError("shard", f"expected (index, count) with 0 <= index < count, got {self.shard!r}")
-        for name in ("lift_anchor_early", "nominal_fallback", "prefer_evasion_from_fleet", "prefer_evasion"):
+        for name in (
+            "lift_anchor_early",
+            "rest_from_verdicts",
+            "nominal_fallback",
+            "prefer_evasion_from_fleet",
+            "prefer_evasion",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
@@ -262,6 +285,7 @@ class FleetBoat:
     avoidance: AvoidanceState = field(default_factory=AvoidanceState)
     leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
     evading_since_t: float | None = None  # cycle time of the first of this boat's evade verdicts in a row (ours)
+    resume_t_s: float | None = None  # the verdict that sent it back to its line after a rest (resume_time)
 
 
 @dataclass
