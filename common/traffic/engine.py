@@ -197,6 +197,10 @@ class _Batch:
     near_cols: dict[str, NDArray[np.intp]]
     ok_anchor_fleet: dict[int, NDArray[np.bool_]]  # against every fleet boat's plan at the start of the group
     changed: NDArray[np.bool_]  # per contact column: a fleet boat re-planned earlier in this cycle
+    # Per boat (row), the nominal clearance of its fallback candidates against its unproven AIS contacts
+    # (filled lazily, for many boats at once, by TrafficEngine._nominal_ais).
+    nominal_ais: dict[int, Array] = field(default_factory=dict)
+    boats: Sequence[FleetBoat] = ()  # the group's boats, by row
 
 
 def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
@@ -205,16 +209,60 @@ def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, le
 
     A heuristic, not a proof (the midpoint is where the model expects a vessel, not where it must be): used
     only to choose among unproven candidates."""
+    k, c = own_a.shape[0], con_a.shape[0]
+    return nominal_clearance_pairs(
+        own_a.mean(axis=-1),
+        own_b.mean(axis=-1),
+        con_a.mean(axis=-1),
+        con_b.mean(axis=-1),
+        lengths,
+        np.repeat(np.arange(k, dtype=np.intp), c),
+        np.tile(np.arange(c, dtype=np.intp), k),
+        k,
+    )
+
+
+def nominal_clearance_pairs(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+    n_own: int,
+) -> Array:
+    """(n_own,): :func:`nominal_clearance` over given (trajectory ``k_of[i]``, contact ``c_of[i]``) pairs only,
+    from the boxes' midpoints (own (K, W, 2), contacts (C, W, 2)); ``k_of`` ascending. The same float
+    operations element by element (a sum of two terms, each product rounded, is the same float in either
+    order), so the same floats as :func:`nominal_clearance` of each trajectory against its contacts; a
+    trajectory without a pair: inf. One coordinate at a time, on contiguous arrays
+    (tests/unit/test_traffic_batch.py)."""
+    out = np.full(n_own, np.inf)
+    if k_of.size == 0:
+        return out
     with np.errstate(all="ignore"):
-        p = own_b.mean(axis=-1)[:, None] - con_b.mean(axis=-1)[None]  # (K, C, W, 2)
-        v = own_a.mean(axis=-1)[:, None] - con_a.mean(axis=-1)[None]
-        length = np.asarray(lengths, dtype=np.float64)
-        vv = (v * v).sum(axis=-1)
-        s = np.where(vv > 0.0, -(p * v).sum(axis=-1) / np.where(vv > 0.0, vv, 1.0), 0.0)
-        s = np.clip(s, 0.0, length)
-        d = np.hypot(*np.moveaxis(p + s[..., None] * v, -1, 0))
-    d = np.where(np.isfinite(d), d, 0.0)  # a box without a finite midpoint: no clearance known
-    out: Array = d.min(axis=(1, 2)) if d.size else np.full(own_a.shape[0], np.inf)
+        px = own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0]  # (P, W)
+        py = own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1]
+        vx = own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0]
+        vy = own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1]
+        vv = vx * vx
+        vv += vy * vy
+        pv = px * vx
+        pv += py * vy
+        np.negative(pv, out=pv)
+        t = np.zeros_like(vv)
+        np.divide(pv, vv, out=t, where=vv > 0.0)
+        np.clip(t, 0.0, np.asarray(lengths, dtype=np.float64), out=t)
+        vx *= t
+        vx += px
+        vy *= t
+        vy += py
+        d = np.hypot(vx, vy)
+    d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
+    per_pair = d.min(axis=1)
+    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
+    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
     return out
 
 
@@ -749,7 +797,7 @@ class TrafficEngine:
         if self.batch_boats:
             self._prime(g, mine, may, anchor_win, near_cols)
         changed = np.zeros(len(g.proof), dtype=bool)
-        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed)
+        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed, boats=mine)
 
     def _prime(
         self,
@@ -881,6 +929,34 @@ class TrafficEngine:
         largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
         700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        cands_a, cands_b, courses = self._candidates(g, batch, r, b)
+        # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
+        # anchor): a contact proven clear of where we are and of where our line goes matters little for the
+        # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
+        cols = self._unproven_cols(g, batch, r, b)
+        if cols.size == 0:
+            return "anchor", None
+        oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
+        if not self.batch_boats:
+            clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths)
+        else:
+            # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
+            # (columns re-planned in the cycle) here. A minimum of minima: the same floats.
+            if r not in batch.nominal_ais:
+                self._nominal_ais(g, batch, r)
+            clear = batch.nominal_ais[r]
+            fleet = cols[cols >= g.m_ais]
+            if fleet.size:
+                clear = np.minimum(
+                    clear, nominal_clearance(oa, ob, g.proof.a[fleet], g.proof.b[fleet], g.proof.lengths)
+                )
+        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
+        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
+
+    def _candidates(
+        self, g: _Group, batch: _Batch, r: int, b: FleetBoat
+    ) -> tuple[list[Array], list[Array], list[tuple[Action, float | None]]]:
+        """The fallback's candidates (:meth:`_nominal_choice`): windows a, b (each (K_i, W, 2, 2)) and actions."""
         win = batch.anchor_win.get(r)
         if win is None:
             win = self._anchor_win(g, b)
@@ -892,22 +968,75 @@ class TrafficEngine:
             cands_a.append(wa)
             cands_b.append(wb)
             courses += [("evade", float(c)) for c in cs]
-        own = g.col[b.boat_id]
-        # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
-        # anchor): a contact proven clear of where we are and of where our line goes matters little for the
-        # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
+        return cands_a, cands_b, courses
+
+    @staticmethod
+    def _unproven_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
+        """The contacts not proven for the line, and the AIS contacts not proven for the anchor (own column
+        out): those :meth:`_nominal_choice` measures against."""
         unproven = ~batch.ok_line[r]
         if r in batch.ok_anchor_ais:
             unproven[: g.m_ais] |= ~batch.ok_anchor_ais[r]
-        unproven[own] = False
-        cols = np.flatnonzero(unproven).astype(np.intp)
-        if cols.size == 0:
-            return "anchor", None
-        clear = nominal_clearance(
-            np.concatenate(cands_a), np.concatenate(cands_b), g.proof.a[cols], g.proof.b[cols], g.proof.lengths
-        )
-        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
-        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
+        unproven[g.col[b.boat_id]] = False
+        return np.flatnonzero(unproven).astype(np.intp)
+
+    #: Pair-windows per :func:`nominal_clearance_pairs` call of :meth:`_nominal_ais` (bounds its memory).
+    NOMINAL_BLOCK = 200_000
+
+    def _nominal_ais(self, g: _Group, batch: _Batch, r: int) -> None:
+        """:meth:`_nominal_choice`'s clearances against the AIS contacts, for boat ``r`` and every later boat
+        of the group that nothing proves against the AIS contacts alone (line, anchor and every escape course
+        unproven: it falls back if it anchors), in a few array calls. Their AIS columns are settled in
+        :meth:`_batched` (the sequential part rechecks fleet columns only)."""
+        rows = [r] + [
+            q
+            for q in range(r + 1, len(batch.boats))
+            if q not in batch.nominal_ais
+            and q in batch.ok_anchor_ais
+            and not batch.ok_anchor_ais[q].all()
+            and not batch.ok_line[q, : g.m_ais].all()
+            and (q not in batch.escape or not batch.escape[q][3].any())
+        ]
+        con_mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
+        con_mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+        n_win = len(g.proof.lengths)
+        block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
+        size = 0
+
+        def flush() -> None:
+            nonlocal size
+            if not block:
+                return
+            mid_a = np.concatenate([x[1] for x in block])
+            mid_b = np.concatenate([x[2] for x in block])
+            counts = [x[1].shape[0] for x in block]
+            k_of, c_of = [], []
+            at = 0
+            for (_, _, _, cols), k in zip(block, counts, strict=True):
+                k_of.append(np.repeat(np.arange(at, at + k, dtype=np.intp), cols.size))
+                c_of.append(np.tile(cols, k))
+                at += k
+            clear = nominal_clearance_pairs(
+                mid_a, mid_b, con_mid_a, con_mid_b, g.proof.lengths, np.concatenate(k_of), np.concatenate(c_of), at
+            )
+            at = 0
+            for (q, _, _, _), k in zip(block, counts, strict=True):
+                batch.nominal_ais[q] = clear[at : at + k]
+                at += k
+            block.clear()
+            size = 0
+
+        for q in rows:
+            b = batch.boats[q]
+            ca, cb, _ = self._candidates(g, batch, q, b)
+            cols = self._unproven_cols(g, batch, q, b)
+            cols = cols[cols < g.m_ais]
+            oa, ob = np.concatenate(ca), np.concatenate(cb)
+            block.append((q, oa.mean(axis=-1), ob.mean(axis=-1), cols))
+            size += oa.shape[0] * cols.size * n_win
+            if size >= self.NOMINAL_BLOCK:
+                flush()
+        flush()
 
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:

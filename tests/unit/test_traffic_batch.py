@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from common.traffic import EngineParams, TrafficEngine
+from common.traffic.engine import nominal_clearance, nominal_clearance_pairs
 from tests.unit.test_traffic_engine import ais, mission, status
 
 
@@ -244,3 +245,52 @@ def test_the_near_and_far_fleets_sail_on_and_anchor() -> None:
         _feed_near_and_far(eng, seed, 100.0)
         seen |= {f"{v.action}/{v.proven_safe}" for v in eng.cycle(100.0).verdicts}
     assert {"normal/True", "anchor/True"} <= seen, seen
+
+
+def _clearance_broadcast(
+    own_a: np.ndarray, own_b: np.ndarray, con_a: np.ndarray, con_b: np.ndarray, lengths: tuple[float, ...]
+) -> np.ndarray:
+    """The nominal clearance written as one broadcast over (K, C, W, 2): the reference of the pairwise one."""
+    with np.errstate(all="ignore"):
+        p = own_b.mean(axis=-1)[:, None] - con_b.mean(axis=-1)[None]
+        v = own_a.mean(axis=-1)[:, None] - con_a.mean(axis=-1)[None]
+        length = np.asarray(lengths, dtype=np.float64)
+        vv = (v * v).sum(axis=-1)
+        s = np.where(vv > 0.0, -(p * v).sum(axis=-1) / np.where(vv > 0.0, vv, 1.0), 0.0)
+        s = np.clip(s, 0.0, length)
+        d = np.hypot(*np.moveaxis(p + s[..., None] * v, -1, 0))
+    d = np.where(np.isfinite(d), d, 0.0)
+    return d.min(axis=(1, 2)) if d.size else np.full(own_a.shape[0], np.inf)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_nominal_clearance_pairs_give_the_broadcast_floats(seed: int) -> None:
+    """The batched fallback (nominal_clearance_pairs over each boat's own unproven contacts, a minimum of
+    minima with the fleet part) must give the floats of the broadcast, bit for bit, non-finite boxes too."""
+    rng = np.random.default_rng(seed)
+    k, c, w = int(rng.integers(1, 9)), int(rng.integers(0, 12)), 7
+    lengths = tuple(float(x) for x in rng.uniform(10.0, 200.0, w))
+
+    def boxes(n: int, scale: float) -> np.ndarray:
+        x = np.sort(rng.normal(0.0, scale, (n, w, 2, 2)), axis=-1)
+        x[rng.random(x.shape) < 0.02] = rng.choice([np.inf, -np.inf, np.nan])
+        return x
+
+    own_a, own_b, con_a, con_b = boxes(k, 5.0), boxes(k, 3000.0), boxes(c, 5.0), boxes(c, 3000.0)
+    want = _clearance_broadcast(own_a, own_b, con_a, con_b, lengths)
+    np.testing.assert_array_equal(nominal_clearance(own_a, own_b, con_a, con_b, lengths), want)
+    # Per trajectory a subset of the contacts: the pairwise call against the broadcast of that subset.
+    subsets = [np.flatnonzero(rng.random(c) < 0.5).astype(np.intp) for _ in range(k)]
+    got = nominal_clearance_pairs(
+        own_a.mean(axis=-1),
+        own_b.mean(axis=-1),
+        con_a.mean(axis=-1),
+        con_b.mean(axis=-1),
+        lengths,
+        np.concatenate([np.full(s.size, i, dtype=np.intp) for i, s in enumerate(subsets)]),
+        np.concatenate(subsets),
+        k,
+    )
+    for i, s in enumerate(subsets):
+        ref = _clearance_broadcast(own_a[i : i + 1], own_b[i : i + 1], con_a[s], con_b[s], lengths)
+        assert got[i] == ref[0] or (s.size == 0 and got[i] == np.inf), (i, got[i], ref[0])
