@@ -506,7 +506,7 @@ class TrafficEngine:
                 replanned = False
             else:
                 g.on_line.discard(b.boat_id)
-                replanned = self._set_plan(g, b)
+                replanned = self._set_plan(g, b, self._escape_win(batch, r, v))
             if replanned or not self.batch_boats:
                 batch.changed[g.col[b.boat_id]] = True
             setattr(stats, v.action, getattr(stats, v.action) + 1)
@@ -695,11 +695,23 @@ class TrafficEngine:
     def _anchor_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array]:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
-    def _set_plan(self, g: _Group, b: FleetBoat) -> bool:
+    def _escape_win(self, batch: _Batch, r: int, v: SafetyVerdict) -> tuple[Array, Array] | None:
+        """The windows of the verdict's evasion among the boat's escape candidates (:meth:`_batched`), when its
+        course (as :meth:`_plan` reads it back from the verdict's compass degrees) is a candidate's, float for
+        float: the same arithmetic as :meth:`_plan`'s evade_trajs (tests/unit/test_line_batch.py)."""
+        if not self.batch_boats or v.action != "evade" or v.evade_course_deg is None or r not in batch.escape:
+            return None
+        courses, wa, wb, _ = batch.escape[r]
+        js = np.flatnonzero(courses == compass_deg_to_theta(v.evade_course_deg))
+        return (wa[js[0]], wb[js[0]]) if js.size else None
+
+    def _set_plan(self, g: _Group, b: FleetBoat, evade_win: tuple[Array, Array] | None = None) -> bool:
         """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
         g.fixed[g.col[b.boat_id]] = self._fixed(b, g.t)
         geo = g.geo[b.boat_id]
-        pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
+        pa, pb = self._plan(
+            b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id), evade_win
+        )
         c = g.col[b.boat_id]
         pb = grow(pb, float(g.extra[c]))
         same = np.array_equal(g.proof.a[c], pa) and np.array_equal(g.proof.b[c], pb)
@@ -1202,6 +1214,7 @@ class TrafficEngine:
         t: float,
         grid: Sequence[tuple[float, float]],
         anchored: tuple[Array, Array] | None = None,
+        evade_win: tuple[Array, Array] | None = None,
     ) -> tuple[Array, Array]:
         """A fleet boat as a contact, per window (docs/traffic.md §3.4): what its latest verdict makes it do.
 
@@ -1225,8 +1238,11 @@ class TrafficEngine:
             psi, wind = self._wind(boat)
             # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
             wind = wind if psi is not None else 0.0
-            course = np.array([compass_deg_to_theta(v.evade_course_deg)])
-            a, b = evade_trajs(course, line, g, p, wind)[0].windows(grid)
+            if evade_win is not None:  # the windows of this very course, computed for the escape proofs
+                a, b = evade_win
+            else:
+                course = np.array([compass_deg_to_theta(v.evade_course_deg)])
+                a, b = evade_trajs(course, line, g, p, wind)[0].windows(grid)
         else:
             a, b = line_win
         return may_anchor(a, b, radius)
