@@ -201,6 +201,14 @@ class _Batch:
     # (filled lazily, for many boats at once, by TrafficEngine._nominal_ais).
     nominal_ais: dict[int, Array] = field(default_factory=dict)
     boats: Sequence[FleetBoat] = ()  # the group's boats, by row
+    # The rechecks proven ahead (TrafficEngine._recheck_ahead): per row, per column re-planned before it, the
+    # verdict of its line and of its anchor (None: not asked) against that column's plan; the columns
+    # re-planned since the last such pass; per row and fleet boat (column - m_ais), whether it is near.
+    pending: list[int] = field(default_factory=list)
+    within: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    ahead_known: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    ahead_line: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    ahead_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
 
 
 def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
@@ -509,6 +517,7 @@ class TrafficEngine:
                 replanned = self._set_plan(g, b, self._escape_win(batch, r, v))
             if replanned or not self.batch_boats:
                 batch.changed[g.col[b.boat_id]] = True
+                batch.pending.append(g.col[b.boat_id])
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
         return verdicts
@@ -806,38 +815,64 @@ class TrafficEngine:
             if rows:
                 res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), g.fleet_col, [g.col[ids[r]] for r in rows])
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
-        if self.batch_boats:
-            self._prime(g, mine, may, anchor_win, near_cols)
         changed = np.zeros(len(g.proof), dtype=bool)
-        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed, boats=mine)
+        ahead = np.zeros_like(within) if self.batch_boats else np.zeros((0, 0), dtype=bool)
+        return _Batch(
+            ok_line,
+            anchor_win,
+            ok_anchor_ais,
+            escape,
+            near_cols,
+            ok_anchor_fleet,
+            changed,
+            boats=mine,
+            within=within,
+            ahead_known=ahead,
+            ahead_line=ahead.copy(),
+            ahead_anchor=ahead.copy(),
+        )
 
-    def _prime(
-        self,
-        g: _Group,
-        mine: Sequence[FleetBoat],
-        may: Sequence[int],
-        anchor_win: dict[int, tuple[Array, Array]],
-        near_cols: dict[str, NDArray[np.intp]],
-    ) -> None:
-        """The rechecks of :meth:`_decide_boat` foreseen, in one kernel call: the line (and anchor) of each boat
-        with a boat near it that may anchor and is decided before it, against the anchored plans of the boats
-        that may anchor (:meth:`WindowedContacts.prime`; a boat that takes another plan is proven when asked)."""
-        if not may:
+    #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
+    AHEAD_BLOCK = 50_000
+
+    def _recheck_ahead(self, g: _Group, batch: _Batch, r: int) -> None:
+        """The rechecks of :meth:`_decide_boat` for boat ``r`` and every later one, against the plans of the
+        boats re-planned since the last pass (``pending``; each boat of the group is decided once, so those
+        plans stay for the rest of the group's cycle): the line, and the anchor where the batched anchor
+        verdicts are used, of each later boat near such a boat, pair by pair in a few kernel calls
+        (:meth:`WindowedContacts.pairs`, the arithmetic of :meth:`WindowedContacts.matrix`). A boat next to
+        one decided just before it asks for a pass; the boats after it mostly find theirs done."""
+        cols = np.array(sorted(set(batch.pending)), dtype=np.intp)
+        batch.pending.clear()
+        if cols.size == 0:
             return
-        order = np.full(len(g.proof), len(mine), dtype=np.intp)  # per column: when its boat is decided
-        for r in may:
-            bid = mine[r].boat_id
-            c = g.col[bid]
-            plan_a, plan_b = g.anchored[bid]
-            g.proof.expect(c, plan_a, grow(plan_b, float(g.extra[c])))
-            order[c] = r
-        wins = []
-        for r, boat in enumerate(mine):
-            near = near_cols[boat.boat_id]
-            if np.any(order[near] < r):
-                wins += [g.line_win[boat.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
-        if wins:
-            g.proof.prime(np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins]))
+        mine = batch.boats
+        fidx = cols - g.m_ais
+        rows, which = np.nonzero(batch.within[r:, fidx])
+        rows += r
+        if rows.size == 0:
+            return
+        urows, inv = np.unique(rows, return_inverse=True)
+        has_anchor = np.array([q in batch.anchor_win and q in batch.ok_anchor_fleet for q in urows.tolist()])
+        own_a = [g.line_win[mine[q].boat_id][0] for q in urows.tolist()]
+        own_b = [g.line_win[mine[q].boat_id][1] for q in urows.tolist()]
+        anchor_at = np.full(urows.size, -1, dtype=np.intp)
+        for n in np.flatnonzero(has_anchor).tolist():
+            anchor_at[n] = len(own_a)
+            own_a.append(batch.anchor_win[int(urows[n])][0])
+            own_b.append(batch.anchor_win[int(urows[n])][1])
+        with_anchor = np.flatnonzero(has_anchor[inv])
+        po = np.concatenate([inv, anchor_at[inv[with_anchor]]])
+        pc = np.concatenate([cols[which], cols[which[with_anchor]]])
+        oa, ob = np.stack(own_a), np.stack(own_b)
+        ok = np.empty(po.size, dtype=bool)
+        for s0 in range(0, po.size, self.AHEAD_BLOCK):
+            sl = slice(s0, s0 + self.AHEAD_BLOCK)
+            ok[sl] = g.proof.pairs(oa[po[sl]], ob[po[sl]], g.proof.a[pc[sl]], g.proof.b[pc[sl]])
+        f = fidx[which]
+        batch.ahead_known[rows, f] = True
+        batch.ahead_line[rows, f] = ok[: rows.size]
+        batch.ahead_anchor[rows[with_anchor], f[with_anchor]] = ok[rows.size :]
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
@@ -852,13 +887,17 @@ class TrafficEngine:
         # Fleet boats re-planned earlier in this cycle: the line (and the anchor, should the machine ask for
         # it) is proven against their new plans, in one call; the other columns keep the batched verdicts.
         recheck = near[batch.changed[near]]
-        if recheck.size:
+        if recheck.size and self.batch_boats:
+            # Proven ahead, for this boat and the later ones, against every plan re-planned since the last pass.
+            f = recheck - g.m_ais
+            if not batch.ahead_known[r, f].all():
+                self._recheck_ahead(g, batch, r)
+            batch.ok_line[r, recheck] = batch.ahead_line[r, f]
+            if ok_fleet is not None:
+                ok_fleet[batch.changed[near]] = batch.ahead_anchor[r, f]
+        elif recheck.size:
             oa, ob = g.line_win[b.boat_id]
-            if win is not None and ok_fleet is not None:
-                res = g.proof.matrix(np.stack([oa, win[0]]), np.stack([ob, win[1]]), recheck, own_col * 2)
-                ok_fleet[batch.changed[near]] = res[1]
-            else:
-                res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
+            res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
             batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
         was_anchored = b.avoidance.mode == "anchor"

@@ -177,6 +177,24 @@ class WindowedContacts:
         out[..., 0], out[..., 1] = mul_out(a[..., 0], scale, -1), mul_out(a[..., 1], scale, 1)
         return out
 
+    def pairs(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
+        """(P,): trajectory i (``own_a[i]``, ``own_b[i]``) against contact boxes i (``con_a[i]``, ``con_b[i]``),
+        all (P, W, 2, 2), proven in every window: :meth:`matrix`'s dense arithmetic pair by pair (the kernel is
+        elementwise), for given pairs rather than every (trajectory, contact) one."""
+        if own_a.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        res = collision_free(
+            np.moveaxis(self._scaled(own_a), 1, 0),
+            np.moveaxis(own_b, 1, 0),
+            np.moveaxis(self._scaled(con_a), 1, 0),
+            np.moveaxis(con_b, 1, 0),
+            self.base_len,
+            self.safety_m,
+            slices=self.slices,
+        )
+        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
+        return out
+
     def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
         return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
 
