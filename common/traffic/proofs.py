@@ -6,13 +6,15 @@ collision-free over the horizon when :func:`common.collision.collision_free` pro
 window with its own ``t_max`` (docs/traffic.md §3). The contacts are fixed for a cycle's group of boats
 (:class:`WindowedContacts`); fleet boats' plans change in it as boats are decided (:meth:`set_plan`).
 
-Two ways to ask:
+Three ways to ask:
 
 - :meth:`WindowedContacts.matrix`: the (trajectories, contacts) verdicts, every pair (threats are named
   from it);
 - :meth:`WindowedContacts.rows`: one verdict per trajectory (proven against every contact), window by
   window, each window asked only for the trajectories still proven after the earlier ones (an escape course
   is only of use when it is proven against everything: a pair unproven in one window settles its row).
+- :meth:`WindowedContacts.pairs`: given (trajectory, contact boxes) pairs, one verdict each (the sequential
+  rechecks of many boats against the plans of boats decided before them, proven ahead in one call).
 """
 
 from __future__ import annotations
@@ -56,12 +58,6 @@ class WindowedContacts:
         # outward): the same set of positions under one t_max; the scale is rounded up (covers [0, L_w]).
         self.base_len = max(self.lengths)
         self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
-        self._expected: dict[int, tuple[Array, Array]] = {}  # column -> the plan it is expected to take
-        self._on_expected: set[int] = set()  # columns holding their expected plan now
-        # prime(): verdicts of trajectories (rows, by their boxes' bytes) against the expected plans (columns).
-        self._primed: BoolArray | None = None
-        self._primed_row: dict[bytes, int] = {}
-        self._primed_col = np.zeros(0, dtype=np.intp)
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
@@ -70,51 +66,11 @@ class WindowedContacts:
         """Replace contact ``col``'s boxes (a fleet boat's new plan)."""
         self.a[col] = a
         self.b[col] = b
-        want = self._expected.get(col)
-        if want is not None and np.array_equal(want[0], a) and np.array_equal(want[1], b):
-            self._on_expected.add(col)
-        else:
-            self._on_expected.discard(col)
 
     def set_plans(self, cols: IndexArray, a: Array, b: Array) -> None:
-        """:meth:`set_plan` of many columns (a group's set-up: before any :meth:`expect`)."""
+        """:meth:`set_plan` of many columns."""
         self.a[cols] = a
         self.b[cols] = b
-        self._on_expected.difference_update(cols.tolist())
-        for c in set(cols.tolist()) & set(self._expected):
-            self.set_plan(c, self.a[c], self.b[c])
-
-    def expect(self, col: int, a: Array, b: Array) -> None:
-        """The plan contact ``col`` is likely to take within the cycle (a fleet boat that may anchor), for
-        :meth:`prime`."""
-        self._expected[col] = (a.copy(), b.copy())
-        self._on_expected.discard(col)
-
-    def prime(self, own_a: Array, own_b: Array) -> None:
-        """Prove the trajectories ``own_a``, ``own_b`` (N, W, 2, 2) against the expected plan (:meth:`expect`)
-        of every column, in one dense kernel call with :meth:`matrix`'s arithmetic for a few pairs (windows
-        rescaled to one ``t_max``). :meth:`matrix` then answers from these verdicts, without a kernel call,
-        when asked about primed trajectories and columns that hold their expected plan (the sequential part of
-        a cycle: each boat against the boats anchored before it)."""
-        if not self._expected or own_a.shape[0] == 0:
-            return
-        cols = sorted(self._expected)
-        self._primed_col = np.full(len(self), -1, dtype=np.intp)
-        self._primed_col[cols] = np.arange(len(cols), dtype=np.intp)
-        alt_a = np.stack([self._expected[c][0] for c in cols])
-        alt_b = np.stack([self._expected[c][1] for c in cols])
-        self._primed = self._dense_against(own_a, own_b, alt_a, alt_b)
-        self._primed_row = {own_a[i].tobytes() + own_b[i].tobytes(): i for i in range(own_a.shape[0])}
-
-    def _recall(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray | None:
-        """:meth:`matrix` from the primed verdicts, or None unless every pair asked was primed."""
-        if self._primed is None or not self._on_expected.issuperset(idx.tolist()):
-            return None
-        rows = [self._primed_row.get(own_a[i].tobytes() + own_b[i].tobytes()) for i in range(own_a.shape[0])]
-        if any(r is None for r in rows):
-            return None
-        out: BoolArray = self._primed[np.array(rows, dtype=np.intp)][:, self._primed_col[idx]]
-        return out
 
     def matrix(
         self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
@@ -126,10 +82,7 @@ class WindowedContacts:
         """
         idx = np.arange(len(self), dtype=np.intp) if cols is None else cols
         n = own_a.shape[0]
-        known = self._recall(own_a, own_b, idx) if cols is not None and idx.size and n else None
-        if known is not None:
-            ok = known
-        elif idx.size and n and n * idx.size <= DENSE_PAIRS:
+        if idx.size and n and n * idx.size <= DENSE_PAIRS:
             ok = self._dense(own_a, own_b, idx)
         else:
             ok = np.ones((n, idx.size), dtype=bool)
