@@ -197,6 +197,18 @@ class _Batch:
     near_cols: dict[str, NDArray[np.intp]]
     ok_anchor_fleet: dict[int, NDArray[np.bool_]]  # against every fleet boat's plan at the start of the group
     changed: NDArray[np.bool_]  # per contact column: a fleet boat re-planned earlier in this cycle
+    # Per boat (row), the nominal clearance of its fallback candidates against its unproven AIS contacts
+    # (filled lazily, for many boats at once, by TrafficEngine._nominal_ais).
+    nominal_ais: dict[int, Array] = field(default_factory=dict)
+    boats: Sequence[FleetBoat] = ()  # the group's boats, by row
+    # The rechecks proven ahead (TrafficEngine._recheck_ahead): per row, per column re-planned before it, the
+    # verdict of its line and of its anchor (None: not asked) against that column's plan; the columns
+    # re-planned since the last such pass; per row and fleet boat (column - m_ais), whether it is near.
+    pending: list[int] = field(default_factory=list)
+    within: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    ahead_known: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    ahead_line: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    ahead_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
 
 
 def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
@@ -205,16 +217,60 @@ def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, le
 
     A heuristic, not a proof (the midpoint is where the model expects a vessel, not where it must be): used
     only to choose among unproven candidates."""
+    k, c = own_a.shape[0], con_a.shape[0]
+    return nominal_clearance_pairs(
+        own_a.mean(axis=-1),
+        own_b.mean(axis=-1),
+        con_a.mean(axis=-1),
+        con_b.mean(axis=-1),
+        lengths,
+        np.repeat(np.arange(k, dtype=np.intp), c),
+        np.tile(np.arange(c, dtype=np.intp), k),
+        k,
+    )
+
+
+def nominal_clearance_pairs(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+    n_own: int,
+) -> Array:
+    """(n_own,): :func:`nominal_clearance` over given (trajectory ``k_of[i]``, contact ``c_of[i]``) pairs only,
+    from the boxes' midpoints (own (K, W, 2), contacts (C, W, 2)); ``k_of`` ascending. The same float
+    operations element by element (a sum of two terms, each product rounded, is the same float in either
+    order), so the same floats as :func:`nominal_clearance` of each trajectory against its contacts; a
+    trajectory without a pair: inf. One coordinate at a time, on contiguous arrays
+    (tests/unit/test_traffic_batch.py)."""
+    out = np.full(n_own, np.inf)
+    if k_of.size == 0:
+        return out
     with np.errstate(all="ignore"):
-        p = own_b.mean(axis=-1)[:, None] - con_b.mean(axis=-1)[None]  # (K, C, W, 2)
-        v = own_a.mean(axis=-1)[:, None] - con_a.mean(axis=-1)[None]
-        length = np.asarray(lengths, dtype=np.float64)
-        vv = (v * v).sum(axis=-1)
-        s = np.where(vv > 0.0, -(p * v).sum(axis=-1) / np.where(vv > 0.0, vv, 1.0), 0.0)
-        s = np.clip(s, 0.0, length)
-        d = np.hypot(*np.moveaxis(p + s[..., None] * v, -1, 0))
-    d = np.where(np.isfinite(d), d, 0.0)  # a box without a finite midpoint: no clearance known
-    out: Array = d.min(axis=(1, 2)) if d.size else np.full(own_a.shape[0], np.inf)
+        px = own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0]  # (P, W)
+        py = own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1]
+        vx = own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0]
+        vy = own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1]
+        vv = vx * vx
+        vv += vy * vy
+        pv = px * vx
+        pv += py * vy
+        np.negative(pv, out=pv)
+        t = np.zeros_like(vv)
+        np.divide(pv, vv, out=t, where=vv > 0.0)
+        np.clip(t, 0.0, np.asarray(lengths, dtype=np.float64), out=t)
+        vx *= t
+        vx += px
+        vy *= t
+        vy += py
+        d = np.hypot(vx, vy)
+    d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
+    per_pair = d.min(axis=1)
+    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
+    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
     return out
 
 
@@ -458,9 +514,10 @@ class TrafficEngine:
                 replanned = False
             else:
                 g.on_line.discard(b.boat_id)
-                replanned = self._set_plan(g, b)
+                replanned = self._set_plan(g, b, self._escape_win(batch, r, v))
             if replanned or not self.batch_boats:
                 batch.changed[g.col[b.boat_id]] = True
+                batch.pending.append(g.col[b.boat_id])
             setattr(stats, v.action, getattr(stats, v.action) + 1)
             stats.unproven += not v.proven_safe
         return verdicts
@@ -647,11 +704,23 @@ class TrafficEngine:
     def _anchor_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array]:
         return anchor_traj(g.line[b.boat_id], g.geo[b.boat_id], self.params, b.status.mode == "anchor").windows(g.grid)
 
-    def _set_plan(self, g: _Group, b: FleetBoat) -> bool:
+    def _escape_win(self, batch: _Batch, r: int, v: SafetyVerdict) -> tuple[Array, Array] | None:
+        """The windows of the verdict's evasion among the boat's escape candidates (:meth:`_batched`), when its
+        course (as :meth:`_plan` reads it back from the verdict's compass degrees) is a candidate's, float for
+        float: the same arithmetic as :meth:`_plan`'s evade_trajs (tests/unit/test_line_batch.py)."""
+        if not self.batch_boats or v.action != "evade" or v.evade_course_deg is None or r not in batch.escape:
+            return None
+        courses, wa, wb, _ = batch.escape[r]
+        js = np.flatnonzero(courses == compass_deg_to_theta(v.evade_course_deg))
+        return (wa[js[0]], wb[js[0]]) if js.size else None
+
+    def _set_plan(self, g: _Group, b: FleetBoat, evade_win: tuple[Array, Array] | None = None) -> bool:
         """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
         g.fixed[g.col[b.boat_id]] = self._fixed(b, g.t)
         geo = g.geo[b.boat_id]
-        pa, pb = self._plan(b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id))
+        pa, pb = self._plan(
+            b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id), evade_win
+        )
         c = g.col[b.boat_id]
         pb = grow(pb, float(g.extra[c]))
         same = np.array_equal(g.proof.a[c], pa) and np.array_equal(g.proof.b[c], pb)
@@ -746,38 +815,64 @@ class TrafficEngine:
             if rows:
                 res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), g.fleet_col, [g.col[ids[r]] for r in rows])
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
-        if self.batch_boats:
-            self._prime(g, mine, may, anchor_win, near_cols)
         changed = np.zeros(len(g.proof), dtype=bool)
-        return _Batch(ok_line, anchor_win, ok_anchor_ais, escape, near_cols, ok_anchor_fleet, changed)
+        ahead = np.zeros_like(within) if self.batch_boats else np.zeros((0, 0), dtype=bool)
+        return _Batch(
+            ok_line,
+            anchor_win,
+            ok_anchor_ais,
+            escape,
+            near_cols,
+            ok_anchor_fleet,
+            changed,
+            boats=mine,
+            within=within,
+            ahead_known=ahead,
+            ahead_line=ahead.copy(),
+            ahead_anchor=ahead.copy(),
+        )
 
-    def _prime(
-        self,
-        g: _Group,
-        mine: Sequence[FleetBoat],
-        may: Sequence[int],
-        anchor_win: dict[int, tuple[Array, Array]],
-        near_cols: dict[str, NDArray[np.intp]],
-    ) -> None:
-        """The rechecks of :meth:`_decide_boat` foreseen, in one kernel call: the line (and anchor) of each boat
-        with a boat near it that may anchor and is decided before it, against the anchored plans of the boats
-        that may anchor (:meth:`WindowedContacts.prime`; a boat that takes another plan is proven when asked)."""
-        if not may:
+    #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
+    AHEAD_BLOCK = 50_000
+
+    def _recheck_ahead(self, g: _Group, batch: _Batch, r: int) -> None:
+        """The rechecks of :meth:`_decide_boat` for boat ``r`` and every later one, against the plans of the
+        boats re-planned since the last pass (``pending``; each boat of the group is decided once, so those
+        plans stay for the rest of the group's cycle): the line, and the anchor where the batched anchor
+        verdicts are used, of each later boat near such a boat, pair by pair in a few kernel calls
+        (:meth:`WindowedContacts.pairs`, the arithmetic of :meth:`WindowedContacts.matrix`). A boat next to
+        one decided just before it asks for a pass; the boats after it mostly find theirs done."""
+        cols = np.array(sorted(set(batch.pending)), dtype=np.intp)
+        batch.pending.clear()
+        if cols.size == 0:
             return
-        order = np.full(len(g.proof), len(mine), dtype=np.intp)  # per column: when its boat is decided
-        for r in may:
-            bid = mine[r].boat_id
-            c = g.col[bid]
-            plan_a, plan_b = g.anchored[bid]
-            g.proof.expect(c, plan_a, grow(plan_b, float(g.extra[c])))
-            order[c] = r
-        wins = []
-        for r, boat in enumerate(mine):
-            near = near_cols[boat.boat_id]
-            if np.any(order[near] < r):
-                wins += [g.line_win[boat.boat_id]] + ([anchor_win[r]] if r in anchor_win else [])
-        if wins:
-            g.proof.prime(np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins]))
+        mine = batch.boats
+        fidx = cols - g.m_ais
+        rows, which = np.nonzero(batch.within[r:, fidx])
+        rows += r
+        if rows.size == 0:
+            return
+        urows, inv = np.unique(rows, return_inverse=True)
+        has_anchor = np.array([q in batch.anchor_win and q in batch.ok_anchor_fleet for q in urows.tolist()])
+        own_a = [g.line_win[mine[q].boat_id][0] for q in urows.tolist()]
+        own_b = [g.line_win[mine[q].boat_id][1] for q in urows.tolist()]
+        anchor_at = np.full(urows.size, -1, dtype=np.intp)
+        for n in np.flatnonzero(has_anchor).tolist():
+            anchor_at[n] = len(own_a)
+            own_a.append(batch.anchor_win[int(urows[n])][0])
+            own_b.append(batch.anchor_win[int(urows[n])][1])
+        with_anchor = np.flatnonzero(has_anchor[inv])
+        po = np.concatenate([inv, anchor_at[inv[with_anchor]]])
+        pc = np.concatenate([cols[which], cols[which[with_anchor]]])
+        oa, ob = np.stack(own_a), np.stack(own_b)
+        ok = np.empty(po.size, dtype=bool)
+        for s0 in range(0, po.size, self.AHEAD_BLOCK):
+            sl = slice(s0, s0 + self.AHEAD_BLOCK)
+            ok[sl] = g.proof.pairs(oa[po[sl]], ob[po[sl]], g.proof.a[pc[sl]], g.proof.b[pc[sl]])
+        f = fidx[which]
+        batch.ahead_known[rows, f] = True
+        batch.ahead_line[rows, f] = ok[: rows.size]
+        batch.ahead_anchor[rows[with_anchor], f[with_anchor]] = ok[rows.size :]
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
@@ -792,13 +887,17 @@ class TrafficEngine:
         # Fleet boats re-planned earlier in this cycle: the line (and the anchor, should the machine ask for
         # it) is proven against their new plans, in one call; the other columns keep the batched verdicts.
         recheck = near[batch.changed[near]]
-        if recheck.size:
+        if recheck.size and self.batch_boats:
+            # Proven ahead, for this boat and the later ones, against every plan re-planned since the last pass.
+            f = recheck - g.m_ais
+            if not batch.ahead_known[r, f].all():
+                self._recheck_ahead(g, batch, r)
+            batch.ok_line[r, recheck] = batch.ahead_line[r, f]
+            if ok_fleet is not None:
+                ok_fleet[batch.changed[near]] = batch.ahead_anchor[r, f]
+        elif recheck.size:
             oa, ob = g.line_win[b.boat_id]
-            if win is not None and ok_fleet is not None:
-                res = g.proof.matrix(np.stack([oa, win[0]]), np.stack([ob, win[1]]), recheck, own_col * 2)
-                ok_fleet[batch.changed[near]] = res[1]
-            else:
-                res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
+            res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
             batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
         was_anchored = b.avoidance.mode == "anchor"
@@ -881,6 +980,34 @@ class TrafficEngine:
         largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
         700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        cands_a, cands_b, courses = self._candidates(g, batch, r, b)
+        # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
+        # anchor): a contact proven clear of where we are and of where our line goes matters little for the
+        # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
+        cols = self._unproven_cols(g, batch, r, b)
+        if cols.size == 0:
+            return "anchor", None
+        oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
+        if not self.batch_boats:
+            clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths)
+        else:
+            # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
+            # (columns re-planned in the cycle) here. A minimum of minima: the same floats.
+            if r not in batch.nominal_ais:
+                self._nominal_ais(g, batch, r)
+            clear = batch.nominal_ais[r]
+            fleet = cols[cols >= g.m_ais]
+            if fleet.size:
+                clear = np.minimum(
+                    clear, nominal_clearance(oa, ob, g.proof.a[fleet], g.proof.b[fleet], g.proof.lengths)
+                )
+        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
+        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
+
+    def _candidates(
+        self, g: _Group, batch: _Batch, r: int, b: FleetBoat
+    ) -> tuple[list[Array], list[Array], list[tuple[Action, float | None]]]:
+        """The fallback's candidates (:meth:`_nominal_choice`): windows a, b (each (K_i, W, 2, 2)) and actions."""
         win = batch.anchor_win.get(r)
         if win is None:
             win = self._anchor_win(g, b)
@@ -892,22 +1019,75 @@ class TrafficEngine:
             cands_a.append(wa)
             cands_b.append(wb)
             courses += [("evade", float(c)) for c in cs]
-        own = g.col[b.boat_id]
-        # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
-        # anchor): a contact proven clear of where we are and of where our line goes matters little for the
-        # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
+        return cands_a, cands_b, courses
+
+    @staticmethod
+    def _unproven_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
+        """The contacts not proven for the line, and the AIS contacts not proven for the anchor (own column
+        out): those :meth:`_nominal_choice` measures against."""
         unproven = ~batch.ok_line[r]
         if r in batch.ok_anchor_ais:
             unproven[: g.m_ais] |= ~batch.ok_anchor_ais[r]
-        unproven[own] = False
-        cols = np.flatnonzero(unproven).astype(np.intp)
-        if cols.size == 0:
-            return "anchor", None
-        clear = nominal_clearance(
-            np.concatenate(cands_a), np.concatenate(cands_b), g.proof.a[cols], g.proof.b[cols], g.proof.lengths
-        )
-        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
-        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
+        unproven[g.col[b.boat_id]] = False
+        return np.flatnonzero(unproven).astype(np.intp)
+
+    #: Pair-windows per :func:`nominal_clearance_pairs` call of :meth:`_nominal_ais` (bounds its memory).
+    NOMINAL_BLOCK = 200_000
+
+    def _nominal_ais(self, g: _Group, batch: _Batch, r: int) -> None:
+        """:meth:`_nominal_choice`'s clearances against the AIS contacts, for boat ``r`` and every later boat
+        of the group that nothing proves against the AIS contacts alone (line, anchor and every escape course
+        unproven: it falls back if it anchors), in a few array calls. Their AIS columns are settled in
+        :meth:`_batched` (the sequential part rechecks fleet columns only)."""
+        rows = [r] + [
+            q
+            for q in range(r + 1, len(batch.boats))
+            if q not in batch.nominal_ais
+            and q in batch.ok_anchor_ais
+            and not batch.ok_anchor_ais[q].all()
+            and not batch.ok_line[q, : g.m_ais].all()
+            and (q not in batch.escape or not batch.escape[q][3].any())
+        ]
+        con_mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
+        con_mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+        n_win = len(g.proof.lengths)
+        block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
+        size = 0
+
+        def flush() -> None:
+            nonlocal size
+            if not block:
+                return
+            mid_a = np.concatenate([x[1] for x in block])
+            mid_b = np.concatenate([x[2] for x in block])
+            counts = [x[1].shape[0] for x in block]
+            k_of, c_of = [], []
+            at = 0
+            for (_, _, _, cols), k in zip(block, counts, strict=True):
+                k_of.append(np.repeat(np.arange(at, at + k, dtype=np.intp), cols.size))
+                c_of.append(np.tile(cols, k))
+                at += k
+            clear = nominal_clearance_pairs(
+                mid_a, mid_b, con_mid_a, con_mid_b, g.proof.lengths, np.concatenate(k_of), np.concatenate(c_of), at
+            )
+            at = 0
+            for (q, _, _, _), k in zip(block, counts, strict=True):
+                batch.nominal_ais[q] = clear[at : at + k]
+                at += k
+            block.clear()
+            size = 0
+
+        for q in rows:
+            b = batch.boats[q]
+            ca, cb, _ = self._candidates(g, batch, q, b)
+            cols = self._unproven_cols(g, batch, q, b)
+            cols = cols[cols < g.m_ais]
+            oa, ob = np.concatenate(ca), np.concatenate(cb)
+            block.append((q, oa.mean(axis=-1), ob.mean(axis=-1), cols))
+            size += oa.shape[0] * cols.size * n_win
+            if size >= self.NOMINAL_BLOCK:
+                flush()
+        flush()
 
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:
@@ -1073,6 +1253,7 @@ class TrafficEngine:
         t: float,
         grid: Sequence[tuple[float, float]],
         anchored: tuple[Array, Array] | None = None,
+        evade_win: tuple[Array, Array] | None = None,
     ) -> tuple[Array, Array]:
         """A fleet boat as a contact, per window (docs/traffic.md §3.4): what its latest verdict makes it do.
 
@@ -1096,8 +1277,11 @@ class TrafficEngine:
             psi, wind = self._wind(boat)
             # Unknown wind: no speed floor on the course (rated_wind_mps bounds the speed from above only).
             wind = wind if psi is not None else 0.0
-            course = np.array([compass_deg_to_theta(v.evade_course_deg)])
-            a, b = evade_trajs(course, line, g, p, wind)[0].windows(grid)
+            if evade_win is not None:  # the windows of this very course, computed for the escape proofs
+                a, b = evade_win
+            else:
+                course = np.array([compass_deg_to_theta(v.evade_course_deg)])
+                a, b = evade_trajs(course, line, g, p, wind)[0].windows(grid)
         else:
             a, b = line_win
         return may_anchor(a, b, radius)
