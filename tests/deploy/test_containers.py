@@ -26,7 +26,7 @@ import pytest
 
 from services import acl as make_acl
 from tests.deploy.conftest import Probe, R, Topology, netns_unavailable
-from tests.integration.conftest import ROOT
+from tests.integration.conftest import ROOT, poll
 
 # The first test also builds the base image (debootstrap, up to 20 minutes: the subprocess timeouts below) and
 # the image: beyond the suite's default 300 s per test on a loaded machine (measured: 5 min was not enough).
@@ -200,17 +200,19 @@ def test_fleet_in_containers_on_the_namespace_topology(podman: Podman, image: st
                       "--key", f"{R}/boat/*/safety")  # fmt: skip
         probe.start()
         try:
-            deadline = time.monotonic() + 120
-            while True:
-                seen = {(e["k"].split("/")[3], e["k"].rsplit("/", 1)[1]) for e in probe.events()}
-                if all((b, topic) in seen for b in boats for topic in ("status", "safety")):
-                    break
-                if time.monotonic() > deadline:
-                    logs = "\n".join(f"--- {name}\n{podman.logs(name)}" for name in podman.containers)
-                    pytest.fail(f"containers: not every boat's status and verdict seen ({sorted(seen)}):\n{logs}")
-                time.sleep(0.5)
+            started = time.monotonic()
+
+            def seen() -> set[tuple[str, str]]:
+                return {(e["k"].split("/")[3], e["k"].rsplit("/", 1)[1]) for e in probe.events()}
+
+            def all_seen() -> bool:
+                return all((b, topic) in seen() for b in boats for topic in ("status", "safety"))
+
+            if poll(all_seen, 120.0, interval_s=0.5) is None:
+                logs = "\n".join(f"--- {name}\n{podman.logs(name)}" for name in podman.containers)
+                pytest.fail(f"containers: not every boat's status and verdict seen ({sorted(seen())}):\n{logs}")
             print(f"[deploy] containers: statuses and verdicts of {len(boats)} boats after "
-                  f"{time.monotonic() - deadline + 120:.1f} s")  # fmt: skip
+                  f"{time.monotonic() - started:.1f} s")  # fmt: skip
         finally:
             probe.terminate_quietly()
             podman.cleanup()

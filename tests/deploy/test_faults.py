@@ -19,6 +19,7 @@ import pytest
 
 from services.recording.recorder import open_readonly
 from tests.deploy.conftest import PERIOD_S, SPEED, Fleet
+from tests.integration.conftest import poll
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("sailfleet-netns")]
 
@@ -148,9 +149,7 @@ def _measure_cut_statuses(fleet: Fleet, record: Record, boat: str, cut: float, r
 
     # Recovery runs when the boat's router is back: its next status shows the gap, the cache is queried at once.
     wait_s = 60.0
-    deadline = time.time() + wait_s
-    while not recovered() and time.time() < deadline:
-        time.sleep(0.2)
+    poll(recovered, wait_s, interval_s=0.2)
     recovered_s = time.time() - restored
     plain_t = {e["t"] for e in fleet.statuses("shore", boat, cut)}
     rec_events = [e["t"] for e in fleet.statuses("shore-recover", boat)]

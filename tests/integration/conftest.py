@@ -58,18 +58,27 @@ def free_port() -> int:
         return port
 
 
-def wait_for(
-    condition: Callable[[], T], timeout_s: float = 10.0, what: str = "condition", interval_s: float = 0.02
-) -> T:
-    """Poll ``condition()`` until it returns a truthy value and return it; fail the test after ``timeout_s``."""
+def poll(condition: Callable[[], T], timeout_s: float, interval_s: float = 0.02) -> T | None:
+    """Poll ``condition()`` until it returns a truthy value and return it, or None after ``timeout_s`` (for
+    callers that report the timeout themselves, or that wait for something that may rightly not come)."""
     deadline = time.monotonic() + timeout_s
     while True:
         value = condition()
         if value:
             return value
         if time.monotonic() >= deadline:
-            pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
+            return None
         time.sleep(interval_s)
+
+
+def wait_for(
+    condition: Callable[[], T], timeout_s: float = 10.0, what: str = "condition", interval_s: float = 0.02
+) -> T:
+    """Poll ``condition()`` until it returns a truthy value and return it; fail the test after ``timeout_s``."""
+    value = poll(condition, timeout_s, interval_s)
+    if value is None:
+        pytest.fail(f"timed out after {timeout_s:g} s waiting for {what}")
+    return value
 
 
 def publish_until(

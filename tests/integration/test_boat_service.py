@@ -25,7 +25,7 @@ from common.keys import KeySpace
 from common.messages import ActuatorCommand, BoatStatus, Mission, SafetyVerdict, SensorFrame, Waypoint, decode, encode
 from services.boat.state import StateStore
 from services.bus.base import Sample
-from tests.integration.conftest import RouterProcess, ServiceProcess, wait_for
+from tests.integration.conftest import RouterProcess, ServiceProcess, poll, wait_for
 
 KEYS = KeySpace()
 BOAT = "b1"
@@ -109,13 +109,7 @@ def steer(bus: Any, commands: Commands, t: float, east_m: float, north_m: float)
 
 
 def wait_quick(cond: Callable[[], Any], timeout_s: float = 0.3) -> Any:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(0.01)
-    return None
+    return poll(cond, timeout_s, interval_s=0.01)
 
 
 def query_one(bus: Any, key: str) -> bytes:
