@@ -514,7 +514,8 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
     quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
     r_pos0 = add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)
 
-    # The range test's speeds (_top_speed, as arrays: the same operations in the same order).
+    # The range test's speeds: how fast each contact may go (the class's maximum when its SOG is unknown or
+    # its fix stale, 0 for an aid to navigation, else the SOG with its allowance).
     unknown = np.isnan(sog)
     top = np.where(
         unknown | stale,
@@ -677,19 +678,6 @@ def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, f
     return (p.max_speed_b_mps if contact.ais_class == "B" else p.max_speed_a_mps), 0.0
 
 
-def _top_speed(fix: Fix, vmax: float, ais_class: str | None, now: float, p: BoxParams) -> float:
-    """The upper speed of step 1 for ``fix`` at ``now`` (true m/s): ``vmax`` when its SOG is unknown or it is
-    stale, else its SOG plus the allowance (0 for an aid on position)."""
-    r = fix.report
-    interval = reporting_interval_s(ais_class, r.msg_type, r.sog_mps, r.nav_status)
-    stale = now - fix.t_hi_s > min(p.stale_after_s, max(p.stale_min_s, p.stale_factor * interval))
-    if r.sog_mps is None or stale:
-        return vmax
-    if r.msg_type == 21:
-        return 0.0
-    return r.sog_mps + r.sog_res_mps + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * r.sog_mps
-
-
 def _empty(t_s: float) -> ContactBoxes:
     z = np.zeros(0)
     return ContactBoxes(
@@ -828,7 +816,7 @@ def own_support(
     drift segment, map distortion), taken as the set itself rather than its bounding box: an arc of more than
     90 degrees has box corners (e.g. straight backwards with no cross-track motion) that no heading of the
     arc gives. Used for the Lagrangian bound on how far back along a leg the boat can get
-    (:func:`services.traffic.reach.backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
+    (:func:`common.traffic.reach.backward_m`). Exact up to a relative 1e-12 outward (rounding of cos).
 
     Many boats at once: the boat arguments (``speed_mps`` ... ``length_scale``) may be arrays of one shape S
     (one boat each) and ``directions_rad`` then of shape ``S + (D,)`` (or (D,)); the result is per boat and

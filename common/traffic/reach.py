@@ -125,7 +125,7 @@ class Traj:
     def windows(self, grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
         """Per grid window ``[g0, g1]``: ``(a, b)`` with the boat in ``b + (t - g0) a`` for t in the window.
 
-        The hull over the pieces that overlap the window of ``(a_p, from(g0, piece))`` (:func:`_from`: each
+        The hull over the pieces that overlap the window of ``(a_p, from(g0, piece))`` (each
         piece's own family written from g0, exact on the piece's times), so the hull holds the boat.
         ``regions`` (one per piece, None = unbounded): a fixed box that holds the boat for as long as it is
         on that piece (a leg's strip: corridor across, the leg's end along); each piece is clipped to it
@@ -173,7 +173,7 @@ def windows_batch(
 
     **Regions** (why they are sound). A piece with a region R is a leg: the boat enters it at most once, at
     a time ``T >= t0`` and at a point of ``b`` (when ``T > t0``, 0 is in ``a``), stays in R while on it, and
-    never comes back to it. Write ``B = b + (g0 - t0) a`` (the piece's box at g0, :func:`_from`).
+    never comes back to it. Write ``B = b + (g0 - t0) a`` (the piece's box at g0).
 
     - *Dynamic, clipped*: if the boat is on the piece at g0 it is in ``B`` and in R, so in ``B & R``, and
       then in ``(B & R) + (t - g0) a``. If it enters within the window at T, it is in ``b & R``, inside
@@ -200,7 +200,8 @@ def windows_batch(
         overlap[none, -1] = True
     zero_in = np.all(a[..., 0] <= 0.0, axis=-1) & np.all(a[..., 1] >= 0.0, axis=-1)  # (P, K)
     # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
-    # velocity box (_from); the box at g0 is then b + [g0 - t0] a, rounded outward.
+    # velocity box (then (t - t0) a lies inside (t - g0) a: the box is convex and contains 0, so b itself holds
+    # the piece from g0, much tighter than b - (t0 - g0) a); the box at g0 is then b + [g0 - t0] a, rounded outward.
     later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
     with np.errstate(over="ignore", under="ignore"):
         diff = g0 - t0[None]
@@ -210,6 +211,7 @@ def windows_batch(
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
+    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # the window's length rounded up: (W, 1, 1, 1)
     if regions is not None and any(r is not None for r in regions):
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
         # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
@@ -218,11 +220,10 @@ def windows_batch(
         r_hi = reg[None, ..., 1]
         c_lo = np.maximum(lo, r_lo)
         c_hi = np.minimum(hi, r_hi)
-        length = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
         # The hull over the window of the clipped dynamic box.
         with np.errstate(over="ignore", under="ignore"):
-            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, length)))
-            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, length)))
+            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, span)))
+            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
         valid = overlap[:, :, None] & ~empty
@@ -244,7 +245,6 @@ def windows_batch(
     # (a leg ending, the next one starting) that can spread the window far beyond any of them. The static
     # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
     # case above shows it holds the boat), is used when it is smaller.
-    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # (W, 1, 1, 1)
     with np.errstate(over="ignore", under="ignore"):
         s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
         s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span))), -np.inf).max(axis=1)
@@ -255,18 +255,6 @@ def windows_batch(
     out_b = np.where(static[..., None], np.stack([s_lo, s_hi], axis=-1), out_b)
     out_a = np.where(static[..., None], 0.0, out_a)
     return np.moveaxis(out_a, 1, 0), np.moveaxis(out_b, 1, 0)
-
-
-def _from(g0: float, t0: float, a: Array, b: Array) -> Array:
-    """The box at ``g0`` of the family ``b + (t - t0) a`` (valid for t >= t0) written as ``b' + (t - g0) a``.
-
-    For ``t0 <= g0``: ``b + (g0 - t0) a``. For ``t0 > g0`` (a piece starting inside the window):
-    ``b - (t0 - g0) a`` in general, but just ``b`` when 0 is in ``a`` (then ``(t - t0) a`` lies inside
-    ``(t - g0) a``: the box is convex and contains 0), which is much tighter.
-    """
-    if t0 > g0 and bool(np.all(a[..., 0] <= 0.0)) and bool(np.all(a[..., 1] >= 0.0)):
-        return b
-    return affine(b, a, sub_down(g0, t0), sub_up(g0, t0))
 
 
 def hold_velocity(g: Geometry, p: EngineParams) -> Array:
@@ -767,12 +755,8 @@ def backward_m(support: Callable[[Array], Array], phi_rad: float, d_lo_m: float,
     span less than 180 degrees (a beat: both tacks and the turn between them) cannot sail backwards for long
     inside its corridor, whatever the tacks; what is left is the downwind drift of a stalled hull. The best
     lambda over a grid of directions (1 degree) is returned."""
-    angles = _BACK_ANGLES
-    low = np.asarray(support(phi_rad + angles)) / np.cos(angles)  # m(lambda) for lambda = tan(angle)
-    lam = np.tan(angles)
-    t = max(0.0, time_s)
-    bounds = t * np.maximum(0.0, -low) + np.maximum(lam * d_hi_m, lam * d_lo_m)
-    return float(bounds.min())
+    one = np.array([float(d_lo_m)]), np.array([float(d_hi_m)]), np.array([float(time_s)])
+    return float(_backward_from(np.asarray(support(phi_rad + _BACK_ANGLES))[None], *one)[0])
 
 
 def leg_region(
@@ -783,14 +767,10 @@ def leg_region(
     ``10 m + 1 %`` of the strip's size for what the flat frame does to a great-circle leg (its direction in
     the map differs from phi at the boat by the velocity distortion, 1e-3 within 10 km; its length by
     ``k - 1``), for the GPS jitter at the leg switch and for one control step past the end line."""
-    u = np.array([math.cos(phi_rad), math.sin(phi_rad)])
-    n = np.array([-math.sin(phi_rad), math.cos(phi_rad)])
-    corners = np.array([origin_xy + s * u + c * n for s in (s_lo_m, s_hi_m) for c in (c_lo_m, c_hi_m)])
-    spare = 10.0 + 0.01 * (abs(s_lo_m) + abs(s_hi_m) + abs(c_lo_m) + abs(c_hi_m))
     # The spare (10 m at least) also covers the rounding of the corners (a few ulp of coordinates within the
-    # frame's 5,000 km); the widening itself rounds outward.
-    out: Array = np.stack([sub_down(corners.min(axis=0), spare), add_up(corners.max(axis=0), spare)], axis=-1)
-    return out
+    # frame's 5,000 km); the widening itself rounds outward (_leg_regions, the same arithmetic for many strips).
+    region: Array = _leg_regions(np.asarray(origin_xy)[None], [phi_rad], [s_lo_m], [s_hi_m], [c_lo_m], [c_hi_m])[0]
+    return region
 
 
 def anchor_traj(line: Traj, g: Geometry, p: EngineParams, anchored: bool) -> Traj:

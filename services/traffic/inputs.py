@@ -45,6 +45,7 @@ __all__ = [
     "TcpAisInput",
     "UdpAisInput",
     "WebSocketAisInput",
+    "check_ws_url",
     "parse_host_port",
     "subscribe_zenoh_ais",
 ]
@@ -436,6 +437,13 @@ class GpsdAisInput(_Reconnecting):
         super().close()
 
 
+def check_ws_url(url: str) -> str:
+    """``--websocket``: a ``ws://`` or ``wss://`` URL. Raises InvalidArgumentError naming the option otherwise."""
+    if not url.startswith(("ws://", "wss://")):
+        raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {url!r}")
+    return url
+
+
 class WebSocketAisInput(_Reconnecting):
     """A WebSocket client of an aisstream-style feed (decoded JSON messages, no NMEA), reconnecting with backoff.
 
@@ -449,8 +457,7 @@ class WebSocketAisInput(_Reconnecting):
 
     def __init__(self, queue: AisQueue, url: str, counters: Counters | None = None, *, subscribe: str | None = None,
                  retry_s: float = 0.5, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
-        if not url.startswith(("ws://", "wss://")):
-            raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {url!r}")
+        check_ws_url(url)
         super().__init__(queue, counters, "ws:" + url.split("://", 1)[1].split("/", 1)[0], retry_s=retry_s)
         self.url, self.subscribe, self.unix = url, subscribe, unix
         self._conn: Any = None
@@ -489,14 +496,22 @@ class WebSocketAisInput(_Reconnecting):
         super().close()
 
 
-class AisCatcherUdpInput(_JsonFeed):
+class _AisCatcherFeed(_JsonFeed):
+    """AIS-catcher's JSON messages, converted by :func:`common.ais.json_reports.aiscatcher_to_nmea` (its
+    ``"nmea"`` sentences, dated by its ``rxtime`` when plausible), however they arrive."""
+
+    name = "AIS-catcher"
+
+    def _convert(self, obj: object, rx_s: float) -> JsonLines:
+        return aiscatcher_to_nmea(obj, rx_s, seq_id=self._seq)
+
+
+class AisCatcherUdpInput(_AisCatcherFeed):
     """AIS-catcher's JSON over UDP (``AIS-catcher -u HOST PORT JSON on``): one or more messages a datagram.
 
     Each is converted by :func:`common.ais.json_reports.aiscatcher_to_nmea` (its ``"nmea"`` sentences, dated by
     its ``rxtime`` when plausible). Raises ServiceError if the port cannot be bound.
     """
-
-    name = "AIS-catcher"
 
     def __init__(self, queue: AisQueue, host: str, port: int, counters: Counters | None = None,
                  *, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
@@ -505,9 +520,6 @@ class AisCatcherUdpInput(_JsonFeed):
         self.port = self._udp.port
         super().__init__(queue, counters, f"aiscatcher-udp:{self.port}")
         self.unix = unix
-
-    def _convert(self, obj: object, rx_s: float) -> JsonLines:
-        return aiscatcher_to_nmea(obj, rx_s, seq_id=self._seq)
 
     def _deliver(self, data: bytes) -> None:
         self.take_text(data, self.unix())
@@ -522,15 +534,13 @@ class AisCatcherUdpInput(_JsonFeed):
         self._udp.close()
 
 
-class AisCatcherHttpInput(_JsonFeed):
+class AisCatcherHttpInput(_AisCatcherFeed):
     """An HTTP server for AIS-catcher's POSTs (``AIS-catcher -H http://HOST:PORT/ INTERVAL 5``).
 
     The body is ``{"protocol": "jsonaiscatcher", ..., "msgs": [message, ...]}`` (or one message, or a list);
     each message is converted as over UDP. Answers 200 to a JSON body (bad messages inside it are counted),
     400 to a body that is not JSON, 413 beyond 8 MiB. Raises ServiceError if the port cannot be bound.
     """
-
-    name = "AIS-catcher"
 
     def __init__(self, queue: AisQueue, host: str, port: int, counters: Counters | None = None,
                  *, unix: Callable[[], float] = time.time) -> None:  # fmt: skip
@@ -563,9 +573,6 @@ class AisCatcherHttpInput(_JsonFeed):
             target=self._server.serve_forever, kwargs={"poll_interval": 0.2}, name="traffic-aiscatcher-http",
             daemon=True,
         )  # fmt: skip
-
-    def _convert(self, obj: object, rx_s: float) -> JsonLines:
-        return aiscatcher_to_nmea(obj, rx_s, seq_id=self._seq)
 
     def _post(self, handler: Any) -> None:
         rx = self.unix()

@@ -82,6 +82,7 @@ from services.traffic.inputs import (
     TcpAisInput,
     UdpAisInput,
     WebSocketAisInput,
+    check_ws_url,
     parse_host_port,
     subscribe_zenoh_ais,
 )
@@ -1208,8 +1209,8 @@ def _prepare(svc: runtime.Service) -> _Options:
             if args.websocket_subscribe is None
             else read_at_file("--websocket-subscribe", args.websocket_subscribe)
         )
-        if args.websocket is not None and not args.websocket.startswith(("ws://", "wss://")):
-            raise InvalidArgumentError("--websocket", f"expected a ws:// or wss:// URL, got {args.websocket!r}")
+        if args.websocket is not None:
+            check_ws_url(args.websocket)
     except (SailfleetError, ValueError, OSError) as exc:
         raise ConfigError(_name_options(str(exc))) from None
     return _Options(params, options, service_id, tcp, gpsd, subscribe)
