@@ -65,9 +65,7 @@ class BoatView:
     status: BoatStatus | None = None
     status_rx_s: float | None = None
     command: ActuatorCommand | None = None
-    command_rx_s: float | None = None
     mission: Mission | None = None
-    mission_rx_s: float | None = None
     verdict: SafetyVerdict | None = None
     verdict_rx_s: float | None = None
     track_epoch: int = 0
@@ -167,13 +165,13 @@ class FleetView:
     def on_command(self, command: ActuatorCommand, rx_s: float) -> None:
         """An ActuatorCommand arrived."""
         view = self._boat(command.boat_id)
-        view.command, view.command_rx_s = command, rx_s
+        view.command = command
         self._changed("command")
 
     def on_mission(self, mission: Mission, rx_s: float) -> None:
         """A Mission arrived (published, or answering our query); replaces the boat's current one."""
         view = self._boat(mission.boat_id)
-        view.mission, view.mission_rx_s = mission, rx_s
+        view.mission = mission
         self._changed("mission")
 
     def on_verdict(self, verdict: SafetyVerdict, rx_s: float) -> None:

@@ -22,8 +22,7 @@ from __future__ import annotations
 
 import math
 
-from common.errors import InvalidArgumentError
-from common.validate import finite_float
+from common.validate import finite_float, positive
 
 __all__ = ["PacingClock"]
 
@@ -42,15 +41,9 @@ class PacingClock:
     """
 
     def __init__(self, *, speed: float, tick_s: float, start_s: float, max_lag_s: float = 1.0) -> None:
-        if isinstance(speed, bool) or not isinstance(speed, int | float) or math.isnan(speed) or speed <= 0:
-            raise InvalidArgumentError("speed", f"must be > 0 (inf for unpaced), got {speed!r}")
-        self.speed = float(speed)
-        self.tick_s = finite_float("tick_s", tick_s)
-        if self.tick_s <= 0:
-            raise InvalidArgumentError("tick_s", f"must be > 0, got {tick_s!r}")
-        self.max_lag_s = finite_float("max_lag_s", max_lag_s)
-        if self.max_lag_s <= 0:
-            raise InvalidArgumentError("max_lag_s", f"must be > 0, got {max_lag_s!r}")
+        self.speed = positive("speed", speed, allow_inf=True)  # inf: unpaced
+        self.tick_s = positive("tick_s", tick_s)
+        self.max_lag_s = positive("max_lag_s", max_lag_s)
         self._start = finite_float("start_s", start_s)
         self._anchor = self._start
         self.ticks = 0

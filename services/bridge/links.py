@@ -24,6 +24,7 @@ from typing import Final
 
 import serial
 
+from common.ais.encode import join_lines
 from common.errors import ConfigError, InvalidArgumentError
 from services.args import parse_host_port
 
@@ -192,7 +193,7 @@ class Link:
         """Send sentences (CR LF after each); False, counted in ``write_errors``, if the link is down."""
         if not sentences:
             return True
-        data = "".join(s + "\r\n" for s in sentences).encode("ascii")
+        data = join_lines(sentences).encode("ascii")
         with self._lock:
             if not self._ensure_open():
                 self.write_errors += 1

@@ -36,11 +36,6 @@ class FleetState:
         self._view = FleetView(track_max_points=track_max_points)
         self._cond = threading.Condition()
 
-    @property
-    def track_max_points(self) -> int:
-        """Points kept per boat track."""
-        return self._view.track_max_points
-
     # -- updates: each wakes the waiters of wait_change ------------------------------------------------
     def on_status(self, status: BoatStatus, rx_s: float) -> None:
         """A BoatStatus arrived at ``rx_s`` (the monitor's UNIX seconds): latest status and one track point."""

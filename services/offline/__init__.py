@@ -214,8 +214,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the scenario set; return 0, or 2 for bad arguments."""
     args = build_parser().parse_args(argv)
-    if not (math.isfinite(args.wind_mps) and 0.0 < args.wind_mps <= 40.0):
-        build_parser().error("--wind-mps must lie in (0, 40]")
     write = sys.stdout.write
     params = ControllerParams()
     missions = standard_missions(quick=args.quick, params=params)

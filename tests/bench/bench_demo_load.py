@@ -21,7 +21,6 @@ import math
 import os
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import threading
@@ -37,6 +36,7 @@ from common.messages import BoatStatus, SafetyVerdict, SimTruth, TrafficHealth, 
 from services.bus.base import Sample
 from services.demo.orchestrate import wait_for_port
 from tests.bench.harness import Row
+from tests.integration.conftest import free_port
 
 __all__ = ["DemoRun", "Recorder", "run", "run_demo"]
 
@@ -61,7 +61,6 @@ class Recorder:
     first_truth: tuple[float, float] | None = None  # (t, wall monotonic)
     last_truth: tuple[float, float] | None = None
     arrival_lag_s: list[float] = field(default_factory=list)
-    proven_lag_s: list[float] = field(default_factory=list)  # of the verdicts sent as proven only
     # The reaction time of the traffic service's proofs by cycle t (its health after the cycle), and the proven
     # verdicts' (t, arrival lag): those later than their cycle's reaction time broke the proof's premise.
     reaction_of: dict[float, float] = field(default_factory=dict)
@@ -115,7 +114,6 @@ class Recorder:
             if self.sim_t > 0.0:
                 self.arrival_lag_s.append(self.sim_t - v.t)
                 if v.proven_safe:
-                    self.proven_lag_s.append(self.sim_t - v.t)
                     self.proven_at.append((v.t, self.sim_t - v.t))
 
 
@@ -144,12 +142,6 @@ class DemoRun:
     log_dir: Path
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _sailfleet() -> list[str]:
     script = Path(sys.executable).parent / "sailfleet"
     return [str(script)] if script.exists() else [sys.executable, "-m", "services.cli"]
@@ -167,7 +159,7 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
     stopped here."""
     from services.bus.zenoh_bus import ZenohBus, zenoh_config
 
-    port = _free_port()
+    port = free_port()
     log_dir = ROOT / "out" / "bench_demo_load" / label  # the newest run's logs, beside out/bench.json
     shutil.rmtree(log_dir, ignore_errors=True)
     log_dir.mkdir(parents=True)
@@ -255,7 +247,7 @@ def run_demo(label: str, hogs: int, progress: Callable[[str], None], *, seed: in
         sim_factor=factor,
         lag_p90_s=_quantile(rec.arrival_lag_s, 0.9),
         lag_max_s=max(rec.arrival_lag_s, default=math.nan),
-        proven_lag_max_s=max(rec.proven_lag_s, default=math.nan),
+        proven_lag_max_s=max((lag for _, lag in rec.proven_at), default=math.nan),
         proven_beyond_reaction=rec.beyond_reaction(),
         reactions_s=tuple(sorted(set(rec.reaction_of.values()))),
         late_cycles=late,
