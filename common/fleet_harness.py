@@ -23,7 +23,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from common.ais.boxes import contact_extent_m
+from common.ais.boxes import BoxParams, contact_extent_m
 from common.ais.contacts import Contact
 from common.ais.encode import VesselIdentity, ais_dimensions
 from common.approaches import Closest, EncounterBoard, VerdictCheck, check_verdict, closest_approach
@@ -64,9 +64,10 @@ class FleetRun:
         return [c for c in self.checks if c.action != "normal" and c.closest_m >= c.safety_m]
 
 
-def _vessel_extent_m(vessel: TrafficSpec) -> float:
+def _vessel_extent_m(vessel: TrafficSpec, params: BoxParams) -> float:
     """The hull radius the traffic engine gives this vessel: common.ais.boxes.contact_extent_m of the
-    dimensions the simulator broadcasts for it (common.ais.encode)."""
+    dimensions the simulator broadcasts for it (common.ais.encode), with the engine's box parameters (its
+    default extents and ``min_extent_m``)."""
     dims = ais_dimensions(VesselIdentity(mmsi=vessel.mmsi, length_m=vessel.length_m, beam_m=vessel.beam_m))
     contact = Contact(
         vessel.mmsi,
@@ -76,7 +77,7 @@ def _vessel_extent_m(vessel: TrafficSpec) -> float:
         to_port_m=dims["to_port"],
         to_starboard_m=dims["to_starboard"],
     )
-    return contact_extent_m(contact)
+    return contact_extent_m(contact, params)
 
 
 def run_fleet(
@@ -129,7 +130,7 @@ def run_fleet(
         for node in nodes.values():
             assert node.mission is not None
             engine.on_mission(node.mission)
-    extents = {t.mmsi: _vessel_extent_m(t) for t in scenario.traffic}
+    extents = {t.mmsi: _vessel_extent_m(t, p.box_params) for t in scenario.traffic}
     end = scenario.duration_s if duration_s is None else duration_s
     truths: list[SimTruth] = []
     pending: list[SafetyVerdict] = []
