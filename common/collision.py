@@ -55,6 +55,7 @@ from common.validate import finite_array, finite_float
 __all__ = [
     "DEFAULT_SLICES",
     "MAX_SLICES",
+    "PreparedContacts",
     "collision_free",
     "collision_free_matrix",
     "collision_free_sliced",
@@ -220,10 +221,20 @@ def _test3_margin(own: _Side, con: _Side) -> float:
     ``tau >= 2E`` the exact difference is then > 0 and 0 is outside the exact interval. tau is rounded up.
     Returns ``inf`` (test 3 disabled, still sound) when the magnitudes could overflow.
     """
+    return _margin(
+        float(np.max(np.abs(own.vel), initial=0.0)),
+        float(np.max(np.abs(own.pos), initial=0.0)),
+        float(np.max(np.abs(con.vel), initial=0.0)),
+        float(np.max(np.abs(con.pos), initial=0.0)),
+    )
+
+
+def _margin(own_vel: float, own_pos: float, con_vel: float, con_pos: float) -> float:
+    """:func:`_test3_margin` from the largest magnitudes of the four feature arrays."""
     # Sums rounded up (round to nearest, one step up); an overflow gives inf and disables test 3. Not
     # math.fsum: it raises OverflowError for finite terms whose sum overflows (1.7e308 + 1.7e308).
-    u_max = sum_up(float(np.max(np.abs(own.vel), initial=0.0)), float(np.max(np.abs(con.vel), initial=0.0)))
-    w_max = sum_up(float(np.max(np.abs(own.pos), initial=0.0)), float(np.max(np.abs(con.pos), initial=0.0)))
+    u_max = sum_up(own_vel, con_vel)
+    w_max = sum_up(own_pos, con_pos)
     bound = prod_up(u_max, w_max)
     if not bound < 2.0**1000:
         return math.inf
@@ -608,25 +619,33 @@ def unproven_pairs(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional 
     times = _times(t, k)
     own = _side(oa, ob, times=times, safety_m=0.0, lead=(oa.shape[0],), ndim=1)
     con = _side(ca, cb, times=times, safety_m=s, lead=(ca.shape[0],), ndim=1)
+    con_max = (float(np.max(np.abs(con.vel), initial=0.0)), float(np.max(np.abs(con.pos), initial=0.0)))
+    return _unproven(own, con, _reach(con), con_max, _Work(k))
+
+
+def _unproven(
+    own: _Side, con: _Side, con_reach: tuple[Array, Array], con_max: tuple[float, float], work: _Work
+) -> tuple[IndexArray, IndexArray]:
+    """:func:`unproven_pairs` on the features of both sides (1-D boat axes), the contacts' reach boxes and
+    their largest velocity and position magnitudes (:func:`_margin`)."""
     o_lo, o_hi = _reach(own)
-    c_lo, c_hi = _reach(con)
+    c_lo, c_hi = con_reach
     cand_o, cand_c = _grid_candidates(o_lo, o_hi, c_lo, c_hi)
     if cand_o.size == 0:
         return cand_o, cand_c
-    tau = _test3_margin(own, con)
-    n, m = oa.shape[0], ca.shape[0]
+    tau = _margin(float(np.max(np.abs(own.vel), initial=0.0)), float(np.max(np.abs(own.pos), initial=0.0)), *con_max)
+    k = own.lo.shape[1] - 1
+    n, m = o_lo.shape[1], c_lo.shape[1]
     if cand_o.size * _DENSE_RATIO > n * m:
         # Most pairs are near each other: the broadcast kernel (no gathers) is faster; same verdict.
         own2 = _Side(*(arr[..., None] for arr in own))
         con2 = _Side(*(arr[..., None, :] for arr in con))
         proven = np.empty((n, m), dtype=np.bool_)
-        work = _Work(k)
         for key in _blocks((n, m), _block_pairs(k)):
             proven[key] = _kernel(_view(own2, key), _view(con2, key), tau, work)
         rows, cols = np.nonzero(~proven)
         return rows.astype(np.intp, copy=False), cols.astype(np.intp, copy=False)
     bad = np.empty(cand_o.size, dtype=np.bool_)
-    work = _Work(k)
     block = _block_pairs(k)
     for start in range(0, cand_o.size, block):
         stop = min(start + block, cand_o.size)
@@ -658,3 +677,200 @@ def collision_free_matrix(  # noqa: PLR0917 (docs/contract.md §2 fixes six posi
     rows, cols = unproven_pairs(own_a, own_b, contact_a, contact_b, t_max, safety_m, slices=slices)
     out[rows, cols] = False
     return out
+
+
+# ------------------------------------------------------------------------------------- prepared contacts
+
+
+def _col_max(arr: Array) -> Array:
+    """Per boat (the last axis), the largest magnitude over every other axis of a side array."""
+    out: Array = np.abs(arr).reshape((-1, arr.shape[-1])).max(axis=0, initial=0.0)
+    return out
+
+
+def _max_of(col_max: Array, key: slice | IndexArray) -> float:
+    return float(np.max(col_max[key], initial=0.0))
+
+
+def _select(arr: Array, key: slice | IndexArray) -> Array:
+    """The boats ``key`` of the last axis: a view for a slice, a gather otherwise."""
+    if isinstance(key, slice):
+        return arr[..., key]
+    out: Array = np.take(arr, key, axis=-1)
+    return out
+
+
+class PreparedContacts:
+    """The contact side of :func:`collision_free` computed once, for many calls against the same contacts.
+
+    Every call of :func:`collision_free` computes both sides' features (``_Side``: the directed-rounded
+    position bounds at the slice end points, the inflated position box) before the pairwise tests. For the
+    contacts those depend only on the contact's boxes, ``t_max``, ``safety_m`` and ``slices``, so they are
+    computed here once per contact, kept, and gathered (or, for a contiguous range of columns, viewed) for
+    each call; :meth:`update` recomputes only the columns whose boxes change. The features are computed by
+    the same elementwise arithmetic, so every verdict is the one :func:`collision_free` gives (the same
+    floats are compared); the margin of test 3 is formed from per-contact maxima of the columns asked, the
+    same float as over the gathered arrays.
+
+    Args:
+        a, b: the contacts' velocity (m/s) and position (m) boxes, shape ``(*L, M, 2, 2)``: M contacts (the
+            columns) and leading dimensions L (time windows, say) that an own box array must share.
+        t_max, safety_m, slices: as in :func:`collision_free`.
+
+    Not thread-safe: the scratch buffers of the kernel are kept with the object.
+
+    Raises:
+        InvalidArgumentError: as :func:`collision_free`, and for ``a``, ``b`` of different shapes or without
+            a contact axis.
+    """
+
+    def __init__(self, a: ArrayLike, b: ArrayLike, t_max: float, safety_m: float = 0.0, *, slices: int = 1) -> None:
+        a_b, b_b = _box("a", a), _box("b", b)
+        if a_b.ndim < 3:
+            raise InvalidArgumentError("a", f"expected shape (..., m, 2, 2), got {a_b.shape}")
+        if a_b.shape != b_b.shape:
+            raise InvalidArgumentError("b", f"shape {b_b.shape} differs from a's {a_b.shape}")
+        self.t_max, self.safety_m, self.slices = _horizon(t_max, safety_m, slices)
+        self.lead: tuple[int, ...] = tuple(a_b.shape[:-3])
+        self.size = int(a_b.shape[-3])
+        self._times = _times(self.t_max, self.slices)
+        self._con = self._features(a_b, b_b)
+        self._vel_max = _col_max(self._con.vel)
+        self._pos_max = _col_max(self._con.pos)
+        self._reach: tuple[Array, Array] | None = None
+        self._work: _Work | None = None
+
+    def __len__(self) -> int:
+        return self.size
+
+    def _features(self, a: Array, b: Array) -> _Side:
+        lead = tuple(a.shape[:-2])
+        return _side(a, b, times=self._times, safety_m=self.safety_m, lead=lead, ndim=len(lead))
+
+    def _scratch(self) -> _Work:
+        if self._work is None:
+            self._work = _Work(self.slices)
+        return self._work
+
+    def _key(self, cols: ArrayLike | None) -> slice | IndexArray:
+        """``cols`` as a slice where it is a contiguous increasing range (views, no gathers), else indices."""
+        if cols is None:
+            return slice(None)
+        idx = np.asarray(cols)
+        if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
+            raise InvalidArgumentError("cols", f"expected a 1-D integer array, got shape {idx.shape} {idx.dtype}")
+        idx = idx.astype(np.intp, copy=False)
+        if idx.size == 0:
+            return idx
+        first, last = int(idx[0]), int(idx[-1])
+        if int(idx.min()) < 0 or int(idx.max()) >= self.size:
+            raise InvalidArgumentError("cols", f"entries must lie in [0, {self.size}), got {idx.min()}..{idx.max()}")
+        if last - first == idx.size - 1 and (idx.size == 1 or bool(np.all(np.diff(idx) == 1))):
+            return slice(first, last + 1)
+        return idx
+
+    def _own(self, own_a: ArrayLike, own_b: ArrayLike, extra: tuple[int, ...]) -> tuple[Array, Array]:
+        oa, ob = _box("own_a", own_a), _box("own_b", own_b)
+        if oa.shape != ob.shape:
+            raise InvalidArgumentError("own_b", f"shape {ob.shape} differs from own_a's {oa.shape}")
+        if oa.ndim != len(self.lead) + 3 or tuple(oa.shape[: len(self.lead)]) != self.lead:
+            raise InvalidArgumentError(
+                "own_a", f"expected shape ({', '.join(map(str, (*self.lead, 'n')))}, 2, 2), got {oa.shape}"
+            )
+        if extra and oa.shape[-3] != extra[0]:
+            raise InvalidArgumentError("own_a", f"expected {extra[0]} boxes (one per column), got {oa.shape[-3]}")
+        return oa, ob
+
+    def update(self, cols: ArrayLike, a: ArrayLike, b: ArrayLike) -> None:
+        """Replace the boxes of contacts ``cols`` (distinct column indices), ``a``, ``b`` of shape
+        ``(*L, len(cols), 2, 2)``: only those columns' features are computed again."""
+        idx = np.asarray(cols)
+        key = self._key(idx)
+        a_b, b_b = _box("a", a), _box("b", b)
+        n = idx.size
+        if a_b.shape != (*self.lead, n, 2, 2) or b_b.shape != a_b.shape:
+            raise InvalidArgumentError("a", f"expected shape {(*self.lead, n, 2, 2)}, got {a_b.shape} and {b_b.shape}")
+        if n == 0:
+            return
+        new = self._features(a_b, b_b)
+        for old, arr in zip(self._con, new, strict=True):
+            old[..., key] = arr
+        self._vel_max[key] = _col_max(new.vel)
+        self._pos_max[key] = _col_max(new.pos)
+        if self._reach is not None:
+            lo, hi = _reach(new)
+            self._reach[0][..., key] = lo
+            self._reach[1][..., key] = hi
+
+    def free(self, own_a: ArrayLike, own_b: ArrayLike, cols: ArrayLike | None = None) -> BoolArray:
+        """``(*L, N, len(cols))``: own boxes ``(*L, N, 2, 2)`` against the contacts ``cols`` (all by default),
+        equal to ``collision_free(own_a[..., :, None, :, :], own_b[..., :, None, :, :], a[..., None, cols, :,
+        :], b[..., None, cols, :, :], t_max, safety_m, slices=slices)``."""
+        key = self._key(cols)
+        oa, ob = self._own(own_a, own_b, ())
+        n = oa.shape[-3]
+        m = _count(key, self.size)
+        out = np.empty((*self.lead, n, m), dtype=np.bool_)
+        if out.size == 0:
+            return out
+        own = _side(
+            oa[..., None, :, :],
+            ob[..., None, :, :],
+            times=self._times,
+            safety_m=0.0,
+            lead=(*self.lead, n, 1),
+            ndim=len(self.lead) + 2,
+        )
+        con = _Side(*(_select(arr, key)[..., None, :] for arr in self._con))
+        return self._run(own, con, key, out)
+
+    def free_pairs(self, own_a: ArrayLike, own_b: ArrayLike, cols: ArrayLike) -> BoolArray:
+        """``(*L, P)``: own box ``p`` (``own_a[..., p, :, :]``, shape ``(*L, P, 2, 2)``) against contact
+        ``cols[p]``, equal to ``collision_free(own_a, own_b, a[..., cols, :, :], b[..., cols, :, :], t_max,
+        safety_m, slices=slices)``."""
+        idx = np.asarray(cols)
+        key = self._key(idx)
+        oa, ob = self._own(own_a, own_b, (idx.size,))
+        out = np.empty((*self.lead, idx.size), dtype=np.bool_)
+        if out.size == 0:
+            return out
+        own = _side(oa, ob, times=self._times, safety_m=0.0, lead=(*self.lead, idx.size), ndim=len(self.lead) + 1)
+        con = _Side(*(_select(arr, key) for arr in self._con))
+        return self._run(own, con, key, out)
+
+    def _run(self, own: _Side, con: _Side, key: slice | IndexArray, out: BoolArray) -> BoolArray:
+        tau = _margin(
+            float(np.max(np.abs(own.vel), initial=0.0)),
+            float(np.max(np.abs(own.pos), initial=0.0)),
+            _max_of(self._vel_max, key),
+            _max_of(self._pos_max, key),
+        )
+        work = self._scratch()
+        for block in _blocks(out.shape, _block_pairs(self.slices)):
+            out[block] = _kernel(_view(own, block), _view(con, block), tau, work)
+        return out
+
+    def unproven(
+        self, own_a: ArrayLike, own_b: ArrayLike, cols: ArrayLike | None = None
+    ) -> tuple[IndexArray, IndexArray]:
+        """:func:`unproven_pairs` of own boxes (N, 2, 2) against the contacts ``cols`` (all by default; the
+        contacts must have no leading dimensions): ``(own_index, position in cols)``, sorted."""
+        if self.lead:
+            raise InvalidArgumentError(
+                "a", f"unproven needs contacts of shape (m, 2, 2), not {(*self.lead, self.size)}"
+            )
+        key = self._key(cols)
+        oa, ob = self._own(own_a, own_b, ())
+        if self._reach is None:
+            self._reach = _reach(self._con)
+        own = _side(oa, ob, times=self._times, safety_m=0.0, lead=(oa.shape[0],), ndim=1)
+        con = _Side(*(_select(arr, key) for arr in self._con))
+        reach = (_select(self._reach[0], key), _select(self._reach[1], key))
+        con_max = (_max_of(self._vel_max, key), _max_of(self._pos_max, key))
+        return _unproven(own, con, reach, con_max, self._scratch())
+
+
+def _count(key: slice | IndexArray, size: int) -> int:
+    if isinstance(key, slice):
+        return len(range(*key.indices(size)))
+    return int(key.size)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.collision import collision_free, unproven_pairs
+from common.collision import PreparedContacts, collision_free
 from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
@@ -58,6 +58,12 @@ class WindowedContacts:
         # outward): the same set of positions under one t_max; the scale is rounded up (covers [0, L_w]).
         self.base_len = max(self.lengths)
         self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
+        # The contact side of the kernel, computed once (lazily) and kept up to date column by column
+        # (docs/traffic.md §3.11): every window at once on the rescaled boxes, and per window for the
+        # pre-filtered calls. Columns changed by set_plan(s) since are recomputed before the next use.
+        self._dense_prep: PreparedContacts | None = None
+        self._window_prep: dict[int, PreparedContacts] = {}
+        self._stale: dict[int, set[int]] = {}  # prepared object's key (-1: dense, w: window w) -> columns
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
@@ -66,11 +72,53 @@ class WindowedContacts:
         """Replace contact ``col``'s boxes (a fleet boat's new plan)."""
         self.a[col] = a
         self.b[col] = b
+        self._changed([int(col)])
 
     def set_plans(self, cols: IndexArray, a: Array, b: Array) -> None:
         """:meth:`set_plan` of many columns."""
         self.a[cols] = a
         self.b[cols] = b
+        self._changed(np.asarray(cols, dtype=np.intp).ravel().tolist())
+
+    # -- the prepared contact sides ------------------------------------------------------------------------
+    def _changed(self, cols: list[int]) -> None:
+        for stale in self._stale.values():
+            stale.update(cols)
+
+    def _fresh(self, key: int, prep: PreparedContacts) -> PreparedContacts:
+        """``prep`` with the columns changed since its last use recomputed (from the current ``a``, ``b``)."""
+        stale = self._stale[key]
+        if stale:
+            cols = np.array(sorted(stale), dtype=np.intp)
+            stale.clear()
+            if key < 0:
+                prep.update(cols, np.moveaxis(self._scaled(self.a[cols]), 1, 0), np.moveaxis(self.b[cols], 1, 0))
+            else:
+                prep.update(cols, self.a[cols, key], self.b[cols, key])
+        return prep
+
+    def dense_contacts(self) -> PreparedContacts:
+        """The contacts of every window, each rescaled to ``base_len`` (__post_init__): shape (W, M)."""
+        if self._dense_prep is None:
+            self._dense_prep = PreparedContacts(
+                np.moveaxis(self._scaled(self.a), 1, 0),
+                np.moveaxis(self.b, 1, 0),
+                self.base_len,
+                self.safety_m,
+                slices=self.slices,
+            )
+            self._stale[-1] = set()
+        return self._fresh(-1, self._dense_prep)
+
+    def window_contacts(self, w: int) -> PreparedContacts:
+        """The contacts of window ``w`` over its own length: shape (M,)."""
+        prep = self._window_prep.get(w)
+        if prep is None:
+            prep = self._window_prep[w] = PreparedContacts(
+                self.a[:, w], self.b[:, w], self.lengths[w], self.safety_m, slices=self.slices
+            )
+            self._stale[w] = set()
+        return self._fresh(w, prep)
 
     def matrix(
         self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
@@ -119,9 +167,7 @@ class WindowedContacts:
     # -- the kernel calls -------------------------------------------------------------------------------
     def _window(self, own_a: Array, own_b: Array, idx: IndexArray, w: int) -> tuple[IndexArray, IndexArray]:
         """The (trajectory, position in idx) pairs not proven in window w."""
-        return unproven_pairs(
-            own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
-        )
+        return self.window_contacts(w).unproven(own_a, own_b, idx)
 
     def _scaled(self, a: Array) -> Array:
         """Velocity boxes (..., W, 2, 2) of window w times its scale (rounded outward): see __post_init__."""
@@ -148,8 +194,20 @@ class WindowedContacts:
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out
 
+    def pairs_cols(self, own_a: Array, own_b: Array, cols: IndexArray) -> BoolArray:
+        """:meth:`pairs` against the contacts' own columns: ``pairs(own_a, own_b, a[cols], b[cols])``, on the
+        prepared contact side (no contact features computed per call)."""
+        if own_a.shape[0] == 0:
+            return np.zeros(0, dtype=bool)
+        res = self.dense_contacts().free_pairs(np.moveaxis(self._scaled(own_a), 1, 0), np.moveaxis(own_b, 1, 0), cols)
+        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
+        return out
+
     def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
-        return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
+        """(N, len(idx)): :meth:`_dense_against` the contacts ``idx``, on the prepared contact side."""
+        res = self.dense_contacts().free(np.moveaxis(self._scaled(own_a), 1, 0), np.moveaxis(own_b, 1, 0), idx)
+        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
+        return out
 
     def _dense_against(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
         """(N, M): every window at once, each rescaled to ``base_len`` (__post_init__)."""
