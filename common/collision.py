@@ -745,7 +745,9 @@ class PreparedContacts:
 
     def _features(self, a: Array, b: Array) -> _Side:
         lead = tuple(a.shape[:-2])
-        return _side(a, b, times=self._times, safety_m=self.safety_m, lead=lead, ndim=len(lead))
+        side = _side(a, b, times=self._times, safety_m=self.safety_m, lead=lead, ndim=len(lead))
+        # vel (and pos without safety) may be read-only views of the caller's arrays: kept as own copies.
+        return side._replace(vel=np.array(side.vel), pos=np.array(side.pos))
 
     def _scratch(self) -> _Work:
         if self._work is None:
@@ -846,6 +848,10 @@ class PreparedContacts:
             _max_of(self._pos_max, key),
         )
         work = self._scratch()
+        if out.size <= _block_pairs(self.slices):
+            # One block (the usual case): the whole sides, without the per-block views.
+            out[...] = _kernel(own, con, tau, work)
+            return out
         for block in _blocks(out.shape, _block_pairs(self.slices)):
             out[block] = _kernel(_view(own, block), _view(con, block), tau, work)
         return out

@@ -1,0 +1,207 @@
+"""common.collision.PreparedContacts and its use by common.traffic.proofs.WindowedContacts: the contact side
+computed once and updated column by column gives the verdicts of the fresh calls, bit for bit.
+
+The oracle is the public kernel itself (:func:`collision_free`, :func:`unproven_pairs`), whose soundness and
+exactness tests/unit/test_collision.py holds against rational arithmetic: a prepared call must give the same
+booleans, and its kept features must be the same floats as features computed afresh from the current boxes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from numpy.typing import NDArray
+
+import common.collision as collision
+from common.collision import PreparedContacts, collision_free, unproven_pairs
+from common.errors import InvalidArgumentError
+from common.traffic import proofs
+from common.traffic.proofs import WindowedContacts
+
+Array = NDArray[np.float64]
+
+
+def boxes(rng: np.random.Generator, shape: tuple[int, ...], scale: float) -> Array:
+    """Random boxes (*shape, 2, 2): integer-valued corners half the time (touching cases, exact ties), some
+    degenerate (points), some of huge magnitude (the margin of test 3 follows the columns asked)."""
+    lo = rng.normal(0.0, scale, (*shape, 2))
+    width = rng.exponential(scale / 4, (*shape, 2))
+    if rng.random() < 0.5:
+        lo, width = np.round(lo), np.round(width)
+    width[rng.random(width.shape) < 0.2] = 0.0
+    out = np.stack([lo, lo + width], axis=-1)
+    if rng.random() < 0.2 and out.size:
+        out.reshape(-1, 2, 2)[rng.integers(out.size // 4)] *= 1e150
+    return out
+
+
+def bits(arr: Array) -> NDArray[np.int64]:
+    """The float bits (distinguishes -0.0 from 0.0, unlike ==)."""
+    return np.ascontiguousarray(arr).view(np.int64)
+
+
+def assert_same_features(prep: PreparedContacts, a: Array, b: Array) -> None:
+    fresh = PreparedContacts(a, b, prep.t_max, prep.safety_m, slices=prep.slices)
+    for kept, new in zip(prep._con, fresh._con, strict=True):
+        assert np.array_equal(bits(kept), bits(new))
+    assert np.array_equal(prep._vel_max, fresh._vel_max)
+    assert np.array_equal(prep._pos_max, fresh._pos_max)
+    if prep._reach is not None:
+        reach = collision._reach(fresh._con)
+        assert all(np.array_equal(bits(x), bits(y)) for x, y in zip(prep._reach, reach, strict=True))
+
+
+def random_cols(rng: np.random.Generator, m: int) -> NDArray[np.intp]:
+    kind = rng.integers(4)
+    if kind == 0:  # every column
+        return np.arange(m, dtype=np.intp)
+    if kind == 1:  # a contiguous range (viewed, not gathered)
+        start = int(rng.integers(m))
+        return np.arange(start, int(rng.integers(start, m)) + 1, dtype=np.intp)
+    if kind == 2:  # sorted subset
+        return np.flatnonzero(rng.random(m) < 0.5).astype(np.intp)
+    return rng.permutation(m)[: int(rng.integers(m + 1))].astype(np.intp)  # any order
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    lead=st.sampled_from([(), (1,), (3,)]),
+    n=st.integers(1, 5),
+    m=st.integers(1, 9),
+    slices=st.sampled_from([1, 2, 8]),
+    safety=st.sampled_from([0.0, 0.5, 16.0, 1e-300]),
+    t_max=st.sampled_from([1.0, 60.0, 600.0, 1e-3]),
+)
+def test_prepared_equals_fresh_under_updates(
+    seed: int, lead: tuple[int, ...], n: int, m: int, slices: int, safety: float, t_max: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    scale = float(rng.choice([1.0, 100.0, 5000.0]))
+    ca, cb = boxes(rng, (*lead, m), scale / 100), boxes(rng, (*lead, m), scale)
+    prep = PreparedContacts(ca, cb, t_max, safety, slices=slices)
+    for _ in range(4):
+        oa, ob = boxes(rng, (*lead, n), scale / 100), boxes(rng, (*lead, n), scale)
+        cols = random_cols(rng, m)
+        want = collision_free(
+            oa[..., :, None, :, :], ob[..., :, None, :, :], ca[..., None, cols, :, :], cb[..., None, cols, :, :],
+            t_max, safety, slices=slices,
+        )  # fmt: skip
+        assert np.array_equal(prep.free(oa, ob, cols), want)
+        assert np.array_equal(prep.free(oa, ob), collision_free(
+            oa[..., :, None, :, :], ob[..., :, None, :, :], ca[..., None, :, :, :], cb[..., None, :, :, :],
+            t_max, safety, slices=slices,
+        ))  # fmt: skip
+        pc = rng.integers(m, size=n).astype(np.intp)
+        want_pairs = collision_free(oa, ob, ca[..., pc, :, :], cb[..., pc, :, :], t_max, safety, slices=slices)
+        assert np.array_equal(prep.free_pairs(oa, ob, pc), want_pairs)
+        if not lead:
+            got = prep.unproven(oa, ob, cols)
+            ref = unproven_pairs(oa, ob, ca[cols], cb[cols], t_max, safety, slices=slices)
+            assert all(np.array_equal(x, y) for x, y in zip(got, ref, strict=True))
+        # A random plan column update: only those columns recomputed, the same floats as afresh.
+        upd = rng.permutation(m)[: int(rng.integers(1, m + 1))].astype(np.intp)
+        ca[..., upd, :, :] = boxes(rng, (*lead, upd.size), scale / 100)
+        cb[..., upd, :, :] = boxes(rng, (*lead, upd.size), scale)
+        prep.update(upd, ca[..., upd, :, :], cb[..., upd, :, :])
+        assert_same_features(prep, ca, cb)
+
+
+def test_contiguous_and_gathered_columns_agree() -> None:
+    rng = np.random.default_rng(5)
+    ca, cb = boxes(rng, (2, 40), 1.0), boxes(rng, (2, 40), 100.0)
+    oa, ob = boxes(rng, (2, 6), 1.0), boxes(rng, (2, 6), 100.0)
+    prep = PreparedContacts(ca, cb, 60.0, 4.0, slices=8)
+    view = prep.free(oa, ob, np.arange(5, 30))
+    gather = prep.free(oa, ob, np.concatenate([np.arange(5, 29), [29]])[::-1])[..., ::-1]
+    assert np.array_equal(view, gather)
+    assert prep.free(oa, ob, np.zeros(0, dtype=np.intp)).shape == (2, 6, 0)
+
+
+def test_large_calls_run_in_blocks(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(collision, "_BLOCK_PAIRS", 64)
+    monkeypatch.setattr(collision, "_TEST3_PAIRS", 16)
+    rng = np.random.default_rng(9)
+    ca, cb = boxes(rng, (3, 50), 1.0), boxes(rng, (3, 50), 50.0)
+    oa, ob = boxes(rng, (3, 7), 1.0), boxes(rng, (3, 7), 50.0)
+    prep = PreparedContacts(ca, cb, 60.0, 2.0, slices=2)
+    want = collision_free(oa[:, :, None], ob[:, :, None], ca[:, None], cb[:, None], 60.0, 2.0, slices=2)
+    assert np.array_equal(prep.free(oa, ob), want)
+
+
+def test_bad_arguments_are_named() -> None:
+    ca = np.zeros((3, 2, 2))
+    prep = PreparedContacts(ca, ca, 60.0)
+    with pytest.raises(InvalidArgumentError, match="cols"):
+        prep.free(np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), np.array([3]))
+    with pytest.raises(InvalidArgumentError, match="cols"):
+        prep.free(np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), np.array([0.5]))
+    with pytest.raises(InvalidArgumentError, match="own_a"):
+        prep.free(np.zeros((1, 1, 2, 2)), np.zeros((1, 1, 2, 2)))
+    with pytest.raises(InvalidArgumentError, match="own_a"):
+        prep.free_pairs(np.zeros((2, 2, 2)), np.zeros((2, 2, 2)), np.array([0]))
+    with pytest.raises(InvalidArgumentError, match="own_b"):
+        prep.free(np.zeros((1, 2, 2)), np.full((1, 2, 2), np.inf))
+    with pytest.raises(InvalidArgumentError, match="a"):
+        prep.update(np.array([0, 1]), np.zeros((1, 2, 2)), np.zeros((1, 2, 2)))
+    with pytest.raises(InvalidArgumentError, match="b"):
+        PreparedContacts(np.zeros((3, 2, 2)), np.zeros((2, 2, 2)), 60.0)
+    with pytest.raises(InvalidArgumentError, match="a"):
+        PreparedContacts(np.zeros((2, 2)), np.zeros((2, 2)), 60.0)
+    with pytest.raises(InvalidArgumentError, match="t_max"):
+        PreparedContacts(ca, ca, 0.0)
+    with pytest.raises(InvalidArgumentError, match="a"):
+        PreparedContacts(np.zeros((2, 3, 2, 2)), np.zeros((2, 3, 2, 2)), 60.0).unproven(
+            np.zeros((1, 2, 2)), np.zeros((1, 2, 2))
+        )
+
+
+# ------------------------------------------------------------------------------ WindowedContacts
+
+
+def fresh_matrix(proof: WindowedContacts, oa: Array, ob: Array, cols: NDArray[np.intp]) -> NDArray[np.bool_]:
+    """The verdicts as computed before the prepared side: one collision_free per window, every pair."""
+    ok = np.ones((oa.shape[0], cols.size), dtype=bool)
+    for w, length in enumerate(proof.lengths):
+        ok &= collision_free(
+            oa[:, None, w], ob[:, None, w], proof.a[None, cols, w], proof.b[None, cols, w], length,
+            proof.safety_m, slices=proof.slices,
+        )  # fmt: skip
+    return ok
+
+
+@given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans())
+def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool) -> None:
+    rng = np.random.default_rng(seed)
+    m, n, w = int(rng.integers(1, 12)), int(rng.integers(1, 6)), int(rng.integers(1, 4))
+    lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
+    proof = WindowedContacts(boxes(rng, (m, w), 1.0), boxes(rng, (m, w), 300.0), lengths, 8.0, 8)
+    dense_limit = 0 if windowed else proofs.DENSE_PAIRS
+    for _ in range(3):
+        oa, ob = boxes(rng, (n, w), 1.0), boxes(rng, (n, w), 300.0)
+        cols = random_cols(rng, m)
+        old, proofs.DENSE_PAIRS = proofs.DENSE_PAIRS, dense_limit
+        try:
+            got = proof.matrix(oa, ob, cols)
+            rows = proof.rows(oa, ob, cols)
+        finally:
+            proofs.DENSE_PAIRS = old
+        # The dense path (every window rescaled to one length) against its fresh form, the windowed one
+        # against one fresh call per window.
+        ref = (
+            fresh_matrix(proof, oa, ob, cols)
+            if windowed
+            else proof._dense_against(oa, ob, proof.a[cols], proof.b[cols])
+        )
+        assert np.array_equal(got, ref)
+        assert np.array_equal(rows, ref.all(axis=1))
+        pc = rng.integers(m, size=n).astype(np.intp)
+        assert np.array_equal(proof.pairs_cols(oa, ob, pc), proof.pairs(oa, ob, proof.a[pc], proof.b[pc]))
+        # Plans change between the calls, one column or many.
+        if rng.random() < 0.5:
+            c = int(rng.integers(m))
+            proof.set_plan(c, boxes(rng, (w,), 1.0), boxes(rng, (w,), 300.0))
+        else:
+            cs = rng.permutation(m)[: int(rng.integers(1, m + 1))].astype(np.intp)
+            proof.set_plans(cs, boxes(rng, (cs.size, w), 1.0), boxes(rng, (cs.size, w), 300.0))
