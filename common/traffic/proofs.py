@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.collision import PreparedContacts, collision_free
+from common.collision import PreparedContacts, collision_free, unproven_pairs
 from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
@@ -167,7 +167,17 @@ class WindowedContacts:
     # -- the kernel calls -------------------------------------------------------------------------------
     def _window(self, own_a: Array, own_b: Array, idx: IndexArray, w: int) -> tuple[IndexArray, IndexArray]:
         """The (trajectory, position in idx) pairs not proven in window w."""
+        if w not in self._window_prep and not self._worth_preparing(idx):
+            return unproven_pairs(
+                own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
+            )
         return self.window_contacts(w).unproven(own_a, own_b, idx)
+
+    def _worth_preparing(self, cols: IndexArray) -> bool:
+        """Whether a call on ``cols`` builds the prepared side of every column (later calls reuse it) rather than
+        compute its few columns afresh: a call on a small part of the contacts (a boat's fleet neighbours)
+        before any large one would otherwise pay for all of them."""
+        return cols.size * 2 >= len(self)
 
     def _scaled(self, a: Array) -> Array:
         """Velocity boxes (..., W, 2, 2) of window w times its scale (rounded outward): see __post_init__."""
@@ -199,12 +209,16 @@ class WindowedContacts:
         prepared contact side (no contact features computed per call)."""
         if own_a.shape[0] == 0:
             return np.zeros(0, dtype=bool)
+        if self._dense_prep is None and not self._worth_preparing(cols):
+            return self.pairs(own_a, own_b, self.a[cols], self.b[cols])
         res = self.dense_contacts().free_pairs(np.moveaxis(self._scaled(own_a), 1, 0), np.moveaxis(own_b, 1, 0), cols)
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out
 
     def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
         """(N, len(idx)): :meth:`_dense_against` the contacts ``idx``, on the prepared contact side."""
+        if self._dense_prep is None and not self._worth_preparing(idx):
+            return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
         res = self.dense_contacts().free(np.moveaxis(self._scaled(own_a), 1, 0), np.moveaxis(own_b, 1, 0), idx)
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out

@@ -171,12 +171,14 @@ def fresh_matrix(proof: WindowedContacts, oa: Array, ob: Array, cols: NDArray[np
     return ok
 
 
-@given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans())
-def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool) -> None:
+@given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans(), always=st.booleans())
+def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always: bool) -> None:
     rng = np.random.default_rng(seed)
     m, n, w = int(rng.integers(1, 12)), int(rng.integers(1, 6)), int(rng.integers(1, 4))
     lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
     proof = WindowedContacts(boxes(rng, (m, w), 1.0), boxes(rng, (m, w), 300.0), lengths, 8.0, 8)
+    if always:  # the prepared sides from the first call on, whatever its columns
+        proof._worth_preparing = lambda cols: True  # type: ignore[method-assign]
     dense_limit = 0 if windowed else proofs.DENSE_PAIRS
     for _ in range(3):
         oa, ob = boxes(rng, (n, w), 1.0), boxes(rng, (n, w), 300.0)
