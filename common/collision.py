@@ -183,8 +183,10 @@ def _side(a: Array, b: Array, *, times: Array, safety_m: float, lead: tuple[int,
     pad = (1,) * (ndim - len(lead))
     # C order with the boat axes last: every per-boat and per-pair loop then runs over contiguous memory
     # (numpy's inner loop would otherwise run over an axis of length 2, ten times slower).
-    vel = np.ascontiguousarray(np.moveaxis(np.broadcast_to(a, (*lead, 2, 2)), (-2, -1), (0, 1)))
-    pos = np.ascontiguousarray(np.moveaxis(np.broadcast_to(b, (*lead, 2, 2)), (-2, -1), (0, 1)))
+    # The box axes first (np.moveaxis's transposition, without its per-call argument handling).
+    axes = (len(lead), len(lead) + 1, *range(len(lead)))
+    vel = np.ascontiguousarray((a if a.shape == (*lead, 2, 2) else np.broadcast_to(a, (*lead, 2, 2))).transpose(axes))
+    pos = np.ascontiguousarray((b if b.shape == (*lead, 2, 2) else np.broadcast_to(b, (*lead, 2, 2))).transpose(axes))
     vel = vel.reshape((2, 2, *pad, *lead))
     pos = pos.reshape((2, 2, *pad, *lead))
     if safety_m > 0.0:

@@ -92,7 +92,7 @@ class WindowedContacts:
             cols = np.array(sorted(stale), dtype=np.intp)
             stale.clear()
             if key < 0:
-                prep.update(cols, np.moveaxis(self._scaled(self.a[cols]), 1, 0), np.moveaxis(self.b[cols], 1, 0))
+                prep.update(cols, self._scaled(self.a[cols]).swapaxes(0, 1), self.b[cols].swapaxes(0, 1))
             else:
                 prep.update(cols, self.a[cols, key], self.b[cols, key])
         return prep
@@ -101,8 +101,8 @@ class WindowedContacts:
         """The contacts of every window, each rescaled to ``base_len`` (__post_init__): shape (W, M)."""
         if self._dense_prep is None:
             self._dense_prep = PreparedContacts(
-                np.moveaxis(self._scaled(self.a), 1, 0),
-                np.moveaxis(self.b, 1, 0),
+                self._scaled(self.a).swapaxes(0, 1),
+                self.b.swapaxes(0, 1),
                 self.base_len,
                 self.safety_m,
                 slices=self.slices,
@@ -193,10 +193,10 @@ class WindowedContacts:
         if own_a.shape[0] == 0:
             return np.zeros(0, dtype=bool)
         res = collision_free(
-            np.moveaxis(self._scaled(own_a), 1, 0),
-            np.moveaxis(own_b, 1, 0),
-            np.moveaxis(self._scaled(con_a), 1, 0),
-            np.moveaxis(con_b, 1, 0),
+            self._scaled(own_a).swapaxes(0, 1),
+            own_b.swapaxes(0, 1),
+            self._scaled(con_a).swapaxes(0, 1),
+            con_b.swapaxes(0, 1),
             self.base_len,
             self.safety_m,
             slices=self.slices,
@@ -211,7 +211,7 @@ class WindowedContacts:
             return np.zeros(0, dtype=bool)
         if self._dense_prep is None and not self._worth_preparing(cols):
             return self.pairs(own_a, own_b, self.a[cols], self.b[cols])
-        res = self.dense_contacts().free_pairs(np.moveaxis(self._scaled(own_a), 1, 0), np.moveaxis(own_b, 1, 0), cols)
+        res = self.dense_contacts().free_pairs(self._scaled(own_a).swapaxes(0, 1), own_b.swapaxes(0, 1), cols)
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out
 
@@ -219,17 +219,17 @@ class WindowedContacts:
         """(N, len(idx)): :meth:`_dense_against` the contacts ``idx``, on the prepared contact side."""
         if self._dense_prep is None and not self._worth_preparing(idx):
             return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
-        res = self.dense_contacts().free(np.moveaxis(self._scaled(own_a), 1, 0), np.moveaxis(own_b, 1, 0), idx)
+        res = self.dense_contacts().free(self._scaled(own_a).swapaxes(0, 1), own_b.swapaxes(0, 1), idx)
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out
 
     def _dense_against(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
         """(N, M): every window at once, each rescaled to ``base_len`` (__post_init__)."""
         res = collision_free(
-            np.moveaxis(self._scaled(own_a), 1, 0)[:, :, None],
-            np.moveaxis(own_b, 1, 0)[:, :, None],
-            np.moveaxis(self._scaled(con_a), 1, 0)[:, None],
-            np.moveaxis(con_b, 1, 0)[:, None],
+            self._scaled(own_a).swapaxes(0, 1)[:, :, None],
+            own_b.swapaxes(0, 1)[:, :, None],
+            self._scaled(con_a).swapaxes(0, 1)[:, None],
+            con_b.swapaxes(0, 1)[:, None],
             self.base_len,
             self.safety_m,
             slices=self.slices,
