@@ -501,12 +501,10 @@ _INDEX_SPAN = 2.0**30  # at most this many grid cells per coordinate: keeps cell
 def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tuple[IndexArray, IndexArray]:
     """Every (own, contact) pair whose reach boxes may meet; a superset of the meeting pairs (sound).
 
-    Cell size g >= (1 + 2^-20) * h where h is the largest width of a regular box, so two regular boxes that
-    meet have lower corners less than one cell apart in each coordinate, and (with at most 2^30 cells per
-    coordinate, index rounding error below 2^-22 cell) their cell indices differ by at most 1: the 3 x 3
-    neighbourhood of our box's cell holds every contact it can meet. Boxes wider than h (the 99th
-    percentile of widths, when the widest is more than twice that) or with infinite bounds are tested
-    against every box of the other side.
+    h is the largest width of a regular box; the contacts are indexed by the cell of their lower corner
+    (:func:`_grid_pairs`), and each regular box of ours is tested against the contacts in the cells its
+    meeting contacts' lower corners can lie in. Boxes wider than h (the 99th percentile of widths, when the
+    widest is more than twice that) or with infinite bounds are tested against every box of the other side.
     """
     n, m = o_lo.shape[1], c_lo.shape[1]
     empty = np.empty(0, dtype=np.intp)
@@ -534,22 +532,9 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
         with np.errstate(over="ignore"):
             extent = float(np.max(lows.max(axis=1) - origin))
         if math.isfinite(extent):
-            g = max(h * (1.0 + 2.0**-20), extent / _INDEX_SPAN, 1e-300)
-            with np.errstate(over="ignore"):
-                o_cell = np.floor((o_lo[:, o_idx] - origin[:, None]) / g).astype(np.int64)
-                c_cell = np.floor((c_lo[:, c_idx] - origin[:, None]) / g).astype(np.int64)
-            stride = int(max(o_cell[1].max(), c_cell[1].max())) + 3
-            c_key = (c_cell[0] + 1) * stride + (c_cell[1] + 1)
-            order = np.argsort(c_key)  # the order inside a cell does not matter
-            sorted_key = c_key[order]
-            dx, dy = np.meshgrid(np.arange(-1, 2), np.arange(-1, 2), indexing="ij")
-            own_key = ((o_cell[0, :, None] + 1 + dx.ravel()) * stride + (o_cell[1, :, None] + 1 + dy.ravel())).ravel()
-            start = np.searchsorted(sorted_key, own_key, side="left")
-            count = np.searchsorted(sorted_key, own_key, side="right") - start
-            total = int(count.sum())
-            rep_own = np.repeat(np.repeat(o_idx, 9), count)
-            offset = np.repeat(start - (np.cumsum(count) - count), count)
-            rep_con = np.take(c_idx, np.take(order, np.arange(total) + offset))
+            rep_own, rep_con = _grid_pairs(
+                o_lo, o_hi, c_lo, o_idx=o_idx, c_idx=c_idx, origin=origin, h=h, extent=extent
+            )
             parts_o.append(rep_own)
             parts_c.append(rep_con)
         else:  # absurd magnitudes: no grid, every regular pair is a candidate
@@ -576,6 +561,60 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
     meet = (o_box[:, :2] <= c_box[:, 2:]) & (c_box[:, :2] <= o_box[:, 2:])
     both = meet[:, 0] & meet[:, 1]
     return cand_o[both], cand_c[both]
+
+
+_CELL_SPLIT = 4  # cells per width h: the cells searched span ~2 h per coordinate rather than 3 h with cells of h
+
+
+def _grid_pairs(
+    o_lo: Array,
+    o_hi: Array,
+    c_lo: Array,
+    *,
+    o_idx: IndexArray,
+    c_idx: IndexArray,
+    origin: Array,
+    h: float,
+    extent: float,
+) -> tuple[IndexArray, IndexArray]:
+    """The (own, contact) pairs of regular boxes ``o_idx`` x ``c_idx`` whose lower contact corner lies in the cells
+    searched for our box: a superset of the pairs whose boxes meet (sound).
+
+    Cell index ``f(x) = floor(fl(fl(x - origin) / g))`` per coordinate, with ``g >= (1 + 2^-20) h / R``
+    (R = _CELL_SPLIT) and at most 2^30 cells per coordinate, so that every evaluation is within 2^-22 cell of
+    the exact ``(x - origin) / g``. A contact meeting our box has ``c_lo <= o_hi`` (so ``f(c_lo) <=
+    f(o_hi)``: f is monotone, rounding being monotone) and ``c_lo >= o_lo - w_c >= o_lo - h (1 + 2^-52)``
+    (its width at most the rounded width h, with the rounding of the width), that is less than R cells
+    below, so ``f(c_lo) >= f(o_lo) - R - 1`` with the two evaluations' errors. Our box searches the cells
+    ``[f(o_lo) - R - 1, f(o_hi)]`` in each coordinate: one contiguous key range per column of cells.
+    """
+    # h / R first: g stays finite (an infinite g would make inf / g a NaN).
+    g = max(h / _CELL_SPLIT * (1.0 + 2.0**-20), extent / _INDEX_SPAN, 1e-300)
+    with np.errstate(over="ignore"):
+        c_cell = np.floor((c_lo[:, c_idx] - origin[:, None]) / g).astype(np.int64)  # within [0, 2^30]
+        first = np.floor((o_lo[:, o_idx] - origin[:, None]) / g) - (_CELL_SPLIT + 1)
+        last = np.floor((o_hi[:, o_idx] - origin[:, None]) / g)  # +inf where o_hi - origin overflows
+    # No contact lies beyond [0, top]: the ranges searched are clipped to it, in floats (before the cast to
+    # integers, which an infinite bound would not survive).
+    top = c_cell.max(axis=1)
+    o_first = np.clip(first, 0.0, top[:, None].astype(np.float64)).astype(np.int64)
+    o_last = np.clip(last, -1.0, top[:, None].astype(np.float64)).astype(np.int64)
+    stride = int(top[1]) + 1
+    c_key = c_cell[0] * stride + c_cell[1]
+    order = np.argsort(c_key)  # the order inside a cell does not matter
+    sorted_key = c_key[order]
+    # One row per (own box, column of cells x): the key range [x * stride + y_first, x * stride + y_last].
+    n_x = np.maximum(o_last[0] - o_first[0] + 1, 0)
+    n_x[o_last[1] < o_first[1]] = 0  # an empty y range
+    rows = np.repeat(np.arange(o_idx.size), n_x)
+    x = o_first[0, rows] + (np.arange(rows.size) - np.repeat(np.cumsum(n_x) - n_x, n_x))
+    start = np.searchsorted(sorted_key, x * stride + o_first[1, rows], side="left")
+    count = np.searchsorted(sorted_key, x * stride + o_last[1, rows], side="right") - start
+    total = int(count.sum())
+    rep_own = np.repeat(o_idx[rows], count)
+    offset = np.repeat(start - (np.cumsum(count) - count), count)
+    rep_con = np.take(c_idx, np.take(order, np.arange(total) + offset))
+    return rep_own.astype(np.intp, copy=False), rep_con.astype(np.intp, copy=False)
 
 
 def _take(side: _Side, idx: IndexArray) -> _Side:

@@ -207,3 +207,62 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
         else:
             cs = rng.permutation(m)[: int(rng.integers(1, m + 1))].astype(np.intp)
             proof.set_plans(cs, boxes(rng, (cs.size, w), 1.0), boxes(rng, (cs.size, w), 300.0))
+
+
+# ------------------------------------------------------------------------------ the pre-filter's grid
+
+
+def reach_boxes(rng: np.random.Generator, n: int) -> tuple[Array, Array]:
+    """Random reach boxes (2, n): touching integer lattices, points, a few wide or huge or infinite ones."""
+    scale = float(rng.choice([1.0, 1e3, 1e300]))
+    lo = rng.normal(0.0, scale, (2, n))
+    width = rng.exponential(scale / 10, (2, n))
+    if rng.random() < 0.3:  # equal widths: h is every box's width, overlaps of almost h are frequent
+        width[:] = scale / 10
+    if rng.random() < 0.5:
+        lo, width = np.round(lo), np.round(width)
+    width[rng.random(width.shape) < 0.2] = 0.0
+    width[rng.random(width.shape) < 0.05] *= 100.0
+    hi = lo + width
+    if rng.random() < 0.2:
+        lo[rng.random(lo.shape) < 0.05] = -np.inf
+    if rng.random() < 0.2:
+        hi[rng.random(hi.shape) < 0.05] = np.inf
+    return lo, hi
+
+
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 40), m=st.integers(0, 60))
+def test_grid_lists_exactly_the_meeting_pairs(seed: int, n: int, m: int) -> None:
+    rng = np.random.default_rng(seed)
+    o_lo, o_hi = reach_boxes(rng, n)
+    c_lo, c_hi = reach_boxes(rng, m)
+    with np.errstate(over="ignore", invalid="ignore"):
+        cand_o, cand_c = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+    meet = np.all((o_lo[:, :, None] <= c_hi[:, None]) & (c_lo[:, None] <= o_hi[:, :, None]), axis=0)
+    got = set(zip(cand_o.tolist(), cand_c.tolist(), strict=True))
+    assert len(got) == cand_o.size  # no pair twice
+    assert got == set(zip(*(x.tolist() for x in np.nonzero(meet)), strict=True))
+
+
+def test_grid_near_the_float_maximum() -> None:
+    # The lower corners span a finite extent, but o_hi - origin overflows for our second box: its searched
+    # range must still reach the contact it meets (the range is clipped in floats, before the integer cast).
+    e = 1e307
+    o_lo = np.array([[-8.5 * e, 8.5 * e], [0.0, 0.0]])
+    o_hi = np.array([[-6.5 * e, 10.5 * e], [1.0, 1.0]])
+    c_lo = np.array([[-8.5 * e, 9.0 * e], [0.0, 0.0]])
+    c_hi = np.array([[-6.5 * e, 11.0 * e], [0.5, 0.5]])
+    with np.errstate(over="ignore", invalid="ignore"):
+        assert not np.isfinite(o_hi[0, 1] - o_lo[0, 0])
+        cand_o, cand_c = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+    assert set(zip(cand_o.tolist(), cand_c.tolist(), strict=True)) == {(0, 0), (1, 1)}
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.25, 0.5, 0.999, 1.0])
+def test_grid_finds_a_contact_a_full_width_below(offset: float) -> None:
+    # Every box as wide as the widest (h = 10): a contact whose lower corner is almost h below ours still
+    # meets our box, and lies R + 1 cells below at most.
+    o_lo = np.array([[0.0, 40.0], [0.0, 40.0]])
+    c_lo = np.array([[-10.0 + offset, 40.0 - 10.0 + offset], [-10.0 + offset, 40.0]])
+    cand_o, cand_c = collision._grid_candidates(o_lo, o_lo + 10.0, c_lo, c_lo + 10.0)
+    assert set(zip(cand_o.tolist(), cand_c.tolist(), strict=True)) == {(0, 0), (1, 1)}
