@@ -204,17 +204,6 @@ class WindowedContacts:
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out
 
-    def pairs_cols(self, own_a: Array, own_b: Array, cols: IndexArray) -> BoolArray:
-        """:meth:`pairs` against the contacts' own columns: ``pairs(own_a, own_b, a[cols], b[cols])``, on the
-        prepared contact side (no contact features computed per call)."""
-        if own_a.shape[0] == 0:
-            return np.zeros(0, dtype=bool)
-        if self._dense_prep is None and not self._worth_preparing(cols):
-            return self.pairs(own_a, own_b, self.a[cols], self.b[cols])
-        res = self.dense_contacts().free_pairs(self._scaled(own_a).swapaxes(0, 1), own_b.swapaxes(0, 1), cols)
-        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
-        return out
-
     def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
         """(N, len(idx)): :meth:`_dense_against` the contacts ``idx``, on the prepared contact side."""
         if self._dense_prep is None and not self._worth_preparing(idx):

@@ -198,8 +198,6 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
         )
         assert np.array_equal(got, ref)
         assert np.array_equal(rows, ref.all(axis=1))
-        pc = rng.integers(m, size=n).astype(np.intp)
-        assert np.array_equal(proof.pairs_cols(oa, ob, pc), proof.pairs(oa, ob, proof.a[pc], proof.b[pc]))
         # Plans change between the calls, one column or many.
         if rng.random() < 0.5:
             c = int(rng.integers(m))
