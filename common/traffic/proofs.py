@@ -64,21 +64,31 @@ class WindowedContacts:
         self._dense_prep: PreparedContacts | None = None
         self._window_prep: dict[int, PreparedContacts] = {}
         self._stale: dict[int, set[int]] = {}  # prepared object's key (-1: dense, w: window w) -> columns
+        # Changed through set_plan(s) only: a direct write would not reach the prepared sides (and would leave
+        # stale, unsound features there), so it fails loudly instead.
+        self.a.flags.writeable = False
+        self.b.flags.writeable = False
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
 
     def set_plan(self, col: int, a: Array, b: Array) -> None:
         """Replace contact ``col``'s boxes (a fleet boat's new plan)."""
-        self.a[col] = a
-        self.b[col] = b
+        self._write(col, a, b)
         self._changed([int(col)])
 
     def set_plans(self, cols: IndexArray, a: Array, b: Array) -> None:
         """:meth:`set_plan` of many columns."""
-        self.a[cols] = a
-        self.b[cols] = b
+        self._write(cols, a, b)
         self._changed(np.asarray(cols, dtype=np.intp).ravel().tolist())
+
+    def _write(self, cols: int | IndexArray, a: Array, b: Array) -> None:
+        self.a.flags.writeable = self.b.flags.writeable = True
+        try:
+            self.a[cols] = a
+            self.b[cols] = b
+        finally:
+            self.a.flags.writeable = self.b.flags.writeable = False
 
     # -- the prepared contact sides ------------------------------------------------------------------------
     def _changed(self, cols: list[int]) -> None:

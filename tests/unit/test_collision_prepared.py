@@ -264,3 +264,16 @@ def test_grid_finds_a_contact_a_full_width_below(offset: float) -> None:
     c_lo = np.array([[-10.0 + offset, 40.0 - 10.0 + offset], [-10.0 + offset, 40.0]])
     cand_o, cand_c = collision._grid_candidates(o_lo, o_lo + 10.0, c_lo, c_lo + 10.0)
     assert set(zip(cand_o.tolist(), cand_c.tolist(), strict=True)) == {(0, 0), (1, 1)}
+
+
+def test_windowed_contacts_refuse_direct_writes() -> None:
+    # A write past set_plan(s) would leave the prepared sides stale: it fails instead.
+    proof = WindowedContacts(np.zeros((3, 2, 2, 2)), np.zeros((3, 2, 2, 2)), (60.0, 60.0), 8.0, 8)
+    with pytest.raises(ValueError, match="read-only"):
+        proof.a[0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        proof.b[1, 0, 0, 0] = 1.0
+    proof.set_plan(0, np.ones((2, 2, 2)), np.ones((2, 2, 2)))
+    proof.set_plans(np.array([1, 2]), np.ones((2, 2, 2, 2)), np.ones((2, 2, 2, 2)))
+    assert proof.a.sum() == 24.0
+    assert not proof.a.flags.writeable
