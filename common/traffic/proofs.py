@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.collision import collision_free, unproven_pairs
+from common.collision import PreparedContacts, collision_free, unproven_pairs
 from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
@@ -58,19 +58,77 @@ class WindowedContacts:
         # outward): the same set of positions under one t_max; the scale is rounded up (covers [0, L_w]).
         self.base_len = max(self.lengths)
         self.scales = np.array([np.nextafter(length / self.base_len, np.inf) for length in self.lengths])
+        # The contact side of the kernel, computed once (lazily) and kept up to date column by column
+        # (docs/traffic.md §3.11): every window at once on the rescaled boxes, and per window for the
+        # pre-filtered calls. Columns changed by set_plan(s) since are recomputed before the next use.
+        self._dense_prep: PreparedContacts | None = None
+        self._window_prep: dict[int, PreparedContacts] = {}
+        self._stale: dict[int, set[int]] = {}  # prepared object's key (-1: dense, w: window w) -> columns
+        # Changed through set_plan(s) only: a direct write would not reach the prepared sides (and would leave
+        # stale, unsound features there), so it fails loudly instead.
+        self.a.flags.writeable = False
+        self.b.flags.writeable = False
 
     def __len__(self) -> int:
         return int(self.a.shape[0])
 
     def set_plan(self, col: int, a: Array, b: Array) -> None:
         """Replace contact ``col``'s boxes (a fleet boat's new plan)."""
-        self.a[col] = a
-        self.b[col] = b
+        self._write(col, a, b)
+        self._changed([int(col)])
 
     def set_plans(self, cols: IndexArray, a: Array, b: Array) -> None:
         """:meth:`set_plan` of many columns."""
-        self.a[cols] = a
-        self.b[cols] = b
+        self._write(cols, a, b)
+        self._changed(np.asarray(cols, dtype=np.intp).ravel().tolist())
+
+    def _write(self, cols: int | IndexArray, a: Array, b: Array) -> None:
+        self.a.flags.writeable = self.b.flags.writeable = True
+        try:
+            self.a[cols] = a
+            self.b[cols] = b
+        finally:
+            self.a.flags.writeable = self.b.flags.writeable = False
+
+    # -- the prepared contact sides ------------------------------------------------------------------------
+    def _changed(self, cols: list[int]) -> None:
+        for stale in self._stale.values():
+            stale.update(cols)
+
+    def _fresh(self, key: int, prep: PreparedContacts) -> PreparedContacts:
+        """``prep`` with the columns changed since its last use recomputed (from the current ``a``, ``b``)."""
+        stale = self._stale[key]
+        if stale:
+            cols = np.array(sorted(stale), dtype=np.intp)
+            stale.clear()
+            if key < 0:
+                prep.update(cols, self._scaled(self.a[cols]).swapaxes(0, 1), self.b[cols].swapaxes(0, 1))
+            else:
+                prep.update(cols, self.a[cols, key], self.b[cols, key])
+        return prep
+
+    def dense_contacts(self) -> PreparedContacts:
+        """The contacts of every window, each rescaled to ``base_len`` (__post_init__): shape (W, M)."""
+        if self._dense_prep is None:
+            self._dense_prep = PreparedContacts(
+                self._scaled(self.a).swapaxes(0, 1),
+                self.b.swapaxes(0, 1),
+                self.base_len,
+                self.safety_m,
+                slices=self.slices,
+            )
+            self._stale[-1] = set()
+        return self._fresh(-1, self._dense_prep)
+
+    def window_contacts(self, w: int) -> PreparedContacts:
+        """The contacts of window ``w`` over its own length: shape (M,)."""
+        prep = self._window_prep.get(w)
+        if prep is None:
+            prep = self._window_prep[w] = PreparedContacts(
+                self.a[:, w], self.b[:, w], self.lengths[w], self.safety_m, slices=self.slices
+            )
+            self._stale[w] = set()
+        return self._fresh(w, prep)
 
     def matrix(
         self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
@@ -119,9 +177,17 @@ class WindowedContacts:
     # -- the kernel calls -------------------------------------------------------------------------------
     def _window(self, own_a: Array, own_b: Array, idx: IndexArray, w: int) -> tuple[IndexArray, IndexArray]:
         """The (trajectory, position in idx) pairs not proven in window w."""
-        return unproven_pairs(
-            own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
-        )
+        if w not in self._window_prep and not self._worth_preparing(idx):
+            return unproven_pairs(
+                own_a, own_b, self.a[idx, w], self.b[idx, w], self.lengths[w], self.safety_m, slices=self.slices
+            )
+        return self.window_contacts(w).unproven(own_a, own_b, idx)
+
+    def _worth_preparing(self, cols: IndexArray) -> bool:
+        """Whether a call on ``cols`` builds the prepared side of every column (later calls reuse it) rather than
+        compute its few columns afresh: a call on a small part of the contacts (a boat's fleet neighbours)
+        before any large one would otherwise pay for all of them."""
+        return cols.size * 2 >= len(self)
 
     def _scaled(self, a: Array) -> Array:
         """Velocity boxes (..., W, 2, 2) of window w times its scale (rounded outward): see __post_init__."""
@@ -137,10 +203,10 @@ class WindowedContacts:
         if own_a.shape[0] == 0:
             return np.zeros(0, dtype=bool)
         res = collision_free(
-            np.moveaxis(self._scaled(own_a), 1, 0),
-            np.moveaxis(own_b, 1, 0),
-            np.moveaxis(self._scaled(con_a), 1, 0),
-            np.moveaxis(con_b, 1, 0),
+            self._scaled(own_a).swapaxes(0, 1),
+            own_b.swapaxes(0, 1),
+            self._scaled(con_a).swapaxes(0, 1),
+            con_b.swapaxes(0, 1),
             self.base_len,
             self.safety_m,
             slices=self.slices,
@@ -149,15 +215,20 @@ class WindowedContacts:
         return out
 
     def _dense(self, own_a: Array, own_b: Array, idx: IndexArray) -> BoolArray:
-        return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
+        """(N, len(idx)): :meth:`_dense_against` the contacts ``idx``, on the prepared contact side."""
+        if self._dense_prep is None and not self._worth_preparing(idx):
+            return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
+        res = self.dense_contacts().free(self._scaled(own_a).swapaxes(0, 1), own_b.swapaxes(0, 1), idx)
+        out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
+        return out
 
     def _dense_against(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:
         """(N, M): every window at once, each rescaled to ``base_len`` (__post_init__)."""
         res = collision_free(
-            np.moveaxis(self._scaled(own_a), 1, 0)[:, :, None],
-            np.moveaxis(own_b, 1, 0)[:, :, None],
-            np.moveaxis(self._scaled(con_a), 1, 0)[:, None],
-            np.moveaxis(con_b, 1, 0)[:, None],
+            self._scaled(own_a).swapaxes(0, 1)[:, :, None],
+            own_b.swapaxes(0, 1)[:, :, None],
+            self._scaled(con_a).swapaxes(0, 1)[:, None],
+            con_b.swapaxes(0, 1)[:, None],
             self.base_len,
             self.safety_m,
             slices=self.slices,
