@@ -56,7 +56,7 @@ from numpy.typing import NDArray
 from common.ais import ContactTable, LocalFrame
 from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
 from common.ais.projection import SPHERE_SCALE_HI
-from common.avoidance import step
+from common.avoidance import AvoidanceState, step
 from common.errors import ServiceError
 from common.frames import (
     compass_deg_to_theta,
@@ -81,6 +81,7 @@ from common.messages import (
     wire_ais_name,
 )
 from common.traffic.decide import decide, resume_time
+from common.traffic.openwater import OpenWater, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -282,6 +283,9 @@ class TrafficEngine:
         reference of the batched proofs, for tests and benchmarks; the verdicts are the same)."""
         self.params = params if params is not None else EngineParams()
         self.batch_boats = batch_boats
+        # The open-water fast path (openwater.py; with the batched proofs only): False proves every boat in
+        # its group (the reference the fast path is tested against).
+        self.open_water = True
         self.table = ContactTable(self.params.table_params)
         self.boats: dict[str, FleetBoat] = {}
         self.newest_t: float | None = None  # newest observation time (status t, wind t)
@@ -451,23 +455,106 @@ class TrafficEngine:
                 key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
                 cells.setdefault(key, []).append(b)
         verdicts: list[SafetyVerdict] = []
-        for group in cells.values():
+        groups = list(cells.values())
+        frames = [self.frame_for(group) for group in groups]
+        # Per group: its fleet contacts and AIS boxes (computed once, for the open-water test and the group).
+        setup: dict[int, tuple[list[FleetBoat], ContactBoxes]] = {}
+
+        def group_setup(c: int) -> tuple[list[FleetBoat], ContactBoxes]:
+            if c not in setup:
+                group, local = groups[c], frames[c]
+                centre = np.mean([xy[b.boat_id] for b in group], axis=0)
+                spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
+                reach = spread + p.reach_m
+                d_centre = np.hypot(*(fleet_xy - centre).T)
+                near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
+                max_range = min(p.box_params.max_range_m, reach + spread)
+                # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
+                # this frame (FixTable.within: a superset of those the range test keeps).
+                only = fixes.within(local.origin, max_range)
+                setup[c] = (
+                    near,
+                    frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only),
+                )
+            return setup[c]
+
+        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
+
+        def ais_of(c: int) -> tuple[ContactBoxes, NDArray[np.bool_]]:
+            local_ais = group_setup(c)[1]
+            return local_ais, ~np.isin(local_ais.mmsi, fresh_arr)
+
+        clear: list[NDArray[np.bool_]] = [np.zeros(len(group), dtype=bool) for group in groups]
+        if self.open_water and self.batch_boats:
+            # Boats apart from everything (openwater.py): their verdicts without the group's proofs, the
+            # others' proofs as they would be with them (docs/traffic.md §3.11.4).
+            index = {b.boat_id: n for n, b in enumerate(fleet)}
+            ow = OpenWater.of(p, t, fleet, [self._wind(b)[1] for b in fleet], window_max_s(time_grid(p)))
+            clear = ow.select(
+                [np.array([index[b.boat_id] for b in group], dtype=np.intp) for group in groups],
+                np.array([f.origin for f in frames], dtype=np.float64).reshape(len(groups), 2),
+                fleet_xy,
+                fixes.unit,
+                bool(fixes.afar.any()),
+                ais_of,
+            )
+        for c, group in enumerate(groups):
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
-            local = self.frame_for(group)
-            centre = np.mean([xy[b.boat_id] for b in group], axis=0)
-            spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
-            reach = spread + p.reach_m
-            d_centre = np.hypot(*(fleet_xy - centre).T)
-            near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
-            max_range = min(p.box_params.max_range_m, reach + spread)
-            # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
-            # this frame (FixTable.within: a superset of those the range test keeps).
-            only = fixes.within(local.origin, max_range)
-            local_ais = frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only)
-            verdicts += self._decide(t, local, group, near, local_ais, fresh_mmsi, stats, cancelled)
+            fast: dict[str, tuple[AvoidanceState, Action, float | None]] = {}
+            for b in (b for b, ok in zip(group, clear[c].tolist(), strict=True) if ok):
+                state = step(b.avoidance, t, True, p.avoidance)
+                if state[1] == "normal":
+                    fast[b.boat_id] = state
+            slow = [b for b in group if b.boat_id not in fast]
+            decided = {}
+            if slow:
+                near, local_ais = group_setup(c)
+                decided = {
+                    v.boat_id: v
+                    for v in self._decide(t, frames[c], slow, near, local_ais, fresh_mmsi, stats, cancelled)
+                }
+            if fast:
+                decided.update(self._open_water_verdicts(t, [b for b in group if b.boat_id in fast], fast, stats))
+            verdicts += [decided[b.boat_id] for b in group]
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
+
+    def _open_water_verdicts(
+        self,
+        t: float,
+        boats: Sequence[FleetBoat],
+        states: dict[str, tuple[AvoidanceState, Action, float | None]],
+        stats: CycleStats,
+    ) -> dict[str, SafetyVerdict]:
+        """The verdicts of boats whose line the group's proofs would prove against every contact (the fast
+        path, docs/traffic.md §3.11.4): what :meth:`_decide` and :meth:`_decide_boat` give and do for such a
+        boat (the paper's machine on a proven line, ``normal``, no threats; the same state changes)."""
+        p = self.params
+        heard = self.heard(t)
+        if not heard:
+            stats.before_heard += len(boats)
+        out = {}
+        for b in boats:
+            b.avoidance, _, _ = states[b.boat_id]
+            v = SafetyVerdict(
+                boat_id=b.boat_id,
+                t=t,
+                horizon_s=p.horizon_s,
+                proven_safe=heard,
+                action="normal",
+                anchor_until=None,
+                evade_course_deg=None,
+                threats=(),
+                valid_until=t + p.valid_s,
+            )
+            b.resume_t_s = resume_time(b.resume_t_s, b.verdict, b.status.mode, v)
+            b.evading_since_t = None
+            b.verdict = v
+            out[b.boat_id] = v
+        stats.normal += len(boats)
+        stats.unproven += 0 if heard else len(boats)
+        return out
 
     def _decide(  # noqa: PLR0917 - one group of the cycle: all of it is the cycle's state
         self,

@@ -3,9 +3,13 @@
 Rows:
 
 1. The cycle for 1,000 boats and 10,000 AIS contacts (statuses, missions and wind known; the NMEA of every
-   contact ingested), twice: the *worst case* (every boat among the contacts: all anchor, none proven, every
-   anchor and escape proof runs; target <= 1 s) and a *typical* cycle (20 boats among the contacts, the
-   others spread over open water 60-260 km away; target <= 3x the kernel). Rows: boxes and proofs (wall
+   contact ingested), three times: the *worst case* (every boat among the contacts: all anchor, none proven,
+   every anchor and escape proof runs; target <= 1 s); the *typical* cycle of issue 14 §3, "a few boats near
+   traffic" (20 boats among the contacts, the other 980 in open water east of them, spread as a fleet at sea
+   is: a jittered grid 15 km apart, so that no two of them can meet within the 600 s horizon; target <= 3x
+   the kernel); and a *dense open-water fleet* (20 boats among the contacts, 980 at random over 200 km x
+   200 km, about 6 km apart: some 280 of them must evade or anchor because of each other, so it is no "few
+   boats near traffic"; reported against the same target). Rows: boxes and proofs (wall
    and CPU), end to end (AIS ingest, boxes, proofs, verdicts and snapshot encoded), and the cycle's memory
    high-water mark (tracemalloc peak, numpy buffers included, on a fresh engine with the same inputs; and the
    process's resident-set high-water mark, ``ru_maxrss``, before and after the timed cycle). Baseline: the raw
@@ -53,6 +57,7 @@ N_BOATS = 1000
 N_CONTACTS = 10_000
 AREA_M = 50_000.0  # boats and contacts spread over 50 km x 50 km (one frame: within cluster_m of its centre)
 N_NEAR = 20  # the typical cycle: this many boats among the contacts, the others far from them
+SPREAD_M = 15_000.0  # the typical cycle's open-water fleet: a grid this far apart (jittered by +-1 km)
 WORST_TARGET_S = 1.0
 TYPICAL_RATIO = 3.0
 INGEST_TARGET = 50_000.0
@@ -66,8 +71,16 @@ def _latlon(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _fleet(rng: np.random.Generator, kind: str = "worst") -> tuple[list[BoatStatus], list[Mission]]:
     """``worst``: every boat among the contacts (all anchor); ``typical``: ``N_NEAR`` boats among them, the
     others spread over 200 km x 200 km of open water east of them (their own group frames, no contact within
-    reach, a few fleet boats near each)."""
+    reach, a few fleet boats near each: the dense open-water fleet); ``spread``: ``N_NEAR`` boats among them,
+    the others on a grid ``SPREAD_M`` apart (+-1 km) east of them, starting 100 km from the traffic's centre
+    (no fleet boat within reach of another or of a contact)."""
     start = rng.uniform(-AREA_M / 2, AREA_M / 2, (N_BOATS, 2))
+    if kind == "spread":
+        n = N_BOATS - N_NEAR
+        side = math.ceil(math.sqrt(n))
+        ij = np.stack([np.arange(n) // side, np.arange(n) % side], axis=1).astype(np.float64)
+        grid = np.array([100_000.0, -SPREAD_M * (side - 1) / 2]) + SPREAD_M * ij
+        start[N_NEAR:] = grid + rng.uniform(-1000.0, 1000.0, (n, 2))
     if kind == "typical":
         # Open water east of the traffic: 200 km x 200 km, boats about 6 km apart.
         start[N_NEAR:] = rng.uniform((60_000.0, -100_000.0), (260_000.0, 100_000.0), (N_BOATS - N_NEAR, 2))
@@ -203,7 +216,13 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
         f"{kind}: raw kernel {t_raw * 1e3:.0f} ms; peak memory cycle {peak:.0f} MB, kernel {peak_raw:.0f} MB; "
         f"process RSS high-water {rss_before:.0f} MB before the cycle, {rss_after:.0f} MB after"
     )
-    label = {"worst": "worst case, every boat anchoring", "typical": f"typical, {N_NEAR} boats near traffic"}[kind]
+    label = {
+        "worst": "worst case, every boat anchoring",
+        "spread": f"typical, {N_NEAR} boats near traffic, {N_BOATS - N_NEAR} in open water {SPREAD_M / 1e3:g} km apart",
+        "typical": (
+            f"dense open-water fleet ({N_NEAR} near traffic, {N_BOATS - N_NEAR} ~6 km apart, fleet boats meeting)"
+        ),
+    }[kind]
     ratio = t_cycle / t_raw
     # The target is read on the wall time and, since the team's machine is shared (wall times 2-5x the CPU
     # times under other helpers' load), on the CPU time too.
@@ -349,4 +368,9 @@ def _ingest_row(progress: Callable[[str], None]) -> list[Row]:
 
 def run(progress: Callable[[str], None]) -> list[Row]:
     """The bench's rows (module docstring)."""
-    return _cycle_rows(progress, "worst") + _cycle_rows(progress, "typical") + _ingest_row(progress)
+    return (
+        _cycle_rows(progress, "worst")
+        + _cycle_rows(progress, "spread")
+        + _cycle_rows(progress, "typical")
+        + _ingest_row(progress)
+    )

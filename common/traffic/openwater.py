@@ -1,0 +1,329 @@
+"""The open-water fast path of the traffic cycle (docs/traffic.md §3.11.4): boats nothing can come near.
+
+A boat of a cycle's group whose every possible box over the horizon is apart from every box of every
+contact of that group (AIS contacts and fleet boats, whatever they are told) has its line proven by the
+kernel against all of them (Proposition 1 test 1 or 2 holds for boxes apart on an axis by more than the
+safety distance), so the paper's machine gives it ``normal``, proven (when every contact was heard), and no
+other boat's proof depends on its plan. :class:`OpenWater` finds such boats with a bound per fleet boat
+instead of its trajectories: the *reach square* ``xy +- R`` (map metres, in the group's frame) that holds
+every box the engine builds for it (its line, resumed from rest or not, its later legs and the holding drift,
+its anchor, anchored and evade boxes, a fleet boat's "may anchor" plan; :func:`reach_radius`), tested against
+the other fleet boats' reach squares and against the AIS contacts' boxes over the horizon, each grown by the
+safety distance, on a coarse grid (:func:`overlapping`, conservative: a square it calls clear is apart from
+every box by more than the safety distance).
+
+The bound (map metres; ``V`` bounds every velocity box's components, ``k`` and ``eps`` the map's length scale
+and velocity distortion over the boat's reach, each taken at least as large as the engine's own):
+
+    R = k V T + k SPHERE_SCALE_HI (3 gps + |e| + 2 corridor + 3 anchor_radius + 20) + hold_coast
+        + (horizon + W) V_hold + 20,
+    T = horizon + 2 dt + reaction + turn_from_rest + switch_turn + reaction + W + 1 (+ horizon + W when the
+        mission has legs after the current one's end),
+
+with ``dt`` the status' age and ``W`` the longest proof window. ``T`` covers the longest chain of the line
+model: resumed from rest (the turn from rest after the status' age, then the leg, from a start box grown by
+the turn: the age counted twice), a leg switch's turn, the window hull of two pieces (the end of a leg
+reachable anywhere within a window: one window more), and the later legs (up to ``v_max (dt + horizon)``
+along the route, then their own pieces over the horizon). Every velocity of the model is a sector of speeds
+up to ``v_max`` plus the hull's drift, grown by the distortion: ``V = max(v_max + drift, drift_mps)
+SPHERE_SCALE_HI (1 + eps)`` with a relative margin. Distances on the sphere become map distances at most ``k``
+times longer. tests/unit/test_openwater.py checks the bound against every box of random fleets.
+
+The verdicts are the engine's own (the same fields, the same state changes; tests compare the fast path with
+the full one). The grid test is a superset test in exact arithmetic: a point common to a square and a box
+has, in floats, a cell index within both (the float operations are monotone), so "no common cell" proves
+"apart"; the squares are grown by 0.5 m each beyond their sums (rounding of the bounds themselves is a few
+ulp of kilometres).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from common.ais.boxes import ContactBoxes
+from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distortion
+from common.geodesy import RHO_M, enu_from_lonlat
+from common.traffic.params import EngineParams, FleetBoat
+
+__all__ = ["OpenWater", "overlapping", "reach_radius", "window_max_s"]
+
+Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: Grid cells per axis at most (a wider area gets coarser cells).
+MAX_CELLS = 512
+#: The grid's cell size (metres) at least: a tenth of a typical reach square's half width.
+CELL_M = 500.0
+_REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
+
+
+def overlapping(
+    q_lo: Array, q_hi: Array, o_lo: Array, o_hi: Array, *, own: NDArray[np.intp] | None = None, cell_m: float = CELL_M
+) -> BoolArray:
+    """(N,): whether query box n (``q_lo[n]``, ``q_hi[n]``, (N, 2)) may share a point with some obstacle box
+    (``o_lo``, ``o_hi``, (M, 2)) other than obstacle ``own[n]`` (-1 or None: none is its own; an own
+    obstacle must hold the query box). True when unsure: a coarse grid over the queries' area (one count per
+    cell of the obstacles covering it, a summed-area table), so a query is False only if no cell it touches
+    is touched by another obstacle. Infinite or NaN bounds: the whole area (NaN queries: True)."""
+    n = q_lo.shape[0]
+    out = np.ones(n, dtype=bool)
+    if n == 0:
+        return out
+    ok_q = np.isfinite(q_lo).all(axis=1) & np.isfinite(q_hi).all(axis=1)
+    if not ok_q.any():
+        return out
+    origin = q_lo[ok_q].min(axis=0)
+    top = q_hi[ok_q].max(axis=0)
+    cell = max(cell_m, float((top - origin).max()) / (MAX_CELLS - 2))
+    shape = np.floor((top - origin) / cell).astype(np.intp) + 1  # cells per axis, the queries' area
+
+    def index(x: Array) -> NDArray[np.intp]:
+        # Clipped to the area: an obstacle beyond it touches no query there (the clip keeps the order).
+        with np.errstate(invalid="ignore"):
+            f = np.floor((np.nan_to_num(x, nan=-np.inf) - origin) / cell)
+        out: NDArray[np.intp] = np.clip(f, -1, shape).astype(np.intp)
+        return out
+
+    with np.errstate(invalid="ignore"):
+        o_nan: BoolArray = ~np.all(np.less_equal(o_lo, o_hi), axis=1)  # a NaN obstacle may be anywhere
+    olo = np.where(o_nan[:, None], -np.inf, o_lo)
+    ohi = np.where(o_nan[:, None], np.inf, o_hi)
+    i0, i1 = index(olo), index(ohi)
+    inside = (i1 >= 0).all(axis=1) & (i0 < shape).all(axis=1)
+    i0 = np.clip(i0[inside], 0, shape - 1)
+    i1 = np.clip(i1[inside], 0, shape - 1)
+    diff = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
+    np.add.at(diff, (i0[:, 0], i0[:, 1]), 1)
+    np.add.at(diff, (i1[:, 0] + 1, i0[:, 1]), -1)
+    np.add.at(diff, (i0[:, 0], i1[:, 1] + 1), -1)
+    np.add.at(diff, (i1[:, 0] + 1, i1[:, 1] + 1), 1)
+    cover = diff.cumsum(axis=0).cumsum(axis=1)[: shape[0], : shape[1]]
+    sat = np.zeros((shape[0] + 1, shape[1] + 1), dtype=np.int64)
+    sat[1:, 1:] = cover.cumsum(axis=0).cumsum(axis=1)
+    qi = np.flatnonzero(ok_q)
+    a0 = np.clip(index(q_lo[qi]), 0, shape - 1)
+    a1 = np.clip(index(q_hi[qi]), 0, shape - 1)
+    total = sat[a1[:, 0] + 1, a1[:, 1] + 1] - sat[a0[:, 0], a1[:, 1] + 1] - sat[a1[:, 0] + 1, a0[:, 1]]
+    total += sat[a0[:, 0], a0[:, 1]]
+    if own is not None:
+        # The own obstacle holds the query box: it covers every cell the query touches, once.
+        mine = np.asarray(own, dtype=np.intp)[qi] >= 0
+        total -= np.where(mine, (a1[:, 0] - a0[:, 0] + 1) * (a1[:, 1] - a0[:, 1] + 1), 0)
+    out[qi] = total > 0
+    return out
+
+
+def reach_radius(  # noqa: PLR0917 - one bound, its inputs per boat
+    p: EngineParams,
+    dt_s: Array,
+    v_max_mps: Array,
+    wind_mps: Array,
+    cross_track_m: Array,
+    corridor_m: Array,
+    later_legs: BoolArray,
+    k: Array,
+    eps: Array,
+    window_s: float,
+) -> Array:
+    """R per boat (module docstring), map metres; every input an upper bound of the engine's own (the age,
+    the top speed, the scale factors) or its value. Non-finite k or eps: infinite."""
+    s_hi = SPHERE_SCALE_HI * (1.0 + _REL)
+    h = p.horizon_s
+    up = 1.0 + _REL
+    drift = p.drift_per_wind * wind_mps
+    v = np.maximum(v_max_mps + drift, p.drift_mps) * s_hi * (1.0 + eps) * up + 1e-6
+    v_hold = (
+        np.maximum(p.drift_per_wind * wind_mps * (1.0 + p.speed_rel) + p.speed_abs_mps, p.drift_mps)
+        * s_hi
+        * (1.0 + eps)
+        * 1.001
+        + 0.01
+    )
+    # The longest turn before the model's leg (from rest after the status' age, or a leg switch's), the turn at
+    # the leg's end, one window for the hull of two pieces, a second around for the later legs.
+    turning = np.maximum(dt_s + p.reaction_s + p.turn_from_rest_s, p.switch_turn_s)
+    t = h + dt_s + turning + p.switch_turn_s + window_s + 1.0 + np.where(later_legs, h + window_s, 0.0)
+    extent = 3.0 * p.gps_accuracy_m + np.abs(cross_track_m) + 2.0 * corridor_m + 2.0 * p.anchor_radius_m + 20.0
+    r = k * v * t * up + k * s_hi * extent * up + p.hold_coast_m + 2.0 * window_s * v_hold + 20.0
+    out: Array = np.where(np.isfinite(k) & np.isfinite(eps), r, np.inf)
+    return out
+
+
+@dataclass
+class OpenWater:
+    """The fast path's per-cycle state: per fleet boat (in the cycle's fleet order) what bounds its reach,
+    frame-independent (:meth:`of`); :meth:`clear` then tests a group's boats in the group's frame."""
+
+    params: EngineParams
+    t: float
+    lat: Array
+    lon: Array
+    dt: Array  # status age, rounded up
+    v_max: Array  # upper bounds of the engine's top speeds (true m/s)
+    wind: Array  # the wind speed the engine boxes each boat with
+    cross: Array
+    corridor: Array
+    later: BoolArray
+    window_s: float
+
+    @classmethod
+    def of(
+        cls, p: EngineParams, t: float, fleet: Sequence[FleetBoat], winds: Sequence[float], window_s: float
+    ) -> OpenWater:
+        """``winds``: per boat the wind speed of :meth:`TrafficEngine._wind` (its own, or the rated one)."""
+        st = [b.status for b in fleet]
+        wind = np.array(winds, dtype=np.float64)
+        sog = np.array([s.sog_mps for s in st], dtype=np.float64)
+        # The engine's v_max (each sum and product rounded up one step) and status age, bounded from above.
+        v_max = np.maximum(p.boat_speed_per_wind * wind + 0.5, sog * (1.0 + p.speed_rel) + p.speed_abs_mps)
+        v_max = v_max * (1.0 + _REL) + 1e-9
+        dt = np.maximum(0.0, t - np.array([s.t for s in st], dtype=np.float64)) * (1.0 + _REL) + 1e-9
+        corridor = np.array([b.mission.corridor_m if b.mission else 0.0 for b in fleet], dtype=np.float64)
+        later = np.array(
+            [
+                b.mission is not None and s.leg_index + 2 < len(b.mission.waypoints)
+                for b, s in zip(fleet, st, strict=True)
+            ],
+            dtype=bool,
+        )
+        return cls(
+            params=p,
+            t=t,
+            lat=np.array([s.lat_deg for s in st], dtype=np.float64),
+            lon=np.array([s.lon_deg for s in st], dtype=np.float64),
+            dt=dt,
+            v_max=v_max,
+            wind=wind,
+            cross=np.array([s.cross_track_m for s in st], dtype=np.float64),
+            corridor=corridor,
+            later=later,
+            window_s=window_s,
+        )
+
+    def select(  # noqa: PLR0917 - one vectorised pass over every group of the cycle
+        self,
+        cells: Sequence[NDArray[np.intp]],
+        origins: Array,
+        fleet_xy: Array,
+        fixes_unit: Array,
+        any_afar: bool,
+        ais_of: Callable[[int], tuple[ContactBoxes, BoolArray]],
+    ) -> list[BoolArray]:
+        """Per group (``cells[c]``: its boats, indices into the cycle's fleet; ``origins[c]``: its frame's origin,
+        lon/lat radians; ``fleet_xy``: every fleet boat in the cycle's frame), per boat whether it is apart from
+        every contact of its group. A group's fleet contacts are taken as every fleet boat within ``reach_m``
+        plus twice its spread (a superset of the engine's); its AIS columns come from ``ais_of(c)`` (the
+        engine's own boxes and kept mask) unless no fix of ``fixes_unit`` (unit vectors) can be within its
+        range and none may come from beyond it (``any_afar``): a cap around every fix, one test per group."""
+        p = self.params
+        n_cells = len(cells)
+        sizes = np.array([c.size for c in cells], dtype=np.intp)
+        members = np.concatenate(cells) if n_cells else np.zeros(0, dtype=np.intp)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+        centre = np.add.reduceat(fleet_xy[members], starts, axis=0) / sizes[:, None]
+        rel = fleet_xy[members] - np.repeat(centre, sizes, axis=0)
+        spread = np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) * (1.0 + _REL) + 1e-6
+        reach = (p.reach_m + 2.0 * spread) * (1.0 + _REL) + 1.0
+        d = np.hypot(fleet_xy[None, :, 0] - centre[:, None, 0], fleet_xy[None, :, 1] - centre[:, None, 1])
+        near = d <= reach[:, None]
+        near[np.repeat(np.arange(n_cells), sizes), members] = True
+        pc, pj = np.nonzero(near)  # pair rows (group, fleet boat), by group
+        lonlat = np.radians(np.stack([self.lon[pj], self.lat[pj]], axis=-1))
+        xy = enu_from_lonlat(origins[pc], lonlat).reshape(pc.size, 2)
+        radius = (np.hypot(xy[:, 0], xy[:, 1]) + self.v_max[pj] * (self.dt[pj] + p.horizon_s) * 1.01 + 100.0) * (
+            1.0 + _REL
+        ) + 1.0
+        k = length_scale(radius) * (1.0 + 1e-5)
+        # velocity_distortion grows with the origin's |latitude|: the largest of the groups' bounds them all.
+        lat_hi = float(np.abs(origins[:, 1]).max()) if n_cells else 0.0
+        eps = velocity_distortion(radius * (1.0 + 1e-5), lat_hi) * (1.0 + 1e-6) + 1e-12
+        r = reach_radius(
+            p,
+            self.dt[pj],
+            self.v_max[pj],
+            self.wind[pj],
+            self.cross[pj],
+            self.corridor[pj],
+            self.later[pj],
+            k,
+            eps,
+            self.window_s,
+        )
+        c_own = 2.0 * p.own_extent_m + p.margin_m
+        k_safe = length_scale(np.hypot(xy[:, 0], xy[:, 1]) + 10.0 * np.minimum(r, 1e7) + 1000.0) * (1.0 + 1e-5)
+        half = r + c_own * SPHERE_SCALE_HI * k_safe * (1.0 + _REL) + 1e-6 + 0.5
+        bounds = np.searchsorted(pc, np.arange(n_cells + 1))
+        out: list[BoolArray] = []
+        # The fix cap: every fix within `cap` (radians) of `cc`.
+        cap_ok = fixes_unit.shape[0] > 0 and not any_afar
+        if cap_ok:
+            cc = fixes_unit.sum(axis=0)
+            cc = cc / np.linalg.norm(cc)
+            cap = float(np.arccos(np.clip(fixes_unit @ cc, -1.0, 1.0)).max()) + 1e-6
+        for c in range(n_cells):
+            lo, hi = int(bounds[c]), int(bounds[c + 1])
+            rows_c = np.arange(lo, hi)
+            at = lo + np.searchsorted(pj[lo:hi], cells[c])  # the group's boats among its pair rows
+            ok = np.isfinite(r[at])
+            q = np.flatnonzero(ok)
+            if q.size:
+                # Every pair (candidate, fleet contact of the group) apart on an axis.
+                qa = at[q]
+                if q.size * (hi - lo) <= 20_000:  # few pairs: each one
+                    dx = np.abs(xy[qa, None, 0] - xy[None, lo:hi, 0])
+                    dy = np.abs(xy[qa, None, 1] - xy[None, lo:hi, 1])
+                    need = half[qa, None] + half[None, lo:hi]
+                    with np.errstate(invalid="ignore"):
+                        apart = (dx > need) | (dy > need)
+                    apart[np.arange(q.size), qa - lo] = True  # the boat itself
+                    ok[q] = apart.all(axis=1)
+                else:
+                    with np.errstate(invalid="ignore"):
+                        f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
+                    ok[q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
+            if fixes_unit.shape[0] > 0 and ok.any():
+                lon0, lat0 = origins[c]
+                u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
+                far_off = False
+                if cap_ok:
+                    angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
+                    rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
+                    far_off = angle - cap > rng / RHO_M + 1e-6
+                if not far_off:
+                    q = np.flatnonzero(ok)
+                    ok[q] = ~self._near_ais(ais_of(c), xy[at[q]], r[at[q]], xy[rows_c], pj[rows_c])
+            out.append(ok)
+        return out
+
+    def _near_ais(
+        self, local: tuple[ContactBoxes, BoolArray], xy: Array, r: Array, near_xy: Array, near_j: NDArray[np.intp]
+    ) -> BoolArray:
+        """(N,): whether the square ``xy[n] +- r[n]`` may come within the safety distance of an AIS column
+        (``local``: the group's contact boxes and kept mask) over the horizon."""
+        p = self.params
+        ais, keep = local
+        m_keep = np.flatnonzero(keep)
+        if m_keep.size == 0:
+            return np.zeros(xy.shape[0], dtype=bool)
+        a, b = ais.a[m_keep], ais.b[m_keep]
+        h = p.horizon_s
+        own_r = float((np.hypot(near_xy[:, 0], near_xy[:, 1]) + self.v_max[near_j] * (self.dt[near_j] + h)).max())
+        with np.errstate(invalid="ignore", over="ignore"):
+            lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
+            hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
+            safety = ais.safety_m(p.own_extent_m, p.margin_m, own_r * (1.0 + _REL) + 1.0)[m_keep]
+            grow = safety * (1.0 + _REL) + 1e-6 + 0.5 + _REL * (np.abs(lo) + np.abs(hi)).max(axis=1)
+            lo = lo - grow[:, None]
+            hi = hi + grow[:, None]
+            q_half = (r + 0.5)[:, None]
+            return overlapping(xy - q_half, xy + q_half, lo, hi)
+
+
+def window_max_s(grid: Sequence[tuple[float, float]]) -> float:
+    """The longest window of the proofs' time grid."""
+    return max((g1 - g0 for g0, g1 in grid), default=0.0) + 1e-6

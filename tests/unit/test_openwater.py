@@ -1,0 +1,231 @@
+"""The open-water fast path (common/traffic/openwater.py): the same verdicts as the full cycle, a reach bound
+that holds every box the engine builds, and a grid test that never calls overlapping boxes apart."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+import common.traffic.engine as engine_module
+from common.ais.projection import SPHERE_SCALE_HI
+from common.traffic import EngineParams, TrafficEngine
+from common.traffic.openwater import overlapping, reach_radius, window_max_s
+from common.traffic.reach import (
+    anchor_traj,
+    candidate_courses,
+    evade_trajs,
+    line_traj,
+    may_anchor,
+    time_grid,
+)
+from tests.unit.test_traffic_batch import _moved
+from tests.unit.test_traffic_engine import ais, mission, status
+
+
+def _feed(eng: TrafficEngine, rng_seed: int, t: float) -> None:
+    """Boats among AIS traffic (near each other too) and boats in open water 25-40 km apart, some of those
+    with a neighbour within reach; missions of one to three legs; winds known or not."""
+    rng = np.random.default_rng(rng_seed)
+    spots = [(0.0, 0.0)] + [(30_000.0 * (1 + k % 4), 30_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
+    n = 0
+    for k, (cx, cy) in enumerate(spots):
+        for _ in range(int(rng.integers(1, 4 if k else 5))):
+            n += 1
+            x, y = cx + rng.uniform(-2500.0, 2500.0), cy + rng.uniform(-2500.0, 2500.0)
+            legs = int(rng.integers(1, 4))
+            pts = [(x, y)]
+            for _ in range(legs):
+                course = rng.uniform(0, 2 * np.pi)
+                px, py = pts[-1]
+                pts.append((px + 2000.0 * np.cos(course), py + 2000.0 * np.sin(course)))
+            dx, dy = pts[1][0] - x, pts[1][1] - y
+            cog = float((90.0 - np.degrees(np.arctan2(dy, dx))) % 360.0)
+            bid = f"b{n}"
+            eng.on_mission(mission(bid, tuple(pts)))
+            st = status(t - float(rng.uniform(0.0, 20.0)), x, y, boat_id=bid, sog=float(rng.uniform(0.5, 5.0)))
+            assert eng.on_status(st.model_copy(update={"heading_deg": cog, "cog_deg": cog})) == ""
+            if rng.random() < 0.8:
+                eng.on_wind(bid, t, float(rng.uniform(0, 360)), float(rng.uniform(2.0, 12.0)))
+    for j in range(int(rng.integers(3, 15))):
+        x, y = rng.uniform(-4000.0, 4000.0, 2)
+        eng.ingest_nmea(ais(300_000_000 + j, x, y, float(rng.uniform(0, 360)), float(rng.uniform(0, 9)), t - 1.0), t)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cycle with the fast path, without it (every boat proven in its group) and the straightforward one
+    (``batch_boats=False``): the same verdicts, cycle after cycle, and the same figures as without it."""
+    params = EngineParams(period_s=60.0, heard_s=0.0)
+    fast, full, reference = TrafficEngine(params), TrafficEngine(params), TrafficEngine(params, batch_boats=False)
+    full.open_water = False
+    for eng in (fast, full, reference):
+        _feed(eng, seed, 100.0)
+    taken: list[int] = []
+    original = TrafficEngine._open_water_verdicts
+
+    def counting(self: TrafficEngine, *args: object) -> object:
+        taken.append(len(args[1]))  # type: ignore[arg-type]
+        return original(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(engine_module.TrafficEngine, "_open_water_verdicts", counting)
+    for k in range(3):
+        t = 100.0 + 60.0 * k
+        if k:
+            for eng in (fast, full, reference):
+                _moved(eng, t)
+        taken.clear()
+        got, want, ref = fast.cycle(t), full.cycle(t), reference.cycle(t)
+        assert got.verdicts == want.verdicts
+        assert got.stats == want.stats
+        # The straightforward cycle may differ from the batched one by itself (seed 13: it names a fleet boat
+        # the batched cycle leaves out as beyond reach); where it does not, the fast path agrees with it too.
+        if seed != 13:
+            assert got.verdicts == ref.verdicts
+        assert sum(taken) < len(fast.boats)  # the boats among the traffic take the full path
+
+
+def test_the_fast_path_is_taken(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The comparison above is only worth something if the fast path decides boats in those fleets."""
+    taken: list[int] = []
+    original = TrafficEngine._open_water_verdicts
+
+    def counting(self: TrafficEngine, *args: object) -> object:
+        taken.append(len(args[1]))  # type: ignore[arg-type]
+        return original(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(engine_module.TrafficEngine, "_open_water_verdicts", counting)
+    for seed in range(16):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _feed(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert sum(taken) >= 8, taken
+
+
+def _boxes_of(wa: np.ndarray, wb: np.ndarray, grid: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Every position of window families (..., W, 2, 2): per window the hull of b and b + L a."""
+    lengths = np.array([g1 - g0 for g0, g1 in grid])[:, None]
+    lo = np.minimum(wb[..., 0], wb[..., 0] + lengths * wa[..., 0])
+    hi = np.maximum(wb[..., 1], wb[..., 1] + lengths * wa[..., 1])
+    return lo, hi
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_reach_radius_holds_every_box_of_a_boat(seed: int) -> None:
+    """Every box the engine builds for a fleet boat (its line as it sails and as resumed from rest, its
+    anchor and anchored boxes, its escape courses, the "may anchor" plan of each) lies within xy +- R."""
+    rng = np.random.default_rng(seed)
+    p = EngineParams()
+    eng = TrafficEngine(p)
+    grid = time_grid(p)
+    t = 1000.0
+    for n in range(6):
+        bid = f"b{n}"
+        x, y = rng.uniform(-40_000.0, 40_000.0, 2)
+        pts = [(x, y)]
+        for _ in range(int(rng.integers(1, 5))):
+            c = rng.uniform(0, 2 * np.pi)
+            leg = float(rng.choice([300.0, 1500.0, 6000.0]))
+            pts.append((pts[-1][0] + leg * np.cos(c), pts[-1][1] + leg * np.sin(c)))
+        eng.on_mission(mission(bid, tuple(pts)))
+        mode = str(rng.choice(["follow", "follow", "anchor", "hold"]))
+        st = status(t - float(rng.uniform(0.0, 100.0)), x, y, boat_id=bid, sog=float(rng.uniform(0.0, 6.0)))
+        st = st.model_copy(update={"mode": mode, "cross_track_m": float(rng.uniform(-80.0, 80.0))})
+        assert eng.on_status(st) == ""
+        if rng.random() < 0.8:
+            eng.on_wind(bid, st.t, float(rng.uniform(0, 360)), float(rng.uniform(0.0, 15.0)))
+        boat = eng.boats[bid]
+        if rng.random() < 0.5:
+            boat.leg_switch_t_s = st.t - float(rng.uniform(0.0, 20.0))
+    eng.needs_mission()
+    frame = eng.frame_for(list(eng.boats.values()))
+    for boat in eng.boats.values():
+        g = eng.geometry(boat, frame, t)
+        psi, wind = eng._wind(boat)
+        st = boat.status
+        legs_after = boat.mission is not None and st.leg_index + 2 < len(boat.mission.waypoints)
+        r = float(
+            reach_radius(
+                p,
+                np.array([g.dt_s]),
+                np.array([g.v_max]),
+                np.array([wind]),
+                np.array([st.cross_track_m]),
+                np.array([boat.mission.corridor_m if boat.mission else 0.0]),
+                np.array([legs_after]),
+                np.array([g.k]),
+                np.array([g.eps]),
+                window_max_s(grid),
+            )[0]
+        )
+        radius = p.anchor_radius_m * g.k * SPHERE_SCALE_HI
+        families = []
+        for rest in (0.0, p.reaction_s + p.turn_from_rest_s, 1e-6):
+            line = line_traj(boat, frame, g, p, grid, from_rest_s=rest)
+            wa, wb = line.windows(grid)
+            families += [(wa, wb), may_anchor(wa, wb, radius)]
+            for anchored in (False, True):
+                families.append(anchor_traj(line, g, p, anchored).windows(grid))
+            if psi is not None:
+                for tr in evade_trajs(candidate_courses(0.3, psi, p), line, g, p, wind):
+                    ea, eb = tr.windows(grid)
+                    families += [(ea, eb), may_anchor(ea, eb, radius)]
+        families.append(eng._anchored_traj(g).windows(grid))
+        for wa, wb in families:
+            lo, hi = _boxes_of(wa, wb, grid)
+            assert (lo >= g.xy - r).all(), (boat.boat_id, r, lo.min(), g.xy)
+            assert (hi <= g.xy + r).all(), (boat.boat_id, r, hi.max(), g.xy)
+
+
+def test_reach_radius_is_above_its_formula_in_exact_arithmetic() -> None:
+    """The float R is at least the bound's formula evaluated exactly (Fraction), margins left out."""
+    p = EngineParams()
+    rng = np.random.default_rng(3)
+    n = 200
+    dt, v, wind = rng.uniform(0, 120, n), rng.uniform(0.5, 31.0, n), rng.uniform(0, 25, n)
+    e, corridor, later = rng.uniform(-100, 100, n), rng.uniform(10, 200, n), rng.random(n) < 0.5
+    k, eps = 1.0 + rng.uniform(0, 1e-3, n), rng.uniform(0, 1e-2, n)
+    w = 120.0
+    got = reach_radius(p, dt, v, wind, e, corridor, later, k, eps, w)
+    F = Fraction
+    for i in range(n):
+        drift = F(p.drift_per_wind) * F(wind[i])
+        vv = max(F(v[i]) + drift, F(p.drift_mps)) * F(SPHERE_SCALE_HI) * (1 + F(eps[i]))
+        turning = max(F(dt[i]) + F(p.reaction_s) + F(p.turn_from_rest_s), F(p.switch_turn_s))
+        t = F(p.horizon_s) + F(dt[i]) + turning + F(p.switch_turn_s) + F(w) + 1
+        if later[i]:
+            t += F(p.horizon_s) + F(w)
+        extent = 3 * F(p.gps_accuracy_m) + abs(F(e[i])) + 2 * F(corridor[i]) + 2 * F(p.anchor_radius_m) + 20
+        exact = F(k[i]) * vv * t + F(k[i]) * F(SPHERE_SCALE_HI) * extent + F(p.hold_coast_m) + 20
+        assert F(got[i]) >= exact
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_overlapping_never_calls_overlapping_boxes_apart(seed: int) -> None:
+    """Against the exact test (a common point) on random boxes, with and without an own obstacle."""
+    rng = np.random.default_rng(seed)
+    n, m = 60, 80
+    size = float(rng.choice([200.0, 2000.0, 20_000.0]))
+    q_c = rng.uniform(-30_000, 30_000, (n, 2))
+    q_h = rng.uniform(1.0, size, (n, 1))
+    o_c = rng.uniform(-40_000, 40_000, (m, 2))
+    o_h = rng.uniform(1.0, size, (m, 2))
+    q_lo, q_hi = q_c - q_h, q_c + q_h
+    o_lo, o_hi = o_c - o_h, o_c + o_h
+    exact: np.ndarray = np.all((q_lo[:, None] <= o_hi[None]) & (q_hi[:, None] >= o_lo[None]), axis=-1)
+    got = overlapping(q_lo, q_hi, o_lo, o_hi)
+    assert (got | ~exact.any(axis=1)).all()
+    if size <= 2000.0:
+        assert (~got).any()  # some are clear
+    # The queries among the obstacles, each one's own left out.
+    all_lo, all_hi = np.concatenate([q_lo, o_lo]), np.concatenate([q_hi, o_hi])
+    own = np.arange(n)
+    got = overlapping(q_lo, q_hi, all_lo, all_hi, own=own)
+    ex: np.ndarray = np.all((q_lo[:, None] <= all_hi[None]) & (q_hi[:, None] >= all_lo[None]), axis=-1)
+    ex[own, own] = False
+    assert (got | ~ex.any(axis=1)).all()
+    # Infinite and NaN obstacles touch everything.
+    inf_lo = np.array([[-np.inf, -np.inf]])
+    assert overlapping(q_lo, q_hi, inf_lo, -inf_lo).all()
+    assert overlapping(q_lo, q_hi, np.full((1, 2), np.nan), np.full((1, 2), np.nan)).all()
