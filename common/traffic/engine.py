@@ -487,7 +487,7 @@ class TrafficEngine:
         clear: list[NDArray[np.bool_]] = [np.zeros(len(group), dtype=bool) for group in groups]
         if self.open_water and self.batch_boats:
             # Boats apart from everything (openwater.py): their verdicts without the group's proofs, the
-            # others' proofs as they would be with them (docs/traffic.md §3.11.4).
+            # others' proofs as they would be with them (docs/traffic.md §3.11, "The open-water fast path").
             index = {b.boat_id: n for n, b in enumerate(fleet)}
             ow = OpenWater.of(p, t, fleet, [self._wind(b)[1] for b in fleet], window_max_s(time_grid(p)))
             clear = ow.select(
@@ -527,8 +527,8 @@ class TrafficEngine:
         states: dict[str, tuple[AvoidanceState, Action, float | None]],
         stats: CycleStats,
     ) -> dict[str, SafetyVerdict]:
-        """The verdicts of boats whose line the group's proofs would prove against every contact (the fast
-        path, docs/traffic.md §3.11.4): what :meth:`_decide` and :meth:`_decide_boat` give and do for such a
+        """The verdicts of boats whose line the group's proofs would prove against every contact (docs/traffic.md
+        §3.11, "The open-water fast path"): what :meth:`_decide` and :meth:`_decide_boat` give and do for such a
         boat (the paper's machine on a proven line, ``normal``, no threats; the same state changes)."""
         p = self.params
         heard = self.heard(t)
@@ -682,8 +682,19 @@ class TrafficEngine:
         # A boat at rest (anchored, or told to) that follows its line again starts from rest: its line as
         # resumed (line_traj from_rest_s) is what is proven for it and what the others see as its plan. The
         # trajectory above keeps its start box (where an anchor or an evasion begins).
-        for b in fleet:
-            if (rest := self._rest_left_s(b, t)) is not None:
+        rests = [(b, rest) for b in fleet if (rest := self._rest_left_s(b, t)) is not None]
+        if rests and self.batch_boats:
+            # Batched (line_trajs from_rest_s: the same floats as line_traj's, tests/unit/test_line_batch.py).
+            rest_a, rest_b = windows_many(
+                line_trajs(
+                    [b for b, _ in rests], frame, [geo[b.boat_id] for b, _ in rests], p, grid, [r for _, r in rests]
+                ),
+                grid,
+            )
+            for n, (b, _) in enumerate(rests):
+                line_win[b.boat_id] = (rest_a[n], rest_b[n])
+        else:
+            for b, rest in rests:
                 line_win[b.boat_id] = line_traj(b, frame, geo[b.boat_id], p, grid, from_rest_s=rest).windows(grid)
         a_ais = ais.a[keep]
         b_ais = ais.b[keep]

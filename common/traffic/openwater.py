@@ -1,39 +1,40 @@
-"""The open-water fast path of the traffic cycle (docs/traffic.md §3.11.4): boats nothing can come near.
+"""The open-water fast path of the traffic cycle: boats nothing can come near (docs/traffic.md §3.11,
+"The open-water fast path").
 
 A boat of a cycle's group whose every possible box over the horizon is apart from every box of every
-contact of that group (AIS contacts and fleet boats, whatever they are told) has its line proven by the
-kernel against all of them (Proposition 1 test 1 or 2 holds for boxes apart on an axis by more than the
-safety distance), so the paper's machine gives it ``normal``, proven (when every contact was heard), and no
-other boat's proof depends on its plan. :class:`OpenWater` finds such boats with a bound per fleet boat
-instead of its trajectories: the *reach square* ``xy +- R`` (map metres, in the group's frame) that holds
-every box the engine builds for it (its line, resumed from rest or not, its later legs and the holding drift,
-its anchor, anchored and evade boxes, a fleet boat's "may anchor" plan; :func:`reach_radius`), tested against
-the other fleet boats' reach squares and against the AIS contacts' boxes over the horizon, each grown by the
-safety distance, on a coarse grid (:func:`overlapping`, conservative: a square it calls clear is apart from
-every box by more than the safety distance).
+contact of that group (AIS contacts and fleet boats, whatever they are told) by more than the safety distance
+on an axis has its line proven by the kernel against all of them (Proposition 1, test 1 or 2 on the window's
+hull), so the paper's machine gives it ``normal`` (proven when every contact was heard), and no other boat's
+proof depends on its plan. :meth:`OpenWater.select` finds such boats from a bound per fleet boat instead of
+its trajectories: the *reach square* ``xy +- R`` (map metres, in the group's frame) holding every box the
+engine builds for it (its line as it sails or resumed from rest, its later legs and the holding drift, its
+anchor, anchored and escape boxes, and a fleet boat's "may anchor" plan of each: :func:`reach_radius`),
+tested against the other fleet boats' reach squares and against the AIS contacts' boxes over the horizon, each
+grown by its safety distance.
 
-The bound (map metres; ``V`` bounds every velocity box's components, ``k`` and ``eps`` the map's length scale
-and velocity distortion over the boat's reach, each taken at least as large as the engine's own):
+The bound, map metres (``V`` bounds every component of every velocity box, ``k`` and ``eps`` are the map's
+length scale and velocity distortion over the boat's reach, each taken at least as large as the engine's):
 
-    R = k V T + k SPHERE_SCALE_HI (3 gps + |e| + 2 corridor + 3 anchor_radius + 20) + hold_coast
-        + (horizon + W) V_hold + 20,
-    T = horizon + 2 dt + reaction + turn_from_rest + switch_turn + reaction + W + 1 (+ horizon + W when the
-        mission has legs after the current one's end),
+    R = k V T + k SPHERE_SCALE_HI (3 gps + |e| + 2 corridor + 2 anchor_radius + 20) + hold_coast + 2 W V_hold + 20
+    T = horizon + dt + max(dt + reaction + turn_from_rest, switch_turn) + switch_turn + W + 1
+        (+ horizon + W when the mission has a leg after the current leg's end)
+    V = max(v_max + drift, drift_mps) SPHERE_SCALE_HI (1 + eps)
 
-with ``dt`` the status' age and ``W`` the longest proof window. ``T`` covers the longest chain of the line
-model: resumed from rest (the turn from rest after the status' age, then the leg, from a start box grown by
-the turn: the age counted twice), a leg switch's turn, the window hull of two pieces (the end of a leg
-reachable anywhere within a window: one window more), and the later legs (up to ``v_max (dt + horizon)``
-along the route, then their own pieces over the horizon). Every velocity of the model is a sector of speeds
-up to ``v_max`` plus the hull's drift, grown by the distortion: ``V = max(v_max + drift, drift_mps)
-SPHERE_SCALE_HI (1 + eps)`` with a relative margin. Distances on the sphere become map distances at most ``k``
-times longer. tests/unit/test_openwater.py checks the bound against every box of random fleets.
+with ``dt`` the status' age, ``W`` the longest proof window and ``e`` the cross-track error. ``T`` covers the
+longest chain of the line model: resumed from rest (the turn from rest after the status' age, then the leg
+from a start box grown by that turn: the age counted twice) or a leg switch's turn; the turn at the leg's end
+(the waypoint box is grown by ``v_max switch_turn``); one window more for the hull of two pieces (the leg's end
+reachable anywhere within a window); the later legs (up to ``v_max (dt + horizon)`` along the route, then their
+pieces over the horizon). The holding drift is slower than ``V``, so its piece stays inside ``k V T`` but for
+the window it may start early. Every bound carries a relative margin of 1e-9 (the float operations round a few
+ulp); tests/unit/test_openwater.py checks R against every box of random boats and against the formula in
+exact (Fraction) arithmetic.
 
-The verdicts are the engine's own (the same fields, the same state changes; tests compare the fast path with
-the full one). The grid test is a superset test in exact arithmetic: a point common to a square and a box
-has, in floats, a cell index within both (the float operations are monotone), so "no common cell" proves
-"apart"; the squares are grown by 0.5 m each beyond their sums (rounding of the bounds themselves is a few
-ulp of kilometres).
+The verdicts are the engine's own (the same fields and state changes: tests compare the cycle with and
+without the fast path on random fleets, and vcheck on the bench fleets). The fleet and AIS tests are
+superset tests: a pair of squares is apart only if some axis separates them by more than both safety
+distances plus 1 m; :func:`overlapping`'s grid never calls boxes with a common point apart (a common point's
+cell index lies within both boxes' index ranges: the float operations are monotone).
 """
 
 from __future__ import annotations

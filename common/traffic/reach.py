@@ -547,20 +547,24 @@ def _later_legs(  # noqa: PLR0917 - the state of line_traj where the current leg
     return Traj(tuple(pieces), start, tuple(regions))
 
 
-def line_trajs(
+def line_trajs(  # noqa: PLR0917 - line_traj's arguments, one entry per boat
     boats: Sequence[FleetBoat],
     frame: LocalFrame,
     geos: Sequence[Geometry],
     p: EngineParams,
     grid: Sequence[tuple[float, float]],
+    from_rest_s: Sequence[float] | None = None,
 ) -> list[Traj]:
     """:func:`line_traj` of many boats: the boats on a leg with a known wind (the cycle's bulk) in one pass of
     array arithmetic over the boats, every operation the one :func:`line_traj` does for one boat, in the same
     order (so the boxes are the same floats: tests/unit/test_line_batch.py). Boats holding, without a mission
     or a wind take :func:`line_traj` itself, and so do the later legs of a boat that may reach the end of its
-    leg within the horizon, unless that end is the last waypoint (then the holding piece is batched too)."""
+    leg within the horizon, unless that end is the last waypoint (then the holding piece is batched too).
+    ``from_rest_s``: per boat the argument of :func:`line_traj` (boats resuming from rest are batched with
+    those of the same top speed: its speed allowance is one number per pass)."""
     out: list[Traj | None] = [None] * len(boats)
-    batches: dict[tuple[float, float], list[int]] = {}
+    rests = [0.0] * len(boats) if from_rest_s is None else list(from_rest_s)
+    batches: dict[tuple[float, float, float | None], list[int]] = {}
     for r, (boat, g) in enumerate(zip(boats, geos, strict=True)):
         st, mission = boat.status, boat.mission
         if (
@@ -569,11 +573,21 @@ def line_trajs(
             or g.psi is None
             or st.leg_index + 1 >= len(mission.waypoints)
         ):
-            out[r] = line_traj(boat, frame, g, p, grid)
+            out[r] = line_traj(boat, frame, g, p, grid, from_rest_s=rests[r])
         else:
-            batches.setdefault((mission.corridor_m, g.heading_h), []).append(r)
-    for (corridor_m, heading_h), rows in batches.items():
-        trajs = _line_batch([boats[r] for r in rows], frame, [geos[r] for r in rows], p, grid, corridor_m, heading_h)
+            key = (mission.corridor_m, g.heading_h, g.v_max if rests[r] > 0.0 else None)
+            batches.setdefault(key, []).append(r)
+    for (corridor_m, heading_h, resting), rows in batches.items():
+        trajs = _line_batch(
+            [boats[r] for r in rows],
+            frame,
+            [geos[r] for r in rows],
+            p,
+            grid,
+            corridor_m,
+            heading_h,
+            [rests[r] for r in rows] if resting is not None else None,
+        )
         for r, tr in zip(rows, trajs, strict=True):
             out[r] = tr
     return [tr for tr in out if tr is not None]
@@ -587,9 +601,12 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
     grid: Sequence[tuple[float, float]],
     corridor_m: float,
     heading_h: float,
+    from_rest_s: Sequence[float] | None = None,
 ) -> list[Traj]:
-    """:func:`line_traj` of boats on a leg with a known wind, one corridor and heading allowance (same steps)."""
+    """:func:`line_traj` of boats on a leg with a known wind, one corridor and heading allowance (same steps);
+    ``from_rest_s`` (each > 0, the boats of one top speed) or None for boats under way."""
     horizon = p.horizon_s
+    resting = from_rest_s is not None
     n = len(boats)
     sts = [b.status for b in boats]
     gps = [sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), 1e-6) for g in geos]
@@ -603,13 +620,27 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
     legs = [st.leg_index for st in sts]
     phi = [line_frame(m, w[i], w[i + 1])[1] for m, w, i in zip(m_ll, wps, legs, strict=True)]
     col = np.array
+    turning_s = [
+        max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - b.leg_switch_t_s, -math.inf)))
+        for st, b in zip(sts, boats, strict=True)
+    ]
+    if from_rest_s is not None:
+        turning_s = [max(ts, step_up(g.dt_s + fr)) for ts, g, fr in zip(turning_s, geos, from_rest_s, strict=True)]
+    turn_left_m = [
+        prod_up(map_speed(g.v_max, g), ts) + (1e-6 if ts > 0.0 else 0.0) for g, ts in zip(geos, turning_s, strict=True)
+    ]
+    e_model = (
+        [abs(st.cross_track_m) + tl for st, tl in zip(sts, turn_left_m, strict=True)]
+        if resting
+        else [st.cross_track_m for st in sts]
+    )
     box_args: dict[str, Any] = {
-        "speed_mps": col([st.sog_mps for st in sts]),
+        "speed_mps": col([0.0 if resting else st.sog_mps for st in sts]),
         "phi_rad": col(phi),
         "psi_rad": col([g.psi for g in geos]),
-        "gamma_inf_rad": col([gamma_eff(st.cross_track_m, corridor_m) for st in sts]),
-        "speed_rel": p.speed_rel,
-        "speed_abs_mps": p.speed_abs_mps,
+        "gamma_inf_rad": col([gamma_eff(e, corridor_m) for e in e_model]),
+        "speed_rel": 0.0 if resting else p.speed_rel,
+        "speed_abs_mps": geos[0].v_max if resting else p.speed_abs_mps,
         "max_speed_mps": col([g.v_max for g in geos]),
         "heading_allowance_rad": heading_h,
         "drift_mps": col([g.drift_mps for g in geos]),
@@ -623,13 +654,7 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
         corridor_m=corridor_m,
         **box_args,
     )
-    turning_s = [
-        max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - b.leg_switch_t_s, -math.inf)))
-        for st, b in zip(sts, boats, strict=True)
-    ]
-    turn_left_m = [
-        prod_up(map_speed(g.v_max, g), ts) + (1e-6 if ts > 0.0 else 0.0) for g, ts in zip(geos, turning_s, strict=True)
-    ]
+    b0_status = b0
     turning = np.array([ts > 0.0 for ts in turning_s])
     if turning.any():
         tb = turning[:, None, None]
@@ -695,6 +720,13 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]), hold), start[r], (region[r], None)))
         else:
             out.append(_later_legs(frame, geos[r], p, grid, wps[r], legs[r], corridor_m, ahead[r], t_end[r], leg))
+    if resting and p.rest_turn_piece:
+        # line_traj's turn from rest, boat by boat (a few box operations each).
+        for r, g in enumerate(geos):
+            turn_end = step_up(float(sub_up(turning_s[r], g.dt_lo_s)))
+            b_cycle = point_box(g.xy, sum_up(gps[r], prod_up(v_max_map[r], g.dt_s)))
+            b_turned = grow(b0_status[r], prod_up(v_max_map[r], sum_up(g.dt_s, turn_end)))
+            out[r] = _turn_then_leg(out[r], b_cycle, v_max_map[r], turn_end, b_turned)
     return out
 
 

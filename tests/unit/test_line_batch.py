@@ -105,6 +105,29 @@ def _same_traj(got: Traj, want: Traj) -> None:
             _same(rg, rw)
 
 
+@given(st.lists(_boat, min_size=1, max_size=12), st.lists(st.sampled_from([1e-6, 0.5, 30.0, 60.0]), min_size=12))
+def test_batched_lines_from_rest_are_the_scalar_ones(boats: list[Boat], rests: list[float]) -> None:
+    """``line_trajs(from_rest_s=...)`` (the boats resuming from rest, batched by top speed) against
+    ``line_traj(from_rest_s=...)`` one boat at a time, with and without the turn piece: the same floats."""
+    t = 1000.0
+    eng = _fleet(boats, t)
+    fleet = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    frame = eng.frame_for(fleet)
+    grid = time_grid(eng.params)
+    geos = eng.geometries(fleet, frame, t)
+    rest = rests[: len(fleet)]
+    for p in (eng.params, EngineParams(rest_turn_piece=False)):
+        got = line_trajs(fleet, frame, geos, p, grid, rest)
+        want = [line_traj(b, frame, g, p, grid, from_rest_s=r) for b, g, r in zip(fleet, geos, rest, strict=True)]
+        for tg, tw in zip(got, want, strict=True):
+            _same_traj(tg, tw)
+        win_a, win_b = windows_many(got, grid)
+        for n, tw in enumerate(want):
+            wa, wb = tw.windows(grid)
+            _same(win_a[n], wa)
+            _same(win_b[n], wb)
+
+
 @given(st.lists(_boat, min_size=1, max_size=12))
 def test_batched_line_boxes_are_the_scalar_ones(boats: list[Boat]) -> None:
     t = 1000.0
