@@ -740,10 +740,46 @@ class TrafficEngine:
             )
             proof.set_plans(np.array(cols, dtype=np.intp), pa, grow(pb, extra[cols][:, None]))
         g.on_line = {b.boat_id for b in on_line}
-        for b in fleet:
-            if b.boat_id not in g.on_line:
-                self._set_plan(g, b)
+        others = [b for b in fleet if b.boat_id not in g.on_line]
+        evade_win = self._plan_windows(g, others) if self.batch_boats else {}
+        for b in others:
+            self._set_plan(g, b, evade_win.get(b.boat_id))
         return g
+
+    def _plan_windows(self, g: _Group, boats: Sequence[FleetBoat]) -> dict[str, tuple[Array, Array]]:
+        """The windows :meth:`_plan` would compute for fleet boats that do not plan their line, for all of them
+        at once: an anchored boat's (into ``g.anchored``, :func:`windows_many`) and an evading boat's course
+        (returned, :func:`evade_windows_many`: the arithmetic of ``evade_trajs(...).windows``, so the same
+        floats, tests/unit/test_line_batch.py)."""
+        p = self.params
+        t = g.t
+        anchored: list[FleetBoat] = []
+        evading: list[tuple[FleetBoat, float, float]] = []
+        for b in boats:
+            v = b.verdict if p.verdicts_obeyed else None
+            if v is None:
+                continue
+            if v.action == "anchor" and (v.anchor_until or v.valid_until) > t:
+                if b.boat_id not in g.anchored:
+                    anchored.append(b)
+            elif v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until:
+                psi, wind = self._wind(b)
+                # Unknown wind: no speed floor on the course (as _plan).
+                evading.append((b, wind if psi is not None else 0.0, v.evade_course_deg))
+        if anchored:
+            wa, wb = windows_many([self._anchored_traj(g.geo[b.boat_id]) for b in anchored], g.grid)
+            g.anchored.update((b.boat_id, (wa[n], wb[n])) for n, b in enumerate(anchored))
+        if not evading:
+            return {}
+        ea, eb = evade_windows_many(
+            [np.array([compass_deg_to_theta(c)]) for _, _, c in evading],
+            [g.line[b.boat_id] for b, _, _ in evading],
+            [g.geo[b.boat_id] for b, _, _ in evading],
+            p,
+            [w for _, w, _ in evading],
+            g.grid,
+        )
+        return {b.boat_id: (ea[n], eb[n]) for n, (b, _, _) in enumerate(evading)}
 
     def _fixed(self, b: FleetBoat, t: float) -> bool:
         """Whether the boat's plan at ``t`` is to stay where it is (holding, done, or anchored by its verdict)."""
