@@ -136,19 +136,25 @@ class Traj:
 
 
 def windows_many(trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
-    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with the same piece times and regions on
-    the same pieces in one :func:`windows_batch` call (the same per-trajectory arithmetic, vectorised)."""
+    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with as many pieces and regions on the
+    same pieces in one :func:`windows_batch` call, each with its own piece times (the same per-trajectory
+    arithmetic, vectorised)."""
     n = len(trajs)
     out_a = np.empty((n, len(grid), 2, 2))
     out_b = np.empty((n, len(grid), 2, 2))
-    groups: dict[tuple[tuple[tuple[float, float], ...], tuple[bool, ...] | None], list[int]] = {}
+    groups: dict[tuple[int, tuple[bool, ...] | None], list[int]] = {}
     for j, tr in enumerate(trajs):
         bounded = None if tr.regions is None else tuple(r is not None for r in tr.regions)
-        groups.setdefault((tuple((pc[0], pc[1]) for pc in tr.pieces), bounded), []).append(j)
-    for (times, bounded), idx in groups.items():
+        groups.setdefault((len(tr.pieces), bounded), []).append(j)
+    for (n_pieces, bounded), idx in groups.items():
         pieces = [
-            (t0, t1, np.stack([trajs[j].pieces[m][2] for j in idx]), np.stack([trajs[j].pieces[m][3] for j in idx]))
-            for m, (t0, t1) in enumerate(times)
+            (
+                np.array([trajs[j].pieces[m][0] for j in idx], dtype=np.float64),
+                np.array([trajs[j].pieces[m][1] for j in idx], dtype=np.float64),
+                np.stack([trajs[j].pieces[m][2] for j in idx]),
+                np.stack([trajs[j].pieces[m][3] for j in idx]),
+            )
+            for m in range(n_pieces)
         ]
         regions: list[Array | None] | None = None
         if bounded is not None:
@@ -161,12 +167,12 @@ def windows_many(trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> 
 
 
 def windows_batch(
-    pieces: Sequence[tuple[float, float, Array, Array]],
+    pieces: Sequence[tuple[float | Array, float | Array, Array, Array]],
     grid: Sequence[tuple[float, float]],
     regions: Sequence[Array | None] | None = None,
 ) -> tuple[Array, Array]:
-    """:meth:`Traj.windows` for K trajectories sharing piece times: boxes of shape (2, 2) or (K, 2, 2), regions
-    likewise (one for all K, or one each).
+    """:meth:`Traj.windows` for K trajectories with as many pieces: piece times floats (shared) or (K,) arrays
+    (one each), boxes of shape (2, 2) or (K, 2, 2), regions likewise (one for all K, or one each).
 
     Vectorised over windows, pieces and trajectories (it runs for every trajectory of a cycle). Returns
     (K, W, 2, 2) arrays.
@@ -187,31 +193,32 @@ def windows_batch(
     The hull of dynamic pieces and static ones holds the boat: each piece's family lies in the hull's
     (0 joins the velocity box when a static piece is in it, and ``b`` of every piece is in the hull's).
     """
-    t0 = np.array([pc[0] for pc in pieces])
-    t1 = np.array([pc[1] for pc in pieces])
     k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
+    # Piece times: one for all K trajectories, or one each ((K,) arrays): (P, K) either way.
+    t0 = np.stack([np.broadcast_to(np.asarray(pc[0], dtype=np.float64), (k,)) for pc in pieces])
+    t1 = np.stack([np.broadcast_to(np.asarray(pc[1], dtype=np.float64), (k,)) for pc in pieces])
     a = np.stack([np.broadcast_to(pc[2], (k, 2, 2)) for pc in pieces])  # (P, K, 2, 2)
     b = np.stack([np.broadcast_to(pc[3], (k, 2, 2)) for pc in pieces])
-    g0 = np.array([g[0] for g in grid])[:, None]  # (W, 1)
-    g1 = np.array([g[1] for g in grid])[:, None]
-    overlap = (t0[None] < g1) & (t1[None] > g0)  # (W, P)
-    none = ~overlap.any(axis=1)
+    g0 = np.array([g[0] for g in grid])[:, None, None]  # (W, 1, 1)
+    g1 = np.array([g[1] for g in grid])[:, None, None]
+    overlap = (t0[None] < g1) & (t1[None] > g0)  # (W, P, K)
+    none = ~overlap.any(axis=1)  # (W, K)
     if none.any():  # not reached (the pieces cover the horizon); stay sound: carry the last piece on
-        overlap[none, -1] = True
+        overlap[:, -1] |= none
     zero_in = np.all(a[..., 0] <= 0.0, axis=-1) & np.all(a[..., 1] >= 0.0, axis=-1)  # (P, K)
     # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
     # velocity box (then (t - t0) a lies inside (t - g0) a: the box is convex and contains 0, so b itself holds
     # the piece from g0, much tighter than b - (t0 - g0) a); the box at g0 is then b + [g0 - t0] a, rounded outward.
-    later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
+    later = (g0 < t0[None]) & zero_in[None]  # (W, P, K)
     with np.errstate(over="ignore", under="ignore"):
         diff = g0 - t0[None]
-        dt_lo = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _DOWN)[..., None], later.shape))[..., None]
-        dt_hi = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _UP)[..., None], later.shape))[..., None]
+        dt_lo = np.where(later, 0.0, np.nextafter(diff, _DOWN))[..., None]
+        dt_hi = np.where(later, 0.0, np.nextafter(diff, _UP))[..., None]
     at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
-    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # the window's length rounded up: (W, 1, 1, 1)
+    span = np.nextafter(g1 - g0, _UP)[..., None]  # the window's length rounded up: (W, 1, 1, 1)
     if regions is not None and any(r is not None for r in regions):
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
         # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
@@ -226,7 +233,7 @@ def windows_batch(
             h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
-        valid = overlap[:, :, None] & ~empty
+        valid = overlap & ~empty
         # Every piece of a trajectory absent from a window cannot happen (the last piece contains its
         # waypoint box); should rounding say so, keep the unclipped pieces (the sound hull of before).
         keep_all = ~valid.any(axis=1, keepdims=True)[..., None]  # (W, 1, K, 1)
@@ -234,9 +241,9 @@ def windows_batch(
         hi = np.where(keep_all, hi, np.where(cut, np.minimum(h_hi, r_hi), c_hi))
         av_lo = np.where(keep_all | ~cut, av_lo, 0.0)
         av_hi = np.where(keep_all | ~cut, av_hi, 0.0)
-        m = np.where(keep_all, overlap[:, :, None, None], valid[..., None])
+        m = np.where(keep_all, overlap[..., None], valid[..., None])
     else:
-        m = np.broadcast_to(overlap[:, :, None, None], (*lo.shape[:-1], 1))
+        m = np.broadcast_to(overlap[..., None], (*lo.shape[:-1], 1))
     out_b = np.stack([np.where(m, lo, np.inf).min(axis=1), np.where(m, hi, -np.inf).max(axis=1)], axis=-1)
     a_lo = np.where(m, av_lo, np.inf).min(axis=1)
     a_hi = np.where(m, av_hi, -np.inf).max(axis=1)
