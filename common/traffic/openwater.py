@@ -264,7 +264,10 @@ class OpenWater:
         cap_ok = fixes_unit.shape[0] > 0 and not any_afar
         if cap_ok:
             cc = fixes_unit.sum(axis=0)
-            cc = cc / np.linalg.norm(cc)
+            norm = float(np.linalg.norm(cc))
+            cap_ok = norm > 1e-6 and math.isfinite(norm)  # fixes all around the globe: no cap, every group asks
+        if cap_ok:
+            cc = cc / norm
             cap = float(np.arccos(np.clip(fixes_unit @ cc, -1.0, 1.0)).max()) + 1e-6
         for c in range(n_cells):
             lo, hi = int(bounds[c]), int(bounds[c + 1])
