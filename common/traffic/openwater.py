@@ -58,7 +58,7 @@ BoolArray = NDArray[np.bool_]
 
 #: Grid cells per axis at most (a wider area gets coarser cells).
 MAX_CELLS = 512
-#: The grid's cell size (metres) at least: a tenth of a typical reach square's half width.
+#: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
 CELL_M = 500.0
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
 
@@ -158,7 +158,7 @@ def reach_radius(  # noqa: PLR0917 - one bound, its inputs per boat
 @dataclass
 class OpenWater:
     """The fast path's per-cycle state: per fleet boat (in the cycle's fleet order) what bounds its reach,
-    frame-independent (:meth:`of`); :meth:`clear` then tests a group's boats in the group's frame."""
+    frame-independent (:meth:`of`); :meth:`select` then tests every group's boats, each in its group's frame."""
 
     params: EngineParams
     t: float
