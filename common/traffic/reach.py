@@ -136,19 +136,25 @@ class Traj:
 
 
 def windows_many(trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> tuple[Array, Array]:
-    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with the same piece times and regions on
-    the same pieces in one :func:`windows_batch` call (the same per-trajectory arithmetic, vectorised)."""
+    """:meth:`Traj.windows` of many trajectories, (N, W, 2, 2): those with as many pieces and regions on the
+    same pieces in one :func:`windows_batch` call, each with its own piece times (the same per-trajectory
+    arithmetic, vectorised)."""
     n = len(trajs)
     out_a = np.empty((n, len(grid), 2, 2))
     out_b = np.empty((n, len(grid), 2, 2))
-    groups: dict[tuple[tuple[tuple[float, float], ...], tuple[bool, ...] | None], list[int]] = {}
+    groups: dict[tuple[int, tuple[bool, ...] | None], list[int]] = {}
     for j, tr in enumerate(trajs):
         bounded = None if tr.regions is None else tuple(r is not None for r in tr.regions)
-        groups.setdefault((tuple((pc[0], pc[1]) for pc in tr.pieces), bounded), []).append(j)
-    for (times, bounded), idx in groups.items():
+        groups.setdefault((len(tr.pieces), bounded), []).append(j)
+    for (n_pieces, bounded), idx in groups.items():
         pieces = [
-            (t0, t1, np.stack([trajs[j].pieces[m][2] for j in idx]), np.stack([trajs[j].pieces[m][3] for j in idx]))
-            for m, (t0, t1) in enumerate(times)
+            (
+                np.array([trajs[j].pieces[m][0] for j in idx], dtype=np.float64),
+                np.array([trajs[j].pieces[m][1] for j in idx], dtype=np.float64),
+                np.stack([trajs[j].pieces[m][2] for j in idx]),
+                np.stack([trajs[j].pieces[m][3] for j in idx]),
+            )
+            for m in range(n_pieces)
         ]
         regions: list[Array | None] | None = None
         if bounded is not None:
@@ -161,12 +167,12 @@ def windows_many(trajs: Sequence[Traj], grid: Sequence[tuple[float, float]]) -> 
 
 
 def windows_batch(
-    pieces: Sequence[tuple[float, float, Array, Array]],
+    pieces: Sequence[tuple[float | Array, float | Array, Array, Array]],
     grid: Sequence[tuple[float, float]],
     regions: Sequence[Array | None] | None = None,
 ) -> tuple[Array, Array]:
-    """:meth:`Traj.windows` for K trajectories sharing piece times: boxes of shape (2, 2) or (K, 2, 2), regions
-    likewise (one for all K, or one each).
+    """:meth:`Traj.windows` for K trajectories with as many pieces: piece times floats (shared) or (K,) arrays
+    (one each), boxes of shape (2, 2) or (K, 2, 2), regions likewise (one for all K, or one each).
 
     Vectorised over windows, pieces and trajectories (it runs for every trajectory of a cycle). Returns
     (K, W, 2, 2) arrays.
@@ -187,31 +193,32 @@ def windows_batch(
     The hull of dynamic pieces and static ones holds the boat: each piece's family lies in the hull's
     (0 joins the velocity box when a static piece is in it, and ``b`` of every piece is in the hull's).
     """
-    t0 = np.array([pc[0] for pc in pieces])
-    t1 = np.array([pc[1] for pc in pieces])
     k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
+    # Piece times: one for all K trajectories, or one each ((K,) arrays): (P, K) either way.
+    t0 = np.stack([np.broadcast_to(np.asarray(pc[0], dtype=np.float64), (k,)) for pc in pieces])
+    t1 = np.stack([np.broadcast_to(np.asarray(pc[1], dtype=np.float64), (k,)) for pc in pieces])
     a = np.stack([np.broadcast_to(pc[2], (k, 2, 2)) for pc in pieces])  # (P, K, 2, 2)
     b = np.stack([np.broadcast_to(pc[3], (k, 2, 2)) for pc in pieces])
-    g0 = np.array([g[0] for g in grid])[:, None]  # (W, 1)
-    g1 = np.array([g[1] for g in grid])[:, None]
-    overlap = (t0[None] < g1) & (t1[None] > g0)  # (W, P)
-    none = ~overlap.any(axis=1)
+    g0 = np.array([g[0] for g in grid])[:, None, None]  # (W, 1, 1)
+    g1 = np.array([g[1] for g in grid])[:, None, None]
+    overlap = (t0[None] < g1) & (t1[None] > g0)  # (W, P, K)
+    none = ~overlap.any(axis=1)  # (W, K)
     if none.any():  # not reached (the pieces cover the horizon); stay sound: carry the last piece on
-        overlap[none, -1] = True
+        overlap[:, -1] |= none
     zero_in = np.all(a[..., 0] <= 0.0, axis=-1) & np.all(a[..., 1] >= 0.0, axis=-1)  # (P, K)
     # g0 - t0 as an interval (the float difference may round), 0 for a piece starting later with 0 in its
     # velocity box (then (t - t0) a lies inside (t - g0) a: the box is convex and contains 0, so b itself holds
     # the piece from g0, much tighter than b - (t0 - g0) a); the box at g0 is then b + [g0 - t0] a, rounded outward.
-    later = np.broadcast_to((g0 < t0[None])[..., None], (len(grid), len(pieces), k)) & zero_in[None]  # (W, P, K)
+    later = (g0 < t0[None]) & zero_in[None]  # (W, P, K)
     with np.errstate(over="ignore", under="ignore"):
         diff = g0 - t0[None]
-        dt_lo = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _DOWN)[..., None], later.shape))[..., None]
-        dt_hi = np.where(later, 0.0, np.broadcast_to(np.nextafter(diff, _UP)[..., None], later.shape))[..., None]
+        dt_lo = np.where(later, 0.0, np.nextafter(diff, _DOWN))[..., None]
+        dt_hi = np.where(later, 0.0, np.nextafter(diff, _UP))[..., None]
     at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
-    span = np.nextafter(g1 - g0, _UP)[:, :, None, None]  # the window's length rounded up: (W, 1, 1, 1)
+    span = np.nextafter(g1 - g0, _UP)[..., None]  # the window's length rounded up: (W, 1, 1, 1)
     if regions is not None and any(r is not None for r in regions):
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
         # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
@@ -226,7 +233,7 @@ def windows_batch(
             h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
-        valid = overlap[:, :, None] & ~empty
+        valid = overlap & ~empty
         # Every piece of a trajectory absent from a window cannot happen (the last piece contains its
         # waypoint box); should rounding say so, keep the unclipped pieces (the sound hull of before).
         keep_all = ~valid.any(axis=1, keepdims=True)[..., None]  # (W, 1, K, 1)
@@ -234,9 +241,9 @@ def windows_batch(
         hi = np.where(keep_all, hi, np.where(cut, np.minimum(h_hi, r_hi), c_hi))
         av_lo = np.where(keep_all | ~cut, av_lo, 0.0)
         av_hi = np.where(keep_all | ~cut, av_hi, 0.0)
-        m = np.where(keep_all, overlap[:, :, None, None], valid[..., None])
+        m = np.where(keep_all, overlap[..., None], valid[..., None])
     else:
-        m = np.broadcast_to(overlap[:, :, None, None], (*lo.shape[:-1], 1))
+        m = np.broadcast_to(overlap[..., None], (*lo.shape[:-1], 1))
     out_b = np.stack([np.where(m, lo, np.inf).min(axis=1), np.where(m, hi, -np.inf).max(axis=1)], axis=-1)
     a_lo = np.where(m, av_lo, np.inf).min(axis=1)
     a_hi = np.where(m, av_hi, -np.inf).max(axis=1)
@@ -547,20 +554,24 @@ def _later_legs(  # noqa: PLR0917 - the state of line_traj where the current leg
     return Traj(tuple(pieces), start, tuple(regions))
 
 
-def line_trajs(
+def line_trajs(  # noqa: PLR0917 - line_traj's arguments, one entry per boat
     boats: Sequence[FleetBoat],
     frame: LocalFrame,
     geos: Sequence[Geometry],
     p: EngineParams,
     grid: Sequence[tuple[float, float]],
+    from_rest_s: Sequence[float] | None = None,
 ) -> list[Traj]:
     """:func:`line_traj` of many boats: the boats on a leg with a known wind (the cycle's bulk) in one pass of
     array arithmetic over the boats, every operation the one :func:`line_traj` does for one boat, in the same
     order (so the boxes are the same floats: tests/unit/test_line_batch.py). Boats holding, without a mission
     or a wind take :func:`line_traj` itself, and so do the later legs of a boat that may reach the end of its
-    leg within the horizon, unless that end is the last waypoint (then the holding piece is batched too)."""
+    leg within the horizon, unless that end is the last waypoint (then the holding piece is batched too).
+    ``from_rest_s``: per boat the argument of :func:`line_traj` (boats resuming from rest are batched with
+    those of the same top speed: its speed allowance is one number per pass)."""
     out: list[Traj | None] = [None] * len(boats)
-    batches: dict[tuple[float, float], list[int]] = {}
+    rests = [0.0] * len(boats) if from_rest_s is None else list(from_rest_s)
+    batches: dict[tuple[float, float, float | None], list[int]] = {}
     for r, (boat, g) in enumerate(zip(boats, geos, strict=True)):
         st, mission = boat.status, boat.mission
         if (
@@ -569,11 +580,21 @@ def line_trajs(
             or g.psi is None
             or st.leg_index + 1 >= len(mission.waypoints)
         ):
-            out[r] = line_traj(boat, frame, g, p, grid)
+            out[r] = line_traj(boat, frame, g, p, grid, from_rest_s=rests[r])
         else:
-            batches.setdefault((mission.corridor_m, g.heading_h), []).append(r)
-    for (corridor_m, heading_h), rows in batches.items():
-        trajs = _line_batch([boats[r] for r in rows], frame, [geos[r] for r in rows], p, grid, corridor_m, heading_h)
+            key = (mission.corridor_m, g.heading_h, g.v_max if rests[r] > 0.0 else None)
+            batches.setdefault(key, []).append(r)
+    for (corridor_m, heading_h, resting), rows in batches.items():
+        trajs = _line_batch(
+            [boats[r] for r in rows],
+            frame,
+            [geos[r] for r in rows],
+            p,
+            grid,
+            corridor_m,
+            heading_h,
+            [rests[r] for r in rows] if resting is not None else None,
+        )
         for r, tr in zip(rows, trajs, strict=True):
             out[r] = tr
     return [tr for tr in out if tr is not None]
@@ -587,9 +608,12 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
     grid: Sequence[tuple[float, float]],
     corridor_m: float,
     heading_h: float,
+    from_rest_s: Sequence[float] | None = None,
 ) -> list[Traj]:
-    """:func:`line_traj` of boats on a leg with a known wind, one corridor and heading allowance (same steps)."""
+    """:func:`line_traj` of boats on a leg with a known wind, one corridor and heading allowance (same steps);
+    ``from_rest_s`` (each > 0, the boats of one top speed) or None for boats under way."""
     horizon = p.horizon_s
+    resting = from_rest_s is not None
     n = len(boats)
     sts = [b.status for b in boats]
     gps = [sum_up(prod_up(p.gps_accuracy_m, g.k, SPHERE_SCALE_HI), 1e-6) for g in geos]
@@ -603,13 +627,27 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
     legs = [st.leg_index for st in sts]
     phi = [line_frame(m, w[i], w[i + 1])[1] for m, w, i in zip(m_ll, wps, legs, strict=True)]
     col = np.array
+    turning_s = [
+        max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - b.leg_switch_t_s, -math.inf)))
+        for st, b in zip(sts, boats, strict=True)
+    ]
+    if from_rest_s is not None:
+        turning_s = [max(ts, step_up(g.dt_s + fr)) for ts, g, fr in zip(turning_s, geos, from_rest_s, strict=True)]
+    turn_left_m = [
+        prod_up(map_speed(g.v_max, g), ts) + (1e-6 if ts > 0.0 else 0.0) for g, ts in zip(geos, turning_s, strict=True)
+    ]
+    e_model = (
+        [abs(st.cross_track_m) + tl for st, tl in zip(sts, turn_left_m, strict=True)]
+        if resting
+        else [st.cross_track_m for st in sts]
+    )
     box_args: dict[str, Any] = {
-        "speed_mps": col([st.sog_mps for st in sts]),
+        "speed_mps": col([0.0 if resting else st.sog_mps for st in sts]),
         "phi_rad": col(phi),
         "psi_rad": col([g.psi for g in geos]),
-        "gamma_inf_rad": col([gamma_eff(st.cross_track_m, corridor_m) for st in sts]),
-        "speed_rel": p.speed_rel,
-        "speed_abs_mps": p.speed_abs_mps,
+        "gamma_inf_rad": col([gamma_eff(e, corridor_m) for e in e_model]),
+        "speed_rel": 0.0 if resting else p.speed_rel,
+        "speed_abs_mps": geos[0].v_max if resting else p.speed_abs_mps,
         "max_speed_mps": col([g.v_max for g in geos]),
         "heading_allowance_rad": heading_h,
         "drift_mps": col([g.drift_mps for g in geos]),
@@ -623,13 +661,7 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
         corridor_m=corridor_m,
         **box_args,
     )
-    turning_s = [
-        max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - b.leg_switch_t_s, -math.inf)))
-        for st, b in zip(sts, boats, strict=True)
-    ]
-    turn_left_m = [
-        prod_up(map_speed(g.v_max, g), ts) + (1e-6 if ts > 0.0 else 0.0) for g, ts in zip(geos, turning_s, strict=True)
-    ]
+    b0_status = b0
     turning = np.array([ts > 0.0 for ts in turning_s])
     if turning.any():
         tb = turning[:, None, None]
@@ -695,6 +727,13 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]), hold), start[r], (region[r], None)))
         else:
             out.append(_later_legs(frame, geos[r], p, grid, wps[r], legs[r], corridor_m, ahead[r], t_end[r], leg))
+    if resting and p.rest_turn_piece:
+        # line_traj's turn from rest, boat by boat (a few box operations each).
+        for r, g in enumerate(geos):
+            turn_end = step_up(float(sub_up(turning_s[r], g.dt_lo_s)))
+            b_cycle = point_box(g.xy, sum_up(gps[r], prod_up(v_max_map[r], g.dt_s)))
+            b_turned = grow(b0_status[r], prod_up(v_max_map[r], sum_up(g.dt_s, turn_end)))
+            out[r] = _turn_then_leg(out[r], b_cycle, v_max_map[r], turn_end, b_turned)
     return out
 
 
