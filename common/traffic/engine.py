@@ -186,6 +186,21 @@ class _Reach:
     eps: list[float]
 
 
+@dataclass(frozen=True)
+class NominalChords:
+    """Per trajectory, its box midpoints per window (those of :func:`nominal_clearance_pairs`) as one line
+    ``(x0, y0) + tau (vx, vy)``, ``tau`` the time since the first window's start, within ``dev`` of every
+    window's midpoint segment (inf: no bound, the trajectory is never left out); ``span_s`` is the largest
+    ``tau`` of a window's end."""
+
+    x0: Array
+    y0: Array
+    vx: Array
+    vy: Array
+    dev: Array
+    span_s: float
+
+
 @dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
@@ -200,6 +215,10 @@ class _Batch:
     # Per boat (row), the nominal clearance of its fallback candidates against its unproven AIS contacts
     # (filled lazily, for many boats at once, by TrafficEngine._nominal_ais).
     nominal_ais: dict[int, Array] = field(default_factory=dict)
+    # Per row, its candidates' box midpoints and chords (a, b, chords), and those of the AIS contacts (lazily).
+    nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
+    nominal_con: tuple[Array, Array, NominalChords] | None = None
+    starts: tuple[float, ...] = ()  # the windows' starts (g0 of the grid)
     boats: Sequence[FleetBoat] = ()  # the group's boats, by row
     # The rechecks proven ahead (TrafficEngine._recheck_ahead): per row, per column re-planned before it, the
     # verdict of its line and of its anchor (None: not asked) against that column's plan; the columns
@@ -209,6 +228,19 @@ class _Batch:
     ahead_known: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     ahead_line: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     ahead_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    # What the rechecks need (TrafficEngine._decide_boat): per row, its line and its anchor proven against
+    # every AIS contact, whether its anchor is foreseen; per column, whether it has an MMSI to name; the
+    # windows of every row's line then of every foreseen anchor, stacked, and per row its anchor's index (-1).
+    line_ais_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    anchor_ais_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    has_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    named: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    own_a: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
+    own_b: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
+    anchor_at: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+
+
+_NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
 
 
 def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
@@ -249,6 +281,22 @@ def nominal_clearance_pairs(  # noqa: PLR0917
     out = np.full(n_own, np.inf)
     if k_of.size == 0:
         return out
+    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of)
+    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
+    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
+    return out
+
+
+def nominal_pair_clearance(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+) -> Array:
+    """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows)."""
     with np.errstate(all="ignore"):
         px = own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0]  # (P, W)
         py = own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1]
@@ -268,10 +316,133 @@ def nominal_clearance_pairs(  # noqa: PLR0917
         vy += py
         d = np.hypot(vx, vy)
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
-    per_pair = d.min(axis=1)
-    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
-    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
-    return out
+    per_pair: Array = d.min(axis=1)
+    return per_pair
+
+
+#: The nominal fallback's pre-filter (:func:`nominal_far`): a pair is left out when its lower bound clears
+#: ``nominal_clear_m`` by this much. Every coordinate, window end and velocity times window length used is
+#: at most ``NOMINAL_BOUND_M`` (else the trajectory gets no bound), so the float errors of the bound and of
+#: :func:`nominal_clearance_pairs`' own arithmetic are some ulps of 1e6 m: below 1e-6 m, far below the slack.
+NOMINAL_SLACK_M = 1.0
+NOMINAL_BOUND_M = 1.0e6
+
+
+def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], lengths: Sequence[float]) -> NominalChords:
+    """:class:`NominalChords` of trajectories given by their box midpoints (N, W, 2) per window starting at
+    ``starts_s`` (the grid's ``g0``) of ``lengths``: the chord from the first window's start to the last one's
+    end, ``dev`` the largest distance of a window's end point (``s = 0`` and ``s = L_w``) from it.
+
+    Why ``dev`` bounds every point: in window w the midpoint is ``mid_b + s mid_a``, s in ``[0, L_w]``, at
+    ``tau = g0_w - g0_0 + s``; its difference from the chord is affine in s, so its length (convex) is
+    largest at an end of the window."""
+    n = mid_a.shape[0]
+    g0 = np.asarray(starts_s, dtype=np.float64)
+    span = np.asarray(lengths, dtype=np.float64)
+    tau0 = g0 - g0[0]
+    tau1 = tau0 + span
+    last = float(tau1[-1]) if tau1.size else 0.0
+    if n == 0 or g0.size == 0:
+        empty = np.zeros(n)
+        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), max(last, 0.0))
+    with np.errstate(all="ignore"):
+        ends = mid_b + mid_a * span[:, None]  # (N, W, 2): each window's midpoint at s = L_w
+        x0 = np.ascontiguousarray(mid_b[:, 0, 0])
+        y0 = np.ascontiguousarray(mid_b[:, 0, 1])
+        if last > 0.0:
+            vx = (ends[:, -1, 0] - x0) / last
+            vy = (ends[:, -1, 1] - y0) / last
+        else:
+            vx, vy = np.zeros(n), np.zeros(n)
+        dev = np.zeros(n)
+        for pts, tau in ((mid_b, tau0), (ends, tau1)):
+            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
+            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
+            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
+        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
+    usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)  # (NaN fails the first: never usable)
+    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), max(float(np.max(tau1)), 0.0))
+
+
+def nominal_far(
+    own: NominalChords, con: NominalChords, k_of: NDArray[np.intp], c_of: NDArray[np.intp], enough_m: float
+) -> NDArray[np.bool_]:
+    """(P,): pairs (trajectory ``k_of[i]``, contact ``c_of[i]``) whose :func:`nominal_clearance_pairs`
+    clearance is at least ``enough_m`` for sure: the chords' closest approach over ``[0, span_s]`` less both
+    ``dev`` is at least ``enough_m + NOMINAL_SLACK_M``.
+
+    Why that bounds the clearance from below: at any time of any window, own and contact midpoints are
+    within ``dev`` of their chords (:func:`nominal_chords`), so their distance is at least the chords'
+    distance then, less both ``dev``; the chords' distance is at least their closest approach over every
+    time of the windows. The float arithmetic of both sides errs by far less than the slack (its comment)."""
+    with np.errstate(all="ignore"):
+        px = own.x0[k_of] - con.x0[c_of]
+        py = own.y0[k_of] - con.y0[c_of]
+        vx = own.vx[k_of] - con.vx[c_of]
+        vy = own.vy[k_of] - con.vy[c_of]
+        vv = vx * vx
+        vv += vy * vy
+        pv = px * vx
+        pv += py * vy
+        np.negative(pv, out=pv)
+        t = np.zeros_like(vv)
+        np.divide(pv, vv, out=t, where=vv > 0.0)
+        np.clip(t, 0.0, max(own.span_s, con.span_s), out=t)
+        vx *= t
+        px += vx
+        vy *= t
+        py += vy
+        px *= px
+        py *= py
+        px += py  # the squared closest approach
+        reach = own.dev[k_of] + con.dev[c_of]
+        reach += enough_m + NOMINAL_SLACK_M
+        far = np.isfinite(reach) & (reach > 0.0)
+        reach *= reach
+        far &= px >= reach  # NaN: not far
+    return far
+
+
+def nominal_clearance_upto(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+    n_own: int,
+    enough_m: float,
+    own: NominalChords,
+    con: NominalChords,
+) -> Array:
+    """:func:`nominal_clearance_pairs` as far as the fallback's choice needs it: exact where it is below
+    ``enough_m``, at least ``enough_m`` where it is (the pairs :func:`nominal_far` clears left out). The first
+    candidate with ``enough_m`` and, when there is none, every value are the same, so :meth:`_nominal_choice`
+    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_batch.py)."""
+    keep = ~nominal_far(own, con, k_of, c_of, enough_m)
+    return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
+
+
+def nominal_pick(clear: Array, enough_m: float) -> int:
+    """The fallback's choice among candidates of clearances ``clear``: the first with ``enough_m``, else the
+    first with the largest."""
+    enough = np.flatnonzero(clear >= enough_m)
+    return int(enough[0]) if enough.size else int(np.argmax(clear))
+
+
+def same_choice(upper: Array, lower: Array, enough_m: float) -> bool:
+    """Whether :func:`nominal_pick` is the same for every clearance vector ``c`` with ``lower <= c <= upper``
+    (elementwise; each a minimum over ``upper``'s contacts and some of the others, ``lower`` with all of them).
+
+    ``k = pick(upper)``. With enough: every candidate before k is below ``enough_m`` in ``upper``, so in
+    ``c``; k stays chosen if it has enough in ``lower``. Without: nothing has enough in ``c`` either, and k
+    stays the first largest if ``lower[k]`` is above every earlier ``upper`` and not below any later one."""
+    k = nominal_pick(upper, enough_m)
+    if upper[k] >= enough_m:
+        return bool(lower[k] >= enough_m)
+    floor = lower[k]
+    return bool((upper[:k] < floor).all() and (upper[k + 1 :] <= floor).all())
 
 
 class TrafficEngine:
@@ -742,8 +913,8 @@ class TrafficEngine:
 
         ok_line = np.ones((len(mine), len(g.proof)), dtype=bool)
         for rows in per:
-            oa, ob = stack([g.line_win[ids[r]] for r in rows])
-            ok_line[rows] = g.proof.matrix(oa, ob, None, [g.col[ids[r]] for r in rows])
+            line_a, line_b = stack([g.line_win[ids[r]] for r in rows])
+            ok_line[rows] = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
         anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
         anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
@@ -817,7 +988,7 @@ class TrafficEngine:
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
         changed = np.zeros(len(g.proof), dtype=bool)
         ahead = np.zeros_like(within) if self.batch_boats else np.zeros((0, 0), dtype=bool)
-        return _Batch(
+        batch = _Batch(
             ok_line,
             anchor_win,
             ok_anchor_ais,
@@ -825,12 +996,30 @@ class TrafficEngine:
             near_cols,
             ok_anchor_fleet,
             changed,
+            starts=tuple(float(g0) for g0, _ in g.grid),
             boats=mine,
             within=within,
             ahead_known=ahead,
             ahead_line=ahead.copy(),
             ahead_anchor=ahead.copy(),
         )
+        if self.batch_boats:
+            n = len(mine)
+            batch.line_ais_ok = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
+            batch.has_anchor = np.zeros(n, dtype=bool)
+            batch.anchor_ais_ok = np.zeros(n, dtype=bool)
+            batch.anchor_at = np.full(n, -1, dtype=np.intp)
+            if may:
+                batch.has_anchor[may] = True  # (ok_anchor_fleet holds exactly these)
+                batch.anchor_ais_ok[may] = [bool(ok_anchor_ais[r].all()) for r in may]
+                batch.anchor_at[may] = np.arange(n, n + len(may), dtype=np.intp)
+                batch.own_a = np.concatenate([line_a, anchor_a])
+                batch.own_b = np.concatenate([line_b, anchor_b])
+            else:
+                batch.own_a, batch.own_b = line_a, line_b
+            batch.named = np.zeros(len(g.proof), dtype=bool)
+            batch.named[g.m_ais :] = [m is not None and 1 <= m <= MMSI_MAX for m in g.con_mmsi[g.m_ais :]]
+        return batch
 
     #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
     AHEAD_BLOCK = 50_000
@@ -841,38 +1030,44 @@ class TrafficEngine:
         plans stay for the rest of the group's cycle): the line, and the anchor where the batched anchor
         verdicts are used, of each later boat near such a boat, pair by pair in a few kernel calls
         (:meth:`WindowedContacts.pairs`, the arithmetic of :meth:`WindowedContacts.matrix`). A boat next to
-        one decided just before it asks for a pass; the boats after it mostly find theirs done."""
-        cols = np.array(sorted(set(batch.pending)), dtype=np.intp)
+        one decided just before it asks for a pass; the boats after it mostly find theirs done. Only the pairs
+        :meth:`_decide_boat` reads are proven (:meth:`_needs`); every near pair is marked as done."""
+        cols = np.unique(np.asarray(batch.pending, dtype=np.intp))
         batch.pending.clear()
         if cols.size == 0:
             return
-        mine = batch.boats
         fidx = cols - g.m_ais
         rows, which = np.nonzero(batch.within[r:, fidx])
-        rows += r
         if rows.size == 0:
             return
-        urows, inv = np.unique(rows, return_inverse=True)
-        has_anchor = np.array([q in batch.anchor_win and q in batch.ok_anchor_fleet for q in urows.tolist()])
-        own_a = [g.line_win[mine[q].boat_id][0] for q in urows.tolist()]
-        own_b = [g.line_win[mine[q].boat_id][1] for q in urows.tolist()]
-        anchor_at = np.full(urows.size, -1, dtype=np.intp)
-        for n in np.flatnonzero(has_anchor).tolist():
-            anchor_at[n] = len(own_a)
-            own_a.append(batch.anchor_win[int(urows[n])][0])
-            own_b.append(batch.anchor_win[int(urows[n])][1])
-        with_anchor = np.flatnonzero(has_anchor[inv])
-        po = np.concatenate([inv, anchor_at[inv[with_anchor]]])
-        pc = np.concatenate([cols[which], cols[which[with_anchor]]])
-        oa, ob = np.stack(own_a), np.stack(own_b)
+        rows += r
+        pc_all = cols[which]
+        f = fidx[which]
+        need_line, need_anchor = self._needs(batch, rows, pc_all)
+        po = np.concatenate([rows[need_line], batch.anchor_at[rows[need_anchor]]])
+        pc = np.concatenate([pc_all[need_line], pc_all[need_anchor]])
         ok = np.empty(po.size, dtype=bool)
         for s0 in range(0, po.size, self.AHEAD_BLOCK):
             sl = slice(s0, s0 + self.AHEAD_BLOCK)
-            ok[sl] = g.proof.pairs(oa[po[sl]], ob[po[sl]], g.proof.a[pc[sl]], g.proof.b[pc[sl]])
-        f = fidx[which]
+            ok[sl] = g.proof.pairs(batch.own_a[po[sl]], batch.own_b[po[sl]], g.proof.a[pc[sl]], g.proof.b[pc[sl]])
+        n_line = int(np.count_nonzero(need_line))
         batch.ahead_known[rows, f] = True
-        batch.ahead_line[rows, f] = ok[: rows.size]
-        batch.ahead_anchor[rows[with_anchor], f[with_anchor]] = ok[rows.size :]
+        batch.ahead_line[rows[need_line], f[need_line]] = ok[:n_line]
+        batch.ahead_anchor[rows[need_anchor], f[need_anchor]] = ok[n_line:]
+
+    @staticmethod
+    def _needs(
+        batch: _Batch, rows: NDArray[np.intp], cols: NDArray[np.intp]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Per (row, re-planned fleet column) pair, whether :meth:`_decide_boat` reads the verdict of the row's
+        line, of its anchor, against that column. A line (an anchor) already unproven against an AIS contact
+        stays unproven whatever the fleet boats do, so only a column with an MMSI to name (a threat) needs its
+        verdict; the fallback asks for the others it measures against (:meth:`_nominal_fleet`). ``rows``
+        broadcasts against ``cols``."""
+        named = batch.named[cols]
+        line = batch.line_ais_ok[rows] | named
+        anchor = batch.has_anchor[rows] & (batch.anchor_ais_ok[rows] | named)
+        return np.asarray(line, dtype=bool), np.asarray(anchor, dtype=bool)
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
@@ -887,14 +1082,18 @@ class TrafficEngine:
         # Fleet boats re-planned earlier in this cycle: the line (and the anchor, should the machine ask for
         # it) is proven against their new plans, in one call; the other columns keep the batched verdicts.
         recheck = near[batch.changed[near]]
+        unknown = _NO_COLS  # fleet columns whose line verdict is not asked (left False: see _needs)
         if recheck.size and self.batch_boats:
             # Proven ahead, for this boat and the later ones, against every plan re-planned since the last pass.
             f = recheck - g.m_ais
-            if not batch.ahead_known[r, f].all():
+            need_line, need_anchor = self._needs(batch, np.array([r], dtype=np.intp), recheck)
+            need = need_line | need_anchor if ok_fleet is not None else need_line
+            if not batch.ahead_known[r, f[need]].all():
                 self._recheck_ahead(g, batch, r)
-            batch.ok_line[r, recheck] = batch.ahead_line[r, f]
+            batch.ok_line[r, recheck] = batch.ahead_line[r, f] & need_line
+            unknown = recheck[~need_line]
             if ok_fleet is not None:
-                ok_fleet[batch.changed[near]] = batch.ahead_anchor[r, f]
+                ok_fleet[batch.changed[near]] = batch.ahead_anchor[r, f] & need_anchor
         elif recheck.size:
             oa, ob = g.line_win[b.boat_id]
             res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
@@ -932,7 +1131,7 @@ class TrafficEngine:
             return float(courses[int(js[first[0]])]) if first.size else None
 
         def fallback() -> tuple[Action, float | None]:
-            return self._nominal_choice(g, batch, r, b, near)
+            return self._nominal_choice(g, batch, r, b, unknown)
 
         # An evasion preferred to a proven anchor for at most prefer_evasion_max_s: a line that stays blocked
         # (a slow vessel ahead on it, a fleet boat) would otherwise send the boat away for good.
@@ -972,14 +1171,15 @@ class TrafficEngine:
         return verdict
 
     def _nominal_choice(
-        self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
+        self, g: _Group, batch: _Batch, r: int, b: FleetBoat, unknown: NDArray[np.intp] = _NO_COLS
     ) -> tuple[Action, float | None]:
         """Nothing proven: the first candidate (the line, the anchor, then the escape courses nearest to the
         line's) whose nominal clearance (:func:`nominal_clearance` against the contacts not proven for the line
         and the AIS contacts not proven for the anchor) is at least ``nominal_clear_m``, else the one with the
         largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
-        700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        700 m off the line in 4 minutes for a ship passing 200 m off). ``unknown``: fleet columns whose line
+        verdict was not asked (:meth:`_needs`), proven here if they may matter (:meth:`_nominal_fleet`)."""
         cands_a, cands_b, courses = self._candidates(g, batch, r, b)
         # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
         # anchor): a contact proven clear of where we are and of where our line goes matters little for the
@@ -987,22 +1187,68 @@ class TrafficEngine:
         cols = self._unproven_cols(g, batch, r, b)
         if cols.size == 0:
             return "anchor", None
-        oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
         if not self.batch_boats:
+            oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
             clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths)
         else:
             # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
-            # (columns re-planned in the cycle) here. A minimum of minima: the same floats.
+            # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below
+            # nominal_clear_m: nominal_clearance_upto).
             if r not in batch.nominal_ais:
                 self._nominal_ais(g, batch, r)
             clear = batch.nominal_ais[r]
             fleet = cols[cols >= g.m_ais]
             if fleet.size:
-                clear = np.minimum(
-                    clear, nominal_clearance(oa, ob, g.proof.a[fleet], g.proof.b[fleet], g.proof.lengths)
-                )
-        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
-        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
+                clear = self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)
+        return courses[nominal_pick(clear, self.params.nominal_clear_m)]
+
+    def _nominal_fleet(  # noqa: PLR0917
+        self,
+        g: _Group,
+        batch: _Batch,
+        r: int,
+        b: FleetBoat,
+        fleet: NDArray[np.intp],
+        unknown: NDArray[np.intp],
+        clear: Array,
+    ) -> Array:
+        """:meth:`_nominal_choice`'s clearances ``clear`` (the AIS part) with the fleet columns ``fleet``: those
+        not proven for the line, and those of ``unknown`` (not asked; proven here when they may change the
+        choice, as :meth:`_recheck_ahead` would have). Values as :func:`nominal_clearance_upto`'s: where the
+        choice is the same whichever unknown columns are proven (:func:`same_choice`), none is asked."""
+        enough = self.params.nominal_clear_m
+        mid_a, mid_b, own = batch.nominal_own[r]
+        k, n = mid_a.shape[0], fleet.size
+        f_mid_a = g.proof.a[fleet].mean(axis=-1)
+        f_mid_b = g.proof.b[fleet].mean(axis=-1)
+        con = nominal_chords(f_mid_a, f_mid_b, batch.starts, g.proof.lengths)
+        k_of = np.repeat(np.arange(k, dtype=np.intp), n)
+        c_of = np.tile(np.arange(n, dtype=np.intp), k)
+        keep = np.flatnonzero(~nominal_far(own, con, k_of, c_of, enough))
+        d = np.full(k * n, np.inf)
+        d[keep] = nominal_pair_clearance(mid_a, mid_b, f_mid_a, f_mid_b, g.proof.lengths, k_of[keep], c_of[keep])
+        d = d.reshape(k, n)
+        known: Array = np.minimum(clear, d[:, ~np.isin(fleet, unknown)].min(axis=1, initial=np.inf))
+        if not unknown.size:
+            return known
+        maybe = np.isin(fleet, unknown)
+        maybe &= d.min(axis=0) < enough  # (an unknown column beyond nominal_clear_m of every candidate: no matter)
+        if not maybe.any():
+            return known
+        if same_choice(known, np.minimum(known, d[:, maybe].min(axis=1)), enough):
+            return known
+        ask = np.flatnonzero(maybe)
+        la, lb = g.line_win[b.boat_id]
+        asked = fleet[ask]
+        ok = g.proof.pairs(
+            np.repeat(la[None], ask.size, axis=0),
+            np.repeat(lb[None], ask.size, axis=0),
+            g.proof.a[asked],
+            g.proof.b[asked],
+        )
+        batch.ok_line[r, asked] = ok
+        out: Array = np.minimum(known, d[:, ask[~ok]].min(axis=1, initial=np.inf))
+        return out
 
     def _candidates(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat
@@ -1031,14 +1277,16 @@ class TrafficEngine:
         unproven[g.col[b.boat_id]] = False
         return np.flatnonzero(unproven).astype(np.intp)
 
-    #: Pair-windows per :func:`nominal_clearance_pairs` call of :meth:`_nominal_ais` (bounds its memory).
-    NOMINAL_BLOCK = 200_000
+    #: Pair-windows per :meth:`_nominal_ais` block (bounds its memory: the pre-filter's arrays are per pair,
+    #: :func:`nominal_clearance_pairs`' per pair-window it keeps, about a tenth).
+    NOMINAL_BLOCK = 1_000_000
 
     def _nominal_ais(self, g: _Group, batch: _Batch, r: int) -> None:
         """:meth:`_nominal_choice`'s clearances against the AIS contacts, for boat ``r`` and every later boat
         of the group that nothing proves against the AIS contacts alone (line, anchor and every escape course
-        unproven: it falls back if it anchors), in a few array calls. Their AIS columns are settled in
-        :meth:`_batched` (the sequential part rechecks fleet columns only)."""
+        unproven: it falls back if it anchors), in a few array calls (:func:`nominal_clearance_upto`). Their
+        AIS columns are settled in :meth:`_batched` (the sequential part rechecks fleet columns only). Keeps
+        each boat's candidate midpoints and chords for the fleet part."""
         rows = [r] + [
             q
             for q in range(r + 1, len(batch.boats))
@@ -1048,8 +1296,12 @@ class TrafficEngine:
             and not batch.ok_line[q, : g.m_ais].all()
             and (q not in batch.escape or not batch.escape[q][3].any())
         ]
-        con_mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
-        con_mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+        enough = self.params.nominal_clear_m
+        if batch.nominal_con is None:
+            mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
+            mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+            batch.nominal_con = (mid_a, mid_b, nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths))
+        con_mid_a, con_mid_b, con = batch.nominal_con
         n_win = len(g.proof.lengths)
         block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
         size = 0
@@ -1058,8 +1310,9 @@ class TrafficEngine:
             nonlocal size
             if not block:
                 return
-            mid_a = np.concatenate([x[1] for x in block])
-            mid_b = np.concatenate([x[2] for x in block])
+            mid_a = np.concatenate([x[1] for x in block]).mean(axis=-1)
+            mid_b = np.concatenate([x[2] for x in block]).mean(axis=-1)
+            own = nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths)
             counts = [x[1].shape[0] for x in block]
             k_of, c_of = [], []
             at = 0
@@ -1067,12 +1320,25 @@ class TrafficEngine:
                 k_of.append(np.repeat(np.arange(at, at + k, dtype=np.intp), cols.size))
                 c_of.append(np.tile(cols, k))
                 at += k
-            clear = nominal_clearance_pairs(
-                mid_a, mid_b, con_mid_a, con_mid_b, g.proof.lengths, np.concatenate(k_of), np.concatenate(c_of), at
+            clear = nominal_clearance_upto(
+                mid_a,
+                mid_b,
+                con_mid_a,
+                con_mid_b,
+                g.proof.lengths,
+                np.concatenate(k_of),
+                np.concatenate(c_of),
+                at,
+                enough,
+                own,
+                con,
             )
             at = 0
             for (q, _, _, _), k in zip(block, counts, strict=True):
-                batch.nominal_ais[q] = clear[at : at + k]
+                sl = slice(at, at + k)
+                batch.nominal_ais[q] = clear[sl]
+                chords = NominalChords(own.x0[sl], own.y0[sl], own.vx[sl], own.vy[sl], own.dev[sl], own.span_s)
+                batch.nominal_own[q] = (mid_a[sl], mid_b[sl], chords)
                 at += k
             block.clear()
             size = 0
@@ -1083,7 +1349,7 @@ class TrafficEngine:
             cols = self._unproven_cols(g, batch, q, b)
             cols = cols[cols < g.m_ais]
             oa, ob = np.concatenate(ca), np.concatenate(cb)
-            block.append((q, oa.mean(axis=-1), ob.mean(axis=-1), cols))
+            block.append((q, oa, ob, cols))
             size += oa.shape[0] * cols.size * n_win
             if size >= self.NOMINAL_BLOCK:
                 flush()
