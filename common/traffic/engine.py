@@ -298,10 +298,34 @@ def nominal_pair_clearance(  # noqa: PLR0917
 ) -> Array:
     """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows)."""
     with np.errstate(all="ignore"):
-        px = own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0]  # (P, W)
-        py = own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1]
-        vx = own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0]
-        vy = own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1]
+        return _nominal_min(
+            own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0],  # (P, W)
+            own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1],
+            own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0],
+            own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1],
+            lengths,
+        )
+
+
+def nominal_one_clearance(
+    own_mid_a: Array, own_mid_b: Array, con_mid_a: Array, con_mid_b: Array, lengths: Sequence[float]
+) -> Array:
+    """(C,): :func:`nominal_pair_clearance` of one trajectory (midpoints (W, 2)) against each contact
+    (C, W, 2): the same float operations, broadcast rather than gathered."""
+    with np.errstate(all="ignore"):
+        return _nominal_min(
+            own_mid_b[None, :, 0] - con_mid_b[:, :, 0],
+            own_mid_b[None, :, 1] - con_mid_b[:, :, 1],
+            own_mid_a[None, :, 0] - con_mid_a[:, :, 0],
+            own_mid_a[None, :, 1] - con_mid_a[:, :, 1],
+            lengths,
+        )
+
+
+def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[float]) -> Array:
+    """Per pair (rows of (P, W)), the smallest distance of ``p + s v`` from 0 over ``s`` in ``[0, L_w]`` and the
+    windows (0 where it is not finite); consumes its arguments."""
+    with np.errstate(all="ignore"):
         vv = vx * vx
         vv += vy * vy
         pv = px * vx
@@ -431,17 +455,17 @@ def nominal_pick(clear: Array, enough_m: float) -> int:
     return int(enough[0]) if enough.size else int(np.argmax(clear))
 
 
-def same_choice(upper: Array, lower: Array, enough_m: float) -> bool:
-    """Whether :func:`nominal_pick` is the same for every clearance vector ``c`` with ``lower <= c <= upper``
-    (elementwise; each a minimum over ``upper``'s contacts and some of the others, ``lower`` with all of them).
+def same_choice(upper: Array, floor: float, enough_m: float) -> bool:
+    """Whether :func:`nominal_pick` gives ``k = nominal_pick(upper)`` for every clearance vector ``c`` with
+    ``c <= upper`` (elementwise: each a minimum over ``upper``'s contacts and some others) and ``c[k] >=
+    floor``.
 
-    ``k = pick(upper)``. With enough: every candidate before k is below ``enough_m`` in ``upper``, so in
-    ``c``; k stays chosen if it has enough in ``lower``. Without: nothing has enough in ``c`` either, and k
-    stays the first largest if ``lower[k]`` is above every earlier ``upper`` and not below any later one."""
+    With enough in ``upper[k]``: every candidate before k is below ``enough_m`` in ``upper``, so in ``c``; k
+    stays chosen if ``floor`` is enough. Without: nothing has enough in ``c`` either, and k stays the first
+    largest if ``floor`` is above every earlier ``upper`` and not below any later one."""
     k = nominal_pick(upper, enough_m)
     if upper[k] >= enough_m:
-        return bool(lower[k] >= enough_m)
-    floor = lower[k]
+        return bool(floor >= enough_m)
     return bool((upper[:k] < floor).all() and (upper[k + 1 :] <= floor).all())
 
 
@@ -1199,7 +1223,7 @@ class TrafficEngine:
             clear = batch.nominal_ais[r]
             fleet = cols[cols >= g.m_ais]
             if fleet.size:
-                clear = self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)
+                return courses[self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)]
         return courses[nominal_pick(clear, self.params.nominal_clear_m)]
 
     def _nominal_fleet(  # noqa: PLR0917
@@ -1211,44 +1235,68 @@ class TrafficEngine:
         fleet: NDArray[np.intp],
         unknown: NDArray[np.intp],
         clear: Array,
-    ) -> Array:
-        """:meth:`_nominal_choice`'s clearances ``clear`` (the AIS part) with the fleet columns ``fleet``: those
-        not proven for the line, and those of ``unknown`` (not asked; proven here when they may change the
-        choice, as :meth:`_recheck_ahead` would have). Values as :func:`nominal_clearance_upto`'s: where the
-        choice is the same whichever unknown columns are proven (:func:`same_choice`), none is asked."""
+    ) -> int:
+        """:meth:`_nominal_choice`'s choice (an index of :meth:`_candidates`) from the clearances ``clear``
+        against the AIS contacts and the fleet columns ``fleet``: those not proven for the line, and those of
+        ``unknown`` (a subset, not asked), proven here for the line, as :meth:`_recheck_ahead` would have,
+        when they may change the choice.
+
+        In turn, while the choice is settled: the candidate chosen against the AIS contacts alone, against
+        every column (it stands whichever count: :func:`same_choice`); the candidates with enough against the
+        AIS contacts, in order (the first that keeps enough against the columns that count); every candidate
+        (the largest clearance, each exact: a column counts if it lowers one)."""
         enough = self.params.nominal_clear_m
-        mid_a, mid_b, own = batch.nominal_own[r]
+        mid_a, mid_b = batch.nominal_own[r][:2]
         k, n = mid_a.shape[0], fleet.size
         f_mid_a = g.proof.a[fleet].mean(axis=-1)
         f_mid_b = g.proof.b[fleet].mean(axis=-1)
-        con = nominal_chords(f_mid_a, f_mid_b, batch.starts, g.proof.lengths)
-        k_of = np.repeat(np.arange(k, dtype=np.intp), n)
-        c_of = np.tile(np.arange(n, dtype=np.intp), k)
-        keep = np.flatnonzero(~nominal_far(own, con, k_of, c_of, enough))
-        d = np.full(k * n, np.inf)
-        d[keep] = nominal_pair_clearance(mid_a, mid_b, f_mid_a, f_mid_b, g.proof.lengths, k_of[keep], c_of[keep])
-        d = d.reshape(k, n)
-        known: Array = np.minimum(clear, d[:, ~np.isin(fleet, unknown)].min(axis=1, initial=np.inf))
-        if not unknown.size:
-            return known
-        maybe = np.isin(fleet, unknown)
-        maybe &= d.min(axis=0) < enough  # (an unknown column beyond nominal_clear_m of every candidate: no matter)
-        if not maybe.any():
-            return known
-        if same_choice(known, np.minimum(known, d[:, maybe].min(axis=1)), enough):
-            return known
-        ask = np.flatnonzero(maybe)
-        la, lb = g.line_win[b.boat_id]
-        asked = fleet[ask]
-        ok = g.proof.pairs(
-            np.repeat(la[None], ask.size, axis=0),
-            np.repeat(lb[None], ask.size, axis=0),
-            g.proof.a[asked],
-            g.proof.b[asked],
-        )
-        batch.ok_line[r, asked] = ok
-        out: Array = np.minimum(known, d[:, ask[~ok]].min(axis=1, initial=np.inf))
-        return out
+        lengths = g.proof.lengths
+        pick = nominal_pick(clear, enough)
+        d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths)
+        if same_choice(clear, min(float(clear[pick]), float(d_pick.min())), enough):
+            return pick
+        # Per column: 0 not asked, 1 counts (not proven for the line), 2 proven for the line.
+        state = np.ones(n, dtype=np.int8)
+        state[np.searchsorted(fleet, unknown)] = 0
+
+        def ask(todo: NDArray[np.intp]) -> None:
+            la, lb = g.line_win[b.boat_id]
+            asked = fleet[todo]
+            ok = g.proof.pairs(
+                np.repeat(la[None], todo.size, axis=0),
+                np.repeat(lb[None], todo.size, axis=0),
+                g.proof.a[asked],
+                g.proof.b[asked],
+            )
+            batch.ok_line[r, asked] = ok
+            state[todo] = np.where(ok, 2, 1)
+
+        def rows(ks: NDArray[np.intp]) -> Array:
+            d: Array = nominal_pair_clearance(
+                mid_a, mid_b, f_mid_a, f_mid_b, lengths, np.repeat(ks, n), np.tile(np.arange(n, dtype=np.intp), ks.size)
+            ).reshape(ks.size, n)
+            return d
+
+        if clear[pick] >= enough:
+            ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)
+            low = rows(ks) < enough
+            todo = np.flatnonzero((state == 0) & low.any(axis=0))
+            if todo.size:
+                ask(todo)
+            kept = np.flatnonzero(~(low & (state == 1)).any(axis=1))
+            if kept.size:
+                return int(ks[kept[0]])
+        # Nothing has enough: the largest clearance, exact.
+        d = rows(np.arange(k, dtype=np.intp))
+        vals = np.minimum(clear, np.where(state == 1, d, np.inf).min(axis=1, initial=np.inf))
+        todo = np.flatnonzero((state == 0) & (d < np.minimum(vals, enough)[:, None]).any(axis=0))
+        if todo.size:
+            pick = nominal_pick(vals, enough)
+            if same_choice(vals, min(float(vals[pick]), float(d[pick, todo].min())), enough):
+                return pick
+            ask(todo)
+            vals = np.minimum(vals, np.where(state == 1, d, np.inf).min(axis=1, initial=np.inf))
+        return nominal_pick(vals, enough)
 
     def _candidates(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat
