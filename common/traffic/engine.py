@@ -219,6 +219,7 @@ class _Batch:
     nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
     nominal_con: tuple[Array, Array, NominalChords] | None = None
     starts: tuple[float, ...] = ()  # the windows' starts (g0 of the grid)
+    mmsi: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # TrafficEngine._names
     boats: Sequence[FleetBoat] = ()  # the group's boats, by row
     # The rechecks proven ahead (TrafficEngine._recheck_ahead): per row, per column re-planned before it, the
     # verdict of its line and of its anchor (None: not asked) against that column's plan; the columns
@@ -1021,6 +1022,7 @@ class TrafficEngine:
             ok_anchor_fleet,
             changed,
             starts=tuple(float(g0) for g0, _ in g.grid),
+            mmsi=self._nameable(g.con_mmsi, g.m_ais),
             boats=mine,
             within=within,
             ahead_known=ahead,
@@ -1041,8 +1043,7 @@ class TrafficEngine:
                 batch.own_b = np.concatenate([line_b, anchor_b])
             else:
                 batch.own_a, batch.own_b = line_a, line_b
-            batch.named = np.zeros(len(g.proof), dtype=bool)
-            batch.named[g.m_ais :] = [m is not None and 1 <= m <= MMSI_MAX for m in g.con_mmsi[g.m_ais :]]
+            batch.named = batch.mmsi >= 0
         return batch
 
     #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
@@ -1138,8 +1139,8 @@ class TrafficEngine:
                 ok_ais, ok_near = batch.ok_anchor_ais[r], ok_fleet
             if ok_ais.all() and ok_near.all():
                 return True, []
-            bad = set(self._names(~ok_ais, g.con_mmsi[: g.m_ais]))
-            bad |= set(self._names(~ok_near, [g.con_mmsi[int(j)] for j in near]))
+            bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]))
+            bad.update(self._names(~ok_near, batch.mmsi[near]))
             return False, sorted(bad)
 
         def escape_course() -> float | None:
@@ -1173,7 +1174,7 @@ class TrafficEngine:
         d = decide(
             paper_action,
             until,
-            self._names(~line_ok, g.con_mmsi),
+            self._names(~line_ok, batch.mmsi),
             anchor_proof,
             escape_course,
             prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
@@ -1631,10 +1632,23 @@ class TrafficEngine:
         return candidate_courses(phi, psi, self.params)
 
     @staticmethod
-    def _names(mask: NDArray[np.bool_], mmsi: Sequence[int | None]) -> list[int]:
-        # An MMSI the wire cannot carry (30 bits hold up to 1,073,741,823; the schema stops at 9 digits) stays
-        # an obstacle in every proof but is not named.
-        return sorted({m for j in np.flatnonzero(mask) if (m := mmsi[int(j)]) is not None and 1 <= m <= MMSI_MAX})
+    def _names(mask: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> list[int]:
+        """The MMSIs of the columns of ``mask``, ascending, each once; ``mmsi`` per column from
+        :meth:`_nameable` (-1: none to name)."""
+        got = mmsi[mask]
+        names: list[int] = np.unique(got[got >= 0]).tolist()
+        return names
+
+    @staticmethod
+    def _nameable(mmsi: Sequence[int | None], m_ais: int) -> NDArray[np.int64]:
+        """Per contact column its MMSI, -1 where there is none to name: an MMSI the wire cannot carry (30 bits
+        hold up to 1,073,741,823; the schema stops at 9 digits) stays an obstacle in every proof but is not
+        named. The first ``m_ais`` (AIS contacts) are all numbers."""
+        out = np.empty(len(mmsi), dtype=np.int64)
+        out[:m_ais] = np.asarray(mmsi[:m_ais], dtype=np.int64).reshape(m_ais)
+        out[m_ais:] = [-1 if m is None else m for m in mmsi[m_ais:]]
+        out[(out < 1) | (out > MMSI_MAX)] = -1
+        return out
 
     @staticmethod
     def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes, table: ContactTable) -> tuple[ContactSnapshot, int]:

@@ -861,12 +861,9 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
 
     course = np.concatenate(list(courses_rad))
     heading_h = rep([g.heading_h for g in geos])
-    a = sector_box(
-        rep([float(mul_down(v[0], SPHERE_SCALE_LO)) for v in per]),
-        rep([prod_up(v[1], SPHERE_SCALE_HI) for v in per]),
-        course - heading_h,
-        2.0 * heading_h,
-    )
+    # mul_down elementwise on every boat's v_lo at once (the floats of one call per boat).
+    v_lo_map = np.repeat(mul_down(np.array([v[0] for v in per], dtype=np.float64), SPHERE_SCALE_LO), sizes)
+    a = sector_box(v_lo_map, rep([prod_up(v[1], SPHERE_SCALE_HI) for v in per]), course - heading_h, 2.0 * heading_h)
     drifting = rep([v[4] is not None for v in per]).astype(bool)
     if drifting.any():
         dx = rep([v[4][0] if v[4] is not None else 0.0 for v in per])
@@ -875,16 +872,18 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
             a[:, axis, 0] = np.where(drifting, add_down(a[:, axis, 0], np.minimum(0.0, d)), a[:, axis, 0])
             a[:, axis, 1] = np.where(drifting, add_up(a[:, axis, 1], np.maximum(0.0, d)), a[:, axis, 1])
     a = grow(a, rep([v[3] for v in per]))
-    # Per course: its boat's turn box, start box and box once turned (evade_trajs' pieces).
-    a_turn = np.repeat(np.stack([square(map_speed(v[1], g)) for v, g in zip(per, geos, strict=True)]), sizes, axis=0)
-    start = np.repeat(np.stack([line.start for line in lines]), sizes, axis=0)
-    turned = np.repeat(
-        np.stack(
-            [grow(line.start, prod_up(map_speed(v[1], g), v[2])) for v, g, line in zip(per, geos, lines, strict=True)]
-        ),
-        sizes,
-        axis=0,
-    )
+    # Per course: its boat's turn box, start box and box once turned (evade_trajs' pieces; square is exact,
+    # grow elementwise with one radius per boat: the floats of one call per boat).
+    v_map = [map_speed(v[1], g) for v, g in zip(per, geos, strict=True)]
+    w = np.array(v_map, dtype=np.float64)[:, None]
+    boat_turn = np.empty((len(per), 2, 2))
+    boat_turn[..., 0] = -w
+    boat_turn[..., 1] = w
+    a_turn = np.repeat(boat_turn, sizes, axis=0)
+    starts = np.stack([line.start for line in lines])
+    start = np.repeat(starts, sizes, axis=0)
+    radius = np.array([prod_up(vm, v[2]) for vm, v in zip(v_map, per, strict=True)], dtype=np.float64)
+    turned = np.repeat(grow(starts, radius), sizes, axis=0)
     turns = rep([v[2] for v in per])
     for turn in sorted(set(turns.tolist())):
         idx = np.flatnonzero(turns == turn)
