@@ -1,0 +1,212 @@
+"""The nominal fallback's shortcuts choose what the full computation chooses (docs/traffic.md §3.11.2).
+
+- :func:`nominal_far` (a chord bound) only clears pairs whose full :func:`nominal_pair_clearance` is at least
+  ``nominal_clear_m``; :func:`nominal_clearance_upto` is exact below it and at least it elsewhere, so
+  :func:`nominal_pick` picks the same;
+- :func:`same_choice` is only true when every admissible clearance vector picks the same;
+- the batched cycle, whose fallback asks the line verdicts of re-planned fleet boats only when they may change
+  its choice, gives the verdicts of the per-boat reference on crowded fleets (boats among each other and AIS
+  traffic, nothing proven: the fallback with fleet columns).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from common.traffic import EngineParams, TrafficEngine
+from common.traffic.engine import (
+    NOMINAL_BOUND_M,
+    nominal_chords,
+    nominal_clearance_pairs,
+    nominal_clearance_upto,
+    nominal_far,
+    nominal_one_clearance,
+    nominal_pair_clearance,
+    nominal_pick,
+    same_choice,
+)
+from tests.unit.test_traffic_engine import ais, mission, status
+
+LENGTHS = (30.0, 90.0, 120.0, 120.0, 120.0, 120.0)
+STARTS = (0.0, 30.0, 120.0, 240.0, 360.0, 480.0)
+
+
+def _trajectories(rng: np.random.Generator, n: int, spread_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Midpoints (n, W, 2) of box families: roughly linear tracks with a kink, as the engine's candidates."""
+    w = len(LENGTHS)
+    start = rng.uniform(-spread_m, spread_m, (n, 1, 2))
+    vel = rng.uniform(-8.0, 8.0, (n, 1, 2)) + rng.normal(0.0, 1.0, (n, w, 2))
+    t0 = np.asarray(STARTS)[None, :, None]
+    mid_b = start + t0 * vel + rng.normal(0.0, 20.0, (n, w, 2))
+    return vel, mid_b
+
+
+@st.composite
+def _cases(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    k, c = draw(st.integers(1, 12)), draw(st.integers(1, 20))
+    spread = draw(st.sampled_from([300.0, 3000.0, 30_000.0]))
+    enough = draw(st.sampled_from([0.0, 50.0, 100.0, 400.0]))
+    own_a, own_b = _trajectories(rng, k, spread)
+    con_a, con_b = _trajectories(rng, c, spread)
+    if draw(st.booleans()):  # straight tracks (no deviation from their chords): the bound at its tightest
+        t0 = np.asarray(STARTS)[None, :, None]
+        own_a[:] = own_a[:, :1]
+        own_b[:] = own_b[:, :1] + t0 * own_a[:, :1]
+        con_a[:] = con_a[:, :1]
+        con_b[:] = con_b[:, :1] + t0 * con_a[:, :1]
+    # Contacts keeping just under or over enough_m from a candidate (same velocity, an offset).
+    for j in range(c):
+        if rng.random() < 0.3:
+            i = int(rng.integers(k))
+            angle = rng.uniform(0.0, 2.0 * np.pi)
+            gap = enough + rng.choice([-30.0, -1.5, -0.9, -0.3, -1e-9, 0.0, 1e-9, 0.3, 0.9, 1.5, 30.0])
+            con_a[j] = own_a[i]
+            con_b[j] = own_b[i] + max(gap, 0.0) * np.array([np.cos(angle), np.sin(angle)])
+    # Contacts that pass exactly about enough_m from a candidate in some window: the bound's edge.
+    for j in range(c):
+        if rng.random() < 0.4:
+            i = int(rng.integers(k))
+            angle = rng.uniform(0.0, 2.0 * np.pi)
+            off = (enough + rng.choice([-1e-9, 0.0, 1e-9, 0.5, 1.0, 2.0])) * np.array([np.cos(angle), np.sin(angle)])
+            con_b[j] = own_b[i] + off
+            con_a[j] = own_a[i]
+    if draw(st.booleans()):  # non-finite and out-of-range midpoints: never left out
+        bad = rng.random(con_b.shape) < 0.05
+        con_b[bad] = rng.choice([np.nan, np.inf, -np.inf, 10 * NOMINAL_BOUND_M])
+    return own_a, own_b, con_a, con_b, enough
+
+
+@given(_cases())
+def test_left_out_pairs_have_enough_and_the_pick_is_the_same(
+    case: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float],
+) -> None:
+    own_a, own_b, con_a, con_b, enough = case
+    k, c = own_a.shape[0], con_a.shape[0]
+    k_of = np.repeat(np.arange(k, dtype=np.intp), c)
+    c_of = np.tile(np.arange(c, dtype=np.intp), k)
+    per_pair = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of)
+    own = nominal_chords(own_a, own_b, STARTS, LENGTHS)
+    con = nominal_chords(con_a, con_b, STARTS, LENGTHS)
+    far = nominal_far(own, con, k_of, c_of, enough)
+    assert (per_pair[far] >= enough).all()
+    full = nominal_clearance_pairs(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, k)
+    upto = nominal_clearance_upto(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, k, enough, own, con)
+    below = full < enough
+    np.testing.assert_array_equal(upto[below], full[below])
+    assert (upto[~below] >= enough).all()
+    assert nominal_pick(upto, enough) == nominal_pick(full, enough)
+    # One trajectory broadcast against every contact: the floats of the gathered pairs.
+    for i in range(k):
+        np.testing.assert_array_equal(
+            nominal_one_clearance(own_a[i], own_b[i], con_a, con_b, LENGTHS), per_pair[i * c : (i + 1) * c]
+        )
+
+
+def test_the_bound_leaves_out_most_pairs_of_spread_traffic() -> None:
+    """The pre-filter is only worth something if it clears pairs: tracks kilometres apart."""
+    rng = np.random.default_rng(3)
+    own_a, own_b = _trajectories(rng, 27, 20_000.0)
+    con_a, con_b = _trajectories(rng, 60, 20_000.0)
+    k_of = np.repeat(np.arange(27, dtype=np.intp), 60)
+    c_of = np.tile(np.arange(60, dtype=np.intp), 27)
+    own = nominal_chords(own_a, own_b, STARTS, LENGTHS)
+    con = nominal_chords(con_a, con_b, STARTS, LENGTHS)
+    assert nominal_far(own, con, k_of, c_of, 100.0).mean() > 0.5
+
+
+@given(
+    st.lists(st.sampled_from([0.0, 20.0, 20.5, 50.0, 50.5, 99.0, 99.5, 100.0, 150.0, np.inf]), min_size=1, max_size=8),
+    st.sampled_from([0.0, 20.0, 20.5, 50.0, 50.5, 99.0, 99.5, 100.0, 150.0]),
+    st.integers(0, 2**32 - 1),
+)
+@settings(max_examples=400)
+def test_same_choice_holds_for_every_clearance_it_allows(upper_list: list[float], floor: float, seed: int) -> None:
+    """Whenever same_choice says so, every c <= upper with c[k] >= floor picks k (checked on random such c)."""
+    enough = 100.0
+    upper = np.array(upper_list)
+    k = nominal_pick(upper, enough)
+    floor = min(floor, float(upper[k]))
+    if not same_choice(upper, floor, enough):
+        return
+    rng = np.random.default_rng(seed)
+    values = np.array([0.0, 20.0, 50.0, 99.0, 100.0, 101.0, 150.0, floor, np.nextafter(floor, np.inf)])
+    for _ in range(100):
+        # Each entry at its upper bound, or anything below it (ties with the floor included).
+        c = np.where(rng.random(upper.size) < 0.5, upper, np.minimum(upper, rng.choice(values, upper.size)))
+        c[k] = rng.choice([floor, float(upper[k]), min(max(float(rng.choice(values)), floor), float(upper[k]))])
+        assert nominal_pick(c, enough) == k, (upper, floor, c)
+
+
+def _crowd(eng: TrafficEngine, seed: int, t: float) -> None:
+    """Boats close together among AIS traffic (most lines and anchors unproven), a few with an MMSI."""
+    rng = np.random.default_rng(seed)
+    spread = float(rng.choice([800.0, 1500.0, 2500.0]))
+    for i in range(int(rng.integers(5, 10))):
+        x, y = rng.uniform(-spread, spread, 2)
+        course = rng.uniform(0, 2 * np.pi)
+        end = (x + 3000.0 * np.cos(course), y + 3000.0 * np.sin(course))
+        cog = float((90.0 - np.degrees(course)) % 360.0)
+        bid = f"b{i + 1}"
+        eng.on_mission(mission(bid, ((x, y), end)))
+        kw: dict[str, object] = {"mmsi": 200_000_000 + i} if i % 3 == 2 else {}
+        st_ = status(t, x, y, boat_id=bid, sog=float(rng.uniform(1.0, 5.0)), heading_deg=cog, cog_deg=cog, **kw)
+        assert eng.on_status(st_) == ""
+        eng.on_wind(bid, t, float(rng.uniform(0, 360)), float(rng.uniform(3.0, 10.0)))
+    for j in range(int(rng.integers(8, 25))):
+        x, y = rng.uniform(-spread, spread, 2)
+        eng.ingest_nmea(ais(300_000_000 + j, x, y, float(rng.uniform(0, 360)), float(rng.uniform(1, 9)), t - 1.0), t)
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_crowded_batched_fallback_equals_the_per_boat_one(seed: int) -> None:
+    params = EngineParams(period_s=60.0, heard_s=0.0)
+    batched, reference = TrafficEngine(params), TrafficEngine(params, batch_boats=False)
+    for eng in (batched, reference):
+        _crowd(eng, seed, 100.0)
+    for k in range(2):
+        t = 100.0 + 60.0 * k
+        if k:
+            for eng in (batched, reference):
+                for boat in list(eng.boats.values()):
+                    eng.on_status(boat.status.model_copy(update={"t": t}))
+        got = batched.cycle(t)
+        want = reference.cycle(t)
+        assert got.verdicts == want.verdicts
+        assert got.stats == want.stats
+
+
+def test_the_crowds_fall_back_with_fleet_columns_not_asked(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The comparison above is only worth something if its fallbacks meet unasked fleet columns, settle some
+    choices without them and ask for others."""
+    seen = {"unknown": 0, "asked": 0, "fallback": 0}
+    original = TrafficEngine._nominal_fleet
+    from common.traffic.proofs import WindowedContacts
+
+    pairs = WindowedContacts.pairs
+
+    def spy(self: TrafficEngine, *args: object) -> int:
+        seen["fallback"] += 1
+        seen["unknown"] += int(np.asarray(args[5]).size > 0)
+        return original(self, *args)  # type: ignore[arg-type]
+
+    def spy_pairs(self: WindowedContacts, *args: np.ndarray) -> np.ndarray:
+        import inspect
+
+        if any(f.function == "ask" for f in inspect.stack()[1:3]):
+            seen["asked"] += 1
+        return pairs(self, *args)
+
+    monkeypatch.setattr(TrafficEngine, "_nominal_fleet", spy)
+    monkeypatch.setattr(WindowedContacts, "pairs", spy_pairs)
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["fallback"] > 20, seen
+    assert seen["unknown"] > 5, seen
+    assert seen["asked"] > 0, seen
