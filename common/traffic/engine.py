@@ -104,6 +104,7 @@ from common.traffic.reach import (
     square,
     sum_up,
     time_grid,
+    windows_batch,
     windows_many,
 )
 from common.traffic.shard import in_shard
@@ -941,13 +942,14 @@ class TrafficEngine:
             line_a, line_b = stack([g.line_win[ids[r]] for r in rows])
             ok_line[rows] = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
-        anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
-        anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
-        anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
-        # Their plans as contacts once anchored (the later boats' rechecks), for every boat that may anchor.
         if self.batch_boats and may:
-            plan_a, plan_b = windows_many([self._anchored_traj(g.geo[ids[r]]) for r in may], g.grid)
+            anchor_a, anchor_b, plan_a, plan_b = self._anchor_windows(g, mine, may)
+            # Their plans as contacts once anchored (the later boats' rechecks), for every boat that may anchor.
             g.anchored.update((ids[r], (plan_a[n], plan_b[n])) for n, r in enumerate(may))
+        else:
+            anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
+            anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
+        anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
@@ -1000,9 +1002,15 @@ class TrafficEngine:
                     escape[r] = (*cands[r], np.asarray(ok[at : at + k], dtype=bool))
                     at += k
         # Per boat, the fleet columns within near_m (one broadcast: the per-boat arithmetic, element by element).
+        # hypot is at least each coordinate's magnitude (faithfully rounded), so only the pairs within near_m
+        # along both axes need it.
         own_xy = np.array([g.geo[i].xy for i in ids], dtype=np.float64).reshape(len(ids), 1, 2)
-        rel = g.pos[None] - own_xy
-        within = np.hypot(rel[..., 0], rel[..., 1]) <= g.near_m
+        dx = g.pos[None, :, 0] - own_xy[..., 0]
+        dy = g.pos[None, :, 1] - own_xy[..., 1]
+        within = np.abs(dx) <= g.near_m
+        within &= np.abs(dy) <= g.near_m
+        box_r, box_c = np.nonzero(within)
+        within[box_r, box_c] = np.hypot(dx[box_r, box_c], dy[box_r, box_c]) <= g.near_m
         near_cols = {i: g.fleet_col[within[n]] for n, i in enumerate(ids)}
         # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
         # columns of boats re-planned before it (_decide_boat).
@@ -1124,20 +1132,31 @@ class TrafficEngine:
             res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
             batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
+        m_ais = g.m_ais
+        if self.batch_boats:  # the AIS columns are settled in _batched (and no AIS column is fixed)
+            ais_ok = bool(batch.line_ais_ok[r])
+            line_all = ais_ok and bool(line_ok[m_ais:].all())
+            fleet_fixed = ais_ok and bool((line_ok[m_ais:] | g.fixed[m_ais:]).all())
+        else:
+            line_all = bool(line_ok.all())
+            fleet_fixed = bool((line_ok | g.fixed).all())
         was_anchored = b.avoidance.mode == "anchor"
-        b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
+        b.avoidance, paper_action, until = step(b.avoidance, t, line_all, p.avoidance)
 
         def anchor_proof() -> tuple[bool, list[int]]:
             if win is None:  # not foreseen (cannot happen: the machine anchors only then)
                 w = self._anchor_win(g, b)
                 ok_ais = g.proof.matrix(w[0][None], w[1][None], np.arange(g.m_ais, dtype=np.intp))[0]
                 ok_near = g.proof.matrix(w[0][None], w[1][None], near, own_col)[0]
+                proven = bool(ok_ais.all() and ok_near.all())
             elif ok_fleet is None:  # the reference: against the fleet's current plans, one boat at a time
                 ok_ais = batch.ok_anchor_ais[r]
                 ok_near = g.proof.matrix(win[0][None], win[1][None], near, own_col)[0]
+                proven = bool(ok_ais.all() and ok_near.all())
             else:
                 ok_ais, ok_near = batch.ok_anchor_ais[r], ok_fleet
-            if ok_ais.all() and ok_near.all():
+                proven = bool(batch.anchor_ais_ok[r] and ok_near.all())
+            if proven:
                 return True, []
             bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]))
             bad.update(self._names(~ok_near, batch.mmsi[near]))
@@ -1170,7 +1189,7 @@ class TrafficEngine:
         )
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
-        only_fleet = p.prefer_evasion_from_fleet and not bool(line_ok.all()) and bool((line_ok | g.fixed).all())
+        only_fleet = p.prefer_evasion_from_fleet and not line_all and fleet_fixed
         d = decide(
             paper_action,
             until,
@@ -1609,6 +1628,40 @@ class TrafficEngine:
         anchored = v.action == "anchor" and (v.anchor_until or v.valid_until) > t
         evading = v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until
         return not (anchored or evading)
+
+    def _anchor_windows(
+        self, g: _Group, mine: Sequence[FleetBoat], rows: Sequence[int]
+    ) -> tuple[Array, Array, Array, Array]:
+        """The windows of :func:`common.traffic.reach.anchor_traj` and of :meth:`_anchored_traj` of the boats
+        ``rows``, as :func:`windows_many` gives them (both one piece over the horizon: one
+        :func:`windows_batch` call each), their boxes widened as arrays (elementwise: the floats of one call per
+        boat)."""
+        p = self.params
+        geos = [g.geo[mine[r].boat_id] for r in rows]
+        n = len(rows)
+        still = np.repeat(square(TINY_MPS)[None], n, axis=0)
+        starts = np.stack([g.line[mine[r].boat_id].start for r in rows])
+        radius = np.array(
+            [
+                prod_up((2.0 if mine[r].status.mode == "anchor" else 1.0) * p.anchor_radius_m, x.k, SPHERE_SCALE_HI)
+                for r, x in zip(rows, geos, strict=True)
+            ],
+            dtype=np.float64,
+        )
+        anchor_a, anchor_b = windows_batch([(0.0, p.horizon_s, still, grow(starts, radius))], g.grid)
+        # _anchored_traj: within twice the anchor radius of where it is (point_box, then grow).
+        xy = np.array([x.xy for x in geos], dtype=np.float64).reshape(n, 2)
+        points = np.stack([xy, xy], axis=-1)
+        gps = np.array(
+            [
+                sum_up(prod_up(p.gps_accuracy_m, x.k, SPHERE_SCALE_HI), prod_up(map_speed(x.v_max, x), x.dt_s))
+                for x in geos
+            ],
+            dtype=np.float64,
+        )
+        twice = np.array([2.0 * prod_up(p.anchor_radius_m, x.k, SPHERE_SCALE_HI) for x in geos], dtype=np.float64)
+        plan_a, plan_b = windows_batch([(0.0, p.horizon_s, still, grow(grow(points, gps), twice))], g.grid)
+        return anchor_a, anchor_b, plan_a, plan_b
 
     def _anchored_traj(self, g: Geometry) -> Traj:
         """An anchored fleet boat as a contact: within twice the anchor radius of where it is."""
