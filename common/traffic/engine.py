@@ -445,7 +445,7 @@ def nominal_clearance_upto(  # noqa: PLR0917
     """:func:`nominal_clearance_pairs` as far as the fallback's choice needs it: exact where it is below
     ``enough_m``, at least ``enough_m`` where it is (the pairs :func:`nominal_far` clears left out). The first
     candidate with ``enough_m`` and, when there is none, every value are the same, so :meth:`_nominal_choice`
-    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_batch.py)."""
+    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py)."""
     keep = ~nominal_far(own, con, k_of, c_of, enough_m)
     return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
 
