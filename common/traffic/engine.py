@@ -62,7 +62,9 @@ from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
     wind_from_deg_to_psi,
+    wrap_360,
     wrap_lon_deg,
+    wrap_pi_array_unchecked,
 )
 from common.geodesy import distance_m, line_frame
 from common.intervals import sub_up
@@ -230,6 +232,9 @@ class _Batch:
     ahead_known: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     ahead_line: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     ahead_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    # Per row, its escape courses as a verdict reads them back where not the candidate's float, with their
+    # windows (TrafficEngine._escape_readback).
+    escape_back: dict[int, tuple[Array, Array, Array]] = field(default_factory=dict)
     # What the rechecks need (TrafficEngine._decide_boat): per row, its line and its anchor proven against
     # every AIS contact, whether its anchor is foreseen; per column, whether it has an MMSI to name; the
     # windows of every row's line then of every foreseen anchor, stacked, and per row its anchor's index (-1).
@@ -448,6 +453,16 @@ def nominal_clearance_upto(  # noqa: PLR0917
     chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py)."""
     keep = ~nominal_far(own, con, k_of, c_of, enough_m)
     return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
+
+
+def readback_courses(courses_rad: Array) -> Array:
+    """The courses (paper frame) a verdict gives back: each one's compass degrees as
+    :func:`common.traffic.decide.decide` writes them, read back with :func:`compass_deg_to_theta`; the scalar
+    functions' float operations as arrays (``math.degrees`` and ``math.radians`` are one product by the same
+    constant; the wraps' array forms are theirs: tests/unit/test_traffic_nominal.py). Finite courses only."""
+    deg = wrap_360(wrap_360(90.0 - courses_rad * (180.0 / math.pi)))
+    deg = np.where(deg >= 360.0, 0.0, deg)
+    return wrap_pi_array_unchecked(math.pi / 2 - deg * (math.pi / 180.0))
 
 
 def nominal_pick(clear: Array, enough_m: float) -> int:
@@ -908,8 +923,55 @@ class TrafficEngine:
         if not self.batch_boats or v.action != "evade" or v.evade_course_deg is None or r not in batch.escape:
             return None
         courses, wa, wb, _ = batch.escape[r]
-        js = np.flatnonzero(courses == compass_deg_to_theta(v.evade_course_deg))
-        return (wa[js[0]], wb[js[0]]) if js.size else None
+        course = compass_deg_to_theta(v.evade_course_deg)
+        js = np.flatnonzero(courses == course)
+        if js.size:
+            return wa[js[0]], wb[js[0]]
+        # Else the windows of the candidates' courses as read back, where they differ (_escape_readback).
+        back = batch.escape_back.get(r)
+        if back is None:
+            return None
+        js = np.flatnonzero(back[0] == course)
+        return (back[1][js[0]], back[2][js[0]]) if js.size else None
+
+    def _escape_readback(
+        self, g: _Group, mine: Sequence[FleetBoat], escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]]
+    ) -> dict[int, tuple[Array, Array, Array]]:
+        """Per boat with escape candidates, the courses :meth:`_plan` reads back from a verdict's compass
+        degrees (:func:`readback_courses`) that are not the candidate's float, with their windows
+        (:func:`evade_windows_many`, evade_trajs' arithmetic, of the boat's line, geometry and wind), for
+        every boat in one call: the evasion chosen is then planned without an evade_trajs of its own."""
+        rows = [r for r in escape if escape[r][0].size]
+        if not rows:
+            return {}
+        back = readback_courses(np.concatenate([escape[r][0] for r in rows]))
+        kept, alt = [], []
+        at = 0
+        for r in rows:
+            k = escape[r][0].size
+            b = back[at : at + k]
+            at += k
+            b = b[b != escape[r][0]]
+            if b.size:
+                kept.append(r)
+                alt.append(b)
+        if not kept:
+            return {}
+        ids = [mine[r].boat_id for r in kept]
+        wa, wb = evade_windows_many(
+            alt,
+            [g.line[i] for i in ids],
+            [g.geo[i] for i in ids],
+            self.params,
+            [self._wind(mine[r])[1] for r in kept],
+            g.grid,
+        )
+        out: dict[int, tuple[Array, Array, Array]] = {}
+        at = 0
+        for r, b in zip(kept, alt, strict=True):
+            out[r] = (b, wa[at : at + b.size], wb[at : at + b.size])
+            at += b.size
+        return out
 
     #: The group whose evading boats' plan windows _group_evade_win holds, and those windows per boat (with the
     #: verdict's course they are of).
@@ -1060,6 +1122,7 @@ class TrafficEngine:
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
         changed = np.zeros(len(g.proof), dtype=bool)
         ahead = np.zeros_like(within) if self.batch_boats else np.zeros((0, 0), dtype=bool)
+        escape_back = self._escape_readback(g, mine, escape) if self.batch_boats else {}
         batch = _Batch(
             ok_line,
             anchor_win,
@@ -1075,6 +1138,7 @@ class TrafficEngine:
             ahead_known=ahead,
             ahead_line=ahead.copy(),
             ahead_anchor=ahead.copy(),
+            escape_back=escape_back,
         )
         if self.batch_boats:
             n = len(mine)
@@ -1728,8 +1792,7 @@ class TrafficEngine:
         """The MMSIs of the columns of ``mask``, ascending, each once; ``mmsi`` per column from
         :meth:`_nameable` (-1: none to name)."""
         got = mmsi[mask]
-        names: list[int] = np.unique(got[got >= 0]).tolist()
-        return names
+        return sorted(set(got[got >= 0].tolist()))
 
     @staticmethod
     def _nameable(mmsi: Sequence[int | None], m_ais: int) -> NDArray[np.int64]:

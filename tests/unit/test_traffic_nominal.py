@@ -11,12 +11,16 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from common.frames import compass_deg_to_theta
 from common.traffic import EngineParams, TrafficEngine
+from common.traffic.decide import _compass
 from common.traffic.engine import (
     NOMINAL_BOUND_M,
     nominal_chords,
@@ -26,6 +30,7 @@ from common.traffic.engine import (
     nominal_one_clearance,
     nominal_pair_clearance,
     nominal_pick,
+    readback_courses,
     same_choice,
 )
 from tests.unit.test_traffic_engine import ais, mission, status
@@ -210,3 +215,13 @@ def test_the_crowds_fall_back_with_fleet_columns_not_asked(monkeypatch: pytest.M
     assert seen["fallback"] > 20, seen
     assert seen["unknown"] > 5, seen
     assert seen["asked"] > 0, seen
+
+
+@given(st.lists(st.floats(-math.pi, math.pi, allow_nan=False), min_size=1, max_size=50))
+def test_courses_read_back_as_arrays_give_the_scalar_floats(courses: list[float]) -> None:
+    """An evading boat's plan takes the windows batched for its course as the verdict reads it back
+    (TrafficEngine._escape_readback): only worth it if the array read-back is the scalar one, float for float."""
+    edges = [math.pi, -math.pi, 0.0, -0.0, math.pi / 2, -math.pi / 2, 1e-17, -1e-17, math.nextafter(math.pi, 0.0)]
+    values = np.array(courses + edges)
+    want = np.array([compass_deg_to_theta(_compass(float(c))) for c in values])
+    np.testing.assert_array_equal(readback_courses(values), want)
