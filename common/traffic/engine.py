@@ -459,10 +459,13 @@ def readback_courses(courses_rad: Array) -> Array:
     """The courses (paper frame) a verdict gives back: each one's compass degrees as
     :func:`common.traffic.decide.decide` writes them, read back with :func:`compass_deg_to_theta`; the scalar
     functions' float operations as arrays (``math.degrees`` and ``math.radians`` are one product by the same
-    constant; the wraps' array forms are theirs: tests/unit/test_traffic_nominal.py). Finite courses only."""
-    deg = wrap_360(wrap_360(90.0 - courses_rad * (180.0 / math.pi)))
+    constant; the wraps' array forms are theirs: tests/unit/test_traffic_nominal.py). A course that is not
+    finite reads back as NaN (equal to nothing)."""
+    finite = np.isfinite(courses_rad)
+    deg = wrap_360(wrap_360(90.0 - np.where(finite, courses_rad, 0.0) * (180.0 / math.pi)))
     deg = np.where(deg >= 360.0, 0.0, deg)
-    return wrap_pi_array_unchecked(math.pi / 2 - deg * (math.pi / 180.0))
+    out: Array = np.where(finite, wrap_pi_array_unchecked(math.pi / 2 - deg * (math.pi / 180.0)), np.nan)
+    return out
 
 
 def nominal_pick(clear: Array, enough_m: float) -> int:
