@@ -62,7 +62,9 @@ from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
     wind_from_deg_to_psi,
+    wrap_360,
     wrap_lon_deg,
+    wrap_pi_array_unchecked,
 )
 from common.geodesy import distance_m, line_frame
 from common.intervals import sub_up
@@ -105,6 +107,7 @@ from common.traffic.reach import (
     square,
     sum_up,
     time_grid,
+    windows_batch,
     windows_many,
 )
 from common.traffic.shard import in_shard
@@ -187,6 +190,21 @@ class _Reach:
     eps: list[float]
 
 
+@dataclass(frozen=True)
+class NominalChords:
+    """Per trajectory, its box midpoints per window (those of :func:`nominal_clearance_pairs`) as one line
+    ``(x0, y0) + tau (vx, vy)``, ``tau`` the time since the first window's start, within ``dev`` of every
+    window's midpoint segment (inf: no bound, the trajectory is never left out); ``span_s`` is the largest
+    ``tau`` of a window's end."""
+
+    x0: Array
+    y0: Array
+    vx: Array
+    vy: Array
+    dev: Array
+    span_s: float
+
+
 @dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
@@ -201,6 +219,11 @@ class _Batch:
     # Per boat (row), the nominal clearance of its fallback candidates against its unproven AIS contacts
     # (filled lazily, for many boats at once, by TrafficEngine._nominal_ais).
     nominal_ais: dict[int, Array] = field(default_factory=dict)
+    # Per row, its candidates' box midpoints and chords (a, b, chords), and those of the AIS contacts (lazily).
+    nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
+    nominal_con: tuple[Array, Array, NominalChords] | None = None
+    starts: tuple[float, ...] = ()  # the windows' starts (g0 of the grid)
+    mmsi: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # TrafficEngine._names
     boats: Sequence[FleetBoat] = ()  # the group's boats, by row
     # The rechecks proven ahead (TrafficEngine._recheck_ahead): per row, per column re-planned before it, the
     # verdict of its line and of its anchor (None: not asked) against that column's plan; the columns
@@ -210,6 +233,22 @@ class _Batch:
     ahead_known: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     ahead_line: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     ahead_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    # Per row, its escape courses as a verdict reads them back where not the candidate's float, with their
+    # windows (TrafficEngine._escape_readback).
+    escape_back: dict[int, tuple[Array, Array, Array]] = field(default_factory=dict)
+    # What the rechecks need (TrafficEngine._decide_boat): per row, its line and its anchor proven against
+    # every AIS contact, whether its anchor is foreseen; per column, whether it has an MMSI to name; the
+    # windows of every row's line then of every foreseen anchor, stacked, and per row its anchor's index (-1).
+    line_ais_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    anchor_ais_ok: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    has_anchor: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    named: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    own_a: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
+    own_b: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
+    anchor_at: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+
+
+_NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
 
 
 def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
@@ -250,11 +289,51 @@ def nominal_clearance_pairs(  # noqa: PLR0917
     out = np.full(n_own, np.inf)
     if k_of.size == 0:
         return out
+    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of)
+    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
+    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
+    return out
+
+
+def nominal_pair_clearance(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+) -> Array:
+    """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows)."""
     with np.errstate(all="ignore"):
-        px = own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0]  # (P, W)
-        py = own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1]
-        vx = own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0]
-        vy = own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1]
+        return _nominal_min(
+            own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0],  # (P, W)
+            own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1],
+            own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0],
+            own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1],
+            lengths,
+        )
+
+
+def nominal_one_clearance(
+    own_mid_a: Array, own_mid_b: Array, con_mid_a: Array, con_mid_b: Array, lengths: Sequence[float]
+) -> Array:
+    """(C,): :func:`nominal_pair_clearance` of one trajectory (midpoints (W, 2)) against each contact
+    (C, W, 2): the same float operations, broadcast rather than gathered."""
+    with np.errstate(all="ignore"):
+        return _nominal_min(
+            own_mid_b[None, :, 0] - con_mid_b[:, :, 0],
+            own_mid_b[None, :, 1] - con_mid_b[:, :, 1],
+            own_mid_a[None, :, 0] - con_mid_a[:, :, 0],
+            own_mid_a[None, :, 1] - con_mid_a[:, :, 1],
+            lengths,
+        )
+
+
+def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[float]) -> Array:
+    """Per pair (rows of (P, W)), the smallest distance of ``p + s v`` from 0 over ``s`` in ``[0, L_w]`` and the
+    windows (0 where it is not finite); consumes its arguments."""
+    with np.errstate(all="ignore"):
         vv = vx * vx
         vv += vy * vy
         pv = px * vx
@@ -269,10 +348,146 @@ def nominal_clearance_pairs(  # noqa: PLR0917
         vy += py
         d = np.hypot(vx, vy)
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
-    per_pair = d.min(axis=1)
-    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
-    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
+    per_pair: Array = d.min(axis=1)
+    return per_pair
+
+
+#: The nominal fallback's pre-filter (:func:`nominal_far`): a pair is left out when its lower bound clears
+#: ``nominal_clear_m`` by this much. Every coordinate, window end and velocity times window length used is
+#: at most ``NOMINAL_BOUND_M`` (else the trajectory gets no bound), so the float errors of the bound and of
+#: :func:`nominal_clearance_pairs`' own arithmetic are some ulps of 1e6 m: below 1e-6 m, far below the slack.
+NOMINAL_SLACK_M = 1.0
+NOMINAL_BOUND_M = 1.0e6
+
+
+def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], lengths: Sequence[float]) -> NominalChords:
+    """:class:`NominalChords` of trajectories given by their box midpoints (N, W, 2) per window starting at
+    ``starts_s`` (the grid's ``g0``) of ``lengths``: the chord from the first window's start to the last one's
+    end, ``dev`` the largest distance of a window's end point (``s = 0`` and ``s = L_w``) from it.
+
+    Why ``dev`` bounds every point: in window w the midpoint is ``mid_b + s mid_a``, s in ``[0, L_w]``, at
+    ``tau = g0_w - g0_0 + s``; its difference from the chord is affine in s, so its length (convex) is
+    largest at an end of the window."""
+    n = mid_a.shape[0]
+    g0 = np.asarray(starts_s, dtype=np.float64)
+    span = np.asarray(lengths, dtype=np.float64)
+    tau0 = g0 - g0[0]
+    tau1 = tau0 + span
+    last = float(tau1[-1]) if tau1.size else 0.0
+    if n == 0 or g0.size == 0:
+        empty = np.zeros(n)
+        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), max(last, 0.0))
+    with np.errstate(all="ignore"):
+        ends = mid_b + mid_a * span[:, None]  # (N, W, 2): each window's midpoint at s = L_w
+        x0 = np.ascontiguousarray(mid_b[:, 0, 0])
+        y0 = np.ascontiguousarray(mid_b[:, 0, 1])
+        if last > 0.0:
+            vx = (ends[:, -1, 0] - x0) / last
+            vy = (ends[:, -1, 1] - y0) / last
+        else:
+            vx, vy = np.zeros(n), np.zeros(n)
+        dev = np.zeros(n)
+        for pts, tau in ((mid_b, tau0), (ends, tau1)):
+            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
+            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
+            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
+        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
+    usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)  # (NaN fails the first: never usable)
+    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), max(float(np.max(tau1)), 0.0))
+
+
+def nominal_far(
+    own: NominalChords, con: NominalChords, k_of: NDArray[np.intp], c_of: NDArray[np.intp], enough_m: float
+) -> NDArray[np.bool_]:
+    """(P,): pairs (trajectory ``k_of[i]``, contact ``c_of[i]``) whose :func:`nominal_clearance_pairs`
+    clearance is at least ``enough_m`` for sure: the chords' closest approach over ``[0, span_s]`` less both
+    ``dev`` is at least ``enough_m + NOMINAL_SLACK_M``.
+
+    Why that bounds the clearance from below: at any time of any window, own and contact midpoints are
+    within ``dev`` of their chords (:func:`nominal_chords`), so their distance is at least the chords'
+    distance then, less both ``dev``; the chords' distance is at least their closest approach over every
+    time of the windows. The float arithmetic of both sides errs by far less than the slack (its comment)."""
+    with np.errstate(all="ignore"):
+        px = own.x0[k_of] - con.x0[c_of]
+        py = own.y0[k_of] - con.y0[c_of]
+        vx = own.vx[k_of] - con.vx[c_of]
+        vy = own.vy[k_of] - con.vy[c_of]
+        vv = vx * vx
+        vv += vy * vy
+        pv = px * vx
+        pv += py * vy
+        np.negative(pv, out=pv)
+        t = np.zeros_like(vv)
+        np.divide(pv, vv, out=t, where=vv > 0.0)
+        np.clip(t, 0.0, max(own.span_s, con.span_s), out=t)
+        vx *= t
+        px += vx
+        vy *= t
+        py += vy
+        px *= px
+        py *= py
+        px += py  # the squared closest approach
+        reach = own.dev[k_of] + con.dev[c_of]
+        reach += enough_m + NOMINAL_SLACK_M
+        far = np.isfinite(reach) & (reach > 0.0)
+        reach *= reach
+        far &= px >= reach  # NaN: not far
+    return far
+
+
+def nominal_clearance_upto(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+    n_own: int,
+    enough_m: float,
+    own: NominalChords,
+    con: NominalChords,
+) -> Array:
+    """:func:`nominal_clearance_pairs` as far as the fallback's choice needs it: exact where it is below
+    ``enough_m``, at least ``enough_m`` where it is (the pairs :func:`nominal_far` clears left out). The first
+    candidate with ``enough_m`` and, when there is none, every value are the same, so :meth:`_nominal_choice`
+    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py)."""
+    keep = ~nominal_far(own, con, k_of, c_of, enough_m)
+    return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
+
+
+def readback_courses(courses_rad: Array) -> Array:
+    """The courses (paper frame) a verdict gives back: each one's compass degrees as
+    :func:`common.traffic.decide.decide` writes them, read back with :func:`compass_deg_to_theta`; the scalar
+    functions' float operations as arrays (``math.degrees`` and ``math.radians`` are one product by the same
+    constant; the wraps' array forms are theirs: tests/unit/test_traffic_nominal.py). A course that is not
+    finite reads back as NaN (equal to nothing)."""
+    finite = np.isfinite(courses_rad)
+    deg = wrap_360(wrap_360(90.0 - np.where(finite, courses_rad, 0.0) * (180.0 / math.pi)))
+    deg = np.where(deg >= 360.0, 0.0, deg)
+    out: Array = np.where(finite, wrap_pi_array_unchecked(math.pi / 2 - deg * (math.pi / 180.0)), np.nan)
     return out
+
+
+def nominal_pick(clear: Array, enough_m: float) -> int:
+    """The fallback's choice among candidates of clearances ``clear``: the first with ``enough_m``, else the
+    first with the largest."""
+    enough = np.flatnonzero(clear >= enough_m)
+    return int(enough[0]) if enough.size else int(np.argmax(clear))
+
+
+def same_choice(upper: Array, floor: float, enough_m: float) -> bool:
+    """Whether :func:`nominal_pick` gives ``k = nominal_pick(upper)`` for every clearance vector ``c`` with
+    ``c <= upper`` (elementwise: each a minimum over ``upper``'s contacts and some others) and ``c[k] >=
+    floor``.
+
+    With enough in ``upper[k]``: every candidate before k is below ``enough_m`` in ``upper``, so in ``c``; k
+    stays chosen if ``floor`` is enough. Without: nothing has enough in ``c`` either, and k stays the first
+    largest if ``floor`` is above every earlier ``upper`` and not below any later one."""
+    k = nominal_pick(upper, enough_m)
+    if upper[k] >= enough_m:
+        return bool(floor >= enough_m)
+    return bool((upper[:k] < floor).all() and (upper[k + 1 :] <= floor).all())
 
 
 class TrafficEngine:
@@ -845,12 +1060,98 @@ class TrafficEngine:
         if not self.batch_boats or v.action != "evade" or v.evade_course_deg is None or r not in batch.escape:
             return None
         courses, wa, wb, _ = batch.escape[r]
-        js = np.flatnonzero(courses == compass_deg_to_theta(v.evade_course_deg))
-        return (wa[js[0]], wb[js[0]]) if js.size else None
+        course = compass_deg_to_theta(v.evade_course_deg)
+        js = np.flatnonzero(courses == course)
+        if js.size:
+            return wa[js[0]], wb[js[0]]
+        # Else the windows of the candidates' courses as read back, where they differ (_escape_readback).
+        back = batch.escape_back.get(r)
+        if back is None:
+            return None
+        js = np.flatnonzero(back[0] == course)
+        return (back[1][js[0]], back[2][js[0]]) if js.size else None
+
+    def _escape_readback(
+        self, g: _Group, mine: Sequence[FleetBoat], escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]]
+    ) -> dict[int, tuple[Array, Array, Array]]:
+        """Per boat with escape candidates, the courses :meth:`_plan` reads back from a verdict's compass
+        degrees (:func:`readback_courses`) that are not the candidate's float, with their windows
+        (:func:`evade_windows_many`, evade_trajs' arithmetic, of the boat's line, geometry and wind), for
+        every boat in one call: the evasion chosen is then planned without an evade_trajs of its own."""
+        rows = [r for r in escape if escape[r][0].size]
+        if not rows:
+            return {}
+        back = readback_courses(np.concatenate([escape[r][0] for r in rows]))
+        kept, alt = [], []
+        at = 0
+        for r in rows:
+            k = escape[r][0].size
+            b = back[at : at + k]
+            at += k
+            b = b[b != escape[r][0]]
+            if b.size:
+                kept.append(r)
+                alt.append(b)
+        if not kept:
+            return {}
+        ids = [mine[r].boat_id for r in kept]
+        wa, wb = evade_windows_many(
+            alt,
+            [g.line[i] for i in ids],
+            [g.geo[i] for i in ids],
+            self.params,
+            [self._wind(mine[r])[1] for r in kept],
+            g.grid,
+        )
+        out: dict[int, tuple[Array, Array, Array]] = {}
+        at = 0
+        for r, b in zip(kept, alt, strict=True):
+            out[r] = (b, wa[at : at + b.size], wb[at : at + b.size])
+            at += b.size
+        return out
+
+    #: The group whose evading boats' plan windows _group_evade_win holds, and those windows per boat (with the
+    #: verdict's course they are of).
+    _evade_group: _Group | None = None
+    _evade_wins: dict[str, tuple[float, Array, Array]]
+
+    def _group_evade_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array] | None:
+        """The windows of the boat's evasion in force (:meth:`_plan`'s evade_trajs of its verdict's course),
+        computed at a group's first call for every boat of the group evading then, in one
+        :func:`evade_windows_many` call (its arithmetic is evade_trajs', tests/unit/test_line_batch.py); None
+        for a boat not evading then, or since on another course."""
+        p = self.params
+        if self._evade_group is not g:
+            evading: list[tuple[FleetBoat, float]] = []
+            for i in g.col if p.verdicts_obeyed else ():
+                x = self.boats.get(i)
+                v = x.verdict if x is not None else None
+                if x is None or v is None or v.action != "evade" or v.evade_course_deg is None:
+                    continue
+                if g.t <= v.valid_until:
+                    evading.append((x, v.evade_course_deg))
+            winds = [w if psi is not None else 0.0 for psi, w in (self._wind(x) for x, _ in evading)]
+            wa, wb = evade_windows_many(
+                [np.array([compass_deg_to_theta(deg)]) for _, deg in evading],
+                [g.line[x.boat_id] for x, _ in evading],
+                [g.geo[x.boat_id] for x, _ in evading],
+                p,
+                winds,
+                g.grid,
+            )
+            self._evade_wins = {x.boat_id: (deg, wa[n], wb[n]) for n, (x, deg) in enumerate(evading)}
+            self._evade_group = g
+        v = b.verdict
+        hit = self._evade_wins.get(b.boat_id)
+        if hit is None or v is None or v.evade_course_deg != hit[0]:
+            return None
+        return hit[1], hit[2]
 
     def _set_plan(self, g: _Group, b: FleetBoat, evade_win: tuple[Array, Array] | None = None) -> bool:
         """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
         g.fixed[g.col[b.boat_id]] = self._fixed(b, g.t)
+        if evade_win is None and self.batch_boats and not self._plans_line(b, g.t):
+            evade_win = self._group_evade_win(g, b)
         geo = g.geo[b.boat_id]
         pa, pb = self._plan(
             b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id), evade_win
@@ -876,16 +1177,17 @@ class TrafficEngine:
 
         ok_line = np.ones((len(mine), len(g.proof)), dtype=bool)
         for rows in per:
-            oa, ob = stack([g.line_win[ids[r]] for r in rows])
-            ok_line[rows] = g.proof.matrix(oa, ob, None, [g.col[ids[r]] for r in rows])
+            line_a, line_b = stack([g.line_win[ids[r]] for r in rows])
+            ok_line[rows] = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
-        anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
-        anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
-        anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
-        # Their plans as contacts once anchored (the later boats' rechecks), for every boat that may anchor.
         if self.batch_boats and may:
-            plan_a, plan_b = windows_many([self._anchored_traj(g.geo[ids[r]]) for r in may], g.grid)
+            anchor_a, anchor_b, plan_a, plan_b = self._anchor_windows(g, mine, may)
+            # Their plans as contacts once anchored (the later boats' rechecks), for every boat that may anchor.
             g.anchored.update((ids[r], (plan_a[n], plan_b[n])) for n, r in enumerate(may))
+        else:
+            anchor_trajs = [anchor_traj(g.line[ids[r]], g.geo[ids[r]], p, mine[r].status.mode == "anchor") for r in may]
+            anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
+        anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
@@ -938,9 +1240,15 @@ class TrafficEngine:
                     escape[r] = (*cands[r], np.asarray(ok[at : at + k], dtype=bool))
                     at += k
         # Per boat, the fleet columns within near_m (one broadcast: the per-boat arithmetic, element by element).
+        # hypot is at least each coordinate's magnitude (faithfully rounded), so only the pairs within near_m
+        # along both axes need it.
         own_xy = np.array([g.geo[i].xy for i in ids], dtype=np.float64).reshape(len(ids), 1, 2)
-        rel = g.pos[None] - own_xy
-        within = np.hypot(rel[..., 0], rel[..., 1]) <= g.near_m
+        dx = g.pos[None, :, 0] - own_xy[..., 0]
+        dy = g.pos[None, :, 1] - own_xy[..., 1]
+        within = np.abs(dx) <= g.near_m
+        within &= np.abs(dy) <= g.near_m
+        box_r, box_c = np.nonzero(within)
+        within[box_r, box_c] = np.hypot(dx[box_r, box_c], dy[box_r, box_c]) <= g.near_m
         near_cols = {i: g.fleet_col[within[n]] for n, i in enumerate(ids)}
         # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
         # columns of boats re-planned before it (_decide_boat).
@@ -951,7 +1259,8 @@ class TrafficEngine:
                 ok_anchor_fleet.update((r, res[n]) for n, r in enumerate(rows))
         changed = np.zeros(len(g.proof), dtype=bool)
         ahead = np.zeros_like(within) if self.batch_boats else np.zeros((0, 0), dtype=bool)
-        return _Batch(
+        escape_back = self._escape_readback(g, mine, escape) if self.batch_boats else {}
+        batch = _Batch(
             ok_line,
             anchor_win,
             ok_anchor_ais,
@@ -959,12 +1268,31 @@ class TrafficEngine:
             near_cols,
             ok_anchor_fleet,
             changed,
+            starts=tuple(float(g0) for g0, _ in g.grid),
+            mmsi=self._nameable(g.con_mmsi, g.m_ais),
             boats=mine,
             within=within,
             ahead_known=ahead,
             ahead_line=ahead.copy(),
             ahead_anchor=ahead.copy(),
+            escape_back=escape_back,
         )
+        if self.batch_boats:
+            n = len(mine)
+            batch.line_ais_ok = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
+            batch.has_anchor = np.zeros(n, dtype=bool)
+            batch.anchor_ais_ok = np.zeros(n, dtype=bool)
+            batch.anchor_at = np.full(n, -1, dtype=np.intp)
+            if may:
+                batch.has_anchor[may] = True  # (ok_anchor_fleet holds exactly these)
+                batch.anchor_ais_ok[may] = [bool(ok_anchor_ais[r].all()) for r in may]
+                batch.anchor_at[may] = np.arange(n, n + len(may), dtype=np.intp)
+                batch.own_a = np.concatenate([line_a, anchor_a])
+                batch.own_b = np.concatenate([line_b, anchor_b])
+            else:
+                batch.own_a, batch.own_b = line_a, line_b
+            batch.named = batch.mmsi >= 0
+        return batch
 
     #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
     AHEAD_BLOCK = 50_000
@@ -975,38 +1303,44 @@ class TrafficEngine:
         plans stay for the rest of the group's cycle): the line, and the anchor where the batched anchor
         verdicts are used, of each later boat near such a boat, pair by pair in a few kernel calls
         (:meth:`WindowedContacts.pairs`, the arithmetic of :meth:`WindowedContacts.matrix`). A boat next to
-        one decided just before it asks for a pass; the boats after it mostly find theirs done."""
-        cols = np.array(sorted(set(batch.pending)), dtype=np.intp)
+        one decided just before it asks for a pass; the boats after it mostly find theirs done. Only the pairs
+        :meth:`_decide_boat` reads are proven (:meth:`_needs`); every near pair is marked as done."""
+        cols = np.unique(np.asarray(batch.pending, dtype=np.intp))
         batch.pending.clear()
         if cols.size == 0:
             return
-        mine = batch.boats
         fidx = cols - g.m_ais
         rows, which = np.nonzero(batch.within[r:, fidx])
-        rows += r
         if rows.size == 0:
             return
-        urows, inv = np.unique(rows, return_inverse=True)
-        has_anchor = np.array([q in batch.anchor_win and q in batch.ok_anchor_fleet for q in urows.tolist()])
-        own_a = [g.line_win[mine[q].boat_id][0] for q in urows.tolist()]
-        own_b = [g.line_win[mine[q].boat_id][1] for q in urows.tolist()]
-        anchor_at = np.full(urows.size, -1, dtype=np.intp)
-        for n in np.flatnonzero(has_anchor).tolist():
-            anchor_at[n] = len(own_a)
-            own_a.append(batch.anchor_win[int(urows[n])][0])
-            own_b.append(batch.anchor_win[int(urows[n])][1])
-        with_anchor = np.flatnonzero(has_anchor[inv])
-        po = np.concatenate([inv, anchor_at[inv[with_anchor]]])
-        pc = np.concatenate([cols[which], cols[which[with_anchor]]])
-        oa, ob = np.stack(own_a), np.stack(own_b)
+        rows += r
+        pc_all = cols[which]
+        f = fidx[which]
+        need_line, need_anchor = self._needs(batch, rows, pc_all)
+        po = np.concatenate([rows[need_line], batch.anchor_at[rows[need_anchor]]])
+        pc = np.concatenate([pc_all[need_line], pc_all[need_anchor]])
         ok = np.empty(po.size, dtype=bool)
         for s0 in range(0, po.size, self.AHEAD_BLOCK):
             sl = slice(s0, s0 + self.AHEAD_BLOCK)
-            ok[sl] = g.proof.pairs(oa[po[sl]], ob[po[sl]], g.proof.a[pc[sl]], g.proof.b[pc[sl]])
-        f = fidx[which]
+            ok[sl] = g.proof.pairs(batch.own_a[po[sl]], batch.own_b[po[sl]], g.proof.a[pc[sl]], g.proof.b[pc[sl]])
+        n_line = int(np.count_nonzero(need_line))
         batch.ahead_known[rows, f] = True
-        batch.ahead_line[rows, f] = ok[: rows.size]
-        batch.ahead_anchor[rows[with_anchor], f[with_anchor]] = ok[rows.size :]
+        batch.ahead_line[rows[need_line], f[need_line]] = ok[:n_line]
+        batch.ahead_anchor[rows[need_anchor], f[need_anchor]] = ok[n_line:]
+
+    @staticmethod
+    def _needs(
+        batch: _Batch, rows: NDArray[np.intp], cols: NDArray[np.intp]
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """Per (row, re-planned fleet column) pair, whether :meth:`_decide_boat` reads the verdict of the row's
+        line, of its anchor, against that column. A line (an anchor) already unproven against an AIS contact
+        stays unproven whatever the fleet boats do, so only a column with an MMSI to name (a threat) needs its
+        verdict; the fallback asks for the others it measures against (:meth:`_nominal_fleet`). ``rows``
+        broadcasts against ``cols``."""
+        named = batch.named[cols]
+        line = batch.line_ais_ok[rows] | named
+        anchor = batch.has_anchor[rows] & (batch.anchor_ais_ok[rows] | named)
+        return np.asarray(line, dtype=bool), np.asarray(anchor, dtype=bool)
 
     def _decide_boat(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> SafetyVerdict:
         """One boat's verdict: its line rechecked against the fleet boats re-planned earlier in the cycle, the
@@ -1021,36 +1355,51 @@ class TrafficEngine:
         # Fleet boats re-planned earlier in this cycle: the line (and the anchor, should the machine ask for
         # it) is proven against their new plans, in one call; the other columns keep the batched verdicts.
         recheck = near[batch.changed[near]]
+        unknown = _NO_COLS  # fleet columns whose line verdict is not asked (left False: see _needs)
         if recheck.size and self.batch_boats:
             # Proven ahead, for this boat and the later ones, against every plan re-planned since the last pass.
             f = recheck - g.m_ais
-            if not batch.ahead_known[r, f].all():
+            need_line, need_anchor = self._needs(batch, np.array([r], dtype=np.intp), recheck)
+            need = need_line | need_anchor if ok_fleet is not None else need_line
+            if not batch.ahead_known[r, f[need]].all():
                 self._recheck_ahead(g, batch, r)
-            batch.ok_line[r, recheck] = batch.ahead_line[r, f]
+            batch.ok_line[r, recheck] = batch.ahead_line[r, f] & need_line
+            unknown = recheck[~need_line]
             if ok_fleet is not None:
-                ok_fleet[batch.changed[near]] = batch.ahead_anchor[r, f]
+                ok_fleet[batch.changed[near]] = batch.ahead_anchor[r, f] & need_anchor
         elif recheck.size:
             oa, ob = g.line_win[b.boat_id]
             res = g.proof.matrix(oa[None], ob[None], recheck, own_col)
             batch.ok_line[r, recheck] = res[0]
         line_ok = batch.ok_line[r]
+        m_ais = g.m_ais
+        if self.batch_boats:  # the AIS columns are settled in _batched (and no AIS column is fixed)
+            ais_ok = bool(batch.line_ais_ok[r])
+            line_all = ais_ok and bool(line_ok[m_ais:].all())
+            fleet_fixed = ais_ok and bool((line_ok[m_ais:] | g.fixed[m_ais:]).all())
+        else:
+            line_all = bool(line_ok.all())
+            fleet_fixed = bool((line_ok | g.fixed).all())
         was_anchored = b.avoidance.mode == "anchor"
-        b.avoidance, paper_action, until = step(b.avoidance, t, bool(line_ok.all()), p.avoidance)
+        b.avoidance, paper_action, until = step(b.avoidance, t, line_all, p.avoidance)
 
         def anchor_proof() -> tuple[bool, list[int]]:
             if win is None:  # not foreseen (cannot happen: the machine anchors only then)
                 w = self._anchor_win(g, b)
                 ok_ais = g.proof.matrix(w[0][None], w[1][None], np.arange(g.m_ais, dtype=np.intp))[0]
                 ok_near = g.proof.matrix(w[0][None], w[1][None], near, own_col)[0]
+                proven = bool(ok_ais.all() and ok_near.all())
             elif ok_fleet is None:  # the reference: against the fleet's current plans, one boat at a time
                 ok_ais = batch.ok_anchor_ais[r]
                 ok_near = g.proof.matrix(win[0][None], win[1][None], near, own_col)[0]
+                proven = bool(ok_ais.all() and ok_near.all())
             else:
                 ok_ais, ok_near = batch.ok_anchor_ais[r], ok_fleet
-            if ok_ais.all() and ok_near.all():
+                proven = bool(batch.anchor_ais_ok[r] and ok_near.all())
+            if proven:
                 return True, []
-            bad = set(self._names(~ok_ais, g.con_mmsi[: g.m_ais]))
-            bad |= set(self._names(~ok_near, [g.con_mmsi[int(j)] for j in near]))
+            bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]))
+            bad.update(self._names(~ok_near, batch.mmsi[near]))
             return False, sorted(bad)
 
         def escape_course() -> float | None:
@@ -1066,7 +1415,7 @@ class TrafficEngine:
             return float(courses[int(js[first[0]])]) if first.size else None
 
         def fallback() -> tuple[Action, float | None]:
-            return self._nominal_choice(g, batch, r, b, near)
+            return self._nominal_choice(g, batch, r, b, unknown)
 
         # An evasion preferred to a proven anchor for at most prefer_evasion_max_s: a line that stays blocked
         # (a slow vessel ahead on it, a fleet boat) would otherwise send the boat away for good.
@@ -1080,11 +1429,11 @@ class TrafficEngine:
         )
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
-        only_fleet = p.prefer_evasion_from_fleet and not bool(line_ok.all()) and bool((line_ok | g.fixed).all())
+        only_fleet = p.prefer_evasion_from_fleet and not line_all and fleet_fixed
         d = decide(
             paper_action,
             until,
-            self._names(~line_ok, g.con_mmsi),
+            self._names(~line_ok, batch.mmsi),
             anchor_proof,
             escape_course,
             prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
@@ -1106,14 +1455,15 @@ class TrafficEngine:
         return verdict
 
     def _nominal_choice(
-        self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
+        self, g: _Group, batch: _Batch, r: int, b: FleetBoat, unknown: NDArray[np.intp] = _NO_COLS
     ) -> tuple[Action, float | None]:
         """Nothing proven: the first candidate (the line, the anchor, then the escape courses nearest to the
         line's) whose nominal clearance (:func:`nominal_clearance` against the contacts not proven for the line
         and the AIS contacts not proven for the anchor) is at least ``nominal_clear_m``, else the one with the
         largest; the action and, for an escape, its course (paper frame). "Enough" rather than "most": the
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
-        700 m off the line in 4 minutes for a ship passing 200 m off)."""
+        700 m off the line in 4 minutes for a ship passing 200 m off). ``unknown``: fleet columns whose line
+        verdict was not asked (:meth:`_needs`), proven here if they may matter (:meth:`_nominal_fleet`)."""
         cands_a, cands_b, courses = self._candidates(g, batch, r, b)
         # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
         # anchor): a contact proven clear of where we are and of where our line goes matters little for the
@@ -1121,22 +1471,92 @@ class TrafficEngine:
         cols = self._unproven_cols(g, batch, r, b)
         if cols.size == 0:
             return "anchor", None
-        oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
         if not self.batch_boats:
+            oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
             clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths)
         else:
             # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
-            # (columns re-planned in the cycle) here. A minimum of minima: the same floats.
+            # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below
+            # nominal_clear_m: nominal_clearance_upto).
             if r not in batch.nominal_ais:
                 self._nominal_ais(g, batch, r)
             clear = batch.nominal_ais[r]
             fleet = cols[cols >= g.m_ais]
             if fleet.size:
-                clear = np.minimum(
-                    clear, nominal_clearance(oa, ob, g.proof.a[fleet], g.proof.b[fleet], g.proof.lengths)
-                )
-        enough = np.flatnonzero(clear >= self.params.nominal_clear_m)
-        return courses[int(enough[0]) if enough.size else int(np.argmax(clear))]
+                return courses[self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)]
+        return courses[nominal_pick(clear, self.params.nominal_clear_m)]
+
+    def _nominal_fleet(  # noqa: PLR0917
+        self,
+        g: _Group,
+        batch: _Batch,
+        r: int,
+        b: FleetBoat,
+        fleet: NDArray[np.intp],
+        unknown: NDArray[np.intp],
+        clear: Array,
+    ) -> int:
+        """:meth:`_nominal_choice`'s choice (an index of :meth:`_candidates`) from the clearances ``clear``
+        against the AIS contacts and the fleet columns ``fleet``: those not proven for the line, and those of
+        ``unknown`` (a subset, not asked), proven here for the line, as :meth:`_recheck_ahead` would have,
+        when they may change the choice.
+
+        In turn, while the choice is settled: the candidate chosen against the AIS contacts alone, against
+        every column (it stands whichever count: :func:`same_choice`); the candidates with enough against the
+        AIS contacts, in order (the first that keeps enough against the columns that count); every candidate
+        (the largest clearance, each exact: a column counts if it lowers one)."""
+        enough = self.params.nominal_clear_m
+        mid_a, mid_b = batch.nominal_own[r][:2]
+        k, n = mid_a.shape[0], fleet.size
+        f_mid_a = g.proof.a[fleet].mean(axis=-1)
+        f_mid_b = g.proof.b[fleet].mean(axis=-1)
+        lengths = g.proof.lengths
+        pick = nominal_pick(clear, enough)
+        d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths)
+        if same_choice(clear, min(float(clear[pick]), float(d_pick.min())), enough):
+            return pick
+        # Per column: 0 not asked, 1 counts (not proven for the line), 2 proven for the line.
+        state = np.ones(n, dtype=np.int8)
+        state[np.searchsorted(fleet, unknown)] = 0
+
+        def ask(todo: NDArray[np.intp]) -> None:
+            la, lb = g.line_win[b.boat_id]
+            asked = fleet[todo]
+            ok = g.proof.pairs(
+                np.repeat(la[None], todo.size, axis=0),
+                np.repeat(lb[None], todo.size, axis=0),
+                g.proof.a[asked],
+                g.proof.b[asked],
+            )
+            batch.ok_line[r, asked] = ok
+            state[todo] = np.where(ok, 2, 1)
+
+        def rows(ks: NDArray[np.intp]) -> Array:
+            d: Array = nominal_pair_clearance(
+                mid_a, mid_b, f_mid_a, f_mid_b, lengths, np.repeat(ks, n), np.tile(np.arange(n, dtype=np.intp), ks.size)
+            ).reshape(ks.size, n)
+            return d
+
+        if clear[pick] >= enough:
+            ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)
+            low = rows(ks) < enough
+            todo = np.flatnonzero((state == 0) & low.any(axis=0))
+            if todo.size:
+                ask(todo)
+            kept = np.flatnonzero(~(low & (state == 1)).any(axis=1))
+            if kept.size:
+                return int(ks[kept[0]])
+        # Nothing has enough: the largest clearance, exact.
+        d = rows(np.arange(k, dtype=np.intp))
+        vals = np.minimum(clear, np.where(state == 1, d, np.inf).min(axis=1, initial=np.inf))
+        todo = np.flatnonzero((state == 0) & (d < np.minimum(vals, enough)[:, None]).any(axis=0))
+        if todo.size:
+            pick = nominal_pick(vals, enough)
+            if same_choice(vals, min(float(vals[pick]), float(d[pick, todo].min())), enough):
+                return pick
+            ask(todo)
+            vals = np.minimum(vals, np.where(state == 1, d, np.inf).min(axis=1, initial=np.inf))
+        return nominal_pick(vals, enough)
 
     def _candidates(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat
@@ -1165,14 +1585,16 @@ class TrafficEngine:
         unproven[g.col[b.boat_id]] = False
         return np.flatnonzero(unproven).astype(np.intp)
 
-    #: Pair-windows per :func:`nominal_clearance_pairs` call of :meth:`_nominal_ais` (bounds its memory).
-    NOMINAL_BLOCK = 200_000
+    #: Pair-windows per :meth:`_nominal_ais` block (bounds its memory: the pre-filter's arrays are per pair,
+    #: :func:`nominal_clearance_pairs`' per pair-window it keeps, about a tenth).
+    NOMINAL_BLOCK = 1_000_000
 
     def _nominal_ais(self, g: _Group, batch: _Batch, r: int) -> None:
         """:meth:`_nominal_choice`'s clearances against the AIS contacts, for boat ``r`` and every later boat
         of the group that nothing proves against the AIS contacts alone (line, anchor and every escape course
-        unproven: it falls back if it anchors), in a few array calls. Their AIS columns are settled in
-        :meth:`_batched` (the sequential part rechecks fleet columns only)."""
+        unproven: it falls back if it anchors), in a few array calls (:func:`nominal_clearance_upto`). Their
+        AIS columns are settled in :meth:`_batched` (the sequential part rechecks fleet columns only). Keeps
+        each boat's candidate midpoints and chords for the fleet part."""
         rows = [r] + [
             q
             for q in range(r + 1, len(batch.boats))
@@ -1182,8 +1604,12 @@ class TrafficEngine:
             and not batch.ok_line[q, : g.m_ais].all()
             and (q not in batch.escape or not batch.escape[q][3].any())
         ]
-        con_mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
-        con_mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+        enough = self.params.nominal_clear_m
+        if batch.nominal_con is None:
+            mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
+            mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+            batch.nominal_con = (mid_a, mid_b, nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths))
+        con_mid_a, con_mid_b, con = batch.nominal_con
         n_win = len(g.proof.lengths)
         block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
         size = 0
@@ -1192,8 +1618,9 @@ class TrafficEngine:
             nonlocal size
             if not block:
                 return
-            mid_a = np.concatenate([x[1] for x in block])
-            mid_b = np.concatenate([x[2] for x in block])
+            mid_a = np.concatenate([x[1] for x in block]).mean(axis=-1)
+            mid_b = np.concatenate([x[2] for x in block]).mean(axis=-1)
+            own = nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths)
             counts = [x[1].shape[0] for x in block]
             k_of, c_of = [], []
             at = 0
@@ -1201,12 +1628,25 @@ class TrafficEngine:
                 k_of.append(np.repeat(np.arange(at, at + k, dtype=np.intp), cols.size))
                 c_of.append(np.tile(cols, k))
                 at += k
-            clear = nominal_clearance_pairs(
-                mid_a, mid_b, con_mid_a, con_mid_b, g.proof.lengths, np.concatenate(k_of), np.concatenate(c_of), at
+            clear = nominal_clearance_upto(
+                mid_a,
+                mid_b,
+                con_mid_a,
+                con_mid_b,
+                g.proof.lengths,
+                np.concatenate(k_of),
+                np.concatenate(c_of),
+                at,
+                enough,
+                own,
+                con,
             )
             at = 0
             for (q, _, _, _), k in zip(block, counts, strict=True):
-                batch.nominal_ais[q] = clear[at : at + k]
+                sl = slice(at, at + k)
+                batch.nominal_ais[q] = clear[sl]
+                chords = NominalChords(own.x0[sl], own.y0[sl], own.vx[sl], own.vy[sl], own.dev[sl], own.span_s)
+                batch.nominal_own[q] = (mid_a[sl], mid_b[sl], chords)
                 at += k
             block.clear()
             size = 0
@@ -1217,7 +1657,7 @@ class TrafficEngine:
             cols = self._unproven_cols(g, batch, q, b)
             cols = cols[cols < g.m_ais]
             oa, ob = np.concatenate(ca), np.concatenate(cb)
-            block.append((q, oa.mean(axis=-1), ob.mean(axis=-1), cols))
+            block.append((q, oa, ob, cols))
             size += oa.shape[0] * cols.size * n_win
             if size >= self.NOMINAL_BLOCK:
                 flush()
@@ -1429,6 +1869,40 @@ class TrafficEngine:
         evading = v.action == "evade" and v.evade_course_deg is not None and t <= v.valid_until
         return not (anchored or evading)
 
+    def _anchor_windows(
+        self, g: _Group, mine: Sequence[FleetBoat], rows: Sequence[int]
+    ) -> tuple[Array, Array, Array, Array]:
+        """The windows of :func:`common.traffic.reach.anchor_traj` and of :meth:`_anchored_traj` of the boats
+        ``rows``, as :func:`windows_many` gives them (both one piece over the horizon: one
+        :func:`windows_batch` call each), their boxes widened as arrays (elementwise: the floats of one call per
+        boat)."""
+        p = self.params
+        geos = [g.geo[mine[r].boat_id] for r in rows]
+        n = len(rows)
+        still = np.repeat(square(TINY_MPS)[None], n, axis=0)
+        starts = np.stack([g.line[mine[r].boat_id].start for r in rows])
+        radius = np.array(
+            [
+                prod_up((2.0 if mine[r].status.mode == "anchor" else 1.0) * p.anchor_radius_m, x.k, SPHERE_SCALE_HI)
+                for r, x in zip(rows, geos, strict=True)
+            ],
+            dtype=np.float64,
+        )
+        anchor_a, anchor_b = windows_batch([(0.0, p.horizon_s, still, grow(starts, radius))], g.grid)
+        # _anchored_traj: within twice the anchor radius of where it is (point_box, then grow).
+        xy = np.array([x.xy for x in geos], dtype=np.float64).reshape(n, 2)
+        points = np.stack([xy, xy], axis=-1)
+        gps = np.array(
+            [
+                sum_up(prod_up(p.gps_accuracy_m, x.k, SPHERE_SCALE_HI), prod_up(map_speed(x.v_max, x), x.dt_s))
+                for x in geos
+            ],
+            dtype=np.float64,
+        )
+        twice = np.array([2.0 * prod_up(p.anchor_radius_m, x.k, SPHERE_SCALE_HI) for x in geos], dtype=np.float64)
+        plan_a, plan_b = windows_batch([(0.0, p.horizon_s, still, grow(grow(points, gps), twice))], g.grid)
+        return anchor_a, anchor_b, plan_a, plan_b
+
     def _anchored_traj(self, g: Geometry) -> Traj:
         """An anchored fleet boat as a contact: within twice the anchor radius of where it is."""
         p = self.params
@@ -1451,10 +1925,22 @@ class TrafficEngine:
         return candidate_courses(phi, psi, self.params)
 
     @staticmethod
-    def _names(mask: NDArray[np.bool_], mmsi: Sequence[int | None]) -> list[int]:
-        # An MMSI the wire cannot carry (30 bits hold up to 1,073,741,823; the schema stops at 9 digits) stays
-        # an obstacle in every proof but is not named.
-        return sorted({m for j in np.flatnonzero(mask) if (m := mmsi[int(j)]) is not None and 1 <= m <= MMSI_MAX})
+    def _names(mask: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> list[int]:
+        """The MMSIs of the columns of ``mask``, ascending, each once; ``mmsi`` per column from
+        :meth:`_nameable` (-1: none to name)."""
+        got = mmsi[mask]
+        return sorted(set(got[got >= 0].tolist()))
+
+    @staticmethod
+    def _nameable(mmsi: Sequence[int | None], m_ais: int) -> NDArray[np.int64]:
+        """Per contact column its MMSI, -1 where there is none to name: an MMSI the wire cannot carry (30 bits
+        hold up to 1,073,741,823; the schema stops at 9 digits) stays an obstacle in every proof but is not
+        named. The first ``m_ais`` (AIS contacts) are all numbers."""
+        out = np.empty(len(mmsi), dtype=np.int64)
+        out[:m_ais] = np.asarray(mmsi[:m_ais], dtype=np.int64).reshape(m_ais)
+        out[m_ais:] = [-1 if m is None else m for m in mmsi[m_ais:]]
+        out[(out < 1) | (out > MMSI_MAX)] = -1
+        return out
 
     @staticmethod
     def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes, table: ContactTable) -> tuple[ContactSnapshot, int]:
