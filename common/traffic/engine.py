@@ -1110,48 +1110,9 @@ class TrafficEngine:
             at += b.size
         return out
 
-    #: The group whose evading boats' plan windows _group_evade_win holds, and those windows per boat (with the
-    #: verdict's course they are of).
-    _evade_group: _Group | None = None
-    _evade_wins: dict[str, tuple[float, Array, Array]]
-
-    def _group_evade_win(self, g: _Group, b: FleetBoat) -> tuple[Array, Array] | None:
-        """The windows of the boat's evasion in force (:meth:`_plan`'s evade_trajs of its verdict's course),
-        computed at a group's first call for every boat of the group evading then, in one
-        :func:`evade_windows_many` call (its arithmetic is evade_trajs', tests/unit/test_line_batch.py); None
-        for a boat not evading then, or since on another course."""
-        p = self.params
-        if self._evade_group is not g:
-            evading: list[tuple[FleetBoat, float]] = []
-            for i in g.col if p.verdicts_obeyed else ():
-                x = self.boats.get(i)
-                v = x.verdict if x is not None else None
-                if x is None or v is None or v.action != "evade" or v.evade_course_deg is None:
-                    continue
-                if g.t <= v.valid_until:
-                    evading.append((x, v.evade_course_deg))
-            winds = [w if psi is not None else 0.0 for psi, w in (self._wind(x) for x, _ in evading)]
-            wa, wb = evade_windows_many(
-                [np.array([compass_deg_to_theta(deg)]) for _, deg in evading],
-                [g.line[x.boat_id] for x, _ in evading],
-                [g.geo[x.boat_id] for x, _ in evading],
-                p,
-                winds,
-                g.grid,
-            )
-            self._evade_wins = {x.boat_id: (deg, wa[n], wb[n]) for n, (x, deg) in enumerate(evading)}
-            self._evade_group = g
-        v = b.verdict
-        hit = self._evade_wins.get(b.boat_id)
-        if hit is None or v is None or v.evade_course_deg != hit[0]:
-            return None
-        return hit[1], hit[2]
-
     def _set_plan(self, g: _Group, b: FleetBoat, evade_win: tuple[Array, Array] | None = None) -> bool:
         """Put the boat's plan (:meth:`_plan`) in its contact column; whether its boxes changed."""
         g.fixed[g.col[b.boat_id]] = self._fixed(b, g.t)
-        if evade_win is None and self.batch_boats and not self._plans_line(b, g.t):
-            evade_win = self._group_evade_win(g, b)
         geo = g.geo[b.boat_id]
         pa, pb = self._plan(
             b, g.line[b.boat_id], g.line_win[b.boat_id], geo, g.t, g.grid, g.anchored.get(b.boat_id), evade_win
