@@ -28,13 +28,15 @@ Functions here never raise on contact data (that was validated when decoded); th
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from operator import attrgetter
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from common.ais.decode import MPS_PER_KNOT
+from common.ais.decode import FLOATING_AID_TYPES, MPS_PER_KNOT, PositionReport
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
 from common.ais.records import Contact, Fix
 from common.box import meet
@@ -62,6 +64,8 @@ from common.validate import check_fields, finite_array, finite_float
 __all__ = [
     "BoxParams",
     "ContactBoxes",
+    "FixColumns",
+    "FixSource",
     "FixTable",
     "contact_boxes",
     "contact_extent_m",
@@ -432,76 +436,134 @@ class FixTable:
         return out
 
 
-def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None) -> FixTable:
+@runtime_checkable
+class FixSource(Protocol):
+    """What keeps the frame-independent part of its contacts' boxes across calls (:class:`FixColumns`), e.g.
+    :class:`common.ais.contacts.ContactTable`: :func:`fix_table` then reuses it."""
+
+    def fix_columns(self, params: BoxParams) -> FixColumns:
+        """The columns of every contact, current, for ``params``."""
+        ...
+
+
+def fix_table(contacts: Iterable[Contact] | FixSource, *, t_s: float, params: BoxParams | None = None) -> FixTable:
     """The frame-independent part of :func:`contact_boxes` (steps 1 and 2 before the map, the position's
     radius before the length scale, the range test's speeds), once for many frames (:func:`frame_boxes`).
+
+    ``contacts`` is either the contacts (their columns are computed here) or a :class:`FixSource` (a contact
+    table), whose columns are kept from call to call: only what changed since the last call is computed.
+    The same floats either way.
 
     Raises:
         InvalidArgumentError: naming ``t_s`` (non-finite).
     """
     p = params if params is not None else BoxParams()
     now = finite_float("t_s", t_s)
-    chosen: list[Contact] = []
-    rows: list[Fix] = []
-    owners: list[int] = []
-    vmax_rows: list[float] = []
-    class_rows: list[str | None] = []
-    swing_rows: list[float] = []
-    for c in contacts:
-        used = False
-        for fix in (c.fine, c.coarse):
-            if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
-                rows.append(fix)
-                owners.append(len(chosen))
-                v_row, swing_row = _row_bounds(c, fix.report.msg_type, p)
-                vmax_rows.append(v_row)
-                swing_rows.append(swing_row)
-                class_rows.append(c.ais_class)
-                used = True
-        if used:
-            chosen.append(c)
+    if isinstance(contacts, FixSource):
+        return contacts.fix_columns(p).table(now)
+    chosen = list(contacts)
+    columns = FixColumns(p)
+    columns.set(np.arange(len(chosen)), chosen)
+    return columns.table(now)
 
-    reps = [f.report for f in rows]
-    lat = np.array([r.lat_deg for r in reps], dtype=np.float64)
-    lon = np.array([r.lon_deg for r in reps], dtype=np.float64)
-    # The checks of LocalFrame.project_deg, once for every frame.
-    finite_array("lat_deg", lat)
-    finite_array("lon_deg", lon)
-    if np.any(np.abs(lat) > 90.0):
-        raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
-    if np.any(np.abs(lon) > 180.0):
-        raise InvalidArgumentError("lon_deg", "must lie in [-180, 180]")
-    res_deg = np.array([r.position_res_deg for r in reps], dtype=np.float64)
-    acc_m = np.where(np.array([r.accuracy_high for r in reps], dtype=bool), p.accuracy_high_m, p.accuracy_low_m)
-    sog = np.array([_nan(r.sog_mps) for r in reps], dtype=np.float64)
-    sog_res = np.array([r.sog_res_mps for r in reps], dtype=np.float64)
-    at_least = np.array([r.sog_at_least for r in reps], dtype=bool)
-    cog = np.array([_nan(r.cog_deg) for r in reps], dtype=np.float64)
-    cog_res = np.array([r.cog_res_deg for r in reps], dtype=np.float64)
-    t_lo = np.array([f.t_lo_s for f in rows], dtype=np.float64)
-    t_hi = np.array([f.t_hi_s for f in rows], dtype=np.float64)
-    vmax = np.array(vmax_rows, dtype=np.float64)
-    swing = np.array(swing_rows, dtype=np.float64)
-    kind = np.array([r.msg_type for r in reps], dtype=np.int64)
-    aton = kind == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
-    sar = kind == 9
-    interval = np.array(
-        [reporting_interval_s(k, r.msg_type, r.sog_mps, r.nav_status) for r, k in zip(reps, class_rows, strict=True)],
-        dtype=np.float64,
-    )
-    age = now - t_hi
-    stale = age > np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval))
 
+_CONTACT_FIELDS = attrgetter(
+    "fine",
+    "coarse",
+    "mmsi",
+    "ais_class",
+    "kind",
+    "aid_type",
+    "virtual",
+    "to_bow_m",
+    "to_stern_m",
+    "to_port_m",
+    "to_starboard_m",
+    "t_last_s",
+)
+_REPORT_FIELD = {name: k for k, name in enumerate(PositionReport._fields)}
+_FLOATING = np.array(sorted(FLOATING_AID_TYPES), dtype=np.float64)
+_LARGE = np.array(sorted(_LARGE_AIDS), dtype=np.float64)
+
+
+def _floats(values: Sequence[object]) -> Array:
+    # None (not available) becomes NaN, as _nan does.
+    return np.array(values, dtype=np.float64)
+
+
+@dataclass
+class _Rows:
+    """Per-fix columns of :func:`fix_table` that do not depend on ``t_s`` (R rows, any order).
+
+    ``a0``, ``s_hi_map``, ``top`` and ``afar`` are those of a fix that is not stale; a stale fix's are computed
+    when it is (:func:`_speeds` with ``stale`` set). ``thr`` is the age beyond which the fix is stale.
+    """
+
+    lat: Array
+    lon: Array
+    lonlat: Array
+    unit: Array
+    heading: Array
+    sog: Array
+    cog: Array
+    sog_res: Array
+    cog_res: Array
+    at_least: NDArray[np.bool_]
+    msg_type: NDArray[np.int64]
+    vmax: Array
+    t_lo: Array
+    t_hi: Array
+    thr: Array
+    swing2: Array
+    r_pos0: Array
+    a0: Array
+    s_hi_map: Array
+    top: Array
+    afar: NDArray[np.bool_]
+
+    @classmethod
+    def empty(cls, n: int) -> _Rows:
+        """``n`` rows of zeros (storage to fill)."""
+        shapes = {"lonlat": (n, 2), "unit": (n, 3), "a0": (n, 2, 2)}
+        kinds = {"at_least": np.bool_, "afar": np.bool_, "msg_type": np.int64}
+        return cls(**{f: np.zeros(shapes.get(f, (n,)), dtype=kinds.get(f, np.float64)) for f in _ROW_FIELDS})
+
+    def take(self, rows: NDArray[np.intp]) -> _Rows:
+        """The given rows (copies)."""
+        return _Rows(**{f: getattr(self, f)[rows] for f in _ROW_FIELDS})
+
+    def put(self, rows: NDArray[np.intp], values: _Rows) -> None:
+        """Store ``values`` at ``rows``."""
+        for f in _ROW_FIELDS:
+            getattr(self, f)[rows] = getattr(values, f)
+
+    def grown(self, n: int) -> _Rows:
+        """These rows followed by zeros up to ``n`` rows."""
+        out = _Rows.empty(n)
+        out.put(np.arange(len(self.lat)), self)
+        return out
+
+
+_ROW_FIELDS = tuple(_Rows.__dataclass_fields__)
+
+
+def _speeds(rows: _Rows, stale: NDArray[np.bool_], p: BoxParams) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """Steps 1 and 2 of :func:`contact_boxes` (before the map's distortion) and the range test's speeds of
+    ``rows``, each stale or not: ``(a0, s_hi_map, top, afar)``. Row by row: the floats of a row do not
+    depend on the others."""
+    sog, sog_res, cog, vmax = rows.sog, rows.sog_res, rows.cog, rows.vmax
+    aton = rows.msg_type == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
+    sar = rows.msg_type == 9
     # 1. speed and course intervals (true m/s; degrees clockwise from North).
     known_sog = ~np.isnan(sog)
     sog0 = np.where(known_sog, sog, 0.0)
     # Speed bounds rounded outward (the lower one down, the upper one up).
     allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0)))
     s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
-    s_hi = np.where(known_sog & ~at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
+    s_hi = np.where(known_sog & ~rows.at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
     directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
-    half = np.where(directed, cog_res + p.cog_allowance_deg, 180.0)
+    half = np.where(directed, rows.cog_res + p.cog_allowance_deg, 180.0)
     theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
@@ -509,10 +571,6 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
     s_lo_map = mul_down(s_lo, SPHERE_SCALE_LO)
     s_hi_map = mul_up(s_hi, SPHERE_SCALE_HI)
     a0 = sector_box(s_lo_map, s_hi_map, theta_lo, width).reshape(-1, 2, 2)
-    # 3. the position radius before the map's length scale.
-    res_rad = np.radians(res_deg)
-    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
-    r_pos0 = add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)
 
     # The range test's speeds: how fast each contact may go (the class's maximum when its SOG is unknown or
     # its fix stale, 0 for an aid to navigation, else the SOG with its allowance).
@@ -524,34 +582,270 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
     )
     amax = p.max_speed_a_mps
     afar = ~((vmax <= amax) & unknown) & (top > amax)
+    return a0, s_hi_map, top, afar
+
+
+def _intervals(msg_type: NDArray[np.int64], class_b: NDArray[np.bool_], sog: Array, nav: Array) -> Array:
+    """:func:`reporting_interval_s` of every row (``class_b``: its contact's class is B; NaN: unknown)."""
+    kn = sog / MPS_PER_KNOT
+    slow = kn <= 3.0  # False for an unknown SOG (NaN), as is every comparison below
+    moored = (nav == _NAV_AT_ANCHOR) | (nav == _NAV_MOORED)
+    out: Array = np.select(
+        [
+            (msg_type == 21) | (msg_type == 27),
+            msg_type == 9,
+            class_b,
+            slow & moored,
+            np.isnan(kn) | (kn < 14.0),
+            kn < 23.0,
+        ],
+        [180.0, 10.0, np.where(kn <= 2.0, 180.0, 30.0), 180.0, 10.0, 6.0],
+        2.0,
+    )
+    return out
+
+
+def _fix_rows(fixes: Sequence[Fix], class_b: NDArray[np.bool_], moves: NDArray[np.bool_], p: BoxParams) -> _Rows:
+    """The :class:`_Rows` of ``fixes`` (non-empty), each of a contact of class B or not, and whose aid to
+    navigation (if it is one) may move (floating, not virtual)."""
+    reports, t_lo, t_hi = zip(*fixes, strict=True)
+    cols = list(zip(*reports, strict=True))
+
+    def col(name: str) -> tuple[object, ...]:
+        return cols[_REPORT_FIELD[name]]
+
+    lat = _floats(col("lat_deg"))
+    lon = _floats(col("lon_deg"))
+    # The checks of LocalFrame.project_deg, once for every frame.
+    finite_array("lat_deg", lat)
+    finite_array("lon_deg", lon)
+    if np.any(np.abs(lat) > 90.0):
+        raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
+    if np.any(np.abs(lon) > 180.0):
+        raise InvalidArgumentError("lon_deg", "must lie in [-180, 180]")
+    msg_type = np.array(col("msg_type"), dtype=np.int64)
+    sog = _floats(col("sog_mps"))
+    # The speed bound when unknown or stale and the position swing of each fix (docs/ais.md §3): a SAR
+    # aircraft's, a floating aid's (a fixed or virtual one never moves), else its class's.
+    aton = msg_type == 21
+    vmax = np.where(
+        msg_type == 9,
+        p.max_speed_sar_mps,
+        np.where(aton, np.where(moves, p.aton_drift_mps, 0.0), np.where(class_b, p.max_speed_b_mps, p.max_speed_a_mps)),
+    )
+    swing = np.where(aton & moves, p.aton_swing_m, 0.0)
+    acc_m = np.where(np.array(col("accuracy_high"), dtype=bool), p.accuracy_high_m, p.accuracy_low_m)
+    interval = _intervals(msg_type, class_b, sog, _floats(col("nav_status")))
+    # 3. the position radius before the map's length scale.
+    res_rad = np.radians(_floats(col("position_res_deg")))
+    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
     lon_r, lat_r = np.radians(lon), np.radians(lat)
-    return FixTable(
-        t_s=now,
-        params=p,
-        contacts=tuple(chosen),
-        mmsi=np.array([c.mmsi for c in chosen], dtype=np.int64),
-        extent_m=np.array([contact_extent_m(c, p) for c in chosen], dtype=np.float64),
-        owner=np.array(owners, dtype=np.intp),
-        lonlat=np.stack([lon_r, lat_r], axis=-1).reshape(-1, 2),
-        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1).reshape(
-            -1, 3
-        ),
-        afar=afar,
-        top=top,
+    rows = _Rows(
         lat=lat,
         lon=lon,
+        lonlat=np.stack([lon_r, lat_r], axis=-1),
+        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1),
+        heading=_floats(col("heading_deg")),
         sog=sog,
-        cog=cog,
-        heading=np.array([_nan(r.heading_deg) for r in reps], dtype=np.float64),
-        t_lo=t_lo,
-        t_hi=t_hi,
-        age=age,
-        stale=stale,
-        a0=a0,
-        s_hi_map=s_hi_map,
+        cog=_floats(col("cog_deg")),
+        sog_res=_floats(col("sog_res_mps")),
+        cog_res=_floats(col("cog_res_deg")),
+        at_least=np.array(col("sog_at_least"), dtype=bool),
+        msg_type=msg_type,
+        vmax=vmax,
+        t_lo=_floats(t_lo),
+        t_hi=_floats(t_hi),
+        thr=np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval)),
         swing2=2.0 * (acc_m + swing),
-        r_pos0=r_pos0,
+        r_pos0=add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m),
+        a0=np.empty(0),
+        s_hi_map=np.empty(0),
+        top=np.empty(0),
+        afar=np.empty(0, dtype=bool),
     )
+    rows.a0, rows.s_hi_map, rows.top, rows.afar = _speeds(rows, np.zeros(len(lat), dtype=bool), p)
+    return rows
+
+
+def _extents(
+    kind: Array, aid: Array, class_b: NDArray[np.bool_], dims: tuple[Array, Array, Array, Array], p: BoxParams
+) -> Array:
+    """:func:`contact_extent_m` of every contact (``kind`` 0 vessel, 1 SAR, 2 aid; ``aid`` its type or NaN;
+    ``dims`` to bow, stern, port, starboard, NaN where not reported). The hypotenuse is ``math.hypot``'s (one
+    call per distinct pair of lengths): the floats of :func:`contact_extent_m`."""
+    sar, small_aid = kind == 1, (kind == 2) & ~np.isin(aid, _LARGE)
+    along_0 = np.where(
+        sar,
+        p.extent_sar_m,
+        np.where(small_aid, p.extent_aton_m, np.where(class_b, p.extent_b_along_m, p.extent_a_along_m)),
+    )
+    across_0 = np.where(
+        sar,
+        p.extent_sar_m,
+        np.where(small_aid, p.extent_aton_m, np.where(class_b, p.extent_b_across_m, p.extent_a_across_m)),
+    )
+    bow, stern, port, stbd = dims
+    along = np.where(np.isnan(bow) & np.isnan(stern), along_0, np.maximum(np.nan_to_num(bow), np.nan_to_num(stern)))
+    across = np.where(np.isnan(port) & np.isnan(stbd), across_0, np.maximum(np.nan_to_num(port), np.nan_to_num(stbd)))
+    pairs = np.empty(len(along), dtype=np.complex128)  # (along, across) as one number: np.unique of pairs
+    pairs.real, pairs.imag = along, across
+    distinct, inverse = np.unique(pairs, return_inverse=True)
+    hyp = np.array([math.hypot(z.real, z.imag) for z in distinct.tolist()], dtype=np.float64)
+    out: Array = np.maximum(p.min_extent_m, hyp[inverse])
+    return out
+
+
+class FixColumns:
+    """The frame-independent part of :func:`contact_boxes` for ``params``, per contact, in columns: what
+    :func:`fix_table` computes for every contact at every call, kept and updated where contacts change.
+
+    Contacts sit in slots (0, 1, ...; the order of :meth:`table`'s contacts), each with two rows (its fine fix,
+    then its coarse one, either absent). :meth:`set` (re)computes the slots of contacts that are new or
+    changed, :meth:`remove` frees slots, :meth:`table` gives the :class:`FixTable` at a time: the rows that
+    depend on it (a stale fix's boxes) are computed then. Every float is computed as :func:`fix_table` of the
+    contacts would (row by row: a row's floats do not depend on the others).
+    """
+
+    def __init__(self, params: BoxParams) -> None:
+        self.params = params
+        self.size = 0  # slots in use, the free ones included
+        self._alive = np.zeros(0, dtype=bool)
+        self._mmsi = np.zeros(0, dtype=np.int64)
+        self._extent = np.zeros(0)
+        self._t_last = np.zeros(0)
+        self._contacts = np.zeros(0, dtype=object)
+        self._has = np.zeros(0, dtype=bool)  # per row (2 per slot)
+        self._rows = _Rows.empty(0)
+
+    def _reserve(self, size: int) -> None:
+        cap = len(self._alive)
+        if size <= cap:
+            return
+        cap = max(size, 2 * cap, 64)
+        n = len(self._alive)
+
+        def grown(a: NDArray[Any], per: int = 1) -> NDArray[Any]:
+            out = np.zeros(cap * per, dtype=a.dtype)
+            out[: n * per] = a
+            return out
+
+        self._alive, self._mmsi, self._extent, self._t_last = (
+            grown(self._alive),
+            grown(self._mmsi),
+            grown(self._extent),
+            grown(self._t_last),
+        )
+        self._contacts = grown(self._contacts)
+        self._has = grown(self._has, 2)
+        self._rows = self._rows.grown(2 * cap)
+
+    def set(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
+        """Compute the columns of ``contacts`` into ``slots`` (one each; new slots extend :attr:`size`)."""
+        if not contacts:
+            return
+        slots = np.asarray(slots, dtype=np.intp)
+        p = self.params
+        size = max(self.size, int(slots.max()) + 1)
+        self._reserve(size)
+        self.size = size
+        fine, coarse, mmsi, ais_class, kind, aid_type, virtual, bow, stern, port, stbd, t_last = zip(
+            *map(_CONTACT_FIELDS, contacts), strict=True
+        )
+        class_b = np.array(ais_class, dtype=object) == "B"
+        kinds = np.array(kind, dtype=object)
+        kind_code = np.where(kinds == "sar", 1, np.where(kinds == "aton", 2, 0))
+        aid = _floats(aid_type)
+        moves = (kind_code == 2) & np.isin(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
+        self._alive[slots] = True
+        self._mmsi[slots] = mmsi
+        self._t_last[slots] = t_last
+        self._contacts[slots] = np.fromiter(contacts, dtype=object, count=len(contacts))
+        dims = (_floats(bow), _floats(stern), _floats(port), _floats(stbd))
+        self._extent[slots] = _extents(kind_code, aid, class_b, dims, p)
+        for second, fixes in enumerate((fine, coarse)):
+            at = [k for k, f in enumerate(fixes) if f is not None]
+            rows = 2 * slots + second
+            self._has[rows] = False
+            if at:
+                which = np.array(at, dtype=np.intp)
+                self._rows.put(rows[which], _fix_rows([fixes[k] for k in at], class_b[which], moves[which], p))
+                self._has[rows[which]] = True
+
+    def remove(self, slots: NDArray[np.intp]) -> None:
+        """Free ``slots`` (their contacts are left out of :meth:`table`)."""
+        slots = np.asarray(slots, dtype=np.intp)
+        self._alive[slots] = False
+        self._has[2 * slots] = False
+        self._has[2 * slots + 1] = False
+        self._contacts[slots] = None
+
+    def compact(self, slots: NDArray[np.intp]) -> None:
+        """Keep only ``slots``, moved to 0, 1, ... in the order given."""
+        slots = np.asarray(slots, dtype=np.intp)
+        rows = np.stack([2 * slots, 2 * slots + 1], axis=-1).reshape(-1)
+        self._alive, self._mmsi, self._extent = self._alive[slots], self._mmsi[slots], self._extent[slots]
+        self._t_last, self._contacts = self._t_last[slots], self._contacts[slots]
+        self._has = self._has[rows]
+        self._rows = self._rows.take(rows)
+        self.size = len(slots)
+
+    def newest_s(self) -> Array:
+        """Per slot: the newest possible instant of its latest fix, or without a fix the time it was last heard
+        (``Contact.latest`` and ``Contact.t_last_s``); NaN for a free slot."""
+        n = self.size
+        t_hi = np.where(self._has[: 2 * n], self._rows.t_hi[: 2 * n], np.nan).reshape(n, 2)
+        newest = np.fmax(t_hi[:, 0], t_hi[:, 1])
+        out: Array = np.where(self._alive[:n], np.where(np.isnan(newest), self._t_last[:n], newest), np.nan)
+        return out
+
+    def mmsi(self) -> NDArray[np.int64]:
+        """Per slot, its contact's MMSI."""
+        return self._mmsi[: self.size]
+
+    def table(self, t_s: float) -> FixTable:
+        """The :class:`FixTable` at ``t_s`` of the contacts in the slots (in slot order)."""
+        p = self.params
+        now = finite_float("t_s", t_s)
+        n2 = 2 * self.size
+        keep = self._has[:n2] & (now - self._rows.t_hi[:n2] <= p.drop_after_s)
+        at = np.flatnonzero(keep)
+        slot = at >> 1
+        first = np.ones(len(at), dtype=bool)
+        first[1:] = slot[1:] != slot[:-1]
+        kept = slot[first]
+        rows = self._rows.take(at)
+        age = now - rows.t_hi
+        stale = age > rows.thr
+        late = np.flatnonzero(stale)
+        if late.size:
+            rows.a0[late], rows.s_hi_map[late], rows.top[late], rows.afar[late] = _speeds(
+                rows.take(late), np.ones(late.size, dtype=bool), p
+            )
+        return FixTable(
+            t_s=now,
+            params=p,
+            contacts=tuple(self._contacts[kept].tolist()),
+            mmsi=self._mmsi[kept],
+            extent_m=self._extent[kept],
+            owner=(np.cumsum(first) - 1).astype(np.intp),
+            lonlat=rows.lonlat,
+            unit=rows.unit,
+            afar=rows.afar,
+            top=rows.top,
+            lat=rows.lat,
+            lon=rows.lon,
+            sog=rows.sog,
+            cog=rows.cog,
+            heading=rows.heading,
+            t_lo=rows.t_lo,
+            t_hi=rows.t_hi,
+            age=age,
+            stale=stale,
+            a0=rows.a0,
+            s_hi_map=rows.s_hi_map,
+            swing2=rows.swing2,
+            r_pos0=rows.r_pos0,
+        )
 
 
 def frame_boxes(
@@ -665,17 +959,6 @@ def fix_rows(
     :class:`FixTable` already computed (``t_s`` and ``params`` are then its own)."""
     fixes = contacts if isinstance(contacts, FixTable) else fix_table(contacts, t_s=t_s, params=params)
     return fixes.mmsi[fixes.owner], fixes.lonlat, fixes.afar
-
-
-def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, float]:
-    """``(speed bound when unknown or stale, position swing)`` of one fix of ``contact``, true m/s and m."""
-    if msg_type == 9:
-        return p.max_speed_sar_mps, 0.0
-    if msg_type == 21:
-        if contact.virtual or not contact.floating:
-            return 0.0, 0.0  # a fixed aid, or a virtual one (a position the authority broadcasts): never moves
-        return p.aton_drift_mps, p.aton_swing_m
-    return (p.max_speed_b_mps if contact.ais_class == "B" else p.max_speed_a_mps), 0.0
 
 
 def _empty(t_s: float) -> ContactBoxes:

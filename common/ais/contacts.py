@@ -31,7 +31,9 @@ import sys
 from collections.abc import Container, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
-from common.ais.boxes import BoxParams, ContactBoxes, contact_boxes
+import numpy as np
+
+from common.ais.boxes import BoxParams, ContactBoxes, FixColumns, fix_table, frame_boxes
 from common.ais.decode import (
     POSITION_TYPES,
     AtonReport,
@@ -59,6 +61,7 @@ __all__ = [
 
 _STATIC_ONLY = frozenset({5, 24})
 _BATCH_MIN = 16  # below this the vectorised pass costs more than it saves
+_COMPACT_MIN = 1024  # free slots kept before the columns are compacted (when more than half are free)
 _SHORT_LATENCY_S = 5.0  # ITU-R M.1371-5 Table 86: latency bit 0 = "less than 5 seconds"
 
 
@@ -154,6 +157,14 @@ class ContactTable(Mapping[int, Contact]):
         self.stats = TableStats()
         self.own_ship: Contact | None = None
         self._contacts: dict[int, Contact] = {}
+        # The boxes' columns of every contact, kept from cycle to cycle (common.ais.boxes.FixColumns): each
+        # contact has a slot, in the order of _contacts (a new one takes the next; a removed one frees its
+        # own); a contact changed since they were last brought up to date is in _dirty, a freed slot in _gone.
+        self._columns: FixColumns | None = None
+        self._slots: dict[int, int] = {}
+        self._next_slot = 0
+        self._dirty: dict[int, Contact] = {}
+        self._gone: list[int] = []
 
     # Mapping protocol
     def __getitem__(self, mmsi: int) -> Contact:
@@ -251,10 +262,12 @@ class ContactTable(Mapping[int, Contact]):
             if c_opt is None:
                 if len(self._contacts) >= self.params.max_contacts:
                     oldest = min(self._contacts.values(), key=lambda k: k.t_last_s)
-                    del self._contacts[oldest.mmsi]
+                    self._remove(oldest.mmsi)
                     self.stats.evicted += 1
                 c_opt = self._contacts[mmsi] = Contact(mmsi)
-            c = c_opt
+                self._slots[mmsi] = self._next_slot
+                self._next_slot += 1
+            c = self._dirty[mmsi] = c_opt  # whatever the caller changes in it next
         if t_s > c.t_last_s:  # noqa: PLR1730 - the builtin max() costs more on this hot path
             c.t_last_s = t_s
         return c
@@ -307,6 +320,37 @@ class ContactTable(Mapping[int, Contact]):
         return True
 
     # Maintenance and output
+    def _remove(self, mmsi: int) -> None:
+        del self._contacts[mmsi]
+        self._gone.append(self._slots.pop(mmsi))
+        self._dirty.pop(mmsi, None)
+
+    def fix_columns(self, params: BoxParams) -> FixColumns:
+        """The boxes' columns of every contact for ``params`` (:class:`common.ais.boxes.FixColumns`), brought up
+        to date: only the contacts changed since the last call are computed (all of them for new ``params``).
+        :func:`common.ais.boxes.fix_table` of the table uses them."""
+        cols = self._columns
+        if cols is None or (cols.params is not params and cols.params != params):
+            cols = self._columns = FixColumns(params)
+            self._renumber()
+            self._dirty = dict(self._contacts)
+        elif self._gone:
+            cols.remove(np.array(self._gone, dtype=np.intp))
+        self._gone.clear()
+        if self._dirty:
+            slots = self._slots
+            cols.set(np.array([slots[m] for m in self._dirty], dtype=np.intp), list(self._dirty.values()))
+            self._dirty = {}
+        free = self._next_slot - len(self._contacts)
+        if free > _COMPACT_MIN and 2 * free > self._next_slot:
+            cols.compact(np.array([self._slots[m] for m in self._contacts], dtype=np.intp))
+            self._renumber()
+        return cols
+
+    def _renumber(self) -> None:
+        self._slots = {m: k for k, m in enumerate(self._contacts)}
+        self._next_slot = len(self._contacts)
+
     def prune(self, t_s: float, drop_after_s: float) -> list[int]:
         """Forget contacts whose latest fix (or, without one, latest message) is older than ``drop_after_s``.
 
@@ -314,14 +358,11 @@ class ContactTable(Mapping[int, Contact]):
         """
         now = finite_float("t_s", t_s)
         limit = finite_float("drop_after_s", drop_after_s)
-        gone = []
-        for mmsi, c in self._contacts.items():
-            fix = c.latest
-            newest = fix.t_hi_s if fix is not None else c.t_last_s
-            if now - newest > limit:
-                gone.append(mmsi)
+        # The columns' times, brought up to date for the params they were last used with (the next cycle's).
+        cols = self.fix_columns(self._columns.params if self._columns is not None else BoxParams())
+        gone: list[int] = cols.mmsi()[now - cols.newest_s() > limit].tolist()
         for mmsi in gone:
-            del self._contacts[mmsi]
+            self._remove(mmsi)
         self.stats.dropped += len(gone)
         self.decoder.expire(now)
         return gone
@@ -339,8 +380,11 @@ class ContactTable(Mapping[int, Contact]):
         """Uncertainty boxes of every contact with a position at ``t_s``: see :func:`common.ais.boxes.contact_boxes`.
 
         ``only_mmsi``: if given, the contacts to consider (the others are left out)."""
+        fixes = fix_table(self, t_s=t_s, params=params)
         skip = set(exclude_mmsi)
-        chosen = [
-            c for c in self._contacts.values() if c.mmsi not in skip and (only_mmsi is None or c.mmsi in only_mmsi)
-        ]
-        return contact_boxes(chosen, t_s=t_s, frame=frame, horizon_s=horizon_s, params=params)
+        chosen = None
+        if skip or only_mmsi is not None:
+            chosen = np.array(
+                [m not in skip and (only_mmsi is None or m in only_mmsi) for m in fixes.mmsi.tolist()], dtype=bool
+            )
+        return frame_boxes(fixes, frame=frame, horizon_s=horizon_s, contacts=chosen)

@@ -427,7 +427,7 @@ class TrafficEngine:
         frame = self.frame_for(fleet)
         fresh_mmsi = {b.status.mmsi for b in fleet if b.status.mmsi is not None}
         # The frame-independent part of the contact boxes, once for the cycle's frame and every group's.
-        fixes = fix_table(self.table.values(), t_s=t, params=p.box_params)
+        fixes = fix_table(self.table, t_s=t, params=p.box_params)
         ais = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
         stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais, self.table)
