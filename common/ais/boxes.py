@@ -27,11 +27,12 @@ Functions here never raise on contact data (that was validated when decoded); th
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from operator import attrgetter
-from typing import Any, Protocol, runtime_checkable
+from typing import ClassVar, Protocol, Self, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -438,11 +439,11 @@ class FixTable:
 
 @runtime_checkable
 class FixSource(Protocol):
-    """What keeps the frame-independent part of its contacts' boxes across calls (:class:`FixColumns`), e.g.
-    :class:`common.ais.contacts.ContactTable`: :func:`fix_table` then reuses it."""
+    """What keeps its contacts' :class:`FixColumns` from call to call, e.g.
+    :class:`common.ais.contacts.ContactTable`: :func:`fix_table` of it reuses them."""
 
-    def fix_columns(self, params: BoxParams) -> FixColumns:
-        """The columns of every contact, current, for ``params``."""
+    def fix_columns(self) -> FixColumns:
+        """The columns of every contact, up to date."""
         ...
 
 
@@ -460,30 +461,50 @@ def fix_table(contacts: Iterable[Contact] | FixSource, *, t_s: float, params: Bo
     p = params if params is not None else BoxParams()
     now = finite_float("t_s", t_s)
     if isinstance(contacts, FixSource):
-        return contacts.fix_columns(p).table(now)
+        return contacts.fix_columns().table(now, p)
     chosen = list(contacts)
-    columns = FixColumns(p)
+    columns = FixColumns()
     columns.set(np.arange(len(chosen)), chosen)
-    return columns.table(now)
+    return columns.table(now, p)
 
 
-_CONTACT_FIELDS = attrgetter(
-    "fine",
-    "coarse",
-    "mmsi",
-    "ais_class",
-    "kind",
-    "aid_type",
-    "virtual",
-    "to_bow_m",
-    "to_stern_m",
-    "to_port_m",
-    "to_starboard_m",
-    "t_last_s",
+# One list per field (no tuple per contact: allocating 10,000 containers can start the garbage collector's
+# full pass over a large heap, tens of ms).
+_CONTACT_FIELDS = tuple(
+    attrgetter(name)
+    for name in (
+        "fine",
+        "coarse",
+        "mmsi",
+        "ais_class",
+        "kind",
+        "aid_type",
+        "virtual",
+        "to_bow_m",
+        "to_stern_m",
+        "to_port_m",
+        "to_starboard_m",
+        "t_last_s",
+    )
 )
-_REPORT_FIELD = {name: k for k, name in enumerate(PositionReport._fields)}
+_REPORT_FIELDS = (
+    "lat_deg",
+    "lon_deg",
+    "position_res_deg",
+    "accuracy_high",
+    "sog_mps",
+    "sog_res_mps",
+    "sog_at_least",
+    "cog_deg",
+    "cog_res_deg",
+    "heading_deg",
+    "nav_status",
+    "msg_type",
+)
+_REPORT_INDEX = tuple(PositionReport._fields.index(name) for name in _REPORT_FIELDS)
 _FLOATING = np.array(sorted(FLOATING_AID_TYPES), dtype=np.float64)
 _LARGE = np.array(sorted(_LARGE_AIDS), dtype=np.float64)
+_KIND_CODE = {"vessel": 0, "sar": 1, "aton": 2}
 
 
 def _floats(values: Sequence[object]) -> Array:
@@ -491,28 +512,96 @@ def _floats(values: Sequence[object]) -> Array:
     return np.array(values, dtype=np.float64)
 
 
-@dataclass
-class _Rows:
-    """Per-fix columns of :func:`fix_table` that do not depend on ``t_s`` (R rows, any order).
+class _Columns:
+    """Equal-length arrays, one per dataclass field (first axis: rows); ``_SHAPES`` and ``_DTYPES`` give the
+    trailing shape and dtype of a field when not () and float64."""
 
-    ``a0``, ``s_hi_map``, ``top`` and ``afar`` are those of a fix that is not stale; a stale fix's are computed
-    when it is (:func:`_speeds` with ``stale`` set). ``thr`` is the age beyond which the fix is stale.
-    """
+    _SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {}
+    _DTYPES: ClassVar[dict[str, type]] = {}
+
+    @classmethod
+    @functools.cache
+    def _names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))  # type: ignore[arg-type]  # every subclass is a dataclass
+
+    @classmethod
+    def empty(cls, n: int) -> Self:
+        """``n`` rows of zeros (storage to fill)."""
+        shapes, dtypes = cls._SHAPES, cls._DTYPES
+        return cls(**{f: np.zeros((n, *shapes.get(f, ())), dtype=dtypes.get(f, np.float64)) for f in cls._names()})
+
+    def take(self, rows: NDArray[np.intp]) -> Self:
+        """The given rows (copies)."""
+        return type(self)(**{f: getattr(self, f)[rows] for f in self._names()})
+
+    def put(self, rows: NDArray[np.intp], values: Self) -> None:
+        """Store ``values`` at ``rows``."""
+        for f in self._names():
+            getattr(self, f)[rows] = getattr(values, f)
+
+    def grown(self, n: int) -> Self:
+        """These rows followed by zeros up to ``n`` rows."""
+        out = self.empty(n)
+        out.put(np.arange(len(getattr(self, self._names()[0]))), self)
+        return out
+
+
+@dataclass
+class _Reported(_Columns):
+    """Per fix, what its report and the table say (NaN where not available): the inputs of :func:`fix_table`."""
 
     lat: Array
     lon: Array
-    lonlat: Array
-    unit: Array
-    heading: Array
+    res_deg: Array
+    accuracy_high: NDArray[np.bool_]
     sog: Array
-    cog: Array
     sog_res: Array
-    cog_res: Array
     at_least: NDArray[np.bool_]
+    cog: Array
+    cog_res: Array
+    heading: Array
+    nav: Array
     msg_type: NDArray[np.int64]
-    vmax: Array
     t_lo: Array
     t_hi: Array
+
+    _DTYPES: ClassVar[dict[str, type]] = {"accuracy_high": np.bool_, "at_least": np.bool_, "msg_type": np.int64}
+
+    @classmethod
+    def of(cls, fixes: Sequence[Fix]) -> _Reported:
+        """The columns of ``fixes`` (non-empty)."""
+        reports, t_lo, t_hi = zip(*fixes, strict=True)
+        cols = list(zip(*reports, strict=True))
+        lat, lon, res, acc, sog, sog_res, at_least, cog, cog_res, heading, nav, msg_type = (
+            cols[k] for k in _REPORT_INDEX
+        )
+        return cls(
+            lat=_floats(lat),
+            lon=_floats(lon),
+            res_deg=_floats(res),
+            accuracy_high=np.array(acc, dtype=bool),
+            sog=_floats(sog),
+            sog_res=_floats(sog_res),
+            at_least=np.array(at_least, dtype=bool),
+            cog=_floats(cog),
+            cog_res=_floats(cog_res),
+            heading=_floats(heading),
+            nav=_floats(nav),
+            msg_type=np.array(msg_type, dtype=np.int64),
+            t_lo=_floats(t_lo),
+            t_hi=_floats(t_hi),
+        )
+
+
+@dataclass
+class _Derived(_Columns):
+    """Per fix, what :func:`fix_table` derives from :class:`_Reported` for given :class:`BoxParams`, whatever
+    ``t_s``: ``a0``, ``s_hi_map``, ``top`` and ``afar`` are those of a fix that is not stale (a stale fix's are
+    computed when it is: :func:`_speeds`); ``thr`` is the age beyond which it is stale."""
+
+    lonlat: Array
+    unit: Array
+    vmax: Array
     thr: Array
     swing2: Array
     r_pos0: Array
@@ -521,49 +610,29 @@ class _Rows:
     top: Array
     afar: NDArray[np.bool_]
 
-    @classmethod
-    def empty(cls, n: int) -> _Rows:
-        """``n`` rows of zeros (storage to fill)."""
-        shapes = {"lonlat": (n, 2), "unit": (n, 3), "a0": (n, 2, 2)}
-        kinds = {"at_least": np.bool_, "afar": np.bool_, "msg_type": np.int64}
-        return cls(**{f: np.zeros(shapes.get(f, (n,)), dtype=kinds.get(f, np.float64)) for f in _ROW_FIELDS})
-
-    def take(self, rows: NDArray[np.intp]) -> _Rows:
-        """The given rows (copies)."""
-        return _Rows(**{f: getattr(self, f)[rows] for f in _ROW_FIELDS})
-
-    def put(self, rows: NDArray[np.intp], values: _Rows) -> None:
-        """Store ``values`` at ``rows``."""
-        for f in _ROW_FIELDS:
-            getattr(self, f)[rows] = getattr(values, f)
-
-    def grown(self, n: int) -> _Rows:
-        """These rows followed by zeros up to ``n`` rows."""
-        out = _Rows.empty(n)
-        out.put(np.arange(len(self.lat)), self)
-        return out
+    _SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {"lonlat": (2,), "unit": (3,), "a0": (2, 2)}
+    _DTYPES: ClassVar[dict[str, type]] = {"afar": np.bool_}
 
 
-_ROW_FIELDS = tuple(_Rows.__dataclass_fields__)
-
-
-def _speeds(rows: _Rows, stale: NDArray[np.bool_], p: BoxParams) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
-    """Steps 1 and 2 of :func:`contact_boxes` (before the map's distortion) and the range test's speeds of
-    ``rows``, each stale or not: ``(a0, s_hi_map, top, afar)``. Row by row: the floats of a row do not
-    depend on the others."""
-    sog, sog_res, cog, vmax = rows.sog, rows.sog_res, rows.cog, rows.vmax
-    aton = rows.msg_type == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
-    sar = rows.msg_type == 9
+def _speeds(
+    f: _Reported, vmax: Array, stale: NDArray[np.bool_], p: BoxParams
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """Steps 1 and 2 of :func:`contact_boxes` (before the map's distortion) and the range test's speeds of the
+    fixes ``f``, each stale or not: ``(a0, s_hi_map, top, afar)``. Row by row: a row's floats do not depend on
+    the others."""
+    sog, sog_res, cog = f.sog, f.sog_res, f.cog
+    aton = f.msg_type == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
+    sar = f.msg_type == 9
     # 1. speed and course intervals (true m/s; degrees clockwise from North).
     known_sog = ~np.isnan(sog)
     sog0 = np.where(known_sog, sog, 0.0)
     # Speed bounds rounded outward (the lower one down, the upper one up).
     allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0)))
     s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
-    s_hi = np.where(known_sog & ~rows.at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
+    s_hi = np.where(known_sog & ~f.at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
     directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
-    half = np.where(directed, rows.cog_res + p.cog_allowance_deg, 180.0)
+    half = np.where(directed, f.cog_res + p.cog_allowance_deg, 180.0)
     theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
@@ -586,7 +655,7 @@ def _speeds(rows: _Rows, stale: NDArray[np.bool_], p: BoxParams) -> tuple[Array,
 
 
 def _intervals(msg_type: NDArray[np.int64], class_b: NDArray[np.bool_], sog: Array, nav: Array) -> Array:
-    """:func:`reporting_interval_s` of every row (``class_b``: its contact's class is B; NaN: unknown)."""
+    """:func:`reporting_interval_s` of every fix (``class_b``: its contact's class is B; NaN: unknown)."""
     kn = sog / MPS_PER_KNOT
     slow = kn <= 3.0  # False for an unknown SOG (NaN), as is every comparison below
     moored = (nav == _NAV_AT_ANCHOR) | (nav == _NAV_MOORED)
@@ -605,17 +674,10 @@ def _intervals(msg_type: NDArray[np.int64], class_b: NDArray[np.bool_], sog: Arr
     return out
 
 
-def _fix_rows(fixes: Sequence[Fix], class_b: NDArray[np.bool_], moves: NDArray[np.bool_], p: BoxParams) -> _Rows:
-    """The :class:`_Rows` of ``fixes`` (non-empty), each of a contact of class B or not, and whose aid to
+def _derive(f: _Reported, class_b: NDArray[np.bool_], moves: NDArray[np.bool_], p: BoxParams) -> _Derived:
+    """The :class:`_Derived` of the fixes ``f``, each of a contact of class B or not, and whose aid to
     navigation (if it is one) may move (floating, not virtual)."""
-    reports, t_lo, t_hi = zip(*fixes, strict=True)
-    cols = list(zip(*reports, strict=True))
-
-    def col(name: str) -> tuple[object, ...]:
-        return cols[_REPORT_FIELD[name]]
-
-    lat = _floats(col("lat_deg"))
-    lon = _floats(col("lon_deg"))
+    lat, lon = f.lat, f.lon
     # The checks of LocalFrame.project_deg, once for every frame.
     finite_array("lat_deg", lat)
     finite_array("lon_deg", lon)
@@ -623,71 +685,60 @@ def _fix_rows(fixes: Sequence[Fix], class_b: NDArray[np.bool_], moves: NDArray[n
         raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
     if np.any(np.abs(lon) > 180.0):
         raise InvalidArgumentError("lon_deg", "must lie in [-180, 180]")
-    msg_type = np.array(col("msg_type"), dtype=np.int64)
-    sog = _floats(col("sog_mps"))
     # The speed bound when unknown or stale and the position swing of each fix (docs/ais.md §3): a SAR
     # aircraft's, a floating aid's (a fixed or virtual one never moves), else its class's.
-    aton = msg_type == 21
+    aton = f.msg_type == 21
     vmax = np.where(
-        msg_type == 9,
+        f.msg_type == 9,
         p.max_speed_sar_mps,
         np.where(aton, np.where(moves, p.aton_drift_mps, 0.0), np.where(class_b, p.max_speed_b_mps, p.max_speed_a_mps)),
     )
     swing = np.where(aton & moves, p.aton_swing_m, 0.0)
-    acc_m = np.where(np.array(col("accuracy_high"), dtype=bool), p.accuracy_high_m, p.accuracy_low_m)
-    interval = _intervals(msg_type, class_b, sog, _floats(col("nav_status")))
+    acc_m = np.where(f.accuracy_high, p.accuracy_high_m, p.accuracy_low_m)
+    interval = _intervals(f.msg_type, class_b, f.sog, f.nav)
     # 3. the position radius before the map's length scale.
-    res_rad = np.radians(_floats(col("position_res_deg")))
+    res_rad = np.radians(f.res_deg)
     quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
     lon_r, lat_r = np.radians(lon), np.radians(lat)
-    rows = _Rows(
-        lat=lat,
-        lon=lon,
+    a0, s_hi_map, top, afar = _speeds(f, vmax, np.zeros(len(lat), dtype=bool), p)
+    return _Derived(
         lonlat=np.stack([lon_r, lat_r], axis=-1),
         unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1),
-        heading=_floats(col("heading_deg")),
-        sog=sog,
-        cog=_floats(col("cog_deg")),
-        sog_res=_floats(col("sog_res_mps")),
-        cog_res=_floats(col("cog_res_deg")),
-        at_least=np.array(col("sog_at_least"), dtype=bool),
-        msg_type=msg_type,
         vmax=vmax,
-        t_lo=_floats(t_lo),
-        t_hi=_floats(t_hi),
         thr=np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval)),
         swing2=2.0 * (acc_m + swing),
         r_pos0=add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m),
-        a0=np.empty(0),
-        s_hi_map=np.empty(0),
-        top=np.empty(0),
-        afar=np.empty(0, dtype=bool),
+        a0=a0,
+        s_hi_map=s_hi_map,
+        top=top,
+        afar=afar,
     )
-    rows.a0, rows.s_hi_map, rows.top, rows.afar = _speeds(rows, np.zeros(len(lat), dtype=bool), p)
-    return rows
 
 
-def _extents(
-    kind: Array, aid: Array, class_b: NDArray[np.bool_], dims: tuple[Array, Array, Array, Array], p: BoxParams
-) -> Array:
+def _extents(kind: NDArray[np.int64], aid: Array, class_b: NDArray[np.bool_], dims: Array, p: BoxParams) -> Array:
     """:func:`contact_extent_m` of every contact (``kind`` 0 vessel, 1 SAR, 2 aid; ``aid`` its type or NaN;
-    ``dims`` to bow, stern, port, starboard, NaN where not reported). The hypotenuse is ``math.hypot``'s (one
-    call per distinct pair of lengths): the floats of :func:`contact_extent_m`."""
+    ``dims`` (C, 4) to bow, stern, port, starboard, NaN where not reported). The hypotenuse is ``math.hypot``'s
+    (one call per distinct pair of lengths): the floats of :func:`contact_extent_m`."""
     sar, small_aid = kind == 1, (kind == 2) & ~np.isin(aid, _LARGE)
-    along_0 = np.where(
-        sar,
-        p.extent_sar_m,
-        np.where(small_aid, p.extent_aton_m, np.where(class_b, p.extent_b_along_m, p.extent_a_along_m)),
+
+    def default(b_m: float, a_m: float) -> Array:
+        out: Array = np.where(sar, p.extent_sar_m, np.where(small_aid, p.extent_aton_m, np.where(class_b, b_m, a_m)))
+        return out
+
+    known = ~np.isnan(dims)
+    length = np.nan_to_num(dims)  # max(bow or 0, stern or 0): a side not reported counts 0
+    along = np.where(
+        known[:, 0] | known[:, 1],
+        np.maximum(length[:, 0], length[:, 1]),
+        default(p.extent_b_along_m, p.extent_a_along_m),
     )
-    across_0 = np.where(
-        sar,
-        p.extent_sar_m,
-        np.where(small_aid, p.extent_aton_m, np.where(class_b, p.extent_b_across_m, p.extent_a_across_m)),
+    across = np.where(
+        known[:, 2] | known[:, 3],
+        np.maximum(length[:, 2], length[:, 3]),
+        default(p.extent_b_across_m, p.extent_a_across_m),
     )
-    bow, stern, port, stbd = dims
-    along = np.where(np.isnan(bow) & np.isnan(stern), along_0, np.maximum(np.nan_to_num(bow), np.nan_to_num(stern)))
-    across = np.where(np.isnan(port) & np.isnan(stbd), across_0, np.maximum(np.nan_to_num(port), np.nan_to_num(stbd)))
-    pairs = np.empty(len(along), dtype=np.complex128)  # (along, across) as one number: np.unique of pairs
+    # One math.hypot per distinct (along, across) pair: np.unique of the pairs as complex numbers.
+    pairs = np.empty(len(along), dtype=np.complex128)
     pairs.real, pairs.imag = along, across
     distinct, inverse = np.unique(pairs, return_inverse=True)
     hyp = np.array([math.hypot(z.real, z.imag) for z in distinct.tolist()], dtype=np.float64)
@@ -696,85 +747,114 @@ def _extents(
 
 
 class FixColumns:
-    """The frame-independent part of :func:`contact_boxes` for ``params``, per contact, in columns: what
-    :func:`fix_table` computes for every contact at every call, kept and updated where contacts change.
+    """The frame-independent part of :func:`contact_boxes`, per contact, in columns: what :func:`fix_table`
+    computes for every contact at every call, kept and brought up to date where contacts change.
 
-    Contacts sit in slots (0, 1, ...; the order of :meth:`table`'s contacts), each with two rows (its fine fix,
-    then its coarse one, either absent). :meth:`set` (re)computes the slots of contacts that are new or
-    changed, :meth:`remove` frees slots, :meth:`table` gives the :class:`FixTable` at a time: the rows that
-    depend on it (a stale fix's boxes) are computed then. Every float is computed as :func:`fix_table` of the
-    contacts would (row by row: a row's floats do not depend on the others).
+    Contacts sit in slots (0, 1, ...: the order of :meth:`table`'s contacts), each with two rows: its fine fix,
+    then its coarse one, either absent. Two levels, each computed only where out of date:
+
+    - what the contacts say (their fixes' reports, class, kind, dimensions): :meth:`set` reads the contacts of
+      the slots given (new or changed ones) into columns, a cheap vector copy, which a table may do as
+      contacts are heard (while their objects are still in the processor's caches: reading 10,000 contacts
+      from all over a large heap costs several times more);
+    - what :func:`fix_table` derives from it for given :class:`BoxParams`, whatever the time: in
+      :meth:`table`, for the slots set since (every slot for new params), vector arithmetic on the columns.
+
+    :meth:`table` then gives the :class:`FixTable` at a time: what depends on it (which fixes are dropped or
+    stale, a stale fix's boxes) is computed then. Every float is the one :func:`fix_table` of the contacts
+    computes (row by row: a row's floats do not depend on the others). A contact's object must not change
+    behind the columns' back: whoever changes it sets its slot again (the table does, for every update).
     """
 
-    def __init__(self, params: BoxParams) -> None:
-        self.params = params
+    def __init__(self) -> None:
         self.size = 0  # slots in use, the free ones included
+        self._params: BoxParams | None = None  # of the derived columns
+        # Per slot: as the contacts say, then derived (_todo: slots whose derived columns are out of date).
         self._alive = np.zeros(0, dtype=bool)
         self._mmsi = np.zeros(0, dtype=np.int64)
-        self._extent = np.zeros(0)
         self._t_last = np.zeros(0)
         self._contacts = np.zeros(0, dtype=object)
-        self._has = np.zeros(0, dtype=bool)  # per row (2 per slot)
-        self._rows = _Rows.empty(0)
+        self._class_b = np.zeros(0, dtype=bool)
+        self._kind = np.zeros(0, dtype=np.int64)
+        self._aid = np.zeros(0)
+        self._moves = np.zeros(0, dtype=bool)
+        self._dims = np.zeros((0, 4))
+        self._todo = np.zeros(0, dtype=bool)
+        self._extent = np.zeros(0)
+        # Per row (two per slot).
+        self._has = np.zeros(0, dtype=bool)
+        self._reported = _Reported.empty(0)
+        self._derived = _Derived.empty(0)
+
+    _PER_SLOT = (
+        "_alive",
+        "_mmsi",
+        "_t_last",
+        "_contacts",
+        "_class_b",
+        "_kind",
+        "_aid",
+        "_moves",
+        "_dims",
+        "_todo",
+        "_extent",
+    )
 
     def _reserve(self, size: int) -> None:
         cap = len(self._alive)
         if size <= cap:
             return
-        cap = max(size, 2 * cap, 64)
-        n = len(self._alive)
-
-        def grown(a: NDArray[Any], per: int = 1) -> NDArray[Any]:
-            out = np.zeros(cap * per, dtype=a.dtype)
-            out[: n * per] = a
-            return out
-
-        self._alive, self._mmsi, self._extent, self._t_last = (
-            grown(self._alive),
-            grown(self._mmsi),
-            grown(self._extent),
-            grown(self._t_last),
-        )
-        self._contacts = grown(self._contacts)
-        self._has = grown(self._has, 2)
-        self._rows = self._rows.grown(2 * cap)
+        n, cap = cap, max(size, 2 * cap, 64)
+        for name in self._PER_SLOT:
+            old = getattr(self, name)
+            new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
+            new[:n] = old
+            setattr(self, name, new)
+        has = np.zeros(2 * cap, dtype=bool)
+        has[: 2 * n] = self._has
+        self._has = has
+        self._reported = self._reported.grown(2 * cap)
+        self._derived = self._derived.grown(2 * cap)
 
     def set(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
-        """Compute the columns of ``contacts`` into ``slots`` (one each; new slots extend :attr:`size`)."""
+        """Read ``contacts`` into ``slots`` (one each; new slots extend :attr:`size`)."""
         if not contacts:
             return
         slots = np.asarray(slots, dtype=np.intp)
-        p = self.params
         size = max(self.size, int(slots.max()) + 1)
         self._reserve(size)
         self.size = size
-        fine, coarse, mmsi, ais_class, kind, aid_type, virtual, bow, stern, port, stbd, t_last = zip(
-            *map(_CONTACT_FIELDS, contacts), strict=True
+        fine, coarse, mmsi, ais_class, kind, aid_type, virtual, bow, stern, port, stbd, t_last = (
+            list(map(get, contacts)) for get in _CONTACT_FIELDS
         )
-        class_b = np.array(ais_class, dtype=object) == "B"
-        kinds = np.array(kind, dtype=object)
-        kind_code = np.where(kinds == "sar", 1, np.where(kinds == "aton", 2, 0))
+        code = np.array([_KIND_CODE.get(k, 0) for k in kind], dtype=np.int64)
         aid = _floats(aid_type)
-        moves = (kind_code == 2) & np.isin(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
         self._alive[slots] = True
+        self._todo[slots] = True
         self._mmsi[slots] = mmsi
         self._t_last[slots] = t_last
         self._contacts[slots] = np.fromiter(contacts, dtype=object, count=len(contacts))
-        dims = (_floats(bow), _floats(stern), _floats(port), _floats(stbd))
-        self._extent[slots] = _extents(kind_code, aid, class_b, dims, p)
+        self._class_b[slots] = [c == "B" for c in ais_class]
+        self._kind[slots] = code
+        self._aid[slots] = aid
+        # Floating (common.ais.records.Contact.floating) and not virtual.
+        self._moves[slots] = (code == 2) & np.isin(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
+        self._dims[slots] = np.stack([_floats(bow), _floats(stern), _floats(port), _floats(stbd)], axis=-1)
         for second, fixes in enumerate((fine, coarse)):
             at = [k for k, f in enumerate(fixes) if f is not None]
             rows = 2 * slots + second
             self._has[rows] = False
             if at:
-                which = np.array(at, dtype=np.intp)
-                self._rows.put(rows[which], _fix_rows([fixes[k] for k in at], class_b[which], moves[which], p))
-                self._has[rows[which]] = True
+                rows = rows[np.array(at, dtype=np.intp)]
+                self._reported.put(rows, _Reported.of([fixes[k] for k in at]))
+                self._has[rows] = True
 
     def remove(self, slots: NDArray[np.intp]) -> None:
-        """Free ``slots`` (their contacts are left out of :meth:`table`)."""
+        """Free ``slots`` (their contacts are left out of :meth:`table`); a slot never set is free already."""
         slots = np.asarray(slots, dtype=np.intp)
+        slots = slots[slots < self.size]
         self._alive[slots] = False
+        self._todo[slots] = False
         self._has[2 * slots] = False
         self._has[2 * slots + 1] = False
         self._contacts[slots] = None
@@ -782,18 +862,19 @@ class FixColumns:
     def compact(self, slots: NDArray[np.intp]) -> None:
         """Keep only ``slots``, moved to 0, 1, ... in the order given."""
         slots = np.asarray(slots, dtype=np.intp)
+        for name in self._PER_SLOT:
+            setattr(self, name, getattr(self, name)[slots])
         rows = np.stack([2 * slots, 2 * slots + 1], axis=-1).reshape(-1)
-        self._alive, self._mmsi, self._extent = self._alive[slots], self._mmsi[slots], self._extent[slots]
-        self._t_last, self._contacts = self._t_last[slots], self._contacts[slots]
         self._has = self._has[rows]
-        self._rows = self._rows.take(rows)
+        self._reported = self._reported.take(rows)
+        self._derived = self._derived.take(rows)
         self.size = len(slots)
 
     def newest_s(self) -> Array:
         """Per slot: the newest possible instant of its latest fix, or without a fix the time it was last heard
         (``Contact.latest`` and ``Contact.t_last_s``); NaN for a free slot."""
         n = self.size
-        t_hi = np.where(self._has[: 2 * n], self._rows.t_hi[: 2 * n], np.nan).reshape(n, 2)
+        t_hi = np.where(self._has[: 2 * n], self._reported.t_hi[: 2 * n], np.nan).reshape(n, 2)
         newest = np.fmax(t_hi[:, 0], t_hi[:, 1])
         out: Array = np.where(self._alive[:n], np.where(np.isnan(newest), self._t_last[:n], newest), np.nan)
         return out
@@ -802,24 +883,43 @@ class FixColumns:
         """Per slot, its contact's MMSI."""
         return self._mmsi[: self.size]
 
-    def table(self, t_s: float) -> FixTable:
+    def _bring_up(self, p: BoxParams) -> None:
+        """The derived columns, up to date for ``p``."""
+        n = self.size
+        if self._params is not p and self._params != p:
+            self._params = p
+            self._todo[:n] = self._alive[:n]
+        slots = np.flatnonzero(self._todo[:n])
+        if not slots.size:
+            return
+        self._extent[slots] = _extents(self._kind[slots], self._aid[slots], self._class_b[slots], self._dims[slots], p)
+        rows = np.stack([2 * slots, 2 * slots + 1], axis=-1).reshape(-1)
+        rows = rows[self._has[rows]]
+        if rows.size:
+            owner = rows >> 1
+            self._derived.put(rows, _derive(self._reported.take(rows), self._class_b[owner], self._moves[owner], p))
+        self._todo[slots] = False
+
+    def table(self, t_s: float, params: BoxParams) -> FixTable:
         """The :class:`FixTable` at ``t_s`` of the contacts in the slots (in slot order)."""
-        p = self.params
+        self._bring_up(params)
+        p = params
         now = finite_float("t_s", t_s)
         n2 = 2 * self.size
-        keep = self._has[:n2] & (now - self._rows.t_hi[:n2] <= p.drop_after_s)
+        keep = self._has[:n2] & (now - self._reported.t_hi[:n2] <= p.drop_after_s)
         at = np.flatnonzero(keep)
         slot = at >> 1
         first = np.ones(len(at), dtype=bool)
         first[1:] = slot[1:] != slot[:-1]
         kept = slot[first]
-        rows = self._rows.take(at)
-        age = now - rows.t_hi
-        stale = age > rows.thr
+        f = self._reported.take(at)
+        d = self._derived.take(at)
+        age = now - f.t_hi
+        stale = age > d.thr
         late = np.flatnonzero(stale)
         if late.size:
-            rows.a0[late], rows.s_hi_map[late], rows.top[late], rows.afar[late] = _speeds(
-                rows.take(late), np.ones(late.size, dtype=bool), p
+            d.a0[late], d.s_hi_map[late], d.top[late], d.afar[late] = _speeds(
+                f.take(late), d.vmax[late], np.ones(late.size, dtype=bool), p
             )
         return FixTable(
             t_s=now,
@@ -828,23 +928,23 @@ class FixColumns:
             mmsi=self._mmsi[kept],
             extent_m=self._extent[kept],
             owner=(np.cumsum(first) - 1).astype(np.intp),
-            lonlat=rows.lonlat,
-            unit=rows.unit,
-            afar=rows.afar,
-            top=rows.top,
-            lat=rows.lat,
-            lon=rows.lon,
-            sog=rows.sog,
-            cog=rows.cog,
-            heading=rows.heading,
-            t_lo=rows.t_lo,
-            t_hi=rows.t_hi,
+            lonlat=d.lonlat,
+            unit=d.unit,
+            afar=d.afar,
+            top=d.top,
+            lat=f.lat,
+            lon=f.lon,
+            sog=f.sog,
+            cog=f.cog,
+            heading=f.heading,
+            t_lo=f.t_lo,
+            t_hi=f.t_hi,
             age=age,
             stale=stale,
-            a0=rows.a0,
-            s_hi_map=rows.s_hi_map,
-            swing2=rows.swing2,
-            r_pos0=rows.r_pos0,
+            a0=d.a0,
+            s_hi_map=d.s_hi_map,
+            swing2=d.swing2,
+            r_pos0=d.r_pos0,
         )
 
 

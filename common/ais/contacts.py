@@ -62,6 +62,7 @@ __all__ = [
 _STATIC_ONLY = frozenset({5, 24})
 _BATCH_MIN = 16  # below this the vectorised pass costs more than it saves
 _COMPACT_MIN = 1024  # free slots kept before the columns are compacted (when more than half are free)
+_READ_CHUNK = 1024  # changed contacts read into the columns at once while ingesting
 _SHORT_LATENCY_S = 5.0  # ITU-R M.1371-5 Table 86: latency bit 0 = "less than 5 seconds"
 
 
@@ -159,8 +160,10 @@ class ContactTable(Mapping[int, Contact]):
         self._contacts: dict[int, Contact] = {}
         # The boxes' columns of every contact, kept from cycle to cycle (common.ais.boxes.FixColumns): each
         # contact has a slot, in the order of _contacts (a new one takes the next; a removed one frees its
-        # own); a contact changed since they were last brought up to date is in _dirty, a freed slot in _gone.
-        self._columns: FixColumns | None = None
+        # own); a contact changed since they were last read is in _dirty, a freed slot in _gone. They are
+        # read every _READ_CHUNK changed contacts (and when used): the contacts just heard are still in the
+        # processor's caches, where reading them costs a fraction of reading 10,000 from all over the heap.
+        self._columns = FixColumns()
         self._slots: dict[int, int] = {}
         self._next_slot = 0
         self._dirty: dict[int, Contact] = {}
@@ -200,12 +203,15 @@ class ContactTable(Mapping[int, Contact]):
                     n += 1
             return n
         apply = self._apply_position
+        dirty = self._dirty
         for item in self.decoder.feed_lines(batch, t_s, source):
             if item is None:
                 continue
             if type(item) is tuple:  # a fast position report: one-sentence AIVDM (not own ship), no tag time
                 if apply(fine_position(item[0], False, float(t_s), 0.0, *item[1:])):
                     n += 1
+                if len(dirty) >= _READ_CHUNK:
+                    self._read()
             elif update(item):  # type: ignore[arg-type]  # an AisMessage (a NamedTuple, not a plain tuple)
                 n += 1
         return n
@@ -216,6 +222,12 @@ class ContactTable(Mapping[int, Contact]):
 
     def update(self, msg: AisMessage) -> bool:
         """Apply one decoded-framing message; True when a contact (or own ship) changed. Counts failures."""
+        changed = self._update(msg)
+        if len(self._dirty) >= _READ_CHUNK:
+            self._read()
+        return changed
+
+    def _update(self, msg: AisMessage) -> bool:
         t = msg.msg_type
         try:
             if t == 21:
@@ -325,27 +337,26 @@ class ContactTable(Mapping[int, Contact]):
         self._gone.append(self._slots.pop(mmsi))
         self._dirty.pop(mmsi, None)
 
-    def fix_columns(self, params: BoxParams) -> FixColumns:
-        """The boxes' columns of every contact for ``params`` (:class:`common.ais.boxes.FixColumns`), brought up
-        to date: only the contacts changed since the last call are computed (all of them for new ``params``).
-        :func:`common.ais.boxes.fix_table` of the table uses them."""
+    def fix_columns(self) -> FixColumns:
+        """The boxes' columns of every contact (:class:`common.ais.boxes.FixColumns`), up to date: what changed
+        since they were last read is read. :func:`common.ais.boxes.fix_table` of the table uses them."""
+        self._read()
+        return self._columns
+
+    def _read(self) -> None:
         cols = self._columns
-        if cols is None or (cols.params is not params and cols.params != params):
-            cols = self._columns = FixColumns(params)
-            self._renumber()
-            self._dirty = dict(self._contacts)
-        elif self._gone:
+        if self._gone:
             cols.remove(np.array(self._gone, dtype=np.intp))
-        self._gone.clear()
-        if self._dirty:
+            self._gone.clear()
+        dirty = self._dirty
+        if dirty:
             slots = self._slots
-            cols.set(np.array([slots[m] for m in self._dirty], dtype=np.intp), list(self._dirty.values()))
-            self._dirty = {}
+            cols.set(np.array([slots[m] for m in dirty], dtype=np.intp), list(dirty.values()))
+            dirty.clear()
         free = self._next_slot - len(self._contacts)
         if free > _COMPACT_MIN and 2 * free > self._next_slot:
             cols.compact(np.array([self._slots[m] for m in self._contacts], dtype=np.intp))
             self._renumber()
-        return cols
 
     def _renumber(self) -> None:
         self._slots = {m: k for k, m in enumerate(self._contacts)}
@@ -358,8 +369,7 @@ class ContactTable(Mapping[int, Contact]):
         """
         now = finite_float("t_s", t_s)
         limit = finite_float("drop_after_s", drop_after_s)
-        # The columns' times, brought up to date for the params they were last used with (the next cycle's).
-        cols = self.fix_columns(self._columns.params if self._columns is not None else BoxParams())
+        cols = self.fix_columns()
         gone: list[int] = cols.mmsi()[now - cols.newest_s() > limit].tolist()
         for mmsi in gone:
             self._remove(mmsi)

@@ -1,0 +1,356 @@
+"""The contact table's boxes columns (common.ais.boxes.FixColumns, kept from cycle to cycle and read as contacts
+are heard) against the per-contact computation they replace: on random contacts of every kind and random
+sequences of reports, statics, expiry and eviction, ``fix_table`` of the table, ``fix_table`` of its contacts
+and the per-contact reference below give the same floats, bit for bit, and ``prune`` drops what the
+reference drops."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pyais
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import common.ais.contacts as contacts_module
+from common.ais import ContactTable, LocalFrame, TableParams
+from common.ais.boxes import (
+    BoxParams,
+    FixTable,
+    contact_boxes,
+    contact_extent_m,
+    course_sector,
+    fix_table,
+    reporting_interval_s,
+    sector_box,
+)
+from common.ais.decode import MPS_PER_KNOT
+from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
+from common.ais.records import Contact, Fix
+from common.errors import InvalidArgumentError
+from common.geodesy import RHO_M
+from common.intervals import add_up, mul_down, mul_up, sub_down
+from common.validate import finite_array, finite_float
+
+_TWO_PI = 2.0 * math.pi
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The reference: fix_table computed contact by contact and fix by fix (common.ais.boxes before its columns).
+
+
+def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, float]:
+    if msg_type == 9:
+        return p.max_speed_sar_mps, 0.0
+    if msg_type == 21:
+        if contact.virtual or not contact.floating:
+            return 0.0, 0.0
+        return p.aton_drift_mps, p.aton_swing_m
+    return (p.max_speed_b_mps if contact.ais_class == "B" else p.max_speed_a_mps), 0.0
+
+
+def _nan(v: float | None) -> float:
+    return math.nan if v is None else v
+
+
+def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParams) -> FixTable:
+    p = params
+    now = finite_float("t_s", t_s)
+    chosen: list[Contact] = []
+    rows: list[Fix] = []
+    owners: list[int] = []
+    vmax_rows: list[float] = []
+    class_rows: list[str | None] = []
+    swing_rows: list[float] = []
+    for c in contacts:
+        used = False
+        for fix in (c.fine, c.coarse):
+            if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
+                rows.append(fix)
+                owners.append(len(chosen))
+                v_row, swing_row = _row_bounds(c, fix.report.msg_type, p)
+                vmax_rows.append(v_row)
+                swing_rows.append(swing_row)
+                class_rows.append(c.ais_class)
+                used = True
+        if used:
+            chosen.append(c)
+    reps = [f.report for f in rows]
+    lat = np.array([r.lat_deg for r in reps], dtype=np.float64)
+    lon = np.array([r.lon_deg for r in reps], dtype=np.float64)
+    finite_array("lat_deg", lat)
+    finite_array("lon_deg", lon)
+    if np.any(np.abs(lat) > 90.0):
+        raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
+    res_deg = np.array([r.position_res_deg for r in reps], dtype=np.float64)
+    acc_m = np.where(np.array([r.accuracy_high for r in reps], dtype=bool), p.accuracy_high_m, p.accuracy_low_m)
+    sog = np.array([_nan(r.sog_mps) for r in reps], dtype=np.float64)
+    sog_res = np.array([r.sog_res_mps for r in reps], dtype=np.float64)
+    at_least = np.array([r.sog_at_least for r in reps], dtype=bool)
+    cog = np.array([_nan(r.cog_deg) for r in reps], dtype=np.float64)
+    cog_res = np.array([r.cog_res_deg for r in reps], dtype=np.float64)
+    t_lo = np.array([f.t_lo_s for f in rows], dtype=np.float64)
+    t_hi = np.array([f.t_hi_s for f in rows], dtype=np.float64)
+    vmax = np.array(vmax_rows, dtype=np.float64)
+    swing = np.array(swing_rows, dtype=np.float64)
+    kind = np.array([r.msg_type for r in reps], dtype=np.int64)
+    aton = kind == 21
+    sar = kind == 9
+    interval = np.array(
+        [reporting_interval_s(k, r.msg_type, r.sog_mps, r.nav_status) for r, k in zip(reps, class_rows, strict=True)],
+        dtype=np.float64,
+    )
+    age = now - t_hi
+    stale = age > np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval))
+    known_sog = ~np.isnan(sog)
+    sog0 = np.where(known_sog, sog, 0.0)
+    allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0)))
+    s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
+    s_hi = np.where(known_sog & ~at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
+    s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
+    directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
+    half = np.where(directed, cog_res + p.cog_allowance_deg, 180.0)
+    theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
+    width = np.where(directed, width, 2.0 * _TWO_PI)
+    s_lo_map = mul_down(s_lo, SPHERE_SCALE_LO)
+    s_hi_map = mul_up(s_hi, SPHERE_SCALE_HI)
+    a0 = sector_box(s_lo_map, s_hi_map, theta_lo, width).reshape(-1, 2, 2)
+    res_rad = np.radians(res_deg)
+    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
+    r_pos0 = add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)
+    unknown = np.isnan(sog)
+    top = np.where(
+        unknown | stale,
+        vmax,
+        np.where(aton, 0.0, sog0 + sog_res + p.sog_abs_kn * MPS_PER_KNOT + p.sog_rel * sog0),
+    )
+    amax = p.max_speed_a_mps
+    afar = ~((vmax <= amax) & unknown) & (top > amax)
+    lon_r, lat_r = np.radians(lon), np.radians(lat)
+    return FixTable(
+        t_s=now,
+        params=p,
+        contacts=tuple(chosen),
+        mmsi=np.array([c.mmsi for c in chosen], dtype=np.int64),
+        extent_m=np.array([contact_extent_m(c, p) for c in chosen], dtype=np.float64),
+        owner=np.array(owners, dtype=np.intp),
+        lonlat=np.stack([lon_r, lat_r], axis=-1).reshape(-1, 2),
+        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1).reshape(
+            -1, 3
+        ),
+        afar=afar,
+        top=top,
+        lat=lat,
+        lon=lon,
+        sog=sog,
+        cog=cog,
+        heading=np.array([_nan(r.heading_deg) for r in reps], dtype=np.float64),
+        t_lo=t_lo,
+        t_hi=t_hi,
+        age=age,
+        stale=stale,
+        a0=a0,
+        s_hi_map=s_hi_map,
+        swing2=2.0 * (acc_m + swing),
+        r_pos0=r_pos0,
+    )
+
+
+def reference_prune(table: ContactTable, t_s: float, drop_after_s: float) -> list[int]:
+    gone = []
+    for mmsi, c in table.items():
+        fix = c.latest
+        if t_s - (fix.t_hi_s if fix is not None else c.t_last_s) > drop_after_s:
+            gone.append(mmsi)
+    return gone
+
+
+def assert_same(got: FixTable, want: FixTable) -> None:
+    """Every field equal, arrays bit for bit (NaN and the sign of zeros included)."""
+    for name in want.__dataclass_fields__:
+        a, b = getattr(got, name), getattr(want, name)
+        if isinstance(b, np.ndarray):
+            assert a.dtype == b.dtype, name
+            assert a.shape == b.shape, name
+            assert a.tobytes() == b.tobytes(), name
+        elif name == "contacts":
+            assert len(a) == len(b)
+            assert all(x is y for x, y in zip(a, b, strict=True)), name
+        else:
+            assert a == b, name
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Random traffic: a few MMSIs of each kind, every report type the table keeps.
+
+_VESSELS = [227_000_000 + k for k in range(8)]
+_SAR = [111_227_001, 111_227_002]
+_AIDS = [992_271_001, 992_271_002, 992_271_003]
+_SPEED = st.one_of(st.none(), st.floats(0.0, 30.0), st.just(102.3), st.just(1023.0))
+_COURSE = st.one_of(st.none(), st.floats(0.0, 359.9))
+
+
+def _encode(fields: dict[str, Any]) -> list[str]:
+    clean = {k: v for k, v in fields.items() if v is not None}
+    lines: list[str] = pyais.encode_dict(clean, talker_id="AI", sentence_type="VDM")
+    return lines
+
+
+@st.composite
+def messages(draw: st.DrawFn) -> list[str]:
+    """One AIS message (its sentences) of a random kind."""
+    lat = draw(st.floats(47.0, 49.5))
+    lon = draw(st.floats(-6.5, -3.5))
+    second = draw(st.one_of(st.integers(0, 59), st.just(60)))
+    kind = draw(st.sampled_from(["A", "B", "27", "sar", "aid", "static5", "static24a", "static24b", "static19"]))
+    speed, course = draw(_SPEED), draw(_COURSE)
+    vessel = draw(st.sampled_from(_VESSELS))
+    base = {"mmsi": vessel, "lat": lat, "lon": lon, "second": second, "accuracy": draw(st.booleans())}
+    dims = {
+        "to_bow": draw(st.integers(0, 300)),
+        "to_stern": draw(st.integers(0, 100)),
+        "to_port": draw(st.integers(0, 40)),
+        "to_starboard": draw(st.integers(0, 40)),
+    }
+    if kind == "A":
+        status = draw(st.sampled_from([0, 1, 5, 15]))
+        heading = draw(st.one_of(st.none(), st.integers(0, 359)))
+        msg_type = draw(st.sampled_from([1, 2, 3]))
+        return _encode(
+            {**base, "msg_type": msg_type, "speed": speed, "course": course, "status": status, "heading": heading}
+        )
+    if kind == "B":
+        return _encode({**base, "msg_type": 18, "speed": speed, "course": course})
+    if kind == "27":
+        fields = {"msg_type": 27, "mmsi": vessel, "lat": lat, "lon": lon, "gnss": draw(st.booleans())}
+        fields |= {
+            "speed": None if speed is None else min(int(speed), 62),
+            "course": None if course is None else int(course),
+        }
+        return _encode(fields)
+    if kind == "sar":
+        sar = {**base, "msg_type": 9, "mmsi": draw(st.sampled_from(_SAR)), "alt": 150, "speed": speed, "course": course}
+        return _encode(sar)
+    if kind == "aid":
+        aid = {**base, "msg_type": 21, "mmsi": draw(st.sampled_from(_AIDS)), "aid_type": draw(st.integers(0, 31))}
+        aid |= {"off_position": draw(st.booleans()), "virtual_aid": draw(st.booleans())}
+        return _encode(aid | (dims if draw(st.booleans()) else {}))
+    if kind == "static5":
+        return _encode({"msg_type": 5, "mmsi": vessel, "shipname": "SEA STAR"} | (dims if draw(st.booleans()) else {}))
+    if kind == "static24a":
+        return _encode({"msg_type": 24, "mmsi": vessel, "partno": 0, "shipname": "LITTLE ONE"})
+    if kind == "static24b":
+        return _encode({"msg_type": 24, "mmsi": vessel, "partno": 1, "ship_type": 37} | dims)
+    return _encode({**base, "msg_type": 19, "speed": speed, "course": course, "shipname": "BEE"} | dims)
+
+
+_STEP = st.one_of(
+    st.tuples(st.just("hear"), st.lists(messages(), min_size=1, max_size=4), st.floats(0.0, 90.0)),
+    st.tuples(st.just("prune"), st.floats(0.0, 900.0)),
+    st.tuples(st.just("check"), st.floats(0.0, 900.0)),
+)
+_PARAMS = st.sampled_from(
+    [BoxParams(), replace(BoxParams(), stale_factor=1.0, cog_min_sog_kn=0.5, extent_b_along_m=7.5)]
+)
+
+
+@given(steps=st.lists(_STEP, min_size=1, max_size=25), params=_PARAMS, chunk=st.sampled_from([1, 3, 1024]))
+def test_the_table_columns_equal_the_per_contact_reference(
+    steps: list[tuple[Any, ...]], params: BoxParams, chunk: int
+) -> None:
+    # Small chunks, compaction and eviction: every path of the bookkeeping runs.
+    saved = contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN
+    contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN = chunk, 1
+    try:
+        table = ContactTable(TableParams(max_contacts=6))
+        t = 1000.0
+        for step in steps:
+            if step[0] == "hear":
+                t += step[2]
+                for sentences in step[1]:
+                    for line in sentences:
+                        table.ingest_line(line, t)
+            elif step[0] == "prune":
+                want = reference_prune(table, t + step[1], 600.0)
+                assert table.prune(t + step[1], 600.0) == want
+                assert not set(want) & set(table)
+            else:
+                at = t + step[1]
+                want_ft = reference_fix_table(list(table.values()), t_s=at, params=params)
+                assert_same(fix_table(table, t_s=at, params=params), want_ft)
+                assert_same(fix_table(list(table.values()), t_s=at, params=params), want_ft)
+        at = t + 30.0
+        assert_same(
+            fix_table(table, t_s=at, params=params), reference_fix_table(list(table.values()), t_s=at, params=params)
+        )
+        # The table's boxes (its columns, some contacts left out) are those of the contacts themselves.
+        frame = LocalFrame.from_deg(48.2, -5.0)
+        some = set(list(table)[::2])
+        got = table.boxes(t_s=at, frame=frame, horizon_s=600.0, params=params, only_mmsi=some)
+        chosen = [c for c in table.values() if c.mmsi in some]
+        want = contact_boxes(chosen, t_s=at, frame=frame, horizon_s=600.0, params=params)
+        for name in want.__dataclass_fields__:
+            a, b = getattr(got, name), getattr(want, name)
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), name
+    finally:
+        contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN = saved
+
+
+def test_the_columns_on_the_bench_traffic_equal_the_reference_fresh_and_stale() -> None:
+    """10,000 contacts heard line by line (as the bench feeds them), at the cycle's time, a minute later (most
+    fixes stale) and ten minutes later (all dropped)."""
+    from tests.bench.bench_traffic import _nmea
+
+    table = ContactTable()
+    for line in _nmea(np.random.default_rng(11), 999.0):
+        table.ingest_line(line, 1000.0)
+    params = BoxParams()
+    for at in (1000.0, 1061.0, 1700.0):
+        got = fix_table(table, t_s=at, params=params)
+        want = reference_fix_table(list(table.values()), t_s=at, params=params)
+        assert_same(got, want)
+    assert len(got) == 0
+    assert fix_table(table, t_s=1061.0, params=params).stale.mean() > 0.9
+
+
+def test_a_changed_contact_is_read_again() -> None:
+    """Statics after positions (dimensions, class), a contact evicted and heard again: the columns follow."""
+    table = ContactTable(TableParams(max_contacts=2))
+    params = BoxParams()
+
+    def same(at: float) -> None:
+        assert_same(
+            fix_table(table, t_s=at, params=params), reference_fix_table(list(table.values()), t_s=at, params=params)
+        )
+
+    a, b, c = _VESSELS[:3]
+    pos = {"lat": 48.2, "lon": -5.0, "speed": 5.0, "course": 30.0, "second": 40}
+    table.ingest_line(_encode({"msg_type": 1, "mmsi": a, **pos})[0], 1000.0)
+    same(1000.0)
+    for line in _encode({"msg_type": 5, "mmsi": a, "shipname": "S", "to_bow": 250, "to_stern": 30}):
+        table.ingest_line(line, 1001.0)
+    assert table[a].to_bow_m == 250
+    same(1001.0)
+    table.ingest_line(_encode({"msg_type": 18, "mmsi": b, **pos})[0], 1002.0)
+    table.ingest_line(_encode({"msg_type": 18, "mmsi": c, **pos})[0], 1003.0)  # evicts a
+    assert list(table) == [b, c]
+    same(1003.0)
+    table.ingest_line(_encode({"msg_type": 1, "mmsi": a, **pos})[0], 1004.0)  # a again, after c: evicts b
+    assert list(table) == [c, a]
+    assert table[a].to_bow_m is None
+    same(1004.0)
+
+
+@pytest.mark.parametrize("n", [0, 1, 5])
+def test_a_table_of_few_contacts(n: int) -> None:
+    table = ContactTable()
+    for k in range(n):
+        table.ingest_line(_encode({"msg_type": 1, "mmsi": _VESSELS[k], "lat": 48.0, "lon": -5.0, "second": 1})[0], 1.0)
+    params = BoxParams()
+    assert_same(
+        fix_table(table, t_s=2.0, params=params), reference_fix_table(list(table.values()), t_s=2.0, params=params)
+    )
