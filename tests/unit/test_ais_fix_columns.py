@@ -226,7 +226,7 @@ def messages(draw: st.DrawFn) -> list[str]:
     if kind == "B":
         return _encode({**base, "msg_type": 18, "speed": speed, "course": course})
     if kind == "27":
-        fields = {"msg_type": 27, "mmsi": vessel, "lat": lat, "lon": lon, "gnss": draw(st.booleans())}
+        fields: dict[str, Any] = {"msg_type": 27, "mmsi": vessel, "lat": lat, "lon": lon, "gnss": draw(st.booleans())}
         fields |= {
             "speed": None if speed is None else min(int(speed), 62),
             "course": None if course is None else int(course),
@@ -290,11 +290,11 @@ def test_the_table_columns_equal_the_per_contact_reference(
         # The table's boxes (its columns, some contacts left out) are those of the contacts themselves.
         frame = LocalFrame.from_deg(48.2, -5.0)
         some = set(list(table)[::2])
-        got = table.boxes(t_s=at, frame=frame, horizon_s=600.0, params=params, only_mmsi=some)
+        got_boxes = table.boxes(t_s=at, frame=frame, horizon_s=600.0, params=params, only_mmsi=some)
         chosen = [c for c in table.values() if c.mmsi in some]
-        want = contact_boxes(chosen, t_s=at, frame=frame, horizon_s=600.0, params=params)
-        for name in want.__dataclass_fields__:
-            a, b = getattr(got, name), getattr(want, name)
+        want_boxes = contact_boxes(chosen, t_s=at, frame=frame, horizon_s=600.0, params=params)
+        for name in want_boxes.__dataclass_fields__:
+            a, b = getattr(got_boxes, name), getattr(want_boxes, name)
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), name
     finally:
         contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN = saved
