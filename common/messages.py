@@ -495,6 +495,7 @@ class SimTruth(WireModel):
 MESSAGE_TYPES: Final = (SensorFrame, ActuatorCommand, BoatStatus, Mission, SafetyVerdict, ContactSnapshot)
 
 M = TypeVar("M", bound=WireModel)
+P = TypeVar("P", bound=WirePart)
 
 
 def encode(model: WireModel) -> bytes:
@@ -505,10 +506,11 @@ def encode(model: WireModel) -> bytes:
 _set_slot = object.__setattr__
 
 
-def trusted(model_type: type[M], values: dict[str, Any]) -> M:
-    """A ``model_type`` holding ``values`` as they are, without validation: for messages a service computed
-    itself from validated inputs, on a per-frame path (a boat's command costs a third of its validated
-    build: docs/benchmarks.md, "From the notes: the boat service").
+def trusted(model_type: type[P], values: dict[str, Any]) -> P:
+    """A ``model_type`` (a message or a part of one) holding ``values`` as they are, without validation: for
+    messages a service computed itself from validated inputs, on a per-frame path (a boat's command costs a
+    third of its validated build: docs/benchmarks.md, "From the notes: the boat service"; the contact snapshot
+    of the traffic cycle, 2,000 contacts, a tenth).
 
     ``values`` must name every field of the model (``v`` included) with a value that validation would keep
     unchanged: the caller guarantees it (tests check ``trusted(T, d) == T(**d)`` and the same encoding). It is

@@ -78,6 +78,7 @@ from common.messages import (
     ContactSnapshot,
     Mission,
     SafetyVerdict,
+    trusted,
     wire_ais_name,
 )
 from common.traffic.decide import decide, resume_time
@@ -1325,7 +1326,12 @@ class TrafficEngine:
     @staticmethod
     def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes, table: ContactTable) -> tuple[ContactSnapshot, int]:
         """Every AIS contact with its box and, when heard, its name (at most MAX_CONTACTS: the nearest to the
-        frame's origin first)."""
+        frame's origin first).
+
+        Built from the boxes' arrays at once, without validating each contact again (common.messages.trusted):
+        the first contact is validated, which checks what all share (frame origin, time); every other value is
+        checked array-wide against the schema's ranges here. Should one fail (it cannot, with boxes the engine
+        built), every contact is validated, which raises as the schema says."""
         n = len(ais)
         order = np.argsort(np.hypot(ais.position_m[:, 0], ais.position_m[:, 1])) if n else np.zeros(0, dtype=int)
         # Only contacts whose MMSI the schema can carry are shown (see _names); they are still proven against.
@@ -1334,28 +1340,57 @@ class TrafficEngine:
         chosen = order[:MAX_CONTACTS]
         lat0, lon0 = math.degrees(frame.origin[1]), math.degrees(frame.origin[0])
         lon0 = wrap_lon_deg(lon0)
+        sog, cog = ais.sog_mps[chosen], ais.cog_deg[chosen]
+        no_sog = np.isnan(sog) | (sog > 60.0)
+        no_cog = np.isnan(cog) | ~((cog >= 0.0) & (cog < 360.0))
+        age = ais.age_s[chosen]
+        age = np.where(age < 0.0, 0.0, age)  # min(max(age, 0), 86,400) as Python's min and max take it
+        age = np.where(age > 86_400.0, 86_400.0, age)
+        a = np.clip(ais.a[chosen], -1000.0, 1000.0)
+        b = np.clip(ais.b[chosen], -2.0e7, 2.0e7)
+        lat, lon = ais.lat_deg[chosen], ais.lon_deg[chosen]
+        valid = bool(
+            np.isfinite(lat).all()
+            and np.isfinite(lon).all()
+            and (np.abs(lat) <= 90.0).all()
+            and (np.abs(lon) <= 180.0).all()
+            and (sog[~no_sog] >= 0.0).all()
+            and np.isfinite(age).all()
+            and np.isfinite(a).all()
+            and np.isfinite(b).all()
+            and (a[..., 0] <= a[..., 1]).all()
+            and (b[..., 0] <= b[..., 1]).all()
+        )
+
+        def wire_boxes(boxes: Array) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+            # (K, 2, 2) boxes as the wire's ((lower_x, upper_x), (lower_y, upper_y)), Python floats.
+            flat = iter(boxes.reshape(-1).tolist())
+            pairs = list(zip(flat, flat, strict=True))
+            return list(zip(pairs[::2], pairs[1::2], strict=True))
+
+        mmsi = ais.mmsi[chosen].tolist()
+        heard = [table.get(m) for m in mmsi]
+        names = [None if c is None else wire_ais_name(c.name) for c in heard]
+        rows = zip(
+            mmsi,
+            lat.tolist(),
+            lon.tolist(),
+            [None if no else v for v, no in zip(sog.tolist(), no_sog.tolist(), strict=True)],
+            [None if no else v for v, no in zip(cog.tolist(), no_cog.tolist(), strict=True)],
+            age.tolist(),
+            wire_boxes(a),
+            wire_boxes(b),
+            names,
+            strict=True,
+        )
         contacts = []
-        for j in chosen:
-            sog = float(ais.sog_mps[j])
-            cog = float(ais.cog_deg[j])
-            a = np.clip(ais.a[j], -1000.0, 1000.0)
-            b = np.clip(ais.b[j], -2.0e7, 2.0e7)
-            contacts.append(
-                Contact(
-                    mmsi=int(ais.mmsi[j]),
-                    lat_deg=float(ais.lat_deg[j]),
-                    lon_deg=float(ais.lon_deg[j]),
-                    sog_mps=None if math.isnan(sog) or sog > 60.0 else sog,
-                    cog_deg=None if math.isnan(cog) or not 0.0 <= cog < 360.0 else cog,
-                    age_s=float(min(max(ais.age_s[j], 0.0), 86_400.0)),
-                    name=wire_ais_name(table[m].name) if (m := int(ais.mmsi[j])) in table else None,
-                    box=ContactBox(
-                        origin_lat_deg=lat0,
-                        origin_lon_deg=lon0,
-                        t0=t,
-                        a_mps=((float(a[0, 0]), float(a[0, 1])), (float(a[1, 0]), float(a[1, 1]))),
-                        b_m=((float(b[0, 0]), float(b[0, 1])), (float(b[1, 0]), float(b[1, 1]))),
-                    ),
-                )
-            )
-        return ContactSnapshot(t=t, contacts=tuple(contacts)), max(0, n - MAX_CONTACTS)
+        for k, (m, la, lo, s, c, age_s, a_mps, b_m, name) in enumerate(rows):
+            box = {"origin_lat_deg": lat0, "origin_lon_deg": lon0, "t0": t, "a_mps": a_mps, "b_m": b_m}
+            values = {"mmsi": m, "lat_deg": la, "lon_deg": lo, "sog_mps": s, "cog_deg": c, "age_s": age_s}
+            if valid and k:
+                values["box"] = trusted(ContactBox, box)
+                values["name"] = name
+                contacts.append(trusted(Contact, values))
+            else:
+                contacts.append(Contact(**values, box=ContactBox(**box), name=name))
+        return trusted(ContactSnapshot, {"v": 1, "t": t, "contacts": tuple(contacts)}), max(0, n - MAX_CONTACTS)
