@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.ais.decode import FLOATING_AID_TYPES, MPS_PER_KNOT, PositionReport
-from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
+from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, frame_distortion, length_scale
 from common.ais.records import Contact, Fix
 from common.box import meet
 from common.errors import InvalidArgumentError
@@ -972,60 +972,62 @@ def frame_boxes(
     cand = np.arange(len(fixes.owner)) if contacts is None else np.flatnonzero(contacts[fixes.owner])
     if cand.size == 0:
         return _empty(now)
-    pos_c = enu_from_lonlat(frame.origin, fixes.lonlat[cand])
+    pos_c = enu_from_lonlat(frame.origin, fixes.lonlat if contacts is None else fixes.lonlat[cand])
     # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is meant
     # for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more) gets the
     # extra distance it can cover over the horizon and the age of its fix.
-    dist = np.hypot(pos_c[:, 0], pos_c[:, 1])
-    near = dist <= max_range
+    dist_c = np.hypot(pos_c[:, 0], pos_c[:, 1])
+    near = dist_c <= max_range
     beyond = np.flatnonzero(~near & fixes.afar[cand])
     if beyond.size:
         i = cand[beyond]
         span_far = horizon + np.maximum(0.0, now - fixes.t_lo[i])
         limit = np.minimum(max_range + (fixes.top[i] - p.max_speed_a_mps) * _RANGE_SCALE * span_far, _MAX_RANGE_M)
-        near[beyond] = dist[beyond] <= limit
-    sel = cand[near]
-    pos = pos_c[near]
+        near[beyond] = dist_c[beyond] <= limit
+    if near.all():
+        sel, pos, dist = cand, pos_c, dist_c
+    else:
+        sel, pos, dist = cand[near], pos_c[near], dist_c[near]
     if sel.size == 0:
         return _empty(now)
     owner = fixes.owner[sel]
-    kept, own = np.unique(owner, return_inverse=True)  # contacts in their order; each row's among them
-    m = kept.size
+    # A contact's rows are adjacent (fine before coarse; owner never decreases): its first row starts a run.
+    once = np.ones(owner.size, dtype=bool)
+    once[1:] = owner[1:] != owner[:-1]
+    kept = owner[once]
     t_lo, t_hi = fixes.t_lo[sel], fixes.t_hi[sel]
     s_hi_map = fixes.s_hi_map[sel]
-    a_rows = fixes.a0[sel].copy()
+    a_rows = fixes.a0[sel]  # a copy (fancy indexing)
 
     # 2. the map's velocity distortion over the region the vessel can reach.
     span = np.maximum(now + horizon, t_hi) - np.minimum(now, t_lo)
-    reach = np.hypot(pos[:, 0], pos[:, 1]) + fixes.swing2[sel] + s_hi_map * span
+    reach = dist + fixes.swing2[sel] + s_hi_map * span
     radius = reach * (1.0 + 1e-6) + 1.0
-    eps = frame.velocity_distortion(radius)
+    eps, k = frame_distortion(radius, frame.origin[1])
     # No bound where the region reaches a pole: |D v - v| <= (1 + k) |v| holds anyway (|D v| <= k |v|).
-    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, length_scale(radius))), s_hi_map)
+    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, k)), s_hi_map)
     a_rows[:, :, 0] = sub_down(a_rows[:, :, 0], grow[:, None])
     a_rows[:, :, 1] = add_up(a_rows[:, :, 1], grow[:, None])
 
     # 3. position box at the fix's instant.
-    k = length_scale(radius)
-    r_pos = add_up(mul_up(k, fixes.r_pos0[sel]), 1e-6)
-    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too).
+    r_pos = add_up(mul_up(k, fixes.r_pos0[sel]), 1e-6)[:, None]
+    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too), both axes.
+    lo, hi = _dead_reckoning(a_rows[:, :, 0], a_rows[:, :, 1], sub_down(now, t_hi)[:, None], sub_up(now, t_lo)[:, None])
     b_rows = np.empty_like(a_rows)
-    for axis in (0, 1):
-        lo, hi = mul_bounds(a_rows[:, axis, 0], a_rows[:, axis, 1], sub_down(now, t_hi), sub_up(now, t_lo))
-        b_rows[:, axis, 0] = add_down(sub_down(pos[:, axis], r_pos), lo)
-        b_rows[:, axis, 1] = add_up(add_up(pos[:, axis], r_pos), hi)
+    b_rows[:, :, 0] = add_down(sub_down(pos, r_pos), lo)
+    b_rows[:, :, 1] = add_up(add_up(pos, r_pos), hi)
 
-    # Combine the fine and coarse fixes of each contact.
-    first = np.full(m, -1)
-    second = np.full(m, -1)
-    rows_of = np.arange(own.size)
-    once = np.ones(own.size, dtype=bool)
-    once[1:] = own[1:] != own[:-1]  # a contact's rows are adjacent (fine before coarse)
-    first[own[once]] = rows_of[once]
-    second[own[~once]] = rows_of[~once]
-    second = np.where(second < 0, first, second)
-    a = meet(a_rows[first], a_rows[second])
-    b = meet(b_rows[first], b_rows[second])
+    # Combine the fine and coarse fixes of each contact (the intersection of a box with itself is itself).
+    first = np.flatnonzero(once)
+    if first.size == once.size:
+        second = first
+        a, b = a_rows, b_rows
+    else:
+        run = np.cumsum(once) - 1  # each row's contact among the kept ones
+        second = first.copy()
+        second[run[~once]] = np.flatnonzero(~once)
+        a = meet(a_rows[first], a_rows[second])
+        b = meet(b_rows[first], b_rows[second])
 
     # Nominal values of the latest fix.
     latest = np.where(t_hi[second] > t_hi[first], second, first)
@@ -1046,6 +1048,38 @@ def frame_boxes(
         extent_m=fixes.extent_m[kept],
         radius_m=np.maximum(radius[first], radius[second]),
     )
+
+
+# Factors within these magnitudes (or zero) have products that common.intervals rounds exactly (directed).
+_EXACT_MIN, _EXACT_MAX = 2.0**-400, 2.0**400
+
+
+def _exact_range(x: Array) -> NDArray[np.bool_]:
+    mag = np.abs(x)
+    out: NDArray[np.bool_] = (mag == 0.0) | ((mag >= _EXACT_MIN) & (mag <= _EXACT_MAX))
+    return out
+
+
+def _dead_reckoning(a_lo: Array, a_hi: Array, d_lo: Array, d_hi: Array) -> tuple[Array, Array]:
+    """``mul_bounds(a_lo, a_hi, d_lo, d_hi)`` (a (R, 2) velocity box times (R, 1) elapsed times), the same
+    floats, with two corner products instead of eight where ``d_lo >= 0`` (a fix in the past): there the
+    lowest corner is ``a_lo d_lo`` for ``a_lo >= 0`` and ``a_lo d_hi`` below, the highest ``a_hi d_hi`` for
+    ``a_hi >= 0`` and ``a_hi d_lo`` below; directed rounding is monotone, so the rounded lowest corner is the
+    lowest rounded one (what mul_bounds takes). Rows with a factor outside the magnitudes where mul_down and
+    mul_up round exactly (they step one float from the nearest there) take mul_bounds itself."""
+    easy = (
+        (d_lo[:, 0] >= 0.0)
+        & _exact_range(d_lo[:, 0])
+        & _exact_range(d_hi[:, 0])
+        & _exact_range(a_lo).all(axis=1)
+        & _exact_range(a_hi).all(axis=1)
+    )
+    lo = mul_down(a_lo, np.where(a_lo >= 0.0, d_lo, d_hi))
+    hi = mul_up(a_hi, np.where(a_hi >= 0.0, d_hi, d_lo))
+    if not easy.all():
+        hard = np.flatnonzero(~easy)
+        lo[hard], hi[hard] = mul_bounds(a_lo[hard], a_hi[hard], d_lo[hard], d_hi[hard])
+    return lo, hi
 
 
 def fix_rows(

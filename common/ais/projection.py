@@ -41,6 +41,7 @@ __all__ = [
     "SPHERE_SCALE_HI",
     "SPHERE_SCALE_LO",
     "LocalFrame",
+    "frame_distortion",
     "length_scale",
     "velocity_distortion",
 ]
@@ -79,6 +80,11 @@ def velocity_distortion(radius_m: ArrayLike, origin_lat_rad: float) -> Array:
     the cap), ``Phi = min(pi/2, |phi0| + sigma)`` (its largest |latitude|) and ``k`` from :func:`length_scale`.
     Returns ``inf`` where the cap reaches a pole (no bound then).
     """
+    return frame_distortion(radius_m, origin_lat_rad)[0]
+
+
+def frame_distortion(radius_m: ArrayLike, origin_lat_rad: float) -> tuple[Array, Array]:
+    """``(velocity_distortion(radius_m, origin_lat_rad), length_scale(radius_m))``, the scale computed once."""
     r = np.abs(finite_array("radius_m", radius_m))
     phi0 = abs(float(origin_lat_rad))
     sigma = r / RHO_M
@@ -87,9 +93,10 @@ def velocity_distortion(radius_m: ArrayLike, origin_lat_rad: float) -> Array:
     with np.errstate(invalid="ignore"):
         lam = np.arcsin(np.minimum(s, 1.0))
     big_phi = np.minimum(math.pi / 2, phi0 + sigma)
-    eps = (length_scale(r) - 1.0) + lam * np.sin(big_phi)
+    k = length_scale(r)
+    eps = (k - 1.0) + lam * np.sin(big_phi)
     out: Array = np.where((s >= 1.0) | (phi0 + sigma >= math.pi / 2), np.inf, eps * (1.0 + 1e-9) + 1e-15)
-    return out
+    return out, k
 
 
 @dataclass(frozen=True)

@@ -15,25 +15,33 @@ import pyais
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 
 import common.ais.contacts as contacts_module
 from common.ais import ContactTable, LocalFrame, TableParams
 from common.ais.boxes import (
+    _MAX_RANGE_M,
+    _RANGE_SCALE,
     BoxParams,
+    ContactBoxes,
     FixTable,
+    _dead_reckoning,
+    _empty,
     contact_boxes,
     contact_extent_m,
     course_sector,
     fix_table,
+    frame_boxes,
     reporting_interval_s,
     sector_box,
 )
 from common.ais.decode import MPS_PER_KNOT
-from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
+from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, length_scale
 from common.ais.records import Contact, Fix
+from common.box import meet
 from common.errors import InvalidArgumentError
-from common.geodesy import RHO_M
-from common.intervals import add_up, mul_down, mul_up, sub_down
+from common.geodesy import RHO_M, enu_from_lonlat
+from common.intervals import add_down, add_up, mul_bounds, mul_down, mul_up, sub_down, sub_up
 from common.validate import finite_array, finite_float
 
 _TWO_PI = 2.0 * math.pi
@@ -160,6 +168,100 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
     )
 
 
+def reference_frame_boxes(
+    fixes: FixTable,
+    *,
+    frame: LocalFrame,
+    horizon_s: float,
+    max_range_m: float | None = None,
+    contacts: NDArray[np.bool_] | None = None,
+) -> ContactBoxes:
+    """frame_boxes in its per-axis, per-call form (eight corner products, np.unique of the owners, meet always)."""
+    p = fixes.params
+    now = fixes.t_s
+    horizon = finite_float("horizon_s", horizon_s)
+    if horizon < 0:
+        raise InvalidArgumentError("horizon_s", f"must be >= 0, got {horizon!r}")
+    max_range = p.max_range_m if max_range_m is None else max_range_m
+    cand = np.arange(len(fixes.owner)) if contacts is None else np.flatnonzero(contacts[fixes.owner])
+    if cand.size == 0:
+        return _empty(now)
+    pos_c = enu_from_lonlat(frame.origin, fixes.lonlat[cand])
+    # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is meant
+    # for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more) gets the
+    # extra distance it can cover over the horizon and the age of its fix.
+    dist = np.hypot(pos_c[:, 0], pos_c[:, 1])
+    near = dist <= max_range
+    beyond = np.flatnonzero(~near & fixes.afar[cand])
+    if beyond.size:
+        i = cand[beyond]
+        span_far = horizon + np.maximum(0.0, now - fixes.t_lo[i])
+        limit = np.minimum(max_range + (fixes.top[i] - p.max_speed_a_mps) * _RANGE_SCALE * span_far, _MAX_RANGE_M)
+        near[beyond] = dist[beyond] <= limit
+    sel = cand[near]
+    pos = pos_c[near]
+    if sel.size == 0:
+        return _empty(now)
+    owner = fixes.owner[sel]
+    kept, own = np.unique(owner, return_inverse=True)  # contacts in their order; each row's among them
+    m = kept.size
+    t_lo, t_hi = fixes.t_lo[sel], fixes.t_hi[sel]
+    s_hi_map = fixes.s_hi_map[sel]
+    a_rows = fixes.a0[sel].copy()
+
+    # 2. the map's velocity distortion over the region the vessel can reach.
+    span = np.maximum(now + horizon, t_hi) - np.minimum(now, t_lo)
+    reach = np.hypot(pos[:, 0], pos[:, 1]) + fixes.swing2[sel] + s_hi_map * span
+    radius = reach * (1.0 + 1e-6) + 1.0
+    eps = frame.velocity_distortion(radius)
+    # No bound where the region reaches a pole: |D v - v| <= (1 + k) |v| holds anyway (|D v| <= k |v|).
+    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, length_scale(radius))), s_hi_map)
+    a_rows[:, :, 0] = sub_down(a_rows[:, :, 0], grow[:, None])
+    a_rows[:, :, 1] = add_up(a_rows[:, :, 1], grow[:, None])
+
+    # 3. position box at the fix's instant.
+    k = length_scale(radius)
+    r_pos = add_up(mul_up(k, fixes.r_pos0[sel]), 1e-6)
+    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too).
+    b_rows = np.empty_like(a_rows)
+    for axis in (0, 1):
+        lo, hi = mul_bounds(a_rows[:, axis, 0], a_rows[:, axis, 1], sub_down(now, t_hi), sub_up(now, t_lo))
+        b_rows[:, axis, 0] = add_down(sub_down(pos[:, axis], r_pos), lo)
+        b_rows[:, axis, 1] = add_up(add_up(pos[:, axis], r_pos), hi)
+
+    # Combine the fine and coarse fixes of each contact.
+    first = np.full(m, -1)
+    second = np.full(m, -1)
+    rows_of = np.arange(own.size)
+    once = np.ones(own.size, dtype=bool)
+    once[1:] = own[1:] != own[:-1]  # a contact's rows are adjacent (fine before coarse)
+    first[own[once]] = rows_of[once]
+    second[own[~once]] = rows_of[~once]
+    second = np.where(second < 0, first, second)
+    a = meet(a_rows[first], a_rows[second])
+    b = meet(b_rows[first], b_rows[second])
+
+    # Nominal values of the latest fix.
+    latest = np.where(t_hi[second] > t_hi[first], second, first)
+    at = sel[latest]
+    return ContactBoxes(
+        t_s=now,
+        mmsi=fixes.mmsi[kept],
+        a=a,
+        b=b,
+        position_m=pos[latest],
+        lat_deg=fixes.lat[at],
+        lon_deg=fixes.lon[at],
+        sog_mps=fixes.sog[at],
+        cog_deg=fixes.cog[at],
+        heading_deg=fixes.heading[at],
+        age_s=fixes.age[at],
+        stale=fixes.stale[sel[first]] & fixes.stale[sel[second]],
+        extent_m=fixes.extent_m[kept],
+        radius_m=np.maximum(radius[first], radius[second]),
+    )
+
+
 def reference_prune(table: ContactTable, t_s: float, drop_after_s: float) -> list[int]:
     gone = []
     for mmsi, c in table.items():
@@ -182,6 +284,24 @@ def assert_same(got: FixTable, want: FixTable) -> None:
             assert all(x is y for x, y in zip(a, b, strict=True)), name
         else:
             assert a == b, name
+
+
+def assert_same_boxes(got: FixTable, want: FixTable) -> None:
+    """frame_boxes of ``got`` and the reference of ``want`` in a few frames, ranges and contact subsets."""
+    every = np.ones(len(got), dtype=bool)
+    some = np.arange(len(got)) % 2 == 0
+    for lat, lon, range_m, chosen in [
+        (48.2, -5.0, None, None),
+        (48.0, -4.0, 60_000.0, every),
+        (47.5, -6.0, 30_000.0, some),
+        (89.9, 0.0, None, None),
+    ]:
+        frame = LocalFrame.from_deg(lat, lon)
+        kw: dict[str, Any] = {"frame": frame, "horizon_s": 600.0, "max_range_m": range_m, "contacts": chosen}
+        a, b = frame_boxes(got, **kw), reference_frame_boxes(want, **kw)
+        for name in b.__dataclass_fields__:
+            x, y = getattr(a, name), getattr(b, name)
+            assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), name
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -281,8 +401,10 @@ def test_the_table_columns_equal_the_per_contact_reference(
             else:
                 at = t + step[1]
                 want_ft = reference_fix_table(list(table.values()), t_s=at, params=params)
-                assert_same(fix_table(table, t_s=at, params=params), want_ft)
+                got_ft = fix_table(table, t_s=at, params=params)
+                assert_same(got_ft, want_ft)
                 assert_same(fix_table(list(table.values()), t_s=at, params=params), want_ft)
+                assert_same_boxes(got_ft, want_ft)
         at = t + 30.0
         assert_same(
             fix_table(table, t_s=at, params=params), reference_fix_table(list(table.values()), t_s=at, params=params)
@@ -354,3 +476,28 @@ def test_a_table_of_few_contacts(n: int) -> None:
     assert_same(
         fix_table(table, t_s=2.0, params=params), reference_fix_table(list(table.values()), t_s=2.0, params=params)
     )
+
+
+_FACTOR = st.one_of(
+    st.floats(-1e4, 1e4),
+    st.sampled_from([0.0, -0.0, 5e-324, -5e-324, 1e-200, -1e-130, 2.0**-401, 1e130, 2.0**401, -1e300]),
+)
+
+
+@given(
+    a=st.lists(st.tuples(_FACTOR, _FACTOR), min_size=1, max_size=6),
+    d=st.lists(st.tuples(_FACTOR, st.floats(0.0, 1e5)), min_size=1, max_size=6),
+)
+def test_dead_reckoning_is_mul_bounds(a: list[tuple[float, float]], d: list[tuple[float, float]]) -> None:
+    """The two-product form of the dead reckoning gives mul_bounds' floats (zeros, signs, subnormals, huge and
+    negative elapsed times included), for boxes with lower <= upper."""
+    n = min(len(a), len(d))
+    lo_hi = np.sort(np.array(a[:n]), axis=1)
+    a_lo = np.stack([lo_hi[:, 0], lo_hi[::-1, 0]], axis=1)
+    a_hi = np.stack([lo_hi[:, 1], lo_hi[::-1, 1]], axis=1)
+    dd = np.array(d[:n])
+    d_lo, d_hi = dd[:, :1], dd[:, :1] + dd[:, 1:]
+    got = _dead_reckoning(a_lo, a_hi, d_lo, d_hi)
+    want = mul_bounds(a_lo, a_hi, d_lo, d_hi)
+    for x, y in zip(got, want, strict=True):
+        assert x.tobytes() == y.tobytes()
