@@ -737,12 +737,26 @@ def _extents(kind: NDArray[np.int64], aid: Array, class_b: NDArray[np.bool_], di
         np.maximum(length[:, 2], length[:, 3]),
         default(p.extent_b_across_m, p.extent_a_across_m),
     )
-    # One math.hypot per distinct (along, across) pair: np.unique of the pairs as complex numbers.
-    pairs = np.empty(len(along), dtype=np.complex128)
-    pairs.real, pairs.imag = along, across
-    distinct, inverse = np.unique(pairs, return_inverse=True)
-    hyp = np.array([math.hypot(z.real, z.imag) for z in distinct.tolist()], dtype=np.float64)
-    out: Array = np.maximum(p.min_extent_m, hyp[inverse])
+    # One math.hypot per distinct (along, across) pair: np.unique of the pairs as complex numbers, over the
+    # contacts with a dimension; the others take their kind's default pair (the two defaults' hypotenuse
+    # where neither length is known).
+    measured = known.any(axis=1)
+    hyp = np.empty(len(along))
+    if measured.any():
+        pairs = np.empty(int(measured.sum()), dtype=np.complex128)
+        pairs.real, pairs.imag = along[measured], across[measured]
+        distinct, inverse = np.unique(pairs, return_inverse=True)
+        hyp[measured] = np.array([math.hypot(z.real, z.imag) for z in distinct.tolist()], dtype=np.float64)[inverse]
+    if not measured.all():
+        category = np.where(sar, 0, np.where(small_aid, 1, np.where(class_b, 2, 3)))[~measured]
+        defaults = (
+            math.hypot(p.extent_sar_m, p.extent_sar_m),
+            math.hypot(p.extent_aton_m, p.extent_aton_m),
+            math.hypot(p.extent_b_along_m, p.extent_b_across_m),
+            math.hypot(p.extent_a_along_m, p.extent_a_across_m),
+        )
+        hyp[~measured] = np.array(defaults)[category]
+    out: Array = np.maximum(p.min_extent_m, hyp)
     return out
 
 
