@@ -62,7 +62,7 @@ __all__ = [
 _STATIC_ONLY = frozenset({5, 24})
 _BATCH_MIN = 16  # below this the vectorised pass costs more than it saves
 _COMPACT_MIN = 1024  # free slots kept before the columns are compacted (when more than half are free)
-_READ_CHUNK = 1024  # changed contacts read into the columns at once while ingesting
+_READ_CHUNK = 256  # changed contacts read into the columns at once while ingesting (in the caches still)
 _SHORT_LATENCY_S = 5.0  # ITU-R M.1371-5 Table 86: latency bit 0 = "less than 5 seconds"
 
 
