@@ -62,7 +62,6 @@ __all__ = [
 _STATIC_ONLY = frozenset({5, 24})
 _BATCH_MIN = 16  # below this the vectorised pass costs more than it saves
 _COMPACT_MIN = 1024  # free slots kept before the columns are compacted (when more than half are free)
-_READ_CHUNK = 256  # changed contacts read into the columns at once while ingesting (in the caches still)
 _SHORT_LATENCY_S = 5.0  # ITU-R M.1371-5 Table 86: latency bit 0 = "less than 5 seconds"
 
 
@@ -79,6 +78,10 @@ class TableParams:
         max_contacts: the least recently heard contact is forgotten beyond this many.
         fragment_timeout_s, tag_time_tolerance_s: of the table's own stream decoder (see
             :class:`AisStreamDecoder`).
+        read_chunk: changed contacts read into the boxes' columns at once while ingesting (their objects
+            still in the processor's caches: ~1-3 us per contact, several times less than reading them all
+            at the cycle); 0 reads only when the columns are used (ingest as fast as without columns, the
+            cycle reading every contact changed since the last).
     """
 
     utc_time: bool = True
@@ -89,6 +92,7 @@ class TableParams:
     max_contacts: int = 10_000
     fragment_timeout_s: float = 3.0
     tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S
+    read_chunk: int = 256
 
     def __post_init__(self) -> None:
         check_fields(
@@ -100,7 +104,7 @@ class TableParams:
                 "long_range_latency_s",
                 "tag_time_tolerance_s",
             ),
-            ints={"max_contacts": (1, sys.maxsize)},
+            ints={"max_contacts": (1, sys.maxsize), "read_chunk": (0, sys.maxsize)},
         )
 
 
@@ -161,8 +165,9 @@ class ContactTable(Mapping[int, Contact]):
         # The boxes' columns of every contact, kept from cycle to cycle (common.ais.boxes.FixColumns): each
         # contact has a slot, in the order of _contacts (a new one takes the next; a removed one frees its
         # own); a contact changed since they were last read is in _dirty, a freed slot in _gone. They are
-        # read every _READ_CHUNK changed contacts (and when used): the contacts just heard are still in the
+        # read every read_chunk changed contacts (and when used): the contacts just heard are still in the
         # processor's caches, where reading them costs a fraction of reading 10,000 from all over the heap.
+        self._chunk = self.params.read_chunk or sys.maxsize
         self._columns = FixColumns()
         self._slots: dict[int, int] = {}
         self._next_slot = 0
@@ -203,14 +208,14 @@ class ContactTable(Mapping[int, Contact]):
                     n += 1
             return n
         apply = self._apply_position
-        dirty = self._dirty
+        dirty, chunk = self._dirty, self._chunk
         for item in self.decoder.feed_lines(batch, t_s, source):
             if item is None:
                 continue
             if type(item) is tuple:  # a fast position report: one-sentence AIVDM (not own ship), no tag time
                 if apply(fine_position(item[0], False, float(t_s), 0.0, *item[1:])):
                     n += 1
-                if len(dirty) >= _READ_CHUNK:
+                if len(dirty) >= chunk:
                     self._read()
             elif update(item):  # type: ignore[arg-type]  # an AisMessage (a NamedTuple, not a plain tuple)
                 n += 1
@@ -223,7 +228,7 @@ class ContactTable(Mapping[int, Contact]):
     def update(self, msg: AisMessage) -> bool:
         """Apply one decoded-framing message; True when a contact (or own ship) changed. Counts failures."""
         changed = self._update(msg)
-        if len(self._dirty) >= _READ_CHUNK:
+        if len(self._dirty) >= self._chunk:
             self._read()
         return changed
 

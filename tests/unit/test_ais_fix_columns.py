@@ -378,15 +378,15 @@ _PARAMS = st.sampled_from(
 )
 
 
-@given(steps=st.lists(_STEP, min_size=1, max_size=25), params=_PARAMS, chunk=st.sampled_from([1, 3, 1024]))
+@given(steps=st.lists(_STEP, min_size=1, max_size=25), params=_PARAMS, chunk=st.sampled_from([0, 1, 3, 256]))
 def test_the_table_columns_equal_the_per_contact_reference(
     steps: list[tuple[Any, ...]], params: BoxParams, chunk: int
 ) -> None:
     # Small chunks, compaction and eviction: every path of the bookkeeping runs.
-    saved = contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN
-    contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN = chunk, 1
+    saved = contacts_module._COMPACT_MIN
+    contacts_module._COMPACT_MIN = 1
     try:
-        table = ContactTable(TableParams(max_contacts=6))
+        table = ContactTable(TableParams(max_contacts=6, read_chunk=chunk))
         t = 1000.0
         for step in steps:
             if step[0] == "hear":
@@ -419,7 +419,7 @@ def test_the_table_columns_equal_the_per_contact_reference(
             a, b = getattr(got_boxes, name), getattr(want_boxes, name)
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes(), name
     finally:
-        contacts_module._READ_CHUNK, contacts_module._COMPACT_MIN = saved
+        contacts_module._COMPACT_MIN = saved
 
 
 def test_the_columns_on_the_bench_traffic_equal_the_reference_fresh_and_stale() -> None:
