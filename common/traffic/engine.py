@@ -1393,4 +1393,5 @@ class TrafficEngine:
                 contacts.append(trusted(Contact, values))
             else:
                 contacts.append(Contact(**values, box=ContactBox(**box), name=name))
-        return trusted(ContactSnapshot, {"v": 1, "t": t, "contacts": tuple(contacts)}), max(0, n - MAX_CONTACTS)
+        # Validated: it checks t (with no contact too) and takes the contacts as they are (model instances).
+        return ContactSnapshot(t=t, contacts=tuple(contacts)), max(0, n - MAX_CONTACTS)

@@ -137,13 +137,13 @@ def test_more_contacts_than_the_wire_carries() -> None:
     assert_same_snapshot(got, reference_snapshot(500.0, frame, ais, table))
 
 
-@pytest.mark.parametrize("field", ["lat_deg", "age_s", "a", "t"])
-def test_a_value_the_schema_refuses_raises_as_the_validated_build(field: str) -> None:
+@pytest.mark.parametrize(("field", "n"), [("lat_deg", 40), ("age_s", 40), ("a", 40), ("t", 40), ("t", 0)])
+def test_a_value_the_schema_refuses_raises_as_the_validated_build(field: str, n: int) -> None:
     """The boxes never hold such values; if they did, the snapshot would fail as validation does (not carry
     them unchecked)."""
     rng = np.random.default_rng(4)
-    ais = _boxes(rng, 40, 500.0)
-    ais.mmsi[:] = np.arange(1, 41)
+    ais = _boxes(rng, n, 500.0)
+    ais.mmsi[:] = np.arange(1, n + 1)
     t = 500.0
     if field == "t":
         t = -1.0
