@@ -333,10 +333,6 @@ class ContactBoxes:
         return out
 
 
-def _nan(v: float | None) -> float:
-    return math.nan if v is None else v
-
-
 def contact_boxes(
     contacts: Iterable[Contact],
     *,
@@ -508,7 +504,7 @@ _KIND_CODE = {"vessel": 0, "sar": 1, "aton": 2}
 
 
 def _floats(values: Sequence[object]) -> Array:
-    # None (not available) becomes NaN, as _nan does.
+    # None (not available) becomes NaN.
     return np.array(values, dtype=np.float64)
 
 
