@@ -466,11 +466,9 @@ def fix_table(contacts: Iterable[Contact] | FixSource, *, t_s: float, params: Bo
 
 # One list per field (no tuple per contact: allocating 10,000 containers can start the garbage collector's
 # full pass over a large heap, tens of ms).
-_CONTACT_FIELDS = tuple(
+_STATIC_FIELDS = tuple(
     attrgetter(name)
     for name in (
-        "fine",
-        "coarse",
         "mmsi",
         "ais_class",
         "kind",
@@ -480,9 +478,9 @@ _CONTACT_FIELDS = tuple(
         "to_stern_m",
         "to_port_m",
         "to_starboard_m",
-        "t_last_s",
     )
 )
+_FIX_FIELDS = (attrgetter("fine"), attrgetter("coarse"), attrgetter("t_last_s"))
 _REPORT_FIELDS = (
     "lat_deg",
     "lon_deg",
@@ -834,15 +832,13 @@ class FixColumns:
         size = max(self.size, int(slots.max()) + 1)
         self._reserve(size)
         self.size = size
-        fine, coarse, mmsi, ais_class, kind, aid_type, virtual, bow, stern, port, stbd, t_last = (
-            list(map(get, contacts)) for get in _CONTACT_FIELDS
+        mmsi, ais_class, kind, aid_type, virtual, bow, stern, port, stbd = (
+            list(map(get, contacts)) for get in _STATIC_FIELDS
         )
         code = np.array([_KIND_CODE.get(k, 0) for k in kind], dtype=np.int64)
         aid = _floats(aid_type)
         self._alive[slots] = True
-        self._todo[slots] = True
         self._mmsi[slots] = mmsi
-        self._t_last[slots] = t_last
         self._contacts[slots] = np.fromiter(contacts, dtype=object, count=len(contacts))
         self._class_b[slots] = [c == "B" for c in ais_class]
         self._kind[slots] = code
@@ -850,6 +846,17 @@ class FixColumns:
         # Floating (common.ais.records.Contact.floating) and not virtual.
         self._moves[slots] = (code == 2) & np.isin(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
         self._dims[slots] = np.stack([_floats(bow), _floats(stern), _floats(port), _floats(stbd)], axis=-1)
+        self.set_fixes(slots, contacts)
+
+    def set_fixes(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
+        """Read only the fixes and the last-heard time of ``contacts``, already in ``slots`` (:meth:`set`):
+        for contacts whose class, kind, aid flags and dimensions did not change since."""
+        if not contacts:
+            return
+        slots = np.asarray(slots, dtype=np.intp)
+        fine, coarse, t_last = (list(map(get, contacts)) for get in _FIX_FIELDS)
+        self._todo[slots] = True
+        self._t_last[slots] = t_last
         for second, fixes in enumerate((fine, coarse)):
             at = [k for k, f in enumerate(fixes) if f is not None]
             rows = 2 * slots + second

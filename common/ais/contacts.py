@@ -173,6 +173,9 @@ class ContactTable(Mapping[int, Contact]):
         self._next_slot = 0
         self._dirty: dict[int, Contact] = {}
         self._gone: list[int] = []
+        # Of the changed contacts, those whose class, kind, aid flags or dimensions may have changed too (new
+        # ones included): the others' fixes only are read (about half the cost).
+        self._restatic: set[int] = set()
 
     # Mapping protocol
     def __getitem__(self, mmsi: int) -> Contact:
@@ -255,6 +258,7 @@ class ContactTable(Mapping[int, Contact]):
         r: AtonReport = aton_report(msg)
         changed = self._apply_position(aton_position(r))
         c = self._contact(r.mmsi, r.own, r.t_s)
+        self._restatic.add(r.mmsi)
         c.kind, c.aid_type, c.virtual, c.off_position = "aton", r.aid_type, r.virtual, r.off_position
         c.ais_class = None
         if r.name is not None:
@@ -284,6 +288,7 @@ class ContactTable(Mapping[int, Contact]):
                 c_opt = self._contacts[mmsi] = Contact(mmsi)
                 self._slots[mmsi] = self._next_slot
                 self._next_slot += 1
+                self._restatic.add(mmsi)
             c = self._dirty[mmsi] = c_opt  # whatever the caller changes in it next
         if t_s > c.t_last_s:  # noqa: PLR1730 - the builtin max() costs more on this hot path
             c.t_last_s = t_s
@@ -300,12 +305,14 @@ class ContactTable(Mapping[int, Contact]):
         t_lo, t_hi = fix_time_interval(r, self.params)
         fix = _new_fix(Fix, (r, t_lo, t_hi))
         c = self._contact(r.mmsi, r.own, r.t_s)
-        if r.ais_class is not None:
-            c.ais_class = r.ais_class
-        if r.msg_type == 9:
-            c.kind = "sar"
-        elif r.msg_type != 21:
-            c.kind = "vessel"
+        ais_class = r.ais_class
+        if ais_class is not None and ais_class != c.ais_class:
+            c.ais_class = ais_class
+            self._restatic.add(r.mmsi)
+        kind = "sar" if r.msg_type == 9 else c.kind if r.msg_type == 21 else "vessel"
+        if kind != c.kind:
+            c.kind = kind
+            self._restatic.add(r.mmsi)
         old = c.coarse if r.msg_type == 27 else c.fine
         if old is not None and old.t_hi_s > t_hi:
             stats.out_of_order += 1  # an older fix (a slow path, a second receiver): keep the newer one
@@ -321,6 +328,7 @@ class ContactTable(Mapping[int, Contact]):
 
     def _apply_static(self, r: StaticReport) -> bool:
         c = self._contact(r.mmsi, r.own, r.t_s)
+        self._restatic.add(r.mmsi)
         if r.ais_class is not None:
             c.ais_class = r.ais_class
         if r.name is not None:
@@ -341,6 +349,7 @@ class ContactTable(Mapping[int, Contact]):
         del self._contacts[mmsi]
         self._gone.append(self._slots.pop(mmsi))
         self._dirty.pop(mmsi, None)
+        self._restatic.discard(mmsi)
 
     def fix_columns(self) -> FixColumns:
         """The boxes' columns of every contact (:class:`common.ais.boxes.FixColumns`), up to date: what changed
@@ -353,11 +362,15 @@ class ContactTable(Mapping[int, Contact]):
         if self._gone:
             cols.remove(np.array(self._gone, dtype=np.intp))
             self._gone.clear()
-        dirty = self._dirty
+        dirty, restatic = self._dirty, self._restatic
         if dirty:
             slots = self._slots
-            cols.set(np.array([slots[m] for m in dirty], dtype=np.intp), list(dirty.values()))
+            every = [m for m in dirty if m in restatic]
+            cols.set(np.array([slots[m] for m in every], dtype=np.intp), [dirty[m] for m in every])
+            fixes = [m for m in dirty if m not in restatic]
+            cols.set_fixes(np.array([slots[m] for m in fixes], dtype=np.intp), [dirty[m] for m in fixes])
             dirty.clear()
+        restatic.clear()
         free = self._next_slot - len(self._contacts)
         if free > _COMPACT_MIN and 2 * free > self._next_slot:
             cols.compact(np.array([self._slots[m] for m in self._contacts], dtype=np.intp))

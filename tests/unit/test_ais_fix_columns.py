@@ -371,7 +371,7 @@ def messages(draw: st.DrawFn) -> list[str]:
 _STEP = st.one_of(
     st.tuples(st.just("hear"), st.lists(messages(), min_size=1, max_size=4), st.floats(0.0, 90.0)),
     st.tuples(st.just("prune"), st.floats(0.0, 900.0)),
-    st.tuples(st.just("check"), st.floats(0.0, 900.0)),
+    st.tuples(st.just("check"), st.one_of(st.floats(0.0, 60.0), st.floats(0.0, 900.0))),
 )
 _PARAMS = st.sampled_from(
     [BoxParams(), replace(BoxParams(), stale_factor=1.0, cog_min_sog_kn=0.5, extent_b_along_m=7.5)]
@@ -465,6 +465,14 @@ def test_a_changed_contact_is_read_again() -> None:
     assert list(table) == [c, a]
     assert table[a].to_bow_m is None
     same(1004.0)
+    # A class B position report for a contact heard as class A (no static since): its class, hence its speed
+    # bound, reporting interval and default hull, change with it.
+    table.ingest_line(_encode({"msg_type": 18, "mmsi": a, **pos})[0], 1005.0)
+    assert table[a].ais_class == "B"
+    same(1005.0)
+    table.ingest_line(_encode({"msg_type": 9, "mmsi": a, "alt": 100, **pos})[0], 1006.0)  # kind: a SAR aircraft
+    assert table[a].kind == "sar"
+    same(1006.0)
 
 
 @pytest.mark.parametrize("n", [0, 1, 5])
