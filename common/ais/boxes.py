@@ -496,8 +496,19 @@ _REPORT_FIELDS = (
     "msg_type",
 )
 _REPORT_INDEX = tuple(PositionReport._fields.index(name) for name in _REPORT_FIELDS)
-_FLOATING = np.array(sorted(FLOATING_AID_TYPES), dtype=np.float64)
-_LARGE = np.array(sorted(_LARGE_AIDS), dtype=np.float64)
+# Aid types (0..31, ITU-R M.1371-5 Table 74) as lookup tables: np.isin would sort (and, for small arrays, import
+# numpy.ma on its first call: ~15 ms once a process).
+_FLOATING = np.isin(np.arange(32), sorted(FLOATING_AID_TYPES))
+_LARGE = np.isin(np.arange(32), sorted(_LARGE_AIDS))
+
+
+def _aid_in(aid: Array, table: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Whether each aid type (NaN: none) is one of ``table``'s."""
+    known = (aid >= 0.0) & (aid < 32.0)  # False for NaN; the decoder's 5 bits give no other value
+    out: NDArray[np.bool_] = known & table[np.where(known, aid, 0.0).astype(np.intp)]
+    return out
+
+
 _KIND_CODE = {"vessel": 0, "sar": 1, "aton": 2}
 
 
@@ -713,7 +724,7 @@ def _extents(kind: NDArray[np.int64], aid: Array, class_b: NDArray[np.bool_], di
     """:func:`contact_extent_m` of every contact (``kind`` 0 vessel, 1 SAR, 2 aid; ``aid`` its type or NaN;
     ``dims`` (C, 4) to bow, stern, port, starboard, NaN where not reported). The hypotenuse is ``math.hypot``'s
     (one call per distinct pair of lengths): the floats of :func:`contact_extent_m`."""
-    sar, small_aid = kind == 1, (kind == 2) & ~np.isin(aid, _LARGE)
+    sar, small_aid = kind == 1, (kind == 2) & ~_aid_in(aid, _LARGE)
 
     def default(b_m: float, a_m: float) -> Array:
         out: Array = np.where(sar, p.extent_sar_m, np.where(small_aid, p.extent_aton_m, np.where(class_b, b_m, a_m)))
@@ -844,7 +855,7 @@ class FixColumns:
         self._kind[slots] = code
         self._aid[slots] = aid
         # Floating (common.ais.records.Contact.floating) and not virtual.
-        self._moves[slots] = (code == 2) & np.isin(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
+        self._moves[slots] = (code == 2) & _aid_in(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
         self._dims[slots] = np.stack([_floats(bow), _floats(stern), _floats(port), _floats(stbd)], axis=-1)
         self.set_fixes(slots, contacts)
 
