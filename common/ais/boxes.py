@@ -27,15 +27,18 @@ Functions here never raise on contact data (that was validated when decoded); th
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Iterable
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, fields
+from operator import attrgetter
+from typing import ClassVar, Protocol, Self, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from common.ais.decode import MPS_PER_KNOT
-from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, length_scale
+from common.ais.decode import FLOATING_AID_TYPES, MPS_PER_KNOT, PositionReport
+from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, LocalFrame, frame_distortion, length_scale
 from common.ais.records import Contact, Fix
 from common.box import meet
 from common.errors import InvalidArgumentError
@@ -62,6 +65,8 @@ from common.validate import check_fields, finite_array, finite_float
 __all__ = [
     "BoxParams",
     "ContactBoxes",
+    "FixColumns",
+    "FixSource",
     "FixTable",
     "contact_boxes",
     "contact_extent_m",
@@ -328,10 +333,6 @@ class ContactBoxes:
         return out
 
 
-def _nan(v: float | None) -> float:
-    return math.nan if v is None else v
-
-
 def contact_boxes(
     contacts: Iterable[Contact],
     *,
@@ -432,76 +433,211 @@ class FixTable:
         return out
 
 
-def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | None = None) -> FixTable:
+@runtime_checkable
+class FixSource(Protocol):
+    """What keeps its contacts' :class:`FixColumns` from call to call, e.g.
+    :class:`common.ais.contacts.ContactTable`: :func:`fix_table` of it reuses them."""
+
+    def fix_columns(self) -> FixColumns:
+        """The columns of every contact, up to date."""
+        ...
+
+
+def fix_table(contacts: Iterable[Contact] | FixSource, *, t_s: float, params: BoxParams | None = None) -> FixTable:
     """The frame-independent part of :func:`contact_boxes` (steps 1 and 2 before the map, the position's
     radius before the length scale, the range test's speeds), once for many frames (:func:`frame_boxes`).
+
+    ``contacts`` is either the contacts (their columns are computed here) or a :class:`FixSource` (a contact
+    table), whose columns are kept from call to call: only what changed since the last call is computed.
+    The same floats either way.
 
     Raises:
         InvalidArgumentError: naming ``t_s`` (non-finite).
     """
     p = params if params is not None else BoxParams()
     now = finite_float("t_s", t_s)
-    chosen: list[Contact] = []
-    rows: list[Fix] = []
-    owners: list[int] = []
-    vmax_rows: list[float] = []
-    class_rows: list[str | None] = []
-    swing_rows: list[float] = []
-    for c in contacts:
-        used = False
-        for fix in (c.fine, c.coarse):
-            if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
-                rows.append(fix)
-                owners.append(len(chosen))
-                v_row, swing_row = _row_bounds(c, fix.report.msg_type, p)
-                vmax_rows.append(v_row)
-                swing_rows.append(swing_row)
-                class_rows.append(c.ais_class)
-                used = True
-        if used:
-            chosen.append(c)
+    if isinstance(contacts, FixSource):
+        return contacts.fix_columns().table(now, p)
+    chosen = list(contacts)
+    columns = FixColumns()
+    columns.set(np.arange(len(chosen)), chosen)
+    return columns.table(now, p)
 
-    reps = [f.report for f in rows]
-    lat = np.array([r.lat_deg for r in reps], dtype=np.float64)
-    lon = np.array([r.lon_deg for r in reps], dtype=np.float64)
-    # The checks of LocalFrame.project_deg, once for every frame.
-    finite_array("lat_deg", lat)
-    finite_array("lon_deg", lon)
-    if np.any(np.abs(lat) > 90.0):
-        raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
-    if np.any(np.abs(lon) > 180.0):
-        raise InvalidArgumentError("lon_deg", "must lie in [-180, 180]")
-    res_deg = np.array([r.position_res_deg for r in reps], dtype=np.float64)
-    acc_m = np.where(np.array([r.accuracy_high for r in reps], dtype=bool), p.accuracy_high_m, p.accuracy_low_m)
-    sog = np.array([_nan(r.sog_mps) for r in reps], dtype=np.float64)
-    sog_res = np.array([r.sog_res_mps for r in reps], dtype=np.float64)
-    at_least = np.array([r.sog_at_least for r in reps], dtype=bool)
-    cog = np.array([_nan(r.cog_deg) for r in reps], dtype=np.float64)
-    cog_res = np.array([r.cog_res_deg for r in reps], dtype=np.float64)
-    t_lo = np.array([f.t_lo_s for f in rows], dtype=np.float64)
-    t_hi = np.array([f.t_hi_s for f in rows], dtype=np.float64)
-    vmax = np.array(vmax_rows, dtype=np.float64)
-    swing = np.array(swing_rows, dtype=np.float64)
-    kind = np.array([r.msg_type for r in reps], dtype=np.int64)
-    aton = kind == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
-    sar = kind == 9
-    interval = np.array(
-        [reporting_interval_s(k, r.msg_type, r.sog_mps, r.nav_status) for r, k in zip(reps, class_rows, strict=True)],
-        dtype=np.float64,
+
+# One list per field (no tuple per contact: allocating 10,000 containers can start the garbage collector's
+# full pass over a large heap, tens of ms).
+_STATIC_FIELDS = tuple(
+    attrgetter(name)
+    for name in (
+        "mmsi",
+        "ais_class",
+        "kind",
+        "aid_type",
+        "virtual",
+        "to_bow_m",
+        "to_stern_m",
+        "to_port_m",
+        "to_starboard_m",
     )
-    age = now - t_hi
-    stale = age > np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval))
+)
+_FIX_FIELDS = (attrgetter("fine"), attrgetter("coarse"), attrgetter("t_last_s"))
+_REPORT_FIELDS = (
+    "lat_deg",
+    "lon_deg",
+    "position_res_deg",
+    "accuracy_high",
+    "sog_mps",
+    "sog_res_mps",
+    "sog_at_least",
+    "cog_deg",
+    "cog_res_deg",
+    "heading_deg",
+    "nav_status",
+    "msg_type",
+)
+_REPORT_INDEX = tuple(PositionReport._fields.index(name) for name in _REPORT_FIELDS)
+# Aid types (0..31, ITU-R M.1371-5 Table 74) as lookup tables: np.isin would sort (and, for small arrays, import
+# numpy.ma on its first call: ~15 ms once a process).
+_FLOATING = np.isin(np.arange(32), sorted(FLOATING_AID_TYPES))
+_LARGE = np.isin(np.arange(32), sorted(_LARGE_AIDS))
 
+
+def _aid_in(aid: Array, table: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Whether each aid type (NaN: none) is one of ``table``'s."""
+    known = (aid >= 0.0) & (aid < 32.0)  # False for NaN; the decoder's 5 bits give no other value
+    out: NDArray[np.bool_] = known & table[np.where(known, aid, 0.0).astype(np.intp)]
+    return out
+
+
+_KIND_CODE = {"vessel": 0, "sar": 1, "aton": 2}
+
+
+def _floats(values: Sequence[object]) -> Array:
+    # None (not available) becomes NaN.
+    return np.array(values, dtype=np.float64)
+
+
+class _Columns:
+    """Equal-length arrays, one per dataclass field (first axis: rows); ``_SHAPES`` and ``_DTYPES`` give the
+    trailing shape and dtype of a field when not () and float64."""
+
+    _SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {}
+    _DTYPES: ClassVar[dict[str, type]] = {}
+
+    @classmethod
+    @functools.cache
+    def _names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))  # type: ignore[arg-type]  # every subclass is a dataclass
+
+    @classmethod
+    def empty(cls, n: int) -> Self:
+        """``n`` rows of zeros (storage to fill)."""
+        shapes, dtypes = cls._SHAPES, cls._DTYPES
+        return cls(**{f: np.zeros((n, *shapes.get(f, ())), dtype=dtypes.get(f, np.float64)) for f in cls._names()})
+
+    def take(self, rows: NDArray[np.intp]) -> Self:
+        """The given rows (copies)."""
+        return type(self)(**{f: getattr(self, f)[rows] for f in self._names()})
+
+    def put(self, rows: NDArray[np.intp], values: Self) -> None:
+        """Store ``values`` at ``rows``."""
+        for f in self._names():
+            getattr(self, f)[rows] = getattr(values, f)
+
+    def grown(self, n: int) -> Self:
+        """These rows followed by zeros up to ``n`` rows."""
+        out = self.empty(n)
+        out.put(np.arange(len(getattr(self, self._names()[0]))), self)
+        return out
+
+
+@dataclass
+class _Reported(_Columns):
+    """Per fix, what its report and the table say (NaN where not available): the inputs of :func:`fix_table`."""
+
+    lat: Array
+    lon: Array
+    res_deg: Array
+    accuracy_high: NDArray[np.bool_]
+    sog: Array
+    sog_res: Array
+    at_least: NDArray[np.bool_]
+    cog: Array
+    cog_res: Array
+    heading: Array
+    nav: Array
+    msg_type: NDArray[np.int64]
+    t_lo: Array
+    t_hi: Array
+
+    _DTYPES: ClassVar[dict[str, type]] = {"accuracy_high": np.bool_, "at_least": np.bool_, "msg_type": np.int64}
+
+    @classmethod
+    def of(cls, fixes: Sequence[Fix]) -> _Reported:
+        """The columns of ``fixes`` (non-empty)."""
+        reports, t_lo, t_hi = zip(*fixes, strict=True)
+        cols = list(zip(*reports, strict=True))
+        lat, lon, res, acc, sog, sog_res, at_least, cog, cog_res, heading, nav, msg_type = (
+            cols[k] for k in _REPORT_INDEX
+        )
+        return cls(
+            lat=_floats(lat),
+            lon=_floats(lon),
+            res_deg=_floats(res),
+            accuracy_high=np.array(acc, dtype=bool),
+            sog=_floats(sog),
+            sog_res=_floats(sog_res),
+            at_least=np.array(at_least, dtype=bool),
+            cog=_floats(cog),
+            cog_res=_floats(cog_res),
+            heading=_floats(heading),
+            nav=_floats(nav),
+            msg_type=np.array(msg_type, dtype=np.int64),
+            t_lo=_floats(t_lo),
+            t_hi=_floats(t_hi),
+        )
+
+
+@dataclass
+class _Derived(_Columns):
+    """Per fix, what :func:`fix_table` derives from :class:`_Reported` for given :class:`BoxParams`, whatever
+    ``t_s``: ``a0``, ``s_hi_map``, ``top`` and ``afar`` are those of a fix that is not stale (a stale fix's are
+    computed when it is: :func:`_speeds`); ``thr`` is the age beyond which it is stale."""
+
+    lonlat: Array
+    unit: Array
+    vmax: Array
+    thr: Array
+    swing2: Array
+    r_pos0: Array
+    a0: Array
+    s_hi_map: Array
+    top: Array
+    afar: NDArray[np.bool_]
+
+    _SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {"lonlat": (2,), "unit": (3,), "a0": (2, 2)}
+    _DTYPES: ClassVar[dict[str, type]] = {"afar": np.bool_}
+
+
+def _speeds(
+    f: _Reported, vmax: Array, stale: NDArray[np.bool_], p: BoxParams
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """Steps 1 and 2 of :func:`contact_boxes` (before the map's distortion) and the range test's speeds of the
+    fixes ``f``, each stale or not: ``(a0, s_hi_map, top, afar)``. Row by row: a row's floats do not depend on
+    the others."""
+    sog, sog_res, cog = f.sog, f.sog_res, f.cog
+    aton = f.msg_type == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
+    sar = f.msg_type == 9
     # 1. speed and course intervals (true m/s; degrees clockwise from North).
     known_sog = ~np.isnan(sog)
     sog0 = np.where(known_sog, sog, 0.0)
     # Speed bounds rounded outward (the lower one down, the upper one up).
     allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0)))
     s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
-    s_hi = np.where(known_sog & ~at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
+    s_hi = np.where(known_sog & ~f.at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
     directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
-    half = np.where(directed, cog_res + p.cog_allowance_deg, 180.0)
+    half = np.where(directed, f.cog_res + p.cog_allowance_deg, 180.0)
     theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
@@ -509,10 +645,6 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
     s_lo_map = mul_down(s_lo, SPHERE_SCALE_LO)
     s_hi_map = mul_up(s_hi, SPHERE_SCALE_HI)
     a0 = sector_box(s_lo_map, s_hi_map, theta_lo, width).reshape(-1, 2, 2)
-    # 3. the position radius before the map's length scale.
-    res_rad = np.radians(res_deg)
-    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
-    r_pos0 = add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)
 
     # The range test's speeds: how fast each contact may go (the class's maximum when its SOG is unknown or
     # its fix stale, 0 for an aid to navigation, else the SOG with its allowance).
@@ -524,34 +656,324 @@ def fix_table(contacts: Iterable[Contact], *, t_s: float, params: BoxParams | No
     )
     amax = p.max_speed_a_mps
     afar = ~((vmax <= amax) & unknown) & (top > amax)
+    return a0, s_hi_map, top, afar
+
+
+def _intervals(msg_type: NDArray[np.int64], class_b: NDArray[np.bool_], sog: Array, nav: Array) -> Array:
+    """:func:`reporting_interval_s` of every fix (``class_b``: its contact's class is B; NaN: unknown)."""
+    kn = sog / MPS_PER_KNOT
+    slow = kn <= 3.0  # False for an unknown SOG (NaN), as is every comparison below
+    moored = (nav == _NAV_AT_ANCHOR) | (nav == _NAV_MOORED)
+    out: Array = np.select(
+        [
+            (msg_type == 21) | (msg_type == 27),
+            msg_type == 9,
+            class_b,
+            slow & moored,
+            np.isnan(kn) | (kn < 14.0),
+            kn < 23.0,
+        ],
+        [180.0, 10.0, np.where(kn <= 2.0, 180.0, 30.0), 180.0, 10.0, 6.0],
+        2.0,
+    )
+    return out
+
+
+def _derive(f: _Reported, class_b: NDArray[np.bool_], moves: NDArray[np.bool_], p: BoxParams) -> _Derived:
+    """The :class:`_Derived` of the fixes ``f``, each of a contact of class B or not, and whose aid to
+    navigation (if it is one) may move (floating, not virtual)."""
+    lat, lon = f.lat, f.lon
+    # The checks of LocalFrame.project_deg, once for every frame.
+    finite_array("lat_deg", lat)
+    finite_array("lon_deg", lon)
+    if np.any(np.abs(lat) > 90.0):
+        raise InvalidArgumentError("lat_deg", "must lie in [-90, 90]")
+    if np.any(np.abs(lon) > 180.0):
+        raise InvalidArgumentError("lon_deg", "must lie in [-180, 180]")
+    # The speed bound when unknown or stale and the position swing of each fix (docs/ais.md §3): a SAR
+    # aircraft's, a floating aid's (a fixed or virtual one never moves), else its class's.
+    aton = f.msg_type == 21
+    vmax = np.where(
+        f.msg_type == 9,
+        p.max_speed_sar_mps,
+        np.where(aton, np.where(moves, p.aton_drift_mps, 0.0), np.where(class_b, p.max_speed_b_mps, p.max_speed_a_mps)),
+    )
+    swing = np.where(aton & moves, p.aton_swing_m, 0.0)
+    acc_m = np.where(f.accuracy_high, p.accuracy_high_m, p.accuracy_low_m)
+    interval = _intervals(f.msg_type, class_b, f.sog, f.nav)
+    # 3. the position radius before the map's length scale.
+    res_rad = np.radians(f.res_deg)
+    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
     lon_r, lat_r = np.radians(lon), np.radians(lat)
-    return FixTable(
-        t_s=now,
-        params=p,
-        contacts=tuple(chosen),
-        mmsi=np.array([c.mmsi for c in chosen], dtype=np.int64),
-        extent_m=np.array([contact_extent_m(c, p) for c in chosen], dtype=np.float64),
-        owner=np.array(owners, dtype=np.intp),
-        lonlat=np.stack([lon_r, lat_r], axis=-1).reshape(-1, 2),
-        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1).reshape(
-            -1, 3
-        ),
-        afar=afar,
-        top=top,
-        lat=lat,
-        lon=lon,
-        sog=sog,
-        cog=cog,
-        heading=np.array([_nan(r.heading_deg) for r in reps], dtype=np.float64),
-        t_lo=t_lo,
-        t_hi=t_hi,
-        age=age,
-        stale=stale,
+    a0, s_hi_map, top, afar = _speeds(f, vmax, np.zeros(len(lat), dtype=bool), p)
+    return _Derived(
+        lonlat=np.stack([lon_r, lat_r], axis=-1),
+        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1),
+        vmax=vmax,
+        thr=np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval)),
+        swing2=2.0 * (acc_m + swing),
+        r_pos0=add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m),
         a0=a0,
         s_hi_map=s_hi_map,
-        swing2=2.0 * (acc_m + swing),
-        r_pos0=r_pos0,
+        top=top,
+        afar=afar,
     )
+
+
+def _extents(kind: NDArray[np.int64], aid: Array, class_b: NDArray[np.bool_], dims: Array, p: BoxParams) -> Array:
+    """:func:`contact_extent_m` of every contact (``kind`` 0 vessel, 1 SAR, 2 aid; ``aid`` its type or NaN;
+    ``dims`` (C, 4) to bow, stern, port, starboard, NaN where not reported). The hypotenuse is ``math.hypot``'s
+    (one call per distinct pair of lengths): the floats of :func:`contact_extent_m`."""
+    sar, small_aid = kind == 1, (kind == 2) & ~_aid_in(aid, _LARGE)
+
+    def default(b_m: float, a_m: float) -> Array:
+        out: Array = np.where(sar, p.extent_sar_m, np.where(small_aid, p.extent_aton_m, np.where(class_b, b_m, a_m)))
+        return out
+
+    known = ~np.isnan(dims)
+    length = np.nan_to_num(dims)  # max(bow or 0, stern or 0): a side not reported counts 0
+    along = np.where(
+        known[:, 0] | known[:, 1],
+        np.maximum(length[:, 0], length[:, 1]),
+        default(p.extent_b_along_m, p.extent_a_along_m),
+    )
+    across = np.where(
+        known[:, 2] | known[:, 3],
+        np.maximum(length[:, 2], length[:, 3]),
+        default(p.extent_b_across_m, p.extent_a_across_m),
+    )
+    # One math.hypot per distinct (along, across) pair: np.unique of the pairs as complex numbers, over the
+    # contacts with a dimension; the others take their kind's default pair (the two defaults' hypotenuse
+    # where neither length is known).
+    measured = known.any(axis=1)
+    hyp = np.empty(len(along))
+    if measured.any():
+        pairs = np.empty(int(measured.sum()), dtype=np.complex128)
+        pairs.real, pairs.imag = along[measured], across[measured]
+        distinct, inverse = np.unique(pairs, return_inverse=True)
+        hyp[measured] = np.array([math.hypot(z.real, z.imag) for z in distinct.tolist()], dtype=np.float64)[inverse]
+    if not measured.all():
+        category = np.where(sar, 0, np.where(small_aid, 1, np.where(class_b, 2, 3)))[~measured]
+        defaults = (
+            math.hypot(p.extent_sar_m, p.extent_sar_m),
+            math.hypot(p.extent_aton_m, p.extent_aton_m),
+            math.hypot(p.extent_b_along_m, p.extent_b_across_m),
+            math.hypot(p.extent_a_along_m, p.extent_a_across_m),
+        )
+        hyp[~measured] = np.array(defaults)[category]
+    out: Array = np.maximum(p.min_extent_m, hyp)
+    return out
+
+
+class FixColumns:
+    """The frame-independent part of :func:`contact_boxes`, per contact, in columns: what :func:`fix_table`
+    computes for every contact at every call, kept and brought up to date where contacts change.
+
+    Contacts sit in slots (0, 1, ...: the order of :meth:`table`'s contacts), each with two rows: its fine fix,
+    then its coarse one, either absent. Two levels, each computed only where out of date:
+
+    - what the contacts say (their fixes' reports, class, kind, dimensions): :meth:`set` reads the contacts of
+      the slots given (new or changed ones) into columns, a cheap vector copy, which a table may do as
+      contacts are heard (while their objects are still in the processor's caches: reading 10,000 contacts
+      from all over a large heap costs several times more);
+    - what :func:`fix_table` derives from it for given :class:`BoxParams`, whatever the time: in
+      :meth:`table`, for the slots set since (every slot for new params), vector arithmetic on the columns.
+
+    :meth:`table` then gives the :class:`FixTable` at a time: what depends on it (which fixes are dropped or
+    stale, a stale fix's boxes) is computed then. Every float is the one :func:`fix_table` of the contacts
+    computes (row by row: a row's floats do not depend on the others). A contact's object must not change
+    behind the columns' back: whoever changes it sets its slot again (the table does, for every update).
+    """
+
+    def __init__(self) -> None:
+        self.size = 0  # slots in use, the free ones included
+        self._params: BoxParams | None = None  # of the derived columns
+        # Per slot: as the contacts say, then derived (_todo: slots whose derived columns are out of date).
+        self._alive = np.zeros(0, dtype=bool)
+        self._mmsi = np.zeros(0, dtype=np.int64)
+        self._t_last = np.zeros(0)
+        self._contacts = np.zeros(0, dtype=object)
+        self._class_b = np.zeros(0, dtype=bool)
+        self._kind = np.zeros(0, dtype=np.int64)
+        self._aid = np.zeros(0)
+        self._moves = np.zeros(0, dtype=bool)
+        self._dims = np.zeros((0, 4))
+        self._todo = np.zeros(0, dtype=bool)
+        self._extent = np.zeros(0)
+        # Per row (two per slot).
+        self._has = np.zeros(0, dtype=bool)
+        self._reported = _Reported.empty(0)
+        self._derived = _Derived.empty(0)
+
+    _PER_SLOT = (
+        "_alive",
+        "_mmsi",
+        "_t_last",
+        "_contacts",
+        "_class_b",
+        "_kind",
+        "_aid",
+        "_moves",
+        "_dims",
+        "_todo",
+        "_extent",
+    )
+
+    def _reserve(self, size: int) -> None:
+        cap = len(self._alive)
+        if size <= cap:
+            return
+        n, cap = cap, max(size, 2 * cap, 64)
+        for name in self._PER_SLOT:
+            old = getattr(self, name)
+            new = np.zeros((cap, *old.shape[1:]), dtype=old.dtype)
+            new[:n] = old
+            setattr(self, name, new)
+        has = np.zeros(2 * cap, dtype=bool)
+        has[: 2 * n] = self._has
+        self._has = has
+        self._reported = self._reported.grown(2 * cap)
+        self._derived = self._derived.grown(2 * cap)
+
+    def set(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
+        """Read ``contacts`` into ``slots`` (one each; new slots extend :attr:`size`)."""
+        if not contacts:
+            return
+        slots = np.asarray(slots, dtype=np.intp)
+        size = max(self.size, int(slots.max()) + 1)
+        self._reserve(size)
+        self.size = size
+        mmsi, ais_class, kind, aid_type, virtual, bow, stern, port, stbd = (
+            list(map(get, contacts)) for get in _STATIC_FIELDS
+        )
+        code = np.array([_KIND_CODE.get(k, 0) for k in kind], dtype=np.int64)
+        aid = _floats(aid_type)
+        self._alive[slots] = True
+        self._mmsi[slots] = mmsi
+        self._contacts[slots] = np.fromiter(contacts, dtype=object, count=len(contacts))
+        self._class_b[slots] = [c == "B" for c in ais_class]
+        self._kind[slots] = code
+        self._aid[slots] = aid
+        # Floating (common.ais.records.Contact.floating) and not virtual.
+        self._moves[slots] = (code == 2) & _aid_in(aid, _FLOATING) & ~np.array(virtual, dtype=bool)
+        self._dims[slots] = np.stack([_floats(bow), _floats(stern), _floats(port), _floats(stbd)], axis=-1)
+        self.set_fixes(slots, contacts)
+
+    def set_fixes(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
+        """Read only the fixes and the last-heard time of ``contacts``, already in ``slots`` (:meth:`set`):
+        for contacts whose class, kind, aid flags and dimensions did not change since."""
+        if not contacts:
+            return
+        slots = np.asarray(slots, dtype=np.intp)
+        fine, coarse, t_last = (list(map(get, contacts)) for get in _FIX_FIELDS)
+        self._todo[slots] = True
+        self._t_last[slots] = t_last
+        for second, fixes in enumerate((fine, coarse)):
+            at = [k for k, f in enumerate(fixes) if f is not None]
+            rows = 2 * slots + second
+            self._has[rows] = False
+            if at:
+                rows = rows[np.array(at, dtype=np.intp)]
+                self._reported.put(rows, _Reported.of([fixes[k] for k in at]))
+                self._has[rows] = True
+
+    def remove(self, slots: NDArray[np.intp]) -> None:
+        """Free ``slots`` (their contacts are left out of :meth:`table`); a slot never set is free already."""
+        slots = np.asarray(slots, dtype=np.intp)
+        slots = slots[slots < self.size]
+        self._alive[slots] = False
+        self._todo[slots] = False
+        self._has[2 * slots] = False
+        self._has[2 * slots + 1] = False
+        self._contacts[slots] = None
+
+    def compact(self, slots: NDArray[np.intp]) -> None:
+        """Keep only ``slots``, moved to 0, 1, ... in the order given."""
+        slots = np.asarray(slots, dtype=np.intp)
+        for name in self._PER_SLOT:
+            setattr(self, name, getattr(self, name)[slots])
+        rows = np.stack([2 * slots, 2 * slots + 1], axis=-1).reshape(-1)
+        self._has = self._has[rows]
+        self._reported = self._reported.take(rows)
+        self._derived = self._derived.take(rows)
+        self.size = len(slots)
+
+    def newest_s(self) -> Array:
+        """Per slot: the newest possible instant of its latest fix, or without a fix the time it was last heard
+        (``Contact.latest`` and ``Contact.t_last_s``); NaN for a free slot."""
+        n = self.size
+        t_hi = np.where(self._has[: 2 * n], self._reported.t_hi[: 2 * n], np.nan).reshape(n, 2)
+        newest = np.fmax(t_hi[:, 0], t_hi[:, 1])
+        out: Array = np.where(self._alive[:n], np.where(np.isnan(newest), self._t_last[:n], newest), np.nan)
+        return out
+
+    def mmsi(self) -> NDArray[np.int64]:
+        """Per slot, its contact's MMSI."""
+        return self._mmsi[: self.size]
+
+    def _bring_up(self, p: BoxParams) -> None:
+        """The derived columns, up to date for ``p``."""
+        n = self.size
+        if self._params is not p and self._params != p:
+            self._params = p
+            self._todo[:n] = self._alive[:n]
+        slots = np.flatnonzero(self._todo[:n])
+        if not slots.size:
+            return
+        self._extent[slots] = _extents(self._kind[slots], self._aid[slots], self._class_b[slots], self._dims[slots], p)
+        rows = np.stack([2 * slots, 2 * slots + 1], axis=-1).reshape(-1)
+        rows = rows[self._has[rows]]
+        if rows.size:
+            owner = rows >> 1
+            self._derived.put(rows, _derive(self._reported.take(rows), self._class_b[owner], self._moves[owner], p))
+        self._todo[slots] = False
+
+    def table(self, t_s: float, params: BoxParams) -> FixTable:
+        """The :class:`FixTable` at ``t_s`` of the contacts in the slots (in slot order)."""
+        self._bring_up(params)
+        p = params
+        now = finite_float("t_s", t_s)
+        n2 = 2 * self.size
+        keep = self._has[:n2] & (now - self._reported.t_hi[:n2] <= p.drop_after_s)
+        at = np.flatnonzero(keep)
+        slot = at >> 1
+        first = np.ones(len(at), dtype=bool)
+        first[1:] = slot[1:] != slot[:-1]
+        kept = slot[first]
+        f = self._reported.take(at)
+        d = self._derived.take(at)
+        age = now - f.t_hi
+        stale = age > d.thr
+        late = np.flatnonzero(stale)
+        if late.size:
+            d.a0[late], d.s_hi_map[late], d.top[late], d.afar[late] = _speeds(
+                f.take(late), d.vmax[late], np.ones(late.size, dtype=bool), p
+            )
+        return FixTable(
+            t_s=now,
+            params=p,
+            contacts=tuple(self._contacts[kept].tolist()),
+            mmsi=self._mmsi[kept],
+            extent_m=self._extent[kept],
+            owner=(np.cumsum(first) - 1).astype(np.intp),
+            lonlat=d.lonlat,
+            unit=d.unit,
+            afar=d.afar,
+            top=d.top,
+            lat=f.lat,
+            lon=f.lon,
+            sog=f.sog,
+            cog=f.cog,
+            heading=f.heading,
+            t_lo=f.t_lo,
+            t_hi=f.t_hi,
+            age=age,
+            stale=stale,
+            a0=d.a0,
+            s_hi_map=d.s_hi_map,
+            swing2=d.swing2,
+            r_pos0=d.r_pos0,
+        )
 
 
 def frame_boxes(
@@ -578,60 +1000,62 @@ def frame_boxes(
     cand = np.arange(len(fixes.owner)) if contacts is None else np.flatnonzero(contacts[fixes.owner])
     if cand.size == 0:
         return _empty(now)
-    pos_c = enu_from_lonlat(frame.origin, fixes.lonlat[cand])
+    pos_c = enu_from_lonlat(frame.origin, fixes.lonlat if contacts is None else fixes.lonlat[cand])
     # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is meant
     # for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more) gets the
     # extra distance it can cover over the horizon and the age of its fix.
-    dist = np.hypot(pos_c[:, 0], pos_c[:, 1])
-    near = dist <= max_range
+    dist_c = np.hypot(pos_c[:, 0], pos_c[:, 1])
+    near = dist_c <= max_range
     beyond = np.flatnonzero(~near & fixes.afar[cand])
     if beyond.size:
         i = cand[beyond]
         span_far = horizon + np.maximum(0.0, now - fixes.t_lo[i])
         limit = np.minimum(max_range + (fixes.top[i] - p.max_speed_a_mps) * _RANGE_SCALE * span_far, _MAX_RANGE_M)
-        near[beyond] = dist[beyond] <= limit
-    sel = cand[near]
-    pos = pos_c[near]
+        near[beyond] = dist_c[beyond] <= limit
+    if near.all():
+        sel, pos, dist = cand, pos_c, dist_c
+    else:
+        sel, pos, dist = cand[near], pos_c[near], dist_c[near]
     if sel.size == 0:
         return _empty(now)
     owner = fixes.owner[sel]
-    kept, own = np.unique(owner, return_inverse=True)  # contacts in their order; each row's among them
-    m = kept.size
+    # A contact's rows are adjacent (fine before coarse; owner never decreases): its first row starts a run.
+    once = np.ones(owner.size, dtype=bool)
+    once[1:] = owner[1:] != owner[:-1]
+    kept = owner[once]
     t_lo, t_hi = fixes.t_lo[sel], fixes.t_hi[sel]
     s_hi_map = fixes.s_hi_map[sel]
-    a_rows = fixes.a0[sel].copy()
+    a_rows = fixes.a0[sel]  # a copy (fancy indexing)
 
     # 2. the map's velocity distortion over the region the vessel can reach.
     span = np.maximum(now + horizon, t_hi) - np.minimum(now, t_lo)
-    reach = np.hypot(pos[:, 0], pos[:, 1]) + fixes.swing2[sel] + s_hi_map * span
+    reach = dist + fixes.swing2[sel] + s_hi_map * span
     radius = reach * (1.0 + 1e-6) + 1.0
-    eps = frame.velocity_distortion(radius)
+    eps, k = frame_distortion(radius, frame.origin[1])
     # No bound where the region reaches a pole: |D v - v| <= (1 + k) |v| holds anyway (|D v| <= k |v|).
-    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, length_scale(radius))), s_hi_map)
+    grow = mul_up(np.where(np.isfinite(eps), eps, add_up(1.0, k)), s_hi_map)
     a_rows[:, :, 0] = sub_down(a_rows[:, :, 0], grow[:, None])
     a_rows[:, :, 1] = add_up(a_rows[:, :, 1], grow[:, None])
 
     # 3. position box at the fix's instant.
-    k = length_scale(radius)
-    r_pos = add_up(mul_up(k, fixes.r_pos0[sel]), 1e-6)
-    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too).
+    r_pos = add_up(mul_up(k, fixes.r_pos0[sel]), 1e-6)[:, None]
+    # 4. dead reckoning over [t_s - t_hi, t_s - t_lo] (the time differences rounded outward too), both axes.
+    lo, hi = _dead_reckoning(a_rows[:, :, 0], a_rows[:, :, 1], sub_down(now, t_hi)[:, None], sub_up(now, t_lo)[:, None])
     b_rows = np.empty_like(a_rows)
-    for axis in (0, 1):
-        lo, hi = mul_bounds(a_rows[:, axis, 0], a_rows[:, axis, 1], sub_down(now, t_hi), sub_up(now, t_lo))
-        b_rows[:, axis, 0] = add_down(sub_down(pos[:, axis], r_pos), lo)
-        b_rows[:, axis, 1] = add_up(add_up(pos[:, axis], r_pos), hi)
+    b_rows[:, :, 0] = add_down(sub_down(pos, r_pos), lo)
+    b_rows[:, :, 1] = add_up(add_up(pos, r_pos), hi)
 
-    # Combine the fine and coarse fixes of each contact.
-    first = np.full(m, -1)
-    second = np.full(m, -1)
-    rows_of = np.arange(own.size)
-    once = np.ones(own.size, dtype=bool)
-    once[1:] = own[1:] != own[:-1]  # a contact's rows are adjacent (fine before coarse)
-    first[own[once]] = rows_of[once]
-    second[own[~once]] = rows_of[~once]
-    second = np.where(second < 0, first, second)
-    a = meet(a_rows[first], a_rows[second])
-    b = meet(b_rows[first], b_rows[second])
+    # Combine the fine and coarse fixes of each contact (the intersection of a box with itself is itself).
+    first = np.flatnonzero(once)
+    if first.size == once.size:
+        second = first
+        a, b = a_rows, b_rows
+    else:
+        run = np.cumsum(once) - 1  # each row's contact among the kept ones
+        second = first.copy()
+        second[run[~once]] = np.flatnonzero(~once)
+        a = meet(a_rows[first], a_rows[second])
+        b = meet(b_rows[first], b_rows[second])
 
     # Nominal values of the latest fix.
     latest = np.where(t_hi[second] > t_hi[first], second, first)
@@ -654,6 +1078,38 @@ def frame_boxes(
     )
 
 
+# Factors within these magnitudes (or zero) have products that common.intervals rounds exactly (directed).
+_EXACT_MIN, _EXACT_MAX = 2.0**-400, 2.0**400
+
+
+def _exact_range(x: Array) -> NDArray[np.bool_]:
+    mag = np.abs(x)
+    out: NDArray[np.bool_] = (mag == 0.0) | ((mag >= _EXACT_MIN) & (mag <= _EXACT_MAX))
+    return out
+
+
+def _dead_reckoning(a_lo: Array, a_hi: Array, d_lo: Array, d_hi: Array) -> tuple[Array, Array]:
+    """``mul_bounds(a_lo, a_hi, d_lo, d_hi)`` (a (R, 2) velocity box times (R, 1) elapsed times), the same
+    floats, with two corner products instead of eight where ``d_lo >= 0`` (a fix in the past): there the
+    lowest corner is ``a_lo d_lo`` for ``a_lo >= 0`` and ``a_lo d_hi`` below, the highest ``a_hi d_hi`` for
+    ``a_hi >= 0`` and ``a_hi d_lo`` below; directed rounding is monotone, so the rounded lowest corner is the
+    lowest rounded one (what mul_bounds takes). Rows with a factor outside the magnitudes where mul_down and
+    mul_up round exactly (they step one float from the nearest there) take mul_bounds itself."""
+    easy = (
+        (d_lo[:, 0] >= 0.0)
+        & _exact_range(d_lo[:, 0])
+        & _exact_range(d_hi[:, 0])
+        & _exact_range(a_lo).all(axis=1)
+        & _exact_range(a_hi).all(axis=1)
+    )
+    lo = mul_down(a_lo, np.where(a_lo >= 0.0, d_lo, d_hi))
+    hi = mul_up(a_hi, np.where(a_hi >= 0.0, d_hi, d_lo))
+    if not easy.all():
+        hard = np.flatnonzero(~easy)
+        lo[hard], hi[hard] = mul_bounds(a_lo[hard], a_hi[hard], d_lo[hard], d_hi[hard])
+    return lo, hi
+
+
 def fix_rows(
     contacts: Iterable[Contact] | FixTable, *, t_s: float, params: BoxParams | None = None
 ) -> tuple[NDArray[np.int64], Array, NDArray[np.bool_]]:
@@ -665,17 +1121,6 @@ def fix_rows(
     :class:`FixTable` already computed (``t_s`` and ``params`` are then its own)."""
     fixes = contacts if isinstance(contacts, FixTable) else fix_table(contacts, t_s=t_s, params=params)
     return fixes.mmsi[fixes.owner], fixes.lonlat, fixes.afar
-
-
-def _row_bounds(contact: Contact, msg_type: int, p: BoxParams) -> tuple[float, float]:
-    """``(speed bound when unknown or stale, position swing)`` of one fix of ``contact``, true m/s and m."""
-    if msg_type == 9:
-        return p.max_speed_sar_mps, 0.0
-    if msg_type == 21:
-        if contact.virtual or not contact.floating:
-            return 0.0, 0.0  # a fixed aid, or a virtual one (a position the authority broadcasts): never moves
-        return p.aton_drift_mps, p.aton_swing_m
-    return (p.max_speed_b_mps if contact.ais_class == "B" else p.max_speed_a_mps), 0.0
 
 
 def _empty(t_s: float) -> ContactBoxes:

@@ -31,7 +31,9 @@ import sys
 from collections.abc import Container, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
-from common.ais.boxes import BoxParams, ContactBoxes, contact_boxes
+import numpy as np
+
+from common.ais.boxes import BoxParams, ContactBoxes, FixColumns, fix_table, frame_boxes
 from common.ais.decode import (
     POSITION_TYPES,
     AtonReport,
@@ -59,6 +61,7 @@ __all__ = [
 
 _STATIC_ONLY = frozenset({5, 24})
 _BATCH_MIN = 16  # below this the vectorised pass costs more than it saves
+_COMPACT_MIN = 1024  # free slots kept before the columns are compacted (when more than half are free)
 _SHORT_LATENCY_S = 5.0  # ITU-R M.1371-5 Table 86: latency bit 0 = "less than 5 seconds"
 
 
@@ -75,6 +78,10 @@ class TableParams:
         max_contacts: the least recently heard contact is forgotten beyond this many.
         fragment_timeout_s, tag_time_tolerance_s: of the table's own stream decoder (see
             :class:`AisStreamDecoder`).
+        read_chunk: changed contacts read into the boxes' columns at once while ingesting (their objects
+            still in the processor's caches: ~1-3 us per contact, several times less than reading them all
+            at the cycle); 0 reads only when the columns are used (ingest as fast as without columns, the
+            cycle reading every contact changed since the last).
     """
 
     utc_time: bool = True
@@ -85,6 +92,7 @@ class TableParams:
     max_contacts: int = 10_000
     fragment_timeout_s: float = 3.0
     tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S
+    read_chunk: int = 256
 
     def __post_init__(self) -> None:
         check_fields(
@@ -96,7 +104,7 @@ class TableParams:
                 "long_range_latency_s",
                 "tag_time_tolerance_s",
             ),
-            ints={"max_contacts": (1, sys.maxsize)},
+            ints={"max_contacts": (1, sys.maxsize), "read_chunk": (0, sys.maxsize)},
         )
 
 
@@ -154,6 +162,20 @@ class ContactTable(Mapping[int, Contact]):
         self.stats = TableStats()
         self.own_ship: Contact | None = None
         self._contacts: dict[int, Contact] = {}
+        # The boxes' columns of every contact, kept from cycle to cycle (common.ais.boxes.FixColumns): each
+        # contact has a slot, in the order of _contacts (a new one takes the next; a removed one frees its
+        # own); a contact changed since they were last read is in _dirty, a freed slot in _gone. They are
+        # read every read_chunk changed contacts (and when used): the contacts just heard are still in the
+        # processor's caches, where reading them costs a fraction of reading 10,000 from all over the heap.
+        self._chunk = self.params.read_chunk or sys.maxsize
+        self._columns = FixColumns()
+        self._slots: dict[int, int] = {}
+        self._next_slot = 0
+        self._dirty: dict[int, Contact] = {}
+        self._gone: list[int] = []
+        # Of the changed contacts, those whose class, kind, aid flags or dimensions may have changed too (new
+        # ones included): the others' fixes only are read (about half the cost).
+        self._restatic: set[int] = set()
 
     # Mapping protocol
     def __getitem__(self, mmsi: int) -> Contact:
@@ -189,12 +211,15 @@ class ContactTable(Mapping[int, Contact]):
                     n += 1
             return n
         apply = self._apply_position
+        dirty, chunk = self._dirty, self._chunk
         for item in self.decoder.feed_lines(batch, t_s, source):
             if item is None:
                 continue
             if type(item) is tuple:  # a fast position report: one-sentence AIVDM (not own ship), no tag time
                 if apply(fine_position(item[0], False, float(t_s), 0.0, *item[1:])):
                     n += 1
+                if len(dirty) >= chunk:
+                    self._read()
             elif update(item):  # type: ignore[arg-type]  # an AisMessage (a NamedTuple, not a plain tuple)
                 n += 1
         return n
@@ -205,6 +230,12 @@ class ContactTable(Mapping[int, Contact]):
 
     def update(self, msg: AisMessage) -> bool:
         """Apply one decoded-framing message; True when a contact (or own ship) changed. Counts failures."""
+        changed = self._update(msg)
+        if len(self._dirty) >= self._chunk:
+            self._read()
+        return changed
+
+    def _update(self, msg: AisMessage) -> bool:
         t = msg.msg_type
         try:
             if t == 21:
@@ -227,6 +258,7 @@ class ContactTable(Mapping[int, Contact]):
         r: AtonReport = aton_report(msg)
         changed = self._apply_position(aton_position(r))
         c = self._contact(r.mmsi, r.own, r.t_s)
+        self._restatic.add(r.mmsi)
         c.kind, c.aid_type, c.virtual, c.off_position = "aton", r.aid_type, r.virtual, r.off_position
         c.ais_class = None
         if r.name is not None:
@@ -251,10 +283,13 @@ class ContactTable(Mapping[int, Contact]):
             if c_opt is None:
                 if len(self._contacts) >= self.params.max_contacts:
                     oldest = min(self._contacts.values(), key=lambda k: k.t_last_s)
-                    del self._contacts[oldest.mmsi]
+                    self._remove(oldest.mmsi)
                     self.stats.evicted += 1
                 c_opt = self._contacts[mmsi] = Contact(mmsi)
-            c = c_opt
+                self._slots[mmsi] = self._next_slot
+                self._next_slot += 1
+                self._restatic.add(mmsi)
+            c = self._dirty[mmsi] = c_opt  # whatever the caller changes in it next
         if t_s > c.t_last_s:  # noqa: PLR1730 - the builtin max() costs more on this hot path
             c.t_last_s = t_s
         return c
@@ -270,12 +305,14 @@ class ContactTable(Mapping[int, Contact]):
         t_lo, t_hi = fix_time_interval(r, self.params)
         fix = _new_fix(Fix, (r, t_lo, t_hi))
         c = self._contact(r.mmsi, r.own, r.t_s)
-        if r.ais_class is not None:
-            c.ais_class = r.ais_class
-        if r.msg_type == 9:
-            c.kind = "sar"
-        elif r.msg_type != 21:
-            c.kind = "vessel"
+        ais_class = r.ais_class
+        if ais_class is not None and ais_class != c.ais_class:
+            c.ais_class = ais_class
+            self._restatic.add(r.mmsi)
+        kind = "sar" if r.msg_type == 9 else c.kind if r.msg_type == 21 else "vessel"
+        if kind != c.kind:
+            c.kind = kind
+            self._restatic.add(r.mmsi)
         old = c.coarse if r.msg_type == 27 else c.fine
         if old is not None and old.t_hi_s > t_hi:
             stats.out_of_order += 1  # an older fix (a slow path, a second receiver): keep the newer one
@@ -291,6 +328,7 @@ class ContactTable(Mapping[int, Contact]):
 
     def _apply_static(self, r: StaticReport) -> bool:
         c = self._contact(r.mmsi, r.own, r.t_s)
+        self._restatic.add(r.mmsi)
         if r.ais_class is not None:
             c.ais_class = r.ais_class
         if r.name is not None:
@@ -307,6 +345,41 @@ class ContactTable(Mapping[int, Contact]):
         return True
 
     # Maintenance and output
+    def _remove(self, mmsi: int) -> None:
+        del self._contacts[mmsi]
+        self._gone.append(self._slots.pop(mmsi))
+        self._dirty.pop(mmsi, None)
+        self._restatic.discard(mmsi)
+
+    def fix_columns(self) -> FixColumns:
+        """The boxes' columns of every contact (:class:`common.ais.boxes.FixColumns`), up to date: what changed
+        since they were last read is read. :func:`common.ais.boxes.fix_table` of the table uses them."""
+        self._read()
+        return self._columns
+
+    def _read(self) -> None:
+        cols = self._columns
+        if self._gone:
+            cols.remove(np.array(self._gone, dtype=np.intp))
+            self._gone.clear()
+        dirty, restatic = self._dirty, self._restatic
+        if dirty:
+            slots = self._slots
+            every = [m for m in dirty if m in restatic]
+            cols.set(np.array([slots[m] for m in every], dtype=np.intp), [dirty[m] for m in every])
+            fixes = [m for m in dirty if m not in restatic]
+            cols.set_fixes(np.array([slots[m] for m in fixes], dtype=np.intp), [dirty[m] for m in fixes])
+            dirty.clear()
+        restatic.clear()
+        free = self._next_slot - len(self._contacts)
+        if free > _COMPACT_MIN and 2 * free > self._next_slot:
+            cols.compact(np.array([self._slots[m] for m in self._contacts], dtype=np.intp))
+            self._renumber()
+
+    def _renumber(self) -> None:
+        self._slots = {m: k for k, m in enumerate(self._contacts)}
+        self._next_slot = len(self._contacts)
+
     def prune(self, t_s: float, drop_after_s: float) -> list[int]:
         """Forget contacts whose latest fix (or, without one, latest message) is older than ``drop_after_s``.
 
@@ -314,14 +387,10 @@ class ContactTable(Mapping[int, Contact]):
         """
         now = finite_float("t_s", t_s)
         limit = finite_float("drop_after_s", drop_after_s)
-        gone = []
-        for mmsi, c in self._contacts.items():
-            fix = c.latest
-            newest = fix.t_hi_s if fix is not None else c.t_last_s
-            if now - newest > limit:
-                gone.append(mmsi)
+        cols = self.fix_columns()
+        gone: list[int] = cols.mmsi()[now - cols.newest_s() > limit].tolist()
         for mmsi in gone:
-            del self._contacts[mmsi]
+            self._remove(mmsi)
         self.stats.dropped += len(gone)
         self.decoder.expire(now)
         return gone
@@ -339,8 +408,11 @@ class ContactTable(Mapping[int, Contact]):
         """Uncertainty boxes of every contact with a position at ``t_s``: see :func:`common.ais.boxes.contact_boxes`.
 
         ``only_mmsi``: if given, the contacts to consider (the others are left out)."""
+        fixes = fix_table(self, t_s=t_s, params=params)
         skip = set(exclude_mmsi)
-        chosen = [
-            c for c in self._contacts.values() if c.mmsi not in skip and (only_mmsi is None or c.mmsi in only_mmsi)
-        ]
-        return contact_boxes(chosen, t_s=t_s, frame=frame, horizon_s=horizon_s, params=params)
+        chosen = None
+        if skip or only_mmsi is not None:
+            chosen = np.array(
+                [m not in skip and (only_mmsi is None or m in only_mmsi) for m in fixes.mmsi.tolist()], dtype=bool
+            )
+        return frame_boxes(fixes, frame=frame, horizon_s=horizon_s, contacts=chosen)
