@@ -81,7 +81,7 @@ from common.messages import (
     wire_ais_name,
 )
 from common.traffic.decide import decide, resume_time
-from common.traffic.openwater import OpenWater, window_max_s
+from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -169,7 +169,7 @@ class _Group:
     m_ais: int
     pos: Array  # fleet boats' positions
     fleet_col: NDArray[np.intp]
-    near_m: float
+    half: Array  # per fleet boat (as pos): its reach square's half width plus its safety distance
     fixed: NDArray[np.bool_]  # per contact column: a fleet boat whose plan is to stay where it is (anchored, holding)
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
     on_line: set[str] = field(default_factory=set)  # boats whose column holds their line's plan (set_plans)
@@ -636,15 +636,11 @@ class TrafficEngine:
                 default=0.0,
             )
             ks = rch.k
-            v_top = max(v[2] for v in rch.rows)
-            dt_top = max(v[4] for v in rch.rows)
             all_pos = rch.xy
         else:
             geo = {b.boat_id: self.geometry(b, frame, t) for b in fleet}
             own_radius = self._own_radius(geo)
             ks = [geo[b.boat_id].k for b in fleet]
-            v_top = max(x.v_max for x in geo.values())
-            dt_top = max(x.dt_s for x in geo.values())
             all_pos = np.array([geo[b.boat_id].xy for b in fleet])
         # prod_up(c, SPHERE_SCALE_HI, k) per boat, as arrays (each product rounded up one step: the same floats).
         c_own = sum_up(2.0 * p.own_extent_m, p.margin_m)
@@ -653,17 +649,28 @@ class TrafficEngine:
         else:
             cs_fleet = np.nextafter(np.nextafter(c_own * SPHERE_SCALE_HI, np.inf) * np.asarray(ks), np.inf).tolist()
         fleet_cs = dict(zip((b.boat_id for b in fleet), cs_fleet, strict=True))
-        # Fleet boats near some boat of the group (others cannot meet it within the horizon: their boxes are
-        # apart, the kernel proves them): only those are the group's fleet contacts, and the sequential part
-        # of the cycle only looks at the columns of those near each boat.
-        far = v_top * (h + dt_top)
-        near_m = 2.0 * (far + 2.0 * p.anchor_radius_m + p.reaction_s * 10.0) + 1000.0
+        # Fleet boats near some boat of the group: only those are the group's fleet contacts, and the sequential
+        # part of the cycle only looks at the columns of those near each boat. Near: their reach squares
+        # (openwater.reach_radius: every box the engine builds for a boat, its line, later legs, resumption from
+        # rest, anchor, escapes; grown by the boat's safety distance) are not apart on an axis. Others cannot
+        # come within the safety distance of each other over the horizon (axis-aligned boxes: the Chebyshev
+        # distance, not the Euclidean one, separates them; the kernel proves them).
+        if self.batch_boats:
+            dts, vs, winds = (np.array([v[i] for v in rch.rows], dtype=np.float64) for i in (4, 2, 1))
+            eps_all = np.asarray(rch.eps, dtype=np.float64)
+        else:
+            dts = np.array([geo[b.boat_id].dt_s for b in fleet], dtype=np.float64)
+            vs = np.array([geo[b.boat_id].v_max for b in fleet], dtype=np.float64)
+            winds = np.array([self._wind(b)[1] for b in fleet], dtype=np.float64)
+            eps_all = np.array([geo[b.boat_id].eps for b in fleet], dtype=np.float64)
+        half_all = self._reach_half(fleet, dts, vs, winds, np.asarray(ks, dtype=np.float64), eps_all, cs_fleet, grid)
         ours = np.array([b.boat_id in mine_ids for b in fleet])
         if ours.all() or not self.batch_boats:
             kept = list(range(len(fleet)))
         else:
-            d = np.hypot(*(all_pos[:, None] - all_pos[None, ours]).transpose(2, 0, 1)).min(axis=1)
-            kept = [n for n, (o, x) in enumerate(zip(ours, d, strict=True)) if o or x <= near_m]
+            near_any = reach_squares_near(all_pos, half_all, all_pos[ours], half_all[ours]).any(axis=1)
+            kept = np.flatnonzero(ours | near_any).tolist()
+        half = half_all[kept]
         if self.batch_boats:
             geo = dict(zip((fleet[n].boat_id for n in kept), self._geometries(rch, kept), strict=True))
         fleet = [fleet[n] for n in kept]
@@ -727,7 +734,7 @@ class TrafficEngine:
         fixed = np.zeros(n_con, dtype=bool)
         for b in fleet:
             fixed[col[b.boat_id]] = self._fixed(b, t)
-        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, near_m, fixed)
+        g = _Group(t, grid, geo, line, line_win, proof, extra, col, con_mmsi, m_ais, pos, fleet_col, half, fixed)
         on_line = [b for b in fleet if self._plans_line(b, t)] if self.batch_boats else []
         if on_line:
             # The boats planning their lines, in one pass (the arithmetic of _set_plan for each).
@@ -745,6 +752,43 @@ class TrafficEngine:
         for b in others:
             self._set_plan(g, b, evade_win.get(b.boat_id))
         return g
+
+    def _reach_half(  # noqa: PLR0917 - per boat arrays of one bound
+        self,
+        fleet: Sequence[FleetBoat],
+        dt_s: Array,
+        v_max: Array,
+        wind: Array,
+        k: Array,
+        eps: Array,
+        cs: Sequence[float],
+        grid: tuple[tuple[float, float], ...],
+    ) -> Array:
+        """Per fleet boat the half width of its reach square (:func:`reach_radius` from the engine's own age,
+        top speed, wind and map bounds: every box built for it lies within ``xy +- R``) plus its safety distance
+        ``cs`` (the fleet column's, each product rounded up), with a relative margin of 1e-9 and 1 m over the
+        few ulp of the sums (tests/unit/test_traffic_near.py checks it against Fraction arithmetic)."""
+        st = [b.status for b in fleet]
+        r = reach_radius(
+            self.params,
+            dt_s,
+            v_max,
+            wind,
+            np.array([s.cross_track_m for s in st], dtype=np.float64),
+            np.array([b.mission.corridor_m if b.mission else 0.0 for b in fleet], dtype=np.float64),
+            np.array(
+                [
+                    b.mission is not None and s.leg_index + 2 < len(b.mission.waypoints)
+                    for b, s in zip(fleet, st, strict=True)
+                ],
+                dtype=bool,
+            ),
+            k,
+            eps,
+            window_max_s(grid),
+        )
+        out: Array = (r + np.asarray(cs, dtype=np.float64)) * (1.0 + 1e-9) + 1.0
+        return out
 
     def _plan_windows(self, g: _Group, boats: Sequence[FleetBoat]) -> dict[str, tuple[Array, Array]]:
         """The windows :meth:`_plan` would compute for fleet boats that do not plan their line, for all of them
@@ -937,10 +981,10 @@ class TrafficEngine:
                     k = cands[r][0].size
                     escape[r] = (*cands[r], np.asarray(ok[at : at + k], dtype=bool))
                     at += k
-        # Per boat, the fleet columns within near_m (one broadcast: the per-boat arithmetic, element by element).
-        own_xy = np.array([g.geo[i].xy for i in ids], dtype=np.float64).reshape(len(ids), 1, 2)
-        rel = g.pos[None] - own_xy
-        within = np.hypot(rel[..., 0], rel[..., 1]) <= g.near_m
+        # Per boat, the fleet columns whose reach squares are not apart from its own (_group).
+        own_xy = np.array([g.geo[i].xy for i in ids], dtype=np.float64).reshape(len(ids), 2)
+        own_half = g.half[np.array([g.col[i] for i in ids], dtype=np.intp) - g.m_ais]
+        within = reach_squares_near(own_xy, own_half, g.pos, g.half)
         near_cols = {i: g.fleet_col[within[n]] for n, i in enumerate(ids)}
         # The anchors against every fleet boat's plan at the start: each boat in turn rechecks only the
         # columns of boats re-planned before it (_decide_boat).

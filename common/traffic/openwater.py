@@ -51,7 +51,7 @@ from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distor
 from common.geodesy import RHO_M, enu_from_lonlat
 from common.traffic.params import EngineParams, FleetBoat
 
-__all__ = ["OpenWater", "overlapping", "reach_radius", "window_max_s"]
+__all__ = ["OpenWater", "overlapping", "reach_radius", "reach_squares_near", "window_max_s"]
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -152,6 +152,19 @@ def reach_radius(  # noqa: PLR0917 - one bound, its inputs per boat
     extent = 3.0 * p.gps_accuracy_m + np.abs(cross_track_m) + 2.0 * corridor_m + 2.0 * p.anchor_radius_m + 20.0
     r = k * v * t * up + k * s_hi * extent * up + p.hold_coast_m + 2.0 * window_s * v_hold + 20.0
     out: Array = np.where(np.isfinite(k) & np.isfinite(eps), r, np.inf)
+    return out
+
+
+def reach_squares_near(a_xy: Array, a_half: Array, b_xy: Array, b_half: Array) -> BoolArray:
+    """(N, M): whether the squares ``a_xy[n] +- a_half[n]`` and ``b_xy[m] +- b_half[m]`` ((N, 2), (N,), (M, 2),
+    (M,)) may share a point: False only when an axis separates their centres by more than the sum of the half
+    widths with a relative margin of 1e-9 and 1 m (over the rounding of the difference and the sum). Squares
+    apart are boxes apart on that axis, the kernel's test 1 or 2 (Proposition 1). NaN or infinite: near."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = np.abs(a_xy[:, None, :] - b_xy[None, :, :])
+        need = (a_half[:, None] + b_half[None, :]) * (1.0 + _REL) + 1.0
+        apart = (d[..., 0] > need) | (d[..., 1] > need)
+    out: BoolArray = ~apart
     return out
 
 

@@ -79,10 +79,7 @@ def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.M
         got, want, ref = fast.cycle(t), full.cycle(t), reference.cycle(t)
         assert got.verdicts == want.verdicts
         assert got.stats == want.stats
-        # The straightforward cycle may differ from the batched one by itself (seed 13: it names a fleet boat
-        # the batched cycle leaves out as beyond reach); where it does not, the fast path agrees with it too.
-        if seed != 13:
-            assert got.verdicts == ref.verdicts
+        assert got.verdicts == ref.verdicts
         assert sum(taken) < len(fast.boats)  # the boats among the traffic take the full path
 
 
