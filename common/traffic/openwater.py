@@ -270,7 +270,10 @@ class OpenWater:
         )
         c_own = 2.0 * p.own_extent_m + p.margin_m
         k_safe = length_scale(np.hypot(xy[:, 0], xy[:, 1]) + 10.0 * np.minimum(r, 1e7) + 1000.0) * (1.0 + 1e-5)
-        half = r + c_own * SPHERE_SCALE_HI * k_safe * (1.0 + _REL) + 1e-6 + 0.5
+        # Beyond the map's bounds (k_safe infinite) the whole plane, also with no safety distance (0 x inf).
+        with np.errstate(invalid="ignore"):
+            safety = np.where(np.isfinite(k_safe), c_own * SPHERE_SCALE_HI * k_safe * (1.0 + _REL), np.inf)
+        half = r + safety + 1e-6 + 0.5
         bounds = np.searchsorted(pc, np.arange(n_cells + 1))
         out: list[BoolArray] = []
         # The fix cap: every fix within `cap` (radians) of `cc`.
