@@ -14,17 +14,21 @@ Two choices beyond that (docs/traffic.md §3.3):
 - ``fallback``: nothing is proven: instead of anchoring (on a ship's track, the anchor is where the ship
   goes), a candidate with enough *nominal* clearance (box midpoints of ours and of every contact's): the
   line, the anchor or an escape course; still ``proven_safe=False``, threats named.
+
+And one between fleet boats (:func:`fleet_roles`, docs/decisions.md §1.2): two fleet boats whose lines block
+each other get a give-way / stand-on pair that lasts across cycles (COLREG rules 16 and 17: one keeps out of
+the way, the other keeps its course and speed), so that they stop taking turns.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence, Set
 from dataclasses import dataclass
 
 from common.frames import theta_to_compass_deg, wrap_360
 from common.messages import Action, Mode, SafetyVerdict
 
-__all__ = ["Decision", "decide", "resume_time"]
+__all__ = ["Decision", "decide", "fleet_roles", "resume_time"]
 
 
 @dataclass(frozen=True)
@@ -96,3 +100,21 @@ def resume_time(
         previous is None or previous.action != "normal" or previous.valid_until <= verdict.t or status_mode == "anchor"
     )
     return verdict.t if may_rest else resume_t_s
+
+
+def fleet_roles(boat_id: str, blockers: Set[str], gives_way_to: Mapping[str, Set[str]]) -> tuple[bool, frozenset[str]]:
+    """The give-way / stand-on pairs of a fleet boat whose line is blocked by the fleet boats ``blockers``.
+
+    ``gives_way_to[x]``: the boats x gives way to (pairs made at earlier decisions, this cycle's included).
+    A blocker that is in no pair with ``boat_id`` yet is a new conflict: the boat decided first stands on and
+    the blocker gives way to it (the blocker, decided later or at the next cycle, sees this boat's plan: an
+    anchor where it is, a box small and fixed, around which an evasion is proven more easily than around a
+    line). Returns ``(stands_on, new)``: ``stands_on`` when every blocker gives way to this boat (it waits,
+    at a proven anchor, rather than evading as well: two boats evading the same way keep blocking each other;
+    docs/decisions.md §1.2); ``new``: the blockers that now give way to it. A blocker this boat gives way to
+    leaves ``stands_on`` False (it keeps out of the way: the engine's other choices apply). Pure.
+    """
+    own = gives_way_to.get(boat_id, frozenset())
+    new = frozenset(y for y in blockers if y not in own and boat_id not in gives_way_to.get(y, frozenset()))
+    yielding = {y for y in blockers if boat_id in gives_way_to.get(y, frozenset())} | new
+    return bool(blockers) and yielding == set(blockers), new

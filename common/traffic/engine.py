@@ -80,7 +80,7 @@ from common.messages import (
     SafetyVerdict,
     wire_ais_name,
 )
-from common.traffic.decide import decide, resume_time
+from common.traffic.decide import decide, fleet_roles, resume_time
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -172,6 +172,7 @@ class _Group:
     fixed: NDArray[np.bool_]  # per contact column: a fleet boat whose plan is to stay where it is (anchored, holding)
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
     on_line: set[str] = field(default_factory=set)  # boats whose column holds their line's plan (set_plans)
+    ids: dict[int, str] = field(default_factory=dict)  # contact column -> fleet boat (filled when first needed)
 
 
 @dataclass
@@ -947,13 +948,17 @@ class TrafficEngine:
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
         only_fleet = p.prefer_evasion_from_fleet and not bool(line_ok.all()) and bool((line_ok | g.fixed).all())
+        # fleet_roles (decide.fleet_roles): a stand-on boat blocked only by boats giving way to it waits.
+        stands_on = p.fleet_roles and self._stands_on(g, b, line_ok)
         d = decide(
             paper_action,
             until,
             self._names(~line_ok, g.con_mmsi),
             anchor_proof,
             escape_course,
-            prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
+            prefer_escape=p.evade
+            and not stands_on
+            and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
             fallback=fallback if p.nominal_fallback else None,
         )
         verdict = SafetyVerdict(
@@ -970,6 +975,23 @@ class TrafficEngine:
         )
         b.resume_t_s = resume_time(b.resume_t_s, v_prev, b.status.mode, verdict)
         return verdict
+
+    def _stands_on(self, g: _Group, b: FleetBoat, line_ok: NDArray[np.bool_]) -> bool:
+        """:func:`common.traffic.decide.fleet_roles` for ``b``: records the new give-way boats, and forgets the
+        boats ``b`` gave way to once its line is proven again; whether ``b`` stands on (waits)."""
+        if line_ok.all():
+            b.gives_way_to.clear()
+            return False
+        if not g.ids:
+            g.ids = {c: i for i, c in g.col.items()}
+        cols = np.flatnonzero(~line_ok[g.m_ais :]) + g.m_ais
+        blockers = {g.ids[int(c)] for c in cols}
+        stands_on, new = fleet_roles(
+            b.boat_id, blockers, {i: self.boats[i].gives_way_to for i in blockers | {b.boat_id}}
+        )
+        for i in new:
+            self.boats[i].gives_way_to.add(b.boat_id)
+        return stands_on and bool(line_ok[: g.m_ais].all())
 
     def _nominal_choice(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]

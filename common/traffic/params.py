@@ -76,6 +76,12 @@ class EngineParams:
         prefer_evasion_max_s: for at most this long in a row (six periods: a crossing is cleared in about five
             here); after it a proven anchor is taken again: a line that stays blocked (a slow vessel ahead on
             it, a fleet boat) would otherwise send the boat away for good.
+        fleet_roles: two fleet boats whose lines block each other get a give-way / stand-on pair that lasts
+            until the give-way boat's line is proven again (:func:`common.traffic.decide.fleet_roles`; COLREG
+            rules 16-17): the boat decided first stands on and, while only boats giving way to it block its
+            line, waits at a proven anchor instead of evading too; the other keeps out of the way (the choices
+            above). False: every boat decides alone (measured: both evade the same way, then take turns
+            anchoring and evading, and neither gets past; docs/decisions.md §1.2).
         valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
             verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
             jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
@@ -142,6 +148,7 @@ class EngineParams:
     prefer_evasion_from_fleet: bool = False
     prefer_evasion: bool = True
     prefer_evasion_max_s: float = 360.0
+    fleet_roles: bool = True
     valid_periods: float = 2.5
     slices: int = 1
     windows: int = 5
@@ -229,6 +236,7 @@ class EngineParams:
             "nominal_fallback",
             "prefer_evasion_from_fleet",
             "prefer_evasion",
+            "fleet_roles",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
@@ -286,6 +294,7 @@ class FleetBoat:
     leg_switch_t_s: float = -math.inf  # status time at which a new leg index was first seen
     evading_since_t: float | None = None  # cycle time of the first of this boat's evade verdicts in a row (ours)
     resume_t_s: float | None = None  # the verdict that sent it back to its line after a rest (resume_time)
+    gives_way_to: set[str] = field(default_factory=set)  # fleet boats it keeps out of the way of (fleet_roles)
 
 
 @dataclass
