@@ -991,7 +991,9 @@ class TrafficEngine:
         )
         for i in new:
             self.boats[i].gives_way_to.add(b.boat_id)
-        return stands_on and bool(line_ok[: g.m_ais].all())
+        # Waiting is for a boat that moves out of the way: blocked by boats that stay where they are (anchored,
+        # holding), the stand-on boat decides as any other (else two anchored boats would wait for each other).
+        return stands_on and bool(line_ok[: g.m_ais].all()) and not bool(g.fixed[cols].all())
 
     def _nominal_choice(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, near: NDArray[np.intp]
