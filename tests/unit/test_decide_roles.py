@@ -41,7 +41,7 @@ def test_no_blocker_no_role() -> None:
 def _head_on(**params: object) -> TrafficEngine:
     """b1 East along y = 0 from 0, b2 on the same line from 1500 m West, both at 2.5 m/s in a northerly (beam
     reaches); b2 was sent South on an evasion a minute ago, and may drop anchor where it is, on b1's line."""
-    eng = engine(**params)
+    eng = engine(100.0, **params)
     eng.on_status(status(100.0, sog=2.5))
     eng.on_status(status(100.0, 1500.0, 0.0, boat_id="b2", sog=2.5, heading_deg=270.0, cog_deg=270.0))
     eng.on_mission(mission("b2", ((1500.0, 0.0), (-1500.0, 0.0))))
