@@ -361,6 +361,20 @@ def rows(outcomes: list[Outcome], runs: dict[str, FleetRun]) -> list[Row]:
             target_met=sum(o.violations for o in outcomes) == 0,
         ),
     ]
+    done = sum(1 for o in outcomes if math.isfinite(o.finish_s))
+    out.append(
+        Row(
+            name=f"encounter bench: encounters whose boats all finished by t = {DURATION_S:.0f} s",
+            value=float(done),
+            unit="encounters",
+            baseline_name="encounters",
+            baseline_value=float(len(outcomes)),
+            higher_is_better=True,
+            target=f"all (overtaking cannot: docs/decisions.md §1.2; not done: "
+            f"{', '.join(o.name for o in outcomes if not math.isfinite(o.finish_s)) or 'none'})",
+            target_met=done == len(outcomes),
+        )
+    )
     for o in outcomes:
         out.append(
             Row(
