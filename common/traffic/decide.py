@@ -22,14 +22,13 @@ the way, the other keeps its course and speed), so that they stop taking turns.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence, Set
 from dataclasses import dataclass
 
 from common.frames import theta_to_compass_deg, wrap_360
 from common.messages import Action, Mode, SafetyVerdict
 
-__all__ = ["Decision", "decide", "fleet_roles", "pick_course", "resume_time"]
+__all__ = ["Decision", "decide", "fleet_roles", "resume_time"]
 
 
 @dataclass(frozen=True)
@@ -119,18 +118,3 @@ def fleet_roles(boat_id: str, blockers: Set[str], gives_way_to: Mapping[str, Set
     new = frozenset(y for y in blockers if y not in own and boat_id not in gives_way_to.get(y, frozenset()))
     yielding = {y for y in blockers if boat_id in gives_way_to.get(y, frozenset())} | new
     return bool(blockers) and yielding == set(blockers), new
-
-
-def pick_course(courses_rad: Sequence[float], previous_rad: float | None, tolerance_rad: float) -> int | None:
-    """Which of the proven escape ``courses_rad`` (nearest to the line's course first) to take: the first,
-    or, with ``previous_rad`` (the course of the boat's evasion in force), the one nearest to it within
-    ``tolerance_rad``: an evasion goes on on its course while that stays proven (a boat that changes course
-    every period sails a zigzag that clears nothing; docs/decisions.md §1.2). None when there is none."""
-    if not courses_rad:
-        return None
-    if previous_rad is not None:
-        gaps = [abs(math.remainder(c - previous_rad, 2.0 * math.pi)) for c in courses_rad]
-        k = min(range(len(gaps)), key=gaps.__getitem__)
-        if gaps[k] <= tolerance_rad:
-            return k
-    return 0

@@ -80,7 +80,7 @@ from common.messages import (
     SafetyVerdict,
     wire_ais_name,
 )
-from common.traffic.decide import decide, fleet_roles, pick_course, resume_time
+from common.traffic.decide import decide, fleet_roles, resume_time
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -920,19 +920,6 @@ class TrafficEngine:
             bad |= set(self._names(~ok_near, [g.con_mmsi[int(j)] for j in near]))
             return False, sorted(bad)
 
-        # keep_evasion_course: the course of the proven evasion in force goes on while proven (decide.pick_course).
-        v_in_force = b.verdict
-        previous_course = (
-            compass_deg_to_theta(v_in_force.evade_course_deg)
-            if p.keep_evasion_course
-            and v_in_force is not None
-            and v_in_force.action == "evade"
-            and v_in_force.proven_safe
-            and v_in_force.evade_course_deg is not None
-            and t <= v_in_force.valid_until
-            else None
-        )
-
         def escape_course() -> float | None:
             if r not in batch.escape:
                 return None
@@ -942,9 +929,8 @@ class TrafficEngine:
                 return None
             # Every candidate proven against the AIS contacts, against the fleet boats near, in one call.
             ok = g.proof.matrix(wa[js], wb[js], near, own_col * int(js.size)).all(axis=1)
-            proven = js[ok]
-            k = pick_course(courses[proven].tolist(), previous_course, 0.5 * math.radians(p.evade_step_deg))
-            return float(courses[int(proven[k])]) if k is not None else None
+            first = np.flatnonzero(ok)
+            return float(courses[int(js[first[0]])]) if first.size else None
 
         def fallback() -> tuple[Action, float | None]:
             return self._nominal_choice(g, batch, r, b, near)

@@ -82,10 +82,6 @@ class EngineParams:
             line, waits at a proven anchor instead of evading too; the other keeps out of the way (the choices
             above). False: every boat decides alone (measured: both evade the same way, then take turns
             anchoring and evading, and neither gets past; docs/decisions.md §1.2).
-        keep_evasion_course: an evasion goes on on the course of the proven evasion in force while that course
-            stays proven (:func:`common.traffic.decide.pick_course`), instead of the proven course nearest to the
-            line's each period. Off: measured, it costs the crossings 60-180 s more (the nearest course is what
-            brings an evading boat back toward its line) and leaves fleet_headon not done (docs/decisions.md §1.2).
         valid_periods: ``valid_until = t + valid_periods * period_s`` (capped at the horizon): the next
             verdict is due one period later; 2.5 periods survive one lost or late cycle plus the time-base
             jitter before a boat falls back to its stale-verdict policy, and stay well inside the horizon.
@@ -153,7 +149,6 @@ class EngineParams:
     prefer_evasion: bool = True
     prefer_evasion_max_s: float = 360.0
     fleet_roles: bool = True
-    keep_evasion_course: bool = False
     valid_periods: float = 2.5
     slices: int = 1
     windows: int = 5
@@ -242,7 +237,6 @@ class EngineParams:
             "prefer_evasion_from_fleet",
             "prefer_evasion",
             "fleet_roles",
-            "keep_evasion_course",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")

@@ -3,13 +3,11 @@
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from common.messages import SafetyVerdict
 from common.traffic import TrafficEngine
-from common.traffic.decide import fleet_roles, pick_course
+from common.traffic.decide import fleet_roles
 from tests.unit.test_traffic_engine import engine, mission, status
 
 # ------------------------------------------------------------------------------------------- the rule alone
@@ -106,45 +104,3 @@ def test_fleet_roles_must_be_a_bool(value: object) -> None:
 
     with pytest.raises(InvalidArgumentError, match="fleet_roles"):
         EngineParams(fleet_roles=value)  # type: ignore[arg-type]
-
-
-# ----------------------------------------------------------------------- keep_evasion_course (off by default)
-
-
-def test_pick_course_takes_the_first_without_an_evasion_in_force() -> None:
-    assert pick_course([0.3, -0.3, 0.6], None, 0.13) == 0
-    assert pick_course([], None, 0.13) is None
-    assert pick_course([], 0.6, 0.13) is None
-
-
-def test_pick_course_keeps_the_course_in_force_when_it_is_proven() -> None:
-    assert pick_course([0.3, -0.3, 0.6], 0.6 + 1e-9, 0.13) == 2
-    # Wrapped: pi and -pi are the same course.
-    assert pick_course([0.3, -math.pi + 0.01], math.pi, 0.13) == 1
-
-
-def test_pick_course_falls_back_to_the_first_when_the_course_in_force_is_not_proven() -> None:
-    assert pick_course([0.3, -0.3], 1.2, 0.13) == 0
-
-
-def test_keep_evasion_course_goes_on_with_the_proven_course_in_force() -> None:
-    """b2 of the head-on pair (it gives way) took a course nearest to its line's; with keep_evasion_course the
-    next verdict keeps the course of the proven evasion in force, if still proven, even if one nearer the line
-    is proven now."""
-    courses = {}
-    for keep in (False, True):
-        eng = _head_on(keep_evasion_course=keep)
-        v2 = {v.boat_id: v for v in eng.cycle(100.0).verdicts}["b2"]
-        assert (v2.action, v2.proven_safe) == ("evade", True)
-        # Pretend the evasion in force is one grid step farther from the line's course (West, 270).
-        assert v2.evade_course_deg is not None
-        other = (v2.evade_course_deg + (15.0 if v2.evade_course_deg > 270.0 else -15.0)) % 360.0
-        eng.boats["b2"].verdict = v2.model_copy(update={"evade_course_deg": other})
-        v2 = {v.boat_id: v for v in eng.cycle(100.0).verdicts}["b2"]
-        courses[keep] = (other, v2.evade_course_deg)
-    other, kept = courses[True]
-    assert kept is not None
-    assert abs((kept - other + 180.0) % 360.0 - 180.0) < 1.0
-    other, nearest = courses[False]
-    assert nearest is not None
-    assert abs((nearest - other + 180.0) % 360.0 - 180.0) > 1.0
