@@ -82,7 +82,7 @@ from common.messages import (
     SafetyVerdict,
     wire_ais_name,
 )
-from common.traffic.decide import decide, resume_time
+from common.traffic.decide import decide, fleet_roles, resume_time
 from common.traffic.openwater import OpenWater, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
@@ -176,6 +176,7 @@ class _Group:
     fixed: NDArray[np.bool_]  # per contact column: a fleet boat whose plan is to stay where it is (anchored, holding)
     anchored: dict[str, tuple[Array, Array]] = field(default_factory=dict)  # plans once anchored, if foreseen
     on_line: set[str] = field(default_factory=set)  # boats whose column holds their line's plan (set_plans)
+    ids: dict[int, str] = field(default_factory=dict)  # contact column -> fleet boat (filled when first needed)
 
 
 @dataclass
@@ -765,6 +766,8 @@ class TrafficEngine:
             )
             b.resume_t_s = resume_time(b.resume_t_s, b.verdict, b.status.mode, v)
             b.evading_since_t = None
+            if p.fleet_roles:  # its line is proven: the boats it gave way to are forgotten (_stands_on)
+                b.gives_way_to.clear()
             b.verdict = v
             out[b.boat_id] = v
         stats.normal += len(boats)
@@ -1339,6 +1342,7 @@ class TrafficEngine:
             line_all = ais_ok and bool(line_ok[m_ais:].all())
             fleet_fixed = ais_ok and bool((line_ok[m_ais:] | g.fixed[m_ais:]).all())
         else:
+            ais_ok = bool(line_ok[:m_ais].all())
             line_all = bool(line_ok.all())
             fleet_fixed = bool((line_ok | g.fixed).all())
         was_anchored = b.avoidance.mode == "anchor"
@@ -1391,13 +1395,17 @@ class TrafficEngine:
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
         only_fleet = p.prefer_evasion_from_fleet and not line_all and fleet_fixed
+        # fleet_roles (decide.fleet_roles): a stand-on boat blocked only by boats giving way to it waits.
+        stands_on = p.fleet_roles and self._stands_on(g, b, line_ok, line_all, ais_ok)
         d = decide(
             paper_action,
             until,
             self._names(~line_ok, batch.mmsi),
             anchor_proof,
             escape_course,
-            prefer_escape=p.evade and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
+            prefer_escape=p.evade
+            and not stands_on
+            and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
             fallback=fallback if p.nominal_fallback else None,
         )
         verdict = SafetyVerdict(
@@ -1414,6 +1422,30 @@ class TrafficEngine:
         )
         b.resume_t_s = resume_time(b.resume_t_s, v_prev, b.status.mode, verdict)
         return verdict
+
+    def _stands_on(self, g: _Group, b: FleetBoat, line_ok: NDArray[np.bool_], line_all: bool, ais_ok: bool) -> bool:
+        """:func:`common.traffic.decide.fleet_roles` for ``b``: records the new give-way boats, and forgets the
+        boats ``b`` gave way to once its line is proven again; whether ``b`` stands on (waits). ``line_all``:
+        the line proven against every contact; ``ais_ok``: against the AIS contacts."""
+        if line_all:
+            b.gives_way_to.clear()
+            return False
+        if not ais_ok:
+            # A ship blocks the line: no pair between fleet boats clears it (and the line's fleet verdicts are
+            # then not all asked: _needs).
+            return False
+        if not g.ids:
+            g.ids = {c: i for i, c in g.col.items()}
+        cols = np.flatnonzero(~line_ok[g.m_ais :]) + g.m_ais
+        blockers = {g.ids[int(c)] for c in cols}
+        stands_on, new = fleet_roles(
+            b.boat_id, blockers, {i: self.boats[i].gives_way_to for i in blockers | {b.boat_id}}
+        )
+        for i in new:
+            self.boats[i].gives_way_to.add(b.boat_id)
+        # Waiting is for a boat that moves out of the way: blocked by boats that stay where they are (anchored,
+        # holding), the stand-on boat decides as any other (else two anchored boats would wait for each other).
+        return stands_on and not bool(g.fixed[cols].all())
 
     def _nominal_choice(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, unknown: NDArray[np.intp] = _NO_COLS
