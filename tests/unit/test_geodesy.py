@@ -307,6 +307,7 @@ def test_phi_north_east_and_off_a_meridian() -> None:
 @given(lat70, lon180, azimuth, log_length, along, off_fraction)
 @example(10.0, 179.9, 90.0, 5.0, 0.5, 0.1)
 @example(-0.0, -180.0, -0.0, 3.0, 0.0, 0.0)
+@example(0.0, 15.0, 51.0, 4.5, 0.0, 5.960464477539063e-08)  # m 2 mm off the line
 def test_phi_is_the_course_at_the_foot_carried_to_m(
     lat: float, lon: float, azi: float, log_len: float, s: float, off: float
 ) -> None:
@@ -319,12 +320,18 @@ def test_phi_is_the_course_at_the_foot_carried_to_m(
     a, b, m = sphere_case(lat, lon, azi, length, s, off * length)
     _, foot = oracle_cross_track(SPHERE, m, a, b)
     phi = line_frame(m, a, b)[1]
-    if abs(off * length) < 1e-3:
+    d = abs(off * length)
+    # The oracle's two ways, each with its own error: the perpendicular's azimuth from Inverse over d metres
+    # is good to geographiclib's ~15 nm over d (useless at millimetres); the foot's azimuth differs from the
+    # carried one by the transport over d, at most d tan(70 deg) / rho.
+    if d < 0.2:
         expected_azi = foot["azi2"]
+        tol = 1e-7 + 3.0 * d / RHO_M
     else:
         perp = SPHERE.Inverse(foot["lat2"], foot["lon2"], *_ll(m))
         expected_azi = perp["azi2"] + math.copysign(90.0, off)
-    assert ang_diff(phi, math.radians(90.0 - expected_azi)) < 1e-7
+        tol = 1e-7 + 2e-8 / d
+    assert ang_diff(phi, math.radians(90.0 - expected_azi)) < tol
 
 
 @given(lat70, lon180, st.floats(-math.pi, math.pi), log_length, along, off_fraction)
