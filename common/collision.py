@@ -554,13 +554,17 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
         return empty, empty
     cand_o = np.concatenate(parts_o).astype(np.intp, copy=False)
     cand_c = np.concatenate(parts_c).astype(np.intp, copy=False)
-    # Gather whole rows (x_lo, y_lo, x_hi, y_hi) per candidate with np.take: several times faster than
-    # column gathers or fancy indexing.
-    o_box = np.take(np.ascontiguousarray(np.concatenate([o_lo, o_hi]).T), cand_o, axis=0)
-    c_box = np.take(np.ascontiguousarray(np.concatenate([c_lo, c_hi]).T), cand_c, axis=0)
-    meet = (o_box[:, :2] <= c_box[:, 2:]) & (c_box[:, :2] <= o_box[:, 2:])
-    both = meet[:, 0] & meet[:, 1]
+    # Gather whole rows per candidate with np.take (several times faster than column gathers or fancy
+    # indexing): ours (x_lo, y_lo, -x_hi, -y_hi), theirs (x_hi, y_hi, -x_lo, -y_lo), so that the boxes meet
+    # iff each of our four is <= its counterpart (negation is exact; a NaN meets nothing either way): one
+    # comparison of contiguous rows, its four bytes read as one word.
+    o_box = np.take(np.ascontiguousarray(np.concatenate([o_lo, -o_hi]).T), cand_o, axis=0)
+    c_box = np.take(np.ascontiguousarray(np.concatenate([c_hi, -c_lo]).T), cand_c, axis=0)
+    both = (o_box <= c_box).view(np.uint32)[:, 0] == _ALL_FOUR
     return cand_o[both], cand_c[both]
+
+
+_ALL_FOUR = np.frombuffer(np.ones(4, dtype=np.bool_).tobytes(), dtype=np.uint32)[0]  # four True bytes as one word
 
 
 _CELL_SPLIT = 4  # cells per width h: the cells searched span ~2 h per coordinate rather than 3 h with cells of h

@@ -242,6 +242,25 @@ def test_grid_lists_exactly_the_meeting_pairs(seed: int, n: int, m: int) -> None
     assert got == set(zip(*(x.tolist() for x in np.nonzero(meet)), strict=True))
 
 
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 30), m=st.integers(1, 40))
+def test_grid_meeting_test_with_nan_and_signed_zeros(seed: int, n: int, m: int) -> None:
+    # The meeting test compares negated upper corners: a NaN bound meets nothing, -0.0 meets 0.0, as the
+    # direct comparisons decide.
+    rng = np.random.default_rng(seed)
+    o_lo, o_hi = reach_boxes(rng, n)
+    c_lo, c_hi = reach_boxes(rng, m)
+    for arr in (o_lo, o_hi, c_lo, c_hi):
+        arr[rng.random(arr.shape) < 0.05] = np.nan
+        zero = rng.random(arr.shape) < 0.1
+        arr[zero] = rng.choice([0.0, -0.0], size=int(zero.sum()))
+    with np.errstate(over="ignore", invalid="ignore"):
+        cand_o, cand_c = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+        meet = np.all((o_lo[:, :, None] <= c_hi[:, None]) & (c_lo[:, None] <= o_hi[:, :, None]), axis=0)
+    got = set(zip(cand_o.tolist(), cand_c.tolist(), strict=True))
+    assert len(got) == cand_o.size
+    assert got == set(zip(*(x.tolist() for x in np.nonzero(meet)), strict=True))
+
+
 def test_grid_near_the_float_maximum() -> None:
     # The lower corners span a finite extent, but o_hi - origin overflows for our second box: its searched
     # range must still reach the contact it meets (the range is clipped in floats, before the integer cast).
