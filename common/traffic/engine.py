@@ -222,6 +222,10 @@ class _Batch:
     # Per row, its candidates' box midpoints and chords (a, b, chords), and those of the AIS contacts (lazily).
     nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
     nominal_con: tuple[Array, Array, NominalChords] | None = None
+    # The fleet columns' box midpoints (a, b; (fleet boats, W, 2), by column - m_ais) for the fallback's fleet
+    # part (lazily), and the columns whose plan was set since (refreshed when next read).
+    nominal_fleet_mid: tuple[Array, Array] | None = None
+    nominal_fleet_stale: set[int] = field(default_factory=set)
     starts: tuple[float, ...] = ()  # the windows' starts (g0 of the grid)
     mmsi: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # TrafficEngine._names
     boats: Sequence[FleetBoat] = ()  # the group's boats, by row
@@ -817,6 +821,7 @@ class TrafficEngine:
             else:
                 g.on_line.discard(b.boat_id)
                 replanned = self._set_plan(g, b, self._escape_win(batch, r, v))
+                batch.nominal_fleet_stale.add(g.col[b.boat_id])
             if replanned or not self.batch_boats:
                 batch.changed[g.col[b.boat_id]] = True
                 batch.pending.append(g.col[b.boat_id])
@@ -1469,8 +1474,8 @@ class TrafficEngine:
         enough = self.params.nominal_clear_m
         mid_a, mid_b = batch.nominal_own[r][:2]
         k, n = mid_a.shape[0], fleet.size
-        f_mid_a = g.proof.a[fleet].mean(axis=-1)
-        f_mid_b = g.proof.b[fleet].mean(axis=-1)
+        f_mid_a, f_mid_b = self._fleet_mid(g, batch)
+        f_mid_a, f_mid_b = f_mid_a[fleet - g.m_ais], f_mid_b[fleet - g.m_ais]
         lengths = g.proof.lengths
         pick = nominal_pick(clear, enough)
         d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths)
@@ -1518,6 +1523,20 @@ class TrafficEngine:
             ask(todo)
             vals = np.minimum(vals, np.where(state == 1, d, np.inf).min(axis=1, initial=np.inf))
         return nominal_pick(vals, enough)
+
+    @staticmethod
+    def _fleet_mid(g: _Group, batch: _Batch) -> tuple[Array, Array]:
+        """Every fleet column's box midpoints (a, b) against its current plan: the mean of each box computed once
+        per plan rather than per boat falling back (the same floats: a mean over the last axis is per element)."""
+        if batch.nominal_fleet_mid is None:
+            batch.nominal_fleet_stale.clear()
+            batch.nominal_fleet_mid = (g.proof.a[g.m_ais :].mean(axis=-1), g.proof.b[g.m_ais :].mean(axis=-1))
+        elif batch.nominal_fleet_stale:
+            cols = np.array(sorted(batch.nominal_fleet_stale), dtype=np.intp)
+            batch.nominal_fleet_stale.clear()
+            batch.nominal_fleet_mid[0][cols - g.m_ais] = g.proof.a[cols].mean(axis=-1)
+            batch.nominal_fleet_mid[1][cols - g.m_ais] = g.proof.b[cols].mean(axis=-1)
+        return batch.nominal_fleet_mid
 
     def _candidates(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -225,3 +226,26 @@ def test_courses_read_back_as_arrays_give_the_scalar_floats(courses: list[float]
     values = np.array(courses + edges)
     want = np.array([compass_deg_to_theta(_compass(float(c))) for c in values])
     np.testing.assert_array_equal(readback_courses(values), want)
+
+
+def test_the_fleet_midpoints_kept_are_those_of_the_current_plans(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fallback's fleet midpoints, kept per plan (TrafficEngine._fleet_mid), are the very floats of the
+    current plans' box means whenever read, also after boats were re-planned."""
+    original = TrafficEngine._fleet_mid
+    seen = {"reads": 0, "refreshed": 0}
+
+    def spy(g: Any, batch: Any) -> tuple[np.ndarray, np.ndarray]:
+        seen["refreshed"] += bool(batch.nominal_fleet_mid is not None and batch.nominal_fleet_stale)
+        mid_a, mid_b = original(g, batch)
+        seen["reads"] += 1
+        assert np.array_equal(mid_a, g.proof.a[g.m_ais :].mean(axis=-1), equal_nan=True)
+        assert np.array_equal(mid_b, g.proof.b[g.m_ais :].mean(axis=-1), equal_nan=True)
+        return mid_a, mid_b
+
+    monkeypatch.setattr(TrafficEngine, "_fleet_mid", staticmethod(spy))
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["reads"] > 20, seen
+    assert seen["refreshed"] > 5, seen
