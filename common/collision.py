@@ -503,8 +503,8 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
 
     h is the largest width of a regular box; the contacts are indexed by the cell of their lower corner
     (:func:`_grid_pairs`), and each regular box of ours is tested against the contacts in the cells its
-    meeting contacts' lower corners can lie in. Boxes wider than h (the 99th percentile of widths, when the
-    widest is more than twice that) or with infinite bounds are tested against every box of the other side.
+    meeting contacts' lower corners can lie in. Boxes wider than h (the widest width, or twice the 99th
+    percentile's when that is smaller) or with infinite bounds are tested against every box of the other side.
     """
     n, m = o_lo.shape[1], c_lo.shape[1]
     empty = np.empty(0, dtype=np.intp)
@@ -519,7 +519,10 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
     h = 0.0
     if widths.size:
         # Size the cells by the widest box, unless a few outliers would make every cell huge.
-        h = min(float(widths.max()), 2.0 * float(np.quantile(widths, 0.99)))
+        # Twice the width of rank ceil(0.99 (n - 1)) (the upper neighbour of the interpolated 99th percentile;
+        # one partition, several times cheaper than np.quantile): any h is sound, it only sizes the cells.
+        rank = math.ceil(0.99 * (widths.size - 1))
+        h = min(float(widths.max()), 2.0 * float(np.partition(widths, rank)[rank]))
     o_reg = o_ok & (o_w <= h)
     c_reg = c_ok & (c_w <= h)
     parts_o: list[IndexArray] = []
