@@ -319,6 +319,32 @@ def nominal_pair_clearance(  # noqa: PLR0917
         )
 
 
+def nominal_rows_clearance(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    ks: NDArray[np.intp],
+) -> Array:
+    """(K, C): :func:`nominal_pair_clearance` of every pair (trajectory ``ks[i]``, contact j), row i: the same
+    float operations on the same operands, broadcast rather than gathered (tests/unit/test_traffic_nominal.py)."""
+    k, c = ks.size, con_mid_a.shape[0]
+    with np.errstate(all="ignore"):
+
+        def diff(own: Array, con: Array, axis: int) -> Array:
+            return (own[ks, None, :, axis] - con[None, :, :, axis]).reshape(k * c, -1)
+
+        per_pair = _nominal_min(
+            diff(own_mid_b, con_mid_b, 0),
+            diff(own_mid_b, con_mid_b, 1),
+            diff(own_mid_a, con_mid_a, 0),
+            diff(own_mid_a, con_mid_a, 1),
+            lengths,
+        )
+    return per_pair.reshape(k, c)
+
+
 def nominal_one_clearance(
     own_mid_a: Array, own_mid_b: Array, con_mid_a: Array, con_mid_b: Array, lengths: Sequence[float]
 ) -> Array:
@@ -1498,10 +1524,7 @@ class TrafficEngine:
             state[todo] = np.where(ok, 2, 1)
 
         def rows(ks: NDArray[np.intp]) -> Array:
-            d: Array = nominal_pair_clearance(
-                mid_a, mid_b, f_mid_a, f_mid_b, lengths, np.repeat(ks, n), np.tile(np.arange(n, dtype=np.intp), ks.size)
-            ).reshape(ks.size, n)
-            return d
+            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks)
 
         if clear[pick] >= enough:
             ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)

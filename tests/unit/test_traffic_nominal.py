@@ -31,6 +31,7 @@ from common.traffic.engine import (
     nominal_one_clearance,
     nominal_pair_clearance,
     nominal_pick,
+    nominal_rows_clearance,
     readback_courses,
     same_choice,
 )
@@ -249,3 +250,21 @@ def test_the_fleet_midpoints_kept_are_those_of_the_current_plans(monkeypatch: py
         eng.cycle(100.0)
     assert seen["reads"] > 20, seen
     assert seen["refreshed"] > 5, seen
+
+
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 8), c=st.integers(1, 12), w=st.integers(1, 7))
+def test_rows_broadcast_are_the_gathered_pairs_floats(seed: int, k: int, c: int, w: int) -> None:
+    rng = np.random.default_rng(seed)
+    own_a, own_b = rng.normal(0.0, 5.0, (k, w, 2)), rng.normal(0.0, 3000.0, (k, w, 2))
+    con_a, con_b = rng.normal(0.0, 5.0, (c, w, 2)), rng.normal(0.0, 3000.0, (c, w, 2))
+    for arr in (own_a, own_b, con_a, con_b):
+        arr[rng.random(arr.shape) < 0.03] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0])
+    own_a[rng.random(k) < 0.2] = 0.0  # still boats: no velocity, t = 0
+    lengths = tuple(float(x) for x in rng.uniform(10.0, 120.0, w))
+    ks = np.sort(rng.choice(k, size=int(rng.integers(1, k + 1)), replace=False)).astype(np.intp)
+    got = nominal_rows_clearance(own_a, own_b, con_a, con_b, lengths, ks)
+    want = nominal_pair_clearance(
+        own_a, own_b, con_a, con_b, lengths, np.repeat(ks, c), np.tile(np.arange(c, dtype=np.intp), ks.size)
+    ).reshape(ks.size, c)
+    assert got.shape == (ks.size, c)
+    assert np.array_equal(got, want)
