@@ -503,8 +503,8 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
 
     h is the largest width of a regular box; the contacts are indexed by the cell of their lower corner
     (:func:`_grid_pairs`), and each regular box of ours is tested against the contacts in the cells its
-    meeting contacts' lower corners can lie in. Boxes wider than h (the 99th percentile of widths, when the
-    widest is more than twice that) or with infinite bounds are tested against every box of the other side.
+    meeting contacts' lower corners can lie in. Boxes wider than h (the widest width, or twice the 99th
+    percentile's when that is smaller) or with infinite bounds are tested against every box of the other side.
     """
     n, m = o_lo.shape[1], c_lo.shape[1]
     empty = np.empty(0, dtype=np.intp)
@@ -519,7 +519,10 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
     h = 0.0
     if widths.size:
         # Size the cells by the widest box, unless a few outliers would make every cell huge.
-        h = min(float(widths.max()), 2.0 * float(np.quantile(widths, 0.99)))
+        # Twice the width of rank ceil(0.99 (n - 1)) (the upper neighbour of the interpolated 99th percentile;
+        # one partition, several times cheaper than np.quantile): any h is sound, it only sizes the cells.
+        rank = math.ceil(0.99 * (widths.size - 1))
+        h = min(float(widths.max()), 2.0 * float(np.partition(widths, rank)[rank]))
     o_reg = o_ok & (o_w <= h)
     c_reg = c_ok & (c_w <= h)
     parts_o: list[IndexArray] = []
@@ -554,13 +557,17 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
         return empty, empty
     cand_o = np.concatenate(parts_o).astype(np.intp, copy=False)
     cand_c = np.concatenate(parts_c).astype(np.intp, copy=False)
-    # Gather whole rows (x_lo, y_lo, x_hi, y_hi) per candidate with np.take: several times faster than
-    # column gathers or fancy indexing.
-    o_box = np.take(np.ascontiguousarray(np.concatenate([o_lo, o_hi]).T), cand_o, axis=0)
-    c_box = np.take(np.ascontiguousarray(np.concatenate([c_lo, c_hi]).T), cand_c, axis=0)
-    meet = (o_box[:, :2] <= c_box[:, 2:]) & (c_box[:, :2] <= o_box[:, 2:])
-    both = meet[:, 0] & meet[:, 1]
+    # Gather whole rows per candidate with np.take (several times faster than column gathers or fancy
+    # indexing): ours (x_lo, y_lo, -x_hi, -y_hi), theirs (x_hi, y_hi, -x_lo, -y_lo), so that the boxes meet
+    # iff each of our four is <= its counterpart (negation is exact; a NaN meets nothing either way): one
+    # comparison of contiguous rows, its four bytes read as one word.
+    o_box = np.take(np.ascontiguousarray(np.concatenate([o_lo, -o_hi]).T), cand_o, axis=0)
+    c_box = np.take(np.ascontiguousarray(np.concatenate([c_hi, -c_lo]).T), cand_c, axis=0)
+    both = (o_box <= c_box).view(np.uint32)[:, 0] == _ALL_FOUR
     return cand_o[both], cand_c[both]
+
+
+_ALL_FOUR = np.frombuffer(np.ones(4, dtype=np.bool_).tobytes(), dtype=np.uint32)[0]  # four True bytes as one word
 
 
 _CELL_SPLIT = 4  # cells per width h: the cells searched span ~2 h per coordinate rather than 3 h with cells of h
