@@ -1,4 +1,4 @@
-"""The nominal fallback's shortcuts choose what the full computation chooses (docs/traffic.md §3.11.d).
+"""The nominal fallback's shortcuts choose what the full computation chooses (docs/traffic.md §3.11.g).
 
 - :func:`nominal_far` (a chord bound) only clears pairs whose full :func:`nominal_pair_clearance` is at least
   ``nominal_clear_m``; :func:`nominal_clearance_upto` is exact below it and at least it elsewhere, so
