@@ -337,7 +337,7 @@ def rows(outcomes: list[Outcome], runs: dict[str, FleetRun]) -> list[Row]:
             baseline_name="anchors + evasions given",
             baseline_value=float(given),
             higher_is_better=False,
-            target=f"<= 10 % of given (is {100.0 * unnecessary / given if given else 0.0:.0f} %)",
+            target=f"<= 10 % of given (is {100.0 * unnecessary / given if given else 0.0:.1f} %)",
             target_met=unnecessary <= 0.1 * given,
         ),
         Row(
