@@ -84,7 +84,7 @@ from common.messages import (
     wire_ais_name,
 )
 from common.traffic.decide import decide, fleet_roles, resume_time
-from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, window_max_s
+from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -913,7 +913,7 @@ class TrafficEngine:
             vs = np.array([geo[b.boat_id].v_max for b in fleet], dtype=np.float64)
             winds = np.array([self._wind(b)[1] for b in fleet], dtype=np.float64)
             eps_all = np.array([geo[b.boat_id].eps for b in fleet], dtype=np.float64)
-        half_all = self._reach_half(fleet, dts, vs, winds, np.asarray(ks, dtype=np.float64), eps_all, cs_fleet, grid)
+        half_all = self._reach_half(t, fleet, dts, vs, winds, np.asarray(ks, dtype=np.float64), eps_all, cs_fleet, grid)
         ours = np.array([b.boat_id in mine_ids for b in fleet])
         if ours.all() or not self.batch_boats:
             kept = list(range(len(fleet)))
@@ -1005,6 +1005,7 @@ class TrafficEngine:
 
     def _reach_half(  # noqa: PLR0917 - per boat arrays of one bound
         self,
+        t: float,
         fleet: Sequence[FleetBoat],
         dt_s: Array,
         v_max: Array,
@@ -1015,9 +1016,10 @@ class TrafficEngine:
         grid: tuple[tuple[float, float], ...],
     ) -> Array:
         """Per fleet boat the half width of its reach square (:func:`reach_radius` from the engine's own age,
-        top speed, wind and map bounds: every box built for it lies within ``xy +- R``) plus its safety distance
-        ``cs`` (the fleet column's, each product rounded up), with a relative margin of 1e-9 and 1 m over the
-        few ulp of the sums (tests/unit/test_traffic_near.py checks it against Fraction arithmetic)."""
+        top speed, wind, map bounds and rest at ``t`` (:func:`rest_bound_s`): every box built for it lies within
+        ``xy +- R``) plus its safety distance ``cs`` (the fleet column's, each product rounded up), with a
+        relative margin of 1e-9 and 1 m over the few ulp of the sums (tests/unit/test_traffic_near.py checks it
+        against Fraction arithmetic)."""
         st = [b.status for b in fleet]
         r = reach_radius(
             self.params,
@@ -1036,6 +1038,7 @@ class TrafficEngine:
             k,
             eps,
             window_max_s(grid),
+            rest_s=rest_bound_s(self.params, t, [b.resume_t_s for b in fleet]),
         )
         out: Array = (r + np.asarray(cs, dtype=np.float64)) * (1.0 + 1e-9) + 1.0
         return out

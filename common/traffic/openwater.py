@@ -16,11 +16,15 @@ The bound, map metres (``V`` bounds every component of every velocity box, ``k``
 length scale and velocity distortion over the boat's reach, each taken at least as large as the engine's):
 
     R = k V T + k SPHERE_SCALE_HI (3 gps + |e| + 2 corridor + 2 anchor_radius + 20) + hold_coast + 2 W V_hold + 20
-    T = horizon + dt + max(dt + reaction + turn_from_rest, switch_turn) + switch_turn + W + 1
+    T = horizon + dt + max(dt + rest, switch_turn) + switch_turn + W + 1
         (+ horizon + W when the mission has a leg after the current leg's end)
+    rest = reaction + turn_from_rest + max(0, resume_t - t)
     V = max(v_max + drift, drift_mps) SPHERE_SCALE_HI (1 + eps)
 
-with ``dt`` the status' age, ``W`` the longest proof window and ``e`` the cross-track error. ``T`` covers the
+with ``dt`` the status' age, ``W`` the longest proof window, ``e`` the cross-track error and ``rest`` a bound
+on the engine's ``from_rest_s`` (``TrafficEngine._rest_left_s``: a verdict sending the boat back to its line
+may be dated after the cycle, a replica's clock ahead of ours, and the boat is anywhere within reach until
+``resume_t + reaction + turn_from_rest``). ``T`` covers the
 longest chain of the line model: resumed from rest (the turn from rest after the status' age, then the leg
 from a start box grown by that turn: the age counted twice) or a leg switch's turn; the turn at the leg's end
 (the waypoint box is grown by ``v_max switch_turn``); one window more for the hull of two pieces (the leg's end
@@ -51,7 +55,7 @@ from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distor
 from common.geodesy import RHO_M, enu_from_lonlat
 from common.traffic.params import EngineParams, FleetBoat
 
-__all__ = ["OpenWater", "overlapping", "reach_radius", "reach_squares_near", "window_max_s"]
+__all__ = ["OpenWater", "overlapping", "reach_radius", "reach_squares_near", "rest_bound_s", "window_max_s"]
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -130,9 +134,12 @@ def reach_radius(  # noqa: PLR0917 - one bound, its inputs per boat
     k: Array,
     eps: Array,
     window_s: float,
+    *,
+    rest_s: Array | None = None,
 ) -> Array:
     """R per boat (module docstring), map metres; every input an upper bound of the engine's own (the age,
-    the top speed, the scale factors) or its value. Non-finite k or eps: infinite."""
+    the top speed, the scale factors, the rest: :func:`rest_bound_s`; None: ``reaction + turn_from_rest``)
+    or its value. Non-finite k or eps: infinite."""
     s_hi = SPHERE_SCALE_HI * (1.0 + _REL)
     h = p.horizon_s
     up = 1.0 + _REL
@@ -147,11 +154,24 @@ def reach_radius(  # noqa: PLR0917 - one bound, its inputs per boat
     )
     # The longest turn before the model's leg (from rest after the status' age, or a leg switch's), the turn at
     # the leg's end, one window for the hull of two pieces, a second around for the later legs.
-    turning = np.maximum(dt_s + p.reaction_s + p.turn_from_rest_s, p.switch_turn_s)
+    rest = (
+        p.reaction_s + p.turn_from_rest_s if rest_s is None else np.maximum(rest_s, p.reaction_s + p.turn_from_rest_s)
+    )
+    turning = np.maximum(dt_s + rest, p.switch_turn_s)
     t = h + dt_s + turning + p.switch_turn_s + window_s + 1.0 + np.where(later_legs, h + window_s, 0.0)
     extent = 3.0 * p.gps_accuracy_m + np.abs(cross_track_m) + 2.0 * corridor_m + 2.0 * p.anchor_radius_m + 20.0
     r = k * v * t * up + k * s_hi * extent * up + p.hold_coast_m + 2.0 * window_s * v_hold + 20.0
     out: Array = np.where(np.isfinite(k) & np.isfinite(eps), r, np.inf)
+    return out
+
+
+def rest_bound_s(p: EngineParams, t: float, resume_t_s: Sequence[float | None]) -> Array:
+    """Per boat an upper bound of the engine's ``from_rest_s`` at ``t`` (``TrafficEngine._rest_left_s``: at
+    most ``reaction + turn_from_rest`` after ``resume_t_s``, which a replica's verdict may date after ``t``),
+    each sum rounded up."""
+    resume = np.array([np.nan if r is None else r for r in resume_t_s], dtype=np.float64).reshape(len(resume_t_s))
+    ahead = np.nan_to_num(np.maximum(resume - t, 0.0), nan=0.0)
+    out: Array = (p.reaction_s + p.turn_from_rest_s + ahead) * (1.0 + _REL) + 1e-6
     return out
 
 
@@ -183,6 +203,7 @@ class OpenWater:
     cross: Array
     corridor: Array
     later: BoolArray
+    rest: Array  # rest_bound_s
     window_s: float
 
     @classmethod
@@ -216,6 +237,7 @@ class OpenWater:
             cross=np.array([s.cross_track_m for s in st], dtype=np.float64),
             corridor=corridor,
             later=later,
+            rest=rest_bound_s(p, t, [b.resume_t_s for b in fleet]),
             window_s=window_s,
         )
 
@@ -267,6 +289,7 @@ class OpenWater:
             k,
             eps,
             self.window_s,
+            rest_s=self.rest[pj],
         )
         c_own = 2.0 * p.own_extent_m + p.margin_m
         k_safe = length_scale(np.hypot(xy[:, 0], xy[:, 1]) + 10.0 * np.minimum(r, 1e7) + 1000.0) * (1.0 + 1e-5)

@@ -11,7 +11,7 @@ import pytest
 import common.traffic.engine as engine_module
 from common.ais.projection import SPHERE_SCALE_HI
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.openwater import overlapping, reach_radius, window_max_s
+from common.traffic.openwater import overlapping, reach_radius, rest_bound_s, window_max_s
 from common.traffic.reach import (
     anchor_traj,
     candidate_courses,
@@ -184,12 +184,18 @@ def test_reach_radius_is_above_its_formula_in_exact_arithmetic() -> None:
     e, corridor, later = rng.uniform(-100, 100, n), rng.uniform(10, 200, n), rng.random(n) < 0.5
     k, eps = 1.0 + rng.uniform(0, 1e-3, n), rng.uniform(0, 1e-2, n)
     w = 120.0
-    got = reach_radius(p, dt, v, wind, e, corridor, later, k, eps, w)
+    rest = np.where(rng.random(n) < 0.5, rng.uniform(0, 3000, n), 0.0)
+    got = reach_radius(p, dt, v, wind, e, corridor, later, k, eps, w, rest_s=rest)
+    resume = [None if rest[i] == 0.0 else 1000.0 + float(rest[i]) for i in range(n)]
+    rest_hi = rest_bound_s(p, 1000.0, resume)
     F = Fraction
     for i in range(n):
+        base = F(p.reaction_s) + F(p.turn_from_rest_s)
+        ahead = resume[i]
+        assert F(rest_hi[i]) >= base + (F(ahead) - 1000 if ahead is not None else 0)
         drift = F(p.drift_per_wind) * F(wind[i])
         vv = max(F(v[i]) + drift, F(p.drift_mps)) * F(SPHERE_SCALE_HI) * (1 + F(eps[i]))
-        turning = max(F(dt[i]) + F(p.reaction_s) + F(p.turn_from_rest_s), F(p.switch_turn_s))
+        turning = max(F(dt[i]) + max(F(rest[i]), base), F(p.switch_turn_s))
         t = F(p.horizon_s) + F(dt[i]) + turning + F(p.switch_turn_s) + F(w) + 1
         if later[i]:
             t += F(p.horizon_s) + F(w)
@@ -226,3 +232,45 @@ def test_overlapping_never_calls_overlapping_boxes_apart(seed: int) -> None:
     inf_lo = np.array([[-np.inf, -np.inf]])
     assert overlapping(q_lo, q_hi, inf_lo, -inf_lo).all()
     assert overlapping(q_lo, q_hi, np.full((1, 2), np.nan), np.full((1, 2), np.nan)).all()
+
+
+def _resuming_far_ahead(skew_s: float, cluster_m: float, **kw: bool) -> TrafficEngine:
+    """b1 East from 0; b2 14 km East of it, at rest, sent back to its line by a replica's verdict dated
+    ``skew_s`` after the cycle (a replica whose clock runs ahead): the engine boxes b2 as resuming from rest
+    within ``resume_t_s + reaction_s + turn_from_rest_s - t`` (anywhere within reach until then)."""
+    from common.messages import SafetyVerdict
+
+    eng = TrafficEngine(EngineParams(heard_s=0.0, cluster_m=cluster_m), **kw)
+    t = 1000.0
+    assert eng.on_status(status(t, sog=3.0)) == ""
+    eng.on_mission(mission())
+    eng.on_wind("b1", t, 0.0, 5.0)
+    assert eng.on_status(status(t, 14_000.0, 0.0, boat_id="b2", sog=0.0)) == ""
+    eng.on_mission(mission("b2", ((14_000.0, 0.0), (17_000.0, 0.0))))
+    eng.on_wind("b2", t, 0.0, 5.0)
+    for tv, action in ((t - 300.0, "anchor"), (t + skew_s, "normal")):
+        eng.on_verdict(
+            SafetyVerdict(
+                boat_id="b2", t=tv, horizon_s=600.0, proven_safe=True, action=action,
+                anchor_until=tv + 600.0 if action == "anchor" else None, evade_course_deg=None, threats=(),
+                valid_until=tv + 150.0,
+            )
+        )  # fmt: skip
+    return eng
+
+
+@pytest.mark.parametrize("cluster_m", [40_000.0, 5_000.0])  # one group (the fast path), a group each (the near filter)
+@pytest.mark.parametrize("skew_s", [0.0, 3000.0])
+def test_a_resumption_dated_after_the_cycle_is_within_the_reach(skew_s: float, cluster_m: float) -> None:
+    """R holds the line resumed from rest however long the rest (a verdict dated after the cycle time): the
+    fast path and the near filter (which every cycle's near columns use, the straightforward one's too) keep
+    b2 as a contact of b1."""
+    fast = _resuming_far_ahead(skew_s, cluster_m)
+    full = _resuming_far_ahead(skew_s, cluster_m)
+    full.open_water = False
+    reference = _resuming_far_ahead(skew_s, cluster_m, batch_boats=False)
+    want = reference.cycle(1000.0).verdicts
+    assert fast.cycle(1000.0).verdicts == want
+    assert full.cycle(1000.0).verdicts == want
+    if skew_s:  # b2's reach covers b1's line and anchor: nothing is proven for b1
+        assert {v.boat_id: (v.action, v.proven_safe) for v in want}["b1"] == ("normal", False)

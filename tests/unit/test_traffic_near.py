@@ -79,7 +79,7 @@ def test_reach_half_is_above_the_radius_plus_the_safety_exactly(caplog: pytest.L
     k, eps = 1.0 + rng.uniform(0, 1e-3, n), rng.uniform(0, 1e-2, n)
     cs = rng.uniform(0.0, 60.0, n).tolist()
     grid = time_grid(eng.params)
-    got = eng._reach_half(fleet, dt, v, wind, k, eps, cs, grid)
+    got = eng._reach_half(100.0, fleet, dt, v, wind, k, eps, cs, grid)
     st = [b.status for b in fleet]
     r = reach_radius(
         eng.params,
