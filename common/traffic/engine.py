@@ -1468,8 +1468,10 @@ class TrafficEngine:
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
         only_fleet = p.prefer_evasion_from_fleet and not line_all and fleet_fixed
-        # fleet_roles (decide.fleet_roles): a stand-on boat blocked only by boats giving way to it waits.
-        stands_on = p.fleet_roles and self._stands_on(g, b, line_ok, line_all, ais_ok)
+        # fleet_roles (decide.fleet_roles): a stand-on boat blocked only by boats giving way to it waits; a boat
+        # blocked by one it gives way to that stays where it is keeps out of its way, anchored or not (else two
+        # boats anchored on each other's line wait for each other for ever).
+        stands_on, gives_way = self._stands_on(g, b, line_ok, line_all, ais_ok) if p.fleet_roles else (False, False)
         d = decide(
             paper_action,
             until,
@@ -1478,7 +1480,11 @@ class TrafficEngine:
             escape_course,
             prefer_escape=p.evade
             and not stands_on
-            and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
+            and (
+                only_fleet
+                or (gives_way and not long_evading)
+                or (p.prefer_evasion and not long_evading and not anchored_now)
+            ),
             fallback=fallback if p.nominal_fallback else None,
         )
         verdict = SafetyVerdict(
@@ -1496,17 +1502,20 @@ class TrafficEngine:
         b.resume_t_s = resume_time(b.resume_t_s, v_prev, b.status.mode, verdict)
         return verdict
 
-    def _stands_on(self, g: _Group, b: FleetBoat, line_ok: NDArray[np.bool_], line_all: bool, ais_ok: bool) -> bool:
+    def _stands_on(
+        self, g: _Group, b: FleetBoat, line_ok: NDArray[np.bool_], line_all: bool, ais_ok: bool
+    ) -> tuple[bool, bool]:
         """:func:`common.traffic.decide.fleet_roles` for ``b``: records the new give-way boats, and forgets the
-        boats ``b`` gave way to once its line is proven again; whether ``b`` stands on (waits). ``line_all``:
-        the line proven against every contact; ``ais_ok``: against the AIS contacts."""
+        boats ``b`` gave way to once its line is proven again; whether ``b`` stands on (waits), and whether it
+        gives way to one of the boats blocking its line that stays where it is (it keeps out of the way).
+        ``line_all``: the line proven against every contact; ``ais_ok``: against the AIS contacts."""
         if line_all:
             b.gives_way_to.clear()
-            return False
+            return False, False
         if not ais_ok:
             # A ship blocks the line: no pair between fleet boats clears it (and the line's fleet verdicts are
             # then not all asked: _needs).
-            return False
+            return False, False
         if not g.ids:
             g.ids = {c: i for i, c in g.col.items()}
         cols = np.flatnonzero(~line_ok[g.m_ais :]) + g.m_ais
@@ -1518,7 +1527,10 @@ class TrafficEngine:
             self.boats[i].gives_way_to.add(b.boat_id)
         # Waiting is for a boat that moves out of the way: blocked by boats that stay where they are (anchored,
         # holding), the stand-on boat decides as any other (else two anchored boats would wait for each other).
-        return stands_on and not bool(g.fixed[cols].all())
+        # And a boat blocked by one it gives way to that stays where it is keeps out of its way (that boat then
+        # decides as any other, and an anchored boat waits for its line: so would both, for ever).
+        yields_to_fixed = any(g.ids[int(c)] in b.gives_way_to and g.fixed[c] for c in cols)
+        return stands_on and not bool(g.fixed[cols].all()), yields_to_fixed
 
     def _nominal_choice(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, unknown: NDArray[np.intp] = _NO_COLS

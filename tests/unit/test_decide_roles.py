@@ -104,3 +104,23 @@ def test_fleet_roles_must_be_a_bool(value: object) -> None:
 
     with pytest.raises(InvalidArgumentError, match="fleet_roles"):
         EngineParams(fleet_roles=value)  # type: ignore[arg-type]
+
+
+def test_two_boats_anchored_on_each_others_line_do_not_wait_for_each_other() -> None:
+    """Both anchored (their verdicts and statuses: the traffic service back after an outage, the stale-verdict
+    policy anchored them) on each other's line: b1, decided first, stands on; b2 gives way to it, so it keeps
+    out of the way (a proven evasion) rather than staying at its anchor, where both would wait for ever."""
+    eng = engine(100.0)
+    assert eng.on_status(status(100.0, sog=0.0, mode="anchor")) == ""
+    assert eng.on_status(status(100.0, 1500.0, 0.0, boat_id="b2", sog=0.0, heading_deg=270.0, mode="anchor")) == ""
+    eng.on_mission(mission("b2", ((1500.0, 0.0), (-1500.0, 0.0))))
+    eng.on_wind("b2", 100.0, 0.0, 5.0)
+    for b in ("b1", "b2"):
+        eng.boats[b].verdict = SafetyVerdict(
+            boat_id=b, t=40.0, horizon_s=600.0, proven_safe=True, action="anchor", anchor_until=640.0,
+            evade_course_deg=None, threats=(), valid_until=190.0,
+        )  # fmt: skip
+    for t in (100.0, 160.0):
+        vs = {v.boat_id: v for v in eng.cycle(t).verdicts}
+        assert eng.boats["b2"].gives_way_to == {"b1"}
+        assert (vs["b2"].action, vs["b2"].proven_safe) == ("evade", True), t
