@@ -1755,8 +1755,12 @@ class TrafficEngine:
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:
         p = self.params
-        for boat_id in [k for k, b in self.boats.items() if t - b.status.t > p.drop_after_s]:
+        gone = [k for k, b in self.boats.items() if t - b.status.t > p.drop_after_s]
+        for boat_id in gone:
             del self.boats[boat_id]
+        if gone:  # its give-way / stand-on pairs go with it (a boat of that id later is a new one)
+            for b in self.boats.values():
+                b.gives_way_to.difference_update(gone)
         self.table.prune(t, p.box_params.drop_after_s)
 
     def frame_for(self, fleet: Sequence[FleetBoat]) -> LocalFrame:

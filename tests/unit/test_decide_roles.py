@@ -124,3 +124,16 @@ def test_two_boats_anchored_on_each_others_line_do_not_wait_for_each_other() -> 
         vs = {v.boat_id: v for v in eng.cycle(t).verdicts}
         assert eng.boats["b2"].gives_way_to == {"b1"}
         assert (vs["b2"].action, vs["b2"].proven_safe) == ("evade", True), t
+
+
+def test_a_forgotten_boat_leaves_no_pair_behind() -> None:
+    """b2 gave way to b1; b1 is forgotten (no status for drop_after_s) while b2, stale, is not decided (so
+    its line is not proven again): the pair goes with b1, and a boat b1 coming back later starts afresh."""
+    eng = _head_on()
+    eng.cycle(100.0)
+    assert eng.boats["b2"].gives_way_to == {"b1"}
+    t = 100.0 + eng.params.drop_after_s + 1.0
+    assert eng.on_status(status(t - 200.0, 1400.0, 0.0, boat_id="b2", sog=2.5, heading_deg=270.0)) == ""
+    eng.cycle(t)
+    assert "b1" not in eng.boats
+    assert eng.boats["b2"].gives_way_to == set()
