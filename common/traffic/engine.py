@@ -84,7 +84,7 @@ from common.messages import (
     wire_ais_name,
 )
 from common.traffic.decide import decide, fleet_roles, resume_time
-from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, window_max_s
+from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
 from common.traffic.reach import (
@@ -913,7 +913,7 @@ class TrafficEngine:
             vs = np.array([geo[b.boat_id].v_max for b in fleet], dtype=np.float64)
             winds = np.array([self._wind(b)[1] for b in fleet], dtype=np.float64)
             eps_all = np.array([geo[b.boat_id].eps for b in fleet], dtype=np.float64)
-        half_all = self._reach_half(fleet, dts, vs, winds, np.asarray(ks, dtype=np.float64), eps_all, cs_fleet, grid)
+        half_all = self._reach_half(t, fleet, dts, vs, winds, np.asarray(ks, dtype=np.float64), eps_all, cs_fleet, grid)
         ours = np.array([b.boat_id in mine_ids for b in fleet])
         if ours.all() or not self.batch_boats:
             kept = list(range(len(fleet)))
@@ -1005,6 +1005,7 @@ class TrafficEngine:
 
     def _reach_half(  # noqa: PLR0917 - per boat arrays of one bound
         self,
+        t: float,
         fleet: Sequence[FleetBoat],
         dt_s: Array,
         v_max: Array,
@@ -1015,9 +1016,10 @@ class TrafficEngine:
         grid: tuple[tuple[float, float], ...],
     ) -> Array:
         """Per fleet boat the half width of its reach square (:func:`reach_radius` from the engine's own age,
-        top speed, wind and map bounds: every box built for it lies within ``xy +- R``) plus its safety distance
-        ``cs`` (the fleet column's, each product rounded up), with a relative margin of 1e-9 and 1 m over the
-        few ulp of the sums (tests/unit/test_traffic_near.py checks it against Fraction arithmetic)."""
+        top speed, wind, map bounds and rest at ``t`` (:func:`rest_bound_s`): every box built for it lies within
+        ``xy +- R``) plus its safety distance ``cs`` (the fleet column's, each product rounded up), with a
+        relative margin of 1e-9 and 1 m over the few ulp of the sums (tests/unit/test_traffic_near.py checks it
+        against Fraction arithmetic)."""
         st = [b.status for b in fleet]
         r = reach_radius(
             self.params,
@@ -1036,6 +1038,7 @@ class TrafficEngine:
             k,
             eps,
             window_max_s(grid),
+            rest_s=rest_bound_s(self.params, t, [b.resume_t_s for b in fleet]),
         )
         out: Array = (r + np.asarray(cs, dtype=np.float64)) * (1.0 + 1e-9) + 1.0
         return out
@@ -1465,8 +1468,10 @@ class TrafficEngine:
         # Blocked only by fleet boats that stay where they are (anchored, holding; after the rechecks): an
         # evasion rather than waiting for each other. A boat under way moves off the line by itself.
         only_fleet = p.prefer_evasion_from_fleet and not line_all and fleet_fixed
-        # fleet_roles (decide.fleet_roles): a stand-on boat blocked only by boats giving way to it waits.
-        stands_on = p.fleet_roles and self._stands_on(g, b, line_ok, line_all, ais_ok)
+        # fleet_roles (decide.fleet_roles): a stand-on boat blocked only by boats giving way to it waits; a boat
+        # blocked by one it gives way to that stays where it is keeps out of its way, anchored or not (else two
+        # boats anchored on each other's line wait for each other for ever).
+        stands_on, gives_way = self._stands_on(g, b, line_ok, line_all, ais_ok) if p.fleet_roles else (False, False)
         d = decide(
             paper_action,
             until,
@@ -1475,7 +1480,11 @@ class TrafficEngine:
             escape_course,
             prefer_escape=p.evade
             and not stands_on
-            and (only_fleet or (p.prefer_evasion and not long_evading and not anchored_now)),
+            and (
+                only_fleet
+                or (gives_way and not long_evading)
+                or (p.prefer_evasion and not long_evading and not anchored_now)
+            ),
             fallback=fallback if p.nominal_fallback else None,
         )
         verdict = SafetyVerdict(
@@ -1493,17 +1502,20 @@ class TrafficEngine:
         b.resume_t_s = resume_time(b.resume_t_s, v_prev, b.status.mode, verdict)
         return verdict
 
-    def _stands_on(self, g: _Group, b: FleetBoat, line_ok: NDArray[np.bool_], line_all: bool, ais_ok: bool) -> bool:
+    def _stands_on(
+        self, g: _Group, b: FleetBoat, line_ok: NDArray[np.bool_], line_all: bool, ais_ok: bool
+    ) -> tuple[bool, bool]:
         """:func:`common.traffic.decide.fleet_roles` for ``b``: records the new give-way boats, and forgets the
-        boats ``b`` gave way to once its line is proven again; whether ``b`` stands on (waits). ``line_all``:
-        the line proven against every contact; ``ais_ok``: against the AIS contacts."""
+        boats ``b`` gave way to once its line is proven again; whether ``b`` stands on (waits), and whether it
+        gives way to one of the boats blocking its line that stays where it is (it keeps out of the way).
+        ``line_all``: the line proven against every contact; ``ais_ok``: against the AIS contacts."""
         if line_all:
             b.gives_way_to.clear()
-            return False
+            return False, False
         if not ais_ok:
             # A ship blocks the line: no pair between fleet boats clears it (and the line's fleet verdicts are
             # then not all asked: _needs).
-            return False
+            return False, False
         if not g.ids:
             g.ids = {c: i for i, c in g.col.items()}
         cols = np.flatnonzero(~line_ok[g.m_ais :]) + g.m_ais
@@ -1515,7 +1527,10 @@ class TrafficEngine:
             self.boats[i].gives_way_to.add(b.boat_id)
         # Waiting is for a boat that moves out of the way: blocked by boats that stay where they are (anchored,
         # holding), the stand-on boat decides as any other (else two anchored boats would wait for each other).
-        return stands_on and not bool(g.fixed[cols].all())
+        # And a boat blocked by one it gives way to that stays where it is keeps out of its way (that boat then
+        # decides as any other, and an anchored boat waits for its line: so would both, for ever).
+        yields_to_fixed = any(g.ids[int(c)] in b.gives_way_to and g.fixed[c] for c in cols)
+        return stands_on and not bool(g.fixed[cols].all()), yields_to_fixed
 
     def _nominal_choice(
         self, g: _Group, batch: _Batch, r: int, b: FleetBoat, unknown: NDArray[np.intp] = _NO_COLS
@@ -1740,8 +1755,12 @@ class TrafficEngine:
     # -- helpers ----------------------------------------------------------------------------------------
     def _forget(self, t: float) -> None:
         p = self.params
-        for boat_id in [k for k, b in self.boats.items() if t - b.status.t > p.drop_after_s]:
+        gone = [k for k, b in self.boats.items() if t - b.status.t > p.drop_after_s]
+        for boat_id in gone:
             del self.boats[boat_id]
+        if gone:  # its give-way / stand-on pairs go with it (a boat of that id later is a new one)
+            for b in self.boats.values():
+                b.gives_way_to.difference_update(gone)
         self.table.prune(t, p.box_params.drop_after_s)
 
     def frame_for(self, fleet: Sequence[FleetBoat]) -> LocalFrame:
