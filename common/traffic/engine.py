@@ -615,12 +615,21 @@ class TrafficEngine:
         boat.wind_t_s = float(t_s)
         return ""
 
-    def on_verdict(self, verdict: SafetyVerdict) -> None:
-        """A verdict any replica sent (ours included): other fleet boats' evade courses shape their boxes."""
+    def on_verdict(self, verdict: SafetyVerdict) -> str:
+        """A verdict any replica sent (ours included): other fleet boats' evade courses shape their boxes.
+        Returns '' when used (or harmlessly ignored: an unknown boat, an older verdict), else why it was
+        refused, for the caller to count: a verdict more than ``max_future_s`` ahead of the newest observation
+        (as a status would be) would keep its boat "in force" and its resumption from rest far ahead."""
+        if self.newest_t is not None and verdict.t > self.newest_t + self.params.max_future_s:
+            return (
+                f"t={verdict.t!r} is more than max_future_s={self.params.max_future_s:g} s ahead of the newest "
+                f"observation ({self.newest_t:.1f})"
+            )
         boat = self.boats.get(verdict.boat_id)
         if boat is not None and (boat.verdict is None or verdict.t >= boat.verdict.t):
             boat.resume_t_s = resume_time(boat.resume_t_s, boat.verdict, boat.status.mode, verdict)
             boat.verdict = verdict
+        return ""
 
     def ingest_nmea(self, data: bytes | str, t_s: float, source: str = "") -> int:
         """Feed raw NMEA (one or more lines) received at ``t_s``; returns the contacts updated. Never raises."""

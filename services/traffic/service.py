@@ -553,8 +553,8 @@ class TrafficService:
             payload = self._verdicts.popleft()
             try:
                 verdict = runtime.decode_or_count(SafetyVerdict, payload, self.counters)
-                if verdict is not None:
-                    self.engine.on_verdict(verdict)
+                if verdict is not None and (why := self.engine.on_verdict(verdict)):
+                    self.counters.count("implausible SafetyVerdict", f"boat {verdict.boat_id}: {why}")
             except Exception as exc:
                 self._failed("verdict", exc)
         for chunk in self.ais.drain():

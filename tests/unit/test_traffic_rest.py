@@ -177,3 +177,23 @@ def test_a_holding_boat_stops_and_drifts_downwind_inside_its_hold_box() -> None:
             assert (a[:, 1] - a[:, 0]).sum() < 2.0 * p.drift_mps
     off = EngineParams(hold_drift_from_wind=False)
     assert np.array_equal(hold_velocity(g, off)[0], [-hold_velocity(g, off)[0, 1], hold_velocity(g, off)[0, 1]])
+
+
+def test_a_verdict_far_ahead_of_every_observation_is_refused() -> None:
+    """A replica's verdict dated beyond max_future_s after the newest observation is refused with a reason
+    (the service counts it), and leaves the boat's verdict and resumption as they were."""
+    eng = engine()
+    assert eng.on_verdict(_told(40.0, "anchor", anchor_until=640.0)) == ""
+    assert eng.newest_t is not None
+    far = eng.newest_t + eng.params.max_future_s + 1.0
+    why = eng.on_verdict(_told(far, "normal"))
+    assert "max_future_s" in why
+    assert f"{far!r}" in why
+    b = eng.boats["b1"]
+    assert b.verdict is not None
+    assert b.verdict.t == 40.0
+    assert b.resume_t_s is None
+    # Within max_future_s it is taken (a replica's clock a little ahead).
+    assert eng.on_verdict(_told(eng.newest_t + eng.params.max_future_s, "normal")) == ""
+    assert eng.boats["b1"].verdict is not None
+    assert eng.boats["b1"].verdict.action == "normal"
