@@ -257,6 +257,16 @@ class _Batch:
 _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
 
 
+def box_mid(x: Array) -> Array:
+    """``x.mean(axis=-1)`` of boxes (..., 2): the same floats (the mean's sum starts from 0.0, which only turns a
+    sum of -0.0 into 0.0; then one division: tests/unit/test_traffic_nominal.py) at half the cost (no
+    reduction over an axis of two)."""
+    out: Array = x[..., 0] + x[..., 1]
+    out += 0.0
+    out /= 2.0
+    return out
+
+
 def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
     """(K,): per trajectory, the smallest distance over every window and contact between the *midpoints* of
     the boxes: ``mid(b_w) + s mid(a_w)`` for s in ``[0, L_w]``, own (K, W, 2, 2) against contacts (C, W, 2, 2).
@@ -265,10 +275,10 @@ def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, le
     only to choose among unproven candidates."""
     k, c = own_a.shape[0], con_a.shape[0]
     return nominal_clearance_pairs(
-        own_a.mean(axis=-1),
-        own_b.mean(axis=-1),
-        con_a.mean(axis=-1),
-        con_b.mean(axis=-1),
+        box_mid(own_a),
+        box_mid(own_b),
+        box_mid(con_a),
+        box_mid(con_b),
         lengths,
         np.repeat(np.arange(k, dtype=np.intp), c),
         np.tile(np.arange(c, dtype=np.intp), k),
@@ -1648,12 +1658,12 @@ class TrafficEngine:
         per plan rather than per boat falling back (the same floats: a mean over the last axis is per element)."""
         if batch.nominal_fleet_mid is None:
             batch.nominal_fleet_stale.clear()
-            batch.nominal_fleet_mid = (g.proof.a[g.m_ais :].mean(axis=-1), g.proof.b[g.m_ais :].mean(axis=-1))
+            batch.nominal_fleet_mid = (box_mid(g.proof.a[g.m_ais :]), box_mid(g.proof.b[g.m_ais :]))
         elif batch.nominal_fleet_stale:
             cols = np.array(sorted(batch.nominal_fleet_stale), dtype=np.intp)
             batch.nominal_fleet_stale.clear()
-            batch.nominal_fleet_mid[0][cols - g.m_ais] = g.proof.a[cols].mean(axis=-1)
-            batch.nominal_fleet_mid[1][cols - g.m_ais] = g.proof.b[cols].mean(axis=-1)
+            batch.nominal_fleet_mid[0][cols - g.m_ais] = box_mid(g.proof.a[cols])
+            batch.nominal_fleet_mid[1][cols - g.m_ais] = box_mid(g.proof.b[cols])
         return batch.nominal_fleet_mid
 
     def _candidates(
@@ -1704,8 +1714,8 @@ class TrafficEngine:
         ]
         enough = self.params.nominal_clear_m
         if batch.nominal_con is None:
-            mid_a = g.proof.a[: g.m_ais].mean(axis=-1)
-            mid_b = g.proof.b[: g.m_ais].mean(axis=-1)
+            mid_a = box_mid(g.proof.a[: g.m_ais])
+            mid_b = box_mid(g.proof.b[: g.m_ais])
             batch.nominal_con = (mid_a, mid_b, nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths))
         con_mid_a, con_mid_b, con = batch.nominal_con
         n_win = len(g.proof.lengths)
@@ -1716,8 +1726,8 @@ class TrafficEngine:
             nonlocal size
             if not block:
                 return
-            mid_a = np.concatenate([x[1] for x in block]).mean(axis=-1)
-            mid_b = np.concatenate([x[2] for x in block]).mean(axis=-1)
+            mid_a = box_mid(np.concatenate([x[1] for x in block]))
+            mid_b = box_mid(np.concatenate([x[2] for x in block]))
             own = nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths)
             counts = [x[1].shape[0] for x in block]
             k_of, c_of = [], []

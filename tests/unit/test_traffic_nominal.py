@@ -24,6 +24,7 @@ from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import _compass
 from common.traffic.engine import (
     NOMINAL_BOUND_M,
+    box_mid,
     nominal_chords,
     nominal_clearance_pairs,
     nominal_clearance_upto,
@@ -268,3 +269,20 @@ def test_rows_broadcast_are_the_gathered_pairs_floats(seed: int, k: int, c: int,
     ).reshape(ks.size, c)
     assert got.shape == (ks.size, c)
     assert np.array_equal(got, want)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, -0.0, 1e308, -1e308, 5e-324])),
+        min_size=2,
+        max_size=40,
+    )
+)
+def test_box_midpoints_are_the_means_floats(values: list[float]) -> None:
+    x = np.asarray(values[: len(values) // 2 * 2], dtype=np.float64).reshape(-1, 1, 2)
+    x = np.concatenate([x, x[::-1]], axis=1)  # (n, 2, 2): two windows, the second of other boxes
+    with np.errstate(all="ignore"):
+        got, want = box_mid(x), x.mean(axis=-1)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
