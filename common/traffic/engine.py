@@ -1693,6 +1693,17 @@ class TrafficEngine:
         unproven[g.col[b.boat_id]] = False
         return np.flatnonzero(unproven).astype(np.intp)
 
+    @staticmethod
+    def _unproven_ais_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
+        """The AIS columns of :meth:`_unproven_cols` (those below ``g.m_ais``), without the fleet's."""
+        unproven = ~batch.ok_line[r, : g.m_ais]
+        if r in batch.ok_anchor_ais:
+            unproven |= ~batch.ok_anchor_ais[r]
+        own = g.col[b.boat_id]
+        if own < g.m_ais:
+            unproven[own] = False
+        return np.flatnonzero(unproven).astype(np.intp)
+
     #: Pair-windows per :meth:`_nominal_ais` block (bounds its memory: the pre-filter's arrays are per pair,
     #: :func:`nominal_clearance_pairs`' per pair-window it keeps, about a tenth).
     NOMINAL_BLOCK = 1_000_000
@@ -1730,20 +1741,19 @@ class TrafficEngine:
             mid_b = box_mid(np.concatenate([x[2] for x in block]))
             own = nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths)
             counts = [x[1].shape[0] for x in block]
-            k_of, c_of = [], []
-            at = 0
-            for (_, _, _, cols), k in zip(block, counts, strict=True):
-                k_of.append(np.repeat(np.arange(at, at + k, dtype=np.intp), cols.size))
-                c_of.append(np.tile(cols, k))
-                at += k
+            at = sum(counts)
+            # Each candidate against its boat's columns, candidates in order: k_of ascending, c_of its columns.
+            per_k = np.repeat(np.array([x[3].size for x in block], dtype=np.intp), counts)
+            k_of = np.repeat(np.arange(at, dtype=np.intp), per_k)
+            c_of = np.concatenate([x[3] for x, k in zip(block, counts, strict=True) for _ in range(k)])
             clear = nominal_clearance_upto(
                 mid_a,
                 mid_b,
                 con_mid_a,
                 con_mid_b,
                 g.proof.lengths,
-                np.concatenate(k_of),
-                np.concatenate(c_of),
+                k_of,
+                c_of.astype(np.intp, copy=False),
                 at,
                 enough,
                 own,
@@ -1762,8 +1772,7 @@ class TrafficEngine:
         for q in rows:
             b = batch.boats[q]
             ca, cb, _ = self._candidates(g, batch, q, b)
-            cols = self._unproven_cols(g, batch, q, b)
-            cols = cols[cols < g.m_ais]
+            cols = self._unproven_ais_cols(g, batch, q, b)
             oa, ob = np.concatenate(ca), np.concatenate(cb)
             block.append((q, oa, ob, cols))
             size += oa.shape[0] * cols.size * n_win
