@@ -45,6 +45,7 @@ Bad input never raises here: :meth:`TrafficEngine.on_status` returns a rejection
 statuses (the service counts it), NMEA goes through the :class:`common.ais.ContactTable`, which counts.
 """
 
+import functools
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -363,18 +364,25 @@ def nominal_one_clearance(
     """(C,): :func:`nominal_pair_clearance` of one trajectory (midpoints (W, 2)) against each contact
     (C, W, 2): the same float operations, broadcast rather than gathered."""
     with np.errstate(all="ignore"):
-        return _nominal_min(
-            own_mid_b[None, :, 0] - con_mid_b[:, :, 0],
-            own_mid_b[None, :, 1] - con_mid_b[:, :, 1],
-            own_mid_a[None, :, 0] - con_mid_a[:, :, 0],
-            own_mid_a[None, :, 1] - con_mid_a[:, :, 1],
-            lengths,
-        )
+        db = own_mid_b[None] - con_mid_b  # (C, W, 2): both coordinates in one call, the same differences
+        da = own_mid_a[None] - con_mid_a
+        return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
+
+
+@functools.lru_cache(maxsize=64)
+def _lengths_row(lengths: tuple[float, ...]) -> Array:
+    """A group's window lengths as the (read-only) array :func:`_nominal_min` clips to, made once per tuple."""
+    out = np.asarray(lengths, dtype=np.float64)
+    out.setflags(write=False)
+    return out
 
 
 def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[float]) -> Array:
     """Per pair (rows of (P, W)), the smallest distance of ``p + s v`` from 0 over ``s`` in ``[0, L_w]`` and the
-    windows (0 where it is not finite); consumes its arguments."""
+    windows (0 where it is not finite); consumes its arguments. Called per boat falling back, so in few array
+    calls: the clip as a maximum then a minimum (the same floats, NaN kept: tests/unit/test_traffic_nominal.py),
+    the lengths' array made once per group."""
+    hi = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
     with np.errstate(all="ignore"):
         vv = vx * vx
         vv += vy * vy
@@ -383,14 +391,15 @@ def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[f
         np.negative(pv, out=pv)
         t = np.zeros_like(vv)
         np.divide(pv, vv, out=t, where=vv > 0.0)
-        np.clip(t, 0.0, np.asarray(lengths, dtype=np.float64), out=t)
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, hi, out=t)
         vx *= t
         vx += px
         vy *= t
         vy += py
         d = np.hypot(vx, vy)
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
-    per_pair: Array = d.min(axis=1)
+    per_pair: Array = np.minimum.reduce(d, axis=1)
     return per_pair
 
 
@@ -514,8 +523,9 @@ def readback_courses(courses_rad: Array) -> Array:
 def nominal_pick(clear: Array, enough_m: float) -> int:
     """The fallback's choice among candidates of clearances ``clear``: the first with ``enough_m``, else the
     first with the largest."""
-    enough = np.flatnonzero(clear >= enough_m)
-    return int(enough[0]) if enough.size else int(np.argmax(clear))
+    enough = clear >= enough_m
+    first = int(enough.argmax())  # (the first True, if any)
+    return first if enough[first] else int(np.argmax(clear))
 
 
 def same_choice(upper: Array, floor: float, enough_m: float) -> bool:

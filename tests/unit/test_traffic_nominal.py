@@ -24,6 +24,7 @@ from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import _compass
 from common.traffic.engine import (
     NOMINAL_BOUND_M,
+    _nominal_min,
     box_mid,
     nominal_chords,
     nominal_clearance_pairs,
@@ -286,3 +287,39 @@ def test_box_midpoints_are_the_means_floats(values: list[float]) -> None:
         got, want = box_mid(x), x.mean(axis=-1)
     assert np.array_equal(got, want, equal_nan=True)
     assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
+def _reference_min(px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.ndarray, lengths: Any) -> np.ndarray:
+    """_nominal_min written plainly (np.clip, ndarray.min): what its fewer array calls must equal."""
+    with np.errstate(all="ignore"):
+        vv = vx * vx + vy * vy
+        t = np.zeros_like(vv)
+        np.divide(-(px * vx + py * vy), vv, out=t, where=vv > 0.0)
+        t = np.clip(t, 0.0, np.asarray(lengths, dtype=np.float64))
+        d = np.hypot(px + vx * t, py + vy * t)
+    d[~np.isfinite(d)] = 0.0
+    out: np.ndarray = d.min(axis=1)
+    return out
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), p=st.integers(1, 30), w=st.integers(1, 7), as_list=st.booleans())
+def test_nominal_min_is_the_plain_formulas_floats(seed: int, p: int, w: int, as_list: bool) -> None:
+    rng = np.random.default_rng(seed)
+    args = [rng.normal(0.0, rng.choice([1e-3, 5.0, 3000.0, 1e300]), (p, w)) for _ in range(4)]
+    for arr in args:
+        arr[rng.random(arr.shape) < 0.05] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324])
+    args[2][rng.random(p) < 0.2] = 0.0  # no relative velocity in x
+    lengths = [float(x) for x in rng.uniform(10.0, 120.0, w)]
+    px, py, vx, vy = args
+    want = _reference_min(px.copy(), py.copy(), vx.copy(), vy.copy(), lengths)
+    got = _nominal_min(px.copy(), py.copy(), vx.copy(), vy.copy(), lengths if as_list else tuple(lengths))
+    assert np.array_equal(got, want)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
+@given(st.lists(st.sampled_from([0.0, 50.0, 99.9, 100.0, 150.0, np.inf, -np.inf, np.nan]), min_size=1, max_size=12))
+def test_the_pick_is_the_first_with_enough_else_the_first_largest(values: list[float]) -> None:
+    clear = np.asarray(values)
+    enough = [i for i, v in enumerate(values) if v >= 100.0]
+    assert nominal_pick(clear, 100.0) == (enough[0] if enough else int(np.argmax(clear)))
