@@ -344,17 +344,10 @@ def nominal_rows_clearance(  # noqa: PLR0917
     float operations on the same operands, broadcast rather than gathered (tests/unit/test_traffic_nominal.py)."""
     k, c = ks.size, con_mid_a.shape[0]
     with np.errstate(all="ignore"):
-
-        def diff(own: Array, con: Array, axis: int) -> Array:
-            return (own[ks, None, :, axis] - con[None, :, :, axis]).reshape(k * c, -1)
-
-        per_pair = _nominal_min(
-            diff(own_mid_b, con_mid_b, 0),
-            diff(own_mid_b, con_mid_b, 1),
-            diff(own_mid_a, con_mid_a, 0),
-            diff(own_mid_a, con_mid_a, 1),
-            lengths,
-        )
+        # (K * C, W, 2): both coordinates in one gather and one difference, the same differences.
+        db = (own_mid_b[ks, None] - con_mid_b[None]).reshape(k * c, -1, 2)
+        da = (own_mid_a[ks, None] - con_mid_a[None]).reshape(k * c, -1, 2)
+        per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
     return per_pair.reshape(k, c)
 
 
@@ -1669,6 +1662,10 @@ class TrafficEngine:
         if batch.nominal_fleet_mid is None:
             batch.nominal_fleet_stale.clear()
             batch.nominal_fleet_mid = (box_mid(g.proof.a[g.m_ais :]), box_mid(g.proof.b[g.m_ais :]))
+        elif len(batch.nominal_fleet_stale) == 1:  # (the common case: one boat re-planned since the last read)
+            col = batch.nominal_fleet_stale.pop()
+            batch.nominal_fleet_mid[0][col - g.m_ais] = box_mid(g.proof.a[col])
+            batch.nominal_fleet_mid[1][col - g.m_ais] = box_mid(g.proof.b[col])
         elif batch.nominal_fleet_stale:
             cols = np.array(sorted(batch.nominal_fleet_stale), dtype=np.intp)
             batch.nominal_fleet_stale.clear()
