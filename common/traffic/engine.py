@@ -323,13 +323,12 @@ def nominal_pair_clearance(  # noqa: PLR0917
 ) -> Array:
     """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows)."""
     with np.errstate(all="ignore"):
-        return _nominal_min(
-            own_mid_b[k_of, :, 0] - con_mid_b[c_of, :, 0],  # (P, W)
-            own_mid_b[k_of, :, 1] - con_mid_b[c_of, :, 1],
-            own_mid_a[k_of, :, 0] - con_mid_a[c_of, :, 0],
-            own_mid_a[k_of, :, 1] - con_mid_a[c_of, :, 1],
-            lengths,
-        )
+        # (P, W, 2): whole rows gathered (a quarter of the strided gathers' time), differences in place.
+        db = own_mid_b.take(k_of, axis=0)
+        db -= con_mid_b.take(c_of, axis=0)
+        da = own_mid_a.take(k_of, axis=0)
+        da -= con_mid_a.take(c_of, axis=0)
+        return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
 
 
 def nominal_rows_clearance(  # noqa: PLR0917

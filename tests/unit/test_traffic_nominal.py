@@ -323,3 +323,25 @@ def test_the_pick_is_the_first_with_enough_else_the_first_largest(values: list[f
     clear = np.asarray(values)
     enough = [i for i, v in enumerate(values) if v >= 100.0]
     assert nominal_pick(clear, 100.0) == (enough[0] if enough else int(np.argmax(clear)))
+
+
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(1, 8), c=st.integers(1, 12), w=st.integers(1, 7))
+def test_pairs_gathered_by_rows_are_the_coordinate_gathers_floats(seed: int, k: int, c: int, w: int) -> None:
+    rng = np.random.default_rng(seed)
+    own_a, own_b = rng.normal(0.0, 5.0, (k, w, 2)), rng.normal(0.0, 3000.0, (k, w, 2))
+    con_a, con_b = rng.normal(0.0, 5.0, (c, w, 2)), rng.normal(0.0, 3000.0, (c, w, 2))
+    for arr in (own_a, own_b, con_a, con_b):
+        arr[rng.random(arr.shape) < 0.03] = rng.choice([np.nan, np.inf, -np.inf, 0.0, -0.0])
+    lengths = tuple(float(x) for x in rng.uniform(10.0, 120.0, w))
+    n = int(rng.integers(1, 3 * k * c))
+    k_of = np.sort(rng.integers(0, k, n)).astype(np.intp)
+    c_of = rng.integers(0, c, n).astype(np.intp)
+    with np.errstate(all="ignore"):
+        want = _reference_min(
+            own_b[k_of, :, 0] - con_b[c_of, :, 0],
+            own_b[k_of, :, 1] - con_b[c_of, :, 1],
+            own_a[k_of, :, 0] - con_a[c_of, :, 0],
+            own_a[k_of, :, 1] - con_a[c_of, :, 1],
+            lengths,
+        )
+    assert np.array_equal(nominal_pair_clearance(own_a, own_b, con_a, con_b, lengths, k_of, c_of), want)
