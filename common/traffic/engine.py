@@ -1702,13 +1702,13 @@ class TrafficEngine:
     @staticmethod
     def _unproven_ais_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
         """The AIS columns of :meth:`_unproven_cols` (those below ``g.m_ais``), without the fleet's."""
-        unproven = ~batch.ok_line[r, : g.m_ais]
-        if r in batch.ok_anchor_ais:
-            unproven |= ~batch.ok_anchor_ais[r]
+        anchor = batch.ok_anchor_ais.get(r)
+        line = batch.ok_line[r, : g.m_ais]
+        unproven = ~line if anchor is None else ~(line & anchor)  # (not line or not anchor)
         own = g.col[b.boat_id]
         if own < g.m_ais:
             unproven[own] = False
-        return np.flatnonzero(unproven).astype(np.intp)
+        return np.flatnonzero(unproven).astype(np.intp, copy=False)
 
     #: Pair-windows per :meth:`_nominal_ais` block (bounds its memory: the pre-filter's arrays are per pair,
     #: :func:`nominal_clearance_pairs`' per pair-window it keeps, about a tenth).

@@ -345,3 +345,26 @@ def test_pairs_gathered_by_rows_are_the_coordinate_gathers_floats(seed: int, k: 
             lengths,
         )
     assert np.array_equal(nominal_pair_clearance(own_a, own_b, con_a, con_b, lengths, k_of, c_of), want)
+
+
+def test_the_ais_columns_measured_are_the_unproven_ones_below_m_ais(monkeypatch: pytest.MonkeyPatch) -> None:
+    """TrafficEngine._unproven_ais_cols (the batched AIS part) reads only the AIS half of a boat's row: the
+    very columns of _unproven_cols below m_ais."""
+    original = TrafficEngine._unproven_ais_cols
+    seen = {"calls": 0, "cols": 0}
+
+    def spy(g: Any, batch: Any, r: int, b: Any) -> np.ndarray:
+        got = original(g, batch, r, b)
+        full = TrafficEngine._unproven_cols(g, batch, r, b)
+        np.testing.assert_array_equal(got, full[full < g.m_ais])
+        seen["calls"] += 1
+        seen["cols"] += got.size
+        return got
+
+    monkeypatch.setattr(TrafficEngine, "_unproven_ais_cols", staticmethod(spy))
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["calls"] > 20, seen
+    assert seen["cols"] > 20, seen
