@@ -93,6 +93,7 @@ from common.traffic.reach import (
     Traj,
     anchor_traj,
     candidate_courses,
+    candidate_courses_many,
     elapsed,
     evade_trajs,
     evade_windows_many,
@@ -1255,7 +1256,17 @@ class TrafficEngine:
                 for r in may
                 if not ok_anchor_ais[r].all() or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
             ]
-            courses = {r: self._escape_courses(mine[r]) for r in need}
+            if self.batch_boats:
+                # Every boat's candidates at once (candidate_courses_many: the floats of candidate_courses).
+                framed = [(r, f) for r in need if (f := self._escape_frame(mine[r])) is not None]
+                got = candidate_courses_many(
+                    np.array([f[0] for _, f in framed], dtype=np.float64),
+                    np.array([f[1] for _, f in framed], dtype=np.float64),
+                    p,
+                )
+                courses = dict.fromkeys(need, np.zeros(0)) | {r: c for (r, _), c in zip(framed, got, strict=True)}
+            else:
+                courses = {r: self._escape_courses(mine[r]) for r in need}
             need = [r for r in need if courses[r].size]
             if self.batch_boats:
                 esc_a, esc_b = evade_windows_many(
@@ -2013,18 +2024,24 @@ class TrafficEngine:
         here = grow(point_box(g.xy, gps), 2.0 * radius)
         return Traj(((0.0, p.horizon_s, square(TINY_MPS), here),), here)
 
-    def _escape_courses(self, boat: FleetBoat) -> Array:
-        """The candidate escape courses (paper frame, nearest to the line's course first); none without a
-        known wind or a next waypoint."""
+    def _escape_frame(self, boat: FleetBoat) -> tuple[float, float] | None:
+        """``(phi, psi)``: the line's course and the wind of the boat's escape candidates; None (no candidates)
+        without a known wind or a next waypoint."""
         psi, _ = self._wind(boat)
         st = boat.status
         if psi is None or boat.mission is None or st.leg_index + 1 >= len(boat.mission.waypoints):
-            return np.zeros(0)
+            return None
         wps = boat.mission.waypoints
         a_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index].lat_deg, wps[st.leg_index].lon_deg)
         b_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index + 1].lat_deg, wps[st.leg_index + 1].lon_deg)
         _, phi = line_frame(latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg), a_ll, b_ll)
-        return candidate_courses(phi, psi, self.params)
+        return phi, psi
+
+    def _escape_courses(self, boat: FleetBoat) -> Array:
+        """The candidate escape courses (paper frame, nearest to the line's course first); none without a
+        known wind or a next waypoint."""
+        frame = self._escape_frame(boat)
+        return np.zeros(0) if frame is None else candidate_courses(*frame, self.params)
 
     @staticmethod
     def _names(mask: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> list[int]:

@@ -27,7 +27,7 @@ from common.ais.boxes import own_boxes, own_support, sector_box
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
 from common.box import affine, grow, meet, point_box, shift, square
 from common.box import hull as box_hull
-from common.frames import latlon_deg_to_lonlat_rad, wrap_pi_unchecked
+from common.frames import latlon_deg_to_lonlat_rad, wrap_pi_array_unchecked, wrap_pi_unchecked
 from common.geodesy import distance_m, line_frame, remaining_m
 from common.intervals import add_down, add_up, mul_down, mul_out, prod_up, step_down, step_up, sub_down, sub_up, sum_up
 from common.intervals import fast_add_down as _sum_lo
@@ -45,6 +45,7 @@ __all__ = [
     "backward_m",
     "box_hull",
     "candidate_courses",
+    "candidate_courses_many",
     "elapsed",
     "evade_trajs",
     "evade_windows_many",
@@ -948,6 +949,50 @@ def may_anchor(a: Array, b: Array, radius_m: float | Array) -> tuple[Array, Arra
     cum = np.stack([np.minimum.accumulate(b[..., 0], axis=-2), np.maximum.accumulate(b[..., 1], axis=-2)], axis=-1)
     r = np.asarray(radius_m, dtype=np.float64)
     return out_a, grow(cum, r[:, None] if r.ndim else r)
+
+
+def candidate_courses_many(phi_rad: Array, psi_rad: Array, p: EngineParams) -> list[Array]:
+    """:func:`candidate_courses` of many boats (their line courses and winds, (N,) each), element for element
+    the same floats in the same order (tests/unit/test_line_batch.py): the candidates of every boat as one
+    (N, M) array, wrapped by :func:`wrap_pi_array_unchecked` (the floats of the scalar wrap), sorted stably by
+    the same key, the same no-go and line filters. The scalar function's greedy de-duplication (a course is
+    dropped when one already kept lies within 1e-6) is taken as "dropped when any earlier valid course lies
+    within 1e-6" and checked: the greedy result is the one set that keeps exactly the valid courses with no
+    earlier kept one within 1e-6 (each keep depends on earlier ones only), so a set passing that check is it;
+    a boat whose set fails (a chain of near-equal courses) gets the scalar function."""
+    phi = np.asarray(phi_rad, dtype=np.float64).reshape(-1, 1)
+    psi = np.asarray(psi_rad, dtype=np.float64).reshape(-1, 1)
+    n_boats = phi.shape[0]
+    if not n_boats:
+        return []
+    zeta = math.pi / 3
+    limit = zeta + math.radians(p.no_go_margin_deg)
+    upwind = psi + math.pi
+    step_rad = math.radians(p.evade_step_deg)
+    n = math.floor(math.pi / step_rad)
+    js = np.arange(1, n + 1, dtype=np.float64) * step_rad
+    cands = np.empty((n_boats, 2 + 2 * n))
+    cands[:, :1] = upwind + limit
+    cands[:, 1:2] = upwind - limit
+    cands[:, 2::2] = phi + js
+    cands[:, 3::2] = phi - js
+    raw = wrap_pi_array_unchecked(cands)
+    key = np.abs(wrap_pi_array_unchecked(raw - phi))
+    order = np.argsort(key, axis=1, kind="stable")
+    raw = np.take_along_axis(raw, order, axis=1)
+    key = np.take_along_axis(key, order, axis=1)
+    valid = ~((np.abs(wrap_pi_array_unchecked(raw - upwind)) < limit - 1e-9) | (key <= 1e-6))
+    m = raw.shape[1]
+    # close[:, j, i]: course j comes before course i, is valid and lies within 1e-6 of it.
+    close = np.abs(wrap_pi_array_unchecked(raw[:, :, None] - raw[:, None, :])) <= 1e-6
+    close &= np.triu(np.ones((m, m), dtype=bool), k=1)[None]
+    close &= valid[:, :, None]
+    keep = valid & ~close.any(axis=1)
+    greedy = valid & ~(close & keep[:, :, None]).any(axis=1)
+    same = (greedy == keep).all(axis=1)
+    return [
+        raw[i][keep[i]] if same[i] else candidate_courses(float(phi[i, 0]), float(psi[i, 0]), p) for i in range(n_boats)
+    ]
 
 
 def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:

@@ -23,6 +23,7 @@ from common.traffic import EngineParams, TrafficEngine
 from common.traffic.reach import (
     Traj,
     candidate_courses,
+    candidate_courses_many,
     evade_trajs,
     evade_windows_many,
     line_traj,
@@ -200,3 +201,27 @@ def _courses_reference(phi: float, psi: float, p: EngineParams) -> list[float]:
 def test_candidate_courses_are_those_of_the_definition(phi: float, psi: float, step: float, margin: float) -> None:
     p = EngineParams(evade_step_deg=step, no_go_margin_deg=margin)
     assert candidate_courses(phi, psi, p).tolist() == _courses_reference(phi, psi, p)
+
+
+@given(
+    st.lists(
+        st.tuples(
+            st.one_of(st.floats(-4.0, 4.0), st.sampled_from([0.0, np.pi, -np.pi, np.pi / 2, 1e-7, -1e-7])),
+            st.one_of(st.floats(-4.0, 4.0), st.sampled_from([0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 2])),
+        ),
+        min_size=0,
+        max_size=8,
+    ),
+    st.sampled_from([5.0, 7.5, 15.0, 30.0, 45.0, 60.0, 90.0]),
+    st.sampled_from([0.0, 5.0, 10.0]),
+)
+def test_candidate_courses_many_are_those_of_one_boat(
+    boats: list[tuple[float, float]], step: float, margin: float
+) -> None:
+    """The batched candidates are the floats of candidate_courses, boat by boat, in the same order."""
+    p = EngineParams(evade_step_deg=step, no_go_margin_deg=margin)
+    got = candidate_courses_many(np.array([b[0] for b in boats]), np.array([b[1] for b in boats]), p)
+    assert len(got) == len(boats)
+    for (phi, psi), courses in zip(boats, got, strict=True):
+        assert courses.dtype == np.float64
+        assert courses.tolist() == candidate_courses(phi, psi, p).tolist()
