@@ -172,6 +172,37 @@ def windows_batch(
     grid: Sequence[tuple[float, float]],
     regions: Sequence[Array | None] | None = None,
 ) -> tuple[Array, Array]:
+    """:func:`_windows_batch` (below), with shared piece times: each set of windows over the same pieces in
+    one call on those pieces only (a turn piece and the piece after it each meet only their own windows, so
+    half of the (window, piece) boxes would be computed only to be masked out). The same floats: every step
+    of :func:`_windows_batch` is per window, a piece that does not overlap a window only enters it as the
+    neutral element of a min or max (+-inf), and the pieces kept stay in their order."""
+    if len(grid) < 2 or not all(np.ndim(pc[0]) == 0 and np.ndim(pc[1]) == 0 for pc in pieces):
+        return _windows_batch(pieces, grid, regions)
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for w, (g0, g1) in enumerate(grid):
+        met = tuple(j for j, pc in enumerate(pieces) if float(pc[0]) < g1 and float(pc[1]) > g0)
+        # No piece over a window (not reached): _windows_batch carries the last piece on.
+        groups.setdefault(met or (len(pieces) - 1,), []).append(w)
+    if len(groups) == 1 and len(next(iter(groups))) == len(pieces):
+        return _windows_batch(pieces, grid, regions)
+    k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
+    out_a = np.empty((k, len(grid), 2, 2))
+    out_b = np.empty((k, len(grid), 2, 2))
+    for met, ws in groups.items():
+        out_a[:, ws], out_b[:, ws] = _windows_batch(
+            [pieces[j] for j in met], [grid[w] for w in ws], None if regions is None else [regions[j] for j in met]
+        )
+    return out_a, out_b
+
+
+def _windows_batch(
+    pieces: Sequence[tuple[float | Array, float | Array, Array, Array]],
+    grid: Sequence[tuple[float, float]],
+    regions: Sequence[Array | None] | None = None,
+    *,
+    one_piece: bool = True,
+) -> tuple[Array, Array]:
     """:meth:`Traj.windows` for K trajectories with as many pieces: piece times floats (shared) or (K,) arrays
     (one each), boxes of shape (2, 2) or (K, 2, 2), regions likewise (one for all K, or one each).
 
@@ -193,6 +224,8 @@ def windows_batch(
 
     The hull of dynamic pieces and static ones holds the boat: each piece's family lies in the hull's
     (0 joins the velocity box when a static piece is in it, and ``b`` of every piece is in the hull's).
+
+    ``one_piece`` False: no short cut for a single piece (the reference it is tested against).
     """
     k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
     # Piece times: one for all K trajectories, or one each ((K,) arrays): (P, K) either way.
@@ -216,11 +249,17 @@ def windows_batch(
         dt_lo = np.where(later, 0.0, np.nextafter(diff, _DOWN))[..., None]
         dt_hi = np.where(later, 0.0, np.nextafter(diff, _UP))[..., None]
     at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
+    bounded = regions is not None and any(r is not None for r in regions)
+    if one_piece and len(pieces) == 1 and not bounded:
+        # One piece and no region: the hull below is the piece's own box and velocity, and its static
+        # alternative is that box's hull over the window rounded outward, never smaller than the dynamic one
+        # (each bound rounded past the plain float sum the comparison takes), so never used.
+        return np.broadcast_to(a[0][:, None], (k, len(grid), 2, 2)).copy(), np.moveaxis(at_g0[:, 0], 1, 0)
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
     span = np.nextafter(g1 - g0, _UP)[..., None]  # the window's length rounded up: (W, 1, 1, 1)
-    if regions is not None and any(r is not None for r in regions):
+    if bounded and regions is not None:
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
         # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
         reg = np.stack([np.broadcast_to(unbounded if r is None else r, (k, 2, 2)) for r in regions])

@@ -14,6 +14,8 @@ and be the same floats (what makes the batched cycle's verdicts those of the ref
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
@@ -22,6 +24,7 @@ from common.frames import wrap_pi_unchecked
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.reach import (
     Traj,
+    _windows_batch,
     candidate_courses,
     candidate_courses_many,
     evade_trajs,
@@ -29,6 +32,7 @@ from common.traffic.reach import (
     line_traj,
     line_trajs,
     time_grid,
+    windows_batch,
     windows_many,
 )
 from tests.unit.test_traffic_engine import mission, status
@@ -225,3 +229,47 @@ def test_candidate_courses_many_are_those_of_one_boat(
     for (phi, psi), courses in zip(boats, got, strict=True):
         assert courses.dtype == np.float64
         assert courses.tolist() == candidate_courses(phi, psi, p).tolist()
+
+
+def _box(lo_x: float, w_x: float, lo_y: float, w_y: float) -> np.ndarray:
+    return np.array([[lo_x, lo_x + w_x], [lo_y, lo_y + w_y]])
+
+
+_coord = st.floats(-500.0, 500.0, allow_subnormal=False)
+_width = st.floats(0.0, 100.0, allow_subnormal=False)
+_vel = st.tuples(st.floats(-5.0, 5.0), st.floats(0.0, 5.0), st.floats(-5.0, 5.0), st.floats(0.0, 5.0))
+
+
+@given(
+    st.lists(st.sampled_from([0.0, 10.0, 35.0, 50.0, 100.0, 120.0, 300.0, 600.0]), min_size=1, max_size=4),
+    st.lists(st.tuples(_vel, st.tuples(_coord, _width, _coord, _width)), min_size=1, max_size=3),
+    st.lists(st.booleans(), min_size=3, max_size=3),
+    st.integers(1, 3),
+)
+def test_windows_batch_is_the_hull_over_every_piece(
+    cuts: list[float],
+    boxes: list[tuple[tuple[float, float, float, float], tuple[float, float, float, float]]],
+    bounded: list[bool],
+    k: int,
+) -> None:
+    """windows_batch (each set of windows over its own pieces, the one-piece short cut) gives the floats of
+    the hull over every piece in one call without the short cut, for shared piece times."""
+    grid = ((0.0, 35.0), (35.0, 50.0), (50.0, 120.0), (120.0, 360.0), (360.0, 600.0))
+    ends = sorted({0.0, 600.0, *cuts})
+    pieces = []
+    for n, (t0, t1) in enumerate(itertools.pairwise(ends)):
+        va, vb = boxes[n % len(boxes)]
+        a = np.stack([_box(va[0] + j, va[1], va[2], va[3]) for j in range(k)])
+        b = np.stack([_box(vb[0], vb[1] + j, vb[2], vb[3]) for j in range(k)])
+        pieces.append((t0, t1, a, b))
+    regions = [
+        _box(pieces[n][3][0, 0, 0] - 50.0, 400.0, pieces[n][3][0, 1, 0] - 50.0, 400.0) if bounded[n % 3] else None
+        for n in range(len(pieces))
+    ]
+    for reg in (None, regions):
+        got = windows_batch(pieces, grid, reg)
+        want = _windows_batch(pieces, grid, reg, one_piece=False)
+        for g, w in zip(got, want, strict=True):
+            assert g.shape == w.shape
+            assert np.array_equal(g, w)
+            assert np.array_equal(np.signbit(g), np.signbit(w))
