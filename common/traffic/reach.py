@@ -190,7 +190,9 @@ def windows_batch(
     out_a = np.empty((k, len(grid), 2, 2))
     out_b = np.empty((k, len(grid), 2, 2))
     for met, ws in groups.items():
-        out_a[:, ws], out_b[:, ws] = _windows_batch(
+        # A run of windows (the usual case) as a slice: a plain copy rather than a gather.
+        at: slice | list[int] = slice(ws[0], ws[-1] + 1) if ws[-1] - ws[0] + 1 == len(ws) else ws
+        out_a[:, at], out_b[:, at] = _windows_batch(
             [pieces[j] for j in met], [grid[w] for w in ws], None if regions is None else [regions[j] for j in met]
         )
     return out_a, out_b
@@ -971,6 +973,8 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
             pieces.append((0.0, turn, a_turn[idx], start[idx]))
         if turn < p.horizon_s:
             pieces.append((turn, p.horizon_s, a[idx], turned[idx]))
+        if idx.size == total:
+            return windows_batch(pieces, grid)  # one turn for every course
         out_a[idx], out_b[idx] = windows_batch(pieces, grid)
     return out_a, out_b
 
