@@ -250,13 +250,27 @@ def _windows_batch(
         diff = g0 - t0[None]
         dt_lo = np.where(later, 0.0, np.nextafter(diff, _DOWN))[..., None]
         dt_hi = np.where(later, 0.0, np.nextafter(diff, _UP))[..., None]
-    at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
     bounded = regions is not None and any(r is not None for r in regions)
     if one_piece and len(pieces) == 1 and not bounded:
         # One piece and no region: the hull below is the piece's own box and velocity, and its static
         # alternative is that box's hull over the window rounded outward, never smaller than the dynamic one
         # (each bound rounded past the plain float sum the comparison takes), so never used.
-        return np.broadcast_to(a[0][:, None], (k, len(grid), 2, 2)).copy(), np.moveaxis(at_g0[:, 0], 1, 0)
+        one_a = np.broadcast_to(a[0][:, None], (k, len(grid), 2, 2)).copy()
+        if np.ndim(pieces[0][0]) == 0 and not (later.any(axis=-1) & ~later.all(axis=-1)).any():
+            # [dt_lo, dt_hi] one pair of floats per window: affine's arithmetic, its choice of velocity bound
+            # by the sign of each end made once per window rather than per entry.
+            a_lo, a_hi, b_lo, b_hi = a[0][..., 0], a[0][..., 1], b[0][..., 0], b[0][..., 1]
+            one_b = np.empty((k, len(grid), 2, 2))
+            with np.errstate(over="ignore", under="ignore"):
+                for w in range(len(grid)):
+                    dl, dh = float(dt_lo[w, 0, 0, 0]), float(dt_hi[w, 0, 0, 0])
+                    lo = np.minimum(_mul_lo(a_lo if dl >= 0 else a_hi, dl), _mul_lo(a_lo if dh >= 0 else a_hi, dh))
+                    hi = np.maximum(_mul_hi(a_hi if dl >= 0 else a_lo, dl), _mul_hi(a_hi if dh >= 0 else a_lo, dh))
+                    one_b[:, w, :, 0] = _sum_lo(b_lo, lo)
+                    one_b[:, w, :, 1] = _sum_hi(b_hi, hi)
+            return one_a, one_b
+        return one_a, np.moveaxis(affine(b[None], a[None], dt_lo, dt_hi)[:, 0], 1, 0)
+    at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)

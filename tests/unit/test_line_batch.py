@@ -245,17 +245,20 @@ _vel = st.tuples(st.floats(-5.0, 5.0), st.floats(0.0, 5.0), st.floats(-5.0, 5.0)
     st.lists(st.tuples(_vel, st.tuples(_coord, _width, _coord, _width)), min_size=1, max_size=3),
     st.lists(st.booleans(), min_size=3, max_size=3),
     st.integers(1, 3),
+    st.sampled_from([0.0, 20.0, 50.0, 400.0]),
 )
 def test_windows_batch_is_the_hull_over_every_piece(
     cuts: list[float],
     boxes: list[tuple[tuple[float, float, float, float], tuple[float, float, float, float]]],
     bounded: list[bool],
     k: int,
+    first: float,
 ) -> None:
     """windows_batch (each set of windows over its own pieces, the one-piece short cut) gives the floats of
-    the hull over every piece in one call without the short cut, for shared piece times."""
+    the hull over every piece in one call without the short cut, for shared piece times; pieces from
+    ``first`` on (the windows before it carry the last piece)."""
     grid = ((0.0, 35.0), (35.0, 50.0), (50.0, 120.0), (120.0, 360.0), (360.0, 600.0))
-    ends = sorted({0.0, 600.0, *cuts})
+    ends = sorted({first, 600.0, *(c for c in cuts if c > first)})
     pieces = []
     for n, (t0, t1) in enumerate(itertools.pairwise(ends)):
         va, vb = boxes[n % len(boxes)]
