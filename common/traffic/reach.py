@@ -27,7 +27,7 @@ from common.ais.boxes import own_boxes, own_support, sector_box
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO
 from common.box import affine, grow, meet, point_box, shift, square
 from common.box import hull as box_hull
-from common.frames import latlon_deg_to_lonlat_rad, wrap_pi_unchecked
+from common.frames import latlon_deg_to_lonlat_rad, wrap_pi_array_unchecked, wrap_pi_unchecked
 from common.geodesy import distance_m, line_frame, remaining_m
 from common.intervals import add_down, add_up, mul_down, mul_out, prod_up, step_down, step_up, sub_down, sub_up, sum_up
 from common.intervals import fast_add_down as _sum_lo
@@ -45,6 +45,7 @@ __all__ = [
     "backward_m",
     "box_hull",
     "candidate_courses",
+    "candidate_courses_many",
     "elapsed",
     "evade_trajs",
     "evade_windows_many",
@@ -171,6 +172,39 @@ def windows_batch(
     grid: Sequence[tuple[float, float]],
     regions: Sequence[Array | None] | None = None,
 ) -> tuple[Array, Array]:
+    """:func:`_windows_batch` (below), with shared piece times: each set of windows over the same pieces in
+    one call on those pieces only (a turn piece and the piece after it each meet only their own windows, so
+    half of the (window, piece) boxes would be computed only to be masked out). The same floats: every step
+    of :func:`_windows_batch` is per window, a piece that does not overlap a window only enters it as the
+    neutral element of a min or max (+-inf), and the pieces kept stay in their order."""
+    if len(grid) < 2 or not all(np.ndim(pc[0]) == 0 and np.ndim(pc[1]) == 0 for pc in pieces):
+        return _windows_batch(pieces, grid, regions)
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for w, (g0, g1) in enumerate(grid):
+        met = tuple(j for j, pc in enumerate(pieces) if float(pc[0]) < g1 and float(pc[1]) > g0)
+        # No piece over a window (not reached): _windows_batch carries the last piece on.
+        groups.setdefault(met or (len(pieces) - 1,), []).append(w)
+    if len(groups) == 1 and len(next(iter(groups))) == len(pieces):
+        return _windows_batch(pieces, grid, regions)
+    k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
+    out_a = np.empty((k, len(grid), 2, 2))
+    out_b = np.empty((k, len(grid), 2, 2))
+    for met, ws in groups.items():
+        # A run of windows (the usual case) as a slice: a plain copy rather than a gather.
+        at: slice | list[int] = slice(ws[0], ws[-1] + 1) if ws[-1] - ws[0] + 1 == len(ws) else ws
+        out_a[:, at], out_b[:, at] = _windows_batch(
+            [pieces[j] for j in met], [grid[w] for w in ws], None if regions is None else [regions[j] for j in met]
+        )
+    return out_a, out_b
+
+
+def _windows_batch(
+    pieces: Sequence[tuple[float | Array, float | Array, Array, Array]],
+    grid: Sequence[tuple[float, float]],
+    regions: Sequence[Array | None] | None = None,
+    *,
+    one_piece: bool = True,
+) -> tuple[Array, Array]:
     """:meth:`Traj.windows` for K trajectories with as many pieces: piece times floats (shared) or (K,) arrays
     (one each), boxes of shape (2, 2) or (K, 2, 2), regions likewise (one for all K, or one each).
 
@@ -192,6 +226,8 @@ def windows_batch(
 
     The hull of dynamic pieces and static ones holds the boat: each piece's family lies in the hull's
     (0 joins the velocity box when a static piece is in it, and ``b`` of every piece is in the hull's).
+
+    ``one_piece`` False: no short cut for a single piece (the reference it is tested against).
     """
     k = max((pc[2].shape[0] if pc[2].ndim == 3 else 1) for pc in pieces)
     # Piece times: one for all K trajectories, or one each ((K,) arrays): (P, K) either way.
@@ -214,12 +250,32 @@ def windows_batch(
         diff = g0 - t0[None]
         dt_lo = np.where(later, 0.0, np.nextafter(diff, _DOWN))[..., None]
         dt_hi = np.where(later, 0.0, np.nextafter(diff, _UP))[..., None]
+    bounded = regions is not None and any(r is not None for r in regions)
+    if one_piece and len(pieces) == 1 and not bounded:
+        # One piece and no region: the hull below is the piece's own box and velocity, and its static
+        # alternative is that box's hull over the window rounded outward, never smaller than the dynamic one
+        # (each bound rounded past the plain float sum the comparison takes), so never used.
+        one_a = np.broadcast_to(a[0][:, None], (k, len(grid), 2, 2)).copy()
+        if np.ndim(pieces[0][0]) == 0 and not (later.any(axis=-1) & ~later.all(axis=-1)).any():
+            # [dt_lo, dt_hi] one pair of floats per window: affine's arithmetic, its choice of velocity bound
+            # by the sign of each end made once per window rather than per entry.
+            a_lo, a_hi, b_lo, b_hi = a[0][..., 0], a[0][..., 1], b[0][..., 0], b[0][..., 1]
+            one_b = np.empty((k, len(grid), 2, 2))
+            with np.errstate(over="ignore", under="ignore"):
+                for w in range(len(grid)):
+                    dl, dh = float(dt_lo[w, 0, 0, 0]), float(dt_hi[w, 0, 0, 0])
+                    lo = np.minimum(_mul_lo(a_lo if dl >= 0 else a_hi, dl), _mul_lo(a_lo if dh >= 0 else a_hi, dh))
+                    hi = np.maximum(_mul_hi(a_hi if dl >= 0 else a_lo, dl), _mul_hi(a_hi if dh >= 0 else a_lo, dh))
+                    one_b[:, w, :, 0] = _sum_lo(b_lo, lo)
+                    one_b[:, w, :, 1] = _sum_hi(b_hi, hi)
+            return one_a, one_b
+        return one_a, np.moveaxis(affine(b[None], a[None], dt_lo, dt_hi)[:, 0], 1, 0)
     at_g0 = affine(b[None], a[None], dt_lo, dt_hi)  # (W, P, K, 2, 2)
     lo, hi = at_g0[..., 0], at_g0[..., 1]
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
     span = np.nextafter(g1 - g0, _UP)[..., None]  # the window's length rounded up: (W, 1, 1, 1)
-    if regions is not None and any(r is not None for r in regions):
+    if bounded and regions is not None:
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
         # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
         reg = np.stack([np.broadcast_to(unbounded if r is None else r, (k, 2, 2)) for r in regions])
@@ -931,6 +987,8 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
             pieces.append((0.0, turn, a_turn[idx], start[idx]))
         if turn < p.horizon_s:
             pieces.append((turn, p.horizon_s, a[idx], turned[idx]))
+        if idx.size == total:
+            return windows_batch(pieces, grid)  # one turn for every course
         out_a[idx], out_b[idx] = windows_batch(pieces, grid)
     return out_a, out_b
 
@@ -948,6 +1006,50 @@ def may_anchor(a: Array, b: Array, radius_m: float | Array) -> tuple[Array, Arra
     cum = np.stack([np.minimum.accumulate(b[..., 0], axis=-2), np.maximum.accumulate(b[..., 1], axis=-2)], axis=-1)
     r = np.asarray(radius_m, dtype=np.float64)
     return out_a, grow(cum, r[:, None] if r.ndim else r)
+
+
+def candidate_courses_many(phi_rad: Array, psi_rad: Array, p: EngineParams) -> list[Array]:
+    """:func:`candidate_courses` of many boats (their line courses and winds, (N,) each), element for element
+    the same floats in the same order (tests/unit/test_line_batch.py): the candidates of every boat as one
+    (N, M) array, wrapped by :func:`wrap_pi_array_unchecked` (the floats of the scalar wrap), sorted stably by
+    the same key, the same no-go and line filters. The scalar function's greedy de-duplication (a course is
+    dropped when one already kept lies within 1e-6) is taken as "dropped when any earlier valid course lies
+    within 1e-6" and checked: the greedy result is the one set that keeps exactly the valid courses with no
+    earlier kept one within 1e-6 (each keep depends on earlier ones only), so a set passing that check is it;
+    a boat whose set fails (a chain of near-equal courses) gets the scalar function."""
+    phi = np.asarray(phi_rad, dtype=np.float64).reshape(-1, 1)
+    psi = np.asarray(psi_rad, dtype=np.float64).reshape(-1, 1)
+    n_boats = phi.shape[0]
+    if not n_boats:
+        return []
+    zeta = math.pi / 3
+    limit = zeta + math.radians(p.no_go_margin_deg)
+    upwind = psi + math.pi
+    step_rad = math.radians(p.evade_step_deg)
+    n = math.floor(math.pi / step_rad)
+    js = np.arange(1, n + 1, dtype=np.float64) * step_rad
+    cands = np.empty((n_boats, 2 + 2 * n))
+    cands[:, :1] = upwind + limit
+    cands[:, 1:2] = upwind - limit
+    cands[:, 2::2] = phi + js
+    cands[:, 3::2] = phi - js
+    raw = wrap_pi_array_unchecked(cands)
+    key = np.abs(wrap_pi_array_unchecked(raw - phi))
+    order = np.argsort(key, axis=1, kind="stable")
+    raw = np.take_along_axis(raw, order, axis=1)
+    key = np.take_along_axis(key, order, axis=1)
+    valid = ~((np.abs(wrap_pi_array_unchecked(raw - upwind)) < limit - 1e-9) | (key <= 1e-6))
+    m = raw.shape[1]
+    # close[:, j, i]: course j comes before course i, is valid and lies within 1e-6 of it.
+    close = np.abs(wrap_pi_array_unchecked(raw[:, :, None] - raw[:, None, :])) <= 1e-6
+    close &= np.triu(np.ones((m, m), dtype=bool), k=1)[None]
+    close &= valid[:, :, None]
+    keep = valid & ~close.any(axis=1)
+    greedy = valid & ~(close & keep[:, :, None]).any(axis=1)
+    same = (greedy == keep).all(axis=1)
+    return [
+        raw[i][keep[i]] if same[i] else candidate_courses(float(phi[i, 0]), float(psi[i, 0]), p) for i in range(n_boats)
+    ]
 
 
 def candidate_courses(phi: float, psi: float, p: EngineParams) -> Array:

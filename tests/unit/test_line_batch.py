@@ -14,6 +14,8 @@ and be the same floats (what makes the batched cycle's verdicts those of the ref
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
@@ -22,12 +24,15 @@ from common.frames import wrap_pi_unchecked
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.reach import (
     Traj,
+    _windows_batch,
     candidate_courses,
+    candidate_courses_many,
     evade_trajs,
     evade_windows_many,
     line_traj,
     line_trajs,
     time_grid,
+    windows_batch,
     windows_many,
 )
 from tests.unit.test_traffic_engine import mission, status
@@ -200,3 +205,74 @@ def _courses_reference(phi: float, psi: float, p: EngineParams) -> list[float]:
 def test_candidate_courses_are_those_of_the_definition(phi: float, psi: float, step: float, margin: float) -> None:
     p = EngineParams(evade_step_deg=step, no_go_margin_deg=margin)
     assert candidate_courses(phi, psi, p).tolist() == _courses_reference(phi, psi, p)
+
+
+@given(
+    st.lists(
+        st.tuples(
+            st.one_of(st.floats(-4.0, 4.0), st.sampled_from([0.0, np.pi, -np.pi, np.pi / 2, 1e-7, -1e-7])),
+            st.one_of(st.floats(-4.0, 4.0), st.sampled_from([0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 2])),
+        ),
+        min_size=0,
+        max_size=8,
+    ),
+    st.sampled_from([5.0, 7.5, 15.0, 30.0, 45.0, 60.0, 90.0]),
+    st.sampled_from([0.0, 5.0, 10.0]),
+)
+def test_candidate_courses_many_are_those_of_one_boat(
+    boats: list[tuple[float, float]], step: float, margin: float
+) -> None:
+    """The batched candidates are the floats of candidate_courses, boat by boat, in the same order."""
+    p = EngineParams(evade_step_deg=step, no_go_margin_deg=margin)
+    got = candidate_courses_many(np.array([b[0] for b in boats]), np.array([b[1] for b in boats]), p)
+    assert len(got) == len(boats)
+    for (phi, psi), courses in zip(boats, got, strict=True):
+        assert courses.dtype == np.float64
+        assert courses.tolist() == candidate_courses(phi, psi, p).tolist()
+
+
+def _box(lo_x: float, w_x: float, lo_y: float, w_y: float) -> np.ndarray:
+    return np.array([[lo_x, lo_x + w_x], [lo_y, lo_y + w_y]])
+
+
+_coord = st.floats(-500.0, 500.0, allow_subnormal=False)
+_width = st.floats(0.0, 100.0, allow_subnormal=False)
+_vel = st.tuples(st.floats(-5.0, 5.0), st.floats(0.0, 5.0), st.floats(-5.0, 5.0), st.floats(0.0, 5.0))
+
+
+@given(
+    st.lists(st.sampled_from([0.0, 10.0, 35.0, 50.0, 100.0, 120.0, 300.0, 600.0]), min_size=1, max_size=4),
+    st.lists(st.tuples(_vel, st.tuples(_coord, _width, _coord, _width)), min_size=1, max_size=3),
+    st.lists(st.booleans(), min_size=3, max_size=3),
+    st.integers(1, 3),
+    st.sampled_from([0.0, 20.0, 50.0, 400.0]),
+)
+def test_windows_batch_is_the_hull_over_every_piece(
+    cuts: list[float],
+    boxes: list[tuple[tuple[float, float, float, float], tuple[float, float, float, float]]],
+    bounded: list[bool],
+    k: int,
+    first: float,
+) -> None:
+    """windows_batch (each set of windows over its own pieces, the one-piece short cut) gives the floats of
+    the hull over every piece in one call without the short cut, for shared piece times; pieces from
+    ``first`` on (the windows before it carry the last piece)."""
+    grid = ((0.0, 35.0), (35.0, 50.0), (50.0, 120.0), (120.0, 360.0), (360.0, 600.0))
+    ends = sorted({first, 600.0, *(c for c in cuts if c > first)})
+    pieces = []
+    for n, (t0, t1) in enumerate(itertools.pairwise(ends)):
+        va, vb = boxes[n % len(boxes)]
+        a = np.stack([_box(va[0] + j, va[1], va[2], va[3]) for j in range(k)])
+        b = np.stack([_box(vb[0], vb[1] + j, vb[2], vb[3]) for j in range(k)])
+        pieces.append((t0, t1, a, b))
+    regions = [
+        _box(pieces[n][3][0, 0, 0] - 50.0, 400.0, pieces[n][3][0, 1, 0] - 50.0, 400.0) if bounded[n % 3] else None
+        for n in range(len(pieces))
+    ]
+    for reg in (None, regions):
+        got = windows_batch(pieces, grid, reg)
+        want = _windows_batch(pieces, grid, reg, one_piece=False)
+        for g, w in zip(got, want, strict=True):
+            assert g.shape == w.shape
+            assert np.array_equal(g, w)
+            assert np.array_equal(np.signbit(g), np.signbit(w))
