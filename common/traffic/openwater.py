@@ -35,10 +35,11 @@ ulp); tests/unit/test_openwater.py checks R against every box of random boats an
 exact (Fraction) arithmetic.
 
 The verdicts are the engine's own (the same fields and state changes: tests compare the cycle with and
-without the fast path on random fleets, and vcheck on the bench fleets). The fleet and AIS tests are
-superset tests: a pair of squares is apart only if some axis separates them by more than both safety
-distances plus 1 m; :func:`overlapping`'s grid never calls boxes with a common point apart (a common point's
-cell index lies within both boxes' index ranges: the float operations are monotone).
+without the fast path on random fleets, and ``python -m tests.bench.traffic_probe compare`` on the bench
+fleets). The fleet and AIS tests are superset tests: a pair of squares is apart only if some axis separates
+them by more than both safety distances plus 1 m; :func:`overlapping`'s grid never calls boxes with a common
+point apart (a common point's cell index lies within both boxes' index ranges: the float operations are
+monotone).
 """
 
 from __future__ import annotations
