@@ -31,7 +31,7 @@ from services.bus.base import JSON, TEXT, Bus, LivelinessEvent, Query, Reply, Sa
 from services.bus.fake import FakeBus, FakeNetwork
 from services.bus.keyexpr import check_key_expr, intersects
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from tests.integration.conftest import ROOT, RouterProcess, free_port, publish_until, wait_for
+from tests.integration.conftest import ROOT, RouterProcess, free_port, poll, publish_until, wait_for
 
 
 class Crashable(Protocol):
@@ -711,20 +711,11 @@ def probe_liveliness(owner: Bus, keys: KeySpace, events: Events, timeout_s: floa
         key = keys.alive("probe", f"p{next(ids)}")
         token = owner.declare_token(key)
         try:
-            return bool(_poll(lambda: events.has(key, True), 0.3))
+            return bool(poll(lambda: events.has(key, True), 0.3, interval_s=0.01))
         finally:
             token.close()
 
     wait_for(seen, timeout_s, "liveliness subscription")
-
-
-def _poll(condition: Callable[[], bool], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() >= deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 def test_a_crashed_owner_is_reported_dead(harness: Harness) -> None:
