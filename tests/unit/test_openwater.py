@@ -53,6 +53,19 @@ def _feed(eng: TrafficEngine, rng_seed: int, t: float) -> None:
         eng.ingest_nmea(ais(300_000_000 + j, x, y, float(rng.uniform(0, 360)), float(rng.uniform(0, 9)), t - 1.0), t)
 
 
+def _count_fast_path(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Record, per call of the open-water pass, how many boats it decided."""
+    taken: list[int] = []
+    original = TrafficEngine._open_water_verdicts
+
+    def counting(self: TrafficEngine, *args: object) -> object:
+        taken.append(len(args[1]))  # type: ignore[arg-type]
+        return original(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(engine_module.TrafficEngine, "_open_water_verdicts", counting)
+    return taken
+
+
 @pytest.mark.parametrize("seed", range(16))
 def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """The cycle with the fast path, without it (every boat proven in its group) and the straightforward one
@@ -62,14 +75,7 @@ def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.M
     full.open_water = False
     for eng in (fast, full, reference):
         _feed(eng, seed, 100.0)
-    taken: list[int] = []
-    original = TrafficEngine._open_water_verdicts
-
-    def counting(self: TrafficEngine, *args: object) -> object:
-        taken.append(len(args[1]))  # type: ignore[arg-type]
-        return original(self, *args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(engine_module.TrafficEngine, "_open_water_verdicts", counting)
+    taken = _count_fast_path(monkeypatch)
     for k in range(3):
         t = 100.0 + 60.0 * k
         if k:
@@ -85,14 +91,7 @@ def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.M
 
 def test_the_fast_path_is_taken(monkeypatch: pytest.MonkeyPatch) -> None:
     """The comparison above is only worth something if the fast path decides boats in those fleets."""
-    taken: list[int] = []
-    original = TrafficEngine._open_water_verdicts
-
-    def counting(self: TrafficEngine, *args: object) -> object:
-        taken.append(len(args[1]))  # type: ignore[arg-type]
-        return original(self, *args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(engine_module.TrafficEngine, "_open_water_verdicts", counting)
+    taken = _count_fast_path(monkeypatch)
     for seed in range(16):
         eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
         _feed(eng, seed, 100.0)
