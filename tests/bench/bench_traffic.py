@@ -12,9 +12,11 @@ Rows:
    boats near traffic"; reported against the same target). Rows: boxes and proofs (wall
    and CPU), end to end (AIS ingest, boxes, proofs, verdicts and snapshot encoded), and the cycle's memory
    high-water mark (tracemalloc peak, numpy buffers included, on a fresh engine with the same inputs; and the
-   process's resident-set high-water mark, ``ru_maxrss``, before and after the timed cycle). Baseline: the raw
-   :func:`common.collision.collision_free` of the same pairs measured in the same run (every boat's line box
-   against every contact and boat, one window, k = 1), with no pre-filter, dates, frames or plans.
+   process's resident-set high-water mark, ``ru_maxrss``, before and after the first timed cycle). The
+   cycle is timed as the baseline is: the best of three runs, each on a fresh engine fed the same inputs.
+   Baseline: the raw :func:`common.collision.collision_free` of the same pairs measured in the same run
+   (every boat's line box against every contact and boat, one window, k = 1), with no pre-filter, dates,
+   frames or plans.
 2. Sustained AIS ingest through Zenoh: a publisher process puts NMEA chunks (the simulator's way: one
    sample per tick holding many sentences) through a router to a traffic service's ingest path (queue,
    time stamping, contact table), sentences/s. Target >= 50,000/s. Baseline: the same sentences decoded
@@ -61,6 +63,7 @@ SPREAD_M = 15_000.0  # the typical cycle's open-water fleet: a grid this far apa
 WORST_TARGET_S = 1.0
 TYPICAL_RATIO = 3.0
 INGEST_TARGET = 50_000.0
+CYCLE_RUNS = 3
 
 
 def _latlon(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -184,17 +187,25 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
     statuses, missions = _fleet(rng, kind)
     lines = _nmea(rng, 999.0)
     progress(f"{kind}: fleet of {N_BOATS} boats, {len(lines)} AIS sentences")
-    eng = _engine(statuses, missions)
-    t0 = time.perf_counter()
-    _ingest(eng, lines)
-    t_ingest = time.perf_counter() - t0
-    rss_before = _rss_mb()
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    result = eng.cycle(1000.0)
-    t_cycle = time.perf_counter() - t0
-    cpu_cycle = time.process_time() - c0
-    rss_after = _rss_mb()
+    # The cycle is timed as the kernel is (the best of CYCLE_RUNS), each run on a fresh engine fed the same
+    # inputs: a first cycle, every contact boxed and every proof run from nothing.
+    t_cycle = cpu_cycle = t_ingest = math.inf
+    rss_before = rss_after = 0.0
+    for run in range(CYCLE_RUNS):
+        eng = _engine(statuses, missions)
+        t0 = time.perf_counter()
+        _ingest(eng, lines)
+        t_ingest = min(t_ingest, time.perf_counter() - t0)
+        if run == 0:
+            rss_before = _rss_mb()
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        result = eng.cycle(1000.0)
+        t_cycle = min(t_cycle, time.perf_counter() - t0)
+        cpu_cycle = min(cpu_cycle, time.process_time() - c0)
+        if run == 0:
+            rss_after = _rss_mb()
+        progress(f"{kind} cycle {run + 1}/{CYCLE_RUNS}: {t_cycle * 1e3:.0f} ms best so far")
     t0 = time.perf_counter()
     payloads = [encode(v) for v in result.verdicts] + [encode(result.snapshot)]
     t_encode = time.perf_counter() - t0
