@@ -67,7 +67,7 @@ from common.frames import (
     wrap_lon_deg,
     wrap_pi_array_unchecked,
 )
-from common.geodesy import distance_m, line_frame
+from common.geodesy import distance_m, enu_from_lonlat, line_frame
 from common.intervals import sub_up
 from common.messages import (
     MAX_CONTACTS,
@@ -85,6 +85,7 @@ from common.messages import (
     wire_ais_name,
 )
 from common.traffic.decide import decide, fleet_roles, resume_time
+from common.traffic.grouping import partition
 from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
@@ -257,6 +258,9 @@ class _Batch:
 
 
 _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+# The cycle groups its boats in its own frame within this fraction of cluster_m, then checks cluster_m in each
+# group's frame: the two frames' distances differ by the map's distortion, 1e-3 of 40 km some 300 km away.
+_GROUP_SLACK = 0.99
 
 
 def box_mid(x: Array) -> Array:
@@ -680,8 +684,9 @@ class TrafficEngine:
         (raises :class:`CycleCancelledError`).
 
         ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
-        Boats are grouped in cells of ``cluster_m``; each group is proven in its own flat frame (centred on
-        it: the map's distortion bounds stay small) against every contact within reach. Boats are decided
+        Boats are grouped (:meth:`groups`: each within ``cluster_m`` of its group's frame origin); each group
+        is proven in its own flat frame (centred on it: the map's distortion bounds stay small) against every
+        contact within reach. Boats are decided
         one after the other (sorted by id); a boat decided earlier in the cycle is a contact of the later
         ones with its new plan (so two fleet boats meeting do not both anchor forever).
 
@@ -710,22 +715,14 @@ class TrafficEngine:
         if not mine:
             return CycleResult((), snapshot, stats)
         stats.fleet_contacts = len(fleet)
-        # Cells of cluster_m in the global frame; each is proven in a frame of its own.
         # One projection of every fleet boat (array arithmetic: the floats of one call per boat).
         fleet_xy = frame.project_deg(
             np.array([b.status.lat_deg for b in fleet]), np.array([b.status.lon_deg for b in fleet])
         ).reshape(len(fleet), 2)
         xy = {b.boat_id: fleet_xy[n] for n, b in enumerate(fleet)}
-        cells: dict[tuple[int, int], list[FleetBoat]] = {}
-        if max(float(np.hypot(*xy[b.boat_id])) for b in mine) <= p.cluster_m:
-            cells[(0, 0)] = list(mine)  # all close to the frame's origin: one group, one frame
-        else:
-            for b in mine:
-                key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
-                cells.setdefault(key, []).append(b)
+        at = {b.boat_id: n for n, b in enumerate(fleet)}
+        groups, frames = self.groups(mine, fleet_xy[np.array([at[b.boat_id] for b in mine], dtype=np.intp)])
         verdicts: list[SafetyVerdict] = []
-        groups = list(cells.values())
-        frames = [self.frame_for(group) for group in groups]
         # Per group: its fleet contacts and AIS boxes (computed once, for the open-water test and the group).
         setup: dict[int, tuple[list[FleetBoat], ContactBoxes]] = {}
 
@@ -788,6 +785,51 @@ class TrafficEngine:
             verdicts += [decided[b.boat_id] for b in group]
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
+
+    def groups(
+        self, mine: Sequence[FleetBoat], xy: Array | None = None
+    ) -> tuple[list[list[FleetBoat]], list[LocalFrame]]:
+        """The boats ``mine`` (sorted by id) in the cycle's groups, and each group's frame (docs/traffic.md
+        §3.11.i): every boat within ``cluster_m`` of its group's frame origin (:meth:`frame_for` of the group),
+        each boat in exactly one group, the groups in the order of their first boat, each sorted by id.
+
+        :func:`common.traffic.grouping.partition` groups the boats in one flat frame (``xy``: their positions in
+        the cycle's frame, (N, 2); None: in :meth:`frame_for` of ``mine``) within a slightly smaller radius; the
+        radius is then checked in each group's own frame (distances from the origin are the great-circle ones:
+        the map is azimuthal equidistant), and a group beyond it is grouped again with a smaller radius (a lone
+        boat is at its own frame's origin)."""
+        p = self.params
+        if not mine:
+            return [], []
+        if xy is None:
+            xy = self.frame_for(mine).project_deg(
+                np.array([b.status.lat_deg for b in mine]), np.array([b.status.lon_deg for b in mine])
+            )
+        xy = np.asarray(xy, dtype=np.float64).reshape(len(mine), 2)
+        lonlat = np.radians(
+            np.array([[b.status.lon_deg, b.status.lat_deg] for b in mine], dtype=np.float64).reshape(len(mine), 2)
+        )
+        groups: list[list[FleetBoat]] = []
+        frames: list[LocalFrame] = []
+        todo = [(np.arange(len(mine), dtype=np.intp), p.cluster_m * _GROUP_SLACK)]
+        while todo:
+            part, radius = todo.pop()
+            found = [part[g] for g in partition(xy[part], radius)]
+            local = [self.frame_for([mine[n] for n in g.tolist()]) for g in found]
+            members = np.concatenate(found)
+            origins = np.array([f.origin for f in local], dtype=np.float64).reshape(len(found), 2)
+            d = enu_from_lonlat(np.repeat(origins, [g.size for g in found], axis=0), lonlat[members])
+            far = np.hypot(d[:, 0], d[:, 1]) > p.cluster_m
+            bounds = np.cumsum([0] + [g.size for g in found])
+            for k, g in enumerate(found):
+                if far[bounds[k] : bounds[k + 1]].any():
+                    todo.append((g, radius * _GROUP_SLACK))
+                else:
+                    groups.append([mine[n] for n in g.tolist()])
+                    frames.append(local[k])
+        first = {b.boat_id: n for n, b in enumerate(mine)}
+        by_first = sorted(range(len(groups)), key=lambda k: first[groups[k][0].boat_id])
+        return [groups[k] for k in by_first], [frames[k] for k in by_first]
 
     def _open_water_verdicts(
         self,

@@ -129,8 +129,9 @@ class EngineParams:
             forgotten.
         max_future_s: a status (or the clock) more than this ahead of the newest observation is rejected.
         max_jump_mps: a status implying a faster move since the previous one is rejected.
-        cluster_m: boats are proven in groups of this cell size, each in a flat frame centred on it (the
-            map's distortion bounds grow with the distance from the frame's origin).
+        cluster_m: boats are proven in groups, each in a flat frame centred on it, every boat within this
+            distance of its group's frame origin (the map's distortion bounds grow with the distance from the
+            frame's origin; :mod:`common.traffic.grouping`).
         reach_m: contacts farther than this from a group are left out of its proofs (a class A vessel at
             25 m/s covers 15 km in 10 minutes, our boats 4 km).
         box_params, table_params: of :mod:`common.ais`.

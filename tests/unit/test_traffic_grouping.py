@@ -1,0 +1,204 @@
+"""The cycle's groups (common/traffic/grouping.py, TrafficEngine.groups): every boat within cluster_m of its
+group's frame origin, every boat in exactly one group, a deterministic order; the bench's typical fleet gives
+its boats near traffic one group; and the verdicts of fleets grouped that way equal the reference cycle's."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from common.errors import InvalidArgumentError
+from common.geodesy import distance_m, lonlat_from_enu
+from common.messages import BoatStatus
+from common.traffic import EngineParams, TrafficEngine
+from common.traffic.grouping import GAP_FRACTION, partition
+from tests.unit.test_openwater import _count_fast_path
+from tests.unit.test_traffic_batch import _moved
+from tests.unit.test_traffic_engine import ais, mission, status
+
+
+def _check_partition(xy: np.ndarray, radius: float, groups: list[np.ndarray]) -> None:
+    every = np.concatenate(groups) if groups else np.zeros(0, dtype=np.intp)
+    assert np.array_equal(np.sort(every), np.arange(xy.shape[0]))  # each point in exactly one group
+    assert [int(g[0]) for g in groups] == sorted(int(g[0]) for g in groups)
+    for g in groups:
+        assert g.size
+        assert np.all(np.diff(g) > 0)
+        centre = xy[g].sum(axis=0) / g.size
+        far = float(np.hypot(*(xy[g] - centre).T).max())
+        assert far <= radius * (1.0 + 1e-9) + 1e-9 * float(np.abs(xy[g]).max(initial=0.0)), (far, radius)
+        if g.size > 1:  # no empty strip GAP_FRACTION of the radius wide between its points
+            assert (np.diff(np.sort(xy[g], axis=0), axis=0).max(axis=0) < GAP_FRACTION * radius).all()
+
+
+_clusters = st.lists(
+    st.tuples(
+        st.floats(-300_000.0, 300_000.0),
+        st.floats(-300_000.0, 300_000.0),
+        st.sampled_from([0.0, 10.0, 3_000.0, 30_000.0, 90_000.0]),
+        st.integers(1, 40),
+    ),
+    min_size=0,
+    max_size=6,
+)
+
+
+@given(clusters=_clusters, radius=st.sampled_from([1e-3, 500.0, 20_000.0, 40_000.0]), seed=st.integers(0, 2**16))
+@example(clusters=[(0.0, 0.0, 0.0, 5)], radius=1e-3, seed=0)  # coincident points: one group
+@example(clusters=[(1e5, 0.0, 1e-6, 30)], radius=1e-9 * 1e5, seed=0)  # spread near the coordinates' ulp
+def test_partition_keeps_every_point_within_the_radius_of_its_group(
+    clusters: list[tuple[float, float, float, int]], radius: float, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    xy = np.concatenate(
+        [np.array([[x, y]]) + rng.uniform(-s, s, (n, 2)) for x, y, s, n in clusters] or [np.zeros((0, 2))]
+    )
+    groups = partition(xy, radius)
+    _check_partition(xy, radius, groups)
+    again = partition(xy.copy(), radius)
+    assert len(again) == len(groups)
+    assert all(np.array_equal(a, b) for a, b in zip(again, groups, strict=True))
+
+
+def test_partition_cuts_across_open_water_and_keeps_a_cluster_whole() -> None:
+    """A square of boats (50 km wide: within 40 km of its middle) lying across where fixed 40 km cells would
+    cut it is one group; boats beyond a strip of open water wider than GAP_FRACTION of the radius are another."""
+    rng = np.random.default_rng(3)
+    square = rng.uniform(-25_000.0, 25_000.0, (20, 2))
+    gap = GAP_FRACTION * 40_000.0
+    beyond = np.array([[25_000.0 + gap + 1000.0, 0.0], [25_000.0 + gap + 5000.0, 2000.0]])
+    groups = partition(np.concatenate([square, beyond]), 40_000.0)
+    assert [g.tolist() for g in groups] == [list(range(20)), [20, 21]]
+
+
+@pytest.mark.parametrize(
+    ("xy", "radius"), [(np.zeros((3, 3)), 1.0), (np.array([[0.0, np.nan]]), 1.0), (np.zeros((1, 2)), 0.0)]
+)
+def test_partition_names_a_bad_argument(xy: np.ndarray, radius: float) -> None:
+    with pytest.raises(InvalidArgumentError):
+        partition(xy, radius)
+
+
+def _boat(n: int, lat: float, lon: float) -> BoatStatus:
+    return status(100.0, boat_id=f"b{n:03d}").model_copy(update={"lat_deg": lat, "lon_deg": lon, "mmsi": None})
+
+
+@given(
+    centre=st.tuples(st.floats(-75.0, 75.0), st.floats(-180.0, 180.0)),
+    clusters=_clusters,
+    cluster_m=st.sampled_from([5_000.0, 40_000.0, 150_000.0]),
+    seed=st.integers(0, 2**16),
+)
+@example(centre=(0.0, 179.9), clusters=[(0.0, 0.0, 90_000.0, 30)], cluster_m=40_000.0, seed=1)  # antimeridian
+@example(centre=(75.0, 0.0), clusters=[(0.0, 0.0, 90_000.0, 30), (300_000.0, 0.0, 0.0, 2)], cluster_m=40e3, seed=2)
+def test_every_boat_lies_within_cluster_m_of_its_groups_frame_origin(
+    centre: tuple[float, float], clusters: list[tuple[float, float, float, int]], cluster_m: float, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    origin = (math.radians(centre[1]), math.radians(centre[0]))
+    eng = TrafficEngine(EngineParams(cluster_m=cluster_m))
+    n = 0
+    for x, y, s, count in clusters:
+        for dx, dy in rng.uniform(-s, s, (count, 2)) if s else np.zeros((count, 2)):
+            lon, lat = lonlat_from_enu(origin, np.array([x + dx, y + dy]))
+            assert eng.on_status(_boat(n, math.degrees(float(lat)), math.degrees(float(lon)))) == ""
+            n += 1
+    mine = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    groups, frames = eng.groups(mine)
+    assert sorted(b.boat_id for g in groups for b in g) == [b.boat_id for b in mine]  # exactly once each
+    order = {b.boat_id: k for k, b in enumerate(mine)}
+    assert [order[g[0].boat_id] for g in groups] == sorted(order[g[0].boat_id] for g in groups)
+    for g, frame in zip(groups, frames, strict=True):
+        assert [order[b.boat_id] for b in g] == sorted(order[b.boat_id] for b in g)
+        assert frame == eng.frame_for(g)
+        for b in g:
+            point = (math.radians(b.status.lon_deg), math.radians(b.status.lat_deg))
+            assert distance_m(frame.origin, point) <= cluster_m * (1.0 + 1e-9)
+    again = eng.groups(mine)
+    assert [[b.boat_id for b in g] for g in again[0]] == [[b.boat_id for b in g] for g in groups]
+    assert again[1] == frames
+
+
+def test_the_bench_typical_fleet_proves_its_boats_near_traffic_in_one_group() -> None:
+    """The bench's "spread" fleet (tests/bench/bench_traffic.py): its 20 boats among the contacts, 50 km x 50 km
+    and across four fixed 40 km cells, are one group; the 980 in open water (a grid 15 km apart) are in groups
+    of their own, and the open-water fast path decides every one of them."""
+    from tests.bench.bench_traffic import _engine, _fleet
+
+    statuses, missions = _fleet(np.random.default_rng(11), "spread")
+    eng = _engine(statuses, missions)
+    mine = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    groups, _ = eng.groups(mine)
+    near = {f"b{i}" for i in range(20)}
+    assert sum(1 for g in groups if near & {b.boat_id for b in g}) == 1
+    assert any({b.boat_id for b in g} == near for g in groups)
+    assert len(groups) < 100  # fixed 40 km cells: 154
+
+
+def _feed_across_cells(eng: TrafficEngine, rng_seed: int, t: float) -> int:
+    """Boats among AIS traffic in a square up to 50 km wide (within 40 km of its middle, across where fixed
+    40 km cells would cut it), meeting each other too, and a few in open water beyond a strip of open water.
+    Returns how many boats are among the traffic (``b1`` on)."""
+    rng = np.random.default_rng(rng_seed)
+    half = float(rng.choice([3000.0, 25_000.0, 25_000.0, 25_000.0]))
+    spots = [(0.0, 0.0, half)] + [(half + 60_000.0 + 45_000.0 * k, 0.0, 2000.0) for k in range(int(rng.integers(1, 3)))]
+    n = 0
+    among = 0
+    for k, (cx, cy, s) in enumerate(spots):
+        for _ in range(int(rng.integers(3, 9) if k == 0 else rng.integers(1, 3))):
+            n += 1
+            x, y = cx + rng.uniform(-s, s), cy + rng.uniform(-s, s)
+            course = rng.uniform(0, 2 * np.pi)
+            end = (x + 3000.0 * np.cos(course), y + 3000.0 * np.sin(course))
+            cog = float((90.0 - np.degrees(course)) % 360.0)
+            bid = f"b{n}"
+            eng.on_mission(mission(bid, ((x, y), end)))
+            st_ = status(t, x, y, boat_id=bid, sog=float(rng.uniform(0.5, 5.0)), heading_deg=cog, cog_deg=cog)
+            assert eng.on_status(st_) == ""
+            if rng.random() < 0.8:
+                eng.on_wind(bid, t, float(rng.uniform(0, 360)), float(rng.uniform(2.0, 12.0)))
+        among = among or n
+    for j in range(int(rng.integers(3, 20))):
+        x, y = rng.uniform(-half - 2000.0, half + 2000.0, 2)
+        eng.ingest_nmea(ais(300_000_000 + j, x, y, float(rng.uniform(0, 360)), float(rng.uniform(0, 9)), t - 1.0), t)
+    return among
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_verdicts_of_fleets_grouped_across_cells_equal_the_reference(seed: int) -> None:
+    """Fleets whose boats near traffic span where fixed cells would cut them: the cycle with the open-water
+    fast path, without it, and the straightforward one (``batch_boats=False``) give the same verdicts and
+    figures, cycle after cycle."""
+    params = EngineParams(period_s=60.0, heard_s=0.0)
+    fast, full, reference = TrafficEngine(params), TrafficEngine(params), TrafficEngine(params, batch_boats=False)
+    full.open_water = False
+    for eng in (fast, full, reference):
+        _feed_across_cells(eng, seed, 100.0)
+    for k in range(3):
+        t = 100.0 + 60.0 * k
+        if k:
+            for eng in (fast, full, reference):
+                _moved(eng, t)
+        got, want, ref = fast.cycle(t), full.cycle(t), reference.cycle(t)
+        assert got.verdicts == want.verdicts == ref.verdicts
+        assert got.stats == want.stats == ref.stats
+
+
+def test_those_fleets_have_groups_across_cells(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The comparison above is only worth something if its fleets have groups among traffic that any grid of
+    fixed 40 km cells would have cut (more than 40 km wide on an axis), and boats the fast path decides."""
+    wide = 0
+    taken = _count_fast_path(monkeypatch)
+    for seed in range(10):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _feed_across_cells(eng, seed, 100.0)
+        eng.cycle(100.0)
+        for g, frame in zip(*eng.groups(sorted(eng.boats.values(), key=lambda b: b.boat_id)), strict=True):
+            xy = frame.project_deg(np.array([b.status.lat_deg for b in g]), np.array([b.status.lon_deg for b in g]))
+            wide += bool((xy.max(axis=0) - xy.min(axis=0) > 40_000.0).any())
+    assert wide >= 3, wide
+    assert sum(taken) >= 5, taken
