@@ -37,8 +37,11 @@ IndexArray = NDArray[np.intp]
 #: Below this many (trajectory x contact) pairs, one dense call over every window is cheaper than the
 #: pre-filtered call per window (each of which sets up the contacts' features and grid again): measured on
 #: the bench's typical cycle, a group of 4-17 boats against 3,000-10,000 contacts (up to ~100,000 pairs) is
-#: proven faster dense (docs/benchmarks.md, 2026-12-20).
-DENSE_PAIRS = 200_000
+#: proven faster dense (docs/benchmarks.md, 2026-12-20); and the spread fleet's one group of 20 boats among
+#: traffic (20 x 10,020 line pairs, just above 200,000: its lines went per window, its anchors dense, so both
+#: contact sides were prepared) is proven in about 2/3 of the time with every call dense (docs/benchmarks.md,
+#: "the groups").
+DENSE_PAIRS = 400_000
 
 
 @dataclass
