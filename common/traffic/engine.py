@@ -58,7 +58,7 @@ from common.ais import ContactTable, LocalFrame
 from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import AvoidanceState, step
-from common.errors import ServiceError
+from common.errors import InvalidArgumentError, ServiceError
 from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
@@ -68,7 +68,7 @@ from common.frames import (
     wrap_pi_array_unchecked,
 )
 from common.geodesy import distance_m, enu_from_lonlat, line_frame
-from common.intervals import sub_up
+from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, sub_up
 from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
@@ -107,7 +107,6 @@ from common.traffic.reach import (
     point_box,
     prod_up,
     safety_extra,
-    shift,
     square,
     sum_up,
     time_grid,
@@ -121,6 +120,7 @@ __all__ = [
     "CycleCancelledError",
     "TrafficEngine",
     "nominal_clearance",
+    "window_starts",
 ]
 
 Array = NDArray[np.float64]
@@ -502,6 +502,23 @@ def nominal_clearance_upto(  # noqa: PLR0917
     chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py)."""
     keep = ~nominal_far(own, con, k_of, c_of, enough_m)
     return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
+
+
+def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array) -> Array:
+    """(M, W, 2, 2): per contact and window w, ``grow(shift(b, a, starts_s[w], starts_s[w]), extra_m)`` (the
+    position box at the window's start widened by the contact's extra safety distance, rounded outward), every
+    window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
+    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0."""
+    t = np.asarray(starts_s, dtype=np.float64)
+    if (t < 0.0).any():
+        raise InvalidArgumentError("starts_s", "window starts must be >= 0")
+    t = t[None, :, None]
+    r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
+    out = np.empty((a.shape[0], t.shape[1], 2, 2))
+    with np.errstate(over="ignore", under="ignore"):
+        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
+        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
+    return out
 
 
 def readback_courses(courses_rad: Array) -> Array:
@@ -1024,8 +1041,6 @@ class TrafficEngine:
         ca = np.empty((n_con, len(grid), 2, 2))
         cb = np.empty((n_con, len(grid), 2, 2))
         ca[:m_ais] = a_ais[:, None]
-        for w, (g0, _) in enumerate(grid):
-            cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
         cs = np.empty(n_con)
         cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)[keep]
         con_mmsi: list[int | None] = ais.mmsi[keep].tolist()
@@ -1039,7 +1054,7 @@ class TrafficEngine:
         s_min = min(float(cs[:m_ais].min(initial=math.inf)), *fleet_cs.values()) if n_con else 0.0
         # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
         extra = safety_extra(cs, s_min)
-        cb[:m_ais] = grow(cb[:m_ais], extra[:m_ais, None])
+        cb[:m_ais] = window_starts(a_ais, b_ais, [g0 for g0, _ in grid], extra[:m_ais])
         # Window lengths rounded up (proofs.WindowedContacts).
         lengths = tuple(float(sub_up(g1, g0)) for g0, g1 in grid)
         proof = WindowedContacts(ca, cb, lengths, s_min, p.slices)

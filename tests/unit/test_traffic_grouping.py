@@ -202,3 +202,27 @@ def test_those_fleets_have_groups_across_cells(monkeypatch: pytest.MonkeyPatch) 
             wide += bool((xy.max(axis=0) - xy.min(axis=0) > 40_000.0).any())
     assert wide >= 3, wide
     assert sum(taken) >= 5, taken
+
+
+@given(seed=st.integers(0, 2**16), scale=st.sampled_from([1.0, 1e3, 1e6, 1e300]))
+@example(seed=0, scale=1e300)  # products beyond the largest float: +-inf outward, as shift's
+def test_window_starts_equals_grow_of_shift_per_window(seed: int, scale: float) -> None:
+    """The one-group set-up's contact boxes at every window start (engine.window_starts) are, bit for bit, the
+    outward-rounded ``grow(shift(b, a, g0, g0), extra)`` of each window (common/box.py, tested against exact
+    arithmetic in tests/unit/test_box.py)."""
+    from common.box import grow, shift
+    from common.traffic.engine import window_starts
+    from common.traffic.reach import time_grid
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(0, 30))
+    a = np.sort(rng.normal(0.0, 5.0, (m, 2, 2)), axis=-1)
+    b = np.sort(rng.normal(0.0, scale, (m, 2, 2)), axis=-1)
+    extra = np.abs(rng.normal(0.0, 50.0, m)) * (rng.random(m) < 0.7)
+    starts = [g0 for g0, _ in time_grid(EngineParams())]
+    got = window_starts(a, b, starts, extra)
+    for w, g0 in enumerate(starts):
+        want = grow(shift(b, a, g0, g0), extra)
+        assert np.array_equal(got[:, w], want, equal_nan=True)
+    with pytest.raises(InvalidArgumentError):
+        window_starts(a, b, [-1.0], extra)
