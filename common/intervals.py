@@ -106,8 +106,7 @@ Array = NDArray[np.float64]
 def _step(x: Array, toward: float) -> Array:
     # Stepping from the largest float to infinity (or across the subnormals) is intended, not an error.
     with np.errstate(over="ignore", under="ignore"):
-        out: Array = np.nextafter(x, toward)
-    return out
+        return _outward(x, toward)
 
 
 def next_down(x: ArrayLike) -> Array:
@@ -223,61 +222,89 @@ def mul_bounds(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayLik
 # One step outward (module docstring): np.nextafter of one round-to-nearest result.
 
 _DOWN, _UP = -np.inf, np.inf
+#: From this many entries on, the step is taken on the floats' bits (:func:`_outward`): numpy's nextafter
+#: costs ~10-14 ns an entry, ten times an add; below it, its one call is cheaper than the few passes.
+FAST_STEP_MIN = 2048
+_NEG_ZERO_BITS = np.iinfo(np.int64).min
+
+
+def _outward(x: Array | float, toward: float) -> Array:
+    """``np.nextafter(x, toward)`` for ``toward`` = +-inf, bit for bit (tests/unit/test_intervals.py).
+
+    A float64's bits, read as an int64, are ordered as the floats are for one sign and reversed for the
+    other, so the next float toward +inf is ``bits + 1`` for ``+0.0 <= x`` and ``bits - 1`` for ``x <= -0.0``
+    (``bits >> 63 | 1`` is that +-1), the next toward -inf the opposite; finite x only, and not the zero that
+    crosses the sign (``-0.0`` up, ``+0.0`` down: the smallest subnormal of the other sign); arrays with an
+    infinity or a NaN take numpy's nextafter."""
+    if type(x) is not np.ndarray or x.dtype != np.float64 or x.size < FAST_STEP_MIN or abs(toward) != np.inf:
+        return np.nextafter(x, toward)
+    if not np.isfinite(x).all():
+        return np.nextafter(x, toward)
+    b = x.view(np.int64)
+    step = (b >> 63) | 1
+    if toward > 0:
+        out, cross, to = b + step, _NEG_ZERO_BITS, 1  # -0.0 up: the smallest subnormal, bits 1
+    else:
+        out, cross, to = b - step, 0, _NEG_ZERO_BITS + 1  # +0.0 down: its negative
+    at = b == cross
+    if at.any():
+        out[at] = to
+    return out.view(np.float64)
 
 
 def fast_add_down(x: Array | float, y: Array | float) -> Array:
     """A float ``<= x + y`` (exact real sum): the rounded sum one step down (one ulp looser than :func:`add_down`)."""
-    out: Array = np.nextafter(x + y, _DOWN)
+    out: Array = _outward(x + y, _DOWN)
     return out
 
 
 def fast_add_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x + y`` (exact real sum): the rounded sum one step up (see :func:`fast_add_down`)."""
-    out: Array = np.nextafter(x + y, _UP)
+    out: Array = _outward(x + y, _UP)
     return out
 
 
 def fast_sub_down(x: Array | float, y: Array | float) -> Array:
     """A float ``<= x - y`` (exact real difference), one step below the rounded difference."""
-    out: Array = np.nextafter(x - y, _DOWN)
+    out: Array = _outward(x - y, _DOWN)
     return out
 
 
 def fast_sub_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x - y`` (exact real difference), one step above the rounded difference."""
-    out: Array = np.nextafter(x - y, _UP)
+    out: Array = _outward(x - y, _UP)
     return out
 
 
 def fast_mul_down(x: Array | float, y: Array | float) -> Array:
     """A float ``<= x * y`` (exact real product of finite floats), one step below the rounded product."""
-    out: Array = np.nextafter(x * y, _DOWN)
+    out: Array = _outward(x * y, _DOWN)
     return out
 
 
 def fast_mul_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x * y`` (exact real product of finite floats), one step above the rounded product."""
-    out: Array = np.nextafter(x * y, _UP)
+    out: Array = _outward(x * y, _UP)
     return out
 
 
 def fast_div_up(x: Array | float, y: Array | float) -> Array:
     """A float ``>= x / y`` (exact real quotient of finite floats, ``y != 0``), one step above the rounded one."""
-    out: Array = np.nextafter(x / y, _UP)
+    out: Array = _outward(x / y, _UP)
     return out
 
 
 def mul_out(x: Array | float, f: Array | float, direction: int) -> Array:
     """``x * f`` rounded outward one step: down for ``direction`` -1 (``x`` a lower bound), up for +1 (an
     upper bound), so a scaled bound stays a bound (:func:`fast_mul_down`, :func:`fast_mul_up`)."""
-    out: Array = np.nextafter(x * f, direction * np.inf)
+    out: Array = _outward(x * f, direction * np.inf)
     return out
 
 
 def fast_scale(lo: Array | float, hi: Array | float, c: Array | float) -> tuple[Array, Array]:
     """``[lo, hi] * c`` for a real (point) ``c`` of any sign, rounded outward one step: ``(lower, upper)``."""
     p, q = lo * c, hi * c
-    return np.nextafter(np.minimum(p, q), _DOWN), np.nextafter(np.maximum(p, q), _UP)
+    return _outward(np.minimum(p, q), _DOWN), _outward(np.maximum(p, q), _UP)
 
 
 def step_down(x: float) -> float:

@@ -432,3 +432,73 @@ def test_from_box_to_box_and_immutability() -> None:
     with pytest.raises(AttributeError):
         a.lo = np.zeros(1)  # type: ignore[misc]
     assert repr(Interval(1.0, 2.0)) == "Interval([1.0, 2.0])"
+
+
+# -- the one-step rounding on the floats' bits (intervals._outward, arrays of FAST_STEP_MIN entries or more) --
+_TINY, _NORMAL, _BIG = 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308
+_EDGES = np.array([0.0, -0.0, _TINY, -_TINY, _NORMAL, -_NORMAL, 1.0, -1.0, _BIG, -_BIG, np.inf, -np.inf, np.nan])
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.all((a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))))
+
+
+@given(seed=st.integers(0, 2**32 - 1), edge=st.sampled_from([None, *range(len(_EDGES))]))
+@example(seed=0, edge=1)  # -0.0 (crosses the sign going up)
+@example(seed=0, edge=0)  # +0.0 (crosses it going down)
+@example(seed=0, edge=10)  # +inf
+def test_next_up_and_down_of_large_arrays_are_numpys_nextafter_bit_for_bit(seed: int, edge: int | None) -> None:
+    from common.intervals import FAST_STEP_MIN
+
+    rng = np.random.default_rng(seed)
+    n = FAST_STEP_MIN + int(rng.integers(0, 3000))
+    kind = seed % 3
+    if kind == 0:  # any bit pattern: NaNs, infinities, subnormals, both zeros
+        x = rng.integers(np.iinfo(np.int64).min, np.iinfo(np.int64).max, n, dtype=np.int64).view(np.float64)
+    elif kind == 1:  # finite values of every magnitude (the bit path)
+        x = rng.normal(size=n) * np.exp2(rng.integers(-1074, 1000, n).astype(np.float64))
+    else:  # coordinates and speeds (the engine's)
+        x = rng.normal(0.0, 1e5, n)
+    if edge is not None:
+        x[int(rng.integers(0, n))] = _EDGES[edge]
+    with np.errstate(all="ignore"):
+        assert _same_bits(next_up(x), np.nextafter(x, np.inf))
+        assert _same_bits(next_down(x), np.nextafter(x, -np.inf))
+
+
+@given(seed=st.integers(0, 2**32 - 1))
+def test_fast_variants_of_large_arrays_step_as_numpys_nextafter(seed: int) -> None:
+    from common.intervals import (
+        FAST_STEP_MIN,
+        fast_add_down,
+        fast_add_up,
+        fast_div_up,
+        fast_mul_down,
+        fast_mul_up,
+        fast_scale,
+        fast_sub_down,
+        fast_sub_up,
+        mul_out,
+    )
+
+    rng = np.random.default_rng(seed)
+    n = FAST_STEP_MIN + int(rng.integers(0, 3000))
+    x, y = rng.normal(0.0, 1e4, n), rng.normal(0.0, 10.0, n)
+    y[int(rng.integers(0, n))] = -x[0]  # an exact zero (+0.0: crosses the sign going down)
+    up, down = np.inf, -np.inf
+    with np.errstate(all="ignore"):
+        pairs = [
+            (fast_add_down(x, y), np.nextafter(x + y, down)),
+            (fast_add_up(x, y), np.nextafter(x + y, up)),
+            (fast_sub_down(x, y), np.nextafter(x - y, down)),
+            (fast_sub_up(x, y), np.nextafter(x - y, up)),
+            (fast_mul_down(x, y), np.nextafter(x * y, down)),
+            (fast_mul_up(x, y), np.nextafter(x * y, up)),
+            (fast_div_up(x, y), np.nextafter(x / y, up)),
+            (mul_out(x, y, -1), np.nextafter(x * y, down)),
+            (mul_out(x, y, 1), np.nextafter(x * y, up)),
+            (fast_scale(x, x + 1.0, -2.5)[0], np.nextafter(np.minimum(x * -2.5, (x + 1.0) * -2.5), down)),
+            (fast_scale(x, x + 1.0, -2.5)[1], np.nextafter(np.maximum(x * -2.5, (x + 1.0) * -2.5), up)),
+        ]
+    for got, want in pairs:
+        assert _same_bits(got, want)
