@@ -781,12 +781,13 @@ class TrafficEngine:
                 bool(fixes.afar.any()),
                 ais_of,
             )
+        avoidance = p.avoidance  # a new AvoidanceParams (validated) per use: once for the cycle's fast path
         for c, group in enumerate(groups):
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
             fast: dict[str, tuple[AvoidanceState, Action, float | None]] = {}
             for b in (b for b, ok in zip(group, clear[c].tolist(), strict=True) if ok):
-                state = step(b.avoidance, t, True, p.avoidance)
+                state = step(b.avoidance, t, True, avoidance)
                 if state[1] == "normal":
                     fast[b.boat_id] = state
             slow = [b for b in group if b.boat_id not in fast]
