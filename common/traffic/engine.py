@@ -724,7 +724,8 @@ class TrafficEngine:
         # The frame-independent part of the contact boxes, once for the cycle's frame and every group's.
         fixes = fix_table(self.table, t_s=t, params=p.box_params)
         ais = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
-        stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
+        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
+        stats.contacts = int(ais.mmsi.size - np.isin(ais.mmsi, fresh_arr).sum())
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais, self.table)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
         stats.boats = len(mine)
@@ -760,8 +761,6 @@ class TrafficEngine:
                     frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only),
                 )
             return setup[c]
-
-        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
 
         def ais_of(c: int) -> tuple[ContactBoxes, NDArray[np.bool_]]:
             local_ais = group_setup(c)[1]
