@@ -6,16 +6,20 @@ and every boat of a group lies within ``EngineParams.cluster_m`` of that origin 
 cycle allowed: 54 km off the origin an escape from an overtaking vessel was measured unprovable). Any grouping
 is sound (every bound is taken at each box's own distance from its frame's origin); fewer groups are cheaper
 (each boxes the contacts in its own frame and runs its own set-up and proofs), so the boats are split only
-where a group would exceed that radius or across open water (below).
+where a group would exceed that radius.
 
 :func:`partition` works in one flat frame (the cycle's): a group whose points all lie within the radius of
-their mean, with no empty strip at least ``GAP_FRACTION`` of the radius wide between them on an axis, is kept;
-any other is cut in two, across its widest such strip when there is one (open water between two clusters of
-boats: a group's candidate fleet contacts grow with its spread, docs/traffic.md §3.11.c, so joining distant
-clusters costs each the other's neighbourhood), else across the middle of its longer side. Every group is cut
-at most once per round, all of a round's groups at once (array operations, no Python step per boat). The
-engine then checks the radius in each group's own frame (the cycle's frame and the group's differ by the map's
-distortion) and partitions again any group beyond it (:meth:`common.traffic.TrafficEngine.groups`).
+their mean is kept; any other is cut in two, across its widest empty strip between points when that strip is
+at least ``GAP_FRACTION`` of the radius wide (open water between two clusters of boats: a cut there splits
+none of them), else across the middle of its longer side. Every group is cut at most once per round, all of a
+round's groups at once (array operations, no Python step per boat). The engine then checks the radius in each
+group's own frame (the cycle's frame and the group's differ by the map's distortion) and partitions again any
+group beyond it (:meth:`common.traffic.TrafficEngine.groups`).
+
+Groups that fit are not cut further, also across open water: a group's candidate fleet contacts are the boats
+within ``reach_m`` plus twice its spread of its centre (docs/traffic.md §3.11.c), and that cut-off is no bound
+on how far a boat without a known wind may sail (30.5 m/s, 18 km in the horizon): two such boats 30 km apart,
+in one group, are each other's contacts; in two groups of their own they were not (docs/traffic.md §3.11.i).
 """
 
 from __future__ import annotations
@@ -29,16 +33,15 @@ __all__ = ["GAP_FRACTION", "partition"]
 
 Array = NDArray[np.float64]
 
-#: An empty strip at least this fraction of the radius wide between a group's points cuts the group there.
+#: A group that does not fit is cut across an empty strip this fraction of the radius wide, if it has one.
 GAP_FRACTION = 0.5
 
 
 def partition(xy: Array, radius_m: float) -> list[NDArray[np.intp]]:
     """Groups of the points ``xy`` ((N, 2) metres in one flat frame, finite): arrays of indices into ``xy``,
     each ascending, the groups ordered by their first index; every point is in exactly one group and lies
-    within ``radius_m`` of its group's mean (the Euclidean distance of the frame), and no group has an empty
-    strip ``GAP_FRACTION * radius_m`` wide between its points on an axis (module docstring). Deterministic: a
-    function of ``xy`` and ``radius_m``.
+    within ``radius_m`` of its group's mean (the Euclidean distance of the frame); a group is cut only if it
+    does not fit (module docstring). Deterministic: a function of ``xy`` and ``radius_m``.
 
     Raises:
         InvalidArgumentError: naming ``xy`` for a wrong shape or non-finite values, ``radius_m`` when it is
@@ -60,6 +63,19 @@ def partition(xy: Array, radius_m: float) -> list[NDArray[np.intp]]:
         sizes = np.diff(np.append(starts, order.size))
         seg = np.repeat(np.arange(starts.size), sizes)
         pts = pts_all[order]
+        mean = np.add.reduceat(pts, starts, axis=0) / sizes[:, None]
+        rel = pts - mean[seg]
+        fits = np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) <= radius_m
+        for s in np.flatnonzero(fits).tolist():
+            out.append(np.sort(order[starts[s] : starts[s] + sizes[s]]))
+        if fits.all():
+            break
+        # The groups to cut (each of at least two distinct points: one point fits any radius).
+        keep = ~fits[seg]
+        order, pts = order[keep], pts[keep]
+        sizes = sizes[~fits]
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+        seg = np.repeat(np.arange(starts.size), sizes)
         # The widest gap between consecutive points of a group along each axis, and its middle.
         gap = np.empty((starts.size, 2))
         at = np.zeros((starts.size, 2))
@@ -70,23 +86,10 @@ def partition(xy: Array, radius_m: float) -> list[NDArray[np.intp]]:
             d[:-1] = v[1:] - v[:-1]
             d[starts[1:] - 1] = -np.inf  # no gap across two groups
             gap[:, axis] = np.maximum.reduceat(d, starts)
-            widest = np.flatnonzero((d == gap[seg, axis]) & (d > -np.inf))  # none in a group of one point
+            widest = np.flatnonzero(d == gap[seg, axis])  # every group to cut has two points: a finite gap
             first = widest[np.unique(seg[widest], return_index=True)[1]]  # the first widest gap of each group
             at[seg[first], axis] = 0.5 * (v[first] + v[first + 1])
         by_gap = gap.max(axis=1) >= gap_m
-        mean = np.add.reduceat(pts, starts, axis=0) / sizes[:, None]
-        rel = pts - mean[seg]
-        done = ~by_gap & (np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) <= radius_m)
-        for s in np.flatnonzero(done).tolist():
-            out.append(np.sort(order[starts[s] : starts[s] + sizes[s]]))
-        if done.all():
-            break
-        # The groups to cut (each of at least two distinct points: one point fits any radius, with no gap).
-        keep = ~done[seg]
-        order, pts = order[keep], pts[keep]
-        sizes, gap, at, by_gap = sizes[~done], gap[~done], at[~done], by_gap[~done]
-        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
-        seg = np.repeat(np.arange(starts.size), sizes)
         lo = np.minimum.reduceat(pts, starts, axis=0)
         hi = np.maximum.reduceat(pts, starts, axis=0)
         gap_axis = np.argmax(gap, axis=1)

@@ -25,10 +25,13 @@ from tests.unit.test_traffic_engine import ais, mission, status
 
 
 def _feed(eng: TrafficEngine, rng_seed: int, t: float) -> None:
-    """Boats among AIS traffic (near each other too) and boats in open water 25-40 km apart, some of those
+    """Boats among AIS traffic (near each other too) and boats in open water 45-60 km apart, some of those
     with a neighbour within reach; missions of one to three legs; winds known or not."""
     rng = np.random.default_rng(rng_seed)
-    spots = [(0.0, 0.0)] + [(30_000.0 * (1 + k % 4), 30_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
+    # 50 km apart: boats within cluster_m of one mean share a group (docs/traffic.md §3.11.i), whose candidate
+    # fleet contacts reach reach_m plus twice its spread; 30 km apart, their reach squares (up to ~26 km in a
+    # 12 m/s wind, later legs included) overlap and the fast path clears almost none of them.
+    spots = [(0.0, 0.0)] + [(50_000.0 * (1 + k % 4), 50_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
     n = 0
     for k, (cx, cy) in enumerate(spots):
         for _ in range(int(rng.integers(1, 4 if k else 5))):

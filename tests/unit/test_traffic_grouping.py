@@ -31,8 +31,6 @@ def _check_partition(xy: np.ndarray, radius: float, groups: list[np.ndarray]) ->
         centre = xy[g].sum(axis=0) / g.size
         far = float(np.hypot(*(xy[g] - centre).T).max())
         assert far <= radius * (1.0 + 1e-9) + 1e-9 * float(np.abs(xy[g]).max(initial=0.0)), (far, radius)
-        if g.size > 1:  # no empty strip GAP_FRACTION of the radius wide between its points
-            assert (np.diff(np.sort(xy[g], axis=0), axis=0).max(axis=0) < GAP_FRACTION * radius).all()
 
 
 _clusters = st.lists(
@@ -64,15 +62,20 @@ def test_partition_keeps_every_point_within_the_radius_of_its_group(
     assert all(np.array_equal(a, b) for a, b in zip(again, groups, strict=True))
 
 
-def test_partition_cuts_across_open_water_and_keeps_a_cluster_whole() -> None:
+def test_partition_keeps_a_cluster_whole_and_cuts_across_open_water() -> None:
     """A square of boats (50 km wide: within 40 km of its middle) lying across where fixed 40 km cells would
-    cut it is one group; boats beyond a strip of open water wider than GAP_FRACTION of the radius are another."""
+    cut it is one group; with boats beyond a strip of open water wider than GAP_FRACTION of the radius (too
+    far for one group) the cut runs along that strip; boats across a narrower strip, all within the radius of
+    their mean, stay one group."""
     rng = np.random.default_rng(3)
     square = rng.uniform(-25_000.0, 25_000.0, (20, 2))
+    assert [g.tolist() for g in partition(square, 40_000.0)] == [list(range(20))]
     gap = GAP_FRACTION * 40_000.0
-    beyond = np.array([[25_000.0 + gap + 1000.0, 0.0], [25_000.0 + gap + 5000.0, 2000.0]])
+    beyond = np.array([[25_000.0 + gap + 20_000.0, 0.0], [25_000.0 + gap + 24_000.0, 2000.0]])
     groups = partition(np.concatenate([square, beyond]), 40_000.0)
     assert [g.tolist() for g in groups] == [list(range(20)), [20, 21]]
+    pair = np.array([[0.0, 0.0], [30_000.0, 0.0]])  # a 30 km strip, both 15 km from their mean: one group
+    assert [g.tolist() for g in partition(pair, 40_000.0)] == [[0, 1]]
 
 
 @pytest.mark.parametrize(
@@ -226,3 +229,21 @@ def test_window_starts_equals_grow_of_shift_per_window(seed: int, scale: float) 
         assert np.array_equal(got[:, w], want, equal_nan=True)
     with pytest.raises(InvalidArgumentError):
         window_starts(a, b, [-1.0], extra)
+
+
+def test_boats_without_wind_30_km_apart_are_one_group_and_each_others_contacts() -> None:
+    """Two boats without a known wind (boxed at the rated wind's 30.5 m/s, 18 km in the horizon) 30 km apart,
+    sailing at each other, with a third boat far away (the fleet is no single frame): they are one group (both
+    within cluster_m of their mean), so each is the other's contact and not both lines are proven; groups cut
+    across the 30 km of open water between them would prove both (the candidate contacts stop at reach_m)."""
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
+    for bid, x, course, end in (("b2", 0.0, 90.0, 40_000.0), ("b3", 30_000.0, 270.0, -10_000.0)):
+        eng.on_mission(mission(bid, ((x, 0.0), (end, 0.0))))
+        assert eng.on_status(status(100.0, x, 0.0, boat_id=bid, heading_deg=course, cog_deg=course)) == ""
+    eng.on_mission(mission("b4", ((300_000.0, 0.0), (303_000.0, 0.0))))
+    assert eng.on_status(status(100.0, 300_000.0, 0.0, boat_id="b4")) == ""
+    eng.on_wind("b4", 100.0, 0.0, 5.0)
+    groups, _ = eng.groups(sorted(eng.boats.values(), key=lambda b: b.boat_id))
+    assert [[b.boat_id for b in g] for g in groups] == [["b2", "b3"], ["b4"]]
+    verdicts = {v.boat_id: v for v in eng.cycle(100.0).verdicts}
+    assert not all(verdicts[b].action == "normal" and verdicts[b].proven_safe for b in ("b2", "b3"))
