@@ -126,7 +126,7 @@ def test_every_boat_lies_within_cluster_m_of_its_groups_frame_origin(
     assert again[1] == frames
 
 
-def test_the_bench_typical_fleet_proves_its_boats_near_traffic_in_one_group() -> None:
+def test_the_bench_typical_fleet_proves_its_boats_near_traffic_in_one_group(monkeypatch: pytest.MonkeyPatch) -> None:
     """The bench's "spread" fleet (tests/bench/bench_traffic.py): its 20 boats among the contacts, 50 km x 50 km
     and across four fixed 40 km cells, are one group; the 980 in open water (a grid 15 km apart) are in groups
     of their own, and the open-water fast path decides every one of them."""
@@ -140,6 +140,16 @@ def test_the_bench_typical_fleet_proves_its_boats_near_traffic_in_one_group() ->
     assert sum(1 for g in groups if near & {b.boat_id for b in g}) == 1
     assert any({b.boat_id for b in g} == near for g in groups)
     assert len(groups) < 100  # fixed 40 km cells: 154
+    fast: list[str] = []
+    original = TrafficEngine._open_water_verdicts
+
+    def recording(self: TrafficEngine, *args: object) -> object:
+        fast.extend(b.boat_id for b in args[1])  # type: ignore[attr-defined]
+        return original(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(TrafficEngine, "_open_water_verdicts", recording)
+    eng.cycle(1000.0)
+    assert {b.boat_id for b in mine} - near <= set(fast)
 
 
 def _feed_across_cells(eng: TrafficEngine, rng_seed: int, t: float) -> int:
