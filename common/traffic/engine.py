@@ -737,18 +737,21 @@ class TrafficEngine:
         fleet_xy = frame.project_deg(
             np.array([b.status.lat_deg for b in fleet]), np.array([b.status.lon_deg for b in fleet])
         ).reshape(len(fleet), 2)
-        xy = {b.boat_id: fleet_xy[n] for n, b in enumerate(fleet)}
         at = {b.boat_id: n for n, b in enumerate(fleet)}
-        groups, frames = self.groups(mine, fleet_xy[np.array([at[b.boat_id] for b in mine], dtype=np.intp)])
+        mine_rows = np.array([at[b.boat_id] for b in mine], dtype=np.intp)
+        parts, frames = self._group_parts(mine, fleet_xy[mine_rows])
+        groups = [[mine[n] for n in part.tolist()] for part in parts]
+        cells = [mine_rows[part] for part in parts]  # each group's boats, rows of fleet_xy
         verdicts: list[SafetyVerdict] = []
         # Per group: its fleet contacts and AIS boxes (computed once, for the open-water test and the group).
         setup: dict[int, tuple[list[FleetBoat], ContactBoxes]] = {}
 
         def group_setup(c: int) -> tuple[list[FleetBoat], ContactBoxes]:
             if c not in setup:
-                group, local = groups[c], frames[c]
-                centre = np.mean([xy[b.boat_id] for b in group], axis=0)
-                spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
+                local = frames[c]
+                own = fleet_xy[cells[c]]
+                centre = np.mean(own, axis=0)
+                spread = float(np.hypot(own[:, 0] - centre[0], own[:, 1] - centre[1]).max())
                 reach = spread + p.reach_m
                 d_centre = np.hypot(*(fleet_xy - centre).T)
                 near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
@@ -770,10 +773,9 @@ class TrafficEngine:
         if self.open_water and self.batch_boats:
             # Boats apart from everything (openwater.py): their verdicts without the group's proofs, the
             # others' proofs as they would be with them (docs/traffic.md §3.11, "The open-water fast path").
-            index = {b.boat_id: n for n, b in enumerate(fleet)}
             ow = OpenWater.of(p, t, fleet, [self._wind(b)[1] for b in fleet], window_max_s(time_grid(p)))
             clear = ow.select(
-                [np.array([index[b.boat_id] for b in group], dtype=np.intp) for group in groups],
+                cells,
                 np.array([f.origin for f in frames], dtype=np.float64).reshape(len(groups), 2),
                 fleet_xy,
                 fixes.unit,
@@ -815,18 +817,24 @@ class TrafficEngine:
         radius is then checked in each group's own frame (distances from the origin are the great-circle ones:
         the map is azimuthal equidistant), and a group beyond it is grouped again with a smaller radius (a lone
         boat is at its own frame's origin)."""
-        p = self.params
         if not mine:
             return [], []
         if xy is None:
             xy = self.frame_for(mine).project_deg(
                 np.array([b.status.lat_deg for b in mine]), np.array([b.status.lon_deg for b in mine])
             )
-        xy = np.asarray(xy, dtype=np.float64).reshape(len(mine), 2)
+        parts, frames = self._group_parts(mine, np.asarray(xy, dtype=np.float64).reshape(len(mine), 2))
+        return [[mine[n] for n in part.tolist()] for part in parts], frames
+
+    def _group_parts(self, mine: Sequence[FleetBoat], xy: Array) -> tuple[list[NDArray[np.intp]], list[LocalFrame]]:
+        """:meth:`groups` as positions into ``mine`` (ascending arrays), ``xy`` given."""
+        p = self.params
+        if not mine:
+            return [], []
         lonlat = np.radians(
             np.array([[b.status.lon_deg, b.status.lat_deg] for b in mine], dtype=np.float64).reshape(len(mine), 2)
         )
-        groups: list[list[FleetBoat]] = []
+        parts: list[NDArray[np.intp]] = []
         frames: list[LocalFrame] = []
         todo = [(np.arange(len(mine), dtype=np.intp), p.cluster_m * _GROUP_SLACK)]
         while todo:
@@ -842,11 +850,10 @@ class TrafficEngine:
                 if far[bounds[k] : bounds[k + 1]].any():
                     todo.append((g, radius * _GROUP_SLACK))
                 else:
-                    groups.append([mine[n] for n in g.tolist()])
+                    parts.append(g)
                     frames.append(local[k])
-        first = {b.boat_id: n for n, b in enumerate(mine)}
-        by_first = sorted(range(len(groups)), key=lambda k: first[groups[k][0].boat_id])
-        return [groups[k] for k in by_first], [frames[k] for k in by_first]
+        by_first = sorted(range(len(parts)), key=lambda k: int(parts[k][0]))
+        return [parts[k] for k in by_first], [frames[k] for k in by_first]
 
     def _open_water_verdicts(
         self,
