@@ -703,9 +703,9 @@ class TrafficEngine:
         ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
         Boats are grouped (:meth:`groups`: each within ``cluster_m`` of its group's frame origin); each group
         is proven in its own flat frame (centred on it: the map's distortion bounds stay small) against every
-        contact within reach. Boats are decided
-        one after the other (sorted by id); a boat decided earlier in the cycle is a contact of the later
-        ones with its new plan (so two fleet boats meeting do not both anchor forever).
+        contact within reach. Boats are decided one after the other (group by group, by id within each); a
+        boat decided earlier in the cycle is a contact of the later ones with its new plan (so two fleet boats
+        meeting do not both anchor forever).
 
         Raises:
             InvalidArgumentError: naming ``t_s`` when it is not finite.
