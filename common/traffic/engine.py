@@ -58,7 +58,7 @@ from common.ais import ContactTable, LocalFrame
 from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import AvoidanceState, step
-from common.errors import ServiceError
+from common.errors import InvalidArgumentError, ServiceError
 from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
@@ -67,8 +67,8 @@ from common.frames import (
     wrap_lon_deg,
     wrap_pi_array_unchecked,
 )
-from common.geodesy import distance_m, line_frame
-from common.intervals import sub_up
+from common.geodesy import distance_m, enu_from_lonlat, line_frame
+from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, sub_up
 from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
@@ -85,6 +85,7 @@ from common.messages import (
     wire_ais_name,
 )
 from common.traffic.decide import decide, fleet_roles, resume_time
+from common.traffic.grouping import partition
 from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
 from common.traffic.proofs import WindowedContacts
@@ -106,7 +107,6 @@ from common.traffic.reach import (
     point_box,
     prod_up,
     safety_extra,
-    shift,
     square,
     sum_up,
     time_grid,
@@ -120,6 +120,7 @@ __all__ = [
     "CycleCancelledError",
     "TrafficEngine",
     "nominal_clearance",
+    "window_starts",
 ]
 
 Array = NDArray[np.float64]
@@ -257,6 +258,9 @@ class _Batch:
 
 
 _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+# The cycle groups its boats in its own frame within this fraction of cluster_m, then checks cluster_m in each
+# group's frame: the two frames' distances differ by the map's distortion, 1e-3 of 40 km some 300 km away.
+_GROUP_SLACK = 0.99
 
 
 def box_mid(x: Array) -> Array:
@@ -500,6 +504,23 @@ def nominal_clearance_upto(  # noqa: PLR0917
     return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
 
 
+def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array) -> Array:
+    """(M, W, 2, 2): per contact and window w, ``grow(shift(b, a, starts_s[w], starts_s[w]), extra_m)`` (the
+    position box at the window's start widened by the contact's extra safety distance, rounded outward), every
+    window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
+    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0."""
+    t = np.asarray(starts_s, dtype=np.float64)
+    if (t < 0.0).any():
+        raise InvalidArgumentError("starts_s", "window starts must be >= 0")
+    t = t[None, :, None]
+    r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
+    out = np.empty((a.shape[0], t.shape[1], 2, 2))
+    with np.errstate(over="ignore", under="ignore"):
+        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
+        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
+    return out
+
+
 def readback_courses(courses_rad: Array) -> Array:
     """The courses (paper frame) a verdict gives back: each one's compass degrees as
     :func:`common.traffic.decide.decide` writes them, read back with :func:`compass_deg_to_theta`; the scalar
@@ -680,10 +701,11 @@ class TrafficEngine:
         (raises :class:`CycleCancelledError`).
 
         ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
-        Boats are grouped in cells of ``cluster_m``; each group is proven in its own flat frame (centred on
-        it: the map's distortion bounds stay small) against every contact within reach. Boats are decided
-        one after the other (sorted by id); a boat decided earlier in the cycle is a contact of the later
-        ones with its new plan (so two fleet boats meeting do not both anchor forever).
+        Boats are grouped (:meth:`groups`: each within ``cluster_m`` of its group's frame origin); each group
+        is proven in its own flat frame (centred on it: the map's distortion bounds stay small) against every
+        contact within reach. Boats are decided one after the other (group by group, by id within each); a
+        boat decided earlier in the cycle is a contact of the later ones with its new plan (so two fleet boats
+        meeting do not both anchor forever).
 
         Raises:
             InvalidArgumentError: naming ``t_s`` when it is not finite.
@@ -702,7 +724,8 @@ class TrafficEngine:
         # The frame-independent part of the contact boxes, once for the cycle's frame and every group's.
         fixes = fix_table(self.table, t_s=t, params=p.box_params)
         ais = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
-        stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
+        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
+        stats.contacts = int(ais.mmsi.size - np.isin(ais.mmsi, fresh_arr).sum())
         snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais, self.table)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
         stats.boats = len(mine)
@@ -710,30 +733,25 @@ class TrafficEngine:
         if not mine:
             return CycleResult((), snapshot, stats)
         stats.fleet_contacts = len(fleet)
-        # Cells of cluster_m in the global frame; each is proven in a frame of its own.
         # One projection of every fleet boat (array arithmetic: the floats of one call per boat).
         fleet_xy = frame.project_deg(
             np.array([b.status.lat_deg for b in fleet]), np.array([b.status.lon_deg for b in fleet])
         ).reshape(len(fleet), 2)
-        xy = {b.boat_id: fleet_xy[n] for n, b in enumerate(fleet)}
-        cells: dict[tuple[int, int], list[FleetBoat]] = {}
-        if max(float(np.hypot(*xy[b.boat_id])) for b in mine) <= p.cluster_m:
-            cells[(0, 0)] = list(mine)  # all close to the frame's origin: one group, one frame
-        else:
-            for b in mine:
-                key = (int(xy[b.boat_id][0] // p.cluster_m), int(xy[b.boat_id][1] // p.cluster_m))
-                cells.setdefault(key, []).append(b)
+        at = {b.boat_id: n for n, b in enumerate(fleet)}
+        mine_rows = np.array([at[b.boat_id] for b in mine], dtype=np.intp)
+        parts, frames = self._group_parts(mine, fleet_xy[mine_rows])
+        groups = [[mine[n] for n in part.tolist()] for part in parts]
+        cells = [mine_rows[part] for part in parts]  # each group's boats, rows of fleet_xy
         verdicts: list[SafetyVerdict] = []
-        groups = list(cells.values())
-        frames = [self.frame_for(group) for group in groups]
         # Per group: its fleet contacts and AIS boxes (computed once, for the open-water test and the group).
         setup: dict[int, tuple[list[FleetBoat], ContactBoxes]] = {}
 
         def group_setup(c: int) -> tuple[list[FleetBoat], ContactBoxes]:
             if c not in setup:
-                group, local = groups[c], frames[c]
-                centre = np.mean([xy[b.boat_id] for b in group], axis=0)
-                spread = max(float(np.hypot(*(xy[b.boat_id] - centre))) for b in group)
+                local = frames[c]
+                own = fleet_xy[cells[c]]
+                centre = np.mean(own, axis=0)
+                spread = float(np.hypot(own[:, 0] - centre[0], own[:, 1] - centre[1]).max())
                 reach = spread + p.reach_m
                 d_centre = np.hypot(*(fleet_xy - centre).T)
                 near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
@@ -747,8 +765,6 @@ class TrafficEngine:
                 )
             return setup[c]
 
-        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
-
         def ais_of(c: int) -> tuple[ContactBoxes, NDArray[np.bool_]]:
             local_ais = group_setup(c)[1]
             return local_ais, ~np.isin(local_ais.mmsi, fresh_arr)
@@ -757,22 +773,22 @@ class TrafficEngine:
         if self.open_water and self.batch_boats:
             # Boats apart from everything (openwater.py): their verdicts without the group's proofs, the
             # others' proofs as they would be with them (docs/traffic.md §3.11, "The open-water fast path").
-            index = {b.boat_id: n for n, b in enumerate(fleet)}
             ow = OpenWater.of(p, t, fleet, [self._wind(b)[1] for b in fleet], window_max_s(time_grid(p)))
             clear = ow.select(
-                [np.array([index[b.boat_id] for b in group], dtype=np.intp) for group in groups],
+                cells,
                 np.array([f.origin for f in frames], dtype=np.float64).reshape(len(groups), 2),
                 fleet_xy,
                 fixes.unit,
                 bool(fixes.afar.any()),
                 ais_of,
             )
+        avoidance = p.avoidance  # a new AvoidanceParams (validated) per use: once for the cycle's fast path
         for c, group in enumerate(groups):
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
             fast: dict[str, tuple[AvoidanceState, Action, float | None]] = {}
             for b in (b for b, ok in zip(group, clear[c].tolist(), strict=True) if ok):
-                state = step(b.avoidance, t, True, p.avoidance)
+                state = step(b.avoidance, t, True, avoidance)
                 if state[1] == "normal":
                     fast[b.boat_id] = state
             slow = [b for b in group if b.boat_id not in fast]
@@ -788,6 +804,56 @@ class TrafficEngine:
             verdicts += [decided[b.boat_id] for b in group]
         stats.verdicts = len(verdicts)
         return CycleResult(tuple(verdicts), snapshot, stats)
+
+    def groups(
+        self, mine: Sequence[FleetBoat], xy: Array | None = None
+    ) -> tuple[list[list[FleetBoat]], list[LocalFrame]]:
+        """The boats ``mine`` (sorted by id) in the cycle's groups, and each group's frame (docs/traffic.md
+        §3.11.i): every boat within ``cluster_m`` of its group's frame origin (:meth:`frame_for` of the group),
+        each boat in exactly one group, the groups in the order of their first boat, each sorted by id.
+
+        :func:`common.traffic.grouping.partition` groups the boats in one flat frame (``xy``: their positions in
+        the cycle's frame, (N, 2); None: in :meth:`frame_for` of ``mine``) within a slightly smaller radius; the
+        radius is then checked in each group's own frame (distances from the origin are the great-circle ones:
+        the map is azimuthal equidistant), and a group beyond it is grouped again with a smaller radius (a lone
+        boat is at its own frame's origin)."""
+        if not mine:
+            return [], []
+        if xy is None:
+            xy = self.frame_for(mine).project_deg(
+                np.array([b.status.lat_deg for b in mine]), np.array([b.status.lon_deg for b in mine])
+            )
+        parts, frames = self._group_parts(mine, np.asarray(xy, dtype=np.float64).reshape(len(mine), 2))
+        return [[mine[n] for n in part.tolist()] for part in parts], frames
+
+    def _group_parts(self, mine: Sequence[FleetBoat], xy: Array) -> tuple[list[NDArray[np.intp]], list[LocalFrame]]:
+        """:meth:`groups` as positions into ``mine`` (ascending arrays), ``xy`` given."""
+        p = self.params
+        if not mine:
+            return [], []
+        lonlat = np.radians(
+            np.array([[b.status.lon_deg, b.status.lat_deg] for b in mine], dtype=np.float64).reshape(len(mine), 2)
+        )
+        parts: list[NDArray[np.intp]] = []
+        frames: list[LocalFrame] = []
+        todo = [(np.arange(len(mine), dtype=np.intp), p.cluster_m * _GROUP_SLACK)]
+        while todo:
+            part, radius = todo.pop()
+            found = [part[g] for g in partition(xy[part], radius)]
+            local = [self.frame_for([mine[n] for n in g.tolist()]) for g in found]
+            members = np.concatenate(found)
+            origins = np.array([f.origin for f in local], dtype=np.float64).reshape(len(found), 2)
+            d = enu_from_lonlat(np.repeat(origins, [g.size for g in found], axis=0), lonlat[members])
+            far = np.hypot(d[:, 0], d[:, 1]) > p.cluster_m
+            bounds = np.cumsum([0] + [g.size for g in found])
+            for k, g in enumerate(found):
+                if far[bounds[k] : bounds[k + 1]].any():
+                    todo.append((g, radius * _GROUP_SLACK))
+                else:
+                    parts.append(g)
+                    frames.append(local[k])
+        by_first = sorted(range(len(parts)), key=lambda k: int(parts[k][0]))
+        return [parts[k] for k in by_first], [frames[k] for k in by_first]
 
     def _open_water_verdicts(
         self,
@@ -982,8 +1048,6 @@ class TrafficEngine:
         ca = np.empty((n_con, len(grid), 2, 2))
         cb = np.empty((n_con, len(grid), 2, 2))
         ca[:m_ais] = a_ais[:, None]
-        for w, (g0, _) in enumerate(grid):
-            cb[:m_ais, w] = shift(b_ais, a_ais, float(g0), float(g0))
         cs = np.empty(n_con)
         cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)[keep]
         con_mmsi: list[int | None] = ais.mmsi[keep].tolist()
@@ -997,7 +1061,7 @@ class TrafficEngine:
         s_min = min(float(cs[:m_ais].min(initial=math.inf)), *fleet_cs.values()) if n_con else 0.0
         # Per-contact safety beyond the common one: widens that contact's position box (rounded up).
         extra = safety_extra(cs, s_min)
-        cb[:m_ais] = grow(cb[:m_ais], extra[:m_ais, None])
+        cb[:m_ais] = window_starts(a_ais, b_ais, [g0 for g0, _ in grid], extra[:m_ais])
         # Window lengths rounded up (proofs.WindowedContacts).
         lengths = tuple(float(sub_up(g1, g0)) for g0, g1 in grid)
         proof = WindowedContacts(ca, cb, lengths, s_min, p.slices)
