@@ -503,7 +503,13 @@ def encode(model: WireModel) -> bytes:
     return model.__pydantic_serializer__.to_json(model)
 
 
-_set_slot = object.__setattr__
+# The slots pydantic's BaseModel keeps every model's state in, set through their descriptors: BaseModel's
+# __setattr__ refuses (the models are frozen), and the descriptors cost less than object.__setattr__ by name.
+_set_dict = BaseModel.__dict__["__dict__"].__set__
+_set_fields = BaseModel.__dict__["__pydantic_fields_set__"].__set__
+_set_extra = BaseModel.__dict__["__pydantic_extra__"].__set__
+_set_private = BaseModel.__dict__["__pydantic_private__"].__set__
+_new = object.__new__  # BaseModel's (no model here defines __new__)
 
 
 def trusted(model_type: type[P], values: dict[str, Any]) -> P:
@@ -515,12 +521,13 @@ def trusted(model_type: type[P], values: dict[str, Any]) -> P:
     ``values`` must name every field of the model (``v`` included) with a value that validation would keep
     unchanged: the caller guarantees it (tests check ``trusted(T, d) == T(**d)`` and the same encoding). It is
     what pydantic's ``model_construct`` does, without the defaults and aliases it looks up at every call.
+    ``values`` becomes the model's own (not copied).
     """
-    model = model_type.__new__(model_type)
-    _set_slot(model, "__dict__", values)
-    _set_slot(model, "__pydantic_fields_set__", set(values))
-    _set_slot(model, "__pydantic_extra__", None)
-    _set_slot(model, "__pydantic_private__", None)
+    model = _new(model_type)
+    _set_dict(model, values)
+    _set_fields(model, set(values))
+    _set_extra(model, None)
+    _set_private(model, None)
     return model
 
 

@@ -68,12 +68,14 @@ __all__ = [
     "FixColumns",
     "FixSource",
     "FixTable",
+    "FrameFixes",
     "contact_boxes",
     "contact_extent_m",
     "course_sector",
     "fix_rows",
     "fix_table",
     "frame_boxes",
+    "frame_fixes",
     "own_boxes",
     "own_support",
     "reporting_interval_s",
@@ -976,17 +978,68 @@ class FixColumns:
         )
 
 
-def frame_boxes(
+@dataclass(frozen=True)
+class FrameFixes:
+    """The fixes :func:`frame_boxes` keeps in a frame (its range test), and where they are, before any box:
+    what a caller needs to choose the contacts it boxes (e.g. the nearest), :meth:`boxes` then boxes them.
+
+    Attributes:
+        fixes: the :class:`FixTable` they come from.
+        frame, horizon_s: as given to :func:`frame_fixes`.
+        rows: (R,) the fixes kept (rows of ``fixes``), ascending: a contact's rows are adjacent.
+        pos, dist: (R, 2), (R,) each one's map position and its distance from the origin.
+        once: (R,) whether a row is its contact's first.
+        contact: (M,) the contacts kept (indices into ``fixes.contacts``), ascending.
+        latest: (M,) per contact its latest fix (an index into ``rows``).
+    """
+
+    fixes: FixTable
+    frame: LocalFrame
+    horizon_s: float
+    rows: NDArray[np.intp]
+    pos: Array
+    dist: Array
+    once: NDArray[np.bool_]
+    contact: NDArray[np.intp]
+    latest: NDArray[np.intp]
+
+    def __len__(self) -> int:
+        return len(self.contact)
+
+    @property
+    def mmsi(self) -> NDArray[np.int64]:
+        """(M,) the kept contacts' MMSIs."""
+        out: NDArray[np.int64] = self.fixes.mmsi[self.contact]
+        return out
+
+    @property
+    def position_m(self) -> Array:
+        """(M, 2) the map position of each kept contact's latest fix (:attr:`ContactBoxes.position_m`)."""
+        out: Array = self.pos[self.latest]
+        return out
+
+    def boxes(self, chosen: NDArray[np.intp] | None = None) -> ContactBoxes:
+        """The :func:`frame_boxes` of the kept contacts, or of those at ``chosen`` (indices into :attr:`contact`;
+        boxed in ascending order): the same floats (a row's do not depend on the others)."""
+        if chosen is None:
+            return _boxes_of(self.fixes, self.frame, self.horizon_s, self.rows, self.pos, self.dist, self.once)
+        mark = np.zeros(len(self.contact), dtype=bool)
+        mark[chosen] = True
+        take = np.flatnonzero(mark[np.cumsum(self.once) - 1])  # the rows of the chosen contacts
+        return _boxes_of(
+            self.fixes, self.frame, self.horizon_s, self.rows[take], self.pos[take], self.dist[take], self.once[take]
+        )
+
+
+def frame_fixes(
     fixes: FixTable,
     *,
     frame: LocalFrame,
     horizon_s: float,
     max_range_m: float | None = None,
     contacts: NDArray[np.bool_] | None = None,
-) -> ContactBoxes:
-    """:func:`contact_boxes` in ``frame`` from the frame-independent part ``fixes`` (:func:`fix_table`): the
-    same boxes, the same floats. ``max_range_m`` replaces the params' range; ``contacts`` (a mask over
-    ``fixes.contacts``) the contacts to consider (the others are left out).
+) -> FrameFixes:
+    """The range test of :func:`frame_boxes` (same arguments): the fixes it keeps in ``frame``, unboxed.
 
     Raises:
         InvalidArgumentError: naming ``horizon_s`` (non-finite, negative).
@@ -999,7 +1052,7 @@ def frame_boxes(
     max_range = p.max_range_m if max_range_m is None else max_range_m
     cand = np.arange(len(fixes.owner)) if contacts is None else np.flatnonzero(contacts[fixes.owner])
     if cand.size == 0:
-        return _empty(now)
+        return _no_fixes(fixes, frame, horizon)
     pos_c = enu_from_lonlat(frame.origin, fixes.lonlat if contacts is None else fixes.lonlat[cand])
     # Leave out fixes beyond max_range_m of the origin (and contacts left with no fix). The range is meant
     # for vessels (up to max_speed_a_mps); a faster contact (an aircraft, a vessel reporting more) gets the
@@ -1017,11 +1070,87 @@ def frame_boxes(
     else:
         sel, pos, dist = cand[near], pos_c[near], dist_c[near]
     if sel.size == 0:
-        return _empty(now)
+        return _no_fixes(fixes, frame, horizon)
     owner = fixes.owner[sel]
     # A contact's rows are adjacent (fine before coarse; owner never decreases): its first row starts a run.
     once = np.ones(owner.size, dtype=bool)
     once[1:] = owner[1:] != owner[:-1]
+    first, second = _runs(once)
+    t_hi = fixes.t_hi[sel]
+    latest = np.where(t_hi[second] > t_hi[first], second, first)
+    return FrameFixes(
+        fixes=fixes,
+        frame=frame,
+        horizon_s=horizon,
+        rows=sel,
+        pos=pos,
+        dist=dist,
+        once=once,
+        contact=owner[once],
+        latest=latest,
+    )
+
+
+def _no_fixes(fixes: FixTable, frame: LocalFrame, horizon_s: float) -> FrameFixes:
+    none = np.zeros(0, dtype=np.intp)
+    return FrameFixes(
+        fixes=fixes,
+        frame=frame,
+        horizon_s=horizon_s,
+        rows=none,
+        pos=np.zeros((0, 2)),
+        dist=np.zeros(0),
+        once=np.zeros(0, dtype=bool),
+        contact=none,
+        latest=none,
+    )
+
+
+def _runs(once: NDArray[np.bool_]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Per contact its first and its second row (the first again when it has one), from ``once``."""
+    first = np.flatnonzero(once)
+    if first.size == once.size:
+        return first, first
+    run = np.cumsum(once) - 1  # each row's contact among the kept ones
+    second = first.copy()
+    second[run[~once]] = np.flatnonzero(~once)
+    return first, second
+
+
+def frame_boxes(
+    fixes: FixTable,
+    *,
+    frame: LocalFrame,
+    horizon_s: float,
+    max_range_m: float | None = None,
+    contacts: NDArray[np.bool_] | None = None,
+) -> ContactBoxes:
+    """:func:`contact_boxes` in ``frame`` from the frame-independent part ``fixes`` (:func:`fix_table`): the
+    same boxes, the same floats. ``max_range_m`` replaces the params' range; ``contacts`` (a mask over
+    ``fixes.contacts``) the contacts to consider (the others are left out). Its range test is
+    :func:`frame_fixes`.
+
+    Raises:
+        InvalidArgumentError: naming ``horizon_s`` (non-finite, negative).
+    """
+    return frame_fixes(fixes, frame=frame, horizon_s=horizon_s, max_range_m=max_range_m, contacts=contacts).boxes()
+
+
+def _boxes_of(  # noqa: PLR0917 - private: the kept rows of FrameFixes
+    fixes: FixTable,
+    frame: LocalFrame,
+    horizon: float,
+    sel: NDArray[np.intp],
+    pos: Array,
+    dist: Array,
+    once: NDArray[np.bool_],
+) -> ContactBoxes:
+    """Steps 2 to 4 of :func:`contact_boxes` for the fixes ``sel`` kept by :func:`frame_fixes` (whole contacts,
+    ascending; ``pos``, ``dist``, ``once`` theirs)."""
+    now = fixes.t_s
+    if sel.size == 0:
+        return _empty(now)
+    owner = fixes.owner[sel]
     kept = owner[once]
     t_lo, t_hi = fixes.t_lo[sel], fixes.t_hi[sel]
     s_hi_map = fixes.s_hi_map[sel]
@@ -1046,14 +1175,10 @@ def frame_boxes(
     b_rows[:, :, 1] = add_up(add_up(pos, r_pos), hi)
 
     # Combine the fine and coarse fixes of each contact (the intersection of a box with itself is itself).
-    first = np.flatnonzero(once)
-    if first.size == once.size:
-        second = first
+    first, second = _runs(once)
+    if first is second:
         a, b = a_rows, b_rows
     else:
-        run = np.cumsum(once) - 1  # each row's contact among the kept ones
-        second = first.copy()
-        second[run[~once]] = np.flatnonzero(~once)
         a = meet(a_rows[first], a_rows[second])
         b = meet(b_rows[first], b_rows[second])
 

@@ -46,6 +46,7 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 """
 
 import functools
+import itertools
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -55,7 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
+from common.ais.boxes import ContactBoxes, fix_table, frame_boxes, frame_fixes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import AvoidanceState, step
 from common.errors import ServiceError
@@ -157,6 +158,29 @@ class CycleCancelledError(ServiceError):
 
 
 _NEVER: Callable[[], bool] = lambda: False  # noqa: E731 - the default of cycle(cancelled=...)
+
+
+def _normal_verdict(t: float, horizon_s: float, proven_safe: bool, valid_until: float) -> SafetyVerdict:
+    """The verdict of a boat proven on its line (``normal``, no threats), validated, but for its boat_id; one
+    per cycle (``valid_until`` and ``horizon_s`` are above 0: only ``t`` may be a signed zero)."""
+    return _normal_verdict_of(t, math.copysign(1.0, t), horizon_s, proven_safe, valid_until)
+
+
+@functools.lru_cache(maxsize=4)
+def _normal_verdict_of(
+    t: float, _sign: float, horizon_s: float, proven_safe: bool, valid_until: float
+) -> SafetyVerdict:
+    return SafetyVerdict(
+        boat_id="_",
+        t=t,
+        horizon_s=horizon_s,
+        proven_safe=proven_safe,
+        action="normal",
+        anchor_until=None,
+        evade_course_deg=None,
+        threats=(),
+        valid_until=valid_until,
+    )
 
 
 @dataclass
@@ -701,9 +725,20 @@ class TrafficEngine:
         fresh_mmsi = {b.status.mmsi for b in fleet if b.status.mmsi is not None}
         # The frame-independent part of the contact boxes, once for the cycle's frame and every group's.
         fixes = fix_table(self.table, t_s=t, params=p.box_params)
-        ais = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
-        stats.contacts = int(sum(int(m) not in fresh_mmsi for m in ais.mmsi))
-        snapshot, stats.snapshot_truncated = self._snapshot(t, frame, ais, self.table)
+        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
+        # The contacts in the cycle's frame (its range test): counted, and the nearest boxed for the snapshot.
+        seen = frame_fixes(fixes, frame=frame, horizon_s=p.horizon_s)
+        stats.contacts = len(seen) - int(np.isin(seen.mmsi, fresh_arr).sum())
+        shown = self._shown(seen.position_m, seen.mmsi)
+        rows = np.sort(shown)
+        snapshot = self._snapshot_of(
+            t,
+            frame,
+            seen.boxes(rows),
+            np.searchsorted(rows, shown),
+            [wire_ais_name(fixes.contacts[k].name) for k in seen.contact[shown].tolist()],
+        )
+        stats.snapshot_truncated = max(0, len(seen) - MAX_CONTACTS)
         mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
         stats.boats = len(mine)
         stats.without_wind = self._note_without_wind(mine)
@@ -747,8 +782,6 @@ class TrafficEngine:
                 )
             return setup[c]
 
-        fresh_arr = np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi))
-
         def ais_of(c: int) -> tuple[ContactBoxes, NDArray[np.bool_]]:
             local_ais = group_setup(c)[1]
             return local_ais, ~np.isin(local_ais.mmsi, fresh_arr)
@@ -767,12 +800,17 @@ class TrafficEngine:
                 bool(fixes.afar.any()),
                 ais_of,
             )
+        # The paper's machine on a proven line is a function of the boat's state alone: each distinct state (most
+        # boats are in one) is stepped once.
+        stepped: dict[AvoidanceState, tuple[AvoidanceState, Action, float | None]] = {}
         for c, group in enumerate(groups):
             if cancelled():
                 raise CycleCancelledError(f"cycle at t={t:.1f} cancelled")
             fast: dict[str, tuple[AvoidanceState, Action, float | None]] = {}
             for b in (b for b, ok in zip(group, clear[c].tolist(), strict=True) if ok):
-                state = step(b.avoidance, t, True, p.avoidance)
+                state = stepped.get(b.avoidance)
+                if state is None:
+                    state = stepped[b.avoidance] = step(b.avoidance, t, True, p.avoidance)
                 if state[1] == "normal":
                     fast[b.boat_id] = state
             slow = [b for b in group if b.boat_id not in fast]
@@ -804,19 +842,12 @@ class TrafficEngine:
         if not heard:
             stats.before_heard += len(boats)
         out = {}
+        # Every such verdict is the same but for its boat: one validated, the others copies of it with their own
+        # boat_id (a validated status' one: the same schema).
+        same = _normal_verdict(t, p.horizon_s, heard, t + p.valid_s).__dict__
         for b in boats:
             b.avoidance, _, _ = states[b.boat_id]
-            v = SafetyVerdict(
-                boat_id=b.boat_id,
-                t=t,
-                horizon_s=p.horizon_s,
-                proven_safe=heard,
-                action="normal",
-                anchor_until=None,
-                evade_course_deg=None,
-                threats=(),
-                valid_until=t + p.valid_s,
-            )
+            v = trusted(SafetyVerdict, {**same, "boat_id": b.boat_id})
             b.resume_t_s = resume_time(b.resume_t_s, b.verdict, b.status.mode, v)
             b.evading_since_t = None
             if p.fleet_roles:  # its line is proven: the boats it gave way to are forgotten (_stands_on)
@@ -2087,20 +2118,36 @@ class TrafficEngine:
         return out
 
     @staticmethod
+    def _shown(position_m: Array, mmsi: NDArray[np.int64]) -> NDArray[np.intp]:
+        """The contacts a snapshot shows (indices, in its order): at most MAX_CONTACTS, the nearest to the frame's
+        origin first, only those whose MMSI the schema can carry (see _names; they are still proven against)."""
+        if not len(mmsi):
+            return np.zeros(0, dtype=np.intp)
+        order = np.argsort(np.hypot(position_m[:, 0], position_m[:, 1]))
+        ids = np.asarray(mmsi, dtype=np.int64)[order]
+        out: NDArray[np.intp] = order[(ids >= 1) & (ids <= MMSI_MAX)][:MAX_CONTACTS]
+        return out
+
+    @staticmethod
     def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes, table: ContactTable) -> tuple[ContactSnapshot, int]:
         """Every AIS contact with its box and, when heard, its name (at most MAX_CONTACTS: the nearest to the
-        frame's origin first).
+        frame's origin first), and how many were left out. The cycle shows the same (:meth:`_shown`), boxing
+        only those (FrameFixes.boxes)."""
+        chosen = TrafficEngine._shown(ais.position_m, ais.mmsi)
+        heard = [table.get(m) for m in ais.mmsi[chosen].tolist()]
+        names = [None if c is None else wire_ais_name(c.name) for c in heard]
+        return TrafficEngine._snapshot_of(t, frame, ais, chosen, names), max(0, len(ais) - MAX_CONTACTS)
+
+    @staticmethod
+    def _snapshot_of(
+        t: float, frame: LocalFrame, ais: ContactBoxes, chosen: NDArray[np.intp], names: Sequence[str | None]
+    ) -> ContactSnapshot:
+        """The snapshot of the contacts ``chosen`` (rows of ``ais``, in that order) named ``names``.
 
         Built from the boxes' arrays at once, without validating each contact again (common.messages.trusted):
         the first contact is validated, which checks what all share (frame origin, time); every other value is
         checked array-wide against the schema's ranges here. Should one fail (it cannot, with boxes the engine
         built), every contact is validated, which raises as the schema says."""
-        n = len(ais)
-        order = np.argsort(np.hypot(ais.position_m[:, 0], ais.position_m[:, 1])) if n else np.zeros(0, dtype=int)
-        # Only contacts whose MMSI the schema can carry are shown (see _names); they are still proven against.
-        ids = np.asarray(ais.mmsi, dtype=np.int64)[order] if n else np.zeros(0, dtype=np.int64)
-        order = order[(ids >= 1) & (ids <= MMSI_MAX)]
-        chosen = order[:MAX_CONTACTS]
         lat0, lon0 = math.degrees(frame.origin[1]), math.degrees(frame.origin[0])
         lon0 = wrap_lon_deg(lon0)
         sog, cog = ais.sog_mps[chosen], ais.cog_deg[chosen]
@@ -2131,11 +2178,8 @@ class TrafficEngine:
             pairs = list(zip(flat, flat, strict=True))
             return list(zip(pairs[::2], pairs[1::2], strict=True))
 
-        mmsi = ais.mmsi[chosen].tolist()
-        heard = [table.get(m) for m in mmsi]
-        names = [None if c is None else wire_ais_name(c.name) for c in heard]
         rows = zip(
-            mmsi,
+            ais.mmsi[chosen].tolist(),
             lat.tolist(),
             lon.tolist(),
             [None if no else v for v, no in zip(sog.tolist(), no_sog.tolist(), strict=True)],
@@ -2146,15 +2190,38 @@ class TrafficEngine:
             names,
             strict=True,
         )
-        contacts = []
-        for k, (m, la, lo, s, c, age_s, a_mps, b_m, name) in enumerate(rows):
-            box = {"origin_lat_deg": lat0, "origin_lon_deg": lon0, "t0": t, "a_mps": a_mps, "b_m": b_m}
-            values = {"mmsi": m, "lat_deg": la, "lon_deg": lo, "sog_mps": s, "cog_deg": c, "age_s": age_s}
-            if valid and k:
-                values["box"] = trusted(ContactBox, box)
-                values["name"] = name
-                contacts.append(trusted(Contact, values))
-            else:
-                contacts.append(Contact(**values, box=ContactBox(**box), name=name))
+        contacts = [
+            Contact(
+                mmsi=m,
+                lat_deg=la,
+                lon_deg=lo,
+                sog_mps=s,
+                cog_deg=c,
+                age_s=age_s,
+                box=ContactBox(origin_lat_deg=lat0, origin_lon_deg=lon0, t0=t, a_mps=a_mps, b_m=b_m),
+                name=name,
+            )
+            for m, la, lo, s, c, age_s, a_mps, b_m, name in (rows if not valid else itertools.islice(rows, 1))
+        ]
+        if valid:
+            contacts += [
+                trusted(
+                    Contact,
+                    {
+                        "mmsi": m,
+                        "lat_deg": la,
+                        "lon_deg": lo,
+                        "sog_mps": s,
+                        "cog_deg": c,
+                        "age_s": age_s,
+                        "box": trusted(
+                            ContactBox,
+                            {"origin_lat_deg": lat0, "origin_lon_deg": lon0, "t0": t, "a_mps": a_mps, "b_m": b_m},
+                        ),
+                        "name": name,
+                    },
+                )
+                for m, la, lo, s, c, age_s, a_mps, b_m, name in rows
+            ]
         # Validated: it checks t (with no contact too) and takes the contacts as they are (model instances).
-        return ContactSnapshot(t=t, contacts=tuple(contacts)), max(0, n - MAX_CONTACTS)
+        return ContactSnapshot(t=t, contacts=tuple(contacts))

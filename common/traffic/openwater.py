@@ -66,6 +66,8 @@ MAX_CELLS = 512
 #: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
 CELL_M = 500.0
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
+#: A group whose candidates and fleet contacts make more pairs than this tests them on a grid (overlapping).
+PAIRS_MAX = 20_000
 
 
 def overlapping(
@@ -121,6 +123,32 @@ def overlapping(
         mine = np.asarray(own, dtype=np.intp)[qi] >= 0
         total -= np.where(mine, (a1[:, 0] - a0[:, 0] + 1) * (a1[:, 1] - a0[:, 1] + 1), 0)
     out[qi] = total > 0
+    return out
+
+
+def _within(xy: Array, centre: Array, reach: Array) -> BoolArray:
+    """(C, N): whether ``hypot(xy[n] - centre[c]) <= reach[c]``, the distance computed only for the points
+    in the strip ``|x - centre_x| <= reach`` (sorted by x; a distance is at least its x difference, also
+    rounded: the rounded hypot is within one ulp of the exact one, which is at least that float)."""
+    out = np.zeros((centre.shape[0], xy.shape[0]), dtype=bool)
+    if not (np.isfinite(xy).all() and np.isfinite(centre).all() and np.isfinite(reach).all()):
+        with np.errstate(invalid="ignore"):
+            out[:] = (
+                np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1]) <= reach[:, None]
+            )
+        return out
+    order = np.argsort(xy[:, 0], kind="stable")
+    xs = xy[order, 0]
+    # Widened far beyond the rounding of the differences.
+    w = reach + 1e-6 * (np.abs(centre[:, 0]) + reach) + 1.0
+    lo = np.searchsorted(xs, centre[:, 0] - w, "left")
+    n = np.searchsorted(xs, centre[:, 0] + w, "right") - lo
+    first = np.cumsum(n) - n
+    c = np.repeat(np.arange(centre.shape[0]), n)
+    j = order[np.repeat(lo - first, n) + np.arange(c.size)]
+    d = np.hypot(xy[j, 0] - centre[c, 0], xy[j, 1] - centre[c, 1])
+    keep = d <= reach[c]
+    out[c[keep], j[keep]] = True
     return out
 
 
@@ -266,8 +294,7 @@ class OpenWater:
         rel = fleet_xy[members] - np.repeat(centre, sizes, axis=0)
         spread = np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) * (1.0 + _REL) + 1e-6
         reach = (p.reach_m + 2.0 * spread) * (1.0 + _REL) + 1.0
-        d = np.hypot(fleet_xy[None, :, 0] - centre[:, None, 0], fleet_xy[None, :, 1] - centre[:, None, 1])
-        near = d <= reach[:, None]
+        near = _within(fleet_xy, centre, reach)
         near[np.repeat(np.arange(n_cells), sizes), members] = True
         pc, pj = np.nonzero(near)  # pair rows (group, fleet boat), by group
         lonlat = np.radians(np.stack([self.lon[pj], self.lat[pj]], axis=-1))
@@ -299,7 +326,37 @@ class OpenWater:
             safety = np.where(np.isfinite(k_safe), c_own * SPHERE_SCALE_HI * k_safe * (1.0 + _REL), np.inf)
         half = r + safety + 1e-6 + 0.5
         bounds = np.searchsorted(pc, np.arange(n_cells + 1))
-        out: list[BoolArray] = []
+        n_rows = bounds[1:] - bounds[:-1]
+        group_of = np.repeat(np.arange(n_cells), sizes)  # per member, its group
+        # Every group's boats among its pair rows at once: the rows are sorted by (group, fleet boat), and so
+        # are the members of each group.
+        n_fleet = fleet_xy.shape[0]
+        at_all = np.searchsorted(pc * n_fleet + pj, group_of * n_fleet + members)
+        ok_all = np.isfinite(r[at_all])
+        n_ok = np.add.reduceat(ok_all.astype(np.intp), starts)  # per group, its candidates
+        # Every pair (candidate, fleet contact of its group) apart on an axis: each pair where a group has few,
+        # all such groups in one pass; on a grid (overlapping) where it has many.
+        few = n_ok * n_rows <= PAIRS_MAX
+        cand = np.flatnonzero(ok_all & few[group_of])
+        if cand.size:
+            qa, g = at_all[cand], group_of[cand]
+            counts = n_rows[g]  # >= 1: the candidate's own row is among them
+            first = np.cumsum(counts) - counts
+            pa = np.repeat(qa, counts)
+            pb = np.repeat(bounds[g] - first, counts) + np.arange(pa.size)
+            need = half[pa] + half[pb]
+            with np.errstate(invalid="ignore"):
+                apart = (np.abs(xy[pa, 0] - xy[pb, 0]) > need) | (np.abs(xy[pa, 1] - xy[pb, 1]) > need)
+            apart |= pa == pb  # the boat itself
+            ok_all[cand] = np.logical_and.reduceat(apart, first)
+        out: list[BoolArray] = np.split(ok_all, starts[1:].tolist())
+        for c in np.flatnonzero(~few & (n_ok > 0)).tolist():
+            lo, hi = int(bounds[c]), int(bounds[c + 1])
+            q = np.flatnonzero(out[c])
+            qa = at_all[starts[c] + q]
+            with np.errstate(invalid="ignore"):
+                f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
+            out[c][q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
         # The fix cap: every fix within `cap` (radians) of `cc`.
         cap_ok = fixes_unit.shape[0] > 0 and not any_afar
         if cap_ok:
@@ -309,39 +366,23 @@ class OpenWater:
         if cap_ok:
             cc = cc / norm
             cap = float(np.arccos(np.clip(fixes_unit @ cc, -1.0, 1.0)).max()) + 1e-6
-        for c in range(n_cells):
+        if fixes_unit.shape[0] == 0:
+            return out
+        for c in np.flatnonzero(np.logical_or.reduceat(ok_all, starts)).tolist():
+            # The group's AIS contacts, unless the fix cap is beyond its range.
             lo, hi = int(bounds[c]), int(bounds[c + 1])
-            rows_c = np.arange(lo, hi)
-            at = lo + np.searchsorted(pj[lo:hi], cells[c])  # the group's boats among its pair rows
-            ok = np.isfinite(r[at])
+            ok = out[c]
+            lon0, lat0 = origins[c]
+            u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
+            if cap_ok:
+                angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
+                rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
+                if angle - cap > rng / RHO_M + 1e-6:
+                    continue
             q = np.flatnonzero(ok)
-            if q.size:
-                # Every pair (candidate, fleet contact of the group) apart on an axis.
-                qa = at[q]
-                if q.size * (hi - lo) <= 20_000:  # few pairs: each one
-                    dx = np.abs(xy[qa, None, 0] - xy[None, lo:hi, 0])
-                    dy = np.abs(xy[qa, None, 1] - xy[None, lo:hi, 1])
-                    need = half[qa, None] + half[None, lo:hi]
-                    with np.errstate(invalid="ignore"):
-                        apart = (dx > need) | (dy > need)
-                    apart[np.arange(q.size), qa - lo] = True  # the boat itself
-                    ok[q] = apart.all(axis=1)
-                else:
-                    with np.errstate(invalid="ignore"):
-                        f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
-                    ok[q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
-            if fixes_unit.shape[0] > 0 and ok.any():
-                lon0, lat0 = origins[c]
-                u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
-                far_off = False
-                if cap_ok:
-                    angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
-                    rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
-                    far_off = angle - cap > rng / RHO_M + 1e-6
-                if not far_off:
-                    q = np.flatnonzero(ok)
-                    ok[q] = ~self._near_ais(ais_of(c), xy[at[q]], r[at[q]], xy[rows_c], pj[rows_c])
-            out.append(ok)
+            at = at_all[starts[c] + q]
+            rows_c = np.arange(lo, hi)
+            ok[q] = ~self._near_ais(ais_of(c), xy[at], r[at], xy[rows_c], pj[rows_c])
         return out
 
     def _near_ais(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -268,8 +269,9 @@ class EngineParams:
         """How long after ``t`` a verdict may be used: ``min(valid_periods * period_s, horizon_s)``."""
         return min(self.valid_periods * self.period_s, self.horizon_s)
 
-    @property
+    @functools.cached_property
     def avoidance(self) -> AvoidanceParams:
+        """The paper's machine's timing (built once: every boat's decision asks for it)."""
         return AvoidanceParams(
             period_s=self.period_s, horizon_s=self.horizon_s, anchor_s=self.anchor_s, lift_early=self.lift_anchor_early
         )

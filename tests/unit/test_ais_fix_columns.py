@@ -32,6 +32,7 @@ from common.ais.boxes import (
     course_sector,
     fix_table,
     frame_boxes,
+    frame_fixes,
     reporting_interval_s,
     sector_box,
 )
@@ -299,6 +300,18 @@ def assert_same_boxes(got: FixTable, want: FixTable) -> None:
         frame = LocalFrame.from_deg(lat, lon)
         kw: dict[str, Any] = {"frame": frame, "horizon_s": 600.0, "max_range_m": range_m, "contacts": chosen}
         a, b = frame_boxes(got, **kw), reference_frame_boxes(want, **kw)
+        for name in b.__dataclass_fields__:
+            x, y = getattr(a, name), getattr(b, name)
+            assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), name
+        # The range test alone (frame_fixes), then the boxes of some of the contacts it keeps only.
+        kept = frame_fixes(got, **kw)
+        assert kept.mmsi.tobytes() == b.mmsi.tobytes()
+        assert kept.position_m.tobytes() == b.position_m.tobytes()
+        pick = np.arange(len(kept))[::-3]
+        only = np.zeros(len(got), dtype=bool)
+        only[kept.contact[pick]] = True
+        a, b = kept.boxes(pick), reference_frame_boxes(want, **{**kw, "contacts": only})
+        assert len(b) == pick.size
         for name in b.__dataclass_fields__:
             x, y = getattr(a, name), getattr(b, name)
             assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), name

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 import common.traffic.engine as engine_module
+import common.traffic.openwater as openwater_module
 from common.ais.projection import SPHERE_SCALE_HI
+from common.messages import encode
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.openwater import overlapping, reach_radius, rest_bound_s, window_max_s
+from common.traffic.openwater import _within, overlapping, reach_radius, rest_bound_s, window_max_s
 from common.traffic.reach import (
     anchor_traj,
     candidate_courses,
@@ -66,10 +68,13 @@ def _count_fast_path(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     return taken
 
 
+@pytest.mark.parametrize("pairs_max", [openwater_module.PAIRS_MAX, 0])  # each pair, or every group on a grid
 @pytest.mark.parametrize("seed", range(16))
-def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_fast_path_verdicts_equal_the_full_path(seed: int, pairs_max: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """The cycle with the fast path, without it (every boat proven in its group) and the straightforward one
-    (``batch_boats=False``): the same verdicts, cycle after cycle, and the same figures as without it."""
+    (``batch_boats=False``): the same verdicts (encoded the same too), cycle after cycle, and the same figures
+    as without it."""
+    monkeypatch.setattr(openwater_module, "PAIRS_MAX", pairs_max)
     params = EngineParams(period_s=60.0, heard_s=0.0)
     fast, full, reference = TrafficEngine(params), TrafficEngine(params), TrafficEngine(params, batch_boats=False)
     full.open_water = False
@@ -84,6 +89,7 @@ def test_fast_path_verdicts_equal_the_full_path(seed: int, monkeypatch: pytest.M
         taken.clear()
         got, want, ref = fast.cycle(t), full.cycle(t), reference.cycle(t)
         assert got.verdicts == want.verdicts
+        assert [encode(v) for v in got.verdicts] == [encode(v) for v in want.verdicts]
         assert got.stats == want.stats
         assert got.verdicts == ref.verdicts
         assert sum(taken) < len(fast.boats)  # the boats among the traffic take the full path
@@ -97,6 +103,30 @@ def test_the_fast_path_is_taken(monkeypatch: pytest.MonkeyPatch) -> None:
         _feed(eng, seed, 100.0)
         eng.cycle(100.0)
     assert sum(taken) >= 8, taken
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_strip_finds_every_point_within_reach(seed: int) -> None:
+    """_within (distances in a strip of x only) is the full distance test: points and centres spread or
+    bunched, on the reach's edge, far from the origin, and not finite (then the full test itself)."""
+    rng = np.random.default_rng(seed)
+    scale = float(rng.choice([1e3, 1e5, 1e7, 1e12]))
+    xy = rng.uniform(-scale, scale, (int(rng.integers(0, 300)), 2))
+    if rng.random() < 0.5:
+        xy = np.round(xy / (scale / 20)) * (scale / 20)  # ties in x
+    centre = rng.uniform(-scale, scale, (int(rng.integers(1, 40)), 2))
+    reach = np.asarray(rng.uniform(0.0, scale, centre.shape[0]), dtype=np.float64)
+    if xy.shape[0]:
+        # Some points exactly at a centre's reach, along either axis.
+        k = rng.integers(0, xy.shape[0], centre.shape[0])
+        xy[k] = centre + np.stack([reach, np.zeros_like(reach)], axis=-1)[:, :: int(rng.choice([1, -1]))]
+        if rng.random() < 0.2:
+            xy[0, int(rng.integers(0, 2))] = float(rng.choice([np.nan, np.inf]))
+    with np.errstate(invalid="ignore"):
+        want = np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1]) <= reach[:, None]
+    got = _within(xy, centre, reach)
+    assert got.shape == want.shape
+    assert (got == want).all()
 
 
 def _boxes_of(wa: np.ndarray, wb: np.ndarray, grid: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, np.ndarray]:

@@ -208,7 +208,7 @@ def test_pre_filtered_cycle_equals_the_full_one_near_and_far_from_traffic(
     for eng in engines:
         _feed_near_and_far(eng, seed, 100.0)
     within = FixTable.within
-    boxed: list[int] = []  # contacts boxed per frame (the cycle's frame, then each group's)
+    boxed: list[int] = []  # contacts boxed per group's frame (the cycle's frame boxes only its snapshot's)
 
     def counting(*args: object, **kw: object) -> object:
         out = frame_boxes(*args, **kw)  # type: ignore[arg-type]
@@ -230,8 +230,8 @@ def test_pre_filtered_cycle_equals_the_full_one_near_and_far_from_traffic(
             boxed.clear()
             results.append(eng.cycle(t))
             # Groups near the traffic and groups in open water (nothing boxed): both kinds are compared.
-            assert any(boxed[1:]), boxed
-            assert not all(boxed[1:]), boxed
+            assert any(boxed), boxed
+            assert not all(boxed), boxed
         assert results[0].verdicts == results[1].verdicts == results[2].verdicts
         assert results[0].stats == results[1].stats == results[2].stats
         assert len(results[0].verdicts) == len(engines[0].boats)

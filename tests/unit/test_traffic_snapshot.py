@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from common.ais import ContactTable, LocalFrame
-from common.ais.boxes import ContactBoxes
+from common.ais.boxes import ContactBoxes, fix_table, frame_boxes
 from common.frames import wrap_lon_deg
 from common.messages import (
     MAX_CONTACTS,
@@ -156,3 +156,35 @@ def test_a_value_the_schema_refuses_raises_as_the_validated_build(field: str, n:
         reference_snapshot(t, frame, ais, ContactTable())
     with pytest.raises(ValidationError):
         TrafficEngine._snapshot(t, frame, ais, ContactTable())
+
+
+@pytest.mark.parametrize(("seed", "n"), [(0, 0), (1, 40), (2, MAX_CONTACTS + 120)])
+def test_the_cycle_boxes_only_the_contacts_it_shows(seed: int, n: int) -> None:
+    """The cycle boxes only the contacts its snapshot shows (FrameFixes.boxes): the snapshot, the contacts
+    counted and those left out are those of every contact boxed in the cycle's frame (frame_boxes), named as
+    the table names them. Contacts beyond the range, named ones and fleet boats' own AIS among them."""
+    from tests.unit.test_traffic_engine import BOAT_MMSI, ais, engine, status
+
+    rng = np.random.default_rng(seed)
+    t = 100.0
+    eng = engine(t)
+    assert eng.on_status(status(t, 500.0, 0.0, boat_id="b2")) == ""
+    lines = []
+    for j in range(n):
+        far = rng.random() < 0.1  # some beyond max_range_m (500 km by default)
+        x, y = rng.uniform(-900_000.0, 900_000.0, 2) if far else rng.uniform(-20_000.0, 20_000.0, 2)
+        mmsi = BOAT_MMSI if j == 3 else 300_000_000 + j
+        lines.append(ais(mmsi, float(x), float(y), float(rng.uniform(0, 360)), float(rng.uniform(0, 9)), t - 1.0))
+    eng.ingest_nmea("".join(lines), t)
+    got = eng.cycle(t)
+    fixes = fix_table(eng.table, t_s=t, params=eng.params.box_params)
+    frame = eng.frame_for(sorted(eng.boats.values(), key=lambda b: b.boat_id))
+    every = frame_boxes(fixes, frame=frame, horizon_s=eng.params.horizon_s)
+    want, left_out = TrafficEngine._snapshot(t, frame, every, eng.table)
+    assert got.snapshot == want
+    assert encode(got.snapshot) == encode(want)
+    assert got.stats.snapshot_truncated == left_out == max(0, len(every) - MAX_CONTACTS)
+    assert got.stats.contacts == sum(int(m) != BOAT_MMSI for m in every.mmsi)
+    if n:
+        assert 0 < len(every) < len(eng.table)  # some beyond the range
+        assert any(c.name for c in got.snapshot.contacts)
