@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.ais.boxes import ContactBoxes
+from common.ais.boxes import ContactBoxes, safety_distance_m
 from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distortion
 from common.geodesy import RHO_M, enu_from_lonlat
 from common.traffic.params import EngineParams, FleetBoat
@@ -398,15 +398,52 @@ class OpenWater:
         a, b = ais.a[m_keep], ais.b[m_keep]
         h = p.horizon_s
         own_r = float((np.hypot(near_xy[:, 0], near_xy[:, 1]) + self.v_max[near_j] * (self.dt[near_j] + h)).max())
+        own_r = own_r * (1.0 + _REL) + 1.0
+        q_half = (r + 0.5)[:, None]
+        q_lo, q_hi = xy - q_half, xy + q_half
         with np.errstate(invalid="ignore", over="ignore"):
             lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
             hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
-            safety = ais.safety_m(p.own_extent_m, p.margin_m, own_r * (1.0 + _REL) + 1.0)[m_keep]
+            # Only the columns that may reach the queries' grid are grown by their own safety distance: a column
+            # apart from it by more than the largest growth covers none of its cells (overlapping leaves it out:
+            # the same answer). The safety distance is monotone in the extent and the radius but for a few ulp
+            # (and a step of 1e-9 relative at 637 m, length_scale's): the bound carries 1e-6 and a metre more.
+            ext_hi = float(ais.extent_m[m_keep].max()) + p.own_extent_m + p.margin_m
+            k_hi = float(length_scale(max(float(ais.radius_m[m_keep].max()), own_r))[()])
+            safety_hi = ext_hi * SPHERE_SCALE_HI * k_hi * (1.0 + 1e-6) + 1.0
+            span_hi = float(np.abs(lo).max() + np.abs(hi).max())
+            near = _near_grid(q_lo, q_hi, lo, hi, safety_hi, span_hi)
+            if near is not None:
+                m_keep, lo, hi = m_keep[near], lo[near], hi[near]
+            safety = safety_distance_m(
+                ais.extent_m[m_keep], p.own_extent_m, p.margin_m, np.maximum(ais.radius_m[m_keep], own_r)
+            )
             grow = safety * (1.0 + _REL) + 1e-6 + 0.5 + _REL * (np.abs(lo) + np.abs(hi)).max(axis=1)
             lo = lo - grow[:, None]
             hi = hi + grow[:, None]
-            q_half = (r + 0.5)[:, None]
-            return overlapping(xy - q_half, xy + q_half, lo, hi)
+            return overlapping(q_lo, q_hi, lo, hi)
+
+
+def _near_grid(  # noqa: PLR0917 - one bound, its inputs
+    q_lo: Array, q_hi: Array, lo: Array, hi: Array, safety_hi: float, span_hi: float
+) -> BoolArray | None:
+    """The columns ``lo``, ``hi`` (before their growth) that may touch the grid :func:`overlapping` lays over the
+    queries ``q_lo``, ``q_hi`` once grown as :meth:`OpenWater._near_ais` grows them (``safety_hi``, ``span_hi``:
+    upper bounds of every column's safety distance and span), with two cells to spare each side; None (every
+    column) when the queries or the bound are not finite."""
+    ok_q = np.isfinite(q_lo).all(axis=1) & np.isfinite(q_hi).all(axis=1)
+    if not ok_q.any():
+        return None
+    origin, top = q_lo[ok_q].min(axis=0), q_hi[ok_q].max(axis=0)
+    cell = max(CELL_M, float((top - origin).max()) / (MAX_CELLS - 2))
+    grow = safety_hi * (1.0 + _REL) + 1e-6 + 0.5 + _REL * span_hi + 2.0 * cell
+    if not math.isfinite(grow):
+        return None
+    with np.errstate(invalid="ignore", over="ignore"):
+        apart = ((hi + grow) < origin).any(axis=1) | ((lo - grow) > top).any(axis=1)
+        # NaN bounds (and a lower above its upper) stay: overlapping takes such a column anywhere.
+        out: BoolArray = ~(apart & (lo <= hi).all(axis=1))
+    return out
 
 
 def window_max_s(grid: Sequence[tuple[float, float]]) -> float:

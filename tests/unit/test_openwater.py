@@ -10,10 +10,11 @@ import pytest
 
 import common.traffic.engine as engine_module
 import common.traffic.openwater as openwater_module
+from common.ais.boxes import ContactBoxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.messages import encode
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.openwater import _within, overlapping, reach_radius, rest_bound_s, window_max_s
+from common.traffic.openwater import OpenWater, _within, overlapping, reach_radius, rest_bound_s, window_max_s
 from common.traffic.reach import (
     anchor_traj,
     candidate_courses,
@@ -303,3 +304,103 @@ def test_a_resumption_dated_after_the_cycle_is_within_the_reach(skew_s: float, c
     assert full.cycle(1000.0).verdicts == want
     if skew_s:  # b2's reach covers b1's line and anchor: nothing is proven for b1
         assert {v.boat_id: (v.action, v.proven_safe) for v in want}["b1"] == ("normal", False)
+
+
+def _near_ais_everywhere(
+    ow: OpenWater,
+    local: tuple[ContactBoxes, np.ndarray],
+    xy: np.ndarray,
+    r: np.ndarray,
+    near_xy: np.ndarray,
+    near_j: np.ndarray,
+) -> np.ndarray:
+    """OpenWater._near_ais growing every column (no pre-filter): the reference."""
+    p = ow.params
+    ais, keep = local
+    m_keep = np.flatnonzero(keep)
+    if m_keep.size == 0:
+        return np.zeros(xy.shape[0], dtype=bool)
+    a, b = ais.a[m_keep], ais.b[m_keep]
+    h = p.horizon_s
+    own_r = float((np.hypot(near_xy[:, 0], near_xy[:, 1]) + ow.v_max[near_j] * (ow.dt[near_j] + h)).max())
+    with np.errstate(invalid="ignore", over="ignore"):
+        lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
+        hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
+        safety = ais.safety_m(p.own_extent_m, p.margin_m, own_r * (1.0 + 1e-9) + 1.0)[m_keep]
+        grow = safety * (1.0 + 1e-9) + 1e-6 + 0.5 + 1e-9 * (np.abs(lo) + np.abs(hi)).max(axis=1)
+        q_half = (r + 0.5)[:, None]
+        return overlapping(xy - q_half, xy + q_half, lo - grow[:, None], hi + grow[:, None])
+
+
+def _pre_filter_case(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(got, want)``: OpenWater._near_ais and its reference on random columns and queries (seeded)."""
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 6)), int(rng.choice([0, 1, 3, 10, 400]))
+    spread = float(rng.choice([2e3, 5e4, 5e5]))
+    xy = rng.uniform(-spread, spread, (n, 2))
+    r = rng.uniform(10.0, float(rng.choice([500.0, 8000.0, 3e5])), n)
+    lo_b = rng.uniform(-spread, spread, (m, 2))
+    b = np.stack([lo_b, lo_b + rng.uniform(0.0, 2000.0, (m, 2))], axis=-1)
+    v = float(rng.choice([0.0, 0.2, 10.0]))
+    lo_a = rng.uniform(-v, v / 2, (m, 2))
+    a = np.stack([lo_a, lo_a + rng.uniform(0.0, v, (m, 2))], axis=-1)
+    # Most columns around a query's edge, within a few cells (500 m or more) of it, on either side.
+    edge = rng.random(m) < 0.8
+    if edge.any():
+        q = rng.integers(0, n, m)
+        side = rng.choice([-1.0, 1.0], (m, 2))
+        at = xy[q] + side * (r[q, None] + rng.uniform(-200.0, 1500.0, (m, 2)))
+        b[edge] = b[edge] - b[edge, :, :1] + at[edge, :, None]
+    if m and rng.random() < 0.3:
+        b[int(rng.integers(0, m)), 0, 0] = np.nan
+    ais = ContactBoxes(
+        t_s=0.0,
+        mmsi=np.arange(m, dtype=np.int64) + 1,
+        a=a,
+        b=b,
+        position_m=b.mean(axis=-1),
+        lat_deg=np.zeros(m),
+        lon_deg=np.zeros(m),
+        sog_mps=np.zeros(m),
+        cog_deg=np.zeros(m),
+        heading_deg=np.zeros(m),
+        age_s=np.zeros(m),
+        stale=np.zeros(m, dtype=bool),
+        extent_m=rng.choice([2.0, 10.0, 400.0], m),
+        radius_m=rng.uniform(0.0, float(rng.choice([500.0, 1e5, 3e6])), m),
+    )
+    keep = rng.random(m) < 0.9
+    p = EngineParams()
+    k = 3
+    ow = OpenWater(
+        params=p,
+        t=0.0,
+        lat=np.zeros(k),
+        lon=np.zeros(k),
+        dt=rng.uniform(0.0, 30.0, k),
+        v_max=rng.uniform(1.0, 8.0, k),
+        wind=np.zeros(k),
+        cross=np.zeros(k),
+        corridor=np.zeros(k),
+        later=np.zeros(k, dtype=bool),
+        rest=np.zeros(k),
+        window_s=60.0,
+    )
+    near_xy = rng.uniform(-spread, spread, (k, 2))
+    near_j = np.arange(k)
+    got = ow._near_ais((ais, keep), xy, r, near_xy, near_j)
+    return got, _near_ais_everywhere(ow, (ais, keep), xy, r, near_xy, near_j)
+
+
+@pytest.mark.parametrize("seed", range(300))
+def test_the_ais_pre_filter_keeps_every_answer(seed: int) -> None:
+    """_near_ais grows only the columns that may reach the queries' grid: the same answers as growing every
+    one (columns near, far, around the grid's edge, NaN, large and small; queries of every size)."""
+    got, want = _pre_filter_case(seed)
+    assert (got == want).all()
+
+
+def test_the_ais_pre_filter_cases_answer_both_ways() -> None:
+    """The comparison above is only worth something if queries come out near and apart."""
+    answers = {bool(x) for seed in range(20) for x in _pre_filter_case(seed)[1]}
+    assert answers == {True, False}
