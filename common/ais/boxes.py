@@ -636,7 +636,8 @@ def _speeds(
     # Speed bounds rounded outward (the lower one down, the upper one up).
     allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0)))
     s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
-    s_hi = np.where(known_sog & ~f.at_least, add_up(sog0, allow), np.maximum(vmax, add_up(sog0, allow)))
+    s_up = add_up(sog0, allow)
+    s_hi = np.where(known_sog & ~f.at_least, s_up, np.maximum(vmax, s_up))
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
     directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
     half = np.where(directed, f.cog_res + p.cog_allowance_deg, 180.0)

@@ -736,10 +736,13 @@ class TrafficEngine:
             frame,
             seen.boxes(rows),
             np.searchsorted(rows, shown),
-            [wire_ais_name(fixes.contacts[k].name) for k in seen.contact[shown].tolist()],
+            [
+                None if (c := fixes.contacts[k]).name is None else wire_ais_name(c.name)
+                for k in seen.contact[shown].tolist()
+            ],
         )
         stats.snapshot_truncated = max(0, len(seen) - MAX_CONTACTS)
-        mine = [b for b in fleet if in_shard(b.boat_id, p.shard)]
+        mine = list(fleet) if p.shard[1] == 1 else [b for b in fleet if in_shard(b.boat_id, p.shard)]
         stats.boats = len(mine)
         stats.without_wind = self._note_without_wind(mine)
         if not mine:
