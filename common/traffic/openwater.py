@@ -68,6 +68,8 @@ CELL_M = 500.0
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
 #: A group whose candidates and fleet contacts make more pairs than this tests them on a grid (overlapping).
 PAIRS_MAX = 20_000
+#: The groups with at most this many pairs are tested in one pass (gathered; more are cheaper broadcast).
+PAIRS_BATCH = 2_000
 
 
 def overlapping(
@@ -334,10 +336,11 @@ class OpenWater:
         at_all = np.searchsorted(pc * n_fleet + pj, group_of * n_fleet + members)
         ok_all = np.isfinite(r[at_all])
         n_ok = np.add.reduceat(ok_all.astype(np.intp), starts)  # per group, its candidates
-        # Every pair (candidate, fleet contact of its group) apart on an axis: each pair where a group has few,
-        # all such groups in one pass; on a grid (overlapping) where it has many.
-        few = n_ok * n_rows <= PAIRS_MAX
-        cand = np.flatnonzero(ok_all & few[group_of])
+        # Every pair (candidate, fleet contact of its group) apart on an axis: each pair where a group has few
+        # (the groups with very few in one pass, the others one by one); on a grid (overlapping) where it has
+        # many.
+        pairs = n_ok * n_rows
+        cand = np.flatnonzero(ok_all & (pairs <= PAIRS_BATCH)[group_of])
         if cand.size:
             qa, g = at_all[cand], group_of[cand]
             counts = n_rows[g]  # >= 1: the candidate's own row is among them
@@ -350,13 +353,23 @@ class OpenWater:
             apart |= pa == pb  # the boat itself
             ok_all[cand] = np.logical_and.reduceat(apart, first)
         out: list[BoolArray] = np.split(ok_all, starts[1:].tolist())
-        for c in np.flatnonzero(~few & (n_ok > 0)).tolist():
+        for c in np.flatnonzero((pairs > PAIRS_BATCH) & (n_ok > 0)).tolist():
             lo, hi = int(bounds[c]), int(bounds[c + 1])
-            q = np.flatnonzero(out[c])
+            ok = out[c]
+            q = np.flatnonzero(ok)
             qa = at_all[starts[c] + q]
-            with np.errstate(invalid="ignore"):
-                f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
-            out[c][q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
+            if pairs[c] <= PAIRS_MAX:
+                dx = np.abs(xy[qa, None, 0] - xy[None, lo:hi, 0])
+                dy = np.abs(xy[qa, None, 1] - xy[None, lo:hi, 1])
+                need = half[qa, None] + half[None, lo:hi]
+                with np.errstate(invalid="ignore"):
+                    apart = (dx > need) | (dy > need)
+                apart[np.arange(q.size), qa - lo] = True  # the boat itself
+                ok[q] = apart.all(axis=1)
+            else:
+                with np.errstate(invalid="ignore"):
+                    f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
+                ok[q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
         # The fix cap: every fix within `cap` (radians) of `cc`.
         cap_ok = fixes_unit.shape[0] > 0 and not any_afar
         if cap_ok:

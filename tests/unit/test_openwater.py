@@ -69,13 +69,17 @@ def _count_fast_path(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     return taken
 
 
-@pytest.mark.parametrize("pairs_max", [openwater_module.PAIRS_MAX, 0])  # each pair, or every group on a grid
+# Each pair in one pass, each pair group by group, or every group on a grid.
+@pytest.mark.parametrize("pairs", [(openwater_module.PAIRS_MAX, openwater_module.PAIRS_BATCH), (10**9, 0), (0, 0)])
 @pytest.mark.parametrize("seed", range(16))
-def test_fast_path_verdicts_equal_the_full_path(seed: int, pairs_max: int, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_fast_path_verdicts_equal_the_full_path(
+    seed: int, pairs: tuple[int, int], monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The cycle with the fast path, without it (every boat proven in its group) and the straightforward one
     (``batch_boats=False``): the same verdicts (encoded the same too), cycle after cycle, and the same figures
     as without it."""
-    monkeypatch.setattr(openwater_module, "PAIRS_MAX", pairs_max)
+    monkeypatch.setattr(openwater_module, "PAIRS_MAX", pairs[0])
+    monkeypatch.setattr(openwater_module, "PAIRS_BATCH", pairs[1])
     params = EngineParams(period_s=60.0, heard_s=0.0)
     fast, full, reference = TrafficEngine(params), TrafficEngine(params), TrafficEngine(params, batch_boats=False)
     full.open_water = False
