@@ -120,7 +120,8 @@ def test_the_strip_finds_every_point_within_reach(seed: int) -> None:
     if rng.random() < 0.5:
         xy = np.round(xy / (scale / 20)) * (scale / 20)  # ties in x
     centre = rng.uniform(-scale, scale, (int(rng.integers(1, 40)), 2))
-    reach = np.asarray(rng.uniform(0.0, scale, centre.shape[0]), dtype=np.float64)
+    # Short reaches: the strips (most pairs in them: the full test at once).
+    reach = np.asarray(rng.uniform(0.0, scale * float(rng.choice([0.01, 0.1, 1.0])), centre.shape[0]), dtype=np.float64)
     if xy.shape[0]:
         # Some points exactly at a centre's reach, along either axis.
         k = rng.integers(0, xy.shape[0], centre.shape[0])
