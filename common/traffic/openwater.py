@@ -70,6 +70,8 @@ _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float
 PAIRS_MAX = 20_000
 #: The groups with at most this many pairs are tested in one pass (gathered; more are cheaper broadcast).
 PAIRS_BATCH = 2_000
+#: Up to this many (group, fleet boat) distances are computed at once, more in strips (_within).
+WITHIN_AT_ONCE = 50_000
 
 
 def overlapping(
@@ -129,27 +131,34 @@ def overlapping(
 
 
 def _within(xy: Array, centre: Array, reach: Array) -> BoolArray:
-    """(C, N): whether ``hypot(xy[n] - centre[c]) <= reach[c]``, the distance computed only for the points
-    in the strip ``|x - centre_x| <= reach`` (sorted by x; a distance is at least its x difference, also
-    rounded: the rounded hypot is within one ulp of the exact one, which is at least that float)."""
-    out = np.zeros((centre.shape[0], xy.shape[0]), dtype=bool)
-    if not (np.isfinite(xy).all() and np.isfinite(centre).all() and np.isfinite(reach).all()):
+    """(C, N): whether ``hypot(xy[n] - centre[c]) <= reach[c]``; for many pairs, the distance computed only for
+    the points in the strip ``|x - centre_x| <= reach`` (sorted by x; a distance is at least its x difference,
+    also rounded: the rounded hypot is within one ulp of the exact one, which is at least that float)."""
+
+    def every() -> BoolArray:
         with np.errstate(invalid="ignore"):
-            out[:] = (
-                np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1]) <= reach[:, None]
-            )
-        return out
+            d = np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1])
+            full: BoolArray = d <= reach[:, None]
+        return full
+
+    if centre.shape[0] * xy.shape[0] <= WITHIN_AT_ONCE or not (
+        np.isfinite(xy).all() and np.isfinite(centre).all() and np.isfinite(reach).all()
+    ):
+        return every()
     order = np.argsort(xy[:, 0], kind="stable")
     xs = xy[order, 0]
     # Widened far beyond the rounding of the differences.
     w = reach + 1e-6 * (np.abs(centre[:, 0]) + reach) + 1.0
     lo = np.searchsorted(xs, centre[:, 0] - w, "left")
     n = np.searchsorted(xs, centre[:, 0] + w, "right") - lo
+    if 2 * int(n.sum()) > centre.shape[0] * xy.shape[0]:
+        return every()  # most pairs in the strips: cheaper at once
     first = np.cumsum(n) - n
     c = np.repeat(np.arange(centre.shape[0]), n)
     j = order[np.repeat(lo - first, n) + np.arange(c.size)]
     d = np.hypot(xy[j, 0] - centre[c, 0], xy[j, 1] - centre[c, 1])
     keep = d <= reach[c]
+    out = np.zeros((centre.shape[0], xy.shape[0]), dtype=bool)
     out[c[keep], j[keep]] = True
     return out
 

@@ -111,9 +111,10 @@ def test_the_fast_path_is_taken(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @pytest.mark.parametrize("seed", range(20))
-def test_the_strip_finds_every_point_within_reach(seed: int) -> None:
+def test_the_strip_finds_every_point_within_reach(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """_within (distances in a strip of x only) is the full distance test: points and centres spread or
     bunched, on the reach's edge, far from the origin, and not finite (then the full test itself)."""
+    monkeypatch.setattr(openwater_module, "WITHIN_AT_ONCE", 0)  # strips for these small sets too
     rng = np.random.default_rng(seed)
     scale = float(rng.choice([1e3, 1e5, 1e7, 1e12]))
     xy = rng.uniform(-scale, scale, (int(rng.integers(0, 300)), 2))
