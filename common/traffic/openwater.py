@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.ais.boxes import ContactBoxes
+from common.ais.boxes import ContactBoxes, safety_distance_m
 from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distortion
 from common.geodesy import RHO_M, enu_from_lonlat
 from common.traffic.params import EngineParams, FleetBoat
@@ -66,6 +66,12 @@ MAX_CELLS = 512
 #: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
 CELL_M = 500.0
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
+#: A group whose candidates and fleet contacts make more pairs than this tests them on a grid (overlapping).
+PAIRS_MAX = 20_000
+#: The groups with at most this many pairs are tested in one pass (gathered; more are cheaper broadcast).
+PAIRS_BATCH = 2_000
+#: Up to this many (group, fleet boat) distances are computed at once, more in strips (_within).
+WITHIN_AT_ONCE = 50_000
 
 
 def overlapping(
@@ -121,6 +127,39 @@ def overlapping(
         mine = np.asarray(own, dtype=np.intp)[qi] >= 0
         total -= np.where(mine, (a1[:, 0] - a0[:, 0] + 1) * (a1[:, 1] - a0[:, 1] + 1), 0)
     out[qi] = total > 0
+    return out
+
+
+def _within(xy: Array, centre: Array, reach: Array) -> BoolArray:
+    """(C, N): whether ``hypot(xy[n] - centre[c]) <= reach[c]``; for many pairs, the distance computed only for
+    the points in the strip ``|x - centre_x| <= reach`` (sorted by x; a distance is at least its x difference,
+    also rounded: the rounded hypot is within one ulp of the exact one, which is at least that float)."""
+
+    def every() -> BoolArray:
+        with np.errstate(invalid="ignore"):
+            d = np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1])
+            full: BoolArray = d <= reach[:, None]
+        return full
+
+    if centre.shape[0] * xy.shape[0] <= WITHIN_AT_ONCE or not (
+        np.isfinite(xy).all() and np.isfinite(centre).all() and np.isfinite(reach).all()
+    ):
+        return every()
+    order = np.argsort(xy[:, 0], kind="stable")
+    xs = xy[order, 0]
+    # Widened far beyond the rounding of the differences.
+    w = reach + 1e-6 * (np.abs(centre[:, 0]) + reach) + 1.0
+    lo = np.searchsorted(xs, centre[:, 0] - w, "left")
+    n = np.searchsorted(xs, centre[:, 0] + w, "right") - lo
+    if 2 * int(n.sum()) > centre.shape[0] * xy.shape[0]:
+        return every()  # most pairs in the strips: cheaper at once
+    first = np.cumsum(n) - n
+    c = np.repeat(np.arange(centre.shape[0]), n)
+    j = order[np.repeat(lo - first, n) + np.arange(c.size)]
+    d = np.hypot(xy[j, 0] - centre[c, 0], xy[j, 1] - centre[c, 1])
+    keep = d <= reach[c]
+    out = np.zeros((centre.shape[0], xy.shape[0]), dtype=bool)
+    out[c[keep], j[keep]] = True
     return out
 
 
@@ -266,8 +305,7 @@ class OpenWater:
         rel = fleet_xy[members] - np.repeat(centre, sizes, axis=0)
         spread = np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) * (1.0 + _REL) + 1e-6
         reach = (p.reach_m + 2.0 * spread) * (1.0 + _REL) + 1.0
-        d = np.hypot(fleet_xy[None, :, 0] - centre[:, None, 0], fleet_xy[None, :, 1] - centre[:, None, 1])
-        near = d <= reach[:, None]
+        near = _within(fleet_xy, centre, reach)
         near[np.repeat(np.arange(n_cells), sizes), members] = True
         pc, pj = np.nonzero(near)  # pair rows (group, fleet boat), by group
         lonlat = np.radians(np.stack([self.lon[pj], self.lat[pj]], axis=-1))
@@ -299,7 +337,48 @@ class OpenWater:
             safety = np.where(np.isfinite(k_safe), c_own * SPHERE_SCALE_HI * k_safe * (1.0 + _REL), np.inf)
         half = r + safety + 1e-6 + 0.5
         bounds = np.searchsorted(pc, np.arange(n_cells + 1))
-        out: list[BoolArray] = []
+        n_rows = bounds[1:] - bounds[:-1]
+        group_of = np.repeat(np.arange(n_cells), sizes)  # per member, its group
+        # Every group's boats among its pair rows at once: the rows are sorted by (group, fleet boat), and so
+        # are the members of each group.
+        n_fleet = fleet_xy.shape[0]
+        at_all = np.searchsorted(pc * n_fleet + pj, group_of * n_fleet + members)
+        ok_all = np.isfinite(r[at_all])
+        n_ok = np.add.reduceat(ok_all.astype(np.intp), starts)  # per group, its candidates
+        # Every pair (candidate, fleet contact of its group) apart on an axis: each pair where a group has few
+        # (the groups with very few in one pass, the others one by one); on a grid (overlapping) where it has
+        # many.
+        pairs = n_ok * n_rows
+        cand = np.flatnonzero(ok_all & (pairs <= PAIRS_BATCH)[group_of])
+        if cand.size:
+            qa, g = at_all[cand], group_of[cand]
+            counts = n_rows[g]  # >= 1: the candidate's own row is among them
+            first = np.cumsum(counts) - counts
+            pa = np.repeat(qa, counts)
+            pb = np.repeat(bounds[g] - first, counts) + np.arange(pa.size)
+            need = half[pa] + half[pb]
+            with np.errstate(invalid="ignore"):
+                apart = (np.abs(xy[pa, 0] - xy[pb, 0]) > need) | (np.abs(xy[pa, 1] - xy[pb, 1]) > need)
+            apart |= pa == pb  # the boat itself
+            ok_all[cand] = np.logical_and.reduceat(apart, first)
+        out: list[BoolArray] = np.split(ok_all, starts[1:].tolist())
+        for c in np.flatnonzero((pairs > PAIRS_BATCH) & (n_ok > 0)).tolist():
+            lo, hi = int(bounds[c]), int(bounds[c + 1])
+            ok = out[c]
+            q = np.flatnonzero(ok)
+            qa = at_all[starts[c] + q]
+            if pairs[c] <= PAIRS_MAX:
+                dx = np.abs(xy[qa, None, 0] - xy[None, lo:hi, 0])
+                dy = np.abs(xy[qa, None, 1] - xy[None, lo:hi, 1])
+                need = half[qa, None] + half[None, lo:hi]
+                with np.errstate(invalid="ignore"):
+                    apart = (dx > need) | (dy > need)
+                apart[np.arange(q.size), qa - lo] = True  # the boat itself
+                ok[q] = apart.all(axis=1)
+            else:
+                with np.errstate(invalid="ignore"):
+                    f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
+                ok[q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
         # The fix cap: every fix within `cap` (radians) of `cc`.
         cap_ok = fixes_unit.shape[0] > 0 and not any_afar
         if cap_ok:
@@ -309,39 +388,23 @@ class OpenWater:
         if cap_ok:
             cc = cc / norm
             cap = float(np.arccos(np.clip(fixes_unit @ cc, -1.0, 1.0)).max()) + 1e-6
-        for c in range(n_cells):
+        if fixes_unit.shape[0] == 0:
+            return out
+        for c in np.flatnonzero(np.logical_or.reduceat(ok_all, starts)).tolist():
+            # The group's AIS contacts, unless the fix cap is beyond its range.
             lo, hi = int(bounds[c]), int(bounds[c + 1])
-            rows_c = np.arange(lo, hi)
-            at = lo + np.searchsorted(pj[lo:hi], cells[c])  # the group's boats among its pair rows
-            ok = np.isfinite(r[at])
+            ok = out[c]
+            lon0, lat0 = origins[c]
+            u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
+            if cap_ok:
+                angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
+                rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
+                if angle - cap > rng / RHO_M + 1e-6:
+                    continue
             q = np.flatnonzero(ok)
-            if q.size:
-                # Every pair (candidate, fleet contact of the group) apart on an axis.
-                qa = at[q]
-                if q.size * (hi - lo) <= 20_000:  # few pairs: each one
-                    dx = np.abs(xy[qa, None, 0] - xy[None, lo:hi, 0])
-                    dy = np.abs(xy[qa, None, 1] - xy[None, lo:hi, 1])
-                    need = half[qa, None] + half[None, lo:hi]
-                    with np.errstate(invalid="ignore"):
-                        apart = (dx > need) | (dy > need)
-                    apart[np.arange(q.size), qa - lo] = True  # the boat itself
-                    ok[q] = apart.all(axis=1)
-                else:
-                    with np.errstate(invalid="ignore"):
-                        f_lo, f_hi = xy[lo:hi] - half[lo:hi, None], xy[lo:hi] + half[lo:hi, None]
-                    ok[q] = ~overlapping(f_lo[qa - lo], f_hi[qa - lo], f_lo, f_hi, own=qa - lo)
-            if fixes_unit.shape[0] > 0 and ok.any():
-                lon0, lat0 = origins[c]
-                u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
-                far_off = False
-                if cap_ok:
-                    angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
-                    rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
-                    far_off = angle - cap > rng / RHO_M + 1e-6
-                if not far_off:
-                    q = np.flatnonzero(ok)
-                    ok[q] = ~self._near_ais(ais_of(c), xy[at[q]], r[at[q]], xy[rows_c], pj[rows_c])
-            out.append(ok)
+            at = at_all[starts[c] + q]
+            rows_c = np.arange(lo, hi)
+            ok[q] = ~self._near_ais(ais_of(c), xy[at], r[at], xy[rows_c], pj[rows_c])
         return out
 
     def _near_ais(
@@ -357,15 +420,52 @@ class OpenWater:
         a, b = ais.a[m_keep], ais.b[m_keep]
         h = p.horizon_s
         own_r = float((np.hypot(near_xy[:, 0], near_xy[:, 1]) + self.v_max[near_j] * (self.dt[near_j] + h)).max())
+        own_r = own_r * (1.0 + _REL) + 1.0
+        q_half = (r + 0.5)[:, None]
+        q_lo, q_hi = xy - q_half, xy + q_half
         with np.errstate(invalid="ignore", over="ignore"):
             lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
             hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
-            safety = ais.safety_m(p.own_extent_m, p.margin_m, own_r * (1.0 + _REL) + 1.0)[m_keep]
+            # Only the columns that may reach the queries' grid are grown by their own safety distance: a column
+            # apart from it by more than the largest growth covers none of its cells (overlapping leaves it out:
+            # the same answer). The safety distance is monotone in the extent and the radius but for a few ulp
+            # (and a step of 1e-9 relative at 637 m, length_scale's): the bound carries 1e-6 and a metre more.
+            ext_hi = float(ais.extent_m[m_keep].max()) + p.own_extent_m + p.margin_m
+            k_hi = float(length_scale(max(float(ais.radius_m[m_keep].max()), own_r))[()])
+            safety_hi = ext_hi * SPHERE_SCALE_HI * k_hi * (1.0 + 1e-6) + 1.0
+            span_hi = float(np.abs(lo).max() + np.abs(hi).max())
+            near = _near_grid(q_lo, q_hi, lo, hi, safety_hi, span_hi)
+            if near is not None:
+                m_keep, lo, hi = m_keep[near], lo[near], hi[near]
+            safety = safety_distance_m(
+                ais.extent_m[m_keep], p.own_extent_m, p.margin_m, np.maximum(ais.radius_m[m_keep], own_r)
+            )
             grow = safety * (1.0 + _REL) + 1e-6 + 0.5 + _REL * (np.abs(lo) + np.abs(hi)).max(axis=1)
             lo = lo - grow[:, None]
             hi = hi + grow[:, None]
-            q_half = (r + 0.5)[:, None]
-            return overlapping(xy - q_half, xy + q_half, lo, hi)
+            return overlapping(q_lo, q_hi, lo, hi)
+
+
+def _near_grid(  # noqa: PLR0917 - one bound, its inputs
+    q_lo: Array, q_hi: Array, lo: Array, hi: Array, safety_hi: float, span_hi: float
+) -> BoolArray | None:
+    """The columns ``lo``, ``hi`` (before their growth) that may touch the grid :func:`overlapping` lays over the
+    queries ``q_lo``, ``q_hi`` once grown as :meth:`OpenWater._near_ais` grows them (``safety_hi``, ``span_hi``:
+    upper bounds of every column's safety distance and span), with two cells to spare each side; None (every
+    column) when the queries or the bound are not finite."""
+    ok_q = np.isfinite(q_lo).all(axis=1) & np.isfinite(q_hi).all(axis=1)
+    if not ok_q.any():
+        return None
+    origin, top = q_lo[ok_q].min(axis=0), q_hi[ok_q].max(axis=0)
+    cell = max(CELL_M, float((top - origin).max()) / (MAX_CELLS - 2))
+    grow = safety_hi * (1.0 + _REL) + 1e-6 + 0.5 + _REL * span_hi + 2.0 * cell
+    if not math.isfinite(grow):
+        return None
+    with np.errstate(invalid="ignore", over="ignore"):
+        apart = ((hi + grow) < origin).any(axis=1) | ((lo - grow) > top).any(axis=1)
+        # NaN bounds (and a lower above its upper) stay: overlapping takes such a column anywhere.
+        out: BoolArray = ~(apart & (lo <= hi).all(axis=1))
+    return out
 
 
 def window_max_s(grid: Sequence[tuple[float, float]]) -> float:
