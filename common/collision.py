@@ -42,7 +42,7 @@ wrong shape, a non-finite entry, a lower bound above its upper bound, ``t_max <=
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -59,6 +59,7 @@ __all__ = [
     "collision_free",
     "collision_free_matrix",
     "collision_free_sliced",
+    "unproven_calls",
     "unproven_pairs",
 ]
 
@@ -557,6 +558,15 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
         return empty, empty
     cand_o = np.concatenate(parts_o).astype(np.intp, copy=False)
     cand_c = np.concatenate(parts_c).astype(np.intp, copy=False)
+    return _meeting(o_lo, o_hi, c_lo, c_hi, cand=(cand_o, cand_c))
+
+
+def _meeting(
+    o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array, *, cand: tuple[IndexArray, IndexArray]
+) -> tuple[IndexArray, IndexArray]:
+    """The pairs among ``(cand_o, cand_c)`` whose boxes ``[o_lo, o_hi]`` and ``[c_lo, c_hi]`` ((2, n), (2, m))
+    meet, in their order (float comparisons, exact; a NaN meets nothing)."""
+    cand_o, cand_c = cand
     # Gather whole rows per candidate with np.take (several times faster than column gathers or fancy
     # indexing): ours (x_lo, y_lo, -x_hi, -y_hi), theirs (x_hi, y_hi, -x_lo, -y_lo), so that the boxes meet
     # iff each of our four is <= its counterpart (negation is exact; a NaN meets nothing either way): one
@@ -678,12 +688,19 @@ def _unproven(
     their largest velocity and position magnitudes (:func:`_margin`)."""
     o_lo, o_hi = _reach(own)
     c_lo, c_hi = con_reach
-    cand_o, cand_c = _grid_candidates(o_lo, o_hi, c_lo, c_hi)
+    return _unproven_among(own, con, _grid_candidates(o_lo, o_hi, c_lo, c_hi), con_max, work)
+
+
+def _unproven_among(
+    own: _Side, con: _Side, cand: tuple[IndexArray, IndexArray], con_max: tuple[float, float], work: _Work
+) -> tuple[IndexArray, IndexArray]:
+    """:func:`_unproven` given its candidates: exactly the pairs whose reach boxes meet (any order, each once)."""
+    cand_o, cand_c = cand
     if cand_o.size == 0:
         return cand_o, cand_c
     tau = _margin(float(np.max(np.abs(own.vel), initial=0.0)), float(np.max(np.abs(own.pos), initial=0.0)), *con_max)
     k = own.lo.shape[1] - 1
-    n, m = o_lo.shape[1], c_lo.shape[1]
+    n, m = own.lo.shape[-1], con.lo.shape[-1]
     if cand_o.size * _DENSE_RATIO > n * m:
         # Most pairs are near each other: the broadcast kernel (no gathers) is faster; same verdict.
         own2 = _Side(*(arr[..., None] for arr in own))
@@ -698,9 +715,11 @@ def _unproven(
     for start in range(0, cand_o.size, block):
         stop = min(start + block, cand_o.size)
         bad[start:stop] = ~_kernel(_take(own, cand_o[start:stop]), _take(con, cand_c[start:stop]), tau, work)
-    res_o, res_c = cand_o[bad], cand_c[bad]
-    order = np.lexsort((res_c, res_o))
-    return res_o[order], res_c[order]
+    # Sorted by (own, contact) through one integer key per pair (each pair is listed once, so the keys are
+    # distinct: the order of np.lexsort, at a fraction of its cost; n m < 2^63 for any array in memory).
+    pair = np.sort(cand_o[bad].astype(np.int64) * m + cand_c[bad])
+    res_o = (pair // m).astype(np.intp, copy=False)
+    return res_o, (pair - res_o * m).astype(np.intp, copy=False)
 
 
 def collision_free_matrix(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional arguments)
@@ -909,6 +928,12 @@ class PreparedContacts:
     ) -> tuple[IndexArray, IndexArray]:
         """:func:`unproven_pairs` of own boxes (N, 2, 2) against the contacts ``cols`` (all by default; the
         contacts must have no leading dimensions): ``(own_index, position in cols)``, sorted."""
+        return _unproven(*self._sides(own_a, own_b, cols), self._scratch())
+
+    def _sides(
+        self, own_a: ArrayLike, own_b: ArrayLike, cols: ArrayLike | None
+    ) -> tuple[_Side, _Side, tuple[Array, Array], tuple[float, float]]:
+        """:meth:`unproven`'s arguments of :func:`_unproven`: both sides, the contacts' reach boxes and maxima."""
         if self.lead:
             raise InvalidArgumentError(
                 "a", f"unproven needs contacts of shape (m, 2, 2), not {(*self.lead, self.size)}"
@@ -921,7 +946,38 @@ class PreparedContacts:
         con = _Side(*(_select(arr, key) for arr in self._con))
         reach = (_select(self._reach[0], key), _select(self._reach[1], key))
         con_max = (_max_of(self._vel_max, key), _max_of(self._pos_max, key))
-        return _unproven(own, con, reach, con_max, self._scratch())
+        return own, con, reach, con_max
+
+
+def unproven_calls(
+    calls: Sequence[tuple[PreparedContacts, ArrayLike, ArrayLike]], cols: ArrayLike | None = None
+) -> list[tuple[IndexArray, IndexArray]]:
+    """``[prep.unproven(own_a, own_b, cols) for prep, own_a, own_b in calls]`` (the same pairs, each list
+    sorted), with one spatial grid for all the calls rather than one each: calls on the same boats and
+    contacts (a trajectory's windows against the contacts' windows, say) have near pairs in common.
+
+    The grid lists the pairs whose reach boxes meet in the hull over every call (``fmin``/``fmax`` of the
+    reach bounds, exact: a NaN bound is passed over, and the pairs of a call where it stands meet nothing
+    there anyway); a pair meeting in one call meets in the hull, so each call's pairs are exactly those of
+    the hull's that meet in that call (the same float comparisons as :func:`_grid_candidates`' last step),
+    then proven by the same kernel. Every call's contacts must have no leading dimensions and the same
+    number of columns, and every call the same number of own boxes.
+    """
+    parts = [prep._sides(own_a, own_b, cols) for prep, own_a, own_b in calls]
+    if not parts:
+        return []
+    sizes = {(own.lo.shape[-1], con.lo.shape[-1]) for own, con, _, _ in parts}
+    if len(sizes) != 1:
+        raise InvalidArgumentError("calls", f"expected one number of own boxes and of contacts, got {sorted(sizes)}")
+    o_reach = [_reach(own) for own, _, _, _ in parts]
+    hull_o = (np.fmin.reduce([lo for lo, _ in o_reach]), np.fmax.reduce([hi for _, hi in o_reach]))
+    hull_c = (np.fmin.reduce([r[0] for _, _, r, _ in parts]), np.fmax.reduce([r[1] for _, _, r, _ in parts]))
+    cand = _grid_candidates(*hull_o, *hull_c)
+    out = []
+    for (prep, _, _), (own, con, reach, con_max), (o_lo, o_hi) in zip(calls, parts, o_reach, strict=True):
+        got_o, got_c = _meeting(o_lo, o_hi, *reach, cand=cand)
+        out.append(_unproven_among(own, con, (got_o, got_c), con_max, prep._scratch()))
+    return out
 
 
 def _count(key: slice | IndexArray, size: int) -> int:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.collision import PreparedContacts, collision_free, unproven_pairs
+from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
@@ -144,8 +144,15 @@ class WindowedContacts:
             ok = self._dense(own_a, own_b, idx)
         else:
             ok = np.ones((n, idx.size), dtype=bool)
-            if idx.size and n:
-                for w in range(len(self.lengths)):
+            windows = range(len(self.lengths))
+            if idx.size and n and (all(w in self._window_prep for w in windows) or self._worth_preparing(idx)):
+                # Every window on its prepared contacts, with one grid for them all (unproven_calls: the pairs
+                # of each window's own call).
+                calls = [(self.window_contacts(w), own_a[:, w], own_b[:, w]) for w in windows]
+                for bad in unproven_calls(calls, idx):
+                    ok[bad] = False
+            elif idx.size and n:
+                for w in windows:
                     ok[self._window(own_a[:, w], own_b[:, w], idx, w)] = False
         self._exclude(ok, idx, owner_cols)
         return ok

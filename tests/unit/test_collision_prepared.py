@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 import common.collision as collision
-from common.collision import PreparedContacts, collision_free, unproven_pairs
+from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.errors import InvalidArgumentError
 from common.traffic import proofs
 from common.traffic.proofs import WindowedContacts
@@ -106,6 +106,45 @@ def test_prepared_equals_fresh_under_updates(
         cb[..., upd, :, :] = boxes(rng, (*lead, upd.size), scale)
         prep.update(upd, ca[..., upd, :, :], cb[..., upd, :, :])
         assert_same_features(prep, ca, cb)
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 8),
+    m=st.integers(1, 30),
+    calls=st.integers(1, 4),
+    slices=st.sampled_from([1, 3]),
+)
+def test_calls_sharing_one_grid_equal_their_own_calls(seed: int, n: int, m: int, calls: int, slices: int) -> None:
+    # unproven_calls lists each call's pairs from the grid of the hull of every call's reach boxes: the pairs
+    # (and their order) of each prepared call on its own, whatever the calls' lengths, boxes and columns.
+    rng = np.random.default_rng(seed)
+    scale = float(rng.choice([1.0, 100.0, 5000.0]))
+    preps, owns = [], []
+    for _ in range(calls):
+        t_max = float(rng.choice([1.0, 60.0, 600.0]))
+        safety = float(rng.choice([0.0, 0.5, 16.0]))
+        preps.append(
+            PreparedContacts(boxes(rng, (m,), scale / 100), boxes(rng, (m,), scale), t_max, safety, slices=slices)
+        )
+        owns.append((boxes(rng, (n,), scale / 100), boxes(rng, (n,), scale)))
+    cols = None if rng.random() < 0.3 else random_cols(rng, m)
+    got = unproven_calls([(prep, oa, ob) for prep, (oa, ob) in zip(preps, owns, strict=True)], cols)
+    assert len(got) == calls
+    for prep, (oa, ob), (rows, pos) in zip(preps, owns, got, strict=True):
+        want = prep.unproven(oa, ob, cols)
+        assert np.array_equal(rows, want[0])
+        assert np.array_equal(pos, want[1])
+        assert rows.dtype == pos.dtype == np.intp
+
+
+def test_calls_sharing_one_grid_need_one_shape() -> None:
+    prep = PreparedContacts(np.zeros((3, 2, 2)), np.zeros((3, 2, 2)), 60.0)
+    other = PreparedContacts(np.zeros((4, 2, 2)), np.zeros((4, 2, 2)), 60.0)
+    own = np.zeros((2, 2, 2))
+    assert unproven_calls([]) == []
+    with pytest.raises(InvalidArgumentError, match="calls"):
+        unproven_calls([(prep, own, own), (other, own, own)])
 
 
 def test_contiguous_and_gathered_columns_agree() -> None:
