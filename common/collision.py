@@ -41,6 +41,7 @@ wrong shape, a non-finite entry, a lower bound above its upper bound, ``t_max <=
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator, Sequence
 from typing import Any, NamedTuple
@@ -536,29 +537,30 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
         with np.errstate(over="ignore"):
             extent = float(np.max(lows.max(axis=1) - origin))
         if math.isfinite(extent):
-            rep_own, rep_con = _grid_pairs(
-                o_lo, o_hi, c_lo, o_idx=o_idx, c_idx=c_idx, origin=origin, h=h, extent=extent
-            )
-            parts_o.append(rep_own)
-            parts_c.append(rep_con)
+            # The grid's pairs block by block, each kept only where the boxes meet (small temporaries).
+            for block in _grid_pairs(o_lo, o_hi, c_lo, o_idx=o_idx, c_idx=c_idx, origin=origin, h=h, extent=extent):
+                met_o, met_c = _meeting(o_lo, o_hi, c_lo, c_hi, cand=block)
+                parts_o.append(met_o)
+                parts_c.append(met_c)
         else:  # absurd magnitudes: no grid, every regular pair is a candidate
             o_reg[:] = False
     # Oversized (or unindexable) boxes: our oversized boxes against every contact, then our regular boxes
     # against the oversized contacts, so that no pair is listed twice.
     big_o = np.flatnonzero(~o_reg)
+    big: list[tuple[IndexArray, IndexArray]] = []
     if big_o.size:
-        parts_o.append(np.repeat(big_o, m))
-        parts_c.append(np.tile(np.arange(m, dtype=np.intp), big_o.size))
+        big.append((np.repeat(big_o, m), np.tile(np.arange(m, dtype=np.intp), big_o.size)))
     big_c = np.flatnonzero(~c_reg)
     reg_o = np.flatnonzero(o_reg)
     if big_c.size and reg_o.size:
-        parts_o.append(np.repeat(reg_o, big_c.size))
-        parts_c.append(np.tile(big_c, reg_o.size))
+        big.append((np.repeat(reg_o, big_c.size), np.tile(big_c, reg_o.size)))
+    for cand in big:
+        met_o, met_c = _meeting(o_lo, o_hi, c_lo, c_hi, cand=cand)
+        parts_o.append(met_o)
+        parts_c.append(met_c)
     if not parts_o:
         return empty, empty
-    cand_o = np.concatenate(parts_o).astype(np.intp, copy=False)
-    cand_c = np.concatenate(parts_c).astype(np.intp, copy=False)
-    return _meeting(o_lo, o_hi, c_lo, c_hi, cand=(cand_o, cand_c))
+    return np.concatenate(parts_o).astype(np.intp, copy=False), np.concatenate(parts_c).astype(np.intp, copy=False)
 
 
 def _meeting(
@@ -571,10 +573,24 @@ def _meeting(
     # indexing): ours (x_lo, y_lo, -x_hi, -y_hi), theirs (x_hi, y_hi, -x_lo, -y_lo), so that the boxes meet
     # iff each of our four is <= its counterpart (negation is exact; a NaN meets nothing either way): one
     # comparison of contiguous rows, its four bytes read as one word.
-    o_box = np.take(np.ascontiguousarray(np.concatenate([o_lo, -o_hi]).T), cand_o, axis=0)
-    c_box = np.take(np.ascontiguousarray(np.concatenate([c_hi, -c_lo]).T), cand_c, axis=0)
-    both = (o_box <= c_box).view(np.uint32)[:, 0] == _ALL_FOUR
+    # In blocks of candidates: the gathered rows stay in the cache (fresh large temporaries cost page faults).
+    o_rows = np.ascontiguousarray(np.concatenate([o_lo, -o_hi]).T)
+    c_rows = np.ascontiguousarray(np.concatenate([c_hi, -c_lo]).T)
+    both = np.empty(cand_o.size, dtype=np.bool_)
+    o_box = np.empty((min(cand_o.size, _MEET_BLOCK), 4))
+    c_box = np.empty_like(o_box)
+    le = np.empty(o_box.shape, dtype=np.bool_)
+    for start in range(0, cand_o.size, _MEET_BLOCK):
+        cut = slice(start, min(start + _MEET_BLOCK, cand_o.size))
+        k = cut.stop - start
+        np.take(o_rows, cand_o[cut], axis=0, out=o_box[:k])
+        np.take(c_rows, cand_c[cut], axis=0, out=c_box[:k])
+        np.less_equal(o_box[:k], c_box[:k], out=le[:k])
+        np.equal(le[:k].view(np.uint32)[:, 0], _ALL_FOUR, out=both[cut])
     return cand_o[both], cand_c[both]
+
+
+_MEET_BLOCK = 16384  # candidates per block of the meeting test (two 512 KiB float buffers)
 
 
 _ALL_FOUR = np.frombuffer(np.ones(4, dtype=np.bool_).tobytes(), dtype=np.uint32)[0]  # four True bytes as one word
@@ -593,9 +609,9 @@ def _grid_pairs(
     origin: Array,
     h: float,
     extent: float,
-) -> tuple[IndexArray, IndexArray]:
+) -> Iterator[tuple[IndexArray, IndexArray]]:
     """The (own, contact) pairs of regular boxes ``o_idx`` x ``c_idx`` whose lower contact corner lies in the cells
-    searched for our box: a superset of the pairs whose boxes meet (sound).
+    searched for our box, in blocks: a superset of the pairs whose boxes meet (sound).
 
     Cell index ``f(x) = floor(fl(fl(x - origin) / g))`` per coordinate, with ``g >= (1 + 2^-20) h / R``
     (R = _CELL_SPLIT) and at most 2^30 cells per coordinate, so that every evaluation is within 2^-22 cell of
@@ -627,11 +643,21 @@ def _grid_pairs(
     x = o_first[0, rows] + (np.arange(rows.size) - np.repeat(np.cumsum(n_x) - n_x, n_x))
     start = np.searchsorted(sorted_key, x * stride + o_first[1, rows], side="left")
     count = np.searchsorted(sorted_key, x * stride + o_last[1, rows], side="right") - start
-    total = int(count.sum())
-    rep_own = np.repeat(o_idx[rows], count)
-    offset = np.repeat(start - (np.cumsum(count) - count), count)
-    rep_con = np.take(c_idx, np.take(order, np.arange(total) + offset))
-    return rep_own.astype(np.intp, copy=False), rep_con.astype(np.intp, copy=False)
+    # The pairs in blocks of about _MEET_BLOCK (whole rows: a row longer than that is one block).
+    if rows.size == 0:
+        return
+    ends = np.cumsum(count)
+    cuts = np.unique(np.searchsorted(ends, np.arange(_MEET_BLOCK, int(ends[-1]), _MEET_BLOCK), side="left") + 1)
+    bounds = [0, *cuts[cuts < rows.size].tolist(), rows.size]
+    for r0, r1 in itertools.pairwise(bounds):
+        cnt = count[r0:r1]
+        total = int(cnt.sum())
+        if total == 0:
+            continue
+        rep_own = np.repeat(o_idx[rows[r0:r1]], cnt)
+        offset = np.repeat(start[r0:r1] - (np.cumsum(cnt) - cnt), cnt)
+        rep_con = np.take(c_idx, np.take(order, np.arange(total) + offset))
+        yield rep_own.astype(np.intp, copy=False), rep_con.astype(np.intp, copy=False)
 
 
 def _take(side: _Side, idx: IndexArray) -> _Side:

@@ -281,6 +281,24 @@ def test_grid_lists_exactly_the_meeting_pairs(seed: int, n: int, m: int) -> None
     assert got == set(zip(*(x.tolist() for x in np.nonzero(meet)), strict=True))
 
 
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), m=st.integers(1, 60), block=st.integers(1, 7))
+def test_grid_in_small_blocks_lists_the_same_pairs(seed: int, n: int, m: int, block: int) -> None:
+    # The grid's pairs and the meeting test run in blocks of _MEET_BLOCK candidates (whole rows of cells): any
+    # block size gives the meeting pairs, in the order of one block.
+    rng = np.random.default_rng(seed)
+    o_lo, o_hi = reach_boxes(rng, n)
+    c_lo, c_hi = reach_boxes(rng, m)
+    with np.errstate(over="ignore", invalid="ignore"):
+        whole = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+        old, collision._MEET_BLOCK = collision._MEET_BLOCK, block
+        try:
+            blocked = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+        finally:
+            collision._MEET_BLOCK = old
+    assert np.array_equal(whole[0], blocked[0])
+    assert np.array_equal(whole[1], blocked[1])
+
+
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 30), m=st.integers(1, 40))
 def test_grid_meeting_test_with_nan_and_signed_zeros(seed: int, n: int, m: int) -> None:
     # The meeting test compares negated upper corners: a NaN bound meets nothing, -0.0 meets 0.0, as the
