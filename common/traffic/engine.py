@@ -254,6 +254,10 @@ class _Batch:
     own_a: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
     own_b: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
     anchor_at: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    # Per row, the MMSIs (ascending, each once) of the AIS contacts its line, its anchor (rows that may anchor)
+    # is not proven against (TrafficEngine._row_names: settled in _batched, the fleet columns are not).
+    line_ais_names: list[list[int]] = field(default_factory=list)
+    anchor_ais_names: dict[int, list[int]] = field(default_factory=dict)
 
 
 _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
@@ -845,7 +849,7 @@ class TrafficEngine:
         plans change as boats are decided (:meth:`_decide_boat`)."""
         g = self._group(t, frame, mine, fleet, ais, fresh_mmsi)
         batch = self._batched(g, mine)
-        stats.pairs_unproven += int((~batch.ok_line).sum())
+        stats.pairs_unproven += batch.ok_line.size - int(np.count_nonzero(batch.ok_line))
         if not self.heard(t):
             stats.before_heard += len(mine)
             log.info(
@@ -1254,19 +1258,22 @@ class TrafficEngine:
             anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
         anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
+        anchor_ais_all: dict[int, bool] = {}  # per row that may anchor: its anchor proven against every AIS contact
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
                 res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), ais_cols)
                 ok_anchor_ais.update((r, res[n]) for n, r in enumerate(rows))
+                anchor_ais_all.update(zip(rows, np.asarray(res.all(axis=1), dtype=bool).tolist(), strict=True))
+        line_ais_all = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
         escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]] = {}
         if p.evade:
             # Those whose anchor is not proven, and (prefer_evasion_from_fleet) those whose line is blocked by
             # fleet boats only (_decide_boat tries the escapes before a proven anchor for them).
-            only_fleet = np.asarray(ok_line[:, : g.m_ais].all(axis=1) & ~ok_line.all(axis=1), dtype=bool)
+            only_fleet = (line_ais_all & ~ok_line.all(axis=1)).tolist()
             need = [
                 r
                 for r in may
-                if not ok_anchor_ais[r].all() or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
+                if not anchor_ais_all[r] or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
             ]
             if self.batch_boats:
                 # Every boat's candidates at once (candidate_courses_many: the floats of candidate_courses).
@@ -1348,19 +1355,24 @@ class TrafficEngine:
         )
         if self.batch_boats:
             n = len(mine)
-            batch.line_ais_ok = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
+            batch.line_ais_ok = line_ais_all
             batch.has_anchor = np.zeros(n, dtype=bool)
             batch.anchor_ais_ok = np.zeros(n, dtype=bool)
             batch.anchor_at = np.full(n, -1, dtype=np.intp)
             if may:
                 batch.has_anchor[may] = True  # (ok_anchor_fleet holds exactly these)
-                batch.anchor_ais_ok[may] = [bool(ok_anchor_ais[r].all()) for r in may]
+                batch.anchor_ais_ok[may] = [anchor_ais_all[r] for r in may]
                 batch.anchor_at[may] = np.arange(n, n + len(may), dtype=np.intp)
                 batch.own_a = np.concatenate([line_a, anchor_a])
                 batch.own_b = np.concatenate([line_b, anchor_b])
             else:
                 batch.own_a, batch.own_b = line_a, line_b
             batch.named = batch.mmsi >= 0
+            ais_mmsi = batch.mmsi[: g.m_ais]
+            batch.line_ais_names = self._row_names(ok_line[:, : g.m_ais], ais_mmsi)
+            if may:
+                anchor_names = self._row_names(np.stack([ok_anchor_ais[r] for r in may]), ais_mmsi)
+                batch.anchor_ais_names = dict(zip(may, anchor_names, strict=True))
         return batch
 
     #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
@@ -1468,7 +1480,8 @@ class TrafficEngine:
                 proven = bool(batch.anchor_ais_ok[r] and ok_near.all())
             if proven:
                 return True, []
-            bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]))
+            ais_names = batch.anchor_ais_names.get(r) if ok_fleet is not None else None
+            bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]) if ais_names is None else ais_names)
             bad.update(self._names(~ok_near, batch.mmsi[near]))
             return False, sorted(bad)
 
@@ -1504,10 +1517,16 @@ class TrafficEngine:
         # blocked by one it gives way to that stays where it is keeps out of its way, anchored or not (else two
         # boats anchored on each other's line wait for each other for ever).
         stands_on, gives_way = self._stands_on(g, b, line_ok, line_all, ais_ok) if p.fleet_roles else (False, False)
+        if self.batch_boats:  # the AIS columns' names from _batched, the fleet columns' as they are now
+            line_names = batch.line_ais_names[r]
+            fleet_names = self._names(~line_ok[m_ais:], batch.mmsi[m_ais:])
+            line_threats = sorted({*line_names, *fleet_names}) if fleet_names else line_names
+        else:
+            line_threats = self._names(~line_ok, batch.mmsi)
         d = decide(
             paper_action,
             until,
-            self._names(~line_ok, batch.mmsi),
+            line_threats,
             anchor_proof,
             escape_course,
             prefer_escape=p.evade
@@ -2074,6 +2093,21 @@ class TrafficEngine:
         :meth:`_nameable` (-1: none to name)."""
         got = mmsi[mask]
         return sorted(set(got[got >= 0].tolist()))
+
+    @staticmethod
+    def _row_names(ok: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> list[list[int]]:
+        """Per row of ``ok`` (rows, columns), :meth:`_names` of its columns not proven (``~ok[row]``), for every
+        row at once: one scan of the matrix, then the (row, MMSI) pairs sorted and made unique."""
+        rows, cols = ok.shape
+        bad = np.flatnonzero(~ok)
+        got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
+        named = got >= 0
+        # MMSIs lie in [1, MMSI_MAX] (_nameable): one integer key per (row, MMSI), sorted by row then MMSI.
+        key = np.unique((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
+        row_of = key // (MMSI_MAX + 1)
+        names = (key - row_of * (MMSI_MAX + 1)).tolist()
+        at = np.searchsorted(row_of, np.arange(rows + 1)).tolist()
+        return [names[at[i] : at[i + 1]] for i in range(rows)]
 
     @staticmethod
     def _nameable(mmsi: Sequence[int | None], m_ais: int) -> NDArray[np.int64]:

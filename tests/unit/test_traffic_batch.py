@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.engine import nominal_clearance, nominal_clearance_pairs
@@ -294,3 +296,22 @@ def test_nominal_clearance_pairs_give_the_broadcast_floats(seed: int) -> None:
     for i, s in enumerate(subsets):
         ref = _clearance_broadcast(own_a[i : i + 1], own_b[i : i + 1], con_a[s], con_b[s], lengths)
         assert got[i] == ref[0] or (s.size == 0 and got[i] == np.inf), (i, got[i], ref[0])
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    rows=st.integers(0, 6),
+    cols=st.integers(0, 40),
+    proven=st.sampled_from([0.0, 0.5, 0.9, 1.0]),
+)
+def test_row_names_are_each_rows_names(seed: int, rows: int, cols: int, proven: float) -> None:
+    # The threats of every row at once (_row_names) are those of the row alone (_names): ascending, each MMSI
+    # once (contacts of one MMSI repeated), the columns without a nameable MMSI (-1) left out.
+    rng = np.random.default_rng(seed)
+    ok = rng.random((rows, cols)) < proven
+    mmsi = TrafficEngine._nameable(
+        [int(m) if m > 0 else None for m in rng.choice([-1, 7, 123456789, 999999999, 2**31, 0, 42], size=cols)], 0
+    )
+    got = TrafficEngine._row_names(ok, mmsi)
+    assert got == [TrafficEngine._names(~ok[r], mmsi) for r in range(rows)]
+    assert all(type(m) is int for names in got for m in names)
