@@ -181,12 +181,26 @@ def reach_squares_near(a_xy: Array, a_half: Array, b_xy: Array, b_half: Array) -
     (M,)) may share a point: False only when an axis separates their centres by more than the sum of the half
     widths with a relative margin of 1e-9 and 1 m (over the rounding of the difference and the sum). Squares
     apart are boxes apart on that axis, the kernel's test 1 or 2 (Proposition 1). NaN or infinite: near."""
+    n, m = a_xy.shape[0], b_xy.shape[0]
+    out: BoolArray = np.empty((n, m), dtype=bool)
+    rows = max(1, _NEAR_BLOCK // max(m, 1))
     with np.errstate(invalid="ignore", over="ignore"):
-        d = np.abs(a_xy[:, None, :] - b_xy[None, :, :])
-        need = (a_half[:, None] + b_half[None, :]) * (1.0 + _REL) + 1.0
-        apart = (d[..., 0] > need) | (d[..., 1] > need)
-    out: BoolArray = ~apart
+        # Per coordinate on contiguous rows, a block of rows at a time (cache-sized temporaries): the float
+        # operations of |a - b| > (ha + hb) (1 + rel) + 1 per entry, in that order.
+        for start in range(0, n, rows):
+            cut = slice(start, min(start + rows, n))
+            need = np.add.outer(a_half[cut], b_half)
+            need *= 1.0 + _REL
+            need += 1.0
+            d = np.subtract.outer(a_xy[cut, 0], b_xy[:, 0])
+            apart = np.abs(d, out=d) > need
+            d = np.subtract.outer(a_xy[cut, 1], b_xy[:, 1], out=d)
+            apart |= np.abs(d, out=d) > need
+            np.logical_not(apart, out=out[cut])
     return out
+
+
+_NEAR_BLOCK = 32768  # entries per block of reach_squares_near (a few 256 KiB buffers)
 
 
 @dataclass

@@ -10,7 +10,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from common.traffic import EngineParams, TrafficEngine
+from common.traffic import EngineParams, TrafficEngine, openwater
 from common.traffic.openwater import reach_radius, reach_squares_near, window_max_s
 from common.traffic.reach import time_grid
 from tests.unit.test_openwater import _feed
@@ -65,6 +65,25 @@ def test_reach_squares_apart_only_when_exactly_apart() -> None:
     inf = np.array([np.inf])
     assert reach_squares_near(np.zeros((1, 2)), inf, np.full((1, 2), 1e9), np.zeros(1)).all()
     assert reach_squares_near(np.zeros((1, 2)), np.zeros(1), np.full((1, 2), np.nan), np.zeros(1)).all()
+
+
+@pytest.mark.parametrize("block", [1, 7, 90, 32768])
+def test_reach_squares_in_blocks_of_rows_are_one_formula(block: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Computed a block of rows at a time, per coordinate: entry for entry |a - b| > (ha + hb) (1 + 1e-9) + 1 on
+    # either axis (NaN and infinite centres or widths: near), whatever the block size.
+    monkeypatch.setattr(openwater, "_NEAR_BLOCK", block)
+    rng = np.random.default_rng(8)
+    a, b = rng.uniform(-5e4, 5e4, (37, 2)), rng.uniform(-5e4, 5e4, (23, 2))
+    ha, hb = rng.uniform(0.0, 3e4, 37), rng.uniform(0.0, 3e4, 23)
+    a[3, 0], b[4, 1], ha[5], hb[6], a[7, 1] = np.nan, np.inf, np.inf, np.nan, -np.inf
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = np.abs(a[:, None, :] - b[None, :, :])
+        need = (ha[:, None] + hb[None, :]) * (1.0 + 1e-9) + 1.0
+        want = ~((d[..., 0] > need) | (d[..., 1] > need))
+    assert np.array_equal(reach_squares_near(a, ha, b, hb), want)
+    assert (~want).any()
+    assert reach_squares_near(a[:0], ha[:0], b, hb).shape == (0, 23)
+    assert reach_squares_near(a, ha, b[:0], hb[:0]).shape == (37, 0)
 
 
 def test_reach_half_is_above_the_radius_plus_the_safety_exactly(caplog: pytest.LogCaptureFixture) -> None:
