@@ -1259,9 +1259,10 @@ class TrafficEngine:
         anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
         anchor_ais_all: dict[int, bool] = {}  # per row that may anchor: its anchor proven against every AIS contact
+        anchor_ais_rows = np.ones((0, g.m_ais), dtype=bool)  # batched: those rows' verdicts, in the order of may
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
-                res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), ais_cols)
+                res = anchor_ais_rows = g.proof.matrix(*stack([anchor_win[r] for r in rows]), ais_cols)
                 ok_anchor_ais.update((r, res[n]) for n, r in enumerate(rows))
                 anchor_ais_all.update(zip(rows, np.asarray(res.all(axis=1), dtype=bool).tolist(), strict=True))
         line_ais_all = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
@@ -1371,7 +1372,7 @@ class TrafficEngine:
             ais_mmsi = batch.mmsi[: g.m_ais]
             batch.line_ais_names = self._row_names(ok_line[:, : g.m_ais], ais_mmsi)
             if may:
-                anchor_names = self._row_names(np.stack([ok_anchor_ais[r] for r in may]), ais_mmsi)
+                anchor_names = self._row_names(anchor_ais_rows, ais_mmsi)
                 batch.anchor_ais_names = dict(zip(may, anchor_names, strict=True))
         return batch
 
@@ -2103,7 +2104,8 @@ class TrafficEngine:
         got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
         named = got >= 0
         # MMSIs lie in [1, MMSI_MAX] (_nameable): one integer key per (row, MMSI), sorted by row then MMSI.
-        key = np.unique((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
+        key = np.sort((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
         row_of = key // (MMSI_MAX + 1)
         names = (key - row_of * (MMSI_MAX + 1)).tolist()
         at = np.searchsorted(row_of, np.arange(rows + 1)).tolist()

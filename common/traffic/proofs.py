@@ -41,6 +41,17 @@ IndexArray = NDArray[np.intp]
 DENSE_PAIRS = 200_000
 
 
+def _runs(a: Array, b: Array, owners: IndexArray) -> tuple[IndexArray, IndexArray]:
+    """Runs of consecutive equal rows (``a[i]``, ``b[i]`` the same float bits, the same owner): the index of each
+    run's first row, and each row's run number."""
+    n = owners.shape[0]
+    bits = np.concatenate([a.reshape(n, -1).view(np.int64), b.reshape(n, -1).view(np.int64), owners[:, None]], axis=1)
+    new = np.ones(n, dtype=bool)
+    new[1:] = (bits[1:] != bits[:-1]).any(axis=1)
+    first = np.flatnonzero(new)
+    return first, np.cumsum(new) - 1
+
+
 @dataclass
 class WindowedContacts:
     """Contacts per window, ``a`` and ``b`` of shape (M, W, 2, 2) (per-contact safety beyond ``safety_m``
@@ -170,11 +181,16 @@ class WindowedContacts:
             return np.asarray(self.matrix(own_a, own_b, idx, owner_cols).all(axis=1), dtype=bool)
         owners = np.full(n, -1, dtype=np.intp) if owner_cols is None else np.asarray(owner_cols, dtype=np.intp)
         for w in range(len(self.lengths)):
-            bad_r, bad_c = self._window(own_a[alive, w], own_b[alive, w], idx, w)
-            real = idx[bad_c] != owners[alive][bad_r]  # a boat is no threat to itself
-            failed = np.zeros(alive.size, dtype=bool)
-            failed[bad_r[real]] = True
-            alive = alive[~failed]
+            oa, ob, own = own_a[alive, w], own_b[alive, w], owners[alive]
+            # A row with the boxes and the owner of the row before it has its verdict: each run of equal rows
+            # is proven once (a boat's escape courses share their boxes in the windows of their common turn).
+            # The kernel's margin comes from the largest magnitudes, the same over the runs' first rows.
+            first, run = _runs(oa, ob, own)
+            bad_r, bad_c = self._window(oa[first], ob[first], idx, w)
+            real = idx[bad_c] != own[first][bad_r]  # a boat is no threat to itself
+            failed_run = np.zeros(first.size, dtype=bool)
+            failed_run[bad_r[real]] = True
+            alive = alive[~failed_run[run]]
             if alive.size == 0:
                 break
         out = np.zeros(n, dtype=bool)

@@ -246,6 +246,32 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
             proof.set_plans(cs, boxes(rng, (cs.size, w), 1.0), boxes(rng, (cs.size, w), 300.0))
 
 
+@given(seed=st.integers(0, 2**32 - 1))
+def test_windowed_rows_with_repeated_trajectories(seed: int) -> None:
+    # rows() proves each run of equal consecutive rows (boxes and owner) once: the verdicts of every row, runs of
+    # equal boxes with different owners (a boat is no threat to itself) and equal boxes apart included.
+    rng = np.random.default_rng(seed)
+    m, w = int(rng.integers(1, 12)), int(rng.integers(1, 4))
+    lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
+    proof = WindowedContacts(boxes(rng, (m, w), 1.0), boxes(rng, (m, w), 300.0), lengths, 8.0, 8)
+    base_a, base_b = boxes(rng, (4, w), 1.0), boxes(rng, (4, w), 300.0)
+    pick = np.sort(rng.integers(0, 4, int(rng.integers(1, 12))))
+    if rng.random() < 0.5:
+        pick = rng.permutation(pick)
+    oa, ob = base_a[pick].copy(), base_b[pick].copy()
+    if rng.random() < 0.5:  # some windows equal across the rows, others not (a shared turn, then courses)
+        oa[:, 0], ob[:, 0] = base_a[0, 0], base_b[0, 0]
+    owners = rng.integers(-1, m, pick.size).tolist() if rng.random() < 0.5 else None
+    cols = random_cols(rng, m)
+    old, proofs.DENSE_PAIRS = proofs.DENSE_PAIRS, 0  # the windowed path
+    try:
+        got = proof.rows(oa, ob, cols, owners)
+        want = proof.matrix(oa, ob, cols, owners).all(axis=1)
+    finally:
+        proofs.DENSE_PAIRS = old
+    assert np.array_equal(got, want)
+
+
 # ------------------------------------------------------------------------------ the pre-filter's grid
 
 
