@@ -50,6 +50,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -209,6 +210,34 @@ class NominalChords:
     span_s: float
 
 
+@dataclass(frozen=True)
+class _RowNames:
+    """Per row of a verdict matrix, :meth:`TrafficEngine._names` of its columns not proven, for every row at once
+    (:meth:`of`): the MMSIs of row ``r`` are ``names[at[r]:at[r + 1]]``, ascending, each once."""
+
+    names: NDArray[np.int64]
+    at: NDArray[np.intp]
+
+    @classmethod
+    def of(cls, ok: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> Self:
+        """``ok`` (rows, columns), ``mmsi`` per column (:meth:`TrafficEngine._nameable`: -1, none to name)."""
+        rows, cols = ok.shape
+        bad = np.flatnonzero(~ok)
+        got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
+        named = got >= 0
+        # MMSIs lie in [1, MMSI_MAX] (_nameable): one integer key per (row, MMSI), sorted by row then MMSI.
+        key = np.sort((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
+        row_of = key // (MMSI_MAX + 1)
+        at = np.searchsorted(row_of, np.arange(rows + 1)).astype(np.intp)
+        return cls(key - row_of * (MMSI_MAX + 1), at)
+
+    def row(self, r: int) -> list[int]:
+        """The MMSIs of row ``r``."""
+        out: list[int] = self.names[self.at[r] : self.at[r + 1]].tolist()
+        return out
+
+
 @dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
@@ -255,9 +284,11 @@ class _Batch:
     own_b: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
     anchor_at: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     # Per row, the MMSIs (ascending, each once) of the AIS contacts its line, its anchor (rows that may anchor)
-    # is not proven against (TrafficEngine._row_names: settled in _batched, the fleet columns are not).
-    line_ais_names: list[list[int]] = field(default_factory=list)
-    anchor_ais_names: dict[int, list[int]] = field(default_factory=dict)
+    # is not proven against (settled in _batched, the fleet columns are not; arrays rather than a list per row:
+    # fewer objects for the collector to scan).
+    line_ais_names: _RowNames | None = None
+    anchor_ais_names: _RowNames | None = None
+    anchor_row: dict[int, int] = field(default_factory=dict)  # row -> its row of anchor_ais_names (may's order)
 
 
 _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
@@ -1370,10 +1401,10 @@ class TrafficEngine:
                 batch.own_a, batch.own_b = line_a, line_b
             batch.named = batch.mmsi >= 0
             ais_mmsi = batch.mmsi[: g.m_ais]
-            batch.line_ais_names = self._row_names(ok_line[:, : g.m_ais], ais_mmsi)
+            batch.line_ais_names = _RowNames.of(ok_line[:, : g.m_ais], ais_mmsi)
             if may:
-                anchor_names = self._row_names(anchor_ais_rows, ais_mmsi)
-                batch.anchor_ais_names = dict(zip(may, anchor_names, strict=True))
+                batch.anchor_ais_names = _RowNames.of(anchor_ais_rows, ais_mmsi)
+                batch.anchor_row = {r: n for n, r in enumerate(may)}
         return batch
 
     #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
@@ -1481,7 +1512,8 @@ class TrafficEngine:
                 proven = bool(batch.anchor_ais_ok[r] and ok_near.all())
             if proven:
                 return True, []
-            ais_names = batch.anchor_ais_names.get(r) if ok_fleet is not None else None
+            at = batch.anchor_row.get(r) if ok_fleet is not None else None
+            ais_names = None if at is None or batch.anchor_ais_names is None else batch.anchor_ais_names.row(at)
             bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]) if ais_names is None else ais_names)
             bad.update(self._names(~ok_near, batch.mmsi[near]))
             return False, sorted(bad)
@@ -1519,7 +1551,7 @@ class TrafficEngine:
         # boats anchored on each other's line wait for each other for ever).
         stands_on, gives_way = self._stands_on(g, b, line_ok, line_all, ais_ok) if p.fleet_roles else (False, False)
         if self.batch_boats:  # the AIS columns' names from _batched, the fleet columns' as they are now
-            line_names = batch.line_ais_names[r]
+            line_names = batch.line_ais_names.row(r) if batch.line_ais_names is not None else []
             fleet_names = self._names(~line_ok[m_ais:], batch.mmsi[m_ais:])
             line_threats = sorted({*line_names, *fleet_names}) if fleet_names else line_names
         else:
@@ -2094,22 +2126,6 @@ class TrafficEngine:
         :meth:`_nameable` (-1: none to name)."""
         got = mmsi[mask]
         return sorted(set(got[got >= 0].tolist()))
-
-    @staticmethod
-    def _row_names(ok: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> list[list[int]]:
-        """Per row of ``ok`` (rows, columns), :meth:`_names` of its columns not proven (``~ok[row]``), for every
-        row at once: one scan of the matrix, then the (row, MMSI) pairs sorted and made unique."""
-        rows, cols = ok.shape
-        bad = np.flatnonzero(~ok)
-        got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
-        named = got >= 0
-        # MMSIs lie in [1, MMSI_MAX] (_nameable): one integer key per (row, MMSI), sorted by row then MMSI.
-        key = np.sort((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
-        key = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
-        row_of = key // (MMSI_MAX + 1)
-        names = (key - row_of * (MMSI_MAX + 1)).tolist()
-        at = np.searchsorted(row_of, np.arange(rows + 1)).tolist()
-        return [names[at[i] : at[i + 1]] for i in range(rows)]
 
     @staticmethod
     def _nameable(mmsi: Sequence[int | None], m_ais: int) -> NDArray[np.int64]:
