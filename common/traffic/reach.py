@@ -330,19 +330,26 @@ def hold_velocity(g: Geometry, p: EngineParams) -> Array:
     if not p.hold_drift_from_wind or g.psi is None:
         return square(map_speed(p.drift_mps, g))
     s = map_speed(sum_up(prod_up(g.drift_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps), g)
-    h = g.heading_h
-    angles = [g.psi - h, g.psi + h] + [
-        k * math.pi / 2 for k in range(-4, 5) if abs(math.remainder(k * math.pi / 2 - g.psi, 2 * math.pi)) <= h
-    ]
-    cs = [math.cos(x) for x in angles]
-    sn = [math.sin(x) for x in angles]
+    cs_min, cs_max, sn_min, sn_max = _hold_directions(g.psi, g.heading_h)
     pad = prod_up(s, sum_up(g.eps, 1e-9))  # the map's rotation of directions, and rounding
     return np.array(
         [
-            [min(0.0, min(cs) * s) - pad, max(0.0, max(cs) * s) + pad],
-            [min(0.0, min(sn) * s) - pad, max(0.0, max(sn) * s) + pad],
+            [min(0.0, cs_min * s) - pad, max(0.0, cs_max * s) + pad],
+            [min(0.0, sn_min * s) - pad, max(0.0, sn_max * s) + pad],
         ]
     )
+
+
+@functools.lru_cache(maxsize=4096)
+def _hold_directions(psi: float, h: float) -> tuple[float, float, float, float]:
+    """The extreme cosines and sines over the downwind arc ``psi +- h`` (its ends and the axis directions
+    within it) of :func:`hold_velocity`: one wind and allowance for many boats of a cycle (kept)."""
+    angles = [psi - h, psi + h] + [
+        k * math.pi / 2 for k in range(-4, 5) if abs(math.remainder(k * math.pi / 2 - psi, 2 * math.pi)) <= h
+    ]
+    cs = [math.cos(x) for x in angles]
+    sn = [math.sin(x) for x in angles]
+    return min(cs), max(cs), min(sn), max(sn)
 
 
 def time_grid(p: EngineParams) -> tuple[tuple[float, float], ...]:
@@ -766,7 +773,9 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
             g = geos[r]
             corridor = sum_up(prod_up(sum_up(corridor_m, p.gps_accuracy_m), g.k, SPHERE_SCALE_HI), 1e-6)
             radii.append(sum_up(corridor, prod_up(g.v_max, p.switch_turn_s, g.k, SPHERE_SCALE_HI)))
-        end_box = dict(zip(last, _point_boxes(end_xy, radii), strict=True))
+        ends = _point_boxes(end_xy, radii)
+        # The holding piece's box (grow is elementwise: the floats of one call per boat).
+        end_box = dict(zip(last, grow(ends, p.hold_coast_m) if p.hold_drift_from_wind else ends, strict=True))
     out: list[Traj] = []
     for r in range(n):
         leg = (a0[r], b_now[r], start[r], region[r])
@@ -774,12 +783,7 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]),), start[r], (region[r],)))
         elif r in end_box:
             t_j = floor_to_grid(max(0.0, t_end[r]), grid)
-            hold = (
-                t_j,
-                horizon,
-                hold_velocity(geos[r], p),
-                grow(end_box[r], p.hold_coast_m) if p.hold_drift_from_wind else end_box[r],
-            )
+            hold = (t_j, horizon, hold_velocity(geos[r], p), end_box[r])
             out.append(Traj(((0.0, horizon, a0[r], b_now[r]), hold), start[r], (region[r], None)))
         else:
             out.append(_later_legs(frame, geos[r], p, grid, wps[r], legs[r], corridor_m, ahead[r], t_end[r], leg))
