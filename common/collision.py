@@ -810,14 +810,25 @@ class PreparedContacts:
             columns) and leading dimensions L (time windows, say) that an own box array must share.
         t_max, safety_m, slices: as in :func:`collision_free`.
 
-    Not thread-safe: the scratch buffers of the kernel are kept with the object.
+    Not thread-safe: the scratch buffers of the kernel are kept with the object, or shared with the prepared
+    object ``scratch_of`` (one set of buffers for several prepared objects used one after the other: each
+    buffer's pages are touched once, the first time, and a cycle's fresh pages cost page faults).
 
     Raises:
         InvalidArgumentError: as :func:`collision_free`, and for ``a``, ``b`` of different shapes or without
             a contact axis.
     """
 
-    def __init__(self, a: ArrayLike, b: ArrayLike, t_max: float, safety_m: float = 0.0, *, slices: int = 1) -> None:
+    def __init__(
+        self,
+        a: ArrayLike,
+        b: ArrayLike,
+        t_max: float,
+        safety_m: float = 0.0,
+        *,
+        slices: int = 1,
+        scratch_of: PreparedContacts | None = None,
+    ) -> None:
         a_b, b_b = _box("a", a), _box("b", b)
         if a_b.ndim < 3:
             raise InvalidArgumentError("a", f"expected shape (..., m, 2, 2), got {a_b.shape}")
@@ -832,6 +843,7 @@ class PreparedContacts:
         self._pos_max = _col_max(self._con.pos)
         self._reach: tuple[Array, Array] | None = None
         self._work: _Work | None = None
+        self._scratch_of = scratch_of if scratch_of is not None and scratch_of.slices == self.slices else None
 
     def __len__(self) -> int:
         return self.size
@@ -844,7 +856,7 @@ class PreparedContacts:
 
     def _scratch(self) -> _Work:
         if self._work is None:
-            self._work = _Work(self.slices)
+            self._work = self._scratch_of._scratch() if self._scratch_of is not None else _Work(self.slices)
         return self._work
 
     def _key(self, cols: ArrayLike | None) -> slice | IndexArray:

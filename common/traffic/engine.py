@@ -1275,10 +1275,14 @@ class TrafficEngine:
         def stack(wins: Sequence[tuple[Array, Array]]) -> tuple[Array, Array]:
             return np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins])
 
-        ok_line = np.ones((len(mine), len(g.proof)), dtype=bool)
+        ok_line = np.ones((len(mine), len(g.proof)), dtype=bool) if len(per) != 1 else np.zeros((0, 0), dtype=bool)
         for rows in per:
             line_a, line_b = stack([g.line_win[ids[r]] for r in rows])
-            ok_line[rows] = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
+            res = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
+            if len(per) != 1:
+                ok_line[rows] = res
+            else:  # every row in one call: its matrix as it is (no copy: 11 MB on the worst cycle)
+                ok_line = res
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
         if self.batch_boats and may:
             anchor_a, anchor_b, plan_a, plan_b = self._anchor_windows(g, mine, may)
@@ -1342,8 +1346,11 @@ class TrafficEngine:
             for rows in [need] if self.batch_boats else [[r] for r in need]:
                 if not rows:
                     continue
-                oa = np.concatenate([cands[r][1] for r in rows])
-                ob = np.concatenate([cands[r][2] for r in rows])
+                if self.batch_boats:  # every candidate in the order of esc_a, esc_b: those arrays, not a copy
+                    oa, ob = esc_a[:at], esc_b[:at]
+                else:
+                    oa = np.concatenate([cands[r][1] for r in rows])
+                    ob = np.concatenate([cands[r][2] for r in rows])
                 if self.batch_boats:
                     ok = g.proof.rows(oa, ob, ais_cols)
                 else:

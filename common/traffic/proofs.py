@@ -127,6 +127,7 @@ class WindowedContacts:
                 self.base_len,
                 self.safety_m,
                 slices=self.slices,
+                scratch_of=self._scratch_of(),
             )
             self._stale[-1] = set()
         return self._fresh(-1, self._dense_prep)
@@ -136,10 +137,20 @@ class WindowedContacts:
         prep = self._window_prep.get(w)
         if prep is None:
             prep = self._window_prep[w] = PreparedContacts(
-                self.a[:, w], self.b[:, w], self.lengths[w], self.safety_m, slices=self.slices
+                self.a[:, w],
+                self.b[:, w],
+                self.lengths[w],
+                self.safety_m,
+                slices=self.slices,
+                scratch_of=self._scratch_of(),
             )
             self._stale[w] = set()
         return self._fresh(w, prep)
+
+    def _scratch_of(self) -> PreparedContacts | None:
+        """A prepared object already made, whose kernel buffers a new one shares (the calls run one at a time)."""
+        made = [*self._window_prep.values(), *([self._dense_prep] if self._dense_prep is not None else [])]
+        return made[0] if made else None
 
     def matrix(
         self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None

@@ -138,6 +138,29 @@ def test_calls_sharing_one_grid_equal_their_own_calls(seed: int, n: int, m: int,
         assert rows.dtype == pos.dtype == np.intp
 
 
+def test_prepared_contacts_sharing_their_buffers() -> None:
+    # Prepared objects used one after the other may share the kernel's buffers (scratch_of): each call's verdicts
+    # are those of a fresh call; objects of another slice count keep their own.
+    rng = np.random.default_rng(12)
+    ca, cb = boxes(rng, (40,), 1.0), boxes(rng, (40,), 100.0)
+    first = PreparedContacts(ca, cb, 60.0, 4.0, slices=2)
+    second = PreparedContacts(ca[::-1], cb[::-1], 120.0, 1.0, slices=2, scratch_of=first)
+    other = PreparedContacts(ca, cb, 60.0, 4.0, slices=3, scratch_of=first)
+    assert second._scratch() is first._scratch()
+    assert other._scratch() is not first._scratch()
+    for _ in range(3):
+        oa, ob = boxes(rng, (9,), 1.0), boxes(rng, (9,), 100.0)
+        for prep, a, b in ((first, ca, cb), (second, ca[::-1], cb[::-1]), (other, ca, cb)):
+            want = collision_free(
+                oa[:, None], ob[:, None], a[None], b[None], prep.t_max, prep.safety_m, slices=prep.slices
+            )
+            assert np.array_equal(prep.free(oa, ob), want)
+            ref = unproven_pairs(oa, ob, a, b, prep.t_max, prep.safety_m, slices=prep.slices)
+            got = prep.unproven(oa, ob)
+            assert np.array_equal(got[0], ref[0])
+            assert np.array_equal(got[1], ref[1])
+
+
 def test_calls_sharing_one_grid_need_one_shape() -> None:
     prep = PreparedContacts(np.zeros((3, 2, 2)), np.zeros((3, 2, 2)), 60.0)
     other = PreparedContacts(np.zeros((4, 2, 2)), np.zeros((4, 2, 2)), 60.0)
