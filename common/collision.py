@@ -647,7 +647,8 @@ def _grid_pairs(
     if rows.size == 0:
         return
     ends = np.cumsum(count)
-    cuts = np.unique(np.searchsorted(ends, np.arange(_MEET_BLOCK, int(ends[-1]), _MEET_BLOCK), side="left") + 1)
+    cuts = np.searchsorted(ends, np.arange(_MEET_BLOCK, int(ends[-1]), _MEET_BLOCK), side="left") + 1
+    cuts = cuts[np.concatenate([[True], cuts[1:] != cuts[:-1]])] if cuts.size else cuts  # (ascending: unique)
     bounds = [0, *cuts[cuts < rows.size].tolist(), rows.size]
     for r0, r1 in itertools.pairwise(bounds):
         cnt = count[r0:r1]

@@ -1425,7 +1425,8 @@ class TrafficEngine:
         (:meth:`WindowedContacts.pairs`, the arithmetic of :meth:`WindowedContacts.matrix`). A boat next to
         one decided just before it asks for a pass; the boats after it mostly find theirs done. Only the pairs
         :meth:`_decide_boat` reads are proven (:meth:`_needs`); every near pair is marked as done."""
-        cols = np.unique(np.asarray(batch.pending, dtype=np.intp))
+        # (Sorted and unique as np.unique gives, without it: its first call imports numpy.ma, ~20 ms.)
+        cols = np.array(sorted(set(batch.pending)), dtype=np.intp)
         batch.pending.clear()
         if cols.size == 0:
             return
