@@ -68,7 +68,7 @@ from common.frames import (
     wrap_lon_deg,
     wrap_pi_array_unchecked,
 )
-from common.geodesy import distance_m, line_frame
+from common.geodesy import distance_m
 from common.intervals import sub_up
 from common.messages import (
     MAX_CONTACTS,
@@ -100,6 +100,7 @@ from common.traffic.reach import (
     evade_trajs,
     evade_windows_many,
     grow,
+    leg_course,
     line_traj,
     line_trajs,
     map_speed,
@@ -2117,10 +2118,7 @@ class TrafficEngine:
         if psi is None or boat.mission is None or st.leg_index + 1 >= len(boat.mission.waypoints):
             return None
         wps = boat.mission.waypoints
-        a_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index].lat_deg, wps[st.leg_index].lon_deg)
-        b_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index + 1].lat_deg, wps[st.leg_index + 1].lon_deg)
-        _, phi = line_frame(latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg), a_ll, b_ll)
-        return phi, psi
+        return leg_course(st.lat_deg, st.lon_deg, wps[st.leg_index], wps[st.leg_index + 1]), psi
 
     def _escape_courses(self, boat: FleetBoat) -> Array:
         """The candidate escape courses (paper frame, nearest to the line's course first); none without a

@@ -34,6 +34,7 @@ from common.intervals import fast_add_down as _sum_lo
 from common.intervals import fast_add_up as _sum_hi
 from common.intervals import fast_mul_down as _mul_lo
 from common.intervals import fast_mul_up as _mul_hi
+from common.messages import Waypoint
 from common.traffic.params import EngineParams, FleetBoat
 
 __all__ = [
@@ -52,6 +53,7 @@ __all__ = [
     "floor_to_grid",
     "gamma_eff",
     "grow",
+    "leg_course",
     "leg_region",
     "line_traj",
     "line_trajs",
@@ -320,6 +322,27 @@ def _windows_batch(
     return np.moveaxis(out_a, 1, 0), np.moveaxis(out_b, 1, 0)
 
 
+def leg_course(lat_deg: float, lon_deg: float, a: Waypoint, b: Waypoint) -> float:
+    """``line_frame(m, a, b)[1]`` of a boat at (lat, lon) on the leg a -> b: its line's course phi (paper frame,
+    radians). Kept for the last few thousand legs and positions (:func:`_leg_course`): a cycle asks it for a
+    boat's line boxes and again for its escape candidates."""
+    args = (lat_deg, lon_deg, a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg)
+    if 0.0 in args:  # -0.0 == 0.0 for the cache, not for atan2: a zero is computed, not looked up
+        return _leg_course.__wrapped__(*args)
+    return _leg_course(*args)
+
+
+@functools.lru_cache(maxsize=8192)
+def _leg_course(  # noqa: PLR0917 - a position and a leg's two ends, hashable
+    lat_deg: float, lon_deg: float, a_lat_deg: float, a_lon_deg: float, b_lat_deg: float, b_lon_deg: float
+) -> float:
+    m = latlon_deg_to_lonlat_rad(lat_deg, lon_deg)
+    _, phi = line_frame(
+        m, latlon_deg_to_lonlat_rad(a_lat_deg, a_lon_deg), latlon_deg_to_lonlat_rad(b_lat_deg, b_lon_deg)
+    )
+    return phi
+
+
 def hold_velocity(g: Geometry, p: EngineParams) -> Array:
     """Velocity box of a boat holding (``hold``, ``done``: rudder hard over, sheet in) after it has stopped.
 
@@ -330,7 +353,9 @@ def hold_velocity(g: Geometry, p: EngineParams) -> Array:
     if not p.hold_drift_from_wind or g.psi is None:
         return square(map_speed(p.drift_mps, g))
     s = map_speed(sum_up(prod_up(g.drift_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps), g)
-    cs_min, cs_max, sn_min, sn_max = _hold_directions(g.psi, g.heading_h)
+    # (-0.0 == 0.0 for the cache: a zero is computed, not looked up.)
+    hold = _hold_directions.__wrapped__ if 0.0 in (g.psi, g.heading_h) else _hold_directions
+    cs_min, cs_max, sn_min, sn_max = hold(g.psi, g.heading_h)
     pad = prod_up(s, sum_up(g.eps, 1e-9))  # the map's rotation of directions, and rounding
     return np.array(
         [
@@ -425,7 +450,7 @@ def line_traj(
     wps = [latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in mission.waypoints]
     m_ll = latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg)
     i = st.leg_index
-    _, phi = line_frame(m_ll, wps[i], wps[i + 1])
+    phi = leg_course(st.lat_deg, st.lon_deg, mission.waypoints[i], mission.waypoints[i + 1])
     corridor_m = mission.corridor_m
     # A boat that switched to this leg less than switch_turn_s before its status may still be turning onto
     # it for r more seconds (from_rest_s: a boat at rest, still at rest during the status age and then
@@ -688,7 +713,11 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
     wps = [[latlon_deg_to_lonlat_rad(w.lat_deg, w.lon_deg) for w in b.mission.waypoints] for b in boats if b.mission]
     m_ll = [latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg) for st in sts]
     legs = [st.leg_index for st in sts]
-    phi = [line_frame(m, w[i], w[i + 1])[1] for m, w, i in zip(m_ll, wps, legs, strict=True)]
+    phi = [
+        leg_course(st.lat_deg, st.lon_deg, b.mission.waypoints[i], b.mission.waypoints[i + 1])
+        for st, b, i in zip(sts, boats, legs, strict=True)
+        if b.mission
+    ]
     col = np.array
     turning_s = [
         max(0.0, step_up(p.switch_turn_s - math.nextafter(st.t - b.leg_switch_t_s, -math.inf)))

@@ -276,3 +276,37 @@ def test_windows_batch_is_the_hull_over_every_piece(
             assert g.shape == w.shape
             assert np.array_equal(g, w)
             assert np.array_equal(np.signbit(g), np.signbit(w))
+
+
+@given(
+    lat=st.sampled_from([0.0, -0.0, 1e-300, 43.7, -12.25]),
+    lon=st.sampled_from([0.0, -0.0, 7.1, -179.99]),
+    a=st.tuples(st.sampled_from([0.0, -0.0, 43.6, -12.0]), st.sampled_from([0.0, -0.0, 7.0, 180.0])),
+    b=st.tuples(st.sampled_from([0.0, -0.0, 43.9, -12.5]), st.sampled_from([2.0, 7.3, -179.5])),
+)
+def test_leg_course_is_line_frames_course_kept_or_not(
+    lat: float, lon: float, a: tuple[float, float], b: tuple[float, float]
+) -> None:
+    # The kept course (reach.leg_course) is line_frame's phi bit for bit, asked twice (the second time from
+    # the cache), signed zeros included (never looked up: -0.0 == 0.0 for the cache, not for atan2).
+    from common.frames import latlon_deg_to_lonlat_rad
+    from common.geodesy import line_frame
+    from common.messages import Waypoint
+    from common.traffic.reach import leg_course
+
+    wa, wb = Waypoint(lat_deg=a[0], lon_deg=a[1]), Waypoint(lat_deg=b[0], lon_deg=b[1])
+    m = latlon_deg_to_lonlat_rad(lat, lon)
+    _, want = line_frame(
+        m, latlon_deg_to_lonlat_rad(wa.lat_deg, wa.lon_deg), latlon_deg_to_lonlat_rad(wb.lat_deg, wb.lon_deg)
+    )
+    for _ in range(2):
+        got = leg_course(lat, lon, wa, wb)
+        assert np.array_equal(np.float64(got).view(np.int64), np.float64(want).view(np.int64))
+    # The same leg with the other zero's sign: computed for itself.
+    flipped = leg_course(-lat if lat == 0.0 else lat, lon, wa, wb)
+    _, want_f = line_frame(
+        latlon_deg_to_lonlat_rad(-lat if lat == 0.0 else lat, lon),
+        latlon_deg_to_lonlat_rad(wa.lat_deg, wa.lon_deg),
+        latlon_deg_to_lonlat_rad(wb.lat_deg, wb.lon_deg),
+    )
+    assert np.float64(flipped).view(np.int64) == np.float64(want_f).view(np.int64)
