@@ -41,8 +41,9 @@ wrong shape, a non-finite entry, a lower bound above its upper bound, ``t_max <=
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -59,6 +60,7 @@ __all__ = [
     "collision_free",
     "collision_free_matrix",
     "collision_free_sliced",
+    "unproven_calls",
     "unproven_pairs",
 ]
 
@@ -535,36 +537,60 @@ def _grid_candidates(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tupl
         with np.errstate(over="ignore"):
             extent = float(np.max(lows.max(axis=1) - origin))
         if math.isfinite(extent):
-            rep_own, rep_con = _grid_pairs(
-                o_lo, o_hi, c_lo, o_idx=o_idx, c_idx=c_idx, origin=origin, h=h, extent=extent
-            )
-            parts_o.append(rep_own)
-            parts_c.append(rep_con)
+            # The grid's pairs block by block, each kept only where the boxes meet (small temporaries).
+            for block in _grid_pairs(o_lo, o_hi, c_lo, o_idx=o_idx, c_idx=c_idx, origin=origin, h=h, extent=extent):
+                met_o, met_c = _meeting(o_lo, o_hi, c_lo, c_hi, cand=block)
+                parts_o.append(met_o)
+                parts_c.append(met_c)
         else:  # absurd magnitudes: no grid, every regular pair is a candidate
             o_reg[:] = False
     # Oversized (or unindexable) boxes: our oversized boxes against every contact, then our regular boxes
     # against the oversized contacts, so that no pair is listed twice.
     big_o = np.flatnonzero(~o_reg)
+    big: list[tuple[IndexArray, IndexArray]] = []
     if big_o.size:
-        parts_o.append(np.repeat(big_o, m))
-        parts_c.append(np.tile(np.arange(m, dtype=np.intp), big_o.size))
+        big.append((np.repeat(big_o, m), np.tile(np.arange(m, dtype=np.intp), big_o.size)))
     big_c = np.flatnonzero(~c_reg)
     reg_o = np.flatnonzero(o_reg)
     if big_c.size and reg_o.size:
-        parts_o.append(np.repeat(reg_o, big_c.size))
-        parts_c.append(np.tile(big_c, reg_o.size))
+        big.append((np.repeat(reg_o, big_c.size), np.tile(big_c, reg_o.size)))
+    for cand in big:
+        met_o, met_c = _meeting(o_lo, o_hi, c_lo, c_hi, cand=cand)
+        parts_o.append(met_o)
+        parts_c.append(met_c)
     if not parts_o:
         return empty, empty
-    cand_o = np.concatenate(parts_o).astype(np.intp, copy=False)
-    cand_c = np.concatenate(parts_c).astype(np.intp, copy=False)
+    return np.concatenate(parts_o).astype(np.intp, copy=False), np.concatenate(parts_c).astype(np.intp, copy=False)
+
+
+def _meeting(
+    o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array, *, cand: tuple[IndexArray, IndexArray]
+) -> tuple[IndexArray, IndexArray]:
+    """The pairs among ``(cand_o, cand_c)`` whose boxes ``[o_lo, o_hi]`` and ``[c_lo, c_hi]`` ((2, n), (2, m))
+    meet, in their order (float comparisons, exact; a NaN meets nothing)."""
+    cand_o, cand_c = cand
     # Gather whole rows per candidate with np.take (several times faster than column gathers or fancy
     # indexing): ours (x_lo, y_lo, -x_hi, -y_hi), theirs (x_hi, y_hi, -x_lo, -y_lo), so that the boxes meet
     # iff each of our four is <= its counterpart (negation is exact; a NaN meets nothing either way): one
     # comparison of contiguous rows, its four bytes read as one word.
-    o_box = np.take(np.ascontiguousarray(np.concatenate([o_lo, -o_hi]).T), cand_o, axis=0)
-    c_box = np.take(np.ascontiguousarray(np.concatenate([c_hi, -c_lo]).T), cand_c, axis=0)
-    both = (o_box <= c_box).view(np.uint32)[:, 0] == _ALL_FOUR
+    # In blocks of candidates: the gathered rows stay in the cache (fresh large temporaries cost page faults).
+    o_rows = np.ascontiguousarray(np.concatenate([o_lo, -o_hi]).T)
+    c_rows = np.ascontiguousarray(np.concatenate([c_hi, -c_lo]).T)
+    both = np.empty(cand_o.size, dtype=np.bool_)
+    o_box = np.empty((min(cand_o.size, _MEET_BLOCK), 4))
+    c_box = np.empty_like(o_box)
+    le = np.empty(o_box.shape, dtype=np.bool_)
+    for start in range(0, cand_o.size, _MEET_BLOCK):
+        cut = slice(start, min(start + _MEET_BLOCK, cand_o.size))
+        k = cut.stop - start
+        np.take(o_rows, cand_o[cut], axis=0, out=o_box[:k])
+        np.take(c_rows, cand_c[cut], axis=0, out=c_box[:k])
+        np.less_equal(o_box[:k], c_box[:k], out=le[:k])
+        np.equal(le[:k].view(np.uint32)[:, 0], _ALL_FOUR, out=both[cut])
     return cand_o[both], cand_c[both]
+
+
+_MEET_BLOCK = 16384  # candidates per block of the meeting test (two 512 KiB float buffers)
 
 
 _ALL_FOUR = np.frombuffer(np.ones(4, dtype=np.bool_).tobytes(), dtype=np.uint32)[0]  # four True bytes as one word
@@ -583,9 +609,9 @@ def _grid_pairs(
     origin: Array,
     h: float,
     extent: float,
-) -> tuple[IndexArray, IndexArray]:
+) -> Iterator[tuple[IndexArray, IndexArray]]:
     """The (own, contact) pairs of regular boxes ``o_idx`` x ``c_idx`` whose lower contact corner lies in the cells
-    searched for our box: a superset of the pairs whose boxes meet (sound).
+    searched for our box, in blocks: a superset of the pairs whose boxes meet (sound).
 
     Cell index ``f(x) = floor(fl(fl(x - origin) / g))`` per coordinate, with ``g >= (1 + 2^-20) h / R``
     (R = _CELL_SPLIT) and at most 2^30 cells per coordinate, so that every evaluation is within 2^-22 cell of
@@ -617,11 +643,22 @@ def _grid_pairs(
     x = o_first[0, rows] + (np.arange(rows.size) - np.repeat(np.cumsum(n_x) - n_x, n_x))
     start = np.searchsorted(sorted_key, x * stride + o_first[1, rows], side="left")
     count = np.searchsorted(sorted_key, x * stride + o_last[1, rows], side="right") - start
-    total = int(count.sum())
-    rep_own = np.repeat(o_idx[rows], count)
-    offset = np.repeat(start - (np.cumsum(count) - count), count)
-    rep_con = np.take(c_idx, np.take(order, np.arange(total) + offset))
-    return rep_own.astype(np.intp, copy=False), rep_con.astype(np.intp, copy=False)
+    # The pairs in blocks of about _MEET_BLOCK (whole rows: a row longer than that is one block).
+    if rows.size == 0:
+        return
+    ends = np.cumsum(count)
+    cuts = np.searchsorted(ends, np.arange(_MEET_BLOCK, int(ends[-1]), _MEET_BLOCK), side="left") + 1
+    cuts = cuts[np.concatenate([[True], cuts[1:] != cuts[:-1]])] if cuts.size else cuts  # (ascending: unique)
+    bounds = [0, *cuts[cuts < rows.size].tolist(), rows.size]
+    for r0, r1 in itertools.pairwise(bounds):
+        cnt = count[r0:r1]
+        total = int(cnt.sum())
+        if total == 0:
+            continue
+        rep_own = np.repeat(o_idx[rows[r0:r1]], cnt)
+        offset = np.repeat(start[r0:r1] - (np.cumsum(cnt) - cnt), cnt)
+        rep_con = np.take(c_idx, np.take(order, np.arange(total) + offset))
+        yield rep_own.astype(np.intp, copy=False), rep_con.astype(np.intp, copy=False)
 
 
 def _take(side: _Side, idx: IndexArray) -> _Side:
@@ -678,12 +715,19 @@ def _unproven(
     their largest velocity and position magnitudes (:func:`_margin`)."""
     o_lo, o_hi = _reach(own)
     c_lo, c_hi = con_reach
-    cand_o, cand_c = _grid_candidates(o_lo, o_hi, c_lo, c_hi)
+    return _unproven_among(own, con, _grid_candidates(o_lo, o_hi, c_lo, c_hi), con_max, work)
+
+
+def _unproven_among(
+    own: _Side, con: _Side, cand: tuple[IndexArray, IndexArray], con_max: tuple[float, float], work: _Work
+) -> tuple[IndexArray, IndexArray]:
+    """:func:`_unproven` given its candidates: exactly the pairs whose reach boxes meet (any order, each once)."""
+    cand_o, cand_c = cand
     if cand_o.size == 0:
         return cand_o, cand_c
     tau = _margin(float(np.max(np.abs(own.vel), initial=0.0)), float(np.max(np.abs(own.pos), initial=0.0)), *con_max)
     k = own.lo.shape[1] - 1
-    n, m = o_lo.shape[1], c_lo.shape[1]
+    n, m = own.lo.shape[-1], con.lo.shape[-1]
     if cand_o.size * _DENSE_RATIO > n * m:
         # Most pairs are near each other: the broadcast kernel (no gathers) is faster; same verdict.
         own2 = _Side(*(arr[..., None] for arr in own))
@@ -698,9 +742,11 @@ def _unproven(
     for start in range(0, cand_o.size, block):
         stop = min(start + block, cand_o.size)
         bad[start:stop] = ~_kernel(_take(own, cand_o[start:stop]), _take(con, cand_c[start:stop]), tau, work)
-    res_o, res_c = cand_o[bad], cand_c[bad]
-    order = np.lexsort((res_c, res_o))
-    return res_o[order], res_c[order]
+    # Sorted by (own, contact) through one integer key per pair (each pair is listed once, so the keys are
+    # distinct: the order of np.lexsort, at a fraction of its cost; n m < 2^63 for any array in memory).
+    pair = np.sort(cand_o[bad].astype(np.int64) * m + cand_c[bad])
+    res_o = (pair // m).astype(np.intp, copy=False)
+    return res_o, (pair - res_o * m).astype(np.intp, copy=False)
 
 
 def collision_free_matrix(  # noqa: PLR0917 (docs/contract.md §2 fixes six positional arguments)
@@ -765,14 +811,25 @@ class PreparedContacts:
             columns) and leading dimensions L (time windows, say) that an own box array must share.
         t_max, safety_m, slices: as in :func:`collision_free`.
 
-    Not thread-safe: the scratch buffers of the kernel are kept with the object.
+    Not thread-safe: the scratch buffers of the kernel are kept with the object, or shared with the prepared
+    object ``scratch_of`` (one set of buffers for several prepared objects used one after the other: each
+    buffer's pages are touched once, the first time, and a cycle's fresh pages cost page faults).
 
     Raises:
         InvalidArgumentError: as :func:`collision_free`, and for ``a``, ``b`` of different shapes or without
             a contact axis.
     """
 
-    def __init__(self, a: ArrayLike, b: ArrayLike, t_max: float, safety_m: float = 0.0, *, slices: int = 1) -> None:
+    def __init__(
+        self,
+        a: ArrayLike,
+        b: ArrayLike,
+        t_max: float,
+        safety_m: float = 0.0,
+        *,
+        slices: int = 1,
+        scratch_of: PreparedContacts | None = None,
+    ) -> None:
         a_b, b_b = _box("a", a), _box("b", b)
         if a_b.ndim < 3:
             raise InvalidArgumentError("a", f"expected shape (..., m, 2, 2), got {a_b.shape}")
@@ -787,6 +844,7 @@ class PreparedContacts:
         self._pos_max = _col_max(self._con.pos)
         self._reach: tuple[Array, Array] | None = None
         self._work: _Work | None = None
+        self._scratch_of = scratch_of if scratch_of is not None and scratch_of.slices == self.slices else None
 
     def __len__(self) -> int:
         return self.size
@@ -799,7 +857,7 @@ class PreparedContacts:
 
     def _scratch(self) -> _Work:
         if self._work is None:
-            self._work = _Work(self.slices)
+            self._work = self._scratch_of._scratch() if self._scratch_of is not None else _Work(self.slices)
         return self._work
 
     def _key(self, cols: ArrayLike | None) -> slice | IndexArray:
@@ -909,6 +967,12 @@ class PreparedContacts:
     ) -> tuple[IndexArray, IndexArray]:
         """:func:`unproven_pairs` of own boxes (N, 2, 2) against the contacts ``cols`` (all by default; the
         contacts must have no leading dimensions): ``(own_index, position in cols)``, sorted."""
+        return _unproven(*self._sides(own_a, own_b, cols), self._scratch())
+
+    def _sides(
+        self, own_a: ArrayLike, own_b: ArrayLike, cols: ArrayLike | None
+    ) -> tuple[_Side, _Side, tuple[Array, Array], tuple[float, float]]:
+        """:meth:`unproven`'s arguments of :func:`_unproven`: both sides, the contacts' reach boxes and maxima."""
         if self.lead:
             raise InvalidArgumentError(
                 "a", f"unproven needs contacts of shape (m, 2, 2), not {(*self.lead, self.size)}"
@@ -921,7 +985,38 @@ class PreparedContacts:
         con = _Side(*(_select(arr, key) for arr in self._con))
         reach = (_select(self._reach[0], key), _select(self._reach[1], key))
         con_max = (_max_of(self._vel_max, key), _max_of(self._pos_max, key))
-        return _unproven(own, con, reach, con_max, self._scratch())
+        return own, con, reach, con_max
+
+
+def unproven_calls(
+    calls: Sequence[tuple[PreparedContacts, ArrayLike, ArrayLike]], cols: ArrayLike | None = None
+) -> list[tuple[IndexArray, IndexArray]]:
+    """``[prep.unproven(own_a, own_b, cols) for prep, own_a, own_b in calls]`` (the same pairs, each list
+    sorted), with one spatial grid for all the calls rather than one each: calls on the same boats and
+    contacts (a trajectory's windows against the contacts' windows, say) have near pairs in common.
+
+    The grid lists the pairs whose reach boxes meet in the hull over every call (``fmin``/``fmax`` of the
+    reach bounds, exact: a NaN bound is passed over, and the pairs of a call where it stands meet nothing
+    there anyway); a pair meeting in one call meets in the hull, so each call's pairs are exactly those of
+    the hull's that meet in that call (the same float comparisons as :func:`_grid_candidates`' last step),
+    then proven by the same kernel. Every call's contacts must have no leading dimensions and the same
+    number of columns, and every call the same number of own boxes.
+    """
+    parts = [prep._sides(own_a, own_b, cols) for prep, own_a, own_b in calls]
+    if not parts:
+        return []
+    sizes = {(own.lo.shape[-1], con.lo.shape[-1]) for own, con, _, _ in parts}
+    if len(sizes) != 1:
+        raise InvalidArgumentError("calls", f"expected one number of own boxes and of contacts, got {sorted(sizes)}")
+    o_reach = [_reach(own) for own, _, _, _ in parts]
+    hull_o = (np.fmin.reduce([lo for lo, _ in o_reach]), np.fmax.reduce([hi for _, hi in o_reach]))
+    hull_c = (np.fmin.reduce([r[0] for _, _, r, _ in parts]), np.fmax.reduce([r[1] for _, _, r, _ in parts]))
+    cand = _grid_candidates(*hull_o, *hull_c)
+    out = []
+    for (prep, _, _), (own, con, reach, con_max), (o_lo, o_hi) in zip(calls, parts, o_reach, strict=True):
+        got_o, got_c = _meeting(o_lo, o_hi, *reach, cand=cand)
+        out.append(_unproven_among(own, con, (got_o, got_c), con_max, prep._scratch()))
+    return out
 
 
 def _count(key: slice | IndexArray, size: int) -> int:

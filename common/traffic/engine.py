@@ -51,6 +51,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,7 +69,7 @@ from common.frames import (
     wrap_lon_deg,
     wrap_pi_array_unchecked,
 )
-from common.geodesy import distance_m, enu_from_lonlat, line_frame
+from common.geodesy import distance_m, enu_from_lonlat
 from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, sub_up
 from common.messages import (
     MAX_CONTACTS,
@@ -101,6 +102,7 @@ from common.traffic.reach import (
     evade_trajs,
     evade_windows_many,
     grow,
+    leg_course,
     line_traj,
     line_trajs,
     map_speed,
@@ -234,6 +236,34 @@ class NominalChords:
     span_s: float
 
 
+@dataclass(frozen=True)
+class _RowNames:
+    """Per row of a verdict matrix, :meth:`TrafficEngine._names` of its columns not proven, for every row at once
+    (:meth:`of`): the MMSIs of row ``r`` are ``names[at[r]:at[r + 1]]``, ascending, each once."""
+
+    names: NDArray[np.int64]
+    at: NDArray[np.intp]
+
+    @classmethod
+    def of(cls, ok: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> Self:
+        """``ok`` (rows, columns), ``mmsi`` per column (:meth:`TrafficEngine._nameable`: -1, none to name)."""
+        rows, cols = ok.shape
+        bad = np.flatnonzero(~ok)
+        got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
+        named = got >= 0
+        # MMSIs lie in [1, MMSI_MAX] (_nameable): one integer key per (row, MMSI), sorted by row then MMSI.
+        key = np.sort((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
+        row_of = key // (MMSI_MAX + 1)
+        at = np.searchsorted(row_of, np.arange(rows + 1)).astype(np.intp)
+        return cls(key - row_of * (MMSI_MAX + 1), at)
+
+    def row(self, r: int) -> list[int]:
+        """The MMSIs of row ``r``."""
+        out: list[int] = self.names[self.at[r] : self.at[r + 1]].tolist()
+        return out
+
+
 @dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
@@ -279,6 +309,12 @@ class _Batch:
     own_a: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
     own_b: Array = field(default_factory=lambda: np.zeros((0, 0, 2, 2)))
     anchor_at: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    # Per row, the MMSIs (ascending, each once) of the AIS contacts its line, its anchor (rows that may anchor)
+    # is not proven against (settled in _batched, the fleet columns are not; arrays rather than a list per row:
+    # fewer objects for the collector to scan).
+    line_ais_names: _RowNames | None = None
+    anchor_ais_names: _RowNames | None = None
+    anchor_row: dict[int, int] = field(default_factory=dict)  # row -> its row of anchor_ais_names (may's order)
 
 
 _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
@@ -945,7 +981,7 @@ class TrafficEngine:
         plans change as boats are decided (:meth:`_decide_boat`)."""
         g = self._group(t, frame, mine, fleet, ais, fresh_mmsi)
         batch = self._batched(g, mine)
-        stats.pairs_unproven += int((~batch.ok_line).sum())
+        stats.pairs_unproven += batch.ok_line.size - int(np.count_nonzero(batch.ok_line))
         if not self.heard(t):
             stats.before_heard += len(mine)
             log.info(
@@ -1338,10 +1374,14 @@ class TrafficEngine:
         def stack(wins: Sequence[tuple[Array, Array]]) -> tuple[Array, Array]:
             return np.stack([w[0] for w in wins]), np.stack([w[1] for w in wins])
 
-        ok_line = np.ones((len(mine), len(g.proof)), dtype=bool)
+        ok_line = np.ones((len(mine), len(g.proof)), dtype=bool) if len(per) != 1 else np.zeros((0, 0), dtype=bool)
         for rows in per:
             line_a, line_b = stack([g.line_win[ids[r]] for r in rows])
-            ok_line[rows] = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
+            res = g.proof.matrix(line_a, line_b, None, [g.col[ids[r]] for r in rows])
+            if len(per) != 1:
+                ok_line[rows] = res
+            else:  # every row in one call: its matrix as it is (no copy: 11 MB on the worst cycle)
+                ok_line = res
         may = [r for r, b in enumerate(mine) if not ok_line[r].all() or b.avoidance.mode == "anchor"]
         if self.batch_boats and may:
             anchor_a, anchor_b, plan_a, plan_b = self._anchor_windows(g, mine, may)
@@ -1352,19 +1392,23 @@ class TrafficEngine:
             anchor_a, anchor_b = self._windows(anchor_trajs, g.grid)
         anchor_win = {r: (anchor_a[n], anchor_b[n]) for n, r in enumerate(may)}
         ok_anchor_ais: dict[int, NDArray[np.bool_]] = {}
+        anchor_ais_all: dict[int, bool] = {}  # per row that may anchor: its anchor proven against every AIS contact
+        anchor_ais_rows = np.ones((0, g.m_ais), dtype=bool)  # batched: those rows' verdicts, in the order of may
         for rows in [may] if self.batch_boats else [[r] for r in may]:
             if rows:
-                res = g.proof.matrix(*stack([anchor_win[r] for r in rows]), ais_cols)
+                res = anchor_ais_rows = g.proof.matrix(*stack([anchor_win[r] for r in rows]), ais_cols)
                 ok_anchor_ais.update((r, res[n]) for n, r in enumerate(rows))
+                anchor_ais_all.update(zip(rows, np.asarray(res.all(axis=1), dtype=bool).tolist(), strict=True))
+        line_ais_all = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
         escape: dict[int, tuple[Array, Array, Array, NDArray[np.bool_]]] = {}
         if p.evade:
             # Those whose anchor is not proven, and (prefer_evasion_from_fleet) those whose line is blocked by
             # fleet boats only (_decide_boat tries the escapes before a proven anchor for them).
-            only_fleet = np.asarray(ok_line[:, : g.m_ais].all(axis=1) & ~ok_line.all(axis=1), dtype=bool)
+            only_fleet = (line_ais_all & ~ok_line.all(axis=1)).tolist()
             need = [
                 r
                 for r in may
-                if not ok_anchor_ais[r].all() or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
+                if not anchor_ais_all[r] or p.prefer_evasion or (p.prefer_evasion_from_fleet and only_fleet[r])
             ]
             if self.batch_boats:
                 # Every boat's candidates at once (candidate_courses_many: the floats of candidate_courses).
@@ -1401,8 +1445,11 @@ class TrafficEngine:
             for rows in [need] if self.batch_boats else [[r] for r in need]:
                 if not rows:
                     continue
-                oa = np.concatenate([cands[r][1] for r in rows])
-                ob = np.concatenate([cands[r][2] for r in rows])
+                if self.batch_boats:  # every candidate in the order of esc_a, esc_b: those arrays, not a copy
+                    oa, ob = esc_a[:at], esc_b[:at]
+                else:
+                    oa = np.concatenate([cands[r][1] for r in rows])
+                    ob = np.concatenate([cands[r][2] for r in rows])
                 if self.batch_boats:
                     ok = g.proof.rows(oa, ob, ais_cols)
                 else:
@@ -1446,19 +1493,24 @@ class TrafficEngine:
         )
         if self.batch_boats:
             n = len(mine)
-            batch.line_ais_ok = np.asarray(ok_line[:, : g.m_ais].all(axis=1), dtype=bool)
+            batch.line_ais_ok = line_ais_all
             batch.has_anchor = np.zeros(n, dtype=bool)
             batch.anchor_ais_ok = np.zeros(n, dtype=bool)
             batch.anchor_at = np.full(n, -1, dtype=np.intp)
             if may:
                 batch.has_anchor[may] = True  # (ok_anchor_fleet holds exactly these)
-                batch.anchor_ais_ok[may] = [bool(ok_anchor_ais[r].all()) for r in may]
+                batch.anchor_ais_ok[may] = [anchor_ais_all[r] for r in may]
                 batch.anchor_at[may] = np.arange(n, n + len(may), dtype=np.intp)
                 batch.own_a = np.concatenate([line_a, anchor_a])
                 batch.own_b = np.concatenate([line_b, anchor_b])
             else:
                 batch.own_a, batch.own_b = line_a, line_b
             batch.named = batch.mmsi >= 0
+            ais_mmsi = batch.mmsi[: g.m_ais]
+            batch.line_ais_names = _RowNames.of(ok_line[:, : g.m_ais], ais_mmsi)
+            if may:
+                batch.anchor_ais_names = _RowNames.of(anchor_ais_rows, ais_mmsi)
+                batch.anchor_row = {r: n for n, r in enumerate(may)}
         return batch
 
     #: Pairs per kernel call of :meth:`_recheck_ahead` (bounds its memory: 7 windows x 4 boxes a pair).
@@ -1472,7 +1524,8 @@ class TrafficEngine:
         (:meth:`WindowedContacts.pairs`, the arithmetic of :meth:`WindowedContacts.matrix`). A boat next to
         one decided just before it asks for a pass; the boats after it mostly find theirs done. Only the pairs
         :meth:`_decide_boat` reads are proven (:meth:`_needs`); every near pair is marked as done."""
-        cols = np.unique(np.asarray(batch.pending, dtype=np.intp))
+        # (Sorted and unique as np.unique gives, without it: its first call imports numpy.ma, ~20 ms.)
+        cols = np.array(sorted(set(batch.pending)), dtype=np.intp)
         batch.pending.clear()
         if cols.size == 0:
             return
@@ -1566,7 +1619,9 @@ class TrafficEngine:
                 proven = bool(batch.anchor_ais_ok[r] and ok_near.all())
             if proven:
                 return True, []
-            bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]))
+            at = batch.anchor_row.get(r) if ok_fleet is not None else None
+            ais_names = None if at is None or batch.anchor_ais_names is None else batch.anchor_ais_names.row(at)
+            bad = set(self._names(~ok_ais, batch.mmsi[: g.m_ais]) if ais_names is None else ais_names)
             bad.update(self._names(~ok_near, batch.mmsi[near]))
             return False, sorted(bad)
 
@@ -1602,10 +1657,16 @@ class TrafficEngine:
         # blocked by one it gives way to that stays where it is keeps out of its way, anchored or not (else two
         # boats anchored on each other's line wait for each other for ever).
         stands_on, gives_way = self._stands_on(g, b, line_ok, line_all, ais_ok) if p.fleet_roles else (False, False)
+        if self.batch_boats:  # the AIS columns' names from _batched, the fleet columns' as they are now
+            line_names = batch.line_ais_names.row(r) if batch.line_ais_names is not None else []
+            fleet_names = self._names(~line_ok[m_ais:], batch.mmsi[m_ais:])
+            line_threats = sorted({*line_names, *fleet_names}) if fleet_names else line_names
+        else:
+            line_threats = self._names(~line_ok, batch.mmsi)
         d = decide(
             paper_action,
             until,
-            self._names(~line_ok, batch.mmsi),
+            line_threats,
             anchor_proof,
             escape_course,
             prefer_escape=p.evade
@@ -2155,10 +2216,7 @@ class TrafficEngine:
         if psi is None or boat.mission is None or st.leg_index + 1 >= len(boat.mission.waypoints):
             return None
         wps = boat.mission.waypoints
-        a_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index].lat_deg, wps[st.leg_index].lon_deg)
-        b_ll = latlon_deg_to_lonlat_rad(wps[st.leg_index + 1].lat_deg, wps[st.leg_index + 1].lon_deg)
-        _, phi = line_frame(latlon_deg_to_lonlat_rad(st.lat_deg, st.lon_deg), a_ll, b_ll)
-        return phi, psi
+        return leg_course(st.lat_deg, st.lon_deg, wps[st.leg_index], wps[st.leg_index + 1]), psi
 
     def _escape_courses(self, boat: FleetBoat) -> Array:
         """The candidate escape courses (paper frame, nearest to the line's course first); none without a

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from common.collision import PreparedContacts, collision_free, unproven_pairs
+from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.intervals import mul_out
 
 __all__ = ["DENSE_PAIRS", "WindowedContacts"]
@@ -42,6 +42,17 @@ IndexArray = NDArray[np.intp]
 #: contact sides were prepared) is proven in about 2/3 of the time with every call dense (docs/benchmarks.md,
 #: "the groups").
 DENSE_PAIRS = 400_000
+
+
+def _runs(a: Array, b: Array, owners: IndexArray) -> tuple[IndexArray, IndexArray]:
+    """Runs of consecutive equal rows (``a[i]``, ``b[i]`` the same float bits, the same owner): the index of each
+    run's first row, and each row's run number."""
+    n = owners.shape[0]
+    bits = np.concatenate([a.reshape(n, -1).view(np.int64), b.reshape(n, -1).view(np.int64), owners[:, None]], axis=1)
+    new = np.ones(n, dtype=bool)
+    new[1:] = (bits[1:] != bits[:-1]).any(axis=1)
+    first = np.flatnonzero(new)
+    return first, np.cumsum(new) - 1
 
 
 @dataclass
@@ -119,6 +130,7 @@ class WindowedContacts:
                 self.base_len,
                 self.safety_m,
                 slices=self.slices,
+                scratch_of=self._scratch_of(),
             )
             self._stale[-1] = set()
         return self._fresh(-1, self._dense_prep)
@@ -128,10 +140,20 @@ class WindowedContacts:
         prep = self._window_prep.get(w)
         if prep is None:
             prep = self._window_prep[w] = PreparedContacts(
-                self.a[:, w], self.b[:, w], self.lengths[w], self.safety_m, slices=self.slices
+                self.a[:, w],
+                self.b[:, w],
+                self.lengths[w],
+                self.safety_m,
+                slices=self.slices,
+                scratch_of=self._scratch_of(),
             )
             self._stale[w] = set()
         return self._fresh(w, prep)
+
+    def _scratch_of(self) -> PreparedContacts | None:
+        """A prepared object already made, whose kernel buffers a new one shares (the calls run one at a time)."""
+        made = [*self._window_prep.values(), *([self._dense_prep] if self._dense_prep is not None else [])]
+        return made[0] if made else None
 
     def matrix(
         self, own_a: Array, own_b: Array, cols: IndexArray | None = None, owner_cols: Sequence[int] | None = None
@@ -147,8 +169,15 @@ class WindowedContacts:
             ok = self._dense(own_a, own_b, idx)
         else:
             ok = np.ones((n, idx.size), dtype=bool)
-            if idx.size and n:
-                for w in range(len(self.lengths)):
+            windows = range(len(self.lengths))
+            if idx.size and n and (all(w in self._window_prep for w in windows) or self._worth_preparing(idx)):
+                # Every window on its prepared contacts, with one grid for them all (unproven_calls: the pairs
+                # of each window's own call).
+                calls = [(self.window_contacts(w), own_a[:, w], own_b[:, w]) for w in windows]
+                for bad in unproven_calls(calls, idx):
+                    ok[bad] = False
+            elif idx.size and n:
+                for w in windows:
                     ok[self._window(own_a[:, w], own_b[:, w], idx, w)] = False
         self._exclude(ok, idx, owner_cols)
         return ok
@@ -166,11 +195,16 @@ class WindowedContacts:
             return np.asarray(self.matrix(own_a, own_b, idx, owner_cols).all(axis=1), dtype=bool)
         owners = np.full(n, -1, dtype=np.intp) if owner_cols is None else np.asarray(owner_cols, dtype=np.intp)
         for w in range(len(self.lengths)):
-            bad_r, bad_c = self._window(own_a[alive, w], own_b[alive, w], idx, w)
-            real = idx[bad_c] != owners[alive][bad_r]  # a boat is no threat to itself
-            failed = np.zeros(alive.size, dtype=bool)
-            failed[bad_r[real]] = True
-            alive = alive[~failed]
+            oa, ob, own = own_a[alive, w], own_b[alive, w], owners[alive]
+            # A row with the boxes and the owner of the row before it has its verdict: each run of equal rows
+            # is proven once (a boat's escape courses share their boxes in the windows of their common turn).
+            # The kernel's margin comes from the largest magnitudes, the same over the runs' first rows.
+            first, run = _runs(oa, ob, own)
+            bad_r, bad_c = self._window(oa[first], ob[first], idx, w)
+            real = idx[bad_c] != own[first][bad_r]  # a boat is no threat to itself
+            failed_run = np.zeros(first.size, dtype=bool)
+            failed_run[bad_r[real]] = True
+            alive = alive[~failed_run[run]]
             if alive.size == 0:
                 break
         out = np.zeros(n, dtype=bool)

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 import common.collision as collision
-from common.collision import PreparedContacts, collision_free, unproven_pairs
+from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.errors import InvalidArgumentError
 from common.traffic import proofs
 from common.traffic.proofs import WindowedContacts
@@ -106,6 +106,68 @@ def test_prepared_equals_fresh_under_updates(
         cb[..., upd, :, :] = boxes(rng, (*lead, upd.size), scale)
         prep.update(upd, ca[..., upd, :, :], cb[..., upd, :, :])
         assert_same_features(prep, ca, cb)
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 8),
+    m=st.integers(1, 30),
+    calls=st.integers(1, 4),
+    slices=st.sampled_from([1, 3]),
+)
+def test_calls_sharing_one_grid_equal_their_own_calls(seed: int, n: int, m: int, calls: int, slices: int) -> None:
+    # unproven_calls lists each call's pairs from the grid of the hull of every call's reach boxes: the pairs
+    # (and their order) of each prepared call on its own, whatever the calls' lengths, boxes and columns.
+    rng = np.random.default_rng(seed)
+    scale = float(rng.choice([1.0, 100.0, 5000.0]))
+    preps, owns = [], []
+    for _ in range(calls):
+        t_max = float(rng.choice([1.0, 60.0, 600.0]))
+        safety = float(rng.choice([0.0, 0.5, 16.0]))
+        preps.append(
+            PreparedContacts(boxes(rng, (m,), scale / 100), boxes(rng, (m,), scale), t_max, safety, slices=slices)
+        )
+        owns.append((boxes(rng, (n,), scale / 100), boxes(rng, (n,), scale)))
+    cols = None if rng.random() < 0.3 else random_cols(rng, m)
+    got = unproven_calls([(prep, oa, ob) for prep, (oa, ob) in zip(preps, owns, strict=True)], cols)
+    assert len(got) == calls
+    for prep, (oa, ob), (rows, pos) in zip(preps, owns, got, strict=True):
+        want = prep.unproven(oa, ob, cols)
+        assert np.array_equal(rows, want[0])
+        assert np.array_equal(pos, want[1])
+        assert rows.dtype == pos.dtype == np.intp
+
+
+def test_prepared_contacts_sharing_their_buffers() -> None:
+    # Prepared objects used one after the other may share the kernel's buffers (scratch_of): each call's verdicts
+    # are those of a fresh call; objects of another slice count keep their own.
+    rng = np.random.default_rng(12)
+    ca, cb = boxes(rng, (40,), 1.0), boxes(rng, (40,), 100.0)
+    first = PreparedContacts(ca, cb, 60.0, 4.0, slices=2)
+    second = PreparedContacts(ca[::-1], cb[::-1], 120.0, 1.0, slices=2, scratch_of=first)
+    other = PreparedContacts(ca, cb, 60.0, 4.0, slices=3, scratch_of=first)
+    assert second._scratch() is first._scratch()
+    assert other._scratch() is not first._scratch()
+    for _ in range(3):
+        oa, ob = boxes(rng, (9,), 1.0), boxes(rng, (9,), 100.0)
+        for prep, a, b in ((first, ca, cb), (second, ca[::-1], cb[::-1]), (other, ca, cb)):
+            want = collision_free(
+                oa[:, None], ob[:, None], a[None], b[None], prep.t_max, prep.safety_m, slices=prep.slices
+            )
+            assert np.array_equal(prep.free(oa, ob), want)
+            ref = unproven_pairs(oa, ob, a, b, prep.t_max, prep.safety_m, slices=prep.slices)
+            got = prep.unproven(oa, ob)
+            assert np.array_equal(got[0], ref[0])
+            assert np.array_equal(got[1], ref[1])
+
+
+def test_calls_sharing_one_grid_need_one_shape() -> None:
+    prep = PreparedContacts(np.zeros((3, 2, 2)), np.zeros((3, 2, 2)), 60.0)
+    other = PreparedContacts(np.zeros((4, 2, 2)), np.zeros((4, 2, 2)), 60.0)
+    own = np.zeros((2, 2, 2))
+    assert unproven_calls([]) == []
+    with pytest.raises(InvalidArgumentError, match="calls"):
+        unproven_calls([(prep, own, own), (other, own, own)])
 
 
 def test_contiguous_and_gathered_columns_agree() -> None:
@@ -207,6 +269,32 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
             proof.set_plans(cs, boxes(rng, (cs.size, w), 1.0), boxes(rng, (cs.size, w), 300.0))
 
 
+@given(seed=st.integers(0, 2**32 - 1))
+def test_windowed_rows_with_repeated_trajectories(seed: int) -> None:
+    # rows() proves each run of equal consecutive rows (boxes and owner) once: the verdicts of every row, runs of
+    # equal boxes with different owners (a boat is no threat to itself) and equal boxes apart included.
+    rng = np.random.default_rng(seed)
+    m, w = int(rng.integers(1, 12)), int(rng.integers(1, 4))
+    lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
+    proof = WindowedContacts(boxes(rng, (m, w), 1.0), boxes(rng, (m, w), 300.0), lengths, 8.0, 8)
+    base_a, base_b = boxes(rng, (4, w), 1.0), boxes(rng, (4, w), 300.0)
+    pick = np.sort(rng.integers(0, 4, int(rng.integers(1, 12))))
+    if rng.random() < 0.5:
+        pick = rng.permutation(pick)
+    oa, ob = base_a[pick].copy(), base_b[pick].copy()
+    if rng.random() < 0.5:  # some windows equal across the rows, others not (a shared turn, then courses)
+        oa[:, 0], ob[:, 0] = base_a[0, 0], base_b[0, 0]
+    owners = rng.integers(-1, m, pick.size).tolist() if rng.random() < 0.5 else None
+    cols = random_cols(rng, m)
+    old, proofs.DENSE_PAIRS = proofs.DENSE_PAIRS, 0  # the windowed path
+    try:
+        got = proof.rows(oa, ob, cols, owners)
+        want = proof.matrix(oa, ob, cols, owners).all(axis=1)
+    finally:
+        proofs.DENSE_PAIRS = old
+    assert np.array_equal(got, want)
+
+
 # ------------------------------------------------------------------------------ the pre-filter's grid
 
 
@@ -240,6 +328,24 @@ def test_grid_lists_exactly_the_meeting_pairs(seed: int, n: int, m: int) -> None
     got = set(zip(cand_o.tolist(), cand_c.tolist(), strict=True))
     assert len(got) == cand_o.size  # no pair twice
     assert got == set(zip(*(x.tolist() for x in np.nonzero(meet)), strict=True))
+
+
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40), m=st.integers(1, 60), block=st.integers(1, 7))
+def test_grid_in_small_blocks_lists_the_same_pairs(seed: int, n: int, m: int, block: int) -> None:
+    # The grid's pairs and the meeting test run in blocks of _MEET_BLOCK candidates (whole rows of cells): any
+    # block size gives the meeting pairs, in the order of one block.
+    rng = np.random.default_rng(seed)
+    o_lo, o_hi = reach_boxes(rng, n)
+    c_lo, c_hi = reach_boxes(rng, m)
+    with np.errstate(over="ignore", invalid="ignore"):
+        whole = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+        old, collision._MEET_BLOCK = collision._MEET_BLOCK, block
+        try:
+            blocked = collision._grid_candidates(o_lo, o_hi, c_lo, c_hi)
+        finally:
+            collision._MEET_BLOCK = old
+    assert np.array_equal(whole[0], blocked[0])
+    assert np.array_equal(whole[1], blocked[1])
 
 
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 30), m=st.integers(1, 40))
