@@ -84,6 +84,7 @@ from common.messages import (
     trusted,
     wire_ais_name,
 )
+from common.traffic.cutoff import Cutoff, unit_vectors
 from common.traffic.decide import decide, fleet_roles, resume_time
 from common.traffic.grouping import partition
 from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
@@ -743,26 +744,23 @@ class TrafficEngine:
         groups = [[mine[n] for n in part.tolist()] for part in parts]
         cells = [mine_rows[part] for part in parts]  # each group's boats, rows of fleet_xy
         verdicts: list[SafetyVerdict] = []
+        # The cut-off of every group's contacts, from bounds that hold this cycle (common/traffic/cutoff.py,
+        # docs/traffic.md §3.11.c): the fleet boats whose reach squares may meet one of a group's boats', and
+        # the AIS contacts whose boxes over the horizon may.
+        ow = OpenWater.of(p, t, fleet, [self._wind(b)[1] for b in fleet], window_max_s(time_grid(p)))
+        origins = np.array([f.origin for f in frames], dtype=np.float64).reshape(len(groups), 2)
+        cut = Cutoff.of(ow, float(np.abs(origins[:, 1]).max()))
+        near_all, r_all, h_all = cut.fleet_near(cells, unit_vectors(origins))
         # Per group: its fleet contacts and AIS boxes (computed once, for the open-water test and the group).
         setup: dict[int, tuple[list[FleetBoat], ContactBoxes]] = {}
 
         def group_setup(c: int) -> tuple[list[FleetBoat], ContactBoxes]:
             if c not in setup:
                 local = frames[c]
-                own = fleet_xy[cells[c]]
-                centre = np.mean(own, axis=0)
-                spread = float(np.hypot(own[:, 0] - centre[0], own[:, 1] - centre[1]).max())
-                reach = spread + p.reach_m
-                d_centre = np.hypot(*(fleet_xy - centre).T)
-                near = [fleet[n] for n in np.flatnonzero(d_centre <= reach + spread).tolist()]
-                max_range = min(p.box_params.max_range_m, reach + spread)
-                # Only the contacts with a fix within the range (or that may come from beyond it) are boxed in
-                # this frame (FixTable.within: a superset of those the range test keeps).
-                only = fixes.within(local.origin, max_range)
-                setup[c] = (
-                    near,
-                    frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, max_range_m=max_range, contacts=only),
-                )
+                near = [fleet[n] for n in np.flatnonzero(near_all[c]).tolist()]
+                # Only the contacts whose boxes may meet the group's are boxed in this frame.
+                only = cut.ais_near(fixes, local.origin, float(r_all[c]), float(h_all[c]))
+                setup[c] = (near, frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, contacts=only))
             return setup[c]
 
         def ais_of(c: int) -> tuple[ContactBoxes, NDArray[np.bool_]]:
@@ -773,14 +771,8 @@ class TrafficEngine:
         if self.open_water and self.batch_boats:
             # Boats apart from everything (openwater.py): their verdicts without the group's proofs, the
             # others' proofs as they would be with them (docs/traffic.md §3.11, "The open-water fast path").
-            ow = OpenWater.of(p, t, fleet, [self._wind(b)[1] for b in fleet], window_max_s(time_grid(p)))
             clear = ow.select(
-                cells,
-                np.array([f.origin for f in frames], dtype=np.float64).reshape(len(groups), 2),
-                fleet_xy,
-                fixes.unit,
-                bool(fixes.afar.any()),
-                ais_of,
+                cells, origins, fleet_xy, fixes, bool(fixes.afar.any()), ais_of, (cut, near_all, r_all, h_all)
             )
         avoidance = p.avoidance  # a new AvoidanceParams (validated) per use: once for the cycle's fast path
         for c, group in enumerate(groups):

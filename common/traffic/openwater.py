@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,6 +56,10 @@ from common.ais.boxes import ContactBoxes
 from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distortion
 from common.geodesy import RHO_M, enu_from_lonlat
 from common.traffic.params import EngineParams, FleetBoat
+
+if TYPE_CHECKING:
+    from common.ais.boxes import FixTable
+    from common.traffic.cutoff import Cutoff
 
 __all__ = ["OpenWater", "overlapping", "reach_radius", "reach_squares_near", "rest_bound_s", "window_max_s"]
 
@@ -65,6 +70,7 @@ BoolArray = NDArray[np.bool_]
 MAX_CELLS = 512
 #: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
 CELL_M = 500.0
+_SQRT2 = math.sqrt(2.0) * (1.0 + 1e-12)
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
 
 
@@ -247,28 +253,22 @@ class OpenWater:
         cells: Sequence[NDArray[np.intp]],
         origins: Array,
         fleet_xy: Array,
-        fixes_unit: Array,
+        fixes: FixTable,
         any_afar: bool,
         ais_of: Callable[[int], tuple[ContactBoxes, BoolArray]],
+        cut: tuple[Cutoff, BoolArray, Array, Array],
     ) -> list[BoolArray]:
         """Per group (``cells[c]``: its boats, indices into the cycle's fleet; ``origins[c]``: its frame's origin,
         lon/lat radians; ``fleet_xy``: every fleet boat in the cycle's frame), per boat whether it is apart from
-        every contact of its group. A group's fleet contacts are taken as every fleet boat within ``reach_m``
-        plus twice its spread (a superset of the engine's); its AIS columns come from ``ais_of(c)`` (the
-        engine's own boxes and kept mask) unless no fix of ``fixes_unit`` (unit vectors) can be within its
-        range and none may come from beyond it (``any_afar``): a cap around every fix, one test per group."""
+        every contact of its group. ``cut``: the cycle's :class:`common.traffic.cutoff.Cutoff` and its
+        ``fleet_near`` of the groups: a group's fleet contacts are those the engine's (the same set; the
+        engine's ``_group`` keeps a subset of it); its AIS columns come from ``ais_of(c)`` (the engine's own
+        boxes and kept mask) unless no fix of ``fixes`` can be near it and none may come from beyond the
+        boxes' range (``any_afar``): a cap around every fix, one test per group."""
         p = self.params
         n_cells = len(cells)
-        sizes = np.array([c.size for c in cells], dtype=np.intp)
-        members = np.concatenate(cells) if n_cells else np.zeros(0, dtype=np.intp)
-        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
-        centre = np.add.reduceat(fleet_xy[members], starts, axis=0) / sizes[:, None]
-        rel = fleet_xy[members] - np.repeat(centre, sizes, axis=0)
-        spread = np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) * (1.0 + _REL) + 1e-6
-        reach = (p.reach_m + 2.0 * spread) * (1.0 + _REL) + 1.0
-        d = np.hypot(fleet_xy[None, :, 0] - centre[:, None, 0], fleet_xy[None, :, 1] - centre[:, None, 1])
-        near = d <= reach[:, None]
-        near[np.repeat(np.arange(n_cells), sizes), members] = True
+        cutoff, near, r_group, h_group = cut
+        fixes_unit = fixes.unit
         pc, pj = np.nonzero(near)  # pair rows (group, fleet boat), by group
         lonlat = np.radians(np.stack([self.lon[pj], self.lat[pj]], axis=-1))
         xy = enu_from_lonlat(origins[pc], lonlat).reshape(pc.size, 2)
@@ -309,6 +309,12 @@ class OpenWater:
         if cap_ok:
             cc = cc / norm
             cap = float(np.arccos(np.clip(fixes_unit @ cc, -1.0, 1.0)).max()) + 1e-6
+            # Every fix within `cap` of `cc`, every group's origin within `spot` of it: every fix within their
+            # sum of every origin, and the contacts' reach toward an origin bounded at that distance.
+            lon_o, lat_o = origins[:, 0], origins[:, 1]
+            u_o = np.stack([np.cos(lat_o) * np.cos(lon_o), np.cos(lat_o) * np.sin(lon_o), np.sin(lat_o)], axis=-1)
+            spot = float(np.arccos(np.clip(u_o @ cc, -1.0, 1.0)).max()) + 1e-6
+            ais_reach = cutoff.ais_reach_m(fixes, ((spot + cap) * RHO_M) * (1.0 + 1e-6) + 1000.0)
         for c in range(n_cells):
             lo, hi = int(bounds[c]), int(bounds[c + 1])
             rows_c = np.arange(lo, hi)
@@ -336,8 +342,10 @@ class OpenWater:
                 far_off = False
                 if cap_ok:
                     angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
-                    rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
-                    far_off = angle - cap > rng / RHO_M + 1e-6
+                    # cutoff.Cutoff.ais_near keeps a contact only with a fix within this of the origin.
+                    rng = (r_group[c] + _SQRT2 * h_group[c]) * (1.0 + 1e-6) + 100.0 + ais_reach
+                    rng = rng * (1.0 + 1e-6) + 1000.0
+                    far_off = bool(math.isfinite(rng)) and angle - cap > rng / RHO_M + 1e-6
                 if not far_off:
                     q = np.flatnonzero(ok)
                     ok[q] = ~self._near_ais(ais_of(c), xy[at[q]], r[at[q]], xy[rows_c], pj[rows_c])

@@ -132,8 +132,6 @@ class EngineParams:
         cluster_m: boats are proven in groups, each in a flat frame centred on it, every boat within this
             distance of its group's frame origin (the map's distortion bounds grow with the distance from the
             frame's origin; :mod:`common.traffic.grouping`).
-        reach_m: contacts farther than this from a group are left out of its proofs (a class A vessel at
-            25 m/s covers 15 km in 10 minutes, our boats 4 km).
         box_params, table_params: of :mod:`common.ais`.
     """
 
@@ -182,7 +180,6 @@ class EngineParams:
     max_future_s: float = 3600.0
     max_jump_mps: float = 60.0
     cluster_m: float = 40_000.0
-    reach_m: float = 25_000.0
     box_params: BoxParams = field(default_factory=BoxParams)
     table_params: TableParams = field(default_factory=TableParams)
 
@@ -206,7 +203,6 @@ class EngineParams:
                 "max_future_s",
                 "max_jump_mps",
                 "cluster_m",
-                "reach_m",
                 "prefer_evasion_max_s",
             ),
             non_negative=(
