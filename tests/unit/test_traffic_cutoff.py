@@ -5,16 +5,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from common.ais.boxes import ContactBoxes
 from common.geodesy import RHO_M
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic import engine as engine_mod
 from common.traffic.cutoff import Cutoff, gc_m, unit_vectors
+from common.traffic.openwater import OpenWater
 from tests.unit.test_traffic_engine import ais, mission, status
 
 
@@ -83,12 +86,14 @@ def _uncut(mp: pytest.MonkeyPatch) -> None:
     still keeps those whose reach squares are near), every AIS contact boxed in every group."""
     of = Cutoff.of
 
-    def uncut_of(ow, lat_hi_rad):  # type: ignore[no-untyped-def]
+    def uncut_of(ow: OpenWater, lat_hi_rad: float) -> Cutoff:
         return dataclasses.replace(of(ow, lat_hi_rad), radius_m=math.inf)
 
     mp.setattr(Cutoff, "of", staticmethod(uncut_of))
 
 
+Boat = tuple[float, float, float, tuple[float, float] | None]
+Ship = tuple[float, float, float, float, float]
 _XY = st.floats(-45_000.0, 45_000.0)
 _BOAT = st.tuples(
     _XY,
@@ -105,7 +110,7 @@ _SHIP = st.tuples(
 )
 
 
-def _feed(eng: TrafficEngine, boats: list[tuple], ships: list[tuple], t: float) -> None:  # type: ignore[type-arg]
+def _feed(eng: TrafficEngine, boats: list[Boat], ships: list[Ship], t: float) -> None:
     """Boats (some without a known wind) and AIS contacts (up to 25 m/s, some fixes old) within ~140 km."""
     for n, (x, y, course, wind) in enumerate(boats):
         bid = f"b{n + 2}"
@@ -137,10 +142,7 @@ def _verdicts(eng: TrafficEngine, t: float) -> dict[str, tuple[object, ...]]:
     open_water=st.booleans(),
 )
 def test_the_cut_off_changes_no_verdict_of_the_cycle_without_it(
-    boats: list[tuple],
-    ships: list[tuple],
-    cluster_m: float,
-    open_water: bool,  # type: ignore[type-arg]
+    boats: list[Boat], ships: list[Ship], cluster_m: float, open_water: bool
 ) -> None:
     """On random fleets among AIS traffic, over two cycles: the verdicts with the cut-off are those without
     it (every contact it left out had boxes apart from the group's boats', which the kernel proves)."""
@@ -162,10 +164,10 @@ def test_the_cut_off_changes_no_verdict_of_the_cycle_without_it(
 def test_the_uncut_cycle_keeps_every_contact() -> None:
     """The reference above really is without a cut-off: a ship 400 km away is boxed in the boat's group."""
     seen: list[int] = []
-    real = engine_mod.frame_boxes
+    real = getattr(engine_mod, "frame_boxes")  # noqa: B009 - the engine's own name, to spy on
 
-    def spy(*args, **kw):  # type: ignore[no-untyped-def]
-        out = real(*args, **kw)
+    def spy(*args: Any, **kw: Any) -> ContactBoxes:
+        out: ContactBoxes = real(*args, **kw)
         seen.append(int(out.mmsi.size))
         return out
 
