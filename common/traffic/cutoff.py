@@ -72,12 +72,10 @@ def unit_vectors(lonlat_rad: Array) -> Array:
 
 def gc_m(u0: Array, u: Array) -> Array:
     """Great-circle distances (sphere metres) between the unit vectors ``u0`` ((G, 3)) and ``u`` ((N, 3)): (G, N).
-    ``atan2(|u0 x u|, u0 . u)``: accurate at every angle (``arccos`` of the dot product is not near 0)."""
-    dot = u0 @ u.T
-    cx = u0[:, None, 1] * u[None, :, 2] - u0[:, None, 2] * u[None, :, 1]
-    cy = u0[:, None, 2] * u[None, :, 0] - u0[:, None, 0] * u[None, :, 2]
-    cz = u0[:, None, 0] * u[None, :, 1] - u0[:, None, 1] * u[None, :, 0]
-    out: Array = np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), dot) * RHO_M
+    From the chord ``sqrt(2 - 2 u0 . u)``: the dot product is within a few 1e-16 of the exact one, so the
+    distance within 0.2 m near 0 and far less beyond (the callers' margins are 100 m)."""
+    chord = np.sqrt(np.maximum(2.0 - 2.0 * (u0 @ u.T), 0.0))
+    out: Array = 2.0 * RHO_M * np.arcsin(np.minimum(chord * 0.5, 1.0))
     return out
 
 
