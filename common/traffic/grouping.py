@@ -16,10 +16,10 @@ round's groups at once (array operations, no Python step per boat). The engine t
 group's own frame (the cycle's frame and the group's differ by the map's distortion) and partitions again any
 group beyond it (:meth:`common.traffic.TrafficEngine.groups`).
 
-Groups that fit are not cut further, also across open water: a group's candidate fleet contacts are the boats
-within ``reach_m`` plus twice its spread of its centre (docs/traffic.md §3.11.c), and that cut-off is no bound
-on how far a boat without a known wind may sail (30.5 m/s, 18 km in the horizon): two such boats 30 km apart,
-in one group, are each other's contacts; in two groups of their own they were not (docs/traffic.md §3.11.i).
+Groups that fit are not cut further, also across open water: a group's contacts are every fleet boat and AIS
+contact whose boxes may meet its boats' (:mod:`common.traffic.cutoff`, docs/traffic.md §3.11.c), wherever
+the groups' borders fall, so any grouping is sound; one group keeps boats near each other in one frame and one
+decision order (docs/traffic.md §3.11.i).
 """
 
 from __future__ import annotations

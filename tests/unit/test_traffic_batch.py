@@ -170,10 +170,11 @@ def test_the_per_frame_contact_prefilter_keeps_every_contact_boxes_keeps() -> No
 
 
 def _feed_near_and_far(eng: TrafficEngine, rng_seed: int, t: float) -> None:
-    """Boats among AIS traffic (a 6 km square) and boats in open water 60-200 km away: alone, or a few
-    together (meeting each other, no contact within reach), so the cycle has groups of every kind."""
+    """Boats among AIS traffic (a 6 km square) and boats in open water 100-220 km away: alone, or a few
+    together (meeting each other, no contact within reach: a boat without a known wind reaches ~27 km), so the
+    cycle has groups of every kind."""
     rng = np.random.default_rng(rng_seed)
-    spots = [(0.0, 0.0)] + [tuple(rng.uniform((60_000.0, -100_000.0), (200_000.0, 100_000.0))) for _ in range(3)]
+    spots = [(0.0, 0.0)] + [tuple(rng.uniform((100_000.0, -100_000.0), (220_000.0, 100_000.0))) for _ in range(3)]
     n = 0
     for k, (cx, cy) in enumerate(spots):
         for _ in range(int(rng.integers(1, 4 if k else 5))):
@@ -197,17 +198,21 @@ def _feed_near_and_far(eng: TrafficEngine, rng_seed: int, t: float) -> None:
 def test_pre_filtered_cycle_equals_the_full_one_near_and_far_from_traffic(
     seed: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Boats near and far from traffic: the cycle (each group boxes only the contacts FixTable.within keeps,
+    """Boats near and far from traffic: the cycle (each group boxes only the contacts its cut-off keeps,
     boats still on their line keep their batched plans) gives the verdicts of the straightforward cycle
     (``batch_boats=False``) and of a cycle that boxes every contact in every group's frame."""
+    import dataclasses
+    import math
+
     import common.traffic.engine as engine_module
-    from common.ais.boxes import FixTable, frame_boxes
+    from common.ais.boxes import frame_boxes
+    from common.traffic.cutoff import Cutoff
 
     params = EngineParams(period_s=60.0, heard_s=0.0)
     engines = [TrafficEngine(params), TrafficEngine(params, batch_boats=False), TrafficEngine(params)]
     for eng in engines:
         _feed_near_and_far(eng, seed, 100.0)
-    within = FixTable.within
+    of = Cutoff.of
     boxed: list[int] = []  # contacts boxed per frame (the cycle's frame, then each group's)
 
     def counting(*args: object, **kw: object) -> object:
@@ -224,14 +229,16 @@ def test_pre_filtered_cycle_equals_the_full_one_near_and_far_from_traffic(
         results = []
         for n, eng in enumerate(engines):
             if n == 2:  # every contact in every frame (the range test of frame_boxes alone decides)
-                monkeypatch.setattr(FixTable, "within", lambda self, origin, range_m: np.ones(len(self), dtype=bool))
+                monkeypatch.setattr(
+                    Cutoff, "of", staticmethod(lambda ow, lat: dataclasses.replace(of(ow, lat), radius_m=math.inf))
+                )
             else:
-                monkeypatch.setattr(FixTable, "within", within)
+                monkeypatch.setattr(Cutoff, "of", of)
             boxed.clear()
             results.append(eng.cycle(t))
             # Groups near the traffic and groups in open water (nothing boxed): both kinds are compared.
             assert any(boxed[1:]), boxed
-            assert not all(boxed[1:]), boxed
+            assert n == 2 or not all(boxed[1:]), boxed
         assert results[0].verdicts == results[1].verdicts == results[2].verdicts
         assert results[0].stats == results[1].stats == results[2].stats
         assert len(results[0].verdicts) == len(engines[0].boats)

@@ -244,8 +244,8 @@ def test_window_starts_equals_grow_of_shift_per_window(seed: int, scale: float) 
 def test_boats_without_wind_30_km_apart_are_one_group_and_each_others_contacts() -> None:
     """Two boats without a known wind (boxed at the rated wind's 30.5 m/s, 18 km in the horizon) 30 km apart,
     sailing at each other, with a third boat far away (the fleet is no single frame): they are one group (both
-    within cluster_m of their mean), so each is the other's contact and not both lines are proven; groups cut
-    across the 30 km of open water between them would prove both (the candidate contacts stop at reach_m)."""
+    within cluster_m of their mean), so each is the other's contact and not both lines are proven (in groups
+    of their own too: tests/unit/test_traffic_cutoff.py)."""
     eng = TrafficEngine(EngineParams(heard_s=0.0))
     for bid, x, course, end in (("b2", 0.0, 90.0, 40_000.0), ("b3", 30_000.0, 270.0, -10_000.0)):
         eng.on_mission(mission(bid, ((x, 0.0), (end, 0.0))))
