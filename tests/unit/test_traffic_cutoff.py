@@ -185,3 +185,52 @@ def test_the_uncut_cycle_keeps_every_contact() -> None:
             eng.open_water = False
             eng.cycle(100.0)
             assert seen[-1] == want  # the group's boxes (the cycle's frame's come first)
+
+
+@settings(max_examples=20, deadline=None)
+@given(boats=st.lists(_BOAT, min_size=1, max_size=8), ships=st.lists(_SHIP, min_size=1, max_size=8))
+def test_the_bounds_hold_the_engines_reach_squares_and_contact_boxes(boats: list[Boat], ships: list[Ship]) -> None:
+    """Cutoff.half bounds the engine's own reach-square half width (``_reach_half`` from ``_reach_of``) of every
+    fleet boat in a group's frame, and every AIS contact's box over the horizon (``frame_boxes``), grown by
+    its safety distance at the engine's own radius, lies within E + D per axis of its first fix, its safety
+    distance within the bound."""
+    from common.ais.boxes import fix_table, frame_boxes
+    from common.geodesy import enu_from_lonlat
+    from common.traffic.openwater import window_max_s
+    from common.traffic.reach import time_grid
+
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
+    _feed(eng, boats, ships, 100.0)
+    p = eng.params
+    t = 100.0
+    fleet = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    grid = time_grid(p)
+    frame = eng.frame_for(fleet[:1])
+    ow = OpenWater.of(p, t, fleet, [eng._wind(b)[1] for b in fleet], window_max_s(grid))
+    cut = Cutoff.of(ow, abs(frame.origin[1]))
+    rch = eng._reach_of(fleet, frame, t)
+    dts, vs, winds = (np.array([v[i] for v in rch.rows], dtype=np.float64) for i in (4, 2, 1))
+    ks = np.asarray(rch.k, dtype=np.float64)
+    cs = np.nextafter(np.nextafter((2.0 * p.own_extent_m + p.margin_m) * 1.00562, np.inf) * ks, np.inf)
+    half = eng._reach_half(t, fleet, dts, vs, winds, ks, np.asarray(rch.eps), cs.tolist(), grid)
+    assert np.all(half <= cut.half), (half, cut.half)
+    # The contacts.
+    fixes = fix_table(eng.table, t_s=t, params=p.box_params)
+    boxes = frame_boxes(fixes, frame=frame, horizon_s=p.horizon_s)
+    rho = gc_m(unit_vectors(np.array([frame.origin])), fixes.unit)[0]
+    e, first, d, safety = cut._fix_extents(fixes, rho, abs(frame.origin[1]))
+    pos = enu_from_lonlat(frame.origin, fixes.lonlat).reshape(-1, 2)
+    own_radius = max(
+        math.hypot(x, y) + v[2] * (v[4] + p.horizon_s) for (x, y), v in zip(rch.xy.tolist(), rch.rows, strict=True)
+    )
+    assert own_radius <= cut.own_radius_m
+    s_eng = boxes.safety_m(p.own_extent_m, p.margin_m, own_radius)
+    h = p.horizon_s
+    for m, mmsi in enumerate(boxes.mmsi.tolist()):
+        c = next(n for n, x in enumerate(fixes.mmsi.tolist()) if x == mmsi)
+        rows = np.flatnonzero(fixes.owner == c)
+        lo = np.minimum(boxes.b[m, :, 0], boxes.b[m, :, 0] + h * boxes.a[m, :, 0])
+        hi = np.maximum(boxes.b[m, :, 1], boxes.b[m, :, 1] + h * boxes.a[m, :, 1])
+        reach = np.maximum(np.abs(lo - pos[first[rows[0]]]), np.abs(hi - pos[first[rows[0]]])).max()
+        assert reach <= float((e[rows] + d[rows]).max()), (reach, e[rows], d[rows])
+        assert s_eng[m] <= safety[c]
