@@ -156,7 +156,7 @@ class Cutoff:
 
     def ais_near(self, fixes: FixTable, origin: tuple[float, float], r_c: float, h_c: float) -> BoolArray:
         """(C,) the contacts of ``fixes`` whose boxes over the horizon (grown by their safety distance) may
-        meet a box of a group's boats (``r_c``, ``h_c``: :meth:`group`) in a frame at ``origin`` (lon, lat
+        meet a box of a group's boats (``r_c``, ``h_c``: :meth:`fleet_near`) in a frame at ``origin`` (lon, lat
         radians)."""
         if not math.isfinite(self.radius_m + r_c + h_c):
             return np.ones(len(fixes), dtype=bool)
