@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,6 +56,10 @@ from common.ais.boxes import ContactBoxes, safety_distance_m
 from common.ais.projection import SPHERE_SCALE_HI, length_scale, velocity_distortion
 from common.geodesy import RHO_M, enu_from_lonlat
 from common.traffic.params import EngineParams, FleetBoat
+
+if TYPE_CHECKING:
+    from common.ais.boxes import FixTable
+    from common.traffic.cutoff import Cutoff
 
 __all__ = ["OpenWater", "overlapping", "reach_radius", "reach_squares_near", "rest_bound_s", "window_max_s"]
 
@@ -65,13 +70,12 @@ BoolArray = NDArray[np.bool_]
 MAX_CELLS = 512
 #: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
 CELL_M = 500.0
+_SQRT2 = math.sqrt(2.0) * (1.0 + 1e-12)
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
 #: A group whose candidates and fleet contacts make more pairs than this tests them on a grid (overlapping).
 PAIRS_MAX = 20_000
 #: The groups with at most this many pairs are tested in one pass (gathered; more are cheaper broadcast).
 PAIRS_BATCH = 2_000
-#: Up to this many (group, fleet boat) distances are computed at once, more in strips (_within).
-WITHIN_AT_ONCE = 50_000
 
 
 def overlapping(
@@ -127,39 +131,6 @@ def overlapping(
         mine = np.asarray(own, dtype=np.intp)[qi] >= 0
         total -= np.where(mine, (a1[:, 0] - a0[:, 0] + 1) * (a1[:, 1] - a0[:, 1] + 1), 0)
     out[qi] = total > 0
-    return out
-
-
-def _within(xy: Array, centre: Array, reach: Array) -> BoolArray:
-    """(C, N): whether ``hypot(xy[n] - centre[c]) <= reach[c]``; for many pairs, the distance computed only for
-    the points in the strip ``|x - centre_x| <= reach`` (sorted by x; a distance is at least its x difference,
-    also rounded: the rounded hypot is within one ulp of the exact one, which is at least that float)."""
-
-    def every() -> BoolArray:
-        with np.errstate(invalid="ignore"):
-            d = np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1])
-            full: BoolArray = d <= reach[:, None]
-        return full
-
-    if centre.shape[0] * xy.shape[0] <= WITHIN_AT_ONCE or not (
-        np.isfinite(xy).all() and np.isfinite(centre).all() and np.isfinite(reach).all()
-    ):
-        return every()
-    order = np.argsort(xy[:, 0], kind="stable")
-    xs = xy[order, 0]
-    # Widened far beyond the rounding of the differences.
-    w = reach + 1e-6 * (np.abs(centre[:, 0]) + reach) + 1.0
-    lo = np.searchsorted(xs, centre[:, 0] - w, "left")
-    n = np.searchsorted(xs, centre[:, 0] + w, "right") - lo
-    if 2 * int(n.sum()) > centre.shape[0] * xy.shape[0]:
-        return every()  # most pairs in the strips: cheaper at once
-    first = np.cumsum(n) - n
-    c = np.repeat(np.arange(centre.shape[0]), n)
-    j = order[np.repeat(lo - first, n) + np.arange(c.size)]
-    d = np.hypot(xy[j, 0] - centre[c, 0], xy[j, 1] - centre[c, 1])
-    keep = d <= reach[c]
-    out = np.zeros((centre.shape[0], xy.shape[0]), dtype=bool)
-    out[c[keep], j[keep]] = True
     return out
 
 
@@ -300,27 +271,27 @@ class OpenWater:
         cells: Sequence[NDArray[np.intp]],
         origins: Array,
         fleet_xy: Array,
-        fixes_unit: Array,
+        fixes: FixTable,
         any_afar: bool,
         ais_of: Callable[[int], tuple[ContactBoxes, BoolArray]],
+        cut: tuple[Cutoff, BoolArray, Array, Array],
     ) -> list[BoolArray]:
         """Per group (``cells[c]``: its boats, indices into the cycle's fleet; ``origins[c]``: its frame's origin,
         lon/lat radians; ``fleet_xy``: every fleet boat in the cycle's frame), per boat whether it is apart from
-        every contact of its group. A group's fleet contacts are taken as every fleet boat within ``reach_m``
-        plus twice its spread (a superset of the engine's); its AIS columns come from ``ais_of(c)`` (the
-        engine's own boxes and kept mask) unless no fix of ``fixes_unit`` (unit vectors) can be within its
-        range and none may come from beyond it (``any_afar``): a cap around every fix, one test per group."""
+        every contact of its group. ``cut``: the cycle's :class:`common.traffic.cutoff.Cutoff` and its
+        ``fleet_near`` of the groups: a group's fleet contacts are those the engine's (the same set; the
+        engine's ``_group`` keeps a subset of it); its AIS columns come from ``ais_of(c)`` (the engine's own
+        boxes and kept mask) unless no fix of ``fixes`` can be near it and none may come from beyond the
+        boxes' range (``any_afar``): a cap around every fix, one test per group."""
         p = self.params
         n_cells = len(cells)
         sizes = np.array([c.size for c in cells], dtype=np.intp)
         members = np.concatenate(cells) if n_cells else np.zeros(0, dtype=np.intp)
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
-        centre = np.add.reduceat(fleet_xy[members], starts, axis=0) / sizes[:, None]
-        rel = fleet_xy[members] - np.repeat(centre, sizes, axis=0)
-        spread = np.maximum.reduceat(np.hypot(rel[:, 0], rel[:, 1]), starts) * (1.0 + _REL) + 1e-6
-        reach = (p.reach_m + 2.0 * spread) * (1.0 + _REL) + 1.0
-        near = _within(fleet_xy, centre, reach)
-        near[np.repeat(np.arange(n_cells), sizes), members] = True
+        cutoff, near, r_group, h_group = cut
+        fixes_unit = fixes.unit
+        near = near.copy()
+        near[np.repeat(np.arange(n_cells), sizes), members] = True  # a group's boats: among its rows (cutoff's)
         pc, pj = np.nonzero(near)  # pair rows (group, fleet boat), by group
         lonlat = np.radians(np.stack([self.lon[pj], self.lat[pj]], axis=-1))
         xy = enu_from_lonlat(origins[pc], lonlat).reshape(pc.size, 2)
@@ -402,6 +373,12 @@ class OpenWater:
         if cap_ok:
             cc = cc / norm
             cap = float(np.arccos(np.clip(fixes_unit @ cc, -1.0, 1.0)).max()) + 1e-6
+            # Every fix within `cap` of `cc`, every group's origin within `spot` of it: every fix within their
+            # sum of every origin, and the contacts' reach toward an origin bounded at that distance.
+            lon_o, lat_o = origins[:, 0], origins[:, 1]
+            u_o = np.stack([np.cos(lat_o) * np.cos(lon_o), np.cos(lat_o) * np.sin(lon_o), np.sin(lat_o)], axis=-1)
+            spot = float(np.arccos(np.clip(u_o @ cc, -1.0, 1.0)).max()) + 1e-6
+            ais_reach = cutoff.ais_reach_m(fixes, ((spot + cap) * RHO_M) * (1.0 + 1e-6) + 1000.0)
         if fixes_unit.shape[0] == 0:
             return out
         for c in np.flatnonzero(np.logical_or.reduceat(ok_all, starts)).tolist():
@@ -412,8 +389,10 @@ class OpenWater:
             u0 = np.array([math.cos(lat0) * math.cos(lon0), math.cos(lat0) * math.sin(lon0), math.sin(lat0)])
             if cap_ok:
                 angle = math.acos(max(-1.0, min(1.0, float(u0 @ cc))))
-                rng = min(p.box_params.max_range_m, float(reach[c])) * (1.0 + 1e-6) + 1000.0
-                if angle - cap > rng / RHO_M + 1e-6:
+                # cutoff.Cutoff.ais_near keeps a contact only with a fix within this of the origin.
+                rng = (r_group[c] + _SQRT2 * h_group[c]) * (1.0 + 1e-6) + 100.0 + ais_reach
+                rng = rng * (1.0 + 1e-6) + 1000.0
+                if math.isfinite(rng) and angle - cap > rng / RHO_M + 1e-6:
                     continue
             q = np.flatnonzero(ok)
             at = at_all[starts[c] + q]

@@ -14,7 +14,7 @@ from common.ais.boxes import ContactBoxes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.messages import encode
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.openwater import OpenWater, _within, overlapping, reach_radius, rest_bound_s, window_max_s
+from common.traffic.openwater import OpenWater, overlapping, reach_radius, rest_bound_s, window_max_s
 from common.traffic.reach import (
     anchor_traj,
     candidate_courses,
@@ -28,13 +28,14 @@ from tests.unit.test_traffic_engine import ais, mission, status
 
 
 def _feed(eng: TrafficEngine, rng_seed: int, t: float) -> None:
-    """Boats among AIS traffic (near each other too) and boats in open water 45-60 km apart, some of those
+    """Boats among AIS traffic (near each other too) and boats in open water 65-80 km apart, some of those
     with a neighbour within reach; missions of one to three legs; winds known or not."""
     rng = np.random.default_rng(rng_seed)
-    # 50 km apart: boats within cluster_m of one mean share a group (docs/traffic.md §3.11.i), whose candidate
-    # fleet contacts reach reach_m plus twice its spread; 30 km apart, their reach squares (up to ~26 km in a
-    # 12 m/s wind, later legs included) overlap and the fast path clears almost none of them.
-    spots = [(0.0, 0.0)] + [(50_000.0 * (1 + k % 4), 50_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
+    # 70 km apart: boats within cluster_m of one mean share a group (docs/traffic.md §3.11.i), and a group's
+    # fleet contacts are every boat whose reach square may meet its boats' (common/traffic/cutoff.py): a boat
+    # without a known wind and with later legs reaches ~47 km, so 50 km apart the squares of such boats overlap
+    # and the square test (sound, loose) clears few of them.
+    spots = [(0.0, 0.0)] + [(70_000.0 * (1 + k % 4), 70_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
     n = 0
     for k, (cx, cy) in enumerate(spots):
         for _ in range(int(rng.integers(1, 4 if k else 5))):
@@ -111,32 +112,6 @@ def test_the_fast_path_is_taken(monkeypatch: pytest.MonkeyPatch) -> None:
         _feed(eng, seed, 100.0)
         eng.cycle(100.0)
     assert sum(taken) >= 8, taken
-
-
-@pytest.mark.parametrize("seed", range(20))
-def test_the_strip_finds_every_point_within_reach(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    """_within (distances in a strip of x only) is the full distance test: points and centres spread or
-    bunched, on the reach's edge, far from the origin, and not finite (then the full test itself)."""
-    monkeypatch.setattr(openwater_module, "WITHIN_AT_ONCE", 0)  # strips for these small sets too
-    rng = np.random.default_rng(seed)
-    scale = float(rng.choice([1e3, 1e5, 1e7, 1e12]))
-    xy = rng.uniform(-scale, scale, (int(rng.integers(0, 300)), 2))
-    if rng.random() < 0.5:
-        xy = np.round(xy / (scale / 20)) * (scale / 20)  # ties in x
-    centre = rng.uniform(-scale, scale, (int(rng.integers(1, 40)), 2))
-    # Short reaches: the strips (most pairs in them: the full test at once).
-    reach = np.asarray(rng.uniform(0.0, scale * float(rng.choice([0.01, 0.1, 1.0])), centre.shape[0]), dtype=np.float64)
-    if xy.shape[0]:
-        # Some points exactly at a centre's reach, along either axis.
-        k = rng.integers(0, xy.shape[0], centre.shape[0])
-        xy[k] = centre + np.stack([reach, np.zeros_like(reach)], axis=-1)[:, :: int(rng.choice([1, -1]))]
-        if rng.random() < 0.2:
-            xy[0, int(rng.integers(0, 2))] = float(rng.choice([np.nan, np.inf]))
-    with np.errstate(invalid="ignore"):
-        want = np.hypot(xy[None, :, 0] - centre[:, None, 0], xy[None, :, 1] - centre[:, None, 1]) <= reach[:, None]
-    got = _within(xy, centre, reach)
-    assert got.shape == want.shape
-    assert (got == want).all()
 
 
 def _boxes_of(wa: np.ndarray, wb: np.ndarray, grid: tuple[tuple[float, float], ...]) -> tuple[np.ndarray, np.ndarray]:
