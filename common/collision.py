@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.errors import InvalidArgumentError
-from common.intervals import add_down, add_up, prod_up, sum_up
+from common.intervals import add_scalar_directed, prod_up, sum_up
 from common.validate import finite_array, finite_float
 
 __all__ = [
@@ -192,7 +192,11 @@ def _side(a: Array, b: Array, *, times: Array, safety_m: float, lead: tuple[int,
     vel = vel.reshape((2, 2, *pad, *lead))
     pos = pos.reshape((2, 2, *pad, *lead))
     if safety_m > 0.0:
-        pos = np.stack([add_down(pos[:, 0], -safety_m), add_up(pos[:, 1], safety_m)], axis=1)
+        grown = np.empty(pos.shape)
+        for c in range(2):  # (contiguous rows of the C-ordered pos)
+            add_scalar_directed(pos[c, 0, ...], -safety_m, -1, out=grown[c, 0, ...])
+            add_scalar_directed(pos[c, 1, ...], safety_m, 1, out=grown[c, 1, ...])
+        pos = grown
     pos = np.ascontiguousarray(pos)
     boats = math.prod(lead)
     lo = np.empty((2, times.size, boats))
