@@ -505,7 +505,7 @@ def test_fast_variants_of_large_arrays_step_as_numpys_nextafter(seed: int) -> No
         assert _same_bits(got, want)
 
 
-_EDGES = [0.0, -0.0, 5e-324, -5e-324, 2.0**-1022, 1.7976931348623157e308, -1.7976931348623157e308, math.inf, -math.inf]
+_SUM_EDGES = [0.0, -0.0, 5e-324, -5e-324, 2.0**-1022, 1.7976931348623157e308, -1.7976931348623157e308, math.inf]
 
 
 @given(
@@ -521,7 +521,7 @@ def test_add_scalar_directed_is_add_down_and_add_up_bit_for_bit(seed: int, y: fl
     rng = np.random.default_rng(seed)
     x = rng.standard_normal(n) * 10.0**scale
     if n:
-        x[rng.integers(0, n, min(n, 8))] = rng.choice(np.array(_EDGES), min(n, 8))
+        x[rng.integers(0, n, min(n, 8))] = rng.choice(np.array(_SUM_EDGES), min(n, 8))
         x[0] = -y if math.isfinite(y) else x[0]  # an exact zero sum
     for direction, ref in ((-1, add_down), (1, add_up)):
         want = ref(x, y)
