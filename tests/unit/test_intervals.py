@@ -519,7 +519,8 @@ def test_add_scalar_directed_is_add_down_and_add_up_bit_for_bit(seed: int, y: fl
     float (signed zeros, subnormals, sums near the float maximum, infinities included), and each is a bound of the
     exact (Fraction) sum."""
     rng = np.random.default_rng(seed)
-    x = rng.standard_normal(n) * 10.0**scale
+    with np.errstate(over="ignore"):
+        x = rng.standard_normal(n) * 10.0**scale
     if n:
         x[rng.integers(0, n, min(n, 8))] = rng.choice(np.array(_SUM_EDGES), min(n, 8))
         x[0] = -y if math.isfinite(y) else x[0]  # an exact zero sum
