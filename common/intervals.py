@@ -173,7 +173,7 @@ def add_scalar_directed(x: Array, y: float, direction: int, out: Array | None = 
     (``-br = bv - y``: negation is exact); the rounded sum steps one float outward (its bits, as
     :func:`_outward`) where ``e`` points outward. A zero sum is exact (``e = 0``: a sum that rounds to zero is
     zero, additions in the subnormal range being exact), so the step never crosses the sign. An infinite or
-    NaN entry, or an overflowing sum, takes :func:`add_down` / :func:`add_up` (which define those)."""
+    NaN entry, or an overflowing sum, is taken from :func:`add_down` / :func:`add_up` (which define those)."""
     xa = np.asarray(x, dtype=np.float64)
     res = np.empty(xa.shape) if out is None else out
     if xa.ndim == 0 or not math.isfinite(y):
@@ -210,8 +210,9 @@ def add_scalar_directed(x: Array, y: float, direction: int, out: Array | None = 
                 np.add(bits, step[:k], out=bits, where=out_of[:k])
             else:
                 np.subtract(bits, step[:k], out=bits, where=out_of[:k])
-    if not np.isfinite(flat).all():  # an infinity, a NaN or an overflow: the general helpers
-        res[...] = add_up(xa, y) if direction > 0 else add_down(xa, y)
+    bad = ~np.isfinite(flat)
+    if bad.any():  # an infinity, a NaN or an overflow: those entries by the general helpers
+        flat[bad] = add_up(flat_x[bad], y) if direction > 0 else add_down(flat_x[bad], y)
     return res
 
 
