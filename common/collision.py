@@ -856,8 +856,12 @@ class PreparedContacts:
     def _features(self, a: Array, b: Array) -> _Side:
         lead = tuple(a.shape[:-2])
         side = _side(a, b, times=self._times, safety_m=self.safety_m, lead=lead, ndim=len(lead))
-        # vel (and pos without safety) may be read-only views of the caller's arrays: kept as own copies.
-        return side._replace(vel=np.array(side.vel), pos=np.array(side.pos))
+        # vel (and pos without safety) may be read-only views of the caller's arrays: kept as own copies (those
+        # _side made already, a transposition or the safety's growth, are its own).
+        return side._replace(
+            vel=np.array(side.vel) if np.may_share_memory(side.vel, a) else side.vel,
+            pos=np.array(side.pos) if np.may_share_memory(side.pos, b) else side.pos,
+        )
 
     def _scratch(self) -> _Work:
         if self._work is None:

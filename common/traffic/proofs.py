@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.intervals import mul_out
 
-__all__ = ["DENSE_PAIRS", "WindowedContacts"]
+__all__ = ["DENSE_PAIRS", "ROWS_DENSE_PAIRS", "WindowedContacts"]
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -42,6 +42,10 @@ IndexArray = NDArray[np.intp]
 #: contact sides were prepared) is proven in about 2/3 of the time with every call dense (docs/benchmarks.md,
 #: "the groups").
 DENSE_PAIRS = 400_000
+#: :meth:`WindowedContacts.rows`: a window with at most this many (distinct row x contact) pairs is proven on
+#: every pair rather than through the grid (whose set-up over ~10,000 contacts costs as much as ~500,000 pairs
+#: of the kernel: the spread fleet's group of 20 boats has 20 to 50 distinct escape rows a window).
+ROWS_DENSE_PAIRS = 500_000
 
 
 _SCALE_BLOCK = 2048  # rows per block of WindowedContacts._scaled
@@ -203,7 +207,13 @@ class WindowedContacts:
             # is proven once (a boat's escape courses share their boxes in the windows of their common turn).
             # The kernel's margin comes from the largest magnitudes, the same over the runs' first rows.
             first, run = _runs(oa, ob, own)
-            bad_r, bad_c = self._window(oa[first], ob[first], idx, w)
+            if first.size * idx.size <= ROWS_DENSE_PAIRS and (w in self._window_prep or self._worth_preparing(idx)):
+                # Few rows: every pair on the window's prepared contacts, without the grid (the same verdicts:
+                # the pairs the grid leaves out are those tests 1 and 2 prove, and the margin of test 3 is
+                # formed from the same maxima).
+                bad_r, bad_c = np.nonzero(~self.window_contacts(w).free(oa[first], ob[first], idx))
+            else:
+                bad_r, bad_c = self._window(oa[first], ob[first], idx, w)
             real = idx[bad_c] != own[first][bad_r]  # a boat is no threat to itself
             failed_run = np.zeros(first.size, dtype=bool)
             failed_run[bad_r[real]] = True

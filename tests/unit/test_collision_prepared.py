@@ -233,8 +233,8 @@ def fresh_matrix(proof: WindowedContacts, oa: Array, ob: Array, cols: NDArray[np
     return ok
 
 
-@given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans(), always=st.booleans())
-def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always: bool) -> None:
+@given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans(), always=st.booleans(), grid=st.booleans())
+def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always: bool, grid: bool) -> None:
     rng = np.random.default_rng(seed)
     m, n, w = int(rng.integers(1, 12)), int(rng.integers(1, 6)), int(rng.integers(1, 4))
     lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
@@ -246,11 +246,14 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
         oa, ob = boxes(rng, (n, w), 1.0), boxes(rng, (n, w), 300.0)
         cols = random_cols(rng, m)
         old, proofs.DENSE_PAIRS = proofs.DENSE_PAIRS, dense_limit
+        old_rows = proofs.ROWS_DENSE_PAIRS
+        if grid:  # rows() through the grid, else (few rows) on every pair of each window
+            proofs.ROWS_DENSE_PAIRS = 0
         try:
             got = proof.matrix(oa, ob, cols)
             rows = proof.rows(oa, ob, cols)
         finally:
-            proofs.DENSE_PAIRS = old
+            proofs.DENSE_PAIRS, proofs.ROWS_DENSE_PAIRS = old, old_rows
         # The dense path (every window rescaled to one length) against its fresh form, the windowed one
         # against one fresh call per window.
         ref = (
@@ -269,10 +272,11 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
             proof.set_plans(cs, boxes(rng, (cs.size, w), 1.0), boxes(rng, (cs.size, w), 300.0))
 
 
-@given(seed=st.integers(0, 2**32 - 1))
-def test_windowed_rows_with_repeated_trajectories(seed: int) -> None:
+@given(seed=st.integers(0, 2**32 - 1), grid=st.booleans())
+def test_windowed_rows_with_repeated_trajectories(seed: int, grid: bool) -> None:
     # rows() proves each run of equal consecutive rows (boxes and owner) once: the verdicts of every row, runs of
-    # equal boxes with different owners (a boat is no threat to itself) and equal boxes apart included.
+    # equal boxes with different owners (a boat is no threat to itself) and equal boxes apart included; through
+    # the grid or (few rows) on every pair of the window, the same verdicts.
     rng = np.random.default_rng(seed)
     m, w = int(rng.integers(1, 12)), int(rng.integers(1, 4))
     lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
@@ -287,11 +291,14 @@ def test_windowed_rows_with_repeated_trajectories(seed: int) -> None:
     owners = rng.integers(-1, m, pick.size).tolist() if rng.random() < 0.5 else None
     cols = random_cols(rng, m)
     old, proofs.DENSE_PAIRS = proofs.DENSE_PAIRS, 0  # the windowed path
+    old_rows = proofs.ROWS_DENSE_PAIRS
+    if grid:
+        proofs.ROWS_DENSE_PAIRS = 0
     try:
         got = proof.rows(oa, ob, cols, owners)
         want = proof.matrix(oa, ob, cols, owners).all(axis=1)
     finally:
-        proofs.DENSE_PAIRS = old
+        proofs.DENSE_PAIRS, proofs.ROWS_DENSE_PAIRS = old, old_rows
     assert np.array_equal(got, want)
 
 
