@@ -29,6 +29,7 @@ own box) without knowing how the traffic service chose its frames.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Annotated, Any, ClassVar, Final, Literal, TypeVar
 
 from pydantic import (
@@ -78,6 +79,7 @@ __all__ = [
     "decode",
     "encode",
     "trusted",
+    "trusted_contacts",
     "wire_ais_name",
 ]
 
@@ -529,6 +531,53 @@ def trusted(model_type: type[P], values: dict[str, Any]) -> P:
     _set_extra(model, None)
     _set_private(model, None)
     return model
+
+
+_CONTACT_FIELDS: Final = frozenset(("mmsi", "lat_deg", "lon_deg", "sog_mps", "cog_deg", "age_s", "box", "name"))
+_BOX_FIELDS: Final = frozenset(("origin_lat_deg", "origin_lon_deg", "t0", "a_mps", "b_m"))
+
+
+def trusted_contacts(
+    origin_lat_deg: float,
+    origin_lon_deg: float,
+    t0: float,
+    rows: Iterable[tuple[int, float, float, float | None, float | None, float, Interval2, Interval2, str | None]],
+) -> list[Contact]:
+    """``trusted(Contact, ...)`` of every row ``(mmsi, lat_deg, lon_deg, sog_mps, cog_deg, age_s, a_mps, b_m,
+    name)``, each with its ``trusted(ContactBox, ...)`` in the frame at ``origin_*`` and ``t0``: the same models
+    (the same fields, the same caller's guarantee), a snapshot's thousands in one loop without a call each."""
+    new, set_dict, set_fields, set_extra, set_private = _new, _set_dict, _set_fields, _set_extra, _set_private
+    contact_fields, box_fields = set(_CONTACT_FIELDS), set(_BOX_FIELDS)
+    out: list[Contact] = []
+    append = out.append
+    for mmsi, lat, lon, sog, cog, age, a_mps, b_m, name in rows:
+        box = new(ContactBox)
+        set_dict(
+            box,
+            {"origin_lat_deg": origin_lat_deg, "origin_lon_deg": origin_lon_deg, "t0": t0, "a_mps": a_mps, "b_m": b_m},
+        )
+        set_fields(box, box_fields.copy())
+        set_extra(box, None)
+        set_private(box, None)
+        contact = new(Contact)
+        set_dict(
+            contact,
+            {
+                "mmsi": mmsi,
+                "lat_deg": lat,
+                "lon_deg": lon,
+                "sog_mps": sog,
+                "cog_deg": cog,
+                "age_s": age,
+                "box": box,
+                "name": name,
+            },
+        )
+        set_fields(contact, contact_fields.copy())
+        set_extra(contact, None)
+        set_private(contact, None)
+        append(contact)
+    return out
 
 
 def decode(model_type: type[M], payload: bytes | bytearray | memoryview | str) -> M:

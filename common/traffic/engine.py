@@ -84,6 +84,7 @@ from common.messages import (
     Mission,
     SafetyVerdict,
     trusted,
+    trusted_contacts,
     wire_ais_name,
 )
 from common.traffic.decide import decide, fleet_roles, resume_time
@@ -2337,24 +2338,6 @@ class TrafficEngine:
             for m, la, lo, s, c, age_s, a_mps, b_m, name in (rows if not valid else itertools.islice(rows, 1))
         ]
         if valid:
-            contacts += [
-                trusted(
-                    Contact,
-                    {
-                        "mmsi": m,
-                        "lat_deg": la,
-                        "lon_deg": lo,
-                        "sog_mps": s,
-                        "cog_deg": c,
-                        "age_s": age_s,
-                        "box": trusted(
-                            ContactBox,
-                            {"origin_lat_deg": lat0, "origin_lon_deg": lon0, "t0": t, "a_mps": a_mps, "b_m": b_m},
-                        ),
-                        "name": name,
-                    },
-                )
-                for m, la, lo, s, c, age_s, a_mps, b_m, name in rows
-            ]
+            contacts += trusted_contacts(lat0, lon0, t, rows)
         # Validated: it checks t (with no contact too) and takes the contacts as they are (model instances).
         return ContactSnapshot(t=t, contacts=tuple(contacts))

@@ -32,6 +32,7 @@ from common.messages import (
     decode,
     encode,
     trusted,
+    trusted_contacts,
 )
 
 # -- golden examples: what a sender outside the project writes, field for field -----------------------------
@@ -445,6 +446,23 @@ def test_trusted_construction_is_the_validated_model(model: WireModel) -> None:
     assert built.model_fields_set == model.model_fields_set | {"v"}
     assert decode(type(model), encode(built)) == model
     assert built.model_copy(update={"t": 1.0}).model_dump()["t"] == 1.0
+
+
+def test_trusted_contacts_are_the_validated_contacts() -> None:
+    """A snapshot's contacts built in one loop (trusted_contacts) are those validation builds, box included."""
+    rows = [
+        (366_000_001, 37.5, -122.25, 4.5, 271.0, 3.25, ((-1.0, 2.0), (0.5, 0.75)), ((-10.0, 12.0), (3.0, 40.0)), None),
+        (366_000_002, -5.0, 179.5, None, None, 0.0, ((0.0, 0.0), (0.0, 0.0)), ((1.0, 1.0), (2.0, 2.0)), "SEA STAR"),
+    ]
+    built = trusted_contacts(37.0, -122.0, 1000.0, rows)
+    for got, (m, lat, lon, sog, cog, age, a, b, name) in zip(built, rows, strict=True):
+        box = ContactBox(origin_lat_deg=37.0, origin_lon_deg=-122.0, t0=1000.0, a_mps=a, b_m=b)
+        want = Contact(mmsi=m, lat_deg=lat, lon_deg=lon, sog_mps=sog, cog_deg=cog, age_s=age, box=box, name=name)
+        assert got == want
+        assert got.model_fields_set == want.model_fields_set | {"name"}
+        assert got.box.model_fields_set == want.box.model_fields_set
+        assert got.model_dump() == want.model_dump()
+    assert trusted_contacts(0.0, 0.0, 0.0, []) == []
 
 
 def _health(**kw: object) -> dict[str, object]:
