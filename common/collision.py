@@ -188,16 +188,17 @@ def _side(a: Array, b: Array, *, times: Array, safety_m: float, lead: tuple[int,
     # The box axes first (np.moveaxis's transposition, without its per-call argument handling).
     axes = (len(lead), len(lead) + 1, *range(len(lead)))
     vel = np.ascontiguousarray((a if a.shape == (*lead, 2, 2) else np.broadcast_to(a, (*lead, 2, 2))).transpose(axes))
-    pos = np.ascontiguousarray((b if b.shape == (*lead, 2, 2) else np.broadcast_to(b, (*lead, 2, 2))).transpose(axes))
+    pos_t = (b if b.shape == (*lead, 2, 2) else np.broadcast_to(b, (*lead, 2, 2))).transpose(axes)
     vel = vel.reshape((2, 2, *pad, *lead))
-    pos = pos.reshape((2, 2, *pad, *lead))
     if safety_m > 0.0:
-        grown = np.empty(pos.shape)
-        for c in range(2):  # (contiguous rows of the C-ordered pos)
-            add_scalar_directed(pos[c, 0, ...], -safety_m, -1, out=grown[c, 0, ...])
-            add_scalar_directed(pos[c, 1, ...], safety_m, 1, out=grown[c, 1, ...])
-        pos = grown
-    pos = np.ascontiguousarray(pos)
+        # Grown straight from the transposed view into C order (no copy of it first).
+        grown = np.empty(pos_t.shape)
+        for c in range(2):
+            add_scalar_directed(pos_t[c, 0, ...], -safety_m, -1, out=grown[c, 0, ...])
+            add_scalar_directed(pos_t[c, 1, ...], safety_m, 1, out=grown[c, 1, ...])
+        pos = grown.reshape((2, 2, *pad, *lead))
+    else:
+        pos = np.ascontiguousarray(pos_t).reshape((2, 2, *pad, *lead))
     boats = math.prod(lead)
     lo = np.empty((2, times.size, boats))
     hi = np.empty((2, times.size, boats))
@@ -782,7 +783,10 @@ def collision_free_matrix(  # noqa: PLR0917 (docs/contract.md §2 fixes six posi
 
 def _col_max(arr: Array) -> Array:
     """Per boat (the last axis), the largest magnitude over every other axis of a side array."""
-    out: Array = np.abs(arr).reshape((-1, arr.shape[-1])).max(axis=0, initial=0.0)
+    # max |x| as max(max x, -min x) (+ 0.0: a zero maximum is +0.0, as abs gives it): two reductions, without
+    # abs's full-size temporary (a fresh one costs its page faults).
+    flat = arr.reshape((-1, arr.shape[-1]))
+    out: Array = np.maximum(flat.max(axis=0, initial=0.0), -flat.min(axis=0, initial=0.0)) + 0.0
     return out
 
 

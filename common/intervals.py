@@ -181,38 +181,43 @@ def add_scalar_directed(x: Array, y: float, direction: int, out: Array | None = 
         return res
     if res.shape != xa.shape or not res.flags.c_contiguous:
         raise InvalidArgumentError("out", f"expected a C-contiguous array of shape {xa.shape}")
-    flat_x = xa.reshape(-1)  # (a copy for a strided view)
-    flat = res.reshape(-1)
-    n = flat_x.size
+    n = xa.size
     if n == 0:
         return res
-    block = min(n, _SCALAR_BLOCK)
+    # Rows of the last axis (a view of a strided x where its reshape is one: no copy of it), in blocks.
+    rows_x = xa.reshape(-1, xa.shape[-1])
+    rows_out = res.reshape(-1, xa.shape[-1])
+    m = rows_x.shape[1]
+    block = min(m, _SCALAR_BLOCK)
     bv, av = np.empty(block), np.empty(block)
     out_of = np.empty(block, dtype=np.bool_)
     step = np.empty(block, dtype=np.int64)
     with np.errstate(over="ignore", invalid="ignore"):
-        for start in range(0, n, block):
-            k = min(block, n - start)
-            xs, s = flat_x[start : start + k], flat[start : start + k]
-            np.add(xs, y, out=s)
-            np.subtract(s, xs, out=bv[:k])
-            np.subtract(s, bv[:k], out=av[:k])
-            np.subtract(xs, av[:k], out=av[:k])  # ar
-            np.subtract(bv[:k], y, out=bv[:k])  # -br
-            if direction > 0:
-                np.greater(av[:k], bv[:k], out=out_of[:k])
-            else:
-                np.less(av[:k], bv[:k], out=out_of[:k])
-            bits = s.view(np.int64)
-            np.right_shift(bits, 63, out=step[:k])
-            step[:k] |= 1
-            if direction > 0:
-                np.add(bits, step[:k], out=bits, where=out_of[:k])
-            else:
-                np.subtract(bits, step[:k], out=bits, where=out_of[:k])
+        for row in range(rows_x.shape[0]):
+            for start in range(0, m, block):
+                k = min(block, m - start)
+                xs, s = rows_x[row, start : start + k], rows_out[row, start : start + k]
+                np.add(xs, y, out=s)
+                np.subtract(s, xs, out=bv[:k])
+                np.subtract(s, bv[:k], out=av[:k])
+                np.subtract(xs, av[:k], out=av[:k])  # ar
+                np.subtract(bv[:k], y, out=bv[:k])  # -br
+                if direction > 0:
+                    np.greater(av[:k], bv[:k], out=out_of[:k])
+                else:
+                    np.less(av[:k], bv[:k], out=out_of[:k])
+                bits = s.view(np.int64)
+                np.right_shift(bits, 63, out=step[:k])
+                step[:k] |= 1
+                if direction > 0:
+                    np.add(bits, step[:k], out=bits, where=out_of[:k])
+                else:
+                    np.subtract(bits, step[:k], out=bits, where=out_of[:k])
+    flat = res.reshape(-1)
     bad = ~np.isfinite(flat)
     if bad.any():  # an infinity, a NaN or an overflow: those entries by the general helpers
-        flat[bad] = add_up(flat_x[bad], y) if direction > 0 else add_down(flat_x[bad], y)
+        x_bad = xa.reshape(-1)[bad]
+        flat[bad] = add_up(x_bad, y) if direction > 0 else add_down(x_bad, y)
     return res
 
 
