@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import faulthandler
 import logging
 import os
@@ -70,6 +71,7 @@ __all__ = [
     "encounter_params",
     "guarded",
     "install_stop_handlers",
+    "keep_freed_memory",
     "keyspace",
     "open_bus",
     "reconnect_forever",
@@ -183,6 +185,33 @@ class _OneLineFormatter(logging.Formatter):
 
     def format(self, record: logging.LogRecord) -> str:
         return super().format(record).replace("\r", "").replace("\n", " | ")
+
+
+#: keep_freed_memory's glibc thresholds: arrays below this come from the heap rather than their own mapping,
+#: and the heap is given back to the system only when this much is free at its top.
+MMAP_THRESHOLD_BYTES: Final = 64 << 20
+TRIM_THRESHOLD_BYTES: Final = 256 << 20
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
+
+
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc keep freed memory for the next allocation (``mallopt``): arrays below
+    :data:`MMAP_THRESHOLD_BYTES` from the heap, which is trimmed only above :data:`TRIM_THRESHOLD_BYTES` free.
+
+    By default every array over 128 KiB gets a fresh mapping, unmapped when freed, so each of the traffic cycle's
+    large temporaries costs its page faults again (measured: ~6,000 a cycle of the bench's spread fleet, ~12 ms
+    of its ~85 ms CPU; docs/benchmarks.md). The cost: the process keeps its high-water mark (a cycle's own peak,
+    reached again at every cycle). True when set; False without glibc (nothing changed)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    mallopt.restype = ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    )
 
 
 def setup_logging(level: str | int = "INFO", *, stream: object = None) -> None:

@@ -1184,6 +1184,7 @@ def configure(args: argparse.Namespace) -> tuple[EngineParams, ServiceOptions]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``sailfleet traffic``: 0 when stopped by SIGINT/SIGTERM, 2 for a usage error, 1 if the bus fails."""
     args = build_parser().parse_args(None if argv is None else list(argv))
+    runtime.keep_freed_memory()  # the cycle's large arrays without their page faults at every cycle
     return runtime.run_service("traffic", args, _serve, prepare=_prepare, logger=log)
 
 

@@ -48,6 +48,7 @@ from common.keys import KeySpace
 from common.messages import BoatStatus, Mission, Waypoint, encode
 from common.traffic import EngineParams, TrafficEngine
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
+from services.runtime import keep_freed_memory
 from services.traffic.inputs import AisQueue
 from services.traffic.service import ingest_resolved
 from tests.bench.harness import Row, best_time_s
@@ -183,6 +184,8 @@ def _rss_mb() -> float:
 
 
 def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
+    # The allocator as the traffic service sets it (services/traffic/service.py main).
+    keep_freed_memory()
     rng = np.random.default_rng(11)
     statuses, missions = _fleet(rng, kind)
     lines = _nmea(rng, 999.0)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from common.traffic import TrafficEngine
+from services.runtime import keep_freed_memory
 from tests.bench.bench_traffic import _engine, _fleet, _ingest, _nmea
 
 KINDS = ("worst", "typical", "spread")
@@ -89,6 +90,7 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 2
     mode, rest = argv[0], argv[1:]
+    keep_freed_memory()  # the allocator as the traffic service (and the bench) sets it
     if mode in ("time", "profile"):
         kind = rest[0] if rest else "worst"
         eng = _loaded(kind)

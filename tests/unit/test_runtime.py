@@ -471,3 +471,9 @@ def test_a_signal_while_the_main_thread_holds_the_stop_events_lock_still_stops(t
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "stopped"
     assert "SIGINT received: stopping" in proc.stderr
+
+
+def test_keep_freed_memory_sets_glibcs_thresholds() -> None:
+    # On this platform (Linux, glibc) the thresholds are set; setting them again is harmless.
+    assert runtime.keep_freed_memory()
+    assert runtime.keep_freed_memory()
