@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from common.errors import InvalidArgumentError
-from common.intervals import add_scalar_directed, prod_up, sum_up
+from common.intervals import add_down, add_up, prod_up, sum_up
 from common.validate import finite_array, finite_float
 
 __all__ = [
@@ -188,17 +188,12 @@ def _side(a: Array, b: Array, *, times: Array, safety_m: float, lead: tuple[int,
     # The box axes first (np.moveaxis's transposition, without its per-call argument handling).
     axes = (len(lead), len(lead) + 1, *range(len(lead)))
     vel = np.ascontiguousarray((a if a.shape == (*lead, 2, 2) else np.broadcast_to(a, (*lead, 2, 2))).transpose(axes))
-    pos_t = (b if b.shape == (*lead, 2, 2) else np.broadcast_to(b, (*lead, 2, 2))).transpose(axes)
+    pos = np.ascontiguousarray((b if b.shape == (*lead, 2, 2) else np.broadcast_to(b, (*lead, 2, 2))).transpose(axes))
     vel = vel.reshape((2, 2, *pad, *lead))
+    pos = pos.reshape((2, 2, *pad, *lead))
     if safety_m > 0.0:
-        # Grown straight from the transposed view into C order (no copy of it first).
-        grown = np.empty(pos_t.shape)
-        for c in range(2):
-            add_scalar_directed(pos_t[c, 0, ...], -safety_m, -1, out=grown[c, 0, ...])
-            add_scalar_directed(pos_t[c, 1, ...], safety_m, 1, out=grown[c, 1, ...])
-        pos = grown.reshape((2, 2, *pad, *lead))
-    else:
-        pos = np.ascontiguousarray(pos_t).reshape((2, 2, *pad, *lead))
+        pos = np.stack([add_down(pos[:, 0], -safety_m), add_up(pos[:, 1], safety_m)], axis=1)
+    pos = np.ascontiguousarray(pos)
     boats = math.prod(lead)
     lo = np.empty((2, times.size, boats))
     hi = np.empty((2, times.size, boats))
@@ -783,10 +778,7 @@ def collision_free_matrix(  # noqa: PLR0917 (docs/contract.md §2 fixes six posi
 
 def _col_max(arr: Array) -> Array:
     """Per boat (the last axis), the largest magnitude over every other axis of a side array."""
-    # max |x| as max(max x, -min x) (+ 0.0: a zero maximum is +0.0, as abs gives it): two reductions, without
-    # abs's full-size temporary (a fresh one costs its page faults).
-    flat = arr.reshape((-1, arr.shape[-1]))
-    out: Array = np.maximum(flat.max(axis=0, initial=0.0), -flat.min(axis=0, initial=0.0)) + 0.0
+    out: Array = np.abs(arr).reshape((-1, arr.shape[-1])).max(axis=0, initial=0.0)
     return out
 
 
@@ -860,12 +852,8 @@ class PreparedContacts:
     def _features(self, a: Array, b: Array) -> _Side:
         lead = tuple(a.shape[:-2])
         side = _side(a, b, times=self._times, safety_m=self.safety_m, lead=lead, ndim=len(lead))
-        # vel (and pos without safety) may be read-only views of the caller's arrays: kept as own copies (those
-        # _side made already, a transposition or the safety's growth, are its own).
-        return side._replace(
-            vel=np.array(side.vel) if np.may_share_memory(side.vel, a) else side.vel,
-            pos=np.array(side.pos) if np.may_share_memory(side.pos, b) else side.pos,
-        )
+        # vel (and pos without safety) may be read-only views of the caller's arrays: kept as own copies.
+        return side._replace(vel=np.array(side.vel), pos=np.array(side.pos))
 
     def _scratch(self) -> _Work:
         if self._work is None:

@@ -70,7 +70,6 @@ __all__ = [
     "Interval",
     "add",
     "add_down",
-    "add_scalar_directed",
     "add_up",
     "contains_zero",
     "fast_add_down",
@@ -162,66 +161,6 @@ def sub_down(x: ArrayLike, y: ArrayLike) -> Array:
 def sub_up(x: ArrayLike, y: ArrayLike) -> Array:
     """The smallest float ``>= x - y`` (exact real difference) for every entry; see :func:`add_down`."""
     return add_up(x, -np.asarray(y, dtype=np.float64))
-
-
-def add_scalar_directed(x: Array, y: float, direction: int, out: Array | None = None) -> Array:
-    """:func:`add_down` (``direction`` -1) or :func:`add_up` (+1) of a float64 array ``x`` and a float ``y``:
-    the same floats, in fewer passes over cache-sized blocks (the per-contact hot path of
-    :mod:`common.collision`), into ``out`` (of ``x``'s shape) when given.
-
-    TwoSum's error ``e = ar + br`` is exact, so its sign is that of ``ar - (-br)``, compared without the sum
-    (``-br = bv - y``: negation is exact); the rounded sum steps one float outward (its bits, as
-    :func:`_outward`) where ``e`` points outward. A zero sum is exact (``e = 0``: a sum that rounds to zero is
-    zero, additions in the subnormal range being exact), so the step never crosses the sign. An infinite or
-    NaN entry, or an overflowing sum, is taken from :func:`add_down` / :func:`add_up` (which define those)."""
-    xa = np.asarray(x, dtype=np.float64)
-    res = np.empty(xa.shape) if out is None else out
-    if xa.ndim == 0 or not math.isfinite(y):
-        res[...] = add_up(xa, y) if direction > 0 else add_down(xa, y)
-        return res
-    if res.shape != xa.shape or not res.flags.c_contiguous:
-        raise InvalidArgumentError("out", f"expected a C-contiguous array of shape {xa.shape}")
-    n = xa.size
-    if n == 0:
-        return res
-    # Rows of the last axis (a view of a strided x where its reshape is one: no copy of it), in blocks.
-    rows_x = xa.reshape(-1, xa.shape[-1])
-    rows_out = res.reshape(-1, xa.shape[-1])
-    m = rows_x.shape[1]
-    block = min(m, _SCALAR_BLOCK)
-    bv, av = np.empty(block), np.empty(block)
-    out_of = np.empty(block, dtype=np.bool_)
-    step = np.empty(block, dtype=np.int64)
-    with np.errstate(over="ignore", invalid="ignore"):
-        for row in range(rows_x.shape[0]):
-            for start in range(0, m, block):
-                k = min(block, m - start)
-                xs, s = rows_x[row, start : start + k], rows_out[row, start : start + k]
-                np.add(xs, y, out=s)
-                np.subtract(s, xs, out=bv[:k])
-                np.subtract(s, bv[:k], out=av[:k])
-                np.subtract(xs, av[:k], out=av[:k])  # ar
-                np.subtract(bv[:k], y, out=bv[:k])  # -br
-                if direction > 0:
-                    np.greater(av[:k], bv[:k], out=out_of[:k])
-                else:
-                    np.less(av[:k], bv[:k], out=out_of[:k])
-                bits = s.view(np.int64)
-                np.right_shift(bits, 63, out=step[:k])
-                step[:k] |= 1
-                if direction > 0:
-                    np.add(bits, step[:k], out=bits, where=out_of[:k])
-                else:
-                    np.subtract(bits, step[:k], out=bits, where=out_of[:k])
-    flat = res.reshape(-1)
-    bad = ~np.isfinite(flat)
-    if bad.any():  # an infinity, a NaN or an overflow: those entries by the general helpers
-        x_bad = xa.reshape(-1)[bad]
-        flat[bad] = add_up(x_bad, y) if direction > 0 else add_down(x_bad, y)
-    return res
-
-
-_SCALAR_BLOCK = 8192  # entries per block of add_scalar_directed (its scratch stays in the L2 cache)
 
 
 _SPLIT = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for float64

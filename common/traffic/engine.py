@@ -576,18 +576,10 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
     t = t[None, :, None]
     r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
     out = np.empty((a.shape[0], t.shape[1], 2, 2))
-    # Blocks of contacts: the temporaries stay cache-sized (fresh large ones cost page faults); elementwise,
-    # so the same floats.
     with np.errstate(over="ignore", under="ignore"):
-        for s0 in range(0, a.shape[0], _STARTS_BLOCK):
-            cut = slice(s0, s0 + _STARTS_BLOCK)
-            ac, bc, rc = a[cut, None], b[cut, None], r[cut]
-            out[cut, ..., 0] = fast_add_down(fast_add_down(bc[..., 0], fast_mul_down(ac[..., 0], t)), -rc)
-            out[cut, ..., 1] = fast_add_up(fast_add_up(bc[..., 1], fast_mul_up(ac[..., 1], t)), rc)
+        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
+        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
     return out
-
-
-_STARTS_BLOCK = 2048  # contacts per block of window_starts
 
 
 def readback_courses(courses_rad: Array) -> Array:

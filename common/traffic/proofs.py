@@ -48,9 +48,6 @@ DENSE_PAIRS = 400_000
 ROWS_DENSE_PAIRS = 500_000
 
 
-_SCALE_BLOCK = 2048  # rows per block of WindowedContacts._scaled
-
-
 def _runs(a: Array, b: Array, owners: IndexArray) -> tuple[IndexArray, IndexArray]:
     """Runs of consecutive equal rows (``a[i]``, ``b[i]`` the same float bits, the same owner): the index of each
     run's first row, and each row's run number."""
@@ -242,15 +239,8 @@ class WindowedContacts:
     def _scaled(self, a: Array) -> Array:
         """Velocity boxes (..., W, 2, 2) of window w times its scale (rounded outward): see __post_init__."""
         scale = self.scales[None, :, None]
-        out = np.empty(a.shape)  # C order: its reshape below is a view
-        # Blocks of rows: cache-sized temporaries (fresh large ones cost page faults); elementwise, the same floats.
-        flat, res = a.reshape(-1, *a.shape[-3:]), out.reshape(-1, *a.shape[-3:])
-        for s0 in range(0, flat.shape[0], _SCALE_BLOCK):
-            cut = slice(s0, s0 + _SCALE_BLOCK)
-            res[cut, ..., 0], res[cut, ..., 1] = (
-                mul_out(flat[cut, ..., 0], scale, -1),
-                mul_out(flat[cut, ..., 1], scale, 1),
-            )
+        out = np.empty_like(a)
+        out[..., 0], out[..., 1] = mul_out(a[..., 0], scale, -1), mul_out(a[..., 1], scale, 1)
         return out
 
     def pairs(self, own_a: Array, own_b: Array, con_a: Array, con_b: Array) -> BoolArray:

@@ -15,7 +15,6 @@ from common.intervals import (
     Interval,
     add,
     add_down,
-    add_scalar_directed,
     add_up,
     contains_zero,
     fast_add_down,
@@ -503,46 +502,3 @@ def test_fast_variants_of_large_arrays_step_as_numpys_nextafter(seed: int) -> No
         ]
     for got, want in pairs:
         assert _same_bits(got, want)
-
-
-_SUM_EDGES = [0.0, -0.0, 5e-324, -5e-324, 2.0**-1022, 1.7976931348623157e308, -1.7976931348623157e308, math.inf]
-
-
-@given(
-    seed=st.integers(0, 2**32 - 1),
-    y=st.one_of(st.floats(allow_nan=False), st.sampled_from([0.0, -0.0, 5e-324, 37.5, 1e300, 1.7976931348623157e308])),
-    n=st.integers(0, 20_000),
-    scale=st.integers(-320, 308),
-)
-def test_add_scalar_directed_is_add_down_and_add_up_bit_for_bit(seed: int, y: float, n: int, scale: int) -> None:
-    """The blocked TwoSum of an array and a float gives the exact directed rounding of add_down / add_up, float for
-    float (signed zeros, subnormals, sums near the float maximum, infinities included), and each is a bound of the
-    exact (Fraction) sum."""
-    rng = np.random.default_rng(seed)
-    with np.errstate(over="ignore"):
-        x = rng.standard_normal(n) * 10.0**scale
-    if n:
-        x[rng.integers(0, n, min(n, 8))] = rng.choice(np.array(_SUM_EDGES), min(n, 8))
-        x[0] = -y if math.isfinite(y) else x[0]  # an exact zero sum
-    for direction, ref in ((-1, add_down), (1, add_up)):
-        want = ref(x, y)
-        got = add_scalar_directed(x, y, direction)
-        assert np.array_equal(got.view(np.int64), want.view(np.int64))
-        out = np.empty(n)
-        assert add_scalar_directed(x, y, direction, out=out) is out
-        assert np.array_equal(out.view(np.int64), want.view(np.int64))
-    for i in range(min(n, 50)):
-        if math.isfinite(x[i]) and math.isfinite(y):
-            exact = Fraction(x[i]) + Fraction(y)
-            lo, hi = add_scalar_directed(x[i : i + 1], y, -1)[0], add_scalar_directed(x[i : i + 1], y, 1)[0]
-            assert lo == -math.inf or Fraction(lo) <= exact
-            assert hi == math.inf or Fraction(hi) >= exact
-
-
-def test_add_scalar_directed_of_a_view_and_of_no_entry() -> None:
-    x = np.random.default_rng(1).uniform(-3e4, 3e4, (2, 2, 7, 3))
-    assert np.array_equal(add_scalar_directed(x[:, 0], 12.5, -1), add_down(x[:, 0], 12.5))
-    assert add_scalar_directed(np.zeros(0), 1.0, 1).shape == (0,)
-    assert add_scalar_directed(np.array(2.0), 2.0**-60, 1)[()] == math.nextafter(2.0, math.inf)
-    with pytest.raises(InvalidArgumentError, match="out"):
-        add_scalar_directed(x[:, 0], 1.0, 1, out=np.empty((2, 2, 7, 3))[:, 0])
