@@ -233,6 +233,33 @@ def fresh_matrix(proof: WindowedContacts, oa: Array, ob: Array, cols: NDArray[np
     return ok
 
 
+def assert_rows_bracketed(
+    proof: WindowedContacts,
+    oa: Array,
+    ob: Array,
+    cols: NDArray[np.intp],
+    rows: NDArray[np.bool_],
+    all_rows: NDArray[np.bool_],
+    owners: list[int] | None = None,
+) -> None:
+    """``rows`` (WindowedContacts.rows) proves every row the whole matrix proves (``all_rows``), and no row
+    that a fresh call on that row alone, window by window, leaves unproven. Test 3's margin is formed from the
+    largest magnitudes of the rows in the call: rows() drops the rows already failed before each window, so its
+    margin may be smaller than the matrix's (a row may be proven there and not in the matrix), never smaller than
+    the row's own (a subset's maxima hold each of its rows), which is the sound bound for that row."""
+    assert not (all_rows & ~rows).any(), "a row the matrix proves is not proven by rows()"
+    for i in np.flatnonzero(rows & ~all_rows).tolist():
+        alone = np.ones(cols.size, dtype=bool)
+        for w, length in enumerate(proof.lengths):
+            alone &= collision_free(
+                oa[i : i + 1, None, w], ob[i : i + 1, None, w], proof.a[None, cols, w], proof.b[None, cols, w],
+                length, proof.safety_m, slices=proof.slices,
+            )[0]  # fmt: skip
+        if owners is not None and owners[i] >= 0:
+            alone |= cols == owners[i]  # a boat is no threat to itself
+        assert alone.all(), f"row {i} proven by rows() but not on its own"
+
+
 @given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans(), always=st.booleans(), grid=st.booleans())
 def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always: bool, grid: bool) -> None:
     rng = np.random.default_rng(seed)
@@ -262,7 +289,7 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
             else proof._dense_against(oa, ob, proof.a[cols], proof.b[cols])
         )
         assert np.array_equal(got, ref)
-        assert np.array_equal(rows, ref.all(axis=1))
+        assert_rows_bracketed(proof, oa, ob, cols, rows, np.asarray(ref.all(axis=1), dtype=bool))
         # Plans change between the calls, one column or many.
         if rng.random() < 0.5:
             c = int(rng.integers(m))
@@ -296,10 +323,10 @@ def test_windowed_rows_with_repeated_trajectories(seed: int, grid: bool) -> None
         proofs.ROWS_DENSE_PAIRS = 0
     try:
         got = proof.rows(oa, ob, cols, owners)
-        want = proof.matrix(oa, ob, cols, owners).all(axis=1)
+        want = np.asarray(proof.matrix(oa, ob, cols, owners).all(axis=1), dtype=bool)
     finally:
         proofs.DENSE_PAIRS, proofs.ROWS_DENSE_PAIRS = old, old_rows
-    assert np.array_equal(got, want)
+    assert_rows_bracketed(proof, oa, ob, cols, got, want, owners)
 
 
 # ------------------------------------------------------------------------------ the pre-filter's grid
