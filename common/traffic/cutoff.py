@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,6 +97,11 @@ class Cutoff:
     unit: Array
     own_radius_m: float
     lat_hi: float
+    #: The parts of :meth:`_fix_extents` that depend on the fixes alone, for the last ``fixes`` asked (a cycle
+    #: asks of one table, once for the cap and once per group that needs its AIS contacts).
+    _fixed: tuple[FixTable, tuple[Array, BoolArray, NDArray[np.intp], Array, NDArray[np.intp], Array]] | None = field(
+        default=None, repr=False, compare=False
+    )
 
     @classmethod
     def of(cls, ow: OpenWater, lat_hi_rad: float) -> Cutoff:
@@ -145,13 +150,22 @@ class Cutoff:
         if not math.isfinite(self.radius_m) or g == 0:
             return out, r_all, h_all
         rho = gc_m(origins_unit, self.unit)
-        for c, m in enumerate(members):
-            r_c = r_all[c] = float(rho[c, m].max(initial=0.0))
-            h_c = h_all[c] = float(self.half[m].max(initial=0.0))
-            with np.errstate(invalid="ignore"):
-                limit = (r_c + _SQRT2 * (h_c + self.half)) * (1.0 + _REL) + _ABS_M
-                out[c] = ~(rho[c] > limit)
-            out[c, m] = True
+        # Every group at once (the same float operations per entry as one group at a time): r_c and H_c as
+        # maxima over its boats (0 for none), then each row's limit.
+        sizes = np.array([m.size for m in members], dtype=np.intp)
+        rows = np.repeat(np.arange(g), sizes)
+        cols = np.concatenate(members) if g else np.zeros(0, dtype=np.intp)
+        some = np.flatnonzero(sizes)
+        if some.size:
+            starts = (np.cumsum(sizes) - sizes)[some]
+            r_all[some] = np.maximum(np.maximum.reduceat(rho[rows, cols], starts), 0.0)
+            h_all[some] = np.maximum(np.maximum.reduceat(self.half[cols], starts), 0.0)
+        r_all[sizes == 0] = 0.0
+        h_all[sizes == 0] = 0.0
+        with np.errstate(invalid="ignore"):
+            limit = (r_all[:, None] + _SQRT2 * (h_all[:, None] + self.half[None, :])) * (1.0 + _REL) + _ABS_M
+            np.logical_not(rho > limit, out=out)
+        out[rows, cols] = True
         return out, r_all, h_all
 
     def ais_near(self, fixes: FixTable, origin: tuple[float, float], r_c: float, h_c: float) -> BoolArray:
@@ -197,16 +211,13 @@ class Cutoff:
             low[fixes.owner[starts]] = np.where(np.isfinite(spread), rho[starts] - _SQRT2 * spread, -np.inf)
         return low, safety
 
-    def _fix_extents(self, fixes: FixTable, rho: Array, lat_abs: float) -> tuple[Array, Array, Array, Array]:
+    def _fix_extents(self, fixes: FixTable, rho: Array, lat_abs: float) -> tuple[Array, NDArray[np.intp], Array, Array]:
         """Per fix (distances ``rho`` from the origin): ``E_f`` (its box over the horizon within ``E_f`` per axis
         of its map position), the index of its contact's first fix, ``D_f`` (a bound on the map distance
         from that first fix), and per contact the bound of its safety distance (all map metres)."""
-        p = self.params
-        bp_h = p.horizon_s
-        now = fixes.t_s
         rho_up = rho * (1.0 + _REL) + _ABS_M
+        span, once, first, gc, starts, c = self._fixed_parts(fixes)
         with np.errstate(invalid="ignore", over="ignore"):
-            span = np.maximum(now + bp_h, fixes.t_hi) - np.minimum(now, fixes.t_lo)
             # frame_boxes' radius of the region the vessel can reach, bounded above.
             radius = ((rho_up + fixes.swing2 + fixes.s_hi_map * span) * (1.0 + _REL) + 1.0) * (1.0 + _REL)
             eps, k = frame_distortion(_fin(radius), lat_abs)
@@ -214,6 +225,28 @@ class Cutoff:
             grow = np.where(np.isfinite(eps), eps * (1.0 + _REL), 1.0 + k)
             e = (k * fixes.r_pos0 + 1e-6 + fixes.s_hi_map * (1.0 + grow) * span) * (1.0 + _REL) + 1.0
             e = np.where(np.isfinite(e), e, np.inf)
+            k_d = length_scale(_fin(rho_up + rho_up[first] + gc)) * (1.0 + _REL)
+            d = np.where(first == np.arange(once.size), 0.0, k_d * gc)
+            # safety_distance_m at the contact's radius or the engine's own radius, the larger.
+            r_max = np.full(len(fixes), np.inf)
+            if starts.size:
+                r_max[fixes.owner[starts]] = np.maximum.reduceat(radius, starts)
+            k_s = length_scale(_fin(np.maximum(r_max, self.own_radius_m))) * (1.0 + _REL)
+            safety = np.where(np.isfinite(k_s) & np.isfinite(c), c * k_s + 1e-6, np.inf)
+        return e, first, d, safety
+
+    def _fixed_parts(
+        self, fixes: FixTable
+    ) -> tuple[Array, BoolArray, NDArray[np.intp], Array, NDArray[np.intp], Array]:
+        """Per fix its span to the horizon's end, whether it is its contact's first, the index of that first
+        fix and its great-circle distance from it (rounded up); the first fixes' indices; per contact the
+        safety distance's factor before the length scale (:meth:`_fix_extents`)."""
+        if self._fixed is not None and self._fixed[0] is fixes:
+            return self._fixed[1]
+        p = self.params
+        now = fixes.t_s
+        with np.errstate(invalid="ignore", over="ignore"):
+            span = np.maximum(now + p.horizon_s, fixes.t_hi) - np.minimum(now, fixes.t_lo)
             once = np.ones(fixes.owner.size, dtype=bool)
             once[1:] = fixes.owner[1:] != fixes.owner[:-1]
             first = np.maximum.accumulate(np.where(once, np.arange(once.size), 0))
@@ -221,14 +254,8 @@ class Cutoff:
             # (within the larger distance plus their own of the origin) times their great-circle distance.
             chord = np.linalg.norm(fixes.unit - fixes.unit[first], axis=1)
             gc = 2.0 * RHO_M * np.arcsin(np.minimum(chord / 2.0, 1.0)) * (1.0 + _REL) + 1e-3
-            k_d = length_scale(_fin(rho_up + rho_up[first] + gc)) * (1.0 + _REL)
-            d = np.where(first == np.arange(once.size), 0.0, k_d * gc)
-            # safety_distance_m at the contact's radius or the engine's own radius, the larger.
             starts = np.flatnonzero(once)
-            r_max = np.full(len(fixes), np.inf)
-            if starts.size:
-                r_max[fixes.owner[starts]] = np.maximum.reduceat(radius, starts)
-            k_s = length_scale(_fin(np.maximum(r_max, self.own_radius_m))) * (1.0 + _REL)
             c = (fixes.extent_m + p.own_extent_m + p.margin_m) * SPHERE_SCALE_HI * (1.0 + _REL)
-            safety = np.where(np.isfinite(k_s) & np.isfinite(c), c * k_s + 1e-6, np.inf)
-        return e, first, d, safety
+        parts = (span, once, first, gc, starts, c)
+        self._fixed = (fixes, parts)
+        return parts
