@@ -619,6 +619,27 @@ def same_choice(upper: Array, floor: float, enough_m: float) -> bool:
     return bool((upper[:k] < floor).all() and (upper[k + 1 :] <= floor).all())
 
 
+def _frames_of(lat_deg: Array, lon_deg: Array, groups: Sequence[NDArray[np.intp]]) -> list[LocalFrame]:
+    """:meth:`TrafficEngine.frame_for` of each group of boats (``groups``: indices into the positions
+    ``lat_deg``, ``lon_deg``), the same floats: the groups of one size at once, each row reduced as the
+    one-dimensional array of its group is (numpy's pairwise sum along a contiguous row), the elementwise
+    functions per entry."""
+    out: list[LocalFrame | None] = [None] * len(groups)
+    sizes = np.array([g.size for g in groups], dtype=np.intp)
+    for size in np.unique(sizes).tolist():
+        which = np.flatnonzero(sizes == size).tolist()
+        if size == 0:
+            raise InvalidArgumentError("groups", "a group holds no boat")
+        at = np.stack([groups[k] for k in which]).reshape(len(which), size)
+        lat = np.mean(lat_deg[at], axis=1)
+        lon_r = np.radians(lon_deg[at])
+        sin_sum, cos_sum = np.sin(lon_r).sum(axis=1), np.cos(lon_r).sum(axis=1)
+        for k, la, sn, cs in zip(which, lat.tolist(), sin_sum.tolist(), cos_sum.tolist(), strict=True):
+            lon = math.degrees(math.atan2(sn, cs))
+            out[k] = LocalFrame.from_deg(la, max(-180.0, min(180.0, lon)))
+    return [f for f in out if f is not None]
+
+
 class TrafficEngine:
     """The traffic service's state and cycle (module docstring). Not thread-safe: one thread drives it."""
 
@@ -918,16 +939,16 @@ class TrafficEngine:
         p = self.params
         if not mine:
             return [], []
-        lonlat = np.radians(
-            np.array([[b.status.lon_deg, b.status.lat_deg] for b in mine], dtype=np.float64).reshape(len(mine), 2)
-        )
+        lat_deg = np.array([b.status.lat_deg for b in mine], dtype=np.float64)
+        lon_deg = np.array([b.status.lon_deg for b in mine], dtype=np.float64)
+        lonlat = np.radians(np.stack([lon_deg, lat_deg], axis=-1).reshape(len(mine), 2))
         parts: list[NDArray[np.intp]] = []
         frames: list[LocalFrame] = []
         todo = [(np.arange(len(mine), dtype=np.intp), p.cluster_m * _GROUP_SLACK)]
         while todo:
             part, radius = todo.pop()
             found = [part[g] for g in partition(xy[part], radius)]
-            local = [self.frame_for([mine[n] for n in g.tolist()]) for g in found]
+            local = _frames_of(lat_deg, lon_deg, found)
             members = np.concatenate(found)
             origins = np.array([f.origin for f in local], dtype=np.float64).reshape(len(found), 2)
             d = enu_from_lonlat(np.repeat(origins, [g.size for g in found], axis=0), lonlat[members])

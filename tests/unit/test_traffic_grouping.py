@@ -15,6 +15,7 @@ from common.errors import InvalidArgumentError
 from common.geodesy import distance_m, lonlat_from_enu
 from common.messages import BoatStatus
 from common.traffic import EngineParams, TrafficEngine
+from common.traffic.engine import _frames_of
 from common.traffic.grouping import GAP_FRACTION, partition
 from tests.unit.test_openwater import _count_fast_path
 from tests.unit.test_traffic_batch import _moved
@@ -257,3 +258,27 @@ def test_boats_without_wind_30_km_apart_are_one_group_and_each_others_contacts()
     assert [[b.boat_id for b in g] for g in groups] == [["b2", "b3"], ["b4"]]
     verdicts = {v.boat_id: v for v in eng.cycle(100.0).verdicts}
     assert not all(verdicts[b].action == "normal" and verdicts[b].proven_safe for b in ("b2", "b3"))
+
+
+@given(
+    seed=st.integers(0, 2**16),
+    sizes=st.lists(st.sampled_from([1, 2, 7, 8, 9, 15, 16, 17, 127, 128, 129, 300]), min_size=1, max_size=8),
+    lon0=st.sampled_from([0.0, 179.99, -179.99, 42.5]),
+)
+def test_frames_of_many_groups_equal_frame_for_of_each(seed: int, sizes: list[int], lon0: float) -> None:
+    # The groups' frames at once (the groups of one size in one array) give the floats of one group at a time,
+    # each size on both sides of numpy's pairwise-sum blocks (8 and 128).
+    rng = np.random.default_rng(seed)
+    eng = TrafficEngine(EngineParams())
+    n = sum(sizes)
+    lat = rng.uniform(-60.0, 60.0, n)
+    lon = (lon0 + rng.uniform(-0.5, 0.5, n) + 180.0) % 360.0 - 180.0
+    for k in range(n):
+        assert eng.on_status(_boat(k, float(lat[k]), float(lon[k]))) == ""
+    mine = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    perm = rng.permutation(n)
+    groups = [np.sort(g) for g in np.split(perm, np.cumsum(sizes)[:-1])]
+    lat_deg = np.array([b.status.lat_deg for b in mine])
+    lon_deg = np.array([b.status.lon_deg for b in mine])
+    got = _frames_of(lat_deg, lon_deg, groups)
+    assert got == [eng.frame_for([mine[i] for i in g.tolist()]) for g in groups]
