@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import ctypes
 import faulthandler
+import gc
 import logging
 import os
 import signal
@@ -33,7 +34,7 @@ import stat
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from types import FrameType
 from typing import Final, Protocol, TypeVar, cast
@@ -65,6 +66,7 @@ __all__ = [
     "Service",
     "add_bus_arguments",
     "add_encounter_arguments",
+    "collector_paused",
     "connect_aborted",
     "declare_alive",
     "decode_or_count",
@@ -212,6 +214,24 @@ def keep_freed_memory() -> bool:
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
         mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
     )
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off for the block, then as it was (off stays off), on every exit.
+
+    For the traffic cycle: it allocates tens of thousands of containers that live until it returns (the
+    snapshot's models and box tuples, the verdicts, per-group lists) and makes no reference cycles, so the
+    collector's passes over them during the cycle free nothing (measured: ~40 passes, ~6 ms of the bench's
+    spread cycle; docs/traffic.md §3.11.m). A process-wide switch, so the service's wiring sets it, not the
+    pure engine; what the block frees still goes by reference counts."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def setup_logging(level: str | int = "INFO", *, stream: object = None) -> None:

@@ -46,7 +46,6 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 """
 
 import functools
-import gc
 import itertools
 import logging
 import math
@@ -794,22 +793,6 @@ class TrafficEngine:
         Raises:
             InvalidArgumentError: naming ``t_s`` when it is not finite.
         """
-        # The cycle allocates tens of thousands of containers that live until it returns (the snapshot's models
-        # and box tuples, the verdicts, per-group lists) and makes no reference cycles: the collector's
-        # generation-0 and -1 passes over them find nothing to free (measured: ~40 passes, ~6 ms of the spread
-        # fleet's ~90 ms; docs/traffic.md §3.11, "The collector during a cycle"). It is paused for the cycle and
-        # runs as usual after it, unless a caller had it off already.
-        paused = gc.isenabled()
-        if paused:
-            gc.disable()
-        try:
-            return self._cycle(t_s, cancelled)
-        finally:
-            if paused:
-                gc.enable()
-
-    def _cycle(self, t_s: float, cancelled: Callable[[], bool]) -> CycleResult:
-        """:meth:`cycle`, the collector paused."""
         p = self.params
         t = finite_float("t_s", t_s)
         self._forget(t)

@@ -750,7 +750,8 @@ class TrafficService:
 
     def _run_cycle(self, t: float) -> CycleResult:
         stop = self._stop
-        return self.engine.cycle(t) if stop is None else self.engine.cycle(t, cancelled=stop.is_set)
+        with runtime.collector_paused():  # the cycle's containers make no reference cycles (runtime's note)
+            return self.engine.cycle(t) if stop is None else self.engine.cycle(t, cancelled=stop.is_set)
 
     def delay_s(self, cycle_t: float, t_read: float, wall_read: float) -> float:
         """Time base seconds from a cycle's ``t`` to now, the time base having read ``t_read`` at wall time

@@ -48,7 +48,7 @@ from common.keys import KeySpace
 from common.messages import BoatStatus, Mission, Waypoint, encode
 from common.traffic import EngineParams, TrafficEngine
 from services.bus.zenoh_bus import ZenohBus, zenoh_config
-from services.runtime import keep_freed_memory
+from services.runtime import collector_paused, keep_freed_memory
 from services.traffic.inputs import AisQueue
 from services.traffic.service import ingest_resolved
 from tests.bench.harness import Row, best_time_s
@@ -203,7 +203,8 @@ def _cycle_rows(progress: Callable[[str], None], kind: str) -> list[Row]:
             rss_before = _rss_mb()
         t0 = time.perf_counter()
         c0 = time.process_time()
-        result = eng.cycle(1000.0)
+        with collector_paused():  # as the traffic service runs its cycle
+            result = eng.cycle(1000.0)
         t_cycle = min(t_cycle, time.perf_counter() - t0)
         cpu_cycle = min(cpu_cycle, time.process_time() - c0)
         if run == 0:

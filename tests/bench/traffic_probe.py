@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from common.traffic import TrafficEngine
-from services.runtime import keep_freed_memory
+from services.runtime import collector_paused, keep_freed_memory
 from tests.bench.bench_traffic import _engine, _fleet, _ingest, _nmea
 
 KINDS = ("worst", "typical", "spread")
@@ -49,7 +49,8 @@ def _two_cycles(kind: str) -> list[dict[str, Any]]:
     out = []
     for t in (1000.0, 1060.0):
         c0 = time.process_time()
-        r = eng.cycle(t)
+        with collector_paused():  # as the traffic service runs its cycle
+            r = eng.cycle(t)
         cpu = time.process_time() - c0
         print(f"{kind} t={t:g}: {cpu * 1e3:.0f} ms CPU  {r.stats}", flush=True)
         out.append(
@@ -98,7 +99,8 @@ def main(argv: list[str]) -> int:
         c0 = time.process_time()
         if prof is not None:
             prof.enable()
-        r = eng.cycle(1000.0)
+        with collector_paused():  # as the traffic service runs its cycle
+            r = eng.cycle(1000.0)
         if prof is not None:
             prof.disable()
         print(f"{kind}: {(time.process_time() - c0) * 1e3:.0f} ms CPU  {r.stats}")

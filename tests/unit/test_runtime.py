@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import gc
 import io
 import logging
 import os
@@ -477,3 +478,33 @@ def test_keep_freed_memory_sets_glibcs_thresholds() -> None:
     # On this platform (Linux, glibc) the thresholds are set; setting them again is harmless.
     assert runtime.keep_freed_memory()
     assert runtime.keep_freed_memory()
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_collector_paused_is_off_inside_and_as_it_was_after(enabled: bool) -> None:
+    """Off in the block, then as before (off stays off), also when the block raises."""
+    was = gc.isenabled()
+    try:
+        if enabled:
+            gc.enable()
+        else:
+            gc.disable()
+        with runtime.collector_paused():
+            assert not gc.isenabled()
+        assert gc.isenabled() is enabled
+        inside: list[bool] = []
+
+        def fails() -> None:
+            with runtime.collector_paused():
+                inside.append(gc.isenabled())
+                raise RuntimeError("inside")
+
+        with pytest.raises(RuntimeError, match="inside"):
+            fails()
+        assert inside == [False]
+        assert gc.isenabled() is enabled
+    finally:
+        if was:
+            gc.enable()
+        else:
+            gc.disable()

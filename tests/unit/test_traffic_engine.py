@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gc
 import math
 import zlib
 
@@ -235,42 +234,6 @@ def test_a_cancelled_cycle_raises_and_returns_nothing(after_calls: int) -> None:
         eng.cycle(100.0, cancelled=cancelled)
     assert len(calls) == after_calls + 1
     assert len(eng.cycle(100.0, cancelled=lambda: False).verdicts) == 2  # a later cycle still works
-
-
-@pytest.mark.parametrize("enabled", [True, False])
-def test_a_cycle_pauses_the_collector_and_leaves_it_as_it_found_it(enabled: bool) -> None:
-    """The collector is off while the cycle runs (``cancelled`` is asked inside it) and as before after it,
-    also when the cycle is cancelled."""
-    eng = engine()
-    seen: list[bool] = []
-
-    def cancelled() -> bool:
-        seen.append(gc.isenabled())
-        return len(seen) > 1
-
-    was = gc.isenabled()
-    try:
-        if enabled:
-            gc.enable()
-        else:
-            gc.disable()
-
-        def asked() -> bool:
-            seen.append(gc.isenabled())
-            return False
-
-        assert len(eng.cycle(100.0, cancelled=asked).verdicts) == 1
-        assert gc.isenabled() is enabled
-        with pytest.raises(CycleCancelledError):
-            eng.cycle(100.0, cancelled=cancelled)
-        assert gc.isenabled() is enabled
-    finally:
-        if was:
-            gc.enable()
-        else:
-            gc.disable()
-    assert seen
-    assert not any(seen)
 
 
 def test_refined_slices_never_prove_less_than_proposition_1() -> None:
