@@ -661,6 +661,25 @@ def _grid_pairs(
         yield rep_own.astype(np.intp, copy=False), rep_con.astype(np.intp, copy=False)
 
 
+#: :meth:`PreparedContacts.free_near`: up to this many (own, contact) pairs, the pairs whose hull boxes meet
+#: are found by comparing every pair (a few passes over bytes) rather than through the grid (whose set-up over
+#: ~10,000 contacts costs ~1.7 ms, several times the comparisons of 20 boxes against them).
+_NEAR_DIRECT_PAIRS = 1_000_000
+
+
+def _near_pairs(o_lo: Array, o_hi: Array, c_lo: Array, c_hi: Array) -> tuple[IndexArray, IndexArray]:
+    """Every (own, contact) pair whose boxes ``[o_lo, o_hi]`` ((2, n)) and ``[c_lo, c_hi]`` ((2, m)) meet: the
+    comparisons of :func:`_meeting` on every pair (a NaN meets nothing)."""
+    meet = np.less_equal(o_lo[0][:, None], c_hi[0][None, :])
+    meet &= np.greater_equal(o_hi[0][:, None], c_lo[0][None, :])
+    meet &= np.less_equal(o_lo[1][:, None], c_hi[1][None, :])
+    meet &= np.greater_equal(o_hi[1][:, None], c_lo[1][None, :])
+    flat = np.flatnonzero(meet)
+    m = meet.shape[1]
+    rows = flat // m
+    return rows.astype(np.intp, copy=False), (flat - rows * m).astype(np.intp, copy=False)
+
+
 def _take(side: _Side, idx: IndexArray) -> _Side:
     return _Side(*(np.take(arr, idx, axis=-1) for arr in side))
 
@@ -852,8 +871,11 @@ class PreparedContacts:
     def _features(self, a: Array, b: Array) -> _Side:
         lead = tuple(a.shape[:-2])
         side = _side(a, b, times=self._times, safety_m=self.safety_m, lead=lead, ndim=len(lead))
-        # vel (and pos without safety) may be read-only views of the caller's arrays: kept as own copies.
-        return side._replace(vel=np.array(side.vel), pos=np.array(side.pos))
+        # vel (and pos without safety) may be views of the caller's arrays (update writes into them): kept
+        # as own copies where they are (arrays _side made afresh are owned already).
+        vel = np.array(side.vel) if np.may_share_memory(side.vel, a) else side.vel
+        pos = np.array(side.pos) if np.may_share_memory(side.pos, b) else side.pos
+        return side._replace(vel=vel, pos=pos)
 
     def _scratch(self) -> _Work:
         if self._work is None:
@@ -945,6 +967,61 @@ class PreparedContacts:
         own = _side(oa, ob, times=self._times, safety_m=0.0, lead=(*self.lead, idx.size), ndim=len(self.lead) + 1)
         con = _Side(*(_select(arr, key) for arr in self._con))
         return self._run(own, con, key, out)
+
+    def free_near(self, own_a: ArrayLike, own_b: ArrayLike, cols: ArrayLike | None = None) -> BoolArray:
+        """:meth:`free`, bit for bit, with the kernel run only on the pairs whose reach boxes meet.
+
+        The spatial grid (:func:`_grid_candidates`) lists the pairs whose reach boxes meet in the hull over
+        the leading positions (the windows), each position keeps those meeting there (:func:`_meeting`, as
+        :func:`unproven_calls` does), and the kernel proves these on the gathered features of :meth:`free`
+        with the margin of test 3 of :meth:`free` (formed over every own box and every column asked, not the
+        candidates): the same floats compared, pair by pair. A pair left out has reach boxes apart in some
+        coordinate, so both end points of tests 1 and 2 on [0, t_max] exclude it: the kernel proves it too.
+        For many pairs of which few are near (the spread fleet's group: 0.2 % of its 1.4 million line pairs
+        meet), much cheaper than the broadcast kernel.
+        """
+        key = self._key(cols)
+        oa, ob = self._own(own_a, own_b, ())
+        n = oa.shape[-3]
+        colidx = np.arange(self.size, dtype=np.intp)[key]
+        m = colidx.size
+        out = np.ones((*self.lead, n, m), dtype=np.bool_)
+        if out.size == 0:
+            return out
+        own = _side(oa, ob, times=self._times, safety_m=0.0, lead=(*self.lead, n), ndim=len(self.lead) + 1)
+        tau = _margin(
+            float(np.max(np.abs(own.vel), initial=0.0)),
+            float(np.max(np.abs(own.pos), initial=0.0)),
+            _max_of(self._vel_max, key),
+            _max_of(self._pos_max, key),
+        )
+        if self._reach is None:
+            self._reach = _reach(self._con)
+        places = math.prod(self.lead)
+        own_f = _Side(*(arr.reshape((*arr.shape[:2], places, n)) for arr in own))
+        con_f = _Side(*(arr.reshape((*arr.shape[:2], places, self.size)) for arr in self._con))
+        o_lo, o_hi = own_f.lo.min(axis=1), own_f.hi.max(axis=1)  # (2, places, n)
+        c_lo = self._reach[0].reshape((2, places, self.size))[..., key]
+        c_hi = self._reach[1].reshape((2, places, self.size))[..., key]
+        hull = (
+            np.fmin.reduce(o_lo, axis=1),
+            np.fmax.reduce(o_hi, axis=1),
+            np.fmin.reduce(c_lo, axis=1),
+            np.fmax.reduce(c_hi, axis=1),
+        )
+        cand = _near_pairs(*hull) if n * m <= _NEAR_DIRECT_PAIRS else _grid_candidates(*hull)
+        flat = out.reshape((places, n, m))
+        work = self._scratch()
+        block = _block_pairs(self.slices)
+        for w in range(places):
+            got_o, got_c = _meeting(o_lo[:, w], o_hi[:, w], c_lo[:, w], c_hi[:, w], cand=cand)
+            own_w = _Side(*(arr[:, :, w] for arr in own_f))
+            con_w = _Side(*(arr[:, :, w] for arr in con_f))
+            for start in range(0, got_o.size, block):
+                o, c = got_o[start : start + block], got_c[start : start + block]
+                proven = _kernel(_take(own_w, o), _take(con_w, colidx[c]), tau, work)
+                flat[w, o, c] = proven
+        return out
 
     def _run(self, own: _Side, con: _Side, key: slice | IndexArray, out: BoolArray) -> BoolArray:
         tau = _margin(

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.intervals import mul_out
 
-__all__ = ["DENSE_PAIRS", "ROWS_DENSE_PAIRS", "WindowedContacts"]
+__all__ = ["DENSE_PAIRS", "NEAR_PAIRS", "ROWS_DENSE_PAIRS", "WindowedContacts"]
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -46,6 +46,18 @@ DENSE_PAIRS = 400_000
 #: every pair rather than through the grid (whose set-up over ~10,000 contacts costs as much as ~500,000 pairs
 #: of the kernel: the spread fleet's group of 20 boats has 20 to 50 distinct escape rows a window).
 ROWS_DENSE_PAIRS = 500_000
+
+#: :meth:`WindowedContacts.matrix` on the dense contact side: from this many (trajectory x contact) pairs on,
+#: only the pairs whose reach boxes meet are given to the kernel (:meth:`PreparedContacts.free_near`, the
+#: same verdicts): the spread fleet's group of 20 boats meets ~0.2 % of its 200,000 line pairs, and its line
+#: and anchor matrices take about half the time of the broadcast kernel (docs/benchmarks.md); below, the
+#: broadcast kernel's few blocks cost less than finding the near pairs.
+NEAR_PAIRS = 50_000
+
+
+def n_pairs(own_a: Array, idx: IndexArray) -> int:
+    """(trajectory x contact) pairs of a call on ``own_a`` (N, W, 2, 2) against the contacts ``idx``."""
+    return int(own_a.shape[0]) * int(idx.size)
 
 
 def _runs(a: Array, b: Array, owners: IndexArray) -> tuple[IndexArray, IndexArray]:
@@ -265,7 +277,9 @@ class WindowedContacts:
         """(N, len(idx)): :meth:`_dense_against` the contacts ``idx``, on the prepared contact side."""
         if self._dense_prep is None and not self._worth_preparing(idx):
             return self._dense_against(own_a, own_b, self.a[idx], self.b[idx])
-        res = self.dense_contacts().free(self._scaled(own_a).swapaxes(0, 1), own_b.swapaxes(0, 1), idx)
+        prep = self.dense_contacts()
+        free = prep.free_near if n_pairs(own_a, idx) >= NEAR_PAIRS else prep.free
+        res = free(self._scaled(own_a).swapaxes(0, 1), own_b.swapaxes(0, 1), idx)
         out: BoolArray = np.asarray(res.all(axis=0), dtype=bool)
         return out
 

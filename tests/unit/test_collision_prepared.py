@@ -89,10 +89,20 @@ def test_prepared_equals_fresh_under_updates(
             t_max, safety, slices=slices,
         )  # fmt: skip
         assert np.array_equal(prep.free(oa, ob, cols), want)
-        assert np.array_equal(prep.free(oa, ob), collision_free(
+        want_all = collision_free(
             oa[..., :, None, :, :], ob[..., :, None, :, :], ca[..., None, :, :, :], cb[..., None, :, :, :],
             t_max, safety, slices=slices,
-        ))  # fmt: skip
+        )  # fmt: skip
+        assert np.array_equal(prep.free(oa, ob), want_all)
+        # The kernel on the near pairs only: the same verdicts, found directly or through the grid.
+        assert np.array_equal(prep.free_near(oa, ob, cols), want)
+        assert np.array_equal(prep.free_near(oa, ob), want_all)
+        old_direct = collision._NEAR_DIRECT_PAIRS
+        collision._NEAR_DIRECT_PAIRS = 0
+        try:
+            assert np.array_equal(prep.free_near(oa, ob, cols), want)
+        finally:
+            collision._NEAR_DIRECT_PAIRS = old_direct
         pc = rng.integers(m, size=n).astype(np.intp)
         want_pairs = collision_free(oa, ob, ca[..., pc, :, :], cb[..., pc, :, :], t_max, safety, slices=slices)
         assert np.array_equal(prep.free_pairs(oa, ob, pc), want_pairs)
@@ -260,8 +270,14 @@ def assert_rows_bracketed(
         assert alone.all(), f"row {i} proven by rows() but not on its own"
 
 
-@given(seed=st.integers(0, 2**32 - 1), windowed=st.booleans(), always=st.booleans(), grid=st.booleans())
-def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always: bool, grid: bool) -> None:
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    windowed=st.booleans(),
+    always=st.booleans(),
+    grid=st.booleans(),
+    near=st.booleans(),
+)
+def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always: bool, grid: bool, near: bool) -> None:
     rng = np.random.default_rng(seed)
     m, n, w = int(rng.integers(1, 12)), int(rng.integers(1, 6)), int(rng.integers(1, 4))
     lengths = tuple(float(x) for x in rng.choice([10.0, 60.0, 120.0], size=w))
@@ -273,14 +289,16 @@ def test_windowed_contacts_follow_their_plans(seed: int, windowed: bool, always:
         oa, ob = boxes(rng, (n, w), 1.0), boxes(rng, (n, w), 300.0)
         cols = random_cols(rng, m)
         old, proofs.DENSE_PAIRS = proofs.DENSE_PAIRS, dense_limit
-        old_rows = proofs.ROWS_DENSE_PAIRS
+        old_rows, old_near = proofs.ROWS_DENSE_PAIRS, proofs.NEAR_PAIRS
         if grid:  # rows() through the grid, else (few rows) on every pair of each window
             proofs.ROWS_DENSE_PAIRS = 0
+        # The dense matrix on the near pairs only (free_near), or on every pair (free).
+        proofs.NEAR_PAIRS = 0 if near else 10**9
         try:
             got = proof.matrix(oa, ob, cols)
             rows = proof.rows(oa, ob, cols)
         finally:
-            proofs.DENSE_PAIRS, proofs.ROWS_DENSE_PAIRS = old, old_rows
+            proofs.DENSE_PAIRS, proofs.ROWS_DENSE_PAIRS, proofs.NEAR_PAIRS = old, old_rows, old_near
         # The dense path (every window rescaled to one length) against its fresh form, the windowed one
         # against one fresh call per window.
         ref = (
