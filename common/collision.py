@@ -998,9 +998,11 @@ class PreparedContacts:
         if self._reach is None:
             self._reach = _reach(self._con)
         places = math.prod(self.lead)
-        own_f = _Side(*(arr.reshape((*arr.shape[:2], places, n)) for arr in own))
-        con_f = _Side(*(arr.reshape((*arr.shape[:2], places, self.size)) for arr in self._con))
-        o_lo, o_hi = own_f.lo.min(axis=1), own_f.hi.max(axis=1)  # (2, places, n)
+        # The leading positions and the boats on one axis (views: both sides' arrays are C-contiguous), so
+        # that the near pairs of every position are gathered and proven together.
+        own_f = _Side(*(arr.reshape((*arr.shape[:2], places * n)) for arr in own))
+        con_f = _Side(*(arr.reshape((*arr.shape[:2], places * self.size)) for arr in self._con))
+        o_lo, o_hi = own.lo.min(axis=1).reshape((2, places, n)), own.hi.max(axis=1).reshape((2, places, n))
         c_lo = self._reach[0].reshape((2, places, self.size))[..., key]
         c_hi = self._reach[1].reshape((2, places, self.size))[..., key]
         hull = (
@@ -1009,18 +1011,22 @@ class PreparedContacts:
             np.fmin.reduce(c_lo, axis=1),
             np.fmax.reduce(c_hi, axis=1),
         )
-        cand = _near_pairs(*hull) if n * m <= _NEAR_DIRECT_PAIRS else _grid_candidates(*hull)
+        cand_o, cand_c = _near_pairs(*hull) if n * m <= _NEAR_DIRECT_PAIRS else _grid_candidates(*hull)
+        # Per position, the hull's pairs whose boxes meet there (the comparisons of _meeting, a NaN meets
+        # nothing), on the gathered bounds: (2, places, pairs).
+        met = np.less_equal(o_lo[:, :, cand_o], c_hi[:, :, cand_c]).all(axis=0)
+        met &= np.greater_equal(o_hi[:, :, cand_o], c_lo[:, :, cand_c]).all(axis=0)
+        at, pair = np.nonzero(met)
+        rows, pos = cand_o[pair], cand_c[pair]
+        own_at = at * n + rows
+        con_at = at * self.size + colidx[pos]
         flat = out.reshape((places, n, m))
         work = self._scratch()
         block = _block_pairs(self.slices)
-        for w in range(places):
-            got_o, got_c = _meeting(o_lo[:, w], o_hi[:, w], c_lo[:, w], c_hi[:, w], cand=cand)
-            own_w = _Side(*(arr[:, :, w] for arr in own_f))
-            con_w = _Side(*(arr[:, :, w] for arr in con_f))
-            for start in range(0, got_o.size, block):
-                o, c = got_o[start : start + block], got_c[start : start + block]
-                proven = _kernel(_take(own_w, o), _take(con_w, colidx[c]), tau, work)
-                flat[w, o, c] = proven
+        for start in range(0, at.size, block):
+            cut = slice(start, start + block)
+            proven = _kernel(_take(own_f, own_at[cut]), _take(con_f, con_at[cut]), tau, work)
+            flat[at[cut], rows[cut], pos[cut]] = proven
         return out
 
     def _run(self, own: _Side, con: _Side, key: slice | IndexArray, out: BoolArray) -> BoolArray:

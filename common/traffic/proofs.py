@@ -220,7 +220,9 @@ class WindowedContacts:
                 # Few rows: every pair on the window's prepared contacts, without the grid (the same verdicts:
                 # the pairs the grid leaves out are those tests 1 and 2 prove, and the margin of test 3 is
                 # formed from the same maxima).
-                bad_r, bad_c = np.nonzero(~self.window_contacts(w).free(oa[first], ob[first], idx))
+                prep = self.window_contacts(w)
+                free = prep.free_near if first.size * idx.size >= NEAR_PAIRS else prep.free
+                bad_r, bad_c = np.nonzero(~free(oa[first], ob[first], idx))
             else:
                 bad_r, bad_c = self._window(oa[first], ob[first], idx, w)
             real = idx[bad_c] != own[first][bad_r]  # a boat is no threat to itself
