@@ -1017,6 +1017,10 @@ class PreparedContacts:
         met = np.less_equal(o_lo[:, :, cand_o], c_hi[:, :, cand_c]).all(axis=0)
         met &= np.greater_equal(o_hi[:, :, cand_o], c_lo[:, :, cand_c]).all(axis=0)
         at, pair = np.nonzero(met)
+        if at.size * _DENSE_RATIO > out.size:
+            # Most pairs are near each other: the broadcast kernel (no gathers) is faster; same verdict.
+            con = _Side(*(_select(arr, key)[..., None, :] for arr in self._con))
+            return self._run(_Side(*(arr[..., None] for arr in own)), con, key, out)
         rows, pos = cand_o[pair], cand_c[pair]
         own_at = at * n + rows
         con_at = at * self.size + colidx[pos]

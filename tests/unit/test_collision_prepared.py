@@ -97,12 +97,16 @@ def test_prepared_equals_fresh_under_updates(
         # The kernel on the near pairs only: the same verdicts, found directly or through the grid.
         assert np.array_equal(prep.free_near(oa, ob, cols), want)
         assert np.array_equal(prep.free_near(oa, ob), want_all)
-        old_direct = collision._NEAR_DIRECT_PAIRS
+        old_direct, old_ratio = collision._NEAR_DIRECT_PAIRS, collision._DENSE_RATIO
         collision._NEAR_DIRECT_PAIRS = 0
         try:
             assert np.array_equal(prep.free_near(oa, ob, cols), want)
+            collision._DENSE_RATIO = 0  # the near pairs gathered however many they are
+            assert np.array_equal(prep.free_near(oa, ob, cols), want)
+            collision._DENSE_RATIO = 10**9  # the broadcast kernel as soon as a pair is near
+            assert np.array_equal(prep.free_near(oa, ob, cols), want)
         finally:
-            collision._NEAR_DIRECT_PAIRS = old_direct
+            collision._NEAR_DIRECT_PAIRS, collision._DENSE_RATIO = old_direct, old_ratio
         pc = rng.integers(m, size=n).astype(np.intp)
         want_pairs = collision_free(oa, ob, ca[..., pc, :, :], cb[..., pc, :, :], t_max, safety, slices=slices)
         assert np.array_equal(prep.free_pairs(oa, ob, pc), want_pairs)
