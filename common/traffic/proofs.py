@@ -217,9 +217,9 @@ class WindowedContacts:
             # The kernel's margin comes from the largest magnitudes, the same over the runs' first rows.
             first, run = _runs(oa, ob, own)
             if first.size * idx.size <= ROWS_DENSE_PAIRS and (w in self._window_prep or self._worth_preparing(idx)):
-                # Few rows: every pair on the window's prepared contacts, without the grid (the same verdicts:
-                # the pairs the grid leaves out are those tests 1 and 2 prove, and the margin of test 3 is
-                # formed from the same maxima).
+                # Few rows: on the window's prepared contacts without the grid, every pair or (from NEAR_PAIRS
+                # on) the pairs whose reach boxes meet (free_near; the same verdicts: the pairs the grid leaves
+                # out are those tests 1 and 2 prove, and the margin of test 3 is formed from the same maxima).
                 prep = self.window_contacts(w)
                 free = prep.free_near if first.size * idx.size >= NEAR_PAIRS else prep.free
                 bad_r, bad_c = np.nonzero(~free(oa[first], ob[first], idx))
