@@ -333,12 +333,61 @@ def box_mid(x: Array) -> Array:
     return out
 
 
-def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, lengths: Sequence[float]) -> Array:
+@dataclass(frozen=True)
+class NominalSlack:
+    """The nominal clearance's time slack (``EngineParams.nominal_slack_s``, docs/decisions.md §1.3): in window
+    w our midpoint at ``tau`` is compared with the contact's at ``tau + d`` for every ``d`` in ``[lo[w], 0]``,
+    ``lo[w] = -min(slack_s, g_w)`` (``g_w`` the window's start after the cycle time: no contact position before
+    the cycle time is used). Why: the midpoints hold our boat where it is for the whole of its turn (an
+    evasion's ``turn_s`` or ``turn_from_rest_s``, a line from rest until the first window after ``reaction_s +
+    turn_from_rest_s``: 35-120 s) and move it at the middle of its speed range afterwards, while the boat sails
+    on at once (4-7 m/s within 10-20 s of the verdict, measured in the simulator); so it may reach each point
+    of its nominal path that much *earlier*, when the contact was that much earlier on its own track. Against a
+    faster vessel from astern that is the difference between crossing its track after it passed and just
+    ahead of it."""
+
+    lo: Array  # (W,), each <= 0
+    cap_s: float  # slack_s
+
+
+@functools.lru_cache(maxsize=64)
+def nominal_slack(starts_s: tuple[float, ...], slack_s: float) -> NominalSlack | None:
+    """:class:`NominalSlack` of ``slack_s`` seconds for windows starting ``starts_s`` after the cycle time;
+    None for none (the midpoints at their own times)."""
+    if not slack_s > 0.0:
+        return None
+    lo = -np.minimum(slack_s, np.maximum(np.asarray(starts_s, dtype=np.float64), 0.0))
+    lo.setflags(write=False)
+    return NominalSlack(lo, float(slack_s))
+
+
+def slack_chords(con: NominalChords, con_mid_a: Array, slack: NominalSlack | None) -> NominalChords:
+    """The contacts' chords (:func:`nominal_chords`) with ``dev`` grown by how far ``slack`` moves each
+    contact's midpoint (at most ``cap_s`` times its largest midpoint speed over the windows), so that
+    :func:`nominal_far` stays a lower bound of the clearance with that slack."""
+    if slack is None or con.dev.size == 0:
+        return con
+    with np.errstate(all="ignore"):
+        speed = np.hypot(con_mid_a[..., 0], con_mid_a[..., 1]).max(axis=1)
+        dev = con.dev + slack.cap_s * speed
+    dev[~np.isfinite(dev)] = np.inf
+    return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s)
+
+
+def nominal_clearance(  # noqa: PLR0917
+    own_a: Array,
+    own_b: Array,
+    con_a: Array,
+    con_b: Array,
+    lengths: Sequence[float],
+    slack: NominalSlack | None = None,
+) -> Array:
     """(K,): per trajectory, the smallest distance over every window and contact between the *midpoints* of
     the boxes: ``mid(b_w) + s mid(a_w)`` for s in ``[0, L_w]``, own (K, W, 2, 2) against contacts (C, W, 2, 2).
 
     A heuristic, not a proof (the midpoint is where the model expects a vessel, not where it must be): used
-    only to choose among unproven candidates."""
+    only to choose among unproven candidates. ``slack``: our midpoints against the contacts' at their times
+    and up to the slack earlier (:class:`NominalSlack`)."""
     k, c = own_a.shape[0], con_a.shape[0]
     return nominal_clearance_pairs(
         box_mid(own_a),
@@ -349,6 +398,7 @@ def nominal_clearance(own_a: Array, own_b: Array, con_a: Array, con_b: Array, le
         np.repeat(np.arange(k, dtype=np.intp), c),
         np.tile(np.arange(c, dtype=np.intp), k),
         k,
+        slack,
     )
 
 
@@ -361,6 +411,7 @@ def nominal_clearance_pairs(  # noqa: PLR0917
     k_of: NDArray[np.intp],
     c_of: NDArray[np.intp],
     n_own: int,
+    slack: NominalSlack | None = None,
 ) -> Array:
     """(n_own,): :func:`nominal_clearance` over given (trajectory ``k_of[i]``, contact ``c_of[i]``) pairs only,
     from the boxes' midpoints (own (K, W, 2), contacts (C, W, 2)); ``k_of`` ascending. The same float
@@ -371,7 +422,7 @@ def nominal_clearance_pairs(  # noqa: PLR0917
     out = np.full(n_own, np.inf)
     if k_of.size == 0:
         return out
-    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of)
+    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of, slack)
     starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
     out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
     return out
@@ -385,14 +436,18 @@ def nominal_pair_clearance(  # noqa: PLR0917
     lengths: Sequence[float],
     k_of: NDArray[np.intp],
     c_of: NDArray[np.intp],
+    slack: NominalSlack | None = None,
 ) -> Array:
     """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows)."""
     with np.errstate(all="ignore"):
         # (P, W, 2): whole rows gathered (a quarter of the strided gathers' time), differences in place.
         db = own_mid_b.take(k_of, axis=0)
         db -= con_mid_b.take(c_of, axis=0)
+        ca = con_mid_a.take(c_of, axis=0)
         da = own_mid_a.take(k_of, axis=0)
-        da -= con_mid_a.take(c_of, axis=0)
+        da -= ca
+        if slack is not None:
+            return _nominal_min_slack(db, da, ca, lengths, slack.lo)
         return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
 
 
@@ -403,6 +458,7 @@ def nominal_rows_clearance(  # noqa: PLR0917
     con_mid_b: Array,
     lengths: Sequence[float],
     ks: NDArray[np.intp],
+    slack: NominalSlack | None = None,
 ) -> Array:
     """(K, C): :func:`nominal_pair_clearance` of every pair (trajectory ``ks[i]``, contact j), row i: the same
     float operations on the same operands, broadcast rather than gathered (tests/unit/test_traffic_nominal.py)."""
@@ -411,18 +467,29 @@ def nominal_rows_clearance(  # noqa: PLR0917
         # (K * C, W, 2): both coordinates in one gather and one difference, the same differences.
         db = (own_mid_b[ks, None] - con_mid_b[None]).reshape(k * c, -1, 2)
         da = (own_mid_a[ks, None] - con_mid_a[None]).reshape(k * c, -1, 2)
-        per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
+        if slack is not None:
+            ca = np.broadcast_to(con_mid_a[None], (k, *con_mid_a.shape)).reshape(k * c, -1, 2)
+            per_pair = _nominal_min_slack(db, da, ca, lengths, slack.lo)
+        else:
+            per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
     return per_pair.reshape(k, c)
 
 
-def nominal_one_clearance(
-    own_mid_a: Array, own_mid_b: Array, con_mid_a: Array, con_mid_b: Array, lengths: Sequence[float]
+def nominal_one_clearance(  # noqa: PLR0917
+    own_mid_a: Array,
+    own_mid_b: Array,
+    con_mid_a: Array,
+    con_mid_b: Array,
+    lengths: Sequence[float],
+    slack: NominalSlack | None = None,
 ) -> Array:
     """(C,): :func:`nominal_pair_clearance` of one trajectory (midpoints (W, 2)) against each contact
     (C, W, 2): the same float operations, broadcast rather than gathered."""
     with np.errstate(all="ignore"):
         db = own_mid_b[None] - con_mid_b  # (C, W, 2): both coordinates in one call, the same differences
         da = own_mid_a[None] - con_mid_a
+        if slack is not None:
+            return _nominal_min_slack(db, da, con_mid_a, lengths, slack.lo)
         return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
 
 
@@ -455,6 +522,48 @@ def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[f
         vy *= t
         vy += py
         d = np.hypot(vx, vy)
+    d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
+    per_pair: Array = np.minimum.reduce(d, axis=1)
+    return per_pair
+
+
+def _segment_min_sq(  # noqa: PLR0917
+    px: Array, py: Array, ux: Array, uy: Array, lo: Array | float, hi: Array | float
+) -> Array:
+    """The smallest ``|p + t u|**2`` over ``t`` in ``[lo, hi]`` (elementwise, ``lo <= hi``)."""
+    uu = ux * ux + uy * uy
+    t = np.zeros_like(uu)
+    np.divide(-(px * ux + py * uy), uu, out=t, where=uu > 0.0)
+    t = np.minimum(np.maximum(t, lo), hi)
+    qx = px + t * ux
+    qy = py + t * uy
+    out: Array = qx * qx + qy * qy
+    return out
+
+
+def _nominal_min_slack(p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array) -> Array:
+    """:func:`_nominal_min` with a time slack (:class:`NominalSlack`): per pair (rows of (P, W, 2): ``p`` the
+    midpoints' difference at the window's start, ``v`` their velocities' difference, ``c`` the contact's
+    velocity; ``lo`` (W,), each <= 0: :class:`NominalSlack`), the smallest ``|p + s v - d c|`` over ``s``
+    in ``[0, L_w]``, ``d`` in ``[lo_w, 0]`` and the
+    windows (0 where it is not finite). The minimum of a convex function over that rectangle: 0 where ``p + s
+    v - d c`` vanishes inside it, else on one of its four edges, each a segment's closest approach
+    (tests/unit/test_traffic_slack.py)."""
+    length = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
+    px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
+    ux, uy = -c[..., 0], -c[..., 1]  # p + s v + d u
+    with np.errstate(all="ignore"):
+        d2 = _segment_min_sq(px, py, vx, vy, 0.0, length)  # d = 0: the midpoints at their own times
+        np.minimum(d2, _segment_min_sq(px + lo * ux, py + lo * uy, vx, vy, 0.0, length), out=d2)
+        np.minimum(d2, _segment_min_sq(px, py, ux, uy, lo, 0.0), out=d2)
+        np.minimum(d2, _segment_min_sq(px + length * vx, py + length * vy, ux, uy, lo, 0.0), out=d2)
+        # Inside: p + s v + d u = 0 solved by Cramer's rule (v, u not parallel).
+        det = vx * uy - vy * ux
+        s_in = (py * ux - px * uy) / det
+        d_in = (px * vy - py * vx) / det
+        inside = (det != 0.0) & (s_in >= 0.0) & (s_in <= length) & (d_in >= lo) & (d_in <= 0.0)
+        d = np.sqrt(d2)
+    d[inside] = 0.0
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
     per_pair: Array = np.minimum.reduce(d, axis=1)
     return per_pair
@@ -555,13 +664,17 @@ def nominal_clearance_upto(  # noqa: PLR0917
     enough_m: float,
     own: NominalChords,
     con: NominalChords,
+    slack: NominalSlack | None = None,
 ) -> Array:
     """:func:`nominal_clearance_pairs` as far as the fallback's choice needs it: exact where it is below
     ``enough_m``, at least ``enough_m`` where it is (the pairs :func:`nominal_far` clears left out). The first
     candidate with ``enough_m`` and, when there is none, every value are the same, so :meth:`_nominal_choice`
-    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py)."""
+    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py).
+    ``slack``: as :func:`nominal_clearance`; ``con``'s ``dev`` must then cover it (:func:`slack_chords`)."""
     keep = ~nominal_far(own, con, k_of, c_of, enough_m)
-    return nominal_clearance_pairs(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own)
+    return nominal_clearance_pairs(
+        own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own, slack
+    )
 
 
 def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array) -> Array:
@@ -1742,7 +1855,7 @@ class TrafficEngine:
             return "anchor", None
         if not self.batch_boats:
             oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
-            clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths)
+            clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths, self._slack(g))
         else:
             # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
             # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below
@@ -1780,8 +1893,9 @@ class TrafficEngine:
         f_mid_a, f_mid_b = self._fleet_mid(g, batch)
         f_mid_a, f_mid_b = f_mid_a[fleet - g.m_ais], f_mid_b[fleet - g.m_ais]
         lengths = g.proof.lengths
+        slack = self._slack(g)
         pick = nominal_pick(clear, enough)
-        d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths)
+        d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths, slack)
         if same_choice(clear, min(float(clear[pick]), float(d_pick.min())), enough):
             return pick
         # Per column: 0 not asked, 1 counts (not proven for the line), 2 proven for the line.
@@ -1801,7 +1915,7 @@ class TrafficEngine:
             state[todo] = np.where(ok, 2, 1)
 
         def rows(ks: NDArray[np.intp]) -> Array:
-            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks)
+            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks, slack)
 
         if clear[pick] >= enough:
             ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)
@@ -1823,6 +1937,10 @@ class TrafficEngine:
             ask(todo)
             vals = np.minimum(vals, np.where(state == 1, d, np.inf).min(axis=1, initial=np.inf))
         return nominal_pick(vals, enough)
+
+    def _slack(self, g: _Group) -> NominalSlack | None:
+        """The fallback's time slack for the group's windows (:class:`NominalSlack`), None without one."""
+        return nominal_slack(tuple(float(g0) for g0, _ in g.grid), self.params.nominal_slack_s)
 
     @staticmethod
     def _fleet_mid(g: _Group, batch: _Batch) -> tuple[Array, Array]:
@@ -1850,14 +1968,37 @@ class TrafficEngine:
         if win is None:
             win = self._anchor_win(g, b)
         line_a, line_b = g.line_win[b.boat_id]
-        cands_a, cands_b = [line_a[None], win[0][None]], [line_b[None], win[1][None]]
+        shift = self._nominal_shift(g, b)
+        cands_a, cands_b = [line_a[None], win[0][None]], [line_b[None], win[1][None] + shift]
         courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
         if r in batch.escape:
             cs, wa, wb, _ = batch.escape[r]
             cands_a.append(wa)
-            cands_b.append(wb)
+            cands_b.append(wb + shift)
             courses += [("evade", float(c)) for c in cs]
         return cands_a, cands_b, courses
+
+    def _nominal_shift(self, g: _Group, b: FleetBoat) -> Array:
+        """(2, 1): what moves the anchor's and the escape courses' boxes so that their midpoints start where the
+        boat nominally is when it acts (``EngineParams.nominal_start_from_status``): its status position
+        dead-reckoned at its status' SOG and COG (none if anchored) over the status age and ``reaction_s``.
+        Their boxes start from the line's start box, sound but not centred on the boat: for a boat off its
+        line it is the meet of everything within reach with the line's corridor model, so its midpoint lies
+        towards the line (measured: 86 m towards a vessel's track for a boat anchored 126 m from it,
+        docs/decisions.md §1.3). Zero when off or not finite."""
+        p = self.params
+        if not p.nominal_start_from_status:
+            return np.zeros((2, 1))
+        geo, st = g.geo[b.boat_id], b.status
+        speed = 0.0 if st.mode == "anchor" else st.sog_mps
+        theta = compass_deg_to_theta(st.cog_deg)
+        lead = speed * (geo.dt_s + p.reaction_s)
+        at = geo.xy + lead * np.array([math.cos(theta), math.sin(theta)])
+        shift = at - box_mid(g.line[b.boat_id].start)
+        if not np.isfinite(shift).all():
+            return np.zeros((2, 1))
+        out: Array = shift[:, None]
+        return out
 
     @staticmethod
     def _unproven_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
@@ -1900,10 +2041,12 @@ class TrafficEngine:
             and (q not in batch.escape or not batch.escape[q][3].any())
         ]
         enough = self.params.nominal_clear_m
+        slack = self._slack(g)
         if batch.nominal_con is None:
             mid_a = box_mid(g.proof.a[: g.m_ais])
             mid_b = box_mid(g.proof.b[: g.m_ais])
-            batch.nominal_con = (mid_a, mid_b, nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths))
+            chords = slack_chords(nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths), mid_a, slack)
+            batch.nominal_con = (mid_a, mid_b, chords)
         con_mid_a, con_mid_b, con = batch.nominal_con
         n_win = len(g.proof.lengths)
         block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
@@ -1934,6 +2077,7 @@ class TrafficEngine:
                 enough,
                 own,
                 con,
+                slack,
             )
             at = 0
             for (q, _, _, _), k in zip(block, counts, strict=True):

@@ -67,6 +67,16 @@ class EngineParams:
             still ``proven_safe=False`` (docs/traffic.md §3.3). False: an unproven anchor.
         nominal_clear_m: the nominal clearance that is enough: the first candidate (anchor, then the courses
             nearest to the line's) with at least this much is taken, else the one with the largest.
+        nominal_slack_s: the nominal clearance's time slack: our midpoints are measured against each contact's
+            at the same time and up to this many seconds earlier (not before the cycle time). The midpoints
+            hold our boat still for its turn (35-50 s; a line from rest until the first window after
+            ``reaction_s + turn_from_rest_s``: 120 s) while it sails on at once, so it may be that much early
+            on its nominal path; a candidate crossing a contact's track just ahead of it (a faster vessel from
+            astern) is then not "enough" (docs/decisions.md §1.3: 90 s measured). 0: the midpoints at their
+            own times only.
+        nominal_start_from_status: the anchor's and the escape courses' nominal tracks start where the boat's
+            status, dead-reckoned over its age and ``reaction_s``, puts it (anchored: where it is), not at the
+            midpoint of the line's start box (towards the line for a boat off it). False: that midpoint.
         prefer_evasion_from_fleet: when the anchor is proven but the line is blocked by fleet boats only, a
             proven escape course is preferred to the anchor (two fleet boats would otherwise each wait for
             the other, docs/decisions.md §1 cause 4). Off by default: measured, the two boats then take turns
@@ -147,6 +157,8 @@ class EngineParams:
     heard_s: float = 10.0
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0
+    nominal_slack_s: float = 90.0
+    nominal_start_from_status: bool = True
     prefer_evasion_from_fleet: bool = False
     prefer_evasion: bool = True
     prefer_evasion_max_s: float = 360.0
@@ -226,6 +238,7 @@ class EngineParams:
                 "no_go_margin_deg",
                 "heard_s",
                 "nominal_clear_m",
+                "nominal_slack_s",
             ),
             ints={"windows": (1, 60), "slices": (1, 4096)},
         )
@@ -236,6 +249,7 @@ class EngineParams:
             "lift_anchor_early",
             "rest_from_verdicts",
             "nominal_fallback",
+            "nominal_start_from_status",
             "prefer_evasion_from_fleet",
             "prefer_evasion",
             "fleet_roles",
