@@ -362,14 +362,15 @@ def nominal_slack(starts_s: tuple[float, ...], slack_s: float) -> NominalSlack |
 
 
 def slack_chords(con: NominalChords, con_mid_a: Array, slack: NominalSlack | None) -> NominalChords:
-    """The contacts' chords (:func:`nominal_chords`) with ``dev`` grown by how far ``slack`` moves each
-    contact's midpoint (at most ``cap_s`` times its largest midpoint speed over the windows), so that
-    :func:`nominal_far` stays a lower bound of the clearance with that slack."""
+    """The contacts' chords (:func:`nominal_chords`) with ``dev`` grown for ``slack``, so that
+    :func:`nominal_far` with it stays a lower bound of the clearance with that slack: a window's midpoint
+    carried back ``d`` seconds (before the window's start) at its own velocity is within ``dev + |d| |a_w -
+    chord velocity|`` of the chord at that time, ``|d|`` at most ``cap_s``."""
     if slack is None or con.dev.size == 0:
         return con
     with np.errstate(all="ignore"):
-        speed = np.hypot(con_mid_a[..., 0], con_mid_a[..., 1]).max(axis=1)
-        dev = con.dev + slack.cap_s * speed
+        off = np.hypot(con_mid_a[..., 0] - con.vx[:, None], con_mid_a[..., 1] - con.vy[:, None]).max(axis=1)
+        dev = con.dev + slack.cap_s * off
     dev[~np.isfinite(dev)] = np.inf
     return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s)
 
@@ -527,41 +528,49 @@ def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[f
     return per_pair
 
 
-def _segment_min_sq(  # noqa: PLR0917
-    px: Array, py: Array, ux: Array, uy: Array, lo: Array | float, hi: Array | float
-) -> Array:
-    """The smallest ``|p + t u|**2`` over ``t`` in ``[lo, hi]`` (elementwise, ``lo <= hi``)."""
-    uu = ux * ux + uy * uy
-    t = np.zeros_like(uu)
-    np.divide(-(px * ux + py * uy), uu, out=t, where=uu > 0.0)
-    t = np.minimum(np.maximum(t, lo), hi)
-    qx = px + t * ux
-    qy = py + t * uy
-    out: Array = qx * qx + qy * qy
+def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float) -> Array:
+    """The smallest ``c + 2 b t + a t**2`` (``a >= 0``, the squared length of ``p + t u``: ``c = |p|**2``, ``b =
+    p.u``, ``a = |u|**2``) over ``t`` in ``[lo, hi]``, elementwise."""
+    t = np.zeros_like(a)
+    np.divide(-b, a, out=t, where=a > 0.0)
+    np.maximum(t, lo, out=t)
+    np.minimum(t, hi, out=t)
+    out: Array = a * t
+    out += 2.0 * b
+    out *= t
+    out += c
     return out
 
 
 def _nominal_min_slack(p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array) -> Array:
     """:func:`_nominal_min` with a time slack (:class:`NominalSlack`): per pair (rows of (P, W, 2): ``p`` the
     midpoints' difference at the window's start, ``v`` their velocities' difference, ``c`` the contact's
-    velocity; ``lo`` (W,), each <= 0: :class:`NominalSlack`), the smallest ``|p + s v - d c|`` over ``s``
-    in ``[0, L_w]``, ``d`` in ``[lo_w, 0]`` and the
-    windows (0 where it is not finite). The minimum of a convex function over that rectangle: 0 where ``p + s
-    v - d c`` vanishes inside it, else on one of its four edges, each a segment's closest approach
-    (tests/unit/test_traffic_slack.py)."""
+    velocity; ``lo`` (W,), each <= 0: :class:`NominalSlack`), the smallest ``|p + s v - d c|`` over ``s`` in
+    ``[0, L_w]``, ``d`` in ``[lo_w, 0]`` and the windows (0 where it is not finite). The minimum of a convex
+    function over that rectangle: 0 where ``p + s v - d c`` vanishes inside it, else on one of its four edges,
+    each a segment's closest approach, from the six dot products of ``p``, ``v`` and ``u = -c`` (a heuristic's
+    floats: the squares' rounding, some ulps of ``|p|**2``, is far below what the choice tells apart;
+    tests/unit/test_traffic_slack.py)."""
     length = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
     px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
     ux, uy = -c[..., 0], -c[..., 1]  # p + s v + d u
     with np.errstate(all="ignore"):
-        d2 = _segment_min_sq(px, py, vx, vy, 0.0, length)  # d = 0: the midpoints at their own times
-        np.minimum(d2, _segment_min_sq(px + lo * ux, py + lo * uy, vx, vy, 0.0, length), out=d2)
-        np.minimum(d2, _segment_min_sq(px, py, ux, uy, lo, 0.0), out=d2)
-        np.minimum(d2, _segment_min_sq(px + length * vx, py + length * vy, ux, uy, lo, 0.0), out=d2)
+        pp = px * px + py * py
+        pv = px * vx + py * vy
+        pu = px * ux + py * uy
+        vv = vx * vx + vy * vy
+        uu = ux * ux + uy * uy
+        uv = ux * vx + uy * vy
+        d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
+        np.minimum(d2, _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d = lo
+        np.minimum(d2, _quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
+        np.minimum(d2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
         # Inside: p + s v + d u = 0 solved by Cramer's rule (v, u not parallel).
         det = vx * uy - vy * ux
         s_in = (py * ux - px * uy) / det
         d_in = (px * vy - py * vx) / det
         inside = (det != 0.0) & (s_in >= 0.0) & (s_in <= length) & (d_in >= lo) & (d_in <= 0.0)
+        np.maximum(d2, 0.0, out=d2)
         d = np.sqrt(d2)
     d[inside] = 0.0
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
@@ -613,8 +622,13 @@ def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], length
     return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), max(float(np.max(tau1)), 0.0))
 
 
-def nominal_far(
-    own: NominalChords, con: NominalChords, k_of: NDArray[np.intp], c_of: NDArray[np.intp], enough_m: float
+def nominal_far(  # noqa: PLR0917
+    own: NominalChords,
+    con: NominalChords,
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+    enough_m: float,
+    slack: NominalSlack | None = None,
 ) -> NDArray[np.bool_]:
     """(P,): pairs (trajectory ``k_of[i]``, contact ``c_of[i]``) whose :func:`nominal_clearance_pairs`
     clearance is at least ``enough_m`` for sure: the chords' closest approach over ``[0, span_s]`` less both
@@ -623,7 +637,13 @@ def nominal_far(
     Why that bounds the clearance from below: at any time of any window, own and contact midpoints are
     within ``dev`` of their chords (:func:`nominal_chords`), so their distance is at least the chords'
     distance then, less both ``dev``; the chords' distance is at least their closest approach over every
-    time of the windows. The float arithmetic of both sides errs by far less than the slack (its comment)."""
+    time of the windows. The float arithmetic of both sides errs by far less than the slack (its comment).
+
+    With ``slack`` (``con`` from :func:`slack_chords`): the chords' closest approach with the contact's chord
+    up to ``cap_s`` earlier (:func:`_nominal_min_slack` of the chords, every ``d`` in ``[-cap_s, 0]``: a
+    larger set than the slack's, so a lower bound)."""
+    if slack is not None:
+        return _nominal_far_slack(own, con, k_of, c_of, enough_m, slack)
     with np.errstate(all="ignore"):
         px = own.x0[k_of] - con.x0[c_of]
         py = own.y0[k_of] - con.y0[c_of]
@@ -652,6 +672,30 @@ def nominal_far(
     return far
 
 
+def _nominal_far_slack(  # noqa: PLR0917
+    own: NominalChords,
+    con: NominalChords,
+    k_of: NDArray[np.intp],
+    c_of: NDArray[np.intp],
+    enough_m: float,
+    slack: NominalSlack,
+) -> NDArray[np.bool_]:
+    """:func:`nominal_far` with a slack."""
+    with np.errstate(all="ignore"):
+        cv = np.stack([con.vx[c_of], con.vy[c_of]], axis=-1)[:, None]  # (P, 1, 2)
+        p = np.stack([own.x0[k_of] - con.x0[c_of], own.y0[k_of] - con.y0[c_of]], axis=-1)[:, None]
+        v = np.stack([own.vx[k_of], own.vy[k_of]], axis=-1)[:, None] - cv
+        span = max(own.span_s, con.span_s)
+        lo = np.array([-slack.cap_s])
+        d = _nominal_min_slack(p, v, cv, (span,), lo)
+        d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
+        reach = own.dev[k_of] + con.dev[c_of]
+        reach += enough_m + NOMINAL_SLACK_M
+        far = np.isfinite(reach) & (reach > 0.0)
+        far &= d >= reach  # NaN: not far
+    return far
+
+
 def nominal_clearance_upto(  # noqa: PLR0917
     own_mid_a: Array,
     own_mid_b: Array,
@@ -671,7 +715,7 @@ def nominal_clearance_upto(  # noqa: PLR0917
     candidate with ``enough_m`` and, when there is none, every value are the same, so :meth:`_nominal_choice`
     chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py).
     ``slack``: as :func:`nominal_clearance`; ``con``'s ``dev`` must then cover it (:func:`slack_chords`)."""
-    keep = ~nominal_far(own, con, k_of, c_of, enough_m)
+    keep = ~nominal_far(own, con, k_of, c_of, enough_m, slack)
     return nominal_clearance_pairs(
         own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own, slack
     )

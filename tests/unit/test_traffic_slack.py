@@ -96,7 +96,7 @@ def test_left_out_pairs_have_enough_with_the_slack_and_the_pick_is_the_same(
     per_pair = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, slack)
     own = nominal_chords(own_a, own_b, STARTS, LENGTHS)
     con = slack_chords(nominal_chords(con_a, con_b, STARTS, LENGTHS), con_a, slack)
-    far = nominal_far(own, con, k_of, c_of, enough)
+    far = nominal_far(own, con, k_of, c_of, enough, slack)
     assert (per_pair[far] >= enough).all()
     full = nominal_clearance_pairs(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, k, slack)
     upto = nominal_clearance_upto(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, k, enough, own, con, slack)
