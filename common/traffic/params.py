@@ -76,7 +76,9 @@ class EngineParams:
             own times only.
         nominal_start_from_status: the anchor's and the escape courses' nominal tracks start where the boat's
             status, dead-reckoned over its age and ``reaction_s``, puts it (anchored: where it is), not at the
-            midpoint of the line's start box (towards the line for a boat off it). False: that midpoint.
+            midpoint of the line's start box (towards the line for a boat off it). Off by default: measured in
+            the real services, it made the boat meeting a vessel head-on anchor off its evasion and then
+            resume into the vessel (docs/decisions.md §1.3).
         prefer_evasion_from_fleet: when the anchor is proven but the line is blocked by fleet boats only, a
             proven escape course is preferred to the anchor (two fleet boats would otherwise each wait for
             the other, docs/decisions.md §1 cause 4). Off by default: measured, the two boats then take turns
@@ -158,7 +160,7 @@ class EngineParams:
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0
     nominal_slack_s: float = 90.0
-    nominal_start_from_status: bool = True
+    nominal_start_from_status: bool = False
     prefer_evasion_from_fleet: bool = False
     prefer_evasion: bool = True
     prefer_evasion_max_s: float = 360.0

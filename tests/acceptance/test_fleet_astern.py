@@ -5,9 +5,9 @@ a 12 m/s vessel 4.5 km astern of a boat sailing 4 m/s on the vessel's track), it
 (8 slices), with statuses and verdicts up to 10 s late and the boats' statuses every 20-30 simulated seconds
 (the real services at 20-30x). Nothing is proven for that boat for minutes, so the nominal fallback decides
 (docs/decisions.md §1.3). These delay seeds are those whose fallback choices brought the vessel nearest
-the boat before the fallback's time slack and its start from the status (safety distance 23.4 m): at
-290f345 seed 13 (4.0 m) and seed 20 with statuses every 30 s (27.8 m); at a0ee078 seed 23 (1.6 m; 6.6 m with
-statuses every 30 s) and seed 34 (39.4 m; 18.4 m with a slack of 60 s).
+the boat before the fallback's time slack (safety distance 23.4 m): at 290f345 seed 13 (4.0 m) and seed 20
+with statuses every 30 s (27.8 m); at a0ee078 seed 23 (1.6 m; 6.6 m with statuses every 30 s) and seed 34
+(39.4 m; 18.4 m with a slack of 60 s).
 """
 
 from __future__ import annotations
