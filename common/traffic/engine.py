@@ -413,6 +413,7 @@ def nominal_clearance_pairs(  # noqa: PLR0917
     c_of: NDArray[np.intp],
     n_own: int,
     slack: NominalSlack | None = None,
+    enough_m: float | None = None,
 ) -> Array:
     """(n_own,): :func:`nominal_clearance` over given (trajectory ``k_of[i]``, contact ``c_of[i]``) pairs only,
     from the boxes' midpoints (own (K, W, 2), contacts (C, W, 2)); ``k_of`` ascending. The same float
@@ -423,7 +424,7 @@ def nominal_clearance_pairs(  # noqa: PLR0917
     out = np.full(n_own, np.inf)
     if k_of.size == 0:
         return out
-    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of, slack)
+    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of, slack, enough_m)
     starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
     out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
     return out
@@ -438,8 +439,10 @@ def nominal_pair_clearance(  # noqa: PLR0917
     k_of: NDArray[np.intp],
     c_of: NDArray[np.intp],
     slack: NominalSlack | None = None,
+    enough_m: float | None = None,
 ) -> Array:
-    """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows)."""
+    """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows).
+    ``enough_m`` (with a slack): only as far as the choice needs it (:func:`_nominal_min_slack`)."""
     with np.errstate(all="ignore"):
         # (P, W, 2): whole rows gathered (a quarter of the strided gathers' time), differences in place.
         db = own_mid_b.take(k_of, axis=0)
@@ -448,7 +451,7 @@ def nominal_pair_clearance(  # noqa: PLR0917
         da = own_mid_a.take(k_of, axis=0)
         da -= ca
         if slack is not None:
-            return _nominal_min_slack(db, da, ca, lengths, slack.lo)
+            return _nominal_min_slack(db, da, ca, lengths, slack.lo, enough_m)
         return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
 
 
@@ -460,6 +463,7 @@ def nominal_rows_clearance(  # noqa: PLR0917
     lengths: Sequence[float],
     ks: NDArray[np.intp],
     slack: NominalSlack | None = None,
+    enough_m: float | None = None,
 ) -> Array:
     """(K, C): :func:`nominal_pair_clearance` of every pair (trajectory ``ks[i]``, contact j), row i: the same
     float operations on the same operands, broadcast rather than gathered (tests/unit/test_traffic_nominal.py)."""
@@ -470,7 +474,7 @@ def nominal_rows_clearance(  # noqa: PLR0917
         da = (own_mid_a[ks, None] - con_mid_a[None]).reshape(k * c, -1, 2)
         if slack is not None:
             ca = np.broadcast_to(con_mid_a[None], (k, *con_mid_a.shape)).reshape(k * c, -1, 2)
-            per_pair = _nominal_min_slack(db, da, ca, lengths, slack.lo)
+            per_pair = _nominal_min_slack(db, da, ca, lengths, slack.lo, enough_m)
         else:
             per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
     return per_pair.reshape(k, c)
@@ -483,6 +487,7 @@ def nominal_one_clearance(  # noqa: PLR0917
     con_mid_b: Array,
     lengths: Sequence[float],
     slack: NominalSlack | None = None,
+    enough_m: float | None = None,
 ) -> Array:
     """(C,): :func:`nominal_pair_clearance` of one trajectory (midpoints (W, 2)) against each contact
     (C, W, 2): the same float operations, broadcast rather than gathered."""
@@ -490,7 +495,7 @@ def nominal_one_clearance(  # noqa: PLR0917
         db = own_mid_b[None] - con_mid_b  # (C, W, 2): both coordinates in one call, the same differences
         da = own_mid_a[None] - con_mid_a
         if slack is not None:
-            return _nominal_min_slack(db, da, con_mid_a, lengths, slack.lo)
+            return _nominal_min_slack(db, da, con_mid_a, lengths, slack.lo, enough_m)
         return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
 
 
@@ -542,7 +547,9 @@ def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float
     return out
 
 
-def _nominal_min_slack(p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array) -> Array:
+def _nominal_min_slack(  # noqa: PLR0917
+    p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array, enough_m: float | None = None
+) -> Array:
     """:func:`_nominal_min` with a time slack (:class:`NominalSlack`): per pair (rows of (P, W, 2): ``p`` the
     midpoints' difference at the window's start, ``v`` their velocities' difference, ``c`` the contact's
     velocity; ``lo`` (W,), each <= 0: :class:`NominalSlack`), the smallest ``|p + s v - d c|`` over ``s`` in
@@ -550,18 +557,47 @@ def _nominal_min_slack(p: Array, v: Array, c: Array, lengths: Sequence[float], l
     function over that rectangle: 0 where ``p + s v - d c`` vanishes inside it, else on one of its four edges,
     each a segment's closest approach, from the six dot products of ``p``, ``v`` and ``u = -c`` (a heuristic's
     floats: the squares' rounding, some ulps of ``|p|**2``, is far below what the choice tells apart;
-    tests/unit/test_traffic_slack.py)."""
+    tests/unit/test_traffic_slack.py).
+
+    ``enough_m``: only as far as the fallback's choice needs it (:func:`nominal_clearance_upto`): exact where
+    it is below ``enough_m``, at least ``enough_m`` where it is. A pair-window whose edge ``d = 0`` (the
+    midpoints at their own times, computed first as below) is at least ``enough_m + NOMINAL_SLACK_M + |lo_w|
+    |c|`` away is at least ``enough_m`` away over the whole rectangle (the contact moves at most ``|lo_w| |c|``
+    in ``|lo_w|`` seconds): it is left out (inf) rather than computed; every coordinate and velocity times
+    time at most ``NOMINAL_BOUND_M`` there, so the floats' errors are far below the margin."""
     length = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
     px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
     ux, uy = -c[..., 0], -c[..., 1]  # p + s v + d u
     with np.errstate(all="ignore"):
         pp = px * px + py * py
         pv = px * vx + py * vy
-        pu = px * ux + py * uy
         vv = vx * vx + vy * vy
+        d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
+        skip: NDArray[np.bool_] | None = None
+        if enough_m is not None and d2.size:
+            uu = ux * ux + uy * uy
+            reach = np.sqrt(uu)
+            reach *= -lo
+            reach += enough_m + NOMINAL_SLACK_M
+            big = NOMINAL_BOUND_M * NOMINAL_BOUND_M
+            skip = (
+                (d2 >= reach * reach)
+                & (pp <= big)
+                & (vv * (length * length) <= big)
+                & (uu <= big)
+                & (uu * (lo * lo) <= big)
+            )
+            shape = d2.shape
+            d_all = np.full(shape, np.inf)
+            mask = ~skip
+            if not mask.any():
+                per_all: Array = np.minimum.reduce(d_all, axis=1)
+                return per_all
+            lo, length = np.broadcast_to(lo, shape)[mask], np.broadcast_to(length, shape)[mask]
+            px, py, vx, vy, ux, uy, pp, pv, vv, d2 = (x[mask] for x in (px, py, vx, vy, ux, uy, pp, pv, vv, d2))
+        pu = px * ux + py * uy
         uu = ux * ux + uy * uy
         uv = ux * vx + uy * vy
-        d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
         np.minimum(d2, _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d = lo
         np.minimum(d2, _quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
         np.minimum(d2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
@@ -574,6 +610,9 @@ def _nominal_min_slack(p: Array, v: Array, c: Array, lengths: Sequence[float], l
         d = np.sqrt(d2)
     d[inside] = 0.0
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
+    if skip is not None:
+        d_all[mask] = d
+        d = d_all
     per_pair: Array = np.minimum.reduce(d, axis=1)
     return per_pair
 
@@ -717,7 +756,7 @@ def nominal_clearance_upto(  # noqa: PLR0917
     ``slack``: as :func:`nominal_clearance`; ``con``'s ``dev`` must then cover it (:func:`slack_chords`)."""
     keep = ~nominal_far(own, con, k_of, c_of, enough_m, slack)
     return nominal_clearance_pairs(
-        own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own, slack
+        own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own, slack, enough_m
     )
 
 
@@ -1939,7 +1978,7 @@ class TrafficEngine:
         lengths = g.proof.lengths
         slack = self._slack(g)
         pick = nominal_pick(clear, enough)
-        d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths, slack)
+        d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths, slack, enough)
         if same_choice(clear, min(float(clear[pick]), float(d_pick.min())), enough):
             return pick
         # Per column: 0 not asked, 1 counts (not proven for the line), 2 proven for the line.
@@ -1959,7 +1998,7 @@ class TrafficEngine:
             state[todo] = np.where(ok, 2, 1)
 
         def rows(ks: NDArray[np.intp]) -> Array:
-            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks, slack)
+            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks, slack, enough)
 
         if clear[pick] >= enough:
             ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)
