@@ -548,7 +548,7 @@ def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float
 
 
 def _nominal_min_slack(  # noqa: PLR0917
-    p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array, enough_m: float | None = None
+    p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array, enough_m: float | Array | None = None
 ) -> Array:
     """:func:`_nominal_min` with a time slack (:class:`NominalSlack`): per pair (rows of (P, W, 2): ``p`` the
     midpoints' difference at the window's start, ``v`` their velocities' difference, ``c`` the contact's
@@ -564,7 +564,8 @@ def _nominal_min_slack(  # noqa: PLR0917
     midpoints at their own times, computed first as below) is at least ``enough_m + NOMINAL_SLACK_M + |lo_w|
     |c|`` away is at least ``enough_m`` away over the whole rectangle (the contact moves at most ``|lo_w| |c|``
     in ``|lo_w|`` seconds): it is left out (inf) rather than computed; every coordinate and velocity times
-    time at most ``NOMINAL_BOUND_M`` there, so the floats' errors are far below the margin."""
+    time at most ``NOMINAL_BOUND_M`` there, so the floats' errors are far below the margin. An array
+    ``enough_m`` (P, 1): a bar per pair."""
     length = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
     px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
     ux, uy = -c[..., 0], -c[..., 1]  # p + s v + d u
@@ -726,10 +727,12 @@ def _nominal_far_slack(  # noqa: PLR0917
         v = np.stack([own.vx[k_of], own.vy[k_of]], axis=-1)[:, None] - cv
         span = max(own.span_s, con.span_s)
         lo = np.array([-slack.cap_s])
-        d = _nominal_min_slack(p, v, cv, (span,), lo)
-        d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
         reach = own.dev[k_of] + con.dev[c_of]
         reach += enough_m + NOMINAL_SLACK_M
+        # Only as far as the test below needs it: a pair whose chords clear reach by the contact's run over
+        # the slack is far (inf) without the rectangle's edges (_nominal_min_slack's enough_m).
+        d = _nominal_min_slack(p, v, cv, (span,), lo, (reach - NOMINAL_SLACK_M)[:, None])
+        d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
         far = np.isfinite(reach) & (reach > 0.0)
         far &= d >= reach  # NaN: not far
     return far
