@@ -112,3 +112,42 @@ def test_left_out_pairs_have_enough_with_the_slack_and_the_pick_is_the_same(
     np.testing.assert_array_equal(
         nominal_rows_clearance(own_a, own_b, con_a, con_b, LENGTHS, ks, slack), per_pair.reshape(k, c)
     )
+
+
+@given(_cases(), st.sampled_from([10.0, 60.0, 300.0]))
+def test_a_bar_leaves_the_values_below_it_exact_and_the_others_at_least_it(
+    case: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float], slack_s: float
+) -> None:
+    """``enough_m`` (the fallback's bar): the windows it leaves out cannot bring a pair below it."""
+    own_a, own_b, con_a, con_b, enough = case
+    slack = nominal_slack(STARTS, slack_s)
+    k, c = own_a.shape[0], con_a.shape[0]
+    k_of = np.repeat(np.arange(k, dtype=np.intp), c)
+    c_of = np.tile(np.arange(c, dtype=np.intp), k)
+    full = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, slack)
+    barred = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, slack, enough)
+    below = full < enough
+    np.testing.assert_array_equal(barred[below], full[below])
+    assert (barred[~below] >= enough).all()
+    ks = np.arange(k, dtype=np.intp)
+    rows = nominal_rows_clearance(own_a, own_b, con_a, con_b, LENGTHS, ks, slack, enough)
+    np.testing.assert_array_equal(rows, barred.reshape(k, c))
+    for i in range(k):
+        one = nominal_one_clearance(own_a[i], own_b[i], con_a, con_b, LENGTHS, slack, enough)
+        np.testing.assert_array_equal(one, barred[i * c : (i + 1) * c])
+
+
+def test_a_bar_does_not_leave_out_a_contact_that_comes_near_only_with_the_slack() -> None:
+    """The astern case above with a bar of 100 m: the window at its own times is 180 m off, less than the bar
+    plus the vessel's run over the slack (12 m/s for 60 s), so it is computed and found near."""
+    lengths, starts = (120.0, 120.0), (0.0, 120.0)
+    own_b = np.array([[[0.0, 0.0], [220.0, 120.0]]])
+    own_a = np.array([[[0.0, 0.0], [3.9, 0.0]]])
+    con_b = np.array([[[-520.0, 190.0], [920.0, 170.0]]])
+    con_a = np.array([[[12.0, -0.2], [12.0, -0.2]]])
+    k_of, c_of = np.array([0]), np.array([0])
+    slack = nominal_slack(starts, 60.0)
+    full = nominal_pair_clearance(own_a, own_b, con_a, con_b, lengths, k_of, c_of, slack)
+    barred = nominal_pair_clearance(own_a, own_b, con_a, con_b, lengths, k_of, c_of, slack, 100.0)
+    np.testing.assert_array_equal(barred, full)
+    assert barred[0] < 100.0
