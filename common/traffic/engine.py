@@ -720,21 +720,51 @@ def _nominal_far_slack(  # noqa: PLR0917
     enough_m: float,
     slack: NominalSlack,
 ) -> NDArray[np.bool_]:
-    """:func:`nominal_far` with a slack."""
+    """:func:`nominal_far` with a slack. Most pairs are far at their own times by more than the contact's run
+    over the slack (``cap_s |chord velocity|``): far whatever the slack (the chords' closest approach with the
+    slack is at least the one at their own times less that run), found from the chords' closest approach at
+    their own times (as :func:`nominal_far`, on contiguous columns); the rectangle's edges
+    (:func:`_nominal_min_slack`) only for the others. A finite ``reach`` holds both chords usable (each
+    coordinate at most ``NOMINAL_BOUND_M``): the floats' errors are far below ``NOMINAL_SLACK_M``."""
+    span = max(own.span_s, con.span_s)
     with np.errstate(all="ignore"):
-        cv = np.stack([con.vx[c_of], con.vy[c_of]], axis=-1)[:, None]  # (P, 1, 2)
-        p = np.stack([own.x0[k_of] - con.x0[c_of], own.y0[k_of] - con.y0[c_of]], axis=-1)[:, None]
-        v = np.stack([own.vx[k_of], own.vy[k_of]], axis=-1)[:, None] - cv
-        span = max(own.span_s, con.span_s)
-        lo = np.array([-slack.cap_s])
         reach = own.dev[k_of] + con.dev[c_of]
         reach += enough_m + NOMINAL_SLACK_M
-        # Only as far as the test below needs it: a pair whose chords clear reach by the contact's run over
-        # the slack is far (inf) without the rectangle's edges (_nominal_min_slack's enough_m).
-        d = _nominal_min_slack(p, v, cv, (span,), lo, (reach - NOMINAL_SLACK_M)[:, None])
-        d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
-        far = np.isfinite(reach) & (reach > 0.0)
-        far &= d >= reach  # NaN: not far
+        may = np.isfinite(reach) & (reach > 0.0)
+        cvx, cvy = con.vx[c_of], con.vy[c_of]
+        px = own.x0[k_of] - con.x0[c_of]
+        py = own.y0[k_of] - con.y0[c_of]
+        vx = own.vx[k_of] - cvx
+        vy = own.vy[k_of] - cvy
+        vv = vx * vx
+        vv += vy * vy
+        pv = px * vx
+        pv += py * vy
+        np.negative(pv, out=pv)
+        t = np.zeros_like(vv)
+        np.divide(pv, vv, out=t, where=vv > 0.0)
+        np.clip(t, 0.0, span, out=t)
+        qx = vx * t
+        qx += px
+        qy = vy * t
+        qy += py
+        qx *= qx
+        qy *= qy
+        qx += qy  # the squared closest approach at their own times
+        run = np.hypot(cvx, cvy)
+        run *= slack.cap_s
+        run += reach
+        run *= run
+        far = may & (qx >= run)  # NaN: not far
+        rest = np.flatnonzero(may & ~far)
+        if rest.size:
+            cv = np.stack([cvx[rest], cvy[rest]], axis=-1)[:, None]  # (R, 1, 2)
+            p = np.stack([px[rest], py[rest]], axis=-1)[:, None]
+            v = np.stack([vx[rest], vy[rest]], axis=-1)[:, None]
+            lo = np.array([-slack.cap_s])
+            d = _nominal_min_slack(p, v, cv, (span,), lo)
+            d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
+            far[rest] = d >= reach[rest]
     return far
 
 
