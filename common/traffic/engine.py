@@ -472,11 +472,12 @@ def nominal_rows_clearance(  # noqa: PLR0917
         # (K * C, W, 2): both coordinates in one gather and one difference, the same differences.
         db = (own_mid_b[ks, None] - con_mid_b[None]).reshape(k * c, -1, 2)
         da = (own_mid_a[ks, None] - con_mid_a[None]).reshape(k * c, -1, 2)
-        if slack is not None:
-            ca = np.broadcast_to(con_mid_a[None], (k, *con_mid_a.shape)).reshape(k * c, -1, 2)
-            per_pair = _nominal_min_slack(db, da, ca, lengths, slack.lo, enough_m)
-        else:
-            per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
+        if slack is not None:  # (K, C, W, 2) against the contacts' velocities (1, C, W, 2): not copied
+            w = con_mid_a.shape[1]
+            return _nominal_min_slack(
+                db.reshape(k, c, w, 2), da.reshape(k, c, w, 2), con_mid_a[None], lengths, slack.lo, enough_m
+            )
+        per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
     return per_pair.reshape(k, c)
 
 
@@ -565,10 +566,11 @@ def _nominal_min_slack(  # noqa: PLR0917
     |c|`` away is at least ``enough_m`` away over the whole rectangle (the contact moves at most ``|lo_w| |c|``
     in ``|lo_w|`` seconds): it is left out (inf) rather than computed; every coordinate and velocity times
     time at most ``NOMINAL_BOUND_M`` there, so the floats' errors are far below the margin. An array
-    ``enough_m`` (P, 1): a bar per pair."""
+    ``enough_m`` (P, 1): a bar per pair. Leading axes beyond the pair's broadcast (``c`` of shape (1, C, W, 2)
+    against ``p``, ``v`` of (K, C, W, 2): (K, C) out)."""
     length = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
     px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
-    ux, uy = -c[..., 0], -c[..., 1]  # p + s v + d u
+    cx, cy = c[..., 0], c[..., 1]
     with np.errstate(all="ignore"):
         pp = px * px + py * py
         pv = px * vx + py * vy
@@ -576,26 +578,30 @@ def _nominal_min_slack(  # noqa: PLR0917
         d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
         skip: NDArray[np.bool_] | None = None
         if enough_m is not None and d2.size:
-            uu = ux * ux + uy * uy
+            uu = cx * cx
+            uu += cy * cy  # |u|**2 (u = -c)
             reach = np.sqrt(uu)
             reach *= -lo
             reach += enough_m + NOMINAL_SLACK_M
+            reach *= reach
+            skip = d2 >= reach
             big = NOMINAL_BOUND_M * NOMINAL_BOUND_M
-            skip = (
-                (d2 >= reach * reach)
-                & (pp <= big)
-                & (vv * (length * length) <= big)
-                & (uu <= big)
-                & (uu * (lo * lo) <= big)
-            )
+            len2 = max(1.0, float(np.max(length * length)))
+            lo2 = max(1.0, float(np.max(lo * lo)))
+            if not (pp.max() <= big and vv.max() * len2 <= big and uu.max() * lo2 <= big):  # (NaN: checked)
+                skip &= (pp <= big) & (vv * (length * length) <= big) & (uu <= big) & (uu * (lo * lo) <= big)
             shape = d2.shape
             d_all = np.full(shape, np.inf)
             mask = ~skip
             if not mask.any():
-                per_all: Array = np.minimum.reduce(d_all, axis=1)
+                per_all: Array = np.minimum.reduce(d_all, axis=-1)
                 return per_all
             lo, length = np.broadcast_to(lo, shape)[mask], np.broadcast_to(length, shape)[mask]
-            px, py, vx, vy, ux, uy, pp, pv, vv, d2 = (x[mask] for x in (px, py, vx, vy, ux, uy, pp, pv, vv, d2))
+            cx, cy = np.broadcast_to(cx, shape)[mask], np.broadcast_to(cy, shape)[mask]
+            px, py, vx, vy, pp, pv, vv, d2 = (x[mask] for x in (px, py, vx, vy, pp, pv, vv, d2))
+        ux, uy = -cx, -cy  # p + s v + d u
+        if ux.shape != px.shape:  # (every edge's arrays of the pairs' shape: _quad_min's out)
+            ux, uy = np.broadcast_to(ux, px.shape), np.broadcast_to(uy, px.shape)
         pu = px * ux + py * uy
         uu = ux * ux + uy * uy
         uv = ux * vx + uy * vy
@@ -614,7 +620,7 @@ def _nominal_min_slack(  # noqa: PLR0917
     if skip is not None:
         d_all[mask] = d
         d = d_all
-    per_pair: Array = np.minimum.reduce(d, axis=1)
+    per_pair: Array = np.minimum.reduce(d, axis=-1)
     return per_pair
 
 
