@@ -592,13 +592,19 @@ def _nominal_min_slack(  # noqa: PLR0917
                 skip &= (pp <= big) & (vv * (length * length) <= big) & (uu <= big) & (uu * (lo * lo) <= big)
             shape = d2.shape
             d_all = np.full(shape, np.inf)
-            mask = ~skip
-            if not mask.any():
+            idx = np.flatnonzero(~skip)
+            if idx.size == 0:
                 per_all: Array = np.minimum.reduce(d_all, axis=-1)
                 return per_all
-            lo, length = np.broadcast_to(lo, shape)[mask], np.broadcast_to(length, shape)[mask]
-            cx, cy = np.broadcast_to(cx, shape)[mask], np.broadcast_to(cy, shape)[mask]
-            px, py, vx, vy, pp, pv, vv, d2 = (x[mask] for x in (px, py, vx, vy, pp, pv, vv, d2))
+            # The windows kept, gathered by flat index (rows of p, v and c: c's leading axes may be 1s).
+            win = idx % shape[-1]
+            lo, length = lo[win], length[win]
+            pr = p.reshape(-1, 2).take(idx, axis=0)
+            vr = v.reshape(-1, 2).take(idx, axis=0)
+            cf = c.reshape(-1, 2)
+            cr = cf.take(idx if c.shape == p.shape else idx % cf.shape[0], axis=0)
+            px, py, vx, vy, cx, cy = pr[:, 0], pr[:, 1], vr[:, 0], vr[:, 1], cr[:, 0], cr[:, 1]
+            pp, pv, vv, d2 = (x.reshape(-1).take(idx) for x in (pp, pv, vv, d2))
         ux, uy = -cx, -cy  # p + s v + d u
         if ux.shape != px.shape:  # (every edge's arrays of the pairs' shape: _quad_min's out)
             ux, uy = np.broadcast_to(ux, px.shape), np.broadcast_to(uy, px.shape)
@@ -618,7 +624,7 @@ def _nominal_min_slack(  # noqa: PLR0917
     d[inside] = 0.0
     d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
     if skip is not None:
-        d_all[mask] = d
+        d_all.reshape(-1)[idx] = d
         d = d_all
     per_pair: Array = np.minimum.reduce(d, axis=-1)
     return per_pair
