@@ -611,9 +611,22 @@ def _nominal_min_slack(  # noqa: PLR0917
         pu = px * ux + py * uy
         uu = ux * ux + uy * uy
         uv = ux * vx + uy * vy
-        np.minimum(d2, _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d = lo
-        np.minimum(d2, _quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
-        np.minimum(d2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
+        if skip is not None:
+            # The other three edges in one _quad_min call (1-D: the same operations element by element; a
+            # minimum is exact and NaN anywhere stays NaN, as edge by edge).
+            zero = np.zeros_like(lo)
+            e2 = _quad_min(
+                np.concatenate((pp + lo * (2.0 * pu + lo * uu), pp, pp + length * (2.0 * pv + length * vv))),
+                np.concatenate((pv + lo * uv, pu, pu + length * uv)),
+                np.concatenate((vv, uu, uu)),
+                np.concatenate((zero, lo, lo)),
+                np.concatenate((length, zero, zero)),
+            )
+            np.minimum(d2, np.minimum.reduce(e2.reshape(3, -1), axis=0), out=d2)
+        else:
+            np.minimum(d2, _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d=lo
+            np.minimum(d2, _quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
+            np.minimum(d2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
         # Inside: p + s v + d u = 0 solved by Cramer's rule (v, u not parallel).
         det = vx * uy - vy * ux
         s_in = (py * ux - px * uy) / det
