@@ -1121,7 +1121,13 @@ class TrafficEngine:
             # Boats apart from everything (openwater.py): their verdicts without the group's proofs, the
             # others' proofs as they would be with them (docs/traffic.md §3.11, "The open-water fast path").
             clear = ow.select(
-                cells, origins, fleet_xy, fixes, bool(fixes.afar.any()), ais_of, (cut, near_all, r_all, h_all)
+                cells,
+                origins,
+                fleet_xy,
+                fixes,
+                bool(fixes.afar.any()),
+                ais_of,
+                (cut.ais_reach_m, near_all, r_all, h_all),
             )
         # The paper's machine on a proven line is a function of the boat's state alone: each distinct state (most
         # boats are in one) is stepped once.

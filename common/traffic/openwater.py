@@ -59,7 +59,6 @@ from common.traffic.params import EngineParams, FleetBoat
 
 if TYPE_CHECKING:
     from common.ais.boxes import FixTable
-    from common.traffic.cutoff import Cutoff
 
 __all__ = ["OpenWater", "overlapping", "reach_radius", "reach_squares_near", "rest_bound_s", "window_max_s"]
 
@@ -274,21 +273,22 @@ class OpenWater:
         fixes: FixTable,
         any_afar: bool,
         ais_of: Callable[[int], tuple[ContactBoxes, BoolArray]],
-        cut: tuple[Cutoff, BoolArray, Array, Array],
+        cut: tuple[Callable[[FixTable, float], float], BoolArray, Array, Array],
     ) -> list[BoolArray]:
         """Per group (``cells[c]``: its boats, indices into the cycle's fleet; ``origins[c]``: its frame's origin,
         lon/lat radians; ``fleet_xy``: every fleet boat in the cycle's frame), per boat whether it is apart from
-        every contact of its group. ``cut``: the cycle's :class:`common.traffic.cutoff.Cutoff` and its
-        ``fleet_near`` of the groups: a group's fleet contacts are those the engine's (the same set; the
-        engine's ``_group`` keeps a subset of it); its AIS columns come from ``ais_of(c)`` (the engine's own
-        boxes and kept mask) unless no fix of ``fixes`` can be near it and none may come from beyond the
-        boxes' range (``any_afar``): a cap around every fix, one test per group."""
+        every contact of its group. ``cut``: the cycle's cut-off (``common.traffic.cutoff.Cutoff``, which builds
+        on this module, so passed in: its ``ais_reach_m`` and its ``fleet_near`` of the groups): a group's fleet
+        contacts are those the engine's (the same set; the engine's ``_group`` keeps a subset of it); its AIS
+        columns come from ``ais_of(c)`` (the engine's own boxes and kept mask) unless no fix of ``fixes`` can be
+        near it and none may come from beyond the boxes' range (``any_afar``): a cap around every fix, one test
+        per group."""
         p = self.params
         n_cells = len(cells)
         sizes = np.array([c.size for c in cells], dtype=np.intp)
         members = np.concatenate(cells) if n_cells else np.zeros(0, dtype=np.intp)
         starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
-        cutoff, near, r_group, h_group = cut
+        ais_reach_of, near, r_group, h_group = cut
         fixes_unit = fixes.unit
         near = near.copy()
         near[np.repeat(np.arange(n_cells), sizes), members] = True  # a group's boats: among its rows (cutoff's)
@@ -378,7 +378,7 @@ class OpenWater:
             lon_o, lat_o = origins[:, 0], origins[:, 1]
             u_o = np.stack([np.cos(lat_o) * np.cos(lon_o), np.cos(lat_o) * np.sin(lon_o), np.sin(lat_o)], axis=-1)
             spot = float(np.arccos(np.clip(u_o @ cc, -1.0, 1.0)).max()) + 1e-6
-            ais_reach = cutoff.ais_reach_m(fixes, ((spot + cap) * RHO_M) * (1.0 + 1e-6) + 1000.0)
+            ais_reach = ais_reach_of(fixes, ((spot + cap) * RHO_M) * (1.0 + 1e-6) + 1000.0)
         if fixes_unit.shape[0] == 0:
             return out
         for c in np.flatnonzero(np.logical_or.reduceat(ok_all, starts)).tolist():
