@@ -1034,7 +1034,7 @@ class TrafficEngine:
         """Verdicts for every boat of this shard with a fresh status, and the contact snapshot, at ``t_s``.
 
         ``cancelled`` is asked before each group of boats and each boat's decision: a cycle of 1,000 boats
-        takes about a second of CPU (more on a loaded host), and a stopping service must not wait for it
+        takes up to a second of CPU (more on a loaded host), and a stopping service must not wait for it
         (raises :class:`CycleCancelledError`).
 
         ``t_s`` is raised to the newest status time if below it (boxes are dead-reckoned forward only).
