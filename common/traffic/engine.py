@@ -510,6 +510,21 @@ def _lengths_row(lengths: tuple[float, ...]) -> Array:
     return out
 
 
+def _closest_s(px: Array, py: Array, vx: Array, vy: Array, hi: Array | float) -> Array:
+    """Per pair, the time in ``[0, hi]`` at which ``p + s v`` comes closest to 0 (0 for ``v = 0``; NaN kept):
+    the unconstrained minimum ``-p.v / v.v``, clipped as a maximum then a minimum."""
+    vv = vx * vx
+    vv += vy * vy
+    pv = px * vx
+    pv += py * vy
+    np.negative(pv, out=pv)
+    t = np.zeros_like(vv)
+    np.divide(pv, vv, out=t, where=vv > 0.0)
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, hi, out=t)
+    return t
+
+
 def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[float]) -> Array:
     """Per pair (rows of (P, W)), the smallest distance of ``p + s v`` from 0 over ``s`` in ``[0, L_w]`` and the
     windows (0 where it is not finite); consumes its arguments. Called per boat falling back, so in few array
@@ -517,15 +532,7 @@ def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[f
     the lengths' array made once per group."""
     hi = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
     with np.errstate(all="ignore"):
-        vv = vx * vx
-        vv += vy * vy
-        pv = px * vx
-        pv += py * vy
-        np.negative(pv, out=pv)
-        t = np.zeros_like(vv)
-        np.divide(pv, vv, out=t, where=vv > 0.0)
-        np.maximum(t, 0.0, out=t)
-        np.minimum(t, hi, out=t)
+        t = _closest_s(px, py, vx, vy, hi)
         vx *= t
         vx += px
         vy *= t
@@ -716,14 +723,7 @@ def nominal_far(  # noqa: PLR0917
         py = own.y0[k_of] - con.y0[c_of]
         vx = own.vx[k_of] - con.vx[c_of]
         vy = own.vy[k_of] - con.vy[c_of]
-        vv = vx * vx
-        vv += vy * vy
-        pv = px * vx
-        pv += py * vy
-        np.negative(pv, out=pv)
-        t = np.zeros_like(vv)
-        np.divide(pv, vv, out=t, where=vv > 0.0)
-        np.clip(t, 0.0, max(own.span_s, con.span_s), out=t)
+        t = _closest_s(px, py, vx, vy, max(own.span_s, con.span_s))
         vx *= t
         px += vx
         vy *= t
@@ -763,14 +763,7 @@ def _nominal_far_slack(  # noqa: PLR0917
         py = own.y0[k_of] - con.y0[c_of]
         vx = own.vx[k_of] - cvx
         vy = own.vy[k_of] - cvy
-        vv = vx * vx
-        vv += vy * vy
-        pv = px * vx
-        pv += py * vy
-        np.negative(pv, out=pv)
-        t = np.zeros_like(vv)
-        np.divide(pv, vv, out=t, where=vv > 0.0)
-        np.clip(t, 0.0, span, out=t)
+        t = _closest_s(px, py, vx, vy, span)
         qx = vx * t
         qx += px
         qy = vy * t
