@@ -84,6 +84,11 @@ def test_a_faster_vessel_from_astern_is_near_a_track_it_crosses_just_ahead_of() 
     assert slacked[0] < 100.0
 
 
+def _every_pair(k: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (own, contact) rows of every pair of ``k`` trajectories and ``c`` contacts, own-major."""
+    return np.repeat(np.arange(k, dtype=np.intp), c), np.tile(np.arange(c, dtype=np.intp), k)
+
+
 @given(_cases(), st.sampled_from([10.0, 60.0, 300.0]))
 def test_left_out_pairs_have_enough_with_the_slack_and_the_pick_is_the_same(
     case: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float], slack_s: float
@@ -91,8 +96,7 @@ def test_left_out_pairs_have_enough_with_the_slack_and_the_pick_is_the_same(
     own_a, own_b, con_a, con_b, enough = case
     slack = nominal_slack(STARTS, slack_s)
     k, c = own_a.shape[0], con_a.shape[0]
-    k_of = np.repeat(np.arange(k, dtype=np.intp), c)
-    c_of = np.tile(np.arange(c, dtype=np.intp), k)
+    k_of, c_of = _every_pair(k, c)
     per_pair = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, slack)
     own = nominal_chords(own_a, own_b, STARTS, LENGTHS)
     con = slack_chords(nominal_chords(con_a, con_b, STARTS, LENGTHS), con_a, slack)
@@ -122,8 +126,7 @@ def test_a_bar_leaves_the_values_below_it_exact_and_the_others_at_least_it(
     own_a, own_b, con_a, con_b, enough = case
     slack = nominal_slack(STARTS, slack_s)
     k, c = own_a.shape[0], con_a.shape[0]
-    k_of = np.repeat(np.arange(k, dtype=np.intp), c)
-    c_of = np.tile(np.arange(c, dtype=np.intp), k)
+    k_of, c_of = _every_pair(k, c)
     full = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, slack)
     barred = nominal_pair_clearance(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, slack, enough)
     below = full < enough
