@@ -3,6 +3,9 @@
 - :mod:`common.traffic.shard`: which shard serves which boat;
 - :mod:`common.traffic.params`: the engine's parameters, per-boat state, cycle figures;
 - :mod:`common.traffic.reach`: the own-boat reach model (line, anchor, evade trajectories and their boxes);
+- :mod:`common.traffic.openwater`, :mod:`common.traffic.proofs`: the open-water fast path; the windowed proofs;
+- :mod:`common.traffic.grouping`, :mod:`common.traffic.cutoff`: the cycle's groups and their contact cut-off;
+- :mod:`common.traffic.decide`: the decision policy; :mod:`common.traffic.nominal`: the fallback's arithmetic;
 - :mod:`common.traffic.engine`: :class:`TrafficEngine`, the fleet state, the cycle and the decision per boat;
 - :mod:`common.traffic.timebase`: the fleet's time base as the service observes it, and the proofs' reaction time.
 

@@ -51,7 +51,6 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
@@ -60,17 +59,15 @@ from common.ais import ContactTable, LocalFrame
 from common.ais.boxes import ContactBoxes, fix_table, frame_boxes, frame_fixes
 from common.ais.projection import SPHERE_SCALE_HI
 from common.avoidance import AvoidanceState, step
-from common.errors import InvalidArgumentError, ServiceError
+from common.errors import ServiceError
 from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
     wind_from_deg_to_psi,
-    wrap_360,
     wrap_lon_deg,
-    wrap_pi_array_unchecked,
 )
 from common.geodesy import distance_m, enu_from_lonlat
-from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, sub_up
+from common.intervals import sub_up
 from common.messages import (
     MAX_CONTACTS,
     MAX_THREATS,
@@ -89,10 +86,26 @@ from common.messages import (
 )
 from common.traffic.cutoff import Cutoff, unit_vectors
 from common.traffic.decide import decide, fleet_roles, resume_time
-from common.traffic.grouping import partition
+from common.traffic.grouping import frames_of, partition
+from common.traffic.nominal import (
+    NominalChords,
+    NominalSlack,
+    box_mid,
+    nominal_chords,
+    nominal_clearance,
+    nominal_clearance_upto,
+    nominal_one_clearance,
+    nominal_pick,
+    nominal_rows_clearance,
+    nominal_slack,
+    readback_courses,
+    same_choice,
+    slack_chords,
+    window_starts,
+)
 from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
 from common.traffic.params import CycleResult, CycleStats, EngineParams, FleetBoat
-from common.traffic.proofs import WindowedContacts
+from common.traffic.proofs import RowNames, WindowedContacts
 from common.traffic.reach import (
     TINY_MPS,
     Geometry,
@@ -124,8 +137,6 @@ from common.validate import finite_float
 __all__ = [
     "CycleCancelledError",
     "TrafficEngine",
-    "nominal_clearance",
-    "window_starts",
 ]
 
 Array = NDArray[np.float64]
@@ -223,49 +234,6 @@ class _Reach:
     eps: list[float]
 
 
-@dataclass(frozen=True)
-class NominalChords:
-    """Per trajectory, its box midpoints per window (those of :func:`nominal_clearance_pairs`) as one line
-    ``(x0, y0) + tau (vx, vy)``, ``tau`` the time since the first window's start, within ``dev`` of every
-    window's midpoint segment (inf: no bound, the trajectory is never left out); ``span_s`` is the largest
-    ``tau`` of a window's end."""
-
-    x0: Array
-    y0: Array
-    vx: Array
-    vy: Array
-    dev: Array
-    span_s: float
-
-
-@dataclass(frozen=True)
-class _RowNames:
-    """Per row of a verdict matrix, :meth:`TrafficEngine._names` of its columns not proven, for every row at once
-    (:meth:`of`): the MMSIs of row ``r`` are ``names[at[r]:at[r + 1]]``, ascending, each once."""
-
-    names: NDArray[np.int64]
-    at: NDArray[np.intp]
-
-    @classmethod
-    def of(cls, ok: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> Self:
-        """``ok`` (rows, columns), ``mmsi`` per column (:meth:`TrafficEngine._nameable`: -1, none to name)."""
-        rows, cols = ok.shape
-        bad = np.flatnonzero(~ok)
-        got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
-        named = got >= 0
-        # MMSIs lie in [1, MMSI_MAX] (_nameable): one integer key per (row, MMSI), sorted by row then MMSI.
-        key = np.sort((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
-        key = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
-        row_of = key // (MMSI_MAX + 1)
-        at = np.searchsorted(row_of, np.arange(rows + 1)).astype(np.intp)
-        return cls(key - row_of * (MMSI_MAX + 1), at)
-
-    def row(self, r: int) -> list[int]:
-        """The MMSIs of row ``r``."""
-        out: list[int] = self.names[self.at[r] : self.at[r + 1]].tolist()
-        return out
-
-
 @dataclass
 class _Batch:
     """The group's proofs against the AIS contacts (:meth:`TrafficEngine._batched`)."""
@@ -314,8 +282,8 @@ class _Batch:
     # Per row, the MMSIs (ascending, each once) of the AIS contacts its line, its anchor (rows that may anchor)
     # is not proven against (settled in _batched, the fleet columns are not; arrays rather than a list per row:
     # fewer objects for the collector to scan).
-    line_ais_names: _RowNames | None = None
-    anchor_ais_names: _RowNames | None = None
+    line_ais_names: RowNames | None = None
+    anchor_ais_names: RowNames | None = None
     anchor_row: dict[int, int] = field(default_factory=dict)  # row -> its row of anchor_ais_names (may's order)
 
 
@@ -323,567 +291,6 @@ _NO_COLS: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
 # The cycle groups its boats in its own frame within this fraction of cluster_m, then checks cluster_m in each
 # group's frame: the two frames' distances differ by the map's distortion, 1e-3 of 40 km some 300 km away.
 _GROUP_SLACK = 0.99
-
-
-def box_mid(x: Array) -> Array:
-    """``x.mean(axis=-1)`` of boxes (..., 2): the same floats (the mean's sum starts from 0.0, which only turns a
-    sum of -0.0 into 0.0; then one division: tests/unit/test_traffic_nominal.py) at half the cost (no
-    reduction over an axis of two)."""
-    out: Array = x[..., 0] + x[..., 1]
-    out += 0.0
-    out /= 2.0
-    return out
-
-
-@dataclass(frozen=True)
-class NominalSlack:
-    """The nominal clearance's time slack (``EngineParams.nominal_slack_s``, docs/decisions.md §1.3): in window
-    w our midpoint at ``tau`` is compared with the contact's at ``tau + d`` for every ``d`` in ``[lo[w], 0]``,
-    ``lo[w] = -min(slack_s, g_w)`` (``g_w`` the window's start after the cycle time: no contact position before
-    the cycle time is used). Why: the midpoints hold our boat where it is for the whole of its turn (an
-    evasion's ``turn_s`` or ``turn_from_rest_s``, a line from rest until the first window after ``reaction_s +
-    turn_from_rest_s``: 35-120 s) and move it at the middle of its speed range afterwards, while the boat sails
-    on at once (4-7 m/s within 10-20 s of the verdict, measured in the simulator); so it may reach each point
-    of its nominal path that much *earlier*, when the contact was that much earlier on its own track. Against a
-    faster vessel from astern that is the difference between crossing its track after it passed and just
-    ahead of it."""
-
-    lo: Array  # (W,), each <= 0
-    cap_s: float  # slack_s
-
-
-@functools.lru_cache(maxsize=64)
-def nominal_slack(starts_s: tuple[float, ...], slack_s: float) -> NominalSlack | None:
-    """:class:`NominalSlack` of ``slack_s`` seconds for windows starting ``starts_s`` after the cycle time;
-    None for none (the midpoints at their own times)."""
-    if not slack_s > 0.0:
-        return None
-    lo = -np.minimum(slack_s, np.maximum(np.asarray(starts_s, dtype=np.float64), 0.0))
-    lo.setflags(write=False)
-    return NominalSlack(lo, float(slack_s))
-
-
-def slack_chords(con: NominalChords, con_mid_a: Array, slack: NominalSlack | None) -> NominalChords:
-    """The contacts' chords (:func:`nominal_chords`) with ``dev`` grown for ``slack``, so that
-    :func:`nominal_far` with it stays a lower bound of the clearance with that slack: a window's midpoint
-    carried back ``d`` seconds (before the window's start) at its own velocity is within ``dev + |d| |a_w -
-    chord velocity|`` of the chord at that time, ``|d|`` at most ``cap_s``."""
-    if slack is None or con.dev.size == 0:
-        return con
-    with np.errstate(all="ignore"):
-        off = np.hypot(con_mid_a[..., 0] - con.vx[:, None], con_mid_a[..., 1] - con.vy[:, None]).max(axis=1)
-        dev = con.dev + slack.cap_s * off
-    dev[~np.isfinite(dev)] = np.inf
-    return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s)
-
-
-def nominal_clearance(  # noqa: PLR0917
-    own_a: Array,
-    own_b: Array,
-    con_a: Array,
-    con_b: Array,
-    lengths: Sequence[float],
-    slack: NominalSlack | None = None,
-) -> Array:
-    """(K,): per trajectory, the smallest distance over every window and contact between the *midpoints* of
-    the boxes: ``mid(b_w) + s mid(a_w)`` for s in ``[0, L_w]``, own (K, W, 2, 2) against contacts (C, W, 2, 2).
-
-    A heuristic, not a proof (the midpoint is where the model expects a vessel, not where it must be): used
-    only to choose among unproven candidates. ``slack``: our midpoints against the contacts' at their times
-    and up to the slack earlier (:class:`NominalSlack`)."""
-    k, c = own_a.shape[0], con_a.shape[0]
-    return nominal_clearance_pairs(
-        box_mid(own_a),
-        box_mid(own_b),
-        box_mid(con_a),
-        box_mid(con_b),
-        lengths,
-        np.repeat(np.arange(k, dtype=np.intp), c),
-        np.tile(np.arange(c, dtype=np.intp), k),
-        k,
-        slack,
-    )
-
-
-def nominal_clearance_pairs(  # noqa: PLR0917
-    own_mid_a: Array,
-    own_mid_b: Array,
-    con_mid_a: Array,
-    con_mid_b: Array,
-    lengths: Sequence[float],
-    k_of: NDArray[np.intp],
-    c_of: NDArray[np.intp],
-    n_own: int,
-    slack: NominalSlack | None = None,
-    enough_m: float | None = None,
-) -> Array:
-    """(n_own,): :func:`nominal_clearance` over given (trajectory ``k_of[i]``, contact ``c_of[i]``) pairs only,
-    from the boxes' midpoints (own (K, W, 2), contacts (C, W, 2)); ``k_of`` ascending. The same float
-    operations element by element (a sum of two terms, each product rounded, is the same float in either
-    order), so the same floats as :func:`nominal_clearance` of each trajectory against its contacts; a
-    trajectory without a pair: inf. One coordinate at a time, on contiguous arrays
-    (tests/unit/test_traffic_batch.py)."""
-    out = np.full(n_own, np.inf)
-    if k_of.size == 0:
-        return out
-    per_pair = nominal_pair_clearance(own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of, c_of, slack, enough_m)
-    starts = np.flatnonzero(np.r_[True, k_of[1:] != k_of[:-1]])
-    out[k_of[starts]] = np.minimum.reduceat(per_pair, starts)
-    return out
-
-
-def nominal_pair_clearance(  # noqa: PLR0917
-    own_mid_a: Array,
-    own_mid_b: Array,
-    con_mid_a: Array,
-    con_mid_b: Array,
-    lengths: Sequence[float],
-    k_of: NDArray[np.intp],
-    c_of: NDArray[np.intp],
-    slack: NominalSlack | None = None,
-    enough_m: float | None = None,
-) -> Array:
-    """(P,): :func:`nominal_clearance_pairs` of each pair on its own (its minimum over the windows).
-    ``enough_m`` (with a slack): only as far as the choice needs it (:func:`_nominal_min_slack`)."""
-    with np.errstate(all="ignore"):
-        # (P, W, 2): whole rows gathered (a quarter of the strided gathers' time), differences in place.
-        db = own_mid_b.take(k_of, axis=0)
-        db -= con_mid_b.take(c_of, axis=0)
-        ca = con_mid_a.take(c_of, axis=0)
-        da = own_mid_a.take(k_of, axis=0)
-        da -= ca
-        if slack is not None:
-            return _nominal_min_slack(db, da, ca, lengths, slack.lo, enough_m)
-        return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
-
-
-def nominal_rows_clearance(  # noqa: PLR0917
-    own_mid_a: Array,
-    own_mid_b: Array,
-    con_mid_a: Array,
-    con_mid_b: Array,
-    lengths: Sequence[float],
-    ks: NDArray[np.intp],
-    slack: NominalSlack | None = None,
-    enough_m: float | None = None,
-) -> Array:
-    """(K, C): :func:`nominal_pair_clearance` of every pair (trajectory ``ks[i]``, contact j), row i: the same
-    float operations on the same operands, broadcast rather than gathered (tests/unit/test_traffic_nominal.py)."""
-    k, c = ks.size, con_mid_a.shape[0]
-    with np.errstate(all="ignore"):
-        # (K * C, W, 2): both coordinates in one gather and one difference, the same differences.
-        db = (own_mid_b[ks, None] - con_mid_b[None]).reshape(k * c, -1, 2)
-        da = (own_mid_a[ks, None] - con_mid_a[None]).reshape(k * c, -1, 2)
-        if slack is not None:  # (K, C, W, 2) against the contacts' velocities (1, C, W, 2): not copied
-            w = con_mid_a.shape[1]
-            return _nominal_min_slack(
-                db.reshape(k, c, w, 2), da.reshape(k, c, w, 2), con_mid_a[None], lengths, slack.lo, enough_m
-            )
-        per_pair = _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
-    return per_pair.reshape(k, c)
-
-
-def nominal_one_clearance(  # noqa: PLR0917
-    own_mid_a: Array,
-    own_mid_b: Array,
-    con_mid_a: Array,
-    con_mid_b: Array,
-    lengths: Sequence[float],
-    slack: NominalSlack | None = None,
-    enough_m: float | None = None,
-) -> Array:
-    """(C,): :func:`nominal_pair_clearance` of one trajectory (midpoints (W, 2)) against each contact
-    (C, W, 2): the same float operations, broadcast rather than gathered."""
-    with np.errstate(all="ignore"):
-        db = own_mid_b[None] - con_mid_b  # (C, W, 2): both coordinates in one call, the same differences
-        da = own_mid_a[None] - con_mid_a
-        if slack is not None:
-            return _nominal_min_slack(db, da, con_mid_a, lengths, slack.lo, enough_m)
-        return _nominal_min(db[..., 0], db[..., 1], da[..., 0], da[..., 1], lengths)
-
-
-@functools.lru_cache(maxsize=64)
-def _lengths_row(lengths: tuple[float, ...]) -> Array:
-    """A group's window lengths as the (read-only) array :func:`_nominal_min` clips to, made once per tuple."""
-    out = np.asarray(lengths, dtype=np.float64)
-    out.setflags(write=False)
-    return out
-
-
-def _closest_s(px: Array, py: Array, vx: Array, vy: Array, hi: Array | float) -> Array:
-    """Per pair, the time in ``[0, hi]`` at which ``p + s v`` comes closest to 0 (0 for ``v = 0``; NaN kept):
-    the unconstrained minimum ``-p.v / v.v``, clipped as a maximum then a minimum."""
-    vv = vx * vx
-    vv += vy * vy
-    pv = px * vx
-    pv += py * vy
-    np.negative(pv, out=pv)
-    t = np.zeros_like(vv)
-    np.divide(pv, vv, out=t, where=vv > 0.0)
-    np.maximum(t, 0.0, out=t)
-    np.minimum(t, hi, out=t)
-    return t
-
-
-def _nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[float]) -> Array:
-    """Per pair (rows of (P, W)), the smallest distance of ``p + s v`` from 0 over ``s`` in ``[0, L_w]`` and the
-    windows (0 where it is not finite); consumes its arguments. Called per boat falling back, so in few array
-    calls: the clip as a maximum then a minimum (the same floats, NaN kept: tests/unit/test_traffic_nominal.py),
-    the lengths' array made once per group."""
-    hi = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
-    with np.errstate(all="ignore"):
-        t = _closest_s(px, py, vx, vy, hi)
-        vx *= t
-        vx += px
-        vy *= t
-        vy += py
-        d = np.hypot(vx, vy)
-    d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
-    per_pair: Array = np.minimum.reduce(d, axis=1)
-    return per_pair
-
-
-def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float) -> Array:
-    """The smallest ``c + 2 b t + a t**2`` (``a >= 0``, the squared length of ``p + t u``: ``c = |p|**2``, ``b =
-    p.u``, ``a = |u|**2``) over ``t`` in ``[lo, hi]``, elementwise."""
-    t = np.zeros_like(a)
-    np.divide(-b, a, out=t, where=a > 0.0)
-    np.maximum(t, lo, out=t)
-    np.minimum(t, hi, out=t)
-    out: Array = a * t
-    out += 2.0 * b
-    out *= t
-    out += c
-    return out
-
-
-def _nominal_min_slack(  # noqa: PLR0917
-    p: Array, v: Array, c: Array, lengths: Sequence[float], lo: Array, enough_m: float | Array | None = None
-) -> Array:
-    """:func:`_nominal_min` with a time slack (:class:`NominalSlack`): per pair (rows of (P, W, 2): ``p`` the
-    midpoints' difference at the window's start, ``v`` their velocities' difference, ``c`` the contact's
-    velocity; ``lo`` (W,), each <= 0: :class:`NominalSlack`), the smallest ``|p + s v - d c|`` over ``s`` in
-    ``[0, L_w]``, ``d`` in ``[lo_w, 0]`` and the windows (0 where it is not finite). The minimum of a convex
-    function over that rectangle: 0 where ``p + s v - d c`` vanishes inside it, else on one of its four edges,
-    each a segment's closest approach, from the six dot products of ``p``, ``v`` and ``u = -c`` (a heuristic's
-    floats: the squares' rounding, some ulps of ``|p|**2``, is far below what the choice tells apart;
-    tests/unit/test_traffic_slack.py).
-
-    ``enough_m``: only as far as the fallback's choice needs it (:func:`nominal_clearance_upto`): exact where
-    it is below ``enough_m``, at least ``enough_m`` where it is. A pair-window whose edge ``d = 0`` (the
-    midpoints at their own times, computed first as below) is at least ``enough_m + NOMINAL_SLACK_M + |lo_w|
-    |c|`` away is at least ``enough_m`` away over the whole rectangle (the contact moves at most ``|lo_w| |c|``
-    in ``|lo_w|`` seconds): it is left out (inf) rather than computed; every coordinate and velocity times
-    time at most ``NOMINAL_BOUND_M`` there, so the floats' errors are far below the margin. An array
-    ``enough_m`` (P, 1): a bar per pair. Leading axes beyond the pair's broadcast (``c`` of shape (1, C, W, 2)
-    against ``p``, ``v`` of (K, C, W, 2): (K, C) out)."""
-    length = _lengths_row(lengths) if isinstance(lengths, tuple) else np.asarray(lengths, dtype=np.float64)
-    px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
-    cx, cy = c[..., 0], c[..., 1]
-    with np.errstate(all="ignore"):
-        pp = px * px + py * py
-        pv = px * vx + py * vy
-        vv = vx * vx + vy * vy
-        d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
-        skip: NDArray[np.bool_] | None = None
-        if enough_m is not None and d2.size:
-            uu = cx * cx
-            uu += cy * cy  # |u|**2 (u = -c)
-            reach = np.sqrt(uu)
-            reach *= -lo
-            reach += enough_m + NOMINAL_SLACK_M
-            reach *= reach
-            skip = d2 >= reach
-            big = NOMINAL_BOUND_M * NOMINAL_BOUND_M
-            len2 = max(1.0, float(np.max(length * length)))
-            lo2 = max(1.0, float(np.max(lo * lo)))
-            if not (pp.max() <= big and vv.max() * len2 <= big and uu.max() * lo2 <= big):  # (NaN: checked)
-                skip &= (pp <= big) & (vv * (length * length) <= big) & (uu <= big) & (uu * (lo * lo) <= big)
-            shape = d2.shape
-            d_all = np.full(shape, np.inf)
-            idx = np.flatnonzero(~skip)
-            if idx.size == 0:
-                per_all: Array = np.minimum.reduce(d_all, axis=-1)
-                return per_all
-            # The windows kept, gathered by flat index (rows of p, v and c: c's leading axes may be 1s).
-            win = idx % shape[-1]
-            lo, length = lo[win], length[win]
-            pr = p.reshape(-1, 2).take(idx, axis=0)
-            vr = v.reshape(-1, 2).take(idx, axis=0)
-            cf = c.reshape(-1, 2)
-            cr = cf.take(idx if c.shape == p.shape else idx % cf.shape[0], axis=0)
-            px, py, vx, vy, cx, cy = pr[:, 0], pr[:, 1], vr[:, 0], vr[:, 1], cr[:, 0], cr[:, 1]
-            pp, pv, vv, d2 = (x.reshape(-1).take(idx) for x in (pp, pv, vv, d2))
-        ux, uy = -cx, -cy  # p + s v + d u
-        if ux.shape != px.shape:  # (every edge's arrays of the pairs' shape: _quad_min's out)
-            ux, uy = np.broadcast_to(ux, px.shape), np.broadcast_to(uy, px.shape)
-        pu = px * ux + py * uy
-        uu = ux * ux + uy * uy
-        uv = ux * vx + uy * vy
-        if skip is not None:
-            # The other three edges in one _quad_min call (1-D: the same operations element by element; a
-            # minimum is exact and NaN anywhere stays NaN, as edge by edge).
-            zero = np.zeros_like(lo)
-            e2 = _quad_min(
-                np.concatenate((pp + lo * (2.0 * pu + lo * uu), pp, pp + length * (2.0 * pv + length * vv))),
-                np.concatenate((pv + lo * uv, pu, pu + length * uv)),
-                np.concatenate((vv, uu, uu)),
-                np.concatenate((zero, lo, lo)),
-                np.concatenate((length, zero, zero)),
-            )
-            np.minimum(d2, np.minimum.reduce(e2.reshape(3, -1), axis=0), out=d2)
-        else:
-            np.minimum(d2, _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d=lo
-            np.minimum(d2, _quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
-            np.minimum(d2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
-        # Inside: p + s v + d u = 0 solved by Cramer's rule (v, u not parallel).
-        det = vx * uy - vy * ux
-        s_in = (py * ux - px * uy) / det
-        d_in = (px * vy - py * vx) / det
-        inside = (det != 0.0) & (s_in >= 0.0) & (s_in <= length) & (d_in >= lo) & (d_in <= 0.0)
-        np.maximum(d2, 0.0, out=d2)
-        d = np.sqrt(d2)
-    d[inside] = 0.0
-    d[~np.isfinite(d)] = 0.0  # a box without a finite midpoint: no clearance known
-    if skip is not None:
-        d_all.reshape(-1)[idx] = d
-        d = d_all
-    per_pair: Array = np.minimum.reduce(d, axis=-1)
-    return per_pair
-
-
-#: The nominal fallback's pre-filter (:func:`nominal_far`): a pair is left out when its lower bound clears
-#: ``nominal_clear_m`` by this much. Every coordinate, window end and velocity times window length used is
-#: at most ``NOMINAL_BOUND_M`` (else the trajectory gets no bound), so the float errors of the bound and of
-#: :func:`nominal_clearance_pairs`' own arithmetic are some ulps of 1e6 m: below 1e-6 m, far below the slack.
-NOMINAL_SLACK_M = 1.0
-NOMINAL_BOUND_M = 1.0e6
-
-
-def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], lengths: Sequence[float]) -> NominalChords:
-    """:class:`NominalChords` of trajectories given by their box midpoints (N, W, 2) per window starting at
-    ``starts_s`` (the grid's ``g0``) of ``lengths``: the chord from the first window's start to the last one's
-    end, ``dev`` the largest distance of a window's end point (``s = 0`` and ``s = L_w``) from it.
-
-    Why ``dev`` bounds every point: in window w the midpoint is ``mid_b + s mid_a``, s in ``[0, L_w]``, at
-    ``tau = g0_w - g0_0 + s``; its difference from the chord is affine in s, so its length (convex) is
-    largest at an end of the window."""
-    n = mid_a.shape[0]
-    g0 = np.asarray(starts_s, dtype=np.float64)
-    span = np.asarray(lengths, dtype=np.float64)
-    tau0 = g0 - g0[0]
-    tau1 = tau0 + span
-    last = float(tau1[-1]) if tau1.size else 0.0
-    if n == 0 or g0.size == 0:
-        empty = np.zeros(n)
-        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), max(last, 0.0))
-    with np.errstate(all="ignore"):
-        ends = mid_b + mid_a * span[:, None]  # (N, W, 2): each window's midpoint at s = L_w
-        x0 = np.ascontiguousarray(mid_b[:, 0, 0])
-        y0 = np.ascontiguousarray(mid_b[:, 0, 1])
-        if last > 0.0:
-            vx = (ends[:, -1, 0] - x0) / last
-            vy = (ends[:, -1, 1] - y0) / last
-        else:
-            vx, vy = np.zeros(n), np.zeros(n)
-        dev = np.zeros(n)
-        for pts, tau in ((mid_b, tau0), (ends, tau1)):
-            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
-            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
-            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
-        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
-    usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)  # (NaN fails the first: never usable)
-    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), max(float(np.max(tau1)), 0.0))
-
-
-def nominal_far(  # noqa: PLR0917
-    own: NominalChords,
-    con: NominalChords,
-    k_of: NDArray[np.intp],
-    c_of: NDArray[np.intp],
-    enough_m: float,
-    slack: NominalSlack | None = None,
-) -> NDArray[np.bool_]:
-    """(P,): pairs (trajectory ``k_of[i]``, contact ``c_of[i]``) whose :func:`nominal_clearance_pairs`
-    clearance is at least ``enough_m`` for sure: the chords' closest approach over ``[0, span_s]`` less both
-    ``dev`` is at least ``enough_m + NOMINAL_SLACK_M``.
-
-    Why that bounds the clearance from below: at any time of any window, own and contact midpoints are
-    within ``dev`` of their chords (:func:`nominal_chords`), so their distance is at least the chords'
-    distance then, less both ``dev``; the chords' distance is at least their closest approach over every
-    time of the windows. The float arithmetic of both sides errs by far less than the slack (its comment).
-
-    With ``slack`` (``con`` from :func:`slack_chords`): the chords' closest approach with the contact's chord
-    up to ``cap_s`` earlier (:func:`_nominal_min_slack` of the chords, every ``d`` in ``[-cap_s, 0]``: a
-    larger set than the slack's, so a lower bound)."""
-    if slack is not None:
-        return _nominal_far_slack(own, con, k_of, c_of, enough_m, slack)
-    with np.errstate(all="ignore"):
-        px = own.x0[k_of] - con.x0[c_of]
-        py = own.y0[k_of] - con.y0[c_of]
-        vx = own.vx[k_of] - con.vx[c_of]
-        vy = own.vy[k_of] - con.vy[c_of]
-        t = _closest_s(px, py, vx, vy, max(own.span_s, con.span_s))
-        vx *= t
-        px += vx
-        vy *= t
-        py += vy
-        px *= px
-        py *= py
-        px += py  # the squared closest approach
-        reach = own.dev[k_of] + con.dev[c_of]
-        reach += enough_m + NOMINAL_SLACK_M
-        far = np.isfinite(reach) & (reach > 0.0)
-        reach *= reach
-        far &= px >= reach  # NaN: not far
-    return far
-
-
-def _nominal_far_slack(  # noqa: PLR0917
-    own: NominalChords,
-    con: NominalChords,
-    k_of: NDArray[np.intp],
-    c_of: NDArray[np.intp],
-    enough_m: float,
-    slack: NominalSlack,
-) -> NDArray[np.bool_]:
-    """:func:`nominal_far` with a slack. Most pairs are far at their own times by more than the contact's run
-    over the slack (``cap_s |chord velocity|``): far whatever the slack (the chords' closest approach with the
-    slack is at least the one at their own times less that run), found from the chords' closest approach at
-    their own times (as :func:`nominal_far`, on contiguous columns); the rectangle's edges
-    (:func:`_nominal_min_slack`) only for the others. A finite ``reach`` holds both chords usable (each
-    coordinate at most ``NOMINAL_BOUND_M``): the floats' errors are far below ``NOMINAL_SLACK_M``."""
-    span = max(own.span_s, con.span_s)
-    with np.errstate(all="ignore"):
-        reach = own.dev[k_of] + con.dev[c_of]
-        reach += enough_m + NOMINAL_SLACK_M
-        may = np.isfinite(reach) & (reach > 0.0)
-        cvx, cvy = con.vx[c_of], con.vy[c_of]
-        px = own.x0[k_of] - con.x0[c_of]
-        py = own.y0[k_of] - con.y0[c_of]
-        vx = own.vx[k_of] - cvx
-        vy = own.vy[k_of] - cvy
-        t = _closest_s(px, py, vx, vy, span)
-        qx = vx * t
-        qx += px
-        qy = vy * t
-        qy += py
-        qx *= qx
-        qy *= qy
-        qx += qy  # the squared closest approach at their own times
-        run = np.hypot(cvx, cvy)
-        run *= slack.cap_s
-        run += reach
-        run *= run
-        far = may & (qx >= run)  # NaN: not far
-        rest = np.flatnonzero(may & ~far)
-        if rest.size:
-            cv = np.stack([cvx[rest], cvy[rest]], axis=-1)[:, None]  # (R, 1, 2)
-            p = np.stack([px[rest], py[rest]], axis=-1)[:, None]
-            v = np.stack([vx[rest], vy[rest]], axis=-1)[:, None]
-            lo = np.array([-slack.cap_s])
-            d = _nominal_min_slack(p, v, cv, (span,), lo)
-            d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
-            far[rest] = d >= reach[rest]
-    return far
-
-
-def nominal_clearance_upto(  # noqa: PLR0917
-    own_mid_a: Array,
-    own_mid_b: Array,
-    con_mid_a: Array,
-    con_mid_b: Array,
-    lengths: Sequence[float],
-    k_of: NDArray[np.intp],
-    c_of: NDArray[np.intp],
-    n_own: int,
-    enough_m: float,
-    own: NominalChords,
-    con: NominalChords,
-    slack: NominalSlack | None = None,
-) -> Array:
-    """:func:`nominal_clearance_pairs` as far as the fallback's choice needs it: exact where it is below
-    ``enough_m``, at least ``enough_m`` where it is (the pairs :func:`nominal_far` clears left out). The first
-    candidate with ``enough_m`` and, when there is none, every value are the same, so :meth:`_nominal_choice`
-    chooses the same (a minimum of such values keeps both properties: tests/unit/test_traffic_nominal.py).
-    ``slack``: as :func:`nominal_clearance`; ``con``'s ``dev`` must then cover it (:func:`slack_chords`)."""
-    keep = ~nominal_far(own, con, k_of, c_of, enough_m, slack)
-    return nominal_clearance_pairs(
-        own_mid_a, own_mid_b, con_mid_a, con_mid_b, lengths, k_of[keep], c_of[keep], n_own, slack, enough_m
-    )
-
-
-def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array) -> Array:
-    """(M, W, 2, 2): per contact and window w, ``grow(shift(b, a, starts_s[w], starts_s[w]), extra_m)`` (the
-    position box at the window's start widened by the contact's extra safety distance, rounded outward), every
-    window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
-    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0."""
-    t = np.asarray(starts_s, dtype=np.float64)
-    if (t < 0.0).any():
-        raise InvalidArgumentError("starts_s", "window starts must be >= 0")
-    t = t[None, :, None]
-    r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
-    out = np.empty((a.shape[0], t.shape[1], 2, 2))
-    with np.errstate(over="ignore", under="ignore"):
-        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
-        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
-    return out
-
-
-def readback_courses(courses_rad: Array) -> Array:
-    """The courses (paper frame) a verdict gives back: each one's compass degrees as
-    :func:`common.traffic.decide.decide` writes them, read back with :func:`compass_deg_to_theta`; the scalar
-    functions' float operations as arrays (``math.degrees`` and ``math.radians`` are one product by the same
-    constant; the wraps' array forms are theirs: tests/unit/test_traffic_nominal.py). A course that is not
-    finite reads back as NaN (equal to nothing)."""
-    finite = np.isfinite(courses_rad)
-    deg = wrap_360(wrap_360(90.0 - np.where(finite, courses_rad, 0.0) * (180.0 / math.pi)))
-    deg = np.where(deg >= 360.0, 0.0, deg)
-    out: Array = np.where(finite, wrap_pi_array_unchecked(math.pi / 2 - deg * (math.pi / 180.0)), np.nan)
-    return out
-
-
-def nominal_pick(clear: Array, enough_m: float) -> int:
-    """The fallback's choice among candidates of clearances ``clear``: the first with ``enough_m``, else the
-    first with the largest."""
-    enough = clear >= enough_m
-    first = int(enough.argmax())  # (the first True, if any)
-    return first if enough[first] else int(np.argmax(clear))
-
-
-def same_choice(upper: Array, floor: float, enough_m: float) -> bool:
-    """Whether :func:`nominal_pick` gives ``k = nominal_pick(upper)`` for every clearance vector ``c`` with
-    ``c <= upper`` (elementwise: each a minimum over ``upper``'s contacts and some others) and ``c[k] >=
-    floor``.
-
-    With enough in ``upper[k]``: every candidate before k is below ``enough_m`` in ``upper``, so in ``c``; k
-    stays chosen if ``floor`` is enough. Without: nothing has enough in ``c`` either, and k stays the first
-    largest if ``floor`` is above every earlier ``upper`` and not below any later one."""
-    k = nominal_pick(upper, enough_m)
-    if upper[k] >= enough_m:
-        return bool(floor >= enough_m)
-    return bool((upper[:k] < floor).all() and (upper[k + 1 :] <= floor).all())
-
-
-def _frames_of(lat_deg: Array, lon_deg: Array, groups: Sequence[NDArray[np.intp]]) -> list[LocalFrame]:
-    """:meth:`TrafficEngine.frame_for` of each group of boats (``groups``: indices into the positions
-    ``lat_deg``, ``lon_deg``), the same floats: the groups of one size at once, each row reduced as the
-    one-dimensional array of its group is (numpy's pairwise sum along a contiguous row), the elementwise
-    functions per entry."""
-    out: list[LocalFrame | None] = [None] * len(groups)
-    sizes = np.array([g.size for g in groups], dtype=np.intp)
-    for size in np.unique(sizes).tolist():
-        which = np.flatnonzero(sizes == size).tolist()
-        if size == 0:
-            raise InvalidArgumentError("groups", "a group holds no boat")
-        at = np.stack([groups[k] for k in which]).reshape(len(which), size)
-        lat = np.mean(lat_deg[at], axis=1)
-        lon_r = np.radians(lon_deg[at])
-        sin_sum, cos_sum = np.sin(lon_r).sum(axis=1), np.cos(lon_r).sum(axis=1)
-        for k, la, sn, cs in zip(which, lat.tolist(), sin_sum.tolist(), cos_sum.tolist(), strict=True):
-            lon = math.degrees(math.atan2(sn, cs))
-            out[k] = LocalFrame.from_deg(la, max(-180.0, min(180.0, lon)))
-    return [f for f in out if f is not None]
 
 
 class TrafficEngine:
@@ -1184,7 +591,7 @@ class TrafficEngine:
         while todo:
             part, radius = todo.pop()
             found = [part[g] for g in partition(xy[part], radius)]
-            local = _frames_of(lat_deg, lon_deg, found)
+            local = frames_of(lat_deg, lon_deg, found)
             members = np.concatenate(found)
             origins = np.array([f.origin for f in local], dtype=np.float64).reshape(len(found), 2)
             d = enu_from_lonlat(np.repeat(origins, [g.size for g in found], axis=0), lonlat[members])
@@ -1774,9 +1181,9 @@ class TrafficEngine:
                 batch.own_a, batch.own_b = line_a, line_b
             batch.named = batch.mmsi >= 0
             ais_mmsi = batch.mmsi[: g.m_ais]
-            batch.line_ais_names = _RowNames.of(ok_line[:, : g.m_ais], ais_mmsi)
+            batch.line_ais_names = RowNames.of(ok_line[:, : g.m_ais], ais_mmsi)
             if may:
-                batch.anchor_ais_names = _RowNames.of(anchor_ais_rows, ais_mmsi)
+                batch.anchor_ais_names = RowNames.of(anchor_ais_rows, ais_mmsi)
                 batch.anchor_row = {r: n for n, r in enumerate(may)}
         return batch
 

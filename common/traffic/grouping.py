@@ -24,12 +24,16 @@ decision order (docs/traffic.md §3.11.i).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
+from common.ais import LocalFrame
 from common.errors import InvalidArgumentError
 
-__all__ = ["GAP_FRACTION", "partition"]
+__all__ = ["GAP_FRACTION", "frames_of", "partition"]
 
 Array = NDArray[np.float64]
 
@@ -117,3 +121,24 @@ def partition(xy: Array, radius_m: float) -> list[NDArray[np.intp]]:
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
     out.sort(key=lambda g: int(g[0]))
     return out
+
+
+def frames_of(lat_deg: Array, lon_deg: Array, groups: Sequence[NDArray[np.intp]]) -> list[LocalFrame]:
+    """The engine's ``frame_for`` of each group of boats (``groups``: indices into the positions
+    ``lat_deg``, ``lon_deg``), the same floats: the groups of one size at once, each row reduced as the
+    one-dimensional array of its group is (numpy's pairwise sum along a contiguous row), the elementwise
+    functions per entry."""
+    out: list[LocalFrame | None] = [None] * len(groups)
+    sizes = np.array([g.size for g in groups], dtype=np.intp)
+    for size in np.unique(sizes).tolist():
+        which = np.flatnonzero(sizes == size).tolist()
+        if size == 0:
+            raise InvalidArgumentError("groups", "a group holds no boat")
+        at = np.stack([groups[k] for k in which]).reshape(len(which), size)
+        lat = np.mean(lat_deg[at], axis=1)
+        lon_r = np.radians(lon_deg[at])
+        sin_sum, cos_sum = np.sin(lon_r).sum(axis=1), np.cos(lon_r).sum(axis=1)
+        for k, la, sn, cs in zip(which, lat.tolist(), sin_sum.tolist(), cos_sum.tolist(), strict=True):
+            lon = math.degrees(math.atan2(sn, cs))
+            out[k] = LocalFrame.from_deg(la, max(-180.0, min(180.0, lon)))
+    return [f for f in out if f is not None]

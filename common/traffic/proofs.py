@@ -21,14 +21,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Self
 
 import numpy as np
 from numpy.typing import NDArray
 
 from common.collision import PreparedContacts, collision_free, unproven_calls, unproven_pairs
 from common.intervals import mul_out
+from common.messages import MMSI_MAX
 
-__all__ = ["DENSE_PAIRS", "NEAR_PAIRS", "ROWS_DENSE_PAIRS", "WindowedContacts"]
+__all__ = ["DENSE_PAIRS", "NEAR_PAIRS", "ROWS_DENSE_PAIRS", "RowNames", "WindowedContacts"]
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -308,3 +310,32 @@ class WindowedContacts:
         pos = np.minimum(np.searchsorted(idx[order], owners), idx.size - 1)
         hit = idx[order][pos] == owners
         ok[np.flatnonzero(hit), order[pos[hit]]] = True
+
+
+@dataclass(frozen=True)
+class RowNames:
+    """Per row of a verdict matrix, the engine's threat names of its columns not proven, for every row at once
+    (:meth:`of`): the MMSIs of row ``r`` are ``names[at[r]:at[r + 1]]``, ascending, each once."""
+
+    names: NDArray[np.int64]
+    at: NDArray[np.intp]
+
+    @classmethod
+    def of(cls, ok: NDArray[np.bool_], mmsi: NDArray[np.int64]) -> Self:
+        """``ok`` (rows, columns), ``mmsi`` per column (the engine's nameable MMSIs: -1, none to name)."""
+        rows, cols = ok.shape
+        bad = np.flatnonzero(~ok)
+        got = mmsi[bad % cols] if cols else np.zeros(0, dtype=np.int64)
+        named = got >= 0
+        # MMSIs lie in [1, MMSI_MAX] (the engine names only those): one integer key per (row, MMSI), sorted
+        # by row then MMSI.
+        key = np.sort((bad[named] // max(cols, 1)).astype(np.int64) * (MMSI_MAX + 1) + got[named])
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])] if key.size else key
+        row_of = key // (MMSI_MAX + 1)
+        at = np.searchsorted(row_of, np.arange(rows + 1)).astype(np.intp)
+        return cls(key - row_of * (MMSI_MAX + 1), at)
+
+    def row(self, r: int) -> list[int]:
+        """The MMSIs of row ``r``."""
+        out: list[int] = self.names[self.at[r] : self.at[r + 1]].tolist()
+        return out

@@ -17,7 +17,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.engine import _RowNames, nominal_clearance, nominal_clearance_pairs
+from common.traffic.nominal import nominal_clearance, nominal_clearance_pairs
+from common.traffic.proofs import RowNames
 from tests.unit.test_traffic_engine import ais, mission, status
 
 
@@ -312,14 +313,14 @@ def test_nominal_clearance_pairs_give_the_broadcast_floats(seed: int) -> None:
     proven=st.sampled_from([0.0, 0.5, 0.9, 1.0]),
 )
 def test_row_names_are_each_rows_names(seed: int, rows: int, cols: int, proven: float) -> None:
-    # The threats of every row at once (_RowNames) are those of the row alone (_names): ascending, each MMSI
+    # The threats of every row at once (RowNames) are those of the row alone (_names): ascending, each MMSI
     # once (contacts of one MMSI repeated), the columns without a nameable MMSI (-1) left out.
     rng = np.random.default_rng(seed)
     ok = rng.random((rows, cols)) < proven
     mmsi = TrafficEngine._nameable(
         [int(m) if m > 0 else None for m in rng.choice([-1, 7, 123456789, 999999999, 2**31, 0, 42], size=cols)], 0
     )
-    names = _RowNames.of(ok, mmsi)
+    names = RowNames.of(ok, mmsi)
     got = [names.row(r) for r in range(rows)]
     assert got == [TrafficEngine._names(~ok[r], mmsi) for r in range(rows)]
     assert all(type(m) is int for names in got for m in names)

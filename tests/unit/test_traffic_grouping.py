@@ -15,8 +15,7 @@ from common.errors import InvalidArgumentError
 from common.geodesy import distance_m, lonlat_from_enu
 from common.messages import BoatStatus
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.engine import _frames_of
-from common.traffic.grouping import GAP_FRACTION, partition
+from common.traffic.grouping import GAP_FRACTION, frames_of, partition
 from tests.unit.test_openwater import _count_fast_path
 from tests.unit.test_traffic_batch import _moved
 from tests.unit.test_traffic_engine import ais, mission, status
@@ -225,7 +224,7 @@ def test_window_starts_equals_grow_of_shift_per_window(seed: int, scale: float) 
     outward-rounded ``grow(shift(b, a, g0, g0), extra)`` of each window (common/box.py, tested against exact
     arithmetic in tests/unit/test_box.py)."""
     from common.box import grow, shift
-    from common.traffic.engine import window_starts
+    from common.traffic.nominal import window_starts
     from common.traffic.reach import time_grid
 
     rng = np.random.default_rng(seed)
@@ -280,5 +279,5 @@ def test_frames_of_many_groups_equal_frame_for_of_each(seed: int, sizes: list[in
     groups = [np.sort(g) for g in np.split(perm, np.cumsum(sizes)[:-1])]
     lat_deg = np.array([b.status.lat_deg for b in mine])
     lon_deg = np.array([b.status.lon_deg for b in mine])
-    got = _frames_of(lat_deg, lon_deg, groups)
+    got = frames_of(lat_deg, lon_deg, groups)
     assert got == [eng.frame_for([mine[i] for i in g.tolist()]) for g in groups]

@@ -22,14 +22,14 @@ from hypothesis import strategies as st
 from common.frames import compass_deg_to_theta
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import _compass
-from common.traffic.engine import (
+from common.traffic.nominal import (
     NOMINAL_BOUND_M,
-    _nominal_min,
     box_mid,
     nominal_chords,
     nominal_clearance_pairs,
     nominal_clearance_upto,
     nominal_far,
+    nominal_min,
     nominal_one_clearance,
     nominal_pair_clearance,
     nominal_pick,
@@ -290,7 +290,7 @@ def test_box_midpoints_are_the_means_floats(values: list[float]) -> None:
 
 
 def _reference_min(px: np.ndarray, py: np.ndarray, vx: np.ndarray, vy: np.ndarray, lengths: Any) -> np.ndarray:
-    """_nominal_min written plainly (np.clip, ndarray.min): what its fewer array calls must equal."""
+    """nominal_min written plainly (np.clip, ndarray.min): what its fewer array calls must equal."""
     with np.errstate(all="ignore"):
         vv = vx * vx + vy * vy
         t = np.zeros_like(vv)
@@ -313,7 +313,7 @@ def test_nominal_min_is_the_plain_formulas_floats(seed: int, p: int, w: int, as_
     lengths = [float(x) for x in rng.uniform(10.0, 120.0, w)]
     px, py, vx, vy = args
     want = _reference_min(px.copy(), py.copy(), vx.copy(), vy.copy(), lengths)
-    got = _nominal_min(px.copy(), py.copy(), vx.copy(), vy.copy(), lengths if as_list else tuple(lengths))
+    got = nominal_min(px.copy(), py.copy(), vx.copy(), vy.copy(), lengths if as_list else tuple(lengths))
     assert np.array_equal(got, want)
     assert np.array_equal(np.signbit(got), np.signbit(want))
 

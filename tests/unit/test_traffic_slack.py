@@ -11,12 +11,12 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from common.traffic.engine import (
-    _nominal_min_slack,
+from common.traffic.nominal import (
     nominal_chords,
     nominal_clearance_pairs,
     nominal_clearance_upto,
     nominal_far,
+    nominal_min_slack,
     nominal_one_clearance,
     nominal_pair_clearance,
     nominal_pick,
@@ -47,7 +47,7 @@ def test_the_clearance_is_the_minimum_over_the_rectangle(seed: int, slack_s: flo
     c[par] = 0.5 * v[par]  # parallel: no single point inside
     slack = nominal_slack(starts, slack_s)
     assert slack is not None
-    got = _nominal_min_slack(p.copy(), v.copy(), c.copy(), lengths, slack.lo)
+    got = nominal_min_slack(p.copy(), v.copy(), c.copy(), lengths, slack.lo)
     best = np.full(n, np.inf)
     bound = np.zeros(n)
     for w, length in enumerate(lengths):

@@ -18,7 +18,7 @@ from common.avoidance import AvoidanceState
 from common.messages import Action
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import decide
-from common.traffic.engine import nominal_clearance
+from common.traffic.nominal import nominal_clearance
 from common.traffic.reach import line_traj, time_grid
 from tests.unit.test_traffic_engine import ais, engine, status, verdict
 
