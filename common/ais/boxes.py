@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
 from operator import attrgetter
 from typing import ClassVar, Protocol, Self, runtime_checkable
@@ -177,22 +177,15 @@ def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike
     0 (pi) mod 2 pi, ``sin`` +1 (-1) only if it contains pi/2 (3 pi/2), else its extremes are at the arc's
     ends. With ``s >= 0`` the product's bounds are ``hi * min`` or ``lo * min`` by the sign of ``min``
     (likewise for max). The result is widened by 1e-12 (1 + hi) against rounding of cos/sin.
+
+    From :data:`SECTOR_MANY_MIN` entries on (a fix table's 10,000 contacts) the arcs' extremes are those of
+    :func:`_arc_extremes_many`: the same floats, fewer passes.
     """
     s_lo, s_hi, t0, w = np.broadcast_arrays(
         *(np.asarray(v, dtype=np.float64) for v in (speed_lo, speed_hi, theta_lo_rad, width_rad))
     )
-    full = w >= _TWO_PI
-    t1 = t0 + w
-    c0, c1, n0, n1 = np.cos(t0), np.cos(t1), np.sin(t0), np.sin(t1)
-
-    def contains(angle: float) -> NDArray[np.bool_]:
-        out: NDArray[np.bool_] = full | (np.remainder(angle - t0, _TWO_PI) <= w)
-        return out
-
-    cos_hi = np.where(contains(0.0), 1.0, np.maximum(c0, c1))
-    cos_lo = np.where(contains(math.pi), -1.0, np.minimum(c0, c1))
-    sin_hi = np.where(contains(0.5 * math.pi), 1.0, np.maximum(n0, n1))
-    sin_lo = np.where(contains(1.5 * math.pi), -1.0, np.minimum(n0, n1))
+    many = _arc_extremes_many if t0.size >= SECTOR_MANY_MIN else _arc_extremes
+    cos_lo, cos_hi, sin_lo, sin_hi = many(t0, w)
     out = np.empty((*s_lo.shape, 2, 2))
     with np.errstate(over="ignore", under="ignore"):
         # The pad covers cos and sin (within 1e-16 relative); the products and the widening round outward.
@@ -202,6 +195,70 @@ def sector_box(speed_lo: ArrayLike, speed_hi: ArrayLike, theta_lo_rad: ArrayLike
         out[..., 1, 0] = fast_sub_down(fast_mul_down(np.where(sin_lo < 0, s_hi, s_lo), sin_lo), pad)
         out[..., 1, 1] = fast_add_up(fast_mul_up(np.where(sin_hi > 0, s_hi, s_lo), sin_hi), pad)
     return out
+
+
+#: From this many arcs on, :func:`sector_box` takes :func:`_arc_extremes_many` (below, its few extra passes
+#: cost more than they save).
+SECTOR_MANY_MIN = 512
+# The axis directions an arc may contain: cos is 1 at 0 and -1 at pi, sin 1 at pi/2 and -1 at 3 pi/2.
+_AXES = (0.0, math.pi, 0.5 * math.pi, 1.5 * math.pi)
+
+
+def _arc_extremes(
+    t0: Array, w: Array, mod: Callable[[Array], Array] | None = None
+) -> tuple[Array, Array, Array, Array]:
+    """``(cos_lo, cos_hi, sin_lo, sin_hi)`` over each arc ``[t0, t0 + w]`` (:func:`sector_box`): -1 or 1 where
+    the arc contains the axis direction (``(angle - t0) mod 2 pi <= w``, the modulo ``mod``, numpy's remainder
+    if None), else the extreme of the arc's ends."""
+    full = w >= _TWO_PI
+    t1 = t0 + w
+    c0, c1, n0, n1 = np.cos(t0), np.cos(t1), np.sin(t0), np.sin(t1)
+
+    def contains(angle: float) -> NDArray[np.bool_]:
+        d = angle - t0
+        out: NDArray[np.bool_] = full | ((np.remainder(d, _TWO_PI) if mod is None else mod(d)) <= w)
+        return out
+
+    zero, pi, north, south = _AXES
+    cos_hi = np.where(contains(zero), 1.0, np.maximum(c0, c1))
+    cos_lo = np.where(contains(pi), -1.0, np.minimum(c0, c1))
+    sin_hi = np.where(contains(north), 1.0, np.maximum(n0, n1))
+    sin_lo = np.where(contains(south), -1.0, np.minimum(n0, n1))
+    return cos_lo, cos_hi, sin_lo, sin_hi
+
+
+def _mod_2pi_near(d: Array) -> Array:
+    """``np.remainder(d, 2 pi)`` (the float ``2 pi``) for ``d`` in ``[-2 pi, 4 pi)``, up to the sign of a zero
+    result: numpy takes ``fmod(d, 2 pi)`` (exact), then adds ``2 pi`` to a negative one. ``fmod`` is ``d`` itself
+    for ``|d| < 2 pi`` and the exact difference ``d - 2 pi`` for ``d`` in ``[2 pi, 4 pi)`` (Sterbenz's lemma), a
+    zero at ``d = -2 pi`` or ``2 pi``; so one rounded addition below 0, one exact subtraction at or above 2 pi,
+    else ``d``: the same floats without fmod (a quarter of its cost)."""
+    out: Array = np.where(d < 0.0, d + _TWO_PI, np.where(d >= _TWO_PI, d - _TWO_PI, d))
+    return out
+
+
+def _arc_extremes_many(t0: Array, w: Array) -> tuple[Array, Array, Array, Array]:
+    """:func:`_arc_extremes`, the same floats: cos and sin only of the arcs short of the full circle (a full one
+    contains every axis direction: its extremes are -1 and 1 whatever its ends), and for ``|t0| <= 4`` (the
+    differences ``angle - t0`` of the axis directions in ``[-4, 4 + 3 pi / 2]``) the modulo of
+    :func:`_mod_2pi_near`. cos and sin are elementwise: an entry's float does not depend on the array around it."""
+    shape = t0.shape
+    t0, w = t0.reshape(-1), w.reshape(-1)
+    part = np.flatnonzero(~(w >= _TWO_PI))  # NaN widths too: their ends decide (NaN), as in _arc_extremes
+    if part.size == t0.size:
+        tp, wp = t0, w
+    else:
+        tp, wp = t0[part], w[part]
+    mod = _mod_2pi_near if bool((np.abs(tp) <= 4.0).all()) else None
+    got = _arc_extremes(tp, wp, mod)
+    if part.size == t0.size:
+        return tuple(x.reshape(shape) for x in got)  # type: ignore[return-value]  # four arrays
+    out = []
+    for x, full_value in zip(got, (-1.0, 1.0, -1.0, 1.0), strict=True):
+        y = np.full(t0.size, full_value)
+        y[part] = x
+        out.append(y.reshape(shape))
+    return out[0], out[1], out[2], out[3]
 
 
 def course_sector(cog_deg: ArrayLike, half_width_deg: ArrayLike) -> tuple[Array, Array]:
@@ -706,16 +763,28 @@ def _derive(f: _Reported, class_b: NDArray[np.bool_], moves: NDArray[np.bool_], 
     interval = _intervals(f.msg_type, class_b, f.sog, f.nav)
     # 3. the position radius before the map's length scale.
     res_rad = np.radians(f.res_deg)
-    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
     lon_r, lat_r = np.radians(lon), np.radians(lat)
+    cos_lat = np.cos(lat_r)  # one cos of each latitude for the quantum and the unit vector
+    quantum_m = np.hypot(RHO_M * res_rad, RHO_M * cos_lat * res_rad)
+    # The radius' first term takes four values (accuracy flag, swing or not): each rounded once, the same floats.
+    pair = 2 * f.accuracy_high.astype(np.intp) + (aton & moves)
+    acc4 = np.array([p.accuracy_low_m, p.accuracy_low_m, p.accuracy_high_m, p.accuracy_high_m])
+    swing4 = np.array([0.0, p.aton_swing_m, 0.0, p.aton_swing_m])
+    r_gnss = mul_up(SPHERE_SCALE_HI, add_up(acc4, swing4))[pair]
     a0, s_hi_map, top, afar = _speeds(f, vmax, np.zeros(len(lat), dtype=bool), p)
+    unit = np.empty((len(lat), 3))
+    unit[:, 0] = cos_lat * np.cos(lon_r)
+    unit[:, 1] = cos_lat * np.sin(lon_r)
+    unit[:, 2] = np.sin(lat_r)
+    lonlat = np.empty((len(lat), 2))
+    lonlat[:, 0], lonlat[:, 1] = lon_r, lat_r
     return _Derived(
-        lonlat=np.stack([lon_r, lat_r], axis=-1),
-        unit=np.stack([np.cos(lat_r) * np.cos(lon_r), np.cos(lat_r) * np.sin(lon_r), np.sin(lat_r)], axis=-1),
+        lonlat=lonlat,
+        unit=unit,
         vmax=vmax,
         thr=np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval)),
         swing2=2.0 * (acc_m + swing),
-        r_pos0=add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m),
+        r_pos0=add_up(r_gnss, quantum_m),
         a0=a0,
         s_hi_map=s_hi_map,
         top=top,

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
 import pyais
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
@@ -22,11 +23,13 @@ from common.ais import ContactTable, LocalFrame, TableParams
 from common.ais.boxes import (
     _MAX_RANGE_M,
     _RANGE_SCALE,
+    SECTOR_MANY_MIN,
     BoxParams,
     ContactBoxes,
     FixTable,
     _dead_reckoning,
     _empty,
+    _mod_2pi_near,
     contact_boxes,
     contact_extent_m,
     course_sector,
@@ -522,3 +525,80 @@ def test_dead_reckoning_is_mul_bounds(a: list[tuple[float, float]], d: list[tupl
     want = mul_bounds(a_lo, a_hi, d_lo, d_hi)
     for x, y in zip(got, want, strict=True):
         assert x.tobytes() == y.tobytes()
+
+
+# ----------------------------------------------------------------------------------------------------------
+# sector_box on many arcs (a fix table's): the floats of its plain form.
+
+
+def _plain_sector_box(s_lo: np.ndarray, s_hi: np.ndarray, t0: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """sector_box as one pass over every arc: cos and sin of every end, numpy's remainder for every axis."""
+    full = w >= _TWO_PI
+    t1 = t0 + w
+    c0, c1, n0, n1 = np.cos(t0), np.cos(t1), np.sin(t0), np.sin(t1)
+
+    def contains(angle: float) -> np.ndarray:
+        out: np.ndarray = full | (np.remainder(angle - t0, _TWO_PI) <= w)
+        return out
+
+    cos_hi = np.where(contains(0.0), 1.0, np.maximum(c0, c1))
+    cos_lo = np.where(contains(math.pi), -1.0, np.minimum(c0, c1))
+    sin_hi = np.where(contains(0.5 * math.pi), 1.0, np.maximum(n0, n1))
+    sin_lo = np.where(contains(1.5 * math.pi), -1.0, np.minimum(n0, n1))
+    out = np.empty((*s_lo.shape, 2, 2))
+    with np.errstate(over="ignore", under="ignore"):
+        pad = np.nextafter(1e-12 * np.nextafter(1.0 + s_hi, np.inf), np.inf)
+        for k, (lo, hi) in enumerate(((cos_lo, cos_hi), (sin_lo, sin_hi))):
+            out[..., k, 0] = np.nextafter(np.nextafter(np.where(lo < 0, s_hi, s_lo) * lo, -np.inf) - pad, -np.inf)
+            out[..., k, 1] = np.nextafter(np.nextafter(np.where(hi > 0, s_hi, s_lo) * hi, np.inf) + pad, np.inf)
+    return out
+
+
+# Angles where the axis differences land on the modulo's edges: -2 pi, 0, 2 pi (t0 = axis -+ 2 pi, axis).
+_EDGES = [a + s for a in (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi) for s in (-_TWO_PI, 0.0, _TWO_PI)]
+_ANGLE = st.one_of(
+    st.floats(-4.0, 4.0),
+    st.floats(-20.0, 20.0),
+    st.sampled_from([x for e in _EDGES for x in (e, math.nextafter(e, -math.inf), math.nextafter(e, math.inf))]),
+)
+_WIDTH = st.one_of(
+    st.floats(0.0, 7.0),
+    st.sampled_from([0.0, _TWO_PI, math.nextafter(_TWO_PI, 0.0), 2.0 * _TWO_PI, math.nan]),
+)
+
+
+@given(
+    arcs=st.lists(st.tuples(st.floats(0.0, 30.0), st.floats(0.0, 5.0), _ANGLE, _WIDTH), min_size=1, max_size=40),
+    n=st.sampled_from([512, 700, 2048]),
+    shuffle=st.integers(0, 2**32 - 1),
+)
+def test_sector_box_of_many_arcs_is_the_plain_one(
+    arcs: list[tuple[float, float, float, float]], n: int, shuffle: int
+) -> None:
+    """Bit for bit (NaN widths, full circles, arcs whose axis differences fall on -2 pi, 0, 2 pi, ends beyond
+    the near modulo's range), in arrays long enough for sector_box's many-arcs path."""
+    rng = np.random.default_rng(shuffle)
+    rows = np.array(arcs)[rng.integers(0, len(arcs), n)]
+    s_lo, s_hi, t0, w = rows[:, 0], rows[:, 0] + rows[:, 1], rows[:, 2], rows[:, 3]
+    assert t0.size >= SECTOR_MANY_MIN
+    got, want = sector_box(s_lo, s_hi, t0, w), _plain_sector_box(s_lo, s_hi, t0, w)
+    assert got.tobytes() == want.tobytes()
+    # Two-dimensional: the same floats as row by row.
+    got2 = sector_box(s_lo.reshape(2, -1), s_hi.reshape(2, -1), t0.reshape(2, -1), w.reshape(2, -1))
+    assert got2.reshape(-1, 2, 2).tobytes() == want.tobytes()
+
+
+@given(st.lists(st.floats(-_TWO_PI, 2.0 * _TWO_PI, exclude_max=True), min_size=1, max_size=50))
+@example([-_TWO_PI, _TWO_PI, 0.0, -0.0, math.nextafter(0.0, -1.0), math.nextafter(2.0 * _TWO_PI, 0.0)])
+@example([math.nextafter(_TWO_PI, 0.0), math.nextafter(-_TWO_PI, 0.0), -1e-300, 4.0 + 1.5 * math.pi])
+def test_the_near_modulo_is_numpys_remainder_and_within_half_an_ulp_of_the_exact(d: list[float]) -> None:
+    """_mod_2pi_near against np.remainder (the same floats, a zero's sign aside) and against exact rational
+    arithmetic: the float 2 pi's exact multiple taken off, then rounded to nearest (within half an ulp)."""
+    x = np.array(d)
+    got, want = _mod_2pi_near(x), np.remainder(x, _TWO_PI)
+    assert np.array_equal(got, want)
+    two_pi = Fraction(_TWO_PI)
+    for g, v in zip(got.tolist(), d, strict=True):
+        exact = Fraction(v) % two_pi  # in [0, 2 pi)
+        ulp = Fraction(math.ulp(g)) if g else Fraction(0)
+        assert abs(Fraction(g) - exact) <= ulp / 2 or (g == _TWO_PI and exact + ulp / 2 >= two_pi)
