@@ -545,7 +545,11 @@ def trusted_contacts(
 ) -> list[Contact]:
     """``trusted(Contact, ...)`` of every row ``(mmsi, lat_deg, lon_deg, sog_mps, cog_deg, age_s, a_mps, b_m,
     name)``, each with its ``trusted(ContactBox, ...)`` in the frame at ``origin_*`` and ``t0``: the same models
-    (the same fields, the same caller's guarantee), a snapshot's thousands in one loop without a call each."""
+    (the same fields, the same caller's guarantee), a snapshot's thousands in one loop without a call each.
+
+    The contacts share one fields-set (every field of a Contact), their boxes another: the models are frozen,
+    so pydantic never adds to it (assignment raises first; a copy copies it), and it holds every field already.
+    A copy per model is 40 % of the loop's time."""
     new, set_dict, set_fields, set_extra, set_private = _new, _set_dict, _set_fields, _set_extra, _set_private
     contact_fields, box_fields = set(_CONTACT_FIELDS), set(_BOX_FIELDS)
     out: list[Contact] = []
@@ -556,7 +560,7 @@ def trusted_contacts(
             box,
             {"origin_lat_deg": origin_lat_deg, "origin_lon_deg": origin_lon_deg, "t0": t0, "a_mps": a_mps, "b_m": b_m},
         )
-        set_fields(box, box_fields.copy())
+        set_fields(box, box_fields)
         set_extra(box, None)
         set_private(box, None)
         contact = new(Contact)
@@ -573,7 +577,7 @@ def trusted_contacts(
                 "name": name,
             },
         )
-        set_fields(contact, contact_fields.copy())
+        set_fields(contact, contact_fields)
         set_extra(contact, None)
         set_private(contact, None)
         append(contact)

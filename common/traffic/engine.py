@@ -46,7 +46,6 @@ statuses (the service counts it), NMEA goes through the :class:`common.ais.Conta
 """
 
 import functools
-import itertools
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -64,7 +63,6 @@ from common.frames import (
     compass_deg_to_theta,
     latlon_deg_to_lonlat_rad,
     wind_from_deg_to_psi,
-    wrap_lon_deg,
 )
 from common.geodesy import distance_m, enu_from_lonlat
 from common.intervals import sub_up
@@ -75,13 +73,9 @@ from common.messages import (
     MMSI_MAX,
     Action,
     BoatStatus,
-    Contact,
-    ContactBox,
-    ContactSnapshot,
     Mission,
     SafetyVerdict,
     trusted,
-    trusted_contacts,
     wire_ais_name,
 )
 from common.traffic.cutoff import Cutoff, unit_vectors
@@ -132,6 +126,7 @@ from common.traffic.reach import (
     windows_many,
 )
 from common.traffic.shard import in_shard
+from common.traffic.snapshot import shown, snapshot_of
 from common.validate import finite_float
 
 __all__ = [
@@ -464,16 +459,16 @@ class TrafficEngine:
         # The contacts in the cycle's frame (its range test): counted, and the nearest boxed for the snapshot.
         seen = frame_fixes(fixes, frame=frame, horizon_s=p.horizon_s)
         stats.contacts = len(seen) - int(np.isin(seen.mmsi, fresh_arr).sum())
-        shown = self._shown(seen.position_m, seen.mmsi)
-        rows = np.sort(shown)
-        snapshot = self._snapshot_of(
+        chosen = shown(seen.position_m, seen.mmsi)
+        rows = np.sort(chosen)
+        snapshot = snapshot_of(
             t,
             frame,
             seen.boxes(rows),
-            np.searchsorted(rows, shown),
+            np.searchsorted(rows, chosen),
             [
                 None if (c := fixes.contacts[k]).name is None else wire_ais_name(c.name)
-                for k in seen.contact[shown].tolist()
+                for k in seen.contact[chosen].tolist()
             ],
         )
         stats.snapshot_truncated = max(0, len(seen) - MAX_CONTACTS)
@@ -1946,94 +1941,3 @@ class TrafficEngine:
         out[m_ais:] = [-1 if m is None else m for m in mmsi[m_ais:]]
         out[(out < 1) | (out > MMSI_MAX)] = -1
         return out
-
-    @staticmethod
-    def _shown(position_m: Array, mmsi: NDArray[np.int64]) -> NDArray[np.intp]:
-        """The contacts a snapshot shows (indices, in its order): at most MAX_CONTACTS, the nearest to the frame's
-        origin first, only those whose MMSI the schema can carry (see _names; they are still proven against)."""
-        if not len(mmsi):
-            return np.zeros(0, dtype=np.intp)
-        order = np.argsort(np.hypot(position_m[:, 0], position_m[:, 1]))
-        ids = np.asarray(mmsi, dtype=np.int64)[order]
-        out: NDArray[np.intp] = order[(ids >= 1) & (ids <= MMSI_MAX)][:MAX_CONTACTS]
-        return out
-
-    @staticmethod
-    def _snapshot(t: float, frame: LocalFrame, ais: ContactBoxes, table: ContactTable) -> tuple[ContactSnapshot, int]:
-        """Every AIS contact with its box and, when heard, its name (at most MAX_CONTACTS: the nearest to the
-        frame's origin first), and how many were left out. The cycle shows the same (:meth:`_shown`), boxing
-        only those (FrameFixes.boxes)."""
-        chosen = TrafficEngine._shown(ais.position_m, ais.mmsi)
-        heard = [table.get(m) for m in ais.mmsi[chosen].tolist()]
-        names = [None if c is None else wire_ais_name(c.name) for c in heard]
-        return TrafficEngine._snapshot_of(t, frame, ais, chosen, names), max(0, len(ais) - MAX_CONTACTS)
-
-    @staticmethod
-    def _snapshot_of(
-        t: float, frame: LocalFrame, ais: ContactBoxes, chosen: NDArray[np.intp], names: Sequence[str | None]
-    ) -> ContactSnapshot:
-        """The snapshot of the contacts ``chosen`` (rows of ``ais``, in that order) named ``names``.
-
-        Built from the boxes' arrays at once, without validating each contact again (common.messages.trusted):
-        the first contact is validated, which checks what all share (frame origin, time); every other value is
-        checked array-wide against the schema's ranges here. Should one fail (it cannot, with boxes the engine
-        built), every contact is validated, which raises as the schema says."""
-        lat0, lon0 = math.degrees(frame.origin[1]), math.degrees(frame.origin[0])
-        lon0 = wrap_lon_deg(lon0)
-        sog, cog = ais.sog_mps[chosen], ais.cog_deg[chosen]
-        no_sog = np.isnan(sog) | (sog > 60.0)
-        no_cog = np.isnan(cog) | ~((cog >= 0.0) & (cog < 360.0))
-        age = ais.age_s[chosen]
-        age = np.where(age < 0.0, 0.0, age)  # min(max(age, 0), 86,400) as Python's min and max take it
-        age = np.where(age > 86_400.0, 86_400.0, age)
-        a = np.clip(ais.a[chosen], -1000.0, 1000.0)
-        b = np.clip(ais.b[chosen], -2.0e7, 2.0e7)
-        lat, lon = ais.lat_deg[chosen], ais.lon_deg[chosen]
-        valid = bool(
-            np.isfinite(lat).all()
-            and np.isfinite(lon).all()
-            and (np.abs(lat) <= 90.0).all()
-            and (np.abs(lon) <= 180.0).all()
-            and (sog[~no_sog] >= 0.0).all()
-            and np.isfinite(age).all()
-            and np.isfinite(a).all()
-            and np.isfinite(b).all()
-            and (a[..., 0] <= a[..., 1]).all()
-            and (b[..., 0] <= b[..., 1]).all()
-        )
-
-        def wire_boxes(boxes: Array) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-            # (K, 2, 2) boxes as the wire's ((lower_x, upper_x), (lower_y, upper_y)), Python floats.
-            flat = iter(boxes.reshape(-1).tolist())
-            pairs = list(zip(flat, flat, strict=True))
-            return list(zip(pairs[::2], pairs[1::2], strict=True))
-
-        rows = zip(
-            ais.mmsi[chosen].tolist(),
-            lat.tolist(),
-            lon.tolist(),
-            [None if no else v for v, no in zip(sog.tolist(), no_sog.tolist(), strict=True)],
-            [None if no else v for v, no in zip(cog.tolist(), no_cog.tolist(), strict=True)],
-            age.tolist(),
-            wire_boxes(a),
-            wire_boxes(b),
-            names,
-            strict=True,
-        )
-        contacts = [
-            Contact(
-                mmsi=m,
-                lat_deg=la,
-                lon_deg=lo,
-                sog_mps=s,
-                cog_deg=c,
-                age_s=age_s,
-                box=ContactBox(origin_lat_deg=lat0, origin_lon_deg=lon0, t0=t, a_mps=a_mps, b_m=b_m),
-                name=name,
-            )
-            for m, la, lo, s, c, age_s, a_mps, b_m, name in (rows if not valid else itertools.islice(rows, 1))
-        ]
-        if valid:
-            contacts += trusted_contacts(lat0, lon0, t, rows)
-        # Validated: it checks t (with no contact too) and takes the contacts as they are (model instances).
-        return ContactSnapshot(t=t, contacts=tuple(contacts))

@@ -91,7 +91,12 @@ def partition(xy: Array, radius_m: float) -> list[NDArray[np.intp]]:
             d[starts[1:] - 1] = -np.inf  # no gap across two groups
             gap[:, axis] = np.maximum.reduceat(d, starts)
             widest = np.flatnonzero(d == gap[seg, axis])  # every group to cut has two points: a finite gap
-            first = widest[np.unique(seg[widest], return_index=True)[1]]  # the first widest gap of each group
+            # The first widest gap of each group (seg is ascending: a group's first entry differs from the one
+            # before; np.unique's return_index, without its first call's import of numpy.ma).
+            at_seg = seg[widest]
+            head = np.ones(at_seg.size, dtype=bool)
+            head[1:] = at_seg[1:] != at_seg[:-1]
+            first = widest[head]
             at[seg[first], axis] = 0.5 * (v[first] + v[first + 1])
         by_gap = gap.max(axis=1) >= gap_m
         lo = np.minimum.reduceat(pts, starts, axis=0)
@@ -130,7 +135,7 @@ def frames_of(lat_deg: Array, lon_deg: Array, groups: Sequence[NDArray[np.intp]]
     functions per entry."""
     out: list[LocalFrame | None] = [None] * len(groups)
     sizes = np.array([g.size for g in groups], dtype=np.intp)
-    for size in np.unique(sizes).tolist():
+    for size in sorted(set(sizes.tolist())):  # np.unique's, without its first call's import of numpy.ma
         which = np.flatnonzero(sizes == size).tolist()
         if size == 0:
             raise InvalidArgumentError("groups", "a group holds no boat")

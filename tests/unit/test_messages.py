@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
 from common.errors import DecodeError, MessageError
 from common.messages import (
@@ -462,6 +463,16 @@ def test_trusted_contacts_are_the_validated_contacts() -> None:
         assert got.model_fields_set == want.model_fields_set | {"name"}
         assert got.box.model_fields_set == want.box.model_fields_set
         assert got.model_dump() == want.model_dump()
+    # One fields-set shared by the contacts (frozen: nothing adds to it): assignment raises before touching it, a
+    # copy with an update gets its own, and the others' stay as built.
+    first, second = built
+    with pytest.raises(ValidationError):
+        first.name = "OTHER"  # type: ignore[misc]  # frozen, as the test shows
+    copied = first.model_copy(update={"name": "OTHER"})
+    assert copied.name == "OTHER"
+    assert copied.model_fields_set is not first.model_fields_set
+    assert first.model_fields_set == second.model_fields_set == set(Contact.model_fields)
+    assert first.box.model_fields_set == second.box.model_fields_set == set(ContactBox.model_fields)
     assert trusted_contacts(0.0, 0.0, 0.0, []) == []
 
 

@@ -1,4 +1,4 @@
-"""The traffic cycle's contact snapshot, built without validating each contact again (TrafficEngine._snapshot):
+"""The traffic cycle's contact snapshot, built without validating each contact again (common.traffic.snapshot):
 on random boxes and tables it is the snapshot the validated construction builds (the per-contact reference
 below), equal and encoded byte for byte the same, and a valid model (its dump validates back to it)."""
 
@@ -25,7 +25,7 @@ from common.messages import (
     encode,
     wire_ais_name,
 )
-from common.traffic.engine import TrafficEngine
+from common.traffic.snapshot import snapshot, wire_boxes
 from tests.unit.test_ais_fix_columns import _encode
 
 
@@ -123,7 +123,7 @@ def test_the_snapshot_is_the_validated_one(seed: int, n: int, lat: float) -> Non
     frame = LocalFrame.from_deg(lat, float(rng.uniform(-180.0, 180.0)))
     ais = _boxes(rng, n, t)
     table = _table(rng, ais.mmsi)
-    assert_same_snapshot(TrafficEngine._snapshot(t, frame, ais, table), reference_snapshot(t, frame, ais, table))
+    assert_same_snapshot(snapshot(t, frame, ais, table), reference_snapshot(t, frame, ais, table))
 
 
 def test_more_contacts_than_the_wire_carries() -> None:
@@ -131,7 +131,7 @@ def test_more_contacts_than_the_wire_carries() -> None:
     ais = _boxes(rng, 2 * MAX_CONTACTS + 50, 500.0)
     table = _table(rng, ais.mmsi[:300])
     frame = LocalFrame.from_deg(48.2, -5.0)
-    got = TrafficEngine._snapshot(500.0, frame, ais, table)
+    got = snapshot(500.0, frame, ais, table)
     assert got[1] == MAX_CONTACTS + 50
     assert len(got[0].contacts) == MAX_CONTACTS
     assert_same_snapshot(got, reference_snapshot(500.0, frame, ais, table))
@@ -155,7 +155,7 @@ def test_a_value_the_schema_refuses_raises_as_the_validated_build(field: str, n:
     with pytest.raises(ValidationError):
         reference_snapshot(t, frame, ais, ContactTable())
     with pytest.raises(ValidationError):
-        TrafficEngine._snapshot(t, frame, ais, ContactTable())
+        snapshot(t, frame, ais, ContactTable())
 
 
 @pytest.mark.parametrize(("seed", "n"), [(0, 0), (1, 40), (2, MAX_CONTACTS + 120)])
@@ -180,7 +180,7 @@ def test_the_cycle_boxes_only_the_contacts_it_shows(seed: int, n: int) -> None:
     fixes = fix_table(eng.table, t_s=t, params=eng.params.box_params)
     frame = eng.frame_for(sorted(eng.boats.values(), key=lambda b: b.boat_id))
     every = frame_boxes(fixes, frame=frame, horizon_s=eng.params.horizon_s)
-    want, left_out = TrafficEngine._snapshot(t, frame, every, eng.table)
+    want, left_out = snapshot(t, frame, every, eng.table)
     assert got.snapshot == want
     assert encode(got.snapshot) == encode(want)
     assert got.stats.snapshot_truncated == left_out == max(0, len(every) - MAX_CONTACTS)
@@ -188,3 +188,13 @@ def test_the_cycle_boxes_only_the_contacts_it_shows(seed: int, n: int) -> None:
     if n:
         assert 0 < len(every) < len(eng.table)  # some beyond the range
         assert any(c.name for c in got.snapshot.contacts)
+
+
+def test_wire_boxes_are_the_boxes_bounds_as_python_floats() -> None:
+    boxes = np.array([[[-0.0, 1.5], [2.0, 3.0]], [[-1e-300, 0.0], [-7.25, np.nextafter(-7.25, 0.0)]]])
+    got = list(wire_boxes(boxes))
+    want = [tuple(tuple(float(v) for v in row) for row in box) for box in boxes.tolist()]
+    assert got == want
+    assert all(type(v) is float for box in got for row in box for v in row)
+    assert math.copysign(1.0, got[0][0][0]) == -1.0  # the sign of a zero kept
+    assert list(wire_boxes(np.zeros((0, 2, 2)))) == []
