@@ -678,6 +678,21 @@ class _Derived(_Columns):
     _DTYPES: ClassVar[dict[str, type]] = {"afar": np.bool_}
 
 
+@dataclass
+class _Stale(_Columns):
+    """Per fix, the ``a0``, ``s_hi_map``, ``top`` and ``afar`` of :func:`_speeds` for the fix stale, where
+    ``known`` (computed the first time a table finds it stale)."""
+
+    a0: Array
+    s_hi_map: Array
+    top: Array
+    afar: NDArray[np.bool_]
+    known: NDArray[np.bool_]
+
+    _SHAPES: ClassVar[dict[str, tuple[int, ...]]] = {"a0": (2, 2)}
+    _DTYPES: ClassVar[dict[str, type]] = {"afar": np.bool_, "known": np.bool_}
+
+
 def _speeds(
     f: _Reported, vmax: Array, stale: NDArray[np.bool_], p: BoxParams
 ) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
@@ -852,9 +867,10 @@ class FixColumns:
       :meth:`table`, for the slots set since (every slot for new params), vector arithmetic on the columns.
 
     :meth:`table` then gives the :class:`FixTable` at a time: what depends on it (which fixes are dropped or
-    stale, a stale fix's boxes) is computed then. Every float is the one :func:`fix_table` of the contacts
-    computes (row by row: a row's floats do not depend on the others). A contact's object must not change
-    behind the columns' back: whoever changes it sets its slot again (the table does, for every update).
+    stale) is computed then, and a stale fix's boxes the first time it is stale (kept until it changes). Every
+    float is the one :func:`fix_table` of the contacts computes (row by row: a row's floats do not depend on the
+    others). A contact's object must not change behind the columns' back: whoever changes it sets its slot
+    again (the table does, for every update).
     """
 
     def __init__(self) -> None:
@@ -876,6 +892,7 @@ class FixColumns:
         self._has = np.zeros(0, dtype=bool)
         self._reported = _Reported.empty(0)
         self._derived = _Derived.empty(0)
+        self._stale = _Stale.empty(0)  # a stale fix's speeds, once it is (valid where `known`)
 
     _PER_SLOT = (
         "_alive",
@@ -906,6 +923,7 @@ class FixColumns:
         self._has = has
         self._reported = self._reported.grown(2 * cap)
         self._derived = self._derived.grown(2 * cap)
+        self._stale = self._stale.grown(2 * cap)
 
     def set(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
         """Read ``contacts`` into ``slots`` (one each; new slots extend :attr:`size`)."""
@@ -968,6 +986,7 @@ class FixColumns:
         self._has = self._has[rows]
         self._reported = self._reported.take(rows)
         self._derived = self._derived.take(rows)
+        self._stale = self._stale.take(rows)
         self.size = len(slots)
 
     def newest_s(self) -> Array:
@@ -998,6 +1017,7 @@ class FixColumns:
         if rows.size:
             owner = rows >> 1
             self._derived.put(rows, _derive(self._reported.take(rows), self._class_b[owner], self._moves[owner], p))
+            self._stale.known[rows] = False
         self._todo[slots] = False
 
     def table(self, t_s: float, params: BoxParams) -> FixTable:
@@ -1018,8 +1038,22 @@ class FixColumns:
         stale = age > d.thr
         late = np.flatnonzero(stale)
         if late.size:
-            d.a0[late], d.s_hi_map[late], d.top[late], d.afar[late] = _speeds(
-                f.take(late), d.vmax[late], np.ones(late.size, dtype=bool), p
+            # A stale fix's speeds depend on the fix alone (not on how stale it is): computed the first cycle
+            # it is stale, kept until it is read or derived again.
+            cache, rows = self._stale, at[late]
+            new = np.flatnonzero(~cache.known[rows])
+            if new.size:
+                a0, s_hi_map, top, afar = _speeds(
+                    f.take(late[new]), d.vmax[late[new]], np.ones(new.size, dtype=bool), p
+                )
+                cache.put(
+                    rows[new], _Stale(a0=a0, s_hi_map=s_hi_map, top=top, afar=afar, known=np.ones(new.size, dtype=bool))
+                )
+            d.a0[late], d.s_hi_map[late], d.top[late], d.afar[late] = (
+                cache.a0[rows],
+                cache.s_hi_map[rows],
+                cache.top[rows],
+                cache.afar[rows],
             )
         return FixTable(
             t_s=now,

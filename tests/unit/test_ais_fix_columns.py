@@ -602,3 +602,36 @@ def test_the_near_modulo_is_numpys_remainder_and_within_half_an_ulp_of_the_exact
         exact = Fraction(v) % two_pi  # in [0, 2 pi)
         ulp = Fraction(math.ulp(g)) if g else Fraction(0)
         assert abs(Fraction(g) - exact) <= ulp / 2 or (g == _TWO_PI and exact + ulp / 2 >= two_pi)
+
+
+def test_a_stale_fix_boxes_are_kept_until_the_fix_changes() -> None:
+    """A stale fix's boxes, kept from the table that first found it stale, are those of the fix it has now: a
+    new report (faster than the class's maximum, then slower), a class that changes (its maximum speed), an
+    eviction, new params."""
+    table = ContactTable(TableParams(max_contacts=2))
+    params = BoxParams()
+    a, b, c = _VESSELS[:3]
+
+    def same(at: float, p: BoxParams = params) -> FixTable:
+        got = fix_table(table, t_s=at, params=p)
+        assert_same(got, reference_fix_table(list(table.values()), t_s=at, params=p))
+        return got
+
+    pos = {"lat": 48.2, "lon": -5.0, "course": 30.0, "second": 40}
+    table.ingest_line(_encode({"msg_type": 1, "mmsi": a, "speed": 5.0, **pos})[0], 1000.0)
+    assert same(1400.0).stale.all()
+    slow_box = same(1450.0).a0[0].copy()  # again stale, from the kept boxes
+    table.ingest_line(_encode({"msg_type": 1, "mmsi": a, "speed": 60.0, **pos})[0], 1500.0)
+    fast = same(1900.0)
+    assert fast.stale.all()
+    assert fast.a0[0, 0, 1] > slow_box[0, 1]  # 60 kn is above the class's 25 m/s: a wider stale box
+    table.ingest_line(_encode({"msg_type": 1, "mmsi": a, "speed": 5.0, **pos})[0], 2000.0)
+    assert same(2400.0).a0[0].tobytes() == slow_box.tobytes()
+    table.ingest_line(_encode({"msg_type": 18, "mmsi": a, "speed": 5.0, **pos})[0], 2001.0)  # now class B
+    assert same(2401.0).a0[0, 0, 1] < slow_box[0, 1]
+    table.ingest_line(_encode({"msg_type": 18, "mmsi": b, "speed": 5.0, **pos})[0], 2002.0)
+    same(2500.0)
+    table.ingest_line(_encode({"msg_type": 1, "mmsi": c, "speed": 60.0, **pos})[0], 2003.0)  # evicts a
+    same(2500.0)
+    same(2500.0, replace(params, max_speed_b_mps=40.0))
+    same(2500.0)
