@@ -549,7 +549,7 @@ def trusted_contacts(
 
     The contacts share one fields-set (every field of a Contact), their boxes another: the models are frozen,
     so pydantic never adds to it (assignment raises first; a copy copies it), and it holds every field already.
-    A copy per model is 40 % of the loop's time."""
+    A set per model cost a fifth to a third of the loop's time."""
     new, set_dict, set_fields, set_extra, set_private = _new, _set_dict, _set_fields, _set_extra, _set_private
     contact_fields, box_fields = set(_CONTACT_FIELDS), set(_BOX_FIELDS)
     out: list[Contact] = []
