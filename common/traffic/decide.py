@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from common.frames import theta_to_compass_deg, wrap_360
 from common.messages import Action, Mode, SafetyVerdict
 
-__all__ = ["Decision", "decide", "fleet_roles", "resume_time"]
+__all__ = ["Decision", "course_compass_deg", "decide", "fleet_roles", "resume_time"]
 
 
 @dataclass(frozen=True)
@@ -65,21 +65,22 @@ def decide(
     if anchored:
         course = escape_course() if prefer_escape else None
         if course is not None:
-            return Decision("evade", True, None, _compass(course), tuple(line_threats))
+            return Decision("evade", True, None, course_compass_deg(course), tuple(line_threats))
         return Decision("anchor", True, anchor_until, None, tuple(line_threats))
     course = escape_course()
     if course is not None:
-        return Decision("evade", True, None, _compass(course), tuple(line_threats))
+        return Decision("evade", True, None, course_compass_deg(course), tuple(line_threats))
     threats = tuple(sorted(set(line_threats) | set(anchor_threats)))
     action, course = fallback() if fallback is not None else ("anchor", None)
     if action == "evade" and course is not None:
-        return Decision("evade", False, None, _compass(course), threats)
+        return Decision("evade", False, None, course_compass_deg(course), threats)
     if action == "normal":
         return Decision("normal", False, None, None, threats)
     return Decision("anchor", False, anchor_until, None, threats)
 
 
-def _compass(course_rad: float) -> float:
+def course_compass_deg(course_rad: float) -> float:
+    """A course (radians, the paper's angle) as the compass degrees a verdict carries, in [0, 360)."""
     deg = float(wrap_360(theta_to_compass_deg(course_rad)))
     return 0.0 if deg >= 360.0 else deg
 

@@ -38,7 +38,7 @@ from services.bus.base import TEXT, Bus, Inbox, Sample
 from services.files import load_scenario
 from services.sim.nmea_out import frame_sentences, nmea_out_arg
 
-__all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "main"]
+__all__ = ["RunSummary", "SimService", "UdpSink", "build_parser", "main", "udp_target_arg"]
 
 log = logging.getLogger("services.sim")
 
@@ -48,7 +48,7 @@ _MIN_SLICE_S = 0.0005  # sleeping less than this costs more (wake-ups, overshoot
 
 
 #: ``--udp`` and a scenario's ``ais.udp_target``: HOST:PORT, port in [1, 65535] (argparse.ArgumentTypeError).
-_udp_target: Final = host_port_arg()
+udp_target_arg: Final = host_port_arg()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=seed_arg, default=None, help="random seed (default: the scenario's)")
     parser.add_argument(
-        "--udp", type=_udp_target, default=None, metavar="HOST:PORT", help="also send AIS sentences as UDP datagrams"
+        "--udp", type=udp_target_arg, default=None, metavar="HOST:PORT", help="also send AIS sentences as UDP datagrams"
     )
     parser.add_argument(
         "--nmea-out",
@@ -460,7 +460,7 @@ def _prepare(svc: runtime.Service) -> _Prepared:
         raise ConfigError(f"--nmea-out names boats not in the scenario: {', '.join(sorted(unknown))}")
     udp_target = args.udp
     if udp_target is None and scenario.ais.udp_target is not None:
-        udp_target = _udp_target(scenario.ais.udp_target)
+        udp_target = udp_target_arg(scenario.ais.udp_target)
     udp = UdpSink(*udp_target) if udp_target is not None else None
     if udp is not None:
         svc.on_exit(udp.close, "the AIS UDP sink")

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 from common.frames import compass_deg_to_theta
 from common.traffic import EngineParams, TrafficEngine
-from common.traffic.decide import _compass
+from common.traffic.decide import course_compass_deg
 from common.traffic.nominal import (
     NOMINAL_BOUND_M,
     box_mid,
@@ -227,7 +227,7 @@ def test_courses_read_back_as_arrays_give_the_scalar_floats(courses: list[float]
     (TrafficEngine._escape_readback): only worth it if the array read-back is the scalar one, float for float."""
     edges = [math.pi, -math.pi, 0.0, -0.0, math.pi / 2, -math.pi / 2, 1e-17, -1e-17, math.nextafter(math.pi, 0.0)]
     values = np.array(courses + edges)
-    want = np.array([compass_deg_to_theta(_compass(float(c))) for c in values])
+    want = np.array([compass_deg_to_theta(course_compass_deg(float(c))) for c in values])
     np.testing.assert_array_equal(readback_courses(values), want)
 
 

@@ -222,7 +222,7 @@ def test_every_host_port_parser_agrees(text: str) -> None:
     from services.demo.orchestrate import parse_tcp_endpoint
     from services.monitor.web import parse_http_address
     from services.sim.nmea_out import nmea_out_arg
-    from services.sim.service import _udp_target
+    from services.sim.service import udp_target_arg
     from services.traffic.inputs import parse_host_port as traffic_host_port
 
     def ok(f: Callable[[], object]) -> bool:
@@ -233,7 +233,7 @@ def test_every_host_port_parser_agrees(text: str) -> None:
         return True
 
     expected = ok(lambda: parse_host_port("x", text))
-    assert ok(lambda: _udp_target(text)) == expected
+    assert ok(lambda: udp_target_arg(text)) == expected
     assert ok(lambda: nmea_out_arg(f"b1={text}")) == expected
     assert ok(lambda: parse_tcp_endpoint(f"tcp/{text}")) == expected
     assert ok(lambda: parse_spec(f"udp:{text}")) == expected
