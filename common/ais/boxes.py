@@ -14,6 +14,8 @@ is covered, not only one on a straight line.
 Assumptions (each a documented parameter of :class:`BoxParams`): the vessel's true velocity stays within
 the SOG/COG allowances of its last report (or, unknown or stale, within its class's maximum speed); its GNSS
 position is within the accuracy radius of the reported one; a fix is dated as in :mod:`common.ais.contacts`.
+A vessel too slow for its COG (below ``cog_min_sog_kn``) takes its course from its track instead
+(:func:`track_course`), under the same course allowance held over no longer a time.
 
 Other stations (docs/ais.md §3): a SAR aircraft (type 9) may fly any direction (aircraft turn fast) at its
 speed allowance, or up to ``max_speed_sar_mps`` (above the 1022 kn top of its SOG field) when unknown or
@@ -49,6 +51,7 @@ from common.intervals import (
     add_up,
     fast_add_down,
     fast_add_up,
+    fast_div_up,
     fast_mul_down,
     fast_mul_up,
     fast_scale,
@@ -57,12 +60,14 @@ from common.intervals import (
     mul_bounds,
     mul_down,
     mul_up,
+    next_down,
     sub_down,
     sub_up,
 )
 from common.validate import check_fields, finite_array, finite_float
 
 __all__ = [
+    "TRACK_FIXES",
     "BoxParams",
     "ContactBoxes",
     "FixColumns",
@@ -81,6 +86,7 @@ __all__ = [
     "reporting_interval_s",
     "safety_distance_m",
     "sector_box",
+    "track_course",
 ]
 
 Array = NDArray[np.float64]
@@ -90,6 +96,10 @@ _MAX_RANGE_M = 5.0e6
 # True metres to map metres anywhere within _MAX_RANGE_M of the origin (the map's length scale there).
 _RANGE_SCALE = SPHERE_SCALE_HI * float(length_scale(_MAX_RANGE_M))
 _LARGE_AIDS = frozenset({3, 31})  # fixed structure off shore; light vessel / LANBY / rig (ITU-R M.1371-5 Table 74)
+TRACK_FIXES = 8  # earlier fine fixes a contact's track holds at most (common.ais.contacts.TableParams.track_fixes)
+# The largest angle between a true (WGS84) East/North velocity and its image on the sphere: a diagonal map
+# diag(a, b) turns a direction by at most asin(|a - b| / (a + b)), a and b in [SPHERE_SCALE_LO, SPHERE_SCALE_HI].
+_ANISO_RAD = math.asin((SPHERE_SCALE_HI - SPHERE_SCALE_LO) / (SPHERE_SCALE_HI + SPHERE_SCALE_LO)) * (1.0 + 1e-9)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -130,6 +140,10 @@ class BoxParams:
             aid types 3 (fixed structure off shore) and 31 (light vessel, LANBY, rig) take class A's instead.
         extent_sar_m: along and across extent of a SAR aircraft (type 9 has no dimensions; a C-130's
             wingspan is 40 m).
+        track_course: below ``cog_min_sog_kn``, the course arc from the contact's track (its successive fine
+            fixes, :attr:`common.ais.records.Contact.track`) where that is tighter than every direction
+            (:func:`track_course`: the COG's assumption, the course within ``+-(res + cog_allowance_deg)``
+            of a fixed one, held from the oldest fix used, which must not be stale, to the horizon's end).
     """
 
     sog_abs_kn: float = 0.5
@@ -155,9 +169,10 @@ class BoxParams:
     aton_swing_m: float = 100.0
     extent_aton_m: float = 10.0
     extent_sar_m: float = 30.0
+    track_course: bool = True
 
     def __post_init__(self) -> None:
-        check_fields(self, non_negative=self.__dataclass_fields__)
+        check_fields(self, non_negative=[f for f in self.__dataclass_fields__ if f != "track_course"])
         if self.drop_after_s < self.stale_after_s:
             raise InvalidArgumentError("drop_after_s", "must be >= stale_after_s")
         if self.max_range_m > _MAX_RANGE_M:
@@ -214,6 +229,131 @@ def course_sector(cog_deg: ArrayLike, half_width_deg: ArrayLike) -> tuple[Array,
     half = finite_array("half_width_deg", half_width_deg)
     theta_lo = compass_deg_to_theta(np.asarray(cog + half, dtype=np.float64))
     return np.asarray(theta_lo, dtype=np.float64), np.radians(2.0 * half)
+
+
+def _local_distortion(radius_m: Array, lat_rad: Array) -> tuple[Array, Array]:
+    """:func:`common.ais.projection.frame_distortion` per row (each row's own origin latitude): the same bound."""
+    sigma = np.abs(radius_m) / RHO_M
+    phi0 = np.abs(lat_rad)
+    cos0 = np.cos(phi0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(cos0 > 0.0, np.sin(np.minimum(sigma, math.pi / 2)) / np.where(cos0 > 0.0, cos0, 1.0), np.inf)
+        lam = np.arcsin(np.minimum(s, 1.0))
+    k = length_scale(np.abs(radius_m))
+    eps = (k - 1.0) + lam * np.sin(np.minimum(math.pi / 2, phi0 + sigma))
+    out: Array = np.where((s >= 1.0) | (phi0 + sigma >= math.pi / 2), np.inf, eps * (1.0 + 1e-9) + 1e-15)
+    return out, k
+
+
+def track_course(
+    lonlat_rad: ArrayLike,
+    *,
+    t_lo_s: ArrayLike,
+    t_hi_s: ArrayLike,
+    radius_m: ArrayLike,
+    usable: ArrayLike,
+    vmax_mps: ArrayLike,
+    turn_rad: ArrayLike,
+) -> tuple[Array, Array]:
+    """The arc that holds a vessel's course from now on, from its successive fixes: ``(cog_deg, half_deg)``.
+
+    Per vessel (first axis, S) its fixes (second axis, n, any order): ``lonlat_rad`` (S, n, 2) the reported
+    (lon, lat), ``[t_lo_s, t_hi_s]`` their dating intervals, ``radius_m`` the sphere distance within which each
+    reported point lies of the true one (``SPHERE_SCALE_HI`` accuracy + quantum, as step 3 of
+    :func:`contact_boxes`), ``usable`` which fixes may be used; ``vmax_mps`` (S,) the vessel's speed bound and
+    ``turn_rad`` (S,) ``h``. Returns per vessel the compass course (degrees) and the half-width (degrees) of
+    the arc, NaN where no pair of usable fixes gives one narrower than a half circle.
+
+    The assumption is the COG's (step 2 of :func:`contact_boxes`): from the oldest fix used to the horizon's
+    end the vessel's true course stays within ``+-h`` of a fixed course c (unknown here; a reported COG would
+    be it), its speed below vmax. Then for two fixes i, j with ``t_hi_i <= t_lo_j``:
+
+    1. every true velocity has a course in ``[c - h, c + h]``; on the sphere (East and North scaled by factors
+       in [SPHERE_SCALE_LO, SPHERE_SCALE_HI]) its direction turns by at most ``asin((HI - LO) / (HI + LO))``,
+       and in the map centred at fix j's reported point, within ``rho_j = vmax (t_hi_j - t_lo_i) + r_i + r_j``
+       of which the path stays, by at most ``asin(eps(rho_j))`` (:func:`common.ais.projection.frame_distortion`,
+       step 5's bound: ``|D v - v| <= eps |v|``): every map velocity lies in the cone of half-angle
+       ``h + eta`` around c, eta the sum of the two, and so does their integral, the true map displacement d
+       from the instant of i to that of j (a cone is convex);
+    2. the reported displacement D (j's point seen from i's, in that map) is within ``R = k (r_i + r_j)``
+       (+ 1e-6 m for the projection's rounding) of d, k the map's length scale over ``rho_j``; so if
+       ``|D| > R`` the direction of d is within ``delta = asin(R / |D|)`` of D's, c within
+       ``delta + h + eta`` of it, and the courses from now on within ``delta + 2 h + eta``.
+
+    The narrowest arc over all ordered pairs is returned (each holds c, so each is sound). A pair is left out
+    when its fixes' dating intervals overlap or are reversed, when ``|D|`` exceeds what vmax covers between
+    them (``k rho_j + R``: the reports contradict the speed bound), when the fixes are more than a quarter of
+    the Earth apart, or where the map's bound fails (eps not below 1, near a pole). Rounding: ``R`` and the
+    reach round up, ``|D|`` down (two steps below ``hypot``), ``R / |D|`` up, the half-width's sum up, and the
+    half-width gains 1e-12 rad for ``asin``, ``atan2`` and the degrees' rounding.
+
+    Raises:
+        InvalidArgumentError: naming the argument for shapes that do not match or non-finite values.
+    """
+    ll = finite_array("lonlat_rad", lonlat_rad)
+    t_lo = finite_array("t_lo_s", t_lo_s)
+    t_hi = finite_array("t_hi_s", t_hi_s)
+    r = finite_array("radius_m", radius_m)
+    ok = np.asarray(usable, dtype=bool)
+    vmax = finite_array("vmax_mps", vmax_mps)
+    turn = finite_array("turn_rad", turn_rad)
+    if ll.ndim != 3 or ll.shape[2] != 2:
+        raise InvalidArgumentError("lonlat_rad", f"must have shape (S, n, 2), got {ll.shape}")
+    n_s, n = ll.shape[:2]
+    for name, arr, shape in (
+        ("t_lo_s", t_lo, (n_s, n)),
+        ("t_hi_s", t_hi, (n_s, n)),
+        ("radius_m", r, (n_s, n)),
+        ("usable", ok, (n_s, n)),
+        ("vmax_mps", vmax, (n_s,)),
+        ("turn_rad", turn, (n_s,)),
+    ):
+        if arr.shape != shape:
+            raise InvalidArgumentError(name, f"must have shape {shape}, got {arr.shape}")
+    cog = np.full(n_s, np.nan)
+    half = np.full(n_s, np.nan)
+    ii, jj = np.nonzero(~np.eye(n, dtype=bool))  # every ordered pair (i earlier, j later)
+    row, pi, pj = (np.broadcast_to(x, (n_s, ii.size)).reshape(-1) for x in (np.arange(n_s)[:, None], ii, jj))
+    lon, lat = ll[..., 0], ll[..., 1]
+    unit = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
+    near = np.einsum("pk,pk->p", unit[row, pi], unit[row, pj]) > 0.0  # within a quarter of the Earth
+    keep = ok[row, pi] & ok[row, pj] & (t_hi[row, pi] <= t_lo[row, pj]) & near & (np.abs(lat[row, pj]) < math.pi / 2)
+    row, pi, pj = row[keep], pi[keep], pj[keep]
+    if row.size == 0:
+        return cog, half
+    with np.errstate(over="ignore", invalid="ignore"):
+        # The reported displacement from i to j in the map centred at j (enu_from_lonlat: i as seen from j).
+        d_xy = -enu_from_lonlat(ll[row, pj], ll[row, pi])
+        span = sub_up(t_hi[row, pj], t_lo[row, pi])
+        r_sum = add_up(r[row, pi], r[row, pj])
+        reach = add_up(mul_up(mul_up(vmax[row], SPHERE_SCALE_HI), span), r_sum)
+        eps, k = _local_distortion(reach * (1.0 + 1e-6) + 1.0, lat[row, pj])
+        big_r = add_up(mul_up(k, r_sum), 1e-6)
+        dist_lo = next_down(next_down(np.hypot(d_xy[:, 0], d_xy[:, 1])))
+        ratio = fast_div_up(big_r, np.where(dist_lo > 0.0, dist_lo, 1.0))
+        good = (
+            (dist_lo > big_r)
+            & (ratio < 1.0)
+            & (dist_lo <= add_up(mul_up(k, reach), big_r))
+            & np.isfinite(eps)
+            & (eps < 1.0)
+        )
+        delta = np.arcsin(np.minimum(ratio, 1.0))
+        eta = add_up(np.arcsin(np.minimum(eps, 1.0)), _ANISO_RAD)
+        width = add_up(add_up(add_up(delta, mul_up(2.0, turn[row])), eta), 1e-12)
+    good &= width < math.pi
+    if not good.any():
+        return cog, half
+    row, width, d_xy = row[good], width[good], d_xy[good]
+    # The narrowest arc per vessel: sort by (vessel, width), the first of each vessel's run.
+    order = np.lexsort((width, row))
+    row, width, d_xy = row[order], width[order], d_xy[order]
+    first = np.ones(row.size, dtype=bool)
+    first[1:] = row[1:] != row[:-1]
+    at = row[first]
+    cog[at] = np.remainder(np.degrees(np.arctan2(d_xy[first, 0], d_xy[first, 1])), 360.0)
+    half[at] = np.degrees(width[first])
+    return cog, half
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -388,6 +528,8 @@ class FixTable:
         s_hi_map: (R,) its upper speed (sphere m/s).
         swing2: (R,) ``2 (accuracy + swing)`` (true metres, the reach of step 2).
         r_pos0: (R,) the position radius of step 3 before the map's length scale.
+        track_half_deg: (R,) the half-width of the course arc a slow fix takes from its contact's track
+            (:func:`track_course`), NaN where its own COG (or no direction) is used.
     """
 
     t_s: float
@@ -413,6 +555,7 @@ class FixTable:
     s_hi_map: Array
     swing2: Array
     r_pos0: Array
+    track_half_deg: Array
 
     def __len__(self) -> int:
         return len(self.contacts)
@@ -482,7 +625,7 @@ _STATIC_FIELDS = tuple(
         "to_starboard_m",
     )
 )
-_FIX_FIELDS = (attrgetter("fine"), attrgetter("coarse"), attrgetter("t_last_s"))
+_FIX_FIELDS = (attrgetter("fine"), attrgetter("coarse"), attrgetter("t_last_s"), attrgetter("track"))
 _REPORT_FIELDS = (
     "lat_deg",
     "lon_deg",
@@ -622,11 +765,16 @@ class _Derived(_Columns):
 
 
 def _speeds(
-    f: _Reported, vmax: Array, stale: NDArray[np.bool_], p: BoxParams
+    f: _Reported,
+    vmax: Array,
+    stale: NDArray[np.bool_],
+    p: BoxParams,
+    course: tuple[Array, Array] | None = None,
 ) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
     """Steps 1 and 2 of :func:`contact_boxes` (before the map's distortion) and the range test's speeds of the
     fixes ``f``, each stale or not: ``(a0, s_hi_map, top, afar)``. Row by row: a row's floats do not depend on
-    the others."""
+    the others. ``course``: per row a course arc ``(cog_deg, half_deg)`` from its track (:func:`track_course`;
+    NaN where none) for a fix whose own COG gives no direction."""
     sog, sog_res, cog = f.sog, f.sog_res, f.cog
     aton = f.msg_type == 21  # stationary: SOG exactly 0 (no allowance), or None when adrift
     sar = f.msg_type == 9
@@ -641,7 +789,13 @@ def _speeds(
     s_hi = np.where(stale, np.maximum(vmax, s_hi), s_hi)
     directed = known_sog & ~np.isnan(cog) & ~stale & ~sar & (sog0 >= p.cog_min_sog_kn * MPS_PER_KNOT)
     half = np.where(directed, f.cog_res + p.cog_allowance_deg, 180.0)
-    theta_lo, width = course_sector(np.where(directed, cog, 0.0), half)
+    cog_used = np.where(directed, cog, 0.0)
+    if course is not None:
+        tracked = ~directed & ~stale & ~np.isnan(course[1])
+        half = np.where(tracked, course[1], half)
+        cog_used = np.where(tracked, course[0], cog_used)
+        directed = directed | tracked
+    theta_lo, width = course_sector(cog_used, half)
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
     # 2. velocity box in the map, before its distortion.
@@ -807,6 +961,9 @@ class FixColumns:
         self._has = np.zeros(0, dtype=bool)
         self._reported = _Reported.empty(0)
         self._derived = _Derived.empty(0)
+        # Per slot its track's fixes (TRACK_FIXES rows each, the first _track_n in use, oldest first).
+        self._track_n = np.zeros(0, dtype=np.intp)
+        self._track = _Reported.empty(0)
 
     _PER_SLOT = (
         "_alive",
@@ -820,6 +977,7 @@ class FixColumns:
         "_dims",
         "_todo",
         "_extent",
+        "_track_n",
     )
 
     def _reserve(self, size: int) -> None:
@@ -837,6 +995,7 @@ class FixColumns:
         self._has = has
         self._reported = self._reported.grown(2 * cap)
         self._derived = self._derived.grown(2 * cap)
+        self._track = self._track.grown(TRACK_FIXES * cap)
 
     def set(self, slots: NDArray[np.intp], contacts: Sequence[Contact]) -> None:
         """Read ``contacts`` into ``slots`` (one each; new slots extend :attr:`size`)."""
@@ -868,9 +1027,10 @@ class FixColumns:
         if not contacts:
             return
         slots = np.asarray(slots, dtype=np.intp)
-        fine, coarse, t_last = (list(map(get, contacts)) for get in _FIX_FIELDS)
+        fine, coarse, t_last, tracks = (list(map(get, contacts)) for get in _FIX_FIELDS)
         self._todo[slots] = True
         self._t_last[slots] = t_last
+        self._set_tracks(slots, tracks)
         for second, fixes in enumerate((fine, coarse)):
             at = [k for k, f in enumerate(fixes) if f is not None]
             rows = 2 * slots + second
@@ -879,6 +1039,20 @@ class FixColumns:
                 rows = rows[np.array(at, dtype=np.intp)]
                 self._reported.put(rows, _Reported.of([fixes[k] for k in at]))
                 self._has[rows] = True
+
+    def _set_tracks(self, slots: NDArray[np.intp], tracks: Sequence[tuple[Fix, ...]]) -> None:
+        """Read the tracks (:attr:`Contact.track`, its newest :data:`TRACK_FIXES`) of the contacts in ``slots``."""
+        self._track_n[slots] = 0
+        at = [k for k, tr in enumerate(tracks) if tr]
+        if not at:
+            return
+        kept = [tracks[k][-TRACK_FIXES:] for k in at]
+        counts = np.array([len(tr) for tr in kept], dtype=np.intp)
+        rows = np.concatenate(
+            [TRACK_FIXES * int(slots[k]) + np.arange(len(tr)) for k, tr in zip(at, kept, strict=True)]
+        )
+        self._track.put(rows, _Reported.of([fix for tr in kept for fix in tr]))
+        self._track_n[slots[np.array(at, dtype=np.intp)]] = counts
 
     def remove(self, slots: NDArray[np.intp]) -> None:
         """Free ``slots`` (their contacts are left out of :meth:`table`); a slot never set is free already."""
@@ -889,6 +1063,7 @@ class FixColumns:
         self._has[2 * slots] = False
         self._has[2 * slots + 1] = False
         self._contacts[slots] = None
+        self._track_n[slots] = 0
 
     def compact(self, slots: NDArray[np.intp]) -> None:
         """Keep only ``slots``, moved to 0, 1, ... in the order given."""
@@ -899,6 +1074,7 @@ class FixColumns:
         self._has = self._has[rows]
         self._reported = self._reported.take(rows)
         self._derived = self._derived.take(rows)
+        self._track = self._track.take((TRACK_FIXES * slots[:, None] + np.arange(TRACK_FIXES)).reshape(-1))
         self.size = len(slots)
 
     def newest_s(self) -> Array:
@@ -952,6 +1128,7 @@ class FixColumns:
             d.a0[late], d.s_hi_map[late], d.top[late], d.afar[late] = _speeds(
                 f.take(late), d.vmax[late], np.ones(late.size, dtype=bool), p
             )
+        track_half = self._track_courses(at, f, d, stale, now=now, p=p)
         return FixTable(
             t_s=now,
             params=p,
@@ -976,7 +1153,74 @@ class FixColumns:
             s_hi_map=d.s_hi_map,
             swing2=d.swing2,
             r_pos0=d.r_pos0,
+            track_half_deg=track_half,
         )
+
+    def _track_courses(
+        self, at: NDArray[np.intp], f: _Reported, d: _Derived, stale: NDArray[np.bool_], *, now: float, p: BoxParams
+    ) -> Array:
+        """For the kept rows ``at`` (their columns ``f``, ``d``, ``stale``): the course arcs from the tracks of the
+        fine fixes too slow for their COG (not stale, a vessel's, SOG known and below ``cog_min_sog_kn``), their
+        velocity boxes ``d.a0`` replaced where an arc is found. Returns each row's half-width (NaN: none).
+
+        A track's fix is used only while it is not stale by its own reporting interval nor by the latest fix's
+        (:func:`track_course`'s assumption then spans no longer than the COG's of a fix the boxes still use)."""
+        out = np.full(len(at), np.nan)
+        if not p.track_course:
+            return out
+        slot = at >> 1
+        sog = f.sog
+        cand = np.flatnonzero(
+            ((at & 1) == 0)
+            & (self._track_n[slot] > 0)
+            & ~stale
+            & (f.msg_type != 9)
+            & (f.msg_type != 21)
+            & (f.msg_type != 27)
+            & ~f.at_least
+            & (np.where(np.isnan(sog), np.inf, sog) < p.cog_min_sog_kn * MPS_PER_KNOT)
+        )
+        if cand.size == 0:
+            return out
+        s = slot[cand]
+        n = TRACK_FIXES + 1
+        tr = self._track.take((TRACK_FIXES * s[:, None] + np.arange(TRACK_FIXES)).reshape(-1))
+        present = np.arange(TRACK_FIXES) < self._track_n[s][:, None]
+        class_b = np.repeat(self._class_b[s], TRACK_FIXES)
+        thr = np.minimum(
+            p.stale_after_s,
+            np.maximum(p.stale_min_s, p.stale_factor * _intervals(tr.msg_type, class_b, tr.sog, tr.nav)),
+        )
+        thr = np.minimum(thr.reshape(-1, TRACK_FIXES), d.thr[cand][:, None])
+        used = present & (now - tr.t_hi.reshape(-1, TRACK_FIXES) <= thr)
+        lonlat = np.empty((cand.size, n, 2))
+        t_lo, t_hi, radius = np.empty((cand.size, n)), np.empty((cand.size, n)), np.empty((cand.size, n))
+        lonlat[:, :-1, 0] = np.radians(np.where(present, tr.lon.reshape(-1, TRACK_FIXES), 0.0))
+        lonlat[:, :-1, 1] = np.radians(np.where(present, tr.lat.reshape(-1, TRACK_FIXES), 0.0))
+        lonlat[:, -1] = d.lonlat[cand]
+        t_lo[:, :-1] = np.where(present, tr.t_lo.reshape(-1, TRACK_FIXES), 0.0)
+        t_hi[:, :-1] = np.where(present, tr.t_hi.reshape(-1, TRACK_FIXES), 0.0)
+        t_lo[:, -1], t_hi[:, -1] = f.t_lo[cand], f.t_hi[cand]
+        # Step 3's radius (a vessel: no swing) of each track fix, the latest's from its derived columns.
+        lat_t = np.where(present, tr.lat.reshape(-1, TRACK_FIXES), 0.0)
+        res_rad = np.radians(np.where(present, tr.res_deg.reshape(-1, TRACK_FIXES), 0.0))
+        quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat_t)) * res_rad)
+        acc_m = np.where(tr.accuracy_high.reshape(-1, TRACK_FIXES), p.accuracy_high_m, p.accuracy_low_m)
+        radius[:, :-1] = np.where(present, add_up(mul_up(SPHERE_SCALE_HI, acc_m), quantum_m), 0.0)
+        radius[:, -1] = d.r_pos0[cand]
+        usable = np.concatenate([used, np.ones((cand.size, 1), dtype=bool)], axis=1)
+        turn = np.radians(add_up(f.cog_res[cand], p.cog_allowance_deg))
+        cog, half = track_course(
+            lonlat, t_lo_s=t_lo, t_hi_s=t_hi, radius_m=radius, usable=usable, vmax_mps=d.vmax[cand], turn_rad=turn
+        )
+        found = np.flatnonzero(~np.isnan(half))
+        if found.size:
+            rows = cand[found]
+            d.a0[rows] = _speeds(
+                f.take(rows), d.vmax[rows], np.zeros(found.size, dtype=bool), p, course=(cog[found], half[found])
+            )[0]
+            out[rows] = half[found]
+        return out
 
 
 @dataclass(frozen=True)

@@ -33,8 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.ais.boxes import BoxParams, ContactBoxes, FixColumns, fix_table, frame_boxes
+from common.ais.boxes import TRACK_FIXES, BoxParams, ContactBoxes, FixColumns, fix_table, frame_boxes
 from common.ais.decode import (
+    MPS_PER_KNOT,
     POSITION_TYPES,
     AtonReport,
     PositionReport,
@@ -78,6 +79,10 @@ class TableParams:
         max_contacts: the least recently heard contact is forgotten beyond this many.
         fragment_timeout_s, tag_time_tolerance_s: of the table's own stream decoder (see
             :class:`AisStreamDecoder`).
+        track_fixes: how many earlier fine fixes a contact keeps (:attr:`Contact.track`) while its reports
+            give a SOG below ``track_below_sog_kn``; 0 keeps none. A faster (or unknown) SOG clears the track.
+        track_below_sog_kn: the SOG below which the track is kept: at least the boxes'
+            ``BoxParams.cog_min_sog_kn`` (below which the boxes take the course from the track).
         read_chunk: changed contacts read into the boxes' columns at once while ingesting (their objects
             still in the processor's caches: ~1-3 us per contact, several times less than reading them all
             at the cycle); 0 reads only when the columns are used (ingest as fast as without columns, the
@@ -93,6 +98,8 @@ class TableParams:
     fragment_timeout_s: float = 3.0
     tag_time_tolerance_s: float = TAG_TIME_TOLERANCE_S
     read_chunk: int = 256
+    track_fixes: int = TRACK_FIXES
+    track_below_sog_kn: float = 2.0
 
     def __post_init__(self) -> None:
         check_fields(
@@ -103,8 +110,13 @@ class TableParams:
                 "latency_s",
                 "long_range_latency_s",
                 "tag_time_tolerance_s",
+                "track_below_sog_kn",
             ),
-            ints={"max_contacts": (1, sys.maxsize), "read_chunk": (0, sys.maxsize)},
+            ints={
+                "max_contacts": (1, sys.maxsize),
+                "read_chunk": (0, sys.maxsize),
+                "track_fixes": (0, TRACK_FIXES),
+            },
         )
 
 
@@ -168,6 +180,8 @@ class ContactTable(Mapping[int, Contact]):
         # read every read_chunk changed contacts (and when used): the contacts just heard are still in the
         # processor's caches, where reading them costs a fraction of reading 10,000 from all over the heap.
         self._chunk = self.params.read_chunk or sys.maxsize
+        self._track_n = self.params.track_fixes
+        self._track_sog = self.params.track_below_sog_kn * MPS_PER_KNOT
         self._columns = FixColumns()
         self._slots: dict[int, int] = {}
         self._next_slot = 0
@@ -320,6 +334,12 @@ class ContactTable(Mapping[int, Contact]):
         if r.msg_type == 27:
             c.coarse = fix
         else:
+            # The track (Contact.track): the fine fix this one replaces joins it while the SOG is slow.
+            sog = r.sog_mps
+            if old is not None and sog is not None and sog < self._track_sog and self._track_n and kind == "vessel":
+                c.track = (*c.track, old)[-self._track_n :]
+            elif c.track:
+                c.track = ()
             c.fine = fix
         c.n_positions += 1
         if not r.own:

@@ -70,6 +70,8 @@ class Contact:
     None when not reported. ``ais_class`` is "A", "B" or None (only type 27 heard so far, or not a vessel).
     ``kind`` is "vessel", "sar" (type 9) or "aton" (type 21: then ``aid_type``, ``virtual`` and
     ``off_position`` are those of its latest report, see :class:`common.ais.decode.AtonReport`).
+    ``track`` holds the fine fixes before ``fine``, oldest first, while its reports are slow: the course of a
+    vessel too slow for its GNSS COG is taken from its successive positions (docs/ais.md §3, "Slow vessels").
     """
 
     mmsi: int
@@ -90,6 +92,7 @@ class Contact:
     aid_type: int | None = None
     virtual: bool = False
     off_position: bool | None = None
+    track: tuple[Fix, ...] = ()
 
     @property
     def floating(self) -> bool:
