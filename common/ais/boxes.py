@@ -34,7 +34,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from operator import attrgetter
-from typing import ClassVar, Protocol, Self, runtime_checkable
+from typing import ClassVar, NamedTuple, Protocol, Self, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -74,6 +74,7 @@ __all__ = [
     "FixSource",
     "FixTable",
     "FrameFixes",
+    "TrackPair",
     "contact_boxes",
     "contact_extent_m",
     "course_sector",
@@ -87,6 +88,7 @@ __all__ = [
     "safety_distance_m",
     "sector_box",
     "track_course",
+    "track_pair_bounds",
 ]
 
 Array = NDArray[np.float64]
@@ -245,6 +247,78 @@ def _local_distortion(radius_m: Array, lat_rad: Array) -> tuple[Array, Array]:
     return out, k
 
 
+class TrackPair(NamedTuple):
+    """What :func:`track_pair_bounds` gives per pair of fixes (i before j), every bound rounded outward.
+
+    Attributes:
+        span_s: >= ``t_hi_j - t_lo_i``, the longest time between the two instants.
+        reach_m: >= ``vmax SPHERE_SCALE_HI span + r_i + r_j``: how far from j's reported point the path
+            between them and i's reported point may be (sphere metres).
+        scale, distortion: the map's length scale k and velocity distortion eps over ``reach_m`` (grown by
+            1e-6 relative and 1 m) around j's point (:func:`common.ais.projection.frame_distortion`).
+        error_m: >= ``k (r_i + r_j) + 1e-6``: how far the reported displacement may be from the true one (map
+            metres).
+        dist_m: <= ``|D|``, the reported displacement's length (two steps below ``hypot``).
+        ratio: >= ``error_m / dist_m``.
+        eta_rad: >= ``asin(eps) + asin((HI - LO) / (HI + LO))``: how far a map velocity's direction may be from
+            the true course (eps the map's velocity distortion over ``reach_m``).
+        half_rad: >= ``asin(ratio) + 2 turn + eta`` (+ 1e-12 rad for ``asin``): the half-width of the arc of
+            courses around D's direction.
+        good: whether the pair gives an arc: ``dist_m > error_m``, ``|D|`` within what vmax covers between them
+            (``k reach + error``), the map's bound finite and below 1, and ``half_rad < pi``.
+    """
+
+    span_s: Array
+    reach_m: Array
+    scale: Array
+    distortion: Array
+    error_m: Array
+    dist_m: Array
+    ratio: Array
+    eta_rad: Array
+    half_rad: Array
+    good: NDArray[np.bool_]
+
+
+def track_pair_bounds(
+    d_xy_m: ArrayLike,
+    *,
+    t_lo_i_s: ArrayLike,
+    t_hi_j_s: ArrayLike,
+    radius_i_m: ArrayLike,
+    radius_j_m: ArrayLike,
+    vmax_mps: ArrayLike,
+    turn_rad: ArrayLike,
+    lat_j_rad: ArrayLike,
+) -> TrackPair:
+    """The arithmetic of :func:`track_course` for pairs of fixes (P, one per entry): ``d_xy_m`` (P, 2) the
+    reported displacement from i to j in the map centred at j's reported point, the rest (P,) as there."""
+    d_xy = np.asarray(d_xy_m, dtype=np.float64)
+    t_lo_i, t_hi_j, r_i, r_j, vmax, turn, lat_j = (
+        np.asarray(x, dtype=np.float64)
+        for x in (t_lo_i_s, t_hi_j_s, radius_i_m, radius_j_m, vmax_mps, turn_rad, lat_j_rad)
+    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = sub_up(t_hi_j, t_lo_i)
+        r_sum = add_up(r_i, r_j)
+        reach = add_up(mul_up(mul_up(vmax, SPHERE_SCALE_HI), span), r_sum)
+        eps, k = _local_distortion(reach * (1.0 + 1e-6) + 1.0, lat_j)
+        error = add_up(mul_up(k, r_sum), 1e-6)
+        dist = next_down(next_down(np.hypot(d_xy[..., 0], d_xy[..., 1])))
+        ratio = fast_div_up(error, np.where(dist > 0.0, dist, 1.0))
+        eta = add_up(np.arcsin(np.minimum(eps, 1.0)), _ANISO_RAD)
+        half = add_up(add_up(add_up(np.arcsin(np.minimum(ratio, 1.0)), mul_up(2.0, turn)), eta), 1e-12)
+        good = (
+            (dist > error)
+            & (ratio < 1.0)
+            & (dist <= add_up(mul_up(k, reach), error))
+            & np.isfinite(eps)
+            & (eps < 1.0)
+            & (half < math.pi)
+        )
+    return TrackPair(span, reach, k, eps, error, dist, ratio, eta, half, good)
+
+
 def track_course(
     lonlat_rad: ArrayLike,
     *,
@@ -321,27 +395,19 @@ def track_course(
     row, pi, pj = row[keep], pi[keep], pj[keep]
     if row.size == 0:
         return cog, half
-    with np.errstate(over="ignore", invalid="ignore"):
-        # The reported displacement from i to j in the map centred at j (enu_from_lonlat: i as seen from j).
-        d_xy = -enu_from_lonlat(ll[row, pj], ll[row, pi])
-        span = sub_up(t_hi[row, pj], t_lo[row, pi])
-        r_sum = add_up(r[row, pi], r[row, pj])
-        reach = add_up(mul_up(mul_up(vmax[row], SPHERE_SCALE_HI), span), r_sum)
-        eps, k = _local_distortion(reach * (1.0 + 1e-6) + 1.0, lat[row, pj])
-        big_r = add_up(mul_up(k, r_sum), 1e-6)
-        dist_lo = next_down(next_down(np.hypot(d_xy[:, 0], d_xy[:, 1])))
-        ratio = fast_div_up(big_r, np.where(dist_lo > 0.0, dist_lo, 1.0))
-        good = (
-            (dist_lo > big_r)
-            & (ratio < 1.0)
-            & (dist_lo <= add_up(mul_up(k, reach), big_r))
-            & np.isfinite(eps)
-            & (eps < 1.0)
-        )
-        delta = np.arcsin(np.minimum(ratio, 1.0))
-        eta = add_up(np.arcsin(np.minimum(eps, 1.0)), _ANISO_RAD)
-        width = add_up(add_up(add_up(delta, mul_up(2.0, turn[row])), eta), 1e-12)
-    good &= width < math.pi
+    # The reported displacement from i to j in the map centred at j (enu_from_lonlat: i as seen from j).
+    d_xy = -enu_from_lonlat(ll[row, pj], ll[row, pi])
+    pair = track_pair_bounds(
+        d_xy,
+        t_lo_i_s=t_lo[row, pi],
+        t_hi_j_s=t_hi[row, pj],
+        radius_i_m=r[row, pi],
+        radius_j_m=r[row, pj],
+        vmax_mps=vmax[row],
+        turn_rad=turn[row],
+        lat_j_rad=lat[row, pj],
+    )
+    good, width = pair.good, pair.half_rad
     if not good.any():
         return cog, half
     row, width, d_xy = row[good], width[good], d_xy[good]

@@ -33,8 +33,10 @@ from common.ais.boxes import (
     fix_table,
     frame_boxes,
     frame_fixes,
+    TRACK_FIXES,
     reporting_interval_s,
     sector_box,
+    track_course,
 )
 from common.ais.decode import MPS_PER_KNOT
 from common.ais.projection import SPHERE_SCALE_HI, SPHERE_SCALE_LO, length_scale
@@ -75,10 +77,12 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
     vmax_rows: list[float] = []
     class_rows: list[str | None] = []
     swing_rows: list[float] = []
+    track_rows: list[tuple[Fix, ...]] = []
     for c in contacts:
         used = False
         for fix in (c.fine, c.coarse):
             if fix is not None and now - fix.t_hi_s <= p.drop_after_s:
+                track_rows.append(c.track[-TRACK_FIXES:] if fix is c.fine else ())
                 rows.append(fix)
                 owners.append(len(chosen))
                 v_row, swing_row = _row_bounds(c, fix.report.msg_type, p)
@@ -131,6 +135,51 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
     res_rad = np.radians(res_deg)
     quantum_m = np.hypot(RHO_M * res_rad, RHO_M * np.cos(np.radians(lat)) * res_rad)
     r_pos0 = add_up(mul_up(SPHERE_SCALE_HI, add_up(acc_m, swing)), quantum_m)
+    # A slow vessel's course from its track, fix by fix (track_course of the fixes still fresh).
+    track_half = np.full(len(rows), np.nan)
+    thr = np.minimum(p.stale_after_s, np.maximum(p.stale_min_s, p.stale_factor * interval))
+    for k, track in enumerate(track_rows):
+        slow = (
+            known_sog[k]
+            and not stale[k]
+            and not at_least[k]
+            and kind[k] not in (9, 21, 27)
+            and sog[k] < p.cog_min_sog_kn * MPS_PER_KNOT
+        )
+        if not (p.track_course and slow and track):
+            continue
+        fresh = []
+        for fix in track:
+            r = fix.report
+            own_thr = min(
+                p.stale_after_s,
+                max(
+                    p.stale_min_s,
+                    p.stale_factor * reporting_interval_s(class_rows[k], r.msg_type, r.sog_mps, r.nav_status),
+                ),
+            )
+            fresh.append(now - fix.t_hi_s <= min(own_thr, float(thr[k])))
+        entries = [*track, rows[k]]
+        lonlat = np.radians([[[f.report.lon_deg, f.report.lat_deg] for f in entries]])
+        radius = []
+        for f in entries:
+            rr = np.radians(f.report.position_res_deg)
+            q = math.hypot(RHO_M * rr, RHO_M * math.cos(math.radians(f.report.lat_deg)) * rr)
+            acc = p.accuracy_high_m if f.report.accuracy_high else p.accuracy_low_m
+            radius.append(float(add_up(mul_up(SPHERE_SCALE_HI, acc), q)))
+        cog_k, half_k = track_course(
+            lonlat,
+            t_lo_s=[[f.t_lo_s for f in entries]],
+            t_hi_s=[[f.t_hi_s for f in entries]],
+            radius_m=[radius],
+            usable=[[*fresh, True]],
+            vmax_mps=[vmax[k]],
+            turn_rad=np.radians(add_up([cog_res[k]], p.cog_allowance_deg)),
+        )
+        if not math.isnan(half_k[0]):
+            track_half[k] = half_k[0]
+            t_lo_k, w_k = course_sector(cog_k, half_k)
+            a0[k] = sector_box(s_lo_map[k], s_hi_map[k], t_lo_k[0], w_k[0])
     unknown = np.isnan(sog)
     top = np.where(
         unknown | stale,
@@ -166,6 +215,7 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
         s_hi_map=s_hi_map,
         swing2=2.0 * (acc_m + swing),
         r_pos0=r_pos0,
+        track_half_deg=track_half,
     )
 
 
@@ -522,3 +572,28 @@ def test_dead_reckoning_is_mul_bounds(a: list[tuple[float, float]], d: list[tupl
     want = mul_bounds(a_lo, a_hi, d_lo, d_hi)
     for x, y in zip(got, want, strict=True):
         assert x.tobytes() == y.tobytes()
+
+
+def test_slow_vessels_tracks_in_the_columns_equal_the_reference() -> None:
+    """Slow vessels heard every 10 s (some turning faster, one speeding up): the table's columns of their tracks,
+    kept from call to call, give the reference's floats, and the slow straight ones take the track's arc."""
+    table = ContactTable(TableParams(max_contacts=6))
+    params = BoxParams()
+    arcs = 0
+    for step in range(30):
+        t = 1000.0 + 10.0 * step
+        for k, mmsi in enumerate(_VESSELS[:5]):
+            sog_kn = 1.9 if k != 4 or step < 15 else 8.0  # the last one speeds up halfway: its track is cleared
+            course = 90.0 + (40.0 * step if k == 3 else 0.0)
+            north = 0.98 * 10.0 * step * math.cos(math.radians(course)) / 111_120.0
+            east = 0.98 * 10.0 * step / 111_120.0 / math.cos(math.radians(48.0))
+            fields = {"msg_type": 1, "mmsi": mmsi, "lat": 48.0 + 0.01 * k + north, "lon": -5.0 + east}
+            fields |= {"speed": sog_kn, "course": course % 360.0, "second": int(t) % 60, "accuracy": k % 2 == 0}
+            table.ingest_line(_encode(fields)[0], t)
+        for at in (t, t + 25.0):
+            got = fix_table(table, t_s=at, params=params)
+            assert_same(got, reference_fix_table(list(table.values()), t_s=at, params=params))
+            arcs += int(np.count_nonzero(~np.isnan(got.track_half_deg)))
+    assert arcs > 0
+    assert table[_VESSELS[4]].track == ()
+    assert len(table[_VESSELS[0]].track) == TableParams().track_fixes
