@@ -258,7 +258,7 @@ class TrackPair(NamedTuple):
             1e-6 relative and 1 m) around j's point (:func:`common.ais.projection.frame_distortion`).
         error_m: >= ``k (r_i + r_j) + 1e-6``: how far the reported displacement may be from the true one (map
             metres).
-        dist_m: <= ``|D|``, the reported displacement's length (two steps below ``hypot``).
+        dist_m: <= ``|D|``, the reported displacement's length (two steps below ``hypot``, at least 0).
         ratio: >= ``error_m / dist_m``.
         eta_rad: >= ``asin(eps) + asin((HI - LO) / (HI + LO))``: how far a map velocity's direction may be from
             the true course (eps the map's velocity distortion over ``reach_m``).
@@ -304,7 +304,7 @@ def track_pair_bounds(
         reach = add_up(mul_up(mul_up(vmax, SPHERE_SCALE_HI), span), r_sum)
         eps, k = _local_distortion(reach * (1.0 + 1e-6) + 1.0, lat_j)
         error = add_up(mul_up(k, r_sum), 1e-6)
-        dist = next_down(next_down(np.hypot(d_xy[..., 0], d_xy[..., 1])))
+        dist = np.maximum(next_down(next_down(np.hypot(d_xy[..., 0], d_xy[..., 1]))), 0.0)
         ratio = fast_div_up(error, np.where(dist > 0.0, dist, 1.0))
         eta = add_up(np.arcsin(np.minimum(eps, 1.0)), _ANISO_RAD)
         half = add_up(add_up(add_up(np.arcsin(np.minimum(ratio, 1.0)), mul_up(2.0, turn)), eta), 1e-12)

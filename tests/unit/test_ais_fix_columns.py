@@ -22,6 +22,7 @@ from common.ais import ContactTable, LocalFrame, TableParams
 from common.ais.boxes import (
     _MAX_RANGE_M,
     _RANGE_SCALE,
+    TRACK_FIXES,
     BoxParams,
     ContactBoxes,
     FixTable,
@@ -33,7 +34,6 @@ from common.ais.boxes import (
     fix_table,
     frame_boxes,
     frame_fixes,
-    TRACK_FIXES,
     reporting_interval_s,
     sector_box,
     track_course,
@@ -160,11 +160,11 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
             )
             fresh.append(now - fix.t_hi_s <= min(own_thr, float(thr[k])))
         entries = [*track, rows[k]]
-        lonlat = np.radians([[[f.report.lon_deg, f.report.lat_deg] for f in entries]])
+        lonlat = np.radians([[[f.lon_deg, f.lat_deg] for f in entries]])
         radius = []
         for f in entries:
             rr = np.radians(f.report.position_res_deg)
-            q = math.hypot(RHO_M * rr, RHO_M * math.cos(math.radians(f.report.lat_deg)) * rr)
+            q = math.hypot(RHO_M * rr, RHO_M * math.cos(math.radians(f.lat_deg)) * rr)
             acc = p.accuracy_high_m if f.report.accuracy_high else p.accuracy_low_m
             radius.append(float(add_up(mul_up(SPHERE_SCALE_HI, acc), q)))
         cog_k, half_k = track_course(
