@@ -1230,7 +1230,9 @@ class FixColumns:
         velocity boxes ``d.a0`` replaced where an arc is found. Returns each row's half-width (NaN: none).
 
         A track's fix is used only while it is not stale by its own reporting interval nor by the latest fix's
-        (:func:`track_course`'s assumption then spans no longer than the COG's of a fix the boxes still use)."""
+        (:func:`track_course`'s assumption then spans no longer than the COG's of a fix the boxes still use),
+        and every fix used is dated no later than ``now`` (the assumption's span, from the oldest fix to the
+        horizon's end, then holds every velocity the pairs and the dead reckoning involve)."""
         out = np.full(len(at), np.nan)
         if not p.track_course:
             return out
@@ -1240,6 +1242,7 @@ class FixColumns:
             ((at & 1) == 0)
             & (self._track_n[slot] > 0)
             & ~stale
+            & (f.t_hi <= now)
             & (f.msg_type != 9)
             & (f.msg_type != 21)
             & (f.msg_type != 27)
@@ -1258,7 +1261,8 @@ class FixColumns:
             np.maximum(p.stale_min_s, p.stale_factor * _intervals(tr.msg_type, class_b, tr.sog, tr.nav)),
         )
         thr = np.minimum(thr.reshape(-1, TRACK_FIXES), d.thr[cand][:, None])
-        used = present & (now - tr.t_hi.reshape(-1, TRACK_FIXES) <= thr)
+        t_hi_track = tr.t_hi.reshape(-1, TRACK_FIXES)
+        used = present & (now - t_hi_track <= thr) & (t_hi_track <= now)
         lonlat = np.empty((cand.size, n, 2))
         t_lo, t_hi, radius = np.empty((cand.size, n)), np.empty((cand.size, n)), np.empty((cand.size, n))
         lonlat[:, :-1, 0] = np.radians(np.where(present, tr.lon.reshape(-1, TRACK_FIXES), 0.0))

@@ -142,6 +142,7 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
         slow = (
             known_sog[k]
             and not stale[k]
+            and rows[k].t_hi_s <= now
             and not at_least[k]
             and kind[k] not in (9, 21, 27)
             and sog[k] < p.cog_min_sog_kn * MPS_PER_KNOT
@@ -158,7 +159,7 @@ def reference_fix_table(contacts: list[Contact], *, t_s: float, params: BoxParam
                     p.stale_factor * reporting_interval_s(class_rows[k], r.msg_type, r.sog_mps, r.nav_status),
                 ),
             )
-            fresh.append(now - fix.t_hi_s <= min(own_thr, float(thr[k])))
+            fresh.append(now - fix.t_hi_s <= min(own_thr, float(thr[k])) and fix.t_hi_s <= now)
         entries = [*track, rows[k]]
         lonlat = np.radians([[[f.lon_deg, f.lat_deg] for f in entries]])
         radius = []
