@@ -17,6 +17,7 @@ from fractions import Fraction
 
 import numpy as np
 import pyais
+import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
@@ -374,3 +375,43 @@ def test_the_table_keeps_the_track_while_slow() -> None:
     for k in range(3):
         none.ingest_line(_line(m, 48.0, -5.0, 1.0, k), 1000.0 + k)
     assert none[m].track == ()
+
+
+@pytest.mark.parametrize("course", [0.0, 37.0, 90.0, 181.0, 300.0])
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_the_worst_case_track_still_holds_the_far_edge_of_the_assumption(course: float, side: float) -> None:
+    """Two fixes a minute apart, the vessel on ``c + side h`` between them and its noise as far across as the
+    accuracy allows, so that the reported direction is ``asin(2 r / |D|)`` beyond ``c + side h``: the course
+    ``c - side h`` from now on, allowed by the assumption, is still in the arc (nearly on its edge: without
+    the arc's ``2 h``, or without ``asin(R / |D|)``, it is not)."""
+    h = _H_DEG
+    acc = 10.0
+    noise = acc - 2.0 * 0.2  # within the accuracy once quantized (the quantum is 0.19 m here)
+    origin = np.radians([-4.5, 48.3])
+    c_past = math.radians(course + side * h * 0.999)
+    d = 0.5 * 60.0
+    along = np.array([math.sin(c_past), math.cos(c_past)])
+    across = side * np.array([math.cos(c_past), -math.sin(c_past)])  # turns D further from c
+    p_i = -noise * across
+    p_j = d * along + noise * across
+    fixes = []
+    for t, p in ((0.0, p_i), (60.0, p_j)):
+        lon, lat = (_quantized(math.degrees(float(x))) for x in lonlat_from_enu(origin, p))
+        fixes.append(Fix(_report(t, lon, lat, sog=0.5), t, t))
+    radius = [
+        SPHERE_SCALE_HI * acc
+        + math.hypot(RHO_M, RHO_M * math.cos(math.radians(f.lat_deg))) * math.radians(_QUANTUM_DEG)
+        for f in fixes
+    ]
+    cog, half = track_course(
+        np.radians([[[f.lon_deg, f.lat_deg] for f in fixes]]),
+        t_lo_s=[[f.t_lo_s for f in fixes]],
+        t_hi_s=[[f.t_hi_s for f in fixes]],
+        radius_m=[radius],
+        usable=[[True, True]],
+        vmax_mps=[25.0],
+        turn_rad=[math.radians(h)],
+    )
+    off = _angle_off(float(cog[0]), course - side * h)
+    assert off <= float(half[0])
+    assert off > float(half[0]) - 4.0  # the worst case: within a few degrees of the arc's edge
