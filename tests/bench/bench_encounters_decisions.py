@@ -370,7 +370,7 @@ def rows(outcomes: list[Outcome], runs: dict[str, FleetRun]) -> list[Row]:
             baseline_name="encounters",
             baseline_value=float(len(outcomes)),
             higher_is_better=True,
-            target=f"all (overtaking: docs/decisions.md §1.2; not done: "
+            target=f"all (overtaking: docs/decisions.md §1.2, §1.5; not done: "
             f"{', '.join(o.name for o in outcomes if not math.isfinite(o.finish_s)) or 'none'})",
             target_met=done == len(outcomes),
         )
