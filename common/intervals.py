@@ -85,8 +85,10 @@ __all__ = [
     "mul",
     "mul_bounds",
     "mul_down",
+    "mul_down_by",
     "mul_out",
     "mul_up",
+    "mul_up_by",
     "neg",
     "next_down",
     "next_up",
@@ -206,6 +208,58 @@ def mul_up(x: ArrayLike, y: ArrayLike) -> Array:
     """The smallest float ``>= x * y`` (exact real product, with ``0 * inf = 0``); see :func:`mul_down`."""
     p, e, _ = _product(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
     return np.where(e <= 0.0, p, _step(p, np.inf))
+
+
+def _split(c: float) -> tuple[float, float]:
+    # Veltkamp's split of one float, as _product splits every entry: c = hi + lo exactly, 26 bits each.
+    cc = _SPLIT * c
+    hi = cc - (cc - c)
+    return hi, c - hi
+
+
+def _scaled(x: Array, c: float) -> tuple[Array, Array] | None:
+    """``(p, e)`` for ``x * c`` as :func:`_product` gives them (``p`` rounded, ``+0.0`` for a zero product of a
+    zero factor; ``e`` its exact error), with ``c`` split once; None where :func:`_product` would not trust
+    its error (a factor or product outside its magnitudes, a non-finite entry): the caller then takes it."""
+    if not (math.isfinite(c) and abs(c) < _SPLIT_MAX) or x.size == 0:
+        return None
+    mag = np.abs(x)
+    top = float(mag.max())
+    least = float(np.min(mag, where=mag > 0.0, initial=math.inf))
+    # Products are monotone in |x|: the nonzero ones lie within the rounded extremes' (a margin of 2 each).
+    if c == 0.0 or not (
+        top < _SPLIT_MAX and top * abs(c) <= _PROD_MAX / 2 and (least == math.inf or least * abs(c) >= 2 * _PROD_MIN)
+    ):
+        return None
+    c_hi, c_lo = _split(c)
+    p = x * c + 0.0  # a zero product is +0.0, as _product's (the other floats are unchanged by + 0.0)
+    cx = _SPLIT * x
+    x_hi = cx - (cx - x)
+    x_lo = x - x_hi
+    e = (((x_hi * c_hi - p) + x_hi * c_lo) + x_lo * c_hi) + x_lo * c_lo
+    return p, e
+
+
+def mul_down_by(x: Array, c: float) -> Array:
+    """:func:`mul_down` of a float64 array and one float, the same floats (the exact directed rounding is
+    unique): ``c`` split once, and the magnitudes checked once for the whole array instead of per entry (arrays
+    that :func:`mul_down` would not round exactly, or with a non-finite entry, take it)."""
+    got = _scaled(x, c)
+    if got is None:
+        return mul_down(x, c)
+    p, e = got
+    with np.errstate(over="ignore", under="ignore"):
+        return np.where(e >= 0.0, p, _outward(p, -np.inf))
+
+
+def mul_up_by(x: Array, c: float) -> Array:
+    """:func:`mul_up` of a float64 array and one float, the same floats (see :func:`mul_down_by`)."""
+    got = _scaled(x, c)
+    if got is None:
+        return mul_up(x, c)
+    p, e = got
+    with np.errstate(over="ignore", under="ignore"):
+        return np.where(e <= 0.0, p, _outward(p, np.inf))
 
 
 def mul_bounds(a_lo: ArrayLike, a_hi: ArrayLike, b_lo: ArrayLike, b_hi: ArrayLike) -> tuple[Array, Array]:

@@ -59,7 +59,9 @@ from common.intervals import (
     fast_sub_up,
     mul_bounds,
     mul_down,
+    mul_down_by,
     mul_up,
+    mul_up_by,
     next_down,
     sub_down,
     sub_up,
@@ -920,7 +922,7 @@ def _speeds(
     known_sog = ~np.isnan(sog)
     sog0 = np.where(known_sog, sog, 0.0)
     # Speed bounds rounded outward (the lower one down, the upper one up).
-    allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up(p.sog_rel, sog0)))
+    allow = np.where(aton, 0.0, add_up(add_up(sog_res, mul_up(p.sog_abs_kn, MPS_PER_KNOT)), mul_up_by(sog0, p.sog_rel)))
     s_lo = np.where(known_sog & ~stale, np.maximum(0.0, sub_down(sog0, allow)), 0.0)
     s_up = add_up(sog0, allow)
     s_hi = np.where(known_sog & ~f.at_least, s_up, np.maximum(vmax, s_up))
@@ -937,8 +939,8 @@ def _speeds(
     width = np.where(directed, width, 2.0 * _TWO_PI)
 
     # 2. velocity box in the map, before its distortion.
-    s_lo_map = mul_down(s_lo, SPHERE_SCALE_LO)
-    s_hi_map = mul_up(s_hi, SPHERE_SCALE_HI)
+    s_lo_map = mul_down_by(s_lo, SPHERE_SCALE_LO)
+    s_hi_map = mul_up_by(s_hi, SPHERE_SCALE_HI)
     a0 = sector_box(s_lo_map, s_hi_map, theta_lo, width).reshape(-1, 2, 2)
 
     # The range test's speeds: how fast each contact may go (the class's maximum when its SOG is unknown or

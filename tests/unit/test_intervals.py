@@ -30,8 +30,10 @@ from common.intervals import (
     mul,
     mul_bounds,
     mul_down,
+    mul_down_by,
     mul_out,
     mul_up,
+    mul_up_by,
     neg,
     next_down,
     next_up,
@@ -502,3 +504,40 @@ def test_fast_variants_of_large_arrays_step_as_numpys_nextafter(seed: int) -> No
         ]
     for got, want in pairs:
         assert _same_bits(got, want)
+
+
+_ENTRY = st.one_of(
+    moderate,
+    finite,
+    st.sampled_from([0.0, -0.0, TINY, -TINY, 2.0**-960, 2.0**-1000, 2.0**994, 2.0**996, MAX, INF, -INF, math.nan]),
+)
+_FACTOR = st.one_of(
+    moderate,
+    st.sampled_from([0.0, -0.0, 1.0000000000000002, 0.99330562, 1.0067, -3.0, 2.0**-500, 2.0**600, TINY, MAX, INF]),
+)
+
+
+@given(st.lists(_ENTRY, min_size=1, max_size=40), _FACTOR, st.sampled_from([1, 3000]))
+@example([0.0, -0.0, 3.0], -2.0, 1)  # zero products are +0.0, as mul_up's
+@example([1e-300, 5.0], 1e-300, 1)  # a product below the trusted magnitudes: mul_up itself
+def test_mul_by_one_float_is_mul_down_and_mul_up_and_holds_the_exact_product(
+    xs: list[float], c: float, reps: int
+) -> None:
+    """mul_down_by and mul_up_by (one factor split once, the magnitudes checked once) give mul_down's and
+    mul_up's floats, bit for bit, on arrays short and long (the bit-stepping path), and those bound the exact
+    rational product (tightly where the magnitudes are trusted)."""
+    x = np.array(xs * reps)
+    with np.errstate(all="ignore"):
+        lo, hi = mul_down_by(x, c), mul_up_by(x, c)
+        want_lo, want_hi = mul_down(x, c), mul_up(x, c)
+    assert lo.tobytes() == want_lo.tobytes()
+    assert hi.tobytes() == want_hi.tobytes()
+    for v, a, b in zip(xs, lo.tolist(), hi.tolist(), strict=False):
+        if not (math.isfinite(v) and math.isfinite(c)):
+            continue
+        exact = Fraction(v) * Fraction(c)
+        assert a == -INF or Fraction(a) <= exact
+        assert b == INF or Fraction(b) >= exact
+        if max(abs(v), abs(c)) < 2.0**990 and (v == 0.0 or c == 0.0 or 2.0**-900 < abs(v * c) < 2.0**900):
+            assert a == largest_float_below(exact)
+            assert b == smallest_float_above(exact)
