@@ -90,6 +90,7 @@ __all__ = [
     "neg",
     "next_down",
     "next_up",
+    "outward_finite_in_place",
     "overlaps",
     "prod_up",
     "step_down",
@@ -250,6 +251,30 @@ def _outward(x: Array | float, toward: float) -> Array:
     if at.any():
         out[at] = to
     return out.view(np.float64)
+
+
+_INT64_MAX = np.iinfo(np.int64).max
+
+
+def outward_finite_in_place(x: Array, toward: float) -> Array:
+    """``np.nextafter(x, toward)`` for ``toward`` = +-inf, bit for bit, written into ``x`` (returned): for a
+    writeable contiguous float64 array whose entries the caller knows to be finite (e.g. sums and products of
+    finite inputs bounded far below the largest float), the bit step of :func:`_outward` without its checks
+    and temporaries (tests/unit/test_intervals.py). An infinity or a NaN in ``x`` gives a wrong result."""
+    b = x.view(np.int64)
+    step = b >> 63
+    step |= 1  # +-1: the next float away from zero is one step along the bits' sign
+    if toward > 0:
+        b += step
+        wrapped = b == _INT64_MAX  # -0.0 up: the smallest subnormal (bits 1), not the wrapped bits
+        if wrapped.any():
+            b[wrapped] = 1
+    else:
+        b -= step
+        wrapped = b == -1  # +0.0 down: the smallest negative subnormal
+        if wrapped.any():
+            b[wrapped] = _NEG_ZERO_BITS + 1
+    return x
 
 
 def fast_add_down(x: Array | float, y: Array | float) -> Array:

@@ -17,7 +17,7 @@ from common.frames import (
     wrap_360,
     wrap_pi_array_unchecked,
 )
-from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up
+from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, outward_finite_in_place
 
 __all__ = [
     "NOMINAL_BOUND_M",
@@ -554,17 +554,55 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
     """(M, W, 2, 2): per contact and window w, ``grow(shift(b, a, starts_s[w], starts_s[w]), extra_m)`` (the
     position box at the window's start widened by the contact's extra safety distance, rounded outward), every
     window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
-    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0."""
+    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0.
+
+    Finite inputs bounded far below the largest float (every contact of a cycle) are computed per bound side
+    on (W, M, 2) arrays, the windows' axis first: each operation one pass over contiguous memory, each outward
+    step on the bits in place (intervals.outward_finite_in_place: no sum or product can overflow there); the
+    result is a view of that layout with the axes of the others (the group's set-up copies it into its
+    contact array). Others take the step of fast_add_down and the like."""
     t = np.asarray(starts_s, dtype=np.float64)
     if (t < 0.0).any():
         raise InvalidArgumentError("starts_s", "window starts must be >= 0")
-    t = t[None, :, None]
-    r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
-    out = np.empty((a.shape[0], t.shape[1], 2, 2))
+    r = np.asarray(extra_m, dtype=np.float64)
+    if _bounded(a, b, t, r):
+        lay = np.empty((2, t.size, a.shape[0], 2))
+        for side, toward in ((0, -np.inf), (1, np.inf)):
+            x = lay[side]
+            np.multiply(t[:, None, None], np.ascontiguousarray(a[:, :, side]), out=x)
+            outward_finite_in_place(x, toward)
+            x += np.ascontiguousarray(b[:, :, side])
+            outward_finite_in_place(x, toward)
+            if side == 0:
+                x -= r[:, None]  # the sum with -r (x - r and x + (-r) are the same float)
+            else:
+                x += r[:, None]
+            outward_finite_in_place(x, toward)
+        out: Array = lay.transpose(2, 1, 3, 0)
+        return out
+    tw = t[None, :, None]
+    rw = r[:, None, None]
+    out = np.empty((a.shape[0], t.size, 2, 2))
     with np.errstate(over="ignore", under="ignore"):
-        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
-        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
+        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], tw)), -rw)
+        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], tw)), rw)
     return out
+
+
+#: window_starts' bit path: the inputs' magnitudes bound every sum and product it forms (at most
+#: |b| + |a| t + |r|, each a few steps more) below this, far from overflowing.
+_BOUNDED = 2.0**1000
+
+
+def _bounded(a: Array, b: Array, t: Array, r: Array) -> bool:
+    """Whether the inputs of :func:`window_starts` are finite with ``max|a| max t + max|b| + max|r|`` below
+    ``_BOUNDED`` (a NaN or an infinity makes that sum NaN or infinite: it is not below)."""
+    if a.size == 0 or t.size == 0:
+        return False
+    a_max, b_max, r_max = (float(np.abs(x).max(initial=0.0)) for x in (a, b, r))
+    with np.errstate(over="ignore", invalid="ignore"):
+        big = a_max * float(t.max()) + b_max + r_max
+    return big < _BOUNDED
 
 
 def readback_courses(courses_rad: Array) -> Array:

@@ -75,6 +75,9 @@ _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float
 PAIRS_MAX = 20_000
 #: The groups with at most this many pairs are tested in one pass (gathered; more are cheaper broadcast).
 PAIRS_BATCH = 2_000
+#: OpenWater._near_ais first tests its queries against the columns' boxes as they are when there are at most
+#: this many (query, column) pairs: when every query meets one, the grid is not laid.
+MEET_PAIRS = 200_000
 
 
 def overlapping(
@@ -419,6 +422,14 @@ class OpenWater:
         with np.errstate(invalid="ignore", over="ignore"):
             lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
             hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
+            if xy.shape[0] * m_keep.size <= MEET_PAIRS:
+                # A query meeting a column's box over the horizon before its growth (grown by a safety
+                # distance >= 0, or NaN: anywhere) is near on the grid below whatever the rest: the point they
+                # share lies in a cell of both. Among traffic every query is: the answer without the grid.
+                both: BoolArray = np.logical_and(q_lo[:, None, :] <= hi[None], lo[None] <= q_hi[:, None, :])
+                meets: BoolArray = np.all(both, axis=2).any(axis=1)
+                if meets.all():
+                    return meets
             # Only the columns that may reach the queries' grid are grown by their own safety distance: a column
             # apart from it by more than the largest growth covers none of its cells (overlapping leaves it out:
             # the same answer). The safety distance is monotone in the extent and the radius but for a few ulp

@@ -502,3 +502,26 @@ def test_fast_variants_of_large_arrays_step_as_numpys_nextafter(seed: int) -> No
         ]
     for got, want in pairs:
         assert _same_bits(got, want)
+
+
+_FINITE_EDGES = _EDGES[np.isfinite(_EDGES)]
+
+
+@given(seed=st.integers(0, 2**32 - 1), size=st.sampled_from([1, 7, 2048, 5000]))
+@example(seed=0, size=1)
+def test_the_in_place_step_of_finite_arrays_is_numpys_nextafter_bit_for_bit(seed: int, size: int) -> None:
+    """intervals.outward_finite_in_place (window_starts' steps): numpy's nextafter toward +-inf, bit for bit, on
+    finite values of every magnitude, both zeros, the subnormals' and the normals' edges and the largest float
+    (stepped up to +inf, as nextafter does), written into the array it is given."""
+    from common.intervals import outward_finite_in_place
+
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=size) * np.exp2(rng.integers(-1074, 1000, size).astype(np.float64))
+    x[rng.integers(0, size, max(1, size // 10))] = rng.choice(_FINITE_EDGES, max(1, size // 10))
+    for toward in (np.inf, -np.inf):
+        with np.errstate(all="ignore"):
+            want = np.nextafter(x, toward)
+        work = x.copy()
+        got = outward_finite_in_place(work, toward)
+        assert got is work
+        assert _same_bits(got, want)

@@ -388,3 +388,24 @@ def test_the_ais_pre_filter_cases_answer_both_ways() -> None:
     """The comparison above is only worth something if queries come out near and apart."""
     answers = {bool(x) for seed in range(20) for x in _pre_filter_case(seed)[1]}
     assert answers == {True, False}
+
+
+def test_the_ais_answer_without_the_grid_is_taken_and_left(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The comparison above covers _near_ais' answer when every query meets a column's box before its growth
+    (no grid laid: openwater.MEET_PAIRS) only if its cases have such queries, and others."""
+    laid = []
+    near_grid = openwater_module._near_grid
+
+    def counted(*args: np.ndarray | float) -> np.ndarray | None:
+        laid.append(True)
+        return near_grid(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(openwater_module, "_near_grid", counted)
+    without = 0
+    for seed in range(300):
+        before = len(laid)
+        got, want = _pre_filter_case(seed)
+        assert (got == want).all()
+        without += len(laid) == before and got.size > 0 and bool(got.all())
+    assert without >= 10, without
+    assert len(laid) >= 100, len(laid)

@@ -241,6 +241,36 @@ def test_window_starts_equals_grow_of_shift_per_window(seed: int, scale: float) 
         window_starts(a, b, [-1.0], extra)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_window_starts_on_the_bits_equal_grow_of_shift_with_both_zeros(seed: int) -> None:
+    """window_starts' bit path (finite bounded inputs: the steps in place) on a cycle's number of contacts with
+    exact zeros of both signs in every input (the steps across zero), bit for bit the outward-rounded
+    ``grow(shift(b, a, g0, g0), extra)`` of each window; beyond its bound (1e300) the other path, the same."""
+    from common.box import grow, shift
+    from common.traffic import nominal
+    from common.traffic.nominal import window_starts
+    from common.traffic.reach import time_grid
+
+    rng = np.random.default_rng(seed)
+    m = 3000
+    a = np.sort(rng.normal(0.0, 5.0, (m, 2, 2)), axis=-1)
+    b = np.sort(rng.normal(0.0, 3e4, (m, 2, 2)), axis=-1)
+    for x in (a, b):
+        flat = x.reshape(-1)
+        flat[rng.integers(0, flat.size, 400)] = 0.0
+        flat[rng.integers(0, flat.size, 400)] = -0.0
+    b[: m // 10] = -a[: m // 10] * 35.0  # positions that the first windows' shifts bring to zero
+    extra = np.abs(rng.normal(0.0, 50.0, m)) * (rng.random(m) < 0.5)
+    starts = [g0 for g0, _ in time_grid(EngineParams())]
+    for scale in (1.0, 1e300):
+        assert nominal._bounded(a, b * scale, np.asarray(starts), extra) == (scale == 1.0)
+        got = window_starts(a, b * scale, starts, extra)
+        assert got.shape == (m, len(starts), 2, 2)
+        for w, g0 in enumerate(starts):
+            want = grow(shift(b * scale, a, g0, g0), extra)
+            assert np.array_equal(got[:, w].view(np.int64), np.ascontiguousarray(want).view(np.int64))
+
+
 def test_boats_without_wind_30_km_apart_are_one_group_and_each_others_contacts() -> None:
     """Two boats without a known wind (boxed at the rated wind's 30.5 m/s, 18 km in the horizon) 30 km apart,
     sailing at each other, with a third boat far away (the fleet is no single frame): they are one group (both
