@@ -500,21 +500,23 @@ class TrafficEngine:
         origins = np.array([f.origin for f in frames], dtype=np.float64).reshape(len(groups), 2)
         cut = Cutoff.of(ow, float(np.abs(origins[:, 1]).max()))
         near_all, r_all, h_all = cut.fleet_near(cells, unit_vectors(origins))
-        # Per group: its fleet contacts and AIS boxes (computed once, for the open-water test and the group).
-        setup: dict[int, tuple[list[FleetBoat], ContactBoxes]] = {}
+        # Per group: its fleet contacts, AIS boxes and the AIS columns that are not fresh fleet boats (computed
+        # once, for the open-water test and the group).
+        setup: dict[int, tuple[list[FleetBoat], ContactBoxes, NDArray[np.bool_]]] = {}
 
-        def group_setup(c: int) -> tuple[list[FleetBoat], ContactBoxes]:
+        def group_setup(c: int) -> tuple[list[FleetBoat], ContactBoxes, NDArray[np.bool_]]:
             if c not in setup:
                 local = frames[c]
                 near = [fleet[n] for n in np.flatnonzero(near_all[c]).tolist()]
-                # Only the contacts whose boxes may meet the group's are boxed in this frame.
+                # Only the contacts whose boxes may meet the group's are boxed in this frame (all of them:
+                # the same boxes without the mask's gather).
                 only = cut.ais_near(fixes, local.origin, float(r_all[c]), float(h_all[c]))
-                setup[c] = (near, frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, contacts=only))
+                boxes = frame_boxes(fixes, frame=local, horizon_s=p.horizon_s, contacts=None if only.all() else only)
+                setup[c] = (near, boxes, ~np.isin(boxes.mmsi, fresh_arr))
             return setup[c]
 
         def ais_of(c: int) -> tuple[ContactBoxes, NDArray[np.bool_]]:
-            local_ais = group_setup(c)[1]
-            return local_ais, ~np.isin(local_ais.mmsi, fresh_arr)
+            return group_setup(c)[1:]
 
         clear: list[NDArray[np.bool_]] = [np.zeros(len(group), dtype=bool) for group in groups]
         if self.open_water and self.batch_boats:
@@ -545,10 +547,9 @@ class TrafficEngine:
             slow = [b for b in group if b.boat_id not in fast]
             decided = {}
             if slow:
-                near, local_ais = group_setup(c)
+                near, local_ais, keep = group_setup(c)
                 decided = {
-                    v.boat_id: v
-                    for v in self._decide(t, frames[c], slow, near, local_ais, fresh_mmsi, stats, cancelled)
+                    v.boat_id: v for v in self._decide(t, frames[c], slow, near, local_ais, keep, stats, cancelled)
                 }
             if fast:
                 decided.update(self._open_water_verdicts(t, [b for b in group if b.boat_id in fast], fast, stats))
@@ -644,16 +645,17 @@ class TrafficEngine:
         mine: Sequence[FleetBoat],
         fleet: Sequence[FleetBoat],
         ais: ContactBoxes,
-        fresh_mmsi: set[int],
+        keep: NDArray[np.bool_],
         stats: CycleStats,
         cancelled: Callable[[], bool] = _NEVER,
     ) -> list[SafetyVerdict]:
-        """The verdicts of ``mine`` (sorted by id) against ``ais`` and the fleet boats ``fleet``, in ``frame``.
+        """The verdicts of ``mine`` (sorted by id) against ``ais`` (the columns ``keep``: not fresh fleet
+        boats) and the fleet boats ``fleet``, in ``frame``.
 
         Steps: the group's contacts (:meth:`_group`), the proofs against the AIS contacts batched over every
         boat of the group (:meth:`_batched`), then each boat in turn against the fleet boats near it, whose
         plans change as boats are decided (:meth:`_decide_boat`)."""
-        g = self._group(t, frame, mine, fleet, ais, fresh_mmsi)
+        g = self._group(t, frame, mine, fleet, ais, keep)
         batch = self._batched(g, mine)
         stats.pairs_unproven += batch.ok_line.size - int(np.count_nonzero(batch.ok_line))
         if not self.heard(t):
@@ -698,12 +700,12 @@ class TrafficEngine:
         mine: Sequence[FleetBoat],
         fleet: Sequence[FleetBoat],
         ais: ContactBoxes,
-        fresh_mmsi: set[int],
+        keep: NDArray[np.bool_],
     ) -> _Group:
-        """A group's contacts per window: AIS (other than fresh fleet boats), then every fleet boat's plan."""
+        """A group's contacts per window: AIS (the columns ``keep``: other than fresh fleet boats), then every
+        fleet boat's plan."""
         p = self.params
         mine_ids = {b.boat_id for b in mine}
-        keep = ~np.isin(ais.mmsi, np.fromiter(fresh_mmsi, dtype=np.int64, count=len(fresh_mmsi)))
         grid = time_grid(p)
         h = p.horizon_s
         if self.batch_boats:
@@ -785,16 +787,20 @@ class TrafficEngine:
         else:
             for b, rest in rests:
                 line_win[b.boat_id] = line_traj(b, frame, geo[b.boat_id], p, grid, from_rest_s=rest).windows(grid)
-        a_ais = ais.a[keep]
-        b_ais = ais.b[keep]
+        every = bool(keep.all())  # (no fleet boat among the AIS contacts: the arrays as they are, no gathers)
+        a_ais = ais.a if every else ais.a[keep]
+        b_ais = ais.b if every else ais.b[keep]
         m_ais = a_ais.shape[0]
         n_con = m_ais + len(fleet)
         ca = np.empty((n_con, len(grid), 2, 2))
         cb = np.empty((n_con, len(grid), 2, 2))
-        ca[:m_ais] = a_ais[:, None]
+        # Each contact's velocity box in every window: its rows repeated (one pass; a broadcast assignment
+        # copies four floats at a time).
+        ca[:m_ais] = np.repeat(a_ais, len(grid), axis=0).reshape(m_ais, len(grid), 2, 2)
         cs = np.empty(n_con)
-        cs[:m_ais] = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)[keep]
-        con_mmsi: list[int | None] = ais.mmsi[keep].tolist()
+        safety = ais.safety_m(p.own_extent_m, p.margin_m, own_radius)
+        cs[:m_ais] = safety if every else safety[keep]
+        con_mmsi: list[int | None] = (ais.mmsi if every else ais.mmsi[keep]).tolist()
         col = {}
         for n, b in enumerate(fleet):
             c = col[b.boat_id] = m_ais + n

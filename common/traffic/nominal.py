@@ -556,29 +556,28 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
     window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
     ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0.
 
-    Finite inputs bounded far below the largest float (every contact of a cycle) are computed per bound side
-    on (W, M, 2) arrays, the windows' axis first: each operation one pass over contiguous memory, each outward
-    step on the bits in place (intervals.outward_finite_in_place: no sum or product can overflow there); the
-    result is a view of that layout with the axes of the others (the group's set-up copies it into its
-    contact array). Others take the step of fast_add_down and the like."""
+    Finite inputs bounded far below the largest float (every contact of a cycle) take the bit path: on a
+    (W, M, 2, 2) array, the windows' axis first (each operation one pass over contiguous memory, not one per
+    window), with the lower bounds negated so that every step is upward: ``nextafter(x, -inf)`` is
+    ``-nextafter(-x, inf)``, and ``(-x) t``, ``(-x) + (-y)`` are the negations of ``x t``, ``x + y`` but for
+    the sign of an exact zero, which the step after each makes the same; each step on the bits in place
+    (intervals.outward_finite_in_place: no sum or product can overflow there). The result is a view of that
+    layout with the axes of the others (the group's set-up copies it into its contact array)."""
     t = np.asarray(starts_s, dtype=np.float64)
     if (t < 0.0).any():
         raise InvalidArgumentError("starts_s", "window starts must be >= 0")
     r = np.asarray(extra_m, dtype=np.float64)
     if _bounded(a, b, t, r):
-        lay = np.empty((2, t.size, a.shape[0], 2))
-        for side, toward in ((0, -np.inf), (1, np.inf)):
-            x = lay[side]
-            np.multiply(t[:, None, None], np.ascontiguousarray(a[:, :, side]), out=x)
-            outward_finite_in_place(x, toward)
-            x += np.ascontiguousarray(b[:, :, side])
-            outward_finite_in_place(x, toward)
-            if side == 0:
-                x -= r[:, None]  # the sum with -r (x - r and x + (-r) are the same float)
-            else:
-                x += r[:, None]
-            outward_finite_in_place(x, toward)
-        out: Array = lay.transpose(2, 1, 3, 0)
+        m = a.shape[0]
+        x = np.empty((t.size, m, 2, 2))
+        np.multiply(t[:, None, None, None], a * _LOWER_NEGATED, out=x)
+        outward_finite_in_place(x, np.inf)
+        x += b * _LOWER_NEGATED
+        outward_finite_in_place(x, np.inf)
+        x += np.repeat(r, 4).reshape(m, 2, 2)  # -(lo - r) = -lo + r; hi + r
+        outward_finite_in_place(x, np.inf)
+        np.negative(x[..., 0], out=x[..., 0])
+        out: Array = x.swapaxes(0, 1)
         return out
     tw = t[None, :, None]
     rw = r[:, None, None]
@@ -592,6 +591,7 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
 #: window_starts' bit path: the inputs' magnitudes bound every sum and product it forms (at most
 #: |b| + |a| t + |r|, each a few steps more) below this, far from overflowing.
 _BOUNDED = 2.0**1000
+_LOWER_NEGATED = np.array([-1.0, 1.0])
 
 
 def _bounded(a: Array, b: Array, t: Array, r: Array) -> bool:
