@@ -422,14 +422,11 @@ class OpenWater:
         with np.errstate(invalid="ignore", over="ignore"):
             lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
             hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
-            if xy.shape[0] * m_keep.size <= MEET_PAIRS:
+            if xy.shape[0] * m_keep.size <= MEET_PAIRS and _every_query_meets(q_lo, q_hi, lo, hi):
                 # A query meeting a column's box over the horizon before its growth (grown by a safety
                 # distance >= 0, or NaN: anywhere) is near on the grid below whatever the rest: the point they
                 # share lies in a cell of both. Among traffic every query is: the answer without the grid.
-                both: BoolArray = np.logical_and(q_lo[:, None, :] <= hi[None], lo[None] <= q_hi[:, None, :])
-                meets: BoolArray = np.all(both, axis=2).any(axis=1)
-                if meets.all():
-                    return meets
+                return np.ones(xy.shape[0], dtype=bool)
             # Only the columns that may reach the queries' grid are grown by their own safety distance: a column
             # apart from it by more than the largest growth covers none of its cells (overlapping leaves it out:
             # the same answer). The safety distance is monotone in the extent and the radius but for a few ulp
@@ -448,6 +445,12 @@ class OpenWater:
             lo = lo - grow[:, None]
             hi = hi + grow[:, None]
             return overlapping(q_lo, q_hi, lo, hi)
+
+
+def _every_query_meets(q_lo: Array, q_hi: Array, lo: Array, hi: Array) -> bool:
+    """Whether every query box (``q_lo[n]``, ``q_hi[n]``) shares a point with some box (``lo[m]``, ``hi[m]``),
+    asked query by query up to the first that does not (NaN bounds meet nothing here)."""
+    return all(bool(((q_lo[n] <= hi) & (lo <= q_hi[n])).all(axis=1).any()) for n in range(q_lo.shape[0]))
 
 
 def _near_grid(  # noqa: PLR0917 - one bound, its inputs
