@@ -202,9 +202,7 @@ class Cutoff:
         rho = gc_m(u0, fixes.unit)[0]
         e, _, d, safety = self._fix_extents(fixes, rho, abs(lat0))
         # Per contact: its first fix's distance, the largest extent plus spread over its fixes.
-        once = np.ones(fixes.owner.size, dtype=bool)
-        once[1:] = fixes.owner[1:] != fixes.owner[:-1]
-        starts = np.flatnonzero(once)
+        starts = self._fixed_parts(fixes)[4]
         spread = np.maximum.reduceat(e + d, starts) if starts.size else np.zeros(0)
         low = np.full(len(fixes), -np.inf)
         with np.errstate(invalid="ignore"):
@@ -225,8 +223,13 @@ class Cutoff:
             grow = np.where(np.isfinite(eps), eps * (1.0 + _REL), 1.0 + k)
             e = (k * fixes.r_pos0 + 1e-6 + fixes.s_hi_map * (1.0 + grow) * span) * (1.0 + _REL) + 1.0
             e = np.where(np.isfinite(e), e, np.inf)
-            k_d = length_scale(_fin(rho_up + rho_up[first] + gc)) * (1.0 + _REL)
-            d = np.where(first == np.arange(once.size), 0.0, k_d * gc)
+            # A first fix is at its own distance 0: the length scale only for the later fixes (elementwise: the
+            # same floats as over every fix).
+            d = np.zeros(once.size)
+            later = np.flatnonzero(~once)
+            if later.size:
+                k_d = length_scale(_fin(rho_up[later] + rho_up[first[later]] + gc[later])) * (1.0 + _REL)
+                d[later] = k_d * gc[later]
             # safety_distance_m at the contact's radius or the engine's own radius, the larger.
             r_max = np.full(len(fixes), np.inf)
             if starts.size:

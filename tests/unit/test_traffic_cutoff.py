@@ -234,3 +234,48 @@ def test_the_bounds_hold_the_engines_reach_squares_and_contact_boxes(boats: list
         reach = np.maximum(np.abs(lo - pos[first[rows[0]]]), np.abs(hi - pos[first[rows[0]]])).max()
         assert reach <= float((e[rows] + d[rows]).max()), (reach, e[rows], d[rows])
         assert s_eng[m] <= safety[c]
+
+
+def test_the_distance_bound_of_later_fixes_is_the_one_over_every_fix() -> None:
+    """Cutoff._fix_extents takes the length scale of D only for a contact's later fixes (a first fix is at
+    distance 0 of itself): the same floats as the formula over every fix, on contacts with one and two fixes."""
+    from common.ais.boxes import fix_table
+    from common.ais.projection import length_scale
+    from common.traffic.cutoff import _ABS_M, _REL, _fin
+    from common.traffic.openwater import window_max_s
+    from common.traffic.reach import time_grid
+
+    eng = TrafficEngine(EngineParams(heard_s=0.0))
+    ships = [(x, -x / 2.0, 30.0 * n, 5.0 + n, 0.0) for n, x in enumerate(np.linspace(-60_000.0, 60_000.0, 9))]
+    _feed(eng, [(0.0, 0.0, 90.0, None)], ships, 100.0)
+    fixes = fix_table(eng.table, t_s=100.0, params=eng.params.box_params)
+    # Every other contact gets a second fix 0.5-5 km from its first (its rows adjacent, the first first).
+    rows = np.repeat(np.arange(fixes.owner.size), np.where(np.arange(fixes.owner.size) % 2 == 0, 2, 1))
+    second = np.zeros(rows.size, dtype=bool)
+    second[1:] = rows[1:] == rows[:-1]
+    per_row = {
+        f.name: getattr(fixes, f.name)[rows]
+        for f in dataclasses.fields(fixes)
+        if isinstance(getattr(fixes, f.name), np.ndarray)
+        and getattr(fixes, f.name).shape[:1] == fixes.owner.shape
+        and f.name not in ("mmsi", "extent_m")
+    }
+    shift = np.where(second, np.linspace(0.5e3, 5e3, rows.size) / RHO_M, 0.0)
+    per_row["lonlat"] = per_row["lonlat"] + shift[:, None]
+    per_row["unit"] = unit_vectors(per_row["lonlat"])
+    two = dataclasses.replace(fixes, **per_row)
+    assert second.any()
+    assert (~second).any()
+    fleet = sorted(eng.boats.values(), key=lambda b: b.boat_id)
+    ow = OpenWater.of(eng.params, 100.0, fleet, [eng._wind(b)[1] for b in fleet], window_max_s(time_grid(eng.params)))
+    cut = Cutoff.of(ow, 0.0)
+    rho = np.linspace(1e3, 9e4, rows.size)
+    _, first, d, _ = cut._fix_extents(two, rho, 0.3)
+    _, once, first_ref, gc, _, _ = cut._fixed_parts(two)
+    assert np.array_equal(first, first_ref)
+    assert np.array_equal(once, ~second)
+    rho_up = rho * (1.0 + _REL) + _ABS_M
+    k_d = length_scale(_fin(rho_up + rho_up[first] + gc)) * (1.0 + _REL)
+    want = np.where(first == np.arange(once.size), 0.0, k_d * gc)
+    assert np.array_equal(d.view(np.int64), want.view(np.int64))
+    assert (d[second] > 0.0).all()
