@@ -413,7 +413,8 @@ class OpenWater:
         m_keep = np.flatnonzero(keep)
         if m_keep.size == 0:
             return np.zeros(xy.shape[0], dtype=bool)
-        a, b = ais.a[m_keep], ais.b[m_keep]
+        # Every column kept (no fleet boat among them): the arrays themselves, no gathers.
+        a, b = (ais.a, ais.b) if m_keep.size == keep.size else (ais.a[m_keep], ais.b[m_keep])
         h = p.horizon_s
         own_r = float((np.hypot(near_xy[:, 0], near_xy[:, 1]) + self.v_max[near_j] * (self.dt[near_j] + h)).max())
         own_r = own_r * (1.0 + _REL) + 1.0
