@@ -591,7 +591,7 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
 #: window_starts' bit path: the inputs' magnitudes bound every sum and product it forms (at most
 #: |b| + |a| t + |r|, each a few steps more) below this, far from overflowing.
 _BOUNDED = 2.0**1000
-_LOWER_NEGATED = np.array([-1.0, 1.0])
+_LOWER_NEGATED = np.array([-1.0, 1.0])  # times a (M, 2, 2) box: its lower bounds negated (exact)
 
 
 def _bounded(a: Array, b: Array, t: Array, r: Array) -> bool:
