@@ -17,7 +17,7 @@ from common.frames import (
     wrap_360,
     wrap_pi_array_unchecked,
 )
-from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up
+from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, outward_finite_in_place
 
 __all__ = [
     "NOMINAL_BOUND_M",
@@ -554,17 +554,55 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
     """(M, W, 2, 2): per contact and window w, ``grow(shift(b, a, starts_s[w], starts_s[w]), extra_m)`` (the
     position box at the window's start widened by the contact's extra safety distance, rounded outward), every
     window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
-    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0."""
+    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0.
+
+    Finite inputs bounded far below the largest float (every contact of a cycle) take the bit path: on a
+    (W, M, 2, 2) array, the windows' axis first (each operation one pass over contiguous memory, not one per
+    window), with the lower bounds negated so that every step is upward: ``nextafter(x, -inf)`` is
+    ``-nextafter(-x, inf)``, and ``(-x) t``, ``(-x) + (-y)`` are the negations of ``x t``, ``x + y`` but for
+    the sign of an exact zero, which the step after each makes the same; each step on the bits in place
+    (intervals.outward_finite_in_place: no sum or product can overflow there). The result is a view of that
+    layout with the axes of the others (the group's set-up copies it into its contact array)."""
     t = np.asarray(starts_s, dtype=np.float64)
     if (t < 0.0).any():
         raise InvalidArgumentError("starts_s", "window starts must be >= 0")
-    t = t[None, :, None]
-    r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
-    out = np.empty((a.shape[0], t.shape[1], 2, 2))
+    r = np.asarray(extra_m, dtype=np.float64)
+    if _bounded(a, b, t, r):
+        m = a.shape[0]
+        x = np.empty((t.size, m, 2, 2))
+        np.multiply(t[:, None, None, None], a * _LOWER_NEGATED, out=x)
+        outward_finite_in_place(x, np.inf)
+        x += b * _LOWER_NEGATED
+        outward_finite_in_place(x, np.inf)
+        x += np.repeat(r, 4).reshape(m, 2, 2)  # -(lo - r) = -lo + r; hi + r
+        outward_finite_in_place(x, np.inf)
+        np.negative(x[..., 0], out=x[..., 0])
+        out: Array = x.swapaxes(0, 1)
+        return out
+    tw = t[None, :, None]
+    rw = r[:, None, None]
+    out = np.empty((a.shape[0], t.size, 2, 2))
     with np.errstate(over="ignore", under="ignore"):
-        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
-        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
+        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], tw)), -rw)
+        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], tw)), rw)
     return out
+
+
+#: window_starts' bit path: the inputs' magnitudes bound every sum and product it forms (at most
+#: |b| + |a| t + |r|, each a few steps more) below this, far from overflowing.
+_BOUNDED = 2.0**1000
+_LOWER_NEGATED = np.array([-1.0, 1.0])  # times a (M, 2, 2) box: its lower bounds negated (exact)
+
+
+def _bounded(a: Array, b: Array, t: Array, r: Array) -> bool:
+    """Whether the inputs of :func:`window_starts` are finite with ``max|a| max t + max|b| + max|r|`` below
+    ``_BOUNDED`` (a NaN or an infinity makes that sum NaN or infinite: it is not below)."""
+    if a.size == 0 or t.size == 0:
+        return False
+    a_max, b_max, r_max = (float(np.abs(x).max(initial=0.0)) for x in (a, b, r))
+    with np.errstate(over="ignore", invalid="ignore"):
+        big = a_max * float(t.max()) + b_max + r_max
+    return big < _BOUNDED
 
 
 def readback_courses(courses_rad: Array) -> Array:
