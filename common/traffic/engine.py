@@ -1784,6 +1784,7 @@ class TrafficEngine:
                     heading_h=heading_h,
                     drift_mps=p.drift_per_wind * wind,
                     sog_mps=r.boats[n].status.sog_mps,
+                    wind_mps=None if psi is None else wind,
                 )
             )
         return out
@@ -1814,6 +1815,7 @@ class TrafficEngine:
             heading_h=math.radians(p.heading_allowance_deg),
             drift_mps=p.drift_per_wind * wind,
             sog_mps=st.sog_mps,
+            wind_mps=None if psi is None else wind,
         )
 
     def _own_radius(self, geo: dict[str, Geometry]) -> float:

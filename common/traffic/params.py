@@ -58,6 +58,15 @@ class EngineParams:
         rest_turn_piece: a boat resuming from rest is boxed within ``v_max`` of where it is until its turn from
             rest ends, then along its line from where the turn ended (two pieces); False: one piece, the turn's
             reach grown onto the start box and the line's speeds from the cycle on (the reach counted twice).
+        resume_tight: the leg's piece of a boat resuming from rest (``rest_turn_piece``) met with the lateral
+            offsets that hold it (``reach.resume_caps``, docs/decisions.md §1.4): after the turn the boat is within
+            the turn's reach or the corridor across the line, not both; False: the status box, corridor
+            included, grown by the reach.
+        resume_approach: with ``resume_tight``, also the return to the line after the turn (``reach.resume_caps``
+            step 2): on a line away from the wind the offset falls at ``v_lo sin(delta) - drift`` from the turn's
+            end. Off by default: its premise (on course at the evade speed floor ``turn_from_rest_s`` after the
+            verdict) fails in ``common.sailboat`` for a boat at the virtual anchor whose turn passes through the
+            wind (stopped by the rudder, 69 s from the verdict to its course; docs/decisions.md §1.4).
         heard_s: no verdict is proven safe before this long has passed since the engine's first input (status
             or AIS): a ship that has not reported yet is no contact, and "proven against the contacts known"
             is no proof then. 10 s is the longest position-report interval of a class A vessel under way
@@ -154,6 +163,8 @@ class EngineParams:
     lift_anchor_early: bool = True
     rest_from_verdicts: bool = True
     rest_turn_piece: bool = True
+    resume_tight: bool = True
+    resume_approach: bool = False
     heard_s: float = 10.0
     nominal_fallback: bool = True
     nominal_clear_m: float = 100.0
@@ -246,6 +257,8 @@ class EngineParams:
         for name in (
             "lift_anchor_early",
             "rest_from_verdicts",
+            "resume_tight",
+            "resume_approach",
             "nominal_fallback",
             "nominal_start_from_status",
             "prefer_evasion_from_fleet",

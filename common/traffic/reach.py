@@ -43,6 +43,7 @@ __all__ = [
     "Traj",
     "affine",
     "anchor_traj",
+    "approach_rates",
     "backward_m",
     "box_hull",
     "candidate_courses",
@@ -63,10 +64,12 @@ __all__ = [
     "mul_out",
     "point_box",
     "prod_up",
+    "resume_caps",
     "safety_extra",
     "shift",
     "square",
     "step_up",
+    "strip_box",
     "sum_up",
     "time_grid",
     "windows_batch",
@@ -112,6 +115,7 @@ class Geometry:
     heading_h: float
     drift_mps: float  # the hull's downwind drift (the model's p0 * wind speed)
     sog_mps: float  # of the status
+    wind_mps: float | None = None  # the wind speed (None: unknown), for the speed floor of resume_caps
 
 
 @dataclass(frozen=True)
@@ -277,6 +281,11 @@ def _windows_batch(
     av_lo = np.broadcast_to(a[None, ..., 0], lo.shape)
     av_hi = np.broadcast_to(a[None, ..., 1], hi.shape)
     span = np.nextafter(g1 - g0, _UP)[..., None]  # the window's length rounded up: (W, 1, 1, 1)
+    # Per piece, the part of the window it covers, from g0 (its end min(g1, t1) minus g0, rounded up; 0 at
+    # least): a piece's own hull over the window needs only the times it holds the boat, the pieces after it
+    # hold the rest (they cover the horizon). (W, P, K, 1)
+    with np.errstate(over="ignore", under="ignore"):
+        span_p = np.maximum(np.nextafter(np.minimum(g1, t1[None]) - g0, _UP), 0.0)[..., None]
     if bounded and regions is not None:
         unbounded = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
         # One region per piece, (2, 2) for every trajectory or (K, 2, 2) one each: (P, K, 2, 2).
@@ -287,8 +296,8 @@ def _windows_batch(
         c_hi = np.minimum(hi, r_hi)
         # The hull over the window of the clipped dynamic box.
         with np.errstate(over="ignore", under="ignore"):
-            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, span)))
-            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span)))
+            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, span_p)))
+            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span_p)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
         valid = overlap & ~empty
@@ -311,8 +320,8 @@ def _windows_batch(
     # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
     # case above shows it holds the boat), is used when it is smaller.
     with np.errstate(over="ignore", under="ignore"):
-        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
-        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span))), -np.inf).max(axis=1)
+        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span_p))), np.inf).min(axis=1)  # (W, K, 2)
+        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span_p))), -np.inf).max(axis=1)
     span_k = span[:, 0]  # (W, 1, 1)
     d_lo = out_b[..., 0] + np.minimum(0.0, a_lo * span_k)
     d_hi = out_b[..., 1] + np.maximum(0.0, a_hi * span_k)
@@ -531,11 +540,21 @@ def line_traj(
         turn_end = step_up(float(sub_up(turning_s, g.dt_lo_s)))
         b_cycle = point_box(g.xy, sum_up(gps, prod_up(v_max_map, g.dt_s)))
         b_turned = grow(b0_status, prod_up(v_max_map, sum_up(g.dt_s, turn_end)))
-        return _turn_then_leg(traj, b_cycle, v_max_map, turn_end, b_turned)
+        caps = resume_caps(g, p, grid, phi, st.cross_track_m, corridor_m, turn_end) if p.resume_tight else None
+        return _turn_then_leg(traj, b_cycle, v_max_map, turn_end, b_turned, caps, g.xy, phi)
     return traj
 
 
-def _turn_then_leg(traj: Traj, b_cycle: Array, v_max_map: float, turn_end: float, b_turned: Array) -> Traj:
+def _turn_then_leg(  # noqa: PLR0917 - the turn's boxes, then the leg's lateral bounds
+    traj: Traj,
+    b_cycle: Array,
+    v_max_map: float,
+    turn_end: float,
+    b_turned: Array,
+    caps: Sequence[tuple[float, float, float]] | None = None,
+    xy: Array | None = None,
+    phi: float = 0.0,
+) -> Traj:
     """A boat resuming from rest (docs/traffic.md §3.2): the current leg's piece ``b_now + t hull(a0, 0)``
     (within ``v_max r`` of the status box and moving along the leg from the start: the turn's reach counted
     twice) split in two. During the turn, ``[0, turn_end]`` after the cycle, within ``v_max`` of where it
@@ -543,14 +562,174 @@ def _turn_then_leg(traj: Traj, b_cycle: Array, v_max_map: float, turn_end: float
     t [-v_max, v_max]^2``; after it, the leg's model from where it is at ``turn_end``: ``b_turned + (t -
     turn_end) hull(a0, 0)`` (``b_turned``: the status box grown by ``v_max`` times the time from the status
     to ``turn_end``; the turn ended then or before, and from its end on the velocity is in ``[a0]``), the leg's
-    strip as region. The later pieces are kept: a leg switch during the turn is inside the turn's reach."""
+    strip as region. The later pieces are kept: a leg switch during the turn is inside the turn's reach.
+
+    ``caps`` (:func:`resume_caps`, ``resume_tight``): the leg's piece is cut at each ``t_k`` of caps, and from
+    ``t_k`` on its box is met with the strip ``xy + s u + c n`` (u along phi, n to its left) of the box's
+    along-track extent and the lateral offsets ``c`` in ``[c_lo_k, c_hi_k]``, which hold the boat from ``t_k``
+    to the horizon (the corridor model keeps the cross-track offset in ``b``, so each piece's box must hold
+    every offset still to come; the caps only shrink with time, docs/decisions.md §1.4)."""
     (t0, t1, a0, _), *later = traj.pieces
     assert traj.regions is not None
     assert t0 == 0.0
     if turn_end >= t1:
         return traj
-    pieces = [(0.0, turn_end, square(v_max_map), b_cycle), (turn_end, t1, a0, b_turned), *later]
-    return Traj(tuple(pieces), traj.start, (None, *traj.regions))
+    legs: list[tuple[float, float, Array, Array]] = [(turn_end, t1, a0, b_turned)]
+    if caps and xy is not None:
+        starts = [tk for tk, _, _ in caps if turn_end <= tk < t1]
+        if starts and starts[0] == turn_end:
+            ends = [*starts[1:], t1]
+            legs = []
+            for (tk, c_lo, c_hi), tk1 in zip((c for c in caps if turn_end <= c[0] < t1), ends, strict=True):
+                d_lo, d_hi = step_down(tk - turn_end), step_up(tk - turn_end)
+                box = b_turned if tk == turn_end else shift(b_turned, a0, max(0.0, d_lo), max(0.0, d_hi))
+                legs.append((tk, tk1, a0, meet(box, strip_box(xy, phi, box, c_lo, c_hi))))
+    pieces = [(0.0, turn_end, square(v_max_map), b_cycle), *legs, *later]
+    regions = traj.regions
+    return Traj(tuple(pieces), traj.start, (None, *([regions[0]] * len(legs)), *regions[1:]))
+
+
+def strip_box(xy: Array, phi: float, box: Array, c_lo_m: float, c_hi_m: float) -> Array:
+    """The box of the strip ``xy + s u + c n`` (``u = (cos phi, sin phi)``, ``n = (-sin phi, cos phi)``, map
+    metres) for ``c`` in ``[c_lo, c_hi]`` and ``s`` over the along-track extent of ``box`` (its corners' ``(p -
+    xy) . u``), so that it holds every point of ``box`` whose offset across lies in the range. Grown by ``1 m
+    + 0.2 %`` of the strip's size: the float rounding of the corners (a few ulp of coordinates within the
+    frame's 5,000 km) and the map's rotation of a short segment of the leg (``eps``, 1e-3 within 10 km)."""
+    x0, y0 = float(xy[0]), float(xy[1])
+    cu, su = math.cos(phi), math.sin(phi)
+    xs = (float(box[0, 0]) - x0, float(box[0, 1]) - x0)
+    ys = (float(box[1, 0]) - y0, float(box[1, 1]) - y0)
+    along = [x * cu + y * su for x in xs for y in ys]
+    s_lo, s_hi = min(along), max(along)
+    pts_x = [x0 + s * cu - c * su for s in (s_lo, s_hi) for c in (c_lo_m, c_hi_m)]
+    pts_y = [y0 + s * su + c * cu for s in (s_lo, s_hi) for c in (c_lo_m, c_hi_m)]
+    spare = 1.0 + 0.002 * (abs(s_lo) + abs(s_hi) + abs(c_lo_m) + abs(c_hi_m))
+    return np.array(
+        [
+            [float(sub_down(min(pts_x), spare)), float(add_up(max(pts_x), spare))],
+            [float(sub_down(min(pts_y), spare)), float(add_up(max(pts_y), spare))],
+        ]
+    )
+
+
+def _offset(e_m: float, e0_m: float, scale_lo: float, scale_hi: float, direction: int) -> float:
+    """``(e - e0) s`` in map metres for the worst scale ``s`` in ``[scale_lo, scale_hi]``: an upper bound
+    (``direction`` +1) or a lower one (-1), rounded that way."""
+    d = e_m - e0_m
+    d = step_up(d) if direction > 0 else step_down(d)
+    if direction > 0:
+        return float(mul_out(d, scale_hi if d >= 0 else scale_lo, 1))
+    return float(mul_out(d, scale_lo if d >= 0 else scale_hi, -1))
+
+
+def resume_caps(  # noqa: PLR0917 - line_traj's state of a boat resuming from rest
+    g: Geometry,
+    p: EngineParams,
+    grid: Sequence[tuple[float, float]],
+    phi: float,
+    e0_m: float,
+    corridor_m: float,
+    turn_end: float,
+) -> list[tuple[float, float, float]]:
+    """The lateral offsets (map metres across the line, left positive, from the status position ``g.xy``) that
+    hold a boat resuming its line from rest, from ``turn_end`` on (``resume_tight``; docs/decisions.md §1.4):
+    ``[(t_k, c_lo_k, c_hi_k)]`` for ``t_k = turn_end`` and every window start after it, each range holding the
+    boat from ``t_k`` to the horizon.
+
+    Derivation (the paper's controller, Section 2, Steps 1-4; cross-track ``e`` true metres, left positive,
+    ``r`` the corridor):
+
+    1. *The side of the line.* At the turn's end the boat is within ``R = v_max (dt + turn_end)`` of where it
+       was (the turn's reach), and ``gps`` more of its status position, so its offset is within ``R' = R +
+       sqrt(2) gps``. From then on Step 4's course ``theta* = phi - (2 gamma/pi) atan(e/r)`` heads it back to
+       the line (the corridor model, :func:`common.ais.boxes.own_boxes`): ``e`` stays in ``[min(-r, e_T),
+       max(r, e_T)]``. Offsets: ``[min(-(r + e0) s - gps, -R'), max((r - e0) s + gps, R')]``, not the corridor
+       *plus* the reach (the box of before: the status box, corridor included, grown by R).
+    2. *The turn's direction.* While ``e >= E`` (``E >= r``: the integrator is off, Step 4 uses ``e``; the
+       controller reads ``e`` within ``gps``) the heading is within ``h`` (the heading allowance) of
+       ``theta*``, so at least ``delta = (2 gamma/pi) atan((E - gps)/r) - h`` toward the line, and the speed
+       through the water is at least ``v_lo = evade_min_speed_per_wind w`` (the evade model's premise on a
+       course outside the no-go zone once the turn from rest is over, docs/traffic.md §3.3; only when every
+       heading of ``phi +- (gamma + h)`` is ``zeta + no_go_margin`` off the wind: no tack). With the downwind
+       drift (at most ``drift`` toward ``psi +- h``): ``de/dt <= -(v_lo sin delta - drift_away)``, so
+       ``e(t) <= max(E, e_T - rate (t - T))`` for ``t >= T`` (``e`` cannot climb back over E: at E it falls);
+       the same on the right side. Each ``E`` of ``r, 1.5 r, ..., 8 r`` gives a bound; the smallest is kept.
+
+    Map metres: lengths times ``[SPHERE_SCALE_LO, k SPHERE_SCALE_HI]`` (each bound takes its worst), rates
+    less the map's rotation ``eps v_max``; every step rounded toward the looser bound."""
+    gps_m = p.gps_accuracy_m
+    scale_hi = prod_up(g.k, SPHERE_SCALE_HI)
+    scale_lo = SPHERE_SCALE_LO
+    gps = prod_up(gps_m, scale_hi, math.sqrt(2.0) * (1.0 + 1e-15))
+    v_max_map = map_speed(g.v_max, g)
+    reach = sum_up(prod_up(v_max_map, sum_up(g.dt_s, turn_end)), gps)
+    r = corridor_m
+    hi_t = max(sum_up(_offset(r, e0_m, scale_lo, scale_hi, 1), gps), reach)
+    lo_t = min(float(sub_down(_offset(-r, e0_m, scale_lo, scale_hi, -1), gps)), -reach)
+    out = [(turn_end, lo_t, hi_t)]
+    if not p.resume_approach or g.wind_mps is None or g.psi is None:
+        return out  # step 1 alone: one piece (its velocity box carries the downwind drift of a stalled hull)
+    starts = [turn_end, *(g0 for g0, _ in grid if g0 > turn_end)]
+    rates = approach_rates(g, p, phi, r)
+    for tk in starts[1:]:
+        since = max(0.0, step_down(tk - turn_end))
+        hi, lo = hi_t, lo_t
+        for e_m, rate_left, rate_right in rates:
+            if rate_left > 0.0:
+                fall = float(mul_down(rate_left, since))
+                hi = min(hi, max(_offset(e_m, e0_m, scale_lo, scale_hi, 1), float(sub_up(hi_t, fall))))
+            if rate_right > 0.0:
+                rise = float(mul_down(rate_right, since))
+                lo = max(lo, min(_offset(-e_m, e0_m, scale_lo, scale_hi, -1), float(add_down(lo_t, rise))))
+        out.append((tk, lo, hi))
+    return out
+
+
+def approach_rates(g: Geometry, p: EngineParams, phi: float, r: float) -> list[tuple[float, float, float]]:
+    """Per threshold ``E`` (true metres), the map speed (m/s, rounded down) at which the boat's offset falls
+    while beyond E on the left, and rises while beyond E on the right (:func:`resume_caps` step 2); 0 for a
+    side whose headings may come near the wind (Steps 5-7 may then sail close-hauled: no speed floor)."""
+    assert g.psi is not None
+    assert g.wind_mps is not None
+    gamma = math.pi / 4
+    h = g.heading_h
+    upwind = g.psi + math.pi
+    limit = math.pi / 3 + math.radians(p.no_go_margin_deg)
+
+    def clear(lo: float, hi: float) -> bool:
+        # The heading arc phi + [lo, hi] and the no-go zone upwind +- limit do not overlap (their centres are
+        # farther apart than the two half widths; 1e-9: rounding of the angles).
+        mid, half = phi + 0.5 * (lo + hi), 0.5 * (hi - lo)
+        return abs(math.remainder(mid - upwind, 2.0 * math.pi)) > half + limit + 1e-9
+
+    v_lo = float(mul_down(p.evade_min_speed_per_wind, g.wind_mps))
+    # The drift's component across the line, left positive: d sin(psi' - phi) for psi' in psi +- h.
+    rel = g.psi - phi
+    sins = [math.sin(rel - h), math.sin(rel + h)]
+    if abs(math.remainder(rel - math.pi / 2, 2.0 * math.pi)) <= h:
+        sins.append(1.0)
+    if abs(math.remainder(rel + math.pi / 2, 2.0 * math.pi)) <= h:
+        sins.append(-1.0)
+    d = sum_up(g.drift_mps, 1e-12)
+    drift_left = max(0.0, prod_up(d, max(sins) + 1e-12)) if max(sins) > 0 else 0.0
+    drift_right = max(0.0, prod_up(d, -min(sins) + 1e-12)) if min(sins) < 0 else 0.0
+    rotation = sum_up(prod_up(g.eps, map_speed(g.v_max, g)), 1e-9)
+    out = []
+    for k in range(2, 17):
+        e_m = 0.5 * k * r
+        toward = 2.0 * gamma / math.pi * math.atan((e_m - p.gps_accuracy_m) / r)  # Step 4's turn toward the line
+        delta = toward - h - 1e-9
+        if delta <= 0.0:
+            continue
+        push = float(mul_down(v_lo, max(0.0, math.sin(delta) - 1e-12)))
+        # Left of the line (e >= E) the headings are phi - [toward, gamma] +- h; right of it, phi + the same.
+        left = right = 0.0
+        if clear(-gamma - h, -toward + h):
+            left = float(sub_down(mul_down(sub_down(push, drift_left), SPHERE_SCALE_LO), rotation))
+        if clear(toward - h, gamma + h):
+            right = float(sub_down(mul_down(sub_down(push, drift_right), SPHERE_SCALE_LO), rotation))
+        out.append((e_m, left, right))
+    return out
 
 
 def _later_legs(  # noqa: PLR0917 - the state of line_traj where the current leg ends within the horizon
@@ -822,7 +1001,8 @@ def _line_batch(  # noqa: PLR0917 - line_traj's steps, each over every boat of t
             turn_end = step_up(float(sub_up(turning_s[r], g.dt_lo_s)))
             b_cycle = point_box(g.xy, sum_up(gps[r], prod_up(v_max_map[r], g.dt_s)))
             b_turned = grow(b0_status[r], prod_up(v_max_map[r], sum_up(g.dt_s, turn_end)))
-            out[r] = _turn_then_leg(out[r], b_cycle, v_max_map[r], turn_end, b_turned)
+            caps = resume_caps(g, p, grid, phi[r], e0[r], corridor_m, turn_end) if p.resume_tight else None
+            out[r] = _turn_then_leg(out[r], b_cycle, v_max_map[r], turn_end, b_turned, caps, g.xy, phi[r])
     return out
 
 
