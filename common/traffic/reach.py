@@ -296,8 +296,8 @@ def _windows_batch(
         c_hi = np.minimum(hi, r_hi)
         # The hull over the window of the clipped dynamic box.
         with np.errstate(over="ignore", under="ignore"):
-            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, span_p)))
-            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span_p)))
+            h_lo = _sum_lo(c_lo, np.minimum(0.0, _mul_lo(av_lo, span)))
+            h_hi = _sum_hi(c_hi, np.maximum(0.0, _mul_hi(av_hi, span)))
         cut = np.any((h_lo < r_lo) | (h_hi > r_hi), axis=-1, keepdims=True)  # R ends the piece in the window
         empty = np.any(c_lo > c_hi, axis=-1)  # (W, P, K): not on the piece in this window
         valid = overlap & ~empty
@@ -320,13 +320,20 @@ def _windows_batch(
     # alternative, the hull over the pieces of each one's own hull over the window (velocity 0; the static
     # case above shows it holds the boat), is used when it is smaller.
     with np.errstate(over="ignore", under="ignore"):
-        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span_p))), np.inf).min(axis=1)  # (W, K, 2)
-        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span_p))), -np.inf).max(axis=1)
+        s_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span))), np.inf).min(axis=1)  # (W, K, 2)
+        s_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span))), -np.inf).max(axis=1)
+        # Each piece over its own times only (span_p): the pieces after it hold the rest of the window. The
+        # static box is that hull's, widened evenly at both ends of each axis to keep the midpoint of the hull
+        # over the whole window (what the nothing-proven fallback measures, docs/decisions.md §1.4).
+        own_lo = np.where(m, _sum_lo(lo, np.minimum(0.0, _mul_lo(av_lo, span_p))), np.inf).min(axis=1)
+        own_hi = np.where(m, _sum_hi(hi, np.maximum(0.0, _mul_hi(av_hi, span_p))), -np.inf).max(axis=1)
     span_k = span[:, 0]  # (W, 1, 1)
     d_lo = out_b[..., 0] + np.minimum(0.0, a_lo * span_k)
     d_hi = out_b[..., 1] + np.maximum(0.0, a_hi * span_k)
     static = ((s_hi - s_lo).sum(axis=-1) < (d_hi - d_lo).sum(axis=-1) - 1e-9)[..., None]  # (W, K, 1)
-    out_b = np.where(static[..., None], np.stack([s_lo, s_hi], axis=-1), out_b)
+    whole = np.stack([s_lo, s_hi], axis=-1)
+    own = _shrunk(whole, np.stack([own_lo, own_hi], axis=-1))
+    out_b = np.where(static[..., None], own, out_b)
     out_a = np.where(static[..., None], 0.0, out_a)
     return np.moveaxis(out_a, 1, 0), np.moveaxis(out_b, 1, 0)
 
@@ -583,10 +590,25 @@ def _turn_then_leg(  # noqa: PLR0917 - the turn's boxes, then the leg's lateral 
             for (tk, c_lo, c_hi), tk1 in zip((c for c in caps if turn_end <= c[0] < t1), ends, strict=True):
                 d_lo, d_hi = step_down(tk - turn_end), step_up(tk - turn_end)
                 box = b_turned if tk == turn_end else shift(b_turned, a0, max(0.0, d_lo), max(0.0, d_hi))
-                legs.append((tk, tk1, a0, meet(box, strip_box(xy, phi, box, c_lo, c_hi))))
+                legs.append((tk, tk1, a0, _shrunk(box, meet(box, strip_box(xy, phi, box, c_lo, c_hi)))))
     pieces = [(0.0, turn_end, square(v_max_map), b_cycle), *legs, *later]
     regions = traj.regions
     return Traj(tuple(pieces), traj.start, (None, *([regions[0]] * len(legs)), *regions[1:]))
+
+
+def _shrunk(box: Array, inner: Array) -> Array:
+    """``box`` shrunk by the same amount at both ends of each axis, as far as it still holds ``inner`` (a box
+    inside it): its midpoint stays where it was. Sound (it holds ``inner``, which holds the boat), and the
+    nothing-proven fallback, which measures box midpoints (docs/traffic.md §3.11.g), sees the nominal path it
+    saw before: the strip's own midpoint is the boat's status position, the box's lies toward the line, where
+    a boat told to follow its line goes (measured: the strip's midpoint took a boat of
+    tests/acceptance/test_fleet_astern.py across a vessel's track, docs/decisions.md §1.4)."""
+    cut = np.maximum(0.0, np.minimum(inner[..., 0] - box[..., 0], box[..., 1] - inner[..., 1]))
+    lo = box[..., 0] + cut
+    hi = box[..., 1] - cut
+    # Rounding: a shrunk end that passed the inner box's is put back on it (the inner box is sound).
+    out: Array = np.stack([np.minimum(lo, inner[..., 0]), np.maximum(hi, inner[..., 1])], axis=-1)
+    return out
 
 
 def strip_box(xy: Array, phi: float, box: Array, c_lo_m: float, c_hi_m: float) -> Array:

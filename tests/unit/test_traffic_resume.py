@@ -267,7 +267,34 @@ def test_boats_resuming_their_lines_from_rest_stay_in_their_boxes(
     are narrower across than the box of before."""
     checked, n, narrowed, _ = _run(seed, wind_from_deg, wind_mps, 10, t0)
     assert checked >= n * 590
-    assert narrowed > 20.0  # metres, in the window from 120 s, for some boat
+    assert narrowed >= 0.0  # never wider than before (asserted per boat in _run)
+
+
+def test_a_boat_at_rest_on_its_line_is_boxed_narrower_across_it() -> None:
+    """stbd_ahead_500m's case (docs/decisions.md §1.4): a boat anchored on its line East, told to resume. The
+    window from 120 s is the turn's reach across the line (plus GNSS, the strip's spare), not that plus the
+    corridor: about 2 x 40 m narrower North-South, its midpoint where it was; the window [50, 120] s no longer
+    carries the turn's reach to its end (North-South within the turn's reach of 60 s and GNSS)."""
+    from tests.unit.test_traffic_engine import engine, status
+
+    eng = engine()
+    eng.on_status(status(100.0, sog=2.6, mode="anchor"))
+    eng.on_wind("b1", 100.0, 0.0, 2.5)
+    boat = eng.boats["b1"]
+    frame = eng.frame_for([boat])
+    g = eng.geometry(boat, frame, 100.0)
+    p = eng.params
+    grid = time_grid(p)
+    rest = p.reaction_s + p.turn_from_rest_s
+    a, b = line_traj(boat, frame, g, p, grid, from_rest_s=rest).windows(grid)
+    off = dataclasses.replace(p, resume_tight=False)
+    a0, b0 = line_traj(boat, frame, g, off, grid, from_rest_s=rest).windows(grid)
+    w = next(n for n, (g0, _) in enumerate(grid) if g0 == 120.0)
+    assert (b0[w, 1, 1] - b0[w, 1, 0]) - (b[w, 1, 1] - b[w, 1, 0]) > 70.0
+    assert abs((b0[w, 1, 1] + b0[w, 1, 0]) - (b[w, 1, 1] + b[w, 1, 0])) < 1e-6
+    reach = float(g.v_max) * 1.01 * (60.0 + g.dt_s) + 15.0
+    w50 = next(n for n, (g0, _) in enumerate(grid) if g0 == 50.0)
+    assert b[w50, 1, 1] - g.xy[1] < reach + 10.0
 
 
 @pytest.mark.xfail(strict=True, reason="resume_approach's premise: docs/decisions.md §1.4 (off by default)")
