@@ -286,9 +286,9 @@ def test_a_boat_at_rest_on_its_line_is_boxed_narrower_across_it() -> None:
     p = eng.params
     grid = time_grid(p)
     rest = p.reaction_s + p.turn_from_rest_s
-    a, b = line_traj(boat, frame, g, p, grid, from_rest_s=rest).windows(grid)
+    _, b = line_traj(boat, frame, g, p, grid, from_rest_s=rest).windows(grid)
     off = dataclasses.replace(p, resume_tight=False)
-    a0, b0 = line_traj(boat, frame, g, off, grid, from_rest_s=rest).windows(grid)
+    _, b0 = line_traj(boat, frame, g, off, grid, from_rest_s=rest).windows(grid)
     w = next(n for n, (g0, _) in enumerate(grid) if g0 == 120.0)
     assert (b0[w, 1, 1] - b0[w, 1, 0]) - (b[w, 1, 1] - b[w, 1, 0]) > 70.0
     assert abs((b0[w, 1, 1] + b0[w, 1, 0]) - (b[w, 1, 1] + b[w, 1, 0])) < 1e-6
