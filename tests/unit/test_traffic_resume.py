@@ -254,6 +254,7 @@ def _approach_margin(
     return worst
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("seed", "wind_from_deg", "wind_mps", "t0"),
     [(1, 0.0, 2.5, 62.0), (2, 217.0, 6.0, 95.0), (3, 95.0, 11.0, 40.0)],
@@ -297,6 +298,7 @@ def test_a_boat_at_rest_on_its_line_is_boxed_narrower_across_it() -> None:
     assert b[w50, 1, 1] - g.xy[1] < reach + 10.0
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="resume_approach's premise: docs/decisions.md §1.4 (off by default)")
 def test_resume_approach_premise_holds_on_the_simulated_tracks() -> None:
     """resume_caps step 2 (``resume_approach``) assumes the boat is on course at the evade speed floor from
@@ -308,6 +310,7 @@ def test_resume_approach_premise_holds_on_the_simulated_tracks() -> None:
     assert margin >= 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="boat_speed_per_wind (1.2) is below the model's speeds: §1.4")
 def test_a_close_reach_in_light_wind_stays_in_the_resumed_box() -> None:
     """A known limit of the top speed (``v_max = boat_speed_per_wind w + 0.5``, not of this box): in 3 m/s
