@@ -402,11 +402,17 @@ def run(progress: Callable[[str], None]) -> list[Row]:
 if __name__ == "__main__":
     # ``python -m tests.bench.bench_encounters_decisions [--write-scenario]``: the Markdown table of
     # docs/decisions.md; --write-scenario regenerates deploy/scenarios/encounter_bench.toml first.
-    # --set NAME=true|false|NUMBER: an engine option (e.g. --set lift_anchor_early=false, what each fix gives).
+    # --set NAME=true|false|NUMBER: an engine option, an integer kept one (e.g. --set lift_anchor_early=false).
     if "--write-scenario" in sys.argv:
         SCENARIO.write_text(scenario_toml())
+
+    def _value(text: str) -> object:
+        if text.lower() in {"true", "false"}:
+            return text.lower() == "true"
+        return int(text) if text.lstrip("-").isdigit() else float(text)
+
     options: dict[str, object] = {
-        k: v.lower() == "true" if v.lower() in {"true", "false"} else float(v)
+        k: _value(v)
         for flag, arg in zip(sys.argv, sys.argv[1:], strict=False)
         if flag == "--set"
         for k, v in [arg.split("=", 1)]
