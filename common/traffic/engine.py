@@ -89,6 +89,7 @@ from common.traffic.decide import decide, fleet_roles, resume_time
 from common.traffic.grouping import frames_of, partition
 from common.traffic.nominal import (
     NominalChords,
+    NominalContacts,
     NominalSlack,
     box_mid,
     nominal_chords,
@@ -100,7 +101,6 @@ from common.traffic.nominal import (
     nominal_slack,
     readback_courses,
     same_choice,
-    slack_chords,
     window_starts,
 )
 from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
@@ -250,7 +250,7 @@ class _Batch:
     nominal_ais: dict[int, Array] = field(default_factory=dict)
     # Per row, its candidates' box midpoints and chords (a, b, chords), and those of the AIS contacts (lazily).
     nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
-    nominal_con: tuple[Array, Array, NominalChords] | None = None
+    nominal_con: NominalContacts | None = None
     # The fleet columns' box midpoints (a, b; (fleet boats, W, 2), by column - m_ais) for the fallback's fleet
     # part (lazily), and the columns whose plan was set since (refreshed when next read).
     nominal_fleet_mid: tuple[Array, Array] | None = None
@@ -1603,12 +1603,11 @@ class TrafficEngine:
         ]
         enough = self.params.nominal_clear_m
         slack = self._slack(g)
-        if batch.nominal_con is None:
-            mid_a = box_mid(g.proof.a[: g.m_ais])
-            mid_b = box_mid(g.proof.b[: g.m_ais])
-            chords = slack_chords(nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths), mid_a, slack)
-            batch.nominal_con = (mid_a, mid_b, chords)
-        con_mid_a, con_mid_b, con = batch.nominal_con
+        if batch.nominal_con is None:  # (the AIS columns' boxes are fixed within the cycle)
+            batch.nominal_con = NominalContacts(
+                g.proof.a[: g.m_ais], g.proof.b[: g.m_ais], batch.starts, g.proof.lengths, slack
+            )
+        con = batch.nominal_con
         n_win = len(g.proof.lengths)
         block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
         size = 0
@@ -1626,18 +1625,19 @@ class TrafficEngine:
             per_k = np.repeat(np.array([x[3].size for x in block], dtype=np.intp), counts)
             k_of = np.repeat(np.arange(at, dtype=np.intp), per_k)
             c_of = np.concatenate([x[3] for x, k in zip(block, counts, strict=True) for _ in range(k)])
+            con.fill(c_of)
             clear = nominal_clearance_upto(
                 mid_a,
                 mid_b,
-                con_mid_a,
-                con_mid_b,
+                con.mid_a,
+                con.mid_b,
                 g.proof.lengths,
                 k_of,
                 c_of.astype(np.intp, copy=False),
                 at,
                 enough,
                 own,
-                con,
+                con.chords,
                 slack,
             )
             at = 0

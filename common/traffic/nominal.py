@@ -23,6 +23,7 @@ __all__ = [
     "NOMINAL_BOUND_M",
     "NOMINAL_SLACK_M",
     "NominalChords",
+    "NominalContacts",
     "NominalSlack",
     "box_mid",
     "nominal_chords",
@@ -413,7 +414,7 @@ def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], length
     last = float(tau1[-1]) if tau1.size else 0.0
     if n == 0 or g0.size == 0:
         empty = np.zeros(n)
-        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), max(last, 0.0))
+        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), _chord_span(starts_s, lengths, n))
     with np.errstate(all="ignore"):
         ends = mid_b + mid_a * span[:, None]  # (N, W, 2): each window's midpoint at s = L_w
         x0 = np.ascontiguousarray(mid_b[:, 0, 0])
@@ -430,7 +431,53 @@ def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], length
             np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
         size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
     usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)  # (NaN fails the first: never usable)
-    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), max(float(np.max(tau1)), 0.0))
+    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), _chord_span(starts_s, lengths, n))
+
+
+def _chord_span(starts_s: Sequence[float], lengths: Sequence[float], n: int) -> float:
+    """:attr:`NominalChords.span_s` of :func:`nominal_chords` of ``n`` trajectories on these windows."""
+    g0 = np.asarray(starts_s, dtype=np.float64)
+    tau1 = g0 - g0[0] + np.asarray(lengths, dtype=np.float64) if g0.size else np.zeros(0)
+    if n == 0 or g0.size == 0:
+        return max(float(tau1[-1]) if tau1.size else 0.0, 0.0)
+    return max(float(np.max(tau1)), 0.0)
+
+
+class NominalContacts:
+    """The contacts' box midpoints (``mid_a``, ``mid_b``: (M, W, 2)) and chords (:func:`slack_chords` of
+    :func:`nominal_chords`) that :func:`nominal_clearance_upto` measures candidates against, computed only for
+    the columns asked (:meth:`fill`), once each: a group's fallback measures its boats against the contacts
+    not proven for them, a small part of the group's (measured: 1,217 of 10,000 on the bench's spread cycle).
+    Every operation of both is per contact (elementwise, or a maximum over its own windows), so a row's floats
+    are those of the whole table's (tests/unit/test_traffic_nominal.py). Rows never asked are undefined."""
+
+    def __init__(
+        self, a: Array, b: Array, starts_s: Sequence[float], lengths: Sequence[float], slack: NominalSlack | None
+    ) -> None:
+        m, w = a.shape[0], a.shape[1]
+        self._a, self._b = a, b  # (M, W, 2, 2), not copied: fixed while this is used
+        self._starts, self._lengths, self._slack = tuple(starts_s), tuple(lengths), slack
+        self.mid_a = np.empty((m, w, 2))
+        self.mid_b = np.empty((m, w, 2))
+        self.chords = NominalChords(
+            np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), _chord_span(starts_s, lengths, m)
+        )
+        self._done = np.zeros(m, dtype=bool)
+
+    def fill(self, cols: NDArray[np.intp]) -> None:
+        """Computes the rows of ``cols`` (any order, repeats allowed) not computed yet."""
+        need = np.zeros(self._done.size, dtype=bool)
+        need[cols] = True
+        need &= ~self._done
+        new = np.flatnonzero(need)
+        if new.size == 0:
+            return
+        mid_a, mid_b = box_mid(self._a[new]), box_mid(self._b[new])
+        ch = slack_chords(nominal_chords(mid_a, mid_b, self._starts, self._lengths), mid_a, self._slack)
+        self.mid_a[new], self.mid_b[new] = mid_a, mid_b
+        c = self.chords
+        c.x0[new], c.y0[new], c.vx[new], c.vy[new], c.dev[new] = ch.x0, ch.y0, ch.vx, ch.vy, ch.dev
+        self._done[new] = True
 
 
 def nominal_far(  # noqa: PLR0917
