@@ -251,6 +251,7 @@ class _Batch:
     # Per row, its candidates' box midpoints and chords (a, b, chords), and those of the AIS contacts (lazily).
     nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
     nominal_con: NominalContacts | None = None
+    nominal_cols: dict[int, NDArray[np.intp]] = field(default_factory=dict)  # per row, its unproven AIS columns
     # The fleet columns' box midpoints (a, b; (fleet boats, W, 2), by column - m_ais) for the fallback's fleet
     # part (lazily), and the columns whose plan was set since (refreshed when next read).
     nominal_fleet_mid: tuple[Array, Array] | None = None
@@ -1407,26 +1408,34 @@ class TrafficEngine:
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
         700 m off the line in 4 minutes for a ship passing 200 m off). ``unknown``: fleet columns whose line
         verdict was not asked (:meth:`_needs`), proven here if they may matter (:meth:`_nominal_fleet`)."""
-        cands_a, cands_b, courses = self._candidates(g, batch, r, b)
         # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
         # anchor): a contact proven clear of where we are and of where our line goes matters little for the
         # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
-        cols = self._unproven_cols(g, batch, r, b)
-        if cols.size == 0:
-            return "anchor", None
         if not self.batch_boats:
+            cands_a, cands_b = self._candidates(g, batch, r, b)
+            courses = self._courses(batch, r)
+            cols = self._unproven_cols(g, batch, r, b)
+            if cols.size == 0:
+                return "anchor", None
             oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
             clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths, self._slack(g))
-        else:
-            # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
-            # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below
-            # nominal_clear_m: nominal_clearance_upto).
-            if r not in batch.nominal_ais:
-                self._nominal_ais(g, batch, r)
-            clear = batch.nominal_ais[r]
-            fleet = cols[cols >= g.m_ais]
-            if fleet.size:
-                return courses[self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)]
+            return courses[nominal_pick(clear, self.params.nominal_clear_m)]
+        # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
+        # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below nominal_clear_m:
+        # nominal_clearance_upto). The columns of _unproven_cols in two parts: the AIS ones as _nominal_ais
+        # kept them (settled in _batched), the fleet ones from the fleet's verdicts (a tenth of the row).
+        courses = self._courses(batch, r)
+        ais_cols = batch.nominal_cols.get(r)
+        if ais_cols is None:
+            ais_cols = self._unproven_ais_cols(g, batch, r, b)
+        fleet = self._unproven_fleet_cols(g, batch, r, b)
+        if ais_cols.size == 0 and fleet.size == 0:
+            return "anchor", None
+        if r not in batch.nominal_ais:
+            self._nominal_ais(g, batch, r)
+        clear = batch.nominal_ais[r]
+        if fleet.size:
+            return courses[self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)]
         return courses[nominal_pick(clear, self.params.nominal_clear_m)]
 
     def _nominal_fleet(  # noqa: PLR0917
@@ -1521,23 +1530,28 @@ class TrafficEngine:
             batch.nominal_fleet_mid[1][cols - g.m_ais] = box_mid(g.proof.b[cols])
         return batch.nominal_fleet_mid
 
-    def _candidates(
-        self, g: _Group, batch: _Batch, r: int, b: FleetBoat
-    ) -> tuple[list[Array], list[Array], list[tuple[Action, float | None]]]:
-        """The fallback's candidates (:meth:`_nominal_choice`): windows a, b (each (K_i, W, 2, 2)) and actions."""
+    def _candidates(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> tuple[list[Array], list[Array]]:
+        """The fallback's candidates (:meth:`_nominal_choice`): windows a, b (each (K_i, W, 2, 2)), in the order
+        of their actions (:meth:`_courses`)."""
         win = batch.anchor_win.get(r)
         if win is None:
             win = self._anchor_win(g, b)
         line_a, line_b = g.line_win[b.boat_id]
         shift = self._nominal_shift(g, b)
         cands_a, cands_b = [line_a[None], win[0][None]], [line_b[None], win[1][None] + shift]
-        courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
         if r in batch.escape:
-            cs, wa, wb, _ = batch.escape[r]
+            _, wa, wb, _ = batch.escape[r]
             cands_a.append(wa)
             cands_b.append(wb + shift)
-            courses += [("evade", float(c)) for c in cs]
-        return cands_a, cands_b, courses
+        return cands_a, cands_b
+
+    @staticmethod
+    def _courses(batch: _Batch, r: int) -> list[tuple[Action, float | None]]:
+        """The actions of :meth:`_candidates`, in order: the line, the anchor, the escape courses."""
+        courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
+        if r in batch.escape:
+            courses += [("evade", float(c)) for c in batch.escape[r][0]]
+        return courses
 
     def _nominal_shift(self, g: _Group, b: FleetBoat) -> Array:
         """(2, 1): what moves the anchor's and the escape courses' boxes so that their midpoints start where the
@@ -1581,6 +1595,17 @@ class TrafficEngine:
         if own < g.m_ais:
             unproven[own] = False
         return np.flatnonzero(unproven).astype(np.intp, copy=False)
+
+    @staticmethod
+    def _unproven_fleet_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
+        """The fleet columns of :meth:`_unproven_cols` (those from ``g.m_ais``), without the AIS ones."""
+        unproven = ~batch.ok_line[r, g.m_ais :]
+        own = g.col[b.boat_id]
+        if own >= g.m_ais:
+            unproven[own - g.m_ais] = False
+        out: NDArray[np.intp] = np.flatnonzero(unproven)
+        out += g.m_ais
+        return out
 
     #: Pair-windows per :meth:`_nominal_ais` block (bounds its memory: the pre-filter's arrays are per pair,
     #: :func:`nominal_clearance_pairs`' per pair-window it keeps, about a tenth).
@@ -1652,8 +1677,8 @@ class TrafficEngine:
 
         for q in rows:
             b = batch.boats[q]
-            ca, cb, _ = self._candidates(g, batch, q, b)
-            cols = self._unproven_ais_cols(g, batch, q, b)
+            ca, cb = self._candidates(g, batch, q, b)
+            cols = batch.nominal_cols[q] = self._unproven_ais_cols(g, batch, q, b)
             oa, ob = np.concatenate(ca), np.concatenate(cb)
             block.append((q, oa, ob, cols))
             size += oa.shape[0] * cols.size * n_win
