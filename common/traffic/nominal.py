@@ -248,6 +248,13 @@ def _lengths_row(lengths: tuple[float, ...]) -> Array:
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _square_max(lengths: tuple[float, ...]) -> float:
+    """``max(1, max(L_w**2))`` of a group's window lengths (:func:`nominal_min_slack`'s bound), once per tuple."""
+    length = _lengths_row(lengths)
+    return max(1.0, float(np.max(length * length)))
+
+
 def _closest_s(px: Array, py: Array, vx: Array, vy: Array, hi: Array | float) -> Array:
     """Per pair, the time in ``[0, hi]`` at which ``p + s v`` comes closest to 0 (0 for ``v = 0``; NaN kept):
     the unconstrained minimum ``-p.v / v.v``, clipped as a maximum then a minimum."""
@@ -333,16 +340,16 @@ def nominal_min_slack(  # noqa: PLR0917
             reach *= reach
             skip = d2 >= reach
             big = NOMINAL_BOUND_M * NOMINAL_BOUND_M
-            len2 = max(1.0, float(np.max(length * length)))
+            len2 = _square_max(lengths) if isinstance(lengths, tuple) else max(1.0, float(np.max(length * length)))
             lo2 = max(1.0, float(np.max(lo * lo)))
             if not (pp.max() <= big and vv.max() * len2 <= big and uu.max() * lo2 <= big):  # (NaN: checked)
                 skip &= (pp <= big) & (vv * (length * length) <= big) & (uu <= big) & (uu * (lo * lo) <= big)
             shape = d2.shape
-            d_all = np.full(shape, np.inf)
             idx = np.flatnonzero(~skip)
-            if idx.size == 0:
-                per_all: Array = np.minimum.reduce(d_all, axis=-1)
+            if idx.size == 0:  # (every pair-window left out: the minimum of infs; the common case per boat)
+                per_all: Array = np.full(shape[:-1], np.inf)
                 return per_all
+            d_all = np.full(shape, np.inf)
             # The windows kept, gathered by flat index (rows of p, v and c: c's leading axes may be 1s).
             win = idx % shape[-1]
             lo, length = lo[win], length[win]
