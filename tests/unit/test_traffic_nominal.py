@@ -24,6 +24,7 @@ from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import _compass
 from common.traffic.nominal import (
     NOMINAL_BOUND_M,
+    NominalContacts,
     box_mid,
     nominal_chords,
     nominal_clearance_pairs,
@@ -34,8 +35,10 @@ from common.traffic.nominal import (
     nominal_pair_clearance,
     nominal_pick,
     nominal_rows_clearance,
+    nominal_slack,
     readback_courses,
     same_choice,
+    slack_chords,
 )
 from tests.unit.test_traffic_engine import ais, mission, status
 
@@ -368,3 +371,74 @@ def test_the_ais_columns_measured_are_the_unproven_ones_below_m_ais(monkeypatch:
         eng.cycle(100.0)
     assert seen["calls"] > 20, seen
     assert seen["cols"] > 20, seen
+
+
+def test_the_fleet_columns_measured_are_the_unproven_ones_from_m_ais(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The batched fallback measures against _unproven_cols in two parts: the fleet columns from the fleet half
+    of the row (TrafficEngine._unproven_fleet_cols) and the AIS columns _nominal_ais kept, which are still
+    those of the row when the boat falls back (settled in _batched)."""
+    original = TrafficEngine._unproven_fleet_cols
+    seen = {"calls": 0, "cols": 0, "kept": 0}
+
+    def spy(g: Any, batch: Any, r: int, b: Any) -> np.ndarray:
+        got = original(g, batch, r, b)
+        full = TrafficEngine._unproven_cols(g, batch, r, b)
+        np.testing.assert_array_equal(got, full[full >= g.m_ais])
+        assert got.dtype == np.intp
+        kept = batch.nominal_cols.get(r)
+        if kept is not None:
+            np.testing.assert_array_equal(kept, full[full < g.m_ais])
+            seen["kept"] += 1
+        seen["calls"] += 1
+        seen["cols"] += got.size
+        return got
+
+    monkeypatch.setattr(TrafficEngine, "_unproven_fleet_cols", staticmethod(spy))
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["calls"] > 20, seen
+    assert seen["cols"] > 20, seen
+    assert seen["kept"] > 20, seen
+
+
+def _same_bits(x: np.ndarray, y: np.ndarray) -> bool:
+    return x.shape == y.shape and np.array_equal(x.view(np.int64), y.view(np.int64))
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    m=st.integers(1, 40),
+    slack_s=st.sampled_from([0.0, 20.0, 60.0]),
+    bad=st.booleans(),
+    asks=st.lists(st.lists(st.integers(0, 39), max_size=12), max_size=5),
+)
+def test_contacts_computed_on_demand_are_the_whole_tables_floats(
+    seed: int, m: int, slack_s: float, bad: bool, asks: list[list[int]]
+) -> None:
+    """NominalContacts computes a contact's midpoints and chords when first asked, a few at a time: each row the
+    very bits of the whole table computed at once (box_mid, nominal_chords, slack_chords), whatever was asked
+    before, in any order, with repeats; non-finite and huge boxes (no chord bound) included."""
+    rng = np.random.default_rng(seed)
+    mid_a, mid_b = _trajectories(rng, m, 20_000.0)
+    half_a, half_b = rng.uniform(0.0, 2.0, mid_a.shape), rng.uniform(0.0, 300.0, mid_b.shape)
+    a = np.stack([mid_a - half_a, mid_a + half_a], axis=-1)
+    b = np.stack([mid_b - half_b, mid_b + half_b], axis=-1)
+    if bad:
+        b[rng.random(b.shape) < 0.05] = rng.choice([np.nan, np.inf, -np.inf, 10 * NOMINAL_BOUND_M])
+    slack = nominal_slack(STARTS, slack_s)
+    want_a, want_b = box_mid(a), box_mid(b)
+    want = slack_chords(nominal_chords(want_a, want_b, STARTS, LENGTHS), want_a, slack)
+    con = NominalContacts(a, b, STARTS, LENGTHS, slack)
+    assert con.chords.span_s == want.span_s
+    done: set[int] = set()
+    for ask in [*asks, list(range(m))]:
+        cols = np.array([c for c in ask if c < m], dtype=np.intp)
+        con.fill(cols)
+        done.update(cols.tolist())
+        rows = np.array(sorted(done), dtype=np.intp)
+        assert _same_bits(con.mid_a[rows], want_a[rows])
+        assert _same_bits(con.mid_b[rows], want_b[rows])
+        for name in ("x0", "y0", "vx", "vy", "dev"):
+            assert _same_bits(getattr(con.chords, name)[rows], getattr(want, name)[rows]), name
