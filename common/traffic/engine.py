@@ -1484,8 +1484,22 @@ class TrafficEngine:
             batch.ok_line[r, asked] = ok
             state[todo] = np.where(ok, 2, 1)
 
+        # Each candidate's row against the columns computed once: the pick's is d_pick, and the candidates with
+        # enough measured first are not measured again when nothing keeps enough (a row is the same floats
+        # whichever rows are computed with it, and one trajectory broadcast is a row's floats:
+        # tests/unit/test_traffic_slack.py).
+        known = np.zeros(k, dtype=bool)
+        known[pick] = True
+        d_rows = np.empty((k, n))
+        d_rows[pick] = d_pick
+
         def rows(ks: NDArray[np.intp]) -> Array:
-            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks, slack, enough)
+            new = ks[~known[ks]]
+            if new.size:
+                d_rows[new] = nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, new, slack, enough)
+                known[new] = True
+            out: Array = d_rows[ks]
+            return out
 
         if clear[pick] >= enough:
             ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)

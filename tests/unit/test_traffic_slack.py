@@ -135,6 +135,11 @@ def test_a_bar_leaves_the_values_below_it_exact_and_the_others_at_least_it(
     ks = np.arange(k, dtype=np.intp)
     rows = nominal_rows_clearance(own_a, own_b, con_a, con_b, LENGTHS, ks, slack, enough)
     np.testing.assert_array_equal(rows, barred.reshape(k, c))
+    # Some rows on their own: the same floats as among every row (the fallback keeps rows once computed).
+    some = ks[1::2] if k > 1 else ks
+    np.testing.assert_array_equal(
+        nominal_rows_clearance(own_a, own_b, con_a, con_b, LENGTHS, some, slack, enough), rows[some]
+    )
     for i in range(k):
         one = nominal_one_clearance(own_a[i], own_b[i], con_a, con_b, LENGTHS, slack, enough)
         np.testing.assert_array_equal(one, barred[i * c : (i + 1) * c])
