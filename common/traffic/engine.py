@@ -1631,14 +1631,13 @@ class TrafficEngine:
         unproven: it falls back if it anchors), in a few array calls (:func:`nominal_clearance_upto`). Their
         AIS columns are settled in :meth:`_batched` (the sequential part rechecks fleet columns only). Keeps
         each boat's candidate midpoints and chords for the fleet part."""
+        # (Line and anchor unproven against the AIS contacts: _batched's per-row flags, the rows' .all() there;
+        # their AIS columns are not rechecked.)
+        later = batch.has_anchor[r + 1 :] & ~batch.anchor_ais_ok[r + 1 :] & ~batch.line_ais_ok[r + 1 :]
         rows = [r] + [
             q
-            for q in range(r + 1, len(batch.boats))
-            if q not in batch.nominal_ais
-            and q in batch.ok_anchor_ais
-            and not batch.ok_anchor_ais[q].all()
-            and not batch.ok_line[q, : g.m_ais].all()
-            and (q not in batch.escape or not batch.escape[q][3].any())
+            for q in (np.flatnonzero(later) + (r + 1)).tolist()
+            if q not in batch.nominal_ais and (q not in batch.escape or not batch.escape[q][3].any())
         ]
         enough = self.params.nominal_clear_m
         slack = self._slack(g)

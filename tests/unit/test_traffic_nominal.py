@@ -442,3 +442,34 @@ def test_contacts_computed_on_demand_are_the_whole_tables_floats(
         assert _same_bits(con.mid_b[rows], want_b[rows])
         for name in ("x0", "y0", "vx", "vy", "dev"):
             assert _same_bits(getattr(con.chords, name)[rows], getattr(want, name)[rows]), name
+
+
+def test_the_rows_measured_ahead_are_those_unproven_against_the_ais_contacts(monkeypatch: pytest.MonkeyPatch) -> None:
+    """TrafficEngine._nominal_ais measures ahead the later rows whose line, anchor and escape courses are all
+    unproven against the AIS contacts, read from _batched's per-row flags: the rows of the verdicts themselves."""
+    original = TrafficEngine._nominal_ais
+    seen = {"calls": 0, "ahead": 0}
+
+    def spy(self: TrafficEngine, g: Any, batch: Any, r: int) -> None:
+        want = {r} | {
+            q
+            for q in range(r + 1, len(batch.boats))
+            if q not in batch.nominal_ais
+            and q in batch.ok_anchor_ais
+            and not batch.ok_anchor_ais[q].all()
+            and not batch.ok_line[q, : g.m_ais].all()
+            and (q not in batch.escape or not batch.escape[q][3].any())
+        }
+        before = set(batch.nominal_ais)
+        original(self, g, batch, r)
+        assert set(batch.nominal_ais) - before == want
+        seen["calls"] += 1
+        seen["ahead"] += len(want) - 1
+
+    monkeypatch.setattr(TrafficEngine, "_nominal_ais", spy)
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["calls"] > 5, seen
+    assert seen["ahead"] > 5, seen
