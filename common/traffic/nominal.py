@@ -431,12 +431,16 @@ def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], length
             vy = (ends[:, -1, 1] - y0) / last
         else:
             vx, vy = np.zeros(n), np.zeros(n)
-        dev = np.zeros(n)
-        for pts, tau in ((mid_b, tau0), (ends, tau1)):
-            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
-            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
-            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
-        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
+        # Both end points of every window at once, trajectories last: (2, 2W, N), its maxima over the windows
+        # elementwise across the trajectories rather than reductions along a short inner axis (the same
+        # floats: every operation is per element, a maximum exact, NaN kept).
+        pts = np.ascontiguousarray(np.concatenate((mid_b, ends), axis=1).transpose(2, 1, 0))
+        tau = np.concatenate((tau0, tau1))[:, None]
+        ex = pts[0] - (x0 + tau * vx)
+        ey = pts[1] - (y0 + tau * vy)
+        dev = np.maximum(np.maximum.reduce(np.hypot(ex, ey), axis=0), 0.0)
+        np.abs(pts, out=pts)
+        size = np.maximum.reduce(pts.reshape(-1, n), axis=0)
     usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)  # (NaN fails the first: never usable)
     return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), _chord_span(starts_s, lengths, n))
 

@@ -473,3 +473,44 @@ def test_the_rows_measured_ahead_are_those_unproven_against_the_ais_contacts(mon
         eng.cycle(100.0)
     assert seen["calls"] > 5, seen
     assert seen["ahead"] > 5, seen
+
+
+def _chords_plain(mid_a: np.ndarray, mid_b: np.ndarray, starts: tuple[float, ...], lengths: tuple[float, ...]) -> Any:
+    """nominal_chords' formulas window by window, each end point's distance and maximum one row at a time."""
+    n = mid_a.shape[0]
+    g0, span = np.asarray(starts), np.asarray(lengths)
+    tau0 = g0 - g0[0]
+    tau1 = tau0 + span
+    last = float(tau1[-1])
+    with np.errstate(all="ignore"):
+        ends = mid_b + mid_a * span[:, None]
+        x0, y0 = mid_b[:, 0, 0].copy(), mid_b[:, 0, 1].copy()
+        vx = (ends[:, -1, 0] - x0) / last if last > 0.0 else np.zeros(n)
+        vy = (ends[:, -1, 1] - y0) / last if last > 0.0 else np.zeros(n)
+        dev = np.zeros(n)
+        for pts, tau in ((mid_b, tau0), (ends, tau1)):
+            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
+            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
+            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
+        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
+    usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)
+    return x0, y0, vx, vy, np.where(usable, dev, np.inf)
+
+
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 30), bad=st.booleans(), still=st.booleans())
+def test_chords_are_the_window_by_window_formulas_floats(seed: int, n: int, bad: bool, still: bool) -> None:
+    """nominal_chords computes every window's end points at once, trajectories last: the very bits of the
+    formulas window by window (non-finite, huge and still midpoints included; one window of no length)."""
+    rng = np.random.default_rng(seed)
+    mid_a, mid_b = _trajectories(rng, n, 30_000.0)
+    if still:
+        mid_a[rng.random(n) < 0.5] = 0.0
+    if bad:
+        for arr in (mid_a, mid_b):
+            arr[rng.random(arr.shape) < 0.04] = rng.choice([np.nan, np.inf, -np.inf, -0.0, 10 * NOMINAL_BOUND_M])
+    for starts, lengths in ((STARTS, LENGTHS), ((5.0,), (0.0,)), ((0.0,), (60.0,))):
+        w = len(starts)
+        got = nominal_chords(mid_a[:, :w], mid_b[:, :w], starts, lengths)
+        want = _chords_plain(mid_a[:, :w], mid_b[:, :w], starts, lengths)
+        for name, x in zip(("x0", "y0", "vx", "vy", "dev"), want, strict=True):
+            assert _same_bits(getattr(got, name), x), name
