@@ -573,12 +573,16 @@ def nominal_far_slack(  # noqa: PLR0917
         far = may & (qx >= run)  # NaN: not far
         rest = np.flatnonzero(may & ~far)
         if rest.size:
+            rx, ry, sx, sy = px[rest], py[rest], vx[rest], vy[rest]
             cv = np.stack([cvx[rest], cvy[rest]], axis=-1)[:, None]  # (R, 1, 2)
-            p = np.stack([px[rest], py[rest]], axis=-1)[:, None]
-            v = np.stack([vx[rest], vy[rest]], axis=-1)[:, None]
+            p = np.stack([rx, ry], axis=-1)[:, None]
+            v = np.stack([sx, sy], axis=-1)[:, None]
             lo = np.array([-slack.cap_s])
             d = nominal_min_slack(p, v, cv, (span,), lo)
-            d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
+            finite = np.isfinite(rx)
+            for x in (ry, sx, sy):
+                finite &= np.isfinite(x)
+            d[~finite] = -np.inf
             far[rest] = d >= reach[rest]
     return far
 
