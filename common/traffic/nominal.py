@@ -109,7 +109,10 @@ def slack_chords(con: NominalChords, con_mid_a: Array, slack: NominalSlack | Non
     if slack is None or con.dev.size == 0:
         return con
     with np.errstate(all="ignore"):
-        off = np.hypot(con_mid_a[..., 0] - con.vx[:, None], con_mid_a[..., 1] - con.vy[:, None]).max(axis=1)
+        # Windows first, contacts last: the maximum over the windows elementwise across the contacts (the same
+        # floats as along each contact's row: a maximum is exact, NaN kept).
+        mid_t = np.ascontiguousarray(con_mid_a.transpose(2, 1, 0))  # (2, W, N)
+        off = np.maximum.reduce(np.hypot(mid_t[0] - con.vx, mid_t[1] - con.vy), axis=0)
         dev = con.dev + slack.cap_s * off
     dev[~np.isfinite(dev)] = np.inf
     return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s)

@@ -514,3 +514,11 @@ def test_chords_are_the_window_by_window_formulas_floats(seed: int, n: int, bad:
         want = _chords_plain(mid_a[:, :w], mid_b[:, :w], starts, lengths)
         for name, x in zip(("x0", "y0", "vx", "vy", "dev"), want, strict=True):
             assert _same_bits(getattr(got, name), x), name
+        # The slack's growth of dev (slack_chords): the largest velocity offset along each contact's row.
+        slack = nominal_slack(starts, 45.0)
+        assert slack is not None
+        with np.errstate(all="ignore"):
+            off = np.hypot(mid_a[:, :w, 0] - got.vx[:, None], mid_a[:, :w, 1] - got.vy[:, None]).max(axis=1)
+            dev = got.dev + slack.cap_s * off
+        dev[~np.isfinite(dev)] = np.inf
+        assert _same_bits(slack_chords(got, mid_a[:, :w], slack).dev, dev)
