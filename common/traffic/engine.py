@@ -1463,7 +1463,7 @@ class TrafficEngine:
         f_mid_a, f_mid_b = self._fleet_mid(g, batch)
         f_mid_a, f_mid_b = f_mid_a[fleet - g.m_ais], f_mid_b[fleet - g.m_ais]
         lengths = g.proof.lengths
-        slack = self._slack(g)
+        slack = nominal_slack(batch.starts, self.params.nominal_slack_s)  # (batch.starts: _slack's tuple)
         pick = nominal_pick(clear, enough)
         d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths, slack, enough)
         if same_choice(clear, min(float(clear[pick]), float(d_pick.min())), enough):
@@ -1564,7 +1564,7 @@ class TrafficEngine:
         """The actions of :meth:`_candidates`, in order: the line, the anchor, the escape courses."""
         courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
         if r in batch.escape:
-            courses += [("evade", float(c)) for c in batch.escape[r][0]]
+            courses += [("evade", c) for c in batch.escape[r][0].tolist()]  # (Python floats: float(c)'s)
         return courses
 
     def _nominal_shift(self, g: _Group, b: FleetBoat) -> Array:
@@ -1640,7 +1640,7 @@ class TrafficEngine:
             if q not in batch.nominal_ais and (q not in batch.escape or not batch.escape[q][3].any())
         ]
         enough = self.params.nominal_clear_m
-        slack = self._slack(g)
+        slack = nominal_slack(batch.starts, self.params.nominal_slack_s)  # (batch.starts: _slack's tuple)
         if batch.nominal_con is None:  # (the AIS columns' boxes are fixed within the cycle)
             batch.nominal_con = NominalContacts(
                 g.proof.a[: g.m_ais], g.proof.b[: g.m_ais], batch.starts, g.proof.lengths, slack
