@@ -53,7 +53,8 @@ class NominalChords:
     """Per trajectory, its box midpoints per window (those of :func:`nominal_clearance_pairs`) as one line
     ``(x0, y0) + tau (vx, vy)``, ``tau`` the time since the first window's start, within ``dev`` of every
     window's midpoint segment (inf: no bound, the trajectory is never left out); ``span_s`` is the largest
-    ``tau`` of a window's end."""
+    ``tau`` of a window's end. ``run`` (contacts, :func:`slack_chords`): per trajectory ``|(vx, vy)| run_cap_s``,
+    how far its chord goes over the slack (None: not computed)."""
 
     x0: Array
     y0: Array
@@ -61,6 +62,8 @@ class NominalChords:
     vy: Array
     dev: Array
     span_s: float
+    run: Array | None = None
+    run_cap_s: float = 0.0
 
 
 def box_mid(x: Array) -> Array:
@@ -114,8 +117,12 @@ def slack_chords(con: NominalChords, con_mid_a: Array, slack: NominalSlack | Non
         mid_t = np.ascontiguousarray(con_mid_a.transpose(2, 1, 0))  # (2, W, N)
         off = np.maximum.reduce(np.hypot(mid_t[0] - con.vx, mid_t[1] - con.vy), axis=0)
         dev = con.dev + slack.cap_s * off
+        # Per contact, what nominal_far_slack takes per pair (the same floats, gathered rather than computed
+        # per pair).
+        run = np.hypot(con.vx, con.vy)
+        run *= slack.cap_s
     dev[~np.isfinite(dev)] = np.inf
-    return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s)
+    return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s, run, slack.cap_s)
 
 
 def nominal_clearance(  # noqa: PLR0917
@@ -473,8 +480,17 @@ class NominalContacts:
         self._starts, self._lengths, self._slack = tuple(starts_s), tuple(lengths), slack
         self.mid_a = np.empty((m, w, 2))
         self.mid_b = np.empty((m, w, 2))
+        run = np.empty(m) if slack is not None else None
+        cap_s = slack.cap_s if slack is not None else 0.0
         self.chords = NominalChords(
-            np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), _chord_span(starts_s, lengths, m)
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            _chord_span(starts_s, lengths, m),
+            run,
+            cap_s,
         )
         self._done = np.zeros(m, dtype=bool)
 
@@ -491,6 +507,8 @@ class NominalContacts:
         self.mid_a[new], self.mid_b[new] = mid_a, mid_b
         c = self.chords
         c.x0[new], c.y0[new], c.vx[new], c.vy[new], c.dev[new] = ch.x0, ch.y0, ch.vx, ch.vy, ch.dev
+        if c.run is not None and ch.run is not None:
+            c.run[new] = ch.run
         self._done[new] = True
 
 
@@ -569,8 +587,11 @@ def nominal_far_slack(  # noqa: PLR0917
         qx *= qx
         qy *= qy
         qx += qy  # the squared closest approach at their own times
-        run = np.hypot(cvx, cvy)
-        run *= slack.cap_s
+        if con.run is not None and con.run_cap_s == slack.cap_s:
+            run = con.run[c_of]  # (slack_chords: the same floats per contact)
+        else:
+            run = np.hypot(cvx, cvy)
+            run *= slack.cap_s
         run += reach
         run *= run
         far = may & (qx >= run)  # NaN: not far

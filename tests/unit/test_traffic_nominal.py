@@ -440,8 +440,10 @@ def test_contacts_computed_on_demand_are_the_whole_tables_floats(
         rows = np.array(sorted(done), dtype=np.intp)
         assert _same_bits(con.mid_a[rows], want_a[rows])
         assert _same_bits(con.mid_b[rows], want_b[rows])
-        for name in ("x0", "y0", "vx", "vy", "dev"):
+        names = ("x0", "y0", "vx", "vy", "dev") + (("run",) if slack is not None else ())
+        for name in names:
             assert _same_bits(getattr(con.chords, name)[rows], getattr(want, name)[rows]), name
+    assert con.chords.run_cap_s == want.run_cap_s
 
 
 def test_the_rows_measured_ahead_are_those_unproven_against_the_ais_contacts(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -7,6 +7,8 @@ grown for it, and the broadcast forms give the gathered pairs' floats.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
@@ -102,6 +104,9 @@ def test_left_out_pairs_have_enough_with_the_slack_and_the_pick_is_the_same(
     con = slack_chords(nominal_chords(con_a, con_b, STARTS, LENGTHS), con_a, slack)
     far = nominal_far(own, con, k_of, c_of, enough, slack)
     assert (per_pair[far] >= enough).all()
+    # The contacts' run over the slack as slack_chords keeps it, or computed per pair: the same pairs.
+    assert con.run is not None
+    np.testing.assert_array_equal(nominal_far(own, replace(con, run=None), k_of, c_of, enough, slack), far)
     full = nominal_clearance_pairs(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, k, slack)
     upto = nominal_clearance_upto(own_a, own_b, con_a, con_b, LENGTHS, k_of, c_of, k, enough, own, con, slack)
     below = full < enough
