@@ -89,6 +89,7 @@ from common.traffic.decide import decide, fleet_roles, resume_time
 from common.traffic.grouping import frames_of, partition
 from common.traffic.nominal import (
     NominalChords,
+    NominalContacts,
     NominalSlack,
     box_mid,
     nominal_chords,
@@ -100,7 +101,6 @@ from common.traffic.nominal import (
     nominal_slack,
     readback_courses,
     same_choice,
-    slack_chords,
     window_starts,
 )
 from common.traffic.openwater import OpenWater, reach_radius, reach_squares_near, rest_bound_s, window_max_s
@@ -250,7 +250,8 @@ class _Batch:
     nominal_ais: dict[int, Array] = field(default_factory=dict)
     # Per row, its candidates' box midpoints and chords (a, b, chords), and those of the AIS contacts (lazily).
     nominal_own: dict[int, tuple[Array, Array, NominalChords]] = field(default_factory=dict)
-    nominal_con: tuple[Array, Array, NominalChords] | None = None
+    nominal_con: NominalContacts | None = None
+    nominal_cols: dict[int, NDArray[np.intp]] = field(default_factory=dict)  # per row, its unproven AIS columns
     # The fleet columns' box midpoints (a, b; (fleet boats, W, 2), by column - m_ais) for the fallback's fleet
     # part (lazily), and the columns whose plan was set since (refreshed when next read).
     nominal_fleet_mid: tuple[Array, Array] | None = None
@@ -1413,26 +1414,34 @@ class TrafficEngine:
         course with the most clearance runs away from the line for as long as nothing is proven (measured:
         700 m off the line in 4 minutes for a ship passing 200 m off). ``unknown``: fleet columns whose line
         verdict was not asked (:meth:`_needs`), proven here if they may matter (:meth:`_nominal_fleet`)."""
-        cands_a, cands_b, courses = self._candidates(g, batch, r, b)
         # Against the threats only (the contacts not proven for the line, the AIS contacts not proven for the
         # anchor): a contact proven clear of where we are and of where our line goes matters little for the
         # choice, and every contact of a crowded cycle costs (10,000 x 25 candidates x 7 windows: 30 ms a boat).
-        cols = self._unproven_cols(g, batch, r, b)
-        if cols.size == 0:
-            return "anchor", None
         if not self.batch_boats:
+            cands_a, cands_b = self._candidates(g, batch, r, b)
+            courses = self._courses(batch, r)
+            cols = self._unproven_cols(g, batch, r, b)
+            if cols.size == 0:
+                return "anchor", None
             oa, ob = np.concatenate(cands_a), np.concatenate(cands_b)
             clear = nominal_clearance(oa, ob, g.proof.a[cols], g.proof.b[cols], g.proof.lengths, self._slack(g))
-        else:
-            # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
-            # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below
-            # nominal_clear_m: nominal_clearance_upto).
-            if r not in batch.nominal_ais:
-                self._nominal_ais(g, batch, r)
-            clear = batch.nominal_ais[r]
-            fleet = cols[cols >= g.m_ais]
-            if fleet.size:
-                return courses[self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)]
+            return courses[nominal_pick(clear, self.params.nominal_clear_m)]
+        # The AIS part (fixed within the cycle) batched over the boats likely to fall back; the fleet part
+        # (columns re-planned in the cycle) here. A minimum of minima: the same floats (below nominal_clear_m:
+        # nominal_clearance_upto). The columns of _unproven_cols in two parts: the AIS ones as _nominal_ais
+        # kept them (settled in _batched), the fleet ones from the fleet's verdicts (a tenth of the row).
+        courses = self._courses(batch, r)
+        ais_cols = batch.nominal_cols.get(r)
+        if ais_cols is None:
+            ais_cols = self._unproven_ais_cols(g, batch, r, b)
+        fleet = self._unproven_fleet_cols(g, batch, r, b)
+        if ais_cols.size == 0 and fleet.size == 0:
+            return "anchor", None
+        if r not in batch.nominal_ais:
+            self._nominal_ais(g, batch, r)
+        clear = batch.nominal_ais[r]
+        if fleet.size:
+            return courses[self._nominal_fleet(g, batch, r, b, fleet, unknown, clear)]
         return courses[nominal_pick(clear, self.params.nominal_clear_m)]
 
     def _nominal_fleet(  # noqa: PLR0917
@@ -1460,7 +1469,7 @@ class TrafficEngine:
         f_mid_a, f_mid_b = self._fleet_mid(g, batch)
         f_mid_a, f_mid_b = f_mid_a[fleet - g.m_ais], f_mid_b[fleet - g.m_ais]
         lengths = g.proof.lengths
-        slack = self._slack(g)
+        slack = nominal_slack(batch.starts, self.params.nominal_slack_s)  # (batch.starts: _slack's tuple)
         pick = nominal_pick(clear, enough)
         d_pick = nominal_one_clearance(mid_a[pick], mid_b[pick], f_mid_a, f_mid_b, lengths, slack, enough)
         if same_choice(clear, min(float(clear[pick]), float(d_pick.min())), enough):
@@ -1481,8 +1490,22 @@ class TrafficEngine:
             batch.ok_line[r, asked] = ok
             state[todo] = np.where(ok, 2, 1)
 
+        # Each candidate's row against the columns computed once: the pick's is d_pick, and the candidates with
+        # enough measured first are not measured again when nothing keeps enough (a row is the same floats
+        # whichever rows are computed with it, and one trajectory broadcast is a row's floats:
+        # tests/unit/test_traffic_slack.py).
+        known = np.zeros(k, dtype=bool)
+        known[pick] = True
+        d_rows = np.empty((k, n))
+        d_rows[pick] = d_pick
+
         def rows(ks: NDArray[np.intp]) -> Array:
-            return nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, ks, slack, enough)
+            new = ks[~known[ks]]
+            if new.size:
+                d_rows[new] = nominal_rows_clearance(mid_a, mid_b, f_mid_a, f_mid_b, lengths, new, slack, enough)
+                known[new] = True
+            out: Array = d_rows[ks]
+            return out
 
         if clear[pick] >= enough:
             ks = np.flatnonzero(clear >= enough)  # (the others are below it whatever counts)
@@ -1527,23 +1550,28 @@ class TrafficEngine:
             batch.nominal_fleet_mid[1][cols - g.m_ais] = box_mid(g.proof.b[cols])
         return batch.nominal_fleet_mid
 
-    def _candidates(
-        self, g: _Group, batch: _Batch, r: int, b: FleetBoat
-    ) -> tuple[list[Array], list[Array], list[tuple[Action, float | None]]]:
-        """The fallback's candidates (:meth:`_nominal_choice`): windows a, b (each (K_i, W, 2, 2)) and actions."""
+    def _candidates(self, g: _Group, batch: _Batch, r: int, b: FleetBoat) -> tuple[list[Array], list[Array]]:
+        """The fallback's candidates (:meth:`_nominal_choice`): windows a, b (each (K_i, W, 2, 2)), in the order
+        of their actions (:meth:`_courses`)."""
         win = batch.anchor_win.get(r)
         if win is None:
             win = self._anchor_win(g, b)
         line_a, line_b = g.line_win[b.boat_id]
         shift = self._nominal_shift(g, b)
         cands_a, cands_b = [line_a[None], win[0][None]], [line_b[None], win[1][None] + shift]
-        courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
         if r in batch.escape:
-            cs, wa, wb, _ = batch.escape[r]
+            _, wa, wb, _ = batch.escape[r]
             cands_a.append(wa)
             cands_b.append(wb + shift)
-            courses += [("evade", float(c)) for c in cs]
-        return cands_a, cands_b, courses
+        return cands_a, cands_b
+
+    @staticmethod
+    def _courses(batch: _Batch, r: int) -> list[tuple[Action, float | None]]:
+        """The actions of :meth:`_candidates`, in order: the line, the anchor, the escape courses."""
+        courses: list[tuple[Action, float | None]] = [("normal", None), ("anchor", None)]
+        if r in batch.escape:
+            courses += [("evade", c) for c in batch.escape[r][0].tolist()]  # (Python floats: float(c)'s)
+        return courses
 
     def _nominal_shift(self, g: _Group, b: FleetBoat) -> Array:
         """(2, 1): what moves the anchor's and the escape courses' boxes so that their midpoints start where the
@@ -1588,6 +1616,17 @@ class TrafficEngine:
             unproven[own] = False
         return np.flatnonzero(unproven).astype(np.intp, copy=False)
 
+    @staticmethod
+    def _unproven_fleet_cols(g: _Group, batch: _Batch, r: int, b: FleetBoat) -> NDArray[np.intp]:
+        """The fleet columns of :meth:`_unproven_cols` (those from ``g.m_ais``), without the AIS ones."""
+        unproven = ~batch.ok_line[r, g.m_ais :]
+        own = g.col[b.boat_id]
+        if own >= g.m_ais:
+            unproven[own - g.m_ais] = False
+        out: NDArray[np.intp] = np.flatnonzero(unproven)
+        out += g.m_ais
+        return out
+
     #: Pair-windows per :meth:`_nominal_ais` block (bounds its memory: the pre-filter's arrays are per pair,
     #: :func:`nominal_clearance_pairs`' per pair-window it keeps, about a tenth).
     NOMINAL_BLOCK = 1_000_000
@@ -1598,23 +1637,21 @@ class TrafficEngine:
         unproven: it falls back if it anchors), in a few array calls (:func:`nominal_clearance_upto`). Their
         AIS columns are settled in :meth:`_batched` (the sequential part rechecks fleet columns only). Keeps
         each boat's candidate midpoints and chords for the fleet part."""
+        # (Line and anchor unproven against the AIS contacts: _batched's per-row flags, the rows' .all() there;
+        # their AIS columns are not rechecked.)
+        later = batch.has_anchor[r + 1 :] & ~batch.anchor_ais_ok[r + 1 :] & ~batch.line_ais_ok[r + 1 :]
         rows = [r] + [
             q
-            for q in range(r + 1, len(batch.boats))
-            if q not in batch.nominal_ais
-            and q in batch.ok_anchor_ais
-            and not batch.ok_anchor_ais[q].all()
-            and not batch.ok_line[q, : g.m_ais].all()
-            and (q not in batch.escape or not batch.escape[q][3].any())
+            for q in (np.flatnonzero(later) + (r + 1)).tolist()
+            if q not in batch.nominal_ais and (q not in batch.escape or not batch.escape[q][3].any())
         ]
         enough = self.params.nominal_clear_m
-        slack = self._slack(g)
-        if batch.nominal_con is None:
-            mid_a = box_mid(g.proof.a[: g.m_ais])
-            mid_b = box_mid(g.proof.b[: g.m_ais])
-            chords = slack_chords(nominal_chords(mid_a, mid_b, batch.starts, g.proof.lengths), mid_a, slack)
-            batch.nominal_con = (mid_a, mid_b, chords)
-        con_mid_a, con_mid_b, con = batch.nominal_con
+        slack = nominal_slack(batch.starts, self.params.nominal_slack_s)  # (batch.starts: _slack's tuple)
+        if batch.nominal_con is None:  # (the AIS columns' boxes are fixed within the cycle)
+            batch.nominal_con = NominalContacts(
+                g.proof.a[: g.m_ais], g.proof.b[: g.m_ais], batch.starts, g.proof.lengths, slack
+            )
+        con = batch.nominal_con
         n_win = len(g.proof.lengths)
         block: list[tuple[int, Array, Array, NDArray[np.intp]]] = []
         size = 0
@@ -1632,18 +1669,19 @@ class TrafficEngine:
             per_k = np.repeat(np.array([x[3].size for x in block], dtype=np.intp), counts)
             k_of = np.repeat(np.arange(at, dtype=np.intp), per_k)
             c_of = np.concatenate([x[3] for x, k in zip(block, counts, strict=True) for _ in range(k)])
+            con.fill(c_of)
             clear = nominal_clearance_upto(
                 mid_a,
                 mid_b,
-                con_mid_a,
-                con_mid_b,
+                con.mid_a,
+                con.mid_b,
                 g.proof.lengths,
                 k_of,
                 c_of.astype(np.intp, copy=False),
                 at,
                 enough,
                 own,
-                con,
+                con.chords,
                 slack,
             )
             at = 0
@@ -1658,8 +1696,8 @@ class TrafficEngine:
 
         for q in rows:
             b = batch.boats[q]
-            ca, cb, _ = self._candidates(g, batch, q, b)
-            cols = self._unproven_ais_cols(g, batch, q, b)
+            ca, cb = self._candidates(g, batch, q, b)
+            cols = batch.nominal_cols[q] = self._unproven_ais_cols(g, batch, q, b)
             oa, ob = np.concatenate(ca), np.concatenate(cb)
             block.append((q, oa, ob, cols))
             size += oa.shape[0] * cols.size * n_win
