@@ -17,12 +17,13 @@ from common.frames import (
     wrap_360,
     wrap_pi_array_unchecked,
 )
-from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up
+from common.intervals import fast_add_down, fast_add_up, fast_mul_down, fast_mul_up, outward_finite_in_place
 
 __all__ = [
     "NOMINAL_BOUND_M",
     "NOMINAL_SLACK_M",
     "NominalChords",
+    "NominalContacts",
     "NominalSlack",
     "box_mid",
     "nominal_chords",
@@ -52,7 +53,8 @@ class NominalChords:
     """Per trajectory, its box midpoints per window (those of :func:`nominal_clearance_pairs`) as one line
     ``(x0, y0) + tau (vx, vy)``, ``tau`` the time since the first window's start, within ``dev`` of every
     window's midpoint segment (inf: no bound, the trajectory is never left out); ``span_s`` is the largest
-    ``tau`` of a window's end."""
+    ``tau`` of a window's end. ``run`` (contacts, :func:`slack_chords`): per trajectory ``|(vx, vy)| run_cap_s``,
+    how far its chord goes over the slack (None: not computed)."""
 
     x0: Array
     y0: Array
@@ -60,6 +62,8 @@ class NominalChords:
     vy: Array
     dev: Array
     span_s: float
+    run: Array | None = None
+    run_cap_s: float = 0.0
 
 
 def box_mid(x: Array) -> Array:
@@ -108,10 +112,17 @@ def slack_chords(con: NominalChords, con_mid_a: Array, slack: NominalSlack | Non
     if slack is None or con.dev.size == 0:
         return con
     with np.errstate(all="ignore"):
-        off = np.hypot(con_mid_a[..., 0] - con.vx[:, None], con_mid_a[..., 1] - con.vy[:, None]).max(axis=1)
+        # Windows first, contacts last: the maximum over the windows elementwise across the contacts (the same
+        # floats as along each contact's row: a maximum is exact, NaN kept).
+        mid_t = np.ascontiguousarray(con_mid_a.transpose(2, 1, 0))  # (2, W, N)
+        off = np.maximum.reduce(np.hypot(mid_t[0] - con.vx, mid_t[1] - con.vy), axis=0)
         dev = con.dev + slack.cap_s * off
+        # Per contact, what nominal_far_slack takes per pair (the same floats, gathered rather than computed
+        # per pair).
+        run = np.hypot(con.vx, con.vy)
+        run *= slack.cap_s
     dev[~np.isfinite(dev)] = np.inf
-    return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s)
+    return NominalChords(con.x0, con.y0, con.vx, con.vy, dev, con.span_s, run, slack.cap_s)
 
 
 def nominal_clearance(  # noqa: PLR0917
@@ -247,6 +258,13 @@ def _lengths_row(lengths: tuple[float, ...]) -> Array:
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _square_max(lengths: tuple[float, ...]) -> float:
+    """``max(1, max(L_w**2))`` of a group's window lengths (:func:`nominal_min_slack`'s bound), once per tuple."""
+    length = _lengths_row(lengths)
+    return max(1.0, float(np.max(length * length)))
+
+
 def _closest_s(px: Array, py: Array, vx: Array, vy: Array, hi: Array | float) -> Array:
     """Per pair, the time in ``[0, hi]`` at which ``p + s v`` comes closest to 0 (0 for ``v = 0``; NaN kept):
     the unconstrained minimum ``-p.v / v.v``, clipped as a maximum then a minimum."""
@@ -332,16 +350,16 @@ def nominal_min_slack(  # noqa: PLR0917
             reach *= reach
             skip = d2 >= reach
             big = NOMINAL_BOUND_M * NOMINAL_BOUND_M
-            len2 = max(1.0, float(np.max(length * length)))
+            len2 = _square_max(lengths) if isinstance(lengths, tuple) else max(1.0, float(np.max(length * length)))
             lo2 = max(1.0, float(np.max(lo * lo)))
             if not (pp.max() <= big and vv.max() * len2 <= big and uu.max() * lo2 <= big):  # (NaN: checked)
                 skip &= (pp <= big) & (vv * (length * length) <= big) & (uu <= big) & (uu * (lo * lo) <= big)
             shape = d2.shape
-            d_all = np.full(shape, np.inf)
             idx = np.flatnonzero(~skip)
-            if idx.size == 0:
-                per_all: Array = np.minimum.reduce(d_all, axis=-1)
+            if idx.size == 0:  # (every pair-window left out: the minimum of infs; the common case per boat)
+                per_all: Array = np.full(shape[:-1], np.inf)
                 return per_all
+            d_all = np.full(shape, np.inf)
             # The windows kept, gathered by flat index (rows of p, v and c: c's leading axes may be 1s).
             win = idx % shape[-1]
             lo, length = lo[win], length[win]
@@ -413,7 +431,7 @@ def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], length
     last = float(tau1[-1]) if tau1.size else 0.0
     if n == 0 or g0.size == 0:
         empty = np.zeros(n)
-        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), max(last, 0.0))
+        return NominalChords(empty, empty, empty, empty, np.full(n, np.inf), _chord_span(starts_s, lengths, n))
     with np.errstate(all="ignore"):
         ends = mid_b + mid_a * span[:, None]  # (N, W, 2): each window's midpoint at s = L_w
         x0 = np.ascontiguousarray(mid_b[:, 0, 0])
@@ -423,14 +441,75 @@ def nominal_chords(mid_a: Array, mid_b: Array, starts_s: Sequence[float], length
             vy = (ends[:, -1, 1] - y0) / last
         else:
             vx, vy = np.zeros(n), np.zeros(n)
-        dev = np.zeros(n)
-        for pts, tau in ((mid_b, tau0), (ends, tau1)):
-            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
-            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
-            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
-        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
+        # Both end points of every window at once, trajectories last: (2, 2W, N), its maxima over the windows
+        # elementwise across the trajectories rather than reductions along a short inner axis (the same
+        # floats: every operation is per element, a maximum exact, NaN kept).
+        pts = np.ascontiguousarray(np.concatenate((mid_b, ends), axis=1).transpose(2, 1, 0))
+        tau = np.concatenate((tau0, tau1))[:, None]
+        ex = pts[0] - (x0 + tau * vx)
+        ey = pts[1] - (y0 + tau * vy)
+        dev = np.maximum(np.maximum.reduce(np.hypot(ex, ey), axis=0), 0.0)
+        np.abs(pts, out=pts)
+        size = np.maximum.reduce(pts.reshape(-1, n), axis=0)
     usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)  # (NaN fails the first: never usable)
-    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), max(float(np.max(tau1)), 0.0))
+    return NominalChords(x0, y0, vx, vy, np.where(usable, dev, np.inf), _chord_span(starts_s, lengths, n))
+
+
+def _chord_span(starts_s: Sequence[float], lengths: Sequence[float], n: int) -> float:
+    """:attr:`NominalChords.span_s` of :func:`nominal_chords` of ``n`` trajectories on these windows."""
+    g0 = np.asarray(starts_s, dtype=np.float64)
+    tau1 = g0 - g0[0] + np.asarray(lengths, dtype=np.float64) if g0.size else np.zeros(0)
+    if n == 0 or g0.size == 0:
+        return max(float(tau1[-1]) if tau1.size else 0.0, 0.0)
+    return max(float(np.max(tau1)), 0.0)
+
+
+class NominalContacts:
+    """The contacts' box midpoints (``mid_a``, ``mid_b``: (M, W, 2)) and chords (:func:`slack_chords` of
+    :func:`nominal_chords`) that :func:`nominal_clearance_upto` measures candidates against, computed only for
+    the columns asked (:meth:`fill`), once each: a group's fallback measures its boats against the contacts
+    not proven for them, a small part of the group's (measured: 1,217 of 10,000 on the bench's spread cycle).
+    Every operation of both is per contact (elementwise, or a maximum over its own windows), so a row's floats
+    are those of the whole table's (tests/unit/test_traffic_nominal.py). Rows never asked are undefined."""
+
+    def __init__(
+        self, a: Array, b: Array, starts_s: Sequence[float], lengths: Sequence[float], slack: NominalSlack | None
+    ) -> None:
+        m, w = a.shape[0], a.shape[1]
+        self._a, self._b = a, b  # (M, W, 2, 2), not copied: fixed while this is used
+        self._starts, self._lengths, self._slack = tuple(starts_s), tuple(lengths), slack
+        self.mid_a = np.empty((m, w, 2))
+        self.mid_b = np.empty((m, w, 2))
+        run = np.empty(m) if slack is not None else None
+        cap_s = slack.cap_s if slack is not None else 0.0
+        self.chords = NominalChords(
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            np.empty(m),
+            _chord_span(starts_s, lengths, m),
+            run,
+            cap_s,
+        )
+        self._done = np.zeros(m, dtype=bool)
+
+    def fill(self, cols: NDArray[np.intp]) -> None:
+        """Computes the rows of ``cols`` (any order, repeats allowed) not computed yet."""
+        need = np.zeros(self._done.size, dtype=bool)
+        need[cols] = True
+        need &= ~self._done
+        new = np.flatnonzero(need)
+        if new.size == 0:
+            return
+        mid_a, mid_b = box_mid(self._a[new]), box_mid(self._b[new])
+        ch = slack_chords(nominal_chords(mid_a, mid_b, self._starts, self._lengths), mid_a, self._slack)
+        self.mid_a[new], self.mid_b[new] = mid_a, mid_b
+        c = self.chords
+        c.x0[new], c.y0[new], c.vx[new], c.vy[new], c.dev[new] = ch.x0, ch.y0, ch.vx, ch.vy, ch.dev
+        if c.run is not None and ch.run is not None:
+            c.run[new] = ch.run
+        self._done[new] = True
 
 
 def nominal_far(  # noqa: PLR0917
@@ -508,19 +587,26 @@ def nominal_far_slack(  # noqa: PLR0917
         qx *= qx
         qy *= qy
         qx += qy  # the squared closest approach at their own times
-        run = np.hypot(cvx, cvy)
-        run *= slack.cap_s
+        if con.run is not None and con.run_cap_s == slack.cap_s:
+            run = con.run[c_of]  # (slack_chords: the same floats per contact)
+        else:
+            run = np.hypot(cvx, cvy)
+            run *= slack.cap_s
         run += reach
         run *= run
         far = may & (qx >= run)  # NaN: not far
         rest = np.flatnonzero(may & ~far)
         if rest.size:
+            rx, ry, sx, sy = px[rest], py[rest], vx[rest], vy[rest]
             cv = np.stack([cvx[rest], cvy[rest]], axis=-1)[:, None]  # (R, 1, 2)
-            p = np.stack([px[rest], py[rest]], axis=-1)[:, None]
-            v = np.stack([vx[rest], vy[rest]], axis=-1)[:, None]
+            p = np.stack([rx, ry], axis=-1)[:, None]
+            v = np.stack([sx, sy], axis=-1)[:, None]
             lo = np.array([-slack.cap_s])
             d = nominal_min_slack(p, v, cv, (span,), lo)
-            d[~np.isfinite(p).all(axis=(1, 2)) | ~np.isfinite(v).all(axis=(1, 2))] = -np.inf
+            finite = np.isfinite(rx)
+            for x in (ry, sx, sy):
+                finite &= np.isfinite(x)
+            d[~finite] = -np.inf
             far[rest] = d >= reach[rest]
     return far
 
@@ -554,17 +640,55 @@ def window_starts(a: Array, b: Array, starts_s: Sequence[float], extra_m: Array)
     """(M, W, 2, 2): per contact and window w, ``grow(shift(b, a, starts_s[w], starts_s[w]), extra_m)`` (the
     position box at the window's start widened by the contact's extra safety distance, rounded outward), every
     window at once with the same float operations (tests/unit/test_traffic_grouping.py: equal bit for bit).
-    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0."""
+    ``a``, ``b``: (M, 2, 2); ``starts_s`` >= 0 (a time grid's window starts); ``extra_m``: (M,), >= 0.
+
+    Finite inputs bounded far below the largest float (every contact of a cycle) take the bit path: on a
+    (W, M, 2, 2) array, the windows' axis first (each operation one pass over contiguous memory, not one per
+    window), with the lower bounds negated so that every step is upward: ``nextafter(x, -inf)`` is
+    ``-nextafter(-x, inf)``, and ``(-x) t``, ``(-x) + (-y)`` are the negations of ``x t``, ``x + y`` but for
+    the sign of an exact zero, which the step after each makes the same; each step on the bits in place
+    (intervals.outward_finite_in_place: no sum or product can overflow there). The result is a view of that
+    layout with the axes of the others (the group's set-up copies it into its contact array)."""
     t = np.asarray(starts_s, dtype=np.float64)
     if (t < 0.0).any():
         raise InvalidArgumentError("starts_s", "window starts must be >= 0")
-    t = t[None, :, None]
-    r = np.asarray(extra_m, dtype=np.float64)[:, None, None]
-    out = np.empty((a.shape[0], t.shape[1], 2, 2))
+    r = np.asarray(extra_m, dtype=np.float64)
+    if _bounded(a, b, t, r):
+        m = a.shape[0]
+        x = np.empty((t.size, m, 2, 2))
+        np.multiply(t[:, None, None, None], a * _LOWER_NEGATED, out=x)
+        outward_finite_in_place(x, np.inf)
+        x += b * _LOWER_NEGATED
+        outward_finite_in_place(x, np.inf)
+        x += np.repeat(r, 4).reshape(m, 2, 2)  # -(lo - r) = -lo + r; hi + r
+        outward_finite_in_place(x, np.inf)
+        np.negative(x[..., 0], out=x[..., 0])
+        out: Array = x.swapaxes(0, 1)
+        return out
+    tw = t[None, :, None]
+    rw = r[:, None, None]
+    out = np.empty((a.shape[0], t.size, 2, 2))
     with np.errstate(over="ignore", under="ignore"):
-        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], t)), -r)
-        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], t)), r)
+        out[..., 0] = fast_add_down(fast_add_down(b[:, None, :, 0], fast_mul_down(a[:, None, :, 0], tw)), -rw)
+        out[..., 1] = fast_add_up(fast_add_up(b[:, None, :, 1], fast_mul_up(a[:, None, :, 1], tw)), rw)
     return out
+
+
+#: window_starts' bit path: the inputs' magnitudes bound every sum and product it forms (at most
+#: |b| + |a| t + |r|, each a few steps more) below this, far from overflowing.
+_BOUNDED = 2.0**1000
+_LOWER_NEGATED = np.array([-1.0, 1.0])  # times a (M, 2, 2) box: its lower bounds negated (exact)
+
+
+def _bounded(a: Array, b: Array, t: Array, r: Array) -> bool:
+    """Whether the inputs of :func:`window_starts` are finite with ``max|a| max t + max|b| + max|r|`` below
+    ``_BOUNDED`` (a NaN or an infinity makes that sum NaN or infinite: it is not below)."""
+    if a.size == 0 or t.size == 0:
+        return False
+    a_max, b_max, r_max = (float(np.abs(x).max(initial=0.0)) for x in (a, b, r))
+    with np.errstate(over="ignore", invalid="ignore"):
+        big = a_max * float(t.max()) + b_max + r_max
+    return big < _BOUNDED
 
 
 def readback_courses(courses_rad: Array) -> Array:

@@ -75,6 +75,9 @@ _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float
 PAIRS_MAX = 20_000
 #: The groups with at most this many pairs are tested in one pass (gathered; more are cheaper broadcast).
 PAIRS_BATCH = 2_000
+#: OpenWater._near_ais first tests its queries against the columns' boxes as they are when there are at most
+#: this many (query, column) pairs: when every query meets one, the grid is not laid.
+MEET_PAIRS = 200_000
 
 
 def overlapping(
@@ -410,7 +413,8 @@ class OpenWater:
         m_keep = np.flatnonzero(keep)
         if m_keep.size == 0:
             return np.zeros(xy.shape[0], dtype=bool)
-        a, b = ais.a[m_keep], ais.b[m_keep]
+        # Every column kept (no fleet boat among them): the arrays themselves, no gathers.
+        a, b = (ais.a, ais.b) if m_keep.size == keep.size else (ais.a[m_keep], ais.b[m_keep])
         h = p.horizon_s
         own_r = float((np.hypot(near_xy[:, 0], near_xy[:, 1]) + self.v_max[near_j] * (self.dt[near_j] + h)).max())
         own_r = own_r * (1.0 + _REL) + 1.0
@@ -419,6 +423,11 @@ class OpenWater:
         with np.errstate(invalid="ignore", over="ignore"):
             lo = np.minimum(b[..., 0], b[..., 0] + h * a[..., 0])
             hi = np.maximum(b[..., 1], b[..., 1] + h * a[..., 1])
+            if xy.shape[0] * m_keep.size <= MEET_PAIRS and _every_query_meets(q_lo, q_hi, lo, hi):
+                # A query meeting a column's box over the horizon before its growth (grown by a safety
+                # distance >= 0, or NaN: anywhere) is near on the grid below whatever the rest: the point they
+                # share lies in a cell of both. Among traffic every query is: the answer without the grid.
+                return np.ones(xy.shape[0], dtype=bool)
             # Only the columns that may reach the queries' grid are grown by their own safety distance: a column
             # apart from it by more than the largest growth covers none of its cells (overlapping leaves it out:
             # the same answer). The safety distance is monotone in the extent and the radius but for a few ulp
@@ -437,6 +446,12 @@ class OpenWater:
             lo = lo - grow[:, None]
             hi = hi + grow[:, None]
             return overlapping(q_lo, q_hi, lo, hi)
+
+
+def _every_query_meets(q_lo: Array, q_hi: Array, lo: Array, hi: Array) -> bool:
+    """Whether every query box (``q_lo[n]``, ``q_hi[n]``) shares a point with some box (``lo[m]``, ``hi[m]``),
+    asked query by query up to the first that does not (NaN bounds meet nothing here)."""
+    return all(bool(((q_lo[n] <= hi) & (lo <= q_hi[n])).all(axis=1).any()) for n in range(q_lo.shape[0]))
 
 
 def _near_grid(  # noqa: PLR0917 - one bound, its inputs

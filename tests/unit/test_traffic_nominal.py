@@ -24,6 +24,7 @@ from common.traffic import EngineParams, TrafficEngine
 from common.traffic.decide import course_compass_deg
 from common.traffic.nominal import (
     NOMINAL_BOUND_M,
+    NominalContacts,
     box_mid,
     nominal_chords,
     nominal_clearance_pairs,
@@ -34,8 +35,10 @@ from common.traffic.nominal import (
     nominal_pair_clearance,
     nominal_pick,
     nominal_rows_clearance,
+    nominal_slack,
     readback_courses,
     same_choice,
+    slack_chords,
 )
 from tests.unit.test_traffic_engine import ais, mission, status
 
@@ -368,3 +371,156 @@ def test_the_ais_columns_measured_are_the_unproven_ones_below_m_ais(monkeypatch:
         eng.cycle(100.0)
     assert seen["calls"] > 20, seen
     assert seen["cols"] > 20, seen
+
+
+def test_the_fleet_columns_measured_are_the_unproven_ones_from_m_ais(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The batched fallback measures against _unproven_cols in two parts: the fleet columns from the fleet half
+    of the row (TrafficEngine._unproven_fleet_cols) and the AIS columns _nominal_ais kept, which are still
+    those of the row when the boat falls back (settled in _batched)."""
+    original = TrafficEngine._unproven_fleet_cols
+    seen = {"calls": 0, "cols": 0, "kept": 0}
+
+    def spy(g: Any, batch: Any, r: int, b: Any) -> np.ndarray:
+        got = original(g, batch, r, b)
+        full = TrafficEngine._unproven_cols(g, batch, r, b)
+        np.testing.assert_array_equal(got, full[full >= g.m_ais])
+        assert got.dtype == np.intp
+        kept = batch.nominal_cols.get(r)
+        if kept is not None:
+            np.testing.assert_array_equal(kept, full[full < g.m_ais])
+            seen["kept"] += 1
+        seen["calls"] += 1
+        seen["cols"] += got.size
+        return got
+
+    monkeypatch.setattr(TrafficEngine, "_unproven_fleet_cols", staticmethod(spy))
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["calls"] > 20, seen
+    assert seen["cols"] > 20, seen
+    assert seen["kept"] > 20, seen
+
+
+def _same_bits(x: np.ndarray, y: np.ndarray) -> bool:
+    return x.shape == y.shape and np.array_equal(x.view(np.int64), y.view(np.int64))
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    m=st.integers(1, 40),
+    slack_s=st.sampled_from([0.0, 20.0, 60.0]),
+    bad=st.booleans(),
+    asks=st.lists(st.lists(st.integers(0, 39), max_size=12), max_size=5),
+)
+def test_contacts_computed_on_demand_are_the_whole_tables_floats(
+    seed: int, m: int, slack_s: float, bad: bool, asks: list[list[int]]
+) -> None:
+    """NominalContacts computes a contact's midpoints and chords when first asked, a few at a time: each row the
+    very bits of the whole table computed at once (box_mid, nominal_chords, slack_chords), whatever was asked
+    before, in any order, with repeats; non-finite and huge boxes (no chord bound) included."""
+    rng = np.random.default_rng(seed)
+    mid_a, mid_b = _trajectories(rng, m, 20_000.0)
+    half_a, half_b = rng.uniform(0.0, 2.0, mid_a.shape), rng.uniform(0.0, 300.0, mid_b.shape)
+    a = np.stack([mid_a - half_a, mid_a + half_a], axis=-1)
+    b = np.stack([mid_b - half_b, mid_b + half_b], axis=-1)
+    if bad:
+        b[rng.random(b.shape) < 0.05] = rng.choice([np.nan, np.inf, -np.inf, 10 * NOMINAL_BOUND_M])
+    slack = nominal_slack(STARTS, slack_s)
+    want_a, want_b = box_mid(a), box_mid(b)
+    want = slack_chords(nominal_chords(want_a, want_b, STARTS, LENGTHS), want_a, slack)
+    con = NominalContacts(a, b, STARTS, LENGTHS, slack)
+    assert con.chords.span_s == want.span_s
+    done: set[int] = set()
+    for ask in [*asks, list(range(m))]:
+        cols = np.array([c for c in ask if c < m], dtype=np.intp)
+        con.fill(cols)
+        done.update(cols.tolist())
+        rows = np.array(sorted(done), dtype=np.intp)
+        assert _same_bits(con.mid_a[rows], want_a[rows])
+        assert _same_bits(con.mid_b[rows], want_b[rows])
+        names = ("x0", "y0", "vx", "vy", "dev") + (("run",) if slack is not None else ())
+        for name in names:
+            assert _same_bits(getattr(con.chords, name)[rows], getattr(want, name)[rows]), name
+    assert con.chords.run_cap_s == want.run_cap_s
+
+
+def test_the_rows_measured_ahead_are_those_unproven_against_the_ais_contacts(monkeypatch: pytest.MonkeyPatch) -> None:
+    """TrafficEngine._nominal_ais measures ahead the later rows whose line, anchor and escape courses are all
+    unproven against the AIS contacts, read from _batched's per-row flags: the rows of the verdicts themselves."""
+    original = TrafficEngine._nominal_ais
+    seen = {"calls": 0, "ahead": 0}
+
+    def spy(self: TrafficEngine, g: Any, batch: Any, r: int) -> None:
+        want = {r} | {
+            q
+            for q in range(r + 1, len(batch.boats))
+            if q not in batch.nominal_ais
+            and q in batch.ok_anchor_ais
+            and not batch.ok_anchor_ais[q].all()
+            and not batch.ok_line[q, : g.m_ais].all()
+            and (q not in batch.escape or not batch.escape[q][3].any())
+        }
+        before = set(batch.nominal_ais)
+        original(self, g, batch, r)
+        assert set(batch.nominal_ais) - before == want
+        seen["calls"] += 1
+        seen["ahead"] += len(want) - 1
+
+    monkeypatch.setattr(TrafficEngine, "_nominal_ais", spy)
+    for seed in range(24):
+        eng = TrafficEngine(EngineParams(period_s=60.0, heard_s=0.0))
+        _crowd(eng, seed, 100.0)
+        eng.cycle(100.0)
+    assert seen["calls"] > 5, seen
+    assert seen["ahead"] > 5, seen
+
+
+def _chords_plain(mid_a: np.ndarray, mid_b: np.ndarray, starts: tuple[float, ...], lengths: tuple[float, ...]) -> Any:
+    """nominal_chords' formulas window by window, each end point's distance and maximum one row at a time."""
+    n = mid_a.shape[0]
+    g0, span = np.asarray(starts), np.asarray(lengths)
+    tau0 = g0 - g0[0]
+    tau1 = tau0 + span
+    last = float(tau1[-1])
+    with np.errstate(all="ignore"):
+        ends = mid_b + mid_a * span[:, None]
+        x0, y0 = mid_b[:, 0, 0].copy(), mid_b[:, 0, 1].copy()
+        vx = (ends[:, -1, 0] - x0) / last if last > 0.0 else np.zeros(n)
+        vy = (ends[:, -1, 1] - y0) / last if last > 0.0 else np.zeros(n)
+        dev = np.zeros(n)
+        for pts, tau in ((mid_b, tau0), (ends, tau1)):
+            ex = pts[..., 0] - (x0[:, None] + tau[None] * vx[:, None])
+            ey = pts[..., 1] - (y0[:, None] + tau[None] * vy[:, None])
+            np.maximum(dev, np.hypot(ex, ey).max(axis=1), out=dev)
+        size = np.maximum(np.abs(mid_b).max(axis=(1, 2)), np.abs(ends).max(axis=(1, 2)))
+    usable = (size <= NOMINAL_BOUND_M) & np.isfinite(dev)
+    return x0, y0, vx, vy, np.where(usable, dev, np.inf)
+
+
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 30), bad=st.booleans(), still=st.booleans())
+def test_chords_are_the_window_by_window_formulas_floats(seed: int, n: int, bad: bool, still: bool) -> None:
+    """nominal_chords computes every window's end points at once, trajectories last: the very bits of the
+    formulas window by window (non-finite, huge and still midpoints included; one window of no length)."""
+    rng = np.random.default_rng(seed)
+    mid_a, mid_b = _trajectories(rng, n, 30_000.0)
+    if still:
+        mid_a[rng.random(n) < 0.5] = 0.0
+    if bad:
+        for arr in (mid_a, mid_b):
+            arr[rng.random(arr.shape) < 0.04] = rng.choice([np.nan, np.inf, -np.inf, -0.0, 10 * NOMINAL_BOUND_M])
+    for starts, lengths in ((STARTS, LENGTHS), ((5.0,), (0.0,)), ((0.0,), (60.0,))):
+        w = len(starts)
+        got = nominal_chords(mid_a[:, :w], mid_b[:, :w], starts, lengths)
+        want = _chords_plain(mid_a[:, :w], mid_b[:, :w], starts, lengths)
+        for name, x in zip(("x0", "y0", "vx", "vy", "dev"), want, strict=True):
+            assert _same_bits(getattr(got, name), x), name
+        # The slack's growth of dev (slack_chords): the largest velocity offset along each contact's row.
+        slack = nominal_slack(starts, 45.0)
+        assert slack is not None
+        with np.errstate(all="ignore"):
+            off = np.hypot(mid_a[:, :w, 0] - got.vx[:, None], mid_a[:, :w, 1] - got.vy[:, None]).max(axis=1)
+            dev = got.dev + slack.cap_s * off
+        dev[~np.isfinite(dev)] = np.inf
+        assert _same_bits(slack_chords(got, mid_a[:, :w], slack).dev, dev)
