@@ -86,7 +86,9 @@ def slow_vessels(draw: st.DrawFn) -> dict[str, object]:
     """A slow vessel's true track on the sphere and its reports (the model's assumptions hold)."""
     lat0 = draw(st.floats(-70.0, 70.0))
     lon0 = draw(st.floats(-180.0, 180.0))
-    speed = draw(st.floats(0.2, 1.0))  # below 2 kn (1.029 m/s)
+    # The reported SOG (the true speed + at most 0.05 m/s, rounded) stays below 2 kn (1.029 m/s): at 2 kn the
+    # COG is trusted instead, and a vessel reporting that is outside this premise and inside the COG's.
+    speed = draw(st.floats(0.2, 0.95))
     course = draw(st.floats(0.0, 360.0, exclude_max=True))
     turning = draw(st.booleans())
     n = draw(st.integers(2, TRACK_FIXES + 1))
