@@ -1717,7 +1717,7 @@ class TrafficEngine:
                 "boxed in any direction at up to %.1f m/s (the rated %.0f m/s of wind)",
                 boat_id,
                 p.wind_stale_s,
-                p.boat_speed_per_wind * p.rated_wind_mps + 0.5,
+                p.boat_speed_per_wind * p.rated_wind_mps + p.boat_speed_abs_mps,
                 p.rated_wind_mps,
             )
         for boat_id in sorted((self._without_wind - now) & {b.boat_id for b in mine}):
@@ -1753,7 +1753,7 @@ class TrafficEngine:
             if hit is None or hit[0] is not st or hit[1] != key:
                 psi, wind = self._wind(b)
                 v_max = max(
-                    sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
+                    sum_up(prod_up(p.boat_speed_per_wind, wind), p.boat_speed_abs_mps),
                     sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
                 )
                 hit = self._speeds[b.boat_id] = (st, key, (psi, wind, v_max, *elapsed(t, st.t)))
@@ -1801,7 +1801,7 @@ class TrafficEngine:
         xy = frame.project_deg(st.lat_deg, st.lon_deg)
         psi, wind = self._wind(boat)
         v_max = max(
-            sum_up(prod_up(p.boat_speed_per_wind, wind), 0.5),
+            sum_up(prod_up(p.boat_speed_per_wind, wind), p.boat_speed_abs_mps),
             sum_up(prod_up(st.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps),
         )
         dt_lo, dt = elapsed(t, st.t)

@@ -242,7 +242,9 @@ class OpenWater:
         wind = np.array(winds, dtype=np.float64)
         sog = np.array([s.sog_mps for s in st], dtype=np.float64)
         # The engine's v_max (each sum and product rounded up one step) and status age, bounded from above.
-        v_max = np.maximum(p.boat_speed_per_wind * wind + 0.5, sog * (1.0 + p.speed_rel) + p.speed_abs_mps)
+        v_max = np.maximum(
+            p.boat_speed_per_wind * wind + p.boat_speed_abs_mps, sog * (1.0 + p.speed_rel) + p.speed_abs_mps
+        )
         v_max = v_max * (1.0 + _REL) + 1e-9
         dt = np.maximum(0.0, t - np.array([s.t for s in st], dtype=np.float64)) * (1.0 + _REL) + 1e-9
         corridor = np.array([b.mission.corridor_m if b.mission else 0.0 for b in fleet], dtype=np.float64)

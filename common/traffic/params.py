@@ -120,12 +120,17 @@ class EngineParams:
         gps_accuracy_m: our boats' position error bound.
         speed_rel, speed_abs_mps: allowance on our speed along the line (SOG of the status).
         heading_allowance_deg: our heading noise, leeway and wind shifts, added to every heading arc.
-        boat_speed_per_wind: our boats' top speed over ground as a multiple of the wind speed (plus 0.5 m/s);
-            the simulator's model makes 1.05 running and 1.09 on a beam reach (drift included), so 1.2 (6.5
-            m/s in 5 m/s of wind) leaves room for gusts.
+        boat_speed_per_wind, boat_speed_abs_mps: our boats' top speed over ground is at most
+            ``boat_speed_per_wind * w + boat_speed_abs_mps`` at wind w (their own measured wind, drift included).
+            Measured with the simulator's model and the boat node (``python -m tests.top_speed``: line following
+            with tacks, evade courses, the anchors, turns between legs and verdicts, random starts, gusts; docs/
+            decisions.md §1.6): at most 1.61 w at 0.5 m/s, 1.56 w at 3, 1.53 w at 5, 1.34 w at 25 (close-hauled,
+            60 deg off the wind, is the fastest course the boat holds); 1.6 w + 1.0 m/s is at least 15 % above
+            every speed seen up to the rated wind.
         rated_wind_mps: the most wind the fleet's boats are rated to sail in (the premise of the bound for a
             boat whose wind is unknown, docs/traffic.md §3.10): such a boat is boxed in any direction at up to
-            ``boat_speed_per_wind * rated_wind_mps + 0.5`` (30.5 m/s by default), with no evade speed floor.
+            ``boat_speed_per_wind * rated_wind_mps + boat_speed_abs_mps`` (41 m/s by default), with no evade
+            speed floor.
         wind_stale_s: a boat's wind older than this (before its status) counts as unknown.
         evade_min_speed_per_wind: slowest speed through the water on an evade course (at least 65 deg off
             the wind) after the turn, as a multiple of the wind speed (the model sails at 0.86 of it 45 deg
@@ -186,7 +191,8 @@ class EngineParams:
     speed_rel: float = 0.25
     speed_abs_mps: float = 0.3
     heading_allowance_deg: float = 10.0
-    boat_speed_per_wind: float = 1.2
+    boat_speed_per_wind: float = 1.6
+    boat_speed_abs_mps: float = 1.0
     rated_wind_mps: float = 25.0
     wind_stale_s: float = 300.0
     evade_min_speed_per_wind: float = 0.6
@@ -237,6 +243,7 @@ class EngineParams:
                 "gps_accuracy_m",
                 "speed_rel",
                 "speed_abs_mps",
+                "boat_speed_abs_mps",
                 "heading_allowance_deg",
                 "evade_min_speed_per_wind",
                 "reaction_s",

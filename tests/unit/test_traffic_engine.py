@@ -513,11 +513,11 @@ def test_a_boat_without_wind_is_boxed_by_the_rated_wind_counted_and_logged(caplo
         result = eng.cycle(100.0)
         eng.cycle(160.0)
     assert result.stats.without_wind == ("b1",)
-    # Logged once, not every cycle; the bound is that of the rated wind (1.2 x 25 + 0.5 m/s).
+    # Logged once, not every cycle; the bound is that of the rated wind (1.6 x 25 + 1.0 m/s).
     lines = [r.getMessage() for r in caplog.records if "no wind known" in r.getMessage()]
     assert len(lines) == 1
-    assert "30.5 m/s" in lines[0]
-    # 30.5 m/s in any direction reaches the ship: not proven on the line (sound, not tight).
+    assert "41.0 m/s" in lines[0]
+    # 41 m/s in any direction reaches the ship: not proven on the line (sound, not tight).
     (v,) = result.verdicts
     assert v.action != "normal"
     # Its wind arrives by status: known again.
@@ -526,7 +526,8 @@ def test_a_boat_without_wind_is_boxed_by_the_rated_wind_counted_and_logged(caplo
 
 
 def test_the_rated_wind_bounds_what_the_boat_model_sails() -> None:
-    # The premise (docs/traffic.md §3.10): the boat's speed over ground at wind w is at most 1.2 w + 0.5;
+    # The premise (docs/traffic.md §3.10, tests/unit/test_traffic_top_speed.py): the boat's speed over ground
+    # at wind w is at most boat_speed_per_wind w + boat_speed_abs_mps;
     # unknown wind takes the rated one, so any wind up to it is covered.
     eng = _tight(wind=False)
     (boat,) = eng.boats.values()
@@ -535,7 +536,7 @@ def test_the_rated_wind_bounds_what_the_boat_model_sails() -> None:
     p = eng.params
     assert g.psi is None
     for w in (0.0, 5.0, 10.0, 20.0, p.rated_wind_mps):
-        assert p.boat_speed_per_wind * w + 0.5 <= g.v_max
+        assert p.boat_speed_per_wind * w + p.boat_speed_abs_mps <= g.v_max
 
 
 def test_a_fresher_sensor_frame_wins_over_the_status_wind() -> None:

@@ -159,7 +159,7 @@ def test_a_holding_boat_stops_and_drifts_downwind_inside_its_hold_box() -> None:
             k=1.0,
             eps=0.0,
             psi=psi,
-            v_max=1.2 * wind + 0.5,
+            v_max=p.boat_speed_per_wind * wind + p.boat_speed_abs_mps,
             heading_h=np.radians(p.heading_allowance_deg),
             drift_mps=p.drift_per_wind * wind,
             sog_mps=0.0,

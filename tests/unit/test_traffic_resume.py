@@ -311,11 +311,10 @@ def test_resume_approach_premise_holds_on_the_simulated_tracks() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="boat_speed_per_wind (1.2) is below the model's speeds: §1.4")
 def test_a_close_reach_in_light_wind_stays_in_the_resumed_box() -> None:
-    """A known limit of the top speed (``v_max = boat_speed_per_wind w + 0.5``, not of this box): in 3 m/s
-    of wind the model sails a close reach at up to 1.5 times the wind (4.8 m/s, limit 4.3 m/s), and one boat
-    of this start (seed 7, r5) leaves its box after 121 s, with ``resume_tight`` on or off alike."""
+    """The top speed (``v_max = boat_speed_per_wind w + boat_speed_abs_mps``, docs/decisions.md §1.6): in 3 m/s
+    of wind the model sails a close reach at up to 1.5 times the wind (4.8 m/s); with the bound of 1.2 w + 0.5
+    (4.3 m/s) one boat of this start (seed 7, r5) left its box after 121 s. The bound covers it now."""
     _run(7, 260.0, 3.0, 10, 55.0)
 
 
