@@ -6,7 +6,7 @@ Rows:
    contact ingested), three times: the *worst case* (every boat among the contacts: all anchor, none proven,
    every anchor and escape proof runs; target <= 1 s); the *typical* cycle of issue 14 §3, "a few boats near
    traffic" (20 boats among the contacts, the other 980 in open water east of them, spread as a fleet at sea
-   is: a jittered grid 15 km apart, so that no two of them can meet within the 600 s horizon; target <= 3x
+   is: a jittered grid 20 km apart, so that no two of them can meet within the 600 s horizon; target <= 3x
    the kernel); and a *dense open-water fleet* (20 boats among the contacts, 980 at random over 200 km x
    200 km, about 6 km apart: some 280 of them must evade or anchor because of each other, so it is no "few
    boats near traffic"; reported against the same target). Rows: boxes and proofs (wall
@@ -60,7 +60,9 @@ N_BOATS = 1000
 N_CONTACTS = 10_000
 AREA_M = 50_000.0  # boats and contacts spread over 50 km x 50 km (one frame: within cluster_m of its centre)
 N_NEAR = 20  # the typical cycle: this many boats among the contacts, the others far from them
-SPREAD_M = 15_000.0  # the typical cycle's open-water fleet: a grid this far apart (jittered by +-1 km)
+# The typical cycle's open-water fleet: a grid this far apart (jittered by +-1 km), out of each other's reach at
+# the top speed 1.6 w + 1.0 (9 m/s in the bench's 5 m/s of wind; at 15 km apart they reach each other).
+SPREAD_M = 20_000.0
 WORST_TARGET_S = 1.0
 TYPICAL_RATIO = 3.0
 INGEST_TARGET = 50_000.0

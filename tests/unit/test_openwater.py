@@ -28,14 +28,14 @@ from tests.unit.test_traffic_engine import ais, mission, status
 
 
 def _feed(eng: TrafficEngine, rng_seed: int, t: float) -> None:
-    """Boats among AIS traffic (near each other too) and boats in open water 65-80 km apart, some of those
+    """Boats among AIS traffic (near each other too) and boats in open water 90-100 km apart, some of those
     with a neighbour within reach; missions of one to three legs; winds known or not."""
     rng = np.random.default_rng(rng_seed)
-    # 70 km apart: boats within cluster_m of one mean share a group (docs/traffic.md §3.11.i), and a group's
+    # 95 km apart: boats within cluster_m of one mean share a group (docs/traffic.md §3.11.i), and a group's
     # fleet contacts are every boat whose reach square may meet its boats' (common/traffic/cutoff.py): a boat
-    # without a known wind and with later legs reaches ~47 km, so 50 km apart the squares of such boats overlap
-    # and the square test (sound, loose) clears few of them.
-    spots = [(0.0, 0.0)] + [(70_000.0 * (1 + k % 4), 70_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
+    # without a known wind (41 m/s) and with later legs reaches ~63 km, so 70 km apart the squares of such boats
+    # overlap and the square test (sound, loose) clears few of them.
+    spots = [(0.0, 0.0)] + [(95_000.0 * (1 + k % 4), 95_000.0 * (k // 4)) for k in range(int(rng.integers(3, 9)))]
     n = 0
     for k, (cx, cy) in enumerate(spots):
         for _ in range(int(rng.integers(1, 4 if k else 5))):

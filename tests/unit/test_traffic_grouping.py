@@ -128,7 +128,7 @@ def test_every_boat_lies_within_cluster_m_of_its_groups_frame_origin(
 
 def test_the_bench_typical_fleet_proves_its_boats_near_traffic_in_one_group(monkeypatch: pytest.MonkeyPatch) -> None:
     """The bench's "spread" fleet (tests/bench/bench_traffic.py): its 20 boats among the contacts, 50 km x 50 km
-    and across four fixed 40 km cells, are one group; the 980 in open water (a grid 15 km apart) are in groups
+    and across four fixed 40 km cells, are one group; the 980 in open water (a grid 20 km apart) are in groups
     of their own, and the open-water fast path decides every one of them."""
     from tests.bench.bench_traffic import _engine, _fleet
 
@@ -139,7 +139,7 @@ def test_the_bench_typical_fleet_proves_its_boats_near_traffic_in_one_group(monk
     near = {f"b{i}" for i in range(20)}
     assert sum(1 for g in groups if near & {b.boat_id for b in g}) == 1
     assert any({b.boat_id for b in g} == near for g in groups)
-    assert len(groups) < 100  # fixed 40 km cells: 154
+    assert len(groups) < 150  # fixed 40 km cells: about 260 (154 with the grid 15 km apart)
     fast: list[str] = []
     original = TrafficEngine._open_water_verdicts
 
