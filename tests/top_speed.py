@@ -99,7 +99,7 @@ def _verdict(boat_id: str, t: float, action: str, course_deg: float | None) -> S
         t=t,
         horizon_s=600.0,
         proven_safe=True,
-        action=action,  # type: ignore[arg-type]
+        action=action,
         anchor_until=t + 600.0 if action == "anchor" else None,
         evade_course_deg=course_deg,
         threats=(),

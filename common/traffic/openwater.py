@@ -67,7 +67,7 @@ BoolArray = NDArray[np.bool_]
 
 #: Grid cells per axis at most (a wider area gets coarser cells).
 MAX_CELLS = 512
-#: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
+#: The grid's cell size (metres) at least: small against a reach square's half width (~8 km at 9 m/s).
 CELL_M = 500.0
 _SQRT2 = math.sqrt(2.0) * (1.0 + 1e-12)
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)

@@ -22,7 +22,7 @@ from tests.unit.test_traffic_engine import ais, mission, status
 
 
 def _head_on(eng: TrafficEngine, apart_m: float) -> None:
-    """Two boats without a known wind (boxed at the rated wind's 30.5 m/s: 18 km in the horizon) ``apart_m``
+    """Two boats without a known wind (boxed at the rated wind's 41 m/s: 25 km in the horizon) ``apart_m``
     apart sailing at each other, and a third boat 300 km away in a known wind."""
     for bid, x, course, end in (("b2", 0.0, 90.0, 40_000.0), ("b3", apart_m, 270.0, apart_m - 40_000.0)):
         eng.on_mission(mission(bid, ((x, 0.0), (end, 0.0))))

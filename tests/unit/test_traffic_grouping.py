@@ -272,7 +272,7 @@ def test_window_starts_on_the_bits_equal_grow_of_shift_with_both_zeros(seed: int
 
 
 def test_boats_without_wind_30_km_apart_are_one_group_and_each_others_contacts() -> None:
-    """Two boats without a known wind (boxed at the rated wind's 30.5 m/s, 18 km in the horizon) 30 km apart,
+    """Two boats without a known wind (boxed at the rated wind's 41 m/s, 25 km in the horizon) 30 km apart,
     sailing at each other, with a third boat far away (the fleet is no single frame): they are one group (both
     within cluster_m of their mean), so each is the other's contact and not both lines are proven (in groups
     of their own too: tests/unit/test_traffic_cutoff.py)."""

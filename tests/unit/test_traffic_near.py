@@ -20,7 +20,7 @@ from tests.unit.test_traffic_batch import _moved
 @pytest.mark.parametrize("seed", [20, 50, 52, 66, 89])
 def test_batched_keeps_every_fleet_boat_it_cannot_prove(seed: int, caplog: pytest.LogCaptureFixture) -> None:
     """Fleets of test_openwater's generator where a Euclidean bound from the group's top speed left out fleet
-    boats whose boxes (axis-aligned squares at 30.5 m/s without wind, a line's later legs) do meet a group
+    boats whose boxes (axis-aligned squares at 41 m/s without wind, a line's later legs) do meet a group
     boat's: seed 50 cycle 2 and seed 89 cycle 2 proved a line ``normal`` that the reference cannot prove (it
     anchors). The batched verdicts equal the reference's, cycle after cycle."""
     caplog.set_level(logging.ERROR)

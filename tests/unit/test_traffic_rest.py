@@ -13,7 +13,7 @@ from tests.unit.test_traffic_engine import ais, engine, status, verdict
 
 SHIP = 228000043
 # From the South, crossing our line 800 m ahead about 200 s from now: a boat doing 0.3 m/s cannot get there
-# within the horizon, a boat resuming its line from rest (up to 6.5 m/s in 5 m/s of wind) can.
+# within the horizon, a boat resuming its line from rest (up to 9 m/s in 5 m/s of wind) can.
 CROSSING = (SHIP, 800.0, -1000.0, 0.0, 5.0)
 
 

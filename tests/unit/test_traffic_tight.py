@@ -58,7 +58,7 @@ def test_the_paper_keeps_the_anchor_for_its_full_time() -> None:
 
 
 # A ship from the South crossing our line 800 m ahead about 200 s from now: a boat doing 0.3 m/s cannot get
-# there within the horizon, a boat resuming its line from rest (6.5 m/s top speed in 5 m/s of wind) can.
+# there within the horizon, a boat resuming its line from rest (9 m/s top speed in 5 m/s of wind) can.
 CROSSING = (SHIP, 800.0, -1000.0, 0.0, 5.0)
 
 
