@@ -39,12 +39,14 @@ def test_no_blocker_no_role() -> None:
 
 
 def _head_on(**params: object) -> TrafficEngine:
-    """b1 East along y = 0 from 0, b2 on the same line from 1500 m West, both at 2.5 m/s in a northerly (beam
-    reaches); b2 was sent South on an evasion a minute ago, and may drop anchor where it is, on b1's line."""
+    """b1 East along y = 0 from 0, b2 on the same line from 2000 m West, both at 2.5 m/s in a northerly (beam
+    reaches); b2 was sent South on an evasion a minute ago, and may drop anchor where it is, on b1's line.
+    2000 m: b2's evasion box (9 m/s top speed in 5 m/s of wind, docs/decisions.md §1.6) stays clear of b1's
+    anchor (from 1500 m it reaches it, and b1 evades instead: sound, not this test's case)."""
     eng = engine(100.0, **params)
     eng.on_status(status(100.0, sog=2.5))
-    eng.on_status(status(100.0, 1500.0, 0.0, boat_id="b2", sog=2.5, heading_deg=270.0, cog_deg=270.0))
-    eng.on_mission(mission("b2", ((1500.0, 0.0), (-1500.0, 0.0))))
+    eng.on_status(status(100.0, 2000.0, 0.0, boat_id="b2", sog=2.5, heading_deg=270.0, cog_deg=270.0))
+    eng.on_mission(mission("b2", ((2000.0, 0.0), (-1500.0, 0.0))))
     eng.on_wind("b2", 100.0, 0.0, 5.0)
     eng.boats["b2"].verdict = SafetyVerdict(
         boat_id="b2", t=40.0, horizon_s=600.0, proven_safe=True, action="evade", anchor_until=None,
