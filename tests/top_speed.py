@@ -45,6 +45,8 @@ class Samples:
     evade_age_s: np.ndarray  # seconds since the evade verdict in force began (nan: none in force)
     evade_off_wind_deg: np.ndarray  # its course's angle from where the wind comes from (nan: none)
     slow_at_verdict: np.ndarray  # the boat's status SOG was below 0.6 w when that evade verdict began
+    course_err_deg: np.ndarray  # truth heading minus that verdict's course, degrees in [0, 180] (nan: none)
+    episode: np.ndarray  # an id per (boat, evade verdict) (-1: none)
 
 
 def _scenario(rng: np.random.Generator, wind_from_deg: float, wind_mps: float, n: int, gust: float) -> str:
@@ -131,8 +133,9 @@ def simulate(
     current: dict[str, tuple[str, float | None] | None] = dict.fromkeys(ids)
     sent = dict.fromkeys(ids, -math.inf)
     statuses: dict[str, BoatStatus] = {}
-    rows: list[tuple[float, float, float, str, float, float, float, float, bool]] = []
-    evade_since: dict[str, tuple[float, float, bool] | None] = dict.fromkeys(ids)
+    rows: list[tuple[float, float, float, str, float, float, float, float, bool, float, int]] = []
+    evade_since: dict[str, tuple[float, float, bool, float, int] | None] = dict.fromkeys(ids)
+    episodes = 0
     while core.t_s < duration_s:
         out = core.tick(wall_s=core.t_s)
         t = out.t_s
@@ -164,7 +167,8 @@ def simulate(
                     assert c[1] is not None
                     assert st.wind_speed_mps is not None
                     off = abs((c[1] - st.wind_from_deg + 180.0) % 360.0 - 180.0)
-                    evade_since[b] = (t, off, st.sog_mps < 0.6 * st.wind_speed_mps)
+                    evade_since[b] = (t, off, st.sog_mps < 0.6 * st.wind_speed_mps, c[1], episodes)
+                    episodes += 1
                 else:
                     evade_since[b] = None
             c = current[b]
@@ -178,7 +182,11 @@ def simulate(
                 if st is None or st.wind_speed_mps is None:
                     continue
                 ev = evade_since[tb.boat_id]
-                since, off, slow = (t - ev[0], ev[1], ev[2]) if ev is not None else (math.nan, math.nan, False)
+                if ev is None:
+                    since, off, slow, err, ep = math.nan, math.nan, False, math.nan, -1
+                else:
+                    since, off, slow, ep = t - ev[0], ev[1], ev[2], ev[4]
+                    err = abs((tb.heading_deg - ev[3] + 180.0) % 360.0 - 180.0)
                 rows.append(
                     (
                         st.wind_speed_mps,
@@ -190,6 +198,8 @@ def simulate(
                         since,
                         off,
                         slow,
+                        err,
+                        ep,
                     )
                 )
     cols = list(zip(*rows, strict=True))
@@ -203,7 +213,24 @@ def simulate(
         evade_age_s=np.array(cols[6], dtype=np.float64),
         evade_off_wind_deg=np.array(cols[7], dtype=np.float64),
         slow_at_verdict=np.array(cols[8], dtype=bool),
+        course_err_deg=np.array(cols[9], dtype=np.float64),
+        episode=np.array(cols[10], dtype=np.int64),
     )
+
+
+def turn_needed_s(s: Samples, floor_per_wind: float = 0.6, heading_deg: float = 10.0) -> list[tuple[float, bool]]:
+    """Per evade verdict on a course at least 65 deg off the wind: the turn time the evade model needs (the age
+    of its last sample off the model: heading beyond ``heading_deg`` of the course, or slower through the water
+    than ``floor_per_wind`` w), and whether the boat was slower than 0.6 w at the verdict (``turn_from_rest_s``
+    applies). A verdict cut off before the boat is on course counts its length (a lower bound)."""
+    out = []
+    for ep in np.unique(s.episode[s.episode >= 0]):
+        m = s.episode == ep
+        if s.evade_off_wind_deg[m][0] < 65.0:
+            continue
+        bad = (s.course_err_deg[m] > heading_deg) | (s.water_mps[m] < floor_per_wind * s.wind_mps[m])
+        out.append((float(s.evade_age_s[m][bad].max()) if bad.any() else 0.0, bool(s.slow_at_verdict[m][0])))
+    return out
 
 
 def _main(argv: list[str]) -> None:
@@ -215,8 +242,11 @@ def _main(argv: list[str]) -> None:
     winds = [float(a) for a in argv[1:]] or [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 25.0]
     runs = 4
     print(f"gust sigma {gust:g} x wind; {runs} runs x 8 boats x 600 s per wind")
-    print("| mean wind m/s | samples | max SOG m/s | max SOG / engine w | max SOG / true w | min evade v / w (n) |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| mean wind m/s | samples | max SOG m/s | max SOG / engine w | max SOG / true w | min evade v / w (n) "
+        "| turn needed under way / from slow s |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for w in winds:
         acc: list[Samples] = []
         for k in range(runs):
@@ -231,9 +261,13 @@ def _main(argv: list[str]) -> None:
         off = np.concatenate([s.evade_off_wind_deg for s in acc])
         slow = np.concatenate([s.slow_at_verdict for s in acc])
         on = (off >= 65.0) & (age >= np.where(slow, 50.0, 35.0))
+        turns = [turn_needed_s(x) for x in acc]
+        way = max((t for tt in turns for t, sl in tt if not sl), default=0.0)
+        rest = max((t for tt in turns for t, sl in tt if sl), default=0.0)
         floor = f"{(water[on] / ws[on]).min():.3f} ({int(on.sum())})" if on.any() else "-"
         print(
-            f"| {w:g} | {sog.size} | {sog.max():.2f} | {(sog / ws).max():.3f} | {(sog / tw).max():.3f} | {floor} |",
+            f"| {w:g} | {sog.size} | {sog.max():.2f} | {(sog / ws).max():.3f} | {(sog / tw).max():.3f} | {floor} "
+            f"| {way:.0f} / {rest:.0f} |",
             flush=True,
         )
 
