@@ -124,8 +124,8 @@ class EngineParams:
             ``boat_speed_per_wind * w + boat_speed_abs_mps`` at wind w (their own measured wind, drift included).
             Measured with the simulator's model and the boat node (``python -m tests.top_speed``: line following
             with tacks, evade courses, the anchors, turns between legs and verdicts, random starts, gusts; docs/
-            decisions.md §1.6): at most 1.61 w at 0.5 m/s, 1.56 w at 3, 1.53 w at 5, 1.34 w at 25 (close-hauled,
-            60 deg off the wind, is the fastest course the boat holds); 1.6 w + 1.0 m/s is at least 15 % above
+            decisions.md §1.6): at most 1.85 w at 0.5 m/s, 1.60 w at 3, 1.56 w at 5, 1.34 w at 25 (close-hauled,
+            60 deg off the wind, is the fastest course the boat holds); 1.6 w + 1.0 m/s is at least 14 % above
             every speed seen up to the rated wind.
         rated_wind_mps: the most wind the fleet's boats are rated to sail in (the premise of the bound for a
             boat whose wind is unknown, docs/traffic.md §3.10): such a boat is boxed in any direction at up to
@@ -133,10 +133,11 @@ class EngineParams:
             speed floor.
         wind_stale_s: a boat's wind older than this (before its status) counts as unknown.
         evade_min_speed_per_wind: slowest speed through the water on an evade course (at least 65 deg off
-            the wind) after the turn, as a multiple of the wind speed (the model sails at 0.86 of it 45 deg
-            off the wind and faster elsewhere; 0.6 leaves room for lulls).
+            the wind) after the turn, as a multiple of the wind speed (measured with the boat node: at least
+            0.75 w once on course, docs/decisions.md §1.6; 0.6 leaves room for lulls).
         turn_s: longest time to turn onto an evade course and reach its speed (measured in the simulator:
-            up to 34 s for turns of 60-105 deg under way).
+            up to 34 s for turns of 60-105 deg under way; a tack onto the course takes up to 54 s at 5 m/s of
+            wind and turns in 0.5-1 m/s up to 100 s: docs/decisions.md §1.6, a premise not met).
         turn_from_rest_s: the same for a boat slower than the evade speed (anchored: measured up to 34 s).
         switch_turn_s: longest turn onto a new leg's heading arc at a leg switch (measured with the in-process
             fleet, common.fleet_harness: at most 15.9 s over 39 switches of turns up to 135 deg, demo and
