@@ -67,7 +67,7 @@ BoolArray = NDArray[np.bool_]
 
 #: Grid cells per axis at most (a wider area gets coarser cells).
 MAX_CELLS = 512
-#: The grid's cell size (metres) at least: small against a reach square's half width (~6 km at 6.5 m/s).
+#: The grid's cell size (metres) at least: small against a reach square's half width (~8 km at 9 m/s).
 CELL_M = 500.0
 _SQRT2 = math.sqrt(2.0) * (1.0 + 1e-12)
 _REL = 1e-9  # relative margin on each bound (far beyond the few ulp their float operations round)
@@ -242,7 +242,9 @@ class OpenWater:
         wind = np.array(winds, dtype=np.float64)
         sog = np.array([s.sog_mps for s in st], dtype=np.float64)
         # The engine's v_max (each sum and product rounded up one step) and status age, bounded from above.
-        v_max = np.maximum(p.boat_speed_per_wind * wind + 0.5, sog * (1.0 + p.speed_rel) + p.speed_abs_mps)
+        v_max = np.maximum(
+            p.boat_speed_per_wind * wind + p.boat_speed_abs_mps, sog * (1.0 + p.speed_rel) + p.speed_abs_mps
+        )
         v_max = v_max * (1.0 + _REL) + 1e-9
         dt = np.maximum(0.0, t - np.array([s.t for s in st], dtype=np.float64)) * (1.0 + _REL) + 1e-9
         corridor = np.array([b.mission.corridor_m if b.mission else 0.0 for b in fleet], dtype=np.float64)
