@@ -38,6 +38,9 @@ Array = NDArray[np.float64]
 MIN_PERIOD_S = 1.0
 
 
+POLAR_SECTORS = 12  # polar_per_wind: one factor per 15 deg of the angle off the wind, 0-180 deg
+
+
 @dataclass(frozen=True, kw_only=True)
 class EngineParams:
     """Everything the cycle assumes (docs/traffic.md §3 justifies each default). Seconds, metres, m/s.
@@ -122,6 +125,12 @@ class EngineParams:
         heading_allowance_deg: our heading noise, leeway and wind shifts, added to every heading arc.
         boat_speed_per_wind, boat_speed_abs_mps: our boats' top speed over ground is at most
             ``boat_speed_per_wind * w + boat_speed_abs_mps`` at wind w (their own measured wind, drift included).
+        polar_speed, polar_per_wind: where the course is known after a turn (an evade course past ``turn_s``), the
+            top speed on headings ``theta`` off the wind is ``polar_per_wind[i] * w + boat_speed_abs_mps``, the
+            largest factor of every 15 deg sector ``i`` the heading arc touches (``reach.course_top_speed``;
+            measured per sector in docs/decisions.md §1.7: the close-hauled factor up to 75 deg, about 1.0-1.1
+            on a reach and running, with a margin); never above ``boat_speed_per_wind`` nor below the status'
+            ``SOG (1 + speed_rel) + speed_abs_mps``. Twelve factors, 0-15 deg off the wind first.
             Measured with the simulator's model and the boat node (``python -m tests.top_speed``: line following
             with tacks, evade courses, the anchors, turns between legs and verdicts, random starts, gusts; docs/
             decisions.md §1.6): at most 1.85 w at 0.5 m/s, 1.60 w at 3, 1.56 w at 5, 1.34 w at 25 (close-hauled,
@@ -194,6 +203,8 @@ class EngineParams:
     heading_allowance_deg: float = 10.0
     boat_speed_per_wind: float = 1.6
     boat_speed_abs_mps: float = 1.0
+    polar_speed: bool = True
+    polar_per_wind: tuple[float, ...] = (1.6, 1.6, 1.6, 1.6, 1.6, 1.3, 1.2, 1.1, 1.1, 1.2, 1.3, 1.3)
     rated_wind_mps: float = 25.0
     wind_stale_s: float = 300.0
     evade_min_speed_per_wind: float = 0.6
@@ -275,6 +286,17 @@ class EngineParams:
         ):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidArgumentError(name, f"expected a bool, got {getattr(self, name)!r}")
+        if not isinstance(self.polar_speed, bool):
+            raise InvalidArgumentError("polar_speed", f"expected a bool, got {self.polar_speed!r}")
+        pol = self.polar_per_wind
+        if not (
+            isinstance(pol, tuple)
+            and len(pol) == POLAR_SECTORS
+            and all(isinstance(f, float | int) and not isinstance(f, bool) and 0.0 < f < math.inf for f in pol)
+        ):
+            raise InvalidArgumentError("polar_per_wind", f"expected {POLAR_SECTORS} positive factors, got {pol!r}")
+        if any(f < self.evade_min_speed_per_wind for f in pol):
+            raise InvalidArgumentError("polar_per_wind", "every factor must be at least evade_min_speed_per_wind")
         if self.evade_min_speed_per_wind >= self.boat_speed_per_wind:
             raise InvalidArgumentError("evade_min_speed_per_wind", "must be below boat_speed_per_wind")
         self._check_timing()

@@ -48,6 +48,7 @@ __all__ = [
     "box_hull",
     "candidate_courses",
     "candidate_courses_many",
+    "course_top_speed",
     "elapsed",
     "evade_trajs",
     "evade_windows_many",
@@ -94,6 +95,39 @@ def elapsed(t_s: float, since_s: float) -> tuple[float, float]:
     step each way bounds a round-to-nearest difference)."""
     d = t_s - since_s
     return max(0.0, step_down(d)), max(0.0, step_up(d))
+
+
+_SECTOR_RAD = math.pi / 12  # the 15 deg sectors of EngineParams.polar_per_wind
+
+
+def course_top_speed(g: Geometry, p: EngineParams, lo_rad: float, width_rad: float) -> float:
+    """A true top speed through the water (m/s) on every heading in ``[lo_rad, lo_rad + width_rad]`` (map
+    angles, ``width_rad`` < pi) once the boat sails that course (docs/decisions.md §1.7): the largest
+    ``polar_per_wind`` factor of every 15 deg sector of angle off the wind that the arc touches (widened by the
+    map's rotation ``eps`` and 1e-9 rad for the rounding of the angles), times the wind, plus
+    ``boat_speed_abs_mps``, rounded up; at least the status' ``SOG (1 + speed_rel) + speed_abs_mps`` (a boat
+    faster than its wind says) and at most ``g.v_max``. ``g.v_max`` when the option is off or the wind unknown.
+    The factor is constant per sector (a step function above the measured speeds), so the maximum over the
+    touched sectors bounds the speed on every heading of the arc."""
+    if not p.polar_speed or g.psi is None or g.wind_mps is None:
+        return g.v_max
+    pad = g.eps + 1e-9
+    upwind = g.psi + math.pi
+    a = math.remainder(lo_rad - pad - upwind, _TWO_PI)  # the arc's start off the wind, in [-pi, pi]
+    b = a + width_rad + 2.0 * pad
+    # Angles off the wind of the arc [a, b] (b - a < 2 pi): |x| for x in [a, b], folded at +-pi.
+    if b - a >= math.pi:
+        lo_off, hi_off = 0.0, math.pi
+    else:
+        ends = [abs(math.remainder(a, _TWO_PI)), abs(math.remainder(b, _TWO_PI))]
+        lo_off = 0.0 if a <= 0.0 <= b or a <= _TWO_PI <= b else min(ends)
+        hi_off = math.pi if a <= math.pi <= b or a <= -math.pi <= b else max(ends)
+    i0 = max(0, min(11, math.floor(lo_off / _SECTOR_RAD)))
+    i1 = max(0, min(11, math.floor(hi_off / _SECTOR_RAD)))
+    factor = max(p.polar_per_wind[i0 : i1 + 1])
+    polar = sum_up(prod_up(float(factor), g.wind_mps), p.boat_speed_abs_mps)
+    sog = sum_up(prod_up(g.sog_mps, sum_up(1.0, p.speed_rel)), p.speed_abs_mps)
+    return min(g.v_max, max(polar, sog))
 
 
 def map_speed(speed_mps: float, g: Geometry) -> float:
@@ -1126,9 +1160,11 @@ def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wi
     k = courses_rad.size
     # A boat slower than the evade speed (anchored, stalled) needs longer to get going on the new course.
     turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
+    # After the turn the course is known: its polar top speed (docs/decisions.md §1.7), v_max during the turn.
+    v_course = [course_top_speed(g, p, float(c) - g.heading_h, 2.0 * g.heading_h) for c in courses_rad]
     a = sector_box(
-        np.full(k, float(mul_down(v_lo, SPHERE_SCALE_LO))),
-        np.full(k, prod_up(v_hi, SPHERE_SCALE_HI)),
+        np.array([float(mul_down(min(v_lo, v), SPHERE_SCALE_LO)) for v in v_course], dtype=np.float64),
+        np.array([prod_up(v, SPHERE_SCALE_HI) for v in v_course], dtype=np.float64),
         courses_rad - g.heading_h,
         np.full(k, 2.0 * g.heading_h),
     )
@@ -1140,7 +1176,7 @@ def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wi
         a[:, 0, 1] = add_up(a[:, 0, 1], max(0.0, dx))
         a[:, 1, 0] = add_down(a[:, 1, 0], min(0.0, dy))
         a[:, 1, 1] = add_up(a[:, 1, 1], max(0.0, dy))
-    a = grow(a, sum_up(prod_up(g.eps, v_hi, SPHERE_SCALE_HI), 1e-12))
+    a = grow(a, np.array([sum_up(prod_up(g.eps, v, SPHERE_SCALE_HI), 1e-12) for v in v_course]))
     v_map = map_speed(v_hi, g)
     a_turn = square(v_map)
     b_turned = grow(line.start, prod_up(v_map, turn))
@@ -1173,7 +1209,7 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
     out_b = np.empty((total, len(grid), 2, 2))
     if not total:
         return out_a, out_b
-    per = []  # per boat: v_lo, v_hi, turn, grow, drift (dx, dy) or None
+    per = []  # per boat: v_lo, v_hi, turn, drift (dx, dy) or None
     for g, wind in zip(geos, winds_mps, strict=True):
         v_hi = g.v_max
         v_lo = min(p.evade_min_speed_per_wind * wind, v_hi)
@@ -1184,24 +1220,31 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
                 g.drift_mps * math.cos(g.psi) * SPHERE_SCALE_HI,
                 g.drift_mps * math.sin(g.psi) * SPHERE_SCALE_HI,
             )
-        per.append((v_lo, v_hi, turn, sum_up(prod_up(g.eps, v_hi, SPHERE_SCALE_HI), 1e-12), drift))
+        per.append((v_lo, v_hi, turn, drift))
 
     def rep(values: Sequence[float]) -> Array:
         return np.repeat(np.array(values, dtype=np.float64), sizes)
 
     course = np.concatenate(list(courses_rad))
+    # Per course: its polar top speed once turned (evade_trajs: docs/decisions.md §1.7) and the floor below it.
+    rows = [(g, float(c)) for g, cs in zip(geos, courses_rad, strict=True) for c in cs]
+    v_course = np.array([course_top_speed(g, p, c - g.heading_h, 2.0 * g.heading_h) for g, c in rows])
+    eps_grow = np.array(
+        [sum_up(prod_up(g.eps, float(v), SPHERE_SCALE_HI), 1e-12) for (g, _), v in zip(rows, v_course, strict=True)]
+    )
     heading_h = rep([g.heading_h for g in geos])
-    # mul_down elementwise on every boat's v_lo at once (the floats of one call per boat).
-    v_lo_map = np.repeat(mul_down(np.array([v[0] for v in per], dtype=np.float64), SPHERE_SCALE_LO), sizes)
-    a = sector_box(v_lo_map, rep([prod_up(v[1], SPHERE_SCALE_HI) for v in per]), course - heading_h, 2.0 * heading_h)
-    drifting = rep([v[4] is not None for v in per]).astype(bool)
+    # mul_down elementwise on every course's v_lo at once (the floats of one call per course).
+    v_lo_map = mul_down(np.minimum(rep([v[0] for v in per]), v_course), SPHERE_SCALE_LO)
+    v_hi_map = np.array([prod_up(float(v), SPHERE_SCALE_HI) for v in v_course], dtype=np.float64)
+    a = sector_box(v_lo_map, v_hi_map, course - heading_h, 2.0 * heading_h)
+    drifting = rep([v[3] is not None for v in per]).astype(bool)
     if drifting.any():
-        dx = rep([v[4][0] if v[4] is not None else 0.0 for v in per])
-        dy = rep([v[4][1] if v[4] is not None else 0.0 for v in per])
+        dx = rep([v[3][0] if v[3] is not None else 0.0 for v in per])
+        dy = rep([v[3][1] if v[3] is not None else 0.0 for v in per])
         for axis, d in ((0, dx), (1, dy)):
             a[:, axis, 0] = np.where(drifting, add_down(a[:, axis, 0], np.minimum(0.0, d)), a[:, axis, 0])
             a[:, axis, 1] = np.where(drifting, add_up(a[:, axis, 1], np.maximum(0.0, d)), a[:, axis, 1])
-    a = grow(a, rep([v[3] for v in per]))
+    a = grow(a, eps_grow)
     # Per course: its boat's turn box, start box and box once turned (evade_trajs' pieces; square is exact,
     # grow elementwise with one radius per boat: the floats of one call per boat).
     v_map = [map_speed(v[1], g) for v, g in zip(per, geos, strict=True)]
