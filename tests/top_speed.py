@@ -11,7 +11,8 @@ Each second every boat's truth over-ground speed (hull speed plus the drift, :cl
 ``sog_mps``) is taken with the wind the traffic engine would box it with (its latest status' wind, the boat's
 own filtered measurement, docs/traffic.md §3.10) and with the true wind.
 
-``python -m tests.top_speed`` measures many runs and prints the ratios by wind (the table of §1.6).
+``python -m tests.top_speed`` measures many runs and prints the ratios by wind (the table of §1.6);
+``python -m tests.top_speed --polar GUST WIND...`` the largest speed per sector of an evade course (§1.7).
 """
 
 from __future__ import annotations
@@ -233,6 +234,37 @@ def turn_needed_s(s: Samples, floor_per_wind: float = 0.6, heading_deg: float = 
     return out
 
 
+def polar_factors(samples: list[Samples], boat_speed_abs_mps: float = 1.0) -> list[tuple[float, int]]:
+    """Per 15 deg sector of an evade verdict's course off the wind (its status' wind at the verdict, 12 sectors
+    from 0-15 deg): the largest ``(max(SOG, speed through the water) - boat_speed_abs_mps) / w`` (w the status'
+    wind) over every sample ``turn_s`` (35 s) after the verdict, ``turn_from_rest_s`` (50 s) for a boat slower
+    than 0.6 w then, whatever its heading, and the sample count (docs/decisions.md §1.7; -inf: no sample)."""
+    out: list[tuple[float, int]] = [(-math.inf, 0)] * 12
+    for s in samples:
+        past = (s.evade_age_s >= np.where(s.slow_at_verdict, 50.0, 35.0)) & ~np.isnan(s.evade_off_wind_deg)
+        sector = np.minimum((s.evade_off_wind_deg[past] // 15.0).astype(int), 11)
+        need = (np.maximum(s.sog_mps[past], s.water_mps[past]) - boat_speed_abs_mps) / s.wind_mps[past]
+        for i in range(12):
+            q = sector == i
+            if q.any():
+                out[i] = (max(out[i][0], float(need[q].max())), out[i][1] + int(q.sum()))
+    return out
+
+
+def _polar_main(argv: list[str]) -> None:
+    """``--polar GUST WIND...``: :func:`polar_factors` over 6 runs per wind (seeds 500-505), one row."""
+    gust = float(argv[0]) if argv else 0.1
+    winds = [float(a) for a in argv[1:]] or [0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 25.0]
+    acc: list[Samples] = []
+    for w in winds:
+        for k in range(6):
+            print(f"[top_speed] polar: wind {w:g} m/s, run {k + 1}/6 ...", file=sys.stderr, flush=True)
+            acc.append(simulate(500 + k, float(np.random.default_rng(k + 7).uniform(0, 360)), w, n=8, gust=gust))
+    print("| off the wind | " + " | ".join(f"{15 * i}-{15 * i + 15} deg" for i in range(12)) + " |")
+    print("|---" * 13 + "|")
+    print("| (v - 1.0) / w (n) | " + " | ".join(f"{f:.2f} ({n})" for f, n in polar_factors(acc)) + " |")
+
+
 def _main(argv: list[str]) -> None:
     """Many runs per wind; prints, per mean wind, the largest truth SOG over the engine's wind and over the
     true wind, and the slowest speed through the water on an evade course (at least 65 deg off the wind)
@@ -273,4 +305,7 @@ def _main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    _main(sys.argv[1:])
+    if sys.argv[1:2] == ["--polar"]:
+        _polar_main(sys.argv[2:])
+    else:
+        _main(sys.argv[1:])
