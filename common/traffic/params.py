@@ -130,7 +130,8 @@ class EngineParams:
             largest factor of every 15 deg sector ``i`` the heading arc touches (``reach.course_top_speed``;
             measured per sector in docs/decisions.md §1.7: the close-hauled factor up to 75 deg, about 1.0-1.1
             on a reach and running, with a margin); never above ``boat_speed_per_wind`` nor below the status'
-            ``SOG (1 + speed_rel) + speed_abs_mps``. Twelve factors, 0-15 deg off the wind first.
+            ``SOG (1 + speed_rel) + speed_abs_mps``. Twelve factors, 0-15 deg off the wind first. Off by default:
+            measured against the same second's wind, exceeded against the wind of the cycle (§1.7).
             Measured with the simulator's model and the boat node (``python -m tests.top_speed``: line following
             with tacks, evade courses, the anchors, turns between legs and verdicts, random starts, gusts; docs/
             decisions.md §1.6): at most 1.85 w at 0.5 m/s, 1.60 w at 3, 1.56 w at 5, 1.34 w at 25 (close-hauled,
@@ -203,7 +204,7 @@ class EngineParams:
     heading_allowance_deg: float = 10.0
     boat_speed_per_wind: float = 1.6
     boat_speed_abs_mps: float = 1.0
-    polar_speed: bool = True
+    polar_speed: bool = False
     polar_per_wind: tuple[float, ...] = (1.6, 1.6, 1.6, 1.6, 1.6, 1.3, 1.2, 1.1, 1.1, 1.2, 1.3, 1.3)
     rated_wind_mps: float = 25.0
     wind_stale_s: float = 300.0

@@ -19,6 +19,9 @@ from common.traffic import EngineParams
 from common.traffic.reach import Geometry, Traj, course_top_speed, evade_trajs, evade_windows_many, time_grid
 from tests.top_speed import simulate
 
+# The option is off by default (docs/decisions.md §1.7: not verified against the wind of the cycle); on here.
+POLAR = EngineParams(polar_speed=True)
+
 
 def _geo(wind: float, sog: float = 0.0, psi: float = 0.3, eps: float = 0.0) -> Geometry:
     p = EngineParams()
@@ -65,7 +68,7 @@ def test_every_speed_on_an_evade_course_after_its_turn_stays_below_the_polar_bou
     """Every sample ``turn_s`` after an evade verdict (``turn_from_rest_s`` from below the floor), whatever
     the boat's heading then: its truth over-ground and through-the-water speeds within the polar bound of the
     verdict's course for the status' wind."""
-    p = EngineParams()
+    p = POLAR
     s = simulate(seed, wind_from_deg, wind_mps, n=8, duration_s=600.0, gust=gust)
     past = (s.evade_age_s >= np.where(s.slow_at_verdict, p.turn_from_rest_s, p.turn_s)) & ~np.isnan(
         s.evade_off_wind_deg
@@ -99,7 +102,7 @@ def test_every_speed_on_an_evade_course_after_its_turn_stays_below_the_polar_bou
 def test_the_polar_speed_is_never_above_the_single_top_speed_and_rounds_up(
     wind: float, sog: float, psi: float, lo: float, width: float, eps: float
 ) -> None:
-    p = EngineParams()
+    p = POLAR
     g = _geo(wind, sog, psi, eps)
     v = course_top_speed(g, p, lo, width)
     assert v <= g.v_max
@@ -119,7 +122,7 @@ def test_the_polar_speed_takes_the_largest_factor_of_every_sector_of_the_arc(
 ) -> None:
     """Exact: the bound is at least ``f w + c`` (Fraction) for the factor of every heading of the arc (the
     arc's ends and 200 headings between), so a step between two sectors is covered by the larger one."""
-    p = EngineParams()
+    p = POLAR
     g = _geo(wind, 0.0, 0.3, eps)
     assert g.psi is not None
     h = math.radians(p.heading_allowance_deg)
@@ -135,7 +138,7 @@ def test_the_polar_speed_takes_the_largest_factor_of_every_sector_of_the_arc(
 def test_a_beam_reach_is_boxed_tighter_and_close_hauled_as_before() -> None:
     """The evade boxes after the turn: a beam reach's velocity box is smaller with the polar speed, the
     close-hauled course's the same; the turn's piece is unchanged; evade_windows_many gives the same floats."""
-    p = EngineParams()
+    p = POLAR
     off = dataclasses.replace(p, polar_speed=False)
     g = _geo(8.0)
     assert g.psi is not None
@@ -160,3 +163,23 @@ def test_a_beam_reach_is_boxed_tighter_and_close_hauled_as_before() -> None:
         ta, tb = t.windows(grid)
         assert np.array_equal(ta, wa[j])
         assert np.array_equal(tb, wb[j])
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the wind of the cycle, not the sample's: docs/decisions.md §1.7, not verified")
+def test_every_speed_after_the_turn_stays_below_the_polar_bound_of_the_wind_at_the_verdict() -> None:
+    """The engine boxes the whole horizon with the wind of its cycle; the wind of each episode's first sample
+    (the status' wind when the verdict began) stands for it. Gusts after it make the boat faster than the
+    polar bound of that wind (and than ``v_max``'s ``1.6 w + 1.0`` close-hauled): why ``polar_speed`` is off."""
+    p = POLAR
+    for k in range(3):
+        s = simulate(700 + k, float(np.random.default_rng(k).uniform(0, 360)), 20.0, n=8, gust=0.1)
+        past = (s.evade_age_s >= np.where(s.slow_at_verdict, p.turn_from_rest_s, p.turn_s)) & ~np.isnan(
+            s.evade_off_wind_deg
+        )
+        w0 = s.wind_mps.copy()
+        for ep in np.unique(s.episode[s.episode >= 0]):
+            m = np.flatnonzero(s.episode == ep)
+            w0[m] = s.wind_mps[m[0]]
+        speed = np.maximum(s.sog_mps[past], s.water_mps[past])
+        assert (speed <= _bound(p, w0[past], s.evade_off_wind_deg[past])).all()
