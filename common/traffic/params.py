@@ -125,6 +125,11 @@ class EngineParams:
         heading_allowance_deg: our heading noise, leeway and wind shifts, added to every heading arc.
         boat_speed_per_wind, boat_speed_abs_mps: our boats' top speed over ground is at most
             ``boat_speed_per_wind * w + boat_speed_abs_mps`` at wind w (their own measured wind, drift included).
+            Measured with the simulator's model and the boat node (``python -m tests.top_speed``: line following
+            with tacks, evade courses, the anchors, turns between legs and verdicts, random starts, gusts; docs/
+            decisions.md §1.6): at most 1.85 w at 0.5 m/s, 1.60 w at 3, 1.56 w at 5, 1.34 w at 25 (close-hauled,
+            60 deg off the wind, is the fastest course the boat holds); 1.6 w + 1.0 m/s is at least 14 % above
+            every speed seen up to the rated wind.
         polar_speed, polar_per_wind: where the course is known after a turn (an evade course past ``turn_s``), the
             top speed on headings ``theta`` off the wind is ``polar_per_wind[i] * w + boat_speed_abs_mps``, the
             largest factor of every 15 deg sector ``i`` the heading arc touches (``reach.course_top_speed``;
@@ -132,11 +137,6 @@ class EngineParams:
             on a reach and running, with a margin); never above ``boat_speed_per_wind`` nor below the status'
             ``SOG (1 + speed_rel) + speed_abs_mps``. Twelve factors, 0-15 deg off the wind first. Off by default:
             measured against the same second's wind, exceeded against the wind of the cycle (§1.7).
-            Measured with the simulator's model and the boat node (``python -m tests.top_speed``: line following
-            with tacks, evade courses, the anchors, turns between legs and verdicts, random starts, gusts; docs/
-            decisions.md §1.6): at most 1.85 w at 0.5 m/s, 1.60 w at 3, 1.56 w at 5, 1.34 w at 25 (close-hauled,
-            60 deg off the wind, is the fastest course the boat holds); 1.6 w + 1.0 m/s is at least 14 % above
-            every speed seen up to the rated wind.
         rated_wind_mps: the most wind the fleet's boats are rated to sail in (the premise of the bound for a
             boat whose wind is unknown, docs/traffic.md §3.10): such a boat is boxed in any direction at up to
             ``boat_speed_per_wind * rated_wind_mps + boat_speed_abs_mps`` (41 m/s by default), with no evade
