@@ -135,10 +135,16 @@ class EngineParams:
         evade_min_speed_per_wind: slowest speed through the water on an evade course (at least 65 deg off
             the wind) after the turn, as a multiple of the wind speed (measured with the boat node: at least
             0.75 w once on course, docs/decisions.md §1.6; 0.6 leaves room for lulls).
-        turn_s: longest time to turn onto an evade course and reach its speed (measured in the simulator:
-            up to 34 s for turns of 60-105 deg under way; a tack onto the course takes up to 54 s at 5 m/s of
-            wind and turns in 0.5-1 m/s up to 100 s: docs/decisions.md §1.6, a premise not met).
-        turn_from_rest_s: the same for a boat slower than the evade speed (anchored: measured up to 34 s).
+        turn_s: longest time to turn onto an evade course and reach its speed, for a boat under way, plus
+            ``turn_wind_m / w`` (:func:`common.traffic.reach.evade_turn_s`). Measured with the boat node: up to
+            34 s for turns of 60-105 deg, but a tack onto the course takes up to 54 s at 5 m/s and turns in
+            0.5-2 m/s up to 140 s (docs/decisions.md §1.6, §1.8): a premise not met by 35 s.
+        turn_from_rest_s: the same for a boat slower than the evade speed, and the time an anchored boat takes
+            to get going on its line (``reaction_s + turn_from_rest_s``, no wind term).
+        turn_wind_m: the evade turn's light-wind term, metres (a turn at wind w may take ``turn_wind_m / w``
+            seconds longer). 0 by default: ``turn_s`` 60 s + 40 m / w is still exceeded in the sweep of
+            docs/decisions.md §1.8 (2 m/s: 80 s; 8 m/s from slow: 91 s) and costs the overtaken boat of
+            tests/acceptance/test_fleet_astern.py its proven evasions.
         switch_turn_s: longest turn onto a new leg's heading arc at a leg switch (measured with the in-process
             fleet, common.fleet_harness: at most 15.9 s over 39 switches of turns up to 135 deg, demo and
             three_boats scenarios, seeds 1-3; 25 s leaves room for a 180 deg turn).
@@ -199,6 +205,7 @@ class EngineParams:
     evade_min_speed_per_wind: float = 0.6
     turn_s: float = 35.0
     turn_from_rest_s: float = 50.0
+    turn_wind_m: float = 0.0
     switch_turn_s: float = 25.0
     reaction_s: float = 10.0
     anchor_radius_m: float = 100.0
@@ -239,6 +246,7 @@ class EngineParams:
                 "prefer_evasion_max_s",
             ),
             non_negative=(
+                "turn_wind_m",
                 "margin_m",
                 "own_extent_m",
                 "gps_accuracy_m",

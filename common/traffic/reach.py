@@ -1112,10 +1112,25 @@ def anchor_traj(line: Traj, g: Geometry, p: EngineParams, anchored: bool) -> Tra
     return Traj(((0.0, p.horizon_s, square(TINY_MPS), b),), b)
 
 
-def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wind_mps: float) -> list[Traj]:
-    """Trajectories of evade courses (K,): a turn of at most ``turn_s`` at up to v_max, then the course.
+def evade_turn_s(p: EngineParams, wind_mps: float, sog_mps: float, v_lo_mps: float) -> float:
+    """The longest turn onto an evade course (docs/traffic.md §3.3, docs/decisions.md §1.8): ``turn_s`` under
+    way (``turn_from_rest_s`` for a boat slower than the floor ``v_lo_mps``) plus ``turn_wind_m / w``, at most
+    the horizon (a longer turn is a looser box: the sum and quotient round up). In light wind the boat is slow
+    and a tack through the wind slow too, so the turn takes longer while it costs little distance."""
+    base = p.turn_s if sog_mps >= v_lo_mps else p.turn_from_rest_s
+    if p.turn_wind_m == 0.0:
+        return min(base, p.horizon_s)
+    if not wind_mps > 0.0:
+        return p.horizon_s
+    extra = float(np.nextafter(p.turn_wind_m / wind_mps, math.inf))
+    return min(sum_up(base, extra), p.horizon_s)
 
-    Piece 1, ``[0, T]`` (T = turn_s): anywhere within ``v_max t`` of where the turn starts (the ``start``
+
+def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wind_mps: float) -> list[Traj]:
+    """Trajectories of evade courses (K,): a turn of at most :func:`evade_turn_s` at up to v_max, then the
+    course.
+
+    Piece 1, ``[0, T]`` (T = :func:`evade_turn_s`): anywhere within ``v_max t`` of where the turn starts (the ``start``
     box of the line). Piece 2, ``[T, horizon]``: ``start + B(v_max T) + (t - T) [a_c]``, with ``[a_c]`` the
     sector of the course (+- heading allowance) at speeds through the water between
     ``evade_min_speed_per_wind`` times the wind and v_max (on a course outside the no-go zone a sailing boat
@@ -1125,7 +1140,7 @@ def evade_trajs(courses_rad: Array, line: Traj, g: Geometry, p: EngineParams, wi
     v_lo = min(p.evade_min_speed_per_wind * wind_mps, v_hi)
     k = courses_rad.size
     # A boat slower than the evade speed (anchored, stalled) needs longer to get going on the new course.
-    turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
+    turn = evade_turn_s(p, wind_mps, g.sog_mps, v_lo)
     a = sector_box(
         np.full(k, float(mul_down(v_lo, SPHERE_SCALE_LO))),
         np.full(k, prod_up(v_hi, SPHERE_SCALE_HI)),
@@ -1177,7 +1192,7 @@ def evade_windows_many(  # noqa: PLR0917 - evade_trajs' arguments, one entry per
     for g, wind in zip(geos, winds_mps, strict=True):
         v_hi = g.v_max
         v_lo = min(p.evade_min_speed_per_wind * wind, v_hi)
-        turn = min(p.turn_s if g.sog_mps >= v_lo else p.turn_from_rest_s, p.horizon_s)
+        turn = evade_turn_s(p, wind, g.sog_mps, v_lo)
         drift = None
         if g.psi is not None and g.drift_mps > 0:
             drift = (
