@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +47,9 @@ class Samples:
     slow_at_verdict: np.ndarray  # the boat's status SOG was below 0.6 w when that evade verdict began
     course_err_deg: np.ndarray  # truth heading minus that verdict's course, degrees in [0, 180] (nan: none)
     episode: np.ndarray  # an id per (boat, evade verdict) (-1: none)
+    # Per episode: the shorter turn from the status' heading at the verdict onto its course passes through
+    # the direction the wind comes from (a tack).
+    tack: dict[int, bool] = field(default_factory=dict)
 
 
 def _scenario(rng: np.random.Generator, wind_from_deg: float, wind_mps: float, n: int, gust: float) -> str:
@@ -109,6 +112,12 @@ def _verdict(boat_id: str, t: float, action: str, course_deg: float | None) -> S
     )
 
 
+def _through_wind(heading_deg: float, course_deg: float, wind_from_deg: float) -> bool:
+    turn = (course_deg - heading_deg + 180.0) % 360.0 - 180.0  # the shorter turn, signed
+    to_wind = (wind_from_deg - heading_deg + 180.0) % 360.0 - 180.0
+    return (0.0 < to_wind < turn) or (turn < to_wind < 0.0)
+
+
 def simulate(
     seed: int, wind_from_deg: float, wind_mps: float, n: int = 8, duration_s: float = 600.0, gust: float = 0.04
 ) -> Samples:
@@ -136,6 +145,7 @@ def simulate(
     rows: list[tuple[float, float, float, str, float, float, float, float, bool, float, int]] = []
     evade_since: dict[str, tuple[float, float, bool, float, int] | None] = dict.fromkeys(ids)
     episodes = 0
+    tack: dict[int, bool] = {}
     while core.t_s < duration_s:
         out = core.tick(wall_s=core.t_s)
         t = out.t_s
@@ -168,6 +178,7 @@ def simulate(
                     assert st.wind_speed_mps is not None
                     off = abs((c[1] - st.wind_from_deg + 180.0) % 360.0 - 180.0)
                     evade_since[b] = (t, off, st.sog_mps < 0.6 * st.wind_speed_mps, c[1], episodes)
+                    tack[episodes] = _through_wind(st.heading_deg, c[1], st.wind_from_deg)
                     episodes += 1
                 else:
                     evade_since[b] = None
@@ -215,6 +226,7 @@ def simulate(
         slow_at_verdict=np.array(cols[8], dtype=bool),
         course_err_deg=np.array(cols[9], dtype=np.float64),
         episode=np.array(cols[10], dtype=np.int64),
+        tack=tack,
     )
 
 

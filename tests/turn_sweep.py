@@ -27,7 +27,7 @@ def _row(x: np.ndarray) -> str:
 def _main(argv: list[str]) -> None:
     runs, turn_s, turn_wind_m = int(argv[0]), float(argv[1]), float(argv[2])
     p = EngineParams(turn_s=turn_s, turn_wind_m=turn_wind_m)
-    print("| mean wind m/s | under way | from slow |\n|---|---|---|")
+    print("| mean wind m/s | under way | under way, tack | from slow | from slow, tack |\n|---|---|---|---|---|")
     for w in (float(a) for a in argv[3:]):
         rows = []
         for k in range(runs):
@@ -42,9 +42,11 @@ def _main(argv: list[str]) -> None:
                 need = float(s.evade_age_s[m][bad].max()) if bad.any() else 0.0
                 w0, slow = float(s.wind_mps[m][0]), bool(s.slow_at_verdict[m][0])
                 v_lo = p.evade_min_speed_per_wind * w0
-                rows.append((need, evade_turn_s(p, w0, 0.0 if slow else v_lo, v_lo), float(slow)))
+                allowed = evade_turn_s(p, w0, 0.0 if slow else v_lo, v_lo)
+                rows.append((need, allowed, float(slow), float(s.tack[int(ep)])))
         r = np.array(rows)
-        print(f"| {w:g} | {_row(r[r[:, 2] == 0])} | {_row(r[r[:, 2] == 1])} |", flush=True)
+        cells = [_row(r[(r[:, 2] == sl) & (r[:, 3] == tk)]) for sl in (0, 1) for tk in (0, 1)]
+        print(f"| {w:g} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":
