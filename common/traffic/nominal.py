@@ -298,17 +298,56 @@ def nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[fl
     return per_pair
 
 
+#: :func:`_periodic`'s rows repeated, per row's bytes (a few per cycle: 0.0, a group's lengths and slack).
+_PERIODIC: dict[bytes, Array] = {}
+_PERIOD_MAX = 64  # (a group's windows: 7 on the bench; longer rows are broadcast as they are)
+
+
+def _periodic(x: Array | float, shape: tuple[int, ...]) -> Array | float:
+    """``x`` (a float, or a row broadcast along the last axis) as a read-only C-contiguous array of ``shape``,
+    every element the same float as the broadcast's: a view of one repeated row kept per value. Why: numpy's
+    maximum, minimum and comparisons with a scalar or a short row broadcast are four to five times slower than
+    with a whole array (measured on the fallback's (K, C, W) shapes, docs/benchmarks.md). Anything else is
+    returned as it is."""
+    row = np.asarray(x, dtype=np.float64)
+    if row.ndim > 1 or not shape or row.shape == shape:
+        return x
+    w, n = row.size, math.prod(shape)
+    if w == 0 or w > _PERIOD_MAX or n == 0 or (w != 1 and shape[-1] != w):
+        return x
+    key = row.tobytes()
+    tiled = _PERIODIC.get(key)
+    if tiled is None or tiled.size < n:
+        if len(_PERIODIC) >= 64:
+            _PERIODIC.clear()
+        reps = -(-max(n, 4096) // w)
+        tiled = np.tile(row.reshape(-1), reps + reps // 4)
+        tiled.setflags(write=False)
+        _PERIODIC[key] = tiled
+    return tiled[:n].reshape(shape)
+
+
 def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float) -> Array:
     """The smallest ``c + 2 b t + a t**2`` (``a >= 0``, the squared length of ``p + t u``: ``c = |p|**2``, ``b =
     p.u``, ``a = |u|**2``) over ``t`` in ``[lo, hi]``, elementwise."""
-    t = np.zeros_like(a)
-    np.divide(-b, a, out=t, where=a > 0.0)
-    np.maximum(t, lo, out=t)
-    np.minimum(t, hi, out=t)
+    # The quotient everywhere, then 0 where ``a`` is not positive: the same floats as a division only where it
+    # is, at under half the cost; the bounds as arrays of ``a``'s shape (:func:`_periodic`).
+    t = np.divide(-b, a)
+    np.copyto(t, 0.0, where=~(a > 0.0))
+    np.maximum(t, _periodic(lo, t.shape), out=t)
+    np.minimum(t, _periodic(hi, t.shape), out=t)
     out: Array = a * t
     out += 2.0 * b
     out *= t
     out += c
+    return out
+
+
+def _dot2(x: Array, y: Array) -> Array:
+    """``x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1]`` (shapes broadcast): the same floats, the products in
+    one call on the whole arrays."""
+    q = x * y
+    out: Array = np.add(q[..., 0], q[..., 1])
     return out
 
 
@@ -336,16 +375,17 @@ def nominal_min_slack(  # noqa: PLR0917
     px, py, vx, vy = p[..., 0], p[..., 1], v[..., 0], v[..., 1]
     cx, cy = c[..., 0], c[..., 1]
     with np.errstate(all="ignore"):
-        pp = px * px + py * py
-        pv = px * vx + py * vy
-        vv = vx * vx + vy * vy
+        # Each dot product as one product of the (..., 2) arrays, then the sum of its two halves: the same
+        # floats as ``px * px + py * py`` (each product rounded, then one sum in that order) at a tenth of the
+        # time (products of the strided halves are slow on these shapes; measured: docs/benchmarks.md).
+        pp, pv, vv = _dot2(p, p), _dot2(p, v), _dot2(v, v)
         d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
         skip: NDArray[np.bool_] | None = None
         if enough_m is not None and d2.size:
-            uu = cx * cx
-            uu += cy * cy  # |u|**2 (u = -c)
+            uu = _dot2(c, c)  # |u|**2 (u = -c)
             reach = np.sqrt(uu)
-            reach *= -lo
+            reach *= _periodic(lo, reach.shape)
+            np.negative(reach, out=reach)  # (times -lo: the same floats)
             reach += enough_m + NOMINAL_SLACK_M
             reach *= reach
             skip = d2 >= reach
