@@ -415,7 +415,14 @@ def nominal_min_slack(  # noqa: PLR0917
         pu = px * ux + py * uy
         uu = ux * ux + uy * uy
         uv = ux * vx + uy * vy
-        if skip is not None:
+        if skip is not None and lo.size >= _EDGES_APART:
+            # Many pair-windows kept: the three edges apart, without concatenating their operands (the same
+            # operations element by element, their minimum in the same order as the reduction below).
+            e2 = _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length)  # d = lo
+            np.minimum(e2, _quad_min(pp, pu, uu, lo, 0.0), out=e2)  # s = 0
+            np.minimum(e2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=e2)
+            np.minimum(d2, e2, out=d2)
+        elif skip is not None:
             # The other three edges in one _quad_min call (1-D: the same operations element by element; a
             # minimum is exact and NaN anywhere stays NaN, as edge by edge).
             zero = np.zeros_like(lo)
@@ -445,6 +452,11 @@ def nominal_min_slack(  # noqa: PLR0917
         d = d_all
     per_pair: Array = np.minimum.reduce(d, axis=-1)
     return per_pair
+
+
+#: :func:`nominal_min_slack`: from this many pair-windows kept, the three edges in three calls (their
+#: concatenation costs more than the calls' overhead saves).
+_EDGES_APART = 4096
 
 
 #: The nominal fallback's pre-filter (:func:`nominal_far`): a pair is left out when its lower bound clears

@@ -5,6 +5,7 @@ included (docs/traffic.md §3.11, "r-worst")."""
 import numpy as np
 import pytest
 
+from common.traffic import nominal
 from common.traffic.nominal import _dot2, _periodic, _quad_min
 
 _SPECIAL = np.array([0.0, -0.0, 1.0, -1.0, 1e-310, -1e-310, 3.5, -7.25, 1e300, -1e300, np.inf, -np.inf, np.nan])
@@ -77,3 +78,23 @@ def test_quad_min_is_the_masked_division(seed: int) -> None:
     with np.errstate(all="ignore"):
         for lo_, hi_ in ((0.0, lengths), (lo, 0.0), (lo, lengths), (np.broadcast_to(lo, shape).copy(), 0.0)):
             assert _same(_quad_min(c, b, a, lo_, hi_), _quad_min_reference(c, b, a, lo_, hi_))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_edges_apart_are_the_concatenated_edges(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Many pair-windows kept (the three edges in three calls) and few (one call on their concatenation): the
+    same floats, bit for bit."""
+    rng = np.random.default_rng(seed)
+    w = 7
+    p = _values(rng, (3_000, w, 2))
+    p[:2_000] *= 1e-3  # (near pairs: many pair-windows kept)
+    v, c = _values(rng, (3_000, w, 2)), _values(rng, (3_000, w, 2))
+    lengths = tuple(float(x) for x in rng.uniform(5.0, 60.0, size=w))
+    lo = -rng.uniform(0.0, 30.0, size=w)
+    with np.errstate(all="ignore"):
+        monkeypatch.setattr(nominal, "_EDGES_APART", 1)
+        apart = nominal.nominal_min_slack(p.copy(), v.copy(), c.copy(), lengths, lo, 50.0)
+        monkeypatch.setattr(nominal, "_EDGES_APART", 10**12)
+        together = nominal.nominal_min_slack(p.copy(), v.copy(), c.copy(), lengths, lo, 50.0)
+    assert _same(apart, together)
+    assert np.isfinite(apart).sum() > 100  # (the kept pairs' path ran)
