@@ -376,8 +376,8 @@ def nominal_min_slack(  # noqa: PLR0917
     cx, cy = c[..., 0], c[..., 1]
     with np.errstate(all="ignore"):
         # Each dot product as one product of the (..., 2) arrays, then the sum of its two halves: the same
-        # floats as ``px * px + py * py`` (each product rounded, then one sum in that order) at a tenth of the
-        # time (products of the strided halves are slow on these shapes; measured: docs/benchmarks.md).
+        # floats as ``px * px + py * py`` (each product rounded, then one sum in that order), one array call
+        # fewer and none on strided halves (docs/traffic.md §3.11, "r-worst").
         pp, pv, vv = _dot2(p, p), _dot2(p, v), _dot2(v, v)
         d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
         skip: NDArray[np.bool_] | None = None
