@@ -307,8 +307,8 @@ def _periodic(x: Array | float, shape: tuple[int, ...]) -> Array | float:
     """``x`` (a float, or a row broadcast along the last axis) as a read-only C-contiguous array of ``shape``,
     every element the same float as the broadcast's: a view of one repeated row kept per value. Why: numpy's
     maximum, minimum and comparisons with a scalar or a short row broadcast are four to five times slower than
-    with a whole array (measured on the fallback's (K, C, W) shapes, docs/traffic.md §3.11, "r-worst"). Anything else is
-    returned as it is."""
+    with a whole array (measured on the fallback's (K, C, W) shapes, docs/traffic.md §3.11, "r-worst").
+    Anything else is returned as it is."""
     row = np.asarray(x, dtype=np.float64)
     if row.ndim > 1 or not shape or row.shape == shape:
         return x
