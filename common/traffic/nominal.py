@@ -26,6 +26,7 @@ __all__ = [
     "NominalContacts",
     "NominalSlack",
     "box_mid",
+    "dot2",
     "nominal_chords",
     "nominal_clearance",
     "nominal_clearance_pairs",
@@ -39,6 +40,8 @@ __all__ = [
     "nominal_pick",
     "nominal_rows_clearance",
     "nominal_slack",
+    "periodic_rows",
+    "quad_min",
     "readback_courses",
     "same_choice",
     "slack_chords",
@@ -298,12 +301,12 @@ def nominal_min(px: Array, py: Array, vx: Array, vy: Array, lengths: Sequence[fl
     return per_pair
 
 
-#: :func:`_periodic`'s rows repeated, per row's bytes (a few per cycle: 0.0, a group's lengths and slack).
+#: :func:`periodic_rows`'s rows repeated, per row's bytes (a few per cycle: 0.0, a group's lengths and slack).
 _PERIODIC: dict[bytes, Array] = {}
 _PERIOD_MAX = 64  # (a group's windows: 7 on the bench; longer rows are broadcast as they are)
 
 
-def _periodic(x: Array | float, shape: tuple[int, ...]) -> Array | float:
+def periodic_rows(x: Array | float, shape: tuple[int, ...]) -> Array | float:
     """``x`` (a float, or a row broadcast along the last axis) as a read-only C-contiguous array of ``shape``,
     every element the same float as the broadcast's: a view of one repeated row kept per value. Why: numpy's
     maximum, minimum and comparisons with a scalar or a short row broadcast are four to five times slower than
@@ -327,15 +330,15 @@ def _periodic(x: Array | float, shape: tuple[int, ...]) -> Array | float:
     return tiled[:n].reshape(shape)
 
 
-def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float) -> Array:
+def quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float) -> Array:
     """The smallest ``c + 2 b t + a t**2`` (``a >= 0``, the squared length of ``p + t u``: ``c = |p|**2``, ``b =
     p.u``, ``a = |u|**2``) over ``t`` in ``[lo, hi]``, elementwise."""
     # The quotient everywhere, then 0 where ``a`` is not positive: the same floats as a division only where it
-    # is, at under half the cost; the bounds as arrays of ``a``'s shape (:func:`_periodic`).
+    # is, at under half the cost; the bounds as arrays of ``a``'s shape (:func:`periodic_rows`).
     t = np.divide(-b, a)
     np.copyto(t, 0.0, where=~(a > 0.0))
-    np.maximum(t, _periodic(lo, t.shape), out=t)
-    np.minimum(t, _periodic(hi, t.shape), out=t)
+    np.maximum(t, periodic_rows(lo, t.shape), out=t)
+    np.minimum(t, periodic_rows(hi, t.shape), out=t)
     out: Array = a * t
     out += 2.0 * b
     out *= t
@@ -343,7 +346,7 @@ def _quad_min(c: Array, b: Array, a: Array, lo: Array | float, hi: Array | float
     return out
 
 
-def _dot2(x: Array, y: Array) -> Array:
+def dot2(x: Array, y: Array) -> Array:
     """``x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1]`` (shapes broadcast): the same floats, the products in
     one call on the whole arrays."""
     q = x * y
@@ -378,13 +381,13 @@ def nominal_min_slack(  # noqa: PLR0917
         # Each dot product as one product of the (..., 2) arrays, then the sum of its two halves: the same
         # floats as ``px * px + py * py`` (each product rounded, then one sum in that order), one array call
         # fewer and none on strided halves (docs/traffic.md §3.11, "r-worst").
-        pp, pv, vv = _dot2(p, p), _dot2(p, v), _dot2(v, v)
-        d2 = _quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
+        pp, pv, vv = dot2(p, p), dot2(p, v), dot2(v, v)
+        d2 = quad_min(pp, pv, vv, 0.0, length)  # d = 0: the midpoints at their own times
         skip: NDArray[np.bool_] | None = None
         if enough_m is not None and d2.size:
-            uu = _dot2(c, c)  # |u|**2 (u = -c)
+            uu = dot2(c, c)  # |u|**2 (u = -c)
             reach = np.sqrt(uu)
-            reach *= _periodic(lo, reach.shape)
+            reach *= periodic_rows(lo, reach.shape)
             np.negative(reach, out=reach)  # (times -lo: the same floats)
             reach += enough_m + NOMINAL_SLACK_M
             reach *= reach
@@ -410,7 +413,7 @@ def nominal_min_slack(  # noqa: PLR0917
             px, py, vx, vy, cx, cy = pr[:, 0], pr[:, 1], vr[:, 0], vr[:, 1], cr[:, 0], cr[:, 1]
             pp, pv, vv, d2 = (x.reshape(-1).take(idx) for x in (pp, pv, vv, d2))
         ux, uy = -cx, -cy  # p + s v + d u
-        if ux.shape != px.shape:  # (every edge's arrays of the pairs' shape: _quad_min's out)
+        if ux.shape != px.shape:  # (every edge's arrays of the pairs' shape: quad_min's out)
             ux, uy = np.broadcast_to(ux, px.shape), np.broadcast_to(uy, px.shape)
         pu = px * ux + py * uy
         uu = ux * ux + uy * uy
@@ -418,15 +421,15 @@ def nominal_min_slack(  # noqa: PLR0917
         if skip is not None and lo.size >= _EDGES_APART:
             # Many pair-windows kept: the three edges apart, without concatenating their operands (the same
             # operations element by element, their minimum in the same order as the reduction below).
-            e2 = _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length)  # d = lo
-            np.minimum(e2, _quad_min(pp, pu, uu, lo, 0.0), out=e2)  # s = 0
-            np.minimum(e2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=e2)
+            e2 = quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length)  # d = lo
+            np.minimum(e2, quad_min(pp, pu, uu, lo, 0.0), out=e2)  # s = 0
+            np.minimum(e2, quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=e2)
             np.minimum(d2, e2, out=d2)
         elif skip is not None:
-            # The other three edges in one _quad_min call (1-D: the same operations element by element; a
+            # The other three edges in one quad_min call (1-D: the same operations element by element; a
             # minimum is exact and NaN anywhere stays NaN, as edge by edge).
             zero = np.zeros_like(lo)
-            e2 = _quad_min(
+            e2 = quad_min(
                 np.concatenate((pp + lo * (2.0 * pu + lo * uu), pp, pp + length * (2.0 * pv + length * vv))),
                 np.concatenate((pv + lo * uv, pu, pu + length * uv)),
                 np.concatenate((vv, uu, uu)),
@@ -435,9 +438,9 @@ def nominal_min_slack(  # noqa: PLR0917
             )
             np.minimum(d2, np.minimum.reduce(e2.reshape(3, -1), axis=0), out=d2)
         else:
-            np.minimum(d2, _quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d=lo
-            np.minimum(d2, _quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
-            np.minimum(d2, _quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
+            np.minimum(d2, quad_min(pp + lo * (2.0 * pu + lo * uu), pv + lo * uv, vv, 0.0, length), out=d2)  # d=lo
+            np.minimum(d2, quad_min(pp, pu, uu, lo, 0.0), out=d2)  # s = 0
+            np.minimum(d2, quad_min(pp + length * (2.0 * pv + length * vv), pu + length * uv, uu, lo, 0.0), out=d2)
         # Inside: p + s v + d u = 0 solved by Cramer's rule (v, u not parallel).
         det = vx * uy - vy * ux
         s_in = (py * ux - px * uy) / det

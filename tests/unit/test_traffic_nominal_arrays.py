@@ -1,4 +1,4 @@
-"""The fallback's array forms (common/traffic/nominal.py): ``_dot2``, ``_periodic`` and ``_quad_min`` give the
+"""The fallback's array forms (common/traffic/nominal.py): ``dot2``, ``periodic_rows`` and ``quad_min`` give the
 same floats as the broadcast, strided forms they replace, bit for bit, NaN, infinities and zeros of both signs
 included (docs/traffic.md §3.11, "r-worst")."""
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from common.traffic import nominal
-from common.traffic.nominal import _dot2, _periodic, _quad_min
+from common.traffic.nominal import dot2, periodic_rows, quad_min
 
 _SPECIAL = np.array([0.0, -0.0, 1.0, -1.0, 1e-310, -1e-310, 3.5, -7.25, 1e300, -1e300, np.inf, -np.inf, np.nan])
 
@@ -41,30 +41,30 @@ def test_dot2_is_the_strided_sum(seed: int) -> None:
     rng = np.random.default_rng(seed)
     x, y = _values(rng, (5, 9, 7, 2)), _values(rng, (5, 9, 7, 2))
     with np.errstate(all="ignore"):
-        assert _same(_dot2(x, y), x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1])
+        assert _same(dot2(x, y), x[..., 0] * y[..., 0] + x[..., 1] * y[..., 1])
         c = y[:1]  # broadcast along the leading axis, as nominal_rows_clearance's contacts
-        assert _same(_dot2(x, c), x[..., 0] * c[..., 0] + x[..., 1] * c[..., 1])
+        assert _same(dot2(x, c), x[..., 0] * c[..., 0] + x[..., 1] * c[..., 1])
 
 
 def test_periodic_is_the_broadcast() -> None:
     row = np.array([-0.0, -3.0, -10.5, np.nan, 0.0, 60.0, np.inf])
     for shape in ((3, 7), (2, 5, 7), (1, 7)):
-        got = _periodic(row, shape)
+        got = periodic_rows(row, shape)
         assert isinstance(got, np.ndarray)
         assert got.flags.c_contiguous
         assert not got.flags.writeable
         assert _same(got, np.broadcast_to(row, shape).copy())
     for x in (0.0, -0.0, np.array([2.5])):
-        got = _periodic(x, (4, 3))
+        got = periodic_rows(x, (4, 3))
         assert isinstance(got, np.ndarray)
         assert _same(got, np.broadcast_to(np.asarray(x, dtype=np.float64), (4, 3)).copy())
-    big = _periodic(row, (20_000, 7))  # a longer row than kept: the cache grows, a shorter read stays right
+    big = periodic_rows(row, (20_000, 7))  # a longer row than kept: the cache grows, a shorter read stays right
     assert isinstance(big, np.ndarray)
     assert _same(big, np.broadcast_to(row, (20_000, 7)).copy())
-    assert _same(np.asarray(_periodic(row, (2, 7))), np.broadcast_to(row, (2, 7)).copy())
+    assert _same(np.asarray(periodic_rows(row, (2, 7))), np.broadcast_to(row, (2, 7)).copy())
     whole = np.arange(6.0)
-    assert _periodic(whole, (6,)) is whole  # (already of the shape: as it is)
-    assert _periodic(row, (7, 3)) is row  # (not along the last axis: as it is, broadcast by numpy)
+    assert periodic_rows(whole, (6,)) is whole  # (already of the shape: as it is)
+    assert periodic_rows(row, (7, 3)) is row  # (not along the last axis: as it is, broadcast by numpy)
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -77,7 +77,7 @@ def test_quad_min_is_the_masked_division(seed: int) -> None:
     lo = -np.abs(_values(rng, (7,)))
     with np.errstate(all="ignore"):
         for lo_, hi_ in ((0.0, lengths), (lo, 0.0), (lo, lengths), (np.broadcast_to(lo, shape).copy(), 0.0)):
-            assert _same(_quad_min(c, b, a, lo_, hi_), _quad_min_reference(c, b, a, lo_, hi_))
+            assert _same(quad_min(c, b, a, lo_, hi_), _quad_min_reference(c, b, a, lo_, hi_))
 
 
 @pytest.mark.parametrize("seed", range(4))
