@@ -19,13 +19,14 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from common.boat.node import BoatNode, NodeConfig
 from common.messages import ActuatorCommand, BoatStatus, SafetyVerdict, SensorFrame, SimTruth, decode
-from common.scenario import mission_from_scenario, parse_scenario
+from common.scenario import Scenario, mission_from_scenario, parse_scenario
 from common.simcore import CoreOptions, SimCore
 
 REGION_M = 8000.0
@@ -119,6 +120,15 @@ def _through_wind(heading_deg: float, course_deg: float, wind_from_deg: float) -
     return (0.0 < to_wind < turn) or (turn < to_wind < 0.0)
 
 
+def verdict_nodes(scenario: Scenario, ids: Sequence[str]) -> dict[str, BoatNode]:
+    """A boat node per id of ``scenario`` that needs verdicts (stale-verdict policy) and reports every second."""
+    nodes = {}
+    for b in ids:
+        mission, mmsi = mission_from_scenario(scenario, b)
+        nodes[b] = BoatNode(NodeConfig(boat_id=b, mmsi=mmsi, require_verdicts=True, status_period_s=1.0), mission)
+    return nodes
+
+
 def simulate(
     seed: int, wind_from_deg: float, wind_mps: float, n: int = 8, duration_s: float = 600.0, gust: float = 0.04
 ) -> Samples:
@@ -129,15 +139,7 @@ def simulate(
     scenario = parse_scenario(_scenario(rng, wind_from_deg, wind_mps, n, gust), source="top_speed")
     core = SimCore(scenario, seed=seed, options=CoreOptions(speed=1.0, encounters=None))
     ids = [f"s{i}" for i in range(n)]
-    nodes = {
-        b: BoatNode(
-            NodeConfig(
-                boat_id=b, mmsi=mission_from_scenario(scenario, b)[1], require_verdicts=True, status_period_s=1.0
-            ),
-            mission_from_scenario(scenario, b)[0],
-        )
-        for b in ids
-    }
+    nodes = verdict_nodes(scenario, ids)
     # Per boat: the next switch time and the verdict in force (action, course), re-sent every 60 s.
     switch = {b: float(rng.uniform(0.0, 60.0)) for b in ids}
     current: dict[str, tuple[str, float | None] | None] = dict.fromkeys(ids)

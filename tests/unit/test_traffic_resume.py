@@ -13,12 +13,12 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from common.boat.node import BoatNode, NodeConfig
 from common.messages import ActuatorCommand, BoatStatus, SafetyVerdict, SensorFrame, SimTruth, decode
-from common.scenario import mission_from_scenario, parse_scenario
+from common.scenario import parse_scenario
 from common.simcore import CoreOptions, SimCore
 from common.traffic import EngineParams, TrafficEngine
 from common.traffic.reach import Geometry, approach_rates, line_traj, line_trajs, resume_caps, strip_box, time_grid
+from tests.top_speed import verdict_nodes
 
 REGION_M = 6000.0
 LINE_M = 3000.0
@@ -117,15 +117,7 @@ def _run(
     text, ids, lines = _scenario(rng, wind_from_deg, wind_mps, n)
     scenario = parse_scenario(text, source="resume")
     core = SimCore(scenario, seed=seed, options=CoreOptions(speed=1.0))
-    nodes = {
-        b: BoatNode(
-            NodeConfig(
-                boat_id=b, mmsi=mission_from_scenario(scenario, b)[1], require_verdicts=True, status_period_s=1.0
-            ),
-            mission_from_scenario(scenario, b)[0],
-        )
-        for b in ids
-    }
+    nodes = verdict_nodes(scenario, ids)
     p = p or EngineParams(heard_s=0.0)
     eng = TrafficEngine(p)
     # The line verdict as late as reaction_s allows for every third boat, at random for the others.
